@@ -1,0 +1,94 @@
+# catheter_control — virtual environment, demo, tests, benchmark.
+#
+#   make venv    create .venv from requirements.txt and install the package
+#   make demo    run the simulated demo (catheter_demo)
+#   make test    run the test suite (fails if a test fails)
+#   make bench   run the model benchmark
+#   make clean   remove build artefacts (keeps .venv); distclean also removes .venv
+#
+# Every recipe runs with DDS discovery restricted to loopback and a ROS domain
+# chosen for this run (see architecture.md §6). Override with
+#   make test ROS_DOMAIN_ID=42
+# or by exporting ROS_DOMAIN_ID beforehand.
+
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+PYTHON ?= python3
+VENV := .venv
+VENV_ABS := $(abspath $(VENV))
+VPY := $(VENV)/bin/python
+PIP := $(VPY) -m pip
+PYTEST_ARGS ?=
+DEMO_ARGS ?=
+BENCH_ARGS ?=
+
+# --- network hygiene and ament environment ---------------------------------
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+# A domain id for this run unless the caller chose one: derived from the PID
+# of this make process ($PPID of the $(shell)), mapped into 10..99.
+ifeq ($(strip $(ROS_DOMAIN_ID)),)
+ROS_DOMAIN_ID := $(shell echo $$(( 10 + PPID % 90 )))
+endif
+export ROS_DOMAIN_ID
+# The venv is an ament prefix (the ROS wheels and this package install their
+# share/ament_index there); prepend it unless it is listed already.
+ifeq ($(filter $(VENV_ABS),$(subst :, ,$(AMENT_PREFIX_PATH))),)
+AMENT_PREFIX_PATH := $(VENV_ABS)$(if $(strip $(AMENT_PREFIX_PATH)),:$(AMENT_PREFIX_PATH))
+endif
+export AMENT_PREFIX_PATH
+
+# --- virtual environment ------------------------------------------------------
+REQ_STAMP := $(VENV)/.requirements-stamp
+INSTALL_STAMP := $(VENV)/.installed-stamp
+# Everything that ends up in the installed package: a change reinstalls it.
+PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
+                 -not -path '*/__pycache__/*' -not -name '*.py[co]' 2>/dev/null)
+# setuptools' build/ and egg-info go here instead of into the source tree, so
+# no stale build/lib can leak deleted modules into the installed package.
+PKG_BUILD := $(VENV)/.pkg-build
+PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
+
+.PHONY: help venv demo test bench clean distclean
+
+help:
+	@grep -E '^#   make [a-z]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
+
+venv: $(INSTALL_STAMP)
+
+$(VPY):
+	$(PYTHON) -m venv $(VENV)
+
+$(REQ_STAMP): requirements.txt | $(VPY)
+	$(PIP) install -r requirements.txt
+	@touch $@
+
+# Non-editable install: setuptools' PEP 660 editable install does not install
+# data_files, and the share/ tree (ament marker, package.xml, config/, launch/)
+# is what get_package_share_directory() needs. --no-build-isolation uses the
+# pinned setuptools from requirements.txt (works offline, reproducible).
+$(INSTALL_STAMP): $(REQ_STAMP) setup.py setup.cfg package.xml $(PKG_SOURCES)
+	rm -rf $(PKG_BUILD)
+	@mkdir -p $(PKG_BUILD)
+	@printf '[build]\nbuild_base = %s\n[egg_info]\negg_base = %s\n' \
+	    '$(abspath $(PKG_BUILD))' '$(abspath $(PKG_BUILD))' > $(PKG_BUILD_CFG)
+	DIST_EXTRA_CONFIG='$(abspath $(PKG_BUILD_CFG))' \
+	    $(PIP) install --no-deps --no-build-isolation .
+	@touch $@
+
+# --- running --------------------------------------------------------------------
+demo: venv
+	$(VENV)/bin/catheter_demo $(DEMO_ARGS)
+
+test: venv
+	$(VPY) -m pytest -p no:cacheprovider test $(PYTEST_ARGS)
+
+bench: venv
+	$(VPY) -m catheter_control.bench $(BENCH_ARGS)
+
+clean:
+	rm -rf build install log $(PKG_BUILD) $(PKG_BUILD_CFG) *.egg-info .hypothesis .pytest_cache
+	find catheter_control test -name __pycache__ -type d -prune -exec rm -rf {} +
+
+distclean: clean
+	rm -rf $(VENV)

@@ -1,0 +1,52 @@
+"""The coupled beam configuration model of Camarillo, Carlson and Salisbury (IEEE T-RO 2009).
+
+Pure numpy/scipy/OSQP; no ROS import. Typical use::
+
+    from catheter_control.model import (BeamConfigurationModel, InverseKinematics,
+                                        default_parameters, backbone)
+
+    model = BeamConfigurationModel(default_parameters())    # the paper's Table I catheter
+    ik = InverseKinematics(model)                            # eq. 9, W = diag(0,0,0,1,1,0,1,1,0)
+    command = ik.solve([0, 0, 0,  0, 0, 0,  25.75, 0, 0])     # distal section 90 deg towards +z
+    command.displacements, command.tensions, command.pushing_tendons
+    command.predicted.configuration                          # slack-aware prediction (eq. 8)
+    backbone(model, command.predicted.configuration).tip_position
+"""
+
+from .beam import BeamConfigurationModel, bend_plane_angles
+from .inverse import METHODS, InverseKinematics, InverseSolution, default_weights
+from .parameters import (
+    PARAMETER_PREFIX,
+    PARAMETER_TYPES,
+    CatheterParameters,
+    Section,
+    Tendon,
+    default_parameters,
+    default_parameters_path,
+    load_parameters,
+)
+from .shape import Backbone, arc_points, backbone
+from .slack import COMPLEMENTARITY_TOLERANCE, SlackSolution, SlackSolver
+
+__all__ = [
+    "BeamConfigurationModel",
+    "bend_plane_angles",
+    "METHODS",
+    "InverseKinematics",
+    "InverseSolution",
+    "default_weights",
+    "PARAMETER_PREFIX",
+    "PARAMETER_TYPES",
+    "CatheterParameters",
+    "Section",
+    "Tendon",
+    "default_parameters",
+    "default_parameters_path",
+    "load_parameters",
+    "Backbone",
+    "arc_points",
+    "backbone",
+    "COMPLEMENTARITY_TOLERANCE",
+    "SlackSolution",
+    "SlackSolver",
+]

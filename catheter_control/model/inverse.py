@@ -1,0 +1,154 @@
+"""Inverse kinematics of the beam configuration model (Camarillo et al. 2009, §II-D, §V).
+
+Two closed-form inverses of ``q = A y`` (eq. 5):
+
+``weighted_pinv``
+    ``A^+ = pinv(W A) W`` (eq. 9): least squares on the configuration entries
+    weighted by the diagonal of ``W``; for underactuated catheters such as the
+    paper's, whose default ``W = diag(0,0,0,1,1,0,1,1,0)`` weights only the
+    curvatures of the two articulating sections.
+``min_norm``
+    ``A^+ = C_m D^+ K_m`` (§II-D): the minimum-norm tensions that produce the
+    configuration's internal loads, for overactuated catheters.
+
+Neither guarantees positive tension; each solution reports the tendons that
+would have to push and the configuration the slack-aware model (eq. 8)
+predicts for the command.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ._checks import as_vector, choice
+from .beam import BeamConfigurationModel
+from .slack import SlackSolution, SlackSolver
+
+#: Inverse kinematics methods.
+METHODS = ("weighted_pinv", "min_norm")
+
+
+def default_weights(model: BeamConfigurationModel) -> np.ndarray:
+    """Diagonal of the paper's weight matrix W, generalised (§V).
+
+    Weight 1 on both curvatures of every section on which a tendon terminates
+    (an articulating section), 0 on axial strains and on sections with no
+    tendon of their own. For the Table I catheter this is the paper's
+    ``diag(0, 0, 0, 1, 1, 0, 1, 1, 0)``.
+    """
+    weights = np.zeros(model.configuration_size)
+    for section in {t.section for t in model.parameters.tendons}:
+        weights[3 * section : 3 * section + 2] = 1.0
+    return weights
+
+
+class InverseSolution:
+    """Tendon command for a configuration goal.
+
+    Attributes
+    ----------
+    goal : ndarray, shape (3m,)
+        The configuration asked for.
+    displacements : ndarray, shape (n,)
+        Commanded tendon displacements ``y`` [m].
+    tensions : ndarray, shape (n,)
+        Tensions ``C_m^-1 y`` [N] the command needs, negative where a tendon would push.
+    pushing_tendons : tuple of str
+        Names of the tendons whose needed tension is negative.
+    predicted : SlackSolution
+        Slack-aware forward kinematics (eq. 8) of the command: what the catheter
+        actually reaches. Computed on first access.
+    """
+
+    __slots__ = ("goal", "displacements", "tensions", "_pushing", "_names", "_solver", "_predicted")
+
+    def __init__(self, goal, displacements, tensions, pushing, names, solver) -> None:
+        self.goal = goal
+        self.displacements = displacements
+        self.tensions = tensions
+        self._pushing = pushing
+        self._names = names
+        self._solver = solver
+        self._predicted: SlackSolution | None = None
+
+    @property
+    def pushing_tendons(self) -> tuple[str, ...]:
+        return tuple(self._names[self._pushing])
+
+    @property
+    def predicted(self) -> SlackSolution:
+        if self._predicted is None:
+            self._predicted = self._solver.solve(self.displacements)
+        return self._predicted
+
+    @property
+    def predicted_configuration(self) -> np.ndarray:
+        """Configuration the slack-aware model predicts for the command (see :attr:`predicted`)."""
+        return self.predicted.configuration
+
+    def __repr__(self) -> str:
+        return (
+            f"InverseSolution(displacements={self.displacements!r}, tensions={self.tensions!r}, "
+            f"pushing_tendons={self.pushing_tendons!r})"
+        )
+
+
+class InverseKinematics:
+    """Configuration goal -> tendon displacements, with the inverse matrix computed once.
+
+    Parameters
+    ----------
+    model : BeamConfigurationModel
+        The catheter.
+    method : {"weighted_pinv", "min_norm"}
+        Which inverse (module docstring).
+    weights : sequence of float, optional
+        Diagonal of ``W`` (3 per section, >= 0, not all zero) for
+        ``weighted_pinv``; default :func:`default_weights`. Not used by ``min_norm``.
+    slack_solver : SlackSolver, optional
+        Solver for the predicted configuration; one is made for ``model`` if not given.
+    """
+
+    def __init__(
+        self,
+        model: BeamConfigurationModel,
+        method: str = "weighted_pinv",
+        weights: Sequence[float] | None = None,
+        slack_solver: SlackSolver | None = None,
+    ) -> None:
+        self.model = model
+        self.method = choice("method", method, METHODS)
+        if method == "min_norm":
+            if weights is not None:
+                raise ValueError("weights: apply to method 'weighted_pinv' only; 'min_norm' takes none")
+            self.weights = None
+            # A^+ = C_m D^+ K_m
+            self.inverse_matrix = model.compliance_matrix @ model.moment_arm_pinv @ model.manipulator_stiffness
+        else:
+            w = default_weights(model) if weights is None else as_vector("weights", weights, model.configuration_size)
+            if (w < 0).any() or not w.any():
+                raise ValueError(f"weights: expected values >= 0, not all zero, got {w.tolist()}")
+            self.weights = w
+            # A^+ = pinv(W A) W  (eq. 9), W diagonal
+            self.inverse_matrix = np.linalg.pinv(w[:, None] * model.forward_matrix) * w[None, :]
+        self.slack_solver = slack_solver if slack_solver is not None else SlackSolver(model)
+        self._H = model.tension_stiffness_matrix
+        self._abs_rowsum = float(np.abs(self._H).sum(axis=1).max())
+        self._names = np.array(model.tendon_names, dtype=object)
+
+    def solve(self, goal: object) -> InverseSolution:
+        """Tendon displacements for configuration ``goal`` (3 values per section, SI).
+
+        Raises
+        ------
+        ValueError
+            If ``goal`` is not a finite vector of 3 values per section.
+        """
+        q = self.model.check_configuration(goal, "goal")
+        y = self.inverse_matrix @ q
+        tau = self._H @ y
+        # A tension counts as pushing beyond rounding of the sum that forms it.
+        pushing = tau < -1e-9 * self._abs_rowsum * abs(y).max()
+        return InverseSolution(q, y, tau, pushing, self._names, self.slack_solver)

@@ -1,0 +1,451 @@
+"""Catheter parameters: sections and tendons of the beam configuration model.
+
+All values are SI (REP 103): lengths in metres, axial and tendon stiffness
+(EA) in newtons, bending stiffness (EI) in N·m². The paper's Table I is in
+millimetres; ``config/catheter.yaml`` gives its values converted, with the
+original beside each one.
+
+The ROS parameter form is a set of flat typed lists under ``catheter.`` (so
+``ros2 param get`` can show every one of them)::
+
+    /**:
+      ros__parameters:
+        catheter:
+          section_lengths: [0.7, 0.064, 0.061]          # l0_i [m]
+          section_axial_stiffness: [8890.0, ...]         # K_a,i [N]
+          section_bending_stiffness: [10.0, ...]         # K_b,i [N m^2]
+          tendon_names: [tendon_0, ...]
+          tendon_sections: [1, 1, 2, 2]                  # section a tendon ends on
+          tendon_locations_x: [...]                      # d_x [m]
+          tendon_locations_z: [...]                      # d_z [m]
+          tendon_stiffness: [4450.0, ...]                # K_t,j [N], .inf = inextensible
+          outer_radius: 0.002                            # [m]
+
+``tendon_locations_x``/``_z`` hold either one value per tendon (a tendon routed
+straight along the catheter) or, for tendons that are not routed straight,
+``tendon_sections[j] + 1`` values per tendon, tendon by tendon: its location in
+section 0, 1, ... up to the section it terminates on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import yaml
+
+#: Prefix of the model's parameters in the ROS parameter file.
+PARAMETER_PREFIX = "catheter"
+
+#: Flat parameter names and the ROS type each must have in a parameter file.
+PARAMETER_TYPES: dict[str, str] = {
+    "section_lengths": "double_array",
+    "section_axial_stiffness": "double_array",
+    "section_bending_stiffness": "double_array",
+    "tendon_names": "string_array",
+    "tendon_sections": "integer_array",
+    "tendon_locations_x": "double_array",
+    "tendon_locations_z": "double_array",
+    "tendon_stiffness": "double_array",
+    "outer_radius": "double",
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Section:
+    """One serial section of the catheter (a row block of eq. 10).
+
+    Parameters
+    ----------
+    length : float
+        Undeformed section length ``l0`` [m].
+    axial_stiffness : float
+        Axial stiffness ``K_a`` (EA) [N].
+    bending_stiffness : float
+        Bending stiffness ``K_b`` (EI) [N·m²].
+    """
+
+    length: float
+    axial_stiffness: float
+    bending_stiffness: float
+
+    def __post_init__(self) -> None:
+        _positive("section.length", self.length, "m")
+        _positive("section.axial_stiffness", self.axial_stiffness, "N")
+        _positive("section.bending_stiffness", self.bending_stiffness, "N m^2")
+
+
+@dataclass(frozen=True, eq=False)
+class Tendon:
+    """One tendon: where it runs in the cross section and where it terminates.
+
+    Parameters
+    ----------
+    name : str
+        Unique tendon name (the ``JointState`` name on the interface).
+    section : int
+        Index of the section the tendon terminates on (0 = most proximal).
+    location : array_like
+        ``[d_x, d_z]`` [m] in the section cross section, for a tendon routed
+        straight; or an array of shape ``(section + 1, 2)`` with its location
+        in each section it passes through, proximal to distal.
+    stiffness : float
+        Tendon stiffness ``K_t`` (EA) [N]; ``math.inf`` for an inextensible tendon.
+    """
+
+    name: str
+    section: int
+    location: np.ndarray
+    stiffness: float = math.inf
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"tendon name: expected a non-empty string, got {self.name!r}")
+        if isinstance(self.section, bool) or not isinstance(self.section, (int, np.integer)):
+            raise ValueError(
+                f"tendon {self.name!r} section: expected an integer section index, got {self.section!r}"
+            )
+        if self.section < 0:
+            raise ValueError(
+                f"tendon {self.name!r} section: expected a section index >= 0, got {self.section}"
+            )
+        loc = np.array(self.location, dtype=float)
+        if loc.shape == (2,):
+            loc = np.tile(loc, (self.section + 1, 1))
+        if loc.shape != (self.section + 1, 2):
+            raise ValueError(
+                f"tendon {self.name!r} location: expected [d_x, d_z] or one [d_x, d_z] per section "
+                f"0..{self.section} (shape ({self.section + 1}, 2)), got shape {loc.shape}"
+            )
+        if not np.isfinite(loc).all():
+            raise ValueError(f"tendon {self.name!r} location: expected finite values [m], got {loc.tolist()}")
+        loc.setflags(write=False)
+        object.__setattr__(self, "location", loc)
+        object.__setattr__(self, "section", int(self.section))
+        stiffness = self.stiffness
+        if isinstance(stiffness, bool) or not isinstance(stiffness, (int, float, np.integer, np.floating)) \
+                or math.isnan(stiffness) or stiffness <= 0:
+            raise ValueError(
+                f"tendon {self.name!r} stiffness: expected K_t > 0 [N] (inf for an inextensible "
+                f"tendon), got {self.stiffness!r}"
+            )
+        object.__setattr__(self, "stiffness", float(stiffness))
+
+    @property
+    def routed_straight(self) -> bool:
+        """True when the tendon has the same cross-section location in every section."""
+        return bool(np.all(self.location == self.location[0]))
+
+
+@dataclass(frozen=True, eq=False)
+class CatheterParameters:
+    """A tendon-driven catheter: serial sections and the tendons that drive them.
+
+    Tendons must be grouped by the section they terminate on, proximal to
+    distal, as the paper orders ``tau`` (this makes ``D`` of eq. 10 upper
+    block-triangular).
+
+    Parameters
+    ----------
+    sections : sequence of Section
+        Sections, proximal (0) to distal.
+    tendons : sequence of Tendon
+        Tendons, grouped by termination section, proximal to distal.
+    outer_radius : float
+        Outer radius of the catheter [m] (used by shape sensing and the simulated camera).
+    """
+
+    sections: tuple[Section, ...]
+    tendons: tuple[Tendon, ...]
+    outer_radius: float = 0.002
+    _name_index: dict = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sections", tuple(self.sections))
+        object.__setattr__(self, "tendons", tuple(self.tendons))
+        if not self.sections:
+            raise ValueError("catheter.section_lengths: expected at least one section, got none")
+        if not self.tendons:
+            raise ValueError("catheter.tendon_names: expected at least one tendon, got none")
+        m = len(self.sections)
+        seen: dict[str, int] = {}
+        previous = 0
+        for j, tendon in enumerate(self.tendons):
+            if tendon.name in seen:
+                raise ValueError(
+                    f"catheter.tendon_names: duplicate name {tendon.name!r} (tendons {seen[tendon.name]} and {j})"
+                )
+            seen[tendon.name] = j
+            if tendon.section >= m:
+                raise ValueError(
+                    f"catheter.tendon_sections[{j}]: tendon {tendon.name!r} terminates on section "
+                    f"{tendon.section}, but the catheter has sections 0..{m - 1}"
+                )
+            if tendon.section < previous:
+                raise ValueError(
+                    f"catheter.tendon_sections[{j}]: expected tendons grouped by termination section, "
+                    f"proximal to distal (non-decreasing), got {tendon.section} after {previous}"
+                )
+            previous = tendon.section
+        _positive("catheter.outer_radius", self.outer_radius, "m")
+        object.__setattr__(self, "_name_index", seen)
+
+    @property
+    def n_sections(self) -> int:
+        """Number of sections ``m``."""
+        return len(self.sections)
+
+    @property
+    def n_tendons(self) -> int:
+        """Number of tendons ``n``."""
+        return len(self.tendons)
+
+    @property
+    def tendon_names(self) -> tuple[str, ...]:
+        """Tendon names in model order."""
+        return tuple(t.name for t in self.tendons)
+
+    def tendon_index(self, name: str) -> int:
+        """Index of the tendon called ``name``; ValueError naming the known tendons otherwise."""
+        try:
+            return self._name_index[name]
+        except KeyError:
+            raise ValueError(
+                f"unknown tendon {name!r}: expected one of {', '.join(self.tendon_names)}"
+            ) from None
+
+    def scaled(self, length_scale: float) -> "CatheterParameters":
+        """The same catheter with every length multiplied by ``length_scale``.
+
+        Forces are unchanged, so ``K_a`` and ``K_t`` stay and ``K_b`` scales with
+        the square of the length scale. Used to check dimensional consistency.
+        """
+        c = float(length_scale)
+        _positive("length_scale", c, "")
+        return CatheterParameters(
+            sections=[
+                Section(s.length * c, s.axial_stiffness, s.bending_stiffness * c * c) for s in self.sections
+            ],
+            tendons=[Tendon(t.name, t.section, t.location * c, t.stiffness) for t in self.tendons],
+            outer_radius=self.outer_radius * c,
+        )
+
+    # ----------------------------------------------------------------- ROS form
+    def to_ros_parameters(self) -> dict[str, Any]:
+        """Flat typed lists as they appear under ``catheter.`` in the parameter file."""
+        straight = all(t.routed_straight for t in self.tendons)
+        locs = [t.location[:1] if straight else t.location for t in self.tendons]
+        stacked = np.vstack(locs)
+        return {
+            "section_lengths": [float(s.length) for s in self.sections],
+            "section_axial_stiffness": [float(s.axial_stiffness) for s in self.sections],
+            "section_bending_stiffness": [float(s.bending_stiffness) for s in self.sections],
+            "tendon_names": list(self.tendon_names),
+            "tendon_sections": [t.section for t in self.tendons],
+            "tendon_locations_x": stacked[:, 0].tolist(),
+            "tendon_locations_z": stacked[:, 1].tolist(),
+            "tendon_stiffness": [float(t.stiffness) for t in self.tendons],
+            "outer_radius": float(self.outer_radius),
+        }
+
+    @classmethod
+    def from_ros_parameters(cls, values: Mapping[str, Any], *, strict_types: bool = True) -> "CatheterParameters":
+        """Build the catheter from the flat ``catheter.*`` parameters.
+
+        Parameters
+        ----------
+        values : mapping
+            Parameter name to value; names may carry the ``catheter.`` prefix.
+        strict_types : bool
+            Require ROS parameter types as a parameter file must have them
+            (``8890.0``, not ``8890``, in a double array), so that a file that
+            loads here also loads in a ROS node.
+
+        Raises
+        ------
+        ValueError
+            Naming the parameter, the value and what was expected.
+        """
+        flat = {k.removeprefix(PARAMETER_PREFIX + "."): v for k, v in values.items()}
+        unknown = sorted(set(flat) - set(PARAMETER_TYPES))
+        if unknown:
+            raise ValueError(
+                f"{PARAMETER_PREFIX}.{unknown[0]}: unknown parameter; expected one of "
+                f"{', '.join(PARAMETER_TYPES)}"
+            )
+        missing = [k for k in PARAMETER_TYPES if k not in flat and k != "outer_radius"]
+        if missing:
+            raise ValueError(f"{PARAMETER_PREFIX}.{missing[0]}: missing; it must be given ({PARAMETER_TYPES[missing[0]]})")
+        v = {k: _typed(k, flat[k], strict_types) for k in flat}
+
+        m = len(v["section_lengths"])
+        if m == 0:
+            raise ValueError(f"{PARAMETER_PREFIX}.section_lengths: expected at least one section, got none")
+        for key in ("section_axial_stiffness", "section_bending_stiffness"):
+            _same_length(key, v[key], "section_lengths", m)
+        n = len(v["tendon_names"])
+        for key in ("tendon_sections", "tendon_stiffness"):
+            _same_length(key, v[key], "tendon_names", n)
+        for i in range(m):
+            _positive(f"{PARAMETER_PREFIX}.section_lengths[{i}]", v["section_lengths"][i], "m")
+            _positive(f"{PARAMETER_PREFIX}.section_axial_stiffness[{i}]", v["section_axial_stiffness"][i], "N")
+            _positive(f"{PARAMETER_PREFIX}.section_bending_stiffness[{i}]", v["section_bending_stiffness"][i], "N m^2")
+        sections = [
+            Section(v["section_lengths"][i], v["section_axial_stiffness"][i], v["section_bending_stiffness"][i])
+            for i in range(m)
+        ]
+        for j, s in enumerate(v["tendon_sections"]):
+            if not 0 <= s < m:
+                raise ValueError(
+                    f"{PARAMETER_PREFIX}.tendon_sections[{j}]: tendon {v['tendon_names'][j]!r} terminates on "
+                    f"section {s}, but the catheter has sections 0..{m - 1}"
+                )
+        for j, k_t in enumerate(v["tendon_stiffness"]):
+            if math.isnan(k_t) or k_t <= 0:
+                raise ValueError(
+                    f"{PARAMETER_PREFIX}.tendon_stiffness[{j}]: expected K_t > 0 [N] (.inf for an "
+                    f"inextensible tendon), got {k_t}"
+                )
+        locations = _split_locations(v, n)
+        tendons = [
+            Tendon(v["tendon_names"][j], v["tendon_sections"][j], locations[j], v["tendon_stiffness"][j])
+            for j in range(n)
+        ]
+        kwargs = {"outer_radius": v["outer_radius"]} if "outer_radius" in v else {}
+        return cls(sections=sections, tendons=tendons, **kwargs)
+
+
+def load_parameters(path: str | Path) -> CatheterParameters:
+    """Load the catheter from a ROS 2 parameter file (``config/catheter.yaml``).
+
+    The model is read from ``<node or /**>: ros__parameters: catheter:``; the
+    ``/**`` entry is preferred when several nodes carry one.
+
+    Raises
+    ------
+    ValueError
+        When the file cannot be read or parsed, or holds no or an invalid model,
+        with the file name and the offending field in the message.
+    """
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the parameter file: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(document, dict):
+        raise ValueError(f"{path}: expected a ROS 2 parameter file (a mapping of node names), got {type(document).__name__}")
+    keys = ["/**"] + [k for k in document if k != "/**"]
+    for key in keys:
+        entry = document.get(key)
+        params = entry.get("ros__parameters") if isinstance(entry, dict) else None
+        if isinstance(params, dict) and PARAMETER_PREFIX in params:
+            catheter = params[PARAMETER_PREFIX]
+            if not isinstance(catheter, dict):
+                raise ValueError(f"{path}: {key}.ros__parameters.catheter: expected a mapping of parameters")
+            try:
+                return CatheterParameters.from_ros_parameters(catheter)
+            except ValueError as exc:
+                raise ValueError(f"{path}: {exc}") from None
+    raise ValueError(f"{path}: no '/**: ros__parameters: catheter:' block with the catheter model")
+
+
+def default_parameters_path() -> Path:
+    """Path of the default catheter (the paper's Table I), installed or in the source tree."""
+    source = Path(__file__).resolve().parents[2] / "config" / "catheter.yaml"
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        try:
+            installed = Path(get_package_share_directory("catheter_control")) / "config" / "catheter.yaml"
+            if installed.is_file():
+                return installed
+        except (PackageNotFoundError, OSError):  # not installed, or no AMENT_PREFIX_PATH
+            pass
+    except ImportError:  # a notebook with only numpy/scipy/osqp
+        pass
+    if source.is_file():
+        return source
+    raise FileNotFoundError("the default catheter config/catheter.yaml is neither installed nor in the source tree")
+
+
+def default_parameters() -> CatheterParameters:
+    """The paper's Table I catheter (``config/catheter.yaml``)."""
+    return load_parameters(default_parameters_path())
+
+
+# --------------------------------------------------------------------- helpers
+def _positive(name: str, value: float, unit: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name}: expected a number{' [' + unit + ']' if unit else ''}, got {value!r}")
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name}: expected a finite value > 0{' [' + unit + ']' if unit else ''}, got {value}")
+
+
+def _same_length(key: str, values: Sequence, reference: str, expected: int) -> None:
+    if len(values) != expected:
+        raise ValueError(
+            f"{PARAMETER_PREFIX}.{key}: expected {expected} values (one per entry of "
+            f"{PARAMETER_PREFIX}.{reference}), got {len(values)}"
+        )
+
+
+def _typed(key: str, value: Any, strict: bool) -> Any:
+    kind = PARAMETER_TYPES[key]
+    name = f"{PARAMETER_PREFIX}.{key}"
+    if kind == "double":
+        if _is_double(value, strict):
+            return float(value)
+        raise ValueError(f"{name}: expected a double (e.g. 0.002), got {value!r}")
+    if not isinstance(value, (list, tuple)):
+        raise ValueError(f"{name}: expected a list ({kind}), got {value!r}")
+    for i, item in enumerate(value):
+        ok = {
+            "double_array": lambda x: _is_double(x, strict),
+            "integer_array": lambda x: isinstance(x, (int, np.integer)) and not isinstance(x, bool),
+            "string_array": lambda x: isinstance(x, str),
+        }[kind](item)
+        if not ok:
+            hint = " (write it as a float, e.g. 8890.0)" if kind == "double_array" and isinstance(item, int) else ""
+            raise ValueError(f"{name}[{i}]: expected a {kind.split('_')[0]}, got {item!r}{hint}")
+    return [float(x) for x in value] if kind == "double_array" else list(value)
+
+
+def _is_double(x: Any, strict: bool) -> bool:
+    if isinstance(x, bool):
+        return False
+    if strict:
+        return isinstance(x, (float, np.floating))
+    return isinstance(x, (int, float, np.integer, np.floating))
+
+
+def _split_locations(v: Mapping[str, Any], n: int) -> list[np.ndarray]:
+    xs, zs = v["tendon_locations_x"], v["tendon_locations_z"]
+    if len(xs) != len(zs):
+        raise ValueError(
+            f"{PARAMETER_PREFIX}.tendon_locations_z: expected as many values as tendon_locations_x "
+            f"({len(xs)}), got {len(zs)}"
+        )
+    per_section = [s + 1 for s in v["tendon_sections"]]
+    total = sum(per_section)
+    for name, values in (("tendon_locations_x", xs), ("tendon_locations_z", zs)):
+        for i, x in enumerate(values):
+            if not math.isfinite(x):
+                raise ValueError(f"{PARAMETER_PREFIX}.{name}[{i}]: expected a finite location [m], got {x}")
+    if len(xs) == n:
+        return [np.array([xs[j], zs[j]]) for j in range(n)]
+    if len(xs) == total:
+        out, start = [], 0
+        for count in per_section:
+            out.append(np.column_stack([xs[start : start + count], zs[start : start + count]]))
+            start += count
+        return out
+    raise ValueError(
+        f"{PARAMETER_PREFIX}.tendon_locations_x: expected {n} values (one per tendon, routed straight) "
+        f"or {total} (one per tendon and section it passes, sum of tendon_sections + 1), got {len(xs)}"
+    )
+

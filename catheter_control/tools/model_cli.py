@@ -1,0 +1,183 @@
+"""``catheter_model``: the beam configuration model from the command line.
+
+::
+
+    catheter_model inverse --goal=0,0,0,0,0,0,25.75,0,0            # Fig. 8 goal, paper's weights
+    catheter_model inverse --goal=... --method min_norm --json
+    catheter_model solve --displacements=0,0,0,0.003126 --json       # the "coupled" command of §V
+    catheter_model solve --tensions=0,5,0,5
+
+Values are SI and comma separated (write ``--goal=-1,...`` with ``=`` when the
+first value is negative). ``--params`` defaults to the installed
+``config/catheter.yaml`` (the paper's Table I catheter).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Sequence
+
+import numpy as np
+
+from catheter_control.model import (
+    METHODS,
+    BeamConfigurationModel,
+    InverseKinematics,
+    SlackSolution,
+    SlackSolver,
+    backbone,
+    default_parameters_path,
+    load_parameters,
+)
+
+PLANTS = ("linear",)
+
+
+def _numbers(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="catheter_model",
+        description="Beam configuration model of a tendon-driven catheter (Camarillo et al. 2009). SI units.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--params", metavar="FILE", help="ROS 2 parameter file with the catheter (default: config/catheter.yaml)")
+    common.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
+    common.add_argument("--points-per-section", type=int, default=20, help="backbone points per section (default 20)")
+
+    inverse = sub.add_parser("inverse", parents=[common], help="configuration goal -> tendon displacements")
+    inverse.add_argument("--goal", type=_numbers, required=True, metavar="Q0,Q1,...",
+                         help="[kappa_x 1/m, kappa_z 1/m, axial_strain] per section, proximal to distal")
+    inverse.add_argument("--method", choices=METHODS, default="weighted_pinv", help="eq. 9 (default) or minimum-norm tensions")
+    inverse.add_argument("--weights", type=_numbers, metavar="W0,W1,...",
+                         help="diagonal of W for weighted_pinv (default: curvatures of articulating sections)")
+
+    solve = sub.add_parser("solve", parents=[common], help="forward kinematics with slack (eq. 8)")
+    solve.add_argument("--plant", choices=PLANTS, default="linear", help="plant model (default: the linear beam model)")
+    given = solve.add_mutually_exclusive_group(required=True)
+    given.add_argument("--displacements", type=_numbers, metavar="Y0,Y1,...", help="measured tendon displacements [m]")
+    given.add_argument("--tensions", type=_numbers, metavar="T0,T1,...", help="tendon tensions [N], >= 0")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        model = BeamConfigurationModel(load_parameters(args.params or default_parameters_path()))
+        if args.points_per_section < 1:
+            raise ValueError(f"--points-per-section: expected an integer >= 1, got {args.points_per_section}")
+        report = _inverse(model, args) if args.command == "inverse" else _solve(model, args)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"catheter_model: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(report))
+    else:
+        _print_tables(model, report)
+    return 0 if report["converged"] else 1
+
+
+def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
+    ik = InverseKinematics(model, args.method, args.weights)
+    _sized(args.goal, model.configuration_size, "--goal")
+    command = ik.solve(args.goal)
+    predicted = command.predicted
+    report = _report(model, predicted, args.points_per_section)
+    report.update(
+        command="inverse",
+        method=args.method,
+        goal=command.goal.tolist(),
+        displacements=command.displacements.tolist(),
+        tensions=command.tensions.tolist(),
+        pushing_tendons=list(command.pushing_tendons),
+    )
+    return report
+
+
+def _solve(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
+    if args.tensions is not None:
+        _sized(args.tensions, model.n_tendons, "--tensions")
+        tau = model.check_tensions(args.tensions, "--tensions")
+        if (tau < 0).any():
+            raise ValueError(f"--tensions: expected tensions >= 0 [N] (a tendon cannot push), got {tau.tolist()}")
+        y_hat = model.displacements(tau)
+    else:
+        _sized(args.displacements, model.n_tendons, "--displacements")
+        y_hat = model.check_displacements(args.displacements, "--displacements")
+    solution = SlackSolver(model).solve(y_hat)
+    report = _report(model, solution, args.points_per_section)
+    report.update(command="solve", plant=args.plant, displacements=y_hat.tolist(),
+                  tensions=solution.tensions.tolist())
+    return report
+
+
+def _sized(values: list[float], expected: int, flag: str) -> None:
+    if len(values) != expected:
+        raise ValueError(f"{flag}: expected {expected} comma-separated values, got {len(values)}")
+
+
+def _report(model: BeamConfigurationModel, solution: SlackSolution, points_per_section: int) -> dict:
+    report = {
+        "converged": solution.converged,
+        "status": solution.status,
+        "tendon_names": list(model.tendon_names),
+        "slack": solution.slack.tolist(),
+        "effective_displacements": solution.effective_displacements.tolist(),
+        "effective_tensions": solution.tensions.tolist(),
+        "slack_tendons": list(solution.slack_tendons),
+        "configuration": solution.configuration.tolist(),
+        "tip_position": None,
+        "backbone": None,
+    }
+    if solution.converged:
+        shape = backbone(model, solution.configuration, points_per_section)
+        report["tip_position"] = shape.tip_position.tolist()
+        report["backbone"] = shape.points.tolist()
+        report["bend_planes"] = [None if np.isnan(b) else float(b) for b in model.bend_planes(solution.configuration)]
+    return report
+
+
+def _print_tables(model: BeamConfigurationModel, report: dict) -> None:
+    names = report["tendon_names"]
+    print(f"status: {report['status']}  (converged: {report['converged']})")
+    print()
+    if report["command"] == "inverse":
+        print(f"{'tendon':<12}{'command y [mm]':>16}{'needed tension [N]':>20}{'slack [mm]':>12}{'tension [N]':>13}")
+        for j, name in enumerate(names):
+            print(f"{name:<12}{report['displacements'][j] * 1e3:16.4f}{report['tensions'][j]:20.4f}"
+                  f"{report['slack'][j] * 1e3:12.4f}{report['effective_tensions'][j]:13.4f}")
+        print(f"\ntendons that would have to push: {', '.join(report['pushing_tendons']) or 'none'}")
+    else:
+        print(f"{'tendon':<12}{'measured y [mm]':>16}{'slack [mm]':>12}{'tension [N]':>13}")
+        for j, name in enumerate(names):
+            print(f"{name:<12}{report['displacements'][j] * 1e3:16.4f}{report['slack'][j] * 1e3:12.4f}"
+                  f"{report['effective_tensions'][j]:13.4f}")
+    print(f"slack tendons: {', '.join(report['slack_tendons']) or 'none'}")
+    print()
+    q = np.asarray(report["configuration"]).reshape(-1, 3)
+    goal = np.asarray(report["goal"]).reshape(-1, 3) if "goal" in report else None
+    header = f"{'section':<9}{'kappa_x [1/m]':>15}{'kappa_z [1/m]':>15}{'axial strain':>14}{'bend plane [deg]':>18}"
+    print(("predicted (slack-aware) configuration" if goal is not None else "configuration") + ":")
+    print(header + (f"{'goal kappa_x':>14}{'goal kappa_z':>14}" if goal is not None else ""))
+    for i, row in enumerate(q):
+        beta = report.get("bend_planes", [None] * len(q))[i]
+        line = f"{i:<9}{row[0]:15.4f}{row[1]:15.4f}{row[2]:14.6f}{'-' if beta is None else f'{np.degrees(beta):.1f}':>18}"
+        if goal is not None:
+            line += f"{goal[i, 0]:14.4f}{goal[i, 1]:14.4f}"
+        print(line)
+    if report["tip_position"] is not None:
+        tip = np.asarray(report["tip_position"]) * 1e3
+        print(f"\ntip position [mm]: x {tip[0]:.3f}  y {tip[1]:.3f}  z {tip[2]:.3f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

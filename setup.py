@@ -1,0 +1,59 @@
+"""Setuptools script of the ament_python package ``catheter_control``.
+
+Installs, besides the Python package and its console scripts, the files an
+ament/ROS 2 workspace expects under ``<prefix>/share``:
+
+* the ament index marker ``share/ament_index/resource_index/packages/catheter_control``,
+* ``share/catheter_control/package.xml``,
+* every file of ``config/`` to ``share/catheter_control/config``,
+* every file of ``launch/`` to ``share/catheter_control/launch``.
+
+``setup.cfg`` puts the executables into ``<prefix>/lib/catheter_control`` for
+``ros2 run``; with pip in a virtual environment they land in the venv's
+``bin/`` as usual.
+"""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'catheter_control'
+
+
+def _files(directory):
+    """Return the regular files directly inside ``directory`` (sorted)."""
+    return sorted(p for p in glob(os.path.join(directory, '*')) if os.path.isfile(p))
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages',
+            ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', _files('config')),
+        ('share/' + package_name + '/launch', _files('launch')),
+    ],
+    python_requires='>=3.10',
+    install_requires=[
+        'numpy>=1.24',
+        'scipy>=1.10',
+        'osqp>=1.0',
+        'pyyaml>=6.0',
+    ],
+    zip_safe=False,
+    maintainer='catheter_control maintainers',
+    maintainer_email='maintainer@example.com',
+    description='Configuration control of tendon-driven continuum catheters '
+                '(Camarillo et al., IEEE T-RO 2009) for ROS 2 Jazzy.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'catheter_model = catheter_control.tools.model_cli:main',
+            'catheter_demo = catheter_control.tools.demo:main',
+        ],
+    },
+)

@@ -1,0 +1,138 @@
+"""Beam configuration model (eqs. 1–6, 10): structure, mechanics, the paper's Fig. 8, random catheters."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from catheter_control.model import BeamConfigurationModel, bend_plane_angles
+
+from conftest import catheters
+
+
+def test_coupling_matrix_is_upper_block_triangular(default_model):
+    D = default_model.D
+    assert D.shape == (9, 4)
+    # Section-1 tendons (0, 1) load sections 0 and 1 only; section-2 tendons load all three (eq. 10).
+    assert np.all(D[6:9, 0:2] == 0)
+    assert D[0:3, 2] == pytest.approx(D[6:9, 2])
+    # [d_z, -d_x, 1] of tendon 3 at [-0.15, 1.99] mm
+    assert D[6:9, 3] == pytest.approx([1.99e-3, 0.15e-3, 1.0])
+
+
+def test_compliance_matrix_is_eq4(default_model):
+    m = default_model
+    expected = m.D.T @ m.L_0 @ np.linalg.inv(m.K_m) @ m.D + m.L_t @ np.linalg.inv(m.K_t)
+    assert m.C_m == pytest.approx(expected, rel=1e-12)
+    assert m.A == pytest.approx(np.linalg.inv(m.K_m) @ m.D @ np.linalg.inv(m.C_m), rel=1e-10)
+
+
+def test_forward_kinematics_is_constitutive_and_conservation(default_model):
+    m = default_model
+    y = np.array([1e-3, 2e-3, 0.5e-3, 3e-3])
+    tau = m.tensions(y)
+    q = m.forward_kinematics(y)
+    # eq. 2: K_m q = D tau
+    assert m.K_m @ q == pytest.approx(m.internal_loads(tau), rel=1e-10)
+    # eq. 3: y = D^T L_0 q + L_t K_t^-1 tau
+    assert m.D.T @ m.L_0 @ q + np.diag(m.L_t) / np.diag(m.K_t) * tau == pytest.approx(y, rel=1e-10)
+    assert m.displacements(tau) == pytest.approx(y, rel=1e-12)
+    assert m.configuration_from_tensions(tau) == pytest.approx(q, rel=1e-10)
+
+
+def test_single_tendon_bends_towards_its_own_side():
+    # architecture.md §2: a tendon pulls its section towards its own side.
+    from catheter_control.model import CatheterParameters, Section, Tendon
+
+    for loc, sign in (((0.0, 1e-3), (0, 1)), ((1e-3, 0.0), (1, 0)), ((-1e-3, 0.0), (-1, 0)), ((0.0, -1e-3), (0, -1))):
+        p = CatheterParameters([Section(0.05, 500.0, 5e-4)], [Tendon("t", 0, np.array(loc), 4000.0)])
+        model = BeamConfigurationModel(p)
+        kx, kz, eps = model.configuration_from_tensions([1.0])
+        # the section deflects towards (-kappa_z, +kappa_x) in (x, z)
+        direction = np.array([-kz, kx])
+        assert np.sign(direction).tolist() == list(sign)
+        assert eps > 0  # tension compresses (positive strain = compression)
+        assert math.degrees(model.bend_planes([kx, kz, eps])[0]) == pytest.approx(
+            math.degrees(math.atan2(loc[1], loc[0])) % 360
+        )
+
+
+def test_bend_plane_is_moment_angle_plus_90(default_model):
+    tau = np.array([0.2, 3.0, 1.0, 2.5])
+    q = default_model.configuration_from_tensions(tau)
+    beta = default_model.bend_planes(q)
+    moment = default_model.moment_angles(tau)
+    assert np.mod(beta - moment, 2 * np.pi) == pytest.approx([np.pi / 2] * 3, abs=1e-12)
+
+
+def test_paper_moment_angle_ranges(default_model):
+    """§IV-B: proximal tendons span moment angles 180°–270°, distal 0°–90°."""
+    proximal = np.degrees(default_model.moment_angles([1.0, 0.0, 0.0, 0.0])[1]), np.degrees(
+        default_model.moment_angles([0.0, 1.0, 0.0, 0.0])[1]
+    )
+    distal = np.degrees(default_model.moment_angles([0.0, 0.0, 1.0, 0.0])[2]), np.degrees(
+        default_model.moment_angles([0.0, 0.0, 0.0, 1.0])[2]
+    )
+    assert all(180 <= a <= 270 for a in proximal)
+    assert all(0 <= a <= 90 for a in distal)
+
+
+def test_straight_section_has_no_bend_plane():
+    assert np.isnan(bend_plane_angles(0.0, 0.0))
+    assert bend_plane_angles(1.0, 0.0) == pytest.approx(np.pi / 2)
+
+
+@pytest.mark.parametrize(
+    "call, arg, message",
+    [
+        ("forward_kinematics", [0.0, 0.0, 0.0], r"displacements: expected a vector of 4 values \[m\], got shape \(3,\)"),
+        ("forward_kinematics", [0.0, np.nan, 0.0, 0.0], r"displacements: expected finite values"),
+        ("tensions", [[0.0] * 4], r"shape \(1, 4\)"),
+        ("displacements", ["a", 0, 0, 0], r"tensions: expected 4 numbers"),
+        ("bend_planes", [0.0] * 8, r"configuration: expected a vector of 9 values"),
+        ("moment_angles", [np.inf] * 4, r"tensions: expected finite values"),
+    ],
+)
+def test_bad_input_is_a_clear_value_error(default_model, call, arg, message):
+    with pytest.raises(ValueError, match=message):
+        getattr(default_model, call)(arg)
+
+
+def test_model_rejects_non_parameters():
+    with pytest.raises(ValueError, match="expected CatheterParameters"):
+        BeamConfigurationModel({"section_lengths": [1.0]})
+
+
+# ------------------------------------------------------------ random catheters
+@given(catheters())
+def test_compliance_matrix_is_symmetric_positive_definite(params):
+    C = BeamConfigurationModel(params).C_m
+    assert np.allclose(C, C.T, rtol=0, atol=1e-15 * np.abs(C).max())
+    assert np.linalg.eigvalsh(C).min() > 0
+
+
+@given(catheters(max_sections=4, max_tendons_per_section=3, finite_tendons=False))
+def test_inextensible_catheters_are_spd_or_rejected(params):
+    try:
+        C = BeamConfigurationModel(params).C_m
+    except ValueError as exc:
+        assert "singular" in str(exc)
+    else:
+        assert np.linalg.eigvalsh(C).min() > 0
+
+
+@given(catheters(), st.floats(1e-2, 1e3), st.integers(0, 2**31 - 1))
+def test_dimensional_consistency(params, scale, seed):
+    """The same catheter in other length units: tensions equal, curvature scales 1/c, strain unchanged."""
+    rng = np.random.default_rng(seed)
+    si, scaled = BeamConfigurationModel(params), BeamConfigurationModel(params.scaled(scale))
+    y = rng.uniform(-2e-3, 5e-3, si.n_tendons)
+    q_si, q_c = si.forward_kinematics(y).reshape(-1, 3), scaled.forward_kinematics(y * scale).reshape(-1, 3)
+    assert scaled.tensions(y * scale) == pytest.approx(si.tensions(y), rel=1e-8, abs=1e-12 * np.abs(si.tensions(y)).max())
+    atol = 1e-9 * np.abs(q_si).max()
+    assert q_c[:, :2] * scale == pytest.approx(q_si[:, :2], rel=1e-7, abs=atol)
+    assert q_c[:, 2] == pytest.approx(q_si[:, 2], rel=1e-7, abs=atol)

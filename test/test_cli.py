@@ -1,0 +1,114 @@
+"""The ``catheter_model`` and ``catheter_demo`` console scripts, run as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from catheter_control.model import InverseKinematics, SlackSolver, backbone
+
+BIN = Path(sys.executable).parent
+
+
+def run(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=120, env=env)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+KEYS = {"displacements", "tensions", "slack", "configuration", "tip_position", "backbone", "converged"}
+
+
+def test_inverse_json_matches_the_library(default_model, fig8_goal):
+    goal = ",".join(repr(float(v)) for v in fig8_goal)
+    out = json.loads(run("catheter_model", "inverse", f"--goal={goal}", "--json").stdout)
+    assert KEYS | {"pushing_tendons"} <= set(out)
+    expected = InverseKinematics(default_model).solve(fig8_goal)
+    assert out["converged"] is True
+    assert out["displacements"] == pytest.approx(expected.displacements.tolist(), rel=1e-12)
+    assert out["tensions"] == pytest.approx(expected.tensions.tolist(), rel=1e-12)
+    assert out["pushing_tendons"] == list(expected.pushing_tendons)
+    assert out["configuration"] == pytest.approx(expected.predicted.configuration.tolist(), rel=1e-9)
+    assert out["slack_tendons"] == ["tendon_2"]
+    shape = backbone(default_model, expected.predicted.configuration, 20)
+    assert out["tip_position"] == pytest.approx(shape.tip_position.tolist(), rel=1e-9)
+    assert np.asarray(out["backbone"]).shape == (61, 3)
+
+
+def test_inverse_min_norm_and_weights(default_model, fig8_goal):
+    goal = ",".join(repr(float(v)) for v in fig8_goal)
+    out = json.loads(run("catheter_model", "inverse", f"--goal={goal}", "--method", "min_norm", "--json").stdout)
+    assert out["displacements"] == pytest.approx(
+        InverseKinematics(default_model, "min_norm").solve(fig8_goal).displacements.tolist(), rel=1e-12)
+    weights = "0,0,0,1,1,1,1,1,1"
+    out = json.loads(run("catheter_model", "inverse", f"--goal={goal}", f"--weights={weights}", "--json").stdout)
+    expected = InverseKinematics(default_model, weights=[float(w) for w in weights.split(",")]).solve(fig8_goal)
+    assert out["displacements"] == pytest.approx(expected.displacements.tolist(), rel=1e-12)
+
+
+def test_solve_displacements_and_tensions(default_model):
+    y = [0.0, 0.0, 0.0, 0.003126]
+    out = json.loads(run("catheter_model", "solve", "--displacements=" + ",".join(map(str, y)), "--json").stdout)
+    expected = SlackSolver(default_model).solve(y)
+    assert KEYS | {"slack_tendons"} <= set(out)
+    assert out["slack_tendons"] == ["tendon_0", "tendon_2"]
+    assert out["slack"] == pytest.approx(expected.slack.tolist(), rel=1e-9, abs=1e-15)
+    assert out["configuration"] == pytest.approx(expected.configuration.tolist(), rel=1e-9)
+
+    tau = [1.0, 2.0, 0.0, 3.0]
+    out = json.loads(run("catheter_model", "solve", "--plant", "linear", "--tensions=" + ",".join(map(str, tau)),
+                         "--json").stdout)
+    assert out["tensions"] == pytest.approx(tau, rel=1e-9, abs=1e-12)
+    assert out["configuration"] == pytest.approx(default_model.configuration_from_tensions(tau).tolist(), rel=1e-9)
+    assert out["slack_tendons"] == []
+
+
+def test_tables_are_readable():
+    out = run("catheter_model", "inverse", "--goal=0,0,0,0,0,0,25.75,0,0").stdout
+    assert "tendons that would have to push: tendon_0, tendon_2" in out
+    assert "slack tendons: tendon_2" in out
+    assert "tip position [mm]" in out
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["inverse", "--goal=0,0,0"], "--goal: expected 9 comma-separated values, got 3"),
+        (["inverse", "--goal=0,0,0,0,0,0,nan,0,0"], "goal: expected finite values"),
+        (["inverse", "--goal=0,0,0,0,0,0,1,0,0", "--weights=1,1"], "weights: expected a vector of 9"),
+        (["inverse", "--goal=a,b"], "expected comma-separated numbers"),
+        (["solve", "--displacements=0,0,0"], "--displacements: expected 4 comma-separated values"),
+        (["solve", "--tensions=0,-1,0,0"], "--tensions: expected tensions >= 0"),
+        (["solve", "--displacements=0,0,0,0", "--plant", "cosserat"], "invalid choice: 'cosserat'"),
+        (["solve", "--displacements=0,0,0,0", "--params", "/nonexistent.yaml"], "cannot read the parameter file"),
+    ],
+)
+def test_bad_input_is_one_clear_message(args, message):
+    proc = run("catheter_model", *args, check=False)
+    assert proc.returncode != 0
+    assert message in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_inconsistent_parameter_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    text = (Path(__file__).resolve().parents[1] / "config" / "catheter.yaml").read_text()
+    bad.write_text(text.replace("tendon_sections: [1, 1, 2, 2]", "tendon_sections: [1, 1, 2, 5]"))
+    proc = run("catheter_model", "solve", "--displacements=0,0,0,0", "--params", str(bad), check=False)
+    assert proc.returncode == 2
+    assert "tendon_sections[3]" in proc.stderr and str(bad) in proc.stderr
+
+
+def test_demo_prints_the_fig8_table():
+    out = run("catheter_demo").stdout
+    assert "Fig. 8" in out
+    assert "the unbounded inverse asks to push: tendon_0, tendon_2; slack estimated on: tendon_2 (decoupled)" in out
+    assert "tip decoupled" in out and "tip coupled" in out

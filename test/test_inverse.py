@@ -1,0 +1,110 @@
+"""Inverse kinematics (eq. 9 and the minimum-norm tension inverse), the paper's Fig. 8 command."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from catheter_control.model import (
+    BeamConfigurationModel,
+    CatheterParameters,
+    InverseKinematics,
+    Section,
+    Tendon,
+    default_weights,
+)
+
+from conftest import catheters
+
+
+def test_paper_default_weights(default_model):
+    assert default_weights(default_model).tolist() == [0, 0, 0, 1, 1, 0, 1, 1, 0]
+
+
+def test_fig8_unbounded_inverse(fig8_command):
+    """§V Fig. 8(b) "command": tendon 2 must push, tendons 1 and 3 carry nearly equal load, tendon 0 almost none."""
+    tau = fig8_command.tensions
+    assert tau[2] < 0 and "tendon_2" in fig8_command.pushing_tendons
+    assert tau[1] > 0 and tau[3] > 0
+    assert tau[1] == pytest.approx(tau[3], rel=0.05)
+    assert abs(tau[0]) < 0.02 * tau[1]
+    assert abs(tau[2]) > 5 * abs(tau[0])
+
+
+def test_fig8_displacements_follow_the_paper(fig8_command):
+    """§V Fig. 8(c): tendon 3 displaces the most, tendon 1 more than tendon 0 (its own stretch), all pull."""
+    y = fig8_command.displacements
+    assert np.argmax(y) == 3
+    assert y[1] > y[0] > 0 and y.min() > 0
+
+
+def test_fig8_weighted_goal_is_reached_ignoring_slack(default_model, fig8_goal, fig8_command):
+    q = default_model.forward_kinematics(fig8_command.displacements)
+    w = default_weights(default_model)
+    assert w * q == pytest.approx(w * fig8_goal, abs=1e-9 * np.abs(fig8_goal).max())
+
+
+def test_predicted_configuration_is_slack_aware(default_model, fig8_command):
+    assert fig8_command.predicted_configuration == pytest.approx(
+        default_model.A @ (fig8_command.displacements + fig8_command.predicted.slack), rel=1e-12
+    )
+
+
+def test_min_norm_on_an_overactuated_section():
+    """Six tendons on one section: the inverse is exact and uses the minimum-norm tensions (A^+ = C_m D^+ K_m)."""
+    angles = np.arange(6) * np.pi / 3
+    tendons = [Tendon(f"t{k}", 0, 1.5e-3 * np.array([np.cos(a), np.sin(a)]), 4000.0) for k, a in enumerate(angles)]
+    model = BeamConfigurationModel(CatheterParameters([Section(0.05, 500.0, 5e-4)], tendons))
+    goal = np.array([10.0, -4.0, 0.02])
+    solution = InverseKinematics(model, "min_norm").solve(goal)
+    assert model.forward_kinematics(solution.displacements) == pytest.approx(goal, rel=1e-10)
+    # The same internal loads with any other tensions have a larger norm: tau is in the row space of D.
+    tau = solution.tensions
+    null = np.linalg.svd(model.D)[2][3:]
+    assert np.abs(null @ tau).max() <= 1e-9 * np.abs(tau).max()
+    assert solution.pushing_tendons == ()  # enough axial strain keeps every tendon taut
+
+
+def test_weights_are_validated(default_model):
+    with pytest.raises(ValueError, match="weights: expected a vector of 9 values"):
+        InverseKinematics(default_model, weights=[1.0] * 4)
+    with pytest.raises(ValueError, match="weights: expected values >= 0, not all zero"):
+        InverseKinematics(default_model, weights=[0.0] * 9)
+    with pytest.raises(ValueError, match="weights: expected values >= 0"):
+        InverseKinematics(default_model, weights=[-1.0] + [1.0] * 8)
+    with pytest.raises(ValueError, match="apply to method 'weighted_pinv' only"):
+        InverseKinematics(default_model, "min_norm", weights=[1.0] * 9)
+    with pytest.raises(ValueError, match="method: expected one of 'weighted_pinv', 'min_norm'"):
+        InverseKinematics(default_model, "jacobian")
+
+
+@pytest.mark.parametrize("goal", [[0.0] * 8, [0.0] * 8 + [np.nan], None, "q"])
+def test_bad_goal(default_model, goal):
+    with pytest.raises(ValueError, match="goal"):
+        InverseKinematics(default_model).solve(goal)
+
+
+@given(catheters(), st.integers(0, 2**31 - 1), st.booleans())
+def test_forward_of_inverse_reproduces_reachable_goals(params, seed, identity_weights):
+    """Where actuation suffices (goal = A y0), forward(inverse(goal)) equals the goal on the weighted entries."""
+    model = BeamConfigurationModel(params)
+    rng = np.random.default_rng(seed)
+    goal = model.A @ rng.uniform(-2e-3, 5e-3, model.n_tendons)
+    w = np.ones(model.configuration_size) if identity_weights else default_weights(model)
+    solution = InverseKinematics(model, weights=w).solve(goal)
+    reached = model.forward_kinematics(solution.displacements)
+    assert w * reached == pytest.approx(w * goal, rel=1e-6, abs=1e-8 * np.abs(goal).max())
+
+
+@given(catheters(max_sections=3, max_tendons_per_section=6), st.integers(0, 2**31 - 1))
+def test_inverse_is_dimensionally_consistent(params, seed):
+    """Curvature-only weights: the command in mm is 1000 times the command in m."""
+    si = BeamConfigurationModel(params)
+    mm = BeamConfigurationModel(params.scaled(1000.0))
+    goal = si.A @ np.random.default_rng(seed).uniform(-2e-3, 5e-3, si.n_tendons)
+    goal_mm = goal.reshape(-1, 3) * np.array([1e-3, 1e-3, 1.0])
+    y_si = InverseKinematics(si).solve(goal).displacements
+    y_mm = InverseKinematics(mm).solve(goal_mm.ravel()).displacements
+    assert y_mm == pytest.approx(1000.0 * y_si, rel=1e-6, abs=1e-6 * np.abs(1000.0 * y_si).max())
