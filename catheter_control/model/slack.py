@@ -38,6 +38,7 @@ import numpy as np
 import osqp
 import scipy.optimize
 import scipy.sparse as sp
+from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 
 from ._checks import choice
 from .beam import BeamConfigurationModel
@@ -118,6 +119,8 @@ class SlackSolver:
         Try the previous call's slack set before running OSQP (default True).
     fallback : {"nnls", None}
         What answers when OSQP fails: scipy's Lawson–Hanson NNLS, or nothing (NaN).
+    check_termination : int
+        OSQP checks its termination criteria every this many iterations.
     """
 
     def __init__(
@@ -129,6 +132,7 @@ class SlackSolver:
         max_iter: int = 4000,
         reuse_slack_set: bool = True,
         fallback: str | None = "nnls",
+        check_termination: int = 25,
     ) -> None:
         self.model = model
         self.formulation = choice("formulation", formulation, FORMULATIONS)
@@ -146,6 +150,7 @@ class SlackSolver:
         self._slack_sets: dict[bytes, tuple[np.ndarray, np.ndarray, tuple[str, ...]]] = {}
         self._previous: tuple[np.ndarray, np.ndarray, tuple[str, ...]] | None = None
         self._reuse = reuse_slack_set
+        self._check_every = check_termination
         self._cholesky: np.ndarray | None = None
         if self.formulation == "energy":
             # x = y / s:  minimize 1/2 x^T Hn x  subject to  x >= y_hat / s
@@ -164,6 +169,7 @@ class SlackSolver:
             eps_rel=eps,
             max_iter=max_iter,
             polishing=False,
+            check_termination=self._check_every,
             warm_starting=True,
             verbose=False,
         )
@@ -241,13 +247,15 @@ class SlackSolver:
         return delta
 
     def _slack_set(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-        """Indices, ``H_SS^-1`` and names of a slack set, computed once per set."""
+        """Indices, Cholesky factor of ``H_SS`` and names of a slack set, computed once per set."""
         key = mask.tobytes()
         entry = self._slack_sets.get(key)
         if entry is None:
             index = np.flatnonzero(mask)
-            inverse = np.linalg.inv(self._H[np.ix_(index, index)]) if index.size else np.zeros((0, 0))
-            entry = (index, inverse, tuple(self._names[index]))
+            factor, info = _dpotrf(self._H.take(index, 0).take(index, 1)) if index.size else (None, 0)
+            if info != 0:  # H is SPD, so is every principal submatrix; this is numerical breakdown
+                factor = None
+            entry = (index, factor, tuple(self._names[index]))
             if len(self._slack_sets) >= _MAX_CACHED_SLACK_SETS:  # 2^n sets exist; keep memory bounded
                 self._slack_sets.clear()
             self._slack_sets[key] = entry
@@ -255,10 +263,13 @@ class SlackSolver:
 
     def _check(self, slack_set, y_hat, tau_hat, scale, tension_tol, status, iterations) -> SlackSolution | None:
         """The solution with ``slack_set`` slack if it satisfies complementarity, else None."""
-        index, inverse, names = slack_set
+        index, factor, names = slack_set
         delta = np.zeros(self._n)
-        # Slack tendons carry no tension: H_SS delta_S = -tau_hat_S.
-        delta[index] = -(inverse @ tau_hat[index])
+        if index.size:
+            if factor is None:
+                return None
+            # Slack tendons carry no tension: H_SS delta_S = -tau_hat_S.
+            delta[index] = -_dpotrs(factor, tau_hat[index])[0]
         y = y_hat + delta
         tau = self._H @ y
         if delta.min() < -COMPLEMENTARITY_TOLERANCE * scale or tau.min() < -tension_tol:
