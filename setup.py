@@ -37,7 +37,7 @@ setup(
         ('share/' + package_name + '/config', _files('config')),
         ('share/' + package_name + '/launch', _files('launch')),
     ],
-    python_requires='>=3.10',
+    python_requires='>=3.11',
     install_requires=[
         'numpy>=1.24',
         'scipy>=1.10',

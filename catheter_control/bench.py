@@ -185,7 +185,7 @@ def report(f: dict) -> None:
     print(row.format("inverse kinematics (eq. 9), command + tensions", f"{f['ik']:.2f}", f"target <= {TARGETS['ik_us']:.0f} µs"))
     print(row.format("  ... + slack-aware prediction of the command", f"{f['ik_predicted']:.2f}", ""))
     print(row.format("slack FK, stream of readings (SlackSolver)", f"{f['slack_stream']:.2f}",
-                     f"{f['slack_stream'] / f['raw_stream']:.2f} x raw OSQP on the same readings"))
+                     f"{f['slack_stream'] / f['raw_stream']:.2f} x raw OSQP (reused slack set, OSQP not run)"))
     print(row.format("  raw OSQP update+solve, same QP, same readings", f"{f['raw_stream']:.2f}",
                      f"slack set reused in {f['reused']}/256 calls"))
     print(row.format("slack FK, cold: OSQP every call (SlackSolver)", f"{f['slack_cold']:.2f}",
@@ -224,7 +224,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ("inverse kinematics <= 10 µs", d["ik"] <= TARGETS["ik_us"], f"{d['ik']:.2f} µs"),
         ("slack FK <= 50 µs (stream / cold)", max(d["slack_stream"], d["slack_cold"]) <= TARGETS["slack_default_us"],
          f"{d['slack_stream']:.1f} / {d['slack_cold']:.1f} µs"),
-        ("slack FK within 1.3 x raw OSQP (stream)", d["slack_stream"] <= TARGETS["slack_vs_raw"] * d["raw_stream"],
+        ("slack FK within 1.3 x raw OSQP (stream, OSQP skipped)", d["slack_stream"] <= TARGETS["slack_vs_raw"] * d["raw_stream"],
          f"{d['slack_stream'] / d['raw_stream']:.2f} x"),
         ("slack FK within 1.3 x raw OSQP (cold)", d["slack_cold"] <= TARGETS["slack_vs_raw"] * d["raw_cold"],
          f"{d['slack_cold'] / d['raw_cold']:.2f} x"),
@@ -234,7 +234,7 @@ def main(argv: Sequence[str] | None = None) -> int:
          f"{d['slsqp_eq8_cold'] / d['slack_cold']:.0f} x"),
     ]
     for label, ok, value in checks:
-        print(f"  {'met ' if ok else 'MISS'}  {label:<45} {value}")
+        print(f"  {'met ' if ok else 'MISS'}  {label:<55} {value}")
     return 0
 
 

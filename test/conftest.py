@@ -69,8 +69,13 @@ def slack_solver(default_model) -> SlackSolver:
 
 # ------------------------------------------------------------ random catheters
 @st.composite
-def catheters(draw, max_sections: int = 8, max_tendons_per_section: int = 6, finite_tendons: bool = True):
-    """Random catheters: 1–8 sections, 1–6 tendons per section, random geometry and stiffness (SI)."""
+def catheters(draw, max_sections: int = 8, max_tendons_per_section: int = 6, finite_tendons: bool = True,
+              routed: bool = False, inextensible: int = 0):
+    """Random catheters: 1–8 sections, 1–6 tendons per section, random geometry and stiffness (SI).
+
+    ``routed`` gives tendons a different location in every section they pass;
+    ``inextensible`` makes up to that many tendons inextensible (K_t = inf).
+    """
     m = draw(st.integers(1, max_sections))
     floats = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
     sections = [
@@ -83,10 +88,33 @@ def catheters(draw, max_sections: int = 8, max_tendons_per_section: int = 6, fin
             radius = draw(floats(0.3e-3, 3e-3))
             angle = draw(floats(0.0, 2 * math.pi))
             stiffness = draw(floats(500.0, 2e4)) if finite_tendons else math.inf
-            tendons.append(
-                Tendon(f"t{i}_{k}", i, np.array([radius * math.cos(angle), radius * math.sin(angle)]), stiffness)
-            )
+            location = np.array([radius * math.cos(angle), radius * math.sin(angle)])
+            if routed:
+                turns = np.array([draw(floats(-0.5, 0.5)) for _ in range(i + 1)])
+                location = radius * np.column_stack([np.cos(angle + turns), np.sin(angle + turns)])
+            tendons.append(Tendon(f"t{i}_{k}", i, location, stiffness))
+    for j in draw(st.lists(st.integers(0, len(tendons) - 1), max_size=inextensible, unique=True)):
+        t = tendons[j]
+        tendons[j] = Tendon(t.name, t.section, t.location, math.inf)
     return CatheterParameters(sections, tendons)
+
+
+def compliance_from_parameters(params: CatheterParameters) -> np.ndarray:
+    """C_m of eq. 4 written out term by term from the parameters (independent of the library's matrices).
+
+    C_jk = sum over sections i the two tendons pass of l0_i (m_j . m_k / K_b,i + 1 / K_a,i), with
+    m = [d_z, -d_x] the moment arm in section i, plus l_t,j / K_t,j on the diagonal.
+    """
+    n = params.n_tendons
+    C = np.zeros((n, n))
+    for j, tj in enumerate(params.tendons):
+        for k, tk in enumerate(params.tendons):
+            for i in range(min(tj.section, tk.section) + 1):
+                s = params.sections[i]
+                arm = tj.location[i] @ tk.location[i]  # d_x d_x + d_z d_z = m_j . m_k
+                C[j, k] += s.length * (arm / s.bending_stiffness + 1.0 / s.axial_stiffness)
+        C[j, j] += sum(sec.length for sec in params.sections[: tj.section + 1]) / tj.stiffness
+    return C
 
 
 def exhaustive_slack(H: np.ndarray, y_hat: np.ndarray, tol: float = 1e-10):

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from catheter_control.model import BeamConfigurationModel, bend_plane_angles
 
-from conftest import catheters
+from conftest import DATA, catheters, compliance_from_parameters
 
 
 def test_coupling_matrix_is_upper_block_triangular(default_model):
@@ -29,6 +29,17 @@ def test_compliance_matrix_is_eq4(default_model):
     expected = m.D.T @ m.L_0 @ np.linalg.inv(m.K_m) @ m.D + m.L_t @ np.linalg.inv(m.K_t)
     assert m.C_m == pytest.approx(expected, rel=1e-12)
     assert m.A == pytest.approx(np.linalg.inv(m.K_m) @ m.D @ np.linalg.inv(m.C_m), rel=1e-10)
+
+
+def test_compliance_matrix_matches_table_one_in_millimetres(default_model):
+    """Independent build from Table I in the paper's units (mm, N, N mm^2): C in mm/N = 1000 x C in m/N."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("reference", DATA / "make_slack_reference.py")
+    reference = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(reference)
+    _, _, C_mm = reference.matrices()
+    assert default_model.C_m * 1e3 == pytest.approx(C_mm, rel=1e-12)
 
 
 def test_forward_kinematics_is_constitutive_and_conservation(default_model):
@@ -107,12 +118,37 @@ def test_model_rejects_non_parameters():
         BeamConfigurationModel({"section_lengths": [1.0]})
 
 
+@pytest.mark.parametrize("args, message", [
+    ((np.nan, 0.0), "expected finite curvatures"),
+    (([1.0, 2.0], [1.0]), "expected the same shape"),
+    (("a", 1.0), "kappa_x: expected curvatures"),
+    ((1j, 0.0), "real numbers"),
+])
+def test_bend_plane_angles_bad_input(args, message):
+    with pytest.raises(ValueError, match=message):
+        bend_plane_angles(*args)
+
+
+@pytest.mark.parametrize("value", [[1j, 0, 0, 0], [True, False, False, False], np.array(["1", "2", "3", "4"])])
+def test_complex_bool_or_text_are_not_numbers(default_model, value):
+    with pytest.raises(ValueError, match="displacements: expected 4 numbers"):
+        default_model.forward_kinematics(value)
+
+
+
 # ------------------------------------------------------------ random catheters
-@given(catheters())
+@given(catheters(routed=True, inextensible=2))
 def test_compliance_matrix_is_symmetric_positive_definite(params):
-    C = BeamConfigurationModel(params).C_m
-    assert np.allclose(C, C.T, rtol=0, atol=1e-15 * np.abs(C).max())
-    assert np.linalg.eigvalsh(C).min() > 0
+    """C_m written out term by term is symmetric positive definite, and the library's C_m equals it."""
+    try:
+        C = BeamConfigurationModel(params).C_m
+    except ValueError as exc:  # only a singular design may be refused
+        assert "singular" in str(exc)
+        return
+    reference = compliance_from_parameters(params)
+    assert np.array_equal(reference, reference.T) or np.allclose(reference, reference.T, rtol=1e-14, atol=0)
+    assert np.linalg.eigvalsh(reference).min() > 0
+    assert C == pytest.approx(reference, rel=1e-9, abs=1e-12 * np.abs(reference).max())
 
 
 @given(catheters(max_sections=4, max_tendons_per_section=3, finite_tendons=False))
@@ -125,7 +161,7 @@ def test_inextensible_catheters_are_spd_or_rejected(params):
         assert np.linalg.eigvalsh(C).min() > 0
 
 
-@given(catheters(), st.floats(1e-2, 1e3), st.integers(0, 2**31 - 1))
+@given(catheters(routed=True), st.floats(1e-2, 1e3), st.integers(0, 2**31 - 1))
 def test_dimensional_consistency(params, scale, seed):
     """The same catheter in other length units: tensions equal, curvature scales 1/c, strain unchanged."""
     rng = np.random.default_rng(seed)

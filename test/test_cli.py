@@ -11,7 +11,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from catheter_control.model import InverseKinematics, SlackSolver, backbone
+import yaml
+
+from catheter_control.model import (
+    BeamConfigurationModel,
+    CatheterParameters,
+    InverseKinematics,
+    Section,
+    SlackSolver,
+    Tendon,
+    backbone,
+)
 
 BIN = Path(sys.executable).parent
 
@@ -43,11 +53,24 @@ def test_inverse_json_matches_the_library(default_model, fig8_goal):
     assert np.asarray(out["backbone"]).shape == (61, 3)
 
 
-def test_inverse_min_norm_and_weights(default_model, fig8_goal):
-    goal = ",".join(repr(float(v)) for v in fig8_goal)
-    out = json.loads(run("catheter_model", "inverse", f"--goal={goal}", "--method", "min_norm", "--json").stdout)
+def test_inverse_min_norm(tmp_path):
+    """min_norm on an overactuated catheter (one section, six tendons) given as a parameter file."""
+    params = CatheterParameters(
+        [Section(0.05, 500.0, 5e-4)],
+        [Tendon(f"t{k}", 0, 1.5e-3 * np.array([np.cos(k * np.pi / 3), np.sin(k * np.pi / 3)]), 4000.0) for k in range(6)],
+    )
+    path = tmp_path / "six.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": params.to_ros_parameters()}}}))
+    out = json.loads(run("catheter_model", "inverse", "--params", str(path), "--goal=10,-4,0.02", "--method", "min_norm",
+                         "--json").stdout)
+    model = BeamConfigurationModel(params)
     assert out["displacements"] == pytest.approx(
-        InverseKinematics(default_model, "min_norm").solve(fig8_goal).displacements.tolist(), rel=1e-12)
+        InverseKinematics(model, "min_norm").solve([10, -4, 0.02]).displacements.tolist(), rel=1e-12)
+    assert out["configuration"] == pytest.approx([10, -4, 0.02], rel=1e-9)
+
+
+def test_inverse_weights(default_model, fig8_goal):
+    goal = ",".join(repr(float(v)) for v in fig8_goal)
     weights = "0,0,0,1,1,1,1,1,1"
     out = json.loads(run("catheter_model", "inverse", f"--goal={goal}", f"--weights={weights}", "--json").stdout)
     expected = InverseKinematics(default_model, weights=[float(w) for w in weights.split(",")]).solve(fig8_goal)
@@ -76,6 +99,19 @@ def test_tables_are_readable():
     assert "tendons that would have to push: tendon_0, tendon_2" in out
     assert "slack tendons: tendon_2" in out
     assert "tip position [mm]" in out
+    out = run("catheter_model", "solve", "--displacements=0,0,0,0.003126", "--points-per-section", "4").stdout
+    assert "slack tendons: tendon_0, tendon_2" in out
+    assert len(out.split("backbone points [mm], base to tip:")[1].strip().splitlines()) == 13
+
+
+def test_json_without_convergence_is_valid_json(tmp_path):
+    """An answer that did not converge is reported as null, never as NaN (invalid JSON), exit status 1."""
+    # A catheter so ill-conditioned that nothing passes the 1e-9 complementarity check is hard to build;
+    # the JSON encoder is exercised directly instead.
+    from catheter_control.tools.model_cli import _json_safe
+
+    text = json.dumps(_json_safe({"configuration": [float("nan"), 1.0], "objective": float("inf")}), allow_nan=False)
+    assert json.loads(text) == {"configuration": [None, 1.0], "objective": None}
 
 
 @pytest.mark.parametrize(
@@ -89,6 +125,7 @@ def test_tables_are_readable():
         (["solve", "--tensions=0,-1,0,0"], "--tensions: expected tensions >= 0"),
         (["solve", "--displacements=0,0,0,0", "--plant", "cosserat"], "invalid choice: 'cosserat'"),
         (["solve", "--displacements=0,0,0,0", "--params", "/nonexistent.yaml"], "cannot read the parameter file"),
+        (["inverse", "--goal=0,0,0,0,0,0,1,0,0", "--method", "min_norm"], "needs an overactuated catheter"),
     ],
 )
 def test_bad_input_is_one_clear_message(args, message):

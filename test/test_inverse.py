@@ -12,6 +12,7 @@ from catheter_control.model import (
     CatheterParameters,
     InverseKinematics,
     Section,
+    SlackSolver,
     Tendon,
     default_weights,
 )
@@ -108,3 +109,23 @@ def test_inverse_is_dimensionally_consistent(params, seed):
     y_si = InverseKinematics(si).solve(goal).displacements
     y_mm = InverseKinematics(mm).solve(goal_mm.ravel()).displacements
     assert y_mm == pytest.approx(1000.0 * y_si, rel=1e-6, abs=1e-6 * np.abs(1000.0 * y_si).max())
+
+
+def test_min_norm_refuses_underactuated_catheters(default_model):
+    with pytest.raises(ValueError, match=r"needs an overactuated catheter, rank\(D\) = 3m = 9, but rank\(D\) = 4"):
+        InverseKinematics(default_model, "min_norm")
+
+
+def test_arguments_are_checked(default_model, default_parameters):
+    with pytest.raises(ValueError, match="model: expected a BeamConfigurationModel"):
+        InverseKinematics(default_parameters)
+    with pytest.raises(ValueError, match="model: expected a BeamConfigurationModel"):
+        default_weights(default_parameters)
+    other = BeamConfigurationModel(default_parameters)
+    with pytest.raises(ValueError, match="slack_solver: expected a SlackSolver of this same model"):
+        InverseKinematics(default_model, slack_solver=SlackSolver(other))
+
+
+def test_complex_goal_is_rejected(default_model, fig8_goal):
+    with pytest.raises(ValueError, match="real numbers"):
+        InverseKinematics(default_model).solve(fig8_goal + 1j)

@@ -125,6 +125,17 @@ def test_invalid_ros_parameters_name_the_field(change, message):
         CatheterParameters.from_ros_parameters(values)
 
 
+def test_singular_design_is_rejected_at_load(tmp_path):
+    text = DEFAULT_YAML.read_text()
+    text = text.replace("tendon_stiffness: [4450.0, 4450.0, 4450.0, 4450.0]", "tendon_stiffness: [.inf, .inf, .inf, .inf]")
+    text = text.replace("tendon_locations_x: [1.98e-3, 0.01e-3, -1.94e-3, -0.15e-3]", "tendon_locations_x: [1.0e-3, 1.0e-3, -1.94e-3, -0.15e-3]")
+    text = text.replace("tendon_locations_z: [-0.21e-3, -2.00e-3, 0.48e-3, 1.99e-3]", "tendon_locations_z: [0.0, 0.0, 0.48e-3, 1.99e-3]")
+    path = tmp_path / "singular.yaml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=rf"{path}: catheter design: the compliance matrix C_m \(eq. 4\) is singular"):
+        load_parameters(path)
+
+
 def test_singular_design_is_rejected():
     # Two inextensible tendons at the same place move together without tension.
     values = _valid()
@@ -144,6 +155,18 @@ def test_python_construction_validates():
         Tendon("a", 0, np.zeros(2), "stiff")
     with pytest.raises(ValueError, match=r"terminates on section 2, but the catheter has sections 0..0"):
         CatheterParameters([Section(0.1, 1.0, 1.0)], [Tendon("a", 2, np.zeros(2), 1.0)])
+    with pytest.raises(ValueError, match=r"sections\[0\]: expected a Section, got float"):
+        CatheterParameters([1.0], [Tendon("a", 0, np.zeros(2), 1.0)])
+    with pytest.raises(ValueError, match=r"tendons\[0\]: expected a Tendon, got NoneType"):
+        CatheterParameters([Section(0.1, 1.0, 1.0)], [None])
+    with pytest.raises(ValueError, match=r"tendon 'a' location: expected \[d_x, d_z\] in metres"):
+        Tendon("a", 0, ["x", "y"])
+    with pytest.raises(ValueError, match="length_scale: expected a number"):
+        load_parameters(DEFAULT_YAML).scaled("a")
+    with pytest.raises(ValueError, match="expected a mapping of parameter names"):
+        CatheterParameters.from_ros_parameters([1, 2])
+    with pytest.raises(ValueError, match="path: expected a parameter file path"):
+        load_parameters(None)
     with pytest.raises(ValueError, match="unknown tendon 'x'"):
         CatheterParameters([Section(0.1, 1.0, 1.0)], [Tendon("a", 0, np.zeros(2), 1.0)]).tendon_index("x")
 

@@ -91,3 +91,19 @@ def test_random_shapes_are_consistent(params, seed):
     # the tangent of the last frame is the direction of the final chord
     last = (shape.points[-1] - shape.points[-2]) / chords[-1]
     assert last @ shape.tip_direction > 1 - 1e-3
+
+
+@pytest.mark.parametrize("args, message", [
+    ((np.nan, 0.0, [0.1]), "kappa_x: expected a finite curvature"),
+    ((np.array([1.0, 2.0]), 0.0, [0.1]), "kappa_x: expected a finite curvature"),
+    ((1.0, 0.0, [[0.1, 0.2]]), "s: expected a 1-D array"),
+    ((1.0, 0.0, [np.inf]), "s: expected a 1-D array of finite"),
+])
+def test_arc_points_bad_input(args, message):
+    with pytest.raises(ValueError, match=message):
+        arc_points(*args)
+
+
+def test_backbone_needs_a_model(default_parameters):
+    with pytest.raises(ValueError, match="model: expected a BeamConfigurationModel"):
+        backbone(default_parameters, np.zeros(9))

@@ -137,17 +137,93 @@ def test_random_catheters_match_exhaustive_slack_sets(params, seed):
         assert np.max(np.abs(result.tensions - tau)) <= 1e-9 * tau_scale
 
 
-@given(catheters(), st.integers(0, 2**31 - 1))
+@given(catheters(routed=True, inextensible=2), st.integers(0, 2**31 - 1))
 def test_random_catheters_satisfy_complementarity(params, seed):
     """Up to 48 tendons: delta >= 0, tau >= 0, delta_j tau_j = 0, y = y_hat + delta, q = A y."""
-    model = BeamConfigurationModel(params)
+    try:
+        model = BeamConfigurationModel(params)
+    except ValueError as exc:  # an inextensible design may be singular, and is refused
+        assert "singular" in str(exc)
+        return
     y_hat = np.random.default_rng(seed).uniform(-3e-3, 6e-3, model.n_tendons)
     r = SlackSolver(model).solve(y_hat)
     assert r.converged and "NNLS" not in r.status, r.status
     tau_scale = np.abs(model.tension_stiffness_matrix).sum(axis=1).max() * np.abs(y_hat).max()
+    tau = model.tension_stiffness_matrix @ (y_hat + r.slack)  # recomputed, not the solver's rounded-off zeros
     assert r.slack.min() >= 0
-    assert r.tensions.min() >= -1e-9 * tau_scale
-    assert np.max(np.abs(r.slack * r.tensions)) <= 1e-9 * tau_scale * np.abs(y_hat).max()
+    assert tau.min() >= -1e-9 * tau_scale
+    assert np.max(np.abs(r.slack * tau)) <= 1e-9 * tau_scale * np.abs(y_hat).max()
+    assert r.tensions == pytest.approx(tau, abs=1e-9 * tau_scale)
     assert r.effective_displacements == pytest.approx(y_hat + r.slack, rel=1e-15)
     assert r.configuration == pytest.approx(model.A @ r.effective_displacements, rel=1e-12, abs=1e-15)
     assert set(r.slack_tendons) == {model.tendon_names[j] for j in np.flatnonzero(r.slack > 0)}
+
+
+@given(catheters(max_sections=4, max_tendons_per_section=3, routed=True), st.floats(1e-2, 1e3), st.integers(0, 2**31 - 1))
+def test_slack_is_dimensionally_consistent(params, scale, seed):
+    """The same catheter in other length units: slack scales with length, tensions and strains do not."""
+    si, scaled = BeamConfigurationModel(params), BeamConfigurationModel(params.scaled(scale))
+    y_hat = np.random.default_rng(seed).uniform(-3e-3, 6e-3, si.n_tendons)
+    a, b = SlackSolver(si).solve(y_hat), SlackSolver(scaled).solve(y_hat * scale)
+    assert a.slack_tendons == b.slack_tendons
+    assert b.slack == pytest.approx(a.slack * scale, rel=1e-7, abs=1e-9 * np.abs(y_hat).max() * scale)
+    tau_scale = np.abs(si.tension_stiffness_matrix).sum(axis=1).max() * np.abs(y_hat).max()
+    assert b.tensions == pytest.approx(a.tensions, rel=1e-7, abs=1e-9 * tau_scale)
+
+
+def test_osqp_is_set_up_once(default_model, monkeypatch):
+    """One OSQP set-up per catheter; later calls only update vectors and solve."""
+    import osqp
+
+    counts = {"setup": 0, "update": 0, "solve": 0}
+
+    class Counting(osqp.OSQP):
+        def setup(self, *args, **kwargs):
+            counts["setup"] += 1
+            return super().setup(*args, **kwargs)
+
+        def update(self, *args, **kwargs):
+            counts["update"] += 1
+            return super().update(*args, **kwargs)
+
+        def solve(self, *args, **kwargs):
+            counts["solve"] += 1
+            return super().solve(*args, **kwargs)
+
+    monkeypatch.setattr("catheter_control.model.slack.osqp.OSQP", Counting)
+    solver = SlackSolver(default_model, reuse_slack_set=False)
+    methods = [solver.solve(case["measured_displacements"]).method for case in REFERENCE]
+    assert counts["setup"] == 1
+    assert counts["solve"] == counts["update"] == methods.count("osqp") == sum(bool(c["slack_tendons"]) for c in REFERENCE)
+    assert set(methods) == {"osqp", "taut"}
+
+
+def test_method_says_what_found_the_slack(default_model):
+    solver = SlackSolver(default_model)
+    y = REFERENCE[0]["measured_displacements"]
+    assert solver.solve(np.full(4, 1e-3)).method == "taut"
+    assert solver.solve(y).method == "osqp"
+    assert solver.solve(y).method == "reused"
+
+
+def test_results_keep_their_inputs(default_model):
+    y = np.array(REFERENCE[0]["measured_displacements"])
+    result = SlackSolver(default_model).solve(y)
+    y[:] = 0.0
+    assert result.measured_displacements == pytest.approx(REFERENCE[0]["measured_displacements"])
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"eps": float("nan")}, "eps: expected a finite value > 0"),
+    ({"eps": -1.0}, "eps: expected a finite value > 0"),
+    ({"max_iter": 0}, "max_iter: expected an integer >= 1"),
+    ({"check_termination": "x"}, "check_termination: expected an integer >= 1"),
+])
+def test_solver_options_are_validated(default_model, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        SlackSolver(default_model, **kwargs)
+
+
+def test_solver_needs_a_model(default_parameters):
+    with pytest.raises(ValueError, match="model: expected a BeamConfigurationModel"):
+        SlackSolver(default_parameters)

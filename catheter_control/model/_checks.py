@@ -32,10 +32,7 @@ def as_vector(name: str, value: object, length: int, *, unit: str = "") -> np.nd
     ValueError
         If ``value`` is not numeric, has the wrong shape, or holds NaN/inf.
     """
-    try:
-        vec = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected {length} numbers{_unit(unit)}, got {value!r}") from exc
+    vec = numeric_array(name, value, f"{length} numbers{_unit(unit)}")
     if vec.shape != (length,):
         raise ValueError(
             f"{name}: expected a vector of {length} values{_unit(unit)}, got shape {vec.shape}"
@@ -46,17 +43,40 @@ def as_vector(name: str, value: object, length: int, *, unit: str = "") -> np.nd
     return vec
 
 
-def as_matrix(name: str, value: object, shape: tuple[int, int]) -> np.ndarray:
-    """Return ``value`` as a finite float matrix of ``shape``; see :func:`as_vector`."""
+def numeric_array(name: str, value: object, expected: str) -> np.ndarray:
+    """``value`` as a float array; ValueError unless it holds real numbers (not bool, complex or text)."""
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return value.copy()  # results keep their inputs; a caller's buffer must not change them
     try:
-        mat = np.asarray(value, dtype=float)
+        raw = np.asarray(value)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected a {shape[0]}x{shape[1]} matrix, got {value!r}") from exc
-    if mat.shape != shape:
-        raise ValueError(f"{name}: expected shape {shape}, got {mat.shape}")
-    if not np.isfinite(mat).all():
-        raise ValueError(f"{name}: expected finite values, found NaN or inf")
-    return mat
+        raise ValueError(f"{name}: expected {expected}, got {value!r}") from exc
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: expected {expected} (real numbers), got {value!r}")
+    return raw.astype(float)
+
+
+def positive_number(name: str, value: object, unit: str = "") -> float:
+    """``value`` as a finite float > 0; ValueError naming ``name`` otherwise."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name}: expected a number{_unit(unit)}, got {value!r}")
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"{name}: expected a finite value > 0{_unit(unit)}, got {value}")
+    return float(value)
+
+
+def positive_integer(name: str, value: object) -> int:
+    """``value`` as an int >= 1; ValueError naming ``name`` otherwise."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def instance(name: str, value: object, kind: type) -> object:
+    """``value`` if it is a ``kind``, else a ValueError naming what was expected."""
+    if not isinstance(value, kind):
+        raise ValueError(f"{name}: expected a {kind.__name__}, got {type(value).__name__}")
+    return value
 
 
 def choice(name: str, value: str, allowed: Sequence[str]) -> str:

@@ -13,7 +13,7 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg
 
-from ._checks import as_vector
+from ._checks import as_vector, numeric_array
 from .parameters import CatheterParameters
 
 #: Relative size below which an eigenvalue of C_m counts as zero (a singular design).
@@ -183,10 +183,17 @@ class BeamConfigurationModel:
         return np.where(np.hypot(loads[:, 0], loads[:, 1]) > 0, angle, np.nan)
 
 
-def bend_plane_angles(kappa_x: np.ndarray, kappa_z: np.ndarray) -> np.ndarray:
-    """Bend plane ``atan2(kappa_z, kappa_x) + pi/2`` wrapped to ``[0, 2 pi)``; NaN where straight."""
-    kappa_x = np.asarray(kappa_x, dtype=float)
-    kappa_z = np.asarray(kappa_z, dtype=float)
+def bend_plane_angles(kappa_x: object, kappa_z: object) -> np.ndarray:
+    """Bend plane ``atan2(kappa_z, kappa_x) + pi/2`` wrapped to ``[0, 2 pi)``; NaN where straight.
+
+    ``kappa_x`` and ``kappa_z`` [1/m] are finite arrays (or scalars) of the same shape.
+    """
+    kappa_x = numeric_array("kappa_x", kappa_x, "curvatures [1/m]")
+    kappa_z = numeric_array("kappa_z", kappa_z, "curvatures [1/m]")
+    if kappa_x.shape != kappa_z.shape:
+        raise ValueError(f"kappa_x, kappa_z: expected the same shape, got {kappa_x.shape} and {kappa_z.shape}")
+    if not (np.isfinite(kappa_x).all() and np.isfinite(kappa_z).all()):
+        raise ValueError("kappa_x, kappa_z: expected finite curvatures [1/m], found NaN or inf")
     beta = np.mod(np.arctan2(kappa_z, kappa_x) + 0.5 * np.pi, 2 * np.pi)
     return np.where(np.hypot(kappa_x, kappa_z) > 0, beta, np.nan)
 

@@ -9,7 +9,9 @@ Two closed-form inverses of ``q = A y`` (eq. 5):
     curvatures of the two articulating sections.
 ``min_norm``
     ``A^+ = C_m D^+ K_m`` (§II-D): the minimum-norm tensions that produce the
-    configuration's internal loads, for overactuated catheters.
+    configuration's internal loads, for overactuated catheters (``rank(D) = 3m``);
+    refused otherwise, where it would be a least-squares fit mixing moment and
+    force rows rather than a solution.
 
 Neither guarantees positive tension; each solution reports the tendons that
 would have to push and the configuration the slack-aware model (eq. 8)
@@ -22,7 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ._checks import as_vector, choice
+from ._checks import as_vector, choice, instance
 from .beam import BeamConfigurationModel
 from .slack import SlackSolution, SlackSolver
 
@@ -38,6 +40,7 @@ def default_weights(model: BeamConfigurationModel) -> np.ndarray:
     tendon of their own. For the Table I catheter this is the paper's
     ``diag(0, 0, 0, 1, 1, 0, 1, 1, 0)``.
     """
+    instance("model", model, BeamConfigurationModel)
     weights = np.zeros(model.configuration_size)
     for section in {t.section for t in model.parameters.tendons}:
         weights[3 * section : 3 * section + 2] = 1.0
@@ -118,11 +121,18 @@ class InverseKinematics:
         weights: Sequence[float] | None = None,
         slack_solver: SlackSolver | None = None,
     ) -> None:
-        self.model = model
+        self.model = instance("model", model, BeamConfigurationModel)
         self.method = choice("method", method, METHODS)
         if method == "min_norm":
             if weights is not None:
                 raise ValueError("weights: apply to method 'weighted_pinv' only; 'min_norm' takes none")
+            rank = np.linalg.matrix_rank(model.coupling_matrix)
+            if rank < model.configuration_size:
+                # D^+ K_m q is then a least-squares fit that mixes moment and force rows: not a solution.
+                raise ValueError(
+                    f"method 'min_norm': needs an overactuated catheter, rank(D) = 3m = {model.configuration_size}, "
+                    f"but rank(D) = {rank}; use 'weighted_pinv' (eq. 9)"
+                )
             self.weights = None
             # A^+ = C_m D^+ K_m
             self.inverse_matrix = model.compliance_matrix @ model.moment_arm_pinv @ model.manipulator_stiffness
@@ -133,6 +143,8 @@ class InverseKinematics:
             self.weights = w
             # A^+ = pinv(W A) W  (eq. 9), W diagonal
             self.inverse_matrix = np.linalg.pinv(w[:, None] * model.forward_matrix) * w[None, :]
+        if slack_solver is not None and (not isinstance(slack_solver, SlackSolver) or slack_solver.model is not model):
+            raise ValueError("slack_solver: expected a SlackSolver of this same model")
         self.slack_solver = slack_solver if slack_solver is not None else SlackSolver(model)
         self._H = model.tension_stiffness_matrix
         self._abs_rowsum = float(np.abs(self._H).sum(axis=1).max())

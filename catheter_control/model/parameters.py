@@ -37,6 +37,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from ._checks import instance, numeric_array, positive_number
+
 #: Prefix of the model's parameters in the ROS parameter file.
 PARAMETER_PREFIX = "catheter"
 
@@ -73,9 +75,9 @@ class Section:
     bending_stiffness: float
 
     def __post_init__(self) -> None:
-        _positive("section.length", self.length, "m")
-        _positive("section.axial_stiffness", self.axial_stiffness, "N")
-        _positive("section.bending_stiffness", self.bending_stiffness, "N m^2")
+        positive_number("section.length", self.length, "m")
+        positive_number("section.axial_stiffness", self.axial_stiffness, "N")
+        positive_number("section.bending_stiffness", self.bending_stiffness, "N m^2")
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,7 +114,7 @@ class Tendon:
             raise ValueError(
                 f"tendon {self.name!r} section: expected a section index >= 0, got {self.section}"
             )
-        loc = np.array(self.location, dtype=float)
+        loc = numeric_array(f"tendon {self.name!r} location", self.location, "[d_x, d_z] in metres")
         if loc.shape == (2,):
             loc = np.tile(loc, (self.section + 1, 1))
         if loc.shape != (self.section + 1, 2):
@@ -166,6 +168,10 @@ class CatheterParameters:
     def __post_init__(self) -> None:
         object.__setattr__(self, "sections", tuple(self.sections))
         object.__setattr__(self, "tendons", tuple(self.tendons))
+        for i, section in enumerate(self.sections):
+            instance(f"sections[{i}]", section, Section)
+        for j, tendon in enumerate(self.tendons):
+            instance(f"tendons[{j}]", tendon, Tendon)
         if not self.sections:
             raise ValueError("catheter.section_lengths: expected at least one section, got none")
         if not self.tendons:
@@ -190,7 +196,7 @@ class CatheterParameters:
                     f"proximal to distal (non-decreasing), got {tendon.section} after {previous}"
                 )
             previous = tendon.section
-        _positive("catheter.outer_radius", self.outer_radius, "m")
+        positive_number("catheter.outer_radius", self.outer_radius, "m")
         object.__setattr__(self, "_name_index", seen)
 
     @property
@@ -223,8 +229,7 @@ class CatheterParameters:
         Forces are unchanged, so ``K_a`` and ``K_t`` stay and ``K_b`` scales with
         the square of the length scale. Used to check dimensional consistency.
         """
-        c = float(length_scale)
-        _positive("length_scale", c, "")
+        c = positive_number("length_scale", length_scale)
         return CatheterParameters(
             sections=[
                 Section(s.length * c, s.axial_stiffness, s.bending_stiffness * c * c) for s in self.sections
@@ -269,7 +274,9 @@ class CatheterParameters:
         ValueError
             Naming the parameter, the value and what was expected.
         """
-        flat = {k.removeprefix(PARAMETER_PREFIX + "."): v for k, v in values.items()}
+        if not isinstance(values, Mapping):
+            raise ValueError(f"catheter parameters: expected a mapping of parameter names to values, got {type(values).__name__}")
+        flat = {str(k).removeprefix(PARAMETER_PREFIX + "."): v for k, v in values.items()}
         unknown = sorted(set(flat) - set(PARAMETER_TYPES))
         if unknown:
             raise ValueError(
@@ -290,9 +297,9 @@ class CatheterParameters:
         for key in ("tendon_sections", "tendon_stiffness"):
             _same_length(key, v[key], "tendon_names", n)
         for i in range(m):
-            _positive(f"{PARAMETER_PREFIX}.section_lengths[{i}]", v["section_lengths"][i], "m")
-            _positive(f"{PARAMETER_PREFIX}.section_axial_stiffness[{i}]", v["section_axial_stiffness"][i], "N")
-            _positive(f"{PARAMETER_PREFIX}.section_bending_stiffness[{i}]", v["section_bending_stiffness"][i], "N m^2")
+            positive_number(f"{PARAMETER_PREFIX}.section_lengths[{i}]", v["section_lengths"][i], "m")
+            positive_number(f"{PARAMETER_PREFIX}.section_axial_stiffness[{i}]", v["section_axial_stiffness"][i], "N")
+            positive_number(f"{PARAMETER_PREFIX}.section_bending_stiffness[{i}]", v["section_bending_stiffness"][i], "N m^2")
         sections = [
             Section(v["section_lengths"][i], v["section_axial_stiffness"][i], v["section_bending_stiffness"][i])
             for i in range(m)
@@ -327,9 +334,12 @@ def load_parameters(path: str | Path) -> CatheterParameters:
     Raises
     ------
     ValueError
-        When the file cannot be read or parsed, or holds no or an invalid model,
-        with the file name and the offending field in the message.
+        When the file cannot be read or parsed, or holds no or an invalid model
+        (including a design whose compliance matrix is singular), with the file
+        name and the offending field in the message.
     """
+    if not isinstance(path, (str, Path)):
+        raise ValueError(f"path: expected a parameter file path, got {path!r}")
     path = Path(path)
     try:
         document = yaml.safe_load(path.read_text())
@@ -348,9 +358,13 @@ def load_parameters(path: str | Path) -> CatheterParameters:
             if not isinstance(catheter, dict):
                 raise ValueError(f"{path}: {key}.ros__parameters.catheter: expected a mapping of parameters")
             try:
-                return CatheterParameters.from_ros_parameters(catheter)
+                parameters = CatheterParameters.from_ros_parameters(catheter)
+                from .beam import BeamConfigurationModel  # the design check needs C_m (eq. 4)
+
+                BeamConfigurationModel(parameters)
             except ValueError as exc:
                 raise ValueError(f"{path}: {exc}") from None
+            return parameters
     raise ValueError(f"{path}: no '/**: ros__parameters: catheter:' block with the catheter model")
 
 
@@ -379,13 +393,6 @@ def default_parameters() -> CatheterParameters:
 
 
 # --------------------------------------------------------------------- helpers
-def _positive(name: str, value: float, unit: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ValueError(f"{name}: expected a number{' [' + unit + ']' if unit else ''}, got {value!r}")
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name}: expected a finite value > 0{' [' + unit + ']' if unit else ''}, got {value}")
-
-
 def _same_length(key: str, values: Sequence, reference: str, expected: int) -> None:
     if len(values) != expected:
         raise ValueError(

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ._checks import instance, numeric_array, positive_integer
 from .beam import BeamConfigurationModel
 
 _AXIS = np.array([0.0, 1.0, 0.0])
@@ -73,8 +74,14 @@ def arc_points(kappa_x: float, kappa_z: float, s: np.ndarray) -> np.ndarray:
     ``k = |kappa|``, written with ``sinc`` so that it is exact and smooth at
     ``k -> 0`` (a straight section).
     """
+    for name, value in (("kappa_x", kappa_x), ("kappa_z", kappa_z)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(value):
+            raise ValueError(f"{name}: expected a finite curvature [1/m], got {value!r}")
+    s = numeric_array("s", s, "arc lengths [m]")
+    if s.ndim != 1 or not np.isfinite(s).all():
+        raise ValueError(f"s: expected a 1-D array of finite arc lengths [m], got shape {s.shape}")
     k = float(np.hypot(kappa_x, kappa_z))
-    s = np.asarray(s, dtype=float)
     along = s * np.sinc(k * s / np.pi)  # sin(ks)/k
     half = np.sinc(k * s / (2 * np.pi))
     across = 0.5 * s * s * half * half  # (1 - cos(ks))/k^2
@@ -99,9 +106,9 @@ def backbone(model: BeamConfigurationModel, configuration: object, points_per_se
         On a configuration of the wrong size, NaN/inf, an axial strain >= 1
         (a section of zero or negative length) or ``points_per_section < 1``.
     """
+    instance("model", model, BeamConfigurationModel)
     q = model.check_configuration(configuration).reshape(-1, 3)
-    if isinstance(points_per_section, bool) or not isinstance(points_per_section, (int, np.integer)) or points_per_section < 1:
-        raise ValueError(f"points_per_section: expected an integer >= 1, got {points_per_section!r}")
+    points_per_section = positive_integer("points_per_section", points_per_section)
     if (q[:, 2] >= 1.0).any():
         i = int(np.flatnonzero(q[:, 2] >= 1.0)[0])
         raise ValueError(f"configuration: axial strain of section {i} must be < 1 (compression of its whole length), got {q[i, 2]}")

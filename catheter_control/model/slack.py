@@ -40,7 +40,7 @@ import scipy.optimize
 import scipy.sparse as sp
 from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 
-from ._checks import choice
+from ._checks import choice, instance, positive_integer, positive_number
 from .beam import BeamConfigurationModel
 
 #: Relative tolerance of the complementarity check (tensions, slack, their product).
@@ -81,6 +81,10 @@ class SlackSolution:
         or the reason the answer was rejected.
     iterations : int
         OSQP iterations (0 when no QP had to be solved).
+    method : str
+        What found the slack set: ``"taut"`` (none slack), ``"reused"`` (the
+        previous call's), ``"osqp"``, ``"nnls"`` (the fallback after OSQP
+        failed), or ``"none"`` when no answer passed the check.
     """
 
     measured_displacements: np.ndarray
@@ -93,6 +97,7 @@ class SlackSolution:
     converged: bool
     status: str
     iterations: int
+    method: str
 
 
 class SlackSolver:
@@ -134,9 +139,12 @@ class SlackSolver:
         fallback: str | None = "nnls",
         check_termination: int = 25,
     ) -> None:
-        self.model = model
+        self.model = instance("model", model, BeamConfigurationModel)
         self.formulation = choice("formulation", formulation, FORMULATIONS)
         self.fallback = choice("fallback", fallback, (None, "nnls"))
+        eps = positive_number("eps", eps)
+        max_iter = positive_integer("max_iter", max_iter)
+        check_termination = positive_integer("check_termination", check_termination)
         n = model.n_tendons
         H = model.tension_stiffness_matrix
         self._H = H
@@ -194,24 +202,26 @@ class SlackSolver:
         tension_tol = self._tension_tolerance * scale
         if tau_hat.min() >= -tension_tol:
             return SlackSolution(
-                y_hat, self._zeros.copy(), y_hat, tau_hat, self._A_fk @ y_hat, (), 0.0, True, "no slack", 0
+                y_hat, self._zeros.copy(), y_hat, tau_hat, self._A_fk @ y_hat, (), 0.0, True, "no slack", 0, "taut"
             )
         if self._reuse and self._previous is not None:
-            answer = self._check(self._previous, y_hat, tau_hat, scale, tension_tol, "solved (slack set reused)", 0)
+            answer = self._check(self._previous, y_hat, tau_hat, scale, tension_tol, "solved (slack set reused)", 0,
+                                 "reused")
             if answer is not None:
                 return answer
 
         status, iterations, mask = self._run_osqp(y_hat / scale)
         if mask is not None:
             slack_set = self._slack_set(mask)
-            answer = self._check(slack_set, y_hat, tau_hat, scale, tension_tol, status, iterations)
+            answer = self._check(slack_set, y_hat, tau_hat, scale, tension_tol, status, iterations, "osqp")
             if answer is not None:
                 self._previous = slack_set
                 return answer
             status = f"OSQP answer failed the complementarity check ({status})"
         if self.fallback == "nnls":
             slack_set = self._slack_set(self._nnls(y_hat) > 0)
-            answer = self._check(slack_set, y_hat, tau_hat, scale, tension_tol, f"{status}; solved by NNLS", iterations)
+            answer = self._check(slack_set, y_hat, tau_hat, scale, tension_tol, f"{status}; solved by NNLS", iterations,
+                                 "nnls")
             if answer is not None:
                 self._previous = slack_set
                 return answer
@@ -261,7 +271,7 @@ class SlackSolver:
             self._slack_sets[key] = entry
         return entry
 
-    def _check(self, slack_set, y_hat, tau_hat, scale, tension_tol, status, iterations) -> SlackSolution | None:
+    def _check(self, slack_set, y_hat, tau_hat, scale, tension_tol, status, iterations, method) -> SlackSolution | None:
         """The solution with ``slack_set`` slack if it satisfies complementarity, else None."""
         index, factor, names = slack_set
         delta = np.zeros(self._n)
@@ -276,11 +286,11 @@ class SlackSolver:
             return None
         objective = float(delta @ tau)  # eq. 8's objective, zero up to rounding
         tau[index] = 0.0  # exactly, not rounding noise around it
-        return SlackSolution(y_hat, delta, y, tau, self._A_fk @ y, names, objective, True, status, iterations)
+        return SlackSolution(y_hat, delta, y, tau, self._A_fk @ y, names, objective, True, status, iterations, method)
 
     def _failed(self, y_hat: np.ndarray, status: str, iterations: int) -> SlackSolution:
         nan_n = np.full(self._n, np.nan)
         return SlackSolution(
             y_hat, nan_n, nan_n.copy(), nan_n.copy(), np.full(self.model.configuration_size, np.nan),
-            (), float("nan"), False, status, iterations,
+            (), float("nan"), False, status, iterations, "none",
         )

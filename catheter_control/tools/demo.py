@@ -103,8 +103,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             kx, kz, eps = q[3 * i : 3 * i + 3]
             angle = np.degrees(np.hypot(kx, kz) * model.parameters.sections[i].length * (1 - eps))
             beta = model.bend_planes(q)[i]
-            print(f"{i:<9}{label:<11}{kx:14.3f}{kz:14.3f}{eps:10.5f}{angle:18.2f}"
-                  f"{'-' if np.isnan(beta) else f'{np.degrees(beta):.1f}':>18}")
+            # a bend plane is only meaningful where the section actually bends
+            shown = "-" if np.isnan(beta) or angle < 0.05 else f"{np.degrees(beta):.1f}"
+            print(f"{i:<9}{label:<11}{kx:14.3f}{kz:14.3f}{eps:10.5f}{angle:18.2f}{shown:>18}")
     print()
     target = shapes["command"].tip_position
     for label in ("decoupled", "coupled"):

@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"catheter_model: error: {exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps(report))
+        print(json.dumps(_json_safe(report), allow_nan=False))
     else:
         _print_tables(model, report)
     return 0 if report["converged"] else 1
@@ -118,6 +118,17 @@ def _solve(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
     report.update(command="solve", plant=args.plant, displacements=y_hat.tolist(),
                   tensions=solution.tensions.tolist())
     return report
+
+
+def _json_safe(value):
+    """NaN (an answer that did not converge) as JSON null."""
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    return value
 
 
 def _sized(values: list[float], expected: int, flag: str) -> None:
@@ -177,6 +188,9 @@ def _print_tables(model: BeamConfigurationModel, report: dict) -> None:
     if report["tip_position"] is not None:
         tip = np.asarray(report["tip_position"]) * 1e3
         print(f"\ntip position [mm]: x {tip[0]:.3f}  y {tip[1]:.3f}  z {tip[2]:.3f}")
+        print("\nbackbone points [mm], base to tip:")
+        for point in np.asarray(report["backbone"]) * 1e3:
+            print(f"  {point[0]:10.3f} {point[1]:10.3f} {point[2]:10.3f}")
 
 
 if __name__ == "__main__":
