@@ -101,14 +101,20 @@ def test_forward_of_inverse_reproduces_reachable_goals(params, seed, identity_we
 
 @given(catheters(max_sections=3, max_tendons_per_section=6), st.integers(0, 2**31 - 1))
 def test_inverse_is_dimensionally_consistent(params, seed):
-    """Curvature-only weights: the command in mm is 1000 times the command in m."""
+    """Curvature-only weights: the same goal in mm reaches the same configuration; the command is 1000x
+    the command in m wherever the weighted problem is well conditioned (elsewhere y is not determined)."""
     si = BeamConfigurationModel(params)
     mm = BeamConfigurationModel(params.scaled(1000.0))
     goal = si.A @ np.random.default_rng(seed).uniform(-2e-3, 5e-3, si.n_tendons)
-    goal_mm = goal.reshape(-1, 3) * np.array([1e-3, 1e-3, 1.0])
+    to_mm = np.tile([1e-3, 1e-3, 1.0], si.n_sections)
     y_si = InverseKinematics(si).solve(goal).displacements
-    y_mm = InverseKinematics(mm).solve(goal_mm.ravel()).displacements
-    assert y_mm == pytest.approx(1000.0 * y_si, rel=1e-6, abs=1e-6 * np.abs(1000.0 * y_si).max())
+    y_mm = InverseKinematics(mm).solve(goal * to_mm).displacements
+    w = default_weights(si)
+    assert w * mm.forward_kinematics(y_mm) == pytest.approx(w * si.forward_kinematics(y_si) * to_mm, rel=1e-6,
+                                                            abs=1e-9 * np.abs(goal * to_mm).max())
+    singular = np.linalg.svd(w[:, None] * si.A, compute_uv=False)
+    if singular[singular > 0].min() > 1e-6 * singular.max():
+        assert y_mm == pytest.approx(1000.0 * y_si, rel=1e-6, abs=1e-6 * np.abs(1000.0 * y_si).max())
 
 
 def test_min_norm_refuses_underactuated_catheters(default_model):
