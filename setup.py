@@ -54,6 +54,11 @@ setup(
         'console_scripts': [
             'catheter_model = catheter_control.tools.model_cli:main',
             'catheter_demo = catheter_control.tools.demo:main',
+            'bag_recorder = catheter_control.nodes.bag_recorder:main',
+            'configuration_command = catheter_control.nodes.configuration_command:main',
+            'slack_estimator = catheter_control.nodes.slack_estimator:main',
+            'tendon_drive = catheter_control.nodes.tendon_drive:main',
+            'catheter_sim = catheter_control.tools.launcher:main',
         ],
     },
 )

@@ -77,7 +77,7 @@ def test_weights_are_validated(default_model):
         InverseKinematics(default_model, weights=[-1.0] + [1.0] * 8)
     with pytest.raises(ValueError, match="apply to method 'weighted_pinv' only"):
         InverseKinematics(default_model, "min_norm", weights=[1.0] * 9)
-    with pytest.raises(ValueError, match="method: expected one of 'weighted_pinv', 'min_norm'"):
+    with pytest.raises(ValueError, match="method: expected one of 'weighted_pinv', 'min_norm', 'geometric'"):
         InverseKinematics(default_model, "jacobian")
 
 
@@ -96,7 +96,9 @@ def test_forward_of_inverse_reproduces_reachable_goals(params, seed, identity_we
     w = np.ones(model.configuration_size) if identity_weights else default_weights(model)
     solution = InverseKinematics(model, weights=w).solve(goal)
     reached = model.forward_kinematics(solution.displacements)
-    assert w * reached == pytest.approx(w * goal, rel=1e-6, abs=1e-8 * np.abs(goal).max())
+    # Least squares loses ~cond(WA) x machine epsilon; near-duplicate random tendons make WA ill-conditioned.
+    tolerance = (1e-9 + 1e-14 * np.linalg.cond(w[:, None] * model.A)) * np.abs(goal).max()
+    assert np.abs(w * (reached - goal)).max() <= tolerance
 
 
 @given(catheters(max_sections=3, max_tendons_per_section=6), st.integers(0, 2**31 - 1))
@@ -110,8 +112,9 @@ def test_inverse_is_dimensionally_consistent(params, seed):
     y_si = InverseKinematics(si).solve(goal).displacements
     y_mm = InverseKinematics(mm).solve(goal * to_mm).displacements
     w = default_weights(si)
-    assert w * mm.forward_kinematics(y_mm) == pytest.approx(w * si.forward_kinematics(y_si) * to_mm, rel=1e-6,
-                                                            abs=1e-9 * np.abs(goal * to_mm).max())
+    # both reach the goal to within least squares' ~cond(WA) x machine epsilon
+    tolerance = (1e-9 + 1e-14 * np.linalg.cond(w[:, None] * si.A)) * np.abs(goal * to_mm).max()
+    assert np.abs(w * (mm.forward_kinematics(y_mm) - si.forward_kinematics(y_si) * to_mm)).max() <= tolerance
     singular = np.linalg.svd(w[:, None] * si.A, compute_uv=False)
     if singular[singular > 0].min() > 1e-6 * singular.max():
         assert y_mm == pytest.approx(1000.0 * y_si, rel=1e-6, abs=1e-6 * np.abs(1000.0 * y_si).max())
@@ -135,3 +138,13 @@ def test_arguments_are_checked(default_model, default_parameters):
 def test_complex_goal_is_rejected(default_model, fig8_goal):
     with pytest.raises(ValueError, match="real numbers"):
         InverseKinematics(default_model).solve(fig8_goal + 1j)
+
+
+def test_geometric_inverse_is_the_tendon_path_length(default_model, fig8_goal):
+    """y = D^T L_0 q: for the Fig. 8 goal only the distal tendons' paths change, by l0 (d_z kappa_x - d_x kappa_z)."""
+    y = InverseKinematics(default_model, "geometric").solve(fig8_goal).displacements
+    kappa = fig8_goal[6]
+    assert y[:2] == pytest.approx([0.0, 0.0], abs=0)
+    assert y[2:] == pytest.approx([0.061 * 0.48e-3 * kappa, 0.061 * 1.99e-3 * kappa], rel=1e-12)
+    with pytest.raises(ValueError, match="weights: apply to method 'weighted_pinv' only"):
+        InverseKinematics(default_model, "geometric", weights=[1.0] * 9)

@@ -12,6 +12,12 @@ Two closed-form inverses of ``q = A y`` (eq. 5):
     configuration's internal loads, for overactuated catheters (``rank(D) = 3m``);
     refused otherwise, where it would be a least-squares fit mixing moment and
     force rows rather than a solution.
+``geometric``
+    ``y = D^T L_0 q``: the tendon path lengths of the configuration with no
+    modelled compliance (the first term of eq. 3), the purely geometric
+    controller the paper compares against in §V ("coupled" in Fig. 8). A
+    baseline: it ignores tendon stretch, axial compression under load and the
+    load coupling between sections.
 
 Neither guarantees positive tension; each solution reports the tendons that
 would have to push and the configuration the slack-aware model (eq. 8)
@@ -29,7 +35,7 @@ from .beam import BeamConfigurationModel
 from .slack import SlackSolution, SlackSolver
 
 #: Inverse kinematics methods.
-METHODS = ("weighted_pinv", "min_norm")
+METHODS = ("weighted_pinv", "min_norm", "geometric")
 
 
 def default_weights(model: BeamConfigurationModel) -> np.ndarray:
@@ -123,9 +129,13 @@ class InverseKinematics:
     ) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
         self.method = choice("method", method, METHODS)
-        if method == "min_norm":
-            if weights is not None:
-                raise ValueError("weights: apply to method 'weighted_pinv' only; 'min_norm' takes none")
+        if method != "weighted_pinv" and weights is not None:
+            raise ValueError(f"weights: apply to method 'weighted_pinv' only; {method!r} takes none")
+        if method == "geometric":
+            self.weights = None
+            self.inverse_matrix = model.coupling_matrix.T * np.repeat(
+                [s.length for s in model.parameters.sections], 3)[None, :]
+        elif method == "min_norm":
             rank = np.linalg.matrix_rank(model.coupling_matrix)
             if rank < model.configuration_size:
                 # D^+ K_m q is then a least-squares fit that mixes moment and force rows: not a solution.

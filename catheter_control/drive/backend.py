@@ -1,0 +1,172 @@
+"""The tendon-drive backend interface: what the ``tendon_drive`` node talks to.
+
+A backend is the boundary between the ROS node (and its safety supervisor,
+:class:`~catheter_control.drive.supervisor.DriveSupervisor`) and the
+actuators: one position-controlled spool per tendon, each with an encoder and
+a torque sensor (Camarillo et al. 2009, §IV-A). :class:`SimDriveBackend
+<catheter_control.drive.sim.SimDriveBackend>` simulates it; a hardware driver
+(e.g. EtherCAT motor drives in cyclic synchronous position mode plus torque
+sensor channels) subclasses :class:`TendonDriveBackend` and implements every
+abstract member below. Nothing here imports ROS.
+
+Conventions (every backend, every array)
+----------------------------------------
+* One element per tendon, in the order of :attr:`TendonDriveBackend.tendon_names`,
+  which is the catheter model's tendon order (proximal to distal).
+* Displacement ``y`` [m] is the tendon displacement at the spool, ``spool
+  radius x spool angle``: **positive = tendon pulled** (wound onto the spool).
+  Zero is the homed position (every tendon just taut, the catheter straight);
+  homing is the driver's job, before or in ``__init__``.
+* Velocity [m/s] is ``dy/dt`` (positive while pulling).
+* Tension [N] is **positive when the tendon pulls** on the spool; a tendon
+  cannot push, so a real sensor's small negative readings are noise/bias and
+  are reported as measured (not clipped), so that the bias stays observable.
+  Torque sensors measure ``tension x spool radius``; the backend divides.
+* Motor torque [N m] is at the spool shaft (after any gearbox), positive in
+  the pulling direction.
+* Times [s] are the backend's own clock (hardware: the drive bus's distributed
+  clock or ``time.monotonic()``; simulation: simulated time).
+
+Threading: a backend is used from one thread (the node's executor); it need
+not be thread-safe.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DriveState:
+    """One reading of every tendon drive (see the module docstring for conventions).
+
+    Attributes
+    ----------
+    stamp : float
+        Time of the reading [s], backend clock (simulated time in simulation).
+    positions : ndarray, shape (n,)
+        Encoder tendon displacements [m], positive = pulled (quantized to counts).
+    velocities : ndarray, shape (n,)
+        Tendon velocities [m/s] (the drive's encoder velocity estimate).
+    tensions : ndarray, shape (n,)
+        Tendon tensions [N] from the torque sensors, positive = pulling (with the
+        sensors' noise and bias; may be slightly negative).
+    motor_torques : ndarray, shape (n,)
+        Motor torques at the spool shafts [N m]; zero while disabled.
+    """
+
+    stamp: float
+    positions: np.ndarray
+    velocities: np.ndarray
+    tensions: np.ndarray
+    motor_torques: np.ndarray
+
+
+class TendonDriveBackend(abc.ABC):
+    """Position-controlled tendon spools: the interface a drive implements.
+
+    Life cycle: construct (connect, home; motors **disabled**) -> ``enable()``
+    -> ``write_setpoints`` / ``advance`` / ``read`` at the node's rate ->
+    ``disable()`` -> ``close()``. The backend's own servo loop (the drive
+    firmware, or the simulated PD servo) tracks the last set-points between
+    calls; the backend does **no** safety logic of its own beyond what the
+    hardware enforces (limits, tension faults and the command watchdog are the
+    supervisor's), but it must make ``disable()`` immediate and reliable,
+    because the supervisor's emergency stop is ``disable()``.
+
+    Subclass contract
+    -----------------
+    ``tendon_names``
+        Tuple of tendon names, fixed for the life of the backend.
+    ``enable()``
+        Power the motor amplifiers and servo to the *current measured*
+        positions (set-points := encoder positions), so enabling never moves
+        a tendon. Idempotent.
+    ``disable()``
+        Motors produce no torque from the next servo cycle on (amplifiers off
+        or torque command zero; brakes on if fitted). Must succeed in any state,
+        and be idempotent. Encoders and torque sensors keep being read.
+    ``enabled``
+        True between a successful ``enable()`` and ``disable()``/``close()``;
+        a hardware driver also returns False when a drive has dropped out of
+        operation on its own (drive fault, bus loss).
+    ``write_setpoints(positions_m)``
+        Position set-points [m], one per tendon, already clipped to the limits
+        by the caller; hold until replaced. Must raise ValueError on a wrong
+        length or non-finite value (never pass NaN to a drive). While disabled
+        they are stored but produce no torque, and ``enable()`` overwrites them.
+    ``read() -> DriveState``
+        The latest sample of every channel; non-blocking (hardware: the last
+        process-data frame, not a new bus transaction), and must not change
+        the set-points.
+    ``advance(duration_s)``
+        Let ``duration_s`` [s] of backend time pass. Simulation: integrate that
+        much simulated time in fixed servo steps. Hardware: a no-op (real time
+        passes by itself; the drives servo on their own), so that the node's
+        tick (``advance``, supervisor ``update``, publish) is the same for both.
+    ``close()``
+        Disable the motors and release the hardware; idempotent. Afterwards
+        every other call may raise RuntimeError.
+
+    Backends are context managers: ``with Backend(...) as drive:`` closes on exit.
+    """
+
+    @property
+    @abc.abstractmethod
+    def tendon_names(self) -> tuple[str, ...]:
+        """Tendon names, in the order of every array."""
+
+    @property
+    @abc.abstractmethod
+    def enabled(self) -> bool:
+        """True while the motors are powered and servoing to the set-points."""
+
+    @abc.abstractmethod
+    def enable(self) -> None:
+        """Power the motors and hold the current measured positions (set-points := positions)."""
+
+    @abc.abstractmethod
+    def disable(self) -> None:
+        """Make the motors produce no torque, immediately; always succeeds."""
+
+    @abc.abstractmethod
+    def write_setpoints(self, positions_m: np.ndarray) -> None:
+        """Set-point tendon displacements [m], one per tendon (positive = pulled).
+
+        Raises
+        ------
+        ValueError
+            On a wrong length or a NaN/inf value.
+        """
+
+    @abc.abstractmethod
+    def read(self) -> DriveState:
+        """The latest reading of encoders, velocities, torque sensors and motor torques."""
+
+    @abc.abstractmethod
+    def advance(self, duration_s: float) -> None:
+        """Let ``duration_s`` [s] of backend time pass (simulation: integrate; hardware: no-op).
+
+        Raises
+        ------
+        ValueError
+            If ``duration_s`` is negative or not finite.
+        """
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Disable the motors and release the backend (idempotent)."""
+
+    @property
+    def n_tendons(self) -> int:
+        """Number of tendons."""
+        return len(self.tendon_names)
+
+    def __enter__(self) -> "TendonDriveBackend":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,164 @@
+"""``configuration_command``: configuration goals -> tendon displacement commands (inverse kinematics, eq. 9).
+
+Subscribes ``configuration_goal`` (std_msgs/Float64MultiArray, 3 values per
+section), publishes ``tendon_command`` (sensor_msgs/JointState: position =
+commanded displacement [m], effort = tension [N] the slack-aware model predicts
+for it) and ``predicted_configuration`` (the configuration that command reaches
+under the slack-aware model, eq. 8). A goal of the wrong size, with NaN/inf, or
+beyond the curvature/strain limits is refused with a logged reason and the
+last good command stays. With ``max_tendon_speed`` > 0 a goal becomes a
+displacement ramp, all tendons arriving together; the current command is
+re-published at ``command_rate`` so the drive's watchdog sees a live commander.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from catheter_control.model import METHODS, InverseKinematics, SlackSolver, default_weights
+from catheter_control.nodes.common import (
+    ACCEPT,
+    COMMAND_QOS,
+    Diagnostics,
+    ParameterError,
+    configuration_from_message,
+    configuration_message,
+    declare,
+    declare_catheter,
+    descriptor,
+    reject,
+    run,
+)
+
+
+class ConfigurationCommand(Node):
+    """Inverse kinematics node (architecture.md §4)."""
+
+    def __init__(self, **kwargs) -> None:
+        # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
+        super().__init__("configuration_command", **kwargs)
+        self.model = declare_catheter(self)
+        self.solver = SlackSolver(self.model)
+        weights = declare(self, "weights", default_weights(self.model).tolist(), descriptor(
+            "diagonal of W for weighted_pinv (eq. 9), 3 per section; default: curvatures of articulating sections"))
+        method = declare(self, "method", "weighted_pinv", descriptor(
+            f"inverse kinematics: {' | '.join(METHODS)} (geometric: y = D^T L0 q, the paper's uncompensated baseline)"))
+        self.curvature_limit = declare(self, "curvature_limit", 100.0, descriptor(
+            "largest |kappa| of a goal section [1/m]", floating=(0.0, 1e4)))
+        self.strain_limit = declare(self, "axial_strain_limit", 0.2, descriptor(
+            "largest |axial strain| of a goal section [-]", floating=(0.0, 0.99)))
+        self.max_speed = declare(self, "max_tendon_speed", 0.0, descriptor(
+            "largest tendon speed of a goal ramp [m/s]; 0 = step to each goal", floating=(0.0, 10.0)))
+        self.command_rate = declare(self, "command_rate", 100.0, descriptor(
+            "rate of ramp steps and of re-publishing the current command [Hz]", read_only=True, floating=(1.0, 1e4)))
+        try:
+            self.ik = InverseKinematics(self.model, method, weights if method == "weighted_pinv" else None, self.solver)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+
+        self.names = list(self.model.tendon_names)
+        self.command = None  # current commanded displacements [m]
+        self.ramp = None  # (start, target, start time [s], duration [s])
+        self.rejected = 0
+        self.command_pub = self.create_publisher(JointState, "tendon_command", COMMAND_QOS)
+        self.predicted_pub = self.create_publisher(Float64MultiArray, "predicted_configuration", COMMAND_QOS)
+        self.create_subscription(Float64MultiArray, "configuration_goal", self.on_goal, COMMAND_QOS)
+        self.diagnostics = Diagnostics(self)
+        self.diagnostics.set("OK", "waiting for a goal")
+        self.add_on_set_parameters_callback(self.on_parameters)
+        self.create_timer(1.0 / self.command_rate, self.on_timer)
+
+    # ------------------------------------------------------------- callbacks
+    def on_goal(self, msg: Float64MultiArray) -> None:
+        try:
+            goal = configuration_from_message(msg, self.model.n_sections)
+            self._check_limits(goal)
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"goal refused, last command kept: {exc}")
+            self.diagnostics.set("WARN", f"goal refused: {exc}", {"rejected_goals": self.rejected})
+            return
+        solution = self.ik.solve(goal)
+        predicted = solution.predicted
+        self.predicted_pub.publish(configuration_message(predicted.configuration))
+        values = {"pushing_tendons": solution.pushing_tendons, "predicted_slack_tendons": predicted.slack_tendons,
+                  "rejected_goals": self.rejected}
+        if solution.pushing_tendons:
+            self.diagnostics.set("WARN", "goal needs pushing tendons; slack predicted", values)
+        else:
+            self.diagnostics.set("OK", "goal commanded", values)
+        now = self._now()
+        if self.max_speed > 0.0 and self.command is not None:
+            duration = float(np.abs(solution.displacements - self.command).max()) / self.max_speed
+            self.ramp = (self.command.copy(), solution.displacements, now, duration)
+            self.on_timer()
+        else:
+            self.ramp = None
+            self.command = solution.displacements
+            self._publish_command(predicted.tensions)
+
+    def on_timer(self) -> None:
+        if self.command is None:
+            return
+        if self.ramp is not None:
+            start, target, t0, duration = self.ramp
+            fraction = 1.0 if duration <= 0 else min(1.0, (self._now() - t0) / duration)
+            self.command = start + fraction * (target - start)
+            if fraction >= 1.0:
+                self.ramp = None
+        self._publish_command(None)
+
+    def on_parameters(self, parameters):
+        values = {p.name: p.value for p in parameters}
+        method = values.get("method", self.ik.method)
+        weights = values.get("weights", None if self.ik.weights is None else self.ik.weights.tolist())
+        for name in ("curvature_limit", "axial_strain_limit", "max_tendon_speed"):
+            if name in values and not (isinstance(values[name], float) and values[name] >= 0):
+                return reject(f"{name}: expected a float >= 0, got {values[name]!r}")
+        if "method" in values or "weights" in values:
+            try:
+                ik = InverseKinematics(self.model, method, (weights or None) if method == "weighted_pinv" else None,
+                                       self.solver)
+            except ValueError as exc:
+                return reject(str(exc))
+            self.ik = ik
+        self.curvature_limit = values.get("curvature_limit", self.curvature_limit)
+        self.strain_limit = values.get("axial_strain_limit", self.strain_limit)
+        self.max_speed = values.get("max_tendon_speed", self.max_speed)
+        return ACCEPT
+
+    # --------------------------------------------------------------- helpers
+    def _check_limits(self, goal: np.ndarray) -> None:
+        q = goal.reshape(-1, 3)
+        kappa = np.hypot(q[:, 0], q[:, 1])
+        if (kappa > self.curvature_limit).any():
+            i = int(np.argmax(kappa))
+            raise ValueError(f"section {i}: |kappa| = {kappa[i]:.4g} 1/m beyond curvature_limit {self.curvature_limit:g} 1/m")
+        if (np.abs(q[:, 2]) > self.strain_limit).any():
+            i = int(np.argmax(np.abs(q[:, 2])))
+            raise ValueError(f"section {i}: |axial strain| = {abs(q[i, 2]):.4g} beyond axial_strain_limit {self.strain_limit:g}")
+
+    def _publish_command(self, tensions: np.ndarray | None) -> None:
+        if tensions is None:
+            tensions = self.solver.solve(self.command).tensions
+        msg = JointState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = self.names
+        msg.position = self.command.tolist()
+        # JointState leaves effort empty when it is unknown (slack model did not converge)
+        msg.effort = tensions.tolist() if np.isfinite(tensions).all() else []
+        self.command_pub.publish(msg)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+
+def main(args=None) -> int:
+    return run(ConfigurationCommand, "configuration_command", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,209 @@
+"""``tendon_drive``: the tendon spools — PD position servos with torque-sensing shafts (paper §IV-A).
+
+Subscribes ``tendon_command`` (sensor_msgs/JointState, by tendon name),
+publishes ``tendon_states`` (position [m] from the encoders, velocity [m/s],
+effort = tension [N] from the torque sensors) at ``publish_rate`` and, as the
+simulated vision system, ``vision/points`` (PointCloud2 ``x, y, z, marker``
+in ``catheter_base``) at ``camera_rate``. Services ``~/enable``
+(std_srvs/SetBool), ``~/estop`` and ``~/reset_fault`` (std_srvs/Trigger).
+
+The ``sim`` backend (default, and the only one shipped) integrates the spools
+in simulated time, ``servo_rate`` steps per second, ``1/publish_rate`` of
+simulated time per publish tick; nothing sleeps in the physics. The safety
+logic (limits, hard tension limit, watchdog, e-stop) is the backend-independent
+:class:`~catheter_control.drive.supervisor.DriveSupervisor`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, PointCloud2
+from std_srvs.srv import SetBool, Trigger
+
+from catheter_control.drive.sim import SimDriveBackend
+from catheter_control.drive.supervisor import DriveSupervisor
+from catheter_control.nodes.common import (
+    ACCEPT,
+    COMMAND_QOS,
+    SENSOR_QOS,
+    Diagnostics,
+    ParameterError,
+    declare,
+    declare_catheter,
+    descriptor,
+    point_cloud_message,
+    reject,
+    run,
+)
+from catheter_control.nodes.slack_estimator import displacements_from_joint_state
+from catheter_control.sim.camera import SimulatedCamera
+from catheter_control.sim.catheter import LinearCatheter
+from catheter_control.sim.spool import SpoolParameters
+
+BACKENDS = ("sim",)
+_LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
+
+
+class TendonDrive(Node):
+    """Tendon drive node (architecture.md §4)."""
+
+    def __init__(self, **kwargs) -> None:
+        # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
+        super().__init__("tendon_drive", **kwargs)
+        self.model = declare_catheter(self)
+        n = self.model.n_tendons
+        ro = {"read_only": True}
+        backend = declare(self, "backend", "sim", descriptor(f"drive backend: {' | '.join(BACKENDS)}", **ro))
+        if backend not in BACKENDS:
+            raise ParameterError(f"backend: expected one of {', '.join(BACKENDS)} (no hardware driver is installed), "
+                                 f"got {backend!r}")
+        d = SpoolParameters()
+        spool = {
+            "servo_rate": declare(self, "servo_rate", d.servo_rate, descriptor("PD servo rate [Hz]", **ro,
+                                                                                 floating=(10.0, 1e5))),
+            "spool_radius": declare(self, "spool_radius", d.spool_radius, descriptor("spool radius [m]", **ro)),
+            "rotor_inertia": declare(self, "rotor_inertia", d.rotor_inertia, descriptor(
+                "rotor inertia reflected at the spool [kg m^2]", **ro)),
+            "viscous_friction": declare(self, "viscous_friction", d.viscous_friction, descriptor(
+                "viscous friction [N m s/rad]", **ro)),
+            "torque_limit": declare(self, "torque_limit", d.torque_limit, descriptor("motor torque limit [N m]", **ro)),
+            "encoder_counts_per_rev": declare(self, "encoder_counts_per_rev", d.encoder_counts_per_rev, descriptor(
+                "encoder resolution [counts/rev]", **ro, integer=(1, 1 << 30))),
+            "kp": declare(self, "kp", d.kp, descriptor("PD proportional gain [N m/rad]", floating=(0.0, 1e4))),
+            "kd": declare(self, "kd", d.kd, descriptor("PD derivative gain [N m s/rad]", floating=(0.0, 1e3))),
+        }
+        self.publish_rate = declare(self, "publish_rate", 250.0, descriptor("tendon_states rate [Hz]", **ro,
+                                                                             floating=(1.0, 1e4)))
+        camera_rate = declare(self, "camera_rate", 30.0, descriptor(
+            "vision/points rate of the simulated camera [Hz]; 0 = off", **ro, floating=(0.0, 1e3)))
+        noise = declare(self, "torque_sensor_noise", 0.01, descriptor("torque sensor noise, std [N]", **ro))
+        bias = declare(self, "torque_sensor_bias", 0.0, descriptor("torque sensor bias [N]", **ro))
+        seed = declare(self, "seed", 0, descriptor("seed of the simulated sensor noise", **ro))
+        camera_noise = declare(self, "camera_noise", 0.2e-3, descriptor("simulated camera point noise, std [m]", **ro))
+        limits = {
+            "displacement_lower_limit": declare(self, "displacement_lower_limit", -0.005, descriptor(
+                "lowest commanded tendon displacement [m] (negative = paid out)")),
+            "displacement_upper_limit": declare(self, "displacement_upper_limit", 0.02, descriptor(
+                "highest commanded tendon displacement [m]")),
+            "tension_limit": declare(self, "tension_limit", 30.0, descriptor(
+                "hard tension limit [N]: a measured tension beyond it faults the drive")),
+            "command_timeout": declare(self, "command_timeout", 0.5, descriptor(
+                "no tendon_command for this long [s] -> hold position and report; 0 = no watchdog")),
+        }
+        enable = declare(self, "enable_on_start", True, descriptor("enable the drive at start", **ro))
+        try:
+            self.backend = SimDriveBackend(LinearCatheter(self.model), SpoolParameters(**spool), noise, bias, seed)
+            self.supervisor = DriveSupervisor(self.backend, *self._limit_vectors(limits))
+            self.camera = SimulatedCamera(self.model, noise_std=camera_noise, seed=seed + 1)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+        self.limits = limits
+        self.names = list(self.model.tendon_names)
+        self.status = None
+        self.rejected = 0
+
+        self.states_pub = self.create_publisher(JointState, "tendon_states", SENSOR_QOS)
+        self.points_pub = self.create_publisher(PointCloud2, "vision/points", SENSOR_QOS)
+        self.create_subscription(JointState, "tendon_command", self.on_command, COMMAND_QOS)
+        self.create_service(SetBool, "~/enable", self.on_enable)
+        self.create_service(Trigger, "~/estop", self.on_estop)
+        self.create_service(Trigger, "~/reset_fault", self.on_reset_fault)
+        self.diagnostics = Diagnostics(self)
+        self.add_on_set_parameters_callback(self.on_parameters)
+        if enable:
+            self.supervisor.enable()
+        self.create_timer(1.0 / self.publish_rate, self.on_tick)
+        if camera_rate > 0:
+            self.create_timer(1.0 / camera_rate, self.on_camera)
+
+    # ------------------------------------------------------------- callbacks
+    def on_command(self, msg: JointState) -> None:
+        try:
+            positions = displacements_from_joint_state(msg, self.names)
+            report = self.supervisor.command(positions, self._now())
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"tendon_command refused, set-point kept: {exc}", throttle_duration_sec=1.0)
+            self.diagnostics.set("WARN", f"tendon_command refused: {exc}", {"rejected_commands": self.rejected})
+            return
+        if report.clipped:
+            self.get_logger().warning(f"tendon_command clipped to the displacement limits: {', '.join(report.clipped)}",
+                                      throttle_duration_sec=1.0)
+
+    def on_tick(self) -> None:
+        # Simulated time advances by one publish period per tick (exact, remainder carried).
+        self.backend.advance(1.0 / self.publish_rate)
+        status = self.supervisor.update(self._now())
+        self.status = status
+        drive = status.drive
+        msg = JointState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = self.names
+        msg.position = drive.positions.tolist()
+        msg.velocity = drive.velocities.tolist()
+        msg.effort = drive.tensions.tolist()
+        self.states_pub.publish(msg)
+        values = dict(status.values)
+        values["rejected_commands"] = self.rejected
+        values["simulated_time"] = drive.stamp
+        self.diagnostics.set(_LEVEL_NAMES[int(status.level)], status.message, values)
+
+    def on_camera(self) -> None:
+        xyz, marker = self.camera.points(self.backend.catheter_state().configuration)
+        self.points_pub.publish(point_cloud_message(xyz, marker, "catheter_base", self.get_clock().now().to_msg()))
+
+    def on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        if request.data:
+            response.success = bool(self.supervisor.enable())
+        else:
+            self.supervisor.disable()
+            response.success = True
+        response.message = self.supervisor.message
+        return response
+
+    def on_estop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.supervisor.estop()
+        self.get_logger().error("e-stop: drive disabled, fault latched until ~/reset_fault")
+        response.success, response.message = True, self.supervisor.message
+        return response
+
+    def on_reset_fault(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success = bool(self.supervisor.reset_fault())
+        response.message = self.supervisor.message
+        return response
+
+    def on_parameters(self, parameters):
+        values = {p.name: p.value for p in parameters}
+        gains = {k: values[k] for k in ("kp", "kd") if k in values}
+        limits = {**self.limits, **{k: values[k] for k in self.limits if k in values}}
+        try:
+            if gains:
+                p = self.backend.spool_parameters
+                self.backend.set_servo_gains(gains.get("kp", p.kp), gains.get("kd", p.kd))
+            if limits != self.limits:
+                self.supervisor.set_limits(*self._limit_vectors(limits))
+                self.limits = limits
+        except (ValueError, TypeError) as exc:
+            return reject(str(exc))
+        return ACCEPT
+
+    # --------------------------------------------------------------- helpers
+    def _limit_vectors(self, limits: dict) -> tuple:
+        n = self.model.n_tendons
+        timeout = limits["command_timeout"]
+        return (np.full(n, limits["displacement_lower_limit"]), np.full(n, limits["displacement_upper_limit"]),
+                limits["tension_limit"], math.inf if timeout == 0 else timeout)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+
+def main(args=None) -> int:
+    return run(TendonDrive, "tendon_drive", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

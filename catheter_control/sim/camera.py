@@ -1,0 +1,166 @@
+"""The simulated vision system: a labelled point cloud of the catheter (Camarillo et al. 2009, §IV-A).
+
+The paper's vision system extracts a 3-D point cloud of the catheter and
+distinguishes coloured marker bands at the section transitions. This one
+samples the constant-curvature backbone of a configuration
+(:func:`catheter_control.model.backbone`), puts the points on the catheter's
+outer surface (or on the backbone), adds Gaussian noise and labels every
+point as architecture.md §4 specifies for ``vision/points``:
+
+* ``marker = 0``: catheter body;
+* ``marker = i + 1``: the band at the distal end of section ``i`` (band 1 the
+  proximal-most, band ``m`` the tip). Band ``i + 1`` covers the last
+  ``band_width`` of section ``i``'s arc, i.e. arc lengths
+  ``[s_i - band_width, s_i]`` with ``s_i`` the (deformed) arc length at the end
+  of section ``i``: its *distal edge* is the section transition.
+
+Only the last ``proximal_margin`` of section 0 is in view (the 700 mm shaft is
+not), so band 1 and everything distal to it are visible. Frame: ``catheter_base``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..model import BeamConfigurationModel, backbone
+from ..model._checks import instance, positive_number
+
+
+def _non_negative(name: str, value: object) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name}: expected a finite value >= 0 [m], got {value!r}")
+    return float(value)
+
+
+class SimulatedCamera:
+    """Labelled point clouds of a catheter configuration, as the vision system would see them.
+
+    Points are evenly spaced in arc length along the visible backbone, at a
+    random angle around the circumference (``surface=True``, at the outer
+    radius in the plane normal to the backbone tangent) or on the backbone
+    (``surface=False``), then displaced by isotropic Gaussian noise.
+
+    Parameters
+    ----------
+    model : BeamConfigurationModel
+        The catheter (section lengths, outer radius).
+    outer_radius : float, optional
+        Radius of the surface tube [m]; default ``model.parameters.outer_radius``.
+    points_per_metre : float
+        Points per metre of visible (deformed) backbone arc length [1/m].
+    noise_std : float
+        Standard deviation of the noise on each coordinate [m] (>= 0).
+    band_width : float
+        Width of each marker band along the backbone [m] (> 0).
+    proximal_margin : float
+        Visible length of section 0 proximal to its distal end (band 1) [m] (>= 0).
+    surface : bool
+        Surface points (True) or backbone points (False).
+    seed : int or None
+        Seed of the noise and circumferential-angle generator.
+    """
+
+    def __init__(
+        self,
+        model: BeamConfigurationModel,
+        outer_radius: float | None = None,
+        points_per_metre: float = 10_000.0,
+        noise_std: float = 0.2e-3,
+        band_width: float = 3e-3,
+        proximal_margin: float = 0.03,
+        surface: bool = True,
+        seed: int | None = 0,
+    ) -> None:
+        self.model = instance("model", model, BeamConfigurationModel)
+        radius = model.parameters.outer_radius if outer_radius is None else outer_radius
+        self.outer_radius = positive_number("outer_radius", radius, "m")
+        self.points_per_metre = positive_number("points_per_metre", points_per_metre, "1/m")
+        self.noise_std = _non_negative("noise_std", noise_std)
+        self.band_width = positive_number("band_width", band_width, "m")
+        shortest = min(s.length for s in model.parameters.sections)
+        if self.band_width > shortest:
+            raise ValueError(f"band_width: expected at most the shortest section length {shortest} m, got {band_width}")
+        self.proximal_margin = _non_negative("proximal_margin", proximal_margin)
+        if not isinstance(surface, (bool, np.bool_)):
+            raise ValueError(f"surface: expected a bool, got {surface!r}")
+        self.surface = bool(surface)
+        self._rng = np.random.default_rng(seed)
+        self._lengths = np.array([s.length for s in model.parameters.sections])
+
+    def visible_arc(self, configuration: object) -> tuple[float, float]:
+        """Arc-length interval ``(start, end)`` [m] of the backbone in view for ``configuration``."""
+        q = self.model.check_configuration(configuration).reshape(-1, 3)
+        ends = np.cumsum(self._lengths * (1.0 - q[:, 2]))
+        return max(0.0, float(ends[0]) - self.proximal_margin), float(ends[-1])
+
+    def n_points(self, configuration: object) -> int:
+        """Number of points a cloud of ``configuration`` has: ``round(points_per_metre * visible length)``, >= 1."""
+        start, end = self.visible_arc(configuration)
+        return max(1, int(round(self.points_per_metre * (end - start))))
+
+    def points(self, configuration: object) -> tuple[np.ndarray, np.ndarray]:
+        """A labelled point cloud of ``configuration``.
+
+        Parameters
+        ----------
+        configuration : array_like, shape (3m,)
+            ``[kappa_x, kappa_z, axial_strain]`` per section (e.g. the simulated
+            drive's true ``catheter_state().configuration``).
+
+        Returns
+        -------
+        xyz : ndarray of float32, shape (N, 3)
+            Points in ``catheter_base`` [m], proximal to distal along the backbone.
+        marker : ndarray of float32, shape (N,)
+            0 = body, ``i + 1`` = the band at the distal end of section ``i``.
+
+        Raises
+        ------
+        ValueError
+            On a configuration of the wrong size, NaN/inf or an axial strain >= 1.
+        """
+        shape = backbone(self.model, configuration, points_per_section=1)
+        q = self.model.check_configuration(configuration).reshape(-1, 3)
+        lengths = self._lengths * (1.0 - q[:, 2])
+        ends = np.cumsum(lengths)
+        starts = ends - lengths
+        start = max(0.0, float(ends[0]) - self.proximal_margin)
+        n = max(1, int(round(self.points_per_metre * (ends[-1] - start))))
+        # Cell-centred samples: evenly spaced, never exactly on a transition.
+        s = start + (np.arange(n) + 0.5) * ((ends[-1] - start) / n)
+        section = np.minimum(np.searchsorted(ends, s, side="left"), len(lengths) - 1)
+        local = s - starts[section]
+
+        # Constant-curvature arc in each section's base frame: rotation about
+        # a = (kappa_x, 0, kappa_z)/k by k*local (torsion-free, shape.py).
+        kx = q[section, 0]
+        kz = q[section, 1]
+        k = np.hypot(kx, kz)
+        phi = k * local
+        along = local * np.sinc(phi / np.pi)  # sin(k s)/k
+        half = np.sinc(phi / (2 * np.pi))
+        across = 0.5 * local * local * half * half  # (1 - cos(k s))/k^2
+        p_local = np.column_stack([-kz * across, along, kx * across])
+        R = shape.transition_rotations[section]  # frame at each point's section base, (N, 3, 3)
+        P = shape.transition_points[section]
+        xyz = P + np.einsum("nij,nj->ni", R, p_local)
+
+        if self.surface:
+            angle = self._rng.uniform(0.0, 2 * np.pi, n)
+            v = np.column_stack([np.cos(angle), np.zeros(n), np.sin(angle)])  # normal to y in the base frame
+            safe = np.where(k > 0, k, 1.0)
+            a = np.column_stack([kx / safe, np.zeros(n), kz / safe])  # unit axis (any where straight: phi=0)
+            cos, sin = np.cos(phi)[:, None], np.sin(phi)[:, None]
+            # Rodrigues: rotate v about a by phi -> normal to the tangent at s, in the section's base frame.
+            v_rot = v * cos + np.cross(a, v) * sin + a * np.sum(a * v, axis=1, keepdims=True) * (1.0 - cos)
+            xyz += self.outer_radius * np.einsum("nij,nj->ni", R, v_rot)
+        if self.noise_std > 0:
+            xyz += self._rng.normal(0.0, self.noise_std, xyz.shape)
+
+        marker = np.zeros(n, dtype=np.float32)
+        in_band = s >= ends[section] - self.band_width
+        marker[in_band] = section[in_band] + 1
+        return xyz.astype(np.float32), marker

@@ -1,0 +1,98 @@
+"""Multi-process tests through the console scripts: the launcher, a bad parameter file, clean shutdown."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from catheter_control.model import InverseKinematics
+from catheter_control.sim.spool import SpoolParameters
+from catheter_control.nodes.common import COMMAND_QOS, SENSOR_QOS, configuration_from_message, configuration_message
+
+from conftest import DEFAULT_YAML
+
+BIN = Path(sys.executable).parent
+
+
+def env_for_run() -> dict[str, str]:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    env["ROS_DOMAIN_ID"] = str(10 + (os.getpid() + 7) % 90)  # a domain of this test run, shared with its children
+    return env
+
+
+def test_the_launched_suite_tracks_a_goal_and_stops_cleanly(default_model, fig8_goal, tmp_path):
+    env = env_for_run()
+    sim = subprocess.Popen([str(BIN / "catheter_sim"), "--record", str(tmp_path / "bag")], env=env,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    context = rclpy.Context()
+    os.environ["ROS_DOMAIN_ID"], old = env["ROS_DOMAIN_ID"], os.environ.get("ROS_DOMAIN_ID")
+    try:
+        rclpy.init(context=context)
+        node = rclpy.create_node("suite_probe", namespace="/catheter", context=context)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        goal_pub = node.create_publisher(Float64MultiArray, "configuration_goal", COMMAND_QOS)
+        states, estimates = [], []
+        node.create_subscription(JointState, "tendon_states", states.append, SENSOR_QOS)
+        node.create_subscription(Float64MultiArray, "configuration_estimate", estimates.append, SENSOR_QOS)
+
+        def spin_until(condition, timeout):
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and not condition():
+                executor.spin_once(timeout_sec=0.05)
+            return condition()
+
+        assert spin_until(lambda: goal_pub.get_subscription_count() > 0 and states, 30.0), "suite did not come up"
+        target = InverseKinematics(default_model).solve(fig8_goal)
+        goal_pub.publish(configuration_message(fig8_goal))
+        spool = SpoolParameters()  # the drive's defaults: PD without integrator, y_d - y = r^2 T / kp
+        tolerance = spool.spool_radius**2 * target.predicted.tensions.max() / spool.kp + 2 * spool.count_displacement
+        assert spin_until(lambda: np.abs(np.array(states[-1].position) - target.displacements).max() < tolerance, 10.0)
+        estimates.clear()
+        assert spin_until(lambda: len(estimates) > 5, 5.0)
+        q = configuration_from_message(estimates[-1], 3)
+        # the measured displacements (within the servo's error) give the slack-aware prediction of the command
+        assert q[6] == pytest.approx(target.predicted.configuration[6], rel=0.02)
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    finally:
+        if old is None:
+            os.environ.pop("ROS_DOMAIN_ID", None)
+        else:
+            os.environ["ROS_DOMAIN_ID"] = old
+        os.killpg(sim.pid, signal.SIGINT)
+        out, _ = sim.communicate(timeout=60)
+    assert sim.returncode == 0, out
+    assert "catheter_sim: stopped (configuration_command: 0, slack_estimator: 0, tendon_drive: 0, bag_recorder: 0)" in out
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
+
+
+@pytest.mark.parametrize("node", ["configuration_command", "slack_estimator", "tendon_drive"])
+def test_a_bad_parameter_file_stops_the_node_with_one_message(node, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(DEFAULT_YAML.read_text().replace("tendon_sections: [1, 1, 2, 2]", "tendon_sections: [1, 1, 2, 7]"))
+    proc = subprocess.run([str(BIN / node), "--ros-args", "--params-file", str(bad)], env=env_for_run(),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert f"{node}: error: catheter.tendon_sections[3]" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_a_node_stops_cleanly_on_sigterm():
+    proc = subprocess.Popen([str(BIN / "slack_estimator")], env=env_for_run(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err
