@@ -4,6 +4,7 @@
 #   make demo    run the simulated demo (catheter_demo)
 #   make test    run the test suite (fails if a test fails)
 #   make bench   run the model benchmark
+#   make bench-ros  run the node-suite benchmark (latency, slack_estimator rate, sim real-time factor)
 #   make clean   remove build artefacts (keeps .venv); distclean also removes .venv
 #
 # Every recipe runs with DDS discovery restricted to loopback and a ROS domain
@@ -49,10 +50,10 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test bench clean distclean
+.PHONY: help venv demo test bench bench-ros clean distclean
 
 help:
-	@grep -E '^#   make [a-z]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
+	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
 
 venv: $(INSTALL_STAMP)
 
@@ -85,6 +86,9 @@ test: venv
 
 bench: venv
 	$(VPY) -m catheter_control.bench $(BENCH_ARGS)
+
+bench-ros: venv
+	$(VPY) -m catheter_control.bench_ros $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log $(PKG_BUILD) $(PKG_BUILD_CFG) *.egg-info .hypothesis .pytest_cache

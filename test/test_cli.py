@@ -144,8 +144,26 @@ def test_inconsistent_parameter_file(tmp_path):
     assert "tendon_sections[3]" in proc.stderr and str(bad) in proc.stderr
 
 
-def test_demo_prints_the_fig8_table():
-    out = run("catheter_demo").stdout
-    assert "Fig. 8" in out
-    assert "the unbounded inverse asks to push: tendon_0, tendon_2; slack estimated on: tendon_2 (decoupled)" in out
-    assert "tip decoupled" in out and "tip coupled" in out
+def test_demo_runs_the_papers_experiments_on_the_simulated_suite(tmp_path):
+    """make demo's command: Figs. 8-10 through the node suite, a bag an independent reader opens, PNG plots."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(10 + (os.getpid() + 3) % 90))
+    proc = subprocess.run([str(BIN / "catheter_demo"), "--output", str(tmp_path)], capture_output=True, text=True,
+                          timeout=240, env=env)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = proc.stdout
+    for heading in ("== Fig. 8", "== Fig. 9", "== Fig. 10", "== recorded =="):
+        assert heading in out
+    assert out.count("tip error to the goal") == 3
+    (run,) = list(tmp_path.iterdir())
+    for name in ("fig8.png", "fig9.png", "fig10.png", "report.txt", "logs"):
+        assert (run / name).exists(), name
+    goals = predicted = 0
+    with open(next((run / "bag").glob("*.mcap")), "rb") as f:
+        for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            goals += channel.topic == "/catheter/configuration_goal"
+            predicted += channel.topic == "/catheter/predicted_configuration"
+    # 2 Fig. 8 goals, 1 Fig. 9 goal, 7 roll goals: every goal and every prediction is in the bag
+    assert goals == 10 and predicted == 10

@@ -8,8 +8,9 @@ in ``catheter_base``) at ``camera_rate``. Services ``~/enable``
 (std_srvs/SetBool), ``~/estop`` and ``~/reset_fault`` (std_srvs/Trigger).
 
 The ``sim`` backend (default, and the only one shipped) integrates the spools
-in simulated time, ``servo_rate`` steps per second, ``1/publish_rate`` of
-simulated time per publish tick; nothing sleeps in the physics. The safety
+in simulated time with a fixed step of ``1/servo_rate``; each publish tick
+integrates the time that passed on the node's clock since the last (at most
+``MAX_TICK``), so simulated time keeps up with the clock; nothing sleeps in the physics. The safety
 logic (limits, hard tension limit, watchdog, e-stop) is the backend-independent
 :class:`~catheter_control.drive.supervisor.DriveSupervisor`.
 """
@@ -44,6 +45,8 @@ from catheter_control.sim.catheter import LinearCatheter
 from catheter_control.sim.spool import SpoolParameters
 
 BACKENDS = ("sim",)
+#: Longest stretch of simulated time one tick integrates [s] (after a stall the sim does not race to catch up).
+MAX_TICK = 0.05
 _LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
 
 
@@ -104,6 +107,7 @@ class TendonDrive(Node):
         self.names = list(self.model.tendon_names)
         self.status = None
         self.rejected = 0
+        self._last_tick: float | None = None
 
         self.states_pub = self.create_publisher(JointState, "tendon_states", SENSOR_QOS)
         self.points_pub = self.create_publisher(PointCloud2, "vision/points", SENSOR_QOS)
@@ -134,9 +138,13 @@ class TendonDrive(Node):
                                       throttle_duration_sec=1.0)
 
     def on_tick(self) -> None:
-        # Simulated time advances by one publish period per tick (exact, remainder carried).
-        self.backend.advance(1.0 / self.publish_rate)
-        status = self.supervisor.update(self._now())
+        # Simulated time follows the node's clock in fixed servo steps (the backend carries the
+        # remainder), so a late tick integrates the time that passed; a stall is not caught up on.
+        now = self._now()
+        elapsed = 1.0 / self.publish_rate if self._last_tick is None else now - self._last_tick
+        self._last_tick = now
+        self.backend.advance(min(max(elapsed, 0.0), MAX_TICK))
+        status = self.supervisor.update(now)
         self.status = status
         drive = status.drive
         msg = JointState()
