@@ -107,10 +107,10 @@ def test_ramp_limits_tendon_speed(harness, fig8_goal):
     assert harness.spin_until(lambda: commands and np.allclose(commands[-1].position, target, rtol=0, atol=1e-12),
                               timeout=5.0)
     y = np.array([c.position for c in commands])
-    t = np.array([c.header.stamp.sec + 1e-9 * c.header.stamp.nanosec for c in commands])
-    speed = np.abs(np.diff(y, axis=0)).max(axis=1) / np.maximum(np.diff(t), 1e-9)
+    t_ns = np.array([c.header.stamp.sec * 1_000_000_000 + c.header.stamp.nanosec for c in commands], dtype=np.int64)
+    speed = np.abs(np.diff(y, axis=0)).max(axis=1) / np.maximum(np.diff(t_ns) * 1e-9, 1e-9)
     assert len(commands) > 10  # 7.8 mm at 20 mm/s = 0.39 s at 100 Hz
-    assert speed.max() <= 0.02 * 1.05  # timestamps are taken after the ramp step: allow 5 %
+    assert speed.max() <= 0.02 * (1 + 1e-6)  # stamped with the time each ramp point is for
 
 
 def test_parameters_are_validated_live(harness):
@@ -176,3 +176,21 @@ def test_slack_estimator_refuses_bad_readings(harness, bad, reason):
     assert reason in node.diagnostics.message
     probe.states.publish(joint_state(["tendon_0", "tendon_1", "tendon_2", "tendon_3"], [1e-3] * 4))
     assert harness.spin_until(lambda: slack)  # still running
+
+
+def test_slack_estimator_decimates_to_estimate_rate(harness):
+    """estimate_rate: only the newest reading is solved, at that rate, however fast readings come."""
+    node = harness.add(SlackEstimator(context=harness.context, parameter_overrides=[
+        Parameter("estimate_rate", value=20.0)]))
+    probe = Probe(harness)
+    slack = probe.collect(JointState, "slack", SENSOR_QOS)
+    assert harness.spin_until(lambda: probe.states.get_subscription_count() > 0)
+    names = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
+    start = __import__("time").monotonic()
+    for k in range(100):  # ~500 Hz of readings for 0.2 s
+        probe.states.publish(joint_state(names, [1e-3 + 1e-6 * k] * 4))
+        harness.executor.spin_once(timeout_sec=0.002)
+    harness.spin_for(0.1)
+    elapsed = __import__("time").monotonic() - start
+    assert 1 <= node.solved <= 20.0 * elapsed + 2
+    assert slack[-1].position is not None

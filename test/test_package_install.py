@@ -112,3 +112,16 @@ def test_console_scripts_on_path(script):
     assert exe.is_file(), f'{exe} missing: run `make venv`'
     proc = _run([exe, '--help'], timeout=120, cwd=Path(sys.prefix))
     assert proc.returncode == 0, proc.stdout
+
+
+def test_launch_file_compiles_and_names_the_suite():
+    """No ``launch`` package here (PyPI wheels): check the file parses and starts every node of the launcher."""
+    import ast
+
+    from catheter_control.tools.launcher import NODES
+
+    source = (REPO / 'launch' / 'sim.launch.py').read_text()
+    tree = ast.parse(source)
+    names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+    assert set(NODES) <= names and 'bag_recorder' in names
+    assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description' for n in tree.body)

@@ -38,6 +38,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from catheter_control.nodes.common import Diagnostics
+
 from catheter_control.tools.recorder import STORAGES, BagRecorder, drain
 
 NAME = "bag_recorder"
@@ -95,6 +97,18 @@ class BagRecorderNode(Node):
             text = str(exc)
             prefix = next((p for p in ("storage", "output") if text.startswith(p)), "topics")
             raise ValueError(text if text.startswith(prefix) else f"{prefix}: {text}") from None
+        self.diagnostics = Diagnostics(self)
+        self.create_timer(1.0, self.report)
+
+    def report(self) -> None:
+        """Diagnostics: messages per topic; WARN while a topic has no publisher to record from."""
+        waiting = sorted(set(self.recorder.topics) - self.recorder.subscribed)
+        values = {topic: count for topic, count in self.recorder.counts.items()}
+        values["path"] = self.recorder.path
+        if waiting:
+            self.diagnostics.set("WARN", f"no publisher yet on {len(waiting)} topics: {', '.join(waiting)}", values)
+        else:
+            self.diagnostics.set("OK", f"recording: {self.recorder.total} messages", values)
 
     def _declare(self, name: str, default, description: str):
         try:

@@ -61,7 +61,7 @@ class ConfigurationCommand(Node):
 
         self.names = list(self.model.tendon_names)
         self.command = None  # current commanded displacements [m]
-        self.ramp = None  # (start, target, start time [s], duration [s])
+        self.ramp = None  # (start, target, start time [ns], duration [s])
         self.rejected = 0
         self.command_pub = self.create_publisher(JointState, "tendon_command", COMMAND_QOS)
         self.predicted_pub = self.create_publisher(Float64MultiArray, "predicted_configuration", COMMAND_QOS)
@@ -90,10 +90,9 @@ class ConfigurationCommand(Node):
             self.diagnostics.set("WARN", "goal needs pushing tendons; slack predicted", values)
         else:
             self.diagnostics.set("OK", "goal commanded", values)
-        now = self._now()
         if self.max_speed > 0.0 and self.command is not None:
             duration = float(np.abs(solution.displacements - self.command).max()) / self.max_speed
-            self.ramp = (self.command.copy(), solution.displacements, now, duration)
+            self.ramp = (self.command.copy(), solution.displacements, self.get_clock().now().nanoseconds, duration)
             self.on_timer()
         else:
             self.ramp = None
@@ -103,13 +102,15 @@ class ConfigurationCommand(Node):
     def on_timer(self) -> None:
         if self.command is None:
             return
+        stamp = self.get_clock().now()
         if self.ramp is not None:
             start, target, t0, duration = self.ramp
-            fraction = 1.0 if duration <= 0 else min(1.0, (self._now() - t0) / duration)
+            # integer nanoseconds: float seconds since the epoch resolve only ~0.4 us
+            fraction = 1.0 if duration <= 0 else min(1.0, (stamp.nanoseconds - t0) * 1e-9 / duration)
             self.command = start + fraction * (target - start)
             if fraction >= 1.0:
                 self.ramp = None
-        self._publish_command(None)
+        self._publish_command(None, stamp)
 
     def on_parameters(self, parameters):
         values = {p.name: p.value for p in parameters}
@@ -141,19 +142,17 @@ class ConfigurationCommand(Node):
             i = int(np.argmax(np.abs(q[:, 2])))
             raise ValueError(f"section {i}: |axial strain| = {abs(q[i, 2]):.4g} beyond axial_strain_limit {self.strain_limit:g}")
 
-    def _publish_command(self, tensions: np.ndarray | None) -> None:
+    def _publish_command(self, tensions: np.ndarray | None, stamp=None) -> None:
+        """Publish the current command, stamped with the time it is the command for."""
         if tensions is None:
             tensions = self.solver.solve(self.command).tensions
         msg = JointState()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = (stamp or self.get_clock().now()).to_msg()
         msg.name = self.names
         msg.position = self.command.tolist()
         # JointState leaves effort empty when it is unknown (slack model did not converge)
         msg.effort = tensions.tolist() if np.isfinite(tensions).all() else []
         self.command_pub.publish(msg)
-
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
 
 
 def main(args=None) -> int:
