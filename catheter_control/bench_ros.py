@@ -93,7 +93,9 @@ class Settings:
     rates : tuple of float
         tendon_states rates tried [Hz], increasing.
     rate_duration : float
-        Seconds of readings per rate and target [s].
+        Seconds of readings per window [s].
+    windows : int
+        Windows per rate and path (node and baseline alternate).
     sim_seconds : float
         Simulated seconds of each simulator loop [s].
     """
@@ -102,11 +104,12 @@ class Settings:
     warmup: int = 50
     latency_rate: float = 100.0
     rates: tuple[float, ...] = (250.0, 500.0, 1000.0, 2000.0, 4000.0)
-    rate_duration: float = 2.0
+    rate_duration: float = 1.0
+    windows: int = 3
     sim_seconds: float = 10.0
 
 
-QUICK = Settings(samples=100, warmup=20, rates=(250.0, 1000.0), rate_duration=1.0, sim_seconds=2.0)
+QUICK = Settings(samples=100, warmup=20, rates=(250.0, 1000.0), rate_duration=0.5, windows=2, sim_seconds=2.0)
 
 
 def bench_environment(base: dict[str, str] | None = None) -> dict[str, str]:
@@ -309,6 +312,18 @@ class LatencyTarget:
 
 
 @dataclass
+class StreamTarget:
+    """One tendon_states -> slack path under test."""
+
+    label: str
+    namespace: str
+    pid: int
+    received: list = field(default_factory=list)
+    publisher: object = None
+    subscription: object = None
+
+
+@dataclass
 class RateResult:
     """One stream of readings at one rate."""
 
@@ -319,6 +334,7 @@ class RateResult:
     first_p50: float
     last_p50: float
     cpu_us: float  # CPU time of the node's process per reading [µs]
+    delivered_median: float = math.nan  # over the windows at this rate, when several were run
 
     @property
     def growing(self) -> bool:
@@ -439,64 +455,78 @@ class Harness:
             self.node.destroy_publisher(t.publisher)
 
     # --------------------------------------------------------- rate streams
-    def stream(self, namespace: str, pid: int, readings: list[list[float]], names: list[str], rate: float,
-               duration: float, run_id: str) -> RateResult:
-        """Publish ``readings`` on ``namespace/tendon_states`` at ``rate`` for ``duration``; count ``slack``.
+    def open_stream(self, target: StreamTarget, names: list[str], first: list[float], children: Children) -> None:
+        """Create ``target``'s publisher and reader; send readings at 100 Hz until replies come back.
 
-        ``pid`` is the process serving ``namespace``, whose CPU time per reading is reported.
+        The warm-up covers discovery of the best-effort path and the node's
+        first OSQP set-up; the same publisher and reader serve every window.
         """
         from sensor_msgs.msg import JointState
 
         from catheter_control.nodes.common import SENSOR_QOS
 
-        received: list[tuple[int, str]] = []
-        pub = self.node.create_publisher(JointState, f"{namespace}/tendon_states", SENSOR_QOS)
-        sub = self.node.create_subscription(JointState, f"{namespace}/slack",
-                                            lambda m: received.append((time.perf_counter_ns(), m.header.frame_id)),
-                                            harness_qos(SENSOR_QOS))
-        try:
-            msg = JointState()
-            msg.name = names
-            # Warm-up at 100 Hz until replies come back: discovery of the best-effort path, first OSQP set-up.
-            deadline = time.monotonic() + 15.0
-            while not received and time.monotonic() < deadline:
-                msg.header.frame_id = "warmup"
-                msg.position = readings[0]
-                pub.publish(msg)
-                self.spin_for(0.01)
-            if not received:
-                raise RuntimeError(f"{namespace}: no slack message within 15 s of tendon_states")
-            self.spin_for(0.2)
-            received.clear()
+        target.publisher = self.node.create_publisher(JointState, f"{target.namespace}/tendon_states", SENSOR_QOS)
+        box = target.received
+        target.subscription = self.node.create_subscription(
+            JointState, f"{target.namespace}/slack", lambda m: box.append((time.perf_counter_ns(), m.header.frame_id)),
+            harness_qos(SENSOR_QOS))
+        msg = JointState()
+        msg.name = names
+        msg.header.frame_id = "warmup"
+        msg.position = first
+        deadline = time.monotonic() + 30.0
+        while len(box) < 10 and time.monotonic() < deadline:
+            children.check()
+            target.publisher.publish(msg)
+            self.spin_for(0.01)
+        if len(box) < 10:
+            raise RuntimeError(f"{target.namespace}: no slack messages within 30 s of tendon_states")
+        self.spin_for(0.1)
 
-            count = max(4, int(rate * duration))
-            period = _NS / rate
-            sent = np.zeros(count, dtype=np.int64)
-            spin = self.executor.spin_once
-            m = len(readings)
-            cpu = cpu_seconds(pid)
-            with no_gc():
-                t0 = time.perf_counter_ns() + 10_000_000
-                i = 0
-                while i < count:
-                    now = time.perf_counter_ns()
-                    due = t0 + int(i * period)
-                    if now < due:
-                        spin(timeout_sec=(due - now) / _NS)
-                        continue
-                    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, _NS)
-                    msg.header.frame_id = f"{run_id}:{i}"
-                    msg.position = readings[i % m]
-                    pub.publish(msg)
-                    sent[i] = now
-                    i += 1
-                    if now - due > period:
-                        spin(timeout_sec=0.0)  # behind: take a reply between sends rather than burst
-                self.spin_for(0.3)
-            cpu = cpu_seconds(pid) - cpu
-        finally:
-            self.node.destroy_subscription(sub)
-            self.node.destroy_publisher(pub)
+    def close_stream(self, target: StreamTarget) -> None:
+        self.node.destroy_subscription(target.subscription)
+        self.node.destroy_publisher(target.publisher)
+
+    def stream(self, target: StreamTarget, readings: list[list[float]], names: list[str], rate: float,
+               duration: float, run_id: str) -> RateResult:
+        """One window: ``readings`` to ``target`` at ``rate`` for ``duration`` [s]; count and time ``slack``.
+
+        Time-based pacing in a tight loop (spin_once until the next send is
+        due); each reading carries its index in ``header.frame_id``, which the
+        nodes copy to their reply.
+        """
+        from sensor_msgs.msg import JointState
+
+        received = target.received
+        received.clear()
+        msg = JointState()
+        msg.name = names
+        count = max(4, int(rate * duration))
+        period = _NS / rate
+        sent = np.zeros(count, dtype=np.int64)
+        spin = self.executor.spin_once
+        publish = target.publisher.publish
+        m = len(readings)
+        cpu = cpu_seconds(target.pid)
+        with no_gc():
+            t0 = time.perf_counter_ns() + 5_000_000
+            i = 0
+            while i < count:
+                now = time.perf_counter_ns()
+                due = t0 + int(i * period)
+                if now < due:
+                    spin(timeout_sec=(due - now) / _NS)
+                    continue
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, _NS)
+                msg.header.frame_id = f"{run_id}:{i}"
+                msg.position = readings[i % m]
+                publish(msg)
+                sent[i] = now
+                i += 1
+                if now - due > period:
+                    spin(timeout_sec=0.0)  # behind: take a reply between sends rather than burst
+            self.spin_for(0.15)  # the last replies; later ones carry this run_id and are ignored by the next
+        cpu = cpu_seconds(target.pid) - cpu
 
         prefix = f"{run_id}:"
         arrival = np.full(count, -1, dtype=np.int64)
@@ -562,16 +592,35 @@ def stream_readings(model, count: int = 1000) -> list[list[float]]:
 
 
 def measure_rates(harness: Harness, children: Children, model, settings: Settings) -> dict[str, list[RateResult]]:
+    """Per rate, ``settings.windows`` windows per path, node and baseline alternating; the best window each.
+
+    Best, not mean: on a shared machine a window is only ever made worse by
+    the neighbours, and the question is what the node can carry. The median
+    delivered fraction is kept beside it.
+    """
     readings = stream_readings(model)
     names = list(model.tendon_names)
-    results: dict[str, list[RateResult]] = {"bare rclpy echo": [], "slack_estimator": []}
-    for r, rate in enumerate(settings.rates):
-        # Back to back at each rate, baseline first: the two see the same minute of the machine.
-        for label, ns, child in (("bare rclpy echo", ECHO_NS, "bench_echo"),
-                                 ("slack_estimator", ESTIMATOR_NS, "slack_estimator")):
-            children.check()
-            results[label].append(harness.stream(ns, children.pid(child), readings, names, rate,
-                                                 settings.rate_duration, f"{r}{label[0]}"))
+    targets = [StreamTarget("bare rclpy echo", ECHO_NS, children.pid("bench_echo")),
+               StreamTarget("slack_estimator", ESTIMATOR_NS, children.pid("slack_estimator"))]
+    results: dict[str, list[RateResult]] = {t.label: [] for t in targets}
+    try:
+        for t in targets:
+            harness.open_stream(t, names, readings[0], children)
+        for r, rate in enumerate(settings.rates):
+            windows: dict[str, list[RateResult]] = {t.label: [] for t in targets}
+            for w in range(settings.windows):
+                for t in targets:
+                    children.check()
+                    windows[t.label].append(harness.stream(t, readings, names, rate, settings.rate_duration,
+                                                           f"{r}.{w}.{t.label[0]}"))
+            for label, runs in windows.items():
+                best = max(runs, key=lambda x: (x.sustained, x.delivered, -x.latency["p99"]))
+                best.delivered_median = float(np.median([x.delivered for x in runs]))
+                results[label].append(best)
+    finally:
+        for t in targets:
+            if t.publisher is not None:
+                harness.close_stream(t)
     return results
 
 
@@ -731,26 +780,29 @@ def highest_sustained(rows: list[RateResult]) -> float:
 
 
 def report_rates(results: dict[str, list[RateResult]], settings: Settings) -> dict[str, float]:
-    print(f"\n== tendon_states -> slack: sustained rate ({settings.rate_duration:g} s per rate; "
-          f"sustained = >= 99 % delivered and last-quarter p50 <= 2 x first-quarter p50 + 0.5 ms) ==")
-    row = "  {:<16}{:>8}{:>9}{:>11}{:>8}{:>8}{:>8}{:>8}{:>9}  {}"
-    print(row.format("node", "rate Hz", "offered", "delivered", "p50 µs", "p99 µs", "q1 p50", "q4 p50", "CPU µs",
-                     ""))
+    print(f"\n== tendon_states -> slack: sustained rate (best of {settings.windows} windows of "
+          f"{settings.rate_duration:g} s per rate and path; sustained = >= 99 % delivered and "
+          f"last-quarter p50 <= 2 x first-quarter p50 + 0.5 ms) ==")
+    row = "  {:<16}{:>8}{:>9}{:>11}{:>8}{:>8}{:>8}{:>8}{:>8}{:>8}  {}"
+    print(row.format("node", "rate Hz", "offered", "delivered", "median", "p50 µs", "p99 µs", "q1 p50", "q4 p50",
+                     "CPU µs", ""))
     best = {}
     for rows in zip(*results.values()):
         for label, r in zip(results, rows):
+            verdict = "sustained" if r.sustained else ("latency growing" if r.growing else "dropping")
             print(row.format(label, _fmt(r.rate), _fmt(r.offered), f"{100 * r.delivered:.1f} %",
-                             _fmt(r.latency["p50"]), _fmt(r.latency["p99"]), _fmt(r.first_p50), _fmt(r.last_p50),
-                             _fmt(r.cpu_us), "sustained" if r.sustained else ("latency growing" if r.growing else "dropping")))
+                             f"{100 * r.delivered_median:.1f}", _fmt(r.latency["p50"]), _fmt(r.latency["p99"]),
+                             _fmt(r.first_p50), _fmt(r.last_p50), _fmt(r.cpu_us), verdict))
     for label, rows in results.items():
         best[label] = highest_sustained(rows)
     print("  highest sustained rate (every rate up to it sustained): "
           + ", ".join(f"{label} {_fmt(v)} Hz" for label, v in best.items()))
-    print("  CPU µs = CPU time of the node's process per reading (/proc); q1/q4 p50 = first/last quarter")
+    print("  median = median delivered % over the windows; q1/q4 p50 = first/last quarter of the window; "
+          "CPU µs = CPU time of the node's process per reading (/proc)")
     return best
 
 
-def report_inprocess(f: dict[str, float]) -> None:
+def report_inprocess(f: dict[str, float], latency: dict[str, dict], settings: Settings) -> None:
     print("\n== where the time goes: node callbacks called in-process (no DDS, no executor) ==")
     row = "  {:<62}{:>10}   {}"
     print(row.format("call", "µs/call", "beside"))
@@ -758,8 +810,12 @@ def report_inprocess(f: dict[str, float]) -> None:
     print(row.format("  ... + slack-aware prediction (SlackSolver)", _fmt(f["ik_predicted"], 1), ""))
     print(row.format("configuration_command.on_goal (IK, 2 messages, diagnostics)", _fmt(f["on_goal"], 1),
                      f"echo.on_goal {_fmt(f['echo_on_goal'], 1)} µs"))
+    # The running node's cost of a re-publish tick: CPU per goal period at command_rate 100 Hz minus 1 Hz.
+    fast, slow = (latency[k]["cpu_us"] for k in list(latency)[1:3])
+    ticks = 100.0 / settings.latency_rate
     print(row.format("configuration_command.on_timer (re-publish)", _fmt(f["on_timer"], 1),
-                     f"x 100 Hz = {f['on_timer'] * 100 / 1e4:.1f} % of a core"))
+                     f"x 100 Hz = {f['on_timer'] / 100:.1f} % of a core in-process; as a process "
+                     f"~{(fast - slow) / ticks:.0f} µs CPU per tick = {(fast - slow) / ticks / 100:.1f} %"))
     print(row.format("slack_estimator.on_states (SlackSolver, 2 messages)", _fmt(f["on_states"], 1),
                      f"echo.on_states {_fmt(f['echo_on_states'], 1)} µs; "
                      f"ceiling {1e6 / f['on_states']:.0f} Hz before executor and DDS"))
@@ -848,7 +904,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             harness.close()
     # With no node running: the machine is as quiet as it gets for the in-process figures.
     inprocess = _inprocess_with_rclpy(model, settings)
-    report_inprocess(inprocess)
+    report_inprocess(inprocess, latency, settings)
     sim = measure_sim(model, settings)
     report_sim(sim, settings)
     report_targets(ratio, best, sim["rtf"])

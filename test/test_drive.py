@@ -328,3 +328,25 @@ def test_supervisor_validates_its_parameters(backend):
         DriveSupervisor(backend, -np.ones(n), np.ones(n), 5.0, -1.0)
     with pytest.raises(ValueError, match="backend"):
         DriveSupervisor("backend", -np.ones(n), np.ones(n), 5.0, 0.5)
+
+
+def test_setpoints_slew_at_max_speed_and_follow_tightened_limits(backend):
+    n = backend.n_tendons
+    sup = DriveSupervisor(backend, np.full(n, -3e-3), np.full(n, 3e-3), 5.0, 10.0, max_speed=0.01)
+    assert sup.enable()
+    start = sup.setpoints.copy()
+    sup.update(0.0)
+    sup.command(np.full(n, 2e-3), 0.0)
+    assert sup.setpoints == pytest.approx(start)  # nothing moves before time passes
+    for k in range(1, 11):  # 10 ms ticks: at most 0.1 mm per tick
+        backend.advance(0.01)
+        sup.update(0.01 * k)
+        assert np.abs(sup.setpoints - start).max() <= 0.01 * 0.01 * k + 1e-15
+    for k in range(11, 40):
+        backend.advance(0.01)
+        sup.update(0.01 * k)
+    assert sup.setpoints == pytest.approx(np.full(n, 2e-3))
+    sup.set_limits(np.full(n, -3e-3), np.full(n, 1e-3), 5.0, 10.0)
+    assert sup.target == pytest.approx(np.full(n, 1e-3))  # the target is clipped at once, the set-points slew there
+    with pytest.raises(ValueError, match="max_speed"):
+        sup.set_max_speed(-1.0)

@@ -75,14 +75,15 @@ def test_commands_beyond_limits_are_clipped_and_bad_ones_refused(harness):
     probe = Client(harness)
     assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
     probe.send(NAMES, [0.0, 0.0, 0.0, 0.5])  # 0.5 m: far beyond the 0.02 m upper limit
-    assert harness.spin_until(lambda: node.supervisor.setpoints[3] > 0)
-    assert node.supervisor.setpoints[3] == pytest.approx(0.02)
+    assert harness.spin_until(lambda: node.supervisor.target[3] > 0)
+    assert node.supervisor.target[3] == pytest.approx(0.02)
+    assert node.supervisor.setpoints.max() <= 0.02
     probe.send(NAMES[:3], [0.0, 0.0, 0.0])
     assert harness.spin_until(lambda: node.rejected == 1)
     assert "missing tendons tendon_3" in node.diagnostics.message
     probe.send(NAMES, [0.0, float("inf"), 0.0, 0.0])
     assert harness.spin_until(lambda: node.rejected == 2)
-    assert node.supervisor.setpoints[3] == pytest.approx(0.02)  # last good kept
+    assert node.supervisor.target[3] == pytest.approx(0.02)  # last good kept
     assert harness.spin_until(lambda: len(probe.states) > 5)  # still running
 
 
@@ -112,6 +113,15 @@ def test_tension_beyond_the_hard_limit_faults_and_holds(harness, default_model):
     probe.send(NAMES, [0.0, 0.0, 0.0, 0.01])
     harness.spin_for(0.2)
     assert node.supervisor.setpoints == pytest.approx(held)  # commands do not move a faulted drive
+    # reset is refused while a tendon is over the limit (lowered, so the held tension, ~2 N, is clearly over);
+    # disabling lets it relax, then reset works
+    assert node.set_parameters([Parameter("tension_limit", value=1.0)])[0].successful
+    response = probe.call(Trigger, "reset_fault", Trigger.Request())
+    assert not response.success and "reset refused" in response.message
+    assert probe.call(SetBool, "enable", SetBool.Request(data=False)).success
+    assert harness.spin_until(lambda: node.status.drive.tensions.max() < 1.0, timeout=5.0)
+    assert probe.call(Trigger, "reset_fault", Trigger.Request()).success
+    assert node.supervisor.mode.name == "DISABLED"
 
 
 def test_watchdog_holds_after_command_timeout(harness):
@@ -121,6 +131,8 @@ def test_watchdog_holds_after_command_timeout(harness):
     probe.send(NAMES, [1e-3] * 4)
     assert harness.spin_until(lambda: node.status is not None and node.status.stale_command, timeout=3.0)
     assert node.diagnostics.level == "WARN"
+    # hold: the drive now goes where it was measured when the watchdog fired, not to the stale command
+    assert node.supervisor.target == pytest.approx(node.status.drive.positions, abs=1e-12)
 
 
 def test_live_parameters_are_validated(harness):
@@ -132,6 +144,16 @@ def test_live_parameters_are_validated(harness):
     assert node.set_parameters([Parameter("tension_limit", value=10.0)])[0].successful
     assert node.supervisor.tension_limit == 10.0
     assert not node.set_parameters([Parameter("servo_rate", value=500.0)])[0].successful  # read-only
+    # an unstable discrete servo is refused, and a refused set changes nothing at all
+    result = node.set_parameters([Parameter("kp", value=100.0)])[0]
+    assert not result.successful and "stable discrete servo" in result.reason
+    result = node.set_parameters_atomically([Parameter("kp", value=3.0), Parameter("displacement_lower_limit", value=0.05)])
+    assert not result.successful and node.backend.spool_parameters.kp == 2.0
+    # tightening a limit applies to where the drive is going at once
+    assert node.set_parameters([Parameter("displacement_upper_limit", value=0.002)])[0].successful
+    assert node.supervisor.target.max() <= 0.002
+    assert node.set_parameters([Parameter("publish_rate", value=100.0)])[0].successful
+    assert node.tick_timer.timer_period_ns == 10_000_000
 
 
 def test_simulated_camera_publishes_marked_points(harness):
@@ -154,3 +176,18 @@ def test_unknown_backend_stops_the_node(harness):
 
     with pytest.raises(ParameterError, match="backend: expected one of sim"):
         TendonDrive(context=harness.context, parameter_overrides=[Parameter("backend", value="ethercat")])
+
+
+def test_setpoints_slew_after_enable(harness):
+    """A commander's current command after (re-)enable is reached at max_setpoint_speed, not in one step."""
+    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+        Parameter("max_setpoint_speed", value=0.01)]))
+    probe = Client(harness)
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    start = node.supervisor.setpoints.copy()
+    t0 = node.get_clock().now().nanoseconds * 1e-9
+    probe.send(NAMES, [0.008] * 4)
+    harness.spin_for(0.2)
+    elapsed = node.get_clock().now().nanoseconds * 1e-9 - t0
+    moved = np.abs(node.supervisor.setpoints - start).max()
+    assert 0 < moved <= 0.01 * elapsed + 1e-9

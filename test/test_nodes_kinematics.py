@@ -123,7 +123,9 @@ def test_parameters_are_validated_live(harness):
     assert not result.successful
     assert node.set_parameters([Parameter("weights", value=[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])])[0].successful
     assert node.ik.weights.tolist() == [0, 0, 0, 1, 1, 1, 1, 1, 1]
-    assert not node.set_parameters([Parameter("command_rate", value=5.0)])[0].successful  # read-only
+    assert node.set_parameters([Parameter("command_rate", value=5.0)])[0].successful  # rates are live
+    assert node.timer.timer_period_ns == 200_000_000
+    assert not node.set_parameters([Parameter("command_rate", value=0.0)])[0].successful
 
 
 def test_a_partial_catheter_is_refused(harness):
@@ -188,9 +190,37 @@ def test_slack_estimator_decimates_to_estimate_rate(harness):
     names = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
     start = __import__("time").monotonic()
     for k in range(100):  # ~500 Hz of readings for 0.2 s
-        probe.states.publish(joint_state(names, [1e-3 + 1e-6 * k] * 4))
+        reading = joint_state(names, [1e-3 + 1e-6 * k] * 4)
+        reading.header.stamp.sec, reading.header.stamp.nanosec = 1, k
+        last_stamp = reading.header.stamp
+        probe.states.publish(reading)
         harness.executor.spin_once(timeout_sec=0.002)
     harness.spin_for(0.1)
     elapsed = __import__("time").monotonic() - start
     assert 1 <= node.solved <= 20.0 * elapsed + 2
-    assert slack[-1].position is not None
+    # the newest reading is the one solved: the slack message carries its header
+    assert slack and slack[-1].header.stamp == last_stamp
+
+
+def test_the_first_goal_ramps_from_the_measured_position(harness, fig8_goal):
+    """max_tendon_speed also bounds the first goal: the ramp starts where tendon_states says the spools are."""
+    node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
+        Parameter("max_tendon_speed", value=0.02)]))
+    probe = Probe(harness)
+    commands = probe.collect(JointState, "tendon_command", COMMAND_QOS)
+    assert harness.spin_until(lambda: probe.goal.get_subscription_count() > 0 and
+                              probe.states.get_subscription_count() > 0)
+    home = [0.001, 0.0, 0.002, 0.0]
+    probe.states.publish(joint_state(["tendon_0", "tendon_1", "tendon_2", "tendon_3"], home))
+    assert harness.spin_until(lambda: node.measured is not None)
+    probe.goal.publish(goal_message(fig8_goal))
+    assert harness.spin_until(lambda: commands)
+    target = InverseKinematics(node.model).solve(fig8_goal).displacements
+    first = np.array(commands[0].position)
+    assert np.abs(first - home).max() < 0.02 * 0.05  # within one 50 ms of ramp of the measured position
+    assert harness.spin_until(lambda: np.allclose(commands[-1].position, target, rtol=0, atol=1e-12), timeout=5.0)
+    # all tendons arrive together: the ramp is a straight line in displacement space
+    y = np.array([c.position for c in commands])
+    direction = (target - home) / np.linalg.norm(target - home)
+    offsets = (y - home) - np.outer((y - home) @ direction, direction)
+    assert np.abs(offsets).max() < 1e-12

@@ -88,11 +88,36 @@ def test_a_bad_parameter_file_stops_the_node_with_one_message(node, tmp_path):
     assert "Traceback" not in proc.stderr
 
 
-def test_a_node_stops_cleanly_on_sigterm():
-    proc = subprocess.Popen([str(BIN / "slack_estimator")], env=env_for_run(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)
-    proc.send_signal(signal.SIGTERM)
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_node_stops_cleanly_on_a_signal(sig):
+    env = env_for_run()
+    proc = subprocess.Popen([str(BIN / "slack_estimator"), "--ros-args", "-r", "__ns:=/signal_test"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # signal it once it is up (it publishes /diagnostics), not after a guessed sleep
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+    try:
+        probe = rclpy.create_node("signal_probe", context=context)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and "slack_estimator" not in probe.get_node_names():
+            time.sleep(0.1)
+        assert "slack_estimator" in probe.get_node_names()
+        probe.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
+    proc.send_signal(sig)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("text, name", [("/**: {ros__parameters: [", "malformed.yaml"), (None, "missing.yaml")])
+def test_an_unreadable_parameter_file_is_one_message(tmp_path, text, name):
+    path = tmp_path / name
+    if text is not None:
+        path.write_text(text)
+    proc = subprocess.run([str(BIN / "tendon_drive"), "--ros-args", "--params-file", str(path)], env=env_for_run(),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    # rcl logs its own "[ERROR] ... Failed to parse global arguments" first; ours is the one line after
+    assert proc.stderr.strip().splitlines()[-1].startswith("tendon_drive: error:") and "Traceback" not in proc.stderr

@@ -170,6 +170,8 @@ class DriveSupervisor:
         Displacement limits [m] per tendon, ``lower < upper``.
     tension_limit : float
         Hard tension limit [N] (> 0); exceeding it on any tendon faults.
+    max_speed : float
+        Largest set-point speed [m/s]; ``inf`` (default) applies a command at once.
     command_timeout : float
         Watchdog timeout [s] (> 0; ``math.inf`` disables the watchdog).
     slack_tension : float
@@ -186,11 +188,15 @@ class DriveSupervisor:
         command_timeout: float,
         *,
         slack_tension: float = 0.05,
+        max_speed: float = math.inf,
     ) -> None:
         self.backend = instance("backend", backend, TendonDriveBackend)
         self.tendon_names = tuple(backend.tendon_names)
+        self._target: np.ndarray | None = None
         self.set_limits(lower_limits, upper_limits, tension_limit, command_timeout)
         self.slack_tension = positive_number("slack_tension", slack_tension, "N")
+        self.set_max_speed(max_speed)
+        self._last_update: float | None = None
 
         self._mode = DriveMode.DISABLED
         self._fault_reason = ""
@@ -202,6 +208,7 @@ class DriveSupervisor:
         backend.disable()
         self._last = backend.read()
         self._setpoints = self._last.positions.copy()
+        self._target = self._setpoints.copy()
 
     # ------------------------------------------------------------ queries
     @property
@@ -218,6 +225,12 @@ class DriveSupervisor:
     def setpoints(self) -> np.ndarray:
         """Set-points last written to the backend [m]."""
         return self._setpoints.copy()
+
+    @property
+    def target(self) -> np.ndarray:
+        """Set-points the drive is moving to [m]: the last command, clipped (the set-points follow at
+        ``max_speed``)."""
+        return self._target.copy()
 
     @property
     def message(self) -> str:
@@ -305,6 +318,16 @@ class DriveSupervisor:
         self.lower_limits, self.upper_limits = lower, upper
         self.tension_limit = tension
         self.command_timeout = float(command_timeout)
+        if self._target is not None:  # a tightened limit applies to where the drive is going, now
+            self._target = np.clip(self._target, lower, upper)
+
+    def set_max_speed(self, max_speed: float) -> None:
+        """Largest set-point speed [m/s] (``inf``: a command applies at once).
+
+        Bounds every set-point change, including the step from the held
+        position to a commander's current command after enable or reset.
+        """
+        self.max_speed = positive_number("max_speed", max_speed, "m/s") if max_speed != math.inf else math.inf
 
     def command(self, positions: object, now: float) -> CommandReport:
         """Commanded tendon displacements [m] at time ``now`` [s] (the node's clock).
@@ -327,7 +350,9 @@ class DriveSupervisor:
         if self._mode is not DriveMode.ENABLED:
             reason = (f"fault {self._fault_reason} latched" if self._mode is DriveMode.FAULT else "motors disabled")
             return CommandReport(False, requested, setpoints, clipped, reason)
-        self._hold(setpoints)
+        self._target = setpoints
+        if self.max_speed == math.inf:
+            self._write(setpoints)
         self._last_command_time = now
         self._stale = False
         return CommandReport(True, requested, setpoints, clipped)
@@ -353,6 +378,11 @@ class DriveSupervisor:
                 and now - self._last_command_time > self.command_timeout):
             self._stale = True
             self._hold(state.positions)
+        if self._mode is DriveMode.ENABLED and self._last_update is not None and self.max_speed != math.inf:
+            step = self.max_speed * max(now - self._last_update, 0.0)
+            if not np.array_equal(self._target, self._setpoints):
+                self._write(self._setpoints + np.clip(self._target - self._setpoints, -step, step))
+        self._last_update = now
         return self._status(state, over, now)
 
     # ------------------------------------------------------------ helpers
@@ -363,6 +393,11 @@ class DriveSupervisor:
         self._stale = False
 
     def _hold(self, positions: np.ndarray) -> None:
+        """Stop where ``positions`` are: target and set-points both."""
+        self._write(positions)
+        self._target = self._setpoints.copy()
+
+    def _write(self, positions: np.ndarray) -> None:
         self._setpoints = np.array(positions, dtype=float)
         self.backend.write_setpoints(self._setpoints)
 

@@ -17,7 +17,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from sensor_msgs.msg import PointCloud2, PointField
+from sensor_msgs.msg import JointState, PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from catheter_control.model import (
@@ -32,6 +32,11 @@ from catheter_control.model import (
 COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: architecture.md §4: measured streams use the sensor-data profile (best effort).
 SENSOR_QOS = qos_profile_sensor_data
+#: A high-rate sensor subscription: best effort like SENSOR_QOS, deeper than its 5 so that a few
+#: milliseconds of descheduling on a loaded machine drop nothing at 1 kHz (depth bounds the queue).
+SENSOR_STREAM_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
+                               durability=qos_profile_sensor_data.durability,
+                               history=qos_profile_sensor_data.history)
 
 CONFIGURATION_LABELS = ("section", "kappa_x,kappa_z,axial_strain")
 
@@ -176,6 +181,20 @@ def configuration_from_message(msg: Float64MultiArray, n_sections: int) -> np.nd
     return data
 
 
+def displacements_from_joint_state(msg: JointState, names: list[str]) -> np.ndarray:
+    """Positions of ``names`` from ``msg`` in model order; ValueError on missing names, sizes or NaN."""
+    if len(msg.position) != len(msg.name):
+        raise ValueError(f"tendon_states: {len(msg.name)} names but {len(msg.position)} positions")
+    index = {n: i for i, n in enumerate(msg.name)}
+    missing = [n for n in names if n not in index]
+    if missing:
+        raise ValueError(f"tendon_states: missing tendons {', '.join(missing)}; expected {', '.join(names)}")
+    y = np.array([msg.position[index[n]] for n in names], dtype=float)
+    if not np.isfinite(y).all():
+        raise ValueError(f"tendon_states: non-finite positions {y.tolist()}")
+    return y
+
+
 #: PointCloud2 layout of vision/points (architecture.md §4): x, y, z, marker, all float32.
 POINT_FIELDS = ("x", "y", "z", "marker")
 _POINT_DTYPE = np.dtype([(name, "<f4") for name in POINT_FIELDS])
@@ -261,7 +280,11 @@ def run(make_node: Callable[[], Node], name: str, args: Iterable[str] | None = N
     which ends the spin with ``ExternalShutdownException``. A
     :class:`ParameterError` at start prints one message naming ``name`` and returns 2.
     """
-    rclpy.init(args=args)  # returns None in this rclpy: no ``with``
+    try:
+        rclpy.init(args=args)  # returns None in this rclpy: no ``with``
+    except Exception as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return 2
     node = None
     try:
         node = make_node()

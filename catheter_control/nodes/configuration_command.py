@@ -22,6 +22,7 @@ from catheter_control.model import METHODS, InverseKinematics, SlackSolver, defa
 from catheter_control.nodes.common import (
     ACCEPT,
     COMMAND_QOS,
+    SENSOR_QOS,
     Diagnostics,
     ParameterError,
     configuration_from_message,
@@ -29,6 +30,7 @@ from catheter_control.nodes.common import (
     declare,
     declare_catheter,
     descriptor,
+    displacements_from_joint_state,
     reject,
     run,
 )
@@ -53,7 +55,7 @@ class ConfigurationCommand(Node):
         self.max_speed = declare(self, "max_tendon_speed", 0.0, descriptor(
             "largest tendon speed of a goal ramp [m/s]; 0 = step to each goal", floating=(0.0, 10.0)))
         self.command_rate = declare(self, "command_rate", 100.0, descriptor(
-            "rate of ramp steps and of re-publishing the current command [Hz]", read_only=True, floating=(1.0, 1e4)))
+            "rate of ramp steps and of re-publishing the current command [Hz]", floating=(1.0, 1e4)))
         try:
             self.ik = InverseKinematics(self.model, method, weights if method == "weighted_pinv" else None, self.solver)
         except ValueError as exc:
@@ -62,14 +64,18 @@ class ConfigurationCommand(Node):
         self.names = list(self.model.tendon_names)
         self.command = None  # current commanded displacements [m]
         self.ramp = None  # (start, target, start time [ns], duration [s])
+        self._tensions_for = self._tensions = None  # the command the cached tensions belong to
         self.rejected = 0
         self.command_pub = self.create_publisher(JointState, "tendon_command", COMMAND_QOS)
         self.predicted_pub = self.create_publisher(Float64MultiArray, "predicted_configuration", COMMAND_QOS)
         self.create_subscription(Float64MultiArray, "configuration_goal", self.on_goal, COMMAND_QOS)
+        # where the spools are: a first ramp starts there, not at an assumed home
+        self.measured = None
+        self.create_subscription(JointState, "tendon_states", self.on_states, SENSOR_QOS)
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", "waiting for a goal")
         self.add_on_set_parameters_callback(self.on_parameters)
-        self.create_timer(1.0 / self.command_rate, self.on_timer)
+        self.timer = self.create_timer(1.0 / self.command_rate, self.on_timer)
 
     # ------------------------------------------------------------- callbacks
     def on_goal(self, msg: Float64MultiArray) -> None:
@@ -83,6 +89,17 @@ class ConfigurationCommand(Node):
             return
         solution = self.ik.solve(goal)
         predicted = solution.predicted
+        start = self.command if self.command is not None else self.measured
+        if self.max_speed > 0.0 and start is not None:
+            duration = float(np.abs(solution.displacements - start).max()) / self.max_speed
+            self.ramp = (start.copy(), solution.displacements, self.get_clock().now().nanoseconds, duration)
+            self.command = start.copy()
+            self.on_timer()
+        else:
+            self.ramp = None
+            self.command = solution.displacements
+            self._publish_command(predicted.tensions)
+        # after the command: whoever waits for the prediction finds the goal's command already out
         self.predicted_pub.publish(configuration_message(predicted.configuration))
         values = {"pushing_tendons": solution.pushing_tendons, "predicted_slack_tendons": predicted.slack_tendons,
                   "rejected_goals": self.rejected}
@@ -90,14 +107,12 @@ class ConfigurationCommand(Node):
             self.diagnostics.set("WARN", "goal needs pushing tendons; slack predicted", values)
         else:
             self.diagnostics.set("OK", "goal commanded", values)
-        if self.max_speed > 0.0 and self.command is not None:
-            duration = float(np.abs(solution.displacements - self.command).max()) / self.max_speed
-            self.ramp = (self.command.copy(), solution.displacements, self.get_clock().now().nanoseconds, duration)
-            self.on_timer()
-        else:
-            self.ramp = None
-            self.command = solution.displacements
-            self._publish_command(predicted.tensions)
+
+    def on_states(self, msg: JointState) -> None:
+        try:
+            self.measured = displacements_from_joint_state(msg, self.names)
+        except ValueError:
+            pass  # the drive's own readings; the slack estimator reports malformed ones
 
     def on_timer(self) -> None:
         if self.command is None:
@@ -116,9 +131,11 @@ class ConfigurationCommand(Node):
         values = {p.name: p.value for p in parameters}
         method = values.get("method", self.ik.method)
         weights = values.get("weights", None if self.ik.weights is None else self.ik.weights.tolist())
-        for name in ("curvature_limit", "axial_strain_limit", "max_tendon_speed"):
+        for name in ("curvature_limit", "axial_strain_limit", "max_tendon_speed", "command_rate"):
             if name in values and not (isinstance(values[name], float) and values[name] >= 0):
                 return reject(f"{name}: expected a float >= 0, got {values[name]!r}")
+        if values.get("command_rate", 1.0) <= 0:
+            return reject("command_rate: expected a rate > 0 [Hz]")
         if "method" in values or "weights" in values:
             try:
                 ik = InverseKinematics(self.model, method, (weights or None) if method == "weighted_pinv" else None,
@@ -129,6 +146,10 @@ class ConfigurationCommand(Node):
         self.curvature_limit = values.get("curvature_limit", self.curvature_limit)
         self.strain_limit = values.get("axial_strain_limit", self.strain_limit)
         self.max_speed = values.get("max_tendon_speed", self.max_speed)
+        if "command_rate" in values:
+            self.command_rate = values["command_rate"]
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(1.0 / self.command_rate, self.on_timer)
         return ACCEPT
 
     # --------------------------------------------------------------- helpers
@@ -145,7 +166,12 @@ class ConfigurationCommand(Node):
     def _publish_command(self, tensions: np.ndarray | None, stamp=None) -> None:
         """Publish the current command, stamped with the time it is the command for."""
         if tensions is None:
-            tensions = self.solver.solve(self.command).tensions
+            # a re-published, unchanged command keeps its tensions; a ramp point needs its own
+            if self._tensions_for is not None and np.array_equal(self._tensions_for, self.command):
+                tensions = self._tensions
+            else:
+                tensions = self.solver.solve(self.command).tensions
+        self._tensions_for, self._tensions = self.command.copy(), tensions
         msg = JointState()
         msg.header.stamp = (stamp or self.get_clock().now()).to_msg()
         msg.name = self.names

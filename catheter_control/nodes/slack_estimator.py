@@ -18,28 +18,18 @@ from std_msgs.msg import Float64MultiArray
 
 from catheter_control.model import SlackSolver
 from catheter_control.nodes.common import (
+    ACCEPT,
     SENSOR_QOS,
+    SENSOR_STREAM_QOS,
     Diagnostics,
     configuration_message,
     declare,
     declare_catheter,
     descriptor,
+    displacements_from_joint_state,
+    reject,
     run,
 )
-
-
-def displacements_from_joint_state(msg: JointState, names: list[str]) -> np.ndarray:
-    """Positions of ``names`` from ``msg`` in model order; ValueError on missing names, sizes or NaN."""
-    if len(msg.position) != len(msg.name):
-        raise ValueError(f"tendon_states: {len(msg.name)} names but {len(msg.position)} positions")
-    index = {n: i for i, n in enumerate(msg.name)}
-    missing = [n for n in names if n not in index]
-    if missing:
-        raise ValueError(f"tendon_states: missing tendons {', '.join(missing)}; expected {', '.join(names)}")
-    y = np.array([msg.position[index[n]] for n in names], dtype=float)
-    if not np.isfinite(y).all():
-        raise ValueError(f"tendon_states: non-finite positions {y.tolist()}")
-    return y
 
 
 class SlackEstimator(Node):
@@ -52,21 +42,37 @@ class SlackEstimator(Node):
         self.solver = SlackSolver(self.model)
         self.names = list(self.model.tendon_names)
         rate = declare(self, "estimate_rate", 0.0, descriptor(
-            "solve at this rate on the newest reading [Hz]; 0 = solve every reading", read_only=True,
-            floating=(0.0, 1e4)))
+            "solve at this rate on the newest reading [Hz]; 0 = solve every reading", floating=(0.0, 1e4)))
         self.latest: JointState | None = None
         self.solved = 0
         self.rejected = 0
         self.slack_pub = self.create_publisher(JointState, "slack", SENSOR_QOS)
         self.estimate_pub = self.create_publisher(Float64MultiArray, "configuration_estimate", SENSOR_QOS)
-        self.create_subscription(JointState, "tendon_states", self.on_states if rate == 0 else self.on_keep, SENSOR_QOS)
-        if rate > 0:
-            self.create_timer(1.0 / rate, self.on_timer)
+        self.create_subscription(JointState, "tendon_states", self.on_reading, SENSOR_STREAM_QOS)
+        self.timer = None
+        self._set_rate(rate)
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", "waiting for tendon_states")
+        self.add_on_set_parameters_callback(self.on_parameters)
 
-    def on_keep(self, msg: JointState) -> None:
-        self.latest = msg
+    def on_reading(self, msg: JointState) -> None:
+        if self.timer is None:
+            self.on_states(msg)
+        else:
+            self.latest = msg  # decimated: only the newest reading is solved, at estimate_rate
+
+    def on_parameters(self, parameters):
+        for p in parameters:
+            if p.name == "estimate_rate":
+                if not isinstance(p.value, float) or p.value < 0:
+                    return reject(f"estimate_rate: expected a float >= 0 [Hz], got {p.value!r}")
+                self._set_rate(p.value)
+        return ACCEPT
+
+    def _set_rate(self, rate: float) -> None:
+        if self.timer is not None:
+            self.destroy_timer(self.timer)
+        self.timer = self.create_timer(1.0 / rate, self.on_timer) if rate > 0 else None
 
     def on_timer(self) -> None:
         if self.latest is not None:

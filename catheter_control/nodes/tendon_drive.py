@@ -17,6 +17,7 @@ logic (limits, hard tension limit, watchdog, e-stop) is the backend-independent
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -35,11 +36,11 @@ from catheter_control.nodes.common import (
     declare,
     declare_catheter,
     descriptor,
+    displacements_from_joint_state,
     point_cloud_message,
     reject,
     run,
 )
-from catheter_control.nodes.slack_estimator import displacements_from_joint_state
 from catheter_control.sim.camera import SimulatedCamera
 from catheter_control.sim.catheter import LinearCatheter
 from catheter_control.sim.spool import SpoolParameters
@@ -78,10 +79,10 @@ class TendonDrive(Node):
             "kp": declare(self, "kp", d.kp, descriptor("PD proportional gain [N m/rad]", floating=(0.0, 1e4))),
             "kd": declare(self, "kd", d.kd, descriptor("PD derivative gain [N m s/rad]", floating=(0.0, 1e3))),
         }
-        self.publish_rate = declare(self, "publish_rate", 250.0, descriptor("tendon_states rate [Hz]", **ro,
+        self.publish_rate = declare(self, "publish_rate", 250.0, descriptor("tendon_states rate [Hz]",
                                                                              floating=(1.0, 1e4)))
         camera_rate = declare(self, "camera_rate", 30.0, descriptor(
-            "vision/points rate of the simulated camera [Hz]; 0 = off", **ro, floating=(0.0, 1e3)))
+            "vision/points rate of the simulated camera [Hz]; 0 = off", floating=(0.0, 1e3)))
         noise = declare(self, "torque_sensor_noise", 0.01, descriptor("torque sensor noise, std [N]", **ro))
         bias = declare(self, "torque_sensor_bias", 0.0, descriptor("torque sensor bias [N]", **ro))
         seed = declare(self, "seed", 0, descriptor("seed of the simulated sensor noise", **ro))
@@ -91,15 +92,18 @@ class TendonDrive(Node):
                 "lowest commanded tendon displacement [m] (negative = paid out)")),
             "displacement_upper_limit": declare(self, "displacement_upper_limit", 0.02, descriptor(
                 "highest commanded tendon displacement [m]")),
-            "tension_limit": declare(self, "tension_limit", 30.0, descriptor(
+            "tension_limit": declare(self, "tension_limit", 20.0, descriptor(
                 "hard tension limit [N]: a measured tension beyond it faults the drive")),
             "command_timeout": declare(self, "command_timeout", 0.5, descriptor(
                 "no tendon_command for this long [s] -> hold position and report; 0 = no watchdog")),
+            "max_setpoint_speed": declare(self, "max_setpoint_speed", 0.05, descriptor(
+                "largest set-point speed [m/s], also after enable/reset; 0 = commands apply at once")),
         }
         enable = declare(self, "enable_on_start", True, descriptor("enable the drive at start", **ro))
         try:
             self.backend = SimDriveBackend(LinearCatheter(self.model), SpoolParameters(**spool), noise, bias, seed)
-            self.supervisor = DriveSupervisor(self.backend, *self._limit_vectors(limits))
+            self.supervisor = DriveSupervisor(self.backend, *self._limit_vectors(limits),
+                                              max_speed=self._speed(limits["max_setpoint_speed"]))
             self.camera = SimulatedCamera(self.model, noise_std=camera_noise, seed=seed + 1)
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
@@ -119,9 +123,9 @@ class TendonDrive(Node):
         self.add_on_set_parameters_callback(self.on_parameters)
         if enable:
             self.supervisor.enable()
-        self.create_timer(1.0 / self.publish_rate, self.on_tick)
-        if camera_rate > 0:
-            self.create_timer(1.0 / camera_rate, self.on_camera)
+        self.tick_timer = self.create_timer(1.0 / self.publish_rate, self.on_tick)
+        self.camera_timer = self.create_timer(1.0 / camera_rate, self.on_camera) if camera_rate > 0 else None
+        self.achieved_rate = 0.0
 
     # ------------------------------------------------------------- callbacks
     def on_command(self, msg: JointState) -> None:
@@ -138,11 +142,21 @@ class TendonDrive(Node):
                                       throttle_duration_sec=1.0)
 
     def on_tick(self) -> None:
+        try:
+            self._tick()
+        except Exception as exc:  # noqa: BLE001 - whatever broke, the motors must not run unsupervised
+            self.supervisor.estop()
+            self.get_logger().error(f"drive tick failed, e-stopped: {exc!r}", throttle_duration_sec=1.0)
+            self.diagnostics.set("ERROR", f"drive tick failed, e-stopped: {exc!r}")
+
+    def _tick(self) -> None:
         # Simulated time follows the node's clock in fixed servo steps (the backend carries the
         # remainder), so a late tick integrates the time that passed; a stall is not caught up on.
         now = self._now()
         elapsed = 1.0 / self.publish_rate if self._last_tick is None else now - self._last_tick
         self._last_tick = now
+        if elapsed > 0:  # the rate actually achieved, smoothed over ~50 ticks (a loaded machine falls behind)
+            self.achieved_rate += 0.02 * (1.0 / elapsed - self.achieved_rate)
         self.backend.advance(min(max(elapsed, 0.0), MAX_TICK))
         status = self.supervisor.update(now)
         self.status = status
@@ -157,6 +171,7 @@ class TendonDrive(Node):
         values = dict(status.values)
         values["rejected_commands"] = self.rejected
         values["simulated_time"] = drive.stamp
+        values["publish_rate_achieved_hz"] = self.achieved_rate
         self.diagnostics.set(_LEVEL_NAMES[int(status.level)], status.message, values)
 
     def on_camera(self) -> None:
@@ -185,18 +200,38 @@ class TendonDrive(Node):
 
     def on_parameters(self, parameters):
         values = {p.name: p.value for p in parameters}
-        gains = {k: values[k] for k in ("kp", "kd") if k in values}
         limits = {**self.limits, **{k: values[k] for k in self.limits if k in values}}
+        p = self.backend.spool_parameters
         try:
-            if gains:
-                p = self.backend.spool_parameters
-                self.backend.set_servo_gains(gains.get("kp", p.kp), gains.get("kd", p.kd))
+            # validate everything before anything changes: a refused set leaves the drive as it was
+            gains = dataclasses.replace(p, kp=values.get("kp", p.kp), kd=values.get("kd", p.kd))
+            rates = {k: values[k] for k in ("publish_rate", "camera_rate") if k in values}
+            if rates.get("publish_rate", 1.0) <= 0 or rates.get("camera_rate", 0.0) < 0:
+                raise ValueError(f"rates: expected publish_rate > 0 and camera_rate >= 0 [Hz], got {rates}")
             if limits != self.limits:
                 self.supervisor.set_limits(*self._limit_vectors(limits))
+                self.supervisor.set_max_speed(self._speed(limits["max_setpoint_speed"]))
                 self.limits = limits
         except (ValueError, TypeError) as exc:
             return reject(str(exc))
+        if gains != p:
+            self.backend.set_servo_gains(gains.kp, gains.kd)
+        if "publish_rate" in rates:
+            self.publish_rate = rates["publish_rate"]
+            self.destroy_timer(self.tick_timer)
+            self.tick_timer = self.create_timer(1.0 / self.publish_rate, self.on_tick)
+        if "camera_rate" in rates:
+            if self.camera_timer is not None:
+                self.destroy_timer(self.camera_timer)
+            rate = rates["camera_rate"]
+            self.camera_timer = self.create_timer(1.0 / rate, self.on_camera) if rate > 0 else None
         return ACCEPT
+
+    def destroy_node(self) -> None:
+        """Motors off and the backend closed before the node goes: nothing runs unsupervised."""
+        self.supervisor.disable()
+        self.backend.close()
+        super().destroy_node()
 
     # --------------------------------------------------------------- helpers
     def _limit_vectors(self, limits: dict) -> tuple:
@@ -204,6 +239,10 @@ class TendonDrive(Node):
         timeout = limits["command_timeout"]
         return (np.full(n, limits["displacement_lower_limit"]), np.full(n, limits["displacement_upper_limit"]),
                 limits["tension_limit"], math.inf if timeout == 0 else timeout)
+
+    @staticmethod
+    def _speed(value: float) -> float:
+        return math.inf if value == 0 else value
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -16,6 +16,13 @@ point as architecture.md §4 specifies for ``vision/points``:
 
 Only the last ``proximal_margin`` of section 0 is in view (the 700 mm shaft is
 not), so band 1 and everything distal to it are visible. Frame: ``catheter_base``.
+
+By default the cloud is clean apart from the Gaussian noise and comes out
+sorted proximal to distal. A real camera's clouds are not: the options
+``shuffle``, ``outlier_fraction``, ``density_variation``, ``gaps`` and
+``missing_bands`` make them realistic (unordered, with spurious points, unevenly
+dense, partly occluded, a band not recognised) for testing the shape fit
+(:mod:`catheter_control.sensing`).
 """
 
 from __future__ import annotations
@@ -32,6 +39,13 @@ def _non_negative(name: str, value: object) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
             or not math.isfinite(value) or value < 0:
         raise ValueError(f"{name}: expected a finite value >= 0 [m], got {value!r}")
+    return float(value)
+
+
+def _fraction(name: str, value: object) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(value) or not 0 <= value < 1:
+        raise ValueError(f"{name}: expected a fraction in [0, 1), got {value!r}")
     return float(value)
 
 
@@ -61,6 +75,24 @@ class SimulatedCamera:
         Surface points (True) or backbone points (False).
     seed : int or None
         Seed of the noise and circumferential-angle generator.
+    outlier_fraction : float
+        Fraction of the points (in ``[0, 1)``) replaced by outliers, uniform in
+        the cloud's bounding box grown by ``outlier_margin`` on every side; each
+        outlier takes the label of a random cloud point (so some carry band labels).
+    outlier_margin : float
+        Growth of the bounding box the outliers are drawn from [m] (>= 0).
+    density_variation : float
+        Relative variation of the point density along the backbone, in ``[0, 1)``:
+        density ``∝ 1 + a sin(2 pi s / density_wavelength + phase)`` (random phase).
+        The number of points does not change.
+    density_wavelength : float
+        Wavelength of that variation along the backbone [m] (> 0).
+    gaps : sequence of (float, float)
+        Arc-length intervals ``(start, end)`` [m from the base] with no points (occlusions).
+    missing_bands : sequence of int
+        Bands (1..m) the camera does not recognise: their points are labelled 0 (body).
+    shuffle : bool
+        Return the points in random order (as a real camera does) instead of proximal to distal.
     """
 
     def __init__(
@@ -73,6 +105,14 @@ class SimulatedCamera:
         proximal_margin: float = 0.03,
         surface: bool = True,
         seed: int | None = 0,
+        *,
+        outlier_fraction: float = 0.0,
+        outlier_margin: float = 0.01,
+        density_variation: float = 0.0,
+        density_wavelength: float = 0.02,
+        gaps: tuple[tuple[float, float], ...] = (),
+        missing_bands: tuple[int, ...] = (),
+        shuffle: bool = False,
     ) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
         radius = model.parameters.outer_radius if outer_radius is None else outer_radius
@@ -89,6 +129,24 @@ class SimulatedCamera:
         self.surface = bool(surface)
         self._rng = np.random.default_rng(seed)
         self._lengths = np.array([s.length for s in model.parameters.sections])
+        self.outlier_fraction = _fraction("outlier_fraction", outlier_fraction)
+        self.outlier_margin = _non_negative("outlier_margin", outlier_margin)
+        self.density_variation = _fraction("density_variation", density_variation)
+        self.density_wavelength = positive_number("density_wavelength", density_wavelength, "m")
+        try:
+            self.gaps = tuple((float(a), float(b)) for a, b in gaps)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"gaps: expected (start, end) arc-length pairs [m], got {gaps!r}") from exc
+        if any(not (math.isfinite(a) and math.isfinite(b) and a < b) for a, b in self.gaps):
+            raise ValueError(f"gaps: expected finite (start, end) pairs with start < end [m], got {gaps!r}")
+        m = model.n_sections
+        if any(isinstance(b, (bool, np.bool_)) or not isinstance(b, (int, np.integer)) or not 1 <= b <= m
+               for b in missing_bands):
+            raise ValueError(f"missing_bands: expected band numbers 1..{m}, got {missing_bands!r}")
+        self.missing_bands = tuple(int(b) for b in missing_bands)
+        if not isinstance(shuffle, (bool, np.bool_)):
+            raise ValueError(f"shuffle: expected a bool, got {shuffle!r}")
+        self.shuffle = bool(shuffle)
 
     def visible_arc(self, configuration: object) -> tuple[float, float]:
         """Arc-length interval ``(start, end)`` [m] of the backbone in view for ``configuration``."""
@@ -113,7 +171,8 @@ class SimulatedCamera:
         Returns
         -------
         xyz : ndarray of float32, shape (N, 3)
-            Points in ``catheter_base`` [m], proximal to distal along the backbone.
+            Points in ``catheter_base`` [m], proximal to distal along the backbone
+            (unless ``shuffle``; fewer than :meth:`n_points` with ``gaps``).
         marker : ndarray of float32, shape (N,)
             0 = body, ``i + 1`` = the band at the distal end of section ``i``.
 
@@ -131,6 +190,13 @@ class SimulatedCamera:
         n = max(1, int(round(self.points_per_metre * (ends[-1] - start))))
         # Cell-centred samples: evenly spaced, never exactly on a transition.
         s = start + (np.arange(n) + 0.5) * ((ends[-1] - start) / n)
+        if self.density_variation > 0:
+            # Inverse-CDF warp of the even samples: density 1 + a sin(2 pi s / wavelength + phase).
+            phase = self._rng.uniform(0.0, 2 * np.pi)
+            grid = np.linspace(start, ends[-1], 4097)
+            density = 1.0 + self.density_variation * np.sin(2 * np.pi * grid / self.density_wavelength + phase)
+            cdf = np.concatenate([[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(grid))])
+            s = np.interp((s - start) / (ends[-1] - start) * cdf[-1], cdf, grid)
         section = np.minimum(np.searchsorted(ends, s, side="left"), len(lengths) - 1)
         local = s - starts[section]
 
@@ -163,4 +229,21 @@ class SimulatedCamera:
         marker = np.zeros(n, dtype=np.float32)
         in_band = s >= ends[section] - self.band_width
         marker[in_band] = section[in_band] + 1
+        if self.missing_bands:
+            marker[np.isin(marker, self.missing_bands)] = 0.0
+        if self.gaps:
+            keep = np.ones(n, dtype=bool)
+            for a, b in self.gaps:
+                keep &= ~((s >= a) & (s < b))
+            xyz, marker = xyz[keep], marker[keep]
+        if self.outlier_fraction > 0 and len(xyz):
+            k = int(round(self.outlier_fraction * len(xyz)))
+            which = self._rng.choice(len(xyz), size=k, replace=False)
+            lo = xyz.min(axis=0) - self.outlier_margin
+            hi = xyz.max(axis=0) + self.outlier_margin
+            xyz[which] = self._rng.uniform(lo, hi, (k, 3))
+            marker[which] = marker[self._rng.integers(0, len(xyz), k)]
+        if self.shuffle:
+            order = self._rng.permutation(len(xyz))
+            xyz, marker = xyz[order], marker[order]
         return xyz.astype(np.float32), marker

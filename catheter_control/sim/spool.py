@@ -130,6 +130,18 @@ class SpoolParameters:
                 f"spool.velocity_cutoff: expected a value > 0 and below the Nyquist frequency "
                 f"{0.5 * self.servo_rate} Hz, or inf for no filter [Hz], got {cutoff!r}"
             )
+        # The servo is discrete: keep the closed loop well inside the stability region of the
+        # semi-implicit Euler step (omega_n dt <= 0.5, damping term (kd + b) dt / J <= 1).
+        omega_dt = math.sqrt(self.kp / self.rotor_inertia) / self.servo_rate
+        if omega_dt > 0.5:
+            raise ValueError(f"spool.kp: {self.kp} N m/rad gives omega_n dt = {omega_dt:.2f} at {self.servo_rate:g} Hz; "
+                             f"expected <= 0.5 (kp <= {0.25 * self.rotor_inertia * self.servo_rate ** 2:.3g}) for a "
+                             "stable discrete servo")
+        damping_dt = (self.kd + self.viscous_friction) / self.rotor_inertia / self.servo_rate
+        if damping_dt > 1.0:
+            raise ValueError(f"spool.kd: {self.kd} N m s/rad gives (kd + b) dt / J = {damping_dt:.2f}; expected <= 1 "
+                             f"(kd <= {self.rotor_inertia * self.servo_rate - self.viscous_friction:.3g}) for a stable "
+                             "discrete servo")
 
     @property
     def dt(self) -> float:

@@ -262,11 +262,16 @@ def tendon_table(model: BeamConfigurationModel, outcomes: list[Outcome]) -> str:
 
 
 def tip_lines(model: BeamConfigurationModel, outcomes: list[Outcome]) -> str:
+    """Tip error to the goal; also with the goal's axial strains (not weighted by W, so not commanded)
+    taken from the estimate, which leaves the error of the bending the command was asked for."""
     lines = []
     for o in outcomes:
         goal_tip, est_tip, pred_tip = tip(model, o.goal), tip(model, o.estimate), tip(model, o.predicted)
-        lines.append(f"  {o.label:<12} tip error to the goal: estimated {np.linalg.norm(est_tip - goal_tip) * 1e3:6.2f} mm, "
-                     f"model-predicted {np.linalg.norm(pred_tip - goal_tip) * 1e3:6.2f} mm; "
+        bending_goal = o.goal.reshape(-1, 3).copy()
+        bending_goal[:, 2] = o.estimate.reshape(-1, 3)[:, 2]
+        bending = np.linalg.norm(est_tip - tip(model, bending_goal.ravel())) * 1e3
+        lines.append(f"  {o.label:<12} tip error to the goal: estimated {np.linalg.norm(est_tip - goal_tip) * 1e3:6.2f} mm "
+                     f"({bending:5.2f} mm of it bending), model-predicted {np.linalg.norm(pred_tip - goal_tip) * 1e3:6.2f} mm; "
                      f"settled in {o.settle_time:.2f} s")
     return "\n".join(lines)
 

@@ -107,7 +107,8 @@ class Suite:
                 self._logs.append(out)
             # Own session: a terminal's Ctrl-C reaches the launcher only, which stops the nodes in order.
             self.processes[node] = subprocess.Popen(self.command(node), env=self.env, stdout=out,
-                                                    stderr=subprocess.STDOUT if out else None, start_new_session=True)
+                                                    stderr=subprocess.STDOUT if out else None, start_new_session=True,
+                                                    preexec_fn=_die_with_parent)
         return self
 
     def failed(self) -> dict[str, int]:
@@ -131,6 +132,16 @@ class Suite:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def _die_with_parent() -> None:
+    """In the child: SIGTERM when the launcher dies, even by SIGKILL (Linux), so no drive is left running."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:  # not Linux: the launcher's own stop() is all there is
+        pass
 
 
 def _stop(process: subprocess.Popen, timeout: float) -> int:
