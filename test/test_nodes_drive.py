@@ -60,7 +60,7 @@ def test_closed_loop_reaches_the_command_within_the_servo_tolerance(harness, def
     spool = node.backend.spool_parameters
     # PD without integrator: y_d - y = r^2 T / kp, plus one encoder count (sim/spool.py).
     tensions = node.backend.catheter.state(target).tensions
-    tolerance = spool.spool_radius**2 * tensions.max() / spool.kp + 1.5 * spool.count_displacement
+    tolerance = float(spool.steady_state_error(tensions.max())) + 1.5 * spool.count_displacement
     harness.spin_for(0.4)  # 0.1 s of simulated time per 25 ticks; the servo settles in ~25 ms
     probe.send(NAMES, target)  # keep the watchdog fed
     assert probe.settle(target, tolerance)

@@ -56,7 +56,7 @@ def test_the_launched_suite_tracks_a_goal_and_stops_cleanly(default_model, fig8_
         target = InverseKinematics(default_model).solve(fig8_goal)
         goal_pub.publish(configuration_message(fig8_goal))
         spool = SpoolParameters()  # the drive's defaults: PD without integrator, y_d - y = r^2 T / kp
-        tolerance = spool.spool_radius**2 * target.predicted.tensions.max() / spool.kp + 2 * spool.count_displacement
+        tolerance = float(spool.steady_state_error(target.predicted.tensions.max())) + 2 * spool.count_displacement
         assert spin_until(lambda: np.abs(np.array(states[-1].position) - target.displacements).max() < tolerance, 10.0)
         estimates.clear()
         assert spin_until(lambda: len(estimates) > 5, 5.0)

@@ -417,7 +417,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         def tolerance(goal: np.ndarray) -> float:
             # PD without integrator: y_d - y = r^2 T / kp, plus encoder counts (sim/spool.py)
             tau = ik.solve(goal).predicted.tensions
-            return spool.spool_radius**2 * np.nanmax(tau) / spool.kp + 3 * spool.count_displacement
+            return float(spool.steady_state_error(np.nanmax(tau))) + 3 * spool.count_displacement
 
         # Fig. 8 -----------------------------------------------------------
         goal = fig8_goal(model)
