@@ -218,3 +218,21 @@ def test_camera_point_count_and_validation(default_model):
     with pytest.raises(ValueError, match="configuration"):
         camera.points(np.zeros(5))
 
+
+
+def test_camera_realism_options(default_model):
+    """Options for realistic synthetic clouds: shuffled, outliers, missing bands, gaps, uneven density."""
+    q = _bent(default_model)
+    base = SimulatedCamera(default_model, seed=1).points(q)
+    shuffled = SimulatedCamera(default_model, seed=1, shuffle=True).points(q)
+    np.testing.assert_array_equal(np.sort(base[0], axis=0), np.sort(shuffled[0], axis=0))
+    assert not np.array_equal(base[0], shuffled[0])
+    outliers = SimulatedCamera(default_model, seed=1, outlier_fraction=0.05).points(q)[0]
+    backbone_points = backbone(default_model, q, 400).points
+    far = cKDTree(backbone_points).query(outliers.astype(float))[0] > default_model.parameters.outer_radius + 2e-3
+    assert len(outliers) == len(base[0]) and 0.02 <= far.mean() <= 0.05  # replaced, not added; most land off the tube
+    assert set(np.unique(SimulatedCamera(default_model, seed=1, missing_bands=(2,)).points(q)[1])) == {0.0, 1.0, 3.0}
+    visible = SimulatedCamera(default_model, seed=1, gaps=((0.72, 0.73),)).points(q)[0]
+    assert len(visible) < len(base[0])
+    with pytest.raises(ValueError, match="missing_bands"):
+        SimulatedCamera(default_model, missing_bands=(7,))
