@@ -350,3 +350,19 @@ def test_setpoints_slew_at_max_speed_and_follow_tightened_limits(backend):
     assert sup.target == pytest.approx(np.full(n, 1e-3))  # the target is clipped at once, the set-points slew there
     with pytest.raises(ValueError, match="max_speed"):
         sup.set_max_speed(-1.0)
+
+
+def test_displacement_ramp_is_a_straight_line_at_the_speed_bound():
+    from catheter_control.drive.ramp import DisplacementRamp
+
+    ramp = DisplacementRamp([0.0, 1e-3, 0.0], [4e-3, 1e-3, -2e-3], 1_000_000_000, 0.02)
+    assert ramp.duration == pytest.approx(0.2)
+    y, done = ramp.at(1_000_000_000 + 50_000_000)  # 50 ms in: a quarter of the way
+    assert not done and y == pytest.approx([1e-3, 1e-3, -0.5e-3])
+    assert ramp.at(0)[0] == pytest.approx([0.0, 1e-3, 0.0])  # before the start: at the start
+    y, done = ramp.at(2_000_000_000)
+    assert done and y == pytest.approx([4e-3, 1e-3, -2e-3])
+    with pytest.raises(ValueError, match="max_speed"):
+        DisplacementRamp([0.0], [1.0], 0, 0.0)
+    with pytest.raises(ValueError, match="target"):
+        DisplacementRamp([0.0, 0.0], [1.0], 0, 1.0)

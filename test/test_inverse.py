@@ -148,3 +148,13 @@ def test_geometric_inverse_is_the_tendon_path_length(default_model, fig8_goal):
     assert y[2:] == pytest.approx([0.061 * 0.48e-3 * kappa, 0.061 * 1.99e-3 * kappa], rel=1e-12)
     with pytest.raises(ValueError, match="weights: apply to method 'weighted_pinv' only"):
         InverseKinematics(default_model, "geometric", weights=[1.0] * 9)
+
+
+def test_goal_limits_name_the_section():
+    from catheter_control.model import check_goal_limits
+
+    check_goal_limits([0, 0, 0, 3, 4, 0.1], 5.0, 0.2)  # |kappa| = 5 is within
+    with pytest.raises(ValueError, match=r"section 1: \|kappa\| = 5.099 1/m beyond curvature_limit 5 1/m"):
+        check_goal_limits([0, 0, 0, 3, 4.1234, 0.1], 5.0, 0.2)
+    with pytest.raises(ValueError, match=r"section 0: \|axial strain\| = 0.3 beyond axial_strain_limit 0.2"):
+        check_goal_limits([0, 0, -0.3, 0, 0, 0], 5.0, 0.2)

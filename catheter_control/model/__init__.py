@@ -14,7 +14,7 @@ Pure numpy/scipy/OSQP; no ROS import. Typical use::
 """
 
 from .beam import BeamConfigurationModel, bend_plane_angles
-from .inverse import METHODS, InverseKinematics, InverseSolution, default_weights
+from .inverse import METHODS, InverseKinematics, InverseSolution, check_goal_limits, default_weights
 from .parameters import (
     PARAMETER_PREFIX,
     PARAMETER_TYPES,
@@ -35,6 +35,7 @@ __all__ = [
     "InverseKinematics",
     "InverseSolution",
     "default_weights",
+    "check_goal_limits",
     "PARAMETER_PREFIX",
     "PARAMETER_TYPES",
     "CatheterParameters",

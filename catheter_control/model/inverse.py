@@ -53,6 +53,19 @@ def default_weights(model: BeamConfigurationModel) -> np.ndarray:
     return weights
 
 
+def check_goal_limits(goal: np.ndarray, curvature_limit: float, axial_strain_limit: float) -> None:
+    """ValueError naming the section if any ``|kappa|`` [1/m] or ``|axial strain|`` of ``goal`` exceeds its limit."""
+    q = np.asarray(goal, dtype=float).reshape(-1, 3)
+    kappa = np.hypot(q[:, 0], q[:, 1])
+    if (kappa > curvature_limit).any():
+        i = int(np.argmax(kappa))
+        raise ValueError(f"section {i}: |kappa| = {kappa[i]:.4g} 1/m beyond curvature_limit {curvature_limit:g} 1/m")
+    strain = np.abs(q[:, 2])
+    if (strain > axial_strain_limit).any():
+        i = int(np.argmax(strain))
+        raise ValueError(f"section {i}: |axial strain| = {strain[i]:.4g} beyond axial_strain_limit {axial_strain_limit:g}")
+
+
 class InverseSolution:
     """Tendon command for a configuration goal.
 

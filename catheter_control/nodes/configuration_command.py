@@ -18,7 +18,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from catheter_control.model import METHODS, InverseKinematics, SlackSolver, default_weights
+from catheter_control.drive.ramp import DisplacementRamp
+from catheter_control.model import METHODS, InverseKinematics, SlackSolver, check_goal_limits, default_weights
 from catheter_control.nodes.common import (
     ACCEPT,
     COMMAND_QOS,
@@ -63,7 +64,7 @@ class ConfigurationCommand(Node):
 
         self.names = list(self.model.tendon_names)
         self.command = None  # current commanded displacements [m]
-        self.ramp = None  # (start, target, start time [ns], duration [s])
+        self.ramp: DisplacementRamp | None = None
         self._tensions_for = self._tensions = None  # the command the cached tensions belong to
         self.rejected = 0
         self.command_pub = self.create_publisher(JointState, "tendon_command", COMMAND_QOS)
@@ -81,7 +82,7 @@ class ConfigurationCommand(Node):
     def on_goal(self, msg: Float64MultiArray) -> None:
         try:
             goal = configuration_from_message(msg, self.model.n_sections)
-            self._check_limits(goal)
+            check_goal_limits(goal, self.curvature_limit, self.strain_limit)
         except ValueError as exc:
             self.rejected += 1
             self.get_logger().warning(f"goal refused, last command kept: {exc}")
@@ -91,8 +92,8 @@ class ConfigurationCommand(Node):
         predicted = solution.predicted
         start = self.command if self.command is not None else self.measured
         if self.max_speed > 0.0 and start is not None:
-            duration = float(np.abs(solution.displacements - start).max()) / self.max_speed
-            self.ramp = (start.copy(), solution.displacements, self.get_clock().now().nanoseconds, duration)
+            self.ramp = DisplacementRamp(start, solution.displacements, self.get_clock().now().nanoseconds,
+                                         self.max_speed)
             self.command = start.copy()
             self.on_timer()
         else:
@@ -119,11 +120,8 @@ class ConfigurationCommand(Node):
             return
         stamp = self.get_clock().now()
         if self.ramp is not None:
-            start, target, t0, duration = self.ramp
-            # integer nanoseconds: float seconds since the epoch resolve only ~0.4 us
-            fraction = 1.0 if duration <= 0 else min(1.0, (stamp.nanoseconds - t0) * 1e-9 / duration)
-            self.command = start + fraction * (target - start)
-            if fraction >= 1.0:
+            self.command, arrived = self.ramp.at(stamp.nanoseconds)
+            if arrived:
                 self.ramp = None
         self._publish_command(None, stamp)
 
@@ -153,16 +151,6 @@ class ConfigurationCommand(Node):
         return ACCEPT
 
     # --------------------------------------------------------------- helpers
-    def _check_limits(self, goal: np.ndarray) -> None:
-        q = goal.reshape(-1, 3)
-        kappa = np.hypot(q[:, 0], q[:, 1])
-        if (kappa > self.curvature_limit).any():
-            i = int(np.argmax(kappa))
-            raise ValueError(f"section {i}: |kappa| = {kappa[i]:.4g} 1/m beyond curvature_limit {self.curvature_limit:g} 1/m")
-        if (np.abs(q[:, 2]) > self.strain_limit).any():
-            i = int(np.argmax(np.abs(q[:, 2])))
-            raise ValueError(f"section {i}: |axial strain| = {abs(q[i, 2]):.4g} beyond axial_strain_limit {self.strain_limit:g}")
-
     def _publish_command(self, tensions: np.ndarray | None, stamp=None) -> None:
         """Publish the current command, stamped with the time it is the command for."""
         if tensions is None:
