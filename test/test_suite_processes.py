@@ -52,12 +52,21 @@ def test_the_launched_suite_tracks_a_goal_and_stops_cleanly(default_model, fig8_
                 executor.spin_once(timeout_sec=0.05)
             return condition()
 
-        assert spin_until(lambda: goal_pub.get_subscription_count() > 0 and states, 30.0), "suite did not come up"
+        # two readers of the goal (configuration_command and the recorder), and the drive publishing
+        assert spin_until(lambda: goal_pub.get_subscription_count() >= 2 and states, 30.0), "suite did not come up"
         target = InverseKinematics(default_model).solve(fig8_goal)
-        goal_pub.publish(configuration_message(fig8_goal))
         spool = SpoolParameters()  # the drive's defaults: PD without integrator, y_d - y = r^2 T / kp
         tolerance = float(spool.steady_state_error(target.predicted.tensions.max())) + 2 * spool.count_displacement
-        assert spin_until(lambda: np.abs(np.array(states[-1].position) - target.displacements).max() < tolerance, 10.0)
+        last_sent = [0.0]
+
+        def tracking() -> bool:
+            # the goal is idempotent: send it again until the spools are there (matching may lag discovery)
+            if time.monotonic() - last_sent[0] > 1.0:
+                goal_pub.publish(configuration_message(fig8_goal))
+                last_sent[0] = time.monotonic()
+            return np.abs(np.array(states[-1].position) - target.displacements).max() < tolerance
+
+        assert spin_until(tracking, 20.0), f"spools at {list(states[-1].position)}, command {target.displacements}"
         estimates.clear()
         assert spin_until(lambda: len(estimates) > 5, 5.0)
         q = configuration_from_message(estimates[-1], 3)
