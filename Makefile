@@ -5,6 +5,7 @@
 #   make test    run the test suite (fails if a test fails)
 #   make bench   run the model benchmark
 #   make bench-ros  run the node-suite benchmark (latency, slack_estimator rate, sim real-time factor)
+#   make bench-sensing  run the shape-fit benchmark (accuracy, speed, beside a naive fit)
 #   make clean   remove build artefacts (keeps .venv); distclean also removes .venv
 #
 # Every recipe runs with DDS discovery restricted to loopback and a ROS domain
@@ -50,7 +51,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test bench bench-ros clean distclean
+.PHONY: help venv demo test bench bench-ros bench-sensing clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -89,6 +90,9 @@ bench: venv
 
 bench-ros: venv
 	$(VPY) -m catheter_control.bench_ros $(BENCH_ARGS)
+
+bench-sensing: venv
+	$(VPY) -m catheter_control.bench_sensing $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log $(PKG_BUILD) $(PKG_BUILD_CFG) *.egg-info .hypothesis .pytest_cache

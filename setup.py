@@ -58,6 +58,7 @@ setup(
             'configuration_command = catheter_control.nodes.configuration_command:main',
             'slack_estimator = catheter_control.nodes.slack_estimator:main',
             'tendon_drive = catheter_control.nodes.tendon_drive:main',
+            'shape = catheter_control.nodes.shape:main',
             'catheter_sim = catheter_control.tools.launcher:main',
         ],
     },

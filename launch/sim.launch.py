@@ -14,7 +14,7 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
-NODES = ("tendon_drive", "slack_estimator", "configuration_command")
+NODES = ("tendon_drive", "slack_estimator", "shape", "configuration_command")
 
 
 def generate_launch_description():

@@ -157,6 +157,7 @@ def test_demo_runs_the_papers_experiments_on_the_simulated_suite(tmp_path):
     for heading in ("== Fig. 8", "== Fig. 9", "== Fig. 10", "== recorded =="):
         assert heading in out
     assert out.count("tip error to the goal") == 3
+    assert out.count("vision-measured") == 3 and "vision-measured n/a" not in out  # the shape node fed every case
     (run,) = list(tmp_path.iterdir())
     for name in ("fig8.png", "fig9.png", "fig10.png", "report.txt", "logs"):
         assert (run / name).exists(), name

@@ -82,7 +82,7 @@ def test_the_launched_suite_tracks_a_goal_and_stops_cleanly(default_model, fig8_
         os.killpg(sim.pid, signal.SIGINT)
         out, _ = sim.communicate(timeout=60)
     assert sim.returncode == 0, out
-    assert "catheter_sim: stopped (configuration_command: 0, slack_estimator: 0, tendon_drive: 0, bag_recorder: 0)" in out
+    assert "catheter_sim: stopped (configuration_command: 0, shape: 0, slack_estimator: 0, tendon_drive: 0, bag_recorder: 0)" in out
     assert (tmp_path / "bag" / "metadata.yaml").is_file()
 
 

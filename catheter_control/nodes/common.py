@@ -220,6 +220,44 @@ def point_cloud_message(xyz: np.ndarray, marker: np.ndarray, frame_id: str, stam
     return msg
 
 
+_POINTFIELD_TYPES = {PointField.INT8: "i1", PointField.UINT8: "u1", PointField.INT16: "i2", PointField.UINT16: "u2",
+                     PointField.INT32: "i4", PointField.UINT32: "u4", PointField.FLOAT32: "f4", PointField.FLOAT64: "f8"}
+
+
+def points_from_message(msg: PointCloud2) -> tuple[np.ndarray, np.ndarray]:
+    """``(xyz (N, 3) float64 [m], marker (N,))`` from a PointCloud2 with fields x, y, z, marker (numpy only).
+
+    Raises
+    ------
+    ValueError
+        Naming what is wrong: a missing field, an unsupported type, a size that does not add up.
+    """
+    fields = {f.name: f for f in msg.fields}
+    missing = [name for name in POINT_FIELDS if name not in fields]
+    if missing:
+        raise ValueError(f"vision/points: missing field(s) {missing}; expected {list(POINT_FIELDS)} "
+                         f"(got {list(fields)})")
+    n = msg.width * msg.height
+    if msg.point_step <= 0 or len(msg.data) < n * msg.point_step:
+        raise ValueError(f"vision/points: {len(msg.data)} bytes of data for {n} points of {msg.point_step} bytes")
+    order = ">" if msg.is_bigendian else "<"
+    names, formats, offsets = [], [], []
+    for name in POINT_FIELDS:
+        f = fields[name]
+        if f.datatype not in _POINTFIELD_TYPES or f.count != 1:
+            raise ValueError(f"vision/points: field {name!r} has datatype {f.datatype} x {f.count}; expected one number")
+        names.append(name)
+        formats.append(order + _POINTFIELD_TYPES[f.datatype])
+        offsets.append(f.offset)
+    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": msg.point_step})
+    cloud = np.frombuffer(bytes(msg.data), dtype=dtype, count=n) if msg.height == 1 or msg.row_step == \
+        msg.width * msg.point_step else np.concatenate([
+            np.frombuffer(bytes(msg.data[r * msg.row_step: r * msg.row_step + msg.width * msg.point_step]), dtype=dtype)
+            for r in range(msg.height)])
+    xyz = np.column_stack([cloud["x"], cloud["y"], cloud["z"]]).astype(float)
+    return xyz, cloud["marker"].astype(float)
+
+
 # ----------------------------------------------------------------- diagnostics
 class Diagnostics:
     """A small equivalent of ``diagnostic_updater``: one status per node on ``/diagnostics``.

@@ -12,8 +12,8 @@ every topic), enables the drive and runs:
   catheter frame about its axis, so in the world frame the shape should hold still.
 
 For each it waits until the spools have settled, then averages what the suite
-measured: tendon displacements (encoders), tensions (torque sensors) and the
-slack estimator's configuration. It prints a table per scenario (commanded vs
+measured: tendon displacements (encoders), tensions (torque sensors), the
+slack estimator's configuration and the shape node's vision-measured one. It prints a table per scenario (commanded vs
 estimated configuration per section, tip error in mm, tensions, slack), writes
 PNG plots in the manner of Fig. 8(a)–(c) and a summary of the recorded bag.
 """
@@ -94,6 +94,8 @@ class Outcome:
     measured: np.ndarray  # tendon_states position [m]
     measured_tensions: np.ndarray  # tendon_states effort [N]
     estimate: np.ndarray  # configuration_estimate
+    measured_configuration: np.ndarray  # configuration_measured: the vision system's (NaN: not observable)
+    vision_tip: np.ndarray | None  # the last pose of shape/path: the tip the vision system saw [m]
     slack: np.ndarray  # slack position [m]
     settle_time: float  # [s] from goal to settled
 
@@ -106,6 +108,7 @@ class DemoClient:
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.parameter_client import AsyncParameterClient
+        from nav_msgs.msg import Path
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
         from std_srvs.srv import SetBool
@@ -124,7 +127,9 @@ class DemoClient:
         for topic, kind, qos in (("tendon_command", JointState, COMMAND_QOS),
                                  ("predicted_configuration", Float64MultiArray, COMMAND_QOS),
                                  ("tendon_states", JointState, SENSOR_QOS), ("slack", JointState, SENSOR_QOS),
-                                 ("configuration_estimate", Float64MultiArray, SENSOR_QOS)):
+                                 ("configuration_estimate", Float64MultiArray, SENSOR_QOS),
+                                 ("configuration_measured", Float64MultiArray, SENSOR_QOS),
+                                 ("shape/path", Path, SENSOR_QOS)):
             self.node.create_subscription(kind, topic, lambda msg, t=topic: self._store(t, msg), qos)
         self.parameters = AsyncParameterClient(self.node, f"{namespace}/configuration_command")
         self.enable_client = self.node.create_client(SetBool, f"{namespace}/tendon_drive/enable")
@@ -189,9 +194,13 @@ class DemoClient:
         if not self.spin_until(settled, timeout):
             raise RuntimeError(f"{label}: the drive did not settle on the command within {timeout} s")
         settle_time = time.monotonic() - start
-        samples: dict[str, list[np.ndarray]] = {k: [] for k in ("y", "tau", "q", "slack")}
+        samples: dict[str, list[np.ndarray]] = {k: [] for k in ("y", "tau", "q", "slack", "vision", "tip")}
+        # the camera runs at 30 Hz: wait for two clouds taken after the spools settled
+        seen_vision = self.counts.get("configuration_measured", 0)
+        self.spin_until(lambda: self.counts.get("configuration_measured", 0) >= seen_vision + 2, 2.0)
         end = time.monotonic() + window
-        seen = {k: self.counts.get(k, 0) for k in ("tendon_states", "configuration_estimate", "slack")}
+        seen = {k: self.counts.get(k, 0) for k in ("tendon_states", "configuration_estimate", "slack",
+                                                    "configuration_measured", "shape/path")}
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
             if self.counts.get("tendon_states", 0) > seen["tendon_states"]:
@@ -206,15 +215,25 @@ class DemoClient:
             if self.counts.get("slack", 0) > seen["slack"]:
                 seen["slack"] = self.counts["slack"]
                 samples["slack"].append(_by_name(self.latest["slack"], names, "position"))
-        if not all(samples.values()):
+            if self.counts.get("configuration_measured", 0) > seen["configuration_measured"]:
+                seen["configuration_measured"] = self.counts["configuration_measured"]
+                samples["vision"].append(np.asarray(self.latest["configuration_measured"].data, dtype=float))
+            if self.counts.get("shape/path", 0) > seen["shape/path"]:
+                seen["shape/path"] = self.counts["shape/path"]
+                end_pose = self.latest["shape/path"].poses[-1].pose.position
+                samples["tip"].append(np.array([end_pose.x, end_pose.y, end_pose.z]))
+        if not all(samples[k] for k in ("y", "tau", "q", "slack")):
             raise RuntimeError(f"{label}: no measurements in the averaging window")
-        mean = {k: np.mean(v, axis=0) for k, v in samples.items()}
+        mean = {k: np.mean(v, axis=0) if v else None for k, v in samples.items()}
+        if mean["vision"] is None:
+            mean["vision"] = np.full(model.configuration_size, np.nan)  # the shape node saw no fittable cloud
         return Outcome(
             label=label, goal=goal, command=command,
             command_tensions=_by_name(command_msg, names, "effort") if len(command_msg.effort) else np.full(len(names), np.nan),
             unbounded_tensions=model.tensions(command),
             predicted=configuration_from_message(self.latest["predicted_configuration"], model.n_sections),
-            measured=mean["y"], measured_tensions=mean["tau"], estimate=mean["q"], slack=mean["slack"],
+            measured=mean["y"], measured_tensions=mean["tau"], estimate=mean["q"],
+            measured_configuration=mean["vision"], vision_tip=mean["tip"], slack=mean["slack"],
             settle_time=settle_time,
         )
 
@@ -243,7 +262,7 @@ def section_table(model: BeamConfigurationModel, rows: list[tuple[str, np.ndarra
     for i in range(1, model.n_sections):  # section 0 is the stiff shaft
         for label, q in rows:
             kx, kz, eps = q[3 * i: 3 * i + 3]
-            angle = np.degrees(np.hypot(kx, kz) * lengths[i] * (1 - eps))
+            angle = np.degrees(np.hypot(kx, kz) * lengths[i] * (1 - np.nan_to_num(eps)))
             beta = bend_plane_angles(kx, kz)
             plane = "-" if angle < 0.05 or np.isnan(beta) else f"{np.degrees(beta):.1f}"
             lines.append(f"  {i:<8}{label:<22}{kx:12.3f}{kz:12.3f}{eps:9.4f}{angle:11.2f}{plane:>11}")
@@ -270,9 +289,10 @@ def tip_lines(model: BeamConfigurationModel, outcomes: list[Outcome]) -> str:
         bending_goal = o.goal.reshape(-1, 3).copy()
         bending_goal[:, 2] = o.estimate.reshape(-1, 3)[:, 2]
         bending = np.linalg.norm(est_tip - tip(model, bending_goal.ravel())) * 1e3
+        seen = "n/a" if o.vision_tip is None else f"{np.linalg.norm(o.vision_tip - goal_tip) * 1e3:6.2f} mm"
         lines.append(f"  {o.label:<12} tip error to the goal: estimated {np.linalg.norm(est_tip - goal_tip) * 1e3:6.2f} mm "
-                     f"({bending:5.2f} mm of it bending), model-predicted {np.linalg.norm(pred_tip - goal_tip) * 1e3:6.2f} mm; "
-                     f"settled in {o.settle_time:.2f} s")
+                     f"({bending:5.2f} mm of it bending), vision-measured {seen}, model-predicted "
+                     f"{np.linalg.norm(pred_tip - goal_tip) * 1e3:6.2f} mm; settled in {o.settle_time:.2f} s")
     return "\n".join(lines)
 
 
@@ -428,7 +448,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         say("\n== Fig. 8: proximal section straight, distal flexed 90 deg towards +z ==")
         say("decoupled = inverse kinematics eq. 9, W = diag(0,0,0,1,1,0,1,1,0); coupled = geometric y = D^T L0 q")
         say(section_table(model, [("goal", goal), ("decoupled estimated", decoupled.estimate),
-                                  ("coupled estimated", coupled.estimate)]))
+                                  ("decoupled vision", decoupled.measured_configuration),
+                                  ("coupled estimated", coupled.estimate),
+                                  ("coupled vision", coupled.measured_configuration)]))
         say(tendon_table(model, [decoupled, coupled]))
         say(tip_lines(model, [decoupled, coupled]))
         plot_case(model, [decoupled, coupled], "Fig. 8: decoupled vs coupled", run_dir / "fig8.png")
@@ -437,7 +459,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         goal = curvature_goal(model, FIG9_TENSIONS)
         fig9 = client.run_goal(model, "fig9", goal, tolerance(goal))
         say("\n== Fig. 9: both sections bending in different planes with different curvatures ==")
-        say(section_table(model, [("goal", goal), ("estimated", fig9.estimate)]))
+        say(section_table(model, [("goal", goal), ("estimated", fig9.estimate),
+                                  ("vision", fig9.measured_configuration)]))
         say(tendon_table(model, [fig9]))
         say(tip_lines(model, [fig9]))
         plot_case(model, [fig9], "Fig. 9: two planes, two curvatures", run_dir / "fig9.png")

@@ -28,7 +28,7 @@ from typing import Sequence
 from catheter_control.model import default_parameters_path
 
 #: The simulated suite, in start order.
-NODES = ("tendon_drive", "slack_estimator", "configuration_command")
+NODES = ("tendon_drive", "slack_estimator", "shape", "configuration_command")
 NAMESPACE = "/catheter"
 
 

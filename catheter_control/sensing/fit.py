@@ -1,0 +1,559 @@
+"""Shape sensing: labelled point cloud -> backbone -> per-section arcs -> measured q (§IV-A, §IV-B).
+
+Camarillo et al. 2009 (§IV-A) fit the vision system's point cloud, register it
+to the catheter frame at the proximal-most marker band, fit a circle per section
+and take the arc length between the markers as the section's length.
+:func:`fit_shape` does that for a cloud in ``catheter_base`` (architecture.md
+§2, §4), vectorised, without trusting the input order:
+
+1. **Coarse order**: a polyline through the marker bands' robust centres
+   (coordinate-wise median, then a trimmed mean) and, proximal of band 1, the
+   shaft's visible end; every point gets the arc position of its closest point
+   on the polyline. Points far from it are outliers.
+2. **Sections**: the bands' distal edges along that order split the cloud; each
+   band edge is ``median + IQR n/(n-1)`` of its points' positions (exact for a
+   uniformly covered band, robust to stray labels).
+3. **Arcs**: per section a plane by SVD and Taubin's algebraic circle fit in it
+   (``A |p|^2 + B.p + C = 0``, curvature ``2A / sqrt(|B|^2 - 4AC)``: it tends to
+   0 for a straight section without dividing by it). Surface points are moved
+   onto the backbone along their offset from the current arc (``p - r n``), and
+   points beyond ``4 MAD`` of the residual are dropped; three passes.
+4. **Registration and frames**: the frame at band 1 is the ``catheter_base``
+   frame turned by the minimal rotation onto the measured tangent there (what a
+   torsion-free shaft does); each section's frame is its predecessor's turned by
+   that section's fitted arc. A section's ``kappa_x``, ``kappa_z`` are its
+   curvature vector in its own proximal frame, as in the model's ``backbone``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from ..model._checks import numeric_array, positive_number
+from ..model.beam import bend_plane_angles
+
+__all__ = ["ShapeFitError", "SectionArc", "ShapeFit", "fit_shape"]
+
+_Y = np.array([0.0, 1.0, 0.0])
+_MARGIN = 4e-3  # [m] of coarse order on either side of a section's band edges
+
+
+class ShapeFitError(ValueError):
+    """A point cloud that cannot be fitted; the message names what was wrong with it."""
+
+
+@dataclass(frozen=True)
+class SectionArc:
+    """The circular-arc fit of one section (all in ``catheter_base``, SI).
+
+    Attributes
+    ----------
+    index : int
+        Section number (0 = the shaft, proximal to distal).
+    kappa_x, kappa_z : float
+        Curvature vector in the section's proximal frame [1/m] (architecture.md §2).
+    axial_strain : float
+        ``1 - arc_length / l0`` (positive = compression); NaN for section 0 (its
+        proximal end is out of view) and for a last section whose tip band is not seen.
+    bend_plane : float
+        ``atan2(kappa_z, kappa_x) + pi/2`` in ``[0, 2 pi)`` [rad] (§IV-B); NaN if straight.
+    residual : float
+        RMS distance of the section's points from the fitted arc (backbone
+        points) or tube (surface points) [m].
+    arc_length : float
+        Length of the fitted curve between the section's bands [m] (section 0:
+        the visible part only).
+    start, end : ndarray, shape (3,)
+        The arc's ends [m] (on the fitted circle, at the bands).
+    centre : ndarray, shape (3,) or None
+        Circle centre [m]; None if straight.
+    normal : ndarray, shape (3,)
+        Unit normal of the arc's plane (``tangent x curvature direction``; any
+        normal to the tangent if straight).
+    radius : float
+        Bend radius [m]; ``inf`` if straight.
+    """
+
+    index: int
+    kappa_x: float
+    kappa_z: float
+    axial_strain: float
+    bend_plane: float
+    residual: float
+    arc_length: float
+    start: np.ndarray
+    end: np.ndarray
+    centre: np.ndarray | None
+    normal: np.ndarray
+    radius: float
+
+    @property
+    def curvature(self) -> float:
+        """``|kappa|`` [1/m]."""
+        return math.hypot(self.kappa_x, self.kappa_z)
+
+
+@dataclass(frozen=True)
+class ShapeFit:
+    """The measured shape of the catheter.
+
+    Attributes
+    ----------
+    points : ndarray, shape (M, 3)
+        Backbone resampled every ``spacing`` along the arc, proximal to distal [m]
+        (the last interval ends at the tip and may be shorter).
+    arc_length : ndarray, shape (M,)
+        Arc length of each point from the proximal end of the fitted curve (the
+        proximal-most point in view, not ``catheter_base``) [m].
+    tangents : ndarray, shape (M, 3)
+        Unit tangents.
+    frames : ndarray, shape (M, 3, 3)
+        Frames (columns x, y = tangent, z), torsion-free: parallel-transported
+        from the registration frame at band 1 (or at the curve's start if band 1
+        is not seen).
+    band_arc_lengths : ndarray, shape (m,)
+        Arc length of each band's distal edge, i.e. each section's distal end [m]; NaN if not seen.
+    sections : tuple of SectionArc
+        The sections that could be fitted (both ends bounded by a seen band, or
+        the last section with band m - 1 seen), proximal to distal.
+    configuration : ndarray, shape (3m,)
+        Measured ``[kappa_x, kappa_z, axial_strain]`` per section. NaN where not
+        observable: the axial strain of section 0 (its proximal end is out of
+        view) always; everything of a section next to a missing band (except the
+        curvature of the last section, fitted from the points distal to band
+        m - 1); the last section's strain if the tip band is missing.
+    tip_position : ndarray, shape (3,)
+        Tip (the distal edge of band m on the last arc; the curve's end if band m is not seen) [m].
+    tip_direction : ndarray, shape (3,)
+        Unit tangent at the tip.
+    registered : bool
+        True if band 1 was seen and the frames are registered to it.
+    residual : float
+        RMS distance of all inliers from the fitted centreline (minus the radius for surface points) [m].
+    n_inliers : int
+        Points used (the rest were rejected as outliers).
+    """
+
+    points: np.ndarray
+    arc_length: np.ndarray
+    tangents: np.ndarray
+    frames: np.ndarray
+    band_arc_lengths: np.ndarray
+    sections: tuple[SectionArc, ...]
+    configuration: np.ndarray
+    tip_position: np.ndarray
+    tip_direction: np.ndarray
+    registered: bool
+    residual: float
+    n_inliers: int = 0
+
+    @property
+    def length(self) -> float:
+        """Length of the fitted curve [m]."""
+        return float(self.arc_length[-1])
+
+
+# ------------------------------------------------------------------ input checks
+def _check_cloud(points: object, markers: object, m: int) -> tuple[np.ndarray, np.ndarray]:
+    try:
+        xyz = np.asarray(points)
+    except (TypeError, ValueError) as exc:
+        raise ShapeFitError(f"points: expected an N x 3 array of coordinates [m], got {type(points).__name__}") from exc
+    if xyz.dtype.names is not None:
+        names = xyz.dtype.names
+        missing = [f for f in ("x", "y", "z") if f not in names]
+        if missing:
+            raise ShapeFitError(f"points: structured array lacks field(s) {missing} (has {list(names)})")
+        if markers is None and "marker" not in names:
+            raise ShapeFitError(f"points: structured array lacks field 'marker' (has {list(names)})")
+        if markers is None:
+            markers = xyz["marker"]
+        xyz = np.column_stack([xyz["x"], xyz["y"], xyz["z"]])
+    if markers is None:
+        raise ShapeFitError("markers: missing (expected one marker label per point)")
+    if xyz.dtype.kind not in "iuf":
+        raise ShapeFitError(f"points: expected real coordinates [m], got dtype {xyz.dtype}")
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ShapeFitError(f"points: expected shape (N, 3), got {xyz.shape}")
+    if len(xyz) == 0:
+        raise ShapeFitError("points: the cloud is empty")
+    lab = np.asarray(markers)
+    if lab.dtype.kind not in "iuf":
+        raise ShapeFitError(f"markers: expected numeric labels, got dtype {lab.dtype}")
+    if lab.shape != (len(xyz),):
+        raise ShapeFitError(f"markers: expected shape ({len(xyz)},) (one per point), got {lab.shape}")
+    xyz = xyz.astype(float)
+    bad = ~np.isfinite(xyz).all(axis=1)
+    if bad.any():
+        raise ShapeFitError(f"points: {int(bad.sum())} of {len(xyz)} points hold NaN or inf (first at row {int(np.argmax(bad))})")
+    lab = lab.astype(float)
+    if not np.isfinite(lab).all() or (lab != np.round(lab)).any() or lab.min() < 0 or lab.max() > m:
+        wrong = lab[~(np.isfinite(lab) & (lab == np.round(lab)) & (lab >= 0) & (lab <= m))]
+        raise ShapeFitError(f"markers: expected integer labels 0..{m}, got e.g. {wrong[:3].tolist()}")
+    return xyz, lab.astype(np.int64)
+
+
+# --------------------------------------------------------------------- geometry
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector ``a`` onto unit vector ``b`` (3x3)."""
+    axis = np.cross(a, b)
+    s, c = np.linalg.norm(axis), float(a @ b)
+    if s < 1e-15:
+        return np.eye(3) if c > 0 else Rotation.from_rotvec(np.pi * _unit(np.cross(a, [1.0, 0.0, 0.0]))).as_matrix()
+    return Rotation.from_rotvec(axis / s * math.atan2(s, c)).as_matrix()
+
+
+def _robust_centre(p: np.ndarray) -> np.ndarray:
+    """Coordinate-wise median, then the mean of the points near it (stray labels do not pull it)."""
+    c = np.median(p, axis=0)
+    d = np.linalg.norm(p - c, axis=1)
+    near = d <= 2.0 * np.median(d) + 1e-4
+    return p[near].mean(axis=0)
+
+
+def _quantiles(v: np.ndarray, qs: tuple[float, ...]) -> list[float]:
+    """Linear-interpolated quantiles of ``v`` (one sort; ``np.percentile`` costs more for a few values)."""
+    v = np.sort(v)
+    last = len(v) - 1
+    out = []
+    for q in qs:
+        x = q * last
+        i = min(int(x), last - 1) if last > 0 else 0
+        out.append(float(v[i] + (v[min(i + 1, last)] - v[i]) * (x - i)))
+    return out
+
+
+def _band_edge(s: np.ndarray) -> float:
+    """Distal edge of a band from its points' arc positions: median + IQR n/(n-1) (exact if uniform)."""
+    q1, q2, q3 = _quantiles(s, (0.25, 0.5, 0.75))
+    n = len(s)
+    return q2 + (q3 - q1) * n / max(n - 1, 1)
+
+
+def _polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arc position along the polyline of each point's closest polyline point, and its distance."""
+    a, b = vertices[:-1], vertices[1:]
+    ab = b - a
+    length = np.linalg.norm(ab, axis=1)
+    t = np.einsum("nsk,sk->ns", p[:, None, :] - a[None], ab) / (length**2)[None]
+    np.clip(t, 0.0, 1.0, out=t)
+    foot = a[None] + t[..., None] * ab[None]
+    dist = np.linalg.norm(p[:, None, :] - foot, axis=2)
+    j = np.argmin(dist, axis=1)
+    rows = np.arange(len(p))
+    start = np.concatenate([[0.0], np.cumsum(length)])
+    return start[j] + t[rows, j] * length[j], dist[rows, j]
+
+
+class _Arc:
+    """A constant-curvature arc: point ``q0``, unit tangent ``t0``, unit normal ``n0``, signed curvature ``k``.
+
+    ``p(s) = q0 + t0 sin(ks)/k + n0 (1 - cos ks)/k``: written with sinc, it is a
+    straight line at ``k = 0``, so straight and bent sections are one case.
+    """
+
+    def __init__(self, q0: np.ndarray, t0: np.ndarray, n0: np.ndarray, k: float) -> None:
+        self.q0, self.t0, self.n0, self.k = q0, t0, n0, float(k)
+
+    def at(self, s: np.ndarray) -> np.ndarray:
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        k = self.k
+        if abs(k) < 1e-12:
+            along, across = s, 0.5 * k * s * s
+        else:
+            along = np.sin(k * s) / k
+            across = 2.0 * np.sin(0.5 * k * s) ** 2 / k  # (1 - cos ks)/k without cancellation
+        return self.q0 + along[:, None] * self.t0 + across[:, None] * self.n0
+
+    def tangent(self, s: float) -> np.ndarray:
+        ks = self.k * s
+        return self.t0 * math.cos(ks) + self.n0 * math.sin(ks)
+
+    def param(self, p: np.ndarray) -> np.ndarray:
+        """Arc position of the closest arc point of each point (any distance from the arc)."""
+        d = p - self.q0
+        a, b = d @ self.t0, d @ self.n0
+        if abs(self.k) < 1e-12:
+            return a
+        return np.arctan2(self.k * a, 1.0 - self.k * b) / self.k
+
+    @property
+    def curvature_vector(self) -> np.ndarray:
+        """``omega`` with ``t' = omega x t`` [1/m] (world frame)."""
+        return self.k * _cross(self.t0, self.n0)
+
+
+def _taubin(x: np.ndarray) -> tuple[float, np.ndarray, float, np.ndarray]:
+    """Taubin's algebraic circle fit in 2-D: ``A |x - c|^2 + B.(x - c) + C = 0`` about the centroid ``c``.
+
+    The smallest right singular vector of the scaled design matrix, taken from
+    the eigenvectors of its 3x3 normal matrix (the same vector, far cheaper).
+    """
+    c = x.mean(axis=0)
+    xc = x - c
+    z = np.einsum("ij,ij->i", xc, xc)
+    zm = z.mean()
+    scale = 2.0 * math.sqrt(zm)
+    design = np.column_stack([(z - zm) / scale, xc])
+    _, vectors = np.linalg.eigh(design.T @ design)
+    v = vectors[:, 0]
+    a = v[0] / scale
+    return a, v[1:3], -zm * a, c
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _three_point_arc(p0: np.ndarray, pm: np.ndarray, p1: np.ndarray) -> _Arc:
+    """The arc through three points, at ``pm`` (curvature ``2|a x b| / (|a||b||a - b|)``: 0 when collinear)."""
+    a, b = p0 - pm, p1 - pm
+    k = 2 * np.linalg.norm(_cross(a, b)) / max(np.linalg.norm(a) * np.linalg.norm(b) * np.linalg.norm(a - b), 1e-300)
+    t0 = _unit(p1 - p0)
+    inward = 0.5 * (p0 + p1) - pm
+    inward = inward - (inward @ t0) * t0
+    if np.linalg.norm(inward) < 1e-12:
+        inward = _cross(t0, [1.0, 0.0, 0.0]) if abs(t0[0]) < 0.9 else _cross(t0, [0.0, 0.0, 1.0])
+    return _Arc(pm, t0, _unit(inward), k)
+
+
+def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> _Arc:
+    """Plane by SVD and Taubin's circle in it, as an arc at the conic point nearest the centroid."""
+    o = work.mean(axis=0)
+    centred = work - o
+    _, vectors = np.linalg.eigh(centred.T @ centred)
+    basis = vectors[:, [2, 1]].T  # the plane of the two largest principal axes
+    a, b, c, centre = _taubin((work - o) @ basis.T)
+    x = -centre  # the centroid, in the conic's coordinates; Newton steps along the gradient onto the conic
+    for _ in range(3):
+        g = 2 * a * x + b
+        x = x - (a * (x @ x) + b @ x + c) * g / (g @ g)
+    g = 2 * a * x + b
+    n0 = _unit((-g / np.linalg.norm(g)) @ basis)  # towards the centre when a > 0
+    curvature = 2 * a / math.sqrt(max(b @ b - 4 * a * c, 1e-300))  # signed: > 0 bends towards n0
+    t0 = _unit(_cross(n0, _cross(basis[0], basis[1])))
+    if t0 @ order_sign < 0:  # run proximal to distal
+        t0 = -t0
+    return _Arc(o + (x + centre) @ basis, t0, n0, curvature)
+
+
+def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: float, start: np.ndarray | None,
+             distal_band: int | None, min_band_points: int, passes: int = 3):
+    """One section from an initial arc: trimmed, surface points moved onto the backbone, plane + circle refitted.
+
+    Each pass keeps the points near the current arc (first: within the tube plus
+    2.5 mm; then within 4 MAD of the residual) and between the section's ends on
+    it: ``start`` (the previous section's end) projected onto it, and the
+    distal band's edge (or the last point in view).
+
+    Returns the arc, the inlier mask, the RMS residual [m] and the ends' arc positions.
+    """
+    arc = initial
+    direction = initial.t0
+    distal = labels == distal_band if distal_band is not None else None
+    keep = np.ones(len(points), dtype=bool)
+    for k in range(passes + 1):
+        s = arc.param(points)
+        offset = points - arc.at(s)
+        dist = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+        residual = dist - radius
+        if k == 0:
+            near = np.abs(residual) <= radius + 2.5e-3
+        else:
+            med = np.median(residual[keep])
+            mad = 1.4826 * np.median(np.abs(residual[keep] - med)) + 1e-6
+            near = np.abs(residual - med) <= 4.0 * mad
+        if distal is not None and (distal & near).sum() >= min_band_points:
+            s_end = _band_edge(s[distal & near])
+        else:  # no distal band: the last point in view
+            s_end = _quantiles(s[near], (0.995,))[0]
+        s_start = float(arc.param(start[None])[0]) if start is not None else _quantiles(s[near], (0.005,))[0]
+        keep = near & (s >= s_start) & (s <= s_end)
+        if keep.sum() < 6:
+            raise ShapeFitError("a section has fewer than 6 points left after outlier rejection")
+        if k == passes:
+            break
+        work = points[keep] - (radius * offset[keep] / np.maximum(dist[keep], 1e-12)[:, None] if radius > 0 else 0.0)
+        arc = _plane_circle(work, direction)
+        direction = arc.t0
+    rms = float(np.sqrt(np.mean(residual[keep] ** 2)))
+    return arc, keep, rms, s_start, s_end
+
+
+# ------------------------------------------------------------------ the fit
+def fit_shape(
+    points: object,
+    markers: object,
+    *,
+    section_lengths: object,
+    outer_radius: float,
+    surface: bool = True,
+    spacing: float = 1e-3,
+    straight_angle: float = 1e-3,
+    min_points: int = 30,
+    min_band_points: int = 5,
+) -> ShapeFit:
+    """Fit the backbone, the per-section arcs and the configuration to a labelled point cloud.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+        Points in ``catheter_base`` [m], in any order (or a structured array with
+        fields ``x, y, z`` and ``marker``, as read from ``vision/points``).
+    markers : array_like, shape (N,)
+        Label per point: 0 = body, ``i + 1`` = the band at the distal end of
+        section ``i`` (architecture.md §4). None with a structured ``points``.
+    section_lengths : array_like, shape (m,)
+        Undeformed section lengths ``l0`` [m] (for the axial strains).
+    outer_radius : float
+        Radius of the catheter's surface [m] (used with ``surface=True``).
+    surface : bool
+        Points lie on the surface tube (True) or on the backbone (False).
+    spacing : float
+        Arc-length spacing of the resampled backbone [m].
+    straight_angle : float
+        A section bending less than this in total [rad] is reported straight
+        (``bend_plane`` NaN, ``radius`` inf, ``centre`` None); its curvatures stay as fitted.
+    min_points, min_band_points : int
+        Fewest points a cloud, and a band that counts as seen, must have.
+
+    Raises
+    ------
+    ShapeFitError
+        On an empty cloud, a wrong shape or dtype, NaN/inf coordinates, labels
+        that are not integers 0..m, too few points, fewer than two bands seen,
+        all points (nearly) coincident, or a section left with too few points.
+        A missing band is not an error: the sections it bounds come out NaN
+        (see ``ShapeFit.configuration``).
+    """
+    try:
+        l0 = numeric_array("section_lengths", section_lengths, "section lengths [m]")
+        radius = positive_number("outer_radius", outer_radius, "m") if surface else 0.0
+        spacing = positive_number("spacing", spacing, "m")
+        straight_angle = positive_number("straight_angle", straight_angle, "rad")
+    except ValueError as exc:
+        raise ShapeFitError(str(exc)) from None
+    if l0.ndim != 1 or len(l0) < 1 or not (np.isfinite(l0).all() and (l0 > 0).all()):
+        raise ShapeFitError(f"section_lengths: expected a vector of lengths > 0 [m], got {section_lengths!r}")
+    if not isinstance(surface, (bool, np.bool_)):
+        raise ShapeFitError(f"surface: expected a bool, got {surface!r}")
+    m = len(l0)
+    xyz, lab = _check_cloud(points, markers, m)
+    if len(xyz) < min_points:
+        raise ShapeFitError(f"points: too few points ({len(xyz)}; at least {min_points} needed)")
+    extent = float(np.linalg.norm(np.ptp(xyz, axis=0)))
+    if extent < max(5 * radius, 5e-3):
+        raise ShapeFitError(f"points: all points (nearly) coincident (cloud extent {extent * 1e3:.3g} mm)")
+    counts = np.bincount(lab, minlength=m + 1)
+    seen = [b for b in range(1, m + 1) if counts[b] >= min_band_points]
+    if len(seen) < 2:
+        raise ShapeFitError(f"markers: fewer than two marker bands seen (bands with >= {min_band_points} points: "
+                            f"{seen or 'none'}; expected bands 1..{m})")
+
+    # 1. coarse order: a polyline through the band centres, extended over the visible shaft and past the tip
+    centres = np.array([_robust_centre(xyz[lab == b]) for b in seen])
+    back = _unit(centres[0] - centres[1])
+    ahead = _unit(centres[-1] - centres[-2])
+    rel = xyz - centres[0]
+    along = rel @ back
+    lateral = np.linalg.norm(rel - np.outer(along, back), axis=1)
+    shaft = (along > 0) & (lateral < 4 * radius + 5e-3)
+    reach = float(np.percentile(along[shaft], 99)) if shaft.sum() >= min_points else 0.0
+    vertices = np.vstack([centres[0] + back * max(reach, 1e-3), centres, centres[-1] + ahead * 0.01])
+    order, distance = _polyline_position(xyz, vertices)
+    near = distance <= 0.35 * np.linalg.norm(np.diff(vertices, axis=0), axis=1).max() + radius + 3e-3
+    sort = np.argsort(order[near])
+    xyz, lab, order = xyz[near][sort], lab[near][sort], order[near][sort]
+    # 2. split at the bands' distal edges along the coarse order
+    edge = {b: _band_edge(order[lab == b]) for b in seen}
+    anchor = dict(zip(seen, centres))
+    bounds = [(-np.inf, edge[seen[0]], seen[0] - 1 if seen[0] == 1 else None)]
+    for b0, b1 in zip(seen[:-1], seen[1:]):
+        bounds.append((edge[b0], edge[b1], b1 - 1 if b1 == b0 + 1 else None))
+    if seen[-1] == m - 1:  # tip band missing: the last section from the points past band m-1
+        bounds.append((edge[seen[-1]], np.inf, m - 1))
+
+    # 3. per-section arcs, proximal to distal, each registered to the previous section's end
+    configuration = np.full(3 * m, np.nan)
+    sections: list[SectionArc] = []
+    samples, tangents, frames, arc_at = [], [], [], []
+    band_arc = np.full(m, np.nan)
+    frame = None
+    previous_end: np.ndarray | None = None
+    travelled = 0.0
+    registered = 1 in seen
+    residuals, n_inliers = [], 0
+    for lo, hi, index in bounds:
+        if index is None:  # two sections merged by a missing band: not observable
+            frame, previous_end = None, None
+            continue
+        # the coarse order is only good to a few mm at a joint: take a margin, trim by the fitted arc below
+        i0, i1 = np.searchsorted(order, [lo - _MARGIN, hi + _MARGIN], side="right")
+        pts, labels = xyz[i0:i1], lab[i0:i1]
+        if len(pts) < min_points // 3:
+            raise ShapeFitError(f"section {index}: too few points ({len(pts)}) between its marker bands")
+        # a robust first arc through the proximal anchor, the middle of the section and the distal anchor
+        tenth = max(len(pts) // 10, 3)
+        p0 = anchor[index] if index in anchor else _robust_centre(pts[:tenth])
+        p1 = anchor[index + 1] if index + 1 in anchor else _robust_centre(pts[-tenth:])
+        mid = len(pts) // 2
+        pm = _robust_centre(pts[max(mid - tenth // 2, 0): mid + tenth // 2 + 1])
+        arc, keep, rms, s_start, s_end = _fit_arc(
+            pts, labels, _three_point_arc(p0, pm, p1), radius, previous_end,
+            index + 1 if index + 1 in seen else None, min_band_points)
+        length = s_end - s_start
+        start, end = arc.at(s_start)[0], arc.at(s_end)[0]
+        t_start = arc.tangent(s_start)
+        omega = arc.curvature_vector
+        if index == 0:
+            # registration at band 1: the base frame turned onto the measured tangent there (the shaft is a
+            # torsion-free arc from the base); its frames along the visible part are that one turned back
+            at_band = _min_rotation(_Y, arc.tangent(s_end))
+            frame = Rotation.from_rotvec(omega * (s_start - s_end)).as_matrix() @ at_band
+            axes = np.eye(3)  # section 0's proximal frame is catheter_base itself
+        else:
+            if frame is None:  # no fitted predecessor: register to the measured tangent at its proximal band
+                frame = _min_rotation(_Y, t_start)
+            axes = frame
+        kappa_x, kappa_z = float(omega @ axes[:, 0]), float(omega @ axes[:, 2])
+        strain = float("nan") if index == 0 or not (index + 1 in seen) else 1.0 - length / l0[index]
+        bend = abs(arc.k) * length
+        straight = bend < straight_angle
+        sections.append(SectionArc(
+            index=index, kappa_x=kappa_x, kappa_z=kappa_z, axial_strain=strain,
+            bend_plane=float("nan") if straight else float(bend_plane_angles(kappa_x, kappa_z)),
+            residual=rms, arc_length=float(length), start=start, end=end,
+            centre=None if straight else arc.q0 + arc.n0 / arc.k, normal=_unit(omega) if not straight else
+            np.cross(t_start, frame[:, 0]), radius=math.inf if straight else 1.0 / abs(arc.k)))
+        configuration[3 * index: 3 * index + 3] = (kappa_x, kappa_z, strain)
+        # the resampled backbone of this section and its frames (turned by the arc)
+        n = max(int(math.ceil(length / spacing)), 1)
+        grid = np.linspace(s_start, s_end, n + 1)[(1 if samples else 0):]
+        samples.append(arc.at(grid))
+        turn = Rotation.from_rotvec(np.outer(grid - s_start, omega))
+        frames.append(turn.as_matrix() @ frame)
+        tangents.append(frames[-1][:, :, 1])
+        arc_at.append(travelled + grid - s_start)
+        travelled += length
+        band_arc[index] = travelled if index + 1 in seen else np.nan
+        frame = Rotation.from_rotvec(omega * length).as_matrix() @ frame
+        previous_end = end
+        residuals.append(rms**2 * keep.sum())
+        n_inliers += int(keep.sum())
+    if not sections:
+        raise ShapeFitError(f"markers: no section is bounded by two consecutive bands (bands seen: {seen})")
+    frames_all = np.concatenate(frames)
+    return ShapeFit(
+        points=np.vstack(samples), arc_length=np.concatenate(arc_at), tangents=np.vstack(tangents),
+        frames=frames_all, band_arc_lengths=band_arc, sections=tuple(sections), configuration=configuration,
+        tip_position=sections[-1].end, tip_direction=frames_all[-1][:, 1], registered=registered,
+        residual=float(math.sqrt(sum(residuals) / max(n_inliers, 1))), n_inliers=n_inliers,
+    )

@@ -1,0 +1,106 @@
+"""Shape sensing (§IV-A): clouds generated from known configurations, the paper's shapes, every bad cloud."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from catheter_control.model import backbone, bend_plane_angles
+from catheter_control.sensing import ShapeFitError, fit_shape
+from catheter_control.sim.camera import SimulatedCamera
+
+FIG8 = np.array([0, 0, 0, 0, 0, 0, (math.pi / 2) / 0.061, 0, 0.0])
+FIG9 = np.array([0.0, 0.0, 0.0, 6.755, -3.406, 0.018, 10.226, 11.547, 0.009])  # demo's Fig. 9 goal, strains
+
+
+def fit(model, q, surface=True, **camera):
+    xyz, marker = SimulatedCamera(model, points_per_metre=3000 / 0.155, surface=surface, seed=camera.pop("seed", 3),
+                                  **camera).points(q)
+    lengths = [s.length for s in model.parameters.sections]
+    return fit_shape(xyz, marker, section_lengths=lengths, outer_radius=model.parameters.outer_radius,
+                     surface=surface)
+
+
+@pytest.mark.parametrize("q", [np.zeros(9), FIG8, FIG9], ids=["straight", "fig8", "fig9"])
+def test_noise_free_backbone_points_give_the_configuration_back(default_model, q):
+    f = fit(default_model, q, surface=False, noise_std=0.0)
+    measured = f.configuration.reshape(-1, 3)
+    assert measured[:, :2] == pytest.approx(q.reshape(-1, 3)[:, :2], rel=1e-6, abs=1e-6)
+    assert measured[1:, 2] == pytest.approx(q.reshape(-1, 3)[1:, 2], abs=2e-3)  # arc length to within the band edge
+    assert np.isnan(measured[0, 2])  # section 0's proximal end is out of view
+    assert f.registered
+    assert np.linalg.norm(f.tip_position - backbone(default_model, q).tip_position) < 1e-4
+
+
+@pytest.mark.parametrize("q", [np.zeros(9), FIG8, FIG9], ids=["straight", "fig8", "fig9"])
+def test_noisy_surface_clouds_meet_the_accuracy_targets(default_model, q):
+    """0.2 mm noise, 5 % outliers, density +-50 %, shuffled: curvature <= 2 % of |kappa| (0.2 1/m near straight),
+    bend plane <= 1 deg, tip <= 0.3 mm (the benchmark's targets) on the articulating sections."""
+    f = fit(default_model, q, noise_std=0.2e-3, outlier_fraction=0.05, density_variation=0.5, shuffle=True)
+    true, measured = q.reshape(-1, 3), f.configuration.reshape(-1, 3)
+    for i in (1, 2):
+        k = math.hypot(*true[i, :2])
+        error = math.hypot(*(measured[i, :2] - true[i, :2]))
+        assert error <= max(0.02 * k, 0.2), (i, measured[i], true[i])
+        if k > 1:
+            plane = abs((bend_plane_angles(*measured[i, :2]) - bend_plane_angles(*true[i, :2]) + math.pi)
+                        % (2 * math.pi) - math.pi)
+            assert math.degrees(plane) <= 1.0
+    assert np.linalg.norm(f.tip_position - backbone(default_model, q).tip_position) <= 0.3e-3
+    assert f.n_inliers < 3000  # the outliers went
+
+
+@settings(max_examples=15)
+@given(st.lists(st.floats(0.0, 35.0), min_size=2, max_size=2), st.lists(st.floats(0, 2 * math.pi), min_size=2,
+                                                                          max_size=2))
+def test_random_shapes_over_the_workspace(default_model, magnitudes, angles):
+    q = np.zeros(9)
+    for i, (k, a) in enumerate(zip(magnitudes, angles), start=1):
+        q[3 * i: 3 * i + 3] = [k * math.cos(a), k * math.sin(a), 0.01]
+    f = fit(default_model, q, surface=False, noise_std=0.0)
+    assert f.configuration.reshape(-1, 3)[1:, :2] == pytest.approx(q.reshape(-1, 3)[1:, :2], abs=1e-5)
+
+
+def test_backbone_output_is_a_resampled_curve_with_frames(default_model):
+    f = fit(default_model, FIG8, noise_std=0.0)
+    steps = np.linalg.norm(np.diff(f.points, axis=0), axis=1)
+    assert steps.max() <= 1.001e-3 and np.all(np.diff(f.arc_length) > 0)  # a joint adds a few µm
+    for R in f.frames[::20]:
+        assert R.T @ R == pytest.approx(np.eye(3), abs=1e-9)
+    assert f.tip_direction == pytest.approx([0, 0, 1], abs=0.02)  # 90 deg towards +z, to ~1 deg (surface fit)
+    assert [s.index for s in f.sections] == [0, 1, 2]
+    assert f.sections[2].radius == pytest.approx(0.061 / (math.pi / 2), rel=0.01)
+    exact = fit(default_model, FIG8, surface=False, noise_std=0.0)
+    assert exact.sections[1].centre is None and math.isnan(exact.sections[1].bend_plane)  # straight: no plane
+
+
+def test_a_missing_band_leaves_its_sections_unmeasured(default_model):
+    f = fit(default_model, FIG8, missing_bands=(2,), noise_std=0.0)
+    q = f.configuration.reshape(-1, 3)
+    assert np.isnan(q[1]).all() and np.isnan(q[2]).all()  # bands 1 and 3 bound two merged sections
+    assert [s.index for s in f.sections] == [0]
+
+
+def test_a_missing_tip_band_still_gives_the_last_curvature(default_model):
+    f = fit(default_model, FIG8, missing_bands=(3,), noise_std=0.0)
+    q = f.configuration.reshape(-1, 3)
+    assert q[2, 0] == pytest.approx(FIG8[6], rel=0.01) and np.isnan(q[2, 2])
+
+
+@pytest.mark.parametrize("points, markers, message", [
+    (np.zeros((0, 3)), np.zeros(0), "the cloud is empty"),
+    (np.zeros((50, 2)), np.zeros(50), r"expected shape \(N, 3\)"),
+    (np.full((50, 3), np.nan), np.zeros(50), "hold NaN or inf"),
+    (np.random.default_rng(0).normal(size=(10, 3)), np.zeros(10), "too few points"),
+    (np.zeros((100, 3)), np.r_[np.ones(50), 2 * np.ones(50)], "coincident"),
+    (np.random.default_rng(0).normal(size=(100, 3)), np.full(100, 7.0), "integer labels 0..3"),
+    (np.random.default_rng(0).normal(size=(100, 3)), np.zeros(100), "fewer than two marker bands"),
+    (np.random.default_rng(0).normal(size=(100, 3)), np.zeros(99), "one per point"),
+])
+def test_bad_clouds_are_refused_with_the_reason(points, markers, message):
+    with pytest.raises(ShapeFitError, match=message):
+        fit_shape(points, markers, section_lengths=[0.7, 0.064, 0.061], outer_radius=0.002)
