@@ -13,11 +13,13 @@ and take the arc length between the markers as the section's length.
 2. **Sections**: the bands' distal edges along that order split the cloud; each
    band edge is ``median + IQR n/(n-1)`` of its points' positions (exact for a
    uniformly covered band, robust to stray labels).
-3. **Arcs**: per section a plane by SVD and Taubin's algebraic circle fit in it
-   (``A |p|^2 + B.p + C = 0``, curvature ``2A / sqrt(|B|^2 - 4AC)``: it tends to
-   0 for a straight section without dividing by it). Surface points are moved
-   onto the backbone along their offset from the current arc (``p - r n``), and
-   points beyond ``4 MAD`` of the residual are dropped; three passes.
+3. **Arcs**: per section, from a first arc through three robust points (the
+   bands and the middle), a plane (principal axes) and Taubin's algebraic circle
+   fit in it (``A |p|^2 + B.p + C = 0``, curvature ``2A / sqrt(|B|^2 - 4AC)``: it
+   tends to 0 for a straight section without dividing by it). Surface points are
+   moved onto the backbone along their offset from the current arc, over-relaxed
+   (the Gauss-Newton step of a tube fit), points beyond ``4 MAD`` of the residual
+   or outside the section's ends on the arc are dropped; three passes.
 4. **Registration and frames**: the frame at band 1 is the ``catheter_base``
    frame turned by the minimal rotation onto the measured tangent there (what a
    torsion-free shaft does); each section's frame is its predecessor's turned by
@@ -240,17 +242,21 @@ def _band_edge(s: np.ndarray) -> float:
 
 def _polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Arc position along the polyline of each point's closest polyline point, and its distance."""
-    a, b = vertices[:-1], vertices[1:]
-    ab = b - a
-    length = np.linalg.norm(ab, axis=1)
-    t = np.einsum("nsk,sk->ns", p[:, None, :] - a[None], ab) / (length**2)[None]
-    np.clip(t, 0.0, 1.0, out=t)
-    foot = a[None] + t[..., None] * ab[None]
-    dist = np.linalg.norm(p[:, None, :] - foot, axis=2)
-    j = np.argmin(dist, axis=1)
-    rows = np.arange(len(p))
-    start = np.concatenate([[0.0], np.cumsum(length)])
-    return start[j] + t[rows, j] * length[j], dist[rows, j]
+    best = np.full(len(p), np.inf)
+    position = np.zeros(len(p))
+    travelled = 0.0
+    for a, b in zip(vertices[:-1], vertices[1:]):  # a few segments: loop over them, vectorise over points
+        ab = b - a
+        length2 = float(ab @ ab)
+        rel = p - a
+        t = np.clip(rel @ ab / length2, 0.0, 1.0)
+        foot = rel - t[:, None] * ab
+        d2 = np.einsum("ij,ij->i", foot, foot)
+        closer = d2 < best
+        best[closer] = d2[closer]
+        position[closer] = travelled + t[closer] * math.sqrt(length2)
+        travelled += math.sqrt(length2)
+    return position, np.sqrt(best)
 
 
 class _Arc:
@@ -381,7 +387,13 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: floa
             raise ShapeFitError("a section has fewer than 6 points left after outlier rejection")
         if k == passes:
             break
-        work = points[keep] - (radius * offset[keep] / np.maximum(dist[keep], 1e-12)[:, None] if radius > 0 else 0.0)
+        if radius > 0:
+            # the backbone point under each surface point, over-relaxed (foot + 2 (p - r n - foot)): the
+            # plain tube correction converges linearly, this is the Gauss-Newton step of the tube fit
+            inward = points[keep] - radius * offset[keep] / np.maximum(dist[keep], 1e-12)[:, None]
+            work = 2.0 * inward - (points[keep] - offset[keep])
+        else:
+            work = points[keep]
         arc = _plane_circle(work, direction)
         direction = arc.t0
     rms = float(np.sqrt(np.mean(residual[keep] ** 2)))
