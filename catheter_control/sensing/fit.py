@@ -11,8 +11,8 @@ and take the arc length between the markers as the section's length.
    shaft's visible end; every point gets the arc position of its closest point
    on the polyline. Points far from it are outliers.
 2. **Sections**: the bands' distal edges along that order split the cloud; each
-   band edge is ``median + IQR n/(n-1)`` of its points' positions (exact for a
-   uniformly covered band, robust to stray labels).
+   band edge is ``q90 + (q90 - q10)/8`` of its points' positions (exact for a
+   uniformly covered band, robust to stray labels and density gradients).
 3. **Arcs**: per section, from a first arc through three robust points (the
    bands and the middle), a plane (principal axes) and Taubin's algebraic circle
    fit in it (``A |p|^2 + B.p + C = 0``, curvature ``2A / sqrt(|B|^2 - 4AC)``: it
@@ -234,10 +234,14 @@ def _quantiles(v: np.ndarray, qs: tuple[float, ...]) -> list[float]:
 
 
 def _band_edge(s: np.ndarray) -> float:
-    """Distal edge of a band from its points' arc positions: median + IQR n/(n-1) (exact if uniform)."""
-    q1, q2, q3 = _quantiles(s, (0.25, 0.5, 0.75))
-    n = len(s)
-    return q2 + (q3 - q1) * n / max(n - 1, 1)
+    """Distal edge of a band from its points' arc positions: ``q90 + (q90 - q10) / 8``.
+
+    Exact for a uniformly covered band; using the upper deciles (rather than
+    the median and quartiles) keeps a density gradient across the band, and
+    the noise on its proximal end, from pulling the edge.
+    """
+    q10, q90 = _quantiles(s, (0.1, 0.9))
+    return q90 + 0.125 * (q90 - q10)
 
 
 def _polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
