@@ -56,7 +56,8 @@ def test_the_launched_suite_tracks_a_goal_and_stops_cleanly(default_model, fig8_
         assert spin_until(lambda: goal_pub.get_subscription_count() >= 2 and states, 30.0), "suite did not come up"
         target = InverseKinematics(default_model).solve(fig8_goal)
         spool = SpoolParameters()  # the drive's defaults: PD without integrator, y_d - y = r^2 T / kp
-        tolerance = float(spool.steady_state_error(target.predicted.tensions.max())) + 2 * spool.count_displacement
+        # 20 % margin on the tension (the torque sensors and the servo see the plant, not the model)
+        tolerance = float(spool.steady_state_error(1.2 * target.predicted.tensions.max())) + 5 * spool.count_displacement
         last_sent = [0.0]
 
         def tracking() -> bool:

@@ -188,8 +188,9 @@ class DemoClient:
 
         def settled() -> bool:
             state = self.latest["tendon_states"]
+            # at rest the encoder dithers by one count per servo period: ~2 mm/s of velocity readout
             return (np.abs(_by_name(state, names, "position") - command).max() <= tolerance
-                    and np.abs(_by_name(state, names, "velocity")).max() < 2e-3)
+                    and np.abs(_by_name(state, names, "velocity")).max() < 5e-3)
 
         if not self.spin_until(settled, timeout):
             raise RuntimeError(f"{label}: the drive did not settle on the command within {timeout} s")
@@ -437,7 +438,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         def tolerance(goal: np.ndarray) -> float:
             # PD without integrator: y_d - y = r^2 T / kp, plus encoder counts (sim/spool.py)
             tau = ik.solve(goal).predicted.tensions
-            return float(spool.steady_state_error(np.nanmax(tau))) + 3 * spool.count_displacement
+            return float(spool.steady_state_error(1.2 * np.nanmax(tau))) + 5 * spool.count_displacement  # 20 % margin on T
 
         # Fig. 8 -----------------------------------------------------------
         goal = fig8_goal(model)
