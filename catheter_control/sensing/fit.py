@@ -342,13 +342,17 @@ def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> _Arc:
     _, vectors = np.linalg.eigh(centred.T @ centred)
     basis = vectors[:, [2, 1]].T  # the plane of the two largest principal axes
     a, b, c, centre = _taubin((work - o) @ basis.T)
-    x = -centre  # the centroid, in the conic's coordinates; Newton steps along the gradient onto the conic
-    for _ in range(3):
-        g = 2 * a * x + b
-        x = x - (a * (x @ x) + b @ x + c) * g / (g @ g)
+    root = math.sqrt(max(float(b @ b - 4 * a * c), 1e-300))
+    curvature = 2 * a / root  # signed: > 0 bends towards n0
+    x = -centre  # the centroid, in the conic's coordinates: its foot on the conic, in closed form
+    if abs(curvature) > 1e-9:  # a circle: centre -b/2a, radius root/2|a|
+        middle = -b / (2 * a)
+        radial = x - middle
+        x = middle + radial * (root / (2 * abs(a)) / math.sqrt(float(radial @ radial)))
+    else:  # a line b.x + c = 0
+        x = x - (b @ x + c) * b / float(b @ b)
     g = 2 * a * x + b
-    n0 = _unit((-g / np.linalg.norm(g)) @ basis)  # towards the centre when a > 0
-    curvature = 2 * a / math.sqrt(max(b @ b - 4 * a * c, 1e-300))  # signed: > 0 bends towards n0
+    n0 = _unit((-g / math.sqrt(float(g @ g))) @ basis)  # towards the centre when a > 0
     t0 = _unit(_cross(n0, _cross(basis[0], basis[1])))
     if t0 @ order_sign < 0:  # run proximal to distal
         t0 = -t0
