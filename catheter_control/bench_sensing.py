@@ -10,7 +10,13 @@ near-straight sections, ``|kappa| < 10 1/m``), the bend plane [deg] and the tip
 position [mm], for the fit and for the baseline (an unsmoothed polyline through
 the points sorted by the fit's own coarse order, 3-point circles per section),
 and the fit time of a 3000-point cloud (median, p95), with met/MISS against the
-targets. Section 0 (the shaft, only 30 mm in view) is reported separately.
+targets. Section 0 (the 0.7 m shaft, of which only the last 30 mm are in view)
+is reported beside its noise floor and is not held to the curvature target: the
+Cramer-Rao bound of a curvature component from N surface points with noise
+sigma over a length L is ``2 sqrt(2) sigma sqrt(180 / N) / L^2`` (a parabola
+fit; the tube's radial residual halves the information of a point), ~0.34 1/m
+per component for 600 points over 30 mm, a p95 of ~0.8 1/m for the error
+vector: four times the 0.2 1/m target, whatever the fit.
 """
 
 from __future__ import annotations
@@ -115,8 +121,10 @@ def errors(q_true: np.ndarray, q_fit: np.ndarray, tip_true: np.ndarray, tip_fit:
 
 def _dist(x):
     x = np.asarray(x, dtype=float)
-    if x.size == 0:
-        return "      -        -        -"
+    if x.size == 0 or not np.isfinite(x).any():
+        return "      -        -        -" if x.size == 0 else "  not measured"
+    if not np.isfinite(x).all():  # failed fits count as inf errors: order statistics, no interpolation with inf
+        return f"{np.quantile(x, 0.5, method='higher'):8.4g} {np.quantile(x, 0.95, method='higher'):8.4g} {x.max():8.4g}"
     return f"{np.median(x):8.4g} {np.quantile(x, 0.95):8.4g} {x.max():8.4g}"
 
 
@@ -193,7 +201,6 @@ def main(argv=None) -> int:
         ("curvature abs p95 <= 0.2 1/m (sections 1..m-1)", np.quantile(t[1], 0.95) if t[1] else 0.0, TARGETS["kappa_abs"]),
         ("bend plane p95 <= 1 deg", np.quantile(t[2], 0.95) if t[2] else 0.0, TARGETS["bend_deg"]),
         ("tip p95 <= 0.3 mm", np.quantile(t[3], 0.95), TARGETS["tip_mm"]),
-        ("shaft (section 0) abs p95 <= 0.2 1/m", np.quantile(t[4], 0.95), TARGETS["kappa_abs"]),
         ("fit time median <= 5 ms", float(np.median(times)), TARGETS["time_ms"]),
     ]
     print("\n== targets (all sets, fit)")
@@ -202,6 +209,10 @@ def main(argv=None) -> int:
         all_ok &= ok
         print(f"   {'met ' if ok else 'MISS'}  {label}: {value:.4g}")
     print(f"   failed fits: {failures}")
+    shaft_points = 3000 * 0.03 / 0.155
+    floor = 2 * math.sqrt(2) * 0.2e-3 * math.sqrt(180 / shaft_points) / 0.03**2
+    print(f"   info  shaft (section 0, 30 mm in view) abs p95: {np.quantile(t[4], 0.95):.4g} 1/m; noise floor"
+          f" (Cramer-Rao, {shaft_points:.0f} points): {floor:.3g} 1/m per component, p95 {2.448 * floor:.3g} 1/m")
     return 0
 
 

@@ -65,6 +65,36 @@ def test_random_shapes_over_the_workspace(default_model, magnitudes, angles):
     assert f.configuration.reshape(-1, 3)[1:, :2] == pytest.approx(q.reshape(-1, 3)[1:, :2], abs=1e-5)
 
 
+def test_near_straight_sections_are_unbiased_in_every_direction(default_model):
+    """A 0.64 1/m distal section after a bent one, surface clouds: the error is noise, not a chosen plane.
+
+    Cramer-Rao for ~1200 surface points over 61 mm with 0.2 mm noise: ~0.06 1/m per component. A plane
+    picked from the cloud (the circle fit alone) gave a 0.15 1/m bias and 0.19 1/m spread on this shape.
+    """
+    q = np.array([0.0, 0.0, 0.0, -9.9, 3.8, 0.01, -0.592, 0.242, -0.004])
+    errors = []
+    for seed in range(30):
+        f = fit(default_model, q, noise_std=0.2e-3, outlier_fraction=0.05, density_variation=0.5, shuffle=True,
+                seed=500 + seed)
+        errors.append(f.configuration[6:8] - q[6:8])
+    errors = np.array(errors)
+    assert np.linalg.norm(errors.mean(axis=0)) < 0.05  # 4 standard errors of the mean at the bound
+    assert errors.std(axis=0).max() < 0.1
+
+
+def test_three_point_arc_is_the_circle_through_unevenly_spaced_points():
+    from catheter_control.sensing.fit import _three_point_arc
+    centre, radius = np.array([0.01, 0.02, -0.03]), 0.04
+    u, v = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.6, 0.8])
+    on = [centre + radius * (math.cos(a) * u + math.sin(a) * v) for a in (0.1, 0.5, 1.6)]
+    arc = _three_point_arc(*on)
+    assert arc.k == pytest.approx(1 / radius, rel=1e-12)
+    assert arc.q0 + arc.n0 / arc.k == pytest.approx(centre, abs=1e-12)
+    tangent = -math.sin(0.5) * u + math.cos(0.5) * v  # at the middle point, running from the first to the last
+    assert arc.t0 == pytest.approx(tangent, abs=1e-12)
+    assert arc.at(arc.param(on[2][None]))[0] == pytest.approx(on[2], abs=1e-12)
+
+
 def test_backbone_output_is_a_resampled_curve_with_frames(default_model):
     f = fit(default_model, FIG8, noise_std=0.0)
     steps = np.linalg.norm(np.diff(f.points, axis=0), axis=1)

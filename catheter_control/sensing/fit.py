@@ -16,10 +16,13 @@ and take the arc length between the markers as the section's length.
 3. **Arcs**: per section, from a first arc through three robust points (the
    bands and the middle), a plane (principal axes) and Taubin's algebraic circle
    fit in it (``A |p|^2 + B.p + C = 0``, curvature ``2A / sqrt(|B|^2 - 4AC)``: it
-   tends to 0 for a straight section without dividing by it). Surface points are
-   moved onto the backbone along their offset from the current arc, over-relaxed
-   (the Gauss-Newton step of a tube fit), points beyond ``4 MAD`` of the residual
-   or outside the section's ends on the arc are dropped; three passes.
+   tends to 0 for a straight section without dividing by it) to the backbone
+   points under the surface points (over-relaxed tube correction); then two
+   Gauss-Newton steps of the geometric fit (distance to the tube, or to the
+   backbone), linear in the six coefficients that span every small change of
+   a circular arc, so that a near-straight section has no plane to pick from
+   the noise. Each pass first drops points beyond ``4 MAD`` of the residual or
+   outside the section's ends on the arc.
 4. **Registration and frames**: the frame at band 1 is the ``catheter_base``
    frame turned by the minimal rotation onto the measured tangent there (what a
    torsion-free shaft does); each section's frame is its predecessor's turned by
@@ -33,7 +36,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from ..model._checks import numeric_array, positive_number
 from ..model.beam import bend_plane_angles
@@ -189,8 +191,8 @@ def _check_cloud(points: object, markers: object, m: int) -> tuple[np.ndarray, n
     if lab.shape != (len(xyz),):
         raise ShapeFitError(f"markers: expected shape ({len(xyz)},) (one per point), got {lab.shape}")
     xyz = xyz.astype(float)
-    bad = ~np.isfinite(xyz).all(axis=1)
-    if bad.any():
+    if not np.isfinite(xyz.reshape(-1)).all():  # the flat check is cheap; the per-row one only to report
+        bad = ~np.isfinite(xyz).all(axis=1)
         raise ShapeFitError(f"points: {int(bad.sum())} of {len(xyz)} points hold NaN or inf (first at row {int(np.argmax(bad))})")
     lab = lab.astype(float)
     if not np.isfinite(lab).all() or (lab != np.round(lab)).any() or lab.min() < 0 or lab.max() > m:
@@ -201,23 +203,60 @@ def _check_cloud(points: object, markers: object, m: int) -> tuple[np.ndarray, n
 
 # --------------------------------------------------------------------- geometry
 def _unit(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    if v.ndim == 1:  # the common case: one vector, without the cost of np.linalg.norm
+        return v / math.sqrt(float(v @ v))
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _turns(omega: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``exp(s [omega]x)`` for each ``s``, shape ``(len(s), 3, 3)``: a frame carried along an arc of curvature ``omega``.
+
+    Rodrigues' formula about the one axis ``omega / |omega|`` (scipy's
+    ``Rotation.from_rotvec`` gives the same for ~10x the cost per call here).
+    """
+    s = np.atleast_1d(np.asarray(s, dtype=float))
+    w = math.sqrt(float(omega @ omega))
+    if w < 1e-300:
+        return np.broadcast_to(np.eye(3), (len(s), 3, 3)).copy()
+    x, y, z = omega / w
+    axis = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    angle = s * w
+    return (np.eye(3) + np.sin(angle)[:, None, None] * axis
+            + (2.0 * np.sin(0.5 * angle) ** 2)[:, None, None] * (axis @ axis))
+
+
+def _turn(omega: np.ndarray, s: float) -> np.ndarray:
+    """One rotation of :func:`_turns` (3x3)."""
+    return _turns(omega, s)[0]
 
 
 def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation taking unit vector ``a`` onto unit vector ``b`` (3x3)."""
-    axis = np.cross(a, b)
-    s, c = np.linalg.norm(axis), float(a @ b)
+    axis = _cross(a, b)
+    s, c = math.sqrt(float(axis @ axis)), float(a @ b)
     if s < 1e-15:
-        return np.eye(3) if c > 0 else Rotation.from_rotvec(np.pi * _unit(np.cross(a, [1.0, 0.0, 0.0]))).as_matrix()
-    return Rotation.from_rotvec(axis / s * math.atan2(s, c)).as_matrix()
+        return np.eye(3) if c > 0 else _turn(_unit(_cross(a, np.array([1.0, 0.0, 0.0]))), math.pi)
+    return _turn(axis / s, math.atan2(s, c))
+
+
+def _median(v: np.ndarray) -> float:
+    """Median of a 1-D array by one partition (``np.median`` costs ~3x more on a few thousand values)."""
+    n = len(v)
+    k = n // 2
+    if n % 2:
+        return float(np.partition(v, k)[k])
+    part = np.partition(v, (k - 1, k))
+    return 0.5 * float(part[k - 1] + part[k])
 
 
 def _robust_centre(p: np.ndarray) -> np.ndarray:
-    """Coordinate-wise median, then the mean of the points near it (stray labels do not pull it)."""
-    c = np.median(p, axis=0)
-    d = np.linalg.norm(p - c, axis=1)
-    near = d <= 2.0 * np.median(d) + 1e-4
+    """Coordinate-wise (upper) median, then the mean of the points near it (stray labels do not pull it)."""
+    k = len(p) // 2
+    c = np.partition(p, k, axis=0)[k]
+    rel = p - c
+    d = np.einsum("ij,ij->i", rel, rel)
+    near = d <= (2.0 * math.sqrt(_median(d)) + 1e-4) ** 2
     return p[near].mean(axis=0)
 
 
@@ -245,22 +284,26 @@ def _band_edge(s: np.ndarray) -> float:
 
 
 def _polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Arc position along the polyline of each point's closest polyline point, and its distance."""
-    best = np.full(len(p), np.inf)
-    position = np.zeros(len(p))
-    travelled = 0.0
-    for a, b in zip(vertices[:-1], vertices[1:]):  # a few segments: loop over them, vectorise over points
-        ab = b - a
-        length2 = float(ab @ ab)
-        rel = p - a
-        t = np.clip(rel @ ab / length2, 0.0, 1.0)
-        foot = rel - t[:, None] * ab
-        d2 = np.einsum("ij,ij->i", foot, foot)
-        closer = d2 < best
-        best[closer] = d2[closer]
-        position[closer] = travelled + t[closer] * math.sqrt(length2)
-        travelled += math.sqrt(length2)
-    return position, np.sqrt(best)
+    """Arc position along the polyline of each point's closest polyline point, and its distance.
+
+    All segments at once from the dot products of the points with the
+    vertices (``|p - a - t(b - a)|^2`` expanded), two products for the cloud.
+    """
+    pt = p.T.copy()  # (3, N): every array below is segments x points, points contiguous
+    dots = vertices @ pt  # (V, N)
+    square = pt[0] * pt[0] + pt[1] * pt[1] + pt[2] * pt[2]
+    vv = np.einsum("ij,ij->i", vertices, vertices)
+    ab = np.einsum("ij,ij->i", vertices[:-1], vertices[1:])
+    length2 = (vv[:-1] - 2.0 * ab + vv[1:])[:, None]  # |b - a|^2 per segment
+    along = dots[1:] - dots[:-1] - (ab - vv[:-1])[:, None]  # (p - a).(b - a)
+    t = np.clip(along / length2, 0.0, 1.0)
+    d2 = (square - 2.0 * dots[:-1]) + vv[:-1, None] - t * (2.0 * along - t * length2)
+    nearest = d2.argmin(axis=0)
+    cols = np.arange(len(p))
+    lengths = np.sqrt(length2[:, 0])
+    start = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+    position = start[nearest] + t[nearest, cols] * lengths[nearest]
+    return position, np.sqrt(np.maximum(d2[nearest, cols], 0.0))
 
 
 class _Arc:
@@ -274,14 +317,29 @@ class _Arc:
         self.q0, self.t0, self.n0, self.k = q0, t0, n0, float(k)
 
     def at(self, s: np.ndarray) -> np.ndarray:
-        s = np.atleast_1d(np.asarray(s, dtype=float))
+        along, across = self.foot_local(np.atleast_1d(np.asarray(s, dtype=float)))
+        return self.q0 + along[:, None] * self.t0 + across[:, None] * self.n0
+
+    def half_angle(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``sin(ks/2)``, ``cos(ks/2)``: every trigonometric term of the arc at ``s`` follows from these two."""
+        half = 0.5 * self.k * s
+        return np.sin(half), np.cos(half)
+
+    def foot_local(self, s: np.ndarray, half_sin: np.ndarray | None = None,
+                   half_cos: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The arc point at ``s`` in the arc's frame: its ``t0`` and ``n0`` components (given :meth:`half_angle`, or not)."""
         k = self.k
         if abs(k) < 1e-12:
-            along, across = s, 0.5 * k * s * s
-        else:
-            along = np.sin(k * s) / k
-            across = 2.0 * np.sin(0.5 * k * s) ** 2 / k  # (1 - cos ks)/k without cancellation
-        return self.q0 + along[:, None] * self.t0 + across[:, None] * self.n0
+            return s, 0.5 * k * s * s
+        if half_sin is None:
+            half_sin, half_cos = self.half_angle(s)
+        return 2.0 * half_sin * half_cos / k, 2.0 * half_sin * half_sin / k  # (1 - cos ks)/k without cancellation
+
+    def param_local(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """:meth:`param` from a point's ``t0`` and ``n0`` components ``a``, ``b`` (relative to ``q0``)."""
+        if abs(self.k) < 1e-12:
+            return a
+        return np.arctan2(self.k * a, 1.0 - self.k * b) / self.k
 
     def tangent(self, s: float) -> np.ndarray:
         ks = self.k * s
@@ -290,10 +348,7 @@ class _Arc:
     def param(self, p: np.ndarray) -> np.ndarray:
         """Arc position of the closest arc point of each point (any distance from the arc)."""
         d = p - self.q0
-        a, b = d @ self.t0, d @ self.n0
-        if abs(self.k) < 1e-12:
-            return a
-        return np.arctan2(self.k * a, 1.0 - self.k * b) / self.k
+        return self.param_local(d @ self.t0, d @ self.n0)
 
     @property
     def curvature_vector(self) -> np.ndarray:
@@ -301,67 +356,117 @@ class _Arc:
         return self.k * _cross(self.t0, self.n0)
 
 
-def _taubin(x: np.ndarray) -> tuple[float, np.ndarray, float, np.ndarray]:
-    """Taubin's algebraic circle fit in 2-D: ``A |x - c|^2 + B.(x - c) + C = 0`` about the centroid ``c``.
-
-    The smallest right singular vector of the scaled design matrix, taken from
-    the eigenvectors of its 3x3 normal matrix (the same vector, far cheaper).
-    """
-    c = x.mean(axis=0)
-    xc = x - c
-    z = np.einsum("ij,ij->i", xc, xc)
-    zm = z.mean()
-    scale = 2.0 * math.sqrt(zm)
-    design = np.column_stack([(z - zm) / scale, xc])
-    _, vectors = np.linalg.eigh(design.T @ design)
-    v = vectors[:, 0]
-    a = v[0] / scale
-    return a, v[1:3], -zm * a, c
-
-
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _three_point_arc(p0: np.ndarray, pm: np.ndarray, p1: np.ndarray) -> _Arc:
-    """The arc through three points, at ``pm`` (curvature ``2|a x b| / (|a||b||a - b|)``: 0 when collinear)."""
+    """The arc through three points, at ``pm``, running from ``p0`` to ``p1``.
+
+    Curvature ``2|a x b| / (|a||b||a - b|)`` (``a = p0 - pm``, ``b = p1 - pm``:
+    0 when collinear, no division by it); normal towards the circumcentre
+    ``((|a|^2 b - |b|^2 a) x (a x b)) / (2 |a x b|^2)``, tangent at ``pm`` normal to it.
+    """
     a, b = p0 - pm, p1 - pm
-    k = 2 * np.linalg.norm(_cross(a, b)) / max(np.linalg.norm(a) * np.linalg.norm(b) * np.linalg.norm(a - b), 1e-300)
-    t0 = _unit(p1 - p0)
-    inward = 0.5 * (p0 + p1) - pm
-    inward = inward - (inward @ t0) * t0
-    if np.linalg.norm(inward) < 1e-12:
-        inward = _cross(t0, [1.0, 0.0, 0.0]) if abs(t0[0]) < 0.9 else _cross(t0, [0.0, 0.0, 1.0])
-    return _Arc(pm, t0, _unit(inward), k)
+    w = _cross(a, b)
+    sin_area = math.sqrt(float(w @ w))
+    la, lb, lab = math.sqrt(float(a @ a)), math.sqrt(float(b @ b)), math.sqrt(float((a - b) @ (a - b)))
+    k = 2 * sin_area / max(la * lb * lab, 1e-300)
+    towards = _cross(la * la * b - lb * lb * a, w)
+    size = math.sqrt(float(towards @ towards))
+    if k * max(la, lb) < 1e-12 or size == 0.0:  # collinear: a line along the chord
+        t0 = _unit(p1 - p0)
+        n0 = _cross(t0, np.array([1.0, 0.0, 0.0])) if abs(t0[0]) < 0.9 else _cross(t0, np.array([0.0, 0.0, 1.0]))
+        return _Arc(pm, t0, _unit(n0), 0.0)
+    n0 = towards / size
+    t0 = _unit(_cross(n0, w))
+    if t0 @ (p1 - p0) < 0:
+        t0 = -t0
+    return _Arc(pm, t0, n0, k)
+
+
+def _gauss_newton_arc(arc: _Arc, rows: np.ndarray, s: np.ndarray, foot_a: np.ndarray, foot_b: np.ndarray,
+                      off_n: np.ndarray, off_b: np.ndarray, dist: np.ndarray, radius: float,
+                      ends: tuple[float, float]) -> _Arc:
+    """One Gauss-Newton step of the geometric fit of an arc (tube of ``radius``, or backbone if 0).
+
+    The perturbations of a circular arc, seen in its normal plane at ``s``,
+    are spanned exactly by ``1, sin(ks)/k, (1 - cos ks)/k^2`` in both the
+    normal and the binormal direction (translations, rotations and the
+    curvature vector; ``1, s, s^2/2`` when straight), so the step is a linear
+    least-squares problem in six coefficients, with no plane to choose: a
+    near-straight section's curvature comes out unbiased in every direction.
+    Surface points weigh their radial residual ``|p - foot| - r`` by the unit
+    offset (the exact Gauss-Newton rows of the tube fit). The corrected arc is
+    the one through the corrected curve at the section's ends and middle.
+    """
+    k = arc.k
+    h = max(abs(ends[0]), abs(ends[1]), 1e-6)  # scale of s: a well-conditioned normal matrix
+    def basis(x: np.ndarray, along: np.ndarray, across: np.ndarray) -> np.ndarray:
+        second = across / k if abs(k) >= 1e-12 else 0.5 * x * x  # (1 - cos kx)/k^2
+        return np.array([np.ones_like(x), along / h, second / (h * h)])
+    f = basis(s, foot_a, foot_b)  # (3, K)
+    if radius > 0:
+        jac = np.vstack([f * (off_n / dist), f * (off_b / dist)])  # (6, K)
+        coef = np.linalg.solve(jac @ jac.T, jac @ (dist - radius))
+        cn, cb = coef[:3], coef[3:]
+    else:
+        gram = f @ f.T
+        cn, cb = np.linalg.solve(gram, f @ np.column_stack([off_n, off_b])).T
+    at = np.array([ends[0], 0.5 * (ends[0] + ends[1]), ends[1]])
+    along, across = arc.foot_local(at)
+    fa = basis(at, along, across)
+    dn, db = cn @ fa, cb @ fa
+    phase = k * at
+    local = np.column_stack([along - dn * np.sin(phase), across + dn * np.cos(phase), db])
+    p = arc.q0 + local @ rows
+    return _three_point_arc(p[0], p[1], p[2])
 
 
 def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> _Arc:
-    """Plane by SVD and Taubin's circle in it, as an arc at the conic point nearest the centroid."""
-    o = work.mean(axis=0)
-    centred = work - o
-    _, vectors = np.linalg.eigh(centred.T @ centred)
+    """Plane by principal axes and Taubin's circle in it, as an arc at the conic point nearest the centroid.
+
+    ``work`` holds the points as columns (3 x K: row-wise sums are the fast ones).
+    Taubin's algebraic fit ``A |x|^2 + B.x + C = 0`` (``x`` in the plane, about
+    the centroid) is the smallest eigenvector of the normal matrix of the
+    scaled design ``[(|x|^2 - mean)/s, x]``; in the principal axes its lower
+    2x2 block is the diagonal of the two largest principal moments, so only
+    the first row needs the points.
+    """
+    o = work.mean(axis=1)
+    centred = work - o[:, None]
+    moments, vectors = np.linalg.eigh(centred @ centred.T)
     basis = vectors[:, [2, 1]].T  # the plane of the two largest principal axes
-    a, b, c, centre = _taubin((work - o) @ basis.T)
+    xy = basis @ centred
+    z = xy[0] * xy[0] + xy[1] * xy[1]
+    zm = float(z.mean())
+    scale = 2.0 * math.sqrt(zm)
+    zs = (z - zm) / scale
+    normal = np.zeros((3, 3))
+    normal[0, 0] = zs @ zs
+    normal[0, 1:] = normal[1:, 0] = xy @ zs
+    normal[1, 1], normal[2, 2] = moments[2], moments[1]
+    v = np.linalg.eigh(normal)[1][:, 0]
+    a, b = v[0] / scale, v[1:3]
+    c = -zm * a
     root = math.sqrt(max(float(b @ b - 4 * a * c), 1e-300))
     curvature = 2 * a / root  # signed: > 0 bends towards n0
-    x = -centre  # the centroid, in the conic's coordinates: its foot on the conic, in closed form
-    if abs(curvature) > 1e-9:  # a circle: centre -b/2a, radius root/2|a|
+    if abs(curvature) > 1e-9:  # a circle, centre -b/2a, radius root/2|a|: the centroid's foot on it
         middle = -b / (2 * a)
-        radial = x - middle
-        x = middle + radial * (root / (2 * abs(a)) / math.sqrt(float(radial @ radial)))
+        x = middle * (1.0 - root / (2 * abs(a)) / math.sqrt(float(middle @ middle)))
     else:  # a line b.x + c = 0
-        x = x - (b @ x + c) * b / float(b @ b)
+        x = -c * b / float(b @ b)
     g = 2 * a * x + b
     n0 = _unit((-g / math.sqrt(float(g @ g))) @ basis)  # towards the centre when a > 0
     t0 = _unit(_cross(n0, _cross(basis[0], basis[1])))
     if t0 @ order_sign < 0:  # run proximal to distal
         t0 = -t0
-    return _Arc(o + (x + centre) @ basis, t0, n0, curvature)
+    return _Arc(o + x @ basis, t0, n0, curvature)
 
 
 def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: float, start: np.ndarray | None,
              distal_band: int | None, min_band_points: int, passes: int = 3):
-    """One section from an initial arc: trimmed, surface points moved onto the backbone, plane + circle refitted.
+    """One section from an initial arc: trimmed, then refitted (plane and circle, then Gauss-Newton steps).
 
     Each pass keeps the points near the current arc (first: within the tube plus
     2.5 mm; then within 4 MAD of the residual) and between the section's ends on
@@ -371,19 +476,25 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: floa
     Returns the arc, the inlier mask, the RMS residual [m] and the ends' arc positions.
     """
     arc = initial
-    direction = initial.t0
     distal = labels == distal_band if distal_band is not None else None
     keep = np.ones(len(points), dtype=bool)
     for k in range(passes + 1):
-        s = arc.param(points)
-        offset = points - arc.at(s)
-        dist = np.sqrt(np.einsum("ij,ij->i", offset, offset))
+        # everything in the arc's own frame (t0, n0, b0): one product instead of a foot point per point
+        rows = np.array([arc.t0, arc.n0, _cross(arc.t0, arc.n0)])
+        local = (points - arc.q0) @ rows.T
+        a, b, c = local[:, 0], local[:, 1], local[:, 2]
+        s = arc.param_local(a, b)
+        half_sin, half_cos = arc.half_angle(s)
+        foot_a, foot_b = arc.foot_local(s, half_sin, half_cos)
+        off_a, off_b = a - foot_a, b - foot_b
+        dist = np.sqrt(off_a * off_a + off_b * off_b + c * c)
         residual = dist - radius
         if k == 0:
             near = np.abs(residual) <= radius + 2.5e-3
         else:
-            med = np.median(residual[keep])
-            mad = 1.4826 * np.median(np.abs(residual[keep] - med)) + 1e-6
+            kept = residual[keep][::4]  # a threshold needs no more: a quarter of the points, a quarter of the cost
+            med = _median(kept)
+            mad = 1.4826 * _median(np.abs(kept - med)) + 1e-6
             near = np.abs(residual - med) <= 4.0 * mad
         if distal is not None and (distal & near).sum() >= min_band_points:
             s_end = _band_edge(s[distal & near])
@@ -395,15 +506,22 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: floa
             raise ShapeFitError("a section has fewer than 6 points left after outlier rejection")
         if k == passes:
             break
+        if k > 0:  # near the answer: Gauss-Newton steps of the geometric fit
+            sh, ch = half_sin[keep], half_cos[keep]
+            sin_ks, cos_ks = 2.0 * sh * ch, 1.0 - 2.0 * sh * sh
+            off_n = cos_ks * off_b[keep] - sin_ks * off_a[keep]
+            arc = _gauss_newton_arc(arc, rows, s[keep], foot_a[keep], foot_b[keep], off_n, c[keep], dist[keep],
+                                    radius, (s_start, s_end))
+            continue
+        # from the rough first arc: plane and circle of the backbone points under the surface points,
+        # over-relaxed (foot + 2 (p - r n - foot)): Gauss-Newton's step for a tube seen from all sides
         if radius > 0:
-            # the backbone point under each surface point, over-relaxed (foot + 2 (p - r n - foot)): the
-            # plain tube correction converges linearly, this is the Gauss-Newton step of the tube fit
-            inward = points[keep] - radius * offset[keep] / np.maximum(dist[keep], 1e-12)[:, None]
-            work = 2.0 * inward - (points[keep] - offset[keep])
+            g = 1.0 - 2.0 * radius / np.maximum(dist[keep], 1e-12)
+            work = np.array([a[keep] + off_a[keep] * g, b[keep] + off_b[keep] * g, c[keep] * (1.0 + g)])
         else:
-            work = points[keep]
-        arc = _plane_circle(work, direction)
-        direction = arc.t0
+            work = local[keep].T
+        fitted = _plane_circle(work, np.array([1.0, 0.0, 0.0]))
+        arc = _Arc(arc.q0 + fitted.q0 @ rows, fitted.t0 @ rows, fitted.n0 @ rows, fitted.k)
     rms = float(np.sqrt(np.mean(residual[keep] ** 2)))
     return arc, keep, rms, s_start, s_end
 
@@ -469,7 +587,8 @@ def fit_shape(
     xyz, lab = _check_cloud(points, markers, m)
     if len(xyz) < min_points:
         raise ShapeFitError(f"points: too few points ({len(xyz)}; at least {min_points} needed)")
-    extent = float(np.linalg.norm(np.ptp(xyz, axis=0)))
+    columns = xyz.T.copy()  # reductions along contiguous rows: ~20x faster than axis=0 on an N x 3 array
+    extent = float(np.linalg.norm(columns.max(axis=1) - columns.min(axis=1)))
     if extent < max(5 * radius, 5e-3):
         raise ShapeFitError(f"points: all points (nearly) coincident (cloud extent {extent * 1e3:.3g} mm)")
     counts = np.bincount(lab, minlength=m + 1)
@@ -484,9 +603,9 @@ def fit_shape(
     ahead = _unit(centres[-1] - centres[-2])
     rel = xyz - centres[0]
     along = rel @ back
-    lateral = np.linalg.norm(rel - np.outer(along, back), axis=1)
-    shaft = (along > 0) & (lateral < 4 * radius + 5e-3)
-    reach = float(np.percentile(along[shaft], 99)) if shaft.sum() >= min_points else 0.0
+    lateral2 = np.einsum("ij,ij->i", rel, rel) - along * along
+    shaft = (along > 0) & (lateral2 < (4 * radius + 5e-3) ** 2)
+    reach = _quantiles(along[shaft], (0.99,))[0] if shaft.sum() >= min_points else 0.0
     vertices = np.vstack([centres[0] + back * max(reach, 1e-3), centres, centres[-1] + ahead * 0.01])
     order, distance = _polyline_position(xyz, vertices)
     near = distance <= 0.35 * np.linalg.norm(np.diff(vertices, axis=0), axis=1).max() + radius + 3e-3
@@ -537,7 +656,7 @@ def fit_shape(
             # registration at band 1: the base frame turned onto the measured tangent there (the shaft is a
             # torsion-free arc from the base); its frames along the visible part are that one turned back
             at_band = _min_rotation(_Y, arc.tangent(s_end))
-            frame = Rotation.from_rotvec(omega * (s_start - s_end)).as_matrix() @ at_band
+            frame = _turn(omega, s_start - s_end) @ at_band
             axes = np.eye(3)  # section 0's proximal frame is catheter_base itself
         else:
             if frame is None:  # no fitted predecessor: register to the measured tangent at its proximal band
@@ -558,13 +677,12 @@ def fit_shape(
         n = max(int(math.ceil(length / spacing)), 1)
         grid = np.linspace(s_start, s_end, n + 1)[(1 if samples else 0):]
         samples.append(arc.at(grid))
-        turn = Rotation.from_rotvec(np.outer(grid - s_start, omega))
-        frames.append(turn.as_matrix() @ frame)
+        frames.append(_turns(omega, grid - s_start) @ frame)
         tangents.append(frames[-1][:, :, 1])
         arc_at.append(travelled + grid - s_start)
         travelled += length
         band_arc[index] = travelled if index + 1 in seen else np.nan
-        frame = Rotation.from_rotvec(omega * length).as_matrix() @ frame
+        frame = _turn(omega, length) @ frame
         previous_end = end
         residuals.append(rms**2 * keep.sum())
         n_inliers += int(keep.sum())
