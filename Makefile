@@ -6,6 +6,7 @@
 #   make bench   run the model benchmark
 #   make bench-ros  run the node-suite benchmark (latency, slack_estimator rate, sim real-time factor)
 #   make bench-sensing  run the shape-fit benchmark (accuracy, speed, beside a naive fit)
+#   make bench-cosserat  run the Cosserat-rod benchmark (solve times beside the linear model; linear inverse's tip error)
 #   make clean   remove build artefacts (keeps .venv); distclean also removes .venv
 #
 # Every recipe runs with DDS discovery restricted to loopback and a ROS domain
@@ -51,7 +52,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test bench bench-ros bench-sensing clean distclean
+.PHONY: help venv demo test bench bench-ros bench-sensing bench-cosserat clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -93,6 +94,9 @@ bench-ros: venv
 
 bench-sensing: venv
 	$(VPY) -m catheter_control.bench_sensing $(BENCH_ARGS)
+
+bench-cosserat: venv
+	$(VPY) -m catheter_control.bench_cosserat $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log $(PKG_BUILD) $(PKG_BUILD_CFG) *.egg-info .hypothesis .pytest_cache

@@ -27,6 +27,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <!--
     osqp and rosbags have no rosdep keys in ros/rosdistro (rosdep/python.yaml)
     at the time of writing, so they are not declared here: an unknown key makes

@@ -43,6 +43,7 @@ setup(
         'scipy>=1.10',
         'osqp>=1.0',
         'pyyaml>=6.0',
+        'numba>=0.60',
     ],
     zip_safe=False,
     maintainer='catheter_control maintainers',

@@ -26,3 +26,12 @@
       tendon_stiffness: [4450.0, 4450.0, 4450.0, 4450.0]
       # outer radius [m]:           4.0 mm outer diameter (section IV-A)
       outer_radius: 0.002
+    # The Cosserat-rod plant's extra parameters (tendon_drive plant:=cosserat, catheter_model --plant
+    # cosserat); not part of the paper's model. Defaults if absent: GJ = K_b / (1 + nu), nu = 0.5.
+    rod:
+      # GJ [N m^2]:                 K_b / 1.5 (solid round polymer section, nu = 0.5)
+      section_torsional_stiffness: [6.667, 3.533e-4, 3.533e-4]
+      # mass per length [kg/m]:     4 mm polymer tube, 1200 kg/m^3
+      section_linear_density: [0.015, 0.015, 0.015]
+      # RK4 steps per section (tip converged to < 1e-6 m on this catheter)
+      steps_per_section: [24, 24, 24]

@@ -21,6 +21,7 @@ from catheter_control.model import (
     SlackSolver,
     Tendon,
     backbone,
+    default_parameters_path,
 )
 
 BIN = Path(sys.executable).parent
@@ -123,7 +124,7 @@ def test_json_without_convergence_is_valid_json(tmp_path):
         (["inverse", "--goal=a,b"], "expected comma-separated numbers"),
         (["solve", "--displacements=0,0,0"], "--displacements: expected 4 comma-separated values"),
         (["solve", "--tensions=0,-1,0,0"], "--tensions: expected tensions >= 0"),
-        (["solve", "--displacements=0,0,0,0", "--plant", "cosserat"], "invalid choice: 'cosserat'"),
+        (["solve", "--displacements=0,0,0,0", "--plant", "rigid"], "invalid choice: 'rigid'"),
         (["solve", "--displacements=0,0,0,0", "--params", "/nonexistent.yaml"], "cannot read the parameter file"),
         (["inverse", "--goal=0,0,0,0,0,0,1,0,0", "--method", "min_norm"], "needs an overactuated catheter"),
     ],
@@ -168,3 +169,31 @@ def test_demo_runs_the_papers_experiments_on_the_simulated_suite(tmp_path):
             predicted += channel.topic == "/catheter/predicted_configuration"
     # 2 Fig. 8 goals, 1 Fig. 9 goal, 7 roll goals: every goal and every prediction is in the bag
     assert goals == 10 and predicted == 10
+
+
+def test_solve_with_the_cosserat_plant_and_loads(default_model):
+    """The rod under gravity: keys of the linear plant kept, tip_rotation and solve_time_s added; loads need the rod."""
+    y = [0.0, 0.0, 0.0, 0.003126]
+    out = json.loads(run("catheter_model", "solve", "--plant", "cosserat", f"--displacements={','.join(map(str, y))}",
+                         "--gravity=0,0,-9.81", "--tip-force=0,0,0.01", "--json").stdout)
+    assert KEYS <= set(out) and out["converged"] and out["plant"] == "cosserat"
+    rotation = np.array(out["tip_rotation"])
+    assert rotation.T @ rotation == pytest.approx(np.eye(3), abs=1e-9)
+    assert out["solve_time_s"] > 0
+    assert min(out["tensions"]) >= 0 and min(out["slack"]) >= 0
+    linear = json.loads(run("catheter_model", "solve", f"--displacements={','.join(map(str, y))}", "--json").stdout)
+    assert "tip_rotation" in linear and "solve_time_s" in linear
+    refused = run("catheter_model", "solve", "--tensions=0,1,0,1", "--gravity=0,0,-9.81", check=False)
+    assert refused.returncode == 2 and "--gravity: external loads need --plant cosserat" in refused.stderr
+
+
+def test_a_rod_that_does_not_converge_exits_non_zero(tmp_path):
+    """A tip force far beyond buckling and one RK4 step per section: converged false, exit 1."""
+    text = Path(default_parameters_path()).read_text().replace("steps_per_section: [24, 24, 24]",
+                                                                "steps_per_section: [1, 1, 1]")
+    params = tmp_path / "coarse.yaml"
+    params.write_text(text)
+    proc = run("catheter_model", "solve", "--plant", "cosserat", "--params", str(params), "--tensions=0,5,0,5",
+               "--tip-force=0,-500,30", "--json", check=False)
+    out = json.loads(proc.stdout)
+    assert proc.returncode == 1 and out["converged"] is False and out["tip_position"] is None

@@ -191,3 +191,33 @@ def test_setpoints_slew_after_enable(harness):
     elapsed = node.get_clock().now().nanoseconds * 1e-9 - t0
     moved = np.abs(node.supervisor.setpoints - start).max()
     assert 0 < moved <= 0.01 * elapsed + 1e-9
+
+
+def test_cosserat_plant_closes_the_loop_and_the_camera_sees_the_rod(harness, default_model, fig8_goal):
+    """plant:=cosserat: the drive settles on the command against the rod under gravity; the cloud is the rod's."""
+    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+        Parameter("plant", value="cosserat"), Parameter("torque_sensor_noise", value=0.0)]))
+    probe = Client(harness)
+    target = InverseKinematics(default_model).solve(fig8_goal).displacements
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    probe.send(NAMES, target)
+    spool = node.backend.spool_parameters
+    tolerance = float(spool.steady_state_error(10.0)) + 1.5 * spool.count_displacement
+    harness.spin_for(0.4)
+    probe.send(NAMES, target)
+    assert probe.settle(target, tolerance)
+    truth = node.backend.catheter.solution
+    assert truth.converged and truth.tip_position[2] > 0.03  # flexed towards +z, though sagging under gravity
+    assert np.array(probe.states[-1].effort) == pytest.approx(node.backend.catheter_state().tensions, abs=0.1)
+    count = len(probe.clouds)
+    assert harness.spin_until(lambda: len(probe.clouds) > count + 1, timeout=3.0)
+    points = np.frombuffer(bytes(probe.clouds[-1].data), dtype=np.float32).reshape(-1, 4)
+    tip = points[points[:, 3] == 3.0, :3].mean(axis=0)
+    assert np.linalg.norm(tip - truth.tip_position) < 4e-3  # the tip band (3 mm wide, on the surface)
+
+
+def test_unknown_plant_stops_the_node(harness):
+    from catheter_control.nodes.common import ParameterError
+
+    with pytest.raises(ParameterError, match="plant: expected one of linear, cosserat"):
+        TendonDrive(context=harness.context, parameter_overrides=[Parameter("plant", value="rigid")])

@@ -122,6 +122,36 @@ def descriptor(
     return d
 
 
+def declare_rod(node: Node, model: BeamConfigurationModel):
+    """Declare the read-only ``rod.*`` parameters (the Cosserat plant's) on ``node``; defaults where not given.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field and what was expected.
+    """
+    from catheter_control.sim.cosserat import ROD_PARAMETER_PREFIX, ROD_PARAMETER_TYPES, RodParameters
+
+    defaults = RodParameters.default(model.parameters).to_ros_parameters()
+    descriptions = {
+        "section_torsional_stiffness": "torsional stiffness GJ per section [N m^2] (Cosserat plant)",
+        "section_linear_density": "mass per unit length per section [kg/m] (Cosserat plant, gravity)",
+        "steps_per_section": "RK4 steps per section of the Cosserat rod",
+    }
+    values = {}
+    for key, kind in ROD_PARAMETER_TYPES.items():
+        name = f"{ROD_PARAMETER_PREFIX}.{key}"
+        try:
+            values[key] = list(node.declare_parameter(
+                name, defaults[key], ParameterDescriptor(description=descriptions[key], read_only=True)).value)
+        except InvalidParameterTypeException as exc:
+            raise ParameterError(f"{name}: expected a {kind.replace('_', ' ')} ({exc})") from None
+    try:
+        return RodParameters.from_ros_parameters(values, model.parameters)
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+
+
 def declare(node: Node, name: str, default, desc: ParameterDescriptor):
     """Declare one parameter; a wrong type or out-of-range value becomes a ParameterError naming it."""
     try:
@@ -334,6 +364,11 @@ def run(make_node: Callable[[], Node], name: str, args: Iterable[str] | None = N
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # a callback that was running when the signal shut the context down (a publish on the dead
+        # context raises RCLError): the stop was asked for, not a failure
+        if node is None or node.context.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

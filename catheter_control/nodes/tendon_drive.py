@@ -12,7 +12,11 @@ in simulated time with a fixed step of ``1/servo_rate``; each publish tick
 integrates the time that passed on the node's clock since the last (at most
 ``MAX_TICK``), so simulated time keeps up with the clock; nothing sleeps in the physics. The safety
 logic (limits, hard tension limit, watchdog, e-stop) is the backend-independent
-:class:`~catheter_control.drive.supervisor.DriveSupervisor`.
+:class:`~catheter_control.drive.supervisor.DriveSupervisor`. The simulated
+catheter is ``plant``: ``linear`` (the paper's slack-aware beam model) or
+``cosserat`` (a Cosserat rod, :mod:`catheter_control.sim.cosserat`, solved at
+``plant_rate`` under ``plant_gravity`` with the ``rod.*`` parameters; the
+camera then sees the rod's own backbone).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from catheter_control.nodes.common import (
     ParameterError,
     declare,
     declare_catheter,
+    declare_rod,
     descriptor,
     displacements_from_joint_state,
     point_cloud_message,
@@ -43,9 +48,11 @@ from catheter_control.nodes.common import (
 )
 from catheter_control.sim.camera import SimulatedCamera
 from catheter_control.sim.catheter import LinearCatheter
+from catheter_control.sim.cosserat import CosseratCatheter
 from catheter_control.sim.spool import SpoolParameters
 
 BACKENDS = ("sim",)
+PLANTS = ("linear", "cosserat")
 #: Longest stretch of simulated time one tick integrates [s] (after a stall the sim does not race to catch up).
 MAX_TICK = 0.05
 _LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
@@ -100,8 +107,23 @@ class TendonDrive(Node):
                 "largest set-point speed [m/s], also after enable/reset; 0 = commands apply at once")),
         }
         enable = declare(self, "enable_on_start", True, descriptor("enable the drive at start", **ro))
+        plant = declare(self, "plant", "linear", descriptor(f"simulated catheter: {' | '.join(PLANTS)}", **ro))
+        plant_rate = declare(self, "plant_rate", 100.0, descriptor(
+            "Cosserat plant: rod solves per second [Hz] (tangent compliance in between)", **ro,
+            floating=(1.0, 1e5)))
+        gravity = declare(self, "plant_gravity", [0.0, 0.0, -9.81], descriptor(
+            "Cosserat plant: gravitational acceleration in catheter_base [m/s^2]", **ro))
+        if plant not in PLANTS:
+            raise ParameterError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
+        if len(gravity) != 3 or not all(math.isfinite(g) for g in gravity):
+            raise ParameterError(f"plant_gravity: expected 3 finite values [m/s^2], got {list(gravity)}")
         try:
-            self.backend = SimDriveBackend(LinearCatheter(self.model), SpoolParameters(**spool), noise, bias, seed)
+            if plant == "cosserat":
+                catheter = CosseratCatheter(self.model, declare_rod(self, self.model), gravity=list(gravity),
+                                            solve_every=max(1, round(spool["servo_rate"] / plant_rate)))
+            else:
+                catheter = LinearCatheter(self.model)
+            self.backend = SimDriveBackend(catheter, SpoolParameters(**spool), noise, bias, seed)
             self.supervisor = DriveSupervisor(self.backend, *self._limit_vectors(limits),
                                               max_speed=self._speed(limits["max_setpoint_speed"]))
             self.camera = SimulatedCamera(self.model, noise_std=camera_noise, seed=seed + 1)
@@ -175,7 +197,8 @@ class TendonDrive(Node):
         self.diagnostics.set(_LEVEL_NAMES[int(status.level)], status.message, values)
 
     def on_camera(self) -> None:
-        xyz, marker = self.camera.points(self.backend.catheter_state().configuration)
+        state = self.backend.catheter_state()
+        xyz, marker = self.camera.points(state.configuration, curve=state.curve)
         self.points_pub.publish(point_cloud_message(xyz, marker, "catheter_base", self.get_clock().now().to_msg()))
 
     def on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:

@@ -30,9 +30,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.interpolate import CubicHermiteSpline
 
 from ..model import BeamConfigurationModel, backbone
 from ..model._checks import instance, positive_number
+from .catheter import BackboneCurve
 
 
 def _non_negative(name: str, value: object) -> float:
@@ -159,7 +161,48 @@ class SimulatedCamera:
         start, end = self.visible_arc(configuration)
         return max(1, int(round(self.points_per_metre * (end - start))))
 
-    def points(self, configuration: object) -> tuple[np.ndarray, np.ndarray]:
+    def _on_curve(self, curve: BackboneCurve, s: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """Points at arc lengths ``s`` on a sampled backbone, and two unit normals of the tangent there."""
+        frames = np.asarray(curve.rotations, dtype=float)
+        spline = CubicHermiteSpline(curve.arc_length, curve.positions, frames[:, :, 1])
+        xyz = spline(s)
+        tangent = spline.derivative()(s)
+        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+        x = np.column_stack([np.interp(s, curve.arc_length, frames[:, k, 0]) for k in range(3)])
+        x -= np.sum(x * tangent, axis=1, keepdims=True) * tangent  # normal to the tangent again
+        x /= np.linalg.norm(x, axis=1, keepdims=True)
+        return xyz, (x, np.cross(x, tangent))
+
+    def _on_arcs(self, configuration: object, q: np.ndarray, s: np.ndarray, section: np.ndarray,
+                 starts: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """Points at arc lengths ``s`` on the constant-curvature arcs of ``q``, and two unit normals there."""
+        shape = backbone(self.model, configuration, points_per_section=1)
+        local = s - starts[section]
+        # Constant-curvature arc in each section's base frame: rotation about
+        # a = (kappa_x, 0, kappa_z)/k by k*local (torsion-free, shape.py).
+        kx = q[section, 0]
+        kz = q[section, 1]
+        k = np.hypot(kx, kz)
+        phi = k * local
+        along = local * np.sinc(phi / np.pi)  # sin(k s)/k
+        half = np.sinc(phi / (2 * np.pi))
+        across = 0.5 * local * local * half * half  # (1 - cos(k s))/k^2
+        p_local = np.column_stack([-kz * across, along, kx * across])
+        R = shape.transition_rotations[section]  # frame at each point's section base, (N, 3, 3)
+        P = shape.transition_points[section]
+        xyz = P + np.einsum("nij,nj->ni", R, p_local)
+        n = len(s)
+        safe = np.where(k > 0, k, 1.0)
+        a = np.column_stack([kx / safe, np.zeros(n), kz / safe])  # unit axis (any where straight: phi=0)
+        cos, sin = np.cos(phi)[:, None], np.sin(phi)[:, None]
+        normals = []
+        for v in (np.tile([1.0, 0.0, 0.0], (n, 1)), np.tile([0.0, 0.0, 1.0], (n, 1))):
+            # Rodrigues: rotate v about a by phi -> normal to the tangent at s, in the section's base frame.
+            v_rot = v * cos + np.cross(a, v) * sin + a * np.sum(a * v, axis=1, keepdims=True) * (1.0 - cos)
+            normals.append(np.einsum("nij,nj->ni", R, v_rot))
+        return xyz, (normals[0], normals[1])
+
+    def points(self, configuration: object, curve: BackboneCurve | None = None) -> tuple[np.ndarray, np.ndarray]:
         """A labelled point cloud of ``configuration``.
 
         Parameters
@@ -167,6 +210,11 @@ class SimulatedCamera:
         configuration : array_like, shape (3m,)
             ``[kappa_x, kappa_z, axial_strain]`` per section (e.g. the simulated
             drive's true ``catheter_state().configuration``).
+        curve : BackboneCurve, optional
+            The true backbone when it is not constant curvature per section (the
+            Cosserat plant's ``catheter_state().curve``): the points are then taken
+            on it (a cubic Hermite spline through its nodes and tangents) and
+            ``configuration`` is only checked.
 
         Returns
         -------
@@ -181,10 +229,13 @@ class SimulatedCamera:
         ValueError
             On a configuration of the wrong size, NaN/inf or an axial strain >= 1.
         """
-        shape = backbone(self.model, configuration, points_per_section=1)
         q = self.model.check_configuration(configuration).reshape(-1, 3)
-        lengths = self._lengths * (1.0 - q[:, 2])
-        ends = np.cumsum(lengths)
+        if curve is not None:
+            ends = np.asarray(curve.section_ends, dtype=float)
+            lengths = np.diff(np.concatenate([[0.0], ends]))
+        else:
+            lengths = self._lengths * (1.0 - q[:, 2])
+            ends = np.cumsum(lengths)
         starts = ends - lengths
         start = max(0.0, float(ends[0]) - self.proximal_margin)
         n = max(1, int(round(self.points_per_metre * (ends[-1] - start))))
@@ -198,31 +249,13 @@ class SimulatedCamera:
             cdf = np.concatenate([[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(grid))])
             s = np.interp((s - start) / (ends[-1] - start) * cdf[-1], cdf, grid)
         section = np.minimum(np.searchsorted(ends, s, side="left"), len(lengths) - 1)
-        local = s - starts[section]
-
-        # Constant-curvature arc in each section's base frame: rotation about
-        # a = (kappa_x, 0, kappa_z)/k by k*local (torsion-free, shape.py).
-        kx = q[section, 0]
-        kz = q[section, 1]
-        k = np.hypot(kx, kz)
-        phi = k * local
-        along = local * np.sinc(phi / np.pi)  # sin(k s)/k
-        half = np.sinc(phi / (2 * np.pi))
-        across = 0.5 * local * local * half * half  # (1 - cos(k s))/k^2
-        p_local = np.column_stack([-kz * across, along, kx * across])
-        R = shape.transition_rotations[section]  # frame at each point's section base, (N, 3, 3)
-        P = shape.transition_points[section]
-        xyz = P + np.einsum("nij,nj->ni", R, p_local)
-
+        if curve is not None:
+            xyz, normals = self._on_curve(curve, s)
+        else:
+            xyz, normals = self._on_arcs(configuration, q, s, section, starts)
         if self.surface:
             angle = self._rng.uniform(0.0, 2 * np.pi, n)
-            v = np.column_stack([np.cos(angle), np.zeros(n), np.sin(angle)])  # normal to y in the base frame
-            safe = np.where(k > 0, k, 1.0)
-            a = np.column_stack([kx / safe, np.zeros(n), kz / safe])  # unit axis (any where straight: phi=0)
-            cos, sin = np.cos(phi)[:, None], np.sin(phi)[:, None]
-            # Rodrigues: rotate v about a by phi -> normal to the tangent at s, in the section's base frame.
-            v_rot = v * cos + np.cross(a, v) * sin + a * np.sum(a * v, axis=1, keepdims=True) * (1.0 - cos)
-            xyz += self.outer_radius * np.einsum("nij,nj->ni", R, v_rot)
+            xyz += self.outer_radius * (np.cos(angle)[:, None] * normals[0] + np.sin(angle)[:, None] * normals[1])
         if self.noise_std > 0:
             xyz += self._rng.normal(0.0, self.noise_std, xyz.shape)
 

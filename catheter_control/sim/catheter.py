@@ -3,8 +3,8 @@
 :class:`SimulatedCatheter` is the protocol the simulated drive and camera are
 written against, so that the plant can be swapped: :class:`LinearCatheter` is
 the slack-aware beam configuration model itself (Camarillo et al. 2009,
-eqs. 4–8); a Cosserat-rod catheter (a later issue) implements the same
-protocol to test the controller against a plant that is *not* its model.
+eqs. 4–8); :class:`~catheter_control.sim.cosserat.CosseratCatheter` implements
+the same protocol to test the controller against a plant that is *not* its model.
 """
 
 from __future__ import annotations
@@ -16,6 +16,28 @@ import numpy as np
 
 from ..model import BeamConfigurationModel, SlackSolver
 from ..model._checks import instance
+
+
+@dataclass(frozen=True)
+class BackboneCurve:
+    """A backbone that is not piecewise constant curvature (a rod's), for the simulated camera.
+
+    Attributes
+    ----------
+    arc_length : ndarray, shape (K,)
+        Deformed arc length of each node from the base [m], increasing.
+    positions : ndarray, shape (K, 3)
+        Nodes in ``catheter_base`` [m].
+    rotations : ndarray, shape (K, 3, 3)
+        Frames at the nodes (columns x, y = tangent, z).
+    section_ends : ndarray, shape (m,)
+        Deformed arc length of each section's distal end [m] (where its marker band ends).
+    """
+
+    arc_length: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    section_ends: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -32,11 +54,15 @@ class CatheterState:
     slack : ndarray, shape (n,)
         Slack ``delta >= 0`` [m] (eq. 7): how much longer than the spool says each
         tendon path is; zero for a tendon in tension.
+    curve : BackboneCurve or None
+        The true backbone when the plant's shape is not the constant-curvature
+        arcs of ``configuration`` (the Cosserat rod); None for the linear model.
     """
 
     tensions: np.ndarray
     configuration: np.ndarray
     slack: np.ndarray
+    curve: BackboneCurve | None = None
 
 
 @runtime_checkable

@@ -182,9 +182,18 @@ class DemoClient:
         self.goal_pub.publish(configuration_message(goal))
         if not self.spin_until(lambda: self.counts.get("predicted_configuration", 0) > before, 10.0):
             raise RuntimeError(f"{label}: no command for the goal (refused? see logs/configuration_command.log)")
-        self.spin_until(lambda: False, 0.05)  # the command of this goal, not a re-published older one
+        # the command of this goal, not the previous one that the node re-publishes at command_rate
+        previous = getattr(self, "_last_command", None)
+
+        def fresh() -> bool:
+            latest = self.latest.get("tendon_command")
+            return latest is not None and (previous is None or np.abs(
+                _by_name(latest, names, "position") - previous).max() > 1e-12)
+
+        self.spin_until(fresh, 2.0)  # (a goal whose command equals the previous one times out here, harmlessly)
         command_msg = self.latest["tendon_command"]
         command = _by_name(command_msg, names, "position")
+        self._last_command = command
 
         def settled() -> bool:
             state = self.latest["tendon_states"]
@@ -406,6 +415,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(prog="catheter_demo", description=__doc__.split("\n\n")[0])
     parser.add_argument("--params", metavar="FILE", help="ROS 2 parameter file (default: config/catheter.yaml)")
+    parser.add_argument("--plant", choices=("linear", "cosserat"), default="linear",
+                        help="simulated catheter: the paper's beam model (default) or a Cosserat rod under gravity,"
+                             " which the linear inverse does not model: the vision columns then show what it leaves")
     parser.add_argument("--output", metavar="DIR", default="demo_output",
                         help="folder for the run's bag, logs, plots and report (default demo_output/)")
     args = parser.parse_args(argv)
@@ -427,7 +439,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     say(f"catheter_demo: simulated suite in {NAMESPACE}, ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, "
         f"output {run_dir}")
-    suite = Suite(params_file, record=run_dir / "bag", log_dir=run_dir / "logs").start()
+    say(f"plant: {args.plant}" + (" (Cosserat rod, gravity -9.81 m/s^2 along -z of catheter_base, rod.* parameters;"
+                                  " 'vision' is the rod's shape as the camera sees it)" if args.plant == "cosserat"
+                                  else " (the slack-aware beam model of the paper)"))
+    suite = Suite(params_file, record=run_dir / "bag", log_dir=run_dir / "logs",
+                  node_parameters={"tendon_drive": {"plant": args.plant}}).start()
     client = None
     status = 0
     try:
@@ -438,7 +454,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         def tolerance(goal: np.ndarray) -> float:
             # PD without integrator: y_d - y = r^2 T / kp, plus encoder counts (sim/spool.py)
             tau = ik.solve(goal).predicted.tensions
-            return float(spool.steady_state_error(1.2 * np.nanmax(tau))) + 5 * spool.count_displacement  # 20 % margin on T
+            # 20 % margin on T; a rod under gravity needs up to ~1 N more than the model predicts
+            extra = 1.0 if args.plant == "cosserat" else 0.0
+            return float(spool.steady_state_error(1.2 * np.nanmax(tau) + extra)) + 5 * spool.count_displacement
 
         # Fig. 8 -----------------------------------------------------------
         goal = fig8_goal(model)

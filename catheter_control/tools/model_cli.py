@@ -6,6 +6,7 @@
     catheter_model inverse --goal=... --method min_norm --json
     catheter_model solve --displacements=0,0,0,0.003126 --json       # the "coupled" command of §V
     catheter_model solve --tensions=0,5,0,5
+    catheter_model solve --plant cosserat --displacements=0,0,0,0.003126 --gravity=0,0,-9.81
 
 Values are SI and comma separated (write ``--goal=-1,...`` with ``=`` when the
 first value is negative). ``--params`` defaults to the installed
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from typing import Sequence
 
 import numpy as np
@@ -32,7 +34,7 @@ from catheter_control.model import (
     load_parameters,
 )
 
-PLANTS = ("linear",)
+PLANTS = ("linear", "cosserat")
 
 
 def _numbers(text: str) -> list[float]:
@@ -61,8 +63,16 @@ def build_parser() -> argparse.ArgumentParser:
     inverse.add_argument("--weights", type=_numbers, metavar="W0,W1,...",
                          help="diagonal of W for weighted_pinv (default: curvatures of articulating sections)")
 
-    solve = sub.add_parser("solve", parents=[common], help="forward kinematics with slack (eq. 8)")
-    solve.add_argument("--plant", choices=PLANTS, default="linear", help="plant model (default: the linear beam model)")
+    solve = sub.add_parser("solve", parents=[common], help="forward kinematics with slack (eq. 8), or the Cosserat rod")
+    solve.add_argument("--plant", choices=PLANTS, default="linear",
+                       help="linear: the beam model (eq. 8, default); cosserat: the Cosserat rod (rod.* parameters)")
+    solve.add_argument("--tip-force", type=_numbers, metavar="FX,FY,FZ",
+                       help="external force at the tip [N], catheter_base frame (cosserat plant)")
+    solve.add_argument("--tip-moment", type=_numbers, metavar="MX,MY,MZ",
+                       help="external moment at the tip [N m], catheter_base frame (cosserat plant)")
+    solve.add_argument("--gravity", type=_numbers, metavar="GX,GY,GZ",
+                       help="gravitational acceleration [m/s^2], catheter_base frame, on rod.section_linear_density"
+                            " (cosserat plant)")
     given = solve.add_mutually_exclusive_group(required=True)
     given.add_argument("--displacements", type=_numbers, metavar="Y0,Y1,...", help="measured tendon displacements [m]")
     given.add_argument("--tensions", type=_numbers, metavar="T0,T1,...", help="tendon tensions [N], >= 0")
@@ -72,7 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        model = BeamConfigurationModel(load_parameters(args.params or default_parameters_path()))
+        path = args.params or default_parameters_path()
+        model = BeamConfigurationModel(load_parameters(path))
+        args.path = path
         if args.points_per_section < 1:
             raise ValueError(f"--points-per-section: expected an integer >= 1, got {args.points_per_section}")
         report = _inverse(model, args) if args.command == "inverse" else _solve(model, args)
@@ -113,10 +125,66 @@ def _solve(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
     else:
         _sized(args.displacements, model.n_tendons, "--displacements")
         y_hat = model.check_displacements(args.displacements, "--displacements")
+    loads = {"tip_force": args.tip_force, "tip_moment": args.tip_moment, "gravity": args.gravity}
+    for flag, value in loads.items():
+        if value is not None:
+            _sized(value, 3, "--" + flag.replace("_", "-"))
+    if args.plant == "cosserat":
+        return _solve_cosserat(model, args, y_hat, tau if args.tensions is not None else None, loads)
+    given = [f"--{k.replace('_', '-')}" for k, v in loads.items() if v is not None]
+    if given:
+        raise ValueError(f"{', '.join(given)}: external loads need --plant cosserat (the linear beam model of the "
+                         "paper has none)")
+    start = time.perf_counter()
     solution = SlackSolver(model).solve(y_hat)
+    elapsed = time.perf_counter() - start
     report = _report(model, solution, args.points_per_section)
     report.update(command="solve", plant=args.plant, displacements=y_hat.tolist(),
-                  tensions=solution.tensions.tolist())
+                  tensions=solution.tensions.tolist(), solve_time_s=elapsed)
+    if solution.converged:
+        report["tip_rotation"] = backbone(model, solution.configuration).tip_rotation.tolist()
+    return report
+
+
+def _solve_cosserat(model: BeamConfigurationModel, args: argparse.Namespace, y_hat: np.ndarray,
+                    tau: np.ndarray | None, loads: dict) -> dict:
+    from catheter_control.sim.cosserat import CosseratRod, load_rod_parameters
+
+    rod = CosseratRod(model.parameters, load_rod_parameters(args.path, model.parameters))
+    if tau is not None:
+        solution = rod.solve_tensions(tau, **loads)
+        displacements = (rod.rest_path_lengths - solution.path_lengths
+                         + rod.tendon_compliance * solution.tensions)
+    else:
+        solution = rod.solve_displacements(y_hat, **loads)
+        displacements = y_hat
+    names = model.tendon_names
+    report = {
+        "converged": solution.converged,
+        "status": solution.status,
+        "tendon_names": list(names),
+        "slack": solution.slack.tolist(),
+        "effective_displacements": (np.asarray(displacements) + solution.slack).tolist(),
+        "effective_tensions": solution.tensions.tolist(),
+        "slack_tendons": [names[j] for j in np.flatnonzero(solution.slack > 0)],
+        "configuration": solution.configuration.tolist(),
+        "tip_position": None,
+        "backbone": None,
+        "command": "solve",
+        "plant": "cosserat",
+        "displacements": np.asarray(displacements).tolist(),
+        "tensions": solution.tensions.tolist(),
+        "solve_time_s": solution.solve_time_s,
+        "tip_rotation": None,
+    }
+    if solution.converged:
+        every = max(1, (len(solution.positions) - 1) // (args.points_per_section * model.n_sections))
+        points = solution.positions[::every]
+        if not np.array_equal(points[-1], solution.positions[-1]):
+            points = np.vstack([points, solution.positions[-1]])
+        report.update(tip_position=solution.tip_position.tolist(), backbone=points.tolist(),
+                      tip_rotation=solution.tip_rotation.tolist(),
+                      bend_planes=[None if np.isnan(b) else float(b) for b in model.bend_planes(solution.configuration)])
     return report
 
 

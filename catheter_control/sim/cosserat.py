@@ -1,0 +1,699 @@
+"""A Cosserat-rod catheter: the high-fidelity plant (Rucker & Webster, IEEE T-RO 2011).
+
+A static Kirchhoff rod (bending ``K_b``, torsion ``GJ``, extension ``K_a``; no
+shear) per section, tendons routed at their per-section cross-section
+locations and terminating on their sections, tension-only tendons of
+stiffness ``K_t``, an external tip force and moment and gravity on the rod's
+linear density. Frames as architecture.md §2: ``catheter_base`` at the base,
+the backbone's tangent is the body ``y`` axis, ``kappa_x``/``kappa_z`` are the
+body curvatures about ``x``/``z``; the paper's linear model is this rod's
+small-deflection limit (same ``D``, ``K_m``, ``L_t K_t^-1`` of eqs. 4 and 10).
+
+Numerics (chosen for the 20 ms cold / 3 ms warm budget): the rod is
+integrated in its *total* wrench (rod plus tendons distal of the cut, see
+:mod:`._rod_kernel`), so a tendon's termination needs no jump condition and,
+without tip force and gravity, the total moment is constant and one
+integration solves tension control. Otherwise a shooting method on the base
+moment (3 unknowns) with Newton steps; displacement control adds the tensions
+of the taut tendons to the unknowns and the tendon length balance (eq. 7:
+path shortening plus tendon stretch equals the spool's displacement) to the
+residuals, with an active set for the slack tendons. The kernel is fixed-step
+RK4 compiled with numba; Jacobians by forward differences. A solve that does
+not reach its tolerance is continued in load steps from the last converged
+one, and is reported ``converged=False`` (never as an answer) if that fails.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+from ..model import BeamConfigurationModel, CatheterParameters, SlackSolver
+from ..model._checks import instance, numeric_array
+from . import _rod_kernel
+
+#: Prefix of the rod's extra parameters in the ROS parameter file (``rod.*`` beside ``catheter.*``).
+ROD_PARAMETER_PREFIX = "rod"
+
+#: Flat parameter names of the rod and their ROS types.
+ROD_PARAMETER_TYPES: dict[str, str] = {
+    "section_torsional_stiffness": "double_array",
+    "section_linear_density": "double_array",
+    "steps_per_section": "integer_array",
+}
+
+#: Poisson's ratio of the default torsional stiffness ``GJ = K_b / (1 + nu)`` (a solid round polymer section).
+DEFAULT_POISSON_RATIO = 0.5
+#: Default linear density [kg/m]: a 4 mm polymer catheter (1200 kg/m^3).
+DEFAULT_LINEAR_DENSITY = 0.015
+#: Default RK4 steps per section (tip position converged to ~1e-7 m on the default catheter; see the tests).
+DEFAULT_STEPS = 24
+
+
+@dataclass(frozen=True)
+class RodParameters:
+    """The rod's parameters beyond the beam model's (per section, proximal to distal).
+
+    Attributes
+    ----------
+    torsional_stiffness : ndarray, shape (m,)
+        ``GJ`` [N m^2].
+    linear_density : ndarray, shape (m,)
+        Mass per unit (undeformed) length [kg/m]; 0 = weightless.
+    steps_per_section : ndarray of int, shape (m,)
+        RK4 steps along each section.
+    """
+
+    torsional_stiffness: np.ndarray
+    linear_density: np.ndarray
+    steps_per_section: np.ndarray
+
+    def __post_init__(self) -> None:
+        gj = np.asarray(numeric_array(f"{ROD_PARAMETER_PREFIX}.section_torsional_stiffness",
+                                      self.torsional_stiffness, "N m^2"), dtype=float).ravel()
+        rho = np.asarray(numeric_array(f"{ROD_PARAMETER_PREFIX}.section_linear_density",
+                                       self.linear_density, "kg/m"), dtype=float).ravel()
+        steps = np.asarray(self.steps_per_section).ravel()
+        for i, value in enumerate(gj):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{ROD_PARAMETER_PREFIX}.section_torsional_stiffness[{i}]: expected GJ > 0 "
+                                 f"[N m^2], got {value}")
+        for i, value in enumerate(rho):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{ROD_PARAMETER_PREFIX}.section_linear_density[{i}]: expected a density >= 0 "
+                                 f"[kg/m], got {value}")
+        if steps.dtype.kind not in "iu" or (steps < 1).any() or (steps > 100_000).any():
+            raise ValueError(f"{ROD_PARAMETER_PREFIX}.steps_per_section: expected integers 1..100000, "
+                             f"got {steps.tolist()}")
+        if not (len(gj) == len(rho) == len(steps)):
+            raise ValueError(f"{ROD_PARAMETER_PREFIX}: expected one value per section in each of "
+                             f"{', '.join(ROD_PARAMETER_TYPES)}, got {len(gj)}, {len(rho)}, {len(steps)} values")
+        object.__setattr__(self, "torsional_stiffness", gj)
+        object.__setattr__(self, "linear_density", rho)
+        object.__setattr__(self, "steps_per_section", steps.astype(np.int64))
+
+    @classmethod
+    def default(cls, catheter: CatheterParameters, steps: int = DEFAULT_STEPS) -> "RodParameters":
+        """``GJ = K_b / (1 + nu)`` (``nu = 0.5``), 0.015 kg/m, ``steps`` RK4 steps per section."""
+        kb = np.array([s.bending_stiffness for s in catheter.sections])
+        m = catheter.n_sections
+        return cls(kb / (1 + DEFAULT_POISSON_RATIO), np.full(m, DEFAULT_LINEAR_DENSITY), np.full(m, steps))
+
+    @classmethod
+    def from_ros_parameters(cls, values: Mapping[str, Any], catheter: CatheterParameters) -> "RodParameters":
+        """From the flat ``rod.*`` parameters; a missing one takes its default (:meth:`default`).
+
+        Raises
+        ------
+        ValueError
+            Naming the parameter, the value and what was expected.
+        """
+        flat = {str(k).removeprefix(ROD_PARAMETER_PREFIX + "."): v for k, v in dict(values).items()}
+        unknown = sorted(set(flat) - set(ROD_PARAMETER_TYPES))
+        if unknown:
+            raise ValueError(f"{ROD_PARAMETER_PREFIX}.{unknown[0]}: unknown parameter; expected one of "
+                             f"{', '.join(ROD_PARAMETER_TYPES)}")
+        m = catheter.n_sections
+        default = cls.default(catheter)
+        out = {}
+        for key, attr, kind in (("section_torsional_stiffness", "torsional_stiffness", float),
+                                ("section_linear_density", "linear_density", float),
+                                ("steps_per_section", "steps_per_section", int)):
+            if key not in flat:
+                out[attr] = getattr(default, attr)
+                continue
+            value = flat[key]
+            if not isinstance(value, (list, tuple)) or len(value) != m:
+                raise ValueError(f"{ROD_PARAMETER_PREFIX}.{key}: expected a list of {m} values (one per section),"
+                                 f" got {value!r}")
+            if kind is int and not all(isinstance(x, int) and not isinstance(x, bool) for x in value):
+                raise ValueError(f"{ROD_PARAMETER_PREFIX}.{key}: expected integers, got {value!r}")
+            if kind is float and not all(isinstance(x, float) for x in value):
+                raise ValueError(f"{ROD_PARAMETER_PREFIX}.{key}: expected doubles (write 1.0, not 1), got {value!r}")
+            out[attr] = np.array(value, dtype=kind)
+        return cls(**out)
+
+    def to_ros_parameters(self) -> dict[str, Any]:
+        """Flat typed lists as under ``rod.`` in the parameter file."""
+        return {"section_torsional_stiffness": self.torsional_stiffness.tolist(),
+                "section_linear_density": self.linear_density.tolist(),
+                "steps_per_section": [int(x) for x in self.steps_per_section]}
+
+
+def load_rod_parameters(path: str | Path, catheter: CatheterParameters) -> RodParameters:
+    """The ``rod.*`` block of a ROS 2 parameter file (``/**`` preferred); defaults where absent.
+
+    Raises
+    ------
+    ValueError
+        When the file cannot be read or a value is invalid (file name and field in the message).
+    """
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ValueError(f"{path}: cannot read the parameter file: {exc}") from exc
+    if not isinstance(document, dict):
+        raise ValueError(f"{path}: expected a ROS 2 parameter file (a mapping of node names)")
+    for key in ["/**"] + [k for k in document if k != "/**"]:
+        entry = document.get(key)
+        params = entry.get("ros__parameters") if isinstance(entry, dict) else None
+        if isinstance(params, dict) and ROD_PARAMETER_PREFIX in params:
+            block = params[ROD_PARAMETER_PREFIX]
+            if not isinstance(block, dict):
+                raise ValueError(f"{path}: {key}.ros__parameters.rod: expected a mapping of parameters")
+            try:
+                return RodParameters.from_ros_parameters(block, catheter)
+            except ValueError as exc:
+                raise ValueError(f"{path}: {exc}") from None
+    return RodParameters.default(catheter)
+
+
+@dataclass(frozen=True)
+class RodSolution:
+    """A static equilibrium of the rod (SI, ``catheter_base``).
+
+    Attributes
+    ----------
+    converged : bool
+        True when the boundary conditions (tip wrench) and, under displacement
+        control, the tendon length balance and complementarity hold to the tolerance.
+    status : str
+        What happened (``"solved"``, ``"solved by continuation"``, or why not).
+    tensions : ndarray, shape (n,)
+        Tendon tensions [N] (>= 0).
+    slack : ndarray, shape (n,)
+        Slack ``delta >= 0`` [m] (eq. 7): how much longer the tendon is than its path; 0 if taut.
+        Zero under tension control.
+    arc_length : ndarray, shape (K,)
+        Undeformed arc length of every node [m].
+    positions : ndarray, shape (K, 3)
+        Backbone [m].
+    rotations : ndarray, shape (K, 3, 3)
+        Body frames (columns x, y = tangent, z).
+    curvature : ndarray, shape (K, 3)
+        Body curvature ``u`` [1/m] (x, torsion about y, z).
+    stretch : ndarray, shape (K,)
+        ``|p'|``: 1 + axial extension.
+    configuration : ndarray, shape (3m,)
+        The constant-curvature equivalent per section: the mean body curvatures
+        ``kappa_x``, ``kappa_z`` per unit deformed length [1/m] and the axial strain
+        ``1 - arc length / l0`` (positive = compression), so that
+        :func:`catheter_control.model.backbone` draws arcs of the same turning and length.
+    path_lengths : ndarray, shape (n,)
+        Length of every tendon's path along the rod, base to termination [m].
+    residual : float
+        Largest scaled residual (tip wrench in N at the tendons' moment arm, length balance in N).
+    iterations : int
+        Integrations of the rod the solve took.
+    solve_time_s : float
+        Wall-clock time of the solve [s].
+    base_moment : ndarray, shape (3,)
+        Total moment at the base [N m] (the shooting unknown; a warm start).
+    tension_stiffness : ndarray, shape (n, n) or None
+        ``d tau / d y`` at this solution (displacement control) [N/m]: the plant's tangent.
+    """
+
+    converged: bool
+    status: str
+    tensions: np.ndarray
+    slack: np.ndarray
+    arc_length: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    curvature: np.ndarray
+    stretch: np.ndarray
+    configuration: np.ndarray
+    path_lengths: np.ndarray
+    residual: float
+    iterations: int
+    solve_time_s: float
+    base_moment: np.ndarray
+    tension_stiffness: np.ndarray | None = field(default=None)
+
+    @property
+    def tip_position(self) -> np.ndarray:
+        """Tip position [m]."""
+        return self.positions[-1]
+
+    @property
+    def tip_rotation(self) -> np.ndarray:
+        """Tip frame (3x3, columns x, y = tangent, z)."""
+        return self.rotations[-1]
+
+
+def _vector(name: str, value: object, size: int, unit: str) -> np.ndarray:
+    if value is None:
+        return np.zeros(size)
+    v = np.asarray(numeric_array(name, value, unit), dtype=float).ravel()
+    if v.shape != (size,) or not np.isfinite(v).all():
+        raise ValueError(f"{name}: expected {size} finite values [{unit}], got {np.asarray(value).tolist()}")
+    return v
+
+
+class CosseratRod:
+    """The catheter as a Cosserat rod: tension control and displacement control.
+
+    Parameters
+    ----------
+    catheter : CatheterParameters
+        Sections, tendons (per-section locations, termination, ``K_t``).
+    rod : RodParameters, optional
+        Torsion, density, steps (defaults: :meth:`RodParameters.default`).
+    tolerance : float
+        Convergence tolerance of the scaled residuals [N] (tip wrench over the
+        largest tendon moment arm; tendon length balance times the tendon's stiffness).
+    max_iterations : int
+        Newton iterations per load step.
+    """
+
+    def __init__(self, catheter: CatheterParameters, rod: RodParameters | None = None, *,
+                 tolerance: float = 1e-9, max_iterations: int = 30) -> None:
+        self.catheter = instance("catheter", catheter, CatheterParameters)
+        self.rod = RodParameters.default(catheter) if rod is None else instance("rod", rod, RodParameters)
+        m, n = catheter.n_sections, catheter.n_tendons
+        if len(self.rod.torsional_stiffness) != m:
+            raise ValueError(f"rod: expected parameters for {m} sections, got {len(self.rod.torsional_stiffness)}")
+        self.model = BeamConfigurationModel(catheter)
+        self.tendon_names = catheter.tendon_names
+        self.n_sections, self.n_tendons = m, n
+        self._lengths = np.array([s.length for s in catheter.sections])
+        self._kb = np.array([s.bending_stiffness for s in catheter.sections])
+        self._ka = np.array([s.axial_stiffness for s in catheter.sections])
+        self._kt = self.rod.torsional_stiffness.copy()
+        self._rho = self.rod.linear_density.copy()
+        self._steps = self.rod.steps_per_section.copy()
+        self._locations = np.zeros((n, m, 2))
+        for j, t in enumerate(catheter.tendons):
+            for i in range(t.section + 1):
+                self._locations[j, i] = t.location[i]
+        self._terminations = np.array([t.section for t in catheter.tendons], dtype=np.int64)
+        ends = np.cumsum(self._lengths)
+        self._rest_path = ends[self._terminations]  # undeformed path length (straight rod)
+        stiffness = np.array([t.stiffness for t in catheter.tendons], dtype=float)
+        self._tendon_compliance = np.where(np.isinf(stiffness), 0.0, self._rest_path / stiffness)  # L_t K_t^-1
+        #: Undeformed tendon path lengths (base to termination) [m] and tendon compliances ``L_t / K_t`` [m/N]:
+        #: displacement ``y = rest - path + compliance * tau`` for a taut tendon (eq. 7).
+        self.rest_path_lengths = self._rest_path.copy()
+        self.tendon_compliance = self._tendon_compliance.copy()
+        self._arm = max(float(np.abs(self._locations).max()), 1e-6)  # moment -> force scale [m]
+        # length balance -> force scale: the linear model's diagonal tendon stiffness [N/m]
+        self._length_scale = 1.0 / np.diag(self.model.compliance_matrix)
+        self.tolerance = float(tolerance)
+        self.max_iterations = int(max_iterations)
+        self._slack_solver = SlackSolver(self.model)
+        self._nodes = 1 + int(self._steps.sum())
+        self._arc = np.concatenate([[0.0]] + [
+            np.cumsum(np.full(k, l / k)) + s0 for k, l, s0 in zip(self._steps, self._lengths, ends - self._lengths)])
+        self.integrations = 0
+        # compile (or load the cache) now rather than in the first servo step
+        self._integrate(np.zeros(3), np.zeros(3), np.zeros(n), np.zeros(3))
+
+    # ------------------------------------------------------------------ kernel
+    def _integrate(self, m0, n0, tau, gravity, record=False):
+        self.integrations += 1
+        trace = np.empty((self._nodes if record else 1, 18 + self.n_tendons))
+        curv = np.empty((self._nodes if record else 1, 6))
+        first = np.empty((self.n_sections, 6))
+        tip = _rod_kernel.integrate(np.asarray(m0, float), np.asarray(n0, float), np.asarray(tau, float),
+                                    np.asarray(gravity, float), self._lengths, self._kb, self._kt, self._ka,
+                                    self._rho, self._steps, self._locations, self._terminations, record, trace, curv,
+                                    first)
+        return (tip, trace, curv, first) if record else tip
+
+    def _loads(self, tip_force, tip_moment, gravity):
+        f = _vector("tip_force", tip_force, 3, "N")
+        mt = _vector("tip_moment", tip_moment, 3, "N m")
+        g = _vector("gravity", gravity, 3, "m/s^2")
+        weight = float(self._rho @ self._lengths)
+        return f, mt, g, f + weight * g  # n_tot at the base: everything distal of it
+
+    def _shooting_needed(self, f, g) -> bool:
+        return bool(np.any(f != 0) or (np.any(g != 0) and np.any(self._rho > 0)))
+
+    # ----------------------------------------------------------- the residuals
+    def _residual(self, x, active, y, f, mt, g, n0, shoot):
+        """Scaled residual [N] of unknowns ``x = [base moment (3, if shooting), taut tensions]``."""
+        n = self.n_tendons
+        k = 3 if shoot else 0
+        m0 = x[:3] if shoot else mt
+        tau = np.zeros(n)
+        if y is None:  # tension control: x holds only the base moment
+            tau = self._tau_fixed
+        else:
+            tau[active] = x[k:]
+        tip = self._integrate(m0, n0, tau, g)
+        parts = []
+        if shoot:
+            parts.append((tip[15:18] - mt) / self._arm)
+        if y is not None:
+            shortening = self._rest_path - tip[18:]
+            gap = shortening + self._tendon_compliance * tau - y  # = slack (eq. 7); 0 for a taut tendon
+            parts.append(gap[active] * self._length_scale[active])
+            return (np.concatenate(parts) if parts else np.zeros(0)), tau, gap
+        return (np.concatenate(parts) if parts else np.zeros(0)), tau, None
+
+    def _jacobian(self, x, r, active, y, f, mt, g, n0, shoot):
+        """Forward differences of the residual ``r`` at ``x``."""
+        jac = np.empty((r.size, x.size))
+        for c in range(x.size):
+            typical = 1e-3 if (shoot and c < 3) else 1.0  # [N m] for the base moment, [N] for a tension
+            h = 1e-7 * max(abs(x[c]), typical)
+            xp = x.copy()
+            xp[c] += h
+            jac[:, c] = (self._residual(xp, active, y, f, mt, g, n0, shoot)[0] - r) / h
+        return jac
+
+    def _newton(self, x, active, y, f, mt, g, n0, shoot):
+        """Damped Newton with a forward-difference Jacobian; returns (x, residual norm, jacobian, ok)."""
+        r, _, _ = self._residual(x, active, y, f, mt, g, n0, shoot)
+        norm = float(np.abs(r).max()) if r.size else 0.0
+        jac = None
+        for _ in range(self.max_iterations):
+            if norm <= self.tolerance:
+                return x, norm, jac, True
+            jac = self._jacobian(x, r, active, y, f, mt, g, n0, shoot)
+            try:
+                step = np.linalg.solve(jac, -r)
+            except np.linalg.LinAlgError:
+                return x, norm, jac, False
+            t = 1.0
+            while t > 1e-3:  # backtracking on the residual's max norm
+                trial = x + t * step
+                rt, _, _ = self._residual(trial, active, y, f, mt, g, n0, shoot)
+                nt = float(np.abs(rt).max()) if rt.size else 0.0
+                if np.isfinite(nt) and nt < norm:
+                    x, r, norm = trial, rt, nt
+                    break
+                t *= 0.5
+            else:
+                return x, norm, jac, False
+        return x, norm, jac, norm <= self.tolerance
+
+    # ------------------------------------------------------------- public API
+    def solve_tensions(self, tensions: object, *, tip_force: object = None, tip_moment: object = None,
+                       gravity: object = None, initial_guess: RodSolution | None = None) -> RodSolution:
+        """Tension control: the rod's shape for tendon tensions ``tau`` [N] (>= 0) and external loads.
+
+        Parameters
+        ----------
+        tensions : array_like, shape (n,)
+            Tendon tensions [N].
+        tip_force, tip_moment : array_like, shape (3,), optional
+            External force [N] and moment [N m] at the tip (``catheter_base`` frame).
+        gravity : array_like, shape (3,), optional
+            Gravitational acceleration [m/s^2] (``catheter_base`` frame), acting on the linear density.
+        initial_guess : RodSolution, optional
+            A nearby solution (warm start of the shooting).
+        """
+        start = time.perf_counter()
+        counted = self.integrations
+        tau = np.asarray(self.model.check_tensions(tensions), dtype=float)
+        f, mt, g, n0 = self._loads(tip_force, tip_moment, gravity)
+        shoot = self._shooting_needed(f, g)
+        self._tau_fixed = tau
+        if not shoot:
+            x, norm, ok, status = np.zeros(0), 0.0, True, "solved"
+            m0 = mt
+        else:
+            x0 = initial_guess.base_moment.copy() if initial_guess is not None else self._first_moment(tau, f, mt, g, n0)
+            x, norm, _, ok = self._newton(x0, None, None, f, mt, g, n0, True)
+            status = "solved"
+            if not ok:
+                x, norm, ok = self._continuation(lambda lam, x_: self._newton_scaled(x_, lam, tau, f, mt, g),
+                                                 np.zeros(3))
+                status = "solved by continuation" if ok else f"did not converge (residual {norm:.3g} N)"
+            m0 = x
+        return self._solution(ok, status, m0, n0, tau, g, np.zeros(self.n_tendons), norm, None, start, counted)
+
+    def _first_moment(self, tau, f, mt, g, n0):
+        """The base moment of the rod straight: a first guess that Newton improves."""
+        length = float(self._lengths.sum())
+        p_tip = np.array([0.0, length, 0.0])
+        weight_arm = np.cross(np.array([0.0, 0.5 * length, 0.0]), float(self._rho @ self._lengths) * g)
+        return mt + np.cross(p_tip, f) + weight_arm
+
+    def _newton_scaled(self, x, lam, tau, f, mt, g):
+        self._tau_fixed = lam * tau
+        n0 = lam * (f + float(self._rho @ self._lengths) * g)
+        x, norm, _, ok = self._newton(x, None, None, lam * f, lam * mt, lam * g, n0, True)
+        self._tau_fixed = tau
+        return x, norm, ok
+
+    def _continuation(self, solve, x):
+        """Load steps from rest to the full load, halving a step that fails; (x, residual, ok)."""
+        lam, step, norm = 0.0, 0.25, math.inf
+        while lam < 1.0:
+            target = min(1.0, lam + step)
+            trial, norm, ok = solve(target, x.copy())
+            if ok:
+                lam, x = target, trial
+                step = min(2 * step, 0.5)
+            else:
+                step *= 0.5
+                if step < 1.0 / 512:
+                    return x, norm, False
+        return x, norm, True
+
+    def solve_displacements(self, displacements: object, *, tip_force: object = None, tip_moment: object = None,
+                            gravity: object = None, initial_guess: RodSolution | None = None) -> RodSolution:
+        """Displacement control: tensions, slack and shape for spool displacements ``y`` [m] (pulled = positive).
+
+        Tendons are tension-only: a tendon whose path needs less than the spool
+        gives goes slack (eq. 7), ``tau_j >= 0``, ``delta_j >= 0``, ``tau_j delta_j = 0``.
+        """
+        start = time.perf_counter()
+        counted = self.integrations
+        y = np.asarray(self.model.check_displacements(displacements), dtype=float)
+        f, mt, g, n0 = self._loads(tip_force, tip_moment, gravity)
+        shoot = self._shooting_needed(f, g)
+        n = self.n_tendons
+        if initial_guess is not None:
+            tau0, m0 = initial_guess.tensions.copy(), initial_guess.base_moment.copy()
+            active = tau0 > 0
+        else:
+            linear = self._slack_solver.solve(y)
+            tau0 = linear.tensions if linear.converged else np.zeros(n)
+            active = tau0 > 0
+            m0 = self._first_moment(tau0, f, mt, g, n0)
+        if (tau0 < 0).any():
+            raise ValueError(f"initial_guess: tensions must be >= 0 [N], got {tau0.tolist()}")
+        ok, norm, jac, status = False, math.inf, None, "active set did not settle"
+        x = np.concatenate([m0 if shoot else np.zeros(0), tau0[active]])
+        for _ in range(2 * n + 2):  # active-set passes: each flips the most violated tendon
+            x0 = np.concatenate([m0 if shoot else np.zeros(0), tau0[active]])
+            x, norm, jac, ok = self._newton(x0, active, y, f, mt, g, n0, shoot)
+            how = "solved"
+            if not ok:
+                x, norm, jac, ok = self._continue_displacements(active, y, f, mt, g, shoot)
+                how = "solved by continuation"
+            if not ok:
+                status = f"did not converge (residual {norm:.3g} N)"
+                break
+            _, tau, gap = self._residual(x, active, y, f, mt, g, n0, shoot)
+            pushing = active & (tau < -self.tolerance)
+            stretched = ~active & (gap * self._length_scale < -self.tolerance)
+            if not (pushing.any() or stretched.any()):
+                status = how
+                break
+            score = np.where(pushing, -tau, 0.0) + np.where(stretched, -gap * self._length_scale, 0.0)
+            j = int(np.argmax(score))
+            active = active.copy()
+            active[j] = not active[j]
+            tau0 = np.where(active, np.maximum(tau, 0.0), 0.0)
+            if active[j]:
+                tau0[j] = -gap[j] * self._length_scale[j]  # the linear estimate of the tension it takes
+            if shoot:
+                m0 = x[:3]
+            ok = False
+        _, tau, gap = self._residual(x, active, y, f, mt, g, n0, shoot)
+        m0 = x[:3] if shoot else mt
+        tau = np.where(active, np.maximum(tau, 0.0), 0.0)
+        slack = np.where(active, 0.0, np.maximum(gap, 0.0))
+        if ok and jac is None and x.size:  # converged at the first guess: the tangent still needs a Jacobian
+            jac = self._jacobian(x, self._residual(x, active, y, f, mt, g, n0, shoot)[0], active, y, f, mt, g, n0,
+                                 shoot)
+        stiffness = self._tension_stiffness(jac, active, shoot) if ok else None
+        return self._solution(ok, status, m0, n0, tau, g, slack, norm, stiffness, start, counted)
+
+    def _continue_displacements(self, active, y, f, mt, g, shoot):
+        """Displacement control by load steps: displacements and loads scaled from 0 to 1."""
+        weight = float(self._rho @ self._lengths)
+
+        def solve(lam, x):
+            n0 = lam * (f + weight * g)
+            x, norm, _, ok = self._newton(x, active, lam * y, lam * f, lam * mt, lam * g, n0, shoot)
+            return x, norm, ok
+
+        start = np.concatenate([np.zeros(3) if shoot else np.zeros(0), np.zeros(int(active.sum()))])
+        x, norm, ok = self._continuation(solve, start)
+        if not ok:
+            return x, norm, None, False
+        x, norm, jac, ok = self._newton(x, active, y, f, mt, g, f + weight * g, shoot)
+        return x, norm, jac, ok
+
+    def _tension_stiffness(self, jac, active, shoot) -> np.ndarray:
+        """``d tau / d y`` from the converged Jacobian: the residual's ``y``-derivative is ``-scale`` on the taut rows."""
+        n = self.n_tendons
+        out = np.zeros((n, n))
+        if jac is None or not active.any():
+            return out
+        k = 3 if shoot else 0
+        idx = np.flatnonzero(active)
+        rhs = np.zeros((jac.shape[0], idx.size))
+        for c, j in enumerate(idx):
+            rhs[k + c, c] = self._length_scale[j]
+        dx = np.linalg.solve(jac, rhs)  # d x / d y_active
+        out[np.ix_(idx, idx)] = dx[k:, :]
+        return out
+
+    def _solution(self, ok, status, m0, n0, tau, g, slack, norm, stiffness, start, counted) -> RodSolution:
+        tip, trace, curv, first = self._integrate(m0, n0, tau, g, record=True)
+        positions = trace[:, 0:3].copy()
+        rotations = trace[:, 3:12].reshape(-1, 3, 3).copy()
+        u = curv[:, 0:3].copy()
+        stretch = curv[:, 3:6].copy()[:, 1]
+        q = np.zeros(3 * self.n_sections)
+        node = 0
+        for i, k in enumerate(self._steps):
+            ui = u[node: node + k + 1].copy()
+            vi = stretch[node: node + k + 1].copy()
+            ui[0], vi[0] = first[i, 0:3], first[i, 4]  # its own side of the boundary
+            w = np.full(k + 1, 1.0 / k)
+            w[0] = w[-1] = 0.5 / k  # trapezoid over the section's nodes
+            grown = float(w @ vi)  # deformed / undeformed length
+            # per unit *deformed* length, as the suite's backbone draws an arc of length l0 (1 - strain)
+            q[3 * i] = float(w @ ui[:, 0]) / grown
+            q[3 * i + 1] = float(w @ ui[:, 2]) / grown
+            q[3 * i + 2] = 1.0 - grown
+            node += k
+        return RodSolution(
+            converged=bool(ok), status=status, tensions=tau, slack=slack, arc_length=self._arc.copy(),
+            positions=positions, rotations=rotations, curvature=u, stretch=stretch, configuration=q,
+            path_lengths=tip[18:].copy(), residual=float(norm), iterations=self.integrations - counted,
+            solve_time_s=time.perf_counter() - start, base_moment=np.asarray(m0, float).copy(),
+            tension_stiffness=stiffness)
+
+
+class CosseratCatheter:
+    """The Cosserat rod as the plant of the simulated drive (a :class:`~catheter_control.sim.SimulatedCatheter`).
+
+    The servo loop asks for the tensions at every step (1 kHz); the rod is
+    solved (displacement control, warm started from the previous solution)
+    on every ``solve_every``-th call — the plant rate — and in between the
+    tensions follow the rod's tangent ``d tau / d y`` at the last solution
+    (tension-only: clipped at zero, a slack tendon's slack shrinks by what
+    its spool takes in), while the shape is held. So it is a pure function of
+    the displacements only at the plant rate; between solves it is the
+    local linearisation, exact to first order in the displacement change.
+
+    Parameters
+    ----------
+    model : BeamConfigurationModel
+        The catheter (nominal sections and tendons: the rod uses the same parameters).
+    rod : RodParameters, optional
+        The rod's extra parameters (default :meth:`RodParameters.default`).
+    gravity, tip_force, tip_moment : array_like, shape (3,), optional
+        External loads in ``catheter_base`` (SI).
+    solve_every : int
+        Calls of :meth:`state` per rod solve (servo rate / plant rate).
+    """
+
+    def __init__(self, model: BeamConfigurationModel, rod: RodParameters | None = None, *,
+                 gravity: object = (0.0, 0.0, 0.0), tip_force: object = None, tip_moment: object = None,
+                 solve_every: int = 10) -> None:
+        self.model = instance("model", model, BeamConfigurationModel)
+        self.tendon_names: tuple[str, ...] = tuple(model.tendon_names)
+        self.rod = CosseratRod(model.parameters, rod)
+        self._loads = {"gravity": _vector("gravity", gravity, 3, "m/s^2"),
+                       "tip_force": _vector("tip_force", tip_force, 3, "N"),
+                       "tip_moment": _vector("tip_moment", tip_moment, 3, "N m")}
+        if isinstance(solve_every, bool) or not isinstance(solve_every, (int, np.integer)) or solve_every < 1:
+            raise ValueError(f"solve_every: expected an integer >= 1 (servo steps per rod solve), got {solve_every!r}")
+        self.solve_every = int(solve_every)
+        self._calls = 0
+        self._solution: RodSolution | None = None
+        self._at: np.ndarray | None = None
+        self.solves = 0
+
+    @property
+    def solution(self) -> RodSolution | None:
+        """The last rod solution (ground truth of the shape), None before the first call."""
+        return self._solution
+
+    def state(self, displacements: np.ndarray):
+        """Tensions [N], configuration and slack [m] for spool displacements ``y`` [m], and the rod's backbone.
+
+        Raises
+        ------
+        RuntimeError
+            If the rod does not converge (its status is in the message).
+        """
+        from .catheter import CatheterState
+
+        y = np.asarray(self.model.check_displacements(displacements), dtype=float)
+        due = self._solution is None or self._calls % self.solve_every == 0
+        self._calls += 1
+        if due:
+            solution = self.rod.solve_displacements(y, initial_guess=self._solution, **self._loads)
+            if not solution.converged and self._solution is not None:  # a cold start before giving up
+                solution = self.rod.solve_displacements(y, **self._loads)
+            if not solution.converged:
+                raise RuntimeError(f"CosseratCatheter: the rod did not converge for displacements {y.tolist()} m: "
+                                   f"{solution.status}")
+            self._solution, self._at = solution, y
+            self.solves += 1
+            return CatheterState(solution.tensions, solution.configuration, solution.slack,
+                                 curve=_curve(solution, self.rod))
+        last, dy = self._solution, y - self._at
+        tensions, slack = _tangent_step(last, dy)
+        return CatheterState(tensions, last.configuration, slack, curve=_curve(last, self.rod))
+
+
+def _tangent_step(last: RodSolution, dy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tensions and slack after a displacement change ``dy`` from ``last``, on its tangent ``d tau / d y``.
+
+    Tension-only to first order: a taut tendon whose tension the tangent
+    takes below zero goes slack (its tension held at 0, its effective
+    displacement free: the Schur complement of the tangent), until none does.
+    """
+    n = len(dy)
+    stiffness = last.tension_stiffness if last.tension_stiffness is not None else np.zeros((n, n))
+    taut = last.tensions > 0
+    going = np.zeros(n, dtype=bool)
+    effective = dy.copy()
+    tensions = last.tensions + stiffness @ dy
+    for _ in range(n):
+        kept = taut & ~going
+        if going.any():  # tendons going slack carry no tension: solve for their effective displacement
+            b = np.flatnonzero(going)
+            a = np.flatnonzero(kept)
+            rhs = last.tensions[b] + stiffness[np.ix_(b, a)] @ dy[a]
+            effective[b] = -np.linalg.lstsq(stiffness[np.ix_(b, b)], rhs, rcond=None)[0]
+            effective[a] = dy[a]
+            tensions = last.tensions + stiffness @ np.where(taut, effective, 0.0)
+            tensions[b] = 0.0
+        negative = kept & (tensions < 0)
+        if not negative.any():
+            break
+        going |= negative
+    tensions = np.where(taut, np.maximum(tensions, 0.0), 0.0)
+    slack = np.where(taut, np.where(going, np.maximum(effective - dy, 0.0), 0.0), np.maximum(last.slack - dy, 0.0))
+    return tensions, slack
+
+
+def _curve(solution: RodSolution, rod: CosseratRod):
+    """The backbone for the simulated camera: deformed arc length, points, frames, section ends."""
+    from .catheter import BackboneCurve
+
+    steps = rod.rod.steps_per_section
+    ds = np.linalg.norm(np.diff(solution.positions, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(ds)])
+    ends = s[np.cumsum(steps)]
+    return BackboneCurve(s, solution.positions, solution.rotations, ends)
