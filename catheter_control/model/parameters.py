@@ -338,6 +338,31 @@ def load_parameters(path: str | Path) -> CatheterParameters:
         (including a design whose compliance matrix is singular), with the file
         name and the offending field in the message.
     """
+    path = Path(path) if isinstance(path, (str, Path)) else path
+    found = parameter_block(path, PARAMETER_PREFIX)
+    if found is None:
+        raise ValueError(f"{path}: no '/**: ros__parameters: catheter:' block with the catheter model")
+    try:
+        parameters = CatheterParameters.from_ros_parameters(found)
+        from .beam import BeamConfigurationModel  # the design check needs C_m (eq. 4)
+
+        BeamConfigurationModel(parameters)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return parameters
+
+
+def parameter_block(path: str | Path, prefix: str) -> dict | None:
+    """The ``<node or /**>: ros__parameters: <prefix>:`` mapping of a ROS 2 parameter file, or None.
+
+    The ``/**`` entry is preferred when several nodes carry one.
+
+    Raises
+    ------
+    ValueError
+        When the file cannot be read or parsed, is not a parameter file, or
+        the block is not a mapping (the file name in the message).
+    """
     if not isinstance(path, (str, Path)):
         raise ValueError(f"path: expected a parameter file path, got {path!r}")
     path = Path(path)
@@ -349,23 +374,15 @@ def load_parameters(path: str | Path) -> CatheterParameters:
         raise ValueError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(document, dict):
         raise ValueError(f"{path}: expected a ROS 2 parameter file (a mapping of node names), got {type(document).__name__}")
-    keys = ["/**"] + [k for k in document if k != "/**"]
-    for key in keys:
+    for key in ["/**"] + [k for k in document if k != "/**"]:
         entry = document.get(key)
         params = entry.get("ros__parameters") if isinstance(entry, dict) else None
-        if isinstance(params, dict) and PARAMETER_PREFIX in params:
-            catheter = params[PARAMETER_PREFIX]
-            if not isinstance(catheter, dict):
-                raise ValueError(f"{path}: {key}.ros__parameters.catheter: expected a mapping of parameters")
-            try:
-                parameters = CatheterParameters.from_ros_parameters(catheter)
-                from .beam import BeamConfigurationModel  # the design check needs C_m (eq. 4)
-
-                BeamConfigurationModel(parameters)
-            except ValueError as exc:
-                raise ValueError(f"{path}: {exc}") from None
-            return parameters
-    raise ValueError(f"{path}: no '/**: ros__parameters: catheter:' block with the catheter model")
+        if isinstance(params, dict) and prefix in params:
+            block = params[prefix]
+            if not isinstance(block, dict):
+                raise ValueError(f"{path}: {key}.ros__parameters.{prefix}: expected a mapping of parameters")
+            return block
+    return None
 
 
 def default_parameters_path() -> Path:

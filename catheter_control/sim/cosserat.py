@@ -32,10 +32,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from ..model import BeamConfigurationModel, CatheterParameters, SlackSolver
 from ..model._checks import instance, numeric_array
+from ..model.parameters import parameter_block
 from . import _rod_kernel
 
 #: Prefix of the rod's extra parameters in the ROS parameter file (``rod.*`` beside ``catheter.*``).
@@ -154,25 +154,13 @@ def load_rod_parameters(path: str | Path, catheter: CatheterParameters) -> RodPa
     ValueError
         When the file cannot be read or a value is invalid (file name and field in the message).
     """
-    path = Path(path)
+    block = parameter_block(path, ROD_PARAMETER_PREFIX)
+    if block is None:
+        return RodParameters.default(catheter)
     try:
-        document = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: cannot read the parameter file: {exc}") from exc
-    if not isinstance(document, dict):
-        raise ValueError(f"{path}: expected a ROS 2 parameter file (a mapping of node names)")
-    for key in ["/**"] + [k for k in document if k != "/**"]:
-        entry = document.get(key)
-        params = entry.get("ros__parameters") if isinstance(entry, dict) else None
-        if isinstance(params, dict) and ROD_PARAMETER_PREFIX in params:
-            block = params[ROD_PARAMETER_PREFIX]
-            if not isinstance(block, dict):
-                raise ValueError(f"{path}: {key}.ros__parameters.rod: expected a mapping of parameters")
-            try:
-                return RodParameters.from_ros_parameters(block, catheter)
-            except ValueError as exc:
-                raise ValueError(f"{path}: {exc}") from None
-    return RodParameters.default(catheter)
+        return RodParameters.from_ros_parameters(block, catheter)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
 
 
 @dataclass(frozen=True)
