@@ -178,13 +178,13 @@ class DemoClient:
 
         names = list(model.tendon_names)
         before = self.counts.get("predicted_configuration", 0)
+        # the command of this goal, not the one before it, which the node re-publishes at command_rate
+        previous = self.latest.get("tendon_command")
+        previous = None if previous is None else _by_name(previous, names, "position")
         start = time.monotonic()
         self.goal_pub.publish(configuration_message(goal))
         if not self.spin_until(lambda: self.counts.get("predicted_configuration", 0) > before, 10.0):
             raise RuntimeError(f"{label}: no command for the goal (refused? see logs/configuration_command.log)")
-        # the command of this goal, not the previous one that the node re-publishes at command_rate
-        previous = getattr(self, "_last_command", None)
-
         def fresh() -> bool:
             latest = self.latest.get("tendon_command")
             return latest is not None and (previous is None or np.abs(
@@ -193,7 +193,6 @@ class DemoClient:
         self.spin_until(fresh, 2.0)  # (a goal whose command equals the previous one times out here, harmlessly)
         command_msg = self.latest["tendon_command"]
         command = _by_name(command_msg, names, "position")
-        self._last_command = command
 
         def settled() -> bool:
             state = self.latest["tendon_states"]
@@ -211,7 +210,9 @@ class DemoClient:
         end = time.monotonic() + window
         seen = {k: self.counts.get(k, 0) for k in ("tendon_states", "configuration_estimate", "slack",
                                                     "configuration_measured", "shape/path")}
-        while time.monotonic() < end:
+        needed = ("y", "tau", "q", "slack")
+        # a loaded machine can starve a node for a while: up to 2 s more until every stream gave a sample
+        while time.monotonic() < end or (not all(samples[k] for k in needed) and time.monotonic() < end + 2.0):
             self.executor.spin_once(timeout_sec=0.01)
             if self.counts.get("tendon_states", 0) > seen["tendon_states"]:
                 seen["tendon_states"] = self.counts["tendon_states"]
@@ -232,8 +233,11 @@ class DemoClient:
                 seen["shape/path"] = self.counts["shape/path"]
                 end_pose = self.latest["shape/path"].poses[-1].pose.position
                 samples["tip"].append(np.array([end_pose.x, end_pose.y, end_pose.z]))
-        if not all(samples[k] for k in ("y", "tau", "q", "slack")):
-            raise RuntimeError(f"{label}: no measurements in the averaging window")
+        missing = [k for k in needed if not samples[k]]
+        if missing:
+            topics = {"y": "tendon_states", "tau": "tendon_states", "q": "configuration_estimate", "slack": "slack"}
+            raise RuntimeError(f"{label}: no {', '.join(sorted({topics[k] for k in missing}))} in the averaging "
+                               f"window ({window} s + 2 s)")
         mean = {k: np.mean(v, axis=0) if v else None for k, v in samples.items()}
         if mean["vision"] is None:
             mean["vision"] = np.full(model.configuration_size, np.nan)  # the shape node saw no fittable cloud
