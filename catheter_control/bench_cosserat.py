@@ -6,7 +6,8 @@
 1. solve times (median of repeated calls, the numba kernel compiled beforehand):
    a cold solve (no initial guess) and a warm-started one after a small change
    (0.5 % of the displacements), for tension control with a tip force and
-   gravity and for displacement control with gravity; beside the linear
+   gravity and for displacement control with gravity (and, for information,
+   a 1 N lateral tip force that needs load steps from rest); beside the linear
    model's forward kinematics (``q = A y``) and its slack-aware solve (eq. 8),
    measured in the same run. Targets: cold <= 20 ms, warm <= 3 ms.
 2. the tip error the linear inverse (eq. 9) leaves on the rod, against the
@@ -76,7 +77,12 @@ def main(argv=None) -> int:
     rows.append(("displacement control + slack, gravity, warm",
                  _median_ms(lambda: rod.solve_displacements(y * 1.005, gravity=GRAVITY, initial_guess=cold_d), repeats),
                  rod.solve_displacements(y * 1.005, gravity=GRAVITY, initial_guess=cold_d).iterations, "warm"))
-    for sol in (cold_t, cold_d):
+    big = np.array([1.0, 0.0, 0.0])  # F L^2 / EI = 29 on the distal sections: load steps from rest
+    cold_big = rod.solve_tensions(np.zeros(model.n_tendons), tip_force=big)
+    rows.append(("tension control, 1 N lateral tip force, cold (info)",
+                 _median_ms(lambda: rod.solve_tensions(np.zeros(model.n_tendons), tip_force=big), max(3, repeats // 10)),
+                 cold_big.iterations, "info"))
+    for sol in (cold_t, cold_d, cold_big):
         if not sol.converged:
             print(f"  a benchmark solve did not converge: {sol.status}")
     solver = SlackSolver(model)
@@ -113,6 +119,8 @@ def main(argv=None) -> int:
 
     print("\n== targets")
     for label, ms, _, kind in rows:
+        if kind not in TARGETS_MS:
+            continue
         ok = ms <= TARGETS_MS[kind]
         print(f"   {'met ' if ok else 'MISS'}  {kind} <= {TARGETS_MS[kind]:g} ms: {label}: {ms:.3f} ms")
     return 0

@@ -202,3 +202,70 @@ def test_between_solves_the_plant_follows_its_tangent(default_model):
     exact = CosseratCatheter(default_model, solve_every=1).state(y + step)
     assert between.tensions == pytest.approx(exact.tensions, abs=1e-3 * np.abs(exact.tensions - first.tensions).max()
                                              + 1e-9)
+
+
+def _two_section_six_tendons():
+    """Two sections, three tendons ending on each, those of the distal section rotated 20 deg in it."""
+    sections = [Section(0.10, 800.0, 2e-3), Section(0.08, 600.0, 1e-3)]
+    tendons = []
+    for k in range(3):
+        a = math.radians(120 * k)
+        tendons.append(Tendon(f"p{k}", 0, [3e-3 * math.cos(a), 3e-3 * math.sin(a)], 4000.0))
+    for k in range(3):
+        a, b = math.radians(120 * k + 60), math.radians(120 * k + 80)
+        tendons.append(Tendon(f"d{k}", 1, [[2.5e-3 * math.cos(a), 2.5e-3 * math.sin(a)],
+                                           [2.5e-3 * math.cos(b), 2.5e-3 * math.sin(b)]], 4000.0))
+    params = CatheterParameters(sections, tendons)
+    return params, RodParameters([2e-3 / 1.3, 1e-3 / 1.3], [0.02, 0.015], [48, 48])
+
+
+def test_tension_control_agrees_with_an_independent_adaptive_solution():
+    """Two sections, six tendons (three not routed straight), tip force, moment and gravity: the tip agrees
+    with scipy's DOP853 + root on the same equations to 1e-7 m (the issue asks 1e-5 m of its references)."""
+    from reference_rod import ReferenceRod
+
+    params, rod_params = _two_section_six_tendons()
+    tau = [1.0, 0.0, 0.5, 0.8, 0.3, 0.0]
+    loads = dict(tip_force=[0.01, -0.02, 0.03], tip_moment=[0.0, 1e-4, 0.0], gravity=[0.0, 0.0, -9.81])
+    solution = CosseratRod(params, rod_params).solve_tensions(tau, **loads)
+    reference, base_moment = ReferenceRod(params, rod_params.torsional_stiffness,
+                                          rod_params.linear_density).solve_tensions(tau, **loads)
+    assert solution.converged
+    assert np.linalg.norm(solution.tip_position - reference[:3]) < 1e-7
+    assert solution.tip_rotation == pytest.approx(reference[3:12].reshape(3, 3), abs=1e-6)
+    assert solution.base_moment == pytest.approx(base_moment, abs=1e-9)
+
+
+def test_displacement_control_with_slack_agrees_with_an_independent_enumeration():
+    """One section, four tendons, gravity, one tendon paid out: tip, tensions and slack against an
+    exhaustive search over the taut sets with scipy's adaptive integrator."""
+    from reference_rod import ReferenceRod
+
+    params = CatheterParameters([Section(0.12, 700.0, 1.5e-3)],
+                                [Tendon(f"t{k}", 0, [2.5e-3 * math.cos(k * math.pi / 2),
+                                                     2.5e-3 * math.sin(k * math.pi / 2)], 3000.0) for k in range(4)])
+    rod_params = RodParameters([1e-3], [0.03], [48])
+    y = np.array([2e-3, -1e-3, 0.2e-3, 0.5e-3])
+    gravity = [0.0, 0.0, -9.81]
+    solution = CosseratRod(params, rod_params).solve_displacements(y, gravity=gravity)
+    tip, tensions, slack = ReferenceRod(params, rod_params.torsional_stiffness,
+                                        rod_params.linear_density).solve_displacements(y, gravity)
+    assert solution.converged
+    assert np.linalg.norm(solution.tip_position - tip[:3]) < 1e-7
+    assert solution.tensions == pytest.approx(tensions, abs=1e-6)
+    assert solution.slack == pytest.approx(slack, abs=1e-9)
+    assert (slack > 0).any() and (tensions > 0).sum() >= 2
+
+
+@pytest.mark.parametrize("force", [0.2, 1.0, 2.0])
+def test_a_large_tip_force_is_followed_on_the_branch_of_the_rod_at_rest(default_parameters, force):
+    """A lateral tip force on the straight catheter: the tip turns towards the force and no further than it
+    (a looped equilibrium turns beyond 90 deg, or back); F L^2 / EI reaches 59 on the distal sections."""
+    solution = CosseratRod(default_parameters).solve_tensions(np.zeros(4), tip_force=[force, 0.0, 0.0])
+    assert solution.converged and "load steps" in solution.status
+    tangent = solution.tip_rotation[:, 1]
+    angle = math.degrees(math.atan2(tangent[0], tangent[1]))
+    assert 70.0 < angle <= 90.0
+    assert solution.tip_position[0] > 0.09 and abs(solution.tip_position[2]) < 1e-12
+    tangents = solution.rotations[:, :, 1]
+    assert np.all(np.degrees(np.arctan2(tangents[:, 0], tangents[:, 1])) <= 90.0 + 1e-9)  # no loop anywhere

@@ -35,6 +35,30 @@ FIXED_POINT_ITERATIONS = 4
 
 
 @njit(cache=True)
+def rotation(phi):
+    """``exp([phi]x)``: the rotation by the vector ``phi`` [rad] (Rodrigues), 3x3."""
+    angle = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
+    out = np.eye(3)
+    if angle == 0.0:
+        return out
+    x = phi[0] / angle
+    y = phi[1] / angle
+    z = phi[2] / angle
+    s = math.sin(angle)
+    c = 1.0 - math.cos(angle)
+    out[0, 0] = 1.0 - c * (y * y + z * z)
+    out[0, 1] = -s * z + c * x * y
+    out[0, 2] = s * y + c * x * z
+    out[1, 0] = s * z + c * x * y
+    out[1, 1] = 1.0 - c * (x * x + z * z)
+    out[1, 2] = -s * x + c * y * z
+    out[2, 0] = -s * y + c * x * z
+    out[2, 1] = s * x + c * y * z
+    out[2, 2] = 1.0 - c * (x * x + y * y)
+    return out
+
+
+@njit(cache=True)
 def _strain(R, n_tot, m_tot, tau, r, active, kb, kt, ka, u, v):
     """Curvature ``u`` and stretch ``v`` (body frame) at a cut; ``u``, ``v`` hold the first guess and the result."""
     # body-frame total wrench
@@ -186,4 +210,73 @@ def integrate(m0, n0, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, 
                 trace[node, :] = y
                 curv[node, 0:3] = u
                 curv[node, 3:6] = v
+    return y
+
+
+@njit(cache=True)
+def integrate_from_tip(tip_state, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record,
+                       trace, curv, first):
+    """Integrate the rod from the tip to the base (RK4, negative steps): the well-conditioned direction.
+
+    Shooting from the base with the base moment as unknown is ill-conditioned for a long stiff shaft
+    carrying soft distal sections under tip loads (the distal curvature is the small difference of two
+    large moments); from the tip the wrench is known where the rod is soft.
+
+    Parameters
+    ----------
+    tip_state : (18 + n,) p, R (row-major), n_tot, m_tot at the tip, path lengths (0).
+    Others as :func:`integrate`; ``trace``/``curv`` are filled base-to-tip like :func:`integrate`'s.
+
+    Returns
+    -------
+    state : (18 + n,) at the base; its path lengths are minus the tendon path lengths.
+    """
+    n = tau.shape[0]
+    m = lengths.shape[0]
+    size = 18 + n
+    y = tip_state.copy()
+    k1 = np.empty(size)
+    k2 = np.empty(size)
+    k3 = np.empty(size)
+    k4 = np.empty(size)
+    tmp = np.empty(size)
+    u = np.zeros(3)
+    v = np.zeros(3)
+    v[1] = 1.0
+    r = np.zeros((n, 2))
+    active = np.zeros(n, dtype=np.bool_)
+    node = trace.shape[0] - 1 if record else 0
+    for i in range(m - 1, -1, -1):
+        for j in range(n):
+            active[j] = terminations[j] >= i
+            r[j, 0] = locations[j, i, 0]
+            r[j, 1] = locations[j, i, 1]
+        h = -lengths[i] / steps[i]
+        _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, n)
+        if record:
+            trace[node, :] = y
+            curv[node, 0:3] = u
+            curv[node, 3:6] = v
+        for _ in range(steps[i]):
+            _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, n)
+            for q in range(size):
+                tmp[q] = y[q] + 0.5 * h * k1[q]
+            _derivative(tmp, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k2, n)
+            for q in range(size):
+                tmp[q] = y[q] + 0.5 * h * k2[q]
+            _derivative(tmp, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k3, n)
+            for q in range(size):
+                tmp[q] = y[q] + h * k3[q]
+            _derivative(tmp, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k4, n)
+            for q in range(size):
+                y[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            node -= 1
+            if record:
+                _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, tmp, n)
+                trace[node, :] = y
+                curv[node, 0:3] = u
+                curv[node, 3:6] = v
+        if record:  # this section's own strain at its proximal node (the next section overwrites the node's)
+            first[i, 0:3] = curv[node, 0:3]
+            first[i, 3:6] = curv[node, 3:6]
     return y

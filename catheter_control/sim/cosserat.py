@@ -13,14 +13,24 @@ Numerics (chosen for the 20 ms cold / 3 ms warm budget): the rod is
 integrated in its *total* wrench (rod plus tendons distal of the cut, see
 :mod:`._rod_kernel`), so a tendon's termination needs no jump condition and,
 without tip force and gravity, the total moment is constant and one
-integration solves tension control. Otherwise a shooting method on the base
-moment (3 unknowns) with Newton steps; displacement control adds the tensions
-of the taut tendons to the unknowns and the tendon length balance (eq. 7:
-path shortening plus tendon stretch equals the spool's displacement) to the
-residuals, with an active set for the slack tendons. The kernel is fixed-step
-RK4 compiled with numba; Jacobians by forward differences. A solve that does
-not reach its tolerance is continued in load steps from the last converged
-one, and is reported ``converged=False`` (never as an answer) if that fails.
+integration from the base solves tension control. Under a tip force or
+gravity the unknown is the tip pose (position and rotation, 6 values) and the
+rod is integrated from the tip, where its wrench is known, to the base, whose
+pose must come out as ``catheter_base``: shooting from the base on its moment
+is ill-conditioned here, because a long stiff shaft carries soft distal
+sections whose curvature is the small difference of two large moments.
+Displacement control adds the taut tendons' tensions to the unknowns and the
+tendon length balance (eq. 7: path shortening plus tendon stretch equals the
+spool's displacement) to the residuals, with an active set for slack.
+Newton steps (forward-difference Jacobian, Broyden's update on a warm start's
+Jacobian, MINPACK's dogleg where the line search stalls); a cold solve under
+loads starts from the rod under its tendons alone and steps the loads up
+(secant predictor; a step is halved if the tip turns by more than 30 deg or the
+corrector strays from the prediction, so the branch followed is the one of the
+rod at rest; under displacement control every tendon's complementarity is a
+Fischer-Burmeister equation there, so tendons may go slack along the way).
+The kernel is fixed-step RK4 compiled with numba. A solve that does not reach
+its tolerance is reported ``converged=False``, never as an answer.
 """
 
 from __future__ import annotations
@@ -32,6 +42,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+import scipy.optimize
 
 from ..model import BeamConfigurationModel, CatheterParameters, SlackSolver
 from ..model._checks import instance, numeric_array
@@ -52,6 +63,13 @@ ROD_PARAMETER_TYPES: dict[str, str] = {
 DEFAULT_POISSON_RATIO = 0.5
 #: Default linear density [kg/m]: a 4 mm polymer catheter (1200 kg/m^3).
 DEFAULT_LINEAR_DENSITY = 0.015
+#: Scale of the base pose's error in the shooting residual [N/m] (and [N/rad] per metre of rod): an error
+#: of 1e-13 m at the solver's 1e-9 N.
+POSE_STIFFNESS = 1e4
+#: The residual's mode with every tendon's complementarity (load steps under displacement control).
+COMPLEMENTARITY = "complementarity"
+#: Largest turn of the tip in one continuation step [rad] (see :meth:`CosseratRod._continuation`).
+MAX_TURN_PER_STEP = math.radians(30.0)
 #: Default RK4 steps per section (tip position converged to ~1e-7 m on the default catheter; see the tests).
 DEFAULT_STEPS = 24
 
@@ -173,7 +191,7 @@ class RodSolution:
         True when the boundary conditions (tip wrench) and, under displacement
         control, the tendon length balance and complementarity hold to the tolerance.
     status : str
-        What happened (``"solved"``, ``"solved by continuation"``, or why not).
+        What happened (``"solved"``, ``"solved in K load steps"`` (continuation from rest), or why not).
     tensions : ndarray, shape (n,)
         Tendon tensions [N] (>= 0).
     slack : ndarray, shape (n,)
@@ -206,6 +224,8 @@ class RodSolution:
         Total moment at the base [N m] (the shooting unknown; a warm start).
     tension_stiffness : ndarray, shape (n, n) or None
         ``d tau / d y`` at this solution (displacement control) [N/m]: the plant's tangent.
+    jacobian : ndarray or None
+        The solver's last Jacobian (tip pose and taut tensions): a warm start's first one.
     """
 
     converged: bool
@@ -224,6 +244,7 @@ class RodSolution:
     solve_time_s: float
     base_moment: np.ndarray
     tension_stiffness: np.ndarray | None = field(default=None)
+    jacobian: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def tip_position(self) -> np.ndarray:
@@ -255,8 +276,9 @@ class CosseratRod:
     rod : RodParameters, optional
         Torsion, density, steps (defaults: :meth:`RodParameters.default`).
     tolerance : float
-        Convergence tolerance of the scaled residuals [N] (tip wrench over the
-        largest tendon moment arm; tendon length balance times the tendon's stiffness).
+        Convergence tolerance of the scaled residuals [N] per N of the largest
+        force in play (base pose error times 1e4 N/m, tendon length balance
+        times the tendon's stiffness).
     max_iterations : int
         Newton iterations per load step.
     """
@@ -294,14 +316,20 @@ class CosseratRod:
         # length balance -> force scale: the linear model's diagonal tendon stiffness [N/m]
         self._length_scale = 1.0 / np.diag(self.model.compliance_matrix)
         self.tolerance = float(tolerance)
+        self._tol = self.tolerance  # of the solve at hand: relative to its largest force (see _scale_tolerance)
         self.max_iterations = int(max_iterations)
         self._slack_solver = SlackSolver(self.model)
         self._nodes = 1 + int(self._steps.sum())
         self._arc = np.concatenate([[0.0]] + [
             np.cumsum(np.full(k, l / k)) + s0 for k, l, s0 in zip(self._steps, self._lengths, ends - self._lengths)])
+        self._total_length = float(self._lengths.sum())
+        self._tip_frame = np.eye(3)  # reference of the tip rotation unknown (the shooting's)
+        self._last_tip = np.zeros(18 + n)
         self.integrations = 0
         # compile (or load the cache) now rather than in the first servo step
         self._integrate(np.zeros(3), np.zeros(3), np.zeros(n), np.zeros(3))
+        self._integrate_back(np.array([0.0, self._total_length, 0.0, 0.0, 0.0, 0.0]), np.zeros(n), np.zeros(3),
+                             np.zeros(3), np.zeros(3))
 
     # ------------------------------------------------------------------ kernel
     def _integrate(self, m0, n0, tau, gravity, record=False):
@@ -313,76 +341,197 @@ class CosseratRod:
                                     np.asarray(gravity, float), self._lengths, self._kb, self._kt, self._ka,
                                     self._rho, self._steps, self._locations, self._terminations, record, trace, curv,
                                     first)
+        self._last_tip = tip
         return (tip, trace, curv, first) if record else tip
+
+    def _integrate_back(self, pose, tau, f, mt, gravity, record=False):
+        """From the tip pose ``[p (3), rotation vector (3) applied to the reference tip frame]`` to the base."""
+        self.integrations += 1
+        n = self.n_tendons
+        state = np.zeros(18 + n)
+        state[0:3] = pose[0:3]
+        state[3:12] = (_rod_kernel.rotation(np.asarray(pose[3:6], float)) @ self._tip_frame).ravel()
+        state[12:15] = f
+        state[15:18] = mt
+        self._last_tip = state
+        trace = np.empty((self._nodes if record else 1, 18 + n))
+        curv = np.empty((self._nodes if record else 1, 6))
+        first = np.empty((self.n_sections, 6))
+        base = _rod_kernel.integrate_from_tip(state, np.asarray(tau, float), np.asarray(gravity, float), self._lengths,
+                                              self._kb, self._kt, self._ka, self._rho, self._steps, self._locations,
+                                              self._terminations, record, trace, curv, first)
+        return (base, trace, curv, first) if record else base
 
     def _loads(self, tip_force, tip_moment, gravity):
         f = _vector("tip_force", tip_force, 3, "N")
         mt = _vector("tip_moment", tip_moment, 3, "N m")
         g = _vector("gravity", gravity, 3, "m/s^2")
-        weight = float(self._rho @ self._lengths)
-        return f, mt, g, f + weight * g  # n_tot at the base: everything distal of it
+        return f, mt, g
 
-    def _shooting_needed(self, f, g) -> bool:
+    def _scale_tolerance(self, f, g, tau) -> None:
+        """The residual tolerance of this solve: ``tolerance`` N per N of the largest force in play
+        (tip force, weight, tension), so that heavy loads are solved to the same relative precision."""
+        weight = float(self._rho @ self._lengths) * float(np.linalg.norm(g))
+        self._tol = self.tolerance * max(1.0, float(np.linalg.norm(f)) + weight + float(np.max(tau, initial=0.0)))
+
+    def _loaded(self, f, mt, g) -> bool:
+        """External loads that make the total wrench vary along the rod (then the tip pose is shot for);
+        a tip moment alone is the same total moment everywhere: no shooting."""
         return bool(np.any(f != 0) or (np.any(g != 0) and np.any(self._rho > 0)))
 
     # ----------------------------------------------------------- the residuals
-    def _residual(self, x, active, y, f, mt, g, n0, shoot):
-        """Scaled residual [N] of unknowns ``x = [base moment (3, if shooting), taut tensions]``."""
+    # Unknowns x: under external loads the tip pose (6: position [m], rotation vector [rad] on the
+    # reference tip frame), then the taut tendons' tensions [N] (displacement control). Residuals in N:
+    # the base pose's error (position x POSE_STIFFNESS, rotation x POSE_STIFFNESS x length), then the
+    # taut tendons' length balance (eq. 7) x their linear stiffness.
+    def _residual(self, x, active, y, tau_fixed, f, mt, g, loaded):
         n = self.n_tendons
-        k = 3 if shoot else 0
-        m0 = x[:3] if shoot else mt
-        tau = np.zeros(n)
-        if y is None:  # tension control: x holds only the base moment
-            tau = self._tau_fixed
+        k = 6 if loaded else 0
+        smooth = isinstance(active, str)  # COMPLEMENTARITY: every tension unknown, Fischer-Burmeister rows
+        if active is None:
+            tau = tau_fixed
+        elif smooth:
+            tau = x[k:].copy()
         else:
+            tau = np.zeros(n)
             tau[active] = x[k:]
-        tip = self._integrate(m0, n0, tau, g)
         parts = []
-        if shoot:
-            parts.append((tip[15:18] - mt) / self._arm)
-        if y is not None:
-            shortening = self._rest_path - tip[18:]
-            gap = shortening + self._tendon_compliance * tau - y  # = slack (eq. 7); 0 for a taut tendon
-            parts.append(gap[active] * self._length_scale[active])
-            return (np.concatenate(parts) if parts else np.zeros(0)), tau, gap
-        return (np.concatenate(parts) if parts else np.zeros(0)), tau, None
+        if loaded:
+            base = self._integrate_back(x[:6], tau, f, mt, g)
+            R = base[3:12].reshape(3, 3)
+            # the base frame's rotation vector (log map): zero only for the identity, not for a half turn
+            w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+            sin = math.sqrt(float(w @ w))
+            angle = math.atan2(sin, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
+            turn = w * (angle / sin) if sin > 1e-12 else (w if angle < 1.0 else np.full(3, math.pi))
+            parts += [base[0:3] * POSE_STIFFNESS, turn * POSE_STIFFNESS * self._total_length]
+            paths = -base[18:]
+        else:
+            paths = self._integrate(mt, f, tau, g)[18:]
+        gap = None
+        if active is not None:
+            gap = self._rest_path - paths + self._tendon_compliance * tau - y  # = slack (eq. 7); 0 when taut
+            if smooth:  # tau >= 0, slack >= 0, tau slack = 0 as one smooth-enough equation per tendon
+                b = gap * self._length_scale
+                parts.append(tau + b - np.sqrt(tau * tau + b * b))
+            else:
+                parts.append(gap[active] * self._length_scale[active])
+        return (np.concatenate(parts) if parts else np.zeros(0)), tau, gap
 
-    def _jacobian(self, x, r, active, y, f, mt, g, n0, shoot):
+    def _jacobian(self, x, r, args):
         """Forward differences of the residual ``r`` at ``x``."""
         jac = np.empty((r.size, x.size))
+        loaded = args[-1]
         for c in range(x.size):
-            typical = 1e-3 if (shoot and c < 3) else 1.0  # [N m] for the base moment, [N] for a tension
+            typical = 1e-2 if (loaded and c < 6) else 1.0  # [m] or [rad] of the tip pose, [N] of a tension
             h = 1e-7 * max(abs(x[c]), typical)
             xp = x.copy()
             xp[c] += h
-            jac[:, c] = (self._residual(xp, active, y, f, mt, g, n0, shoot)[0] - r) / h
+            jac[:, c] = (self._residual(xp, *args)[0] - r) / h
         return jac
 
-    def _newton(self, x, active, y, f, mt, g, n0, shoot):
-        """Damped Newton with a forward-difference Jacobian; returns (x, residual norm, jacobian, ok)."""
-        r, _, _ = self._residual(x, active, y, f, mt, g, n0, shoot)
+    def _newton(self, x, *args, jac=None):
+        """Newton with a forward-difference Jacobian, or ``jac`` (a nearby solution's) kept up to date by
+        Broyden's update while it halves the residual; line search on a fresh one; MINPACK's dogleg where
+        that stalls. ``args = (active, y, tau_fixed, f, mt, g, loaded)``; returns (x, norm, jacobian, ok).
+        """
+        r = self._residual(x, *args)[0]
         norm = float(np.abs(r).max()) if r.size else 0.0
-        jac = None
+        fresh = False
         for _ in range(self.max_iterations):
-            if norm <= self.tolerance:
+            if norm <= self._tol:
                 return x, norm, jac, True
-            jac = self._jacobian(x, r, active, y, f, mt, g, n0, shoot)
+            if jac is None:
+                jac, fresh = self._jacobian(x, r, args), True
             try:
                 step = np.linalg.solve(jac, -r)
             except np.linalg.LinAlgError:
-                return x, norm, jac, False
+                if fresh:
+                    break
+                jac = None
+                continue
             t = 1.0
-            while t > 1e-3:  # backtracking on the residual's max norm
+            while t > 1e-3:
                 trial = x + t * step
-                rt, _, _ = self._residual(trial, active, y, f, mt, g, n0, shoot)
+                rt = self._residual(trial, *args)[0]
                 nt = float(np.abs(rt).max()) if rt.size else 0.0
-                if np.isfinite(nt) and nt < norm:
-                    x, r, norm = trial, rt, nt
+                if np.isfinite(nt) and (nt < 0.5 * norm or (fresh and nt < norm)):
+                    dx = trial - x
+                    jac = jac + np.outer((rt - r) - jac @ dx, dx) / float(dx @ dx)  # Broyden
+                    x, r, norm, fresh = trial, rt, nt, False
+                    break
+                if not fresh:  # a reused Jacobian that does not halve the residual: take a fresh one
                     break
                 t *= 0.5
             else:
-                return x, norm, jac, False
-        return x, norm, jac, norm <= self.tolerance
+                break  # a fresh Jacobian and no descent: stalled
+            if t > 1e-3 and norm != nt:  # the reused Jacobian failed
+                jac = None
+        if norm <= self._tol:
+            return x, norm, jac, True
+        return self._dogleg(x, args)
+
+    def _step(self, z, *args, jac=None):
+        """One continuation step's Newton: (x, norm, ok, jacobian)."""
+        x, norm, jac, ok = self._newton(z, *args, jac=jac)
+        return x, norm, ok, jac
+
+    def _dogleg(self, x, args):
+        """MINPACK's hybrid (Powell dogleg) trust region where line-search Newton stalls; checked here."""
+        def residual(z):
+            return self._residual(z, *args)[0]
+
+        found = scipy.optimize.root(residual, x, method="hybr", options={"xtol": 1e-14, "maxfev": 40 * (x.size + 1)})
+        r = residual(found.x)  # also leaves the answer's integration as the last one
+        norm = float(np.abs(r).max()) if r.size else 0.0
+        return found.x, norm, None, bool(np.isfinite(norm) and norm <= self._tol)
+
+    def _load_number(self, f, g) -> float:
+        """``max_i (|F| d_i^2 + |rho g| d_i^3 / 2) / K_b,i`` (``d_i``: section i's start to the tip): ~ the bend
+        [rad] the external loads alone give; the continuation's first step is its inverse."""
+        ends = np.cumsum(self._lengths)
+        d = ends[-1] - (ends - self._lengths)
+        weight = float(np.max(self._rho) * np.linalg.norm(g))
+        return float(np.max((np.linalg.norm(f) * d**2 + 0.5 * weight * d**3) / self._kb))
+
+    def _continuation(self, solve, x, first_step=1.0):
+        """External loads stepped from none to full; (x, residual, ok, steps).
+
+        The unloaded rod is solved directly (tendons alone need no shooting);
+        each step starts from the secant predictor of the last two and is
+        taken if Newton converges, the tip turns by at most
+        ``MAX_TURN_PER_STEP`` and the corrector moved less than 30 % of the
+        step from the prediction: a step that jumps further may have landed on
+        another equilibrium branch (a looped one), so it is halved, and the
+        solution followed is the one connected to the unloaded rod.
+        """
+        lam, step, norm, steps = 0.0, first_step, math.inf, 0
+        tangent = self._tip_frame[:, 1].copy()
+        slope, jac = None, None
+        while lam < 1.0:
+            target = min(1.0, lam + step)
+            guess = x if slope is None else x + slope * (target - lam)
+            trial, norm, ok, trial_jac = solve(target, guess.copy(), jac)
+            if ok:
+                turned = self._last_tip[3:12].reshape(3, 3)[:, 1]
+                ok = float(np.clip(turned @ tangent, -1.0, 1.0)) >= math.cos(MAX_TURN_PER_STEP)
+                if slope is not None:
+                    ok = ok and np.abs(trial - guess).max() <= 0.3 * np.abs(trial - x).max() + 1e-12
+            if ok:
+                slope = (trial - x) / (target - lam)
+                lam, x, tangent, steps, jac = target, trial, turned, steps + 1, trial_jac
+                step = min(2 * step, 0.5)
+            else:
+                step *= 0.5
+                if step < 1.0 / 1024:
+                    return x, norm, False, steps
+        return x, norm, True, steps
+
+    def _unloaded_tip(self, tau):
+        """Tip pose of the rod under the tendons alone (exact: one integration): the start of the shooting."""
+        tip = self._integrate(np.zeros(3), np.zeros(3), tau, np.zeros(3))
+        self._tip_frame = tip[3:12].reshape(3, 3).copy()
+        return np.concatenate([tip[0:3], np.zeros(3)])
 
     # ------------------------------------------------------------- public API
     def solve_tensions(self, tensions: object, *, tip_force: object = None, tip_moment: object = None,
@@ -403,51 +552,26 @@ class CosseratRod:
         start = time.perf_counter()
         counted = self.integrations
         tau = np.asarray(self.model.check_tensions(tensions), dtype=float)
-        f, mt, g, n0 = self._loads(tip_force, tip_moment, gravity)
-        shoot = self._shooting_needed(f, g)
-        self._tau_fixed = tau
-        if not shoot:
-            x, norm, ok, status = np.zeros(0), 0.0, True, "solved"
-            m0 = mt
-        else:
-            x0 = initial_guess.base_moment.copy() if initial_guess is not None else self._first_moment(tau, f, mt, g, n0)
-            x, norm, _, ok = self._newton(x0, None, None, f, mt, g, n0, True)
-            status = "solved"
-            if not ok:
-                x, norm, ok = self._continuation(lambda lam, x_: self._newton_scaled(x_, lam, tau, f, mt, g),
-                                                 np.zeros(3))
-                status = "solved by continuation" if ok else f"did not converge (residual {norm:.3g} N)"
-            m0 = x
-        return self._solution(ok, status, m0, n0, tau, g, np.zeros(self.n_tendons), norm, None, start, counted)
-
-    def _first_moment(self, tau, f, mt, g, n0):
-        """The base moment of the rod straight: a first guess that Newton improves."""
-        length = float(self._lengths.sum())
-        p_tip = np.array([0.0, length, 0.0])
-        weight_arm = np.cross(np.array([0.0, 0.5 * length, 0.0]), float(self._rho @ self._lengths) * g)
-        return mt + np.cross(p_tip, f) + weight_arm
-
-    def _newton_scaled(self, x, lam, tau, f, mt, g):
-        self._tau_fixed = lam * tau
-        n0 = lam * (f + float(self._rho @ self._lengths) * g)
-        x, norm, _, ok = self._newton(x, None, None, lam * f, lam * mt, lam * g, n0, True)
-        self._tau_fixed = tau
-        return x, norm, ok
-
-    def _continuation(self, solve, x):
-        """Load steps from rest to the full load, halving a step that fails; (x, residual, ok)."""
-        lam, step, norm = 0.0, 0.25, math.inf
-        while lam < 1.0:
-            target = min(1.0, lam + step)
-            trial, norm, ok = solve(target, x.copy())
-            if ok:
-                lam, x = target, trial
-                step = min(2 * step, 0.5)
-            else:
-                step *= 0.5
-                if step < 1.0 / 512:
-                    return x, norm, False
-        return x, norm, True
+        f, mt, g = self._loads(tip_force, tip_moment, gravity)
+        self._scale_tolerance(f, g, tau)
+        if not self._loaded(f, mt, g):  # the total wrench is zero: one integration is the solution
+            return self._solution(True, "solved", None, tau, g, np.zeros(self.n_tendons), 0.0, None, start, counted,
+                                  (f, mt))
+        ok, status, x, norm, jac = False, "solved", None, math.inf, None
+        if initial_guess is not None:  # warm: Newton from the nearby solution's tip pose
+            self._tip_frame = initial_guess.tip_rotation.copy()
+            reuse = initial_guess.jacobian
+            reuse = reuse if reuse is not None and reuse.shape == (6, 6) else None
+            x, norm, jac, ok = self._newton(np.concatenate([initial_guess.tip_position, np.zeros(3)]),
+                                            None, None, tau, f, mt, g, True, jac=reuse)
+        if not ok:  # cold (or the warm start failed): from the rod under its tendons alone, loads stepped up
+            x, norm, ok, steps = self._continuation(
+                lambda lam, z, j: self._step(z, None, None, tau, lam * f, lam * mt, lam * g, True, jac=j),
+                self._unloaded_tip(tau), min(1.0, 1.0 / self._load_number(f, g)))
+            status = (f"solved in {steps} load steps" if steps > 1 else "solved") if ok else \
+                f"did not converge (residual {norm:.3g} N)"
+        return self._solution(ok, status, x, tau, g, np.zeros(self.n_tendons), norm, None, start, counted, (f, mt),
+                              jac)
 
     def solve_displacements(self, displacements: object, *, tip_force: object = None, tip_moment: object = None,
                             gravity: object = None, initial_guess: RodSolution | None = None) -> RodSolution:
@@ -459,32 +583,46 @@ class CosseratRod:
         start = time.perf_counter()
         counted = self.integrations
         y = np.asarray(self.model.check_displacements(displacements), dtype=float)
-        f, mt, g, n0 = self._loads(tip_force, tip_moment, gravity)
-        shoot = self._shooting_needed(f, g)
+        f, mt, g = self._loads(tip_force, tip_moment, gravity)
+        loaded = self._loaded(f, mt, g)
         n = self.n_tendons
+        pose = None
         if initial_guess is not None:
-            tau0, m0 = initial_guess.tensions.copy(), initial_guess.base_moment.copy()
-            active = tau0 > 0
+            tau0 = np.asarray(initial_guess.tensions, dtype=float).copy()
+            if loaded:
+                self._tip_frame = initial_guess.tip_rotation.copy()
+                pose = np.concatenate([initial_guess.tip_position, np.zeros(3)])
         else:
             linear = self._slack_solver.solve(y)
-            tau0 = linear.tensions if linear.converged else np.zeros(n)
-            active = tau0 > 0
-            m0 = self._first_moment(tau0, f, mt, g, n0)
+            tau0 = linear.tensions.copy() if linear.converged else np.zeros(n)
         if (tau0 < 0).any():
             raise ValueError(f"initial_guess: tensions must be >= 0 [N], got {tau0.tolist()}")
-        ok, norm, jac, status = False, math.inf, None, "active set did not settle"
-        x = np.concatenate([m0 if shoot else np.zeros(0), tau0[active]])
-        for _ in range(2 * n + 2):  # active-set passes: each flips the most violated tendon
-            x0 = np.concatenate([m0 if shoot else np.zeros(0), tau0[active]])
-            x, norm, jac, ok = self._newton(x0, active, y, f, mt, g, n0, shoot)
-            how = "solved"
-            if not ok:
-                x, norm, jac, ok = self._continue_displacements(active, y, f, mt, g, shoot)
-                how = "solved by continuation"
+        self._scale_tolerance(f, g, tau0)
+        how, steps = "solved", 0
+        if loaded and pose is None:  # cold under loads: from the unloaded rod, the loads in steps
+            pose, tau0, ok, steps = self._continue_displacements(y, tau0, f, mt, g)
+            how = f"solved in {steps} load steps" if steps > 1 else "solved"
+        active = tau0 > self.tolerance
+        ok, norm, jac, status, x = False, math.inf, None, "active set did not settle", None
+        reuse = initial_guess.jacobian if initial_guess is not None else None
+        for attempt in range(2 * n + 2):  # active-set passes: each flips the most violated tendon
+            x0 = np.concatenate([pose if loaded else np.zeros(0), tau0[active]])
+            if reuse is not None and reuse.shape != (x0.size, x0.size):
+                reuse = None
+            x, norm, jac, ok = self._newton(x0, active, y, None, f, mt, g, loaded, jac=reuse)
+            reuse = None
+            if not ok and loaded and attempt == 0 and steps == 0:  # a warm start that failed: load steps
+                pose, tau0, ok, steps = self._continue_displacements(y, self._slack_solver.solve(y).tensions,
+                                                                     f, mt, g)
+                how = f"solved in {steps} load steps"
+                active = tau0 > self.tolerance
+                if ok:
+                    x0 = np.concatenate([pose, tau0[active]])
+                    x, norm, jac, ok = self._newton(x0, active, y, None, f, mt, g, loaded)
             if not ok:
                 status = f"did not converge (residual {norm:.3g} N)"
                 break
-            _, tau, gap = self._residual(x, active, y, f, mt, g, n0, shoot)
+            _, tau, gap = self._residual(x, active, y, None, f, mt, g, loaded)
             pushing = active & (tau < -self.tolerance)
             stretched = ~active & (gap * self._length_scale < -self.tolerance)
             if not (pushing.any() or stretched.any()):
@@ -497,42 +635,36 @@ class CosseratRod:
             tau0 = np.where(active, np.maximum(tau, 0.0), 0.0)
             if active[j]:
                 tau0[j] = -gap[j] * self._length_scale[j]  # the linear estimate of the tension it takes
-            if shoot:
-                m0 = x[:3]
+            if loaded:
+                pose = x[:6]
             ok = False
-        _, tau, gap = self._residual(x, active, y, f, mt, g, n0, shoot)
-        m0 = x[:3] if shoot else mt
+        args = (active, y, None, f, mt, g, loaded)
+        r, tau, gap = self._residual(x, *args)
         tau = np.where(active, np.maximum(tau, 0.0), 0.0)
         slack = np.where(active, 0.0, np.maximum(gap, 0.0))
         if ok and jac is None and x.size:  # converged at the first guess: the tangent still needs a Jacobian
-            jac = self._jacobian(x, self._residual(x, active, y, f, mt, g, n0, shoot)[0], active, y, f, mt, g, n0,
-                                 shoot)
-        stiffness = self._tension_stiffness(jac, active, shoot) if ok else None
-        return self._solution(ok, status, m0, n0, tau, g, slack, norm, stiffness, start, counted)
+            jac = self._jacobian(x, r, args)
+            self._residual(x, *args)  # the answer's integration last again
+        stiffness = self._tension_stiffness(jac, active, loaded) if ok else None
+        return self._solution(ok, status, x[:6] if loaded else None, tau, g, slack, norm, stiffness, start, counted,
+                              (f, mt), jac)
 
-    def _continue_displacements(self, active, y, f, mt, g, shoot):
-        """Displacement control by load steps: displacements and loads scaled from 0 to 1."""
-        weight = float(self._rho @ self._lengths)
+    def _continue_displacements(self, y, tau0, f, mt, g):
+        """The external loads stepped up from none, every tendon's complementarity in the residual
+        (Fischer-Burmeister: the slack set may change along the way); (tip pose, tensions, ok, steps)."""
+        start = np.concatenate([self._unloaded_tip(np.maximum(tau0, 0.0)), tau0])
+        x, norm, ok, steps = self._continuation(
+            lambda lam, z, j: self._step(z, COMPLEMENTARITY, y, None, lam * f, lam * mt, lam * g, True, jac=j), start,
+            min(1.0, 1.0 / self._load_number(f, g)))
+        return x[:6], np.maximum(x[6:], 0.0), ok, steps
 
-        def solve(lam, x):
-            n0 = lam * (f + weight * g)
-            x, norm, _, ok = self._newton(x, active, lam * y, lam * f, lam * mt, lam * g, n0, shoot)
-            return x, norm, ok
-
-        start = np.concatenate([np.zeros(3) if shoot else np.zeros(0), np.zeros(int(active.sum()))])
-        x, norm, ok = self._continuation(solve, start)
-        if not ok:
-            return x, norm, None, False
-        x, norm, jac, ok = self._newton(x, active, y, f, mt, g, f + weight * g, shoot)
-        return x, norm, jac, ok
-
-    def _tension_stiffness(self, jac, active, shoot) -> np.ndarray:
+    def _tension_stiffness(self, jac, active, loaded) -> np.ndarray:
         """``d tau / d y`` from the converged Jacobian: the residual's ``y``-derivative is ``-scale`` on the taut rows."""
         n = self.n_tendons
         out = np.zeros((n, n))
         if jac is None or not active.any():
             return out
-        k = 3 if shoot else 0
+        k = 6 if loaded else 0
         idx = np.flatnonzero(active)
         rhs = np.zeros((jac.shape[0], idx.size))
         for c, j in enumerate(idx):
@@ -541,8 +673,15 @@ class CosseratRod:
         out[np.ix_(idx, idx)] = dx[k:, :]
         return out
 
-    def _solution(self, ok, status, m0, n0, tau, g, slack, norm, stiffness, start, counted) -> RodSolution:
-        tip, trace, curv, first = self._integrate(m0, n0, tau, g, record=True)
+    def _solution(self, ok, status, pose, tau, g, slack, norm, stiffness, start, counted, wrench,
+                  jacobian=None) -> RodSolution:
+        f, mt = wrench
+        if pose is None:  # unloaded: from the base, total wrench (f = 0, mt) everywhere
+            tip, trace, curv, first = self._integrate(mt, f, tau, g, record=True)
+            paths = tip[18:].copy()
+        else:
+            base, trace, curv, first = self._integrate_back(pose, tau, f, mt, g, record=True)
+            paths = -base[18:]
         positions = trace[:, 0:3].copy()
         rotations = trace[:, 3:12].reshape(-1, 3, 3).copy()
         u = curv[:, 0:3].copy()
@@ -564,9 +703,9 @@ class CosseratRod:
         return RodSolution(
             converged=bool(ok), status=status, tensions=tau, slack=slack, arc_length=self._arc.copy(),
             positions=positions, rotations=rotations, curvature=u, stretch=stretch, configuration=q,
-            path_lengths=tip[18:].copy(), residual=float(norm), iterations=self.integrations - counted,
-            solve_time_s=time.perf_counter() - start, base_moment=np.asarray(m0, float).copy(),
-            tension_stiffness=stiffness)
+            path_lengths=paths, residual=float(norm), iterations=self.integrations - counted,
+            solve_time_s=time.perf_counter() - start, base_moment=trace[0, 15:18].copy(),
+            tension_stiffness=stiffness, jacobian=jacobian)
 
 
 class CosseratCatheter:
