@@ -134,6 +134,24 @@ def _derivative(y, tau, r, active, kb, kt, ka, rho, gravity, u, v, dy, n_tendons
             dy[18 + j] = 0.0
 
 
+@njit(cache=True, inline="always")
+def _rk4_step(y, h, tau, r, active, kb, kt, ka, rho, gravity, u, v, k1, k2, k3, k4, tmp, n):
+    """One classical Runge-Kutta step of length ``h`` (negative: towards the base), in place on ``y``."""
+    size = y.shape[0]
+    _derivative(y, tau, r, active, kb, kt, ka, rho, gravity, u, v, k1, n)
+    for q in range(size):
+        tmp[q] = y[q] + 0.5 * h * k1[q]
+    _derivative(tmp, tau, r, active, kb, kt, ka, rho, gravity, u, v, k2, n)
+    for q in range(size):
+        tmp[q] = y[q] + 0.5 * h * k2[q]
+    _derivative(tmp, tau, r, active, kb, kt, ka, rho, gravity, u, v, k3, n)
+    for q in range(size):
+        tmp[q] = y[q] + h * k3[q]
+    _derivative(tmp, tau, r, active, kb, kt, ka, rho, gravity, u, v, k4, n)
+    for q in range(size):
+        y[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+
+
 @njit(cache=True)
 def integrate(m0, n0, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record, trace, curv,
               first):
@@ -191,18 +209,7 @@ def integrate(m0, n0, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, 
                 curv[0, 0:3] = u
                 curv[0, 3:6] = v
         for _ in range(steps[i]):
-            _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, n)
-            for q in range(size):
-                tmp[q] = y[q] + 0.5 * h * k1[q]
-            _derivative(tmp, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k2, n)
-            for q in range(size):
-                tmp[q] = y[q] + 0.5 * h * k2[q]
-            _derivative(tmp, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k3, n)
-            for q in range(size):
-                tmp[q] = y[q] + h * k3[q]
-            _derivative(tmp, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k4, n)
-            for q in range(size):
-                y[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            _rk4_step(y, h, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, k2, k3, k4, tmp, n)
             node += 1
             if record:
                 # the strain at the node itself, on the side of this section
@@ -258,18 +265,7 @@ def integrate_from_tip(tip_state, tau, gravity, lengths, kb, kt, ka, rho, steps,
             curv[node, 0:3] = u
             curv[node, 3:6] = v
         for _ in range(steps[i]):
-            _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, n)
-            for q in range(size):
-                tmp[q] = y[q] + 0.5 * h * k1[q]
-            _derivative(tmp, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k2, n)
-            for q in range(size):
-                tmp[q] = y[q] + 0.5 * h * k2[q]
-            _derivative(tmp, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k3, n)
-            for q in range(size):
-                tmp[q] = y[q] + h * k3[q]
-            _derivative(tmp, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k4, n)
-            for q in range(size):
-                y[q] += h / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            _rk4_step(y, h, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, k2, k3, k4, tmp, n)
             node -= 1
             if record:
                 _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, tmp, n)
