@@ -153,6 +153,58 @@ def _rk4_step(y, h, tau, r, active, kb, kt, ka, rho, gravity, u, v, k1, k2, k3, 
 
 
 @njit(cache=True)
+def _sweep(y, backward, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record, trace,
+           curv, first):
+    """RK4 over every section, base to tip or (``backward``) tip to base, in place on ``y``.
+
+    Recording fills ``trace``/``curv`` base-to-tip in both directions: at a section boundary the proximal
+    section's strain, and in ``first[i]`` section ``i``'s own strain at its proximal node.
+    """
+    n = tau.shape[0]
+    m = lengths.shape[0]
+    size = y.shape[0]
+    k1 = np.empty(size)
+    k2 = np.empty(size)
+    k3 = np.empty(size)
+    k4 = np.empty(size)
+    tmp = np.empty(size)
+    u = np.zeros(3)
+    v = np.zeros(3)
+    v[1] = 1.0
+    r = np.zeros((n, 2))
+    active = np.zeros(n, dtype=np.bool_)
+    node = trace.shape[0] - 1 if (record and backward) else 0
+    dn = -1 if backward else 1
+    for k in range(m):
+        i = m - 1 - k if backward else k
+        for j in range(n):
+            active[j] = terminations[j] >= i
+            r[j, 0] = locations[j, i, 0]
+            r[j, 1] = locations[j, i, 1]
+        h = (-lengths[i] if backward else lengths[i]) / steps[i]
+        if record:  # the strain where the section starts, on its own side
+            _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, tmp, n)
+            if backward or i == 0:
+                trace[node, :] = y
+                curv[node, 0:3] = u
+                curv[node, 3:6] = v
+            if not backward:
+                first[i, 0:3] = u
+                first[i, 3:6] = v
+        for _ in range(steps[i]):
+            _rk4_step(y, h, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, k2, k3, k4, tmp, n)
+            node += dn
+            if record:  # the strain at the node itself, on the side of this section
+                _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, tmp, n)
+                trace[node, :] = y
+                curv[node, 0:3] = u
+                curv[node, 3:6] = v
+        if record and backward:  # its proximal node: the next (proximal) section overwrites the node's strain
+            first[i, 0:3] = curv[node, 0:3]
+            first[i, 3:6] = curv[node, 3:6]
+
+
+@njit(cache=True)
 def integrate(m0, n0, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record, trace, curv,
               first):
     """Integrate the rod from the base (RK4, ``steps[i]`` equal steps in section ``i``).
@@ -167,56 +219,21 @@ def integrate(m0, n0, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, 
     terminations : (n,) section each tendon ends on.
     record : bool; when True ``trace`` (K, 18 + n) gets the state at every node,
         ``curv`` (K, 6) the curvature ``u`` and stretch ``v`` there (K = 1 + sum(steps); at a
-        section boundary, the distal side's) and ``first`` (m, 6) the same at each section's
+        section boundary, the proximal side's) and ``first`` (m, 6) the same at each section's
         first node on the section's own side (where the strain jumps).
 
     Returns
     -------
     state : (18 + n,) at the tip: p, R, n_tot, m_tot, tendon path lengths [m].
     """
-    n = tau.shape[0]
-    m = lengths.shape[0]
-    size = 18 + n
-    y = np.zeros(size)
+    y = np.zeros(18 + tau.shape[0])
     y[3] = 1.0
     y[7] = 1.0
     y[11] = 1.0
     y[12:15] = n0
     y[15:18] = m0
-    k1 = np.empty(size)
-    k2 = np.empty(size)
-    k3 = np.empty(size)
-    k4 = np.empty(size)
-    tmp = np.empty(size)
-    u = np.zeros(3)
-    v = np.zeros(3)
-    v[1] = 1.0
-    r = np.zeros((n, 2))
-    active = np.zeros(n, dtype=np.bool_)
-    node = 0
-    for i in range(m):
-        for j in range(n):
-            active[j] = terminations[j] >= i
-            r[j, 0] = locations[j, i, 0]
-            r[j, 1] = locations[j, i, 1]
-        h = lengths[i] / steps[i]
-        if record:
-            _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, n)
-            first[i, 0:3] = u
-            first[i, 3:6] = v
-            if i == 0:
-                trace[0, :] = y
-                curv[0, 0:3] = u
-                curv[0, 3:6] = v
-        for _ in range(steps[i]):
-            _rk4_step(y, h, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, k2, k3, k4, tmp, n)
-            node += 1
-            if record:
-                # the strain at the node itself, on the side of this section
-                _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, tmp, n)
-                trace[node, :] = y
-                curv[node, 0:3] = u
-                curv[node, 3:6] = v
+    _sweep(y, False, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record, trace, curv,
+           first)
     return y
 
 
@@ -232,47 +249,13 @@ def integrate_from_tip(tip_state, tau, gravity, lengths, kb, kt, ka, rho, steps,
     Parameters
     ----------
     tip_state : (18 + n,) p, R (row-major), n_tot, m_tot at the tip, path lengths (0).
-    Others as :func:`integrate`; ``trace``/``curv`` are filled base-to-tip like :func:`integrate`'s.
+    Others as :func:`integrate`; ``trace``/``curv``/``first`` are filled as :func:`integrate` fills them.
 
     Returns
     -------
     state : (18 + n,) at the base; its path lengths are minus the tendon path lengths.
     """
-    n = tau.shape[0]
-    m = lengths.shape[0]
-    size = 18 + n
     y = tip_state.copy()
-    k1 = np.empty(size)
-    k2 = np.empty(size)
-    k3 = np.empty(size)
-    k4 = np.empty(size)
-    tmp = np.empty(size)
-    u = np.zeros(3)
-    v = np.zeros(3)
-    v[1] = 1.0
-    r = np.zeros((n, 2))
-    active = np.zeros(n, dtype=np.bool_)
-    node = trace.shape[0] - 1 if record else 0
-    for i in range(m - 1, -1, -1):
-        for j in range(n):
-            active[j] = terminations[j] >= i
-            r[j, 0] = locations[j, i, 0]
-            r[j, 1] = locations[j, i, 1]
-        h = -lengths[i] / steps[i]
-        _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, n)
-        if record:
-            trace[node, :] = y
-            curv[node, 0:3] = u
-            curv[node, 3:6] = v
-        for _ in range(steps[i]):
-            _rk4_step(y, h, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, k2, k3, k4, tmp, n)
-            node -= 1
-            if record:
-                _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, tmp, n)
-                trace[node, :] = y
-                curv[node, 0:3] = u
-                curv[node, 3:6] = v
-        if record:  # this section's own strain at its proximal node (the next section overwrites the node's)
-            first[i, 0:3] = curv[node, 0:3]
-            first[i, 3:6] = curv[node, 3:6]
+    _sweep(y, True, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record, trace, curv,
+           first)
     return y
