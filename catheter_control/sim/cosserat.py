@@ -45,9 +45,10 @@ import numpy as np
 import scipy.optimize
 
 from ..model import BeamConfigurationModel, CatheterParameters, SlackSolver
-from ..model._checks import instance, numeric_array
+from ..model._checks import as_vector, instance, numeric_array
 from ..model.parameters import parameter_block
 from . import _rod_kernel
+from .catheter import BackboneCurve, CatheterState
 
 #: Prefix of the rod's extra parameters in the ROS parameter file (``rod.*`` beside ``catheter.*``).
 ROD_PARAMETER_PREFIX = "rod"
@@ -258,12 +259,8 @@ class RodSolution:
 
 
 def _vector(name: str, value: object, size: int, unit: str) -> np.ndarray:
-    if value is None:
-        return np.zeros(size)
-    v = np.asarray(numeric_array(name, value, unit), dtype=float).ravel()
-    if v.shape != (size,) or not np.isfinite(v).all():
-        raise ValueError(f"{name}: expected {size} finite values [{unit}], got {np.asarray(value).tolist()}")
-    return v
+    """An optional load: zeros when not given, else a finite vector of ``size`` values (:func:`as_vector`)."""
+    return np.zeros(size) if value is None else as_vector(name, value, size, unit=unit)
 
 
 class CosseratRod:
@@ -747,6 +744,7 @@ class CosseratCatheter:
         self._calls = 0
         self._solution: RodSolution | None = None
         self._at: np.ndarray | None = None
+        self._curve: BackboneCurve | None = None
         self.solves = 0
 
     @property
@@ -762,8 +760,6 @@ class CosseratCatheter:
         RuntimeError
             If the rod does not converge (its status is in the message).
         """
-        from .catheter import CatheterState
-
         y = np.asarray(self.model.check_displacements(displacements), dtype=float)
         due = self._solution is None or self._calls % self.solve_every == 0
         self._calls += 1
@@ -774,13 +770,13 @@ class CosseratCatheter:
             if not solution.converged:
                 raise RuntimeError(f"CosseratCatheter: the rod did not converge for displacements {y.tolist()} m: "
                                    f"{solution.status}")
-            self._solution, self._at = solution, y
+            # the shape is held until the next solve: its curve is built once, not at every servo step
+            self._solution, self._at, self._curve = solution, y, _backbone_curve(solution, self.rod)
             self.solves += 1
-            return CatheterState(solution.tensions, solution.configuration, solution.slack,
-                                 curve=_curve(solution, self.rod))
+            return CatheterState(solution.tensions, solution.configuration, solution.slack, curve=self._curve)
         last, dy = self._solution, y - self._at
         tensions, slack = _tangent_step(last, dy)
-        return CatheterState(tensions, last.configuration, slack, curve=_curve(last, self.rod))
+        return CatheterState(tensions, last.configuration, slack, curve=self._curve)
 
 
 def _tangent_step(last: RodSolution, dy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -815,10 +811,8 @@ def _tangent_step(last: RodSolution, dy: np.ndarray) -> tuple[np.ndarray, np.nda
     return tensions, slack
 
 
-def _curve(solution: RodSolution, rod: CosseratRod):
+def _backbone_curve(solution: RodSolution, rod: CosseratRod) -> BackboneCurve:
     """The backbone for the simulated camera: deformed arc length, points, frames, section ends."""
-    from .catheter import BackboneCurve
-
     steps = rod.rod.steps_per_section
     ds = np.linalg.norm(np.diff(solution.positions, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(ds)])
