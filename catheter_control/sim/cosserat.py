@@ -302,14 +302,11 @@ class CosseratRod:
                 self._locations[j, i] = t.location[i]
         self._terminations = np.array([t.section for t in catheter.tendons], dtype=np.int64)
         ends = np.cumsum(self._lengths)
-        self._rest_path = ends[self._terminations]  # undeformed path length (straight rod)
         stiffness = np.array([t.stiffness for t in catheter.tendons], dtype=float)
-        self._tendon_compliance = np.where(np.isinf(stiffness), 0.0, self._rest_path / stiffness)  # L_t K_t^-1
         #: Undeformed tendon path lengths (base to termination) [m] and tendon compliances ``L_t / K_t`` [m/N]:
         #: displacement ``y = rest - path + compliance * tau`` for a taut tendon (eq. 7).
-        self.rest_path_lengths = self._rest_path.copy()
-        self.tendon_compliance = self._tendon_compliance.copy()
-        self._arm = max(float(np.abs(self._locations).max()), 1e-6)  # moment -> force scale [m]
+        self.rest_path_lengths = ends[self._terminations]
+        self.tendon_compliance = np.where(np.isinf(stiffness), 0.0, self.rest_path_lengths / stiffness)
         # length balance -> force scale: the linear model's diagonal tendon stiffness [N/m]
         self._length_scale = 1.0 / np.diag(self.model.compliance_matrix)
         self.tolerance = float(tolerance)
@@ -407,7 +404,7 @@ class CosseratRod:
             paths = self._integrate(mt, f, tau, g)[18:]
         gap = None
         if active is not None:
-            gap = self._rest_path - paths + self._tendon_compliance * tau - y  # = slack (eq. 7); 0 when taut
+            gap = self.rest_path_lengths - paths + self.tendon_compliance * tau - y  # = slack (eq. 7); 0 when taut
             if smooth:  # tau >= 0, slack >= 0, tau slack = 0 as one smooth-enough equation per tendon
                 b = gap * self._length_scale
                 parts.append(tau + b - np.sqrt(tau * tau + b * b))
