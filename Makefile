@@ -3,10 +3,12 @@
 #   make venv    create .venv from requirements.txt and install the package
 #   make demo    run the simulated demo (catheter_demo)
 #   make test    run the test suite (fails if a test fails)
+#   make test-fast  run the unit tests only (no ROS, no processes; < 30 s)
 #   make bench   run the model benchmark
 #   make bench-ros  run the node-suite benchmark (latency, slack_estimator rate, sim real-time factor)
 #   make bench-sensing  run the shape-fit benchmark (accuracy, speed, beside a naive fit)
 #   make bench-cosserat  run the Cosserat-rod benchmark (solve times beside the linear model; linear inverse's tip error)
+#   make bench-slack  run the slack-solver fallback benchmark (OSQP failures with and without equilibration)
 #   make clean   remove build artefacts (keeps .venv); distclean also removes .venv
 #
 # Every recipe runs with DDS discovery restricted to loopback and a ROS domain
@@ -52,7 +54,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test bench bench-ros bench-sensing bench-cosserat clean distclean
+.PHONY: help venv demo test test-fast bench bench-ros bench-sensing bench-cosserat bench-slack clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -86,17 +88,23 @@ demo: venv
 test: venv
 	$(VPY) -m pytest -p no:cacheprovider test $(PYTEST_ARGS)
 
+test-fast: venv
+	$(VPY) -m pytest -p no:cacheprovider -m unit test/unit $(PYTEST_ARGS)
+
 bench: venv
-	$(VPY) -m catheter_control.bench $(BENCH_ARGS)
+	$(VPY) benchmarks/model.py $(BENCH_ARGS)
 
 bench-ros: venv
-	$(VPY) -m catheter_control.bench_ros $(BENCH_ARGS)
+	$(VPY) benchmarks/ros.py $(BENCH_ARGS)
 
 bench-sensing: venv
-	$(VPY) -m catheter_control.bench_sensing $(BENCH_ARGS)
+	$(VPY) benchmarks/sensing.py $(BENCH_ARGS)
 
 bench-cosserat: venv
-	$(VPY) -m catheter_control.bench_cosserat $(BENCH_ARGS)
+	$(VPY) benchmarks/cosserat.py $(BENCH_ARGS)
+
+bench-slack: venv
+	$(VPY) benchmarks/slack_fallback.py $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log $(PKG_BUILD) $(PKG_BUILD_CFG) *.egg-info .hypothesis .pytest_cache

@@ -61,6 +61,11 @@ setup(
             'tendon_drive = catheter_control.nodes.tendon_drive:main',
             'shape = catheter_control.nodes.shape:main',
             'catheter_sim = catheter_control.tools.launcher:main',
+            'sim_camera = catheter_control.nodes.sim_camera:main',
+        ],
+        # drive backends by name (architecture.md section 7); hardware drivers register the same way
+        'catheter_control.drive_backends': [
+            'sim = catheter_control.drive.sim:SimDriveBackend',
         ],
     },
 )

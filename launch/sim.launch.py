@@ -14,7 +14,9 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
-NODES = ("tendon_drive", "slack_estimator", "shape", "configuration_command")
+# In start order, as the launcher (catheter_control.tools.launcher.NODES): sim_camera turns the drive's
+# sim/true_shape into vision/points.
+NODES = ("tendon_drive", "sim_camera", "slack_estimator", "shape", "configuration_command")
 
 
 def generate_launch_description():

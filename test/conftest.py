@@ -140,3 +140,15 @@ def exhaustive_slack(H: np.ndarray, y_hat: np.ndarray, tol: float = 1e-10):
                 found.append((delta, tau))
     assert found, "no complementary solution found"
     return found[0]
+
+
+# ------------------------------------------------------------------ markers
+_LAYERS = {"unit": "unit", "ros": "ros", "system": "system"}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark every test by its folder: unit (no ROS), ros (in-process nodes), system (processes)."""
+    for item in items:
+        layer = Path(str(item.fspath)).parent.name
+        if layer in _LAYERS:
+            item.add_marker(getattr(pytest.mark, _LAYERS[layer]))

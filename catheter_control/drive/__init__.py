@@ -1,12 +1,12 @@
-"""Tendon drives: the backend interface, the simulated backend and the safety supervisor.
+"""Tendon drives: the backend interface, the backend registry, the simulated backend and the safety supervisor.
 
 Pure Python; no ROS import. The ``tendon_drive`` node's tick, for any backend::
 
-    from catheter_control.drive import DriveSupervisor, SimDriveBackend
+    from catheter_control.drive import SafetyLimits, SimDriveBackend
     from catheter_control.sim import LinearCatheter
 
     backend = SimDriveBackend(LinearCatheter(model))       # or a hardware TendonDriveBackend
-    supervisor = DriveSupervisor(backend, lower, upper, tension_limit=10.0, command_timeout=0.5)
+    supervisor = SafetyLimits(tension_limit=10.0).supervisor(backend)
     supervisor.enable()
     supervisor.command(positions, now)                      # on each tendon_command
     backend.advance(1.0 / rate)                             # every tick (no-op on hardware)
@@ -14,6 +14,7 @@ Pure Python; no ROS import. The ``tendon_drive`` node's tick, for any backend::
 """
 
 from .backend import DriveState, TendonDriveBackend
+from .registry import ENTRY_POINT_GROUP, available_backends, backend_class
 from .sim import SimDriveBackend
 from .supervisor import (
     FAULT_DRIVE,
@@ -23,6 +24,7 @@ from .supervisor import (
     DriveMode,
     DriveSupervisor,
     Level,
+    SafetyLimits,
     SupervisorStatus,
 )
 
@@ -38,4 +40,8 @@ __all__ = [
     "DriveSupervisor",
     "Level",
     "SupervisorStatus",
+    "SafetyLimits",
+    "ENTRY_POINT_GROUP",
+    "available_backends",
+    "backend_class",
 ]

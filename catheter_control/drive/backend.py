@@ -35,8 +35,12 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
+from typing import Any, Mapping
 
 import numpy as np
+
+from ..model import BeamConfigurationModel
+from ..model.schema import ParameterSet
 
 
 @dataclass(frozen=True)
@@ -111,7 +115,30 @@ class TendonDriveBackend(abc.ABC):
         Disable the motors and release the hardware; idempotent. Afterwards
         every other call may raise RuntimeError.
 
+    Construction from parameters (how ``tendon_drive`` builds a backend by name)
+    ------------------------------------------------------------------------------
+    ``parameter_sets(model)`` (classmethod)
+        The backend's own ROS parameters: :class:`~catheter_control.model.schema.ParameterSet`
+        s (prefix, schema, defaults). ``tendon_drive`` declares them on itself
+        (``-p kp:=2.0``, ``rod.*``...), so a backend's parameters are
+        documented, typed and range-checked like the node's own.
+    ``from_parameters(model, values)`` (classmethod)
+        A backend for ``model`` from ``{prefix: {name: value}}`` of those sets;
+        ValueError naming the parameter if they do not make a drive.
+    ``set_parameters(values)``
+        Apply a live change of the backend's non-read-only parameters
+        (``{full name: value}``, e.g. ``kp`` or ``lab.gain``); validate everything
+        first and raise ValueError with nothing changed if any value is refused.
+    ``status_values()``
+        Key-values for ``/diagnostics`` (e.g. bus state, simulated time).
+    ``true_backbone()``
+        Ground truth: ``(positions (N, 3) [m], rotations (N, 3, 3))`` of the
+        catheter's backbone, ``N = m K + 1`` nodes, K per section (a simulation
+        knows it; hardware returns None, the default).
+
     Backends are context managers: ``with Backend(...) as drive:`` closes on exit.
+    Backends are found by name through the entry-point group
+    ``catheter_control.drive_backends`` (:mod:`catheter_control.drive.registry`).
     """
 
     @property
@@ -159,6 +186,38 @@ class TendonDriveBackend(abc.ABC):
     @abc.abstractmethod
     def close(self) -> None:
         """Disable the motors and release the backend (idempotent)."""
+
+    # ------------------------------------------------ construction and extras
+    @classmethod
+    def parameter_sets(cls, model: BeamConfigurationModel) -> tuple[ParameterSet, ...]:
+        """The backend's own parameters (none by default)."""
+        return ()
+
+    @classmethod
+    def from_parameters(cls, model: BeamConfigurationModel,
+                        values: Mapping[str, Mapping[str, Any]]) -> "TendonDriveBackend":
+        """A backend for ``model`` from the values of :meth:`parameter_sets` (``{prefix: {name: value}}``).
+
+        Raises
+        ------
+        ValueError
+            Naming the parameter that does not make a drive.
+        """
+        raise NotImplementedError(f"{cls.__name__}: from_parameters is not implemented; a backend registered "
+                                  "under catheter_control.drive_backends must build itself from its parameters")
+
+    def set_parameters(self, values: Mapping[str, Any]) -> None:
+        """Apply a live change of the backend's own parameters; ValueError with nothing changed if refused."""
+        if values:
+            raise ValueError(f"{', '.join(values)}: {type(self).__name__} has no live parameters")
+
+    def status_values(self) -> dict[str, object]:
+        """Key-values for ``/diagnostics`` (none by default)."""
+        return {}
+
+    def true_backbone(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Ground truth backbone ``(positions, rotations)`` where the backend knows it (simulation), else None."""
+        return None
 
     @property
     def n_tendons(self) -> int:

@@ -7,10 +7,33 @@ import math
 
 import numpy as np
 
-from ..model._checks import as_vector, instance, numeric_array
-from ..sim.catheter import CatheterState, SimulatedCatheter
-from ..sim.spool import SpoolParameters, SpoolServos
+from typing import Any, Mapping
+
+from ..model import BeamConfigurationModel
+from ..model.checks import as_vector, instance, numeric_array
+from ..model.schema import ParameterSet, ParameterSpec, Schema
+from ..sim.camera import sampled_backbone
+from ..sim.catheter import CatheterState, LinearCatheter, SimulatedCatheter
+from ..sim.rod import ROD_PARAMETER_PREFIX, ROD_SCHEMA, CosseratCatheter, RodParameters
+from ..sim.spool import SPOOL_SCHEMA, SpoolParameters, SpoolServos
 from .backend import DriveState, TendonDriveBackend
+
+#: The simulated catheters the ``sim`` backend can drive.
+PLANTS = ("linear", "cosserat")
+#: The simulation's own parameters, beside :data:`~catheter_control.sim.spool.SPOOL_SCHEMA` (and ``rod.*``).
+SIM_SCHEMA: Schema = (
+    ParameterSpec("torque_sensor_noise", "double", "torque sensor noise, std", "N", 0.0, 1e3),
+    ParameterSpec("torque_sensor_bias", "double", "torque sensor bias", "N", -1e3, 1e3),
+    ParameterSpec("seed", "integer", "seed of the simulated sensor noise", "", 0, (1 << 63) - 1),
+    ParameterSpec("plant", "string", "simulated catheter: the slack-aware beam model or a Cosserat rod",
+                  choices=PLANTS),
+    ParameterSpec("plant_rate", "double", "Cosserat plant: rod solves per second (tangent compliance in between)",
+                  "Hz", 1.0, 1e5),
+    ParameterSpec("plant_gravity", "double_array", "Cosserat plant: gravitational acceleration in catheter_base",
+                  "m/s^2"),
+)
+#: Nodes per section of :meth:`SimDriveBackend.true_backbone`.
+TRUE_BACKBONE_NODES_PER_SECTION = 40
 
 
 class SimDriveBackend(TendonDriveBackend):
@@ -106,6 +129,50 @@ class SimDriveBackend(TendonDriveBackend):
             motor_torques=self.spools.motor_torques,
         )
 
+    # ------------------------------------------------ construction from parameters
+    @classmethod
+    def parameter_sets(cls, model: BeamConfigurationModel) -> tuple[ParameterSet, ...]:
+        """Spool servos and sensors, the plant (``plant``, ``plant_rate``, ``plant_gravity``) and ``rod.*``."""
+        spool = SpoolParameters()
+        defaults = {spec.name: getattr(spool, spec.name) for spec in SPOOL_SCHEMA}
+        defaults.update(torque_sensor_noise=0.01, torque_sensor_bias=0.0, seed=0, plant="linear", plant_rate=100.0,
+                        plant_gravity=[0.0, 0.0, -9.81])
+        return (ParameterSet("", SPOOL_SCHEMA + SIM_SCHEMA, defaults),
+                ParameterSet(ROD_PARAMETER_PREFIX, ROD_SCHEMA, RodParameters.default(model.parameters).to_ros_parameters()))
+
+    @classmethod
+    def from_parameters(cls, model: BeamConfigurationModel,
+                        values: Mapping[str, Mapping[str, Any]]) -> "SimDriveBackend":
+        """The simulated drive of ``model`` from the values of :meth:`parameter_sets`."""
+        v = values[""]
+        spool = SpoolParameters(**{spec.name: v[spec.name] for spec in SPOOL_SCHEMA})
+        gravity = as_vector("plant_gravity", v["plant_gravity"], 3, unit="m/s^2")
+        if v["plant"] == "cosserat":
+            rod = RodParameters.from_ros_parameters(values[ROD_PARAMETER_PREFIX], model.parameters)
+            catheter = CosseratCatheter(model, rod, gravity=gravity.tolist(),
+                                        solve_every=max(1, round(spool.servo_rate / v["plant_rate"])))
+        else:
+            catheter = LinearCatheter(model)
+        return cls(catheter, spool, v["torque_sensor_noise"], v["torque_sensor_bias"], v["seed"])
+
+    def set_parameters(self, values: Mapping[str, Any]) -> None:
+        """Live ``kp`` and ``kd`` (validated as :class:`SpoolParameters`, so an unstable servo is refused)."""
+        unknown = sorted(set(values) - {"kp", "kd"})
+        if unknown:
+            raise ValueError(f"{', '.join(unknown)}: not live parameters of the sim backend (kp, kd are)")
+        self.set_servo_gains(values.get("kp", self.spool_parameters.kp), values.get("kd", self.spool_parameters.kd))
+
+    def status_values(self) -> dict[str, object]:
+        """Simulated time [s] and servo steps."""
+        return {"simulated_time": self.simulated_time, "servo_steps": self._steps}
+
+    def true_backbone(self) -> tuple[np.ndarray, np.ndarray]:
+        """The plant's true backbone, :data:`TRUE_BACKBONE_NODES_PER_SECTION` nodes per section."""
+        state = self._state
+        curve = sampled_backbone(self.catheter.model, state.configuration, state.curve,
+                                 TRUE_BACKBONE_NODES_PER_SECTION)
+        return curve.positions, curve.rotations
+
     def advance(self, duration_s: float) -> None:
         """Integrate ``duration_s`` [s] of simulated time in whole servo steps.
 
@@ -131,12 +198,15 @@ class SimDriveBackend(TendonDriveBackend):
         spools, catheter, dt = self.spools, self.catheter, self._dt
         for _ in range(max(steps, 0)):
             # Tensions at the displacements at the start of the step (explicit in the load).
-            spools._step(self._setpoints, self._state.tensions, dt, self._enabled)
+            spools.integrate(self._setpoints, self._state.tensions, dt, self._enabled)
             self._state = catheter.state(spools.true_displacements)
             self._steps += 1
 
     def set_servo_gains(self, kp: float, kd: float) -> None:
-        """Change the PD gains of every spool from the next servo step (validated like SpoolParameters)."""
+        """Change the PD gains [N m/rad, N m s/rad] of every spool from the next servo step.
+
+        Validated like :class:`SpoolParameters` (an unstable discrete servo is refused) before anything changes.
+        """
         parameters = dataclasses.replace(self.spool_parameters, kp=kp, kd=kd)
         self.spool_parameters = parameters
         self.spools.parameters = parameters

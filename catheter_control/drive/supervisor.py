@@ -10,10 +10,12 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from ..model._checks import as_vector, instance, positive_number
+from ..model.checks import as_vector, instance, positive_number
+from ..model.schema import ParameterSpec, Schema
 from .backend import DriveState, TendonDriveBackend
 
 
@@ -119,6 +121,71 @@ class SupervisorStatus:
     def slack_free(self) -> bool:
         """True when no tendon reads as slack."""
         return not self.slack_tendons
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """The drive's safety limits as the ``tendon_drive`` node's parameters give them (SI).
+
+    Attributes
+    ----------
+    displacement_lower_limit, displacement_upper_limit : float
+        Commanded tendon displacements are clipped to ``[lower, upper]`` [m], every tendon.
+    tension_limit : float
+        Hard tension limit [N]: a measured tension beyond it faults the drive.
+    command_timeout : float
+        Watchdog timeout [s]; 0 = no watchdog.
+    max_setpoint_speed : float
+        Largest set-point speed [m/s]; 0 = commands apply at once.
+    """
+
+    displacement_lower_limit: float = -0.005
+    displacement_upper_limit: float = 0.02
+    tension_limit: float = 20.0
+    command_timeout: float = 0.5
+    max_setpoint_speed: float = 0.05
+
+    SCHEMA: ClassVar[Schema] = (
+        ParameterSpec("displacement_lower_limit", "double", "lowest commanded tendon displacement (negative = paid "
+                      "out)", "m", -1.0, 1.0, read_only=False),
+        ParameterSpec("displacement_upper_limit", "double", "highest commanded tendon displacement", "m", -1.0, 1.0,
+                      read_only=False),
+        ParameterSpec("tension_limit", "double", "hard tension limit: a measured tension beyond it faults the drive",
+                      "N", 1e-6, 1e4, read_only=False),
+        ParameterSpec("command_timeout", "double", "no tendon_command for this long -> hold position and report; "
+                      "0 = no watchdog", "s", 0.0, 3600.0, read_only=False),
+        ParameterSpec("max_setpoint_speed", "double", "largest set-point speed, also after enable/reset; 0 = "
+                      "commands apply at once", "m/s", 0.0, 10.0, read_only=False),
+    )
+
+    def __post_init__(self) -> None:
+        for spec in self.SCHEMA:
+            spec.check(getattr(self, spec.name))
+        if self.displacement_lower_limit >= self.displacement_upper_limit:
+            raise ValueError(f"displacement_lower_limit, displacement_upper_limit: expected lower < upper [m], got "
+                             f"{self.displacement_lower_limit} >= {self.displacement_upper_limit}")
+
+    def supervisor(self, backend: TendonDriveBackend) -> "DriveSupervisor":
+        """A :class:`DriveSupervisor` of ``backend`` with these limits."""
+        n = backend.n_tendons
+        return DriveSupervisor(backend, np.full(n, self.displacement_lower_limit),
+                               np.full(n, self.displacement_upper_limit), self.tension_limit, self._timeout,
+                               max_speed=self._speed)
+
+    def apply(self, supervisor: "DriveSupervisor") -> None:
+        """Set these limits on ``supervisor`` (valid by construction: nothing here can fail half-way)."""
+        n = len(supervisor.tendon_names)
+        supervisor.set_limits(np.full(n, self.displacement_lower_limit), np.full(n, self.displacement_upper_limit),
+                              self.tension_limit, self._timeout)
+        supervisor.set_max_speed(self._speed)
+
+    @property
+    def _timeout(self) -> float:
+        return math.inf if self.command_timeout == 0 else self.command_timeout
+
+    @property
+    def _speed(self) -> float:
+        return math.inf if self.max_setpoint_speed == 0 else self.max_setpoint_speed
 
 
 class DriveSupervisor:

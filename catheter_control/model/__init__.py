@@ -16,15 +16,16 @@ Pure numpy/scipy/OSQP; no ROS import. Typical use::
 from .beam import BeamConfigurationModel, bend_plane_angles
 from .inverse import METHODS, InverseKinematics, InverseSolution, check_goal_limits, default_weights
 from .parameters import (
+    CATHETER_SCHEMA,
+    OPTIONAL_PARAMETERS,
     PARAMETER_PREFIX,
     PARAMETER_TYPES,
     CatheterParameters,
     Section,
     Tendon,
-    default_parameters,
-    default_parameters_path,
-    load_parameters,
 )
+from .loading import default_parameters, default_parameters_path, load_parameters, parameter_block
+from . import scenarios
 from .shape import Backbone, arc_points, backbone
 from .slack import COMPLEMENTARITY_TOLERANCE, SlackSolution, SlackSolver
 
@@ -36,6 +37,8 @@ __all__ = [
     "InverseSolution",
     "default_weights",
     "check_goal_limits",
+    "CATHETER_SCHEMA",
+    "OPTIONAL_PARAMETERS",
     "PARAMETER_PREFIX",
     "PARAMETER_TYPES",
     "CatheterParameters",
@@ -44,10 +47,12 @@ __all__ = [
     "default_parameters",
     "default_parameters_path",
     "load_parameters",
+    "parameter_block",
     "Backbone",
     "arc_points",
     "backbone",
     "COMPLEMENTARITY_TOLERANCE",
     "SlackSolution",
     "SlackSolver",
+    "scenarios",
 ]

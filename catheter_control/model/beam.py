@@ -13,7 +13,7 @@ from functools import cached_property
 import numpy as np
 import scipy.linalg
 
-from ._checks import as_vector, numeric_array
+from .checks import as_vector, numeric_array
 from .parameters import CatheterParameters
 
 #: Relative size below which an eigenvalue of C_m counts as zero (a singular design).

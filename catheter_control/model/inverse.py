@@ -19,6 +19,20 @@ Two closed-form inverses of ``q = A y`` (eq. 5):
     baseline: it ignores tendon stretch, axial compression under load and the
     load coupling between sections.
 
+Rank of eq. 9
+-------------
+``W A`` is rank deficient whenever the weighted entries ask for more
+independent motions than the tendons provide, e.g. both curvatures of a section
+and of the next one weighted while a single tendon terminates on the first:
+one combination of the four curvatures is then fixed by the design. In exact
+arithmetic ``pinv(W A)`` ignores that combination; in floating point its zero
+singular value comes out at rounding level, above ``numpy.linalg.pinv``'s
+fixed ``rcond = 1e-15`` cutoff, and inverting it gave commands of ~1e9 m.
+:class:`InverseKinematics` therefore decides the rank itself, on the factor
+of ``W A`` whose rounding is known (see its ``rank_tolerance``), computes the
+minimum-norm least-squares inverse of that rank, and reports the rank and the
+goal components the command cannot reach.
+
 Neither guarantees positive tension; each solution reports the tendons that
 would have to push and the configuration the slack-aware model (eq. 8)
 predicts for the command.
@@ -30,12 +44,26 @@ from typing import Sequence
 
 import numpy as np
 
-from ._checks import as_vector, choice, instance
+from .checks import as_vector, choice, instance
 from .beam import BeamConfigurationModel
 from .slack import SlackSolution, SlackSolver
 
 #: Inverse kinematics methods.
 METHODS = ("weighted_pinv", "min_norm", "geometric")
+
+#: Names of the three configuration entries of a section, as used in :attr:`InverseSolution.unreachable`.
+COMPONENTS = ("kappa_x", "kappa_z", "axial_strain")
+
+#: Safety factor of the default rank tolerance over the rounding bound ``max(p, n) * eps`` (InverseKinematics).
+RANK_SAFETY_FACTOR = 16.0
+
+#: A weighted goal entry counts as unreachable when its weighted residual exceeds this fraction of ``|W q|_2``.
+UNREACHABLE_TOLERANCE = 1e-9
+
+
+def component_name(index: int) -> str:
+    """Name of configuration entry ``index``, e.g. ``"section 1 kappa_z"`` (sections counted from 0)."""
+    return f"section {index // 3} {COMPONENTS[index % 3]}"
 
 
 def default_weights(model: BeamConfigurationModel) -> np.ndarray:
@@ -82,14 +110,40 @@ class InverseSolution:
     predicted : SlackSolution
         Slack-aware forward kinematics (eq. 8) of the command: what the catheter
         actually reaches. Computed on first access.
+    rank : int or None
+        Rank of the matrix the method inverts (:attr:`InverseKinematics.rank`):
+        of ``W A`` for ``weighted_pinv``, of ``D`` (= 3m) for ``min_norm``,
+        None for ``geometric``, which inverts nothing.
+    residual : ndarray, shape (3m,) or None
+        ``weighted_pinv`` only: the weighted residual ``W (A y - q)`` of eq. 9's
+        least-squares problem, in the units of ``W q`` (0 on unweighted entries).
+        Evaluated as ``-(I - P) W q`` with ``P`` the orthogonal projector onto
+        the range of ``W A`` (equal in exact arithmetic, and free of the
+        ``cond(W A)`` rounding of forming ``A y``). None for the other methods.
+    unreachable : tuple of str
+        The weighted goal entries the command misses, named as ``"section 1
+        kappa_z"`` (sections counted from 0, proximal first): the entries ``i``
+        with ``w_i > 0`` and ``|residual_i| > UNREACHABLE_TOLERANCE * |W q|_2``,
+        i.e. where the part of ``W q`` outside the range of ``W A`` (in its left
+        null space: what no command can produce) is not negligible in the
+        metric eq. 9 minimises. Empty when the goal is reachable, even on a
+        rank-deficient ``W A``; non-empty also for a full-rank but
+        overdetermined ``W A`` (more weighted entries than tendons) whenever the
+        goal is not a configuration the tendons can produce. Always empty for
+        ``min_norm`` (exact) and ``geometric`` (no target to miss).
     """
 
-    __slots__ = ("goal", "displacements", "tensions", "_pushing", "_names", "_solver", "_predicted")
+    __slots__ = ("goal", "displacements", "tensions", "rank", "residual", "unreachable",
+                 "_pushing", "_names", "_solver", "_predicted")
 
-    def __init__(self, goal, displacements, tensions, pushing, names, solver) -> None:
+    def __init__(self, goal, displacements, tensions, pushing, names, solver, rank=None, residual=None,
+                 unreachable=()) -> None:
         self.goal = goal
         self.displacements = displacements
         self.tensions = tensions
+        self.rank = rank
+        self.residual = residual
+        self.unreachable = tuple(unreachable)
         self._pushing = pushing
         self._names = names
         self._solver = solver
@@ -113,7 +167,7 @@ class InverseSolution:
     def __repr__(self) -> str:
         return (
             f"InverseSolution(displacements={self.displacements!r}, tensions={self.tensions!r}, "
-            f"pushing_tendons={self.pushing_tendons!r})"
+            f"pushing_tendons={self.pushing_tendons!r}, rank={self.rank!r}, unreachable={self.unreachable!r})"
         )
 
 
@@ -124,13 +178,81 @@ class InverseKinematics:
     ----------
     model : BeamConfigurationModel
         The catheter.
-    method : {"weighted_pinv", "min_norm"}
+    method : {"weighted_pinv", "min_norm", "geometric"}
         Which inverse (module docstring).
     weights : sequence of float, optional
         Diagonal of ``W`` (3 per section, >= 0, not all zero) for
-        ``weighted_pinv``; default :func:`default_weights`. Not used by ``min_norm``.
+        ``weighted_pinv``; default :func:`default_weights`. Not used by the other methods.
     slack_solver : SlackSolver, optional
         Solver for the predicted configuration; one is made for ``model`` if not given.
+    rank_tolerance : float, optional
+        ``weighted_pinv`` only. Relative cutoff of the rank decision for eq. 9:
+        singular values of the equilibrated geometric factor ``E`` (below) at or
+        under ``rank_tolerance * s_max(E)`` count as zero. In ``[0, 1)``;
+        default ``RANK_SAFETY_FACTOR * max(p, n) * eps`` (``p`` weighted
+        entries, ``n`` tendons, ``eps`` the float64 machine epsilon), ~1.4e-14
+        for the Table I catheter.
+
+    Notes
+    -----
+    *Where the rank is decided.* ``W A = W K_m^-1 D C_m^-1`` (eq. 5) and
+    ``C_m^-1`` is nonsingular (the model refuses a singular ``C_m``), so
+    ``rank(W A) = rank(G)`` with ``G = W K_m^-1 D`` restricted to the weighted
+    rows, and both have the same left null space (the goal combinations no
+    command produces). ``G`` is formed from the parameters with at most three
+    roundings per entry (``1/K``, ``x d``, ``x w``): an *entrywise* relative error
+    below ``1.5 eps`` (subnormal entries, below ``finfo(float).tiny``, have no
+    relative accuracy and are taken as 0). ``A`` itself carries the rounding of the Cholesky inverse
+    of ``C_m``, amplified by ``cond(C_m)`` (6e4 for the defect's catheter, far
+    more for stiff inextensible designs), which is why its exact zero singular
+    value came out at 2.5e-15 of the largest: no fixed cutoff on ``W A`` separates
+    that from a genuine small singular value.
+
+    *Why equilibrate.* The rows of ``G`` differ by orders of magnitude (the
+    weights, ``1/K_b`` vs ``1/K_a``, curvature [1/m] vs strain [-]) and its
+    columns by tendon radius; a cutoff relative to ``s_max(G)`` would call a
+    well-determined but small row (a lightly weighted entry) dependent. Rank is
+    invariant under nonsingular diagonal scaling and so is an entrywise
+    relative error, so the decision is made on ``E = R G S`` with ``R`` and ``S``
+    the powers of two that bring every row's, then every column's, largest
+    entry to ``[1, 2)`` (exact scalings: no rounding added). Then
+    ``|dE|_2 <= |dE|_F <= 1.5 eps |E|_F <= 1.5 eps sqrt(min(p, n)) s_max(E)``,
+    and LAPACK's SVD adds a backward error of order ``max(p, n) eps s_max(E)``:
+    a singular value below ``max(p, n) eps s_max(E)`` is indistinguishable from
+    zero, and the factor 16 is the margin over the constants of those bounds.
+    A geometry closer to dependent than ~1e-14 relative (tendons 1e-14 rad
+    apart) is below any manufacturing tolerance: calling it dependent loses
+    nothing. Well-posed catheters are unaffected: every singular value of the
+    Table I catheter's ``E`` is above 0.1 of the largest.
+
+    *Resolvable in floating point.* A direction that ``E`` shows to be
+    independent may still be lost in the stored ``W A``, whose rounding is
+    ``|d(W A)|_2 <~ max(p, n) eps cond(C_m) |G|_2 |C_m^-1|_2`` (the normwise
+    bound of the Cholesky inverse, times the product): singular values of
+    ``W A`` at or below that :attr:`resolution_limit` (units of ``W A``) are
+    dropped too. This alone would also have caught the defect (its spurious
+    singular value, 1.4e-9, is below the limit, 6e-6, by ~4000); the
+    structural test on ``E`` makes exact deficiencies independent of how loose
+    ``cond(C_m)`` is as a bound, and the second test keeps rows whose weights
+    differ by 1e190 from producing 1e166 m commands.
+
+    *The inverse of that rank* (eq. 9, minimum-norm least squares):
+    ``A^+ = V_r Sigma_r^-1 U_r^T W`` from the SVD of ``W A`` truncated to
+    ``r = min(structural rank, resolvable rank)`` (:attr:`rank`); the dropped
+    singular values are never inverted. On a full-rank ``W A`` this is exactly
+    numpy's ``pinv(W A) W`` (5.6e-16 relative on the paper's Fig. 8 command).
+    ``rank_deficient`` is ``rank < min(p, n)``.
+
+    Attributes
+    ----------
+    rank : int or None
+        Rank used (above); 3m for ``min_norm``; None for ``geometric``.
+    rank_tolerance : float or None
+        The relative cutoff used on ``E`` (``weighted_pinv`` only).
+    resolution_limit : float or None
+        The absolute cutoff used on the singular values of ``W A`` (``weighted_pinv`` only).
+    singular_values : ndarray or None
+        Singular values of ``E`` (dimensionless, descending; ``weighted_pinv`` only), for diagnostics.
     """
 
     def __init__(
@@ -139,13 +261,21 @@ class InverseKinematics:
         method: str = "weighted_pinv",
         weights: Sequence[float] | None = None,
         slack_solver: SlackSolver | None = None,
+        rank_tolerance: float | None = None,
     ) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
         self.method = choice("method", method, METHODS)
         if method != "weighted_pinv" and weights is not None:
             raise ValueError(f"weights: apply to method 'weighted_pinv' only; {method!r} takes none")
+        if method != "weighted_pinv" and rank_tolerance is not None:
+            raise ValueError(f"rank_tolerance: applies to method 'weighted_pinv' only; {method!r} takes none")
+        self._projector: np.ndarray | None = None  # onto range(W A), weighted rows only
+        self.singular_values: np.ndarray | None = None
+        self.rank_tolerance: float | None = None
+        self.resolution_limit: float | None = None
         if method == "geometric":
             self.weights = None
+            self.rank: int | None = None
             self.inverse_matrix = model.coupling_matrix.T * np.repeat(
                 [s.length for s in model.parameters.sections], 3)[None, :]
         elif method == "min_norm":
@@ -157,6 +287,7 @@ class InverseKinematics:
                     f"but rank(D) = {rank}; use 'weighted_pinv' (eq. 9)"
                 )
             self.weights = None
+            self.rank = int(rank)
             # A^+ = C_m D^+ K_m
             self.inverse_matrix = model.compliance_matrix @ model.moment_arm_pinv @ model.manipulator_stiffness
         else:
@@ -164,14 +295,65 @@ class InverseKinematics:
             if (w < 0).any() or not w.any():
                 raise ValueError(f"weights: expected values >= 0, not all zero, got {w.tolist()}")
             self.weights = w
-            # A^+ = pinv(W A) W  (eq. 9), W diagonal
-            self.inverse_matrix = np.linalg.pinv(w[:, None] * model.forward_matrix) * w[None, :]
+            self._weighted_pinv(w, rank_tolerance)
         if slack_solver is not None and (not isinstance(slack_solver, SlackSolver) or slack_solver.model is not model):
             raise ValueError("slack_solver: expected a SlackSolver of this same model")
         self.slack_solver = slack_solver if slack_solver is not None else SlackSolver(model)
         self._H = model.tension_stiffness_matrix
         self._abs_rowsum = float(np.abs(self._H).sum(axis=1).max())
         self._names = np.array(model.tendon_names, dtype=object)
+
+    def _weighted_pinv(self, w: np.ndarray, rank_tolerance: float | None) -> None:
+        """``A^+ = pinv(W A) W`` (eq. 9) of the rank decided on ``E = R W K_m^-1 D S`` (class Notes)."""
+        model = self.model
+        rows = np.flatnonzero(w > 0)
+        n = model.n_tendons
+        p = len(rows)
+        if rank_tolerance is None:
+            rank_tolerance = RANK_SAFETY_FACTOR * max(p, n) * np.finfo(float).eps
+        elif (isinstance(rank_tolerance, (bool, np.bool_)) or not isinstance(rank_tolerance, (int, float, np.floating))
+              or not 0.0 <= rank_tolerance < 1.0):
+            raise ValueError(f"rank_tolerance: expected a number in [0, 1) (relative to the largest singular "
+                             f"value), got {rank_tolerance!r}")
+        self.rank_tolerance = float(rank_tolerance)
+        km_inv = 1.0 / np.diag(model.manipulator_stiffness)
+        G = (w * km_inv)[rows, None] * model.coupling_matrix[rows]
+        # Subnormal entries (e.g. a moment arm of 1e-314 m) carry no relative accuracy and would overflow the
+        # equilibration: they are zero.
+        G[np.abs(G) < np.finfo(float).tiny] = 0.0
+        # Power-of-two equilibration: exact, so E keeps G's entrywise rounding. Zero rows/columns stay zero.
+        R = _power_of_two_scale(np.abs(G).max(axis=1))
+        S = _power_of_two_scale(np.abs(R[:, None] * G).max(axis=0))
+        E = (R[:, None] * G) * S[None, :]
+        sigma = np.linalg.svd(E, compute_uv=False)
+        self.singular_values = sigma
+        structural = int(np.count_nonzero(sigma > self.rank_tolerance * sigma[0])) if sigma.size and sigma[0] > 0 else 0
+        # (2) W A as stored carries the rounding of C_m^-1: |d(W A)| <~ max(p, n) eps cond(C_m) |G| |C_m^-1|.
+        # A direction whose singular value is below that is not resolved by the float W A: dropped as well.
+        H = model.tension_stiffness_matrix
+        WA = w[rows, None] * model.forward_matrix[rows]
+        eig = np.linalg.eigvalsh(model.compliance_matrix)
+        g_norm = float(np.linalg.norm(G, 2)) if G.size else 0.0
+        self.resolution_limit = max(p, n) * np.finfo(float).eps * (eig[-1] / eig[0]) * g_norm * float(np.linalg.norm(H, 2))
+        U, s_wa, Vt = np.linalg.svd(WA, full_matrices=False)
+        resolved = int(np.count_nonzero(s_wa > self.resolution_limit))
+        r = min(structural, resolved)
+        self.rank = r
+        self._n_weighted = p
+        self.inverse_matrix = np.zeros((n, model.configuration_size))
+        # A^+ = pinv_r(W A) W: the rank-r truncated SVD, never inverting a dropped singular value
+        self.inverse_matrix[:, rows] = (Vt[:r].T / s_wa[:r]) @ U[:, :r].T * w[None, rows]
+        self._projector = U[:, :r] @ U[:, :r].T
+
+    @property
+    def rank_deficient(self) -> bool:
+        """True if ``rank(W A)`` < min(weighted entries, tendons): some weighted combination cannot be commanded.
+
+        Always False for ``min_norm`` (rank 3m is required) and ``geometric``.
+        """
+        if self.method != "weighted_pinv":
+            return False
+        return self.rank < min(self._n_weighted, self.model.n_tendons)
 
     def solve(self, goal: object) -> InverseSolution:
         """Tendon displacements for configuration ``goal`` (3 values per section, SI).
@@ -186,4 +368,27 @@ class InverseKinematics:
         tau = self._H @ y
         # A tension counts as pushing beyond rounding of the sum that forms it.
         pushing = tau < -1e-9 * self._abs_rowsum * abs(y).max()
-        return InverseSolution(q, y, tau, pushing, self._names, self.slack_solver)
+        residual = None
+        unreachable: tuple[str, ...] = ()
+        if self._projector is not None:
+            rows = np.flatnonzero(self.weights > 0)
+            wq = self.weights[rows] * q[rows]
+            residual = np.zeros(self.model.configuration_size)
+            residual[rows] = self._projector @ wq - wq  # W (A y - q) = -(I - P) W q
+            missed = rows[np.abs(residual[rows]) > UNREACHABLE_TOLERANCE * _norm(wq)]
+            unreachable = tuple(component_name(int(i)) for i in missed)
+        return InverseSolution(q, y, tau, pushing, self._names, self.slack_solver, self.rank, residual, unreachable)
+
+
+def _norm(v: np.ndarray) -> float:
+    """Euclidean norm without underflow of the squares (goals of 1e-200 are legal)."""
+    top = float(np.abs(v).max()) if v.size else 0.0
+    return top * float(np.linalg.norm(v / top)) if top > 0 else 0.0
+
+
+def _power_of_two_scale(magnitudes: np.ndarray) -> np.ndarray:
+    """Powers of two ``2^-e`` bringing each nonzero magnitude to ``[1, 2)``; 1 where it is 0."""
+    scale = np.ones_like(magnitudes)
+    nonzero = magnitudes > 0
+    scale[nonzero] = np.ldexp(1.0, -np.floor(np.log2(magnitudes[nonzero])).astype(int))
+    return scale

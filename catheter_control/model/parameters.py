@@ -31,29 +31,33 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import yaml
 
-from ._checks import instance, numeric_array, positive_number
+from .checks import instance, numeric_array, positive_number
+from .schema import ParameterSpec, Schema, schema_types
 
 #: Prefix of the model's parameters in the ROS parameter file.
 PARAMETER_PREFIX = "catheter"
 
+#: The catheter's ROS parameters (under ``catheter.``): name, type, unit, description.
+CATHETER_SCHEMA: Schema = (
+    ParameterSpec("section_lengths", "double_array", "l0 per section, proximal to distal", "m"),
+    ParameterSpec("section_axial_stiffness", "double_array", "K_a (EA) per section", "N"),
+    ParameterSpec("section_bending_stiffness", "double_array", "K_b (EI) per section", "N m^2"),
+    ParameterSpec("tendon_names", "string_array", "tendon names, grouped by termination section"),
+    ParameterSpec("tendon_sections", "integer_array", "section each tendon terminates on"),
+    ParameterSpec("tendon_locations_x", "double_array", "d_x per tendon (or per tendon and section passed)", "m"),
+    ParameterSpec("tendon_locations_z", "double_array", "d_z per tendon (or per tendon and section passed)", "m"),
+    ParameterSpec("tendon_stiffness", "double_array", "K_t (EA) per tendon; .inf = inextensible", "N"),
+    ParameterSpec("outer_radius", "double", "catheter outer radius", "m"),
+)
+#: Fields a parameter file may leave out (they have a default).
+OPTIONAL_PARAMETERS = ("outer_radius",)
+
 #: Flat parameter names and the ROS type each must have in a parameter file.
-PARAMETER_TYPES: dict[str, str] = {
-    "section_lengths": "double_array",
-    "section_axial_stiffness": "double_array",
-    "section_bending_stiffness": "double_array",
-    "tendon_names": "string_array",
-    "tendon_sections": "integer_array",
-    "tendon_locations_x": "double_array",
-    "tendon_locations_z": "double_array",
-    "tendon_stiffness": "double_array",
-    "outer_radius": "double",
-}
+PARAMETER_TYPES: dict[str, str] = schema_types(CATHETER_SCHEMA)
 
 
 @dataclass(frozen=True, eq=False)
@@ -323,90 +327,6 @@ class CatheterParameters:
         ]
         kwargs = {"outer_radius": v["outer_radius"]} if "outer_radius" in v else {}
         return cls(sections=sections, tendons=tendons, **kwargs)
-
-
-def load_parameters(path: str | Path) -> CatheterParameters:
-    """Load the catheter from a ROS 2 parameter file (``config/catheter.yaml``).
-
-    The model is read from ``<node or /**>: ros__parameters: catheter:``; the
-    ``/**`` entry is preferred when several nodes carry one.
-
-    Raises
-    ------
-    ValueError
-        When the file cannot be read or parsed, or holds no or an invalid model
-        (including a design whose compliance matrix is singular), with the file
-        name and the offending field in the message.
-    """
-    path = Path(path) if isinstance(path, (str, Path)) else path
-    found = parameter_block(path, PARAMETER_PREFIX)
-    if found is None:
-        raise ValueError(f"{path}: no '/**: ros__parameters: catheter:' block with the catheter model")
-    try:
-        parameters = CatheterParameters.from_ros_parameters(found)
-        from .beam import BeamConfigurationModel  # the design check needs C_m (eq. 4)
-
-        BeamConfigurationModel(parameters)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
-    return parameters
-
-
-def parameter_block(path: str | Path, prefix: str) -> dict | None:
-    """The ``<node or /**>: ros__parameters: <prefix>:`` mapping of a ROS 2 parameter file, or None.
-
-    The ``/**`` entry is preferred when several nodes carry one.
-
-    Raises
-    ------
-    ValueError
-        When the file cannot be read or parsed, is not a parameter file, or
-        the block is not a mapping (the file name in the message).
-    """
-    if not isinstance(path, (str, Path)):
-        raise ValueError(f"path: expected a parameter file path, got {path!r}")
-    path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read the parameter file: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
-    if not isinstance(document, dict):
-        raise ValueError(f"{path}: expected a ROS 2 parameter file (a mapping of node names), got {type(document).__name__}")
-    for key in ["/**"] + [k for k in document if k != "/**"]:
-        entry = document.get(key)
-        params = entry.get("ros__parameters") if isinstance(entry, dict) else None
-        if isinstance(params, dict) and prefix in params:
-            block = params[prefix]
-            if not isinstance(block, dict):
-                raise ValueError(f"{path}: {key}.ros__parameters.{prefix}: expected a mapping of parameters")
-            return block
-    return None
-
-
-def default_parameters_path() -> Path:
-    """Path of the default catheter (the paper's Table I), installed or in the source tree."""
-    source = Path(__file__).resolve().parents[2] / "config" / "catheter.yaml"
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
-        try:
-            installed = Path(get_package_share_directory("catheter_control")) / "config" / "catheter.yaml"
-            if installed.is_file():
-                return installed
-        except (PackageNotFoundError, OSError):  # not installed, or no AMENT_PREFIX_PATH
-            pass
-    except ImportError:  # a notebook with only numpy/scipy/osqp
-        pass
-    if source.is_file():
-        return source
-    raise FileNotFoundError("the default catheter config/catheter.yaml is neither installed nor in the source tree")
-
-
-def default_parameters() -> CatheterParameters:
-    """The paper's Table I catheter (``config/catheter.yaml``)."""
-    return load_parameters(default_parameters_path())
 
 
 # --------------------------------------------------------------------- helpers

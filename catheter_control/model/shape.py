@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ._checks import instance, numeric_array, positive_integer
+from .checks import instance, numeric_array, positive_integer
 from .beam import BeamConfigurationModel
 
 _AXIS = np.array([0.0, 1.0, 0.0])

@@ -19,9 +19,24 @@ solves by default (``formulation="energy"``): on ill-conditioned catheters
 ADMM converges on it where it stalls on eq. 8 as written, which stays
 available as ``formulation="eq8"``.
 
-OSQP solves the QP in dimensionless form (displacements divided by the largest
-measured one, the matrix by its largest diagonal entry), so its matrices are
-set up once per catheter and only vectors change per call (warm started).
+OSQP solves the QP in dimensionless, diagonally equilibrated form. With
+``H = C_m^-1`` and the Jacobi scaling ``D = diag(H_jj^-1/2)`` [m/N^1/2], the
+variable is ``x = D^-1 y / s`` (energy) or ``x = D^-1 delta / s`` (eq. 8), with
+``s = max_j |y_hat_j / D_jj|`` [N^1/2], and the matrix is ``M = D H D``, which
+has a unit diagonal:
+
+    energy:  minimize 1/2 x^T M x          subject to  x >= l
+    eq. 8:   minimize x^T M x + x^T M l    subject to  M x >= -M l,  x >= 0
+
+where ``l = D^-1 y_hat / s`` (the eq. 8 rows are scaled by ``D / s`` too). Each
+tendon's displacement is then measured in units of the displacement its own
+stiffness turns into a unit of tension, so OSQP's tolerances weigh every
+tendon alike; without it (``equilibrate=False``: ``D = I / max_j H_jj^1/2``,
+``s = max |y_hat|``) the tensions of the compliant tendons of a catheter with
+inextensible ones (``H_jj`` spread over several decades) sit below the
+tolerance, and OSQP reports convergence with a wrong slack set. The scaling
+is computed once per catheter, so OSQP's matrices are set up once and only
+vectors change per call (warm started).
 OSQP's answer fixes which tendons are slack; the slack is then the exact
 solution of that slack set's linear system, and the complementarity conditions
 are checked before anything is returned. If OSQP does not converge, or its
@@ -40,7 +55,7 @@ import scipy.optimize
 import scipy.sparse as sp
 from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 
-from ._checks import choice, instance, positive_integer, positive_number
+from .checks import choice, instance, positive_integer, positive_number
 from .beam import BeamConfigurationModel
 
 #: Relative tolerance of the complementarity check (tensions, slack, their product).
@@ -126,6 +141,17 @@ class SlackSolver:
         What answers when OSQP fails: scipy's Lawson–Hanson NNLS, or nothing (NaN).
     check_termination : int
         OSQP checks its termination criteria every this many iterations.
+    equilibrate : bool
+        Give OSQP the Jacobi-equilibrated QP (module docstring; default True).
+        False gives it the QP scaled by scalars only, as before; the answers
+        are the same either way, only how often OSQP finds them differs.
+
+    Attributes
+    ----------
+    equilibration : ndarray, shape (n,)
+        The diagonal of ``D`` [m/N^1/2]: OSQP's variable is ``x = D^-1 y / s``
+        (module docstring). All entries equal ``max_j H_jj^-1/2`` when
+        ``equilibrate`` is False.
     """
 
     def __init__(
@@ -138,6 +164,7 @@ class SlackSolver:
         reuse_slack_set: bool = True,
         fallback: str | None = "nnls",
         check_termination: int = 25,
+        equilibrate: bool = True,
     ) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
         self.formulation = choice("formulation", formulation, FORMULATIONS)
@@ -149,7 +176,17 @@ class SlackSolver:
         H = model.tension_stiffness_matrix
         self._H = H
         self._n = n
-        self._Hn = H / float(np.max(np.diag(H)))
+        self.equilibrate = instance("equilibrate", equilibrate, bool)
+        h = np.diag(H)
+        if self.equilibrate:
+            # Jacobi scaling (eq. 8's matrix is SPD): within a factor n of the best diagonal scaling (van der Sluis).
+            self._inv_d = np.sqrt(h)  # D^-1, applied to every reading
+            self._Hn = (H / self._inv_d[:, None]) / self._inv_d  # M = D H D, unit diagonal
+        else:
+            self._inv_d = None
+            self._Hn = H / float(np.max(h))  # M = H / max H_jj
+        self.equilibration = np.full(n, 1.0 / np.sqrt(h.max())) if self._inv_d is None else 1.0 / self._inv_d
+        self.equilibration.flags.writeable = False
         self._A_fk = model.forward_matrix
         # Rounding error of a tension is relative to the terms summed into it: |H| |y| <= rowsum * max|y|.
         self._tension_tolerance = COMPLEMENTARITY_TOLERANCE * float(np.abs(H).sum(axis=1).max())
@@ -161,10 +198,10 @@ class SlackSolver:
         self._check_every = check_termination
         self._cholesky: np.ndarray | None = None
         if self.formulation == "energy":
-            # x = y / s:  minimize 1/2 x^T Hn x  subject to  x >= y_hat / s
+            # x = D^-1 y / s:  minimize 1/2 x^T M x  subject to  x >= l
             P, A, self._lower = self._Hn, np.eye(n), np.zeros(n)
         else:
-            # x = delta / s:  minimize x^T Hn x + x^T Hn y_hat / s  s.t.  Hn x >= -Hn y_hat / s,  x >= 0
+            # x = D^-1 delta / s:  minimize x^T M x + x^T M l  s.t.  M x >= -M l,  x >= 0
             P, A, self._lower = 2.0 * self._Hn, np.vstack([self._Hn, np.eye(n)]), np.zeros(2 * n)
         self.problem = osqp.OSQP()
         self.problem.setup(
@@ -210,7 +247,11 @@ class SlackSolver:
             if answer is not None:
                 return answer
 
-        status, iterations, mask = self._run_osqp(y_hat / scale)
+        if self._inv_d is None:
+            status, iterations, mask = self._run_osqp(y_hat / scale)
+        else:
+            y_scaled = y_hat * self._inv_d  # D^-1 y_hat [N^1/2]
+            status, iterations, mask = self._run_osqp(y_scaled / abs(y_scaled).max())
         if mask is not None:
             slack_set = self._slack_set(mask)
             answer = self._check(slack_set, y_hat, tau_hat, scale, tension_tol, status, iterations, "osqp")
@@ -229,7 +270,11 @@ class SlackSolver:
         return self._failed(y_hat, status, iterations)
 
     def _run_osqp(self, y_scaled: np.ndarray) -> tuple[str, int, np.ndarray | None]:
-        """Solve the dimensionless QP; return OSQP's status, iterations and the slack mask (None on failure)."""
+        """Solve the scaled QP for bounds ``l = y_scaled``; return OSQP's status, iterations and the slack mask.
+
+        The mask is None when OSQP did not converge. It only picks the slack
+        set; the slack itself is solved, and checked, in SI units.
+        """
         if self.formulation == "energy":
             self.problem.update(l=y_scaled)
         else:
@@ -242,6 +287,7 @@ class SlackSolver:
             return f"OSQP did not converge: {info.status}", info.iter, None
         x = result.x
         # Slack where the gap to the bound exceeds the (scaled) tension: complementarity picks the larger.
+        # Both are in the same units, D^-1 y / s and D tau / s, so the comparison is fair for every tendon.
         if self.formulation == "energy":
             mask = x - y_scaled > self._Hn @ x
         else:

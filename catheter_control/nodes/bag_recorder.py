@@ -1,6 +1,6 @@
 """``bag_recorder``: record the suite's topics into a rosbag2 bag (MCAP by default).
 
-A thin node around :class:`catheter_control.tools.recorder.BagRecorder`.
+A thin node around :class:`catheter_control.ros.recorder.BagRecorder`.
 
 Parameters (read-only)
 ----------------------
@@ -32,32 +32,30 @@ from pathlib import Path
 from typing import Sequence
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from catheter_control.nodes.common import Diagnostics
-
-from catheter_control.tools.recorder import STORAGES, BagRecorder, drain
+from catheter_control.model.schema import ParameterSpec
+from catheter_control.ros.diagnostics import Diagnostics
+from catheter_control.ros.interface import TOPICS
+from catheter_control.ros.parameters import ParameterError, declare_parameters
+from catheter_control.ros.recorder import STORAGES, BagRecorder, drain
 
 NAME = "bag_recorder"
 
-#: architecture.md §4, with types so recording needs no discovery.
-DEFAULT_TOPICS = [
-    "configuration_goal:std_msgs/msg/Float64MultiArray",
-    "tendon_command:sensor_msgs/msg/JointState",
-    "predicted_configuration:std_msgs/msg/Float64MultiArray",
-    "tendon_states:sensor_msgs/msg/JointState",
-    "slack:sensor_msgs/msg/JointState",
-    "configuration_estimate:std_msgs/msg/Float64MultiArray",
-    "vision/points:sensor_msgs/msg/PointCloud2",
-    "shape/path:nav_msgs/msg/Path",
-    "shape/markers:visualization_msgs/msg/MarkerArray",
-    "configuration_measured:std_msgs/msg/Float64MultiArray",
-    "/diagnostics:diagnostic_msgs/msg/DiagnosticArray",
-]
+#: Every topic of the interface (architecture.md §4), with its type, so each is subscribed at once.
+DEFAULT_TOPICS = [f"{t.name}:{t.type_name}" for t in TOPICS]
+
+#: The node's parameters (all read-only: a recording is configured once).
+SCHEMA: tuple[ParameterSpec, ...] = (
+    ParameterSpec("topics", "string_array",
+                  "topics to record: 'topic' (type from the graph) or 'topic:pkg/msg/Type' (subscribed at once); "
+                  "relative names resolve in the node namespace"),
+    ParameterSpec("storage", "string", "rosbag2 storage plugin", choices=tuple(STORAGES)),
+    ParameterSpec("output", "string", "bag directory to create (must not exist); empty: catheter_<UTC time> in the cwd"),
+)
+DEFAULTS = {"topics": DEFAULT_TOPICS, "storage": "mcap", "output": ""}
 
 
 def default_output(directory: Path | None = None) -> Path:
@@ -71,55 +69,38 @@ def default_output(directory: Path | None = None) -> Path:
 
 
 class BagRecorderNode(Node):
-    """The ``bag_recorder`` node: declares the parameters and holds a :class:`BagRecorder`.
+    """The ``bag_recorder`` node: declares the parameters (:data:`SCHEMA`) and holds a :class:`BagRecorder`.
 
     Raises
     ------
-    ValueError
-        A parameter of the wrong type or value (message names the parameter).
+    ParameterError
+        A parameter of the wrong type or value (the message names the parameter).
     """
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NAME, **kwargs)
-        topics = self._declare(
-            "topics", DEFAULT_TOPICS,
-            "topics to record: 'topic' (type from the graph) or 'topic:pkg/msg/Type'; relative names "
-            "resolve in the node namespace")
-        storage = self._declare("storage", "mcap", f"storage plugin: {' or '.join(STORAGES)}")
-        output = self._declare(
-            "output", "", "bag directory to create (must not exist); empty: catheter_<UTC time> in the cwd")
+        values, _ = declare_parameters(self, SCHEMA, DEFAULTS)
+        output = values["output"]
         try:
-            # An empty array on the command line arrives as an unset value (None).
-            self.recorder = BagRecorder(self, Path(output) if output else default_output(), list(topics or []),
-                                        storage=storage)
+            self.recorder = BagRecorder(self, Path(output) if output else default_output(), values["topics"],
+                                        storage=values["storage"])
         except ValueError as exc:
-            # Name the parameter the value came from.
+            # The recorder's messages start with the argument's name; say which parameter it came from.
             text = str(exc)
-            prefix = next((p for p in ("storage", "output") if text.startswith(p)), "topics")
-            raise ValueError(text if text.startswith(prefix) else f"{prefix}: {text}") from None
+            name = next((p for p in ("storage", "output") if text.startswith(p)), "topics")
+            raise ParameterError(text if text.startswith(name) else f"{name}: {text}") from None
         self.diagnostics = Diagnostics(self)
         self.create_timer(1.0, self.report)
 
     def report(self) -> None:
-        """Diagnostics: messages per topic; WARN while a topic has no publisher to record from."""
+        """Diagnostics: messages per topic; WARN while a topic has had no publisher to record from."""
         waiting = sorted(set(self.recorder.topics) - self.recorder.subscribed)
-        values = {topic: count for topic, count in self.recorder.counts.items()}
+        values: dict[str, object] = dict(self.recorder.counts)
         values["path"] = self.recorder.path
         if waiting:
             self.diagnostics.set("WARN", f"no publisher yet on {len(waiting)} topics: {', '.join(waiting)}", values)
         else:
             self.diagnostics.set("OK", f"recording: {self.recorder.total} messages", values)
-
-    def _declare(self, name: str, default, description: str):
-        try:
-            return self.declare_parameter(
-                name, default, ParameterDescriptor(description=description, read_only=True)).value
-        except (InvalidParameterTypeException, ParameterUninitializedException) as exc:
-            expected = "a string array, e.g. \"['chatter:std_msgs/msg/String']\"" if isinstance(default, list) \
-                else "a string"
-            given = getattr(self, "_parameter_overrides", {}).get(name)
-            got = f"{given.type_.name.lower()} {given.value!r}" if given is not None else str(exc)
-            raise ValueError(f"{name}: expected {expected}, got {got}") from None
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -147,7 +128,7 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         try:
             node = BagRecorderNode()
-        except ValueError as exc:
+        except ParameterError as exc:
             print(f"{NAME}: error: {exc}", file=sys.stderr)
             return 2
         executor = SingleThreadedExecutor()

@@ -15,30 +15,25 @@ shape is reported stale.
 
 from __future__ import annotations
 
-import numpy as np
-from geometry_msgs.msg import Point, PoseStamped
-from nav_msgs.msg import Path
 from rclpy.node import Node
-from scipy.spatial.transform import Rotation
-from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import ColorRGBA, Float64MultiArray
-from visualization_msgs.msg import Marker, MarkerArray
 
-from catheter_control.nodes.common import (
-    ACCEPT,
-    SENSOR_QOS,
-    Diagnostics,
+from catheter_control.ros.conversions import (
     configuration_message,
-    declare,
-    declare_catheter,
-    descriptor,
+    markers_message,
+    path_message,
     points_from_message,
-    reject,
-    run,
 )
-from catheter_control.sensing import ShapeFit, ShapeFitError, fit_shape
-
-_SECTION_COLOURS = [(0.6, 0.6, 0.6), (0.1, 0.5, 1.0), (1.0, 0.4, 0.1), (0.2, 0.8, 0.3), (0.8, 0.2, 0.8)]
+from catheter_control.ros.diagnostics import Diagnostics
+from catheter_control.ros.interface import (
+    BASE_FRAME,
+    CONFIGURATION_MEASURED,
+    SHAPE_MARKERS,
+    SHAPE_PATH,
+    VISION_POINTS,
+)
+from catheter_control.ros.parameters import ACCEPT, changed_values, declare_catheter, declare_parameters
+from catheter_control.ros.runner import run
+from catheter_control.sensing import FIT_DEFAULTS, FIT_SCHEMA, ShapeFit, ShapeFitError, fit_shape
 
 
 class Shape(Node):
@@ -50,28 +45,25 @@ class Shape(Node):
         model = declare_catheter(self)
         self.section_lengths = [s.length for s in model.parameters.sections]
         self.outer_radius = model.parameters.outer_radius
-        self.surface = declare(self, "surface_points", True, descriptor(
-            "the cloud's points lie on the catheter surface (true) or on its backbone (false)"))
-        self.spacing = declare(self, "spacing", 1e-3, descriptor("spacing of the resampled backbone [m]",
-                                                                   floating=(1e-5, 0.05)))
-        self.min_points = declare(self, "min_points", 30, descriptor("fewest points a cloud must have",
-                                                                      integer=(6, 1_000_000)))
+        self.settings, _ = declare_parameters(self, FIT_SCHEMA, FIT_DEFAULTS)
         self.last: ShapeFit | None = None
         self.last_stamp = None
         self.refused = 0
-        self.path_pub = self.create_publisher(Path, "shape/path", SENSOR_QOS)
-        self.markers_pub = self.create_publisher(MarkerArray, "shape/markers", SENSOR_QOS)
-        self.measured_pub = self.create_publisher(Float64MultiArray, "configuration_measured", SENSOR_QOS)
-        self.create_subscription(PointCloud2, "vision/points", self.on_points, SENSOR_QOS)
+        self.path_pub = self.create_publisher(SHAPE_PATH.type, SHAPE_PATH.name, SHAPE_PATH.qos)
+        self.markers_pub = self.create_publisher(SHAPE_MARKERS.type, SHAPE_MARKERS.name, SHAPE_MARKERS.qos)
+        self.measured_pub = self.create_publisher(CONFIGURATION_MEASURED.type, CONFIGURATION_MEASURED.name,
+                                                  CONFIGURATION_MEASURED.qos)
+        self.create_subscription(VISION_POINTS.type, VISION_POINTS.name, self.on_points, VISION_POINTS.qos)
         self.diagnostics = Diagnostics(self)
-        self.diagnostics.set("OK", "waiting for vision/points")
+        self.diagnostics.set("OK", f"waiting for {VISION_POINTS.name}")
         self.add_on_set_parameters_callback(self.on_parameters)
 
-    def on_points(self, msg: PointCloud2) -> None:
+    def on_points(self, msg) -> None:
         try:
             xyz, marker = points_from_message(msg)
             fit = fit_shape(xyz, marker, section_lengths=self.section_lengths, outer_radius=self.outer_radius,
-                            surface=self.surface, spacing=self.spacing, min_points=self.min_points)
+                            surface=self.settings["surface_points"], spacing=self.settings["spacing"],
+                            min_points=self.settings["min_points"])
         except (ValueError, ShapeFitError) as exc:
             self.refused += 1
             self.get_logger().warning(f"cloud not fitted, last shape kept (stale): {exc}", throttle_duration_sec=1.0)
@@ -80,8 +72,8 @@ class Shape(Node):
                                  {"refused_clouds": self.refused, "last_good_stale": self.last is not None})
             return
         self.last, self.last_stamp = fit, msg.header.stamp
-        frame_id = msg.header.frame_id or "catheter_base"
-        self.path_pub.publish(path_message(fit, frame_id, msg.header.stamp))
+        frame_id = msg.header.frame_id or BASE_FRAME
+        self.path_pub.publish(path_message(fit.points, fit.frames, frame_id, msg.header.stamp))
         self.markers_pub.publish(markers_message(fit, frame_id, msg.header.stamp, self.outer_radius))
         self.measured_pub.publish(configuration_message(fit.configuration))
         self.diagnostics.set("OK" if fit.registered else "WARN",
@@ -90,65 +82,9 @@ class Shape(Node):
                               "sections_fitted": [s.index for s in fit.sections], "refused_clouds": self.refused})
 
     def on_parameters(self, parameters):
-        for p in parameters:
-            if p.name == "spacing" and not (isinstance(p.value, float) and p.value > 0):
-                return reject(f"spacing: expected a length > 0 [m], got {p.value!r}")
-        for p in parameters:
-            if p.name == "spacing":
-                self.spacing = p.value
-            elif p.name == "surface_points":
-                self.surface = p.value
-            elif p.name == "min_points":
-                self.min_points = p.value
+        # types and ranges are the descriptors' (ROS refuses those before this runs)
+        self.settings = {**self.settings, **changed_values(parameters)}
         return ACCEPT
-
-
-def path_message(fit: ShapeFit, frame_id: str, stamp) -> Path:
-    """The fitted backbone as a Path; each pose's orientation is the tangent frame (y = tangent)."""
-    path = Path()
-    path.header.frame_id, path.header.stamp = frame_id, stamp
-    quaternions = Rotation.from_matrix(fit.frames).as_quat()
-    for p, quat in zip(fit.points, quaternions):
-        pose = PoseStamped()
-        pose.header = path.header
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, p)
-        o = pose.pose.orientation
-        o.x, o.y, o.z, o.w = map(float, quat)
-        path.poses.append(pose)
-    return path
-
-
-def markers_message(fit: ShapeFit, frame_id: str, stamp, radius: float) -> MarkerArray:
-    """Backbone line strip, per-section arcs and marker bands for RViz/Foxglove."""
-    out = MarkerArray()
-
-    def marker(ns: str, ident: int, kind: int, colour, scale: float) -> Marker:
-        m = Marker()
-        m.header.frame_id, m.header.stamp = frame_id, stamp
-        m.ns, m.id, m.type, m.action = ns, ident, kind, Marker.ADD
-        m.pose.orientation.w = 1.0
-        m.scale.x = m.scale.y = m.scale.z = scale
-        m.color = ColorRGBA(r=float(colour[0]), g=float(colour[1]), b=float(colour[2]), a=1.0)
-        return m
-
-    strip = marker("backbone", 0, Marker.LINE_STRIP, (1.0, 1.0, 1.0), 0.5 * radius)
-    strip.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in fit.points[::2]]
-    out.markers.append(strip)
-    for section in fit.sections:
-        inside = (fit.arc_length >= np.nan_to_num(_start(fit, section.index))) & \
-                 (fit.arc_length <= np.nan_to_num(fit.band_arc_lengths[section.index], nan=np.inf))
-        arc = marker("sections", section.index, Marker.LINE_STRIP,
-                     _SECTION_COLOURS[section.index % len(_SECTION_COLOURS)], 2 * radius)
-        arc.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in fit.points[inside]]
-        out.markers.append(arc)
-        band = marker("bands", section.index, Marker.SPHERE, (1.0, 0.9, 0.0), 3 * radius)
-        band.pose.position = Point(x=float(section.end[0]), y=float(section.end[1]), z=float(section.end[2]))
-        out.markers.append(band)
-    return out
-
-
-def _start(fit: ShapeFit, index: int) -> float:
-    return 0.0 if index == 0 else float(fit.band_arc_lengths[index - 1])
 
 
 def main(args=None) -> int:

@@ -11,25 +11,23 @@ A WARN diagnostic names the slack tendons.
 
 from __future__ import annotations
 
-import numpy as np
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
 
 from catheter_control.model import SlackSolver
-from catheter_control.nodes.common import (
-    ACCEPT,
-    SENSOR_QOS,
-    SENSOR_STREAM_QOS,
-    Diagnostics,
+from catheter_control.model.schema import ParameterSpec
+from catheter_control.ros.conversions import (
     configuration_message,
-    declare,
-    declare_catheter,
-    descriptor,
     displacements_from_joint_state,
-    reject,
-    run,
+    joint_state_message,
 )
+from catheter_control.ros.diagnostics import Diagnostics
+from catheter_control.ros.interface import CONFIGURATION_ESTIMATE, SENSOR_STREAM_QOS, SLACK, TENDON_STATES
+from catheter_control.ros.parameters import ACCEPT, changed_values, declare_catheter, declare_parameters
+from catheter_control.ros.runner import run
+
+#: The node's own parameter (live).
+SCHEMA = (ParameterSpec("estimate_rate", "double", "solve at this rate on the newest reading; 0 = solve every "
+                        "reading", "Hz", 0.0, 1e4, read_only=False),)
 
 
 class SlackEstimator(Node):
@@ -41,32 +39,32 @@ class SlackEstimator(Node):
         self.model = declare_catheter(self)
         self.solver = SlackSolver(self.model)
         self.names = list(self.model.tendon_names)
-        rate = declare(self, "estimate_rate", 0.0, descriptor(
-            "solve at this rate on the newest reading [Hz]; 0 = solve every reading", floating=(0.0, 1e4)))
-        self.latest: JointState | None = None
+        rate = declare_parameters(self, SCHEMA, {"estimate_rate": 0.0})[0]["estimate_rate"]
+        self.latest = None
         self.solved = 0
         self.rejected = 0
-        self.slack_pub = self.create_publisher(JointState, "slack", SENSOR_QOS)
-        self.estimate_pub = self.create_publisher(Float64MultiArray, "configuration_estimate", SENSOR_QOS)
-        self.create_subscription(JointState, "tendon_states", self.on_reading, SENSOR_STREAM_QOS)
+        self.slack_pub = self.create_publisher(SLACK.type, SLACK.name, SLACK.qos)
+        self.estimate_pub = self.create_publisher(CONFIGURATION_ESTIMATE.type, CONFIGURATION_ESTIMATE.name,
+                                                  CONFIGURATION_ESTIMATE.qos)
+        # deeper than the topic's own depth: a 1 kHz stream survives a few ms of descheduling
+        self.create_subscription(TENDON_STATES.type, TENDON_STATES.name, self.on_reading, SENSOR_STREAM_QOS)
         self.timer = None
         self._set_rate(rate)
         self.diagnostics = Diagnostics(self)
-        self.diagnostics.set("OK", "waiting for tendon_states")
+        self.diagnostics.set("OK", f"waiting for {TENDON_STATES.name}")
         self.add_on_set_parameters_callback(self.on_parameters)
 
-    def on_reading(self, msg: JointState) -> None:
+    def on_reading(self, msg) -> None:
         if self.timer is None:
             self.on_states(msg)
         else:
             self.latest = msg  # decimated: only the newest reading is solved, at estimate_rate
 
     def on_parameters(self, parameters):
-        for p in parameters:
-            if p.name == "estimate_rate":
-                if not isinstance(p.value, float) or p.value < 0:
-                    return reject(f"estimate_rate: expected a float >= 0 [Hz], got {p.value!r}")
-                self._set_rate(p.value)
+        # type and range are the descriptor's (ROS refuses those before this runs)
+        values = changed_values(parameters)
+        if "estimate_rate" in values:
+            self._set_rate(values["estimate_rate"])
         return ACCEPT
 
     def _set_rate(self, rate: float) -> None:
@@ -79,9 +77,9 @@ class SlackEstimator(Node):
             msg, self.latest = self.latest, None
             self.on_states(msg)
 
-    def on_states(self, msg: JointState) -> None:
+    def on_states(self, msg) -> None:
         try:
-            y_hat = displacements_from_joint_state(msg, self.names)
+            y_hat = displacements_from_joint_state(msg, self.names, TENDON_STATES.name)
         except ValueError as exc:
             self.rejected += 1
             self.get_logger().warning(f"reading refused: {exc}", throttle_duration_sec=1.0)
@@ -93,11 +91,8 @@ class SlackEstimator(Node):
             self.diagnostics.set("ERROR", f"slack estimate failed: {estimate.status}")
             return
         self.solved += 1
-        slack = JointState()
-        slack.header = msg.header
-        slack.name = self.names
-        slack.position = estimate.slack.tolist()
-        slack.effort = estimate.tensions.tolist()
+        slack = joint_state_message(self.names, msg.header.stamp, estimate.slack, effort=estimate.tensions)
+        slack.header = msg.header  # the reading's whole header: a consumer matches estimate to reading
         self.slack_pub.publish(slack)
         configuration = configuration_message(estimate.configuration)
         self.estimate_pub.publish(configuration)

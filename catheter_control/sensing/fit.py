@@ -37,13 +37,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model._checks import numeric_array, positive_number
+from ..model.checks import numeric_array, positive_number
 from ..model.beam import bend_plane_angles
+from ..model.schema import ParameterSpec, Schema
 
 __all__ = ["ShapeFitError", "SectionArc", "ShapeFit", "fit_shape"]
 
 _Y = np.array([0.0, 1.0, 0.0])
 _MARGIN = 4e-3  # [m] of coarse order on either side of a section's band edges
+
+
+#: The shape node's fit parameters (live): what :func:`fit_shape` takes besides the cloud and the catheter.
+FIT_SCHEMA: Schema = (
+    ParameterSpec("surface_points", "bool", "the cloud's points lie on the catheter surface (true) or on its "
+                  "backbone (false)", read_only=False),
+    ParameterSpec("spacing", "double", "spacing of the resampled backbone", "m", 1e-5, 0.05, read_only=False),
+    ParameterSpec("min_points", "integer", "fewest points a cloud must have", "", 6, 1_000_000, read_only=False),
+)
+#: Defaults of :data:`FIT_SCHEMA` (those of :func:`fit_shape`).
+FIT_DEFAULTS = {"surface_points": True, "spacing": 1e-3, "min_points": 30}
 
 
 class ShapeFitError(ValueError):
@@ -283,8 +295,8 @@ def _band_edge(s: np.ndarray) -> float:
     return q90 + 0.125 * (q90 - q10)
 
 
-def _polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Arc position along the polyline of each point's closest polyline point, and its distance.
+def polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arc position [m] along the polyline ``vertices`` (V, 3) of each point's closest polyline point, and its distance [m].
 
     All segments at once from the dot products of the points with the
     vertices (``|p - a - t(b - a)|^2`` expanded), two products for the cloud.
@@ -607,7 +619,7 @@ def fit_shape(
     shaft = (along > 0) & (lateral2 < (4 * radius + 5e-3) ** 2)
     reach = _quantiles(along[shaft], (0.99,))[0] if shaft.sum() >= min_points else 0.0
     vertices = np.vstack([centres[0] + back * max(reach, 1e-3), centres, centres[-1] + ahead * 0.01])
-    order, distance = _polyline_position(xyz, vertices)
+    order, distance = polyline_position(xyz, vertices)
     near = distance <= 0.35 * np.linalg.norm(np.diff(vertices, axis=0), axis=1).max() + radius + 3e-3
     sort = np.argsort(order[near])
     xyz, lab, order = xyz[near][sort], lab[near][sort], order[near][sort]

@@ -27,13 +27,15 @@ dense, partly occluded, a band not recognised) for testing the shape fit
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
 from ..model import BeamConfigurationModel, backbone
-from ..model._checks import instance, positive_number
+from ..model.checks import instance, positive_integer, positive_number
+from ..model.schema import ParameterSpec, Schema
 from .catheter import BackboneCurve
 
 
@@ -161,46 +163,6 @@ class SimulatedCamera:
         start, end = self.visible_arc(configuration)
         return max(1, int(round(self.points_per_metre * (end - start))))
 
-    def _on_curve(self, curve: BackboneCurve, s: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
-        """Points at arc lengths ``s`` on a sampled backbone, and two unit normals of the tangent there."""
-        frames = np.asarray(curve.rotations, dtype=float)
-        spline = CubicHermiteSpline(curve.arc_length, curve.positions, frames[:, :, 1])
-        xyz = spline(s)
-        tangent = spline.derivative()(s)
-        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
-        x = np.column_stack([np.interp(s, curve.arc_length, frames[:, k, 0]) for k in range(3)])
-        x -= np.sum(x * tangent, axis=1, keepdims=True) * tangent  # normal to the tangent again
-        x /= np.linalg.norm(x, axis=1, keepdims=True)
-        return xyz, (x, np.cross(x, tangent))
-
-    def _on_arcs(self, configuration: object, q: np.ndarray, s: np.ndarray, section: np.ndarray,
-                 starts: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
-        """Points at arc lengths ``s`` on the constant-curvature arcs of ``q``, and two unit normals there."""
-        shape = backbone(self.model, configuration, points_per_section=1)
-        local = s - starts[section]
-        # Constant-curvature arc in each section's base frame: rotation about
-        # a = (kappa_x, 0, kappa_z)/k by k*local (torsion-free, shape.py).
-        kx = q[section, 0]
-        kz = q[section, 1]
-        k = np.hypot(kx, kz)
-        phi = k * local
-        along = local * np.sinc(phi / np.pi)  # sin(k s)/k
-        half = np.sinc(phi / (2 * np.pi))
-        across = 0.5 * local * local * half * half  # (1 - cos(k s))/k^2
-        p_local = np.column_stack([-kz * across, along, kx * across])
-        R = shape.transition_rotations[section]  # frame at each point's section base, (N, 3, 3)
-        P = shape.transition_points[section]
-        xyz = P + np.einsum("nij,nj->ni", R, p_local)
-        n = len(s)
-        safe = np.where(k > 0, k, 1.0)
-        a = np.column_stack([kx / safe, np.zeros(n), kz / safe])  # unit axis (any where straight: phi=0)
-        cos, sin = np.cos(phi)[:, None], np.sin(phi)[:, None]
-        normals = []
-        for v in (np.tile([1.0, 0.0, 0.0], (n, 1)), np.tile([0.0, 0.0, 1.0], (n, 1))):
-            # Rodrigues: rotate v about a by phi -> normal to the tangent at s, in the section's base frame.
-            v_rot = v * cos + np.cross(a, v) * sin + a * np.sum(a * v, axis=1, keepdims=True) * (1.0 - cos)
-            normals.append(np.einsum("nij,nj->ni", R, v_rot))
-        return xyz, (normals[0], normals[1])
 
     def points(self, configuration: object, curve: BackboneCurve | None = None) -> tuple[np.ndarray, np.ndarray]:
         """A labelled point cloud of ``configuration``.
@@ -250,9 +212,9 @@ class SimulatedCamera:
             s = np.interp((s - start) / (ends[-1] - start) * cdf[-1], cdf, grid)
         section = np.minimum(np.searchsorted(ends, s, side="left"), len(lengths) - 1)
         if curve is not None:
-            xyz, normals = self._on_curve(curve, s)
+            xyz, normals = curve_points(curve, s)
         else:
-            xyz, normals = self._on_arcs(configuration, q, s, section, starts)
+            xyz, normals = arc_points_and_normals(self.model, q, s, section, starts)
         if self.surface:
             angle = self._rng.uniform(0.0, 2 * np.pi, n)
             xyz += self.outer_radius * (np.cos(angle)[:, None] * normals[0] + np.sin(angle)[:, None] * normals[1])
@@ -280,3 +242,150 @@ class SimulatedCamera:
             order = self._rng.permutation(len(xyz))
             xyz, marker = xyz[order], marker[order]
         return xyz.astype(np.float32), marker
+
+
+def curve_points(curve: BackboneCurve, s: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Points at arc lengths ``s`` [m] on a sampled backbone (cubic Hermite spline), and its frame's x and z axes there."""
+    frames = np.asarray(curve.rotations, dtype=float)
+    spline = CubicHermiteSpline(curve.arc_length, curve.positions, frames[:, :, 1])
+    xyz = spline(s)
+    tangent = spline.derivative()(s)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    x = np.column_stack([np.interp(s, curve.arc_length, frames[:, k, 0]) for k in range(3)])
+    x -= np.sum(x * tangent, axis=1, keepdims=True) * tangent  # normal to the tangent again
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    return xyz, (x, np.cross(x, tangent))
+
+def arc_points_and_normals(model: BeamConfigurationModel, q: np.ndarray, s: np.ndarray, section: np.ndarray,
+                           starts: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Points at arc lengths ``s`` [m] on the constant-curvature arcs of ``q`` (shape (m, 3)), and the frame's x and z axes there.
+
+    ``section`` is the section of each ``s``, ``starts`` the arc length where each section begins [m].
+    """
+    shape = backbone(model, q.ravel(), points_per_section=1)
+    local = s - starts[section]
+    # Constant-curvature arc in each section's base frame: rotation about
+    # a = (kappa_x, 0, kappa_z)/k by k*local (torsion-free, shape.py).
+    kx = q[section, 0]
+    kz = q[section, 1]
+    k = np.hypot(kx, kz)
+    phi = k * local
+    along = local * np.sinc(phi / np.pi)  # sin(k s)/k
+    half = np.sinc(phi / (2 * np.pi))
+    across = 0.5 * local * local * half * half  # (1 - cos(k s))/k^2
+    p_local = np.column_stack([-kz * across, along, kx * across])
+    R = shape.transition_rotations[section]  # frame at each point's section base, (N, 3, 3)
+    P = shape.transition_points[section]
+    xyz = P + np.einsum("nij,nj->ni", R, p_local)
+    n = len(s)
+    safe = np.where(k > 0, k, 1.0)
+    a = np.column_stack([kx / safe, np.zeros(n), kz / safe])  # unit axis (any where straight: phi=0)
+    cos, sin = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    normals = []
+    for v in (np.tile([1.0, 0.0, 0.0], (n, 1)), np.tile([0.0, 0.0, 1.0], (n, 1))):
+        # Rodrigues: rotate v about a by phi -> normal to the tangent at s, in the section's base frame.
+        v_rot = v * cos + np.cross(a, v) * sin + a * np.sum(a * v, axis=1, keepdims=True) * (1.0 - cos)
+        normals.append(np.einsum("nij,nj->ni", R, v_rot))
+    return xyz, (normals[0], normals[1])
+
+
+#: The camera's parameters (``sim_camera``'s), named as :class:`SimulatedCamera` takes them; ``gaps`` is
+#: flattened to ``[start_0, end_0, start_1, end_1, ...]`` [m].
+CAMERA_SCHEMA: Schema = (
+    ParameterSpec("points_per_metre", "double", "points per metre of visible backbone", "1/m", 1.0, 1e7),
+    ParameterSpec("noise_std", "double", "point noise, std per coordinate", "m", 0.0, 1.0),
+    ParameterSpec("band_width", "double", "width of each marker band along the backbone", "m", 1e-6, 1.0),
+    ParameterSpec("proximal_margin", "double", "visible length of section 0 proximal to band 1", "m", 0.0, 100.0),
+    ParameterSpec("surface", "bool", "points on the catheter surface (true) or on its backbone (false)"),
+    ParameterSpec("seed", "integer", "seed of the noise", "", 0, (1 << 63) - 1),
+    ParameterSpec("outlier_fraction", "double", "fraction of the points replaced by outliers", "", 0.0, 0.99),
+    ParameterSpec("outlier_margin", "double", "growth of the box the outliers are drawn from", "m", 0.0, 100.0),
+    ParameterSpec("density_variation", "double", "relative variation of the point density along the backbone", "",
+                  0.0, 0.99),
+    ParameterSpec("density_wavelength", "double", "wavelength of that variation", "m", 1e-6, 100.0),
+    ParameterSpec("gaps", "double_array", "occluded arc-length intervals, flattened start/end pairs from the base",
+                  "m"),
+    ParameterSpec("missing_bands", "integer_array", "bands (1..m) the camera does not recognise"),
+    ParameterSpec("shuffle", "bool", "points in random order (as a real camera) instead of proximal to distal"),
+)
+
+
+def camera_defaults() -> dict[str, object]:
+    """Defaults of :data:`CAMERA_SCHEMA`: :class:`SimulatedCamera`'s own, with ``gaps`` flattened."""
+    signature = inspect.signature(SimulatedCamera.__init__).parameters
+    out = {spec.name: signature[spec.name].default for spec in CAMERA_SCHEMA}
+    out["gaps"] = [float(x) for pair in out["gaps"] for x in pair]
+    out["missing_bands"] = list(out["missing_bands"])
+    return out
+
+
+def camera_from_parameters(model: BeamConfigurationModel, values: dict[str, object]) -> "SimulatedCamera":
+    """A :class:`SimulatedCamera` from the values of :data:`CAMERA_SCHEMA` (ValueError naming a bad one)."""
+    kwargs = dict(values)
+    gaps = list(kwargs.pop("gaps"))
+    if len(gaps) % 2:
+        raise ValueError(f"gaps: expected start/end pairs (an even number of values) [m], got {gaps}")
+    kwargs["gaps"] = tuple(zip(gaps[0::2], gaps[1::2]))
+    kwargs["missing_bands"] = tuple(kwargs["missing_bands"])
+    return SimulatedCamera(model, **kwargs)
+
+
+def sampled_backbone(model: BeamConfigurationModel, configuration: object, curve: BackboneCurve | None = None,
+                     per_section: int = 40) -> BackboneCurve:
+    """The true backbone at ``per_section`` even arc-length steps per section: ``m * per_section + 1`` nodes.
+
+    Node ``i * per_section`` is the distal end of section ``i - 1`` (node 0 the
+    base), so a receiver that knows ``m`` finds the section ends without
+    labels: the layout of ``sim/true_shape`` (see :func:`curve_from_samples`).
+
+    Parameters
+    ----------
+    model : BeamConfigurationModel
+        The catheter.
+    configuration : array_like, shape (3m,)
+        The true configuration (constant curvature per section), used when ``curve`` is None.
+    curve : BackboneCurve, optional
+        The true backbone of a plant that is not constant curvature (the Cosserat rod's).
+    per_section : int
+        Nodes per section (>= 1).
+    """
+    per_section = positive_integer("per_section", per_section)
+    q = model.check_configuration(configuration).reshape(-1, 3)
+    m = model.n_sections
+    if curve is not None:
+        ends = np.asarray(curve.section_ends, dtype=float)
+    else:
+        ends = np.cumsum(np.array([sec.length for sec in model.parameters.sections]) * (1.0 - q[:, 2]))
+    starts = np.concatenate([[0.0], ends[:-1]])
+    steps = np.arange(per_section) / per_section
+    s = np.concatenate([starts[i] + (ends[i] - starts[i]) * steps for i in range(m)] + [ends[-1:]])
+    section = np.minimum(np.searchsorted(ends, s, side="left"), m - 1)
+    if curve is not None:
+        xyz, (x, z) = curve_points(curve, s)
+    else:
+        xyz, (x, z) = arc_points_and_normals(model, q, s, section, starts)
+    rotations = np.stack([x, np.cross(z, x), z], axis=2)  # columns x, y = tangent = z cross x, z
+    return BackboneCurve(s, xyz, rotations, ends)
+
+
+def curve_from_samples(positions: np.ndarray, rotations: np.ndarray, n_sections: int) -> BackboneCurve:
+    """A :class:`BackboneCurve` from the nodes of :func:`sampled_backbone` (e.g. received on ``sim/true_shape``).
+
+    Arc length is the cumulative chord length (the nodes are dense: for a
+    section of curvature ``k`` sampled at ``h`` the chord is short of the arc
+    by ``(k h)^2 / 24`` relative).
+
+    Raises
+    ------
+    ValueError
+        If the number of nodes is not ``n_sections * K + 1``.
+    """
+    positions = np.asarray(positions, dtype=float)
+    count = len(positions) - 1
+    if count < n_sections or count % n_sections:
+        raise ValueError(f"true backbone: expected {n_sections} * K + 1 nodes (K per section), got {len(positions)}")
+    per_section = count // n_sections
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions, axis=0), axis=1))])
+    if (np.diff(arc) <= 0).any():
+        raise ValueError("true backbone: expected distinct consecutive nodes")
+    return BackboneCurve(arc, positions, np.asarray(rotations, dtype=float), arc[per_section::per_section].copy())

@@ -3,7 +3,7 @@
 :class:`SimulatedCatheter` is the protocol the simulated drive and camera are
 written against, so that the plant can be swapped: :class:`LinearCatheter` is
 the slack-aware beam configuration model itself (Camarillo et al. 2009,
-eqs. 4–8); :class:`~catheter_control.sim.cosserat.CosseratCatheter` implements
+eqs. 4–8); :class:`~catheter_control.sim.rod.CosseratCatheter` implements
 the same protocol to test the controller against a plant that is *not* its model.
 """
 
@@ -15,7 +15,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..model import BeamConfigurationModel, SlackSolver
-from ..model._checks import instance
+from ..model.checks import instance
 
 
 @dataclass(frozen=True)

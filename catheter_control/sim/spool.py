@@ -61,7 +61,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model._checks import as_vector, positive_integer, positive_number
+from ..model.checks import as_vector, positive_integer, positive_number
+from ..model.schema import ParameterSpec, Schema
 
 
 def _non_negative(name: str, value: object, unit: str) -> float:
@@ -71,6 +72,20 @@ def _non_negative(name: str, value: object, unit: str) -> float:
     if not math.isfinite(value) or value < 0:
         raise ValueError(f"{name}: expected a finite value >= 0 [{unit}], got {value}")
     return float(value)
+
+
+#: The spool servos' parameters as the ``tendon_drive`` node's ``sim`` backend declares them (kp, kd live).
+SPOOL_SCHEMA: Schema = (
+    ParameterSpec("servo_rate", "double", "PD servo rate", "Hz", 10.0, 1e5),
+    ParameterSpec("spool_radius", "double", "spool radius", "m"),
+    ParameterSpec("rotor_inertia", "double", "rotor inertia reflected at the spool", "kg m^2"),
+    ParameterSpec("viscous_friction", "double", "viscous friction", "N m s/rad"),
+    ParameterSpec("torque_limit", "double", "motor torque limit", "N m"),
+    ParameterSpec("encoder_counts_per_rev", "integer", "encoder resolution", "counts/rev", 1, 1 << 30),
+    ParameterSpec("kp", "double", "PD proportional gain (gains of an unstable discrete servo are refused)", "N m/rad",
+                  0.0, 1e4, read_only=False),
+    ParameterSpec("kd", "double", "PD derivative gain", "N m s/rad", 0.0, 1e3, read_only=False),
+)
 
 
 @dataclass(frozen=True)
@@ -218,10 +233,13 @@ class SpoolServos:
         y_d = as_vector("setpoints", setpoints, self.n, unit="m")
         tau = as_vector("tensions", tensions, self.n, unit="N")
         dt = self.parameters.dt if dt is None else positive_number("dt", dt, "s")
-        self._step(y_d, tau, dt, enabled)
+        self.integrate(y_d, tau, dt, enabled)
 
-    def _step(self, y_d: np.ndarray, tensions: np.ndarray, dt: float, enabled: bool) -> None:
-        """:meth:`step` without the input checks (the simulation loop's hot path)."""
+    def integrate(self, y_d: np.ndarray, tensions: np.ndarray, dt: float, enabled: bool) -> None:
+        """:meth:`step` without its input checks, for the simulation loop's hot path.
+
+        ``y_d`` [m] and ``tensions`` [N] must already be finite float vectors of n values, ``dt`` [s] > 0.
+        """
         p = self.parameters
         theta_enc = self._quantize(self.theta)
         # Backward-difference velocity of the encoder angle, low-pass filtered.

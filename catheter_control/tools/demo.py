@@ -16,6 +16,8 @@ measured: tendon displacements (encoders), tensions (torque sensors), the
 slack estimator's configuration and the shape node's vision-measured one. It prints a table per scenario (commanded vs
 estimated configuration per section, tip error in mm, tensions, slack), writes
 PNG plots in the manner of Fig. 8(a)–(c) and a summary of the recorded bag.
+It talks to the suite through :class:`catheter_control.ros.client.CatheterClient`;
+the settle tolerance comes from the running drive's spool parameters.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -39,47 +41,18 @@ from catheter_control.model import (
     default_parameters_path,
     load_parameters,
 )
+from catheter_control.model.scenarios import (
+    FIG9_TENSIONS,
+    FIG10_ROLL_DEG,
+    FIG10_TENSIONS,
+    curvature_goal,
+    fig8_goal,
+    roll_matrix,
+    rolled,
+)
 
-#: Tensions [N] whose constitutive configuration (eq. 2) is the Fig. 9 goal: two planes, two curvatures.
-FIG9_TENSIONS = (4.0, 0.5, 3.0, 2.0)
-#: Tensions [N] of the Fig. 10 base configuration, and the roll angles [deg] inside its workspace.
-FIG10_TENSIONS = (2.0, 2.0, 3.0, 3.0)
-FIG10_ROLL_DEG = tuple(range(-30, 31, 10))
-
-
-# ------------------------------------------------------------------ scenarios
-def fig8_goal(model: BeamConfigurationModel, bend_angle: float = np.pi / 2) -> np.ndarray:
-    """Fig. 8 goal: every section straight except the most distal, bent ``bend_angle`` [rad] towards +z."""
-    goal = np.zeros(model.configuration_size)
-    goal[-3] = bend_angle / model.parameters.sections[-1].length
-    return goal
-
-
-def curvature_goal(model: BeamConfigurationModel, tensions: Sequence[float]) -> np.ndarray:
-    """The curvatures that ``tensions`` produce (eq. 2), axial strains zero (not weighted by W): a reachable goal."""
-    goal = model.configuration_from_tensions(tensions).reshape(-1, 3)
-    goal[:, 2] = 0.0
-    return goal.ravel()
-
-
-def rolled(configuration: np.ndarray, angle: float) -> np.ndarray:
-    """Every section's curvature vector ``(kappa_x, 0, kappa_z)`` rotated by ``angle`` [rad] about the axis y.
-
-    The whole constant-curvature shape then turns by ``angle`` about the
-    catheter axis (each section's frame turns with its proximal neighbour).
-    """
-    c, s = np.cos(angle), np.sin(angle)
-    q = configuration.reshape(-1, 3).copy()
-    kx, kz = q[:, 0].copy(), q[:, 1].copy()
-    q[:, 0], q[:, 1] = c * kx + s * kz, -s * kx + c * kz
-    return q.ravel()
-
-
-def roll_matrix(angle: float) -> np.ndarray:
-    """Rotation by ``angle`` about y, consistent with :func:`rolled`."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
+if TYPE_CHECKING:  # rclpy is imported when the demo runs, not for --help
+    from catheter_control.ros.client import CatheterClient
 
 @dataclass
 class Outcome:
@@ -100,167 +73,42 @@ class Outcome:
     settle_time: float  # [s] from goal to settled
 
 
-# ------------------------------------------------------------------- the client
-class DemoClient:
-    """An in-process node in ``/catheter`` that sends goals and reads everything the suite publishes."""
+# ------------------------------------------------------------------ one goal
+def run_goal(client: CatheterClient, model: BeamConfigurationModel, label: str, goal: np.ndarray, tolerance: float,
+             window: float = 0.3, timeout: float = 15.0) -> Outcome:
+    """Send ``goal``, wait until the spools settle on its command (within ``tolerance`` [m]), average the measurements.
 
-    def __init__(self, namespace: str) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.parameter_client import AsyncParameterClient
-        from nav_msgs.msg import Path
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
-        from std_srvs.srv import SetBool
+    Raises
+    ------
+    ClientError
+        Naming ``label``: the goal got no command, the drive did not settle within ``timeout`` [s], or a stream
+        gave no sample in the averaging ``window`` [s].
+    """
+    from catheter_control.ros.client import ClientError
+    from catheter_control.ros.interface import CONFIGURATION_MEASURED
 
-        from catheter_control.nodes.common import COMMAND_QOS, SENSOR_QOS
-
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("catheter_demo", namespace=namespace, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.goal_pub = self.node.create_publisher(Float64MultiArray, "configuration_goal", COMMAND_QOS)
-        self.latest: dict[str, object] = {}
-        self.counts: dict[str, int] = {}
-        for topic, kind, qos in (("tendon_command", JointState, COMMAND_QOS),
-                                 ("predicted_configuration", Float64MultiArray, COMMAND_QOS),
-                                 ("tendon_states", JointState, SENSOR_QOS), ("slack", JointState, SENSOR_QOS),
-                                 ("configuration_estimate", Float64MultiArray, SENSOR_QOS),
-                                 ("configuration_measured", Float64MultiArray, SENSOR_QOS),
-                                 ("shape/path", Path, SENSOR_QOS)):
-            self.node.create_subscription(kind, topic, lambda msg, t=topic: self._store(t, msg), qos)
-        self.parameters = AsyncParameterClient(self.node, f"{namespace}/configuration_command")
-        self.enable_client = self.node.create_client(SetBool, f"{namespace}/tendon_drive/enable")
-        self._SetBool = SetBool
-
-    def _store(self, topic: str, msg) -> None:
-        self.latest[topic] = msg
-        self.counts[topic] = self.counts.get(topic, 0) + 1
-
-    def spin_until(self, condition, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return bool(condition())
-
-    def wait_for_suite(self, timeout: float = 60.0) -> None:
-        # The recorder must be subscribed too before the first goal: nothing of the run may miss the bag.
-        node = self.node
-        ready = self.spin_until(lambda: self.goal_pub.get_subscription_count() >= 2 and "tendon_states" in self.latest
-                                and node.count_subscribers("predicted_configuration") >= 2
-                                and node.count_subscribers("tendon_command") >= 3
-                                and node.count_subscribers("slack") >= 2
-                                and self.enable_client.service_is_ready() and self.parameters.services_are_ready(),
-                                timeout)
-        if not ready:
-            raise RuntimeError("the suite did not come up (no configuration_command / tendon_drive seen)")
-        # Seen in the graph is not yet matched in DDS: give the endpoints time to match before the first goal.
-        self.spin_until(lambda: False, 1.0)
-        future = self.enable_client.call_async(self._SetBool.Request(data=True))
-        if not self.spin_until(future.done, 10.0) or not future.result().success:
-            raise RuntimeError("tendon_drive refused to enable")
-
-    def set_method(self, method: str) -> None:
-        from rclpy.parameter import Parameter
-
-        future = self.parameters.set_parameters([Parameter("method", value=method)])
-        if not self.spin_until(future.done, 10.0) or not future.result().results[0].successful:
-            raise RuntimeError(f"configuration_command refused method {method!r}")
-
-    def run_goal(self, model: BeamConfigurationModel, label: str, goal: np.ndarray, tolerance: float,
-                 window: float = 0.3, timeout: float = 15.0) -> Outcome:
-        """Send ``goal``, wait until the spools settle on the command, average the measurements."""
-        from catheter_control.nodes.common import configuration_from_message, configuration_message
-
-        names = list(model.tendon_names)
-        before = self.counts.get("predicted_configuration", 0)
-        # the command of this goal, not the one before it, which the node re-publishes at command_rate
-        previous = self.latest.get("tendon_command")
-        previous = None if previous is None else _by_name(previous, names, "position")
-        start = time.monotonic()
-        self.goal_pub.publish(configuration_message(goal))
-        if not self.spin_until(lambda: self.counts.get("predicted_configuration", 0) > before, 10.0):
-            raise RuntimeError(f"{label}: no command for the goal (refused? see logs/configuration_command.log)")
-        def fresh() -> bool:
-            latest = self.latest.get("tendon_command")
-            return latest is not None and (previous is None or np.abs(
-                _by_name(latest, names, "position") - previous).max() > 1e-12)
-
-        self.spin_until(fresh, 2.0)  # (a goal whose command equals the previous one times out here, harmlessly)
-        command_msg = self.latest["tendon_command"]
-        command = _by_name(command_msg, names, "position")
-
-        def settled() -> bool:
-            state = self.latest["tendon_states"]
-            # at rest the encoder dithers by one count per servo period: ~2 mm/s of velocity readout
-            return (np.abs(_by_name(state, names, "position") - command).max() <= tolerance
-                    and np.abs(_by_name(state, names, "velocity")).max() < 5e-3)
-
-        if not self.spin_until(settled, timeout):
-            raise RuntimeError(f"{label}: the drive did not settle on the command within {timeout} s")
+    start = time.monotonic()
+    try:
+        client.send_goal(goal)
+        command = client.wait_for_command()
+        if not client.wait_until_settled(timeout, tolerance):
+            raise ClientError(f"the drive did not settle on the command within {timeout} s")
         settle_time = time.monotonic() - start
-        samples: dict[str, list[np.ndarray]] = {k: [] for k in ("y", "tau", "q", "slack", "vision", "tip")}
         # the camera runs at 30 Hz: wait for two clouds taken after the spools settled
-        seen_vision = self.counts.get("configuration_measured", 0)
-        self.spin_until(lambda: self.counts.get("configuration_measured", 0) >= seen_vision + 2, 2.0)
-        end = time.monotonic() + window
-        seen = {k: self.counts.get(k, 0) for k in ("tendon_states", "configuration_estimate", "slack",
-                                                    "configuration_measured", "shape/path")}
-        needed = ("y", "tau", "q", "slack")
-        # a loaded machine can starve a node for a while: up to 2 s more until every stream gave a sample
-        while time.monotonic() < end or (not all(samples[k] for k in needed) and time.monotonic() < end + 2.0):
-            self.executor.spin_once(timeout_sec=0.01)
-            if self.counts.get("tendon_states", 0) > seen["tendon_states"]:
-                seen["tendon_states"] = self.counts["tendon_states"]
-                state = self.latest["tendon_states"]
-                samples["y"].append(_by_name(state, names, "position"))
-                samples["tau"].append(_by_name(state, names, "effort"))
-            if self.counts.get("configuration_estimate", 0) > seen["configuration_estimate"]:
-                seen["configuration_estimate"] = self.counts["configuration_estimate"]
-                samples["q"].append(configuration_from_message(self.latest["configuration_estimate"],
-                                                               model.n_sections))
-            if self.counts.get("slack", 0) > seen["slack"]:
-                seen["slack"] = self.counts["slack"]
-                samples["slack"].append(_by_name(self.latest["slack"], names, "position"))
-            if self.counts.get("configuration_measured", 0) > seen["configuration_measured"]:
-                seen["configuration_measured"] = self.counts["configuration_measured"]
-                samples["vision"].append(np.asarray(self.latest["configuration_measured"].data, dtype=float))
-            if self.counts.get("shape/path", 0) > seen["shape/path"]:
-                seen["shape/path"] = self.counts["shape/path"]
-                end_pose = self.latest["shape/path"].poses[-1].pose.position
-                samples["tip"].append(np.array([end_pose.x, end_pose.y, end_pose.z]))
-        missing = [k for k in needed if not samples[k]]
-        if missing:
-            topics = {"y": "tendon_states", "tau": "tendon_states", "q": "configuration_estimate", "slack": "slack"}
-            raise RuntimeError(f"{label}: no {', '.join(sorted({topics[k] for k in missing}))} in the averaging "
-                               f"window ({window} s + 2 s)")
-        mean = {k: np.mean(v, axis=0) if v else None for k, v in samples.items()}
-        if mean["vision"] is None:
-            mean["vision"] = np.full(model.configuration_size, np.nan)  # the shape node saw no fittable cloud
-        return Outcome(
-            label=label, goal=goal, command=command,
-            command_tensions=_by_name(command_msg, names, "effort") if len(command_msg.effort) else np.full(len(names), np.nan),
-            unbounded_tensions=model.tensions(command),
-            predicted=configuration_from_message(self.latest["predicted_configuration"], model.n_sections),
-            measured=mean["y"], measured_tensions=mean["tau"], estimate=mean["q"],
-            measured_configuration=mean["vision"], vision_tip=mean["tip"], slack=mean["slack"],
-            settle_time=settle_time,
-        )
-
-    def close(self) -> None:
-        self.node.destroy_node()
-        self.executor.shutdown()
-        self._rclpy.shutdown(context=self.context)
-
-
-def _by_name(msg, names: list[str], field: str) -> np.ndarray:
-    index = {n: i for i, n in enumerate(msg.name)}
-    values = getattr(msg, field)
-    return np.array([values[index[n]] for n in names], dtype=float)
+        client.wait_for_messages(CONFIGURATION_MEASURED, 2, timeout=2.0)
+        mean = client.average(window)
+    except ClientError as exc:
+        raise ClientError(f"{label}: {exc}") from None
+    predicted = client.predicted_configuration()
+    return Outcome(
+        label=label, goal=goal, command=command.position, command_tensions=command.effort,
+        unbounded_tensions=model.tensions(command.position), predicted=predicted,
+        measured=mean.positions, measured_tensions=mean.tensions, estimate=mean.estimate,
+        # NaN: the shape node saw no fittable cloud
+        measured_configuration=(np.full(model.configuration_size, np.nan) if mean.measured_configuration is None
+                                else mean.measured_configuration),
+        vision_tip=mean.vision_tip, slack=mean.slack, settle_time=settle_time,
+    )
 
 
 # -------------------------------------------------------------------- reporting
@@ -414,7 +262,8 @@ def bag_summary(path: Path) -> str:
 
 # ------------------------------------------------------------------------ main
 def main(argv: Sequence[str] | None = None) -> int:
-    from catheter_control.sim.spool import SpoolParameters
+    from catheter_control.ros.client import CatheterClient
+    from catheter_control.ros.interface import CONFIGURATION_GOAL, PREDICTED_CONFIGURATION, SLACK, TENDON_COMMAND
     from catheter_control.tools.launcher import NAMESPACE, Suite, suite_environment
 
     parser = argparse.ArgumentParser(prog="catheter_demo", description=__doc__.split("\n\n")[0])
@@ -434,7 +283,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     run_dir = Path(args.output) / dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     run_dir.mkdir(parents=True, exist_ok=False)
     os.environ.update(suite_environment())  # this process joins the suite's loopback-only domain
-    spool = SpoolParameters()
     report: list[str] = []
 
     def say(text: str = "") -> None:
@@ -451,22 +299,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     client = None
     status = 0
     try:
-        client = DemoClient(NAMESPACE)
-        client.wait_for_suite()
+        client = CatheterClient(NAMESPACE, node_name="catheter_demo", tendon_names=model.tendon_names)
+        # the recorder must be subscribed too before the first goal: nothing of the run may miss the bag
+        # (goal: commander + recorder; command: drive, slack estimator, recorder; the client's own included)
+        client.wait_for_suite(subscribers=((CONFIGURATION_GOAL, 2), (PREDICTED_CONFIGURATION, 2), (TENDON_COMMAND, 3),
+                                           (SLACK, 2)))
+        if not client.enable().success:
+            raise RuntimeError("tendon_drive refused to enable")
+        spool = client.spool_parameters()  # the running drive's, as the parameter file set them
+        say(f"spools: r = {spool.spool_radius * 1e3:g} mm, kp = {spool.kp:g} N m/rad, "
+            f"{spool.encoder_counts_per_rev} counts/rev (from {NAMESPACE}/tendon_drive's parameters)")
         ik = InverseKinematics(model)
 
         def tolerance(goal: np.ndarray) -> float:
-            # PD without integrator: y_d - y = r^2 T / kp, plus encoder counts (sim/spool.py)
+            # PD without integrator: y_d - y = r^2 T / kp, plus encoder counts (sim/spool.py), with the
+            # running drive's r and kp; 20 % margin on T; a rod under gravity needs up to ~1 N more than
+            # the model predicts
             tau = ik.solve(goal).predicted.tensions
-            # 20 % margin on T; a rod under gravity needs up to ~1 N more than the model predicts
-            extra = 1.0 if args.plant == "cosserat" else 0.0
-            return float(spool.steady_state_error(1.2 * np.nanmax(tau) + extra)) + 5 * spool.count_displacement
+            return client.settle_tolerance(tau, margin=1.2, extra_tension=1.0 if args.plant == "cosserat" else 0.0,
+                                           counts=5)
 
         # Fig. 8 -----------------------------------------------------------
         goal = fig8_goal(model)
-        decoupled = client.run_goal(model, "decoupled", goal, tolerance(goal))
+        decoupled = run_goal(client, model, "decoupled", goal, tolerance(goal))
         client.set_method("geometric")
-        coupled = client.run_goal(model, "coupled", goal, tolerance(goal) + 2e-4)
+        coupled = run_goal(client, model, "coupled", goal, tolerance(goal) + 2e-4)
         client.set_method("weighted_pinv")
         say("\n== Fig. 8: proximal section straight, distal flexed 90 deg towards +z ==")
         say("decoupled = inverse kinematics eq. 9, W = diag(0,0,0,1,1,0,1,1,0); coupled = geometric y = D^T L0 q")
@@ -480,7 +337,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         # Fig. 9 -----------------------------------------------------------
         goal = curvature_goal(model, FIG9_TENSIONS)
-        fig9 = client.run_goal(model, "fig9", goal, tolerance(goal))
+        fig9 = run_goal(client, model, "fig9", goal, tolerance(goal))
         say("\n== Fig. 9: both sections bending in different planes with different curvatures ==")
         say(section_table(model, [("goal", goal), ("estimated", fig9.estimate),
                                   ("vision", fig9.measured_configuration)]))
@@ -491,7 +348,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Fig. 10 ----------------------------------------------------------
         base = curvature_goal(model, FIG10_TENSIONS)
         angles = np.radians(FIG10_ROLL_DEG)
-        rolls = [client.run_goal(model, f"roll {np.degrees(a):+.0f}", rolled(base, a), tolerance(rolled(base, a)))
+        rolls = [run_goal(client, model, f"roll {np.degrees(a):+.0f}", rolled(base, a), tolerance(rolled(base, a)))
                  for a in angles]
         say("\n== Fig. 10: pure roll, constant curvatures, bend planes rotating together "
             f"({FIG10_ROLL_DEG[0]}..{FIG10_ROLL_DEG[-1]} deg, the 4-tendon workspace) ==")

@@ -12,6 +12,10 @@ the nodes in reverse order and the recorder last, so the bag holds everything
 up to the end and is closed whole. DDS discovery is kept on this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``): a simulation must never talk to
 a real robot. Without a ``ROS_DOMAIN_ID`` one is chosen for the run and printed.
+
+The process handling (own sessions, logs, death with the parent, the ordered
+SIGINT -> SIGTERM -> SIGKILL stop) is :class:`ProcessGroup`, which
+:class:`Suite` is built on and which the benchmarks reuse for their children.
 """
 
 from __future__ import annotations
@@ -23,13 +27,17 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import IO, Callable, Iterable, Sequence
 
 from catheter_control.model import default_parameters_path
+from catheter_control.ros.interface import DEFAULT_NAMESPACE
 
-#: The simulated suite, in start order.
-NODES = ("tendon_drive", "slack_estimator", "shape", "configuration_command")
-NAMESPACE = "/catheter"
+#: The simulated suite, in start order: the drive first (it publishes ``sim/true_shape``), then the camera
+#: that turns it into ``vision/points``, then the estimators and the command node.
+NODES = ("tendon_drive", "sim_camera", "slack_estimator", "shape", "configuration_command")
+NAMESPACE = DEFAULT_NAMESPACE
+#: Signals a stop sends, in order, each followed by a wait of the stop's timeout.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 
 
 def suite_environment(base: dict[str, str] | None = None) -> dict[str, str]:
@@ -42,8 +50,153 @@ def suite_environment(base: dict[str, str] | None = None) -> dict[str, str]:
     return env
 
 
+class ProcessGroup:
+    """Named child processes, started one by one and stopped in order.
+
+    Every child runs in its own session, so a terminal's Ctrl-C reaches only
+    this process, which then stops the children in the order it chooses; and
+    it gets SIGTERM when this process dies, even by SIGKILL (Linux), so no
+    drive is left running. A stop sends SIGINT (the nodes' clean shutdown),
+    then SIGTERM, then SIGKILL, waiting ``timeout`` after each.
+
+    Parameters
+    ----------
+    env : dict, optional
+        Environment of every child unless :meth:`start` is given one (default ``os.environ``).
+    log_dir : path, optional
+        Write each child's output (stdout and stderr) to ``<log_dir>/<name>.log``;
+        None: the children write to this process's terminal.
+    stdin : int or file, optional
+        The children's standard input, as ``subprocess.Popen`` takes it
+        (None: inherited; ``subprocess.DEVNULL`` for unattended runs).
+
+    Examples
+    --------
+    >>> with ProcessGroup(suite_environment(), log_dir="logs") as group:  # doctest: +SKIP
+    ...     group.start("shape", [sys.executable, "-m", "catheter_control.nodes.shape"])
+    ...     group.check()
+    """
+
+    def __init__(self, env: dict[str, str] | None = None, log_dir: str | Path | None = None,
+                 stdin: int | IO | None = None) -> None:
+        self.env = dict(os.environ if env is None else env)
+        self.log_dir = Path(log_dir) if log_dir else None
+        self.stdin = stdin
+        #: The running children (started and not stopped yet), in start order.
+        self.processes: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, IO] = {}
+        self._log_paths: dict[str, Path] = {}
+
+    def start(self, name: str, command: Sequence[str], env: dict[str, str] | None = None) -> subprocess.Popen:
+        """Start ``command`` as the child ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Unique among the running children; names its log file.
+        command : sequence of str
+            The program and its arguments.
+        env : dict, optional
+            Its environment (default: the group's).
+
+        Returns
+        -------
+        subprocess.Popen
+
+        Raises
+        ------
+        ValueError
+            If a child called ``name`` is running already.
+        """
+        if name in self.processes:
+            raise ValueError(f"name: a process called {name!r} is running already")
+        out = None
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            path = self.log_dir / f"{name}.log"
+            out = open(path, "w")
+            self._logs[name], self._log_paths[name] = out, path
+        _prepare_parent_death_signal()  # resolved here: the forked child only makes one call
+        try:
+            process = subprocess.Popen(list(command), env=self.env if env is None else env, stdin=self.stdin,
+                                       stdout=out, stderr=subprocess.STDOUT if out else None,
+                                       start_new_session=True, preexec_fn=_die_with_parent)
+        except BaseException:
+            if out is not None:
+                self._logs.pop(name).close()
+            raise
+        self.processes[name] = process
+        return process
+
+    def pid(self, name: str) -> int:
+        """Process id of the running child ``name``."""
+        return self.processes[name].pid
+
+    def failed(self) -> dict[str, int]:
+        """Children that have exited on their own, with their exit codes."""
+        return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
+
+    def check(self) -> None:
+        """Raise RuntimeError naming the first child that has exited, with the end of its log.
+
+        Raises
+        ------
+        RuntimeError
+            If a running child has exited.
+        """
+        for name, code in self.failed().items():
+            tail = self.log_tail(name)
+            raise RuntimeError(f"{name} exited with {code}" + (f":\n{tail}" if tail else ""))
+
+    def log_tail(self, name: str, lines: int = 20) -> str:
+        """The last ``lines`` lines of the log of ``name`` ('' without a log file)."""
+        path = self._log_paths.get(name)
+        if path is None:
+            return ""
+        if name in self._logs:
+            self._logs[name].flush()
+        text = path.read_text(errors="replace")
+        return "\n".join(text.splitlines()[-lines:])
+
+    def stop(self, name: str, timeout: float = 10.0) -> int:
+        """Stop the child ``name`` (SIGINT, SIGTERM, SIGKILL, ``timeout`` [s] after each); returns its exit code."""
+        process = self.processes.pop(name)
+        try:
+            for sig in STOP_SIGNALS:
+                if process.poll() is not None:
+                    break
+                process.send_signal(sig)
+                try:
+                    process.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    continue
+            return process.wait()
+        finally:
+            log = self._logs.pop(name, None)
+            if log is not None:
+                log.close()
+
+    def stop_all(self, order: Iterable[str] | None = None, timeout: float = 10.0) -> dict[str, int]:
+        """Stop every running child, in ``order`` (default: reverse start order), then any not named there.
+
+        Returns
+        -------
+        dict
+            Exit code per child, in the order they were stopped.
+        """
+        names = [n for n in (reversed(list(self.processes)) if order is None else order) if n in self.processes]
+        names += [n for n in reversed(list(self.processes)) if n not in names]
+        return {name: self.stop(name, timeout) for name in names}
+
+    def __enter__(self) -> "ProcessGroup":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop_all()
+
+
 class Suite:
-    """The node processes of one simulated run.
+    """The node processes of one simulated run, on a :class:`ProcessGroup`.
 
     Parameters
     ----------
@@ -84,10 +237,15 @@ class Suite:
         self.node_parameters = node_parameters or {}
         self.log_dir = Path(log_dir) if log_dir else None
         self.env = suite_environment(env)
-        self.processes: dict[str, subprocess.Popen] = {}
-        self._logs = []
+        self.group = ProcessGroup(self.env, self.log_dir)
+
+    @property
+    def processes(self) -> dict[str, subprocess.Popen]:
+        """The running node processes, in start order."""
+        return self.group.processes
 
     def command(self, node: str) -> list[str]:
+        """The command line of ``node``."""
         cmd = [sys.executable, "-m", f"catheter_control.nodes.{node}", "--ros-args", "-r", f"__ns:={self.namespace}",
                "--params-file", str(self.params_file)]
         for name, value in self.node_parameters.get(node, {}).items():
@@ -97,35 +255,21 @@ class Suite:
         return cmd
 
     def start(self) -> "Suite":
-        if self.log_dir:
-            self.log_dir.mkdir(parents=True, exist_ok=True)
+        """Start the recorder (if recording) and every node of :data:`NODES`, in that order."""
         names = (["bag_recorder"] if self.record else []) + list(NODES)
         for node in names:
-            out = None
-            if self.log_dir:
-                out = open(self.log_dir / f"{node}.log", "w")
-                self._logs.append(out)
-            # Own session: a terminal's Ctrl-C reaches the launcher only, which stops the nodes in order.
-            self.processes[node] = subprocess.Popen(self.command(node), env=self.env, stdout=out,
-                                                    stderr=subprocess.STDOUT if out else None, start_new_session=True,
-                                                    preexec_fn=_die_with_parent)
+            self.group.start(node, self.command(node))
         return self
 
     def failed(self) -> dict[str, int]:
         """Processes that have exited, with their exit codes."""
-        return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
+        return self.group.failed()
 
     def stop(self, timeout: float = 10.0) -> dict[str, int]:
         """Stop every node (SIGINT, then SIGTERM, then SIGKILL), the recorder last; returns exit codes."""
-        order = [n for n in reversed(list(self.processes)) if n != "bag_recorder"]
-        if "bag_recorder" in self.processes:
-            order.append("bag_recorder")
-        codes = {}
-        for name in order:
-            codes[name] = _stop(self.processes[name], timeout)
-        for log in self._logs:
-            log.close()
-        return codes
+        # Nodes in reverse start order, the recorder after them: the bag holds everything up to the end.
+        order = [n for n in reversed(list(self.processes)) if n != "bag_recorder"] + ["bag_recorder"]
+        return self.group.stop_all(order, timeout)
 
     def __enter__(self) -> "Suite":
         return self.start()
@@ -134,26 +278,29 @@ class Suite:
         self.stop()
 
 
-def _die_with_parent() -> None:
-    """In the child: SIGTERM when the launcher dies, even by SIGKILL (Linux), so no drive is left running."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except OSError:  # not Linux: the launcher's own stop() is all there is
-        pass
+_PRCTL: Callable[..., int] | None = None
 
 
-def _stop(process: subprocess.Popen, timeout: float) -> int:
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        if process.poll() is not None:
-            break
-        process.send_signal(sig)
+def _prepare_parent_death_signal() -> None:
+    """Resolve libc's ``prctl`` in this process, so that the forked child imports and loads nothing."""
+    global _PRCTL
+    if _PRCTL is None:
         try:
-            process.wait(timeout)
-        except subprocess.TimeoutExpired:
-            continue
-    return process.wait()
+            import ctypes
+
+            _PRCTL = ctypes.CDLL("libc.so.6", use_errno=True).prctl
+        except (OSError, AttributeError):  # not Linux: the parent's own stop() is all there is
+            _PRCTL = _no_prctl
+
+
+def _no_prctl(*_args) -> int:
+    return 0
+
+
+def _die_with_parent() -> None:
+    """In the child: SIGTERM when the parent dies, even by SIGKILL (Linux), so no drive is left running."""
+    if _PRCTL is not None:
+        _PRCTL(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -111,6 +111,11 @@ def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
         displacements=command.displacements.tolist(),
         tensions=command.tensions.tolist(),
         pushing_tendons=list(command.pushing_tendons),
+        # rank of the inverted matrix (W A for eq. 9, D for min_norm; null for geometric) and the weighted
+        # goal entries the command misses (InverseSolution.unreachable)
+        rank=command.rank,
+        rank_deficient=ik.rank_deficient,
+        unreachable=list(command.unreachable),
     )
     return report
 
@@ -148,7 +153,7 @@ def _solve(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
 
 def _solve_cosserat(model: BeamConfigurationModel, args: argparse.Namespace, y_hat: np.ndarray,
                     tau: np.ndarray | None, loads: dict) -> dict:
-    from catheter_control.sim.cosserat import CosseratRod, load_rod_parameters
+    from catheter_control.sim.rod import CosseratRod, load_rod_parameters
 
     rod = CosseratRod(model.parameters, load_rod_parameters(args.path, model.parameters))
     if tau is not None:
@@ -235,6 +240,9 @@ def _print_tables(model: BeamConfigurationModel, report: dict) -> None:
             print(f"{name:<12}{report['displacements'][j] * 1e3:16.4f}{report['tensions'][j]:20.4f}"
                   f"{report['slack'][j] * 1e3:12.4f}{report['effective_tensions'][j]:13.4f}")
         print(f"\ntendons that would have to push: {', '.join(report['pushing_tendons']) or 'none'}")
+        if report["method"] == "weighted_pinv":
+            print(f"rank of W A (eq. 9): {report['rank']}{' (rank deficient)' if report['rank_deficient'] else ''}")
+            print(f"goal components the command cannot reach: {', '.join(report['unreachable']) or 'none'}")
     else:
         print(f"{'tendon':<12}{'measured y [mm]':>16}{'slack [mm]':>12}{'tension [N]':>13}")
         for j, name in enumerate(names):

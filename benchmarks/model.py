@@ -1,0 +1,241 @@
+"""Benchmark of the model: per-call times beside baselines measured in the same run.
+
+``python benchmarks/model.py`` (or ``make bench``) times, on the default
+catheter (Table I) and on a 10-section, 40-tendon catheter:
+
+* forward kinematics ``q = A y`` (eq. 5) and inverse kinematics (eq. 9);
+* slack-aware forward kinematics (eq. 8, :class:`SlackSolver`) on a stream of
+  encoder readings (successive readings close together, as a drive publishes
+  them) and "cold" (every call from a different random reading, slack-set reuse
+  off, so every call runs OSQP);
+* the raw OSQP solve of the same QP (``update`` + ``solve`` of the same set-up
+  problem, nothing else), OSQP on eq. 8 as the paper writes it, and scipy's
+  SLSQP on the same QP. The raw OSQP and SLSQP calls are built from the
+  solver's public attributes (``problem``, ``equilibration``) and the model's
+  ``tension_stiffness_matrix``: the same dimensionless, equilibrated QP.
+
+Times are medians over repeats of per-call means; the machine is shared, so
+read ratios (measured back to back) rather than absolute numbers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from typing import Callable, Sequence
+
+import numpy as np
+import scipy.optimize
+
+from catheter_control.model import (
+    BeamConfigurationModel,
+    CatheterParameters,
+    InverseKinematics,
+    Section,
+    SlackSolver,
+    Tendon,
+    default_parameters,
+)
+
+from common import per_call_us, readings
+
+TARGETS = {"ik_us": 10.0, "slack_vs_raw": 1.3, "slsqp_speedup": 20.0, "slack_default_us": 50.0}
+
+
+def ten_section_catheter(tendons_per_section: int = 4) -> CatheterParameters:
+    """10 sections of Table I's articulating section, 4 tendons each at 90° (rotated per section), 40 tendons."""
+    sections = [Section(0.7, 8890.0, 10.0)] + [Section(0.03, 530.0, 5.3e-4) for _ in range(9)]
+    tendons = []
+    for i in range(10):
+        for k in range(tendons_per_section):
+            angle = 2 * math.pi * k / tendons_per_section + i * math.pi / 20
+            tendons.append(Tendon(f"s{i}_t{k}", i, 2e-3 * np.array([math.cos(angle), math.sin(angle)]), 4450.0))
+    return CatheterParameters(sections, tendons)
+
+
+def scaled_qp(solver: SlackSolver) -> tuple[np.ndarray, np.ndarray]:
+    """The solver's dimensionless QP: the diagonal of ``D`` and ``M = D H D`` (``model.slack`` docstring).
+
+    Both from public attributes: ``SlackSolver.equilibration`` (``D``) and the
+    model's ``tension_stiffness_matrix`` (``H``).
+    """
+    d = np.asarray(solver.equilibration, dtype=float)
+    return d, d[:, None] * solver.model.tension_stiffness_matrix * d
+
+
+def scaled_bounds(y_hat: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, float]:
+    """``l = D^-1 y_hat / s`` and ``s = max |D^-1 y_hat|``: the QP's bounds for reading ``y_hat``."""
+    l = y_hat / d
+    s = float(abs(l).max())
+    return l / s, s
+
+
+def raw_osqp(solver: SlackSolver) -> Callable[[np.ndarray], object]:
+    """The bare OSQP call on the solver's own (set-up) problem: scale, update the vectors, solve."""
+    problem, n = solver.problem, solver.model.n_tendons
+    d, M = scaled_qp(solver)
+    if solver.formulation == "energy":
+        def call(y_hat: np.ndarray):
+            problem.update(l=scaled_bounds(y_hat, d)[0])
+            return problem.solve(raise_error=False)
+    else:
+        lower = np.zeros(2 * n)
+
+        def call(y_hat: np.ndarray):
+            b = M @ scaled_bounds(y_hat, d)[0]
+            lower[:n] = -b
+            problem.update(q=b, l=lower)
+            return problem.solve(raise_error=False)
+    return call
+
+
+def raw_slack(solver: SlackSolver, y_hat: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The slack [m] that OSQP's answer ``x`` of the energy QP means on its own (no slack set, no check)."""
+    d = np.asarray(solver.equilibration, dtype=float)
+    return d * x * scaled_bounds(y_hat, d)[1] - y_hat
+
+
+def slsqp(model: BeamConfigurationModel, formulation: str = "energy") -> Callable[[np.ndarray], np.ndarray]:
+    """scipy SLSQP on the same dimensionless QP as OSQP (with exact gradients); returns the slack [m]."""
+    d, M = scaled_qp(SlackSolver(model, formulation=formulation))
+    options = {"ftol": 1e-14, "maxiter": 500}
+
+    def energy(y_hat: np.ndarray) -> np.ndarray:
+        lower, s = scaled_bounds(y_hat, d)
+        res = scipy.optimize.minimize(lambda x: 0.5 * x @ M @ x, lower, jac=lambda x: M @ x, method="SLSQP",
+                                      bounds=[(lo, None) for lo in lower], options=options)
+        return d * res.x * s - y_hat
+
+    def eq8(y_hat: np.ndarray) -> np.ndarray:
+        lower, s = scaled_bounds(y_hat, d)
+        b = M @ lower
+        tension = {"type": "ineq", "fun": lambda x: M @ x + b, "jac": lambda x: M}
+        res = scipy.optimize.minimize(lambda x: x @ M @ x + x @ b, np.zeros(len(b)), jac=lambda x: 2 * M @ x + b,
+                                      method="SLSQP", bounds=[(0, None)] * len(b), constraints=[tension],
+                                      options=options)
+        return d * res.x * s
+
+    return energy if formulation == "energy" else eq8
+
+
+def run(name: str, model: BeamConfigurationModel, calls: int, repeats: int, slsqp_calls: int) -> dict:
+    """Every figure of one catheter: ``calls`` per repeat (``slsqp_calls`` for SLSQP), median of ``repeats``."""
+    n = model.n_tendons
+    rng = np.random.default_rng(1)
+    ik = InverseKinematics(model)
+    goals = [model.A @ rng.uniform(0, 4e-3, n) for _ in range(64)]
+    ys = [rng.uniform(-1e-3, 5e-3, n) for _ in range(64)]
+    stream = readings(model, 256, 2, stream=True)
+    cold = readings(model, calls, 3, stream=False)  # one new reading per call
+
+    stream_solver = SlackSolver(model)
+    cold_solver = SlackSolver(model, reuse_slack_set=False)
+    raw_solver = SlackSolver(model, reuse_slack_set=False)
+    raw = raw_osqp(raw_solver)
+    generic, generic_eq8 = slsqp(model), slsqp(model, "eq8")
+
+    f = {}
+    f["fk"] = per_call_us(lambda i: model.forward_kinematics(ys[i % 64]), calls, repeats)
+    f["ik"] = per_call_us(lambda i: ik.solve(goals[i % 64]), calls, repeats)
+    f["ik_predicted"] = per_call_us(lambda i: ik.solve(goals[i % 64]).predicted, calls, repeats)
+    f["slack_stream"] = per_call_us(lambda i: stream_solver.solve(stream[i % 256]), calls, repeats)
+    f["raw_stream"] = per_call_us(lambda i: raw(stream[i % 256]), calls, repeats)
+    # Cold: a new solver (empty slack-set cache) every repeat and a new reading every call.
+    def fresh(formulation: str) -> Callable[[int], object]:
+        solver = SlackSolver(model, formulation=formulation, reuse_slack_set=False)
+        return lambda i: solver.solve(cold[i])
+
+    f["slack_cold"] = per_call_us(None, calls, repeats, fresh=lambda: fresh("energy"))
+    def fresh_raw(formulation: str) -> Callable[[int], object]:
+        bare = raw_osqp(SlackSolver(model, formulation=formulation, reuse_slack_set=False))
+        return lambda i: bare(cold[i])
+
+    f["raw_cold"] = per_call_us(None, calls, repeats, fresh=lambda: fresh_raw("energy"))
+    f["slack_eq8_cold"] = per_call_us(None, calls, repeats, fresh=lambda: fresh("eq8"))
+    f["raw_eq8_cold"] = per_call_us(None, calls, repeats, fresh=lambda: fresh_raw("eq8"))
+    f["slsqp_cold"] = per_call_us(lambda i: generic(cold[i]), slsqp_calls, max(1, repeats // 2))
+    f["slsqp_eq8_cold"] = per_call_us(lambda i: generic_eq8(cold[i]), slsqp_calls, max(1, repeats // 2))
+
+    # Accuracy beside speed, against the solver's checked answer: SLSQP, and OSQP alone (no exact slack set).
+    answers = [cold_solver.solve(y) for y in cold]
+    exact = [a.slack for a in answers]
+    f["slsqp_error_mm"] = max(float(np.abs(generic(y) - d).max()) for y, d in zip(cold[:20], exact)) * 1e3
+    f["slsqp_eq8_error_mm"] = max(float(np.abs(generic_eq8(y) - d).max()) for y, d in zip(cold[:20], exact)) * 1e3
+    f["raw_error_mm"] = max(
+        float(np.abs(raw_slack(raw_solver, y, raw(y).x) - d).max()) for y, d in zip(cold[:200], exact)) * 1e3
+    f["converged"] = sum(a.converged for a in answers)
+    f["by_nnls"] = sum(a.method == "nnls" for a in answers)
+    f["cold_iterations"] = float(np.median([a.iterations for a in answers]))
+    eq8_solver = SlackSolver(model, formulation="eq8", reuse_slack_set=False)
+    f["eq8_by_nnls"] = sum(eq8_solver.solve(y).method == "nnls" for y in cold)
+    f["slack_tendons"] = float(np.mean([len(a.slack_tendons) for a in answers]))
+    f["reused"] = sum(stream_solver.solve(y).method == "reused" for y in stream)
+    f["name"], f["n_tendons"], f["n_sections"], f["converged_of"] = name, n, model.n_sections, len(cold)
+    return f
+
+
+def report(f: dict) -> None:
+    """Print one catheter's figures, each beside its baseline."""
+    readings_count = f["converged_of"]
+    print(f"\n== {f['name']}: {f['n_sections']} sections, {f['n_tendons']} tendons ==")
+    row = "  {:<52}{:>10}   {}"
+    print(row.format("call", "µs/call", "beside"))
+    print(row.format("forward kinematics q = A y (eq. 5)", f"{f['fk']:.2f}", ""))
+    print(row.format("inverse kinematics (eq. 9), command + tensions", f"{f['ik']:.2f}", f"target <= {TARGETS['ik_us']:.0f} µs"))
+    print(row.format("  ... + slack-aware prediction of the command", f"{f['ik_predicted']:.2f}", ""))
+    print(row.format("slack FK, stream of readings (SlackSolver)", f"{f['slack_stream']:.2f}",
+                     f"{f['slack_stream'] / f['raw_stream']:.2f} x raw OSQP (reused slack set, OSQP not run)"))
+    print(row.format("  raw OSQP update+solve, same QP, same readings", f"{f['raw_stream']:.2f}",
+                     f"slack set reused in {f['reused']}/256 calls"))
+    print(row.format("slack FK, cold: OSQP every call (SlackSolver)", f"{f['slack_cold']:.2f}",
+                     f"{f['slack_cold'] / f['raw_cold']:.2f} x raw OSQP; median {f['cold_iterations']:.0f} iterations"))
+    print(row.format("  raw OSQP update+solve, same QP", f"{f['raw_cold']:.2f}",
+                     f"its slack off by up to {f['raw_error_mm']:.1e} mm (no exact slack set, no check)"))
+    print(row.format("  SlackSolver on eq. 8 as written (formulation=eq8)", f"{f['slack_eq8_cold']:.2f}",
+                     f"OSQP failed, NNLS answered: {f['eq8_by_nnls']}/{readings_count}"))
+    print(row.format("  raw OSQP update+solve, eq. 8 as written", f"{f['raw_eq8_cold']:.2f}", ""))
+    print(row.format("  scipy SLSQP, same QP", f"{f['slsqp_cold']:.1f}",
+                     f"SlackSolver cold {f['slsqp_cold'] / f['slack_cold']:.0f} x, stream "
+                     f"{f['slsqp_cold'] / f['slack_stream']:.0f} x faster; slack off by {f['slsqp_error_mm']:.1e} mm"))
+    print(row.format("  scipy SLSQP, eq. 8 as written", f"{f['slsqp_eq8_cold']:.1f}",
+                     f"SlackSolver cold {f['slsqp_eq8_cold'] / f['slack_cold']:.0f} x faster; "
+                     f"slack off by {f['slsqp_eq8_error_mm']:.1e} mm"))
+    print(f"  cold readings: {f['converged']}/{readings_count} converged, {f['by_nnls']} needed the NNLS fallback, "
+          f"{f['slack_tendons']:.1f} slack tendons on average")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python benchmarks/model.py", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--calls", type=int, default=2000, help="calls per repeat (default 2000)")
+    parser.add_argument("--repeats", type=int, default=7, help="repeats per figure (default 7)")
+    parser.add_argument("--slsqp-calls", type=int, default=100, help="SLSQP calls per repeat (default 100)")
+    args = parser.parse_args(argv)
+    figures = [
+        run("default catheter (Table I)", BeamConfigurationModel(default_parameters()), args.calls, args.repeats, args.slsqp_calls),
+        run("10-section catheter", BeamConfigurationModel(ten_section_catheter()), max(args.calls // 4, 1), args.repeats,
+            max(args.slsqp_calls // 5, 1)),
+    ]
+    for f in figures:
+        report(f)
+    d = figures[0]
+    print("\ntargets on the default catheter:")
+    checks = [
+        ("inverse kinematics <= 10 µs", d["ik"] <= TARGETS["ik_us"], f"{d['ik']:.2f} µs"),
+        ("slack FK <= 50 µs (stream / cold)", max(d["slack_stream"], d["slack_cold"]) <= TARGETS["slack_default_us"],
+         f"{d['slack_stream']:.1f} / {d['slack_cold']:.1f} µs"),
+        ("slack FK within 1.3 x raw OSQP (stream, OSQP skipped)", d["slack_stream"] <= TARGETS["slack_vs_raw"] * d["raw_stream"],
+         f"{d['slack_stream'] / d['raw_stream']:.2f} x"),
+        ("slack FK within 1.3 x raw OSQP (cold)", d["slack_cold"] <= TARGETS["slack_vs_raw"] * d["raw_cold"],
+         f"{d['slack_cold'] / d['raw_cold']:.2f} x"),
+        (">= 20 x faster than SLSQP, same QP (cold)", d["slsqp_cold"] >= TARGETS["slsqp_speedup"] * d["slack_cold"],
+         f"{d['slsqp_cold'] / d['slack_cold']:.0f} x"),
+        (">= 20 x faster than SLSQP, eq. 8 (cold)", d["slsqp_eq8_cold"] >= TARGETS["slsqp_speedup"] * d["slack_cold"],
+         f"{d['slsqp_eq8_cold'] / d['slack_cold']:.0f} x"),
+    ]
+    for label, ok, value in checks:
+        print(f"  {'met ' if ok else 'MISS'}  {label:<55} {value}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,90 @@
+"""Public input checks (validation helpers) shared by every layer.
+
+Every public entry point converts its array arguments through these helpers so
+that a wrong shape, a NaN or an infinity ends in a :class:`ValueError` that
+names the argument and says what was expected, never in a numpy broadcasting
+error or a silently wrong answer.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+
+def as_vector(name: str, value: object, length: int, *, unit: str = "") -> np.ndarray:
+    """Return ``value`` as a finite float vector of ``length`` elements.
+
+    Parameters
+    ----------
+    name : str
+        Name of the argument, used in the error message.
+    value : array_like
+        The value to convert.
+    length : int
+        Expected number of elements.
+    unit : str, optional
+        Unit shown in the error message.
+
+    Raises
+    ------
+    ValueError
+        If ``value`` is not numeric, has the wrong shape, or holds NaN/inf.
+    """
+    vec = numeric_array(name, value, f"{length} numbers{unit_suffix(unit)}")
+    if vec.shape != (length,):
+        raise ValueError(
+            f"{name}: expected a vector of {length} values{unit_suffix(unit)}, got shape {vec.shape}"
+        )
+    if not np.isfinite(vec).all():
+        bad = np.flatnonzero(~np.isfinite(vec)).tolist()
+        raise ValueError(f"{name}: expected finite values, got {vec[bad].tolist()} at index {bad}")
+    return vec
+
+
+def numeric_array(name: str, value: object, expected: str) -> np.ndarray:
+    """``value`` as a float array; ValueError unless it holds real numbers (not bool, complex or text)."""
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        return value.copy()  # results keep their inputs; a caller's buffer must not change them
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: expected {expected}, got {value!r}") from exc
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name}: expected {expected} (real numbers), got {value!r}")
+    return raw.astype(float)
+
+
+def positive_number(name: str, value: object, unit: str = "") -> float:
+    """``value`` as a finite float > 0; ValueError naming ``name`` otherwise."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name}: expected a number{unit_suffix(unit)}, got {value!r}")
+    if not np.isfinite(value) or value <= 0:
+        raise ValueError(f"{name}: expected a finite value > 0{unit_suffix(unit)}, got {value}")
+    return float(value)
+
+
+def positive_integer(name: str, value: object) -> int:
+    """``value`` as an int >= 1; ValueError naming ``name`` otherwise."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def instance(name: str, value: object, kind: type) -> object:
+    """``value`` if it is a ``kind``, else a ValueError naming what was expected."""
+    if not isinstance(value, kind):
+        raise ValueError(f"{name}: expected a {kind.__name__}, got {type(value).__name__}")
+    return value
+
+
+def choice(name: str, value: str, allowed: Sequence[str]) -> str:
+    """Return ``value`` if it is one of ``allowed``, else raise a ValueError naming them."""
+    if value not in allowed:
+        raise ValueError(f"{name}: expected one of {', '.join(map(repr, allowed))}, got {value!r}")
+    return value
+
+
+def unit_suffix(unit: str) -> str:
+    return f" [{unit}]" if unit else ""

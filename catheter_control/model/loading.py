@@ -1,0 +1,97 @@
+"""Reading the catheter from a ROS 2 parameter file, and the embedded default (the paper's Table I).
+
+Kept apart from :mod:`.parameters` because loading checks the design with the
+beam model (a singular compliance matrix, eq. 4), which itself needs the
+parameters: parameters <- beam <- loading, no cycle.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from .beam import BeamConfigurationModel
+from .parameters import PARAMETER_PREFIX, CatheterParameters
+
+
+def load_parameters(path: str | Path) -> CatheterParameters:
+    """Load the catheter from a ROS 2 parameter file (``config/catheter.yaml``).
+
+    The model is read from ``<node or /**>: ros__parameters: catheter:``; the
+    ``/**`` entry is preferred when several nodes carry one.
+
+    Raises
+    ------
+    ValueError
+        When the file cannot be read or parsed, or holds no or an invalid model
+        (including a design whose compliance matrix is singular), with the file
+        name and the offending field in the message.
+    """
+    path = Path(path) if isinstance(path, (str, Path)) else path
+    found = parameter_block(path, PARAMETER_PREFIX)
+    if found is None:
+        raise ValueError(f"{path}: no '/**: ros__parameters: catheter:' block with the catheter model")
+    try:
+        parameters = CatheterParameters.from_ros_parameters(found)
+        BeamConfigurationModel(parameters)  # the design check needs C_m (eq. 4)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return parameters
+
+
+def parameter_block(path: str | Path, prefix: str) -> dict | None:
+    """The ``<node or /**>: ros__parameters: <prefix>:`` mapping of a ROS 2 parameter file, or None.
+
+    The ``/**`` entry is preferred when several nodes carry one.
+
+    Raises
+    ------
+    ValueError
+        When the file cannot be read or parsed, is not a parameter file, or
+        the block is not a mapping (the file name in the message).
+    """
+    if not isinstance(path, (str, Path)):
+        raise ValueError(f"path: expected a parameter file path, got {path!r}")
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read the parameter file: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(document, dict):
+        raise ValueError(f"{path}: expected a ROS 2 parameter file (a mapping of node names), got {type(document).__name__}")
+    for key in ["/**"] + [k for k in document if k != "/**"]:
+        entry = document.get(key)
+        params = entry.get("ros__parameters") if isinstance(entry, dict) else None
+        if isinstance(params, dict) and prefix in params:
+            block = params[prefix]
+            if not isinstance(block, dict):
+                raise ValueError(f"{path}: {key}.ros__parameters.{prefix}: expected a mapping of parameters")
+            return block
+    return None
+
+
+def default_parameters_path() -> Path:
+    """Path of the default catheter (the paper's Table I), installed or in the source tree."""
+    source = Path(__file__).resolve().parents[2] / "config" / "catheter.yaml"
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        try:
+            installed = Path(get_package_share_directory("catheter_control")) / "config" / "catheter.yaml"
+            if installed.is_file():
+                return installed
+        except (PackageNotFoundError, OSError):  # not installed, or no AMENT_PREFIX_PATH
+            pass
+    except ImportError:  # a notebook with only numpy/scipy/osqp
+        pass
+    if source.is_file():
+        return source
+    raise FileNotFoundError("the default catheter config/catheter.yaml is neither installed nor in the source tree")
+
+
+def default_parameters() -> CatheterParameters:
+    """The paper's Table I catheter (``config/catheter.yaml``)."""
+    return load_parameters(default_parameters_path())

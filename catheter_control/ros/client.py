@@ -1,0 +1,588 @@
+"""``CatheterClient``: the suite from a Python script, in the manner of nav2's ``BasicNavigator``.
+
+::
+
+    from catheter_control.ros.client import CatheterClient
+
+    client = CatheterClient()                 # a node in /catheter, on a context of its own
+    client.wait_for_suite()                   # commander and drive up, spool parameters read
+    client.send_goal(q)                       # q: [kappa_x 1/m, kappa_z 1/m, axial_strain] per section
+    client.wait_for_command()
+    if client.wait_until_settled(timeout=15.0):
+        print(client.latest_estimate(), client.measured_configuration())
+    client.close()
+
+The client holds one node and spins it (with ``spin_once``) only while one of
+its ``wait_*``/``spin_*`` methods runs; between calls the latest message of
+every stream is kept. Every topic, type, QoS and service name comes from
+:mod:`catheter_control.ros.interface`. All values are SI (architecture.md §2):
+displacements [m], velocities [m/s], tensions [N], curvatures [1/m].
+
+Errors (a suite that does not come up, a refused parameter, a service that
+does not answer) raise :class:`ClientError`, a ``RuntimeError``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+
+from catheter_control.ros.conversions import configuration_from_message, configuration_message, path_from_message
+from catheter_control.ros.interface import (
+    CONFIGURATION_ESTIMATE,
+    CONFIGURATION_GOAL,
+    CONFIGURATION_MEASURED,
+    DEFAULT_NAMESPACE,
+    ENABLE,
+    ESTOP,
+    PREDICTED_CONFIGURATION,
+    RESET_FAULT,
+    SHAPE_PATH,
+    SLACK,
+    TENDON_COMMAND,
+    TENDON_DRIVE,
+    TENDON_STATES,
+    Service,
+    Topic,
+)
+from catheter_control.sim.spool import SPOOL_SCHEMA, SpoolParameters
+
+#: The commander's node name (its ``method`` parameter is what :meth:`CatheterClient.set_method` sets).
+CONFIGURATION_COMMAND = "configuration_command"
+#: Streams the client keeps the latest message of.
+SUBSCRIBED: tuple[Topic, ...] = (TENDON_COMMAND, PREDICTED_CONFIGURATION, TENDON_STATES, SLACK,
+                                 CONFIGURATION_ESTIMATE, CONFIGURATION_MEASURED, SHAPE_PATH)
+#: Settle test on the spool velocities [m/s]: at rest the encoder dithers by one count per servo
+#: period, which reads as ~2 mm/s of velocity.
+SETTLED_VELOCITY = 5e-3
+
+
+class ClientError(RuntimeError):
+    """The suite did not do what the client asked: not up, refused, no answer in time."""
+
+
+@dataclass(frozen=True)
+class TendonReading:
+    """One JointState of the tendons (``tendon_command``, ``tendon_states`` or ``slack``), in SI.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Tendon names, in the order of the arrays.
+    position : ndarray
+        Displacement [m] (command, encoder or slack delta, by topic).
+    velocity : ndarray
+        Velocity [m/s]; NaN where the message carries none.
+    effort : ndarray
+        Tension [N] (model-predicted, torque sensor or estimated, by topic); NaN where the message carries none.
+    """
+
+    names: tuple[str, ...]
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+@dataclass(frozen=True)
+class ServiceResult:
+    """A ``std_srvs`` service's answer: whether it succeeded and the node's message."""
+
+    success: bool
+    message: str
+
+
+@dataclass(frozen=True)
+class Averages:
+    """Means of what the suite published during an averaging window (:meth:`CatheterClient.average`).
+
+    Attributes
+    ----------
+    positions : ndarray
+        Encoder displacements [m] (``tendon_states``).
+    tensions : ndarray
+        Torque-sensor tensions [N] (``tendon_states``).
+    estimate : ndarray
+        Slack estimator's configuration (``configuration_estimate``), ``[kappa_x, kappa_z, strain]`` per section.
+    slack : ndarray
+        Slack displacements [m] (``slack``).
+    measured_configuration : ndarray or None
+        Vision-measured configuration (``configuration_measured``; NaN where not observable); None without a fit.
+    vision_tip : ndarray or None
+        Last pose of ``shape/path``, the tip the vision system saw [m] in ``catheter_base``; None without a fit.
+    samples : dict
+        Messages averaged per topic name.
+    """
+
+    positions: np.ndarray
+    tensions: np.ndarray
+    estimate: np.ndarray
+    slack: np.ndarray
+    measured_configuration: np.ndarray | None
+    vision_tip: np.ndarray | None
+    samples: dict[str, int]
+
+
+class CatheterClient:
+    """A node in the suite's namespace that sends goals and reads everything the suite publishes.
+
+    Parameters
+    ----------
+    namespace : str
+        Namespace of the suite (the launcher's ``/catheter``).
+    context : rclpy.context.Context, optional
+        Context to create the node in. Default: a private context the client
+        initialises and shuts down itself (no ``rclpy.init`` needed).
+    executor : rclpy.executors.Executor, optional
+        Executor to add the node to and spin. Default: a single-threaded
+        executor of the client's own. Pass one to spin nodes of the same
+        process along with the client (an in-process test).
+    node_name : str
+        Name of the client's node.
+    tendon_names : sequence of str, optional
+        Order of the tendon arrays the client returns. Default: the order of
+        each message (the suite's, i.e. the model's).
+    """
+
+    def __init__(self, namespace: str = DEFAULT_NAMESPACE, context: Context | None = None,
+                 executor: Executor | None = None, node_name: str = "catheter_client",
+                 tendon_names: Sequence[str] | None = None) -> None:
+        self.namespace = "/" + namespace.strip("/") if namespace.strip("/") else "/"
+        self._own_context = context is None
+        if context is None:
+            context = Context()
+            rclpy.init(context=context)
+        self.context = context
+        self.node = rclpy.create_node(node_name, namespace=self.namespace, context=context)
+        self._own_executor = executor is None
+        self.executor = SingleThreadedExecutor(context=context) if executor is None else executor
+        self.executor.add_node(self.node)
+        self.tendon_names = None if tendon_names is None else tuple(tendon_names)
+
+        self._latest: dict[str, Any] = {}
+        self._counts: dict[str, int] = {}
+        for t in SUBSCRIBED:
+            # each with the QoS its publisher offers (predicted_configuration: transient local, so the
+            # current prediction arrives at once)
+            self.node.create_subscription(t.type, t.name, lambda msg, name=t.name: self._store(name, msg), t.qos)
+        self._goal_pub = self.node.create_publisher(CONFIGURATION_GOAL.type, CONFIGURATION_GOAL.name,
+                                                    CONFIGURATION_GOAL.qos)
+        self._services = {s: self.node.create_client(s.type, s.name_from_namespace) for s in (ENABLE, ESTOP, RESET_FAULT)}
+        self._parameter_clients: dict[str, AsyncParameterClient] = {}
+        self._spool: SpoolParameters | None = None
+        # what was seen when the last goal went out: its answer is what comes after
+        self._goal_mark: tuple[int, np.ndarray | None] | None = None
+
+    # ------------------------------------------------------------- spinning
+    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``condition()`` holds or ``timeout`` [s] passes; returns whether it held."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if condition():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return bool(condition())
+
+    def spin_for(self, duration: float) -> None:
+        """Spin for ``duration`` [s], receiving whatever arrives."""
+        self.spin_until(lambda: False, duration)
+
+    def _store(self, topic: str, msg) -> None:
+        self._latest[topic] = msg
+        self._counts[topic] = self._counts.get(topic, 0) + 1
+
+    def count(self, topic: Topic) -> int:
+        """Messages received on ``topic`` since the client started (0 for a topic it does not subscribe)."""
+        return self._counts.get(topic.name, 0)
+
+    def wait_for_messages(self, topic: Topic, n: int = 1, timeout: float = 2.0) -> bool:
+        """Spin until ``n`` more messages of ``topic`` arrived (counted from now), at most ``timeout`` [s]."""
+        start = self.count(topic)
+        return self.spin_until(lambda: self.count(topic) >= start + n, timeout)
+
+    # ------------------------------------------------------------ the suite
+    def wait_for_suite(self, timeout: float = 60.0, subscribers: Iterable[tuple[Topic, int]] | None = None,
+                       match_time: float = 1.0) -> None:
+        """Wait until the suite is up: commander and drive seen, services ready, spool parameters read.
+
+        Parameters
+        ----------
+        timeout : float
+            At most this long [s].
+        subscribers : iterable of (Topic, int), optional
+            Least subscription count per topic (this client's own included).
+            Default: one on ``configuration_goal`` (the commander) and one on
+            ``tendon_command`` (the drive). A caller that records a bag asks
+            for the recorder's too, so nothing of the run misses the bag.
+        match_time : float
+            Spin this long [s] once everything is seen: seen in the graph is
+            not yet matched in DDS, and the first goal must not be lost.
+
+        Raises
+        ------
+        ClientError
+            Naming what was not seen within ``timeout``.
+        """
+        wanted = list(subscribers) if subscribers is not None else [(CONFIGURATION_GOAL, 1), (TENDON_COMMAND, 1)]
+        parameters = [self._parameter_client(TENDON_DRIVE), self._parameter_client(CONFIGURATION_COMMAND)]
+
+        def missing() -> list[str]:
+            out = [f"{n} subscriber(s) of {t.name}" for t, n in wanted if self.node.count_subscribers(t.name) < n]
+            if TENDON_STATES.name not in self._latest:
+                out.append(f"{TENDON_STATES.name} from {TENDON_DRIVE}")
+            out += [f"service {s.name_from_namespace}" for s, c in self._services.items() if not c.service_is_ready()]
+            out += [f"parameter services of {p.remote_node_name}" for p in parameters if not p.services_are_ready()]
+            return out
+
+        if not self.spin_until(lambda: not missing(), timeout):
+            raise ClientError(f"the suite in {self.namespace} did not come up within {timeout} s: no "
+                              f"{', '.join(missing())}")
+        self.spin_for(match_time)
+        self.spool_parameters(refresh=True)
+
+    def _call(self, service: Service, request, timeout: float) -> ServiceResult:
+        client = self._services[service]
+        if not self.spin_until(client.service_is_ready, timeout):
+            raise ClientError(f"service {self.namespace}/{service.name_from_namespace} is not available")
+        future = client.call_async(request)
+        if not self.spin_until(future.done, timeout) or future.result() is None:
+            raise ClientError(f"service {self.namespace}/{service.name_from_namespace} did not answer in {timeout} s")
+        return ServiceResult(bool(future.result().success), future.result().message)
+
+    def enable(self, on: bool = True, timeout: float = 10.0) -> ServiceResult:
+        """Enable (``on``) or disable the drive's motors (``tendon_drive/enable``); the drive's answer."""
+        return self._call(ENABLE, ENABLE.type.Request(data=bool(on)), timeout)
+
+    def estop(self, timeout: float = 10.0) -> ServiceResult:
+        """E-stop the drive: motors off, a fault latched until :meth:`reset_fault` (``tendon_drive/estop``)."""
+        return self._call(ESTOP, ESTOP.type.Request(), timeout)
+
+    def reset_fault(self, timeout: float = 10.0) -> ServiceResult:
+        """Clear the drive's latched fault (``tendon_drive/reset_fault``); refused while a tension is over the limit."""
+        return self._call(RESET_FAULT, RESET_FAULT.type.Request(), timeout)
+
+    # ----------------------------------------------------------- parameters
+    def _parameter_client(self, node: str) -> AsyncParameterClient:
+        if node not in self._parameter_clients:
+            # the standard parameter services of <ns>/<node> (rcl_interfaces/srv/GetParameters, ...)
+            remote = f"{self.namespace.rstrip('/')}/{node}"
+            self._parameter_clients[node] = AsyncParameterClient(self.node, remote)
+        return self._parameter_clients[node]
+
+    def get_parameters(self, node: str, names: Iterable[str], timeout: float = 10.0) -> dict[str, Any]:
+        """Values of the parameters ``names`` of the suite's node ``node`` (None for an undeclared one).
+
+        Raises
+        ------
+        ClientError
+            The node's parameter services did not answer within ``timeout`` [s].
+        """
+        names = list(names)
+        client = self._parameter_client(node)
+        if not self.spin_until(client.services_are_ready, timeout):
+            raise ClientError(f"no parameter services of {client.remote_node_name}")
+        future = client.get_parameters(names)
+        if not self.spin_until(future.done, timeout) or future.result() is None:
+            raise ClientError(f"{client.remote_node_name} did not answer get_parameters in {timeout} s")
+        return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
+
+    def set_parameters(self, node: str, values: Mapping[str, Any], timeout: float = 10.0) -> None:
+        """Set parameters of the suite's node ``node`` (each one on its own, as ``ros2 param set``).
+
+        Raises
+        ------
+        ClientError
+            The node refused one (with its reason) or did not answer within ``timeout`` [s].
+        """
+        client = self._parameter_client(node)
+        if not self.spin_until(client.services_are_ready, timeout):
+            raise ClientError(f"no parameter services of {client.remote_node_name}")
+        future = client.set_parameters([Parameter(n, value=v) for n, v in values.items()])
+        if not self.spin_until(future.done, timeout) or future.result() is None:
+            raise ClientError(f"{client.remote_node_name} did not answer set_parameters in {timeout} s")
+        refused = [f"{n}: {r.reason}" for n, r in zip(values, future.result().results) if not r.successful]
+        if refused:
+            raise ClientError(f"{client.remote_node_name} refused {'; '.join(refused)}")
+        if node == TENDON_DRIVE and self._spool is not None:
+            self._spool = None  # kp, kd are live: read them again when next needed
+
+    def set_method(self, method: str, timeout: float = 10.0) -> None:
+        """The commander's inverse kinematics ``method`` (``weighted_pinv``, ``geometric``, ...); ClientError if refused."""
+        self.set_parameters(CONFIGURATION_COMMAND, {"method": method}, timeout)
+
+    def spool_parameters(self, refresh: bool = False, timeout: float = 10.0) -> SpoolParameters:
+        """The running drive's spool and servo parameters, read from ``tendon_drive``'s parameters.
+
+        Read once and kept; ``refresh`` reads them again (``kp``, ``kd`` are
+        live parameters; :meth:`set_parameters` on the drive forgets them).
+        Parameters the node does not have (``velocity_cutoff``) are the
+        :class:`~catheter_control.sim.spool.SpoolParameters` defaults.
+
+        Raises
+        ------
+        ClientError
+            The drive did not answer, or does not declare the spool parameters
+            (a backend without PD spool servos): pass a tolerance yourself then.
+        """
+        if self._spool is None or refresh:
+            names = [spec.name for spec in SPOOL_SCHEMA]
+            values = self.get_parameters(TENDON_DRIVE, names, timeout)
+            absent = [n for n, v in values.items() if v is None]
+            if absent:
+                raise ClientError(f"{self.namespace.rstrip('/')}/{TENDON_DRIVE} does not declare the spool "
+                                  f"parameters {', '.join(absent)} (a backend without spool servos?)")
+            try:
+                self._spool = SpoolParameters(**values)
+            except (TypeError, ValueError) as exc:
+                raise ClientError(f"{TENDON_DRIVE}'s spool parameters: {exc}") from None
+        return self._spool
+
+    def settle_tolerance(self, tensions: Sequence[float] | np.ndarray | None = None, margin: float = 1.2,
+                         extra_tension: float = 0.0, counts: float = 5.0) -> float:
+        """How far [m] a settled spool may be from its command: the running drive's servo error.
+
+        The PD servo has no integrator: holding tension ``T`` it stays
+        ``r^2 T / kp`` short of its set-point
+        (:meth:`~catheter_control.sim.spool.SpoolParameters.steady_state_error`),
+        plus encoder quantization. The tolerance is that error at
+        ``margin * max(tensions) + extra_tension`` plus ``counts`` encoder counts,
+        with ``r``, ``kp`` and the encoder of the drive that runs
+        (:meth:`spool_parameters`), not of a default spool.
+
+        Parameters
+        ----------
+        tensions : array_like, optional
+            Tendon tensions [N] to hold. Default: the model-predicted tensions
+            of the latest ``tendon_command`` (its ``effort``).
+        margin : float
+            Factor on the largest tension (the plant's tensions differ from the model's).
+        extra_tension : float
+            Tension [N] added to it (a plant the model does not describe, e.g. a rod under gravity).
+        counts : float
+            Encoder counts added for quantization and dither.
+
+        Raises
+        ------
+        ClientError
+            No tensions given and no command with efforts seen yet.
+        """
+        if tensions is None:
+            command = self.latest_command()
+            if command is None or not np.isfinite(command.effort).any():
+                raise ClientError("settle_tolerance: no tendon_command with model tensions seen; pass tensions")
+            tensions = command.effort
+        spool = self.spool_parameters()
+        load = margin * float(np.nanmax(np.asarray(tensions, dtype=float))) + extra_tension
+        return float(spool.steady_state_error(max(load, 0.0))) + counts * spool.count_displacement
+
+    # -------------------------------------------------------------- goals
+    def send_goal(self, configuration: Sequence[float] | np.ndarray, timeout: float = 10.0) -> None:
+        """Publish ``configuration`` on ``configuration_goal`` once the commander subscribes.
+
+        Parameters
+        ----------
+        configuration : array_like, shape (3m,)
+            ``[kappa_x 1/m, kappa_z 1/m, axial_strain]`` per section, proximal to distal.
+        timeout : float
+            Wait at most this long [s] for a subscriber.
+
+        Raises
+        ------
+        ClientError
+            Nobody subscribes ``configuration_goal`` within ``timeout``.
+        """
+        if not self.spin_until(lambda: self._goal_pub.get_subscription_count() > 0, timeout):
+            raise ClientError(f"no subscriber of {self.namespace.rstrip('/')}/{CONFIGURATION_GOAL.name} "
+                              f"within {timeout} s (is configuration_command running?)")
+        previous = self.latest_command()
+        self._goal_mark = (self.count(PREDICTED_CONFIGURATION), None if previous is None else previous.position)
+        self._goal_pub.publish(configuration_message(np.asarray(configuration, dtype=float)))
+
+    def wait_for_command(self, timeout: float = 10.0, fresh_timeout: float = 2.0) -> TendonReading:
+        """Wait for the commander's answer to the last :meth:`send_goal`; returns its ``tendon_command``.
+
+        The answer is a new ``predicted_configuration``, then a command that
+        differs from the one before the goal (the commander re-publishes the
+        current command at its ``command_rate``). A goal whose command equals
+        the previous one waits ``fresh_timeout`` [s] for that, harmlessly.
+
+        Raises
+        ------
+        ClientError
+            No goal sent, or no prediction within ``timeout`` [s] (the goal was refused: see the commander's log).
+        """
+        if self._goal_mark is None:
+            raise ClientError("wait_for_command: no goal sent")
+        before, previous = self._goal_mark
+        if not self.spin_until(lambda: self.count(PREDICTED_CONFIGURATION) > before, timeout):
+            raise ClientError(f"no {PREDICTED_CONFIGURATION.name} for the goal within {timeout} s "
+                              f"(refused? see {CONFIGURATION_COMMAND}'s log)")
+
+        def fresh() -> bool:
+            latest = self.latest_command()
+            return latest is not None and (previous is None or latest.position.shape != previous.shape
+                                           or np.abs(latest.position - previous).max() > 1e-12)
+
+        self.spin_until(fresh, fresh_timeout)
+        command = self.latest_command()
+        if command is None:
+            raise ClientError(f"no {TENDON_COMMAND.name} seen")
+        return command
+
+    def wait_until_settled(self, timeout: float = 15.0, tolerance: float | None = None,
+                           velocity_tolerance: float = SETTLED_VELOCITY) -> bool:
+        """Spin until the spools have settled on the latest command; returns whether they did in time.
+
+        Settled: every encoder displacement within ``tolerance`` of the latest
+        ``tendon_command`` and every spool velocity below ``velocity_tolerance``.
+
+        Parameters
+        ----------
+        timeout : float
+            At most this long [s].
+        tolerance : float, optional
+            Position tolerance [m]. Default: :meth:`settle_tolerance` of the
+            command's model tensions, from the running drive's spool parameters.
+        velocity_tolerance : float
+            Velocity tolerance [m/s].
+        """
+        if tolerance is None:
+            self.spin_until(lambda: self.latest_command() is not None, timeout)
+            tolerance = self.settle_tolerance()
+
+        def settled() -> bool:
+            command = self.latest_command()
+            state = None if command is None else self.tendon_states(command.names)
+            if state is None:
+                return False
+            return bool(np.abs(state.position - command.position).max() <= tolerance
+                        and np.abs(state.velocity).max() < velocity_tolerance)
+
+        return self.spin_until(settled, timeout)
+
+    # ------------------------------------------------------------- readings
+    def _tendons(self, topic: Topic, names: Sequence[str] | None) -> TendonReading | None:
+        msg = self._latest.get(topic.name)
+        if msg is None:
+            return None
+        names = tuple(names or self.tendon_names or msg.name)
+        index = {n: i for i, n in enumerate(msg.name)}
+        missing = [n for n in names if n not in index]
+        if missing:
+            raise ClientError(f"{topic.name}: no tendons {', '.join(missing)} (it has {', '.join(msg.name)})")
+
+        def field(values) -> np.ndarray:
+            return np.array([values[index[n]] if len(values) == len(msg.name) else np.nan for n in names], dtype=float)
+
+        return TendonReading(names, field(msg.position), field(msg.velocity), field(msg.effort))
+
+    def latest_command(self, names: Sequence[str] | None = None) -> TendonReading | None:
+        """The latest ``tendon_command``: displacements [m], model-predicted tensions [N]; None before one."""
+        return self._tendons(TENDON_COMMAND, names)
+
+    def tendon_states(self, names: Sequence[str] | None = None) -> TendonReading | None:
+        """The latest ``tendon_states``: encoder displacements [m], velocities [m/s], tensions [N]; None before one."""
+        return self._tendons(TENDON_STATES, names)
+
+    def slack(self, names: Sequence[str] | None = None) -> TendonReading | None:
+        """The latest ``slack``: slack displacements [m] (eq. 7), estimated tensions [N]; None before one."""
+        return self._tendons(SLACK, names)
+
+    def _configuration(self, topic: Topic) -> np.ndarray | None:
+        msg = self._latest.get(topic.name)
+        return None if msg is None else configuration_from_message(msg, len(msg.data) // 3)
+
+    def latest_estimate(self) -> np.ndarray | None:
+        """The slack estimator's latest configuration (``configuration_estimate``); None before one."""
+        return self._configuration(CONFIGURATION_ESTIMATE)
+
+    def predicted_configuration(self) -> np.ndarray | None:
+        """The configuration the current command produces under the slack-aware model; None before one.
+
+        Transient local: the commander's current prediction arrives as soon as the client matches it.
+        """
+        return self._configuration(PREDICTED_CONFIGURATION)
+
+    def measured_configuration(self) -> np.ndarray | None:
+        """The vision-measured configuration (``configuration_measured``; NaN: not observable); None before one."""
+        msg = self._latest.get(CONFIGURATION_MEASURED.name)
+        return None if msg is None else np.asarray(msg.data, dtype=float)  # NaN is its content: no finite check
+
+    def shape_path(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The latest fitted backbone (``shape/path``): points (N, 3) [m], frames (N, 3, 3); None before one."""
+        msg = self._latest.get(SHAPE_PATH.name)
+        return None if msg is None or len(msg.poses) < 2 else path_from_message(msg, SHAPE_PATH.name)
+
+    def vision_tip(self) -> np.ndarray | None:
+        """The tip the vision system saw [m] in ``catheter_base`` (last pose of ``shape/path``); None before one."""
+        msg = self._latest.get(SHAPE_PATH.name)
+        if msg is None or not msg.poses:
+            return None
+        p = msg.poses[-1].pose.position
+        return np.array([p.x, p.y, p.z])
+
+    def average(self, window: float = 0.3, grace: float = 2.0, names: Sequence[str] | None = None) -> Averages:
+        """Average every stream over the next ``window`` [s].
+
+        A loaded machine can starve a node for a while: the window is
+        extended by up to ``grace`` [s] until ``tendon_states``,
+        ``configuration_estimate`` and ``slack`` each gave a sample. The vision
+        streams are averaged when they come (a cloud may not be fittable).
+
+        Raises
+        ------
+        ClientError
+            Naming the streams that gave no sample.
+        """
+        streams = (TENDON_STATES, CONFIGURATION_ESTIMATE, SLACK, CONFIGURATION_MEASURED, SHAPE_PATH)
+        needed = (TENDON_STATES, CONFIGURATION_ESTIMATE, SLACK)
+        samples: dict[str, list] = {t.name: [] for t in streams}
+        seen = {t.name: self.count(t) for t in streams}
+        readers = {TENDON_STATES.name: lambda: self.tendon_states(names),
+                   CONFIGURATION_ESTIMATE.name: self.latest_estimate, SLACK.name: lambda: self.slack(names),
+                   CONFIGURATION_MEASURED.name: self.measured_configuration, SHAPE_PATH.name: self.vision_tip}
+        end = time.monotonic() + window
+        while time.monotonic() < end or (not all(samples[t.name] for t in needed) and time.monotonic() < end + grace):
+            self.executor.spin_once(timeout_sec=0.01)
+            for t in streams:
+                if self.count(t) > seen[t.name]:
+                    seen[t.name] = self.count(t)
+                    value = readers[t.name]()
+                    if value is not None:
+                        samples[t.name].append(value)
+        missing = [t.name for t in needed if not samples[t.name]]
+        if missing:
+            raise ClientError(f"no {', '.join(missing)} in the averaging window ({window} s + {grace} s)")
+
+        def mean(values: list) -> np.ndarray | None:
+            return np.mean(values, axis=0) if values else None
+
+        states = samples[TENDON_STATES.name]
+        return Averages(
+            positions=mean([s.position for s in states]), tensions=mean([s.effort for s in states]),
+            estimate=mean(samples[CONFIGURATION_ESTIMATE.name]), slack=mean([s.position for s in samples[SLACK.name]]),
+            measured_configuration=mean(samples[CONFIGURATION_MEASURED.name]),
+            vision_tip=mean(samples[SHAPE_PATH.name]), samples={k: len(v) for k, v in samples.items()})
+
+    # ---------------------------------------------------------------- close
+    def close(self) -> None:
+        """Destroy the node; shut down the executor and context if the client made them."""
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        if self._own_executor:
+            self.executor.shutdown()
+        if self._own_context:
+            rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> "CatheterClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,193 @@
+"""Declaring a node's parameters from the schemas their owners carry (:mod:`catheter_control.model.schema`).
+
+Every parameter is declared with a descriptor built from its
+:class:`~catheter_control.model.schema.ParameterSpec`: the description with
+its unit and choices, ``read_only``, and the range as a
+``floating_point_range``/``integer_range``, so that ROS itself refuses a live
+value outside it and ``on_parameters`` callbacks need not check it again. A
+bad value at start becomes one :class:`ParameterError` naming the parameter.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable, Mapping
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from catheter_control.model import (
+    CATHETER_SCHEMA,
+    OPTIONAL_PARAMETERS,
+    PARAMETER_PREFIX,
+    BeamConfigurationModel,
+    CatheterParameters,
+    default_parameters,
+)
+from catheter_control.model.schema import ParameterSpec
+
+_ROS_TYPES = {
+    "bool": Parameter.Type.BOOL,
+    "integer": Parameter.Type.INTEGER,
+    "double": Parameter.Type.DOUBLE,
+    "string": Parameter.Type.STRING,
+    "double_array": Parameter.Type.DOUBLE_ARRAY,
+    "integer_array": Parameter.Type.INTEGER_ARRAY,
+    "string_array": Parameter.Type.STRING_ARRAY,
+}
+
+
+class ParameterError(ValueError):
+    """A parameter given at start-up is missing, of the wrong type or inconsistent."""
+
+
+def parameter_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """The ROS descriptor of ``spec``: description with unit and choices, read-only flag, range."""
+    d = ParameterDescriptor(description=spec.text, read_only=spec.read_only, type=_ROS_TYPES[spec.type].value)
+    if spec.type in ("double", "integer") and (spec.low is not None or spec.high is not None):
+        low = -math.inf if spec.low is None else spec.low
+        high = math.inf if spec.high is None else spec.high
+        if spec.type == "double":
+            d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high))]
+        else:
+            big = (1 << 63) - 1
+            d.integer_range = [IntegerRange(from_value=int(max(low, -big)), to_value=int(min(high, big)), step=1)]
+    if spec.choices:
+        d.additional_constraints = f"one of: {', '.join(spec.choices)}"
+    return d
+
+
+def declare_parameters(node: Node, schema: Iterable[ParameterSpec], defaults: Mapping[str, Any],
+                       prefix: str = "") -> tuple[dict[str, Any], set[str]]:
+    """Declare every parameter of ``schema`` on ``node``; return their values and the names that were given.
+
+    A parameter given on the command line or in a parameter file takes its
+    value from there, the others ``defaults[name]``. The given ones are found
+    through rclpy's public API: each is first declared typed and unset, which
+    only an override initialises, then declared for good with its descriptor.
+
+    Parameters
+    ----------
+    node : Node
+        The node to declare on.
+    schema : iterable of ParameterSpec
+        The parameter set's schema.
+    defaults : mapping
+        Default value per name (every name of ``schema``).
+    prefix : str
+        Prefix of the set (``catheter`` gives ``catheter.section_lengths``); "" for none.
+
+    Returns
+    -------
+    values : dict
+        ``{name (without prefix): value}``; arrays as lists.
+    given : set of str
+        The names (without prefix) whose value came from an override.
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter: wrong type, outside its range, not one of its choices.
+    """
+    values, given = {}, set()
+    for spec in schema:
+        name = f"{prefix}.{spec.name}" if prefix else spec.name
+        try:
+            probe = node.declare_parameter(name, _ROS_TYPES[spec.type])
+            if probe.type_ == Parameter.Type.NOT_SET:
+                value = defaults[spec.name]
+            else:
+                value = probe.value
+                given.add(spec.name)
+            node.undeclare_parameter(name)
+            if spec.type == "double" and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            spec.check(value, prefix)  # choices and ranges, with the parameter's name in the message
+            value = node.declare_parameter(name, value, parameter_descriptor(spec), ignore_override=True).value
+        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+            raise ParameterError(f"{name}: expected {_expected(spec)} ({_first_line(exc)})") from None
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from None
+        values[spec.name] = list(value) if spec.type.endswith("_array") else value
+    return values, given
+
+
+def declare_catheter(node: Node) -> BeamConfigurationModel:
+    """Declare the read-only ``catheter.*`` parameters on ``node`` and build the model from them.
+
+    With no ``catheter.*`` parameter given (no parameter file) the node runs on
+    the embedded default catheter (``config/catheter.yaml``, the paper's Table I).
+    A parameter file that gives some fields must give all of them: a partial
+    catheter would silently mix two designs.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field and what was expected.
+    """
+    values, given = declare_parameters(node, CATHETER_SCHEMA, default_parameters().to_ros_parameters(),
+                                       PARAMETER_PREFIX)
+    if given:
+        missing = [s.name for s in CATHETER_SCHEMA if s.name not in given and s.name not in OPTIONAL_PARAMETERS]
+        if missing:
+            raise ParameterError(
+                f"{PARAMETER_PREFIX}.{missing[0]}: missing from the parameter file; a catheter given in a file "
+                f"needs all of {', '.join(s.name for s in CATHETER_SCHEMA)} ({', '.join(OPTIONAL_PARAMETERS)} "
+                f"optional)")
+    try:
+        return BeamConfigurationModel(CatheterParameters.from_ros_parameters(values))
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+
+
+def declare_rod(node: Node, model: BeamConfigurationModel):
+    """Declare the read-only ``rod.*`` parameters (the Cosserat plant's) on ``node``; defaults where not given.
+
+    Returns
+    -------
+    RodParameters
+
+    Raises
+    ------
+    ParameterError
+        Naming the field and what was expected.
+    """
+    from catheter_control.sim.rod import ROD_PARAMETER_PREFIX, ROD_SCHEMA, RodParameters
+
+    defaults = RodParameters.default(model.parameters).to_ros_parameters()
+    values, _ = declare_parameters(node, ROD_SCHEMA, defaults, ROD_PARAMETER_PREFIX)
+    try:
+        return RodParameters.from_ros_parameters(values, model.parameters)
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
+
+
+def changed_values(parameters: Iterable[Parameter]) -> dict[str, Any]:
+    """``{name: value}`` of a parameter change (arrays as lists), for ``on_parameters`` callbacks."""
+    out = {}
+    for p in parameters:
+        value = p.value
+        out[p.name] = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
+    return out
+
+
+def reject(reason: str) -> SetParametersResult:
+    """A refused parameter change with its reason (nothing of it is applied)."""
+    return SetParametersResult(successful=False, reason=reason)
+
+
+ACCEPT = SetParametersResult(successful=True)
+
+
+def _expected(spec: ParameterSpec) -> str:
+    kind = spec.type.replace("_", " ")
+    unit = f" [{spec.unit}]" if spec.unit else ""
+    if spec.low is not None or spec.high is not None:
+        return f"a {kind} in [{spec.low}, {spec.high}]{unit}"
+    return f"a {kind}{unit}"
+
+
+def _first_line(exc: Exception) -> str:
+    return str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__

@@ -1,0 +1,599 @@
+"""The Cosserat-rod catheter's solver: tension and displacement control (Rucker & Webster, IEEE T-RO 2011).
+
+A static Kirchhoff rod (bending ``K_b``, torsion ``GJ``, extension ``K_a``; no
+shear) per section, tendons routed at their per-section cross-section
+locations and terminating on their sections, tension-only tendons of
+stiffness ``K_t``, an external tip force and moment and gravity on the rod's
+linear density. Frames as architecture.md §2: ``catheter_base`` at the base,
+the backbone's tangent is the body ``y`` axis, ``kappa_x``/``kappa_z`` are the
+body curvatures about ``x``/``z``; the paper's linear model is this rod's
+small-deflection limit (same ``D``, ``K_m``, ``L_t K_t^-1`` of eqs. 4 and 10).
+
+Numerics (chosen for the 20 ms cold / 3 ms warm budget): the rod is
+integrated in its *total* wrench (rod plus tendons distal of the cut, see
+:mod:`.kernel`), so a tendon's termination needs no jump condition and,
+without tip force and gravity, the total moment is constant and one
+integration from the base solves tension control. Under a tip force or
+gravity the unknown is the tip pose (position and rotation, 6 values) and the
+rod is integrated from the tip, where its wrench is known, to the base, whose
+pose must come out as ``catheter_base``: shooting from the base on its moment
+is ill-conditioned here, because a long stiff shaft carries soft distal
+sections whose curvature is the small difference of two large moments.
+Displacement control adds the taut tendons' tensions to the unknowns and the
+tendon length balance (eq. 7: path shortening plus tendon stretch equals the
+spool's displacement) to the residuals, with an active set for slack.
+Newton steps (forward-difference Jacobian, Broyden's update on a warm start's
+Jacobian, MINPACK's dogleg where the line search stalls); a cold solve under
+loads starts from the rod under its tendons alone and steps the loads up
+(secant predictor; a step is halved if the tip turns by more than 30 deg or the
+corrector strays from the prediction, so the branch followed is the one of the
+rod at rest; under displacement control every tendon's complementarity is a
+Fischer-Burmeister equation there, so tendons may go slack along the way).
+The kernel is fixed-step RK4 compiled with numba. A solve that does not reach
+its tolerance is reported ``converged=False``, never as an answer.
+
+The rod's own parameters (``GJ``, density, steps) are :mod:`.parameters`'; the
+rod as the simulated drive's plant is :mod:`.plant`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize
+
+from ...model import BeamConfigurationModel, CatheterParameters, SlackSolver
+from ...model.checks import as_vector, instance
+from . import kernel
+from .parameters import RodParameters
+
+#: Scale of the base pose's error in the shooting residual [N/m] (and [N/rad] per metre of rod): an error
+#: of 1e-13 m at the solver's 1e-9 N.
+POSE_STIFFNESS = 1e4
+#: The residual's mode with every tendon's complementarity (load steps under displacement control).
+COMPLEMENTARITY = "complementarity"
+#: Largest turn of the tip in one continuation step [rad] (see :meth:`CosseratRod._continuation`).
+MAX_TURN_PER_STEP = math.radians(30.0)
+
+
+@dataclass(frozen=True)
+class RodSolution:
+    """A static equilibrium of the rod (SI, ``catheter_base``).
+
+    Attributes
+    ----------
+    converged : bool
+        True when the boundary conditions (tip wrench) and, under displacement
+        control, the tendon length balance and complementarity hold to the tolerance.
+    status : str
+        What happened (``"solved"``, ``"solved in K load steps"`` (continuation from rest), or why not).
+    tensions : ndarray, shape (n,)
+        Tendon tensions [N] (>= 0).
+    slack : ndarray, shape (n,)
+        Slack ``delta >= 0`` [m] (eq. 7): how much longer the tendon is than its path; 0 if taut.
+        Zero under tension control.
+    arc_length : ndarray, shape (K,)
+        Undeformed arc length of every node [m].
+    positions : ndarray, shape (K, 3)
+        Backbone [m].
+    rotations : ndarray, shape (K, 3, 3)
+        Body frames (columns x, y = tangent, z).
+    curvature : ndarray, shape (K, 3)
+        Body curvature ``u`` [1/m] (x, torsion about y, z).
+    stretch : ndarray, shape (K,)
+        ``|p'|``: 1 + axial extension.
+    configuration : ndarray, shape (3m,)
+        The constant-curvature equivalent per section: the mean body curvatures
+        ``kappa_x``, ``kappa_z`` per unit deformed length [1/m] and the axial strain
+        ``1 - arc length / l0`` (positive = compression), so that
+        :func:`catheter_control.model.backbone` draws arcs of the same turning and length.
+    path_lengths : ndarray, shape (n,)
+        Length of every tendon's path along the rod, base to termination [m].
+    residual : float
+        Largest scaled residual (tip wrench in N at the tendons' moment arm, length balance in N).
+    iterations : int
+        Integrations of the rod the solve took.
+    solve_time_s : float
+        Wall-clock time of the solve [s].
+    base_moment : ndarray, shape (3,)
+        Total moment at the base [N m] (the shooting unknown; a warm start).
+    tension_stiffness : ndarray, shape (n, n) or None
+        ``d tau / d y`` at this solution (displacement control) [N/m]: the plant's tangent.
+    jacobian : ndarray or None
+        The solver's last Jacobian (tip pose and taut tensions): a warm start's first one.
+    """
+
+    converged: bool
+    status: str
+    tensions: np.ndarray
+    slack: np.ndarray
+    arc_length: np.ndarray
+    positions: np.ndarray
+    rotations: np.ndarray
+    curvature: np.ndarray
+    stretch: np.ndarray
+    configuration: np.ndarray
+    path_lengths: np.ndarray
+    residual: float
+    iterations: int
+    solve_time_s: float
+    base_moment: np.ndarray
+    tension_stiffness: np.ndarray | None = field(default=None)
+    jacobian: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def tip_position(self) -> np.ndarray:
+        """Tip position [m]."""
+        return self.positions[-1]
+
+    @property
+    def tip_rotation(self) -> np.ndarray:
+        """Tip frame (3x3, columns x, y = tangent, z)."""
+        return self.rotations[-1]
+
+
+def _vector(name: str, value: object, size: int, unit: str) -> np.ndarray:
+    """An optional load: zeros when not given, else a finite vector of ``size`` values (:func:`as_vector`)."""
+    return np.zeros(size) if value is None else as_vector(name, value, size, unit=unit)
+
+
+class CosseratRod:
+    """The catheter as a Cosserat rod: tension control and displacement control.
+
+    Parameters
+    ----------
+    catheter : CatheterParameters
+        Sections, tendons (per-section locations, termination, ``K_t``).
+    rod : RodParameters, optional
+        Torsion, density, steps (defaults: :meth:`RodParameters.default`).
+    tolerance : float
+        Convergence tolerance of the scaled residuals [N] per N of the largest
+        force in play (base pose error times 1e4 N/m, tendon length balance
+        times the tendon's stiffness).
+    max_iterations : int
+        Newton iterations per load step.
+    """
+
+    def __init__(self, catheter: CatheterParameters, rod: RodParameters | None = None, *,
+                 tolerance: float = 1e-9, max_iterations: int = 30) -> None:
+        self.catheter = instance("catheter", catheter, CatheterParameters)
+        self.rod = RodParameters.default(catheter) if rod is None else instance("rod", rod, RodParameters)
+        m, n = catheter.n_sections, catheter.n_tendons
+        if len(self.rod.torsional_stiffness) != m:
+            raise ValueError(f"rod: expected parameters for {m} sections, got {len(self.rod.torsional_stiffness)}")
+        self.model = BeamConfigurationModel(catheter)
+        self.tendon_names = catheter.tendon_names
+        self.n_sections, self.n_tendons = m, n
+        self._lengths = np.array([s.length for s in catheter.sections])
+        self._kb = np.array([s.bending_stiffness for s in catheter.sections])
+        self._ka = np.array([s.axial_stiffness for s in catheter.sections])
+        self._kt = self.rod.torsional_stiffness.copy()
+        self._rho = self.rod.linear_density.copy()
+        self._steps = self.rod.steps_per_section.copy()
+        self._locations = np.zeros((n, m, 2))
+        for j, t in enumerate(catheter.tendons):
+            for i in range(t.section + 1):
+                self._locations[j, i] = t.location[i]
+        self._terminations = np.array([t.section for t in catheter.tendons], dtype=np.int64)
+        ends = np.cumsum(self._lengths)
+        stiffness = np.array([t.stiffness for t in catheter.tendons], dtype=float)
+        #: Undeformed tendon path lengths (base to termination) [m] and tendon compliances ``L_t / K_t`` [m/N]:
+        #: displacement ``y = rest - path + compliance * tau`` for a taut tendon (eq. 7).
+        self.rest_path_lengths = ends[self._terminations]
+        self.tendon_compliance = np.where(np.isinf(stiffness), 0.0, self.rest_path_lengths / stiffness)
+        # length balance -> force scale: the linear model's diagonal tendon stiffness [N/m]
+        self._length_scale = 1.0 / np.diag(self.model.compliance_matrix)
+        self.tolerance = float(tolerance)
+        self._tol = self.tolerance  # of the solve at hand: relative to its largest force (see _scale_tolerance)
+        self.max_iterations = int(max_iterations)
+        self._slack_solver = SlackSolver(self.model)
+        self._nodes = 1 + int(self._steps.sum())
+        self._arc = np.concatenate([[0.0]] + [
+            np.cumsum(np.full(k, l / k)) + s0 for k, l, s0 in zip(self._steps, self._lengths, ends - self._lengths)])
+        self._total_length = float(self._lengths.sum())
+        self._tip_frame = np.eye(3)  # reference of the tip rotation unknown (the shooting's)
+        self._last_tip = np.zeros(18 + n)
+        self.integrations = 0
+        # compile (or load the cache) now rather than in the first servo step
+        self._integrate(np.zeros(3), np.zeros(3), np.zeros(n), np.zeros(3))
+        self._integrate_back(np.array([0.0, self._total_length, 0.0, 0.0, 0.0, 0.0]), np.zeros(n), np.zeros(3),
+                             np.zeros(3), np.zeros(3))
+
+    # ------------------------------------------------------------------ kernel
+    def _integrate(self, m0, n0, tau, gravity, record=False):
+        self.integrations += 1
+        trace = np.empty((self._nodes if record else 1, 18 + self.n_tendons))
+        curv = np.empty((self._nodes if record else 1, 6))
+        first = np.empty((self.n_sections, 6))
+        tip = kernel.integrate(np.asarray(m0, float), np.asarray(n0, float), np.asarray(tau, float),
+                                    np.asarray(gravity, float), self._lengths, self._kb, self._kt, self._ka,
+                                    self._rho, self._steps, self._locations, self._terminations, record, trace, curv,
+                                    first)
+        self._last_tip = tip
+        return (tip, trace, curv, first) if record else tip
+
+    def _integrate_back(self, pose, tau, f, mt, gravity, record=False):
+        """From the tip pose ``[p (3), rotation vector (3) applied to the reference tip frame]`` to the base."""
+        self.integrations += 1
+        n = self.n_tendons
+        state = np.zeros(18 + n)
+        state[0:3] = pose[0:3]
+        state[3:12] = (kernel.rotation(np.asarray(pose[3:6], float)) @ self._tip_frame).ravel()
+        state[12:15] = f
+        state[15:18] = mt
+        self._last_tip = state
+        trace = np.empty((self._nodes if record else 1, 18 + n))
+        curv = np.empty((self._nodes if record else 1, 6))
+        first = np.empty((self.n_sections, 6))
+        base = kernel.integrate_from_tip(state, np.asarray(tau, float), np.asarray(gravity, float), self._lengths,
+                                              self._kb, self._kt, self._ka, self._rho, self._steps, self._locations,
+                                              self._terminations, record, trace, curv, first)
+        return (base, trace, curv, first) if record else base
+
+    @staticmethod
+    def check_loads(tip_force: object = None, tip_moment: object = None,
+                    gravity: object = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The external loads as the solves take them: checked, zeros where not given.
+
+        Parameters
+        ----------
+        tip_force, tip_moment : array_like, shape (3,), optional
+            Force [N] and moment [N m] at the tip (``catheter_base`` frame).
+        gravity : array_like, shape (3,), optional
+            Gravitational acceleration [m/s^2] (``catheter_base`` frame).
+
+        Returns
+        -------
+        tip_force, tip_moment, gravity : ndarray, shape (3,)
+
+        Raises
+        ------
+        ValueError
+            Naming the load, when it is not 3 finite numbers.
+        """
+        f = _vector("tip_force", tip_force, 3, "N")
+        mt = _vector("tip_moment", tip_moment, 3, "N m")
+        g = _vector("gravity", gravity, 3, "m/s^2")
+        return f, mt, g
+
+    def _scale_tolerance(self, f, g, tau) -> None:
+        """The residual tolerance of this solve: ``tolerance`` N per N of the largest force in play
+        (tip force, weight, tension), so that heavy loads are solved to the same relative precision."""
+        weight = float(self._rho @ self._lengths) * float(np.linalg.norm(g))
+        self._tol = self.tolerance * max(1.0, float(np.linalg.norm(f)) + weight + float(np.max(tau, initial=0.0)))
+
+    def _loaded(self, f, mt, g) -> bool:
+        """External loads that make the total wrench vary along the rod (then the tip pose is shot for);
+        a tip moment alone is the same total moment everywhere: no shooting."""
+        return bool(np.any(f != 0) or (np.any(g != 0) and np.any(self._rho > 0)))
+
+    # ----------------------------------------------------------- the residuals
+    # Unknowns x: under external loads the tip pose (6: position [m], rotation vector [rad] on the
+    # reference tip frame), then the taut tendons' tensions [N] (displacement control). Residuals in N:
+    # the base pose's error (position x POSE_STIFFNESS, rotation x POSE_STIFFNESS x length), then the
+    # taut tendons' length balance (eq. 7) x their linear stiffness.
+    def _residual(self, x, active, y, tau_fixed, f, mt, g, loaded):
+        n = self.n_tendons
+        k = 6 if loaded else 0
+        smooth = isinstance(active, str)  # COMPLEMENTARITY: every tension unknown, Fischer-Burmeister rows
+        if active is None:
+            tau = tau_fixed
+        elif smooth:
+            tau = x[k:].copy()
+        else:
+            tau = np.zeros(n)
+            tau[active] = x[k:]
+        parts = []
+        if loaded:
+            base = self._integrate_back(x[:6], tau, f, mt, g)
+            R = base[3:12].reshape(3, 3)
+            # the base frame's rotation vector (log map): zero only for the identity, not for a half turn
+            w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+            sin = math.sqrt(float(w @ w))
+            angle = math.atan2(sin, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
+            turn = w * (angle / sin) if sin > 1e-12 else (w if angle < 1.0 else np.full(3, math.pi))
+            parts += [base[0:3] * POSE_STIFFNESS, turn * POSE_STIFFNESS * self._total_length]
+            paths = -base[18:]
+        else:
+            paths = self._integrate(mt, f, tau, g)[18:]
+        gap = None
+        if active is not None:
+            gap = self.rest_path_lengths - paths + self.tendon_compliance * tau - y  # = slack (eq. 7); 0 when taut
+            if smooth:  # tau >= 0, slack >= 0, tau slack = 0 as one smooth-enough equation per tendon
+                b = gap * self._length_scale
+                parts.append(tau + b - np.sqrt(tau * tau + b * b))
+            else:
+                parts.append(gap[active] * self._length_scale[active])
+        return (np.concatenate(parts) if parts else np.zeros(0)), tau, gap
+
+    def _jacobian(self, x, r, args):
+        """Forward differences of the residual ``r`` at ``x``."""
+        jac = np.empty((r.size, x.size))
+        loaded = args[-1]
+        for c in range(x.size):
+            typical = 1e-2 if (loaded and c < 6) else 1.0  # [m] or [rad] of the tip pose, [N] of a tension
+            h = 1e-7 * max(abs(x[c]), typical)
+            xp = x.copy()
+            xp[c] += h
+            jac[:, c] = (self._residual(xp, *args)[0] - r) / h
+        return jac
+
+    def _newton(self, x, *args, jac=None):
+        """Newton with a forward-difference Jacobian, or ``jac`` (a nearby solution's) kept up to date by
+        Broyden's update while it halves the residual; line search on a fresh one; MINPACK's dogleg where
+        that stalls. ``args = (active, y, tau_fixed, f, mt, g, loaded)``; returns (x, norm, jacobian, ok).
+        """
+        r = self._residual(x, *args)[0]
+        norm = float(np.abs(r).max()) if r.size else 0.0
+        fresh = False
+        for _ in range(self.max_iterations):
+            if norm <= self._tol:
+                return x, norm, jac, True
+            if jac is None:
+                jac, fresh = self._jacobian(x, r, args), True
+            try:
+                step = np.linalg.solve(jac, -r)
+            except np.linalg.LinAlgError:
+                if fresh:
+                    break
+                jac = None
+                continue
+            t = 1.0
+            while t > 1e-3:
+                trial = x + t * step
+                rt = self._residual(trial, *args)[0]
+                nt = float(np.abs(rt).max()) if rt.size else 0.0
+                if np.isfinite(nt) and (nt < 0.5 * norm or (fresh and nt < norm)):
+                    dx = trial - x
+                    jac = jac + np.outer((rt - r) - jac @ dx, dx) / float(dx @ dx)  # Broyden
+                    x, r, norm, fresh = trial, rt, nt, False
+                    break
+                if not fresh:  # a reused Jacobian that does not halve the residual: take a fresh one
+                    break
+                t *= 0.5
+            else:
+                break  # a fresh Jacobian and no descent: stalled
+            if t > 1e-3 and norm != nt:  # the reused Jacobian failed
+                jac = None
+        if norm <= self._tol:
+            return x, norm, jac, True
+        return self._dogleg(x, args)
+
+    def _step(self, z, *args, jac=None):
+        """One continuation step's Newton: (x, norm, ok, jacobian)."""
+        x, norm, jac, ok = self._newton(z, *args, jac=jac)
+        return x, norm, ok, jac
+
+    def _dogleg(self, x, args):
+        """MINPACK's hybrid (Powell dogleg) trust region where line-search Newton stalls; checked here."""
+        def residual(z):
+            return self._residual(z, *args)[0]
+
+        found = scipy.optimize.root(residual, x, method="hybr", options={"xtol": 1e-14, "maxfev": 40 * (x.size + 1)})
+        r = residual(found.x)  # also leaves the answer's integration as the last one
+        norm = float(np.abs(r).max()) if r.size else 0.0
+        return found.x, norm, None, bool(np.isfinite(norm) and norm <= self._tol)
+
+    def _load_number(self, f, g) -> float:
+        """``max_i (|F| d_i^2 + |rho g| d_i^3 / 2) / K_b,i`` (``d_i``: section i's start to the tip): ~ the bend
+        [rad] the external loads alone give; the continuation's first step is its inverse."""
+        ends = np.cumsum(self._lengths)
+        d = ends[-1] - (ends - self._lengths)
+        weight = float(np.max(self._rho) * np.linalg.norm(g))
+        return float(np.max((np.linalg.norm(f) * d**2 + 0.5 * weight * d**3) / self._kb))
+
+    def _continuation(self, solve, x, first_step=1.0):
+        """External loads stepped from none to full; (x, residual, ok, steps).
+
+        The unloaded rod is solved directly (tendons alone need no shooting);
+        each step starts from the secant predictor of the last two and is
+        taken if Newton converges, the tip turns by at most
+        ``MAX_TURN_PER_STEP`` and the corrector moved less than 30 % of the
+        step from the prediction: a step that jumps further may have landed on
+        another equilibrium branch (a looped one), so it is halved, and the
+        solution followed is the one connected to the unloaded rod.
+        """
+        lam, step, norm, steps = 0.0, first_step, math.inf, 0
+        tangent = self._tip_frame[:, 1].copy()
+        slope, jac = None, None
+        while lam < 1.0:
+            target = min(1.0, lam + step)
+            guess = x if slope is None else x + slope * (target - lam)
+            trial, norm, ok, trial_jac = solve(target, guess.copy(), jac)
+            if ok:
+                turned = self._last_tip[3:12].reshape(3, 3)[:, 1]
+                ok = float(np.clip(turned @ tangent, -1.0, 1.0)) >= math.cos(MAX_TURN_PER_STEP)
+                if slope is not None:
+                    ok = ok and np.abs(trial - guess).max() <= 0.3 * np.abs(trial - x).max() + 1e-12
+            if ok:
+                slope = (trial - x) / (target - lam)
+                lam, x, tangent, steps, jac = target, trial, turned, steps + 1, trial_jac
+                step = min(2 * step, 0.5)
+            else:
+                step *= 0.5
+                if step < 1.0 / 1024:
+                    return x, norm, False, steps
+        return x, norm, True, steps
+
+    def _unloaded_tip(self, tau):
+        """Tip pose of the rod under the tendons alone (exact: one integration): the start of the shooting."""
+        tip = self._integrate(np.zeros(3), np.zeros(3), tau, np.zeros(3))
+        self._tip_frame = tip[3:12].reshape(3, 3).copy()
+        return np.concatenate([tip[0:3], np.zeros(3)])
+
+    # ------------------------------------------------------------- public API
+    def solve_tensions(self, tensions: object, *, tip_force: object = None, tip_moment: object = None,
+                       gravity: object = None, initial_guess: RodSolution | None = None) -> RodSolution:
+        """Tension control: the rod's shape for tendon tensions ``tau`` [N] (>= 0) and external loads.
+
+        Parameters
+        ----------
+        tensions : array_like, shape (n,)
+            Tendon tensions [N].
+        tip_force, tip_moment : array_like, shape (3,), optional
+            External force [N] and moment [N m] at the tip (``catheter_base`` frame).
+        gravity : array_like, shape (3,), optional
+            Gravitational acceleration [m/s^2] (``catheter_base`` frame), acting on the linear density.
+        initial_guess : RodSolution, optional
+            A nearby solution (warm start of the shooting).
+        """
+        start = time.perf_counter()
+        counted = self.integrations
+        tau = np.asarray(self.model.check_tensions(tensions), dtype=float)
+        f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
+        self._scale_tolerance(f, g, tau)
+        if not self._loaded(f, mt, g):  # the total wrench is zero: one integration is the solution
+            return self._solution(True, "solved", None, tau, g, np.zeros(self.n_tendons), 0.0, None, start, counted,
+                                  (f, mt))
+        ok, status, x, norm, jac = False, "solved", None, math.inf, None
+        if initial_guess is not None:  # warm: Newton from the nearby solution's tip pose
+            self._tip_frame = initial_guess.tip_rotation.copy()
+            reuse = initial_guess.jacobian
+            reuse = reuse if reuse is not None and reuse.shape == (6, 6) else None
+            x, norm, jac, ok = self._newton(np.concatenate([initial_guess.tip_position, np.zeros(3)]),
+                                            None, None, tau, f, mt, g, True, jac=reuse)
+        if not ok:  # cold (or the warm start failed): from the rod under its tendons alone, loads stepped up
+            x, norm, ok, steps = self._continuation(
+                lambda lam, z, j: self._step(z, None, None, tau, lam * f, lam * mt, lam * g, True, jac=j),
+                self._unloaded_tip(tau), min(1.0, 1.0 / self._load_number(f, g)))
+            status = (f"solved in {steps} load steps" if steps > 1 else "solved") if ok else \
+                f"did not converge (residual {norm:.3g} N)"
+        return self._solution(ok, status, x, tau, g, np.zeros(self.n_tendons), norm, None, start, counted, (f, mt),
+                              jac)
+
+    def solve_displacements(self, displacements: object, *, tip_force: object = None, tip_moment: object = None,
+                            gravity: object = None, initial_guess: RodSolution | None = None) -> RodSolution:
+        """Displacement control: tensions, slack and shape for spool displacements ``y`` [m] (pulled = positive).
+
+        Tendons are tension-only: a tendon whose path needs less than the spool
+        gives goes slack (eq. 7), ``tau_j >= 0``, ``delta_j >= 0``, ``tau_j delta_j = 0``.
+        """
+        start = time.perf_counter()
+        counted = self.integrations
+        y = np.asarray(self.model.check_displacements(displacements), dtype=float)
+        f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
+        loaded = self._loaded(f, mt, g)
+        n = self.n_tendons
+        pose = None
+        if initial_guess is not None:
+            tau0 = np.asarray(initial_guess.tensions, dtype=float).copy()
+            if loaded:
+                self._tip_frame = initial_guess.tip_rotation.copy()
+                pose = np.concatenate([initial_guess.tip_position, np.zeros(3)])
+        else:
+            linear = self._slack_solver.solve(y)
+            tau0 = linear.tensions.copy() if linear.converged else np.zeros(n)
+        if (tau0 < 0).any():
+            raise ValueError(f"initial_guess: tensions must be >= 0 [N], got {tau0.tolist()}")
+        self._scale_tolerance(f, g, tau0)
+        how, steps = "solved", 0
+        if loaded and pose is None:  # cold under loads: from the unloaded rod, the loads in steps
+            pose, tau0, ok, steps = self._continue_displacements(y, tau0, f, mt, g)
+            how = f"solved in {steps} load steps" if steps > 1 else "solved"
+        active = tau0 > self.tolerance
+        ok, norm, jac, status, x = False, math.inf, None, "active set did not settle", None
+        reuse = initial_guess.jacobian if initial_guess is not None else None
+        for attempt in range(2 * n + 2):  # active-set passes: each flips the most violated tendon
+            x0 = np.concatenate([pose if loaded else np.zeros(0), tau0[active]])
+            if reuse is not None and reuse.shape != (x0.size, x0.size):
+                reuse = None
+            x, norm, jac, ok = self._newton(x0, active, y, None, f, mt, g, loaded, jac=reuse)
+            reuse = None
+            if not ok and loaded and attempt == 0 and steps == 0:  # a warm start that failed: load steps
+                pose, tau0, ok, steps = self._continue_displacements(y, self._slack_solver.solve(y).tensions,
+                                                                     f, mt, g)
+                how = f"solved in {steps} load steps"
+                active = tau0 > self.tolerance
+                if ok:
+                    x0 = np.concatenate([pose, tau0[active]])
+                    x, norm, jac, ok = self._newton(x0, active, y, None, f, mt, g, loaded)
+            if not ok:
+                status = f"did not converge (residual {norm:.3g} N)"
+                break
+            _, tau, gap = self._residual(x, active, y, None, f, mt, g, loaded)
+            pushing = active & (tau < -self.tolerance)
+            stretched = ~active & (gap * self._length_scale < -self.tolerance)
+            if not (pushing.any() or stretched.any()):
+                status = how
+                break
+            score = np.where(pushing, -tau, 0.0) + np.where(stretched, -gap * self._length_scale, 0.0)
+            j = int(np.argmax(score))
+            active = active.copy()
+            active[j] = not active[j]
+            tau0 = np.where(active, np.maximum(tau, 0.0), 0.0)
+            if active[j]:
+                tau0[j] = -gap[j] * self._length_scale[j]  # the linear estimate of the tension it takes
+            if loaded:
+                pose = x[:6]
+            ok = False
+        args = (active, y, None, f, mt, g, loaded)
+        r, tau, gap = self._residual(x, *args)
+        tau = np.where(active, np.maximum(tau, 0.0), 0.0)
+        slack = np.where(active, 0.0, np.maximum(gap, 0.0))
+        if ok and jac is None and x.size:  # converged at the first guess: the tangent still needs a Jacobian
+            jac = self._jacobian(x, r, args)
+            self._residual(x, *args)  # the answer's integration last again
+        stiffness = self._tension_stiffness(jac, active, loaded) if ok else None
+        return self._solution(ok, status, x[:6] if loaded else None, tau, g, slack, norm, stiffness, start, counted,
+                              (f, mt), jac)
+
+    def _continue_displacements(self, y, tau0, f, mt, g):
+        """The external loads stepped up from none, every tendon's complementarity in the residual
+        (Fischer-Burmeister: the slack set may change along the way); (tip pose, tensions, ok, steps)."""
+        start = np.concatenate([self._unloaded_tip(np.maximum(tau0, 0.0)), tau0])
+        x, norm, ok, steps = self._continuation(
+            lambda lam, z, j: self._step(z, COMPLEMENTARITY, y, None, lam * f, lam * mt, lam * g, True, jac=j), start,
+            min(1.0, 1.0 / self._load_number(f, g)))
+        return x[:6], np.maximum(x[6:], 0.0), ok, steps
+
+    def _tension_stiffness(self, jac, active, loaded) -> np.ndarray:
+        """``d tau / d y`` from the converged Jacobian: the residual's ``y``-derivative is ``-scale`` on the taut rows."""
+        n = self.n_tendons
+        out = np.zeros((n, n))
+        if jac is None or not active.any():
+            return out
+        k = 6 if loaded else 0
+        idx = np.flatnonzero(active)
+        rhs = np.zeros((jac.shape[0], idx.size))
+        for c, j in enumerate(idx):
+            rhs[k + c, c] = self._length_scale[j]
+        dx = np.linalg.solve(jac, rhs)  # d x / d y_active
+        out[np.ix_(idx, idx)] = dx[k:, :]
+        return out
+
+    def _solution(self, ok, status, pose, tau, g, slack, norm, stiffness, start, counted, wrench,
+                  jacobian=None) -> RodSolution:
+        f, mt = wrench
+        if pose is None:  # unloaded: from the base, total wrench (f = 0, mt) everywhere
+            tip, trace, curv, first = self._integrate(mt, f, tau, g, record=True)
+            paths = tip[18:].copy()
+        else:
+            base, trace, curv, first = self._integrate_back(pose, tau, f, mt, g, record=True)
+            paths = -base[18:]
+        positions = trace[:, 0:3].copy()
+        rotations = trace[:, 3:12].reshape(-1, 3, 3).copy()
+        u = curv[:, 0:3].copy()
+        stretch = curv[:, 3:6].copy()[:, 1]
+        q = np.zeros(3 * self.n_sections)
+        node = 0
+        for i, k in enumerate(self._steps):
+            ui = u[node: node + k + 1].copy()
+            vi = stretch[node: node + k + 1].copy()
+            ui[0], vi[0] = first[i, 0:3], first[i, 4]  # its own side of the boundary
+            w = np.full(k + 1, 1.0 / k)
+            w[0] = w[-1] = 0.5 / k  # trapezoid over the section's nodes
+            grown = float(w @ vi)  # deformed / undeformed length
+            # per unit *deformed* length, as the suite's backbone draws an arc of length l0 (1 - strain)
+            q[3 * i] = float(w @ ui[:, 0]) / grown
+            q[3 * i + 1] = float(w @ ui[:, 2]) / grown
+            q[3 * i + 2] = 1.0 - grown
+            node += k
+        return RodSolution(
+            converged=bool(ok), status=status, tensions=tau, slack=slack, arc_length=self._arc.copy(),
+            positions=positions, rotations=rotations, curvature=u, stretch=stretch, configuration=q,
+            path_lengths=paths, residual=float(norm), iterations=self.integrations - counted,
+            solve_time_s=time.perf_counter() - start, base_moment=trace[0, 15:18].copy(),
+            tension_stiffness=stiffness, jacobian=jacobian)

@@ -1,0 +1,78 @@
+"""Defects of the node suite found in review (issue 8), each pinned by a test that failed before its fix."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from catheter_control.nodes.configuration_command import ConfigurationCommand
+from catheter_control.nodes.tendon_drive import TendonDrive
+from catheter_control.ros.conversions import configuration_message
+from catheter_control.ros.interface import (
+    CONFIGURATION_GOAL,
+    LATCHED_QOS,
+    PREDICTED_CONFIGURATION,
+    SENSOR_STREAM_QOS,
+    TENDON_COMMAND,
+    TENDON_STATES,
+)
+
+from ros_helpers import RosHarness
+
+
+@pytest.fixture
+def harness():
+    h = RosHarness()
+    yield h
+    h.close()
+
+
+def test_a_refused_tendon_command_is_reported_under_its_own_topic(harness):
+    node = harness.add(TendonDrive(context=harness.context))
+    probe = harness.node("probe")
+    pub = probe.create_publisher(JointState, TENDON_COMMAND.name, TENDON_COMMAND.qos)
+    assert harness.spin_until(lambda: pub.get_subscription_count() > 0)
+    pub.publish(JointState(name=["tendon_0"], position=[0.001]))
+    assert harness.spin_until(lambda: node.rejected == 1)
+    # was "tendon_command refused: tendon_states: missing tendons ..."
+    assert node.diagnostics.message.startswith("tendon_command refused: tendon_command: missing tendons")
+    assert "tendon_states" not in node.diagnostics.message
+
+
+def test_the_achieved_publish_rate_is_messages_over_time(harness):
+    """Was a smoothed mean of 1/dt, which overstates the rate when ticks come late (288-333 Hz for 240-247 Hz)."""
+    node = harness.add(TendonDrive(context=harness.context))
+    probe = harness.node("probe")
+    stamps: list[float] = []
+    probe.create_subscription(JointState, TENDON_STATES.name, lambda _: stamps.append(time.monotonic()),
+                              SENSOR_STREAM_QOS)
+    harness.spin_for(3.5)
+    assert node.achieved_rate > 0
+    window = [t for t in stamps if t >= stamps[-1] - 2.0]
+    received = (len(window) - 1) / (window[-1] - window[0])
+    # the node counts its ticks, the probe the messages it got on the same executor: the same stream
+    assert node.achieved_rate == pytest.approx(received, rel=0.1)
+    assert float(node.diagnostics.values["publish_rate_achieved_hz"]) == pytest.approx(node.achieved_rate, rel=1e-5)
+
+
+def test_a_late_subscriber_gets_the_current_prediction_at_once(harness, fig8_goal):
+    """predicted_configuration is transient local, depth 1: `ros2 topic echo --once` started late returns."""
+    harness.add(ConfigurationCommand(context=harness.context))
+    probe = harness.node("probe")
+    goal = probe.create_publisher(Float64MultiArray, CONFIGURATION_GOAL.name, CONFIGURATION_GOAL.qos)
+    early: list = []
+    probe.create_subscription(Float64MultiArray, PREDICTED_CONFIGURATION.name, early.append, LATCHED_QOS)
+    assert harness.spin_until(lambda: goal.get_subscription_count() > 0)
+    goal.publish(configuration_message(np.zeros(9)))
+    assert harness.spin_until(lambda: early)
+    goal.publish(configuration_message(fig8_goal))
+    assert harness.spin_until(lambda: len(early) == 2)
+    late: list = []
+    probe.create_subscription(Float64MultiArray, PREDICTED_CONFIGURATION.name, late.append, LATCHED_QOS)
+    assert harness.spin_until(lambda: late, timeout=3.0)
+    assert len(late) == 1 and list(late[0].data) == list(early[-1].data)  # the current one only

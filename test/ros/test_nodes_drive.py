@@ -1,0 +1,229 @@
+"""tendon_drive (and sim_camera) in-process: the simulated closed loop, limits, faults, services, the simulated camera."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState, PointCloud2
+from std_srvs.srv import SetBool, Trigger
+
+from catheter_control.model import InverseKinematics
+from catheter_control.ros.interface import COMMAND_QOS, SENSOR_QOS
+from catheter_control.nodes.sim_camera import SimCamera
+from catheter_control.nodes.tendon_drive import TendonDrive
+
+from ros_helpers import RosHarness
+
+
+@pytest.fixture
+def harness():
+    h = RosHarness()
+    yield h
+    h.close()
+
+
+class Client:
+    def __init__(self, harness):
+        self.h = harness
+        self.node = harness.node("drive_probe")
+        self.command = self.node.create_publisher(JointState, "tendon_command", COMMAND_QOS)
+        self.states: list[JointState] = []
+        self.clouds: list[PointCloud2] = []
+        self.node.create_subscription(JointState, "tendon_states", self.states.append, SENSOR_QOS)
+        self.node.create_subscription(PointCloud2, "vision/points", self.clouds.append, SENSOR_QOS)
+
+    def send(self, names, positions):
+        self.command.publish(JointState(name=list(names), position=[float(p) for p in positions]))
+
+    def call(self, srv_type, name, request):
+        client = self.node.create_client(srv_type, f"/tendon_drive/{name}")
+        assert self.h.spin_until(client.service_is_ready)
+        future = client.call_async(request)
+        assert self.h.spin_until(future.done)
+        return future.result()
+
+    def settle(self, target, tolerance, timeout=5.0):
+        def close():
+            return self.states and np.all(np.abs(np.array(self.states[-1].position) - target) <= tolerance)
+        return self.h.spin_until(close, timeout)
+
+
+NAMES = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
+
+
+def test_closed_loop_reaches_the_command_within_the_servo_tolerance(harness, default_model, fig8_goal):
+    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[Parameter("torque_sensor_noise", value=0.0)]))
+    probe = Client(harness)
+    target = InverseKinematics(default_model).solve(fig8_goal).displacements
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    probe.send(NAMES, target)
+    spool = node.backend.spool_parameters
+    # PD without integrator: y_d - y = r^2 T / kp, plus one encoder count (sim/spool.py).
+    tensions = node.backend.catheter.state(target).tensions
+    tolerance = float(spool.steady_state_error(tensions.max())) + 1.5 * spool.count_displacement
+    harness.spin_for(0.4)  # 0.1 s of simulated time per 25 ticks; the servo settles in ~25 ms
+    probe.send(NAMES, target)  # keep the watchdog fed
+    assert probe.settle(target, tolerance)
+    last = probe.states[-1]
+    assert list(last.name) == NAMES
+    assert np.array(last.effort) == pytest.approx(node.backend.catheter_state().tensions, abs=1e-9 + 0.05)
+    assert dict(node.status.values)["slack_tendons"] == "tendon_2"  # the drive sees tendon 2 carry no load
+
+
+def test_commands_beyond_limits_are_clipped_and_bad_ones_refused(harness):
+    node = harness.add(TendonDrive(context=harness.context))
+    probe = Client(harness)
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    probe.send(NAMES, [0.0, 0.0, 0.0, 0.5])  # 0.5 m: far beyond the 0.02 m upper limit
+    assert harness.spin_until(lambda: node.supervisor.target[3] > 0)
+    assert node.supervisor.target[3] == pytest.approx(0.02)
+    assert node.supervisor.setpoints.max() <= 0.02
+    probe.send(NAMES[:3], [0.0, 0.0, 0.0])
+    assert harness.spin_until(lambda: node.rejected == 1)
+    assert "missing tendons tendon_3" in node.diagnostics.message
+    probe.send(NAMES, [0.0, float("inf"), 0.0, 0.0])
+    assert harness.spin_until(lambda: node.rejected == 2)
+    assert node.supervisor.target[3] == pytest.approx(0.02)  # last good kept
+    assert harness.spin_until(lambda: len(probe.states) > 5)  # still running
+
+
+def test_estop_and_reset_services(harness):
+    node = harness.add(TendonDrive(context=harness.context))
+    probe = Client(harness)
+    response = probe.call(Trigger, "estop", Trigger.Request())
+    assert response.success
+    harness.spin_for(0.1)
+    assert node.status.level == 2 and node.supervisor.fault_reason == "estop"
+    assert node.diagnostics.level == "ERROR"
+    assert probe.call(Trigger, "reset_fault", Trigger.Request()).success
+    assert probe.call(SetBool, "enable", SetBool.Request(data=True)).success
+    harness.spin_for(0.1)
+    assert node.supervisor.mode.name == "ENABLED"
+
+
+def test_tension_beyond_the_hard_limit_faults_and_holds(harness, default_model):
+    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+        Parameter("tension_limit", value=2.0), Parameter("torque_sensor_noise", value=0.0)]))
+    probe = Client(harness)
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    probe.send(NAMES, [0.0, 0.0, 0.0, 0.006])  # about 3.5 N on tendon 3
+    assert harness.spin_until(lambda: node.supervisor.mode.name == "FAULT", timeout=5.0)
+    assert node.supervisor.fault_reason == "tension_limit" and node.diagnostics.level == "ERROR"
+    held = node.supervisor.setpoints.copy()
+    probe.send(NAMES, [0.0, 0.0, 0.0, 0.01])
+    harness.spin_for(0.2)
+    assert node.supervisor.setpoints == pytest.approx(held)  # commands do not move a faulted drive
+    # reset is refused while a tendon is over the limit (lowered, so the held tension, ~2 N, is clearly over);
+    # disabling lets it relax, then reset works
+    assert node.set_parameters([Parameter("tension_limit", value=1.0)])[0].successful
+    response = probe.call(Trigger, "reset_fault", Trigger.Request())
+    assert not response.success and "reset refused" in response.message
+    assert probe.call(SetBool, "enable", SetBool.Request(data=False)).success
+    assert harness.spin_until(lambda: node.status.drive.tensions.max() < 1.0, timeout=5.0)
+    assert probe.call(Trigger, "reset_fault", Trigger.Request()).success
+    assert node.supervisor.mode.name == "DISABLED"
+
+
+def test_watchdog_holds_after_command_timeout(harness):
+    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[Parameter("command_timeout", value=0.2)]))
+    probe = Client(harness)
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    probe.send(NAMES, [1e-3] * 4)
+    assert harness.spin_until(lambda: node.status is not None and node.status.stale_command, timeout=3.0)
+    assert node.diagnostics.level == "WARN"
+    # hold: the drive now goes where it was measured when the watchdog fired, not to the stale command
+    assert node.supervisor.target == pytest.approx(node.status.drive.positions, abs=1e-12)
+
+
+def test_live_parameters_are_validated(harness):
+    node = harness.add(TendonDrive(context=harness.context))
+    assert node.set_parameters([Parameter("kp", value=2.0)])[0].successful
+    assert node.backend.spool_parameters.kp == 2.0
+    result = node.set_parameters([Parameter("displacement_lower_limit", value=0.05)])[0]
+    assert not result.successful and "lower < upper" in result.reason
+    assert node.set_parameters([Parameter("tension_limit", value=10.0)])[0].successful
+    assert node.supervisor.tension_limit == 10.0
+    assert not node.set_parameters([Parameter("servo_rate", value=500.0)])[0].successful  # read-only
+    # an unstable discrete servo is refused, and a refused set changes nothing at all
+    result = node.set_parameters([Parameter("kp", value=100.0)])[0]
+    assert not result.successful and "stable discrete servo" in result.reason
+    result = node.set_parameters_atomically([Parameter("kp", value=3.0), Parameter("displacement_lower_limit", value=0.05)])
+    assert not result.successful and node.backend.spool_parameters.kp == 2.0
+    # tightening a limit applies to where the drive is going at once
+    assert node.set_parameters([Parameter("displacement_upper_limit", value=0.002)])[0].successful
+    assert node.supervisor.target.max() <= 0.002
+    assert node.set_parameters([Parameter("publish_rate", value=100.0)])[0].successful
+    assert node.tick_timer.timer_period_ns == 10_000_000
+
+
+def test_simulated_camera_publishes_marked_points(harness):
+    """tendon_drive publishes sim/true_shape, sim_camera turns it into the labelled cloud."""
+    harness.add(TendonDrive(context=harness.context))
+    harness.add(SimCamera(context=harness.context))
+    probe = Client(harness)
+    assert harness.spin_until(lambda: probe.clouds, timeout=3.0)
+    cloud = probe.clouds[-1]
+    assert [f.name for f in cloud.fields] == ["x", "y", "z", "marker"] and cloud.header.frame_id == "catheter_base"
+    points = np.frombuffer(bytes(cloud.data), dtype=np.float32).reshape(-1, 4)
+    assert len(points) == cloud.width > 100
+    assert set(np.unique(points[:, 3]).tolist()) == {0.0, 1.0, 2.0, 3.0}
+    # straight catheter: the tip band around y = 0.825 m at the outer radius
+    tip = points[points[:, 3] == 3.0]
+    assert tip[:, 1] == pytest.approx(0.8235, abs=3e-3)
+    assert np.hypot(tip[:, 0], tip[:, 2]) == pytest.approx(2e-3, abs=1.5e-3)
+
+
+def test_unknown_backend_stops_the_node(harness):
+    from catheter_control.ros.parameters import ParameterError
+
+    with pytest.raises(ParameterError, match="backend: expected one of sim"):
+        TendonDrive(context=harness.context, parameter_overrides=[Parameter("backend", value="ethercat")])
+
+
+def test_setpoints_slew_after_enable(harness):
+    """A commander's current command after (re-)enable is reached at max_setpoint_speed, not in one step."""
+    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+        Parameter("max_setpoint_speed", value=0.01)]))
+    probe = Client(harness)
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    start = node.supervisor.setpoints.copy()
+    t0 = node.get_clock().now().nanoseconds * 1e-9
+    probe.send(NAMES, [0.008] * 4)
+    harness.spin_for(0.2)
+    elapsed = node.get_clock().now().nanoseconds * 1e-9 - t0
+    moved = np.abs(node.supervisor.setpoints - start).max()
+    assert 0 < moved <= 0.01 * elapsed + 1e-9
+
+
+def test_cosserat_plant_closes_the_loop_and_the_camera_sees_the_rod(harness, default_model, fig8_goal):
+    """plant:=cosserat: the drive settles on the command against the rod under gravity; the cloud is the rod's."""
+    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+        Parameter("plant", value="cosserat"), Parameter("torque_sensor_noise", value=0.0)]))
+    harness.add(SimCamera(context=harness.context))
+    probe = Client(harness)
+    target = InverseKinematics(default_model).solve(fig8_goal).displacements
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    probe.send(NAMES, target)
+    spool = node.backend.spool_parameters
+    tolerance = float(spool.steady_state_error(10.0)) + 1.5 * spool.count_displacement
+    harness.spin_for(0.4)
+    probe.send(NAMES, target)
+    assert probe.settle(target, tolerance)
+    truth = node.backend.catheter.solution
+    assert truth.converged and truth.tip_position[2] > 0.03  # flexed towards +z, though sagging under gravity
+    assert np.array(probe.states[-1].effort) == pytest.approx(node.backend.catheter_state().tensions, abs=0.1)
+    # one executor serves the drive's rod and the camera here (the camera gets its turn seldom): wait for
+    # clouds of the settled rod
+    count = len(probe.clouds)
+    assert harness.spin_until(lambda: len(probe.clouds) > count + 2, timeout=10.0)
+    points = np.frombuffer(bytes(probe.clouds[-1].data), dtype=np.float32).reshape(-1, 4)
+    tip = points[points[:, 3] == 3.0, :3].mean(axis=0)
+    assert np.linalg.norm(tip - truth.tip_position) < 4e-3  # the tip band (3 mm wide, on the surface)
+
+
+def test_unknown_plant_stops_the_node(harness):
+    from catheter_control.ros.parameters import ParameterError
+
+    with pytest.raises(ParameterError, match="plant: expected one of .linear., .cosserat., got .rigid."):
+        TendonDrive(context=harness.context, parameter_overrides=[Parameter("plant", value="rigid")])

@@ -1,0 +1,199 @@
+"""The ``catheter_model`` and ``catheter_demo`` console scripts, run as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import yaml
+
+from catheter_control.model import (
+    BeamConfigurationModel,
+    CatheterParameters,
+    InverseKinematics,
+    Section,
+    SlackSolver,
+    Tendon,
+    backbone,
+    default_parameters_path,
+)
+
+BIN = Path(sys.executable).parent
+
+
+def run(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=120, env=env)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+KEYS = {"displacements", "tensions", "slack", "configuration", "tip_position", "backbone", "converged"}
+
+
+def test_inverse_json_matches_the_library(default_model, fig8_goal):
+    goal = ",".join(repr(float(v)) for v in fig8_goal)
+    out = json.loads(run("catheter_model", "inverse", f"--goal={goal}", "--json").stdout)
+    assert KEYS | {"pushing_tendons"} <= set(out)
+    expected = InverseKinematics(default_model).solve(fig8_goal)
+    assert out["converged"] is True
+    assert out["displacements"] == pytest.approx(expected.displacements.tolist(), rel=1e-12)
+    assert out["tensions"] == pytest.approx(expected.tensions.tolist(), rel=1e-12)
+    assert out["pushing_tendons"] == list(expected.pushing_tendons)
+    assert out["configuration"] == pytest.approx(expected.predicted.configuration.tolist(), rel=1e-9)
+    assert out["slack_tendons"] == ["tendon_2"]
+    shape = backbone(default_model, expected.predicted.configuration, 20)
+    assert out["tip_position"] == pytest.approx(shape.tip_position.tolist(), rel=1e-9)
+    assert np.asarray(out["backbone"]).shape == (61, 3)
+
+
+def test_inverse_min_norm(tmp_path):
+    """min_norm on an overactuated catheter (one section, six tendons) given as a parameter file."""
+    params = CatheterParameters(
+        [Section(0.05, 500.0, 5e-4)],
+        [Tendon(f"t{k}", 0, 1.5e-3 * np.array([np.cos(k * np.pi / 3), np.sin(k * np.pi / 3)]), 4000.0) for k in range(6)],
+    )
+    path = tmp_path / "six.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": params.to_ros_parameters()}}}))
+    out = json.loads(run("catheter_model", "inverse", "--params", str(path), "--goal=10,-4,0.02", "--method", "min_norm",
+                         "--json").stdout)
+    model = BeamConfigurationModel(params)
+    assert out["displacements"] == pytest.approx(
+        InverseKinematics(model, "min_norm").solve([10, -4, 0.02]).displacements.tolist(), rel=1e-12)
+    assert out["configuration"] == pytest.approx([10, -4, 0.02], rel=1e-9)
+
+
+def test_inverse_weights(default_model, fig8_goal):
+    goal = ",".join(repr(float(v)) for v in fig8_goal)
+    weights = "0,0,0,1,1,1,1,1,1"
+    out = json.loads(run("catheter_model", "inverse", f"--goal={goal}", f"--weights={weights}", "--json").stdout)
+    expected = InverseKinematics(default_model, weights=[float(w) for w in weights.split(",")]).solve(fig8_goal)
+    assert out["displacements"] == pytest.approx(expected.displacements.tolist(), rel=1e-12)
+
+
+def test_solve_displacements_and_tensions(default_model):
+    y = [0.0, 0.0, 0.0, 0.003126]
+    out = json.loads(run("catheter_model", "solve", "--displacements=" + ",".join(map(str, y)), "--json").stdout)
+    expected = SlackSolver(default_model).solve(y)
+    assert KEYS | {"slack_tendons"} <= set(out)
+    assert out["slack_tendons"] == ["tendon_0", "tendon_2"]
+    assert out["slack"] == pytest.approx(expected.slack.tolist(), rel=1e-9, abs=1e-15)
+    assert out["configuration"] == pytest.approx(expected.configuration.tolist(), rel=1e-9)
+
+    tau = [1.0, 2.0, 0.0, 3.0]
+    out = json.loads(run("catheter_model", "solve", "--plant", "linear", "--tensions=" + ",".join(map(str, tau)),
+                         "--json").stdout)
+    assert out["tensions"] == pytest.approx(tau, rel=1e-9, abs=1e-12)
+    assert out["configuration"] == pytest.approx(default_model.configuration_from_tensions(tau).tolist(), rel=1e-9)
+    assert out["slack_tendons"] == []
+
+
+def test_tables_are_readable():
+    out = run("catheter_model", "inverse", "--goal=0,0,0,0,0,0,25.75,0,0").stdout
+    assert "tendons that would have to push: tendon_0, tendon_2" in out
+    assert "slack tendons: tendon_2" in out
+    assert "tip position [mm]" in out
+    out = run("catheter_model", "solve", "--displacements=0,0,0,0.003126", "--points-per-section", "4").stdout
+    assert "slack tendons: tendon_0, tendon_2" in out
+    assert len(out.split("backbone points [mm], base to tip:")[1].strip().splitlines()) == 13
+
+
+def test_json_without_convergence_is_valid_json(tmp_path):
+    """An answer that did not converge is reported as null, never as NaN (invalid JSON), exit status 1."""
+    # A catheter so ill-conditioned that nothing passes the 1e-9 complementarity check is hard to build;
+    # the JSON encoder is exercised directly instead.
+    from catheter_control.tools.model_cli import _json_safe
+
+    text = json.dumps(_json_safe({"configuration": [float("nan"), 1.0], "objective": float("inf")}), allow_nan=False)
+    assert json.loads(text) == {"configuration": [None, 1.0], "objective": None}
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["inverse", "--goal=0,0,0"], "--goal: expected 9 comma-separated values, got 3"),
+        (["inverse", "--goal=0,0,0,0,0,0,nan,0,0"], "goal: expected finite values"),
+        (["inverse", "--goal=0,0,0,0,0,0,1,0,0", "--weights=1,1"], "weights: expected a vector of 9"),
+        (["inverse", "--goal=a,b"], "expected comma-separated numbers"),
+        (["solve", "--displacements=0,0,0"], "--displacements: expected 4 comma-separated values"),
+        (["solve", "--tensions=0,-1,0,0"], "--tensions: expected tensions >= 0"),
+        (["solve", "--displacements=0,0,0,0", "--plant", "rigid"], "invalid choice: 'rigid'"),
+        (["solve", "--displacements=0,0,0,0", "--params", "/nonexistent.yaml"], "cannot read the parameter file"),
+        (["inverse", "--goal=0,0,0,0,0,0,1,0,0", "--method", "min_norm"], "needs an overactuated catheter"),
+    ],
+)
+def test_bad_input_is_one_clear_message(args, message):
+    proc = run("catheter_model", *args, check=False)
+    assert proc.returncode != 0
+    assert message in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_inconsistent_parameter_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    text = (Path(__file__).resolve().parents[2] / "config" / "catheter.yaml").read_text()
+    bad.write_text(text.replace("tendon_sections: [1, 1, 2, 2]", "tendon_sections: [1, 1, 2, 5]"))
+    proc = run("catheter_model", "solve", "--displacements=0,0,0,0", "--params", str(bad), check=False)
+    assert proc.returncode == 2
+    assert "tendon_sections[3]" in proc.stderr and str(bad) in proc.stderr
+
+
+def test_demo_runs_the_papers_experiments_on_the_simulated_suite(tmp_path):
+    """make demo's command: Figs. 8-10 through the node suite, a bag an independent reader opens, PNG plots."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(10 + (os.getpid() + 3) % 90))
+    proc = subprocess.run([str(BIN / "catheter_demo"), "--output", str(tmp_path)], capture_output=True, text=True,
+                          timeout=240, env=env)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    out = proc.stdout
+    for heading in ("== Fig. 8", "== Fig. 9", "== Fig. 10", "== recorded =="):
+        assert heading in out
+    assert out.count("tip error to the goal") == 3
+    assert out.count("vision-measured") == 3 and "vision-measured n/a" not in out  # the shape node fed every case
+    (run,) = list(tmp_path.iterdir())
+    for name in ("fig8.png", "fig9.png", "fig10.png", "report.txt", "logs"):
+        assert (run / name).exists(), name
+    goals = predicted = 0
+    with open(next((run / "bag").glob("*.mcap")), "rb") as f:
+        for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            goals += channel.topic == "/catheter/configuration_goal"
+            predicted += channel.topic == "/catheter/predicted_configuration"
+    # 2 Fig. 8 goals, 1 Fig. 9 goal, 7 roll goals: every goal and every prediction is in the bag
+    assert goals == 10 and predicted == 10
+
+
+def test_solve_with_the_cosserat_plant_and_loads(default_model):
+    """The rod under gravity: keys of the linear plant kept, tip_rotation and solve_time_s added; loads need the rod."""
+    y = [0.0, 0.0, 0.0, 0.003126]
+    out = json.loads(run("catheter_model", "solve", "--plant", "cosserat", f"--displacements={','.join(map(str, y))}",
+                         "--gravity=0,0,-9.81", "--tip-force=0,0,0.01", "--json").stdout)
+    assert KEYS <= set(out) and out["converged"] and out["plant"] == "cosserat"
+    rotation = np.array(out["tip_rotation"])
+    assert rotation.T @ rotation == pytest.approx(np.eye(3), abs=1e-9)
+    assert out["solve_time_s"] > 0
+    assert min(out["tensions"]) >= 0 and min(out["slack"]) >= 0
+    linear = json.loads(run("catheter_model", "solve", f"--displacements={','.join(map(str, y))}", "--json").stdout)
+    assert "tip_rotation" in linear and "solve_time_s" in linear
+    refused = run("catheter_model", "solve", "--tensions=0,1,0,1", "--gravity=0,0,-9.81", check=False)
+    assert refused.returncode == 2 and "--gravity: external loads need --plant cosserat" in refused.stderr
+
+
+def test_a_rod_that_does_not_converge_exits_non_zero(tmp_path):
+    """A tip force far beyond buckling and one RK4 step per section: converged false, exit 1."""
+    text = Path(default_parameters_path()).read_text().replace("steps_per_section: [24, 24, 24]",
+                                                                "steps_per_section: [1, 1, 1]")
+    params = tmp_path / "coarse.yaml"
+    params.write_text(text)
+    proc = run("catheter_model", "solve", "--plant", "cosserat", "--params", str(params), "--tensions=0,5,0,5",
+               "--tip-force=0,-500,30", "--json", check=False)
+    out = json.loads(proc.stdout)
+    assert proc.returncode == 1 and out["converged"] is False and out["tip_position"] is None
