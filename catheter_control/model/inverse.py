@@ -29,7 +29,8 @@ arithmetic ``pinv(W A)`` ignores that combination; in floating point its zero
 singular value comes out at rounding level, above ``numpy.linalg.pinv``'s
 fixed ``rcond = 1e-15`` cutoff, and inverting it gave commands of ~1e9 m.
 :class:`InverseKinematics` therefore decides the rank itself, on the factor
-of ``W A`` whose rounding is known (see its ``rank_tolerance``), computes the
+of ``W A`` whose rounding is known (``rank_tolerance``) and on what the
+stored ``W A`` resolves (``resolution_limit``), computes the
 minimum-norm least-squares inverse of that rank, and reports the rank and the
 goal components the command cannot reach.
 
@@ -231,7 +232,8 @@ class InverseKinematics:
     bound of the Cholesky inverse, times the product): singular values of
     ``W A`` at or below that :attr:`resolution_limit` (units of ``W A``) are
     dropped too. This alone would also have caught the defect (its spurious
-    singular value, 1.4e-9, is below the limit, 6e-6, by ~4000); the
+    singular value, 1.4e-9, is 6e6 below the limit, 9.1e-3; the smallest
+    genuine one, 5.0e3, 5e5 above); the
     structural test on ``E`` makes exact deficiencies independent of how loose
     ``cond(C_m)`` is as a bound, and the second test keeps rows whose weights
     differ by 1e190 from producing 1e166 m commands.

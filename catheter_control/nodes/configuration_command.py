@@ -27,6 +27,7 @@ from catheter_control.ros.conversions import (
 )
 from catheter_control.ros.diagnostics import Diagnostics
 from catheter_control.ros.interface import (
+    CONFIGURATION_COMMAND,
     CONFIGURATION_GOAL,
     PREDICTED_CONFIGURATION,
     TENDON_COMMAND,
@@ -48,7 +49,7 @@ class ConfigurationCommand(Node):
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
-        super().__init__("configuration_command", **kwargs)
+        super().__init__(CONFIGURATION_COMMAND, **kwargs)
         self.model = declare_catheter(self)
         self.solver = SlackSolver(self.model)
         defaults = {**COMMANDER_DEFAULTS, "weights": default_weights(self.model).tolist()}
@@ -90,9 +91,12 @@ class ConfigurationCommand(Node):
         self.predicted_pub.publish(configuration_message(predicted.configuration))
         values = {"pushing_tendons": solution.pushing_tendons, "predicted_slack_tendons": predicted.slack_tendons,
                   "rejected_goals": self.rejected, "rank": solution.rank,
+                  "rank_deficient": self.commander.ik.rank_deficient,
                   "unreachable_goal_components": solution.unreachable}
         if solution.unreachable:
-            self.diagnostics.set("WARN", f"goal partly unreachable (rank-deficient W A): "
+            # eq. 9 is least squares: what it cannot reach (a rank-deficient W A, or more weighted entries than
+            # tendons) is named, and the command is the minimum-norm one for the rest
+            self.diagnostics.set("WARN", f"goal partly unreachable (rank of W A {solution.rank}): "
                                  f"{', '.join(solution.unreachable)}", values)
         elif solution.pushing_tendons:
             self.diagnostics.set("WARN", "goal needs pushing tendons; slack predicted", values)
@@ -145,7 +149,7 @@ class ConfigurationCommand(Node):
 
 
 def main(args=None) -> int:
-    return run(ConfigurationCommand, "configuration_command", args)
+    return run(ConfigurationCommand, CONFIGURATION_COMMAND, args)
 
 
 if __name__ == "__main__":

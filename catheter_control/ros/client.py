@@ -37,6 +37,7 @@ from rclpy.parameter_client import AsyncParameterClient
 
 from catheter_control.ros.conversions import configuration_from_message, configuration_message, path_from_message
 from catheter_control.ros.interface import (
+    CONFIGURATION_COMMAND,
     CONFIGURATION_ESTIMATE,
     CONFIGURATION_GOAL,
     CONFIGURATION_MEASURED,
@@ -55,8 +56,6 @@ from catheter_control.ros.interface import (
 )
 from catheter_control.sim.spool import SPOOL_SCHEMA, SpoolParameters
 
-#: The commander's node name (its ``method`` parameter is what :meth:`CatheterClient.set_method` sets).
-CONFIGURATION_COMMAND = "configuration_command"
 #: Streams the client keeps the latest message of.
 SUBSCRIBED: tuple[Topic, ...] = (TENDON_COMMAND, PREDICTED_CONFIGURATION, TENDON_STATES, SLACK,
                                  CONFIGURATION_ESTIMATE, CONFIGURATION_MEASURED, SHAPE_PATH)

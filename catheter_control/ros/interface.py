@@ -127,6 +127,8 @@ TOPICS: tuple[Topic, ...] = (
     TIP_MEASURED, TRACKING_ERROR, SIM_TRUE_SHAPE, DIAGNOSTICS,
 )
 
+#: Node names (a client reaches their parameter services as ``<namespace>/<node>/get_parameters``).
+CONFIGURATION_COMMAND = "configuration_command"
 #: The tendon drive's node name and services.
 TENDON_DRIVE = "tendon_drive"
 ENABLE = Service(TENDON_DRIVE, "enable", SetBool, "true: enable the motors; false: disable")

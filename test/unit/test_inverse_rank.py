@@ -7,7 +7,7 @@ from fractions import Fraction
 
 import numpy as np
 import pytest
-from hypothesis import assume, given
+from hypothesis import assume, example, given
 from hypothesis import strategies as st
 
 from catheter_control.model import (
@@ -80,7 +80,7 @@ def test_rank_and_unreachable_components_are_reported(deficient_model, deficient
     null = np.zeros(9)
     null[[3, 4]], null[[6, 7]] = a, -a
     null /= np.linalg.norm(null)
-    assert command.residual == pytest.approx(-(null @ (w * deficient_goal)) * null, abs=1e-12)
+    assert command.residual == pytest.approx(-(null @ (w * deficient_goal)) * null, abs=1e-10 * deficient_goal[6])
     # a goal along the reachable directions is reached: nothing reported although W A is rank deficient
     reachable = deficient_model.A @ np.array([1e-3, 2e-3, -1e-3, 5e-4])
     assert ik.solve(reachable).unreachable == ()
@@ -100,8 +100,9 @@ def test_well_posed_catheter_is_unchanged(default_model, fig8_goal):
 
 
 def test_rank_tolerance_option(deficient_model, deficient_goal, default_model):
-    # a tolerance below the rounding level restores the defect: the caller asked for it
-    assert InverseKinematics(deficient_model, rank_tolerance=0.0).rank == 4
+    # no structural cutoff: the spurious singular value (1.4e-9) is still below W A's resolution limit (9e-3)
+    ik = InverseKinematics(deficient_model, rank_tolerance=0.0)
+    assert ik.rank == 3 and ik.resolution_limit == pytest.approx(9.1e-3, rel=0.05)
     assert InverseKinematics(default_model, rank_tolerance=0.5).rank < 4
     assert InverseKinematics(deficient_model).rank_tolerance == pytest.approx(16 * 4 * np.finfo(float).eps)
     for bad in (-1e-3, 1.0, float("nan"), "x", True):
@@ -166,7 +167,40 @@ def weighted_catheters(draw):
     return params, weights
 
 
-@given(weighted_catheters(), st.integers(0, 2**31 - 1))
+@st.composite
+def one_tendon_sections(draw):
+    """The defect's family: a stiff shaft, then sections the paper's default weights all weight, one of them
+    with a single tendon terminating on it, inextensible tendons (badly conditioned C_m: the rounding-level
+    singular value of W A lands above numpy's 1e-15 cutoff)."""
+    floats = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
+    m = draw(st.integers(2, 4))
+    sections = [Section(draw(floats(0.3, 0.9)), draw(floats(5e3, 2e4)), draw(floats(1.0, 20.0)))]
+    sections += [Section(draw(floats(0.02, 0.1)), draw(floats(200.0, 1e3)), draw(floats(2e-4, 2e-3)))
+                 for _ in range(m - 1)]
+    single = draw(st.integers(1, m - 2)) if m > 2 else 1
+    tendons = []
+    for i in range(1, m):
+        for k in range(1 if i == single else draw(st.integers(2, 3))):
+            angle = math.radians(draw(floats(0.0, 360.0)))
+            radius = draw(floats(1e-3, 2.5e-3))
+            stiffness = draw(st.sampled_from([math.inf, math.inf, 4450.0]))
+            tendons.append(Tendon(f"t{i}_{k}", i, radius * np.array([math.cos(angle), math.sin(angle)]), stiffness))
+    params = CatheterParameters(sections, tendons)
+    weights = np.zeros(3 * m)
+    for i in {t.section for t in tendons}:
+        weights[3 * i: 3 * i + 2] = 1.0
+    return params, weights
+
+
+_REPRO = CatheterParameters(
+    [Section(0.7, 8890.0, 10.0), Section(0.064, 530.0, 5.3e-4), Section(0.061, 530.0, 5.3e-4)],
+    [Tendon("t0", 1, _at(350.0), math.inf)]
+    + [Tendon(f"t{k}", 2, _at(a), math.inf) for k, a in enumerate((96.0, 93.0, 152.0), start=1)],
+)
+
+
+@given(st.one_of(weighted_catheters(), one_tendon_sections()), st.integers(0, 2**31 - 1))
+@example((_REPRO, np.array([0, 0, 0, 1, 1, 0, 1, 1, 0], dtype=float)), 0)
 def test_commands_are_bounded_on_random_designs(design, seed):
     """Goal = a reachable configuration A y0 plus, of the same size, a combination of weighted entries that no
     command produces (exact left null space of W K_m^-1 D, hence of W A).
@@ -216,13 +250,18 @@ def test_commands_are_bounded_on_random_designs(design, seed):
     rounding = 1e-14 * (kappa + kappa**2 * tan_theta)
     assert np.isfinite(y).all()
     assert np.linalg.norm(y) <= np.linalg.norm(y0) * (1 + 1e-6 + rounding) + 1e-15
-    assert ik.rank == len(rows) - len(null) or ik.singular_values.min() < 1e-12 * ik.singular_values.max()
-    # the reachable part is reached, the unreachable part is what is reported missing
+    # The rank is the exact one, unless the geometry is dependent to ~1e-12 (structural cutoff) or a direction is
+    # below what the float W A resolves (resolution_limit, near-singular C_m): then that direction is dropped.
+    sv_all = np.linalg.svd(WA[rows], compute_uv=False)
+    dropped = ik.rank < sv_all.size and sv_all[ik.rank] <= ik.resolution_limit
+    exact_rank = len(rows) - len(null)
+    assert ik.rank == exact_rank or dropped or ik.singular_values.min() < 1e-12 * ik.singular_values.max()
+    # the reachable part is reached (but for a dropped direction), the unreachable part is what is reported missing
     scale = np.abs(wq).max() + np.abs(u).max() if rows.size else 0.0  # max norms: goals of 1e-200 are legal
-    tolerance = (1e-9 + rounding) * scale
+    tolerance = (1e-9 + rounding) * scale + (ik.resolution_limit * np.linalg.norm(y0) if dropped else 0.0)
     assert np.abs((WA @ (y - y0))[rows]).max() <= tolerance
     assert np.abs(command.residual[rows] + u).max() <= tolerance
-    if ik.rank == len(rows) - len(null):
+    if ik.rank == exact_rank:
         big = {f"section {i // 3} {('kappa_x', 'kappa_z', 'axial_strain')[i % 3]}"
                for i, ui in zip(rows, u) if abs(ui) > 1e-6 * scale}
         assert big <= set(command.unreachable)
