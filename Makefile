@@ -4,6 +4,7 @@
 #   make demo    run the simulated demo (catheter_demo)
 #   make test    run the test suite (fails if a test fails)
 #   make test-fast  run the unit tests only (no ROS, no processes; < 30 s)
+#   make faults  run every kind of the fault-injection suite (test/faults) and print its table
 #   make bench   run the model benchmark
 #   make bench-ros  run the node-suite benchmark (latency, slack_estimator rate, sim real-time factor)
 #   make bench-sensing  run the shape-fit benchmark (accuracy, speed, beside a naive fit)
@@ -54,7 +55,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test test-fast bench bench-ros bench-sensing bench-cosserat bench-slack clean distclean
+.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -90,6 +91,9 @@ test: venv
 
 test-fast: venv
 	$(VPY) -m pytest -p no:cacheprovider -m unit test/unit $(PYTEST_ARGS)
+
+faults: venv
+	$(VPY) -m pytest -p no:cacheprovider test/faults --all-faults $(PYTEST_ARGS)
 
 bench: venv
 	$(VPY) benchmarks/model.py $(BENCH_ARGS)

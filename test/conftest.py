@@ -143,6 +143,11 @@ def exhaustive_slack(H: np.ndarray, y_hat: np.ndarray, tol: float = 1e-10):
 
 
 # ------------------------------------------------------------------ markers
+def pytest_addoption(parser):
+    parser.addoption("--all-faults", action="store_true", default=False,
+                     help="also run the slow kinds of the fault-injection suite (test/faults, marked slow_fault)")
+
+
 _LAYERS = {"unit": "unit", "ros": "ros", "system": "system"}
 
 
