@@ -10,6 +10,7 @@
 #   make bench-sensing  run the shape-fit benchmark (accuracy, speed, beside a naive fit)
 #   make bench-cosserat  run the Cosserat-rod benchmark (solve times beside the linear model; linear inverse's tip error)
 #   make bench-slack  run the slack-solver fallback benchmark (OSQP failures with and without equilibration)
+#   make bench-recorder  run the recorder benchmark (the suite + 1 kHz goals: published / received / in the bag, before/after)
 #   make clean   remove build artefacts (keeps .venv); distclean also removes .venv
 #
 # Every recipe runs with DDS discovery restricted to loopback and a ROS domain
@@ -55,7 +56,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack clean distclean
+.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -109,6 +110,9 @@ bench-cosserat: venv
 
 bench-slack: venv
 	$(VPY) benchmarks/slack_fallback.py $(BENCH_ARGS)
+
+bench-recorder: venv
+	$(VPY) benchmarks/recorder.py $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log $(PKG_BUILD) $(PKG_BUILD_CFG) *.egg-info .hypothesis .pytest_cache

@@ -8,6 +8,7 @@ current command, the goal ramp and the tensions the slack-aware model
 
 from __future__ import annotations
 
+
 import numpy as np
 
 from ..model import METHODS, InverseKinematics, InverseSolution, SlackSolver, check_goal_limits

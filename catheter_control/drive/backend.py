@@ -27,8 +27,17 @@ Conventions (every backend, every array)
 * Times [s] are the backend's own clock (hardware: the drive bus's distributed
   clock or ``time.monotonic()``; simulation: simulated time).
 
-Threading: a backend is used from one thread (the node's executor); it need
-not be thread-safe.
+Threading: a backend is used from one thread (the node's executor), with
+two exceptions that must be thread-safe: ``disable()`` and reading
+``enabled`` are also called from the supervisor's loop watchdog
+(:class:`~catheter_control.drive.supervisor.LoopWatchdog`), a thread of its
+own that disables the motors when the node's loop stops, possibly while that
+loop is inside another backend call (``advance``, ``read``...). ``disable()``
+must therefore take effect without waiting for the other call to finish
+(e.g. set a flag the servo loop or the bus cycle checks, or write the drives'
+"disable operation" control word from the calling thread), and the other
+calls must tolerate it happening at any moment. Everything else need not be
+thread-safe.
 """
 
 from __future__ import annotations
@@ -92,7 +101,9 @@ class TendonDriveBackend(abc.ABC):
     ``disable()``
         Motors produce no torque from the next servo cycle on (amplifiers off
         or torque command zero; brakes on if fitted). Must succeed in any state,
-        and be idempotent. Encoders and torque sensors keep being read.
+        be idempotent and **thread-safe**: it may be called from the loop
+        watchdog's thread while another call runs on the node's (see
+        Threading above). Encoders and torque sensors keep being read.
     ``enabled``
         True between a successful ``enable()`` and ``disable()``/``close()``;
         a hardware driver also returns False when a drive has dropped out of
@@ -157,7 +168,7 @@ class TendonDriveBackend(abc.ABC):
 
     @abc.abstractmethod
     def disable(self) -> None:
-        """Make the motors produce no torque, immediately; always succeeds."""
+        """Make the motors produce no torque, immediately; always succeeds; thread-safe (any thread, any time)."""
 
     @abc.abstractmethod
     def write_setpoints(self, positions_m: np.ndarray) -> None:

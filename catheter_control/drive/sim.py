@@ -111,6 +111,8 @@ class SimDriveBackend(TendonDriveBackend):
             self._enabled = True
 
     def disable(self) -> None:
+        # Thread-safe by being one flag: advance() reads it at every servo step, so a disable from the
+        # loop watchdog's thread takes effect from the next step even in the middle of an advance().
         self._enabled = False
 
     def write_setpoints(self, positions_m: np.ndarray) -> None:

@@ -1,16 +1,49 @@
-"""Safety supervisor of the tendon drive: limits, tension fault, watchdog, enable/estop.
+"""Safety supervisor of the tendon drive: limits, tension fault, watchdogs, enable/estop.
 
 Pure Python: the ``tendon_drive`` node owns one :class:`DriveSupervisor` and
 calls it from its callbacks; every decision is made here, so it is tested
-without ROS.
+without ROS. :class:`LoopWatchdog` is the one piece that runs on a thread of
+its own: it disables the motors when the loop that calls
+:meth:`DriveSupervisor.update` stops.
+
+Times
+-----
+Every ``now`` given to the supervisor is a **steady** clock's [s]
+(``time.monotonic()``, rclpy's ``STEADY_TIME``): the watchdog and the
+set-point slew must not depend on a clock that can stop or jump (ROS time
+under ``use_sim_time`` with no ``/clock``).
+
+Command period and ``command_timeout``
+--------------------------------------
+A commander that re-publishes its command every ``T`` [s] feeds the
+command watchdog only if ``T < command_timeout``; with some margin for a
+late or lost message, ``T <= command_timeout / 3`` (the defaults: 50 Hz
+commander, 0.5 s timeout). A slower commander makes the watchdog fire
+between its messages: the drive then reports ``stale`` until the next one.
+Because every hold is bumpless (below), that flip costs no motion: a
+stale-then-fresh command of the same displacements does not move a tendon.
+
+Bumpless hold
+-------------
+Whenever the drive holds (command watchdog, tension fault, reset of a tension
+fault with the motors on) it keeps the **set-points** the servo tracks at that
+moment and only stops the slew towards the target. It does not re-servo to the
+*measured* positions: a loaded PD servo sits ``r^2 T / kp`` behind its
+set-point (14 um per newton with the default spool), so set-points := measured
+positions would let every loaded tendon creep that far towards slack.
+With ``max_speed = inf`` a command is written in full at once, so the hold
+keeps the last command; with a finite ``max_speed`` (the node's default) the
+hold stops where the slew is.
 """
 
 from __future__ import annotations
 
 import enum
 import math
+import threading
+import time
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Callable, ClassVar
 
 import numpy as np
 
@@ -39,6 +72,9 @@ class DriveMode(str, enum.Enum):
 FAULT_TENSION = "tension_limit"
 FAULT_ESTOP = "estop"
 FAULT_DRIVE = "drive_disabled"
+FAULT_LOOP = "loop_timeout"
+#: How long a refused command keeps the status WARN [s] (the reason and age stay in the key-values for good).
+REFUSAL_REPORT_PERIOD = 2.0
 
 
 @dataclass(frozen=True)
@@ -81,7 +117,8 @@ class SupervisorStatus:
     mode : DriveMode
         DISABLED, ENABLED or FAULT.
     fault_reason : str
-        ``"tension_limit"``, ``"estop"``, ``"drive_disabled"`` or ``""``; :attr:`fault_detail` says more.
+        ``"tension_limit"``, ``"estop"``, ``"drive_disabled"``, ``"loop_timeout"`` or ``""``;
+        :attr:`fault_detail` says more.
     fault_detail : str
         E.g. which tendon exceeded the tension limit and by how much.
     stale_command : bool
@@ -165,12 +202,12 @@ class SafetyLimits:
             raise ValueError(f"displacement_lower_limit, displacement_upper_limit: expected lower < upper [m], got "
                              f"{self.displacement_lower_limit} >= {self.displacement_upper_limit}")
 
-    def supervisor(self, backend: TendonDriveBackend) -> "DriveSupervisor":
-        """A :class:`DriveSupervisor` of ``backend`` with these limits."""
+    def supervisor(self, backend: TendonDriveBackend, command_name: str = "command") -> "DriveSupervisor":
+        """A :class:`DriveSupervisor` of ``backend`` with these limits (``command_name``: the command input's name)."""
         n = backend.n_tendons
         return DriveSupervisor(backend, np.full(n, self.displacement_lower_limit),
                                np.full(n, self.displacement_upper_limit), self.tension_limit, self._timeout,
-                               max_speed=self._speed)
+                               max_speed=self._speed, command_name=command_name)
 
     def apply(self, supervisor: "DriveSupervisor") -> None:
         """Set these limits on ``supervisor`` (valid by construction: nothing here can fail half-way)."""
@@ -201,6 +238,7 @@ class DriveSupervisor:
         FAULT    --reset_fault(), every tension <= limit--> ENABLED (holding) if tension_limit with motors on,
                                                            else DISABLED
         ENABLED: not stale --no command for command_timeout (update)--> stale (holding) --command()--> not stale
+        any      --loop_stalled() (the LoopWatchdog disabled the motors)--> FAULT(loop_timeout), motors off
 
     * **DISABLED** (initial; construction disables the backend): motors off. Commands are checked and clipped but
       not applied. ``enable()`` powers the motors holding the *measured*
@@ -208,23 +246,33 @@ class DriveSupervisor:
     * **ENABLED**: each :meth:`command` is clipped to the displacement limits
       and written to the backend. Watchdog: once a command has been received,
       if none arrives for ``command_timeout`` [s] (checked in :meth:`update`),
-      the set-points become the positions measured then (the drive holds where
-      it is, it does not finish a stale motion) and ``stale_command`` is
-      reported until the next command. Before the first command after enabling
-      the drive holds the enable position; that is not stale.
+      the slew stops and the drive holds its current set-points (bumpless: see
+      the module docstring) and ``stale_command`` is reported, naming the
+      command input and its age, until the next command. Before the first
+      command after enabling the drive holds the enable position; that is not
+      stale.
     * **FAULT** (latched): ``tension_limit`` when any measured tension exceeds
-      ``tension_limit`` [N] in :meth:`update`: set-points := the positions
-      measured at the fault and the motors stay on, holding them (dropping
-      torque under load would let the catheter spring back); ``estop`` after
+      ``tension_limit`` [N] in :meth:`update`: the slew stops, the motors stay
+      on and hold the current set-points (bumpless; dropping torque under load
+      would let the catheter spring back); ``estop`` after
       :meth:`estop`: the motors are disabled at once. Commands are refused.
       ``disable()`` is allowed (motors off, fault stays latched).
       ``drive_disabled`` when the backend reports itself disabled while the
       supervisor had it enabled (a hardware drive fault or bus loss).
+      ``loop_timeout`` after :meth:`loop_stalled` (the :class:`LoopWatchdog`
+      found the loop stopped and disabled the motors).
       ``reset_fault()`` clears it only when every measured tension is at or
       below the limit (if holding keeps a tendon over the limit, disable first
       to let the tendons relax, then reset): a tension fault with the motors
-      still on returns to ENABLED holding the positions measured at the reset
+      still on returns to ENABLED holding the set-points held since the fault
       (waiting for a fresh command), anything else to DISABLED.
+
+    Refused commands (bad messages the node reports with :meth:`refused`, and
+    commands while DISABLED or in FAULT) are kept: the last one's reason and
+    time are in the status key-values (``last_refused_command``,
+    ``last_refused_command_age_s``, ``refused_commands``) until the next
+    refusal, and after a refused message the status is at least WARN, naming
+    the reason, for :data:`REFUSAL_REPORT_PERIOD`.
 
     The supervisor never advances the backend's time; the node's tick calls
     ``backend.advance(period)`` and then :meth:`update`.
@@ -244,6 +292,8 @@ class DriveSupervisor:
     slack_tension : float
         Measured tension [N] below which a tendon is reported as (probably)
         slack; a few torque-sensor noise standard deviations.
+    command_name : str
+        Name of the command input in messages (the node: ``tendon_command``).
     """
 
     def __init__(
@@ -256,6 +306,7 @@ class DriveSupervisor:
         *,
         slack_tension: float = 0.05,
         max_speed: float = math.inf,
+        command_name: str = "command",
     ) -> None:
         self.backend = instance("backend", backend, TendonDriveBackend)
         self.tendon_names = tuple(backend.tendon_names)
@@ -272,6 +323,11 @@ class DriveSupervisor:
         self._last_command_time: float | None = None
         self._clipped: tuple[str, ...] = ()
         self._message = "disabled"
+        self.command_name = str(command_name)
+        self._refused_reason = ""
+        self._refused_time: float | None = None
+        self._refused_count = 0
+        self._refused_warn = False
         backend.disable()
         self._last = backend.read()
         self._setpoints = self._last.positions.copy()
@@ -285,7 +341,7 @@ class DriveSupervisor:
 
     @property
     def fault_reason(self) -> str:
-        """``"tension_limit"``, ``"estop"``, ``"drive_disabled"`` or ``""``."""
+        """``"tension_limit"``, ``"estop"``, ``"drive_disabled"``, ``"loop_timeout"`` or ``""``."""
         return self._fault_reason
 
     @property
@@ -300,6 +356,16 @@ class DriveSupervisor:
         return self._target.copy()
 
     @property
+    def last_refused(self) -> tuple[str, float | None]:
+        """``(reason, time [s])`` of the last refused command (``("", None)`` if none yet)."""
+        return self._refused_reason, self._refused_time
+
+    @property
+    def refused_count(self) -> int:
+        """Commands refused so far (bad messages and commands while disabled or faulted)."""
+        return self._refused_count
+
+    @property
     def message(self) -> str:
         """Human-readable outcome of the last transition request (for service responses)."""
         return self._message
@@ -312,7 +378,9 @@ class DriveSupervisor:
             return False
         if self._mode is DriveMode.DISABLED:
             self.backend.enable()
-            self._hold(self.backend.read().positions)
+            # motors were off (no load error held): servo to where the tendons are, so enabling moves nothing
+            self._write(self.backend.read().positions)
+            self._target = self._setpoints.copy()
             self._last_command_time = None
             self._stale = False
             self._mode = DriveMode.ENABLED
@@ -334,6 +402,17 @@ class DriveSupervisor:
         self._latch(FAULT_ESTOP, "emergency stop")
         self._message = "emergency stop: motors disabled, fault latched"
 
+    def loop_stalled(self, detail: str) -> None:
+        """The loop stopped (the :class:`LoopWatchdog` tripped): motors off, latch ``loop_timeout``.
+
+        The watchdog has already disabled the backend from its own thread;
+        this records it, whatever the mode, so that the drive does not resume
+        as if nothing had happened (reset the fault, then enable).
+        """
+        self.backend.disable()
+        self._latch(FAULT_LOOP, detail)
+        self._message = f"loop stalled: motors disabled, fault latched ({detail})"
+
     def reset_fault(self) -> bool:
         """Clear a latched fault; returns whether it was cleared.
 
@@ -350,7 +429,7 @@ class DriveSupervisor:
                              "disable the motors to let the tendons relax, then reset")
             return False
         if self._fault_reason == FAULT_TENSION and self.backend.enabled:
-            self._hold(state.positions)
+            self._hold()  # bumpless: the set-points held since the fault
             self._last_command_time = None
             self._mode = DriveMode.ENABLED
         else:
@@ -416,6 +495,7 @@ class DriveSupervisor:
         self._clipped = clipped
         if self._mode is not DriveMode.ENABLED:
             reason = (f"fault {self._fault_reason} latched" if self._mode is DriveMode.FAULT else "motors disabled")
+            self.refused(reason, now, warn=False)  # the mode is WARN/ERROR already and says why
             return CommandReport(False, requested, setpoints, clipped, reason)
         self._target = setpoints
         if self.max_speed == math.inf:
@@ -423,6 +503,17 @@ class DriveSupervisor:
         self._last_command_time = now
         self._stale = False
         return CommandReport(True, requested, setpoints, clipped)
+
+    def refused(self, reason: str, now: float, warn: bool = True) -> None:
+        """Record a command refused before it reached :meth:`command` (e.g. a malformed message) at ``now`` [s].
+
+        Kept in the status key-values until the next refusal; with ``warn`` the status is also WARN, naming
+        the reason, for :data:`REFUSAL_REPORT_PERIOD` (see the class docstring).
+        """
+        self._refused_reason = str(reason)
+        self._refused_time = _time("now", now)
+        self._refused_warn = bool(warn)
+        self._refused_count += 1
 
     def update(self, now: float) -> SupervisorStatus:
         """Read the backend, apply the tension limit and the watchdog, and report.
@@ -440,14 +531,16 @@ class DriveSupervisor:
                 f"{name} {state.tensions[self.tendon_names.index(name)]:.3g} N" for name in over
             ) + f" > {self.tension_limit:g} N")
             if self.backend.enabled:
-                self._hold(state.positions)  # hold where the fault was seen, motors stay on
+                self._hold()  # bumpless: keep the set-points, motors stay on
         if (self._mode is DriveMode.ENABLED and not self._stale and self._last_command_time is not None
                 and now - self._last_command_time > self.command_timeout):
             self._stale = True
-            self._hold(state.positions)
-        if self._mode is DriveMode.ENABLED and self._last_update is not None and self.max_speed != math.inf:
-            step = self.max_speed * max(now - self._last_update, 0.0)
-            if not np.array_equal(self._target, self._setpoints):
+            self._hold()  # bumpless: a stale-then-fresh command of the same displacements moves nothing
+        if self._mode is DriveMode.ENABLED and not np.array_equal(self._target, self._setpoints):
+            if self.max_speed == math.inf:
+                self._write(self._target)  # e.g. a tightened limit: never keep a set-point beyond it
+            elif self._last_update is not None:
+                step = self.max_speed * max(now - self._last_update, 0.0)
                 self._write(self._setpoints + np.clip(self._target - self._setpoints, -step, step))
         self._last_update = now
         return self._status(state, over, now)
@@ -459,10 +552,13 @@ class DriveSupervisor:
         self._fault_detail = detail
         self._stale = False
 
-    def _hold(self, positions: np.ndarray) -> None:
-        """Stop where ``positions`` are: target and set-points both."""
-        self._write(positions)
-        self._target = self._setpoints.copy()
+    def _hold(self) -> None:
+        """Bumpless hold: stop the slew at the current set-points (within the limits); nothing is re-servoed.
+
+        Set-points are within the limits except right after a limit was tightened; the target is then
+        the nearest limit, which the set-points reach at ``max_speed`` while ENABLED.
+        """
+        self._target = np.clip(self._setpoints, self.lower_limits, self.upper_limits)
 
     def _write(self, positions: np.ndarray) -> None:
         self._setpoints = np.array(positions, dtype=float)
@@ -470,6 +566,10 @@ class DriveSupervisor:
 
     def _over_tension(self, state: DriveState) -> tuple[str, ...]:
         return tuple(self.tendon_names[j] for j in np.flatnonzero(state.tensions > self.tension_limit))
+
+    def _recent_refusal(self, now: float) -> bool:
+        return (self._refused_warn and self._refused_time is not None
+                and now - self._refused_time <= REFUSAL_REPORT_PERIOD)
 
     def _status(self, state: DriveState, over: tuple[str, ...], now: float) -> SupervisorStatus:
         names = self.tendon_names
@@ -485,13 +585,20 @@ class DriveSupervisor:
             if self._mode is DriveMode.DISABLED:
                 problems.append("motors disabled")
             if self._stale:
-                problems.append(f"stale command (none for > {self.command_timeout:g} s): holding position")
+                age_text = ("" if self._last_command_time is None
+                            else f"last {now - self._last_command_time:.3f} s ago, ")
+                problems.append(f"stale {self.command_name}: {age_text}timeout {self.command_timeout:g} s; "
+                                "holding the set-points")
             if self._clipped:
                 problems.append(f"command clipped to limits: {', '.join(self._clipped)}")
             if beyond:
                 problems.append(f"position beyond limits: {', '.join(beyond)}")
+            if self._recent_refusal(now):
+                problems.append(f"{self.command_name} refused: {self._refused_reason}")
             if problems:
                 level = Level.WARN
+        if self._mode is DriveMode.FAULT and self._recent_refusal(now):
+            problems.append(f"{self.command_name} refused: {self._refused_reason}")
         message = "; ".join(problems) if problems else "ok"
         if self._last_command_time is None:
             age = "none since enable" if self._mode is DriveMode.ENABLED else "n/a"
@@ -513,6 +620,10 @@ class DriveSupervisor:
             ("slack_free", str(not slack).lower()),
             ("slack_tendons", ",".join(slack)),
             ("backend_stamp_s", f"{state.stamp:.6f}"),
+            ("refused_commands", str(self._refused_count)),
+            ("last_refused_command", self._refused_reason or "none"),
+            ("last_refused_command_age_s",
+             "n/a" if self._refused_time is None else f"{now - self._refused_time:.3f}"),
         )
         return SupervisorStatus(
             level=level, message=message, mode=self._mode, fault_reason=self._fault_reason,
@@ -520,6 +631,143 @@ class DriveSupervisor:
             over_tension_tendons=over, slack_tendons=slack, beyond_limits=beyond,
             setpoints=self._setpoints.copy(), drive=state, values=values,
         )
+
+
+class LoopWatchdog:
+    """Disables a backend's motors when the supervisor's loop stops: a daemon thread on a steady clock.
+
+    The loop (the node's tick: ``advance``, :meth:`DriveSupervisor.update`,
+    publish) calls :meth:`feed` every period. If no feed comes for
+    ``timeout`` [s] while the backend is enabled, the watchdog's own thread
+    calls ``backend.disable()`` (thread-safe by the backend contract) and
+    records the trip; the loop, when it runs again, takes it with
+    :meth:`take_trip` and latches it (:meth:`DriveSupervisor.loop_stalled`).
+    The check depends on neither the executor that stopped nor ROS time.
+
+    It is armed by the first :meth:`feed` (a loop that has not started yet
+    is not a stalled one). A trip with the backend already disabled disables
+    it again (idempotent) but is not recorded: nothing was running unsupervised.
+
+    Limits: it runs on a Python thread, so a loop stuck in C code that holds
+    the GIL delays it until the GIL is released; and the whole process being
+    stopped stops it too. A hardware backend should arm its drives' own
+    watchdog (e.g. the EtherCAT sync-manager watchdog) as the last line. To
+    tell a stalled loop from a starved process, a check that itself wakes up
+    late by more than half the timeout gives the loop one more timeout (once
+    per stall).
+
+    Parameters
+    ----------
+    backend : TendonDriveBackend
+        The drive whose motors are disabled on a trip.
+    timeout : float
+        Longest time without a feed [s] (> 0, finite).
+    clock : callable
+        Steady clock [s] (default ``time.monotonic``).
+    """
+
+    def __init__(self, backend: TendonDriveBackend, timeout: float,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.backend = instance("backend", backend, TendonDriveBackend)
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._timeout = self._check_timeout(timeout)
+        self._last_feed: float | None = None
+        self._graced: float | None = None  # the feed whose stall was given one more timeout
+        self._trip: str | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    @staticmethod
+    def _check_timeout(timeout: float) -> float:
+        if (isinstance(timeout, bool) or not isinstance(timeout, (int, float, np.number))
+                or not math.isfinite(timeout) or timeout <= 0):
+            raise ValueError(f"loop_timeout: expected a finite duration > 0 [s], got {timeout!r}")
+        return float(timeout)
+
+    @property
+    def timeout(self) -> float:
+        """Longest time without a feed [s]."""
+        return self._timeout
+
+    @timeout.setter
+    def timeout(self, value: float) -> None:
+        value = self._check_timeout(value)
+        with self._lock:
+            self._timeout = value
+
+    @property
+    def tripped(self) -> bool:
+        """True when a trip is recorded and not yet taken."""
+        with self._lock:
+            return self._trip is not None
+
+    def feed(self, now: float | None = None) -> None:
+        """The loop ran at ``now`` [s] (default: the clock's now)."""
+        now = self._clock() if now is None else now
+        with self._lock:
+            self._last_feed = now
+
+    def check(self, now: float | None = None, late: bool = False) -> bool:
+        """Disable the motors if the loop has not fed for ``timeout`` at ``now`` [s]; whether it did.
+
+        ``late``: this check itself came late (the process was held up): the first such check of a stall
+        extends its deadline by one timeout instead of tripping.
+        """
+        now = self._clock() if now is None else now
+        with self._lock:
+            last, timeout = self._last_feed, self._timeout
+            if last is None or now - last <= timeout:
+                return False
+            if late and self._graced != last:
+                self._graced = self._last_feed = now  # one more timeout, and only one: marked by this feed
+                return False
+        try:
+            was_enabled = bool(self.backend.enabled)
+        except Exception:  # noqa: BLE001 - cannot tell: assume the motors were on
+            was_enabled = True
+        self.backend.disable()  # outside the lock: the backend's disable must never wait on the loop
+        with self._lock:
+            # a feed that came in meanwhile does not undo the disable: the trip is recorded all the same
+            self._last_feed = None  # disarmed until the loop runs again
+            if was_enabled and self._trip is None:
+                self._trip = f"loop not run for {now - last:.3f} s > loop_timeout {timeout:g} s"
+        return was_enabled
+
+    def take_trip(self) -> str | None:
+        """The recorded trip's detail (and clear it), or None."""
+        with self._lock:
+            trip, self._trip = self._trip, None
+        return trip
+
+    def start(self) -> None:
+        """Start the checking thread (idempotent)."""
+        if self._thread is not None:
+            return
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="drive loop watchdog", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the checking thread (idempotent)."""
+        self._stop.set()
+        thread, self._thread = self._thread, None
+        if thread is not None and thread is not threading.current_thread():
+            thread.join(timeout=1.0)
+
+    def _run(self) -> None:
+        previous = self._clock()
+        while True:
+            poll = self._timeout / 4.0
+            if self._stop.wait(poll):
+                return
+            now = self._clock()
+            late = now - previous > poll + 0.5 * self._timeout
+            previous = now
+            try:
+                self.check(now, late)
+            except Exception:  # noqa: BLE001 - the thread must keep watching whatever one check met
+                pass
 
 
 def _time(name: str, value: object) -> float:

@@ -12,6 +12,12 @@ from typing import Sequence
 
 import numpy as np
 
+#: Largest strain [-] the models can mean: both plants are linear-elastic (constant K_a, K_t, K_b), and a
+#: section compressed to half its length, or a tendon stretched by half, is far outside any elastic material.
+#: Inputs that would need more (a displacement beyond this fraction of the tendon's length, a tension that
+#: strains the tendon or a section it crosses this much) are refused; answers that show more are not converged.
+MAX_STRAIN = 0.5
+
 
 def as_vector(name: str, value: object, length: int, *, unit: str = "") -> np.ndarray:
     """Return ``value`` as a finite float vector of ``length`` elements.
@@ -84,6 +90,62 @@ def choice(name: str, value: str, allowed: Sequence[str]) -> str:
     if value not in allowed:
         raise ValueError(f"{name}: expected one of {', '.join(map(repr, allowed))}, got {value!r}")
     return value
+
+
+def tendon_limits(parameters: object, max_strain: float = MAX_STRAIN) -> tuple[np.ndarray, np.ndarray]:
+    """The largest displacement magnitude [m] and tension [N] per tendon that the models can mean.
+
+    ``|y_j| <= max_strain * L_t,j`` (``L_t,j``: the tendon's length, the sections
+    up to its termination) and ``T_j <= max_strain * min(K_t,j, K_a,i for every
+    section i it crosses)``: the tension that strains the tendon or one of the
+    sections it compresses by ``max_strain``. Inextensible tendons (``K_t = inf``)
+    are bounded by the sections alone.
+
+    Parameters
+    ----------
+    parameters : CatheterParameters
+        The catheter (``sections`` with ``length``, ``axial_stiffness``; ``tendons``
+        with ``section``, ``stiffness``).
+    max_strain : float
+        The strain bound (default :data:`MAX_STRAIN`).
+
+    Returns
+    -------
+    max_displacement : ndarray, shape (n,)
+        [m].
+    max_tension : ndarray, shape (n,)
+        [N].
+    """
+    ends = np.cumsum([s.length for s in parameters.sections])
+    axial = np.array([s.axial_stiffness for s in parameters.sections], dtype=float)
+    lengths = np.array([ends[t.section] for t in parameters.tendons])
+    carry = np.array([min(float(t.stiffness), float(axial[: t.section + 1].min())) for t in parameters.tendons])
+    return max_strain * lengths, max_strain * carry
+
+
+def within_limits(name: str, values: np.ndarray, limits: np.ndarray, labels: Sequence[str], unit: str,
+                  why: str) -> np.ndarray:
+    """``values`` if every ``|values[j]| <= limits[j]``, else a ValueError naming the first element beyond.
+
+    Parameters
+    ----------
+    name : str
+        The argument (``--displacements``, ``tensions``).
+    values, limits : ndarray, shape (n,)
+        Finite values and their bounds (same unit).
+    labels : sequence of str
+        Name of every element (the tendons').
+    unit : str
+        Unit of both.
+    why : str
+        What the bound is, for the message (e.g. "half its length").
+    """
+    beyond = np.flatnonzero(np.abs(values) > limits)
+    if beyond.size:
+        j = int(beyond[0])
+        raise ValueError(f"{name}: {labels[j]}: {values[j]:.4g} {unit} is beyond what the model can mean, "
+                         f"|value| <= {limits[j]:.4g} {unit} ({why})")
+    return values
 
 
 def unit_suffix(unit: str) -> str:

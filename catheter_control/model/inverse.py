@@ -41,11 +41,12 @@ predicts for the command.
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
 
-from .checks import as_vector, choice, instance
+from .checks import MAX_STRAIN, as_vector, choice, instance
 from .beam import BeamConfigurationModel
 from .slack import SlackSolution, SlackSolver
 
@@ -82,17 +83,61 @@ def default_weights(model: BeamConfigurationModel) -> np.ndarray:
     return weights
 
 
-def check_goal_limits(goal: np.ndarray, curvature_limit: float, axial_strain_limit: float) -> None:
-    """ValueError naming the section if any ``|kappa|`` [1/m] or ``|axial strain|`` of ``goal`` exceeds its limit."""
+def check_goal_limits(goal: np.ndarray, curvature_limit: float, axial_strain_limit: float, name: str = "goal") -> None:
+    """ValueError naming the section and field of ``goal`` beyond ``curvature_limit`` [1/m] or ``axial_strain_limit``.
+
+    Each component is compared first, so that ``|kappa|`` is only formed from
+    bounded values: a goal of 1e308 is refused by its name, without an
+    overflow (no RuntimeWarning).
+    """
     q = np.asarray(goal, dtype=float).reshape(-1, 3)
-    kappa = np.hypot(q[:, 0], q[:, 1])
-    if (kappa > curvature_limit).any():
-        i = int(np.argmax(kappa))
-        raise ValueError(f"section {i}: |kappa| = {kappa[i]:.4g} 1/m beyond curvature_limit {curvature_limit:g} 1/m")
-    strain = np.abs(q[:, 2])
-    if (strain > axial_strain_limit).any():
-        i = int(np.argmax(strain))
-        raise ValueError(f"section {i}: |axial strain| = {strain[i]:.4g} beyond axial_strain_limit {axial_strain_limit:g}")
+    for i, (kx, kz, strain) in enumerate(q):
+        for field, value in (("kappa_x", kx), ("kappa_z", kz)):
+            if abs(value) > curvature_limit:
+                raise ValueError(f"{name} section {i} {field} = {value:.4g} 1/m: beyond curvature_limit "
+                                 f"{curvature_limit:g} 1/m (expected |kappa| <= it)")
+        kappa = math.hypot(kx, kz)  # both within the limit: no overflow
+        if kappa > curvature_limit:
+            raise ValueError(f"{name} section {i} kappa_x, kappa_z = {kx:.4g}, {kz:.4g} 1/m: |kappa| = {kappa:.4g} 1/m "
+                             f"beyond curvature_limit {curvature_limit:g} 1/m")
+        if abs(strain) > axial_strain_limit:
+            raise ValueError(f"{name} section {i} axial_strain = {strain:.4g}: expected |axial strain| <= "
+                             f"axial_strain_limit {axial_strain_limit:g} (beyond axial_strain_limit)")
+
+
+def goal_bounds(model: BeamConfigurationModel) -> tuple[float, float]:
+    """The largest ``|kappa|`` [1/m] and ``|axial strain|`` of a section that the model can mean.
+
+    ``MAX_STRAIN`` (:mod:`.checks`) as the bending strain at the catheter's
+    outer radius (or the farthest tendon, if that is farther out), and as the
+    axial strain: the paper's model is linear-elastic, small-strain.
+    """
+    params = model.parameters
+    radius = max([float(params.outer_radius)] + [float(np.abs(t.location).max()) for t in params.tendons])
+    return MAX_STRAIN / radius, MAX_STRAIN
+
+
+def check_goal_plausible(model: BeamConfigurationModel, goal: np.ndarray, name: str = "goal") -> np.ndarray:
+    """``goal`` (finite, 3 per section) if every section is within :func:`goal_bounds`, else a ValueError.
+
+    For callers facing users (``catheter_model``), before any arithmetic: a goal of
+    1e300 1/m would otherwise overflow the inverse and be reported as an axial
+    strain of some section.
+    """
+    q = model.check_configuration(goal, name)
+    kappa_max, strain_max = goal_bounds(model)
+    sections = q.reshape(-1, 3)
+    for i, (kx, kz, strain) in enumerate(sections):
+        big = max(abs(kx), abs(kz))
+        kappa = big * math.hypot(kx / big, kz / big) if big > 0 else 0.0  # no overflow of the squares
+        if kappa > kappa_max:
+            raise ValueError(
+                f"{name}: section {i}: |kappa| = {kappa:.4g} 1/m is beyond what the model can mean, "
+                f"<= {kappa_max:.4g} 1/m (a bending strain of {MAX_STRAIN:g} at the catheter's radius)")
+        if abs(strain) > strain_max:
+            raise ValueError(f"{name}: section {i}: axial strain {strain:.4g} is beyond what the model can mean, "
+                             f"|strain| <= {strain_max:g}")
+    return q
 
 
 class InverseSolution:
@@ -272,6 +317,7 @@ class InverseKinematics:
         if method != "weighted_pinv" and rank_tolerance is not None:
             raise ValueError(f"rank_tolerance: applies to method 'weighted_pinv' only; {method!r} takes none")
         self._projector: np.ndarray | None = None  # onto range(W A), weighted rows only
+        self._weight_exponent = 0  # W is used as 2**-e W, the largest weight in [1, 2)
         self.singular_values: np.ndarray | None = None
         self.rank_tolerance: float | None = None
         self.resolution_limit: float | None = None
@@ -297,7 +343,15 @@ class InverseKinematics:
             if (w < 0).any() or not w.any():
                 raise ValueError(f"weights: expected values >= 0, not all zero, got {w.tolist()}")
             self.weights = w
-            self._weighted_pinv(w, rank_tolerance)
+            # eq. 9 is invariant to a common scale of W: bring the largest weight to [1, 2) by a power of two
+            # (exact), so that W A neither overflows (weights of 1e300) nor underflows
+            self._weight_exponent = int(np.frexp(w.max())[1]) - 1
+            scaled = np.ldexp(w, -self._weight_exponent)
+            if (scaled[w > 0] < np.finfo(float).tiny).any():  # a nonzero weight lost to underflow
+                raise ValueError(f"weights: their spread (largest / smallest nonzero = {w.max():.3g} / "
+                                 f"{w[w > 0].min():.3g}) is beyond what float64 represents; use weights closer "
+                                 f"together")
+            self._weighted_pinv(scaled, rank_tolerance)
         if slack_solver is not None and (not isinstance(slack_solver, SlackSolver) or slack_solver.model is not model):
             raise ValueError("slack_solver: expected a SlackSolver of this same model")
         self.slack_solver = slack_solver if slack_solver is not None else SlackSolver(model)
@@ -339,6 +393,8 @@ class InverseKinematics:
         self.resolution_limit = max(p, n) * np.finfo(float).eps * (eig[-1] / eig[0]) * g_norm * float(np.linalg.norm(H, 2))
         U, s_wa, Vt = np.linalg.svd(WA, full_matrices=False)
         resolved = int(np.count_nonzero(s_wa > self.resolution_limit))
+        if resolved < structural:
+            self._check_weight_spread(w, rows, resolved, structural, eig[-1] / eig[0])
         r = min(structural, resolved)
         self.rank = r
         self._n_weighted = p
@@ -346,6 +402,31 @@ class InverseKinematics:
         # A^+ = pinv_r(W A) W: the rank-r truncated SVD, never inverting a dropped singular value
         self.inverse_matrix[:, rows] = (Vt[:r].T / s_wa[:r]) @ U[:, :r].T * w[None, rows]
         self._projector = U[:, :r] @ U[:, :r].T
+
+    def _check_weight_spread(self, w: np.ndarray, rows: np.ndarray, resolved: int, structural: int,
+                             cond: float) -> None:
+        """ValueError if the weights' spread alone drops directions of eq. 9 that equal weights resolve.
+
+        The resolution limit is normwise: the heaviest weighted row sets it, so
+        weights 1e200 apart left only the heavy entry's direction, and eq. 9 then
+        answered a zero command for a reachable goal. Which directions a near-
+        singular ``C_m`` loses is the design's (kept, reported as ``rank``); which
+        ones the weights' ratio loses is a ``W`` that float64 cannot represent
+        together with ``A``: refused.
+        """
+        model = self.model
+        p, n = len(rows), model.n_tendons
+        km_inv = 1.0 / np.diag(model.manipulator_stiffness)
+        G1 = km_inv[rows, None] * model.coupling_matrix[rows]
+        limit = max(p, n) * np.finfo(float).eps * cond * float(np.linalg.norm(G1, 2)) * float(
+            np.linalg.norm(model.tension_stiffness_matrix, 2))
+        equal = int(np.count_nonzero(np.linalg.svd(model.forward_matrix[rows], compute_uv=False) > limit))
+        if resolved < min(structural, equal):
+            nonzero = w[rows]
+            raise ValueError(
+                f"weights: their spread (largest / smallest nonzero = {nonzero.max() / nonzero.min():.3g}) is beyond "
+                f"what float64 resolves in W A: eq. 9 would keep {resolved} of the {min(structural, equal)} "
+                f"independent directions the same entries give with equal weights; use weights closer together")
 
     @property
     def rank_deficient(self) -> bool:
@@ -363,7 +444,9 @@ class InverseKinematics:
         Raises
         ------
         ValueError
-            If ``goal`` is not a finite vector of 3 values per section.
+            If ``goal`` is not a finite vector of 3 values per section. (Goals beyond what the model
+            can mean are the caller's to refuse, :func:`check_goal_plausible`: the linear algebra here
+            holds for any finite goal.)
         """
         q = self.model.check_configuration(goal, "goal")
         y = self.inverse_matrix @ q
@@ -374,10 +457,12 @@ class InverseKinematics:
         unreachable: tuple[str, ...] = ()
         if self._projector is not None:
             rows = np.flatnonzero(self.weights > 0)
-            wq = self.weights[rows] * q[rows]
+            wq = np.ldexp(self.weights[rows], -self._weight_exponent) * q[rows]  # the scaled W of the inverse
+            scaled = self._projector @ wq - wq  # W (A y - q) = -(I - P) W q
+            missed = rows[np.abs(scaled) > UNREACHABLE_TOLERANCE * _norm(wq)]
             residual = np.zeros(self.model.configuration_size)
-            residual[rows] = self._projector @ wq - wq  # W (A y - q) = -(I - P) W q
-            missed = rows[np.abs(residual[rows]) > UNREACHABLE_TOLERANCE * _norm(wq)]
+            with np.errstate(over="ignore"):  # in the given W's units: inf only if it is beyond float64
+                residual[rows] = np.ldexp(scaled, self._weight_exponent)
             unreachable = tuple(component_name(int(i)) for i in missed)
         return InverseSolution(q, y, tau, pushing, self._names, self.slack_solver, self.rank, residual, unreachable)
 

@@ -58,6 +58,9 @@ def parameter_block(path: str | Path, prefix: str) -> dict | None:
         document = yaml.safe_load(path.read_text())
     except OSError as exc:
         raise ValueError(f"{path}: cannot read the parameter file: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not a text (UTF-8) parameter file: byte {exc.start} is "
+                         f"{exc.object[exc.start:exc.start + 1]!r}") from None
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(document, dict):

@@ -12,37 +12,62 @@ storage : string
 output : string
     Bag directory to create; must not exist. Default (empty): ``catheter_<UTC
     time>`` in the working directory (with ``_1``, ``_2``... if that is taken).
+compression : string
+    MCAP chunk compression: ``zstd`` (default), ``lz4`` or ``none``.
+flush_period : double
+    Commit period [s] (0.5): a killed recorder loses at most this much.
+depth : integer
+    Reader queue depth [samples] (1000: 1 s of a 1 kHz stream).
+queue_bytes : integer
+    Bound of the write queue [bytes] (256 MiB); what does not fit is dropped and counted.
+reserve : integer
+    Minimum reserve [bytes] kept in the bag directory to close the bag on a full disk (1 MiB).
+threaded : bool
+    Write in a writer thread (true, default) or in the executor's callbacks (false, the
+    first recorder's way; for benchmarks).
 
 Run::
 
     bag_recorder --ros-args -r __ns:=/catheter -p output:=run1
+    bag_recorder --reindex run1     # after a kill -9: rebuild the MCAP's index and metadata.yaml
 
-SIGINT and SIGTERM stop it cleanly: messages the middleware has already
-received are written, the bag is closed whole and the summary is printed on
-stdout; exit code 0. A bad parameter prints one message on stderr and exits 2.
+Diagnostics: OK while every topic has a publisher and nothing is lost; WARN
+while a topic has had no publisher, or once messages were dropped (write queue
+full) or never delivered (gaps in the publishers' sequence numbers), naming
+the topics; ERROR from the first failed write (disk full): the recording
+stops there and the bag is closed whole at once, with ``metadata.yaml``
+giving exactly what it holds. Key-values per topic: ``written``, and
+``received/dropped/failed/missed`` where any are lost.
+
+Exit codes. SIGINT and SIGTERM stop it cleanly: messages the middleware has
+already received are written, the bag is closed whole and the summary is
+printed on stdout. Exit 0 if the bag holds every message that reached the
+recorder; 3 (:data:`EXIT_INCOMPLETE`) if the bag is whole but some did not
+make it (disk full, write queue full: the summary says how many, per topic);
+2 for a bad parameter or a directory ``--reindex`` cannot rebuild (one
+message on stderr).
 """
 
 from __future__ import annotations
 
-import signal
 import sys
-import threading
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Sequence
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 
 from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.diagnostics import Diagnostics
 from catheter_control.ros.interface import TOPICS
 from catheter_control.ros.parameters import ParameterError, declare_parameters
-from catheter_control.ros.recorder import STORAGES, BagRecorder, drain
+from catheter_control.ros.recorder import COMPRESSIONS, STORAGES, BagRecorder, ReindexError, drain, reindex
+from catheter_control.ros.runner import run
 
 NAME = "bag_recorder"
+
+#: Exit code of a clean stop whose bag lacks messages that reached the recorder (disk full, queue full).
+EXIT_INCOMPLETE = 3
 
 #: Every topic of the interface (architecture.md §4), with its type, so each is subscribed at once.
 DEFAULT_TOPICS = [f"{t.name}:{t.type_name}" for t in TOPICS]
@@ -54,8 +79,17 @@ SCHEMA: tuple[ParameterSpec, ...] = (
                   "relative names resolve in the node namespace"),
     ParameterSpec("storage", "string", "rosbag2 storage plugin", choices=tuple(STORAGES)),
     ParameterSpec("output", "string", "bag directory to create (must not exist); empty: catheter_<UTC time> in the cwd"),
+    ParameterSpec("compression", "string", "MCAP chunk compression", choices=tuple(COMPRESSIONS)),
+    ParameterSpec("flush_period", "double", "commit period: a killed recorder loses at most this much", "s", 0.0, 60.0),
+    ParameterSpec("depth", "integer", "reader queue depth (keep last) of every subscription", "", 1, 100000),
+    ParameterSpec("queue_bytes", "integer", "bound of the write queue; what does not fit is dropped, counted",
+                  "B", 1024, 2**40),
+    ParameterSpec("reserve", "integer", "minimum disk reserve kept to close the bag when the disk is full",
+                  "B", 0, 2**40),
+    ParameterSpec("threaded", "bool", "write in a writer thread (false: in the executor's callbacks)"),
 )
-DEFAULTS = {"topics": DEFAULT_TOPICS, "storage": "mcap", "output": ""}
+DEFAULTS = {"topics": DEFAULT_TOPICS, "storage": "mcap", "output": "", "compression": "zstd", "flush_period": 0.5,
+            "depth": 1000, "queue_bytes": 256 * 2**20, "reserve": 2**20, "threaded": True}
 
 
 def default_output(directory: Path | None = None) -> Path:
@@ -81,73 +115,101 @@ class BagRecorderNode(Node):
         super().__init__(NAME, **kwargs)
         values, _ = declare_parameters(self, SCHEMA, DEFAULTS)
         output = values["output"]
+        # The writer thread wakes the executor through this when the recording stops (disk full).
+        self._changed = self.create_guard_condition(self.report)
         try:
-            self.recorder = BagRecorder(self, Path(output) if output else default_output(), values["topics"],
-                                        storage=values["storage"])
+            self.recorder = BagRecorder(
+                self, Path(output) if output else default_output(), values["topics"], storage=values["storage"],
+                compression=values["compression"], flush_period=values["flush_period"], depth=values["depth"],
+                queue_bytes=values["queue_bytes"], reserve=values["reserve"], threaded=values["threaded"],
+                on_change=self._changed.trigger)
         except ValueError as exc:
             # The recorder's messages start with the argument's name; say which parameter it came from.
             text = str(exc)
-            name = next((p for p in ("storage", "output") if text.startswith(p)), "topics")
+            name = next((p for p in ("storage", "output", "compression") if text.startswith(p)), "topics")
             raise ParameterError(text if text.startswith(name) else f"{name}: {text}") from None
         self.diagnostics = Diagnostics(self)
         self.create_timer(1.0, self.report)
 
+    def destroy_node(self) -> None:
+        """Close the bag (idempotent) before the node goes: it is whole even after an exception."""
+        if hasattr(self, "recorder"):
+            self.recorder.close()
+        super().destroy_node()
+
     def report(self) -> None:
-        """Diagnostics: messages per topic; WARN while a topic has had no publisher to record from."""
-        waiting = sorted(set(self.recorder.topics) - self.recorder.subscribed)
-        values: dict[str, object] = dict(self.recorder.counts)
-        values["path"] = self.recorder.path
-        if waiting:
+        """Diagnostics: ERROR once a write failed; WARN while a topic waits for a publisher or lost messages."""
+        recorder = self.recorder
+        waiting = sorted(set(recorder.topics) - recorder.subscribed)
+        values: dict[str, object] = {}
+        for name, s in recorder.topics.items():
+            text = str(s.count)
+            if s.lost or s.missed:
+                text += f" (received {s.received}, dropped {s.dropped}, failed {s.failed}, missed {s.missed})"
+            values[name] = text
+        values.update(path=recorder.path, written=recorder.total, received=recorder.received,
+                      lost=recorder.lost, missed=recorder.missed)
+        lossy = [f"{name} ({s.lost} lost, {s.missed} missed)" for name, s in recorder.topics.items()
+                 if s.lost or s.missed]
+        if recorder.failure:
+            self.diagnostics.set("ERROR", f"{recorder.failure}; {recorder.lost} received message(s) not in the bag",
+                                 values)
+        elif lossy:
+            self.diagnostics.set("WARN", f"recording {recorder.total} messages; NOT in the bag: {', '.join(lossy)}",
+                                 values)
+        elif waiting:
             self.diagnostics.set("WARN", f"no publisher yet on {len(waiting)} topics: {', '.join(waiting)}", values)
         else:
-            self.diagnostics.set("OK", f"recording: {self.recorder.total} messages", values)
+            self.diagnostics.set("OK", f"recording: {recorder.total} messages", values)
+
+
+def run_reindex(directory: str) -> int:
+    """``--reindex DIR``: rebuild the bag's MCAP summary and ``metadata.yaml``; 0, or 2 with the reason."""
+    try:
+        counts = reindex(directory)
+    except ReindexError as exc:
+        print(f"{NAME}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # unreadable, or no room for the rewritten file
+        print(f"{NAME}: error: reindex {directory!r}: {exc}", file=sys.stderr)
+        return 2
+    print(f"reindexed {Path(directory).absolute()}: {sum(counts.values())} messages on {len(counts)} topic(s)")
+    for topic, n in counts.items():
+        print(f"  {topic}  {n}")
+    return 0
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; close the bag whole and print the summary.
 
-    rclpy's own handlers would shut the context down on the signal, after which
-    the queued messages could no longer be taken; so they are disabled and both
-    signals only request the stop, which happens between two ``spin_once``.
+    The node runner (:func:`catheter_control.ros.runner.run`) installs no rclpy
+    signal handlers: both signals only request the stop, so the messages
+    already queued can still be taken before the bag is closed (in
+    :func:`finish`), and unknown parameters are refused at start like every
+    node's. ``--reindex DIR`` (before any ``--ros-args``) rebuilds a killed
+    recorder's bag instead.
 
     Returns
     -------
     int
-        0 after a clean stop, 2 if a parameter is bad.
+        0 after a clean stop with every received message in the bag, :data:`EXIT_INCOMPLETE`
+        after a clean stop with some not in it, 2 if a parameter is bad.
     """
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # returns None: no ``with``
-    except Exception as exc:  # malformed --ros-args (rcl's parser)
-        print(f"{NAME}: error: {exc}", file=sys.stderr)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        return 2
-    node = None
-    try:
-        try:
-            node = BagRecorderNode()
-        except ParameterError as exc:
-            print(f"{NAME}: error: {exc}", file=sys.stderr)
+    argv = list(sys.argv[1:] if args is None else args)
+    own = argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv
+    if own and own[0] == "--reindex":
+        if len(own) != 2:
+            print(f"{NAME}: error: --reindex: expected one bag directory, got {len(own) - 1}", file=sys.stderr)
             return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        drain(executor, node.recorder)
-        print(node.recorder.close(), flush=True)
-        executor.remove_node(node)
-        executor.shutdown()
-        return 0
-    finally:
-        if node is not None:
-            if hasattr(node, "recorder"):
-                node.recorder.close()  # idempotent; writes the bag whole even after an exception
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        return run_reindex(own[1])
+    return run(BagRecorderNode, NAME, args, on_stop=finish)
+
+
+def finish(executor, node: BagRecorderNode) -> int:
+    """Take what the middleware still holds, close the bag whole, print the summary; the exit status."""
+    drain(executor, node.recorder)
+    print(node.recorder.close(), flush=True)
+    return EXIT_INCOMPLETE if node.recorder.lost else 0
 
 
 if __name__ == "__main__":

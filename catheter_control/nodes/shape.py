@@ -10,13 +10,20 @@ marker band, for RViz/Foxglove) and ``configuration_measured`` (the goal's
 layout; NaN where a value is not observable, e.g. section 0's axial strain,
 whose proximal end the camera does not see). A cloud that cannot be fitted is
 logged and reported (WARN), nothing is published for it, and the last good
-shape is reported stale.
+shape is reported stale. Clouds implausible for the catheter (more than
+``max_points``, an extent beyond ``max_extent``, a fit beyond
+``max_curvature``/``max_axial_strain``) are refused before the work they
+would cost. ``vision/points`` older than ``input_timeout`` is reported stale
+(WARN; nothing is published without clouds). Every callback is guarded
+(:func:`catheter_control.ros.guard.guarded`): an unexpected failure is
+logged and reported (ERROR), and the node keeps running.
 """
 
 from __future__ import annotations
 
 from rclpy.node import Node
 
+from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.conversions import (
     configuration_message,
     markers_message,
@@ -24,6 +31,7 @@ from catheter_control.ros.conversions import (
     points_from_message,
 )
 from catheter_control.ros.diagnostics import Diagnostics
+from catheter_control.ros.guard import InputWatch, guarded
 from catheter_control.ros.interface import (
     BASE_FRAME,
     CONFIGURATION_MEASURED,
@@ -31,9 +39,13 @@ from catheter_control.ros.interface import (
     SHAPE_PATH,
     VISION_POINTS,
 )
-from catheter_control.ros.parameters import ACCEPT, changed_values, declare_catheter, declare_parameters
+from catheter_control.ros.parameters import ACCEPT, changed_values, declare_catheter, declare_parameters, reject
 from catheter_control.ros.runner import run
-from catheter_control.sensing import FIT_DEFAULTS, FIT_SCHEMA, ShapeFit, ShapeFitError, fit_shape
+from catheter_control.sensing import FIT_SCHEMA, ShapeFit, ShapeFitError, fit_defaults, fit_shape
+
+#: The node's own parameter (live); the fit's are FIT_SCHEMA.
+SCHEMA = (ParameterSpec("input_timeout", "double", "vision/points older than this is reported stale (WARN); "
+                        "longer than the camera's frame period", "s", 1e-3, 3600.0, read_only=False),)
 
 
 class Shape(Node):
@@ -45,7 +57,9 @@ class Shape(Node):
         model = declare_catheter(self)
         self.section_lengths = [s.length for s in model.parameters.sections]
         self.outer_radius = model.parameters.outer_radius
-        self.settings, _ = declare_parameters(self, FIT_SCHEMA, FIT_DEFAULTS)
+        self.settings, _ = declare_parameters(self, FIT_SCHEMA, fit_defaults(self.section_lengths, self.outer_radius))
+        own, _ = declare_parameters(self, SCHEMA, {"input_timeout": 1.0})  # 30 Hz camera: 30 frames missed
+        self.settings.update(own)
         self.last: ShapeFit | None = None
         self.last_stamp = None
         self.refused = 0
@@ -53,37 +67,51 @@ class Shape(Node):
         self.markers_pub = self.create_publisher(SHAPE_MARKERS.type, SHAPE_MARKERS.name, SHAPE_MARKERS.qos)
         self.measured_pub = self.create_publisher(CONFIGURATION_MEASURED.type, CONFIGURATION_MEASURED.name,
                                                   CONFIGURATION_MEASURED.qos)
-        self.create_subscription(VISION_POINTS.type, VISION_POINTS.name, self.on_points, VISION_POINTS.qos)
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", f"waiting for {VISION_POINTS.name}")
-        self.add_on_set_parameters_callback(self.on_parameters)
+        self.watch = InputWatch(self, self.diagnostics, {VISION_POINTS.name: self.settings["input_timeout"]})
+        self.create_subscription(VISION_POINTS.type, VISION_POINTS.name,
+                                 guarded(self, self.diagnostics, VISION_POINTS.name)(self.on_points),
+                                 VISION_POINTS.qos)
+        self.add_on_set_parameters_callback(guarded(self, self.diagnostics, "parameters", fallback=lambda exc: reject(
+            f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"))(self.on_parameters))
 
     def on_points(self, msg) -> None:
+        self.watch.seen(VISION_POINTS.name)
+        s = self.settings
         try:
-            xyz, marker = points_from_message(msg)
+            xyz, marker = points_from_message(msg, max_points=s["max_points"])
             fit = fit_shape(xyz, marker, section_lengths=self.section_lengths, outer_radius=self.outer_radius,
-                            surface=self.settings["surface_points"], spacing=self.settings["spacing"],
-                            min_points=self.settings["min_points"])
+                            surface=s["surface_points"], spacing=s["spacing"], min_points=s["min_points"],
+                            max_points=s["max_points"], max_extent=s["max_extent"],
+                            max_curvature=s["max_curvature"], max_axial_strain=s["max_axial_strain"])
         except (ValueError, ShapeFitError) as exc:
             self.refused += 1
             self.get_logger().warning(f"cloud not fitted, last shape kept (stale): {exc}", throttle_duration_sec=1.0)
             stale = "none yet" if self.last_stamp is None else "stale"
-            self.diagnostics.set("WARN", f"cloud not fitted ({exc}); last good shape: {stale}",
-                                 {"refused_clouds": self.refused, "last_good_stale": self.last is not None})
+            self.watch.report("WARN", f"cloud not fitted ({exc}); last good shape: {stale}",
+                              {"refused_clouds": self.refused, "last_good_stale": self.last is not None})
             return
         self.last, self.last_stamp = fit, msg.header.stamp
         frame_id = msg.header.frame_id or BASE_FRAME
         self.path_pub.publish(path_message(fit.points, fit.frames, frame_id, msg.header.stamp))
         self.markers_pub.publish(markers_message(fit, frame_id, msg.header.stamp, self.outer_radius))
         self.measured_pub.publish(configuration_message(fit.configuration))
-        self.diagnostics.set("OK" if fit.registered else "WARN",
-                             "shape fitted" if fit.registered else "shape fitted, not registered (band 1 not seen)",
-                             {"residual_m": fit.residual, "inliers": fit.n_inliers, "points": len(xyz),
-                              "sections_fitted": [s.index for s in fit.sections], "refused_clouds": self.refused})
+        self.watch.report("OK" if fit.registered else "WARN",
+                          "shape fitted" if fit.registered else "shape fitted, not registered (band 1 not seen)",
+                          {"residual_m": fit.residual, "inliers": fit.n_inliers, "points": len(xyz),
+                           "sections_fitted": [s.index for s in fit.sections], "refused_clouds": self.refused})
 
     def on_parameters(self, parameters):
         # types and ranges are the descriptors' (ROS refuses those before this runs)
-        self.settings = {**self.settings, **changed_values(parameters)}
+        values = changed_values(parameters)
+        settings = {**self.settings, **{k: v for k, v in values.items() if k in self.settings}}
+        if settings["min_points"] > settings["max_points"]:
+            return reject(f"min_points {settings['min_points']} exceeds max_points {settings['max_points']}; "
+                          f"expected min_points <= max_points")
+        if settings["input_timeout"] != self.settings["input_timeout"]:
+            self.watch.set_timeout(settings["input_timeout"])
+        self.settings = settings
         return ACCEPT
 
 

@@ -7,6 +7,13 @@ publishes ``vision/points`` (PointCloud2 ``x, y, z, marker`` in
 outliers, gaps and missing bands its parameters give
 (:class:`catheter_control.sim.SimulatedCamera`). A real vision pipeline
 replaces this node and nothing else.
+
+A true shape that is not a backbone of this catheter (poses not in the
+``m K + 1`` layout, NaN, a zero quaternion, a length beyond twice the
+catheter's, e.g. in mm) is refused and the last good shape kept. When
+``sim/true_shape`` is older than ``input_timeout`` the node reports it stale
+(WARN) and stops publishing clouds of the old shape until it resumes. Every
+callback is guarded (:func:`catheter_control.ros.guard.guarded`).
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from rclpy.node import Node
 from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.conversions import path_from_message, point_cloud_message
 from catheter_control.ros.diagnostics import Diagnostics
+from catheter_control.ros.guard import InputWatch, guarded
 from catheter_control.ros.interface import BASE_FRAME, SIM_TRUE_SHAPE, VISION_POINTS
 from catheter_control.ros.parameters import (
     ACCEPT,
@@ -24,12 +32,18 @@ from catheter_control.ros.parameters import (
     changed_values,
     declare_catheter,
     declare_parameters,
+    reject,
 )
 from catheter_control.ros.runner import run
 from catheter_control.sim.camera import CAMERA_SCHEMA, camera_defaults, camera_from_parameters, curve_from_samples
 
-#: The node's own parameter (live); the camera's are CAMERA_SCHEMA.
-SCHEMA = (ParameterSpec("rate", "double", "frame rate of vision/points", "Hz", 0.1, 1e3, read_only=False),)
+#: The node's own parameters (live); the camera's are CAMERA_SCHEMA.
+SCHEMA = (
+    ParameterSpec("rate", "double", "frame rate of vision/points", "Hz", 0.1, 1e3, read_only=False),
+    ParameterSpec("input_timeout", "double", "sim/true_shape older than this is reported stale (WARN) and no cloud "
+                  "of it is published; longer than the drive's true_shape period", "s", 1e-3, 3600.0,
+                  read_only=False),
+)
 
 
 class SimCamera(Node):
@@ -39,7 +53,8 @@ class SimCamera(Node):
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
         super().__init__("sim_camera", **kwargs)
         self.model = declare_catheter(self)
-        self.settings, _ = declare_parameters(self, SCHEMA, {"rate": 30.0})
+        self.settings, _ = declare_parameters(self, SCHEMA, {"rate": 30.0, "input_timeout": 1.0})
+        self.length = sum(s.length for s in self.model.parameters.sections)
         defaults = {**camera_defaults(), "seed": 1}
         values, _ = declare_parameters(self, CAMERA_SCHEMA, defaults)
         try:
@@ -50,40 +65,63 @@ class SimCamera(Node):
         self.refused = 0
         self.frames = 0
         self.points_pub = self.create_publisher(VISION_POINTS.type, VISION_POINTS.name, VISION_POINTS.qos)
-        self.create_subscription(SIM_TRUE_SHAPE.type, SIM_TRUE_SHAPE.name, self.on_true_shape, SIM_TRUE_SHAPE.qos)
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", f"waiting for {SIM_TRUE_SHAPE.name}")
-        self.add_on_set_parameters_callback(self.on_parameters)
-        self.timer = self.create_timer(1.0 / self.settings["rate"], self.on_frame)
+        self.watch = InputWatch(self, self.diagnostics, {SIM_TRUE_SHAPE.name: self.settings["input_timeout"]})
+        self.create_subscription(SIM_TRUE_SHAPE.type, SIM_TRUE_SHAPE.name,
+                                 guarded(self, self.diagnostics, SIM_TRUE_SHAPE.name)(self.on_true_shape),
+                                 SIM_TRUE_SHAPE.qos)
+        self.add_on_set_parameters_callback(guarded(self, self.diagnostics, "parameters", fallback=lambda exc: reject(
+            f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"))(self.on_parameters))
+        self.timer = self._frame_timer(self.settings["rate"])
 
     def on_true_shape(self, msg) -> None:
+        self.watch.seen(SIM_TRUE_SHAPE.name)
         try:
             points, frames = path_from_message(msg, SIM_TRUE_SHAPE.name)
-            self.curve = curve_from_samples(points, frames, self.model.n_sections)
+            # a backbone of this catheter: not in mm, no far point (the camera's work and cloud follow its length)
+            reach = float(np.abs(points).max())
+            if reach > 2.0 * self.length:
+                raise ValueError(f"{SIM_TRUE_SHAPE.name}: a pose {reach:.4g} m from catheter_base, expected within "
+                                 f"twice the catheter's length {2.0 * self.length:.4g} m (positions in metres?)")
+            curve = curve_from_samples(points, frames, self.model.n_sections)
+            length = float(curve.arc_length[-1])
+            if not length <= 2.0 * self.length:  # a zigzag of poses near the base: its cloud would follow it
+                raise ValueError(f"{SIM_TRUE_SHAPE.name}: backbone length {length:.4g} m, expected at most "
+                                 f"twice the catheter's length {2.0 * self.length:.4g} m")
         except ValueError as exc:
             self.refused += 1
             self.get_logger().warning(f"{SIM_TRUE_SHAPE.name} refused, last shape kept: {exc}",
                                       throttle_duration_sec=1.0)
-            self.diagnostics.set("WARN", f"{SIM_TRUE_SHAPE.name} refused: {exc}", {"refused_shapes": self.refused})
+            self.watch.report("WARN", f"{SIM_TRUE_SHAPE.name} refused: {exc}", {"refused_shapes": self.refused,
+                                                                               "frames": self.frames})
+            return
+        self.curve = curve
 
     def on_frame(self) -> None:
-        if self.curve is None:
-            return
+        if self.curve is None or self.watch.is_stale(SIM_TRUE_SHAPE.name):
+            return  # no cloud of an old shape: the watch reports the stale input
         # the configuration is only checked when the backbone is given: the shape is the curve's
         xyz, marker = self.camera.points(np.zeros(self.model.configuration_size), curve=self.curve)
         self.points_pub.publish(point_cloud_message(xyz, marker, BASE_FRAME, self.get_clock().now().to_msg()))
         self.frames += 1
         if self.diagnostics.level != "OK" or self.frames == 1:
-            self.diagnostics.set("OK", "publishing", {"frames": self.frames, "refused_shapes": self.refused})
+            self.watch.report("OK", "publishing", {"frames": self.frames, "refused_shapes": self.refused})
 
     def on_parameters(self, parameters):
         # type and range are the descriptor's (ROS refuses those before this runs)
         values = changed_values(parameters)
         if "rate" in values:
             self.destroy_timer(self.timer)
-            self.timer = self.create_timer(1.0 / values["rate"], self.on_frame)
+            self.timer = self._frame_timer(values["rate"])
             self.settings["rate"] = values["rate"]
+        if "input_timeout" in values:
+            self.watch.set_timeout(values["input_timeout"])
+            self.settings["input_timeout"] = values["input_timeout"]
         return ACCEPT
+
+    def _frame_timer(self, rate: float):
+        return self.create_timer(1.0 / rate, guarded(self, self.diagnostics, "frame timer")(self.on_frame))
 
 
 def main(args=None) -> int:

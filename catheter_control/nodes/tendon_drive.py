@@ -12,18 +12,43 @@ The drive is the backend named by ``backend``, found through the entry-point
 group ``catheter_control.drive_backends`` (:mod:`catheter_control.drive.registry`);
 its own parameters are declared from the schemas it gives. The built-in
 ``sim`` backend integrates the spools in simulated time with a fixed step of
-``1/servo_rate``; each publish tick lets the time that passed on the node's
+``1/servo_rate``; each publish tick lets the time that passed on the steady
 clock pass on the backend (at most ``MAX_TICK``), so simulated time keeps up
-with the clock; nothing sleeps in the physics. The safety logic (limits, hard
-tension limit, watchdog, e-stop) is the backend-independent
+with it; nothing sleeps in the physics. The safety logic (limits, hard
+tension limit, command watchdog, e-stop) is the backend-independent
 :class:`~catheter_control.drive.supervisor.DriveSupervisor`.
+
+Clocks: the servo/safety loop (the tick and ``sim/true_shape`` timers, the
+supervisor's times, the command watchdog) runs on the **steady** clock,
+whatever ``use_sim_time`` says, so that setting ``use_sim_time`` with no
+``/clock`` (or a paused simulation clock) cannot stop it; only message stamps
+are ROS time. ``/diagnostics`` is also published every second on the steady
+clock while ROS time is simulated. A :class:`~catheter_control.drive.supervisor.LoopWatchdog`
+thread disables the motors if the tick has not run for ``loop_timeout`` [s]
+(an executor blocked or no longer spun); the next tick latches the
+``loop_timeout`` fault (reset it, then enable).
+
+Command rate: a commander re-publishing every ``T`` [s] feeds the command
+watchdog only if ``T < command_timeout``, with margin ``T <= command_timeout/3``
+(``configuration_command``'s 50 Hz against 0.5 s). A slower one makes the drive
+report a stale ``tendon_command`` between messages; the hold is bumpless, so
+this does not move the tendons.
+
+Refused ``tendon_command`` messages (wrong sizes, names missing, unknown or
+duplicated, NaN/inf) change nothing; the last refusal's reason and age stay in
+the status (``last_refused_command``, ``last_refused_command_age_s``).
+Commands beyond the displacement limits are clipped to them.
 """
 
 from __future__ import annotations
 
+import threading
+
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from catheter_control.drive import SafetyLimits, backend_class
+from catheter_control.drive.supervisor import LoopWatchdog
 from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.conversions import displacements_from_joint_state, joint_state_message, path_message
 from catheter_control.ros.diagnostics import Diagnostics
@@ -49,6 +74,8 @@ from catheter_control.ros.runner import run
 
 #: Longest stretch of backend time one tick lets pass [s] (after a stall the sim does not race to catch up).
 MAX_TICK = 0.05
+#: ``loop_timeout`` must span at least this many tick periods (a loop that runs is never taken for a stalled one).
+LOOP_TIMEOUT_PERIODS = 3
 _LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
 
 #: The node's own parameters (the backend declares its own, the safety limits are SafetyLimits.SCHEMA).
@@ -58,8 +85,20 @@ SCHEMA = (
     ParameterSpec("true_shape_rate", "double", "sim/true_shape rate where the backend knows the true backbone; "
                   "0 = off", "Hz", 0.0, 1e3, read_only=False),
     ParameterSpec("enable_on_start", "bool", "enable the drive at start"),
+    ParameterSpec("loop_timeout", "double", "the tick not run for this long (steady clock) -> motors disabled and "
+                  f"the loop_timeout fault latched; at least {LOOP_TIMEOUT_PERIODS} tick periods", "s", 1e-3, 60.0,
+                  read_only=False),
 )
-DEFAULTS = {"backend": "sim", "publish_rate": 250.0, "true_shape_rate": 30.0, "enable_on_start": True}
+DEFAULTS = {"backend": "sim", "publish_rate": 250.0, "true_shape_rate": 30.0, "enable_on_start": True,
+            "loop_timeout": 0.25}
+
+
+def check_loop_timeout(loop_timeout: float, publish_rate: float) -> None:
+    """ValueError unless ``loop_timeout`` [s] spans :data:`LOOP_TIMEOUT_PERIODS` ticks at ``publish_rate`` [Hz]."""
+    shortest = LOOP_TIMEOUT_PERIODS / publish_rate
+    if loop_timeout < shortest:
+        raise ValueError(f"loop_timeout, publish_rate: expected loop_timeout >= {LOOP_TIMEOUT_PERIODS} tick periods "
+                         f"({shortest:g} s at {publish_rate:g} Hz) [s], got {loop_timeout:g} s")
 
 
 class TendonDrive(Node):
@@ -78,7 +117,8 @@ class TendonDrive(Node):
                       for ps in self.parameter_sets}
             self.backend = cls.from_parameters(self.model, values)
             self.limits = SafetyLimits(**limits)
-            self.supervisor = self.limits.supervisor(self.backend)
+            self.supervisor = self.limits.supervisor(self.backend, TENDON_COMMAND.name)
+            check_loop_timeout(self.settings["loop_timeout"], self.settings["publish_rate"])
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         if tuple(self.backend.tendon_names) != tuple(self.model.tendon_names):
@@ -93,6 +133,10 @@ class TendonDrive(Node):
         self._last_tick: float | None = None
         self._rate_window: tuple[float, int] | None = None  # (start [s], ticks since) of the achieved-rate count
         self.achieved_rate = 0.0
+        # the servo/safety loop's clock: steady, whatever use_sim_time says (ROS time can stop)
+        self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self._stopping = threading.Event()  # the context is shutting down: no tick reports an e-stop
+        self.context.on_shutdown(self._on_context_shutdown)
 
         self.states_pub = self.create_publisher(TENDON_STATES.type, TENDON_STATES.name, TENDON_STATES.qos)
         self.true_shape_pub = self.create_publisher(SIM_TRUE_SHAPE.type, SIM_TRUE_SHAPE.name, SIM_TRUE_SHAPE.qos)
@@ -100,41 +144,60 @@ class TendonDrive(Node):
         self.create_service(ENABLE.type, ENABLE.private_name, self.on_enable)
         self.create_service(ESTOP.type, ESTOP.private_name, self.on_estop)
         self.create_service(RESET_FAULT.type, RESET_FAULT.private_name, self.on_reset_fault)
-        self.diagnostics = Diagnostics(self)
+        self.diagnostics = Diagnostics(self, clock=self.steady_clock)  # keeps publishing when ROS time stops
         self.add_on_set_parameters_callback(self.on_parameters)
+        self.loop_watchdog = LoopWatchdog(self.backend, self.settings["loop_timeout"])
         if self.settings["enable_on_start"]:
             self.supervisor.enable()
-        self.tick_timer = self.create_timer(1.0 / self.settings["publish_rate"], self.on_tick)
+        self.tick_timer = self._steady_timer(1.0 / self.settings["publish_rate"], self.on_tick)
         self.true_shape_timer = None
         self._set_true_shape_rate(self.settings["true_shape_rate"])
+        self.loop_watchdog.start()  # armed by the first tick
 
     # ------------------------------------------------------------- callbacks
     def on_command(self, msg) -> None:
+        now = self._now()
         try:
+            _check_names(msg, self.names)
             positions = displacements_from_joint_state(msg, self.names, TENDON_COMMAND.name)
-            report = self.supervisor.command(positions, self._now())
+            report = self.supervisor.command(positions, now)
         except ValueError as exc:
             self.rejected += 1
+            self.supervisor.refused(str(exc), now)
             self.get_logger().warning(f"{TENDON_COMMAND.name} refused, set-point kept: {exc}",
                                       throttle_duration_sec=1.0)
-            self.diagnostics.set("WARN", f"{TENDON_COMMAND.name} refused: {exc}", {"rejected_commands": self.rejected})
+            self.diagnostics.set("WARN", f"{TENDON_COMMAND.name} refused: {exc}",
+                                 {**self.diagnostics.values, "rejected_commands": self.rejected,
+                                  "last_refused_command": str(exc), "last_refused_command_age_s": 0.0})
             return
         if report.clipped:
             self.get_logger().warning(f"{TENDON_COMMAND.name} clipped to the displacement limits: "
                                       f"{', '.join(report.clipped)}", throttle_duration_sec=1.0)
 
     def on_tick(self) -> None:
+        if self._stopping.is_set():
+            return
         try:
             self._tick()
         except Exception as exc:  # noqa: BLE001 - whatever broke, the motors must not run unsupervised
+            if self._shutting_down():
+                # A tick that was running when SIGINT/SIGTERM shut the context down (its publish on the dead
+                # context raises RCLError): the stop was asked for; motors off, and no e-stop is reported.
+                self.backend.disable()
+                return
             self.supervisor.estop()
             self.get_logger().error(f"drive tick failed, e-stopped: {exc!r}", throttle_duration_sec=1.0)
             self.diagnostics.set("ERROR", f"drive tick failed, e-stopped: {exc!r}")
 
     def _tick(self) -> None:
-        # Backend time follows the node's clock (the sim backend in fixed servo steps, carrying the
+        # Backend time follows the steady clock (the sim backend in fixed servo steps, carrying the
         # remainder), so a late tick integrates the time that passed; a stall is not caught up on.
         now = self._now()
+        stalled = self.loop_watchdog.take_trip()
+        self.loop_watchdog.feed()
+        if stalled is not None:
+            self.supervisor.loop_stalled(stalled)
+            self.get_logger().error(f"drive loop stalled, motors disabled: {stalled}; reset the fault, then enable")
         elapsed = 1.0 / self.settings["publish_rate"] if self._last_tick is None else now - self._last_tick
         self._last_tick = now
         self._count_tick(now)
@@ -148,7 +211,9 @@ class TendonDrive(Node):
         values["rejected_commands"] = self.rejected
         values.update(self.backend.status_values())
         values["publish_rate_achieved_hz"] = self.achieved_rate
+        values["loop_timeout_s"] = self.loop_watchdog.timeout
         self.diagnostics.set(_LEVEL_NAMES[int(status.level)], status.message, values)
+        self.loop_watchdog.feed()  # a long advance() or publish is not counted against the next tick
 
     def _count_tick(self, now: float) -> None:
         """The publish rate achieved: ticks counted over windows of >= 1 s (count / elapsed, not mean 1/dt)."""
@@ -169,6 +234,7 @@ class TendonDrive(Node):
             self.true_shape_pub.publish(path_message(truth[0], truth[1], BASE_FRAME, self.get_clock().now().to_msg()))
 
     def on_enable(self, request, response):
+        self._take_loop_trip()  # a trip not yet latched by a tick must not be enabled over
         if request.data:
             response.success = bool(self.supervisor.enable())
         else:
@@ -184,6 +250,7 @@ class TendonDrive(Node):
         return response
 
     def on_reset_fault(self, request, response):
+        self._take_loop_trip()
         response.success = bool(self.supervisor.reset_fault())
         response.message = self.supervisor.message
         return response
@@ -196,17 +263,23 @@ class TendonDrive(Node):
             # validate everything before anything changes: a refused set leaves the drive as it was
             limits = SafetyLimits(**{**vars(self.limits), **{k: v for k, v in values.items()
                                                             if k in vars(self.limits)}})
+            check_loop_timeout(values.get("loop_timeout", self.settings["loop_timeout"]),
+                               values.get("publish_rate", self.settings["publish_rate"]))
             if backend_values:
-                self.backend.set_parameters(backend_values)  # validates all before it changes any
+                self.backend.set_parameters(backend_values)  # validates all before it changes any; the last check
         except (ValueError, TypeError) as exc:
             return reject(str(exc))
+        # nothing below can fail: the node and its objects change together
         if limits != self.limits:
             limits.apply(self.supervisor)
             self.limits = limits
+        if "loop_timeout" in values:
+            self.settings["loop_timeout"] = values["loop_timeout"]
+            self.loop_watchdog.timeout = values["loop_timeout"]
         if "publish_rate" in values:
             self.settings["publish_rate"] = values["publish_rate"]
             self.destroy_timer(self.tick_timer)
-            self.tick_timer = self.create_timer(1.0 / values["publish_rate"], self.on_tick)
+            self.tick_timer = self._steady_timer(1.0 / values["publish_rate"], self.on_tick)
         if "true_shape_rate" in values:
             self.settings["true_shape_rate"] = values["true_shape_rate"]
             self._set_true_shape_rate(values["true_shape_rate"])
@@ -214,6 +287,9 @@ class TendonDrive(Node):
 
     def destroy_node(self) -> None:
         """Motors off and the backend closed before the node goes: nothing runs unsupervised."""
+        self._stopping.set()
+        self.backend.disable()  # first, whatever fails after
+        self.loop_watchdog.stop()
         self.supervisor.disable()
         self.backend.close()
         super().destroy_node()
@@ -222,10 +298,48 @@ class TendonDrive(Node):
     def _set_true_shape_rate(self, rate: float) -> None:
         if self.true_shape_timer is not None:
             self.destroy_timer(self.true_shape_timer)
-        self.true_shape_timer = self.create_timer(1.0 / rate, self.on_true_shape) if rate > 0 else None
+        self.true_shape_timer = self._steady_timer(1.0 / rate, self.on_true_shape) if rate > 0 else None
+
+    def _steady_timer(self, period: float, callback):
+        return self.create_timer(period, callback, clock=self.steady_clock)
 
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        """Steady time [s]: the supervisor's and the backend's time base (never ROS time, which can stop)."""
+        return self.steady_clock.now().nanoseconds * 1e-9
+
+    def _take_loop_trip(self) -> None:
+        stalled = self.loop_watchdog.take_trip()
+        if stalled is not None:
+            self.supervisor.loop_stalled(stalled)
+            self.get_logger().error(f"drive loop stalled, motors disabled: {stalled}; reset the fault, then enable")
+
+    def _shutting_down(self) -> bool:
+        try:
+            return self._stopping.is_set() or not self.context.ok()
+        except Exception:  # noqa: BLE001 - a context already torn down
+            return True
+
+    def _on_context_shutdown(self) -> None:
+        # rclpy.shutdown()/try_shutdown() from Python: motors off first (the C signal handler does not call this;
+        # a tick that meets the dead context disables them instead, see on_tick)
+        self._stopping.set()
+        self.backend.disable()
+
+
+def _check_names(msg, names) -> None:
+    """ValueError naming ``tendon_command`` when ``msg`` names a tendon twice or one the drive does not have."""
+    seen, duplicated = set(), []
+    for name in msg.name:
+        if name in seen and name not in duplicated:
+            duplicated.append(name)
+        seen.add(name)
+    if duplicated:
+        raise ValueError(f"{TENDON_COMMAND.name}: tendons named more than once: {', '.join(duplicated)}; "
+                         f"expected each of {', '.join(names)} once")
+    unknown = [n for n in msg.name if n not in names]
+    if unknown:
+        raise ValueError(f"{TENDON_COMMAND.name}: unknown tendons {', '.join(unknown)}; "
+                         f"expected {', '.join(names)}")
 
 
 def main(args=None) -> int:

@@ -36,12 +36,16 @@ def configuration_message(configuration: np.ndarray) -> Float64MultiArray:
     return msg
 
 
-def configuration_from_message(msg: Float64MultiArray, n_sections: int) -> np.ndarray:
-    """The configuration in ``msg``; ValueError saying what was wrong and what was expected.
+#: Names of the three values of a section, in order (the message's dim[1] label spells them).
+CONFIGURATION_FIELDS = ("kappa_x", "kappa_z", "axial_strain")
 
-    Accepts the layout of architecture.md §4 or a bare data array of length 3m.
+
+def configuration_from_message(msg: Float64MultiArray, n_sections: int, topic: str = "configuration") -> np.ndarray:
+    """The configuration in ``msg``; ValueError naming ``topic``, the field, what was wrong and what was expected.
+
+    Accepts the layout of architecture.md §4 (labels may be left empty, a
+    stride 0 is taken as unset) or a bare data array of length 3m.
     """
-    data = np.asarray(msg.data, dtype=float)
     expected = 3 * n_sections
     dims = list(msg.layout.dim)
     if dims:
@@ -49,32 +53,49 @@ def configuration_from_message(msg: Float64MultiArray, n_sections: int) -> np.nd
         labels = [d.label for d in dims]
         if len(dims) != 2 or sizes != [n_sections, 3]:
             raise ValueError(
-                f"configuration layout: expected dims {list(CONFIGURATION_LABELS)} of sizes [{n_sections}, 3], "
+                f"{topic}: layout.dim: expected dims {list(CONFIGURATION_LABELS)} of sizes [{n_sections}, 3], "
                 f"got labels {labels} sizes {sizes}"
             )
+        wrong = [i for i, (got, want) in enumerate(zip(labels, CONFIGURATION_LABELS)) if got and got != want]
+        if wrong:
+            raise ValueError(f"{topic}: layout.dim[{wrong[0]}].label: expected {CONFIGURATION_LABELS[wrong[0]]!r} "
+                             f"(or empty), got {labels[wrong[0]]!r}")
+        strides = [d.stride for d in dims]
+        for i, (got, want) in enumerate(zip(strides, (expected, 3))):
+            if got and got != want:
+                raise ValueError(f"{topic}: layout.dim[{i}].stride: expected {want} (or 0, unset), got {got}")
         if msg.layout.data_offset:
-            raise ValueError(f"configuration layout: expected data_offset 0, got {msg.layout.data_offset}")
-    if data.shape != (expected,):
+            raise ValueError(f"{topic}: layout.data_offset: expected 0, got {msg.layout.data_offset}")
+    if len(msg.data) != expected:
         raise ValueError(
-            f"configuration: expected {expected} values (3 per section: kappa_x, kappa_z, axial_strain), "
-            f"got {data.size}"
+            f"{topic}: data: expected {expected} values (3 per section: kappa_x, kappa_z, axial_strain), "
+            f"got {len(msg.data)}"
         )
+    data = np.asarray(msg.data, dtype=float)
     if not np.isfinite(data).all():
-        raise ValueError(f"configuration: expected finite values, got NaN or inf at index {np.flatnonzero(~np.isfinite(data)).tolist()}")
+        i = int(np.flatnonzero(~np.isfinite(data))[0])
+        raise ValueError(f"{topic}: data[{i}] (section {i // 3} {CONFIGURATION_FIELDS[i % 3]}) = {data[i]}: expected "
+                         f"finite values (NaN or inf at indices {np.flatnonzero(~np.isfinite(data)).tolist()})")
     return data
 
 
 def displacements_from_joint_state(msg: JointState, names: Sequence[str], topic: str) -> np.ndarray:
     """Positions [m] of ``names`` from ``msg`` in model order; ValueError naming ``topic`` on missing names, sizes or NaN."""
     if len(msg.position) != len(msg.name):
-        raise ValueError(f"{topic}: {len(msg.name)} names but {len(msg.position)} positions")
+        raise ValueError(f"{topic}: position: {len(msg.name)} names but {len(msg.position)} positions; expected one "
+                         f"position per name")
     index = {n: i for i, n in enumerate(msg.name)}
+    if len(index) != len(msg.name):
+        duplicated = sorted({n for n in msg.name if list(msg.name).count(n) > 1})
+        raise ValueError(f"{topic}: name: duplicated {', '.join(duplicated)}; expected each tendon once")
     missing = [n for n in names if n not in index]
     if missing:
         raise ValueError(f"{topic}: missing tendons {', '.join(missing)}; expected {', '.join(names)}")
     y = np.array([msg.position[index[n]] for n in names], dtype=float)
     if not np.isfinite(y).all():
-        raise ValueError(f"{topic}: non-finite positions {y.tolist()}")
+        bad = [n for n, v in zip(names, y) if not np.isfinite(v)]
+        raise ValueError(f"{topic}: position of {', '.join(bad)} non-finite: expected finite values [m], got "
+                         f"{y.tolist()}")
     return y
 
 
@@ -119,40 +140,93 @@ def point_cloud_message(xyz: np.ndarray, marker: np.ndarray, frame_id: str, stam
 
 _POINTFIELD_TYPES = {PointField.INT8: "i1", PointField.UINT8: "u1", PointField.INT16: "i2", PointField.UINT16: "u2",
                      PointField.INT32: "i4", PointField.UINT32: "u4", PointField.FLOAT32: "f4", PointField.FLOAT64: "f8"}
+_POINTFIELD_NAMES = {PointField.INT8: "INT8", PointField.UINT8: "UINT8", PointField.INT16: "INT16",
+                     PointField.UINT16: "UINT16", PointField.INT32: "INT32", PointField.UINT32: "UINT32",
+                     PointField.FLOAT32: "FLOAT32", PointField.FLOAT64: "FLOAT64"}
+#: Datatypes a coordinate may have: integers would be a quantised, unit-less coordinate (an INT32 ``y`` once
+#: read as metres reached 18 GB of backbone). A marker label may also be an integer type.
+COORDINATE_DATATYPES = (PointField.FLOAT32, PointField.FLOAT64)
 
 
-def points_from_message(msg: PointCloud2) -> tuple[np.ndarray, np.ndarray]:
+def points_from_message(msg: PointCloud2, max_points: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(xyz (N, 3) float64 [m], marker (N,))`` from a PointCloud2 with fields x, y, z, marker (numpy only).
+
+    Every size is checked before anything is allocated: ``width x height``
+    against ``max_points``, ``row_step`` against ``width x point_step``, the
+    data's length against ``row_step x height``, each field within
+    ``point_step`` and not overlapping another. The points are then read in
+    place (a strided view of the message's buffer), so only the N x 3 result is
+    allocated. Big-endian clouds are read as such.
+
+    Parameters
+    ----------
+    msg : PointCloud2
+        The cloud.
+    max_points : int, optional
+        Most points accepted (None: no bound).
 
     Raises
     ------
     ValueError
-        Naming what is wrong: a missing field, an unsupported type, a size that does not add up.
+        Naming the field and what was expected: a missing or duplicated field, a
+        coordinate that is not FLOAT32/FLOAT64, a count other than 1, a field beyond
+        ``point_step``, sizes that do not add up, too many points.
     """
+    topic = VISION_POINTS.name
+    names = [f.name for f in msg.fields]
+    duplicated = sorted({n for n in names if names.count(n) > 1})
+    if duplicated:
+        raise ValueError(f"{topic}: fields: duplicated field name(s) {duplicated}; expected each of "
+                         f"{list(POINT_FIELDS)} once")
     fields = {f.name: f for f in msg.fields}
     missing = [name for name in POINT_FIELDS if name not in fields]
     if missing:
-        raise ValueError(f"{VISION_POINTS.name}: missing field(s) {missing}; expected {list(POINT_FIELDS)} "
+        raise ValueError(f"{topic}: missing field(s) {missing}; expected {list(POINT_FIELDS)} "
                          f"(got {list(fields)})")
-    n = msg.width * msg.height
-    if msg.point_step <= 0 or len(msg.data) < n * msg.point_step:
-        raise ValueError(f"{VISION_POINTS.name}: {len(msg.data)} bytes of data for {n} points of {msg.point_step} bytes")
+    width, height, point_step, row_step = int(msg.width), int(msg.height), int(msg.point_step), int(msg.row_step)
+    n = width * height  # Python integers: no overflow of the uint32 product
+    if max_points is not None and n > max_points:
+        raise ValueError(f"{topic}: width x height = {width} x {height} = {n} points, expected at most "
+                         f"{max_points} (max_points)")
     order = ">" if msg.is_bigendian else "<"
-    names, formats, offsets = [], [], []
+    formats, offsets, spans = [], [], []
     for name in POINT_FIELDS:
         f = fields[name]
-        if f.datatype not in _POINTFIELD_TYPES or f.count != 1:
-            raise ValueError(f"{VISION_POINTS.name}: field {name!r} has datatype {f.datatype} x {f.count}; expected one number")
-        names.append(name)
+        allowed = COORDINATE_DATATYPES if name != "marker" else tuple(_POINTFIELD_TYPES)
+        if f.datatype not in allowed:
+            kind = _POINTFIELD_NAMES.get(f.datatype, f"unknown datatype {f.datatype}")
+            raise ValueError(f"{topic}: field {name!r} has datatype {kind}; expected "
+                             f"{' or '.join(_POINTFIELD_NAMES[d] for d in allowed)}")
+        if f.count != 1:
+            raise ValueError(f"{topic}: field {name!r} has count {f.count}; expected one number (count 1)")
+        size = np.dtype(_POINTFIELD_TYPES[f.datatype]).itemsize
+        if point_step <= 0 or f.offset + size > point_step:
+            raise ValueError(f"{topic}: field {name!r} at offset {f.offset} ({size} bytes) lies beyond point_step "
+                             f"{point_step}; expected offset + size <= point_step")
         formats.append(order + _POINTFIELD_TYPES[f.datatype])
         offsets.append(f.offset)
-    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": msg.point_step})
-    cloud = np.frombuffer(bytes(msg.data), dtype=dtype, count=n) if msg.height == 1 or msg.row_step == \
-        msg.width * msg.point_step else np.concatenate([
-            np.frombuffer(bytes(msg.data[r * msg.row_step: r * msg.row_step + msg.width * msg.point_step]), dtype=dtype)
-            for r in range(msg.height)])
-    xyz = np.column_stack([cloud["x"], cloud["y"], cloud["z"]]).astype(float)
-    return xyz, cloud["marker"].astype(float)
+        spans.append((f.offset, f.offset + size, name))
+    spans.sort()
+    for (_, end, a), (begin, _, b) in zip(spans[:-1], spans[1:]):
+        if begin < end:
+            raise ValueError(f"{topic}: fields {a!r} and {b!r} overlap; expected disjoint byte ranges in a point")
+    if row_step < width * point_step:
+        raise ValueError(f"{topic}: row_step {row_step} is less than width x point_step = {width * point_step}; "
+                         f"expected row_step >= width x point_step")
+    expected = row_step * height
+    if len(msg.data) != expected:
+        raise ValueError(f"{topic}: data has {len(msg.data)} bytes; expected row_step x height = {row_step} x "
+                         f"{height} = {expected}")
+    dtype = np.dtype({"names": list(POINT_FIELDS), "formats": formats, "offsets": offsets, "itemsize": point_step})
+    if n == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    buffer = msg.data if isinstance(msg.data, (bytes, bytearray)) else memoryview(msg.data).cast("B")
+    cloud = np.ndarray(shape=(height, width), dtype=dtype, buffer=buffer, strides=(row_step, point_step)).reshape(-1)
+    xyz = np.empty((n, 3))
+    with np.errstate(invalid="ignore", over="ignore"):  # NaN bit patterns are the fit's to refuse, by name
+        xyz[:, 0], xyz[:, 1], xyz[:, 2] = cloud["x"], cloud["y"], cloud["z"]
+        marker = cloud["marker"].astype(float)
+    return xyz, marker
 
 
 def path_message(points: np.ndarray, frames: np.ndarray, frame_id: str, stamp) -> Path:

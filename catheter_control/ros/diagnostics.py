@@ -26,18 +26,22 @@ class Diagnostics:
         The node that publishes (as a tf2 broadcaster takes its node).
     period : float
         Publishing period [s].
+    clock : rclpy.clock.Clock, optional
+        Clock of the publishing timer (default the node's); a safety loop
+        passes its steady clock, so its status keeps coming when ROS time
+        (``use_sim_time``) stops.
     """
 
     LEVELS = LEVELS
 
-    def __init__(self, node: Node, period: float = 1.0) -> None:
+    def __init__(self, node: Node, period: float = 1.0, clock=None) -> None:
         self._node = node
         self._publisher = node.create_publisher(DIAGNOSTICS.type, DIAGNOSTICS.name, DIAGNOSTICS.qos)
         self.name = f"{node.get_namespace().rstrip('/')}/{node.get_name()}".lstrip("/")
         self.level = "OK"
         self.message = "starting"
         self.values: dict[str, str] = {}
-        self._timer = node.create_timer(period, self.publish)
+        self._timer = node.create_timer(period, self.publish, clock=clock)
 
     def set(self, level: str, message: str, values: Mapping[str, object] | None = None) -> None:
         """Set the status (``level`` one of OK, WARN, ERROR, STALE); publishes at once if the level changed."""

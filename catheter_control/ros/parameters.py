@@ -6,11 +6,21 @@ its unit and choices, ``read_only``, and the range as a
 ``floating_point_range``/``integer_range``, so that ROS itself refuses a live
 value outside it and ``on_parameters`` callbacks need not check it again. A
 bad value at start becomes one :class:`ParameterError` naming the parameter.
+
+ROS itself accepts any override a parameter file or ``-p`` gives, declared or
+not, so a misspelt safety limit would silently run at its default. Nodes are
+therefore built with ``automatically_declare_parameters_from_overrides=True``
+(:func:`catheter_control.ros.runner.run` does it): every given name is then a
+parameter of the node, :func:`declare_parameters` re-declares the ones it
+knows with their descriptors, and :func:`reject_unknown_parameters` refuses
+the rest at start.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
+import weakref
 from typing import Any, Iterable, Mapping
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -40,7 +50,21 @@ _ROS_TYPES = {
 
 
 class ParameterError(ValueError):
-    """A parameter given at start-up is missing, of the wrong type or inconsistent."""
+    """A parameter given at start-up is missing, unknown, of the wrong type or inconsistent."""
+
+
+#: The parameters rclpy declares on every node itself (and the QoS overrides it reads), never ours to refuse.
+ROS_PARAMETERS = ("use_sim_time", "start_type_description_service")
+#: Prefix of rclpy's QoS override parameters (``qos_overrides.<topic>.publisher.<policy>``).
+QOS_OVERRIDES_PREFIX = "qos_overrides."
+
+# The names declare_parameters declared on each node (weak keys: a destroyed node takes its entry along).
+_DECLARED: "weakref.WeakKeyDictionary[Node, set[str]]" = weakref.WeakKeyDictionary()
+
+
+def declared_names(node: Node) -> frozenset[str]:
+    """The full names of the parameters :func:`declare_parameters` has declared on ``node`` (from schemas)."""
+    return frozenset(_DECLARED.get(node, ()))
 
 
 def parameter_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -92,8 +116,13 @@ def declare_parameters(node: Node, schema: Iterable[ParameterSpec], defaults: Ma
         Naming the parameter: wrong type, outside its range, not one of its choices.
     """
     values, given = {}, set()
+    declared = _DECLARED.setdefault(node, set())
     for spec in schema:
         name = f"{prefix}.{spec.name}" if prefix else spec.name
+        if name not in declared and node.has_parameter(name):
+            # declared from its override (automatically_declare_parameters_from_overrides), untyped and
+            # without descriptor: the override is still there, so the probe below finds it as given
+            node.undeclare_parameter(name)
         try:
             probe = node.declare_parameter(name, _ROS_TYPES[spec.type])
             if probe.type_ == Parameter.Type.NOT_SET:
@@ -106,6 +135,7 @@ def declare_parameters(node: Node, schema: Iterable[ParameterSpec], defaults: Ma
                 value = float(value)
             spec.check(value, prefix)  # choices and ranges, with the parameter's name in the message
             value = node.declare_parameter(name, value, parameter_descriptor(spec), ignore_override=True).value
+            declared.add(name)
         except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
             raise ParameterError(f"{name}: expected {_expected(spec)} ({_first_line(exc)})") from None
         except ValueError as exc:
@@ -164,6 +194,51 @@ def declare_rod(node: Node, model: BeamConfigurationModel):
         raise ParameterError(str(exc)) from None
 
 
+def reject_unknown_parameters(node: Node, name: str | None = None) -> None:
+    """Refuse every parameter given to ``node`` that it does not declare from a schema.
+
+    Call it once the node has declared all its parameters, on a node built with
+    ``automatically_declare_parameters_from_overrides=True`` (every override a
+    parameter of it). Accepted besides the node's own: rclpy's
+    (:data:`ROS_PARAMETERS`, ``qos_overrides.*``) and the valid fields of the
+    shared sets ``catheter.*`` and ``rod.*`` (a parameter file gives them to
+    every node under ``/**``; a node that does not use them has them
+    undeclared again, so that a live set on it cannot pretend to change
+    anything). An unknown ``catheter.foo`` or ``rod.foo`` is refused by every node.
+
+    Parameters
+    ----------
+    node : Node
+        The node, after its constructor.
+    name : str, optional
+        Name used in the message (default ``node.get_name()``).
+
+    Raises
+    ------
+    ParameterError
+        One line naming every unknown parameter, with the closest known name where there is one.
+    """
+    from catheter_control.sim.rod import ROD_PARAMETER_PREFIX, ROD_SCHEMA
+
+    who = node.get_name() if name is None else name
+    own = declared_names(node)
+    shared = {f"{PARAMETER_PREFIX}.{s.name}" for s in CATHETER_SCHEMA} | {
+        f"{ROD_PARAMETER_PREFIX}.{s.name}" for s in ROD_SCHEMA}
+    problems, unused = [], []
+    for full in sorted(node.list_parameters([], 0).names):
+        if full in own or full in ROS_PARAMETERS or full.startswith(QOS_OVERRIDES_PREFIX):
+            continue
+        if full in shared:
+            unused.append(full)
+            continue
+        hint = _did_you_mean(full, own | shared)
+        problems.append(f"{full}: not a parameter of {who}{hint}")
+    if problems:
+        raise ParameterError("; ".join(problems))
+    for full in unused:
+        node.undeclare_parameter(full)
+
+
 def changed_values(parameters: Iterable[Parameter]) -> dict[str, Any]:
     """``{name: value}`` of a parameter change (arrays as lists), for ``on_parameters`` callbacks."""
     out = {}
@@ -179,6 +254,14 @@ def reject(reason: str) -> SetParametersResult:
 
 
 ACCEPT = SetParametersResult(successful=True)
+
+
+def _did_you_mean(name: str, known: Iterable[str]) -> str:
+    """`` (did you mean X?)`` for the closest known name under the same prefix, '' if none is close."""
+    prefix, _, field = name.rpartition(".")
+    fields = {k.rpartition(".")[2]: k for k in known if k.rpartition(".")[0] == prefix}
+    close = difflib.get_close_matches(field, sorted(fields), n=1)
+    return f" (did you mean {fields[close[0]]}?)" if close else ""
 
 
 def _expected(spec: ParameterSpec) -> str:

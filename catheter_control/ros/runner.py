@@ -1,48 +1,99 @@
-"""The Jazzy main pattern for one node: init, spin, clean shutdown on SIGINT/SIGTERM."""
+"""The main pattern for one node: init, spin, clean shutdown on SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from typing import Callable, Iterable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
-from catheter_control.ros.parameters import ParameterError
+from catheter_control.ros.parameters import ParameterError, reject_unknown_parameters
+
+#: Longest wait of one spin [s]: how soon a stop request is seen when no callback is due.
+SPIN_PERIOD = 0.1
+#: The signals that stop a node cleanly.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def run(make_node: Callable[[], Node], name: str, args: Iterable[str] | None = None) -> int:
-    """Run the node ``make_node()`` builds until SIGINT/SIGTERM; returns the exit status.
+def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = None,
+        on_stop: Callable[[SingleThreadedExecutor, Node], int] | None = None) -> int:
+    """Run the node ``make_node(**node_options)`` builds until SIGINT/SIGTERM; returns the exit status.
 
-    rclpy's default signal handlers turn both signals into a context shutdown,
-    which ends the spin with ``ExternalShutdownException``. A
-    :class:`ParameterError` at start prints one message naming ``name`` and
-    returns 2, as does an argument or parameter file that rcl refuses.
+    ``make_node`` is called with ``automatically_declare_parameters_from_overrides=True``
+    (node classes forward their keyword arguments to ``Node``), so that every
+    parameter given in a file or with ``-p`` is a parameter of the node; once
+    it is built, :func:`~catheter_control.ros.parameters.reject_unknown_parameters`
+    refuses those it does not know: a misspelt limit must not run at its default.
+
+    SIGINT and SIGTERM only *request* the stop (rclpy's own handlers are not
+    installed): the spin ends between two callbacks, then the node is
+    destroyed and only then the context shut down. With rclpy's handlers the
+    context went down while a timer callback could still be publishing on it
+    (the drive logged ``RCLError(context invalid)`` on a clean stop). A second
+    signal during the shutdown changes nothing (no ``KeyboardInterrupt`` in
+    the middle of tearing the node down, no death by SIGINT during the
+    interpreter's teardown: once a stop is requested both signals are
+    ignored until the process exits); SIGKILL remains for a node that hangs.
+
+    A :class:`ParameterError` at start (an unknown parameter among them) prints
+    one message naming ``name`` and returns 2, as does an argument or
+    parameter file that rcl refuses.
+
+    ``on_stop(executor, node)``, if given, runs once the spin has ended and
+    before the node is destroyed, with the context still up (the recorder
+    takes the messages still queued and closes its bag there); its return
+    value is the exit status.
+
+    Returns
+    -------
+    int
+        0 after a requested stop, 2 for a bad argument or parameter.
     """
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in STOP_SIGNALS}
     try:
-        rclpy.init(args=args)  # returns None in this rclpy: no ``with``
-    except Exception as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
-        print(f"{name}: error: {exc}", file=sys.stderr)
-        return 2
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # returns None: no ``with``
+        except Exception as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
+            print(f"{name}: error: {exc}", file=sys.stderr)
+            return 2
+        return _spin(make_node, name, stop, on_stop)
+    finally:
+        for sig, handler in previous.items():
+            # After a stop the process is on its way out: further stop signals are ignored. (Python's
+            # finalization resets a Python handler to SIG_DFL, so a second SIGINT during the interpreter's
+            # teardown killed the process with status -2; an ignored signal stays ignored.)
+            signal.signal(sig, signal.SIG_IGN if stop.is_set() else handler)
+
+
+def _spin(make_node: Callable[..., Node], name: str, stop: threading.Event,
+          on_stop: Callable[[SingleThreadedExecutor, Node], int] | None) -> int:
     node = None
+    executor = None
+    status = 0
     try:
-        node = make_node()
+        node = make_node(automatically_declare_parameters_from_overrides=True)
+        reject_unknown_parameters(node, name)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD)
+        if on_stop is not None:
+            status = on_stop(executor, node)
     except ParameterError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except Exception:
-        # a callback that was running when the signal shut the context down (a publish on the dead
-        # context raises RCLError): the stop was asked for, not a failure
-        if node is None or node.context.ok():
-            raise
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return status

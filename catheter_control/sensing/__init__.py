@@ -12,6 +12,16 @@ Pure numpy/scipy; no ROS import. Typical use::
     fit.sections[-1].bend_plane, fit.tip_position, fit.points, fit.frames
 """
 
-from .fit import FIT_DEFAULTS, FIT_SCHEMA, SectionArc, ShapeFit, ShapeFitError, fit_shape, polyline_position
+from .fit import (
+    FIT_DEFAULTS,
+    FIT_SCHEMA,
+    SectionArc,
+    ShapeFit,
+    ShapeFitError,
+    fit_defaults,
+    fit_shape,
+    polyline_position,
+)
 
-__all__ = ["FIT_DEFAULTS", "FIT_SCHEMA", "SectionArc", "ShapeFit", "ShapeFitError", "fit_shape", "polyline_position"]
+__all__ = ["FIT_DEFAULTS", "FIT_SCHEMA", "SectionArc", "ShapeFit", "ShapeFitError", "fit_defaults", "fit_shape",
+           "polyline_position"]

@@ -41,21 +41,44 @@ from ..model.checks import numeric_array, positive_number
 from ..model.beam import bend_plane_angles
 from ..model.schema import ParameterSpec, Schema
 
-__all__ = ["ShapeFitError", "SectionArc", "ShapeFit", "fit_shape"]
+__all__ = ["ShapeFitError", "SectionArc", "ShapeFit", "fit_defaults", "fit_shape"]
 
 _Y = np.array([0.0, 1.0, 0.0])
 _MARGIN = 4e-3  # [m] of coarse order on either side of a section's band edges
 
 
 #: The shape node's fit parameters (live): what :func:`fit_shape` takes besides the cloud and the catheter.
+#: The bounds (``max_points``, ``max_extent``, ``max_curvature``, ``max_axial_strain``) refuse clouds and fits
+#: implausible for the catheter before the work they would cost; their defaults follow from the catheter
+#: (:func:`fit_defaults`).
 FIT_SCHEMA: Schema = (
     ParameterSpec("surface_points", "bool", "the cloud's points lie on the catheter surface (true) or on its "
                   "backbone (false)", read_only=False),
     ParameterSpec("spacing", "double", "spacing of the resampled backbone", "m", 1e-5, 0.05, read_only=False),
     ParameterSpec("min_points", "integer", "fewest points a cloud must have", "", 6, 1_000_000, read_only=False),
+    ParameterSpec("max_points", "integer", "most points a cloud may have (refused before it is read)", "", 6,
+                  50_000_000, read_only=False),
+    ParameterSpec("max_extent", "double", "largest bounding-box diagonal of a cloud; default twice the catheter's "
+                  "length", "m", 1e-3, 1e3, read_only=False),
+    ParameterSpec("max_curvature", "double", "largest |kappa| of a fitted section; default 1/(2 outer radius)",
+                  "1/m", 1e-3, 1e6, read_only=False),
+    ParameterSpec("max_axial_strain", "double", "largest |axial strain| of a fitted section (its length "
+                  "between the bands vs l0)", "", 1e-3, 10.0, read_only=False),
 )
-#: Defaults of :data:`FIT_SCHEMA` (those of :func:`fit_shape`).
-FIT_DEFAULTS = {"surface_points": True, "spacing": 1e-3, "min_points": 30}
+#: Defaults of :data:`FIT_SCHEMA` that do not depend on the catheter (those of :func:`fit_shape`).
+FIT_DEFAULTS = {"surface_points": True, "spacing": 1e-3, "min_points": 30, "max_points": 1_000_000,
+                "max_axial_strain": 0.5}
+
+
+def fit_defaults(section_lengths: object, outer_radius: float) -> dict:
+    """Every default of :data:`FIT_SCHEMA` for a catheter of ``section_lengths`` [m] and ``outer_radius`` [m].
+
+    ``max_extent`` is twice the catheter's length [m]: a backbone of length L has a bounding-box diagonal
+    of at most L, and the margin leaves room for outliers around it; ``max_curvature`` is ``1 / (2 r)``
+    [1/m]: a tube bent tighter than its own diameter is kinked, not a measurement.
+    """
+    length = float(np.sum(np.asarray(section_lengths, dtype=float)))
+    return {**FIT_DEFAULTS, "max_extent": 2.0 * length, "max_curvature": 0.5 / float(outer_radius)}
 
 
 class ShapeFitError(ValueError):
@@ -174,7 +197,8 @@ class ShapeFit:
 
 
 # ------------------------------------------------------------------ input checks
-def _check_cloud(points: object, markers: object, m: int) -> tuple[np.ndarray, np.ndarray]:
+def _check_cloud(points: object, markers: object, m: int, max_points: int | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
     try:
         xyz = np.asarray(points)
     except (TypeError, ValueError) as exc:
@@ -197,6 +221,8 @@ def _check_cloud(points: object, markers: object, m: int) -> tuple[np.ndarray, n
         raise ShapeFitError(f"points: expected shape (N, 3), got {xyz.shape}")
     if len(xyz) == 0:
         raise ShapeFitError("points: the cloud is empty")
+    if max_points is not None and len(xyz) > max_points:  # before any copy of it
+        raise ShapeFitError(f"points: {len(xyz)} points, expected at most {max_points} (max_points)")
     lab = np.asarray(markers)
     if lab.dtype.kind not in "iuf":
         raise ShapeFitError(f"markers: expected numeric labels, got dtype {lab.dtype}")
@@ -274,6 +300,8 @@ def _robust_centre(p: np.ndarray) -> np.ndarray:
 
 def _quantiles(v: np.ndarray, qs: tuple[float, ...]) -> list[float]:
     """Linear-interpolated quantiles of ``v`` (one sort; ``np.percentile`` costs more for a few values)."""
+    if len(v) == 0:  # every caller checks its points first; this keeps a missed case a refusal, not an IndexError
+        raise ShapeFitError("no points left to take quantiles of (a degenerate cloud)")
     v = np.sort(v)
     last = len(v) - 1
     out = []
@@ -477,7 +505,7 @@ def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> _Arc:
 
 
 def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: float, start: np.ndarray | None,
-             distal_band: int | None, min_band_points: int, passes: int = 3):
+             distal_band: int | None, min_band_points: int, passes: int = 3, section: int | str = "?"):
     """One section from an initial arc: trimmed, then refitted (plane and circle, then Gauss-Newton steps).
 
     Each pass keeps the points near the current arc (first: within the tube plus
@@ -508,6 +536,8 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: floa
             med = _median(kept)
             mad = 1.4826 * _median(np.abs(kept - med)) + 1e-6
             near = np.abs(residual - med) <= 4.0 * mad
+        if near.sum() < 6:
+            raise ShapeFitError(f"section {section}: fewer than 6 points near its fitted arc (a degenerate cloud)")
         if distal is not None and (distal & near).sum() >= min_band_points:
             s_end = _band_edge(s[distal & near])
         else:  # no distal band: the last point in view
@@ -515,7 +545,7 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: floa
         s_start = float(arc.param(start[None])[0]) if start is not None else _quantiles(s[near], (0.005,))[0]
         keep = near & (s >= s_start) & (s <= s_end)
         if keep.sum() < 6:
-            raise ShapeFitError("a section has fewer than 6 points left after outlier rejection")
+            raise ShapeFitError(f"section {section}: fewer than 6 points left after outlier rejection")
         if k == passes:
             break
         if k > 0:  # near the answer: Gauss-Newton steps of the geometric fit
@@ -538,6 +568,22 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: floa
     return arc, keep, rms, s_start, s_end
 
 
+def _check_plausible(index: int, k: float, length: float, l0: float, max_curvature: float,
+                     max_axial_strain: float) -> None:
+    """Refuse a section fit that is no shape of this catheter (before its backbone is resampled: bounds the work)."""
+    if not (math.isfinite(k) and math.isfinite(length)) or length <= 0:
+        raise ShapeFitError(f"section {index}: fit failed (curvature {k:.3g} 1/m, length {length:.3g} m)")
+    if abs(k) > max_curvature:
+        raise ShapeFitError(f"section {index}: fitted curvature {abs(k):.4g} 1/m, expected at most {max_curvature:.4g} "
+                            f"1/m (max_curvature): not a shape of this catheter")
+    # a section's fitted length is its strained l0; without its bands (section 0, a missing tip band) at most that
+    strain = 1.0 - length / l0
+    if strain < -max_axial_strain:
+        raise ShapeFitError(f"section {index}: fitted length {length:.4g} m for l0 {l0:.4g} m (axial strain "
+                            f"{strain:.3g}), expected |axial strain| <= {max_axial_strain:g} (max_axial_strain): "
+                            f"not a shape of this catheter")
+
+
 # ------------------------------------------------------------------ the fit
 def fit_shape(
     points: object,
@@ -550,6 +596,10 @@ def fit_shape(
     straight_angle: float = 1e-3,
     min_points: int = 30,
     min_band_points: int = 5,
+    max_points: int | None = None,
+    max_extent: float | None = None,
+    max_curvature: float | None = None,
+    max_axial_strain: float | None = None,
 ) -> ShapeFit:
     """Fit the backbone, the per-section arcs and the configuration to a labelled point cloud.
 
@@ -574,13 +624,27 @@ def fit_shape(
         (``bend_plane`` NaN, ``radius`` inf, ``centre`` None); its curvatures stay as fitted.
     min_points, min_band_points : int
         Fewest points a cloud, and a band that counts as seen, must have.
+    max_points : int, optional
+        Most points a cloud may have (checked before the cloud is copied); default
+        ``FIT_DEFAULTS["max_points"]``.
+    max_extent : float, optional
+        Largest bounding-box diagonal of the cloud [m]; default twice the catheter's
+        length. Bounds the fit's work: every arc and the resampled backbone lie within it.
+    max_curvature : float, optional
+        Largest ``|kappa|`` of a fitted section [1/m]; default ``1 / (2 outer_radius)``.
+    max_axial_strain : float, optional
+        Largest ``|axial strain|`` of a fitted section, and of ``length / l0 - 1`` of a
+        section whose strain is not observable; default 0.5.
 
     Raises
     ------
     ShapeFitError
         On an empty cloud, a wrong shape or dtype, NaN/inf coordinates, labels
         that are not integers 0..m, too few points, fewer than two bands seen,
-        all points (nearly) coincident, or a section left with too few points.
+        all points (nearly) coincident, or a section left with too few points;
+        more than ``max_points`` points, an extent beyond ``max_extent`` (a cloud in
+        mm, or far outliers), bands at one place, or a fit beyond ``max_curvature``
+        or ``max_axial_strain`` (not a shape of this catheter).
         A missing band is not an error: the sections it bounds come out NaN
         (see ``ShapeFit.configuration``).
     """
@@ -596,7 +660,13 @@ def fit_shape(
     if not isinstance(surface, (bool, np.bool_)):
         raise ShapeFitError(f"surface: expected a bool, got {surface!r}")
     m = len(l0)
-    xyz, lab = _check_cloud(points, markers, m)
+    bounds_default = fit_defaults(l0, outer_radius if isinstance(outer_radius, (int, float)) and outer_radius > 0
+                                  else 1e-3)
+    max_points = bounds_default["max_points"] if max_points is None else int(max_points)
+    max_extent = bounds_default["max_extent"] if max_extent is None else float(max_extent)
+    max_curvature = bounds_default["max_curvature"] if max_curvature is None else float(max_curvature)
+    max_axial_strain = bounds_default["max_axial_strain"] if max_axial_strain is None else float(max_axial_strain)
+    xyz, lab = _check_cloud(points, markers, m, max_points)
     if len(xyz) < min_points:
         raise ShapeFitError(f"points: too few points ({len(xyz)}; at least {min_points} needed)")
     columns = xyz.T.copy()  # reductions along contiguous rows: ~20x faster than axis=0 on an N x 3 array
@@ -608,9 +678,32 @@ def fit_shape(
     if len(seen) < 2:
         raise ShapeFitError(f"markers: fewer than two marker bands seen (bands with >= {min_band_points} points: "
                             f"{seen or 'none'}; expected bands 1..{m})")
+    if extent > max_extent:  # a cloud in mm, stretched, or with far outliers: refused before the work it would cost
+        raise ShapeFitError(f"points: cloud extent {extent:.4g} m, expected at most {max_extent:.4g} m (max_extent, "
+                            f"about the catheter's length; coordinates in metres?)")
+    # the fit proper: a numerical failure (a division by zero, an overflow) on a degenerate cloud is a refusal
+    try:
+        with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
+            return _fit(xyz, lab, l0, m, seen, radius, spacing, straight_angle, min_points, min_band_points,
+                        max_curvature, max_axial_strain)
+    except (FloatingPointError, np.linalg.LinAlgError) as exc:
+        # e.g. a cloud quantised to a grid coarser than the tube: points on the backbone itself, 0/0 in the tube fit
+        raise ShapeFitError(f"points: a degenerate cloud, not a sampled tube (quantised, scattered or coincident "
+                            f"points: the fit failed numerically: {exc})") from None
+
+
+def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[int], radius: float, spacing: float,
+         straight_angle: float, min_points: int, min_band_points: int, max_curvature: float,
+         max_axial_strain: float) -> ShapeFit:
+    """:func:`fit_shape` on a checked cloud (steps 1-4 of the module's docstring)."""
 
     # 1. coarse order: a polyline through the band centres, extended over the visible shaft and past the tip
     centres = np.array([_robust_centre(xyz[lab == b]) for b in seen])
+    gaps = np.linalg.norm(np.diff(centres, axis=0), axis=1)
+    if gaps.min() < max(radius, 1e-4):  # no direction between them: the coarse order would be undefined
+        i = int(np.argmin(gaps))
+        raise ShapeFitError(f"markers: bands {seen[i]} and {seen[i + 1]} lie at one place ({gaps[i] * 1e3:.3g} mm "
+                            f"apart); expected them a section's length apart")
     back = _unit(centres[0] - centres[1])
     ahead = _unit(centres[-1] - centres[-2])
     rel = xyz - centres[0]
@@ -624,6 +717,10 @@ def fit_shape(
     sort = np.argsort(order[near])
     xyz, lab, order = xyz[near][sort], lab[near][sort], order[near][sort]
     # 2. split at the bands' distal edges along the coarse order
+    for b in seen:
+        if (lab == b).sum() == 0:
+            raise ShapeFitError(f"markers: band {b}'s points all lie far from the line through the bands "
+                                f"(a scattered cloud)")
     edge = {b: _band_edge(order[lab == b]) for b in seen}
     anchor = dict(zip(seen, centres))
     bounds = [(-np.inf, edge[seen[0]], seen[0] - 1 if seen[0] == 1 else None)]
@@ -659,8 +756,9 @@ def fit_shape(
         pm = _robust_centre(pts[max(mid - tenth // 2, 0): mid + tenth // 2 + 1])
         arc, keep, rms, s_start, s_end = _fit_arc(
             pts, labels, _three_point_arc(p0, pm, p1), radius, previous_end,
-            index + 1 if index + 1 in seen else None, min_band_points)
+            index + 1 if index + 1 in seen else None, min_band_points, section=index)
         length = s_end - s_start
+        _check_plausible(index, arc.k, length, l0[index], max_curvature, max_axial_strain)
         start, end = arc.at(s_start)[0], arc.at(s_end)[0]
         t_start = arc.tangent(s_start)
         omega = arc.curvature_vector
@@ -676,6 +774,9 @@ def fit_shape(
             axes = frame
         kappa_x, kappa_z = float(omega @ axes[:, 0]), float(omega @ axes[:, 2])
         strain = float("nan") if index == 0 or not (index + 1 in seen) else 1.0 - length / l0[index]
+        if strain > max_axial_strain:  # compressed beyond the bound (stretched ones are refused above)
+            raise ShapeFitError(f"section {index}: fitted axial strain {strain:.3g}, expected |axial strain| <= "
+                                f"{max_axial_strain:g} (max_axial_strain): not a shape of this catheter")
         bend = abs(arc.k) * length
         straight = bend < straight_angle
         sections.append(SectionArc(

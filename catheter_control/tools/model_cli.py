@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from typing import Sequence
@@ -33,15 +34,27 @@ from catheter_control.model import (
     default_parameters_path,
     load_parameters,
 )
+from catheter_control.model.checks import MAX_STRAIN, tendon_limits, within_limits
+from catheter_control.model.inverse import check_goal_plausible
 
 PLANTS = ("linear", "cosserat")
 
 
 def _numbers(text: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    """Comma-separated finite numbers; an empty entry, text, NaN or inf is refused (never dropped: the
+    values after it would shift to other components)."""
+    values = []
+    for k, entry in enumerate(text.split(","), start=1):
+        if not entry.strip():
+            raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is empty: expected comma-separated numbers")
+        try:
+            value = float(entry)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is not a number: {entry.strip()!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is not finite: {entry.strip()!r}")
+        values.append(value)
+    return values
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -88,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.points_per_section < 1:
             raise ValueError(f"--points-per-section: expected an integer >= 1, got {args.points_per_section}")
         report = _inverse(model, args) if args.command == "inverse" else _solve(model, args)
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, OSError) as exc:
         print(f"catheter_model: error: {exc}", file=sys.stderr)
         return 2
     if args.json:
@@ -98,10 +111,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0 if report["converged"] else 1
 
 
+def _flag(exc: ValueError, name: str, flag: str) -> ValueError:
+    """``exc`` with its leading ``name:`` said as the command-line ``flag``."""
+    text = str(exc)
+    return ValueError(flag + text[len(name):] if text.startswith(name + ":") else text)
+
+
 def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
-    ik = InverseKinematics(model, args.method, args.weights)
+    try:
+        ik = InverseKinematics(model, args.method, args.weights)
+    except ValueError as exc:
+        raise _flag(exc, "weights", "--weights") from None
     _sized(args.goal, model.configuration_size, "--goal")
-    command = ik.solve(args.goal)
+    command = ik.solve(check_goal_plausible(model, args.goal, "--goal"))
     predicted = command.predicted
     report = _report(model, predicted, args.points_per_section)
     report.update(
@@ -121,15 +143,21 @@ def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
 
 
 def _solve(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
+    # inputs beyond what either plant can mean are refused before any arithmetic (model.checks.tendon_limits)
+    max_displacement, max_tension = tendon_limits(model.parameters)
     if args.tensions is not None:
         _sized(args.tensions, model.n_tendons, "--tensions")
         tau = model.check_tensions(args.tensions, "--tensions")
         if (tau < 0).any():
             raise ValueError(f"--tensions: expected tensions >= 0 [N] (a tendon cannot push), got {tau.tolist()}")
+        within_limits("--tensions", tau, max_tension, model.tendon_names, "N",
+                      f"the tension that strains the tendon or a section it crosses by {MAX_STRAIN:g}")
         y_hat = model.displacements(tau)
     else:
         _sized(args.displacements, model.n_tendons, "--displacements")
         y_hat = model.check_displacements(args.displacements, "--displacements")
+        within_limits("--displacements", y_hat, max_displacement, model.tendon_names, "m",
+                      f"{MAX_STRAIN:g} of the tendon's length")
     loads = {"tip_force": args.tip_force, "tip_moment": args.tip_moment, "gravity": args.gravity}
     for flag, value in loads.items():
         if value is not None:
@@ -144,9 +172,13 @@ def _solve(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
     solution = SlackSolver(model).solve(y_hat)
     elapsed = time.perf_counter() - start
     report = _report(model, solution, args.points_per_section)
+    why = _implausible(solution.tensions, solution.configuration, max_tension, model.tendon_names)
+    if report["converged"] and why:
+        report.update(converged=False, status=f"implausible answer: {why}", tip_position=None, backbone=None)
+        report.pop("bend_planes", None)
     report.update(command="solve", plant=args.plant, displacements=y_hat.tolist(),
                   tensions=solution.tensions.tolist(), solve_time_s=elapsed)
-    if solution.converged:
+    if report["converged"]:
         report["tip_rotation"] = backbone(model, solution.configuration).tip_rotation.tolist()
     return report
 
@@ -191,6 +223,19 @@ def _solve_cosserat(model: BeamConfigurationModel, args: argparse.Namespace, y_h
                       tip_rotation=solution.tip_rotation.tolist(),
                       bend_planes=[None if np.isnan(b) else float(b) for b in model.bend_planes(solution.configuration)])
     return report
+
+
+def _implausible(tensions: np.ndarray, configuration: np.ndarray, max_tension: np.ndarray, names) -> str:
+    """Why the linear model's answer is beyond what it can mean ('' if it is not)."""
+    beyond = np.flatnonzero(tensions > max_tension)
+    if beyond.size:
+        j = int(beyond[0])
+        return f"tension of {names[j]} {tensions[j]:.4g} N beyond {max_tension[j]:.4g} N"
+    strain = np.abs(np.asarray(configuration)[2::3])
+    if (strain > MAX_STRAIN).any():
+        i = int(np.argmax(strain))
+        return f"axial strain of section {i} {configuration[3 * i + 2]:.4g} beyond +-{MAX_STRAIN:g}"
+    return ""
 
 
 def _json_safe(value):

@@ -8,6 +8,7 @@ plain YAML (the fields ``ros2 bag info`` parses).
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -368,9 +369,9 @@ def test_the_node_records_every_topic_of_the_interface_by_default():
 
 # ------------------------------------------------------------------ the console script, as a user runs it
 def start_recorder(*ros_args: str) -> subprocess.Popen:
-    script = BIN / "bag_recorder"
-    assert script.exists(), f"{script} missing: run `make venv` to install the console scripts"
-    return subprocess.Popen([str(script), "--ros-args", "-r", f"__ns:={NS}", *ros_args],
+    # The module, as the console script runs it (the installed scripts may be older than the tree).
+    return subprocess.Popen([sys.executable, "-m", "catheter_control.nodes.bag_recorder",
+                             "--ros-args", "-r", f"__ns:={NS}", *ros_args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
 
 
@@ -428,3 +429,96 @@ def test_console_script_refuses_a_bad_parameter_with_one_message(tmp_path):
     lines = [line for line in err.splitlines() if line.strip()]
     assert lines == ["bag_recorder: error: storage: expected one of 'mcap', 'sqlite3', got 'xyz'"], err
     assert not (tmp_path / "bag").exists()
+
+
+# ------------------------------------------------------------------ issue 9: nothing lost silently
+def test_messages_the_write_queue_cannot_hold_are_counted_dropped(ros, tmp_path):
+    """A storage that stalls while a burst arrives: what does not fit the queue is dropped and counted.
+
+    The bag then holds exactly the messages counted as written, ``metadata.yaml``
+    says so, and received = written + dropped.
+    """
+    import threading
+
+    executor, node, rec_node = ros
+    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], queue_bytes=4096)
+    release = threading.Event()
+    store_write = recorder._store.write
+
+    def stalled_write(*args):  # a disk that stops answering for a while
+        release.wait(10)
+        store_write(*args)
+
+    recorder._store.write = stalled_write
+    pub = node.create_publisher(String, "chatter", QoSProfile(depth=100))
+    assert spin_until(executor, lambda: pub.get_subscription_count() and recorder.subscribed)
+    for i in range(60):
+        pub.publish(String(data=f"{i:04d}" * 250))  # 1000 bytes
+        executor.spin_once(timeout_sec=0.0)
+    assert spin_until(executor, lambda: recorder.received == 60), recorder.summary()
+    release.set()
+    drain(executor, recorder, quiet=0.1)
+    summary = recorder.close()
+    status = recorder.topics[f"{NS}/chatter"]
+    assert status.dropped > 0 and status.count + status.dropped == 60 == status.received, summary
+    assert f"dropped {status.dropped}" in summary and "INCOMPLETE" in summary
+    stored = read_mcap(tmp_path / "bag" / "bag.mcap")[f"{NS}/chatter"]
+    assert len(stored) == status.count
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == status.count
+
+
+def test_messages_the_middleware_never_delivered_are_counted_missed(ros, tmp_path):
+    """A reader queue that overflows (depth 5, executor not spinning): the gaps in the sequence numbers say how many."""
+    executor, node, rec_node = ros
+    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], depth=5)
+    pub = node.create_publisher(String, "chatter", QoSProfile(depth=100))
+    assert spin_until(executor, lambda: pub.get_subscription_count() and recorder.subscribed)
+    pub.publish(String(data="first"))
+    assert spin_until(executor, lambda: recorder.received == 1)
+    for i in range(50):  # the recorder does not run: its reader keeps the newest 5
+        pub.publish(String(data=f"m{i}"))
+    assert pub.wait_for_all_acked(Duration(seconds=5))
+    drain(executor, recorder, quiet=0.2)
+    summary = recorder.close()
+    status = recorder.topics[f"{NS}/chatter"]
+    assert status.received == 6 and status.count == 6 and status.missed == 45, summary
+    assert "missed 45" in summary and status.lost == 0
+
+
+def test_reindex_rebuilds_a_bag_that_was_never_closed(ros, tmp_path):
+    """A recorder that never closes (killed): reindex makes a bag the usual readers open, with what was committed."""
+    from rosbags.highlevel import AnyReader
+
+    from catheter_control.ros.recorder import reindex
+
+    executor, node, rec_node = ros
+    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String", "empty:std_msgs/msg/String"],
+                           flush_period=0.1)
+    pub = node.create_publisher(String, "chatter", 10)
+    assert spin_until(executor, lambda: pub.get_subscription_count())
+    for i in range(7):
+        pub.publish(String(data=f"m{i}"))
+    assert spin_until(executor, lambda: recorder.total == 7)
+    spin_until(executor, lambda: False, timeout=0.4)  # the writer thread commits
+    # The state a kill -9 leaves (a copy of the running recorder's bag): no summary, no footer,
+    # no metadata.yaml, a reserve file.
+    killed = tmp_path / "killed"
+    shutil.copytree(tmp_path / "bag", killed)
+    (killed / "bag.mcap").rename(killed / "killed.mcap")
+    assert not (killed / "metadata.yaml").exists() and (killed / ".reserve").exists()
+    counts = reindex(killed)
+    assert counts == {f"{NS}/chatter": 7}
+    assert not (killed / ".reserve").exists()
+    with AnyReader([killed]) as reader:
+        got = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()]
+        [connection] = reader.connections
+        assert connection.msgcount == 7 and connection.digest == store_hash("std_msgs/msg/String")
+    assert got == [f"m{i}" for i in range(7)]
+    recorder.close()
+
+
+def store_hash(msgtype: str) -> str:
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY).hash_rihs01(msgtype)

@@ -131,9 +131,10 @@ def test_watchdog_holds_after_command_timeout(harness):
     assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
     probe.send(NAMES, [1e-3] * 4)
     assert harness.spin_until(lambda: node.status is not None and node.status.stale_command, timeout=3.0)
-    assert node.diagnostics.level == "WARN"
-    # hold: the drive now goes where it was measured when the watchdog fired, not to the stale command
-    assert node.supervisor.target == pytest.approx(node.status.drive.positions, abs=1e-12)
+    assert node.diagnostics.level == "WARN" and "stale tendon_command" in node.diagnostics.message
+    # bumpless hold: the slew stops at the set-points (the command, reached at 0.05 m/s long before the timeout)
+    assert node.supervisor.target == pytest.approx(node.supervisor.setpoints, abs=0)
+    assert node.supervisor.setpoints == pytest.approx([1e-3] * 4, abs=1e-15)
 
 
 def test_live_parameters_are_validated(harness):

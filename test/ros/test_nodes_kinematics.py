@@ -220,3 +220,81 @@ def test_the_first_goal_ramps_from_the_measured_position(harness, fig8_goal):
     direction = (target - home) / np.linalg.norm(target - home)
     offsets = (y - home) - np.outer((y - home) @ direction, direction)
     assert np.abs(offsets).max() < 1e-12
+
+
+# ------------------------------------------------------- issue 9: implausible readings and goals, named fields
+TENDONS = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
+
+
+@pytest.mark.parametrize("value", [1e308, 1e300, -1e300, 0.5], ids=["1e308", "1e300", "-1e300", "0.5 m"])
+def test_slack_estimator_refuses_implausible_readings(harness, value):
+    """1e308 gave NaN/inf estimates, 1e300 curvatures ~1e299, with diagnostics OK: refused, nothing published."""
+    node = harness.add(SlackEstimator(context=harness.context))
+    probe = Probe(harness)
+    slack = probe.collect(JointState, "slack", SENSOR_QOS)
+    estimates = probe.collect(Float64MultiArray, "configuration_estimate", SENSOR_QOS)
+    assert harness.spin_until(lambda: probe.states.get_subscription_count() > 0)
+    probe.states.publish(joint_state(TENDONS, [1e-3] * 4))
+    assert harness.spin_until(lambda: slack and estimates)
+    probe.states.publish(joint_state(TENDONS, [1e-3, 1e-3, value, 1e-3]))
+    assert harness.spin_until(lambda: node.rejected == 1)
+    assert node.diagnostics.level == "WARN"
+    assert "position of tendon_2" in node.diagnostics.message and "(max_displacement)" in node.diagnostics.message
+    harness.spin_for(0.1)
+    assert len(slack) == 1 and len(estimates) == 1  # nothing published for it
+    probe.states.publish(joint_state(TENDONS, [2e-3] * 4))
+    assert harness.spin_until(lambda: len(slack) == 2)
+
+
+def test_slack_estimator_refuses_duplicated_tendon_names(harness):
+    node = harness.add(SlackEstimator(context=harness.context))
+    probe = Probe(harness)
+    assert harness.spin_until(lambda: probe.states.get_subscription_count() > 0)
+    probe.states.publish(joint_state(TENDONS + ["tendon_1"], [1e-3] * 5))
+    assert harness.spin_until(lambda: node.rejected == 1)
+    assert "tendon_states: name: duplicated tendon_1" in node.diagnostics.message
+
+
+@pytest.mark.parametrize("values, field", [
+    ([0.0] * 3 + [1e308, 0.0, 0.0] + [0.0] * 3, "section 1 kappa_x"),
+    ([0.0] * 3 + [1.7e308, 1.7e308, 0.0] + [0.0] * 3, "section 1 kappa_x"),
+    ([0.0] * 7 + [-1e308, 0.0], "section 2 kappa_z"),
+    ([0.0] * 8 + [1e308], "section 2 axial_strain"),
+    ([0.0] * 3 + [80.0, 80.0, 0.0] + [0.0] * 3, "section 1 kappa_x, kappa_z"),
+])
+def test_an_extreme_goal_is_refused_naming_the_field_without_a_warning(harness, values, field):
+    """A 1e308 goal leaked a RuntimeWarning (overflow in hypot); every refusal names the section and field."""
+    import warnings
+    node = harness.add(ConfigurationCommand(context=harness.context))
+    probe = Probe(harness)
+    assert harness.spin_until(lambda: probe.goal.get_subscription_count() > 0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        probe.goal.publish(goal_message(values))
+        assert harness.spin_until(lambda: node.rejected == 1)
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]
+    assert f"goal refused: goal {field}" in node.diagnostics.message
+    assert "beyond curvature_limit" in node.diagnostics.message or "beyond axial_strain_limit" in \
+        node.diagnostics.message
+
+
+def _layout(change):
+    msg = configuration_message(np.zeros(9))
+    change(msg)
+    return msg
+
+
+@pytest.mark.parametrize("bad, reason", [
+    (_layout(lambda m: setattr(m.layout.dim[1], "label", "x,y,z")), "layout.dim[1].label: expected"),
+    (_layout(lambda m: setattr(m.layout.dim[0], "stride", 4)), "layout.dim[0].stride: expected 9"),
+    (_layout(lambda m: setattr(m.layout, "data_offset", 3)), "layout.data_offset: expected 0, got 3"),
+    (goal_message([0.0] * 4 + [float("inf")] + [0.0] * 4), "data[4] (section 1 kappa_z) = inf"),
+    (Float64MultiArray(), "configuration_goal: data: expected 9 values"),
+])
+def test_goal_layout_faults_are_refused_naming_the_field(harness, bad, reason):
+    node = harness.add(ConfigurationCommand(context=harness.context))
+    probe = Probe(harness)
+    assert harness.spin_until(lambda: probe.goal.get_subscription_count() > 0)
+    probe.goal.publish(bad)
+    assert harness.spin_until(lambda: node.rejected == 1)
+    assert reason in node.diagnostics.message and node.diagnostics.level == "WARN"

@@ -6,7 +6,9 @@ import math
 
 import numpy as np
 import pytest
+import rclpy
 from nav_msgs.msg import Path
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
@@ -98,3 +100,169 @@ def test_point_cloud_round_trip():
     msg.fields[3].count = 3
     with pytest.raises(ValueError, match="field 'marker'"):
         points_from_message(msg)
+
+
+# ---------------------------------------------- issue 9: a node never dies on input; clouds bounded before the work
+def _publish_good(harness, node, pub, got, xyz, marker):
+    pub.publish(point_cloud_message(xyz, marker, "catheter_base", node.get_clock().now().to_msg()))
+    count = len(got["measured"])
+    assert harness.spin_until(lambda: len(got["measured"]) > count)
+
+
+def _ordinary_looking(xyz):
+    half = xyz.copy()
+    half[::2] = 1e30
+    return {"millimetres": xyz * 1e3, "quantised to 1 cm": np.round(xyz / 0.01) * 0.01,
+            "random": np.random.default_rng(0).uniform(-1.0, 1.0, xyz.shape), "half the points at 1e30": half,
+            "stretched x1e4 along y": xyz * [1.0, 1e4, 1.0]}
+
+
+@pytest.mark.parametrize("kind", ["millimetres", "quantised to 1 cm", "random", "half the points at 1e30",
+                                  "stretched x1e4 along y"])
+def test_ordinary_looking_clouds_do_not_kill_the_node(harness, default_model, fig8_goal, kind):
+    """These killed the node (IndexError out of the callback) or were 'fitted' with strain -1e4: refused, WARN."""
+    shape = harness.add(Shape(context=harness.context))
+    node, pub, got = probe(harness)
+    xyz, marker = SimulatedCamera(default_model, seed=5).points(fig8_goal)
+    assert harness.spin_until(lambda: pub.get_subscription_count() > 0)
+    _publish_good(harness, node, pub, got, xyz, marker)
+    good = shape.last
+    pub.publish(point_cloud_message(_ordinary_looking(xyz)[kind], marker, "catheter_base",
+                                    node.get_clock().now().to_msg()))
+    assert harness.spin_until(lambda: shape.refused == 1)
+    assert shape.diagnostics.level == "WARN" and "cloud not fitted" in shape.diagnostics.message
+    assert shape.last is good and len(got["measured"]) == 1
+    _publish_good(harness, node, pub, got, xyz, marker)  # alive
+
+
+def _field(msg, name):
+    return next(f for f in msg.fields if f.name == name)
+
+
+def test_an_int32_coordinate_field_is_refused_before_it_is_read(default_model, fig8_goal):
+    """A y field declared INT32 was read as metres (18 GB of backbone): coordinates must be FLOAT32/FLOAT64."""
+    xyz, marker = SimulatedCamera(default_model, seed=5).points(fig8_goal)
+    msg = point_cloud_message(xyz, marker, "catheter_base", None)
+    _field(msg, "y").datatype = PointField.INT32
+    with pytest.raises(ValueError, match="field 'y' has datatype INT32; expected FLOAT32 or FLOAT64"):
+        points_from_message(msg)
+
+
+def _structurally(kind):
+    xyz = np.random.default_rng(1).normal(size=(40, 3)).astype(np.float32) * 0.01
+    msg = point_cloud_message(xyz, np.arange(40) % 4, "catheter_base", None)
+    if kind == "duplicated field":
+        msg.fields = list(msg.fields) + [PointField(name="x", offset=0, datatype=PointField.FLOAT32, count=1)]
+    elif kind == "offset beyond point_step":
+        _field(msg, "marker").offset = 14
+    elif kind == "point_step 0":
+        msg.point_step = 0
+    elif kind == "point_step too small":
+        msg.point_step = 8
+    elif kind == "row_step inconsistent":
+        msg.row_step = 10
+    elif kind == "data shorter than declared":
+        msg.data = bytes(msg.data)[:-16]
+    elif kind == "height x width overflow":
+        msg.height, msg.width = 2**31, 2**31
+    elif kind == "overlapping fields":
+        _field(msg, "y").offset = 2
+    return msg
+
+
+@pytest.mark.parametrize("kind, reason", [
+    ("duplicated field", r"duplicated field name\(s\) \['x'\]"),
+    ("offset beyond point_step", "field 'marker' at offset 14 .* beyond point_step 16"),
+    ("point_step 0", "beyond point_step 0"),
+    ("point_step too small", "field 'z' at offset 8 .* beyond point_step 8"),
+    ("row_step inconsistent", "row_step 10 is less than width x point_step = 640"),
+    ("data shorter than declared", "data has 624 bytes; expected row_step x height = 640 x 1 = 640"),
+    ("height x width overflow", r"4611686018427387904 points, expected at most 1000000 \(max_points\)"),
+    ("overlapping fields", "fields 'x' and 'y' overlap"),
+])
+def test_structural_cloud_faults_are_refused_naming_the_field(kind, reason):
+    with pytest.raises(ValueError, match=reason):
+        points_from_message(_structurally(kind), max_points=1_000_000)
+
+
+def test_a_big_endian_cloud_is_read_as_such():
+    xyz = np.random.default_rng(1).normal(size=(40, 3)).astype(np.float32)
+    marker = (np.arange(40) % 4).astype(np.float32)
+    msg = point_cloud_message(xyz, marker, "catheter_base", None)
+    cloud = np.frombuffer(bytes(msg.data), dtype=np.dtype([(n, "<f4") for n in ("x", "y", "z", "marker")]))
+    msg.data = cloud.astype([(n, ">f4") for n in ("x", "y", "z", "marker")]).tobytes()
+    msg.is_bigendian = True
+    back, labels = points_from_message(msg)
+    assert back == pytest.approx(xyz.astype(float)) and labels.tolist() == marker.tolist()
+
+
+def test_an_organised_cloud_with_row_padding_is_read():
+    xyz = np.random.default_rng(2).normal(size=(12, 3)).astype(np.float32)
+    marker = (np.arange(12) % 4).astype(np.float32)
+    flat = point_cloud_message(xyz, marker, "catheter_base", None)
+    rows = [bytes(flat.data)[r * 64:(r + 1) * 64] + b"\0" * 8 for r in range(3)]  # 3 rows of 4 points, 8 B padding
+    flat.height, flat.width, flat.row_step, flat.data = 3, 4, 72, b"".join(rows)
+    back, labels = points_from_message(flat)
+    assert back == pytest.approx(xyz.astype(float)) and labels.tolist() == marker.tolist()
+
+
+def test_the_max_points_parameter_refuses_a_big_cloud(harness, default_model, fig8_goal):
+    shape = harness.add(Shape(context=harness.context, parameter_overrides=[Parameter("max_points", value=500)]))
+    node, pub, got = probe(harness)
+    xyz, marker = SimulatedCamera(default_model, seed=5).points(fig8_goal)
+    assert harness.spin_until(lambda: pub.get_subscription_count() > 0)
+    pub.publish(point_cloud_message(xyz, marker, "catheter_base", node.get_clock().now().to_msg()))
+    assert harness.spin_until(lambda: shape.refused == 1)
+    assert f"= {len(xyz)} points, expected at most 500 (max_points)" in shape.diagnostics.message
+    assert shape.set_parameters([Parameter("max_points", value=100_000)])[0].successful
+    _publish_good(harness, node, pub, got, xyz, marker)
+    assert not shape.set_parameters([Parameter("min_points", value=200_000)])[0].successful  # > max_points
+    assert shape.get_parameter("min_points").value == 30
+
+
+def test_an_unexpected_failure_in_a_callback_is_caught_reported_and_the_last_shape_kept(
+        harness, default_model, fig8_goal, monkeypatch):
+    """The guard: any exception out of the callback is logged, ERROR on /diagnostics naming the input, node alive."""
+    import catheter_control.nodes.shape as shape_module
+    shape = harness.add(Shape(context=harness.context))
+    node, pub, got = probe(harness)
+    xyz, marker = SimulatedCamera(default_model, seed=5).points(fig8_goal)
+    assert harness.spin_until(lambda: pub.get_subscription_count() > 0)
+    _publish_good(harness, node, pub, got, xyz, marker)
+    good = shape.last
+    real = shape_module.fit_shape
+    monkeypatch.setattr(shape_module, "fit_shape", lambda *a, **k: [][0])  # an IndexError the fit did not foresee
+    pub.publish(point_cloud_message(xyz, marker, "catheter_base", node.get_clock().now().to_msg()))
+    assert harness.spin_until(lambda: shape.diagnostics.level == "ERROR")
+    message = shape.diagnostics.message
+    assert message.startswith("vision/points: callback failed") and "IndexError" in message
+    assert shape.diagnostics.values["callback_failures"] == "1" and shape.last is good
+    monkeypatch.setattr(shape_module, "fit_shape", real)
+    _publish_good(harness, node, pub, got, xyz, marker)
+    assert shape.diagnostics.level == "OK"
+
+
+def test_the_guard_lets_the_shutdown_path_through(harness):
+    """An exception raised while the context shuts down is not a fault: it propagates for the runner to end quietly."""
+    from catheter_control.ros.diagnostics import Diagnostics
+    from catheter_control.ros.guard import guarded
+    from rclpy.executors import ExternalShutdownException
+    node = harness.node("guarded")
+    diagnostics = Diagnostics(node)
+
+    def fail(exc):
+        raise exc
+
+    with pytest.raises(ExternalShutdownException):
+        guarded(node, diagnostics, "topic")(fail)(ExternalShutdownException())
+    assert diagnostics.level == "OK"
+    wrapped = guarded(node, diagnostics, "topic", fallback=lambda exc: "refused")(fail)
+    assert wrapped(RuntimeError("boom")) == "refused" and wrapped.failures == 1
+    assert diagnostics.level == "ERROR" and "topic: callback failed" in diagnostics.message
+    other = rclpy.Context()
+    rclpy.init(context=other)
+    dying = rclpy.create_node("dying", context=other)
+    rclpy.shutdown(context=other)
+    with pytest.raises(RuntimeError, match="context invalid"):
+        guarded(dying, None, "topic")(fail)(RuntimeError("context invalid"))
+    dying.destroy_node()

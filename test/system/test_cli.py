@@ -1,4 +1,8 @@
-"""The ``catheter_model`` and ``catheter_demo`` console scripts, run as a user runs them."""
+"""The ``catheter_model`` and ``catheter_demo`` commands, run as a user runs them.
+
+They run as ``python -m <module>`` of this interpreter: the console scripts of
+an installed environment may be older than the tree under test.
+"""
 
 from __future__ import annotations
 
@@ -24,12 +28,14 @@ from catheter_control.model import (
     default_parameters_path,
 )
 
-BIN = Path(sys.executable).parent
+#: The console scripts' modules (setup.py entry points).
+MODULES = {"catheter_model": "catheter_control.tools.model_cli", "catheter_demo": "catheter_control.tools.demo"}
 
 
 def run(*args: str, check: bool = True) -> subprocess.CompletedProcess:
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=120, env=env)
+    proc = subprocess.run([sys.executable, "-m", MODULES[args[0]], *args[1:]], capture_output=True, text=True,
+                          timeout=120, env=env)
     if check:
         assert proc.returncode == 0, proc.stderr
     return proc
@@ -119,9 +125,9 @@ def test_json_without_convergence_is_valid_json(tmp_path):
     "args, message",
     [
         (["inverse", "--goal=0,0,0"], "--goal: expected 9 comma-separated values, got 3"),
-        (["inverse", "--goal=0,0,0,0,0,0,nan,0,0"], "goal: expected finite values"),
+        (["inverse", "--goal=0,0,0,0,0,0,nan,0,0"], "argument --goal: entry 7 of '0,0,0,0,0,0,nan,0,0' is not finite"),
         (["inverse", "--goal=0,0,0,0,0,0,1,0,0", "--weights=1,1"], "weights: expected a vector of 9"),
-        (["inverse", "--goal=a,b"], "expected comma-separated numbers"),
+        (["inverse", "--goal=a,b"], "argument --goal: entry 1 of 'a,b' is not a number: 'a'"),
         (["solve", "--displacements=0,0,0"], "--displacements: expected 4 comma-separated values"),
         (["solve", "--tensions=0,-1,0,0"], "--tensions: expected tensions >= 0"),
         (["solve", "--displacements=0,0,0,0", "--plant", "rigid"], "invalid choice: 'rigid'"),
@@ -134,6 +140,65 @@ def test_bad_input_is_one_clear_message(args, message):
     assert proc.returncode != 0
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+GOAL = "--goal=0,0,0,0,0,0,25.75,0,0"
+
+
+@pytest.mark.parametrize("args, message", [
+    # an empty entry was dropped, shifting 25.75 from section 2 kappa_x to kappa_z (issue 9)
+    (["inverse", "--goal=0,0,0,0,0,,0,25.75,0,0"],
+     "argument --goal: entry 6 of '0,0,0,0,0,,0,25.75,0,0' is empty: expected comma-separated numbers"),
+    # blamed on "configuration: axial strain of section 0", after a RuntimeWarning
+    (["inverse", "--goal=1e300,0,0,0,0,0,0,0,0"], "--goal: section 0: |kappa| = 1e+300 1/m is beyond what the "
+                                                  "model can mean, <= 250 1/m"),
+    (["inverse", "--goal=0,0,0,0,0,0,1e308,0,0"], "--goal: section 2: |kappa| = 1e+308 1/m is beyond"),
+    # an all-zero command, exit 0
+    (["inverse", GOAL, "--weights=1e200,0,0,1,1,0,1,1,0"],
+     "--weights: their spread (largest / smallest nonzero = 1e+200) is beyond what float64 resolves in W A"),
+    # converged, 5e303 N (cosserat); blamed on "axial strain of section 0" (linear)
+    (["solve", "--plant", "cosserat", "--displacements=0,0,0,1e300"],
+     "--displacements: tendon_3: 1e+300 m is beyond what the model can mean, |value| <= 0.4125 m"),
+    (["solve", "--plant", "cosserat", "--displacements=0,0,0,1e200"], "--displacements: tendon_3: 1e+200 m is beyond"),
+    (["solve", "--displacements=0,0,0,1e300"], "--displacements: tendon_3: 1e+300 m is beyond"),
+    (["solve", "--plant", "cosserat", "--tensions=0,0,0,1e300"], "--tensions: tendon_3: 1e+300 N is beyond what "
+                                                                  "the model can mean, |value| <= 265 N"),
+], ids=["empty-entry", "goal-1e300", "goal-1e308", "weights-1e200", "cosserat-y-1e300", "cosserat-y-1e200",
+        "linear-y-1e300", "cosserat-tension-1e300"])
+def test_input_beyond_the_model_is_refused_with_the_reason(args, message):
+    """Issue 9: each of these exited 0 or blamed another quantity; now exit 2, one line, no warning."""
+    proc = run("catheter_model", *args, "--json", check=False)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert message in proc.stderr
+    assert "Warning" not in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_equal_huge_or_tiny_weights_give_the_papers_command(default_model, fig8_goal):
+    """Eq. 9 is invariant to a common scale of W: weights of 1e308 (W A overflowed: 'SVD did not converge') or
+    1e-310 (subnormal: an all-zero command, exit 0) give the paper's command."""
+    expected = InverseKinematics(default_model).solve(fig8_goal).displacements
+    for scale in ("1e308", "1e-310"):
+        weights = ",".join(scale if w else "0" for w in (0, 0, 0, 1, 1, 0, 1, 1, 0))
+        proc = run("catheter_model", "inverse", f"--goal={','.join(map(repr, fig8_goal.tolist()))}",
+                   f"--weights={weights}", "--json", check=False)
+        assert proc.returncode == 0 and "Warning" not in proc.stderr, proc.stderr
+        assert json.loads(proc.stdout)["displacements"] == pytest.approx(expected, rel=1e-12, abs=1e-15)
+
+
+def test_a_linear_answer_beyond_the_model_is_not_reported_converged():
+    """0.3 m on tendon 3 (within its 0.41 m) needs 73 N + 223 N through section 1: strain 0.56 > 0.5."""
+    proc = run("catheter_model", "solve", "--displacements=0,0,0,0.3", "--json", check=False)
+    out = json.loads(proc.stdout)
+    assert proc.returncode == 1 and out["converged"] is False and out["tip_position"] is None
+    assert out["status"].startswith("implausible answer: axial strain of section 1")
+
+
+def test_a_binary_parameter_file_is_named(tmp_path):
+    path = tmp_path / "binary.yaml"
+    path.write_bytes(bytes(range(128, 256)) * 4)
+    proc = run("catheter_model", "solve", "--displacements=0,0,0,0", "--params", str(path), check=False)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"catheter_model: error: {path}: not a text (UTF-8) parameter file: byte 0 is b'\\x80'"
 
 
 def test_inconsistent_parameter_file(tmp_path):
@@ -151,8 +216,8 @@ def test_demo_runs_the_papers_experiments_on_the_simulated_suite(tmp_path):
     from mcap_ros2.decoder import DecoderFactory
 
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(10 + (os.getpid() + 3) % 90))
-    proc = subprocess.run([str(BIN / "catheter_demo"), "--output", str(tmp_path)], capture_output=True, text=True,
-                          timeout=240, env=env)
+    proc = subprocess.run([sys.executable, "-m", MODULES["catheter_demo"], "--output", str(tmp_path)],
+                          capture_output=True, text=True, timeout=240, env=env)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     out = proc.stdout
     for heading in ("== Fig. 8", "== Fig. 9", "== Fig. 10", "== recorded =="):

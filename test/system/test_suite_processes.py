@@ -1,4 +1,8 @@
-"""Multi-process tests through the console scripts: the launcher, a bad parameter file, clean shutdown."""
+"""Multi-process tests: the launcher, a bad or misspelt parameter file, clean shutdown.
+
+Processes run as ``python -m <module>`` of this interpreter (the console
+scripts of an installed environment may be older than the tree under test).
+"""
 
 from __future__ import annotations
 
@@ -22,18 +26,40 @@ from catheter_control.ros.interface import COMMAND_QOS, SENSOR_QOS
 
 from conftest import DEFAULT_YAML
 
-BIN = Path(sys.executable).parent
+#: Every node of the suite, the recorder included.
+ALL_NODES = ("tendon_drive", "sim_camera", "slack_estimator", "shape", "configuration_command", "bag_recorder")
+
+
+def node_command(node: str, *args: str) -> list[str]:
+    """``python -m catheter_control.nodes.<node> ARGS`` with this interpreter."""
+    return [sys.executable, "-m", f"catheter_control.nodes.{node}", *args]
 
 
 def env_for_run() -> dict[str, str]:
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    env["ROS_DOMAIN_ID"] = str(10 + (os.getpid() + 7) % 90)  # a domain of this test run, shared with its children
-    return env
+    """Loopback-only discovery, the test run's domain (conftest: ROS_DOMAIN_ID as given, else one per run)."""
+    return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+
+
+def wait_for_node(name: str, env: dict[str, str], process: subprocess.Popen, timeout: float = 60.0) -> bool:
+    """Whether ``name`` appears in the ROS graph (while ``process`` lives) within ``timeout`` [s]."""
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+    try:
+        probe = rclpy.create_node("startup_probe", context=context)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and process.poll() is None:
+            if name in probe.get_node_names():
+                return True
+            time.sleep(0.1)
+        return False
+    finally:
+        rclpy.shutdown(context=context)
 
 
 def test_the_launched_suite_tracks_a_goal_and_stops_cleanly(default_model, fig8_goal, tmp_path):
     env = env_for_run()
-    sim = subprocess.Popen([str(BIN / "catheter_sim"), "--record", str(tmp_path / "bag")], env=env,
+    sim = subprocess.Popen([sys.executable, "-m", "catheter_control.tools.launcher", "--record", str(tmp_path / "bag")],
+                           env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     context = rclpy.Context()
     os.environ["ROS_DOMAIN_ID"], old = env["ROS_DOMAIN_ID"], os.environ.get("ROS_DOMAIN_ID")
@@ -92,7 +118,7 @@ def test_the_launched_suite_tracks_a_goal_and_stops_cleanly(default_model, fig8_
 def test_a_bad_parameter_file_stops_the_node_with_one_message(node, tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(DEFAULT_YAML.read_text().replace("tendon_sections: [1, 1, 2, 2]", "tendon_sections: [1, 1, 2, 7]"))
-    proc = subprocess.run([str(BIN / node), "--ros-args", "--params-file", str(bad)], env=env_for_run(),
+    proc = subprocess.run(node_command(node, "--ros-args", "--params-file", str(bad)), env=env_for_run(),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert f"{node}: error: catheter.tendon_sections[3]" in proc.stderr
@@ -102,7 +128,7 @@ def test_a_bad_parameter_file_stops_the_node_with_one_message(node, tmp_path):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_node_stops_cleanly_on_a_signal(sig):
     env = env_for_run()
-    proc = subprocess.Popen([str(BIN / "slack_estimator"), "--ros-args", "-r", "__ns:=/signal_test"], env=env,
+    proc = subprocess.Popen(node_command("slack_estimator", "--ros-args", "-r", "__ns:=/signal_test"), env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # signal it once it is up (it publishes /diagnostics), not after a guessed sleep
     context = rclpy.Context()
@@ -127,8 +153,41 @@ def test_an_unreadable_parameter_file_is_one_message(tmp_path, text, name):
     path = tmp_path / name
     if text is not None:
         path.write_text(text)
-    proc = subprocess.run([str(BIN / "tendon_drive"), "--ros-args", "--params-file", str(path)], env=env_for_run(),
+    proc = subprocess.run(node_command("tendon_drive", "--ros-args", "--params-file", str(path)), env=env_for_run(),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     # rcl logs its own "[ERROR] ... Failed to parse global arguments" first; ours is the one line after
     assert proc.stderr.strip().splitlines()[-1].startswith("tendon_drive: error:") and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("node, text, message", [
+    ("tendon_drive", "tendon_drive:\n  ros__parameters:\n    tension_limt: 5.0\n",
+     "tendon_drive: error: tension_limt: not a parameter of tendon_drive (did you mean tension_limit?)"),
+    ("configuration_command", "/**:\n  ros__parameters:\n    catheter:\n      section_lenghts: [0.7, 0.064, 0.061]\n",
+     "configuration_command: error: catheter.section_lenghts: not a parameter of configuration_command "
+     "(did you mean catheter.section_lengths?)"),
+], ids=["misspelt-limit", "unknown-catheter-field"])
+def test_an_unknown_parameter_in_a_file_stops_the_node_with_one_line(node, text, message, tmp_path):
+    """Before issue 9 the drive ran at the default 20 N and the command node ignored the field (exit 0 on a stop)."""
+    path = tmp_path / "typo.yaml"
+    path.write_text(DEFAULT_YAML.read_text() + text)
+    proc = subprocess.run(node_command(node, "--ros-args", "--params-file", str(path)), env=env_for_run(),
+                          capture_output=True, text=True, timeout=60)
+    assert (proc.returncode, proc.stderr.strip()) == (2, message)
+
+
+@pytest.mark.parametrize("node", ALL_NODES)
+def test_the_default_parameter_file_starts_every_node(node, tmp_path):
+    """Every node accepts config/catheter.yaml's ``/**`` catheter.* and rod.* (only the drive uses rod.*)."""
+    env = env_for_run()
+    args = ["-p", f"output:={tmp_path / 'bag'}"] if node == "bag_recorder" else []
+    proc = subprocess.Popen(node_command(node, "--ros-args", "-r", "__ns:=/startup_test", "--params-file",
+                                         str(DEFAULT_YAML), *args), env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        up = wait_for_node(node, env, proc)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    assert up, err
+    assert proc.returncode == 0 and "Traceback" not in err, err

@@ -251,3 +251,27 @@ def test_a_large_tip_force_is_followed_on_the_branch_of_the_rod_at_rest(default_
     assert solution.tip_position[0] > 0.09 and abs(solution.tip_position[2]) < 1e-12
     tangents = solution.rotations[:, :, 1]
     assert np.all(np.degrees(np.arctan2(tangents[:, 0], tangents[:, 1])) <= 90.0 + 1e-9)  # no loop anywhere
+
+
+# ------------------------------------------------------- issue 9: inputs and answers beyond the model's range
+def test_inputs_beyond_the_models_range_are_refused(default_parameters):
+    """``solve --plant cosserat --displacements=0,0,0,1e300`` was 'converged' with 5e303 N."""
+    rod = CosseratRod(default_parameters)
+    # half the tendon's length (0.764 m, 0.825 m); 0.5 x the softest stiffness it meets (K_a = 530 N)
+    assert rod.max_displacements == pytest.approx([0.382, 0.382, 0.4125, 0.4125])
+    assert rod.max_tensions == pytest.approx([265.0] * 4)
+    for y in (1e300, 1e200, -1.0):
+        with pytest.raises(ValueError, match=r"^displacements: tendon_3: .* m is beyond what the model can mean, "
+                                             r"\|value\| <= 0.4125 m \(0.5 of the tendon's length\)$"):
+            rod.solve_displacements([0.0, 0.0, 0.0, y])
+    with pytest.raises(ValueError, match=r"^tensions: tendon_1: 1e\+300 N is beyond what the model can mean"):
+        rod.solve_tensions([0.0, 1e300, 0.0, 0.0])
+
+
+def test_an_implausible_answer_is_not_converged(default_parameters):
+    """Each tension within its tendon's 265 N, but together 400 N through section 1 (K_a 530 N): strain 0.75."""
+    rod = CosseratRod(default_parameters)
+    solution = rod.solve_tensions([0.0, 200.0, 0.0, 200.0])
+    assert not solution.converged
+    assert solution.status == "implausible answer: axial strain of section 1 0.7547 beyond +-0.5"
+    assert rod.solve_tensions([0.0, 100.0, 0.0, 100.0]).converged  # strain 0.38: within the range

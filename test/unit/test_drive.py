@@ -226,15 +226,19 @@ def test_supervisor_tension_fault_holds_and_reset_is_refused_while_over(backend)
     assert fault_at is not None and fault_at.level is Level.ERROR and fault_at.fault_reason == FAULT_TENSION
     assert set(fault_at.over_tension_tendons) <= {"tendon_0", "tendon_1"} and fault_at.over_tension_tendons
     assert "tendon_" in fault_at.fault_detail and "> 0.7 N" in fault_at.fault_detail
-    hold = fault_at.drive.positions
-    np.testing.assert_array_equal(backend.setpoints, hold)  # holds what it measured at the fault
+    # bumpless: the set-points stay what they were (the command, written at once with no speed bound),
+    # they are not re-servoed to the measured positions
+    np.testing.assert_array_equal(backend.setpoints, np.full(4, 1e-3))
     assert backend.enabled  # holding, motors on
-    assert not supervisor.command(np.full(4, 1e-3), 0.2).applied
+    assert not supervisor.command(np.full(4, 2e-3), 0.2).applied
     backend.advance(0.1)
     status = supervisor.update(0.3)
     assert status.mode is DriveMode.FAULT
-    # stopped near the hold position (it was moving at the fault): its overshoot plus the PD's load error
-    assert np.abs(backend.true_displacements() - hold).max() < 60e-6
+    np.testing.assert_array_equal(backend.setpoints, np.full(4, 1e-3))
+    # at rest on the held set-points: behind them by the PD's load error r^2 T / kp, within two counts
+    p = backend.spool_parameters
+    expected = 1e-3 - p.steady_state_error(backend.catheter_state().tensions)
+    assert np.abs(backend.true_displacements() - expected).max() < 2 * p.count_displacement
     assert not supervisor.reset_fault() and "refused" in supervisor.message  # still over the limit
     assert not supervisor.enable()
     supervisor.disable()  # let the tendons relax
@@ -286,17 +290,26 @@ def test_supervisor_estop_latches(backend):
 
 
 def test_supervisor_watchdog_holds_after_timeout(backend):
-    supervisor = _supervisor(backend, timeout=0.5)
+    n = backend.n_tendons
+    supervisor = DriveSupervisor(backend, np.full(n, -3e-3), np.full(n, 3e-3), 5.0, 0.5, max_speed=0.004,
+                                 command_name="tendon_command")
     supervisor.enable()
+    supervisor.update(0.0)
     supervisor.command(np.full(4, 2e-3), 0.0)
+    for k in range(1, 41):  # slewing at 4 mm/s: 1.6 mm at 0.4 s
+        backend.advance(0.01)
+        assert not supervisor.update(0.01 * k).stale_command
     backend.advance(0.01)
-    assert not supervisor.update(0.4).stale_command
-    backend.advance(0.005)  # still moving towards 2 mm when the watchdog fires
-    status = supervisor.update(0.6)
-    assert status.stale_command and status.level is Level.WARN and "stale" in status.message
+    before = supervisor.setpoints
+    status = supervisor.update(0.51)  # still slewing towards 2 mm when the watchdog fires
+    assert status.stale_command and status.level is Level.WARN
+    assert "stale tendon_command: last 0.510 s ago, timeout 0.5 s" in status.message
     assert dict(status.values)["watchdog"] == "stale"
-    np.testing.assert_array_equal(backend.setpoints, status.drive.positions)
-    assert (backend.setpoints < 2e-3 - 0.1e-3).all()  # it holds where it was, not at the stale target
+    # bumpless: the set-points stay where the slew was (not re-servoed to the measured positions), and the
+    # slew stops there, short of the stale target
+    np.testing.assert_array_equal(backend.setpoints, before)
+    np.testing.assert_array_equal(supervisor.target, before)
+    assert (backend.setpoints < 2e-3 - 0.3e-3).all()
     backend.advance(0.1)
     assert supervisor.update(0.7).stale_command
     assert supervisor.command(np.full(4, 1e-3), 0.8).applied
@@ -366,3 +379,155 @@ def test_displacement_ramp_is_a_straight_line_at_the_speed_bound():
         DisplacementRamp([0.0], [1.0], 0, 0.0)
     with pytest.raises(ValueError, match="target"):
         DisplacementRamp([0.0, 0.0], [1.0], 0, 1.0)
+
+
+# ------------------------------------------------- issue 9: bumpless hold, refusals, loop watchdog
+def _settled_under_load(default_model, command, timeout=0.5, max_speed=math.inf, tension_limit=20.0):
+    backend = SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=0.0)
+    n = backend.n_tendons
+    sup = DriveSupervisor(backend, np.full(n, -5e-3), np.full(n, 0.02), tension_limit, timeout, max_speed=max_speed)
+    sup.enable()
+    sup.update(0.0)
+    sup.command(command, 0.0)
+    for k in range(1, 51):  # 0.25 s in 5 ms ticks: settled
+        backend.advance(0.005)
+        sup.update(0.005 * k)
+    return backend, sup
+
+
+LOADED = np.array([0.0, 0.0, 0.0, 0.01])  # tendon_3 pulled 10 mm: ~6 N, i.e. ~85 um of PD load error
+
+
+def test_watchdog_hold_does_not_move_a_loaded_tendon(default_model):
+    """Was: the hold re-servoed to the measured positions, and the loaded tendon crept ~85 um towards slack."""
+    backend, sup = _settled_under_load(default_model, LOADED, timeout=0.3)
+    p = backend.spool_parameters
+    tension = backend.catheter_state().tensions[3]
+    assert p.steady_state_error(tension) > 40 * p.count_displacement  # the load error a bad hold would release
+    before = backend.true_displacements()
+    t = 0.25
+    for _ in range(100):  # 0.5 s: the watchdog fires at 0.3 s, then holds
+        t += 0.005
+        backend.advance(0.005)
+        status = sup.update(t)
+    assert status.stale_command
+    assert np.abs(backend.true_displacements() - before).max() < p.count_displacement
+
+
+def test_tension_fault_hold_does_not_move_a_loaded_tendon(default_model):
+    backend, sup = _settled_under_load(default_model, LOADED, timeout=10.0)
+    p = backend.spool_parameters
+    before = backend.true_displacements()
+    sup.set_limits(sup.lower_limits, sup.upper_limits, 0.5 * backend.catheter_state().tensions[3], 10.0)
+    t = 0.25
+    for _ in range(60):
+        t += 0.005
+        backend.advance(0.005)
+        status = sup.update(t)
+    assert status.fault_reason == FAULT_TENSION and backend.enabled
+    assert np.abs(backend.true_displacements() - before).max() < p.count_displacement
+
+
+def test_stale_then_fresh_commands_do_not_move_a_loaded_tendon(default_model):
+    """A commander slower than the watchdog: stale and fresh alternate; the tendon stays (was ~94 um per cycle)."""
+    backend, sup = _settled_under_load(default_model, LOADED, timeout=10.0, max_speed=0.05)
+    sup.set_limits(sup.lower_limits, sup.upper_limits, sup.tension_limit, 0.1)  # settled at 0.05 m/s first
+    p = backend.spool_parameters
+    before = backend.true_displacements()
+    t, stale_seen, track = 0.25, 0, []
+    for k in range(1, 301):  # 1.5 s, a command every 0.15 s > the 0.1 s timeout
+        t += 0.005
+        if k % 30 == 0:
+            sup.command(LOADED, t)
+        backend.advance(0.005)
+        stale_seen += sup.update(t).stale_command
+        track.append(backend.true_displacements())
+    assert stale_seen > 50  # it did go stale between commands
+    assert np.abs(np.array(track) - before).max() < p.count_displacement
+
+
+def test_a_refused_command_is_kept_in_the_status(backend):
+    sup = _supervisor(backend)
+    sup.enable()
+    sup.update(0.0)
+    sup.command(np.full(4, 5e-3), 0.0)  # clipped: already WARN
+    sup.refused("tendon_command: missing tendons tendon_3", 0.01)
+    for t in (0.02, 0.5, 1.5):
+        status = sup.update(t)
+        values = dict(status.values)
+        assert values["last_refused_command"] == "tendon_command: missing tendons tendon_3"
+        assert float(values["last_refused_command_age_s"]) == pytest.approx(t - 0.01, abs=1e-3)
+        assert "command refused: tendon_command: missing tendons tendon_3" in status.message
+    status = sup.update(10.0)  # long after: not WARN for it any more, but still in the key-values
+    assert "refused" not in status.message and dict(status.values)["refused_commands"] == "1"
+    assert dict(status.values)["last_refused_command"].endswith("tendon_3")
+    sup.estop()
+    assert not sup.command(np.zeros(4), 10.5).applied
+    assert dict(sup.update(10.6).values)["last_refused_command"] == "fault estop latched"
+
+
+def test_tightened_limit_applies_to_the_setpoints_without_a_speed_bound(backend):
+    """With max_speed = inf, the set-points were left beyond a tightened limit until the next command."""
+    sup = _supervisor(backend, limits=3e-3)
+    sup.enable()
+    sup.command(np.full(4, 2e-3), 0.0)
+    sup.update(0.0)
+    sup.set_limits(np.full(4, -3e-3), np.full(4, 1e-3), 5.0, 0.5)
+    sup.update(0.01)
+    assert backend.setpoints.max() <= 1e-3
+
+
+class _Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_loop_watchdog_disables_a_stalled_loop(backend):
+    from catheter_control.drive.supervisor import FAULT_LOOP, LoopWatchdog
+
+    clock = _Clock()
+    dog = LoopWatchdog(backend, 0.1, clock=clock)
+    backend.enable()
+    clock.t += 1.0
+    assert not dog.check() and backend.enabled  # not armed before the loop first ran
+    dog.feed()
+    clock.t += 0.09
+    assert not dog.check() and backend.enabled
+    clock.t += 0.02
+    assert dog.check(late=True) is False and backend.enabled  # a late check gives one more timeout ...
+    clock.t += 0.11
+    assert dog.check(late=True) and not backend.enabled  # ... once per stall
+    detail = dog.take_trip()
+    assert "loop_timeout 0.1 s" in detail and dog.take_trip() is None
+    sup = _supervisor(backend)
+    sup.enable()
+    sup.loop_stalled(detail)
+    assert sup.mode is DriveMode.FAULT and sup.fault_reason == FAULT_LOOP and not backend.enabled
+    assert sup.update(0.0).level is Level.ERROR and not sup.enable()
+    assert sup.reset_fault() and sup.mode is DriveMode.DISABLED
+    # a trip with the motors already off disables again but records nothing
+    dog.feed()
+    clock.t += 1.0
+    assert not dog.check() and dog.take_trip() is None
+    with pytest.raises(ValueError, match="loop_timeout"):
+        LoopWatchdog(backend, 0.0)
+
+
+def test_loop_watchdog_thread_disables_within_its_timeout(backend):
+    from catheter_control.drive.supervisor import LoopWatchdog
+
+    dog = LoopWatchdog(backend, 0.05)
+    backend.enable()
+    dog.start()
+    try:
+        for _ in range(20):  # a loop that runs: fed every 10 ms, never tripped
+            dog.feed()
+            time.sleep(0.01)
+        assert backend.enabled and not dog.tripped
+        time.sleep(0.5)  # the loop stops: tripped within 0.05 s (+ one poll, + one late-check grace)
+        assert not backend.enabled and dog.tripped
+    finally:
+        dog.stop()

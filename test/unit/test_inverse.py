@@ -154,7 +154,48 @@ def test_goal_limits_name_the_section():
     from catheter_control.model import check_goal_limits
 
     check_goal_limits([0, 0, 0, 3, 4, 0.1], 5.0, 0.2)  # |kappa| = 5 is within
-    with pytest.raises(ValueError, match=r"section 1: \|kappa\| = 5.099 1/m beyond curvature_limit 5 1/m"):
+    with pytest.raises(ValueError, match=r"section 1 kappa_x, kappa_z = 3, 4.123 1/m: \|kappa\| = 5.099 1/m beyond curvature_limit 5 1/m"):
         check_goal_limits([0, 0, 0, 3, 4.1234, 0.1], 5.0, 0.2)
-    with pytest.raises(ValueError, match=r"section 0: \|axial strain\| = 0.3 beyond axial_strain_limit 0.2"):
+    with pytest.raises(ValueError, match=r"section 0 axial_strain = -0.3: expected \|axial strain\| <= axial_strain_limit 0.2"):
         check_goal_limits([0, 0, -0.3, 0, 0, 0], 5.0, 0.2)
+
+
+# ------------------------------------------------------------------ issue 9: weights and goals beyond float64
+@pytest.mark.parametrize("scale", [3.0, 1e308, 1e-310], ids=["3", "1e308-overflowed", "1e-310-subnormal"])
+def test_a_common_scale_of_the_weights_changes_nothing(default_model, fig8_goal, scale):
+    """Eq. 9 is invariant to W -> c W: before, 1e308 overflowed W A ('SVD did not converge') and subnormal
+    weights gave an all-zero command."""
+    reference = InverseKinematics(default_model).solve(fig8_goal)
+    ik = InverseKinematics(default_model, weights=scale * default_weights(default_model))
+    command = ik.solve(fig8_goal)
+    assert ik.rank == 4 and command.unreachable == ()
+    assert command.displacements == pytest.approx(reference.displacements, rel=1e-12)
+    assert ik.weights.tolist() == (scale * default_weights(default_model)).tolist()  # reported as given
+
+
+def test_weights_whose_spread_float64_cannot_resolve_are_refused(default_model, fig8_goal):
+    """1e200 on section 0's kappa_x left one direction of W A: an all-zero command for a reachable goal."""
+    with pytest.raises(ValueError, match=r"^weights: their spread \(largest / smallest nonzero = 1e\+200\) is "
+                                         r"beyond what float64 resolves in W A: eq. 9 would keep 1 of the 4"):
+        InverseKinematics(default_model, weights=[1e200, 0, 0, 1, 1, 0, 1, 1, 0])
+    with pytest.raises(ValueError, match=r"^weights: their spread .* is beyond what float64 represents"):
+        InverseKinematics(default_model, weights=[1e300, 0, 0, 1e-300, 1, 0, 1, 1, 0])
+    # a large spread that W A still resolves is eq. 9 as asked for (here identical: section 0 hardly bends)
+    command = InverseKinematics(default_model, weights=[1e12, 0, 0, 1, 1, 0, 1, 1, 0]).solve(fig8_goal)
+    assert command.displacements == pytest.approx(InverseKinematics(default_model).solve(fig8_goal).displacements,
+                                                   rel=1e-9)
+
+
+def test_goals_beyond_what_the_model_means_are_named(default_model, fig8_goal):
+    from catheter_control.model.inverse import check_goal_plausible, goal_bounds
+
+    assert goal_bounds(default_model) == (pytest.approx(250.0), 0.5)  # 0.5 / 2 mm outer radius
+    assert check_goal_plausible(default_model, fig8_goal).tolist() == fig8_goal.tolist()
+    for goal, message in [
+        (np.r_[1e300, np.zeros(8)], r"^--goal: section 0: \|kappa\| = 1e\+300 1/m is beyond what the model can mean"),
+        (np.r_[np.zeros(6), 1e308, 1e308, 0.0], r"^--goal: section 2: \|kappa\| = 1.414e\+308 1/m"),  # no overflow
+        (np.r_[np.zeros(5), -0.6, np.zeros(3)], r"^--goal: section 1: axial strain -0.6 is beyond"),
+        (np.r_[np.nan, np.zeros(8)], r"^--goal: expected finite values"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            check_goal_plausible(default_model, goal, "--goal")

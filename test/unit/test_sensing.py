@@ -134,3 +134,99 @@ def test_a_missing_tip_band_still_gives_the_last_curvature(default_model):
 def test_bad_clouds_are_refused_with_the_reason(points, markers, message):
     with pytest.raises(ShapeFitError, match=message):
         fit_shape(points, markers, section_lengths=[0.7, 0.064, 0.061], outer_radius=0.002)
+
+
+# ------------------------------------------------- issue 9: clouds that crashed the fit, or cost unbounded work
+def _fig8_cloud(model):
+    return SimulatedCamera(model, seed=5).points(FIG8)
+
+
+def _lengths(model):
+    return [s.length for s in model.parameters.sections]
+
+
+def _ordinary_looking(xyz, rng):
+    half = xyz.copy()
+    half[::2] = 1e30
+    return {
+        "millimetres": xyz * 1e3,
+        "quantised to 1 cm": np.round(xyz / 0.01) * 0.01,
+        "random": rng.uniform(-1.0, 1.0, xyz.shape),
+        "half the points at 1e30": half,
+    }
+
+
+@pytest.mark.parametrize("kind", ["millimetres", "quantised to 1 cm", "random", "half the points at 1e30"])
+@pytest.mark.parametrize("max_extent", [None, 1e3], ids=["default bounds", "extent bound lifted"])
+def test_ordinary_looking_clouds_are_refused_not_crashed(default_model, kind, max_extent):
+    """Each of these raised IndexError (the shape node died); they are refused, with the reason, whatever the bounds."""
+    xyz, marker = _fig8_cloud(default_model)
+    cloud = _ordinary_looking(xyz, np.random.default_rng(0))[kind]
+    bounds = {} if max_extent is None else {"max_extent": max_extent}
+    with pytest.raises(ShapeFitError) as caught:
+        fit_shape(cloud, marker, section_lengths=_lengths(default_model),
+                  outer_radius=default_model.parameters.outer_radius, **bounds)
+    assert str(caught.value).split(":")[0] in ("points", "markers") or str(caught.value).startswith("section ")
+
+
+def test_a_cloud_in_millimetres_is_refused_by_its_extent_before_the_fit(default_model):
+    xyz, marker = _fig8_cloud(default_model)
+    with pytest.raises(ShapeFitError, match=r"cloud extent 1\d\d\.\d m, expected at most 1\.65 m \(max_extent"):
+        fit_shape(xyz * 1e3, marker, section_lengths=_lengths(default_model),
+                  outer_radius=default_model.parameters.outer_radius)
+
+
+@pytest.mark.parametrize("stretch", [1e4, 1e5], ids=["x1e4", "x1e5"])
+def test_a_stretched_cloud_is_refused_before_any_backbone_is_built(default_model, stretch):
+    """x1e4 along y built a 1.3-million-point backbone, 'fitted' with axial strain -1e4; x1e5 ran out of memory."""
+    xyz, marker = _fig8_cloud(default_model)
+    with pytest.raises(ShapeFitError, match="max_extent"):
+        fit_shape(xyz * [1.0, stretch, 1.0], marker, section_lengths=_lengths(default_model),
+                  outer_radius=default_model.parameters.outer_radius)
+
+
+def test_an_implausible_fit_is_refused_not_reported_fitted(default_model):
+    """Within the extent bound, a cloud stretched x2 along y fits sections twice their length: refused by strain."""
+    xyz, marker = _fig8_cloud(default_model)
+    with pytest.raises(ShapeFitError, match=r"section \d: fitted length .* \(max_axial_strain\)"):
+        fit_shape(xyz * [1.0, 2.0, 1.0], marker, section_lengths=_lengths(default_model),
+                  outer_radius=default_model.parameters.outer_radius)
+    with pytest.raises(ShapeFitError, match=r"section 2: fitted curvature 25\.\d+ 1/m, expected at most 10 1/m"):
+        fit_shape(xyz, marker, section_lengths=_lengths(default_model),
+                  outer_radius=default_model.parameters.outer_radius, max_curvature=10.0)
+    # the same cloud within the bounds is the ordinary fit
+    f = fit_shape(xyz, marker, section_lengths=_lengths(default_model),
+                  outer_radius=default_model.parameters.outer_radius)
+    assert f.configuration[6] == pytest.approx(FIG8[6], rel=0.02)
+
+
+def test_too_many_points_are_refused_before_the_cloud_is_copied(default_model):
+    xyz, marker = _fig8_cloud(default_model)
+    with pytest.raises(ShapeFitError, match=rf"{len(xyz)} points, expected at most 100 \(max_points\)"):
+        fit_shape(xyz, marker, section_lengths=_lengths(default_model),
+                  outer_radius=default_model.parameters.outer_radius, max_points=100)
+
+
+def test_fit_defaults_follow_the_catheter():
+    from catheter_control.sensing import FIT_SCHEMA, fit_defaults
+    d = fit_defaults([0.7, 0.064, 0.061], 0.002)
+    assert d["max_extent"] == pytest.approx(1.65) and d["max_curvature"] == pytest.approx(250.0)
+    assert set(d) == {spec.name for spec in FIT_SCHEMA}
+    for spec in FIT_SCHEMA:
+        spec.check(d[spec.name])  # every default within its own range
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(6, 400), st.sampled_from([1e-3, 0.05, 0.3]), st.integers(0, 2**32 - 1))
+def test_random_clouds_are_fitted_within_bounds_or_refused(default_model, n, size, seed):
+    """Whatever the cloud: a ShapeFitError, or a fit inside the plausibility bounds (never another exception)."""
+    rng = np.random.default_rng(seed)
+    cloud, labels = rng.uniform(-size, size, (n, 3)), rng.integers(0, 4, n)
+    try:
+        f = fit_shape(cloud, labels, section_lengths=_lengths(default_model), outer_radius=0.002, min_points=6)
+    except ShapeFitError:
+        return
+    q = f.configuration.reshape(-1, 3)
+    fitted = [s.index for s in f.sections]
+    assert np.all(np.hypot(q[fitted, 0], q[fitted, 1]) <= 250.0)
+    assert np.all(np.isfinite(f.points)) and len(f.points) <= 2 * 1.5 * 0.825 / 1e-3 + 10

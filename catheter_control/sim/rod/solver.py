@@ -30,7 +30,11 @@ corrector strays from the prediction, so the branch followed is the one of the
 rod at rest; under displacement control every tendon's complementarity is a
 Fischer-Burmeister equation there, so tendons may go slack along the way).
 The kernel is fixed-step RK4 compiled with numba. A solve that does not reach
-its tolerance is reported ``converged=False``, never as an answer.
+its tolerance is reported ``converged=False``, never as an answer; so is one
+whose answer is implausible (not finite, a tension beyond what the tendon or a
+section it crosses can mean, an axial strain beyond :data:`MAX_STRAIN`), and
+inputs beyond the model's range (a displacement beyond ``MAX_STRAIN`` of the
+tendon's length, such a tension) are refused (:func:`~catheter_control.model.checks.tendon_limits`).
 
 The rod's own parameters (``GJ``, density, steps) are :mod:`.parameters`'; the
 rod as the simulated drive's plant is :mod:`.plant`.
@@ -46,7 +50,7 @@ import numpy as np
 import scipy.optimize
 
 from ...model import BeamConfigurationModel, CatheterParameters, SlackSolver
-from ...model.checks import as_vector, instance
+from ...model.checks import MAX_STRAIN, as_vector, instance, tendon_limits, within_limits
 from . import kernel
 from .parameters import RodParameters
 
@@ -184,6 +188,8 @@ class CosseratRod:
         #: displacement ``y = rest - path + compliance * tau`` for a taut tendon (eq. 7).
         self.rest_path_lengths = ends[self._terminations]
         self.tendon_compliance = np.where(np.isinf(stiffness), 0.0, self.rest_path_lengths / stiffness)
+        #: Largest displacement magnitude [m] and tension [N] per tendon the rod means (``model.checks.tendon_limits``).
+        self.max_displacements, self.max_tensions = tendon_limits(catheter)
         # length balance -> force scale: the linear model's diagonal tendon stiffness [N/m]
         self._length_scale = 1.0 / np.diag(self.model.compliance_matrix)
         self.tolerance = float(tolerance)
@@ -443,6 +449,8 @@ class CosseratRod:
         start = time.perf_counter()
         counted = self.integrations
         tau = np.asarray(self.model.check_tensions(tensions), dtype=float)
+        within_limits("tensions", tau, self.max_tensions, self.tendon_names, "N",
+                      f"the tension that strains the tendon or a section it crosses by {MAX_STRAIN:g}")
         f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
         self._scale_tolerance(f, g, tau)
         if not self._loaded(f, mt, g):  # the total wrench is zero: one integration is the solution
@@ -474,6 +482,8 @@ class CosseratRod:
         start = time.perf_counter()
         counted = self.integrations
         y = np.asarray(self.model.check_displacements(displacements), dtype=float)
+        within_limits("displacements", y, self.max_displacements, self.tendon_names, "m",
+                      f"{MAX_STRAIN:g} of the tendon's length")
         f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
         loaded = self._loaded(f, mt, g)
         n = self.n_tendons
@@ -564,6 +574,22 @@ class CosseratRod:
         out[np.ix_(idx, idx)] = dx[k:, :]
         return out
 
+    def _implausible(self, positions, tau, q, norm) -> str:
+        """Why a converged answer cannot be the rod's ('' if it can): not finite, or beyond the model's range."""
+        if not (np.isfinite(positions).all() and np.isfinite(tau).all() and np.isfinite(q).all()
+                and math.isfinite(norm)):
+            return "not finite"
+        beyond = np.flatnonzero(tau > self.max_tensions)
+        if beyond.size:
+            j = int(beyond[0])
+            return (f"tension of {self.tendon_names[j]} {tau[j]:.4g} N beyond {self.max_tensions[j]:.4g} N (what "
+                    f"strains the tendon or a section it crosses by {MAX_STRAIN:g})")
+        strain = np.abs(q[2::3])
+        if (strain > MAX_STRAIN).any():
+            i = int(np.argmax(strain))
+            return f"axial strain of section {i} {q[3 * i + 2]:.4g} beyond +-{MAX_STRAIN:g}"
+        return ""
+
     def _solution(self, ok, status, pose, tau, g, slack, norm, stiffness, start, counted, wrench,
                   jacobian=None) -> RodSolution:
         f, mt = wrench
@@ -591,6 +617,10 @@ class CosseratRod:
             q[3 * i + 1] = float(w @ ui[:, 2]) / grown
             q[3 * i + 2] = 1.0 - grown
             node += k
+        if ok:
+            why = self._implausible(positions, tau, q, norm)
+            if why:
+                ok, status = False, f"implausible answer: {why}"
         return RodSolution(
             converged=bool(ok), status=status, tensions=tau, slack=slack, arc_length=self._arc.copy(),
             positions=positions, rotations=rotations, curvature=u, stretch=stretch, configuration=q,

@@ -1,4 +1,7 @@
-"""The project's fault-injection suite: every test here is one kind of bad input or fault, marked with its area.
+"""Pytest plugin of the fault-injection suite (test/faults): every test there is one kind of fault, marked with its area.
+
+Loaded by test/conftest.py (``pytest_plugins``); a second ``conftest.py`` in test/faults would shadow the
+root one's module name (the tests import fixtures helpers ``from conftest``).
 
 Mark a test (or a ``pytest.param``) ``@pytest.mark.fault("area", "kind")``;
 mark the slow ones (processes killed and restarted, disk full, floods) also
