@@ -177,23 +177,38 @@ class InverseSolution:
         overdetermined ``W A`` (more weighted entries than tendons) whenever the
         goal is not a configuration the tendons can produce. Always empty for
         ``min_norm`` (exact) and ``geometric`` (no target to miss).
+
+    ``predicted``, ``residual`` and ``unreachable`` are computed on first
+    access: a command alone costs the matrix products of eq. 9.
     """
 
-    __slots__ = ("goal", "displacements", "tensions", "rank", "residual", "unreachable",
-                 "_pushing", "_names", "_solver", "_predicted")
+    __slots__ = ("goal", "displacements", "tensions", "rank", "_pushing", "_names", "_solver", "_predicted",
+                 "_inverse", "_residual")
 
-    def __init__(self, goal, displacements, tensions, pushing, names, solver, rank=None, residual=None,
-                 unreachable=()) -> None:
+    def __init__(self, goal, displacements, tensions, pushing, names, solver, rank=None, inverse=None) -> None:
         self.goal = goal
         self.displacements = displacements
         self.tensions = tensions
         self.rank = rank
-        self.residual = residual
-        self.unreachable = tuple(unreachable)
         self._pushing = pushing
         self._names = names
         self._solver = solver
         self._predicted: SlackSolution | None = None
+        self._inverse = inverse  # the InverseKinematics that made it: residual and unreachable on demand
+        self._residual: tuple[np.ndarray | None, tuple[str, ...]] | None = None
+
+    @property
+    def residual(self) -> np.ndarray | None:
+        return self._goal_residual()[0]
+
+    @property
+    def unreachable(self) -> tuple[str, ...]:
+        return self._goal_residual()[1]
+
+    def _goal_residual(self) -> tuple[np.ndarray | None, tuple[str, ...]]:
+        if self._residual is None:
+            self._residual = (None, ()) if self._inverse is None else self._inverse.goal_residual(self.goal)
+        return self._residual
 
     @property
     def pushing_tendons(self) -> tuple[str, ...]:
@@ -453,18 +468,22 @@ class InverseKinematics:
         tau = self._H @ y
         # A tension counts as pushing beyond rounding of the sum that forms it.
         pushing = tau < -1e-9 * self._abs_rowsum * abs(y).max()
-        residual = None
-        unreachable: tuple[str, ...] = ()
-        if self._projector is not None:
-            rows = np.flatnonzero(self.weights > 0)
-            wq = np.ldexp(self.weights[rows], -self._weight_exponent) * q[rows]  # the scaled W of the inverse
-            scaled = self._projector @ wq - wq  # W (A y - q) = -(I - P) W q
-            missed = rows[np.abs(scaled) > UNREACHABLE_TOLERANCE * _norm(wq)]
-            residual = np.zeros(self.model.configuration_size)
-            with np.errstate(over="ignore"):  # in the given W's units: inf only if it is beyond float64
-                residual[rows] = np.ldexp(scaled, self._weight_exponent)
-            unreachable = tuple(component_name(int(i)) for i in missed)
-        return InverseSolution(q, y, tau, pushing, self._names, self.slack_solver, self.rank, residual, unreachable)
+        return InverseSolution(q, y, tau, pushing, self._names, self.slack_solver, self.rank, self)
+
+    def goal_residual(self, goal: np.ndarray) -> tuple[np.ndarray | None, tuple[str, ...]]:
+        """``(residual, unreachable)`` of eq. 9 for ``goal`` (see :class:`InverseSolution`); ``(None, ())``
+        for the methods other than ``weighted_pinv``."""
+        if self._projector is None:
+            return None, ()
+        q = np.asarray(goal, dtype=float)
+        rows = np.flatnonzero(self.weights > 0)
+        wq = np.ldexp(self.weights[rows], -self._weight_exponent) * q[rows]  # the scaled W of the inverse
+        scaled = self._projector @ wq - wq  # W (A y - q) = -(I - P) W q
+        missed = rows[np.abs(scaled) > UNREACHABLE_TOLERANCE * _norm(wq)]
+        residual = np.zeros(self.model.configuration_size)
+        with np.errstate(over="ignore"):  # in the given W's units: inf only if it is beyond float64
+            residual[rows] = np.ldexp(scaled, self._weight_exponent)
+        return residual, tuple(component_name(int(i)) for i in missed)
 
 
 def _norm(v: np.ndarray) -> float:
