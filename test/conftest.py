@@ -72,6 +72,16 @@ def slack_solver(default_model) -> SlackSolver:
     return SlackSolver(default_model)
 
 
+@pytest.fixture
+def harness():
+    """In-process ROS: a private context with one executor (test/ros_helpers.py), closed after the test."""
+    from ros_helpers import RosHarness  # rclpy only for the tests that ask for it
+
+    h = RosHarness()
+    yield h
+    h.close()
+
+
 # ------------------------------------------------------------ random catheters
 @st.composite
 def catheters(draw, max_sections: int = 8, max_tendons_per_section: int = 6, finite_tendons: bool = True,

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
-from typing import Callable
+from typing import Callable, Iterator
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -46,3 +47,30 @@ class RosHarness:
             node.destroy_node()
         self.executor.shutdown()
         rclpy.shutdown(context=self.context)
+
+
+def spin_until(executor, condition: Callable[[], bool], timeout: float = 10.0) -> bool:
+    """Spin ``executor`` until ``condition()`` holds or ``timeout`` [s] passes; returns whether it held."""
+    deadline = time.monotonic() + timeout
+    while not condition() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+    return condition()
+
+
+@contextlib.contextmanager
+def private_nodes(namespace: str, *names: str) -> Iterator[tuple]:
+    """``(executor, node, ...)``: a private context with one executor and plain nodes ``names`` in ``namespace``."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    nodes = [rclpy.create_node(name, namespace=namespace, context=context) for name in names]
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        yield (executor, *nodes)
+    finally:
+        for node in nodes:
+            executor.remove_node(node)
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.shutdown(context=context)

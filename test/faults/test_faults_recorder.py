@@ -22,12 +22,13 @@ import pytest
 import rclpy
 import yaml
 from rclpy.duration import Duration
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from std_msgs.msg import Float64MultiArray, String
 
 import catheter_control.ros.recorder as recmod
 from catheter_control.ros.recorder import BagRecorder, ReindexError, drain, reindex
+
+from ros_helpers import private_nodes, spin_until
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
@@ -43,26 +44,9 @@ def fault(kind: str):
 
 @pytest.fixture
 def ros():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    pub_node = rclpy.create_node("fault_publisher", namespace=NS, context=context)
-    rec_node = rclpy.create_node("fault_recorder", namespace=NS, context=context)
-    executor.add_node(pub_node)
-    executor.add_node(rec_node)
-    yield executor, pub_node, rec_node
-    for node in (pub_node, rec_node):
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown()
-    rclpy.shutdown(context=context)
-
-
-def spin_until(executor, condition, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.02)
-    return condition()
+    """A private context, one executor and two nodes (publisher, recorder) in :data:`NS`."""
+    with private_nodes(NS, "fault_publisher", "fault_recorder") as nodes:
+        yield nodes
 
 
 def bag_contents(bag: Path) -> tuple[dict[str, list[bytes]], dict]:

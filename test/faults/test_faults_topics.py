@@ -50,13 +50,6 @@ def kind(area: str, words: str, *args, slow: bool = False):
     return pytest.param(*args, marks=marks, id=words)
 
 
-@pytest.fixture
-def harness():
-    h = RosHarness()
-    yield h
-    h.close()
-
-
 class Rig:
     """A node under test, a probe that publishes its input and collects its output, and the checks of a kind."""
 

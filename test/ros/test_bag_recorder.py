@@ -28,6 +28,8 @@ from std_msgs.msg import Float64MultiArray, String
 from catheter_control.ros.interface import CONFIGURATION_GOAL, DIAGNOSTICS, LATCHED_QOS, PREDICTED_CONFIGURATION, TOPICS
 from catheter_control.ros.recorder import BagRecorder, drain, parse_topic
 
+from ros_helpers import private_nodes, spin_until
+
 # DDS never leaves loopback; one domain per run, shared by the processes of a test (architecture.md §6).
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
@@ -41,26 +43,8 @@ N_GOALS, N_STATES = 50, 30
 @pytest.fixture
 def ros():
     """A private context, one executor and two nodes (publisher, recorder) in :data:`NS`."""
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    publisher = rclpy.create_node("burst_publisher", namespace=NS, context=context)
-    recorder = rclpy.create_node("bag_recorder_test", namespace=NS, context=context)
-    executor.add_node(publisher)
-    executor.add_node(recorder)
-    yield executor, publisher, recorder
-    for node in (publisher, recorder):
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown()
-    rclpy.shutdown(context=context)
-
-
-def spin_until(executor, condition, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition() and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.02)
-    return condition()
+    with private_nodes(NS, "burst_publisher", "bag_recorder_test") as nodes:
+        yield nodes
 
 
 def goal(i: int) -> Float64MultiArray:

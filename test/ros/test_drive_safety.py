@@ -22,13 +22,6 @@ NAMES = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
 LOADED = [0.0, 0.0, 0.0, 0.01]  # tendon_3 pulled 10 mm: ~6 N, ~85 um of PD load error behind its set-point
 
 
-@pytest.fixture
-def harness():
-    h = RosHarness()
-    yield h
-    h.close()
-
-
 class Probe:
     def __init__(self, harness):
         self.h = harness

@@ -22,15 +22,6 @@ from catheter_control.ros.interface import (
     TENDON_STATES,
 )
 
-from ros_helpers import RosHarness
-
-
-@pytest.fixture
-def harness():
-    h = RosHarness()
-    yield h
-    h.close()
-
 
 def test_a_refused_tendon_command_is_reported_under_its_own_topic(harness):
     node = harness.add(TendonDrive(context=harness.context))

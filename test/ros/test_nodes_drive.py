@@ -13,15 +13,6 @@ from catheter_control.ros.interface import COMMAND_QOS, SENSOR_QOS
 from catheter_control.nodes.sim_camera import SimCamera
 from catheter_control.nodes.tendon_drive import TendonDrive
 
-from ros_helpers import RosHarness
-
-
-@pytest.fixture
-def harness():
-    h = RosHarness()
-    yield h
-    h.close()
-
 
 class Client:
     def __init__(self, harness):

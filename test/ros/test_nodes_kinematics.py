@@ -33,13 +33,6 @@ class Probe:
         return box
 
 
-@pytest.fixture
-def harness():
-    h = RosHarness()
-    yield h
-    h.close()
-
-
 def goal_message(values, layout=True) -> Float64MultiArray:
     if layout:
         return configuration_message(np.asarray(values, dtype=float))

@@ -18,15 +18,6 @@ from catheter_control.ros.interface import SENSOR_QOS
 from catheter_control.nodes.shape import Shape
 from catheter_control.sim.camera import SimulatedCamera
 
-from ros_helpers import RosHarness
-
-
-@pytest.fixture
-def harness():
-    h = RosHarness()
-    yield h
-    h.close()
-
 
 def probe(harness):
     node = harness.node("camera_probe")

@@ -25,18 +25,10 @@ from catheter_control.ros.conversions import configuration_message, path_message
 from catheter_control.ros.interface import COMMAND_QOS, SENSOR_QOS, SIM_TRUE_SHAPE
 from catheter_control.sim.camera import SimulatedCamera, sampled_backbone
 
-from ros_helpers import RosHarness
 
 TIMEOUT = 0.3  # [s] input_timeout of the nodes under test
 MARGIN = 1.0  # [s]
 TENDONS = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
-
-
-@pytest.fixture
-def harness():
-    h = RosHarness()
-    yield h
-    h.close()
 
 
 def stream(harness, publish, duration: float, period: float = 0.02) -> None:

@@ -20,7 +20,6 @@ from catheter_control.drive import ENTRY_POINT_GROUP, available_backends
 from catheter_control.nodes.tendon_drive import TendonDrive
 from catheter_control.ros.interface import SENSOR_QOS, SIM_TRUE_SHAPE, TENDON_COMMAND, TENDON_STATES
 
-from ros_helpers import RosHarness
 
 BACKEND = '''
 """A lab's drive: ideal position servos, tension from a spring per tendon (a stand-in for real hardware)."""
@@ -92,13 +91,6 @@ def lab_distribution(tmp_path):
     sys.path.remove(str(tmp_path))
     sys.modules.pop("lab_drive", None)
     importlib.invalidate_caches()
-
-
-@pytest.fixture
-def harness():
-    h = RosHarness()
-    yield h
-    h.close()
 
 
 def test_the_registry_finds_both_the_built_in_and_the_third_party_backend(lab_distribution):
