@@ -14,6 +14,7 @@ Pure numpy/scipy/OSQP; no ROS import. Typical use::
 """
 
 from .beam import BeamConfigurationModel, bend_plane_angles
+from .constrained import ConstrainedSolution, TensionConstrainedInverse
 from .inverse import METHODS, InverseKinematics, InverseSolution, check_goal_limits, default_weights
 from .parameters import (
     CATHETER_SCHEMA,
@@ -32,6 +33,8 @@ from .slack import COMPLEMENTARITY_TOLERANCE, SlackSolution, SlackSolver
 __all__ = [
     "BeamConfigurationModel",
     "bend_plane_angles",
+    "ConstrainedSolution",
+    "TensionConstrainedInverse",
     "METHODS",
     "InverseKinematics",
     "InverseSolution",

@@ -1,0 +1,81 @@
+"""The tension-constrained inverse (issue 10 §1): every tendon taut, never worse than eq. 9 through slack."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from catheter_control.model import BeamConfigurationModel, InverseKinematics, SlackSolver
+from catheter_control.model.constrained import BOUND_TOLERANCE, TensionConstrainedInverse, weighted_error
+from catheter_control.model.scenarios import FIG9_TENSIONS, curvature_goal
+
+from conftest import catheters
+
+WIDE = dict(tension_limit=math.inf, displacement_limits=(-math.inf, math.inf))
+
+
+def bend_degrees(model, configuration):
+    q = np.asarray(configuration).reshape(-1, 3)
+    return [math.degrees(math.hypot(q[i, 0], q[i, 1]) * s.length) for i, s in enumerate(model.parameters.sections)]
+
+
+def test_fig8_keeps_the_proximal_section_straight(default_model, fig8_goal):
+    """Eq. 9 bends the proximal section 3.1 deg through slack; the taut command keeps it straight."""
+    solution = TensionConstrainedInverse(default_model).solve(fig8_goal)
+    assert solution.converged
+    _, proximal, distal = bend_degrees(default_model, solution.configuration)
+    assert proximal <= 0.5 and abs(distal - 90.0) <= 1.0
+    assert (solution.tensions >= 0.2 - 1e-9).all()
+    predicted = SlackSolver(default_model).solve(solution.displacements)
+    assert predicted.slack_tendons == ()
+    np.testing.assert_allclose(predicted.configuration, solution.configuration, atol=1e-9)
+    eq9 = bend_degrees(default_model, InverseKinematics(default_model).solve(fig8_goal).predicted.configuration)
+    assert eq9[1] > 2.5  # the defect it fixes
+    assert "tendon_2 min" in solution.tension_bounds_active
+
+
+def test_reduces_to_eq9_when_its_tensions_are_feasible(default_model):
+    goal = curvature_goal(default_model, FIG9_TENSIONS)  # eq. 9 needs 4, 0.5, 3, 2 N: all within bounds
+    solution = TensionConstrainedInverse(default_model).solve(goal)
+    eq9 = InverseKinematics(default_model).solve(goal)
+    np.testing.assert_allclose(solution.displacements, eq9.displacements, rtol=1e-6, atol=1e-12)
+    assert solution.tension_bounds_active == ()
+
+
+def test_bad_bounds_are_refused_naming_them(default_model):
+    with pytest.raises(ValueError, match="min_tension"):
+        TensionConstrainedInverse(default_model, min_tension=-1.0)
+    with pytest.raises(ValueError, match="tension_limit"):
+        TensionConstrainedInverse(default_model, min_tension=5.0, tension_limit=1.0)
+    with pytest.raises(ValueError, match="displacement_limits"):
+        TensionConstrainedInverse(default_model, displacement_limits=(0.01, 0.0))
+
+
+@given(params=catheters(max_sections=4, max_tendons_per_section=4), data=st.data())
+def test_random_catheters_are_taut_within_bounds_and_never_worse_than_eq9(params, data):
+    model = BeamConfigurationModel(params)
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    # a goal the tendons could produce if they could push: eq. 9 then asks some to push
+    goal = model.forward_matrix @ rng.normal(0.0, 2e-3, model.n_tendons)
+    bounded = TensionConstrainedInverse(model, min_tension=0.2, tension_limit=30.0,
+                                        displacement_limits=(-0.05, 0.05)).solve(goal)
+    if bounded.converged:
+        # the contract: taut within BOUND_TOLERANCE (1e-6 N), whichever solver answered
+        assert (bounded.tensions >= 0.2 - BOUND_TOLERANCE).all() and (bounded.tensions <= 30.0 + BOUND_TOLERANCE).all()
+        assert (np.abs(bounded.displacements) <= 0.05 + 1e-12).all()
+    free = TensionConstrainedInverse(model, min_tension=0.0, **WIDE)
+    solution = free.solve(goal)
+    assert solution.converged, solution.status
+    eq9 = InverseKinematics(model).solve(goal)
+    predicted = eq9.predicted  # what eq. 9's command reaches through slack, and the taut command that does it
+    eq9_error = weighted_error(free.weights, predicted.configuration, goal)
+    scale = float(np.sum(free.weights * goal ** 2))
+    # that taut command is feasible for the QP, so its objective is at least the QP's:
+    # err^2 + eps |y|^2 <= err_eq9^2 + eps |y_eq9 + slack|^2 (rounding aside)
+    bound = eq9_error ** 2 + free.regularization_weight * float(np.sum(predicted.effective_displacements ** 2))
+    assert solution.weighted_error ** 2 <= bound * (1 + 1e-6) + 1e-12 * scale
+    assert (solution.tensions >= -BOUND_TOLERANCE).all()
