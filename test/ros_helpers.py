@@ -6,6 +6,7 @@ import contextlib
 import time
 from typing import Callable, Iterator
 
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
@@ -74,3 +75,53 @@ def private_nodes(namespace: str, *names: str) -> Iterator[tuple]:
             node.destroy_node()
         executor.shutdown()
         rclpy.shutdown(context=context)
+
+
+#: The default catheter's tendons (config/catheter.yaml).
+TENDONS = ("tendon_0", "tendon_1", "tendon_2", "tendon_3")
+
+
+def call_service(harness: RosHarness, node, srv_type, name: str, request):
+    """Call ``/tendon_drive/<name>`` from ``node`` once the service is ready; the response."""
+    client = node.create_client(srv_type, f"/tendon_drive/{name}")
+    assert harness.spin_until(client.service_is_ready)
+    future = client.call_async(request)
+    assert harness.spin_until(future.done)
+    return future.result()
+
+
+class DriveProbe:
+    """A node that commands ``tendon_drive`` and collects its tendon_states, clouds and diagnostics."""
+
+    def __init__(self, harness: RosHarness, name: str = "drive_probe") -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from sensor_msgs.msg import JointState, PointCloud2
+
+        from catheter_control.ros.interface import DIAGNOSTICS, SENSOR_QOS, TENDON_COMMAND, TENDON_STATES, \
+            VISION_POINTS
+
+        self._joint_state = JointState
+        self.h = harness
+        self.node = harness.node(name)
+        self.command = self.node.create_publisher(JointState, TENDON_COMMAND.name, TENDON_COMMAND.qos)
+        self.states: list = []
+        self.clouds: list = []
+        self.diagnostics: list = []
+        self.node.create_subscription(JointState, TENDON_STATES.name, self.states.append, SENSOR_QOS)
+        self.node.create_subscription(PointCloud2, VISION_POINTS.name, self.clouds.append, SENSOR_QOS)
+        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self.diagnostics.append, DIAGNOSTICS.qos)
+
+    def send(self, positions, names=TENDONS) -> None:
+        self.command.publish(self._joint_state(name=list(names), position=[float(p) for p in positions]))
+
+    def call(self, srv_type, name: str, request):
+        return call_service(self.h, self.node, srv_type, name, request)
+
+    def connected(self) -> bool:
+        return self.h.spin_until(lambda: self.command.get_subscription_count() > 0)
+
+    def settle(self, target, tolerance: float, timeout: float = 5.0) -> bool:
+        """Spin until the newest encoder reading is within ``tolerance`` [m] of ``target``."""
+        def close():
+            return self.states and np.all(np.abs(np.array(self.states[-1].position) - target) <= tolerance)
+        return self.h.spin_until(close, timeout)

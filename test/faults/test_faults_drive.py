@@ -25,7 +25,7 @@ from std_srvs.srv import SetBool, Trigger
 from catheter_control.nodes.tendon_drive import TendonDrive
 from catheter_control.ros.interface import COMMAND_QOS, SENSOR_QOS
 
-from ros_helpers import RosHarness
+from ros_helpers import RosHarness, call_service
 
 NAMES = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
 GOOD = [1e-3, 0.5e-3, 0.0, 2e-3]
@@ -60,11 +60,7 @@ class Rig:
         self.pub.publish(JointState(name=list(names), position=list(positions), **fields))
 
     def call(self, srv_type, name, request):
-        client = self.probe.create_client(srv_type, f"/tendon_drive/{name}")
-        assert self.h.spin_until(client.service_is_ready)
-        future = client.call_async(request)
-        assert self.h.spin_until(future.done)
-        return future.result()
+        return call_service(self.h, self.probe, srv_type, name, request)
 
     def alive(self):
         count = len(self.states)

@@ -8,42 +8,15 @@ import time
 
 import numpy as np
 import pytest
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from catheter_control.nodes.tendon_drive import TendonDrive
-from catheter_control.ros.interface import COMMAND_QOS, DIAGNOSTICS, SENSOR_QOS
 
-from ros_helpers import RosHarness
+from ros_helpers import DriveProbe, RosHarness
 
 NAMES = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
 LOADED = [0.0, 0.0, 0.0, 0.01]  # tendon_3 pulled 10 mm: ~6 N, ~85 um of PD load error behind its set-point
-
-
-class Probe:
-    def __init__(self, harness):
-        self.h = harness
-        self.node = harness.node("drive_safety_probe")
-        self.command = self.node.create_publisher(JointState, "tendon_command", COMMAND_QOS)
-        self.states: list[JointState] = []
-        self.diagnostics: list[DiagnosticArray] = []
-        self.node.create_subscription(JointState, "tendon_states", self.states.append, SENSOR_QOS)
-        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self.diagnostics.append, DIAGNOSTICS.qos)
-
-    def send(self, positions, names=NAMES):
-        self.command.publish(JointState(name=list(names), position=[float(p) for p in positions]))
-
-    def call(self, srv_type, name, request):
-        client = self.node.create_client(srv_type, f"/tendon_drive/{name}")
-        assert self.h.spin_until(client.service_is_ready)
-        future = client.call_async(request)
-        assert self.h.spin_until(future.done)
-        return future.result()
-
-    def connected(self):
-        return self.h.spin_until(lambda: self.command.get_subscription_count() > 0)
 
 
 def drive(harness, **overrides):
@@ -134,7 +107,7 @@ def test_refused_set_names_the_parameters(harness):
 def test_use_sim_time_without_clock_does_not_stop_the_drive(harness):
     """Was: use_sim_time set live with no /clock stopped tendon_states, diagnostics, watchdog and tension checks."""
     node = drive(harness, command_timeout=0.2)
-    probe = Probe(harness)
+    probe = DriveProbe(harness, "drive_safety_probe")
     assert probe.connected()
     assert harness.spin_until(lambda: len(probe.states) > 10)
     assert node.set_parameters([Parameter("use_sim_time", value=True)])[0].successful
@@ -157,7 +130,7 @@ def test_use_sim_time_without_clock_does_not_stop_the_drive(harness):
 
 def test_a_loop_that_is_not_spun_disables_the_motors(harness):
     node = drive(harness, loop_timeout=0.1)
-    probe = Probe(harness)
+    probe = DriveProbe(harness, "drive_safety_probe")
     assert harness.spin_until(lambda: len(probe.states) > 10) and node.backend.enabled
     time.sleep(1.0)  # nobody spins the executor: no tick for 10 timeouts
     assert not node.backend.enabled  # the watchdog thread did it, with the executor stopped
@@ -201,7 +174,7 @@ def settled(harness, node, probe, command=LOADED):
 
 def test_watchdog_timeout_does_not_move_a_loaded_tendon(harness):
     node = drive(harness, command_timeout=0.3)
-    probe = Probe(harness)
+    probe = DriveProbe(harness, "drive_safety_probe")
     settled(harness, node, probe)
     count = node.backend.spool_parameters.count_displacement
     assert node.backend.catheter_state().tensions[3] > 4.0  # loaded: > 55 um of load error to release
@@ -213,7 +186,7 @@ def test_watchdog_timeout_does_not_move_a_loaded_tendon(harness):
 
 def test_tension_fault_does_not_move_a_loaded_tendon(harness):
     node = drive(harness, command_timeout=0.0)
-    probe = Probe(harness)
+    probe = DriveProbe(harness, "drive_safety_probe")
     settled(harness, node, probe)
     count = node.backend.spool_parameters.count_displacement
     before = node.backend.true_displacements()
@@ -227,7 +200,7 @@ def test_tension_fault_does_not_move_a_loaded_tendon(harness):
 def test_a_commander_slower_than_the_watchdog_does_not_move_the_tendons(harness):
     """Was: stale and fresh alternated every cycle and the loaded tendon moved ~94 um each time."""
     node = drive(harness, command_timeout=0.5)
-    probe = Probe(harness)
+    probe = DriveProbe(harness, "drive_safety_probe")
     settled(harness, node, probe)
     assert node.set_parameters([Parameter("command_timeout", value=0.1)])[0].successful
     count = node.backend.spool_parameters.count_displacement
@@ -248,7 +221,7 @@ def test_a_commander_slower_than_the_watchdog_does_not_move_the_tendons(harness)
 def test_the_last_refusal_stays_in_the_status(harness):
     """Was: overwritten within one tick; with the drive already WARN only a counter reached /diagnostics."""
     node = drive(harness)
-    probe = Probe(harness)
+    probe = DriveProbe(harness, "drive_safety_probe")
     assert probe.connected()
     probe.send([0.0, 0.0, 0.0, 0.5])  # clipped: the drive is WARN
     assert harness.spin_until(lambda: node.diagnostics.level == "WARN")
@@ -269,7 +242,7 @@ def test_the_last_refusal_stays_in_the_status(harness):
 
 def test_a_stopped_commander_is_reported_stale_by_name_and_age(harness):
     node = drive(harness, command_timeout=0.2)
-    probe = Probe(harness)
+    probe = DriveProbe(harness, "drive_safety_probe")
     assert probe.connected()
     probe.send([1e-3] * 4)
     assert harness.spin_until(lambda: node.status is not None and node.status.stale_command, timeout=3.0)

@@ -5,39 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState, PointCloud2
 from std_srvs.srv import SetBool, Trigger
 
 from catheter_control.model import InverseKinematics
-from catheter_control.ros.interface import COMMAND_QOS, SENSOR_QOS
 from catheter_control.nodes.sim_camera import SimCamera
 from catheter_control.nodes.tendon_drive import TendonDrive
 
-
-class Client:
-    def __init__(self, harness):
-        self.h = harness
-        self.node = harness.node("drive_probe")
-        self.command = self.node.create_publisher(JointState, "tendon_command", COMMAND_QOS)
-        self.states: list[JointState] = []
-        self.clouds: list[PointCloud2] = []
-        self.node.create_subscription(JointState, "tendon_states", self.states.append, SENSOR_QOS)
-        self.node.create_subscription(PointCloud2, "vision/points", self.clouds.append, SENSOR_QOS)
-
-    def send(self, names, positions):
-        self.command.publish(JointState(name=list(names), position=[float(p) for p in positions]))
-
-    def call(self, srv_type, name, request):
-        client = self.node.create_client(srv_type, f"/tendon_drive/{name}")
-        assert self.h.spin_until(client.service_is_ready)
-        future = client.call_async(request)
-        assert self.h.spin_until(future.done)
-        return future.result()
-
-    def settle(self, target, tolerance, timeout=5.0):
-        def close():
-            return self.states and np.all(np.abs(np.array(self.states[-1].position) - target) <= tolerance)
-        return self.h.spin_until(close, timeout)
+from ros_helpers import DriveProbe
 
 
 NAMES = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
@@ -45,16 +19,16 @@ NAMES = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
 
 def test_closed_loop_reaches_the_command_within_the_servo_tolerance(harness, default_model, fig8_goal):
     node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[Parameter("torque_sensor_noise", value=0.0)]))
-    probe = Client(harness)
+    probe = DriveProbe(harness)
     target = InverseKinematics(default_model).solve(fig8_goal).displacements
     assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
-    probe.send(NAMES, target)
+    probe.send(target)
     spool = node.backend.spool_parameters
     # PD without integrator: y_d - y = r^2 T / kp, plus one encoder count (sim/spool.py).
     tensions = node.backend.catheter.state(target).tensions
     tolerance = float(spool.steady_state_error(tensions.max())) + 1.5 * spool.count_displacement
     harness.spin_for(0.4)  # 0.1 s of simulated time per 25 ticks; the servo settles in ~25 ms
-    probe.send(NAMES, target)  # keep the watchdog fed
+    probe.send(target)  # keep the watchdog fed
     assert probe.settle(target, tolerance)
     last = probe.states[-1]
     assert list(last.name) == NAMES
@@ -64,16 +38,16 @@ def test_closed_loop_reaches_the_command_within_the_servo_tolerance(harness, def
 
 def test_commands_beyond_limits_are_clipped_and_bad_ones_refused(harness):
     node = harness.add(TendonDrive(context=harness.context))
-    probe = Client(harness)
+    probe = DriveProbe(harness)
     assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
-    probe.send(NAMES, [0.0, 0.0, 0.0, 0.5])  # 0.5 m: far beyond the 0.02 m upper limit
+    probe.send([0.0, 0.0, 0.0, 0.5])  # 0.5 m: far beyond the 0.02 m upper limit
     assert harness.spin_until(lambda: node.supervisor.target[3] > 0)
     assert node.supervisor.target[3] == pytest.approx(0.02)
     assert node.supervisor.setpoints.max() <= 0.02
-    probe.send(NAMES[:3], [0.0, 0.0, 0.0])
+    probe.send([0.0, 0.0, 0.0], names=NAMES[:3])
     assert harness.spin_until(lambda: node.rejected == 1)
     assert "missing tendons tendon_3" in node.diagnostics.message
-    probe.send(NAMES, [0.0, float("inf"), 0.0, 0.0])
+    probe.send([0.0, float("inf"), 0.0, 0.0])
     assert harness.spin_until(lambda: node.rejected == 2)
     assert node.supervisor.target[3] == pytest.approx(0.02)  # last good kept
     assert harness.spin_until(lambda: len(probe.states) > 5)  # still running
@@ -81,7 +55,7 @@ def test_commands_beyond_limits_are_clipped_and_bad_ones_refused(harness):
 
 def test_estop_and_reset_services(harness):
     node = harness.add(TendonDrive(context=harness.context))
-    probe = Client(harness)
+    probe = DriveProbe(harness)
     response = probe.call(Trigger, "estop", Trigger.Request())
     assert response.success
     harness.spin_for(0.1)
@@ -96,13 +70,13 @@ def test_estop_and_reset_services(harness):
 def test_tension_beyond_the_hard_limit_faults_and_holds(harness, default_model):
     node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
         Parameter("tension_limit", value=2.0), Parameter("torque_sensor_noise", value=0.0)]))
-    probe = Client(harness)
+    probe = DriveProbe(harness)
     assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
-    probe.send(NAMES, [0.0, 0.0, 0.0, 0.006])  # about 3.5 N on tendon 3
+    probe.send([0.0, 0.0, 0.0, 0.006])  # about 3.5 N on tendon 3
     assert harness.spin_until(lambda: node.supervisor.mode.name == "FAULT", timeout=5.0)
     assert node.supervisor.fault_reason == "tension_limit" and node.diagnostics.level == "ERROR"
     held = node.supervisor.setpoints.copy()
-    probe.send(NAMES, [0.0, 0.0, 0.0, 0.01])
+    probe.send([0.0, 0.0, 0.0, 0.01])
     harness.spin_for(0.2)
     assert node.supervisor.setpoints == pytest.approx(held)  # commands do not move a faulted drive
     # reset is refused while a tendon is over the limit (lowered, so the held tension, ~2 N, is clearly over);
@@ -118,9 +92,9 @@ def test_tension_beyond_the_hard_limit_faults_and_holds(harness, default_model):
 
 def test_watchdog_holds_after_command_timeout(harness):
     node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[Parameter("command_timeout", value=0.2)]))
-    probe = Client(harness)
+    probe = DriveProbe(harness)
     assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
-    probe.send(NAMES, [1e-3] * 4)
+    probe.send([1e-3] * 4)
     assert harness.spin_until(lambda: node.status is not None and node.status.stale_command, timeout=3.0)
     assert node.diagnostics.level == "WARN" and "stale tendon_command" in node.diagnostics.message
     # bumpless hold: the slew stops at the set-points (the command, reached at 0.05 m/s long before the timeout)
@@ -153,7 +127,7 @@ def test_simulated_camera_publishes_marked_points(harness):
     """tendon_drive publishes sim/true_shape, sim_camera turns it into the labelled cloud."""
     harness.add(TendonDrive(context=harness.context))
     harness.add(SimCamera(context=harness.context))
-    probe = Client(harness)
+    probe = DriveProbe(harness)
     assert harness.spin_until(lambda: probe.clouds, timeout=3.0)
     cloud = probe.clouds[-1]
     assert [f.name for f in cloud.fields] == ["x", "y", "z", "marker"] and cloud.header.frame_id == "catheter_base"
@@ -177,11 +151,11 @@ def test_setpoints_slew_after_enable(harness):
     """A commander's current command after (re-)enable is reached at max_setpoint_speed, not in one step."""
     node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
         Parameter("max_setpoint_speed", value=0.01)]))
-    probe = Client(harness)
+    probe = DriveProbe(harness)
     assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
     start = node.supervisor.setpoints.copy()
     t0 = node.get_clock().now().nanoseconds * 1e-9
-    probe.send(NAMES, [0.008] * 4)
+    probe.send([0.008] * 4)
     harness.spin_for(0.2)
     elapsed = node.get_clock().now().nanoseconds * 1e-9 - t0
     moved = np.abs(node.supervisor.setpoints - start).max()
@@ -193,14 +167,14 @@ def test_cosserat_plant_closes_the_loop_and_the_camera_sees_the_rod(harness, def
     node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
         Parameter("plant", value="cosserat"), Parameter("torque_sensor_noise", value=0.0)]))
     harness.add(SimCamera(context=harness.context))
-    probe = Client(harness)
+    probe = DriveProbe(harness)
     target = InverseKinematics(default_model).solve(fig8_goal).displacements
     assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
-    probe.send(NAMES, target)
+    probe.send(target)
     spool = node.backend.spool_parameters
     tolerance = float(spool.steady_state_error(10.0)) + 1.5 * spool.count_displacement
     harness.spin_for(0.4)
-    probe.send(NAMES, target)
+    probe.send(target)
     assert probe.settle(target, tolerance)
     truth = node.backend.catheter.solution
     assert truth.converged and truth.tip_position[2] > 0.03  # flexed towards +z, though sagging under gravity
