@@ -11,6 +11,8 @@
 #   make bench-cosserat  run the Cosserat-rod benchmark (solve times beside the linear model; linear inverse's tip error)
 #   make bench-slack  run the slack-solver fallback benchmark (OSQP failures with and without equilibration)
 #   make bench-recorder  run the recorder benchmark (the suite + 1 kHz goals: published / received / in the bag, before/after)
+#   make bench-control  run the closed-loop benchmark (controller step per measurement beside eq. 9 and the constrained inverse)
+#   make bench-servo  run the spool-servo benchmark (droop with tension feed-forward on/off, linear and Cosserat)
 #   make clean   remove build artefacts (keeps .venv); distclean also removes .venv
 #
 # Every recipe runs with DDS discovery restricted to loopback and a ROS domain
@@ -56,7 +58,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder clean distclean
+.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-servo bench-control clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -113,6 +115,12 @@ bench-slack: venv
 
 bench-recorder: venv
 	$(VPY) benchmarks/recorder.py $(BENCH_ARGS)
+
+bench-servo: venv
+	$(VPY) benchmarks/servo.py $(BENCH_ARGS)
+
+bench-control: venv
+	$(VPY) benchmarks/control.py $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log $(PKG_BUILD) $(PKG_BUILD_CFG) *.egg-info .hypothesis .pytest_cache

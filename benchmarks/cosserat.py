@@ -10,7 +10,15 @@
    a 1 N lateral tip force that needs load steps from rest); beside the linear
    model's forward kinematics (``q = A y``) and its slack-aware solve (eq. 8),
    measured in the same run. Targets: cold <= 20 ms, warm <= 3 ms.
-2. the tip error the linear inverse (eq. 9) leaves on the rod, against the
+2. warm displacement-control solves under gravity against the step from the
+   previous solution (1 um to 0.5 mm, the most a 50 mm/s slew moves a spool
+   in one 10 ms plant period), with the first-order predictor (Newton from
+   ``x_prev + dx/dy dy``, the default) and without it (from ``x_prev``, the
+   baseline), from two solutions with different slack tendons; and a 50 mm/s
+   slew solved at the 100 Hz plant rate step by step, per-solve times (the
+   simulated drive's tick must not starve: its loop_timeout is 0.25 s).
+   Target: warm <= 3 ms for every step up to 0.5 mm, with the predictor.
+3. the tip error the linear inverse (eq. 9) leaves on the rod, against the
    distal bend angle 0..180 deg (proximal straight, distal towards +z as in
    Fig. 8): the rod driven by the linear command, without and with gravity
    (-9.81 m/s^2 along -z of ``catheter_base``), against the goal's tip.
@@ -32,6 +40,13 @@ from catheter_control.sim.rod import CosseratRod, load_rod_parameters
 
 TARGETS_MS = {"cold": 20.0, "warm": 3.0}
 GRAVITY = np.array([0.0, 0.0, -9.81])
+#: Solutions the warm-step table starts from (tendon 2, then tendon 1 slack) [m], the step direction.
+STEP_BASES = (np.array([0.6e-3, 0.2e-3, 0.2e-3, 3.5e-3]), np.array([2.2e-3, 0.4e-3, 1.9e-3, 3.0e-3]))
+STEP_DIRECTION = np.array([1.0, -1.0, 0.5, -0.5])
+STEPS_M = (1e-6, 1e-5, 5e-5, 2e-4, 5e-4)
+#: The slew of the plant-rate run: 50 mm/s (the drive's max_setpoint_speed) at 100 Hz, back and forth over
+#: 2 mm of the fastest spool [m/s, Hz, m].
+SLEW_SPEED, PLANT_RATE, SLEW_AMPLITUDE = 0.05, 100.0, 2e-3
 
 
 def _median_ms(fn: Callable[[], object], repeats: int) -> float:
@@ -96,6 +111,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"   {'linear FK q = A y':48} {fk:8.4f}")
     print(f"   {'linear slack-aware FK (eq. 8, OSQP)':48} {slack:8.4f}")
 
+    step_rows = _warm_steps(rod, max(3, repeats // 5))
+    slew = _slew(rod, 0.2 if args.quick else 1.0)
+
     print("\n== tip error of the linear inverse (eq. 9) on the rod: proximal straight, distal bent towards +z")
     print("   goal tip vs: the linear model's own slack-aware prediction of the command, the rod driven by it"
           " (no load), the rod under gravity; and the rod (no load) vs the linear prediction")
@@ -123,7 +141,74 @@ def main(argv: Sequence[str] | None = None) -> int:
             continue
         ok = ms <= TARGETS_MS[kind]
         print(f"   {'met ' if ok else 'MISS'}  {kind} <= {TARGETS_MS[kind]:g} ms: {label}: {ms:.3f} ms")
+    worst = max(predicted for _, _, predicted, _, _, _, _ in step_rows)
+    print(f"   {'met ' if worst <= TARGETS_MS['warm'] else 'MISS'}  warm <= {TARGETS_MS['warm']:g} ms for every step "
+          f"<= {1e3 * max(STEPS_M):g} mm with the predictor: worst {worst:.3f} ms")
     return 0
+
+
+def _warm_steps(rod: CosseratRod, repeats: int) -> list[tuple]:
+    """The warm-step table: (base, step, ms and integrations with / without the predictor, vs cold) per row."""
+    out = []
+    print(f"\n== warm displacement-control solves under gravity vs the step from the previous solution (median of"
+          f" {repeats}); baseline: the same warm start without the predictor, this run")
+    print(f"   step = h x {STEP_DIRECTION.tolist()}; tensions vs a cold solve of the same displacements")
+    print(f"   {'base':>4} {'h mm':>7} {'taut before -> after':>21} {'predictor ms':>13} {'integr.':>8}"
+          f" {'x_prev ms':>10} {'integr.':>8} {'speed-up':>9} {'max |dtau| N':>13}")
+    for b, base in enumerate(STEP_BASES):
+        last = rod.solve_displacements(base, gravity=GRAVITY)
+        for h in STEPS_M:
+            y = base + h * STEP_DIRECTION
+            cold = rod.solve_displacements(y, gravity=GRAVITY)
+            cells = []
+            for predictor in (True, False):
+                solution = rod.solve_displacements(y, gravity=GRAVITY, initial_guess=last, predictor=predictor)
+                ms = _median_ms(lambda: rod.solve_displacements(y, gravity=GRAVITY, initial_guess=last,
+                                                                predictor=predictor), repeats)
+                cells += [ms, solution.iterations if solution.converged else -1]
+                if predictor:
+                    error = float(np.abs(solution.tensions - cold.tensions).max())
+            taut = "".join("1" if t > 0 else "0" for t in last.tensions) + " -> " + \
+                "".join("1" if t > 0 else "0" for t in cold.tensions)
+            print(f"   {b:4d} {1e3 * h:7.3f} {taut:>21} {cells[0]:13.3f} {cells[1]:8d} {cells[2]:10.3f} {cells[3]:8d}"
+                  f" {cells[2] / cells[0]:9.1f} {error:13.1e}")
+            out.append((b, h, cells[0], cells[1], cells[2], cells[3], error))
+            if cells[1] < 0 or cells[3] < 0:
+                print("  a benchmark solve did not converge")
+    return out
+
+
+def _slew(rod: CosseratRod, duration: float) -> dict[bool, np.ndarray]:
+    """The plant at its rate under a 50 mm/s slew back and forth (a triangle wave: tendon 0 pulled, its
+    antagonist paid out, the distal pair half as fast) for ``duration`` [s], each solve warm from the last:
+    per-solve times [ms], with and without the predictor."""
+    n = int(round(duration * PLANT_RATE))
+    velocity = SLEW_SPEED * STEP_DIRECTION  # the fastest spool at the slew speed
+    period = 2 * SLEW_AMPLITUDE / SLEW_SPEED
+    start = STEP_BASES[0]
+    times: dict[bool, np.ndarray] = {}
+    for predictor in (True, False):
+        last = rod.solve_displacements(start, gravity=GRAVITY)
+        ms = []
+        for k in range(1, n + 1):
+            phase = (k / PLANT_RATE) % period
+            y = start + velocity * min(phase, period - phase)
+            t0 = time.perf_counter()
+            solution = rod.solve_displacements(y, gravity=GRAVITY, initial_guess=last, predictor=predictor)
+            ms.append(1e3 * (time.perf_counter() - t0))
+            if not solution.converged:
+                print(f"  a benchmark solve did not converge: {solution.status}")
+                solution = rod.solve_displacements(y, gravity=GRAVITY)
+            last = solution
+        times[predictor] = np.array(ms)
+    print(f"\n== the plant at {PLANT_RATE:g} Hz under a {1e3 * SLEW_SPEED:g} mm/s slew back and forth over "
+          f"{1e3 * SLEW_AMPLITUDE:g} mm ({1e3 * SLEW_SPEED / PLANT_RATE:g} mm per solve, {n} solves), each warm from "
+          "the last")
+    print(f"   {'start':>12} {'median ms':>10} {'p90 ms':>8} {'max ms':>8} {'total s':>8}")
+    for predictor, label in ((True, "predictor"), (False, "x_prev")):
+        t = times[predictor]
+        print(f"   {label:>12} {np.median(t):10.3f} {np.percentile(t, 90):8.3f} {t.max():8.3f} {t.sum() / 1e3:8.3f}")
+    return times
 
 
 if __name__ == "__main__":

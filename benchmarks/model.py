@@ -14,6 +14,16 @@ catheter (Table I) and on a 10-section, 40-tendon catheter:
   solver's public attributes (``problem``, ``equilibration``) and the model's
   ``tension_stiffness_matrix``: the same dimensionless, equilibrated QP.
 
+* the tension-constrained inverse (:class:`TensionConstrainedInverse`, issue
+  10 §1) beside eq. 9 in the same run: warm (one solver, a stream of nearby
+  goals that ask some tendon to push: the previous active set answers), on
+  independent goals (one solver), OSQP every call (``reuse_active_set=False``)
+  and cold (a fresh object per call: OSQP set-up included);
+* the task-space inverse (:class:`~catheter_control.control.task_space.TipInverse`,
+  issue 10 §2) per tip goal: warm (a stream of nearby tip goals, each started
+  from the last solution) and cold (``reset()``: from pre-tension, a goal far
+  from the last), and its set-up.
+
 Times are medians over repeats of per-call means; the machine is shared, so
 read ratios (measured back to back) rather than absolute numbers.
 """
@@ -34,12 +44,81 @@ from catheter_control.model import (
     Section,
     SlackSolver,
     Tendon,
+    TensionConstrainedInverse,
+    backbone,
     default_parameters,
 )
 
+try:  # issue 10 §2; the benchmark runs without it
+    from catheter_control.control.task_space import TipInverse
+except ImportError:  # pragma: no cover - until the module exists
+    TipInverse = None
+
 from common import per_call_us, readings
 
-TARGETS = {"ik_us": 10.0, "slack_vs_raw": 1.3, "slsqp_speedup": 20.0, "slack_default_us": 50.0}
+TARGETS = {"ik_us": 10.0, "slack_vs_raw": 1.3, "slsqp_speedup": 20.0, "slack_default_us": 50.0,
+           "constrained_warm_us": 60.0}
+
+
+def goal_stream(model: BeamConfigurationModel, count: int, seed: int) -> list[np.ndarray]:
+    """Configuration goals along a slow random walk of ``A y`` with ``y`` of either sign: eq. 9 asks some tendon
+    to push, so tension bounds are active (the Fig. 8 situation), and successive goals are close."""
+    rng = np.random.default_rng(seed)
+    y = rng.normal(0.0, 2e-3, model.n_tendons)
+    goals = []
+    for _ in range(count):
+        y = y + rng.normal(0.0, 2e-5, model.n_tendons)
+        goals.append(model.forward_matrix @ y)
+    return goals
+
+
+def constrained_figures(model: BeamConfigurationModel, calls: int, repeats: int) -> dict:
+    """The tension-constrained inverse per call, beside eq. 9 on the same goals (same run)."""
+    f = {}
+    stream = goal_stream(model, 256, 4)
+    rng = np.random.default_rng(5)
+    independent = [model.forward_matrix @ rng.normal(0.0, 2e-3, model.n_tendons) for _ in range(64)]
+    ik = InverseKinematics(model)
+    warm = TensionConstrainedInverse(model)
+    every = TensionConstrainedInverse(model, reuse_active_set=False)
+    f["c_eq9"] = per_call_us(lambda i: ik.solve(stream[i % 256]), calls, repeats)
+    f["c_warm"] = per_call_us(lambda i: warm.solve(stream[i % 256]), calls, repeats)
+    f["c_independent"] = per_call_us(lambda i: warm.solve(independent[i % 64]), calls, repeats)
+    f["c_osqp"] = per_call_us(lambda i: every.solve(stream[i % 256]), calls, repeats)
+    cold_calls = max(calls // 10, 1)
+    f["c_cold"] = per_call_us(lambda i: TensionConstrainedInverse(model).solve(independent[i % 64]), cold_calls,
+                              repeats)
+    methods = [warm.solve(g).method for g in stream]
+    f["c_by_active_set"] = methods.count("active_set")
+    f["c_stream_active"] = float(np.mean([len(warm.solve(g).tension_bounds_active) for g in stream]))
+    f["c_converged"] = sum(every.solve(g).converged for g in independent)
+    return f
+
+
+def tip_figures(model: BeamConfigurationModel, calls: int, repeats: int) -> dict | None:
+    """The task-space inverse per tip goal: warm (nearby goals, from the last solution) and cold (reset)."""
+    if TipInverse is None or calls < 1:
+        return None
+    f = {}
+    solver = TensionConstrainedInverse(model)
+    # reachable tip goals: the tips of taut commands along the goal walk, every few steps (~0.1-1 mm apart)
+    tips = [backbone(model, solver.solve(g).configuration).tip_position for g in goal_stream(model, 512, 6)[::8]]
+    far = [tips[(7 * k) % len(tips)] for k in range(len(tips))]  # successive goals far apart
+    tip = TipInverse(model)
+    f["t_warm"] = per_call_us(lambda i: tip.solve(tips[i % len(tips)]), calls, repeats)
+
+    def cold(i: int):
+        tip.reset()
+        return tip.solve(far[i % len(far)])
+
+    f["t_cold"] = per_call_us(cold, calls, repeats)
+    f["t_setup"] = per_call_us(lambda i: TipInverse(model), max(calls // 4, 1), repeats)
+    answers = [tip.solve(p) for p in tips]
+    f["t_reached"] = sum(a.reachable for a in answers)
+    f["t_of"] = len(tips)
+    f["t_iterations"] = float(np.median([a.iterations for a in answers]))
+    f["t_error_um"] = max(a.position_error for a in answers) * 1e6
+    return f
 
 
 def ten_section_catheter(tendons_per_section: int = 4) -> CatheterParameters:
@@ -118,7 +197,8 @@ def slsqp(model: BeamConfigurationModel, formulation: str = "energy") -> Callabl
     return energy if formulation == "energy" else eq8
 
 
-def run(name: str, model: BeamConfigurationModel, calls: int, repeats: int, slsqp_calls: int) -> dict:
+def run(name: str, model: BeamConfigurationModel, calls: int, repeats: int, slsqp_calls: int,
+        tip_calls: int) -> dict:
     """Every figure of one catheter: ``calls`` per repeat (``slsqp_calls`` for SLSQP), median of ``repeats``."""
     n = model.n_tendons
     rng = np.random.default_rng(1)
@@ -171,6 +251,8 @@ def run(name: str, model: BeamConfigurationModel, calls: int, repeats: int, slsq
     f["slack_tendons"] = float(np.mean([len(a.slack_tendons) for a in answers]))
     f["reused"] = sum(stream_solver.solve(y).method == "reused" for y in stream)
     f["name"], f["n_tendons"], f["n_sections"], f["converged_of"] = name, n, model.n_sections, len(cold)
+    f.update(constrained_figures(model, calls, repeats))
+    f["tip"] = tip_figures(model, tip_calls, repeats)
     return f
 
 
@@ -202,6 +284,27 @@ def report(f: dict) -> None:
                      f"slack off by {f['slsqp_eq8_error_mm']:.1e} mm"))
     print(f"  cold readings: {f['converged']}/{readings_count} converged, {f['by_nnls']} needed the NNLS fallback, "
           f"{f['slack_tendons']:.1f} slack tendons on average")
+    print(row.format("inverse kinematics (eq. 9), goals of the stream below", f"{f['c_eq9']:.2f}", "baseline"))
+    print(row.format("constrained inverse, warm (stream of nearby goals)", f"{f['c_warm']:.2f}",
+                     f"{f['c_warm'] / f['c_eq9']:.1f} x eq. 9; active set reused in {f['c_by_active_set']}/256, "
+                     f"{f['c_stream_active']:.1f} bounds active"))
+    print(row.format("  ... independent goals, same solver", f"{f['c_independent']:.2f}",
+                     f"{f['c_independent'] / f['c_eq9']:.1f} x eq. 9"))
+    print(row.format("  ... OSQP every call (reuse_active_set=False)", f"{f['c_osqp']:.2f}",
+                     f"{f['c_osqp'] / f['c_warm']:.1f} x warm; {f['c_converged']}/64 independent goals converged"))
+    print(row.format("  ... cold: a fresh object per call (set-up + solve)", f"{f['c_cold']:.1f}",
+                     f"{f['c_cold'] / f['c_eq9']:.0f} x eq. 9"))
+    t = f["tip"]
+    if t is None:
+        print("  task-space inverse: not run here" if TipInverse is not None else
+              "  task-space inverse: catheter_control.control.task_space not available")
+        return
+    print(row.format("task-space inverse per tip goal, warm (nearby goals)", f"{t['t_warm']:.1f}",
+                     f"{t['t_warm'] / f['c_eq9']:.0f} x eq. 9; median {t['t_iterations']:.0f} iterations"))
+    print(row.format("  ... cold (reset: from pre-tension, far goal)", f"{t['t_cold']:.1f}",
+                     f"{t['t_cold'] / t['t_warm']:.1f} x warm"))
+    print(row.format("  ... set-up of a TipInverse", f"{t['t_setup']:.1f}",
+                     f"reached {t['t_reached']}/{t['t_of']} goals, largest error {t['t_error_um']:.2g} µm"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -209,11 +312,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--calls", type=int, default=2000, help="calls per repeat (default 2000)")
     parser.add_argument("--repeats", type=int, default=7, help="repeats per figure (default 7)")
     parser.add_argument("--slsqp-calls", type=int, default=100, help="SLSQP calls per repeat (default 100)")
+    parser.add_argument("--tip-calls", type=int, help="task-space solves per repeat (default calls / 10)")
     args = parser.parse_args(argv)
+    tip_calls = args.tip_calls if args.tip_calls is not None else max(args.calls // 10, 1)
     figures = [
-        run("default catheter (Table I)", BeamConfigurationModel(default_parameters()), args.calls, args.repeats, args.slsqp_calls),
+        run("default catheter (Table I)", BeamConfigurationModel(default_parameters()), args.calls, args.repeats,
+            args.slsqp_calls, tip_calls),
+        # task space on the default catheter only: ~1 s per goal on 40 tendons would dominate the run
         run("10-section catheter", BeamConfigurationModel(ten_section_catheter()), max(args.calls // 4, 1), args.repeats,
-            max(args.slsqp_calls // 5, 1)),
+            max(args.slsqp_calls // 5, 1), 0),
     ]
     for f in figures:
         report(f)
@@ -231,6 +338,8 @@ def main(argv: Sequence[str] | None = None) -> int:
          f"{d['slsqp_cold'] / d['slack_cold']:.0f} x"),
         (">= 20 x faster than SLSQP, eq. 8 (cold)", d["slsqp_eq8_cold"] >= TARGETS["slsqp_speedup"] * d["slack_cold"],
          f"{d['slsqp_eq8_cold'] / d['slack_cold']:.0f} x"),
+        ("constrained inverse <= 60 µs (warm)", d["c_warm"] <= TARGETS["constrained_warm_us"],
+         f"{d['c_warm']:.1f} µs (eq. 9 {d['c_eq9']:.1f} µs)"),
     ]
     for label, ok, value in checks:
         print(f"  {'met ' if ok else 'MISS'}  {label:<55} {value}")

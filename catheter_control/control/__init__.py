@@ -1,6 +1,7 @@
-"""Command policies on top of the model: goal ramps and the configuration commander. Plain objects, no rclpy."""
+"""Command policies on top of the model: goal ramps, task-space (tip) goals, closed-loop tracking. No rclpy."""
 
-from .commander import COMMANDER_DEFAULTS, COMMANDER_SCHEMA, ConfigurationCommander
+from .commander import COMMAND_METHODS, COMMANDER_DEFAULTS, COMMANDER_SCHEMA, Command, ConfigurationCommander
 from .ramp import DisplacementRamp
 
-__all__ = ["COMMANDER_DEFAULTS", "COMMANDER_SCHEMA", "ConfigurationCommander", "DisplacementRamp"]
+__all__ = ["COMMAND_METHODS", "COMMANDER_DEFAULTS", "COMMANDER_SCHEMA", "Command", "ConfigurationCommander",
+           "DisplacementRamp"]

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
@@ -96,8 +96,8 @@ class TendonDriveBackend(abc.ABC):
         Tuple of tendon names, fixed for the life of the backend.
     ``enable()``
         Power the motor amplifiers and servo to the *current measured*
-        positions (set-points := encoder positions), so enabling never moves
-        a tendon. Idempotent.
+        positions (set-points := encoder positions, feed-forward := 0), so
+        enabling never moves a tendon. Idempotent.
     ``disable()``
         Motors produce no torque from the next servo cycle on (amplifiers off
         or torque command zero; brakes on if fitted). Must succeed in any state,
@@ -113,6 +113,18 @@ class TendonDriveBackend(abc.ABC):
         by the caller; hold until replaced. Must raise ValueError on a wrong
         length or non-finite value (never pass NaN to a drive). While disabled
         they are stored but produce no torque, and ``enable()`` overwrites them.
+    ``write_feedforward(tensions_n)`` (optional)
+        Tension feed-forward [N] for the set-points last written, one per
+        tendon (the tension the catheter model predicts there; ``None`` = none,
+        i.e. zero): a backend whose servo takes a torque offset (CiA 402
+        "torque offset", or the simulated PD servo) adds ``spool radius x
+        tension`` to its motor torque, bounded by its torque limit, so the
+        servo need not lag its set-point to carry the load. Held until
+        replaced; cleared by ``enable()``; no effect while disabled. Must raise
+        ValueError on a wrong length, a NaN/inf or a negative value. A backend
+        that supports it sets the class attribute ``supports_feedforward =
+        True``; the default implementation ignores the feed-forward (after
+        checking it), so a backend written before it existed keeps working.
     ``read() -> DriveState``
         The latest sample of every channel; non-blocking (hardware: the last
         process-data frame, not a new bus transaction), and must not change
@@ -152,6 +164,9 @@ class TendonDriveBackend(abc.ABC):
     ``catheter_control.drive_backends`` (:mod:`catheter_control.drive.registry`).
     """
 
+    #: Whether :meth:`write_feedforward` reaches the servos (False: the default, which ignores it).
+    supports_feedforward: ClassVar[bool] = False
+
     @property
     @abc.abstractmethod
     def tendon_names(self) -> tuple[str, ...]:
@@ -179,6 +194,19 @@ class TendonDriveBackend(abc.ABC):
         ValueError
             On a wrong length or a NaN/inf value.
         """
+
+    def write_feedforward(self, tensions_n: np.ndarray | None) -> None:
+        """Tension feed-forward [N] per tendon for the set-points last written; None = none (zero).
+
+        Default: checked, then ignored (:attr:`supports_feedforward` is False);
+        a backend whose servo takes a torque offset overrides both.
+
+        Raises
+        ------
+        ValueError
+            On a wrong length, a NaN/inf or a negative value.
+        """
+        check_feedforward(tensions_n, self.n_tendons)
 
     @abc.abstractmethod
     def read(self) -> DriveState:
@@ -240,3 +268,27 @@ class TendonDriveBackend(abc.ABC):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def check_feedforward(tensions_n: object, n: int) -> np.ndarray:
+    """Feed-forward tensions [N] as a float vector of ``n`` finite values >= 0 (None: zeros).
+
+    Raises
+    ------
+    ValueError
+        Naming ``tensions_n``: a wrong length, a NaN/inf or a negative value.
+    """
+    if tensions_n is None:
+        return np.zeros(n)
+    try:
+        t = np.asarray(tensions_n, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"tensions_n: expected {n} feed-forward tensions [N], got {tensions_n!r}") from None
+    if t.shape != (n,):
+        raise ValueError(f"tensions_n: expected {n} feed-forward tensions [N], one per tendon, got shape {t.shape}")
+    if not np.isfinite(t).all():
+        raise ValueError(f"tensions_n: expected finite feed-forward tensions [N], got {t.tolist()}")
+    if (t < 0).any():
+        raise ValueError(f"tensions_n: expected feed-forward tensions >= 0 [N] (a tendon only pulls), got "
+                         f"{t.tolist()}")
+    return t

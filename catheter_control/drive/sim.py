@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from ..model import BeamConfigurationModel
 from ..model.checks import as_vector, instance, numeric_array
@@ -16,7 +17,7 @@ from ..sim.camera import sampled_backbone
 from ..sim.catheter import CatheterState, LinearCatheter, SimulatedCatheter
 from ..sim.rod import ROD_PARAMETER_PREFIX, ROD_SCHEMA, CosseratCatheter, RodParameters
 from ..sim.spool import SPOOL_SCHEMA, SpoolParameters, SpoolServos
-from .backend import DriveState, TendonDriveBackend
+from .backend import DriveState, TendonDriveBackend, check_feedforward
 
 #: The simulated catheters the ``sim`` backend can drive.
 PLANTS = ("linear", "cosserat")
@@ -31,7 +32,14 @@ SIM_SCHEMA: Schema = (
                   "Hz", 1.0, 1e5),
     ParameterSpec("plant_gravity", "double_array", "Cosserat plant: gravitational acceleration in catheter_base",
                   "m/s^2"),
+    ParameterSpec("max_advance_wall_time", "double", "wall-clock budget of one advance(): the servo steps beyond it "
+                  "are dropped (simulated time falls behind), so a slow plant never stalls the drive loop; keep it "
+                  "below the drive's loop_timeout", "s", 1e-3, 60.0),
 )
+#: Default of ``max_advance_wall_time`` [s]: below the drive node's default ``loop_timeout`` (0.25 s).
+DEFAULT_MAX_ADVANCE_WALL_TIME = 0.1
+#: Wall-clock window [s] of :meth:`SimDriveBackend.status_values`' ``real_time_factor``.
+REAL_TIME_FACTOR_WINDOW = 1.0
 #: Nodes per section of :meth:`SimDriveBackend.true_backbone`.
 TRUE_BACKBONE_NODES_PER_SECTION = 40
 
@@ -56,12 +64,28 @@ class SimDriveBackend(TendonDriveBackend):
         Constant bias [N] of the tension readings, one for all or one per tendon.
     seed : int or None
         Seed of the sensor-noise generator (None: fresh entropy).
+    max_advance_wall_time : float or None
+        Wall-clock budget [s] of one :meth:`advance` (> 0; None: none). Once a call has taken longer, its
+        remaining servo steps are dropped: simulated time falls behind real time, as in any simulator whose
+        physics cannot keep up, rather than the drive loop stalling behind a slow plant (a Cosserat rod's
+        solve). Keep it below the drive's ``loop_timeout``. A call overruns it by at most one servo step.
+    clock : callable, optional
+        The wall clock [s] the budget and the real-time factor are measured on (default
+        :func:`time.perf_counter`; a test injects its own).
 
     Notes
     -----
     The torque sensor measures the shaft torque ``r T``; it is reported as the
     tension ``T + bias + noise`` [N], a new noise sample on every :meth:`read`.
+
+    :meth:`write_feedforward` gives the spools the feed-forward torque
+    ``r T_ff`` (positive = pulling, the torque that holds tension ``T_ff``
+    against ``J domega/dt = u - b omega - r T``), bounded by
+    ``spool.torque_limit``; the servos add it with ``spool.tension_feedforward``
+    on (a live parameter: switched off, the feed-forward is kept but not applied).
     """
+
+    supports_feedforward = True
 
     def __init__(
         self,
@@ -70,6 +94,8 @@ class SimDriveBackend(TendonDriveBackend):
         torque_sensor_noise: float = 0.01,
         torque_sensor_bias: float | np.ndarray = 0.0,
         seed: int | None = 0,
+        max_advance_wall_time: float | None = DEFAULT_MAX_ADVANCE_WALL_TIME,
+        clock: Callable[[], float] = time.perf_counter,
     ) -> None:
         instance("catheter", catheter, SimulatedCatheter)
         instance("spool", spool, SpoolParameters)
@@ -86,8 +112,23 @@ class SimDriveBackend(TendonDriveBackend):
         self.torque_sensor_bias = as_vector("torque_sensor_bias", np.broadcast_to(bias, (n,)) if bias.ndim == 0
                                             else bias, n, unit="N")
         self._rng = np.random.default_rng(seed)
+        budget = max_advance_wall_time
+        if budget is not None and (isinstance(budget, bool) or not isinstance(budget, (int, float, np.number))
+                                   or math.isnan(budget) or budget <= 0):
+            raise ValueError(f"max_advance_wall_time: expected a wall-clock budget > 0 [s] or None (no budget), "
+                             f"got {max_advance_wall_time!r}")
+        self.max_advance_wall_time = None if max_advance_wall_time is None else float(max_advance_wall_time)
+        if not callable(clock):
+            raise ValueError(f"clock: expected a callable returning seconds, got {clock!r}")
+        self._clock = clock
+        self._dropped_steps = 0  # servo steps asked for but dropped by the budget
+        self._overruns = 0  # advance() calls that dropped steps
+        self._rtf_window: tuple[float, int] | None = None  # (wall time, steps) at the window's start
+        self._real_time_factor = math.nan
         self.spools = SpoolServos(n, spool)
         self._setpoints = np.zeros(n)
+        self._feedforward_tensions = np.zeros(n)  # [N], as written
+        self._feedforward = np.zeros(n)  # [N m], r T_ff within the torque limit: what the servos add
         self._enabled = False
         self._closed = False
         self._steps = 0  # servo steps taken; simulated time = steps / rate, exactly
@@ -108,6 +149,7 @@ class SimDriveBackend(TendonDriveBackend):
         self._check_open()
         if not self._enabled:
             self._setpoints = self.spools.encoder_displacements
+            self.write_feedforward(None)  # the hold of the measured positions carries no model tension
             self._enabled = True
 
     def disable(self) -> None:
@@ -118,6 +160,24 @@ class SimDriveBackend(TendonDriveBackend):
     def write_setpoints(self, positions_m: np.ndarray) -> None:
         self._check_open()
         self._setpoints = as_vector("positions_m", positions_m, len(self._names), unit="m")
+
+    def write_feedforward(self, tensions_n: np.ndarray | None) -> None:
+        """Feed-forward tensions [N] (None: zero): the spools add ``r T_ff``, bounded by the torque limit."""
+        self._check_open()
+        tensions = check_feedforward(tensions_n, len(self._names))
+        p = self.spool_parameters
+        self._feedforward_tensions = tensions
+        self._feedforward = np.minimum(p.spool_radius * tensions, p.torque_limit)
+
+    @property
+    def feedforward_tensions(self) -> np.ndarray:
+        """The feed-forward tensions last written [N] (before the torque-limit bound)."""
+        return self._feedforward_tensions.copy()
+
+    @property
+    def feedforward_torques(self) -> np.ndarray:
+        """The feed-forward torques ``min(r T_ff, torque_limit)`` [N m] the servos add (with tension_feedforward on)."""
+        return self._feedforward.copy()
 
     def read(self) -> DriveState:
         self._check_open()
@@ -138,7 +198,7 @@ class SimDriveBackend(TendonDriveBackend):
         spool = SpoolParameters()
         defaults = {spec.name: getattr(spool, spec.name) for spec in SPOOL_SCHEMA}
         defaults.update(torque_sensor_noise=0.01, torque_sensor_bias=0.0, seed=0, plant="linear", plant_rate=100.0,
-                        plant_gravity=[0.0, 0.0, -9.81])
+                        plant_gravity=[0.0, 0.0, -9.81], max_advance_wall_time=DEFAULT_MAX_ADVANCE_WALL_TIME)
         return (ParameterSet("", SPOOL_SCHEMA + SIM_SCHEMA, defaults),
                 ParameterSet(ROD_PARAMETER_PREFIX, ROD_SCHEMA, RodParameters.default(model.parameters).to_ros_parameters()))
 
@@ -155,18 +215,32 @@ class SimDriveBackend(TendonDriveBackend):
                                         solve_every=max(1, round(spool.servo_rate / v["plant_rate"])))
         else:
             catheter = LinearCatheter(model)
-        return cls(catheter, spool, v["torque_sensor_noise"], v["torque_sensor_bias"], v["seed"])
+        return cls(catheter, spool, v["torque_sensor_noise"], v["torque_sensor_bias"], v["seed"],
+                   max_advance_wall_time=v.get("max_advance_wall_time", DEFAULT_MAX_ADVANCE_WALL_TIME))
 
     def set_parameters(self, values: Mapping[str, Any]) -> None:
-        """Live ``kp`` and ``kd`` (validated as :class:`SpoolParameters`, so an unstable servo is refused)."""
-        unknown = sorted(set(values) - {"kp", "kd"})
+        """Live ``kp``, ``kd`` and ``tension_feedforward`` (validated as :class:`SpoolParameters`, so an unstable
+        servo is refused, with nothing changed)."""
+        live = ("kp", "kd", "tension_feedforward")
+        unknown = sorted(set(values) - set(live))
         if unknown:
-            raise ValueError(f"{', '.join(unknown)}: not live parameters of the sim backend (kp, kd are)")
-        self.set_servo_gains(values.get("kp", self.spool_parameters.kp), values.get("kd", self.spool_parameters.kd))
+            raise ValueError(f"{', '.join(unknown)}: not live parameters of the sim backend ({', '.join(live)} are)")
+        current = self.spool_parameters
+        self._set_spool(dataclasses.replace(current, **{k: values.get(k, getattr(current, k)) for k in live}))
 
     def status_values(self) -> dict[str, object]:
-        """Simulated time [s] and servo steps."""
-        return {"simulated_time": self.simulated_time, "servo_steps": self._steps}
+        """Simulated time [s], servo steps, the tension feed-forward (on/off, the largest torque [N m]) and
+        whether the simulation keeps up: ``sim_time_dropped_s`` (simulated time the wall-clock budget dropped,
+        in total [s]), ``sim_overruns`` (:meth:`advance` calls that dropped steps), ``real_time_factor``
+        (simulated per wall-clock second over the last :data:`REAL_TIME_FACTOR_WINDOW` of wall time between
+        :meth:`advance` calls; NaN before the first window) and ``max_advance_wall_time_s``."""
+        return {"simulated_time": self.simulated_time, "servo_steps": self._steps,
+                "tension_feedforward": "on" if self.spool_parameters.tension_feedforward else "off",
+                "feedforward_torque_max_Nm": float(self._feedforward.max()),
+                "sim_time_dropped_s": self.simulated_time_dropped, "sim_overruns": self._overruns,
+                "real_time_factor": self.real_time_factor,
+                "max_advance_wall_time_s": math.inf if self.max_advance_wall_time is None
+                else self.max_advance_wall_time}
 
     def true_backbone(self) -> tuple[np.ndarray, np.ndarray]:
         """The plant's true backbone, :data:`TRUE_BACKBONE_NODES_PER_SECTION` nodes per section."""
@@ -176,13 +250,19 @@ class SimDriveBackend(TendonDriveBackend):
         return curve.positions, curve.rotations
 
     def advance(self, duration_s: float) -> None:
-        """Integrate ``duration_s`` [s] of simulated time in whole servo steps.
+        """Integrate ``duration_s`` [s] of simulated time in whole servo steps, within the wall-clock budget.
 
         The number of steps is ``round(duration_s * servo_rate)``, with the
         rounding remainder carried to the next call, so that after any sequence
         of calls the simulated time is within half a servo period of the total
         duration asked for (and :attr:`simulated_time` is always a whole number
-        of periods).
+        of periods) -- as long as the plant keeps up. When the call has taken
+        more than ``max_advance_wall_time`` of wall-clock time, the steps it has
+        not integrated yet are dropped (not caught up on later): simulated time
+        falls behind by them, counted in :attr:`simulated_time_dropped` and
+        reported by :meth:`status_values`; the spools and the catheter state are
+        those of the last step taken. So a call returns within the budget plus
+        one servo step's wall time, whatever the plant costs; never an error for it.
 
         Raises
         ------
@@ -196,25 +276,48 @@ class SimDriveBackend(TendonDriveBackend):
                 or not math.isfinite(duration_s) or duration_s < 0):
             raise ValueError(f"duration_s: expected a finite duration >= 0 [s], got {duration_s!r}")
         self._requested_steps += duration_s * self.spool_parameters.servo_rate
-        steps = int(round(self._requested_steps)) - self._steps
-        spools, catheter, dt = self.spools, self.catheter, self._dt
-        for _ in range(max(steps, 0)):
+        steps = max(int(round(self._requested_steps)) - self._steps, 0)
+        spools, catheter, dt, clock = self.spools, self.catheter, self._dt, self._clock
+        budget = math.inf if self.max_advance_wall_time is None else self.max_advance_wall_time
+        start = clock()
+        for taken in range(steps):
+            if taken and clock() - start > budget:  # the plant cannot keep up: drop the rest, not the drive loop
+                dropped = steps - taken
+                self._requested_steps -= dropped  # (keeping the fraction carried)
+                self._dropped_steps += dropped
+                self._overruns += 1
+                break
             # Tensions at the displacements at the start of the step (explicit in the load).
-            spools.integrate(self._setpoints, self._state.tensions, dt, self._enabled)
+            spools.integrate(self._setpoints, self._state.tensions, dt, self._enabled, self._feedforward)
             self._state = catheter.state(spools.true_displacements)
             self._steps += 1
+        self._track_real_time(clock())
+
+    def _track_real_time(self, now: float) -> None:
+        """The real-time factor: simulated time integrated per wall-clock time ``now`` (the end of an
+        :meth:`advance`) since the window's start (the end of an earlier one), renewed every window."""
+        if self._rtf_window is None:
+            self._rtf_window = (now, self._steps)
+            return
+        since, steps = self._rtf_window
+        if now - since >= REAL_TIME_FACTOR_WINDOW:
+            self._real_time_factor = (self._steps - steps) * self._dt / (now - since)
+            self._rtf_window = (now, self._steps)
 
     def set_servo_gains(self, kp: float, kd: float) -> None:
         """Change the PD gains [N m/rad, N m s/rad] of every spool from the next servo step.
 
         Validated like :class:`SpoolParameters` (an unstable discrete servo is refused) before anything changes.
         """
-        parameters = dataclasses.replace(self.spool_parameters, kp=kp, kd=kd)
+        self._set_spool(dataclasses.replace(self.spool_parameters, kp=kp, kd=kd))
+
+    def _set_spool(self, parameters: SpoolParameters) -> None:
         self.spool_parameters = parameters
         self.spools.parameters = parameters
 
     def close(self) -> None:
         self._enabled = False
+        self._feedforward = np.zeros(len(self._names))
         self._closed = True
 
     # ----------------------------------------------------------- simulation
@@ -222,6 +325,16 @@ class SimDriveBackend(TendonDriveBackend):
     def simulated_time(self) -> float:
         """Simulated time [s]: servo steps taken divided by the servo rate."""
         return self._steps / self.spool_parameters.servo_rate
+
+    @property
+    def simulated_time_dropped(self) -> float:
+        """Simulated time [s] :meth:`advance` dropped to stay within ``max_advance_wall_time``, in total."""
+        return self._dropped_steps / self.spool_parameters.servo_rate
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second over the last window (NaN before the first one)."""
+        return self._real_time_factor
 
     @property
     def servo_steps(self) -> int:

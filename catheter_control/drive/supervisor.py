@@ -34,6 +34,32 @@ positions would let every loaded tendon creep that far towards slack.
 With ``max_speed = inf`` a command is written in full at once, so the hold
 keeps the last command; with a finite ``max_speed`` (the node's default) the
 hold stops where the slew is.
+
+Tension feed-forward
+--------------------
+A command may carry the tensions [N] the catheter model predicts for it
+(``tendon_command.effort``); the supervisor passes them to the backend's
+:meth:`~catheter_control.drive.backend.TendonDriveBackend.write_feedforward`
+so that the spool servos need not lag their set-points to carry the load
+(the ``r^2 T / kp`` above). A feed-forward belongs to its command's
+set-points and never outlives them:
+
+* bounded by ``tension_limit`` (a larger model tension would fault the drive
+  anyway); the backend bounds its torque by the motor's limit;
+* a command without tensions has none (zero); a command clipped to the
+  displacement limits has none (its tensions are the model's for displacements
+  the drive will not go to), nor has a target pulled in by a tightened limit;
+* while the set-points slew towards a new target, each tendon's feed-forward
+  is the smaller of the one in force and the new command's (never more pull
+  than either end of the slew asks for); the new one applies in full when the
+  set-points reach the target;
+* the watchdog's hold keeps it with the set-points it holds (bumpless);
+* every fault zeroes it: a tension fault relaxes the held tendons by
+  ``r^2 T_ff / kp`` (towards less tension, the side the fault wants); with the
+  motors off (disable, e-stop, loop stall, drive drop-out) it is zero and
+  ``enable()`` starts with none, until the next command brings one;
+* a refused command (malformed message, motors off, fault) changes neither
+  the set-points nor the feed-forward.
 """
 
 from __future__ import annotations
@@ -47,7 +73,7 @@ from typing import Callable, ClassVar
 
 import numpy as np
 
-from ..model.checks import as_vector, instance, positive_number
+from ..model.checks import as_vector, instance, numeric_array, positive_number
 from ..model.schema import ParameterSpec, Schema
 from .backend import DriveState, TendonDriveBackend
 
@@ -75,6 +101,9 @@ FAULT_DRIVE = "drive_disabled"
 FAULT_LOOP = "loop_timeout"
 #: How long a refused command keeps the status WARN [s] (the reason and age stay in the key-values for good).
 REFUSAL_REPORT_PERIOD = 2.0
+#: Feed-forward tensions down to this much below zero [N] are a model solver's round-off (eq. 8's complementarity
+#: tolerance) and taken as 0; anything more negative is refused (a tendon only pulls). Far below sensor noise.
+FEEDFORWARD_NEGATIVE_TOLERANCE = 1e-6
 
 
 @dataclass(frozen=True)
@@ -94,6 +123,11 @@ class CommandReport:
         Tendons whose command was outside ``[lower_limits, upper_limits]``.
     reason : str
         Why the command was not applied ("" when applied).
+    feedforward : ndarray, shape (n,) or None
+        The feed-forward tensions [N] the command's set-points carry once
+        reached (after the bounds; zeros when dropped); None when not applied.
+    feedforward_note : str
+        Why the command's tensions were bounded or dropped ("" when used as given).
     """
 
     applied: bool
@@ -101,6 +135,8 @@ class CommandReport:
     setpoints: np.ndarray
     clipped: tuple[str, ...]
     reason: str = ""
+    feedforward: np.ndarray | None = None
+    feedforward_note: str = ""
 
 
 @dataclass(frozen=True)
@@ -138,6 +174,8 @@ class SupervisorStatus:
         ``tendon_states``; reading the backend again would draw new sensor noise).
     values : tuple of (str, str)
         Key-values for ``diagnostic_msgs/KeyValue``.
+    feedforward : ndarray, shape (n,) or None
+        Feed-forward tensions [N] in force (written to the backend; zero while the motors are off).
     """
 
     level: Level
@@ -153,6 +191,7 @@ class SupervisorStatus:
     setpoints: np.ndarray
     drive: DriveState
     values: tuple[tuple[str, str], ...]
+    feedforward: np.ndarray | None = None
 
     @property
     def slack_free(self) -> bool:
@@ -311,6 +350,10 @@ class DriveSupervisor:
         self.backend = instance("backend", backend, TendonDriveBackend)
         self.tendon_names = tuple(backend.tendon_names)
         self._target: np.ndarray | None = None
+        n = len(self.tendon_names)
+        self._feedforward = np.zeros(n)  # [N] in force (written to the backend)
+        self._ff_target = np.zeros(n)  # [N] the target's, in force once the set-points reach the target
+        self._ff_note = ""
         self.set_limits(lower_limits, upper_limits, tension_limit, command_timeout)
         self.slack_tension = positive_number("slack_tension", slack_tension, "N")
         self.set_max_speed(max_speed)
@@ -356,6 +399,16 @@ class DriveSupervisor:
         return self._target.copy()
 
     @property
+    def feedforward(self) -> np.ndarray:
+        """Feed-forward tensions in force [N] (written to the backend)."""
+        return self._feedforward.copy()
+
+    @property
+    def feedforward_target(self) -> np.ndarray:
+        """Feed-forward tensions [N] of the target: in force once the set-points reach it."""
+        return self._ff_target.copy()
+
+    @property
     def last_refused(self) -> tuple[str, float | None]:
         """``(reason, time [s])`` of the last refused command (``("", None)`` if none yet)."""
         return self._refused_reason, self._refused_time
@@ -380,6 +433,7 @@ class DriveSupervisor:
             self.backend.enable()
             # motors were off (no load error held): servo to where the tendons are, so enabling moves nothing
             self._write(self.backend.read().positions)
+            self._drop_feedforward(True, "")  # the enable hold carries no model tension (enable() clears it too)
             self._target = self._setpoints.copy()
             self._last_command_time = None
             self._stale = False
@@ -390,6 +444,7 @@ class DriveSupervisor:
     def disable(self) -> None:
         """Motors off (allowed in every state; a latched fault stays latched)."""
         self.backend.disable()
+        self._drop_feedforward(False, "motors disabled: none")  # no effect with the motors off; enable() starts without
         if self._mode is DriveMode.ENABLED:
             self._mode = DriveMode.DISABLED
         self._stale = False
@@ -465,7 +520,15 @@ class DriveSupervisor:
         self.tension_limit = tension
         self.command_timeout = float(command_timeout)
         if self._target is not None:  # a tightened limit applies to where the drive is going, now
-            self._target = np.clip(self._target, lower, upper)
+            target = np.clip(self._target, lower, upper)
+            if not np.array_equal(target, self._target):
+                # the model's tensions were for the target, not for the limit it is pulled in to
+                self._ff_target = np.zeros(n)
+                self._ff_note = "target pulled in by a tightened limit: no feed-forward"
+            self._target = target
+            self._ff_target = np.minimum(self._ff_target, tension)
+            if self._mode is DriveMode.ENABLED:
+                self._sync_feedforward()
 
     def set_max_speed(self, max_speed: float) -> None:
         """Largest set-point speed [m/s] (``inf``: a command applies at once).
@@ -475,20 +538,23 @@ class DriveSupervisor:
         """
         self.max_speed = positive_number("max_speed", max_speed, "m/s") if max_speed != math.inf else math.inf
 
-    def command(self, positions: object, now: float) -> CommandReport:
-        """Commanded tendon displacements [m] at time ``now`` [s] (the node's clock).
+    def command(self, positions: object, now: float, tensions: object = None) -> CommandReport:
+        """Commanded tendon displacements [m] at time ``now`` [s] (the node's clock), with their model tensions.
 
         Clipped to ``[lower_limits, upper_limits]`` and written to the backend
         when ENABLED (this also clears the watchdog); otherwise reported as not
-        applied.
+        applied. ``tensions`` [N] (None: none) become the feed-forward of these
+        set-points, bounded and dropped as the module docstring says.
 
         Raises
         ------
         ValueError
-            On a wrong length, NaN or inf; nothing changes (the last good
-            set-points stay in force).
+            On a wrong length, NaN or inf in either, or a negative tension
+            (below ``-FEEDFORWARD_NEGATIVE_TOLERANCE``); nothing changes (the
+            last good set-points and feed-forward stay in force).
         """
         requested = as_vector("positions", positions, len(self.tendon_names), unit="m")
+        feedforward = self._check_tensions(tensions)
         now = _time("now", now)
         setpoints = np.clip(requested, self.lower_limits, self.upper_limits)
         clipped = tuple(self.tendon_names[j] for j in np.flatnonzero(setpoints != requested))
@@ -497,12 +563,24 @@ class DriveSupervisor:
             reason = (f"fault {self._fault_reason} latched" if self._mode is DriveMode.FAULT else "motors disabled")
             self.refused(reason, now, warn=False)  # the mode is WARN/ERROR already and says why
             return CommandReport(False, requested, setpoints, clipped, reason)
+        note = ""
+        if clipped and feedforward.any():
+            feedforward, note = np.zeros(len(feedforward)), (
+                f"no feed-forward: command clipped to the displacement limits ({', '.join(clipped)}), its model "
+                "tensions are not those of the clipped set-points")
+        elif (feedforward > self.tension_limit).any():
+            over = [self.tendon_names[j] for j in np.flatnonzero(feedforward > self.tension_limit)]
+            feedforward = np.minimum(feedforward, self.tension_limit)
+            note = f"feed-forward bounded by the {self.tension_limit:g} N tension limit: {', '.join(over)}"
         self._target = setpoints
+        self._ff_target, self._ff_note = feedforward, note
         if self.max_speed == math.inf:
             self._write(setpoints)
+        self._sync_feedforward()
         self._last_command_time = now
         self._stale = False
-        return CommandReport(True, requested, setpoints, clipped)
+        return CommandReport(True, requested, setpoints, clipped, feedforward=feedforward.copy(),
+                             feedforward_note=note)
 
     def refused(self, reason: str, now: float, warn: bool = True) -> None:
         """Record a command refused before it reached :meth:`command` (e.g. a malformed message) at ``now`` [s].
@@ -532,6 +610,8 @@ class DriveSupervisor:
             ) + f" > {self.tension_limit:g} N")
             if self.backend.enabled:
                 self._hold()  # bumpless: keep the set-points, motors stay on
+                # ...but without feed-forward: the held tendons relax by r^2 T_ff / kp, towards less tension
+                self._drop_feedforward(True, self._ff_note)
         if (self._mode is DriveMode.ENABLED and not self._stale and self._last_command_time is not None
                 and now - self._last_command_time > self.command_timeout):
             self._stale = True
@@ -542,11 +622,14 @@ class DriveSupervisor:
             elif self._last_update is not None:
                 step = self.max_speed * max(now - self._last_update, 0.0)
                 self._write(self._setpoints + np.clip(self._target - self._setpoints, -step, step))
+        if self._mode is DriveMode.ENABLED:
+            self._sync_feedforward()
         self._last_update = now
         return self._status(state, over, now)
 
     # ------------------------------------------------------------ helpers
     def _latch(self, reason: str, detail: str) -> None:
+        self._drop_feedforward(False, f"fault {reason}: none")  # a tension fault with the motors on writes it (update)
         self._mode = DriveMode.FAULT
         self._fault_reason = reason
         self._fault_detail = detail
@@ -558,11 +641,49 @@ class DriveSupervisor:
         Set-points are within the limits except right after a limit was tightened; the target is then
         the nearest limit, which the set-points reach at ``max_speed`` while ENABLED.
         """
-        self._target = np.clip(self._setpoints, self.lower_limits, self.upper_limits)
+        target = np.clip(self._setpoints, self.lower_limits, self.upper_limits)
+        if not np.array_equal(target, self._target):
+            # stopped short of the target: the feed-forward stays the one in force (the slew's smaller one)
+            self._ff_target = np.minimum(self._feedforward, self._ff_target)
+        self._target = target
 
     def _write(self, positions: np.ndarray) -> None:
         self._setpoints = np.array(positions, dtype=float)
         self.backend.write_setpoints(self._setpoints)
+
+    def _check_tensions(self, tensions: object) -> np.ndarray:
+        """A command's model tensions [N] as the feed-forward vector (None: zeros); ValueError naming the tendons."""
+        n = len(self.tendon_names)
+        if tensions is None:
+            return np.zeros(n)
+        t = numeric_array("tensions", tensions, f"{n} feed-forward tensions [N]")
+        if t.shape != (n,):
+            raise ValueError(f"{self.command_name}: feed-forward tensions (effort): expected {n} values [N], one per "
+                             f"tendon ({', '.join(self.tendon_names)}), or none, got {t.size}")
+        bad = [self.tendon_names[j] for j in np.flatnonzero(~np.isfinite(t) | (t < -FEEDFORWARD_NEGATIVE_TOLERANCE))]
+        if bad:
+            raise ValueError(f"{self.command_name}: feed-forward tensions (effort) of {', '.join(bad)}: expected "
+                             f"finite values >= 0 [N] (a tendon only pulls), got {t.tolist()}")
+        return np.maximum(t, 0.0)
+
+    def _sync_feedforward(self) -> None:
+        """The feed-forward that goes with the set-points now: the target's once reached, else the smaller one."""
+        if np.array_equal(self._setpoints, self._target):
+            wanted = self._ff_target
+        else:
+            wanted = np.minimum(self._feedforward, self._ff_target)
+        if not np.array_equal(wanted, self._feedforward):
+            self.backend.write_feedforward(wanted)
+            self._feedforward = wanted.copy()
+
+    def _drop_feedforward(self, write: bool, note: str) -> None:
+        """No feed-forward from now on (until a command brings one); ``write``: tell the backend (motors on)."""
+        n = len(self.tendon_names)
+        self._ff_target = np.zeros(n)
+        self._ff_note = note
+        if write:
+            self.backend.write_feedforward(None)
+        self._feedforward = np.zeros(n)
 
     def _over_tension(self, state: DriveState) -> tuple[str, ...]:
         return tuple(self.tendon_names[j] for j in np.flatnonzero(state.tensions > self.tension_limit))
@@ -624,12 +745,15 @@ class DriveSupervisor:
             ("last_refused_command", self._refused_reason or "none"),
             ("last_refused_command_age_s",
              "n/a" if self._refused_time is None else f"{now - self._refused_time:.3f}"),
+            ("feedforward_supported", str(bool(self.backend.supports_feedforward)).lower()),
+            ("feedforward_max_N", f"{float(np.max(self._feedforward)):.4g}"),
+            ("feedforward_note", self._ff_note),
         )
         return SupervisorStatus(
             level=level, message=message, mode=self._mode, fault_reason=self._fault_reason,
             fault_detail=self._fault_detail, stale_command=self._stale, clipped_tendons=self._clipped,
             over_tension_tendons=over, slack_tendons=slack, beyond_limits=beyond,
-            setpoints=self._setpoints.copy(), drive=state, values=values,
+            setpoints=self._setpoints.copy(), drive=state, values=values, feedforward=self._feedforward.copy(),
         )
 
 

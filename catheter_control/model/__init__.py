@@ -29,6 +29,7 @@ from .loading import default_parameters, default_parameters_path, load_parameter
 from . import scenarios
 from .shape import Backbone, arc_points, backbone
 from .slack import COMPLEMENTARITY_TOLERANCE, SlackSolution, SlackSolver
+from .tip import TipKinematics, tip_kinematics
 
 __all__ = [
     "BeamConfigurationModel",
@@ -57,5 +58,7 @@ __all__ = [
     "COMPLEMENTARITY_TOLERANCE",
     "SlackSolution",
     "SlackSolver",
+    "TipKinematics",
+    "tip_kinematics",
     "scenarios",
 ]

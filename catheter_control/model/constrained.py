@@ -18,6 +18,18 @@ tensions are feasible it is eq. 9's answer (up to ``eps``).
 The QP is set up once per catheter (OSQP, warm-started, polished: the active
 tension bounds are solved exactly), in millimetres so that its entries are of
 order one; only the linear term changes per goal.
+
+Warm active set. A stream of nearby goals keeps the same bounds active, and
+for a given active set the KKT system is linear: its solution is an affine
+function of the goal, factorised once per active set and cached. Each call
+first solves the previous call's active set exactly for the new goal (a few
+small matrix-vector products); when the answer meets every bound and its
+multipliers keep their signs it *is* the QP's unique minimiser (the QP is
+strictly convex), and OSQP is not run. Otherwise up to
+``ACTIVE_SET_STEPS - 1`` primal-dual active-set steps (drop bounds whose
+multipliers have the wrong sign, add the bounds the point breaks) are tried,
+each checked the same way, before OSQP answers. A fresh solver starts from no
+active bound (eq. 9's own answer, regularised).
 """
 
 from __future__ import annotations
@@ -40,6 +52,15 @@ _UNIT = 1e-3
 DEFAULT_REGULARIZATION = 1e-8
 #: A tension is on its bound when within this of it [N].
 BOUND_TOLERANCE = 1e-6
+#: Active sets tried exactly per call (the previous one, then primal-dual steps from it) before OSQP runs.
+ACTIVE_SET_STEPS = 3
+#: A guessed active set counts as optimal when no multiplier has the wrong sign by more than this, relative to
+#: the linear term; stricter than OSQP's refinement (1e-6), since a guess from history may be a degenerate one.
+MULTIPLIER_TOLERANCE = 1e-9
+#: Active sets whose KKT factorisation is kept per solver (3^(2n) exist; a stream visits a few).
+FACTOR_CACHE_SIZE = 512
+#: Constraint states in an active-set key: free, on its lower bound, on its upper bound.
+_FREE, _LOWER, _UPPER = 0, 1, 2
 
 
 class ConstrainedSolution:
@@ -68,8 +89,11 @@ class ConstrainedSolution:
     iterations : int
         OSQP's iterations.
     method : str
-        ``"osqp"``, or ``"bvls"`` when OSQP did not converge and the
-        bounded-variable least squares in the tensions answered (checked).
+        What answered: ``"active_set"`` (an active set solved exactly and
+        checked optimal, OSQP not run: the previous call's, or a few
+        primal-dual steps from it), ``"osqp"``, or ``"bvls"`` when OSQP did
+        not converge and the bounded-variable least squares in the tensions
+        answered (checked).
     """
 
     def __init__(self, goal, displacements, tensions, configuration, tension_bounds_active,
@@ -112,6 +136,9 @@ class TensionConstrainedInverse:
         the smallest command among equally good ones.
     eps : float
         OSQP's absolute and relative tolerance (the answer is then polished).
+    reuse_active_set : bool
+        Try the previous call's active set (solved exactly, checked optimal)
+        before OSQP (module docstring; default True). False: OSQP every call.
     """
 
     def __init__(
@@ -123,6 +150,7 @@ class TensionConstrainedInverse:
         displacement_limits: tuple[float, float] = (-0.005, 0.02),
         regularization: float = DEFAULT_REGULARIZATION,
         eps: float = 1e-9,
+        reuse_active_set: bool = True,
     ) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
         w = default_weights(model) if weights is None else as_vector("weights", weights, model.configuration_size)
@@ -168,6 +196,17 @@ class TensionConstrainedInverse:
                            u=self._u, eps_abs=eps, eps_rel=eps, eps_prim_inf=1e-12, eps_dual_inf=1e-12,
                            max_iter=20000, polishing=False,
                            warm_starting=True, verbose=False)
+        self._reuse = bool(reuse_active_set)
+        self._B = 2.0 * self._objective_scale * self._WA.T  # -linear = B q
+        self._bound = np.where(np.arange(2 * n) < n, BOUND_TOLERANCE, 1e-12 / _UNIT)  # per row: [N], [mm]
+        # the warm path checks C x as R q + r, which differs from H x by rounding: a hair stricter than
+        # _feasible, so that what it accepts is feasible as reported
+        self._l_check = self._l - 0.999 * self._bound
+        self._u_check = self._u + 0.999 * self._bound
+        # ADMM's point meets its bounds to about its tolerance, scaled by the bound's size
+        self._osqp_bound = 1e3 * eps * (1.0 + np.minimum(np.abs(self._l), np.abs(self._u)))
+        self._factors: dict[bytes, tuple | None] = {}  # active-set key -> affine KKT solution (or None: singular)
+        self._previous = np.zeros(2 * n, dtype=np.int8)  # a fresh solver starts from no active bound
 
     def solve(self, goal: object) -> ConstrainedSolution:
         """The taut command for configuration ``goal`` (3 values per section, SI).
@@ -178,21 +217,24 @@ class TensionConstrainedInverse:
             If ``goal`` is not a finite vector of 3 values per section.
         """
         q = self.model.check_configuration(goal, "goal")
+        if self._reuse:
+            x = self._active_set(q, self._previous)
+            if x is not None:
+                return self._solution(q, x, True, "solved (active set, exact)", 0, "active_set")
         linear = -2.0 * self._objective_scale * (self._WA.T @ q)
         self.problem.update(q=linear)
-        result = self.problem.solve(raise_error=False)
-        info = result.info
-        status, iterations, method = str(info.status), int(info.iter), "osqp"
-        solved = result.x is not None and info.status_val in (osqp.SolverStatus.OSQP_SOLVED,
-                                                               osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-        exact = False
-        if solved:
-            x, exact = self._exact(np.asarray(result.x, dtype=float), np.asarray(result.y, dtype=float), linear)
-            # ADMM meets the bounds to its tolerance only: a command that is not taut within BOUND_TOLERANCE
-            # is not given out as one
-            solved = self._feasible(x)
-            exact = exact and solved
-        if not (exact or (solved and info.status_val == osqp.SolverStatus.OSQP_SOLVED)):
+        x, solved, exact, fully, status, iterations, method = self._osqp(q)
+        if not exact:
+            # OSQP's warm start is the previous goal's iterate, which on degenerate catheters can keep ADMM from
+            # converging where a cold start does: one retry from zero before the fallback
+            n = self.model.n_tendons
+            self.problem.warm_start(x=np.zeros(n), y=np.zeros(2 * n))
+            retry = self._osqp(q)
+            iterations += retry[5]
+            if retry[2] or (retry[1] and not solved):
+                x, solved, exact, fully, status, _, method = retry
+                status = f"{status} (cold restart)"
+        if not (exact or (solved and fully)):
             fallback = self._bounded_least_squares(q)
             if fallback is not None:
                 x, exact, method = fallback, True, "bvls"
@@ -202,20 +244,138 @@ class TensionConstrainedInverse:
                 nan = np.full(n, np.nan)
                 return ConstrainedSolution(q, nan, nan.copy(), np.full(q.size, np.nan), (), (), math.nan, False,
                                            status, iterations, method)
+        # the next call starts from the bounds this answer sits on (a guess: verified before it is used)
+        self._previous = self._states(x)
+        return self._solution(q, x, exact or fully, status, iterations, method)
+
+    def _osqp(self, q: np.ndarray) -> tuple:
+        """OSQP on the set-up problem (linear term already updated), made exact where it can be.
+
+        Returns ``(x [mm] or None, solved, exact, fully, status, iterations, method)``: ``solved`` a
+        point within every bound (BOUND_TOLERANCE), ``exact`` the QP's exact minimiser (checked KKT),
+        ``fully`` OSQP's own status was "solved".
+        """
+        result = self.problem.solve(raise_error=False)
+        info = result.info
+        status, iterations, method = str(info.status), int(info.iter), "osqp"
+        fully = info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        solved = result.x is not None and (fully or info.status_val == osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+        exact, x = False, None
+        if solved:
+            x, exact = self._exact(np.asarray(result.x, dtype=float), np.asarray(result.y, dtype=float), q)
+            # ADMM meets the bounds to its tolerance only: a command that is not taut within BOUND_TOLERANCE
+            # is not given out as one
+            solved = self._feasible(x)
+            exact = exact and solved
+        if not exact and result.x is not None and np.isfinite(result.x).all():
+            # ADMM stopped short (or its refinement failed): active-set steps from the bounds its point holds
+            # often finish the job exactly, where the fallback may break a displacement limit
+            guess = self._states(np.asarray(result.x, dtype=float), self._osqp_bound)
+            stepped = self._active_set(q, guess, steps=2 * self.model.n_tendons + ACTIVE_SET_STEPS)
+            if stepped is not None:
+                x, solved, exact, method = stepped, True, True, "active_set"
+                status = f"{status}; solved exactly by active-set steps from OSQP's point"
+        return x, solved, exact, fully, status, iterations, method
+
+    def _solution(self, q: np.ndarray, x: np.ndarray, converged: bool, status: str, iterations: int,
+                  method: str) -> ConstrainedSolution:
+        """The solution for command ``x`` [mm]: tensions, ``A y``, the bounds it sits on."""
         tensions = self._H @ x
         y = x * _UNIT
-        configuration = self.model.forward_matrix @ y
-        active_t = tuple(f"{self._names[j]} min" for j in np.flatnonzero(tensions <= self.min_tension +
-                                                                          BOUND_TOLERANCE)) + \
-            tuple(f"{self._names[j]} max" for j in np.flatnonzero(tensions >= self.tension_limit - BOUND_TOLERANCE))
-        lower, upper = self.displacement_limits
-        active_y = tuple(f"{self._names[j]} lower" for j in np.flatnonzero(y <= lower + 1e-12)) + \
-            tuple(f"{self._names[j]} upper" for j in np.flatnonzero(y >= upper - 1e-12))
-        return ConstrainedSolution(q, y, tensions, configuration, active_t, active_y,
-                                   weighted_error(self.weights, configuration, q),
-                                   exact or info.status_val == osqp.SolverStatus.OSQP_SOLVED, status, iterations,
-                                   method)
+        configuration = self._A @ x  # A y
+        # plain floats: for a handful of tendons, cheaper than numpy masks (this is the hot path)
+        t, d, names = tensions.tolist(), y.tolist(), self._names
+        t_min, t_max = self.min_tension + BOUND_TOLERANCE, self.tension_limit - BOUND_TOLERANCE
+        y_min, y_max = self.displacement_limits[0] + 1e-12, self.displacement_limits[1] - 1e-12
+        active_t = tuple([f"{names[j]} min" for j, v in enumerate(t) if v <= t_min] +
+                         [f"{names[j]} max" for j, v in enumerate(t) if v >= t_max])
+        active_y = tuple([f"{names[j]} lower" for j, v in enumerate(d) if v <= y_min] +
+                         [f"{names[j]} upper" for j, v in enumerate(d) if v >= y_max])
+        residual = configuration - q
+        error = math.sqrt(float(self.weights @ (residual * residual)))
+        return ConstrainedSolution(q, y, tensions, configuration, active_t, active_y, error, converged, status,
+                                   iterations, method)
 
+    def _states(self, x: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
+        """Active-set key of a command ``x`` [mm]: the bounds it sits on or breaks, within ``bound`` per row
+        (default: the tolerances of the reported bounds)."""
+        bound = self._bound if bound is None else bound
+        g = self._C @ x
+        states = np.zeros(g.size, dtype=np.int8)
+        states[g <= self._l + bound] = _LOWER
+        states[g >= self._u - bound] = _UPPER
+        return states
+
+    def _factor(self, states: np.ndarray) -> tuple | None:
+        """The KKT solution of active set ``states`` as an affine map of the goal, cached per set.
+
+        With the rows ``C_S`` of the active bounds held at their values
+        ``b_S``, the stationarity and activity conditions
+
+            [P    C_S^T] [x ]   [B q]
+            [C_S  0    ] [mu] = [b_S]      (B q = -linear term)
+
+        give ``[C x; B q; mu] = R q + r`` (``B q`` sets the multipliers'
+        tolerance). Returns ``(R, r, expected multiplier signs, active rows)``,
+        or None when the active rows are dependent (more than n, or rank
+        deficient): such a set is never a guess. At most FACTOR_CACHE_SIZE
+        sets are kept.
+        """
+        key = states.tobytes()
+        if key in self._factors:
+            return self._factors[key]
+        n = self.model.n_tendons
+        active = np.flatnonzero(states)
+        k = active.size
+        factor = None
+        rows = self._C[active]
+        if k <= n and (k == 0 or np.linalg.matrix_rank(rows) == k):
+            K = np.zeros((n + k, n + k))
+            K[:n, :n] = self._P
+            K[:n, n:] = rows.T
+            K[n:, :n] = rows
+            rhs = np.zeros((n + k, self._B.shape[1] + 1))
+            rhs[:n, :-1] = self._B
+            rhs[n:, -1] = np.where(states[active] == _LOWER, self._l[active], self._u[active])
+            try:
+                Z = np.linalg.solve(K, rhs)
+            except np.linalg.LinAlgError:
+                Z = None
+            if Z is not None and np.isfinite(Z).all():
+                # rows: C x (bounds), B q (the linear term, for the multipliers' tolerance), mu
+                R = np.vstack([self._C @ Z[:n, :-1], self._B, Z[n:, :-1]])
+                r = np.concatenate([self._C @ Z[:n, -1], np.zeros(n), Z[n:, -1]])
+                # lower bounds have multipliers <= 0, upper ones >= 0 (OSQP's sign convention)
+                sign = np.where(states[active] == _LOWER, -1.0, 1.0)
+                factor = (R, r, sign, active)
+        if len(self._factors) < FACTOR_CACHE_SIZE:
+            self._factors[key] = factor
+        return factor
+
+    def _active_set(self, q: np.ndarray, states: np.ndarray, steps: int = ACTIVE_SET_STEPS) -> np.ndarray | None:
+        """The exact minimiser for goal ``q`` from active set ``states`` and up to ``steps - 1`` primal-dual
+        steps from it (module docstring), as the command [mm]; None when none of them is optimal."""
+        n = self.model.n_tendons
+        n2 = 2 * n
+        for _ in range(steps):
+            factor = self._factor(states)
+            if factor is None:
+                return None
+            R, r, sign, active = factor
+            v = R @ q + r  # [C x; -linear; mu]: one product
+            g, mu = v[:n2], v[n2 + n:]
+            tolerance = MULTIPLIER_TOLERANCE * (1.0 + float(np.abs(v[n2:n2 + n]).max()))
+            broken = (g < self._l_check) | (g > self._u_check)
+            wrong = sign * mu < -tolerance
+            if not (broken.any() or wrong.any()):
+                self._previous = states
+                return g[n:].copy()  # the identity rows of C: the command itself [mm]
+            # a primal-dual step: free the bounds that pull the wrong way, hold the ones broken
+            states = states.copy()
+            states[active[wrong]] = _FREE
+            states[g < self._l_check] = _LOWER
+            states[g > self._u_check] = _UPPER
+        return None
 
     @property
     def regularization_weight(self) -> float:
@@ -251,34 +411,33 @@ class TensionConstrainedInverse:
                     and (tensions <= self.tension_limit + BOUND_TOLERANCE).all()
                     and (y >= lower - 1e-12).all() and (y <= upper + 1e-12).all())
 
-    def _exact(self, x: np.ndarray, dual: np.ndarray, linear: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _exact(self, x: np.ndarray, dual: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, bool]:
         """OSQP's answer made exact on its active set (the KKT system of the bounds it holds), if that is optimal.
 
         ADMM meets the bounds only to its tolerance; a tension a hair below
         ``min_tension`` would be a lie of "every tendon taut". The active set
         is read from the dual signs (negative: a lower bound, positive: an
-        upper one). Returns the refined point and True when it satisfies every
+        upper one) and solved exactly for goal ``q`` (:meth:`_factor`,
+        cached). Returns the refined point and True when it satisfies every
         bound and its multipliers keep their signs (then it is the QP's exact
         minimiser, whatever ADMM's status said), else ADMM's point and False.
         """
         n = x.size
+        linear = self._B @ q
         scale = 1e-6 * (1.0 + float(np.abs(linear).max()))
-        lower, upper = dual < -scale, dual > scale
-        active = np.flatnonzero(lower | upper)
-        K = np.zeros((n + active.size, n + active.size))
-        K[:n, :n] = self._P
-        K[:n, n:] = self._C[active].T
-        K[n:, :n] = self._C[active]
-        rhs = np.concatenate([-linear, np.where(lower, self._l, self._u)[active]])
-        try:
-            solution = np.linalg.solve(K, rhs)
-        except np.linalg.LinAlgError:  # dependent active rows: keep ADMM's answer
+        states = np.zeros(dual.size, dtype=np.int8)
+        states[dual < -scale] = _LOWER
+        states[dual > scale] = _UPPER
+        factor = self._factor(states)
+        if factor is None:  # dependent active rows: keep ADMM's answer
             return x, False
-        refined, multipliers = solution[:n], solution[n:]
-        signs = np.where(lower[active], multipliers <= scale, multipliers >= -scale)
-        if self._feasible(refined) and signs.all():
+        R, r, sign, _ = factor
+        v = R @ q + r
+        refined, multipliers = v[n:2 * n].copy(), v[3 * n:]
+        if self._feasible(refined) and (sign * multipliers >= -scale).all():
             return refined, True
         return x, False
+
 
 def weighted_error(weights: np.ndarray, configuration: np.ndarray, goal: np.ndarray) -> float:
     """``||W^1/2 (q - q*)||`` of a reached configuration against the goal (units of the goal)."""

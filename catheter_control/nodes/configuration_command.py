@@ -1,44 +1,79 @@
-"""``configuration_command``: configuration goals -> tendon displacement commands (inverse kinematics, eq. 9).
+"""``configuration_command``: configuration and tip goals -> tendon displacement commands, open or closed loop.
 
 Subscribes ``configuration_goal`` (std_msgs/Float64MultiArray, 3 values per
-section), publishes ``tendon_command`` (sensor_msgs/JointState: position =
-commanded displacement [m], effort = tension [N] the slack-aware model predicts
-for it) and ``predicted_configuration`` (transient local: the configuration
-that command reaches under the slack-aware model, eq. 8). A goal of the wrong
-size, with NaN/inf, or beyond the curvature/strain limits is refused with a
-logged reason and the last good command stays. With ``max_tendon_speed`` > 0
-a goal becomes a displacement ramp, all tendons arriving together; the current
-command is re-published at ``command_rate`` so the drive's watchdog sees a
-live commander. The policy itself is :class:`catheter_control.control.ConfigurationCommander`.
+section) and ``tip_goal`` (geometry_msgs/PoseStamped in ``catheter_base``: the
+tip position; the pose's y axis is the tip tangent, used with
+``tip_tangent_weight``), publishes ``tendon_command`` (sensor_msgs/JointState:
+position = commanded displacement [m], effort = tension [N] the model predicts
+for it), ``predicted_configuration`` (transient local: what that command
+reaches under the slack-aware model, eq. 8) and ``configuration_reference``
+(transient local: the configuration sent to the inverse, i.e. the goal after
+the task-space solve and the closed-loop correction).
 
-``tendon_states`` (where the spools are: a first ramp starts there) older
-than ``input_timeout`` is reported stale (WARN), and a goal that would ramp
-from that old position is refused. Every callback is guarded
-(:func:`catheter_control.ros.guard.guarded`).
+``method`` picks the inverse of configuration goals (``weighted_pinv`` = eq. 9,
+``constrained`` = eq. 9's least squares with every tendon taut within
+``min_tension``/``tension_limit`` and the displacement limits). Tip goals
+always go through the task-space inverse with those bounds inside its loop;
+an unreachable tip is answered with the closest reachable one and a WARN
+naming what limits it.
+
+``feedback`` closes the loop: ``configuration`` on ``configuration_measured``
+(the shape node's arc fits; the message has no stamp, so it is taken as
+captured the vision pipeline's latency before its arrival, that latency
+being the median age of the same fits' ``tip_measured``), ``tip`` on
+``tip_measured`` (stamped with the camera's exposure). The encoder readings
+of the capture instant carry a measurement to the current command (a Smith
+predictor, :meth:`ConfigurationCommander.measurement`), so neither latency
+nor the plant's lag is integrated as error. Measurements
+older than ``feedback_timeout`` are not used: the correction is held and the
+node WARNs. ``tracking_error`` (measured tip minus goal tip) is published for
+every fresh ``tip_measured``, open loop too. ``slack`` from the slack estimator
+freezes the integrator while a tendon is slack.
+
+A goal of the wrong size, with NaN/inf, or beyond the curvature/strain limits
+is refused with a logged reason and the last good command stays. With
+``max_tendon_speed`` > 0 a goal becomes a displacement ramp; the current
+command is re-published at ``command_rate`` so the drive's watchdog sees a
+live commander. ``tendon_states`` older than ``input_timeout`` is reported
+stale and a first ramp from that old position is refused. The policy itself
+is :class:`catheter_control.control.ConfigurationCommander`; every callback
+is guarded (:func:`catheter_control.ros.guard.guarded`).
 """
 
 from __future__ import annotations
 
+import collections
+
 import numpy as np
+from geometry_msgs.msg import Vector3Stamped
 from rclpy.node import Node
+from rclpy.time import Time
 
 from catheter_control.control import COMMANDER_DEFAULTS, COMMANDER_SCHEMA, ConfigurationCommander
-from catheter_control.model import InverseKinematics, SlackSolver, default_weights
+from catheter_control.model import SlackSolver, default_weights
 from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.conversions import (
     configuration_from_message,
     configuration_message,
     displacements_from_joint_state,
     joint_state_message,
+    tip_from_pose,
 )
 from catheter_control.ros.diagnostics import Diagnostics
 from catheter_control.ros.guard import InputWatch, guarded
 from catheter_control.ros.interface import (
+    BASE_FRAME,
     CONFIGURATION_COMMAND,
     CONFIGURATION_GOAL,
+    CONFIGURATION_MEASURED,
+    CONFIGURATION_REFERENCE,
     PREDICTED_CONFIGURATION,
+    SLACK,
     TENDON_COMMAND,
     TENDON_STATES,
+    TIP_GOAL,
+    TIP_MEASURED,
+    TRACKING_ERROR,
 )
 from catheter_control.ros.parameters import (
     ACCEPT,
@@ -54,40 +89,47 @@ from catheter_control.ros.runner import run
 SCHEMA = (ParameterSpec("input_timeout", "double", "tendon_states older than this is reported stale (WARN) and "
                         "not used as a ramp's start; longer than the drive's publish period", "s", 1e-3, 3600.0,
                         read_only=False),)
+#: A tendon whose estimated slack displacement exceeds this is slack (freezes the closed loop) [m].
+SLACK_THRESHOLD = 1e-6
+#: The measurement stream each feedback mode closes the loop on.
+FEEDBACK_TOPICS = {"configuration": CONFIGURATION_MEASURED.name, "tip": TIP_MEASURED.name}
 
 
 class ConfigurationCommand(Node):
-    """Inverse kinematics node (architecture.md §4)."""
+    """Inverse kinematics and closed-loop tracking node (architecture.md §4)."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
         super().__init__(CONFIGURATION_COMMAND, **kwargs)
         self.model = declare_catheter(self)
-        self.solver = SlackSolver(self.model)
         defaults = {**COMMANDER_DEFAULTS, "weights": default_weights(self.model).tolist()}
         self.settings, _ = declare_parameters(self, COMMANDER_SCHEMA, defaults)
         self.settings.update(declare_parameters(self, SCHEMA, {"input_timeout": 0.5})[0])
         try:
-            self.commander = ConfigurationCommander(self._inverse(self.settings), self.settings["curvature_limit"],
-                                                    self.settings["axial_strain_limit"],
-                                                    self.settings["max_tendon_speed"])
+            self.commander = ConfigurationCommander(self.model, self.settings, SlackSolver(self.model))
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         self.names = list(self.model.tendon_names)
         self.rejected = 0
+        self.feedback_counts = {"accepted": 0, "rejected": 0}
         self.measured = None  # where the spools are: a first ramp starts there, not at an assumed home
+        self.vision_latencies: collections.deque = collections.deque(maxlen=15)  # tip_measured ages at arrival [ns]
         self.command_pub = self.create_publisher(TENDON_COMMAND.type, TENDON_COMMAND.name, TENDON_COMMAND.qos)
         self.predicted_pub = self.create_publisher(PREDICTED_CONFIGURATION.type, PREDICTED_CONFIGURATION.name,
                                                    PREDICTED_CONFIGURATION.qos)
+        self.reference_pub = self.create_publisher(CONFIGURATION_REFERENCE.type, CONFIGURATION_REFERENCE.name,
+                                                   CONFIGURATION_REFERENCE.qos)
+        self.error_pub = self.create_publisher(TRACKING_ERROR.type, TRACKING_ERROR.name, TRACKING_ERROR.qos)
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", "waiting for a goal")
-        self.watch = InputWatch(self, self.diagnostics, {TENDON_STATES.name: self.settings["input_timeout"]})
-        self.create_subscription(CONFIGURATION_GOAL.type, CONFIGURATION_GOAL.name,
-                                 guarded(self, self.diagnostics, CONFIGURATION_GOAL.name)(self.on_goal),
-                                 CONFIGURATION_GOAL.qos)
-        self.create_subscription(TENDON_STATES.type, TENDON_STATES.name,
-                                 guarded(self, self.diagnostics, TENDON_STATES.name)(self.on_states),
-                                 TENDON_STATES.qos)
+        self.watch = InputWatch(self, self.diagnostics, {TENDON_STATES.name: self.settings["input_timeout"],
+                                                         **{t: self.settings["feedback_timeout"]
+                                                            for t in FEEDBACK_TOPICS.values()}})
+        for topic, callback in ((CONFIGURATION_GOAL, self.on_goal), (TIP_GOAL, self.on_tip_goal),
+                                (TENDON_STATES, self.on_states), (CONFIGURATION_MEASURED, self.on_configuration),
+                                (TIP_MEASURED, self.on_tip), (SLACK, self.on_slack)):
+            self.create_subscription(topic.type, topic.name, guarded(self, self.diagnostics, topic.name)(callback),
+                                     topic.qos)
         self.add_on_set_parameters_callback(guarded(self, self.diagnostics, "parameters", fallback=lambda exc: reject(
             f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"))(self.on_parameters))
         self.timer = self._command_timer(self.settings["command_rate"])
@@ -97,33 +139,34 @@ class ConfigurationCommand(Node):
         now = self.get_clock().now()
         try:
             goal = configuration_from_message(msg, self.model.n_sections, CONFIGURATION_GOAL.name)
-            if self.commander.command is None and self.commander.max_speed > 0.0 and \
-                    self.watch.is_stale(TENDON_STATES.name):
-                raise ValueError(f"{TENDON_STATES.name} stale (no reading for {self.watch.age(TENDON_STATES.name):.2f}"
-                                 f" s): a first ramp must start where the spools are, not where they were")
-            solution = self.commander.goal(goal, now.nanoseconds, self.measured)
+            self._check_ramp_start()
+            command = self.commander.goal(goal, now.nanoseconds, self.measured)
         except ValueError as exc:
-            self.rejected += 1
-            self.get_logger().warning(f"goal refused, last command kept: {exc}", throttle_duration_sec=1.0)
-            self.watch.report("WARN", f"goal refused: {exc}", {"rejected_goals": self.rejected})
+            self._refused(CONFIGURATION_GOAL.name, exc)
             return
-        self._publish_command(now)
-        # after the command: whoever waits for the prediction finds the goal's command already out
-        predicted = solution.predicted
-        self.predicted_pub.publish(configuration_message(predicted.configuration))
-        values = {"pushing_tendons": solution.pushing_tendons, "predicted_slack_tendons": predicted.slack_tendons,
-                  "rejected_goals": self.rejected, "rank": solution.rank,
-                  "rank_deficient": self.commander.ik.rank_deficient,
-                  "unreachable_goal_components": solution.unreachable}
-        if solution.unreachable:
-            # eq. 9 is least squares: what it cannot reach (a rank-deficient W A, or more weighted entries than
-            # tendons) is named, and the command is the minimum-norm one for the rest
-            self.watch.report("WARN", f"goal partly unreachable (rank of W A {solution.rank}): "
-                              f"{', '.join(solution.unreachable)}", values)
-        elif solution.pushing_tendons:
-            self.watch.report("WARN", "goal needs pushing tendons; slack predicted", values)
+        self._commanded(now, command, command.status, command.message)
+
+    def on_tip_goal(self, msg) -> None:
+        now = self.get_clock().now()
+        try:
+            position, tangent = tip_from_pose(msg, TIP_GOAL.name, BASE_FRAME)
+            self._check_ramp_start()
+            weighted = self.commander.settings["tip_tangent_weight"] > 0.0
+            solution, command = self.commander.tip_goal(position, tangent if weighted else None, now.nanoseconds,
+                                                        self.measured)
+        except ValueError as exc:
+            self._refused(TIP_GOAL.name, exc)
+            return
+        values = {"tip_goal_reachable": solution.reachable, "tip_position_error_m": solution.position_error,
+                  "tip_tangent_error_rad": solution.tangent_error, "task_space_iterations": solution.iterations}
+        if not solution.reachable:
+            self.get_logger().warning(
+                f"tip goal unreachable: commanding the closest reachable tip, "
+                f"{solution.position_error * 1e3:.2f} mm from the goal ({solution.reason})", throttle_duration_sec=1.0)
+            self._commanded(now, command, "WARN", f"tip goal unreachable, closest reachable tip "
+                            f"{solution.position_error * 1e3:.2f} mm away: {solution.reason}", values)
         else:
-            self.watch.report("OK", "goal commanded", values)
+            self._commanded(now, command, command.status, f"tip goal: {command.message}", values)
 
     def on_states(self, msg) -> None:
         try:
@@ -132,6 +175,49 @@ class ConfigurationCommand(Node):
             return  # the drive's own readings; the slack estimator reports malformed ones (and a stale stream shows)
         self.watch.seen(TENDON_STATES.name)  # only a usable reading counts as a live stream
         self.measured = measured
+        self.commander.spools(Time.from_msg(msg.header.stamp).nanoseconds, measured)
+
+    def on_configuration(self, msg) -> None:
+        if self.commander.settings["feedback"] != "configuration":
+            return
+        now = self.get_clock().now()
+        try:
+            measured = configuration_from_message(msg, self.model.n_sections, CONFIGURATION_MEASURED.name,
+                                                  allow_nan=True)
+        except ValueError as exc:
+            self._feedback_refused(CONFIGURATION_MEASURED.name, exc)
+            return
+        self.watch.seen(CONFIGURATION_MEASURED.name)
+        # no stamp in the message: captured the vision pipeline's latency (measured on tip_measured) before arrival
+        self._feedback(now, now.nanoseconds - self._vision_latency_ns(), configuration=measured)
+
+    def on_tip(self, msg) -> None:
+        now = self.get_clock().now()
+        try:
+            position, tangent = tip_from_pose(msg, TIP_MEASURED.name, BASE_FRAME)
+        except ValueError as exc:
+            self._feedback_refused(TIP_MEASURED.name, exc)
+            return
+        stamp = Time.from_msg(msg.header.stamp).nanoseconds
+        fresh = (now.nanoseconds - stamp) * 1e-9 <= self.commander.settings["feedback_timeout"]
+        if fresh and stamp <= now.nanoseconds:
+            self.vision_latencies.append(now.nanoseconds - stamp)
+        past = self.commander.goal_at(stamp)
+        if past is not None and fresh:
+            error = Vector3Stamped()
+            error.header.frame_id, error.header.stamp = BASE_FRAME, msg.header.stamp
+            error.vector.x, error.vector.y, error.vector.z = map(float, position - past[1])
+            self.error_pub.publish(error)
+        if self.commander.settings["feedback"] == "tip":
+            self.watch.seen(TIP_MEASURED.name)
+            self._feedback(now, stamp, tip=position, tangent=tangent)
+
+    def on_slack(self, msg) -> None:
+        try:
+            slack = displacements_from_joint_state(msg, self.names, SLACK.name)
+        except ValueError:
+            return  # the slack estimator's own output; it reports its own faults
+        self.commander.slack_tendons = tuple(n for n, d in zip(self.names, slack) if d > SLACK_THRESHOLD)
 
     def on_timer(self) -> None:
         now = self.get_clock().now()
@@ -142,31 +228,75 @@ class ConfigurationCommand(Node):
         # ranges and types are the descriptors' (ROS refuses those before this runs)
         settings = {**self.settings, **{k: v for k, v in changed_values(parameters).items() if k in self.settings}}
         try:
-            ik = self._inverse(settings) if settings["method"] != self.settings["method"] or \
-                settings["weights"] != self.settings["weights"] else self.commander.ik
+            self.commander.configure({k: v for k, v in settings.items() if k in COMMANDER_DEFAULTS or k == "weights"})
         except ValueError as exc:
             return reject(str(exc))
-        # everything checked: apply all together
-        self.commander.ik = ik
-        self.commander.curvature_limit = settings["curvature_limit"]
-        self.commander.axial_strain_limit = settings["axial_strain_limit"]
-        self.commander.max_speed = settings["max_tendon_speed"]
+        # everything checked and applied to the commander: the node's own follow
         if settings["command_rate"] != self.settings["command_rate"]:
             self.destroy_timer(self.timer)
             self.timer = self._command_timer(settings["command_rate"])
         if settings["input_timeout"] != self.settings["input_timeout"]:
-            self.watch.set_timeout(settings["input_timeout"])
+            self.watch.set_timeout(settings["input_timeout"], TENDON_STATES.name)
+        if settings["feedback_timeout"] != self.settings["feedback_timeout"]:
+            for topic in FEEDBACK_TOPICS.values():
+                self.watch.set_timeout(settings["feedback_timeout"], topic)
+        if settings["feedback"] != self.settings["feedback"]:
+            for topic in FEEDBACK_TOPICS.values():
+                self.watch.last.pop(topic, None)  # a stream the loop no longer uses is not stale
         self.settings = settings
         return ACCEPT
 
     # --------------------------------------------------------------- helpers
+    def _vision_latency_ns(self) -> int:
+        """The vision pipeline's latency [ns]: median of the recent ``tip_measured`` ages at arrival (0 before one)."""
+        return int(np.median(self.vision_latencies)) if self.vision_latencies else 0
+
+    def _check_ramp_start(self) -> None:
+        if self.commander.command is None and self.commander.max_speed > 0.0 and \
+                self.watch.is_stale(TENDON_STATES.name):
+            raise ValueError(f"{TENDON_STATES.name} stale (no reading for {self.watch.age(TENDON_STATES.name):.2f}"
+                             f" s): a first ramp must start where the spools are, not where they were")
+
+    def _refused(self, topic: str, exc: Exception) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f"{topic} refused, last command kept: {exc}", throttle_duration_sec=1.0)
+        self.watch.report("WARN", f"goal refused: {exc}", {**self.diagnostics.values,
+                                                           "rejected_goals": self.rejected})
+
+    def _feedback_refused(self, topic: str, exc: Exception) -> None:
+        self.feedback_counts["rejected"] += 1
+        self.get_logger().warning(f"{topic} not used, correction held: {exc}", throttle_duration_sec=1.0)
+        self.watch.report("WARN", f"{topic} not used: {exc}", {**self.diagnostics.values,
+                                                               "feedback_rejected": self.feedback_counts["rejected"]})
+
+    def _feedback(self, now, stamp_ns: int, **measurement) -> None:
+        try:
+            update, command = self.commander.measurement(now.nanoseconds, stamp_ns, **measurement)
+        except ValueError as exc:
+            self._feedback_refused("feedback", exc)
+            return
+        if update is None:
+            return
+        self.feedback_counts["accepted" if update.accepted else "rejected"] += 1
+        values = {**self.diagnostics.values, "feedback": self.commander.settings["feedback"],
+                  "feedback_accepted": self.feedback_counts["accepted"],
+                  "feedback_rejected": self.feedback_counts["rejected"],
+                  "correction_norm": float(np.linalg.norm(self.commander.feedback.correction)),
+                  "feedback_saturated": update.saturated}
+        if command is not None:
+            self._commanded(now, command, command.status, f"closed loop: {command.message}", values)
+        elif not update.accepted or update.stale:
+            self.watch.report("WARN", f"feedback measurement not used, correction held: {update.reason}", values)
+
+    def _commanded(self, now, command, level: str, message: str, extra: dict | None = None) -> None:
+        self._publish_command(now)
+        # after the command: whoever waits for the prediction finds the goal's command already out
+        self.predicted_pub.publish(configuration_message(command.predicted))
+        self.reference_pub.publish(configuration_message(command.reference))
+        self.watch.report(level, message, {**command.values, **(extra or {}), "rejected_goals": self.rejected})
+
     def _command_timer(self, rate: float):
         return self.create_timer(1.0 / rate, guarded(self, self.diagnostics, "command timer")(self.on_timer))
-
-    def _inverse(self, settings: dict) -> InverseKinematics:
-        method = settings["method"]
-        weights = (settings["weights"] or None) if method == "weighted_pinv" else None
-        return InverseKinematics(self.model, method, weights, self.solver)
 
     def _publish_command(self, stamp) -> None:
         """Publish the current command, stamped with ``stamp``, the time it is the command for."""

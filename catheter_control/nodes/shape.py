@@ -8,7 +8,16 @@ pose's y axis is the tangent), ``shape/markers`` (visualization_msgs/MarkerArray
 backbone line strip, one line strip per fitted section arc, a sphere per
 marker band, for RViz/Foxglove) and ``configuration_measured`` (the goal's
 layout; NaN where a value is not observable, e.g. section 0's axial strain,
-whose proximal end the camera does not see). A cloud that cannot be fitted is
+whose proximal end the camera does not see) and ``tip_measured``
+(geometry_msgs/PoseStamped: position = the fit's tip, orientation with its
+y axis along the tip tangent, the smallest rotation from ``catheter_base``'s
+y, since the roll about the tangent is not observable). All are stamped with
+the cloud's stamp (the camera's capture time), so a consumer sees the
+measurement's age, camera latency included. ``tip_measured`` is published
+only for a *registered* fit (band 1 seen): an unregistered fit's frames and
+tip are not registered to ``catheter_base`` (the band that registers them is
+not in view), so a closed-loop tip controller must not take it for one.
+A cloud that cannot be fitted is
 logged and reported (WARN), nothing is published for it, and the last good
 shape is reported stale. Clouds implausible for the catheter (more than
 ``max_points``, an extent beyond ``max_extent``, a fit beyond
@@ -29,6 +38,8 @@ from catheter_control.ros.conversions import (
     markers_message,
     path_message,
     points_from_message,
+    pose_message,
+    tangent_frame,
 )
 from catheter_control.ros.diagnostics import Diagnostics
 from catheter_control.ros.guard import InputWatch, guarded
@@ -37,6 +48,7 @@ from catheter_control.ros.interface import (
     CONFIGURATION_MEASURED,
     SHAPE_MARKERS,
     SHAPE_PATH,
+    TIP_MEASURED,
     VISION_POINTS,
 )
 from catheter_control.ros.parameters import ACCEPT, changed_values, declare_catheter, declare_parameters, reject
@@ -67,6 +79,8 @@ class Shape(Node):
         self.markers_pub = self.create_publisher(SHAPE_MARKERS.type, SHAPE_MARKERS.name, SHAPE_MARKERS.qos)
         self.measured_pub = self.create_publisher(CONFIGURATION_MEASURED.type, CONFIGURATION_MEASURED.name,
                                                   CONFIGURATION_MEASURED.qos)
+        self.tip_pub = self.create_publisher(TIP_MEASURED.type, TIP_MEASURED.name, TIP_MEASURED.qos)
+        self.unregistered = 0  # fits without band 1: no tip_measured
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", f"waiting for {VISION_POINTS.name}")
         self.watch = InputWatch(self, self.diagnostics, {VISION_POINTS.name: self.settings["input_timeout"]})
@@ -97,10 +111,17 @@ class Shape(Node):
         self.path_pub.publish(path_message(fit.points, fit.frames, frame_id, msg.header.stamp))
         self.markers_pub.publish(markers_message(fit, frame_id, msg.header.stamp, self.outer_radius))
         self.measured_pub.publish(configuration_message(fit.configuration))
+        if fit.registered:
+            self.tip_pub.publish(pose_message(fit.tip_position, tangent_frame(fit.tip_direction), frame_id,
+                                              msg.header.stamp))
+        else:
+            self.unregistered += 1
         self.watch.report("OK" if fit.registered else "WARN",
-                          "shape fitted" if fit.registered else "shape fitted, not registered (band 1 not seen)",
+                          "shape fitted" if fit.registered else
+                          f"shape fitted, not registered (band 1 not seen): no {TIP_MEASURED.name}",
                           {"residual_m": fit.residual, "inliers": fit.n_inliers, "points": len(xyz),
-                           "sections_fitted": [s.index for s in fit.sections], "refused_clouds": self.refused})
+                           "sections_fitted": [s.index for s in fit.sections], "refused_clouds": self.refused,
+                           "unregistered_fits": self.unregistered})
 
     def on_parameters(self, parameters):
         # types and ranges are the descriptors' (ROS refuses those before this runs)

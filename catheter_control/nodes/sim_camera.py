@@ -14,6 +14,16 @@ catheter's, e.g. in mm) is refused and the last good shape kept. When
 ``sim/true_shape`` is older than ``input_timeout`` the node reports it stale
 (WARN) and stops publishing clouds of the old shape until it resumes. Every
 callback is guarded (:func:`catheter_control.ros.guard.guarded`).
+
+Timing, as a real camera's: each frame captures the newest shape at the
+frame time and is published ``latency`` [s] later (a vision pipeline's
+processing delay), stamped with the exposure (``header.stamp`` = the stamp
+of the true shape it shows, so a consumer sees how old it is and can pair it
+with the encoders of that instant); frames stay in capture order
+(:class:`catheter_control.sim.camera.DelayLine`). ``paused`` stops the
+camera: no frame is captured and those in flight are dropped, so no cloud
+is published while paused; unpausing resumes capturing (the first cloud
+then comes ``latency`` later). Both are live.
 """
 
 from __future__ import annotations
@@ -35,7 +45,13 @@ from catheter_control.ros.parameters import (
     reject,
 )
 from catheter_control.ros.runner import run
-from catheter_control.sim.camera import CAMERA_SCHEMA, camera_defaults, camera_from_parameters, curve_from_samples
+from catheter_control.sim.camera import (
+    CAMERA_SCHEMA,
+    DelayLine,
+    camera_defaults,
+    camera_from_parameters,
+    curve_from_samples,
+)
 
 #: The node's own parameters (live); the camera's are CAMERA_SCHEMA.
 SCHEMA = (
@@ -43,7 +59,13 @@ SCHEMA = (
     ParameterSpec("input_timeout", "double", "sim/true_shape older than this is reported stale (WARN) and no cloud "
                   "of it is published; longer than the drive's true_shape period", "s", 1e-3, 3600.0,
                   read_only=False),
+    ParameterSpec("latency", "double", "delay from a frame's capture to its publication (the cloud is stamped with "
+                  "the capture time)", "s", 0.0, 10.0, read_only=False),
+    ParameterSpec("paused", "bool", "camera stopped: no frame captured, frames in flight dropped, no cloud published",
+                  read_only=False),
 )
+#: The node's defaults.
+DEFAULTS = {"rate": 30.0, "input_timeout": 1.0, "latency": 0.0, "paused": False}
 
 
 class SimCamera(Node):
@@ -53,7 +75,7 @@ class SimCamera(Node):
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
         super().__init__("sim_camera", **kwargs)
         self.model = declare_catheter(self)
-        self.settings, _ = declare_parameters(self, SCHEMA, {"rate": 30.0, "input_timeout": 1.0})
+        self.settings, _ = declare_parameters(self, SCHEMA, DEFAULTS)
         self.length = sum(s.length for s in self.model.parameters.sections)
         defaults = {**camera_defaults(), "seed": 1}
         values, _ = declare_parameters(self, CAMERA_SCHEMA, defaults)
@@ -62,8 +84,12 @@ class SimCamera(Node):
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         self.curve = None  # the newest true backbone
+        self.curve_stamp = None  # its stamp
         self.refused = 0
-        self.frames = 0
+        self.frames = 0  # clouds published
+        self.dropped = 0  # frames in flight dropped by a pause
+        self.in_flight = DelayLine()  # captured clouds waiting for their latency
+        self.release_timer = None
         self.points_pub = self.create_publisher(VISION_POINTS.type, VISION_POINTS.name, VISION_POINTS.qos)
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", f"waiting for {SIM_TRUE_SHAPE.name}")
@@ -97,16 +123,55 @@ class SimCamera(Node):
                                                                                "frames": self.frames})
             return
         self.curve = curve
+        # the instant the shape existed: what a real camera's exposure stamp says (its age counts from then)
+        self.curve_stamp = msg.header.stamp if (msg.header.stamp.sec or msg.header.stamp.nanosec) else \
+            self.get_clock().now().to_msg()
 
     def on_frame(self) -> None:
+        if self.settings["paused"]:
+            return  # a stopped camera captures nothing
         if self.curve is None or self.watch.is_stale(SIM_TRUE_SHAPE.name):
             return  # no cloud of an old shape: the watch reports the stale input
+        capture = self.get_clock().now()
         # the configuration is only checked when the backbone is given: the shape is the curve's
         xyz, marker = self.camera.points(np.zeros(self.model.configuration_size), curve=self.curve)
-        self.points_pub.publish(point_cloud_message(xyz, marker, BASE_FRAME, self.get_clock().now().to_msg()))
+        # stamped with the exposure: the instant of the shape it shows (the true shape's stamp)
+        cloud = point_cloud_message(xyz, marker, BASE_FRAME, self.curve_stamp)
+        if self.settings["latency"] == 0.0 and not len(self.in_flight):
+            self._publish(cloud)
+            return
+        self.in_flight.push(capture.nanoseconds * 1e-9, cloud, self.settings["latency"])
+        self._arm_release()
+
+    def on_release(self) -> None:
+        """Publish the clouds whose latency has passed; re-arm for the next one."""
+        self._cancel_release()
+        for _, cloud in self.in_flight.pop_due(self.get_clock().now().nanoseconds * 1e-9):
+            self._publish(cloud)
+        self._arm_release()
+
+    def _publish(self, cloud) -> None:
+        self.points_pub.publish(cloud)
         self.frames += 1
         if self.diagnostics.level != "OK" or self.frames == 1:
-            self.watch.report("OK", "publishing", {"frames": self.frames, "refused_shapes": self.refused})
+            self.watch.report("OK", "publishing", self._values())
+
+    def _values(self) -> dict:
+        return {"frames": self.frames, "refused_shapes": self.refused, "latency_s": self.settings["latency"],
+                "paused": self.settings["paused"], "in_flight": len(self.in_flight), "dropped_frames": self.dropped}
+
+    def _arm_release(self) -> None:
+        """One timer at a time, for the oldest cloud in flight (one-shot: it cancels itself when it fires)."""
+        if self.release_timer is not None or self.in_flight.next_release is None:
+            return
+        delay = self.in_flight.next_release - self.get_clock().now().nanoseconds * 1e-9
+        self.release_timer = self.create_timer(max(delay, 1e-6), guarded(self, self.diagnostics, "release timer")(
+            self.on_release))
+
+    def _cancel_release(self) -> None:
+        if self.release_timer is not None:
+            self.destroy_timer(self.release_timer)
+            self.release_timer = None
 
     def on_parameters(self, parameters):
         # type and range are the descriptor's (ROS refuses those before this runs)
@@ -118,6 +183,15 @@ class SimCamera(Node):
         if "input_timeout" in values:
             self.watch.set_timeout(values["input_timeout"])
             self.settings["input_timeout"] = values["input_timeout"]
+        if "latency" in values:  # frames in flight keep the release they were captured for
+            self.settings["latency"] = values["latency"]
+        if "paused" in values:
+            self.settings["paused"] = values["paused"]
+            if values["paused"]:
+                self._cancel_release()
+                self.dropped += self.in_flight.clear()
+            self.watch.report("WARN" if values["paused"] else "OK",
+                              "paused: no clouds" if values["paused"] else "resumed", self._values())
         return ACCEPT
 
     def _frame_timer(self, rate: float):

@@ -34,10 +34,23 @@ watchdog only if ``T < command_timeout``, with margin ``T <= command_timeout/3``
 report a stale ``tendon_command`` between messages; the hold is bumpless, so
 this does not move the tendons.
 
+Tension feed-forward: ``tendon_command.effort`` (the tensions [N] the model
+predicts for the command, by tendon name) goes to the backend's
+``write_feedforward`` with the command's set-points (the backend's
+``tension_feedforward`` parameter switches the sim's servos' use of it, live);
+an empty ``effort`` means none (zero). How it is bounded, dropped on a
+clipped command, slewed and zeroed on every fault or disable is the
+supervisor's (:mod:`catheter_control.drive.supervisor`, "Tension
+feed-forward"). ``/diagnostics`` carries ``feedforward_supported`` (false for a
+backend without it, which ignores the effort), ``feedforward_max_N`` and
+``feedforward_note``.
+
 Refused ``tendon_command`` messages (wrong sizes, names missing, unknown or
-duplicated, NaN/inf) change nothing; the last refusal's reason and age stay in
-the status (``last_refused_command``, ``last_refused_command_age_s``).
-Commands beyond the displacement limits are clipped to them.
+duplicated, NaN/inf; an effort that is not empty and not one finite tension
+>= 0 per name) change nothing: set-points and feed-forward stay; the last
+refusal's reason and age stay in the status (``last_refused_command``,
+``last_refused_command_age_s``). Commands beyond the displacement limits are
+clipped to them (and carry no feed-forward).
 """
 
 from __future__ import annotations
@@ -74,6 +87,8 @@ from catheter_control.ros.runner import run
 
 #: Longest stretch of backend time one tick lets pass [s] (after a stall the sim does not race to catch up).
 MAX_TICK = 0.05
+#: A simulation that dropped time is reported (WARN) for this long after it last did [s].
+SLOW_SIM_WARN = 5.0
 #: ``loop_timeout`` must span at least this many tick periods (a loop that runs is never taken for a stalled one).
 LOOP_TIMEOUT_PERIODS = 3
 _LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
@@ -131,6 +146,7 @@ class TendonDrive(Node):
         self.status = None
         self.rejected = 0
         self._last_tick: float | None = None
+        self._sim_dropped: tuple[float, float | None] = (0.0, None)  # simulated time dropped [s], when it last grew
         self._rate_window: tuple[float, int] | None = None  # (start [s], ticks since) of the achieved-rate count
         self.achieved_rate = 0.0
         # the servo/safety loop's clock: steady, whatever use_sim_time says (ROS time can stop)
@@ -160,7 +176,7 @@ class TendonDrive(Node):
         try:
             _check_names(msg, self.names)
             positions = displacements_from_joint_state(msg, self.names, TENDON_COMMAND.name)
-            report = self.supervisor.command(positions, now)
+            report = self.supervisor.command(positions, now, _efforts(msg, self.names))
         except ValueError as exc:
             self.rejected += 1
             self.supervisor.refused(str(exc), now)
@@ -173,6 +189,8 @@ class TendonDrive(Node):
         if report.clipped:
             self.get_logger().warning(f"{TENDON_COMMAND.name} clipped to the displacement limits: "
                                       f"{', '.join(report.clipped)}", throttle_duration_sec=1.0)
+        if report.feedforward_note:
+            self.get_logger().warning(f"{TENDON_COMMAND.name}: {report.feedforward_note}", throttle_duration_sec=1.0)
 
     def on_tick(self) -> None:
         if self._stopping.is_set():
@@ -212,7 +230,16 @@ class TendonDrive(Node):
         values.update(self.backend.status_values())
         values["publish_rate_achieved_hz"] = self.achieved_rate
         values["loop_timeout_s"] = self.loop_watchdog.timeout
-        self.diagnostics.set(_LEVEL_NAMES[int(status.level)], status.message, values)
+        level, message = _LEVEL_NAMES[int(status.level)], status.message
+        dropped = values.get("sim_time_dropped_s")
+        if dropped is not None and dropped > self._sim_dropped[0]:
+            self._sim_dropped = (dropped, now)
+        if self._sim_dropped[1] is not None and now - self._sim_dropped[1] < SLOW_SIM_WARN:
+            # a simulated plant slower than real time: its time falls behind (never the loop); say so
+            message = f"{message}; simulation slower than real time ({self._sim_dropped[0]:.3g} s of simulated " \
+                      f"time dropped so far)"
+            level = "WARN" if level == "OK" else level
+        self.diagnostics.set(level, message, values)
         self.loop_watchdog.feed()  # a long advance() or publish is not counted against the next tick
 
     def _count_tick(self, now: float) -> None:
@@ -340,6 +367,21 @@ def _check_names(msg, names) -> None:
     if unknown:
         raise ValueError(f"{TENDON_COMMAND.name}: unknown tendons {', '.join(unknown)}; "
                          f"expected {', '.join(names)}")
+
+
+def _efforts(msg, names) -> list[float] | None:
+    """The command's model tensions [N] in ``names`` order, None for an empty effort (no feed-forward).
+
+    Names are already checked (:func:`_check_names`, ``displacements_from_joint_state``); the values are the
+    supervisor's to check (finite, >= 0).
+    """
+    if len(msg.effort) == 0:
+        return None
+    if len(msg.effort) != len(msg.name):
+        raise ValueError(f"{TENDON_COMMAND.name}: effort: {len(msg.name)} names but {len(msg.effort)} efforts; "
+                         "expected one model tension [N] per name, or none (no feed-forward)")
+    index = {n: i for i, n in enumerate(msg.name)}
+    return [float(msg.effort[index[n]]) for n in names]
 
 
 def main(args=None) -> int:

@@ -12,6 +12,16 @@
         print(client.latest_estimate(), client.measured_configuration())
     client.close()
 
+Task space and closed loop (issue 10)::
+
+    client.set_method("constrained")          # every tendon taut
+    client.send_tip_goal([0.0, 0.80, 0.05])   # tip position [m] in catheter_base (tangent optional)
+    client.set_feedback("tip", gain=4.0)      # configuration_command's feedback_* parameters, live
+    client.start_recording()                  # time series of tip errors (vision and true), tensions, slack
+    client.spin_for(3.0)
+    record = client.stop_recording()
+    t, error = record.vision_error()          # |tip_measured - goal tip| [m] against time [s]
+
 The client holds one node and spins it (with ``spin_once``) only while one of
 its ``wait_*``/``spin_*`` methods runs; between calls the latest message of
 every stream is kept. Every topic, type, QoS and service name comes from
@@ -34,23 +44,36 @@ from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
+from scipy.spatial.transform import Rotation
 
-from catheter_control.ros.conversions import configuration_from_message, configuration_message, path_from_message
+from catheter_control.ros.conversions import (
+    configuration_from_message,
+    configuration_message,
+    path_from_message,
+    pose_message,
+    tangent_frame,
+)
 from catheter_control.ros.interface import (
+    BASE_FRAME,
     CONFIGURATION_COMMAND,
     CONFIGURATION_ESTIMATE,
     CONFIGURATION_GOAL,
     CONFIGURATION_MEASURED,
+    CONFIGURATION_REFERENCE,
     DEFAULT_NAMESPACE,
     ENABLE,
     ESTOP,
     PREDICTED_CONFIGURATION,
     RESET_FAULT,
     SHAPE_PATH,
+    SIM_TRUE_SHAPE,
     SLACK,
     TENDON_COMMAND,
     TENDON_DRIVE,
     TENDON_STATES,
+    TIP_GOAL,
+    TIP_MEASURED,
+    TRACKING_ERROR,
     Service,
     Topic,
 )
@@ -58,7 +81,10 @@ from catheter_control.sim.spool import SPOOL_SCHEMA, SpoolParameters
 
 #: Streams the client keeps the latest message of.
 SUBSCRIBED: tuple[Topic, ...] = (TENDON_COMMAND, PREDICTED_CONFIGURATION, TENDON_STATES, SLACK,
-                                 CONFIGURATION_ESTIMATE, CONFIGURATION_MEASURED, SHAPE_PATH)
+                                 CONFIGURATION_ESTIMATE, CONFIGURATION_MEASURED, SHAPE_PATH, CONFIGURATION_REFERENCE,
+                                 TIP_MEASURED, TRACKING_ERROR, SIM_TRUE_SHAPE)
+#: ``configuration_command``'s closed-loop modes (its ``feedback`` parameter).
+FEEDBACK_MODES = ("none", "configuration", "tip")
 #: Settle test on the spool velocities [m/s]: at rest the encoder dithers by one count per servo
 #: period, which reads as ~2 mm/s of velocity.
 SETTLED_VELOCITY = 5e-3
@@ -66,6 +92,17 @@ SETTLED_VELOCITY = 5e-3
 
 class ClientError(RuntimeError):
     """The suite did not do what the client asked: not up, refused, no answer in time."""
+
+
+def _vector3(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
+    """``value`` as 3 finite floats; ValueError naming ``name`` otherwise."""
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected 3 finite values [x, y, z], got {value!r}") from None
+    if v.shape != (3,) or not np.isfinite(v).all():
+        raise ValueError(f"{name}: expected 3 finite values [x, y, z], got {np.asarray(value).tolist()!r}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -129,6 +166,160 @@ class Averages:
     samples: dict[str, int]
 
 
+@dataclass(frozen=True)
+class TipPose:
+    """A tip pose of ``tip_measured`` (or a path's last pose): position, unit tangent, stamp.
+
+    Attributes
+    ----------
+    position : ndarray, shape (3,)
+        Tip position [m] in ``catheter_base``.
+    tangent : ndarray, shape (3,)
+        Unit tip tangent (the pose's y axis).
+    stamp : float
+        Header stamp [s] (for ``tip_measured``: the camera's capture time).
+    """
+
+    position: np.ndarray
+    tangent: np.ndarray
+    stamp: float
+
+
+def _stamp_seconds(header, fallback: float) -> float:
+    """A header's stamp [s]; ``fallback`` (the arrival time) for an unstamped (zero) header."""
+    seconds = header.stamp.sec + header.stamp.nanosec * 1e-9
+    return float(seconds) if seconds > 0.0 else fallback
+
+
+@dataclass(frozen=True)
+class TipRecord:
+    """Time series recorded between :meth:`CatheterClient.start_recording` and :meth:`~CatheterClient.stop_recording`.
+
+    Every time is [s] after :attr:`start`, taken from the messages' stamps
+    (``tip_measured``: the camera's capture time; ``sim/true_shape``,
+    ``tendon_states``, ``slack``: their publishers' clocks), so the errors
+    are against the goal that was active when the tip was where it was seen,
+    not when the message arrived.
+
+    Attributes
+    ----------
+    start : float
+        ROS time [s] the recording started.
+    tendon_names : tuple of str
+        Order of the tension and slack columns.
+    goal_time, goal_tip : ndarray, shapes (k,), (k, 3)
+        Goal tips [m] and the times they became active (tip goals the client sent,
+        and goal tips given to :meth:`~CatheterClient.start_recording` / :meth:`~CatheterClient.record_goal_tip`).
+    vision_time, vision_tip : ndarray, shapes (n,), (n, 3)
+        ``tip_measured`` positions [m].
+    error_time, tracking_error : ndarray, shapes (e,), (e, 3)
+        ``configuration_command``'s ``tracking_error`` (measured tip minus goal tip [m]).
+    true_time, true_tip : ndarray, shapes (t,), (t, 3)
+        The simulated plant's true tip [m] (last pose of ``sim/true_shape``).
+    tension_time, tensions : ndarray, shapes (s,), (s, n_tendons)
+        Torque-sensor tensions [N] (``tendon_states`` effort).
+    slack_time, slack : ndarray, shapes (r,), (r, n_tendons)
+        Slack displacements [m] (``slack``, eq. 7).
+    """
+
+    start: float
+    tendon_names: tuple[str, ...]
+    goal_time: np.ndarray
+    goal_tip: np.ndarray
+    vision_time: np.ndarray
+    vision_tip: np.ndarray
+    error_time: np.ndarray
+    tracking_error: np.ndarray
+    true_time: np.ndarray
+    true_tip: np.ndarray
+    tension_time: np.ndarray
+    tensions: np.ndarray
+    slack_time: np.ndarray
+    slack: np.ndarray
+
+    def goal_at(self, times: Sequence[float] | np.ndarray) -> np.ndarray:
+        """The goal tip [m] active at each of ``times`` [s] (the latest at or before it); NaN before the first goal."""
+        times = np.asarray(times, dtype=float)
+        index = np.searchsorted(self.goal_time, times, side="right") - 1
+        out = np.full((times.size, 3), np.nan)
+        known = index >= 0
+        out[known] = self.goal_tip[index[known]]
+        return out
+
+    def vision_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(times [s], |tip_measured - goal tip| [m])`` for every vision sample after the first goal."""
+        return self._error(self.vision_time, self.vision_tip)
+
+    def true_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(times [s], |true tip - goal tip| [m])`` for every ``sim/true_shape`` sample after the first goal."""
+        return self._error(self.true_time, self.true_tip)
+
+    def _error(self, times: np.ndarray, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        distance = np.linalg.norm(tips - self.goal_at(times), axis=1) if times.size else np.empty(0)
+        keep = np.isfinite(distance)
+        return times[keep], distance[keep]
+
+    def max_tension(self) -> float:
+        """The largest tension [N] any torque sensor read (NaN without a sample)."""
+        return float(np.nanmax(self.tensions)) if self.tensions.size else float("nan")
+
+    def min_tension(self) -> float:
+        """The smallest tension [N] any torque sensor read (NaN without a sample)."""
+        return float(np.nanmin(self.tensions)) if self.tensions.size else float("nan")
+
+    def slack_tendons(self, threshold: float = 1e-6) -> tuple[str, ...]:
+        """Tendons whose slack displacement exceeded ``threshold`` [m] at any sample."""
+        if not self.slack.size:
+            return ()
+        return tuple(n for n, s in zip(self.tendon_names, np.nanmax(self.slack, axis=0)) if s > threshold)
+
+    def between(self, begin: float, end: float = float("inf")) -> "TipRecord":
+        """The samples with ``begin <= time < end`` [s]; goals are kept (the one active at ``begin`` included)."""
+        def cut(times: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            keep = (times >= begin) & (times < end)
+            return times[keep], values[keep]
+
+        fields = {}
+        for name in ("vision", "error", "true", "tension", "slack"):
+            times = getattr(self, f"{name}_time")
+            value_name = {"vision": "vision_tip", "error": "tracking_error", "true": "true_tip",
+                          "tension": "tensions", "slack": "slack"}[name]
+            fields[f"{name}_time"], fields[value_name] = cut(times, getattr(self, value_name))
+        return TipRecord(start=self.start, tendon_names=self.tendon_names, goal_time=self.goal_time,
+                         goal_tip=self.goal_tip, **fields)
+
+
+class _Recording:
+    """The lists a recording appends to (:class:`TipRecord` once stopped)."""
+
+    def __init__(self, start: float, n_tendons: int) -> None:
+        self.start = start
+        self.n = n_tendons
+        self.series: dict[str, tuple[list[float], list[np.ndarray]]] = {
+            k: ([], []) for k in ("goal", "vision", "error", "true", "tension", "slack")}
+
+    def add(self, series: str, stamp: float, value: np.ndarray) -> None:
+        times, values = self.series[series]
+        times.append(stamp - self.start)
+        values.append(np.asarray(value, dtype=float))
+
+    def record(self, names: tuple[str, ...]) -> TipRecord:
+        def arrays(series: str, width: int) -> tuple[np.ndarray, np.ndarray]:
+            times, values = self.series[series]
+            order = np.argsort(times, kind="stable")  # stamps, not arrival: sorted for the goal look-up
+            return (np.asarray(times, dtype=float)[order],
+                    np.asarray(values, dtype=float).reshape(-1, width)[order])
+
+        goal_time, goal_tip = arrays("goal", 3)
+        vision_time, vision_tip = arrays("vision", 3)
+        error_time, tracking_error = arrays("error", 3)
+        true_time, true_tip = arrays("true", 3)
+        tension_time, tensions = arrays("tension", self.n)
+        slack_time, slack = arrays("slack", self.n)
+        return TipRecord(self.start, names, goal_time, goal_tip, vision_time, vision_tip, error_time, tracking_error,
+                         true_time, true_tip, tension_time, tensions, slack_time, slack)
+
+
 class CatheterClient:
     """A node in the suite's namespace that sends goals and reads everything the suite publishes.
 
@@ -173,6 +364,8 @@ class CatheterClient:
             self.node.create_subscription(t.type, t.name, lambda msg, name=t.name: self._store(name, msg), t.qos)
         self._goal_pub = self.node.create_publisher(CONFIGURATION_GOAL.type, CONFIGURATION_GOAL.name,
                                                     CONFIGURATION_GOAL.qos)
+        self._tip_goal_pub = self.node.create_publisher(TIP_GOAL.type, TIP_GOAL.name, TIP_GOAL.qos)
+        self._recording: _Recording | None = None
         self._services = {s: self.node.create_client(s.type, s.name_from_namespace) for s in (ENABLE, ESTOP, RESET_FAULT)}
         self._parameter_clients: dict[str, AsyncParameterClient] = {}
         self._spool: SpoolParameters | None = None
@@ -196,6 +389,85 @@ class CatheterClient:
     def _store(self, topic: str, msg) -> None:
         self._latest[topic] = msg
         self._counts[topic] = self._counts.get(topic, 0) + 1
+        if self._recording is not None:
+            self._record(topic, msg)
+
+    def now(self) -> float:
+        """The client node's clock [s] (ROS time: the clock the suite stamps its messages with)."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def _record(self, topic: str, msg) -> None:
+        recording, arrival = self._recording, self.now()
+        try:
+            if topic == TIP_MEASURED.name:
+                p = msg.pose.position
+                recording.add("vision", _stamp_seconds(msg.header, arrival), (p.x, p.y, p.z))
+            elif topic == TRACKING_ERROR.name:
+                v = msg.vector
+                recording.add("error", _stamp_seconds(msg.header, arrival), (v.x, v.y, v.z))
+            elif topic == SIM_TRUE_SHAPE.name and msg.poses:
+                p = msg.poses[-1].pose.position
+                recording.add("true", _stamp_seconds(msg.header, arrival), (p.x, p.y, p.z))
+            elif topic in (TENDON_STATES.name, SLACK.name):
+                reading = self._tendons(TENDON_STATES if topic == TENDON_STATES.name else SLACK, None)
+                values = reading.effort if topic == TENDON_STATES.name else reading.position
+                if values.size == recording.n:
+                    recording.add("tension" if topic == TENDON_STATES.name else "slack",
+                                  _stamp_seconds(msg.header, arrival), values)
+        except ClientError:
+            pass  # a message without the client's tendons: not recordable, the readers say why
+
+    # ------------------------------------------------------------ recording
+    def start_recording(self, goal_tip: Sequence[float] | np.ndarray | None = None) -> None:
+        """Start recording time series of the tip, its errors, tensions and slack (:class:`TipRecord`).
+
+        Parameters
+        ----------
+        goal_tip : array_like, shape (3,), optional
+            The goal tip [m] active from now (e.g. the tip of a configuration goal already sent);
+            tip goals sent with :meth:`send_tip_goal` are recorded with their send times.
+
+        Raises
+        ------
+        ClientError
+            Without ``tendon_names`` and no ``tendon_states`` seen yet (the tension columns need an order).
+        """
+        names = self.tendon_names
+        if names is None:
+            state = self._latest.get(TENDON_STATES.name)
+            if state is None:
+                raise ClientError("start_recording: no tendon_names given and no tendon_states seen yet")
+            names = tuple(state.name)
+            self.tendon_names = names
+        self._recording = _Recording(self.now(), len(names))
+        if goal_tip is not None:
+            self.record_goal_tip(goal_tip)
+
+    def record_goal_tip(self, goal_tip: Sequence[float] | np.ndarray, stamp: float | None = None) -> None:
+        """Record that ``goal_tip`` [m] is the goal tip from ``stamp`` [s, ROS time; default now] on."""
+        if self._recording is None:
+            raise ClientError("record_goal_tip: not recording (start_recording first)")
+        tip = _vector3("goal_tip", goal_tip)
+        self._recording.add("goal", self.now() if stamp is None else float(stamp), tip)
+
+    def stop_recording(self) -> TipRecord:
+        """Stop recording; the time series since :meth:`start_recording`.
+
+        Raises
+        ------
+        ClientError
+            Not recording.
+        """
+        if self._recording is None:
+            raise ClientError("stop_recording: not recording")
+        record = self._recording.record(self.tendon_names)
+        self._recording = None
+        return record
+
+    @property
+    def recording(self) -> bool:
+        """Whether a recording runs."""
+        return self._recording is not None
 
     def count(self, topic: Topic) -> int:
         """Messages received on ``topic`` since the client started (0 for a topic it does not subscribe)."""
@@ -205,6 +477,18 @@ class CatheterClient:
         """Spin until ``n`` more messages of ``topic`` arrived (counted from now), at most ``timeout`` [s]."""
         start = self.count(topic)
         return self.spin_until(lambda: self.count(topic) >= start + n, timeout)
+
+    def wait_for_capture(self, after: float, timeout: float = 3.0) -> bool:
+        """Spin until a ``tip_measured`` captured at or after ``after`` [s, ROS time] arrived; whether one did.
+
+        The vision pipeline delivers a frame a while after its capture (camera latency, the fit's time on a
+        loaded machine): the next message after an event may show the catheter before it.
+        """
+        def captured() -> bool:
+            seen = self.tip_measured()
+            return seen is not None and seen.stamp >= after
+
+        return self.spin_until(captured, timeout)
 
     # ------------------------------------------------------------ the suite
     def wait_for_suite(self, timeout: float = 60.0, subscribers: Iterable[tuple[Topic, int]] | None = None,
@@ -316,6 +600,36 @@ class CatheterClient:
         """The commander's inverse kinematics ``method`` (``weighted_pinv``, ``geometric``, ...); ClientError if refused."""
         self.set_parameters(CONFIGURATION_COMMAND, {"method": method}, timeout)
 
+    def set_feedback(self, mode: str, *, call_timeout: float = 10.0, **gains: float) -> None:
+        """Switch the commander's closed loop live: ``feedback`` = ``mode`` and its ``feedback_*`` parameters.
+
+        Parameters
+        ----------
+        mode : {"none", "configuration", "tip"}
+            Open loop, on ``configuration_measured``, or on ``tip_measured``.
+        call_timeout : float
+            Per parameter call [s].
+        **gains
+            ``configuration_command`` parameters, with or without their ``feedback_`` prefix:
+            ``gain`` [1/s], ``max_correction`` [1/m], ``max_rate`` [1/m/s], ``timeout`` [s],
+            ``outlier_distance`` [m], ``outlier_curvature`` [1/m], ...
+
+        The gains are set before the mode, so the loop closes with them.
+
+        Raises
+        ------
+        ValueError
+            A ``mode`` not of :data:`FEEDBACK_MODES`.
+        ClientError
+            The commander refused a value (with its reason) or did not answer.
+        """
+        if mode not in FEEDBACK_MODES:
+            raise ValueError(f"mode: expected one of {', '.join(FEEDBACK_MODES)}, got {mode!r}")
+        values = {(k if k.startswith("feedback_") else f"feedback_{k}"): v for k, v in gains.items()}
+        if values:
+            self.set_parameters(CONFIGURATION_COMMAND, values, call_timeout)
+        self.set_parameters(CONFIGURATION_COMMAND, {"feedback": mode}, call_timeout)
+
     def spool_parameters(self, refresh: bool = False, timeout: float = 10.0) -> SpoolParameters:
         """The running drive's spool and servo parameters, read from ``tendon_drive``'s parameters.
 
@@ -403,6 +717,47 @@ class CatheterClient:
         previous = self.latest_command()
         self._goal_mark = (self.count(PREDICTED_CONFIGURATION), None if previous is None else previous.position)
         self._goal_pub.publish(configuration_message(np.asarray(configuration, dtype=float)))
+
+    def send_tip_goal(self, position: Sequence[float] | np.ndarray, tangent: Sequence[float] | np.ndarray | None = None,
+                      timeout: float = 10.0) -> None:
+        """Publish a task-space goal on ``tip_goal`` (PoseStamped in ``catheter_base``) once the commander subscribes.
+
+        Parameters
+        ----------
+        position : array_like, shape (3,)
+            Goal tip position [m] in ``catheter_base``.
+        tangent : array_like, shape (3,), optional
+            Goal tip tangent (any length > 0); the pose's y axis. The commander weighs it with its
+            ``tip_tangent_weight`` [m/rad]. None: the identity orientation (tangent ``+y``, the
+            straight catheter's), which a commander with ``tip_tangent_weight`` 0 ignores.
+        timeout : float
+            Wait at most this long [s] for a subscriber.
+
+        While recording, the goal tip is recorded with its stamp.
+
+        Raises
+        ------
+        ValueError
+            ``position`` or ``tangent`` not 3 finite values, or a zero tangent.
+        ClientError
+            Nobody subscribes ``tip_goal`` within ``timeout``.
+        """
+        p = _vector3("position", position)
+        rotation = np.eye(3)
+        if tangent is not None:
+            t = _vector3("tangent", tangent)
+            if np.linalg.norm(t) < 1e-12:
+                raise ValueError("tangent: expected a non-zero direction, got a zero vector")
+            rotation = tangent_frame(t)
+        if not self.spin_until(lambda: self._tip_goal_pub.get_subscription_count() > 0, timeout):
+            raise ClientError(f"no subscriber of {self.namespace.rstrip('/')}/{TIP_GOAL.name} "
+                              f"within {timeout} s (is configuration_command running?)")
+        previous = self.latest_command()
+        self._goal_mark = (self.count(PREDICTED_CONFIGURATION), None if previous is None else previous.position)
+        stamp = self.node.get_clock().now()
+        if self._recording is not None:
+            self._recording.add("goal", stamp.nanoseconds * 1e-9, p)
+        self._tip_goal_pub.publish(pose_message(p, rotation, BASE_FRAME, stamp.to_msg()))
 
     def wait_for_command(self, timeout: float = 10.0, fresh_timeout: float = 2.0) -> TendonReading:
         """Wait for the commander's answer to the last :meth:`send_goal`; returns its ``tendon_command``.
@@ -522,6 +877,42 @@ class CatheterClient:
     def vision_tip(self) -> np.ndarray | None:
         """The tip the vision system saw [m] in ``catheter_base`` (last pose of ``shape/path``); None before one."""
         msg = self._latest.get(SHAPE_PATH.name)
+        if msg is None or not msg.poses:
+            return None
+        p = msg.poses[-1].pose.position
+        return np.array([p.x, p.y, p.z])
+
+    def configuration_reference(self) -> np.ndarray | None:
+        """The configuration the commander sent to its inverse (``configuration_reference``: goal after the
+        task-space solve and the closed-loop correction); None before one. Transient local."""
+        return self._configuration(CONFIGURATION_REFERENCE)
+
+    def tip_measured(self) -> TipPose | None:
+        """The latest ``tip_measured`` (the shape node's fitted tip, stamped with the capture time); None before one."""
+        msg = self._latest.get(TIP_MEASURED.name)
+        if msg is None:
+            return None
+        p, o = msg.pose.position, msg.pose.orientation
+        tangent = Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix()[:, 1] if (o.x, o.y, o.z, o.w) != (0, 0, 0, 0) \
+            else np.full(3, np.nan)
+        return TipPose(np.array([p.x, p.y, p.z]), tangent, _stamp_seconds(msg.header, float("nan")))
+
+    def tracking_error(self) -> np.ndarray | None:
+        """The latest ``tracking_error``: measured tip minus goal tip [m] in ``catheter_base``; None before one."""
+        msg = self._latest.get(TRACKING_ERROR.name)
+        return None if msg is None else np.array([msg.vector.x, msg.vector.y, msg.vector.z])
+
+    def true_shape(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The simulated plant's true backbone (``sim/true_shape``): points (N, 3) [m], frames (N, 3, 3).
+
+        None before one.
+        """
+        msg = self._latest.get(SIM_TRUE_SHAPE.name)
+        return None if msg is None or len(msg.poses) < 2 else path_from_message(msg, SIM_TRUE_SHAPE.name)
+
+    def true_tip(self) -> np.ndarray | None:
+        """The simulated plant's true tip [m] (last pose of ``sim/true_shape``); None before one."""
+        msg = self._latest.get(SIM_TRUE_SHAPE.name)
         if msg is None or not msg.poses:
             return None
         p = msg.poses[-1].pose.position

@@ -40,11 +40,14 @@ def configuration_message(configuration: np.ndarray) -> Float64MultiArray:
 CONFIGURATION_FIELDS = ("kappa_x", "kappa_z", "axial_strain")
 
 
-def configuration_from_message(msg: Float64MultiArray, n_sections: int, topic: str = "configuration") -> np.ndarray:
+def configuration_from_message(msg: Float64MultiArray, n_sections: int, topic: str = "configuration",
+                               allow_nan: bool = False) -> np.ndarray:
     """The configuration in ``msg``; ValueError naming ``topic``, the field, what was wrong and what was expected.
 
     Accepts the layout of architecture.md §4 (labels may be left empty, a
-    stride 0 is taken as unset) or a bare data array of length 3m.
+    stride 0 is taken as unset) or a bare data array of length 3m. With
+    ``allow_nan`` (a measured configuration: NaN = not observable) NaN
+    passes; inf never does.
     """
     expected = 3 * n_sections
     dims = list(msg.layout.dim)
@@ -72,10 +75,11 @@ def configuration_from_message(msg: Float64MultiArray, n_sections: int, topic: s
             f"got {len(msg.data)}"
         )
     data = np.asarray(msg.data, dtype=float)
-    if not np.isfinite(data).all():
-        i = int(np.flatnonzero(~np.isfinite(data))[0])
+    bad = np.isinf(data) if allow_nan else ~np.isfinite(data)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
         raise ValueError(f"{topic}: data[{i}] (section {i // 3} {CONFIGURATION_FIELDS[i % 3]}) = {data[i]}: expected "
-                         f"finite values (NaN or inf at indices {np.flatnonzero(~np.isfinite(data)).tolist()})")
+                         f"finite values{' or NaN' if allow_nan else ''} (at indices {np.flatnonzero(bad).tolist()})")
     return data
 
 
@@ -296,3 +300,58 @@ def path_from_message(msg: Path, topic: str = SIM_TRUE_SHAPE.name) -> tuple[np.n
     if (norms < 1e-9).any():
         raise ValueError(f"{topic}: zero orientation quaternion at poses {np.flatnonzero(norms < 1e-9).tolist()}")
     return raw[:, :3], Rotation.from_quat(raw[:, 3:] / norms[:, None]).as_matrix()
+
+
+def tangent_frame(tangent: np.ndarray) -> np.ndarray:
+    """A rotation matrix whose y column is the unit ``tangent`` (x, z completing it, minimal rotation from identity).
+
+    The pose convention of ``tip_goal``/``tip_measured``/``shape/path``: the
+    y axis is the tangent; the roll about it is not observable from a
+    backbone, so the frame is the one reached from ``catheter_base`` by the
+    smallest rotation that turns ``y`` onto the tangent.
+    """
+    t = np.asarray(tangent, dtype=float)
+    t = t / np.linalg.norm(t)
+    axis = np.cross([0.0, 1.0, 0.0], t)
+    s, c = float(np.linalg.norm(axis)), float(t[1])
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])  # straight ahead / turned back (about x)
+    return Rotation.from_rotvec(axis / s * np.arctan2(s, c)).as_matrix()
+
+
+def pose_message(position: np.ndarray, rotation: np.ndarray, frame_id: str, stamp) -> PoseStamped:
+    """A PoseStamped at ``position`` [m] with orientation ``rotation`` (3, 3; y column = tangent)."""
+    msg = PoseStamped()
+    msg.header.frame_id, msg.header.stamp = frame_id, stamp
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, position)
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = map(float, Rotation.from_matrix(rotation).as_quat())
+    return msg
+
+
+def tip_from_pose(msg: PoseStamped, topic: str, frame_id: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(position [m], unit tangent)`` of a tip pose (``tip_goal``/``tip_measured``: the pose's y axis is the tangent).
+
+    An empty ``frame_id`` in the header is taken as ``frame_id`` (the
+    catheter's base frame); any other frame is refused, since the suite has no
+    tf tree to transform through.
+
+    Raises
+    ------
+    ValueError
+        Naming ``topic``: a frame other than ``frame_id``, non-finite values or a zero quaternion.
+    """
+    frame = msg.header.frame_id
+    if frame and frame != frame_id:
+        raise ValueError(f"{topic}: expected a pose in frame {frame_id!r} (or an empty frame_id), got {frame!r}")
+    p, o = msg.pose.position, msg.pose.orientation
+    raw = np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w], dtype=float)
+    if not np.isfinite(raw).all():
+        names = ("position.x", "position.y", "position.z", "orientation.x", "orientation.y", "orientation.z",
+                 "orientation.w")
+        bad = [names[i] for i in np.flatnonzero(~np.isfinite(raw))]
+        raise ValueError(f"{topic}: expected finite pose values, got non-finite {', '.join(bad)}")
+    norm = float(np.linalg.norm(raw[3:]))
+    if norm < 1e-9:
+        raise ValueError(f"{topic}: expected a unit orientation quaternion, got a zero quaternion")
+    return raw[:3], Rotation.from_quat(raw[3:] / norm).as_matrix()[:, 1]

@@ -310,6 +310,52 @@ CAMERA_SCHEMA: Schema = (
 )
 
 
+class DelayLine:
+    """Frames in flight between a camera's capture and their delivery, ``latency`` [s] later, in capture order.
+
+    A real vision pipeline delivers each frame a processing latency after its
+    exposure and stamps it with the exposure time; ``sim_camera`` holds its
+    clouds here. Times are one clock's [s] (the node's). A frame is due at
+    ``capture + latency``, but never before a frame captured earlier (a
+    latency lowered while frames are in flight does not reorder them).
+    """
+
+    def __init__(self) -> None:
+        self._frames: list[tuple[float, float, object]] = []  # (release, capture, frame), release non-decreasing
+
+    def push(self, capture: float, frame: object, latency: float) -> float:
+        """Queue ``frame`` captured at ``capture`` [s] for ``latency`` [s] (>= 0); its release time [s]."""
+        if isinstance(latency, (bool, np.bool_)) or not isinstance(latency, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(latency) or latency < 0:
+            raise ValueError(f"latency: expected a finite duration >= 0 [s], got {latency!r}")
+        release = capture + latency
+        if self._frames:
+            release = max(release, self._frames[-1][0])
+        self._frames.append((release, float(capture), frame))
+        return release
+
+    def pop_due(self, now: float) -> list[tuple[float, object]]:
+        """``(capture, frame)`` of every frame due at ``now`` [s], oldest first, removed from the line."""
+        k = 0
+        while k < len(self._frames) and self._frames[k][0] <= now:
+            k += 1
+        due, self._frames = self._frames[:k], self._frames[k:]
+        return [(capture, frame) for _, capture, frame in due]
+
+    @property
+    def next_release(self) -> float | None:
+        """Release time [s] of the oldest frame in flight (None: none)."""
+        return self._frames[0][0] if self._frames else None
+
+    def clear(self) -> int:
+        """Drop every frame in flight (a camera that stopped); how many were dropped."""
+        dropped, self._frames = len(self._frames), []
+        return dropped
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+
 def camera_defaults() -> dict[str, object]:
     """Defaults of :data:`CAMERA_SCHEMA`: :class:`SimulatedCamera`'s own, with ``gaps`` flattened."""
     signature = inspect.signature(SimulatedCamera.__init__).parameters

@@ -12,11 +12,15 @@ reflected at the spool::
 it), ``y`` [m] the tendon displacement, ``T(y)`` [N] the tendon tension the
 catheter returns (it resists pulling), ``u`` [N m] the motor torque
 
-    u = sat( kp (theta_d - theta_enc) - kd omega_hat,  +-torque_limit )
+    u = sat( kp (theta_d - theta_enc) - kd omega_hat + u_ff,  +-torque_limit )
 
 computed from the *quantized* encoder angle ``theta_enc`` and a velocity
 estimate ``omega_hat`` (backward difference of the encoder angle, low-pass
-filtered), exactly what a digital servo sees. Derivative acts on the
+filtered), exactly what a digital servo sees. ``u_ff`` [N m] is the
+tension feed-forward: the holding torque ``r T_ff`` of the tension ``T_ff``
+the catheter model predicts for the set-point (``tendon_command.effort``),
+so that the PD term need not build a position error to carry the load
+(parameter ``tension_feedforward``; zero when off). Derivative acts on the
 measurement, not on the error, so a set-point step gives no derivative kick.
 Integration is semi-implicit (symplectic) Euler at the fixed servo rate: the
 velocity is updated first, then the angle with the new velocity. Time is
@@ -46,6 +50,12 @@ stability region) with critical damping ``kd + b = 2 J omega_n``:
   purpose: it is the paper's PD servo. The slack estimator works on the
   encoder displacements, so this error does not bias it; it is the gap
   between commanded and reached displacement.
+* Tension feed-forward removes it up to the model's tension error: with
+  ``u_ff = r T_ff`` the steady state is ``y_d - y = r^2 (T - T_ff) / kp``
+  (:meth:`SpoolParameters.steady_state_error`), i.e. zero (plus the encoder
+  count) when the model's tension is the catheter's. It is bounded by
+  ``torque_limit``; a wrong ``T_ff`` moves the tendon by ``r^2 dT / kp``
+  = 14 um per newton, never more than ``r torque_limit / kp`` = 1.4 mm.
 * The velocity filter (``velocity_cutoff`` = 250 Hz) smooths the
   one-count-per-sample quantization steps of the backward difference (one
   count per millisecond is 0.38 rad/s, i.e. 4 mN m of derivative torque)
@@ -85,6 +95,8 @@ SPOOL_SCHEMA: Schema = (
     ParameterSpec("kp", "double", "PD proportional gain (gains of an unstable discrete servo are refused)", "N m/rad",
                   0.0, 1e4, read_only=False),
     ParameterSpec("kd", "double", "PD derivative gain", "N m s/rad", 0.0, 1e3, read_only=False),
+    ParameterSpec("tension_feedforward", "bool", "add the commanded (model) tension x spool radius to the servo's "
+                  "motor torque, removing the PD droop r^2 T / kp under load", read_only=False),
 )
 
 
@@ -117,6 +129,9 @@ class SpoolParameters:
         Cut-off [Hz] of the first-order low-pass filter on the backward-difference
         encoder velocity; ``math.inf`` for the raw difference. Must be below the
         Nyquist frequency ``servo_rate / 2`` unless infinite.
+    tension_feedforward : bool
+        Add the feed-forward torque given to :meth:`SpoolServos.integrate`
+        (``r T_ff``) to the PD torque (True), or ignore it (False: the paper's PD servo).
     """
 
     spool_radius: float = 5e-3
@@ -128,8 +143,11 @@ class SpoolParameters:
     kd: float = 0.011
     servo_rate: float = 1000.0
     velocity_cutoff: float = 250.0
+    tension_feedforward: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.tension_feedforward, (bool, np.bool_)):
+            raise ValueError(f"spool.tension_feedforward: expected a bool, got {self.tension_feedforward!r}")
         positive_number("spool.spool_radius", self.spool_radius, "m")
         positive_number("spool.rotor_inertia", self.rotor_inertia, "kg m^2")
         _non_negative("spool.viscous_friction", self.viscous_friction, "N m s/rad")
@@ -173,13 +191,22 @@ class SpoolParameters:
         """Tendon displacement of one encoder count [m] (the encoder resolution)."""
         return self.spool_radius * self.count_angle
 
-    def steady_state_error(self, tension: object) -> np.ndarray:
-        """Tracking error ``y_d - y = r^2 T / kp`` [m] of the PD servo holding tension ``T`` [N].
+    @property
+    def feedforward_tension_limit(self) -> float:
+        """Largest feed-forward tension [N]: the one whose holding torque ``r T`` is :attr:`torque_limit`."""
+        return self.torque_limit / self.spool_radius
 
-        Excludes the encoder quantization (at most one count, :attr:`count_displacement`).
+    def steady_state_error(self, tension: object, feedforward: object = 0.0) -> np.ndarray:
+        """Tracking error ``y_d - y = r^2 (T - T_ff) / kp`` [m] of the servo holding tension ``T`` [N].
+
+        ``feedforward`` is the tension ``T_ff`` [N] whose torque ``r T_ff`` is fed forward
+        (0, the default: the PD droop ``r^2 T / kp``); it counts only with
+        :attr:`tension_feedforward` on. Excludes the encoder quantization (at most one count,
+        :attr:`count_displacement`).
         """
         tension = np.asarray(tension, dtype=float)
-        return self.spool_radius**2 * tension / self.kp
+        ff = np.asarray(feedforward, dtype=float) if self.tension_feedforward else 0.0
+        return self.spool_radius**2 * (tension - ff) / self.kp
 
 
 class SpoolServos:
@@ -213,7 +240,8 @@ class SpoolServos:
         self._alpha = 1.0 if p.velocity_cutoff == math.inf else 1.0 - math.exp(-2 * math.pi * p.velocity_cutoff * p.dt)
 
     # -------------------------------------------------------------- stepping
-    def step(self, setpoints: object, tensions: object, dt: float | None = None, *, enabled: bool = True) -> None:
+    def step(self, setpoints: object, tensions: object, dt: float | None = None, *, enabled: bool = True,
+             feedforward: object = None) -> None:
         """Advance every spool by one servo period.
 
         Parameters
@@ -229,16 +257,27 @@ class SpoolServos:
         enabled : bool
             False: the motors produce no torque (amplifiers off); the encoder
             and the velocity estimate keep running.
+        feedforward : array_like, shape (n,), optional
+            Feed-forward motor torques ``u_ff`` [N m] (positive = pulling, the
+            holding torque ``r T_ff`` of a tension); clipped to
+            ``+-torque_limit``; ignored with ``tension_feedforward`` off.
+            None: zero.
         """
         y_d = as_vector("setpoints", setpoints, self.n, unit="m")
         tau = as_vector("tensions", tensions, self.n, unit="N")
         dt = self.parameters.dt if dt is None else positive_number("dt", dt, "s")
-        self.integrate(y_d, tau, dt, enabled)
+        ff = None
+        if feedforward is not None:
+            limit = self.parameters.torque_limit
+            ff = np.clip(as_vector("feedforward", feedforward, self.n, unit="N m"), -limit, limit)
+        self.integrate(y_d, tau, dt, enabled, ff)
 
-    def integrate(self, y_d: np.ndarray, tensions: np.ndarray, dt: float, enabled: bool) -> None:
+    def integrate(self, y_d: np.ndarray, tensions: np.ndarray, dt: float, enabled: bool,
+                  feedforward: np.ndarray | None = None) -> None:
         """:meth:`step` without its input checks, for the simulation loop's hot path.
 
-        ``y_d`` [m] and ``tensions`` [N] must already be finite float vectors of n values, ``dt`` [s] > 0.
+        ``y_d`` [m] and ``tensions`` [N] must already be finite float vectors of n values, ``dt`` [s] > 0,
+        ``feedforward`` None or finite torques [N m] within ``+-torque_limit``.
         """
         p = self.parameters
         theta_enc = self._quantize(self.theta)
@@ -248,6 +287,8 @@ class SpoolServos:
         self._theta_enc = theta_enc
         if enabled:
             u = p.kp * (y_d / self._r - theta_enc) - p.kd * self._omega_hat
+            if feedforward is not None and p.tension_feedforward:
+                u += feedforward  # the load's holding torque: the PD term only corrects what the model missed
             np.clip(u, -p.torque_limit, p.torque_limit, out=u)
         else:
             u = np.zeros(self.n)

@@ -4,6 +4,9 @@
 
     catheter_model inverse --goal=0,0,0,0,0,0,25.75,0,0            # Fig. 8 goal, paper's weights
     catheter_model inverse --goal=... --method min_norm --json
+    catheter_model inverse --goal=0,0,0,0,0,0,25.75,0,0 --method constrained --min-tension 0.2 --json
+    catheter_model inverse --tip=0,0.8,0.03 --json                   # a tip goal [m] (task space)
+    catheter_model inverse --tip=0,0.8,0.03 --tangent=0,0,1 --tangent-weight=0.01
     catheter_model solve --displacements=0,0,0,0.003126 --json       # the "coupled" command of §V
     catheter_model solve --tensions=0,5,0,5
     catheter_model solve --plant cosserat --displacements=0,0,0,0.003126 --gravity=0,0,-9.81
@@ -35,9 +38,17 @@ from catheter_control.model import (
     load_parameters,
 )
 from catheter_control.model.checks import MAX_STRAIN, tendon_limits, within_limits
-from catheter_control.model.inverse import check_goal_plausible
+from catheter_control.model.constrained import TensionConstrainedInverse
+from catheter_control.model.inverse import UNREACHABLE_TOLERANCE, check_goal_plausible, component_name
 
 PLANTS = ("linear", "cosserat")
+#: ``--method`` choices: eq. 9 and the other closed forms, and the tension-constrained QP (issue 10 §1).
+INVERSE_METHODS = (*METHODS, "constrained")
+#: Defaults of the constrained inverse's bounds (TensionConstrainedInverse): [N], [N], [m].
+MIN_TENSION, TENSION_LIMIT, DISPLACEMENT_LIMITS = 0.2, 20.0, (-0.005, 0.02)
+#: The constrained command misses a weighted goal entry when its weighted residual exceeds this of ``|W^1/2 q|``
+#: (its regularisation alone leaves ~1e-8).
+CONSTRAINED_UNREACHABLE_TOLERANCE = 1e-6
 
 
 def _numbers(text: str) -> list[float]:
@@ -70,11 +81,29 @@ def build_parser() -> argparse.ArgumentParser:
     common.add_argument("--points-per-section", type=int, default=20, help="backbone points per section (default 20)")
 
     inverse = sub.add_parser("inverse", parents=[common], help="configuration goal -> tendon displacements")
-    inverse.add_argument("--goal", type=_numbers, required=True, metavar="Q0,Q1,...",
-                         help="[kappa_x 1/m, kappa_z 1/m, axial_strain] per section, proximal to distal")
-    inverse.add_argument("--method", choices=METHODS, default="weighted_pinv", help="eq. 9 (default) or minimum-norm tensions")
+    goals = inverse.add_mutually_exclusive_group(required=True)
+    goals.add_argument("--goal", type=_numbers, metavar="Q0,Q1,...",
+                       help="[kappa_x 1/m, kappa_z 1/m, axial_strain] per section, proximal to distal")
+    goals.add_argument("--tip", type=_numbers, metavar="X,Y,Z",
+                       help="tip position goal [m] in catheter_base (task space: taut command, bounds as for "
+                            "--method constrained)")
+    inverse.add_argument("--tangent", type=_numbers, metavar="TX,TY,TZ",
+                         help="with --tip: tip direction goal (any length), pursued with --tangent-weight > 0")
+    inverse.add_argument("--tangent-weight", type=float, metavar="W",
+                         help="with --tip: weight of the tangent error against the position error [m/rad]")
+    inverse.add_argument("--method", choices=INVERSE_METHODS, default="weighted_pinv",
+                         help="eq. 9 (default), minimum-norm tensions, the geometric baseline, or constrained: "
+                              "eq. 9's least squares with every tendon taut within the bounds below (OSQP)")
     inverse.add_argument("--weights", type=_numbers, metavar="W0,W1,...",
-                         help="diagonal of W for weighted_pinv (default: curvatures of articulating sections)")
+                         help="diagonal of W for weighted_pinv and constrained (default: curvatures of articulating "
+                              "sections)")
+    inverse.add_argument("--min-tension", type=float, metavar="N",
+                         help=f"constrained: pre-tension every tendon keeps [N] (default {MIN_TENSION})")
+    inverse.add_argument("--tension-limit", type=float, metavar="N",
+                         help=f"constrained: largest tension [N] (default {TENSION_LIMIT}; inf for none)")
+    inverse.add_argument("--displacement-limits", type=_numbers, metavar="LOWER,UPPER",
+                         help=f"constrained: tendon displacement limits [m] (default "
+                              f"{DISPLACEMENT_LIMITS[0]},{DISPLACEMENT_LIMITS[1]})")
 
     solve = sub.add_parser("solve", parents=[common], help="forward kinematics with slack (eq. 8), or the Cosserat rod")
     solve.add_argument("--plant", choices=PLANTS, default="linear",
@@ -118,6 +147,20 @@ def _flag(exc: ValueError, name: str, flag: str) -> ValueError:
 
 
 def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
+    bounds = {"--min-tension": args.min_tension, "--tension-limit": args.tension_limit,
+              "--displacement-limits": args.displacement_limits}
+    if args.tip is not None:
+        return _tip(model, args)
+    given = [flag for flag, value in (("--tangent", args.tangent), ("--tangent-weight", args.tangent_weight))
+             if value is not None]
+    if given:
+        raise ValueError(f"{', '.join(given)}: apply to a tip goal (--tip X,Y,Z) only")
+    if args.method == "constrained":
+        return _constrained(model, args)
+    given = [flag for flag, value in bounds.items() if value is not None]
+    if given:
+        raise ValueError(f"{', '.join(given)}: apply to --method constrained only (the closed-form inverses "
+                         f"take no bounds), got --method {args.method}")
     try:
         ik = InverseKinematics(model, args.method, args.weights)
     except ValueError as exc:
@@ -138,6 +181,137 @@ def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
         rank=command.rank,
         rank_deficient=ik.rank_deficient,
         unreachable=list(command.unreachable),
+    )
+    return report
+
+
+def _bounds(args: argparse.Namespace) -> dict:
+    """``min_tension``, ``tension_limit``, ``displacement_limits`` from the flags, defaults where not given."""
+    limits = DISPLACEMENT_LIMITS
+    if args.displacement_limits is not None:
+        _sized(args.displacement_limits, 2, "--displacement-limits")
+        limits = tuple(args.displacement_limits)
+    options = dict(min_tension=MIN_TENSION if args.min_tension is None else args.min_tension,
+                   tension_limit=TENSION_LIMIT if args.tension_limit is None else args.tension_limit,
+                   displacement_limits=limits)
+    for flag in ("--min-tension", "--tension-limit"):  # argparse's float() takes "nan"
+        value = options[flag[2:].replace("-", "_")]
+        if math.isnan(value):
+            raise ValueError(f"{flag}: expected a number [N], got nan")
+    return options
+
+
+def _flags(exc: ValueError, names: Sequence[str]) -> ValueError:
+    """``exc`` with a leading ``name:`` of ``names`` said as its command-line flag."""
+    text = str(exc)
+    for name in names:
+        text = str(_flag(ValueError(text), name, "--" + name.replace("_", "-")))
+    return ValueError(text)
+
+
+def _tip(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
+    """A tip goal (task space, TipInverse): the taut command that reaches it, or the closest reachable tip."""
+    from catheter_control.control.task_space import TipInverse
+
+    if args.method not in ("weighted_pinv", "constrained"):
+        raise ValueError(f"--method {args.method}: a tip goal is solved on the taut (constrained) model only")
+    if args.weights is not None:
+        raise ValueError("--weights: apply to configuration goals (--goal) only; a tip goal weighs the position "
+                         "(and --tangent-weight the tangent)")
+    _sized(args.tip, 3, "--tip")
+    if args.tangent is not None:
+        _sized(args.tangent, 3, "--tangent")
+    weight = 0.0 if args.tangent_weight is None else args.tangent_weight
+    if args.tangent is not None and not weight > 0:
+        raise ValueError("--tangent: pursued only with --tangent-weight > 0 [m/rad] (the weight of the tangent "
+                         "error against the position error), got none")
+    if args.tangent is None and args.tangent_weight is not None:
+        raise ValueError("--tangent-weight: needs a --tangent goal")
+    try:
+        solver = TipInverse(model, tangent_weight=weight, **_bounds(args))
+        solution = solver.solve(args.tip, args.tangent)
+    except ValueError as exc:
+        raise _flags(exc, ("min_tension", "tension_limit", "displacement_limits", "tangent_weight", "position",
+                           "tangent")) from None
+    predicted = SlackSolver(model).solve(solution.displacements)  # taut: eq. 8 gives A y, shown, not assumed
+    report = _report(model, predicted, args.points_per_section)
+    converged = bool(solution.converged and predicted.converged)
+    if not solution.reachable:
+        print(f"catheter_model: warning: tip goal {args.tip} not reachable: {solution.reason}", file=sys.stderr)
+    report.update(
+        converged=converged,
+        status=("reached" if solution.reachable else "not reachable") if converged else
+        f"did not converge in {solution.iterations} iterations",
+        command="inverse",
+        method="tip",
+        solver_method="task_space",
+        goal_position=solution.goal_position.tolist(),
+        goal_tangent=None if solution.goal_tangent is None else solution.goal_tangent.tolist(),
+        tangent_weight=weight,
+        displacements=solution.displacements.tolist(),
+        tensions=solution.tensions.tolist(),
+        pushing_tendons=[],
+        tip_tangent=solution.tip_tangent.tolist(),
+        position_error=solution.position_error,
+        tangent_error=solution.tangent_error,
+        reachable=bool(solution.reachable),
+        iterations=int(solution.iterations),
+        tension_bounds_active=list(solution.tension_bounds_active),
+        displacement_bounds_active=list(solution.displacement_bounds_active),
+        curvature_limits_active=list(solution.curvature_limits_active),
+        reason=solution.reason,
+        min_tension=solver.min_tension,
+        tension_limit=solver.tension_limit,
+        displacement_limits=list(solver.displacement_limits),
+    )
+    return report
+
+
+def _constrained(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
+    """The tension-constrained inverse (TensionConstrainedInverse): today's inverse report plus its bounds."""
+    options = _bounds(args)
+    # the structure of W A (its rank) is eq. 9's, the same weights: refused or reported alike
+    try:
+        ik = InverseKinematics(model, "weighted_pinv", args.weights)
+        solver = TensionConstrainedInverse(model, args.weights, **options)
+    except ValueError as exc:
+        raise _flags(exc, ("weights", "min_tension", "tension_limit", "displacement_limits")) from None
+    _sized(args.goal, model.configuration_size, "--goal")
+    goal = check_goal_plausible(model, args.goal, "--goal")
+    solution = solver.solve(goal)
+    n = model.n_tendons
+    if solution.converged:
+        predicted = SlackSolver(model).solve(solution.displacements)  # taut: eq. 8 gives A y, shown, not assumed
+        report = _report(model, predicted, args.points_per_section)
+        report.update(converged=bool(predicted.converged), status=solution.status)
+        w = solver.weights
+        residual = np.sqrt(w) * (solution.configuration - goal)
+        missed = np.flatnonzero((w > 0) & (np.abs(residual) > CONSTRAINED_UNREACHABLE_TOLERANCE *
+                                           float(np.linalg.norm(np.sqrt(w) * goal))))
+        unreachable = [component_name(int(i)) for i in missed]
+    else:
+        report = {"converged": False, "status": solution.status, "tendon_names": list(model.tendon_names),
+                  "slack": [math.nan] * n, "effective_displacements": [math.nan] * n,
+                  "effective_tensions": [math.nan] * n, "slack_tendons": [],
+                  "configuration": [math.nan] * model.configuration_size, "tip_position": None, "backbone": None}
+        unreachable = []
+    report.update(
+        command="inverse",
+        method="constrained",
+        goal=goal.tolist(),
+        displacements=solution.displacements.tolist(),
+        tensions=solution.tensions.tolist(),
+        pushing_tendons=[],  # every tendon is held at or above --min-tension
+        rank=ik.rank,
+        rank_deficient=ik.rank_deficient,
+        unreachable=unreachable,
+        tension_bounds_active=list(solution.tension_bounds_active),
+        displacement_bounds_active=list(solution.displacement_bounds_active),
+        weighted_error=solution.weighted_error,
+        solver_method=solution.method,
+        min_tension=solver.min_tension,
+        tension_limit=solver.tension_limit,
+        displacement_limits=list(solver.displacement_limits),
     )
     return report
 
@@ -275,11 +449,45 @@ def _report(model: BeamConfigurationModel, solution: SlackSolution, points_per_s
     return report
 
 
+def _fixed(value: float, scale: float, width: int) -> str:
+    """``value * scale`` right-aligned in ``width`` with 4 decimals, ``n/a`` for NaN (no answer)."""
+    return f"{value * scale:{width}.4f}" if np.isfinite(value) else f"{'n/a':>{width}}"
+
+
 def _print_tables(model: BeamConfigurationModel, report: dict) -> None:
     names = report["tendon_names"]
     print(f"status: {report['status']}  (converged: {report['converged']})")
     print()
-    if report["command"] == "inverse":
+    if report["command"] == "inverse" and report["method"] in ("constrained", "tip"):
+        active: dict[str, list[str]] = {}
+        for entry in report["tension_bounds_active"] + report["displacement_bounds_active"]:
+            name, bound = entry.rsplit(" ", 1)
+            active.setdefault(name, []).append(bound)
+        print(f"{'tendon':<12}{'command y [mm]':>16}{'tension [N]':>13}{'slack [mm]':>12}  on bound")
+        for j, name in enumerate(names):
+            y, tau, slack = report["displacements"][j], report["tensions"][j], report["slack"][j]
+            print(f"{name:<12}{_fixed(y, 1e3, 16)}{_fixed(tau, 1, 13)}{_fixed(slack, 1e3, 12)}  "
+                  f"{', '.join(active.get(name, [])) or '-'}")
+        print(f"\ntension bounds [N]: {report['min_tension']:g} .. {report['tension_limit']:g};  displacement "
+              f"limits [mm]: {report['displacement_limits'][0] * 1e3:g} .. {report['displacement_limits'][1] * 1e3:g}")
+        print(f"tension bounds active: {', '.join(report['tension_bounds_active']) or 'none'}")
+        print(f"displacement bounds active: {', '.join(report['displacement_bounds_active']) or 'none'}")
+        if report["method"] == "tip":
+            goal, tip = np.asarray(report["goal_position"]) * 1e3, np.asarray(report["tip_position"] or [np.nan] * 3)
+            print(f"curvature limits active: {', '.join(report['curvature_limits_active']) or 'none'}")
+            print(f"tip goal [mm]: x {goal[0]:.3f}  y {goal[1]:.3f}  z {goal[2]:.3f};  reached: "
+                  f"{'yes' if report['reachable'] else 'no'}, position error {report['position_error'] * 1e3:.4g} mm"
+                  + ("" if report["goal_tangent"] is None else
+                     f", tangent error {np.degrees(report['tangent_error']):.3g} deg")
+                  + f"  ({report['iterations']} iterations)")
+            if report["reason"]:
+                print(f"why not: {report['reason']}")
+        else:
+            error = report["weighted_error"]
+            print(f"weighted configuration error |W^1/2 (A y - q*)|: "
+                  f"{'n/a' if not np.isfinite(error) else f'{error:.4g}'}  (solver: {report['solver_method']})")
+            print(f"goal components the command cannot reach: {', '.join(report['unreachable']) or 'none'}")
+    elif report["command"] == "inverse":
         print(f"{'tendon':<12}{'command y [mm]':>16}{'needed tension [N]':>20}{'slack [mm]':>12}{'tension [N]':>13}")
         for j, name in enumerate(names):
             print(f"{name:<12}{report['displacements'][j] * 1e3:16.4f}{report['tensions'][j]:20.4f}"

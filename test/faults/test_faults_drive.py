@@ -149,10 +149,25 @@ def test_command_beyond_limits_is_clipped_never_commanded_beyond(rig, positions,
     assert rig.node.diagnostics.values["clipped_tendons"] == tendons
 
 
-@fault(TOPICS, "tendon_command with NaN in its unused velocity and effort fields")
-def test_garbage_in_unused_fields_is_ignored(rig):
-    rig.send(NAMES, [2e-3, 0.0, 0.0, 1e-3], velocity=[math.nan] * 4, effort=[math.inf, -1e308, 0.0])
+@fault(TOPICS, "tendon_command with NaN in its unused velocity field")
+def test_garbage_in_the_unused_velocity_field_is_ignored(rig):
+    rig.send(NAMES, [2e-3, 0.0, 0.0, 1e-3], velocity=[math.nan] * 4)
     assert rig.h.spin_until(lambda: np.array_equal(rig.node.supervisor.target, [2e-3, 0.0, 0.0, 1e-3]))
+    rig.alive()
+    rig.within_limits()
+
+
+@fault(TOPICS, "tendon_command whose effort (the feed-forward tensions) holds inf and a huge negative")
+def test_garbage_feedforward_refuses_the_command(rig):
+    """effort is the model's tension, fed forward into the servo (issue 10): garbage there is a corrupt command,
+    refused whole (the set-point and the feed-forward stay), not applied without it."""
+    rig.send(NAMES, GOOD)
+    assert rig.h.spin_until(lambda: np.array_equal(rig.node.supervisor.target, GOOD))
+    before = rig.node.rejected
+    rig.send(NAMES, [2e-3, 0.0, 0.0, 1e-3], effort=[math.inf, -1e308, 0.0, 0.0])
+    assert rig.h.spin_until(lambda: rig.node.rejected > before)
+    assert np.array_equal(rig.node.supervisor.target, GOOD)
+    assert "effort" in rig.node.diagnostics.message
     rig.alive()
     rig.within_limits()
 

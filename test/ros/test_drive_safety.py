@@ -26,7 +26,7 @@ def drive(harness, **overrides):
 
 # ------------------------------------------------------------------ 1. atomic parameter sets
 LIVE = ("displacement_lower_limit", "displacement_upper_limit", "tension_limit", "command_timeout",
-        "max_setpoint_speed", "kp", "kd", "publish_rate", "loop_timeout")
+        "max_setpoint_speed", "kp", "kd", "publish_rate", "loop_timeout", "tension_feedforward")
 
 
 def snapshot(node):
@@ -37,6 +37,7 @@ def snapshot(node):
         "tension_limit": sup.tension_limit, "command_timeout": sup.command_timeout,
         "max_setpoint_speed": sup.max_speed, "kp": spool.kp, "kd": spool.kd,
         "publish_rate": 1e9 / node.tick_timer.timer_period_ns, "loop_timeout": node.loop_watchdog.timeout,
+        "tension_feedforward": spool.tension_feedforward,
     }
     said = {name: node.get_parameter(name).value for name in LIVE}
     assert float(sup.lower_limits.min()) == enforced["displacement_lower_limit"]  # one limit for every tendon
@@ -48,6 +49,9 @@ def consistent(said, enforced):
         value = said[name]
         if name in ("command_timeout", "max_setpoint_speed") and value == 0:
             value = math.inf
+        if isinstance(value, bool):
+            assert enforced[name] is value, name
+            continue
         assert enforced[name] == pytest.approx(value, rel=1e-12), name
 
 
@@ -70,6 +74,8 @@ MIXES = [
                  True, id="accepted-limits-both"),
     pytest.param([("publish_rate", 10.0), ("loop_timeout", 0.5), ("command_timeout", 0.0)], True,
                  id="accepted-rate+loop_timeout+no-watchdog"),
+    pytest.param([("tension_feedforward", False), ("kp", 100.0)], False, id="feedforward+unstable-kp"),
+    pytest.param([("tension_feedforward", False), ("tension_limit", 5.0)], True, id="accepted-feedforward-off+limit"),
 ]
 
 

@@ -188,8 +188,183 @@ def test_cosserat_plant_closes_the_loop_and_the_camera_sees_the_rod(harness, def
     assert np.linalg.norm(tip - truth.tip_position) < 4e-3  # the tip band (3 mm wide, on the surface)
 
 
+def test_a_plant_slower_than_real_time_is_reported_not_a_stalled_loop(harness, default_model, fig8_goal):
+    """A wall-clock budget of 1 ms per tick cannot hold the rod's solves: simulated time is dropped, the drive
+    says so (WARN), and its loop keeps running (no loop_timeout fault)."""
+    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+        Parameter("plant", value="cosserat"), Parameter("max_advance_wall_time", value=1e-3)]))
+    probe = DriveProbe(harness)
+    assert probe.connected()
+    probe.send(InverseKinematics(default_model).solve(fig8_goal).displacements)
+    assert harness.spin_until(lambda: "simulation slower than real time" in node.diagnostics.message, timeout=10.0)
+    assert node.diagnostics.level == "WARN" and float(node.diagnostics.values["sim_time_dropped_s"]) > 0
+    assert node.supervisor.mode.name == "ENABLED"  # the loop never stalled: no fault
+    count = len(probe.states)
+    assert harness.spin_until(lambda: len(probe.states) > count + 20, timeout=5.0)
+
+
 def test_unknown_plant_stops_the_node(harness):
     from catheter_control.ros.parameters import ParameterError
 
     with pytest.raises(ParameterError, match="plant: expected one of .linear., .cosserat., got .rigid."):
         TendonDrive(context=harness.context, parameter_overrides=[Parameter("plant", value="rigid")])
+
+
+# ------------------------------------------------- issue 10: tension feed-forward from tendon_command.effort
+def _command(probe, positions, effort=()):
+    from sensor_msgs.msg import JointState
+
+    probe.command.publish(JointState(name=NAMES, position=[float(p) for p in positions],
+                                     effort=[float(e) for e in effort]))
+
+
+def test_effort_is_the_feedforward_that_removes_the_servo_droop(harness, default_model, fig8_goal):
+    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+        Parameter("torque_sensor_noise", value=0.0), Parameter("command_timeout", value=0.0)]))
+    probe = DriveProbe(harness)
+    target = InverseKinematics(default_model).solve(fig8_goal).displacements
+    tensions = node.backend.catheter.state(target).tensions  # the linear plant is the model: 6.6 N on two
+    spool = node.backend.spool_parameters
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    _command(probe, target, tensions)
+    assert harness.spin_until(lambda: np.array_equal(node.supervisor.feedforward, tensions))
+    assert probe.settle(target, 1.5 * spool.count_displacement)  # not r^2 T / kp = 92 um behind
+    assert harness.spin_until(lambda: dict(node.status.values)["feedforward_max_N"] == f"{tensions.max():.4g}")
+    assert dict(node.status.values)["feedforward_supported"] == "true"
+    # the live switch: off, the PD droop is back
+    assert node.set_parameters([Parameter("tension_feedforward", value=False)])[0].successful
+    droop = float(spool.steady_state_error(tensions.max()))
+    assert harness.spin_until(lambda: np.max(target - np.array(probe.states[-1].position)) > 0.8 * droop)
+    assert node.diagnostics.values["tension_feedforward"] == "off"
+
+
+@pytest.mark.parametrize("effort, reason", [
+    ([1.0, float("nan"), 0.0, 0.0], "feed-forward tensions (effort) of tendon_1"),
+    ([1.0, 0.0, -0.5, 0.0], "feed-forward tensions (effort) of tendon_2"),
+    ([1.0, 0.0, 0.0], "effort: 4 names but 3 efforts"),
+])
+def test_a_bad_effort_is_refused_and_keeps_setpoints_and_feedforward(harness, effort, reason):
+    node = harness.add(TendonDrive(context=harness.context))
+    probe = DriveProbe(harness)
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    good = [1.0, 0.5, 0.0, 0.2]
+    _command(probe, [1e-3, 5e-4, 0.0, 2e-4], good)
+    assert harness.spin_until(lambda: np.array_equal(node.supervisor.feedforward, good))
+    _command(probe, [2e-3, 5e-4, 0.0, 2e-4], effort)
+    assert harness.spin_until(lambda: node.rejected == 1)
+    assert reason in node.diagnostics.message and node.diagnostics.level == "WARN"
+    np.testing.assert_array_equal(node.supervisor.target, [1e-3, 5e-4, 0.0, 2e-4])
+    np.testing.assert_array_equal(node.supervisor.feedforward, good)
+    _command(probe, [1e-3, 5e-4, 0.0, 2e-4])  # an empty effort: no feed-forward
+    assert harness.spin_until(lambda: not node.supervisor.feedforward.any())
+    np.testing.assert_array_equal(node.backend.feedforward_torques, 0.0)
+
+
+def test_estop_and_disable_zero_the_feedforward(harness):
+    node = harness.add(TendonDrive(context=harness.context))
+    probe = DriveProbe(harness)
+    assert harness.spin_until(lambda: probe.command.get_subscription_count() > 0)
+    for service, request in ((Trigger, Trigger.Request()), (SetBool, SetBool.Request(data=False))):
+        _command(probe, [1e-3, 5e-4, 0.0, 2e-4], [1.0, 0.5, 0.0, 0.2])
+        assert harness.spin_until(lambda: node.backend.feedforward_torques.any())
+        assert probe.call(service, "estop" if service is Trigger else "enable", request).success
+        assert not node.supervisor.feedforward.any()
+        _command(probe, [1e-3, 5e-4, 0.0, 2e-4], [1.0, 0.5, 0.0, 0.2])  # refused: off
+        harness.spin_for(0.1)
+        assert not node.supervisor.feedforward.any()
+        assert probe.call(Trigger, "reset_fault", Trigger.Request()).success
+        assert probe.call(SetBool, "enable", SetBool.Request(data=True)).success
+        assert not node.supervisor.feedforward.any() and not node.backend.feedforward_torques.any()
+
+
+# ------------------------------------------------- issue 10: the camera's latency and pause
+class ShapeSource:
+    """Publishes a true backbone on sim/true_shape (as the sim drive does) and collects the camera's clouds."""
+
+    def __init__(self, harness, model):
+        from nav_msgs.msg import Path
+        from sensor_msgs.msg import PointCloud2
+
+        from catheter_control.ros.interface import SENSOR_QOS, SIM_TRUE_SHAPE, VISION_POINTS
+
+        self.h, self.model = harness, model
+        self.node = harness.node("shape_source")
+        self.pub = self.node.create_publisher(Path, SIM_TRUE_SHAPE.name, SIM_TRUE_SHAPE.qos)
+        self.clouds = []  # (receive time [s], cloud)
+        self.node.create_subscription(PointCloud2, VISION_POINTS.name,
+                                      lambda msg: self.clouds.append((self.now(), msg)), SENSOR_QOS)
+
+    def now(self) -> float:
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def publish(self, q) -> None:
+        from catheter_control.ros.conversions import path_message
+        from catheter_control.sim.camera import sampled_backbone
+
+        curve = sampled_backbone(self.model, q)
+        self.pub.publish(path_message(curve.positions, curve.rotations, "catheter_base",
+                                      self.node.get_clock().now().to_msg()))
+
+    def stream(self, q, duration: float) -> None:
+        """Publish ``q`` at ~100 Hz for ``duration`` [s] while spinning."""
+        import time
+
+        end = time.monotonic() + duration
+        while time.monotonic() < end:
+            self.publish(q)
+            self.h.spin_for(0.01)
+
+
+def _stamp(cloud) -> float:
+    return cloud.header.stamp.sec + 1e-9 * cloud.header.stamp.nanosec
+
+
+def _tip_z(cloud) -> float:
+    points = np.frombuffer(bytes(cloud.data), dtype=np.float32).reshape(-1, 4)
+    return float(points[points[:, 3] == 3.0, 2].mean())
+
+
+def test_camera_latency_stamps_the_capture_time_and_shows_the_old_shape(harness, default_model, fig8_goal):
+    camera = harness.add(SimCamera(context=harness.context, parameter_overrides=[
+        Parameter("latency", value=0.1), Parameter("noise_std", value=0.0)]))
+    source = ShapeSource(harness, default_model)
+    straight = np.zeros(default_model.configuration_size)
+    assert harness.spin_until(lambda: source.pub.get_subscription_count() > 0)
+    source.stream(straight, 0.4)
+    assert source.clouds
+    lags = [received - _stamp(cloud) for received, cloud in source.clouds]
+    # never before its latency; a loaded executor may add to it (the upper bound only catches a missing delay's
+    # opposite, a pile-up)
+    assert min(lags) >= 0.1 - 1e-3 and np.median(lags) < 0.15
+    switch = source.now()
+    count = len(source.clouds)
+    source.stream(fig8_goal, 0.4)  # the distal section bent towards +z: the tip band ~40 mm up
+    after = source.clouds[count:]
+    assert after
+    for received, cloud in after:
+        stamp = _stamp(cloud)
+        if stamp < switch:  # captured before the switch: the straight catheter, though received after it
+            assert abs(_tip_z(cloud)) < 3e-3
+        elif stamp > switch + 0.05:  # captured after the bent shape reached the camera
+            assert _tip_z(cloud) > 0.03
+    assert any(stamp < switch for stamp in map(_stamp, (c for _, c in after)))  # the old shape, still in flight
+    assert camera.diagnostics.values["latency_s"] == "0.1"
+
+
+def test_a_paused_camera_publishes_nothing_and_resumes(harness, default_model):
+    camera = harness.add(SimCamera(context=harness.context, parameter_overrides=[Parameter("latency", value=0.05)]))
+    source = ShapeSource(harness, default_model)
+    straight = np.zeros(default_model.configuration_size)
+    assert harness.spin_until(lambda: source.pub.get_subscription_count() > 0)
+    source.stream(straight, 0.3)
+    assert source.clouds
+    assert camera.set_parameters([Parameter("paused", value=True)])[0].successful
+    count = len(source.clouds)
+    source.stream(straight, 0.4)  # the shape keeps coming: the camera is what stopped
+    assert len(source.clouds) == count  # nothing, not even the frames that were in flight
+    assert camera.diagnostics.level == "WARN" and "paused" in camera.diagnostics.message
+    assert camera.set_parameters([Parameter("paused", value=False)])[0].successful
+    resumed = source.now()
+    source.stream(straight, 0.3)
+    assert len(source.clouds) > count + 3
+    assert all(_stamp(c) >= resumed - 1e-3 for _, c in source.clouds[count:])  # fresh captures only

@@ -111,7 +111,7 @@ def test_parameters_are_validated_live(harness):
     result = node.set_parameters([Parameter("curvature_limit", value=-1.0)])[0]
     assert not result.successful
     assert node.set_parameters([Parameter("weights", value=[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])])[0].successful
-    assert node.commander.ik.weights.tolist() == [0, 0, 0, 1, 1, 1, 1, 1, 1]
+    assert node.commander.inverse.weights.tolist() == [0, 0, 0, 1, 1, 1, 1, 1, 1]
     assert node.set_parameters([Parameter("command_rate", value=5.0)])[0].successful  # rates are live
     assert node.timer.timer_period_ns == 200_000_000
     assert not node.set_parameters([Parameter("command_rate", value=0.0)])[0].successful

@@ -257,3 +257,51 @@ def test_the_guard_lets_the_shutdown_path_through(harness):
     with pytest.raises(RuntimeError, match="context invalid"):
         guarded(dying, None, "topic")(fail)(RuntimeError("context invalid"))
     dying.destroy_node()
+
+
+# ------------------------------------------------- issue 10: tip_measured
+def test_tip_measured_is_the_fitted_tip_pose_stamped_with_the_cloud(harness, default_model, fig8_goal):
+    from geometry_msgs.msg import PoseStamped
+    from scipy.spatial.transform import Rotation
+
+    from catheter_control.model import backbone
+
+    harness.add(Shape(context=harness.context))
+    node, pub, got = probe(harness)
+    tips = []
+    node.create_subscription(PoseStamped, "tip_measured", tips.append, SENSOR_QOS)
+    xyz, marker = SimulatedCamera(default_model, seed=5, shuffle=True).points(fig8_goal)  # 0.2 mm noise
+    assert harness.spin_until(lambda: pub.get_subscription_count() > 0)
+    stamp = node.get_clock().now().to_msg()
+    stamp.sec -= 1  # an old capture: the pose carries the cloud's stamp, not the fit's time
+    pub.publish(point_cloud_message(xyz, marker, "catheter_base", stamp))
+    assert harness.spin_until(lambda: tips)
+    tip = tips[0]
+    assert tip.header.frame_id == "catheter_base" and tip.header.stamp == stamp
+    truth = backbone(default_model, fig8_goal)
+    p, o = tip.pose.position, tip.pose.orientation
+    # the fit's accuracy on such clouds (test_sensing: tip <= 0.3 mm, tangent to ~1 deg)
+    assert np.linalg.norm([p.x - truth.tip_position[0], p.y - truth.tip_position[1],
+                           p.z - truth.tip_position[2]]) <= 0.3e-3
+    rotation = Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix()
+    assert rotation[:, 1] == pytest.approx(truth.tip_direction, abs=0.02)  # y axis = tangent (here ~ +z)
+    assert rotation.T @ rotation == pytest.approx(np.eye(3), abs=1e-9)
+
+
+def test_no_tip_measured_from_an_unregistered_fit(harness, default_model, fig8_goal):
+    from geometry_msgs.msg import PoseStamped
+
+    shape = harness.add(Shape(context=harness.context))
+    node, pub, got = probe(harness)
+    tips = []
+    node.create_subscription(PoseStamped, "tip_measured", tips.append, SENSOR_QOS)
+    xyz, marker = SimulatedCamera(default_model, seed=5, missing_bands=(1,)).points(fig8_goal)
+    assert harness.spin_until(lambda: pub.get_subscription_count() > 0)
+    pub.publish(point_cloud_message(xyz, marker, "catheter_base", node.get_clock().now().to_msg()))
+    assert harness.spin_until(lambda: got["measured"])
+    harness.spin_for(0.2)
+    assert not tips and not shape.last.registered
+    assert shape.diagnostics.level == "WARN" and "no tip_measured" in shape.diagnostics.message
+    xyz, marker = SimulatedCamera(default_model, seed=5).points(fig8_goal)  # band 1 back in view
+    pub.publish(point_cloud_message(xyz, marker, "catheter_base", node.get_clock().now().to_msg()))
+    assert harness.spin_until(lambda: tips)

@@ -41,6 +41,8 @@ def run(*args: str, check: bool = True) -> subprocess.CompletedProcess:
     return proc
 
 
+GOAL = "--goal=0,0,0,0,0,0,25.75,0,0"
+
 KEYS = {"displacements", "tensions", "slack", "configuration", "tip_position", "backbone", "converged"}
 
 
@@ -58,6 +60,82 @@ def test_inverse_json_matches_the_library(default_model, fig8_goal):
     shape = backbone(default_model, expected.predicted.configuration, 20)
     assert out["tip_position"] == pytest.approx(shape.tip_position.tolist(), rel=1e-9)
     assert np.asarray(out["backbone"]).shape == (61, 3)
+
+
+def test_inverse_constrained_json_matches_the_library(default_model, fig8_goal):
+    """--method constrained: today's inverse JSON plus the bounds it sits on; every tendon taut (issue 10 §1)."""
+    from catheter_control.model import TensionConstrainedInverse
+
+    goal = ",".join(repr(float(v)) for v in fig8_goal)
+    out = json.loads(run("catheter_model", "inverse", f"--goal={goal}", "--method", "constrained", "--min-tension",
+                         "0.3", "--tension-limit", "15", "--json").stdout)
+    assert KEYS | {"pushing_tendons", "tension_bounds_active", "displacement_bounds_active", "weighted_error",
+                   "solver_method", "rank", "unreachable"} <= set(out)
+    expected = TensionConstrainedInverse(default_model, min_tension=0.3, tension_limit=15.0).solve(fig8_goal)
+    assert out["converged"] is True and out["method"] == "constrained"
+    assert out["displacements"] == pytest.approx(expected.displacements.tolist(), rel=1e-9)
+    assert out["tensions"] == pytest.approx(expected.tensions.tolist(), rel=1e-9)
+    assert out["tension_bounds_active"] == list(expected.tension_bounds_active) == ["tendon_2 min"]
+    assert out["displacement_bounds_active"] == []
+    assert out["weighted_error"] == pytest.approx(expected.weighted_error, rel=1e-9)
+    assert out["solver_method"] in ("active_set", "osqp", "bvls")
+    assert min(out["tensions"]) >= 0.3 - 1e-6 and max(out["tensions"]) <= 15.0 + 1e-6
+    # taut: the slack-aware prediction the JSON reports is A y, no slack tendon, proximal section straight
+    assert out["slack_tendons"] == [] and out["pushing_tendons"] == []
+    assert out["configuration"] == pytest.approx(expected.configuration.tolist(), rel=1e-9, abs=1e-9)
+    q = np.asarray(out["configuration"]).reshape(-1, 3)
+    lengths = [s.length for s in default_model.parameters.sections]
+    assert np.degrees(np.hypot(*q[1, :2]) * lengths[1]) <= 0.5
+    assert abs(np.degrees(np.hypot(*q[2, :2]) * lengths[2]) - 90.0) <= 1.0
+    assert out["rank"] == InverseKinematics(default_model).rank
+    shape = backbone(default_model, expected.configuration, 20)
+    assert out["tip_position"] == pytest.approx(shape.tip_position.tolist(), rel=1e-9)
+
+
+def test_inverse_constrained_tables():
+    out = run("catheter_model", "inverse", "--goal=0,0,0,0,0,0,25.75,0,0", "--method", "constrained").stdout
+    assert "tension bounds active: tendon_2 min" in out
+    assert "displacement bounds active: none" in out
+    assert "tension bounds [N]: 0.2 .. 20;  displacement limits [mm]: -5 .. 20" in out
+    assert "weighted configuration error |W^1/2 (A y - q*)|:" in out
+    assert "slack tendons: none" in out
+    row = next(line for line in out.splitlines() if line.startswith("tendon_2"))
+    assert row.split()[-1] == "min" and float(row.split()[2]) == pytest.approx(0.2, abs=1e-4)
+
+
+def test_inverse_tip_json_matches_the_task_space_solver(default_model):
+    """--tip: the same answer as TipInverse, taut (no slack in the slack-aware prediction), exit 0 (issue 10 §2)."""
+    from catheter_control.control.task_space import TipInverse
+
+    proc = run("catheter_model", "inverse", "--tip=-0.002,0.8,0.03", "--json")
+    out = json.loads(proc.stdout)
+    expected = TipInverse(default_model).solve([-0.002, 0.8, 0.03])
+    assert out["converged"] is True and out["reachable"] is True and out["reason"] == ""
+    assert out["displacements"] == pytest.approx(expected.displacements.tolist(), rel=1e-9, abs=1e-12)
+    assert out["tensions"] == pytest.approx(expected.tensions.tolist(), rel=1e-9, abs=1e-9)
+    assert out["position_error"] == pytest.approx(expected.position_error, rel=1e-6, abs=1e-12)
+    assert out["position_error"] <= 1e-5
+    assert out["tip_position"] == pytest.approx(expected.tip_position.tolist(), abs=1e-9)
+    assert out["slack_tendons"] == [] and min(out["tensions"]) >= 0.2 - 1e-6
+    assert out["solver_method"] == "task_space" and "warning" not in proc.stderr
+    for key in ("tension_bounds_active", "displacement_bounds_active", "curvature_limits_active", "iterations",
+                "tip_tangent", "goal_position"):
+        assert key in out
+
+
+def test_inverse_tip_with_a_tangent_and_an_unreachable_tip():
+    out = json.loads(run("catheter_model", "inverse", "--tip=-0.002,0.8,0.03", "--tangent=0,0,1",
+                         "--tangent-weight", "0.001", "--json").stdout)
+    assert out["goal_tangent"] == pytest.approx([0, 0, 1]) and out["tangent_weight"] == 0.001
+    assert out["tangent_error"] is not None
+    # straight ahead 0.9 m: beyond the 0.825 m catheter; the closest tip, a warning naming why, exit 0
+    proc = run("catheter_model", "inverse", "--tip=0,0.9,0", "--json", check=False)
+    out = json.loads(proc.stdout)
+    assert proc.returncode == 0 and out["converged"] is True and out["reachable"] is False
+    assert out["reason"] and out["position_error"] > 0.07
+    assert "warning: tip goal [0.0, 0.9, 0.0] not reachable: " + out["reason"] in proc.stderr
+    tables = run("catheter_model", "inverse", "--tip=0,0.9,0", check=False).stdout
+    assert "reached: no" in tables and "why not: " in tables
 
 
 def test_inverse_min_norm(tmp_path):
@@ -133,6 +211,33 @@ def test_json_without_convergence_is_valid_json(tmp_path):
         (["solve", "--displacements=0,0,0,0", "--plant", "rigid"], "invalid choice: 'rigid'"),
         (["solve", "--displacements=0,0,0,0", "--params", "/nonexistent.yaml"], "cannot read the parameter file"),
         (["inverse", "--goal=0,0,0,0,0,0,1,0,0", "--method", "min_norm"], "needs an overactuated catheter"),
+        (["inverse", GOAL, "--min-tension", "0.5"], "--min-tension: apply to --method constrained only"),
+        (["inverse", GOAL, "--method", "geometric", "--tension-limit", "5"],
+         "--tension-limit: apply to --method constrained only"),
+        (["inverse", GOAL, "--method", "constrained", "--min-tension=-1"],
+         "--min-tension: expected a finite tension >= 0 [N], got -1.0"),
+        (["inverse", GOAL, "--method", "constrained", "--min-tension", "nan"], "--min-tension: expected a number"),
+        (["inverse", GOAL, "--method", "constrained", "--tension-limit", "0.1"],
+         "--tension-limit: expected a tension > min_tension 0.2 [N]"),
+        (["inverse", GOAL, "--method", "constrained", "--displacement-limits=0.01,0"],
+         "--displacement-limits: expected (lower, upper) with lower < upper [m]"),
+        (["inverse", GOAL, "--method", "constrained", "--displacement-limits=0.01"],
+         "--displacement-limits: expected 2 comma-separated values, got 1"),
+        (["inverse", GOAL, "--method", "constrained", "--weights=1,1"], "--weights: expected a vector of 9"),
+        (["inverse", GOAL, "--method", "simplex"], "invalid choice: 'simplex'"),
+        (["inverse", "--tip=0,0.8"], "--tip: expected 3 comma-separated values, got 2"),
+        (["inverse", "--tip=0,0.8,nan"], "argument --tip: entry 3 of '0,0.8,nan' is not finite"),
+        (["inverse", GOAL, "--tip=0,0.8,0"], "argument --tip: not allowed with argument --goal"),
+        (["inverse", "--tip=0,0.8,0.03", "--tangent=0,0,0", "--tangent-weight", "0.01"],
+         "--tangent: expected a non-zero direction vector"),
+        (["inverse", "--tip=0,0.8,0.03", "--tangent=0,0,1"], "--tangent: pursued only with --tangent-weight > 0"),
+        (["inverse", "--tip=0,0.8,0.03", "--tangent=0,1"], "--tangent: expected 3 comma-separated values"),
+        (["inverse", "--tip=0,0.8,0.03", "--tangent-weight", "1"], "--tangent-weight: needs a --tangent goal"),
+        (["inverse", GOAL, "--tangent=0,0,1"], "--tangent: apply to a tip goal (--tip X,Y,Z) only"),
+        (["inverse", "--tip=0,0.8,0.03", "--method", "min_norm"], "--method min_norm: a tip goal is solved"),
+        (["inverse", "--tip=0,0.8,0.03", "--weights=1,1,1,1,1,1,1,1,1"], "--weights: apply to configuration goals"),
+        (["inverse", "--tip=0,0.8,0.03", "--min-tension=-1"], "--min-tension: expected"),
+        (["inverse"], "one of the arguments --goal --tip is required"),
     ],
 )
 def test_bad_input_is_one_clear_message(args, message):
@@ -141,8 +246,6 @@ def test_bad_input_is_one_clear_message(args, message):
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr
 
-
-GOAL = "--goal=0,0,0,0,0,0,25.75,0,0"
 
 
 @pytest.mark.parametrize("args, message", [
@@ -222,8 +325,11 @@ def test_demo_runs_the_papers_experiments_on_the_simulated_suite(tmp_path):
     out = proc.stdout
     for heading in ("== Fig. 8", "== Fig. 9", "== Fig. 10", "== recorded =="):
         assert heading in out
-    assert out.count("tip error to the goal") == 3
-    assert out.count("vision-measured") == 3 and "vision-measured n/a" not in out  # the shape node fed every case
+    assert out.count("tip error to the goal") == 4  # Fig. 8 decoupled, coupled, taut; Fig. 9
+    assert out.count("vision-measured") == 4 and "vision-measured n/a" not in out  # the shape node fed every case
+    # the taut command (method constrained) on the suite: proximal section straight, every tendon taut
+    taut = [line for line in out.splitlines() if line.strip().startswith("1       taut estimated")]
+    assert taut and float(taut[0].split()[-2]) <= 0.5  # bend angle [deg]
     (run,) = list(tmp_path.iterdir())
     for name in ("fig8.png", "fig9.png", "fig10.png", "report.txt", "logs"):
         assert (run / name).exists(), name
@@ -232,8 +338,9 @@ def test_demo_runs_the_papers_experiments_on_the_simulated_suite(tmp_path):
         for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             goals += channel.topic == "/catheter/configuration_goal"
             predicted += channel.topic == "/catheter/predicted_configuration"
-    # 2 Fig. 8 goals, 1 Fig. 9 goal, 7 roll goals: every goal and every prediction is in the bag
-    assert goals == 10 and predicted == 10
+    # 3 Fig. 8 goals (eq. 9, geometric, taut), 1 Fig. 9 goal, 7 roll goals: every goal and every prediction is in
+    # the bag
+    assert goals == 11 and predicted == 11
 
 
 def test_solve_with_the_cosserat_plant_and_loads(default_model):

@@ -79,3 +79,62 @@ def test_random_catheters_are_taut_within_bounds_and_never_worse_than_eq9(params
     bound = eq9_error ** 2 + free.regularization_weight * float(np.sum(predicted.effective_displacements ** 2))
     assert solution.weighted_error ** 2 <= bound * (1 + 1e-6) + 1e-12 * scale
     assert (solution.tensions >= -BOUND_TOLERANCE).all()
+
+
+BOUNDED = dict(min_tension=0.2, tension_limit=30.0, displacement_limits=(-0.05, 0.05))
+
+
+def objective(solver, solution):
+    """The QP's objective ``||W^1/2 (A y - q*)||^2 + eps ||y||^2`` (module docstring), y in metres."""
+    return solution.weighted_error ** 2 + solver.regularization_weight * float(np.sum(solution.displacements ** 2))
+
+
+@given(params=catheters(max_sections=4, max_tendons_per_section=4), data=st.data())
+def test_warm_active_set_gives_the_answer_of_a_cold_osqp_solve(params, data):
+    """A stream of nearby goals on one solver (the previous active set, solved exactly) against a fresh solver
+    that runs OSQP on each goal: the same minimiser of the same strictly convex QP."""
+    model = BeamConfigurationModel(params)
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    start = model.forward_matrix @ rng.normal(0.0, 2e-3, model.n_tendons)
+    step = model.forward_matrix @ rng.normal(0.0, 3e-4, model.n_tendons)
+    goals = [start + k * step for k in range(5)]
+    warm = TensionConstrainedInverse(model, **BOUNDED)
+    methods = []
+    for goal in goals + [goals[-1]]:
+        a = warm.solve(goal)
+        cold_solver = TensionConstrainedInverse(model, reuse_active_set=False, **BOUNDED)
+        b = cold_solver.solve(goal)
+        assert b.method != "active_set" or "OSQP's point" in b.status  # OSQP ran
+        if not b.converged:
+            methods.append(a.method)
+            continue
+        assert a.converged, a.status
+        assert (a.tensions >= 0.2 - BOUND_TOLERANCE).all() and (a.tensions <= 30.0 + BOUND_TOLERANCE).all()
+        assert (np.abs(a.displacements) <= 0.05 + 1e-12).all()
+        # Both pass the KKT check, to multiplier tolerances of 1e-9 (warm) and 1e-6 (OSQP's refinement) of the
+        # linear term, which is of order ||W^1/2 q*||: objectives and reached configurations agree to that order.
+        # (On redundant catheters the regularisation, 1e-8 relative, is all that separates equally good
+        # commands: the displacements themselves may differ along such nearly flat directions.)
+        scale = float(np.sum(warm.weights * goal ** 2))
+        assert abs(objective(warm, a) - objective(cold_solver, b)) <= 1e-6 * scale
+        gap = math.sqrt(float(np.sum(warm.weights * (a.configuration - b.configuration) ** 2)))
+        assert gap <= 1e-5 * math.sqrt(scale)
+        methods.append(a.method)
+    if methods[-2] == "active_set":  # an exact answer's active set answers the same goal again: OSQP not run
+        assert methods[-1] == "active_set"
+
+
+@given(angle=st.floats(0.0, 2 * math.pi), kappa=st.floats(0.0, 30.0), drift=st.floats(-0.05, 0.05))
+def test_warm_path_equals_osqp_on_the_default_catheter(default_model, angle, kappa, drift):
+    """Table I: a goal for the distal section in any direction (each quadrant a different set of tendons on
+    their bounds), then a nearby one: warm and cold answers agree to rounding (a well-conditioned QP)."""
+    goal = np.zeros(9)
+    goal[6:8] = kappa * math.cos(angle), kappa * math.sin(angle)
+    warm = TensionConstrainedInverse(default_model)
+    for q in (goal, goal * (1 + drift) + np.array([0, 0, 0, drift, -drift, 0, 0, 0, 0])):
+        a = warm.solve(q)
+        b = TensionConstrainedInverse(default_model, reuse_active_set=False).solve(q)
+        assert a.converged and b.converged
+        np.testing.assert_allclose(a.displacements, b.displacements, rtol=1e-9, atol=1e-12)
+        assert a.tension_bounds_active == b.tension_bounds_active
+    assert warm.solve(q).method == "active_set"

@@ -143,6 +143,79 @@ def test_warm_start_from_a_nearby_solution_takes_fewer_integrations(default_mode
     assert warm.iterations < cold.iterations
 
 
+#: Two solutions under gravity with a different slack tendon each, and steps from them (m; the largest
+#: component of a direction is 1) up to the 0.5 mm one servo period of the plant rate can ask for at 50 mm/s,
+#: some of which make a taut tendon slack or a slack one taut.
+PREDICTOR_BASES = ([0.6e-3, 0.2e-3, 0.2e-3, 3.5e-3], [2.2e-3, 0.4e-3, 1.9e-3, 3.0e-3])
+PREDICTOR_DIRECTIONS = ([1.0, -1.0, 0.5, -0.5], [-1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0],
+                        [0.3, 0.5, -0.2, 1.0])
+PREDICTOR_STEPS = (1e-6, 5e-5, 2e-4, 5e-4)
+
+
+@pytest.mark.parametrize("loads", [{"gravity": [0.0, 0.0, -9.81]}, {}], ids=["gravity", "no-load"])
+def test_a_warm_start_on_the_tangent_gives_the_cold_solves_answer(default_parameters, loads):
+    """Warm (predictor and not) and cold solves agree on a grid of steps, across changes of the slack set.
+
+    Tolerances: the residual is solved to ~3e-9 N here (1e-9 N per N of force in play), which the rod's
+    Jacobian (condition ~3e4) turns into tension differences of at most ~1e-4 N in the worst direction; the
+    grid shows <= 2e-10 N and 6e-11 m, so 1e-7 N and 1e-9 m leave room without hiding a wrong branch
+    (whose tensions differ by mN at least).
+    """
+    rod = CosseratRod(default_parameters)
+    changed, integrations = set(), {True: 0, False: 0}
+    for base in PREDICTOR_BASES:
+        last = rod.solve_displacements(base, **loads)
+        assert last.converged
+        np.testing.assert_array_equal(last.displacements, base)
+        np.testing.assert_array_equal(last.active_set, last.tensions > 0)
+        for direction in PREDICTOR_DIRECTIONS:
+            for step in PREDICTOR_STEPS:
+                y = np.asarray(base) + step * np.asarray(direction)
+                cold = rod.solve_displacements(y, **loads)
+                assert cold.converged, cold.status
+                for predictor in (True, False):
+                    warm = rod.solve_displacements(y, initial_guess=last, predictor=predictor, **loads)
+                    assert warm.converged, warm.status
+                    integrations[predictor] += warm.iterations
+                    np.testing.assert_array_equal(warm.tensions > 0, cold.tensions > 0)
+                    assert np.abs(warm.tensions - cold.tensions).max() <= 1e-7
+                    assert np.abs(warm.slack - cold.slack).max() <= 1e-9
+                    assert np.abs(warm.tip_position - cold.tip_position).max() <= 1e-9
+                    np.testing.assert_array_equal(warm.displacements, y)
+                    np.testing.assert_array_equal(warm.active_set, warm.tensions > 0)
+                if not np.array_equal(cold.tensions > 0, last.tensions > 0):
+                    changed.add((tuple(last.tensions > 0), tuple(cold.tensions > 0)))
+    if loads:  # the grid reaches both ways of changing the slack set
+        assert any(sum(a) > sum(b) for a, b in changed) and any(sum(a) < sum(b) for a, b in changed)
+        # the point of the predictor: far fewer rod integrations over the grid (a count, not a time)
+        assert integrations[True] < integrations[False] / 4
+
+
+def test_a_warm_start_from_far_away_or_other_loads_still_finds_the_cold_answer(default_parameters):
+    rod = CosseratRod(default_parameters)
+    gravity = {"gravity": [0.0, 0.0, -9.81]}
+    a, b = np.array(PREDICTOR_BASES[0]), np.array(PREDICTOR_BASES[1])
+    for start, y, start_loads in ((a, b, gravity), (b, a, gravity), (a, [-2e-3, 3e-3, 0.0, 0.0], gravity),
+                                  (a, b, {"gravity": [0.0, 0.0, -9.81], "tip_force": [0.0, 0.0, 0.05]}),
+                                  (a, b, {})):  # the last: a guess without the tip pose unknowns
+        last = rod.solve_displacements(start, **start_loads)
+        warm = rod.solve_displacements(y, initial_guess=last, **gravity)
+        cold = rod.solve_displacements(y, **gravity)
+        assert warm.converged and cold.converged, (warm.status, cold.status)
+        assert np.abs(warm.tensions - cold.tensions).max() <= 1e-7
+        assert np.abs(warm.tip_position - cold.tip_position).max() <= 1e-9
+
+
+def test_a_tension_control_solution_carries_no_displacements(default_parameters):
+    rod = CosseratRod(default_parameters)
+    solution = rod.solve_tensions([0.0, 1.0, 0.0, 2.0], gravity=[0.0, 0.0, -9.81])
+    assert solution.converged and solution.displacements is None and solution.active_set is None
+    # as a displacement solve's guess it gives no predictor, only its pose and tensions
+    y = rod.solve_displacements([0.0, 1e-3, 0.0, 2e-3], gravity=[0.0, 0.0, -9.81])
+    warm = rod.solve_displacements(y.displacements, initial_guess=solution, gravity=[0.0, 0.0, -9.81])
+    assert warm.converged and np.abs(warm.tensions - y.tensions).max() <= 1e-7
+
+
 def test_a_solve_that_does_not_converge_says_so(default_parameters):
     rod = CosseratRod(default_parameters, max_iterations=1)
     solution = rod.solve_tensions([0.0, 1.0, 0.0, 1.0], tip_force=[0.0, -50.0, 3.0])  # hard: buckling load
@@ -173,7 +246,8 @@ def test_the_rod_as_the_simulated_drives_plant(default_model):
     from catheter_control.sim.spool import SpoolParameters
 
     plant = CosseratCatheter(default_model, gravity=[0.0, 0.0, -9.81], solve_every=10)
-    drive = SimDriveBackend(plant, SpoolParameters(), 0.0, 0.0, 0)
+    # no wall-clock budget: 1.5 s in one advance() is an offline run, every step of it wanted
+    drive = SimDriveBackend(plant, SpoolParameters(), 0.0, 0.0, 0, max_advance_wall_time=None)
     drive.enable()
     y = default_model.displacements([0.0, 3.0, 0.0, 4.0])
     drive.write_setpoints(y)

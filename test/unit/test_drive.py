@@ -382,13 +382,13 @@ def test_displacement_ramp_is_a_straight_line_at_the_speed_bound():
 
 
 # ------------------------------------------------- issue 9: bumpless hold, refusals, loop watchdog
-def _settled_under_load(default_model, command, timeout=0.5, max_speed=math.inf, tension_limit=20.0):
+def _settled_under_load(default_model, command, timeout=0.5, max_speed=math.inf, tension_limit=20.0, tensions=None):
     backend = SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=0.0)
     n = backend.n_tendons
     sup = DriveSupervisor(backend, np.full(n, -5e-3), np.full(n, 0.02), tension_limit, timeout, max_speed=max_speed)
     sup.enable()
     sup.update(0.0)
-    sup.command(command, 0.0)
+    sup.command(command, 0.0, tensions)
     for k in range(1, 51):  # 0.25 s in 5 ms ticks: settled
         backend.advance(0.005)
         sup.update(0.005 * k)
@@ -531,3 +531,174 @@ def test_loop_watchdog_thread_disables_within_its_timeout(backend):
         assert not backend.enabled and dog.tripped
     finally:
         dog.stop()
+
+
+# ------------------------------------------------- issue 10: tension feed-forward
+def _run(backend, sup, t, duration, tick=0.005):
+    """Tick the drive for ``duration`` [s] from ``t``; the last status and the new time."""
+    status = None
+    for _ in range(int(round(duration / tick))):
+        t += tick
+        backend.advance(tick)
+        status = sup.update(t)
+    return status, t
+
+
+def _model_tensions(default_model, command):
+    return LinearCatheter(default_model).state(command).tensions  # the linear plant is the slack-aware model
+
+
+def test_feedforward_removes_the_droop_and_tension_feedforward_switches_it_live(default_model):
+    tensions = _model_tensions(default_model, LOADED)
+    backend, sup = _settled_under_load(default_model, LOADED, timeout=10.0, tensions=tensions)
+    p = backend.spool_parameters
+    assert p.tension_feedforward and backend.supports_feedforward
+    np.testing.assert_array_equal(sup.feedforward, tensions)
+    np.testing.assert_allclose(backend.feedforward_torques, p.spool_radius * tensions)
+    # with the model's own tension fed forward the servo sits on its set-point (within the encoder's count)
+    assert np.abs(backend.true_displacements() - LOADED).max() <= p.count_displacement
+    assert p.steady_state_error(tensions[3]) > 40 * p.count_displacement  # the droop it removed
+    backend.set_parameters({"tension_feedforward": False})  # live: the PD droop comes back
+    _run(backend, sup, 0.25, 0.1)
+    droop = LOADED - backend.true_displacements()
+    expected = p.steady_state_error(backend.catheter_state().tensions)
+    assert np.abs(droop - expected).max() <= p.count_displacement
+    assert backend.status_values()["tension_feedforward"] == "off"
+    np.testing.assert_array_equal(sup.feedforward, tensions)  # kept, just not applied
+
+
+def test_sim_backend_feedforward_is_checked_bounded_and_cleared_by_enable(backend):
+    p = backend.spool_parameters
+    for bad, match in (([1.0, 1.0, 1.0], "4 feed-forward tensions"), ([1.0, math.nan, 0.0, 0.0], "finite"),
+                       ([1.0, -0.5, 0.0, 0.0], ">= 0"), (["a", 1, 1, 1], "tensions_n")):
+        with pytest.raises(ValueError, match=match):
+            backend.write_feedforward(bad)
+    backend.write_feedforward([1e3, 1.0, 0.0, 0.0])  # 1 kN: 5 N m at the spool, 10 x the motor's limit
+    np.testing.assert_allclose(backend.feedforward_torques, [p.torque_limit, p.spool_radius, 0.0, 0.0])
+    backend.enable()  # the enable hold carries no model tension
+    np.testing.assert_array_equal(backend.feedforward_torques, 0.0)
+    backend.write_feedforward([0.0, 0.0, 0.0, 2.0])
+    backend.write_feedforward(None)
+    np.testing.assert_array_equal(backend.feedforward_torques, 0.0)
+    with pytest.raises(ValueError, match="not live parameters"):
+        backend.set_parameters({"spool_radius": 0.01})
+
+
+def test_a_backend_without_feedforward_ignores_it_after_checking(backend):
+    class Minimal(TendonDriveBackend):  # a third-party backend written before write_feedforward existed
+        tendon_names = property(lambda self: ("a", "b"))
+        enabled = property(lambda self: False)
+
+        def enable(self): pass
+        def disable(self): pass
+        def write_setpoints(self, positions_m): pass
+        def read(self): return DriveState(0.0, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+        def advance(self, duration_s): pass
+        def close(self): pass
+
+    drive = Minimal()
+    assert not drive.supports_feedforward
+    drive.write_feedforward([1.0, 2.0])
+    drive.write_feedforward(None)
+    with pytest.raises(ValueError, match="finite"):
+        drive.write_feedforward([1.0, math.inf])
+    sup = DriveSupervisor(drive, [-1.0, -1.0], [1.0, 1.0], 10.0, math.inf)
+    assert dict(sup.update(0.0).values)["feedforward_supported"] == "false"
+
+
+def test_bad_feedforward_is_refused_and_keeps_the_setpoints_and_feedforward(backend):
+    sup = _supervisor(backend, tension_limit=5.0)
+    sup.enable()
+    sup.command([1e-3, 0.0, 0.0, 0.0], 0.0, [1.0, 0.0, 0.0, 0.0])
+    for bad, match in (([1.0, math.nan, 0.0, 0.0], "tendon_1"), ([0.0, 0.0, -0.1, 0.0], "tendon_2"),
+                       ([1.0, 1.0], "expected 4 values"), (["x"] * 4, "real numbers")):
+        with pytest.raises(ValueError, match=match):
+            sup.command([2e-3, 0.0, 0.0, 0.0], 0.1, bad)
+        np.testing.assert_array_equal(sup.target, [1e-3, 0.0, 0.0, 0.0])
+        np.testing.assert_array_equal(sup.feedforward, [1.0, 0.0, 0.0, 0.0])
+    # round-off of the model's solver (eq. 8's complementarity tolerance) is no push: taken as zero
+    sup.command([1e-3, 0.0, 0.0, 0.0], 0.2, [1.0, -1e-9, 0.0, 0.0])
+    np.testing.assert_array_equal(sup.feedforward, [1.0, 0.0, 0.0, 0.0])
+    # none = zero
+    sup.command([1e-3, 0.0, 0.0, 0.0], 0.3)
+    np.testing.assert_array_equal(sup.feedforward, 0.0)
+    np.testing.assert_array_equal(backend.feedforward_torques, 0.0)
+    # bounded by the hard tension limit (5 N), named in the report
+    report = sup.command([1e-3, 0.0, 0.0, 0.0], 0.4, [8.0, 1.0, 0.0, 0.0])
+    np.testing.assert_array_equal(sup.feedforward, [5.0, 1.0, 0.0, 0.0])
+    assert "tension limit: tendon_0" in report.feedforward_note
+    # a clipped command carries none: its tensions are not those of the clipped set-points
+    report = sup.command([1e-3, 0.0, 0.0, 0.01], 0.5, [1.0, 0.0, 0.0, 4.0])
+    assert report.clipped == ("tendon_3",) and "clipped" in report.feedforward_note
+    np.testing.assert_array_equal(sup.feedforward, 0.0)
+    assert "clipped" in dict(sup.update(0.5).values)["feedforward_note"]
+
+
+def test_feedforward_never_outlives_its_command(backend):
+    """Disable, e-stop, loop stall, drive drop-out: zero, and enable starts without; a refusal while off adds none."""
+    sup = _supervisor(backend, tension_limit=20.0)
+    ff = [0.5, 1.0, 0.0, 2.0]
+    for stop in (sup.disable, sup.estop, lambda: sup.loop_stalled("test"), backend.disable):
+        sup.enable()
+        sup.command([1e-3, 1e-3, 0.0, 2e-3], 0.0, ff)
+        sup.update(0.0)
+        assert backend.feedforward_torques.max() > 0
+        stop()
+        sup.update(0.01)
+        np.testing.assert_array_equal(sup.feedforward, 0.0)
+        report = sup.command([1e-3, 1e-3, 0.0, 2e-3], 0.02, ff)  # refused: off or faulted
+        assert not report.applied
+        np.testing.assert_array_equal(sup.feedforward, 0.0)
+        assert sup.reset_fault()
+        assert sup.enable()
+        np.testing.assert_array_equal(sup.feedforward, 0.0)
+        np.testing.assert_array_equal(backend.feedforward_torques, 0.0)
+        sup.disable()
+
+
+def test_watchdog_hold_keeps_the_feedforward_and_does_not_move_a_loaded_tendon(default_model):
+    tensions = _model_tensions(default_model, LOADED)
+    backend, sup = _settled_under_load(default_model, LOADED, timeout=0.3, tensions=tensions)
+    before = backend.true_displacements()
+    status, _ = _run(backend, sup, 0.25, 0.5)
+    assert status.stale_command
+    np.testing.assert_array_equal(sup.feedforward, tensions)  # it goes with the held set-points
+    assert np.abs(backend.true_displacements() - before).max() < backend.spool_parameters.count_displacement
+
+
+def test_tension_fault_drops_the_feedforward_towards_less_tension(default_model):
+    tensions = _model_tensions(default_model, LOADED)
+    backend, sup = _settled_under_load(default_model, LOADED, timeout=10.0, tensions=tensions)
+    p = backend.spool_parameters
+    before, pulled = backend.true_displacements(), backend.catheter_state().tensions[3]
+    sup.set_limits(sup.lower_limits, sup.upper_limits, 0.9 * pulled, 10.0)
+    status, t = _run(backend, sup, 0.25, 0.2)
+    assert status.fault_reason == FAULT_TENSION and backend.enabled
+    np.testing.assert_array_equal(sup.feedforward, 0.0)
+    np.testing.assert_array_equal(backend.feedforward_torques, 0.0)
+    # the held tendon relaxes by the feed-forward's share r^2 T_ff / kp (to the PD droop), never pulls further
+    relaxed = before - backend.true_displacements()
+    assert relaxed[3] == pytest.approx(p.steady_state_error(tensions[3]), abs=2 * p.count_displacement)
+    assert backend.catheter_state().tensions[3] < pulled
+
+
+def test_feedforward_follows_the_slew_from_the_smaller_side(default_model):
+    """While the set-points slew, each tendon gets min(in force, new); the new command's in full on arrival."""
+    first = np.array([0.0, 0.0, 0.0, 2e-3])
+    backend, sup = _settled_under_load(default_model, first, timeout=10.0, max_speed=0.01,
+                                       tensions=_model_tensions(default_model, first))
+    old = sup.feedforward
+    second = np.array([2e-3, 0.0, 0.0, 1e-3])  # tendon_0 up, tendon_3 down: 0.2 s at 10 mm/s
+    new = _model_tensions(default_model, second)
+    sup.command(second, 0.25, new)
+    status, t = _run(backend, sup, 0.25, 0.05)
+    assert not np.array_equal(sup.setpoints, second)  # still slewing
+    np.testing.assert_array_equal(sup.feedforward, np.minimum(old, new))
+    status, t = _run(backend, sup, t, 0.3)
+    np.testing.assert_array_equal(sup.setpoints, second)
+    np.testing.assert_array_equal(sup.feedforward, new)
+    # a tightened limit pulling the target in takes the feed-forward away
+    sup.set_limits(sup.lower_limits, np.full(4, 1.5e-3), sup.tension_limit, 10.0)
+    np.testing.assert_array_equal(sup.feedforward_target, 0.0)
+    _run(backend, sup, t, 0.01)
+    np.testing.assert_array_equal(sup.feedforward, 0.0)

@@ -57,21 +57,22 @@ def test_linear_catheter_raises_when_the_solver_fails(default_model):
 @pytest.mark.parametrize("field, value", [
     ("spool_radius", 0.0), ("rotor_inertia", -1.0), ("viscous_friction", -1e-3), ("torque_limit", math.nan),
     ("encoder_counts_per_rev", 1.5), ("kp", 0.0), ("kd", -0.1), ("servo_rate", math.inf),
-    ("velocity_cutoff", 600.0),
+    ("velocity_cutoff", 600.0), ("tension_feedforward", 1),
 ])
 def test_spool_parameters_are_validated(field, value):
     with pytest.raises(ValueError, match=field):
         SpoolParameters(**{field: value})
 
 
-def _step_response(model, step: float, duration: float = 0.1, parameters: SpoolParameters = SpoolParameters()):
+def _step_response(model, step: float, duration: float = 0.1, parameters: SpoolParameters = SpoolParameters(),
+                   feedforward=None):
     catheter = LinearCatheter(model)
     spools = SpoolServos(model.n_tendons, parameters)
     setpoints = np.full(model.n_tendons, step)
     y, u, tau = [], [], []
     for _ in range(int(round(duration * parameters.servo_rate))):
         tensions = catheter.state(spools.true_displacements).tensions
-        spools.step(setpoints, tensions)
+        spools.step(setpoints, tensions, feedforward=feedforward)
         y.append(spools.true_displacements)
         u.append(spools.motor_torques)
         tau.append(catheter.state(spools.true_displacements).tensions)
@@ -126,6 +127,38 @@ def test_spool_disabled_gives_no_torque_and_encoder_is_quantized():
         spools.step([1e-3], [0.0, 0.0])
     with pytest.raises(ValueError, match="tensions"):
         spools.step([0.0, 0.0], [0.0, math.nan])
+
+
+def test_tension_feedforward_removes_the_pd_droop(default_model):
+    """u_ff = r T of the catheter's own tension at the set-point: the servo settles on the set-point itself."""
+    p = SpoolParameters()
+    step = 4e-3  # every tendon 4 mm: 2.3-4.0 N, i.e. 31-56 um of PD droop
+    tension = LinearCatheter(default_model).state(np.full(default_model.n_tendons, step)).tensions
+    assert (p.steady_state_error(tension) > 15 * p.count_displacement).all()  # the droop ff must remove
+    t, y, u, tau, y_d = _step_response(default_model, step, duration=0.15, feedforward=p.spool_radius * tension)
+    settled = t >= 0.1
+    # the residual is r^2 (T(y) - T_ff) / kp plus the encoder's count: T(y) = T_ff at y = y_d
+    assert np.abs(y[settled] - y_d).max() <= p.count_displacement
+    assert p.steady_state_error(tension, tension) == pytest.approx(0.0, abs=0)
+    # off (the same feed-forward given, parameter off): the PD droop again
+    off = SpoolParameters(tension_feedforward=False)
+    t, y, u, tau, y_d = _step_response(default_model, step, duration=0.15, parameters=off,
+                                       feedforward=p.spool_radius * tension)
+    assert np.abs(y[t >= 0.1] - (y_d - off.steady_state_error(tau[t >= 0.1], tension))).max() <= p.count_displacement
+    assert (y_d - y[-1] > 15 * p.count_displacement).all()
+
+
+def test_tension_feedforward_is_bounded_by_the_torque_limit_and_off_when_disabled():
+    p = SpoolParameters()
+    spools = SpoolServos(2, p)
+    spools.step([0.0, 0.0], [0.0, 0.0], feedforward=[10.0, 0.01])  # 10 N m: 20 x the motor's limit
+    assert spools.motor_torques[0] == pytest.approx(p.torque_limit)
+    assert spools.motor_torques[1] == pytest.approx(0.01)
+    spools.step([0.0, 0.0], [0.0, 0.0], feedforward=[10.0, 0.01], enabled=False)
+    assert (spools.motor_torques == 0).all()  # amplifiers off: no feed-forward either
+    with pytest.raises(ValueError, match="feedforward"):
+        spools.step([0.0, 0.0], [0.0, 0.0], feedforward=[0.0, math.nan])
+    assert p.feedforward_tension_limit == pytest.approx(p.torque_limit / p.spool_radius)
 
 
 # -------------------------------------------------------------------- camera
@@ -236,3 +269,21 @@ def test_camera_realism_options(default_model):
     assert len(visible) < len(base[0])
     with pytest.raises(ValueError, match="missing_bands"):
         SimulatedCamera(default_model, missing_bands=(7,))
+
+
+def test_delay_line_releases_in_capture_order_after_the_latency():
+    from catheter_control.sim.camera import DelayLine
+
+    line = DelayLine()
+    assert line.next_release is None and line.pop_due(1e9) == []
+    assert line.push(0.0, "a", 0.1) == pytest.approx(0.1)
+    assert line.push(0.033, "b", 0.1) == pytest.approx(0.133)
+    assert line.push(0.066, "c", 0.0) == pytest.approx(0.133)  # latency lowered: not before b
+    assert line.pop_due(0.0999) == [] and line.next_release == pytest.approx(0.1)
+    assert line.pop_due(0.1) == [(0.0, "a")]
+    assert line.pop_due(0.2) == [(0.033, "b"), (0.066, "c")] and len(line) == 0
+    line.push(1.0, "d", 0.5)
+    assert line.clear() == 1 and line.pop_due(10.0) == []
+    for bad in (-0.1, math.nan, True):
+        with pytest.raises(ValueError, match="latency"):
+            line.push(0.0, "x", bad)

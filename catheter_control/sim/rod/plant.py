@@ -22,8 +22,10 @@ class CosseratCatheter:
     """The Cosserat rod as the plant of the simulated drive (a :class:`~catheter_control.sim.SimulatedCatheter`).
 
     The servo loop asks for the tensions at every step (1 kHz); the rod is
-    solved (displacement control, warm started from the previous solution)
-    on every ``solve_every``-th call — the plant rate — and in between the
+    solved (displacement control, warm started from the previous solution on
+    its tangent, :meth:`~.solver.CosseratRod.solve_displacements`' predictor:
+    a few milliseconds for the 0.5 mm a 50 mm/s slew moves in 10 ms; a cold
+    solve if that fails) on every ``solve_every``-th call — the plant rate — and in between the
     tensions follow the rod's tangent ``d tau / d y`` at the last solution
     (tension-only: clipped at zero, a slack tendon's slack shrinks by what
     its spool takes in), while the shape is held. So it is a pure function of

@@ -23,7 +23,14 @@ Displacement control adds the taut tendons' tensions to the unknowns and the
 tendon length balance (eq. 7: path shortening plus tendon stretch equals the
 spool's displacement) to the residuals, with an active set for slack.
 Newton steps (forward-difference Jacobian, Broyden's update on a warm start's
-Jacobian, MINPACK's dogleg where the line search stalls); a cold solve under
+Jacobian, MINPACK's dogleg where the line search stalls). A warm start under
+displacement control starts from the previous solution's tangent, the
+first-order predictor ``x_prev + dx/dy (y - y_prev)`` (``dx/dy = -J^-1 dr/dy``
+on its stored Jacobian: one linear solve, since ``y`` enters only the taut
+tendons' length balance), so that a servo's step of up to 0.5 mm converges in
+a few Newton steps on the stored Jacobian, where Newton from ``x_prev`` needs
+tens of fresh Jacobians (the start's residual is small in force but far in the
+soft directions of the distal sections); a cold solve under
 loads starts from the rod under its tendons alone and steps the loads up
 (secant predictor; a step is halved if the tip turns by more than 30 deg or the
 corrector strays from the prediction, so the branch followed is the one of the
@@ -108,6 +115,12 @@ class RodSolution:
         ``d tau / d y`` at this solution (displacement control) [N/m]: the plant's tangent.
     jacobian : ndarray or None
         The solver's last Jacobian (tip pose and taut tensions): a warm start's first one.
+    displacements : ndarray, shape (n,) or None
+        The spool displacements ``y`` [m] solved for (displacement control; None under tension control):
+        with ``jacobian`` and ``active_set``, what a warm start's predictor needs.
+    active_set : ndarray of bool, shape (n,) or None
+        Displacement control: the tendons whose tension was an unknown (taut, the rows of ``jacobian``
+        after the tip pose); None under tension control.
     """
 
     converged: bool
@@ -127,6 +140,8 @@ class RodSolution:
     base_moment: np.ndarray
     tension_stiffness: np.ndarray | None = field(default=None)
     jacobian: np.ndarray | None = field(default=None, repr=False)
+    displacements: np.ndarray | None = field(default=None)
+    active_set: np.ndarray | None = field(default=None)
 
     @property
     def tip_position(self) -> np.ndarray:
@@ -327,10 +342,11 @@ class CosseratRod:
             jac[:, c] = (self._residual(xp, *args)[0] - r) / h
         return jac
 
-    def _newton(self, x, *args, jac=None):
+    def _newton(self, x, *args, jac=None, dogleg=True):
         """Newton with a forward-difference Jacobian, or ``jac`` (a nearby solution's) kept up to date by
         Broyden's update while it halves the residual; line search on a fresh one; MINPACK's dogleg where
-        that stalls. ``args = (active, y, tau_fixed, f, mt, g, loaded)``; returns (x, norm, jacobian, ok).
+        that stalls (unless not ``dogleg``: then a stall is a failure, for a start that has a fallback).
+        ``args = (active, y, tau_fixed, f, mt, g, loaded)``; returns (x, norm, jacobian, ok).
         """
         r = self._residual(x, *args)[0]
         norm = float(np.abs(r).max()) if r.size else 0.0
@@ -366,6 +382,8 @@ class CosseratRod:
                 jac = None
         if norm <= self._tol:
             return x, norm, jac, True
+        if not dogleg:
+            return x, norm, None, False
         return self._dogleg(x, args)
 
     def _step(self, z, *args, jac=None):
@@ -473,11 +491,32 @@ class CosseratRod:
                               jac)
 
     def solve_displacements(self, displacements: object, *, tip_force: object = None, tip_moment: object = None,
-                            gravity: object = None, initial_guess: RodSolution | None = None) -> RodSolution:
+                            gravity: object = None, initial_guess: RodSolution | None = None,
+                            predictor: bool = True) -> RodSolution:
         """Displacement control: tensions, slack and shape for spool displacements ``y`` [m] (pulled = positive).
 
         Tendons are tension-only: a tendon whose path needs less than the spool
         gives goes slack (eq. 7), ``tau_j >= 0``, ``delta_j >= 0``, ``tau_j delta_j = 0``.
+
+        Parameters
+        ----------
+        displacements : array_like, shape (n,)
+            Spool displacements ``y`` [m].
+        tip_force, tip_moment : array_like, shape (3,), optional
+            External force [N] and moment [N m] at the tip (``catheter_base`` frame).
+        gravity : array_like, shape (3,), optional
+            Gravitational acceleration [m/s^2] (``catheter_base`` frame), acting on the linear density.
+        initial_guess : RodSolution, optional
+            A nearby solution (warm start).
+        predictor : bool
+            Warm start on the tangent: when ``initial_guess`` is a displacement-control solution
+            (it carries its ``displacements``, ``active_set`` and ``jacobian``), Newton starts from
+            ``x_prev + dx/dy (y - y_prev)`` (tip pose and taut tensions, ``dx/dy = -J^-1 dr/dy``: the
+            residual depends on ``y`` only through the taut tendons' length balance, eq. 7) with the
+            previous active set, rather than from ``x_prev``. The start's error is second order in the
+            step, so steps of the servo's size converge in a few iterations; where that Newton stalls,
+            the solve falls back to ``x_prev``, then to load steps from rest. The answer is the same
+            either way (to the tolerance); False: the start ``x_prev`` (the benchmark's baseline).
         """
         start = time.perf_counter()
         counted = self.integrations
@@ -487,12 +526,14 @@ class CosseratRod:
         f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
         loaded = self._loaded(f, mt, g)
         n = self.n_tendons
-        pose = None
+        pose, predicted = None, None
         if initial_guess is not None:
             tau0 = np.asarray(initial_guess.tensions, dtype=float).copy()
             if loaded:
                 self._tip_frame = initial_guess.tip_rotation.copy()
                 pose = np.concatenate([initial_guess.tip_position, np.zeros(3)])
+            if predictor:
+                predicted = self._predict(initial_guess, y, loaded)
         else:
             linear = self._slack_solver.solve(y)
             tau0 = linear.tensions.copy() if linear.converged else np.zeros(n)
@@ -506,11 +547,17 @@ class CosseratRod:
         active = tau0 > self.tolerance
         ok, norm, jac, status, x = False, math.inf, None, "active set did not settle", None
         reuse = initial_guess.jacobian if initial_guess is not None else None
+        if predicted is not None:  # Newton from the tangent's prediction and its active set
+            x, norm, jac, ok = self._newton(predicted[0], predicted[1], y, None, f, mt, g, loaded, jac=predicted[2],
+                                            dogleg=False)
+            if ok:
+                active = predicted[1].copy()
         for attempt in range(2 * n + 2):  # active-set passes: each flips the most violated tendon
-            x0 = np.concatenate([pose if loaded else np.zeros(0), tau0[active]])
-            if reuse is not None and reuse.shape != (x0.size, x0.size):
-                reuse = None
-            x, norm, jac, ok = self._newton(x0, active, y, None, f, mt, g, loaded, jac=reuse)
+            if not (attempt == 0 and ok):  # (a converged prediction goes straight to the active-set check)
+                x0 = np.concatenate([pose if loaded else np.zeros(0), tau0[active]])
+                if reuse is not None and reuse.shape != (x0.size, x0.size):
+                    reuse = None
+                x, norm, jac, ok = self._newton(x0, active, y, None, f, mt, g, loaded, jac=reuse)
             reuse = None
             if not ok and loaded and attempt == 0 and steps == 0:  # a warm start that failed: load steps
                 pose, tau0, ok, steps = self._continue_displacements(y, self._slack_solver.solve(y).tensions,
@@ -548,7 +595,61 @@ class CosseratRod:
             self._residual(x, *args)  # the answer's integration last again
         stiffness = self._tension_stiffness(jac, active, loaded) if ok else None
         return self._solution(ok, status, x[:6] if loaded else None, tau, g, slack, norm, stiffness, start, counted,
-                              (f, mt), jac)
+                              (f, mt), jac, y, active)
+
+    def _predict(self, last: RodSolution, y: np.ndarray,
+                 loaded: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The first-order prediction at ``y`` from ``last``: (unknowns, active set, their Jacobian), or None if
+        ``last`` cannot give one (no displacements, active set or Jacobian of the unknowns at hand, singular).
+
+        On ``last``'s Jacobian ``J``: ``J dx = -dr/dy (y - y_last)``. A taut tendon the prediction takes below
+        zero tension goes slack to first order: its tension is held at 0 (``dtau_j = -tau_j``) and its length
+        balance dropped, which leaves ``J`` without that row and column (exactly the Jacobian of the smaller
+        set), until no predicted tension is negative. (A slack tendon the step pulls taut needs a row ``J``
+        has not got: the active-set passes add it.) The rotation rows of ``J`` are on ``last``'s reference
+        tip frame, the prediction's rotation on ``last``'s tip frame: the same to first order in the
+        correction ``last`` made, so the start's error stays of second order in the step.
+        """
+        if last.displacements is None or last.active_set is None or last.jacobian is None:
+            return None
+        active = np.asarray(last.active_set, dtype=bool).copy()
+        k = 6 if loaded else 0
+        taut = np.flatnonzero(active)
+        size = k + taut.size
+        if size == 0 or active.shape != (self.n_tendons,) or last.jacobian.shape != (size, size):
+            return None
+        jac = np.asarray(last.jacobian, dtype=float)
+        x = np.concatenate([np.concatenate([last.tip_position, np.zeros(3)]) if loaded else np.zeros(0),
+                            np.asarray(last.tensions, dtype=float)[active]])
+        dy = y - np.asarray(last.displacements, dtype=float)
+        b = np.zeros(size)  # dr/dy dy: -scale_j dy_j on the taut rows
+        b[k:] = -self._length_scale[taut] * dy[taut]
+        kept = np.ones(size, dtype=bool)
+        for _ in range(taut.size + 1):
+            dx = np.where(kept, 0.0, -x)  # a dropped tension goes to 0
+            try:
+                dx[kept] = np.linalg.solve(jac[np.ix_(kept, kept)], -b[kept] - jac[np.ix_(kept, ~kept)] @ dx[~kept])
+            except np.linalg.LinAlgError:
+                return None
+            tensions = np.where(kept[k:], x[k:] + dx[k:], np.inf)
+            if not (tensions < 0).any():
+                break
+            kept[k + int(np.argmin(tensions))] = False
+        predicted = (x + dx)[kept]
+        active[taut[~kept[k:]]] = False
+        if not np.isfinite(predicted).all():
+            return None
+        return predicted, active, jac[np.ix_(kept, kept)]
+
+    def _tangent(self, jac: np.ndarray, active: np.ndarray, loaded: bool) -> np.ndarray:
+        """``dx/dy = -J^-1 dr/dy`` (x: tip pose and taut tensions), shape (x.size, n): the residual depends on
+        ``y`` only through the taut rows' length balance, ``dr_j/dy_j = -scale_j``; a slack tendon's ``y`` does
+        not enter (zero columns). One linear solve (LinAlgError if ``jac`` is singular)."""
+        k = 6 if loaded else 0
+        rhs = np.zeros((jac.shape[0], self.n_tendons))
+        for c, j in enumerate(np.flatnonzero(active)):
+            rhs[k + c, j] = self._length_scale[j]
+        return np.linalg.solve(jac, rhs)
 
     def _continue_displacements(self, y, tau0, f, mt, g):
         """The external loads stepped up from none, every tendon's complementarity in the residual
@@ -560,18 +661,14 @@ class CosseratRod:
         return x[:6], np.maximum(x[6:], 0.0), ok, steps
 
     def _tension_stiffness(self, jac, active, loaded) -> np.ndarray:
-        """``d tau / d y`` from the converged Jacobian: the residual's ``y``-derivative is ``-scale`` on the taut rows."""
+        """``d tau / d y`` from the converged Jacobian: the tension rows of :meth:`_tangent`."""
         n = self.n_tendons
         out = np.zeros((n, n))
         if jac is None or not active.any():
             return out
         k = 6 if loaded else 0
         idx = np.flatnonzero(active)
-        rhs = np.zeros((jac.shape[0], idx.size))
-        for c, j in enumerate(idx):
-            rhs[k + c, c] = self._length_scale[j]
-        dx = np.linalg.solve(jac, rhs)  # d x / d y_active
-        out[np.ix_(idx, idx)] = dx[k:, :]
+        out[np.ix_(idx, idx)] = self._tangent(jac, active, loaded)[k:, idx]
         return out
 
     def _implausible(self, positions, tau, q, norm) -> str:
@@ -591,7 +688,7 @@ class CosseratRod:
         return ""
 
     def _solution(self, ok, status, pose, tau, g, slack, norm, stiffness, start, counted, wrench,
-                  jacobian=None) -> RodSolution:
+                  jacobian=None, displacements=None, active=None) -> RodSolution:
         f, mt = wrench
         if pose is None:  # unloaded: from the base, total wrench (f = 0, mt) everywhere
             tip, trace, curv, first = self._integrate(mt, f, tau, g, record=True)
@@ -626,4 +723,6 @@ class CosseratRod:
             positions=positions, rotations=rotations, curvature=u, stretch=stretch, configuration=q,
             path_lengths=paths, residual=float(norm), iterations=self.integrations - counted,
             solve_time_s=time.perf_counter() - start, base_moment=trace[0, 15:18].copy(),
-            tension_stiffness=stiffness, jacobian=jacobian)
+            tension_stiffness=stiffness, jacobian=jacobian,
+            displacements=None if displacements is None else np.array(displacements, dtype=float),
+            active_set=None if active is None else np.array(active, dtype=bool))

@@ -1,0 +1,708 @@
+"""Closed-loop tracking from measurements: integral correction of the configuration reference (issue 10 §3).
+
+The paper's commands are open loop: the linear model's error (gravity, large
+deflections, the shaft's own bending) stays in the tip. These controllers
+close the loop around the commander's inverse kinematics. They hold a
+*correction* ``c`` in configuration space (3 values per section, SI) and the
+commander sends the *reference*
+
+    q_ref = q* + c
+
+to its (tension-constrained) inverse instead of the goal ``q*``. Each accepted
+measurement integrates the error:
+
+* :class:`ConfigurationFeedback` (``feedback: configuration``): ``c += k dt
+  (q* - q_measured)`` on the weighted entries (``W``'s diagonal > 0) that the
+  measurement observes (``configuration_measured`` is NaN where the vision fit
+  cannot see, e.g. section 0's axial strain);
+* :class:`TipFeedback` (``feedback: tip``): ``c += k dt A (J_p A)^+_damped e_p``
+  with ``e_p = p* - p_measured`` (``tip_measured``), ``A`` the forward matrix
+  (eq. 5) and ``J_p = dp/dq`` the constant-curvature tip Jacobian
+  (:func:`catheter_control.model.tip.tip_kinematics`): the step is a tendon
+  displacement change ``dy`` (damped least squares), so ``c`` stays in the
+  range of ``A``, i.e. realisable by tendons; optionally with the tip tangent
+  weighted by ``tangent_weight`` [m].
+
+Around the integrator (the same for both):
+
+* **bounds**: ``|c_i| <= max_correction`` [1/m] on curvatures,
+  ``<= max_strain_correction`` on axial strains;
+* **rate limit**: ``|dc_i/dt| <= max_rate`` [1/(m s)] on curvatures (on
+  strains scaled by ``max_strain_correction / max_correction``, so that each
+  bound takes the same time to cross);
+* **anti-windup by back-calculation through the bounded inverse**: the
+  commander passes ``realize(reference) -> (reached, saturated)`` (its
+  tension-constrained inverse: what the command reaches in the model, and
+  whether a limit other than an unused tendon's pre-tension floor binds).
+  On the weighted entries the integrator keeps only what the inverse
+  *realises* of its step, ``c <- c + (reached(q* + c + dc) - reached(q* + c))``,
+  so ``q* + c`` never winds beyond what the bounded inverse can reach: while
+  saturated the correction stops growing into the limit and still moves along
+  it, and an unreachable goal leaves ``c`` where it was (its own shortfall is
+  never integrated), so the loop recovers as soon as the goal is reachable.
+  Entries the inverse ignores (weight 0) are frozen while saturated.
+  An unused tendon sitting on its ``min_tension`` floor (normal operation with
+  pre-tension) does not freeze anything: the realised step is the step;
+* **stale measurements**: a measurement older than ``timeout`` [s] (its stamp
+  against ``now``), stamped in the future beyond it, or not newer than the
+  last accepted one is not used; the correction is held (never ramps on old
+  data) and :meth:`is_stale` says so, for the node's WARN. The time step
+  between accepted measurements is capped at ``max_step`` [s], so a gap never
+  gives one large step;
+* **outlier rejection**: a measurement whose error jumps from the last
+  accepted one by more than ``outlier_distance`` [m] (tip) / ``outlier_curvature``
+  [1/m] (configuration, per section) is rejected and counted; ``outlier_count``
+  consecutive jumps that agree with each other (a new goal, a real
+  disturbance) are accepted, the k-th re-anchoring the reference. A goal
+  change (:meth:`goal_changed`, or a goal that moves by more than the
+  threshold between updates) resets the reference.
+
+Default gain ``k = 3 1/s`` (integral gain, plant gain ~1 since the
+reference is realised by the inverse): the loop ``L(s) = k e^{-sT}/s`` crosses
+over at ``k`` rad/s; with ``T`` = 100 ms camera latency + one frame at 30 Hz
+(33 ms, pipeline) + half a frame (17 ms, hold) + ~30 ms spool lag = 0.18 s the
+phase margin is ``90 deg - k T = 59 deg`` and the gain margin ``pi / (2 k T) =
+2.9``; the error decays as ``exp(-k t)``: 6 mm -> 0.5 mm in ``ln 12 / k = 0.83 s``
+plus the delay, within 2 s. The sampled loop (``k dt = 0.1`` per frame) is
+stable up to ``k dt ~ 0.35`` with 4 frames of delay. With 0.2 mm noise per frame
+the integrator's own jitter is ``0.2 mm sqrt(k dt / 2) ~ 0.05 mm``.
+
+Plain objects, no rclpy; numpy only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Mapping
+
+import numpy as np
+
+from ..model.beam import BeamConfigurationModel
+from ..model.checks import as_vector, instance
+from ..model.schema import ParameterSpec, Schema, check_values
+from ..model.tip import tip_kinematics
+
+#: The ``feedback`` parameter's values.
+FEEDBACK_MODES = ("none", "configuration", "tip")
+
+#: ``configuration_command``'s closed-loop parameters (all live).
+FEEDBACK_SCHEMA: Schema = (
+    ParameterSpec("feedback", "string", "closed-loop tracking from measurements: none (open loop), configuration "
+                  "(configuration_measured), tip (tip_measured, through the tip Jacobian)", read_only=False,
+                  choices=FEEDBACK_MODES),
+    ParameterSpec("feedback_gain", "double", "integral gain of the correction (error decays as exp(-gain t))",
+                  "1/s", 0.0, 50.0, read_only=False),
+    ParameterSpec("feedback_max_correction", "double", "largest |correction| of a curvature component",
+                  "1/m", 0.0, 1e3, read_only=False),
+    ParameterSpec("feedback_max_strain_correction", "double", "largest |correction| of an axial strain component",
+                  "", 0.0, 0.5, read_only=False),
+    ParameterSpec("feedback_max_rate", "double", "largest |d correction / dt| of a curvature component (strains: "
+                  "scaled by max_strain_correction / max_correction)", "1/(m s)", 0.0, 1e4, read_only=False),
+    ParameterSpec("feedback_timeout", "double", "measurements older than this (stamp vs now) are not used; the "
+                  "correction is held and the node WARNs", "s", 1e-3, 60.0, read_only=False),
+    ParameterSpec("feedback_max_step", "double", "largest time step integrated between two accepted measurements",
+                  "s", 1e-4, 10.0, read_only=False),
+    ParameterSpec("feedback_outlier_distance", "double", "tip error jump from the last accepted measurement beyond "
+                  "which a tip measurement is rejected as an outlier", "m", 1e-6, 1.0, read_only=False),
+    ParameterSpec("feedback_outlier_curvature", "double", "curvature error jump (per section) from the last accepted "
+                  "measurement beyond which a configuration measurement is rejected as an outlier", "1/m", 1e-6,
+                  1e4, read_only=False),
+    ParameterSpec("feedback_outlier_count", "integer", "consecutive, mutually consistent jumps accepted as real "
+                  "(a disturbance, not an outlier)", "", 1, 1000, read_only=False),
+    ParameterSpec("feedback_tangent_weight", "double", "weight of the tip tangent error against the tip position "
+                  "error in tip feedback (0 = position only; 0.01 m: 1 rad counts as 10 mm)", "m", 0.0, 10.0,
+                  read_only=False),
+    ParameterSpec("feedback_damping", "double", "damping of the least-squares step of tip feedback, relative to the "
+                  "largest singular value of J_p A", "", 1e-6, 10.0, read_only=False),
+)
+
+#: Defaults of :data:`FEEDBACK_SCHEMA` (see the module docstring for the gain).
+FEEDBACK_DEFAULTS: dict = {
+    "feedback": "none",
+    "feedback_gain": 3.0,
+    "feedback_max_correction": 10.0,
+    "feedback_max_strain_correction": 0.01,
+    "feedback_max_rate": 30.0,
+    "feedback_timeout": 0.5,
+    "feedback_max_step": 0.1,
+    "feedback_outlier_distance": 2e-3,
+    "feedback_outlier_curvature": 5.0,
+    "feedback_outlier_count": 3,
+    "feedback_tangent_weight": 0.0,
+    "feedback_damping": 0.01,
+}
+
+#: ``realize(reference) -> (reached configuration (3m,), saturated)``: the commander's bounded inverse.
+Realize = Callable[[np.ndarray], "tuple[np.ndarray, bool]"]
+
+#: Reasons a measurement was not used (``FeedbackUpdate.reason``).
+STALE, FUTURE, NOT_NEWER, OUTLIER, NOT_FINITE, UNOBSERVABLE = (
+    "stale", "stamped in the future", "not newer than the last accepted", "outlier", "not finite",
+    "nothing observable")
+
+
+@dataclass(frozen=True)
+class FeedbackUpdate:
+    """What one measurement did to the loop.
+
+    Attributes
+    ----------
+    accepted : bool
+        True if the measurement was integrated.
+    reason : str
+        ``""``, or why it was rejected (``"stale (age 0.8 s > timeout 0.5 s)"``,
+        ``"outlier (jump 4.1 mm > 2 mm)"``, ...) or what limited the step
+        (``"saturated: step back-calculated"``, ``"persistent jump accepted"``).
+    error : ndarray
+        The error vector: ``q* - q_measured`` (3m,, NaN where not observed or not
+        weighted) or ``p* - p_measured`` (3,) [m] (goal minus measurement).
+    correction : ndarray, shape (3m,)
+        The correction ``c`` after the update (the reference is goal + c).
+    saturated : bool
+        True if the bounded inverse limited the reference (as ``realize`` reported).
+    stale : bool
+        True if no fresh measurement was accepted within the timeout.
+    outliers : int
+        Measurements rejected as outliers since the last :meth:`reset`.
+    dt : float
+        Time step integrated [s] (0 if not accepted or the first).
+    """
+
+    accepted: bool
+    reason: str
+    error: np.ndarray
+    correction: np.ndarray
+    saturated: bool
+    stale: bool
+    outliers: int = 0
+    dt: float = 0.0
+
+
+@dataclass
+class _OutlierGate:
+    """Rejects jumps of the error from the last accepted one; accepts ``count`` consistent jumps."""
+
+    threshold: float
+    count: int
+    distance: Callable[[np.ndarray, np.ndarray], float]
+    last: np.ndarray | None = None
+    candidates: list = field(default_factory=list)
+    rejected: int = 0
+
+    def check(self, error: np.ndarray) -> tuple[bool, str]:
+        """(accept, reason); does not re-anchor (see :meth:`accept`)."""
+        if self.last is None:
+            return True, ""
+        jump = self.distance(error, self.last)
+        if not jump > self.threshold:
+            return True, ""
+        # a new cluster of jumps, or one consistent with the previous rejected one
+        if self.candidates and self.distance(error, self.candidates[-1]) <= self.threshold:
+            self.candidates.append(error)
+        else:
+            self.candidates = [error]
+        if len(self.candidates) >= self.count:
+            return True, "persistent jump accepted"
+        self.rejected += 1
+        return False, f"{OUTLIER} (jump {jump:.4g} > {self.threshold:.4g})"
+
+    def accept(self, error: np.ndarray) -> None:
+        self.last, self.candidates = error.copy(), []
+
+    def reset(self) -> None:
+        self.last, self.candidates = None, []
+
+
+class _IntegralFeedback:
+    """The integrator, its bounds, rate limit, staleness, outlier gate and back-calculation (both modes)."""
+
+    def __init__(self, model: BeamConfigurationModel, weights: object, gain: float, max_correction: float,
+                 max_rate: float, timeout: float, outlier_threshold: float, *, max_strain_correction: float,
+                 max_step: float, outlier_count: int, outlier_distance: Callable[[np.ndarray, np.ndarray], float]
+                 ) -> None:
+        self.model = instance("model", model, BeamConfigurationModel)
+        size = model.configuration_size
+        w = as_vector("weights", weights, size)
+        if (w < 0).any() or not w.any():
+            raise ValueError(f"weights: expected values >= 0, not all zero (W's diagonal, 3 per section), "
+                             f"got {w.tolist()}")
+        self.weights = w
+        self.weighted = w > 0
+        self.gain = _number("gain", gain, "1/s", 0.0)
+        self.max_correction = _number("max_correction", max_correction, "1/m", 0.0)
+        self.max_strain_correction = _number("max_strain_correction", max_strain_correction, "", 0.0)
+        self.max_rate = _number("max_rate", max_rate, "1/(m s)", 0.0)
+        self.timeout = _number("timeout", timeout, "s", 0.0, strict=True)
+        self.max_step = _number("max_step", max_step, "s", 0.0, strict=True)
+        threshold = _number("outlier threshold", outlier_threshold, "", 0.0, strict=True)
+        if isinstance(outlier_count, bool) or not isinstance(outlier_count, (int, np.integer)) or outlier_count < 1:
+            raise ValueError(f"outlier_count: expected an integer >= 1, got {outlier_count!r}")
+        strain = np.zeros(size, dtype=bool)
+        strain[2::3] = True
+        self._strain = strain
+        self._bound = np.where(strain, self.max_strain_correction, self.max_correction)
+        ratio = self.max_strain_correction / self.max_correction if self.max_correction > 0 else 0.0
+        self._rate = np.where(strain, self.max_rate * ratio, self.max_rate)
+        self._gate = _OutlierGate(threshold, int(outlier_count), outlier_distance)
+        self.correction = np.zeros(size)
+        self._last_stamp: float | None = None  # stamp of the last accepted measurement [s]
+        self._cache: tuple[np.ndarray, np.ndarray, bool] | None = None  # the last realize(request)
+        self._goal_key: np.ndarray | None = None
+        self.saturated = False
+
+    # ------------------------------------------------------------------ public
+    @property
+    def outliers(self) -> int:
+        """Measurements rejected as outliers since the last :meth:`reset`."""
+        return self._gate.rejected
+
+    @property
+    def last_stamp(self) -> float | None:
+        """Stamp [s] of the last accepted measurement (None before one)."""
+        return self._last_stamp
+
+    def reference(self, goal: object) -> np.ndarray:
+        """``goal + correction``: the configuration the commander sends to its inverse (3 per section, SI)."""
+        return self.model.check_configuration(goal, "goal") + self.correction
+
+    def is_stale(self, now_s: float) -> bool:
+        """True when no measurement was accepted within ``timeout`` [s] of ``now_s`` (or never)."""
+        return self._last_stamp is None or float(now_s) - self._last_stamp > self.timeout
+
+    def reset(self) -> None:
+        """Back to open loop: zero correction, no measurement, outlier count zero."""
+        self.correction = np.zeros(self.model.configuration_size)
+        self._last_stamp, self._cache, self._goal_key, self.saturated = None, None, None, False
+        self._gate.reset()
+        self._gate.rejected = 0
+
+    def goal_changed(self) -> None:
+        """A new goal: the error may jump, so the outlier gate forgets its reference (the correction is kept)."""
+        self._gate.reset()
+
+    # ---------------------------------------------------------------- internal
+    def _note_goal(self, key: np.ndarray, distance: float) -> None:
+        """Reset the outlier reference when the goal moved by more than the outlier threshold."""
+        if self._goal_key is not None and distance > self._gate.threshold:
+            self._gate.reset()
+        self._goal_key = key
+
+    def _gate_check(self, error: np.ndarray, stamp_s: float) -> tuple[bool, str]:
+        """The outlier gate; after a gap longer than the timeout the error may have moved: no reference."""
+        if self._last_stamp is not None and stamp_s - self._last_stamp > self.timeout:
+            self._gate.reset()
+        return self._gate.check(error)
+
+    def _freshness(self, stamp_s: float, now_s: float) -> str:
+        """'' if a measurement stamped ``stamp_s`` may be used at ``now_s``, else why not."""
+        age = now_s - stamp_s
+        if age > self.timeout:
+            return f"{STALE} (age {age:.3g} s > timeout {self.timeout:.3g} s)"
+        if -age > self.timeout:
+            return f"{FUTURE} (by {-age:.3g} s > timeout {self.timeout:.3g} s)"
+        if self._last_stamp is not None and stamp_s <= self._last_stamp:
+            return f"{NOT_NEWER} (stamp {stamp_s:.6f} s <= {self._last_stamp:.6f} s)"
+        return ""
+
+    def _realize(self, realize: Realize, request: np.ndarray) -> tuple[np.ndarray, bool]:
+        if self._cache is not None and np.array_equal(self._cache[0], request):
+            return self._cache[1], self._cache[2]
+        reached, saturated = realize(request)
+        reached = np.asarray(reached, dtype=float)
+        if reached.shape != request.shape or not np.isfinite(reached).all():
+            raise ValueError(f"realize: expected a finite reached configuration of {request.size} values, "
+                             f"got {reached!r}")
+        self._cache = (request.copy(), reached.copy(), bool(saturated))
+        return reached, bool(saturated)
+
+    def _rejected(self, reason: str, error: np.ndarray, now_s: float) -> FeedbackUpdate:
+        return FeedbackUpdate(False, reason, error, self.correction.copy(), self.saturated, self.is_stale(now_s),
+                              self.outliers)
+
+    def _accept(self, key: np.ndarray, stamp_s: float) -> float:
+        """Note an accepted measurement; the time step to integrate [s] (0 for the first, capped at max_step)."""
+        dt = 0.0 if self._last_stamp is None else min(stamp_s - self._last_stamp, self.max_step)
+        self._last_stamp = stamp_s
+        self._gate.accept(key)
+        return dt
+
+    def _limited(self, old: np.ndarray, delta: np.ndarray, dt: float) -> np.ndarray:
+        """``old + delta`` with the rate limit (the step scaled as a whole, so its direction -- in the range of A
+        for tip feedback -- is kept) and the bounds (per component)."""
+        limit = self._rate * dt
+        over = (np.abs(delta) > limit) & (self._bound > 0)
+        if over.any():
+            delta = delta * float(np.min(limit[over] / np.abs(delta[over])))
+        return np.clip(old + delta, -self._bound, self._bound)
+
+    def _commit(self, goal: np.ndarray, old: np.ndarray, candidate: np.ndarray, reached_old: np.ndarray,
+                reached_new: np.ndarray, saturated: bool, reason: str) -> str:
+        """Back-calculation: keep on the weighted entries only what the inverse realised of ``candidate - old``."""
+        realised = reached_new - reached_old
+        requested = candidate - old
+        w = self.weighted
+        shortfall = float(np.abs(realised[w] - requested[w]).max())
+        # the QP's own accuracy (~1e-6 of the goal) is not a shortfall
+        if shortfall > 1e-3 * float(np.abs(requested[w]).max()) + 1e-6 * (1.0 + float(np.abs(goal[w]).max())):
+            new = old.copy()
+            new[w] = old[w] + realised[w]
+            if not saturated:  # realised differently without a limit: an unused tendon's floor, or W weighs more
+                new[~w] = candidate[~w]  # entries than there are tendons
+            new = np.clip(new, -self._bound, self._bound)
+            reason = _join(reason, "saturated: step back-calculated" if saturated else
+                           "step limited to what the inverse realises")
+        else:
+            new = candidate if not saturated else np.where(w, candidate, old)
+            if saturated:
+                reason = _join(reason, "saturated: unweighted entries frozen")
+        self.saturated = saturated
+        self.correction = new
+        return reason
+
+    def _update(self, error: np.ndarray, reason: str, now_s: float, dt: float) -> FeedbackUpdate:
+        return FeedbackUpdate(True, reason, error, self.correction.copy(), self.saturated, self.is_stale(now_s),
+                              self.outliers, dt)
+
+
+class ConfigurationFeedback(_IntegralFeedback):
+    """Integral feedback on the measured configuration (``feedback: configuration``).
+
+    ``c += k dt (q* - q_measured)`` on the entries that are weighted (``W``'s
+    diagonal > 0) and observed (finite in the measurement); see the module
+    docstring for the bounds, rate limit, anti-windup, staleness and outliers.
+
+    Parameters
+    ----------
+    model : BeamConfigurationModel
+        The catheter.
+    weights : array_like, shape (3m,)
+        Diagonal of the inverse's ``W`` (>= 0, not all zero): the entries corrected.
+    gain : float
+        Integral gain ``k`` [1/s] (>= 0).
+    max_correction : float
+        Largest ``|c|`` of a curvature entry [1/m] (>= 0).
+    max_rate : float
+        Largest ``|dc/dt|`` of a curvature entry [1/(m s)] (>= 0).
+    timeout : float
+        Largest age of a usable measurement [s] (> 0).
+    outlier_curvature : float
+        Largest jump of a section's curvature error ``|(d kappa_x, d kappa_z)|`` [1/m]
+        from the last accepted measurement (> 0).
+    max_strain_correction : float
+        Largest ``|c|`` of an axial strain entry (>= 0).
+    max_step : float
+        Largest time step integrated between accepted measurements [s] (> 0).
+    outlier_count : int
+        Consecutive consistent jumps accepted as real (>= 1).
+    """
+
+    def __init__(self, model: BeamConfigurationModel, weights: object, gain: float = 3.0,
+                 max_correction: float = 10.0, max_rate: float = 30.0, timeout: float = 0.5,
+                 outlier_curvature: float = 5.0, *, max_strain_correction: float = 0.01, max_step: float = 0.1,
+                 outlier_count: int = 3) -> None:
+        super().__init__(model, weights, gain, max_correction, max_rate, timeout, outlier_curvature,
+                         max_strain_correction=max_strain_correction, max_step=max_step,
+                         outlier_count=outlier_count, outlier_distance=_section_curvature_jump)
+
+    def update(self, goal: object, measured: object, stamp_s: float, now_s: float,
+               realize: Realize) -> FeedbackUpdate:
+        """Integrate one ``configuration_measured`` (3 per section, NaN where unobserved) stamped ``stamp_s`` [s].
+
+        Parameters
+        ----------
+        goal : array_like, shape (3m,)
+            ``q*``, the configuration goal.
+        measured : array_like, shape (3m,)
+            The measured configuration; NaN (or inf) entries are unobserved.
+        stamp_s, now_s : float
+            The measurement's capture time and the current time [s], same clock.
+        realize : callable
+            ``realize(reference) -> (reached (3m,), saturated)``: the commander's bounded inverse.
+
+        Raises
+        ------
+        ValueError
+            If ``goal`` is not a finite configuration or ``measured`` has the wrong size.
+        """
+        q = self.model.check_configuration(goal, "goal")
+        z = _measurement("measured", measured, q.size)
+        stamp_s, now_s = _time("stamp_s", stamp_s), _time("now_s", now_s)
+        observed = self.weighted & np.isfinite(z)
+        error = np.where(observed, q - np.where(observed, z, 0.0), np.nan)
+        self._note_goal(q, _section_curvature_jump(q, self._goal_key) if self._goal_key is not None else 0.0)
+        why = self._freshness(stamp_s, now_s)
+        if why:
+            return self._rejected(why, error, now_s)
+        if not observed.any():
+            return self._rejected(f"{UNOBSERVABLE} (no weighted entry is finite in the measurement)", error, now_s)
+        accept, gate = self._gate_check(error, stamp_s)
+        if not accept:
+            return self._rejected(gate, error, now_s)
+        dt = self._accept(error, stamp_s)
+        old = self.correction
+        candidate = self._limited(old, np.where(observed, self.gain * dt * error, 0.0), dt)
+        reached_old, saturated = self._realize(realize, q + old)
+        if np.array_equal(candidate, old):
+            self.saturated = saturated
+        else:
+            reached_new, saturated = self._realize(realize, q + candidate)
+            gate = self._commit(q, old, candidate, reached_old, reached_new, saturated, gate)
+        return self._update(error, gate, now_s, dt)
+
+
+class TipFeedback(_IntegralFeedback):
+    """Integral feedback on the measured tip position through the task-space Jacobian (``feedback: tip``).
+
+    ``c += k dt A (J A)^+_damped e`` with ``e = p* - p_measured`` [m] (and,
+    with ``tangent_weight`` > 0 and both tangents given, ``tangent_weight (t* -
+    t_measured)`` stacked under it, ``J`` then stacking ``tangent_weight
+    J_t``); ``J = dp/dq`` at the configuration the inverse reaches for the
+    current reference. The damped pseudo-inverse ``V diag(s / (s^2 + lambda^2))
+    U^T`` with ``lambda = damping * s_max`` bounds the step near singular
+    shapes (a straight catheter cannot move its tip along its axis).
+
+    Parameters
+    ----------
+    model, weights, gain, max_correction, max_rate, timeout
+        As :class:`ConfigurationFeedback`.
+    outlier_distance : float
+        Largest jump of the tip error from the last accepted measurement [m] (> 0).
+    max_strain_correction, max_step, outlier_count
+        As :class:`ConfigurationFeedback`.
+    tangent_weight : float
+        Weight of the tangent error [m] (>= 0; 0 = position only).
+    damping : float
+        ``lambda / s_max`` of the damped least squares (> 0).
+    kinematics : callable, optional
+        ``kinematics(model, configuration, jacobian=True)`` returning an object with
+        ``position`` (3,), ``tangent`` (3,), ``position_jacobian`` (3, 3m) and
+        ``tangent_jacobian`` (3, 3m); default
+        :func:`catheter_control.model.tip.tip_kinematics`.
+    """
+
+    def __init__(self, model: BeamConfigurationModel, weights: object, gain: float = 3.0,
+                 max_correction: float = 10.0, max_rate: float = 30.0, timeout: float = 0.5,
+                 outlier_distance: float = 2e-3, *, max_strain_correction: float = 0.01, max_step: float = 0.1,
+                 outlier_count: int = 3, tangent_weight: float = 0.0, damping: float = 0.01,
+                 kinematics: Callable | None = None) -> None:
+        super().__init__(model, weights, gain, max_correction, max_rate, timeout, outlier_distance,
+                         max_strain_correction=max_strain_correction, max_step=max_step,
+                         outlier_count=outlier_count, outlier_distance=_euclidean)
+        self.tangent_weight = _number("tangent_weight", tangent_weight, "m", 0.0)
+        self.damping = _number("damping", damping, "", 0.0, strict=True)
+        kinematics = tip_kinematics if kinematics is None else kinematics
+        if not callable(kinematics):
+            raise ValueError(f"kinematics: expected a callable (model, configuration, jacobian=True), "
+                             f"got {kinematics!r}")
+        self.kinematics = kinematics
+        self._A = model.forward_matrix
+        self._A_pinv = np.linalg.pinv(self._A)  # reached configurations are A y: y back from them exactly
+        n = model.n_tendons
+        self._G = np.vstack([model.tension_stiffness_matrix, np.eye(n)])  # constraint rows: tensions, displacements
+        self._blocked: dict[int, float] = {}  # rows the inverse held on a bound at the last step: direction into it
+
+    def reset(self) -> None:
+        super().reset()
+        self._blocked = {}
+
+    def step_direction(self, configuration: object, error: object, tangent_error: object = None) -> np.ndarray:
+        """``A (J A)^+_damped e``: the configuration change per unit gain and time for a tip error ``e`` [m].
+
+        ``configuration`` (3 per section) is where the Jacobian is taken; ``tangent_error`` (3,) is used with
+        ``tangent_weight`` > 0.
+        """
+        q = self.model.check_configuration(configuration)
+        e = as_vector("error", error, 3, unit="m")
+        t = None if tangent_error is None else as_vector("tangent_error", tangent_error, 3)
+        M, e = self._task(q, e, t)
+        return self._A @ self._damped_step(M, e, {})
+
+    def _task(self, configuration: np.ndarray, error: np.ndarray, tangent_error: np.ndarray | None
+              ) -> tuple[np.ndarray, np.ndarray]:
+        """``(J A, e)``: the tip's motion per tendon displacement [m/m] (tangent rows weighted) and the error."""
+        tip = self.kinematics(self.model, configuration, jacobian=True)
+        J = np.asarray(tip.position_jacobian, dtype=float)
+        if tangent_error is not None and self.tangent_weight > 0.0:
+            J = np.vstack([J, self.tangent_weight * np.asarray(tip.tangent_jacobian, dtype=float)])
+            error = np.concatenate([error, self.tangent_weight * tangent_error])
+        return J @ self._A, error
+
+    def _damped_step(self, M: np.ndarray, e: np.ndarray, blocked: Mapping[int, float]) -> np.ndarray:
+        """Damped least-squares tendon step ``dy`` [m] for ``M dy = e``, with the ``blocked`` constraint rows
+        (of ``[C_m^-1; I]``: tensions, displacements on a bound) held: ``dy`` in their null space."""
+        n = M.shape[1]
+        s_max = float(np.linalg.norm(M, 2)) if M.size else 0.0
+        if s_max <= 0.0:
+            return np.zeros(n)
+        N = np.eye(n)
+        if blocked:
+            _, sv, Vt = np.linalg.svd(self._G[list(blocked)])
+            rank = int((sv > 1e-12 * sv[0]).sum())
+            N = Vt[rank:].T
+            if N.shape[1] == 0:
+                return np.zeros(n)
+        U, s, Vt = np.linalg.svd(M @ N, full_matrices=False)
+        lam = self.damping * s_max
+        return N @ (Vt.T @ ((s / (s * s + lam * lam)) * (U.T @ e)))
+
+    def update(self, goal_configuration: object, goal_tip: object, measured_tip: object, stamp_s: float,
+               now_s: float, realize: Realize, measured_tangent: object = None,
+               goal_tangent: object = None) -> FeedbackUpdate:
+        """Integrate one ``tip_measured`` position [m] (and tangent) stamped ``stamp_s`` [s].
+
+        Parameters
+        ----------
+        goal_configuration : array_like, shape (3m,)
+            ``q*``: the configuration of the goal (the task-space solve's, or the configuration goal).
+        goal_tip : array_like, shape (3,)
+            ``p*``: the goal tip position in ``catheter_base`` [m].
+        measured_tip : array_like, shape (3,)
+            The measured tip position [m]; a non-finite one is rejected.
+        stamp_s, now_s : float
+            Capture time and current time [s], same clock.
+        realize : callable
+            ``realize(reference) -> (reached (3m,), saturated)``.
+        measured_tangent, goal_tangent : array_like, shape (3,), optional
+            Tip tangents (normalised here); used when both are given and ``tangent_weight`` > 0.
+
+        Raises
+        ------
+        ValueError
+            On a goal that is not finite or of the wrong size, or a measurement of the wrong size.
+        """
+        q = self.model.check_configuration(goal_configuration, "goal_configuration")
+        p_goal = as_vector("goal_tip", goal_tip, 3, unit="m")
+        p = _measurement("measured_tip", measured_tip, 3)
+        stamp_s, now_s = _time("stamp_s", stamp_s), _time("now_s", now_s)
+        error = p_goal - p
+        self._note_goal(p_goal, _euclidean(p_goal, self._goal_key) if self._goal_key is not None else 0.0)
+        why = self._freshness(stamp_s, now_s)
+        if why:
+            return self._rejected(why, error, now_s)
+        if not np.isfinite(p).all():
+            return self._rejected(f"{NOT_FINITE} (measured_tip {p.tolist()})", error, now_s)
+        tangent_error = None
+        if self.tangent_weight > 0.0 and measured_tangent is not None and goal_tangent is not None:
+            t = _unit("measured_tangent", measured_tangent)
+            t_goal = _unit("goal_tangent", goal_tangent)
+            if t is not None and t_goal is not None:
+                tangent_error = t_goal - t
+        accept, gate = self._gate_check(error, stamp_s)
+        if not accept:
+            return self._rejected(gate, error, now_s)
+        dt = self._accept(error, stamp_s)
+        old = self.correction
+        reached_old, saturated = self._realize(realize, q + old)
+        if dt == 0.0:
+            self.saturated = saturated
+            return self._update(error, gate, now_s, dt)
+        # the Jacobian where the inverse puts the catheter for the current reference
+        M, e = self._task(reached_old, error, tangent_error)
+        free = self._damped_step(M, e, {})
+        G, n = self._G, self.model.n_tendons
+        # a row stays held while the free step still pushes into its bound
+        blocked = {j: sign for j, sign in self._blocked.items() if float(G[j] @ free) * sign > 0.0}
+        candidate, reached_new = old, reached_old
+        for _ in range(len(G) + 1):  # active set: each pass holds the row the inverse held most
+            dy = self._damped_step(M, e, blocked) if blocked else free
+            candidate = self._limited(old, self.gain * dt * (self._A @ dy), dt)
+            if np.array_equal(candidate, old):
+                break
+            reached_new, saturated = self._realize(realize, q + candidate)
+            asked = G @ (self._A_pinv @ (candidate - old))
+            got = G @ (self._A_pinv @ (reached_new - reached_old))
+            scale = np.concatenate([np.full(n, np.abs(asked[:n]).max()), np.full(n, np.abs(asked[n:]).max())])
+            # a row the inverse held on its bound: asked to move, did not (the QP keeps it exactly there)
+            held = (np.abs(asked) > 1e-3 * scale) & (np.abs(got) <= 1e-2 * np.abs(asked))
+            held[list(blocked)] = False
+            if not held.any():
+                break
+            j = int(np.argmax(np.where(held, np.abs(asked) / scale, 0.0)))
+            blocked[j] = float(np.sign(asked[j]))
+        self._blocked = blocked
+        if np.array_equal(candidate, old):
+            self.saturated = saturated
+        else:
+            gate = self._commit(q, old, candidate, reached_old, reached_new, saturated, gate)
+        return self._update(error, gate, now_s, dt)
+
+
+def make_feedback(mode: str, model: BeamConfigurationModel, weights: object, settings: Mapping | None = None,
+                  **kwargs) -> ConfigurationFeedback | TipFeedback | None:
+    """The controller of ``mode`` (:data:`FEEDBACK_MODES`) from parameter ``settings`` (names of
+    :data:`FEEDBACK_SCHEMA`; missing ones take :data:`FEEDBACK_DEFAULTS`); None for ``"none"``.
+
+    ``kwargs`` go to the constructor (e.g. ``kinematics`` of :class:`TipFeedback`).
+
+    Raises
+    ------
+    ValueError
+        On an unknown mode, an unknown setting or a value out of its range (naming it).
+    """
+    values = dict(FEEDBACK_DEFAULTS)
+    values.update(check_values(FEEDBACK_SCHEMA, dict(settings or {})))
+    values["feedback"] = mode
+    values = check_values(FEEDBACK_SCHEMA, values)
+    mode = values["feedback"]
+    if mode == "none":
+        return None
+    common = dict(gain=values["feedback_gain"], max_correction=values["feedback_max_correction"],
+                  max_rate=values["feedback_max_rate"], timeout=values["feedback_timeout"],
+                  max_strain_correction=values["feedback_max_strain_correction"],
+                  max_step=values["feedback_max_step"], outlier_count=values["feedback_outlier_count"])
+    if mode == "configuration":
+        return ConfigurationFeedback(model, weights, outlier_curvature=values["feedback_outlier_curvature"],
+                                     **common, **kwargs)
+    return TipFeedback(model, weights, outlier_distance=values["feedback_outlier_distance"],
+                       tangent_weight=values["feedback_tangent_weight"], damping=values["feedback_damping"],
+                       **common, **kwargs)
+
+
+# ---------------------------------------------------------------------- helpers
+def _join(a: str, b: str) -> str:
+    return f"{a}; {b}" if a else b
+
+
+def _euclidean(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.linalg.norm(np.asarray(a) - np.asarray(b)))
+
+
+def _section_curvature_jump(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest ``|(d kappa_x, d kappa_z)|`` of a section over the entries finite in both [1/m]."""
+    d = (np.asarray(a, dtype=float) - np.asarray(b, dtype=float)).reshape(-1, 3)[:, :2]
+    d = np.where(np.isfinite(d), d, 0.0)
+    return float(np.hypot(d[:, 0], d[:, 1]).max()) if d.size else 0.0
+
+
+def _number(name: str, value: object, unit: str, low: float, strict: bool = False) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) or \
+            not math.isfinite(value) or (value <= low if strict else value < low):
+        relation = ">" if strict else ">="
+        suffix = f" [{unit}]" if unit else ""
+        raise ValueError(f"{name}: expected a finite number {relation} {low:g}{suffix}, got {value!r}")
+    return float(value)
+
+
+def _time(name: str, value: object) -> float:
+    return _number(name, value, "s", -math.inf)
+
+
+def _measurement(name: str, value: object, size: int) -> np.ndarray:
+    """A measurement vector of ``size`` floats; NaN allowed (unobserved), wrong size refused."""
+    try:
+        z = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: expected {size} numbers, got {value!r}") from exc
+    if z.shape != (size,):
+        raise ValueError(f"{name}: expected a vector of {size} values, got shape {z.shape}")
+    return z
+
+
+def _unit(name: str, value: object) -> np.ndarray | None:
+    """``value`` normalised, or None if it is not a finite non-zero 3-vector (a tangent not measured)."""
+    t = _measurement(name, value, 3)
+    norm = float(np.linalg.norm(t))
+    if not np.isfinite(t).all() or norm == 0.0:
+        return None
+    return t / norm
