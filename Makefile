@@ -12,6 +12,8 @@
 #   make bench-slack  run the slack-solver fallback benchmark (OSQP failures with and without equilibration)
 #   make bench-recorder  run the recorder benchmark (the suite + 1 kHz goals: published / received / in the bag, before/after)
 #   make bench-control  run the closed-loop benchmark (controller step per measurement beside eq. 9 and the constrained inverse)
+#   make bench-identify  run the identification benchmark (batch FK per sample beside the loop; a whole fit)
+#   make bench-identify-suite  identify a simulated catheter unlike the nominal one from a bag recorded through the suite
 #   make bench-servo  run the spool-servo benchmark (droop with tension feed-forward on/off, linear and Cosserat)
 #   make clean   remove build artefacts (keeps .venv); distclean also removes .venv
 #
@@ -58,7 +60,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-servo bench-control clean distclean
+.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-servo bench-control bench-identify bench-identify-suite clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -121,6 +123,12 @@ bench-servo: venv
 
 bench-control: venv
 	$(VPY) benchmarks/control.py $(BENCH_ARGS)
+
+bench-identify: venv
+	$(VPY) benchmarks/identify.py $(BENCH_ARGS)
+
+bench-identify-suite: venv
+	$(VPY) benchmarks/identify_suite.py $(BENCH_ARGS)
 
 clean:
 	rm -rf build install log $(PKG_BUILD) $(PKG_BUILD_CFG) *.egg-info .hypothesis .pytest_cache

@@ -55,6 +55,7 @@ setup(
         'console_scripts': [
             'catheter_model = catheter_control.tools.model_cli:main',
             'catheter_demo = catheter_control.tools.demo:main',
+            'catheter_identify = catheter_control.tools.identify_cli:main',
             'bag_recorder = catheter_control.nodes.bag_recorder:main',
             'configuration_command = catheter_control.nodes.configuration_command:main',
             'slack_estimator = catheter_control.nodes.slack_estimator:main',

@@ -26,6 +26,13 @@
       tendon_stiffness: [4450.0, 4450.0, 4450.0, 4450.0]
       # outer radius [m]:           4.0 mm outer diameter (section IV-A)
       outer_radius: 0.002
+      # identification (issue 11); all zero is the paper's model exactly:
+      # encoder reading of each tendon at the model's zero displacement [m] (model y = encoder y - offset)
+      tendon_zero_offsets: [0.0, 0.0, 0.0, 0.0]
+      # tendon length outside the catheter (drive unit, sheath) [m], added to L_t for its stretch (eq. 4)
+      tendon_free_lengths: [0.0, 0.0, 0.0, 0.0]
+      # distance along the tip tangent from the distal end to the tracked point (sensor, marker band) [m]
+      tip_offset: 0.0
     # The Cosserat-rod plant's extra parameters (tendon_drive plant:=cosserat, catheter_model --plant
     # cosserat); not part of the paper's model. Defaults if absent: GJ = K_b / (1 + nu), nu = 0.5.
     rod:

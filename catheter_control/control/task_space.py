@@ -25,6 +25,12 @@ minimum of the bounded problem (the best of the start and a few restarts:
 pre-tension, and each tendon pulled alone), with ``reachable`` False and a
 ``reason`` naming the bounds that hold it. Work is in millimetres (``y`` [mm],
 residual [mm]) so that the QP's entries are of order one.
+
+Commands are encoder displacements: ``y`` above is the model's, the command
+the drive gets is ``y + tendon_zero_offsets``, and the displacement limits
+bound the command (shifted per tendon into the model,
+:meth:`~catheter_control.model.beam.BeamConfigurationModel.model_displacement_limits`);
+``start`` is an encoder value too. Equal with the default zero offsets.
 """
 
 from __future__ import annotations
@@ -63,7 +69,7 @@ class TipSolution:
     """A task-space goal and the taut command that reaches it (or comes closest).
 
     Attributes: ``goal_position`` (3,) [m]; ``goal_tangent`` (3,) unit or None;
-    ``configuration`` (3m,) ``= A y``; ``displacements`` (n,) [m]; ``tensions``
+    ``configuration`` (3m,) ``= A y``; ``displacements`` (n,) [m], the command (encoder values); ``tensions``
     (n,) [N], within the bounds; ``tip_position`` (3,) [m] and ``tip_tangent``
     (3,) of ``configuration``; ``position_error`` [m] and ``tangent_error``
     [rad] (NaN without a goal tangent); ``reachable``: reached within the
@@ -110,7 +116,7 @@ class TipInverse:
     min_tension, tension_limit : float
         ``tau_min`` (>= 0) and ``tau_max`` (> tau_min, inf: none) [N].
     displacement_limits : (float, float)
-        ``(y_min, y_max)`` [m] of every tendon.
+        ``(y_min, y_max)`` [m] of every tendon's command (encoder value).
     curvature_limit : float
         Largest ``|kappa|`` of a section [1/m].
     tangent_weight : float
@@ -161,8 +167,10 @@ class TipInverse:
         self._A = model.forward_matrix * _UNIT  # configuration per mm
         H = model.tension_stiffness_matrix * _UNIT  # N per mm
         angles = np.arange(_POLYGON // 2) * (2 * np.pi / _POLYGON)
-        blocks, lo, hi, self._rows = [H, np.eye(n)], [np.full(n, self.min_tension), np.full(n, lower / _UNIT)], \
-            [np.full(n, self.tension_limit), np.full(n, upper / _UNIT)], []
+        # the limits bound the commands (encoder values); in the model's y they shift by the zero offsets
+        y_lower, y_upper = model.model_displacement_limits(lower, upper)
+        blocks, lo, hi, self._rows = [H, np.eye(n)], [np.full(n, self.min_tension), y_lower / _UNIT], \
+            [np.full(n, self.tension_limit), y_upper / _UNIT], []
         edge = self.curvature_limit * math.cos(math.pi / _POLYGON)
         for i in range(m):  # n_k . (kappa_x, kappa_z) within +-edge, and the strain
             kx, kz, strain = self._A[3 * i], self._A[3 * i + 1], self._A[3 * i + 2]
@@ -199,8 +207,8 @@ class TipInverse:
             raise ValueError(
                 f"bounds: no command keeps every tension in [{self.min_tension:g}, {self.tension_limit:g}] N with "
                 f"displacements in [{lower:g}, {upper:g}] m, |kappa| <= {self.curvature_limit:g} 1/m and |axial "
-                f"strain| <= {self.axial_strain_limit:g} on this catheter (pre-tension alone needs displacements "
-                f"up to {rest.max() * _UNIT:.4g} m)")
+                f"strain| <= {self.axial_strain_limit:g} on this catheter (pre-tension alone needs commands "
+                f"up to {(rest * _UNIT + model.tendon_zero_offsets).max():.4g} m)")
         # restarts for unreachable goals: each tendon pulled alone towards half the curvature limit
         per_newton = np.abs((model.coupling_matrix / np.diag(model.manipulator_stiffness)[:, None])
                             .T.reshape(n, m, 3)[:, :, :2]).max(axis=(1, 2))  # |kappa| per N (eq. 2)
@@ -228,7 +236,8 @@ class TipInverse:
         tangent : array_like, shape (3,), optional
             Tip direction goal (any non-zero length); pursued only when ``tangent_weight`` > 0.
         start : array_like, shape (n,), optional
-            Displacements [m] to start from and stay near; default the last solution, else pre-tension.
+            Command (encoder displacements) [m] to start from and stay near; default the last solution, else
+            pre-tension.
 
         Raises
         ------
@@ -246,7 +255,7 @@ class TipInverse:
             goal_t = goal_t / norm
         weight = self.tangent_weight if goal_t is not None else 0.0
         if start is not None:
-            x0 = self.model.check_displacements(start, "start") / _UNIT
+            x0 = self.model.model_displacements(self.model.check_displacements(start, "start"), "start") / _UNIT
         else:
             x0 = self._last if self._last is not None else self._rest
         x = self._project(x0)
@@ -374,6 +383,7 @@ class TipInverse:
         y = x * _UNIT
         q = self.model.forward_matrix @ y
         tensions = self.model.tension_stiffness_matrix @ y
+        command = y + self.model.tendon_zero_offsets  # what the drive is told: the encoder value
         kin = tip_kinematics(self.model, q, jacobian=False)
         c = self._C @ x
         span = _ACTIVE * (1.0 + np.abs(np.where(np.isfinite(self._lo_true), self._lo_true, 0.0)))
@@ -389,7 +399,7 @@ class TipInverse:
         angle = _angle(kin.tangent, goal_t) if goal_t is not None else math.nan
         reason = "" if reached else self._reason(error, angle, weight, tensions, t_active, y_active, k_active,
                                                  converged, iterations)
-        return TipSolution(goal, goal_t, q, y, tensions, kin.position, kin.tangent.copy(), error, angle, reached,
+        return TipSolution(goal, goal_t, q, command, tensions, kin.position, kin.tangent.copy(), error, angle, reached,
                            converged, iterations, t_active, y_active, k_active, reason)
 
     def _reason(self, error, angle, weight, tensions, t_active, y_active, k_active, converged, iterations) -> str:

@@ -11,8 +11,13 @@ Pure numpy/scipy/OSQP; no ROS import. Typical use::
     command.displacements, command.tensions, command.pushing_tendons
     command.predicted.configuration                          # slack-aware prediction (eq. 8)
     backbone(model, command.predicted.configuration).tip_position
+
+    # N encoder readings at once (identification): slack-aware configurations and the tracked tip
+    q = batch_configurations(model, readings)                # (N, 3m), eq. 8 per row
+    positions, tangents = batch_tip(model, q)                # (N, 3) each
 """
 
+from .batch import BatchSlack, batch_configurations, batch_slack, batch_tip
 from .beam import BeamConfigurationModel, bend_plane_angles
 from .constrained import ConstrainedSolution, TensionConstrainedInverse
 from .inverse import METHODS, InverseKinematics, InverseSolution, check_goal_limits, default_weights
@@ -29,9 +34,13 @@ from .loading import default_parameters, default_parameters_path, load_parameter
 from . import scenarios
 from .shape import Backbone, arc_points, backbone
 from .slack import COMPLEMENTARITY_TOLERANCE, SlackSolution, SlackSolver
-from .tip import TipKinematics, tip_kinematics
+from .tip import TipKinematics, arc_coefficients, tip_kinematics
 
 __all__ = [
+    "BatchSlack",
+    "batch_configurations",
+    "batch_slack",
+    "batch_tip",
     "BeamConfigurationModel",
     "bend_plane_angles",
     "ConstrainedSolution",
@@ -60,5 +69,6 @@ __all__ = [
     "SlackSolver",
     "TipKinematics",
     "tip_kinematics",
+    "arc_coefficients",
     "scenarios",
 ]

@@ -4,6 +4,17 @@ Configuration ``q`` holds a triple ``[kappa_x, kappa_z, axial_strain]`` per
 section, proximal to distal (curvature in 1/m, axial strain dimensionless,
 positive = compression). Tendon displacements ``y`` [m] are positive when a
 tendon is pulled; tensions ``tau`` [N] are positive in tension.
+
+Model and encoder displacements. The matrices act on the *model*
+displacement ``y``, zero where every tendon is just straight and unloaded. A
+drive's encoder counts from its own zero: a reading ``y_enc`` is
+``y = y_enc - offset`` with the catheter's ``tendon_zero_offsets``.
+:meth:`BeamConfigurationModel.model_displacements` and
+:meth:`~BeamConfigurationModel.encoder_displacements` are the one place that
+converts; the solvers take and give encoder values at their boundaries
+(:class:`~catheter_control.model.slack.SlackSolver` reads encoder
+displacements, the inverses command them) and work in model displacements
+inside. With zero offsets (the default) the two are the same.
 """
 
 from __future__ import annotations
@@ -54,7 +65,12 @@ class BeamConfigurationModel:
         lengths = np.array([s.length for s in sections])
         self.section_length_matrix = np.diag(np.repeat(lengths, 3))
         cumulative = np.cumsum(lengths)
-        self.tendon_length_matrix = np.diag([cumulative[t.section] for t in parameters.tendons])
+        # eq. 4's tendon term: the whole length that stretches, inside the catheter and outside it (drive, sheath)
+        self.tendon_length_matrix = np.diag(np.array([cumulative[t.section] for t in parameters.tendons])
+                                            + parameters.tendon_free_lengths)
+        self.tendon_zero_offsets = parameters.tendon_zero_offsets  # read-only (n,) [m]
+        self._offset = bool(np.any(self.tendon_zero_offsets != 0.0))
+        self.tip_offset = parameters.tip_offset
         self.tendon_stiffness = np.diag([t.stiffness for t in parameters.tendons])
 
         D = self.coupling_matrix
@@ -90,7 +106,13 @@ class BeamConfigurationModel:
 
     @property
     def L_t(self) -> np.ndarray:
-        """Tendon length matrix ``L_t`` (§III-B): cumulative length to each tendon's termination [m]."""
+        """Tendon length matrix ``L_t`` (§III-B) [m]: the length of each tendon that stretches under its tension.
+
+        The sections up to the tendon's termination (the paper's ``l_t``) plus
+        the tendon's free length outside the catheter
+        (``CatheterParameters.tendon_free_lengths``, default 0), which carries
+        the same tension and so adds ``l_free / K_t`` to eq. 4's diagonal.
+        """
         return self.tendon_length_matrix
 
     @property
@@ -126,6 +148,68 @@ class BeamConfigurationModel:
         """``tau`` as a finite vector of one tension [N] per tendon."""
         return as_vector(name, tau, self.n_tendons, unit="N")
 
+    # ------------------------------------------- encoder and model displacements
+    def model_displacements(self, encoder_displacements: object, name: str = "encoder_displacements") -> np.ndarray:
+        """Model displacements ``y = y_enc - offset`` [m] of encoder readings (``tendon_zero_offsets``).
+
+        Parameters
+        ----------
+        encoder_displacements : array_like, shape (n,) or (N, n)
+            Encoder readings ``y_enc`` [m], one per tendon (per row for N samples).
+        name : str
+            Name used in the error message.
+
+        Returns
+        -------
+        ndarray, same shape
+            A new array; equal to the input when every offset is zero.
+
+        Raises
+        ------
+        ValueError
+            If the input is not finite, or not one value per tendon (per row).
+        """
+        y = self._displacement_array(encoder_displacements, name)
+        return y - self.tendon_zero_offsets if self._offset else y
+
+    def encoder_displacements(self, model_displacements: object, name: str = "model_displacements") -> np.ndarray:
+        """Encoder readings ``y_enc = y + offset`` [m] of model displacements: what a drive is commanded.
+
+        The inverse of :meth:`model_displacements`; same shapes, same errors.
+        """
+        y = self._displacement_array(model_displacements, name)
+        return y + self.tendon_zero_offsets if self._offset else y
+
+    def model_displacement_limits(self, lower: float, upper: float) -> tuple[np.ndarray, np.ndarray]:
+        """Limits ``[lower, upper]`` [m] on the *encoder* displacements, as per-tendon limits on model ones.
+
+        A command limit is a limit on what the drive is told (the encoder
+        value); in the model it is ``lower - offset <= y <= upper - offset``.
+        ``-inf``/``inf`` stay infinite.
+
+        Returns
+        -------
+        lower, upper : ndarray, shape (n,)
+            [m].
+        """
+        lo = np.full(self.n_tendons, float(lower))
+        hi = np.full(self.n_tendons, float(upper))
+        if self._offset:
+            lo, hi = lo - self.tendon_zero_offsets, hi - self.tendon_zero_offsets
+        return lo, hi
+
+    def _displacement_array(self, value: object, name: str) -> np.ndarray:
+        if isinstance(value, np.ndarray) and value.ndim == 1:
+            return self.check_displacements(value, name)
+        y = numeric_array(name, value, f"one displacement [m] per tendon ({self.n_tendons}), per row")
+        if y.ndim not in (1, 2) or y.shape[-1] != self.n_tendons:
+            raise ValueError(f"{name}: expected shape ({self.n_tendons},) or (N, {self.n_tendons}) [m] (one value "
+                             f"per tendon: {', '.join(self.tendon_names)}), got shape {y.shape}")
+        if not np.isfinite(y).all():
+            bad = np.argwhere(~np.isfinite(y))[0].tolist()
+            raise ValueError(f"{name}: expected finite displacements [m], got {y[tuple(bad)]} at index {bad}")
+        return y
+
     # ------------------------------------------------------------- kinematics
     def forward_kinematics(self, displacements: object) -> np.ndarray:
         """Configuration ``q = A y`` (eq. 5), ignoring slack.
@@ -133,7 +217,7 @@ class BeamConfigurationModel:
         Parameters
         ----------
         displacements : array_like, shape (n,)
-            Tendon displacements ``y`` [m].
+            Model tendon displacements ``y`` [m] (:meth:`model_displacements` of encoder readings).
 
         Returns
         -------

@@ -7,7 +7,11 @@ and the catheter reaches something else (Fig. 8: the proximal section bends
     minimise   ||W^1/2 (A y - q*)||^2 + eps ||y||^2
     subject to tau_min <= C_m^-1 y <= tau_max,   y_min <= y <= y_max
 
-(eq. 5 for ``A``, eq. 4 for ``C_m``). Every command it returns keeps every
+(eq. 5 for ``A``, eq. 4 for ``C_m``). ``y`` is the model displacement; the
+displacement limits bound the command the drive gets, the encoder value
+``y + tendon_zero_offsets``, so in the model they are shifted per tendon
+(:meth:`~catheter_control.model.beam.BeamConfigurationModel.model_displacement_limits`),
+and the returned command is the encoder value. Every command it returns keeps every
 tendon at or above ``tau_min`` >= 0, so no tendon is slack and the slack-aware
 model (eq. 8) predicts exactly ``A y``. With ``tau_min = 0`` and bounds that
 do not bind, a slack-aware outcome of any command is itself a feasible taut
@@ -71,7 +75,8 @@ class ConstrainedSolution:
     goal : ndarray, shape (3m,)
         The configuration asked for.
     displacements : ndarray, shape (n,)
-        Commanded tendon displacements ``y`` [m], within the displacement limits.
+        Commanded tendon displacements [m] as the drive's encoders count them (model ``y`` plus the tendon
+        zero offsets), within the displacement limits.
     tensions : ndarray, shape (n,)
         ``C_m^-1 y`` [N], within ``[min_tension, tension_limit]``: every tendon taut.
     configuration : ndarray, shape (3m,)
@@ -130,7 +135,7 @@ class TensionConstrainedInverse:
     tension_limit : float
         ``tau_max`` [N] (> min_tension; ``inf`` for none).
     displacement_limits : (float, float)
-        ``(y_min, y_max)`` [m] for every tendon (``-inf``/``inf`` for none).
+        ``(y_min, y_max)`` [m] of every tendon's command (encoder value; ``-inf``/``inf`` for none).
     regularization : float
         ``eps`` relative to the largest eigenvalue of ``A^T W A`` (> 0): picks
         the smallest command among equally good ones.
@@ -185,8 +190,11 @@ class TensionConstrainedInverse:
         self._H = H
         self._names = np.array(model.tendon_names, dtype=object)
         big = osqp.constant("OSQP_INFTY") if hasattr(osqp, "constant") else 1e30
-        self._l = np.concatenate([np.full(n, self.min_tension), np.full(n, lower / _UNIT)])
-        self._u = np.concatenate([np.full(n, min(self.tension_limit, big)), np.full(n, min(upper / _UNIT, big))])
+        # the limits are on the commands (encoder values): in the model's y they are shifted by the zero offsets
+        y_lower, y_upper = model.model_displacement_limits(lower, upper)
+        self._offsets = model.tendon_zero_offsets
+        self._l = np.concatenate([np.full(n, self.min_tension), y_lower / _UNIT])
+        self._u = np.concatenate([np.full(n, min(self.tension_limit, big)), np.minimum(y_upper / _UNIT, big)])
         self._l = np.maximum(self._l, -big)
         self._P = 2.0 * (G + self._eps * np.eye(n))
         self._C = np.vstack([H, np.eye(n)])  # constraint rows: tensions [N], displacements [mm]
@@ -281,7 +289,7 @@ class TensionConstrainedInverse:
                   method: str) -> ConstrainedSolution:
         """The solution for command ``x`` [mm]: tensions, ``A y``, the bounds it sits on."""
         tensions = self._H @ x
-        y = x * _UNIT
+        y = x * _UNIT + self._offsets  # the command: encoder value
         configuration = self._A @ x  # A y
         # plain floats: for a handful of tendons, cheaper than numpy masks (this is the hot path)
         t, d, names = tensions.tolist(), y.tolist(), self._names
@@ -405,7 +413,7 @@ class TensionConstrainedInverse:
     def _feasible(self, x: np.ndarray) -> bool:
         """Every tension within its bounds (BOUND_TOLERANCE) and every displacement within its limits."""
         tensions = self._H @ x
-        y = x * _UNIT
+        y = x * _UNIT + self._offsets  # the limits are on the commands
         lower, upper = self.displacement_limits
         return bool((tensions >= self.min_tension - BOUND_TOLERANCE).all()
                     and (tensions <= self.tension_limit + BOUND_TOLERANCE).all()

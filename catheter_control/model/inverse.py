@@ -148,7 +148,9 @@ class InverseSolution:
     goal : ndarray, shape (3m,)
         The configuration asked for.
     displacements : ndarray, shape (n,)
-        Commanded tendon displacements ``y`` [m].
+        Commanded tendon displacements [m], as the drive's encoders count
+        them: the model's ``y`` plus the tendon zero offsets (``y`` itself with
+        zero offsets).
     tensions : ndarray, shape (n,)
         Tensions ``C_m^-1 y`` [N] the command needs, negative where a tendon would push.
     pushing_tendons : tuple of str
@@ -373,6 +375,7 @@ class InverseKinematics:
         self._H = model.tension_stiffness_matrix
         self._abs_rowsum = float(np.abs(self._H).sum(axis=1).max())
         self._names = np.array(model.tendon_names, dtype=object)
+        self._offset = bool(np.any(model.tendon_zero_offsets != 0.0))
 
     def _weighted_pinv(self, w: np.ndarray, rank_tolerance: float | None) -> None:
         """``A^+ = pinv(W A) W`` (eq. 9) of the rank decided on ``E = R W K_m^-1 D S`` (class Notes)."""
@@ -456,6 +459,10 @@ class InverseKinematics:
     def solve(self, goal: object) -> InverseSolution:
         """Tendon displacements for configuration ``goal`` (3 values per section, SI).
 
+        The command is in encoder displacements (model ``y = A^+ q`` plus the
+        tendon zero offsets); its ``predicted`` reads it back through the slack
+        solver, which takes encoder readings.
+
         Raises
         ------
         ValueError
@@ -468,7 +475,8 @@ class InverseKinematics:
         tau = self._H @ y
         # A tension counts as pushing beyond rounding of the sum that forms it.
         pushing = tau < -1e-9 * self._abs_rowsum * abs(y).max()
-        return InverseSolution(q, y, tau, pushing, self._names, self.slack_solver, self.rank, self)
+        command = self.model.encoder_displacements(y) if self._offset else y  # what the drive is told
+        return InverseSolution(q, command, tau, pushing, self._names, self.slack_solver, self.rank, self)
 
     def goal_residual(self, goal: np.ndarray) -> tuple[np.ndarray | None, tuple[str, ...]]:
         """``(residual, unreachable)`` of eq. 9 for ``goal`` (see :class:`InverseSolution`); ``(None, ())``

@@ -20,11 +20,32 @@ The ROS parameter form is a set of flat typed lists under ``catheter.`` (so
           tendon_locations_z: [...]                      # d_z [m]
           tendon_stiffness: [4450.0, ...]                # K_t,j [N], .inf = inextensible
           outer_radius: 0.002                            # [m]
+          # optional (identification, issue 11), default zeros:
+          tendon_zero_offsets: [0.0, ...]                # encoder zero per tendon [m]
+          tendon_free_lengths: [0.0, ...]                # tendon length outside the catheter [m]
+          tip_offset: 0.0                                # distal end -> tracked point [m]
 
 ``tendon_locations_x``/``_z`` hold either one value per tendon (a tendon routed
 straight along the catheter) or, for tendons that are not routed straight,
 ``tendon_sections[j] + 1`` values per tendon, tendon by tendon: its location in
 section 0, 1, ... up to the section it terminates on.
+
+The three optional entries describe a real catheter as a drive and a tracker
+see it, without changing the model of the sections (all default to zero,
+which is the paper's model exactly):
+
+``tendon_zero_offsets``
+    The encoder reading of each tendon at the model's zero displacement: an
+    encoder reading ``y_enc`` is the model displacement ``y = y_enc - offset``
+    (:meth:`~catheter_control.model.beam.BeamConfigurationModel.model_displacements`).
+``tendon_free_lengths``
+    Length of each tendon outside the catheter (in the drive unit and the
+    sheath), which stretches under the tension as the length inside does: it is
+    added to the tendon's ``L_t`` in eq. 4's ``L_t K_t^-1`` term.
+``tip_offset``
+    Distance along the tip tangent from the distal end of the last section to
+    the tracked point (an EM sensor, a marker band)
+    (:func:`~catheter_control.model.batch.batch_tip`).
 """
 
 from __future__ import annotations
@@ -52,9 +73,15 @@ CATHETER_SCHEMA: Schema = (
     ParameterSpec("tendon_locations_z", "double_array", "d_z per tendon (or per tendon and section passed)", "m"),
     ParameterSpec("tendon_stiffness", "double_array", "K_t (EA) per tendon; .inf = inextensible", "N"),
     ParameterSpec("outer_radius", "double", "catheter outer radius", "m"),
+    ParameterSpec("tendon_zero_offsets", "double_array", "encoder reading per tendon at the model's zero "
+                  "displacement (model y = encoder y - offset); default zeros", "m"),
+    ParameterSpec("tendon_free_lengths", "double_array", "tendon length outside the catheter per tendon, added to "
+                  "L_t for tendon stretch (eq. 4); >= 0, default zeros", "m", 0.0),
+    ParameterSpec("tip_offset", "double", "distance along the tip tangent from the distal end to the tracked "
+                  "point; >= 0, default 0", "m", 0.0),
 )
-#: Fields a parameter file may leave out (they have a default).
-OPTIONAL_PARAMETERS = ("outer_radius",)
+#: Fields a parameter file may leave out (they have a default: outer radius 2 mm, the others zero).
+OPTIONAL_PARAMETERS = ("outer_radius", "tendon_zero_offsets", "tendon_free_lengths", "tip_offset")
 
 #: Flat parameter names and the ROS type each must have in a parameter file.
 PARAMETER_TYPES: dict[str, str] = schema_types(CATHETER_SCHEMA)
@@ -162,11 +189,23 @@ class CatheterParameters:
         Tendons, grouped by termination section, proximal to distal.
     outer_radius : float
         Outer radius of the catheter [m] (used by shape sensing and the simulated camera).
+    tendon_zero_offsets : array_like, shape (n,), optional
+        Encoder reading [m] of each tendon at the model's zero displacement:
+        the model displacement is ``y = y_encoder - offset``. Default zeros.
+    tendon_free_lengths : array_like, shape (n,), optional
+        Length [m] (>= 0) of each tendon outside the catheter (drive unit,
+        sheath), added to its ``L_t`` for the tendon stretch of eq. 4. Default zeros.
+    tip_offset : float
+        Distance [m] (>= 0) along the tip tangent from the distal end to the
+        tracked point (sensor, marker band). Default 0.
     """
 
     sections: tuple[Section, ...]
     tendons: tuple[Tendon, ...]
     outer_radius: float = 0.002
+    tendon_zero_offsets: np.ndarray | None = None
+    tendon_free_lengths: np.ndarray | None = None
+    tip_offset: float = 0.0
     _name_index: dict = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -201,6 +240,15 @@ class CatheterParameters:
                 )
             previous = tendon.section
         positive_number("catheter.outer_radius", self.outer_radius, "m")
+        n = len(self.tendons)
+        for key in ("tendon_zero_offsets", "tendon_free_lengths"):
+            object.__setattr__(self, key, _per_tendon(key, getattr(self, key), n, key == "tendon_free_lengths"))
+        tip = self.tip_offset
+        if isinstance(tip, (bool, np.bool_)) or not isinstance(tip, (int, float, np.integer, np.floating)) \
+                or not math.isfinite(tip) or tip < 0:
+            raise ValueError(f"{PARAMETER_PREFIX}.tip_offset: expected a finite distance >= 0 [m] along the tip "
+                             f"tangent, got {tip!r}")
+        object.__setattr__(self, "tip_offset", float(tip))
         object.__setattr__(self, "_name_index", seen)
 
     @property
@@ -240,6 +288,9 @@ class CatheterParameters:
             ],
             tendons=[Tendon(t.name, t.section, t.location * c, t.stiffness) for t in self.tendons],
             outer_radius=self.outer_radius * c,
+            tendon_zero_offsets=self.tendon_zero_offsets * c,
+            tendon_free_lengths=self.tendon_free_lengths * c,
+            tip_offset=self.tip_offset * c,
         )
 
     # ----------------------------------------------------------------- ROS form
@@ -258,6 +309,9 @@ class CatheterParameters:
             "tendon_locations_z": stacked[:, 1].tolist(),
             "tendon_stiffness": [float(t.stiffness) for t in self.tendons],
             "outer_radius": float(self.outer_radius),
+            "tendon_zero_offsets": [float(v) for v in self.tendon_zero_offsets],
+            "tendon_free_lengths": [float(v) for v in self.tendon_free_lengths],
+            "tip_offset": float(self.tip_offset),
         }
 
     @classmethod
@@ -287,7 +341,7 @@ class CatheterParameters:
                 f"{PARAMETER_PREFIX}.{unknown[0]}: unknown parameter; expected one of "
                 f"{', '.join(PARAMETER_TYPES)}"
             )
-        missing = [k for k in PARAMETER_TYPES if k not in flat and k != "outer_radius"]
+        missing = [k for k in PARAMETER_TYPES if k not in flat and k not in OPTIONAL_PARAMETERS]
         if missing:
             raise ValueError(f"{PARAMETER_PREFIX}.{missing[0]}: missing; it must be given ({PARAMETER_TYPES[missing[0]]})")
         v = {k: _typed(k, flat[k], strict_types) for k in flat}
@@ -325,11 +379,33 @@ class CatheterParameters:
             Tendon(v["tendon_names"][j], v["tendon_sections"][j], locations[j], v["tendon_stiffness"][j])
             for j in range(n)
         ]
-        kwargs = {"outer_radius": v["outer_radius"]} if "outer_radius" in v else {}
+        for key in ("tendon_zero_offsets", "tendon_free_lengths"):
+            if key in v:
+                _same_length(key, v[key], "tendon_names", n)
+        kwargs = {k: v[k] for k in ("outer_radius", "tendon_zero_offsets", "tendon_free_lengths", "tip_offset")
+                  if k in v}
         return cls(sections=sections, tendons=tendons, **kwargs)
 
 
 # --------------------------------------------------------------------- helpers
+def _per_tendon(key: str, value: object, n: int, nonnegative: bool) -> np.ndarray:
+    """``value`` (None: zeros) as a read-only finite vector of one length [m] per tendon, >= 0 if asked."""
+    name = f"{PARAMETER_PREFIX}.{key}"
+    if value is None:
+        out = np.zeros(n)
+    else:
+        out = numeric_array(name, value, f"one length [m] per tendon ({n})")
+        if out.shape != (n,):
+            raise ValueError(f"{name}: expected {n} values [m] (one per tendon), got shape {out.shape}")
+        for j, x in enumerate(out.tolist()):
+            if not math.isfinite(x) or (nonnegative and x < 0):
+                raise ValueError(f"{name}[{j}]: expected a finite length{' >= 0' if nonnegative else ''} [m], "
+                                 f"got {x}")
+        out = out + 0.0  # -0.0 -> 0.0: a round trip through the file gives the same numbers
+    out.setflags(write=False)
+    return out
+
+
 def _same_length(key: str, values: Sequence, reference: str, expected: int) -> None:
     if len(values) != expected:
         raise ValueError(

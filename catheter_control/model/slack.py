@@ -43,6 +43,12 @@ are checked before anything is returned. If OSQP does not converge, or its
 answer fails the check, the status says so and the answer comes from
 Lawson–Hanson non-negative least squares on the same problem (also checked),
 or, with ``fallback=None``, ``converged`` is False and the numbers are NaN.
+
+Encoder readings. :meth:`SlackSolver.solve` takes what the drive's encoders
+read; eq. 8's ``y_hat`` is the model displacement
+``y_enc - tendon_zero_offsets``
+(:meth:`~catheter_control.model.beam.BeamConfigurationModel.model_displacements`),
+the same with the default zero offsets.
 """
 
 from __future__ import annotations
@@ -76,11 +82,12 @@ class SlackSolution:
     Attributes
     ----------
     measured_displacements : ndarray, shape (n,)
-        ``y_hat`` [m], the input.
+        The input: encoder readings [m]; eq. 8's ``y_hat`` is these minus the
+        tendon zero offsets (equal to them with zero offsets).
     slack : ndarray, shape (n,)
         Slack displacement ``delta >= 0`` [m] (eq. 7).
     effective_displacements : ndarray, shape (n,)
-        ``y = y_hat + delta`` [m], the displacements that do work.
+        ``y = y_hat + delta`` [m], the model displacements that do work.
     tensions : ndarray, shape (n,)
         ``tau = C_m^-1 y >= 0`` [N].
     configuration : ndarray, shape (3m,)
@@ -188,6 +195,7 @@ class SlackSolver:
         self.equilibration = np.full(n, 1.0 / np.sqrt(h.max())) if self._inv_d is None else 1.0 / self._inv_d
         self.equilibration.flags.writeable = False
         self._A_fk = model.forward_matrix
+        self._offset = bool(np.any(model.tendon_zero_offsets != 0.0))  # else the readings are eq. 8's y_hat as they are
         # Rounding error of a tension is relative to the terms summed into it: |H| |y| <= rowsum * max|y|.
         self._tension_tolerance = COMPLEMENTARITY_TOLERANCE * float(np.abs(H).sum(axis=1).max())
         self._names = np.array(model.tendon_names, dtype=object)
@@ -220,7 +228,12 @@ class SlackSolver:
         )
 
     def solve(self, measured_displacements: object) -> SlackSolution:
-        """Forward kinematics with slack for measured displacements ``y_hat`` [m] (eqs. 7–8).
+        """Forward kinematics with slack for measured (encoder) displacements [m] (eqs. 7–8).
+
+        Parameters
+        ----------
+        measured_displacements : array_like, shape (n,)
+            Encoder readings [m]; ``y_hat`` of eq. 8 is them minus the tendon zero offsets.
 
         Returns
         -------
@@ -233,17 +246,19 @@ class SlackSolver:
         ValueError
             If ``measured_displacements`` is not a finite vector of one value per tendon.
         """
-        y_hat = self.model.check_displacements(measured_displacements, "measured_displacements")
+        measured = self.model.check_displacements(measured_displacements, "measured_displacements")
+        y_hat = self.model.model_displacements(measured) if self._offset else measured
         tau_hat = self._H @ y_hat
         scale = abs(y_hat).max()
         tension_tol = self._tension_tolerance * scale
         if tau_hat.min() >= -tension_tol:
             return SlackSolution(
-                y_hat, self._zeros.copy(), y_hat, tau_hat, self._A_fk @ y_hat, (), 0.0, True, "no slack", 0, "taut"
+                measured, self._zeros.copy(), y_hat, tau_hat, self._A_fk @ y_hat, (), 0.0, True, "no slack", 0, "taut"
             )
+        check = self._check
         if self._reuse and self._previous is not None:
-            answer = self._check(self._previous, y_hat, tau_hat, scale, tension_tol, "solved (slack set reused)", 0,
-                                 "reused")
+            answer = check(self._previous, measured, y_hat, tau_hat, scale, tension_tol, "solved (slack set reused)",
+                           0, "reused")
             if answer is not None:
                 return answer
 
@@ -254,20 +269,20 @@ class SlackSolver:
             status, iterations, mask = self._run_osqp(y_scaled / abs(y_scaled).max())
         if mask is not None:
             slack_set = self._slack_set(mask)
-            answer = self._check(slack_set, y_hat, tau_hat, scale, tension_tol, status, iterations, "osqp")
+            answer = check(slack_set, measured, y_hat, tau_hat, scale, tension_tol, status, iterations, "osqp")
             if answer is not None:
                 self._previous = slack_set
                 return answer
             status = f"OSQP answer failed the complementarity check ({status})"
         if self.fallback == "nnls":
             slack_set = self._slack_set(self._nnls(y_hat) > 0)
-            answer = self._check(slack_set, y_hat, tau_hat, scale, tension_tol, f"{status}; solved by NNLS", iterations,
-                                 "nnls")
+            answer = check(slack_set, measured, y_hat, tau_hat, scale, tension_tol, f"{status}; solved by NNLS",
+                           iterations, "nnls")
             if answer is not None:
                 self._previous = slack_set
                 return answer
             status += "; NNLS answer failed the complementarity check"
-        return self._failed(y_hat, status, iterations)
+        return self._failed(measured, status, iterations)
 
     def _run_osqp(self, y_scaled: np.ndarray) -> tuple[str, int, np.ndarray | None]:
         """Solve the scaled QP for bounds ``l = y_scaled``; return OSQP's status, iterations and the slack mask.
@@ -317,7 +332,8 @@ class SlackSolver:
             self._slack_sets[key] = entry
         return entry
 
-    def _check(self, slack_set, y_hat, tau_hat, scale, tension_tol, status, iterations, method) -> SlackSolution | None:
+    def _check(self, slack_set, measured, y_hat, tau_hat, scale, tension_tol, status, iterations,
+               method) -> SlackSolution | None:
         """The solution with ``slack_set`` slack if it satisfies complementarity, else None."""
         index, factor, names = slack_set
         delta = np.zeros(self._n)
@@ -332,7 +348,8 @@ class SlackSolver:
             return None
         objective = float(delta @ tau)  # eq. 8's objective, zero up to rounding
         tau[index] = 0.0  # exactly, not rounding noise around it
-        return SlackSolution(y_hat, delta, y, tau, self._A_fk @ y, names, objective, True, status, iterations, method)
+        return SlackSolution(measured, delta, y, tau, self._A_fk @ y, names, objective, True, status, iterations,
+                             method)
 
     def _failed(self, y_hat: np.ndarray, status: str, iterations: int) -> SlackSolution:
         nan_n = np.full(self._n, np.nan)

@@ -85,6 +85,35 @@ def _coefficients(theta: float) -> tuple[float, float, float, float]:
             (theta * sin - 2.0 * (1.0 - cos)) / (t2 * t2))
 
 
+def arc_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``alpha = sin(theta)/theta`` and ``beta = (1 - cos theta)/theta^2`` (module docstring) of an array of angles.
+
+    The vectorised form of the coefficients :func:`tip_kinematics` uses (the
+    same Taylor series below :data:`SERIES_THRESHOLD`, the same closed forms
+    above it), for :mod:`~catheter_control.model.batch`.
+
+    Parameters
+    ----------
+    theta : ndarray
+        Bend angles ``|phi| >= 0`` [rad].
+
+    Returns
+    -------
+    alpha, beta : ndarray
+        Same shape as ``theta`` (dimensionless; ``beta`` per rad^0, as in Rodrigues' formula).
+    """
+    t2 = theta * theta
+    small = theta < SERIES_THRESHOLD
+    alpha_s = 1.0 - t2 * (1 / 6 - t2 * (1 / 120 - t2 * (1 / 5040 - t2 * (1 / 362880 - t2 / 39916800))))
+    beta_s = 0.5 - t2 * (1 / 24 - t2 * (1 / 720 - t2 * (1 / 40320 - t2 * (1 / 3628800 - t2 / 479001600))))
+    if small.all():
+        return alpha_s, beta_s
+    safe = np.where(small, 1.0, theta)  # the closed forms only where theta is not small: no 0/0
+    alpha = np.where(small, alpha_s, np.sin(safe) / safe)
+    beta = np.where(small, beta_s, (1.0 - np.cos(safe)) / (safe * safe))
+    return alpha, beta
+
+
 def tip_kinematics(model: BeamConfigurationModel, configuration: object, jacobian: bool = True) -> TipKinematics:
     """Tip pose of ``configuration`` and, with ``jacobian``, its analytic derivatives (module docstring).
 

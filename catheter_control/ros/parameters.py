@@ -166,6 +166,9 @@ def declare_catheter(node: Node) -> BeamConfigurationModel:
                 f"{PARAMETER_PREFIX}.{missing[0]}: missing from the parameter file; a catheter given in a file "
                 f"needs all of {', '.join(s.name for s in CATHETER_SCHEMA)} ({', '.join(OPTIONAL_PARAMETERS)} "
                 f"optional)")
+        # an optional field the file leaves out takes its own default (sized for the file's tendons), not the
+        # embedded catheter's
+        values = {k: v for k, v in values.items() if k in given or k not in OPTIONAL_PARAMETERS}
     try:
         return BeamConfigurationModel(CatheterParameters.from_ros_parameters(values))
     except ValueError as exc:

@@ -30,6 +30,25 @@ one revolution in 5 s, open loop and with each feedback mode (``circle.png``).
 ``--robustness`` closes the loop with 100 ms of camera latency and holds it
 through a 2 s camera pause. The issue's targets are printed beside the
 measurements, met or NOT met.
+
+For identification (issue 11), ``--scenario excite [--samples N] [--seed S]``
+runs only a scripted excitation: N random tendon-space commands ``y``, each
+with every tendon taut in the NOMINAL model (``C_m^-1 y >= 0.3 N``, at most
+:data:`EXCITE_MAX_TENSION`) and within the displacement limits, the tension
+directions drawn at random in each articulating section's reachable cone
+(:func:`excitation_commands`). Each is sent as the configuration goal
+``q = A y`` (eq. 5) with ``method: constrained``, whose least squares with
+every tendon taut has ``y`` as its exact answer: the demo checks that the
+commander commands ``y`` back. It waits for the spools to settle, holds
+``--hold`` seconds (the camera sees the settled catheter) and goes on; it
+prints a line per command and writes ``excite.csv`` (the commands with the
+ROS times of their settled windows). The recorded bag is then the input of
+``catheter_identify``. ``--plant-params FILE`` gives the simulated plant a
+"true" catheter unlike the nominal one (``catheter_sim --plant-params``), and
+``--record-topics`` keeps the bag to the topics named::
+
+    catheter_demo --scenario excite --samples 40 --plant-params true.yaml \\
+        --record-topics tendon_states,tip_measured,configuration_measured,tendon_command
 """
 
 from __future__ import annotations
@@ -54,6 +73,13 @@ from catheter_control.model import (
     default_weights,
     load_parameters,
 )
+from catheter_control.identify.excitation import (
+    EXCITE_DISPLACEMENTS,
+    EXCITE_MAX_TENSION,
+    EXCITE_MIN_TENSION,
+    Excitation,
+    excitation_commands,
+)
 from catheter_control.model.scenarios import (
     FIG9_TENSIONS,
     FIG10_ROLL_DEG,
@@ -64,7 +90,7 @@ from catheter_control.model.scenarios import (
     rolled,
 )
 
-from catheter_control.tools.demo_plots import plot_case, plot_circle, plot_roll
+from catheter_control.tools.demo_plots import plot_case, plot_circle, plot_excitation, plot_roll
 
 if TYPE_CHECKING:  # rclpy is imported when the demo runs, not for --help
     from catheter_control.ros.client import CatheterClient, TipRecord
@@ -612,6 +638,130 @@ def target_summary(plant: str, feedback: str, closed: dict[str, list[ClosedLoop]
     return "\n".join(lines)
 
 
+# ------------------------------------------------------------------- excitation (issue 11)
+#: Hold on each settled command [s] (the camera, at 30 Hz, sees it ~15 times).
+EXCITE_HOLD = 0.5
+#: The commander answers a feasible constrained goal ``q = A y`` with ``y`` itself; a larger difference [m]
+#: is reported (the QP's tolerance is far below this; an encoder count is 1.9e-6 m).
+EXCITE_COMMAND_TOLERANCE = 1e-6
+
+
+@dataclass
+class ExcitationRun:
+    """What the suite did with one :class:`Excitation`."""
+
+    index: int
+    excitation: Excitation
+    command: np.ndarray  # the commander's tendon_command [m] once settled
+    settled: bool
+    settle_time: float  # [s] from goal to settled (inf: not within the timeout)
+    window: tuple[float, float]  # ROS times [s] of the hold (the settled window)
+    measured: np.ndarray | None  # mean encoder displacements [m] over the hold
+    measured_tensions: np.ndarray | None  # mean torque-sensor tensions [N]
+    vision_tip: np.ndarray | None  # mean vision tip [m] over the hold
+
+
+def run_excitation(client: CatheterClient, model: BeamConfigurationModel, excitations: Sequence[Excitation],
+                   hold: float, say, timeout: float = 10.0) -> list[ExcitationRun]:
+    """Send every excitation as ``q = A y`` (commander on ``method: constrained``), settle, hold ``hold`` [s].
+
+    A command that does not settle within ``timeout`` [s] is reported and skipped (the next one is sent): on a
+    "true" catheter unlike the model the servo's droop can exceed the model's tolerance; the identification's
+    own settle detector decides what is settled in the bag.
+    """
+    from catheter_control.ros.client import ClientError
+
+    say(f"  {'#':>3}  {'command y mm':<34}{'|cmd-y| um':>11}{'model N min/max':>17}{'settled s':>11}"
+        f"{'vision tip mm':>28}{'model tip err mm':>18}")
+    runs = []
+    for i, ex in enumerate(excitations):
+        start = time.monotonic()
+        client.send_goal(ex.configuration)
+        client.wait_for_command()
+        tolerance = client.settle_tolerance(ex.tensions, margin=1.5, extra_tension=1.0, counts=5)
+        settled = client.wait_until_settled(timeout, tolerance)
+        settle = time.monotonic() - start if settled else float("inf")
+        command = client.latest_command().position
+        begin = client.now()
+        client.wait_for_capture(begin, timeout=3.0)  # a frame of the settled catheter, not of its motion
+        try:
+            mean = client.average(window=hold)
+        except ClientError as exc:
+            say(f"  {i:3d}  no averages over the hold: {exc}")
+            mean = None
+        end = client.now()
+        run = ExcitationRun(i, ex, command, settled, settle, (begin, end),
+                            None if mean is None else mean.positions, None if mean is None else mean.tensions,
+                            None if mean is None else mean.vision_tip)
+        runs.append(run)
+        ys = " ".join(f"{v * 1e3:7.3f}" for v in ex.displacements)
+        vision = "n/a" if run.vision_tip is None else " ".join(f"{v * 1e3:8.2f}" for v in run.vision_tip)
+        err = "n/a" if run.vision_tip is None or run.measured is None else \
+            f"{np.linalg.norm(nominal_tip(model, run.measured) - run.vision_tip) * 1e3:.2f}"
+        say(f"  {i:3d}  {ys:<34}{np.abs(command - ex.displacements).max() * 1e6:11.2f}"
+            f"{ex.tensions.min():8.2f}/{ex.tensions.max():<8.2f}{_seconds(settle):>11}{vision:>28}{err:>18}")
+    return runs
+
+
+def nominal_tip(model: BeamConfigurationModel, encoder_displacements: np.ndarray) -> np.ndarray:
+    """The distal tip [m] ``model`` gives for encoder readings: ``q = A (y_enc - offset)`` (eq. 5, slack ignored)."""
+    return tip(model, model.forward_kinematics(model.model_displacements(encoder_displacements)))
+
+
+def excitation_summary(model: BeamConfigurationModel, runs: Sequence[ExcitationRun]) -> str:
+    """Settled count, whether the commander commanded y back, bend-direction coverage, nominal-model tip error."""
+    settled = [r for r in runs if r.settled]
+    worst = max(float(np.abs(r.command - r.excitation.displacements).max()) for r in runs)
+    lines = [f"  {len(settled)} of {len(runs)} commands settled; the commander commanded y back to "
+             f"{worst * 1e6:.3f} um ({'ok' if worst <= EXCITE_COMMAND_TOLERANCE else 'NOT: method constrained?'}, "
+             f"tolerance {EXCITE_COMMAND_TOLERANCE * 1e6:g} um)"]
+    for i in range(1, model.n_sections):
+        planes = [np.degrees(bend_plane_angles(*r.excitation.configuration[3 * i: 3 * i + 2])) for r in runs]
+        kappa = [np.hypot(*r.excitation.configuration[3 * i: 3 * i + 2]) for r in runs]
+        lines.append(f"  section {i}: bend planes {np.nanmin(planes):.1f}..{np.nanmax(planes):.1f} deg, "
+                     f"|kappa| {min(kappa):.2f}..{max(kappa):.2f} 1/m")
+    errors = [np.linalg.norm(nominal_tip(model, r.measured) - r.vision_tip)
+              for r in settled if r.vision_tip is not None and r.measured is not None]
+    if errors:
+        lines.append(f"  nominal model (q = A y of the encoder readings) vs the vision tip: mean "
+                     f"{np.mean(errors) * 1e3:.2f} mm, max {np.max(errors) * 1e3:.2f} mm over {len(errors)} settled "
+                     f"commands (vision noise included; slack ignored)")
+    return "\n".join(lines)
+
+
+def write_excitation_csv(model: BeamConfigurationModel, runs: Sequence[ExcitationRun], path: Path) -> None:
+    """One row per command: index, settled, the hold's ROS times [s], y [m], nominal tensions [N], q."""
+    names = list(model.tendon_names)
+    header = (["index", "settled", "hold_start", "hold_end"] + [f"y_{n}" for n in names]
+              + [f"tension_{n}" for n in names] + [f"q_{k}" for k in range(model.configuration_size)])
+    rows = [",".join(header)]
+    for r in runs:
+        values = ([r.index, int(r.settled), f"{r.window[0]:.9f}", f"{r.window[1]:.9f}"]
+                  + [f"{v:.9g}" for v in r.excitation.displacements] + [f"{v:.9g}" for v in r.excitation.tensions]
+                  + [f"{v:.9g}" for v in r.excitation.configuration])
+        rows.append(",".join(str(v) for v in values))
+    path.write_text("\n".join(rows) + "\n")
+
+
+def recorder_topics(names: str) -> list[str]:
+    """``bag_recorder``'s ``topics`` of a comma-separated list of interface topic names, with their types.
+
+    Raises
+    ------
+    ValueError
+        Naming a topic that is not one of the interface's.
+    """
+    from catheter_control.ros.interface import TOPICS
+
+    known = {t.name: t for t in TOPICS}
+    chosen = [n.strip() for n in names.split(",") if n.strip()]
+    unknown = [n for n in chosen if n not in known]
+    if unknown or not chosen:
+        raise ValueError(f"--record-topics: expected a comma-separated list of {', '.join(known)}; got "
+                         f"{', '.join(unknown) or 'none'}")
+    return [f"{n}:{known[n].type_name}" for n in chosen]
+
+
 # ------------------------------------------------------------------------ main
 def main(argv: Sequence[str] | None = None) -> int:
     from catheter_control.ros.client import FEEDBACK_MODES, CatheterClient
@@ -632,9 +782,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--feedback", choices=FEEDBACK_MODES, default="none",
                         help="also run each figure's goal closed loop (method constrained, this feedback switched on "
                              "live after an open-loop window) and the circle; default none: the paper's open loop only")
-    parser.add_argument("--scenario", choices=("all", "paper", "circle"), default="all",
+    parser.add_argument("--scenario", choices=("all", "paper", "circle", "excite"), default="all",
                         help="paper: Figs. 8-10; circle: a 10 mm circle of tip goals streamed at 30 Hz, open loop, "
-                             "configuration and tip feedback; all (default): the paper, and the circle with --feedback")
+                             "configuration and tip feedback; excite: random taut tendon-space commands, each "
+                             "settled and held (an identification bag); all (default): the paper, and the circle "
+                             "with --feedback")
+    parser.add_argument("--samples", type=int, default=40, help="excite: number of commands (default 40)")
+    parser.add_argument("--seed", type=int, default=0, help="excite: seed of the random commands (default 0)")
+    parser.add_argument("--hold", type=float, default=EXCITE_HOLD,
+                        help=f"excite: hold on each settled command [s] (default {EXCITE_HOLD:g})")
+    parser.add_argument("--plant-params", metavar="FILE",
+                        help="a parameter file for tendon_drive only (after --params): the simulated plant's "
+                             "'true' catheter (catheter.*) and encoder_zero_offsets [m]; the other nodes and the "
+                             "demo keep the nominal model of --params")
+    parser.add_argument("--record-topics", metavar="T1,T2,...",
+                        help="record only these topics (names in the namespace, e.g. tendon_states,tip_measured); "
+                             "default every topic")
     parser.add_argument("--robustness", action="store_true",
                         help="with --feedback: the loop with 100 ms of camera latency and with the camera paused 2 s")
     parser.add_argument("--quick", action="store_true",
@@ -644,10 +807,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.robustness and args.feedback == "none":
         parser.error("--robustness needs --feedback configuration or tip (it tests the closed loop)")
+    if args.scenario == "excite" and (args.feedback != "none" or args.robustness):
+        parser.error("--scenario excite runs open loop (the identification's data): no --feedback, --robustness")
+    if args.samples < 1 or not args.hold > 0:
+        parser.error(f"--samples: expected >= 1, got {args.samples}; --hold: expected > 0 s, got {args.hold}")
+    recorded: set[str] | None = None
+    node_parameters: dict[str, dict[str, str]] = {"tendon_drive": {"plant": args.plant}}
+    if args.record_topics is not None:
+        try:
+            topics = recorder_topics(args.record_topics)
+        except ValueError as exc:
+            parser.error(str(exc))
+        recorded = {t.split(":")[0] for t in topics}
+        node_parameters["bag_recorder"] = {"topics": "[" + ", ".join(f'"{t}"' for t in topics) + "]"}  # YAML
     assert SIM_CAMERA in NODES
     timing = QUICK if args.quick else FULL
-    paper = args.scenario in ("all", "paper")
+    paper = args.scenario in ("all", "paper")  # (excite: nothing but the excitation)
     circle_run = args.scenario == "circle" or (args.scenario == "all" and args.feedback != "none")
+    excite = args.scenario == "excite"
     try:
         params_file = Path(args.params) if args.params else default_parameters_path()
         model = BeamConfigurationModel(load_parameters(params_file))
@@ -669,8 +846,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     say(f"plant: {args.plant}" + (" (Cosserat rod, gravity -9.81 m/s^2 along -z of catheter_base, rod.* parameters;"
                                   " 'vision' is the rod's shape as the camera sees it)" if args.plant == "cosserat"
                                   else " (the slack-aware beam model of the paper)"))
-    suite = Suite(params_file, record=run_dir / "bag", log_dir=run_dir / "logs",
-                  node_parameters={"tendon_drive": {"plant": args.plant}}).start()
+    if args.plant_params:
+        say(f"plant parameters: {args.plant_params} (tendon_drive only: its plant's true catheter; every other node "
+            f"and the tables use the nominal {params_file})")
+    try:
+        suite = Suite(params_file, record=run_dir / "bag", log_dir=run_dir / "logs", node_parameters=node_parameters,
+                      plant_params_file=args.plant_params).start()
+    except ValueError as exc:
+        print(f"catheter_demo: error: {exc}", file=sys.stderr)
+        return 2
     client = None
     status = 0
     closed: dict[str, list[ClosedLoop]] = {}
@@ -681,8 +865,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         client = CatheterClient(NAMESPACE, node_name="catheter_demo", tendon_names=model.tendon_names)
         # the recorder must be subscribed too before the first goal: nothing of the run may miss the bag
         # (goal: commander + recorder; command: drive, slack estimator, recorder; the client's own included)
-        client.wait_for_suite(subscribers=((CONFIGURATION_GOAL, 2), (PREDICTED_CONFIGURATION, 2), (TENDON_COMMAND, 3),
-                                           (SLACK, 2)))
+        def by(topic, count: int):  # count with the recorder: one less where it does not record the topic
+            return topic, count - (recorded is not None and topic.name not in recorded)
+
+        client.wait_for_suite(subscribers=(by(CONFIGURATION_GOAL, 2), by(PREDICTED_CONFIGURATION, 2),
+                                           by(TENDON_COMMAND, 3), by(SLACK, 2)))
         if not client.enable().success:
             raise RuntimeError("tendon_drive refused to enable")
         spool = client.spool_parameters()  # the running drive's, as the parameter file set them
@@ -799,6 +986,30 @@ def main(argv: Sequence[str] | None = None) -> int:
             plot_circle([(c.mode, c.record) for c in circles], circle.centre, circle.axes, circle.radius,
                         circle.period, run_dir / "circle.png")
 
+        # excitation (issue 11) --------------------------------------------------
+        if excite:
+            limits = client.get_parameters(CONFIGURATION_COMMAND, LIMIT_PARAMETERS)
+            bounds = dict(min_tension=max(EXCITE_MIN_TENSION, limits["min_tension"]),
+                          max_tension=min(EXCITE_MAX_TENSION, limits["tension_limit"]),
+                          min_displacement=max(EXCITE_DISPLACEMENTS[0], limits["min_displacement"]),
+                          max_displacement=min(EXCITE_DISPLACEMENTS[1], limits["max_displacement"]),
+                          curvature_limit=limits["curvature_limit"], axial_strain_limit=limits["axial_strain_limit"])
+            excitations = excitation_commands(model, args.samples, args.seed, **bounds)
+            say(f"\n== excite: {args.samples} random tendon-space commands (seed {args.seed}), every tendon taut in "
+                f"the nominal model: tensions in [{bounds['min_tension']:g}, {bounds['max_tension']:g}] N, "
+                f"displacements in [{bounds['min_displacement']:g}, {bounds['max_displacement']:g}] m; sent as "
+                f"q = A y with method constrained; settle, hold {args.hold:g} s ==")
+            client.set_method("constrained")
+            try:
+                runs = run_excitation(client, model, excitations, args.hold, say)
+            finally:
+                client.set_method("weighted_pinv")
+            say(excitation_summary(model, runs))
+            write_excitation_csv(model, runs, run_dir / "excite.csv")
+            plot_excitation(model, runs, run_dir / "excite.png")
+            say(f"  commands and their settled windows: {run_dir / 'excite.csv'}; identify with: catheter_identify "
+                f"{run_dir / 'bag'} --params {params_file} --out fitted.yaml")
+
         # robustness -----------------------------------------------------------
         if args.robustness:
             goal = fig8_goal(model)
@@ -837,7 +1048,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"catheter_demo: a node did not stop cleanly: {codes} (see {run_dir / 'logs'})", file=sys.stderr)
         status = status or 1
     say("\n== recorded ==")
-    say(bag_summary(run_dir / "bag"))
+    say(bag_summary(run_dir / "bag") if (run_dir / "bag").exists() else
+        f"  no bag: the recorder did not start (see {run_dir / 'logs' / 'bag_recorder.log'})")
     say(f"  plots: {', '.join(str(p) for p in sorted(run_dir.glob('*.png')))}")
     say(f"  wall time: {time.monotonic() - began:.1f} s")
     (run_dir / "report.txt").write_text("\n".join(report) + "\n")

@@ -151,3 +151,40 @@ def plot_circle(runs: "Sequence[tuple[str, TipRecord]]", centre: np.ndarray, axe
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_excitation(model: BeamConfigurationModel, runs: list, path: Path) -> None:
+    """The excitation (issue 11): each articulating section's commanded curvatures ``(kappa_x, kappa_z)`` (its
+    reachable cone, covered), and the tips the nominal model predicts beside those the vision system saw.
+
+    ``runs``: the demo's :class:`~catheter_control.tools.demo.ExcitationRun` per command.
+    """
+    plt = _pyplot()
+    articulating = list(range(1, model.n_sections))
+    fig, axes = plt.subplots(1, len(articulating) + 1, figsize=(5 * (len(articulating) + 1), 4.5))
+    for ax, i in zip(axes, articulating):
+        q = np.array([r.excitation.configuration[3 * i: 3 * i + 2] for r in runs])
+        settled = np.array([r.settled for r in runs])
+        ax.scatter(q[settled, 0], q[settled, 1], s=14, label="settled")
+        if (~settled).any():
+            ax.scatter(q[~settled, 0], q[~settled, 1], s=14, marker="x", color="C3", label="not settled")
+        ax.axhline(0, color="k", lw=0.5), ax.axvline(0, color="k", lw=0.5)
+        ax.set_aspect("equal")
+        ax.set_xlabel("kappa_x [1/m]"), ax.set_ylabel("kappa_z [1/m]"), ax.set_title(f"section {i}: commanded")
+        ax.legend(fontsize=7)
+    ax = axes[-1]
+    seen = [(backbone(model, model.forward_kinematics(model.model_displacements(r.measured))).tip_position,
+             r.vision_tip) for r in runs
+            if r.measured is not None and r.vision_tip is not None]
+    if seen:
+        model_tips, vision_tips = (np.array(v) * 1e3 for v in zip(*seen))
+        ax.scatter(model_tips[:, 0], model_tips[:, 2], s=14, label="nominal model of the encoders")
+        ax.scatter(vision_tips[:, 0], vision_tips[:, 2], s=14, marker="+", label="vision")
+        for a, b in zip(model_tips, vision_tips):
+            ax.plot([a[0], b[0]], [a[2], b[2]], "k-", lw=0.4)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]"), ax.set_ylabel("z [mm]"), ax.set_title("tip, seen along y")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -4,6 +4,7 @@
 
     catheter_sim                              # default catheter, namespace /catheter
     catheter_sim --params my_catheter.yaml --record runs/today
+    catheter_sim --plant-params true_catheter.yaml --record runs/excite   # a "true" catheter unlike the model
 
 Every node runs as its own process (``python -m catheter_control.nodes.<node>``,
 which works in a virtual environment and in a colcon install alike) with
@@ -12,6 +13,19 @@ the nodes in reverse order and the recorder last, so the bag holds everything
 up to the end and is closed whole. DDS discovery is kept on this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``): a simulation must never talk to
 a real robot. Without a ``ROS_DOMAIN_ID`` one is chosen for the run and printed.
+
+A simulated catheter that differs from the nominal one (the "true" plant an
+identification should recover, ``catheter_identify``): ``--plant-params FILE``
+gives one more parameter file to ``tendon_drive`` only, after the common one,
+so that whatever it sets wins for the drive's plant alone: a complete
+``catheter.*`` block (the true catheter; every node but the drive keeps the
+nominal model of ``--params``) and the sim backend's own parameters such as
+``encoder_zero_offsets`` [m] (the drive's encoder zero errors). Write it under
+``/**:`` (it reaches no other node). Keep ``catheter.tendon_zero_offsets`` out
+of it: the drive's zero errors are ``encoder_zero_offsets``. (The same can be
+done in the common file with a ``/**/tendon_drive:`` entry written *after* the
+``/**:`` one -- rcl lets the later entry win, and a bare ``tendon_drive:`` key
+matches no node in ``/catheter`` -- but a separate file cannot get that wrong.)
 
 The process handling (own sessions, logs, death with the parent, the ordered
 SIGINT -> SIGTERM -> SIGKILL stop) is :class:`ProcessGroup`, which
@@ -36,6 +50,8 @@ from catheter_control.ros.interface import DEFAULT_NAMESPACE
 #: that turns it into ``vision/points``, then the estimators and the command node.
 NODES = ("tendon_drive", "sim_camera", "slack_estimator", "shape", "configuration_command")
 NAMESPACE = DEFAULT_NAMESPACE
+#: The node whose plant ``--plant-params`` parameterises (the sim backend of the drive).
+PLANT_NODE = "tendon_drive"
 #: Signals a stop sends, in order, each followed by a wait of the stop's timeout.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 
@@ -210,6 +226,9 @@ class Suite:
         Bag storage.
     node_parameters : dict, optional
         Extra ``-p name:=value`` per node name.
+    plant_params_file : path, optional
+        A second parameter file for ``tendon_drive`` only, after ``params_file`` (its values win there): the
+        simulated plant's "true" catheter and the sim backend's parameters (``encoder_zero_offsets``).
     log_dir : path, optional
         Write each process's output to ``<log_dir>/<node>.log`` instead of this terminal.
     env : dict, optional
@@ -225,10 +244,14 @@ class Suite:
         node_parameters: dict[str, dict[str, str]] | None = None,
         log_dir: str | Path | None = None,
         env: dict[str, str] | None = None,
+        plant_params_file: str | Path | None = None,
     ) -> None:
         self.params_file = Path(params_file) if params_file else default_parameters_path()
         if not self.params_file.is_file():
             raise ValueError(f"params_file: no such parameter file {self.params_file}")
+        self.plant_params_file = Path(plant_params_file) if plant_params_file else None
+        if self.plant_params_file is not None and not self.plant_params_file.is_file():
+            raise ValueError(f"plant_params_file: no such parameter file {self.plant_params_file}")
         if storage not in ("mcap", "sqlite3"):
             raise ValueError(f"storage: expected 'mcap' or 'sqlite3', got {storage!r}")
         self.namespace = namespace
@@ -248,6 +271,9 @@ class Suite:
         """The command line of ``node``."""
         cmd = [sys.executable, "-m", f"catheter_control.nodes.{node}", "--ros-args", "-r", f"__ns:={self.namespace}",
                "--params-file", str(self.params_file)]
+        if node == PLANT_NODE and self.plant_params_file is not None:
+            # after the common file (the later file wins) and before any -p (which wins over both)
+            cmd += ["--params-file", str(self.plant_params_file)]
         for name, value in self.node_parameters.get(node, {}).items():
             cmd += ["-p", f"{name}:={value}"]
         if node == "bag_recorder":
@@ -306,12 +332,15 @@ def _die_with_parent() -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="catheter_sim", description=__doc__.split("\n\n")[0])
     parser.add_argument("--params", metavar="FILE", help="ROS 2 parameter file (default: config/catheter.yaml)")
+    parser.add_argument("--plant-params", metavar="FILE",
+                        help="a parameter file for tendon_drive only, after --params: the simulated plant's true "
+                             "catheter (catheter.*) and sim parameters (encoder_zero_offsets [m])")
     parser.add_argument("--namespace", default=NAMESPACE, help=f"namespace of every node (default {NAMESPACE})")
     parser.add_argument("--record", metavar="PATH", help="record a rosbag2 bag of every topic there")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
     args = parser.parse_args(argv)
     try:
-        suite = Suite(args.params, args.namespace, args.record, args.storage)
+        suite = Suite(args.params, args.namespace, args.record, args.storage, plant_params_file=args.plant_params)
     except ValueError as exc:
         print(f"catheter_sim: error: {exc}", file=sys.stderr)
         return 2

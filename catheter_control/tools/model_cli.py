@@ -367,8 +367,8 @@ def _solve_cosserat(model: BeamConfigurationModel, args: argparse.Namespace, y_h
         displacements = (rod.rest_path_lengths - solution.path_lengths
                          + rod.tendon_compliance * solution.tensions)
     else:
-        solution = rod.solve_displacements(y_hat, **loads)
-        displacements = y_hat
+        solution = rod.solve_displacements(model.model_displacements(y_hat), **loads)  # encoder -> the rod's
+        displacements = model.model_displacements(y_hat)
     names = model.tendon_names
     report = {
         "converged": solution.converged,

@@ -359,9 +359,10 @@ def test_a_paused_camera_publishes_nothing_and_resumes(harness, default_model):
     source.stream(straight, 0.3)
     assert source.clouds
     assert camera.set_parameters([Parameter("paused", value=True)])[0].successful
-    count = len(source.clouds)
+    published = camera.frames  # the node's own count: a cloud published before the pause may still be on its way
     source.stream(straight, 0.4)  # the shape keeps coming: the camera is what stopped
-    assert len(source.clouds) == count  # nothing, not even the frames that were in flight
+    assert camera.frames == published  # nothing, not even the frames that were in flight
+    count = len(source.clouds)
     assert camera.diagnostics.level == "WARN" and "paused" in camera.diagnostics.message
     assert camera.set_parameters([Parameter("paused", value=False)])[0].successful
     resumed = source.now()

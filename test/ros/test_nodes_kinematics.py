@@ -123,6 +123,23 @@ def test_a_partial_catheter_is_refused(harness):
             Parameter("catheter.section_lengths", value=[0.7, 0.064, 0.061])])
 
 
+def test_a_catheter_file_without_the_identification_fields_gets_their_defaults(harness):
+    """A file written before issue 11 (no zero offsets, free lengths, tip offset), of 3 tendons: the node starts,
+    each left-out field its zero default sized for the file's tendons (not the embedded catheter's 4)."""
+    import math
+
+    from catheter_control.model import CatheterParameters, Section, Tendon
+
+    design = CatheterParameters([Section(0.1, 530.0, 5.3e-4)],
+                                [Tendon(f"t{k}", 0, 2e-3 * np.array([math.cos(a), math.sin(a)]), 4450.0)
+                                 for k, a in enumerate((0.0, 2.1, 4.2))])
+    values = {k: v for k, v in design.to_ros_parameters().items()
+              if k not in ("tendon_zero_offsets", "tendon_free_lengths", "tip_offset")}
+    node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
+        Parameter(f"catheter.{k}", value=v) for k, v in values.items()]))
+    assert node.model.tendon_zero_offsets.tolist() == [0.0, 0.0, 0.0] and node.model.tip_offset == 0.0
+
+
 def test_a_wrongly_typed_catheter_is_refused(harness, default_parameters):
     values = default_parameters.to_ros_parameters()
     overrides = [Parameter(f"catheter.{k}", value=v) for k, v in values.items() if k != "tendon_sections"]

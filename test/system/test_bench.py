@@ -43,3 +43,11 @@ def test_servo_benchmark_runs():
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "feed-forward off, y_true (baseline)" in proc.stdout and "feed-forward on,  y_true" in proc.stdout
+
+
+def test_identify_benchmark_runs():
+    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "identify.py"), "--samples", "100",
+                           "--repeats", "1"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    for line in ("batch FK + tip, readings leaving a tendon slack", "batch FK + tip, taut readings", "whole fit:"):
+        assert line in proc.stdout

@@ -172,3 +172,54 @@ def test_dimensional_consistency(params, scale, seed):
     atol = 1e-9 * np.abs(q_si).max()
     assert q_c[:, :2] * scale == pytest.approx(q_si[:, :2], rel=1e-7, abs=atol)
     assert q_c[:, 2] == pytest.approx(q_si[:, 2], rel=1e-7, abs=atol)
+
+
+# ----------------------------------------- free tendon lengths and encoder zero offsets (issue 11 §1)
+def _with(params, **optional):
+    from catheter_control.model import CatheterParameters
+
+    return CatheterParameters(params.sections, params.tendons, params.outer_radius, **optional)
+
+
+def test_free_lengths_add_to_L_t_and_stretch_the_tendons(default_parameters, default_model):
+    free = np.array([0.3, 0.2, 0.0, 0.45])
+    model = BeamConfigurationModel(_with(default_parameters, tendon_free_lengths=free))
+    assert np.diag(model.L_t) == pytest.approx(np.diag(default_model.L_t) + free, rel=1e-15)
+    # eq. 4: only the tendon term changes, by l_free / K_t on the diagonal
+    assert model.C_m - default_model.C_m == pytest.approx(np.diag(free / 4450.0), rel=1e-9, abs=1e-18)
+    # a longer tendon stretches more, so the same pull bends less
+    y = np.array([2e-3, 0.0, 0.0, 0.0])
+    assert abs(model.forward_kinematics(y)[3]) < abs(default_model.forward_kinematics(y)[3])
+
+
+def test_free_length_of_an_inextensible_tendon_changes_nothing(default_parameters):
+    from catheter_control.model import CatheterParameters, Tendon
+
+    rigid = CatheterParameters(default_parameters.sections,
+                               [Tendon(t.name, t.section, t.location, math.inf) for t in default_parameters.tendons])
+    base = BeamConfigurationModel(rigid)
+    longer = BeamConfigurationModel(_with(rigid, tendon_free_lengths=[1.0, 1.0, 1.0, 1.0]))
+    assert np.array_equal(longer.C_m, base.C_m)  # L_t K_t^-1 with K_t = inf is 0 whatever L_t is
+
+
+def test_zero_offsets_convert_between_encoder_and_model(default_parameters, default_model):
+    offsets = np.array([1.5e-3, -0.7e-3, 0.0, 2.25e-3])
+    model = BeamConfigurationModel(_with(default_parameters, tendon_zero_offsets=offsets))
+    y_enc = np.array([3e-3, 1e-3, -2e-3, 0.5e-3])
+    assert np.array_equal(model.model_displacements(y_enc), y_enc - offsets)
+    assert np.array_equal(model.encoder_displacements(y_enc - offsets), (y_enc - offsets) + offsets)
+    batch = np.vstack([y_enc, 2 * y_enc])
+    assert np.array_equal(model.model_displacements(batch), batch - offsets)
+    assert model.model_displacements([0.0, 0.0, 0.0, 0.0]).tolist() == (-offsets).tolist()
+    # the default (zero offsets): readings are the model's displacements, unchanged, in a new array
+    same = default_model.model_displacements(y_enc)
+    assert np.array_equal(same, y_enc) and same is not y_enc
+    assert np.array_equal(default_model.encoder_displacements(y_enc), y_enc)
+    lower, upper = model.model_displacement_limits(-0.005, math.inf)
+    assert np.array_equal(lower, -0.005 - offsets) and np.all(upper == math.inf)
+    with pytest.raises(ValueError, match=r"encoder_displacements: expected a vector of 4 values"):
+        model.model_displacements(np.zeros(3))
+    with pytest.raises(ValueError, match=r"readings: expected shape \(4,\) or \(N, 4\)"):
+        model.model_displacements([[0.0, 0.0, 0.0]], "readings")
+    with pytest.raises(ValueError, match=r"expected finite displacements.*nan at index \[1, 2\]"):
+        model.model_displacements([[0.0] * 4, [0.0, 0.0, math.nan, 0.0]])

@@ -116,6 +116,17 @@ def test_yaml_infinity_loads(tmp_path):
         (lambda v: v.update(tendon_stifness=[1.0]), r"tendon_stifness: unknown parameter"),
         (lambda v: v.update(section_lengths=[], section_axial_stiffness=[], section_bending_stiffness=[],
                             tendon_sections=[0, 0, 0, 0]), r"section_lengths: expected at least one section"),
+        (lambda v: v.update(tendon_zero_offsets=[0.0, 0.0, 0.0]), r"tendon_zero_offsets: expected 4 values"),
+        (lambda v: v.update(tendon_zero_offsets=[0.0, math.nan, 0.0, 0.0]), r"tendon_zero_offsets\[1\].*finite"),
+        (lambda v: v.update(tendon_zero_offsets=[0.0, 0.0, math.inf, 0.0]), r"tendon_zero_offsets\[2\].*finite"),
+        (lambda v: v.update(tendon_zero_offsets=[0, 0.0, 0.0, 0.0]), r"tendon_zero_offsets\[0\].*0.0"),
+        (lambda v: v.update(tendon_free_lengths=[0.0, -1e-3, 0.0, 0.0]), r"tendon_free_lengths\[1\].*>= 0"),
+        (lambda v: v.update(tendon_free_lengths=[0.1] * 5), r"tendon_free_lengths: expected 4 values"),
+        (lambda v: v.update(tendon_free_lengths=[0.0, 0.0, 0.0, math.inf]), r"tendon_free_lengths\[3\].*finite"),
+        (lambda v: v.update(tip_offset=-1e-3), r"tip_offset: expected a finite distance >= 0"),
+        (lambda v: v.update(tip_offset=math.inf), r"tip_offset: expected a finite distance >= 0"),
+        (lambda v: v.update(tip_offset=0), r"tip_offset: expected a double"),
+        (lambda v: v.update(tip_offset=[0.0]), r"tip_offset: expected a double"),
     ],
 )
 def test_invalid_ros_parameters_name_the_field(change, message):
@@ -209,3 +220,75 @@ def test_scaled_catheter_is_the_same_design(default_parameters):
 
 def _valid() -> dict:
     return copy.deepcopy(load_parameters(DEFAULT_YAML).to_ros_parameters())
+
+
+# ------------------------------------------------ optional identification parameters (issue 11 §1)
+_OFFSETS = [1.5e-3, -0.7e-3, 0.0, 2.25e-3]
+_FREE = [0.3, 0.3, 0.25, 0.0]
+
+
+def test_optional_parameters_default_to_zero_and_are_in_the_schema(default_parameters):
+    from catheter_control.model import CATHETER_SCHEMA, OPTIONAL_PARAMETERS
+
+    p = default_parameters
+    assert p.tendon_zero_offsets.tolist() == [0.0] * 4
+    assert p.tendon_free_lengths.tolist() == [0.0] * 4
+    assert p.tip_offset == 0.0
+    specs = {s.name: s for s in CATHETER_SCHEMA}
+    for name, kind in (("tendon_zero_offsets", "double_array"), ("tendon_free_lengths", "double_array"),
+                       ("tip_offset", "double")):
+        assert name in OPTIONAL_PARAMETERS
+        assert specs[name].type == kind and specs[name].unit == "m" and specs[name].description
+    # the ROS descriptor refuses what the loader refuses: negative lengths, and a non-finite one with it
+    with pytest.raises(ValueError, match=r"tendon_free_lengths\[1\]"):
+        specs["tendon_free_lengths"].check([0.0, -1.0], "catheter")
+    with pytest.raises(ValueError, match="tip_offset"):
+        specs["tip_offset"].check(math.inf, "catheter")
+    # a file that leaves them out (today's files) gives zeros
+    values = _valid()
+    for name in ("tendon_zero_offsets", "tendon_free_lengths", "tip_offset"):
+        values.pop(name)
+    bare = CatheterParameters.from_ros_parameters(values)
+    assert bare.to_ros_parameters() == p.to_ros_parameters()
+
+
+def test_optional_parameters_round_trip_through_ros_form_and_file(tmp_path):
+    values = _valid()
+    values.update(tendon_zero_offsets=_OFFSETS, tendon_free_lengths=_FREE, tip_offset=4.5e-3)
+    p = CatheterParameters.from_ros_parameters(values)
+    assert p.tendon_zero_offsets.tolist() == _OFFSETS
+    assert p.tendon_free_lengths.tolist() == _FREE
+    assert p.tip_offset == 4.5e-3
+    assert CatheterParameters.from_ros_parameters(p.to_ros_parameters()).to_ros_parameters() == p.to_ros_parameters()
+    path = tmp_path / "fitted.yaml"
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": p.to_ros_parameters()}}}))
+    loaded = load_parameters(path)
+    assert loaded.to_ros_parameters() == p.to_ros_parameters()
+    from catheter_control.model import parameter_block
+
+    block = parameter_block(path, "catheter")
+    assert block["tendon_zero_offsets"] == _OFFSETS and block["tip_offset"] == 4.5e-3
+
+
+def test_optional_parameters_are_read_only_arrays_and_checked_in_python():
+    sections, tendon = [Section(0.1, 1.0, 1.0)], [Tendon("a", 0, np.zeros(2), 1.0)]
+    p = CatheterParameters(sections, tendon, tendon_zero_offsets=[1e-3], tendon_free_lengths=(0.2,), tip_offset=1e-3)
+    with pytest.raises(ValueError):
+        p.tendon_zero_offsets[0] = 0.0  # a parameter set does not change under a model built from it
+    with pytest.raises(ValueError, match=r"catheter.tendon_zero_offsets: expected 1 values"):
+        CatheterParameters(sections, tendon, tendon_zero_offsets=[0.0, 0.0])
+    with pytest.raises(ValueError, match=r"catheter.tendon_free_lengths\[0\]: expected a finite length >= 0"):
+        CatheterParameters(sections, tendon, tendon_free_lengths=[-0.1])
+    with pytest.raises(ValueError, match=r"catheter.tendon_zero_offsets: expected one length"):
+        CatheterParameters(sections, tendon, tendon_zero_offsets=["x"])
+    with pytest.raises(ValueError, match=r"catheter.tip_offset"):
+        CatheterParameters(sections, tendon, tip_offset=True)
+
+
+def test_scaled_catheter_scales_the_optional_lengths():
+    values = _valid()
+    values.update(tendon_zero_offsets=_OFFSETS, tendon_free_lengths=_FREE, tip_offset=4.5e-3)
+    mm = CatheterParameters.from_ros_parameters(values).scaled(1000.0)
+    assert mm.tendon_zero_offsets == pytest.approx(np.array(_OFFSETS) * 1e3, rel=1e-15)
+    assert mm.tendon_free_lengths == pytest.approx(np.array(_FREE) * 1e3, rel=1e-15)
+    assert mm.tip_offset == pytest.approx(4.5, rel=1e-15)

@@ -69,12 +69,16 @@ class CosseratCatheter:
     def state(self, displacements: np.ndarray) -> CatheterState:
         """Tensions [N], configuration and slack [m] for spool displacements ``y`` [m], and the rod's backbone.
 
+        The spools' displacements are encoder readings: the tendons sit at them minus
+        ``catheter.tendon_zero_offsets``, as in the linear plant. The rod does not model
+        ``catheter.tendon_free_lengths`` (tendon stretch outside the catheter).
+
         Raises
         ------
         RuntimeError
             If the rod does not converge (its status is in the message).
         """
-        y = np.asarray(self.model.check_displacements(displacements), dtype=float)
+        y = self.model.model_displacements(np.asarray(self.model.check_displacements(displacements), dtype=float))
         due = self._solution is None or self._calls % self.solve_every == 0
         self._calls += 1
         if due:
