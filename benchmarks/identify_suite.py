@@ -32,7 +32,8 @@ v["tendon_locations_x"], v["tendon_locations_z"] = lx, lz
 offsets = [1.0e-3, -0.8e-3, 0.6e-3, -1.0e-3]
 work = Path(tempfile.mkdtemp(prefix="identify_suite_"))
 plant = work / "true.yaml"
-plant.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": v, "encoder_zero_offsets": offsets}}}, sort_keys=False))
+v["tendon_zero_offsets"] = offsets  # the plant's tendons sit at the encoder reading minus these
+plant.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": v}}}, sort_keys=False))
 env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
 env.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 subprocess.run([sys.executable, "-m", "catheter_control.tools.demo", "--scenario", "excite", "--samples", "60", "--seed", "5",

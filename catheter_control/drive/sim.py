@@ -32,9 +32,6 @@ SIM_SCHEMA: Schema = (
                   "Hz", 1.0, 1e5),
     ParameterSpec("plant_gravity", "double_array", "Cosserat plant: gravitational acceleration in catheter_base",
                   "m/s^2"),
-    ParameterSpec("encoder_zero_offsets", "double_array", "encoder zero error per tendon: each encoder reads the "
-                  "true spool displacement plus this, and the servo closes its loop on that reading, so the tendon "
-                  "sits at set-point minus this (a real drive whose zeros are off); empty: zeros", "m"),
     ParameterSpec("max_advance_wall_time", "double", "wall-clock budget of one advance(): the servo steps beyond it "
                   "are dropped (simulated time falls behind), so a slow plant never stalls the drive loop; keep it "
                   "below the drive's loop_timeout", "s", 1e-3, 60.0),
@@ -75,12 +72,6 @@ class SimDriveBackend(TendonDriveBackend):
     clock : callable, optional
         The wall clock [s] the budget and the real-time factor are measured on (default
         :func:`time.perf_counter`; a test injects its own).
-    encoder_zero_offsets : array_like, shape (n,), optional
-        Encoder zero error [m] per tendon (default zeros): every encoder reads the true spool displacement plus
-        its offset, and the servo closes its loop on that reading, so in steady state the tendon sits at
-        ``set-point - offset`` while the encoder reports the set-point -- what a real drive whose zeros are off
-        does. The identification's ``catheter.tendon_zero_offsets`` estimates exactly this (``y_meas - offset``
-        is the model's displacement). Ground truth: :meth:`true_displacements`.
 
     Notes
     -----
@@ -105,7 +96,6 @@ class SimDriveBackend(TendonDriveBackend):
         seed: int | None = 0,
         max_advance_wall_time: float | None = DEFAULT_MAX_ADVANCE_WALL_TIME,
         clock: Callable[[], float] = time.perf_counter,
-        encoder_zero_offsets: np.ndarray | None = None,
     ) -> None:
         instance("catheter", catheter, SimulatedCatheter)
         instance("spool", spool, SpoolParameters)
@@ -122,11 +112,6 @@ class SimDriveBackend(TendonDriveBackend):
         self.torque_sensor_bias = as_vector("torque_sensor_bias", np.broadcast_to(bias, (n,)) if bias.ndim == 0
                                             else bias, n, unit="N")
         self._rng = np.random.default_rng(seed)
-        if encoder_zero_offsets is None or np.size(encoder_zero_offsets) == 0:
-            offsets = np.zeros(n)
-        else:
-            offsets = as_vector("encoder_zero_offsets", encoder_zero_offsets, n, unit="m")
-        self.encoder_zero_offsets = offsets
         budget = max_advance_wall_time
         if budget is not None and (isinstance(budget, bool) or not isinstance(budget, (int, float, np.number))
                                    or math.isnan(budget) or budget <= 0):
@@ -213,8 +198,7 @@ class SimDriveBackend(TendonDriveBackend):
         spool = SpoolParameters()
         defaults = {spec.name: getattr(spool, spec.name) for spec in SPOOL_SCHEMA}
         defaults.update(torque_sensor_noise=0.01, torque_sensor_bias=0.0, seed=0, plant="linear", plant_rate=100.0,
-                        plant_gravity=[0.0, 0.0, -9.81], max_advance_wall_time=DEFAULT_MAX_ADVANCE_WALL_TIME,
-                        encoder_zero_offsets=[0.0] * model.n_tendons)
+                        plant_gravity=[0.0, 0.0, -9.81], max_advance_wall_time=DEFAULT_MAX_ADVANCE_WALL_TIME)
         return (ParameterSet("", SPOOL_SCHEMA + SIM_SCHEMA, defaults),
                 ParameterSet(ROD_PARAMETER_PREFIX, ROD_SCHEMA, RodParameters.default(model.parameters).to_ros_parameters()))
 
@@ -232,8 +216,7 @@ class SimDriveBackend(TendonDriveBackend):
         else:
             catheter = LinearCatheter(model)
         return cls(catheter, spool, v["torque_sensor_noise"], v["torque_sensor_bias"], v["seed"],
-                   max_advance_wall_time=v.get("max_advance_wall_time", DEFAULT_MAX_ADVANCE_WALL_TIME),
-                   encoder_zero_offsets=v.get("encoder_zero_offsets"))
+                   max_advance_wall_time=v.get("max_advance_wall_time", DEFAULT_MAX_ADVANCE_WALL_TIME))
 
     def set_parameters(self, values: Mapping[str, Any]) -> None:
         """Live ``kp``, ``kd`` and ``tension_feedforward`` (validated as :class:`SpoolParameters`, so an unstable
@@ -296,9 +279,7 @@ class SimDriveBackend(TendonDriveBackend):
         steps = max(int(round(self._requested_steps)) - self._steps, 0)
         spools, catheter, dt, clock = self.spools, self.catheter, self._dt, self._clock
         budget = math.inf if self.max_advance_wall_time is None else self.max_advance_wall_time
-        # the servo's error is set-point - (r theta_enc + offset): the spools' own PD on their true angle, with
-        # the set-points shifted by the offsets
-        servo_setpoints = self._setpoints - self.encoder_zero_offsets
+        servo_setpoints = self._setpoints
         start = clock()
         for taken in range(steps):
             if taken and clock() - start > budget:  # the plant cannot keep up: drop the rest, not the drive loop
@@ -376,8 +357,12 @@ class SimDriveBackend(TendonDriveBackend):
 
     @property
     def encoder_displacements(self) -> np.ndarray:
-        """What the encoders read [m]: the quantized spool displacements plus :attr:`encoder_zero_offsets`."""
-        return self.spools.encoder_displacements + self.encoder_zero_offsets
+        """What the encoders read [m]: the quantized spool displacements.
+
+        A drive whose encoder zeros are off is simulated by the plant's own ``catheter.tendon_zero_offsets``
+        (``catheter_sim --plant-params``): both plants place the tendons at the reading minus them.
+        """
+        return self.spools.encoder_displacements
 
     def _check_open(self) -> None:
         if self._closed:

@@ -793,7 +793,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help=f"excite: hold on each settled command [s] (default {EXCITE_HOLD:g})")
     parser.add_argument("--plant-params", metavar="FILE",
                         help="a parameter file for tendon_drive only (after --params): the simulated plant's "
-                             "'true' catheter (catheter.*) and encoder_zero_offsets [m]; the other nodes and the "
+                             "'true' catheter (catheter.*, its tendon_zero_offsets = the encoder zero errors); "
+                             "the other nodes and the "
                              "demo keep the nominal model of --params")
     parser.add_argument("--record-topics", metavar="T1,T2,...",
                         help="record only these topics (names in the namespace, e.g. tendon_states,tip_measured); "

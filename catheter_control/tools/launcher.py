@@ -18,11 +18,10 @@ A simulated catheter that differs from the nominal one (the "true" plant an
 identification should recover, ``catheter_identify``): ``--plant-params FILE``
 gives one more parameter file to ``tendon_drive`` only, after the common one,
 so that whatever it sets wins for the drive's plant alone: a complete
-``catheter.*`` block (the true catheter; every node but the drive keeps the
-nominal model of ``--params``) and the sim backend's own parameters such as
-``encoder_zero_offsets`` [m] (the drive's encoder zero errors). Write it under
-``/**:`` (it reaches no other node). Keep ``catheter.tendon_zero_offsets`` out
-of it: the drive's zero errors are ``encoder_zero_offsets``. (The same can be
+``catheter.*`` block (the true catheter, its ``tendon_zero_offsets`` being the
+drive's encoder zero errors; every node but the drive keeps the nominal model of
+``--params``) and the sim backend's own parameters. Write it under ``/**:`` (it
+reaches no other node). (The same can be
 done in the common file with a ``/**/tendon_drive:`` entry written *after* the
 ``/**:`` one -- rcl lets the later entry win, and a bare ``tendon_drive:`` key
 matches no node in ``/catheter`` -- but a separate file cannot get that wrong.)
@@ -228,7 +227,8 @@ class Suite:
         Extra ``-p name:=value`` per node name.
     plant_params_file : path, optional
         A second parameter file for ``tendon_drive`` only, after ``params_file`` (its values win there): the
-        simulated plant's "true" catheter and the sim backend's parameters (``encoder_zero_offsets``).
+        simulated plant's "true" catheter (its ``catheter.tendon_zero_offsets``: the drive's encoder zero
+        errors) and the sim backend's parameters.
     log_dir : path, optional
         Write each process's output to ``<log_dir>/<node>.log`` instead of this terminal.
     env : dict, optional
@@ -334,7 +334,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--params", metavar="FILE", help="ROS 2 parameter file (default: config/catheter.yaml)")
     parser.add_argument("--plant-params", metavar="FILE",
                         help="a parameter file for tendon_drive only, after --params: the simulated plant's true "
-                             "catheter (catheter.*) and sim parameters (encoder_zero_offsets [m])")
+                             "catheter (catheter.*, its tendon_zero_offsets = the encoder zero errors) and sim parameters")
     parser.add_argument("--namespace", default=NAMESPACE, help=f"namespace of every node (default {NAMESPACE})")
     parser.add_argument("--record", metavar="PATH", help="record a rosbag2 bag of every topic there")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")

@@ -1,9 +1,9 @@
 """Regenerate ``test/data/identify_bag/`` (+ ``identify_bag.json``): an excitation bag on a "true" catheter.
 
 The simulated plant (``tendon_drive``, linear plant) runs a catheter unlike the
-nominal one: both articulating sections' bending stiffness x1.2 and encoder
-zero errors of [0.5, -0.5, 0.3, 0] mm (the sim backend's
-``encoder_zero_offsets``); every other node, and the commands, use the nominal
+nominal one: both articulating sections' bending stiffness x1.2 and tendon
+zero offsets of [0.5, -0.5, 0.3, 0] mm (the plant's ``catheter.tendon_zero_offsets``:
+the tendons sit at the encoder reading minus them); every other node, and the commands, use the nominal
 ``config/catheter.yaml``. ``catheter_demo --scenario excite`` sends 20 random
 taut commands (seed 11), each settled and held 0.5 s, and the bag keeps only
 ``tendon_states``, ``tip_measured``, ``configuration_measured`` and
@@ -37,7 +37,7 @@ BAG = HERE / "identify_bag"
 META = HERE / "identify_bag.json"
 #: The true catheter's differences from the nominal one.
 BENDING_STIFFNESS_FACTOR = 1.2  # articulating sections (1 and 2)
-ENCODER_ZERO_OFFSETS = [0.5e-3, -0.5e-3, 0.3e-3, 0.0]  # [m]
+ZERO_OFFSETS = [0.5e-3, -0.5e-3, 0.3e-3, 0.0]  # [m], the plant's catheter.tendon_zero_offsets
 SAMPLES, SEED = 20, 11
 TOPICS = ("tendon_states", "tip_measured", "configuration_measured", "tendon_command")
 
@@ -47,6 +47,7 @@ def true_catheter() -> dict:
     values = default_parameters().to_ros_parameters()
     stiffness = list(values["section_bending_stiffness"])
     values["section_bending_stiffness"] = [stiffness[0]] + [k * BENDING_STIFFNESS_FACTOR for k in stiffness[1:]]
+    values["tendon_zero_offsets"] = list(ZERO_OFFSETS)
     return values
 
 
@@ -57,7 +58,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         plant = Path(tmp) / "true_catheter.yaml"
         plant.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-            "catheter": catheter, "encoder_zero_offsets": ENCODER_ZERO_OFFSETS}}}, sort_keys=False))
+            "catheter": catheter}}}, sort_keys=False))
         args = ["--scenario", "excite", "--samples", str(SAMPLES), "--seed", str(SEED), "--plant", "linear",
                 "--plant-params", "<true_catheter.yaml>", "--record-topics", ",".join(TOPICS)]
         command = [sys.executable, "-m", "catheter_control.tools.demo"] + [str(plant) if a.startswith("<") else a
@@ -77,7 +78,7 @@ def main() -> int:
         "description": "excitation bag on a simulated catheter unlike the nominal one (test/data/make_identify_bag.py)",
         "nominal_parameters": str(default_parameters_path().name),
         "true_catheter": catheter,
-        "encoder_zero_offsets": ENCODER_ZERO_OFFSETS,
+        "tendon_zero_offsets": ZERO_OFFSETS,
         "bending_stiffness_factor": BENDING_STIFFNESS_FACTOR,
         "plant": "linear",
         "namespace": "/catheter",

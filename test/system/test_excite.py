@@ -139,8 +139,8 @@ def excite_run(tmp_path_factory, default_model):
     values["section_bending_stiffness"] = [values["section_bending_stiffness"][0]] + [
         1.2 * k for k in values["section_bending_stiffness"][1:]]
     plant = tmp / "true_catheter.yaml"
-    plant.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-        "catheter": values, "encoder_zero_offsets": [0.5e-3, -0.5e-3, 0.3e-3, 0.0]}}}))
+    values["tendon_zero_offsets"] = [0.5e-3, -0.5e-3, 0.3e-3, 0.0]
+    plant.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": values}}}))
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(10 + (os.getpid() + 13) % 90))
     proc = subprocess.run([sys.executable, "-m", "catheter_control.tools.demo", "--scenario", "excite", "--samples",
                            "5", "--seed", "2", "--hold", "0.4", "--plant-params", str(plant), "--record-topics",
@@ -190,7 +190,7 @@ def test_plant_parameters_reach_the_drive_only_after_the_common_file(tmp_path):
     from catheter_control.tools.launcher import NODES, Suite
 
     plant = tmp_path / "plant.yaml"
-    plant.write_text("/**:\n  ros__parameters:\n    encoder_zero_offsets: [0.0, 0.0, 0.0, 0.0]\n")
+    plant.write_text("/**:\n  ros__parameters:\n    plant_rate: 100.0\n")
     suite = Suite(plant_params_file=plant, node_parameters={"tendon_drive": {"plant": "linear"}})
     command = suite.command("tendon_drive")
     files = [command[i + 1] for i, a in enumerate(command) if a == "--params-file"]

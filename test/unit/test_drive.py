@@ -20,6 +20,7 @@ from catheter_control.drive import (
     TendonDriveBackend,
 )
 from catheter_control.sim import CatheterState, LinearCatheter, SpoolParameters
+from catheter_control.model import BeamConfigurationModel
 
 
 class LoadedCatheter:
@@ -168,51 +169,33 @@ def test_sim_backend_rejects_bad_input(backend, default_model):
 ZERO_OFFSETS = np.array([0.5e-3, -0.5e-3, 0.3e-3, 0.0])
 
 
-def test_encoder_zero_offsets_shift_the_tendons_not_the_readings(default_model):
-    """A drive whose encoder zeros are off: the encoder reads truth + offset, the servo closes on the reading,
-    so the tendon sits at set-point - offset -- exactly where a drive without offsets commanded there sits."""
-    off = SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=0.0, encoder_zero_offsets=ZERO_OFFSETS)
-    exact = SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=0.0)
-    np.testing.assert_array_equal(off.encoder_zero_offsets, ZERO_OFFSETS)
-    np.testing.assert_array_equal(off.read().positions, ZERO_OFFSETS)  # at the home position: reads the offsets
-    off.enable()
-    exact.enable()
-    np.testing.assert_array_equal(off.setpoints, ZERO_OFFSETS)  # enable holds the reading: nothing moves
-    off.advance(0.1)
-    np.testing.assert_allclose(off.true_displacements(), 0.0, atol=off.spool_parameters.count_displacement)
+@pytest.mark.parametrize("plant", ["linear", "cosserat"])
+def test_a_plant_with_tendon_zero_offsets_is_a_drive_whose_encoder_zeros_are_off(default_parameters, plant):
+    """The plant's catheter.tendon_zero_offsets (catheter_sim --plant-params): the encoders read the set-point,
+    the tendons sit at set-point - offset -- where the plant without offsets sits when commanded there."""
+    import dataclasses
+
+    from catheter_control.sim.rod.plant import CosseratCatheter
+
+    def make(params):
+        model = BeamConfigurationModel(params)
+        catheter = LinearCatheter(model) if plant == "linear" else CosseratCatheter(model, solve_every=1)
+        return SimDriveBackend(catheter, torque_sensor_noise=0.0, max_advance_wall_time=None)
+
+    off = make(dataclasses.replace(default_parameters, tendon_zero_offsets=ZERO_OFFSETS))
+    exact = make(default_parameters)
     y = np.array([2e-3, 1e-3, 3e-3, 1.5e-3])
-    off.write_setpoints(y)
-    exact.write_setpoints(y - ZERO_OFFSETS)
-    for _ in range(20):
-        off.advance(0.025)
-        exact.advance(0.025)
-    # the same servo on the same true angles: the same physics, step for step
-    np.testing.assert_array_equal(off.true_displacements(), exact.true_displacements())
-    np.testing.assert_array_equal(off.catheter_state().tensions, exact.catheter_state().tensions)
-    np.testing.assert_allclose(off.read().positions, exact.read().positions + ZERO_OFFSETS, rtol=0, atol=1e-15)
-    # settled: the reading within the PD droop (r^2 T / kp) and a count of the set-point, the tendon offset
+    for backend, setpoints in ((off, y), (exact, y - ZERO_OFFSETS)):
+        backend.enable()
+        backend.write_setpoints(setpoints)
+        backend.advance(0.3)
+    # the same tendons, the same tensions and shape; the readings differ by the offsets
+    np.testing.assert_allclose(off.catheter_state().tensions, exact.catheter_state().tensions, rtol=0, atol=0.02)
+    np.testing.assert_allclose(off.catheter_state().configuration, exact.catheter_state().configuration,
+                               rtol=0, atol=0.02)
     p = off.spool_parameters
     droop = p.steady_state_error(off.catheter_state().tensions) + 1.5 * p.count_displacement
     assert (np.abs(off.read().positions - y) <= droop).all()
-    assert (np.abs(off.true_displacements() - (y - ZERO_OFFSETS)) <= droop).all()
-    plant = LinearCatheter(default_model)  # the plant feels the true displacements, not the readings
-    np.testing.assert_allclose(off.catheter_state().tensions, plant.state(off.true_displacements()).tensions)
-    assert not np.allclose(off.catheter_state().tensions, plant.state(off.read().positions).tensions, atol=0.05)
-
-
-def test_encoder_zero_offsets_from_parameters_and_bad_values(default_model):
-    sets = SimDriveBackend.parameter_sets(default_model)
-    values = {ps.prefix: dict(ps.defaults) for ps in sets}
-    assert values[""]["encoder_zero_offsets"] == [0.0] * 4  # default: zeros, today's behaviour
-    np.testing.assert_array_equal(SimDriveBackend.from_parameters(default_model, values).encoder_zero_offsets, 0.0)
-    values[""]["encoder_zero_offsets"] = list(ZERO_OFFSETS)
-    np.testing.assert_array_equal(SimDriveBackend.from_parameters(default_model, values).encoder_zero_offsets,
-                                  ZERO_OFFSETS)
-    values[""]["encoder_zero_offsets"] = []  # an empty array (a parameter file's "[]"): zeros
-    np.testing.assert_array_equal(SimDriveBackend.from_parameters(default_model, values).encoder_zero_offsets, 0.0)
-    for bad in ([0.0, 1e-3], [0.0, math.nan, 0.0, 0.0], [math.inf, 0.0, 0.0, 0.0]):
-        with pytest.raises(ValueError, match="encoder_zero_offsets"):
-            SimDriveBackend(LinearCatheter(default_model), encoder_zero_offsets=bad)
 
 
 # ---------------------------------------------------------------- supervisor

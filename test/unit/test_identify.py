@@ -180,5 +180,5 @@ def test_identifies_the_suites_excitation_bag(default_parameters):
     true_kb = truth["true_catheter"]["section_bending_stiffness"]
     for i in (1, 2):
         assert abs(result.parameters.sections[i].bending_stiffness / true_kb[i] - 1) < 0.02
-    np.testing.assert_allclose(result.parameters.tendon_zero_offsets, truth["encoder_zero_offsets"], atol=5e-5)
+    np.testing.assert_allclose(result.parameters.tendon_zero_offsets, truth["tendon_zero_offsets"], atol=5e-5)
     assert result.errors["after"]["test"]["median"] < 0.5 * result.errors["before"]["test"]["median"]

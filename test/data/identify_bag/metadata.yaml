@@ -3,23 +3,23 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 22030702828
+    nanoseconds: 17784480286
   files:
   - duration:
-      nanoseconds: 22030702828
-    message_count: 6977
+      nanoseconds: 17784480286
+    message_count: 6835
     path: bag.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797353069216917861
-  message_count: 6977
+      nanoseconds_since_epoch: 1797355581838017751
+  message_count: 6835
   relative_file_paths:
   - bag.mcap
   ros_distro: jazzy
   starting_time:
-    nanoseconds_since_epoch: 1797353069216917861
+    nanoseconds_since_epoch: 1797355581838017751
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 544
+  - message_count: 514
     topic_metadata:
       name: /catheter/tip_measured
       offered_qos_profiles:
@@ -42,7 +42,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PoseStamped
       type_description_hash: 
         RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8
-  - message_count: 544
+  - message_count: 514
     topic_metadata:
       name: /catheter/configuration_measured
       offered_qos_profiles:
@@ -65,7 +65,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 1896
+  - message_count: 1504
     topic_metadata:
       name: /catheter/tendon_command
       offered_qos_profiles:
@@ -88,7 +88,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 3993
+  - message_count: 4303
     topic_metadata:
       name: /catheter/tendon_states
       offered_qos_profiles:
