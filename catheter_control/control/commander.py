@@ -37,6 +37,7 @@ from ..model import (
     check_goal_limits,
     default_weights,
 )
+from ..model.constrained import TENSION_BOUND_WORDS
 from ..model.schema import ParameterSpec, Schema
 from ..model.tip import tip_kinematics
 from .feedback import FEEDBACK_DEFAULTS, FEEDBACK_SCHEMA, make_feedback
@@ -467,7 +468,7 @@ class ConfigurationCommander:
         # a limit binds: a tension limit or a displacement limit (an unused tendon on its pre-tension floor is
         # normal operation, not saturation; the closed loop's back-calculation handles what it leaves)
         saturated = bool(solution.displacement_bounds_active or
-                         any(name.endswith(" max") for name in solution.tension_bounds_active))
+                         any(name.endswith(f" {TENSION_BOUND_WORDS[1]}") for name in solution.tension_bounds_active))
         values = {"tension_bounds_active": list(solution.tension_bounds_active),
                   "displacement_bounds_active": list(solution.displacement_bounds_active),
                   "weighted_error": solution.weighted_error, "solver": solution.method}

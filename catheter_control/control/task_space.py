@@ -44,6 +44,7 @@ import scipy.sparse as sp
 
 from ..model.beam import BeamConfigurationModel
 from ..model.checks import as_vector, instance, positive_integer
+from ..model.constrained import DISPLACEMENT_BOUND_WORDS, TENSION_BOUND_WORDS, active_bounds
 from ..model.schema import ParameterSpec, Schema
 from ..model.tip import tip_kinematics
 
@@ -390,10 +391,8 @@ class TipInverse:
         low = c <= self._lo_true + span
         high = c >= self._hi_true - _ACTIVE * (1.0 + np.abs(np.where(np.isfinite(self._hi_true), self._hi_true, 0)))
         n = self.model.n_tendons
-        t_active = tuple(f"{self._names[j]} min" for j in np.flatnonzero(low[:n])) + \
-            tuple(f"{self._names[j]} max" for j in np.flatnonzero(high[:n]))
-        y_active = tuple(f"{self._names[j]} lower" for j in np.flatnonzero(low[n:2 * n])) + \
-            tuple(f"{self._names[j]} upper" for j in np.flatnonzero(high[n:2 * n]))
+        t_active = active_bounds(self._names, low[:n], high[:n], TENSION_BOUND_WORDS)
+        y_active = active_bounds(self._names, low[n:2 * n], high[n:2 * n], DISPLACEMENT_BOUND_WORDS)
         k_active = tuple(dict.fromkeys(self._rows[k - 2 * n] for k in np.flatnonzero((low | high)[2 * n:]) + 2 * n))
         error = float(np.linalg.norm(kin.position - goal))
         angle = _angle(kin.tangent, goal_t) if goal_t is not None else math.nan

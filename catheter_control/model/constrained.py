@@ -67,6 +67,21 @@ FACTOR_CACHE_SIZE = 512
 _FREE, _LOWER, _UPPER = 0, 1, 2
 
 
+#: How a tendon on its tension bounds / displacement limits is named in ``*_bounds_active`` (``"tendon_2 min"``).
+TENSION_BOUND_WORDS = ("min", "max")
+DISPLACEMENT_BOUND_WORDS = ("lower", "upper")
+
+
+def active_bounds(names, at_lower, at_upper, words: tuple[str, str]) -> tuple[str, ...]:
+    """``"<tendon> <word>"`` for every tendon on its lower bound, then every one on its upper bound.
+
+    The one spelling of the active bounds of a taut command, read by the commander (a ``" max"`` tension bound
+    is saturation) and the task-space inverse's reasons.
+    """
+    return tuple([f"{names[j]} {words[0]}" for j, on in enumerate(at_lower) if on] +
+                 [f"{names[j]} {words[1]}" for j, on in enumerate(at_upper) if on])
+
+
 class ConstrainedSolution:
     """A tension-constrained command for a configuration goal.
 
@@ -295,10 +310,8 @@ class TensionConstrainedInverse:
         t, d, names = tensions.tolist(), y.tolist(), self._names
         t_min, t_max = self.min_tension + BOUND_TOLERANCE, self.tension_limit - BOUND_TOLERANCE
         y_min, y_max = self.displacement_limits[0] + 1e-12, self.displacement_limits[1] - 1e-12
-        active_t = tuple([f"{names[j]} min" for j, v in enumerate(t) if v <= t_min] +
-                         [f"{names[j]} max" for j, v in enumerate(t) if v >= t_max])
-        active_y = tuple([f"{names[j]} lower" for j, v in enumerate(d) if v <= y_min] +
-                         [f"{names[j]} upper" for j, v in enumerate(d) if v >= y_max])
+        active_t = active_bounds(names, [v <= t_min for v in t], [v >= t_max for v in t], TENSION_BOUND_WORDS)
+        active_y = active_bounds(names, [v <= y_min for v in d], [v >= y_max for v in d], DISPLACEMENT_BOUND_WORDS)
         residual = configuration - q
         error = math.sqrt(float(self.weights @ (residual * residual)))
         return ConstrainedSolution(q, y, tensions, configuration, active_t, active_y, error, converged, status,
