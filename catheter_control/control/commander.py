@@ -37,7 +37,7 @@ from ..model import (
     check_goal_limits,
     default_weights,
 )
-from ..model.constrained import TENSION_BOUND_WORDS
+from ..model.constrained import DISPLACEMENT_BOUND_WORDS, TENSION_BOUND_WORDS
 from ..model.schema import ParameterSpec, Schema
 from ..model.tip import tip_kinematics
 from .feedback import FEEDBACK_DEFAULTS, FEEDBACK_SCHEMA, make_feedback
@@ -443,8 +443,19 @@ class ConfigurationCommander:
     def _realise_for(self, tip_goal: bool) -> Callable[[np.ndarray], tuple[np.ndarray, bool]]:
         def realise(reference: np.ndarray) -> tuple[np.ndarray, bool]:
             command = self._solve(reference, tip_goal)
-            return command.predicted, command.saturated or bool(self.slack_tendons)
+            return command.predicted, command.saturated or bool(self.slack_tendons), self._on_bound(command)
         return realise
+
+    def _on_bound(self, command: Command) -> np.ndarray | None:
+        """Rows of ``[tensions; displacements]`` a taut command sits on a bound of (None for eq. 9's commands)."""
+        tensions = command.values.get("tension_bounds_active")
+        displacements = command.values.get("displacement_bounds_active")
+        if tensions is None or displacements is None:
+            return None
+        names = self.model.parameters.tendon_names
+        words_t, words_y = TENSION_BOUND_WORDS, DISPLACEMENT_BOUND_WORDS
+        return np.array([any(f"{name} {w}" in tensions for w in words_t) for name in names] +
+                        [any(f"{name} {w}" in displacements for w in words_y) for name in names])
 
     # ---------------------------------------------------------------- solves
     def _solve(self, reference: np.ndarray, tip_goal: bool) -> Command:

@@ -133,8 +133,10 @@ FEEDBACK_DEFAULTS: dict = {
     "feedback_damping": 0.01,
 }
 
-#: ``realize(reference) -> (reached configuration (3m,), saturated)``: the commander's bounded inverse.
-Realize = Callable[[np.ndarray], "tuple[np.ndarray, bool]"]
+#: ``realize(reference) -> (reached configuration (3m,), saturated)``: the commander's bounded inverse. It may
+#: return a third element, ``on_bound`` (2n,) bool: the rows of ``[C_m^-1 y; y]`` (tensions, displacements) its
+#: command sits on a bound of; tip feedback then holds only those rows (see :class:`TipFeedback`).
+Realize = Callable[[np.ndarray], "tuple[np.ndarray, bool] | tuple[np.ndarray, bool, np.ndarray]"]
 
 #: Reasons a measurement was not used (``FeedbackUpdate.reason``).
 STALE, FUTURE, NOT_NEWER, OUTLIER, NOT_FINITE, UNOBSERVABLE = (
@@ -247,7 +249,7 @@ class _IntegralFeedback:
         self._gate = _OutlierGate(threshold, int(outlier_count), outlier_distance)
         self.correction = np.zeros(size)
         self._last_stamp: float | None = None  # stamp of the last accepted measurement [s]
-        self._cache: tuple[np.ndarray, np.ndarray, bool] | None = None  # the last realize(request)
+        self._cache: tuple | None = None  # the last realize(request): request, reached, saturated, on_bound
         self._goal_key: np.ndarray | None = None
         self.saturated = False
 
@@ -308,13 +310,19 @@ class _IntegralFeedback:
     def _realize(self, realize: Realize, request: np.ndarray) -> tuple[np.ndarray, bool]:
         if self._cache is not None and np.array_equal(self._cache[0], request):
             return self._cache[1], self._cache[2]
-        reached, saturated = realize(request)
+        answer = realize(request)
+        reached, saturated = answer[0], answer[1]
+        on_bound = None if len(answer) < 3 or answer[2] is None else np.asarray(answer[2], dtype=bool).copy()
         reached = np.asarray(reached, dtype=float)
         if reached.shape != request.shape or not np.isfinite(reached).all():
             raise ValueError(f"realize: expected a finite reached configuration of {request.size} values, "
                              f"got {reached!r}")
-        self._cache = (request.copy(), reached.copy(), bool(saturated))
+        self._cache = (request.copy(), reached.copy(), bool(saturated), on_bound)
         return reached, bool(saturated)
+
+    def _on_bound(self) -> np.ndarray | None:
+        """``on_bound`` of the last realized request, if ``realize`` reports it."""
+        return None if self._cache is None else self._cache[3]
 
     def _rejected(self, reason: str, error: np.ndarray, now_s: float) -> FeedbackUpdate:
         return FeedbackUpdate(False, reason, error, self.correction.copy(), self.saturated, self.is_stale(now_s),
@@ -546,6 +554,29 @@ class TipFeedback(_IntegralFeedback):
         lam = self.damping * s_max
         return N @ (Vt.T @ ((s / (s * s + lam * lam)) * (U.T @ e)))
 
+    def _release(self, M: np.ndarray, e: np.ndarray, free: np.ndarray) -> dict[int, float]:
+        """The rows of the last step's active set that still bind for the error ``e``.
+
+        A held row ``j`` is released when the inverse no longer reports it on a bound (if ``realize`` reports
+        that), or when the step without it (the others held) no longer pushes into its bound: its multiplier
+        has the wrong sign. Testing against the free step only would keep a row held
+        while the free step pushes into it even when the others' step would not, and the loop stalls short
+        of a goal it can reach (two floors held where one binds).
+        """
+        G, on_bound = self._G, self._on_bound()  # the realize of the current reference ran last
+        blocked = {j: sign for j, sign in self._blocked.items() if float(G[j] @ free) * sign > 0.0 and
+                   (on_bound is None or j >= on_bound.size or on_bound[j])}
+        while blocked:
+            for j, sign in blocked.items():
+                rest = {k: v for k, v in blocked.items() if k != j}
+                dy = self._damped_step(M, e, rest) if rest else free
+                if float(G[j] @ dy) * sign <= 0.0:
+                    del blocked[j]
+                    break
+            else:
+                break
+        return blocked
+
     def update(self, goal_configuration: object, goal_tip: object, measured_tip: object, stamp_s: float,
                now_s: float, realize: Realize, measured_tangent: object = None,
                goal_tangent: object = None) -> FeedbackUpdate:
@@ -601,8 +632,7 @@ class TipFeedback(_IntegralFeedback):
         M, e = self._task(reached_old, error, tangent_error)
         free = self._damped_step(M, e, {})
         G, n = self._G, self.model.n_tendons
-        # a row stays held while the free step still pushes into its bound
-        blocked = {j: sign for j, sign in self._blocked.items() if float(G[j] @ free) * sign > 0.0}
+        blocked = self._release(M, e, free)
         candidate, reached_new = old, reached_old
         for _ in range(len(G) + 1):  # active set: each pass holds the row the inverse held most
             dy = self._damped_step(M, e, blocked) if blocked else free
@@ -615,6 +645,9 @@ class TipFeedback(_IntegralFeedback):
             scale = np.concatenate([np.full(n, np.abs(asked[:n]).max()), np.full(n, np.abs(asked[n:]).max())])
             # a row the inverse held on its bound: asked to move, did not (the QP keeps it exactly there)
             held = (np.abs(asked) > 1e-3 * scale) & (np.abs(got) <= 1e-2 * np.abs(asked))
+            on_bound = self._on_bound()
+            if on_bound is not None and on_bound.shape == held.shape:
+                held &= on_bound  # a row the inverse moved less for another reason is not held: it would freeze
             held[list(blocked)] = False
             if not held.any():
                 break

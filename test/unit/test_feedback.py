@@ -22,7 +22,8 @@ from catheter_control.control.feedback import (
     TipFeedback,
     make_feedback,
 )
-from catheter_control.model import TensionConstrainedInverse, backbone, default_weights
+from catheter_control.model import BeamConfigurationModel, TensionConstrainedInverse, backbone, default_weights
+from catheter_control.model.parameters import CatheterParameters
 from catheter_control.model.scenarios import fig8_goal, fig9_goal
 from catheter_control.model.schema import check_values
 from catheter_control.sim.catheter import LinearCatheter
@@ -48,10 +49,15 @@ class Realizer:
         s = self.inverse.solve(reference)
         assert s.converged, s.status
         self.last = s
+        names = self.inverse.model.parameters.tendon_names
+        on_bound = np.array([f"{t} min" in s.tension_bounds_active or f"{t} max" in s.tension_bounds_active
+                             for t in names] +
+                            [f"{t} lower" in s.displacement_bounds_active or f"{t} upper" in s.displacement_bounds_active
+                             for t in names])
         if self.naive:
-            return s.configuration, bool(s.tension_bounds_active or s.displacement_bounds_active)
+            return s.configuration, bool(s.tension_bounds_active or s.displacement_bounds_active), on_bound
         return s.configuration, any(a.endswith("max") for a in s.tension_bounds_active) or \
-            bool(s.displacement_bounds_active)
+            bool(s.displacement_bounds_active), on_bound
 
 
 class RodPlant:
@@ -261,6 +267,33 @@ def test_pre_tension_floor_does_not_freeze_the_loop(default_model):
         assert_within_limits(log, controller)
 
 
+def test_bounds_let_go_the_loop_resumes(default_model):
+    """Regression (CI, issue 10's linear-plant loop test stalled at 1.4 mm of 2.2): rows the inverse held once
+    stayed held while the free step pushed into them, though the inverse no longer sat on those bounds and the
+    goal was reachable. Here the inverse holds everything for 10 frames (every row reported on a bound: a
+    drive at its limits), then lets go; the loop must remove the stiffer plant's 2 mm tip error."""
+    w = default_weights(default_model)
+    goal = fig9_goal(default_model)
+    stiffer = default_model.parameters.to_ros_parameters()
+    stiffer["section_bending_stiffness"] = [v * (1.3 if i else 1.0)
+                                            for i, v in enumerate(stiffer["section_bending_stiffness"])]
+    plant = LinearPlant(BeamConfigurationModel(CatheterParameters.from_ros_parameters(stiffer)))
+    p_goal = backbone(default_model, goal, 1).tip_position
+    for report in (True, False):  # frozen with every row on a bound, or without saying which
+        realize = Realizer(default_model, w)
+        frozen, _, _ = realize(goal)
+        rows = 2 * default_model.n_tendons
+        held = (lambda r: (frozen, True, np.ones(rows, bool))) if report else (lambda r: (frozen, True))
+        controller = make_feedback("tip", default_model, w, {})
+        errors = []
+        for k in range(150):
+            t = (k + 1) * DT
+            tip, _ = plant(realize.inverse.solve(controller.reference(goal)).displacements)
+            errors.append(np.linalg.norm(tip - p_goal))
+            controller.update(goal, p_goal, tip, t, t, held if k < 10 else realize)
+        assert errors[0] > 2e-3 and errors[-1] < 1e-6, (report, errors[0], errors[-1])
+
+
 def test_anti_windup_unreachable_goal_bounded_and_recovers(default_model):
     """Fig. 8's 90 deg needs 6.7 N; with a 4 N limit it is unreachable (saturated). The loop moves the tip as
     close as the bounded inverse can, but the reference never winds beyond what it realises (the request exceeds
@@ -297,14 +330,14 @@ def test_configuration_feedback_anti_windup(default_model):
     realize = Realizer(default_model, w, tension_limit=4.0)
     goal = fig8_goal(default_model)
     controller = ConfigurationFeedback(default_model, w)
-    reached0, saturated = realize(goal)
+    reached0, saturated, _ = realize(goal)
     assert saturated
     for k in range(60):
         measured = reached0 - 1.0 * w  # a plant 1 1/m short on every weighted entry
         update = controller.update(goal, measured, k * DT, k * DT, realize)
         assert update.accepted
     assert np.abs(controller.correction).max() < controller.max_correction
-    reached, _ = realize(controller.reference(goal))
+    reached, _, _ = realize(controller.reference(goal))
     # the integrator holds what is realisable: its reference is within reach of the bounded inverse
     assert np.abs((realize(goal + controller.correction)[0] - reached)[w > 0]).max() < 1e-6
 
