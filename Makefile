@@ -11,6 +11,8 @@
 #   make bench-cosserat  run the Cosserat-rod benchmark (solve times beside the linear model; linear inverse's tip error)
 #   make bench-slack  run the slack-solver fallback benchmark (OSQP failures with and without equilibration)
 #   make bench-recorder  run the recorder benchmark (the suite + 1 kHz goals: published / received / in the bag, before/after)
+#   make bench-recorder-profiles  MB per minute of each record profile (full, control, compact) on the simulated suite
+#   make bench-canopen  CANopen SYNC rate and jitter at 250 Hz and 1 kHz (simulated slaves) beside the sim loop
 #   make bench-control  run the closed-loop benchmark (controller step per measurement beside eq. 9 and the constrained inverse)
 #   make bench-identify  run the identification benchmark (batch FK per sample beside the loop; a whole fit)
 #   make bench-identify-suite  identify a simulated catheter unlike the nominal one from a bag recorded through the suite
@@ -60,7 +62,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-servo bench-control bench-identify bench-identify-suite clean distclean
+.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-recorder-profiles bench-canopen bench-servo bench-control bench-identify bench-identify-suite clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -117,6 +119,12 @@ bench-slack: venv
 
 bench-recorder: venv
 	$(VPY) benchmarks/recorder.py $(BENCH_ARGS)
+
+bench-recorder-profiles: venv
+	$(VPY) benchmarks/recorder.py --profiles --seconds 45 $(BENCH_ARGS)
+
+bench-canopen: venv
+	$(VPY) benchmarks/canopen.py $(BENCH_ARGS)
 
 bench-servo: venv
 	$(VPY) benchmarks/servo.py $(BENCH_ARGS)

@@ -63,10 +63,13 @@ setup(
             'shape = catheter_control.nodes.shape:main',
             'catheter_sim = catheter_control.tools.launcher:main',
             'sim_camera = catheter_control.nodes.sim_camera:main',
+            'foxglove_view = catheter_control.nodes.foxglove_view:main',
         ],
         # drive backends by name (architecture.md section 7); hardware drivers register the same way
         'catheter_control.drive_backends': [
             'sim = catheter_control.drive.sim:SimDriveBackend',
+            'canopen = catheter_control.drive.canopen:CanopenDriveBackend',
+            'auto = catheter_control.drive.auto:AutoDriveBackend',
         ],
     },
 )

@@ -18,6 +18,14 @@ numbers it saw), received, written (``metadata.yaml``), lost (received, not
 written), missed (never delivered) and the written rate [messages/s: goals over the goal stream's time, the
 others over the recorder's]. The
 machine is shared and noisy: nothing here asserts a timing.
+
+``--profiles`` (issue 12 §5) instead records the running suite with three
+recorders at once, one per profile (``full``, ``control``, ``compact``; the
+same messages reach all three), while this process alternates the Fig. 8
+goal and the straight catheter every 3 s, and prints per profile the bag size
+and MB per minute of messages span, the messages per topic, and the
+write throughput of the chunk compressions on the ``full`` bag's messages
+(rewritten in memory with each compression, same run).
 """
 
 from __future__ import annotations
@@ -123,12 +131,118 @@ def record(suite: Suite, mode: str, parameters: dict, seconds: float, workdir: P
             "recorded": float(span.group(1)) if span else seconds}
 
 
+def alternate_goals(namespace: str, seconds: float) -> int:
+    """Publish the Fig. 8 goal and the straight catheter alternately, every 3 s, for ``seconds``; goals sent."""
+    import rclpy
+    from std_msgs.msg import Float64MultiArray
+
+    from catheter_control.ros.interface import CONFIGURATION_GOAL
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("profile_goals", namespace=namespace, context=context)
+    pub = node.create_publisher(Float64MultiArray, CONFIGURATION_GOAL.name, CONFIGURATION_GOAL.qos)
+    goal = [float(v) for v in fig8_goal(BeamConfigurationModel(default_parameters()))]
+    n, start = 0, time.monotonic()
+    while time.monotonic() - start < seconds:
+        pub.publish(Float64MultiArray(data=goal if n % 2 == 0 else [0.0] * len(goal)))
+        n += 1
+        time.sleep(min(3.0, max(0.0, start + seconds - time.monotonic())))
+    node.destroy_node()
+    rclpy.shutdown(context=context)
+    return n
+
+
+def write_throughput(bag: Path, repeats: int = 3) -> dict[str, tuple[float, float]]:
+    """Rewrite ``bag``'s messages in memory through the recorder's MCAP storage, per compression: (MB/s, ratio)."""
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.typesys import Stores, get_typestore
+
+    from catheter_control.ros.recorder import COMPRESSIONS, _Writer  # noqa: PLC2701 (benchmark of the private writer)
+
+    with next(bag.glob("*.mcap")).open("rb") as f:
+        reader = make_reader(f)
+        messages = [(ch.topic, sch.name, m.log_time, m.data) for sch, ch, m in reader.iter_messages()]
+    raw = sum(len(m[3]) for m in messages)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out = {}
+    for compression in COMPRESSIONS:
+        best = float("inf")
+        for k in range(repeats):
+            with tempfile.TemporaryDirectory(prefix="bench_write_") as tmp:
+                target = Path(tmp) / "bag"
+                writer = _Writer(target, version=9, storage_plugin=StoragePlugin.MCAP, compression=compression)
+                writer.open()
+                connections = {}
+                start = time.perf_counter()
+                for topic, msgtype, stamp, data in messages:
+                    if topic not in connections:
+                        connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
+                    writer.write(connections[topic], stamp, data)
+                    if writer.storage.chunk.bio.tell() > 2**19:  # the recorder's chunk size
+                        writer.storage.close_chunk()
+                        writer.storage.bio.commit()
+                writer.close()
+                best = min(best, time.perf_counter() - start)
+                size = next(target.glob("*.mcap")).stat().st_size
+        out[compression] = (raw / best / 1e6, raw / size)
+    return out
+
+
+def profiles(seconds: float) -> int:
+    """Record the suite with one recorder per profile at once; print sizes and MB/min (see the module docstring)."""
+    from catheter_control.ros.recorder import PROFILES
+
+    with tempfile.TemporaryDirectory(prefix="bench_profiles_") as tmp:
+        workdir = Path(tmp)
+        suite = Suite(namespace=f"/bench_prof_{os.getpid()}", log_dir=workdir / "logs")
+        rows = {}
+        try:
+            suite.start()
+            time.sleep(8.0)  # the suite settles (the drive is activated)
+            for name in PROFILES:
+                cmd = [sys.executable, "-m", "catheter_control.nodes.bag_recorder", "--ros-args",
+                       "-r", f"__ns:={suite.namespace}", "-r", f"__node:=bag_recorder_{name}",
+                       "-p", f"output:={workdir / name}", "-p", f"profile:={name}"]
+                suite.group.start(f"recorder_{name}", cmd)
+            time.sleep(5.0)  # discovery
+            goals = alternate_goals(suite.namespace, seconds)
+            codes = {name: suite.group.stop(f"recorder_{name}", 20.0) for name in PROFILES}
+            for name in PROFILES:
+                bag = workdir / name
+                info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+                size = sum(f.stat().st_size for f in bag.glob("*.mcap"))
+                span = info["duration"]["nanoseconds"] * 1e-9
+                counts = {t["topic_metadata"]["name"].split("/", 2)[-1]: t["message_count"]
+                          for t in info["topics_with_message_count"]}
+                rows[name] = (size, span, counts, codes[name])
+            throughput = write_throughput(workdir / "full")
+        finally:
+            suite.stop()
+    print(f"bag_recorder profiles: default suite, Fig. 8 goal / straight every 3 s ({goals} goals), "
+          f"{seconds:.0f} s, ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, {os.cpu_count()} cores, zstd chunks")
+    print(f"  {'profile':<9}{'bag MB':>9}{'span s':>8}{'MB/min':>9}{'exit':>6}  messages per topic")
+    for name, (size, span, counts, code) in rows.items():
+        per_min = size / 1e6 / span * 60 if span else float("nan")
+        listed = ", ".join(f"{t} {n}" for t, n in sorted(counts.items()))
+        print(f"  {name:<9}{size / 1e6:>9.2f}{span:>8.1f}{per_min:>9.2f}{code:>6}  {listed}")
+    print("  write throughput of the full bag's messages through the recorder's MCAP storage (best of 3):")
+    for compression, (rate, ratio) in throughput.items():
+        print(f"    {compression:<5} {rate:8.1f} MB/s of messages, size ratio {ratio:5.2f}")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=20.0, help="recording time per mode [s]")
     parser.add_argument("--quick", action="store_true", help="8 s per mode")
+    parser.add_argument("--profiles", action="store_true",
+                        help="measure the record profiles (MB/min) and the compressions' write throughput")
     args = parser.parse_args()
     seconds = 8.0 if args.quick else args.seconds
+    if args.profiles:
+        return profiles(seconds if args.seconds != 20.0 or args.quick else 60.0)
     with tempfile.TemporaryDirectory(prefix="bench_recorder_") as tmp:
         workdir = Path(tmp)
         suite = Suite(namespace=f"/bench_rec_{os.getpid()}", log_dir=workdir / "logs")

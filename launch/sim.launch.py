@@ -1,43 +1,110 @@
 """The simulated node suite on a ROS 2 Jazzy install: ``ros2 launch catheter_control sim.launch.py``.
 
-Arguments: ``params_file`` (default: the installed config/catheter.yaml),
-``record`` (a bag path; empty = no recording), ``storage`` (mcap | sqlite3).
-The same suite as the package's pure-Python launcher ``catheter_sim``.
+The same suite as the package's pure-Python launcher ``catheter_sim``, with the same checks and order:
+
+* Arguments: ``params_file`` (default: the installed config/catheter.yaml), ``namespace`` (default
+  ``/catheter``, as ``catheter_sim --namespace``), ``record`` (a bag path; empty = no recording), ``storage``
+  (mcap | sqlite3), ``profile`` (full | control | compact), ``foxglove_port`` (also run the live view),
+  ``manual_activation`` (true: leave the managed ``tendon_drive`` unconfigured). All are
+  checked before any node starts (``catheter_control.tools.launcher.suite_arguments``); a bad one ends the
+  launch with its reason and a non-zero exit status. Arguments are text, never evaluated as Python, and reach
+  the nodes as strings (``record:=2024`` is the folder ``2024``).
+* ``tendon_drive`` is a lifecycle node: configured once its process starts, activated once it is inactive.
+* The recorder starts first; every node that exits ends the launch (``OnProcessExit`` -> ``Shutdown``), as
+  ``catheter_sim`` stops the suite when one of its processes dies.
+* Stop with SIGINT (Ctrl-C, ``kill -INT``, ``timeout -s INT``): ``ros2 launch`` does not forward SIGTERM to
+  its children (an upstream limitation). The nodes ignore the second SIGINT that launch sends during their
+  shutdown (``catheter_control.ros.runner``): motors off first, always.
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PythonExpression
-from launch_ros.actions import Node
+from launch.actions import (
+    DeclareLaunchArgument,
+    EmitEvent,
+    LogInfo,
+    OpaqueFunction,
+    RegisterEventHandler,
+    SetEnvironmentVariable,
+    Shutdown,
+)
+from launch.event_handlers import OnProcessExit, OnProcessStart
+from launch.events import matches_action
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import LifecycleNode, Node
+from launch_ros.event_handlers import OnStateTransition
+from launch_ros.events.lifecycle import ChangeState
+from launch_ros.parameter_descriptions import ParameterValue
+from lifecycle_msgs.msg import Transition
 
-# In start order, as the launcher (catheter_control.tools.launcher.NODES): sim_camera turns the drive's
-# sim/true_shape into vision/points.
-NODES = ("tendon_drive", "sim_camera", "slack_estimator", "shape", "configuration_command")
+from catheter_control.model import default_parameters_path
+from catheter_control.ros.interface import FOXGLOVE_VIEW
+from catheter_control.tools.launcher import NAMESPACE, NODES, PLANT_NODE, suite_arguments
+
+#: Launch arguments with their defaults and descriptions.
+ARGUMENTS = {
+    "params_file": ("", "ROS 2 parameter file (empty: the installed config/catheter.yaml)"),
+    "namespace": (NAMESPACE, "namespace of every node, as catheter_sim --namespace"),
+    "record": ("", "bag path; empty: no recording"),
+    "storage": ("mcap", "bag storage: mcap | sqlite3"),
+    "manual_activation": ("false", "true: leave the managed tendon_drive unconfigured"),
+    "profile": ("compact", "what the bag keeps: full | control | compact"),
+    "foxglove_port": ("", "also run the foxglove_view live view on this port (0: any free one); empty: none"),
+}
 
 
 def generate_launch_description():
-    default_params = os.path.join(get_package_share_directory("catheter_control"), "config", "catheter.yaml")
-    params = LaunchConfiguration("params_file")
-    record = LaunchConfiguration("record")
-    actions = [
-        DeclareLaunchArgument("params_file", default_value=default_params, description="ROS 2 parameter file"),
-        DeclareLaunchArgument("record", default_value="", description="bag path; empty: no recording"),
-        DeclareLaunchArgument("storage", default_value="mcap", description="bag storage: mcap | sqlite3"),
-        # A simulation must never talk to a real robot (architecture.md section 6).
-        SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"),
-    ]
-    actions += [
-        Node(package="catheter_control", executable=name, name=name, namespace="catheter", parameters=[params],
-             output="screen")
-        for name in NODES
-    ]
-    actions.append(Node(
-        package="catheter_control", executable="bag_recorder", name="bag_recorder", namespace="catheter",
-        parameters=[params, {"output": record, "storage": LaunchConfiguration("storage")}], output="screen",
-        condition=IfCondition(PythonExpression(["'", record, "' != ''"])),
-    ))
+    actions = [DeclareLaunchArgument(name, default_value=default, description=text)
+               for name, (default, text) in ARGUMENTS.items()]
+    # A simulation must never talk to a real robot (architecture.md section 6).
+    actions.append(SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
+    actions.append(OpaqueFunction(function=_suite))
     return LaunchDescription(actions)
+
+
+def _stop_the_suite(event, context):
+    """A node exited while the suite runs: stop the whole suite (nothing once the launch is stopping anyway)."""
+    if context.is_shutdown:
+        return None
+    reason = f"{event.action.name} exited with {event.returncode}: stopping the suite"
+    return [LogInfo(msg=reason), Shutdown(reason=reason)]
+
+
+def _suite(context):
+    """The suite's actions, once every argument is checked (a ValueError here ends the launch, nothing started)."""
+    values = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
+    args = suite_arguments(values["params_file"] or default_parameters_path(), values["namespace"],
+                           values["record"], values["storage"], values["manual_activation"],
+                           profile=values["profile"], foxglove_port=values["foxglove_port"])
+    params, namespace = str(args["params_file"]), args["namespace"]
+    processes = []
+    if args["record"] is not None:
+        processes.append(Node(
+            package="catheter_control", executable="bag_recorder", name="bag_recorder", namespace=namespace,
+            parameters=[params, {"output": ParameterValue(str(args["record"]), value_type=str),
+                                 "storage": ParameterValue(args["storage"], value_type=str),
+                                 "profile": ParameterValue(args["profile"], value_type=str)}],
+            output="screen"))
+    drive = None
+    for name in NODES:
+        kind = LifecycleNode if name == PLANT_NODE else Node
+        node = kind(package="catheter_control", executable=name, name=name, namespace=namespace,
+                    parameters=[params], output="screen")
+        drive = node if name == PLANT_NODE else drive
+        processes.append(node)
+    if args["foxglove_port"] is not None:
+        processes.append(Node(package="catheter_control", executable=FOXGLOVE_VIEW, name=FOXGLOVE_VIEW,
+                              namespace=namespace, parameters=[params, {"port": args["foxglove_port"]}],
+                              output="screen"))
+    actions = list(processes)
+    for process in processes:
+        actions.append(RegisterEventHandler(OnProcessExit(target_action=process, on_exit=_stop_the_suite)))
+    if not args["manual_activation"]:
+        actions.append(RegisterEventHandler(OnProcessStart(target_action=drive, on_start=[
+            EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(drive),
+                                        transition_id=Transition.TRANSITION_CONFIGURE))])))
+        actions.append(RegisterEventHandler(OnStateTransition(target_lifecycle_node=drive, start_state="configuring",
+                                                              goal_state="inactive",
+                                                              entities=[EmitEvent(event=ChangeState(
+                                                                  lifecycle_node_matcher=matches_action(drive),
+                                                                  transition_id=Transition.TRANSITION_ACTIVATE))])))
+    return actions

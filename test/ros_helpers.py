@@ -9,6 +9,7 @@ from typing import Callable, Iterator
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
 
 class RosHarness:
@@ -20,9 +21,14 @@ class RosHarness:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
 
-    def add(self, node):
+    def add(self, node, activate: bool = True):
+        """Add ``node`` to the executor; a lifecycle node (``tendon_drive``) is configured and activated,
+        as ``catheter_sim`` does, unless ``activate`` is False (it stays unconfigured)."""
         self.nodes.append(node)
         self.executor.add_node(node)
+        if activate and isinstance(node, LifecycleNode):
+            assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS, node.diagnostics.message
+            assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS, node.diagnostics.message
         return node
 
     def node(self, name: str):

@@ -158,6 +158,14 @@ class TendonDriveBackend(abc.ABC):
         Ground truth: ``(positions (N, 3) [m], rotations (N, 3, 3))`` of the
         catheter's backbone, ``N = m K + 1`` nodes, K per section (a simulation
         knows it; hardware returns None, the default).
+    ``notice`` (optional)
+        A permanent message the node appends to every status message, at
+        least WARN (``backend: auto`` on the simulation: "simulated: no
+        hardware attached"); None, the default, for none.
+    ``fault`` (optional)
+        Why ``enabled`` turned False on its own (which drive, its error code,
+        a lost heartbeat...), for the supervisor's ``drive_disabled`` detail;
+        None, the default, when nothing dropped out.
 
     Backends are context managers: ``with Backend(...) as drive:`` closes on exit.
     Backends are found by name through the entry-point group
@@ -256,6 +264,25 @@ class TendonDriveBackend(abc.ABC):
 
     def true_backbone(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Ground truth backbone ``(positions, rotations)`` where the backend knows it (simulation), else None."""
+        return None
+
+    @property
+    def notice(self) -> str | None:
+        """A permanent message about what this backend is (None by default).
+
+        E.g. ``backend: auto`` running the simulation because no drive answered: "simulated: no hardware
+        attached". The node appends it to every status message and raises the level to at least WARN.
+        """
+        return None
+
+    @property
+    def fault(self) -> str | None:
+        """Why the backend dropped out of operation by itself (None by default and while nothing did).
+
+        A hardware backend whose ``enabled`` turned False on its own (a drive fault with its error code, a lost
+        heartbeat, a stopped process-data stream) says here which drive and why; the supervisor puts it in the
+        ``drive_disabled`` fault's detail.
+        """
         return None
 
     @property

@@ -603,7 +603,7 @@ class DriveSupervisor:
         self._last = state
         over = self._over_tension(state)
         if self._mode is DriveMode.ENABLED and not self.backend.enabled:
-            self._latch(FAULT_DRIVE, "the backend disabled itself (drive fault or bus loss)")
+            self._latch(FAULT_DRIVE, self.backend.fault or "the backend disabled itself (drive fault or bus loss)")
         if over and self._mode is not DriveMode.FAULT:
             self._latch(FAULT_TENSION, ", ".join(
                 f"{name} {state.tensions[self.tendon_names.index(name)]:.3g} N" for name in over

@@ -76,14 +76,20 @@ def parameter_block(path: str | Path, prefix: str) -> dict | None:
     return None
 
 
-def default_parameters_path() -> Path:
-    """Path of the default catheter (the paper's Table I), installed or in the source tree."""
-    source = Path(__file__).resolve().parents[2] / "config" / "catheter.yaml"
+def config_path(name: str) -> Path:
+    """Path of the shipped file ``config/<name>``, installed (the package's share directory) or in the source tree.
+
+    Raises
+    ------
+    FileNotFoundError
+        If it is neither.
+    """
+    source = Path(__file__).resolve().parents[2] / "config" / name
     try:
         from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
         try:
-            installed = Path(get_package_share_directory("catheter_control")) / "config" / "catheter.yaml"
+            installed = Path(get_package_share_directory("catheter_control")) / "config" / name
             if installed.is_file():
                 return installed
         except (PackageNotFoundError, OSError):  # not installed, or no AMENT_PREFIX_PATH
@@ -92,7 +98,12 @@ def default_parameters_path() -> Path:
         pass
     if source.is_file():
         return source
-    raise FileNotFoundError("the default catheter config/catheter.yaml is neither installed nor in the source tree")
+    raise FileNotFoundError(f"config/{name} is neither installed nor in the source tree")
+
+
+def default_parameters_path() -> Path:
+    """Path of the default catheter (the paper's Table I), installed or in the source tree."""
+    return config_path("catheter.yaml")
 
 
 def default_parameters() -> CatheterParameters:

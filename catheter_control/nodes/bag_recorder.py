@@ -4,9 +4,16 @@ A thin node around :class:`catheter_control.ros.recorder.BagRecorder`.
 
 Parameters (read-only)
 ----------------------
+profile : string
+    What to record (:data:`catheter_control.ros.recorder.PROFILES`): ``full``
+    (every topic of architecture.md §4, the 30 Hz point cloud included),
+    ``control`` (all but ``vision/points`` and ``shape/markers``) or ``compact``
+    (default: the ``control`` topics and ``vision/points`` decimated to 1 Hz).
 topics : string array
     ``topic`` or ``topic:pkg/msg/Type``; relative names resolve in the node's
-    namespace. Default: every topic of architecture.md §4, with its type.
+    namespace. Default: the profile's topics, with their types. Given, it
+    replaces the profile's list; the profile's decimation still applies to the
+    topics it lists (``compact``'s 1 Hz ``vision/points``).
 storage : string
     ``mcap`` (default) or ``sqlite3``.
 output : string
@@ -28,10 +35,12 @@ threaded : bool
 
 Run::
 
-    bag_recorder --ros-args -r __ns:=/catheter -p output:=run1
+    bag_recorder --ros-args -r __ns:=/catheter -p output:=run1                    # compact
+    bag_recorder --ros-args -r __ns:=/catheter -p output:=run1 -p profile:=full   # every message
     bag_recorder --reindex run1     # after a kill -9: rebuild the MCAP's index and metadata.yaml
 
-Diagnostics: OK while every topic has a publisher and nothing is lost; WARN
+Diagnostics: OK while every topic has a publisher and nothing is lost (a
+decimated message is not lost: its count is a key-value); WARN
 while a topic has had no publisher, or once messages were dropped (write queue
 full) or never delivered (gaps in the publishers' sequence numbers), naming
 the topics; ERROR from the first failed write (disk full): the recording
@@ -51,6 +60,7 @@ message on stderr).
 from __future__ import annotations
 
 import sys
+import time
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Sequence
@@ -59,9 +69,10 @@ from rclpy.node import Node
 
 from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.diagnostics import Diagnostics
-from catheter_control.ros.interface import TOPICS
+from catheter_control.ros.interface import FOXGLOVE_VIEW, SUITE_NODES, TOPICS
 from catheter_control.ros.parameters import ParameterError, declare_parameters
-from catheter_control.ros.recorder import COMPRESSIONS, STORAGES, BagRecorder, ReindexError, drain, reindex
+from catheter_control.ros.recorder import (COMPRESSIONS, DEFAULT_PROFILE, PROFILES, STORAGES, BagRecorder,
+                                           ReindexError, drain, reindex)
 from catheter_control.ros.runner import run
 
 NAME = "bag_recorder"
@@ -69,8 +80,14 @@ NAME = "bag_recorder"
 #: Exit code of a clean stop whose bag lacks messages that reached the recorder (disk full, queue full).
 EXIT_INCOMPLETE = 3
 
-#: Every topic of the interface (architecture.md §4), with its type, so each is subscribed at once.
+#: Every topic of the interface (architecture.md §4), with its type, so each is subscribed at once (profile ``full``).
 DEFAULT_TOPICS = [f"{t.name}:{t.type_name}" for t in TOPICS]
+
+#: Read first: the profile gives ``topics`` its default.
+PROFILE_SCHEMA: tuple[ParameterSpec, ...] = (
+    ParameterSpec("profile", "string", "what to record: full (every topic), control (all but the point cloud and "
+                  "the fit's markers), compact (control and the point cloud at 1 Hz)", choices=tuple(PROFILES)),
+)
 
 #: The node's parameters (all read-only: a recording is configured once).
 SCHEMA: tuple[ParameterSpec, ...] = (
@@ -88,7 +105,7 @@ SCHEMA: tuple[ParameterSpec, ...] = (
                   "B", 0, 2**40),
     ParameterSpec("threaded", "bool", "write in a writer thread (false: in the executor's callbacks)"),
 )
-DEFAULTS = {"topics": DEFAULT_TOPICS, "storage": "mcap", "output": "", "compression": "zstd", "flush_period": 0.5,
+DEFAULTS = {"profile": DEFAULT_PROFILE, "topics": DEFAULT_TOPICS, "storage": "mcap", "output": "", "compression": "zstd", "flush_period": 0.5,
             "depth": 1000, "queue_bytes": 256 * 2**20, "reserve": 2**20, "threaded": True}
 
 
@@ -113,7 +130,9 @@ class BagRecorderNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NAME, **kwargs)
-        values, _ = declare_parameters(self, SCHEMA, DEFAULTS)
+        chosen, _ = declare_parameters(self, PROFILE_SCHEMA, DEFAULTS)
+        self.profile = PROFILES[chosen["profile"]]
+        values, _ = declare_parameters(self, SCHEMA, {**DEFAULTS, "topics": self.profile.entries})
         output = values["output"]
         # The writer thread wakes the executor through this when the recording stops (disk full).
         self._changed = self.create_guard_condition(self.report)
@@ -122,7 +141,7 @@ class BagRecorderNode(Node):
                 self, Path(output) if output else default_output(), values["topics"], storage=values["storage"],
                 compression=values["compression"], flush_period=values["flush_period"], depth=values["depth"],
                 queue_bytes=values["queue_bytes"], reserve=values["reserve"], threaded=values["threaded"],
-                on_change=self._changed.trigger)
+                on_change=self._changed.trigger, max_rates=self.profile.max_rates)
         except ValueError as exc:
             # The recorder's messages start with the argument's name; say which parameter it came from.
             text = str(exc)
@@ -146,9 +165,12 @@ class BagRecorderNode(Node):
             text = str(s.count)
             if s.lost or s.missed:
                 text += f" (received {s.received}, dropped {s.dropped}, failed {s.failed}, missed {s.missed})"
+            if s.max_rate is not None:
+                text += f" (decimated {s.decimated} to {s.max_rate:g} Hz)"
             values[name] = text
-        values.update(path=recorder.path, written=recorder.total, received=recorder.received,
-                      lost=recorder.lost, missed=recorder.missed)
+        values.update(path=recorder.path, profile=self.profile.name, written=recorder.total,
+                      received=recorder.received, lost=recorder.lost, missed=recorder.missed,
+                      decimated=recorder.decimated)
         lossy = [f"{name} ({s.lost} lost, {s.missed} missed)" for name, s in recorder.topics.items()
                  if s.lost or s.missed]
         if recorder.failure:
@@ -160,7 +182,7 @@ class BagRecorderNode(Node):
         elif waiting:
             self.diagnostics.set("WARN", f"no publisher yet on {len(waiting)} topics: {', '.join(waiting)}", values)
         else:
-            self.diagnostics.set("OK", f"recording: {recorder.total} messages", values)
+            self.diagnostics.set("OK", f"recording ({self.profile.name}): {recorder.total} messages", values)
 
 
 def run_reindex(directory: str) -> int:
@@ -205,8 +227,35 @@ def main(args: Sequence[str] | None = None) -> int:
     return run(BagRecorderNode, NAME, args, on_stop=finish)
 
 
+#: Longest wait, after a stop request, for the suite's nodes in the recorder's namespace to leave the graph [s].
+STOP_LINGER = 10.0
+#: The nodes waited for: the suite's and the live view.
+LINGER_FOR = frozenset(SUITE_NODES + (FOXGLOVE_VIEW,))
+
+
+def linger(executor, node, timeout: float = STOP_LINGER) -> float:
+    """Keep recording until no other node of ``node``'s namespace is on the graph (at most ``timeout`` [s]);
+    the time waited [s].
+
+    Stopped last, as ``catheter_sim`` does, even when every process gets the stop at once (Ctrl-C on the
+    terminal's process group; ``ros2 launch``, which signals all its children together): the suite's last
+    messages, the drive's motors-off states among them, are in the bag.
+    """
+    namespace = node.get_namespace()
+    start = time.monotonic()
+
+    def others() -> bool:
+        return any(ns == namespace and n in LINGER_FOR for n, ns in node.get_node_names_and_namespaces())
+
+    while others() and time.monotonic() - start < timeout:
+        executor.spin_once(timeout_sec=0.05)
+    return time.monotonic() - start
+
+
 def finish(executor, node: BagRecorderNode) -> int:
-    """Take what the middleware still holds, close the bag whole, print the summary; the exit status."""
+    """Record until the rest of the suite has gone, take what the middleware still holds, close the bag whole,
+    print the summary; the exit status."""
+    linger(executor, node)
     drain(executor, node.recorder)
     print(node.recorder.close(), flush=True)
     return EXIT_INCOMPLETE if node.recorder.lost else 0

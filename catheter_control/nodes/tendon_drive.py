@@ -8,6 +8,26 @@ the backend knows it (simulation), the true backbone on ``sim/true_shape``
 ``~/enable`` (std_srvs/SetBool), ``~/estop`` and ``~/reset_fault``
 (std_srvs/Trigger).
 
+A managed (lifecycle) node, the ROS 2 convention for drivers
+(``rclpy.lifecycle``; services ``~/change_state``, ``~/get_state``...): it
+starts *unconfigured*, every parameter declared and checked, nothing opened.
+``configure`` reads the parameters and opens the backend with the motors off
+(*inactive*); ``activate`` starts the servo loop, publishes and enables the
+motors if ``enable_on_start`` (*active*; ``~/enable`` works here and only
+here); ``deactivate`` disables the motors and stops the loop (holding
+nothing); ``cleanup`` closes the backend; ``shutdown`` does both from any
+state. A transition that fails (a backend that cannot open, tendons that are
+not the catheter's) returns FAILURE with the reason logged and on
+``/diagnostics``, and the node stays where it was. A tick that fails while
+active (the backend raised) e-stops, then goes through *ErrorProcessing*:
+motors disabled, backend closed, back to *unconfigured*. ``catheter_sim`` and
+``sim.launch.py`` configure and activate the drive (``--manual-activation``
+leaves it unconfigured).
+
+A backend's ``notice`` (``backend: auto`` running the simulation because no
+drive answered: "simulated: no hardware attached") is appended to every status
+message and keeps the level at least WARN, for as long as it runs.
+
 The drive is the backend named by ``backend``, found through the entry-point
 group ``catheter_control.drive_backends`` (:mod:`catheter_control.drive.registry`);
 its own parameters are declared from the schemas it gives. The built-in
@@ -58,7 +78,8 @@ from __future__ import annotations
 import threading
 
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.impl.implementation_singleton import rclpy_implementation
 
 from catheter_control.drive import SafetyLimits, backend_class
 from catheter_control.drive.supervisor import LoopWatchdog
@@ -116,8 +137,8 @@ def check_loop_timeout(loop_timeout: float, publish_rate: float) -> None:
                          f"({shortest:g} s at {publish_rate:g} Hz) [s], got {loop_timeout:g} s")
 
 
-class TendonDrive(Node):
-    """Tendon drive node (architecture.md §4)."""
+class TendonDrive(LifecycleNode):
+    """Tendon drive node (architecture.md §4), a managed (lifecycle) node; see the module docstring."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
@@ -126,25 +147,25 @@ class TendonDrive(Node):
         self.settings, _ = declare_parameters(self, SCHEMA, DEFAULTS)
         limits, _ = declare_parameters(self, SafetyLimits.SCHEMA, vars(SafetyLimits()))
         try:
-            cls = backend_class(self.settings["backend"])
-            self.parameter_sets = cls.parameter_sets(self.model)
-            values = {ps.prefix: declare_parameters(self, ps.schema, ps.defaults, ps.prefix)[0]
-                      for ps in self.parameter_sets}
-            self.backend = cls.from_parameters(self.model, values)
+            # every parameter is declared and checked here; only configure opens the backend
+            self.backend_class = backend_class(self.settings["backend"])
+            self.parameter_sets = self.backend_class.parameter_sets(self.model)
+            for ps in self.parameter_sets:
+                declare_parameters(self, ps.schema, ps.defaults, ps.prefix)
             self.limits = SafetyLimits(**limits)
-            self.supervisor = self.limits.supervisor(self.backend, TENDON_COMMAND.name)
             check_loop_timeout(self.settings["loop_timeout"], self.settings["publish_rate"])
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
-        if tuple(self.backend.tendon_names) != tuple(self.model.tendon_names):
-            raise ParameterError(f"backend: its tendons {list(self.backend.tendon_names)} are not the catheter's "
-                                 f"{list(self.model.tendon_names)}")
         # the backend's live parameters (full names): those it declares as not read-only
-        self.backend_live = {f"{ps.prefix}.{spec.name}" if ps.prefix else spec.name for ps in self.parameter_sets
+        self.backend_live = {_full(ps.prefix, spec.name) for ps in self.parameter_sets
                              for spec in ps.schema if not spec.read_only}
         self.names = list(self.model.tendon_names)
+        self.backend = None  # configure opens it, cleanup closes it
+        self.supervisor = None
+        self.loop_watchdog: LoopWatchdog | None = None
         self.status = None
         self.rejected = 0
+        self._failure: str | None = None  # why the active drive failed: deactivate then errs (ErrorProcessing)
         self._last_tick: float | None = None
         self._sim_dropped: tuple[float, float | None] = (0.0, None)  # simulated time dropped [s], when it last grew
         self._rate_window: tuple[float, int] | None = None  # (start [s], ticks since) of the achieved-rate count
@@ -154,24 +175,96 @@ class TendonDrive(Node):
         self._stopping = threading.Event()  # the context is shutting down: no tick reports an e-stop
         self.context.on_shutdown(self._on_context_shutdown)
 
-        self.states_pub = self.create_publisher(TENDON_STATES.type, TENDON_STATES.name, TENDON_STATES.qos)
-        self.true_shape_pub = self.create_publisher(SIM_TRUE_SHAPE.type, SIM_TRUE_SHAPE.name, SIM_TRUE_SHAPE.qos)
+        self.states_pub = self.create_lifecycle_publisher(TENDON_STATES.type, TENDON_STATES.name, TENDON_STATES.qos)
+        self.true_shape_pub = self.create_lifecycle_publisher(SIM_TRUE_SHAPE.type, SIM_TRUE_SHAPE.name,
+                                                              SIM_TRUE_SHAPE.qos)
         self.create_subscription(TENDON_COMMAND.type, TENDON_COMMAND.name, self.on_command, TENDON_COMMAND.qos)
         self.create_service(ENABLE.type, ENABLE.private_name, self.on_enable)
         self.create_service(ESTOP.type, ESTOP.private_name, self.on_estop)
         self.create_service(RESET_FAULT.type, RESET_FAULT.private_name, self.on_reset_fault)
         self.diagnostics = Diagnostics(self, clock=self.steady_clock)  # keeps publishing when ROS time stops
+        self.diagnostics.set("WARN", "unconfigured: configure, then activate (lifecycle ~/change_state)",
+                             {"lifecycle_state": "unconfigured", "backend": self.settings["backend"]})
         self.add_on_set_parameters_callback(self.on_parameters)
-        self.loop_watchdog = LoopWatchdog(self.backend, self.settings["loop_timeout"])
-        if self.settings["enable_on_start"]:
-            self.supervisor.enable()
-        self.tick_timer = self._steady_timer(1.0 / self.settings["publish_rate"], self.on_tick)
+        self.tick_timer = None
         self.true_shape_timer = None
+        self._guard_change_state()
+
+    # ------------------------------------------------------------- lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Read the parameters and open the backend, motors off."""
+        backend = None
+        try:
+            values = {ps.prefix: {spec.name: self._parameter(_full(ps.prefix, spec.name)) for spec in ps.schema}
+                      for ps in self.parameter_sets}
+            backend = self.backend_class.from_parameters(self.model, values)
+            if tuple(backend.tendon_names) != tuple(self.model.tendon_names):
+                raise ValueError(f"backend: its tendons {list(backend.tendon_names)} are not the catheter's "
+                                 f"{list(self.model.tendon_names)}")
+            backend.disable()  # configured means opened with the motors off, whatever the backend did
+            supervisor = self.limits.supervisor(backend, TENDON_COMMAND.name)
+        except Exception as exc:  # noqa: BLE001 - a driver's own errors too: the transition fails, the node stays
+            if backend is not None:
+                _close_quietly(backend)
+            return self._transition_failed("configure", exc)
+        self.backend, self.supervisor, self._failure = backend, supervisor, None
+        self.status = None
+        notice = self._notice()
+        if notice:
+            self.get_logger().warning(f"backend {self.settings['backend']}: {notice}")
+        self._set_idle("inactive", "configured, motors off: activate to run")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start the servo loop and the publishers; enable the motors if ``enable_on_start``."""
+        self._last_tick, self._rate_window = None, None
+        self.loop_watchdog = LoopWatchdog(self.backend, self.settings["loop_timeout"])
+        self.tick_timer = self._steady_timer(1.0 / self.settings["publish_rate"], self.on_tick)
         self._set_true_shape_rate(self.settings["true_shape_rate"])
         self.loop_watchdog.start()  # armed by the first tick
+        if self.settings["enable_on_start"] and not self.supervisor.enable():
+            self.get_logger().warning(f"activated, but the motors were not enabled: {self.supervisor.message}")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Motors off, loop stopped; ERROR (to ErrorProcessing) when the active drive failed."""
+        self._stop_loop()
+        if self._failure is not None:
+            return TransitionCallbackReturn.ERROR
+        super().on_deactivate(state)
+        self._set_idle("inactive", "deactivated, motors off: activate to run")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Close the backend."""
+        self._close_backend()
+        self._set_idle("unconfigured", "cleaned up, backend closed: configure, then activate")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Motors off and the backend closed, from any state."""
+        self._stop_loop()
+        self._close_backend()
+        self._set_idle("finalized", "shut down, backend closed")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """ErrorProcessing: motors disabled, backend closed; back to unconfigured."""
+        self._stop_loop()
+        self._close_backend()
+        why = self._failure or "a transition raised"
+        self._failure = None
+        self.get_logger().error(f"error processed ({why}): motors disabled, backend closed; unconfigured")
+        self.diagnostics.set("ERROR", f"{why}; error processed: motors disabled, backend closed, unconfigured "
+                             "(configure, then activate)", {"lifecycle_state": "unconfigured"})
+        return TransitionCallbackReturn.SUCCESS
 
     # ------------------------------------------------------------- callbacks
     def on_command(self, msg) -> None:
+        if not self._active():
+            self.get_logger().warning(f"{TENDON_COMMAND.name} ignored: the drive is not active (lifecycle)",
+                                      throttle_duration_sec=5.0)
+            return
         now = self._now()
         try:
             _check_names(msg, self.names)
@@ -193,7 +286,7 @@ class TendonDrive(Node):
             self.get_logger().warning(f"{TENDON_COMMAND.name}: {report.feedforward_note}", throttle_duration_sec=1.0)
 
     def on_tick(self) -> None:
-        if self._stopping.is_set():
+        if self._stopping.is_set() or self.backend is None:
             return
         try:
             self._tick()
@@ -204,8 +297,11 @@ class TendonDrive(Node):
                 self.backend.disable()
                 return
             self.supervisor.estop()
-            self.get_logger().error(f"drive tick failed, e-stopped: {exc!r}", throttle_duration_sec=1.0)
+            self.get_logger().error(f"drive tick failed, e-stopped: {exc!r}")
             self.diagnostics.set("ERROR", f"drive tick failed, e-stopped: {exc!r}")
+            # an error while active: deactivate errs, ErrorProcessing disables the motors and closes the backend
+            self._failure = f"drive tick failed, e-stopped: {exc!r}"
+            self.trigger_deactivate()
 
     def _tick(self) -> None:
         # Backend time follows the steady clock (the sim backend in fixed servo steps, carrying the
@@ -230,7 +326,12 @@ class TendonDrive(Node):
         values.update(self.backend.status_values())
         values["publish_rate_achieved_hz"] = self.achieved_rate
         values["loop_timeout_s"] = self.loop_watchdog.timeout
+        values["lifecycle_state"] = "active"
         level, message = _LEVEL_NAMES[int(status.level)], status.message
+        notice = self._notice()
+        if notice:  # permanent: every status message says it (backend auto on the simulation)
+            message = f"{message}; {notice}"
+            level = "WARN" if level == "OK" else level
         dropped = values.get("sim_time_dropped_s")
         if dropped is not None and dropped > self._sim_dropped[0]:
             self._sim_dropped = (dropped, now)
@@ -261,6 +362,10 @@ class TendonDrive(Node):
             self.true_shape_pub.publish(path_message(truth[0], truth[1], BASE_FRAME, self.get_clock().now().to_msg()))
 
     def on_enable(self, request, response):
+        if not self._active():
+            response.success = not request.data  # disabling a drive that is not running is done already
+            response.message = f"the drive is {self._state()}: motors off; activate it first (lifecycle)"
+            return response
         self._take_loop_trip()  # a trip not yet latched by a tick must not be enabled over
         if request.data:
             response.success = bool(self.supervisor.enable())
@@ -271,12 +376,18 @@ class TendonDrive(Node):
         return response
 
     def on_estop(self, request, response):
+        if self.supervisor is None:
+            response.success, response.message = True, f"the drive is {self._state()}: motors off, no backend open"
+            return response
         self.supervisor.estop()
         self.get_logger().error("e-stop: drive disabled, fault latched until ~/reset_fault")
         response.success, response.message = True, self.supervisor.message
         return response
 
     def on_reset_fault(self, request, response):
+        if self.supervisor is None:
+            response.success, response.message = False, f"the drive is {self._state()}: no fault to reset"
+            return response
         self._take_loop_trip()
         response.success = bool(self.supervisor.reset_fault())
         response.message = self.supervisor.message
@@ -292,36 +403,105 @@ class TendonDrive(Node):
                                                             if k in vars(self.limits)}})
             check_loop_timeout(values.get("loop_timeout", self.settings["loop_timeout"]),
                                values.get("publish_rate", self.settings["publish_rate"]))
-            if backend_values:
+            if backend_values and self.backend is not None:
                 self.backend.set_parameters(backend_values)  # validates all before it changes any; the last check
         except (ValueError, TypeError) as exc:
             return reject(str(exc))
         # nothing below can fail: the node and its objects change together
         if limits != self.limits:
-            limits.apply(self.supervisor)
+            if self.supervisor is not None:
+                limits.apply(self.supervisor)
             self.limits = limits
         if "loop_timeout" in values:
             self.settings["loop_timeout"] = values["loop_timeout"]
-            self.loop_watchdog.timeout = values["loop_timeout"]
+            if self.loop_watchdog is not None:
+                self.loop_watchdog.timeout = values["loop_timeout"]
         if "publish_rate" in values:
             self.settings["publish_rate"] = values["publish_rate"]
-            self.destroy_timer(self.tick_timer)
-            self.tick_timer = self._steady_timer(1.0 / values["publish_rate"], self.on_tick)
+            if self.tick_timer is not None:
+                self.destroy_timer(self.tick_timer)
+                self.tick_timer = self._steady_timer(1.0 / values["publish_rate"], self.on_tick)
         if "true_shape_rate" in values:
             self.settings["true_shape_rate"] = values["true_shape_rate"]
-            self._set_true_shape_rate(values["true_shape_rate"])
+            if self.tick_timer is not None:  # active
+                self._set_true_shape_rate(values["true_shape_rate"])
         return ACCEPT
 
     def destroy_node(self) -> None:
         """Motors off and the backend closed before the node goes: nothing runs unsupervised."""
         self._stopping.set()
-        self.backend.disable()  # first, whatever fails after
-        self.loop_watchdog.stop()
-        self.supervisor.disable()
-        self.backend.close()
+        if self.backend is not None:
+            self.backend.disable()  # first, whatever fails after
+        self._stop_loop()
+        self._close_backend()
         super().destroy_node()
 
     # --------------------------------------------------------------- helpers
+    def _guard_change_state(self) -> None:
+        """A ``~/change_state`` request that is not a transition of the current state is refused, not fatal.
+
+        rclpy's own handler lets the state machine's RCLError ("Transition is not registered") escape into
+        the executor, which ends the process: a node never dies on input.
+        """
+        service = next(srv for srv in self.services if srv.srv_name.endswith("/change_state"))
+        handler = service.callback
+
+        def change_state(request, response):
+            try:
+                return handler(request, response)
+            except rclpy_implementation.RCLError as exc:
+                self.get_logger().warning(
+                    f"~/change_state refused: transition id {request.transition.id} "
+                    f"{request.transition.label!r} is not a transition of state {self._state()} ({exc})")
+                response.success = False
+                return response
+
+        service.callback = change_state
+
+    def _active(self) -> bool:
+        return self.tick_timer is not None and self.backend is not None
+
+    def _state(self) -> str:
+        return "active" if self._active() else ("inactive" if self.backend is not None else "unconfigured")
+
+    def _notice(self) -> str | None:
+        return getattr(self.backend, "notice", None) if self.backend is not None else None
+
+    def _parameter(self, name: str):
+        value = self.get_parameter(name).value
+        return list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
+
+    def _set_idle(self, state: str, message: str) -> None:
+        notice = self._notice()
+        message = f"{state}: {message}" + (f"; {notice}" if notice else "")
+        self.diagnostics.set("WARN" if notice or state != "active" else "OK", message,
+                             {"lifecycle_state": state, "backend": self.settings["backend"]})
+
+    def _transition_failed(self, transition: str, exc: Exception) -> TransitionCallbackReturn:
+        reason = f"{transition} failed: {exc}"
+        self.get_logger().error(reason)
+        self.diagnostics.set("ERROR", reason, {"lifecycle_state": self._state(), "backend": self.settings["backend"]})
+        return TransitionCallbackReturn.FAILURE
+
+    def _stop_loop(self) -> None:
+        """Motors off first, then the servo loop's timers and watchdog."""
+        if self.backend is not None:
+            self.backend.disable()
+        if self.supervisor is not None:
+            self.supervisor.disable()
+        for timer in (self.tick_timer, self.true_shape_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self.tick_timer = self.true_shape_timer = None
+        if self.loop_watchdog is not None:
+            self.loop_watchdog.stop()
+            self.loop_watchdog = None
+
+    def _close_backend(self) -> None:
+        if self.backend is not None:
+            _close_quietly(self.backend)
+        self.backend = self.supervisor = None
+
     def _set_true_shape_rate(self, rate: float) -> None:
         if self.true_shape_timer is not None:
             self.destroy_timer(self.true_shape_timer)
@@ -335,6 +515,8 @@ class TendonDrive(Node):
         return self.steady_clock.now().nanoseconds * 1e-9
 
     def _take_loop_trip(self) -> None:
+        if self.loop_watchdog is None:
+            return
         stalled = self.loop_watchdog.take_trip()
         if stalled is not None:
             self.supervisor.loop_stalled(stalled)
@@ -350,7 +532,23 @@ class TendonDrive(Node):
         # rclpy.shutdown()/try_shutdown() from Python: motors off first (the C signal handler does not call this;
         # a tick that meets the dead context disables them instead, see on_tick)
         self._stopping.set()
-        self.backend.disable()
+        if self.backend is not None:
+            self.backend.disable()
+
+
+def _full(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
+
+
+def _close_quietly(backend) -> None:
+    """Motors off and the backend closed; a driver that raises while closing does not stop the node's cleanup."""
+    try:
+        backend.disable()
+    finally:
+        try:
+            backend.close()
+        except Exception:  # noqa: BLE001 - already failing: the motors are off, nothing more to do
+            pass
 
 
 def _check_names(msg, names) -> None:

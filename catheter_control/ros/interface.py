@@ -148,3 +148,11 @@ def topic(name: str) -> Topic:
         if t.name == name:
             return t
     raise KeyError(f"{name!r} is not a topic of the interface; expected one of {', '.join(t.name for t in TOPICS)}")
+
+
+#: The Foxglove live view's node name (issue 12 §3; its Foxglove channels are named in ros/foxglove.py).
+FOXGLOVE_VIEW = "foxglove_view"
+
+#: The suite's nodes (the launcher's and sim.launch.py's), in start order; the recorder, started first and
+#: stopped last, waits for these to leave the graph of its namespace before it closes its bag.
+SUITE_NODES = (TENDON_DRIVE, "sim_camera", "slack_estimator", "shape", CONFIGURATION_COMMAND)

@@ -9,12 +9,35 @@ read:
   storage file, ``<name>.mcap`` (default) or ``<name>.db3``;
 * every message as the CDR bytes it arrived in (raw subscriptions: nothing is
   deserialized and re-serialized, so nothing can change on the way);
-* per topic the message definition (``ros2msg``) and its RIHS01 type hash from
-  the rosbags type store for Jazzy, and the QoS profiles its publishers offered;
+* per topic the message definition (``ros2msg``, from the rosbags type store
+  for Jazzy), its RIHS01 type hash (:func:`type_hash`: the hash the publishers
+  announce, else the one rosidl generated into the installed type
+  description), and the QoS profiles its publishers offered;
 * as timestamp the receive time [ns] on the node's clock (as rosbag2 does);
 * ``ros_distro: jazzy`` (the distro of the type store; rosbags alone writes ``rosbags``);
 * MCAP chunks compressed (``compression``: zstd by default, lz4 or none), as
   ``ros2 bag record --storage-preset-profile zstd_fast`` does.
+
+The MCAP file carries what rosbag2 Jazzy's MCAP storage writes and rosbags'
+writer leaves out (:class:`_McapStorage` adds it): per channel the metadata
+``topic_type_hash`` (beside ``offered_qos_profiles``), so a tool that rebuilds
+``metadata.yaml`` from the MCAP alone gets the hashes; the ``rosbag2``
+metadata record with ``ROS_DISTRO`` (beside rosbags' ``serialized_metadata``);
+and CRC-32s of every chunk's uncompressed records, of the data section
+(``DataEnd``) and of the summary (``Footer``), so a reader that validates
+them refuses a flipped bit instead of returning a wrong value. (rosbag2 writes
+the summary CRC, and the chunk CRCs unless told ``noChunkCRC``, which its
+defaults and ``zstd_fast`` set; the data CRC only with ``enableDataCRC``. The
+recorder writes all three: they cost a CRC-32 pass per chunk, see
+``benchmarks/recorder.py``.)
+
+Profiles (:data:`PROFILES`, ``bag_recorder``'s ``profile``). ``full``: every
+topic of the interface (the 30 Hz point cloud is most of the bag); ``control``:
+every topic but the cloud and the marker array drawn from the fit (both are
+views of what the other topics hold); ``compact`` (the node's default): the
+``control`` topics and the cloud decimated to :data:`COMPACT_CLOUD_RATE`
+(1 Hz: the first cloud received in each whole second of receive time). A
+decimated message is counted (:attr:`TopicStatus.decimated`), never lost.
 
 Subscriptions. A topic whose type is known (given as ``topic:pkg/msg/Type``) is
 subscribed at once, before any publisher is seen, so that a short-lived
@@ -75,16 +98,18 @@ from __future__ import annotations
 
 import collections
 import errno
+import json
 import importlib
 import io
 import os
 import re
 import threading
 import time
+import zlib
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
 import lz4.frame
 import yaml
@@ -93,7 +118,8 @@ from rclpy.event_handler import QoSRequestedIncompatibleQoSInfo, SubscriptionEve
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
+from rosbags.rosbag2.storage_mcap import (McapWriter, PendingChunk, write_channel, write_record, write_schema,
+                                          write_string, write_uint16, write_uint32, write_uint64)
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -102,7 +128,7 @@ try:  # what rosbags itself compresses with
 except ImportError:  # Python < 3.14
     from backports import zstd
 
-from catheter_control.ros.interface import TOPICS, Topic
+from catheter_control.ros.interface import SHAPE_MARKERS, TOPICS, VISION_POINTS, Topic
 
 if TYPE_CHECKING:
     from rclpy.callback_groups import CallbackGroup
@@ -112,8 +138,9 @@ if TYPE_CHECKING:
     from rclpy.topic_endpoint_info import TopicEndpointInfo
     from rosbags.typesys.store import Typestore
 
-__all__ = ["COMPRESSIONS", "ROS_DISTRO", "STORAGES", "BagRecorder", "ReindexError", "TopicStatus", "drain",
-           "offered_qos", "parse_topic", "reindex", "subscription_qos", "upfront_qos"]
+__all__ = ["COMPACT_CLOUD_RATE", "COMPRESSIONS", "DEFAULT_PROFILE", "PROFILES", "ROS_DISTRO", "STORAGES",
+           "BagRecorder", "RecordProfile", "ReindexError", "TopicStatus", "drain", "offered_qos", "parse_topic",
+           "reindex", "subscription_qos", "type_hash", "upfront_qos"]
 
 #: Storage identifiers accepted (those of ``ros2 bag record -s``).
 STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -133,6 +160,54 @@ COMPRESSIONS = {"zstd": lambda data: zstd.compress(data, 1), "lz4": lz4.frame.co
 
 #: Name of the reserve file in the bag directory (released to close the bag when the disk is full).
 RESERVE_NAME = ".reserve"
+
+
+@dataclass(frozen=True)
+class RecordProfile:
+    """What a recording keeps: which interface topics, and at most how often some of them.
+
+    Attributes
+    ----------
+    name : str
+        ``full``, ``control`` or ``compact``.
+    topics : tuple of Topic
+        The interface topics recorded.
+    max_rates : mapping
+        Relative topic name -> largest rate kept [Hz] (the first message of each ``1/rate``
+        slot of receive time); topics not listed keep every message.
+    description : str
+        One line for ``--help`` and the README.
+    """
+
+    name: str
+    topics: tuple[Topic, ...]
+    max_rates: Mapping[str, float]
+    description: str
+
+    @property
+    def entries(self) -> list[str]:
+        """The topics as ``bag_recorder`` ``topics`` entries (``name:pkg/msg/Type``)."""
+        return [f"{t.name}:{t.type_name}" for t in self.topics]
+
+
+#: Rate [Hz] at which ``compact`` keeps the point cloud: enough to see the catheter in Foxglove
+#: and to re-fit a snapshot, 1/30 of the camera's frames.
+COMPACT_CLOUD_RATE = 1.0
+
+_CONTROL_TOPICS = tuple(t for t in TOPICS if t not in (VISION_POINTS, SHAPE_MARKERS))
+
+#: The record profiles (``bag_recorder`` ``profile``; ``catheter_sim --profile``).
+PROFILES: dict[str, RecordProfile] = {
+    "full": RecordProfile("full", TOPICS, {}, "every topic of the interface, the 30 Hz point cloud included"),
+    "control": RecordProfile("control", _CONTROL_TOPICS, {},
+                             "every topic but vision/points and shape/markers (commands, tendon states, "
+                             "configurations, tip, backbones, diagnostics)"),
+    "compact": RecordProfile("compact", _CONTROL_TOPICS + (VISION_POINTS,), {VISION_POINTS.name: COMPACT_CLOUD_RATE},
+                             f"the control topics and vision/points decimated to {COMPACT_CLOUD_RATE:g} Hz"),
+}
+
+#: The node's default profile: the control topics whole and a 1 Hz cloud (the full cloud is most of a bag).
+DEFAULT_PROFILE = "compact"
 
 @dataclass
 class TopicStatus:
@@ -159,6 +234,12 @@ class TopicStatus:
     missed : int
         Never received: gaps in the publisher's publication sequence numbers (middleware queues
         overflowed). Counted only while the topic has exactly one publisher.
+    decimated : int
+        Received and left out on purpose: beyond ``max_rate`` (not lost: ``received == count +
+        dropped + failed + decimated``).
+    max_rate : float or None
+        Largest rate kept [Hz]: the first message of each ``1/max_rate`` slot of receive time;
+        None keeps every message.
     subscribed : bool
         Whether the topic is being recorded: a publisher of its type has been seen (or a message
         received), and its connection is in the bag. A topic with a known type has a subscription
@@ -179,6 +260,8 @@ class TopicStatus:
     dropped: int = 0
     failed: int = 0
     missed: int = 0
+    decimated: int = 0
+    max_rate: float | None = None
     subscribed: bool = False
     reliability: str = ""
     problem: str = ""
@@ -195,6 +278,7 @@ class TopicStatus:
     _gaps: dict[int, None] = field(default_factory=dict, repr=False)
     _pending: int = field(default=0, repr=False)
     _pending_first: int | None = field(default=None, repr=False)
+    _slot: int | None = field(default=None, repr=False)
 
     @property
     def lost(self) -> int:
@@ -293,6 +377,47 @@ def _ensure_in_typestore(typestore: Typestore, msgtype: str) -> None:
         typestore.register(new)
 
 
+_RIHS01 = re.compile(r"^RIHS01_[0-9a-f]{64}$")
+
+
+def _described_hash(msgtype: str) -> str | None:
+    """The RIHS01 hash rosidl generated for ``msgtype`` (``share/<pkg>/msg/<Type>.json``), None if not installed.
+
+    It is the hash compiled into the type support (rosidl_generator_type_description
+    writes both from one description); rclpy's Python API does not expose it otherwise.
+    """
+    pkg, _, cls = msgtype.split("/")
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+        path = Path(get_package_share_directory(pkg)) / "msg" / f"{cls}.json"
+        description = json.loads(path.read_text(encoding="utf8"))
+    except (ImportError, PackageNotFoundError, OSError, ValueError):
+        return None
+    for entry in description.get("type_hashes", ()):
+        if entry.get("type_name") == msgtype and _RIHS01.match(str(entry.get("hash_string", ""))):
+            return entry["hash_string"]
+    return None
+
+
+def type_hash(msgtype: str, typestore: Typestore, publishers: Sequence[TopicEndpointInfo] = ()) -> str:
+    """The RIHS01 type hash of ``msgtype`` as rosbag2 Jazzy stores it (``topic_type_hash``, ``type_description_hash``).
+
+    rosbag2 takes the hash the publishers announce in the graph. Here: that hash if
+    the publishers announce one (and agree), else the one of the installed type
+    description (:func:`_described_hash`), else the one rosbags computes from its
+    definition.
+
+    Returns
+    -------
+    str
+        ``RIHS01_`` and 64 hex digits.
+    """
+    wire = {h for h in (str(p.topic_type_hash) for p in publishers) if _RIHS01.match(h)}
+    if len(wire) == 1:
+        return wire.pop()
+    return _described_hash(msgtype) or typestore.hash_rihs01(msgtype)
+
+
 def _qos_time(duration: Duration) -> QosTime:
     sec, nsec = divmod(int(duration.nanoseconds), 1_000_000_000)
     return QosTime(sec, nsec)
@@ -372,14 +497,24 @@ class _StagedFile:
     :meth:`commit` writes everything staged since the last commit; if the
     operating system refuses part of it (ENOSPC, EIO) the file is truncated
     back to the last commit, so it always ends at a record boundary, and what
-    was staged is kept for another try.
+    was staged is kept for another try. It keeps the CRC-32 of what the file
+    holds (the MCAP data section's CRC, written into ``DataEnd``).
     """
 
-    def __init__(self, raw: io.RawIOBase) -> None:
+    def __init__(self, raw: io.RawIOBase, crc: int = 0) -> None:
         self._raw = raw
         self._fd = raw.fileno()
         self._base = os.lseek(self._fd, 0, os.SEEK_END)
+        self._crc = crc  # of the bytes the file holds already
         self._buf = io.BytesIO()
+
+    def crc(self) -> int:
+        """CRC-32 of every byte written so far: committed, then staged."""
+        view = self._buf.getbuffer()
+        try:
+            return zlib.crc32(view, self._crc)
+        finally:
+            view.release()
 
     def write(self, data) -> int:
         return self._buf.write(data)
@@ -405,6 +540,8 @@ class _StagedFile:
             os.ftruncate(self._fd, self._base)
             os.lseek(self._fd, self._base, os.SEEK_SET)
             raise
+        else:
+            self._crc = zlib.crc32(view, self._crc)  # the file holds all of it now
         finally:
             view.release()
         self._base += done
@@ -424,19 +561,175 @@ class _StagedFile:
             self._raw.close()
 
 
+def _string_map(pairs: Mapping[str, str]) -> bytes:
+    """An MCAP ``Map<string, string>``'s entries (without its byte-length prefix), keys in order."""
+    out = io.BytesIO()
+    for key in sorted(pairs):
+        write_string(out, key)
+        write_string(out, pairs[key])
+    return out.getvalue()
+
+
 class _McapStorage(McapWriter):
-    """rosbags' MCAP storage writing through a :class:`_StagedFile`, chunks compressed with ``compression``."""
+    """rosbags' MCAP storage writing through a :class:`_StagedFile`, chunks compressed with ``compression``.
+
+    Three of rosbags' methods are replaced to write what rosbag2 Jazzy's MCAP
+    storage writes and rosbags leaves out: ``topic_type_hash`` in each channel's
+    metadata (:meth:`add_connection`), the chunk CRC (:meth:`close_chunk`), and in
+    :meth:`close` the ``rosbag2`` metadata record with ``ROS_DISTRO``, the data
+    section CRC (``DataEnd``) and the summary CRC (``Footer``). The record layout is
+    the MCAP specification's (version 0); the helpers that serialise fields are rosbags'.
+    """
 
     def __init__(self, path: Path, mode, *, compression: str = "zstd") -> None:
         super().__init__(path, mode)
         self.bio.flush()
-        self.bio = _StagedFile(self.bio.detach())  # type: ignore[assignment]
+        # rosbags wrote the magic and the header record: the data section's CRC starts with them.
+        self.bio = _StagedFile(self.bio.detach(), zlib.crc32(self.path.read_bytes()))  # type: ignore[assignment]
         compressor = COMPRESSIONS[compression]
         self.compression = "" if compressor is None else compression
         self.compressor = (lambda data: data) if compressor is None else compressor
 
     def abort(self) -> None:
         self.bio.discard()
+        self.bio.close()
+
+    def add_connection(self, connection, offered_qos_profiles: str) -> None:
+        """Enter a channel whose metadata holds the offered QoS profiles and the topic's RIHS01 hash."""
+        from rosbags.rosbag2.storage_mcap import Channel as McapChannel
+
+        metadata = _string_map({"offered_qos_profiles": offered_qos_profiles, "topic_type_hash": connection.digest})
+        self.channels.append(McapChannel(connection.id, connection.msgtype, connection.topic,
+                                         connection.ext.serialization_format, metadata))
+        self.channel_stats[connection.id] = 0
+        write_channel(self.chunk.bio, self.channels[-1], self.schemas)
+
+    def close_chunk(self) -> None:
+        """Write the pending chunk (with the CRC-32 of its uncompressed records), its message indexes, its index."""
+        chunk = self.chunk
+        records = chunk.bio.getbuffer()
+        size = len(records)
+        crc = zlib.crc32(records)
+        compressed = self.compressor(bytes(records))
+        records.release()
+        rec = io.BytesIO()
+        write_uint64(rec, chunk.message_start_time)
+        write_uint64(rec, chunk.message_end_time)
+        write_uint64(rec, size)
+        write_uint32(rec, crc)
+        write_string(rec, self.compression)
+        write_uint64(rec, len(compressed))
+        rec.write(compressed)
+        chunk_start = self.bio.tell()
+        write_record(self.bio, 0x06, rec)
+        chunk_end = self.bio.tell()
+        offsets: list[tuple[int, int]] = []
+        for cid, msgs in chunk.msgs.items():  # one message index per channel (log time, offset in the chunk)
+            offsets.append((cid, self.bio.tell()))
+            rec = io.BytesIO()
+            write_uint16(rec, cid)
+            write_uint32(rec, len(msgs) * 16)
+            for stamp, offset in msgs:
+                write_uint64(rec, stamp)
+                write_uint64(rec, offset)
+            write_record(self.bio, 0x07, rec)
+        index = io.BytesIO()  # the chunk index (record body), written into the summary by close()
+        write_uint64(index, chunk.message_start_time)
+        write_uint64(index, chunk.message_end_time)
+        write_uint64(index, chunk_start)
+        write_uint64(index, chunk_end - chunk_start)
+        write_uint32(index, len(offsets) * 10)
+        for cid, offset in offsets:
+            write_uint16(index, cid)
+            write_uint64(index, offset)
+        write_uint64(index, self.bio.tell() - chunk_end)
+        write_string(index, self.compression)
+        write_uint64(index, len(compressed))
+        write_uint64(index, size)
+        self.chunks.append(index)
+        self.chunk = PendingChunk(2**63 - 1, 0, io.BytesIO(), collections.defaultdict(list))
+
+    def close(self, version: int, metadata: str) -> None:
+        """Write the last chunk, the ``rosbag2`` metadata record, ``DataEnd`` with the data CRC, summary and footer.
+
+        The metadata record holds ``ROS_DISTRO`` (what rosbag2 Jazzy writes and
+        ``ros2 bag info`` reads) and ``serialized_metadata`` (``metadata.yaml``'s
+        text, what rosbags writes). The summary repeats schemas and channels and
+        holds the chunk indexes, the metadata index, the statistics and the summary
+        offsets; the footer's CRC covers all of it and the footer's own fields.
+        """
+        del version
+        if self.chunk.bio.tell():
+            self.close_chunk()
+        metadata_start = self.bio.tell()
+        rec = io.BytesIO()
+        write_string(rec, "rosbag2")
+        entries = _string_map({"ROS_DISTRO": ROS_DISTRO, "serialized_metadata": metadata})
+        write_uint32(rec, len(entries))
+        rec.write(entries)
+        write_record(self.bio, 0x0C, rec)
+        metadata_length = self.bio.tell() - metadata_start
+        rec = io.BytesIO()
+        write_uint32(rec, self.bio.crc())  # the data section: magic to the end of the metadata record
+        write_record(self.bio, 0x0F, rec)
+
+        summary_start = self.bio.tell()
+        summary = io.BytesIO()
+        groups: list[tuple[int, int, int]] = []  # (opcode, start in the file, length)
+
+        def group(opcode: int, write) -> None:
+            start = summary.tell()
+            write()
+            if summary.tell() > start:
+                groups.append((opcode, summary_start + start, summary.tell() - start))
+
+        group(0x03, lambda: [write_schema(summary, schema) for schema in self.schemas])
+        group(0x04, lambda: [write_channel(summary, channel, self.schemas) for channel in self.channels])
+        group(0x08, lambda: [write_record(summary, 0x08, chunk) for chunk in self.chunks])
+
+        def metadata_index() -> None:
+            rec = io.BytesIO()
+            write_uint64(rec, metadata_start)
+            write_uint64(rec, metadata_length)
+            write_string(rec, "rosbag2")
+            write_record(summary, 0x0D, rec)
+
+        def statistics() -> None:
+            rec = io.BytesIO()
+            write_uint64(rec, sum(self.channel_stats.values()))
+            write_uint16(rec, len(self.schemas))
+            write_uint32(rec, len(self.channels))
+            write_uint32(rec, 0)  # attachments
+            write_uint32(rec, 1)  # metadata records
+            write_uint32(rec, len(self.chunks))
+            counted = sum(self.channel_stats.values()) > 0
+            write_uint64(rec, self.message_start_time if counted else 0)
+            write_uint64(rec, self.message_end_time if counted else 0)
+            write_uint32(rec, len(self.channel_stats) * 10)
+            for cid, count in sorted(self.channel_stats.items()):
+                write_uint16(rec, cid)
+                write_uint64(rec, count)
+            write_record(summary, 0x0B, rec)
+
+        group(0x0D, metadata_index)
+        group(0x0B, statistics)
+        offsets_start = summary_start + summary.tell()
+        for opcode, start, length in groups:
+            rec = io.BytesIO()
+            rec.write(bytes([opcode]))
+            write_uint64(rec, start)
+            write_uint64(rec, length)
+            write_record(summary, 0x0E, rec)
+        footer = io.BytesIO()
+        footer.write(b"\x02")
+        write_uint64(footer, 8 + 8 + 4)
+        write_uint64(footer, summary_start)
+        write_uint64(footer, offsets_start)
+        summary_crc = zlib.crc32(footer.getbuffer(), zlib.crc32(summary.getbuffer()))
+        self.bio.write(summary.getbuffer())
+        self.bio.write(footer.getbuffer())
+        write_uint32(self.bio, summary_crc)
+        self.bio.write(b"\x89MCAP\x30\r\n")
         self.bio.close()
 
 
@@ -730,13 +1023,19 @@ class BagRecorder:
     on_change : callable, optional
         Called (from the writer thread; keep it short, e.g. trigger a guard condition) when the
         recording stops on a storage failure.
+    max_rates : mapping, optional
+        Topic name (as in ``topics``, or resolved) -> largest rate kept [Hz]: of each
+        ``1/rate`` slot of receive time only the first message is written, the others are
+        counted :attr:`TopicStatus.decimated` (a profile's decimation, :data:`PROFILES`).
+        A name that is not among ``topics`` is ignored (a profile's limit on a topic the
+        caller's list leaves out).
 
     Raises
     ------
     ValueError
         Unknown storage or compression, empty or duplicate topic list, a topic
         entry or type that does not resolve, an existing output path, a bag that
-        cannot be created, bad periods/sizes.
+        cannot be created, bad periods/sizes, a rate that is not > 0.
     """
 
     def __init__(
@@ -757,6 +1056,7 @@ class BagRecorder:
         chunk_size: int = 2**20 // 2,
         reserve: int = 2**20,
         on_change: Callable[[], None] | None = None,
+        max_rates: Mapping[str, float] | None = None,
     ) -> None:
         if not isinstance(storage, str) or storage.strip().lower() not in STORAGES:
             raise ValueError(f"storage {storage!r}: expected one of {', '.join(STORAGES)}")
@@ -814,6 +1114,15 @@ class BagRecorder:
                 status._msg_class = _import_message(msgtype)
                 _ensure_in_typestore(self._typestore, msgtype)
             self._topics[resolved] = status
+        for name, rate in (max_rates or {}).items():
+            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate > 0 or rate == float("inf"):
+                raise ValueError(f"max_rates {name!r}: {rate!r} is not a rate > 0 Hz")
+            try:
+                resolved = node.resolve_topic_name(name)
+            except Exception as exc:
+                raise ValueError(f"max_rates {name!r}: invalid topic name ({exc})") from None
+            if resolved in self._topics:
+                self._topics[resolved].max_rate = float(rate)
 
         self._path = Path(output).expanduser().absolute()
         if self._path.exists():
@@ -907,6 +1216,11 @@ class BagRecorder:
     def missed(self) -> int:
         """Messages the middleware did not deliver (sequence gaps), all topics."""
         return sum(t.missed for t in self._topics.values())
+
+    @property
+    def decimated(self) -> int:
+        """Messages left out on purpose (beyond a topic's ``max_rate``), all topics."""
+        return sum(t.decimated for t in self._topics.values())
 
     @property
     def subscribed(self) -> set[str]:
@@ -1006,13 +1320,18 @@ class BagRecorder:
         """Queue the topic's connection for the bag, with its publishers' offered QoS (lock held)."""
         offered = [offered_qos(p.qos_profile) for p in publishers] or \
             ([offered_qos(stand_in)] if stand_in is not None else [])
-        rihs01 = self._typestore.hash_rihs01(status.msgtype)
+        # The hash the publishers announce (as rosbag2 stores it), else the installed type description's.
+        rihs01 = type_hash(status.msgtype, self._typestore, publishers)
         # Publishers of older distros announce no hash (version 0); compare only real ones.
-        wire = {h for h in (str(p.topic_type_hash) for p in publishers) if h.startswith("RIHS01_")}
-        if wire and wire != {rihs01}:
+        wire = {h for h in (str(p.topic_type_hash) for p in publishers) if _RIHS01.match(h)}
+        defined = self._typestore.hash_rihs01(status.msgtype)
+        if len(wire) > 1:
+            self._logger.warning(f"{status.name}: publishers announce several type hashes ({', '.join(sorted(wire))}); "
+                                 f"recording {rihs01}")
+        if rihs01 != defined:
             # The messages are still stored raw; the bag's definition may just not describe them.
-            self._logger.warning(f"{status.name}: publishers' type hash {', '.join(sorted(wire))} differs from "
-                                 f"the rosbags Jazzy definition {rihs01}; recording with the latter")
+            self._logger.warning(f"{status.name}: type hash {rihs01} differs from the rosbags Jazzy definition's "
+                                 f"{defined}; the bag's definition may not describe the messages")
         kwargs = dict(topic=status.name, msgtype=status.msgtype, rihs01=rihs01,
                       msgdef=self._typestore.generate_msgdef(status.msgtype, ros_version=2)[0],
                       serialization_format="cdr", offered_qos_profiles=offered)
@@ -1041,6 +1360,14 @@ class BagRecorder:
             if self._stopped:
                 status.failed += 1
                 return
+            if status.max_rate is not None:
+                # The first message of each 1/max_rate slot of receive time: max_rate on average, whatever
+                # the publisher's jitter (a "period since the last kept" rule would drift below it).
+                slot = int(stamp * status.max_rate // 1_000_000_000)
+                if slot == status._slot:
+                    status.decimated += 1
+                    return
+                status._slot = slot
             if not status._connecting:
                 # The message came before the poll saw its publisher (maybe gone already): enter it now.
                 try:
@@ -1280,7 +1607,8 @@ class BagRecorder:
         """Human-readable summary: bag path and storage, per topic type, counts, durations.
 
         Per topic: messages written, then (if any) ``received``, ``dropped`` (write queue full),
-        ``failed`` (storage), ``missed`` (sequence gaps: never delivered). ``messages span`` is
+        ``failed`` (storage), ``missed`` (sequence gaps: never delivered), and for a decimated
+        topic ``decimated N to R Hz`` (left out on purpose). ``messages span`` is
         the time between the first and the last message written (what ``ros2 bag info`` calls
         duration); ``recorded for`` is the wall time the recorder ran.
         """
@@ -1304,11 +1632,13 @@ class BagRecorder:
                          f"{self.missed} never delivered (sequence gaps)")
         for s in self._topics.values():
             notes = []
-            if s.lost or s.missed:
+            if s.lost or s.missed or s.decimated:
                 notes.append(f"received {s.received}")
             for label, value in (("dropped", s.dropped), ("failed", s.failed), ("missed", s.missed)):
                 if value:
                     notes.append(f"{label} {value}")
+            if s.max_rate is not None:
+                notes.append(f"decimated {s.decimated} to {s.max_rate:g} Hz")
             if not s.subscribed:
                 notes.append(f"not recorded: {s.problem or 'no publisher seen'}")
             note = f"  ({', '.join(notes)})" if notes else ""
@@ -1347,15 +1677,19 @@ def reindex(directory: str | Path, *, typestore: Typestore | None = None) -> dic
     """Rebuild a bag whose recorder was killed: the MCAP's summary and ``metadata.yaml``.
 
     A recorder killed outright (``kill -9``, power loss) leaves an MCAP file
-    without summary and footer (the usual readers refuse it) and no
-    ``metadata.yaml``. The file is read with the ``mcap`` library's stream
-    reader, which stops at a truncated end: every complete record up to there
-    is kept (a chunk cut short by the kill is lost with its messages; the
-    recorder commits whole chunks every ``flush_period``). The messages are
-    copied, with their log times, schemas, channels and the channels' offered
-    QoS profiles, into a new MCAP file (written with ``mcap``'s writer, zstd
-    chunks, with summary and index) that replaces the old one; then
-    ``metadata.yaml`` is written from what the new file holds. A bag that is
+    without summary and footer (the usual readers refuse it: ``mcap``'s indexed
+    reader, rosbags) and no ``metadata.yaml``. The file is read with the
+    ``mcap`` library's stream reader, chunk CRCs validated, which stops at a
+    truncated end or a chunk whose CRC does not match: every complete record up
+    to there is kept (a chunk cut short by the kill is lost with its messages;
+    the recorder commits whole chunks every ``flush_period``). The messages are
+    copied, with their log times, schemas, channels and the channels' metadata
+    (offered QoS profiles, ``topic_type_hash``, added where an older bag lacks
+    it), into a new MCAP file written with ``mcap``'s writer as the recorder
+    writes one: zstd chunks, chunk, data and summary CRCs, message and chunk
+    indexes, statistics, the ``rosbag2`` metadata record with ``ROS_DISTRO``,
+    summary and footer. It replaces the old one; then ``metadata.yaml`` is
+    written from what the new file holds. A bag that is
     whole already is rewritten the same way (its metadata is rebuilt from its
     content). A leftover reserve file (``.reserve``) is removed.
 
@@ -1406,25 +1740,28 @@ def reindex(directory: str | Path, *, typestore: Typestore | None = None) -> dic
             raise ReindexError(f"reindex {str(source)!r}: not an MCAP file (it starts with {magic!r})")
         f.seek(0)
         with tmp.open("wb") as out:
-            writer = McapFileWriter(out, compression=CompressionType.ZSTD)
+            writer = McapFileWriter(out, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True)
             writer.start(profile="ros2", library=f"catheter_control reindex (rosbags {_rosbags_version()})")
             schema_ids: dict[int, int] = {}
             channel_ids: dict[int, int] = {}
             try:
-                for record in StreamReader(f, skip_magic=False).records:
+                for record in StreamReader(f, skip_magic=False, validate_crcs=True).records:
                     if isinstance(record, Schema) and record.id not in schemas:
                         schemas[record.id] = record
                         schema_ids[record.id] = writer.register_schema(record.name, record.encoding, record.data)
                     elif isinstance(record, Channel) and record.id not in channels and record.schema_id in schema_ids:
                         channels[record.id] = record
+                        metadata = dict(record.metadata)
+                        if not _RIHS01.match(metadata.get("topic_type_hash", "")):  # a bag of an older recorder
+                            metadata["topic_type_hash"] = _rihs01(store, schemas[record.schema_id])
                         channel_ids[record.id] = writer.register_channel(
-                            record.topic, record.message_encoding, schema_ids[record.schema_id], record.metadata)
+                            record.topic, record.message_encoding, schema_ids[record.schema_id], metadata)
                     elif isinstance(record, Message) and record.channel_id in channel_ids:
                         writer.add_message(channel_ids[record.channel_id], record.log_time, record.data,
                                            record.publish_time, record.sequence)
                         counts[record.channel_id] += 1
                         start, end = min(start, record.log_time), max(end, record.log_time)
-            except (McapError, EOFError, ValueError, _struct_error()) as exc:
+            except (McapError, EOFError, ValueError, _struct_error()) as exc:  # CRCValidationError is a ValueError
                 complete = False  # the end a killed writer left: everything before it is kept
                 reason = f"{type(exc).__name__}: {exc}"
             if not channels:
@@ -1435,7 +1772,8 @@ def reindex(directory: str | Path, *, typestore: Typestore | None = None) -> dic
                                    "nothing to rebuild")
             # rosbag2's own copy of the metadata, as the recorder writes it (filled in below).
             info = _metadata(path, source.name, schemas, channels, counts, start, end, store)
-            writer.add_metadata("rosbag2", {"serialized_metadata": yaml.safe_dump(info, sort_keys=False).strip()})
+            writer.add_metadata("rosbag2", {"ROS_DISTRO": ROS_DISTRO,
+                                            "serialized_metadata": yaml.safe_dump(info, sort_keys=False).strip()})
             writer.finish()
     tmp.replace(source)
     meta = path / "metadata.yaml"
@@ -1475,7 +1813,8 @@ def _metadata(path: Path, file_name: str, schemas, channels, counts, start: int,
                 "type": schema.name,
                 "serialization_format": channel.message_encoding,
                 "offered_qos_profiles": offered,
-                "type_description_hash": _rihs01(store, schema),
+                "type_description_hash": channel.metadata.get("topic_type_hash", "")
+                if _RIHS01.match(channel.metadata.get("topic_type_hash", "")) else _rihs01(store, schema),
             },
             "message_count": counts[cid],
         })
@@ -1498,7 +1837,10 @@ def _metadata(path: Path, file_name: str, schemas, channels, counts, start: int,
 
 
 def _rihs01(store, schema) -> str:
-    """The RIHS01 hash of a schema's type: from the type store, else from the definition in the file."""
+    """The RIHS01 hash of a schema's type: the installed description's, else the type store's or the file's definition's."""
+    described = _described_hash(schema.name) if schema.name.count("/") == 2 else None
+    if described:
+        return described
     if schema.name not in store.fielddefs and schema.encoding == "ros2msg":
         try:
             store.register(_types_from_msgdef(schema.data.decode("utf8"), schema.name))

@@ -43,16 +43,99 @@ from pathlib import Path
 from typing import IO, Callable, Iterable, Sequence
 
 from catheter_control.model import default_parameters_path
-from catheter_control.ros.interface import DEFAULT_NAMESPACE
+from catheter_control.ros.interface import DEFAULT_NAMESPACE, FOXGLOVE_VIEW, SUITE_NODES
+from catheter_control.ros.recorder import DEFAULT_PROFILE, PROFILES
 
 #: The simulated suite, in start order: the drive first (it publishes ``sim/true_shape``), then the camera
 #: that turns it into ``vision/points``, then the estimators and the command node.
-NODES = ("tendon_drive", "sim_camera", "slack_estimator", "shape", "configuration_command")
+NODES = SUITE_NODES
 NAMESPACE = DEFAULT_NAMESPACE
 #: The node whose plant ``--plant-params`` parameterises (the sim backend of the drive).
 PLANT_NODE = "tendon_drive"
 #: Signals a stop sends, in order, each followed by a wait of the stop's timeout.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
+
+
+def check_namespace(namespace: str) -> str:
+    """``namespace`` as a fully qualified ROS namespace (``left`` -> ``/left``).
+
+    Raises
+    ------
+    ValueError
+        Unless it is ``/``-separated tokens of letters, digits and underscores, none starting with a digit
+        (the ROS 2 name rules), naming what was wrong.
+    """
+    if not isinstance(namespace, str) or not namespace.strip():
+        raise ValueError(f"namespace: expected a ROS namespace such as /left, got {namespace!r}")
+    ns = "/" + namespace.strip().strip("/")
+    if ns == "/":
+        return ns
+    for token in ns[1:].split("/"):
+        if not token or not (token[0].isalpha() or token[0] == "_") or \
+                not all(c.isalnum() or c == "_" for c in token) or not token.isascii():
+            raise ValueError(f"namespace: expected /-separated names of letters, digits and underscores, none "
+                             f"starting with a digit (such as /left or /lab/left), got {namespace!r}")
+    return ns
+
+
+def yaml_string(text: str) -> str:
+    """``text`` as a YAML single-quoted scalar: what rcl's ``-p name:=value`` reads back as that very string."""
+    return "'" + text.replace("'", "''") + "'"
+
+
+def check_flag(name: str, value: object) -> bool:
+    """A boolean launch argument: ``true``/``false`` (any case) or a bool; ValueError naming ``name`` otherwise."""
+    if isinstance(value, bool):
+        return value
+    text = str(value).strip().lower()
+    if text not in ("true", "false"):
+        raise ValueError(f"{name}: expected true or false, got {value!r}")
+    return text == "true"
+
+
+def suite_arguments(params_file: str | Path | None = None, namespace: str = NAMESPACE,
+                    record: str | Path | None = None, storage: str = "mcap", manual_activation: object = False,
+                    plant_params_file: str | Path | None = None, profile: str = DEFAULT_PROFILE,
+                    foxglove_port: object = None) -> dict:
+    """Every argument of a suite checked and normalised, before anything starts (``catheter_sim`` and
+    ``sim.launch.py`` alike; launch arguments arrive as strings and are taken as text, never evaluated).
+
+    Returns
+    -------
+    dict
+        ``params_file`` (Path), ``namespace`` (fully qualified), ``record`` (Path or None), ``storage``,
+        ``manual_activation`` (bool), ``plant_params_file`` (Path or None), ``profile`` (the recorder's),
+        ``foxglove_port`` (int, or None: no live view).
+
+    Raises
+    ------
+    ValueError
+        Naming the argument and what was expected: a parameter file that does not exist, a bad namespace,
+        an unknown storage, a flag that is not true/false.
+    """
+    params = Path(params_file) if params_file else default_parameters_path()
+    if not params.is_file():
+        raise ValueError(f"params_file: no such parameter file {params}; expected a ROS 2 parameter file "
+                         f"(YAML) such as {default_parameters_path()}")
+    plant = Path(plant_params_file) if plant_params_file else None
+    if plant is not None and not plant.is_file():
+        raise ValueError(f"plant_params_file: no such parameter file {plant}")
+    if storage not in ("mcap", "sqlite3"):
+        raise ValueError(f"storage: expected 'mcap' or 'sqlite3', got {storage!r}")
+    if profile not in PROFILES:
+        raise ValueError(f"profile: expected one of {', '.join(PROFILES)}, got {profile!r}")
+    if foxglove_port in (None, ""):
+        port = None
+    else:
+        try:
+            port = int(str(foxglove_port))
+        except ValueError:
+            port = -1
+        if not 0 <= port <= 65535:
+            raise ValueError(f"foxglove_port: expected a TCP port 0..65535 (0: any free one), got {foxglove_port!r}")
+    return {"profile": profile, "foxglove_port": port, "params_file": params, "namespace": check_namespace(namespace),
+            "record": Path(str(record)) if record not in (None, "") else None, "storage": storage,
+            "manual_activation": check_flag("manual_activation", manual_activation), "plant_params_file": plant}
 
 
 def suite_environment(base: dict[str, str] | None = None) -> dict[str, str]:
@@ -233,6 +316,15 @@ class Suite:
         Write each process's output to ``<log_dir>/<node>.log`` instead of this terminal.
     env : dict, optional
         Base environment (default ``os.environ``); see :func:`suite_environment`.
+    manual_activation : bool
+        Leave the managed ``tendon_drive`` unconfigured (default: :meth:`start` configures and activates it
+        through its lifecycle services, as ``sim.launch.py`` does).
+    activation_timeout : float
+        Longest wait for the drive's lifecycle services and each transition [s].
+    profile : {"full", "control", "compact"}
+        The recorder's profile (``catheter_control.ros.recorder.PROFILES``).
+    foxglove_port : int, optional
+        Also run the ``foxglove_view`` live view on this port (0: any free one); None: no view.
     """
 
     def __init__(
@@ -245,18 +337,18 @@ class Suite:
         log_dir: str | Path | None = None,
         env: dict[str, str] | None = None,
         plant_params_file: str | Path | None = None,
+        manual_activation: bool = False,
+        activation_timeout: float = 30.0,
+        profile: str = DEFAULT_PROFILE,
+        foxglove_port: int | None = None,
     ) -> None:
-        self.params_file = Path(params_file) if params_file else default_parameters_path()
-        if not self.params_file.is_file():
-            raise ValueError(f"params_file: no such parameter file {self.params_file}")
-        self.plant_params_file = Path(plant_params_file) if plant_params_file else None
-        if self.plant_params_file is not None and not self.plant_params_file.is_file():
-            raise ValueError(f"plant_params_file: no such parameter file {self.plant_params_file}")
-        if storage not in ("mcap", "sqlite3"):
-            raise ValueError(f"storage: expected 'mcap' or 'sqlite3', got {storage!r}")
-        self.namespace = namespace
-        self.record = Path(record) if record else None
-        self.storage = storage
+        args = suite_arguments(params_file, namespace, record, storage, manual_activation, plant_params_file,
+                               profile, foxglove_port)
+        self.profile, self.foxglove_port = args["profile"], args["foxglove_port"]
+        self.params_file, self.plant_params_file = args["params_file"], args["plant_params_file"]
+        self.namespace, self.record, self.storage = args["namespace"], args["record"], args["storage"]
+        self.manual_activation = args["manual_activation"]
+        self.activation_timeout = float(activation_timeout)
         self.node_parameters = node_parameters or {}
         self.log_dir = Path(log_dir) if log_dir else None
         self.env = suite_environment(env)
@@ -277,15 +369,52 @@ class Suite:
         for name, value in self.node_parameters.get(node, {}).items():
             cmd += ["-p", f"{name}:={value}"]
         if node == "bag_recorder":
-            cmd += ["-p", f"output:={self.record}", "-p", f"storage:={self.storage}"]
+            # rcl reads a -p value as YAML: a path such as 2024 or true must stay a string
+            cmd += ["-p", f"output:={yaml_string(str(self.record))}", "-p", f"storage:={yaml_string(self.storage)}",
+                    "-p", f"profile:={yaml_string(self.profile)}"]
+        if node == FOXGLOVE_VIEW:
+            cmd += ["-p", f"port:={self.foxglove_port}"]
         return cmd
 
     def start(self) -> "Suite":
-        """Start the recorder (if recording) and every node of :data:`NODES`, in that order."""
-        names = (["bag_recorder"] if self.record else []) + list(NODES)
+        """Start the recorder (if recording) and every node of :data:`NODES`, in that order, then configure and
+        activate the managed ``tendon_drive`` (unless ``manual_activation``).
+
+        Raises
+        ------
+        LifecycleError
+            If the drive refused or failed a transition, or its services did not answer (the processes keep
+            running: :meth:`stop` them).
+        """
+        names = (["bag_recorder"] if self.record else []) + list(NODES) + \
+            ([FOXGLOVE_VIEW] if self.foxglove_port is not None else [])
         for node in names:
             self.group.start(node, self.command(node))
+        if not self.manual_activation:
+            self.activate()
         return self
+
+    def activate(self) -> str:
+        """Configure and activate ``<namespace>/tendon_drive`` through its lifecycle services; its new state."""
+        from catheter_control.ros.lifecycle import LifecycleClient  # rclpy only when a suite really starts
+
+        # this process joins the suite's graph: its domain, loopback only (read when the client's context starts)
+        keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")
+        saved = {k: os.environ.get(k) for k in keys}
+        os.environ.update({k: self.env[k] for k in keys})
+        try:
+            with LifecycleClient(self.node_name(PLANT_NODE), self.activation_timeout) as client:
+                return client.bring_up()
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+
+    def node_name(self, node: str) -> str:
+        """Fully qualified name of ``node`` in this suite."""
+        return f"{self.namespace.rstrip('/')}/{node}"
 
     def failed(self) -> dict[str, int]:
         """Processes that have exited, with their exit codes."""
@@ -338,9 +467,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--namespace", default=NAMESPACE, help=f"namespace of every node (default {NAMESPACE})")
     parser.add_argument("--record", metavar="PATH", help="record a rosbag2 bag of every topic there")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
+    parser.add_argument("--profile", choices=tuple(PROFILES), default=DEFAULT_PROFILE,
+                        help=f"what the bag keeps (default {DEFAULT_PROFILE}): " +
+                             "; ".join(f"{n}: {p.description}" for n, p in PROFILES.items()))
+    parser.add_argument("--foxglove", metavar="PORT", nargs="?", type=int, const=8765,
+                        help="also run the foxglove_view live view on ws://127.0.0.1:PORT (default 8765; one port "
+                             "per namespace)")
+    parser.add_argument("--manual-activation", action="store_true",
+                        help="leave the managed tendon_drive unconfigured (configure and activate it yourself "
+                             "through <namespace>/tendon_drive/change_state)")
     args = parser.parse_args(argv)
     try:
-        suite = Suite(args.params, args.namespace, args.record, args.storage, plant_params_file=args.plant_params)
+        suite = Suite(args.params, args.namespace, args.record, args.storage, plant_params_file=args.plant_params,
+                      manual_activation=args.manual_activation, profile=args.profile, foxglove_port=args.foxglove)
     except ValueError as exc:
         print(f"catheter_sim: error: {exc}", file=sys.stderr)
         return 2
@@ -351,8 +490,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
-    suite.start()
-    print(f"catheter_sim: {', '.join(suite.processes)} in {args.namespace}; "
+    try:
+        suite.start()
+    except Exception as exc:  # noqa: BLE001 - the drive did not come up: nothing runs half-started
+        print(f"catheter_sim: error: {exc}; stopping the suite", file=sys.stderr)
+        suite.stop()
+        return 1
+    state = "unconfigured (--manual-activation)" if args.manual_activation else "active"
+    print(f"catheter_sim: {', '.join(suite.processes)} in {suite.namespace} (tendon_drive {state}); "
           f"ROS_DOMAIN_ID={suite.env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; Ctrl-C stops",
           flush=True)
     status = 0

@@ -143,7 +143,7 @@ def test_simulated_camera_publishes_marked_points(harness):
 def test_unknown_backend_stops_the_node(harness):
     from catheter_control.ros.parameters import ParameterError
 
-    with pytest.raises(ParameterError, match="backend: expected one of sim"):
+    with pytest.raises(ParameterError, match="backend: expected one of auto, canopen, sim"):
         TendonDrive(context=harness.context, parameter_overrides=[Parameter("backend", value="ethercat")])
 
 

@@ -115,13 +115,19 @@ def test_console_scripts_on_path(script):
 
 
 def test_launch_file_compiles_and_names_the_suite():
-    """No ``launch`` package here (PyPI wheels): check the file parses and starts every node of the launcher."""
+    """No ``launch`` package here (PyPI wheels): check the file parses, starts the launcher's nodes (its NODES),
+    checks its arguments with the launcher's own ``suite_arguments`` and evaluates nothing as Python."""
     import ast
-
-    from catheter_control.tools.launcher import NODES
 
     source = (REPO / 'launch' / 'sim.launch.py').read_text()
     tree = ast.parse(source)
     names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
-    assert set(NODES) <= names and 'bag_recorder' in names
+    imported = {(n.module, a.name) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names}
+    assert ('catheter_control.tools.launcher', 'NODES') in imported
+    assert ('catheter_control.tools.launcher', 'suite_arguments') in imported
+    assert ('launch_ros.actions', 'LifecycleNode') in imported  # the managed drive
+    assert 'bag_recorder' in names
+    used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | \
+        {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
+    assert not {'PythonExpression', 'eval', 'exec'} & used  # arguments are text, never evaluated
     assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description' for n in tree.body)

@@ -1,0 +1,785 @@
+"""The CANopen CiA 402 drive backend (``backend: canopen``): one servo drive per tendon on a CAN bus.
+
+Built on the ``canopen`` library over ``python-can``. Each tendon's spool is
+driven by a CiA 402 servo drive (e.g. a Maxon EPOS4) in cyclic synchronous
+position mode; the backend is the CANopen master.
+
+Start-up (in the constructor; motors stay **disabled**)
+-------------------------------------------------------
+1. Connect to ``interface``/``channel`` (``bitrate``); with ``simulate_slaves``
+   first start the simulated drives of :mod:`catheter_control.sim.cia402` on
+   the same ``virtual`` channel, moving the ``sim`` backend's spools and plant.
+2. Every node must answer an SDO read of its device type ``0x1000`` within
+   ``sdo_timeout`` and be a CiA 402 device: otherwise ValueError naming the
+   node ids that did not answer.
+3. NMT pre-operational; by SDO: producer heartbeat ``0x1017`` =
+   ``heartbeat_period``, communication cycle ``0x1006`` = 1/``sync_rate``,
+   ``0x6060`` = 8 (checked on ``0x6061``), the rated torque ``0x6076`` checked
+   against ``rated_torque``, RPDO1 = controlword ``0x6040`` + target position
+   ``0x607A`` + torque offset ``0x60B2`` (asynchronous, applied on reception),
+   TPDO1 = statusword ``0x6041`` + position actual ``0x6064`` + torque actual
+   ``0x6077`` (synchronous: sent on every SYNC); other PDOs of the EDS are
+   switched off.
+4. NMT start; SYNC at ``sync_rate`` (``sync_source``: ``periodic``, python-can's
+   periodic sender thread or, on socketcan, the kernel's broadcast manager;
+   ``advance``, one SYNC per :meth:`advance`, i.e. at the node's publish rate);
+   the first TPDO of every node within ``pdo_timeout``; the positions then are
+   the home (zero) with ``home_at_start``.
+
+Enable runs the CiA 402 state machine on all nodes together (fault reset if
+in FAULT, then shutdown -> ready to switch on, switch on -> switched on,
+target := position actual, enable operation -> operation enabled), each step
+within ``state_timeout``, the statusword polled by SDO. A node that does not
+get there makes the enable fail: the motors are quick-stopped and
+:attr:`fault` says which node stopped where (the supervisor then latches
+``drive_disabled``).
+
+Faults (any of them while running: every drive is quick-stopped, ``enabled``
+turns False, :attr:`fault` names the node and the cause):
+statusword fault bit (with ``0x603F`` read by SDO and the EMCY code), an EMCY,
+a node leaving operation enabled by itself, no heartbeat for
+``heartbeat_timeout`` or a heartbeat state other than OPERATIONAL, no TPDO for
+``pdo_timeout``, a CAN error on send. ``disable()`` (also the supervisor's
+e-stop and the node's failed-tick path) sends quick stop (controlword
+0x0002) to every drive from the calling thread; configure the drives'
+quick stop option code ``0x605A`` so that quick stop ends in switch on
+disabled (0: disable drive function at once, as the simulated drives do).
+
+Units (:class:`~catheter_control.sim.cia402.Cia402Scaling`): displacement
+``y = sign 2 pi r counts / (counts_per_rev gear_ratio)``; tension (source
+``actual_torque``) ``T = sign gear_ratio rated_torque per_mille / 1000 / r``,
+i.e. the motor's torque, which is the tendon's tension plus friction and
+inertia while moving. Velocities are the backward difference of the TPDO
+positions over :data:`VELOCITY_WINDOW`. Time is :func:`time.monotonic`.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import can
+import canopen
+import numpy as np
+from canopen.profiles.p402 import State402
+
+from ..model import BeamConfigurationModel
+from ..model.checks import as_vector
+from ..model.schema import ParameterSet, ParameterSpec, Schema
+from ..sim.catheter import LinearCatheter
+from ..sim.cia402 import MODE_CSP, SW_FAULT, Cia402Scaling, SimulatedCia402Slaves, check_signs, default_eds_path, \
+    state_of
+from ..sim.spool import SpoolParameters
+from .backend import DriveState, TendonDriveBackend, check_feedforward
+from .sim import SimDriveBackend
+
+#: Prefix of the backend's parameters (``canopen.channel`` ...).
+PREFIX = "canopen"
+#: How the SYNC is produced.
+SYNC_SOURCES = ("periodic", "advance")
+TENSION_SOURCES = ("actual_torque",)
+#: Window of the velocity estimate [s] (backward difference of the TPDO positions).
+VELOCITY_WINDOW = 0.02
+#: Controlwords (CiA 402).
+CW_QUICK_STOP = State402.CW_QUICK_STOP
+CW_SHUTDOWN = State402.CW_SHUTDOWN
+CW_SWITCH_ON = State402.CW_SWITCH_ON
+CW_ENABLE_OPERATION = State402.CW_OPERATION_ENABLED
+CW_FAULT_RESET = 0x0080
+#: Interfaces that would put the bus (and motion commands) on a network: refused.
+REFUSED_INTERFACES = ("udp_multicast",)
+
+SCHEMA: Schema = (
+    ParameterSpec("interface", "string", "python-can interface: socketcan on Linux hardware, virtual for the "
+                  "simulated slaves (udp_multicast is refused: it leaves the machine)"),
+    ParameterSpec("channel", "string", "CAN channel (socketcan: the interface name, e.g. can0; virtual: any name, "
+                  "one per drive in a process)"),
+    ParameterSpec("bitrate", "integer", "CAN bitrate (socketcan takes it from `ip link`; checked by other "
+                  "interfaces)", "bit/s", 10_000, 8_000_000),
+    ParameterSpec("node_ids", "integer_array", "CANopen node id of each tendon's drive, in the catheter's tendon "
+                  "order", "", 1, 127),
+    ParameterSpec("eds", "string", "EDS/DCF object dictionary of the drives (empty: the shipped config/cia402.eds)"),
+    ParameterSpec("spool_radius", "double", "spool radius", "m", 1e-5, 1.0),
+    ParameterSpec("encoder_counts_per_rev", "integer", "position counts (0x6064) per motor revolution",
+                  "counts/rev", 1, 1 << 30),
+    ParameterSpec("gear_ratio", "double", "motor revolutions per spool revolution", "", 1e-3, 1e4),
+    ParameterSpec("rated_torque", "double", "motor rated torque (the unit of 0x6077/0x60B2 is 1/1000 of it; "
+                  "checked against 0x6076)", "N m", 1e-6, 1e3),
+    ParameterSpec("signs", "integer_array", "per tendon: +1 if positive counts pull the tendon, -1 if the drive is "
+                  "mounted the other way", "", -1, 1),
+    ParameterSpec("tension_source", "string", "tension reading: the drive's torque actual value 0x6077 at the "
+                  "spool / spool radius", choices=TENSION_SOURCES),
+    ParameterSpec("sync_rate", "double", "SYNC rate: the CSP cycle", "Hz", 1.0, 10_000.0),
+    ParameterSpec("sync_source", "string", "SYNC producer: periodic (python-can's periodic sender) or advance "
+                  "(one per drive tick)", choices=SYNC_SOURCES),
+    ParameterSpec("state_timeout", "double", "longest CiA 402 state transition", "s", 1e-3, 30.0),
+    ParameterSpec("sdo_timeout", "double", "SDO response timeout (also of the start-up probe)", "s", 1e-3, 10.0),
+    ParameterSpec("heartbeat_period", "double", "producer heartbeat time written to 0x1017", "s", 1e-3, 60.0),
+    ParameterSpec("heartbeat_timeout", "double", "no heartbeat of a node for this long -> fault (> heartbeat_period)",
+                  "s", 1e-3, 60.0),
+    ParameterSpec("pdo_timeout", "double", "no TPDO of a node for this long -> fault", "s", 1e-3, 60.0),
+    ParameterSpec("home_at_start", "bool", "the positions at start are zero (tendons just taut, catheter straight); "
+                  "false: the drives' position actual value is already homed"),
+    ParameterSpec("simulate_slaves", "bool", "start simulated CiA 402 drives on the same virtual channel in this "
+                  "process (CI; needs interface virtual)"),
+)
+DEFAULTS: dict[str, Any] = {
+    "interface": "socketcan", "channel": "can0", "bitrate": 1_000_000, "node_ids": [1, 2, 3, 4], "eds": "",
+    "spool_radius": 5e-3, "encoder_counts_per_rev": 4096, "gear_ratio": 4.0, "rated_torque": 0.125,
+    "signs": [1, 1, 1, 1], "tension_source": "actual_torque", "sync_rate": 250.0, "sync_source": "periodic",
+    "state_timeout": 0.5, "sdo_timeout": 0.3, "heartbeat_period": 0.05, "heartbeat_timeout": 0.25,
+    "pdo_timeout": 0.1, "home_at_start": True, "simulate_slaves": False,
+}
+
+#: Virtual channels used by simulated slaves in this process (python-can's virtual bus is per process).
+_SIMULATED_CHANNELS: set[str] = set()
+_CHANNELS_LOCK = threading.Lock()
+
+
+def eds_path(value: str) -> Path:
+    """The EDS/DCF file of ``eds`` ("" = the shipped default); ValueError naming ``canopen.eds`` if absent."""
+    path = default_eds_path() if value == "" else Path(value)
+    if not path.is_file():
+        raise ValueError(f"{PREFIX}.eds: expected an EDS/DCF file, {str(path)!r} does not exist")
+    return path
+
+
+def check_interface(interface: str) -> str:
+    """``interface`` if python-can knows it and it stays on this machine; ValueError naming ``canopen.interface``."""
+    if interface in REFUSED_INTERFACES:
+        raise ValueError(f"{PREFIX}.interface: {interface!r} is refused (it puts the bus on a network); expected "
+                         "socketcan (hardware) or virtual (simulation)")
+    if interface not in can.VALID_INTERFACES:
+        raise ValueError(f"{PREFIX}.interface: expected one of python-can's interfaces "
+                         f"({', '.join(sorted(can.VALID_INTERFACES - set(REFUSED_INTERFACES)))}), got {interface!r}")
+    return interface
+
+
+def connect(interface: str, channel: str, bitrate: int) -> canopen.Network:
+    """A connected ``canopen.Network``; ValueError naming the bus when it cannot be opened."""
+    network = canopen.Network()
+    kwargs: dict[str, Any] = {"interface": interface, "channel": channel}
+    if interface == "virtual":
+        kwargs["receive_own_messages"] = False
+    elif interface != "socketcan":  # socketcan's bitrate is the kernel's (`ip link set can0 type can bitrate ...`)
+        kwargs["bitrate"] = bitrate
+    try:
+        network.connect(**kwargs)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        raise ValueError(f"{PREFIX}.interface, {PREFIX}.channel: cannot open CAN bus {interface}:{channel}: "
+                         f"{exc}") from None
+    return network
+
+
+def probe(network: canopen.Network, node_ids: Sequence[int], eds: Path, timeout: float) -> dict[int, int | None]:
+    """Device type ``0x1000`` of every node by SDO, in parallel; None for a node that did not answer in ``timeout`` [s].
+
+    Adds the nodes to ``network`` (``RemoteNode`` of ``eds``) if they are not there yet.
+    """
+    answers: dict[int, int | None] = {}
+
+    def ask(node_id: int) -> None:
+        node = network.nodes[node_id] if node_id in network.nodes else network.add_node(node_id, str(eds))
+        node.sdo.RESPONSE_TIMEOUT = timeout
+        node.sdo.MAX_RETRIES = 0
+        try:
+            answers[node_id] = int.from_bytes(node.sdo.upload(0x1000, 0), "little")
+        except Exception:  # noqa: BLE001 - timeout, abort or bus error: this node did not answer
+            answers[node_id] = None
+
+    threads = [threading.Thread(target=ask, args=(i,), daemon=True) for i in node_ids]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout + 1.0)
+    return {i: answers.get(i) for i in node_ids}
+
+
+def describe(node_id: int, name: str) -> str:
+    return f"node {node_id} ({name})"
+
+
+class CanopenDriveBackend(TendonDriveBackend):
+    """A :class:`TendonDriveBackend` on CiA 402 servo drives over CANopen (module docstring: behaviour, faults).
+
+    Parameters
+    ----------
+    tendon_names : sequence of str
+        Tendon names, the catheter's order.
+    node_ids : sequence of int
+        One node id per tendon.
+    scaling : Cia402Scaling
+        Drive units of each axis.
+    interface, channel : str
+        python-can bus.
+    bitrate : int
+        [bit/s].
+    eds : Path
+        Object dictionary of the drives.
+    sync_rate : float
+        [Hz].
+    sync_source : {"periodic", "advance"}
+    state_timeout, sdo_timeout, heartbeat_period, heartbeat_timeout, pdo_timeout : float
+        [s], see :data:`SCHEMA`.
+    home_at_start : bool
+    simulated : SimulatedCia402Slaves, optional
+        Slaves started for this backend (closed with it).
+    """
+
+    supports_feedforward = True
+
+    def __init__(self, tendon_names: Sequence[str], node_ids: Sequence[int], scaling: Cia402Scaling, *,
+                 interface: str = "socketcan", channel: str = "can0", bitrate: int = 1_000_000,
+                 eds: Path | None = None, sync_rate: float = 250.0, sync_source: str = "periodic",
+                 state_timeout: float = 0.5, sdo_timeout: float = 0.3, heartbeat_period: float = 0.05,
+                 heartbeat_timeout: float = 0.25, pdo_timeout: float = 0.1, home_at_start: bool = True,
+                 simulated: SimulatedCia402Slaves | None = None) -> None:
+        self._names = tuple(tendon_names)
+        n = len(self._names)
+        self.node_ids = tuple(int(i) for i in node_ids)
+        if len(self.node_ids) != n or len(set(self.node_ids)) != n:
+            raise ValueError(f"{PREFIX}.node_ids: expected {n} distinct node ids, one per tendon "
+                             f"({', '.join(self._names)}), got {list(node_ids)}")
+        if scaling.n != n:
+            raise ValueError(f"{PREFIX}.signs: expected {n} signs, one per tendon, got {list(scaling.signs)}")
+        if sync_source not in SYNC_SOURCES:
+            raise ValueError(f"{PREFIX}.sync_source: expected one of {SYNC_SOURCES}, got {sync_source!r}")
+        if heartbeat_timeout <= heartbeat_period:
+            raise ValueError(f"{PREFIX}.heartbeat_timeout: expected more than heartbeat_period "
+                             f"({heartbeat_period:g} s), got {heartbeat_timeout:g} s")
+        self.scaling = scaling
+        self.interface, self.channel, self.bitrate = check_interface(interface), channel, bitrate
+        self.eds = default_eds_path() if eds is None else Path(eds)
+        self.sync_rate, self.sync_source = float(sync_rate), sync_source
+        self.state_timeout, self.sdo_timeout = float(state_timeout), float(sdo_timeout)
+        self.heartbeat_period, self.heartbeat_timeout = float(heartbeat_period), float(heartbeat_timeout)
+        self.pdo_timeout = float(pdo_timeout)
+        self.simulated = simulated
+        self._clock = time.monotonic
+        self._lock = threading.Lock()  # the cached process data and fault record (held only briefly)
+        self._tx_lock = threading.Lock()  # one RPDO composed and sent at a time (any thread)
+        self._enabled = False
+        self._closed = False
+        self._disable_count = 0  # bumped by every disable(): an enable() that raced one gives up
+        self._fault: str | None = None
+        self._pending: list[str] = []  # causes found on the network thread, latched by the next advance()
+        self._controlword = CW_QUICK_STOP
+        self._targets = np.zeros(n, dtype=np.int64)
+        self._offsets = np.zeros(n, dtype=np.int64)
+        self._statusword = np.zeros(n, dtype=np.int64)
+        self._counts = np.zeros(n, dtype=np.int64)
+        self._torque = np.zeros(n, dtype=np.int64)
+        self._tpdo_time = np.full(n, -math.inf)
+        self._heartbeat_time = np.full(n, -math.inf)
+        self._heartbeat_state = ["UNKNOWN"] * n
+        self._error_codes = np.zeros(n, dtype=np.int64)
+        self._history: deque[tuple[float, np.ndarray]] = deque()
+        self._stamp = 0.0
+        self._home = np.zeros(n, dtype=np.int64)
+        self._last_sync_sent = -math.inf
+        self._rpdo_since_advance = False
+        self._sync_count = 0
+        self._rate: tuple[float, int] | None = None
+        self.sync_rate_achieved = math.nan
+        self.network: canopen.Network | None = None
+        try:
+            self._start(home_at_start)
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------- start-up
+    def _start(self, home_at_start: bool) -> None:
+        self.network = network = connect(self.interface, self.channel, self.bitrate)
+        answers = probe(network, self.node_ids, self.eds, self.sdo_timeout)
+        silent = [i for i, a in answers.items() if a is None]
+        if silent:
+            raise ValueError(f"{PREFIX}.node_ids: node(s) {', '.join(map(str, silent))} did not answer an SDO read "
+                             f"of 0x1000 within {self.sdo_timeout:g} s on {self.interface}:{self.channel}")
+        wrong = [f"{i}: 0x{a:08X}" for i, a in answers.items() if a is not None and a & 0xFFFF != 402]
+        if wrong:
+            raise ValueError(f"{PREFIX}.node_ids: not CiA 402 drives (device type 0x1000 low word != 402): "
+                             f"{', '.join(wrong)}")
+        self.nodes = [network.nodes[i] for i in self.node_ids]
+        for axis, node in enumerate(self.nodes):
+            node.sdo.RESPONSE_TIMEOUT = self.sdo_timeout
+            node.sdo.MAX_RETRIES = 1
+            self._configure(axis, node)
+        for axis, node in enumerate(self.nodes):
+            node.nmt.add_heartbeat_callback(self._heartbeat_callback(axis))
+            node.emcy.add_callback(self._emcy_callback(axis))
+            node.tpdo.map[1].add_callback(self._tpdo_callback(axis))
+        self._heartbeat_time[:] = self._clock()  # the first heartbeat is due within heartbeat_timeout
+        for node in self.nodes:
+            node.nmt.state = "OPERATIONAL"
+        self._send_rpdos()
+        if self.sync_source == "periodic":
+            network.sync.start(1.0 / self.sync_rate)
+        wait = max(self.pdo_timeout, 5.0 / self.sync_rate)
+        deadline = self._clock() + wait
+        while (self._tpdo_time == -math.inf).any():
+            if self._clock() > deadline:
+                silent = [self._who(a) for a in range(len(self.nodes)) if self._tpdo_time[a] == -math.inf]
+                raise ValueError(f"{PREFIX}.node_ids: no TPDO after NMT start from {', '.join(silent)} within "
+                                 f"{wait:.3g} s")
+            if self.sync_source == "advance":
+                self._send_sync()
+            time.sleep(min(0.5 / self.sync_rate, 0.005))
+        with self._lock:
+            if home_at_start:
+                self._home = self._counts.copy()
+            self._targets = self._counts.copy()  # never command a jump: targets := actual positions
+        self._send_rpdos()
+        with self._lock:
+            self._pending.clear()  # start-up states (a drive in FAULT) are for enable() to deal with
+        self._read_error_codes()
+
+    def _configure(self, axis: int, node) -> None:
+        """PRE-OPERATIONAL configuration by SDO (see the module docstring)."""
+        who = self._who(axis)
+        try:
+            node.nmt.state = "PRE-OPERATIONAL"
+            node.sdo[0x1017].raw = max(1, round(self.heartbeat_period * 1000))
+            if 0x1006 in node.object_dictionary:
+                node.sdo[0x1006].raw = round(1e6 / self.sync_rate)
+            node.sdo[0x6060].raw = MODE_CSP
+            mode = node.sdo[0x6061].raw
+            if mode != MODE_CSP:
+                raise ValueError(f"{who}: modes of operation display 0x6061 is {mode} after writing 8 (cyclic "
+                                 "synchronous position) to 0x6060")
+            if 0x6076 in node.object_dictionary:
+                rated = node.sdo[0x6076].raw * 1e-3  # mN m
+                if not math.isclose(rated, self.scaling.rated_torque, rel_tol=1e-3):
+                    raise ValueError(f"{PREFIX}.rated_torque: {self.scaling.rated_torque:g} N m, but {who} has "
+                                     f"0x6076 = {rated:g} N m")
+            rpdo = node.rpdo.map[1]
+            rpdo.clear()
+            rpdo.add_variable(0x6040)
+            rpdo.add_variable(0x607A)
+            rpdo.add_variable(0x60B2)
+            rpdo.cob_id, rpdo.trans_type, rpdo.enabled = 0x200 + node.id, 255, True
+            rpdo.save()
+            tpdo = node.tpdo.map[1]
+            tpdo.clear()
+            tpdo.add_variable(0x6041)
+            tpdo.add_variable(0x6064)
+            tpdo.add_variable(0x6077)
+            tpdo.cob_id, tpdo.trans_type, tpdo.enabled = 0x180 + node.id, 1, True
+            tpdo.save()
+            for maps in (node.rpdo.map, node.tpdo.map):
+                for number, other in maps.maps.items():
+                    if number != 1:
+                        other.clear()
+                        other.cob_id = other.predefined_cob_id or other.cob_id
+                        other.enabled = False
+                        if other.cob_id:
+                            other.save()
+        except ValueError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - SDO abort/timeout, named with the node
+            raise ValueError(f"{PREFIX}.node_ids: {who}: configuration by SDO failed: {exc}") from None
+
+    # -------------------------------------------------------- network thread
+    def _heartbeat_callback(self, axis: int):
+        def on_heartbeat(state: int) -> None:
+            self._heartbeat_time[axis] = self._clock()
+            self._heartbeat_state[axis] = canopen.nmt.NMT_STATES.get(state, f"0x{state:02X}")
+        return on_heartbeat
+
+    def _emcy_callback(self, axis: int):
+        def on_emcy(error) -> None:
+            if error.code == 0:  # error reset / no error
+                return
+            with self._lock:
+                self._error_codes[axis] = error.code
+                desc = error.get_desc() or "no description"
+                self._pending.append(f"{self._who(axis)}: EMCY 0x{error.code:04X} ({desc})")
+            self._drop_out()
+        return on_emcy
+
+    def _tpdo_callback(self, axis: int):
+        def on_tpdo(pdo_map) -> None:
+            try:
+                statusword, counts, torque = struct.unpack_from("<Hih", bytes(pdo_map.data))  # our own mapping
+            except struct.error:
+                return
+            now = self._clock()
+            with self._lock:
+                self._statusword[axis], self._counts[axis], self._torque[axis] = statusword, counts, torque
+                self._tpdo_time[axis] = now
+                if axis == len(self._names) - 1:  # the last of a SYNC's TPDOs: a complete sample
+                    self._stamp = now
+                    self._history.append((now, self._counts.copy()))
+                    while len(self._history) > 2 and now - self._history[1][0] >= VELOCITY_WINDOW:
+                        self._history.popleft()
+                    self._count_sync(now)
+                fault = bool(statusword & SW_FAULT) and self._enabled
+                left = self._enabled and state_of(statusword) != "OPERATION ENABLED" and not fault
+                if fault:
+                    self._pending.append(f"{self._who(axis)}: drive fault (statusword 0x{statusword:04X})")
+                elif left:
+                    self._pending.append(f"{self._who(axis)}: left operation enabled by itself (statusword "
+                                         f"0x{statusword:04X}: {state_of(statusword).lower()})")
+            if fault or left:
+                self._drop_out()
+        return on_tpdo
+
+    def _count_sync(self, now: float) -> None:
+        if self._rate is None:
+            self._rate = (now, 0)
+            return
+        start, count = self._rate
+        count += 1
+        if now - start >= 1.0:
+            self.sync_rate_achieved = count / (now - start)
+            self._rate = (now, 0)
+        else:
+            self._rate = (start, count)
+
+    def _drop_out(self) -> None:
+        """A drive left operation by itself: quick-stop all (thread-safe; the cause is latched by advance())."""
+        self._enabled = False
+        self._disable_count += 1
+        self._set_controlword(CW_QUICK_STOP)
+
+    # -------------------------------------------------------------- interface
+    @property
+    def tendon_names(self) -> tuple[str, ...]:
+        return self._names
+
+    @property
+    def enabled(self) -> bool:
+        return self._enabled
+
+    @property
+    def fault(self) -> str | None:
+        """Why the drives dropped out by themselves (node, cause, error code), None when nothing did."""
+        return self._fault
+
+    def enable(self) -> None:
+        """Run every drive to operation enabled holding its current position (module docstring); on failure the
+        drives are quick-stopped, ``enabled`` stays False and :attr:`fault` says why."""
+        self._check_open()
+        if self._enabled:
+            return
+        ticket = self._disable_count
+        self._latch_pending()
+        self._fault = None  # a new attempt: what stops it now is the cause to report
+        problem = self._health(self._clock())
+        if problem:
+            self._record(problem)
+            return
+        try:
+            states = self._poll_states()
+            faulted = [a for a, s in enumerate(states) if s in ("FAULT", "FAULT REACTION ACTIVE")]
+            if faulted:
+                self._set_controlword(0x0000)
+                self._set_controlword(CW_FAULT_RESET)  # rising edge of bit 7
+                self._wait("SWITCH ON DISABLED", ("SWITCH ON DISABLED",), "fault reset")
+                with self._lock:
+                    self._error_codes[:] = 0
+            with self._lock:
+                self._targets = self._counts.copy()
+                self._offsets[:] = 0
+            for cw, state, step in ((CW_SHUTDOWN, "READY TO SWITCH ON", "shutdown"),
+                                    (CW_SWITCH_ON, "SWITCHED ON", "switch on"),
+                                    (CW_ENABLE_OPERATION, "OPERATION ENABLED", "enable operation")):
+                if self._disable_count != ticket:
+                    return  # a disable() came in meanwhile: it wins
+                self._set_controlword(cw)
+                self._wait(state, (state,), step)
+        except RuntimeError as exc:
+            self._set_controlword(CW_QUICK_STOP)
+            self._record(str(exc))
+            return
+        with self._lock:
+            self._pending.clear()  # the transitions' own statuswords are not faults
+        if self._disable_count != ticket:
+            self._set_controlword(CW_QUICK_STOP)
+            return
+        self._fault = None
+        self._enabled = True
+
+    def disable(self) -> None:
+        # Thread-safe: a flag, a counter and one RPDO per drive sent from the calling thread (quick stop).
+        self._enabled = False
+        self._disable_count += 1
+        try:
+            self._set_controlword(CW_QUICK_STOP)
+        except Exception:  # noqa: BLE001 - disable must succeed in any state; the bus loss is a fault of its own
+            pass
+
+    def write_setpoints(self, positions_m: np.ndarray) -> None:
+        self._check_open()
+        y = as_vector("positions_m", positions_m, len(self._names), unit="m")
+        counts = self.scaling.counts(y) + self._home
+        with self._lock:
+            self._targets = counts
+        if self._enabled:
+            self._send_rpdos()
+
+    def write_feedforward(self, tensions_n: np.ndarray | None) -> None:
+        """Tension feed-forward [N] as the drives' torque offset ``0x60B2`` (per mille of rated torque)."""
+        self._check_open()
+        tensions = check_feedforward(tensions_n, len(self._names))
+        with self._lock:
+            self._offsets = self.scaling.per_mille(tensions * self.scaling.spool_radius) if self._enabled \
+                else np.zeros(len(self._names), dtype=np.int64)
+        if self._enabled:
+            self._send_rpdos()
+
+    def read(self) -> DriveState:
+        self._check_open()
+        scaling = self.scaling
+        with self._lock:
+            counts, torque, stamp = self._counts.copy(), self._torque.copy(), self._stamp
+            history = list(self._history)
+        velocities = np.zeros(len(self._names))
+        if len(history) >= 2 and history[-1][0] > history[0][0]:
+            velocities = scaling.displacements(history[-1][1] - history[0][1]) / (history[-1][0] - history[0][0])
+        return DriveState(stamp=stamp, positions=scaling.displacements(counts - self._home), velocities=velocities,
+                          tensions=scaling.tensions(torque), motor_torques=scaling.spool_torques(torque))
+
+    def advance(self, duration_s: float) -> None:
+        """Hardware time passes by itself: send the process data (and the SYNC with ``sync_source: advance``),
+        then check heartbeats, TPDOs and statuswords; a problem quick-stops all drives and sets :attr:`fault`."""
+        self._check_open()
+        if (isinstance(duration_s, bool) or not isinstance(duration_s, (int, float, np.number))
+                or not math.isfinite(duration_s) or duration_s < 0):
+            raise ValueError(f"duration_s: expected a finite duration >= 0 [s], got {duration_s!r}")
+        now = self._clock()
+        reference = self._last_sync_sent if self.sync_source == "advance" else now
+        try:
+            if not self._rpdo_since_advance:
+                self._send_rpdos()  # a stream at the tick rate at least, for drives that watch their RPDOs
+            self._rpdo_since_advance = False
+            if self.sync_source == "advance":
+                self._send_sync()
+        except can.CanError as exc:
+            self._drop_out()
+            self._record(f"CAN send failed on {self.interface}:{self.channel}: {exc}")
+            return
+        self._latch_pending()
+        if self._enabled:
+            problem = self._health(reference)
+            if problem:
+                self._drop_out()
+                self._record(problem)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self.disable()
+        self._closed = True
+        network = self.network
+        if network is not None:
+            try:
+                network.sync.stop()
+                for node in getattr(self, "nodes", []):
+                    node.nmt.state = "PRE-OPERATIONAL"  # no PDO is taken from anyone after us
+            except Exception:  # noqa: BLE001 - a bus already gone
+                pass
+            try:
+                network.disconnect()
+            except Exception:  # noqa: BLE001
+                pass
+        if self.simulated is not None:
+            self.simulated.close()
+            with _CHANNELS_LOCK:
+                _SIMULATED_CHANNELS.discard(self.simulated.channel)
+
+    # ------------------------------------------------ construction from parameters
+    @classmethod
+    def parameter_sets(cls, model: BeamConfigurationModel) -> tuple[ParameterSet, ...]:
+        """The ``canopen.*`` parameters (:data:`SCHEMA`), one node id and sign per tendon by default."""
+        n = len(model.tendon_names)
+        defaults = {**DEFAULTS, "node_ids": list(range(1, n + 1)), "signs": [1] * n}
+        return (ParameterSet(PREFIX, SCHEMA, defaults),)
+
+    @classmethod
+    def from_parameters(cls, model: BeamConfigurationModel,
+                        values: Mapping[str, Mapping[str, Any]]) -> "CanopenDriveBackend":
+        v = values[PREFIX]
+        names = tuple(model.tendon_names)
+        n = len(names)
+        if len(v["node_ids"]) != n:
+            raise ValueError(f"{PREFIX}.node_ids: expected {n} node ids, one per tendon ({', '.join(names)}), got "
+                             f"{list(v['node_ids'])}")
+        scaling = Cia402Scaling(v["spool_radius"], int(v["encoder_counts_per_rev"]), float(v["gear_ratio"]),
+                                v["rated_torque"], check_signs(v["signs"], n))
+        eds = eds_path(v["eds"])
+        check_interface(v["interface"])
+        simulated = None
+        if v["simulate_slaves"]:
+            simulated = start_simulated_slaves(model, v["node_ids"], scaling, v["interface"], v["channel"], eds)
+        try:
+            return cls(names, v["node_ids"], scaling, interface=v["interface"], channel=v["channel"],
+                       bitrate=v["bitrate"], eds=eds, sync_rate=v["sync_rate"], sync_source=v["sync_source"],
+                       state_timeout=v["state_timeout"], sdo_timeout=v["sdo_timeout"],
+                       heartbeat_period=v["heartbeat_period"], heartbeat_timeout=v["heartbeat_timeout"],
+                       pdo_timeout=v["pdo_timeout"], home_at_start=v["home_at_start"], simulated=simulated)
+        except BaseException:
+            if simulated is not None:
+                simulated.close()
+                with _CHANNELS_LOCK:
+                    _SIMULATED_CHANNELS.discard(simulated.channel)
+            raise
+
+    def status_values(self) -> dict[str, object]:
+        """Bus, SYNC (rate asked for and achieved, from node 1's TPDOs), and per node: CiA 402 state, NMT state
+        from its heartbeat, last error code; ``drive_fault`` (the cause, or none)."""
+        values: dict[str, object] = {
+            "bus": f"{self.interface}:{self.channel}", "sync_source": self.sync_source,
+            "sync_rate_hz": self.sync_rate, "sync_rate_achieved_hz": self.sync_rate_achieved,
+            "simulated_slaves": str(self.simulated is not None).lower(), "drive_fault": self._fault or "none",
+        }
+        with self._lock:
+            for axis, node_id in enumerate(self.node_ids):
+                key = f"node_{node_id}"
+                values[f"{key}_state"] = state_of(int(self._statusword[axis])).lower()
+                values[f"{key}_nmt"] = self._heartbeat_state[axis].lower()
+                values[f"{key}_error_code"] = f"0x{int(self._error_codes[axis]):04X}"
+        return values
+
+    def true_backbone(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The simulated plant's backbone with ``simulate_slaves`` (hardware: None)."""
+        return None if self.simulated is None else self.simulated.plant.true_backbone()
+
+    # ---------------------------------------------------------------- helpers
+    def _who(self, axis: int) -> str:
+        return describe(self.node_ids[axis], self._names[axis])
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("the CANopen drive backend is closed")
+
+    def _set_controlword(self, cw: int) -> None:
+        self._controlword = cw
+        self._send_rpdos()
+
+    def _send_rpdos(self) -> None:
+        network = self.network
+        if network is None or not hasattr(self, "nodes"):
+            return
+        with self._tx_lock:
+            with self._lock:
+                targets, offsets = self._targets.copy(), self._offsets.copy()
+            cw = self._controlword
+            for axis, node in enumerate(self.nodes):
+                # our own RPDO1 mapping: controlword, target position, torque offset
+                network.send_message(0x200 + node.id, struct.pack("<Hih", cw, int(targets[axis]),
+                                                                  int(offsets[axis])))
+            self._rpdo_since_advance = True
+
+    def _send_sync(self) -> None:
+        self.network.sync.transmit()
+        self._last_sync_sent = self._clock()
+
+    def _poll_states(self) -> list[str]:
+        states = []
+        for axis, node in enumerate(self.nodes):
+            try:
+                states.append(state_of(node.sdo[0x6041].raw))
+            except Exception as exc:  # noqa: BLE001
+                raise RuntimeError(f"{self._who(axis)}: statusword 0x6041 unreadable by SDO: {exc}") from None
+        return states
+
+    def _wait(self, state: str, accept: tuple[str, ...], step: str) -> None:
+        """Poll every drive's statusword until each is in ``accept``, within ``state_timeout``; RuntimeError naming
+        the nodes that are not (and where they are) otherwise."""
+        deadline = self._clock() + self.state_timeout
+        while True:
+            states = self._poll_states()
+            late = [a for a, s in enumerate(states) if s not in accept]
+            if not late:
+                return
+            if self._clock() > deadline:
+                where = ", ".join(f"{self._who(a)} is in {states[a].lower()}" for a in late)
+                raise RuntimeError(f"CiA 402 {step}: not {state.lower()} within {self.state_timeout:g} s: {where}")
+            time.sleep(0.002)
+
+    def _health(self, reference: float) -> str | None:
+        """The first problem of the bus at ``reference`` [s] (heartbeat, NMT state, TPDO age), or None."""
+        now = self._clock()
+        for axis in range(len(self.nodes)):
+            age = now - self._heartbeat_time[axis]
+            if age > self.heartbeat_timeout:
+                return (f"{self._who(axis)}: heartbeat lost (none for {age:.3f} s > heartbeat_timeout "
+                        f"{self.heartbeat_timeout:g} s)")
+            if self._heartbeat_state[axis] not in ("OPERATIONAL", "UNKNOWN"):
+                return f"{self._who(axis)}: NMT state {self._heartbeat_state[axis].lower()} (heartbeat), not operational"
+            tpdo_age = reference - self._tpdo_time[axis]
+            if tpdo_age > self.pdo_timeout:
+                return (f"{self._who(axis)}: TPDO stream stopped (none for {tpdo_age:.3f} s > pdo_timeout "
+                        f"{self.pdo_timeout:g} s)")
+        return None
+
+    def _latch_pending(self) -> None:
+        with self._lock:
+            pending, self._pending = self._pending, []
+        if pending:
+            self._record(pending[0], read_codes=True)
+
+    def _record(self, cause: str, read_codes: bool = False) -> None:
+        """Keep the first cause of a drop-out (with the drives' 0x603F error codes read by SDO)."""
+        codes = self._read_error_codes() if read_codes else {}
+        detail = cause + (f"; error code {', '.join(f'{self._who(a)} 0x{c:04X}' for a, c in codes.items())}"
+                          if codes else "")
+        if self._fault is None:  # the first cause is the one to report; enable() clears it
+            self._fault = detail
+
+    def _read_error_codes(self) -> dict[int, int]:
+        codes = {}
+        for axis, node in enumerate(self.nodes):
+            try:
+                code = int(node.sdo[0x603F].raw)
+            except Exception:  # noqa: BLE001 - a node that does not answer: its code is unknown
+                continue
+            with self._lock:
+                if code:
+                    self._error_codes[axis] = code
+            if code:
+                codes[axis] = code
+        return codes
+
+
+def start_simulated_slaves(model: BeamConfigurationModel, node_ids: Sequence[int], scaling: Cia402Scaling,
+                           interface: str, channel: str, eds: Path) -> SimulatedCia402Slaves:
+    """Simulated CiA 402 drives for ``model`` on ``virtual:channel``, moving the ``sim`` backend's spools and plant.
+
+    The spools have the backend's radius and ``counts_per_rev * gear_ratio`` counts per revolution, a torque
+    limit of the rated torque at the spool (``0x6072`` = 1000 per mille), no torque-sensor noise, and the linear
+    (slack-aware beam) plant.
+
+    Raises
+    ------
+    ValueError
+        Unless ``interface`` is ``virtual``, ``counts_per_rev * gear_ratio`` is a whole number, and ``channel`` is
+        not used by other simulated slaves in this process.
+    """
+    if interface != "virtual":
+        raise ValueError(f"{PREFIX}.simulate_slaves: simulated slaves run only on python-can's virtual bus in this "
+                         f"process; expected {PREFIX}.interface virtual, got {interface!r}")
+    spool_counts = scaling.spool_counts_per_rev
+    if not float(spool_counts).is_integer():
+        raise ValueError(f"{PREFIX}.gear_ratio: the simulated spool encoder needs a whole number of counts per spool "
+                         f"revolution; encoder_counts_per_rev x gear_ratio = {spool_counts:g}")
+    with _CHANNELS_LOCK:
+        if channel in _SIMULATED_CHANNELS:
+            raise ValueError(f"{PREFIX}.channel: virtual channel {channel!r} already carries simulated slaves in this "
+                             "process; give each drive its own channel")
+        _SIMULATED_CHANNELS.add(channel)
+    try:
+        spool = SpoolParameters(spool_radius=scaling.spool_radius, encoder_counts_per_rev=int(spool_counts),
+                                torque_limit=scaling.rated_torque * scaling.gear_ratio)
+        plant = SimDriveBackend(LinearCatheter(model), spool, torque_sensor_noise=0.0)
+        return SimulatedCia402Slaves(plant, node_ids, scaling, channel, eds)
+    except BaseException:
+        with _CHANNELS_LOCK:
+            _SIMULATED_CHANNELS.discard(channel)
+        raise

@@ -1,0 +1,172 @@
+"""The simulated CiA 402 drives (sim/cia402.py) and the drive-unit scaling they share with the CANopen backend."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import canopen
+import numpy as np
+import pytest
+from canopen.sdo import SdoAbortedError
+
+from catheter_control.drive import SimDriveBackend
+from catheter_control.sim import LinearCatheter, SpoolParameters
+from catheter_control.sim.cia402 import STATUSWORDS, Cia402Scaling, SimulatedCia402Slaves, default_eds_path, state_of
+
+_channels = itertools.count()
+
+
+def scaling(signs=(1, 1, 1, 1)) -> Cia402Scaling:
+    return Cia402Scaling(spool_radius=5e-3, encoder_counts_per_rev=4096, gear_ratio=4.0, rated_torque=0.125,
+                         signs=tuple(signs))
+
+
+def test_counts_and_metres_by_hand():
+    s = scaling((1, -1, 1, 1))
+    per_count = 2 * math.pi * 5e-3 / (4096 * 4)  # 1.9175e-6 m
+    assert s.metres_per_count == pytest.approx(per_count, rel=1e-12)
+    assert s.counts([1e-3, 1e-3, 0.0, -1e-3]).tolist() == [522, -522, 0, -522]  # 1e-3 / 1.9175e-6 = 521.5
+    assert s.displacements([16384, 16384, 0, 1]) == pytest.approx([2 * math.pi * 5e-3, -2 * math.pi * 5e-3, 0,
+                                                                     per_count])
+    with pytest.raises(ValueError, match="INTEGER32"):
+        s.counts([1e4, 0, 0, 0])
+
+
+def test_per_mille_torque_and_newtons_by_hand():
+    s = scaling((1, -1, 1, 1))
+    # 1 per mille of 0.125 N m at the motor = 0.5 mN m at the spool (gear 4) = 0.1 N at r = 5 mm
+    assert s.newtons_per_mille == pytest.approx(0.1)
+    assert s.tensions([100, 100, -5, 0]) == pytest.approx([10.0, -10.0, -0.5, 0.0])
+    assert s.spool_torques([1000, 0, 0, 0])[0] == pytest.approx(0.5)
+    assert s.per_mille([0.05, 0.05, 0.0, 1e3]).tolist() == [100, -100, 0, 32767]  # clipped to INTEGER16
+
+
+def test_scaling_refuses_bad_values():
+    with pytest.raises(ValueError, match="signs"):
+        Cia402Scaling(5e-3, 4096, 4.0, 0.125, (1, 0))
+    with pytest.raises(ValueError, match="encoder_counts_per_rev"):
+        Cia402Scaling(5e-3, 0, 4.0, 0.125, (1,))
+    with pytest.raises(ValueError, match="spool_radius"):
+        Cia402Scaling(-1.0, 4096, 4.0, 0.125, (1,))
+
+
+@pytest.mark.parametrize("state", sorted(STATUSWORDS))
+def test_statuswords_decode_to_their_state(state):
+    assert state_of(STATUSWORDS[state]) == state
+
+
+@pytest.fixture
+def bench(default_model):
+    """Four simulated slaves and a master network with RemoteNodes on a fresh virtual channel."""
+    channel = f"test_cia402_slave_{next(_channels)}"
+    s = scaling()
+    plant = SimDriveBackend(LinearCatheter(default_model),
+                            SpoolParameters(encoder_counts_per_rev=16384, torque_limit=0.5), torque_sensor_noise=0.0)
+    slaves = SimulatedCia402Slaves(plant, [1, 2, 3, 4], s, channel)
+    master = canopen.Network()
+    master.connect(interface="virtual", channel=channel, receive_own_messages=False)
+    nodes = [master.add_node(i, str(default_eds_path())) for i in (1, 2, 3, 4)]
+    yield slaves, master, nodes
+    master.disconnect()
+    slaves.close()
+
+
+def _state(node) -> str:
+    return state_of(node.sdo[0x6041].raw)
+
+
+def _drive(node, *controlwords) -> None:
+    for cw in controlwords:
+        node.sdo[0x6040].raw = cw
+
+
+def test_state_machine_reaches_operation_enabled_in_csp_and_quick_stop_disables(bench):
+    slaves, _, nodes = bench
+    node = nodes[0]
+    assert _state(node) == "SWITCH ON DISABLED"
+    _drive(node, 0x06)
+    assert _state(node) == "READY TO SWITCH ON"
+    _drive(node, 0x07)
+    assert _state(node) == "SWITCHED ON"
+    _drive(node, 0x0F)
+    assert _state(node) == "SWITCHED ON"  # not in mode 8 yet: no operation enabled
+    node.sdo[0x6060].raw = 8
+    assert node.sdo[0x6061].raw == 8
+    _drive(node, 0x0F)
+    assert _state(node) == "OPERATION ENABLED"
+    _drive(node, 0x02)  # quick stop (option code 0): drive function off, switch on disabled
+    assert _state(node) == "SWITCH ON DISABLED"
+
+
+def test_other_modes_than_csp_are_refused(bench):
+    with pytest.raises(SdoAbortedError):
+        bench[2][1].sdo[0x6060].raw = 1  # profile position
+
+
+def test_injected_fault_sets_bit_code_and_emcy_until_reset(bench):
+    slaves, _, nodes = bench
+    node = nodes[2]
+    slaves.inject_fault(3, 0x2310)
+    assert node.sdo[0x6041].raw & 0x0008
+    assert _state(node) == "FAULT" and node.sdo[0x603F].raw == 0x2310
+    deadline = time.monotonic() + 1.0
+    while not node.emcy.log and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert node.emcy.log[-1].code == 0x2310
+    _drive(node, 0x06)  # no way out but a fault reset
+    assert _state(node) == "FAULT"
+    _drive(node, 0x00, 0x80)
+    assert _state(node) == "SWITCH ON DISABLED" and node.sdo[0x603F].raw == 0
+
+
+def test_persistent_fault_survives_a_reset(bench):
+    slaves, _, nodes = bench
+    slaves.inject_fault(1, 0x4310, persistent=True)
+    _drive(nodes[0], 0x00, 0x80)
+    assert _state(nodes[0]) == "FAULT"
+
+
+def test_refused_operation_stays_switched_on(bench):
+    slaves, _, nodes = bench
+    slaves.refuse_operation(2)
+    node = nodes[1]
+    node.sdo[0x6060].raw = 8
+    _drive(node, 0x06, 0x07, 0x0F)
+    assert _state(node) == "SWITCHED ON"
+
+
+def test_heartbeat_runs_and_stops_on_injection(bench):
+    slaves, _, nodes = bench
+    nodes[3].nmt.wait_for_heartbeat(timeout=1.0)
+    slaves.stop_heartbeat(4)
+    time.sleep(0.1)  # a heartbeat in flight
+    stamp = nodes[3].nmt.timestamp
+    time.sleep(0.2)  # four heartbeat periods of 50 ms
+    assert nodes[3].nmt.timestamp == stamp
+
+
+def test_sync_moves_the_spools_on_monotonic_time_and_tpdo_reports_them(bench):
+    slaves, master, nodes = bench
+    for node in nodes:
+        node.tpdo.read(from_od=True)  # the EDS default mapping: statusword, position actual, torque actual
+        node.sdo[0x6060].raw = 8
+        node.nmt.state = "OPERATIONAL"
+    target = slaves.scaling.counts([1e-3, 0.0, 0.0, 0.0])
+    for i, node in enumerate(nodes):
+        _drive(node, 0x06, 0x07, 0x0F)
+        node.sdo[0x607A].raw = int(target[i])
+    assert all(_state(n) == "OPERATION ENABLED" for n in nodes)
+    master.sync.start(0.004)
+    try:
+        time.sleep(0.5)
+    finally:
+        master.sync.stop()
+    pos = nodes[0].tpdo.map[1].map[1].raw
+    # the PD servo's droop r^2 T / kp (14 um per newton, ~1.1 N here) plus a count
+    assert abs(slaves.scaling.displacements([pos, 0, 0, 0])[0] - 1e-3) < 3e-5
+    assert slaves.plant.simulated_time == pytest.approx(0.5, abs=0.1)  # real time, not SYNC counts
+    torque = nodes[0].tpdo.map[1].map[2].raw
+    assert slaves.scaling.tensions([torque, 0, 0, 0])[0] == pytest.approx(
+        slaves.plant.catheter_state().tensions[0], abs=0.25)  # at rest: the filtered torque is r T, to 0.1 N steps
