@@ -25,6 +25,9 @@ TRANSITIONS = {
     "deactivate": Transition.TRANSITION_DEACTIVATE,
     "shutdown": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
 }
+#: Longest wait for one answer before a request is sent again [s]: a reply sent before the server's reply
+#: writer matched the client's reader is lost (service_is_ready() only says the request topic matched).
+ATTEMPT = 2.0
 #: The primary state a successful transition ends in.
 TARGET = {"configure": State.PRIMARY_STATE_INACTIVE, "cleanup": State.PRIMARY_STATE_UNCONFIGURED,
           "activate": State.PRIMARY_STATE_ACTIVE, "deactivate": State.PRIMARY_STATE_INACTIVE}
@@ -78,8 +81,11 @@ class LifecycleClient:
         if label == "shutdown":
             request.transition.id = 0
             request.transition.label = "shutdown"
-        response = self._call(self._change, request)
-        state = self.state()
+        # sent once (a second configure of an inactive node is refused): while no answer comes, the node's
+        # state says whether the transition happened and its answer was lost
+        response, state = self._transition_once(request, label)
+        if response is None:
+            return state
         if not response.success:
             raise LifecycleError(f"{self.node_name}: {label} failed; the node is {state} (its log and "
                                  f"/diagnostics say why)")
@@ -94,19 +100,48 @@ class LifecycleClient:
             state = self.transition(label)
         return state
 
-    def _call(self, client, request):
+    def _transition_once(self, request, label: str):
+        """``(response, state)``; ``(None, state)`` once the node is in the transition's target state although
+        its answer did not come."""
+        self._wait_for(self._change)
+        deadline = time.monotonic() + self.timeout
+        future = self._change.call_async(request)
+        while time.monotonic() < deadline:
+            attempt = min(deadline, time.monotonic() + ATTEMPT)
+            while not future.done() and time.monotonic() < attempt:
+                self._executor.spin_once(timeout_sec=0.05)
+            if future.done():
+                return future.result(), self.state()
+            state = self.state()
+            if label in TARGET and state == _label(TARGET[label]):
+                self._change.remove_pending_request(future)
+                return None, state
+        self._change.remove_pending_request(future)
+        raise LifecycleError(f"{self.node_name}: {label}: no answer within {self.timeout:g} s; the node is "
+                             f"{self.state()}")
+
+    def _wait_for(self, client) -> None:
         deadline = time.monotonic() + self.timeout
         while not client.service_is_ready():
             if time.monotonic() > deadline:
                 raise LifecycleError(f"{client.srv_name}: no such service within {self.timeout:g} s "
                                      "(is the node running and managed?)")
             self._executor.spin_once(timeout_sec=0.05)
-        future = client.call_async(request)
-        while not future.done():
-            if time.monotonic() > deadline:
+
+    def _call(self, client, request):
+        """The answer to a read ``request``, sent again every :data:`ATTEMPT` s until ``timeout``."""
+        self._wait_for(client)
+        deadline = time.monotonic() + self.timeout
+        while True:
+            future = client.call_async(request)
+            attempt = min(deadline, time.monotonic() + ATTEMPT)
+            while not future.done() and time.monotonic() < attempt:
+                self._executor.spin_once(timeout_sec=0.05)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+            if time.monotonic() >= deadline:
                 raise LifecycleError(f"{client.srv_name}: no answer within {self.timeout:g} s")
-            self._executor.spin_once(timeout_sec=0.05)
-        return future.result()
 
     def close(self) -> None:
         self._executor.shutdown()
