@@ -195,7 +195,9 @@ class TendonDrive(LifecycleNode):
         """Read the parameters and open the backend, motors off."""
         backend = None
         try:
-            values = {ps.prefix: {spec.name: self._parameter(_full(ps.prefix, spec.name)) for spec in ps.schema}
+            current = changed_values(self.get_parameters(
+                [_full(ps.prefix, spec.name) for ps in self.parameter_sets for spec in ps.schema]))
+            values = {ps.prefix: {spec.name: current[_full(ps.prefix, spec.name)] for spec in ps.schema}
                       for ps in self.parameter_sets}
             backend = self.backend_class.from_parameters(self.model, values)
             if tuple(backend.tendon_names) != tuple(self.model.tendon_names):
@@ -466,10 +468,6 @@ class TendonDrive(LifecycleNode):
 
     def _notice(self) -> str | None:
         return getattr(self.backend, "notice", None) if self.backend is not None else None
-
-    def _parameter(self, name: str):
-        value = self.get_parameter(name).value
-        return list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
 
     def _set_idle(self, state: str, message: str) -> None:
         notice = self._notice()
