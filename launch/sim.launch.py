@@ -98,6 +98,12 @@ def _suite(context):
     actions = list(processes)
     for process in processes:
         actions.append(RegisterEventHandler(OnProcessExit(target_action=process, on_exit=_stop_the_suite)))
+    for start, failed in (("configuring", "unconfigured"), ("activating", "inactive")):
+        # a drive that cannot come up stops the suite, as catheter_sim exits 1: never a suite without its drive
+        actions.append(RegisterEventHandler(OnStateTransition(
+            target_lifecycle_node=drive, start_state=start, goal_state=failed,
+            entities=[LogInfo(msg=f"{PLANT_NODE}: {start[:-3]}e failed (its log says why): stopping the suite"),
+                      Shutdown(reason=f"{PLANT_NODE} {start[:-3]}e failed")])))
     if not args["manual_activation"]:
         actions.append(RegisterEventHandler(OnProcessStart(target_action=drive, on_start=[
             EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(drive),

@@ -425,12 +425,19 @@ class DriveSupervisor:
 
     # -------------------------------------------------------- transitions
     def enable(self) -> bool:
-        """Power the motors holding the measured positions; False (and no change) while in FAULT."""
+        """Power the motors holding the measured positions; False (and no change) while in FAULT, and False with
+        fault ``drive_disabled`` latched (the backend's ``fault`` as its detail) if the backend stayed disabled."""
         if self._mode is DriveMode.FAULT:
             self._message = f"enable refused: fault {self._fault_reason} latched ({self._fault_detail}); reset it first"
             return False
         if self._mode is DriveMode.DISABLED:
             self.backend.enable()
+            if not self.backend.enabled:
+                # the drives refused (a CiA 402 node that never reached operation enabled): say so, never "enabled"
+                detail = self.backend.fault or "the backend did not enable its motors"
+                self._latch(FAULT_DRIVE, detail)
+                self._message = f"enable failed: {detail}; reset the fault, then enable"
+                return False
             # motors were off (no load error held): servo to where the tendons are, so enabling moves nothing
             self._write(self.backend.read().positions)
             self._drop_feedforward(True, "")  # the enable hold carries no model tension (enable() clears it too)
@@ -857,6 +864,12 @@ class LoopWatchdog:
             if was_enabled and self._trip is None:
                 self._trip = f"loop not run for {now - last:.3f} s > loop_timeout {timeout:g} s"
         return was_enabled
+
+    def disarm(self) -> None:
+        """Not checked until the next :meth:`feed`: for a call on the loop's own thread that may outlast the
+        timeout with the motors off (a backend's enable walking its drives through their state machines)."""
+        with self._lock:
+            self._last_feed = None
 
     def take_trip(self) -> str | None:
         """The recorded trip's detail (and clear it), or None."""

@@ -22,8 +22,9 @@ of the true shape it shows, so a consumer sees how old it is and can pair it
 with the encoders of that instant); frames stay in capture order
 (:class:`catheter_control.sim.camera.DelayLine`). ``paused`` stops the
 camera: no frame is captured and those in flight are dropped, so no cloud
-is published while paused; unpausing resumes capturing (the first cloud
-then comes ``latency`` later). Both are live.
+is published while paused; unpausing resumes capturing from the first true
+shape stamped after the resume (never one the stopped camera did not see),
+its cloud ``latency`` later. Both are live.
 """
 
 from __future__ import annotations
@@ -88,6 +89,8 @@ class SimCamera(Node):
         self.refused = 0
         self.frames = 0  # clouds published
         self.dropped = 0  # frames in flight dropped by a pause
+        self._paused_before = self.settings["paused"]
+        self._resumed_ns = 0  # ROS time [ns] the camera last resumed: no frame of a shape stamped before it
         self.in_flight = DelayLine()  # captured clouds waiting for their latency
         self.release_timer = None
         self.points_pub = self.create_publisher(VISION_POINTS.type, VISION_POINTS.name, VISION_POINTS.qos)
@@ -132,6 +135,8 @@ class SimCamera(Node):
             return  # a stopped camera captures nothing
         if self.curve is None or self.watch.is_stale(SIM_TRUE_SHAPE.name):
             return  # no cloud of an old shape: the watch reports the stale input
+        if _nanoseconds(self.curve_stamp) < self._resumed_ns:
+            return  # a shape from before the camera resumed: it never saw that scene
         capture = self.get_clock().now()
         # the configuration is only checked when the backbone is given: the shape is the curve's
         xyz, marker = self.camera.points(np.zeros(self.model.configuration_size), curve=self.curve)
@@ -190,12 +195,19 @@ class SimCamera(Node):
             if values["paused"]:
                 self._cancel_release()
                 self.dropped += self.in_flight.clear()
+            elif self._paused_before:
+                self._resumed_ns = self.get_clock().now().nanoseconds  # captures start again from now
+            self._paused_before = values["paused"]
             self.watch.report("WARN" if values["paused"] else "OK",
                               "paused: no clouds" if values["paused"] else "resumed", self._values())
         return ACCEPT
 
     def _frame_timer(self, rate: float):
         return self.create_timer(1.0 / rate, guarded(self, self.diagnostics, "frame timer")(self.on_frame))
+
+
+def _nanoseconds(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def main(args=None) -> int:

@@ -224,7 +224,7 @@ class TendonDrive(LifecycleNode):
         self.tick_timer = self._steady_timer(1.0 / self.settings["publish_rate"], self.on_tick)
         self._set_true_shape_rate(self.settings["true_shape_rate"])
         self.loop_watchdog.start()  # armed by the first tick
-        if self.settings["enable_on_start"] and not self.supervisor.enable():
+        if self.settings["enable_on_start"] and not self._enable():
             self.get_logger().warning(f"activated, but the motors were not enabled: {self.supervisor.message}")
         return super().on_activate(state)
 
@@ -370,7 +370,7 @@ class TendonDrive(LifecycleNode):
             return response
         self._take_loop_trip()  # a trip not yet latched by a tick must not be enabled over
         if request.data:
-            response.success = bool(self.supervisor.enable())
+            response.success = self._enable()
         else:
             self.supervisor.disable()
             response.success = True
@@ -391,7 +391,7 @@ class TendonDrive(LifecycleNode):
             response.success, response.message = False, f"the drive is {self._state()}: no fault to reset"
             return response
         self._take_loop_trip()
-        response.success = bool(self.supervisor.reset_fault())
+        response.success = self._enable(self.supervisor.reset_fault)
         response.message = self.supervisor.message
         return response
 
@@ -459,6 +459,19 @@ class TendonDrive(LifecycleNode):
                 return response
 
         service.callback = change_state
+
+    def _enable(self, transition=None) -> bool:
+        """The supervisor's ``enable`` (or ``reset_fault``, which re-enables), the loop watchdog disarmed
+        meanwhile: a backend's enable may take longer than ``loop_timeout`` (CiA 402 drives walked through their
+        state machine by SDO), with the motors off."""
+        call = transition or self.supervisor.enable
+        if self.loop_watchdog is None:  # inactive: no loop to watch
+            return bool(call())
+        self.loop_watchdog.disarm()
+        try:
+            return bool(call())
+        finally:
+            self.loop_watchdog.feed()
 
     def _active(self) -> bool:
         return self.tick_timer is not None and self.backend is not None

@@ -92,10 +92,12 @@ class LifecycleClient:
         return state
 
     def bring_up(self, transitions: Iterable[str] = ("configure", "activate")) -> str:
-        """Run ``transitions`` in order from the node's current state, skipping those already done."""
+        """Run ``transitions`` in order from the node's current state, skipping those already done (an active
+        node is neither configured nor activated again)."""
         state = self.state()
+        done = {"configure": ("inactive", "active"), "activate": ("active",)}
         for label in transitions:
-            if label in TARGET and state == _label(TARGET[label]):
+            if state in done.get(label, ()):
                 continue
             state = self.transition(label)
         return state

@@ -21,8 +21,13 @@ Behaviour of each slave (CiA 402 / CiA 301)
   on -> switched on -> operation enabled; quick stop, disable voltage and
   shutdown lead back; a fault goes to FAULT (statusword bit 3, ``0x603F``
   error code, an EMCY with that code) until a fault reset (controlword bit 7,
-  rising edge). Quick stop acts as option code 0 (``0x605A``): the drive
-  function is disabled at once (no torque) and the state is switch on disabled.
+  rising edge). Quick stop in operation enabled follows the quick stop option
+  code ``0x605A`` (0..8, default 2; others are refused with SDO abort
+  0x06090030): 0..4 stop (at once: the simulated stop takes no time) and end
+  in switch on disabled (no torque); 5..8 stay in QUICK STOP ACTIVE holding
+  the position where the quick stop came, torque on, new targets ignored,
+  until disable voltage (transition 12: switch on disabled) or enable
+  operation (transition 16: back to operation enabled).
 * Modes: only cyclic synchronous position (``0x6060`` = 8) is supported;
   another mode is refused (SDO abort 0x06090030), and operation enabled is
   reached only in mode 8.
@@ -90,10 +95,17 @@ STATUSWORDS = {
     "READY TO SWITCH ON": 0x0021 | SW_QUICK_STOP | SW_VOLTAGE_ENABLED | SW_REMOTE,
     "SWITCHED ON": 0x0023 | SW_QUICK_STOP | SW_VOLTAGE_ENABLED | SW_REMOTE,
     "OPERATION ENABLED": 0x0027 | SW_QUICK_STOP | SW_VOLTAGE_ENABLED | SW_REMOTE | SW_FOLLOWING,
+    "QUICK STOP ACTIVE": 0x0007 | SW_VOLTAGE_ENABLED | SW_REMOTE,
     "FAULT": 0x0008 | SW_REMOTE,
 }
 #: A generic drive error code for injected faults (CiA 402: 0x7500 communication; 0x2310 is continuous over-current).
 DEFAULT_FAULT_CODE = 0x2310
+#: Quick stop option codes (``0x605A``) after which the drive stays in QUICK STOP ACTIVE (torque on), CiA 402.
+QUICK_STOP_HOLDING = range(5, 9)
+#: Quick stop option codes the simulated drives support (CiA 402's defined values; <0 is manufacturer-specific).
+QUICK_STOP_OPTIONS = range(0, 9)
+#: States in which a drive's power stage produces torque.
+POWERED_STATES = ("OPERATION ENABLED", "QUICK STOP ACTIVE")
 
 
 def state_of(statusword: int) -> str:
@@ -230,6 +242,9 @@ class Cia402Slave:
         self.torque_offset = 0  # per mille
         self.refuse_operation = False
         self.pdo_stopped = False
+        # 0x605A, from the object dictionary's default (the shipped EDS: 2)
+        self.quick_stop_option = int(node.object_dictionary[0x605A].default) if 0x605A in node.object_dictionary \
+            else 0
         self._nmt_state = node.nmt.state
         node.add_read_callback(self._on_read)
         node.add_write_callback(self._on_write)
@@ -253,6 +268,8 @@ class Cia402Slave:
             return int(group.torque_per_mille[self.axis])
         if index == 0x6060:
             return self.mode
+        if index == 0x605A:
+            return self.quick_stop_option
         return None
 
     def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
@@ -261,9 +278,14 @@ class Cia402Slave:
             if mode != MODE_CSP:
                 raise SdoAbortedError(0x06090030)  # value range of parameter exceeded
             self.mode = mode
+        elif index == 0x605A:
+            code = struct.unpack("<h", data)[0]
+            if code not in QUICK_STOP_OPTIONS:
+                raise SdoAbortedError(0x06090030)
+            self.quick_stop_option = code
         elif index == 0x6040:
             self.on_controlword(struct.unpack("<H", data)[0])
-        elif index == 0x607A:
+        elif index == 0x607A and self.state != "QUICK STOP ACTIVE":
             self.target = struct.unpack("<i", data)[0]
 
     # ------------------------------------------------------------ device control
@@ -276,8 +298,18 @@ class Cia402Slave:
                 self.state, self.error_code = "SWITCH ON DISABLED", 0
                 self.node.emcy.reset()
             return
-        if cw & 0x0082 == 0x0000 or cw & 0x0086 == 0x0002:  # disable voltage, quick stop (option 0)
+        if cw & 0x0082 == 0x0000:  # disable voltage (transitions 7, 9, 10, 12)
             self.state = "SWITCH ON DISABLED"
+        elif cw & 0x0086 == 0x0002:  # quick stop
+            if state == "OPERATION ENABLED" and self.quick_stop_option in QUICK_STOP_HOLDING:
+                self.state = "QUICK STOP ACTIVE"  # transition 11; stays (torque on, holding) until 12 or 16
+                self.target = int(self.group.position_counts[self.axis])
+            elif state != "QUICK STOP ACTIVE":
+                self.state = "SWITCH ON DISABLED"  # 7, 10, or 11 then 12 once stopped (the sim stops at once)
+        elif state == "QUICK STOP ACTIVE":
+            if cw & 0x008F == 0x000F:  # enable operation: transition 16
+                self.state = "OPERATION ENABLED"
+            # shutdown, switch on: no transition out of quick stop active
         elif cw & 0x0087 == 0x0006:  # shutdown
             if state in ("SWITCH ON DISABLED", "SWITCHED ON", "OPERATION ENABLED"):
                 self.state = "READY TO SWITCH ON"
@@ -307,7 +339,7 @@ class Cia402Slave:
         if self.node.nmt.state != "OPERATIONAL":
             return
         values = {var.index: var.raw for var in pdo_map.map}
-        if 0x607A in values:
+        if 0x607A in values and self.state != "QUICK STOP ACTIVE":  # quick stop active holds its position
             self.target = int(values[0x607A])
         if 0x60B2 in values:
             self.torque_offset = int(values[0x60B2])
@@ -383,20 +415,28 @@ class SimulatedCia402Slaves:
         self.position_counts = scaling.counts(state.positions)
         self._torque = np.array(state.motor_torques, dtype=float)  # filtered spool torque [N m]
         self.torque_per_mille = scaling.per_mille(self._torque)
-        self.network = canopen.Network()
-        self.network.connect(interface="virtual", channel=channel, receive_own_messages=False)
         self.slaves: list[Cia402Slave] = []
         eds = str(default_eds_path() if eds is None else eds)
-        for axis, node_id in enumerate(ids):
-            node = canopen.LocalNode(node_id, eds)
-            self.network.add_node(node)
-            self.slaves.append(Cia402Slave(self, axis, node))
-        self.network.subscribe(0x80, self._on_sync)
-        self.network.subscribe(0, self._on_nmt)  # after the LocalNodes' own NMT handlers: their state is new
-        for slave in self.slaves:
-            self.network.send_message(0x700 + slave.node.id, [0])  # boot-up
-            slave.node.nmt.state = "PRE-OPERATIONAL"  # starts the heartbeat of 0x1017
-            slave._nmt_state = slave.node.nmt.state
+        self.network = canopen.Network()
+        self.network.connect(interface="virtual", channel=channel, receive_own_messages=False)
+        try:  # from here on the bus (and its Notifier thread) is open: closed again on any failure
+            for axis, node_id in enumerate(ids):
+                try:
+                    node = canopen.LocalNode(node_id, eds)
+                except Exception as exc:  # noqa: BLE001 - configparser, canopen's format errors, OSError ...
+                    raise ValueError(f"eds (canopen.eds): {eds!r} cannot be read as an object dictionary: "
+                                     f"{exc}") from None
+                self.network.add_node(node)
+                self.slaves.append(Cia402Slave(self, axis, node))
+            self.network.subscribe(0x80, self._on_sync)
+            self.network.subscribe(0, self._on_nmt)  # after the LocalNodes' own NMT handlers: their state is new
+            for slave in self.slaves:
+                self.network.send_message(0x700 + slave.node.id, [0])  # boot-up
+                slave.node.nmt.state = "PRE-OPERATIONAL"  # starts the heartbeat of 0x1017
+                slave._nmt_state = slave.node.nmt.state
+        except BaseException:
+            self.close()
+            raise
 
     def slave(self, node_id: int) -> Cia402Slave:
         """The slave of ``node_id``."""
@@ -435,8 +475,9 @@ class SimulatedCia402Slaves:
 
     # ------------------------------------------------------------------- cycle
     def on_power_change(self) -> None:
-        """Torque flows while every slave is in operation enabled (the plant's one enable)."""
-        powered = all(s.state == "OPERATION ENABLED" for s in self.slaves)
+        """Torque flows while every slave's power stage is on (operation enabled or quick stop active; the plant's
+        one enable)."""
+        powered = all(s.state in POWERED_STATES for s in self.slaves)
         if powered != self._powered:
             self._powered = powered
             if powered:

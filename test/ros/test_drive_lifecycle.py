@@ -11,7 +11,7 @@ import pytest
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.lifecycle import TransitionCallbackReturn
-from std_srvs.srv import SetBool
+from std_srvs.srv import SetBool, Trigger
 
 from catheter_control.nodes.tendon_drive import TendonDrive
 
@@ -59,6 +59,8 @@ def test_transitions_through_the_services(harness):
     harness.spin_for(0.3)
     assert not probe.states  # inactive: not publishing
     assert not probe.call(SetBool, "enable", SetBool.Request(data=True)).success
+    assert not drive.backend.enabled
+    assert probe.call(Trigger, "reset_fault", Trigger.Request()) is not None  # answered, nothing to reset
     assert not drive.backend.enabled
 
     assert lifecycle.transition(Transition.TRANSITION_ACTIVATE)
@@ -143,3 +145,34 @@ def test_an_error_while_active_goes_through_error_processing_with_motors_disable
     assert lifecycle.transition(Transition.TRANSITION_CONFIGURE)  # a fresh backend can be configured again
     assert lifecycle.transition(Transition.TRANSITION_ACTIVATE)
     assert harness.spin_until(lambda: len(probe.states) > count + 3)
+
+
+def test_an_enable_slower_than_the_loop_timeout_is_not_cut_by_the_watchdog(harness):
+    """Was: a backend's enable that took longer than loop_timeout (CiA 402 drives walked through their state
+    machine by SDO, ~0.4-1.5 s) was cancelled by the loop watchdog half way, the drives quick-stopped."""
+    import time as _time
+
+    from std_srvs.srv import SetBool as _SetBool
+
+    drive = harness.add(TendonDrive(context=harness.context))
+    probe = DriveProbe(harness)
+    assert harness.spin_until(lambda: len(probe.states) > 3)
+    assert probe.call(_SetBool, "enable", _SetBool.Request(data=False)).success
+    backend = drive.backend
+    fast_enable, disable = backend.enable, backend.disable
+    disables = []
+
+    def counted_disable():
+        disables.append(_time.monotonic())
+        disable()
+
+    def slow_enable():
+        before = len(disables)
+        _time.sleep(3 * drive.loop_watchdog.timeout)  # on the executor: no tick meanwhile
+        if len(disables) == before:  # as the CANopen backend: a disable meanwhile (quick stop) wins
+            fast_enable()
+
+    backend.disable, backend.enable = counted_disable, slow_enable
+    assert probe.call(_SetBool, "enable", _SetBool.Request(data=True)).success
+    harness.spin_for(0.5)
+    assert backend.enabled and drive.supervisor.mode.name == "ENABLED", drive.supervisor.message

@@ -351,6 +351,25 @@ def test_camera_latency_stamps_the_capture_time_and_shows_the_old_shape(harness,
     assert camera.diagnostics.values["latency_s"] == "0.1"
 
 
+def test_a_resumed_camera_shows_no_shape_from_before_it_resumed(harness, default_model):
+    """Was (CI, under load): after unpausing, the camera's first frames showed the last shape it had received
+    while paused, stamped before the resume: a cloud of a scene the stopped camera never saw."""
+    camera = harness.add(SimCamera(context=harness.context))
+    source = ShapeSource(harness, default_model)
+    straight = np.zeros(default_model.configuration_size)
+    assert harness.spin_until(lambda: source.pub.get_subscription_count() > 0)
+    assert camera.set_parameters([Parameter("paused", value=True)])[0].successful
+    source.stream(straight, 0.3)  # shapes keep coming while paused
+    count = len(source.clouds)
+    assert camera.set_parameters([Parameter("paused", value=False)])[0].successful
+    resumed = source.now()
+    harness.spin_for(0.3)  # no new shape: nothing the resumed camera has seen
+    assert len(source.clouds) == count
+    source.stream(straight, 0.3)
+    assert len(source.clouds) > count + 3
+    assert all(_stamp(c) >= resumed - 1e-3 for _, c in source.clouds[count:])
+
+
 def test_a_paused_camera_publishes_nothing_and_resumes(harness, default_model):
     camera = harness.add(SimCamera(context=harness.context, parameter_overrides=[Parameter("latency", value=0.05)]))
     source = ShapeSource(harness, default_model)

@@ -56,6 +56,7 @@ def test_manual_activation_then_transitions_through_the_services(tmp_path):
             assert len(states) == count
             assert drive.transition("cleanup") == "unconfigured"
             assert drive.bring_up() == "active"  # what catheter_sim does without --manual-activation
+            assert drive.bring_up() == "active"  # and again: an active drive is left as it is
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)

@@ -8,14 +8,12 @@ of a remote machine's suite would.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import rclpy
@@ -28,13 +26,7 @@ from catheter_control.ros.foxglove import CHANNELS, LOG_CHANNEL, POINTS_CHANNEL,
 from catheter_control.ros.interface import COMMAND_QOS, CONFIGURATION_GOAL, DEFAULT_NAMESPACE, DIAGNOSTICS, \
     FOXGLOVE_VIEW
 
-# the protocol client of the in-process tests (one client for both)
-_spec = importlib.util.spec_from_file_location(
-    "foxglove_view_client", Path(__file__).resolve().parents[1] / "ros" / "test_foxglove_view.py")
-client_module = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(client_module)
-FoxgloveClient, entity, line_points, metadata = (client_module.FoxgloveClient, client_module.entity,
-                                                 client_module.line_points, client_module.metadata)
+from foxglove_client import FoxgloveClient, entity, line_points, metadata
 
 
 def env_for_run() -> dict[str, str]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 import time
 
 import canopen
@@ -170,3 +171,53 @@ def test_sync_moves_the_spools_on_monotonic_time_and_tpdo_reports_them(bench):
     torque = nodes[0].tpdo.map[1].map[2].raw
     assert slaves.scaling.tensions([torque, 0, 0, 0])[0] == pytest.approx(
         slaves.plant.catheter_state().tensions[0], abs=0.25)  # at rest: the filtered torque is r T, to 0.1 N steps
+
+
+def _operation_enabled(node) -> None:
+    node.sdo[0x6060].raw = 8
+    _drive(node, 0x06, 0x07, 0x0F)
+    assert _state(node) == "OPERATION ENABLED"
+
+
+def test_quick_stop_option_code_2_is_the_default_and_ends_in_switch_on_disabled(bench):
+    slaves, _, nodes = bench
+    assert all(n.sdo[0x605A].raw == 2 for n in nodes)  # CiA 402: quick stop ramp, then switch on disabled
+    for node in nodes:
+        _operation_enabled(node)
+    assert slaves.plant.enabled
+    _drive(nodes[0], 0x02)
+    assert _state(nodes[0]) == "SWITCH ON DISABLED" and not slaves.plant.enabled
+
+
+def test_quick_stop_with_option_code_6_holds_torque_until_disable_voltage(bench):
+    slaves, _, nodes = bench
+    for node in nodes:
+        node.sdo[0x605A].raw = 6  # quick stop ramp, then stay in quick stop active
+        _operation_enabled(node)
+    _drive(nodes[1], 0x02)
+    assert _state(nodes[1]) == "QUICK STOP ACTIVE"
+    assert slaves.plant.enabled  # torque on: holding
+    _drive(nodes[1], 0x06)  # shutdown is no way out of quick stop active
+    assert _state(nodes[1]) == "QUICK STOP ACTIVE"
+    _drive(nodes[1], 0x00)  # disable voltage: transition 12
+    assert _state(nodes[1]) == "SWITCH ON DISABLED" and not slaves.plant.enabled
+
+
+def test_quick_stop_option_codes_beyond_0_to_8_are_refused(bench):
+    with pytest.raises(SdoAbortedError):
+        bench[2][0].sdo[0x605A].raw = 9
+    assert bench[2][0].sdo[0x605A].raw == 2
+
+
+def _notifiers(channel: str) -> list[str]:
+    return [t.name for t in threading.enumerate() if t.is_alive() and f"channel {channel}\"" in t.name]
+
+
+def test_unreadable_eds_is_named_and_leaves_no_bus_open(default_model, tmp_path):
+    bad = tmp_path / "drive.eds"
+    bad.write_text("this is not an object dictionary\n")
+    channel = f"test_cia402_slave_{next(_channels)}"
+    plant = SimDriveBackend(LinearCatheter(default_model), SpoolParameters(encoder_counts_per_rev=16384))
+    with pytest.raises(ValueError, match=r"canopen\.eds.*drive\.eds.*cannot be read"):
+        SimulatedCia402Slaves(plant, [1, 2, 3, 4], scaling(), channel, bad)
+    assert _notifiers(channel) == []  # the bus and its Notifier thread are closed again

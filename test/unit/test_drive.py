@@ -199,6 +199,26 @@ def test_a_plant_with_tendon_zero_offsets_is_a_drive_whose_encoder_zeros_are_off
 
 
 # ---------------------------------------------------------------- supervisor
+def test_an_enable_the_backend_did_not_carry_out_is_refused_and_latched(backend):
+    """Was: a CANopen drive that never reached operation enabled (its backend quick-stopped and said why in
+    ``fault``) was reported enabled: ``~/enable`` answered success with the motors off."""
+    supervisor = _supervisor(backend)
+
+    class Refusing(type(backend)):
+        fault = "CiA 402 enable operation: node 1 (tendon_0) is in switched on"
+
+        def enable(self):
+            pass  # what a backend does when its drives refuse: stays off, says why
+
+    backend.__class__ = Refusing
+    assert not supervisor.enable()
+    assert not backend.enabled
+    assert "node 1 (tendon_0) is in switched on" in supervisor.message
+    status = supervisor.update(0.0)
+    assert status.mode is DriveMode.FAULT and supervisor.fault_reason == "drive_disabled"
+    assert "node 1 (tendon_0)" in status.message
+
+
 def test_supervisor_starts_disabled_and_enables_in_place(backend):
     supervisor = _supervisor(backend)
     status = supervisor.update(0.0)
