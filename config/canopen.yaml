@@ -24,4 +24,5 @@
       heartbeat_timeout: 0.25   # [s]
       pdo_timeout: 0.1          # [s]
       home_at_start: true
+      master_node_id: 127       # the master's heartbeat 0x77F: configure each drive's consumer 0x1016 for it
       simulate_slaves: false

@@ -9,12 +9,14 @@ Start-up (in the constructor; motors stay **disabled**)
 1. Connect to ``interface``/``channel`` (``bitrate``); with ``simulate_slaves``
    first start the simulated drives of :mod:`catheter_control.sim.cia402` on
    the same ``virtual`` channel, moving the ``sim`` backend's spools and plant.
-2. Every node must answer an SDO read of its device type ``0x1000`` within
+2. The EDS is read (ValueError naming ``canopen.eds`` if it cannot be); every
+   node must answer an SDO read of its device type ``0x1000`` within
    ``sdo_timeout`` and be a CiA 402 device: otherwise ValueError naming the
-   node ids that did not answer.
+   node ids that did not answer (an SDO abort is an answer: not CiA 402).
 3. NMT pre-operational; by SDO: producer heartbeat ``0x1017`` =
    ``heartbeat_period``, communication cycle ``0x1006`` = 1/``sync_rate``,
-   ``0x6060`` = 8 (checked on ``0x6061``), the rated torque ``0x6076`` checked
+   ``0x6060`` = 8 (checked on ``0x6061``), the quick stop option code
+   ``0x605A`` read (reported), the rated torque ``0x6076`` checked
    against ``rated_torque``, RPDO1 = controlword ``0x6040`` + target position
    ``0x607A`` + torque offset ``0x60B2`` (asynchronous, applied on reception),
    TPDO1 = statusword ``0x6041`` + position actual ``0x6064`` + torque actual
@@ -26,24 +28,35 @@ Start-up (in the constructor; motors stay **disabled**)
    the first TPDO of every node within ``pdo_timeout``; the positions then are
    the home (zero) with ``home_at_start``.
 
-Enable runs the CiA 402 state machine on all nodes together (fault reset if
-in FAULT, then shutdown -> ready to switch on, switch on -> switched on,
+Master heartbeat: :meth:`advance` sends the master's own heartbeat (COB-ID
+``0x700 + master_node_id``, state operational 0x05) every ``heartbeat_period``.
+It comes from the tick on purpose, not from a thread: a node that hangs or
+stops ticking stops it, and the drives' heartbeat consumers ``0x1016`` (to be
+configured on the drives, README safety checklist) see a lost master.
+
+Enable (with ``sync_source: advance`` first one SYNC and up to ``pdo_timeout``
+for its TPDOs, the health check then taken at that SYNC) runs the CiA 402
+state machine on all nodes together (disable voltage if in QUICK STOP ACTIVE,
+fault reset if in FAULT, then shutdown -> ready to switch on, switch on -> switched on,
 target := position actual, enable operation -> operation enabled), each step
 within ``state_timeout``, the statusword polled by SDO. A node that does not
-get there makes the enable fail: the motors are quick-stopped and
+get there makes the enable fail: the motors are stopped and
 :attr:`fault` says which node stopped where (the supervisor then latches
-``drive_disabled``).
+``drive_disabled``). A :meth:`disable` during an enable always wins.
 
-Faults (any of them while running: every drive is quick-stopped, ``enabled``
+Faults (any of them while running: every drive is stopped, ``enabled``
 turns False, :attr:`fault` names the node and the cause):
-statusword fault bit (with ``0x603F`` read by SDO and the EMCY code), an EMCY,
-a node leaving operation enabled by itself, no heartbeat for
-``heartbeat_timeout`` or a heartbeat state other than OPERATIONAL, no TPDO for
-``pdo_timeout``, a CAN error on send. ``disable()`` (also the supervisor's
-e-stop and the node's failed-tick path) sends quick stop (controlword
-0x0002) to every drive from the calling thread; configure the drives'
-quick stop option code ``0x605A`` so that quick stop ends in switch on
-disabled (0: disable drive function at once, as the simulated drives do).
+statusword fault bit, an EMCY, a node leaving operation enabled by itself, no
+heartbeat for ``heartbeat_timeout`` or a heartbeat state other than
+OPERATIONAL, no TPDO for ``pdo_timeout``, a CAN error on send. The error
+code is the EMCY's; ``0x603F`` is read by SDO on a helper thread (never in
+:meth:`advance`, which a silent node would block for 2 x ``sdo_timeout``) and
+added to :attr:`fault` and ``node_<id>_error_code`` when it answers.
+``disable()`` (also the supervisor's e-stop, the node's failed-tick path and
+every fault) sends quick stop (controlword 0x0002) and then disable voltage
+(0x0000) to every drive from the calling thread, so each ends in switch on
+disabled (torque off; CiA 402 transition 12 out of quick stop active)
+whatever its quick stop option code ``0x605A``.
 
 Units (:class:`~catheter_control.sim.cia402.Cia402Scaling`): displacement
 ``y = sign 2 pi r counts / (counts_per_rev gear_ratio)``; tension (source
@@ -67,6 +80,7 @@ import can
 import canopen
 import numpy as np
 from canopen.profiles.p402 import State402
+from canopen.sdo import SdoAbortedError
 
 from ..model import BeamConfigurationModel
 from ..model.checks import as_vector
@@ -91,6 +105,9 @@ CW_SHUTDOWN = State402.CW_SHUTDOWN
 CW_SWITCH_ON = State402.CW_SWITCH_ON
 CW_ENABLE_OPERATION = State402.CW_OPERATION_ENABLED
 CW_FAULT_RESET = 0x0080
+CW_DISABLE_VOLTAGE = 0x0000
+#: NMT state byte of the master's heartbeat (operational).
+MASTER_HEARTBEAT_STATE = 0x05
 #: Interfaces that would put the bus (and motion commands) on a network: refused.
 REFUSED_INTERFACES = ("udp_multicast",)
 
@@ -125,6 +142,9 @@ SCHEMA: Schema = (
     ParameterSpec("pdo_timeout", "double", "no TPDO of a node for this long -> fault", "s", 1e-3, 60.0),
     ParameterSpec("home_at_start", "bool", "the positions at start are zero (tendons just taut, catheter straight); "
                   "false: the drives' position actual value is already homed"),
+    ParameterSpec("master_node_id", "integer", "node id of the master's own heartbeat (COB-ID 0x700 + id, state "
+                  "operational, every heartbeat_period from the drive tick) for the drives' heartbeat consumers "
+                  "0x1016; not one of node_ids", "", 1, 127),
     ParameterSpec("simulate_slaves", "bool", "start simulated CiA 402 drives on the same virtual channel in this "
                   "process (CI; needs interface virtual)"),
 )
@@ -133,7 +153,7 @@ DEFAULTS: dict[str, Any] = {
     "spool_radius": 5e-3, "encoder_counts_per_rev": 4096, "gear_ratio": 4.0, "rated_torque": 0.125,
     "signs": [1, 1, 1, 1], "tension_source": "actual_torque", "sync_rate": 250.0, "sync_source": "periodic",
     "state_timeout": 0.5, "sdo_timeout": 0.3, "heartbeat_period": 0.05, "heartbeat_timeout": 0.25,
-    "pdo_timeout": 0.1, "home_at_start": True, "simulate_slaves": False,
+    "pdo_timeout": 0.1, "home_at_start": True, "master_node_id": 127, "simulate_slaves": False,
 }
 
 #: Virtual channels used by simulated slaves in this process (python-can's virtual bus is per process).
@@ -179,17 +199,36 @@ def connect(interface: str, channel: str, bitrate: int) -> canopen.Network:
 def probe(network: canopen.Network, node_ids: Sequence[int], eds: Path, timeout: float) -> dict[int, int | None]:
     """Device type ``0x1000`` of every node by SDO, in parallel; None for a node that did not answer in ``timeout`` [s].
 
-    Adds the nodes to ``network`` (``RemoteNode`` of ``eds``) if they are not there yet.
+    Adds the nodes to ``network`` (``RemoteNode`` of ``eds``) if they are not there yet, in the calling thread,
+    so an unreadable ``eds`` is an error of its own and never taken for silent drives. A node that answers with
+    an SDO abort has answered (device type :data:`PROBE_ABORTED`).
+
+    Raises
+    ------
+    ValueError
+        Naming ``canopen.eds`` and the file when it cannot be read as an object dictionary.
     """
+    nodes = {}
+    for node_id in node_ids:
+        if node_id in network.nodes:
+            nodes[node_id] = network.nodes[node_id]
+            continue
+        try:
+            nodes[node_id] = network.add_node(node_id, str(eds))
+        except Exception as exc:  # noqa: BLE001 - configparser, canopen's format errors, OSError ...
+            raise ValueError(f"{PREFIX}.eds: {str(eds)!r} cannot be read as an EDS/DCF object dictionary: "
+                             f"{exc}") from None
     answers: dict[int, int | None] = {}
 
     def ask(node_id: int) -> None:
-        node = network.nodes[node_id] if node_id in network.nodes else network.add_node(node_id, str(eds))
+        node = nodes[node_id]
         node.sdo.RESPONSE_TIMEOUT = timeout
         node.sdo.MAX_RETRIES = 0
         try:
             answers[node_id] = int.from_bytes(node.sdo.upload(0x1000, 0), "little")
-        except Exception:  # noqa: BLE001 - timeout, abort or bus error: this node did not answer
+        except SdoAbortedError:  # it is there and talks CANopen (its 0x1000 is another matter)
+            answers[node_id] = PROBE_ABORTED
+        except Exception:  # noqa: BLE001 - timeout or bus error: this node did not answer
             answers[node_id] = None
 
     threads = [threading.Thread(target=ask, args=(i,), daemon=True) for i in node_ids]
@@ -198,6 +237,10 @@ def probe(network: canopen.Network, node_ids: Sequence[int], eds: Path, timeout:
     for t in threads:
         t.join(timeout + 1.0)
     return {i: answers.get(i) for i in node_ids}
+
+
+#: The device type :func:`probe` gives a node that answered its SDO read of 0x1000 with an abort.
+PROBE_ABORTED = 0
 
 
 def describe(node_id: int, name: str) -> str:
@@ -227,6 +270,8 @@ class CanopenDriveBackend(TendonDriveBackend):
     state_timeout, sdo_timeout, heartbeat_period, heartbeat_timeout, pdo_timeout : float
         [s], see :data:`SCHEMA`.
     home_at_start : bool
+    master_node_id : int
+        Node id of the master heartbeat (COB-ID ``0x700 + master_node_id``), not one of ``node_ids``.
     simulated : SimulatedCia402Slaves, optional
         Slaves started for this backend (closed with it).
     """
@@ -238,7 +283,7 @@ class CanopenDriveBackend(TendonDriveBackend):
                  eds: Path | None = None, sync_rate: float = 250.0, sync_source: str = "periodic",
                  state_timeout: float = 0.5, sdo_timeout: float = 0.3, heartbeat_period: float = 0.05,
                  heartbeat_timeout: float = 0.25, pdo_timeout: float = 0.1, home_at_start: bool = True,
-                 simulated: SimulatedCia402Slaves | None = None) -> None:
+                 master_node_id: int = 127, simulated: SimulatedCia402Slaves | None = None) -> None:
         self._names = tuple(tendon_names)
         n = len(self._names)
         self.node_ids = tuple(int(i) for i in node_ids)
@@ -249,6 +294,10 @@ class CanopenDriveBackend(TendonDriveBackend):
             raise ValueError(f"{PREFIX}.signs: expected {n} signs, one per tendon, got {list(scaling.signs)}")
         if sync_source not in SYNC_SOURCES:
             raise ValueError(f"{PREFIX}.sync_source: expected one of {SYNC_SOURCES}, got {sync_source!r}")
+        if not 1 <= int(master_node_id) <= 127 or int(master_node_id) in self.node_ids:
+            raise ValueError(f"{PREFIX}.master_node_id: expected a node id in 1..127 that no drive has "
+                             f"(node_ids {list(self.node_ids)}), got {master_node_id}")
+        self.master_node_id = int(master_node_id)
         if heartbeat_timeout <= heartbeat_period:
             raise ValueError(f"{PREFIX}.heartbeat_timeout: expected more than heartbeat_period "
                              f"({heartbeat_period:g} s), got {heartbeat_timeout:g} s")
@@ -263,12 +312,18 @@ class CanopenDriveBackend(TendonDriveBackend):
         self._clock = time.monotonic
         self._lock = threading.Lock()  # the cached process data and fault record (held only briefly)
         self._tx_lock = threading.Lock()  # one RPDO composed and sent at a time (any thread)
+        # enabled / disable count / controlword change together: a disable() (watchdog thread) during enable() wins
+        self._state_lock = threading.Lock()
+        self._sdo_lock = threading.Lock()  # canopen's SdoClient is not thread-safe: one SDO transfer at a time
+        self._code_reader: threading.Thread | None = None  # reads 0x603F after a fault, off the drive tick
+        self._last_master_heartbeat = -math.inf
+        self._quick_stop_options: list[int | None] = [None] * n
         self._enabled = False
         self._closed = False
         self._disable_count = 0  # bumped by every disable(): an enable() that raced one gives up
         self._fault: str | None = None
         self._pending: list[str] = []  # causes found on the network thread, latched by the next advance()
-        self._controlword = CW_QUICK_STOP
+        self._controlword = CW_DISABLE_VOLTAGE
         self._targets = np.zeros(n, dtype=np.int64)
         self._offsets = np.zeros(n, dtype=np.int64)
         self._statusword = np.zeros(n, dtype=np.int64)
@@ -301,7 +356,8 @@ class CanopenDriveBackend(TendonDriveBackend):
         if silent:
             raise ValueError(f"{PREFIX}.node_ids: node(s) {', '.join(map(str, silent))} did not answer an SDO read "
                              f"of 0x1000 within {self.sdo_timeout:g} s on {self.interface}:{self.channel}")
-        wrong = [f"{i}: 0x{a:08X}" for i, a in answers.items() if a is not None and a & 0xFFFF != 402]
+        wrong = [f"{i}: 0x{a:08X}" if a != PROBE_ABORTED else f"{i}: SDO abort" for i, a in answers.items()
+                 if a is not None and a & 0xFFFF != 402]
         if wrong:
             raise ValueError(f"{PREFIX}.node_ids: not CiA 402 drives (device type 0x1000 low word != 402): "
                              f"{', '.join(wrong)}")
@@ -352,6 +408,8 @@ class CanopenDriveBackend(TendonDriveBackend):
             if mode != MODE_CSP:
                 raise ValueError(f"{who}: modes of operation display 0x6061 is {mode} after writing 8 (cyclic "
                                  "synchronous position) to 0x6060")
+            if 0x605A in node.object_dictionary:  # reported only: disable() ends in switch on disabled whatever it is
+                self._quick_stop_options[axis] = int(node.sdo[0x605A].raw)
             if 0x6076 in node.object_dictionary:
                 rated = node.sdo[0x6076].raw * 1e-3  # mN m
                 if not math.isclose(rated, self.scaling.rated_torque, rel_tol=1e-3):
@@ -442,10 +500,20 @@ class CanopenDriveBackend(TendonDriveBackend):
             self._rate = (start, count)
 
     def _drop_out(self) -> None:
-        """A drive left operation by itself: quick-stop all (thread-safe; the cause is latched by advance())."""
-        self._enabled = False
-        self._disable_count += 1
-        self._set_controlword(CW_QUICK_STOP)
+        """A drive left operation by itself: stop all (thread-safe; the cause is latched by advance())."""
+        self._stop_all()
+
+    def _stop_all(self) -> None:
+        """``enabled`` False, then quick stop and disable voltage to every drive: each ends in switch on disabled
+        (CiA 402 transition 12 from quick stop active) whatever its quick stop option code ``0x605A``."""
+        with self._state_lock:
+            self._enabled = False
+            self._disable_count += 1
+            self._controlword = CW_QUICK_STOP
+        self._send_rpdos()
+        with self._state_lock:  # no enable() can set a controlword now: its ticket is stale
+            self._controlword = CW_DISABLE_VOLTAGE
+        self._send_rpdos()
 
     # -------------------------------------------------------------- interface
     @property
@@ -463,23 +531,32 @@ class CanopenDriveBackend(TendonDriveBackend):
 
     def enable(self) -> None:
         """Run every drive to operation enabled holding its current position (module docstring); on failure the
-        drives are quick-stopped, ``enabled`` stays False and :attr:`fault` says why."""
+        drives are stopped, ``enabled`` stays False and :attr:`fault` says why."""
         self._check_open()
         if self._enabled:
             return
         ticket = self._disable_count
         self._latch_pending()
         self._fault = None  # a new attempt: what stops it now is the cause to report
-        problem = self._health(self._clock())
+        try:
+            problem = self._health(self._fresh_sync_reference())
+        except can.CanError as exc:
+            problem = f"CAN send failed on {self.interface}:{self.channel}: {exc}"
         if problem:
             self._record(problem)
             return
         try:
             states = self._poll_states()
+            if "QUICK STOP ACTIVE" in states:  # no shutdown out of it: disable voltage first (transition 12)
+                if not self._command(ticket, CW_DISABLE_VOLTAGE):
+                    return
+                self._wait("SWITCH ON DISABLED", ("SWITCH ON DISABLED", "FAULT"), "disable voltage")
+                states = self._poll_states()
             faulted = [a for a, s in enumerate(states) if s in ("FAULT", "FAULT REACTION ACTIVE")]
             if faulted:
-                self._set_controlword(0x0000)
-                self._set_controlword(CW_FAULT_RESET)  # rising edge of bit 7
+                if not (self._command(ticket, CW_DISABLE_VOLTAGE)
+                        and self._command(ticket, CW_FAULT_RESET)):  # rising edge of bit 7
+                    return
                 self._wait("SWITCH ON DISABLED", ("SWITCH ON DISABLED",), "fault reset")
                 with self._lock:
                     self._error_codes[:] = 0
@@ -489,30 +566,31 @@ class CanopenDriveBackend(TendonDriveBackend):
             for cw, state, step in ((CW_SHUTDOWN, "READY TO SWITCH ON", "shutdown"),
                                     (CW_SWITCH_ON, "SWITCHED ON", "switch on"),
                                     (CW_ENABLE_OPERATION, "OPERATION ENABLED", "enable operation")):
-                if self._disable_count != ticket:
+                if not self._command(ticket, cw):
                     return  # a disable() came in meanwhile: it wins
-                self._set_controlword(cw)
                 self._wait(state, (state,), step)
         except RuntimeError as exc:
-            self._set_controlword(CW_QUICK_STOP)
+            self._stop_all()
             self._record(str(exc))
             return
         with self._lock:
             self._pending.clear()  # the transitions' own statuswords are not faults
-        if self._disable_count != ticket:
-            self._set_controlword(CW_QUICK_STOP)
-            return
-        self._fault = None
-        self._enabled = True
+        with self._state_lock:  # check and set at once: a disable() is either before (seen here) or after
+            if self._disable_count == ticket:
+                self._fault = None
+                self._enabled = True
+                return
+        self._stop_all()
 
     def disable(self) -> None:
-        # Thread-safe: a flag, a counter and one RPDO per drive sent from the calling thread (quick stop).
-        self._enabled = False
-        self._disable_count += 1
+        # Thread-safe: a flag, a counter and two RPDOs per drive sent from the calling thread (quick stop, then
+        # disable voltage: switch on disabled whatever 0x605A says).
         try:
-            self._set_controlword(CW_QUICK_STOP)
+            self._stop_all()
         except Exception:  # noqa: BLE001 - disable must succeed in any state; the bus loss is a fault of its own
-            pass
+            with self._state_lock:
+                self._enabled = False
+                self._disable_count += 1
 
     def write_setpoints(self, positions_m: np.ndarray) -> None:
         self._check_open()
@@ -546,8 +624,10 @@ class CanopenDriveBackend(TendonDriveBackend):
                           tensions=scaling.tensions(torque), motor_torques=scaling.spool_torques(torque))
 
     def advance(self, duration_s: float) -> None:
-        """Hardware time passes by itself: send the process data (and the SYNC with ``sync_source: advance``),
-        then check heartbeats, TPDOs and statuswords; a problem quick-stops all drives and sets :attr:`fault`."""
+        """Hardware time passes by itself: send the process data (and the SYNC with ``sync_source: advance``; the
+        master heartbeat every ``heartbeat_period``), then check heartbeats, TPDOs and statuswords; a problem stops
+        all drives and sets :attr:`fault`. Never waits on the bus: no SDO here (a drive's ``0x603F`` after a fault
+        is read by a helper thread)."""
         self._check_open()
         if (isinstance(duration_s, bool) or not isinstance(duration_s, (int, float, np.number))
                 or not math.isfinite(duration_s) or duration_s < 0):
@@ -560,6 +640,10 @@ class CanopenDriveBackend(TendonDriveBackend):
             self._rpdo_since_advance = False
             if self.sync_source == "advance":
                 self._send_sync()
+            if now - self._last_master_heartbeat >= self.heartbeat_period:
+                # from the tick, not a thread of its own: a hung or stopped node is a lost master to the drives
+                self.network.send_message(0x700 + self.master_node_id, bytes([MASTER_HEARTBEAT_STATE]))
+                self._last_master_heartbeat = now
         except can.CanError as exc:
             self._drop_out()
             self._record(f"CAN send failed on {self.interface}:{self.channel}: {exc}")
@@ -576,6 +660,9 @@ class CanopenDriveBackend(TendonDriveBackend):
             return
         self.disable()
         self._closed = True
+        reader = self._code_reader
+        if reader is not None:  # it stops between nodes; one SDO read at most is in flight
+            reader.join(2 * self.sdo_timeout + 0.5)
         network = self.network
         if network is not None:
             try:
@@ -622,7 +709,8 @@ class CanopenDriveBackend(TendonDriveBackend):
                        bitrate=v["bitrate"], eds=eds, sync_rate=v["sync_rate"], sync_source=v["sync_source"],
                        state_timeout=v["state_timeout"], sdo_timeout=v["sdo_timeout"],
                        heartbeat_period=v["heartbeat_period"], heartbeat_timeout=v["heartbeat_timeout"],
-                       pdo_timeout=v["pdo_timeout"], home_at_start=v["home_at_start"], simulated=simulated)
+                       pdo_timeout=v["pdo_timeout"], home_at_start=v["home_at_start"],
+                       master_node_id=v["master_node_id"], simulated=simulated)
         except BaseException:
             if simulated is not None:
                 simulated.close()
@@ -631,12 +719,14 @@ class CanopenDriveBackend(TendonDriveBackend):
             raise
 
     def status_values(self) -> dict[str, object]:
-        """Bus, SYNC (rate asked for and achieved, from node 1's TPDOs), and per node: CiA 402 state, NMT state
-        from its heartbeat, last error code; ``drive_fault`` (the cause, or none)."""
+        """Bus, SYNC (rate asked for and achieved, from node 1's TPDOs), master heartbeat id, and per node: CiA 402
+        state, NMT state from its heartbeat, last error code (EMCY, or ``0x603F`` read after a fault), quick stop
+        option code ``0x605A`` read at configure; ``drive_fault`` (the cause, or none)."""
         values: dict[str, object] = {
             "bus": f"{self.interface}:{self.channel}", "sync_source": self.sync_source,
             "sync_rate_hz": self.sync_rate, "sync_rate_achieved_hz": self.sync_rate_achieved,
             "simulated_slaves": str(self.simulated is not None).lower(), "drive_fault": self._fault or "none",
+            "master_heartbeat_cob_id": f"0x{0x700 + self.master_node_id:03X}",
         }
         with self._lock:
             for axis, node_id in enumerate(self.node_ids):
@@ -644,6 +734,8 @@ class CanopenDriveBackend(TendonDriveBackend):
                 values[f"{key}_state"] = state_of(int(self._statusword[axis])).lower()
                 values[f"{key}_nmt"] = self._heartbeat_state[axis].lower()
                 values[f"{key}_error_code"] = f"0x{int(self._error_codes[axis]):04X}"
+                option = self._quick_stop_options[axis]
+                values[f"{key}_quick_stop_option"] = "unknown" if option is None else str(option)
         return values
 
     def true_backbone(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -658,9 +750,30 @@ class CanopenDriveBackend(TendonDriveBackend):
         if self._closed:
             raise RuntimeError("the CANopen drive backend is closed")
 
-    def _set_controlword(self, cw: int) -> None:
-        self._controlword = cw
+    def _command(self, ticket: int, cw: int) -> bool:
+        """Send controlword ``cw`` unless a disable came since ``ticket`` (then False: the disable wins)."""
+        with self._state_lock:
+            if self._disable_count != ticket:
+                return False
+            self._controlword = cw
         self._send_rpdos()
+        return True
+
+    def _fresh_sync_reference(self) -> float:
+        """The time [s] the TPDO ages of :meth:`_health` are taken at in :meth:`enable`.
+
+        ``periodic``: now. ``advance``: no SYNC goes out while the node does not tick (inactive), so one is sent
+        here and the TPDOs it triggers are waited for (up to ``pdo_timeout``); the reference is that SYNC's time,
+        as in :meth:`advance`.
+        """
+        if self.sync_source != "advance":
+            return self._clock()
+        self._send_sync()
+        sent = self._last_sync_sent
+        deadline = sent + self.pdo_timeout
+        while (self._tpdo_time < sent).any() and self._clock() < deadline:
+            time.sleep(min(0.5 / self.sync_rate, 0.002))
+        return sent
 
     def _send_rpdos(self) -> None:
         network = self.network
@@ -684,7 +797,8 @@ class CanopenDriveBackend(TendonDriveBackend):
         states = []
         for axis, node in enumerate(self.nodes):
             try:
-                states.append(state_of(node.sdo[0x6041].raw))
+                with self._sdo_lock:
+                    states.append(state_of(node.sdo[0x6041].raw))
             except Exception as exc:  # noqa: BLE001
                 raise RuntimeError(f"{self._who(axis)}: statusword 0x6041 unreadable by SDO: {exc}") from None
         return states
@@ -726,18 +840,46 @@ class CanopenDriveBackend(TendonDriveBackend):
             self._record(pending[0], read_codes=True)
 
     def _record(self, cause: str, read_codes: bool = False) -> None:
-        """Keep the first cause of a drop-out (with the drives' 0x603F error codes read by SDO)."""
-        codes = self._read_error_codes() if read_codes else {}
-        detail = cause + (f"; error code {', '.join(f'{self._who(a)} 0x{c:04X}' for a, c in codes.items())}"
-                          if codes else "")
-        if self._fault is None:  # the first cause is the one to report; enable() clears it
-            self._fault = detail
+        """Keep the first cause of a drop-out, with the error codes known now (the EMCYs'); ``read_codes``: the
+        drives' ``0x603F`` are then read by a helper thread, which adds the codes found to :attr:`fault` and the
+        status (never on the caller's thread: a silent drive would block it for 2 x ``sdo_timeout``)."""
+        with self._lock:
+            codes = {a: int(c) for a, c in enumerate(self._error_codes) if c}
+            if self._fault is None:  # the first cause is the one to report; enable() clears it
+                self._fault = cause + self._codes_text(codes)
+                base = self._fault if read_codes else None
+            else:
+                base = None
+        if base is not None:
+            self._start_code_reader(cause, base, set(codes))
+
+    def _codes_text(self, codes: Mapping[int, int]) -> str:
+        return f"; error code {', '.join(f'{self._who(a)} 0x{c:04X}' for a, c in codes.items())}" if codes else ""
+
+    def _start_code_reader(self, cause: str, fault: str, known: set[int]) -> None:
+        reader = self._code_reader
+        if reader is not None and reader.is_alive():
+            return  # one at a time; it reads every node anyway
+
+        def read() -> None:
+            codes = self._read_error_codes()
+            new = {a: c for a, c in codes.items() if a not in known}
+            with self._lock:
+                if new and self._fault == fault:  # still the same drop-out (no enable() since)
+                    self._fault = cause + self._codes_text({**{a: int(self._error_codes[a]) for a in known}, **new})
+
+        self._code_reader = threading.Thread(target=read, name="canopen 0x603F reader", daemon=True)
+        self._code_reader.start()
 
     def _read_error_codes(self) -> dict[int, int]:
+        """``0x603F`` of every node by SDO (a silent node: skipped after 2 x ``sdo_timeout``); blocking."""
         codes = {}
         for axis, node in enumerate(self.nodes):
+            if self._closed:
+                break
             try:
-                code = int(node.sdo[0x603F].raw)
+                with self._sdo_lock:
+                    code = int(node.sdo[0x603F].raw)
             except Exception:  # noqa: BLE001 - a node that does not answer: its code is unknown
                 continue
             with self._lock:
@@ -746,7 +888,6 @@ class CanopenDriveBackend(TendonDriveBackend):
             if code:
                 codes[axis] = code
         return codes
-
 
 def start_simulated_slaves(model: BeamConfigurationModel, node_ids: Sequence[int], scaling: Cia402Scaling,
                            interface: str, channel: str, eds: Path) -> SimulatedCia402Slaves:

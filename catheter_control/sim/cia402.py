@@ -22,7 +22,7 @@ Behaviour of each slave (CiA 402 / CiA 301)
   shutdown lead back; a fault goes to FAULT (statusword bit 3, ``0x603F``
   error code, an EMCY with that code) until a fault reset (controlword bit 7,
   rising edge). Quick stop in operation enabled follows the quick stop option
-  code ``0x605A`` (0..8, default 2; others are refused with SDO abort
+  code ``0x605A`` (0..8, default :data:`QUICK_STOP_DEFAULT` = 2; others are refused with SDO abort
   0x06090030): 0..4 stop (at once: the simulated stop takes no time) and end
   in switch on disabled (no torque); 5..8 stay in QUICK STOP ACTIVE holding
   the position where the quick stop came, torque on, new targets ignored,
@@ -39,7 +39,7 @@ Behaviour of each slave (CiA 402 / CiA 301)
   ``0x6077``). So the loop runs on real time, like hardware.
 * Power: the plant's spool servos have one enable for all (the ``sim``
   backend's amplifiers): torque flows while **every** slave is in operation
-  enabled, none otherwise (like a multi-axis drive with a common safe torque
+  enabled or quick stop active, none otherwise (like a multi-axis drive with a common safe torque
   off). A real master disables all axes on any one's fault anyway.
 
 Fault injection (for the backend's tests): :meth:`SimulatedCia402Slaves.inject_fault`
@@ -102,6 +102,8 @@ STATUSWORDS = {
 DEFAULT_FAULT_CODE = 0x2310
 #: Quick stop option codes (``0x605A``) after which the drive stays in QUICK STOP ACTIVE (torque on), CiA 402.
 QUICK_STOP_HOLDING = range(5, 9)
+#: The simulated drives' quick stop option code at power-up: quick stop ramp, then switch on disabled.
+QUICK_STOP_DEFAULT = 2
 #: Quick stop option codes the simulated drives support (CiA 402's defined values; <0 is manufacturer-specific).
 QUICK_STOP_OPTIONS = range(0, 9)
 #: States in which a drive's power stage produces torque.
@@ -242,9 +244,7 @@ class Cia402Slave:
         self.torque_offset = 0  # per mille
         self.refuse_operation = False
         self.pdo_stopped = False
-        # 0x605A, from the object dictionary's default (the shipped EDS: 2)
-        self.quick_stop_option = int(node.object_dictionary[0x605A].default) if 0x605A in node.object_dictionary \
-            else 0
+        self.quick_stop_option = QUICK_STOP_DEFAULT  # 0x605A (the drive's own, whatever an EDS's DefaultValue says)
         self._nmt_state = node.nmt.state
         node.add_read_callback(self._on_read)
         node.add_write_callback(self._on_write)

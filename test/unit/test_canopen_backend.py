@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import itertools
+import threading
 import time
 
 import numpy as np
 import pytest
+from canopen.sdo import SdoAbortedError
 
 from catheter_control.drive import SafetyLimits, SimDriveBackend
-from catheter_control.drive.auto import NO_HARDWARE_NOTICE, AutoDriveBackend
+from catheter_control.drive.auto import NO_HARDWARE_NOTICE, AutoDriveBackend, probe_nodes
 from catheter_control.drive.canopen import DEFAULTS, PREFIX, CanopenDriveBackend, start_simulated_slaves
 from catheter_control.sim.cia402 import Cia402Scaling, default_eds_path
 
@@ -223,3 +225,166 @@ class _TwoOf:
     def read(self):
         s = self.plant.read()
         return type(s)(s.stamp, s.positions[:2], s.velocities[:2], s.tensions[:2], s.motor_torques[:2])
+
+
+# ------------------------------------------------------------ review fixes
+def wait_for(predicate, timeout: float = 2.0) -> bool:
+    """Poll ``predicate`` until it holds or ``timeout`` [s] passes (a bound for a thread's work, not a timing test)."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+def test_enable_with_sync_from_advance_after_an_idle_while(default_model):
+    # configure, then activate later: no tick (so no SYNC) meanwhile, the last TPDOs are older than pdo_timeout
+    b = CanopenDriveBackend.from_parameters(default_model, values(sync_source="advance"))
+    try:
+        time.sleep(2 * b.pdo_timeout)
+        b.enable()
+        assert b.enabled, b.fault
+    finally:
+        b.close()
+
+
+def test_enable_with_sync_from_advance_still_sees_a_silent_node(default_model):
+    b = CanopenDriveBackend.from_parameters(default_model, values(sync_source="advance"))
+    try:
+        b.simulated.stop_pdo(2)
+        time.sleep(2 * b.pdo_timeout)
+        b.enable()
+        assert not b.enabled and "node 2 (tendon_1): TPDO stream stopped" in b.fault
+    finally:
+        b.close()
+
+
+def _notifiers(channel: str) -> list[str]:
+    return [t.name for t in threading.enumerate() if t.is_alive() and f"channel {channel}\"" in t.name]
+
+
+def test_auto_with_an_unreadable_eds_refuses_instead_of_simulating(default_model, tmp_path):
+    bad = tmp_path / "drive.eds"
+    bad.write_text("not an object dictionary\n")
+    v = auto_values(default_model, eds=str(bad))
+    channel = v[PREFIX]["channel"]
+    drives = start_simulated_slaves(default_model, [1, 2, 3, 4], Cia402Scaling(5e-3, 4096, 4.0, 0.125, (1,) * 4),
+                                    "virtual", channel, default_eds_path())  # the attached hardware
+    try:
+        with pytest.raises(ValueError, match=r"canopen\.eds: .*drive\.eds.* cannot be read"):
+            AutoDriveBackend.from_parameters(default_model, v)
+    finally:
+        drives.close()
+
+
+def test_unreadable_eds_with_simulated_slaves_is_named_and_leaves_no_bus_open(default_model, tmp_path):
+    bad = tmp_path / "drive.eds"
+    bad.write_text("not an object dictionary\n")
+    v = values(eds=str(bad))
+    with pytest.raises(ValueError, match=r"canopen\.eds"):
+        CanopenDriveBackend.from_parameters(default_model, v)
+    assert _notifiers(v[PREFIX]["channel"]) == []
+
+
+def test_a_node_that_aborts_the_probe_has_answered(default_model):
+    v = auto_values(default_model)
+    channel = v[PREFIX]["channel"]
+    drives = start_simulated_slaves(default_model, [1, 2, 3, 4], Cia402Scaling(5e-3, 4096, 4.0, 0.125, (1,) * 4),
+                                    "virtual", channel, default_eds_path())
+
+    def abort_device_type(index, subindex, od):
+        if index == 0x1000:
+            raise SdoAbortedError(0x06020000)  # object does not exist
+        return None
+
+    drives.slave(3).node.add_read_callback(abort_device_type)
+    try:
+        answered, silent = probe_nodes("virtual", channel, 1_000_000, [1, 2, 3, 4], "", 0.05)
+        assert (answered, silent) == ([1, 2, 3, 4], [])
+    finally:
+        drives.close()
+
+
+def test_advance_never_reads_sdo_on_the_calling_thread(backend):
+    backend.enable()
+    run(backend, 0.05)
+    sdo_threads = []
+    for node in backend.nodes:
+        upload = node.sdo.upload
+
+        def recording(index, subindex, upload=upload):
+            sdo_threads.append(threading.get_ident())
+            return upload(index, subindex)
+
+        node.sdo.upload = recording
+    slave = backend.simulated.slave(3)
+    with backend.simulated.lock:  # a drive fault seen only in the statusword (no EMCY): the code is in 0x603F
+        slave.state, slave.error_code = "FAULT", 0x3210
+        backend.simulated.on_power_change()
+    assert wait_for(lambda: not backend.enabled)
+    backend.advance(0.004)
+    assert "node 3 (tendon_2): drive fault" in backend.fault
+    assert threading.get_ident() not in sdo_threads  # advance() (the node's tick) never waits on an SDO
+    assert wait_for(lambda: backend.status_values()["node_3_error_code"] == "0x3210")
+    assert wait_for(lambda: "0x3210" in backend.fault)
+
+
+def _holding_quick_stop(b, code: int = 6) -> None:
+    for node in b.nodes:
+        node.sdo[0x605A].raw = code  # quick stop ramp, then stay in quick stop active (torque on)
+
+
+def test_disable_ends_in_switch_on_disabled_whatever_the_quick_stop_option(backend):
+    _holding_quick_stop(backend)
+    backend.enable()
+    assert backend.enabled, backend.fault
+    backend.disable()
+    assert wait_for(lambda: all(s.state == "SWITCH ON DISABLED" for s in backend.simulated.slaves)), \
+        [s.state for s in backend.simulated.slaves]
+    assert not backend.simulated.plant.enabled
+
+
+def test_enable_leaves_quick_stop_active(backend):
+    _holding_quick_stop(backend)
+    backend.enable()
+    with backend.simulated.lock:  # e.g. the drives' own quick-stop input
+        for slave in backend.simulated.slaves:
+            slave.on_controlword(0x0002)
+    assert all(s.state == "QUICK STOP ACTIVE" for s in backend.simulated.slaves)
+    run(backend, 0.02)
+    assert not backend.enabled and "left operation enabled" in backend.fault
+    backend.enable()
+    assert backend.enabled, backend.fault
+
+
+def test_quick_stop_option_code_is_read_at_configure(default_model):
+    v = values()[PREFIX]
+    scaling = Cia402Scaling(5e-3, 4096, 4.0, 0.125, (1,) * 4)
+    slaves = start_simulated_slaves(default_model, [1, 2, 3, 4], scaling, "virtual", v["channel"], default_eds_path())
+    slaves.slave(2).node.sdo[0x605A].raw = 6
+    b = CanopenDriveBackend(default_model.tendon_names, [1, 2, 3, 4], scaling, interface="virtual",
+                            channel=v["channel"], simulated=slaves)
+    try:
+        status = b.status_values()
+        assert (status["node_1_quick_stop_option"], status["node_2_quick_stop_option"]) == ("2", "6")
+    finally:
+        b.close()
+
+
+def test_master_heartbeat_comes_from_advance(default_model):
+    b = CanopenDriveBackend.from_parameters(default_model, values(master_node_id=100, heartbeat_period=0.02))
+    heard = []  # on the drives' side of the bus
+    b.simulated.network.subscribe(0x700 + 100, lambda can_id, data, stamp: heard.append(bytes(data)))
+    try:
+        time.sleep(0.1)  # no tick: no master heartbeat (a stopped node is seen by the drives' consumers)
+        assert heard == []
+        run(b, 0.1)  # five heartbeat periods of ticks
+        assert heard and set(heard) == {b"\x05"}  # NMT state operational
+    finally:
+        b.close()
+
+
+def test_master_node_id_must_not_be_a_drives(default_model):
+    with pytest.raises(ValueError, match="canopen.master_node_id"):
+        CanopenDriveBackend.from_parameters(default_model, values(master_node_id=2))
