@@ -70,7 +70,7 @@ def test_catheter_sim_refuses_a_drive_that_cannot_come_up(tmp_path):
     bad.write_text("/**:\n  ros__parameters:\n    backend: canopen\n    canopen:\n      interface: virtual\n"
                    "      channel: nobody_here\n      simulate_slaves: false\n")
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(10 + (os.getpid() + 13) % 90), PYTHONUNBUFFERED="1")
+               ROS_DOMAIN_ID=str(10 + (os.getpid() + 19) % 90), PYTHONUNBUFFERED="1")
     proc = subprocess.run([sys.executable, "-m", "catheter_control.tools.launcher", "--namespace", "/nodrive",
                            "--plant-params", str(bad)], capture_output=True, text=True, timeout=180, env=env)
     assert proc.returncode == 1, proc.stdout + proc.stderr

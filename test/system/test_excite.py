@@ -119,7 +119,8 @@ def check_settled_windows(bag: Path, commands: list[dict], names: list[str], max
     assert settled
     for c in settled:
         inside = np.flatnonzero((t_states >= c["hold_start"]) & (t_states <= c["hold_end"]))
-        assert inside.size >= 10, c["index"]  # >= 0.3 s at the drive's 250 Hz, even on a loaded machine
+        # >= 0.3 s at the drive's 250 Hz, even on a loaded machine
+        assert inside.size >= 10, (c["index"], _around(t_states, c["hold_start"], c["hold_end"]))
         command = np.array([c[f"y_{n}"] for n in names])
         for k in inside:
             order = [list(states[k].name).index(n) for n in names]
@@ -127,9 +128,21 @@ def check_settled_windows(bag: Path, commands: list[dict], names: list[str], max
             assert np.abs(position - command).max() <= droop, c["index"]
         velocity = np.array([np.abs(states[k].velocity).max() for k in inside])
         # at rest: the encoder dithers by a count per servo period (~2 mm/s), the client's settle test
-        assert velocity.max() < SETTLED_VELOCITY, c["index"]
+        assert velocity.max() < SETTLED_VELOCITY, (c["index"], velocity.tolist(),
+                                                   _around(t_states, c["hold_start"], c["hold_end"]))
         tips = (t_tips >= c["hold_start"]) & (t_tips <= c["hold_end"])
         assert tips.sum() >= 3, c["index"]  # the camera (30 Hz) saw the held catheter
+
+
+def _around(stamps: np.ndarray, start: float, end: float) -> str:
+    """Where the bag's tendon_states stand around a hold window (for a failure's message)."""
+    before, after = stamps[stamps < start], stamps[stamps > end]
+    inside = stamps[(stamps >= start) & (stamps <= end)]
+    gaps = np.diff(stamps)
+    return (f"window {start:.3f}..{end:.3f} ({end - start:.3f} s): {inside.size} states inside, last before "
+            f"{start - before.max() if before.size else float('nan'):.3f} s earlier, first after "
+            f"{after.min() - end if after.size else float('nan'):.3f} s later; {stamps.size} states in the bag from "
+            f"{stamps.min():.3f} to {stamps.max():.3f}, longest gap {gaps.max() if gaps.size else 0.0:.3f} s")
 
 
 @pytest.fixture(scope="module")

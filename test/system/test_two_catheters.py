@@ -38,7 +38,7 @@ def right_catheter(tmp_path):
 
 def test_two_suites_side_by_side_goals_stay_in_their_namespace(fig8_goal, tmp_path):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(10 + (os.getpid() + 7) % 90), PYTHONUNBUFFERED="1")
+               ROS_DOMAIN_ID=str(10 + (os.getpid() + 23) % 90), PYTHONUNBUFFERED="1")
     left = Suite(namespace="/left", record=tmp_path / "left_bag", log_dir=tmp_path / "left", env=env)
     right = Suite(right_catheter(tmp_path), namespace="right", record=tmp_path / "right_bag",
                   log_dir=tmp_path / "right", env=env)
