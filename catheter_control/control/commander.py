@@ -37,7 +37,7 @@ from ..model import (
     check_goal_limits,
     default_weights,
 )
-from ..model.constrained import DISPLACEMENT_BOUND_WORDS, TENSION_BOUND_WORDS
+from ..model.constrained import TENSION_BOUND_WORDS, bound_rows
 from ..model.schema import ParameterSpec, Schema
 from ..model.tip import tip_kinematics
 from .feedback import FEEDBACK_DEFAULTS, FEEDBACK_SCHEMA, make_feedback
@@ -452,10 +452,7 @@ class ConfigurationCommander:
         displacements = command.values.get("displacement_bounds_active")
         if tensions is None or displacements is None:
             return None
-        names = self.model.parameters.tendon_names
-        words_t, words_y = TENSION_BOUND_WORDS, DISPLACEMENT_BOUND_WORDS
-        return np.array([any(f"{name} {w}" in tensions for w in words_t) for name in names] +
-                        [any(f"{name} {w}" in displacements for w in words_y) for name in names])
+        return bound_rows(self.model.parameters.tendon_names, tensions, displacements)
 
     # ---------------------------------------------------------------- solves
     def _solve(self, reference: np.ndarray, tip_goal: bool) -> Command:

@@ -82,6 +82,14 @@ def active_bounds(names, at_lower, at_upper, words: tuple[str, str]) -> tuple[st
                  [f"{names[j]} {words[1]}" for j, on in enumerate(at_upper) if on])
 
 
+def bound_rows(names, tension_bounds_active, displacement_bounds_active) -> np.ndarray:
+    """Which rows of ``[C_m^-1 y; y]`` (tensions, then displacements; ``names`` order) sit on a bound, from the
+    names :func:`active_bounds` gives: the mask tip feedback holds rows by (``realize``'s ``on_bound``)."""
+    tensions, displacements = set(tension_bounds_active), set(displacement_bounds_active)
+    return np.array([any(f"{n} {w}" in tensions for w in TENSION_BOUND_WORDS) for n in names] +
+                    [any(f"{n} {w}" in displacements for w in DISPLACEMENT_BOUND_WORDS) for n in names])
+
+
 class ConstrainedSolution:
     """A tension-constrained command for a configuration goal.
 

@@ -138,3 +138,20 @@ def test_warm_path_equals_osqp_on_the_default_catheter(default_model, angle, kap
         np.testing.assert_allclose(a.displacements, b.displacements, rtol=1e-9, atol=1e-12)
         assert a.tension_bounds_active == b.tension_bounds_active
     assert warm.solve(q).method == "active_set"
+
+
+def test_bound_rows_reads_back_the_names_active_bounds_gives():
+    from catheter_control.model.constrained import (
+        DISPLACEMENT_BOUND_WORDS,
+        TENSION_BOUND_WORDS,
+        active_bounds,
+        bound_rows,
+    )
+
+    names = ("tendon_0", "tendon_1", "tendon_2", "tendon_3")
+    tensions = active_bounds(names, [False, False, True, False], [True, False, False, False], TENSION_BOUND_WORDS)
+    displacements = active_bounds(names, [False, False, False, False], [False, False, False, True],
+                                  DISPLACEMENT_BOUND_WORDS)
+    assert bound_rows(names, tensions, displacements).tolist() == [True, False, True, False,
+                                                                   False, False, False, True]
+    assert not bound_rows(names, (), ()).any()

@@ -23,6 +23,7 @@ from catheter_control.control.feedback import (
     make_feedback,
 )
 from catheter_control.model import BeamConfigurationModel, TensionConstrainedInverse, backbone, default_weights
+from catheter_control.model.constrained import bound_rows
 from catheter_control.model.parameters import CatheterParameters
 from catheter_control.model.scenarios import fig8_goal, fig9_goal
 from catheter_control.model.schema import check_values
@@ -49,11 +50,8 @@ class Realizer:
         s = self.inverse.solve(reference)
         assert s.converged, s.status
         self.last = s
-        names = self.inverse.model.parameters.tendon_names
-        on_bound = np.array([f"{t} min" in s.tension_bounds_active or f"{t} max" in s.tension_bounds_active
-                             for t in names] +
-                            [f"{t} lower" in s.displacement_bounds_active or f"{t} upper" in s.displacement_bounds_active
-                             for t in names])
+        on_bound = bound_rows(self.inverse.model.parameters.tendon_names, s.tension_bounds_active,
+                              s.displacement_bounds_active)
         if self.naive:
             return s.configuration, bool(s.tension_bounds_active or s.displacement_bounds_active), on_bound
         return s.configuration, any(a.endswith("max") for a in s.tension_bounds_active) or \
