@@ -131,3 +131,17 @@ class DriveProbe:
         def close():
             return self.states and np.all(np.abs(np.array(self.states[-1].position) - target) <= tolerance)
         return self.h.spin_until(close, timeout)
+
+
+def read_bag(path) -> dict[str, list]:
+    """Deserialized messages per topic, in order, read back with rosbags' Reader and the Jazzy type store (an
+    independent reader of what the recorder wrote)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, list] = {}
+    with Reader(path) as reader:
+        for connection, _, raw in reader.messages():
+            out.setdefault(connection.topic, []).append(store.deserialize_cdr(raw, connection.msgtype))
+    return out

@@ -28,7 +28,7 @@ from std_msgs.msg import Float64MultiArray, String
 from catheter_control.ros.interface import CONFIGURATION_GOAL, DIAGNOSTICS, LATCHED_QOS, PREDICTED_CONFIGURATION, TOPICS
 from catheter_control.ros.recorder import BagRecorder, drain, parse_topic
 
-from ros_helpers import private_nodes, spin_until
+from ros_helpers import private_nodes, read_bag, spin_until
 
 # DDS never leaves loopback; one domain per run, shared by the processes of a test (architecture.md §6).
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -136,14 +136,10 @@ def test_mcap_bag_holds_exactly_the_burst(ros, tmp_path):
 def test_sqlite3_bag_holds_exactly_the_burst(ros, tmp_path):
     recorder = record_burst(ros, tmp_path / "bag", "sqlite3")
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
 
-    store = get_typestore(Stores.ROS2_JAZZY)
     with Reader(tmp_path / "bag") as reader:
         assert reader.message_count == N_GOALS + N_STATES
-        values: dict[str, list] = {}
-        for connection, _, raw in reader.messages():
-            values.setdefault(connection.topic, []).append(store.deserialize_cdr(raw, connection.msgtype))
+    values = read_bag(tmp_path / "bag")
     assert (tmp_path / "bag" / "bag.db3").is_file() and recorder.storage == "sqlite3"
     info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["storage_identifier"] == "sqlite3" and info["relative_file_paths"] == ["bag.db3"]
@@ -238,19 +234,6 @@ def test_a_type_missing_from_the_typestore_is_read_from_its_msg_file(ros, tmp_pa
     jazzy = get_typestore(Stores.ROS2_JAZZY)
     assert store.hash_rihs01("sensor_msgs/msg/JointState") == jazzy.hash_rihs01("sensor_msgs/msg/JointState")
     recorder.close()
-
-
-def read_bag(path: Path) -> dict[str, list]:
-    """Deserialized messages per topic, in order, read back with rosbags' Reader and the Jazzy type store."""
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_JAZZY)
-    out: dict[str, list] = {}
-    with Reader(path) as reader:
-        for connection, _, raw in reader.messages():
-            out.setdefault(connection.topic, []).append(store.deserialize_cdr(raw, connection.msgtype))
-    return out
 
 
 #: What ``ros2 topic pub`` offers by default (Jazzy's ros2topic: reliable, transient local, depth 1).

@@ -31,6 +31,8 @@ from catheter_control.identify.excitation import (
     excitation_commands,
 )
 
+from ros_helpers import read_bag
+
 DATA = Path(__file__).resolve().parents[1] / "data"
 TOPICS = ("tendon_states", "tip_measured", "configuration_measured", "tendon_command")
 
@@ -88,18 +90,6 @@ def test_bad_excitation_bounds_are_refused(default_model):
 
 
 # ------------------------------------------------------------------ bags
-def _bag_messages(bag: Path) -> dict[str, list]:
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_JAZZY)
-    out: dict[str, list] = {}
-    with Reader(bag) as reader:
-        for connection, _, raw in reader.messages():
-            out.setdefault(connection.topic, []).append(store.deserialize_cdr(raw, connection.msgtype))
-    return out
-
-
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
@@ -107,7 +97,7 @@ def _stamp(msg) -> float:
 def check_settled_windows(bag: Path, commands: list[dict], names: list[str], max_tension: float) -> None:
     """Every settled command's hold window holds tendon_states at the command (within the servo's droop) and at
     rest, and tip_measured frames captured in it."""
-    messages = _bag_messages(bag)
+    messages = read_bag(bag)
     assert {f"/catheter/{t}" for t in TOPICS} == set(messages)
     states = messages["/catheter/tendon_states"]
     t_states = np.array([_stamp(s) for s in states])
