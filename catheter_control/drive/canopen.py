@@ -106,6 +106,10 @@ CW_SWITCH_ON = State402.CW_SWITCH_ON
 CW_ENABLE_OPERATION = State402.CW_OPERATION_ENABLED
 CW_FAULT_RESET = 0x0080
 CW_DISABLE_VOLTAGE = 0x0000
+#: PDO mapping (module docstring): RPDO1 = controlword, target position, torque offset, applied on reception
+#: (transmission type 255); TPDO1 = statusword, position actual, torque actual, sent on every SYNC (type 1).
+RPDO1_OBJECTS, RPDO1_TRANSMISSION = (0x6040, 0x607A, 0x60B2), 255
+TPDO1_OBJECTS, TPDO1_TRANSMISSION = (0x6041, 0x6064, 0x6077), 1
 #: NMT state byte of the master's heartbeat (operational).
 MASTER_HEARTBEAT_STATE = 0x05
 #: Interfaces that would put the bus (and motion commands) on a network: refused.
@@ -415,20 +419,8 @@ class CanopenDriveBackend(TendonDriveBackend):
                 if not math.isclose(rated, self.scaling.rated_torque, rel_tol=1e-3):
                     raise ValueError(f"{PREFIX}.rated_torque: {self.scaling.rated_torque:g} N m, but {who} has "
                                      f"0x6076 = {rated:g} N m")
-            rpdo = node.rpdo.map[1]
-            rpdo.clear()
-            rpdo.add_variable(0x6040)
-            rpdo.add_variable(0x607A)
-            rpdo.add_variable(0x60B2)
-            rpdo.cob_id, rpdo.trans_type, rpdo.enabled = 0x200 + node.id, 255, True
-            rpdo.save()
-            tpdo = node.tpdo.map[1]
-            tpdo.clear()
-            tpdo.add_variable(0x6041)
-            tpdo.add_variable(0x6064)
-            tpdo.add_variable(0x6077)
-            tpdo.cob_id, tpdo.trans_type, tpdo.enabled = 0x180 + node.id, 1, True
-            tpdo.save()
+            _map_pdo(node.rpdo.map[1], RPDO1_OBJECTS, 0x200 + node.id, RPDO1_TRANSMISSION)
+            _map_pdo(node.tpdo.map[1], TPDO1_OBJECTS, 0x180 + node.id, TPDO1_TRANSMISSION)
             for maps in (node.rpdo.map, node.tpdo.map):
                 for number, other in maps.maps.items():
                     if number != 1:
@@ -888,6 +880,15 @@ class CanopenDriveBackend(TendonDriveBackend):
             if code:
                 codes[axis] = code
         return codes
+
+def _map_pdo(pdo, objects: Sequence[int], cob_id: int, transmission: int) -> None:
+    """Map ``objects`` (indices, sub-index 0) into ``pdo`` with its COB-ID and transmission type, and write it."""
+    pdo.clear()
+    for index in objects:
+        pdo.add_variable(index)
+    pdo.cob_id, pdo.trans_type, pdo.enabled = cob_id, transmission, True
+    pdo.save()
+
 
 def start_simulated_slaves(model: BeamConfigurationModel, node_ids: Sequence[int], scaling: Cia402Scaling,
                            interface: str, channel: str, eds: Path) -> SimulatedCia402Slaves:
