@@ -12,25 +12,19 @@ import time
 from typing import Iterable
 
 import rclpy
-from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-#: Transition ids by the label ``ros2 lifecycle set`` takes.
-TRANSITIONS = {
-    "configure": Transition.TRANSITION_CONFIGURE,
-    "cleanup": Transition.TRANSITION_CLEANUP,
-    "activate": Transition.TRANSITION_ACTIVATE,
-    "deactivate": Transition.TRANSITION_DEACTIVATE,
-    "shutdown": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
-}
+#: The transitions, by the label ``ros2 lifecycle set`` takes (sent by label: ``shutdown`` is one label for the
+#: three shutdown transitions, whichever state the node is in).
+TRANSITIONS = ("configure", "cleanup", "activate", "deactivate", "shutdown")
 #: Longest wait for one answer before a request is sent again [s]: a reply sent before the server's reply
 #: writer matched the client's reader is lost (service_is_ready() only says the request topic matched).
 ATTEMPT = 2.0
 #: The primary state a successful transition ends in.
-TARGET = {"configure": State.PRIMARY_STATE_INACTIVE, "cleanup": State.PRIMARY_STATE_UNCONFIGURED,
-          "activate": State.PRIMARY_STATE_ACTIVE, "deactivate": State.PRIMARY_STATE_INACTIVE}
+TARGET = {"configure": "inactive", "cleanup": "unconfigured", "activate": "active", "deactivate": "inactive",
+          "shutdown": "finalized"}
 
 
 class LifecycleError(RuntimeError):
@@ -77,10 +71,7 @@ class LifecycleClient:
         if label not in TRANSITIONS:
             raise ValueError(f"transition: expected one of {', '.join(TRANSITIONS)}, got {label!r}")
         request = ChangeState.Request()
-        request.transition.id = TRANSITIONS[label]
-        if label == "shutdown":
-            request.transition.id = 0
-            request.transition.label = "shutdown"
+        request.transition.label = label
         # sent once (a second configure of an inactive node is refused): while no answer comes, the node's
         # state says whether the transition happened and its answer was lost
         response, state = self._transition_once(request, label)
@@ -115,7 +106,7 @@ class LifecycleClient:
             if future.done():
                 return future.result(), self.state()
             state = self.state()
-            if label in TARGET and state == _label(TARGET[label]):
+            if state == TARGET[label]:
                 self._change.remove_pending_request(future)
                 return None, state
         self._change.remove_pending_request(future)
@@ -156,7 +147,3 @@ class LifecycleClient:
     def __exit__(self, *exc) -> None:
         self.close()
 
-
-def _label(state_id: int) -> str:
-    return {State.PRIMARY_STATE_UNCONFIGURED: "unconfigured", State.PRIMARY_STATE_INACTIVE: "inactive",
-            State.PRIMARY_STATE_ACTIVE: "active", State.PRIMARY_STATE_FINALIZED: "finalized"}[state_id]

@@ -57,6 +57,7 @@ def test_manual_activation_then_transitions_through_the_services(tmp_path):
             assert drive.transition("cleanup") == "unconfigured"
             assert drive.bring_up() == "active"  # what catheter_sim does without --manual-activation
             assert drive.bring_up() == "active"  # and again: an active drive is left as it is
+            assert drive.transition("shutdown") == "finalized"  # one label, from whichever state
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
