@@ -57,24 +57,27 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 
 
 def check_namespace(namespace: str) -> str:
-    """``namespace`` as a fully qualified ROS namespace (``left`` -> ``/left``).
+    """``namespace`` as a fully qualified ROS namespace (``left`` -> ``/left``), checked by rcl's own rules
+    (``rclpy.validate_namespace``).
 
     Raises
     ------
     ValueError
-        Unless it is ``/``-separated tokens of letters, digits and underscores, none starting with a digit
-        (the ROS 2 name rules), naming what was wrong.
+        Unless it is ``/``-separated tokens of letters, digits and underscores, none starting with a digit,
+        naming what was wrong.
     """
+    from rclpy.exceptions import InvalidNamespaceException
+    from rclpy.validate_namespace import validate_namespace
+
     if not isinstance(namespace, str) or not namespace.strip():
         raise ValueError(f"namespace: expected a ROS namespace such as /left, got {namespace!r}")
     ns = "/" + namespace.strip().strip("/")
-    if ns == "/":
-        return ns
-    for token in ns[1:].split("/"):
-        if not token or not (token[0].isalpha() or token[0] == "_") or \
-                not all(c.isalnum() or c == "_" for c in token) or not token.isascii():
-            raise ValueError(f"namespace: expected /-separated names of letters, digits and underscores, none "
-                             f"starting with a digit (such as /left or /lab/left), got {namespace!r}")
+    try:
+        validate_namespace(ns)
+    except InvalidNamespaceException as exc:
+        why = str(exc).splitlines()[0].removeprefix("Invalid namespace: ").rstrip(":")
+        raise ValueError(f"namespace: expected /-separated names of letters, digits and underscores, none "
+                         f"starting with a digit (such as /left or /lab/left), got {namespace!r}: {why}") from None
     return ns
 
 
