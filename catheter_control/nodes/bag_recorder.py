@@ -11,7 +11,10 @@ profile : string
     (default: the ``control`` topics and ``vision/points`` decimated to 1 Hz).
 topics : string array
     ``topic`` or ``topic:pkg/msg/Type``; relative names resolve in the node's
-    namespace. Default: the profile's topics, with their types. Given, it
+    namespace. A type, given or advertised on the graph, is recorded only if it
+    is a message of an installed ROS interface package
+    (:mod:`catheter_control.ros.message_types`): nothing of that name is ever
+    imported from the working directory. Default: the profile's topics, with their types. Given, it
     replaces the profile's list; the profile's decimation still applies to the
     topics it lists (``compact``'s 1 Hz ``vision/points``).
 storage : string
@@ -41,9 +44,11 @@ Run::
 
 Diagnostics: OK while every topic has a publisher and nothing is lost (a
 decimated message is not lost: its count is a key-value); WARN
-while a topic has had no publisher, or once messages were dropped (write queue
+while a topic has had no publisher, or is not recorded (its publishers
+advertise another type than the one given, or one that is not a message of
+an installed interface package), or once messages were dropped (write queue
 full) or never delivered (gaps in the publishers' sequence numbers), naming
-the topics; ERROR from the first failed write (disk full): the recording
+the topics and why; ERROR from the first failed write (disk full): the recording
 stops there and the bag is closed whole at once, with ``metadata.yaml``
 giving exactly what it holds. Key-values per topic: ``written``, and
 ``received/dropped/failed/missed`` where any are lost.
@@ -173,12 +178,16 @@ class BagRecorderNode(Node):
                       decimated=recorder.decimated)
         lossy = [f"{name} ({s.lost} lost, {s.missed} missed)" for name, s in recorder.topics.items()
                  if s.lost or s.missed]
+        # e.g. its publishers advertise a type that is not an installed interface package, or another type
+        refused = [f"{name}: {s.problem}" for name, s in recorder.topics.items() if s.problem and not s.subscribed]
         if recorder.failure:
             self.diagnostics.set("ERROR", f"{recorder.failure}; {recorder.lost} received message(s) not in the bag",
                                  values)
         elif lossy:
             self.diagnostics.set("WARN", f"recording {recorder.total} messages; NOT in the bag: {', '.join(lossy)}",
                                  values)
+        elif refused:
+            self.diagnostics.set("WARN", f"not recording {len(refused)} topics: {'; '.join(refused)}", values)
         elif waiting:
             self.diagnostics.set("WARN", f"no publisher yet on {len(waiting)} topics: {', '.join(waiting)}", values)
         else:

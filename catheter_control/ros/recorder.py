@@ -99,7 +99,6 @@ from __future__ import annotations
 import collections
 import errno
 import json
-import importlib
 import io
 import os
 import re
@@ -129,6 +128,7 @@ except ImportError:  # Python < 3.14
     from backports import zstd
 
 from catheter_control.ros.interface import SHAPE_MARKERS, TOPICS, VISION_POINTS, Topic
+from catheter_control.ros.message_types import installed_message, message_class
 
 if TYPE_CHECKING:
     from rclpy.callback_groups import CallbackGroup
@@ -313,19 +313,6 @@ def parse_topic(entry: str) -> tuple[str, str | None]:
     return name, "/".join(parts)
 
 
-def _import_message(msgtype: str):
-    """The rclpy message class of ``pkg/msg/Type``; ValueError if it is not installed."""
-    pkg, _, cls = msgtype.split("/")
-    try:
-        module = importlib.import_module(f"{pkg}.msg")
-    except ImportError:
-        raise ValueError(f"message type {msgtype!r}: Python package '{pkg}' is not installed") from None
-    msg_class = getattr(module, cls, None)
-    if msg_class is None or not hasattr(msg_class, "_TYPE_SUPPORT"):
-        raise ValueError(f"message type {msgtype!r}: '{pkg}.msg' has no message '{cls}'")
-    return msg_class
-
-
 def _nested_types(fielddefs) -> Iterable[str]:
     """Type names referenced by a rosbags field definition (recursing into arrays/sequences)."""
     def walk(desc):
@@ -355,16 +342,7 @@ def _ensure_in_typestore(typestore: Typestore, msgtype: str) -> None:
         if name in seen or name in typestore.fielddefs:
             continue
         seen.add(name)
-        pkg, _, cls = name.split("/")
-        try:
-            from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-            try:
-                path = Path(get_package_share_directory(pkg)) / "msg" / f"{cls}.msg"
-            except PackageNotFoundError:
-                raise ValueError(f"message type {name!r}: not in the rosbags Jazzy type store and package "
-                                 f"'{pkg}' is not in the ament index") from None
-        except ImportError:
-            raise ValueError(f"message type {name!r}: not in the rosbags Jazzy type store") from None
+        path = installed_message(name).share_file("msg")  # only a checked name becomes a path
         if not path.is_file():
             raise ValueError(f"message type {name!r}: not in the rosbags Jazzy type store and {path} does not exist")
         try:
@@ -386,12 +364,9 @@ def _described_hash(msgtype: str) -> str | None:
     It is the hash compiled into the type support (rosidl_generator_type_description
     writes both from one description); rclpy's Python API does not expose it otherwise.
     """
-    pkg, _, cls = msgtype.split("/")
     try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-        path = Path(get_package_share_directory(pkg)) / "msg" / f"{cls}.json"
-        description = json.loads(path.read_text(encoding="utf8"))
-    except (ImportError, PackageNotFoundError, OSError, ValueError):
+        description = json.loads(installed_message(msgtype).share_file("json").read_text(encoding="utf8"))
+    except (OSError, ValueError):  # not installed (MessageTypeError), unreadable, not JSON
         return None
     for entry in description.get("type_hashes", ()):
         if entry.get("type_name") == msgtype and _RIHS01.match(str(entry.get("hash_string", ""))):
@@ -1096,6 +1071,7 @@ class BagRecorder:
 
         # Validate every entry before touching the file system: a bad list leaves nothing behind.
         self._topics: dict[str, TopicStatus] = {}
+        self._refused: dict[str, str] = {}  # type strings advertised on the graph -> why they are not recorded
         # The interface's topics as they resolve in this node's namespace (with its remappings).
         interface = {node.resolve_topic_name(t.name): t for t in TOPICS}
         for entry in topics:
@@ -1111,8 +1087,11 @@ class BagRecorder:
                     and interface[resolved].type_name == msgtype:
                 status.interface = interface[resolved]
             if msgtype is not None:
-                status._msg_class = _import_message(msgtype)
-                _ensure_in_typestore(self._typestore, msgtype)
+                try:  # only from an installed interface package: never a module of that name from the cwd
+                    status._msg_class = message_class(msgtype)
+                    _ensure_in_typestore(self._typestore, msgtype)
+                except ValueError as exc:
+                    raise ValueError(f"topic entry {entry!r}: {exc}") from None
             self._topics[resolved] = status
         for name, rate in (max_rates or {}).items():
             if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate > 0 or rate == float("inf"):
@@ -1268,11 +1247,16 @@ class BagRecorder:
                 self._problem(status, f"publishers offer several types ({', '.join(offered_types)}); "
                                       "give the type as topic:pkg/msg/Type to record one")
                 return
-            try:
-                status._msg_class = _import_message(offered_types[0])
-                _ensure_in_typestore(self._typestore, offered_types[0])
-            except ValueError as exc:
-                self._problem(status, f"cannot record: {exc}")
+            # Any participant can advertise any type string: checked as a given type is, once per string.
+            refused = self._refused.get(offered_types[0])
+            if refused is None:
+                try:
+                    status._msg_class = message_class(offered_types[0])
+                    _ensure_in_typestore(self._typestore, offered_types[0])
+                except ValueError as exc:
+                    refused = self._refused[offered_types[0]] = str(exc)
+            if refused is not None:
+                self._problem(status, f"cannot record the type its publishers advertise: {refused}")
                 return
             status.msgtype = offered_types[0]
         elif status.msgtype not in offered_types:

@@ -80,7 +80,7 @@ def load_system_tests():
     pytest.param(dict(topics=["a b"]), "invalid topic name", marks=fault("topic entry with a bad name"), id="name"),
     pytest.param(dict(topics=["a:std_msgs/String/x"]), "not of the form pkg/msg/Type",
                  marks=fault("topic entry with a malformed type"), id="type"),
-    pytest.param(dict(topics=["a:no_such_pkg/msg/X"]), "'no_such_pkg' is not installed",
+    pytest.param(dict(topics=["a:no_such_pkg/msg/X"]), "'no_such_pkg' is not an installed ROS interface package",
                  marks=fault("topic entry of an unknown type package"), id="package"),
     pytest.param(dict(topics=["a:std_msgs/msg/Nope"]), "has no message 'Nope'",
                  marks=fault("topic entry of an unknown type in a known package"), id="message"),
@@ -132,6 +132,140 @@ def test_the_node_refuses_a_bad_numeric_parameter_with_one_message(tmp_path):
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "depth" in lines[0], proc.stderr
     assert not (tmp_path / "bag").exists()
+
+
+# ------------------------------------------------------------ type names
+#: Code planted in the working directory under a type's package name: it writes a marker when imported.
+PLANTED = "import pathlib\npathlib.Path({marker!r}).write_text('imported')\n"
+
+
+def plant(directory: Path, package: str, layout: str) -> Path:
+    """Put a module ``package`` (a file, or a package with a ``msg`` subpackage) into ``directory``; the marker path."""
+    marker = directory / f"{package}_{layout}_imported"
+    code = PLANTED.format(marker=str(marker))
+    if layout == "module":
+        (directory / f"{package}.py").write_text(code)
+    else:
+        (directory / package / "msg").mkdir(parents=True)
+        (directory / package / "__init__.py").write_text(code)
+        (directory / package / "msg" / "__init__.py").write_text(code + "class X:\n    _TYPE_SUPPORT = object()\n")
+    return marker
+
+
+@pytest.fixture
+def planted_cwd(tmp_path, monkeypatch):
+    """A working directory that is also first on ``sys.path`` (as ``python -m`` makes it)."""
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    monkeypatch.syspath_prepend(str(cwd))
+    yield cwd
+    for name, module in list(sys.modules.items()):  # what a failing recorder imported from here: not for the next test
+        if str(getattr(module, "__file__", None) or "").startswith(str(cwd)):
+            del sys.modules[name]
+
+
+@pytest.mark.parametrize("package, layout, msgtype", [
+    pytest.param("fuzzmod", "module", "fuzzmod/msg/X", marks=fault("topic type naming a module in the cwd"),
+                 id="module"),
+    pytest.param("fuzzmod", "package", "fuzzmod/msg/X", marks=fault("topic type naming a package in the cwd"),
+                 id="package"),
+    # an installed interface package, not yet imported, shadowed by a copy in the cwd (first on sys.path)
+    pytest.param("stereo_msgs", "package", "stereo_msgs/msg/DisparityImage",
+                 marks=fault("topic type of an interface package shadowed in the cwd"), id="shadowed"),
+])
+def test_a_type_never_imports_code_from_the_working_directory(ros, tmp_path, planted_cwd, monkeypatch,
+                                                               package, layout, msgtype):
+    for name in [m for m in sys.modules if m == package or m.startswith(f"{package}.")]:
+        monkeypatch.delitem(sys.modules, name)  # imported afresh, as in a new recorder process
+    marker = plant(planted_cwd, package, layout)
+    with pytest.raises(ValueError) as refused:
+        BagRecorder(ros[2], tmp_path / "bag", ["b:std_msgs/msg/String", f"a:{msgtype}"])
+    assert not marker.exists(), "the recorder ran code from the working directory"
+    assert f"'a:{msgtype}'" in str(refused.value) and "not an installed ROS interface package" in str(refused.value)
+    assert not (tmp_path / "bag").exists()
+
+
+@fault("topic type of a package registered in a relative ament prefix (the cwd)")
+def test_a_relative_ament_prefix_does_not_make_the_cwd_an_interface_package(ros, tmp_path, planted_cwd, monkeypatch):
+    marker = plant(planted_cwd, "fuzzmod", "package")
+    index = planted_cwd / "share" / "ament_index" / "resource_index" / "rosidl_interfaces"
+    index.mkdir(parents=True)
+    (index / "fuzzmod").write_text("msg/X.msg\n")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", os.pathsep.join([".", os.environ.get("AMENT_PREFIX_PATH", "")]))
+    with pytest.raises(ValueError) as refused:
+        BagRecorder(ros[2], tmp_path / "bag", ["a:fuzzmod/msg/X"])
+    assert not marker.exists(), "the recorder ran code from the working directory"
+    assert "'a:fuzzmod/msg/X'" in str(refused.value) and "relative ament prefix" in str(refused.value)
+
+
+@fault("topic type naming a module in the cwd, node started with python -m")
+def test_the_node_started_with_python_m_never_imports_a_type_from_the_cwd(tmp_path):
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    marker = plant(cwd, "fuzzmod", "module")
+    proc = subprocess.run([*RECORDER, "--ros-args", "-r", f"__ns:={NS}", "-p", "topics:=[b, 'a:fuzzmod/msg/X']",
+                           "-p", f"output:={tmp_path / 'bag'}"], cwd=cwd, capture_output=True, text=True, timeout=60)
+    assert not marker.exists(), "the recorder ran code from the working directory"
+    assert proc.returncode == 2, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "topics" in lines[0] and "'a:fuzzmod/msg/X'" in lines[0] \
+        and "not an installed ROS interface package" in lines[0], proc.stderr
+    assert not (tmp_path / "bag").exists()
+
+
+FORGER = Path(__file__).with_name("forged_type_publisher.py")
+
+
+@pytest.mark.parametrize("package, reason", [
+    pytest.param("fuzzmod", "not an installed ROS interface package",
+                 marks=fault("graph publisher advertising a type named after a module in the cwd"), id="cwd"),
+    pytest.param("Fuzz__mod", "not a valid ROS message type name",
+                 marks=fault("graph publisher advertising a type that is not a valid ROS name"), id="invalid"),
+])
+def test_a_type_advertised_on_the_graph_is_checked_like_a_given_one(ros, tmp_path, planted_cwd, package, reason):
+    """Any participant can advertise any type string: the graph's is refused as a given one would be.
+
+    The other process (:mod:`forged_type_publisher`) publishes ``String`` data under the type
+    ``<package>/msg/X`` on ``a``; the recorder, with ``a`` by name and ``b`` with its type, is the
+    ``bag_recorder`` node, its working directory holding a ``<package>.py`` that must never run.
+    """
+    from rclpy.parameter import Parameter
+
+    from catheter_control.nodes.bag_recorder import BagRecorderNode
+
+    executor, node, _ = ros
+    advertised = f"{package}/msg/X"
+    marker = plant(planted_cwd, package, "module")
+    forger = subprocess.Popen([sys.executable, str(FORGER), package, "X", f"{NS}/a"], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    recorder_node = BagRecorderNode(namespace=NS, context=node.context, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "bag")), Parameter("topics", value=["a", "b:std_msgs/msg/String"])])
+    executor.add_node(recorder_node)
+    try:
+        assert forger.stdout.readline().strip() == "ready", forger.stderr.read()
+        recorder = recorder_node.recorder
+        b = node.create_publisher(String, "b", 10)
+        status = recorder.topics[f"{NS}/a"]
+        assert spin_until(executor, lambda: status.problem and b.get_subscription_count(), timeout=30), \
+            node.get_topic_names_and_types()
+        for i in range(5):
+            b.publish(String(data=f"b{i}"))
+        assert spin_until(executor, lambda: recorder.total == 5)
+        spin_until(executor, lambda: False, timeout=0.3)  # the forger's messages (every 0.1 s) have no way in
+        recorder_node.report()
+        diagnostics = recorder_node.diagnostics
+    finally:
+        executor.remove_node(recorder_node)
+        recorder_node.destroy_node()
+        forger.communicate(timeout=30)  # stdin closed: it stops
+    assert forger.returncode == 0
+    assert not marker.exists(), "the recorder ran code from the working directory"
+    assert advertised in status.problem and reason in status.problem
+    assert status.received == 0 and not status.subscribed
+    assert diagnostics.level == "WARN" and f"{NS}/a" in diagnostics.message and advertised in diagnostics.message
+    contents, _ = bag_contents(tmp_path / "bag")
+    assert list(contents) == [f"{NS}/b"] and len(contents[f"{NS}/b"]) == 5
 
 
 # ------------------------------------------------------------------ topics

@@ -182,7 +182,7 @@ def test_bad_arguments_are_refused_with_the_reason(ros, tmp_path):
         "empty list": dict(topics=[]),
         "is listed twice": dict(topics=["a", f"{NS}/a"]),
         "not of the form pkg/msg/Type": dict(topics=["a:std_msgs/String/x"]),
-        "'no_such_pkg' is not installed": dict(topics=["a:no_such_pkg/msg/X"]),
+        "'no_such_pkg' is not an installed ROS interface package": dict(topics=["a:no_such_pkg/msg/X"]),
         "has no message 'Nope'": dict(topics=["a:std_msgs/msg/Nope"]),
         "invalid topic name": dict(topics=["a b"]),
     }
