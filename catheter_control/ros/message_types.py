@@ -5,8 +5,9 @@ from the graph (the type string a publisher advertises: any participant can
 advertise any string). Turning such a name into a class by
 ``importlib.import_module(f"{pkg}.msg")`` runs whatever module of that name
 comes first on ``sys.path``, and ``python -m`` puts the working directory
-first: ``a:fuzzmod/msg/X`` ran ``./fuzzmod.py``. (``rosidl_runtime_py``'s
-``get_message``, which ``ros2 topic`` uses, imports the same way.)
+first: ``a:fuzzmod/msg/X`` ran ``./fuzzmod.py``. (Upstream ``rosidl_runtime_py``'s
+``get_message``, which ``ros2 topic`` uses, imports the same way; it is not
+in the venv, and rclpy has no resolver of type names.)
 
 So a name is accepted only if (:func:`installed_message`)
 
