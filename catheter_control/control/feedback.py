@@ -49,13 +49,22 @@ Around the integrator (the same for both):
   data) and :meth:`is_stale` says so, for the node's WARN. The time step
   between accepted measurements is capped at ``max_step`` [s], so a gap never
   gives one large step;
-* **outlier rejection**: a measurement whose error jumps from the last
-  accepted one by more than ``outlier_distance`` [m] (tip) / ``outlier_curvature``
-  [1/m] (configuration, per section) is rejected and counted; ``outlier_count``
-  consecutive jumps that agree with each other (a new goal, a real
-  disturbance) are accepted, the k-th re-anchoring the reference. A goal
-  change (:meth:`goal_changed`, or a goal that moves by more than the
-  threshold between updates) resets the reference.
+* **outlier rejection**: a measurement whose error lies further than
+  ``outlier_distance`` [m] (tip) / ``outlier_curvature`` [1/m] (configuration,
+  per section) from the *median of the recent errors* (per component, the last
+  ``outlier_window`` fresh measurements, rejected ones included, the one tested
+  too) is rejected and counted; the gate widens to :data:`NOISE_WIDTH` robust
+  standard deviations (``1.4826 MAD`` per component) of the same window, so noise
+  is never an outlier whatever its amplitude. Median and MAD flip with the data,
+  so the gate treats ``e`` and ``-e`` alike and cannot bias the loop: zero-mean
+  noise of any amplitude leaves the mean correction where it was. (Comparing with
+  the last *accepted* error did: with jumps just past the gate every other sample
+  was rejected and the correction ran to its bound.) A single spike is still
+  refused; fewer than :data:`MIN_GATE_SAMPLES` samples cannot tell one, and are
+  accepted. ``outlier_count`` consecutive jumps that agree with each other (a new
+  goal, a real disturbance) are accepted, the k-th re-anchoring the window on
+  them. A goal change (:meth:`goal_changed`, or a goal that moves by more than
+  the threshold between updates) empties the window.
 
 Default gain ``k = 3 1/s`` (integral gain, plant gain ~1 since the
 reference is realised by the inverse): the loop ``L(s) = k e^{-sT}/s`` crosses
@@ -72,11 +81,13 @@ Plain objects, no rclpy; numpy only.
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
 import numpy as np
+from scipy.special import ndtri
 
 from ..model.beam import BeamConfigurationModel
 from ..model.checks import as_vector, instance
@@ -85,6 +96,15 @@ from ..model.tip import tip_kinematics
 
 #: The ``feedback`` parameter's values.
 FEEDBACK_MODES = ("none", "configuration", "tip")
+#: The outlier gate widens to this many robust standard deviations (``1.4826 MAD``, per component, combined by the
+#: gate's own distance) of the recent errors: a Gaussian sample lies beyond it with a chance below 1e-4 even with
+#: the MAD of 15 samples underestimating sigma by a third, so noise is integrated, never rejected as an outlier.
+NOISE_WIDTH = 5.0
+#: A Gaussian's standard deviation per median absolute deviation, ``1 / Phi^-1(3/4)`` (1.4826).
+MAD_TO_SIGMA = float(1.0 / ndtri(0.75))
+#: Fewest errors (the one tested included) whose median can tell an outlier from its neighbours: with two, either
+#: may be the outlier, so both are accepted.
+MIN_GATE_SAMPLES = 3
 
 #: ``configuration_command``'s closed-loop parameters (all live).
 FEEDBACK_SCHEMA: Schema = (
@@ -103,13 +123,17 @@ FEEDBACK_SCHEMA: Schema = (
                   "correction is held and the node WARNs", "s", 1e-3, 60.0, read_only=False),
     ParameterSpec("feedback_max_step", "double", "largest time step integrated between two accepted measurements",
                   "s", 1e-4, 10.0, read_only=False),
-    ParameterSpec("feedback_outlier_distance", "double", "tip error jump from the last accepted measurement beyond "
-                  "which a tip measurement is rejected as an outlier", "m", 1e-6, 1.0, read_only=False),
-    ParameterSpec("feedback_outlier_curvature", "double", "curvature error jump (per section) from the last accepted "
-                  "measurement beyond which a configuration measurement is rejected as an outlier", "1/m", 1e-6,
-                  1e4, read_only=False),
+    ParameterSpec("feedback_outlier_distance", "double", "tip error distance from the median of the recent errors "
+                  "beyond which a tip measurement is rejected as an outlier (widened to the recent noise)", "m",
+                  1e-6, 1.0, read_only=False),
+    ParameterSpec("feedback_outlier_curvature", "double", "curvature error distance (per section) from the median of "
+                  "the recent errors beyond which a configuration measurement is rejected as an outlier (widened to "
+                  "the recent noise)", "1/m", 1e-6, 1e4, read_only=False),
     ParameterSpec("feedback_outlier_count", "integer", "consecutive, mutually consistent jumps accepted as real "
                   "(a disturbance, not an outlier)", "", 1, 1000, read_only=False),
+    ParameterSpec("feedback_outlier_window", "integer", "recent measurements (rejected ones included) whose median "
+                  "and MAD the outlier gate compares a measurement with", "", MIN_GATE_SAMPLES, 1000,
+                  read_only=False),
     ParameterSpec("feedback_tangent_weight", "double", "weight of the tip tangent error against the tip position "
                   "error in tip feedback (0 = position only; 0.01 m: 1 rad counts as 10 mm)", "m", 0.0, 10.0,
                   read_only=False),
@@ -129,6 +153,7 @@ FEEDBACK_DEFAULTS: dict = {
     "feedback_outlier_distance": 2e-3,
     "feedback_outlier_curvature": 5.0,
     "feedback_outlier_count": 3,
+    "feedback_outlier_window": 15,
     "feedback_tangent_weight": 0.0,
     "feedback_damping": 0.01,
 }
@@ -183,37 +208,53 @@ class FeedbackUpdate:
 
 @dataclass
 class _OutlierGate:
-    """Rejects jumps of the error from the last accepted one; accepts ``count`` consistent jumps."""
+    """Rejects errors far from the median of the recent ones; accepts ``count`` consistent jumps.
+
+    ``threshold`` is the gate's radius in ``distance`` (the tip's Euclidean norm, or a section's curvature),
+    widened to :data:`NOISE_WIDTH` robust standard deviations of the window. The window holds the last ``window``
+    errors checked, rejected ones included: comparing with the accepted ones only would let the gate follow its own
+    choices (the bias this gate exists to avoid).
+    """
 
     threshold: float
     count: int
     distance: Callable[[np.ndarray, np.ndarray], float]
-    last: np.ndarray | None = None
+    window: int = 15
+    recent: collections.deque = field(default_factory=collections.deque)
     candidates: list = field(default_factory=list)
     rejected: int = 0
 
+    def __post_init__(self) -> None:
+        self.recent = collections.deque(maxlen=self.window)
+
     def check(self, error: np.ndarray) -> tuple[bool, str]:
-        """(accept, reason); does not re-anchor (see :meth:`accept`)."""
-        if self.last is None:
+        """(accept, reason); notes ``error`` in the window."""
+        self.recent.append(np.array(error, dtype=float))
+        if len(self.recent) < MIN_GATE_SAMPLES:
             return True, ""
-        jump = self.distance(error, self.last)
-        if not jump > self.threshold:
+        center, spread = _median_and_spread(np.array(self.recent))
+        limit = max(self.threshold, NOISE_WIDTH * self.distance(spread, np.zeros_like(spread)))
+        jump = self.distance(error, center)
+        if not jump > limit:
             return True, ""
         # a new cluster of jumps, or one consistent with the previous rejected one
-        if self.candidates and self.distance(error, self.candidates[-1]) <= self.threshold:
+        if self.candidates and self.distance(error, self.candidates[-1]) <= limit:
             self.candidates.append(error)
         else:
             self.candidates = [error]
         if len(self.candidates) >= self.count:
+            self.recent = collections.deque(self.candidates, maxlen=self.window)  # the new level is the reference
             return True, "persistent jump accepted"
         self.rejected += 1
-        return False, f"{OUTLIER} (jump {jump:.4g} > {self.threshold:.4g})"
+        return False, (f"{OUTLIER} (jump {jump:.4g} from the median of the last {len(self.recent)} > "
+                       f"{limit:.4g})")
 
     def accept(self, error: np.ndarray) -> None:
-        self.last, self.candidates = error.copy(), []
+        self.candidates = []
 
     def reset(self) -> None:
-        self.last, self.candidates = None, []
+        self.recent.clear()
+        self.candidates = []
 
 
 class _IntegralFeedback:
@@ -221,8 +262,8 @@ class _IntegralFeedback:
 
     def __init__(self, model: BeamConfigurationModel, weights: object, gain: float, max_correction: float,
                  max_rate: float, timeout: float, outlier_threshold: float, *, max_strain_correction: float,
-                 max_step: float, outlier_count: int, outlier_distance: Callable[[np.ndarray, np.ndarray], float]
-                 ) -> None:
+                 max_step: float, outlier_count: int, outlier_distance: Callable[[np.ndarray, np.ndarray], float],
+                 outlier_window: int = 15) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
         size = model.configuration_size
         w = as_vector("weights", weights, size)
@@ -240,13 +281,16 @@ class _IntegralFeedback:
         threshold = _number("outlier threshold", outlier_threshold, "", 0.0, strict=True)
         if isinstance(outlier_count, bool) or not isinstance(outlier_count, (int, np.integer)) or outlier_count < 1:
             raise ValueError(f"outlier_count: expected an integer >= 1, got {outlier_count!r}")
+        if isinstance(outlier_window, bool) or not isinstance(outlier_window, (int, np.integer)) or \
+                outlier_window < MIN_GATE_SAMPLES:
+            raise ValueError(f"outlier_window: expected an integer >= {MIN_GATE_SAMPLES}, got {outlier_window!r}")
         strain = np.zeros(size, dtype=bool)
         strain[2::3] = True
         self._strain = strain
         self._bound = np.where(strain, self.max_strain_correction, self.max_correction)
         ratio = self.max_strain_correction / self.max_correction if self.max_correction > 0 else 0.0
         self._rate = np.where(strain, self.max_rate * ratio, self.max_rate)
-        self._gate = _OutlierGate(threshold, int(outlier_count), outlier_distance)
+        self._gate = _OutlierGate(threshold, int(outlier_count), outlier_distance, int(outlier_window))
         self.correction = np.zeros(size)
         self._last_stamp: float | None = None  # stamp of the last accepted measurement [s]
         self._cache: tuple | None = None  # the last realize(request): request, reached, saturated, on_bound
@@ -258,6 +302,16 @@ class _IntegralFeedback:
     def outliers(self) -> int:
         """Measurements rejected as outliers since the last :meth:`reset`."""
         return self._gate.rejected
+
+    @property
+    def outlier_threshold(self) -> float:
+        """The outlier gate's radius before widening to the noise [m] (tip) or [1/m] (configuration)."""
+        return self._gate.threshold
+
+    @property
+    def outlier_window(self) -> int:
+        """Recent errors the outlier gate's median and MAD are taken over."""
+        return self._gate.window
 
     @property
     def last_stamp(self) -> float | None:
@@ -280,18 +334,18 @@ class _IntegralFeedback:
         self._gate.rejected = 0
 
     def goal_changed(self) -> None:
-        """A new goal: the error may jump, so the outlier gate forgets its reference (the correction is kept)."""
+        """A new goal: the error may jump, so the outlier gate forgets its window (the correction is kept)."""
         self._gate.reset()
 
     # ---------------------------------------------------------------- internal
     def _note_goal(self, key: np.ndarray, distance: float) -> None:
-        """Reset the outlier reference when the goal moved by more than the outlier threshold."""
+        """Empty the outlier gate's window when the goal moved by more than the outlier threshold."""
         if self._goal_key is not None and distance > self._gate.threshold:
             self._gate.reset()
         self._goal_key = key
 
     def _gate_check(self, error: np.ndarray, stamp_s: float) -> tuple[bool, str]:
-        """The outlier gate; after a gap longer than the timeout the error may have moved: no reference."""
+        """The outlier gate; after a gap longer than the timeout the error may have moved: the window is emptied."""
         if self._last_stamp is not None and stamp_s - self._last_stamp > self.timeout:
             self._gate.reset()
         return self._gate.check(error)
@@ -395,23 +449,26 @@ class ConfigurationFeedback(_IntegralFeedback):
     timeout : float
         Largest age of a usable measurement [s] (> 0).
     outlier_curvature : float
-        Largest jump of a section's curvature error ``|(d kappa_x, d kappa_z)|`` [1/m]
-        from the last accepted measurement (> 0).
+        Largest distance of a section's curvature error ``|(d kappa_x, d kappa_z)|`` [1/m]
+        from the median of the recent errors (> 0; widened to the recent noise).
     max_strain_correction : float
         Largest ``|c|`` of an axial strain entry (>= 0).
     max_step : float
         Largest time step integrated between accepted measurements [s] (> 0).
     outlier_count : int
         Consecutive consistent jumps accepted as real (>= 1).
+    outlier_window : int
+        Recent errors (rejected ones included) whose median and MAD the gate compares with (>= 3).
     """
 
     def __init__(self, model: BeamConfigurationModel, weights: object, gain: float = 3.0,
                  max_correction: float = 10.0, max_rate: float = 30.0, timeout: float = 0.5,
                  outlier_curvature: float = 5.0, *, max_strain_correction: float = 0.01, max_step: float = 0.1,
-                 outlier_count: int = 3) -> None:
+                 outlier_count: int = 3, outlier_window: int = 15) -> None:
         super().__init__(model, weights, gain, max_correction, max_rate, timeout, outlier_curvature,
                          max_strain_correction=max_strain_correction, max_step=max_step,
-                         outlier_count=outlier_count, outlier_distance=_section_curvature_jump)
+                         outlier_count=outlier_count, outlier_distance=_section_curvature_jump,
+                         outlier_window=outlier_window)
 
     def update(self, goal: object, measured: object, stamp_s: float, now_s: float,
                realize: Realize) -> FeedbackUpdate:
@@ -475,8 +532,9 @@ class TipFeedback(_IntegralFeedback):
     model, weights, gain, max_correction, max_rate, timeout
         As :class:`ConfigurationFeedback`.
     outlier_distance : float
-        Largest jump of the tip error from the last accepted measurement [m] (> 0).
-    max_strain_correction, max_step, outlier_count
+        Largest distance of the tip error from the median of the recent errors [m] (> 0; widened to the
+        recent noise).
+    max_strain_correction, max_step, outlier_count, outlier_window
         As :class:`ConfigurationFeedback`.
     tangent_weight : float
         Weight of the tangent error [m] (>= 0; 0 = position only).
@@ -492,11 +550,11 @@ class TipFeedback(_IntegralFeedback):
     def __init__(self, model: BeamConfigurationModel, weights: object, gain: float = 3.0,
                  max_correction: float = 10.0, max_rate: float = 30.0, timeout: float = 0.5,
                  outlier_distance: float = 2e-3, *, max_strain_correction: float = 0.01, max_step: float = 0.1,
-                 outlier_count: int = 3, tangent_weight: float = 0.0, damping: float = 0.01,
-                 kinematics: Callable | None = None) -> None:
+                 outlier_count: int = 3, outlier_window: int = 15, tangent_weight: float = 0.0,
+                 damping: float = 0.01, kinematics: Callable | None = None) -> None:
         super().__init__(model, weights, gain, max_correction, max_rate, timeout, outlier_distance,
                          max_strain_correction=max_strain_correction, max_step=max_step,
-                         outlier_count=outlier_count, outlier_distance=_euclidean)
+                         outlier_count=outlier_count, outlier_distance=_euclidean, outlier_window=outlier_window)
         self.tangent_weight = _number("tangent_weight", tangent_weight, "m", 0.0)
         self.damping = _number("damping", damping, "", 0.0, strict=True)
         kinematics = tip_kinematics if kinematics is None else kinematics
@@ -628,7 +686,9 @@ class TipFeedback(_IntegralFeedback):
         if dt == 0.0:
             self.saturated = saturated
             return self._update(error, gate, now_s, dt)
-        # the Jacobian where the inverse puts the catheter for the current reference
+        # the Jacobian where the inverse puts the catheter for the current reference (taken at the goal alone the
+        # step would not depend on past noise at all, but a large correction, a 30 % stiffer plant, then converges
+        # several times slower; the correction's own second-order drift under noise is what the loop removes)
         M, e = self._task(reached_old, error, tangent_error)
         free = self._damped_step(M, e, {})
         G, n = self._G, self.model.n_tendons
@@ -683,7 +743,8 @@ def make_feedback(mode: str, model: BeamConfigurationModel, weights: object, set
     common = dict(gain=values["feedback_gain"], max_correction=values["feedback_max_correction"],
                   max_rate=values["feedback_max_rate"], timeout=values["feedback_timeout"],
                   max_strain_correction=values["feedback_max_strain_correction"],
-                  max_step=values["feedback_max_step"], outlier_count=values["feedback_outlier_count"])
+                  max_step=values["feedback_max_step"], outlier_count=values["feedback_outlier_count"],
+                  outlier_window=values["feedback_outlier_window"])
     if mode == "configuration":
         return ConfigurationFeedback(model, weights, outlier_curvature=values["feedback_outlier_curvature"],
                                      **common, **kwargs)
@@ -699,6 +760,24 @@ def _join(a: str, b: str) -> str:
 
 def _euclidean(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(np.asarray(a) - np.asarray(b)))
+
+
+def _median_and_spread(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per component of ``samples`` (k, d): the median and the robust standard deviation ``1.4826 MAD``, over the
+    finite values (NaN where a component has none: not observed)."""
+    center = np.full(samples.shape[1], np.nan)
+    spread = np.full(samples.shape[1], np.nan)
+    finite = np.isfinite(samples)
+    full = finite.all(axis=0)  # the usual case; np.nanmedian's masked arrays cost ~1 ms
+    if full.any():
+        x = samples[:, full]
+        center[full] = c = np.median(x, axis=0)
+        spread[full] = MAD_TO_SIGMA * np.median(np.abs(x - c), axis=0)
+    for j in np.flatnonzero(finite.any(axis=0) & ~full):  # a component observed in some samples only
+        column = samples[finite[:, j], j]
+        center[j] = c = np.median(column)
+        spread[j] = MAD_TO_SIGMA * np.median(np.abs(column - c))
+    return center, spread
 
 
 def _section_curvature_jump(a: np.ndarray, b: np.ndarray) -> float:

@@ -26,7 +26,8 @@ of the capture instant carry a measurement to the current command (a Smith
 predictor, :meth:`ConfigurationCommander.measurement`), so neither latency
 nor the plant's lag is integrated as error. Measurements
 older than ``feedback_timeout`` are not used: the correction is held and the
-node WARNs. ``tracking_error`` (measured tip minus goal tip) is published for
+node WARNs; so it does when the loop's stream never arrives (``stale_inputs``
+names it, "never received": the loop would run open). ``tracking_error`` (measured tip minus goal tip) is published for
 every fresh ``tip_measured``, open loop too. ``slack`` from the slack estimator
 freezes the integrator while a tendon is slack.
 
@@ -125,6 +126,7 @@ class ConfigurationCommand(Node):
         self.watch = InputWatch(self, self.diagnostics, {TENDON_STATES.name: self.settings["input_timeout"],
                                                          **{t: self.settings["feedback_timeout"]
                                                             for t in FEEDBACK_TOPICS.values()}})
+        self._require_feedback(self.settings["feedback"])
         for topic, callback in ((CONFIGURATION_GOAL, self.on_goal), (TIP_GOAL, self.on_tip_goal),
                                 (TENDON_STATES, self.on_states), (CONFIGURATION_MEASURED, self.on_configuration),
                                 (TIP_MEASURED, self.on_tip), (SLACK, self.on_slack)):
@@ -241,12 +243,20 @@ class ConfigurationCommand(Node):
             for topic in FEEDBACK_TOPICS.values():
                 self.watch.set_timeout(settings["feedback_timeout"], topic)
         if settings["feedback"] != self.settings["feedback"]:
-            for topic in FEEDBACK_TOPICS.values():
-                self.watch.last.pop(topic, None)  # a stream the loop no longer uses is not stale
+            self._require_feedback(settings["feedback"])
         self.settings = settings
         return ACCEPT
 
     # --------------------------------------------------------------- helpers
+    def _require_feedback(self, mode: str) -> None:
+        """The loop of ``mode`` needs its stream: stale ("never received") if it does not come within
+        ``feedback_timeout``, not silently open loop; a stream the loop does not use is neither."""
+        for name, topic in FEEDBACK_TOPICS.items():
+            if name == mode:
+                self.watch.require(topic)
+            else:
+                self.watch.release(topic)
+
     def _vision_latency_ns(self) -> int:
         """The vision pipeline's latency [ns]: median of the recent ``tip_measured`` ages at arrival (0 before one)."""
         return int(np.median(self.vision_latencies)) if self.vision_latencies else 0

@@ -32,6 +32,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 #: Default shortest interval between two logged failures of one guarded callback [s].
 LOG_PERIOD = 1.0
+#: Shortest interval between two WARN lines about one stale input (the first comes when it goes stale) [s].
+STALE_LOG_PERIOD = 10.0
 
 
 def shutting_down(node: Node, exc: BaseException) -> bool:
@@ -120,7 +122,11 @@ class InputWatch:
     re-publishes it when a stream goes stale (checked on a steady timer, a
     quarter of the shortest timeout: the check does not stop with a
     ``/clock`` that stops) or resumes. A stream that has not yet sent anything
-    is "waiting", not stale: a node that never had input has no old output.
+    is "waiting", not stale: a node that never had input has no old output;
+    unless the node :meth:`require` s it (a closed loop that runs open
+    without its measurements): then it is stale, "never received", once its
+    timeout has passed since it was required. A stream going stale is logged
+    (WARN, once, then every :data:`STALE_LOG_PERIOD` while it stays stale).
 
     Parameters
     ----------
@@ -140,6 +146,8 @@ class InputWatch:
         self._clock = Clock(clock_type=ClockType.STEADY_TIME)
         self.timeouts = {name: float(t) for name, t in timeouts.items()}
         self.last: dict[str, float] = {}  # stream -> time.monotonic() of its newest message
+        self.required: dict[str, float] = {}  # stream -> time.monotonic() since it is needed
+        self._logged: dict[str, float] = {}  # stale stream -> time.monotonic() of its last WARN line
         self._base: tuple[str, str, dict | None] = (diagnostics.level, diagnostics.message, None)
         self._stale: tuple[str, ...] = ()
         self._timer = None
@@ -165,14 +173,38 @@ class InputWatch:
         if name in self._stale:
             self.check()
 
+    def require(self, name: str) -> None:
+        """Stream ``name`` is needed from now: if nothing comes within its timeout it is stale, "never received"
+        (what it had sent before is forgotten)."""
+        self.last.pop(name, None)
+        self.required[name] = time.monotonic()
+        self.check()
+
+    def release(self, name: str) -> None:
+        """Stream ``name`` is no longer needed: neither stale nor waited for (until it is required again)."""
+        self.last.pop(name, None)
+        self.required.pop(name, None)
+        self.check()
+
     def age(self, name: str) -> float | None:
         """Seconds since stream ``name``'s newest message; None before the first."""
         return None if name not in self.last else time.monotonic() - self.last[name]
 
     def is_stale(self, name: str) -> bool:
-        """Whether stream ``name`` has delivered before but not within its timeout."""
+        """Whether stream ``name`` has delivered before but not within its timeout, or is required and has
+        sent nothing within its timeout since."""
         age = self.age(name)
+        if age is None and name in self.required:
+            age = time.monotonic() - self.required[name]
         return age is not None and age > self.timeouts[name]
+
+    def _describe(self, name: str) -> str:
+        """Why stream ``name`` is stale, for the status and the log."""
+        age = self.age(name)
+        if age is None:
+            since = time.monotonic() - self.required.get(name, time.monotonic())
+            return f"{name} (never received in {since:.2f} s, input_timeout {self.timeouts[name]:g} s)"
+        return f"{name} (no message for {age:.2f} s, input_timeout {self.timeouts[name]:g} s)"
 
     @property
     def stale(self) -> tuple[str, ...]:
@@ -185,17 +217,24 @@ class InputWatch:
         self._publish()
 
     def check(self) -> None:
-        """Re-publish the status if the set of stale streams changed."""
+        """Re-publish the status if the set of stale streams changed; log the stale ones (rate-limited)."""
         if self.stale != self._stale:
             self._publish()
+        now = time.monotonic()
+        for name in list(self._logged):
+            if name not in self._stale:
+                del self._logged[name]  # resumed: its next stall is logged at once
+        for name in self._stale:
+            if now - self._logged.get(name, -float("inf")) >= STALE_LOG_PERIOD:
+                self._logged[name] = now
+                self._node.get_logger().warning(f"stale input: {self._describe(name)}; outputs from it stopped")
 
     def _publish(self) -> None:
         level, message, values = self._base
         self._stale = stale = self.stale
         extra = {"stale_inputs": list(stale)}
         if stale:
-            ages = ", ".join(f"{name} (no message for {self.age(name):.2f} s, input_timeout "
-                             f"{self.timeouts[name]:g} s)" for name in stale)
+            ages = ", ".join(self._describe(name) for name in stale)
             message = f"stale input: {ages}; outputs from it stopped; {message}"
             if level == "OK":
                 level = "WARN"

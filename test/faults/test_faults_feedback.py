@@ -60,10 +60,11 @@ def _set(msg, path: str, value):
 class Loop:
     """configuration_command with a goal commanded, and a probe publishing its inputs."""
 
-    def __init__(self, harness, default_model, feedback: str) -> None:
+    def __init__(self, harness, default_model, feedback: str, **parameters) -> None:
         self.h = harness
         self.node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
-            Parameter("method", value="constrained"), Parameter("feedback", value=feedback)]))
+            Parameter("method", value="constrained"), Parameter("feedback", value=feedback),
+            *(Parameter(k, value=v) for k, v in parameters.items())]))
         self.probe = harness.node("feedback_fault_probe")
         self.pubs = {t.name: self.probe.create_publisher(t.type, t.name, t.qos)
                      for t in (CONFIGURATION_GOAL, TIP_GOAL, TIP_MEASURED, CONFIGURATION_MEASURED)}
@@ -192,3 +193,83 @@ def test_configuration_measurement_faults(harness, default_model, make, reason):
     good()
     loop.bad(CONFIGURATION_MEASURED.name, make(loop.goal), reason)
     good()
+
+
+# ------------------------------------------------------------------ zero-mean noise just past the gate (issue 16 §3)
+# Every other sample of +-a (2a past the gate) was rejected, compared with the last accepted one, and the correction
+# ran to feedback_max_correction. Every step here is exactly max_step, so one step of the loop is k max_step |P a|
+# (P = I for configuration feedback, A (J A)^+ for the tip): an unbiased gate moves the correction by one step and
+# back; a gate that takes one sign only adds a step every two samples, SAMPLES / 2 steps in all. The bound is two
+# steps: the tip loop's Jacobian follows the correction, which adds a second-order drift per pair of samples of
+# ~(k dt |P a|) / (curvature scale) of a step, 2 % here (20 pairs: 0.4 step).
+NOISE = dict(feedback_gain=30.0, feedback_max_step=0.01, feedback_max_rate=1e4)
+SAMPLES = 40
+
+
+def _pace(loop: Loop, seen: int) -> None:
+    """Wait until the node has taken ``seen`` measurements and its clock is 1.5 max_step past it: every step is
+    then exactly max_step (configuration_measured carries no stamp; the node stamps it on arrival)."""
+    node = loop.node
+    assert loop.h.spin_until(lambda: sum(node.feedback_counts.values()) >= seen), node.feedback_counts
+    until = node.get_clock().now().nanoseconds + int(1.5 * NOISE["feedback_max_step"] * 1e9)
+    assert loop.h.spin_until(lambda: node.get_clock().now().nanoseconds >= until)
+
+
+@pytest.mark.fault(CONFIGURATION_AREA, "zero-mean noise +-4 1/m on one entry, just past the 5 1/m gate")
+def test_alternating_configuration_noise_just_past_the_gate_does_not_wind_up(harness, default_model):
+    loop = Loop(harness, default_model, "configuration", **NOISE)
+    node, a = loop.node, 4.0
+    fb = node.commander.feedback
+    assert 2 * a > fb.outlier_threshold >= a
+    one_step = NOISE["feedback_gain"] * NOISE["feedback_max_step"] * a
+    assert one_step * SAMPLES / 2 > fb.max_correction  # a gate that takes one sign only would reach the bound
+    largest = 0.0
+    for k in range(SAMPLES):
+        _pace(loop, k)
+        measured = loop.goal.copy()
+        measured[3] += (-1) ** k * a
+        loop.pubs[CONFIGURATION_MEASURED.name].publish(_measured(measured))
+        assert harness.spin_until(lambda: sum(node.feedback_counts.values()) > k)
+        largest = max(largest, float(np.abs(node.commander.feedback.correction).max()))
+    assert largest <= 2 * one_step, (largest, one_step, node.feedback_counts)
+    assert node.feedback_counts["rejected"] == 0  # zero-mean noise is not an outlier
+
+
+@pytest.mark.fault(TIP_AREA, "zero-mean noise +-1.5 mm along x, just past the 2 mm gate")
+def test_alternating_tip_noise_just_past_the_gate_does_not_wind_up(harness, default_model):
+    # the default gain and max_step; stamps max_step apart, the node's timeout long enough for all of them
+    loop = Loop(harness, default_model, "tip", feedback_timeout=60.0)
+    node, a = loop.node, 1.5e-3
+    fb = node.commander.feedback
+    assert 2 * a > fb.outlier_threshold >= a
+    one_step = fb.gain * fb.max_step * \
+        float(np.abs(fb.step_direction(node.commander.last.predicted, [a, 0.0, 0.0])).max())
+    assert SAMPLES / 2 >= 5 * 2  # a gate that takes one sign only would pass the bound five times over
+    start = node.get_clock().now().nanoseconds
+    largest = 0.0
+    for k in range(SAMPLES):
+        ns = start + k * int(fb.max_step * 1e9)
+        msg = pose_message(loop.tip + [(-1) ** k * a, 0.0, 0.0], tangent_frame(np.array([0.0, 1.0, 0.0])),
+                           BASE_FRAME, Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000))
+        loop.pubs[TIP_MEASURED.name].publish(msg)
+        assert harness.spin_until(lambda: sum(node.feedback_counts.values()) > k)
+        largest = max(largest, float(np.abs(node.commander.feedback.correction).max()))
+    assert largest <= 2 * one_step, (largest, one_step, node.feedback_counts)
+    assert node.feedback_counts["rejected"] == 0
+
+
+# --------------------------------------------------------------- a feedback stream that never comes (issue 16 §3)
+@pytest.mark.parametrize("feedback, topic", [
+    pytest.param("tip", TIP_MEASURED.name, marks=[pytest.mark.fault(TIP_AREA, "feedback: tip, no tip_measured ever")],
+                 id="tip"),
+    pytest.param("configuration", CONFIGURATION_MEASURED.name, marks=[pytest.mark.fault(
+        CONFIGURATION_AREA, "feedback: configuration, no configuration_measured ever")], id="configuration"),
+])
+def test_a_feedback_stream_that_never_arrives_is_reported(harness, default_model, feedback, topic):
+    """The loop ran open with no word: now the stream is stale ("never received") within feedback_timeout."""
+    loop = Loop(harness, default_model, feedback, feedback_timeout=0.3)
+    node = loop.node
+    assert harness.spin_until(lambda: node.diagnostics.level == "WARN" and
+                              f"stale input: {topic} (never received" in node.diagnostics.message,
+                              timeout=10.0), (node.diagnostics.level, node.diagnostics.message)
+    assert node.diagnostics.values["stale_inputs"] == topic

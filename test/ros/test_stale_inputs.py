@@ -159,3 +159,58 @@ def test_input_timeout_is_live(harness):
     assert node.diagnostics.level == "OK"  # 60 s: not stale yet
     assert node.set_parameters([Parameter("input_timeout", value=TIMEOUT)])[0].successful
     went_stale(harness, node, "tendon_states")
+
+
+class _Log:
+    """Records what a node logs at WARN (the node's logger, stood in for)."""
+
+    def __init__(self, logger) -> None:
+        self.logger, self.warnings = logger, []
+
+    def warning(self, message, **kwargs):
+        self.warnings.append(message)
+        return self.logger.warning(message, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self.logger, name)
+
+
+@pytest.mark.parametrize("feedback, topic, other", [("tip", "tip_measured", "configuration_measured"),
+                                                    ("configuration", "configuration_measured", "tip_measured")])
+def test_a_feedback_stream_never_received_is_stale_logged_once_and_clears_when_it_comes(harness, monkeypatch,
+                                                                                          fig8_goal, feedback, topic,
+                                                                                          other):
+    """Issue 16: ``feedback: tip`` with no ``tip_measured`` ever ran open loop, no WARN, ``stale_inputs`` none."""
+    node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
+        Parameter("feedback", value=feedback), Parameter("feedback_timeout", value=TIMEOUT)]))
+    log = _Log(node.get_logger())
+    monkeypatch.setattr(node, "get_logger", lambda: log)
+    assert harness.spin_until(lambda: f"stale input: {topic} (never received" in node.diagnostics.message,
+                              timeout=TIMEOUT + MARGIN), node.diagnostics.message
+    assert node.diagnostics.level == "WARN" and node.diagnostics.values["stale_inputs"] == topic
+    assert harness.spin_until(lambda: log.warnings)
+    harness.spin_for(4 * TIMEOUT)  # many checks of the watch: still one line (rate-limited)
+    said = [m for m in log.warnings if topic in m]
+    assert len(said) == 1 and "never received" in said[0], log.warnings
+    # the stream comes: no longer stale
+    probe = harness.node("probe")
+    if feedback == "tip":
+        from catheter_control.ros.conversions import pose_message
+        from geometry_msgs.msg import PoseStamped
+        pub = probe.create_publisher(PoseStamped, topic, SENSOR_QOS)
+        send = lambda: pub.publish(pose_message(np.array([0.0, 0.8, 0.0]), np.eye(3), "catheter_base",  # noqa: E731
+                                                probe.get_clock().now().to_msg()))
+    else:
+        pub = probe.create_publisher(Float64MultiArray, topic, SENSOR_QOS)
+        send = lambda: pub.publish(configuration_message(fig8_goal))  # noqa: E731
+    assert harness.spin_until(lambda: pub.get_subscription_count() > 0)
+    stream(harness, send, 0.1)
+    assert harness.spin_until(lambda: node.diagnostics.values.get("stale_inputs") == "none")
+    # the loop switched off: the stream is not needed, so not stale; switched to the other: that one is
+    assert node.set_parameters([Parameter("feedback", value="none")])[0].successful
+    harness.spin_for(TIMEOUT + 0.2)
+    assert node.diagnostics.values.get("stale_inputs") == "none"
+    other_mode = "configuration" if feedback == "tip" else "tip"
+    assert node.set_parameters([Parameter("feedback", value=other_mode)])[0].successful
+    assert harness.spin_until(lambda: f"stale input: {other} (never received" in node.diagnostics.message,
+                              timeout=TIMEOUT + MARGIN), node.diagnostics.message

@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import example, given
+from hypothesis import strategies as st
 
 from catheter_control.control.feedback import (
     FEEDBACK_DEFAULTS,
@@ -496,3 +498,139 @@ def test_tip_step_matches_finite_differences(default_model):
     analytic = TipFeedback(default_model, w).step_direction(q, e)
     numeric = TipFeedback(default_model, w, kinematics=fd_kinematics).step_direction(q, e)
     np.testing.assert_allclose(analytic, numeric, rtol=1e-5, atol=1e-8 * np.abs(analytic).max())
+
+
+# ------------------------------------------------------------------------------- an unbiased gate (issue 16 §3)
+# Zero-mean noise must never move the mean correction. The loop is made exactly linear (an inverse that realises
+# every reference, a constant tip Jacobian, bounds out of reach) so that what is left is the gate's own doing:
+# the correction is k * sum(dt_i * P e_i) over the accepted errors e_i (P = I on the observed weighted entries,
+# P = A (J A)^+ for the tip; the rate limit only scales a step down, keeping its sign).
+
+def _realise_exactly(reference):
+    """An inverse that realises every reference exactly, never saturated: the loop stays linear."""
+    return np.array(reference, dtype=float), False
+
+
+class _ConstantJacobian:
+    """``kinematics`` of :class:`TipFeedback` with the Jacobian of one configuration, whatever it is asked for."""
+
+    def __init__(self, model, configuration):
+        from catheter_control.model.tip import tip_kinematics
+        self.tip = tip_kinematics(model, configuration, jacobian=True)
+
+    def __call__(self, model, configuration, jacobian=True):
+        return self.tip
+
+
+def _unbiased_rig(model, mode):
+    """(controller, feed(error, k) -> FeedbackUpdate, error size, P): goal zero, so the error is what is fed."""
+    w = default_weights(model)
+    common = dict(max_correction=1e3, max_strain_correction=0.5)  # never reached: no clipping
+    if mode == "configuration":
+        controller = ConfigurationFeedback(model, w, **common)
+        goal = np.zeros(model.configuration_size)
+
+        def feed(error, k):  # q* - (q* - e) = e exactly with q* = 0
+            return controller.update(goal, np.where(w > 0, -error, np.nan), k * DT, k * DT, _realise_exactly)
+        return controller, feed, model.configuration_size, np.diag((w > 0).astype(float))
+    q = fig9_goal(model)
+    controller = TipFeedback(model, w, kinematics=_ConstantJacobian(model, q), **common)
+
+    def feed(error, k):  # p* - (p* - e) = e exactly with p* = 0
+        return controller.update(q, np.zeros(3), -np.asarray(error), k * DT, k * DT, _realise_exactly)
+    P = np.column_stack([controller.step_direction(q, e) for e in np.eye(3)])
+    return controller, feed, 3, P
+
+
+def _threshold(controller) -> float:
+    return controller.outlier_threshold
+
+
+@pytest.mark.parametrize("mode, amplitude", [("configuration", 4.0), ("tip", 1.5e-3)])
+def test_alternating_noise_just_past_the_gate_does_not_wind_up(default_model, mode, amplitude):
+    """The issue's case: +-a on one entry, 2a past the outlier gate (5 1/m; 2 mm). Compared with the last *accepted*
+    measurement every other sample was rejected and the correction ran to the bound in ~5 s. An unbiased gate
+    takes both signs: the correction moves by one step k dt P e and back, never more."""
+    controller, feed, size, P = _unbiased_rig(default_model, mode)
+    assert 2 * amplitude > _threshold(controller) >= amplitude
+    direction = np.zeros(size)
+    direction[3 if mode == "configuration" else 0] = 1.0
+    one_step = controller.gain * DT * np.abs(P @ (amplitude * direction))
+    for k in range(int(5.0 * RATE)):
+        update = feed((-1) ** k * amplitude * direction, k)
+        assert update.accepted, (k, update.reason)
+        assert (np.abs(controller.correction) <= one_step * (1 + 1e-9) + 1e-15).all(), (k, controller.correction)
+
+
+def _antiperiodic(half: np.ndarray, periods: int) -> np.ndarray:
+    """``half`` then ``-half``, repeated: a zero-mean deterministic pattern, symmetric under a sign flip."""
+    return np.tile(np.concatenate([half, -half]), (periods, 1))
+
+
+@given(mode=st.sampled_from(["configuration", "tip"]), scale=st.floats(1e-3, 10.0),
+       half=st.lists(st.lists(st.floats(-1.0, 1.0), min_size=9, max_size=9), min_size=1, max_size=4))
+@example(mode="configuration", scale=0.8, half=[[0, 0, 0, 1.0, 0, 0, 0, 0, 0]])  # +-4 1/m on one entry
+@example(mode="tip", scale=0.75, half=[[1.0, 0, 0, 0, 0, 0, 0, 0, 0]])  # +-1.5 mm
+@example(mode="configuration", scale=0.6, half=[[0, 0, 0, 1.0, 0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0, 0, 0, 0, 0]])
+def test_zero_mean_patterns_of_any_amplitude_leave_the_mean_correction_where_it_was(default_model, mode, scale, half):
+    """A sign-symmetric pattern (any values, then the same negated, repeated) at any amplitude, also just past the
+    gate: once the gate's window has filled, the correction returns to the same value after every period. The gate
+    treats ``e`` and ``-e`` alike (median and MAD flip with the data), so the second half of a period undoes the
+    first exactly; a biased gate drifts by the same amount every period. The only difference allowed is rounding,
+    bounded by the number of additions times the largest correction times the machine epsilon."""
+    controller, feed, size, _ = _unbiased_rig(default_model, mode)
+    half = np.asarray(half)[:, :size] * scale * _threshold(controller)
+    period = 2 * len(half)
+    window = controller.outlier_window
+    transient = 4 * (window + period)  # the window and the persistent-jump count settle within this
+    periods = transient // period + 20
+    errors = _antiperiodic(half, periods)
+    corrections = []
+    for k, e in enumerate(errors):
+        feed(e, k)
+        corrections.append(controller.correction.copy())
+    corrections = np.array(corrections)
+    ends = corrections[period - 1::period][transient // period:]  # the correction at the end of each period
+    largest = np.abs(corrections).max()
+    rounding = 8 * len(errors) * np.finfo(float).eps * largest
+    assert np.abs(ends - ends[0]).max() <= rounding, (np.abs(ends - ends[0]).max(), rounding)
+
+
+@given(mode=st.sampled_from(["configuration", "tip"]), sigma_scale=st.floats(1e-2, 10.0),
+       outliers=st.sampled_from([0.0, 0.05]), seed=st.integers(0, 2 ** 32 - 1))
+@example(mode="configuration", sigma_scale=0.8, outliers=0.0, seed=0)
+@example(mode="tip", sigma_scale=0.75, outliers=0.0, seed=0)
+def test_symmetric_random_noise_of_any_amplitude_does_not_move_the_correction(default_model, mode, sigma_scale,
+                                                                               outliers, seed):
+    """Gaussian noise (sigma from 1 % to 10 times the gate), optionally with 5 % symmetric outliers of 10-20 sigma.
+
+    Every sample the gate takes adds ``k dt P e`` and the gate treats ``e`` and ``-e`` alike, so the correction
+    is a sum of N independent zero-mean steps: each component ``j`` has standard deviation at most ``k dt
+    sigma_total sqrt(N) |P_j|`` (rejections and the rate limit only remove or shrink steps). It stays within 5
+    of those (a chance of 6e-7 per component to exceed it). A gate that follows its own last accepted sample
+    accepts a slowly wandering chain instead, and wanders with it.
+    """
+    controller, feed, size, P = _unbiased_rig(default_model, mode)
+    rng = np.random.default_rng(seed)
+    sigma = sigma_scale * _threshold(controller) / math.sqrt(size)
+    n = 600
+    e = rng.normal(0.0, sigma, (n, size))
+    wild = rng.random(n) < outliers
+    e[wild] = rng.choice([-1.0, 1.0], (wild.sum(), size)) * rng.uniform(10 * sigma, 20 * sigma, (wild.sum(), size))
+    total = math.sqrt(sigma ** 2 + outliers * (15 * sigma) ** 2 * 1.02)  # rms of the mixture per component
+    for k in range(n):
+        feed(e[k], k)
+    bound = 5.0 * controller.gain * DT * total * math.sqrt(n) * np.linalg.norm(P, axis=1)
+    assert (np.abs(controller.correction) <= bound + 1e-15).all(), (controller.correction, bound)
+
+
+def test_a_single_spike_is_still_refused_among_noise(default_model):
+    """The robust gate keeps rejecting what is not noise: a 10-sigma spike inside 0.2 mm noise is refused,
+    and so is a 3 mm jump (past the 2 mm gate) while the noise is small."""
+    controller, feed, _, _ = _unbiased_rig(default_model, "tip")
+    rng = np.random.default_rng(4)
+    for k in range(20):
+        assert feed(rng.normal(0.0, 0.2e-3, 3), k).accepted
+    update = feed(np.array([3e-3, 0.0, 0.0]), 20)
+    assert not update.accepted and update.reason.startswith("outlier")
+    assert feed(rng.normal(0.0, 0.2e-3, 3), 21).accepted
