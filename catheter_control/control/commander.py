@@ -68,18 +68,20 @@ COMMANDER_SCHEMA: Schema = (
                   1.0, 1e4, read_only=False),
     ParameterSpec("min_tension", "double", "constrained and tip goals: every tendon's tension at least this "
                   "(pre-tension; keeps every tendon taut)", "N", 0.0, 1e3, read_only=False),
-    ParameterSpec("tension_limit", "double", "constrained and tip goals: largest tendon tension (> min_tension)",
-                  "N", 0.0, 1e4, read_only=False),
+    ParameterSpec("tension_limit", "double", "constrained and tip goals: largest tendon tension (> min_tension; at "
+                  "most 80 % of tendon_drive's tension_limit, control/limits.py: the drive faults on a measured "
+                  "tension above its own)", "N", 0.0, 1e4, read_only=False),
     ParameterSpec("min_displacement", "double", "constrained and tip goals: smallest tendon displacement",
                   "m", -1.0, 1.0, read_only=False),
     ParameterSpec("max_displacement", "double", "constrained and tip goals: largest tendon displacement "
                   "(> min_displacement)", "m", -1.0, 1.0, read_only=False),
 ) + tuple(TASK_SPACE_SCHEMA) + tuple(FEEDBACK_SCHEMA)
 
-#: Defaults of :data:`COMMANDER_SCHEMA` but ``weights``.
+#: Defaults of :data:`COMMANDER_SCHEMA` but ``weights``. ``tension_limit`` 16 N: 20 % below the drive's 20 N
+#: (:data:`catheter_control.control.limits.TENSION_MARGIN`).
 COMMANDER_DEFAULTS: dict[str, Any] = {
     "method": "weighted_pinv", "curvature_limit": 100.0, "axial_strain_limit": 0.2, "max_tendon_speed": 0.0,
-    "command_rate": 100.0, "min_tension": 0.2, "tension_limit": 20.0, "min_displacement": -0.005,
+    "command_rate": 100.0, "min_tension": 0.2, "tension_limit": 16.0, "min_displacement": -0.005,
     "max_displacement": 0.02, **TASK_SPACE_DEFAULTS, **FEEDBACK_DEFAULTS,
 }
 

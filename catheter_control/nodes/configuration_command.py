@@ -39,6 +39,18 @@ live commander. ``tendon_states`` older than ``input_timeout`` is reported
 stale and a first ramp from that old position is refused. The policy itself
 is :class:`catheter_control.control.ConfigurationCommander`; every callback
 is guarded (:func:`catheter_control.ros.guard.guarded`).
+
+The commander's bounds stay below the drive's (:mod:`catheter_control.control.limits`):
+once ``<ns>/tendon_drive`` is on the graph its ``tension_limit`` and
+displacement limits are read (an asynchronous parameter get, never waited
+for) and followed on ``/parameter_events``. If ``tension_limit`` is above
+80 % of the drive's, or the displacement range reaches beyond the drive's,
+the node logs an ERROR naming both values and the margin, reports it on
+``/diagnostics`` (ERROR, ``drive_limits: margin violated``, for as long as it
+lasts) and bounds every command by the safe values (the drive's less the
+margin; the parameters keep the user's values); with no safe value (the
+drive's limit less the margin not above ``min_tension``) goals are refused.
+A live parameter change that would violate the margin is refused.
 """
 
 from __future__ import annotations
@@ -47,10 +59,15 @@ import collections
 
 import numpy as np
 from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import ParameterEvent
 from rclpy.node import Node
+from rclpy.parameter import parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import qos_profile_parameter_events
 from rclpy.time import Time
 
 from catheter_control.control import COMMANDER_DEFAULTS, COMMANDER_SCHEMA, ConfigurationCommander
+from catheter_control.control.limits import TENSION_MARGIN, DriveMargin, drive_margin
 from catheter_control.model import SlackSolver, default_weights
 from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.conversions import (
@@ -71,6 +88,7 @@ from catheter_control.ros.interface import (
     PREDICTED_CONFIGURATION,
     SLACK,
     TENDON_COMMAND,
+    TENDON_DRIVE,
     TENDON_STATES,
     TIP_GOAL,
     TIP_MEASURED,
@@ -94,6 +112,12 @@ SCHEMA = (ParameterSpec("input_timeout", "double", "tendon_states older than thi
 SLACK_THRESHOLD = 1e-6
 #: The measurement stream each feedback mode closes the loop on.
 FEEDBACK_TOPICS = {"configuration": CONFIGURATION_MEASURED.name, "tip": TIP_MEASURED.name}
+#: The drive's limits the commander's bounds are checked against (control/limits.py).
+DRIVE_LIMITS = ("tension_limit", "displacement_lower_limit", "displacement_upper_limit")
+#: The commander's bounds checked against them.
+BOUND_NAMES = ("tension_limit", "min_tension", "min_displacement", "max_displacement")
+#: How often the node looks for the drive on the graph [s] (a look is a non-blocking graph query).
+DRIVE_POLL_PERIOD = 1.0
 
 
 class ConfigurationCommand(Node):
@@ -135,12 +159,24 @@ class ConfigurationCommand(Node):
         self.add_on_set_parameters_callback(guarded(self, self.diagnostics, "parameters", fallback=lambda exc: reject(
             f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"))(self.on_parameters))
         self.timer = self._command_timer(self.settings["command_rate"])
+        # the drive's live limits: read once it is on the graph, followed on /parameter_events, never waited for
+        self.drive_limits: dict | None = None
+        self.margin: DriveMargin | None = None
+        self._status = (self.diagnostics.level, self.diagnostics.message, None)
+        self._drive_name = f"{self.get_namespace().rstrip('/')}/{TENDON_DRIVE}"
+        self._drive_client = AsyncParameterClient(self, TENDON_DRIVE)
+        self._drive_request = None
+        self.create_subscription(ParameterEvent, "/parameter_events", guarded(self, self.diagnostics, "parameter_events")(
+            self.on_parameter_event), qos_profile_parameter_events)
+        self._drive_timer = self.create_timer(DRIVE_POLL_PERIOD, guarded(self, self.diagnostics, "drive limits")(
+            self.poll_drive))
 
     # ------------------------------------------------------------- callbacks
     def on_goal(self, msg) -> None:
         now = self.get_clock().now()
         try:
             goal = configuration_from_message(msg, self.model.n_sections, CONFIGURATION_GOAL.name)
+            self._check_drive_margin()
             self._check_ramp_start()
             command = self.commander.goal(goal, now.nanoseconds, self.measured)
         except ValueError as exc:
@@ -152,6 +188,7 @@ class ConfigurationCommand(Node):
         now = self.get_clock().now()
         try:
             position, tangent = tip_from_pose(msg, TIP_GOAL.name, BASE_FRAME)
+            self._check_drive_margin()
             self._check_ramp_start()
             weighted = self.commander.settings["tip_tangent_weight"] > 0.0
             solution, command = self.commander.tip_goal(position, tangent if weighted else None, now.nanoseconds,
@@ -229,10 +266,18 @@ class ConfigurationCommand(Node):
     def on_parameters(self, parameters):
         # ranges and types are the descriptors' (ROS refuses those before this runs)
         settings = {**self.settings, **{k: v for k, v in changed_values(parameters).items() if k in self.settings}}
+        margin = None
+        if self.drive_limits is not None and any(settings[k] != self.settings[k] for k in BOUND_NAMES):
+            margin = drive_margin(settings, self.drive_limits)
+            new = [p for p in margin.problems if self.margin is None or p not in self.margin.problems]
+            if new:  # a live change into the drive's limits is refused (found at start: the safe value is used)
+                return reject("; ".join(new))
         try:
-            self.commander.configure({k: v for k, v in settings.items() if k in COMMANDER_DEFAULTS or k == "weights"})
+            self.commander.configure(self._commander_settings(settings, margin or self.margin))
         except ValueError as exc:
             return reject(str(exc))
+        if margin is not None:
+            self._set_margin(margin)
         # everything checked and applied to the commander: the node's own follow
         if settings["command_rate"] != self.settings["command_rate"]:
             self.destroy_timer(self.timer)
@@ -247,7 +292,77 @@ class ConfigurationCommand(Node):
         self.settings = settings
         return ACCEPT
 
+    def poll_drive(self) -> None:
+        """Read the drive's limits once it is on the graph (again after it left); a non-blocking request."""
+        if not self._drive_client.services_are_ready():
+            self._drive_request = None  # gone (or not yet there): read it afresh when it is back
+            return
+        if self._drive_request is not None:
+            return
+        self._drive_request = self._drive_client.get_parameters(list(DRIVE_LIMITS))
+        self._drive_request.add_done_callback(guarded(self, self.diagnostics, "drive limits")(self.on_drive_limits))
+
+    def on_drive_limits(self, future) -> None:
+        response = future.result()
+        values = [parameter_value_to_python(v) for v in response.values] if response is not None else []
+        if len(values) != len(DRIVE_LIMITS):
+            self.get_logger().error(f"{self._drive_name}: expected its {', '.join(DRIVE_LIMITS)}, got {values!r}")
+            return
+        self.apply_drive_limits(dict(zip(DRIVE_LIMITS, values)))
+
+    def on_parameter_event(self, msg) -> None:
+        if msg.node != self._drive_name or self.drive_limits is None:
+            return
+        changed = {p.name: parameter_value_to_python(p.value) for p in (*msg.new_parameters, *msg.changed_parameters)
+                   if p.name in DRIVE_LIMITS}
+        if changed:
+            self.apply_drive_limits({**self.drive_limits, **changed})
+
+    def apply_drive_limits(self, drive: dict) -> None:
+        """Check the commander's bounds against the drive's ``drive`` (its parameter values); on a violated margin
+        log an ERROR naming both, report it, and bound the commander by the safe values (goals refused if none)."""
+        drive = {k: (v if isinstance(v, (int, float)) and not isinstance(v, bool) else None) for k, v in drive.items()}
+        if drive.get("tension_limit") is None:
+            self.get_logger().error(f"{self._drive_name}: no tension_limit to check the commander's bounds against")
+            return
+        margin = drive_margin(self.settings, drive)
+        self.drive_limits = drive
+        self.commander.configure(self._commander_settings(self.settings, margin))
+        self._set_margin(margin)
+
     # --------------------------------------------------------------- helpers
+    def _commander_settings(self, settings: dict, margin: DriveMargin | None) -> dict:
+        """The commander's values of the node's ``settings``, its bounds within the drive's (``margin``)."""
+        values = {k: v for k, v in settings.items() if k in COMMANDER_DEFAULTS or k == "weights"}
+        if margin is not None and not margin.ok and margin.usable:
+            values.update(tension_limit=margin.tension_limit, min_displacement=margin.min_displacement,
+                          max_displacement=margin.max_displacement)
+        return values
+
+    def _set_margin(self, margin: DriveMargin) -> None:
+        old, self.margin = self.margin, margin
+        if not margin.ok and (old is None or old.problems != margin.problems):
+            used = (f"using tension_limit {margin.tension_limit:g} N, displacements [{margin.min_displacement:g}, "
+                    f"{margin.max_displacement:g}] m" if margin.usable else "no safe bound: goals refused")
+            self.get_logger().error(f"limits: {margin.message}; {used} (required margin {TENSION_MARGIN:.0%} of the "
+                                    f"drive's tension_limit)")
+        self._report(*self._status)
+
+    def _check_drive_margin(self) -> None:
+        if self.margin is not None and not self.margin.usable:
+            raise ValueError(f"no command within the drive's limits: {self.margin.message}")
+
+    def _report(self, level: str, message: str, values: dict | None) -> None:
+        """The node's status (through the input watch), with a violated drive margin raised to ERROR."""
+        self._status = (level, message, values)
+        values = {**(self.diagnostics.values if values is None else values),
+                  "drive_limits": "unknown" if self.margin is None else ("ok" if self.margin.ok else "margin violated")}
+        if self.margin is not None and not self.margin.ok:
+            used = f"bounded by tension_limit {self.margin.tension_limit:g} N" if self.margin.usable else \
+                "goals refused"
+            level, message = "ERROR", f"limits: {self.margin.message}; {used}; {message}"
+        self.watch.report(level, message, values)
+
     def _require_feedback(self, mode: str) -> None:
         """The loop of ``mode`` needs its stream: stale ("never received") if it does not come within
         ``feedback_timeout``, not silently open loop; a stream the loop does not use is neither."""
@@ -270,14 +385,13 @@ class ConfigurationCommand(Node):
     def _refused(self, topic: str, exc: Exception) -> None:
         self.rejected += 1
         self.get_logger().warning(f"{topic} refused, last command kept: {exc}", throttle_duration_sec=1.0)
-        self.watch.report("WARN", f"goal refused: {exc}", {**self.diagnostics.values,
-                                                           "rejected_goals": self.rejected})
+        self._report("WARN", f"goal refused: {exc}", {**self.diagnostics.values, "rejected_goals": self.rejected})
 
     def _feedback_refused(self, topic: str, exc: Exception) -> None:
         self.feedback_counts["rejected"] += 1
         self.get_logger().warning(f"{topic} not used, correction held: {exc}", throttle_duration_sec=1.0)
-        self.watch.report("WARN", f"{topic} not used: {exc}", {**self.diagnostics.values,
-                                                               "feedback_rejected": self.feedback_counts["rejected"]})
+        self._report("WARN", f"{topic} not used: {exc}", {**self.diagnostics.values,
+                                                          "feedback_rejected": self.feedback_counts["rejected"]})
 
     def _feedback(self, now, stamp_ns: int, **measurement) -> None:
         try:
@@ -296,14 +410,14 @@ class ConfigurationCommand(Node):
         if command is not None:
             self._commanded(now, command, command.status, f"closed loop: {command.message}", values)
         elif not update.accepted or update.stale:
-            self.watch.report("WARN", f"feedback measurement not used, correction held: {update.reason}", values)
+            self._report("WARN", f"feedback measurement not used, correction held: {update.reason}", values)
 
     def _commanded(self, now, command, level: str, message: str, extra: dict | None = None) -> None:
         self._publish_command(now)
         # after the command: whoever waits for the prediction finds the goal's command already out
         self.predicted_pub.publish(configuration_message(command.predicted))
         self.reference_pub.publish(configuration_message(command.reference))
-        self.watch.report(level, message, {**command.values, **(extra or {}), "rejected_goals": self.rejected})
+        self._report(level, message, {**command.values, **(extra or {}), "rejected_goals": self.rejected})
 
     def _command_timer(self, rate: float):
         return self.create_timer(1.0 / rate, guarded(self, self.diagnostics, "command timer")(self.on_timer))

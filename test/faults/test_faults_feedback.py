@@ -273,3 +273,36 @@ def test_a_feedback_stream_that_never_arrives_is_reported(harness, default_model
                               f"stale input: {topic} (never received" in node.diagnostics.message,
                               timeout=10.0), (node.diagnostics.level, node.diagnostics.message)
     assert node.diagnostics.values["stale_inputs"] == topic
+
+
+# ------------------------------------------------------------------- the commander within the drive's limits (§1)
+@pytest.mark.fault(TIP_GOAL_AREA, "unreachable tip goal with the default limits (commander and drive)")
+@pytest.mark.parametrize("position", [[0.0, -0.2, 0.0], [0.0, 0.3, 0.3]], ids=["behind the base", "far up"])
+def test_an_unreachable_tip_goal_with_the_defaults_never_latches_the_drives_tension_fault(harness, position):
+    """Both at 20 N, the commander put a tendon on its bound and the drive read 20.01 N: ``tension_limit`` latched.
+    The commander's default stays TENSION_MARGIN below the drive's."""
+    from catheter_control.nodes.tendon_drive import TendonDrive
+    from catheter_control.ros.interface import TENDON_STATES
+    from sensor_msgs.msg import JointState
+
+    # in-process, one executor thread runs both nodes: a long tip solve must not look like a stalled drive loop
+    drive = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+        Parameter("enable_on_start", value=True), Parameter("loop_timeout", value=10.0)]))
+    node = harness.add(ConfigurationCommand(context=harness.context))
+    probe = harness.node("margin_probe")
+    goals = probe.create_publisher(TIP_GOAL.type, TIP_GOAL.name, TIP_GOAL.qos)
+    states: list = []
+    probe.create_subscription(JointState, TENDON_STATES.name, states.append, TENDON_STATES.qos)
+    assert harness.spin_until(lambda: goals.get_subscription_count() > 0 and states, timeout=10.0)
+    goals.publish(_pose(probe, position))
+    assert harness.spin_until(lambda: node.commander.command is not None, timeout=10.0)
+    limit = node.commander.settings["tension_limit"]
+    assert max(node.commander.last.tensions) >= limit - 1e-3  # the goal holds a tendon on the commander's bound
+
+    def settled() -> bool:
+        return bool(states) and np.abs(np.array(states[-1].position) - node.commander.command).max() < 2e-5
+    assert harness.spin_until(settled, timeout=20.0), (drive.supervisor.fault_reason, drive.diagnostics.message)
+    harness.spin_for(0.5)  # held there: noise and the servo's settling
+    assert drive.supervisor.fault_reason == "", drive.diagnostics.message  # a latched fault stays latched
+    measured = np.array([s.effort for s in states[-50:]])
+    assert measured.max() >= limit - 0.5 and measured.max() < drive.limits.tension_limit

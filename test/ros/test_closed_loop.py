@@ -223,3 +223,65 @@ def test_tip_feedback_removes_a_model_mismatch_on_the_linear_plant(harness, defa
     assert node.diagnostics.level == "WARN" and TIP_MEASURED.name in node.diagnostics.message
     camera.paused = False
     assert harness.spin_until(lambda: node.diagnostics.level == "OK", timeout=3.0)
+
+
+def _drive(harness, **parameters):
+    # in-process, one executor thread runs both nodes: a long tip solve must not look like a stalled drive loop
+    return harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+        Parameter("enable_on_start", value=True), Parameter("loop_timeout", value=10.0),
+        *(Parameter(k, value=v) for k, v in parameters.items())]))
+
+
+class _Errors:
+    """Records what a node logs at ERROR (its logger, stood in for)."""
+
+    def __init__(self, logger) -> None:
+        self.logger, self.lines = logger, []
+
+    def error(self, message, **kwargs):
+        self.lines.append(message)
+        return self.logger.error(message, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self.logger, name)
+
+
+def test_the_commander_bounds_itself_by_the_drives_live_tension_limit_less_the_margin(harness, default_model,
+                                                                                      monkeypatch):
+    """Issue 16 §1: the commander's 20 N against the drive's 20 N is refused: ERROR naming both and the margin,
+    /diagnostics ERROR, and the safe value (16 N) bounds every command; the drive's limit lowered live follows."""
+    node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
+        Parameter("tension_limit", value=20.0)]))
+    errors = _Errors(node.get_logger())
+    monkeypatch.setattr(node, "get_logger", lambda: errors)
+    assert node.commander.settings["tension_limit"] == 20.0 and node.drive_limits is None  # no drive yet
+    drive = _drive(harness)
+    assert harness.spin_until(lambda: node.drive_limits is not None, timeout=10.0)
+    assert node.commander.settings["tension_limit"] == pytest.approx(16.0)
+    assert node.get_parameter("tension_limit").value == 20.0  # the parameter is the user's; the bound is safe
+    assert any("configuration_command tension_limit 20 N" in e and "tendon_drive tension_limit 20 N" in e and
+               "20%" in e for e in errors.lines), errors.lines
+    assert node.diagnostics.level == "ERROR" and node.diagnostics.values["drive_limits"] == "margin violated"
+    probe = Probe(harness)
+    assert probe.connected()
+    probe.send_tip([0.0, -0.2, 0.0])  # unreachable: a tendon on the bound
+    assert harness.spin_until(lambda: probe.commands and max(probe.commands[-1].effort) >= 16.0 - 1e-3)
+    assert max(probe.commands[-1].effort) <= 16.0 + BOUND
+    assert node.diagnostics.level == "ERROR" and "limits:" in node.diagnostics.message  # the status keeps saying so
+    # a live change into the drive's limit is refused; the drive's limit lowered live bounds the commander
+    assert not node.set_parameters([Parameter("tension_limit", value=19.0)])[0].successful
+    assert drive.set_parameters([Parameter("tension_limit", value=10.0)])[0].successful
+    assert harness.spin_until(lambda: node.commander.settings["tension_limit"] == pytest.approx(8.0), timeout=10.0)
+    assert drive.supervisor.fault_reason == ""
+
+
+def test_within_the_margin_nothing_is_reported_and_a_live_change_beyond_it_is_refused(harness):
+    node = harness.add(ConfigurationCommand(context=harness.context))
+    _drive(harness)
+    assert harness.spin_until(lambda: node.margin is not None, timeout=10.0)
+    assert node.margin.ok and node.commander.settings["tension_limit"] == 16.0
+    result = node.set_parameters([Parameter("tension_limit", value=18.0)])[0]
+    assert not result.successful and "at most 16 N" in result.reason
+    assert node.commander.settings["tension_limit"] == 16.0 and node.get_parameter("tension_limit").value == 16.0
+    assert node.set_parameters([Parameter("tension_limit", value=15.0)])[0].successful
+    assert node.commander.settings["tension_limit"] == 15.0
