@@ -133,6 +133,25 @@ class DriveProbe:
         return self.h.spin_until(close, timeout)
 
 
+class RecordingLogger:
+    """A node's logger, stood in for (``monkeypatch.setattr(node, "get_logger", lambda: recorder)``): records the
+    WARN and ERROR lines it is given, and passes every call on."""
+
+    def __init__(self, logger) -> None:
+        self.logger, self.warnings, self.errors = logger, [], []
+
+    def warning(self, message, **kwargs):
+        self.warnings.append(message)
+        return self.logger.warning(message, **kwargs)
+
+    def error(self, message, **kwargs):
+        self.errors.append(message)
+        return self.logger.error(message, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self.logger, name)
+
+
 def read_bag(path) -> dict[str, list]:
     """Deserialized messages per topic, in order, read back with rosbags' Reader and the Jazzy type store (an
     independent reader of what the recorder wrote)."""

@@ -76,7 +76,7 @@ plus the delay, within 2 s. The sampled loop (``k dt = 0.1`` per frame) is
 stable up to ``k dt ~ 0.35`` with 4 frames of delay. With 0.2 mm noise per frame
 the integrator's own jitter is ``0.2 mm sqrt(k dt / 2) ~ 0.05 mm``.
 
-Plain objects, no rclpy; numpy only.
+Plain objects, no rclpy; numpy (and scipy's normal quantile) only.
 """
 
 from __future__ import annotations

@@ -15,16 +15,19 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from catheter_control.model import backbone
 from catheter_control.model.scenarios import fig9_goal
 from catheter_control.nodes.configuration_command import ConfigurationCommand
+from catheter_control.nodes.tendon_drive import TendonDrive
 from catheter_control.ros.conversions import configuration_message, pose_message, tangent_frame
 from catheter_control.ros.interface import (
     BASE_FRAME,
     CONFIGURATION_GOAL,
     CONFIGURATION_MEASURED,
+    TENDON_STATES,
     TIP_GOAL,
     TIP_MEASURED,
 )
@@ -281,10 +284,6 @@ def test_a_feedback_stream_that_never_arrives_is_reported(harness, default_model
 def test_an_unreachable_tip_goal_with_the_defaults_never_latches_the_drives_tension_fault(harness, position):
     """Both at 20 N, the commander put a tendon on its bound and the drive read 20.01 N: ``tension_limit`` latched.
     The commander's default stays TENSION_MARGIN below the drive's."""
-    from catheter_control.nodes.tendon_drive import TendonDrive
-    from catheter_control.ros.interface import TENDON_STATES
-    from sensor_msgs.msg import JointState
-
     # in-process, one executor thread runs both nodes: a long tip solve must not look like a stalled drive loop
     drive = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
         Parameter("enable_on_start", value=True), Parameter("loop_timeout", value=10.0)]))

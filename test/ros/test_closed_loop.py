@@ -42,6 +42,7 @@ from catheter_control.ros.interface import (
     TIP_MEASURED,
     TRACKING_ERROR,
 )
+from ros_helpers import RecordingLogger
 
 MIN_TENSION = 0.2  # N, the default pre-tension
 BOUND = 1e-6  # N, the constrained inverse's bound tolerance
@@ -232,27 +233,13 @@ def _drive(harness, **parameters):
         *(Parameter(k, value=v) for k, v in parameters.items())]))
 
 
-class _Errors:
-    """Records what a node logs at ERROR (its logger, stood in for)."""
-
-    def __init__(self, logger) -> None:
-        self.logger, self.lines = logger, []
-
-    def error(self, message, **kwargs):
-        self.lines.append(message)
-        return self.logger.error(message, **kwargs)
-
-    def __getattr__(self, name):
-        return getattr(self.logger, name)
-
-
 def test_the_commander_bounds_itself_by_the_drives_live_tension_limit_less_the_margin(harness, default_model,
                                                                                       monkeypatch):
     """Issue 16 §1: the commander's 20 N against the drive's 20 N is refused: ERROR naming both and the margin,
     /diagnostics ERROR, and the safe value (16 N) bounds every command; the drive's limit lowered live follows."""
     node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
         Parameter("tension_limit", value=20.0)]))
-    errors = _Errors(node.get_logger())
+    errors = RecordingLogger(node.get_logger())
     monkeypatch.setattr(node, "get_logger", lambda: errors)
     assert node.commander.settings["tension_limit"] == 20.0 and node.drive_limits is None  # no drive yet
     drive = _drive(harness)
@@ -260,7 +247,7 @@ def test_the_commander_bounds_itself_by_the_drives_live_tension_limit_less_the_m
     assert node.commander.settings["tension_limit"] == pytest.approx(16.0)
     assert node.get_parameter("tension_limit").value == 20.0  # the parameter is the user's; the bound is safe
     assert any("configuration_command tension_limit 20 N" in e and "tendon_drive tension_limit 20 N" in e and
-               "20%" in e for e in errors.lines), errors.lines
+               "20%" in e for e in errors.errors), errors.errors
     assert node.diagnostics.level == "ERROR" and node.diagnostics.values["drive_limits"] == "margin violated"
     probe = Probe(harness)
     assert probe.connected()

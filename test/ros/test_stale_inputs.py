@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState, PointCloud2
@@ -21,9 +22,10 @@ from catheter_control.nodes.configuration_command import ConfigurationCommand
 from catheter_control.nodes.shape import Shape
 from catheter_control.nodes.sim_camera import SimCamera
 from catheter_control.nodes.slack_estimator import SlackEstimator
-from catheter_control.ros.conversions import configuration_message, path_message, point_cloud_message
+from catheter_control.ros.conversions import configuration_message, path_message, point_cloud_message, pose_message
 from catheter_control.ros.interface import COMMAND_QOS, SENSOR_QOS, SIM_TRUE_SHAPE
 from catheter_control.sim.camera import SimulatedCamera, sampled_backbone
+from ros_helpers import RecordingLogger
 
 
 TIMEOUT = 0.3  # [s] input_timeout of the nodes under test
@@ -161,20 +163,6 @@ def test_input_timeout_is_live(harness):
     went_stale(harness, node, "tendon_states")
 
 
-class _Log:
-    """Records what a node logs at WARN (the node's logger, stood in for)."""
-
-    def __init__(self, logger) -> None:
-        self.logger, self.warnings = logger, []
-
-    def warning(self, message, **kwargs):
-        self.warnings.append(message)
-        return self.logger.warning(message, **kwargs)
-
-    def __getattr__(self, name):
-        return getattr(self.logger, name)
-
-
 @pytest.mark.parametrize("feedback, topic, other", [("tip", "tip_measured", "configuration_measured"),
                                                     ("configuration", "configuration_measured", "tip_measured")])
 def test_a_feedback_stream_never_received_is_stale_logged_once_and_clears_when_it_comes(harness, monkeypatch,
@@ -183,7 +171,7 @@ def test_a_feedback_stream_never_received_is_stale_logged_once_and_clears_when_i
     """Issue 16: ``feedback: tip`` with no ``tip_measured`` ever ran open loop, no WARN, ``stale_inputs`` none."""
     node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
         Parameter("feedback", value=feedback), Parameter("feedback_timeout", value=TIMEOUT)]))
-    log = _Log(node.get_logger())
+    log = RecordingLogger(node.get_logger())
     monkeypatch.setattr(node, "get_logger", lambda: log)
     assert harness.spin_until(lambda: f"stale input: {topic} (never received" in node.diagnostics.message,
                               timeout=TIMEOUT + MARGIN), node.diagnostics.message
@@ -195,8 +183,6 @@ def test_a_feedback_stream_never_received_is_stale_logged_once_and_clears_when_i
     # the stream comes: no longer stale
     probe = harness.node("probe")
     if feedback == "tip":
-        from catheter_control.ros.conversions import pose_message
-        from geometry_msgs.msg import PoseStamped
         pub = probe.create_publisher(PoseStamped, topic, SENSOR_QOS)
         send = lambda: pub.publish(pose_message(np.array([0.0, 0.8, 0.0]), np.eye(3), "catheter_base",  # noqa: E731
                                                 probe.get_clock().now().to_msg()))

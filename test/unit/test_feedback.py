@@ -29,6 +29,7 @@ from catheter_control.model.constrained import bound_rows
 from catheter_control.model.parameters import CatheterParameters
 from catheter_control.model.scenarios import fig8_goal, fig9_goal
 from catheter_control.model.schema import check_values
+from catheter_control.model.tip import tip_kinematics
 from catheter_control.sim.catheter import LinearCatheter
 from catheter_control.sim.rod import CosseratRod
 
@@ -515,7 +516,6 @@ class _ConstantJacobian:
     """``kinematics`` of :class:`TipFeedback` with the Jacobian of one configuration, whatever it is asked for."""
 
     def __init__(self, model, configuration):
-        from catheter_control.model.tip import tip_kinematics
         self.tip = tip_kinematics(model, configuration, jacobian=True)
 
     def __call__(self, model, configuration, jacobian=True):
