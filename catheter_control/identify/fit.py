@@ -46,11 +46,11 @@ from typing import Sequence
 
 import numpy as np
 import scipy.optimize
-import yaml
 from scipy.spatial.transform import Rotation
 
 from ..model.batch import batch_configurations, batch_tip
 from ..model.beam import BeamConfigurationModel
+from ..model.parameter_files import load_yaml
 from ..model.parameters import CatheterParameters, Section, Tendon
 from .data import Samples, split_commands
 from .jacobian import ParameterDerivatives, batch_tip_jacobians, configuration_sensitivities, \
@@ -151,12 +151,7 @@ class Registration:
             Naming the file and the missing or malformed entry.
         """
         path = Path(path)
-        try:
-            document = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise ValueError(f"{path}: cannot read the registration file: {exc.strerror}") from None
-        except yaml.YAMLError as exc:
-            raise ValueError(f"{path}: not valid YAML: {exc}") from None
+        document = load_yaml(path, "registration file")  # the strict reader: no aliases, bounded size and depth
         block = document.get("registration") if isinstance(document, dict) else None
         if not isinstance(block, dict):
             raise ValueError(f"{path}: expected a 'registration:' mapping with position and rotation_vector")

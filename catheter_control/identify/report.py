@@ -9,6 +9,7 @@ import numpy as np
 import yaml
 
 from ..model.loading import load_parameters
+from ..model.parameter_files import load_yaml
 from ..model.parameters import PARAMETER_PREFIX
 from .fit import IdentificationResult, articulated_length
 
@@ -42,10 +43,7 @@ def write_parameter_file(result: IdentificationResult, start_path: str | Path, o
         If the start file cannot be read, or the written file does not load back.
     """
     start_path, out = Path(start_path), Path(out)
-    try:
-        document = yaml.safe_load(start_path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"{start_path}: cannot read the start parameter file: {exc}") from None
+    document = load_yaml(start_path, "start parameter file")  # the strict reader, as load_parameters
     key = next((k for k in ["/**"] + [k for k in document if k != "/**"]
                 if isinstance(document.get(k), dict)
                 and PARAMETER_PREFIX in (document[k].get("ros__parameters") or {})), "/**")

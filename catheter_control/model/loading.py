@@ -9,9 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
-
 from .beam import BeamConfigurationModel
+from .parameter_files import load_yaml
 from .parameters import PARAMETER_PREFIX, CatheterParameters
 
 
@@ -43,26 +42,22 @@ def load_parameters(path: str | Path) -> CatheterParameters:
 def parameter_block(path: str | Path, prefix: str) -> dict | None:
     """The ``<node or /**>: ros__parameters: <prefix>:`` mapping of a ROS 2 parameter file, or None.
 
-    The ``/**`` entry is preferred when several nodes carry one.
+    The ``/**`` entry is preferred when several nodes carry one. The file is
+    read by the package's strict reader
+    (:func:`~catheter_control.model.parameter_files.load_yaml`: at most 256 KiB,
+    no aliases, no duplicate keys, bounded nesting).
 
     Raises
     ------
     ValueError
-        When the file cannot be read or parsed, is not a parameter file, or
-        the block is not a mapping (the file name in the message).
+        When the file cannot be read or parsed, is refused by the strict reader,
+        is not a parameter file, or the block is not a mapping (the file name in
+        the message).
     """
     if not isinstance(path, (str, Path)):
         raise ValueError(f"path: expected a parameter file path, got {path!r}")
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ValueError(f"{path}: cannot read the parameter file: {exc.strerror}") from exc
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not a text (UTF-8) parameter file: byte {exc.start} is "
-                         f"{exc.object[exc.start:exc.start + 1]!r}") from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    document = load_yaml(path)
     if not isinstance(document, dict):
         raise ValueError(f"{path}: expected a ROS 2 parameter file (a mapping of node names), got {type(document).__name__}")
     for key in ["/**"] + [k for k in document if k != "/**"]:

@@ -12,6 +12,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from catheter_control.ros.parameter_files import check_node_parameter_files
 from catheter_control.ros.parameters import ParameterError, reject_unknown_parameters
 
 #: Longest wait of one spin [s]: how soon a stop request is seen when no callback is due.
@@ -58,6 +59,7 @@ def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = 
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in STOP_SIGNALS}
     try:
         try:
+            check_node_parameter_files(name, args)  # before rcl parses them: sections that reach another node
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # returns None: no ``with``
         except Exception as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
             print(f"{name}: error: {exc}", file=sys.stderr)

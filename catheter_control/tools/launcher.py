@@ -44,6 +44,7 @@ from typing import IO, Callable, Iterable, Sequence
 
 from catheter_control.model import default_parameters_path
 from catheter_control.ros.interface import DEFAULT_NAMESPACE, FOXGLOVE_VIEW, SUITE_NODES
+from catheter_control.ros.parameter_files import check_suite_parameter_files
 from catheter_control.ros.recorder import DEFAULT_PROFILE, PROFILES
 
 #: The simulated suite, in start order: the drive first (it publishes ``sim/true_shape``), then the camera
@@ -136,6 +137,7 @@ def suite_arguments(params_file: str | Path | None = None, namespace: str = NAME
             port = -1
         if not 0 <= port <= 65535:
             raise ValueError(f"foxglove_port: expected a TCP port 0..65535 (0: any free one), got {foxglove_port!r}")
+    check_suite_parameter_files(params, check_namespace(namespace), plant)  # every section reaches a suite node
     return {"profile": profile, "foxglove_port": port, "params_file": params, "namespace": check_namespace(namespace),
             "record": Path(str(record)) if record not in (None, "") else None, "storage": storage,
             "manual_activation": check_flag("manual_activation", manual_activation), "plant_params_file": plant}
