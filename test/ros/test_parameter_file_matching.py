@@ -55,3 +55,22 @@ def test_rcl_accepts_and_matches_sections_as_the_package_reads_them(context, tmp
     for namespace, node in NODES:
         fqn = f"{namespace.rstrip('/')}/{node}"
         assert _reaches(context, path, namespace, node) == name_matches(name, fqn), (name, fqn)
+
+
+def test_a_node_reads_its_namespace_from_its_arguments_and_warns_of_a_file_that_gives_it_nothing(tmp_path, capsys):
+    from catheter_control.model.parameter_files import ParameterFileError
+    from catheter_control.ros.parameter_files import check_node_parameter_files
+
+    path = tmp_path / "shape_only.yaml"
+    path.write_text("/fz/shape:\n  ros__parameters:\n    spacing: 0.002\n")
+    check_node_parameter_files("tendon_drive", ["prog", "--ros-args", "-r", "__ns:=/fz", "--params-file", str(path)])
+    assert capsys.readouterr().err == (f"tendon_drive: warning: {path}: no section reaches this node "
+                                       "/fz/tendon_drive (sections: '/fz/shape' (line 1)): it runs on its defaults; "
+                                       "write '/**:' (every node) or '/fz/tendon_drive:'\n")
+    path.write_text("tendon_drive:\n  ros__parameters:\n    tension_limit: 5.0\n")
+    check_node_parameter_files("tendon_drive", ["prog", "--ros-args", "--params-file", str(path)])  # root: reached
+    with pytest.raises(ParameterFileError, match="rcl reads it as /tendon_drive, a node in the root namespace only, "
+                                                 "not this node /fz/tendon_drive"):
+        check_node_parameter_files("tendon_drive", ["prog", "--ros-args", "-r", "__ns:=/fz", "--params-file",
+                                                    str(path)])
+    assert capsys.readouterr().err == ""

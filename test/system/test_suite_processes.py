@@ -163,7 +163,8 @@ def test_an_unreadable_parameter_file_is_one_message(tmp_path, text, name):
 @pytest.mark.parametrize("node, text, message", [
     ("tendon_drive", "tendon_drive:\n  ros__parameters:\n    tension_limt: 5.0\n",
      "tendon_drive: error: tension_limt: not a parameter of tendon_drive (did you mean tension_limit?)"),
-    ("configuration_command", "/**:\n  ros__parameters:\n    catheter:\n      section_lenghts: [0.7, 0.064, 0.061]\n",
+    ("configuration_command", "/**/configuration_command:\n  ros__parameters:\n    catheter:\n"
+     "      section_lenghts: [0.7, 0.064, 0.061]\n",  # a second /**: key would be a duplicate key (issue 16)
      "configuration_command: error: catheter.section_lenghts: not a parameter of configuration_command "
      "(did you mean catheter.section_lengths?)"),
 ], ids=["misspelt-limit", "unknown-catheter-field"])
