@@ -14,21 +14,29 @@ Two sources:
   is paired, by header stamp, with the encoder reading nearest in time; only
   settled samples are kept (:class:`SettleThresholds`).
 
-Samples are grouped into *commands* (a new command whenever the encoder
-readings move), so that the validation split can hold out whole commands: the
-samples of one command share its modelling error, and holding out single
-samples of a command would grade the fit on data it has already seen.
+Samples are grouped into *commands* (a bag: a new command whenever the
+encoder readings move; a CSV: readings equal to within a tolerance, wherever
+they are in the file), so that the validation split can hold out whole
+commands: the samples of one command share its modelling error, and holding out
+single samples of a command would grade the fit on data it has already seen.
+The split orders the commands by their readings before its seeded draw, so it
+does not depend on the order of the rows (a CSV's rows are also put in time
+order on reading: a shuffled log gives the same fit).
 """
 
 from __future__ import annotations
 
 import csv
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
+import scipy.sparse
+import scipy.sparse.csgraph
+import scipy.spatial
+
+from ..model.checks import parse_real
 
 #: Unit names of :func:`read_csv` and the factor to metres.
 UNITS = {"m": 1.0, "mm": 1e-3}
@@ -38,6 +46,26 @@ COMMAND_TOLERANCE = 1e-6
 
 #: Fewest samples a data set may have (the fit needs more for many parameters; it checks).
 MIN_SAMPLES = 3
+
+#: Most rows :func:`read_csv` reads unless told otherwise (``catheter_identify --max-rows``): a fit costs ~7 s per
+#: 1000 samples of 21 parameters (README, "Identification"), so 10^5 rows are already ~10 minutes; beyond, the log is
+#: most likely not a settled-sample log (a raw 1 kHz stream: thin it to its settled samples first).
+MAX_ROWS = 100_000
+
+#: Read progress is reported every this many rows.
+PROGRESS_ROWS = 50_000
+
+#: Length resolution [m] a coordinate must keep for the fit: well below any tracker's noise.
+RESOLVED_LENGTH = 1e-6
+#: Largest magnitude [m] of a length in a log: beyond it a float64 no longer resolves RESOLVED_LENGTH (its spacing
+#: there is |x| eps), and squares of residuals overflow long before 1e300.
+MAX_LENGTH = RESOLVED_LENGTH / float(np.finfo(float).eps)
+
+#: The command that repairs a killed recorder's bag (named in read_bag's messages).
+REINDEX = "bag_recorder --reindex"
+
+#: File units in a message: the other unit to try.
+_OTHER_UNIT = {"m": "mm", "mm": "m"}
 
 
 @dataclass(frozen=True)
@@ -58,6 +86,8 @@ class Samples:
         Command index of each sample (the validation split holds out whole commands).
     time : ndarray, shape (N,)
         Sample time [s].
+    rows : ndarray of int, shape (N,), or None
+        Where each sample is in its source (the 1-based line of a CSV), for messages; None: sample index.
     """
 
     displacements: np.ndarray
@@ -66,6 +96,7 @@ class Samples:
     configuration: np.ndarray | None
     command: np.ndarray
     time: np.ndarray
+    rows: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         y = np.asarray(self.displacements, dtype=float)
@@ -89,6 +120,11 @@ class Samples:
         object.__setattr__(self, "displacements", y)
         object.__setattr__(self, "command", command.astype(int))
         object.__setattr__(self, "time", time)
+        if self.rows is not None:
+            rows = np.asarray(self.rows)
+            if rows.shape != (N,):
+                raise ValueError(f"rows: expected shape ({N},), got {rows.shape}")
+            object.__setattr__(self, "rows", rows.astype(int))
 
     def __len__(self) -> int:
         return self.displacements.shape[0]
@@ -102,7 +138,11 @@ class Samples:
         """The samples where ``mask`` (boolean or index array) selects."""
         pick = lambda a: None if a is None else a[mask]  # noqa: E731
         return Samples(self.displacements[mask], pick(self.tip), pick(self.tangent), pick(self.configuration),
-                       self.command[mask], self.time[mask])
+                       self.command[mask], self.time[mask], pick(self.rows))
+
+    def where(self, k: int) -> str:
+        """Sample ``k`` for a message: ``row <line>`` of a CSV, else ``sample <k>``."""
+        return f"row {self.rows[k]}" if self.rows is not None else f"sample {k}"
 
 
 def commands_from_displacements(displacements: np.ndarray, tolerance: float = COMMAND_TOLERANCE) -> np.ndarray:
@@ -114,8 +154,42 @@ def commands_from_displacements(displacements: np.ndarray, tolerance: float = CO
     return np.concatenate([[0], np.cumsum(moved)]).astype(int)
 
 
+def commands_by_content(displacements: np.ndarray, tolerance: float = COMMAND_TOLERANCE) -> np.ndarray:
+    """Command index per sample: readings within ``tolerance`` [m] (every encoder) of each other, directly or
+    through others, are one command wherever they are in the sequence; indices in order of each command's first
+    sample (samples in time order: as :func:`commands_from_displacements` numbers a log without revisits).
+
+    A command visited twice is one command: its samples share its modelling error either way.
+    """
+    y = np.asarray(displacements, dtype=float)
+    N = y.shape[0]
+    if N == 0:
+        return np.zeros(0, dtype=int)
+    pairs = scipy.spatial.cKDTree(y).query_pairs(tolerance, p=np.inf, output_type="ndarray")
+    graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(N, N))
+    _, label = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    _, first, inverse = np.unique(label, return_index=True, return_inverse=True)
+    return np.argsort(np.argsort(first))[inverse].astype(int)  # renumbered by first appearance
+
+
+def canonical_commands(samples: Samples) -> np.ndarray:
+    """The distinct command indices of ``samples`` ordered by their content, not by their numbering or the order
+    of the samples: by each command's earliest sample time, then its mean reading (lexicographic). What the seeded
+    split draws from; for samples in time order it is the commands' numbering order."""
+    commands, inverse = np.unique(samples.command, return_inverse=True)
+    means = np.zeros((commands.size, samples.displacements.shape[1]))
+    np.add.at(means, inverse, samples.displacements)
+    means /= np.bincount(inverse)[:, None]
+    earliest = np.full(commands.size, np.inf)
+    np.minimum.at(earliest, inverse, samples.time)
+    return commands[np.lexsort([*means.T[::-1], earliest])]
+
+
 def split_commands(samples: Samples, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """Boolean masks ``(train, test)``: a seeded random ``test_fraction`` of the commands is held out whole.
+
+    The draw is over the commands in :func:`canonical_commands` order: the same samples in another order, or
+    their commands numbered otherwise, give the same split.
 
     Raises
     ------
@@ -124,7 +198,7 @@ def split_commands(samples: Samples, test_fraction: float, seed: int) -> tuple[n
     """
     if not 0.0 <= test_fraction < 1.0:
         raise ValueError(f"test_fraction: expected a fraction in [0, 1), got {test_fraction}")
-    commands = np.unique(samples.command)
+    commands = canonical_commands(samples)
     if test_fraction == 0.0:
         return np.ones(len(samples), bool), np.zeros(len(samples), bool)
     if commands.size < 2:
@@ -136,40 +210,66 @@ def split_commands(samples: Samples, test_fraction: float, seed: int) -> tuple[n
 
 
 # ----------------------------------------------------------------------- CSV
-def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m") -> Samples:
+def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", max_rows: int = MAX_ROWS,
+             progress: Callable[[str], None] | None = None) -> Samples:
     """Read a CSV tracker log.
 
     Parameters
     ----------
     path : str or Path
-        The file: a header row ``time,<tendon names>,tip_x,tip_y,tip_z`` and
-        optionally ``tangent_x,tangent_y,tangent_z``, in any column order.
+        The file (UTF-8, a byte-order mark allowed): a header row ``time,<tendon names>,tip_x,tip_y,tip_z`` and
+        optionally ``tangent_x,tangent_y,tangent_z``, in any column order; rows in any order. Cells are numbers in
+        decimal or scientific notation (:func:`~catheter_control.model.checks.parse_real`: not ``1_5``).
     tendon_names : sequence of str
         The tendons, named as in the parameter file; the columns are returned in this order.
     units : {"m", "mm"}
         Unit of the displacement and tip columns (time is in seconds, the tangent unitless).
+    max_rows : int
+        Most data rows read (:data:`MAX_ROWS`); more is an error saying how to raise it.
+    progress : callable, optional
+        Called with a line of progress every :data:`PROGRESS_ROWS` rows (the CLI prints it on stderr).
 
     Returns
     -------
     Samples
-        In metres; commands from :func:`commands_from_displacements`.
+        In metres, in time order (ties: by the other columns, so the order of the file's rows does not matter);
+        commands from :func:`commands_by_content`; ``rows`` the file lines.
 
     Raises
     ------
     ValueError
-        Naming a missing or unknown column, a non-number with its row, or too few rows.
+        Naming a missing or unknown column, a non-number or a length beyond :data:`MAX_LENGTH` with its row and
+        column, too few or too many rows.
     """
     if units not in UNITS:
         raise ValueError(f"units: expected one of {', '.join(UNITS)}, got {units!r}")
+    max_rows = int(max_rows)
+    if max_rows < MIN_SAMPLES:
+        raise ValueError(f"max_rows: expected at least {MIN_SAMPLES}, got {max_rows}")
     path = Path(path)
+    rows: list[list[str]] = []
+    lines: list[int] = []
     try:
-        with path.open(newline="") as handle:
-            rows = list(csv.reader(handle))
+        # utf-8-sig: a byte-order mark (as some spreadsheet exports write) is not part of the first column's name
+        with path.open(newline="", encoding="utf-8-sig") as handle:
+            reader = csv.reader(handle)
+            for row in reader:
+                if not any(cell.strip() for cell in row):
+                    continue
+                if len(rows) > max_rows:  # the header and max_rows data rows
+                    raise ValueError(f"{path}: more than {max_rows} data rows (the row limit; a fit of that many "
+                                     f"samples takes tens of minutes): thin the log to its settled samples, or raise "
+                                     f"the limit (catheter_identify --max-rows)")
+                rows.append(row)
+                lines.append(reader.line_num)
+                if progress is not None and len(rows) % PROGRESS_ROWS == 0:
+                    progress(f"{path}: read {len(rows) - 1} rows")
     except OSError as exc:
         raise ValueError(f"{path}: cannot read the CSV file: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: not a text (UTF-8) CSV file: byte {exc.start}") from None
-    rows = [r for r in rows if any(cell.strip() for cell in r)]
+    except csv.Error as exc:
+        raise ValueError(f"{path}: not a CSV file: {exc}") from None
     if not rows:
         raise ValueError(f"{path}: empty; expected a header row time,{','.join(tendon_names)},tip_x,tip_y,tip_z")
     header = [cell.strip() for cell in rows[0]]
@@ -191,23 +291,33 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m") ->
     if has_tangent and len(has_tangent) != 3:
         absent = [c for c in tangent_columns if c not in header]
         raise ValueError(f"{path}: missing column {absent[0]!r}: a tangent needs all of {','.join(tangent_columns)}")
+    scale = UNITS[units]
+    lengths = {*tendon_names, *tip_columns}
     data = np.empty((len(rows) - 1, len(header)))
     for r, row in enumerate(rows[1:]):
-        line = r + 2  # 1-based, after the header
+        line = lines[r + 1]
         if len(row) != len(header):
             raise ValueError(f"{path}: row {line}: expected {len(header)} values (one per column), got {len(row)}")
         for c, cell in enumerate(row):
             try:
-                value = float(cell)
-            except ValueError:
-                raise ValueError(f"{path}: row {line}, column {header[c]!r}: expected a number, got {cell!r}") from None
-            if not math.isfinite(value):
-                raise ValueError(f"{path}: row {line}, column {header[c]!r}: expected a finite number, got {cell!r}")
+                value = parse_real(cell)
+            except ValueError as exc:
+                raise ValueError(f"{path}: row {line}, column {header[c]!r}: {exc}") from None
+            if header[c] in lengths and abs(value * scale) > MAX_LENGTH:
+                raise ValueError(f"{path}: row {line}, column {header[c]!r}: {cell.strip()} {units} is beyond "
+                                 f"{MAX_LENGTH:.2g} m, where a float64 no longer resolves "
+                                 f"{RESOLVED_LENGTH * 1e6:g} um")
             data[r, c] = value
+        if progress is not None and (r + 1) % PROGRESS_ROWS == 0:
+            progress(f"{path}: parsed {r + 1} of {len(rows) - 1} rows")
     if data.shape[0] < MIN_SAMPLES:
         raise ValueError(f"{path}: too few rows: {data.shape[0]} samples, expected at least {MIN_SAMPLES}")
     column = {name: i for i, name in enumerate(header)}
-    scale = UNITS[units]
+    # time order, ties by the other columns in a fixed order: the same log with its rows (or columns) in another
+    # order is the same data set, sample for sample
+    keys = ["time", *tendon_names, *tip_columns, *(tangent_columns if has_tangent else [])]
+    order = np.lexsort(data[:, [column[k] for k in keys]].T[::-1])
+    data, file_lines = data[order], np.asarray(lines[1:])[order]
     y = data[:, [column[n] for n in tendon_names]] * scale
     tip = data[:, [column[c] for c in tip_columns]] * scale
     tangent = None
@@ -215,10 +325,10 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m") ->
         tangent = data[:, [column[c] for c in tangent_columns]]
         norm = np.linalg.norm(tangent, axis=1)
         if (norm < 1e-9).any():
-            line = int(np.flatnonzero(norm < 1e-9)[0]) + 2
+            line = int(file_lines[np.flatnonzero(norm < 1e-9)[0]])
             raise ValueError(f"{path}: row {line}: tangent_x,tangent_y,tangent_z is zero; expected a direction")
         tangent = tangent / norm[:, None]
-    return Samples(y, tip, tangent, None, commands_from_displacements(y), data[:, column["time"]])
+    return Samples(y, tip, tangent, None, commands_by_content(y), data[:, column["time"]], file_lines)
 
 
 # ----------------------------------------------------------------------- bag
@@ -296,7 +406,13 @@ def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleTh
 
     thresholds = thresholds or SettleThresholds()
     path = Path(path)
-    if not path.is_dir() or not (path / "metadata.yaml").is_file():
+    if not path.is_dir():
+        raise ValueError(f"{path}: not a rosbag2 bag directory (expected a directory with metadata.yaml)")
+    if not (path / "metadata.yaml").is_file():
+        storage = sorted(p.name for p in path.iterdir() if p.suffix in (".mcap", ".db3"))
+        if storage:  # what a killed recorder leaves: a storage file without its index and metadata
+            raise ValueError(f"{path}: not a whole bag: {storage[0]} has no metadata.yaml beside it (a killed "
+                             f"recorder's bag); repair it with: {REINDEX} {path}")
         raise ValueError(f"{path}: not a rosbag2 bag directory (expected a directory with metadata.yaml)")
     names = list(tendon_names)
     tendon, tip, configuration = _Stream(), _Stream(), _Stream()
@@ -345,7 +461,8 @@ def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleTh
     except ValueError:
         raise
     except Exception as exc:  # rosbags' own errors: unreadable storage, unknown types
-        raise ValueError(f"{path}: cannot read the bag: {exc}") from None
+        raise ValueError(f"{path}: cannot read the bag: {exc} (a killed or truncated recording? repair it with: "
+                         f"{REINDEX} {path})") from None
     if not tendon.stamps:
         raise ValueError(f"{path}: topic {found['tendon_states'][0].topic} has no messages")
     return _settled_samples(path, tendon, tip, configuration, thresholds)

@@ -42,7 +42,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import scipy.optimize
@@ -51,6 +51,7 @@ from scipy.spatial.transform import Rotation
 
 from ..model.batch import batch_configurations, batch_tip
 from ..model.beam import BeamConfigurationModel
+from ..model.checks import MAX_STRAIN, tendon_limits
 from ..model.parameters import CatheterParameters, Section, Tendon
 from .data import Samples, split_commands
 from .jacobian import ParameterDerivatives, batch_tip_jacobians, configuration_sensitivities, \
@@ -92,6 +93,12 @@ PRIOR_WEIGHT = 1e-5
 INITIAL_F_SCALE = 1e-3
 #: f_scale = this many robust noise standard deviations in the second pass.
 F_SCALE_NOISE_MULTIPLE = 3.0
+#: Least span of the tracked points, as a fraction of the articulated length, a log must have: tips that move less
+#: than 1 % of it (0.6 mm on a 64 mm robot) bend it by about half a degree, within a tracker's noise -- nothing is
+#: identifiable from that, and it is what a log in metres read as millimetres looks like.
+MIN_TIP_SPAN = 0.01
+#: How to read a log in other units (the message of :func:`check_plausible`).
+UNITS_HINT = "a log in other units than read? catheter_identify --units m|mm"
 
 
 # ----------------------------------------------------------------- registration
@@ -468,6 +475,9 @@ class FitOptions:
         Fix the parameters the data cannot separate (module docstring) and refit.
     max_nfev : int
         Evaluation limit of each least-squares pass.
+    progress : callable or None
+        Called with one line after each least-squares pass (the CLI prints it on stderr: a fit of many samples
+        takes minutes).
     jacobian : str
         ``"analytic"``: the residuals' Jacobian by the chain rule (:mod:`.jacobian`; each sample's slack set held
         fixed) for the steps and the covariance; ``"2-point"`` (or ``"3-point"``): scipy's finite differences for the
@@ -487,6 +497,7 @@ class FitOptions:
     fix_unidentifiable: bool = True
     max_nfev: int = 200
     jacobian: str = "2-point"
+    progress: Callable[[str], None] | None = None
 
 
 #: Values of FitOptions.jacobian.
@@ -668,6 +679,9 @@ class IdentificationResult:
         Wall time of the identification [s].
     per_sample : dict
         ``before``/``after`` tip error norms (N,) [m] and ``test`` mask, for the plot.
+    warnings : list of str
+        Fitted parameters not to trust (:func:`fit_warnings`): on a bound, or with a standard error larger than
+        their value.
     """
 
     parameters: CatheterParameters
@@ -689,6 +703,7 @@ class IdentificationResult:
     evaluations: int
     seconds: float
     per_sample: dict = field(default_factory=dict, repr=False)
+    warnings: list = field(default_factory=list)
 
 
 def parse_groups(text: str) -> tuple[str, ...]:
@@ -802,6 +817,13 @@ def _select_fixed(mapping: ParameterMap, free: list[int], J: np.ndarray, r: np.n
                       f"displacement the tip does not see)")
         elif singular[-1] < SINGULAR_LIMIT:
             v = np.where(fixable, vt[-1], 0.0)
+            if not (np.abs(v) > 0.5 * np.abs(vt[-1]).max()).any():
+                # the unseen direction is the registration's own (it is never fixed): nothing to fix helps
+                weak = [entries[free[k]].name for k in np.flatnonzero(np.abs(vt[-1]) > 0.5 * np.abs(vt[-1]).max())]
+                raise ValueError(f"fit: the data do not determine the registration (normalised singular value "
+                                 f"{singular[-1]:.2e} < {SINGULAR_LIMIT} along {', '.join(weak)}): the tracked points "
+                                 f"move too little for the commands; give a known "
+                                 f"registration (--registration) or a log that bends the catheter")
             big = np.flatnonzero(np.abs(v) > 0.5 * np.abs(v).max())
             pick = max(big, key=lambda k: (FIX_PRIORITY[entries[free[k]].group], abs(v[k])))
             partners = [entries[free[k]].name for k in big if k != pick]
@@ -812,6 +834,64 @@ def _select_fixed(mapping: ParameterMap, free: list[int], J: np.ndarray, r: np.n
         chosen.append((free[pick], reason))
         del free[pick]
     return chosen
+
+
+def check_plausible(start: CatheterParameters, samples: Samples) -> None:
+    """Refuse samples that the catheter cannot have produced, as a wrong length unit gives them.
+
+    * an encoder reading beyond what the model can mean (:func:`~catheter_control.model.checks.tendon_limits`:
+      half the tendon's length, plus its zero offset);
+    * a tracked point farther from the median of the others than the catheter can reach (twice its length
+      at :data:`~catheter_control.model.checks.MAX_STRAIN` stretch, plus the tip offset): every tracked point lies
+      within that of the base;
+    * tracked points that span less than :data:`MIN_TIP_SPAN` of the articulated length.
+
+    Raises
+    ------
+    ValueError
+        Naming the tendon or tip column, the row (:meth:`Samples.where`) and the hint :data:`UNITS_HINT`.
+    """
+    limit = tendon_limits(start)[0] + np.abs(start.tendon_zero_offsets)
+    beyond = np.abs(samples.displacements) > limit
+    if beyond.any():
+        k, j = (int(v[0]) for v in np.nonzero(beyond))
+        raise ValueError(f"samples: {samples.where(k)}, tendon {start.tendon_names[j]}: encoder reading "
+                         f"{samples.displacements[k, j]:.4g} m is beyond what the catheter can mean, |y| <= "
+                         f"{limit[j]:.4g} m (half the tendon's length); {UNITS_HINT}")
+    if samples.tip is None:
+        return
+    reach = 2.0 * (sum(s.length for s in start.sections) * (1.0 + MAX_STRAIN) + start.tip_offset)
+    distance = np.linalg.norm(samples.tip - np.median(samples.tip, axis=0), axis=1)
+    if (distance > reach).any():
+        k = int(np.argmax(distance > reach))
+        raise ValueError(f"samples: {samples.where(k)}, tip_x,tip_y,tip_z: the tracked point is {distance[k]:.4g} m "
+                         f"from the median of the others, farther than the catheter reaches ({reach:.4g} m); "
+                         f"{UNITS_HINT}")
+    span, length = float(distance.max()), articulated_length(start)
+    if span < MIN_TIP_SPAN * length:
+        raise ValueError(f"samples: the tracked points lie within {span * 1e3:.3g} mm of their median, less than "
+                         f"{MIN_TIP_SPAN:.0%} of the articulated length ({length * 1e3:.4g} mm): the log does not "
+                         f"bend the catheter measurably; {UNITS_HINT}")
+
+
+def fit_warnings(mapping: ParameterMap, free: Sequence[int], x: np.ndarray, active: dict, values: dict,
+                 standard_errors: dict) -> list[str]:
+    """One line per fitted parameter not to trust: on a bound (least_squares' active set) or with a standard error
+    larger than its value. A registration rotation's value is an increment on the start rotation (0 by
+    construction), so only its bound counts."""
+    out = []
+    for k in free:
+        e = mapping.entries[k]
+        v, se = values[e.name], standard_errors[e.name]
+        side = active.get(k, 0)
+        if side:
+            bound = e.value(float(mapping.lower[k] if side < 0 else mapping.upper[k]))
+            out.append(f"{e.name} = {v:.6g} {e.unit} is on its {'lower' if side < 0 else 'upper'} bound "
+                       f"({bound:.6g} {e.unit}): the data pull it beyond; its standard error ({se:.3g}) means little")
+        elif not e.name.startswith("registration.rotation") and se > abs(v):
+            out.append(f"{e.name} = {v:.6g} {e.unit} has a standard error ({se:.3g} {e.unit}) larger than itself: "
+                       f"the data do not determine it")
+    return out
 
 
 def identify(start: CatheterParameters, samples: Samples, options: FitOptions | None = None) -> IdentificationResult:
@@ -844,6 +924,7 @@ def identify(start: CatheterParameters, samples: Samples, options: FitOptions | 
                          f"{3 * start.n_sections} (3 per section)")
     if options.jacobian not in JACOBIANS:
         raise ValueError(f"jacobian: expected one of {', '.join(JACOBIANS)}, got {options.jacobian!r}")
+    check_plausible(start, samples)
     analytic = options.jacobian == "analytic"
     groups = tuple(options.groups)
     if options.registration is not None or samples.tip is None:
@@ -875,9 +956,11 @@ def identify(start: CatheterParameters, samples: Samples, options: FitOptions | 
     evaluations = 0
     free = list(range(len(mapping)))
     x_full = mapping.x0.copy()
+    active: dict[int, int] = {}  # entry -> -1/+1 on its lower/upper bound at the last pass (least_squares' mask)
+    passes = 0
 
     def solve(free_idx: list[int], x_start: np.ndarray, f_scale: float) -> np.ndarray:
-        nonlocal evaluations
+        nonlocal evaluations, active, passes
         base = x_start.copy()
 
         def fun(xf):
@@ -897,6 +980,12 @@ def identify(start: CatheterParameters, samples: Samples, options: FitOptions | 
                                            max_nfev=options.max_nfev, method="trf")
         # an analytic Jacobian evaluation costs about one residual evaluation
         evaluations += out.nfev + out.njev * (1 if analytic else len(free_idx))
+        active = {k: int(a) for k, a in zip(free_idx, out.active_mask) if a}
+        passes += 1
+        if options.progress is not None:
+            options.progress(f"fit pass {passes} ({len(free_idx)} parameters, "
+                             f"{'slack-aware' if residuals.slack else 'linear'}, f_scale {f_scale * 1e3:.3g} mm): "
+                             f"cost {out.cost:.4g}, {evaluations} evaluations, {time.perf_counter() - began:.0f} s")
         x = base.copy()
         x[free_idx] = out.x
         return x
@@ -980,4 +1069,5 @@ def identify(start: CatheterParameters, samples: Samples, options: FitOptions | 
         noise=_robust_sigma(tip_rows), f_scale=f_scale, n_train=int(train.sum()), n_test=int(test.sum()),
         train_commands=int(np.unique(samples.command[train]).size),
         test_commands=int(np.unique(samples.command[test]).size),
-        evaluations=evaluations, seconds=time.perf_counter() - began, per_sample=per_sample)
+        evaluations=evaluations, seconds=time.perf_counter() - began, per_sample=per_sample,
+        warnings=fit_warnings(mapping, free, x_full, active, values, standard_errors))

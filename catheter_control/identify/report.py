@@ -3,7 +3,11 @@
 from __future__ import annotations
 
 import math
+import os
+import tempfile
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import yaml
@@ -22,14 +26,48 @@ def registration_path(out: str | Path) -> Path:
     return out.with_name(out.stem + "_registration.yaml")
 
 
+@contextmanager
+def staged(path: str | Path) -> Iterator[Path]:
+    """A temporary file beside ``path`` to write; it replaces ``path`` (``os.replace``, atomic on one file system)
+    when the block ends without an exception, and is removed otherwise: ``path`` is never half written, and an
+    error leaves it as it was.
+
+    Raises
+    ------
+    OSError
+        If the folder cannot take the temporary file.
+    """
+    path = Path(path)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    os.close(fd)
+    temporary = Path(name)
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp's 0600 would make the result private
+        yield temporary
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
+
+
+def header_lines(result: IdentificationResult) -> list[str]:
+    """The warnings of ``result`` as lines for the top of a written file and stderr (``WARNING: ...``)."""
+    return [f"WARNING: {w}" for w in result.warnings]
+
+
 def write_parameter_file(result: IdentificationResult, start_path: str | Path, out: str | Path) -> Path:
     """Write the fitted catheter as a complete ROS 2 parameter file, and the registration beside it.
 
     Everything of the start file other than its ``catheter:`` block (other
     nodes' blocks, ``rod:``) is kept; the catheter block is the fitted one
-    (:meth:`~catheter_control.model.CatheterParameters.to_ros_parameters`). The
-    file is read back with :func:`~catheter_control.model.load_parameters`
-    before this returns, so what is written is what a node accepts.
+    (:meth:`~catheter_control.model.CatheterParameters.to_ros_parameters`);
+    the header comment names the warnings of the fit. Both files are written
+    to temporaries beside them, the parameter file read back with
+    :func:`~catheter_control.model.load_parameters`, and only then put in
+    place (:func:`staged`): what is written is what a node accepts, and an
+    error leaves both as they were. The caller makes sure neither is an input
+    (``catheter_identify`` refuses such outputs before any work).
 
     Returns
     -------
@@ -53,16 +91,21 @@ def write_parameter_file(result: IdentificationResult, start_path: str | Path, o
         result.parameters.to_ros_parameters()
     header = (f"# Identified by catheter_identify from {start_path.name}: fitted {', '.join(result.values) or 'nothing'}"
               f"\n# held-out tip error mean {result.errors['after'].get('test', {}).get('mean', float('nan')) * 1e3:.3f}"
-              f" mm; registration in {registration_path(out).name}\n")
+              f" mm; registration in {registration_path(out).name}\n"
+              + "".join(f"# {line}\n" for line in header_lines(result)))
+    reg_path = registration_path(out)
     try:
-        out.write_text(header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None))
-        reg_path = registration_path(out)
-        reg_path.write_text("# catheter_base in the tracker's frame: x_tracker = R x_base + position [m]\n"
-                            + yaml.safe_dump(result.registration.to_dict(), sort_keys=False,
-                                             default_flow_style=None))
+        with staged(out) as out_tmp, staged(reg_path) as reg_tmp:
+            out_tmp.write_text(header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None))
+            reg_tmp.write_text("# catheter_base in the tracker's frame: x_tracker = R x_base + position [m]\n"
+                               + yaml.safe_dump(result.registration.to_dict(), sort_keys=False,
+                                                default_flow_style=None))
+            try:  # raises naming the field if what was written is not a valid catheter
+                load_parameters(out_tmp)
+            except ValueError as exc:
+                raise ValueError(str(exc).replace(str(out_tmp), str(out))) from None
     except OSError as exc:
         raise ValueError(f"{out}: cannot write the fitted parameter file: {exc.strerror}") from None
-    load_parameters(out)  # raises naming the field if what was written is not a valid catheter
     return reg_path
 
 
@@ -112,6 +155,8 @@ def summary(result: IdentificationResult) -> dict:
         "f_scale": result.f_scale,
         "samples": {"train": result.n_train, "test": result.n_test, "train_commands": result.train_commands,
                     "test_commands": result.test_commands},
+        "correlations": {"names": list(result.values), "matrix": np.asarray(result.correlations).tolist()},
+        "warnings": list(result.warnings),
         "evaluations": result.evaluations,
         "seconds": result.seconds,
     }
@@ -162,5 +207,5 @@ def plot(result: IdentificationResult, bend: np.ndarray, path: str | Path) -> No
     b.set_yscale("log")
     b.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, format="png")  # format: ``path`` may be a temporary without the .png suffix
     plt.close(fig)

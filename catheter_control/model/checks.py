@@ -8,6 +8,7 @@ error or a silently wrong answer.
 
 from __future__ import annotations
 
+import re
 from typing import Sequence
 
 import numpy as np
@@ -150,3 +151,42 @@ def within_limits(name: str, values: np.ndarray, limits: np.ndarray, labels: Seq
 
 def unit_suffix(unit: str) -> str:
     return f" [{unit}]" if unit else ""
+
+
+#: A real number as people write one: decimal or scientific notation, an optional sign; nothing else (Python's
+#: ``float()`` also takes ``1_5`` as 15, and hex floats through ``float.fromhex``).
+_REAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+#: The non-finite spellings ``parse_real(..., finite=False)`` accepts (case-insensitive, optionally signed).
+_NON_FINITE = re.compile(r"[+-]?(?:inf|infinity|nan)", re.IGNORECASE)
+
+
+def parse_real(text: str, *, finite: bool = True) -> float:
+    """The real number written in ``text``: decimal or scientific notation only (surrounding blanks allowed).
+
+    The one number parser of the command lines and the tracker log: ``float()``
+    reads ``1_5`` as 15, which in a cell or a goal is a typo, not fifteen.
+
+    Parameters
+    ----------
+    text : str
+        E.g. ``"-1.5"``, ``"2e-3"``, ``".5"``.
+    finite : bool
+        True: ``inf`` and ``nan`` are refused too; False: they are read (the caller says what they mean).
+
+    Raises
+    ------
+    ValueError
+        ``"expected a number, got '1_5' (decimal or scientific notation)"`` or
+        ``"expected a finite number, got 'nan'"`` (the caller prefixes what the text was).
+    """
+    stripped = text.strip()
+    if _REAL.fullmatch(stripped):
+        value = float(stripped)
+        if finite and not np.isfinite(value):  # 1e400 overflows to inf
+            raise ValueError(f"expected a finite number, got {stripped!r}")
+        return value
+    if _NON_FINITE.fullmatch(stripped):
+        if finite:
+            raise ValueError(f"expected a finite number, got {stripped!r}")
+        return float(stripped)
+    raise ValueError(f"expected a number, got {stripped!r} (decimal or scientific notation)")

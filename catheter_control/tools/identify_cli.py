@@ -12,14 +12,24 @@ accept) and ``<out stem>_registration.yaml`` (``catheter_base`` in the
 tracker's frame), prints the parameters with their standard errors, the
 ones fixed for lack of identifiability and why, and the tip error before and
 after on the training and the held-out commands; ``--json`` prints one JSON
-object instead. Exit status 0 on success, 2 on bad input (with a message
-naming what is wrong).
+object instead. Warnings (a fitted parameter on its bound, or with a standard
+error larger than itself) go to stderr, the JSON and the written file's header;
+progress of the read and of each fit pass to stderr.
+
+No input is ever written: an output (``--out``, its registration file,
+``--plot``) that is an input (``--params``, ``--csv``, ``--registration``, a
+file of the bag), resolving symbolic and hard links, or another output, or
+whose folder is missing or not writable, is refused before any work, naming
+the option. Outputs are written to temporaries beside them and renamed into
+place once all are complete. Exit status 0 on success, 2 on bad input (with a
+message naming what is wrong).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -38,13 +48,16 @@ from catheter_control.identify import (
     read_bag,
     read_csv,
 )
+from catheter_control.identify.data import MAX_ROWS
 from catheter_control.identify.fit import JACOBIANS, predict
 from catheter_control.identify.report import (
     error_table,
+    header_lines,
     json_safe,
     parameter_table,
     plot,
     registration_path,
+    staged,
     summary,
     write_parameter_file,
 )
@@ -76,17 +89,84 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="seed of the held-out split (0)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--plot", metavar="PNG", help="write a plot of the errors before/after")
+    parser.add_argument("--max-rows", type=int, default=MAX_ROWS, metavar="N",
+                        help=f"most CSV rows read (default {MAX_ROWS}: a fit takes ~7 s per 1000 samples)")
     return parser
+
+
+def _input_files(args: argparse.Namespace) -> dict[str, Path]:
+    """Every file the run reads, by the option that names it (a bag: each file in its directory)."""
+    inputs = {"--params": Path(args.params)}
+    if args.csv:
+        inputs["--csv"] = Path(args.csv)
+    if args.registration:
+        inputs["--registration"] = Path(args.registration)
+    if args.bag and Path(args.bag).is_dir():
+        for f in sorted(Path(args.bag).iterdir()):
+            inputs[f"the bag's {f.name}"] = f
+    return inputs
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """``a`` and ``b`` are one file: the same path once symbolic links are resolved, or (both existing) the same
+    inode (a hard link)."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work, outputs that are an input or another output, or that cannot be written.
+
+    Raises
+    ------
+    ValueError
+        Naming the option (``--out``, ``--out's registration file``, ``--plot``) and why.
+    """
+    # label -> (the option to change, path)
+    outputs = {"--out": ("--out", Path(args.out)),
+               f"--out's registration file ({registration_path(args.out).name})": ("--out",
+                                                                                 registration_path(args.out))}
+    if args.plot:
+        outputs["--plot"] = ("--plot", Path(args.plot))
+    inputs = _input_files(args)
+    for label, (option, path) in outputs.items():
+        for source, given in inputs.items():
+            if _same_file(path, given):
+                raise ValueError(f"{label}: {path} is the {source} file ({given}), an input: refusing to write "
+                                 f"over it; choose another {option}")
+        if path.is_dir():
+            raise ValueError(f"{label}: {path} is a directory; expected a file name")
+        folder = path.parent
+        if not folder.is_dir():
+            raise ValueError(f"{label}: folder {folder} does not exist (create it, or choose another {option})")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise ValueError(f"{label}: folder {folder} is not writable (choose another {option})")
+    labels = list(outputs)
+    for i, a in enumerate(labels):
+        for b in labels[i + 1:]:
+            if _same_file(outputs[a][1], outputs[b][1]):
+                raise ValueError(f"{b}: {outputs[b][1]} is also the {a}; expected different files")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     began = time.perf_counter()
     log = sys.stderr if args.json else sys.stdout
+
+    def progress(line: str) -> None:
+        print(f"catheter_identify: {line}", file=sys.stderr, flush=True)
+
     try:
         if (args.bag is None) == (args.csv is None):
             raise ValueError("input: give either a bag directory (BAG_DIR) or --csv FILE, not "
                              + ("both" if args.bag else "neither"))
+        if args.max_rows < 1:
+            raise ValueError(f"--max-rows: expected an integer >= 1, got {args.max_rows}")
+        check_outputs(args)
         start = load_parameters(args.params)
         groups = parse_groups(args.fit)
         registration = Registration.from_file(args.registration) if args.registration else None
@@ -101,15 +181,23 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print("tip_measured is in catheter_base: registration = identity (give --registration to "
                       "override)", file=log)
         else:
-            samples = read_csv(args.csv, start.tendon_names, args.units)
+            samples = read_csv(args.csv, start.tendon_names, args.units, max_rows=args.max_rows, progress=progress)
         print(f"{len(samples)} samples, {samples.n_commands} commands; fitting {', '.join(groups)}", file=log)
         result = identify(start, samples, FitOptions(groups=groups, registration=registration,
                                                      test_fraction=args.test_fraction, seed=args.seed,
-                                                     jacobian=args.jacobian))
-        reg_file = write_parameter_file(result, args.params, args.out)
-        if args.plot:
+                                                     jacobian=args.jacobian, progress=progress))
+        for line in header_lines(result):
+            print(f"catheter_identify: {line}", file=sys.stderr)
+        if args.plot:  # rendered beside its place first: a failed plot leaves no parameter file written either
             tangents = predict(result.parameters, samples.displacements)[2]
-            plot(result, np.arccos(np.clip(tangents[:, 1], -1.0, 1.0)), args.plot)
+            try:
+                with staged(args.plot) as plot_tmp:
+                    plot(result, np.arccos(np.clip(tangents[:, 1], -1.0, 1.0)), plot_tmp)
+                    reg_file = write_parameter_file(result, args.params, args.out)
+            except OSError as exc:
+                raise ValueError(f"--plot: {args.plot}: cannot write the plot: {exc.strerror or exc}") from None
+        else:
+            reg_file = write_parameter_file(result, args.params, args.out)
     except (ValueError, OSError) as exc:
         print(f"catheter_identify: error: {exc}", file=sys.stderr)
         return 2

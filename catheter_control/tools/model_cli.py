@@ -37,7 +37,7 @@ from catheter_control.model import (
     default_parameters_path,
     load_parameters,
 )
-from catheter_control.model.checks import MAX_STRAIN, tendon_limits, within_limits
+from catheter_control.model.checks import MAX_STRAIN, parse_real, tendon_limits, within_limits
 from catheter_control.model.constrained import TensionConstrainedInverse
 from catheter_control.model.inverse import UNREACHABLE_TOLERANCE, check_goal_plausible, component_name
 
@@ -59,9 +59,10 @@ def _numbers(text: str) -> list[float]:
         if not entry.strip():
             raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is empty: expected comma-separated numbers")
         try:
-            value = float(entry)
+            value = parse_real(entry, finite=False)  # strict: float() reads 1_5 as 15
         except ValueError:
-            raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is not a number: {entry.strip()!r}") from None
+            raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is not a number: {entry.strip()!r} "
+                                             f"(expected decimal or scientific notation)") from None
         if not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is not finite: {entry.strip()!r}")
         values.append(value)

@@ -45,6 +45,8 @@ ARGUMENTS = [
          "argument --displacements: entry 5 of '0,0,0,0.003,' is empty", id="trailing-comma"),
     kind("text in a vector", ["solve", "--tensions=0,one,0,0"], "argument --tensions: entry 2 of '0,one,0,0' is "
          "not a number: 'one'", id="text"),
+    kind("number with an underscore (Python's float syntax)", ["inverse", "--goal=0,0,0,0,0,0,25_75,0,0"],
+         "argument --goal: entry 7 of '0,0,0,0,0,0,25_75,0,0' is not a number: '25_75'", id="underscore"),
     kind("NaN in a vector", ["inverse", "--goal=0,0,0,0,0,0,nan,0,0"], "argument --goal: entry 7 of "
          "'0,0,0,0,0,0,nan,0,0' is not finite: 'nan'", id="nan"),
     kind("infinity in a vector", ["solve", "--displacements=0,0,-inf,0"], "argument --displacements: entry 3 of "
@@ -171,3 +173,280 @@ def test_a_bad_parameter_file_is_named_with_what_is_wrong(content, message, tmp_
     assert code == 2 and out == ""
     assert err.startswith(f"catheter_model: error: {path}") or str(path) in err, err
     assert message in err and "Traceback" not in err
+
+
+# ------------------------------------------------------------------------------------------- catheter_identify
+# Issue 16 §4: outputs that are inputs, a log in the wrong unit, malformed numbers, huge values, too many rows,
+# missing output folders, killed bags, untrustworthy fitted parameters, shuffled rows. In-process
+# (identify_cli.main), a small log of the 64 mm four-cable robot of test/system/test_identify_cli.py.
+from catheter_control.tools import identify_cli  # noqa: E402
+
+ROBOT_NOISE = 2e-4
+
+
+def _robot():
+    import numpy as np
+
+    from catheter_control.model import CatheterParameters, Section, Tendon
+
+    r = 0.002
+    return CatheterParameters(
+        sections=[Section(0.064, 530.0, 5.3e-4)],
+        tendons=[Tendon(f"cable_{k}", 0, [r * np.cos(k * np.pi / 2), r * np.sin(k * np.pi / 2)], 4450.0)
+                 for k in range(4)])
+
+
+def _log_rows(true, n: int, seed: int = 3) -> tuple[str, list[str]]:
+    """Header and rows (mm) of a tracker log of ``true`` at ``n`` random taut commands."""
+    import numpy as np
+
+    from catheter_control.identify import Registration
+    from catheter_control.identify.synthetic import synthetic_samples
+
+    registration = Registration(np.array([0.05, -0.02, 0.1]), np.array([np.pi / 2, 0.0, 0.0]))
+    s = synthetic_samples(true, registration, n, 1, ROBOT_NOISE, np.random.default_rng(seed),
+                          tension_range=(0.2, 2.0))
+    header = "time," + ",".join(true.tendon_names) + ",tip_x,tip_y,tip_z"
+    rows = [f"{t:.3f}," + ",".join(f"{v:.6f}" for v in y) + "," + ",".join(f"{v:.5f}" for v in p)
+            for t, y, p in zip(s.time, s.displacements * 1e3, s.tip * 1e3)]
+    return header, rows
+
+
+@pytest.fixture(scope="module")
+def identify_files(tmp_path_factory):
+    """(folder, start parameter file, a 150-sample log in mm) of the robot with zero offsets and a tip offset."""
+    import dataclasses
+
+    import numpy as np
+    import yaml
+
+    folder = tmp_path_factory.mktemp("identify_faults")
+    nominal = _robot()
+    true = dataclasses.replace(nominal, tendon_zero_offsets=np.array([0.8e-3, -0.5e-3, 1e-3, -0.3e-3]),
+                               tip_offset=0.003)
+    start = folder / "start.yaml"
+    start.write_text("# the nominal robot: comments are part of what must not be overwritten\n"
+                     + yaml.safe_dump({"/**": {"ros__parameters": {"catheter": nominal.to_ros_parameters()}}}))
+    header, rows = _log_rows(true, 150)
+    log = folder / "log.csv"
+    log.write_text(header + "\n" + "\n".join(rows) + "\n")
+    return folder, start, log
+
+
+def identify_run(argv: list[str], capsys) -> tuple[int, str, str]:
+    """(exit status, stdout, stderr) of ``catheter_identify ARGV``, in-process."""
+    try:
+        code = identify_cli.main([str(a) for a in argv])
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def _refused(code: int, err: str, *needles: str) -> None:
+    assert code == 2, (code, err)
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("catheter_identify: error:"), err
+    for needle in needles:
+        assert needle in last, (needle, last)
+    assert "Traceback" not in err
+
+
+def _snapshot(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+@pytest.mark.fault("cli", "catheter_identify --out is the --params file")
+def test_identify_refuses_to_write_over_its_start_file(identify_files, capsys):
+    folder, start, log = identify_files
+    before = _snapshot(folder)
+    code, _, err = identify_run(["--csv", log, "--units", "mm", "--params", start, "--out", start], capsys)
+    _refused(code, err, "--out:", "is the --params file", "an input")
+    assert _snapshot(folder) == before  # comments and all
+
+
+@pytest.mark.fault("cli", "catheter_identify --out is a symbolic link to the --params file")
+def test_identify_refuses_an_output_linked_to_an_input(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    (tmp_path / "link.yaml").symlink_to(start)
+    os_link = tmp_path / "hard.csv"
+    os_link.hardlink_to(log)
+    before = _snapshot(folder)
+    code, _, err = identify_run(["--csv", log, "--units", "mm", "--params", start, "--out", tmp_path / "link.yaml"],
+                                capsys)
+    _refused(code, err, "--out:", "is the --params file")
+    code, _, err = identify_run(["--csv", log, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml",
+                                 "--plot", os_link], capsys)
+    _refused(code, err, "--plot:", "is the --csv file")
+    assert _snapshot(folder) == before and not (tmp_path / "f.yaml").exists()
+
+
+@pytest.mark.fault("cli", "catheter_identify --out whose registration file is the --params file")
+def test_identify_never_writes_its_registration_over_an_input(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    params = tmp_path / "p_registration.yaml"
+    params.write_bytes(start.read_bytes())
+    code, _, err = identify_run(["--csv", log, "--units", "mm", "--params", params, "--out", tmp_path / "p.yaml"],
+                                capsys)
+    _refused(code, err, "--out's registration file (p_registration.yaml)", "is the --params file", "another --out")
+    assert params.read_bytes() == start.read_bytes() and not (tmp_path / "p.yaml").exists()
+
+
+@pytest.mark.fault("cli", "catheter_identify --plot into a missing folder")
+def test_identify_checks_every_output_folder_before_any_work(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    code, out, err = identify_run(["--csv", log, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml",
+                                   "--plot", tmp_path / "missing" / "fit.png"], capsys)
+    _refused(code, err, "--plot: folder", "does not exist")
+    assert not (tmp_path / "f.yaml").exists() and "fitting" not in out  # refused before reading or fitting
+
+
+@pytest.mark.fault("cli", "catheter_identify CSV in metres read with --units mm")
+def test_identify_a_log_in_metres_read_as_mm_says_so(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    header, *rows = log.read_text().splitlines()
+    metres = tmp_path / "metres.csv"
+    metres.write_text(header + "\n" + "\n".join(
+        r.split(",")[0] + "," + ",".join(f"{float(v) * 1e-3:.9f}" for v in r.split(",")[1:]) for r in rows) + "\n")
+    code, _, err = identify_run(["--csv", metres, "--units", "mm", "--params", start, "--out",
+                                 tmp_path / "f.yaml"], capsys)
+    _refused(code, err, "does not bend the catheter measurably", "--units")
+    assert not (tmp_path / "f.yaml").exists()
+    # and the other way round: a log in mm read as metres
+    code, _, err = identify_run(["--csv", log, "--units", "m", "--params", start, "--out", tmp_path / "f.yaml"],
+                                capsys)
+    _refused(code, err, "row 2, tendon cable_0", "beyond what the catheter can mean", "--units")
+
+
+@pytest.mark.fault("cli", "catheter_identify CSV with a UTF-8 byte-order mark")
+def test_identify_reads_a_csv_with_a_byte_order_mark(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + log.read_bytes())
+    code, out, err = identify_run(["--csv", bom, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml",
+                                   "--fit", "zero_offsets,registration", "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["samples"]["train"] + json.loads(out)["samples"]["test"] == 150
+
+
+@pytest.mark.fault("cli", "catheter_identify CSV cell 1_5 (Python's float syntax)")
+def test_identify_refuses_a_number_with_an_underscore(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    header, *rows = log.read_text().splitlines()
+    cells = rows[4].split(",")
+    cells[2] = "1_5"
+    bad = tmp_path / "underscore.csv"
+    bad.write_text("\n".join([header, *rows[:4], ",".join(cells), *rows[5:]]) + "\n")
+    code, _, err = identify_run(["--csv", bad, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml"],
+                                capsys)
+    _refused(code, err, "row 6, column 'cable_1': expected a number, got '1_5'")
+
+
+@pytest.mark.fault("cli", "catheter_identify CSV tip of 1e300")
+def test_identify_names_the_row_and_column_of_a_huge_tip(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    header, *rows = log.read_text().splitlines()
+    cells = rows[9].split(",")
+    cells[6] = "1e300"  # tip_y
+    bad = tmp_path / "huge.csv"
+    bad.write_text("\n".join([header, *rows[:9], ",".join(cells), *rows[10:]]) + "\n")
+    code, _, err = identify_run(["--csv", bad, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml"],
+                                capsys)
+    _refused(code, err, "row 11, column 'tip_y': 1e300 mm is beyond")
+
+
+@pytest.mark.fault("cli", "catheter_identify CSV of more rows than the row limit")
+def test_identify_refuses_more_rows_than_the_limit_naming_the_option(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    code, out, err = identify_run(["--csv", log, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml",
+                                   "--max-rows", "100"], capsys)
+    _refused(code, err, "more than 100 data rows", "--max-rows")
+    assert "fitting" not in out
+
+
+@pytest.mark.fault("cli", "catheter_identify a killed recorder's bag (no metadata.yaml)")
+def test_identify_names_reindex_for_a_killed_bag(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    bag = _mcap_bag(tmp_path / "bag")
+    (bag / "metadata.yaml").unlink()
+    code, _, err = identify_run([bag, "--params", start, "--out", tmp_path / "f.yaml"], capsys)
+    _refused(code, err, "not a whole bag", f"bag_recorder --reindex {bag}")
+
+
+@pytest.mark.fault("cli", "catheter_identify a truncated bag")
+def test_identify_names_reindex_for_a_truncated_bag(identify_files, capsys, tmp_path):
+    folder, start, log = identify_files
+    bag = _mcap_bag(tmp_path / "bag")
+    (storage,) = bag.glob("*.mcap")
+    storage.write_bytes(storage.read_bytes()[: storage.stat().st_size // 2])
+    code, _, err = identify_run([bag, "--params", start, "--out", tmp_path / "f.yaml"], capsys)
+    _refused(code, err, "cannot read the bag", f"bag_recorder --reindex {bag}")
+
+
+def _mcap_bag(path):
+    """A small MCAP bag of tendon_states (what the recorder writes)."""
+    import numpy as np
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    JointState, Header, Time = (store.types[t] for t in ("sensor_msgs/msg/JointState", "std_msgs/msg/Header",
+                                                         "builtin_interfaces/msg/Time"))
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        c = writer.add_connection("/catheter/tendon_states", "sensor_msgs/msg/JointState", typestore=store)
+        for k in range(200):
+            msg = JointState(header=Header(stamp=Time(sec=k, nanosec=0), frame_id=""),
+                             name=[f"cable_{j}" for j in range(4)], position=np.full(4, 1e-3 * k),
+                             velocity=np.zeros(4), effort=np.zeros(4))
+            writer.write(c, k * 10**9, store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+    return path
+
+
+@pytest.mark.fault("cli", "catheter_identify fitted K_b on its bound")
+def test_identify_warns_of_a_parameter_on_its_bound(identify_files, capsys, tmp_path):
+    import dataclasses
+
+    import yaml
+
+    from catheter_control.model import Section
+
+    folder, start, _ = identify_files
+    nominal = _robot()
+    # the plant 30 x stiffer than the start: the fit's bound is 10 x (ParameterMap: log K_b within +-log 10)
+    stiff = dataclasses.replace(nominal, sections=[Section(0.064, 530.0, 30 * 5.3e-4)])
+    header, rows = _log_rows(stiff, 150)
+    log = tmp_path / "stiff.csv"
+    log.write_text(header + "\n" + "\n".join(rows) + "\n")
+    out = tmp_path / "f.yaml"
+    code, stdout, err = identify_run(["--csv", log, "--units", "mm", "--params", start, "--out", out, "--fit",
+                                      "Kb,registration", "--json"], capsys)
+    assert code == 0, err
+    warnings = json.loads(stdout)["warnings"]
+    assert any(w.startswith("section_bending_stiffness[0] = ") and "on its upper bound" in w for w in warnings), \
+        warnings
+    assert "WARNING: section_bending_stiffness[0]" in err
+    head = [line for line in out.read_text().splitlines() if line.startswith("#")]
+    assert any("WARNING: section_bending_stiffness[0]" in line for line in head), head
+    assert yaml.safe_load(out.read_text())  # still a parameter file
+
+
+@pytest.mark.fault("cli", "catheter_identify CSV rows shuffled")
+def test_identify_a_shuffled_log_gives_the_same_fit(identify_files, capsys, tmp_path):
+    import numpy as np
+
+    folder, start, log = identify_files
+    header, *rows = log.read_text().splitlines()
+    shuffled = tmp_path / "shuffled.csv"
+    order = np.random.default_rng(7).permutation(len(rows))
+    shuffled.write_text("\n".join([header, *(rows[k] for k in order)]) + "\n")
+    reports = []
+    for source, name in ((log, "a.yaml"), (shuffled, "b.yaml")):
+        code, out, err = identify_run(["--csv", source, "--units", "mm", "--params", start, "--out", tmp_path / name,
+                                       "--fit", "zero_offsets,registration", "--json"], capsys)
+        assert code == 0, err
+        reports.append(json.loads(out))
+    # the reader puts the rows in time order, so both fits see the same arrays and do the same arithmetic:
+    # nothing but the row order differs, so nothing may differ in the answer
+    a, b = reports
+    assert a["fitted"] == b["fitted"] and a["standard_errors"] == b["standard_errors"]
+    assert a["errors"] == b["errors"]
