@@ -14,9 +14,8 @@ Two sources:
   is paired, by header stamp, with the encoder reading nearest in time; only
   settled samples are kept (:class:`SettleThresholds`).
 
-Samples are grouped into *commands* (a bag: a new command whenever the
-encoder readings move; a CSV: readings equal to within a tolerance, wherever
-they are in the file), so that the validation split can hold out whole
+Samples are grouped into *commands* (a new command whenever the encoder
+readings move, in time order), so that the validation split can hold out whole
 commands: the samples of one command share its modelling error, and holding out
 single samples of a command would grade the fit on data it has already seen.
 The split orders the commands by their readings before its seeded draw, so it
@@ -32,9 +31,6 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
-import scipy.sparse
-import scipy.sparse.csgraph
-import scipy.spatial
 
 from ..model.checks import parse_real
 
@@ -154,24 +150,6 @@ def commands_from_displacements(displacements: np.ndarray, tolerance: float = CO
     return np.concatenate([[0], np.cumsum(moved)]).astype(int)
 
 
-def commands_by_content(displacements: np.ndarray, tolerance: float = COMMAND_TOLERANCE) -> np.ndarray:
-    """Command index per sample: readings within ``tolerance`` [m] (every encoder) of each other, directly or
-    through others, are one command wherever they are in the sequence; indices in order of each command's first
-    sample (samples in time order: as :func:`commands_from_displacements` numbers a log without revisits).
-
-    A command visited twice is one command: its samples share its modelling error either way.
-    """
-    y = np.asarray(displacements, dtype=float)
-    N = y.shape[0]
-    if N == 0:
-        return np.zeros(0, dtype=int)
-    pairs = scipy.spatial.cKDTree(y).query_pairs(tolerance, p=np.inf, output_type="ndarray")
-    graph = scipy.sparse.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(N, N))
-    _, label = scipy.sparse.csgraph.connected_components(graph, directed=False)
-    _, first, inverse = np.unique(label, return_index=True, return_inverse=True)
-    return np.argsort(np.argsort(first))[inverse].astype(int)  # renumbered by first appearance
-
-
 def canonical_commands(samples: Samples) -> np.ndarray:
     """The distinct command indices of ``samples`` ordered by their content, not by their numbering or the order
     of the samples: by each command's earliest sample time, then its mean reading (lexicographic). What the seeded
@@ -233,7 +211,7 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", ma
     -------
     Samples
         In metres, in time order (ties: by the other columns, so the order of the file's rows does not matter);
-        commands from :func:`commands_by_content`; ``rows`` the file lines.
+        commands from :func:`commands_from_displacements` (in time order); ``rows`` the file lines.
 
     Raises
     ------
@@ -328,7 +306,8 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", ma
             line = int(file_lines[np.flatnonzero(norm < 1e-9)[0]])
             raise ValueError(f"{path}: row {line}: tangent_x,tangent_y,tangent_z is zero; expected a direction")
         tangent = tangent / norm[:, None]
-    return Samples(y, tip, tangent, None, commands_by_content(y), data[:, column["time"]], file_lines)
+    return Samples(y, tip, tangent, None, commands_from_displacements(y), data[:, column["time"]],
+                   file_lines)
 
 
 # ----------------------------------------------------------------------- bag

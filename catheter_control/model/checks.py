@@ -155,7 +155,7 @@ def unit_suffix(unit: str) -> str:
 
 #: A real number as people write one: decimal or scientific notation, an optional sign; nothing else (Python's
 #: ``float()`` also takes ``1_5`` as 15, and hex floats through ``float.fromhex``).
-_REAL = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_REAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # [0-9]: \d takes any script's digits
 #: The non-finite spellings ``parse_real(..., finite=False)`` accepts (case-insensitive, optionally signed).
 _NON_FINITE = re.compile(r"[+-]?(?:inf|infinity|nan)", re.IGNORECASE)
 

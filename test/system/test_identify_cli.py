@@ -79,8 +79,18 @@ def test_csv_end_to_end_writes_a_loadable_file_and_reports_json(tracker_log):
     # common mode only strains it axially, which the tip offset and the registration along the axis nearly mimic
     # (on this log the fit puts the tip offset at 4.1 mm against the true 3 mm, at a lower cost than the truth's):
     # no claim on those here, only on what the fitted model predicts.
+    # The bound is the fit's own: the standard error of each difference from the reported standard errors and
+    # correlations (var(a - b) = se_a^2 + se_b^2 - 2 rho se_a se_b, ~0.1 mm on this log), 4 of them (a normal
+    # estimate is beyond with probability 6e-5) -- not a margin read off one machine's answer (issue 16 §0).
     d = fitted.tendon_zero_offsets - true.tendon_zero_offsets
-    assert abs((d[0] - d[2])) < 1e-4 and abs(d[1] - d[3]) < 1e-4, d
+    names = report["correlations"]["names"]
+    se = np.array([report["standard_errors"][n] for n in names])
+    covariance = np.asarray(report["correlations"]["matrix"]) * np.outer(se, se)
+    for a, b in ((0, 2), (1, 3)):
+        v = np.zeros(len(names))
+        v[names.index(f"tendon_zero_offsets[cable_{a}]")], v[names.index(f"tendon_zero_offsets[cable_{b}]")] = 1, -1
+        se_difference = float(np.sqrt(v @ covariance @ v))
+        assert 0 < se_difference < 5e-4 and abs(d[a] - d[b]) < 4 * se_difference, (a, b, d, se_difference)
     registration = yaml.safe_load((folder / "fitted_registration.yaml").read_text())["registration"]
     assert registration["parent_frame"] == "tracker" and len(registration["quaternion_xyzw"]) == 4
     assert set(report) >= {"fitted", "standard_errors", "fixed", "errors", "registration"}

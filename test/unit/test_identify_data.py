@@ -11,6 +11,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from catheter_control.identify import SettleThresholds, read_bag, read_csv, split_commands
 from catheter_control.identify.data import Samples, commands_from_displacements
+from catheter_control.model.checks import parse_real
 
 pytestmark = pytest.mark.unit
 
@@ -202,3 +203,96 @@ def test_reads_the_suites_excitation_bag(tmp_path):
     for t in s.time[s.time > 0] + 0.0:
         assert any(c["hold_start"] - start - 1.0 <= t for c in held)
     assert s.tip is not None and s.configuration is not None and s.configuration.shape[1] == 9
+
+
+# -------------------------------------------------------- numbers, order, limits (issue 16 §4)
+@pytest.mark.parametrize("text, value", [("1.5", 1.5), (" -2e-3 ", -2e-3), (".5", 0.5), ("1.", 1.0), ("+3", 3.0),
+                                         ("6.02E23", 6.02e23), ("0", 0.0)])
+def test_parse_real_reads_decimal_and_scientific_notation(text, value):
+    assert parse_real(text) == value
+
+
+@pytest.mark.parametrize("text", ["1_5", "0x10", "", "1e", "1.5.3", "--1", "1,5", "one", "1e5_0", "٣"])
+def test_parse_real_refuses_what_float_would_take_or_is_no_number(text):
+    with pytest.raises(ValueError, match="expected a number, got .* \\(decimal or scientific notation\\)"):
+        parse_real(text)
+
+
+@pytest.mark.parametrize("text", ["nan", "-inf", "Infinity", "1e400"])
+def test_parse_real_refuses_non_finite_unless_asked(text):
+    with pytest.raises(ValueError, match="expected a finite number"):
+        parse_real(text)
+    assert not np.isfinite(parse_real(text, finite=False))
+
+
+def _log(n: int, start: int = 0) -> list[str]:
+    # two samples per command
+    return [f"{0.1 * k:.1f},{(k // 2) % 5},0,0,{k // 2 % 5},{k},1,2" for k in range(start, start + n)]
+
+
+def test_csv_byte_order_mark_is_not_part_of_the_first_column(tmp_path):
+    path = tmp_path / "bom.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + ("\n".join([HEADER, *_log(4)]) + "\n").encode())
+    assert len(read_csv(path, NAMES, "mm")) == 4
+
+
+def test_csv_numbers_are_strict_and_huge_lengths_are_named(tmp_path):
+    rows = _log(4)
+    rows[2] = "0.2,1,0,0,1,2,1_5,2"
+    with pytest.raises(ValueError, match=r"row 4, column 'tip_y': expected a number, got '1_5'"):
+        read_csv(_write(tmp_path / "a.csv", "\n".join([HEADER, *rows]) + "\n"), NAMES, "mm")
+    rows = _log(4)
+    rows[1] = rows[1][: rows[1].rindex(",")] + ",1e300"
+    with pytest.raises(ValueError, match=r"row 3, column 'tip_z': 1e300 mm is beyond 4.5e\+09 m"):
+        read_csv(_write(tmp_path / "b.csv", "\n".join([HEADER, *rows]) + "\n"), NAMES, "mm")
+
+
+def test_csv_rows_name_the_file_line_with_blank_lines_between(tmp_path):
+    text = HEADER + "\n\n" + "\n\n".join(_log(3)) + "\n0.9,0,0,x,0,0,0,0\n"
+    with pytest.raises(ValueError, match="row 8, column 'tendon_2'"):
+        read_csv(_write(tmp_path / "c.csv", text), NAMES)
+    s = read_csv(_write(tmp_path / "d.csv", HEADER + "\n\n" + "\n\n".join(_log(3)) + "\n"), NAMES)
+    assert s.rows.tolist() == [3, 5, 7]
+
+
+def test_csv_row_limit_is_documented_default_and_can_be_raised(tmp_path):
+    from catheter_control.identify.data import MAX_ROWS
+
+    path = _write(tmp_path / "long.csv", "\n".join([HEADER, *(["0,0,0,0,0,0,0,0"] * (MAX_ROWS + 1))]) + "\n")
+    with pytest.raises(ValueError, match=f"more than {MAX_ROWS} data rows .*--max-rows"):
+        read_csv(path, NAMES)
+    lines = []
+    s = read_csv(path, NAMES, max_rows=MAX_ROWS + 1, progress=lines.append)
+    assert len(s) == MAX_ROWS + 1 and lines and all(str(path) in line for line in lines)
+
+
+def test_csv_in_any_row_order_is_the_same_samples(tmp_path):
+    rows = _log(20)
+    a = read_csv(_write(tmp_path / "a.csv", "\n".join([HEADER, *rows]) + "\n"), NAMES)
+    order = np.random.default_rng(0).permutation(len(rows))
+    b = read_csv(_write(tmp_path / "b.csv", "\n".join([HEADER, *(rows[k] for k in order)]) + "\n"), NAMES)
+    for field in ("displacements", "tip", "command", "time"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    assert a.command.tolist() == [k // 2 for k in range(20)]  # two samples per command, in time order
+
+
+def test_split_does_not_depend_on_the_order_or_numbering_of_the_samples():
+    y = np.repeat(np.arange(20.0)[:, None] * 1e-3, 5, axis=0) * np.ones((1, 4))
+    s = Samples(y, np.zeros((100, 3)), None, None, commands_from_displacements(y), np.arange(100.0))
+    order = np.random.default_rng(1).permutation(100)
+    renumbered = (19 - s.command)[order]  # other numbers for the same commands, samples shuffled
+    t = Samples(y[order], np.zeros((100, 3)), None, None, renumbered, np.arange(100.0)[order])
+    held_a = {tuple(r) for r in y[split_commands(s, 0.2, seed=3)[1]]}
+    held_b = {tuple(r) for r in t.displacements[split_commands(t, 0.2, seed=3)[1]]}
+    assert held_a == held_b and len(held_a) == 4
+
+
+def test_a_killed_or_truncated_bag_names_the_repair(tmp_path):
+    _write_bag(tmp_path / "bag")
+    (storage,) = (tmp_path / "bag").glob("*.db3")
+    storage.write_bytes(storage.read_bytes()[:4096])
+    with pytest.raises(ValueError, match="cannot read the bag: .*repair it with: bag_recorder --reindex"):
+        read_bag(tmp_path / "bag", NAMES)
+    (tmp_path / "bag" / "metadata.yaml").unlink()
+    with pytest.raises(ValueError, match=r"not a whole bag: .*\.db3 has no metadata.yaml .*bag_recorder --reindex"):
+        read_bag(tmp_path / "bag", NAMES)
