@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.beam import BeamConfigurationModel
-from ..model.parameters import CatheterParameters
+from ..model.parameters import CatheterParameters, Section, Tendon
 from .data import Samples
 from .fit import Registration, predict
 
@@ -77,3 +77,21 @@ def synthetic_samples(true_parameters: CatheterParameters, registration: Registr
     tips[outliers] += outlier_size * direction / np.linalg.norm(direction, axis=1, keepdims=True)
     command = np.repeat(np.arange(n_commands), samples_per_command)
     return Samples(y, tips, None, None, command, np.arange(len(y)) * 0.1)
+
+
+def four_cable_robot(radius: float = 0.002) -> CatheterParameters:
+    """A single 64 mm section of Table I's articulating sections with four cables 90 degrees apart at ``radius``
+    [m]: the shape of the issue's real tracker data (issue 11), for tests and trials of a tracker log."""
+    return CatheterParameters(
+        sections=[Section(0.064, 530.0, 5.3e-4)],
+        tendons=[Tendon(f"cable_{k}", 0, [radius * np.cos(k * np.pi / 2), radius * np.sin(k * np.pi / 2)], 4450.0)
+                 for k in range(4)])
+
+
+def tracker_csv(samples: Samples, tendon_names: list[str] | tuple[str, ...], scale: float = 1e3) -> str:
+    """``samples`` as the text of a tracker log (:func:`~catheter_control.identify.data.read_csv`'s format), lengths
+    times ``scale`` (1e3: mm, 6 and 5 decimals as a tracker writes them)."""
+    lines = ["time," + ",".join(tendon_names) + ",tip_x,tip_y,tip_z"]
+    for t, y, p in zip(samples.time, samples.displacements * scale, samples.tip * scale):
+        lines.append(f"{t:.3f}," + ",".join(f"{v:.6f}" for v in y) + "," + ",".join(f"{v:.5f}" for v in p))
+    return "\n".join(lines) + "\n"

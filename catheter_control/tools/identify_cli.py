@@ -48,7 +48,7 @@ from catheter_control.identify import (
     read_bag,
     read_csv,
 )
-from catheter_control.identify.data import MAX_ROWS
+from catheter_control.identify.data import MAX_ROWS, MIN_SAMPLES
 from catheter_control.identify.fit import JACOBIANS, predict
 from catheter_control.identify.report import (
     error_table,
@@ -164,8 +164,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if (args.bag is None) == (args.csv is None):
             raise ValueError("input: give either a bag directory (BAG_DIR) or --csv FILE, not "
                              + ("both" if args.bag else "neither"))
-        if args.max_rows < 1:
-            raise ValueError(f"--max-rows: expected an integer >= 1, got {args.max_rows}")
+        if args.max_rows < MIN_SAMPLES:
+            raise ValueError(f"--max-rows: expected an integer >= {MIN_SAMPLES}, got {args.max_rows}")
         check_outputs(args)
         start = load_parameters(args.params)
         groups = parse_groups(args.fit)

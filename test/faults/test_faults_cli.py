@@ -184,32 +184,28 @@ from catheter_control.tools import identify_cli  # noqa: E402
 ROBOT_NOISE = 2e-4
 
 
-def _robot():
-    import numpy as np
-
-    from catheter_control.model import CatheterParameters, Section, Tendon
-
-    r = 0.002
-    return CatheterParameters(
-        sections=[Section(0.064, 530.0, 5.3e-4)],
-        tendons=[Tendon(f"cable_{k}", 0, [r * np.cos(k * np.pi / 2), r * np.sin(k * np.pi / 2)], 4450.0)
-                 for k in range(4)])
-
-
-def _log_rows(true, n: int, seed: int = 3) -> tuple[str, list[str]]:
-    """Header and rows (mm) of a tracker log of ``true`` at ``n`` random taut commands."""
+def _log(true, n: int, seed: int = 3) -> str:
+    """A tracker log (mm) of ``true`` at ``n`` random taut commands, in the tracker frame of test_identify_cli."""
     import numpy as np
 
     from catheter_control.identify import Registration
-    from catheter_control.identify.synthetic import synthetic_samples
+    from catheter_control.identify.synthetic import synthetic_samples, tracker_csv
 
     registration = Registration(np.array([0.05, -0.02, 0.1]), np.array([np.pi / 2, 0.0, 0.0]))
     s = synthetic_samples(true, registration, n, 1, ROBOT_NOISE, np.random.default_rng(seed),
                           tension_range=(0.2, 2.0))
-    header = "time," + ",".join(true.tendon_names) + ",tip_x,tip_y,tip_z"
-    rows = [f"{t:.3f}," + ",".join(f"{v:.6f}" for v in y) + "," + ",".join(f"{v:.5f}" for v in p)
-            for t, y, p in zip(s.time, s.displacements * 1e3, s.tip * 1e3)]
-    return header, rows
+    return tracker_csv(s, true.tendon_names)
+
+
+def _with_cell(log, tmp_path, row: int, column: int, text: str):
+    """A copy of ``log`` with data row ``row`` (0-based), column ``column`` replaced by ``text``."""
+    header, *rows = log.read_text().splitlines()
+    cells = rows[row].split(",")
+    cells[column] = text
+    rows[row] = ",".join(cells)
+    path = tmp_path / "edited.csv"
+    path.write_text("\n".join([header, *rows]) + "\n")
+    return path
 
 
 @pytest.fixture(scope="module")
@@ -220,16 +216,17 @@ def identify_files(tmp_path_factory):
     import numpy as np
     import yaml
 
+    from catheter_control.identify.synthetic import four_cable_robot
+
     folder = tmp_path_factory.mktemp("identify_faults")
-    nominal = _robot()
+    nominal = four_cable_robot()
     true = dataclasses.replace(nominal, tendon_zero_offsets=np.array([0.8e-3, -0.5e-3, 1e-3, -0.3e-3]),
                                tip_offset=0.003)
     start = folder / "start.yaml"
     start.write_text("# the nominal robot: comments are part of what must not be overwritten\n"
                      + yaml.safe_dump({"/**": {"ros__parameters": {"catheter": nominal.to_ros_parameters()}}}))
-    header, rows = _log_rows(true, 150)
     log = folder / "log.csv"
-    log.write_text(header + "\n" + "\n".join(rows) + "\n")
+    log.write_text(_log(true, 150))
     return folder, start, log
 
 
@@ -332,11 +329,7 @@ def test_identify_reads_a_csv_with_a_byte_order_mark(identify_files, capsys, tmp
 @pytest.mark.fault("cli", "catheter_identify CSV cell 1_5 (Python's float syntax)")
 def test_identify_refuses_a_number_with_an_underscore(identify_files, capsys, tmp_path):
     folder, start, log = identify_files
-    header, *rows = log.read_text().splitlines()
-    cells = rows[4].split(",")
-    cells[2] = "1_5"
-    bad = tmp_path / "underscore.csv"
-    bad.write_text("\n".join([header, *rows[:4], ",".join(cells), *rows[5:]]) + "\n")
+    bad = _with_cell(log, tmp_path, 4, 2, "1_5")
     code, _, err = identify_run(["--csv", bad, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml"],
                                 capsys)
     _refused(code, err, "row 6, column 'cable_1': expected a number, got '1_5'")
@@ -345,11 +338,7 @@ def test_identify_refuses_a_number_with_an_underscore(identify_files, capsys, tm
 @pytest.mark.fault("cli", "catheter_identify CSV tip of 1e300")
 def test_identify_names_the_row_and_column_of_a_huge_tip(identify_files, capsys, tmp_path):
     folder, start, log = identify_files
-    header, *rows = log.read_text().splitlines()
-    cells = rows[9].split(",")
-    cells[6] = "1e300"  # tip_y
-    bad = tmp_path / "huge.csv"
-    bad.write_text("\n".join([header, *rows[:9], ",".join(cells), *rows[10:]]) + "\n")
+    bad = _with_cell(log, tmp_path, 9, 6, "1e300")  # tip_y
     code, _, err = identify_run(["--csv", bad, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml"],
                                 capsys)
     _refused(code, err, "row 11, column 'tip_y': 1e300 mm is beyond")
@@ -408,15 +397,15 @@ def test_identify_warns_of_a_parameter_on_its_bound(identify_files, capsys, tmp_
 
     import yaml
 
+    from catheter_control.identify.synthetic import four_cable_robot
     from catheter_control.model import Section
 
     folder, start, _ = identify_files
-    nominal = _robot()
+    nominal = four_cable_robot()
     # the plant 30 x stiffer than the start: the fit's bound is 10 x (ParameterMap: log K_b within +-log 10)
     stiff = dataclasses.replace(nominal, sections=[Section(0.064, 530.0, 30 * 5.3e-4)])
-    header, rows = _log_rows(stiff, 150)
     log = tmp_path / "stiff.csv"
-    log.write_text(header + "\n" + "\n".join(rows) + "\n")
+    log.write_text(_log(stiff, 150))
     out = tmp_path / "f.yaml"
     code, stdout, err = identify_run(["--csv", log, "--units", "mm", "--params", start, "--out", out, "--fit",
                                       "Kb,registration", "--json"], capsys)

@@ -20,8 +20,8 @@ import pytest
 import yaml
 
 from catheter_control.identify import Registration
-from catheter_control.identify.synthetic import synthetic_samples
-from catheter_control.model import CatheterParameters, Section, Tendon, load_parameters
+from catheter_control.identify.synthetic import four_cable_robot, synthetic_samples, tracker_csv
+from catheter_control.model import load_parameters
 
 pytestmark = pytest.mark.system
 
@@ -30,18 +30,10 @@ NOISE = 2e-4
 REGISTRATION = Registration(np.array([0.05, -0.02, 0.1]), np.array([np.pi / 2, 0.0, 0.0]))
 
 
-def _robot() -> CatheterParameters:
-    r = 0.002
-    return CatheterParameters(
-        sections=[Section(0.064, 530.0, 5.3e-4)],
-        tendons=[Tendon(f"cable_{k}", 0, [r * np.cos(k * np.pi / 2), r * np.sin(k * np.pi / 2)], 4450.0)
-                 for k in range(4)])
-
-
 @pytest.fixture(scope="module")
 def tracker_log(tmp_path_factory):
     folder = tmp_path_factory.mktemp("identify")
-    nominal = _robot()
+    nominal = four_cable_robot()
     true = dataclasses.replace(nominal, tendon_zero_offsets=np.array([0.8e-3, -0.5e-3, 1e-3, -0.3e-3]),
                                tip_offset=0.003)
     samples = synthetic_samples(true, REGISTRATION, 1000, 1, NOISE, np.random.default_rng(3),
@@ -50,10 +42,7 @@ def tracker_log(tmp_path_factory):
     start = folder / "start.yaml"
     start.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": nominal.to_ros_parameters()}}}))
     log = folder / "log.csv"
-    with log.open("w") as f:
-        f.write("time," + ",".join(nominal.tendon_names) + ",tip_x,tip_y,tip_z\n")
-        for t, y, p in zip(samples.time, samples.displacements * 1e3, samples.tip * 1e3):
-            f.write(f"{t:.3f}," + ",".join(f"{v:.6f}" for v in y) + "," + ",".join(f"{v:.5f}" for v in p) + "\n")
+    log.write_text(tracker_csv(samples, nominal.tendon_names))
     return folder, start, log, true
 
 
