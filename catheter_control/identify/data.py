@@ -60,9 +60,6 @@ MAX_LENGTH = RESOLVED_LENGTH / float(np.finfo(float).eps)
 #: The command that repairs a killed recorder's bag (named in read_bag's messages).
 REINDEX = "bag_recorder --reindex"
 
-#: File units in a message: the other unit to try.
-_OTHER_UNIT = {"m": "mm", "mm": "m"}
-
 
 @dataclass(frozen=True)
 class Samples:
@@ -356,7 +353,8 @@ def _stamp(header) -> float:
     return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
 
-def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleThresholds | None = None) -> Samples:
+def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleThresholds | None = None,
+             progress: Callable[[str], None] | None = None) -> Samples:
     """Read the settled samples of a bag recorded by this suite.
 
     Parameters
@@ -367,6 +365,8 @@ def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleTh
         The tendons in model order (names of the ``tendon_states`` message).
     thresholds : SettleThresholds, optional
         The settle detector's thresholds (defaults if None).
+    progress : callable, optional
+        Called with a line of progress every :data:`PROGRESS_ROWS` messages.
 
     Returns
     -------
@@ -415,7 +415,10 @@ def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleTh
                                      f"expected one namespace")
             wanted = [c[0] for c in found.values() if c]
             index, first_names = None, None
-            for connection, timestamp, raw in reader.messages(connections=wanted):
+            total = sum(c.msgcount for c in wanted)
+            for count, (connection, timestamp, raw) in enumerate(reader.messages(connections=wanted), start=1):
+                if progress is not None and count % PROGRESS_ROWS == 0:
+                    progress(f"{path}: read {count} of {total} messages")
                 msg = reader.deserialize(raw, connection.msgtype)
                 if connection in found["tendon_states"]:
                     if index is None or list(msg.name) != first_names:

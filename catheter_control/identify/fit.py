@@ -877,8 +877,9 @@ def check_plausible(start: CatheterParameters, samples: Samples) -> None:
 def fit_warnings(mapping: ParameterMap, free: Sequence[int], x: np.ndarray, active: dict, values: dict,
                  standard_errors: dict) -> list[str]:
     """One line per fitted parameter not to trust: on a bound (least_squares' active set) or with a standard error
-    larger than its value. A registration rotation's value is an increment on the start rotation (0 by
-    construction), so only its bound counts."""
+    larger than its value. The registration's entries are coordinates of a frame (a position about the tracker's
+    arbitrary origin, a rotation increment that is 0 at the start by construction): near 0 they are no less
+    determined, so only their bounds count."""
     out = []
     for k in free:
         e = mapping.entries[k]
@@ -888,7 +889,7 @@ def fit_warnings(mapping: ParameterMap, free: Sequence[int], x: np.ndarray, acti
             bound = e.value(float(mapping.lower[k] if side < 0 else mapping.upper[k]))
             out.append(f"{e.name} = {v:.6g} {e.unit} is on its {'lower' if side < 0 else 'upper'} bound "
                        f"({bound:.6g} {e.unit}): the data pull it beyond; its standard error ({se:.3g}) means little")
-        elif not e.name.startswith("registration.rotation") and se > abs(v):
+        elif e.group != "registration" and se > abs(v):
             out.append(f"{e.name} = {v:.6g} {e.unit} has a standard error ({se:.3g} {e.unit}) larger than itself: "
                        f"the data do not determine it")
     return out

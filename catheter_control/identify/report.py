@@ -51,7 +51,7 @@ def staged(path: str | Path) -> Iterator[Path]:
         temporary.unlink(missing_ok=True)
 
 
-def header_lines(result: IdentificationResult) -> list[str]:
+def warning_lines(result: IdentificationResult) -> list[str]:
     """The warnings of ``result`` as lines for the top of a written file and stderr (``WARNING: ...``)."""
     return [f"WARNING: {w}" for w in result.warnings]
 
@@ -92,7 +92,7 @@ def write_parameter_file(result: IdentificationResult, start_path: str | Path, o
     header = (f"# Identified by catheter_identify from {start_path.name}: fitted {', '.join(result.values) or 'nothing'}"
               f"\n# held-out tip error mean {result.errors['after'].get('test', {}).get('mean', float('nan')) * 1e3:.3f}"
               f" mm; registration in {registration_path(out).name}\n"
-              + "".join(f"# {line}\n" for line in header_lines(result)))
+              + "".join(f"# {line}\n" for line in warning_lines(result)))
     reg_path = registration_path(out)
     try:
         with staged(out) as out_tmp, staged(reg_path) as reg_tmp:

@@ -52,7 +52,7 @@ from catheter_control.identify.data import MAX_ROWS, MIN_SAMPLES
 from catheter_control.identify.fit import JACOBIANS, predict
 from catheter_control.identify.report import (
     error_table,
-    header_lines,
+    warning_lines,
     json_safe,
     parameter_table,
     plot,
@@ -173,7 +173,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.bag is not None:
             thresholds = SettleThresholds()
             print(f"reading {args.bag}; {thresholds.describe()}", file=log)
-            samples = read_bag(args.bag, start.tendon_names, thresholds)
+            samples = read_bag(args.bag, start.tendon_names, thresholds, progress=progress)
             if registration is None:
                 # this suite's tip_measured is in catheter_base already (the camera's frame is the base's):
                 # nothing to register, and a free registration would only soak up model error
@@ -186,7 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = identify(start, samples, FitOptions(groups=groups, registration=registration,
                                                      test_fraction=args.test_fraction, seed=args.seed,
                                                      jacobian=args.jacobian, progress=progress))
-        for line in header_lines(result):
+        for line in warning_lines(result):
             print(f"catheter_identify: {line}", file=sys.stderr)
         if args.plot:  # rendered beside its place first: a failed plot leaves no parameter file written either
             tangents = predict(result.parameters, samples.displacements)[2]

@@ -296,3 +296,13 @@ def test_a_killed_or_truncated_bag_names_the_repair(tmp_path):
     (tmp_path / "bag" / "metadata.yaml").unlink()
     with pytest.raises(ValueError, match=r"not a whole bag: .*\.db3 has no metadata.yaml .*bag_recorder --reindex"):
         read_bag(tmp_path / "bag", NAMES)
+
+
+def test_a_long_bag_read_reports_its_progress(tmp_path, monkeypatch):
+    import catheter_control.identify.data as data
+
+    _write_bag(tmp_path / "bag")
+    monkeypatch.setattr(data, "PROGRESS_ROWS", 100)  # the bag has ~580 messages of the wanted topics
+    lines = []
+    read_bag(tmp_path / "bag", NAMES, progress=lines.append)
+    assert len(lines) == 5 and lines[0].endswith("read 100 of 572 messages"), lines
