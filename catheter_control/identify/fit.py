@@ -820,10 +820,13 @@ def _select_fixed(mapping: ParameterMap, free: list[int], J: np.ndarray, r: np.n
             if not (np.abs(v) > 0.5 * np.abs(vt[-1]).max()).any():
                 # the unseen direction is the registration's own (it is never fixed): nothing to fix helps
                 weak = [entries[free[k]].name for k in np.flatnonzero(np.abs(vt[-1]) > 0.5 * np.abs(vt[-1]).max())]
-                raise ValueError(f"fit: the data do not determine the registration (normalised singular value "
-                                 f"{singular[-1]:.2e} < {SINGULAR_LIMIT} along {', '.join(weak)}): the tracked points "
-                                 f"move too little for the commands; give a known "
-                                 f"registration (--registration) or a log that bends the catheter")
+                # the measured tips did move (check_plausible): the model's do not, at these parameters
+                raise ValueError(f"fit: the registration is not determined at the parameters the fit reached "
+                                 f"(normalised singular value {singular[-1]:.2e} < {SINGULAR_LIMIT} along "
+                                 f"{', '.join(weak)}): the model's tracked points barely move over the samples there "
+                                 f"(e.g. zero offsets at which the tendons are slack in every sample); give a known "
+                                 f"registration (--registration), fit fewer groups (--fit) or hold out other commands "
+                                 f"(--seed)")
             big = np.flatnonzero(np.abs(v) > 0.5 * np.abs(v).max())
             pick = max(big, key=lambda k: (FIX_PRIORITY[entries[free[k]].group], abs(v[k])))
             partners = [entries[free[k]].name for k in big if k != pick]

@@ -245,7 +245,7 @@ def test_a_registration_the_data_do_not_determine_is_a_clear_error(default_param
     mapping = ParameterMap(default_parameters, TRUE_REGISTRATION, ("tip_offset", "registration"))
     J = np.random.default_rng(0).normal(size=(60, len(mapping)))
     J[:, -1] = J[:, -2]  # two rotations the data cannot tell apart: only the registration is unseen
-    with pytest.raises(ValueError, match="the data do not determine the registration .* registration.rotation"):
+    with pytest.raises(ValueError, match="the registration is not determined at the parameters the fit reached .* registration.rotation"):
         _select_fixed(mapping, list(range(len(mapping))), J, np.full(60, 1e-4), 1e-3, mapping.x0)
 
 
