@@ -326,22 +326,19 @@ def test_identify_reads_a_csv_with_a_byte_order_mark(identify_files, capsys, tmp
     assert json.loads(out)["samples"]["train"] + json.loads(out)["samples"]["test"] == 150
 
 
-@pytest.mark.fault("cli", "catheter_identify CSV cell 1_5 (Python's float syntax)")
-def test_identify_refuses_a_number_with_an_underscore(identify_files, capsys, tmp_path):
+@pytest.mark.parametrize("row, column, text, message", [
+    pytest.param(4, 2, "1_5", "row 6, column 'cable_1': expected a number, got '1_5'", id="underscore",
+                 marks=pytest.mark.fault("cli", "catheter_identify CSV cell 1_5 (Python's float syntax)")),
+    pytest.param(9, 6, "1e300", "row 11, column 'tip_y': 1e300 mm is beyond", id="tip-1e300",
+                 marks=pytest.mark.fault("cli", "catheter_identify CSV tip of 1e300")),
+])
+def test_identify_names_the_row_and_column_of_a_bad_cell(identify_files, capsys, tmp_path, row, column, text,
+                                                          message):
     folder, start, log = identify_files
-    bad = _with_cell(log, tmp_path, 4, 2, "1_5")
+    bad = _with_cell(log, tmp_path, row, column, text)
     code, _, err = identify_run(["--csv", bad, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml"],
                                 capsys)
-    _refused(code, err, "row 6, column 'cable_1': expected a number, got '1_5'")
-
-
-@pytest.mark.fault("cli", "catheter_identify CSV tip of 1e300")
-def test_identify_names_the_row_and_column_of_a_huge_tip(identify_files, capsys, tmp_path):
-    folder, start, log = identify_files
-    bad = _with_cell(log, tmp_path, 9, 6, "1e300")  # tip_y
-    code, _, err = identify_run(["--csv", bad, "--units", "mm", "--params", start, "--out", tmp_path / "f.yaml"],
-                                capsys)
-    _refused(code, err, "row 11, column 'tip_y': 1e300 mm is beyond")
+    _refused(code, err, message)
 
 
 @pytest.mark.fault("cli", "catheter_identify CSV of more rows than the row limit")
