@@ -20,8 +20,8 @@ import pytest
 import yaml
 
 from catheter_control.identify import Registration
-from catheter_control.identify.synthetic import synthetic_samples
-from catheter_control.model import CatheterParameters, Section, Tendon, load_parameters
+from catheter_control.identify.synthetic import four_cable_robot, synthetic_samples, tracker_csv
+from catheter_control.model import load_parameters
 
 pytestmark = pytest.mark.system
 
@@ -30,18 +30,10 @@ NOISE = 2e-4
 REGISTRATION = Registration(np.array([0.05, -0.02, 0.1]), np.array([np.pi / 2, 0.0, 0.0]))
 
 
-def _robot() -> CatheterParameters:
-    r = 0.002
-    return CatheterParameters(
-        sections=[Section(0.064, 530.0, 5.3e-4)],
-        tendons=[Tendon(f"cable_{k}", 0, [r * np.cos(k * np.pi / 2), r * np.sin(k * np.pi / 2)], 4450.0)
-                 for k in range(4)])
-
-
 @pytest.fixture(scope="module")
 def tracker_log(tmp_path_factory):
     folder = tmp_path_factory.mktemp("identify")
-    nominal = _robot()
+    nominal = four_cable_robot()
     true = dataclasses.replace(nominal, tendon_zero_offsets=np.array([0.8e-3, -0.5e-3, 1e-3, -0.3e-3]),
                                tip_offset=0.003)
     samples = synthetic_samples(true, REGISTRATION, 1000, 1, NOISE, np.random.default_rng(3),
@@ -50,10 +42,7 @@ def tracker_log(tmp_path_factory):
     start = folder / "start.yaml"
     start.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": nominal.to_ros_parameters()}}}))
     log = folder / "log.csv"
-    with log.open("w") as f:
-        f.write("time," + ",".join(nominal.tendon_names) + ",tip_x,tip_y,tip_z\n")
-        for t, y, p in zip(samples.time, samples.displacements * 1e3, samples.tip * 1e3):
-            f.write(f"{t:.3f}," + ",".join(f"{v:.6f}" for v in y) + "," + ",".join(f"{v:.5f}" for v in p) + "\n")
+    log.write_text(tracker_csv(samples, nominal.tendon_names))
     return folder, start, log, true
 
 
@@ -79,8 +68,18 @@ def test_csv_end_to_end_writes_a_loadable_file_and_reports_json(tracker_log):
     # common mode only strains it axially, which the tip offset and the registration along the axis nearly mimic
     # (on this log the fit puts the tip offset at 4.1 mm against the true 3 mm, at a lower cost than the truth's):
     # no claim on those here, only on what the fitted model predicts.
+    # The bound is the fit's own: the standard error of each difference from the reported standard errors and
+    # correlations (var(a - b) = se_a^2 + se_b^2 - 2 rho se_a se_b, ~0.1 mm on this log), 4 of them (a normal
+    # estimate is beyond with probability 6e-5) -- not a margin read off one machine's answer (issue 16 §0).
     d = fitted.tendon_zero_offsets - true.tendon_zero_offsets
-    assert abs((d[0] - d[2])) < 1e-4 and abs(d[1] - d[3]) < 1e-4, d
+    names = report["correlations"]["names"]
+    se = np.array([report["standard_errors"][n] for n in names])
+    covariance = np.asarray(report["correlations"]["matrix"]) * np.outer(se, se)
+    for a, b in ((0, 2), (1, 3)):
+        v = np.zeros(len(names))
+        v[names.index(f"tendon_zero_offsets[cable_{a}]")], v[names.index(f"tendon_zero_offsets[cable_{b}]")] = 1, -1
+        se_difference = float(np.sqrt(v @ covariance @ v))
+        assert 0 < se_difference < 5e-4 and abs(d[a] - d[b]) < 4 * se_difference, (a, b, d, se_difference)
     registration = yaml.safe_load((folder / "fitted_registration.yaml").read_text())["registration"]
     assert registration["parent_frame"] == "tracker" and len(registration["quaternion_xyzw"]) == 4
     assert set(report) >= {"fitted", "standard_errors", "fixed", "errors", "registration"}
