@@ -99,6 +99,7 @@ FAULT_TENSION = "tension_limit"
 FAULT_ESTOP = "estop"
 FAULT_DRIVE = "drive_disabled"
 FAULT_LOOP = "loop_timeout"
+FAULTS = (FAULT_TENSION, FAULT_ESTOP, FAULT_DRIVE, FAULT_LOOP)
 #: How long a refused command keeps the status WARN [s] (the reason and age stay in the key-values for good).
 REFUSAL_REPORT_PERIOD = 2.0
 #: Feed-forward tensions down to this much below zero [N] are a model solver's round-off (eq. 8's complementarity
@@ -388,6 +389,11 @@ class DriveSupervisor:
         return self._fault_reason
 
     @property
+    def fault_detail(self) -> str:
+        """What the latched fault says more (e.g. which tendon, by how much); ``""`` without a fault."""
+        return self._fault_detail
+
+    @property
     def setpoints(self) -> np.ndarray:
         """Set-points last written to the backend [m]."""
         return self._setpoints.copy()
@@ -474,6 +480,18 @@ class DriveSupervisor:
         self.backend.disable()
         self._latch(FAULT_LOOP, detail)
         self._message = f"loop stalled: motors disabled, fault latched ({detail})"
+
+    def restore_fault(self, reason: str, detail: str) -> None:
+        """Latch a fault latched before this supervisor existed: motors off, latched until :meth:`reset_fault`.
+
+        The ``tendon_drive`` node keeps a latched fault across its lifecycle transitions (cleanup and
+        configure build a fresh supervisor); only ``~/reset_fault`` clears it.
+        """
+        if reason not in FAULTS:
+            raise ValueError(f"reason: expected one of {', '.join(FAULTS)}, got {reason!r}")
+        self.backend.disable()
+        self._latch(reason, str(detail))
+        self._message = f"fault {reason} latched ({detail}): motors disabled"
 
     def reset_fault(self) -> bool:
         """Clear a latched fault; returns whether it was cleared.
@@ -785,7 +803,10 @@ class LoopWatchdog:
     watchdog (e.g. the EtherCAT sync-manager watchdog) as the last line. To
     tell a stalled loop from a starved process, a check that itself wakes up
     late by more than half the timeout gives the loop one more timeout (once
-    per stall).
+    per stall). A process that was stopped (SIGSTOP) stops this thread with
+    the loop, and that grace lets the loop resume first: :meth:`feed` returns
+    how long the loop did not run, so that the loop itself latches a stall
+    longer than the timeout (``tendon_drive`` does).
 
     Parameters
     ----------
@@ -803,8 +824,9 @@ class LoopWatchdog:
         self._clock = clock
         self._lock = threading.Lock()
         self._timeout = self._check_timeout(timeout)
-        self._last_feed: float | None = None
-        self._graced: float | None = None  # the feed whose stall was given one more timeout
+        self._last_feed: float | None = None  # kept after a trip or disarm: feed() reports the whole gap
+        self._armed = False  # checked only between a feed and a trip or disarm
+        self._grace_until: float | None = None  # the one extension of this stall's deadline [s]
         self._trip: str | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -833,11 +855,20 @@ class LoopWatchdog:
         with self._lock:
             return self._trip is not None
 
-    def feed(self, now: float | None = None) -> None:
-        """The loop ran at ``now`` [s] (default: the clock's now)."""
+    def feed(self, now: float | None = None) -> float | None:
+        """The loop ran at ``now`` [s] (default: the clock's now); arms the watchdog.
+
+        Returns
+        -------
+        float or None
+            How long the loop had not run [s]: the time since the previous feed (also across a trip or
+            a :meth:`disarm`), None before the first feed.
+        """
         now = self._clock() if now is None else now
         with self._lock:
-            self._last_feed = now
+            last, self._last_feed = self._last_feed, now
+            self._armed, self._grace_until = True, None
+        return None if last is None else now - last
 
     def check(self, now: float | None = None, late: bool = False) -> bool:
         """Disable the motors if the loop has not fed for ``timeout`` at ``now`` [s]; whether it did.
@@ -848,10 +879,12 @@ class LoopWatchdog:
         now = self._clock() if now is None else now
         with self._lock:
             last, timeout = self._last_feed, self._timeout
-            if last is None or now - last <= timeout:
+            if not self._armed or last is None or now - last <= timeout:
                 return False
-            if late and self._graced != last:
-                self._graced = self._last_feed = now  # one more timeout, and only one: marked by this feed
+            if self._grace_until is not None and now <= self._grace_until:
+                return False
+            if late and self._grace_until is None:
+                self._grace_until = now + timeout  # one more timeout, and only one per stall
                 return False
         try:
             was_enabled = bool(self.backend.enabled)
@@ -860,7 +893,7 @@ class LoopWatchdog:
         self.backend.disable()  # outside the lock: the backend's disable must never wait on the loop
         with self._lock:
             # a feed that came in meanwhile does not undo the disable: the trip is recorded all the same
-            self._last_feed = None  # disarmed until the loop runs again
+            self._armed = False  # until the loop runs again
             if was_enabled and self._trip is None:
                 self._trip = f"loop not run for {now - last:.3f} s > loop_timeout {timeout:g} s"
         return was_enabled
@@ -869,7 +902,7 @@ class LoopWatchdog:
         """Not checked until the next :meth:`feed`: for a call on the loop's own thread that may outlast the
         timeout with the motors off (a backend's enable walking its drives through their state machines)."""
         with self._lock:
-            self._last_feed = None
+            self._armed = False
 
     def take_trip(self) -> str | None:
         """The recorded trip's detail (and clear it), or None."""
@@ -905,6 +938,104 @@ class LoopWatchdog:
                 self.check(now, late)
             except Exception:  # noqa: BLE001 - the thread must keep watching whatever one check met
                 pass
+
+
+class CommanderGate:
+    """One commander per drive: accept the commands of the first publisher, refuse the others' (pure Python).
+
+    The node gives it the publishers of the command topic on the graph (:meth:`graph`: endpoint GID -> node
+    name) and, for each message, the writer's publication sequence number (:meth:`admit`). Jazzy's rclpy
+    ``MessageInfo`` carries no publisher GID, so a message is told from its writer's sequence numbers, which
+    only increase (1, 2, 3, ... per writer):
+
+    * the first message starts the commander's stream; the commander is the publisher on the graph then
+      (identified once the graph lists exactly one publisher, since the graph may lag the first message);
+    * while the commander is on the graph, a message numbered at or below the last accepted one is not
+      its: refused, naming the other publishers on the graph;
+    * once the commander has left the graph, the next message starts a new stream: its publisher takes over.
+
+    Limits: a second publisher whose numbers run ahead of the commander's (it has published more messages)
+    is taken for the commander from then on; the drive still follows one stream (at equal rates the oldest
+    publisher's), never both. Without sequence numbers (``None``: an rmw that gives none) every message is
+    accepted and extra publishers are only reported.
+
+    Parameters
+    ----------
+    topic : str
+        The command topic's name, for the reasons given.
+    """
+
+    def __init__(self, topic: str) -> None:
+        self.topic = str(topic)
+        self._publishers: dict[bytes, str] = {}
+        self._commander: bytes | None = None  # endpoint GID; None: not (yet) identified
+        self._commander_node = ""
+        self._last_seq: int | None = None  # the commander's stream: the last accepted sequence number
+        self._refused = 0
+        self.took_over = ""  # set by admit() when a new commander took over (for the node's log), else ""
+
+    @property
+    def commander(self) -> str:
+        """The commander's node name, ``"none yet"``, or ``"unidentified (...)"`` while the graph cannot tell."""
+        if self._last_seq is None:
+            return "none yet"
+        if self._commander is None:
+            return f"unidentified (publishers: {', '.join(self._nodes(self._publishers)) or 'none listed yet'})"
+        return self._commander_node
+
+    @property
+    def extra(self) -> list[str]:
+        """Node names of the publishers on the graph other than the commander."""
+        return self._nodes({g: n for g, n in self._publishers.items() if g != self._commander}) \
+            if self._commander is not None else []
+
+    @property
+    def refused_count(self) -> int:
+        """Messages refused as another publisher's."""
+        return self._refused
+
+    @property
+    def unsure(self) -> bool:
+        """True when a fresh look at the graph may change a decision (commander unidentified or not alone)."""
+        return self._last_seq is not None and (self._commander is None or len(self._publishers) != 1)
+
+    def doubtful(self, seq: int | None) -> bool:
+        """True when a fresh look at the graph may change what :meth:`admit` decides for ``seq`` (or names)."""
+        return self.unsure or (seq is not None and self._last_seq is not None and seq <= self._last_seq)
+
+    def graph(self, publishers: dict[bytes, str]) -> None:
+        """The publishers of the topic on the graph now: endpoint GID -> node name (fully qualified)."""
+        self._publishers = dict(publishers)
+        if self._last_seq is not None and self._commander is None and len(self._publishers) == 1:
+            (self._commander, self._commander_node), = self._publishers.items()
+
+    def admit(self, seq: int | None) -> str | None:
+        """None if the message numbered ``seq`` (its writer's publication sequence number) is the commander's,
+        else why it is refused (naming the other publishers)."""
+        self.took_over = ""
+        if seq is None:
+            return None
+        seq = int(seq)
+        if self._last_seq is not None and self._commander is not None and self._commander not in self._publishers:
+            self.took_over = self._commander_node  # the commander left the graph: the next one takes over
+            self._last_seq = self._commander = None
+            self._commander_node = ""
+        if self._last_seq is None:
+            self._last_seq = seq
+            self.graph(self._publishers)  # identified now if it is the only publisher
+            return None
+        if seq > self._last_seq:
+            self._last_seq = seq
+            return None
+        self._refused += 1
+        listed = self.extra if self._commander is not None else self._nodes(self._publishers)
+        others = ", ".join(listed) or "not listed on the graph yet"
+        return (f"{self.topic}: not from the commander {self.commander} (its messages are numbered above "
+                f"{self._last_seq}, this one {seq}): another publisher ({others}); one commander per drive")
+
+    @staticmethod
+    def _nodes(publishers: dict[bytes, str]) -> list[str]:
+        return sorted(set(publishers.values()))
 
 
 def _time(name: str, value: object) -> float:

@@ -82,7 +82,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.impl.implementation_singleton import rclpy_implementation
 
 from catheter_control.drive import SafetyLimits, backend_class
-from catheter_control.drive.supervisor import LoopWatchdog
+from catheter_control.drive.supervisor import FAULT_ESTOP, CommanderGate, DriveMode, LoopWatchdog
 from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.conversions import displacements_from_joint_state, joint_state_message, path_message
 from catheter_control.ros.diagnostics import Diagnostics
@@ -112,6 +112,14 @@ MAX_TICK = 0.05
 SLOW_SIM_WARN = 5.0
 #: ``loop_timeout`` must span at least this many tick periods (a loop that runs is never taken for a stalled one).
 LOOP_TIMEOUT_PERIODS = 3
+#: A stall of the loop (a tick later than ``loop_timeout``) is reported (WARN) for this long after it [s].
+STALL_REPORT_PERIOD = 10.0
+#: The publishers of ``tendon_command`` are looked up on the graph this often [s] (steady clock)...
+GRAPH_PERIOD = 0.5
+#: ...and at most this often when a command's origin is in doubt [s] (a lookup costs ~0.6 ms).
+GRAPH_RETRY = 0.1
+#: How a latched fault is cleared (status, service replies).
+CLEAR_HINT = "~/reset_fault clears it, then ~/enable"
 _LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
 
 #: The node's own parameters (the backend declares its own, the safety limits are SafetyLimits.SCHEMA).
@@ -162,6 +170,14 @@ class TendonDrive(LifecycleNode):
         self.names = list(self.model.tendon_names)
         self.backend = None  # configure opens it, cleanup closes it
         self.supervisor = None
+        # a latched e-stop or fault (reason, detail): the node's, not only the supervisor's (rebuilt by configure),
+        # so that no lifecycle transition clears it; only ~/reset_fault does
+        self._latched: tuple[str, str] | None = None
+        self._idle = ("unconfigured", "configure, then activate (lifecycle ~/change_state)", "WARN")
+        self._stall: tuple[float, float] | None = None  # the last stall of the loop: (duration, when) [s]
+        self._stalls = 0
+        self.commander = CommanderGate(TENDON_COMMAND.name)  # one commander per drive
+        self._graph_time: float | None = None
         self.loop_watchdog: LoopWatchdog | None = None
         self.status = None
         self.rejected = 0
@@ -178,13 +194,14 @@ class TendonDrive(LifecycleNode):
         self.states_pub = self.create_lifecycle_publisher(TENDON_STATES.type, TENDON_STATES.name, TENDON_STATES.qos)
         self.true_shape_pub = self.create_lifecycle_publisher(SIM_TRUE_SHAPE.type, SIM_TRUE_SHAPE.name,
                                                               SIM_TRUE_SHAPE.qos)
+        # on_command(msg, info): rclpy passes the MessageInfo (the writer's publication sequence number)
         self.create_subscription(TENDON_COMMAND.type, TENDON_COMMAND.name, self.on_command, TENDON_COMMAND.qos)
         self.create_service(ENABLE.type, ENABLE.private_name, self.on_enable)
         self.create_service(ESTOP.type, ESTOP.private_name, self.on_estop)
         self.create_service(RESET_FAULT.type, RESET_FAULT.private_name, self.on_reset_fault)
         self.diagnostics = Diagnostics(self, clock=self.steady_clock)  # keeps publishing when ROS time stops
-        self.diagnostics.set("WARN", "unconfigured: configure, then activate (lifecycle ~/change_state)",
-                             {"lifecycle_state": "unconfigured", "backend": self.settings["backend"]})
+        self._set_idle(*self._idle)
+        self._steady_timer(GRAPH_PERIOD, self._look_up_commanders)
         self.add_on_set_parameters_callback(self.on_parameters)
         self.tick_timer = None
         self.true_shape_timer = None
@@ -205,6 +222,8 @@ class TendonDrive(LifecycleNode):
                                  f"{list(self.model.tendon_names)}")
             backend.disable()  # configured means opened with the motors off, whatever the backend did
             supervisor = self.limits.supervisor(backend, TENDON_COMMAND.name)
+            if self._latched is not None:  # a fresh supervisor, the same latched fault: only ~/reset_fault clears it
+                supervisor.restore_fault(*self._latched)
         except Exception as exc:  # noqa: BLE001 - a driver's own errors too: the transition fails, the node stays
             if backend is not None:
                 _close_quietly(backend)
@@ -224,7 +243,10 @@ class TendonDrive(LifecycleNode):
         self.tick_timer = self._steady_timer(1.0 / self.settings["publish_rate"], self.on_tick)
         self._set_true_shape_rate(self.settings["true_shape_rate"])
         self.loop_watchdog.start()  # armed by the first tick
-        if self.settings["enable_on_start"] and not self._enable():
+        if self._latched is not None:
+            self.get_logger().error(f"activated with fault {self._latched[0]} latched ({self._latched[1]}): motors "
+                                    f"off, commands refused; {CLEAR_HINT}")
+        elif self.settings["enable_on_start"] and not self._enable():
             self.get_logger().warning(f"activated, but the motors were not enabled: {self.supervisor.message}")
         return super().on_activate(state)
 
@@ -257,35 +279,55 @@ class TendonDrive(LifecycleNode):
         why = self._failure or "a transition raised"
         self._failure = None
         self.get_logger().error(f"error processed ({why}): motors disabled, backend closed; unconfigured")
-        self.diagnostics.set("ERROR", f"{why}; error processed: motors disabled, backend closed, unconfigured "
-                             "(configure, then activate)", {"lifecycle_state": "unconfigured"})
+        self._set_idle("unconfigured", f"{why}; error processed: motors disabled, backend closed (configure, then "
+                       "activate)", "ERROR")
         return TransitionCallbackReturn.SUCCESS
 
     # ------------------------------------------------------------- callbacks
-    def on_command(self, msg) -> None:
+    def on_command(self, msg, info) -> None:
         if not self._active():
             self.get_logger().warning(f"{TENDON_COMMAND.name} ignored: the drive is not active (lifecycle)",
                                       throttle_duration_sec=5.0)
             return
         now = self._now()
+        seq = _sequence_number(info)
+        if self.commander.doubtful(seq) and (self._graph_time is None or now - self._graph_time > GRAPH_RETRY):
+            self._look_up_commanders()
+        foreign = self.commander.admit(seq)
+        if self.commander.took_over:
+            self.get_logger().warning(f"{TENDON_COMMAND.name}: the commander {self.commander.took_over} left the "
+                                      f"graph; {self.commander.commander} takes over")
+        if foreign is not None:
+            self._refuse(foreign, now)
+            return
         try:
             _check_names(msg, self.names)
             positions = displacements_from_joint_state(msg, self.names, TENDON_COMMAND.name)
             report = self.supervisor.command(positions, now, _efforts(msg, self.names))
         except ValueError as exc:
-            self.rejected += 1
-            self.supervisor.refused(str(exc), now)
-            self.get_logger().warning(f"{TENDON_COMMAND.name} refused, set-point kept: {exc}",
-                                      throttle_duration_sec=1.0)
-            self.diagnostics.set("WARN", f"{TENDON_COMMAND.name} refused: {exc}",
-                                 {**self.diagnostics.values, "rejected_commands": self.rejected,
-                                  "last_refused_command": str(exc), "last_refused_command_age_s": 0.0})
+            self._refuse(str(exc), now)
             return
         if report.clipped:
             self.get_logger().warning(f"{TENDON_COMMAND.name} clipped to the displacement limits: "
                                       f"{', '.join(report.clipped)}", throttle_duration_sec=1.0)
         if report.feedforward_note:
             self.get_logger().warning(f"{TENDON_COMMAND.name}: {report.feedforward_note}", throttle_duration_sec=1.0)
+
+    def _refuse(self, reason: str, now: float) -> None:
+        """A command refused before the supervisor took it: counted, logged, on /diagnostics; nothing changes."""
+        self.rejected += 1
+        self.supervisor.refused(reason, now)
+        self.get_logger().warning(f"{TENDON_COMMAND.name} refused, set-point kept: {reason}", throttle_duration_sec=1.0)
+        self.diagnostics.set("WARN", f"{TENDON_COMMAND.name} refused: {reason}",
+                             {**self.diagnostics.values, "rejected_commands": self.rejected,
+                              "last_refused_command": reason, "last_refused_command_age_s": 0.0})
+
+    def _look_up_commanders(self) -> None:
+        """The publishers of ``tendon_command`` on the graph, for the one-commander gate."""
+        infos = self.get_publishers_info_by_topic(self.resolve_topic_name(TENDON_COMMAND.name))
+        self.commander.graph({bytes(i.endpoint_gid): f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                              for i in infos})
+        self._graph_time = self._now()
 
     def on_tick(self) -> None:
         if self._stopping.is_set() or self.backend is None:
@@ -309,16 +351,13 @@ class TendonDrive(LifecycleNode):
         # Backend time follows the steady clock (the sim backend in fixed servo steps, carrying the
         # remainder), so a late tick integrates the time that passed; a stall is not caught up on.
         now = self._now()
-        stalled = self.loop_watchdog.take_trip()
-        self.loop_watchdog.feed()
-        if stalled is not None:
-            self.supervisor.loop_stalled(stalled)
-            self.get_logger().error(f"drive loop stalled, motors disabled: {stalled}; reset the fault, then enable")
+        self._take_loop_trip(now)
         elapsed = 1.0 / self.settings["publish_rate"] if self._last_tick is None else now - self._last_tick
         self._last_tick = now
         self._count_tick(now)
         self.backend.advance(min(max(elapsed, 0.0), MAX_TICK))
         status = self.supervisor.update(now)
+        self._remember_fault()
         self.status = status
         drive = status.drive
         self.states_pub.publish(joint_state_message(self.names, self.get_clock().now().to_msg(), drive.positions,
@@ -329,7 +368,20 @@ class TendonDrive(LifecycleNode):
         values["publish_rate_achieved_hz"] = self.achieved_rate
         values["loop_timeout_s"] = self.loop_watchdog.timeout
         values["lifecycle_state"] = "active"
+        values["commander"] = self.commander.commander
+        values["extra_commanders"] = ", ".join(self.commander.extra) or "none"
+        values["commands_refused_from_others"] = self.commander.refused_count
+        values["loop_stalls"] = self._stalls
+        values["last_stall_s"] = "n/a" if self._stall is None else f"{self._stall[0]:.3f}"
+        values["last_stall_age_s"] = "n/a" if self._stall is None else f"{now - self._stall[1]:.3f}"
         level, message = _LEVEL_NAMES[int(status.level)], status.message
+        if status.mode is DriveMode.FAULT:
+            message = f"{message}; {CLEAR_HINT}"
+        if self._stall is not None and now - self._stall[1] < STALL_REPORT_PERIOD:
+            duration = self._stall[0]
+            message = f"{message}; loop stalled for {duration:.3g} s ({duration / self.loop_watchdog.timeout:.1f} x " \
+                      f"loop_timeout) {now - self._stall[1]:.1f} s ago"
+            level = "WARN" if level == "OK" else level
         notice = self._notice()
         if notice:  # permanent: every status message says it (backend auto on the simulation)
             message = f"{message}; {notice}"
@@ -371,6 +423,7 @@ class TendonDrive(LifecycleNode):
         self._take_loop_trip()  # a trip not yet latched by a tick must not be enabled over
         if request.data:
             response.success = self._enable()
+            self._remember_fault()  # a drive that would not enable latches drive_disabled
         else:
             self.supervisor.disable()
             response.success = True
@@ -378,21 +431,43 @@ class TendonDrive(LifecycleNode):
         return response
 
     def on_estop(self, request, response):
-        if self.supervisor is None:
-            response.success, response.message = True, f"the drive is {self._state()}: motors off, no backend open"
-            return response
-        self.supervisor.estop()
-        self.get_logger().error("e-stop: drive disabled, fault latched until ~/reset_fault")
-        response.success, response.message = True, self.supervisor.message
+        # latched in every state (unconfigured, inactive too): the next activate keeps the motors off
+        state = self._state()
+        self._latched = (FAULT_ESTOP, "emergency stop")
+        if self.supervisor is not None:
+            self.supervisor.estop()
+            message = self.supervisor.message
+        else:
+            message = "emergency stop: motors off (no backend open), fault latched"
+        self.get_logger().error(f"e-stop ({state}): motors off, fault latched until ~/reset_fault")
+        if not self._active():
+            message = f"{message} (the drive is {state})"
+            self._set_idle(*self._idle)
+        response.success, response.message = True, f"{message}; {CLEAR_HINT}"
         return response
 
     def on_reset_fault(self, request, response):
+        """Clear a latched fault, in every state. Active or inactive, the supervisor's reset (refused while a
+        tension is over the limit); unconfigured (nothing open, motors off), the node's latch: the next
+        activate then enables the motors if ``enable_on_start``, as a fresh start does."""
         if self.supervisor is None:
-            response.success, response.message = False, f"the drive is {self._state()}: no fault to reset"
+            if self._latched is None:
+                response.message = f"no fault to reset (the drive is {self._state()})"
+            else:
+                response.message = (f"fault {self._latched[0]} reset (the drive is {self._state()}: configure, "
+                                    "then activate)")
+                self.get_logger().info(response.message)
+                self._latched = None
+                self._set_idle(*self._idle)
+            response.success = True
             return response
         self._take_loop_trip()
         response.success = self._enable(self.supervisor.reset_fault)
+        if response.success:
+            self._latched = None
         response.message = self.supervisor.message
+        if not self._active():
+            self._set_idle(*self._idle)
         return response
 
     def on_parameters(self, parameters):
@@ -482,11 +557,24 @@ class TendonDrive(LifecycleNode):
     def _notice(self) -> str | None:
         return getattr(self.backend, "notice", None) if self.backend is not None else None
 
-    def _set_idle(self, state: str, message: str) -> None:
+    def _set_idle(self, state: str, message: str, level: str = "WARN") -> None:
+        """The status of a drive that is not running (no tick reports it); ERROR while a fault is latched."""
+        self._idle = (state, message, level)
         notice = self._notice()
         message = f"{state}: {message}" + (f"; {notice}" if notice else "")
-        self.diagnostics.set("WARN" if notice or state != "active" else "OK", message,
-                             {"lifecycle_state": state, "backend": self.settings["backend"]})
+        values = {"lifecycle_state": state, "backend": self.settings["backend"], "fault": "none"}
+        if self._latched is not None:
+            reason, detail = self._latched
+            latched = "e-stop latched" if reason == FAULT_ESTOP else f"fault {reason} latched ({detail})"
+            message = f"{message}; {latched}: the motors stay off; {CLEAR_HINT}"
+            level = "ERROR"
+            values.update(fault=reason, fault_detail=detail)
+        self.diagnostics.set(level, message, values)
+
+    def _remember_fault(self) -> None:
+        """The supervisor's latched fault, kept by the node (a lifecycle cycle rebuilds the supervisor)."""
+        if self.supervisor is not None and self.supervisor.mode is DriveMode.FAULT:
+            self._latched = (self.supervisor.fault_reason, self.supervisor.fault_detail)
 
     def _transition_failed(self, transition: str, exc: Exception) -> TransitionCallbackReturn:
         reason = f"{transition} failed: {exc}"
@@ -495,10 +583,15 @@ class TendonDrive(LifecycleNode):
         return TransitionCallbackReturn.FAILURE
 
     def _stop_loop(self) -> None:
-        """Motors off first, then the servo loop's timers and watchdog."""
+        """Motors off first, then the servo loop's timers and watchdog (a trip not yet latched is latched)."""
         if self.backend is not None:
             self.backend.disable()
+        if self.loop_watchdog is not None and self.supervisor is not None:
+            stalled = self.loop_watchdog.take_trip()
+            if stalled is not None:
+                self.supervisor.loop_stalled(stalled)
         if self.supervisor is not None:
+            self._remember_fault()
             self.supervisor.disable()
         for timer in (self.tick_timer, self.true_shape_timer):
             if timer is not None:
@@ -509,6 +602,7 @@ class TendonDrive(LifecycleNode):
             self.loop_watchdog = None
 
     def _close_backend(self) -> None:
+        self._remember_fault()
         if self.backend is not None:
             _close_quietly(self.backend)
         self.backend = self.supervisor = None
@@ -525,13 +619,33 @@ class TendonDrive(LifecycleNode):
         """Steady time [s]: the supervisor's and the backend's time base (never ROS time, which can stop)."""
         return self.steady_clock.now().nanoseconds * 1e-9
 
-    def _take_loop_trip(self) -> None:
+    def _take_loop_trip(self, now: float | None = None) -> None:
+        """The loop runs at ``now`` [s]: latch the watchdog thread's trip, and report a stall (a gap since the
+        loop last ran longer than ``loop_timeout``).
+
+        A stall with the motors on that the thread did not trip (it was held up too: the process was stopped,
+        SIGSTOP, or starved) is latched here as ``loop_timeout`` all the same: the motors ran unsupervised for
+        longer than ``loop_timeout``, so the drive never resumes commanding as if nothing had happened.
+        """
         if self.loop_watchdog is None:
             return
+        now = self._now() if now is None else now
         stalled = self.loop_watchdog.take_trip()
+        gap = self.loop_watchdog.feed()  # on the watchdog's own clock (time.monotonic), as its other feeds
+        timeout = self.loop_watchdog.timeout
+        if gap is not None and gap > timeout:
+            self._stall, self._stalls = (gap, now), self._stalls + 1
+            motors = self.backend.enabled
+            if stalled is None and motors:
+                stalled = (f"loop not run for {gap:.3f} s > loop_timeout {timeout:g} s (the watchdog thread was held "
+                           "up with it: process stopped or starved)")
+            log = self.get_logger().error if stalled is not None else self.get_logger().warning
+            log(f"drive loop stalled for {gap:.3f} s ({gap / timeout:.1f} x loop_timeout {timeout:g} s)"
+                + ("" if stalled is not None else "; the motors were off"))
         if stalled is not None:
             self.supervisor.loop_stalled(stalled)
-            self.get_logger().error(f"drive loop stalled, motors disabled: {stalled}; reset the fault, then enable")
+            self._remember_fault()
+            self.get_logger().error(f"drive loop stalled, motors disabled: {stalled}; {CLEAR_HINT}")
 
     def _shutting_down(self) -> bool:
         try:
@@ -576,6 +690,12 @@ def _check_names(msg, names) -> None:
     if unknown:
         raise ValueError(f"{TENDON_COMMAND.name}: unknown tendons {', '.join(unknown)}; "
                          f"expected {', '.join(names)}")
+
+
+def _sequence_number(info) -> int | None:
+    """The writer's publication sequence number from a subscription's MessageInfo (None when the rmw gives none)."""
+    seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
+    return seq if seq else None  # 0 / None: unknown (rmw without sequence numbers)
 
 
 def _efforts(msg, names) -> list[float] | None:

@@ -17,12 +17,14 @@ import time
 
 import numpy as np
 import pytest
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from catheter_control.nodes.tendon_drive import TendonDrive
+from catheter_control.ros.lifecycle import LifecycleClient
 from catheter_control.ros.interface import COMMAND_QOS, SENSOR_QOS
 
 from ros_helpers import RosHarness, call_service
@@ -457,4 +459,189 @@ def test_sigterm_under_load_is_a_clean_stop():
                 failures.append((attempt, proc.returncode, output[-2000:]))
         assert not failures, failures
     finally:
+        h.close()
+
+
+# ------------------------------------------------------------------- e-stop latch across the lifecycle (issue 16 §1)
+def _cycle(node, *transitions):
+    for name in transitions:
+        assert getattr(node, f"trigger_{name}")() == TransitionCallbackReturn.SUCCESS, (name, node.diagnostics.message)
+
+
+def _stays_latched(rig, reason="estop"):
+    """After activate with a latched fault: motors off, nothing commanded, the status says so and how to clear it."""
+    node = rig.node
+    held = node.backend.setpoints
+    refused = node.supervisor.refused_count
+    rig.send(NAMES, [7.8e-3, 0.0, 0.0, 0.0])  # the commander's command, as configuration_command re-publishes it
+    assert rig.h.spin_until(lambda: node.supervisor.refused_count > refused)  # it arrived, and was refused
+    rig.alive()
+    assert not node.backend.enabled and node.supervisor.fault_reason == reason
+    np.testing.assert_array_equal(node.backend.setpoints, held)  # nothing commanded
+    assert node.diagnostics.level == "ERROR" and reason in node.diagnostics.message
+    assert "~/reset_fault" in node.diagnostics.message  # how to clear it
+    assert node.diagnostics.values["fault"] == reason
+
+
+@fault(SERVICES, "e-stop, then deactivate, cleanup, configure, activate (a fresh supervisor)")
+def test_an_estop_survives_a_lifecycle_cycle(rig):
+    """Was: the cycle built a fresh supervisor, the drive came back with fault none and enabled (enable_on_start),
+    and the tendons slewed to the commander's command."""
+    assert rig.call(Trigger, "estop", Trigger.Request()).success
+    _cycle(rig.node, "deactivate", "cleanup", "configure", "activate")
+    _stays_latched(rig)
+    response = rig.call(SetBool, "enable", SetBool.Request(data=True))
+    assert not response.success and "estop" in response.message and not rig.node.backend.enabled
+    # only ~/reset_fault clears it; then ~/enable runs the drive again
+    assert rig.call(Trigger, "reset_fault", Trigger.Request()).success
+    assert rig.node.supervisor.mode.name == "DISABLED" and not rig.node.backend.enabled
+    assert rig.call(SetBool, "enable", SetBool.Request(data=True)).success
+    rig.send(NAMES, GOOD)
+    assert rig.h.spin_until(lambda: np.array_equal(rig.node.supervisor.target, GOOD))
+
+
+@fault(SERVICES, "tension fault latched, then deactivate, cleanup, configure, activate")
+def test_a_tension_fault_survives_a_lifecycle_cycle(rig):
+    rig.send(NAMES, [0.0, 0.0, 0.0, 0.01])  # ~6 N
+    assert rig.h.spin_until(lambda: rig.node.status.drive.tensions.max() > 4.0, timeout=5.0)
+    assert rig.node.set_parameters([Parameter("tension_limit", value=2.0)])[0].successful
+    assert rig.h.spin_until(lambda: rig.node.supervisor.fault_reason == "tension_limit")
+    assert rig.node.set_parameters([Parameter("tension_limit", value=20.0)])[0].successful
+    _cycle(rig.node, "deactivate", "cleanup", "configure", "activate")
+    _stays_latched(rig, "tension_limit")
+
+
+@pytest.fixture
+def idle():
+    """An unconfigured drive and a probe (``rig``'s, without configure/activate)."""
+    h = RosHarness()
+    node = h.add(TendonDrive(context=h.context, parameter_overrides=[Parameter("torque_sensor_noise", value=0.0)]),
+                 activate=False)
+    probe = h.node("drive_fault_probe")
+    pub = probe.create_publisher(JointState, "tendon_command", COMMAND_QOS)
+    states: list[JointState] = []
+    probe.create_subscription(JointState, "tendon_states", states.append, SENSOR_QOS)
+    assert h.spin_until(lambda: pub.get_subscription_count() > 0)
+    yield Rig(h, node, probe, pub, states)
+    h.close()
+
+
+@pytest.mark.parametrize("where", [
+    pytest.param((), id="unconfigured", marks=pytest.mark.fault(SERVICES, "e-stop while unconfigured")),
+    pytest.param(("configure",), id="inactive", marks=pytest.mark.fault(SERVICES, "e-stop while inactive")),
+])
+def test_an_estop_while_not_active_latches(idle, where):
+    """Was: the e-stop answered success and latched nothing; activate then enabled the motors."""
+    _cycle(idle.node, *where)
+    response = idle.call(Trigger, "estop", Trigger.Request())
+    assert response.success and "latched" in response.message and "~/reset_fault" in response.message
+    idle.h.spin_for(0.05)
+    assert idle.node.diagnostics.level == "ERROR" and "e-stop latched" in idle.node.diagnostics.message
+    assert idle.node.diagnostics.values["fault"] == "estop"
+    _cycle(idle.node, *("configure", "activate")[len(where):])
+    assert idle.h.spin_until(lambda: len(idle.states) > 2)
+    _stays_latched(idle)
+
+
+@pytest.mark.parametrize("where", [
+    pytest.param((), id="unconfigured", marks=pytest.mark.fault(SERVICES, "reset_fault of an e-stop while unconfigured")),
+    pytest.param(("configure",), id="inactive", marks=pytest.mark.fault(SERVICES, "reset_fault of an e-stop while inactive")),
+])
+def test_reset_fault_while_not_active_clears_the_latch(idle, where):
+    _cycle(idle.node, *where)
+    assert idle.call(Trigger, "estop", Trigger.Request()).success
+    response = idle.call(Trigger, "reset_fault", Trigger.Request())
+    assert response.success and "reset" in response.message, response.message
+    idle.h.spin_for(0.05)
+    assert idle.node.diagnostics.level != "ERROR" and idle.node.diagnostics.values.get("fault", "none") == "none"
+    _cycle(idle.node, *("configure", "activate")[len(where):])
+    assert idle.node.backend.enabled and idle.node.supervisor.mode.name == "ENABLED"  # enable_on_start, as at start
+    idle.send(NAMES, GOOD)
+    assert idle.h.spin_until(lambda: np.array_equal(idle.node.supervisor.target, GOOD))
+
+
+# ------------------------------------------------------------------------- one commander per drive (issue 16 §2)
+@fault(TOPICS, "a second publisher of tendon_command (a second configuration_command in the namespace)")
+def test_a_second_commander_is_refused_and_named(rig):
+    """Was: the drive followed both streams (set-points alternating between the two commands) and reported ok."""
+    assert rig.h.spin_until(lambda: "drive_fault_probe" in rig.node.commander.commander)  # identified on the graph
+    for _ in range(50):  # the commander has been running a while (1 s at configuration_command's 50 Hz)
+        rig.send(NAMES, GOOD)
+    rig.h.spin_for(0.1)
+    other = rig.h.node("second_commander")
+    second = other.create_publisher(JointState, "tendon_command", COMMAND_QOS)
+    assert rig.h.spin_until(lambda: second.get_subscription_count() > 0)
+    elsewhere = [2e-3, 0.0, 0.0, 1e-3]
+    refused = rig.node.rejected
+    for _ in range(20):  # both stream, interleaved (the first one's GOOD again and again)
+        second.publish(JointState(name=NAMES, position=elsewhere))
+        rig.send(NAMES, GOOD)
+        rig.h.spin_for(0.02)
+        rig.kept()  # never the second one's command
+    assert rig.h.spin_until(lambda: rig.node.rejected >= refused + 20)
+    rig.alive()
+    values = rig.node.diagnostics.values
+    assert "second_commander" in values["extra_commanders"], values
+    assert "drive_fault_probe" in values["commander"], values
+    assert rig.node.diagnostics.level == "WARN" and "second_commander" in rig.node.diagnostics.message
+    rig.within_limits()
+    # the first commander leaves the graph: the next one takes over
+    rig.probe.destroy_publisher(rig.pub)
+    assert rig.h.spin_until(lambda: not any(i.node_name == "drive_fault_probe"
+                                            for i in rig.node.get_publishers_info_by_topic("/tendon_command")))
+
+    def taken_over():
+        second.publish(JointState(name=NAMES, position=elsewhere))
+        rig.h.spin_for(0.05)
+        return np.array_equal(rig.node.supervisor.target, elsewhere)
+
+    assert rig.h.spin_until(taken_over, timeout=10.0)
+    assert "second_commander" in rig.node.diagnostics.values["commander"]
+
+
+# ------------------------------------------------------------------------------- a stalled drive (issue 16 §3)
+@fault(PROCESSES, "drive process stopped (SIGSTOP) for 12 x loop_timeout, then resumed (SIGCONT)")
+def test_a_stopped_and_resumed_drive_reports_the_stall_and_latches_loop_timeout():
+    """Was: the watchdog thread was stopped with the process, took its own late wake-up for a starved process,
+    and the drive resumed commanding with no trace (no log, no fault, /diagnostics ok)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    h = RosHarness()
+    proc = None
+    try:
+        probe = h.node("sigstop_probe")
+        states: list = []
+        statuses: list = []
+        probe.create_subscription(JointState, "/t92/tendon_states", states.append, SENSOR_QOS)
+        probe.create_subscription(DiagnosticArray, "/diagnostics",
+                                  lambda m: statuses.extend(s for s in m.status if s.name == "t92/tendon_drive"), 10)
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "catheter_control.nodes.tendon_drive", "--ros-args", "-r", "__ns:=/t92",
+             "-p", "loop_timeout:=0.25"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        with LifecycleClient("/t92/tendon_drive", timeout=60.0) as lifecycle:  # a node alone starts unconfigured
+            assert lifecycle.bring_up() == "active"
+        assert h.spin_until(lambda: len(states) > 20, timeout=60.0), "the drive never published"
+        assert h.spin_until(lambda: statuses and {v.key: v.value for v in statuses[-1].values}.get("enabled")
+                            == "true", timeout=30.0)
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(12 * 0.25)  # the stall itself (the process is stopped, its watchdog thread with it)
+        statuses.clear()
+        proc.send_signal(signal.SIGCONT)
+
+        def reported():
+            if not statuses:
+                return False
+            values = {v.key: v.value for v in statuses[-1].values}
+            return values.get("fault") == "loop_timeout" and values.get("enabled") == "false" and \
+                "stalled" in statuses[-1].message and values.get("last_stall_s", "n/a") != "n/a" and \
+                float(values["last_stall_s"]) >= 12 * 0.25
+        assert h.spin_until(reported, timeout=30.0), [(s.message, [(v.key, v.value) for v in s.values])
+                                                      for s in statuses[-3:]]
+        proc.send_signal(signal.SIGTERM)
+        output, _ = proc.communicate(timeout=20.0)
+        assert "drive loop stalled for" in output, output[-3000:]
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.communicate()
         h.close()
