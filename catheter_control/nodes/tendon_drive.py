@@ -24,6 +24,23 @@ motors disabled, backend closed, back to *unconfigured*. ``catheter_sim`` and
 ``sim.launch.py`` configure and activate the drive (``--manual-activation``
 leaves it unconfigured).
 
+A latched e-stop or fault is the node's (``_latched``), not only the
+supervisor's: configure builds a fresh supervisor with the same fault
+latched, so no transition clears it. ``~/estop`` latches in every state
+(unconfigured and inactive too, reported on ``/diagnostics``); after activate
+with a fault latched the motors stay off, commands are refused and the status
+says how to clear it. Only ``~/reset_fault`` clears it: active or inactive
+through the supervisor (refused while a tension is over the limit),
+unconfigured by clearing the node's latch (the next activate then enables the
+motors if ``enable_on_start``, as a fresh start does).
+
+One commander per drive: a :class:`~catheter_control.drive.supervisor.CommanderGate`
+accepts the first publisher's ``tendon_command`` stream and refuses the others
+(told apart by their writers' publication sequence numbers, rclpy's
+``MessageInfo`` having no publisher GID), naming the publishers found on the
+graph (``commander``, ``extra_commanders``); once the commander has left the
+graph the next publisher takes over.
+
 A backend's ``notice`` (``backend: auto`` running the simulation because no
 drive answered: "simulated: no hardware attached") is appended to every status
 message and keeps the level at least WARN, for as long as it runs.
@@ -46,7 +63,14 @@ are ROS time. ``/diagnostics`` is also published every second on the steady
 clock while ROS time is simulated. A :class:`~catheter_control.drive.supervisor.LoopWatchdog`
 thread disables the motors if the tick has not run for ``loop_timeout`` [s]
 (an executor blocked or no longer spun); the next tick latches the
-``loop_timeout`` fault (reset it, then enable).
+``loop_timeout`` fault (reset it, then enable). A tick that comes more than
+``loop_timeout`` after the loop last ran is a stall: logged with its duration
+and kept in the status for ``STALL_REPORT_PERIOD``; with the motors on it
+latches ``loop_timeout`` itself, for the case the watchdog thread misses (the
+whole process stopped, SIGSTOP, stops that thread too, and its late first
+check after SIGCONT gives the loop one more timeout), when it lasted more than
+``STALL_LATCH_TIMEOUTS`` x ``loop_timeout`` (the allowance the thread gives a
+starved process); a shorter one is reported only.
 
 Command rate: a commander re-publishing every ``T`` [s] feeds the command
 watchdog only if ``T < command_timeout``, with margin ``T <= command_timeout/3``
@@ -82,7 +106,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.impl.implementation_singleton import rclpy_implementation
 
 from catheter_control.drive import SafetyLimits, backend_class
-from catheter_control.drive.supervisor import FAULT_ESTOP, CommanderGate, DriveMode, LoopWatchdog
+from catheter_control.drive.supervisor import FAULT_ESTOP, FAULT_LOOP, CommanderGate, DriveMode, LoopWatchdog
 from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.conversions import displacements_from_joint_state, joint_state_message, path_message
 from catheter_control.ros.diagnostics import Diagnostics
@@ -114,6 +138,9 @@ SLOW_SIM_WARN = 5.0
 LOOP_TIMEOUT_PERIODS = 3
 #: A stall of the loop (a tick later than ``loop_timeout``) is reported (WARN) for this long after it [s].
 STALL_REPORT_PERIOD = 10.0
+#: A stall longer than this many ``loop_timeout`` with the motors on latches ``loop_timeout`` (the watchdog thread
+#: gives a process that was held up one more timeout, a starved one on a busy machine: the same allowance).
+STALL_LATCH_TIMEOUTS = 2.0
 #: The publishers of ``tendon_command`` are looked up on the graph this often [s] (steady clock)...
 GRAPH_PERIOD = 0.5
 #: ...and at most this often when a command's origin is in doubt [s] (a lookup costs ~0.6 ms).
@@ -351,6 +378,7 @@ class TendonDrive(LifecycleNode):
         # Backend time follows the steady clock (the sim backend in fixed servo steps, carrying the
         # remainder), so a late tick integrates the time that passed; a stall is not caught up on.
         now = self._now()
+        first = self._last_tick is None  # the first tick after activate (the loop had not started)
         self._take_loop_trip(now)
         elapsed = 1.0 / self.settings["publish_rate"] if self._last_tick is None else now - self._last_tick
         self._last_tick = now
@@ -372,8 +400,9 @@ class TendonDrive(LifecycleNode):
         values["extra_commanders"] = ", ".join(self.commander.extra) or "none"
         values["commands_refused_from_others"] = self.commander.refused_count
         values["loop_stalls"] = self._stalls
-        values["last_stall_s"] = "n/a" if self._stall is None else f"{self._stall[0]:.3f}"
-        values["last_stall_age_s"] = "n/a" if self._stall is None else f"{now - self._stall[1]:.3f}"
+        # the longest stall of the last STALL_REPORT_PERIOD (else the last one), and how long ago
+        values["stall_s"] = "n/a" if self._stall is None else f"{self._stall[0]:.3f}"
+        values["stall_age_s"] = "n/a" if self._stall is None else f"{now - self._stall[1]:.3f}"
         level, message = _LEVEL_NAMES[int(status.level)], status.message
         if status.mode is DriveMode.FAULT:
             message = f"{message}; {CLEAR_HINT}"
@@ -395,7 +424,9 @@ class TendonDrive(LifecycleNode):
                       f"time dropped so far)"
             level = "WARN" if level == "OK" else level
         self.diagnostics.set(level, message, values)
-        self.loop_watchdog.feed()  # a long advance() or publish is not counted against the next tick
+        # a long advance() or publish is not counted against the next tick, but a tick that itself outlasted
+        # loop_timeout (a process stopped inside it) is a stall (the first tick may compile the plant: not it)
+        self._loop_ran(self.loop_watchdog.feed(), self._now(), check=not first)
 
     def _count_tick(self, now: float) -> None:
         """The publish rate achieved: ticks counted over windows of >= 1 s (count / elapsed, not mean 1/dt)."""
@@ -632,18 +663,31 @@ class TendonDrive(LifecycleNode):
         now = self._now() if now is None else now
         stalled = self.loop_watchdog.take_trip()
         gap = self.loop_watchdog.feed()  # on the watchdog's own clock (time.monotonic), as its other feeds
+        # (before the first tick after activate the loop has not started: no stall, as the watchdog's arming)
+        self._loop_ran(gap, now, stalled, check=self._last_tick is not None)
+
+    def _loop_ran(self, gap: float | None, now: float, stalled: str | None = None, check: bool = True) -> None:
+        """The loop ran after ``gap`` [s] without (``check``: a gap over ``loop_timeout`` is a stall, reported and,
+        with the motors on, latched); ``stalled``: the watchdog thread's trip, latched."""
         timeout = self.loop_watchdog.timeout
-        if gap is not None and gap > timeout:
-            self._stall, self._stalls = (gap, now), self._stalls + 1
-            motors = self.backend.enabled
-            if stalled is None and motors:
-                stalled = (f"loop not run for {gap:.3f} s > loop_timeout {timeout:g} s (the watchdog thread was held "
-                           "up with it: process stopped or starved)")
-            log = self.get_logger().error if stalled is not None else self.get_logger().warning
-            log(f"drive loop stalled for {gap:.3f} s ({gap / timeout:.1f} x loop_timeout {timeout:g} s)"
-                + ("" if stalled is not None else "; the motors were off"))
+        if check and gap is not None and gap > timeout:
+            self._stalls += 1
+            if self._stall is None or now - self._stall[1] >= STALL_REPORT_PERIOD or gap >= self._stall[0]:
+                self._stall = (gap, now)  # the longest of those still reported (a resumed process may stall again)
+            if stalled is None and self.backend.enabled and gap > STALL_LATCH_TIMEOUTS * timeout:
+                stalled = (f"loop not run for {gap:.3f} s > {STALL_LATCH_TIMEOUTS:g} x loop_timeout {timeout:g} s (the "
+                           "watchdog thread was held up with it: process stopped or starved)")
+            text = f"drive loop stalled for {gap:.3f} s ({gap / timeout:.1f} x loop_timeout {timeout:g} s)"
+            if stalled is not None:  # (one severity per call site: rclpy's logger insists)
+                self.get_logger().error(text)
+            else:
+                self.get_logger().warning(f"{text}: reported, not latched (motors off, or within "
+                                          f"{STALL_LATCH_TIMEOUTS:g} x loop_timeout)")
         if stalled is not None:
-            self.supervisor.loop_stalled(stalled)
+            if self.supervisor.fault_reason == FAULT_LOOP:
+                self.supervisor.disable()  # latched already: keep its detail (the first stall's), motors off
+            else:
+                self.supervisor.loop_stalled(stalled)
             self._remember_fault()
             self.get_logger().error(f"drive loop stalled, motors disabled: {stalled}; {CLEAR_HINT}")
 

@@ -411,6 +411,7 @@ def test_clock_jumps(rig):
         msg = ClockMsg()
         msg.clock.sec = int(t)
         clock_pub.publish(msg)
+        rig.send(NAMES, GOOD)  # the commander goes on (the command watchdog is on the steady clock: not stale)
         rig.h.spin_for(0.05)
     rig.alive()
     rig.kept()
@@ -564,7 +565,8 @@ def test_reset_fault_while_not_active_clears_the_latch(idle, where):
 @fault(TOPICS, "a second publisher of tendon_command (a second configuration_command in the namespace)")
 def test_a_second_commander_is_refused_and_named(rig):
     """Was: the drive followed both streams (set-points alternating between the two commands) and reported ok."""
-    assert rig.h.spin_until(lambda: "drive_fault_probe" in rig.node.commander.commander)  # identified on the graph
+    assert rig.h.spin_until(lambda: "drive_fault_probe" in rig.node.commander.commander, timeout=15.0), \
+        rig.node.commander.commander  # identified on the graph
     for _ in range(50):  # the commander has been running a while (1 s at configuration_command's 50 Hz)
         rig.send(NAMES, GOOD)
     rig.h.spin_for(0.1)
@@ -633,10 +635,12 @@ def test_a_stopped_and_resumed_drive_reports_the_stall_and_latches_loop_timeout(
                 return False
             values = {v.key: v.value for v in statuses[-1].values}
             return values.get("fault") == "loop_timeout" and values.get("enabled") == "false" and \
-                "stalled" in statuses[-1].message and values.get("last_stall_s", "n/a") != "n/a" and \
-                float(values["last_stall_s"]) >= 12 * 0.25
-        assert h.spin_until(reported, timeout=30.0), [(s.message, [(v.key, v.value) for v in s.values])
-                                                      for s in statuses[-3:]]
+                "stalled" in statuses[-1].message and values.get("stall_s", "n/a") != "n/a" and \
+                float(values["stall_s"]) >= 12 * 0.25
+        if not h.spin_until(reported, timeout=30.0):
+            proc.send_signal(signal.SIGTERM)
+            pytest.fail(f"not reported: {[s.message for s in statuses[-3:]]}; the drive's log: "
+                        f"{proc.communicate(timeout=20.0)[0][-3000:]}")
         proc.send_signal(signal.SIGTERM)
         output, _ = proc.communicate(timeout=20.0)
         assert "drive loop stalled for" in output, output[-3000:]
