@@ -308,12 +308,17 @@ def test_enable_while_estopped(rig):
     rig.alive()
 
 
-@fault(SERVICES, "reset_fault while a tendon is over the tension limit")
-def test_reset_while_over_tension(rig):
-    rig.send(NAMES, [0.0, 0.0, 0.0, 0.01])  # ~6 N
+def _tension_fault(rig):
+    """tendon_3 pulled to ~6 N, then the tension limit lowered to 2 N under it: the tension fault latches."""
+    rig.send(NAMES, [0.0, 0.0, 0.0, 0.01])
     assert rig.h.spin_until(lambda: rig.node.status.drive.tensions.max() > 4.0, timeout=5.0)
     assert rig.node.set_parameters([Parameter("tension_limit", value=2.0)])[0].successful
     assert rig.h.spin_until(lambda: rig.node.supervisor.fault_reason == "tension_limit")
+
+
+@fault(SERVICES, "reset_fault while a tendon is over the tension limit")
+def test_reset_while_over_tension(rig):
+    _tension_fault(rig)
     held = rig.node.backend.setpoints
     response = rig.call(Trigger, "reset_fault", Trigger.Request())
     assert not response.success and "tension above" in response.message
@@ -503,10 +508,7 @@ def test_an_estop_survives_a_lifecycle_cycle(rig):
 
 @fault(SERVICES, "tension fault latched, then deactivate, cleanup, configure, activate")
 def test_a_tension_fault_survives_a_lifecycle_cycle(rig):
-    rig.send(NAMES, [0.0, 0.0, 0.0, 0.01])  # ~6 N
-    assert rig.h.spin_until(lambda: rig.node.status.drive.tensions.max() > 4.0, timeout=5.0)
-    assert rig.node.set_parameters([Parameter("tension_limit", value=2.0)])[0].successful
-    assert rig.h.spin_until(lambda: rig.node.supervisor.fault_reason == "tension_limit")
+    _tension_fault(rig)
     assert rig.node.set_parameters([Parameter("tension_limit", value=20.0)])[0].successful
     _cycle(rig.node, "deactivate", "cleanup", "configure", "activate")
     _stays_latched(rig, "tension_limit")
@@ -545,8 +547,10 @@ def test_an_estop_while_not_active_latches(idle, where):
 
 
 @pytest.mark.parametrize("where", [
-    pytest.param((), id="unconfigured", marks=pytest.mark.fault(SERVICES, "reset_fault of an e-stop while unconfigured")),
-    pytest.param(("configure",), id="inactive", marks=pytest.mark.fault(SERVICES, "reset_fault of an e-stop while inactive")),
+    pytest.param((), id="unconfigured",
+                 marks=pytest.mark.fault(SERVICES, "reset_fault of an e-stop while unconfigured")),
+    pytest.param(("configure",), id="inactive",
+                 marks=pytest.mark.fault(SERVICES, "reset_fault of an e-stop while inactive")),
 ])
 def test_reset_fault_while_not_active_clears_the_latch(idle, where):
     _cycle(idle.node, *where)

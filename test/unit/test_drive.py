@@ -587,6 +587,26 @@ def test_loop_watchdog_thread_disables_within_its_timeout(backend):
         dog.stop()
 
 
+def test_loop_watchdog_feed_returns_how_long_the_loop_did_not_run_across_a_graced_stall(backend):
+    """A process stopped (SIGSTOP) stops the watchdog thread with the loop: its first check after the resume is
+    late and gives one more timeout; the loop's feed then says how long it did not run, for the loop to act on."""
+    from catheter_control.drive.supervisor import LoopWatchdog
+
+    clock = _Clock()
+    dog = LoopWatchdog(backend, 0.25, clock=clock)
+    backend.enable()
+    assert dog.feed() is None  # nothing before the first feed
+    clock.t += 0.004
+    assert dog.feed() == pytest.approx(0.004)
+    clock.t += 3.0  # stopped
+    assert not dog.check(late=True) and backend.enabled  # the late check's grace
+    assert dog.feed() == pytest.approx(3.0)  # the whole gap, not the time since the grace
+    clock.t += 1.0
+    assert dog.check() and not backend.enabled  # tripped: the gap after the trip is still reported
+    clock.t += 0.5
+    assert dog.feed() == pytest.approx(1.5)
+
+
 # ------------------------------------------------- issue 10: tension feed-forward
 def _run(backend, sup, t, duration, tick=0.005):
     """Tick the drive for ``duration`` [s] from ``t``; the last status and the new time."""

@@ -1,14 +1,12 @@
-"""One commander per drive (CommanderGate: which messages are the commander's, by their writers' sequence numbers)
-and the loop watchdog's report of how long the loop did not run (LoopWatchdog.feed), without ROS (issue 16)."""
+"""One commander per drive without ROS (issue 16): CommanderGate tells the commander's messages from another
+publisher's by their writers' sequence numbers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from catheter_control.drive import SimDriveBackend
-from catheter_control.drive.supervisor import CommanderGate, LoopWatchdog
-from catheter_control.sim import LinearCatheter
+from catheter_control.drive.supervisor import CommanderGate
 
 A, B = b"gid-a", b"gid-b"
 
@@ -80,34 +78,3 @@ def test_without_sequence_numbers_every_message_is_accepted():
     gate = _gate(7)
     gate.graph({A: "/a", B: "/b"})
     assert gate.admit(None) is None
-
-
-@pytest.fixture
-def backend(default_model):
-    return SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=0.0)
-
-
-class _Clock:
-    def __init__(self):
-        self.t = 0.0
-
-    def __call__(self):
-        return self.t
-
-
-def test_feed_returns_how_long_the_loop_did_not_run_also_across_a_stall_the_thread_graced(backend):
-    """A process stopped (SIGSTOP) stops the watchdog thread with the loop: its first check after the resume is
-    late and gives one more timeout; the loop's feed then says how long it did not run, for the loop to act on."""
-    clock = _Clock()
-    dog = LoopWatchdog(backend, 0.25, clock=clock)
-    backend.enable()
-    assert dog.feed() is None  # nothing before the first feed
-    clock.t += 0.004
-    assert dog.feed() == pytest.approx(0.004)
-    clock.t += 3.0  # stopped
-    assert not dog.check(late=True) and backend.enabled  # the late check's grace
-    assert dog.feed() == pytest.approx(3.0)  # the whole gap, not the time since the grace
-    clock.t += 1.0
-    assert dog.check() and not backend.enabled  # tripped: the gap after the trip is still reported
-    clock.t += 0.5
-    assert dog.feed() == pytest.approx(1.5)
