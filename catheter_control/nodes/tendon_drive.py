@@ -201,7 +201,7 @@ class TendonDrive(LifecycleNode):
         # so that no lifecycle transition clears it; only ~/reset_fault does
         self._latched: tuple[str, str] | None = None
         self._idle = ("unconfigured", "configure, then activate (lifecycle ~/change_state)", "WARN")
-        self._stall: tuple[float, float] | None = None  # the last stall of the loop: (duration, when) [s]
+        self._stall: tuple[float, float] | None = None  # the longest recent stall of the loop: (duration, when) [s]
         self._stalls = 0
         self.commander = CommanderGate(TENDON_COMMAND.name)  # one commander per drive
         self._graph_time: float | None = None
@@ -228,7 +228,7 @@ class TendonDrive(LifecycleNode):
         self.create_service(RESET_FAULT.type, RESET_FAULT.private_name, self.on_reset_fault)
         self.diagnostics = Diagnostics(self, clock=self.steady_clock)  # keeps publishing when ROS time stops
         self._set_idle(*self._idle)
-        self._steady_timer(GRAPH_PERIOD, self._look_up_commanders)
+        self._steady_timer(GRAPH_PERIOD, self._on_graph_timer)
         self.add_on_set_parameters_callback(self.on_parameters)
         self.tick_timer = None
         self.true_shape_timer = None
@@ -355,6 +355,14 @@ class TendonDrive(LifecycleNode):
         self.commander.graph({bytes(i.endpoint_gid): f"{i.node_namespace.rstrip('/')}/{i.node_name}"
                               for i in infos})
         self._graph_time = self._now()
+
+    def _on_graph_timer(self) -> None:
+        try:
+            self._look_up_commanders()
+        except Exception as exc:  # noqa: BLE001 - a graph query that failed leaves the last one: never fatal
+            if not self._shutting_down():
+                self.get_logger().warning(f"{TENDON_COMMAND.name}: publishers not looked up: {exc!r}",
+                                          throttle_duration_sec=10.0)
 
     def on_tick(self) -> None:
         if self._stopping.is_set() or self.backend is None:
@@ -655,8 +663,9 @@ class TendonDrive(LifecycleNode):
         loop last ran longer than ``loop_timeout``).
 
         A stall with the motors on that the thread did not trip (it was held up too: the process was stopped,
-        SIGSTOP, or starved) is latched here as ``loop_timeout`` all the same: the motors ran unsupervised for
-        longer than ``loop_timeout``, so the drive never resumes commanding as if nothing had happened.
+        SIGSTOP, or starved) is latched here as ``loop_timeout`` all the same once it is longer than
+        ``STALL_LATCH_TIMEOUTS`` x ``loop_timeout`` (the allowance the thread gives a starved process): the
+        motors ran unsupervised, so the drive never resumes commanding as if nothing had happened.
         """
         if self.loop_watchdog is None:
             return

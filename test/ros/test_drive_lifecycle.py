@@ -176,3 +176,26 @@ def test_an_enable_slower_than_the_loop_timeout_is_not_cut_by_the_watchdog(harne
     assert probe.call(_SetBool, "enable", _SetBool.Request(data=True)).success
     harness.spin_for(0.5)
     assert backend.enabled and drive.supervisor.mode.name == "ENABLED", drive.supervisor.message
+
+
+def test_an_estop_stays_latched_through_the_transition_services_until_reset_fault(harness):
+    """Issue 16 §1 through ``~/change_state``: an e-stop given while unconfigured survives configure and activate
+    (motors off, the status ERROR saying how to clear it), and a cycle after a reset starts the drive as at start."""
+    drive = harness.add(TendonDrive(context=harness.context), activate=False)
+    probe = DriveProbe(harness)
+    lifecycle = Lifecycle(harness, probe.node)
+    assert probe.call(Trigger, "estop", Trigger.Request()).success
+    for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+        assert lifecycle.transition(transition)
+    assert lifecycle.state() == State.PRIMARY_STATE_ACTIVE
+    assert harness.spin_until(lambda: len(probe.states) > 5)
+    assert not drive.backend.enabled and drive.supervisor.fault_reason == "estop"
+    assert drive.diagnostics.level == "ERROR" and "~/reset_fault" in drive.diagnostics.message
+    for transition in (Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP):
+        assert lifecycle.transition(transition)
+    assert drive.diagnostics.level == "ERROR" and drive.diagnostics.values["fault"] == "estop"  # still latched
+    response = probe.call(Trigger, "reset_fault", Trigger.Request())
+    assert response.success and "reset" in response.message
+    for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+        assert lifecycle.transition(transition)
+    assert drive.backend.enabled and drive.supervisor.mode.name == "ENABLED"  # enable_on_start, as at start
