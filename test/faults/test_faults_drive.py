@@ -453,6 +453,8 @@ def test_sigterm_under_load_is_a_clean_stop():
                  "-p", "publish_rate:=2000.0", "-p", "plant:=cosserat", "-p", "plant_rate:=200.0"],
                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
             try:
+                with LifecycleClient("/t91/tendon_drive", timeout=60.0) as lifecycle:  # alone, it starts unconfigured
+                    assert lifecycle.bring_up() == "active"
                 assert h.spin_until(lambda: len(states) > 20, timeout=30.0), "the drive never published"
                 time.sleep(0.05 * (attempt % 4))  # land the signal at different points of the tick
                 proc.send_signal(signal.SIGTERM)
