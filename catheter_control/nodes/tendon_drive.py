@@ -628,7 +628,7 @@ class TendonDrive(LifecycleNode):
         if self.loop_watchdog is not None and self.supervisor is not None:
             stalled = self.loop_watchdog.take_trip()
             if stalled is not None:
-                self.supervisor.loop_stalled(stalled)
+                self._latch_stall(stalled)
         if self.supervisor is not None:
             self._remember_fault()
             self.supervisor.disable()
@@ -693,12 +693,17 @@ class TendonDrive(LifecycleNode):
                 self.get_logger().warning(f"{text}: reported, not latched (motors off, or within "
                                           f"{STALL_LATCH_TIMEOUTS:g} x loop_timeout)")
         if stalled is not None:
-            if self.supervisor.fault_reason == FAULT_LOOP:
-                self.supervisor.disable()  # latched already: keep its detail (the first stall's), motors off
-            else:
-                self.supervisor.loop_stalled(stalled)
-            self._remember_fault()
+            self._latch_stall(stalled)
             self.get_logger().error(f"drive loop stalled, motors disabled: {stalled}; {CLEAR_HINT}")
+
+    def _latch_stall(self, stalled: str) -> None:
+        """Motors off and ``loop_timeout`` latched, over any fault but an e-stop or a stall latched already (those
+        stay, with their detail; a ``drive_disabled`` is what the watchdog's own disable looks like)."""
+        if self.supervisor.fault_reason in (FAULT_ESTOP, FAULT_LOOP):
+            self.supervisor.disable()
+        else:
+            self.supervisor.loop_stalled(stalled)
+        self._remember_fault()
 
     def _shutting_down(self) -> bool:
         try:

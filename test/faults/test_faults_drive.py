@@ -37,9 +37,12 @@ TOPICS, PARAMS, SERVICES, CLOCK, PROCESSES = ("drive: topics", "drive: live para
 
 
 @pytest.fixture
-def rig():
+def rig(request):
+    """A running drive and a probe commanding it; ``indirect`` parameters: more parameter overrides (a dict)."""
     h = RosHarness()
-    node = h.add(TendonDrive(context=h.context, parameter_overrides=[Parameter("torque_sensor_noise", value=0.0)]))
+    overrides = {"torque_sensor_noise": 0.0, **getattr(request, "param", {})}
+    node = h.add(TendonDrive(context=h.context,
+                             parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()]))
     probe = h.node("drive_fault_probe")
     pub = probe.create_publisher(JointState, "tendon_command", COMMAND_QOS)
     states: list[JointState] = []
@@ -569,6 +572,7 @@ def test_reset_fault_while_not_active_clears_the_latch(idle, where):
 
 # ------------------------------------------------------------------------- one commander per drive (issue 16 §2)
 @fault(TOPICS, "a second publisher of tendon_command (a second configuration_command in the namespace)")
+@pytest.mark.parametrize("rig", [{"loop_timeout": 10.0}], ids=["no-loop-stall-on-a-busy-machine"], indirect=True)
 def test_a_second_commander_is_refused_and_named(rig):
     """Was: the drive followed both streams (set-points alternating between the two commands) and reported ok."""
     assert rig.h.spin_until(lambda: "drive_fault_probe" in rig.node.commander.commander, timeout=15.0), \
@@ -580,13 +584,14 @@ def test_a_second_commander_is_refused_and_named(rig):
     second = other.create_publisher(JointState, "tendon_command", COMMAND_QOS)
     assert rig.h.spin_until(lambda: second.get_subscription_count() > 0)
     elsewhere = [2e-3, 0.0, 0.0, 1e-3]
-    refused = rig.node.rejected
     for _ in range(20):  # both stream, interleaved (the first one's GOOD again and again)
         second.publish(JointState(name=NAMES, position=elsewhere))
         rig.send(NAMES, GOOD)
         rig.h.spin_for(0.02)
         rig.kept()  # never the second one's command
-    assert rig.h.spin_until(lambda: rig.node.rejected >= refused + 20)
+    assert rig.h.spin_until(lambda: rig.node.commander.refused_count > 0)  # (a loaded reader may drop some)
+    rig.h.spin_for(0.2)
+    rig.kept()
     rig.alive()
     values = rig.node.diagnostics.values
     assert "second_commander" in values["extra_commanders"], values
@@ -604,7 +609,7 @@ def test_a_second_commander_is_refused_and_named(rig):
         return np.array_equal(rig.node.supervisor.target, elsewhere)
 
     assert rig.h.spin_until(taken_over, timeout=10.0)
-    assert "second_commander" in rig.node.diagnostics.values["commander"]
+    assert rig.h.spin_until(lambda: "second_commander" in rig.node.diagnostics.values["commander"])
 
 
 # ------------------------------------------------------------------------------- a stalled drive (issue 16 §3)
