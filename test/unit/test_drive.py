@@ -343,6 +343,17 @@ def test_supervisor_estop_latches(backend):
     assert supervisor.enable() and backend.enabled
 
 
+def test_a_fault_latched_before_the_supervisor_is_restored_until_reset(backend):
+    """The node rebuilds its supervisor on configure; a fault it kept latches in the new one (issue 16 §1)."""
+    supervisor = _supervisor(backend)
+    supervisor.restore_fault(FAULT_ESTOP, "emergency stop")
+    assert supervisor.mode is DriveMode.FAULT and supervisor.fault_detail == "emergency stop" and not backend.enabled
+    assert not supervisor.enable() and not supervisor.command(np.full(4, 1e-3), 0.0).applied
+    assert supervisor.reset_fault() and supervisor.mode is DriveMode.DISABLED
+    with pytest.raises(ValueError, match="reason"):
+        supervisor.restore_fault("bogus", "")
+
+
 def test_supervisor_watchdog_holds_after_timeout(backend):
     n = backend.n_tendons
     supervisor = DriveSupervisor(backend, np.full(n, -3e-3), np.full(n, 3e-3), 5.0, 0.5, max_speed=0.004,
