@@ -323,7 +323,7 @@ class TendonDrive(LifecycleNode):
         foreign = self.commander.admit(seq)
         if self.commander.took_over:
             self.get_logger().warning(f"{TENDON_COMMAND.name}: the commander {self.commander.took_over} left the "
-                                      f"graph; {self.commander.commander} takes over")
+                                      f"graph; the next publisher takes over: {self.commander.commander}")
         if foreign is not None:
             self._refuse(foreign, now)
             return
