@@ -343,6 +343,17 @@ def test_supervisor_estop_latches(backend):
     assert supervisor.enable() and backend.enabled
 
 
+def test_a_fault_latched_before_the_supervisor_is_restored_until_reset(backend):
+    """The node rebuilds its supervisor on configure; a fault it kept latches in the new one (issue 16 §1)."""
+    supervisor = _supervisor(backend)
+    supervisor.restore_fault(FAULT_ESTOP, "emergency stop")
+    assert supervisor.mode is DriveMode.FAULT and supervisor.fault_detail == "emergency stop" and not backend.enabled
+    assert not supervisor.enable() and not supervisor.command(np.full(4, 1e-3), 0.0).applied
+    assert supervisor.reset_fault() and supervisor.mode is DriveMode.DISABLED
+    with pytest.raises(ValueError, match="reason"):
+        supervisor.restore_fault("bogus", "")
+
+
 def test_supervisor_watchdog_holds_after_timeout(backend):
     n = backend.n_tendons
     supervisor = DriveSupervisor(backend, np.full(n, -3e-3), np.full(n, 3e-3), 5.0, 0.5, max_speed=0.004,
@@ -585,6 +596,26 @@ def test_loop_watchdog_thread_disables_within_its_timeout(backend):
         assert not backend.enabled and dog.tripped
     finally:
         dog.stop()
+
+
+def test_loop_watchdog_feed_returns_how_long_the_loop_did_not_run_across_a_graced_stall(backend):
+    """A process stopped (SIGSTOP) stops the watchdog thread with the loop: its first check after the resume is
+    late and gives one more timeout; the loop's feed then says how long it did not run, for the loop to act on."""
+    from catheter_control.drive.supervisor import LoopWatchdog
+
+    clock = _Clock()
+    dog = LoopWatchdog(backend, 0.25, clock=clock)
+    backend.enable()
+    assert dog.feed() is None  # nothing before the first feed
+    clock.t += 0.004
+    assert dog.feed() == pytest.approx(0.004)
+    clock.t += 3.0  # stopped
+    assert not dog.check(late=True) and backend.enabled  # the late check's grace
+    assert dog.feed() == pytest.approx(3.0)  # the whole gap, not the time since the grace
+    clock.t += 1.0
+    assert dog.check() and not backend.enabled  # tripped: the gap after the trip is still reported
+    clock.t += 0.5
+    assert dog.feed() == pytest.approx(1.5)
 
 
 # ------------------------------------------------- issue 10: tension feed-forward
