@@ -74,7 +74,7 @@ import threading
 import time
 from collections import deque
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import can
 import canopen
@@ -251,6 +251,57 @@ def describe(node_id: int, name: str) -> str:
     return f"node {node_id} ({name})"
 
 
+class RunningTime:
+    """Time [s] on ``clock`` that passed while the caller ran: each step between two readings counts at most ``cap``.
+
+    The master's deadlines (start-up, state transitions) are judged on it: a process descheduled by a busy host
+    sees one long step in which none of its threads ran and no answer could be read; counting it in full would
+    take the host's stall for the drives'. With ``cap`` half the deadline a deadline passes only over at least
+    two runs of the caller, each of which gave the receive thread its turn.
+    """
+
+    def __init__(self, clock: Callable[[], float], cap: float) -> None:
+        self._clock, self.cap = clock, float(cap)
+        self._last = clock()
+        self.elapsed = 0.0
+
+    def read(self) -> float:
+        """The running time [s] since construction, after this reading's step."""
+        now = self._clock()
+        self.elapsed += min(max(now - self._last, 0.0), self.cap)
+        self._last = now
+        return self.elapsed
+
+
+class StreamSilence:
+    """How long [s] each of ``n`` frame streams has been silent, counting only time in which the master ran.
+
+    :meth:`update` is called at each check with the time of every stream's newest frame (the receive thread's
+    reading of ``clock``) and the check's reference time. A stream with a new frame since the previous check is
+    silent for its age; one without grows by the time since the previous check. Every step counts at most
+    ``cap`` = ``timeout / 2``: after a stall of the whole process (its tick, SYNC and receive threads descheduled
+    together, the drives' frames queued unread) the first check sees every stream as old as the stall, which is
+    the host's silence, not the drives'. A stream is so judged silent only over at least two checks, and by then
+    the receive thread has had its turn; a silent drive is still caught after ``timeout`` of regular checks.
+    """
+
+    def __init__(self, n: int, timeout: float) -> None:
+        self.timeout, self.cap = float(timeout), 0.5 * float(timeout)
+        self.silent = np.zeros(n)
+        self._seen = np.full(n, math.nan)  # newest frame time at the previous check (NaN: none seen)
+        self._reference: float | None = None
+
+    def update(self, newest: np.ndarray, reference: float) -> np.ndarray:
+        """The silent time [s] of each stream at ``reference`` [s], given its ``newest`` frame times [s]."""
+        step = self.cap if self._reference is None else min(max(reference - self._reference, 0.0), self.cap)
+        self._reference = reference
+        fresh = newest != self._seen  # NaN != anything: the first check takes every stream as fresh
+        age = np.clip(reference - newest, 0.0, self.cap)
+        self.silent = np.where(fresh, age, self.silent + step)
+        self._seen = newest.copy()
+        return self.silent
+
+
 class CanopenDriveBackend(TendonDriveBackend):
     """A :class:`TendonDriveBackend` on CiA 402 servo drives over CANopen (module docstring: behaviour, faults).
 
@@ -287,7 +338,8 @@ class CanopenDriveBackend(TendonDriveBackend):
                  eds: Path | None = None, sync_rate: float = 250.0, sync_source: str = "periodic",
                  state_timeout: float = 0.5, sdo_timeout: float = 0.3, heartbeat_period: float = 0.05,
                  heartbeat_timeout: float = 0.25, pdo_timeout: float = 0.1, home_at_start: bool = True,
-                 master_node_id: int = 127, simulated: SimulatedCia402Slaves | None = None) -> None:
+                 master_node_id: int = 127, simulated: SimulatedCia402Slaves | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self._names = tuple(tendon_names)
         n = len(self._names)
         self.node_ids = tuple(int(i) for i in node_ids)
@@ -313,7 +365,7 @@ class CanopenDriveBackend(TendonDriveBackend):
         self.heartbeat_period, self.heartbeat_timeout = float(heartbeat_period), float(heartbeat_timeout)
         self.pdo_timeout = float(pdo_timeout)
         self.simulated = simulated
-        self._clock = time.monotonic
+        self._clock = clock
         self._lock = threading.Lock()  # the cached process data and fault record (held only briefly)
         self._tx_lock = threading.Lock()  # one RPDO composed and sent at a time (any thread)
         # enabled / disable count / controlword change together: a disable() (watchdog thread) during enable() wins
@@ -336,6 +388,9 @@ class CanopenDriveBackend(TendonDriveBackend):
         self._tpdo_time = np.full(n, -math.inf)
         self._heartbeat_time = np.full(n, -math.inf)
         self._heartbeat_state = ["UNKNOWN"] * n
+        # silence of each node's TPDO and heartbeat streams in the master's running time (StreamSilence)
+        self._tpdo_silence = StreamSilence(n, self.pdo_timeout)
+        self._heartbeat_silence = StreamSilence(n, self.heartbeat_timeout)
         self._error_codes = np.zeros(n, dtype=np.int64)
         self._history: deque[tuple[float, np.ndarray]] = deque()
         self._stamp = 0.0
@@ -381,9 +436,9 @@ class CanopenDriveBackend(TendonDriveBackend):
         if self.sync_source == "periodic":
             network.sync.start(1.0 / self.sync_rate)
         wait = max(self.pdo_timeout, 5.0 / self.sync_rate)
-        deadline = self._clock() + wait
+        running = RunningTime(self._clock, 0.5 * wait)  # a stall of this process is not the drives' silence
         while (self._tpdo_time == -math.inf).any():
-            if self._clock() > deadline:
+            if running.read() > wait:
                 silent = [self._who(a) for a in range(len(self.nodes)) if self._tpdo_time[a] == -math.inf]
                 raise ValueError(f"{PREFIX}.node_ids: no TPDO after NMT start from {', '.join(silent)} within "
                                  f"{wait:.3g} s")
@@ -531,7 +586,7 @@ class CanopenDriveBackend(TendonDriveBackend):
         self._latch_pending()
         self._fault = None  # a new attempt: what stops it now is the cause to report
         try:
-            problem = self._health(self._fresh_sync_reference())
+            problem = self._enable_health()
         except can.CanError as exc:
             problem = f"CAN send failed on {self.interface}:{self.channel}: {exc}"
         if problem:
@@ -681,8 +736,8 @@ class CanopenDriveBackend(TendonDriveBackend):
         return (ParameterSet(PREFIX, SCHEMA, defaults),)
 
     @classmethod
-    def from_parameters(cls, model: BeamConfigurationModel,
-                        values: Mapping[str, Mapping[str, Any]]) -> "CanopenDriveBackend":
+    def from_parameters(cls, model: BeamConfigurationModel, values: Mapping[str, Mapping[str, Any]],
+                        clock: Callable[[], float] = time.monotonic) -> "CanopenDriveBackend":
         v = values[PREFIX]
         names = tuple(model.tendon_names)
         n = len(names)
@@ -702,7 +757,7 @@ class CanopenDriveBackend(TendonDriveBackend):
                        state_timeout=v["state_timeout"], sdo_timeout=v["sdo_timeout"],
                        heartbeat_period=v["heartbeat_period"], heartbeat_timeout=v["heartbeat_timeout"],
                        pdo_timeout=v["pdo_timeout"], home_at_start=v["home_at_start"],
-                       master_node_id=v["master_node_id"], simulated=simulated)
+                       master_node_id=v["master_node_id"], simulated=simulated, clock=clock)
         except BaseException:
             if simulated is not None:
                 simulated.close()
@@ -798,32 +853,48 @@ class CanopenDriveBackend(TendonDriveBackend):
     def _wait(self, state: str, accept: tuple[str, ...], step: str) -> None:
         """Poll every drive's statusword until each is in ``accept``, within ``state_timeout``; RuntimeError naming
         the nodes that are not (and where they are) otherwise."""
-        deadline = self._clock() + self.state_timeout
+        running = RunningTime(self._clock, 0.5 * self.state_timeout)  # a stall of this process is not the drives'
         while True:
             states = self._poll_states()
             late = [a for a, s in enumerate(states) if s not in accept]
             if not late:
                 return
-            if self._clock() > deadline:
+            if running.read() > self.state_timeout:
                 where = ", ".join(f"{self._who(a)} is in {states[a].lower()}" for a in late)
                 raise RuntimeError(f"CiA 402 {step}: not {state.lower()} within {self.state_timeout:g} s: {where}")
             time.sleep(0.002)
 
     def _health(self, reference: float) -> str | None:
-        """The first problem of the bus at ``reference`` [s] (heartbeat, NMT state, TPDO age), or None."""
+        """The first problem of the bus at ``reference`` [s] (heartbeat, NMT state, TPDO silence), or None.
+
+        Silences are counted in the master's running time (:class:`StreamSilence`): a stall of this process on a
+        busy host is not a drive's silence.
+        """
         now = self._clock()
+        heartbeat_silent = self._heartbeat_silence.update(self._heartbeat_time, now)
+        tpdo_silent = self._tpdo_silence.update(self._tpdo_time, reference)
         for axis in range(len(self.nodes)):
-            age = now - self._heartbeat_time[axis]
-            if age > self.heartbeat_timeout:
-                return (f"{self._who(axis)}: heartbeat lost (none for {age:.3f} s > heartbeat_timeout "
-                        f"{self.heartbeat_timeout:g} s)")
+            if heartbeat_silent[axis] > self.heartbeat_timeout:
+                return (f"{self._who(axis)}: heartbeat lost (none for {heartbeat_silent[axis]:.3f} s > "
+                        f"heartbeat_timeout {self.heartbeat_timeout:g} s)")
             if self._heartbeat_state[axis] not in ("OPERATIONAL", "UNKNOWN"):
                 return f"{self._who(axis)}: NMT state {self._heartbeat_state[axis].lower()} (heartbeat), not operational"
-            tpdo_age = reference - self._tpdo_time[axis]
-            if tpdo_age > self.pdo_timeout:
-                return (f"{self._who(axis)}: TPDO stream stopped (none for {tpdo_age:.3f} s > pdo_timeout "
+            if tpdo_silent[axis] > self.pdo_timeout:
+                return (f"{self._who(axis)}: TPDO stream stopped (none for {tpdo_silent[axis]:.3f} s > pdo_timeout "
                         f"{self.pdo_timeout:g} s)")
         return None
+
+    def _enable_health(self) -> str | None:
+        """The bus checked at enable: :meth:`_health` until every node has sent a TPDO and a heartbeat since the
+        enable began, or one of them is silent beyond its timeout (a stall of this process just before the enable
+        is not the drives' silence; a silent drive still fails the enable)."""
+        start = self._clock()
+        while True:
+            reference = self._fresh_sync_reference()
+            problem = self._health(reference)
+            if problem or ((self._tpdo_time >= min(start, reference)).all() and (self._heartbeat_time >= start).all()):
+                return problem
+            time.sleep(min(0.5 / self.sync_rate, 0.002))
 
     def _latch_pending(self) -> None:
         with self._lock:

@@ -22,9 +22,11 @@ def canopen_drive(harness, channel: str, *extra):
 
 
 def test_fig8_goal_reaches_the_tendons_and_the_slack_estimate_as_with_sim(harness, default_model, fig8_goal):
-    node = canopen_drive(harness, "ros_test_canopen_fig8")
+    # the drive last: it is active from here on, and its loop watchdog counts the other nodes' construction (a
+    # while on a loaded machine) as a stalled loop
     harness.add(SlackEstimator(context=harness.context))
     probe = DriveProbe(harness)
+    node = canopen_drive(harness, "ros_test_canopen_fig8")
     slack = []
     probe.node.create_subscription(JointState, "slack", slack.append, SENSOR_QOS)
     target = InverseKinematics(default_model).solve(fig8_goal).displacements

@@ -16,7 +16,6 @@ import rclpy
 
 from catheter_control.model import InverseKinematics
 from catheter_control.ros.client import CatheterClient
-from catheter_control.ros.interface import CONFIGURATION_ESTIMATE, CONFIGURATION_MEASURED
 from catheter_control.tools.launcher import Suite
 
 pytestmark = pytest.mark.system
@@ -48,16 +47,20 @@ def test_fig8_end_to_end_on_the_canopen_backend(default_model, fig8_goal, tmp_pa
             target = InverseKinematics(default_model).solve(fig8_goal)
             assert np.allclose(command.position, target.displacements, atol=1e-9)
             assert client.wait_until_settled(timeout=30.0), (client.tendon_states(), command)
-            assert client.wait_for_messages(CONFIGURATION_ESTIMATE, 5, timeout=5.0)
+            # the encoders (through 0x6064) give the slack-aware prediction of the command: tendon_2 slack. Waited
+            # for: the estimator may still work through readings from before the spools settled (a loaded machine)
+            predicted = target.predicted.configuration[6]
+            client.spin_until(lambda: (e := client.latest_estimate()) is not None
+                              and e[6] == pytest.approx(predicted, rel=0.02), timeout=30.0)
             estimate = client.latest_estimate()
-            # the encoders (through 0x6064) give the slack-aware prediction of the command: tendon_2 slack
-            assert estimate[6] == pytest.approx(target.predicted.configuration[6], rel=0.02)
+            assert estimate[6] == pytest.approx(predicted, rel=0.02)
             slack = client.slack()
             assert slack.position[2] > 0 and target.predicted.slack[2] > 0
-            assert client.wait_for_messages(CONFIGURATION_MEASURED, 3, timeout=10.0)
-            measured = client.measured_configuration()
             # the camera sees the plant the simulated drives move: the distal bend within 5 % of the estimate
-            assert measured[6] == pytest.approx(estimate[6], rel=0.05)
+            client.spin_until(lambda: (m := client.measured_configuration()) is not None
+                              and m[6] == pytest.approx(estimate[6], rel=0.05), timeout=30.0)
+            measured = client.measured_configuration()
+            assert measured is not None and measured[6] == pytest.approx(estimate[6], rel=0.05)
     finally:
         rclpy.try_shutdown(context=context)
         codes = suite.stop()

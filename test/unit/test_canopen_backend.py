@@ -352,7 +352,8 @@ def test_enable_leaves_quick_stop_active(backend):
         for slave in backend.simulated.slaves:
             slave.on_controlword(0x0002)
     assert all(s.state == "QUICK STOP ACTIVE" for s in backend.simulated.slaves)
-    run(backend, 0.02)
+    # the next TPDOs say so (a few SYNCs; longer on a loaded machine)
+    assert wait_for(lambda: (backend.advance(0.004), backend.fault)[1] is not None)
     assert not backend.enabled and "left operation enabled" in backend.fault
     backend.enable()
     assert backend.enabled, backend.fault

@@ -14,7 +14,7 @@ from canopen.sdo import SdoAbortedError
 
 from catheter_control.drive import SimDriveBackend
 from catheter_control.sim import LinearCatheter, SpoolParameters
-from catheter_control.sim.cia402 import STATUSWORDS, Cia402Scaling, SimulatedCia402Slaves, default_eds_path, state_of
+from catheter_control.sim.cia402 import MAX_SYNC_GAP, STATUSWORDS, Cia402Scaling, SimulatedCia402Slaves, default_eds_path, state_of
 
 _channels = itertools.count()
 
@@ -159,18 +159,37 @@ def test_sync_moves_the_spools_on_monotonic_time_and_tpdo_reports_them(bench):
         _drive(node, 0x06, 0x07, 0x0F)
         node.sdo[0x607A].raw = int(target[i])
     assert all(_state(n) == "OPERATION ENABLED" for n in nodes)
+    slaves.record_sync_times = True
+    plant = slaves.plant
+    tolerance = 3e-5  # the PD servo's droop r^2 T / kp (14 um per newton, ~1.1 N here) plus a count
+
+    def reading():
+        tpdo = nodes[0].tpdo.map[1]
+        return (slaves.scaling.displacements([tpdo.map[1].raw, 0, 0, 0])[0],
+                slaves.scaling.tensions([tpdo.map[2].raw, 0, 0, 0])[0])
+
+    def settled() -> bool:  # at rest: the filtered torque is r T, to 0.1 N steps
+        position, tension = reading()
+        return abs(position - 1e-3) < tolerance and abs(tension - plant.catheter_state().tensions[0]) <= 0.25
+
     master.sync.start(0.004)
     try:
-        time.sleep(0.5)
+        deadline = time.monotonic() + 20.0  # a bound for a loaded machine, not a timing test
+        while not settled() and time.monotonic() < deadline:
+            time.sleep(0.01)
     finally:
         master.sync.stop()
-    pos = nodes[0].tpdo.map[1].map[1].raw
-    # the PD servo's droop r^2 T / kp (14 um per newton, ~1.1 N here) plus a count
-    assert abs(slaves.scaling.displacements([pos, 0, 0, 0])[0] - 1e-3) < 3e-5
-    assert slaves.plant.simulated_time == pytest.approx(0.5, abs=0.1)  # real time, not SYNC counts
-    torque = nodes[0].tpdo.map[1].map[2].raw
-    assert slaves.scaling.tensions([torque, 0, 0, 0])[0] == pytest.approx(
-        slaves.plant.catheter_state().tensions[0], abs=0.25)  # at rest: the filtered torque is r T, to 0.1 N steps
+    assert settled(), reading()
+    with slaves.lock:  # no SYNC cycle in progress: the plant and the SYNC times agree
+        simulated = plant.simulated_time + plant.simulated_time_dropped
+        times = np.array(slaves.sync_times)
+    # real time, not SYNC counts: each SYNC advances the plant by the monotonic time since the one before (at most
+    # MAX_SYNC_GAP), in whole servo steps (within half a step of the total); a SYNC recorded but not yet cycled
+    # (it takes the lock after recording its time) is the last one
+    step = 1.0 / plant.spool_parameters.servo_rate
+    expected = [float(np.minimum(np.diff(t), MAX_SYNC_GAP).sum()) for t in (times, times[:-1])]
+    assert min(abs(simulated - e) for e in expected) <= 0.5 * step + 1e-9, (simulated, expected)
+    assert len(times) > 2 and (np.diff(times) < MAX_SYNC_GAP).any()
 
 
 def _operation_enabled(node) -> None:
