@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -36,19 +37,43 @@ def test_a_refused_tendon_command_is_reported_under_its_own_topic(harness):
 
 
 def test_the_achieved_publish_rate_is_messages_over_time(harness):
-    """Was a smoothed mean of 1/dt, which overstates the rate when ticks come late (288-333 Hz for 240-247 Hz)."""
+    """Was a smoothed mean of 1/dt, which overstates the rate when ticks come late (288-333 Hz for 240-247 Hz).
+
+    Checked on the node's own clock, whatever the machine's load: the rate reported is the number of messages
+    published over a window of at least 1 s of ticks divided by that window's length, exactly."""
     node = harness.add(TendonDrive(context=harness.context))
     probe = harness.node("probe")
-    stamps: list[float] = []
-    probe.create_subscription(JointState, TENDON_STATES.name, lambda _: stamps.append(time.monotonic()),
+    stamps: list = []
+    probe.create_subscription(JointState, TENDON_STATES.name, lambda msg: stamps.append(msg.header.stamp),
                               SENSOR_STREAM_QOS)
-    harness.spin_for(3.5)
-    assert node.achieved_rate > 0
-    window = [t for t in stamps if t >= stamps[-1] - 2.0]
-    received = (len(window) - 1) / (window[-1] - window[0])
-    # the node counts its ticks, the probe the messages it got on the same executor: the same stream
-    assert node.achieved_rate == pytest.approx(received, rel=0.1)
+    deadline = time.monotonic() + 10.0
+    while node.states_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.01)  # matched before the first tick (no spinning yet: no tick, no message lost)
+    assert node.states_pub.get_subscription_count() > 0
+    ticks: list[float] = []  # the node's steady time at each tick: the clock its rate is counted on
+    clock = node._now
+
+    def recorded() -> float:
+        ticks.append(clock())
+        return ticks[-1]
+
+    node._now = recorded
+    rates: list[float] = []  # every new achieved rate, as a window closes
+    assert harness.spin_until(lambda: (node.achieved_rate in rates[-1:] or rates.append(node.achieved_rate))
+                              and len(set(rates) - {0.0}) >= 2, timeout=60.0)
     assert float(node.diagnostics.values["publish_rate_achieved_hz"]) == pytest.approx(node.achieved_rate, rel=1e-5)
+    assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS  # no more ticks
+    assert harness.spin_until(lambda: len(stamps) == len(ticks), timeout=10.0), (len(stamps), len(ticks))
+    # one message per tick: the ticks are the messages, counted on the node's clock
+    t = np.array(ticks)
+    windows = set()
+    for i in range(len(t)):  # a window opens at a tick and closes at the first tick >= 1 s later
+        closing = np.flatnonzero(t[i:] - t[i] >= 1.0)
+        if closing.size:
+            j = i + int(closing[0])
+            windows.add((j - i) / (t[j] - t[i]))
+    reported = [r for r in rates if r > 0]
+    assert all(r in windows for r in reported), (reported, sorted(windows)[:3], sorted(windows)[-3:])
 
 
 def test_a_late_subscriber_gets_the_current_prediction_at_once(harness, fig8_goal):

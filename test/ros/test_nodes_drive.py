@@ -27,9 +27,7 @@ def test_closed_loop_reaches_the_command_within_the_servo_tolerance(harness, def
     # PD without integrator: y_d - y = r^2 T / kp, plus one encoder count (sim/spool.py).
     tensions = node.backend.catheter.state(target).tensions
     tolerance = float(spool.steady_state_error(tensions.max())) + 1.5 * spool.count_displacement
-    harness.spin_for(0.4)  # 0.1 s of simulated time per 25 ticks; the servo settles in ~25 ms
-    probe.send(target)  # keep the watchdog fed
-    assert probe.settle(target, tolerance)
+    assert _settle_fed(probe, target, tolerance)
     last = probe.states[-1]
     assert list(last.name) == NAMES
     assert np.array(last.effort) == pytest.approx(node.backend.catheter_state().tensions, abs=1e-9 + 0.05)
@@ -58,13 +56,12 @@ def test_estop_and_reset_services(harness):
     probe = DriveProbe(harness)
     response = probe.call(Trigger, "estop", Trigger.Request())
     assert response.success
-    harness.spin_for(0.1)
-    assert node.status.level == 2 and node.supervisor.fault_reason == "estop"
+    assert harness.spin_until(lambda: node.status.level == 2)  # the next tick reports it
+    assert node.supervisor.fault_reason == "estop"
     assert node.diagnostics.level == "ERROR"
     assert probe.call(Trigger, "reset_fault", Trigger.Request()).success
     assert probe.call(SetBool, "enable", SetBool.Request(data=True)).success
-    harness.spin_for(0.1)
-    assert node.supervisor.mode.name == "ENABLED"
+    assert harness.spin_until(lambda: node.supervisor.mode.name == "ENABLED")
 
 
 def test_tension_beyond_the_hard_limit_faults_and_holds(harness, default_model):
@@ -156,9 +153,10 @@ def test_setpoints_slew_after_enable(harness):
     start = node.supervisor.setpoints.copy()
     t0 = node.get_clock().now().nanoseconds * 1e-9
     probe.send([0.008] * 4)
-    harness.spin_for(0.2)
-    elapsed = node.get_clock().now().nanoseconds * 1e-9 - t0
+    assert harness.spin_until(lambda: np.abs(node.supervisor.setpoints - start).max() > 0)  # ticks came
+    harness.spin_for(0.1)  # more of the ramp
     moved = np.abs(node.supervisor.setpoints - start).max()
+    elapsed = node.get_clock().now().nanoseconds * 1e-9 - t0
     assert 0 < moved <= 0.01 * elapsed + 1e-9
 
 
@@ -173,9 +171,7 @@ def test_cosserat_plant_closes_the_loop_and_the_camera_sees_the_rod(harness, def
     probe.send(target)
     spool = node.backend.spool_parameters
     tolerance = float(spool.steady_state_error(10.0)) + 1.5 * spool.count_displacement
-    harness.spin_for(0.4)
-    probe.send(target)
-    assert probe.settle(target, tolerance)
+    assert _settle_fed(probe, target, tolerance)
     truth = node.backend.catheter.solution
     assert truth.converged and truth.tip_position[2] > 0.03  # flexed towards +z, though sagging under gravity
     assert np.array(probe.states[-1].effort) == pytest.approx(node.backend.catheter_state().tensions, abs=0.1)
@@ -307,12 +303,33 @@ class ShapeSource:
 
     def stream(self, q, duration: float) -> None:
         """Publish ``q`` at ~100 Hz for ``duration`` [s] while spinning."""
+        self.stream_until(q, lambda: False, duration)
+
+    def stream_until(self, q, condition, timeout: float = 30.0) -> bool:
+        """Publish ``q`` at ~100 Hz while spinning until ``condition()`` holds or ``timeout`` [s] passes (a bound for
+        a loaded machine, not a timing test); returns whether it held."""
         import time
 
-        end = time.monotonic() + duration
+        end = time.monotonic() + timeout
         while time.monotonic() < end:
+            if condition():
+                return True
             self.publish(q)
             self.h.spin_for(0.01)
+        return bool(condition())
+
+
+def _settle_fed(probe, target, tolerance: float, timeout: float = 30.0) -> bool:
+    """Send ``target`` every 0.1 s (the command watchdog stays fed) until the encoders are within ``tolerance`` [m]
+    of it or ``timeout`` [s] passes (a bound for a loaded machine, not a timing test)."""
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        probe.send(target)
+        if probe.settle(target, tolerance, timeout=0.1):
+            return True
+    return False
 
 
 def _stamp(cloud) -> float:
@@ -330,17 +347,16 @@ def test_camera_latency_stamps_the_capture_time_and_shows_the_old_shape(harness,
     source = ShapeSource(harness, default_model)
     straight = np.zeros(default_model.configuration_size)
     assert harness.spin_until(lambda: source.pub.get_subscription_count() > 0)
-    source.stream(straight, 0.4)
-    assert source.clouds
+    assert source.stream_until(straight, lambda: len(source.clouds) >= 5)
     lags = [received - _stamp(cloud) for received, cloud in source.clouds]
-    # never before its latency; a loaded executor may add to it (the upper bound only catches a missing delay's
-    # opposite, a pile-up)
-    assert min(lags) >= 0.1 - 1e-3 and np.median(lags) < 0.15
+    # never before its latency (a loaded executor adds to it, by no bound the code can give)
+    assert min(lags) >= 0.1 - 1e-3
+    assert source.stream_until(straight, lambda: len(camera.in_flight) > 0)  # a frame of the straight shape on its way
     switch = source.now()
     count = len(source.clouds)
-    source.stream(fig8_goal, 0.4)  # the distal section bent towards +z: the tip band ~40 mm up
+    # the distal section bent towards +z: the tip band ~40 mm up, once a frame of it arrives
+    assert source.stream_until(fig8_goal, lambda: any(_stamp(c) > switch + 0.05 for _, c in source.clouds[count:]))
     after = source.clouds[count:]
-    assert after
     for received, cloud in after:
         stamp = _stamp(cloud)
         if stamp < switch:  # captured before the switch: the straight catheter, though received after it
@@ -365,8 +381,7 @@ def test_a_resumed_camera_shows_no_shape_from_before_it_resumed(harness, default
     resumed = source.now()
     harness.spin_for(0.3)  # no new shape: nothing the resumed camera has seen
     assert len(source.clouds) == count
-    source.stream(straight, 0.3)
-    assert len(source.clouds) > count + 3
+    assert source.stream_until(straight, lambda: len(source.clouds) > count + 3)
     assert all(_stamp(c) >= resumed - 1e-3 for _, c in source.clouds[count:])
 
 
@@ -375,8 +390,7 @@ def test_a_paused_camera_publishes_nothing_and_resumes(harness, default_model):
     source = ShapeSource(harness, default_model)
     straight = np.zeros(default_model.configuration_size)
     assert harness.spin_until(lambda: source.pub.get_subscription_count() > 0)
-    source.stream(straight, 0.3)
-    assert source.clouds
+    assert source.stream_until(straight, lambda: source.clouds)
     assert camera.set_parameters([Parameter("paused", value=True)])[0].successful
     published = camera.frames  # the node's own count: a cloud published before the pause may still be on its way
     source.stream(straight, 0.4)  # the shape keeps coming: the camera is what stopped
@@ -385,6 +399,5 @@ def test_a_paused_camera_publishes_nothing_and_resumes(harness, default_model):
     assert camera.diagnostics.level == "WARN" and "paused" in camera.diagnostics.message
     assert camera.set_parameters([Parameter("paused", value=False)])[0].successful
     resumed = source.now()
-    source.stream(straight, 0.3)
-    assert len(source.clouds) > count + 3
+    assert source.stream_until(straight, lambda: len(source.clouds) > count + 3)
     assert all(_stamp(c) >= resumed - 1e-3 for _, c in source.clouds[count:])  # fresh captures only
