@@ -4,6 +4,7 @@
 #   make demo    run the simulated demo (catheter_demo)
 #   make test    run the test suite (fails if a test fails)
 #   make test-fast  run the unit tests only (no ROS, no processes; < 30 s)
+#   make test-stress  run the ros and system tests beside two CPU-bound processes (a busy machine)
 #   make faults  run every kind of the fault-injection suite (test/faults) and print its table
 #   make bench   run the model benchmark
 #   make bench-ros  run the node-suite benchmark (latency, slack_estimator rate, sim real-time factor)
@@ -62,7 +63,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test test-fast faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-recorder-profiles bench-canopen bench-servo bench-control bench-identify bench-identify-suite clean distclean
+.PHONY: help venv demo test test-fast test-stress faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-recorder-profiles bench-canopen bench-servo bench-control bench-identify bench-identify-suite clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -98,6 +99,10 @@ test: venv
 
 test-fast: venv
 	$(VPY) -m pytest -p no:cacheprovider -m unit test/unit $(PYTEST_ARGS)
+
+# The load processes are started and stopped by test/stress.py (also on failure, Ctrl-C or SIGTERM).
+test-stress: venv
+	$(VPY) test/stress.py --load 2 test/ros test/system $(PYTEST_ARGS)
 
 faults: venv
 	$(VPY) -m pytest -p no:cacheprovider test/faults --all-faults $(PYTEST_ARGS)
