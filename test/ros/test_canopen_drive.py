@@ -26,7 +26,8 @@ def test_fig8_goal_reaches_the_tendons_and_the_slack_estimate_as_with_sim(harnes
     # while on a loaded machine) as a stalled loop
     harness.add(SlackEstimator(context=harness.context))
     probe = DriveProbe(harness)
-    node = canopen_drive(harness, "ros_test_canopen_fig8")
+    # (its loop shares this executor with the slack estimator, never so in the suite: loop_timeout is not tested here)
+    node = canopen_drive(harness, "ros_test_canopen_fig8", Parameter("loop_timeout", value=5.0))
     slack = []
     probe.node.create_subscription(JointState, "slack", slack.append, SENSOR_QOS)
     target = InverseKinematics(default_model).solve(fig8_goal).displacements

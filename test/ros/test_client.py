@@ -97,12 +97,10 @@ def test_settles_with_the_drives_tolerance_where_a_default_spool_would_not(suite
 def test_drive_services(suite):
     h, drive, client = suite
     assert client.estop().success
-    h.spin_for(0.1)
-    assert drive.supervisor.fault_reason == "estop"
+    assert h.spin_until(lambda: drive.supervisor.fault_reason == "estop")
     assert client.reset_fault().success
     assert client.enable().success
-    h.spin_for(0.1)
-    assert drive.supervisor.mode.name == "ENABLED"
+    assert h.spin_until(lambda: drive.supervisor.mode.name == "ENABLED")
     assert client.enable(False).success
     assert drive.supervisor.mode.name == "DISABLED"
 

@@ -190,9 +190,11 @@ def test_tip_feedback_removes_a_model_mismatch_on_the_linear_plant(harness, defa
     catheter = default_model.parameters.to_ros_parameters()
     catheter["section_bending_stiffness"] = [v * (1.3 if i else 1.0) for i, v in
                                              enumerate(catheter["section_bending_stiffness"])]
-    harness.add(TendonDrive(context=harness.context, parameter_overrides=[
+    drive = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
         *(Parameter(f"catheter.{k}", value=v) for k, v in catheter.items()), Parameter("true_shape_rate", value=30.0),
-        Parameter("enable_on_start", value=True)]))
+        # its loop shares this executor with the commander and the test's camera (never so in the suite): on a
+        # loaded machine their callbacks hold its tick past the default 0.25 s (test_drive_safety tests the watchdog)
+        Parameter("enable_on_start", value=True), Parameter("loop_timeout", value=5.0)]))
     node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
         Parameter("method", value="constrained")]))
     probe = Probe(harness)
@@ -207,10 +209,19 @@ def test_tip_feedback_removes_a_model_mismatch_on_the_linear_plant(harness, defa
     assert open_loop > 1e-3  # the mismatch is visible: > 1 mm
     assert probe.errors  # tracking_error is published open loop too
     assert node.set_parameters([Parameter("feedback", value="tip")])[0].successful
-    harness.spin_for(4.0)
-    # the last second: the steady state (true tip; the 0.2 mm measurement noise is integrated with gain 3/s)
+    # the last second: the steady state (true tip; the 0.2 mm measurement noise is integrated with gain 3/s),
+    # reached in ~4 s here; waited for (a loaded machine runs fewer loop iterations per second)
+    count = len(camera.true_tips)
+
+    def converged() -> bool:
+        tips = np.array(camera.true_tips[-30:])
+        return (len(camera.true_tips) > count + 30 and np.linalg.norm(tips.mean(axis=0) - goal_tip) <= 0.2e-3
+                and np.linalg.norm(tips - goal_tip, axis=1).max() <= 1e-3)
+
+    harness.spin_until(converged, timeout=60.0)
     closed = np.linalg.norm(np.array(camera.true_tips[-30:]) - goal_tip, axis=1)
-    assert np.linalg.norm(np.mean(camera.true_tips[-30:], axis=0) - goal_tip) <= 0.2e-3, (open_loop, closed)
+    assert np.linalg.norm(np.mean(camera.true_tips[-30:], axis=0) - goal_tip) <= 0.2e-3, \
+        (open_loop, closed, drive.diagnostics.message)
     assert closed.max() <= 1e-3, (open_loop, closed)
     efforts = np.array([c.effort for c in probe.commands[-60:]])
     assert efforts.min() >= MIN_TENSION - BOUND and efforts.max() <= 20.0 + BOUND

@@ -174,5 +174,5 @@ def test_an_enable_slower_than_the_loop_timeout_is_not_cut_by_the_watchdog(harne
 
     backend.disable, backend.enable = counted_disable, slow_enable
     assert probe.call(_SetBool, "enable", _SetBool.Request(data=True)).success
-    harness.spin_for(0.5)
-    assert backend.enabled and drive.supervisor.mode.name == "ENABLED", drive.supervisor.message
+    assert harness.spin_until(lambda: backend.enabled and drive.supervisor.mode.name == "ENABLED"), \
+        drive.supervisor.message

@@ -119,9 +119,9 @@ def test_use_sim_time_without_clock_does_not_stop_the_drive(harness):
     assert node.set_parameters([Parameter("use_sim_time", value=True)])[0].successful
     assert node.get_clock().ros_time_is_active  # ROS time is now /clock's, and there is none
     states, diagnostics = len(probe.states), len(probe.diagnostics)
-    harness.spin_for(2.5)
-    assert len(probe.states) - states > 100  # 250 Hz nominal; far fewer on a loaded machine, never none
-    assert len(probe.diagnostics) - diagnostics >= 2  # every second on the steady clock
+    # 250 Hz nominal (far fewer on a loaded machine, never none); diagnostics every second on the steady clock
+    assert harness.spin_until(lambda: len(probe.states) - states > 100 and len(probe.diagnostics) - diagnostics >= 2,
+                              timeout=30.0)
     # the command watchdog still runs
     probe.send([1e-3] * 4)
     assert harness.spin_until(lambda: node.status is not None and node.status.stale_command, timeout=3.0)
@@ -140,8 +140,8 @@ def test_a_loop_that_is_not_spun_disables_the_motors(harness):
     assert harness.spin_until(lambda: len(probe.states) > 10) and node.backend.enabled
     time.sleep(1.0)  # nobody spins the executor: no tick for 10 timeouts
     assert not node.backend.enabled  # the watchdog thread did it, with the executor stopped
-    harness.spin_for(0.1)
-    assert node.supervisor.fault_reason == "loop_timeout" and node.diagnostics.level == "ERROR"
+    assert harness.spin_until(lambda: node.diagnostics.level == "ERROR")  # the next tick reports it
+    assert node.supervisor.fault_reason == "loop_timeout"
     assert "loop_timeout 0.1 s" in node.diagnostics.values["fault_detail"]
     assert not probe.call(SetBool, "enable", SetBool.Request(data=True)).success  # latched
     assert probe.call(Trigger, "reset_fault", Trigger.Request()).success

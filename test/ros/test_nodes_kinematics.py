@@ -201,11 +201,10 @@ def test_slack_estimator_decimates_to_estimate_rate(harness):
         last_stamp = reading.header.stamp
         probe.states.publish(reading)
         harness.executor.spin_once(timeout_sec=0.002)
-    harness.spin_for(0.1)
+    # the newest reading is solved (the slack message carries its header): waited for, however loaded the machine
+    assert harness.spin_until(lambda: slack and slack[-1].header.stamp == last_stamp, timeout=30.0)
     elapsed = __import__("time").monotonic() - start
-    assert 1 <= node.solved <= 20.0 * elapsed + 2
-    # the newest reading is the one solved: the slack message carries its header
-    assert slack and slack[-1].header.stamp == last_stamp
+    assert 1 <= node.solved <= 20.0 * elapsed + 2  # at most one per timer period: only the newest of each
 
 
 def test_the_first_goal_ramps_from_the_measured_position(harness, fig8_goal):

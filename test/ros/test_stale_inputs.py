@@ -39,6 +39,18 @@ def stream(harness, publish, duration: float, period: float = 0.02) -> None:
         harness.spin_for(period)
 
 
+def stream_until(harness, publish, condition, timeout: float = 30.0, period: float = 0.02) -> bool:
+    """Call ``publish()`` every ``period`` [s], spinning in between, until ``condition()`` holds or ``timeout`` [s]
+    passes (a bound for a loaded machine, not a timing test); returns whether it held."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        publish()
+        harness.spin_for(period)
+    return bool(condition())
+
+
 def went_stale(harness, node, topic: str) -> float:
     """Spin until ``node`` reports ``topic`` stale; returns the seconds it took (asserts within the bound)."""
     start = time.monotonic()
@@ -61,12 +73,12 @@ def test_slack_estimator_reports_stale_tendon_states_and_stops_estimating(harnes
     slack = []
     probe.create_subscription(JointState, "slack", slack.append, SENSOR_QOS)
     assert harness.spin_until(lambda: pub.get_subscription_count() > 0)
-    stream(harness, lambda: pub.publish(reading()), 0.3)
-    assert slack and node.diagnostics.level == "OK" and node.diagnostics.message == "all tendons taut"
+    assert stream_until(harness, lambda: pub.publish(reading()), lambda: slack)
+    assert node.diagnostics.level == "OK" and node.diagnostics.message == "all tendons taut"
     went_stale(harness, node, "tendon_states")
-    count = len(slack)
+    count, solved = len(slack), node.solved  # the node's own count: an estimate may still be on its way
     harness.spin_for(0.2)
-    assert len(slack) == count  # no estimate of old data
+    assert node.solved == solved  # no estimate of old data
     stream(harness, lambda: pub.publish(reading()), 0.1)
     assert harness.spin_until(lambda: node.diagnostics.level == "OK")
     assert "stale" not in node.diagnostics.message and len(slack) > count
@@ -117,13 +129,13 @@ def test_sim_camera_stops_publishing_clouds_of_an_old_shape(harness, default_mod
     probe.create_subscription(PointCloud2, "vision/points", clouds.append, SENSOR_QOS)
     shape = true_shape(default_model, fig8_goal)
     assert harness.spin_until(lambda: pub.get_subscription_count() > 0)
-    stream(harness, lambda: pub.publish(shape), 0.3, period=0.03)
-    assert clouds and node.diagnostics.level == "OK"
+    assert stream_until(harness, lambda: pub.publish(shape), lambda: clouds, period=0.03)
+    assert node.diagnostics.level == "OK"
     went_stale(harness, node, "sim/true_shape")
-    harness.spin_for(0.05)  # a cloud already in flight
-    count = len(clouds)
+    frames = node.frames  # the node's own count: a cloud published before may still be on its way
     harness.spin_for(0.2)
-    assert len(clouds) == count  # no cloud of the old shape
+    assert node.frames == frames  # no cloud of the old shape
+    count = len(clouds)
     stream(harness, lambda: pub.publish(shape), 0.2, period=0.03)
     assert harness.spin_until(lambda: node.diagnostics.level == "OK" and len(clouds) > count)
 
