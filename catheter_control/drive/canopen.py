@@ -48,7 +48,12 @@ Faults (any of them while running: every drive is stopped, ``enabled``
 turns False, :attr:`fault` names the node and the cause):
 statusword fault bit, an EMCY, a node leaving operation enabled by itself, no
 heartbeat for ``heartbeat_timeout`` or a heartbeat state other than
-OPERATIONAL, no TPDO for ``pdo_timeout``, a CAN error on send. The error
+OPERATIONAL, no TPDO for ``pdo_timeout``, a CAN error on send. Silences and
+deadlines count only time in which the master ran (:class:`StreamSilence`,
+:class:`RunningTime`): a busy host that deschedules the whole process
+(tick, SYNC and receive threads together; 100-300 ms at load 5 on 2 cores)
+is not taken for silent drives, while a drive that stops is still caught
+after ``pdo_timeout``/``heartbeat_timeout`` of regular ticks. The error
 code is the EMCY's; ``0x603F`` is read by SDO on a helper thread (never in
 :meth:`advance`, which a silent node would block for 2 x ``sdo_timeout``) and
 added to :attr:`fault` and ``node_<id>_error_code`` when it answers.
