@@ -362,7 +362,7 @@ def test_console_script_records_a_burst_and_stops_cleanly(sig, tmp_path):
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         ready = f"{NS}/bag_recorder".lstrip("/")
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + 60  # a Python ROS process starting on a loaded machine: a bound, not a timing
         while time.monotonic() < deadline and proc.poll() is None and not (
                 pub.get_subscription_count()
                 and any(s.name == ready and s.level == DiagnosticStatus.OK for s in statuses)):

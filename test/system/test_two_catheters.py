@@ -85,7 +85,7 @@ def test_two_suites_side_by_side_goals_stay_in_their_namespace(fig8_goal, tmp_pa
                                                       lambda m: statuses.update(s.name for s in m.status), 10)
             wanted = {f"{ns}/{node}" for ns in ("left", "right")
                       for node in ("tendon_drive", "configuration_command", "shape")}
-            clients["/left"].spin_until(lambda: wanted <= statuses, timeout=10.0)
+            clients["/left"].spin_until(lambda: wanted <= statuses, timeout=60.0)  # a bound for a loaded machine
             assert wanted <= statuses, statuses
         finally:
             for client in clients.values():
