@@ -52,18 +52,19 @@ setup(
                 '(Camarillo et al., IEEE T-RO 2009) for ROS 2 Jazzy.',
     license='Apache-2.0',
     entry_points={
+        # the nodes and catheter_sim start in catheter_control.ros.start: a Ctrl-C while they import ends them quietly
         'console_scripts': [
             'catheter_model = catheter_control.tools.model_cli:main',
             'catheter_demo = catheter_control.tools.demo:main',
             'catheter_identify = catheter_control.tools.identify_cli:main',
-            'bag_recorder = catheter_control.nodes.bag_recorder:main',
-            'configuration_command = catheter_control.nodes.configuration_command:main',
-            'slack_estimator = catheter_control.nodes.slack_estimator:main',
-            'tendon_drive = catheter_control.nodes.tendon_drive:main',
-            'shape = catheter_control.nodes.shape:main',
-            'catheter_sim = catheter_control.tools.launcher:main',
-            'sim_camera = catheter_control.nodes.sim_camera:main',
-            'foxglove_view = catheter_control.nodes.foxglove_view:main',
+            'bag_recorder = catheter_control.ros.start:bag_recorder',
+            'configuration_command = catheter_control.ros.start:configuration_command',
+            'slack_estimator = catheter_control.ros.start:slack_estimator',
+            'tendon_drive = catheter_control.ros.start:tendon_drive',
+            'shape = catheter_control.ros.start:shape',
+            'catheter_sim = catheter_control.ros.start:catheter_sim',
+            'sim_camera = catheter_control.ros.start:sim_camera',
+            'foxglove_view = catheter_control.ros.start:foxglove_view',
         ],
         # drive backends by name (architecture.md section 7); hardware drivers register the same way
         'catheter_control.drive_backends': [

@@ -9,7 +9,11 @@ The same suite as the package's pure-Python launcher ``catheter_sim``, with the 
   checked before any node starts (``catheter_control.tools.launcher.suite_arguments``); a bad one ends the
   launch with its reason and a non-zero exit status. Arguments are text, never evaluated as Python, and reach
   the nodes as strings (``record:=2024`` is the folder ``2024``).
+* One suite per namespace, as ``catheter_sim``: a namespace with a node in it on the graph ends the launch
+  before any node starts (``catheter_control.tools.launcher.check_namespace_free``), and each node refuses to
+  start when its name is taken (``catheter_control.ros.runner``), which ends the launch (below).
 * ``tendon_drive`` is a lifecycle node: configured once its process starts, activated once it is inactive.
+  Finalized (``shutdown``; its process lives on), it ends the launch, as ``catheter_sim`` stops the suite.
 * The recorder starts first; every node that exits ends the launch (``OnProcessExit`` -> ``Shutdown``), as
   ``catheter_sim`` stops the suite when one of its processes dies.
 * Stop with SIGINT (Ctrl-C, ``kill -INT``, ``timeout -s INT``): ``ros2 launch`` does not forward SIGTERM to
@@ -38,7 +42,7 @@ from lifecycle_msgs.msg import Transition
 
 from catheter_control.model import default_parameters_path
 from catheter_control.ros.interface import FOXGLOVE_VIEW
-from catheter_control.tools.launcher import NAMESPACE, NODES, PLANT_NODE, suite_arguments
+from catheter_control.tools.launcher import NAMESPACE, NODES, PLANT_NODE, check_namespace_free, suite_arguments
 
 #: Launch arguments with their defaults and descriptions.
 ARGUMENTS = {
@@ -69,6 +73,14 @@ def _stop_the_suite(event, context):
     return [LogInfo(msg=reason), Shutdown(reason=reason)]
 
 
+def _drive_finalized(context):
+    """The drive was finalized while the suite runs (not the launch's own stop): stop the suite."""
+    if context.is_shutdown:
+        return None
+    reason = f"{PLANT_NODE} is finalized: stopping the suite"
+    return [LogInfo(msg=reason), Shutdown(reason=reason)]
+
+
 def _suite(context):
     """The suite's actions, once every argument is checked (a ValueError here ends the launch, nothing started)."""
     values = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
@@ -76,6 +88,9 @@ def _suite(context):
                            values["record"], values["storage"], values["manual_activation"],
                            profile=values["profile"], foxglove_port=values["foxglove_port"])
     params, namespace = str(args["params_file"]), args["namespace"]
+    # the graph of the domain the nodes will join (NamespaceInUse here ends the launch, nothing started)
+    check_namespace_free(namespace, dict(context.environment, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                                         ROS_DOMAIN_ID=context.environment.get("ROS_DOMAIN_ID") or "0"))
     processes = []
     if args["record"] is not None:
         processes.append(Node(
@@ -104,6 +119,8 @@ def _suite(context):
             target_lifecycle_node=drive, start_state=start, goal_state=failed,
             entities=[LogInfo(msg=f"{PLANT_NODE}: {start[:-3]}e failed (its log says why): stopping the suite"),
                       Shutdown(reason=f"{PLANT_NODE} {start[:-3]}e failed")])))
+    actions.append(RegisterEventHandler(OnStateTransition(target_lifecycle_node=drive, goal_state="finalized",
+                                                          entities=[OpaqueFunction(function=_drive_finalized)])))
     if not args["manual_activation"]:
         actions.append(RegisterEventHandler(OnProcessStart(target_action=drive, on_start=[
             EmitEvent(event=ChangeState(lifecycle_node_matcher=matches_action(drive),

@@ -1,4 +1,4 @@
-"""The main pattern for one node: init, spin, clean shutdown on SIGINT/SIGTERM."""
+"""The main pattern for one node: init, one node per name on the graph, spin, clean shutdown on SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
@@ -12,7 +12,9 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from catheter_control.ros.graph import fully_qualified, node_names_until
 from catheter_control.ros.parameters import ParameterError, reject_unknown_parameters
+from catheter_control.ros.start import STOP
 
 #: Longest wait of one spin [s]: how soon a stop request is seen when no callback is due.
 SPIN_PERIOD = 0.1
@@ -40,6 +42,18 @@ def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = 
     interpreter's teardown: once a stop is requested both signals are
     ignored until the process exits); SIGKILL remains for a node that hangs.
 
+    A stop requested before the node is built (while its modules were
+    imported: :mod:`catheter_control.ros.start`, where the console scripts
+    begin; or while it starts) ends it at once with status 0, no traceback.
+
+    One node per name: before the node is built, the graph is read while
+    discovery completes (:func:`~catheter_control.ros.graph.node_names_until`,
+    :data:`~catheter_control.ros.graph.DISCOVERY_TIMEOUT`, 4 s, unless the
+    name is seen taken sooner), and if a node of the same fully qualified name
+    (namespace and remappings applied) is on it already, the node does not
+    start: one line naming it, status 1. (Two drives in one namespace: an
+    e-stop answered by the wrong one, one ``/diagnostics`` name for both.)
+
     A :class:`ParameterError` at start (an unknown parameter among them) prints
     one message naming ``name`` and returns 2, as does an argument or
     parameter file that rcl refuses.
@@ -52,23 +66,59 @@ def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = 
     Returns
     -------
     int
-        0 after a requested stop, 2 for a bad argument or parameter.
+        0 after a requested stop, 1 if the name is taken, 2 for a bad argument or parameter.
     """
-    stop = threading.Event()
+    stop = STOP  # one process, one node: a stop requested while its modules were imported counts
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in STOP_SIGNALS}
     try:
+        if stop.is_set():
+            return 0
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # returns None: no ``with``
         except Exception as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
             print(f"{name}: error: {exc}", file=sys.stderr)
             return 2
+        taken = _name_on_graph(name, stop)
+        if taken is not None or stop.is_set():
+            domain = rclpy.get_default_context().get_domain_id()
+            rclpy.try_shutdown()
+            if taken is None:
+                return 0
+            print(f"{name}: error: a node {taken} is on the graph already (ROS_DOMAIN_ID={domain}); refusing to "
+                  f"start a second one", file=sys.stderr)
+            return 1
         return _spin(make_node, name, stop, on_stop)
     finally:
+        stopped = stop.is_set()
         for sig, handler in previous.items():
             # After a stop the process is on its way out: further stop signals are ignored. (Python's
             # finalization resets a Python handler to SIG_DFL, so a second SIGINT during the interpreter's
             # teardown killed the process with status -2; an ignored signal stays ignored.)
-            signal.signal(sig, signal.SIG_IGN if stop.is_set() else handler)
+            signal.signal(sig, signal.SIG_IGN if stopped else handler)
+        stop.clear()  # a later run in this process (the benchmarks, tests) starts afresh
+
+
+def _name_on_graph(name: str, stop: threading.Event) -> str | None:
+    """The fully qualified name the node ``name`` would have (``--ros-args`` namespace and node-name remappings
+    applied), if a node of that name is on the graph already; None otherwise (or when a stop came while the
+    graph was read).
+
+    Read through a hidden stand-in (``_<name>_name_check``: no parameter services, no rosout), not the node
+    itself: a refused node never offers a topic or a service, and a test or tool waiting for ``name`` to appear
+    does not mistake the check for the node. The process-wide remappings (``__ns``, ``__node``) apply to the
+    stand-in as to the node; a remapping addressed to the node by name (``name:__node:=...``) does not.
+    """
+    check = f"_{name}_name_check"
+    probe = Node(check, start_parameter_services=False, enable_rosout=False)
+    try:
+        own = fully_qualified(name if probe.get_name() == check else probe.get_name(), probe.get_namespace())
+
+        def taken(names: list[str]) -> bool:
+            return own in names
+
+        return own if taken(node_names_until(probe, taken, stop.is_set)) else None
+    finally:
+        probe.destroy_node()
 
 
 def _spin(make_node: Callable[..., Node], name: str, stop: threading.Event,

@@ -6,13 +6,23 @@
     catheter_sim --params my_catheter.yaml --record runs/today
     catheter_sim --plant-params true_catheter.yaml --record runs/excite   # a "true" catheter unlike the model
 
-Every node runs as its own process (``python -m catheter_control.nodes.<node>``,
-which works in a virtual environment and in a colcon install alike) with
+Every node runs as its own process (``python -P -m catheter_control.nodes.<node>``,
+which works in a virtual environment and in a colcon install alike; ``-P``:
+nothing is imported from the working directory) with
 ``--ros-args -r __ns:=/catheter --params-file FILE``. Ctrl-C (or SIGTERM) stops
 the nodes in reverse order and the recorder last, so the bag holds everything
-up to the end and is closed whole. DDS discovery is kept on this machine
+up to the end and is closed whole; at any moment, also while the nodes start
+(exit status 0, as any Ctrl-C stop). DDS discovery is kept on this machine
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``): a simulation must never talk to
 a real robot. Without a ``ROS_DOMAIN_ID`` one is chosen for the run and printed.
+
+One suite per namespace: a namespace with any node in it on the graph is
+refused before anything starts (exit 1), and every node refuses to start when
+its name is taken (:func:`catheter_control.ros.runner.run`). A namespace is
+also refused when the longest name the suite would create in it
+(``<ns>/tendon_drive/get_available_transitions`` and the like) is longer than
+ROS 2 takes. The suite stops (exit 1) when a node exits, and when the drive is
+finalized (``shutdown``: the process lives on) or leaves the graph.
 
 A simulated catheter that differs from the nominal one (the "true" plant an
 identification should recover, ``catheter_identify``): ``--plant-params FILE``
@@ -34,16 +44,20 @@ SIGINT -> SIGTERM -> SIGKILL stop) is :class:`ProcessGroup`, which
 from __future__ import annotations
 
 import argparse
+import contextlib
+import functools
 import os
 import signal
+import site
 import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import IO, Callable, Iterable, Sequence
+from typing import IO, Callable, Iterable, Iterator, Sequence
 
+import catheter_control
 from catheter_control.model import default_parameters_path
-from catheter_control.ros.interface import DEFAULT_NAMESPACE, FOXGLOVE_VIEW, SUITE_NODES
+from catheter_control.ros.interface import DEFAULT_NAMESPACE, FOXGLOVE_VIEW, SERVICES, SUITE_NODES, TOPICS
 from catheter_control.ros.recorder import DEFAULT_PROFILE, PROFILES
 
 #: The simulated suite, in start order: the drive first (it publishes ``sim/true_shape``), then the camera
@@ -54,6 +68,41 @@ NAMESPACE = DEFAULT_NAMESPACE
 PLANT_NODE = "tendon_drive"
 #: Signals a stop sends, in order, each followed by a wait of the stop's timeout.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
+#: How often a stop sends SIGINT again to a child started with SIGINT ignored (``shielded``) [s]: until its
+#: node runner takes the signal, one sent is lost.
+SIGINT_REPEAT = 0.5
+#: The services and topics rclpy gives every node (parameters, type description) and a lifecycle node, by name
+#: under the node: with the interface's own, the names whose length :func:`check_suite_names` bounds.
+NODE_SERVICES = ("describe_parameters", "get_parameter_types", "get_parameters", "get_type_description",
+                 "list_parameters", "set_parameters", "set_parameters_atomically")
+LIFECYCLE_NAMES = ("change_state", "get_available_states", "get_available_transitions", "get_state",
+                   "get_transition_graph", "transition_event")
+
+
+class NamespaceInUse(RuntimeError):
+    """The suite's namespace has nodes in it already (another suite, or a node started by hand)."""
+
+
+class StartInterrupted(RuntimeError):
+    """A stop was requested while the suite was starting."""
+
+
+@functools.cache
+def name_limit(kind: str) -> int:
+    """The longest name rcl accepts [characters]: ``kind`` "namespace" or "topic" (a topic or service name).
+
+    Asked of rcl itself (its validators), because its messages name a C macro (``RMW_NAMESPACE_MAX_NAME_LENGTH``,
+    ``'255U - 8U'``) rather than the number; Jazzy: 247 for a name, 245 for a namespace.
+    """
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    invalid = {"namespace": _rclpy.rclpy_get_validation_error_for_namespace,
+               "topic": _rclpy.rclpy_get_validation_error_for_full_topic_name}[kind]
+    low, high = 2, 1 << 16  # "/a" is valid; the limit is far below 64 k
+    while low < high:  # the longest valid "/aaa..." by bisection
+        mid = (low + high + 1) // 2
+        low, high = (mid, high) if invalid("/" + "a" * (mid - 1)) is None else (low, mid - 1)
+    return low
 
 
 def check_namespace(namespace: str) -> str:
@@ -72,6 +121,9 @@ def check_namespace(namespace: str) -> str:
     if not isinstance(namespace, str) or not namespace.strip():
         raise ValueError(f"namespace: expected a ROS namespace such as /left, got {namespace!r}")
     ns = "/" + namespace.strip().strip("/")
+    if len(ns) > name_limit("namespace"):
+        raise ValueError(f"namespace: {ns!r} ({len(ns)} characters) is too long: ROS 2 takes at most "
+                         f"{name_limit('namespace')} characters for a namespace")
     try:
         validate_namespace(ns)
     except InvalidNamespaceException as exc:
@@ -79,6 +131,31 @@ def check_namespace(namespace: str) -> str:
         raise ValueError(f"namespace: expected /-separated names of letters, digits and underscores, none "
                          f"starting with a digit (such as /left or /lab/left), got {namespace!r}: {why}") from None
     return ns
+
+
+def suite_names(namespace: str) -> list[str]:
+    """Every fully qualified node, service and topic name a suite in ``namespace`` creates (the recorder and
+    the live view included), for :func:`check_suite_names`."""
+    ns = namespace.rstrip("/")
+    names = []
+    for node in SUITE_NODES + ("bag_recorder", FOXGLOVE_VIEW):
+        under = NODE_SERVICES + tuple(s.name for s in SERVICES if s.node == node) + \
+            (LIFECYCLE_NAMES if node == PLANT_NODE else ())
+        names += [f"{ns}/{node}"] + [f"{ns}/{node}/{name}" for name in under]
+    return names + [t.name if t.name.startswith("/") else f"{ns}/{t.name}" for t in TOPICS]
+
+
+def check_suite_names(namespace: str) -> None:
+    """ValueError unless every name a suite in ``namespace`` (fully qualified) creates fits ROS 2's limit,
+    naming the longest one, the limit and the longest namespace that fits (checked before anything starts:
+    a node that cannot create its services dies at start)."""
+    longest = max(suite_names(namespace), key=len)
+    limit = name_limit("topic")
+    if len(longest) > limit:
+        fits = len(namespace) - (len(longest) - limit)
+        raise ValueError(f"namespace: {namespace!r} ({len(namespace)} characters) is too long for the suite: it "
+                         f"would create {longest} ({len(longest)} characters), over ROS 2's limit of {limit} "
+                         f"characters for a service or topic name; use a namespace of at most {fits} characters")
 
 
 def yaml_string(text: str) -> str:
@@ -113,8 +190,8 @@ def suite_arguments(params_file: str | Path | None = None, namespace: str = NAME
     Raises
     ------
     ValueError
-        Naming the argument and what was expected: a parameter file that does not exist, a bad namespace,
-        an unknown storage, a flag that is not true/false.
+        Naming the argument and what was expected: a parameter file that does not exist, a bad namespace (or
+        one too long for the names the suite creates in it), an unknown storage, a flag that is not true/false.
     """
     params = Path(params_file) if params_file else default_parameters_path()
     if not params.is_file():
@@ -136,19 +213,87 @@ def suite_arguments(params_file: str | Path | None = None, namespace: str = NAME
             port = -1
         if not 0 <= port <= 65535:
             raise ValueError(f"foxglove_port: expected a TCP port 0..65535 (0: any free one), got {foxglove_port!r}")
-    return {"profile": profile, "foxglove_port": port, "params_file": params, "namespace": check_namespace(namespace),
+    ns = check_namespace(namespace)
+    check_suite_names(ns)
+    return {"profile": profile, "foxglove_port": port, "params_file": params, "namespace": ns,
             "record": Path(str(record)) if record not in (None, "") else None, "storage": storage,
             "manual_activation": check_flag("manual_activation", manual_activation), "plant_params_file": plant}
 
 
 def suite_environment(base: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment of the suite: loopback-only discovery and a domain id for this run."""
+    """The environment of the suite: loopback-only discovery, a domain id for this run, and (when this package
+    is not installed in a site directory, e.g. a source checkout) its own root on ``PYTHONPATH``, so that the
+    nodes, which run with ``python -P`` (nothing from their working directory), run this very package."""
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if not env.get("ROS_DOMAIN_ID"):
         env["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 90)
     env.setdefault("PYTHONUNBUFFERED", "1")
+    root = str(Path(catheter_control.__file__).resolve().parents[1])
+    sites = {str(Path(p).resolve()) for p in site.getsitepackages() + [site.getusersitepackages()]}
+    paths = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    if root not in sites and root not in paths:
+        env["PYTHONPATH"] = os.pathsep.join([root] + paths)
     return env
+
+
+def namespace_users(node, namespace: str, cancelled: Callable[[], bool] | None = None) -> list[str]:
+    """The nodes in ``namespace`` or below it (the root namespace: in it), hidden ones (``_...``: tools, probes,
+    a suite's own client) aside, on ``node``'s graph, read while discovery completes (at once when one is seen,
+    else :data:`~catheter_control.ros.graph.DISCOVERY_TIMEOUT`); fully qualified names."""
+    from catheter_control.ros.graph import node_names_until
+
+    def inside(names: list[str]) -> list[str]:
+        found = []
+        for name in names:
+            where, base = name.rsplit("/", 1)
+            where = where or "/"
+            nested = namespace != "/" and where.startswith(namespace + "/")
+            if not base.startswith("_") and (where == namespace or nested):
+                found.append(name)
+        return found
+
+    return inside(node_names_until(node, lambda names: bool(inside(names)), cancelled))
+
+
+def check_namespace_free(namespace: str, env: dict[str, str], cancelled: Callable[[], bool] | None = None) -> None:
+    """NamespaceInUse (naming the nodes found) if any node is in ``namespace`` on the graph of ``env``'s
+    ``ROS_DOMAIN_ID`` (:func:`namespace_users`): a second suite there would start nodes of taken names and its
+    lifecycle client would read the first suite's drive. Read by a hidden node on a context of its own."""
+    import rclpy
+
+    context = rclpy.Context()
+    with suite_ros_environment(env):
+        rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+        node = rclpy.create_node(f"_catheter_sim_{os.getpid()}", context=context, start_parameter_services=False,
+                                 enable_rosout=False)
+    try:
+        users = namespace_users(node, namespace, cancelled)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    if users:
+        one = len(users) == 1
+        raise NamespaceInUse(f"namespace {namespace} is in use: {', '.join(users)} {'is' if one else 'are'} on "
+                             f"the graph (ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}); stop {'it' if one else 'them'} "
+                             f"or choose another --namespace")
+
+
+@contextlib.contextmanager
+def suite_ros_environment(env: dict[str, str]) -> Iterator[None]:
+    """This process's ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE`` as the suite's ``env`` while the
+    block runs (rcl reads them when a context starts: create the suite's client inside)."""
+    keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")
+    saved = {k: os.environ.get(k) for k in keys}
+    os.environ.update({k: env[k] for k in keys})
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 class ProcessGroup:
@@ -159,6 +304,12 @@ class ProcessGroup:
     it gets SIGTERM when this process dies, even by SIGKILL (Linux), so no
     drive is left running. A stop sends SIGINT (the nodes' clean shutdown),
     then SIGTERM, then SIGKILL, waiting ``timeout`` after each.
+
+    A child started ``shielded`` starts with SIGINT ignored (an exec keeps an
+    ignored signal, and Python then installs no ``KeyboardInterrupt`` handler):
+    a stop while it is still importing cannot end it with a traceback. Its node
+    runner takes SIGINT once it is ready; until then a stop sends SIGINT again
+    every :data:`SIGINT_REPEAT`.
 
     Parameters
     ----------
@@ -187,8 +338,10 @@ class ProcessGroup:
         self.processes: dict[str, subprocess.Popen] = {}
         self._logs: dict[str, IO] = {}
         self._log_paths: dict[str, Path] = {}
+        self._shielded: set[str] = set()
 
-    def start(self, name: str, command: Sequence[str], env: dict[str, str] | None = None) -> subprocess.Popen:
+    def start(self, name: str, command: Sequence[str], env: dict[str, str] | None = None,
+              shielded: bool = False) -> subprocess.Popen:
         """Start ``command`` as the child ``name``.
 
         Parameters
@@ -199,6 +352,9 @@ class ProcessGroup:
             The program and its arguments.
         env : dict, optional
             Its environment (default: the group's).
+        shielded : bool
+            Start it with SIGINT ignored, for a program that takes SIGINT itself once it is ready (every node
+            of the suite: :func:`catheter_control.ros.runner.run`); see the class.
 
         Returns
         -------
@@ -221,12 +377,15 @@ class ProcessGroup:
         try:
             process = subprocess.Popen(list(command), env=self.env if env is None else env, stdin=self.stdin,
                                        stdout=out, stderr=subprocess.STDOUT if out else None,
-                                       start_new_session=True, preexec_fn=_die_with_parent)
+                                       start_new_session=True,
+                                       preexec_fn=_die_with_parent_shielded if shielded else _die_with_parent)
         except BaseException:
             if out is not None:
                 self._logs.pop(name).close()
             raise
         self.processes[name] = process
+        if shielded:
+            self._shielded.add(name)
         return process
 
     def pid(self, name: str) -> int:
@@ -262,15 +421,23 @@ class ProcessGroup:
     def stop(self, name: str, timeout: float = 10.0) -> int:
         """Stop the child ``name`` (SIGINT, SIGTERM, SIGKILL, ``timeout`` [s] after each); returns its exit code."""
         process = self.processes.pop(name)
+        shielded = name in self._shielded
+        self._shielded.discard(name)
         try:
             for sig in STOP_SIGNALS:
                 if process.poll() is not None:
                     break
-                process.send_signal(sig)
-                try:
-                    process.wait(timeout)
-                except subprocess.TimeoutExpired:
-                    continue
+                deadline = time.monotonic() + timeout
+                repeat = shielded and sig == signal.SIGINT  # lost while the child ignores it (still importing)
+                while True:
+                    process.send_signal(sig)
+                    left = max(0.0, deadline - time.monotonic())
+                    try:
+                        process.wait(min(left, SIGINT_REPEAT) if repeat else left)
+                        break
+                    except subprocess.TimeoutExpired:
+                        if not repeat or time.monotonic() >= deadline:
+                            break
             return process.wait()
         finally:
             log = self._logs.pop(name, None)
@@ -356,6 +523,8 @@ class Suite:
         self.log_dir = Path(log_dir) if log_dir else None
         self.env = suite_environment(env)
         self.group = ProcessGroup(self.env, self.log_dir)
+        #: The suite's lifecycle client of the drive, from :meth:`start` to :meth:`stop` (its graph view too).
+        self.client = None
 
     @property
     def processes(self) -> dict[str, subprocess.Popen]:
@@ -363,8 +532,10 @@ class Suite:
         return self.group.processes
 
     def command(self, node: str) -> list[str]:
-        """The command line of ``node``."""
-        cmd = [sys.executable, "-m", f"catheter_control.nodes.{node}", "--ros-args", "-r", f"__ns:={self.namespace}",
+        """The command line of ``node`` (``-P``: the working directory is not on its ``sys.path``, so nothing there
+        is imported in place of a module of the package or its dependencies)."""
+        cmd = [sys.executable, "-P", "-m", f"catheter_control.nodes.{node}", "--ros-args", "-r",
+               f"__ns:={self.namespace}",
                "--params-file", str(self.params_file)]
         if node == PLANT_NODE and self.plant_params_file is not None:
             # after the common file (the later file wins) and before any -p (which wins over both)
@@ -379,41 +550,69 @@ class Suite:
             cmd += ["-p", f"port:={self.foxglove_port}"]
         return cmd
 
-    def start(self) -> "Suite":
-        """Start the recorder (if recording) and every node of :data:`NODES`, in that order, then configure and
-        activate the managed ``tendon_drive`` (unless ``manual_activation``).
+    def start(self, cancelled: Callable[[], bool] | None = None) -> "Suite":
+        """Check that the namespace is free, start the recorder (if recording) and every node of :data:`NODES`,
+        in that order, then configure and activate the managed ``tendon_drive`` (unless ``manual_activation``).
+
+        Parameters
+        ----------
+        cancelled : callable, optional
+            A stop request (``catheter_sim``'s Ctrl-C): checked before each node starts and while the drive's
+            answers are awaited; once true, :class:`StartInterrupted` is raised (:meth:`stop` what started).
 
         Raises
         ------
+        NamespaceInUse
+            If a node is in the namespace already (:func:`check_namespace_free`); nothing started.
         LifecycleError
             If the drive refused or failed a transition, or its services did not answer (the processes keep
             running: :meth:`stop` them).
+        StartInterrupted
+            If ``cancelled()`` became true.
         """
+        from catheter_control.ros.lifecycle import LifecycleClient  # rclpy only when a suite really starts
+
+        cancelled = cancelled or (lambda: False)
+        if self.client is None:
+            with suite_ros_environment(self.env):  # this process joins the suite's graph (domain, loopback)
+                self.client = LifecycleClient(self.node_name(PLANT_NODE), self.activation_timeout, cancelled)
+        self.client.cancelled = cancelled
+        try:
+            self._start(cancelled)
+        finally:
+            self.client.cancelled = None  # from here on a stop request is the caller's to act on
+        return self
+
+    def _start(self, cancelled: Callable[[], bool]) -> None:
+        from catheter_control.ros.lifecycle import LifecycleCancelled
+
+        check_namespace_free(self.namespace, self.env, cancelled)
         names = (["bag_recorder"] if self.record else []) + list(NODES) + \
             ([FOXGLOVE_VIEW] if self.foxglove_port is not None else [])
         for node in names:
-            self.group.start(node, self.command(node))
+            if cancelled():
+                raise StartInterrupted("stopped while the suite started")
+            self.group.start(node, self.command(node), shielded=True)
         if not self.manual_activation:
-            self.activate()
-        return self
+            try:
+                self.activate()
+            except LifecycleCancelled:
+                raise StartInterrupted("stopped while the drive was configured and activated") from None
 
     def activate(self) -> str:
         """Configure and activate ``<namespace>/tendon_drive`` through its lifecycle services; its new state."""
-        from catheter_control.ros.lifecycle import LifecycleClient  # rclpy only when a suite really starts
+        if self.client is None:
+            raise RuntimeError("activate: the suite is not started")
+        return self.client.bring_up()
 
-        # this process joins the suite's graph: its domain, loopback only (read when the client's context starts)
-        keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")
-        saved = {k: os.environ.get(k) for k in keys}
-        os.environ.update({k: self.env[k] for k in keys})
-        try:
-            with LifecycleClient(self.node_name(PLANT_NODE), self.activation_timeout) as client:
-                return client.bring_up()
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
+    def lost(self, timeout: float = 0.0) -> str | None:
+        """Why the suite has no drive any more (``"<ns>/tendon_drive is finalized"``, ``"... left the graph"``),
+        after waiting up to ``timeout`` [s] for news; None while it is unconfigured, inactive or active."""
+        if self.client is None:
+            time.sleep(timeout)
+            return None
+        why = self.client.lost(timeout)
+        return None if why is None else f"{self.node_name(PLANT_NODE)} {why}"
 
     def node_name(self, node: str) -> str:
         """Fully qualified name of ``node`` in this suite."""
@@ -427,7 +626,12 @@ class Suite:
         """Stop every node (SIGINT, then SIGTERM, then SIGKILL), the recorder last; returns exit codes."""
         # Nodes in reverse start order, the recorder after them: the bag holds everything up to the end.
         order = [n for n in reversed(list(self.processes)) if n != "bag_recorder"] + ["bag_recorder"]
-        return self.group.stop_all(order, timeout)
+        try:
+            return self.group.stop_all(order, timeout)
+        finally:
+            if self.client is not None:
+                self.client.close()
+                self.client = None
 
     def __enter__(self) -> "Suite":
         return self.start()
@@ -461,6 +665,12 @@ def _die_with_parent() -> None:
         _PRCTL(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
+def _die_with_parent_shielded() -> None:
+    """:func:`_die_with_parent`, and SIGINT ignored until the child's own code takes it (kept across exec)."""
+    _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="catheter_sim", description=__doc__.split("\n\n")[0])
     parser.add_argument("--params", metavar="FILE", help="ROS 2 parameter file (default: config/catheter.yaml)")
@@ -486,31 +696,41 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"catheter_sim: error: {exc}", file=sys.stderr)
         return 2
-    stop = {"now": False}
-
-    def request_stop(*_):
-        stop["now"] = True
+    from catheter_control.ros.start import STOP as stop, request_stop  # kept from the console script's start
 
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
+    if stop.is_set():  # Ctrl-C while this module was imported: nothing started
+        return 0
+    status = 0
     try:
-        suite.start()
+        suite.start(cancelled=stop.is_set)
+    except NamespaceInUse as exc:  # nothing started
+        print(f"catheter_sim: error: {exc}", file=sys.stderr)
+        suite.stop()
+        return 1
+    except StartInterrupted:  # Ctrl-C while starting: the same clean stop as later on
+        stop.set()
     except Exception as exc:  # noqa: BLE001 - the drive did not come up: nothing runs half-started
         print(f"catheter_sim: error: {exc}; stopping the suite", file=sys.stderr)
         suite.stop()
         return 1
-    state = "unconfigured (--manual-activation)" if args.manual_activation else "active"
-    print(f"catheter_sim: {', '.join(suite.processes)} in {suite.namespace} (tendon_drive {state}); "
-          f"ROS_DOMAIN_ID={suite.env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; Ctrl-C stops",
-          flush=True)
-    status = 0
-    while not stop["now"]:
+    else:
+        state = "unconfigured (--manual-activation)" if args.manual_activation else "active"
+        print(f"catheter_sim: {', '.join(suite.processes)} in {suite.namespace} (tendon_drive {state}); "
+              f"ROS_DOMAIN_ID={suite.env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; Ctrl-C stops",
+              flush=True)
+    while not stop.is_set():
         failed = suite.failed()
         if failed:
             print(f"catheter_sim: stopped unexpectedly: {failed}; stopping the suite", file=sys.stderr)
             status = 1
             break
-        time.sleep(0.2)
+        lost = suite.lost(0.2)  # also the wait between two checks
+        if lost is not None:
+            print(f"catheter_sim: {lost}; stopping the suite", file=sys.stderr)
+            status = 1
+            break
     codes = suite.stop()
     print(f"catheter_sim: stopped ({', '.join(f'{n}: {c}' for n, c in codes.items())})", flush=True)
     return status or int(any(codes.values()))

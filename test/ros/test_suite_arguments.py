@@ -45,3 +45,31 @@ def test_arguments_are_text_never_evaluated(tmp_path):
     assert yaml.safe_load(values["output"]) == str(tmp_path / "it's 2024")
     assert yaml.safe_load(values["profile"]) == "compact"
     assert "__ns:=/left" in command
+
+
+def test_a_namespace_too_long_for_the_suites_names_is_refused_with_the_limit():
+    """Issue 16 §4: 200 characters passed the namespace check, and configuration_command then died creating
+    ``<ns>/configuration_command/set_parameters_atomically`` (InvalidServiceNameException)."""
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    with pytest.raises(ValueError) as refused:
+        suite_arguments(namespace="/" + "a" * 199)
+    message = str(refused.value)
+    assert message.startswith("namespace: '/" + "a" * 199 + "' (200 characters) is too long")
+    longest = message.split("would create ")[1].split(" (")[0]
+    assert len(longest) > 247 and "characters" in message and "RMW_" not in message and "255U" not in message
+    # the longest namespace the message offers does fit every name of the suite
+    fits = int(message.split("at most ")[1].split(" ")[0])
+    assert suite_arguments(namespace="/" + "a" * (fits - 1))["namespace"] == "/" + "a" * (fits - 1)
+    with pytest.raises(ValueError, match="too long"):
+        suite_arguments(namespace="/" + "a" * fits)
+    assert validate_full_topic_name(longest.replace("/" + "a" * 199, "/" + "a" * (fits - 1)))
+
+
+def test_a_300_character_namespace_names_the_limit_in_characters():
+    """Issue 16 §4: the refusal named rcl's C macro (RMW_NAMESPACE_MAX_NAME_LENGTH) instead of the limit."""
+    with pytest.raises(ValueError) as refused:
+        check_namespace("/" + "a" * 299)
+    message = str(refused.value)
+    assert "(300 characters)" in message and "RMW_" not in message
+    assert "at most 245 characters" in message  # Jazzy's rmw: 255 - 8 for a topic name, 2 fewer for a namespace
