@@ -9,9 +9,9 @@ The same suite as the package's pure-Python launcher ``catheter_sim``, with the 
   checked before any node starts (``catheter_control.tools.launcher.suite_arguments``); a bad one ends the
   launch with its reason and a non-zero exit status. Arguments are text, never evaluated as Python, and reach
   the nodes as strings (``record:=2024`` is the folder ``2024``).
-* One suite per namespace, as ``catheter_sim``: a namespace with a node in it on the graph ends the launch
-  before any node starts (``catheter_control.tools.launcher.check_namespace_free``), and each node refuses to
-  start when its name is taken (``catheter_control.ros.runner``), which ends the launch (below).
+* One suite per namespace, as ``catheter_sim``: a namespace where a node of the suite is on the graph already
+  ends the launch before any node starts (``catheter_control.tools.launcher.check_namespace_free``), and each
+  node refuses to start when its name is taken (``catheter_control.ros.runner``), which ends the launch.
 * ``tendon_drive`` is a lifecycle node: configured once its process starts, activated once it is inactive.
   Finalized (``shutdown``; its process lives on), it ends the launch, as ``catheter_sim`` stops the suite.
 * The recorder starts first; every node that exits ends the launch (``OnProcessExit`` -> ``Shutdown``), as
@@ -88,9 +88,11 @@ def _suite(context):
                            values["record"], values["storage"], values["manual_activation"],
                            profile=values["profile"], foxglove_port=values["foxglove_port"])
     params, namespace = str(args["params_file"]), args["namespace"]
+    names = (["bag_recorder"] if args["record"] is not None else []) + list(NODES) + \
+        ([FOXGLOVE_VIEW] if args["foxglove_port"] is not None else [])
     # the graph of the domain the nodes will join (NamespaceInUse here ends the launch, nothing started)
     check_namespace_free(namespace, dict(context.environment, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                                         ROS_DOMAIN_ID=context.environment.get("ROS_DOMAIN_ID") or "0"))
+                                         ROS_DOMAIN_ID=context.environment.get("ROS_DOMAIN_ID") or "0"), names)
     processes = []
     if args["record"] is not None:
         processes.append(Node(

@@ -16,9 +16,10 @@ up to the end and is closed whole; at any moment, also while the nodes start
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``): a simulation must never talk to
 a real robot. Without a ``ROS_DOMAIN_ID`` one is chosen for the run and printed.
 
-One suite per namespace: a namespace with any node in it on the graph is
-refused before anything starts (exit 1), and every node refuses to start when
-its name is taken (:func:`catheter_control.ros.runner.run`). A namespace is
+One suite per namespace: a namespace where a node of the suite is on the graph
+already (another suite's, or one started by hand) is refused before anything
+starts (exit 1), and every node refuses to start when its name is taken
+(:func:`catheter_control.ros.runner.run`). A namespace is
 also refused when the longest name the suite would create in it
 (``<ns>/tendon_drive/get_available_transitions`` and the like) is longer than
 ROS 2 takes. The suite stops (exit 1) when a node exits, and when the drive is
@@ -237,29 +238,27 @@ def suite_environment(base: dict[str, str] | None = None) -> dict[str, str]:
     return env
 
 
-def namespace_users(node, namespace: str, cancelled: Callable[[], bool] | None = None) -> list[str]:
-    """The nodes in ``namespace`` or below it (the root namespace: in it), hidden ones (``_...``: tools, probes,
-    a suite's own client) aside, on ``node``'s graph, read while discovery completes (at once when one is seen,
-    else :data:`~catheter_control.ros.graph.DISCOVERY_TIMEOUT`); fully qualified names."""
-    from catheter_control.ros.graph import node_names_until
+def namespace_users(node, namespace: str, names: Iterable[str], cancelled: Callable[[], bool] | None = None
+                    ) -> list[str]:
+    """The nodes called ``names`` in ``namespace`` on ``node``'s graph (fully qualified), read while discovery
+    completes: at once when one is seen, else for :data:`~catheter_control.ros.graph.DISCOVERY_TIMEOUT`."""
+    from catheter_control.ros.graph import fully_qualified, node_names_until
 
-    def inside(names: list[str]) -> list[str]:
-        found = []
-        for name in names:
-            where, base = name.rsplit("/", 1)
-            where = where or "/"
-            nested = namespace != "/" and where.startswith(namespace + "/")
-            if not base.startswith("_") and (where == namespace or nested):
-                found.append(name)
-        return found
+    wanted = {fully_qualified(name, namespace) for name in names}
 
-    return inside(node_names_until(node, lambda names: bool(inside(names)), cancelled))
+    def inside(found: list[str]) -> list[str]:
+        return [name for name in found if name in wanted]
+
+    return inside(node_names_until(node, lambda found: bool(inside(found)), cancelled))
 
 
-def check_namespace_free(namespace: str, env: dict[str, str], cancelled: Callable[[], bool] | None = None) -> None:
-    """NamespaceInUse (naming the nodes found) if any node is in ``namespace`` on the graph of ``env``'s
-    ``ROS_DOMAIN_ID`` (:func:`namespace_users`): a second suite there would start nodes of taken names and its
-    lifecycle client would read the first suite's drive. Read by a hidden node on a context of its own."""
+def check_namespace_free(namespace: str, env: dict[str, str], names: Iterable[str],
+                         cancelled: Callable[[], bool] | None = None) -> None:
+    """NamespaceInUse (naming them) if a node of the suite, ``names``, is in ``namespace`` on the graph of
+    ``env``'s ``ROS_DOMAIN_ID`` already (:func:`namespace_users`): another suite, or a node started by hand. A
+    second suite there would start nodes of taken names and its lifecycle client would read the first suite's
+    drive. Other nodes in the namespace (a client, a probe, a live view the suite does not start) are no
+    conflict. Read by a hidden node on a context of its own."""
     import rclpy
 
     context = rclpy.Context()
@@ -268,7 +267,7 @@ def check_namespace_free(namespace: str, env: dict[str, str], cancelled: Callabl
         node = rclpy.create_node(f"_catheter_sim_{os.getpid()}", context=context, start_parameter_services=False,
                                  enable_rosout=False)
     try:
-        users = namespace_users(node, namespace, cancelled)
+        users = namespace_users(node, namespace, names, cancelled)
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
@@ -563,7 +562,7 @@ class Suite:
         Raises
         ------
         NamespaceInUse
-            If a node is in the namespace already (:func:`check_namespace_free`); nothing started.
+            If a node of the suite is in the namespace already (:func:`check_namespace_free`); nothing started.
         LifecycleError
             If the drive refused or failed a transition, or its services did not answer (the processes keep
             running: :meth:`stop` them).
@@ -586,9 +585,8 @@ class Suite:
     def _start(self, cancelled: Callable[[], bool]) -> None:
         from catheter_control.ros.lifecycle import LifecycleCancelled
 
-        check_namespace_free(self.namespace, self.env, cancelled)
-        names = (["bag_recorder"] if self.record else []) + list(NODES) + \
-            ([FOXGLOVE_VIEW] if self.foxglove_port is not None else [])
+        names = self.node_names()
+        check_namespace_free(self.namespace, self.env, names, cancelled)
         for node in names:
             if cancelled():
                 raise StartInterrupted("stopped while the suite started")
@@ -598,6 +596,12 @@ class Suite:
                 self.activate()
             except LifecycleCancelled:
                 raise StartInterrupted("stopped while the drive was configured and activated") from None
+
+    def node_names(self) -> list[str]:
+        """The nodes this suite starts, in start order: the recorder (if recording), :data:`NODES`, the live view
+        (if asked for)."""
+        return (["bag_recorder"] if self.record else []) + list(NODES) + \
+            ([FOXGLOVE_VIEW] if self.foxglove_port is not None else [])
 
     def activate(self) -> str:
         """Configure and activate ``<namespace>/tendon_drive`` through its lifecycle services; its new state."""
