@@ -1,6 +1,8 @@
-"""Fault kinds of the node processes: kill -9 and restart in the launched suite, stop signals, a second SIGINT.
+"""Fault kinds of the node processes: kill -9 and restart in the launched suite, stop signals, a second SIGINT;
+issue 16: a second node of one name, a namespace in use, a finalized drive, a namespace too long for the suite's
+names, Ctrl-C while starting, modules in the working directory.
 
-Slow kinds (``make faults`` only). The documented behaviour they assert:
+Mostly slow kinds (``make faults`` only). The documented behaviour they assert:
 
 * :class:`~catheter_control.tools.launcher.Suite` does not supervise: when a
   node is killed the others keep running, and the node restarted with its
@@ -10,11 +12,18 @@ Slow kinds (``make faults`` only). The documented behaviour they assert:
   a half suite (e.g. a drive without its command node) must not run on;
 * SIGINT and SIGTERM stop every node with exit 0, no traceback and no ERROR
   log (:func:`catheter_control.ros.runner.run`; ``bag_recorder`` has its own
-  main); a second SIGINT during the shutdown changes nothing.
+  main); a second SIGINT during the shutdown changes nothing;
+* a node whose fully qualified name is on the graph already refuses to start (exit 1, one line), and
+  ``catheter_sim`` refuses a namespace where a node of its suite runs (exit 1, nothing started) and stops the
+  suite (exit 1) when the drive is finalized;
+* SIGINT at any moment of start-up (``catheter_sim`` importing, its nodes importing, a console script
+  importing) stops cleanly: exit 0, no traceback, every child stopped;
+* nothing is imported from the working directory of ``catheter_sim``'s nodes or a console script.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -174,6 +183,18 @@ def _nodes_in(graph: Graph, namespace: str) -> list[str]:
     return [n for n, ns in graph.node.get_node_names_and_namespaces() if ns == namespace]
 
 
+@contextlib.contextmanager
+def _running_alone(name: str, tmp_path):
+    """``name`` started alone in ``<NAMESPACE>_alone`` (:func:`_start_alone`), stopped afterwards."""
+    first, graph = _start_alone(name, tmp_path)
+    try:
+        yield first, graph
+    finally:
+        graph.close()
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=30)
+
+
 def _importing_rclpy(pid: int) -> bool:
     """Whether ``pid`` has loaded rcl (its node module's imports have begun; /proc's maps)."""
     try:
@@ -197,8 +218,7 @@ def _wait(condition, timeout: float = 60.0) -> bool:
                                                id=n) for n in ("tendon_drive", "configuration_command")])
 def test_a_node_whose_name_is_on_the_graph_refuses_to_start(name, tmp_path):
     """Issue 16 §2: a second drive answered the first one's e-stop and shared its /diagnostics name."""
-    first, graph = _start_alone(name, tmp_path)
-    try:
+    with _running_alone(name, tmp_path) as (first, graph):
         second = subprocess.run([sys.executable, "-m", f"catheter_control.nodes.{name}", "--ros-args", "-r",
                                  f"__ns:={NAMESPACE}_alone"], env=env_for_run(), capture_output=True, text=True,
                                 timeout=120)
@@ -207,18 +227,13 @@ def test_a_node_whose_name_is_on_the_graph_refuses_to_start(name, tmp_path):
                                          f"(ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}); refusing to start a "
                                          f"second one"), second.stderr
         assert first.poll() is None and _nodes_in(graph, NAMESPACE + "_alone").count(name) == 1
-    finally:
-        graph.close()
-        first.send_signal(signal.SIGINT)
-        first.communicate(timeout=30)
 
 
 @pytest.mark.slow_fault
 @pytest.mark.fault("processes", "a second catheter_sim in a namespace in use")
 def test_catheter_sim_refuses_a_namespace_in_use(tmp_path):
     """Issue 16 §2: the second suite's lifecycle client read the first suite's drive ("tendon_drive active")."""
-    first, graph = _start_alone("slack_estimator", tmp_path)
-    try:
+    with _running_alone("slack_estimator", tmp_path) as (_, graph):
         sim = subprocess.run([sys.executable, "-m", "catheter_control.tools.launcher", "--namespace",
                               NAMESPACE + "_alone"], env=env_for_run(), capture_output=True, text=True, timeout=120)
         assert sim.returncode == 1, sim.stderr
@@ -227,10 +242,6 @@ def test_catheter_sim_refuses_a_namespace_in_use(tmp_path):
                                       f"{os.environ['ROS_DOMAIN_ID']}); stop it or choose another --namespace")
         assert sim.stdout == ""  # nothing started
         assert _nodes_in(graph, NAMESPACE + "_alone") == ["slack_estimator"]
-    finally:
-        graph.close()
-        first.send_signal(signal.SIGINT)
-        first.communicate(timeout=30)
 
 
 @pytest.mark.slow_fault
