@@ -309,11 +309,14 @@ class Section:
         Line of its node name's (last) key (1-based).
     parameters : dict
         Its parameter names (nested keys joined with ``.``) and their lines.
+    values : dict
+        Its parameter names and their values, as rcl reads them.
     """
 
     key: str
     line: int
     parameters: dict[str, int] = field(default_factory=dict)
+    values: dict[str, object] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -423,6 +426,25 @@ def _collect_parameters(path: Path, section: Section, node: Node, line: int) -> 
                 raise ParameterFileError(f"{path}: parameter {name!r} of '{section.key}' is given twice, at lines "
                                          f"{first} and {second} (rcl would keep one without a word): give it once")
             section.parameters[name] = here
+            section.values[name] = yaml.SafeLoader("").construct_object(value, deep=True)
+
+
+def node_parameters(path: str | Path, node: str) -> dict[str, object]:
+    """The parameters the file at ``path`` gives the node with the fully qualified name ``node``.
+
+    Every section that reaches the node counts, in file order, a later one's value replacing an earlier one's
+    (as rcl applies them); nested names are joined with ``.``.
+
+    Raises
+    ------
+    ParameterFileError
+        For everything :func:`parameter_sections` refuses.
+    """
+    values: dict[str, object] = {}
+    for section in parameter_sections(path):
+        if section.matches(node):
+            values.update(section.values)
+    return values
 
 
 def _empty(node: Node) -> bool:

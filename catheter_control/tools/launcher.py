@@ -57,8 +57,13 @@ from pathlib import Path
 from typing import IO, Callable, Iterable, Iterator, Sequence
 
 import catheter_control
+from catheter_control.control import COMMANDER_DEFAULTS
+from catheter_control.control.limits import check_drive_margin
+from catheter_control.drive import SafetyLimits
 from catheter_control.model import default_parameters_path
-from catheter_control.ros.interface import DEFAULT_NAMESPACE, FOXGLOVE_VIEW, SERVICES, SUITE_NODES, TOPICS
+from catheter_control.model.parameter_files import node_parameters
+from catheter_control.ros.interface import (CONFIGURATION_COMMAND, DEFAULT_NAMESPACE, FOXGLOVE_VIEW, SERVICES,
+                                            SUITE_NODES, TENDON_DRIVE, TOPICS)
 from catheter_control.ros.parameter_files import check_suite_parameter_files
 from catheter_control.ros.recorder import DEFAULT_PROFILE, PROFILES
 
@@ -67,7 +72,7 @@ from catheter_control.ros.recorder import DEFAULT_PROFILE, PROFILES
 NODES = SUITE_NODES
 NAMESPACE = DEFAULT_NAMESPACE
 #: The node whose plant ``--plant-params`` parameterises (the sim backend of the drive).
-PLANT_NODE = "tendon_drive"
+PLANT_NODE = TENDON_DRIVE
 #: Signals a stop sends, in order, each followed by a wait of the stop's timeout.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 #: How often a stop sends SIGINT again to a child started with SIGINT ignored (``shielded``) [s]: until its
@@ -218,9 +223,34 @@ def suite_arguments(params_file: str | Path | None = None, namespace: str = NAME
     ns = check_namespace(namespace)
     check_suite_names(ns)
     check_suite_parameter_files(params, ns, plant)  # every section reaches a suite node
+    check_suite_limits(params, ns, plant)
     return {"profile": profile, "foxglove_port": port, "params_file": params, "namespace": ns,
             "record": Path(str(record)) if record not in (None, "") else None, "storage": storage,
             "manual_activation": check_flag("manual_activation", manual_activation), "plant_params_file": plant}
+
+
+def check_suite_limits(params_file: str | Path, namespace: str, plant_params_file: str | Path | None = None) -> None:
+    """Check that the commander's bounds the files give keep their margin below the drive's, before anything starts.
+
+    The values are what the files give ``configuration_command`` and ``tendon_drive`` in ``namespace`` (fully
+    qualified; ``plant_params_file`` after ``params_file`` for the drive), over the nodes' defaults; the rule
+    is :func:`catheter_control.control.limits.check_drive_margin` (the running commander checks the live
+    drive the same way).
+
+    Raises
+    ------
+    ValueError
+        Naming both values and the margin.
+    """
+    base = namespace.rstrip("/")
+    commander = {**COMMANDER_DEFAULTS, **node_parameters(params_file, f"{base}/{CONFIGURATION_COMMAND}")}
+    drive = {**vars(SafetyLimits()), **node_parameters(params_file, f"{base}/{TENDON_DRIVE}")}
+    if plant_params_file is not None:
+        drive.update(node_parameters(plant_params_file, f"{base}/{TENDON_DRIVE}"))
+    try:
+        check_drive_margin(commander, drive)
+    except ValueError as exc:
+        raise ValueError(f"params_file: {exc}") from None
 
 
 def suite_environment(base: dict[str, str] | None = None) -> dict[str, str]:

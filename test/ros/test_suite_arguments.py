@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import yaml
 
+from catheter_control.model import default_parameters_path
 from catheter_control.tools.launcher import Suite, check_namespace, suite_arguments, yaml_string
 
 
@@ -73,3 +74,25 @@ def test_a_300_character_namespace_names_the_limit_in_characters():
     message = str(refused.value)
     assert "(300 characters)" in message and "RMW_" not in message
     assert "at most 245 characters" in message  # Jazzy's rmw: 255 - 8 for a topic name, 2 fewer for a namespace
+
+
+@pytest.mark.parametrize("where, section", [
+    ("params", "/catheter/configuration_command:\n  ros__parameters:\n    tension_limit: 20.0\n"),
+    ("params", "/**/tendon_drive:\n  ros__parameters:\n    tension_limit: 15.0\n"),
+    ("plant", "/catheter/tendon_drive:\n  ros__parameters:\n    tension_limit: 19.0\n"),
+    ("params", "/**/configuration_command:\n  ros__parameters:\n    max_displacement: 0.03\n"),
+])
+def test_commander_bounds_without_their_margin_below_the_drives_are_refused_at_start(tmp_path, where, section):
+    """Issue 16 §1: with the commander's bound at the drive's, an unreachable goal latched the drive's fault.
+    The files' values for each node (wildcards and the plant file included) are checked before anything starts."""
+    params, plant = tmp_path / "params.yaml", None
+    text = default_parameters_path().read_text()
+    if where == "plant":
+        plant = tmp_path / "plant.yaml"
+        plant.write_text(section)
+    else:
+        text += "\n" + section
+    params.write_text(text)
+    suite_arguments(params_file=default_parameters_path())  # the shipped file keeps the margin
+    with pytest.raises(ValueError, match=r"^params_file: configuration_command .* tendon_drive"):
+        suite_arguments(params_file=params, plant_params_file=plant)
