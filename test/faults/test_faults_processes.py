@@ -33,7 +33,7 @@ import time
 import pytest
 import rclpy
 
-from catheter_control.tools.launcher import NODES, Suite
+from catheter_control.tools.launcher import NODES, Suite, yaml_string
 
 ALL_NODES = NODES + ("bag_recorder",)
 NAMESPACE = "/process_faults"
@@ -95,7 +95,10 @@ def test_kill_9_and_restart_of_a_node_leaves_the_others_running(suite, name):
     if name == "bag_recorder":  # the killed bag stays as it is (a recorder never writes into an existing bag)
         killed = running.record
         assert any(f.stat().st_size > 0 for f in killed.glob("*.mcap")), list(killed.iterdir())
-        command = [f"output:={killed}_restarted" if a == f"output:={killed}" else a for a in command]
+        # Suite.command gives the path YAML-quoted (yaml_string): the bare path never matched, and the
+        # restarted recorder was refused the existing bag
+        command = [f"output:={yaml_string(f'{killed}_restarted')}" if a.startswith("output:=") else a
+                   for a in command]
     running.group.start(name, command)
     assert graph.wait(lambda up: set(ALL_NODES) <= up), f"{name} did not come back: {graph.up()}"
     assert running.failed() == {}, {n: running.group.log_tail(n) for n in running.failed()}
