@@ -50,14 +50,14 @@ def test_the_achieved_publish_rate_is_messages_over_time(harness):
     while node.states_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.01)  # matched before the first tick (no spinning yet: no tick, no message lost)
     assert node.states_pub.get_subscription_count() > 0
-    ticks: list[float] = []  # the node's steady time at each tick: the clock its rate is counted on
-    clock = node._now
+    ticks: list[float] = []  # the node's steady time at each tick, as its rate counts it
+    count = node._count_tick
 
-    def recorded() -> float:
-        ticks.append(clock())
-        return ticks[-1]
+    def recorded(now: float) -> None:  # the tick reads its clock more than once: record what is counted
+        ticks.append(now)
+        count(now)
 
-    node._now = recorded
+    node._count_tick = recorded
     rates: list[float] = []  # every new achieved rate, as a window closes
     assert harness.spin_until(lambda: (node.achieved_rate in rates[-1:] or rates.append(node.achieved_rate))
                               and len(set(rates) - {0.0}) >= 2, timeout=60.0)
