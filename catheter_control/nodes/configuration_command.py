@@ -60,9 +60,9 @@ import collections
 import numpy as np
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import ParameterEvent
+from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
-from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import qos_profile_parameter_events
 from rclpy.time import Time
 
@@ -164,7 +164,8 @@ class ConfigurationCommand(Node):
         self.margin: DriveMargin | None = None
         self._status = (self.diagnostics.level, self.diagnostics.message, None)
         self._drive_name = f"{self.get_namespace().rstrip('/')}/{TENDON_DRIVE}"
-        self._drive_client = AsyncParameterClient(self, TENDON_DRIVE)
+        # one client of the drive's get_parameters (not a whole AsyncParameterClient: six clients per commander)
+        self._drive_client = self.create_client(GetParameters, f"{TENDON_DRIVE}/get_parameters")
         self._drive_request = None
         self.create_subscription(ParameterEvent, "/parameter_events", guarded(self, self.diagnostics, "parameter_events")(
             self.on_parameter_event), qos_profile_parameter_events)
@@ -294,12 +295,12 @@ class ConfigurationCommand(Node):
 
     def poll_drive(self) -> None:
         """Read the drive's limits once it is on the graph (again after it left); a non-blocking request."""
-        if not self._drive_client.services_are_ready():
+        if not self._drive_client.service_is_ready():
             self._drive_request = None  # gone (or not yet there): read it afresh when it is back
             return
         if self._drive_request is not None:
             return
-        self._drive_request = self._drive_client.get_parameters(list(DRIVE_LIMITS))
+        self._drive_request = self._drive_client.call_async(GetParameters.Request(names=list(DRIVE_LIMITS)))
         self._drive_request.add_done_callback(guarded(self, self.diagnostics, "drive limits")(self.on_drive_limits))
 
     def on_drive_limits(self, future) -> None:
