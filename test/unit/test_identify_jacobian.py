@@ -109,7 +109,11 @@ def test_analytic_jacobian_equals_central_differences_on_random_catheters(params
     rng = np.random.default_rng(5)
     params = dataclasses.replace(params, tip_offset=2e-3, tendon_free_lengths=np.full(params.n_tendons, 0.3))
     samples = _samples(params, _taut(params, 20, rng), rng)
-    mapping, residuals = _residuals(params, samples, slack=True, prior=False)
+    # The linear residuals: on a random catheter the random x can take a sample's tendon across its slack
+    # switch within a difference step, where the slack-aware residual has a kink and no derivative (a shrunk
+    # example: three tendons at one location, a zero offset's column 2.6e-5 off). The slack-aware Jacobian is
+    # checked where it exists: the default catheter above, and rows whose slack set is fixed below.
+    mapping, residuals = _residuals(params, samples, slack=False, prior=False)
     x = _random_x(mapping, rng)
     _assert_columns_match(mapping, residuals.jacobian(x), _differences(mapping, residuals, x), residuals, x)
 
