@@ -133,7 +133,9 @@ CONFIGURATION_COMMAND = "configuration_command"
 TENDON_DRIVE = "tendon_drive"
 ENABLE = Service(TENDON_DRIVE, "enable", SetBool, "true: enable the motors; false: disable")
 ESTOP = Service(TENDON_DRIVE, "estop", Trigger, "disable the motors and latch a fault until reset_fault")
-RESET_FAULT = Service(TENDON_DRIVE, "reset_fault", Trigger, "clear a latched fault (the drive re-enables)")
+RESET_FAULT = Service(TENDON_DRIVE, "reset_fault", Trigger,
+                      "clear a latched fault or e-stop, in any lifecycle state (a tension fault resumes enabled, "
+                      "else disabled)")
 SERVICES: tuple[Service, ...] = (ENABLE, ESTOP, RESET_FAULT)
 
 #: Frame of every pose, cloud and path (architecture.md §2).
