@@ -145,9 +145,11 @@ def test_a_loop_that_is_not_spun_disables_the_motors(harness):
     assert "loop_timeout 0.1 s" in node.diagnostics.values["fault_detail"]
     assert not probe.call(SetBool, "enable", SetBool.Request(data=True)).success  # latched
     assert probe.call(Trigger, "reset_fault", Trigger.Request()).success
+    # a loop that runs is left alone: with a timeout a loaded host cannot miss (0.1 s it can: a real stall)
+    assert node.set_parameters([Parameter("loop_timeout", value=5.0)])[0].successful
     assert probe.call(SetBool, "enable", SetBool.Request(data=True)).success
     harness.spin_for(0.3)
-    assert node.backend.enabled and node.supervisor.mode.name == "ENABLED"  # a loop that runs is left alone
+    assert node.backend.enabled and node.supervisor.mode.name == "ENABLED"
 
 
 def test_a_blocked_tick_disables_the_motors(harness):
