@@ -30,7 +30,7 @@ Conventions (every backend, every array)
 Threading: a backend is used from one thread (the node's executor), with
 two exceptions that must be thread-safe: ``disable()`` and reading
 ``enabled`` are also called from the supervisor's loop watchdog
-(:class:`~catheter_control.drive.supervisor.LoopWatchdog`), a thread of its
+(:class:`~catheter_control.drive.watchdog.LoopWatchdog`), a thread of its
 own that disables the motors when the node's loop stops, possibly while that
 loop is inside another backend call (``advance``, ``read``...). ``disable()``
 must therefore take effect without waiting for the other call to finish

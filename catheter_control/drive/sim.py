@@ -36,7 +36,7 @@ SIM_SCHEMA: Schema = (
                   "are dropped (simulated time falls behind), so a slow plant never stalls the drive loop; keep it "
                   "below the drive's loop_timeout", "s", 1e-3, 60.0),
 )
-#: Default of ``max_advance_wall_time`` [s]: below the drive node's default ``loop_timeout`` (0.25 s).
+#: Default of ``max_advance_wall_time`` [s]: below the drive node's default ``loop_timeout`` (1 s).
 DEFAULT_MAX_ADVANCE_WALL_TIME = 0.1
 #: Wall-clock window [s] of :meth:`SimDriveBackend.status_values`' ``real_time_factor``.
 REAL_TIME_FACTOR_WINDOW = 1.0

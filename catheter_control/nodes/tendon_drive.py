@@ -60,7 +60,7 @@ supervisor's times, the command watchdog) runs on the **steady** clock,
 whatever ``use_sim_time`` says, so that setting ``use_sim_time`` with no
 ``/clock`` (or a paused simulation clock) cannot stop it; only message stamps
 are ROS time. ``/diagnostics`` is also published every second on the steady
-clock while ROS time is simulated. A :class:`~catheter_control.drive.supervisor.LoopWatchdog`
+clock while ROS time is simulated. A :class:`~catheter_control.drive.watchdog.LoopWatchdog`
 thread disables the motors if the tick has not run for ``loop_timeout`` [s]
 (an executor blocked or no longer spun); the next tick latches the
 ``loop_timeout`` fault (reset it, then enable). A tick that comes more than
@@ -106,7 +106,8 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.impl.implementation_singleton import rclpy_implementation
 
 from catheter_control.drive import SafetyLimits, backend_class
-from catheter_control.drive.supervisor import FAULT_ESTOP, FAULT_LOOP, CommanderGate, DriveMode, LoopWatchdog
+from catheter_control.drive.supervisor import FAULT_ESTOP, FAULT_LOOP, CommanderGate, DriveMode
+from catheter_control.drive.watchdog import LoopWatchdog, TickGaps
 from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.conversions import displacements_from_joint_state, joint_state_message, path_message
 from catheter_control.ros.diagnostics import Diagnostics
@@ -161,7 +162,7 @@ SCHEMA = (
                   read_only=False),
 )
 DEFAULTS = {"backend": "sim", "publish_rate": 250.0, "true_shape_rate": 30.0, "enable_on_start": True,
-            "loop_timeout": 0.25}
+            "loop_timeout": 1.0}
 
 
 def check_loop_timeout(loop_timeout: float, publish_rate: float) -> None:
@@ -203,6 +204,8 @@ class TendonDrive(LifecycleNode):
         self._idle = ("unconfigured", "configure, then activate (lifecycle ~/change_state)", "WARN")
         self._stall: tuple[float, float] | None = None  # the longest recent stall of the loop: (duration, when) [s]
         self._stalls = 0
+        # the longest gap between ticks [s]: of the current and of the last complete STALL_REPORT_PERIOD window
+        self._tick_gaps = TickGaps(STALL_REPORT_PERIOD)
         self.commander = CommanderGate(TENDON_COMMAND.name)  # one commander per drive
         self._graph_time: float | None = None
         self.loop_watchdog: LoopWatchdog | None = None
@@ -408,6 +411,7 @@ class TendonDrive(LifecycleNode):
         values["extra_commanders"] = ", ".join(self.commander.extra) or "none"
         values["commands_refused_from_others"] = self.commander.refused_count
         values["loop_stalls"] = self._stalls
+        values["longest_tick_gap_s"] = self._tick_gaps.longest(now)
         # the longest stall of the last STALL_REPORT_PERIOD (else the last one), and how long ago
         values["stall_s"] = "n/a" if self._stall is None else f"{self._stall[0]:.3f}"
         values["stall_age_s"] = "n/a" if self._stall is None else f"{now - self._stall[1]:.3f}"
@@ -679,6 +683,8 @@ class TendonDrive(LifecycleNode):
         """The loop ran after ``gap`` [s] without (``check``: a gap over ``loop_timeout`` is a stall, reported and,
         with the motors on, latched); ``stalled``: the watchdog thread's trip, latched."""
         timeout = self.loop_watchdog.timeout
+        if check and gap is not None:
+            self._tick_gaps.add(gap, now)
         if check and gap is not None and gap > timeout:
             self._stalls += 1
             if self._stall is None or now - self._stall[1] >= STALL_REPORT_PERIOD or gap >= self._stall[0]:

@@ -871,8 +871,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         client.wait_for_suite(subscribers=(by(CONFIGURATION_GOAL, 2), by(PREDICTED_CONFIGURATION, 2),
                                            by(TENDON_COMMAND, 3), by(SLACK, 2)))
-        if not client.enable().success:
-            raise RuntimeError("tendon_drive refused to enable")
+        answer = client.enable()
+        if not answer.success:
+            raise RuntimeError(f"tendon_drive refused to enable: {answer.message}")
         spool = client.spool_parameters()  # the running drive's, as the parameter file set them
         say(f"spools: r = {spool.spool_radius * 1e3:g} mm, kp = {spool.kp:g} N m/rad, "
             f"{spool.encoder_counts_per_rev} counts/rev (from {NAMESPACE}/tendon_drive's parameters)")

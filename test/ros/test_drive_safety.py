@@ -67,7 +67,7 @@ MIXES = [
     pytest.param([("tension_limit", math.nan), ("kp", 2.0)], False, id="nan-limit+kp"),
     pytest.param([("tension_limit", 5.0), ("servo_rate", 500.0)], False, id="limit+read-only"),
     pytest.param([("tension_limit", 5.0), ("command_timeout", "0.3")], False, id="limit+wrong-type"),
-    pytest.param([("publish_rate", 10.0), ("tension_limit", 5.0)], False, id="rate-too-slow-for-loop_timeout"),
+    pytest.param([("publish_rate", 2.0), ("tension_limit", 5.0)], False, id="rate-too-slow-for-loop_timeout"),
     pytest.param([("tension_limit", 5.0), ("kp", 2.0), ("command_timeout", 0.3), ("max_setpoint_speed", 0.02)],
                  True, id="accepted-limits+gains"),
     pytest.param([("displacement_lower_limit", -0.002), ("displacement_upper_limit", 0.004), ("kd", 0.012)],
@@ -102,8 +102,8 @@ def test_an_atomic_set_applies_all_or_nothing(harness, changes, accepted):
 
 def test_refused_set_names_the_parameters(harness):
     node = drive(harness)
-    reason = node.set_parameters_atomically([Parameter("publish_rate", value=5.0)]).reason
-    assert "loop_timeout" in reason and "publish_rate" in reason and "0.6 s at 5 Hz" in reason
+    reason = node.set_parameters_atomically([Parameter("publish_rate", value=2.0)]).reason
+    assert "loop_timeout" in reason and "publish_rate" in reason and "1.5 s at 2 Hz" in reason
     reason = node.set_parameters_atomically([Parameter("kp", value=2.0),
                                              Parameter("displacement_lower_limit", value=0.03)]).reason
     assert "displacement_lower_limit" in reason and "lower < upper" in reason
@@ -150,6 +150,28 @@ def test_a_loop_that_is_not_spun_disables_the_motors(harness):
     assert probe.call(SetBool, "enable", SetBool.Request(data=True)).success
     harness.spin_for(0.3)
     assert node.backend.enabled and node.supervisor.mode.name == "ENABLED"
+
+
+def test_a_tick_held_up_by_a_busy_host_keeps_the_motors_on_and_is_reported(harness):
+    """Was: with the default loop_timeout (0.25 s) the watchdog tripped in normal use on a busy host (two suites
+    and two CPU-bound processes on two cores: ticks 0.33-0.47 s apart), latching loop_timeout mid-motion.
+    Another callback of the same executor holds the tick up for 0.45 s; the default keeps the motors on."""
+    node = drive(harness)  # the default loop_timeout
+    probe = DriveProbe(harness, "drive_busy_probe")
+    assert harness.spin_until(lambda: len(probe.states) > 10) and node.backend.enabled
+    held = []
+
+    def busy():  # a callback of another node hogging the executor, as a cloud fit on a loaded host does
+        if not held:
+            held.append(time.monotonic())
+            time.sleep(0.45)
+
+    timer = probe.node.create_timer(0.01, busy)
+    assert harness.spin_until(lambda: held)
+    probe.node.destroy_timer(timer)
+    assert harness.spin_until(lambda: float(node.diagnostics.values.get("longest_tick_gap_s", 0.0)) >= 0.45)
+    assert node.backend.enabled and node.supervisor.mode.name == "ENABLED" and not node.supervisor.fault_reason
+    assert node.diagnostics.values["loop_stalls"] == "0"
 
 
 def test_a_blocked_tick_disables_the_motors(harness):

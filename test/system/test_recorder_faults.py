@@ -149,7 +149,7 @@ def test_disk_full_reports_error_at_once_and_leaves_a_whole_bag(peer, tmp_path):
     mnt, out = tmp_path / "mnt", tmp_path / "out"
     mnt.mkdir()
     out.mkdir()
-    env = dict(os.environ, MNT=str(mnt), OUT=str(out))
+    env = dict(os.environ, MNT=str(mnt), OUT=str(out), PYTHONFAULTHANDLER="1")
     proc = subprocess.Popen(["unshare", "--mount", "--propagation", "private", "bash", "-c", TMPFS_SCRIPT, "bash",
                              *RECORDER, *recorder_args(mnt / "bag", "-p", "flush_period:=0.1")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
@@ -171,7 +171,12 @@ def test_disk_full_reports_error_at_once_and_leaves_a_whole_bag(peer, tmp_path):
             sent.append(len(sent))
         peer.spin_until(lambda: peer.value("received") == str(len(sent)), 10, proc)
         proc.send_signal(signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=30)
+        try:
+            stdout, stderr = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:  # say where it hangs: faulthandler dumps every thread on SIGABRT
+            os.killpg(proc.pid, signal.SIGABRT)
+            stdout, stderr = proc.communicate(timeout=30)
+            pytest.fail(f"the recorder did not exit within 30 s of SIGINT; its threads:\n{stderr[-20000:]}")
     finally:
         try:
             os.killpg(proc.pid, signal.SIGKILL)  # whatever is left of the group (nothing after a clean stop)

@@ -551,7 +551,8 @@ class _Clock:
 
 
 def test_loop_watchdog_disables_a_stalled_loop(backend):
-    from catheter_control.drive.supervisor import FAULT_LOOP, LoopWatchdog
+    from catheter_control.drive.supervisor import FAULT_LOOP
+    from catheter_control.drive.watchdog import LoopWatchdog
 
     clock = _Clock()
     dog = LoopWatchdog(backend, 0.1, clock=clock)
@@ -582,7 +583,7 @@ def test_loop_watchdog_disables_a_stalled_loop(backend):
 
 
 def test_loop_watchdog_thread_disables_within_its_timeout(backend):
-    from catheter_control.drive.supervisor import LoopWatchdog
+    from catheter_control.drive.watchdog import LoopWatchdog
 
     dog = LoopWatchdog(backend, 0.05)
     backend.enable()
@@ -601,7 +602,7 @@ def test_loop_watchdog_thread_disables_within_its_timeout(backend):
 def test_loop_watchdog_feed_returns_how_long_the_loop_did_not_run_across_a_graced_stall(backend):
     """A process stopped (SIGSTOP) stops the watchdog thread with the loop: its first check after the resume is
     late and gives one more timeout; the loop's feed then says how long it did not run, for the loop to act on."""
-    from catheter_control.drive.supervisor import LoopWatchdog
+    from catheter_control.drive.watchdog import LoopWatchdog
 
     clock = _Clock()
     dog = LoopWatchdog(backend, 0.25, clock=clock)
@@ -787,3 +788,21 @@ def test_feedforward_follows_the_slew_from_the_smaller_side(default_model):
     np.testing.assert_array_equal(sup.feedforward_target, 0.0)
     _run(backend, sup, t, 0.01)
     np.testing.assert_array_equal(sup.feedforward, 0.0)
+
+
+def test_tick_gaps_keep_the_longest_gap_for_one_to_two_windows():
+    from catheter_control.drive.watchdog import TickGaps
+
+    gaps = TickGaps(10.0)
+    assert gaps.longest(0.0) == 0.0
+    gaps.add(0.004, 0.0)
+    gaps.add(0.4, 3.0)
+    gaps.add(0.004, 9.0)
+    assert gaps.longest(9.0) == 0.4
+    gaps.add(0.004, 12.0)  # a new window: the last complete one still has it
+    assert gaps.longest(15.0) == 0.4
+    gaps.add(0.05, 23.0)  # the window that had it is two windows back: gone
+    assert gaps.longest(23.0) == 0.05
+    assert gaps.longest(45.0) == 0.0  # no tick for two windows
+    with pytest.raises(ValueError, match="period"):
+        TickGaps(0.0)

@@ -153,7 +153,8 @@ def test_the_budget_is_a_parameter_of_the_sim_backend(default_model):
     own = sets[0]
     spec = {s.name: s for s in own.schema}["max_advance_wall_time"]
     assert spec.unit == "s" and own.defaults["max_advance_wall_time"] == DEFAULT_MAX_ADVANCE_WALL_TIME
-    assert DEFAULT_MAX_ADVANCE_WALL_TIME < 0.25  # below the drive node's default loop_timeout
+    from catheter_control.nodes.tendon_drive import DEFAULTS  # (imports rclpy: only here)
+    assert DEFAULT_MAX_ADVANCE_WALL_TIME < DEFAULTS["loop_timeout"]  # below the drive node's default loop_timeout
     values = {s.prefix: dict(s.defaults) for s in sets}
     assert SimDriveBackend.from_parameters(default_model, values).max_advance_wall_time == DEFAULT_MAX_ADVANCE_WALL_TIME
     values[""]["max_advance_wall_time"] = 0.02
