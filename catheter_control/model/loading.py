@@ -17,8 +17,8 @@ from .parameters import PARAMETER_PREFIX, CatheterParameters
 def load_parameters(path: str | Path) -> CatheterParameters:
     """Load the catheter from a ROS 2 parameter file (``config/catheter.yaml``).
 
-    The model is read from ``<node or /**>: ros__parameters: catheter:``; the
-    ``/**`` entry is preferred when several nodes carry one.
+    The model is read from ``<node or /**>: ros__parameters: catheter:`` (several
+    sections may carry it only if they carry the same block: :func:`parameter_block`).
 
     Raises
     ------
@@ -42,7 +42,8 @@ def load_parameters(path: str | Path) -> CatheterParameters:
 def parameter_block(path: str | Path, prefix: str) -> dict | None:
     """The ``<node or /**>: ros__parameters: <prefix>:`` mapping of a ROS 2 parameter file, or None.
 
-    The ``/**`` entry is preferred when several nodes carry one. The file is
+    Several sections may carry it only if they carry the same block (ValueError otherwise, naming them:
+    each node runs its own section's, so a tool that is no node cannot choose). The file is
     read by the package's strict reader
     (:func:`~catheter_control.model.parameter_files.load_yaml`: at most 256 KiB,
     no aliases, no duplicate keys, bounded nesting).
@@ -60,6 +61,7 @@ def parameter_block(path: str | Path, prefix: str) -> dict | None:
     document = load_yaml(path)
     if not isinstance(document, dict):
         raise ValueError(f"{path}: expected a ROS 2 parameter file (a mapping of node names), got {type(document).__name__}")
+    found: dict[str, dict] = {}
     for key in ["/**"] + [k for k in document if k != "/**"]:
         entry = document.get(key)
         params = entry.get("ros__parameters") if isinstance(entry, dict) else None
@@ -67,8 +69,17 @@ def parameter_block(path: str | Path, prefix: str) -> dict | None:
             block = params[prefix]
             if not isinstance(block, dict):
                 raise ValueError(f"{path}: {key}.ros__parameters.{prefix}: expected a mapping of parameters")
-            return block
-    return None
+            found[key] = block
+    if not found:
+        return None
+    first, *others = found
+    differ = [k for k in others if found[k] != found[first]]
+    if differ:
+        # each node would run its own section's block (rcl applies /** first, a node's section last): a tool
+        # that is no node cannot tell which one the file means
+        raise ValueError(f"{path}: sections {first!r} and {', '.join(map(repr, differ))} give different {prefix} "
+                         f"blocks; expected one {prefix} (put it under '/**', or pass a file with one section)")
+    return found[first]
 
 
 def config_path(name: str) -> Path:

@@ -12,7 +12,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from catheter_control.ros.graph import fully_qualified, node_names_until
+from catheter_control.ros.graph import fully_qualified, node_names_until, remapped_name
 from catheter_control.ros.parameter_files import check_node_parameter_files
 from catheter_control.ros.parameters import ParameterError, reject_unknown_parameters
 from catheter_control.ros.start import STOP
@@ -80,7 +80,7 @@ def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = 
         except Exception as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
             print(f"{name}: error: {exc}", file=sys.stderr)
             return 2
-        taken = _name_on_graph(name, stop)
+        taken = _name_on_graph(name, stop, list(sys.argv if args is None else args))
         if taken is not None or stop.is_set():
             domain = rclpy.get_default_context().get_domain_id()
             rclpy.try_shutdown()
@@ -100,21 +100,20 @@ def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = 
         stop.clear()  # a later run in this process (the benchmarks, tests) starts afresh
 
 
-def _name_on_graph(name: str, stop: threading.Event) -> str | None:
-    """The fully qualified name the node ``name`` would have (``--ros-args`` namespace and node-name remappings
-    applied), if a node of that name is on the graph already; None otherwise (or when a stop came while the
-    graph was read).
+def _name_on_graph(name: str, stop: threading.Event, args: list[str]) -> str | None:
+    """The fully qualified name the node ``name`` would have (the remapping rules of ``args`` applied as rcl
+    applies them, :func:`~catheter_control.ros.graph.remapped_name`), if a node of that name is on the graph
+    already; None otherwise (or when a stop came while the graph was read).
 
     Read through a hidden stand-in (``_<name>_name_check``: no parameter services, no rosout), not the node
     itself: a refused node never offers a topic or a service, and a test or tool waiting for ``name`` to appear
-    does not mistake the check for the node. The process-wide remappings (``__ns``, ``__node``) apply to the
-    stand-in as to the node; a remapping addressed to the node by name (``name:__node:=...``) does not.
+    does not mistake the check for the node.
     """
-    check = f"_{name}_name_check"
-    probe = Node(check, start_parameter_services=False, enable_rosout=False)
+    own = fully_qualified(*remapped_name(args, name, "/"))
+    # no global arguments: a global __node rule would give the stand-in the very name it looks for
+    probe = Node(f"_{name}_name_check", start_parameter_services=False, enable_rosout=False,
+                 use_global_arguments=False)
     try:
-        own = fully_qualified(name if probe.get_name() == check else probe.get_name(), probe.get_namespace())
-
         def taken(names: list[str]) -> bool:
             return own in names
 

@@ -217,14 +217,19 @@ def _wait(condition, timeout: float = 60.0) -> bool:
 
 
 @pytest.mark.slow_fault
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.fault("processes", f"a second {n} in a namespace"),
-                                               id=n) for n in ("tendon_drive", "configuration_command")])
-def test_a_node_whose_name_is_on_the_graph_refuses_to_start(name, tmp_path):
-    """Issue 16 §2: a second drive answered the first one's e-stop and shared its /diagnostics name."""
+@pytest.mark.parametrize("name, addressed", [
+    pytest.param(n, False, marks=pytest.mark.fault("processes", f"a second {n} in a namespace"), id=n)
+    for n in ("tendon_drive", "configuration_command")] + [
+    pytest.param("configuration_command", True, id="configuration_command-by-a-rule-addressed-to-it",
+                 marks=pytest.mark.fault("processes", "a second node put in the namespace by a rule addressed to "
+                                         "it (name:__ns:=)"))])
+def test_a_node_whose_name_is_on_the_graph_refuses_to_start(name, addressed, tmp_path):
+    """Issue 16 §2: a second drive answered the first one's e-stop and shared its /diagnostics name. Was too: the
+    check ignored rules addressed to the node by name (``configuration_command:__ns:=/x``)."""
     with _running_alone(name, tmp_path) as (first, graph):
+        rule = f"{name + ':' if addressed else ''}__ns:={NAMESPACE}_alone"
         second = subprocess.run([sys.executable, "-m", f"catheter_control.nodes.{name}", "--ros-args", "-r",
-                                 f"__ns:={NAMESPACE}_alone"], env=env_for_run(), capture_output=True, text=True,
-                                timeout=120)
+                                 rule], env=env_for_run(), capture_output=True, text=True, timeout=120)
         assert second.returncode == 1, second.stderr
         assert second.stderr.strip() == (f"{name}: error: a node {NAMESPACE}_alone/{name} is on the graph already "
                                          f"(ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}); refusing to start a "

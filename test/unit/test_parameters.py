@@ -292,3 +292,27 @@ def test_scaled_catheter_scales_the_optional_lengths():
     assert mm.tendon_zero_offsets == pytest.approx(np.array(_OFFSETS) * 1e3, rel=1e-15)
     assert mm.tendon_free_lengths == pytest.approx(np.array(_FREE) * 1e3, rel=1e-15)
     assert mm.tip_offset == pytest.approx(4.5, rel=1e-15)
+
+
+def test_a_cli_refuses_a_file_whose_sections_give_two_different_catheters(tmp_path):
+    """Was: a file with /left/tendon_drive and /right/tendon_drive carrying different catheter blocks (and no /**)
+    gave catheter_model and catheter_identify the first one, without a word."""
+    from catheter_control.model import parameter_block
+
+    left = _valid()
+    right = dict(_valid(), section_bending_stiffness=[v * 1.5 for v in left["section_bending_stiffness"]])
+    path = tmp_path / "two.yaml"
+    path.write_text(yaml.safe_dump({"/left/tendon_drive": {"ros__parameters": {"catheter": left}},
+                                    "/right/tendon_drive": {"ros__parameters": {"catheter": right}}}))
+    with pytest.raises(ValueError, match=r"/left/tendon_drive.*/right/tendon_drive.*different catheter"):
+        parameter_block(path, "catheter")
+    # the same block in several sections is one catheter
+    path.write_text(yaml.safe_dump({"/left/tendon_drive": {"ros__parameters": {"catheter": left}},
+                                    "/left/shape": {"ros__parameters": {"catheter": _valid()}}}))
+    assert parameter_block(path, "catheter") == left
+    # /** and a node's own section that differ: the node would run the latter (rcl applies it last), so which
+    # catheter the file means depends on the node: refused too
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": left}},
+                                    "/right/tendon_drive": {"ros__parameters": {"catheter": right}}}))
+    with pytest.raises(ValueError, match=r"/\*\*.*/right/tendon_drive.*different catheter"):
+        parameter_block(path, "catheter")
