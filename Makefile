@@ -94,12 +94,8 @@ $(INSTALL_STAMP): $(REQ_STAMP) setup.py setup.cfg package.xml $(PKG_SOURCES)
 demo: venv
 	$(VENV)/bin/catheter_demo $(DEMO_ARGS)
 
-# test_recorder_faults runs in a pytest process of its own: its disk-full recorder did not stop on SIGINT in two
-# of two whole runs here, and passes alone (also beside two busy loops); the cause is not found yet.
-ISOLATED_TESTS := test/system/test_recorder_faults.py
 test: venv
-	$(VPY) -m pytest -p no:cacheprovider test --ignore=$(ISOLATED_TESTS) $(PYTEST_ARGS)
-	$(VPY) -m pytest -p no:cacheprovider $(ISOLATED_TESTS) $(PYTEST_ARGS)
+	$(VPY) -m pytest -p no:cacheprovider test $(PYTEST_ARGS)
 
 test-fast: venv
 	$(VPY) -m pytest -p no:cacheprovider -m unit test/unit $(PYTEST_ARGS)

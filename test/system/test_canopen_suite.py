@@ -50,12 +50,15 @@ def test_fig8_end_to_end_on_the_canopen_backend(default_model, fig8_goal, tmp_pa
             # the encoders (through 0x6064) give the slack-aware prediction of the command: tendon_2 slack. Waited
             # for: the estimator may still work through readings from before the spools settled (a loaded machine)
             predicted = target.predicted.configuration[6]
+            # (the estimate and the slack are two topics: under load one may arrive well after the other)
+            assert target.predicted.slack[2] > 0
             client.spin_until(lambda: (e := client.latest_estimate()) is not None
-                              and e[6] == pytest.approx(predicted, rel=0.02), timeout=30.0)
+                              and e[6] == pytest.approx(predicted, rel=0.02)
+                              and (s := client.slack()) is not None and s.position[2] > 0, timeout=30.0)
             estimate = client.latest_estimate()
             assert estimate[6] == pytest.approx(predicted, rel=0.02)
             slack = client.slack()
-            assert slack.position[2] > 0 and target.predicted.slack[2] > 0
+            assert slack.position[2] > 0
             # the camera sees the plant the simulated drives move: the distal bend within 5 % of the estimate
             client.spin_until(lambda: (m := client.measured_configuration()) is not None
                               and m[6] == pytest.approx(estimate[6], rel=0.05), timeout=30.0)

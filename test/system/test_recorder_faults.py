@@ -35,12 +35,15 @@ NS = f"/recorder_faults_{os.getpid()}"
 RECORDER = [sys.executable, "-m", "catheter_control.nodes.bag_recorder"]
 
 #: Runs the recorder in a mount namespace of its own on a 2 MiB tmpfs, and copies the bag out
-#: before the namespace (and with it the tmpfs) goes. Signals are passed on to the recorder.
+#: before the namespace (and with it the tmpfs) goes. SIGTERM is passed on to the recorder; SIGINT is sent
+#: to the whole process group, as Ctrl-C on a terminal is, and the wrapper ignores it. (It used to pass SIGINT
+#: on with a trap, but a non-interactive bash cannot trap a signal ignored when it started, as SIGINT is under
+#: a test run started in the background: the recorder never got it.)
 TMPFS_SCRIPT = r'''
 mount -t tmpfs -o size=2m tmpfs "$MNT" || exit 97
 "$@" &
 pid=$!
-trap 'kill -INT $pid' INT
+trap '' INT
 trap 'kill -TERM $pid' TERM
 wait $pid; rc=$?
 while kill -0 $pid 2>/dev/null; do wait $pid; rc=$?; done
@@ -170,7 +173,7 @@ def test_disk_full_reports_error_at_once_and_leaves_a_whole_bag(peer, tmp_path):
             peer.pub.publish(String(data=payload(len(sent))))
             sent.append(len(sent))
         peer.spin_until(lambda: peer.value("received") == str(len(sent)), 10, proc)
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the recorder and its wrapper
         try:
             stdout, stderr = proc.communicate(timeout=30)
         except subprocess.TimeoutExpired:  # say where it hangs: faulthandler dumps every thread on SIGABRT
