@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -175,13 +177,16 @@ def test_cosserat_plant_closes_the_loop_and_the_camera_sees_the_rod(harness, def
     truth = node.backend.catheter.solution
     assert truth.converged and truth.tip_position[2] > 0.03  # flexed towards +z, though sagging under gravity
     assert np.array(probe.states[-1].effort) == pytest.approx(node.backend.catheter_state().tensions, abs=0.1)
-    # one executor serves the drive's rod and the camera here (the camera gets its turn seldom): wait for
-    # clouds of the settled rod
-    count = len(probe.clouds)
-    assert harness.spin_until(lambda: len(probe.clouds) > count + 2, timeout=10.0)
-    points = np.frombuffer(bytes(probe.clouds[-1].data), dtype=np.float32).reshape(-1, 4)
-    tip = points[points[:, 3] == 3.0, :3].mean(axis=0)
-    assert np.linalg.norm(tip - truth.tip_position) < 4e-3  # the tip band (3 mm wide, on the surface)
+    # one executor serves the drive's rod and the camera here (the camera gets its turn seldom, and on a loaded
+    # machine renders true shapes queued from before the rod settled): wait for a cloud of the settled rod
+    def tip_error() -> float:
+        if not probe.clouds:
+            return math.inf
+        points = np.frombuffer(bytes(probe.clouds[-1].data), dtype=np.float32).reshape(-1, 4)
+        return float(np.linalg.norm(points[points[:, 3] == 3.0, :3].mean(axis=0) - truth.tip_position))
+
+    harness.spin_until(lambda: tip_error() < 4e-3, timeout=30.0)
+    assert tip_error() < 4e-3  # the tip band (3 mm wide, on the surface)
 
 
 def test_a_plant_slower_than_real_time_is_reported_not_a_stalled_loop(harness, default_model, fig8_goal):
