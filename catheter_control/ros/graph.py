@@ -15,7 +15,6 @@ and ``catheter_sim`` (one suite per namespace) check against it.
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
 from typing import Callable
 
 from rclpy.node import Node
@@ -30,34 +29,6 @@ POLL = 0.05
 def fully_qualified(name: str, namespace: str) -> str:
     """``/ns/name`` from a node's name and namespace (``/name`` in the root namespace)."""
     return f"{namespace.rstrip('/')}/{name}"
-
-
-def remapped_name(args: Sequence[str], name: str, namespace: str) -> tuple[str, str]:
-    """The name and namespace the node ``name`` gets from the remapping rules in ``args`` (command-line arguments,
-    ``--ros-args -r RULE`` / ``--remap RULE``), given the ``namespace`` it has without them.
-
-    As rcl resolves them: for each of ``__node`` (alias ``__name``) and ``__ns``, the first rule that is global
-    (``__node:=x``) or addressed to this node (``name:__node:=x``) wins; a rule addressed to another node is not
-    this node's. Arguments outside ``--ros-args ... [--]`` are the program's own.
-    """
-    found: dict[str, str] = {}
-    inside, i = False, 0
-    while i < len(args):
-        arg = args[i]
-        if arg == "--ros-args":
-            inside = True
-        elif arg == "--":
-            inside = False
-        elif inside and arg in ("-r", "--remap") and i + 1 < len(args):
-            i += 1
-            target, sep, value = args[i].partition(":=")
-            owner, colon, key = target.rpartition(":")
-            key = "__node" if key == "__name" else key
-            if sep and key in ("__node", "__ns") and (not colon or owner == name) and key not in found:
-                found[key] = value
-        i += 1
-    ns = found.get("__ns", namespace)
-    return found.get("__node", name), ns if ns.startswith("/") else f"/{ns}"
 
 
 def node_names_until(node: Node, found: Callable[[list[str]], bool], stop: Callable[[], bool] | None = None,

@@ -12,7 +12,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from catheter_control.ros.graph import fully_qualified, node_names_until, remapped_name
+from catheter_control.model.parameter_files import node_arguments
+from catheter_control.ros.graph import node_names_until
 from catheter_control.ros.parameter_files import check_node_parameter_files
 from catheter_control.ros.parameters import ParameterError, reject_unknown_parameters
 from catheter_control.ros.start import STOP
@@ -102,14 +103,14 @@ def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = 
 
 def _name_on_graph(name: str, stop: threading.Event, args: list[str]) -> str | None:
     """The fully qualified name the node ``name`` would have (the remapping rules of ``args`` applied as rcl
-    applies them, :func:`~catheter_control.ros.graph.remapped_name`), if a node of that name is on the graph
+    applies them, :func:`~catheter_control.model.parameter_files.node_arguments`), if a node of that name is on the graph
     already; None otherwise (or when a stop came while the graph was read).
 
     Read through a hidden stand-in (``_<name>_name_check``: no parameter services, no rosout), not the node
     itself: a refused node never offers a topic or a service, and a test or tool waiting for ``name`` to appear
     does not mistake the check for the node.
     """
-    own = fully_qualified(*remapped_name(args, name, "/"))
+    own = node_arguments(args, name).fully_qualified_name
     # no global arguments: a global __node rule would give the stand-in the very name it looks for
     probe = Node(f"_{name}_name_check", start_parameter_services=False, enable_rosout=False,
                  use_global_arguments=False)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from catheter_control.ros.graph import remapped_name
+from catheter_control.model.parameter_files import node_arguments
 
 
 @pytest.mark.parametrize("args, expected", [
@@ -18,4 +18,5 @@ from catheter_control.ros.graph import remapped_name
     (["--ros-args", "-r", "__ns:=rel"], ("shape", "/rel")),
 ])
 def test_the_rules_rcl_applies_name_the_node(args, expected):
-    assert remapped_name(args, "shape", "/") == expected
+    named = node_arguments(args, "shape")
+    assert (named.name, named.namespace) == expected
