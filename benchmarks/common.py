@@ -7,6 +7,7 @@ uses only the public API of :mod:`catheter_control`.
 
 from __future__ import annotations
 
+import os
 import time
 from typing import Callable
 
@@ -62,3 +63,16 @@ def per_call_us(call: Callable[[int], object] | None, calls: int, repeats: int,
         samples.append((time.perf_counter_ns() - start) / calls / 1e3)
     return float(np.median(samples))
 
+
+
+def machine_load() -> tuple[float, int]:
+    """The 1-minute load average and the number of cores this process may run on.
+
+    Printed beside a missed timing target: on a shared machine whose load
+    exceeds its cores, every wall time stretches.
+    """
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return os.getloadavg()[0], cores

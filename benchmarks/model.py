@@ -14,18 +14,22 @@ catheter (Table I) and on a 10-section, 40-tendon catheter:
   solver's public attributes (``problem``, ``equilibration``) and the model's
   ``tension_stiffness_matrix``: the same dimensionless, equilibrated QP.
 
-* the tension-constrained inverse (:class:`TensionConstrainedInverse`, issue
-  10 §1) beside eq. 9 in the same run: warm (one solver, a stream of nearby
+* the tension-constrained inverse (:class:`TensionConstrainedInverse`)
+  beside eq. 9 in the same run: warm (one solver, a stream of nearby
   goals that ask some tendon to push: the previous active set answers), on
   independent goals (one solver), OSQP every call (``reuse_active_set=False``)
   and cold (a fresh object per call: OSQP set-up included);
-* the task-space inverse (:class:`~catheter_control.control.task_space.TipInverse`,
-  issue 10 §2) per tip goal: warm (a stream of nearby tip goals, each started
+* the task-space inverse (:class:`~catheter_control.control.task_space.TipInverse`)
+  per tip goal: warm (a stream of nearby tip goals, each started
   from the last solution) and cold (``reset()``: from pre-tension, a goal far
   from the last), and its set-up.
 
 Times are medians over repeats of per-call means; the machine is shared, so
-read ratios (measured back to back) rather than absolute numbers.
+read ratios (measured back to back) rather than absolute numbers. The run ends
+with the targets on the default catheter, ``met`` or ``MISS``; a MISS line says
+in the same line what the target is measured against (a wall-time budget for
+one idle core, or a baseline of the same run) and why it missed here (the load
+average beside the core count); a row not run says why.
 """
 
 from __future__ import annotations
@@ -49,12 +53,14 @@ from catheter_control.model import (
     default_parameters,
 )
 
-try:  # issue 10 §2; the benchmark runs without it
+try:  # the task-space inverse; the benchmark runs without it
     from catheter_control.control.task_space import TipInverse
-except ImportError:  # pragma: no cover - until the module exists
+    TIP_IMPORT_ERROR = ""
+except ImportError as exc:  # pragma: no cover - a partial install
     TipInverse = None
+    TIP_IMPORT_ERROR = f"catheter_control.control.task_space not importable: {exc}"
 
-from common import per_call_us, readings
+from common import machine_load, per_call_us, readings
 
 TARGETS = {"ik_us": 10.0, "slack_vs_raw": 1.3, "slsqp_speedup": 20.0, "slack_default_us": 50.0,
            "constrained_warm_us": 60.0}
@@ -198,8 +204,11 @@ def slsqp(model: BeamConfigurationModel, formulation: str = "energy") -> Callabl
 
 
 def run(name: str, model: BeamConfigurationModel, calls: int, repeats: int, slsqp_calls: int,
-        tip_calls: int) -> dict:
-    """Every figure of one catheter: ``calls`` per repeat (``slsqp_calls`` for SLSQP), median of ``repeats``."""
+        tip_calls: int, tip_skipped: str = "--tip-calls 0") -> dict:
+    """Every figure of one catheter: ``calls`` per repeat (``slsqp_calls`` for SLSQP), median of ``repeats``.
+
+    ``tip_skipped`` is the reason printed when ``tip_calls`` is 0 (no task-space figures).
+    """
     n = model.n_tendons
     rng = np.random.default_rng(1)
     ik = InverseKinematics(model)
@@ -253,6 +262,7 @@ def run(name: str, model: BeamConfigurationModel, calls: int, repeats: int, slsq
     f["name"], f["n_tendons"], f["n_sections"], f["converged_of"] = name, n, model.n_sections, len(cold)
     f.update(constrained_figures(model, calls, repeats))
     f["tip"] = tip_figures(model, tip_calls, repeats)
+    f["tip_skipped"] = TIP_IMPORT_ERROR or tip_skipped
     return f
 
 
@@ -296,8 +306,7 @@ def report(f: dict) -> None:
                      f"{f['c_cold'] / f['c_eq9']:.0f} x eq. 9"))
     t = f["tip"]
     if t is None:
-        print("  task-space inverse: not run here" if TipInverse is not None else
-              "  task-space inverse: catheter_control.control.task_space not available")
+        print(f"  task-space inverse: not run ({f['tip_skipped']})")
         return
     print(row.format("task-space inverse per tip goal, warm (nearby goals)", f"{t['t_warm']:.1f}",
                      f"{t['t_warm'] / f['c_eq9']:.0f} x eq. 9; median {t['t_iterations']:.0f} iterations"))
@@ -305,6 +314,60 @@ def report(f: dict) -> None:
                      f"{t['t_cold'] / t['t_warm']:.1f} x warm"))
     print(row.format("  ... set-up of a TipInverse", f"{t['t_setup']:.1f}",
                      f"reached {t['t_reached']}/{t['t_of']} goals, largest error {t['t_error_um']:.2g} µm"))
+
+
+def miss_reason(kind: str, baseline: str) -> str:
+    """One line: what the target is measured against and why a run on this machine can miss it.
+
+    ``kind`` is ``"wall"`` (a per-call wall time, a budget for one idle core) or ``"ratio"`` (to a
+    baseline timed back to back in the same run); ``baseline`` names that baseline and its figure.
+    """
+    load, cores = machine_load()
+    where = f"load average {load:.1f} on {cores} cores"
+    if load < 0.5 * cores:
+        what = "an idle-core wall-time budget" if kind == "wall" else "vs"
+        return f"{what} {baseline}; {where}: the machine was idle, look for a regression"
+    if kind == "wall":
+        return f"a wall-time budget for one idle core; {where}: other processes took the CPU " \
+               f"({baseline})"
+    return f"vs {baseline}; {where}: the two back-to-back timings stretch unequally"
+
+
+def print_targets(d: dict) -> None:
+    """The targets on the default catheter, met or MISS; a MISS says why in the same line."""
+    print("\ntargets on the default catheter:")
+    fk = f"forward kinematics q = A y took {d['fk']:.2f} µs in the same run"
+    checks = [
+        ("inverse kinematics <= 10 µs", d["ik"] <= TARGETS["ik_us"], f"{d['ik']:.2f} µs", "wall",
+         fk),
+        ("slack FK <= 50 µs (stream / cold)",
+         max(d["slack_stream"], d["slack_cold"]) <= TARGETS["slack_default_us"],
+         f"{d['slack_stream']:.1f} / {d['slack_cold']:.1f} µs", "wall",
+         f"raw OSQP on the same QP took {d['raw_cold']:.1f} µs cold"),
+        ("slack FK within 1.3 x raw OSQP (stream, OSQP skipped)",
+         d["slack_stream"] <= TARGETS["slack_vs_raw"] * d["raw_stream"],
+         f"{d['slack_stream'] / d['raw_stream']:.2f} x", "ratio",
+         f"raw OSQP update+solve on the same readings, {d['raw_stream']:.2f} µs"),
+        ("slack FK within 1.3 x raw OSQP (cold)",
+         d["slack_cold"] <= TARGETS["slack_vs_raw"] * d["raw_cold"],
+         f"{d['slack_cold'] / d['raw_cold']:.2f} x", "ratio",
+         f"raw OSQP update+solve on the same readings, {d['raw_cold']:.2f} µs (SlackSolver adds "
+         "the exact slack-set solve and its checks)"),
+        (">= 20 x faster than SLSQP, same QP (cold)",
+         d["slsqp_cold"] >= TARGETS["slsqp_speedup"] * d["slack_cold"],
+         f"{d['slsqp_cold'] / d['slack_cold']:.0f} x", "ratio",
+         f"scipy SLSQP on the same QP, {d['slsqp_cold']:.0f} µs"),
+        (">= 20 x faster than SLSQP, eq. 8 (cold)",
+         d["slsqp_eq8_cold"] >= TARGETS["slsqp_speedup"] * d["slack_cold"],
+         f"{d['slsqp_eq8_cold'] / d['slack_cold']:.0f} x", "ratio",
+         f"scipy SLSQP on eq. 8 as written, {d['slsqp_eq8_cold']:.0f} µs"),
+        ("constrained inverse <= 60 µs (warm)", d["c_warm"] <= TARGETS["constrained_warm_us"],
+         f"{d['c_warm']:.1f} µs (eq. 9 {d['c_eq9']:.1f} µs)", "wall",
+         f"eq. 9 on the same goals took {d['c_eq9']:.1f} µs"),
+    ]
+    for label, ok, value, kind, baseline in checks:
+        line = f"  {'met ' if ok else 'MISS'}  {label:<55} {value}"
+        print(line if ok else f"{line}  (why: {miss_reason(kind, baseline)})")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -318,31 +381,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     figures = [
         run("default catheter (Table I)", BeamConfigurationModel(default_parameters()), args.calls, args.repeats,
             args.slsqp_calls, tip_calls),
-        # task space on the default catheter only: ~1 s per goal on 40 tendons would dominate the run
+        # task space on the default catheter only: on 40 tendons the set-up takes seconds and a goal
+        # tenths of a second (4.5 s and 0.3 s at load 14 on 2 cores), which would dominate the run
         run("10-section catheter", BeamConfigurationModel(ten_section_catheter()), max(args.calls // 4, 1), args.repeats,
-            max(args.slsqp_calls // 5, 1), 0),
+            max(args.slsqp_calls // 5, 1), 0,
+            "timed on the default catheter only: on 40 tendons a TipInverse takes seconds to set up "
+            "and tenths of a second per goal, which would dominate the run"),
     ]
     for f in figures:
         report(f)
-    d = figures[0]
-    print("\ntargets on the default catheter:")
-    checks = [
-        ("inverse kinematics <= 10 µs", d["ik"] <= TARGETS["ik_us"], f"{d['ik']:.2f} µs"),
-        ("slack FK <= 50 µs (stream / cold)", max(d["slack_stream"], d["slack_cold"]) <= TARGETS["slack_default_us"],
-         f"{d['slack_stream']:.1f} / {d['slack_cold']:.1f} µs"),
-        ("slack FK within 1.3 x raw OSQP (stream, OSQP skipped)", d["slack_stream"] <= TARGETS["slack_vs_raw"] * d["raw_stream"],
-         f"{d['slack_stream'] / d['raw_stream']:.2f} x"),
-        ("slack FK within 1.3 x raw OSQP (cold)", d["slack_cold"] <= TARGETS["slack_vs_raw"] * d["raw_cold"],
-         f"{d['slack_cold'] / d['raw_cold']:.2f} x"),
-        (">= 20 x faster than SLSQP, same QP (cold)", d["slsqp_cold"] >= TARGETS["slsqp_speedup"] * d["slack_cold"],
-         f"{d['slsqp_cold'] / d['slack_cold']:.0f} x"),
-        (">= 20 x faster than SLSQP, eq. 8 (cold)", d["slsqp_eq8_cold"] >= TARGETS["slsqp_speedup"] * d["slack_cold"],
-         f"{d['slsqp_eq8_cold'] / d['slack_cold']:.0f} x"),
-        ("constrained inverse <= 60 µs (warm)", d["c_warm"] <= TARGETS["constrained_warm_us"],
-         f"{d['c_warm']:.1f} µs (eq. 9 {d['c_eq9']:.1f} µs)"),
-    ]
-    for label, ok, value in checks:
-        print(f"  {'met ' if ok else 'MISS'}  {label:<55} {value}")
+    print_targets(figures[0])
     return 0
 
 
