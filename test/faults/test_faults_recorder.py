@@ -305,10 +305,9 @@ def test_a_stalled_storage_drops_are_counted(ros, tmp_path):
     import threading
 
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], queue_bytes=2048)
     release = threading.Event()
-    write = recorder._store.write
-    recorder._store.write = lambda *a: (release.wait(10), write(*a))
+    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], queue_bytes=2048,
+                           write_hook=lambda: release.wait(10))
     pub = node.create_publisher(String, "chatter", QoSProfile(depth=100))
     assert spin_until(executor, lambda: pub.get_subscription_count() and recorder.subscribed)
     for i in range(40):

@@ -408,15 +408,13 @@ def test_messages_the_write_queue_cannot_hold_are_counted_dropped(ros, tmp_path)
     import threading
 
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], queue_bytes=4096)
     release = threading.Event()
-    store_write = recorder._store.write
 
-    def stalled_write(*args):  # a disk that stops answering for a while
+    def stalled_write():  # a disk that stops answering for a while
         release.wait(10)
-        store_write(*args)
 
-    recorder._store.write = stalled_write
+    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], queue_bytes=4096,
+                           write_hook=stalled_write)
     pub = node.create_publisher(String, "chatter", QoSProfile(depth=100))
     assert spin_until(executor, lambda: pub.get_subscription_count() and recorder.subscribed)
     for i in range(60):

@@ -1,0 +1,225 @@
+"""MCAP storage, written through the ``mcap`` package's public writer (:class:`mcap.writer.Writer`).
+
+What the file holds is what rosbag2 Jazzy's MCAP storage writes: profile
+``ros2``; per message type a schema (``ros2msg`` definition); per topic a
+channel (``cdr``) whose metadata holds ``offered_qos_profiles`` and
+``topic_type_hash`` (so a tool that rebuilds ``metadata.yaml`` from the MCAP
+alone gets the hashes); messages with log and publish time the receive time
+[ns]; chunks compressed (``compression``: zstd by default, lz4 or none) with
+message indexes; at the end the ``rosbag2`` metadata record with
+``ROS_DISTRO`` and ``serialized_metadata`` (``metadata.yaml``'s text); the
+summary (schemas, channels, statistics, chunk and metadata indexes, summary
+offsets) and the footer. CRC-32s are written of every chunk's uncompressed
+records, of the data section (``DataEnd``) and of the summary (``Footer``), so
+a reader that validates them refuses a flipped bit instead of returning a
+wrong value. (rosbag2 writes the summary CRC, and the chunk CRCs unless told
+``noChunkCRC``, which its defaults and ``zstd_fast`` set; the data CRC only
+with ``enableDataCRC``. The recorder writes all three: they cost a CRC-32 pass
+per chunk, see ``benchmarks/recorder.py``.)
+
+The writer writes into a :class:`StagedFile`: a chunk is closed only by
+:meth:`McapStorage.commit` (or when the next message would take it past
+``chunk_size``), and a commit writes whole records or nothing, so the file
+always ends at a record boundary (a killed recorder leaves a file readable up
+to its last commit; ``--reindex`` rebuilds its summary).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+
+from .metadata import ROS_DISTRO, Connection
+from .qos import dump_offered
+
+__all__ = ["COMPRESSIONS", "McapStorage", "StagedFile"]
+
+#: MCAP chunk compressions (the MCAP specification's names); ``none`` writes chunks as they are.
+COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+#: The writer never closes a chunk on its own: the storage does, at a commit or at ``chunk_size``.
+_NEVER = 2**62
+
+#: Bytes of an MCAP record around its fields: opcode and length.
+_RECORD = 1 + 8
+
+
+def fs():
+    """The ``os`` module the bag's files are written with: the recorder package's ``os``.
+
+    Looked up at call time, so a test can stand in a file system that refuses writes
+    (a full disk) by replacing ``catheter_control.ros.recorder.os``.
+    """
+    return sys.modules[__package__].os
+
+
+class StagedFile:
+    """The MCAP file as the writer sees it: writes are staged in memory and committed whole.
+
+    :meth:`commit` writes everything staged since the last commit; if the
+    operating system refuses part of it (ENOSPC, EIO) the file is truncated
+    back to the last commit, so it always ends at a record boundary, and what
+    was staged is kept for another try.
+    """
+
+    def __init__(self, path: Path) -> None:
+        os = fs()
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)  # never overwrite
+        self._base = 0
+        self._staged: list[bytes] = []
+        self._size = 0
+
+    def write(self, data) -> int:
+        self._staged.append(bytes(data))
+        self._size += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self._base + self._size
+
+    def flush(self) -> None:
+        """Nothing: the writer's flush stages; :meth:`commit` writes."""
+
+    @property
+    def staged(self) -> int:
+        """Bytes staged, not yet committed."""
+        return self._size
+
+    @property
+    def committed(self) -> int:
+        """Bytes the file holds."""
+        return self._base
+
+    def commit(self) -> None:
+        """Write what is staged; on failure truncate to the last commit, keep it staged, re-raise."""
+        if not self._size:
+            return
+        os = fs()
+        view = memoryview(b"".join(self._staged))
+        self._staged = [bytes(view)]
+        done = 0
+        try:
+            while done < len(view):
+                done += os.write(self._fd, view[done:])  # may write part of it: loop (ENOSPC raises)
+        except OSError:
+            os.ftruncate(self._fd, self._base)
+            os.lseek(self._fd, self._base, os.SEEK_SET)
+            raise
+        self._base += done
+        self._staged, self._size = [], 0
+
+    def discard(self) -> None:
+        """Forget what is staged (the file keeps what it holds)."""
+        self._staged, self._size = [], 0
+
+    def close(self) -> None:
+        """Close the file (what is staged and not committed is not written)."""
+        if self._fd >= 0:
+            fd, self._fd = self._fd, -1
+            fs().close(fd)
+
+
+class McapStorage:
+    """A bag's ``<name>.mcap``, written by :class:`mcap.writer.Writer` into a :class:`StagedFile`.
+
+    Parameters
+    ----------
+    directory : pathlib.Path
+        The bag directory (exists).
+    compression : {'zstd', 'lz4', 'none'}
+        Chunk compression.
+    chunk_size : int
+        Uncompressed bytes [B] at which the open chunk is closed before the next message.
+    """
+
+    identifier = "mcap"
+
+    def __init__(self, directory: Path, compression: str, chunk_size: int) -> None:
+        self.path = directory / f"{directory.name}.mcap"
+        self.file = StagedFile(self.path)
+        self.chunk_size = chunk_size
+        self.writer = Writer(self.file, chunk_size=_NEVER, compression=COMPRESSIONS[compression],
+                             enable_crcs=True, enable_data_crcs=True)
+        self.writer.start(profile="ros2", library=f"catheter_control bag_recorder ({_mcap_version()})")
+        self._schemas: dict[str, int] = {}
+        self._open = 0  # uncompressed bytes [B] in the open chunk (counted here)
+        self._messages = 0  # in the open chunk
+        self._chunks = 0  # closed
+        self._summary = 0  # bytes [B] the schemas and channels take in the summary
+        self._channels = 0
+        try:
+            self.file.commit()
+        except OSError:
+            self.abort()
+            raise
+
+    def add_connection(self, connection: Connection) -> int:
+        """Enter a schema (once per type) and the topic's channel; returns the channel id."""
+        schema = self._schemas.get(connection.msgtype)
+        if schema is None:
+            data = connection.msgdef.encode("utf8")
+            schema = self._schemas[connection.msgtype] = self.writer.register_schema(
+                connection.msgtype, "ros2msg", data)
+            size = _RECORD + 2 + 4 + len(connection.msgtype) + 4 + 7 + 4 + len(data)
+            self._open += size
+            self._summary += size
+        metadata = {"offered_qos_profiles": dump_offered(connection.offered_qos_profiles),
+                    "topic_type_hash": connection.digest}
+        channel = self.writer.register_channel(connection.topic, connection.serialization_format,
+                                               schema, metadata)
+        size = _RECORD + 2 + 2 + 4 + len(connection.topic) + 4 + 3 + 4 + sum(
+            8 + len(k) + len(v) for k, v in metadata.items())
+        self._open += size
+        self._summary += size
+        self._channels += 1
+        return channel
+
+    def chunk_full(self, size: int) -> bool:
+        """Whether a message of ``size`` bytes would take the open chunk past ``chunk_size``."""
+        return self._messages > 0 and self._open + size > self.chunk_size
+
+    def write(self, channel: int, stamp: int, data: bytes) -> None:
+        """Add one message to the open chunk (in memory)."""
+        self.writer.add_message(channel, stamp, data, stamp, 0)
+        self._open += _RECORD + 2 + 4 + 8 + 8 + len(data)
+        self._messages += 1
+
+    def commit(self) -> None:
+        """Close the open chunk (if it holds a message) and write what is staged (OSError: see :class:`StagedFile`)."""
+        if self._messages:
+            self.writer.flush()  # the chunk, its message indexes: staged
+            self._chunks += 1
+            self._open = self._messages = 0
+        self.file.commit()
+
+    def close_bound(self) -> int:
+        """Bytes [B] closing may write beyond one chunk: the summary and the metadata record's frame."""
+        return self._summary + self._chunks * (96 + 10 * self._channels) + 64 * self._channels + 512
+
+    def close(self, metadata: str) -> None:
+        """Write the last chunk, the ``rosbag2`` metadata record, ``DataEnd``, summary and footer.
+
+        The metadata record holds ``ROS_DISTRO`` (what rosbag2 Jazzy writes and
+        ``ros2 bag info`` reads) and ``serialized_metadata`` (``metadata.yaml``'s
+        text, what rosbags writes). On OSError the file ends at the last commit.
+        """
+        if self._messages:
+            self.writer.flush()
+            self._open = self._messages = 0
+        self.writer.add_metadata("rosbag2", {"ROS_DISTRO": ROS_DISTRO, "serialized_metadata": metadata})
+        self.writer.finish()
+        self.file.commit()
+        self.file.close()
+
+    def abort(self) -> None:
+        """Close the file as it is (up to the last commit): no summary, no footer."""
+        self.file.discard()
+        self.file.close()
+
+
+def _mcap_version() -> str:
+    from importlib.metadata import version
+
+    return f"mcap-python {version('mcap')}"
