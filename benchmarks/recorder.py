@@ -156,36 +156,37 @@ def alternate_goals(namespace: str, seconds: float) -> int:
 def write_throughput(bag: Path, repeats: int = 3) -> dict[str, tuple[float, float]]:
     """Rewrite ``bag``'s messages in memory through the recorder's MCAP storage, per compression: (MB/s, ratio)."""
     from mcap.reader import make_reader
-    from rosbags.rosbag2 import StoragePlugin
-    from rosbags.typesys import Stores, get_typestore
 
-    from catheter_control.ros.recorder import COMPRESSIONS, _Writer  # noqa: PLC2701 (benchmark of the private writer)
+    from catheter_control.ros.recorder import COMPRESSIONS
+    from catheter_control.ros.recorder.mcap_storage import McapStorage
+    from catheter_control.ros.recorder.metadata import Connection
+    from catheter_control.ros.recorder.msgtypes import jazzy_typestore, message_definition
 
     with next(bag.glob("*.mcap")).open("rb") as f:
         reader = make_reader(f)
         messages = [(ch.topic, sch.name, m.log_time, m.data) for sch, ch, m in reader.iter_messages()]
     raw = sum(len(m[3]) for m in messages)
-    store = get_typestore(Stores.ROS2_JAZZY)
+    store = jazzy_typestore()
     out = {}
     for compression in COMPRESSIONS:
         best = float("inf")
         for k in range(repeats):
             with tempfile.TemporaryDirectory(prefix="bench_write_") as tmp:
                 target = Path(tmp) / "bag"
-                writer = _Writer(target, version=9, storage_plugin=StoragePlugin.MCAP, compression=compression)
-                writer.open()
-                connections = {}
+                target.mkdir()
+                storage = McapStorage(target, compression, chunk_size=2**19)  # the recorder's chunk size
+                channels = {}
                 start = time.perf_counter()
                 for topic, msgtype, stamp, data in messages:
-                    if topic not in connections:
-                        connections[topic] = writer.add_connection(topic, msgtype, typestore=store)
-                    writer.write(connections[topic], stamp, data)
-                    if writer.storage.chunk.bio.tell() > 2**19:  # the recorder's chunk size
-                        writer.storage.close_chunk()
-                        writer.storage.bio.commit()
-                writer.close()
+                    if topic not in channels:
+                        channels[topic] = storage.add_connection(Connection(
+                            topic, msgtype, message_definition(store, msgtype), store.hash_rihs01(msgtype)))
+                    if storage.chunk_full(len(data)):
+                        storage.commit()
+                    storage.write(channels[topic], stamp, data)
+                storage.close("")
                 best = min(best, time.perf_counter() - start)
-                size = next(target.glob("*.mcap")).stat().st_size
+                size = storage.path.stat().st_size
         out[compression] = (raw / best / 1e6, raw / size)
     return out
 
