@@ -149,6 +149,9 @@ class McapStorage:
         self._chunks = 0  # closed
         self._summary = 0  # bytes [B] the schemas and channels take in the summary
         self._channels = 0
+        self._connections: list[Connection] = []
+        self._compression = compression
+        self._library = f"catheter_control bag_recorder ({_mcap_version()})"
         try:
             self.file.commit()
         except OSError:
@@ -174,6 +177,7 @@ class McapStorage:
         self._open += size
         self._summary += size
         self._channels += 1
+        self._connections.append(connection)
         return channel
 
     def chunk_full(self, size: int) -> bool:
@@ -213,10 +217,124 @@ class McapStorage:
         self.file.commit()
         self.file.close()
 
+    def close_committed(self, metadata: str) -> None:
+        """Close the bag with what the file holds, leaving out what is staged (a chunk the disk refused).
+
+        The ``mcap`` writer cannot forget a chunk it has written, so a new one is
+        given the file's records again, chunk by chunk (:class:`_Rewrite`): it
+        regenerates the same bytes (checked against the file, ValueError if not)
+        and so the same indexes and CRCs, and then writes the ``rosbag2`` record,
+        ``DataEnd``, summary and footer after them.
+        """
+        self.file.discard()
+        rewrite = _Rewrite(self.file, self.path)
+        self.writer = Writer(rewrite, chunk_size=_NEVER, compression=COMPRESSIONS[self._compression],
+                             enable_crcs=True, enable_data_crcs=True)
+        self.writer.start(profile="ros2", library=self._library)
+        channels = rewrite.replay(self.writer)
+        schemas = {c.msgtype for c in self._connections[:channels]}
+        for connection in self._connections[channels:]:  # entered in the chunk left out
+            if connection.msgtype not in schemas:
+                self._schemas[connection.msgtype] = self.writer.register_schema(
+                    connection.msgtype, "ros2msg", connection.msgdef.encode("utf8"))
+                schemas.add(connection.msgtype)
+            self.writer.register_channel(connection.topic, connection.serialization_format,
+                                         self._schemas[connection.msgtype],
+                                         {"offered_qos_profiles": dump_offered(connection.offered_qos_profiles),
+                                          "topic_type_hash": connection.digest})
+        self._messages = 0
+        self.close(metadata)
+
     def abort(self) -> None:
         """Close the file as it is (up to the last commit): no summary, no footer."""
         self.file.discard()
         self.file.close()
+
+
+class _Rewrite:
+    """The stream of a writer that regenerates the file's committed bytes, then appends to it.
+
+    Bytes up to the end of the last commit are compared with the file (ValueError on the
+    first difference) and not written again; what comes after goes to the :class:`StagedFile`.
+    """
+
+    def __init__(self, file: StagedFile, path: Path) -> None:
+        self._file = file
+        self._path = path
+        self._end = file.committed
+        self._pos = 0
+        self._source = path.open("rb")
+
+    def write(self, data) -> int:
+        data = bytes(data)
+        held = max(0, min(len(data), self._end - self._pos))
+        if held and self._source.read(held) != data[:held]:
+            raise ValueError(f"{self._path.name}: the rewritten records differ from the file's at {self._pos}")
+        self._pos += held
+        if held < len(data):
+            self._file.write(data[held:])
+            self._pos += len(data) - held
+        return len(data)
+
+    def tell(self) -> int:
+        return self._pos
+
+    def flush(self) -> None:
+        """Nothing (see :meth:`StagedFile.flush`)."""
+
+    def replay(self, writer: Writer) -> int:
+        """Give ``writer`` the records of the file's chunks, chunk by chunk; returns the channels entered."""
+        import io
+
+        from mcap.records import Channel, Chunk, Message, Schema
+        from mcap.stream_reader import StreamReader
+
+        channels = 0
+        with self._path.open("rb") as f:
+            for record in _until_the_end(StreamReader(f, emit_chunks=True)):
+                if not isinstance(record, Chunk):
+                    continue  # the header (written by start), message indexes (written by flush)
+                chunk = StreamReader(io.BytesIO(_decompressed(record)), skip_magic=True)
+                for inner in _until_the_end(chunk):
+                    if isinstance(inner, Schema):
+                        writer.register_schema(inner.name, inner.encoding, inner.data)
+                    elif isinstance(inner, Channel):
+                        writer.register_channel(inner.topic, inner.message_encoding, inner.schema_id,
+                                                dict(inner.metadata))
+                        channels += 1
+                    elif isinstance(inner, Message):
+                        writer.add_message(inner.channel_id, inner.log_time, inner.data,
+                                           inner.publish_time, inner.sequence)
+                writer.flush()
+        self._source.close()
+        if self._pos != self._end:
+            raise ValueError(f"{self._path.name}: the rewritten records end at {self._pos}, the file at {self._end}")
+        return channels
+
+
+def _until_the_end(reader):
+    """The records of a stream reader up to the end of its input (a file without footer, a chunk)."""
+    from mcap.exceptions import EndOfFile
+
+    records = reader.records
+    while True:
+        try:
+            yield next(records)
+        except (StopIteration, EndOfFile):
+            return
+
+
+def _decompressed(chunk) -> bytes:
+    """A chunk's records."""
+    if chunk.compression == "zstd":
+        import zstandard
+
+        return zstandard.decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(chunk.data)
+    return bytes(chunk.data)
 
 
 def _mcap_version() -> str:

@@ -37,7 +37,8 @@ class StorageFailure(Exception):
     ----------
     staged : bool
         True: the messages since the last commit are still staged (MCAP: the
-        writer holds their chunk) and are in the bag if closing it succeeds;
+        writer holds their chunk): closing writes them if the disk takes them
+        now, else closes the bag without them (:attr:`BagStore.left_out`);
         False: they are not in the bag (sqlite3: rolled back).
     """
 
@@ -51,6 +52,8 @@ class BagStore:
 
     ``counts`` gives per connection id the messages written (committed, or
     pending until the next commit); ``pending`` those since the last commit.
+    ``left_out`` says whether closing left out the pending messages of an MCAP
+    commit that failed for good (they are then out of the counts).
     """
 
     def __init__(self, path: Path, storage: str, compression: str, chunk_size: int,
@@ -71,6 +74,7 @@ class BagStore:
         self.reserve_path = path / RESERVE_NAME
         self.reserve_size = 0
         self.closed = False
+        self.left_out = False  # whether closing left out the messages since the last commit
         try:
             self.ensure_reserve()
         except OSError:
@@ -201,6 +205,14 @@ class BagStore:
         return bag_information(self.storage.identifier, self.storage.path.name,
                                [(c, self.counts[c.id]) for c in self.connections], start, end)
 
+    def _close_committed(self) -> None:
+        """Close an MCAP whose last chunk the disk refused with what the file holds (see ``left_out``)."""
+        self.forget_pending()
+        self.left_out = True
+        info = self.information()
+        self.storage.close_committed(serialized(info))
+        write_metadata(self.path, info)
+
     def close(self) -> None:
         """Commit, then write index, statistics and ``metadata.yaml``; the reserve is released first.
 
@@ -214,6 +226,11 @@ class BagStore:
                 self.commit()
             except OSError:
                 pass  # committed into the released reserve: the bag closes below
+            except StorageFailure as exc:
+                if not exc.staged:
+                    raise
+                self._close_committed()  # the chunk the disk refused left out, as sqlite3 rolls back
+                return
             self.release_reserve()
             info = self.information()
             self.storage.close(serialized(info))

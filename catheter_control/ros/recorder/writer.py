@@ -167,7 +167,8 @@ class WriterThread:
             closed = "closed whole"
         except Exception as close_exc:
             closed = f"NOT closed ({close_exc}); rebuild it with bag_recorder --reindex {self._path}"
-        self._settle_pending(lost=staged and closed != "closed whole")  # the file ends at the last commit
+        # A staged chunk is in the bag if closing wrote it, else the file ends at the last commit.
+        self._settle_pending(lost=staged and (closed != "closed whole" or self._store.left_out))
         self._failure = (f"recording stopped: writing {self.storage_file.name} failed ({reason}); the bag is "
                          f"{closed} with {self.total} messages")
         self._logger.error(self._failure)
