@@ -21,9 +21,10 @@ read:
 * ``ros_distro: jazzy`` (:data:`ROS_DISTRO`, the distro of the type store), in
   ``metadata.yaml``, in the MCAP ``rosbag2`` metadata record and in sqlite3's
   ``schema`` table;
-* MCAP chunks compressed (``compression``: zstd by default, lz4 or none), as
-  ``ros2 bag record --storage-preset-profile zstd_fast`` does, with CRC-32s of
-  every chunk, of the data section and of the summary.
+* MCAP chunks compressed (``compression``: zstd by default, at the ``mcap``
+  writer's level 3, where ``ros2 bag record --storage-preset-profile
+  zstd_fast`` uses 1; lz4 or none), with CRC-32s of every chunk, of the data
+  section and of the summary.
 
 The modules: :mod:`.profiles` (what a recording keeps: ``full``, ``control``,
 ``compact`` with the cloud decimated), :mod:`.graph` (following the graph,
@@ -62,6 +63,6 @@ from .reindex import ReindexError, reindex
 from .store import RESERVE_NAME, STORAGES
 
 __all__ = ["BAG_VERSION", "COMPACT_CLOUD_RATE", "COMPRESSIONS", "DEFAULT_PROFILE", "PROFILES",
-           "RESERVE_NAME", "ROS_DISTRO", "STORAGES", "BagRecorder", "RecordProfile", "ReindexError",
-           "TopicStatus", "drain", "offered_qos", "parse_topic", "reindex", "subscription_qos",
-           "type_hash", "upfront_qos"]
+           "RESERVE_NAME", "ROS_DISTRO", "STORAGES", "BagRecorder", "RecordProfile",
+           "ReindexError", "TopicStatus", "drain", "offered_qos", "parse_topic", "reindex",
+           "subscription_qos", "type_hash", "upfront_qos"]

@@ -1,14 +1,14 @@
-"""MCAP storage, written through the ``mcap`` package's public writer (:class:`mcap.writer.Writer`).
+"""MCAP storage, written through the ``mcap`` package's public :class:`mcap.writer.Writer`.
 
 What the file holds is what rosbag2 Jazzy's MCAP storage writes: profile
 ``ros2``; per message type a schema (``ros2msg`` definition); per topic a
 channel (``cdr``) whose metadata holds ``offered_qos_profiles`` and
 ``topic_type_hash`` (so a tool that rebuilds ``metadata.yaml`` from the MCAP
 alone gets the hashes); messages with log and publish time the receive time
-[ns]; chunks compressed (``compression``: zstd by default, lz4 or none) with
-message indexes; at the end the ``rosbag2`` metadata record with
-``ROS_DISTRO`` and ``serialized_metadata`` (``metadata.yaml``'s text); the
-summary (schemas, channels, statistics, chunk and metadata indexes, summary
+[ns]; chunks compressed (``compression``: zstd by default, at level 3, the
+writer's; lz4 or none) with message indexes; at the end the ``rosbag2``
+metadata record with ``ROS_DISTRO`` and ``serialized_metadata``
+(``metadata.yaml``'s text); the summary (schemas, channels, statistics, chunk and metadata indexes, summary
 offsets) and the footer. CRC-32s are written of every chunk's uncompressed
 records, of the data section (``DataEnd``) and of the summary (``Footer``), so
 a reader that validates them refuses a flipped bit instead of returning a
@@ -18,10 +18,14 @@ with ``enableDataCRC``. The recorder writes all three: they cost a CRC-32 pass
 per chunk, see ``benchmarks/recorder.py``.)
 
 The writer writes into a :class:`StagedFile`: a chunk is closed only by
-:meth:`McapStorage.commit` (or when the next message would take it past
-``chunk_size``), and a commit writes whole records or nothing, so the file
-always ends at a record boundary (a killed recorder leaves a file readable up
-to its last commit; ``--reindex`` rebuilds its summary).
+:meth:`McapStorage.commit` (every ``flush_period``, and before a message that
+would take it past ``chunk_size``), and a commit writes whole records or
+nothing, so the file always ends at a record boundary (a killed recorder
+leaves a file readable up to its last commit; ``--reindex`` rebuilds its
+summary). The writer cannot take back a chunk it has written: if the disk
+refuses one for good, :meth:`McapStorage.close_committed` closes the bag
+without it (a new writer is given the file's records again, regenerates the
+same bytes, checked against the file, then writes the summary after them).
 """
 
 from __future__ import annotations
@@ -37,7 +41,8 @@ from .qos import dump_offered
 __all__ = ["COMPRESSIONS", "McapStorage", "StagedFile"]
 
 #: MCAP chunk compressions (the MCAP specification's names); ``none`` writes chunks as they are.
-COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
 
 #: The writer never closes a chunk on its own: the storage does, at a commit or at ``chunk_size``.
 _NEVER = 2**62
@@ -93,7 +98,7 @@ class StagedFile:
         return self._base
 
     def commit(self) -> None:
-        """Write what is staged; on failure truncate to the last commit, keep it staged, re-raise."""
+        """Write what is staged; on failure truncate to the last commit, keep it staged, raise."""
         if not self._size:
             return
         os = fs()
@@ -102,7 +107,7 @@ class StagedFile:
         done = 0
         try:
             while done < len(view):
-                done += os.write(self._fd, view[done:])  # may write part of it: loop (ENOSPC raises)
+                done += os.write(self._fd, view[done:])  # may write part of it (ENOSPC raises)
         except OSError:
             os.ftruncate(self._fd, self._base)
             os.lseek(self._fd, self._base, os.SEEK_SET)
@@ -142,7 +147,8 @@ class McapStorage:
         self.chunk_size = chunk_size
         self.writer = Writer(self.file, chunk_size=_NEVER, compression=COMPRESSIONS[compression],
                              enable_crcs=True, enable_data_crcs=True)
-        self.writer.start(profile="ros2", library=f"catheter_control bag_recorder ({_mcap_version()})")
+        self._library = f"catheter_control bag_recorder ({_mcap_version()})"
+        self.writer.start(profile="ros2", library=self._library)
         self._schemas: dict[str, int] = {}
         self._open = 0  # uncompressed bytes [B] in the open chunk (counted here)
         self._messages = 0  # in the open chunk
@@ -151,7 +157,6 @@ class McapStorage:
         self._channels = 0
         self._connections: list[Connection] = []
         self._compression = compression
-        self._library = f"catheter_control bag_recorder ({_mcap_version()})"
         try:
             self.file.commit()
         except OSError:
@@ -191,7 +196,7 @@ class McapStorage:
         self._messages += 1
 
     def commit(self) -> None:
-        """Close the open chunk (if it holds a message) and write what is staged (OSError: see :class:`StagedFile`)."""
+        """Close the open chunk (if it holds a message) and write what is staged (OSError)."""
         if self._messages:
             self.writer.flush()  # the chunk, its message indexes: staged
             self._chunks += 1
@@ -199,26 +204,28 @@ class McapStorage:
         self.file.commit()
 
     def close_bound(self) -> int:
-        """Bytes [B] closing may write beyond one chunk: the summary and the metadata record's frame."""
-        return self._summary + self._chunks * (96 + 10 * self._channels) + 64 * self._channels + 512
+        """Bytes [B] closing may write beyond one chunk: the summary, the metadata frame."""
+        indexes = self._chunks * (96 + 10 * self._channels)
+        return self._summary + indexes + 64 * self._channels + 512
 
     def close(self, metadata: str) -> None:
         """Write the last chunk, the ``rosbag2`` metadata record, ``DataEnd``, summary and footer.
 
         The metadata record holds ``ROS_DISTRO`` (what rosbag2 Jazzy writes and
         ``ros2 bag info`` reads) and ``serialized_metadata`` (``metadata.yaml``'s
-        text, what rosbags writes). On OSError the file ends at the last commit.
+        text, as rosbags' writer kept it). On OSError the file ends at the last commit.
         """
         if self._messages:
             self.writer.flush()
             self._open = self._messages = 0
-        self.writer.add_metadata("rosbag2", {"ROS_DISTRO": ROS_DISTRO, "serialized_metadata": metadata})
+        self.writer.add_metadata("rosbag2", {"ROS_DISTRO": ROS_DISTRO,
+                                             "serialized_metadata": metadata})
         self.writer.finish()
         self.file.commit()
         self.file.close()
 
     def close_committed(self, metadata: str) -> None:
-        """Close the bag with what the file holds, leaving out what is staged (a chunk the disk refused).
+        """Close the bag with what the file holds, leaving out what is staged (a refused chunk).
 
         The ``mcap`` writer cannot forget a chunk it has written, so a new one is
         given the file's records again, chunk by chunk (:class:`_Rewrite`): it
@@ -228,7 +235,8 @@ class McapStorage:
         """
         self.file.discard()
         rewrite = _Rewrite(self.file, self.path)
-        self.writer = Writer(rewrite, chunk_size=_NEVER, compression=COMPRESSIONS[self._compression],
+        self.writer = Writer(rewrite, chunk_size=_NEVER,
+                             compression=COMPRESSIONS[self._compression],
                              enable_crcs=True, enable_data_crcs=True)
         self.writer.start(profile="ros2", library=self._library)
         channels = rewrite.replay(self.writer)
@@ -238,10 +246,10 @@ class McapStorage:
                 self._schemas[connection.msgtype] = self.writer.register_schema(
                     connection.msgtype, "ros2msg", connection.msgdef.encode("utf8"))
                 schemas.add(connection.msgtype)
+            metadata = {"offered_qos_profiles": dump_offered(connection.offered_qos_profiles),
+                        "topic_type_hash": connection.digest}
             self.writer.register_channel(connection.topic, connection.serialization_format,
-                                         self._schemas[connection.msgtype],
-                                         {"offered_qos_profiles": dump_offered(connection.offered_qos_profiles),
-                                          "topic_type_hash": connection.digest})
+                                         self._schemas[connection.msgtype], metadata)
         self._messages = 0
         self.close(metadata)
 
@@ -269,7 +277,8 @@ class _Rewrite:
         data = bytes(data)
         held = max(0, min(len(data), self._end - self._pos))
         if held and self._source.read(held) != data[:held]:
-            raise ValueError(f"{self._path.name}: the rewritten records differ from the file's at {self._pos}")
+            raise ValueError(f"{self._path.name}: the rewritten records differ from the file's "
+                             f"at {self._pos}")
         self._pos += held
         if held < len(data):
             self._file.write(data[held:])
@@ -283,7 +292,7 @@ class _Rewrite:
         """Nothing (see :meth:`StagedFile.flush`)."""
 
     def replay(self, writer: Writer) -> int:
-        """Give ``writer`` the records of the file's chunks, chunk by chunk; returns the channels entered."""
+        """Give ``writer`` the file's chunks' records, chunk by chunk; returns the channels."""
         import io
 
         from mcap.records import Channel, Chunk, Message, Schema
@@ -299,8 +308,8 @@ class _Rewrite:
                     if isinstance(inner, Schema):
                         writer.register_schema(inner.name, inner.encoding, inner.data)
                     elif isinstance(inner, Channel):
-                        writer.register_channel(inner.topic, inner.message_encoding, inner.schema_id,
-                                                dict(inner.metadata))
+                        writer.register_channel(inner.topic, inner.message_encoding,
+                                                inner.schema_id, dict(inner.metadata))
                         channels += 1
                     elif isinstance(inner, Message):
                         writer.add_message(inner.channel_id, inner.log_time, inner.data,
@@ -308,12 +317,13 @@ class _Rewrite:
                 writer.flush()
         self._source.close()
         if self._pos != self._end:
-            raise ValueError(f"{self._path.name}: the rewritten records end at {self._pos}, the file at {self._end}")
+            raise ValueError(f"{self._path.name}: the rewritten records end at {self._pos}, "
+                             f"the file at {self._end}")
         return channels
 
 
 def _until_the_end(reader):
-    """The records of a stream reader up to the end of its input (a file without footer, a chunk)."""
+    """The records of a stream reader to the end of its input (a file without footer, a chunk)."""
     from mcap.exceptions import EndOfFile
 
     records = reader.records

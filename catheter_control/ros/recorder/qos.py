@@ -50,7 +50,7 @@ def _time(duration: Duration) -> dict[str, int]:
 
 
 def offered_qos(qos: QoSProfile) -> dict:
-    """An rclpy QoS profile (as offered by a publisher) as rosbag2 Jazzy stores it (metadata version 9)."""
+    """An rclpy QoS profile (as a publisher offers it) as rosbag2 Jazzy stores it (metadata v9)."""
     return {
         "history": _policy("history", qos.history),
         "depth": int(qos.depth),
@@ -70,7 +70,7 @@ def dump_offered(profiles: Sequence[dict]) -> str:
 
 
 def profile(kind: SubscriptionKey, depth: int) -> QoSProfile:
-    """Keep-last ``depth`` (a burst waits in the reader queue instead of being overwritten) of ``kind``."""
+    """Keep-last ``depth`` (a burst waits in the reader queue, not overwritten) of ``kind``."""
     reliable, latched = kind
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
@@ -87,7 +87,7 @@ def key(qos: QoSProfile) -> SubscriptionKey:
 
 
 def matches(kind: SubscriptionKey, offered: QoSProfile) -> bool:
-    """Whether a subscription of ``kind`` matches a publisher offering ``offered`` (DDS request-vs-offer)."""
+    """Whether a subscription of ``kind`` matches a publisher offering ``offered`` (DDS rules)."""
     reliable, latched = kind
     offered_reliable, offered_latched = key(offered)
     return (offered_reliable or not reliable) and (offered_latched or not latched)

@@ -60,7 +60,7 @@ class BagRecorder(GraphFollower, WriterThread):
         Node that owns the subscriptions and timers; relative topic names are
         resolved in its namespace (with its remappings).
     output : str or pathlib.Path
-        Bag directory to create. Must not exist (rosbags never overwrites; a
+        Bag directory to create. Must not exist (a bag is never overwritten: the
         recorder refuses rather than write somewhere the caller did not ask).
     topics : sequence of str
         ``topic`` (type discovered from the graph) or ``topic:pkg/msg/Type``.

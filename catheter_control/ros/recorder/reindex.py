@@ -115,7 +115,7 @@ class _Copy:
         self.store = store
         self.writer = McapFileWriter(out, compression=CompressionType.ZSTD, enable_crcs=True,
                                      enable_data_crcs=True)
-        self.writer.start(profile="ros2", library=f"catheter_control reindex (rosbags {_version('rosbags')})")
+        self.writer.start(profile="ros2", library=f"catheter_control reindex (mcap-python {_version('mcap')})")
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.counts: collections.Counter[int] = collections.Counter()

@@ -60,7 +60,7 @@ INSERT INTO schema(schema_version, ros_distro) VALUES (4, '{ROS_DISTRO}');
 
 
 class Sqlite3Storage:
-    """A bag's ``<name>.db3``; used from the thread that opened it (a sqlite3 connection is bound to it)."""
+    """A bag's ``<name>.db3``, used from the thread that opened it (its sqlite3 connection's)."""
 
     identifier = "sqlite3"
 
@@ -79,8 +79,8 @@ class Sqlite3Storage:
         """Enter the type's definition (once per type) and the topic; returns the topic id."""
         if connection.msgtype not in self._types:
             self.conn.execute(
-                "INSERT INTO message_definitions (topic_type, encoding, encoded_message_definition, "
-                "type_description_hash) VALUES(?, ?, ?, ?)",
+                "INSERT INTO message_definitions (topic_type, encoding, "
+                "encoded_message_definition, type_description_hash) VALUES(?, ?, ?, ?)",
                 (connection.msgtype, "ros2msg", connection.msgdef, connection.digest))
             self._types.add(connection.msgtype)
         self._topics += 1

@@ -1,4 +1,4 @@
-"""The bag on disk: a storage file, ``metadata.yaml``, and the reserve that lets it be closed on a full disk.
+"""The bag on disk: a storage file, ``metadata.yaml``, the reserve that closes it on a full disk.
 
 :class:`BagStore` is used from one thread (the recorder's writer thread, or the
 callbacks when unthreaded): write, commit, close. It counts what each
@@ -86,11 +86,11 @@ class BagStore:
         """Bytes the bag needs to close: one chunk, the summary, metadata.yaml (and its copy)."""
         need = self.chunk_size  # the chunk whose commit failed, written again into the reserve
         need += self.storage.close_bound()
-        need += 2048 + 1024 * len(self.connections)  # metadata.yaml and its copy in the storage file
+        need += 2048 + 1024 * len(self.connections)  # metadata.yaml, its copy in the storage file
         return max(need, self.min_reserve)
 
     def ensure_reserve(self) -> None:
-        """Grow the reserve file to what closing the bag needs (OSError if the disk cannot hold it)."""
+        """Grow the reserve file to what closing needs (OSError: the disk cannot hold it)."""
         need = self._needed_reserve()
         if need <= self.reserve_size:
             return
@@ -123,7 +123,7 @@ class BagStore:
         return connection
 
     def chunk_full(self, size: int) -> bool:
-        """Whether a message of ``size`` bytes would take the open MCAP chunk past ``chunk_size``."""
+        """Whether a message of ``size`` bytes would take the open MCAP chunk past its size."""
         return self.storage.chunk_full(size)
 
     def write(self, connection: Connection, stamp: int, data: bytes) -> None:
@@ -135,7 +135,7 @@ class BagStore:
         times[0], times[1] = min(times[0], stamp), max(times[1], stamp)
 
     def commit(self) -> None:
-        """Make everything written so far durable (MCAP: close and write the chunk; sqlite3: commit).
+        """Make what is written durable (MCAP: close and write the chunk; sqlite3: commit).
 
         Raises
         ------
@@ -170,7 +170,7 @@ class BagStore:
             raise first_error
         try:
             self.ensure_reserve()
-        except OSError:  # the disk cannot hold what closing needs: stop now, while it can be closed
+        except OSError:  # the disk cannot hold what closing needs: stop while it can be closed
             self.release_reserve()
             raise
 
@@ -182,7 +182,7 @@ class BagStore:
         self.pending.clear()
 
     def abandon(self, exc: BaseException) -> StorageFailure:
-        """After a write the storage refused: give up what it cannot hold; returns the failure to report."""
+        """After a write the storage refused: give up what it cannot hold; returns the failure."""
         if isinstance(self.storage, Sqlite3Storage):
             self.release_reserve()
             self.storage.rollback()
@@ -199,14 +199,14 @@ class BagStore:
 
     # ------------------------------------------------------------ closing
     def information(self) -> dict:
-        """``metadata.yaml``'s information for what the storage file holds (committed and pending)."""
+        """``metadata.yaml``'s information of what the storage file holds (committed, pending)."""
         start = min(self._times[0], self._pending_times[0])
         end = max(self._times[1], self._pending_times[1])
         return bag_information(self.storage.identifier, self.storage.path.name,
                                [(c, self.counts[c.id]) for c in self.connections], start, end)
 
     def _close_committed(self) -> None:
-        """Close an MCAP whose last chunk the disk refused with what the file holds (see ``left_out``)."""
+        """Close an MCAP whose last chunk the disk refused with what the file holds."""
         self.forget_pending()
         self.left_out = True
         info = self.information()
@@ -214,7 +214,7 @@ class BagStore:
         write_metadata(self.path, info)
 
     def close(self) -> None:
-        """Commit, then write index, statistics and ``metadata.yaml``; the reserve is released first.
+        """Commit, then write index, statistics and ``metadata.yaml``; the reserve released first.
 
         On failure the storage file is left as a killed recorder leaves it (readable up to the
         last commit; ``--reindex`` rebuilds an MCAP's summary) and the exception re-raised.
@@ -229,7 +229,7 @@ class BagStore:
             except StorageFailure as exc:
                 if not exc.staged:
                     raise
-                self._close_committed()  # the chunk the disk refused left out, as sqlite3 rolls back
+                self._close_committed()  # the refused chunk left out, as sqlite3 rolls back
                 return
             self.release_reserve()
             info = self.information()

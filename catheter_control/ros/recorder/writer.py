@@ -21,12 +21,8 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import TYPE_CHECKING
 
 from .store import BagStore, StorageFailure
-
-if TYPE_CHECKING:
-    from .graph import TopicStatus
 
 __all__ = ["WriterThread"]
 
