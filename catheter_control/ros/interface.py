@@ -20,6 +20,8 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
+from catheter_control.model import topic_names
+
 #: Commands and goals: reliable, depth 10.
 COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: The current value of a slowly changing output (``predicted_configuration``,
@@ -99,7 +101,7 @@ CONFIGURATION_REFERENCE = Topic(
     "configuration_reference", Float64MultiArray, LATCHED_QOS,
     "the configuration sent to the inverse kinematics (goal after task-space solve and closed-loop correction)")
 TENDON_STATES = Topic(
-    "tendon_states", JointState, SENSOR_QOS,
+    topic_names.TENDON_STATES, JointState, SENSOR_QOS,
     "measured displacement [m] (encoders), velocity [m/s], effort = tension [N] (torque sensors)")
 SLACK = Topic(
     "slack", JointState, SENSOR_QOS, "slack displacement delta [m] (eq. 7), effort = estimated tension [N]")
@@ -111,9 +113,11 @@ VISION_POINTS = Topic(
 SHAPE_PATH = Topic("shape/path", Path, SENSOR_QOS, "fitted backbone, proximal to distal; pose y axis = tangent")
 SHAPE_MARKERS = Topic("shape/markers", MarkerArray, SENSOR_QOS, "backbone, per-section arcs, bands (RViz/Foxglove)")
 CONFIGURATION_MEASURED = Topic(
-    "configuration_measured", Float64MultiArray, SENSOR_QOS, "q measured by per-section arc fits (NaN: not observable)")
+    topic_names.CONFIGURATION_MEASURED, Float64MultiArray, SENSOR_QOS,
+    "q measured by per-section arc fits (NaN: not observable)")
 TIP_GOAL = Topic("tip_goal", PoseStamped, COMMAND_QOS, "task-space goal in catheter_base [m]; pose y axis = tangent")
-TIP_MEASURED = Topic("tip_measured", PoseStamped, SENSOR_QOS, "the fitted tip pose from the vision fit (y = tangent)")
+TIP_MEASURED = Topic(topic_names.TIP_MEASURED, PoseStamped, SENSOR_QOS,
+                     "the fitted tip pose from the vision fit (y = tangent)")
 TRACKING_ERROR = Topic(
     "tracking_error", Vector3Stamped, SENSOR_QOS, "measured tip minus goal tip in catheter_base [m]")
 SIM_TRUE_SHAPE = Topic(
