@@ -33,6 +33,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..model.checks import parse_real
+from ..model.topic_names import CONFIGURATION_MEASURED, TENDON_STATES, TIP_MEASURED
 
 #: Unit names of :func:`read_csv` and the factor to metres.
 UNITS = {"m": 1.0, "mm": 1e-3}
@@ -185,6 +186,12 @@ def split_commands(samples: Samples, test_fraction: float, seed: int) -> tuple[n
 
 
 # ----------------------------------------------------------------------- CSV
+#: The tracked point's columns of a CSV log (lengths, in its units).
+TIP_COLUMNS = ("tip_x", "tip_y", "tip_z")
+#: The optional tip tangent's columns (unitless).
+TANGENT_COLUMNS = ("tangent_x", "tangent_y", "tangent_z")
+
+
 def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", max_rows: int = MAX_ROWS,
              progress: Callable[[str], None] | None = None) -> Samples:
     """Read a CSV tracker log.
@@ -222,6 +229,20 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", ma
     if max_rows < MIN_SAMPLES:
         raise ValueError(f"max_rows: expected at least {MIN_SAMPLES}, got {max_rows}")
     path = Path(path)
+    rows, lines = _read_rows(path, max_rows, progress)
+    if not rows:
+        raise ValueError(f"{path}: empty; expected a header row time,{','.join(tendon_names)},tip_x,tip_y,tip_z")
+    header = [cell.strip() for cell in rows[0]]
+    has_tangent = _check_header(path, header, tendon_names)
+    data = _parse_rows(path, header, rows[1:], lines[1:], {*tendon_names, *TIP_COLUMNS}, units, progress)
+    if data.shape[0] < MIN_SAMPLES:
+        raise ValueError(f"{path}: too few rows: {data.shape[0]} samples, expected at least {MIN_SAMPLES}")
+    return _csv_samples(path, header, data, lines[1:], tendon_names, has_tangent, UNITS[units])
+
+
+def _read_rows(path: Path, max_rows: int,
+               progress: Callable[[str], None] | None) -> tuple[list[list[str]], list[int]]:
+    """The non-blank rows of the file (header first) and their line numbers; ValueError beyond ``max_rows``."""
     rows: list[list[str]] = []
     lines: list[int] = []
     try:
@@ -245,11 +266,12 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", ma
         raise ValueError(f"{path}: not a text (UTF-8) CSV file: byte {exc.start}") from None
     except csv.Error as exc:
         raise ValueError(f"{path}: not a CSV file: {exc}") from None
-    if not rows:
-        raise ValueError(f"{path}: empty; expected a header row time,{','.join(tendon_names)},tip_x,tip_y,tip_z")
-    header = [cell.strip() for cell in rows[0]]
-    tip_columns = ["tip_x", "tip_y", "tip_z"]
-    tangent_columns = ["tangent_x", "tangent_y", "tangent_z"]
+    return rows, lines
+
+
+def _check_header(path: Path, header: list[str], tendon_names: Sequence[str]) -> bool:
+    """Refuse a duplicated, missing or unknown column (ValueError); whether the tangent columns are there."""
+    tip_columns, tangent_columns = list(TIP_COLUMNS), list(TANGENT_COLUMNS)
     expected = ["time", *tendon_names, *tip_columns]
     duplicated = sorted({c for c in header if header.count(c) > 1})
     if duplicated:
@@ -266,11 +288,16 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", ma
     if has_tangent and len(has_tangent) != 3:
         absent = [c for c in tangent_columns if c not in header]
         raise ValueError(f"{path}: missing column {absent[0]!r}: a tangent needs all of {','.join(tangent_columns)}")
+    return bool(has_tangent)
+
+
+def _parse_rows(path: Path, header: list[str], rows: list[list[str]], lines: list[int], lengths: set[str],
+                units: str, progress: Callable[[str], None] | None) -> np.ndarray:
+    """The data rows as numbers (file units), one column per header entry; ValueError naming a bad cell."""
     scale = UNITS[units]
-    lengths = {*tendon_names, *tip_columns}
-    data = np.empty((len(rows) - 1, len(header)))
-    for r, row in enumerate(rows[1:]):
-        line = lines[r + 1]
+    data = np.empty((len(rows), len(header)))
+    for r, row in enumerate(rows):
+        line = lines[r]
         if len(row) != len(header):
             raise ValueError(f"{path}: row {line}: expected {len(header)} values (one per column), got {len(row)}")
         for c, cell in enumerate(row):
@@ -284,15 +311,20 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", ma
                                  f"{RESOLVED_LENGTH * 1e6:g} um")
             data[r, c] = value
         if progress is not None and (r + 1) % PROGRESS_ROWS == 0:
-            progress(f"{path}: parsed {r + 1} of {len(rows) - 1} rows")
-    if data.shape[0] < MIN_SAMPLES:
-        raise ValueError(f"{path}: too few rows: {data.shape[0]} samples, expected at least {MIN_SAMPLES}")
+            progress(f"{path}: parsed {r + 1} of {len(rows)} rows")
+    return data
+
+
+def _csv_samples(path: Path, header: list[str], data: np.ndarray, lines: list[int], tendon_names: Sequence[str],
+                 has_tangent: bool, scale: float) -> Samples:
+    """The parsed rows in time order as samples in metres (unit tangents); ValueError for a zero tangent."""
+    tip_columns, tangent_columns = list(TIP_COLUMNS), list(TANGENT_COLUMNS)
     column = {name: i for i, name in enumerate(header)}
     # time order, ties by the other columns in a fixed order: the same log with its rows (or columns) in another
     # order is the same data set, sample for sample
     keys = ["time", *tendon_names, *tip_columns, *(tangent_columns if has_tangent else [])]
     order = np.lexsort(data[:, [column[k] for k in keys]].T[::-1])
-    data, file_lines = data[order], np.asarray(lines[1:])[order]
+    data, file_lines = data[order], np.asarray(lines)[order]
     y = data[:, [column[n] for n in tendon_names]] * scale
     tip = data[:, [column[c] for c in tip_columns]] * scale
     tangent = None
@@ -385,6 +417,25 @@ def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleTh
 
     thresholds = thresholds or SettleThresholds()
     path = Path(path)
+    _check_bag_directory(path)
+    try:
+        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            if reader.message_count == 0:
+                raise ValueError(f"{path}: the bag is empty (no messages)")
+            found = _find_topics(path, reader)
+            tendon, tip, configuration = _read_streams(path, reader, found, list(tendon_names), progress)
+    except ValueError:
+        raise
+    except Exception as exc:  # rosbags' own errors: unreadable storage, unknown types
+        raise ValueError(f"{path}: cannot read the bag: {exc} (a killed or truncated recording? repair it with: "
+                         f"{REINDEX} {path})") from None
+    if not tendon.stamps:
+        raise ValueError(f"{path}: topic {found[TENDON_STATES][0].topic} has no messages")
+    return _settled_samples(path, tendon, tip, configuration, thresholds)
+
+
+def _check_bag_directory(path: Path) -> None:
+    """Refuse a path that is not a whole bag directory (naming the repair of a killed recorder's bag)."""
     if not path.is_dir():
         raise ValueError(f"{path}: not a rosbag2 bag directory (expected a directory with metadata.yaml)")
     if not (path / "metadata.yaml").is_file():
@@ -393,61 +444,59 @@ def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleTh
             raise ValueError(f"{path}: not a whole bag: {storage[0]} has no metadata.yaml beside it (a killed "
                              f"recorder's bag); repair it with: {REINDEX} {path}")
         raise ValueError(f"{path}: not a rosbag2 bag directory (expected a directory with metadata.yaml)")
-    names = list(tendon_names)
+
+
+def _find_topics(path: Path, reader) -> dict[str, list]:
+    """The connections of each wanted topic, in any namespace; ValueError if missing or in several."""
+    topics = {c.topic: c for c in reader.connections}
+    found = {suffix: [c for t, c in topics.items() if t.rstrip("/").endswith("/" + suffix) or t == suffix]
+             for suffix in (TENDON_STATES, TIP_MEASURED, CONFIGURATION_MEASURED)}
+    if not found[TENDON_STATES]:
+        raise ValueError(f"{path}: missing topic <ns>/{TENDON_STATES} (sensor_msgs/msg/JointState); the bag has "
+                         f"{', '.join(sorted(topics)) or 'no topics'}")
+    if not found[TIP_MEASURED] and not found[CONFIGURATION_MEASURED]:
+        raise ValueError(f"{path}: missing topics <ns>/{TIP_MEASURED} (geometry_msgs/msg/PoseStamped) and "
+                         f"<ns>/{CONFIGURATION_MEASURED} (std_msgs/msg/Float64MultiArray): at least one is "
+                         f"needed; the bag has {', '.join(sorted(topics))}")
+    for suffix, connections in found.items():
+        if len(connections) > 1:
+            raise ValueError(f"{path}: several {suffix} topics ({', '.join(c.topic for c in connections)}); "
+                             f"expected one namespace")
+    return found
+
+
+def _read_streams(path: Path, reader, found: dict[str, list], names: list[str],
+                  progress: Callable[[str], None] | None) -> tuple[_Stream, _Stream, _Stream]:
+    """The encoder readings (in ``names`` order), tip poses and configurations of the bag, as read."""
     tendon, tip, configuration = _Stream(), _Stream(), _Stream()
-    try:
-        with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-            if reader.message_count == 0:
-                raise ValueError(f"{path}: the bag is empty (no messages)")
-            topics = {c.topic: c for c in reader.connections}
-            found = {suffix: [c for t, c in topics.items() if t.rstrip("/").endswith("/" + suffix) or t == suffix]
-                     for suffix in ("tendon_states", "tip_measured", "configuration_measured")}
-            if not found["tendon_states"]:
-                raise ValueError(f"{path}: missing topic <ns>/tendon_states (sensor_msgs/msg/JointState); the bag has "
-                                 f"{', '.join(sorted(topics)) or 'no topics'}")
-            if not found["tip_measured"] and not found["configuration_measured"]:
-                raise ValueError(f"{path}: missing topics <ns>/tip_measured (geometry_msgs/msg/PoseStamped) and "
-                                 f"<ns>/configuration_measured (std_msgs/msg/Float64MultiArray): at least one is "
-                                 f"needed; the bag has {', '.join(sorted(topics))}")
-            for suffix, connections in found.items():
-                if len(connections) > 1:
-                    raise ValueError(f"{path}: several {suffix} topics ({', '.join(c.topic for c in connections)}); "
-                                     f"expected one namespace")
-            wanted = [c[0] for c in found.values() if c]
-            index, first_names = None, None
-            total = sum(c.msgcount for c in wanted)
-            for count, (connection, timestamp, raw) in enumerate(reader.messages(connections=wanted), start=1):
-                if progress is not None and count % PROGRESS_ROWS == 0:
-                    progress(f"{path}: read {count} of {total} messages")
-                msg = reader.deserialize(raw, connection.msgtype)
-                if connection in found["tendon_states"]:
-                    if index is None or list(msg.name) != first_names:
-                        first_names = list(msg.name)
-                        absent = [n for n in names if n not in msg.name]
-                        if absent:
-                            raise ValueError(f"{path}: {connection.topic}: no tendon {absent[0]!r}; the message names "
-                                             f"{', '.join(msg.name)} (expected the parameter file's tendons)")
-                        index = [list(msg.name).index(n) for n in names]
-                    if len(msg.position) != len(msg.name):
-                        continue  # a malformed reading is skipped, as the nodes do
-                    tendon.stamps.append(_stamp(msg.header))
-                    tendon.values.append(np.asarray(msg.position, float)[index])
-                elif connection in found["tip_measured"]:
-                    p, o = msg.pose.position, msg.pose.orientation
-                    tip.stamps.append(_stamp(msg.header))
-                    tip.values.append([p.x, p.y, p.z])
-                    tip.extra.append([o.x, o.y, o.z, o.w])
-                else:
-                    configuration.stamps.append(timestamp * 1e-9)  # no header: receive time
-                    configuration.values.append(np.asarray(msg.data, float))
-    except ValueError:
-        raise
-    except Exception as exc:  # rosbags' own errors: unreadable storage, unknown types
-        raise ValueError(f"{path}: cannot read the bag: {exc} (a killed or truncated recording? repair it with: "
-                         f"{REINDEX} {path})") from None
-    if not tendon.stamps:
-        raise ValueError(f"{path}: topic {found['tendon_states'][0].topic} has no messages")
-    return _settled_samples(path, tendon, tip, configuration, thresholds)
+    wanted = [c[0] for c in found.values() if c]
+    index, first_names = None, None
+    total = sum(c.msgcount for c in wanted)
+    for count, (connection, timestamp, raw) in enumerate(reader.messages(connections=wanted), start=1):
+        if progress is not None and count % PROGRESS_ROWS == 0:
+            progress(f"{path}: read {count} of {total} messages")
+        msg = reader.deserialize(raw, connection.msgtype)
+        if connection in found[TENDON_STATES]:
+            if index is None or list(msg.name) != first_names:
+                first_names = list(msg.name)
+                absent = [n for n in names if n not in msg.name]
+                if absent:
+                    raise ValueError(f"{path}: {connection.topic}: no tendon {absent[0]!r}; the message names "
+                                     f"{', '.join(msg.name)} (expected the parameter file's tendons)")
+                index = [list(msg.name).index(n) for n in names]
+            if len(msg.position) != len(msg.name):
+                continue  # a malformed reading is skipped, as the nodes do
+            tendon.stamps.append(_stamp(msg.header))
+            tendon.values.append(np.asarray(msg.position, float)[index])
+        elif connection in found[TIP_MEASURED]:
+            p, o = msg.pose.position, msg.pose.orientation
+            tip.stamps.append(_stamp(msg.header))
+            tip.values.append([p.x, p.y, p.z])
+            tip.extra.append([o.x, o.y, o.z, o.w])
+        else:
+            configuration.stamps.append(timestamp * 1e-9)  # no header: receive time
+            configuration.values.append(np.asarray(msg.data, float))
+    return tendon, tip, configuration
 
 
 def _settled_samples(path: Path, tendon: _Stream, tip: _Stream, configuration: _Stream,
@@ -516,7 +565,7 @@ def _settled_samples(path: Path, tendon: _Stream, tip: _Stream, configuration: _
         base_stamps_all = np.asarray(configuration.stamps)[c_order]
         widths = {v.size for v in configuration.values}
         if len(widths) != 1:
-            raise ValueError(f"{path}: configuration_measured messages of different lengths {sorted(widths)}")
+            raise ValueError(f"{path}: {CONFIGURATION_MEASURED} messages of different lengths {sorted(widths)}")
         values = np.asarray(configuration.values)[c_order]
         pick, gap = nearest(base_stamps_all)
         keep = (gap <= thresholds.max_pairing_gap) & encoders_steady(base_stamps_all, pick)

@@ -89,14 +89,7 @@ def excitation_commands(model: BeamConfigurationModel, samples: int, seed: int =
     ValueError
         Bad bounds, or bounds that the pre-tension alone (``tau = min_tension``) already violates.
     """
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ValueError(f"samples: expected an integer >= 1, got {samples!r}")
-    if not 0.0 <= min_tension < max_tension:
-        raise ValueError(f"min_tension, max_tension: expected 0 <= min_tension < max_tension [N], got "
-                         f"{min_tension!r}, {max_tension!r}")
-    if not min_displacement < max_displacement:
-        raise ValueError(f"min_displacement, max_displacement: expected min < max [m], got {min_displacement!r}, "
-                         f"{max_displacement!r}")
+    _check_arguments(samples, min_tension, max_tension, min_displacement, max_displacement)
     n, C, A = model.n_tendons, model.compliance_matrix, model.forward_matrix
     curvature = np.ones(model.configuration_size, dtype=bool)
     curvature[2::3] = False
@@ -110,24 +103,18 @@ def excitation_commands(model: BeamConfigurationModel, samples: int, seed: int =
                          f"{np.array2string(y0, precision=5)} m, q = {np.array2string(q0, precision=3)}: outside "
                          f"the displacement or configuration bounds")
     sections = np.asarray([t.section for t in model.parameters.tendons])
+    low = np.concatenate([np.full(n, -np.inf), y_low, -q_limit])
+    high = np.concatenate([np.full(n, max_tension), y_high, q_limit])
     rng = np.random.default_rng(seed)
     out = []
     while len(out) < samples:
-        e = np.zeros(n)
-        for s in np.unique(sections):
-            own = sections == s
-            direction = np.abs(rng.standard_normal(own.sum()))
-            e[own] = direction / np.linalg.norm(direction) * np.sqrt(rng.uniform())
+        e = _cone_direction(rng, sections)
         if not e.any():
             continue
         # every bound as  base + M slope  within [low, high]; the largest M >= 0 that keeps all of them
         base = np.concatenate([tau0, y0, q0])
         slope = np.concatenate([e, C @ e, A @ (C @ e)])
-        low = np.concatenate([np.full(n, -np.inf), y_low, -q_limit])
-        high = np.concatenate([np.full(n, max_tension), y_high, q_limit])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            up = np.where(slope > 0, (high - base) / slope, np.where(slope < 0, (low - base) / slope, np.inf))
-        m_max = float(np.min(up))
+        m_max = _largest_multiple(base, slope, low, high)
         if not np.isfinite(m_max) or m_max <= 0:
             continue
         tau = tau0 + m_max * np.sqrt(rng.uniform()) * e
@@ -135,3 +122,34 @@ def excitation_commands(model: BeamConfigurationModel, samples: int, seed: int =
         out.append(Excitation(displacements=model.encoder_displacements(y), tensions=model.tensions(y),
                               configuration=A @ y))
     return out
+
+
+def _check_arguments(samples: int, min_tension: float, max_tension: float, min_displacement: float,
+                     max_displacement: float) -> None:
+    """ValueError for a sample count that is no integer >= 1 or bounds in the wrong order."""
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+        raise ValueError(f"samples: expected an integer >= 1, got {samples!r}")
+    if not 0.0 <= min_tension < max_tension:
+        raise ValueError(f"min_tension, max_tension: expected 0 <= min_tension < max_tension [N], got "
+                         f"{min_tension!r}, {max_tension!r}")
+    if not min_displacement < max_displacement:
+        raise ValueError(f"min_displacement, max_displacement: expected min < max [m], got {min_displacement!r}, "
+                         f"{max_displacement!r}")
+
+
+def _cone_direction(rng: np.random.Generator, sections: np.ndarray) -> np.ndarray:
+    """Tension increment ``e`` (n,): per articulating section a uniform direction of the positive orthant
+    times ``sqrt(u)``, ``u`` uniform (uniform over the section's cone; :func:`excitation_commands`)."""
+    e = np.zeros(sections.size)
+    for s in np.unique(sections):
+        own = sections == s
+        direction = np.abs(rng.standard_normal(own.sum()))
+        e[own] = direction / np.linalg.norm(direction) * np.sqrt(rng.uniform())
+    return e
+
+
+def _largest_multiple(base: np.ndarray, slope: np.ndarray, low: np.ndarray, high: np.ndarray) -> float:
+    """The largest ``M`` with ``low <= base + M slope <= high`` everywhere (inf where no bound binds)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        up = np.where(slope > 0, (high - base) / slope, np.where(slope < 0, (low - base) / slope, np.inf))
+    return float(np.min(up))
