@@ -33,15 +33,15 @@ and take the arc length between the markers as the section's length.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..model.checks import numeric_array, positive_number
 from ..model.beam import bend_plane_angles
 from ..model.schema import ParameterSpec, Schema
+from .results import SectionArc, ShapeFit, ShapeFitError
 
-__all__ = ["ShapeFitError", "SectionArc", "ShapeFit", "fit_defaults", "fit_shape"]
+__all__ = ["ShapeFitError", "SectionArc", "ShapeFit", "fit_defaults", "fit_shape", "Arc", "three_point_arc"]
 
 _Y = np.array([0.0, 1.0, 0.0])
 _MARGIN = 4e-3  # [m] of coarse order on either side of a section's band edges
@@ -80,120 +80,6 @@ def fit_defaults(section_lengths: object, outer_radius: float) -> dict:
     length = float(np.sum(np.asarray(section_lengths, dtype=float)))
     return {**FIT_DEFAULTS, "max_extent": 2.0 * length, "max_curvature": 0.5 / float(outer_radius)}
 
-
-class ShapeFitError(ValueError):
-    """A point cloud that cannot be fitted; the message names what was wrong with it."""
-
-
-@dataclass(frozen=True)
-class SectionArc:
-    """The circular-arc fit of one section (all in ``catheter_base``, SI).
-
-    Attributes
-    ----------
-    index : int
-        Section number (0 = the shaft, proximal to distal).
-    kappa_x, kappa_z : float
-        Curvature vector in the section's proximal frame [1/m] (architecture.md §2).
-    axial_strain : float
-        ``1 - arc_length / l0`` (positive = compression); NaN for section 0 (its
-        proximal end is out of view) and for a last section whose tip band is not seen.
-    bend_plane : float
-        ``atan2(kappa_z, kappa_x) + pi/2`` in ``[0, 2 pi)`` [rad] (§IV-B); NaN if straight.
-    residual : float
-        RMS distance of the section's points from the fitted arc (backbone
-        points) or tube (surface points) [m].
-    arc_length : float
-        Length of the fitted curve between the section's bands [m] (section 0:
-        the visible part only).
-    start, end : ndarray, shape (3,)
-        The arc's ends [m] (on the fitted circle, at the bands).
-    centre : ndarray, shape (3,) or None
-        Circle centre [m]; None if straight.
-    normal : ndarray, shape (3,)
-        Unit normal of the arc's plane (``tangent x curvature direction``; any
-        normal to the tangent if straight).
-    radius : float
-        Bend radius [m]; ``inf`` if straight.
-    """
-
-    index: int
-    kappa_x: float
-    kappa_z: float
-    axial_strain: float
-    bend_plane: float
-    residual: float
-    arc_length: float
-    start: np.ndarray
-    end: np.ndarray
-    centre: np.ndarray | None
-    normal: np.ndarray
-    radius: float
-
-    @property
-    def curvature(self) -> float:
-        """``|kappa|`` [1/m]."""
-        return math.hypot(self.kappa_x, self.kappa_z)
-
-
-@dataclass(frozen=True)
-class ShapeFit:
-    """The measured shape of the catheter.
-
-    Attributes
-    ----------
-    points : ndarray, shape (M, 3)
-        Backbone resampled every ``spacing`` along the arc, proximal to distal [m]
-        (the last interval ends at the tip and may be shorter).
-    arc_length : ndarray, shape (M,)
-        Arc length of each point from the proximal end of the fitted curve (the
-        proximal-most point in view, not ``catheter_base``) [m].
-    tangents : ndarray, shape (M, 3)
-        Unit tangents.
-    frames : ndarray, shape (M, 3, 3)
-        Frames (columns x, y = tangent, z), torsion-free: parallel-transported
-        from the registration frame at band 1 (or at the curve's start if band 1
-        is not seen).
-    band_arc_lengths : ndarray, shape (m,)
-        Arc length of each band's distal edge, i.e. each section's distal end [m]; NaN if not seen.
-    sections : tuple of SectionArc
-        The sections that could be fitted (both ends bounded by a seen band, or
-        the last section with band m - 1 seen), proximal to distal.
-    configuration : ndarray, shape (3m,)
-        Measured ``[kappa_x, kappa_z, axial_strain]`` per section. NaN where not
-        observable: the axial strain of section 0 (its proximal end is out of
-        view) always; everything of a section next to a missing band (except the
-        curvature of the last section, fitted from the points distal to band
-        m - 1); the last section's strain if the tip band is missing.
-    tip_position : ndarray, shape (3,)
-        Tip (the distal edge of band m on the last arc; the curve's end if band m is not seen) [m].
-    tip_direction : ndarray, shape (3,)
-        Unit tangent at the tip.
-    registered : bool
-        True if band 1 was seen and the frames are registered to it.
-    residual : float
-        RMS distance of all inliers from the fitted centreline (minus the radius for surface points) [m].
-    n_inliers : int
-        Points used (the rest were rejected as outliers).
-    """
-
-    points: np.ndarray
-    arc_length: np.ndarray
-    tangents: np.ndarray
-    frames: np.ndarray
-    band_arc_lengths: np.ndarray
-    sections: tuple[SectionArc, ...]
-    configuration: np.ndarray
-    tip_position: np.ndarray
-    tip_direction: np.ndarray
-    registered: bool
-    residual: float
-    n_inliers: int = 0
-
-    @property
-    def length(self) -> float:
-        """Length of the fitted curve [m]."""
-        return float(self.arc_length[-1])
 
 
 # ------------------------------------------------------------------ input checks
@@ -346,7 +232,7 @@ def polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, 
     return position, np.sqrt(np.maximum(d2[nearest, cols], 0.0))
 
 
-class _Arc:
+class Arc:
     """A constant-curvature arc: point ``q0``, unit tangent ``t0``, unit normal ``n0``, signed curvature ``k``.
 
     ``p(s) = q0 + t0 sin(ks)/k + n0 (1 - cos ks)/k``: written with sinc, it is a
@@ -357,6 +243,7 @@ class _Arc:
         self.q0, self.t0, self.n0, self.k = q0, t0, n0, float(k)
 
     def at(self, s: np.ndarray) -> np.ndarray:
+        """Arc points (K, 3) [m] at arc positions ``s`` [m] (measured from ``q0``)."""
         along, across = self.foot_local(np.atleast_1d(np.asarray(s, dtype=float)))
         return self.q0 + along[:, None] * self.t0 + across[:, None] * self.n0
 
@@ -382,6 +269,7 @@ class _Arc:
         return np.arctan2(self.k * a, 1.0 - self.k * b) / self.k
 
     def tangent(self, s: float) -> np.ndarray:
+        """Unit tangent at arc position ``s`` [m]."""
         ks = self.k * s
         return self.t0 * math.cos(ks) + self.n0 * math.sin(ks)
 
@@ -400,8 +288,11 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _three_point_arc(p0: np.ndarray, pm: np.ndarray, p1: np.ndarray) -> _Arc:
-    """The arc through three points, at ``pm``, running from ``p0`` to ``p1``.
+def three_point_arc(p0: np.ndarray, pm: np.ndarray, p1: np.ndarray) -> Arc:
+    """The arc through three points [m], at ``pm``, running from ``p0`` to ``p1``.
+
+    The fit's building block: its first arc per section (through robust points at the bands and the
+    middle), and the arc through the corrected curve after each Gauss-Newton step.
 
     Curvature ``2|a x b| / (|a||b||a - b|)`` (``a = p0 - pm``, ``b = p1 - pm``:
     0 when collinear, no division by it); normal towards the circumcentre
@@ -417,17 +308,17 @@ def _three_point_arc(p0: np.ndarray, pm: np.ndarray, p1: np.ndarray) -> _Arc:
     if k * max(la, lb) < 1e-12 or size == 0.0:  # collinear: a line along the chord
         t0 = _unit(p1 - p0)
         n0 = _cross(t0, np.array([1.0, 0.0, 0.0])) if abs(t0[0]) < 0.9 else _cross(t0, np.array([0.0, 0.0, 1.0]))
-        return _Arc(pm, t0, _unit(n0), 0.0)
+        return Arc(pm, t0, _unit(n0), 0.0)
     n0 = towards / size
     t0 = _unit(_cross(n0, w))
     if t0 @ (p1 - p0) < 0:
         t0 = -t0
-    return _Arc(pm, t0, n0, k)
+    return Arc(pm, t0, n0, k)
 
 
-def _gauss_newton_arc(arc: _Arc, rows: np.ndarray, s: np.ndarray, foot_a: np.ndarray, foot_b: np.ndarray,
+def _gauss_newton_arc(arc: Arc, rows: np.ndarray, s: np.ndarray, foot_a: np.ndarray, foot_b: np.ndarray,
                       off_n: np.ndarray, off_b: np.ndarray, dist: np.ndarray, radius: float,
-                      ends: tuple[float, float]) -> _Arc:
+                      ends: tuple[float, float]) -> Arc:
     """One Gauss-Newton step of the geometric fit of an arc (tube of ``radius``, or backbone if 0).
 
     The perturbations of a circular arc, seen in its normal plane at ``s``,
@@ -460,10 +351,10 @@ def _gauss_newton_arc(arc: _Arc, rows: np.ndarray, s: np.ndarray, foot_a: np.nda
     phase = k * at
     local = np.column_stack([along - dn * np.sin(phase), across + dn * np.cos(phase), db])
     p = arc.q0 + local @ rows
-    return _three_point_arc(p[0], p[1], p[2])
+    return three_point_arc(p[0], p[1], p[2])
 
 
-def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> _Arc:
+def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> Arc:
     """Plane by principal axes and Taubin's circle in it, as an arc at the conic point nearest the centroid.
 
     ``work`` holds the points as columns (3 x K: row-wise sums are the fast ones).
@@ -501,10 +392,10 @@ def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> _Arc:
     t0 = _unit(_cross(n0, _cross(basis[0], basis[1])))
     if t0 @ order_sign < 0:  # run proximal to distal
         t0 = -t0
-    return _Arc(o + x @ basis, t0, n0, curvature)
+    return Arc(o + x @ basis, t0, n0, curvature)
 
 
-def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: float, start: np.ndarray | None,
+def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: Arc, radius: float, start: np.ndarray | None,
              distal_band: int | None, min_band_points: int, passes: int = 3, section: int | str = "?"):
     """One section from an initial arc: trimmed, then refitted (plane and circle, then Gauss-Newton steps).
 
@@ -563,7 +454,7 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: _Arc, radius: floa
         else:
             work = local[keep].T
         fitted = _plane_circle(work, np.array([1.0, 0.0, 0.0]))
-        arc = _Arc(arc.q0 + fitted.q0 @ rows, fitted.t0 @ rows, fitted.n0 @ rows, fitted.k)
+        arc = Arc(arc.q0 + fitted.q0 @ rows, fitted.t0 @ rows, fitted.n0 @ rows, fitted.k)
     rms = float(np.sqrt(np.mean(residual[keep] ** 2)))
     return arc, keep, rms, s_start, s_end
 
@@ -648,6 +539,29 @@ def fit_shape(
         A missing band is not an error: the sections it bounds come out NaN
         (see ``ShapeFit.configuration``).
     """
+    l0, radius, spacing, straight_angle, bounds = _checked_arguments(
+        section_lengths, outer_radius, surface, spacing, straight_angle,
+        max_points, max_extent, max_curvature, max_axial_strain)
+    m = len(l0)
+    xyz, lab = _check_cloud(points, markers, m, bounds["max_points"])
+    seen = _seen_bands(xyz, lab, m, radius, min_points, min_band_points, bounds["max_extent"])
+    # the fit proper: a numerical failure (a division by zero, an overflow) on a degenerate cloud is a refusal
+    try:
+        with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
+            return _fit(xyz, lab, l0, m, seen, radius, spacing, straight_angle, min_points, min_band_points,
+                        bounds["max_curvature"], bounds["max_axial_strain"])
+    except (FloatingPointError, np.linalg.LinAlgError) as exc:
+        # e.g. a cloud quantised to a grid coarser than the tube: points on the backbone itself, 0/0 in the tube fit
+        raise ShapeFitError(f"points: a degenerate cloud, not a sampled tube (quantised, scattered or coincident "
+                            f"points: the fit failed numerically: {exc})") from None
+
+
+def _checked_arguments(section_lengths: object, outer_radius: float, surface: bool, spacing: float,
+                       straight_angle: float, max_points: int | None, max_extent: float | None,
+                       max_curvature: float | None,
+                       max_axial_strain: float | None) -> tuple[np.ndarray, float, float, float, dict]:
+    """:func:`fit_shape`'s catheter and options checked: ``l0``, the tube radius (0: backbone points),
+    ``spacing``, ``straight_angle`` and the bounds (``max_points`` ... ``max_axial_strain``, defaults filled)."""
     try:
         l0 = numeric_array("section_lengths", section_lengths, "section lengths [m]")
         radius = positive_number("outer_radius", outer_radius, "m") if surface else 0.0
@@ -659,14 +573,22 @@ def fit_shape(
         raise ShapeFitError(f"section_lengths: expected a vector of lengths > 0 [m], got {section_lengths!r}")
     if not isinstance(surface, (bool, np.bool_)):
         raise ShapeFitError(f"surface: expected a bool, got {surface!r}")
-    m = len(l0)
     bounds_default = fit_defaults(l0, outer_radius if isinstance(outer_radius, (int, float)) and outer_radius > 0
                                   else 1e-3)
-    max_points = bounds_default["max_points"] if max_points is None else int(max_points)
-    max_extent = bounds_default["max_extent"] if max_extent is None else float(max_extent)
-    max_curvature = bounds_default["max_curvature"] if max_curvature is None else float(max_curvature)
-    max_axial_strain = bounds_default["max_axial_strain"] if max_axial_strain is None else float(max_axial_strain)
-    xyz, lab = _check_cloud(points, markers, m, max_points)
+    bounds = {
+        "max_points": bounds_default["max_points"] if max_points is None else int(max_points),
+        "max_extent": bounds_default["max_extent"] if max_extent is None else float(max_extent),
+        "max_curvature": bounds_default["max_curvature"] if max_curvature is None else float(max_curvature),
+        "max_axial_strain": (bounds_default["max_axial_strain"] if max_axial_strain is None
+                             else float(max_axial_strain)),
+    }
+    return l0, radius, spacing, straight_angle, bounds
+
+
+def _seen_bands(xyz: np.ndarray, lab: np.ndarray, m: int, radius: float, min_points: int, min_band_points: int,
+                max_extent: float) -> list[int]:
+    """The bands seen (at least ``min_band_points`` points each); refuses too few points or bands, a cloud
+    too small to be a tube, or one larger than ``max_extent`` [m]."""
     if len(xyz) < min_points:
         raise ShapeFitError(f"points: too few points ({len(xyz)}; at least {min_points} needed)")
     columns = xyz.T.copy()  # reductions along contiguous rows: ~20x faster than axis=0 on an N x 3 array
@@ -681,26 +603,42 @@ def fit_shape(
     if extent > max_extent:  # a cloud in mm, stretched, or with far outliers: refused before the work it would cost
         raise ShapeFitError(f"points: cloud extent {extent:.4g} m, expected at most {max_extent:.4g} m (max_extent, "
                             f"about the catheter's length; coordinates in metres?)")
-    # the fit proper: a numerical failure (a division by zero, an overflow) on a degenerate cloud is a refusal
-    try:
-        with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
-            return _fit(xyz, lab, l0, m, seen, radius, spacing, straight_angle, min_points, min_band_points,
-                        max_curvature, max_axial_strain)
-    except (FloatingPointError, np.linalg.LinAlgError) as exc:
-        # e.g. a cloud quantised to a grid coarser than the tube: points on the backbone itself, 0/0 in the tube fit
-        raise ShapeFitError(f"points: a degenerate cloud, not a sampled tube (quantised, scattered or coincident "
-                            f"points: the fit failed numerically: {exc})") from None
+    return seen
 
 
-def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[int], radius: float, spacing: float,
-         straight_angle: float, min_points: int, min_band_points: int, max_curvature: float,
-         max_axial_strain: float) -> ShapeFit:
-    """:func:`fit_shape` on a checked cloud (steps 1-4 of the module's docstring)."""
+# ------------------------------------------------------ tuning of the coarse order and the first arcs
+#: [m] Least distance of consecutive band centres (or the radius, if larger): closer, no direction between them.
+MIN_BAND_GAP = 1e-4
+#: The visible shaft: points behind band 1 within this many radii of the band axis (plus SHAFT_MARGIN).
+SHAFT_RADII = 4
+#: [m] Slack of the shaft's tube beyond SHAFT_RADII radii: a backbone cloud (radius 0) still finds its shaft.
+SHAFT_MARGIN = 5e-3
+#: How far the shaft reaches behind band 1: this quantile of its points' distances (a stray point is no reach).
+SHAFT_REACH_QUANTILE = 0.99
+#: [m] Least length of the polyline's segment behind band 1 (the shaft out of view: still a direction).
+MIN_SHAFT_REACH = 1e-3
+#: [m] The polyline runs this far past the last band: the points of the tip beyond its band get an order.
+TIP_EXTENSION = 0.01
+#: Points farther from the polyline than this fraction of its longest segment (plus the radius and NEAR_MARGIN)
+#: are outliers: an arc stays within 0.35 of its chord up to a 140 degree bend (sagitta/chord = tan(angle/4)/2).
+NEAR_FRACTION = 0.35
+#: [m] Slack of that distance for noise and the coarse polyline's error at a joint.
+NEAR_MARGIN = 3e-3
+#: A section needs at least ``min_points // SECTION_POINTS_DIVISOR`` points between its bands (a share of a cloud's).
+SECTION_POINTS_DIVISOR = 3
+#: The first arc's robust points (ends, middle) are centres of 1/FIRST_ARC_SHARE of a section's points each...
+FIRST_ARC_SHARE = 10
+#: ... and at least this many points each.
+FIRST_ARC_MIN_POINTS = 3
 
-    # 1. coarse order: a polyline through the band centres, extended over the visible shaft and past the tip
+
+def _coarse_order(xyz: np.ndarray, lab: np.ndarray, seen: list[int], radius: float,
+                  min_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Step 1: the seen bands' robust centres, and the points near the polyline through them (extended over the
+    visible shaft and past the tip) sorted by their position along it: centres, points, labels, positions [m]."""
     centres = np.array([_robust_centre(xyz[lab == b]) for b in seen])
     gaps = np.linalg.norm(np.diff(centres, axis=0), axis=1)
-    if gaps.min() < max(radius, 1e-4):  # no direction between them: the coarse order would be undefined
+    if gaps.min() < max(radius, MIN_BAND_GAP):  # no direction between them: the coarse order would be undefined
         i = int(np.argmin(gaps))
         raise ShapeFitError(f"markers: bands {seen[i]} and {seen[i + 1]} lie at one place ({gaps[i] * 1e3:.3g} mm "
                             f"apart); expected them a section's length apart")
@@ -709,26 +647,88 @@ def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[in
     rel = xyz - centres[0]
     along = rel @ back
     lateral2 = np.einsum("ij,ij->i", rel, rel) - along * along
-    shaft = (along > 0) & (lateral2 < (4 * radius + 5e-3) ** 2)
-    reach = _quantiles(along[shaft], (0.99,))[0] if shaft.sum() >= min_points else 0.0
-    vertices = np.vstack([centres[0] + back * max(reach, 1e-3), centres, centres[-1] + ahead * 0.01])
+    shaft = (along > 0) & (lateral2 < (SHAFT_RADII * radius + SHAFT_MARGIN) ** 2)
+    reach = _quantiles(along[shaft], (SHAFT_REACH_QUANTILE,))[0] if shaft.sum() >= min_points else 0.0
+    vertices = np.vstack([centres[0] + back * max(reach, MIN_SHAFT_REACH), centres,
+                          centres[-1] + ahead * TIP_EXTENSION])
     order, distance = polyline_position(xyz, vertices)
-    near = distance <= 0.35 * np.linalg.norm(np.diff(vertices, axis=0), axis=1).max() + radius + 3e-3
+    longest = np.linalg.norm(np.diff(vertices, axis=0), axis=1).max()
+    near = distance <= NEAR_FRACTION * longest + radius + NEAR_MARGIN
     sort = np.argsort(order[near])
     xyz, lab, order = xyz[near][sort], lab[near][sort], order[near][sort]
-    # 2. split at the bands' distal edges along the coarse order
     for b in seen:
         if (lab == b).sum() == 0:
             raise ShapeFitError(f"markers: band {b}'s points all lie far from the line through the bands "
                                 f"(a scattered cloud)")
+    return centres, xyz, lab, order
+
+
+def _section_bounds(order: np.ndarray, lab: np.ndarray, seen: list[int],
+                    m: int) -> list[tuple[float, float, int | None]]:
+    """Step 2: each section's span ``(lo, hi, index)`` of the coarse order between the bands' distal edges
+    (index None: two sections merged by a missing band)."""
     edge = {b: _band_edge(order[lab == b]) for b in seen}
-    anchor = dict(zip(seen, centres))
     bounds = [(-np.inf, edge[seen[0]], seen[0] - 1 if seen[0] == 1 else None)]
     for b0, b1 in zip(seen[:-1], seen[1:]):
         bounds.append((edge[b0], edge[b1], b1 - 1 if b1 == b0 + 1 else None))
     if seen[-1] == m - 1:  # tip band missing: the last section from the points past band m-1
         bounds.append((edge[seen[-1]], np.inf, m - 1))
+    return bounds
 
+
+def _first_arc(pts: np.ndarray, index: int, anchor: dict[int, np.ndarray]) -> Arc:
+    """A robust first arc of section ``index`` through the proximal anchor, the middle and the distal anchor
+    (a band's centre, or the robust centre of the section's first or last points)."""
+    tenth = max(len(pts) // FIRST_ARC_SHARE, FIRST_ARC_MIN_POINTS)
+    p0 = anchor[index] if index in anchor else _robust_centre(pts[:tenth])
+    p1 = anchor[index + 1] if index + 1 in anchor else _robust_centre(pts[-tenth:])
+    mid = len(pts) // 2
+    pm = _robust_centre(pts[max(mid - tenth // 2, 0): mid + tenth // 2 + 1])
+    return three_point_arc(p0, pm, p1)
+
+
+def _section_frames(index: int, arc: Arc, s_start: float, s_end: float,
+                    frame: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Step 4: the section's frame at its proximal end, and the axes its curvature is expressed in."""
+    if index == 0:
+        # registration at band 1: the base frame turned onto the measured tangent there (the shaft is a
+        # torsion-free arc from the base); its frames along the visible part are that one turned back
+        at_band = _min_rotation(_Y, arc.tangent(s_end))
+        frame = _turn(arc.curvature_vector, s_start - s_end) @ at_band
+        return frame, np.eye(3)  # section 0's proximal frame is catheter_base itself
+    if frame is None:  # no fitted predecessor: register to the measured tangent at its proximal band
+        frame = _min_rotation(_Y, arc.tangent(s_start))
+    return frame, frame
+
+
+def _section_arc(index: int, arc: Arc, s_start: float, s_end: float, frame: np.ndarray, axes: np.ndarray,
+                 distal_seen: bool, rms: float, l0: float, straight_angle: float,
+                 max_axial_strain: float) -> SectionArc:
+    """The section's curvatures in ``axes``, its strain (NaN unless both bands bound it), its arc."""
+    length = s_end - s_start
+    omega = arc.curvature_vector
+    kappa_x, kappa_z = float(omega @ axes[:, 0]), float(omega @ axes[:, 2])
+    strain = float("nan") if index == 0 or not distal_seen else 1.0 - length / l0
+    if strain > max_axial_strain:  # compressed beyond the bound (stretched ones are refused above)
+        raise ShapeFitError(f"section {index}: fitted axial strain {strain:.3g}, expected |axial strain| <= "
+                            f"{max_axial_strain:g} (max_axial_strain): not a shape of this catheter")
+    bend = abs(arc.k) * length
+    straight = bend < straight_angle
+    return SectionArc(
+        index=index, kappa_x=kappa_x, kappa_z=kappa_z, axial_strain=strain,
+        bend_plane=float("nan") if straight else float(bend_plane_angles(kappa_x, kappa_z)),
+        residual=rms, arc_length=float(length), start=arc.at(s_start)[0], end=arc.at(s_end)[0],
+        centre=None if straight else arc.q0 + arc.n0 / arc.k, normal=_unit(omega) if not straight else
+        np.cross(arc.tangent(s_start), frame[:, 0]), radius=math.inf if straight else 1.0 / abs(arc.k))
+
+
+def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[int], radius: float, spacing: float,
+         straight_angle: float, min_points: int, min_band_points: int, max_curvature: float,
+         max_axial_strain: float) -> ShapeFit:
+    """:func:`fit_shape` on a checked cloud (steps 1-4 of the module's docstring)."""
+    centres, xyz, lab, order = _coarse_order(xyz, lab, seen, radius, min_points)
+    bounds = _section_bounds(order, lab, seen, m)
+    anchor = dict(zip(seen, centres))
     # 3. per-section arcs, proximal to distal, each registered to the previous section's end
     configuration = np.full(3 * m, np.nan)
     sections: list[SectionArc] = []
@@ -737,7 +737,6 @@ def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[in
     frame = None
     previous_end: np.ndarray | None = None
     travelled = 0.0
-    registered = 1 in seen
     residuals, n_inliers = [], 0
     for lo, hi, index in bounds:
         if index is None:  # two sections merged by a missing band: not observable
@@ -746,47 +745,20 @@ def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[in
         # the coarse order is only good to a few mm at a joint: take a margin, trim by the fitted arc below
         i0, i1 = np.searchsorted(order, [lo - _MARGIN, hi + _MARGIN], side="right")
         pts, labels = xyz[i0:i1], lab[i0:i1]
-        if len(pts) < min_points // 3:
+        if len(pts) < min_points // SECTION_POINTS_DIVISOR:
             raise ShapeFitError(f"section {index}: too few points ({len(pts)}) between its marker bands")
-        # a robust first arc through the proximal anchor, the middle of the section and the distal anchor
-        tenth = max(len(pts) // 10, 3)
-        p0 = anchor[index] if index in anchor else _robust_centre(pts[:tenth])
-        p1 = anchor[index + 1] if index + 1 in anchor else _robust_centre(pts[-tenth:])
-        mid = len(pts) // 2
-        pm = _robust_centre(pts[max(mid - tenth // 2, 0): mid + tenth // 2 + 1])
         arc, keep, rms, s_start, s_end = _fit_arc(
-            pts, labels, _three_point_arc(p0, pm, p1), radius, previous_end,
+            pts, labels, _first_arc(pts, index, anchor), radius, previous_end,
             index + 1 if index + 1 in seen else None, min_band_points, section=index)
         length = s_end - s_start
         _check_plausible(index, arc.k, length, l0[index], max_curvature, max_axial_strain)
-        start, end = arc.at(s_start)[0], arc.at(s_end)[0]
-        t_start = arc.tangent(s_start)
-        omega = arc.curvature_vector
-        if index == 0:
-            # registration at band 1: the base frame turned onto the measured tangent there (the shaft is a
-            # torsion-free arc from the base); its frames along the visible part are that one turned back
-            at_band = _min_rotation(_Y, arc.tangent(s_end))
-            frame = _turn(omega, s_start - s_end) @ at_band
-            axes = np.eye(3)  # section 0's proximal frame is catheter_base itself
-        else:
-            if frame is None:  # no fitted predecessor: register to the measured tangent at its proximal band
-                frame = _min_rotation(_Y, t_start)
-            axes = frame
-        kappa_x, kappa_z = float(omega @ axes[:, 0]), float(omega @ axes[:, 2])
-        strain = float("nan") if index == 0 or not (index + 1 in seen) else 1.0 - length / l0[index]
-        if strain > max_axial_strain:  # compressed beyond the bound (stretched ones are refused above)
-            raise ShapeFitError(f"section {index}: fitted axial strain {strain:.3g}, expected |axial strain| <= "
-                                f"{max_axial_strain:g} (max_axial_strain): not a shape of this catheter")
-        bend = abs(arc.k) * length
-        straight = bend < straight_angle
-        sections.append(SectionArc(
-            index=index, kappa_x=kappa_x, kappa_z=kappa_z, axial_strain=strain,
-            bend_plane=float("nan") if straight else float(bend_plane_angles(kappa_x, kappa_z)),
-            residual=rms, arc_length=float(length), start=start, end=end,
-            centre=None if straight else arc.q0 + arc.n0 / arc.k, normal=_unit(omega) if not straight else
-            np.cross(t_start, frame[:, 0]), radius=math.inf if straight else 1.0 / abs(arc.k)))
-        configuration[3 * index: 3 * index + 3] = (kappa_x, kappa_z, strain)
+        frame, axes = _section_frames(index, arc, s_start, s_end, frame)
+        section = _section_arc(index, arc, s_start, s_end, frame, axes, index + 1 in seen, rms, l0[index],
+                               straight_angle, max_axial_strain)
+        sections.append(section)
+        configuration[3 * index: 3 * index + 3] = (section.kappa_x, section.kappa_z, section.axial_strain)
         # the resampled backbone of this section and its frames (turned by the arc)
+        omega = arc.curvature_vector
         n = max(int(math.ceil(length / spacing)), 1)
         grid = np.linspace(s_start, s_end, n + 1)[(1 if samples else 0):]
         samples.append(arc.at(grid))
@@ -796,7 +768,7 @@ def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[in
         travelled += length
         band_arc[index] = travelled if index + 1 in seen else np.nan
         frame = _turn(omega, length) @ frame
-        previous_end = end
+        previous_end = section.end
         residuals.append(rms**2 * keep.sum())
         n_inliers += int(keep.sum())
     if not sections:
@@ -805,6 +777,6 @@ def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[in
     return ShapeFit(
         points=np.vstack(samples), arc_length=np.concatenate(arc_at), tangents=np.vstack(tangents),
         frames=frames_all, band_arc_lengths=band_arc, sections=tuple(sections), configuration=configuration,
-        tip_position=sections[-1].end, tip_direction=frames_all[-1][:, 1], registered=registered,
+        tip_position=sections[-1].end, tip_direction=frames_all[-1][:, 1], registered=1 in seen,
         residual=float(math.sqrt(sum(residuals) / max(n_inliers, 1))), n_inliers=n_inliers,
     )

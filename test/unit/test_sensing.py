@@ -83,11 +83,11 @@ def test_near_straight_sections_are_unbiased_in_every_direction(default_model):
 
 
 def test_three_point_arc_is_the_circle_through_unevenly_spaced_points():
-    from catheter_control.sensing.fit import _three_point_arc
+    from catheter_control.sensing.fit import three_point_arc
     centre, radius = np.array([0.01, 0.02, -0.03]), 0.04
     u, v = np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.6, 0.8])
     on = [centre + radius * (math.cos(a) * u + math.sin(a) * v) for a in (0.1, 0.5, 1.6)]
-    arc = _three_point_arc(*on)
+    arc = three_point_arc(*on)
     assert arc.k == pytest.approx(1 / radius, rel=1e-12)
     assert arc.q0 + arc.n0 / arc.k == pytest.approx(centre, abs=1e-12)
     tangent = -math.sin(0.5) * u + math.cos(0.5) * v  # at the middle point, running from the first to the last
