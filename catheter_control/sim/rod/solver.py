@@ -526,20 +526,7 @@ class CosseratRod:
         f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
         loaded = self._loaded(f, mt, g)
         n = self.n_tendons
-        pose, predicted = None, None
-        if initial_guess is not None:
-            tau0 = np.asarray(initial_guess.tensions, dtype=float).copy()
-            if loaded:
-                self._tip_frame = initial_guess.tip_rotation.copy()
-                pose = np.concatenate([initial_guess.tip_position, np.zeros(3)])
-            if predictor:
-                predicted = self._predict(initial_guess, y, loaded)
-        else:
-            linear = self._slack_solver.solve(y)
-            tau0 = linear.tensions.copy() if linear.converged else np.zeros(n)
-        if (tau0 < 0).any():
-            raise ValueError(f"initial_guess: tensions must be >= 0 [N], got {tau0.tolist()}")
-        self._scale_tolerance(f, g, tau0)
+        tau0, pose, predicted = self._displacement_start(y, f, g, loaded, initial_guess, predictor)
         how, steps = "solved", 0
         if loaded and pose is None:  # cold under loads: from the unloaded rod, the loads in steps
             pose, tau0, ok, steps = self._continue_displacements(y, tau0, f, mt, g)
@@ -570,22 +557,65 @@ class CosseratRod:
             if not ok:
                 status = f"did not converge (residual {norm:.3g} N)"
                 break
-            _, tau, gap = self._residual(x, active, y, None, f, mt, g, loaded)
-            pushing = active & (tau < -self.tolerance)
-            stretched = ~active & (gap * self._length_scale < -self.tolerance)
-            if not (pushing.any() or stretched.any()):
+            flipped = self._flip_most_violated(x, active, y, f, mt, g, loaded)
+            if flipped is None:
                 status = how
                 break
-            score = np.where(pushing, -tau, 0.0) + np.where(stretched, -gap * self._length_scale, 0.0)
-            j = int(np.argmax(score))
-            active = active.copy()
-            active[j] = not active[j]
-            tau0 = np.where(active, np.maximum(tau, 0.0), 0.0)
-            if active[j]:
-                tau0[j] = -gap[j] * self._length_scale[j]  # the linear estimate of the tension it takes
+            active, tau0 = flipped
             if loaded:
                 pose = x[:6]
             ok = False
+        tau, slack, jac = self._settled(x, active, y, f, mt, g, loaded, ok, jac)
+        stiffness = self._tension_stiffness(jac, active, loaded) if ok else None
+        return self._solution(ok, status, x[:6] if loaded else None, tau, g, slack, norm, stiffness, start, counted,
+                              (f, mt), jac, y, active)
+
+    def _displacement_start(self, y: np.ndarray, f: np.ndarray, g: np.ndarray, loaded: bool,
+                            initial_guess: RodSolution | None,
+                            predictor: bool) -> tuple[np.ndarray, np.ndarray | None, tuple | None]:
+        """Start of :meth:`solve_displacements`: tensions ``tau0`` [N], the tip pose (warm and loaded, else None)
+        and the tangent's prediction (:meth:`_predict`, or None); the tolerance scaled to the loads."""
+        pose, predicted = None, None
+        if initial_guess is not None:
+            tau0 = np.asarray(initial_guess.tensions, dtype=float).copy()
+            if loaded:
+                self._tip_frame = initial_guess.tip_rotation.copy()
+                pose = np.concatenate([initial_guess.tip_position, np.zeros(3)])
+            if predictor:
+                predicted = self._predict(initial_guess, y, loaded)
+        else:
+            linear = self._slack_solver.solve(y)
+            tau0 = linear.tensions.copy() if linear.converged else np.zeros(self.n_tendons)
+        if (tau0 < 0).any():
+            raise ValueError(f"initial_guess: tensions must be >= 0 [N], got {tau0.tolist()}")
+        self._scale_tolerance(f, g, tau0)
+        return tau0, pose, predicted
+
+    def _flip_most_violated(self, x: np.ndarray, active: np.ndarray, y: np.ndarray, f: np.ndarray,
+                            mt: np.ndarray, g: np.ndarray,
+                            loaded: bool) -> tuple[np.ndarray, np.ndarray] | None:
+        """One active-set pass's check of solution ``x``: None if no taut tendon pushes and no slack one is
+        stretched (eq. 7's complementarity holds); else the active set with the most violated tendon flipped
+        and the tensions [N] to start its Newton solve from."""
+        _, tau, gap = self._residual(x, active, y, None, f, mt, g, loaded)
+        pushing = active & (tau < -self.tolerance)
+        stretched = ~active & (gap * self._length_scale < -self.tolerance)
+        if not (pushing.any() or stretched.any()):
+            return None
+        score = np.where(pushing, -tau, 0.0) + np.where(stretched, -gap * self._length_scale, 0.0)
+        j = int(np.argmax(score))
+        active = active.copy()
+        active[j] = not active[j]
+        tau0 = np.where(active, np.maximum(tau, 0.0), 0.0)
+        if active[j]:
+            tau0[j] = -gap[j] * self._length_scale[j]  # the linear estimate of the tension it takes
+        return active, tau0
+
+    def _settled(self, x: np.ndarray, active: np.ndarray, y: np.ndarray, f: np.ndarray, mt: np.ndarray,
+                 g: np.ndarray, loaded: bool, ok: bool,
+                 jac: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Tensions [N] and slack [m] of the final active set at ``x``, and the unknowns' Jacobian (computed
+        if the first guess converged without one); the answer's integration is the last one run."""
         args = (active, y, None, f, mt, g, loaded)
         r, tau, gap = self._residual(x, *args)
         tau = np.where(active, np.maximum(tau, 0.0), 0.0)
@@ -593,9 +623,7 @@ class CosseratRod:
         if ok and jac is None and x.size:  # converged at the first guess: the tangent still needs a Jacobian
             jac = self._jacobian(x, r, args)
             self._residual(x, *args)  # the answer's integration last again
-        stiffness = self._tension_stiffness(jac, active, loaded) if ok else None
-        return self._solution(ok, status, x[:6] if loaded else None, tau, g, slack, norm, stiffness, start, counted,
-                              (f, mt), jac, y, active)
+        return tau, slack, jac
 
     def _predict(self, last: RodSolution, y: np.ndarray,
                  loaded: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
