@@ -81,30 +81,20 @@ Plain objects, no rclpy; numpy (and scipy's normal quantile) only.
 
 from __future__ import annotations
 
-import collections
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import numpy as np
-from scipy.special import ndtri
 
 from ..model.beam import BeamConfigurationModel
 from ..model.checks import as_vector, instance
 from ..model.schema import ParameterSpec, Schema, check_values
 from ..model.tip import tip_kinematics
+from .outlier_gate import MAD_TO_SIGMA, MIN_GATE_SAMPLES, NOISE_WIDTH, OUTLIER, OutlierGate  # noqa: F401
 
 #: The ``feedback`` parameter's values.
 FEEDBACK_MODES = ("none", "configuration", "tip")
-#: The outlier gate widens to this many robust standard deviations (``1.4826 MAD``, per component, combined by the
-#: gate's own distance) of the recent errors: a Gaussian sample lies beyond it with a chance below 1e-4 even with
-#: the MAD of 15 samples underestimating sigma by a third, so noise is integrated, never rejected as an outlier.
-NOISE_WIDTH = 5.0
-#: A Gaussian's standard deviation per median absolute deviation, ``1 / Phi^-1(3/4)`` (1.4826).
-MAD_TO_SIGMA = float(1.0 / ndtri(0.75))
-#: Fewest errors (the one tested included) whose median can tell an outlier from its neighbours: with two, either
-#: may be the outlier, so both are accepted.
-MIN_GATE_SAMPLES = 3
 
 #: ``configuration_command``'s closed-loop parameters (all live).
 FEEDBACK_SCHEMA: Schema = (
@@ -164,9 +154,8 @@ FEEDBACK_DEFAULTS: dict = {
 Realize = Callable[[np.ndarray], "tuple[np.ndarray, bool] | tuple[np.ndarray, bool, np.ndarray]"]
 
 #: Reasons a measurement was not used (``FeedbackUpdate.reason``).
-STALE, FUTURE, NOT_NEWER, OUTLIER, NOT_FINITE, UNOBSERVABLE = (
-    "stale", "stamped in the future", "not newer than the last accepted", "outlier", "not finite",
-    "nothing observable")
+STALE, FUTURE, NOT_NEWER, NOT_FINITE, UNOBSERVABLE = (
+    "stale", "stamped in the future", "not newer than the last accepted", "not finite", "nothing observable")
 
 
 @dataclass(frozen=True)
@@ -206,57 +195,6 @@ class FeedbackUpdate:
     dt: float = 0.0
 
 
-@dataclass
-class _OutlierGate:
-    """Rejects errors far from the median of the recent ones; accepts ``count`` consistent jumps.
-
-    ``threshold`` is the gate's radius in ``distance`` (the tip's Euclidean norm, or a section's curvature),
-    widened to :data:`NOISE_WIDTH` robust standard deviations of the window. The window holds the last ``window``
-    errors checked, rejected ones included: comparing with the accepted ones only would let the gate follow its own
-    choices (the bias this gate exists to avoid).
-    """
-
-    threshold: float
-    count: int
-    distance: Callable[[np.ndarray, np.ndarray], float]
-    window: int = 15
-    recent: collections.deque = field(default_factory=collections.deque)
-    candidates: list = field(default_factory=list)
-    rejected: int = 0
-
-    def __post_init__(self) -> None:
-        self.recent = collections.deque(maxlen=self.window)
-
-    def check(self, error: np.ndarray) -> tuple[bool, str]:
-        """(accept, reason); notes ``error`` in the window."""
-        self.recent.append(np.array(error, dtype=float))
-        if len(self.recent) < MIN_GATE_SAMPLES:
-            return True, ""
-        center, spread = _median_and_spread(np.array(self.recent))
-        limit = max(self.threshold, NOISE_WIDTH * self.distance(spread, np.zeros_like(spread)))
-        jump = self.distance(error, center)
-        if not jump > limit:
-            return True, ""
-        # a new cluster of jumps, or one consistent with the previous rejected one
-        if self.candidates and self.distance(error, self.candidates[-1]) <= limit:
-            self.candidates.append(error)
-        else:
-            self.candidates = [error]
-        if len(self.candidates) >= self.count:
-            self.recent = collections.deque(self.candidates, maxlen=self.window)  # the new level is the reference
-            return True, "persistent jump accepted"
-        self.rejected += 1
-        return False, (f"{OUTLIER} (jump {jump:.4g} from the median of the last {len(self.recent)} > "
-                       f"{limit:.4g})")
-
-    def accept(self, error: np.ndarray) -> None:
-        self.candidates = []
-
-    def reset(self) -> None:
-        self.recent.clear()
-        self.candidates = []
-
-
 class _IntegralFeedback:
     """The integrator, its bounds, rate limit, staleness, outlier gate and back-calculation (both modes)."""
 
@@ -290,7 +228,7 @@ class _IntegralFeedback:
         self._bound = np.where(strain, self.max_strain_correction, self.max_correction)
         ratio = self.max_strain_correction / self.max_correction if self.max_correction > 0 else 0.0
         self._rate = np.where(strain, self.max_rate * ratio, self.max_rate)
-        self._gate = _OutlierGate(threshold, int(outlier_count), outlier_distance, int(outlier_window))
+        self._gate = OutlierGate(threshold, int(outlier_count), outlier_distance, int(outlier_window))
         self.correction = np.zeros(size)
         self._last_stamp: float | None = None  # stamp of the last accepted measurement [s]
         self._cache: tuple | None = None  # the last realize(request): request, reached, saturated, on_bound
@@ -635,6 +573,30 @@ class TipFeedback(_IntegralFeedback):
                 break
         return blocked
 
+    def _tangent_error(self, measured_tangent: object, goal_tangent: object) -> np.ndarray | None:
+        """``t* - t`` of the unit tangents when tangents count (``tangent_weight`` > 0) and both are given."""
+        if self.tangent_weight > 0.0 and measured_tangent is not None and goal_tangent is not None:
+            t = _unit("measured_tangent", measured_tangent)
+            t_goal = _unit("goal_tangent", goal_tangent)
+            if t is not None and t_goal is not None:
+                return t_goal - t
+        return None
+
+    def _held_row(self, asked: np.ndarray, got: np.ndarray, blocked: Mapping[int, float]) -> int | None:
+        """The row of ``[C_m^-1 y; y]`` the inverse held most (asked to move, it did not), not yet ``blocked``;
+        None if none is held."""
+        n = self.model.n_tendons
+        scale = np.concatenate([np.full(n, np.abs(asked[:n]).max()), np.full(n, np.abs(asked[n:]).max())])
+        # a row the inverse held on its bound: asked to move, did not (the QP keeps it exactly there)
+        held = (np.abs(asked) > 1e-3 * scale) & (np.abs(got) <= 1e-2 * np.abs(asked))
+        on_bound = self._on_bound()
+        if on_bound is not None and on_bound.shape == held.shape:
+            held &= on_bound  # a row the inverse moved less for another reason is not held: it would freeze
+        held[list(blocked)] = False
+        if not held.any():
+            return None
+        return int(np.argmax(np.where(held, np.abs(asked) / scale, 0.0)))
+
     def update(self, goal_configuration: object, goal_tip: object, measured_tip: object, stamp_s: float,
                now_s: float, realize: Realize, measured_tangent: object = None,
                goal_tangent: object = None) -> FeedbackUpdate:
@@ -671,12 +633,7 @@ class TipFeedback(_IntegralFeedback):
             return self._rejected(why, error, now_s)
         if not np.isfinite(p).all():
             return self._rejected(f"{NOT_FINITE} (measured_tip {p.tolist()})", error, now_s)
-        tangent_error = None
-        if self.tangent_weight > 0.0 and measured_tangent is not None and goal_tangent is not None:
-            t = _unit("measured_tangent", measured_tangent)
-            t_goal = _unit("goal_tangent", goal_tangent)
-            if t is not None and t_goal is not None:
-                tangent_error = t_goal - t
+        tangent_error = self._tangent_error(measured_tangent, goal_tangent)
         accept, gate = self._gate_check(error, stamp_s)
         if not accept:
             return self._rejected(gate, error, now_s)
@@ -691,7 +648,7 @@ class TipFeedback(_IntegralFeedback):
         # several times slower; the correction's own second-order drift under noise is what the loop removes)
         M, e = self._task(reached_old, error, tangent_error)
         free = self._damped_step(M, e, {})
-        G, n = self._G, self.model.n_tendons
+        G = self._G
         blocked = self._release(M, e, free)
         candidate, reached_new = old, reached_old
         for _ in range(len(G) + 1):  # active set: each pass holds the row the inverse held most
@@ -702,16 +659,9 @@ class TipFeedback(_IntegralFeedback):
             reached_new, saturated = self._realize(realize, q + candidate)
             asked = G @ (self._A_pinv @ (candidate - old))
             got = G @ (self._A_pinv @ (reached_new - reached_old))
-            scale = np.concatenate([np.full(n, np.abs(asked[:n]).max()), np.full(n, np.abs(asked[n:]).max())])
-            # a row the inverse held on its bound: asked to move, did not (the QP keeps it exactly there)
-            held = (np.abs(asked) > 1e-3 * scale) & (np.abs(got) <= 1e-2 * np.abs(asked))
-            on_bound = self._on_bound()
-            if on_bound is not None and on_bound.shape == held.shape:
-                held &= on_bound  # a row the inverse moved less for another reason is not held: it would freeze
-            held[list(blocked)] = False
-            if not held.any():
+            j = self._held_row(asked, got, blocked)
+            if j is None:
                 break
-            j = int(np.argmax(np.where(held, np.abs(asked) / scale, 0.0)))
             blocked[j] = float(np.sign(asked[j]))
         self._blocked = blocked
         if np.array_equal(candidate, old):
@@ -760,24 +710,6 @@ def _join(a: str, b: str) -> str:
 
 def _euclidean(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(np.asarray(a) - np.asarray(b)))
-
-
-def _median_and_spread(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per component of ``samples`` (k, d): the median and the robust standard deviation ``1.4826 MAD``, over the
-    finite values (NaN where a component has none: not observed)."""
-    center = np.full(samples.shape[1], np.nan)
-    spread = np.full(samples.shape[1], np.nan)
-    finite = np.isfinite(samples)
-    full = finite.all(axis=0)  # the usual case; np.nanmedian's masked arrays cost ~1 ms
-    if full.any():
-        x = samples[:, full]
-        center[full] = c = np.median(x, axis=0)
-        spread[full] = MAD_TO_SIGMA * np.median(np.abs(x - c), axis=0)
-    for j in np.flatnonzero(finite.any(axis=0) & ~full):  # a component observed in some samples only
-        column = samples[finite[:, j], j]
-        center[j] = c = np.median(column)
-        spread[j] = MAD_TO_SIGMA * np.median(np.abs(column - c))
-    return center, spread
 
 
 def _section_curvature_jump(a: np.ndarray, b: np.ndarray) -> float:

@@ -163,8 +163,30 @@ class TipInverse:
             raise ValueError(f"tolerance: expected a finite tolerance > 0 [m], got {tolerance!r}")
         self.max_iterations = positive_integer("max_iterations", max_iterations)
 
-        m, n = model.n_sections, model.n_tendons
+        n = model.n_tendons
         self._names = model.tendon_names
+        self._build_constraints(model, lower, upper)
+        self._setup_qp(n)
+        self._last: np.ndarray | None = None
+        # pre-tension (every tendon at min_tension), made feasible: the default start
+        # a hair above the floor: strictly inside the tightened tension bounds, so no QP is needed to start from it
+        # (on an ill-conditioned C_m, e.g. inextensible tendons, that projection QP is what fails)
+        rest = model.compliance_matrix @ np.full(n, self.min_tension + 10.0 * _MARGIN * (1.0 + self.min_tension)) \
+            / _UNIT
+        self._rest = self._project(rest)
+        if self._rest is None:
+            raise ValueError(
+                f"bounds: no command keeps every tension in [{self.min_tension:g}, {self.tension_limit:g}] N with "
+                f"displacements in [{lower:g}, {upper:g}] m, |kappa| <= {self.curvature_limit:g} 1/m and |axial "
+                f"strain| <= {self.axial_strain_limit:g} on this catheter (pre-tension alone needs commands "
+                f"up to {(rest * _UNIT + model.tendon_zero_offsets).max():.4g} m)")
+        self._make_restarts(model)
+
+    def _build_constraints(self, model: BeamConfigurationModel, lower: float, upper: float) -> None:
+        """The QP's constraint rows ``lo <= C y <= hi`` (y in mm): tensions, displacements, each section's
+        curvature polygon and axial strain; ``_lo``, ``_hi`` tightened by ``_MARGIN`` and clipped to OSQP's
+        infinity."""
+        m, n = model.n_sections, model.n_tendons
         self._A = model.forward_matrix * _UNIT  # configuration per mm
         H = model.tension_stiffness_matrix * _UNIT  # N per mm
         angles = np.arange(_POLYGON // 2) * (2 * np.pi / _POLYGON)
@@ -187,6 +209,9 @@ class TipInverse:
         self._hi = np.minimum(hi - _MARGIN * (1.0 + np.abs(hi)), big)
         self._lo = np.where(np.isfinite(lo), self._lo, -big)
         self._hi = np.where(np.isfinite(hi), self._hi, big)
+
+    def _setup_qp(self, n: int) -> None:
+        """The OSQP problem over the ``n`` displacements, with a dense P pattern (any ``J^T J`` fits)."""
         # dense upper-triangular pattern for P (explicit zeros kept), so that update(Px=...) takes any J^T J
         rows, cols = np.triu_indices(n)
         order = np.lexsort((rows, cols))  # CSC: column by column
@@ -197,20 +222,11 @@ class TipInverse:
         self._qp.setup(P=P0, q=np.zeros(n), A=sp.csc_matrix(self._C), l=self._lo, u=self._hi, eps_abs=1e-9,
                        eps_rel=1e-9, eps_prim_inf=1e-9, eps_dual_inf=1e-9, max_iter=4000, polishing=False,
                        warm_starting=True, verbose=False)
-        self._last: np.ndarray | None = None
-        # pre-tension (every tendon at min_tension), made feasible: the default start
-        # a hair above the floor: strictly inside the tightened tension bounds, so no QP is needed to start from it
-        # (on an ill-conditioned C_m, e.g. inextensible tendons, that projection QP is what fails)
-        rest = model.compliance_matrix @ np.full(n, self.min_tension + 10.0 * _MARGIN * (1.0 + self.min_tension)) \
-            / _UNIT
-        self._rest = self._project(rest)
-        if self._rest is None:
-            raise ValueError(
-                f"bounds: no command keeps every tension in [{self.min_tension:g}, {self.tension_limit:g}] N with "
-                f"displacements in [{lower:g}, {upper:g}] m, |kappa| <= {self.curvature_limit:g} 1/m and |axial "
-                f"strain| <= {self.axial_strain_limit:g} on this catheter (pre-tension alone needs commands "
-                f"up to {(rest * _UNIT + model.tendon_zero_offsets).max():.4g} m)")
-        # restarts for unreachable goals: each tendon pulled alone towards half the curvature limit
+
+    def _make_restarts(self, model: BeamConfigurationModel) -> None:
+        """Starts for unreachable goals (``_restarts``): each tendon pulled alone, projected onto the bounds."""
+        m, n = model.n_sections, model.n_tendons
+        # each tendon pulled alone towards half the curvature limit
         per_newton = np.abs((model.coupling_matrix / np.diag(model.manipulator_stiffness)[:, None])
                             .T.reshape(n, m, 3)[:, :, :2]).max(axis=(1, 2))  # |kappa| per N (eq. 2)
         self._restarts = []
