@@ -606,27 +606,36 @@ def _seen_bands(xyz: np.ndarray, lab: np.ndarray, m: int, radius: float, min_poi
     return seen
 
 
-# ------------------------------------------------------ tuning of the coarse order and the first arcs
-#: [m] Least distance of consecutive band centres (or the radius, if larger): closer, no direction between them.
+# ---------------------------------------- tuning of the coarse order and the first arcs
+#: [m] Least distance of consecutive band centres (or the radius, if larger): closer, there is
+#: no direction between them.
 MIN_BAND_GAP = 1e-4
-#: The visible shaft: points behind band 1 within this many radii of the band axis (plus SHAFT_MARGIN).
+#: The visible shaft: points behind band 1 within this many radii of the band axis
+#: (plus SHAFT_MARGIN).
 SHAFT_RADII = 4
-#: [m] Slack of the shaft's tube beyond SHAFT_RADII radii: a backbone cloud (radius 0) still finds its shaft.
+#: [m] Slack of the shaft's tube beyond SHAFT_RADII radii: a backbone cloud (radius 0) still
+#: finds its shaft.
 SHAFT_MARGIN = 5e-3
-#: How far the shaft reaches behind band 1: this quantile of its points' distances (a stray point is no reach).
+#: How far the shaft reaches behind band 1: this quantile of its points' distances (a stray
+#: point is no reach).
 SHAFT_REACH_QUANTILE = 0.99
-#: [m] Least length of the polyline's segment behind band 1 (the shaft out of view: still a direction).
+#: [m] Least length of the polyline's segment behind band 1 (the shaft out of view: still a
+#: direction).
 MIN_SHAFT_REACH = 1e-3
-#: [m] The polyline runs this far past the last band: the points of the tip beyond its band get an order.
+#: [m] The polyline runs this far past the last band: the tip's points beyond its band get an
+#: order.
 TIP_EXTENSION = 0.01
-#: Points farther from the polyline than this fraction of its longest segment (plus the radius and NEAR_MARGIN)
-#: are outliers: an arc stays within 0.35 of its chord up to a 140 degree bend (sagitta/chord = tan(angle/4)/2).
+#: Points farther from the polyline than this fraction of its longest segment (plus the radius
+#: and NEAR_MARGIN) are outliers: an arc stays within 0.35 of its chord up to a 140 degree bend
+#: (sagitta / chord = tan(angle / 4) / 2).
 NEAR_FRACTION = 0.35
 #: [m] Slack of that distance for noise and the coarse polyline's error at a joint.
 NEAR_MARGIN = 3e-3
-#: A section needs at least ``min_points // SECTION_POINTS_DIVISOR`` points between its bands (a share of a cloud's).
+#: A section needs at least ``min_points // SECTION_POINTS_DIVISOR`` points between its bands
+#: (a share of what a whole cloud needs).
 SECTION_POINTS_DIVISOR = 3
-#: The first arc's robust points (ends, middle) are centres of 1/FIRST_ARC_SHARE of a section's points each...
+#: The first arc's robust points (ends, middle) are centres of 1/FIRST_ARC_SHARE of a section's
+#: points each...
 FIRST_ARC_SHARE = 10
 #: ... and at least this many points each.
 FIRST_ARC_MIN_POINTS = 3
