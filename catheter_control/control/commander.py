@@ -23,13 +23,13 @@ Every refusal raises ValueError naming what was wrong; the state is then unchang
 from __future__ import annotations
 
 import collections
+import enum
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from ..model import (
-    METHODS,
     BeamConfigurationModel,
     InverseKinematics,
     SlackSolver,
@@ -38,14 +38,32 @@ from ..model import (
     default_weights,
 )
 from ..model.constrained import TENSION_BOUND_WORDS, bound_rows
+from ..model.inverse import InverseMethod
 from ..model.schema import ParameterSpec, Schema
 from ..model.tip import tip_kinematics
 from .feedback import FEEDBACK_DEFAULTS, FEEDBACK_SCHEMA, make_feedback
 from .ramp import DisplacementRamp
 from .task_space import TASK_SPACE_DEFAULTS, TASK_SPACE_SCHEMA, TipInverse, TipSolution
 
-#: Inverse methods of configuration goals: eq. 9's and the tension-constrained QP.
-COMMAND_METHODS = METHODS + ("constrained",)
+
+
+class CommandMethod(str, enum.Enum):
+    """Inverse methods of configuration goals (``method``): eq. 9's closed forms and the tension-constrained QP.
+
+    Members compare equal to their strings, so the ROS ``method`` parameter's values work as they are.
+    """
+
+    WEIGHTED_PINV = InverseMethod.WEIGHTED_PINV.value
+    MIN_NORM = InverseMethod.MIN_NORM.value
+    GEOMETRIC = InverseMethod.GEOMETRIC.value
+    CONSTRAINED = "constrained"  # eq. 9's least squares with every tendon taut
+
+    def __str__(self) -> str:
+        return self.value
+
+
+#: The methods' names (the ``method`` parameter's choices).
+COMMAND_METHODS = tuple(m.value for m in CommandMethod)
 #: A reference counts as realised when the weighted configuration error is below this, relative to the goal.
 REALISED_TOLERANCE = 1e-6
 
@@ -240,10 +258,10 @@ class ConfigurationCommander:
             inverse, tip_command = old.inverse, old.tip_command
         else:
             try:
-                if s["method"] == "constrained":
+                if s["method"] == CommandMethod.CONSTRAINED:
                     inverse = TensionConstrainedInverse(self.model, s["weights"], **bounds)
                 else:
-                    weights = s["weights"] if s["method"] == "weighted_pinv" else None
+                    weights = s["weights"] if s["method"] == CommandMethod.WEIGHTED_PINV else None
                     inverse = InverseKinematics(self.model, s["method"], weights, self.solver)
             except ValueError as exc:
                 raise ValueError(f"weights/method: {exc}") from None

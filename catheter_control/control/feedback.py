@@ -82,6 +82,7 @@ Plain objects, no rclpy; numpy (and scipy's normal quantile) only.
 from __future__ import annotations
 
 import collections
+import enum
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
@@ -94,8 +95,21 @@ from ..model.checks import as_vector, instance
 from ..model.schema import ParameterSpec, Schema, check_values
 from ..model.tip import tip_kinematics
 
-#: The ``feedback`` parameter's values.
-FEEDBACK_MODES = ("none", "configuration", "tip")
+
+
+class FeedbackMode(str, enum.Enum):
+    """The closed-loop modes (the ``feedback`` parameter); members compare equal to their strings."""
+
+    NONE = "none"  # open loop
+    CONFIGURATION = "configuration"  # on configuration_measured
+    TIP = "tip"  # on tip_measured, through the tip Jacobian
+
+    def __str__(self) -> str:
+        return self.value
+
+
+#: The modes' names (the ``feedback`` parameter's choices).
+FEEDBACK_MODES = tuple(m.value for m in FeedbackMode)
 #: The outlier gate widens to this many robust standard deviations (``1.4826 MAD``, per component, combined by the
 #: gate's own distance) of the recent errors: a Gaussian sample lies beyond it with a chance below 1e-4 even with
 #: the MAD of 15 samples underestimating sigma by a third, so noise is integrated, never rejected as an outlier.

@@ -41,6 +41,7 @@ predicts for the command.
 
 from __future__ import annotations
 
+import enum
 import math
 from typing import Sequence
 
@@ -50,8 +51,21 @@ from .checks import MAX_STRAIN, as_vector, choice, instance
 from .beam import BeamConfigurationModel
 from .slack import SlackSolution, SlackSolver
 
-#: Inverse kinematics methods.
-METHODS = ("weighted_pinv", "min_norm", "geometric")
+
+
+class InverseMethod(str, enum.Enum):
+    """The closed-form inverse kinematics methods; members compare equal to their strings (ROS parameters)."""
+
+    WEIGHTED_PINV = "weighted_pinv"  # eq. 9
+    MIN_NORM = "min_norm"  # minimum-norm tensions
+    GEOMETRIC = "geometric"  # y = D^T L0 q, the paper's uncompensated baseline
+
+    def __str__(self) -> str:
+        return self.value
+
+
+#: The methods' names (the schema's and the CLI's choices).
+METHODS = tuple(m.value for m in InverseMethod)
 
 #: Names of the three configuration entries of a section, as used in :attr:`InverseSolution.unreachable`.
 COMPONENTS = ("kappa_x", "kappa_z", "axial_strain")
@@ -322,28 +336,29 @@ class InverseKinematics:
     def __init__(
         self,
         model: BeamConfigurationModel,
-        method: str = "weighted_pinv",
+        method: str | InverseMethod = InverseMethod.WEIGHTED_PINV,
         weights: Sequence[float] | None = None,
         slack_solver: SlackSolver | None = None,
         rank_tolerance: float | None = None,
     ) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
-        self.method = choice("method", method, METHODS)
-        if method != "weighted_pinv" and weights is not None:
+        self.method = InverseMethod(choice("method", method, METHODS))
+        method = self.method.value  # the plain name in the messages below
+        if method != InverseMethod.WEIGHTED_PINV and weights is not None:
             raise ValueError(f"weights: apply to method 'weighted_pinv' only; {method!r} takes none")
-        if method != "weighted_pinv" and rank_tolerance is not None:
+        if method != InverseMethod.WEIGHTED_PINV and rank_tolerance is not None:
             raise ValueError(f"rank_tolerance: applies to method 'weighted_pinv' only; {method!r} takes none")
         self._projector: np.ndarray | None = None  # onto range(W A), weighted rows only
         self._weight_exponent = 0  # W is used as 2**-e W, the largest weight in [1, 2)
         self.singular_values: np.ndarray | None = None
         self.rank_tolerance: float | None = None
         self.resolution_limit: float | None = None
-        if method == "geometric":
+        if method == InverseMethod.GEOMETRIC:
             self.weights = None
             self.rank: int | None = None
             self.inverse_matrix = model.coupling_matrix.T * np.repeat(
                 [s.length for s in model.parameters.sections], 3)[None, :]
-        elif method == "min_norm":
+        elif method == InverseMethod.MIN_NORM:
             rank = np.linalg.matrix_rank(model.coupling_matrix)
             if rank < model.configuration_size:
                 # D^+ K_m q is then a least-squares fit that mixes moment and force rows: not a solution.
@@ -452,7 +467,7 @@ class InverseKinematics:
 
         Always False for ``min_norm`` (rank 3m is required) and ``geometric``.
         """
-        if self.method != "weighted_pinv":
+        if self.method != InverseMethod.WEIGHTED_PINV:
             return False
         return self.rank < min(self._n_weighted, self.model.n_tendons)
 

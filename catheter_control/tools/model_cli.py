@@ -27,8 +27,8 @@ from typing import Sequence
 
 import numpy as np
 
+from catheter_control.control.commander import CommandMethod
 from catheter_control.model import (
-    METHODS,
     BeamConfigurationModel,
     InverseKinematics,
     SlackSolution,
@@ -42,8 +42,6 @@ from catheter_control.model.constrained import TensionConstrainedInverse
 from catheter_control.model.inverse import UNREACHABLE_TOLERANCE, check_goal_plausible, component_name
 
 PLANTS = ("linear", "cosserat")
-#: ``--method`` choices: eq. 9 and the other closed forms, and the tension-constrained QP (issue 10 §1).
-INVERSE_METHODS = (*METHODS, "constrained")
 #: Defaults of the constrained inverse's bounds (TensionConstrainedInverse): [N], [N], [m].
 MIN_TENSION, TENSION_LIMIT, DISPLACEMENT_LIMITS = 0.2, 20.0, (-0.005, 0.02)
 #: The constrained command misses a weighted goal entry when its weighted residual exceeds this of ``|W^1/2 q|``
@@ -92,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
                          help="with --tip: tip direction goal (any length), pursued with --tangent-weight > 0")
     inverse.add_argument("--tangent-weight", type=float, metavar="W",
                          help="with --tip: weight of the tangent error against the position error [m/rad]")
-    inverse.add_argument("--method", choices=INVERSE_METHODS, default="weighted_pinv",
+    inverse.add_argument("--method", choices=[m.value for m in CommandMethod], default=CommandMethod.WEIGHTED_PINV.value,
                          help="eq. 9 (default), minimum-norm tensions, the geometric baseline, or constrained: "
                               "eq. 9's least squares with every tendon taut within the bounds below (OSQP)")
     inverse.add_argument("--weights", type=_numbers, metavar="W0,W1,...",
@@ -156,7 +154,7 @@ def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
              if value is not None]
     if given:
         raise ValueError(f"{', '.join(given)}: apply to a tip goal (--tip X,Y,Z) only")
-    if args.method == "constrained":
+    if args.method == CommandMethod.CONSTRAINED:
         return _constrained(model, args)
     given = [flag for flag, value in bounds.items() if value is not None]
     if given:
@@ -214,7 +212,7 @@ def _tip(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
     """A tip goal (task space, TipInverse): the taut command that reaches it, or the closest reachable tip."""
     from catheter_control.control.task_space import TipInverse
 
-    if args.method not in ("weighted_pinv", "constrained"):
+    if args.method not in (CommandMethod.WEIGHTED_PINV, CommandMethod.CONSTRAINED):
         raise ValueError(f"--method {args.method}: a tip goal is solved on the taut (constrained) model only")
     if args.weights is not None:
         raise ValueError("--weights: apply to configuration goals (--goal) only; a tip goal weighs the position "
@@ -273,7 +271,7 @@ def _constrained(model: BeamConfigurationModel, args: argparse.Namespace) -> dic
     options = _bounds(args)
     # the structure of W A (its rank) is eq. 9's, the same weights: refused or reported alike
     try:
-        ik = InverseKinematics(model, "weighted_pinv", args.weights)
+        ik = InverseKinematics(model, CommandMethod.WEIGHTED_PINV, args.weights)
         solver = TensionConstrainedInverse(model, args.weights, **options)
     except ValueError as exc:
         raise _flags(exc, ("weights", "min_tension", "tension_limit", "displacement_limits")) from None
@@ -494,7 +492,7 @@ def _print_tables(model: BeamConfigurationModel, report: dict) -> None:
             print(f"{name:<12}{report['displacements'][j] * 1e3:16.4f}{report['tensions'][j]:20.4f}"
                   f"{report['slack'][j] * 1e3:12.4f}{report['effective_tensions'][j]:13.4f}")
         print(f"\ntendons that would have to push: {', '.join(report['pushing_tendons']) or 'none'}")
-        if report["method"] == "weighted_pinv":
+        if report["method"] == CommandMethod.WEIGHTED_PINV:
             print(f"rank of W A (eq. 9): {report['rank']}{' (rank deficient)' if report['rank_deficient'] else ''}")
             print(f"goal components the command cannot reach: {', '.join(report['unreachable']) or 'none'}")
     else:
