@@ -21,6 +21,8 @@ Task space and closed loop (issue 10)::
     client.spin_for(3.0)
     record = client.stop_recording()
     t, error = record.vision_error()          # |tip_measured - goal tip| [m] against time [s]
+    with client.using(method="geometric"):    # the previous method (and feedback) again after the block
+        ...
 
 The client holds one node and spins it (with ``spin_once``) only while one of
 its ``wait_*``/``spin_*`` methods runs; between calls the latest message of
@@ -34,9 +36,9 @@ does not answer) raise :class:`ClientError`, a ``RuntimeError``.
 
 from __future__ import annotations
 
+import contextlib
 import time
-from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 import rclpy
@@ -46,6 +48,8 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from scipy.spatial.transform import Rotation
 
+from catheter_control.control.commander import CommandMethod
+from catheter_control.control.feedback import FEEDBACK_MODES, FeedbackMode
 from catheter_control.ros.conversions import (
     configuration_from_message,
     configuration_message,
@@ -77,14 +81,15 @@ from catheter_control.ros.interface import (
     Service,
     Topic,
 )
+# the client's results, importable from here as before
+from catheter_control.ros.readings import Averages, ServiceResult, TendonReading, TipPose
+from catheter_control.ros.tip_record import TipRecord, TipRecorder, stamp_seconds
 from catheter_control.sim.spool import SPOOL_SCHEMA, SpoolParameters
 
 #: Streams the client keeps the latest message of.
 SUBSCRIBED: tuple[Topic, ...] = (TENDON_COMMAND, PREDICTED_CONFIGURATION, TENDON_STATES, SLACK,
                                  CONFIGURATION_ESTIMATE, CONFIGURATION_MEASURED, SHAPE_PATH, CONFIGURATION_REFERENCE,
                                  TIP_MEASURED, TRACKING_ERROR, SIM_TRUE_SHAPE)
-#: ``configuration_command``'s closed-loop modes (its ``feedback`` parameter).
-FEEDBACK_MODES = ("none", "configuration", "tip")
 #: Settle test on the spool velocities [m/s]: at rest the encoder dithers by one count per servo
 #: period, which reads as ~2 mm/s of velocity.
 SETTLED_VELOCITY = 5e-3
@@ -103,221 +108,6 @@ def _vector3(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
     if v.shape != (3,) or not np.isfinite(v).all():
         raise ValueError(f"{name}: expected 3 finite values [x, y, z], got {np.asarray(value).tolist()!r}")
     return v
-
-
-@dataclass(frozen=True)
-class TendonReading:
-    """One JointState of the tendons (``tendon_command``, ``tendon_states`` or ``slack``), in SI.
-
-    Attributes
-    ----------
-    names : tuple of str
-        Tendon names, in the order of the arrays.
-    position : ndarray
-        Displacement [m] (command, encoder or slack delta, by topic).
-    velocity : ndarray
-        Velocity [m/s]; NaN where the message carries none.
-    effort : ndarray
-        Tension [N] (model-predicted, torque sensor or estimated, by topic); NaN where the message carries none.
-    """
-
-    names: tuple[str, ...]
-    position: np.ndarray
-    velocity: np.ndarray
-    effort: np.ndarray
-
-
-@dataclass(frozen=True)
-class ServiceResult:
-    """A ``std_srvs`` service's answer: whether it succeeded and the node's message."""
-
-    success: bool
-    message: str
-
-
-@dataclass(frozen=True)
-class Averages:
-    """Means of what the suite published during an averaging window (:meth:`CatheterClient.average`).
-
-    Attributes
-    ----------
-    positions : ndarray
-        Encoder displacements [m] (``tendon_states``).
-    tensions : ndarray
-        Torque-sensor tensions [N] (``tendon_states``).
-    estimate : ndarray
-        Slack estimator's configuration (``configuration_estimate``), ``[kappa_x, kappa_z, strain]`` per section.
-    slack : ndarray
-        Slack displacements [m] (``slack``).
-    measured_configuration : ndarray or None
-        Vision-measured configuration (``configuration_measured``; NaN where not observable); None without a fit.
-    vision_tip : ndarray or None
-        Last pose of ``shape/path``, the tip the vision system saw [m] in ``catheter_base``; None without a fit.
-    samples : dict
-        Messages averaged per topic name.
-    """
-
-    positions: np.ndarray
-    tensions: np.ndarray
-    estimate: np.ndarray
-    slack: np.ndarray
-    measured_configuration: np.ndarray | None
-    vision_tip: np.ndarray | None
-    samples: dict[str, int]
-
-
-@dataclass(frozen=True)
-class TipPose:
-    """A tip pose of ``tip_measured`` (or a path's last pose): position, unit tangent, stamp.
-
-    Attributes
-    ----------
-    position : ndarray, shape (3,)
-        Tip position [m] in ``catheter_base``.
-    tangent : ndarray, shape (3,)
-        Unit tip tangent (the pose's y axis).
-    stamp : float
-        Header stamp [s] (for ``tip_measured``: the camera's capture time).
-    """
-
-    position: np.ndarray
-    tangent: np.ndarray
-    stamp: float
-
-
-def _stamp_seconds(header, fallback: float) -> float:
-    """A header's stamp [s]; ``fallback`` (the arrival time) for an unstamped (zero) header."""
-    seconds = header.stamp.sec + header.stamp.nanosec * 1e-9
-    return float(seconds) if seconds > 0.0 else fallback
-
-
-@dataclass(frozen=True)
-class TipRecord:
-    """Time series recorded between :meth:`CatheterClient.start_recording` and :meth:`~CatheterClient.stop_recording`.
-
-    Every time is [s] after :attr:`start`, taken from the messages' stamps
-    (``tip_measured``: the camera's capture time; ``sim/true_shape``,
-    ``tendon_states``, ``slack``: their publishers' clocks), so the errors
-    are against the goal that was active when the tip was where it was seen,
-    not when the message arrived.
-
-    Attributes
-    ----------
-    start : float
-        ROS time [s] the recording started.
-    tendon_names : tuple of str
-        Order of the tension and slack columns.
-    goal_time, goal_tip : ndarray, shapes (k,), (k, 3)
-        Goal tips [m] and the times they became active (tip goals the client sent,
-        and goal tips given to :meth:`~CatheterClient.start_recording` / :meth:`~CatheterClient.record_goal_tip`).
-    vision_time, vision_tip : ndarray, shapes (n,), (n, 3)
-        ``tip_measured`` positions [m].
-    error_time, tracking_error : ndarray, shapes (e,), (e, 3)
-        ``configuration_command``'s ``tracking_error`` (measured tip minus goal tip [m]).
-    true_time, true_tip : ndarray, shapes (t,), (t, 3)
-        The simulated plant's true tip [m] (last pose of ``sim/true_shape``).
-    tension_time, tensions : ndarray, shapes (s,), (s, n_tendons)
-        Torque-sensor tensions [N] (``tendon_states`` effort).
-    slack_time, slack : ndarray, shapes (r,), (r, n_tendons)
-        Slack displacements [m] (``slack``, eq. 7).
-    """
-
-    start: float
-    tendon_names: tuple[str, ...]
-    goal_time: np.ndarray
-    goal_tip: np.ndarray
-    vision_time: np.ndarray
-    vision_tip: np.ndarray
-    error_time: np.ndarray
-    tracking_error: np.ndarray
-    true_time: np.ndarray
-    true_tip: np.ndarray
-    tension_time: np.ndarray
-    tensions: np.ndarray
-    slack_time: np.ndarray
-    slack: np.ndarray
-
-    def goal_at(self, times: Sequence[float] | np.ndarray) -> np.ndarray:
-        """The goal tip [m] active at each of ``times`` [s] (the latest at or before it); NaN before the first goal."""
-        times = np.asarray(times, dtype=float)
-        index = np.searchsorted(self.goal_time, times, side="right") - 1
-        out = np.full((times.size, 3), np.nan)
-        known = index >= 0
-        out[known] = self.goal_tip[index[known]]
-        return out
-
-    def vision_error(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(times [s], |tip_measured - goal tip| [m])`` for every vision sample after the first goal."""
-        return self._error(self.vision_time, self.vision_tip)
-
-    def true_error(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(times [s], |true tip - goal tip| [m])`` for every ``sim/true_shape`` sample after the first goal."""
-        return self._error(self.true_time, self.true_tip)
-
-    def _error(self, times: np.ndarray, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        distance = np.linalg.norm(tips - self.goal_at(times), axis=1) if times.size else np.empty(0)
-        keep = np.isfinite(distance)
-        return times[keep], distance[keep]
-
-    def max_tension(self) -> float:
-        """The largest tension [N] any torque sensor read (NaN without a sample)."""
-        return float(np.nanmax(self.tensions)) if self.tensions.size else float("nan")
-
-    def min_tension(self) -> float:
-        """The smallest tension [N] any torque sensor read (NaN without a sample)."""
-        return float(np.nanmin(self.tensions)) if self.tensions.size else float("nan")
-
-    def slack_tendons(self, threshold: float = 1e-6) -> tuple[str, ...]:
-        """Tendons whose slack displacement exceeded ``threshold`` [m] at any sample."""
-        if not self.slack.size:
-            return ()
-        return tuple(n for n, s in zip(self.tendon_names, np.nanmax(self.slack, axis=0)) if s > threshold)
-
-    def between(self, begin: float, end: float = float("inf")) -> "TipRecord":
-        """The samples with ``begin <= time < end`` [s]; goals are kept (the one active at ``begin`` included)."""
-        def cut(times: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            keep = (times >= begin) & (times < end)
-            return times[keep], values[keep]
-
-        fields = {}
-        for name in ("vision", "error", "true", "tension", "slack"):
-            times = getattr(self, f"{name}_time")
-            value_name = {"vision": "vision_tip", "error": "tracking_error", "true": "true_tip",
-                          "tension": "tensions", "slack": "slack"}[name]
-            fields[f"{name}_time"], fields[value_name] = cut(times, getattr(self, value_name))
-        return TipRecord(start=self.start, tendon_names=self.tendon_names, goal_time=self.goal_time,
-                         goal_tip=self.goal_tip, **fields)
-
-
-class _Recording:
-    """The lists a recording appends to (:class:`TipRecord` once stopped)."""
-
-    def __init__(self, start: float, n_tendons: int) -> None:
-        self.start = start
-        self.n = n_tendons
-        self.series: dict[str, tuple[list[float], list[np.ndarray]]] = {
-            k: ([], []) for k in ("goal", "vision", "error", "true", "tension", "slack")}
-
-    def add(self, series: str, stamp: float, value: np.ndarray) -> None:
-        times, values = self.series[series]
-        times.append(stamp - self.start)
-        values.append(np.asarray(value, dtype=float))
-
-    def record(self, names: tuple[str, ...]) -> TipRecord:
-        def arrays(series: str, width: int) -> tuple[np.ndarray, np.ndarray]:
-            times, values = self.series[series]
-            order = np.argsort(times, kind="stable")  # stamps, not arrival: sorted for the goal look-up
-            return (np.asarray(times, dtype=float)[order],
-                    np.asarray(values, dtype=float).reshape(-1, width)[order])
-
-        goal_time, goal_tip = arrays("goal", 3)
-        vision_time, vision_tip = arrays("vision", 3)
-        error_time, tracking_error = arrays("error", 3)
-        true_time, true_tip = arrays("true", 3)
-        tension_time, tensions = arrays("tension", self.n)
-        slack_time, slack = arrays("slack", self.n)
-        return TipRecord(self.start, names, goal_time, goal_tip, vision_time, vision_tip, error_time, tracking_error,
-                         true_time, true_tip, tension_time, tensions, slack_time, slack)
 
 
 class CatheterClient:
@@ -365,7 +155,7 @@ class CatheterClient:
         self._goal_pub = self.node.create_publisher(CONFIGURATION_GOAL.type, CONFIGURATION_GOAL.name,
                                                     CONFIGURATION_GOAL.qos)
         self._tip_goal_pub = self.node.create_publisher(TIP_GOAL.type, TIP_GOAL.name, TIP_GOAL.qos)
-        self._recording: _Recording | None = None
+        self._recorder: TipRecorder | None = None
         self._services = {s: self.node.create_client(s.type, s.name_from_namespace) for s in (ENABLE, ESTOP, RESET_FAULT)}
         self._parameter_clients: dict[str, AsyncParameterClient] = {}
         self._spool: SpoolParameters | None = None
@@ -389,33 +179,12 @@ class CatheterClient:
     def _store(self, topic: str, msg) -> None:
         self._latest[topic] = msg
         self._counts[topic] = self._counts.get(topic, 0) + 1
-        if self._recording is not None:
-            self._record(topic, msg)
+        if self._recorder is not None:
+            self._recorder.add_message(topic, msg, self.now())
 
     def now(self) -> float:
         """The client node's clock [s] (ROS time: the clock the suite stamps its messages with)."""
         return self.node.get_clock().now().nanoseconds * 1e-9
-
-    def _record(self, topic: str, msg) -> None:
-        recording, arrival = self._recording, self.now()
-        try:
-            if topic == TIP_MEASURED.name:
-                p = msg.pose.position
-                recording.add("vision", _stamp_seconds(msg.header, arrival), (p.x, p.y, p.z))
-            elif topic == TRACKING_ERROR.name:
-                v = msg.vector
-                recording.add("error", _stamp_seconds(msg.header, arrival), (v.x, v.y, v.z))
-            elif topic == SIM_TRUE_SHAPE.name and msg.poses:
-                p = msg.poses[-1].pose.position
-                recording.add("true", _stamp_seconds(msg.header, arrival), (p.x, p.y, p.z))
-            elif topic in (TENDON_STATES.name, SLACK.name):
-                reading = self._tendons(TENDON_STATES if topic == TENDON_STATES.name else SLACK, None)
-                values = reading.effort if topic == TENDON_STATES.name else reading.position
-                if values.size == recording.n:
-                    recording.add("tension" if topic == TENDON_STATES.name else "slack",
-                                  _stamp_seconds(msg.header, arrival), values)
-        except ClientError:
-            pass  # a message without the client's tendons: not recordable, the readers say why
 
     # ------------------------------------------------------------ recording
     def start_recording(self, goal_tip: Sequence[float] | np.ndarray | None = None) -> None:
@@ -439,16 +208,16 @@ class CatheterClient:
                 raise ClientError("start_recording: no tendon_names given and no tendon_states seen yet")
             names = tuple(state.name)
             self.tendon_names = names
-        self._recording = _Recording(self.now(), len(names))
+        self._recorder = TipRecorder(self.now(), names)
         if goal_tip is not None:
             self.record_goal_tip(goal_tip)
 
     def record_goal_tip(self, goal_tip: Sequence[float] | np.ndarray, stamp: float | None = None) -> None:
         """Record that ``goal_tip`` [m] is the goal tip from ``stamp`` [s, ROS time; default now] on."""
-        if self._recording is None:
+        if self._recorder is None:
             raise ClientError("record_goal_tip: not recording (start_recording first)")
         tip = _vector3("goal_tip", goal_tip)
-        self._recording.add("goal", self.now() if stamp is None else float(stamp), tip)
+        self._recorder.add("goal", self.now() if stamp is None else float(stamp), tip)
 
     def stop_recording(self) -> TipRecord:
         """Stop recording; the time series since :meth:`start_recording`.
@@ -458,16 +227,16 @@ class CatheterClient:
         ClientError
             Not recording.
         """
-        if self._recording is None:
+        if self._recorder is None:
             raise ClientError("stop_recording: not recording")
-        record = self._recording.record(self.tendon_names)
-        self._recording = None
+        record = self._recorder.record()
+        self._recorder = None
         return record
 
     @property
     def recording(self) -> bool:
         """Whether a recording runs."""
-        return self._recording is not None
+        return self._recorder is not None
 
     def count(self, topic: Topic) -> int:
         """Messages received on ``topic`` since the client started (0 for a topic it does not subscribe)."""
@@ -596,11 +365,46 @@ class CatheterClient:
         if node == TENDON_DRIVE and self._spool is not None:
             self._spool = None  # kp, kd are live: read them again when next needed
 
-    def set_method(self, method: str, timeout: float = 10.0) -> None:
-        """The commander's inverse kinematics ``method`` (``weighted_pinv``, ``geometric``, ...); ClientError if refused."""
-        self.set_parameters(CONFIGURATION_COMMAND, {"method": method}, timeout)
+    def set_method(self, method: str | CommandMethod, timeout: float = 10.0) -> None:
+        """The commander's inverse kinematics ``method`` (:class:`CommandMethod`); ClientError if refused."""
+        self.set_parameters(CONFIGURATION_COMMAND, {"method": str(method)}, timeout)
 
-    def set_feedback(self, mode: str, *, call_timeout: float = 10.0, **gains: float) -> None:
+    @contextlib.contextmanager
+    def using(self, method: str | CommandMethod | None = None, feedback: str | FeedbackMode | None = None,
+              timeout: float = 10.0) -> Iterator["CatheterClient"]:
+        """The commander on ``method`` and/or ``feedback`` for a ``with`` block, its previous values after it.
+
+        ::
+
+            with client.using(method=CommandMethod.CONSTRAINED, feedback=FeedbackMode.NONE):
+                ...  # may switch the feedback itself; the block's end restores both
+
+        The previous values are read from ``configuration_command``'s parameters first (None: that
+        one is left alone) and set back on exit, also when the block raises: the feedback first, so
+        the loop opens before the method changes under it.
+
+        Raises
+        ------
+        ValueError
+            A ``feedback`` not of :class:`FeedbackMode`.
+        ClientError
+            The commander did not answer or refused a value.
+        """
+        names = [name for name, value in (("method", method), ("feedback", feedback)) if value is not None]
+        previous = self.get_parameters(CONFIGURATION_COMMAND, names, timeout) if names else {}
+        try:
+            if method is not None:
+                self.set_method(method, timeout)
+            if feedback is not None:
+                self.set_feedback(feedback, call_timeout=timeout)
+            yield self
+        finally:
+            if "feedback" in previous:
+                self.set_feedback(previous["feedback"], call_timeout=timeout)
+            if "method" in previous:
+                self.set_method(previous["method"], timeout)
+
+    def set_feedback(self, mode: str | FeedbackMode, *, call_timeout: float = 10.0, **gains: float) -> None:
         """Switch the commander's closed loop live: ``feedback`` = ``mode`` and its ``feedback_*`` parameters.
 
         Parameters
@@ -619,7 +423,7 @@ class CatheterClient:
         Raises
         ------
         ValueError
-            A ``mode`` not of :data:`FEEDBACK_MODES`.
+            A ``mode`` not of :class:`FeedbackMode`.
         ClientError
             The commander refused a value (with its reason) or did not answer.
         """
@@ -628,7 +432,7 @@ class CatheterClient:
         values = {(k if k.startswith("feedback_") else f"feedback_{k}"): v for k, v in gains.items()}
         if values:
             self.set_parameters(CONFIGURATION_COMMAND, values, call_timeout)
-        self.set_parameters(CONFIGURATION_COMMAND, {"feedback": mode}, call_timeout)
+        self.set_parameters(CONFIGURATION_COMMAND, {"feedback": str(mode)}, call_timeout)
 
     def spool_parameters(self, refresh: bool = False, timeout: float = 10.0) -> SpoolParameters:
         """The running drive's spool and servo parameters, read from ``tendon_drive``'s parameters.
@@ -755,8 +559,8 @@ class CatheterClient:
         previous = self.latest_command()
         self._goal_mark = (self.count(PREDICTED_CONFIGURATION), None if previous is None else previous.position)
         stamp = self.node.get_clock().now()
-        if self._recording is not None:
-            self._recording.add("goal", stamp.nanoseconds * 1e-9, p)
+        if self._recorder is not None:
+            self._recorder.add("goal", stamp.nanoseconds * 1e-9, p)
         self._tip_goal_pub.publish(pose_message(p, rotation, BASE_FRAME, stamp.to_msg()))
 
     def wait_for_command(self, timeout: float = 10.0, fresh_timeout: float = 2.0) -> TendonReading:
@@ -895,7 +699,7 @@ class CatheterClient:
         p, o = msg.pose.position, msg.pose.orientation
         tangent = Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix()[:, 1] if (o.x, o.y, o.z, o.w) != (0, 0, 0, 0) \
             else np.full(3, np.nan)
-        return TipPose(np.array([p.x, p.y, p.z]), tangent, _stamp_seconds(msg.header, float("nan")))
+        return TipPose(np.array([p.x, p.y, p.z]), tangent, stamp_seconds(msg.header, float("nan")))
 
     def tracking_error(self) -> np.ndarray | None:
         """The latest ``tracking_error``: measured tip minus goal tip [m] in ``catheter_base``; None before one."""
