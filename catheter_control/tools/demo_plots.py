@@ -14,7 +14,7 @@ from catheter_control.model import BeamConfigurationModel, backbone, bend_plane_
 from catheter_control.model.scenarios import roll_matrix
 
 if TYPE_CHECKING:
-    from catheter_control.ros.client import TipRecord
+    from catheter_control.ros.tip_record import TipRecord
 
 
 def _pyplot():
@@ -26,88 +26,134 @@ def _pyplot():
     return plt
 
 
+#: One colour per case (decoupled, coupled, taut) in every panel.
+CASE_COLOURS = ("C0", "C3", "C2")
+#: Outside the axes, below them: legends must not hide bars or shapes.
+BELOW = dict(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, frameon=False)
+
+
+def _distal(model: BeamConfigurationModel, points: np.ndarray) -> np.ndarray:
+    """The points (N, 3) [m] beyond the last 30 mm of the shaft: the articulating sections, where the bend is."""
+    return points[points[:, 1] > model.parameters.sections[0].length - 0.03]
+
+
+def _plot_shapes(ax, model: BeamConfigurationModel, outcomes: list) -> None:
+    """Commanded (the goal's model shape), estimated, vision-measured and (simulated plant) true backbones."""
+    def draw(points: np.ndarray, style: str, colour: str, label: str) -> None:
+        p = _distal(model, points) * 1e3
+        ax.plot(p[:, 0], p[:, 2], p[:, 1], style, color=colour, lw=1.2, label=label)
+
+    goal = backbone(model, outcomes[0].goal)
+    draw(goal.points, "--", "k", "commanded (model shape of the goal)")
+    for o, colour in zip(outcomes, CASE_COLOURS):
+        b = backbone(model, o.estimate)
+        draw(b.points, "-", colour, f"{o.label}: estimated")
+        ax.scatter(*(b.transition_points[1:, [0, 2, 1]].T * 1e3), color=colour, s=14)
+        if o.vision_shape is not None:
+            draw(o.vision_shape, ":", colour, f"{o.label}: vision-measured")
+        if o.true_shape is not None:
+            draw(o.true_shape, "-.", colour, f"{o.label}: true (simulated plant)")
+    ax.scatter(*(goal.transition_points[1:, [0, 2, 1]].T * 1e3), color="k", s=14)
+    equal_axes(ax)
+    ax.set_xlabel("x [mm]"), ax.set_ylabel("z [mm]"), ax.set_zlabel("y [mm]")
+
+
 def plot_case(model: BeamConfigurationModel, outcomes: list, title: str, path: Path) -> None:
     """Fig. 8(a)–(c) style: 3-D shapes, tensions per tendon, displacements per tendon (``outcomes``: the demo's
     :class:`~catheter_control.tools.demo.Outcome` per case)."""
     plt = _pyplot()
-    fig = plt.figure(figsize=(15, 5))
+    fig = plt.figure(figsize=(16, 6.5))
     ax = fig.add_subplot(1, 3, 1, projection="3d")
-    shapes = [("command", outcomes[0].goal, "k--")] + [(f"{o.label} (estimated)", o.estimate, c)
-                                                       for o, c in zip(outcomes, ("C0-", "C3-", "C2-"))]
-    for label, q, style in shapes:
-        b = backbone(model, q)
-        keep = b.points[:, 1] > model.parameters.sections[0].length - 0.03
-        ax.plot(b.points[keep, 0] * 1e3, b.points[keep, 2] * 1e3, b.points[keep, 1] * 1e3, style, label=label)
-        ax.scatter(*(b.transition_points[1:, [0, 2, 1]].T * 1e3), color=style[:2] if style[0] == "C" else "k", s=18)
-    equal_axes(ax)
-    ax.set_xlabel("x [mm]"), ax.set_ylabel("z [mm]"), ax.set_zlabel("y [mm]")
-    ax.set_title("(a) configuration")
-    ax.legend(fontsize=7)
+    _plot_shapes(ax, model, outcomes)
+    ax.set_title("(a) backbone, articulating sections")
+    ax.legend(**{**BELOW, "bbox_to_anchor": (0.5, -0.02), "ncol": 1 + (len(outcomes) > 1)})
     names = list(model.tendon_names)
     x = np.arange(len(names))
     width = 0.8 / (2 * len(outcomes))
     ax = fig.add_subplot(1, 3, 2)
-    k = 0
-    for o in outcomes:
-        ax.bar(x + (k - len(outcomes)) * width, o.unbounded_tensions, width, label=f"{o.label}: unbounded C^-1 y")
-        k += 1
-        ax.bar(x + (k - len(outcomes)) * width, o.measured_tensions, width, label=f"{o.label}: torque sensors")
-        k += 1
+    for i, (o, colour) in enumerate(zip(outcomes, CASE_COLOURS)):  # each case in its colour of (a)
+        offset = (2 * i - len(outcomes) + 0.5) * width
+        ax.bar(x + offset, o.unbounded_tensions, width, color=colour, alpha=0.45, hatch="//",
+               label=f"{o.label}: inverse without limits")
+        ax.bar(x + offset + width, o.measured_tensions, width, color=colour,
+               label=f"{o.label}: torque sensors")
     ax.axhline(0, color="k", lw=0.5)
-    ax.set_xticks(x, names), ax.set_ylabel("tension [N]"), ax.set_title("(b) tensions")
-    ax.legend(fontsize=7)
+    ax.set_xticks(x, names), ax.set_ylabel("tension [N]"), ax.set_title("(b) tensions (negative: would push)")
+    ax.legend(**BELOW)
     ax = fig.add_subplot(1, 3, 3)
-    for i, o in enumerate(outcomes):
+    for i, (o, colour) in enumerate(zip(outcomes, CASE_COLOURS)):
         ax.bar(x + (i - len(outcomes) / 2 + 0.5) * 0.8 / len(outcomes), o.command * 1e3, 0.8 / len(outcomes),
-               label=f"{o.label} command")
+               color=colour, label=f"{o.label} command")
     ax.set_xticks(x, names), ax.set_ylabel("displacement [mm]"), ax.set_title("(c) tendon displacements")
-    ax.legend(fontsize=7)
+    ax.legend(**BELOW)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
 def equal_axes(ax) -> None:
-    """Same scale on the three axes: a bend must look like a bend."""
+    """Same scale on the three axes, and a cubic box: a bend must look like a bend."""
     limits = np.array([ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()])
     centre, half = limits.mean(axis=1), (limits[:, 1] - limits[:, 0]).max() / 2
     ax.set_xlim3d(centre[0] - half, centre[0] + half)
     ax.set_ylim3d(centre[1] - half, centre[1] + half)
     ax.set_zlim3d(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
 
 
 def plot_roll(model: BeamConfigurationModel, angles: np.ndarray, outcomes: list, path: Path) -> None:
+    """Fig. 10: the roll seen along the shaft axis, the bend planes, and the world-frame tip drift."""
     plt = _pyplot()
-    fig = plt.figure(figsize=(15, 5))
-    ax = fig.add_subplot(1, 3, 1, projection="3d")
+    fig, axes = plt.subplots(1, 4, figsize=(20, 5.5))
+    ax = axes[0]
     drift = []
     start = None
-    for angle, o in zip(angles, outcomes):
-        world = backbone(model, o.estimate).points @ roll_matrix(-angle).T  # shaft counter-rotated by -angle
-        keep = world[:, 1] > model.parameters.sections[0].length - 0.03
-        ax.plot(world[keep, 0] * 1e3, world[keep, 2] * 1e3, world[keep, 1] * 1e3, label=f"{np.degrees(angle):+.0f} deg")
+    for k, (angle, o) in enumerate(zip(angles, outcomes)):
+        catheter = _distal(model, backbone(model, o.estimate).points)
+        world = catheter @ roll_matrix(-angle).T  # shaft counter-rotated by -angle
+        colour = f"C{k % 10}"
+        ax.plot(catheter[:, 0] * 1e3, catheter[:, 2] * 1e3, ":", color=colour, lw=1)
+        ax.plot(world[:, 0] * 1e3, world[:, 2] * 1e3, "-", color=colour, lw=1.5,
+                label=f"{np.degrees(angle):+.0f} deg")
+        ax.plot(*(world[-1, [0, 2]] * 1e3), "o", color=colour, ms=4)
         start = world[-1] if start is None else start
         drift.append(np.linalg.norm(world[-1] - start) * 1e3)
-    equal_axes(ax)
-    ax.set_xlabel("x [mm]"), ax.set_ylabel("z [mm]"), ax.set_zlabel("y [mm]")
-    ax.set_title("(a) estimated shape in the world frame")
-    ax.legend(fontsize=7)
-    ax = fig.add_subplot(1, 3, 2)
+    ax.plot([], [], "k:", lw=1, label="catheter frame (rolled)")
+    ax.plot([], [], "k-", lw=1.5, label="world frame (o: tip)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm]"), ax.set_ylabel("z [mm]")
+    ax.set_title("(a) estimated shape seen along the shaft axis")
+    ax.legend(**{**BELOW, "ncol": 3})
+    _zoom_tips(axes[1], [backbone(model, o.estimate).tip_position @ roll_matrix(-a).T
+                         for a, o in zip(angles, outcomes)], angles)
+    ax = axes[2]
     for i in (1, 2):
         goal = [np.degrees(bend_plane_angles(*o.goal[3 * i: 3 * i + 2])) for o in outcomes]
         est = [np.degrees(bend_plane_angles(*o.estimate[3 * i: 3 * i + 2])) for o in outcomes]
         ax.plot(np.degrees(angles), goal, "o--", label=f"section {i} commanded")
         ax.plot(np.degrees(angles), est, "x-", label=f"section {i} estimated")
-    ax.set_xlabel("roll angle [deg]"), ax.set_ylabel("bend plane [deg]"), ax.set_title("(b) bend planes")
-    ax.legend(fontsize=7)
-    ax = fig.add_subplot(1, 3, 3)
+    ax.set_xlabel("roll angle [deg]"), ax.set_ylabel("bend plane [deg]"), ax.set_title("(c) bend planes")
+    ax.legend(**BELOW)
+    ax = axes[3]
     ax.plot(np.degrees(angles), drift, "o-")
-    ax.set_xlabel("roll angle [deg]"), ax.set_ylabel("world tip drift [mm]"), ax.set_title("(c) tip holds position")
+    ax.set_xlabel("roll angle [deg]"), ax.set_ylabel("world tip drift [mm]"), ax.set_title("(d) tip holds position")
     fig.suptitle("Fig. 10: pure roll")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
+
+
+def _zoom_tips(ax, tips: Sequence[np.ndarray], angles: np.ndarray) -> None:
+    """The world-frame tips (x, z) [mm] about their mean, seen along the shaft axis: where 0.1 mm shows."""
+    p = (np.array(tips) - np.mean(tips, axis=0))[:, [0, 2]] * 1e3
+    for k, ((u, v), angle) in enumerate(zip(p, angles)):
+        ax.plot(u, v, "o", color=f"C{k % 10}", label=f"{np.degrees(angle):+.0f} deg")
+    half = max(float(np.abs(p).max()), 0.05) * 1.3
+    ax.set_xlim(-half, half), ax.set_ylim(-half, half), ax.set_aspect("equal")
+    ax.set_xlabel("x - mean [mm]"), ax.set_ylabel("z - mean [mm]")
+    ax.set_title("(b) world-frame tip, zoomed")
+    ax.legend(**{**BELOW, "ncol": 4})
 
 
 def plot_circle(runs: "Sequence[tuple[str, TipRecord]]", centre: np.ndarray, axes: np.ndarray, radius: float,
@@ -142,19 +188,19 @@ def plot_circle(runs: "Sequence[tuple[str, TipRecord]]", centre: np.ndarray, axe
     ax_t.set_xlim(0, period)
     ax_t.set_xlabel("time since the revolution started [s]"), ax_t.set_ylabel("tip error [mm]")
     ax_t.set_title(f"(a) tip error, {radius * 1e3:g} mm circle in {period:g} s")
-    ax_t.legend(fontsize=7, ncol=2)
+    ax_t.legend(**{**BELOW, "ncol": 4})
     angle = np.linspace(0, 2 * np.pi, 200)
     ax_p.plot(radius * 1e3 * np.cos(angle), radius * 1e3 * np.sin(angle), "k:", label="goal")
     ax_p.set_aspect("equal")
     ax_p.set_xlabel("u [mm]"), ax_p.set_ylabel("v [mm]"), ax_p.set_title("(b) tip in the circle's plane")
-    ax_p.legend(fontsize=7)
+    ax_p.legend(**BELOW)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
 
 
 def plot_excitation(model: BeamConfigurationModel, runs: list, path: Path) -> None:
-    """The excitation (issue 11): each articulating section's commanded curvatures ``(kappa_x, kappa_z)`` (its
+    """The excitation: each articulating section's commanded curvatures ``(kappa_x, kappa_z)`` (its
     reachable cone, covered), and the tips the nominal model predicts beside those the vision system saw.
 
     ``runs``: the demo's :class:`~catheter_control.tools.demo.ExcitationRun` per command.

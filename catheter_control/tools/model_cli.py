@@ -90,7 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help="with --tip: tip direction goal (any length), pursued with --tangent-weight > 0")
     inverse.add_argument("--tangent-weight", type=float, metavar="W",
                          help="with --tip: weight of the tangent error against the position error [m/rad]")
-    inverse.add_argument("--method", choices=[m.value for m in CommandMethod], default=CommandMethod.WEIGHTED_PINV.value,
+    inverse.add_argument("--method", choices=[m.value for m in CommandMethod],
+                         default=CommandMethod.WEIGHTED_PINV.value,
                          help="eq. 9 (default), minimum-norm tensions, the geometric baseline, or constrained: "
                               "eq. 9's least squares with every tendon taut within the bounds below (OSQP)")
     inverse.add_argument("--weights", type=_numbers, metavar="W0,W1,...",
