@@ -58,19 +58,42 @@ def _plot_shapes(ax, model: BeamConfigurationModel, outcomes: list) -> None:
     ax.set_xlabel("x [mm]"), ax.set_ylabel("z [mm]"), ax.set_zlabel("y [mm]")
 
 
+def _plot_tip_zoom(ax, model: BeamConfigurationModel, outcomes: list) -> None:
+    """The shapes of (a) near the goal's tip, side on (the goal's bend across, y up), to scale: where the
+    millimetres between commanded, estimated, vision-measured and true show (a rod's sag under gravity)."""
+    goal_tip = backbone(model, outcomes[0].goal).tip_position
+    across = 0 if abs(goal_tip[0]) > abs(goal_tip[2]) else 2  # x or z: the axis the goal bends along most
+    shapes = [(backbone(model, outcomes[0].goal).points, "--", "k", "commanded")]
+    for o, colour in zip(outcomes, CASE_COLOURS):
+        shapes.append((backbone(model, o.estimate).points, "-", colour, f"{o.label}: estimated"))
+        shapes += [(points, style, colour, f"{o.label}: {what}") for points, style, what in
+                   ((o.vision_shape, ":", "vision-measured"), (o.true_shape, "-.", "true")) if points is not None]
+    reach = 0.01
+    for points, style, colour, label in shapes:
+        ax.plot(points[:, across] * 1e3, points[:, 1] * 1e3, style, color=colour, lw=1.2, label=label)
+        ax.plot(points[-1, across] * 1e3, points[-1, 1] * 1e3, "o", color=colour, ms=3)
+        reach = max(reach, float(np.abs(points[-1] - goal_tip).max()) * 1.3)
+    ax.set_xlim((goal_tip[across] - reach) * 1e3, (goal_tip[across] + reach) * 1e3)
+    ax.set_ylim((goal_tip[1] - reach) * 1e3, (goal_tip[1] + reach) * 1e3)
+    ax.set_aspect("equal")
+    ax.set_xlabel(f"{'xz'[across // 2]} [mm]"), ax.set_ylabel("y [mm]")
+    ax.set_title("(b) near the tip, to scale (o: tips)")
+
+
 def plot_case(model: BeamConfigurationModel, outcomes: list, title: str, path: Path) -> None:
     """Fig. 8(a)–(c) style: 3-D shapes, tensions per tendon, displacements per tendon (``outcomes``: the demo's
     :class:`~catheter_control.tools.demo.Outcome` per case)."""
     plt = _pyplot()
-    fig = plt.figure(figsize=(16, 6.5))
-    ax = fig.add_subplot(1, 3, 1, projection="3d")
+    fig = plt.figure(figsize=(21, 6.5))
+    ax = fig.add_subplot(1, 4, 1, projection="3d")
     _plot_shapes(ax, model, outcomes)
     ax.set_title("(a) backbone, articulating sections")
     ax.legend(**{**BELOW, "bbox_to_anchor": (0.5, -0.02), "ncol": 1 + (len(outcomes) > 1)})
+    _plot_tip_zoom(fig.add_subplot(1, 4, 2), model, outcomes)
     names = list(model.tendon_names)
     x = np.arange(len(names))
     width = 0.8 / (2 * len(outcomes))
-    ax = fig.add_subplot(1, 3, 2)
+    ax = fig.add_subplot(1, 4, 3)
     for i, (o, colour) in enumerate(zip(outcomes, CASE_COLOURS)):  # each case in its colour of (a)
         offset = (2 * i - len(outcomes) + 0.5) * width
         ax.bar(x + offset, o.unbounded_tensions, width, color=colour, alpha=0.45, hatch="//",
@@ -78,13 +101,13 @@ def plot_case(model: BeamConfigurationModel, outcomes: list, title: str, path: P
         ax.bar(x + offset + width, o.measured_tensions, width, color=colour,
                label=f"{o.label}: torque sensors")
     ax.axhline(0, color="k", lw=0.5)
-    ax.set_xticks(x, names), ax.set_ylabel("tension [N]"), ax.set_title("(b) tensions (negative: would push)")
+    ax.set_xticks(x, names), ax.set_ylabel("tension [N]"), ax.set_title("(c) tensions (negative: would push)")
     ax.legend(**BELOW)
-    ax = fig.add_subplot(1, 3, 3)
+    ax = fig.add_subplot(1, 4, 4)
     for i, (o, colour) in enumerate(zip(outcomes, CASE_COLOURS)):
         ax.bar(x + (i - len(outcomes) / 2 + 0.5) * 0.8 / len(outcomes), o.command * 1e3, 0.8 / len(outcomes),
                color=colour, label=f"{o.label} command")
-    ax.set_xticks(x, names), ax.set_ylabel("displacement [mm]"), ax.set_title("(c) tendon displacements")
+    ax.set_xticks(x, names), ax.set_ylabel("displacement [mm]"), ax.set_title("(d) tendon displacements")
     ax.legend(**BELOW)
     fig.suptitle(title)
     fig.tight_layout()
