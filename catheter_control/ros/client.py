@@ -429,10 +429,11 @@ class CatheterClient:
         """
         if mode not in FEEDBACK_MODES:
             raise ValueError(f"mode: expected one of {', '.join(FEEDBACK_MODES)}, got {mode!r}")
+        mode = str(mode)  # a FeedbackMode as the parameter's plain string
         values = {(k if k.startswith("feedback_") else f"feedback_{k}"): v for k, v in gains.items()}
         if values:
             self.set_parameters(CONFIGURATION_COMMAND, values, call_timeout)
-        self.set_parameters(CONFIGURATION_COMMAND, {"feedback": str(mode)}, call_timeout)
+        self.set_parameters(CONFIGURATION_COMMAND, {"feedback": mode}, call_timeout)
 
     def spool_parameters(self, refresh: bool = False, timeout: float = 10.0) -> SpoolParameters:
         """The running drive's spool and servo parameters, read from ``tendon_drive``'s parameters.
