@@ -57,6 +57,9 @@ from catheter_control.ros.conversions import (
     pose_message,
     tangent_frame,
 )
+# the client's results, importable from here as before
+from catheter_control.ros.readings import Averages, ServiceResult, TendonReading, TipPose
+from catheter_control.ros.tip_record import TipRecord, TipRecorder, stamp_seconds
 from catheter_control.ros.interface import (
     BASE_FRAME,
     CONFIGURATION_COMMAND,
@@ -81,9 +84,6 @@ from catheter_control.ros.interface import (
     Service,
     Topic,
 )
-# the client's results, importable from here as before
-from catheter_control.ros.readings import Averages, ServiceResult, TendonReading, TipPose
-from catheter_control.ros.tip_record import TipRecord, TipRecorder, stamp_seconds
 from catheter_control.sim.spool import SPOOL_SCHEMA, SpoolParameters
 
 #: Streams the client keeps the latest message of.
