@@ -82,10 +82,10 @@ Plain objects, no rclpy; numpy (and scipy's normal quantile) only.
 from __future__ import annotations
 
 import collections
-import enum
 import math
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
+import enum
 
 import numpy as np
 from scipy.special import ndtri
@@ -95,6 +95,17 @@ from ..model.checks import as_vector, instance
 from ..model.schema import ParameterSpec, Schema, check_values
 from ..model.tip import tip_kinematics
 
+#: The ``feedback`` parameter's values: those of :class:`FeedbackMode` (checked below).
+FEEDBACK_MODES = ("none", "configuration", "tip")
+#: The outlier gate widens to this many robust standard deviations (``1.4826 MAD``, per component, combined by the
+#: gate's own distance) of the recent errors: a Gaussian sample lies beyond it with a chance below 1e-4 even with
+#: the MAD of 15 samples underestimating sigma by a third, so noise is integrated, never rejected as an outlier.
+NOISE_WIDTH = 5.0
+#: A Gaussian's standard deviation per median absolute deviation, ``1 / Phi^-1(3/4)`` (1.4826).
+MAD_TO_SIGMA = float(1.0 / ndtri(0.75))
+#: Fewest errors (the one tested included) whose median can tell an outlier from its neighbours: with two, either
+#: may be the outlier, so both are accepted.
+MIN_GATE_SAMPLES = 3
 
 
 class FeedbackMode(str, enum.Enum):
@@ -108,17 +119,8 @@ class FeedbackMode(str, enum.Enum):
         return self.value
 
 
-#: The modes' names (the ``feedback`` parameter's choices).
-FEEDBACK_MODES = tuple(m.value for m in FeedbackMode)
-#: The outlier gate widens to this many robust standard deviations (``1.4826 MAD``, per component, combined by the
-#: gate's own distance) of the recent errors: a Gaussian sample lies beyond it with a chance below 1e-4 even with
-#: the MAD of 15 samples underestimating sigma by a third, so noise is integrated, never rejected as an outlier.
-NOISE_WIDTH = 5.0
-#: A Gaussian's standard deviation per median absolute deviation, ``1 / Phi^-1(3/4)`` (1.4826).
-MAD_TO_SIGMA = float(1.0 / ndtri(0.75))
-#: Fewest errors (the one tested included) whose median can tell an outlier from its neighbours: with two, either
-#: may be the outlier, so both are accepted.
-MIN_GATE_SAMPLES = 3
+if FEEDBACK_MODES != tuple(m.value for m in FeedbackMode):  # one vocabulary: the tuple is the enum's
+    raise ImportError("FEEDBACK_MODES: expected the values of FeedbackMode")
 
 #: ``configuration_command``'s closed-loop parameters (all live).
 FEEDBACK_SCHEMA: Schema = (
