@@ -84,6 +84,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from typing import Callable, Mapping
+import enum
 
 import numpy as np
 
@@ -93,8 +94,23 @@ from ..model.schema import ParameterSpec, Schema, check_values
 from ..model.tip import tip_kinematics
 from .outlier_gate import MAD_TO_SIGMA, MIN_GATE_SAMPLES, NOISE_WIDTH, OUTLIER, OutlierGate  # noqa: F401
 
-#: The ``feedback`` parameter's values.
+#: The ``feedback`` parameter's values: those of :class:`FeedbackMode` (checked below).
 FEEDBACK_MODES = ("none", "configuration", "tip")
+
+
+class FeedbackMode(str, enum.Enum):
+    """The closed-loop modes (the ``feedback`` parameter); members compare equal to their strings."""
+
+    NONE = "none"  # open loop
+    CONFIGURATION = "configuration"  # on configuration_measured
+    TIP = "tip"  # on tip_measured, through the tip Jacobian
+
+    def __str__(self) -> str:
+        return self.value
+
+
+if FEEDBACK_MODES != tuple(m.value for m in FeedbackMode):  # one vocabulary: the tuple is the enum's
+    raise ImportError("FEEDBACK_MODES: expected the values of FeedbackMode")
 
 #: ``configuration_command``'s closed-loop parameters (all live).
 FEEDBACK_SCHEMA: Schema = (
