@@ -30,7 +30,8 @@ from catheter_control.drive import DriveSupervisor, SimDriveBackend
 from catheter_control.model import (BeamConfigurationModel, InverseKinematics, SlackSolver, TensionConstrainedInverse,
                                     default_parameters, default_parameters_path)
 from catheter_control.model.scenarios import fig8_goal
-from catheter_control.sim import LinearCatheter, SpoolParameters
+from catheter_control.drive.spool import SpoolParameters
+from catheter_control.sim import LinearCatheter
 from catheter_control.sim.rod import CosseratCatheter, load_rod_parameters
 
 GRAVITY = [0.0, 0.0, -9.81]

@@ -27,7 +27,8 @@ import numpy as np
 from ..model import BeamConfigurationModel
 from ..model.schema import ParameterSet, ParameterSpec
 from .backend import DriveState, TendonDriveBackend
-from .canopen import PREFIX, CanopenDriveBackend, check_interface, connect, eds_path, probe
+from .canopen import CanopenDriveBackend
+from .canopen_bus import PREFIX, check_interface, connect, eds_path, probe
 from .sim import SimDriveBackend
 
 #: The notice of the simulated fallback (WARN on /diagnostics, in every status message and the log at start).
@@ -79,6 +80,18 @@ class AutoDriveBackend(TendonDriveBackend):
     @property
     def enabled(self) -> bool:
         return self.inner.enabled
+
+    def configure(self) -> None:
+        self.inner.configure()
+
+    def activate(self) -> None:
+        self.inner.activate()
+
+    def deactivate(self) -> None:
+        self.inner.deactivate()
+
+    def cleanup(self) -> None:
+        self.inner.cleanup()
 
     def enable(self) -> None:
         self.inner.enable()

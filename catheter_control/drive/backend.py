@@ -16,7 +16,7 @@ Conventions (every backend, every array)
 * Displacement ``y`` [m] is the tendon displacement at the spool, ``spool
   radius x spool angle``: **positive = tendon pulled** (wound onto the spool).
   Zero is the homed position (every tendon just taut, the catheter straight);
-  homing is the driver's job, before or in ``__init__``.
+  homing is the driver's job, before or in ``activate()`` (or ``__init__``).
 * Velocity [m/s] is ``dy/dt`` (positive while pulling).
 * Tension [N] is **positive when the tendon pulls** on the spool; a tendon
   cannot push, so a real sensor's small negative readings are noise/bias and
@@ -49,7 +49,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from ..model import BeamConfigurationModel
-from ..model.schema import ParameterSet
+from ..model.schema import ParameterSet, Schema
 
 
 @dataclass(frozen=True)
@@ -81,9 +81,21 @@ class DriveState:
 class TendonDriveBackend(abc.ABC):
     """Position-controlled tendon spools: the interface a drive implements.
 
-    Life cycle: construct (connect, home; motors **disabled**) -> ``enable()``
-    -> ``write_setpoints`` / ``advance`` / ``read`` at the node's rate ->
-    ``disable()`` -> ``close()``. The backend's own servo loop (the drive
+    Life cycle, one call per transition of the ``tendon_drive`` lifecycle node
+    (:mod:`catheter_control.nodes.tendon_drive`, :mod:`catheter_control.ros.lifecycle`)::
+
+        construct / from_parameters   no I/O in the constructor (from_parameters may configure)
+        configure()                   on_configure: open the hardware (bus, probe, set-up); motors off
+        activate()                    on_activate: start the process data, home; motors still off
+          enable() -> write_setpoints / advance / read at the node's rate -> disable()
+        deactivate()                  on_deactivate: motors off (default: disable())
+        cleanup()                     on_cleanup: release the hardware (default: close())
+
+    ``close()`` (shutdown, error processing) releases from any state. The
+    defaults of ``configure``/``activate`` do nothing, so a backend written
+    before they existed (ready once constructed) works unchanged; a backend
+    that has them must also work when its other calls come without them
+    (configure and activate on first use). The backend's own servo loop (the drive
     firmware, or the simulated PD servo) tracks the last set-points between
     calls; the backend does **no** safety logic of its own beyond what the
     hardware enforces (limits, tension faults and the command watchdog are the
@@ -92,6 +104,12 @@ class TendonDriveBackend(abc.ABC):
 
     Subclass contract
     -----------------
+    ``configure()``, ``activate()`` (optional)
+        Open the hardware, then start its cyclic data (above); idempotent;
+        raise ValueError naming the parameter (or the device) that fails,
+        having released what they opened. Defaults: nothing.
+    ``deactivate()``, ``cleanup()`` (optional)
+        Motors off (default :meth:`disable`); release (default :meth:`close`).
     ``tendon_names``
         Tuple of tendon names, fixed for the life of the backend.
     ``enable()``
@@ -148,6 +166,11 @@ class TendonDriveBackend(abc.ABC):
     ``from_parameters(model, values)`` (classmethod)
         A backend for ``model`` from ``{prefix: {name: value}}`` of those sets;
         ValueError naming the parameter if they do not make a drive.
+    ``shared_schemas()`` (classmethod, optional)
+        ``{prefix: schema}`` of parameter sets the backend shares with every
+        node (the ``sim`` backend's ``rod.*``): a parameter file gives them
+        under ``/**``, so every node accepts their names
+        (:func:`~catheter_control.drive.registry.shared_schemas`). Default: none.
     ``set_parameters(values)``
         Apply a live change of the backend's non-read-only parameters
         (``{full name: value}``, e.g. ``kp`` or ``lab.gain``); validate everything
@@ -234,11 +257,31 @@ class TendonDriveBackend(abc.ABC):
     def close(self) -> None:
         """Disable the motors and release the backend (idempotent)."""
 
+    # ------------------------------------------------ lifecycle (defaults: the contract before it)
+    def configure(self) -> None:
+        """Open the hardware, motors off (``tendon_drive``'s configure transition); nothing by default."""
+
+    def activate(self) -> None:
+        """Start the cyclic data, motors off (``tendon_drive``'s activate transition); nothing by default."""
+
+    def deactivate(self) -> None:
+        """Motors off (``tendon_drive``'s deactivate transition): :meth:`disable` by default."""
+        self.disable()
+
+    def cleanup(self) -> None:
+        """Release the hardware (``tendon_drive``'s cleanup transition): :meth:`close` by default."""
+        self.close()
+
     # ------------------------------------------------ construction and extras
     @classmethod
     def parameter_sets(cls, model: BeamConfigurationModel) -> tuple[ParameterSet, ...]:
         """The backend's own parameters (none by default)."""
         return ()
+
+    @classmethod
+    def shared_schemas(cls) -> dict[str, Schema]:
+        """``{prefix: schema}`` of the parameter sets shared with every node (none by default)."""
+        return {}
 
     @classmethod
     def from_parameters(cls, model: BeamConfigurationModel,

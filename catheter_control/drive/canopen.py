@@ -4,11 +4,17 @@ Built on the ``canopen`` library over ``python-can``. Each tendon's spool is
 driven by a CiA 402 servo drive (e.g. a Maxon EPOS4) in cyclic synchronous
 position mode; the backend is the CANopen master.
 
-Start-up (in the constructor; motors stay **disabled**)
--------------------------------------------------------
-1. Connect to ``interface``/``channel`` (``bitrate``); with ``simulate_slaves``
-   first start the simulated drives of :mod:`catheter_control.sim.cia402` on
-   the same ``virtual`` channel, moving the ``sim`` backend's spools and plant.
+Start-up (``configure()``: steps 1-3, ``activate()``: step 4; motors stay **disabled**)
+---------------------------------------------------------------------------------------
+The constructor does no I/O. :meth:`from_parameters` builds and configures
+(so a bad bus or a silent node is a ValueError there); a backend used without
+the lifecycle calls is configured and activated by its first call.
+
+1. Connect to ``interface``/``channel`` (``bitrate``). With ``simulate_slaves``
+   the simulated drives (:mod:`catheter_control.sim.cia402`, moving the ``sim``
+   backend's spools and plant) were started beforehand on the same ``virtual``
+   channel by :func:`catheter_control.drive.registry.simulated_cia402_slaves`
+   and handed in: this module drives whatever answers on the bus.
 2. The EDS is read (ValueError naming ``canopen.eds`` if it cannot be); every
    node must answer an SDO read of its device type ``0x1000`` within
    ``sdo_timeout`` and be a CiA 402 device: otherwise ValueError naming the
@@ -63,7 +69,7 @@ every fault) sends quick stop (controlword 0x0002) and then disable voltage
 disabled (torque off; CiA 402 transition 12 out of quick stop active)
 whatever its quick stop option code ``0x605A``.
 
-Units (:class:`~catheter_control.sim.cia402.Cia402Scaling`): displacement
+Units (:class:`~catheter_control.drive.cia402.Cia402Scaling`): displacement
 ``y = sign 2 pi r counts / (counts_per_rev gear_ratio)``; tension (source
 ``actual_torque``) ``T = sign gear_ratio rated_torque per_mille / 1000 / r``,
 i.e. the motor's torque, which is the tendon's tension plus friction and
@@ -84,227 +90,24 @@ from typing import Any, Callable, Mapping, Sequence
 import can
 import canopen
 import numpy as np
-from canopen.profiles.p402 import State402
-from canopen.sdo import SdoAbortedError
 
 from ..model import BeamConfigurationModel
 from ..model.checks import as_vector
-from ..model.schema import ParameterSet, ParameterSpec, Schema
-from ..sim.catheter import LinearCatheter
-from ..sim.cia402 import MODE_CSP, SW_FAULT, Cia402Scaling, SimulatedCia402Slaves, check_signs, default_eds_path, \
-    state_of
-from ..sim.spool import SpoolParameters
+from ..model.schema import ParameterSet
 from .backend import DriveState, TendonDriveBackend, check_feedforward
-from .sim import SimDriveBackend
+# The bus helpers and the protocol's names are also this module's public names (re-exported).
+from .canopen_bus import (  # noqa: F401
+    DEFAULTS, PREFIX, PROBE_ABORTED, SCHEMA, SYNC_SOURCES, TENSION_SOURCES, REFUSED_INTERFACES, RunningTime, StreamSilence, check_answers, check_interface,
+    configure_node, connect, describe, eds_path, probe)
+from .cia402 import (  # noqa: F401
+    CW_DISABLE_VOLTAGE, CW_ENABLE_OPERATION, CW_FAULT_RESET, CW_QUICK_STOP, CW_SHUTDOWN, CW_SWITCH_ON,
+    RPDO1_OBJECTS, RPDO1_TRANSMISSION, SW_FAULT, TPDO1_OBJECTS, TPDO1_TRANSMISSION, Cia402Scaling, check_signs,
+    default_eds_path, state_of)
 
-#: Prefix of the backend's parameters (``canopen.channel`` ...).
-PREFIX = "canopen"
-#: How the SYNC is produced.
-SYNC_SOURCES = ("periodic", "advance")
-TENSION_SOURCES = ("actual_torque",)
 #: Window of the velocity estimate [s] (backward difference of the TPDO positions).
 VELOCITY_WINDOW = 0.02
-#: Controlwords (CiA 402).
-CW_QUICK_STOP = State402.CW_QUICK_STOP
-CW_SHUTDOWN = State402.CW_SHUTDOWN
-CW_SWITCH_ON = State402.CW_SWITCH_ON
-CW_ENABLE_OPERATION = State402.CW_OPERATION_ENABLED
-CW_FAULT_RESET = 0x0080
-CW_DISABLE_VOLTAGE = 0x0000
-#: PDO mapping (module docstring): RPDO1 = controlword, target position, torque offset, applied on reception
-#: (transmission type 255); TPDO1 = statusword, position actual, torque actual, sent on every SYNC (type 1).
-RPDO1_OBJECTS, RPDO1_TRANSMISSION = (0x6040, 0x607A, 0x60B2), 255
-TPDO1_OBJECTS, TPDO1_TRANSMISSION = (0x6041, 0x6064, 0x6077), 1
 #: NMT state byte of the master's heartbeat (operational).
 MASTER_HEARTBEAT_STATE = 0x05
-#: Interfaces that would put the bus (and motion commands) on a network: refused.
-REFUSED_INTERFACES = ("udp_multicast",)
-
-SCHEMA: Schema = (
-    ParameterSpec("interface", "string", "python-can interface: socketcan on Linux hardware, virtual for the "
-                  "simulated slaves (udp_multicast is refused: it leaves the machine)"),
-    ParameterSpec("channel", "string", "CAN channel (socketcan: the interface name, e.g. can0; virtual: any name, "
-                  "one per drive in a process)"),
-    ParameterSpec("bitrate", "integer", "CAN bitrate (socketcan takes it from `ip link`; checked by other "
-                  "interfaces)", "bit/s", 10_000, 8_000_000),
-    ParameterSpec("node_ids", "integer_array", "CANopen node id of each tendon's drive, in the catheter's tendon "
-                  "order", "", 1, 127),
-    ParameterSpec("eds", "string", "EDS/DCF object dictionary of the drives (empty: the shipped config/cia402.eds)"),
-    ParameterSpec("spool_radius", "double", "spool radius", "m", 1e-5, 1.0),
-    ParameterSpec("encoder_counts_per_rev", "integer", "position counts (0x6064) per motor revolution",
-                  "counts/rev", 1, 1 << 30),
-    ParameterSpec("gear_ratio", "double", "motor revolutions per spool revolution", "", 1e-3, 1e4),
-    ParameterSpec("rated_torque", "double", "motor rated torque (the unit of 0x6077/0x60B2 is 1/1000 of it; "
-                  "checked against 0x6076)", "N m", 1e-6, 1e3),
-    ParameterSpec("signs", "integer_array", "per tendon: +1 if positive counts pull the tendon, -1 if the drive is "
-                  "mounted the other way", "", -1, 1),
-    ParameterSpec("tension_source", "string", "tension reading: the drive's torque actual value 0x6077 at the "
-                  "spool / spool radius", choices=TENSION_SOURCES),
-    ParameterSpec("sync_rate", "double", "SYNC rate: the CSP cycle", "Hz", 1.0, 10_000.0),
-    ParameterSpec("sync_source", "string", "SYNC producer: periodic (python-can's periodic sender) or advance "
-                  "(one per drive tick)", choices=SYNC_SOURCES),
-    ParameterSpec("state_timeout", "double", "longest CiA 402 state transition", "s", 1e-3, 30.0),
-    ParameterSpec("sdo_timeout", "double", "SDO response timeout (also of the start-up probe)", "s", 1e-3, 10.0),
-    ParameterSpec("heartbeat_period", "double", "producer heartbeat time written to 0x1017", "s", 1e-3, 60.0),
-    ParameterSpec("heartbeat_timeout", "double", "no heartbeat of a node for this long -> fault (> heartbeat_period)",
-                  "s", 1e-3, 60.0),
-    ParameterSpec("pdo_timeout", "double", "no TPDO of a node for this long -> fault", "s", 1e-3, 60.0),
-    ParameterSpec("home_at_start", "bool", "the positions at start are zero (tendons just taut, catheter straight); "
-                  "false: the drives' position actual value is already homed"),
-    ParameterSpec("master_node_id", "integer", "node id of the master's own heartbeat (COB-ID 0x700 + id, state "
-                  "operational, every heartbeat_period from the drive tick) for the drives' heartbeat consumers "
-                  "0x1016; not one of node_ids", "", 1, 127),
-    ParameterSpec("simulate_slaves", "bool", "start simulated CiA 402 drives on the same virtual channel in this "
-                  "process (CI; needs interface virtual)"),
-)
-DEFAULTS: dict[str, Any] = {
-    "interface": "socketcan", "channel": "can0", "bitrate": 1_000_000, "node_ids": [1, 2, 3, 4], "eds": "",
-    "spool_radius": 5e-3, "encoder_counts_per_rev": 4096, "gear_ratio": 4.0, "rated_torque": 0.125,
-    "signs": [1, 1, 1, 1], "tension_source": "actual_torque", "sync_rate": 250.0, "sync_source": "periodic",
-    "state_timeout": 0.5, "sdo_timeout": 0.3, "heartbeat_period": 0.05, "heartbeat_timeout": 0.25,
-    "pdo_timeout": 0.1, "home_at_start": True, "master_node_id": 127, "simulate_slaves": False,
-}
-
-#: Virtual channels used by simulated slaves in this process (python-can's virtual bus is per process).
-_SIMULATED_CHANNELS: set[str] = set()
-_CHANNELS_LOCK = threading.Lock()
-
-
-def eds_path(value: str) -> Path:
-    """The EDS/DCF file of ``eds`` ("" = the shipped default); ValueError naming ``canopen.eds`` if absent."""
-    path = default_eds_path() if value == "" else Path(value)
-    if not path.is_file():
-        raise ValueError(f"{PREFIX}.eds: expected an EDS/DCF file, {str(path)!r} does not exist")
-    return path
-
-
-def check_interface(interface: str) -> str:
-    """``interface`` if python-can knows it and it stays on this machine; ValueError naming ``canopen.interface``."""
-    if interface in REFUSED_INTERFACES:
-        raise ValueError(f"{PREFIX}.interface: {interface!r} is refused (it puts the bus on a network); expected "
-                         "socketcan (hardware) or virtual (simulation)")
-    if interface not in can.VALID_INTERFACES:
-        raise ValueError(f"{PREFIX}.interface: expected one of python-can's interfaces "
-                         f"({', '.join(sorted(can.VALID_INTERFACES - set(REFUSED_INTERFACES)))}), got {interface!r}")
-    return interface
-
-
-def connect(interface: str, channel: str, bitrate: int) -> canopen.Network:
-    """A connected ``canopen.Network``; ValueError naming the bus when it cannot be opened."""
-    network = canopen.Network()
-    kwargs: dict[str, Any] = {"interface": interface, "channel": channel}
-    if interface == "virtual":
-        kwargs["receive_own_messages"] = False
-    elif interface != "socketcan":  # socketcan's bitrate is the kernel's (`ip link set can0 type can bitrate ...`)
-        kwargs["bitrate"] = bitrate
-    try:
-        network.connect(**kwargs)
-    except (can.CanError, OSError, ValueError, ImportError) as exc:
-        raise ValueError(f"{PREFIX}.interface, {PREFIX}.channel: cannot open CAN bus {interface}:{channel}: "
-                         f"{exc}") from None
-    return network
-
-
-def probe(network: canopen.Network, node_ids: Sequence[int], eds: Path, timeout: float) -> dict[int, int | None]:
-    """Device type ``0x1000`` of every node by SDO, in parallel; None for a node that did not answer in ``timeout`` [s].
-
-    Adds the nodes to ``network`` (``RemoteNode`` of ``eds``) if they are not there yet, in the calling thread,
-    so an unreadable ``eds`` is an error of its own and never taken for silent drives. A node that answers with
-    an SDO abort has answered (device type :data:`PROBE_ABORTED`).
-
-    Raises
-    ------
-    ValueError
-        Naming ``canopen.eds`` and the file when it cannot be read as an object dictionary.
-    """
-    nodes = {}
-    for node_id in node_ids:
-        if node_id in network.nodes:
-            nodes[node_id] = network.nodes[node_id]
-            continue
-        try:
-            nodes[node_id] = network.add_node(node_id, str(eds))
-        except Exception as exc:  # noqa: BLE001 - configparser, canopen's format errors, OSError ...
-            raise ValueError(f"{PREFIX}.eds: {str(eds)!r} cannot be read as an EDS/DCF object dictionary: "
-                             f"{exc}") from None
-    answers: dict[int, int | None] = {}
-
-    def ask(node_id: int) -> None:
-        node = nodes[node_id]
-        node.sdo.RESPONSE_TIMEOUT = timeout
-        node.sdo.MAX_RETRIES = 0
-        try:
-            answers[node_id] = int.from_bytes(node.sdo.upload(0x1000, 0), "little")
-        except SdoAbortedError:  # it is there and talks CANopen (its 0x1000 is another matter)
-            answers[node_id] = PROBE_ABORTED
-        except Exception:  # noqa: BLE001 - timeout or bus error: this node did not answer
-            answers[node_id] = None
-
-    threads = [threading.Thread(target=ask, args=(i,), daemon=True) for i in node_ids]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout + 1.0)
-    return {i: answers.get(i) for i in node_ids}
-
-
-#: The device type :func:`probe` gives a node that answered its SDO read of 0x1000 with an abort.
-PROBE_ABORTED = 0
-
-
-def describe(node_id: int, name: str) -> str:
-    return f"node {node_id} ({name})"
-
-
-class RunningTime:
-    """Time [s] on ``clock`` that passed while the caller ran: each step between two readings counts at most ``cap``.
-
-    The master's deadlines (start-up, state transitions) are judged on it: a process descheduled by a busy host
-    sees one long step in which none of its threads ran and no answer could be read; counting it in full would
-    take the host's stall for the drives'. With ``cap`` half the deadline a deadline passes only over at least
-    two runs of the caller, each of which gave the receive thread its turn.
-    """
-
-    def __init__(self, clock: Callable[[], float], cap: float) -> None:
-        self._clock, self.cap = clock, float(cap)
-        self._last = clock()
-        self.elapsed = 0.0
-
-    def read(self) -> float:
-        """The running time [s] since construction, after this reading's step."""
-        now = self._clock()
-        self.elapsed += min(max(now - self._last, 0.0), self.cap)
-        self._last = now
-        return self.elapsed
-
-
-class StreamSilence:
-    """How long [s] each of ``n`` frame streams has been silent, counting only time in which the master ran.
-
-    :meth:`update` is called at each check with the time of every stream's newest frame (the receive thread's
-    reading of ``clock``) and the check's reference time. A stream with a new frame since the previous check is
-    silent for its age; one without grows by the time since the previous check. Every step counts at most
-    ``cap`` = ``timeout / 2``: after a stall of the whole process (its tick, SYNC and receive threads descheduled
-    together, the drives' frames queued unread) the first check sees every stream as old as the stall, which is
-    the host's silence, not the drives'. A stream is so judged silent only over at least two checks, and by then
-    the receive thread has had its turn; a silent drive is still caught after ``timeout`` of regular checks.
-    """
-
-    def __init__(self, n: int, timeout: float) -> None:
-        self.timeout, self.cap = float(timeout), 0.5 * float(timeout)
-        self.silent = np.zeros(n)
-        self._seen = np.full(n, math.nan)  # newest frame time at the previous check (NaN: none seen)
-        self._reference: float | None = None
-
-    def update(self, newest: np.ndarray, reference: float) -> np.ndarray:
-        """The silent time [s] of each stream at ``reference`` [s], given its ``newest`` frame times [s]."""
-        step = self.cap if self._reference is None else min(max(reference - self._reference, 0.0), self.cap)
-        self._reference = reference
-        fresh = newest != self._seen  # NaN != anything: the first check takes every stream as fresh
-        age = np.clip(reference - newest, 0.0, self.cap)
-        self.silent = np.where(fresh, age, self.silent + step)
-        self._seen = newest.copy()
-        return self.silent
 
 
 class CanopenDriveBackend(TendonDriveBackend):
@@ -332,8 +135,9 @@ class CanopenDriveBackend(TendonDriveBackend):
     home_at_start : bool
     master_node_id : int
         Node id of the master heartbeat (COB-ID ``0x700 + master_node_id``), not one of ``node_ids``.
-    simulated : SimulatedCia402Slaves, optional
-        Slaves started for this backend (closed with it).
+    simulated : object, optional
+        Simulated drives started on the bus for this backend (``simulate_slaves``; anything with ``close()``
+        and a ``plant`` that knows its ``true_backbone()``), closed with it. The backend never starts them.
     """
 
     supports_feedforward = True
@@ -343,7 +147,7 @@ class CanopenDriveBackend(TendonDriveBackend):
                  eds: Path | None = None, sync_rate: float = 250.0, sync_source: str = "periodic",
                  state_timeout: float = 0.5, sdo_timeout: float = 0.3, heartbeat_period: float = 0.05,
                  heartbeat_timeout: float = 0.25, pdo_timeout: float = 0.1, home_at_start: bool = True,
-                 master_node_id: int = 127, simulated: SimulatedCia402Slaves | None = None,
+                 master_node_id: int = 127, simulated: Any = None,
                  clock: Callable[[], float] = time.monotonic) -> None:
         self._names = tuple(tendon_names)
         n = len(self._names)
@@ -406,34 +210,70 @@ class CanopenDriveBackend(TendonDriveBackend):
         self._rate: tuple[float, int] | None = None
         self.sync_rate_achieved = math.nan
         self.network: canopen.Network | None = None
+        self._home_at_start = bool(home_at_start)
+        self._configured = self._active = False  # no I/O here: configure() and activate() do it
+
+    # ------------------------------------------------------------- start-up
+    def configure(self) -> None:
+        """Open the bus, probe every node (CiA 402 device type) and set each up by SDO, PRE-OPERATIONAL.
+
+        Idempotent. On failure the backend is closed.
+
+        Raises
+        ------
+        ValueError
+            Naming the parameter: the bus cannot be opened, a node is silent or not CiA 402, its set-up failed.
+        """
+        self._check_closed()
+        if self._configured:
+            return
         try:
-            self._start(home_at_start)
+            self.network = network = connect(self.interface, self.channel, self.bitrate)
+            answers = probe(network, self.node_ids, self.eds, self.sdo_timeout)
+            check_answers(answers, self.sdo_timeout, f"{self.interface}:{self.channel}")
+            self.nodes = [network.nodes[i] for i in self.node_ids]
+            for axis, node in enumerate(self.nodes):
+                node.sdo.RESPONSE_TIMEOUT = self.sdo_timeout
+                node.sdo.MAX_RETRIES = 1
+                self._quick_stop_options[axis] = configure_node(node, self._who(axis), self.heartbeat_period,
+                                                                self.sync_rate, self.scaling.rated_torque)
+            for axis, node in enumerate(self.nodes):
+                node.nmt.add_heartbeat_callback(self._heartbeat_callback(axis))
+                node.emcy.add_callback(self._emcy_callback(axis))
+                node.tpdo.map[1].add_callback(self._tpdo_callback(axis))
         except BaseException:
             self.close()
             raise
+        self._configured = True
 
-    # ------------------------------------------------------------- start-up
-    def _start(self, home_at_start: bool) -> None:
-        self.network = network = connect(self.interface, self.channel, self.bitrate)
-        answers = probe(network, self.node_ids, self.eds, self.sdo_timeout)
-        silent = [i for i, a in answers.items() if a is None]
-        if silent:
-            raise ValueError(f"{PREFIX}.node_ids: node(s) {', '.join(map(str, silent))} did not answer an SDO read "
-                             f"of 0x1000 within {self.sdo_timeout:g} s on {self.interface}:{self.channel}")
-        wrong = [f"{i}: 0x{a:08X}" if a != PROBE_ABORTED else f"{i}: SDO abort" for i, a in answers.items()
-                 if a is not None and a & 0xFFFF != 402]
-        if wrong:
-            raise ValueError(f"{PREFIX}.node_ids: not CiA 402 drives (device type 0x1000 low word != 402): "
-                             f"{', '.join(wrong)}")
-        self.nodes = [network.nodes[i] for i in self.node_ids]
-        for axis, node in enumerate(self.nodes):
-            node.sdo.RESPONSE_TIMEOUT = self.sdo_timeout
-            node.sdo.MAX_RETRIES = 1
-            self._configure(axis, node)
-        for axis, node in enumerate(self.nodes):
-            node.nmt.add_heartbeat_callback(self._heartbeat_callback(axis))
-            node.emcy.add_callback(self._emcy_callback(axis))
-            node.tpdo.map[1].add_callback(self._tpdo_callback(axis))
+    def activate(self) -> None:
+        """NMT start, the SYNC, the first TPDO of every node, the home (module docstring, step 4); motors off.
+
+        Configures first if that has not been done. Idempotent: the bus stays operational through
+        :meth:`deactivate` (which disables the motors), so activating again only returns. On failure the
+        backend is closed.
+
+        Raises
+        ------
+        ValueError
+            Naming ``canopen.node_ids``: a node sent no TPDO after NMT start.
+        """
+        self.configure()
+        if self._active:
+            return
+        try:
+            self._start_process_data(self._home_at_start)
+        except BaseException:
+            self.close()
+            raise
+        self._active = True
+
+    def cleanup(self) -> None:
+        """Release the bus (:meth:`close`)."""
+        self.close()
+
+    def _start_process_data(self, home_at_start: bool) -> None:
+        network = self.network
         self._heartbeat_time[:] = self._clock()  # the first heartbeat is due within heartbeat_timeout
         for node in self.nodes:
             node.nmt.state = "OPERATIONAL"
@@ -458,41 +298,6 @@ class CanopenDriveBackend(TendonDriveBackend):
         with self._lock:
             self._pending.clear()  # start-up states (a drive in FAULT) are for enable() to deal with
         self._read_error_codes()
-
-    def _configure(self, axis: int, node) -> None:
-        """PRE-OPERATIONAL configuration by SDO (see the module docstring)."""
-        who = self._who(axis)
-        try:
-            node.nmt.state = "PRE-OPERATIONAL"
-            node.sdo[0x1017].raw = max(1, round(self.heartbeat_period * 1000))
-            if 0x1006 in node.object_dictionary:
-                node.sdo[0x1006].raw = round(1e6 / self.sync_rate)
-            node.sdo[0x6060].raw = MODE_CSP
-            mode = node.sdo[0x6061].raw
-            if mode != MODE_CSP:
-                raise ValueError(f"{who}: modes of operation display 0x6061 is {mode} after writing 8 (cyclic "
-                                 "synchronous position) to 0x6060")
-            if 0x605A in node.object_dictionary:  # reported only: disable() ends in switch on disabled whatever it is
-                self._quick_stop_options[axis] = int(node.sdo[0x605A].raw)
-            if 0x6076 in node.object_dictionary:
-                rated = node.sdo[0x6076].raw * 1e-3  # mN m
-                if not math.isclose(rated, self.scaling.rated_torque, rel_tol=1e-3):
-                    raise ValueError(f"{PREFIX}.rated_torque: {self.scaling.rated_torque:g} N m, but {who} has "
-                                     f"0x6076 = {rated:g} N m")
-            _map_pdo(node.rpdo.map[1], RPDO1_OBJECTS, 0x200 + node.id, RPDO1_TRANSMISSION)
-            _map_pdo(node.tpdo.map[1], TPDO1_OBJECTS, 0x180 + node.id, TPDO1_TRANSMISSION)
-            for maps in (node.rpdo.map, node.tpdo.map):
-                for number, other in maps.maps.items():
-                    if number != 1:
-                        other.clear()
-                        other.cob_id = other.predefined_cob_id or other.cob_id
-                        other.enabled = False
-                        if other.cob_id:
-                            other.save()
-        except ValueError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - SDO abort/timeout, named with the node
-            raise ValueError(f"{PREFIX}.node_ids: {who}: configuration by SDO failed: {exc}") from None
 
     # -------------------------------------------------------- network thread
     def _heartbeat_callback(self, axis: int):
@@ -729,8 +534,6 @@ class CanopenDriveBackend(TendonDriveBackend):
                 pass
         if self.simulated is not None:
             self.simulated.close()
-            with _CHANNELS_LOCK:
-                _SIMULATED_CHANNELS.discard(self.simulated.channel)
 
     # ------------------------------------------------ construction from parameters
     @classmethod
@@ -743,6 +546,16 @@ class CanopenDriveBackend(TendonDriveBackend):
     @classmethod
     def from_parameters(cls, model: BeamConfigurationModel, values: Mapping[str, Mapping[str, Any]],
                         clock: Callable[[], float] = time.monotonic) -> "CanopenDriveBackend":
+        """A configured backend (bus open, nodes set up; :meth:`activate` starts the process data).
+
+        With ``simulate_slaves`` the simulated drives are started first
+        (:func:`~catheter_control.drive.registry.simulated_cia402_slaves`) and handed in.
+
+        Raises
+        ------
+        ValueError
+            Naming the parameter that does not make a drive (or the node that does not answer).
+        """
         v = values[PREFIX]
         names = tuple(model.tendon_names)
         n = len(names)
@@ -754,26 +567,30 @@ class CanopenDriveBackend(TendonDriveBackend):
         eds = eds_path(v["eds"])
         check_interface(v["interface"])
         simulated = None
-        if v["simulate_slaves"]:
-            simulated = start_simulated_slaves(model, v["node_ids"], scaling, v["interface"], v["channel"], eds)
+        if v["simulate_slaves"]:  # the simulated path: drives started by the registry, the bus handed in
+            from .registry import simulated_cia402_slaves
+
+            simulated = simulated_cia402_slaves(model, v["node_ids"], scaling, v["interface"], v["channel"], eds)
         try:
-            return cls(names, v["node_ids"], scaling, interface=v["interface"], channel=v["channel"],
-                       bitrate=v["bitrate"], eds=eds, sync_rate=v["sync_rate"], sync_source=v["sync_source"],
-                       state_timeout=v["state_timeout"], sdo_timeout=v["sdo_timeout"],
-                       heartbeat_period=v["heartbeat_period"], heartbeat_timeout=v["heartbeat_timeout"],
-                       pdo_timeout=v["pdo_timeout"], home_at_start=v["home_at_start"],
-                       master_node_id=v["master_node_id"], simulated=simulated, clock=clock)
+            backend = cls(names, v["node_ids"], scaling, interface=v["interface"], channel=v["channel"],
+                          bitrate=v["bitrate"], eds=eds, sync_rate=v["sync_rate"], sync_source=v["sync_source"],
+                          state_timeout=v["state_timeout"], sdo_timeout=v["sdo_timeout"],
+                          heartbeat_period=v["heartbeat_period"], heartbeat_timeout=v["heartbeat_timeout"],
+                          pdo_timeout=v["pdo_timeout"], home_at_start=v["home_at_start"],
+                          master_node_id=v["master_node_id"], simulated=simulated, clock=clock)
         except BaseException:
             if simulated is not None:
                 simulated.close()
-                with _CHANNELS_LOCK:
-                    _SIMULATED_CHANNELS.discard(simulated.channel)
             raise
+        backend.configure()  # closes the backend (and the simulated drives) if it fails
+        return backend
 
     def status_values(self) -> dict[str, object]:
         """Bus, SYNC (rate asked for and achieved, from node 1's TPDOs), master heartbeat id, and per node: CiA 402
         state, NMT state from its heartbeat, last error code (EMCY, or ``0x603F`` read after a fault), quick stop
         option code ``0x605A`` read at configure; ``drive_fault`` (the cause, or none)."""
+        if not self._closed:
+            self._check_open()  # the old contract: a backend built by hand reports once started
         values: dict[str, object] = {
             "bus": f"{self.interface}:{self.channel}", "sync_source": self.sync_source,
             "sync_rate_hz": self.sync_rate, "sync_rate_achieved_hz": self.sync_rate_achieved,
@@ -798,9 +615,16 @@ class CanopenDriveBackend(TendonDriveBackend):
     def _who(self, axis: int) -> str:
         return describe(self.node_ids[axis], self._names[axis])
 
-    def _check_open(self) -> None:
+    def _check_closed(self) -> None:
         if self._closed:
             raise RuntimeError("the CANopen drive backend is closed")
+
+    def _check_open(self) -> None:
+        """RuntimeError once closed; a backend used without configure()/activate() (the contract before the
+        lifecycle calls: ready once built) activates itself here."""
+        self._check_closed()
+        if not self._active:
+            self.activate()
 
     def _command(self, ticket: int, cw: int) -> bool:
         """Send controlword ``cw`` unless a disable came since ``ticket`` (then False: the disable wins)."""
@@ -956,48 +780,3 @@ class CanopenDriveBackend(TendonDriveBackend):
             if code:
                 codes[axis] = code
         return codes
-
-def _map_pdo(pdo, objects: Sequence[int], cob_id: int, transmission: int) -> None:
-    """Map ``objects`` (indices, sub-index 0) into ``pdo`` with its COB-ID and transmission type, and write it."""
-    pdo.clear()
-    for index in objects:
-        pdo.add_variable(index)
-    pdo.cob_id, pdo.trans_type, pdo.enabled = cob_id, transmission, True
-    pdo.save()
-
-
-def start_simulated_slaves(model: BeamConfigurationModel, node_ids: Sequence[int], scaling: Cia402Scaling,
-                           interface: str, channel: str, eds: Path) -> SimulatedCia402Slaves:
-    """Simulated CiA 402 drives for ``model`` on ``virtual:channel``, moving the ``sim`` backend's spools and plant.
-
-    The spools have the backend's radius and ``counts_per_rev * gear_ratio`` counts per revolution, a torque
-    limit of the rated torque at the spool (``0x6072`` = 1000 per mille), no torque-sensor noise, and the linear
-    (slack-aware beam) plant.
-
-    Raises
-    ------
-    ValueError
-        Unless ``interface`` is ``virtual``, ``counts_per_rev * gear_ratio`` is a whole number, and ``channel`` is
-        not used by other simulated slaves in this process.
-    """
-    if interface != "virtual":
-        raise ValueError(f"{PREFIX}.simulate_slaves: simulated slaves run only on python-can's virtual bus in this "
-                         f"process; expected {PREFIX}.interface virtual, got {interface!r}")
-    spool_counts = scaling.spool_counts_per_rev
-    if not float(spool_counts).is_integer():
-        raise ValueError(f"{PREFIX}.gear_ratio: the simulated spool encoder needs a whole number of counts per spool "
-                         f"revolution; encoder_counts_per_rev x gear_ratio = {spool_counts:g}")
-    with _CHANNELS_LOCK:
-        if channel in _SIMULATED_CHANNELS:
-            raise ValueError(f"{PREFIX}.channel: virtual channel {channel!r} already carries simulated slaves in this "
-                             "process; give each drive its own channel")
-        _SIMULATED_CHANNELS.add(channel)
-    try:
-        spool = SpoolParameters(spool_radius=scaling.spool_radius, encoder_counts_per_rev=int(spool_counts),
-                                torque_limit=scaling.rated_torque * scaling.gear_ratio)
-        plant = SimDriveBackend(LinearCatheter(model), spool, torque_sensor_noise=0.0)
-        return SimulatedCia402Slaves(plant, node_ids, scaling, channel, eds)
-    except BaseException:
-        with _CHANNELS_LOCK:
-            _SIMULATED_CHANNELS.discard(channel)
-        raise

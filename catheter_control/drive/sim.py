@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import threading
 import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import numpy as np
-
-from typing import Any, Callable, Mapping
 
 from ..model import BeamConfigurationModel
 from ..model.checks import as_vector, instance, numeric_array
@@ -16,12 +17,16 @@ from ..model.schema import ParameterSet, ParameterSpec, Schema
 from ..sim.camera import sampled_backbone
 from ..sim.catheter import CatheterState, LinearCatheter, SimulatedCatheter
 from ..sim.rod import ROD_PARAMETER_PREFIX, ROD_SCHEMA, CosseratCatheter, RodParameters
-from ..sim.spool import SPOOL_SCHEMA, SpoolParameters, SpoolServos
+from ..sim.spool import SpoolServos
 from .backend import DriveState, TendonDriveBackend, check_feedforward
+from .spool import SPOOL_SCHEMA, SpoolParameters
+
+if TYPE_CHECKING:  # the CANopen protocol (and its library) is imported only with the simulated CiA 402 drives
+    from .cia402 import Cia402Scaling
 
 #: The simulated catheters the ``sim`` backend can drive.
 PLANTS = ("linear", "cosserat")
-#: The simulation's own parameters, beside :data:`~catheter_control.sim.spool.SPOOL_SCHEMA` (and ``rod.*``).
+#: The simulation's own parameters, beside :data:`~catheter_control.drive.spool.SPOOL_SCHEMA` (and ``rod.*``).
 SIM_SCHEMA: Schema = (
     ParameterSpec("torque_sensor_noise", "double", "torque sensor noise, std", "N", 0.0, 1e3),
     ParameterSpec("torque_sensor_bias", "double", "torque sensor bias", "N", -1e3, 1e3),
@@ -42,6 +47,9 @@ DEFAULT_MAX_ADVANCE_WALL_TIME = 0.1
 REAL_TIME_FACTOR_WINDOW = 1.0
 #: Nodes per section of :meth:`SimDriveBackend.true_backbone`.
 TRUE_BACKBONE_NODES_PER_SECTION = 40
+#: Virtual channels used by simulated CiA 402 drives in this process (python-can's virtual bus is per process).
+_SIMULATED_CHANNELS: set[str] = set()
+_CHANNELS_LOCK = threading.Lock()
 
 
 class SimDriveBackend(TendonDriveBackend):
@@ -201,6 +209,11 @@ class SimDriveBackend(TendonDriveBackend):
                         plant_gravity=[0.0, 0.0, -9.81], max_advance_wall_time=DEFAULT_MAX_ADVANCE_WALL_TIME)
         return (ParameterSet("", SPOOL_SCHEMA + SIM_SCHEMA, defaults),
                 ParameterSet(ROD_PARAMETER_PREFIX, ROD_SCHEMA, RodParameters.default(model.parameters).to_ros_parameters()))
+
+    @classmethod
+    def shared_schemas(cls) -> dict[str, Schema]:
+        """``rod.*``: the Cosserat plant's parameters, which a parameter file gives to every node."""
+        return {ROD_PARAMETER_PREFIX: ROD_SCHEMA}
 
     @classmethod
     def from_parameters(cls, model: BeamConfigurationModel,
@@ -367,3 +380,59 @@ class SimDriveBackend(TendonDriveBackend):
     def _check_open(self) -> None:
         if self._closed:
             raise RuntimeError("SimDriveBackend: the backend is closed")
+
+
+#: Prefix of the CANopen backend's parameters, named in the messages of :func:`start_simulated_slaves`.
+CANOPEN_PREFIX = "canopen"
+
+
+def start_simulated_slaves(model: BeamConfigurationModel, node_ids: Sequence[int], scaling: Cia402Scaling,
+                           interface: str, channel: str, eds: Path):
+    """Simulated CiA 402 drives for ``model`` on ``virtual:channel``, moving the ``sim`` backend's spools and plant.
+
+    The spools have the backend's radius and ``counts_per_rev * gear_ratio`` counts per revolution, a torque
+    limit of the rated torque at the spool (``0x6072`` = 1000 per mille), no torque-sensor noise, and the linear
+    (slack-aware beam) plant.
+
+    Returns
+    -------
+    SimulatedCia402Slaves
+        Booted (PRE-OPERATIONAL); their ``close()`` frees ``channel`` again.
+
+    Raises
+    ------
+    ValueError
+        Unless ``interface`` is ``virtual``, ``counts_per_rev * gear_ratio`` is a whole number, and ``channel`` is
+        not used by other simulated slaves in this process.
+    """
+    from ..sim.cia402 import SimulatedCia402Slaves  # the CANopen simulation: only for this option
+
+    prefix = CANOPEN_PREFIX
+    if interface != "virtual":
+        raise ValueError(f"{prefix}.simulate_slaves: simulated slaves run only on python-can's virtual bus in this "
+                         f"process; expected {prefix}.interface virtual, got {interface!r}")
+    spool_counts = scaling.spool_counts_per_rev
+    if not float(spool_counts).is_integer():
+        raise ValueError(f"{prefix}.gear_ratio: the simulated spool encoder needs a whole number of counts per spool "
+                         f"revolution; encoder_counts_per_rev x gear_ratio = {spool_counts:g}")
+    with _CHANNELS_LOCK:
+        if channel in _SIMULATED_CHANNELS:
+            raise ValueError(f"{prefix}.channel: virtual channel {channel!r} already carries simulated slaves in this "
+                             "process; give each drive its own channel")
+        _SIMULATED_CHANNELS.add(channel)
+    try:
+        spool = SpoolParameters(spool_radius=scaling.spool_radius, encoder_counts_per_rev=int(spool_counts),
+                                torque_limit=scaling.rated_torque * scaling.gear_ratio)
+        plant = SimDriveBackend(LinearCatheter(model), spool, torque_sensor_noise=0.0)
+        slaves = SimulatedCia402Slaves(plant, node_ids, scaling, channel, eds)
+    except BaseException:
+        with _CHANNELS_LOCK:
+            _SIMULATED_CHANNELS.discard(channel)
+        raise
+
+    def release() -> None:
+        with _CHANNELS_LOCK:
+            _SIMULATED_CHANNELS.discard(channel)
+
+    slaves.add_close_callback(release)
+    return slaves

@@ -11,11 +11,13 @@ the backend knows it (simulation), the true backbone on ``sim/true_shape``
 A managed (lifecycle) node, the ROS 2 convention for drivers
 (``rclpy.lifecycle``; services ``~/change_state``, ``~/get_state``...): it
 starts *unconfigured*, every parameter declared and checked, nothing opened.
-``configure`` reads the parameters and opens the backend with the motors off
-(*inactive*); ``activate`` starts the servo loop, publishes and enables the
-motors if ``enable_on_start`` (*active*; ``~/enable`` works here and only
-here); ``deactivate`` disables the motors and stops the loop (holding
-nothing); ``cleanup`` closes the backend; ``shutdown`` does both from any
+Each transition calls the backend's own (``TendonDriveBackend.configure``,
+``activate``, ``deactivate``, ``cleanup``). ``configure`` reads the parameters
+and opens the backend with the motors off (*inactive*); ``activate`` starts
+the servo loop, publishes and enables the motors if ``enable_on_start``
+(*active*; ``~/enable`` works here and only here); ``deactivate`` disables
+the motors and stops the loop (holding nothing); ``cleanup`` closes the
+backend; ``shutdown`` does both from any
 state. A transition that fails (a backend that cannot open, tendons that are
 not the catheter's) returns FAILURE with the reason logged and on
 ``/diagnostics``, and the node stays where it was. A tick that fails while
@@ -250,6 +252,7 @@ class TendonDrive(LifecycleNode):
             if tuple(backend.tendon_names) != tuple(self.model.tendon_names):
                 raise ValueError(f"backend: its tendons {list(backend.tendon_names)} are not the catheter's "
                                  f"{list(self.model.tendon_names)}")
+            backend.configure()  # the backend's own configure (from_parameters may have done it)
             backend.disable()  # configured means opened with the motors off, whatever the backend did
             supervisor = self.limits.supervisor(backend, TENDON_COMMAND.name)
             if self._latched is not None:  # a fresh supervisor, the same latched fault: only ~/reset_fault clears it
@@ -267,7 +270,13 @@ class TendonDrive(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Start the servo loop and the publishers; enable the motors if ``enable_on_start``."""
+        """Activate the backend, start the servo loop and the publishers; enable if ``enable_on_start``."""
+        try:
+            self.backend.activate()
+        except Exception as exc:  # noqa: BLE001 - a driver's own errors too: ErrorProcessing closes it
+            self._failure = f"activate failed: {exc}"
+            self._transition_failed("activate", exc)
+            return TransitionCallbackReturn.ERROR
         self._last_tick, self._rate_window = None, None
         self.loop_watchdog = LoopWatchdog(self.backend, self.settings["loop_timeout"])
         self.tick_timer = self._steady_timer(1.0 / self.settings["publish_rate"], self.on_tick)
@@ -283,6 +292,11 @@ class TendonDrive(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Motors off, loop stopped; ERROR (to ErrorProcessing) when the active drive failed."""
         self._stop_loop()
+        if self._failure is None and self.backend is not None:
+            try:
+                self.backend.deactivate()
+            except Exception as exc:  # noqa: BLE001 - a driver's own errors: ErrorProcessing closes it
+                self._failure = f"deactivate failed: {exc}"
         if self._failure is not None:
             return TransitionCallbackReturn.ERROR
         super().on_deactivate(state)
@@ -290,8 +304,8 @@ class TendonDrive(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Close the backend."""
-        self._close_backend()
+        """Clean the backend up (its ``cleanup()``: release the hardware)."""
+        self._close_backend(cleanup=True)
         self._set_idle("unconfigured", "cleaned up, backend closed: configure, then activate")
         return TransitionCallbackReturn.SUCCESS
 
@@ -644,10 +658,10 @@ class TendonDrive(LifecycleNode):
             self.loop_watchdog.stop()
             self.loop_watchdog = None
 
-    def _close_backend(self) -> None:
+    def _close_backend(self, cleanup: bool = False) -> None:
         self._remember_fault()
         if self.backend is not None:
-            _close_quietly(self.backend)
+            _close_quietly(self.backend, cleanup)
         self.backend = self.supervisor = None
 
     def _set_true_shape_rate(self, rate: float) -> None:
@@ -729,13 +743,14 @@ def _full(prefix: str, name: str) -> str:
     return f"{prefix}.{name}" if prefix else name
 
 
-def _close_quietly(backend) -> None:
-    """Motors off and the backend closed; a driver that raises while closing does not stop the node's cleanup."""
+def _close_quietly(backend, cleanup: bool = False) -> None:
+    """Motors off and the backend closed (``cleanup``: by its ``cleanup()``); a driver that raises while closing
+    does not stop the node's cleanup."""
     try:
         backend.disable()
     finally:
         try:
-            backend.close()
+            backend.cleanup() if cleanup else backend.close()
         except Exception:  # noqa: BLE001 - already failing: the motors are off, nothing more to do
             pass
 

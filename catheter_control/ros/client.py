@@ -77,7 +77,7 @@ from catheter_control.ros.interface import (
     Service,
     Topic,
 )
-from catheter_control.sim.spool import SPOOL_SCHEMA, SpoolParameters
+from catheter_control.drive.spool import SPOOL_SCHEMA, SpoolParameters, settle_tolerance
 
 #: Streams the client keeps the latest message of.
 SUBSCRIBED: tuple[Topic, ...] = (TENDON_COMMAND, PREDICTED_CONFIGURATION, TENDON_STATES, SLACK,
@@ -636,7 +636,7 @@ class CatheterClient:
         Read once and kept; ``refresh`` reads them again (``kp``, ``kd`` are
         live parameters; :meth:`set_parameters` on the drive forgets them).
         Parameters the node does not have (``velocity_cutoff``) are the
-        :class:`~catheter_control.sim.spool.SpoolParameters` defaults.
+        :class:`~catheter_control.drive.spool.SpoolParameters` defaults.
 
         Raises
         ------
@@ -661,13 +661,10 @@ class CatheterClient:
                          extra_tension: float = 0.0, counts: float = 5.0) -> float:
         """How far [m] a settled spool may be from its command: the running drive's servo error.
 
-        The PD servo has no integrator: holding tension ``T`` it stays
-        ``r^2 T / kp`` short of its set-point
-        (:meth:`~catheter_control.sim.spool.SpoolParameters.steady_state_error`),
-        plus encoder quantization. The tolerance is that error at
-        ``margin * max(tensions) + extra_tension`` plus ``counts`` encoder counts,
-        with ``r``, ``kp`` and the encoder of the drive that runs
-        (:meth:`spool_parameters`), not of a default spool.
+        :func:`catheter_control.drive.spool.settle_tolerance` (the PD servo's
+        droop ``r^2 T / kp`` at ``margin * max(tensions) + extra_tension``, plus
+        ``counts`` encoder counts) with ``r``, ``kp`` and the encoder of the
+        drive that runs (:meth:`spool_parameters`), not of a default spool.
 
         Parameters
         ----------
@@ -691,9 +688,7 @@ class CatheterClient:
             if command is None or not np.isfinite(command.effort).any():
                 raise ClientError("settle_tolerance: no tendon_command with model tensions seen; pass tensions")
             tensions = command.effort
-        spool = self.spool_parameters()
-        load = margin * float(np.nanmax(np.asarray(tensions, dtype=float))) + extra_tension
-        return float(spool.steady_state_error(max(load, 0.0))) + counts * spool.count_displacement
+        return settle_tolerance(self.spool_parameters(), tensions, margin, extra_tension, counts)
 
     # -------------------------------------------------------------- goals
     def send_goal(self, configuration: Sequence[float] | np.ndarray, timeout: float = 10.0) -> None:

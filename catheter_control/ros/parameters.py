@@ -175,28 +175,6 @@ def declare_catheter(node: Node) -> BeamConfigurationModel:
         raise ParameterError(str(exc)) from None
 
 
-def declare_rod(node: Node, model: BeamConfigurationModel):
-    """Declare the read-only ``rod.*`` parameters (the Cosserat plant's) on ``node``; defaults where not given.
-
-    Returns
-    -------
-    RodParameters
-
-    Raises
-    ------
-    ParameterError
-        Naming the field and what was expected.
-    """
-    from catheter_control.sim.rod import ROD_PARAMETER_PREFIX, ROD_SCHEMA, RodParameters
-
-    defaults = RodParameters.default(model.parameters).to_ros_parameters()
-    values, _ = declare_parameters(node, ROD_SCHEMA, defaults, ROD_PARAMETER_PREFIX)
-    try:
-        return RodParameters.from_ros_parameters(values, model.parameters)
-    except ValueError as exc:
-        raise ParameterError(str(exc)) from None
-
-
 def reject_unknown_parameters(node: Node, name: str | None = None) -> None:
     """Refuse every parameter given to ``node`` that it does not declare from a schema.
 
@@ -204,10 +182,12 @@ def reject_unknown_parameters(node: Node, name: str | None = None) -> None:
     ``automatically_declare_parameters_from_overrides=True`` (every override a
     parameter of it). Accepted besides the node's own: rclpy's
     (:data:`ROS_PARAMETERS`, ``qos_overrides.*``) and the valid fields of the
-    shared sets ``catheter.*`` and ``rod.*`` (a parameter file gives them to
-    every node under ``/**``; a node that does not use them has them
-    undeclared again, so that a live set on it cannot pretend to change
-    anything). An unknown ``catheter.foo`` or ``rod.foo`` is refused by every node.
+    shared sets: ``catheter.*`` and those the drive backends share
+    (:func:`catheter_control.drive.registry.shared_schemas`, e.g. the ``sim``
+    backend's ``rod.*``): a parameter file gives them to every node under
+    ``/**``; a node that does not use them has them undeclared again, so that
+    a live set on it cannot pretend to change anything. An unknown
+    ``catheter.foo`` (or ``rod.foo``) is refused by every node.
 
     Parameters
     ----------
@@ -221,12 +201,12 @@ def reject_unknown_parameters(node: Node, name: str | None = None) -> None:
     ParameterError
         One line naming every unknown parameter, with the closest known name where there is one.
     """
-    from catheter_control.sim.rod import ROD_PARAMETER_PREFIX, ROD_SCHEMA
+    from catheter_control.drive.registry import shared_schemas  # the backends' (through their contract)
 
     who = node.get_name() if name is None else name
     own = declared_names(node)
     shared = {f"{PARAMETER_PREFIX}.{s.name}" for s in CATHETER_SCHEMA} | {
-        f"{ROD_PARAMETER_PREFIX}.{s.name}" for s in ROD_SCHEMA}
+        f"{prefix}.{s.name}" for prefix, schema in shared_schemas().items() for s in schema}
     problems, unused = [], []
     for full in sorted(node.list_parameters([], 0).names):
         if full in own or full in ROS_PARAMETERS or full.startswith(QOS_OVERRIDES_PREFIX):

@@ -33,7 +33,7 @@ from catheter_control.ros.interface import (
     TIP_MEASURED,
     TRACKING_ERROR,
 )
-from catheter_control.sim.spool import SpoolParameters
+from catheter_control.drive.spool import SpoolParameters
 
 from ros_helpers import TENDONS, RosHarness
 

@@ -23,7 +23,7 @@ import yaml
 
 from catheter_control.model import TensionConstrainedInverse, default_weights
 from catheter_control.ros.client import SETTLED_VELOCITY
-from catheter_control.sim import SpoolParameters
+from catheter_control.drive.spool import SpoolParameters
 from catheter_control.identify.excitation import (
     EXCITE_DISPLACEMENTS,
     EXCITE_MAX_TENSION,

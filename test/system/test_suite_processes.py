@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from catheter_control.model import InverseKinematics
-from catheter_control.sim.spool import SpoolParameters
+from catheter_control.drive.spool import SpoolParameters
 from catheter_control.ros.conversions import configuration_from_message, configuration_message
 from catheter_control.ros.interface import COMMAND_QOS, SENSOR_QOS
 

@@ -12,8 +12,9 @@ from canopen.sdo import SdoAbortedError
 
 from catheter_control.drive import SafetyLimits, SimDriveBackend
 from catheter_control.drive.auto import NO_HARDWARE_NOTICE, AutoDriveBackend, probe_nodes
-from catheter_control.drive.canopen import DEFAULTS, PREFIX, CanopenDriveBackend, start_simulated_slaves
-from catheter_control.sim.cia402 import Cia402Scaling, default_eds_path
+from catheter_control.drive.canopen import DEFAULTS, PREFIX, CanopenDriveBackend
+from catheter_control.drive.cia402 import Cia402Scaling, default_eds_path
+from catheter_control.drive.sim import start_simulated_slaves
 
 _channels = itertools.count()
 
@@ -180,7 +181,8 @@ def test_auto_refuses_a_half_real_drive(default_model):
     slaves = None
     try:
         from catheter_control.sim.cia402 import SimulatedCia402Slaves
-        from catheter_control.sim import LinearCatheter, SpoolParameters
+        from catheter_control.drive.spool import SpoolParameters
+        from catheter_control.sim import LinearCatheter
         plant = SimDriveBackend(LinearCatheter(default_model), SpoolParameters(encoder_counts_per_rev=16384))
         plant_two = _TwoOf(plant)
         slaves = SimulatedCia402Slaves(plant_two, [1, 2], scaling, channel, default_eds_path())

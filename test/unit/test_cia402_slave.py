@@ -13,8 +13,10 @@ import pytest
 from canopen.sdo import SdoAbortedError
 
 from catheter_control.drive import SimDriveBackend
-from catheter_control.sim import LinearCatheter, SpoolParameters
-from catheter_control.sim.cia402 import MAX_SYNC_GAP, STATUSWORDS, Cia402Scaling, SimulatedCia402Slaves, default_eds_path, state_of
+from catheter_control.drive.cia402 import STATUSWORDS, Cia402Scaling, default_eds_path, state_of
+from catheter_control.drive.spool import SpoolParameters
+from catheter_control.sim import LinearCatheter
+from catheter_control.sim.cia402 import MAX_SYNC_GAP, SimulatedCia402Slaves
 
 _channels = itertools.count()
 

@@ -243,7 +243,7 @@ def test_the_rod_as_the_simulated_drives_plant(default_model):
     the camera sees the rod's own backbone."""
     from catheter_control.drive.sim import SimDriveBackend
     from catheter_control.sim.camera import SimulatedCamera
-    from catheter_control.sim.spool import SpoolParameters
+    from catheter_control.drive.spool import SpoolParameters
 
     plant = CosseratCatheter(default_model, gravity=[0.0, 0.0, -9.81], solve_every=10)
     # no wall-clock budget: 1.5 s in one advance() is an offline run, every step of it wanted

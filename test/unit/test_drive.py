@@ -19,7 +19,8 @@ from catheter_control.drive import (
     SimDriveBackend,
     TendonDriveBackend,
 )
-from catheter_control.sim import CatheterState, LinearCatheter, SpoolParameters
+from catheter_control.drive.spool import SpoolParameters
+from catheter_control.sim import CatheterState, LinearCatheter
 from catheter_control.model import BeamConfigurationModel
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from catheter_control.drive.sim import DEFAULT_MAX_ADVANCE_WALL_TIME, REAL_TIME_FACTOR_WINDOW, SimDriveBackend
 from catheter_control.sim.catheter import CatheterState, LinearCatheter, SimulatedCatheter
-from catheter_control.sim.spool import SpoolParameters
+from catheter_control.drive.spool import SpoolParameters
 
 #: Wall-clock cost of one plant call [s] and the budget [s]: binary fractions, so sums are exact.
 COST = 1.0 / 64.0
