@@ -15,7 +15,6 @@ Pure Python; no ROS import. The ``tendon_drive`` node's tick, for any backend::
 
 from .backend import DriveState, TendonDriveBackend
 from .registry import ENTRY_POINT_GROUP, available_backends, backend_class
-from .sim import SimDriveBackend
 from .supervisor import (
     FAULT_DRIVE,
     FAULT_ESTOP,
@@ -45,3 +44,13 @@ __all__ = [
     "available_backends",
     "backend_class",
 ]
+
+
+def __getattr__(name: str):
+    # SimDriveBackend on first use: drive/sim.py imports sim/, which imports the servo parameters and the
+    # CiA 402 protocol from drive/; importing it here would make that a circular import.
+    if name == "SimDriveBackend":
+        from .sim import SimDriveBackend
+
+        return SimDriveBackend
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

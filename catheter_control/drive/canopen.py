@@ -6,9 +6,10 @@ position mode; the backend is the CANopen master.
 
 Start-up (``configure()``: steps 1-3, ``activate()``: step 4; motors stay **disabled**)
 ---------------------------------------------------------------------------------------
-The constructor does no I/O. :meth:`from_parameters` builds and configures
-(so a bad bus or a silent node is a ValueError there); a backend used without
-the lifecycle calls is configured and activated by its first call.
+The constructor does no I/O. :meth:`from_parameters` builds, configures and
+activates (so a bad bus or a silent node is a ValueError there); a backend
+built by hand and used without the lifecycle calls is configured and
+activated by its first call.
 
 1. Connect to ``interface``/``channel`` (``bitrate``). With ``simulate_slaves``
    the simulated drives (:mod:`catheter_control.sim.cia402`, moving the ``sim``
@@ -546,7 +547,10 @@ class CanopenDriveBackend(TendonDriveBackend):
     @classmethod
     def from_parameters(cls, model: BeamConfigurationModel, values: Mapping[str, Mapping[str, Any]],
                         clock: Callable[[], float] = time.monotonic) -> "CanopenDriveBackend":
-        """A configured backend (bus open, nodes set up; :meth:`activate` starts the process data).
+        """A started backend: built, configured and activated (:meth:`configure`, :meth:`activate`; motors off).
+
+        Its I/O is there, not in the constructor: a bus that cannot be opened or a silent node is a ValueError
+        here, with whatever was opened closed again.
 
         With ``simulate_slaves`` the simulated drives are started first
         (:func:`~catheter_control.drive.registry.simulated_cia402_slaves`) and handed in.
@@ -582,7 +586,7 @@ class CanopenDriveBackend(TendonDriveBackend):
             if simulated is not None:
                 simulated.close()
             raise
-        backend.configure()  # closes the backend (and the simulated drives) if it fails
+        backend.activate()  # configure, then activate: ready, as the callers of from_parameters expect
         return backend
 
     def status_values(self) -> dict[str, object]:
