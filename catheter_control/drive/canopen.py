@@ -98,8 +98,9 @@ from ..model.schema import ParameterSet
 from .backend import DriveState, TendonDriveBackend, check_feedforward
 # The bus helpers and the protocol's names are also this module's public names (re-exported).
 from .canopen_bus import (  # noqa: F401
-    DEFAULTS, PREFIX, PROBE_ABORTED, SCHEMA, SYNC_SOURCES, TENSION_SOURCES, REFUSED_INTERFACES, RunningTime, StreamSilence, check_answers, check_interface,
-    configure_node, connect, describe, eds_path, probe)
+    DEFAULTS, PREFIX, PROBE_ABORTED, REFUSED_INTERFACES, SCHEMA, SYNC_SOURCES, TENSION_SOURCES,
+    RunningTime, StreamSilence, check_answers, check_interface, configure_node, connect, describe,
+    eds_path, probe)
 from .cia402 import (  # noqa: F401
     CW_DISABLE_VOLTAGE, CW_ENABLE_OPERATION, CW_FAULT_RESET, CW_QUICK_STOP, CW_SHUTDOWN, CW_SWITCH_ON,
     RPDO1_OBJECTS, RPDO1_TRANSMISSION, SW_FAULT, TPDO1_OBJECTS, TPDO1_TRANSMISSION, Cia402Scaling, check_signs,
