@@ -1,7 +1,7 @@
 """Benchmark of the spool servo's tension feed-forward: steady-state droop with it on and off, in the same run.
 
 ``python benchmarks/servo.py [--quick]`` on the default catheter (Table I,
-spool defaults of :class:`~catheter_control.sim.spool.SpoolParameters`):
+spool defaults of :class:`~catheter_control.drive.spool.SpoolParameters`):
 
 The Fig. 8 command (eq. 9, and the tension-constrained inverse's) is sent to the simulated drive through the safety supervisor, with
 its feed-forward the tensions the slack-aware model predicts for it (what
