@@ -19,12 +19,15 @@ ALLOWED = {
     "sensing": {"model"},
     "control": {"model"},
     "identify": {"model", "sensing"},
-    "sim": {"model"},
-    "drive": {"model", "sim"},
-    "ros": {"model", "sensing", "control", "identify", "sim", "drive"},
+    # sim/ builds on drive/'s protocol (drive/cia402.py) and servo parameters (drive/spool.py), never the reverse
+    "sim": {"model", "drive"},
+    "drive": {"model"},
+    "ros": {"model", "sensing", "control", "identify", "drive"},
     "nodes": {"model", "sensing", "control", "identify", "sim", "drive", "ros"},
     "tools": {"model", "sensing", "control", "identify", "sim", "drive", "ros", "nodes"},
 }
+#: Modules allowed one more layer than their own: the simulated backend is the drive layer's one way into sim/.
+EXCEPTIONS = {"catheter_control.drive.sim": {"sim"}}
 ROS_LAYERS = {"ros", "nodes", "tools"}
 ROS_MODULES = ("rclpy", "rcl_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "nav_msgs", "std_srvs",
                "diagnostic_msgs", "visualization_msgs", "builtin_interfaces", "lifecycle_msgs")
@@ -77,7 +80,8 @@ def _layer(module: str) -> str | None:
 def test_no_module_imports_a_layer_above_its_own(module):
     layer = _layer(module)
     bad = sorted(n for n in _internal(_imports(module, MODULES[module]))
-                 if _layer(n) not in (None, layer) and _layer(n) not in ALLOWED[layer])
+                 if _layer(n) not in (None, layer)
+                 and _layer(n) not in ALLOWED[layer] | EXCEPTIONS.get(module, set()))
     assert not bad, f"{module} ({layer}) imports {bad}; {layer} may import {sorted(ALLOWED[layer]) or 'nothing'}"
 
 
