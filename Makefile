@@ -3,7 +3,8 @@
 #   make venv    create .venv from requirements.txt and install the package
 #   make demo    run the simulated demo (catheter_demo)
 #   make test    run the test suite (fails if a test fails)
-#   make test-fast  run the unit tests only (no ROS, no processes; < 30 s)
+#   make lint    run the linter (ruff check: pycodestyle E/W, pyflakes F; rules in ruff.toml)
+#   make test-fast  run the linter, then the unit tests only (no ROS, no processes; < 30 s)
 #   make test-stress  run the ros and system tests beside two CPU-bound processes (a busy machine)
 #   make faults  run every kind of the fault-injection suite (test/faults) and print its table
 #   make bench   run the model benchmark
@@ -63,7 +64,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test test-fast test-stress faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-recorder-profiles bench-canopen bench-servo bench-control bench-identify bench-identify-suite clean distclean
+.PHONY: help venv demo test lint test-fast test-stress faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-recorder-profiles bench-canopen bench-servo bench-control bench-identify bench-identify-suite clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -97,7 +98,12 @@ demo: venv
 test: venv
 	$(VPY) -m pytest -p no:cacheprovider test $(PYTEST_ARGS)
 
-test-fast: venv
+# ruff only needs the requirements, not the installed package.
+lint: $(REQ_STAMP)
+	$(VENV)/bin/ruff check .
+
+# lint first: prerequisites are made left to right.
+test-fast: lint venv
 	$(VPY) -m pytest -p no:cacheprovider -m unit test/unit $(PYTEST_ARGS)
 
 # The load processes are started and stopped by test/stress.py (also on failure, Ctrl-C or SIGTERM).

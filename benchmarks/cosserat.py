@@ -112,7 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"   {'linear slack-aware FK (eq. 8, OSQP)':48} {slack:8.4f}")
 
     step_rows = _warm_steps(rod, max(3, repeats // 5))
-    slew = _slew(rod, 0.2 if args.quick else 1.0)
+    _slew(rod, 0.2 if args.quick else 1.0)
 
     print("\n== tip error of the linear inverse (eq. 9) on the rod: proximal straight, distal bent towards +z")
     print("   goal tip vs: the linear model's own slack-aware prediction of the command, the rod driven by it"

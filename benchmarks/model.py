@@ -144,9 +144,9 @@ def scaled_qp(solver: SlackSolver) -> tuple[np.ndarray, np.ndarray]:
 
 def scaled_bounds(y_hat: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, float]:
     """``l = D^-1 y_hat / s`` and ``s = max |D^-1 y_hat|``: the QP's bounds for reading ``y_hat``."""
-    l = y_hat / d
-    s = float(abs(l).max())
-    return l / s, s
+    lower = y_hat / d  # l
+    s = float(abs(lower).max())
+    return lower / s, s
 
 
 def raw_osqp(solver: SlackSolver) -> Callable[[np.ndarray], object]:

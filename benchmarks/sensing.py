@@ -88,7 +88,6 @@ def naive_fit(xyz: np.ndarray, marker: np.ndarray, m: int, voxel: float = 3e-3):
             t0 = -t0
         F = _minrot(frame[:, 1], t0) @ frame
         q[i, :2] = [F[:, 2] @ kvec, -(F[:, 0] @ kvec)]
-        ang = math.hypot(*q[i, :2]) * np.linalg.norm(v)  # rough: turn the frame by the chord angle x 2
         frame = F
     return q.ravel(), tip
 
@@ -139,7 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     n_random = 10 if args.quick else 100
     clouds_per_shape = 1 if args.quick else 3
     all_ok = True
-    print(f"shape fit on the default catheter: surface points, 0.2 mm noise, 5 % outliers, density ±50 %, shuffled")
+    print("shape fit on the default catheter: surface points, 0.2 mm noise, 5 % outliers, density ±50 %, shuffled")
     print(f"targets: curvature <= {TARGETS['kappa_rel']:.0%} of |kappa| (<= {TARGETS['kappa_abs']} 1/m if |kappa| < {NEAR_STRAIGHT}),"
           f" bend plane <= {TARGETS['bend_deg']} deg, tip <= {TARGETS['tip_mm']} mm, 3000 points in <= {TARGETS['time_ms']} ms\n")
     totals = {"fit": [[], [], [], [], []], "naive": [[], [], [], [], []]}

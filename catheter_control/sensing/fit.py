@@ -773,7 +773,7 @@ def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[in
                 frame = _min_rotation(_Y, t_start)
             axes = frame
         kappa_x, kappa_z = float(omega @ axes[:, 0]), float(omega @ axes[:, 2])
-        strain = float("nan") if index == 0 or not (index + 1 in seen) else 1.0 - length / l0[index]
+        strain = float("nan") if index == 0 or index + 1 not in seen else 1.0 - length / l0[index]
         if strain > max_axial_strain:  # compressed beyond the bound (stretched ones are refused above)
             raise ShapeFitError(f"section {index}: fitted axial strain {strain:.3g}, expected |axial strain| <= "
                                 f"{max_axial_strain:g} (max_axial_strain): not a shape of this catheter")

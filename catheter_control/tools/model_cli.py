@@ -39,7 +39,7 @@ from catheter_control.model import (
 )
 from catheter_control.model.checks import MAX_STRAIN, parse_real, tendon_limits, within_limits
 from catheter_control.model.constrained import TensionConstrainedInverse
-from catheter_control.model.inverse import UNREACHABLE_TOLERANCE, check_goal_plausible, component_name
+from catheter_control.model.inverse import check_goal_plausible, component_name
 
 PLANTS = ("linear", "cosserat")
 #: ``--method`` choices: eq. 9 and the other closed forms, and the tension-constrained QP (issue 10 §1).

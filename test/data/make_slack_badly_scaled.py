@@ -20,8 +20,6 @@ from pathlib import Path
 import numpy as np
 import scipy.optimize
 
-from catheter_control.model import BeamConfigurationModel
-
 REPO = Path(__file__).resolve().parents[2]
 SEED, INEXTENSIBLE, COUNT = 1, 10, 2400
 INDICES = [527, 833, 1265, 1404, 1462, 1636, 1692]

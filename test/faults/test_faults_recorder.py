@@ -11,11 +11,9 @@ from __future__ import annotations
 import errno
 import importlib.util
 import os
-import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Path
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from catheter_control.control.task_space import TipInverse
-from catheter_control.model import SlackSolver, backbone, bend_plane_angles
+from catheter_control.model import SlackSolver, backbone
 from catheter_control.model.scenarios import fig8_goal, fig9_goal
 from catheter_control.model.tip import tip_kinematics
 from catheter_control.nodes.configuration_command import ConfigurationCommand

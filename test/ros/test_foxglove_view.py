@@ -52,11 +52,10 @@ from catheter_control.ros.interface import (
     VISION_POINTS,
 )
 from catheter_control.ros.parameters import ParameterError
+from foxglove_client import FoxgloveClient, entity, line_points, metadata, position, rotation
 
 REPO = Path(__file__).resolve().parents[2]
 LAYOUT = REPO / "config" / "foxglove_layout.json"
-
-from foxglove_client import FoxgloveClient, entity, line_points, metadata, position, rotation
 
 
 # ------------------------------------------------------------------ fixtures

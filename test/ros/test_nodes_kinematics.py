@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray
 
 from catheter_control.model import InverseKinematics, SlackSolver
 from catheter_control.ros.conversions import configuration_from_message, configuration_message

@@ -213,7 +213,7 @@ class CosseratRod:
         self._slack_solver = SlackSolver(self.model)
         self._nodes = 1 + int(self._steps.sum())
         self._arc = np.concatenate([[0.0]] + [
-            np.cumsum(np.full(k, l / k)) + s0 for k, l, s0 in zip(self._steps, self._lengths, ends - self._lengths)])
+            np.cumsum(np.full(k, length / k)) + s0 for k, length, s0 in zip(self._steps, self._lengths, ends - self._lengths)])
         self._total_length = float(self._lengths.sum())
         self._tip_frame = np.eye(3)  # reference of the tip rotation unknown (the shooting's)
         self._last_tip = np.zeros(18 + n)
