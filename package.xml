@@ -12,33 +12,45 @@
   <maintainer email="maintainer@example.com">catheter_control maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- ROS packages the package imports (rclpy, the message and service packages,
+       rosidl_adapter's name rules) and the launch file's (launch, launch_ros) -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosidl_adapter</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
+
+  <!-- Python libraries with rosdep keys (ros/rosdistro rosdep/python.yaml; the *-pip keys
+       install from PyPI) -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-can</exec_depend>
+  <exec_depend>canopen-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <!--
-    osqp and rosbags have no rosdep keys in ros/rosdistro (rosdep/python.yaml)
-    at the time of writing, so they are not declared here: an unknown key makes
-    `rosdep install` fail. Install them with pip (see requirements.txt):
-      pip install osqp rosbags
-    Add <exec_depend>python3-osqp-pip</exec_depend> /
-    <exec_depend>python3-rosbags-pip</exec_depend> once such keys exist.
+    No rosdep key exists for these (rosdep/base.yaml, rosdep/python.yaml), so they are
+    not declared here: an unknown key makes `rosdep install` fail. They come from pip
+    (setup.py install_requires, pinned in requirements.txt):
+      osqp, mcap, zstandard, lz4, backports.zstd (Python < 3.14), foxglove-sdk
+    e.g. pip install osqp mcap zstandard lz4 backports.zstd foxglove-sdk
   -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
