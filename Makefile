@@ -5,6 +5,7 @@
 #   make test    run the test suite (fails if a test fails)
 #   make lint    run the linter (ruff check: pycodestyle E/W, pyflakes F; rules in ruff.toml)
 #   make test-fast  run the linter, then the unit tests only (no ROS, no processes; < 30 s)
+#   make wheelhouse  fetch the wheels test_package_install.py's clean venv installs offline (needs the registry)
 #   make test-stress  run the ros and system tests beside two CPU-bound processes (a busy machine)
 #   make faults  run every kind of the fault-injection suite (test/faults) and print its table
 #   make bench   run the model benchmark
@@ -64,7 +65,7 @@ PKG_SOURCES := $(shell find catheter_control config launch resource -type f \
 PKG_BUILD := $(VENV)/.pkg-build
 PKG_BUILD_CFG := $(VENV)/.pkg-build.cfg
 
-.PHONY: help venv demo test lint test-fast test-stress faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-recorder-profiles bench-canopen bench-servo bench-control bench-identify bench-identify-suite clean distclean
+.PHONY: help venv demo test lint test-fast wheelhouse test-stress faults bench bench-ros bench-sensing bench-cosserat bench-slack bench-recorder bench-recorder-profiles bench-canopen bench-servo bench-control bench-identify bench-identify-suite clean distclean
 
 help:
 	@grep -E '^#   make [a-z-]+  ' $(firstword $(MAKEFILE_LIST)) | sed 's/^#   //'
@@ -101,6 +102,11 @@ test: venv
 # ruff only needs the requirements, not the installed package.
 lint: $(REQ_STAMP)
 	$(VENV)/bin/ruff check .
+
+# The clean-venv test's wheels (once per requirements.txt and install_requires), fetched while the
+# registry is at hand: the tests may run in a network namespace.
+wheelhouse: venv
+	$(VPY) test/system/test_package_install.py
 
 # lint first: prerequisites are made left to right.
 test-fast: lint venv

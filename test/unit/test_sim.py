@@ -39,14 +39,13 @@ def test_linear_catheter_is_the_slack_solver(default_model):
     assert any(catheter.state(y).slack.max() > 0 for y in cases)  # slack cases were exercised
 
 
-def test_linear_catheter_raises_when_the_solver_fails(default_model):
+def test_linear_catheter_raises_when_the_solver_fails(default_model, monkeypatch):
     catheter = LinearCatheter(default_model)
 
-    class Failing:
-        def solve(self, y):
-            return type("S", (), {"converged": False, "status": "OSQP did not converge: max iter"})()
+    def failing(self, y):
+        return type("S", (), {"converged": False, "status": "OSQP did not converge: max iter"})()
 
-    catheter._solver = Failing()
+    monkeypatch.setattr(SlackSolver, "solve", failing)  # the plant's solver is a SlackSolver (public)
     with pytest.raises(RuntimeError, match="max iter"):
         catheter.state(np.zeros(4))
     with pytest.raises(ValueError, match="model"):
