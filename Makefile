@@ -23,7 +23,7 @@
 #   make clean   remove build artefacts (keeps .venv); distclean also removes .venv
 #
 # Every recipe runs with DDS discovery restricted to loopback and a ROS domain
-# chosen for this run (see architecture.md §6). Override with
+# chosen for this run (see docs/architecture.md §6). Override with
 #   make test ROS_DOMAIN_ID=42
 # or by exporting ROS_DOMAIN_ID beforehand.
 

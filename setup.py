@@ -101,7 +101,7 @@ setup(
             'sim_camera = catheter_control.ros.start:sim_camera',
             'foxglove_view = catheter_control.ros.start:foxglove_view',
         ],
-        # drive backends by name (architecture.md section 7); hardware drivers register the same
+        # drive backends by name (docs/architecture.md section 7); hardware drivers register the same
         # way
         'catheter_control.drive_backends': [
             'sim = catheter_control.drive.sim:SimDriveBackend',

@@ -19,7 +19,7 @@
 
 Every process runs with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and one
 ``ROS_DOMAIN_ID`` for the run (the caller's, else ``10 + pid % 90``;
-architecture.md §6). The children are started and stopped by
+docs/architecture.md §6). The children are started and stopped by
 :class:`catheter_control.tools.launcher.ProcessGroup`, the launcher's own
 process handling. The machine is shared and noisy: nothing here asserts a
 timing, the targets block only says met or MISS.

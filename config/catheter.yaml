@@ -1,7 +1,7 @@
 # The default catheter: the paper's Table I (Camarillo, Carlson, Salisbury,
 # IEEE T-RO 2009), three sections and four tendons, converted to SI.
 # The paper's value and unit stand beside every number. Its "K_b (N/mm^2)" is a
-# bending stiffness EI in N*mm^2 (architecture.md section 2): 530 N*mm^2 = 5.3e-4 N*m^2.
+# bending stiffness EI in N*mm^2 (docs/architecture.md section 2): 530 N*mm^2 = 5.3e-4 N*m^2.
 # Section 0 is the 700 mm shaft (a steel mandrel makes it stiff in bending);
 # tendons 0, 1 terminate on section 1, tendons 2, 3 on section 2.
 # Tendon lengths l_t (764 mm, 825 mm in Table I) are not parameters: they are the
@@ -26,7 +26,7 @@
       tendon_stiffness: [4450.0, 4450.0, 4450.0, 4450.0]
       # outer radius [m]:           4.0 mm outer diameter (section IV-A)
       outer_radius: 0.002
-      # identification (issue 11); all zero is the paper's model exactly:
+      # identification; all zero is the paper's model exactly:
       # encoder reading of each tendon at the model's zero displacement [m] (model y = encoder y - offset)
       tendon_zero_offsets: [0.0, 0.0, 0.0, 0.0]
       # tendon length outside the catheter (drive unit, sheath) [m], added to L_t for its stretch (eq. 4)

@@ -59,7 +59,7 @@ ARGUMENTS = {
 def generate_launch_description():
     actions = [DeclareLaunchArgument(name, default_value=default, description=text)
                for name, (default, text) in ARGUMENTS.items()]
-    # A simulation must never talk to a real robot (architecture.md section 6).
+    # A simulation must never talk to a real robot (docs/architecture.md section 6).
     actions.append(SetEnvironmentVariable("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST"))
     actions.append(OpaqueFunction(function=_suite))
     return LaunchDescription(actions)

@@ -25,7 +25,7 @@ from catheter_control.model import (
 #: The fault-injection suite's markers, table and --all-faults (test/fault_suite.py).
 pytest_plugins = ("fault_suite",)
 
-# DDS never leaves loopback, whatever a test starts (architecture.md §6).
+# DDS never leaves loopback, whatever a test starts (docs/architecture.md §6).
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 

@@ -1,4 +1,4 @@
-"""Closed-loop tracking from measurements: integral correction of the configuration reference (issue 10 §3).
+"""Closed-loop tracking from measurements: integral correction of the configuration reference.
 
 The paper's commands are open loop: the linear model's error (gravity, large
 deflections, the shaft's own bending) stays in the tip. These controllers

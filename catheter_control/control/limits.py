@@ -1,4 +1,4 @@
-"""The commander's bounds against the drive's: a margin between them (issue 16 §1). No rclpy.
+"""The commander's bounds against the drive's: a margin between them. No rclpy.
 
 ``configuration_command`` bounds the *model's* tension of every command it
 sends (``tension_limit``, the tension-constrained and task-space inverses);

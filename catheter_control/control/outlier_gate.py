@@ -1,4 +1,4 @@
-"""The outlier gate of the closed-loop controllers (issue 10 §3; :mod:`.feedback`'s module docstring).
+"""The outlier gate of the closed-loop controllers (:mod:`.feedback`'s module docstring).
 
 A measurement whose error lies far from the median of the recent errors is rejected, the gate widened to the
 recent noise (median and MAD per component), so that noise is integrated and the gate cannot bias the loop.

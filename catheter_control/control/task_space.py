@@ -1,4 +1,4 @@
-"""Task-space inverse: a tip goal (position, optionally tangent) -> a taut tendon command (issue 10 §2).
+"""Task-space inverse: a tip goal (position, optionally tangent) -> a taut tendon command.
 
 Over the tendon displacements ``y`` (every tendon taut, so ``q = A y``, eq. 5)::
 

@@ -1,4 +1,4 @@
-"""Identification of the beam configuration model from recorded data (issue 11).
+"""Identification of the beam configuration model from recorded data.
 
 Pure numpy/scipy (and ``rosbags`` to read a bag); no ROS import. Typical use::
 

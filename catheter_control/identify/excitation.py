@@ -1,4 +1,4 @@
-"""Excitation for identification: random tendon-space commands that keep every tendon taut (issue 11).
+"""Excitation for identification: random tendon-space commands that keep every tendon taut.
 
 A fit can only identify what the data excite: every articulating section is
 driven over its whole reachable cone (tendons only pull, so a section bends

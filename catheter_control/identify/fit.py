@@ -1,4 +1,4 @@
-"""Identification of the beam configuration model: robust least squares over chosen parameter groups (issue 11 §2).
+"""Identification of the beam configuration model: robust least squares over chosen parameter groups.
 
 The prediction of a sample is the paper's model end to end: the encoder
 reading minus the tendon's zero offset is the measured displacement

@@ -1,4 +1,4 @@
-"""Analytic derivatives of the identification's prediction, for a fixed slack set (issue 11 §2).
+"""Analytic derivatives of the identification's prediction, for a fixed slack set.
 
 A fit's residuals depend on the parameters through (eqs. 4, 5, 8, 10):
 

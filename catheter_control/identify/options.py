@@ -1,4 +1,4 @@
-"""The options of :func:`~catheter_control.identify.fit.identify` (issue 11 §2)."""
+"""The options of :func:`~catheter_control.identify.fit.identify`."""
 
 from __future__ import annotations
 

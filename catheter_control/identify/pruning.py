@@ -1,4 +1,4 @@
-"""Identifiability at a solution: covariance, correlations, and which parameters to fix (issue 11 §2).
+"""Identifiability at a solution: covariance, correlations, and which parameters to fix.
 
 At the solution the covariance is ``sigma^2 (J^T J)^-1`` (``J`` the loss-weighted Jacobian, ``sigma`` the
 robust noise). Parameters the data cannot separate are chosen one at a time (:func:`select_fixed`) for

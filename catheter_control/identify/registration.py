@@ -1,4 +1,4 @@
-"""The registration of ``catheter_base`` in a tracker's frame: ``x_tracker = R x_base + p`` (issue 11 §2).
+"""The registration of ``catheter_base`` in a tracker's frame: ``x_tracker = R x_base + p``.
 
 A rigid transform with its YAML form, and its least-squares estimate (Kabsch) from point pairs.
 """

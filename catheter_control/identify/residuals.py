@@ -1,4 +1,4 @@
-"""Predictions of the model and the residual vector of a fit (issue 11 §2, module docstring of :mod:`.fit`).
+"""Predictions of the model and the residual vector of a fit (module docstring of :mod:`.fit`).
 
 The prediction is the paper's model end to end: encoder readings -> configurations (eqs. 7-8, or eq. 5
 without slack) -> tracked points and tangents (§II-A arcs plus the tip offset); the residuals are predicted

@@ -81,7 +81,7 @@ def synthetic_samples(true_parameters: CatheterParameters, registration: Registr
 
 def four_cable_robot(radius: float = 0.002) -> CatheterParameters:
     """A single 64 mm section of Table I's articulating sections with four cables 90 degrees apart at ``radius``
-    [m]: the shape of the issue's real tracker data (issue 11), for tests and trials of a tracker log."""
+    [m]: the shape of a real tracker log's data, for tests and trials of a tracker log."""
     return CatheterParameters(
         sections=[Section(0.064, 530.0, 5.3e-4)],
         tendons=[Tendon(f"cable_{k}", 0, [radius * np.cos(k * np.pi / 2), radius * np.sin(k * np.pi / 2)], 4450.0)

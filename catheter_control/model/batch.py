@@ -1,4 +1,4 @@
-"""Slack-aware forward kinematics and tip pose of N samples at once (for identification, issue 11).
+"""Slack-aware forward kinematics and tip pose of N samples at once (for identification).
 
 A fit evaluates the model on every recorded sample once per residual
 evaluation, so the per-sample work of :class:`~catheter_control.model.slack.SlackSolver`

@@ -20,7 +20,7 @@ The ROS parameter form is a set of flat typed lists under ``catheter.`` (so
           tendon_locations_z: [...]                      # d_z [m]
           tendon_stiffness: [4450.0, ...]                # K_t,j [N], .inf = inextensible
           outer_radius: 0.002                            # [m]
-          # optional (identification, issue 11), default zeros:
+          # optional (identification), default zeros:
           tendon_zero_offsets: [0.0, ...]                # encoder zero per tendon [m]
           tendon_free_lengths: [0.0, ...]                # tendon length outside the catheter [m]
           tip_offset: 0.0                                # distal end -> tracked point [m]

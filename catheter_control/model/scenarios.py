@@ -22,7 +22,7 @@ def fig8_goal(model: BeamConfigurationModel, bend_angle: float = np.pi / 2) -> n
     """Fig. 8 goal: every section straight except the most distal, bent ``bend_angle`` [rad] towards +z.
 
     The most distal section's ``kappa_x = bend_angle / l0`` [1/m] (positive
-    ``kappa_x`` bends towards +z, architecture.md §2).
+    ``kappa_x`` bends towards +z, docs/architecture.md §2).
     """
     goal = np.zeros(model.configuration_size)
     goal[-3] = bend_angle / model.parameters.sections[-1].length

@@ -1,6 +1,6 @@
 """Constant-curvature backbone of a configuration (Camarillo et al. 2009, §II-A, Fig. 2).
 
-Frame ``catheter_base`` (architecture.md §2): ``y`` along the undeformed
+Frame ``catheter_base`` (docs/architecture.md §2): ``y`` along the undeformed
 axis (distal direction), ``x``, ``z`` span the cross section. Each section is a
 torsion-free circular arc of length ``l0 (1 - axial_strain)`` whose curvature
 vector, in the section's material frame at its proximal end, is

@@ -1,4 +1,4 @@
-"""Plain names of the suite's topics, without ROS (architecture.md §4).
+"""Plain names of the suite's topics, without ROS (docs/architecture.md §4).
 
 :mod:`catheter_control.ros.interface` builds its ``Topic`` objects (type, QoS) from these names; the
 algorithm layers that must name a topic without importing rclpy (the bag reader of

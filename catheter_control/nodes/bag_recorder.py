@@ -6,7 +6,7 @@ Parameters (read-only)
 ----------------------
 profile : string
     What to record (:data:`catheter_control.ros.recorder.PROFILES`): ``full``
-    (every topic of architecture.md §4, the 30 Hz point cloud included),
+    (every topic of docs/architecture.md §4, the 30 Hz point cloud included),
     ``control`` (all but ``vision/points`` and ``shape/markers``) or ``compact``
     (default: the ``control`` topics and ``vision/points`` decimated to 1 Hz).
 topics : string array
@@ -85,7 +85,7 @@ NAME = "bag_recorder"
 #: Exit code of a clean stop whose bag lacks messages that reached the recorder (disk full, queue full).
 EXIT_INCOMPLETE = 3
 
-#: Every topic of the interface (architecture.md §4), with its type, so each is subscribed at once (profile ``full``).
+#: Every topic of the interface (docs/architecture.md §4), with its type, so each is subscribed at once (profile ``full``).
 DEFAULT_TOPICS = [f"{t.name}:{t.type_name}" for t in TOPICS]
 
 #: Read first: the profile gives ``topics`` its default.

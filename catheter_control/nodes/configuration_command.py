@@ -121,7 +121,7 @@ DRIVE_POLL_PERIOD = 1.0
 
 
 class ConfigurationCommand(Node):
-    """Inverse kinematics and closed-loop tracking node (architecture.md §4)."""
+    """Inverse kinematics and closed-loop tracking node (docs/architecture.md §4)."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process

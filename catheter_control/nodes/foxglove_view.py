@@ -1,4 +1,4 @@
-"""``foxglove_view``: the suite live in Foxglove, through the ``foxglove-sdk`` WebSocket server (issue 12 §3).
+"""``foxglove_view``: the suite live in Foxglove, through the ``foxglove-sdk`` WebSocket server.
 
 Serves ``ws://host:port`` (default ``ws://127.0.0.1:8765``: loopback only, so
 the view of a lab's instrument is not on the lab's network unless asked with
@@ -112,7 +112,7 @@ def loopback(host: str) -> bool:
 
 
 class FoxgloveViewNode(Node):
-    """The live Foxglove view of one catheter (architecture.md §4 topics in, Foxglove schemas out)."""
+    """The live Foxglove view of one catheter (docs/architecture.md §4 topics in, Foxglove schemas out)."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process

@@ -61,7 +61,7 @@ SCHEMA = (ParameterSpec("input_timeout", "double", "vision/points older than thi
 
 
 class Shape(Node):
-    """Shape-sensing node (architecture.md §4)."""
+    """Shape-sensing node (docs/architecture.md §4)."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process

@@ -70,7 +70,7 @@ DEFAULTS = {"rate": 30.0, "input_timeout": 1.0, "latency": 0.0, "paused": False}
 
 
 class SimCamera(Node):
-    """Simulated camera node (architecture.md §7)."""
+    """Simulated camera node (docs/architecture.md §7)."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process

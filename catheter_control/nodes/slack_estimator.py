@@ -52,7 +52,7 @@ def default_max_displacement(model) -> float:
 
 
 class SlackEstimator(Node):
-    """Slack-aware forward kinematics node (architecture.md §4)."""
+    """Slack-aware forward kinematics node (docs/architecture.md §4)."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process

@@ -176,7 +176,7 @@ def check_loop_timeout(loop_timeout: float, publish_rate: float) -> None:
 
 
 class TendonDrive(LifecycleNode):
-    """Tendon drive node (architecture.md §4), a managed (lifecycle) node; see the module docstring."""
+    """Tendon drive node (docs/architecture.md §4), a managed (lifecycle) node; see the module docstring."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process

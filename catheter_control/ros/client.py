@@ -12,7 +12,7 @@
         print(client.latest_estimate(), client.measured_configuration())
     client.close()
 
-Task space and closed loop (issue 10)::
+Task space and closed loop::
 
     client.set_method("constrained")          # every tendon taut
     client.send_tip_goal([0.0, 0.80, 0.05])   # tip position [m] in catheter_base (tangent optional)
@@ -27,7 +27,7 @@ Task space and closed loop (issue 10)::
 The client holds one node and spins it (with ``spin_once``) only while one of
 its ``wait_*``/``spin_*`` methods runs; between calls the latest message of
 every stream is kept. Every topic, type, QoS and service name comes from
-:mod:`catheter_control.ros.interface`. All values are SI (architecture.md §2):
+:mod:`catheter_control.ros.interface`. All values are SI (docs/architecture.md §2):
 displacements [m], velocities [m/s], tensions [N], curvatures [1/m].
 
 Errors (a suite that does not come up, a refused parameter, a service that

@@ -1,4 +1,4 @@
-"""Message conversions: the interface's messages to and from numpy arrays in SI units (architecture.md §2, §4).
+"""Message conversions: the interface's messages to and from numpy arrays in SI units (docs/architecture.md §2, §4).
 
 Every ``*_from_message`` raises ValueError naming the topic, what was wrong
 and what was expected; nodes log it and keep their last good state.
@@ -25,7 +25,7 @@ SECTION_COLOURS = ((0.6, 0.6, 0.6), (0.1, 0.5, 1.0), (1.0, 0.4, 0.1), (0.2, 0.8,
 
 
 def configuration_message(configuration: np.ndarray) -> Float64MultiArray:
-    """``q`` as the Float64MultiArray of architecture.md §4 (dim[0] section, dim[1] the triple)."""
+    """``q`` as the Float64MultiArray of docs/architecture.md §4 (dim[0] section, dim[1] the triple)."""
     m = len(configuration) // 3
     msg = Float64MultiArray()
     msg.layout.dim = [
@@ -44,7 +44,7 @@ def configuration_from_message(msg: Float64MultiArray, n_sections: int, topic: s
                                allow_nan: bool = False) -> np.ndarray:
     """The configuration in ``msg``; ValueError naming ``topic``, the field, what was wrong and what was expected.
 
-    Accepts the layout of architecture.md §4 (labels may be left empty, a
+    Accepts the layout of docs/architecture.md §4 (labels may be left empty, a
     stride 0 is taken as unset) or a bare data array of length 3m. With
     ``allow_nan`` (a measured configuration: NaN = not observable) NaN
     passes; inf never does.
@@ -117,7 +117,7 @@ def joint_state_message(names: Sequence[str], stamp, position: np.ndarray, veloc
     return msg
 
 
-#: PointCloud2 layout of vision/points (architecture.md §4): x, y, z, marker, all float32.
+#: PointCloud2 layout of vision/points (docs/architecture.md §4): x, y, z, marker, all float32.
 POINT_FIELDS = ("x", "y", "z", "marker")
 _POINT_DTYPE = np.dtype([(name, "<f4") for name in POINT_FIELDS])
 

@@ -1,6 +1,6 @@
 """Glue to Foxglove (``foxglove-sdk``): the suite's messages and arrays as Foxglove schemas, and the WebSocket server.
 
-The live view (``foxglove_view``, issue 12 §3) shows the catheter in the
+The live view (``foxglove_view``) shows the catheter in the
 Foxglove app through the SDK's WebSocket server (the Foxglove WebSocket
 protocol, subprotocol ``foxglove.sdk.v1``). Its channels:
 

@@ -1,4 +1,4 @@
-"""The suite's ROS interface in one place (architecture.md §4): every topic and service, its type and QoS.
+"""The suite's ROS interface in one place (docs/architecture.md §4): every topic and service, its type and QoS.
 
 No topic or service name appears as a string literal anywhere else: nodes,
 the recorder's default topic list, the client, the launcher and the tests
@@ -124,7 +124,7 @@ SIM_TRUE_SHAPE = Topic(
     "sim/true_shape", Path, SENSOR_QOS, "simulation ground truth: the plant's backbone (pose y axis = tangent)")
 DIAGNOSTICS = Topic("/diagnostics", DiagnosticArray, DIAGNOSTICS_QOS, "OK/WARN/ERROR of every node, with key-values")
 
-#: Every topic of the interface, in the order of architecture.md §4 (the recorder's default list).
+#: Every topic of the interface, in the order of docs/architecture.md §4 (the recorder's default list).
 TOPICS: tuple[Topic, ...] = (
     CONFIGURATION_GOAL, TENDON_COMMAND, PREDICTED_CONFIGURATION, CONFIGURATION_REFERENCE, TENDON_STATES, SLACK,
     CONFIGURATION_ESTIMATE, VISION_POINTS, SHAPE_PATH, SHAPE_MARKERS, CONFIGURATION_MEASURED, TIP_GOAL,
@@ -142,7 +142,7 @@ RESET_FAULT = Service(TENDON_DRIVE, "reset_fault", Trigger,
                       "else disabled)")
 SERVICES: tuple[Service, ...] = (ENABLE, ESTOP, RESET_FAULT)
 
-#: Frame of every pose, cloud and path (architecture.md §2).
+#: Frame of every pose, cloud and path (docs/architecture.md §2).
 BASE_FRAME = "catheter_base"
 #: Namespace the launcher puts every node in.
 DEFAULT_NAMESPACE = "/catheter"
@@ -156,7 +156,7 @@ def topic(name: str) -> Topic:
     raise KeyError(f"{name!r} is not a topic of the interface; expected one of {', '.join(t.name for t in TOPICS)}")
 
 
-#: The Foxglove live view's node name (issue 12 §3; its Foxglove channels are named in ros/foxglove.py).
+#: The Foxglove live view's node name (its Foxglove channels are named in ros/foxglove.py).
 FOXGLOVE_VIEW = "foxglove_view"
 
 #: The suite's nodes (the launcher's and sim.launch.py's), in start order; the recorder, started first and

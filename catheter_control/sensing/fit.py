@@ -3,7 +3,7 @@
 Camarillo et al. 2009 (§IV-A) fit the vision system's point cloud, register it
 to the catheter frame at the proximal-most marker band, fit a circle per section
 and take the arc length between the markers as the section's length.
-:func:`fit_shape` does that for a cloud in ``catheter_base`` (architecture.md
+:func:`fit_shape` does that for a cloud in ``catheter_base`` (docs/architecture.md
 §2, §4), vectorised, without trusting the input order:
 
 1. **Coarse order**: a polyline through the marker bands' robust centres
@@ -501,7 +501,7 @@ def fit_shape(
         fields ``x, y, z`` and ``marker``, as read from ``vision/points``).
     markers : array_like, shape (N,)
         Label per point: 0 = body, ``i + 1`` = the band at the distal end of
-        section ``i`` (architecture.md §4). None with a structured ``points``.
+        section ``i`` (docs/architecture.md §4). None with a structured ``points``.
     section_lengths : array_like, shape (m,)
         Undeformed section lengths ``l0`` [m] (for the axial strains).
     outer_radius : float

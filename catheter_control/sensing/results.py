@@ -21,7 +21,7 @@ class SectionArc:
     index : int
         Section number (0 = the shaft, proximal to distal).
     kappa_x, kappa_z : float
-        Curvature vector in the section's proximal frame [1/m] (architecture.md §2).
+        Curvature vector in the section's proximal frame [1/m] (docs/architecture.md §2).
     axial_strain : float
         ``1 - arc_length / l0`` (positive = compression); NaN for section 0 (its
         proximal end is out of view) and for a last section whose tip band is not seen.

@@ -5,7 +5,7 @@ distinguishes coloured marker bands at the section transitions. This one
 samples the constant-curvature backbone of a configuration
 (:func:`catheter_control.model.backbone`), puts the points on the catheter's
 outer surface (or on the backbone), adds Gaussian noise and labels every
-point as architecture.md §4 specifies for ``vision/points``:
+point as docs/architecture.md §4 specifies for ``vision/points``:
 
 * ``marker = 0``: catheter body;
 * ``marker = i + 1``: the band at the distal end of section ``i`` (band 1 the

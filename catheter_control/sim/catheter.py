@@ -50,7 +50,7 @@ class CatheterState:
         Tendon tensions [N], >= 0 (a tendon cannot push), in the model's tendon order.
     configuration : ndarray, shape (3m,)
         ``[kappa_x [1/m], kappa_z [1/m], axial_strain [-]]`` per section, proximal
-        to distal (the layout of ``configuration_goal``, architecture.md §4).
+        to distal (the layout of ``configuration_goal``, docs/architecture.md §4).
     slack : ndarray, shape (n,)
         Slack ``delta >= 0`` [m] (eq. 7): how much longer than the spool says each
         tendon path is; zero for a tendon in tension.

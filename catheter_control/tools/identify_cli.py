@@ -1,4 +1,4 @@
-"""``catheter_identify``: fit the model to a catheter from a recorded bag or a tracker log (issue 11).
+"""``catheter_identify``: fit the model to a catheter from a recorded bag or a tracker log.
 
 ::
 

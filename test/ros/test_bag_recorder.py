@@ -30,7 +30,7 @@ from catheter_control.ros.recorder import BagRecorder, drain, parse_topic
 
 from ros_helpers import private_nodes, read_bag, spin_until
 
-# DDS never leaves loopback; one domain per run, shared by the processes of a test (architecture.md §6).
+# DDS never leaves loopback; one domain per run, shared by the processes of a test (docs/architecture.md §6).
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 

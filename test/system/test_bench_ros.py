@@ -13,7 +13,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 def test_node_suite_benchmark_runs():
     env = dict(os.environ)
-    # Every process the benchmark starts inherits these (architecture.md §6).
+    # Every process the benchmark starts inherits these (docs/architecture.md §6).
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if not env.get("ROS_DOMAIN_ID"):
         env["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 90)

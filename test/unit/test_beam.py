@@ -56,7 +56,7 @@ def test_forward_kinematics_is_constitutive_and_conservation(default_model):
 
 
 def test_single_tendon_bends_towards_its_own_side():
-    # architecture.md §2: a tendon pulls its section towards its own side.
+    # docs/architecture.md §2: a tendon pulls its section towards its own side.
     from catheter_control.model import CatheterParameters, Section, Tendon
 
     for loc, sign in (((0.0, 1e-3), (0, 1)), ((1e-3, 0.0), (1, 0)), ((-1e-3, 0.0), (-1, 0)), ((0.0, -1e-3), (0, -1))):

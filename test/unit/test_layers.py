@@ -1,4 +1,4 @@
-"""The layering of architecture.md §1, checked on the source: no upward import, no cycle, rclpy only in the ROS layers.
+"""The layering of docs/architecture.md §1, checked on the source: no upward import, no cycle, rclpy only in the ROS layers.
 
 Every import in every module counts, also those inside functions: a lazy
 import is still a dependency.
@@ -88,7 +88,7 @@ def test_no_module_imports_a_layer_above_its_own(module):
 @pytest.mark.parametrize("module", sorted(m for m in MODULES if _layer(m) not in ROS_LAYERS))
 def test_only_the_ros_layers_import_ros(module):
     bad = sorted(n for n in _imports(module, MODULES[module]) if n.split(".")[0] in ROS_MODULES)
-    assert not bad, f"{module} imports {bad}: only {sorted(ROS_LAYERS)} may (architecture.md §1)"
+    assert not bad, f"{module} imports {bad}: only {sorted(ROS_LAYERS)} may (docs/architecture.md §1)"
 
 
 def test_every_layer_is_known():

@@ -1,4 +1,4 @@
-"""Constant-curvature backbone (frames and units of architecture.md §2)."""
+"""Constant-curvature backbone (frames and units of docs/architecture.md §2)."""
 
 from __future__ import annotations
 

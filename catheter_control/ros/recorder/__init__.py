@@ -1,6 +1,6 @@
 """Record ROS 2 topics into a rosbag2 bag (MCAP or sqlite3).
 
-There is no ``rosbag2`` in the PyPI-wheel environment (architecture.md §5), so
+There is no ``rosbag2`` in the PyPI-wheel environment (docs/architecture.md §5), so
 the suite records its own bags. What :class:`BagRecorder` writes is what
 ``ros2 bag record`` writes, and what ``ros2 bag info``/``play`` and Foxglove
 read:

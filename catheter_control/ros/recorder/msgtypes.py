@@ -74,7 +74,7 @@ def _nested_types(fielddefs) -> Iterable[str]:
 def ensure_in_typestore(typestore: Typestore, msgtype: str) -> None:
     """Make sure ``typestore`` can describe ``msgtype``, loading missing ``.msg`` files from the ament index.
 
-    The Jazzy store knows every type of architecture.md §4; a custom type (and
+    The Jazzy store knows every type of docs/architecture.md §4; a custom type (and
     the custom types it nests) is read from ``share/<pkg>/msg/<Type>.msg``.
 
     Raises

@@ -4,7 +4,7 @@ A static Kirchhoff rod (bending ``K_b``, torsion ``GJ``, extension ``K_a``; no
 shear) per section, tendons routed at their per-section cross-section
 locations and terminating on their sections, tension-only tendons of
 stiffness ``K_t``, an external tip force and moment and gravity on the rod's
-linear density. Frames as architecture.md §2: ``catheter_base`` at the base,
+linear density. Frames as docs/architecture.md §2: ``catheter_base`` at the base,
 the backbone's tangent is the body ``y`` axis, ``kappa_x``/``kappa_z`` are the
 body curvatures about ``x``/``z``; the paper's linear model is this rod's
 small-deflection limit (same ``D``, ``K_m``, ``L_t K_t^-1`` of eqs. 4 and 10).
