@@ -70,8 +70,7 @@ setup(
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=[
-        ('share/ament_index/resource_index/packages',
-            ['resource/' + package_name]),
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', _files('config')),
         ('share/' + package_name + '/launch', _files('launch')),
@@ -83,7 +82,7 @@ setup(
     maintainer='catheter_control maintainers',
     maintainer_email='maintainer@example.com',
     description='Configuration control of tendon-driven continuum catheters '
-                '(Camarillo et al., IEEE T-RO 2009) for ROS 2 Jazzy.',
+    '(Camarillo et al., IEEE T-RO 2009) for ROS 2 Jazzy.',
     license='Apache-2.0',
     entry_points={
         # the nodes and catheter_sim start in catheter_control.ros.start: a Ctrl-C while they
@@ -101,7 +100,8 @@ setup(
             'sim_camera = catheter_control.ros.start:sim_camera',
             'foxglove_view = catheter_control.ros.start:foxglove_view',
         ],
-        # drive backends by name (docs/architecture.md section 7); hardware drivers register the same
+        # drive backends by name (docs/architecture.md section 7); hardware drivers register the
+        # same
         # way
         'catheter_control.drive_backends': [
             'sim = catheter_control.drive.sim:SimDriveBackend',

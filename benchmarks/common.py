@@ -1,4 +1,5 @@
-"""Helpers shared by the benchmark scripts (``benchmarks/*.py``); imported as ``common`` by a script run by path.
+"""Helpers shared by the benchmark scripts (``benchmarks/*.py``); imported as ``common`` by a
+script run by path.
 
 A script run as ``python benchmarks/<name>.py`` has this folder first on
 ``sys.path``, so ``from common import ...`` finds this module; everything here
@@ -16,7 +17,9 @@ import numpy as np
 from catheter_control.model import BeamConfigurationModel, SlackSolver
 
 
-def readings(model: BeamConfigurationModel, count: int, seed: int, stream: bool) -> list[np.ndarray]:
+def readings(
+    model: BeamConfigurationModel, count: int, seed: int, stream: bool
+) -> list[np.ndarray]:
     """Encoder readings [m] that leave some tendon slack.
 
     Parameters
@@ -41,14 +44,22 @@ def readings(model: BeamConfigurationModel, count: int, seed: int, stream: bool)
     out: list[np.ndarray] = []
     y = rng.uniform(-1e-3, 5e-3, model.n_tendons)
     while len(out) < count:
-        y = y + rng.normal(0, 2e-6, model.n_tendons) if stream else rng.uniform(-1e-3, 5e-3, model.n_tendons)
+        y = (
+            y + rng.normal(0, 2e-6, model.n_tendons)
+            if stream
+            else rng.uniform(-1e-3, 5e-3, model.n_tendons)
+        )
         if solver.solve(y).status != "no slack":
             out.append(y.copy())
     return out
 
 
-def per_call_us(call: Callable[[int], object] | None, calls: int, repeats: int,
-                fresh: Callable[[], Callable[[int], object]] | None = None) -> float:
+def per_call_us(
+    call: Callable[[int], object] | None,
+    calls: int,
+    repeats: int,
+    fresh: Callable[[], Callable[[int], object]] | None = None,
+) -> float:
     """Median over ``repeats`` of the mean time of one call [µs]; ``call(i)`` gets the call index.
 
     With ``fresh``, each repeat times a new callable from ``fresh()`` (a solver with empty caches).
@@ -62,7 +73,6 @@ def per_call_us(call: Callable[[int], object] | None, calls: int, repeats: int,
             call(i)
         samples.append((time.perf_counter_ns() - start) / calls / 1e3)
     return float(np.median(samples))
-
 
 
 def machine_load() -> tuple[float, int]:

@@ -1,4 +1,5 @@
-"""Benchmark of the node suite across processes, each figure beside a baseline measured in the same run.
+"""Benchmark of the node suite across processes, each figure beside a baseline measured in the same
+run.
 
 ``python benchmarks/ros.py`` (``--quick``: a ~15 s smoke run) measures:
 
@@ -116,11 +117,14 @@ class Settings:
     sim_seconds: float = 10.0
 
 
-QUICK = Settings(samples=100, warmup=20, rates=(250.0, 1000.0), rate_duration=0.5, windows=2, sim_seconds=2.0)
+QUICK = Settings(
+    samples=100, warmup=20, rates=(250.0, 1000.0), rate_duration=0.5, windows=2, sim_seconds=2.0
+)
 
 
 def bench_environment(base: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment of every process of the run: loopback discovery, one domain id, this source tree.
+    """The environment of every process of the run: loopback discovery, one domain id, this source
+    tree.
 
     The caller's ``ROS_DOMAIN_ID`` is kept (as ``make`` and ``catheter_sim``
     do); without one, ``10 + pid % 90``. ``PYTHONPATH`` puts the copy of
@@ -132,7 +136,9 @@ def bench_environment(base: dict[str, str] | None = None) -> dict[str, str]:
     if not env.get("ROS_DOMAIN_ID"):
         env["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 90)
     root = str(Path(catheter_control.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    env["PYTHONPATH"] = os.pathsep.join(
+        [root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    )
     env["PYTHONUNBUFFERED"] = "1"
     return env
 
@@ -145,7 +151,12 @@ def echo_node_class():
     from std_msgs.msg import Float64MultiArray
 
     from catheter_control.model import BeamConfigurationModel, default_parameters
-    from catheter_control.ros.interface import CONFIGURATION_GOAL, SLACK, TENDON_COMMAND, TENDON_STATES
+    from catheter_control.ros.interface import (
+        CONFIGURATION_GOAL,
+        SLACK,
+        TENDON_COMMAND,
+        TENDON_STATES,
+    )
 
     class BenchEcho(Node):
         """The baseline: what rclpy + DDS cost on the real paths, with no work in between.
@@ -163,11 +174,19 @@ def echo_node_class():
             n = len(self.names)
             self.n = n
             # The interface's names, types and QoS: the same paths as the nodes under test.
-            self.command_pub = self.create_publisher(TENDON_COMMAND.type, TENDON_COMMAND.name, TENDON_COMMAND.qos)
+            self.command_pub = self.create_publisher(
+                TENDON_COMMAND.type, TENDON_COMMAND.name, TENDON_COMMAND.qos
+            )
             self.slack_pub = self.create_publisher(SLACK.type, SLACK.name, SLACK.qos)
-            self.create_subscription(CONFIGURATION_GOAL.type, CONFIGURATION_GOAL.name, self.on_goal,
-                                     CONFIGURATION_GOAL.qos)
-            self.create_subscription(TENDON_STATES.type, TENDON_STATES.name, self.on_states, TENDON_STATES.qos)
+            self.create_subscription(
+                CONFIGURATION_GOAL.type,
+                CONFIGURATION_GOAL.name,
+                self.on_goal,
+                CONFIGURATION_GOAL.qos,
+            )
+            self.create_subscription(
+                TENDON_STATES.type, TENDON_STATES.name, self.on_states, TENDON_STATES.qos
+            )
 
         def on_goal(self, msg: Float64MultiArray) -> None:
             out = JointState()
@@ -189,7 +208,8 @@ def echo_node_class():
 
 
 def echo_main(args: Sequence[str]) -> int:
-    """``python benchmarks/ros.py --echo --ros-args ...``: run the echo node like the real nodes run."""
+    """``python benchmarks/ros.py --echo --ros-args ...``: run the echo node like the real nodes
+    run."""
     from catheter_control.ros.runner import run
 
     return run(echo_node_class(), "bench_echo", list(args))
@@ -197,7 +217,8 @@ def echo_main(args: Sequence[str]) -> int:
 
 # ------------------------------------------------------- child processes
 class Children(ProcessGroup):
-    """The processes of one run, on the launcher's :class:`ProcessGroup`: logs in a temporary directory.
+    """The processes of one run, on the launcher's :class:`ProcessGroup`: logs in a temporary
+    directory.
 
     Parameters
     ----------
@@ -210,8 +231,13 @@ class Children(ProcessGroup):
         # No stdin: a child never competes with the terminal.
         super().__init__(env, log_dir=self._dir.name, stdin=subprocess.DEVNULL)
 
-    def start_node(self, name: str, command: Sequence[str], namespace: str,
-                   parameters: dict[str, str] | None = None) -> None:
+    def start_node(
+        self,
+        name: str,
+        command: Sequence[str],
+        namespace: str,
+        parameters: dict[str, str] | None = None,
+    ) -> None:
         """Start ``COMMAND --ros-args -r __ns:=NAMESPACE [-p name:=value ...]`` as ``name``."""
         cmd = [*command, "--ros-args", "-r", f"__ns:={namespace}"]
         for key, value in (parameters or {}).items():
@@ -232,12 +258,17 @@ def percentiles_us(latencies_ns: np.ndarray) -> dict[str, float]:
     if latencies_ns.size == 0:
         return {"p50": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
     us = latencies_ns / 1e3
-    return {"p50": float(np.percentile(us, 50)), "p99": float(np.percentile(us, 99)), "max": float(us.max()),
-            "n": int(us.size)}
+    return {
+        "p50": float(np.percentile(us, 50)),
+        "p99": float(np.percentile(us, 99)),
+        "max": float(us.max()),
+        "n": int(us.size),
+    }
 
 
 def sample_goals(model, count: int) -> np.ndarray:
-    """``count`` Fig. 8 goals, each unique: + k·1e-3 1/m on kappa_x of the proximal and the distal section.
+    """``count`` Fig. 8 goals, each unique: + k·1e-3 1/m on kappa_x of the proximal and the distal
+    section.
 
     The distal one changes the command (so each command can be matched to its
     goal); the proximal one changes ``data[0]`` (so each echo can).
@@ -250,7 +281,8 @@ def sample_goals(model, count: int) -> np.ndarray:
 
 
 def match_first(received: list[tuple[int, Sequence[float]]], expected: np.ndarray) -> np.ndarray:
-    """Arrival time [ns] of the first message matching each row of ``expected`` (-1 if none arrived).
+    """Arrival time [ns] of the first message matching each row of ``expected`` (-1 if none
+    arrived).
 
     A message matches the row nearest to its positions if it is within a
     quarter of the smallest spacing between rows; later matches of the same
@@ -366,7 +398,9 @@ class Harness:
         while (left := deadline - time.monotonic()) > 0:
             self.executor.spin_once(timeout_sec=min(left, 0.01))
 
-    def spin_until(self, condition: Callable[[], bool], timeout: float, children: Children | None = None) -> bool:
+    def spin_until(
+        self, condition: Callable[[], bool], timeout: float, children: Children | None = None
+    ) -> bool:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if condition():
@@ -377,34 +411,54 @@ class Harness:
         return condition()
 
     # ------------------------------------------------------------- latency
-    def latency(self, targets: list[LatencyTarget], goals: np.ndarray, rate: float, children: Children) -> None:
+    def latency(
+        self, targets: list[LatencyTarget], goals: np.ndarray, rate: float, children: Children
+    ) -> None:
         """Send ``goals`` to every target at ``rate`` each, interleaved, and record the replies."""
         from catheter_control.ros.conversions import configuration_message
         from catheter_control.ros.interface import CONFIGURATION_GOAL, TENDON_COMMAND
 
         for t in targets:
-            t.publisher = self.node.create_publisher(CONFIGURATION_GOAL.type,
-                                                     f"{t.namespace}/{CONFIGURATION_GOAL.name}",
-                                                     CONFIGURATION_GOAL.qos)
+            t.publisher = self.node.create_publisher(
+                CONFIGURATION_GOAL.type,
+                f"{t.namespace}/{CONFIGURATION_GOAL.name}",
+                CONFIGURATION_GOAL.qos,
+            )
             # Only the arrival time and the payload in the callback: matching happens afterwards.
             t.subscription = self.node.create_subscription(
-                TENDON_COMMAND.type, f"{t.namespace}/{TENDON_COMMAND.name}",
+                TENDON_COMMAND.type,
+                f"{t.namespace}/{TENDON_COMMAND.name}",
                 lambda m, box=t.received: box.append((time.perf_counter_ns(), m.position)),
-                harness_qos(TENDON_COMMAND.qos))
-        if not self.spin_until(lambda: all(t.publisher.get_subscription_count() > 0
-                                           and t.subscription.get_publisher_count() > 0 for t in targets),
-                               30.0, children):
-            raise RuntimeError("latency: discovery did not complete in 30 s: "
-                               + ", ".join(f"{t.namespace}: {t.publisher.get_subscription_count()} goal subscribers, "
-                                           f"{t.subscription.get_publisher_count()} command publishers"
-                                           for t in targets))
+                harness_qos(TENDON_COMMAND.qos),
+            )
+        if not self.spin_until(
+            lambda: all(
+                t.publisher.get_subscription_count() > 0
+                and t.subscription.get_publisher_count() > 0
+                for t in targets
+            ),
+            30.0,
+            children,
+        ):
+            raise RuntimeError(
+                "latency: discovery did not complete in 30 s: "
+                + ", ".join(
+                    f"{t.namespace}: {t.publisher.get_subscription_count()} goal subscribers, "
+                    f"{t.subscription.get_publisher_count()} command publishers"
+                    for t in targets
+                )
+            )
         messages = [configuration_message(g) for g in goals]
         period = int(_NS / rate)
         k = len(targets)
-        # One send at a time, k per period, the targets' order rotated every sample: no target always follows
+        # One send at a time, k per period, the targets' order rotated every sample: no target
+        # always follows
         # the same other one (a systematic bias of the slot would otherwise land on one target).
-        schedule = sorted((i * period + ((i + j) % k) * period // k, i, j) for i in range(len(goals))
-                          for j in range(k))
+        schedule = sorted(
+            (i * period + ((i + j) % k) * period // k, i, j)
+            for i in range(len(goals))
+            for j in range(k)
+        )
         for t in targets:
             t.sent = np.zeros(len(goals), dtype=np.int64)
         spin = self.executor.spin_once
@@ -426,8 +480,11 @@ class Harness:
             self.node.destroy_publisher(t.publisher)
 
     # --------------------------------------------------------- rate streams
-    def open_stream(self, target: StreamTarget, names: list[str], first: list[float], children: Children) -> None:
-        """Create ``target``'s publisher and reader; send readings at 100 Hz until replies come back.
+    def open_stream(
+        self, target: StreamTarget, names: list[str], first: list[float], children: Children
+    ) -> None:
+        """Create ``target``'s publisher and reader; send readings at 100 Hz until replies come
+        back.
 
         The warm-up covers discovery of the best-effort path and the node's
         first OSQP set-up; the same publisher and reader serve every window.
@@ -436,14 +493,20 @@ class Harness:
 
         from catheter_control.ros.interface import SLACK, TENDON_STATES
 
-        target.publisher = self.node.create_publisher(TENDON_STATES.type, f"{target.namespace}/{TENDON_STATES.name}",
-                                                      TENDON_STATES.qos)
+        target.publisher = self.node.create_publisher(
+            TENDON_STATES.type, f"{target.namespace}/{TENDON_STATES.name}", TENDON_STATES.qos
+        )
         box = target.received
-        # A reply is matched to its reading by the header stamp, which the nodes copy (frame_id they may not).
+        # A reply is matched to its reading by the header stamp, which the nodes copy (frame_id
+        # they may not).
         target.subscription = self.node.create_subscription(
-            SLACK.type, f"{target.namespace}/{SLACK.name}",
-            lambda m: box.append((time.perf_counter_ns(), m.header.stamp.sec * _NS + m.header.stamp.nanosec)),
-            harness_qos(SLACK.qos))
+            SLACK.type,
+            f"{target.namespace}/{SLACK.name}",
+            lambda m: box.append(
+                (time.perf_counter_ns(), m.header.stamp.sec * _NS + m.header.stamp.nanosec)
+            ),
+            harness_qos(SLACK.qos),
+        )
         msg = JointState()
         msg.name = names
         msg.position = first  # stamp 0: never one of a window's
@@ -453,16 +516,25 @@ class Harness:
             target.publisher.publish(msg)
             self.spin_for(0.01)
         if len(box) < 10:
-            raise RuntimeError(f"{target.namespace}: no slack messages within 30 s of tendon_states")
+            raise RuntimeError(
+                f"{target.namespace}: no slack messages within 30 s of tendon_states"
+            )
         self.spin_for(0.1)
 
     def close_stream(self, target: StreamTarget) -> None:
         self.node.destroy_subscription(target.subscription)
         self.node.destroy_publisher(target.publisher)
 
-    def stream(self, target: StreamTarget, readings: list[list[float]], names: list[str], rate: float,
-               duration: float) -> RateResult:
-        """One window: ``readings`` to ``target`` at ``rate`` for ``duration`` [s]; count and time ``slack``.
+    def stream(
+        self,
+        target: StreamTarget,
+        readings: list[list[float]],
+        names: list[str],
+        rate: float,
+        duration: float,
+    ) -> RateResult:
+        """One window: ``readings`` to ``target`` at ``rate`` for ``duration`` [s]; count and time
+        ``slack``.
 
         Time-based pacing in a tight loop (spin_once until the next send is
         due); each reading's ``header.stamp`` is its send time (unique: this
@@ -499,7 +571,9 @@ class Harness:
                 i += 1
                 if now - due > period:
                     spin(timeout_sec=0.0)  # behind: take a reply between sends rather than burst
-            self.spin_for(0.15)  # the last replies; later ones carry stamps the next window never sent
+            self.spin_for(
+                0.15
+            )  # the last replies; later ones carry stamps the next window never sent
         cpu = cpu_seconds(target.pid) - cpu
 
         index_of = {int(t): i for i, t in enumerate(sent)}
@@ -526,27 +600,42 @@ class Harness:
 
 
 # ------------------------------------------------------------- sections
-def measure_latency(harness: Harness, children: Children, model, settings: Settings) -> dict[str, dict]:
+def measure_latency(
+    harness: Harness, children: Children, model, settings: Settings
+) -> dict[str, dict]:
     from catheter_control.model import InverseKinematics
 
     goals = sample_goals(model, settings.warmup + settings.samples)
     n = model.n_tendons
-    # The same IK as the node's defaults, so each reply can be matched to its goal by its positions.
+    # The same IK as the node's defaults, so each reply can be matched to its goal by its
+    # positions.
     ik = InverseKinematics(model)
     commands = np.array([ik.solve(g).displacements for g in goals])
     targets = [
-        LatencyTarget("bare rclpy echo (2 processes)", ECHO_NS, goals[:, :n].copy(),
-                      children.pid("bench_echo")),
-        LatencyTarget("configuration_command (command_rate 100 Hz)", COMMAND_NS, commands,
-                      children.pid("configuration_command")),
-        LatencyTarget("configuration_command (command_rate 1 Hz)", COMMAND_SLOW_NS, commands,
-                      children.pid("configuration_command_slow")),
+        LatencyTarget(
+            "bare rclpy echo (2 processes)",
+            ECHO_NS,
+            goals[:, :n].copy(),
+            children.pid("bench_echo"),
+        ),
+        LatencyTarget(
+            "configuration_command (command_rate 100 Hz)",
+            COMMAND_NS,
+            commands,
+            children.pid("configuration_command"),
+        ),
+        LatencyTarget(
+            "configuration_command (command_rate 1 Hz)",
+            COMMAND_SLOW_NS,
+            commands,
+            children.pid("configuration_command_slow"),
+        ),
     ]
     harness.latency(targets, goals, settings.latency_rate, children)
     results = {}
     for t in targets:
-        arrival = match_first(t.received, t.expected)[settings.warmup:]
-        sent = t.sent[settings.warmup:]
+        arrival = match_first(t.received, t.expected)[settings.warmup :]
+        sent = t.sent[settings.warmup :]
         got = arrival >= 0
         results[t.label] = percentiles_us((arrival - sent)[got])
         results[t.label]["lost"] = int((~got).sum())
@@ -557,13 +646,17 @@ def measure_latency(harness: Harness, children: Children, model, settings: Setti
 
 
 def stream_readings(model, count: int = 1000) -> list[list[float]]:
-    """Encoder readings with slack, a slow random walk there and back (no jump when the stream wraps)."""
+    """Encoder readings with slack, a slow random walk there and back (no jump when the stream
+    wraps)."""
     walk = readings(model, count // 2, seed=2, stream=True)
     return [y.tolist() for y in walk + walk[::-1]]
 
 
-def measure_rates(harness: Harness, children: Children, model, settings: Settings) -> dict[str, list[RateResult]]:
-    """Per rate, ``settings.windows`` windows per path, node and baseline alternating; the best window each.
+def measure_rates(
+    harness: Harness, children: Children, model, settings: Settings
+) -> dict[str, list[RateResult]]:
+    """Per rate, ``settings.windows`` windows per path, node and baseline alternating; the best
+    window each.
 
     Best, not mean: on a shared machine a window is only ever made worse by
     the neighbours, and the question is what the node can carry. The median
@@ -571,8 +664,10 @@ def measure_rates(harness: Harness, children: Children, model, settings: Setting
     """
     readings = stream_readings(model)
     names = list(model.tendon_names)
-    targets = [StreamTarget("bare rclpy echo", ECHO_NS, children.pid("bench_echo")),
-               StreamTarget("slack_estimator", ESTIMATOR_NS, children.pid("slack_estimator"))]
+    targets = [
+        StreamTarget("bare rclpy echo", ECHO_NS, children.pid("bench_echo")),
+        StreamTarget("slack_estimator", ESTIMATOR_NS, children.pid("slack_estimator")),
+    ]
     results: dict[str, list[RateResult]] = {t.label: [] for t in targets}
     try:
         for t in targets:
@@ -582,7 +677,9 @@ def measure_rates(harness: Harness, children: Children, model, settings: Setting
             for _ in range(settings.windows):
                 for t in targets:
                     children.check()
-                    windows[t.label].append(harness.stream(t, readings, names, rate, settings.rate_duration))
+                    windows[t.label].append(
+                        harness.stream(t, readings, names, rate, settings.rate_duration)
+                    )
             for label, runs in windows.items():
                 best = max(runs, key=lambda x: (x.sustained, x.delivered, -x.latency["p99"]))
                 best.delivered_median = float(np.median([x.delivered for x in runs]))
@@ -605,7 +702,8 @@ def time_calls(call: Callable[[int], object], count: int) -> float:
 
 
 def measure_inprocess(model, settings: Settings) -> dict[str, float]:
-    """The nodes' callbacks called directly (this process, no executor, no subscriber): their own cost."""
+    """The nodes' callbacks called directly (this process, no executor, no subscriber): their own
+    cost."""
     from sensor_msgs.msg import JointState
 
     from catheter_control.model import InverseKinematics
@@ -635,8 +733,12 @@ def measure_inprocess(model, settings: Settings) -> dict[str, float]:
         f["on_goal"] = time_calls(lambda i: command.on_goal(messages[i]), count)
         f["on_timer"] = time_calls(lambda i: command.on_timer(), count)
         f["echo_on_goal"] = time_calls(lambda i: echo.on_goal(messages[i]), count)
-        f["on_states"] = time_calls(lambda i: estimator.on_states(states[i % len(states)]), 2 * count)
-        f["echo_on_states"] = time_calls(lambda i: echo.on_states(states[i % len(states)]), 2 * count)
+        f["on_states"] = time_calls(
+            lambda i: estimator.on_states(states[i % len(states)]), 2 * count
+        )
+        f["echo_on_states"] = time_calls(
+            lambda i: echo.on_states(states[i % len(states)]), 2 * count
+        )
     finally:
         for node in (command, estimator, echo):
             node.destroy_node()
@@ -644,7 +746,8 @@ def measure_inprocess(model, settings: Settings) -> dict[str, float]:
 
 
 class _TimedCatheter:
-    """A SimulatedCatheter that records the displacements it is asked about and the time it spends."""
+    """A SimulatedCatheter that records the displacements it is asked about and the time it
+    spends."""
 
     def __init__(self, catheter) -> None:
         self._catheter = catheter
@@ -720,22 +823,35 @@ def measure_sim(model, settings: Settings) -> dict[str, float]:
 
 # ---------------------------------------------------------------- report
 def _fmt(value: float, digits: int = 0) -> str:
-    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+    return (
+        "-"
+        if value is None or (isinstance(value, float) and math.isnan(value))
+        else f"{value:.{digits}f}"
+    )
 
 
 def report_latency(results: dict[str, dict], settings: Settings) -> float:
-    print(f"\n== goal -> tendon_command latency across processes ({settings.samples} samples per path at "
-          f"{settings.latency_rate:g} Hz, after {settings.warmup} warm-up; interleaved) ==")
+    print(
+        f"\n== goal -> tendon_command latency across processes ({settings.samples} samples "
+        "per path at "
+        f"{settings.latency_rate:g} Hz, after {settings.warmup} warm-up; interleaved) =="
+    )
     row = "  {:<46}{:>9}{:>9}{:>9}{:>6}{:>14}"
     print(row.format("path", "p50 µs", "p99 µs", "max µs", "lost", "CPU µs/goal"))
     for label, s in results.items():
-        print(row.format(label, _fmt(s["p50"]), _fmt(s["p99"]), _fmt(s["max"]), s["lost"], _fmt(s["cpu_us"])))
+        print(
+            row.format(
+                label, _fmt(s["p50"]), _fmt(s["p99"]), _fmt(s["max"]), s["lost"], _fmt(s["cpu_us"])
+            )
+        )
     labels = list(results)
     base = results[labels[0]]
     ratio = results[labels[1]]["p99"] / base["p99"]
-    print(f"  p99 ratio configuration_command / bare echo: {ratio:.2f} "
-          f"(command_rate 1 Hz: {results[labels[2]]['p99'] / base['p99']:.2f}); "
-          f"p50 ratio {results[labels[1]]['p50'] / base['p50']:.2f}")
+    print(
+        f"  p99 ratio configuration_command / bare echo: {ratio:.2f} "
+        f"(command_rate 1 Hz: {results[labels[2]]['p99'] / base['p99']:.2f}); "
+        f"p50 ratio {results[labels[1]]['p50'] / base['p50']:.2f}"
+    )
     return ratio
 
 
@@ -750,25 +866,59 @@ def highest_sustained(rows: list[RateResult]) -> float:
 
 
 def report_rates(results: dict[str, list[RateResult]], settings: Settings) -> dict[str, float]:
-    print(f"\n== tendon_states -> slack: sustained rate (best of {settings.windows} windows of "
-          f"{settings.rate_duration:g} s per rate and path; sustained = >= 99 % delivered and "
-          f"last-quarter p50 <= 2 x first-quarter p50 + 0.5 ms) ==")
+    print(
+        f"\n== tendon_states -> slack: sustained rate (best of {settings.windows} windows of "
+        f"{settings.rate_duration:g} s per rate and path; sustained = >= 99 % delivered and "
+        f"last-quarter p50 <= 2 x first-quarter p50 + 0.5 ms) =="
+    )
     row = "  {:<16}{:>8}{:>9}{:>11}{:>8}{:>8}{:>8}{:>8}{:>8}{:>8}  {}"
-    print(row.format("node", "rate Hz", "offered", "delivered", "median", "p50 µs", "p99 µs", "q1 p50", "q4 p50",
-                     "CPU µs", ""))
+    print(
+        row.format(
+            "node",
+            "rate Hz",
+            "offered",
+            "delivered",
+            "median",
+            "p50 µs",
+            "p99 µs",
+            "q1 p50",
+            "q4 p50",
+            "CPU µs",
+            "",
+        )
+    )
     best = {}
     for rows in zip(*results.values()):
         for label, r in zip(results, rows):
-            verdict = "sustained" if r.sustained else ("latency growing" if r.growing else "dropping")
-            print(row.format(label, _fmt(r.rate), _fmt(r.offered), f"{100 * r.delivered:.1f} %",
-                             f"{100 * r.delivered_median:.1f}", _fmt(r.latency["p50"]), _fmt(r.latency["p99"]),
-                             _fmt(r.first_p50), _fmt(r.last_p50), _fmt(r.cpu_us), verdict))
+            verdict = (
+                "sustained" if r.sustained else ("latency growing" if r.growing else "dropping")
+            )
+            print(
+                row.format(
+                    label,
+                    _fmt(r.rate),
+                    _fmt(r.offered),
+                    f"{100 * r.delivered:.1f} %",
+                    f"{100 * r.delivered_median:.1f}",
+                    _fmt(r.latency["p50"]),
+                    _fmt(r.latency["p99"]),
+                    _fmt(r.first_p50),
+                    _fmt(r.last_p50),
+                    _fmt(r.cpu_us),
+                    verdict,
+                )
+            )
     for label, rows in results.items():
         best[label] = highest_sustained(rows)
-    print("  highest sustained rate (every rate up to it sustained): "
-          + ", ".join(f"{label} {_fmt(v)} Hz" for label, v in best.items()))
-    print("  median = median delivered % over the windows; q1/q4 p50 = first/last quarter of the window; "
-          "CPU µs = CPU time of the node's process per reading (/proc)")
+    print(
+        "  highest sustained rate (every rate up to it sustained): "
+        + ", ".join(f"{label} {_fmt(v)} Hz" for label, v in best.items())
+    )
+    print(
+        "  median = median delivered % over the windows; q1/q4 p50 = first/last quarter of "
+        "the window; "
+        "CPU µs = CPU time of the node's process per reading (/proc)"
+    )
     return best
 
 
@@ -777,45 +927,93 @@ def report_inprocess(f: dict[str, float], latency: dict[str, dict], settings: Se
     row = "  {:<62}{:>10}   {}"
     print(row.format("call", "µs/call", "beside"))
     print(row.format("InverseKinematics.solve (eq. 9)", _fmt(f["ik"], 1), ""))
-    print(row.format("  ... + slack-aware prediction (SlackSolver)", _fmt(f["ik_predicted"], 1), ""))
-    print(row.format("configuration_command.on_goal (IK, 2 messages, diagnostics)", _fmt(f["on_goal"], 1),
-                     f"echo.on_goal {_fmt(f['echo_on_goal'], 1)} µs"))
-    # The running node's cost of a re-publish tick: CPU per goal period at command_rate 100 Hz minus 1 Hz.
+    print(
+        row.format("  ... + slack-aware prediction (SlackSolver)", _fmt(f["ik_predicted"], 1), "")
+    )
+    print(
+        row.format(
+            "configuration_command.on_goal (IK, 2 messages, diagnostics)",
+            _fmt(f["on_goal"], 1),
+            f"echo.on_goal {_fmt(f['echo_on_goal'], 1)} µs",
+        )
+    )
+    # The running node's cost of a re-publish tick: CPU per goal period at command_rate 100 Hz
+    # minus 1 Hz.
     fast, slow = (latency[k]["cpu_us"] for k in list(latency)[1:3])
     ticks = 100.0 / settings.latency_rate
-    print(row.format("configuration_command.on_timer (re-publish)", _fmt(f["on_timer"], 1),
-                     f"x 100 Hz = {f['on_timer'] / 100:.1f} % of a core in-process; as a process "
-                     f"~{(fast - slow) / ticks:.0f} µs CPU per tick = {(fast - slow) / ticks / 100:.1f} %"))
-    print(row.format("slack_estimator.on_states (SlackSolver, 2 messages)", _fmt(f["on_states"], 1),
-                     f"echo.on_states {_fmt(f['echo_on_states'], 1)} µs; "
-                     f"ceiling {1e6 / f['on_states']:.0f} Hz before executor and DDS"))
+    print(
+        row.format(
+            "configuration_command.on_timer (re-publish)",
+            _fmt(f["on_timer"], 1),
+            f"x 100 Hz = {f['on_timer'] / 100:.1f} % of a core in-process; as a process "
+            f"~{(fast - slow) / ticks:.0f} µs CPU per tick = {(fast - slow) / ticks / 100:.1f} %",
+        )
+    )
+    print(
+        row.format(
+            "slack_estimator.on_states (SlackSolver, 2 messages)",
+            _fmt(f["on_states"], 1),
+            f"echo.on_states {_fmt(f['echo_on_states'], 1)} µs; "
+            f"ceiling {1e6 / f['on_states']:.0f} Hz before executor and DDS",
+        )
+    )
 
 
 def report_sim(f: dict[str, float], settings: Settings) -> None:
-    print(f"\n== simulated drive: real-time factor at 1 kHz, 4 tendons, {settings.sim_seconds:g} s simulated "
-          f"({f['steps']} servo steps; Fig. 8 command and back every 0.5 s) ==")
+    print(
+        f"\n== simulated drive: real-time factor at 1 kHz, 4 tendons, {settings.sim_seconds:g} "
+        "s simulated "
+        f"({f['steps']} servo steps; Fig. 8 command and back every 0.5 s) =="
+    )
     row = "  {:<62}{:>8}   {}"
     print(row.format("loop", "RTF", "beside"))
-    print(row.format("SimDriveBackend on LinearCatheter, advance(0.5 s)", _fmt(f["rtf"], 1),
-                     f"{1e6 / (f['rtf'] * 1000):.1f} µs per servo step; "
-                     f"{100 * f['state_fraction']:.0f} % of it in catheter.state()"))
+    print(
+        row.format(
+            "SimDriveBackend on LinearCatheter, advance(0.5 s)",
+            _fmt(f["rtf"], 1),
+            f"{1e6 / (f['rtf'] * 1000):.1f} µs per servo step; "
+            f"{100 * f['state_fraction']:.0f} % of it in catheter.state()",
+        )
+    )
     print(row.format("  the same, advance(1 ms) + read() every step", _fmt(f["rtf_read"], 1), ""))
-    print(row.format("  tensions alone: SlackSolver.solve on the same displacements", _fmt(f["rtf_solver"], 1),
-                     f"{1e6 / (f['rtf_solver'] * 1000):.1f} µs per step"))
-    print(row.format("  spool servos alone (SpoolServos.integrate, constant load)", _fmt(f["rtf_spools"], 1),
-                     f"{1e6 / (f['rtf_spools'] * 1000):.1f} µs per step"))
+    print(
+        row.format(
+            "  tensions alone: SlackSolver.solve on the same displacements",
+            _fmt(f["rtf_solver"], 1),
+            f"{1e6 / (f['rtf_solver'] * 1000):.1f} µs per step",
+        )
+    )
+    print(
+        row.format(
+            "  spool servos alone (SpoolServos.integrate, constant load)",
+            _fmt(f["rtf_spools"], 1),
+            f"{1e6 / (f['rtf_spools'] * 1000):.1f} µs per step",
+        )
+    )
 
 
 def report_targets(ratio: float, best: dict[str, float], rtf: float) -> None:
     print("\n== targets ==")
     row = "  {:<58}{:>12}   {}"
     checks = [
-        ("goal -> tendon_command p99 <= 1.5 x bare echo p99", f"{ratio:.2f} x", ratio <= TARGETS["latency_p99_ratio"],
-         ""),
-        ("slack_estimator sustains 1 kHz tendon_states", f"{_fmt(best['slack_estimator'])} Hz",
-         best["slack_estimator"] >= TARGETS["slack_rate_hz"],
-         f"bare echo sustained {_fmt(best['bare rclpy echo'])} Hz in the same run"),
-        ("simulated drive real-time factor >= 2 (1 kHz, 4 tendons)", f"{rtf:.1f}", rtf >= TARGETS["rtf"], ""),
+        (
+            "goal -> tendon_command p99 <= 1.5 x bare echo p99",
+            f"{ratio:.2f} x",
+            ratio <= TARGETS["latency_p99_ratio"],
+            "",
+        ),
+        (
+            "slack_estimator sustains 1 kHz tendon_states",
+            f"{_fmt(best['slack_estimator'])} Hz",
+            best["slack_estimator"] >= TARGETS["slack_rate_hz"],
+            f"bare echo sustained {_fmt(best['bare rclpy echo'])} Hz in the same run",
+        ),
+        (
+            "simulated drive real-time factor >= 2 (1 kHz, 4 tendons)",
+            f"{rtf:.1f}",
+            rtf >= TARGETS["rtf"],
+            "",
+        ),
     ]
     for text, value, met, beside in checks:
         print(row.format(text, value, "met " if met else "MISS", beside).rstrip())
@@ -827,11 +1025,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     if "--echo" in argv:
         rest = [a for a in argv if a != "--echo"]
         return echo_main([sys.argv[0]] + rest)
-    parser = argparse.ArgumentParser(prog="python benchmarks/ros.py", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--quick", action="store_true", help="a ~15 s smoke run: fewer samples, two rates")
+    parser = argparse.ArgumentParser(
+        prog="python benchmarks/ros.py", description=__doc__.split("\n\n")[0]
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="a ~15 s smoke run: fewer samples, two rates"
+    )
     parser.add_argument("--samples", type=int, help="latency samples per path")
-    parser.add_argument("--rates", type=float, nargs="+", metavar="HZ", help="tendon_states rates to try")
-    parser.add_argument("--echo", action="store_true", help="run the bare echo node (used by the benchmark itself)")
+    parser.add_argument(
+        "--rates", type=float, nargs="+", metavar="HZ", help="tendon_states rates to try"
+    )
+    parser.add_argument(
+        "--echo", action="store_true", help="run the bare echo node (used by the benchmark itself)"
+    )
     args = parser.parse_args(argv)
     settings = QUICK if args.quick else Settings()
     if args.samples:
@@ -840,29 +1046,42 @@ def main(argv: Sequence[str] | None = None) -> int:
         settings = Settings(**{**settings.__dict__, "rates": tuple(sorted(args.rates))})
 
     env = bench_environment()
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})  # this process too
+    os.environ.update(
+        {k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")}
+    )  # this process too
     from catheter_control.model import BeamConfigurationModel, default_parameters
 
     model = BeamConfigurationModel(default_parameters())
     started = time.monotonic()
-    print(f"bench_ros: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
-          f"RMW={env.get('RMW_IMPLEMENTATION', 'default')}; {os.cpu_count()} cores; "
-          f"default catheter: {model.n_sections} sections, {model.n_tendons} tendons", flush=True)
+    print(
+        f"bench_ros: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST "
+        f"RMW={env.get('RMW_IMPLEMENTATION', 'default')}; {os.cpu_count()} cores; "
+        f"default catheter: {model.n_sections} sections, {model.n_tendons} tendons",
+        flush=True,
+    )
     children = Children(env)
     harness = None
     try:
+
         def node(name: str) -> list[str]:
             return [sys.executable, "-m", f"catheter_control.nodes.{name}"]
 
         # The echo is this very script, by path: it is not part of the installed package.
-        children.start_node("bench_echo", [sys.executable, str(Path(__file__).resolve()), "--echo"], ECHO_NS)
+        children.start_node(
+            "bench_echo", [sys.executable, str(Path(__file__).resolve()), "--echo"], ECHO_NS
+        )
         children.start_node("configuration_command", node("configuration_command"), COMMAND_NS)
-        children.start_node("configuration_command_slow", node("configuration_command"), COMMAND_SLOW_NS,
-                            parameters={"command_rate": "1.0"})
+        children.start_node(
+            "configuration_command_slow",
+            node("configuration_command"),
+            COMMAND_SLOW_NS,
+            parameters={"command_rate": "1.0"},
+        )
         children.start_node("slack_estimator", node("slack_estimator"), ESTIMATOR_NS)
         harness = Harness()
         latency = measure_latency(harness, children, model, settings)
-        # The command nodes re-publish at 100 Hz: stopped before the rate streams so they do not load them.
+        # The command nodes re-publish at 100 Hz: stopped before the rate streams so they do not
+        # load them.
         children.stop("configuration_command", timeout=5.0)
         children.stop("configuration_command_slow", timeout=5.0)
         ratio = report_latency(latency, settings)

@@ -28,8 +28,9 @@ def _register_install_prefix():
         import sys
 
         prefix = sys.prefix
-        marker = os.path.join(prefix, 'share', 'ament_index', 'resource_index',
-                              'packages', 'catheter_control')
+        marker = os.path.join(
+            prefix, 'share', 'ament_index', 'resource_index', 'packages', 'catheter_control'
+        )
         if not os.path.isfile(marker):
             return
         entries = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]

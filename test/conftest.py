@@ -33,9 +33,14 @@ REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"
 DEFAULT_YAML = REPO / "config" / "catheter.yaml"
 
-# CI runs the same examples every time (derandomize); "thorough" explores at random, for a developer.
+# CI runs the same examples every time (derandomize); "thorough" explores at random, for a
+# developer.
 settings.register_profile(
-    "default", max_examples=60, deadline=None, derandomize=True, database=None,
+    "default",
+    max_examples=60,
+    deadline=None,
+    derandomize=True,
+    database=None,
     suppress_health_check=[HealthCheck.too_slow],
 )
 settings.register_profile(
@@ -74,7 +79,8 @@ def slack_solver(default_model) -> SlackSolver:
 
 @pytest.fixture
 def harness():
-    """In-process ROS: a private context with one executor (test/ros_helpers.py), closed after the test."""
+    """In-process ROS: a private context with one executor (test/ros_helpers.py), closed after the
+    test."""
     from ros_helpers import RosHarness  # rclpy only for the tests that ask for it
 
     h = RosHarness()
@@ -84,8 +90,14 @@ def harness():
 
 # ------------------------------------------------------------ random catheters
 @st.composite
-def catheters(draw, max_sections: int = 8, max_tendons_per_section: int = 6, finite_tendons: bool = True,
-              routed: bool = False, inextensible: int = 0):
+def catheters(
+    draw,
+    max_sections: int = 8,
+    max_tendons_per_section: int = 6,
+    finite_tendons: bool = True,
+    routed: bool = False,
+    inextensible: int = 0,
+):
     """Random catheters: 1–8 sections, 1–6 tendons per section, random geometry and stiffness (SI).
 
     ``routed`` gives tendons a different location in every section they pass;
@@ -115,7 +127,8 @@ def catheters(draw, max_sections: int = 8, max_tendons_per_section: int = 6, fin
 
 
 def compliance_from_parameters(params: CatheterParameters) -> np.ndarray:
-    """C_m of eq. 4 written out term by term from the parameters (independent of the library's matrices).
+    """C_m of eq. 4 written out term by term from the parameters (independent of the library's
+    matrices).
 
     C_jk = sum over sections i the two tendons pass of l0_i (m_j . m_k / K_b,i + 1 / K_a,i), with
     m = [d_z, -d_x] the moment arm in section i, plus l_t,j / K_t,j on the diagonal.
@@ -157,8 +170,13 @@ def exhaustive_slack(H: np.ndarray, y_hat: np.ndarray, tol: float = 1e-10):
 
 # ------------------------------------------------------------------ markers
 def pytest_addoption(parser):
-    parser.addoption("--all-faults", action="store_true", default=False,
-                     help="also run the slow kinds of the fault-injection suite (test/faults, marked slow_fault)")
+    parser.addoption(
+        "--all-faults",
+        action="store_true",
+        default=False,
+        help="also run the slow kinds of the fault-injection suite (test/faults, "
+        "marked slow_fault)",
+    )
 
 
 _LAYERS = {"unit": "unit", "ros": "ros", "system": "system"}

@@ -1,7 +1,8 @@
-"""Pytest plugin of the fault-injection suite (test/faults): every test there is one kind of fault, marked with its area.
+"""Pytest plugin of the fault-injection suite (test/faults): every test there is one kind of fault,
+marked with its area.
 
-Loaded by test/conftest.py (``pytest_plugins``); a second ``conftest.py`` in test/faults would shadow the
-root one's module name (the tests import fixtures helpers ``from conftest``).
+Loaded by test/conftest.py (``pytest_plugins``); a second ``conftest.py`` in test/faults would
+shadow the root one's module name (the tests import fixtures helpers ``from conftest``).
 
 Mark a test (or a ``pytest.param``) ``@pytest.mark.fault("area", "kind")``;
 mark the slow ones (processes killed and restarted, disk full, floods) also
@@ -20,7 +21,9 @@ import pytest
 
 
 def pytest_configure(config):
-    config.addinivalue_line("markers", "fault(area, kind): one kind of fault of the fault-injection suite")
+    config.addinivalue_line(
+        "markers", "fault(area, kind): one kind of fault of the fault-injection suite"
+    )
     config.addinivalue_line("markers", "slow_fault: a slow fault kind, run by make faults only")
     config._fault_outcomes = {}
 
@@ -75,8 +78,11 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config):
         tried = c["handled"] + c["failed"]
         total.update(c)
         write(f"{area:<22}{tried:>7}{c['handled']:>9}{c['failed']:>8}{c['skipped']:>9}")
-    write(f"{'all':<22}{total['handled'] + total['failed']:>7}{total['handled']:>9}{total['failed']:>8}"
-          f"{total['skipped']:>9}")
+    write(
+        f"{'all':<22}{total['handled'] + total['failed']:>7}{total['handled']:>9}"
+        f"{total['failed']:>8}"
+        f"{total['skipped']:>9}"
+    )
     for (area, kind), result in sorted(outcomes.items()):
         if result == "failed":
             write(f"  not handled: {area}: {kind}")

@@ -1,4 +1,5 @@
-"""A client of the Foxglove WebSocket protocol for the tests (issue 12 §3), as the Foxglove app speaks it.
+"""A client of the Foxglove WebSocket protocol for the tests (issue 12 §3), as the Foxglove app
+speaks it.
 
 It reads the server's ``serverInfo`` and ``advertise``, subscribes to every
 channel, and decodes every binary message-data frame (opcode 0x01, uint32
@@ -22,9 +23,17 @@ from scipy.spatial.transform import Rotation
 from catheter_control.ros.foxglove import SUBPROTOCOL
 
 
-# ------------------------------------------------------------------ protobuf wire format (descriptor-driven)
+# ------------------------------------------------------------------ protobuf wire format
+# (descriptor-driven)
 # Field numbers of google/protobuf/descriptor.proto (stable since proto2).
-_SCALARS = {1: "<d", 2: "<f", 6: "<Q", 7: "<I", 15: "<i", 16: "<q"}  # double float fixed64 fixed32 sfixed32/64
+_SCALARS = {
+    1: "<d",
+    2: "<f",
+    6: "<Q",
+    7: "<I",
+    15: "<i",
+    16: "<q",
+}  # double float fixed64 fixed32 sfixed32/64
 _VARINTS = {3, 4, 5, 8, 13, 14, 17, 18}  # int64 uint64 int32 bool uint32 enum sint32 sint64
 _MESSAGE, _STRING, _BYTES = 11, 9, 12
 _REPEATED = 3
@@ -50,12 +59,12 @@ def wire_fields(buf: bytes):
         if wire == 0:
             value, i = _varint(buf, i)
         elif wire == 1:
-            value, i = buf[i:i + 8], i + 8
+            value, i = buf[i : i + 8], i + 8
         elif wire == 2:
             n, i = _varint(buf, i)
-            value, i = buf[i:i + n], i + n
+            value, i = buf[i : i + n], i + n
         elif wire == 5:
-            value, i = buf[i:i + 4], i + 4
+            value, i = buf[i : i + 4], i + 4
         else:
             raise ValueError(f"unsupported wire type {wire}")
         yield number, wire, value
@@ -72,10 +81,13 @@ def _signed(value: int, kind: int) -> int | bool:
 
 
 class ProtobufSchemas:
-    """The message types of a FileDescriptorSet (as the Foxglove server advertises it), and a decoder for them."""
+    """The message types of a FileDescriptorSet (as the Foxglove server advertises it), and a
+    decoder for them."""
 
     def __init__(self, descriptor_set: bytes) -> None:
-        self.types: dict[str, dict[int, tuple[str, int, int, str]]] = {}  # full name -> number -> field
+        self.types: dict[
+            str, dict[int, tuple[str, int, int, str]]
+        ] = {}  # full name -> number -> field
         for number, _, file in wire_fields(descriptor_set):
             if number == 1:
                 package = ""
@@ -95,8 +107,12 @@ class ProtobufSchemas:
                 name = v.decode()
             elif n == 2:
                 field = {k: val for k, _, val in wire_fields(v)}
-                fields[field[3]] = (field[1].decode(), field.get(4, 1), field[5],
-                                    field.get(6, b"").decode().lstrip("."))
+                fields[field[3]] = (
+                    field[1].decode(),
+                    field.get(4, 1),
+                    field[5],
+                    field.get(6, b"").decode().lstrip("."),
+                )
             elif n == 3:
                 nested.append(v)
         full = f"{scope}.{name}" if scope else name
@@ -105,12 +121,24 @@ class ProtobufSchemas:
             self._add(full, message)
 
     def decode(self, type_name: str, buf: bytes) -> dict:
-        """The message as a dict (absent scalars at their proto3 default, absent messages None, repeated lists)."""
+        """The message as a dict (absent scalars at their proto3 default, absent messages None,
+        repeated lists)."""
         fields = self.types[type_name]
         out = {}
         for name, label, kind, sub in fields.values():
-            out[name] = [] if label == _REPEATED else (
-                None if kind == _MESSAGE else "" if kind == _STRING else b"" if kind == _BYTES else 0)
+            out[name] = (
+                []
+                if label == _REPEATED
+                else (
+                    None
+                    if kind == _MESSAGE
+                    else ""
+                    if kind == _STRING
+                    else b""
+                    if kind == _BYTES
+                    else 0
+                )
+            )
         for number, wire, raw in wire_fields(buf):
             if number not in fields:
                 continue
@@ -143,7 +171,8 @@ class ProtobufSchemas:
 
 # ------------------------------------------------------------------ a Foxglove WebSocket client
 class FoxgloveClient:
-    """A client of the Foxglove WebSocket protocol in a thread: subscribes to every channel, decodes every message.
+    """A client of the Foxglove WebSocket protocol in a thread: subscribes to every channel,
+    decodes every message.
 
     ``messages[topic]`` is the list of decoded messages (dicts) of each channel,
     newest last; ``channels[topic]`` the channel as advertised.
@@ -153,8 +182,14 @@ class FoxgloveClient:
         from websockets.sync.client import connect
 
         # proxy=None: a loopback server, never through a proxy of the environment
-        self.ws = connect(url, subprotocols=[SUBPROTOCOL], proxy=None, open_timeout=timeout, legacy=True,
-                          max_size=64 * 1024 * 1024)
+        self.ws = connect(
+            url,
+            subprotocols=[SUBPROTOCOL],
+            proxy=None,
+            open_timeout=timeout,
+            legacy=True,
+            max_size=64 * 1024 * 1024,
+        )
         self.subprotocol = self.ws.subprotocol
         self.server_info: dict | None = None
         self.channels: dict[str, dict] = {}
@@ -178,7 +213,9 @@ class FoxgloveClient:
                 return
             try:
                 self._handle(frame)
-            except Exception as exc:  # a decoding failure is the test's to report, not the thread's end
+            except (
+                Exception
+            ) as exc:  # a decoding failure is the test's to report, not the thread's end
                 self.errors.append(f"{type(exc).__name__}: {exc}")
 
     def _handle(self, frame) -> None:

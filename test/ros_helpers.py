@@ -22,13 +22,18 @@ class RosHarness:
         self.nodes = []
 
     def add(self, node, activate: bool = True):
-        """Add ``node`` to the executor; a lifecycle node (``tendon_drive``) is configured and activated,
+        """Add ``node`` to the executor; a lifecycle node (``tendon_drive``) is configured and
+        activated,
         as ``catheter_sim`` does, unless ``activate`` is False (it stays unconfigured)."""
         self.nodes.append(node)
         self.executor.add_node(node)
         if activate and isinstance(node, LifecycleNode):
-            assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS, node.diagnostics.message
-            assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS, node.diagnostics.message
+            assert (
+                node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+            ), node.diagnostics.message
+            assert (
+                node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+            ), node.diagnostics.message
         return node
 
     def node(self, name: str):
@@ -57,7 +62,8 @@ class RosHarness:
 
 
 def spin_until(executor, condition: Callable[[], bool], timeout: float = 10.0) -> bool:
-    """Spin ``executor`` until ``condition()`` holds or ``timeout`` [s] passes; returns whether it held."""
+    """Spin ``executor`` until ``condition()`` holds or ``timeout`` [s] passes; returns whether it
+    held."""
     deadline = time.monotonic() + timeout
     while not condition() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.02)
@@ -66,7 +72,8 @@ def spin_until(executor, condition: Callable[[], bool], timeout: float = 10.0) -
 
 @contextlib.contextmanager
 def private_nodes(namespace: str, *names: str) -> Iterator[tuple]:
-    """``(executor, node, ...)``: a private context with one executor and plain nodes ``names`` in ``namespace``."""
+    """``(executor, node, ...)``: a private context with one executor and plain nodes ``names`` in
+    ``namespace``."""
     context = rclpy.Context()
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)
@@ -97,28 +104,44 @@ def call_service(harness: RosHarness, node, srv_type, name: str, request):
 
 
 class DriveProbe:
-    """A node that commands ``tendon_drive`` and collects its tendon_states, clouds and diagnostics."""
+    """A node that commands ``tendon_drive`` and collects its tendon_states, clouds and
+    diagnostics."""
 
     def __init__(self, harness: RosHarness, name: str = "drive_probe") -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState, PointCloud2
 
-        from catheter_control.ros.interface import DIAGNOSTICS, SENSOR_QOS, TENDON_COMMAND, TENDON_STATES, \
-            VISION_POINTS
+        from catheter_control.ros.interface import (
+            DIAGNOSTICS,
+            SENSOR_QOS,
+            TENDON_COMMAND,
+            TENDON_STATES,
+            VISION_POINTS,
+        )
 
         self._joint_state = JointState
         self.h = harness
         self.node = harness.node(name)
-        self.command = self.node.create_publisher(JointState, TENDON_COMMAND.name, TENDON_COMMAND.qos)
+        self.command = self.node.create_publisher(
+            JointState, TENDON_COMMAND.name, TENDON_COMMAND.qos
+        )
         self.states: list = []
         self.clouds: list = []
         self.diagnostics: list = []
-        self.node.create_subscription(JointState, TENDON_STATES.name, self.states.append, SENSOR_QOS)
-        self.node.create_subscription(PointCloud2, VISION_POINTS.name, self.clouds.append, SENSOR_QOS)
-        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, self.diagnostics.append, DIAGNOSTICS.qos)
+        self.node.create_subscription(
+            JointState, TENDON_STATES.name, self.states.append, SENSOR_QOS
+        )
+        self.node.create_subscription(
+            PointCloud2, VISION_POINTS.name, self.clouds.append, SENSOR_QOS
+        )
+        self.node.create_subscription(
+            DiagnosticArray, DIAGNOSTICS.name, self.diagnostics.append, DIAGNOSTICS.qos
+        )
 
     def send(self, positions, names=TENDONS) -> None:
-        self.command.publish(self._joint_state(name=list(names), position=[float(p) for p in positions]))
+        self.command.publish(
+            self._joint_state(name=list(names), position=[float(p) for p in positions])
+        )
 
     def call(self, srv_type, name: str, request):
         return call_service(self.h, self.node, srv_type, name, request)
@@ -128,13 +151,18 @@ class DriveProbe:
 
     def settle(self, target, tolerance: float, timeout: float = 5.0) -> bool:
         """Spin until the newest encoder reading is within ``tolerance`` [m] of ``target``."""
+
         def close():
-            return self.states and np.all(np.abs(np.array(self.states[-1].position) - target) <= tolerance)
+            return self.states and np.all(
+                np.abs(np.array(self.states[-1].position) - target) <= tolerance
+            )
+
         return self.h.spin_until(close, timeout)
 
 
 class RecordingLogger:
-    """A node's logger, stood in for (``monkeypatch.setattr(node, "get_logger", lambda: recorder)``): records the
+    """A node's logger, stood in for (``monkeypatch.setattr(node, "get_logger", lambda:
+    recorder)``): records the
     WARN and ERROR lines it is given, and passes every call on."""
 
     def __init__(self, logger) -> None:
@@ -153,7 +181,8 @@ class RecordingLogger:
 
 
 def read_bag(path) -> dict[str, list]:
-    """Deserialized messages per topic, in order, read back with rosbags' Reader and the Jazzy type store (an
+    """Deserialized messages per topic, in order, read back with rosbags' Reader and the Jazzy type
+    store (an
     independent reader of what the recorder wrote)."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
@@ -162,5 +191,7 @@ def read_bag(path) -> dict[str, list]:
     out: dict[str, list] = {}
     with Reader(path) as reader:
         for connection, _, raw in reader.messages():
-            out.setdefault(connection.topic, []).append(store.deserialize_cdr(raw, connection.msgtype))
+            out.setdefault(connection.topic, []).append(
+                store.deserialize_cdr(raw, connection.msgtype)
+            )
     return out

@@ -1,4 +1,5 @@
-"""The configuration commander: goal -> (task-space solve) -> (closed-loop correction) -> inverse -> command.
+"""The configuration commander: goal -> (task-space solve) -> (closed-loop correction) -> inverse
+-> command.
 
 A plain object (no rclpy) holding what ``configuration_command`` needs
 between callbacks:
@@ -46,11 +47,12 @@ from .ramp import DisplacementRamp
 from .task_space import TASK_SPACE_DEFAULTS, TASK_SPACE_SCHEMA, TipInverse, TipSolution
 
 
-
 class CommandMethod(str, enum.Enum):
-    """Inverse methods of configuration goals (``method``): eq. 9's closed forms and the tension-constrained QP.
+    """Inverse methods of configuration goals (``method``): eq. 9's closed forms and the
+    tension-constrained QP.
 
-    Members compare equal to their strings, so the ROS ``method`` parameter's values work as they are.
+    Members compare equal to their strings, so the ROS ``method`` parameter's values work as they
+    are.
     """
 
     WEIGHTED_PINV = InverseMethod.WEIGHTED_PINV.value
@@ -64,50 +66,135 @@ class CommandMethod(str, enum.Enum):
 
 #: The methods' names (the ``method`` parameter's choices).
 COMMAND_METHODS = tuple(m.value for m in CommandMethod)
-#: A reference counts as realised when the weighted configuration error is below this, relative to the goal.
+#: A reference counts as realised when the weighted configuration error is below this, relative to
+#: the goal.
 REALISED_TOLERANCE = 1e-6
 
 #: ``configuration_command``'s parameters (all live). ``weights`` defaults to the model's own
 #: (:func:`catheter_control.model.default_weights`).
 COMMANDER_SCHEMA: Schema = (
-    ParameterSpec("method", "string", "inverse kinematics of configuration goals (weighted_pinv: eq. 9; constrained: "
-                  "eq. 9's least squares with every tendon taut within the tension and displacement limits; "
-                  "geometric: y = D^T L0 q, the paper's uncompensated baseline)", read_only=False,
-                  choices=COMMAND_METHODS),
-    ParameterSpec("weights", "double_array", "diagonal of W for weighted_pinv (eq. 9) and constrained, 3 per section; "
-                  "default: curvatures of articulating sections", read_only=False),
-    ParameterSpec("curvature_limit", "double", "largest |kappa| of a goal or reference section", "1/m", 0.0, 1e4,
-                  read_only=False),
-    ParameterSpec("axial_strain_limit", "double", "largest |axial strain| of a goal or reference section", "", 0.0,
-                  0.99, read_only=False),
-    ParameterSpec("max_tendon_speed", "double", "largest tendon speed of a goal ramp; 0 = step to each goal", "m/s",
-                  0.0, 10.0, read_only=False),
-    ParameterSpec("command_rate", "double", "rate of ramp steps and of re-publishing the current command", "Hz",
-                  1.0, 1e4, read_only=False),
-    ParameterSpec("min_tension", "double", "constrained and tip goals: every tendon's tension at least this "
-                  "(pre-tension; keeps every tendon taut)", "N", 0.0, 1e3, read_only=False),
-    ParameterSpec("tension_limit", "double", "constrained and tip goals: largest tendon tension (> min_tension; at "
-                  "most 80 % of tendon_drive's tension_limit, control/limits.py: the drive faults on a measured "
-                  "tension above its own)", "N", 0.0, 1e4, read_only=False),
-    ParameterSpec("min_displacement", "double", "constrained and tip goals: smallest tendon displacement",
-                  "m", -1.0, 1.0, read_only=False),
-    ParameterSpec("max_displacement", "double", "constrained and tip goals: largest tendon displacement "
-                  "(> min_displacement)", "m", -1.0, 1.0, read_only=False),
-) + tuple(TASK_SPACE_SCHEMA) + tuple(FEEDBACK_SCHEMA)
+    (
+        ParameterSpec(
+            "method",
+            "string",
+            "inverse kinematics of configuration goals (weighted_pinv: eq. 9; constrained: "
+            "eq. 9's least squares with every tendon taut within the tension and "
+            "displacement limits; "
+            "geometric: y = D^T L0 q, the paper's uncompensated baseline)",
+            read_only=False,
+            choices=COMMAND_METHODS,
+        ),
+        ParameterSpec(
+            "weights",
+            "double_array",
+            "diagonal of W for weighted_pinv (eq. 9) and constrained, 3 per section; "
+            "default: curvatures of articulating sections",
+            read_only=False,
+        ),
+        ParameterSpec(
+            "curvature_limit",
+            "double",
+            "largest |kappa| of a goal or reference section",
+            "1/m",
+            0.0,
+            1e4,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "axial_strain_limit",
+            "double",
+            "largest |axial strain| of a goal or reference section",
+            "",
+            0.0,
+            0.99,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "max_tendon_speed",
+            "double",
+            "largest tendon speed of a goal ramp; 0 = step to each goal",
+            "m/s",
+            0.0,
+            10.0,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "command_rate",
+            "double",
+            "rate of ramp steps and of re-publishing the current command",
+            "Hz",
+            1.0,
+            1e4,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "min_tension",
+            "double",
+            "constrained and tip goals: every tendon's tension at least this "
+            "(pre-tension; keeps every tendon taut)",
+            "N",
+            0.0,
+            1e3,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "tension_limit",
+            "double",
+            "constrained and tip goals: largest tendon tension (> min_tension; at "
+            "most 80 % of tendon_drive's tension_limit, control/limits.py: the drive faults "
+            "on a measured "
+            "tension above its own)",
+            "N",
+            0.0,
+            1e4,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "min_displacement",
+            "double",
+            "constrained and tip goals: smallest tendon displacement",
+            "m",
+            -1.0,
+            1.0,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "max_displacement",
+            "double",
+            "constrained and tip goals: largest tendon displacement " "(> min_displacement)",
+            "m",
+            -1.0,
+            1.0,
+            read_only=False,
+        ),
+    )
+    + tuple(TASK_SPACE_SCHEMA)
+    + tuple(FEEDBACK_SCHEMA)
+)
 
-#: Defaults of :data:`COMMANDER_SCHEMA` but ``weights``. ``tension_limit`` 16 N: 20 % below the drive's 20 N
+#: Defaults of :data:`COMMANDER_SCHEMA` but ``weights``. ``tension_limit`` 16 N: 20 % below the
+#: drive's 20 N
 #: (:data:`catheter_control.control.limits.TENSION_MARGIN`).
 COMMANDER_DEFAULTS: dict[str, Any] = {
-    "method": "weighted_pinv", "curvature_limit": 100.0, "axial_strain_limit": 0.2, "max_tendon_speed": 0.0,
-    "command_rate": 100.0, "min_tension": 0.2, "tension_limit": 16.0, "min_displacement": -0.005,
-    "max_displacement": 0.02, **TASK_SPACE_DEFAULTS, **FEEDBACK_DEFAULTS,
+    "method": "weighted_pinv",
+    "curvature_limit": 100.0,
+    "axial_strain_limit": 0.2,
+    "max_tendon_speed": 0.0,
+    "command_rate": 100.0,
+    "min_tension": 0.2,
+    "tension_limit": 16.0,
+    "min_displacement": -0.005,
+    "max_displacement": 0.02,
+    **TASK_SPACE_DEFAULTS,
+    **FEEDBACK_DEFAULTS,
 }
 
 #: Goals kept for matching a measurement to the goal active when it was captured [entries].
 _HISTORY = 512
 #: Encoder readings kept (2 s at the drive's 250 Hz) [entries].
 _SPOOL_HISTORY = 512
-#: An encoder reading pairs with a measurement when stamped within this of it [ns] (a few drive periods).
+#: An encoder reading pairs with a measurement when stamped within this of it [ns] (a few drive
+#: periods).
 SPOOL_MATCH = 20_000_000
 
 
@@ -126,8 +213,9 @@ class Command:
     predicted : ndarray, shape (3m,)
         The configuration the command reaches under the slack-aware model (eq. 8).
     saturated : bool
-        A limit binds the command: a tension limit or a displacement limit (constrained inverse), a pushing
-        or slack tendon or an unreachable component (eq. 9). An unused tendon on its pre-tension floor is not one.
+        A limit binds the command: a tension limit or a displacement limit (constrained inverse), a
+        pushing or slack tendon or an unreachable component (eq. 9). An unused tendon on its
+        pre-tension floor is not one.
     status, message : str
         Diagnostic level (``"OK"``/``"WARN"``) and why.
     values : dict
@@ -173,23 +261,39 @@ class ConfigurationCommander:
         Naming the parameter whose value cannot be used.
     """
 
-    def __init__(self, model: BeamConfigurationModel, settings: Mapping[str, Any] | None = None,
-                 solver: SlackSolver | None = None) -> None:
+    def __init__(
+        self,
+        model: BeamConfigurationModel,
+        settings: Mapping[str, Any] | None = None,
+        solver: SlackSolver | None = None,
+    ) -> None:
         self.model = model
         self.solver = solver if solver is not None else SlackSolver(model)
         self._policy = self._build({**COMMANDER_DEFAULTS, **dict(settings or {})}, None)
-        self.feedback = make_feedback(self.settings["feedback"], model, self._weights(self.settings),
-                                      _feedback_settings(self.settings))
+        self.feedback = make_feedback(
+            self.settings["feedback"],
+            model,
+            self._weights(self.settings),
+            _feedback_settings(self.settings),
+        )
         self.command: np.ndarray | None = None  # current commanded displacements [m]
         self.ramp: DisplacementRamp | None = None
         self.goal_configuration: np.ndarray | None = None  # q* of the current goal
-        self.goal_tip: np.ndarray | None = None  # the requested tip of a tip goal (else the goal configuration's)
+        self.goal_tip: np.ndarray | None = (
+            None  # the requested tip of a tip goal (else the goal configuration's)
+        )
         self.target_tip: np.ndarray | None = None  # the tip feedback aims at: reachable, of q*
         self.tip_goal_active = False
         self.last: Command | None = None
-        self._history: collections.deque = collections.deque(maxlen=_HISTORY)  # (t_ns, q*, goal tip, target tip)
-        self._spools: collections.deque = collections.deque(maxlen=_SPOOL_HISTORY)  # (t_ns, encoder y)
-        self.slack_tendons: tuple[str, ...] = ()  # tendons the slack estimator finds slack: the loop freezes
+        self._history: collections.deque = collections.deque(
+            maxlen=_HISTORY
+        )  # (t_ns, q*, goal tip, target tip)
+        self._spools: collections.deque = collections.deque(
+            maxlen=_SPOOL_HISTORY
+        )  # (t_ns, encoder y)
+        self.slack_tendons: tuple[
+            str, ...
+        ] = ()  # tendons the slack estimator finds slack: the loop freezes
         self._tensions_for: np.ndarray | None = None  # the command the cached tensions belong to
         self._tensions: np.ndarray | None = None
         self._realised: tuple[bytes, Command] | None = None
@@ -216,7 +320,8 @@ class ConfigurationCommander:
         return float(self.settings["max_tendon_speed"])
 
     def configure(self, settings: Mapping[str, Any]) -> None:
-        """Apply new parameter values, all or nothing (the current command, goal and correction stay).
+        """Apply new parameter values, all or nothing (the current command, goal and correction
+        stay).
 
         A changed feedback mode starts its correction from zero; the new
         reference is commanded at the next :meth:`measurement` or goal.
@@ -231,13 +336,21 @@ class ConfigurationCommander:
         merged = policy.settings
         feedback = self.feedback
         feedback_keys = [spec.name for spec in FEEDBACK_SCHEMA]
-        if merged["feedback"] != self.settings["feedback"] or merged["weights"] != self.settings["weights"]:
-            feedback = make_feedback(merged["feedback"], self.model, self._weights(merged), _feedback_settings(merged))
+        if (
+            merged["feedback"] != self.settings["feedback"]
+            or merged["weights"] != self.settings["weights"]
+        ):
+            feedback = make_feedback(
+                merged["feedback"], self.model, self._weights(merged), _feedback_settings(merged)
+            )
         elif feedback is not None and any(merged[k] != self.settings[k] for k in feedback_keys):
             old = feedback.correction.copy()
-            feedback = make_feedback(merged["feedback"], self.model, self._weights(merged), _feedback_settings(merged))
-            feedback.correction[:] = np.clip(old, -merged["feedback_max_correction"],
-                                             merged["feedback_max_correction"])
+            feedback = make_feedback(
+                merged["feedback"], self.model, self._weights(merged), _feedback_settings(merged)
+            )
+            feedback.correction[:] = np.clip(
+                old, -merged["feedback_max_correction"], merged["feedback_max_correction"]
+            )
         self._policy, self.feedback, self._realised = policy, feedback, None
 
     def _weights(self, settings: Mapping[str, Any]) -> np.ndarray:
@@ -245,14 +358,29 @@ class ConfigurationCommander:
 
     def _build(self, s: dict, old: _Policy | None) -> _Policy:
         if s["tension_limit"] <= s["min_tension"]:
-            raise ValueError(f"tension_limit {s['tension_limit']} N must exceed min_tension {s['min_tension']} N")
+            raise ValueError(
+                f"tension_limit {s['tension_limit']} N must exceed min_tension "
+                f"{s['min_tension']} N"
+            )
         if s["max_displacement"] <= s["min_displacement"]:
-            raise ValueError(f"max_displacement {s['max_displacement']} m must exceed min_displacement "
-                             f"{s['min_displacement']} m")
+            raise ValueError(
+                f"max_displacement {s['max_displacement']} m must exceed min_displacement "
+                f"{s['min_displacement']} m"
+            )
         s = {**s, "weights": list(s.get("weights") or default_weights(self.model).tolist())}
-        bounds = dict(min_tension=s["min_tension"], tension_limit=s["tension_limit"],
-                      displacement_limits=(s["min_displacement"], s["max_displacement"]))
-        keys = ("method", "weights", "min_tension", "tension_limit", "min_displacement", "max_displacement")
+        bounds = dict(
+            min_tension=s["min_tension"],
+            tension_limit=s["tension_limit"],
+            displacement_limits=(s["min_displacement"], s["max_displacement"]),
+        )
+        keys = (
+            "method",
+            "weights",
+            "min_tension",
+            "tension_limit",
+            "min_displacement",
+            "max_displacement",
+        )
         same = old is not None and all(s[k] == old.settings[k] for k in keys)
         if same:
             inverse, tip_command = old.inverse, old.tip_command
@@ -265,21 +393,33 @@ class ConfigurationCommander:
                     inverse = InverseKinematics(self.model, s["method"], weights, self.solver)
             except ValueError as exc:
                 raise ValueError(f"weights/method: {exc}") from None
-            tip_command = TensionConstrainedInverse(self.model, np.ones(self.model.configuration_size), **bounds)
-        task_keys = keys[2:] + ("curvature_limit", "axial_strain_limit") + tuple(spec.name for spec in TASK_SPACE_SCHEMA)
+            tip_command = TensionConstrainedInverse(
+                self.model, np.ones(self.model.configuration_size), **bounds
+            )
+        task_keys = (
+            keys[2:]
+            + ("curvature_limit", "axial_strain_limit")
+            + tuple(spec.name for spec in TASK_SPACE_SCHEMA)
+        )
         if old is not None and all(s[k] == old.settings[k] for k in task_keys):
             tip_inverse = old.tip_inverse
         else:
-            tip_inverse = TipInverse(self.model, curvature_limit=s["curvature_limit"],
-                                     axial_strain_limit=s["axial_strain_limit"],
-                                     tangent_weight=s["tip_tangent_weight"], tolerance=s["tip_tolerance"],
-                                     max_iterations=s["tip_max_iterations"], **bounds)
+            tip_inverse = TipInverse(
+                self.model,
+                curvature_limit=s["curvature_limit"],
+                axial_strain_limit=s["axial_strain_limit"],
+                tangent_weight=s["tip_tangent_weight"],
+                tolerance=s["tip_tolerance"],
+                max_iterations=s["tip_max_iterations"],
+                **bounds,
+            )
         return _Policy(s, inverse, tip_command, tip_inverse)
 
     # ----------------------------------------------------------------- goals
     @property
     def reference(self) -> np.ndarray | None:
-        """The configuration sent to the inverse: the goal plus the closed-loop correction (None before a goal)."""
+        """The configuration sent to the inverse: the goal plus the closed-loop correction (None
+        before a goal)."""
         if self.goal_configuration is None:
             return None
         if self.feedback is None:
@@ -303,9 +443,15 @@ class ConfigurationCommander:
         target = tip_kinematics(self.model, q, jacobian=False).position
         return self._new_goal(q, target, target, False, now_ns, measured)
 
-    def tip_goal(self, position: object, tangent: object | None, now_ns: int,
-                 measured: np.ndarray | None = None) -> tuple[TipSolution, Command]:
-        """Command the tip to ``position`` [m] (and ``tangent``, with the tangent weight) in ``catheter_base``.
+    def tip_goal(
+        self,
+        position: object,
+        tangent: object | None,
+        now_ns: int,
+        measured: np.ndarray | None = None,
+    ) -> tuple[TipSolution, Command]:
+        """Command the tip to ``position`` [m] (and ``tangent``, with the tangent weight) in
+        ``catheter_base``.
 
         The task-space inverse starts from, and resolves redundancy towards,
         the current command. An unreachable goal is answered with the closest
@@ -318,36 +464,77 @@ class ConfigurationCommander:
         """
         position = np.asarray(position, dtype=float)
         reach = sum(section.length for section in self.model.parameters.sections)
-        if position.shape == (3,) and np.isfinite(position).all() and np.abs(position).max() > 2.0 * reach:
-            # not a far goal but a wrong one (mm for m, another frame): refused rather than answered
-            raise ValueError(f"tip goal {position.tolist()} m: expected a tip within "
-                             f"twice the catheter's length {reach:.3g} m of catheter_base (in metres)")
-        # a stream of tip goals continues from the last task-space solution (TipInverse keeps it), not from the
-        # corrected command: the closed-loop correction must not move the redundancy resolution to another branch
-        start = None if self.tip_goal_active else (self.command if self.command is not None else measured)
+        if (
+            position.shape == (3,)
+            and np.isfinite(position).all()
+            and np.abs(position).max() > 2.0 * reach
+        ):
+            # not a far goal but a wrong one (mm for m, another frame): refused rather than
+            # answered
+            raise ValueError(
+                f"tip goal {position.tolist()} m: expected a tip within "
+                f"twice the catheter's length {reach:.3g} m of catheter_base (in metres)"
+            )
+        # a stream of tip goals continues from the last task-space solution (TipInverse keeps it),
+        # not from the
+        # corrected command: the closed-loop correction must not move the redundancy resolution to
+        # another branch
+        start = (
+            None
+            if self.tip_goal_active
+            else (self.command if self.command is not None else measured)
+        )
         solution = self.tip_inverse.solve(position, tangent, start=start)
         if not np.isfinite(solution.configuration).all():
-            raise ValueError(f"tip goal: the task-space inverse found no command ({solution.reason})")
+            raise ValueError(
+                f"tip goal: the task-space inverse found no command ({solution.reason})"
+            )
         q = solution.configuration
-        check_goal_limits(q, self.settings["curvature_limit"], self.settings["axial_strain_limit"],
-                          "tip goal's configuration")
-        command = self._new_goal(q, np.asarray(solution.goal_position, float), solution.tip_position, True, now_ns,
-                                 measured)
+        check_goal_limits(
+            q,
+            self.settings["curvature_limit"],
+            self.settings["axial_strain_limit"],
+            "tip goal's configuration",
+        )
+        command = self._new_goal(
+            q,
+            np.asarray(solution.goal_position, float),
+            solution.tip_position,
+            True,
+            now_ns,
+            measured,
+        )
         return solution, command
 
-    def _new_goal(self, q: np.ndarray, goal_tip: np.ndarray, target_tip: np.ndarray, tip_goal: bool, now_ns: int,
-                  measured: np.ndarray | None) -> Command:
+    def _new_goal(
+        self,
+        q: np.ndarray,
+        goal_tip: np.ndarray,
+        target_tip: np.ndarray,
+        tip_goal: bool,
+        now_ns: int,
+        measured: np.ndarray | None,
+    ) -> Command:
         reference = q if self.feedback is None else self.feedback.reference(q)
-        # the reference must be within the limits too: a held correction is dropped rather than exceeding them
+        # the reference must be within the limits too: a held correction is dropped rather than
+        # exceeding them
         try:
-            check_goal_limits(reference, self.settings["curvature_limit"], self.settings["axial_strain_limit"],
-                              "reference")
+            check_goal_limits(
+                reference,
+                self.settings["curvature_limit"],
+                self.settings["axial_strain_limit"],
+                "reference",
+            )
         except ValueError:
             reference = q
             if self.feedback is not None:
                 self.feedback.reset()
         command = self._solve(reference, tip_goal)
-        self.goal_configuration, self.goal_tip, self.target_tip = q, np.asarray(goal_tip, float), target_tip
+        self.goal_configuration, self.goal_tip, self.target_tip = (
+            q,
+            np.asarray(goal_tip, float),
+            target_tip,
+        )
         self.tip_goal_active = tip_goal
         self._history.append((int(now_ns), q, self.goal_tip, np.asarray(target_tip, float)))
         if self.feedback is not None:
@@ -355,7 +542,9 @@ class ConfigurationCommander:
         self._set_command(command, now_ns, measured, ramp=True)
         return command
 
-    def _set_command(self, command: Command, now_ns: int, measured: np.ndarray | None, ramp: bool) -> None:
+    def _set_command(
+        self, command: Command, now_ns: int, measured: np.ndarray | None, ramp: bool
+    ) -> None:
         start = self.command if self.command is not None else measured
         self.last = command
         if ramp and self.max_speed > 0.0 and start is not None:
@@ -370,7 +559,8 @@ class ConfigurationCommander:
 
     # -------------------------------------------------------------- feedback
     def goal_at(self, stamp_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """``(q*, goal tip, target tip)`` of the goal active at ``stamp_ns`` [ns] (the oldest kept if none is that old).
+        """``(q*, goal tip, target tip)`` of the goal active at ``stamp_ns`` [ns] (the oldest kept
+        if none is that old).
 
         The goal tip is the one asked for (a tip goal's, or the goal
         configuration's); the target tip is the reachable one the tip loop aims at.
@@ -385,8 +575,14 @@ class ConfigurationCommander:
                 break
         return chosen[1], chosen[2], chosen[3]
 
-    def measurement(self, now_ns: int, stamp_ns: int, configuration: np.ndarray | None = None,
-                    tip: np.ndarray | None = None, tangent: np.ndarray | None = None):
+    def measurement(
+        self,
+        now_ns: int,
+        stamp_ns: int,
+        configuration: np.ndarray | None = None,
+        tip: np.ndarray | None = None,
+        tangent: np.ndarray | None = None,
+    ):
         """Feed one measurement to the closed loop; a changed correction is commanded at once.
 
         Latency and the plant's lag are not integrated as error (a Smith
@@ -416,8 +612,11 @@ class ConfigurationCommander:
             if np.isfinite(then).all():
                 goal_q, goal_tip = self.goal_configuration, self.target_tip
                 if tip is not None:
-                    tip = tip - tip_kinematics(self.model, then, jacobian=False).position + \
-                        tip_kinematics(self.model, self.last.predicted, jacobian=False).position
+                    tip = (
+                        tip
+                        - tip_kinematics(self.model, then, jacobian=False).position
+                        + tip_kinematics(self.model, self.last.predicted, jacobian=False).position
+                    )
                 if configuration is not None:
                     configuration = configuration - then + self.last.predicted
         realise = self._realise_for(self.tip_goal_active)
@@ -426,7 +625,9 @@ class ConfigurationCommander:
         if self.settings["feedback"] == "tip":
             if tip is None:
                 return None, None
-            update = fb.update(goal_q, goal_tip, tip, stamp_s, now_s, realise, measured_tangent=tangent)
+            update = fb.update(
+                goal_q, goal_tip, tip, stamp_s, now_s, realise, measured_tangent=tangent
+            )
         else:
             if configuration is None:
                 return None, None
@@ -435,8 +636,12 @@ class ConfigurationCommander:
             return update, None
         reference = self.reference
         try:
-            check_goal_limits(reference, self.settings["curvature_limit"], self.settings["axial_strain_limit"],
-                              "reference")
+            check_goal_limits(
+                reference,
+                self.settings["curvature_limit"],
+                self.settings["axial_strain_limit"],
+                "reference",
+            )
         except ValueError:
             fb.correction[:] = before  # a correction never takes the reference beyond the limits
             raise
@@ -445,13 +650,15 @@ class ConfigurationCommander:
         return update, command
 
     def spools(self, stamp_ns: int, displacements: np.ndarray) -> None:
-        """Note the spool encoders' displacements [m] at ``stamp_ns`` [ns] (``tendon_states``), for :meth:`measurement`."""
+        """Note the spool encoders' displacements [m] at ``stamp_ns`` [ns] (``tendon_states``), for
+        :meth:`measurement`."""
         if self._spools and stamp_ns <= self._spools[-1][0]:
             return  # out of order or repeated: the history stays sorted
         self._spools.append((int(stamp_ns), np.asarray(displacements, dtype=float).copy()))
 
     def spools_at(self, stamp_ns: int) -> np.ndarray | None:
-        """The encoder reading nearest ``stamp_ns`` [ns], if one is within :data:`SPOOL_MATCH` of it."""
+        """The encoder reading nearest ``stamp_ns`` [ns], if one is within :data:`SPOOL_MATCH` of
+        it."""
         best, gap = None, SPOOL_MATCH
         for t, y in reversed(self._spools):
             if abs(t - stamp_ns) <= gap:
@@ -463,11 +670,17 @@ class ConfigurationCommander:
     def _realise_for(self, tip_goal: bool) -> Callable[[np.ndarray], tuple[np.ndarray, bool]]:
         def realise(reference: np.ndarray) -> tuple[np.ndarray, bool]:
             command = self._solve(reference, tip_goal)
-            return command.predicted, command.saturated or bool(self.slack_tendons), self._on_bound(command)
+            return (
+                command.predicted,
+                command.saturated or bool(self.slack_tendons),
+                self._on_bound(command),
+            )
+
         return realise
 
     def _on_bound(self, command: Command) -> np.ndarray | None:
-        """Rows of ``[tensions; displacements]`` a taut command sits on a bound of (None for eq. 9's commands)."""
+        """Rows of ``[tensions; displacements]`` a taut command sits on a bound of (None for eq.
+        9's commands)."""
         tensions = command.values.get("tension_bounds_active")
         displacements = command.values.get("displacement_bounds_active")
         if tensions is None or displacements is None:
@@ -491,42 +704,88 @@ class ConfigurationCommander:
         solution = inverse.solve(reference)
         if not solution.converged:
             raise ValueError(f"constrained inverse: no taut command found ({solution.status})")
-        scale = np.sqrt(np.sum(inverse.weights * reference ** 2))
+        scale = np.sqrt(np.sum(inverse.weights * reference**2))
         unreached = solution.weighted_error > REALISED_TOLERANCE * (1.0 + scale)
-        # a limit binds: a tension limit or a displacement limit (an unused tendon on its pre-tension floor is
-        # normal operation, not saturation; the closed loop's back-calculation handles what it leaves)
-        saturated = bool(solution.displacement_bounds_active or
-                         any(name.endswith(f" {TENSION_BOUND_WORDS[1]}") for name in solution.tension_bounds_active))
-        values = {"tension_bounds_active": list(solution.tension_bounds_active),
-                  "displacement_bounds_active": list(solution.displacement_bounds_active),
-                  "weighted_error": solution.weighted_error, "solver": solution.method}
+        # a limit binds: a tension limit or a displacement limit (an unused tendon on its
+        # pre-tension floor is
+        # normal operation, not saturation; the closed loop's back-calculation handles what it
+        # leaves)
+        saturated = bool(
+            solution.displacement_bounds_active
+            or any(
+                name.endswith(f" {TENSION_BOUND_WORDS[1]}")
+                for name in solution.tension_bounds_active
+            )
+        )
+        values = {
+            "tension_bounds_active": list(solution.tension_bounds_active),
+            "displacement_bounds_active": list(solution.displacement_bounds_active),
+            "weighted_error": solution.weighted_error,
+            "solver": solution.method,
+        }
         if unreached:
-            limits = ", ".join(solution.tension_bounds_active + solution.displacement_bounds_active) or "none"
-            status, message = "WARN", (f"goal not reachable with every tendon taut within the limits (weighted "
-                                       f"error {solution.weighted_error:.3g}); bounds active: {limits}")
+            limits = (
+                ", ".join(solution.tension_bounds_active + solution.displacement_bounds_active)
+                or "none"
+            )
+            status, message = (
+                "WARN",
+                (
+                    f"goal not reachable with every tendon taut within the limits (weighted "
+                    f"error {solution.weighted_error:.3g}); bounds active: {limits}"
+                ),
+            )
         else:
             status, message = "OK", "goal commanded, every tendon taut"
-        return Command(reference.copy(), solution.displacements, solution.tensions, solution.configuration,
-                       bool(saturated), status, message, values)
+        return Command(
+            reference.copy(),
+            solution.displacements,
+            solution.tensions,
+            solution.configuration,
+            bool(saturated),
+            status,
+            message,
+            values,
+        )
 
     def _eq9(self, ik: InverseKinematics, reference: np.ndarray) -> Command:
         solution = ik.solve(reference)
         predicted = solution.predicted
-        values = {"pushing_tendons": solution.pushing_tendons, "predicted_slack_tendons": predicted.slack_tendons,
-                  "rank": solution.rank, "rank_deficient": ik.rank_deficient,
-                  "unreachable_goal_components": solution.unreachable}
-        saturated = bool(solution.unreachable or solution.pushing_tendons or predicted.slack_tendons)
+        values = {
+            "pushing_tendons": solution.pushing_tendons,
+            "predicted_slack_tendons": predicted.slack_tendons,
+            "rank": solution.rank,
+            "rank_deficient": ik.rank_deficient,
+            "unreachable_goal_components": solution.unreachable,
+        }
+        saturated = bool(
+            solution.unreachable or solution.pushing_tendons or predicted.slack_tendons
+        )
         if solution.unreachable:
-            # eq. 9 is least squares: what it cannot reach (a rank-deficient W A, or more weighted entries than
+            # eq. 9 is least squares: what it cannot reach (a rank-deficient W A, or more weighted
+            # entries than
             # tendons) is named, and the command is the minimum-norm one for the rest
-            status, message = "WARN", (f"goal partly unreachable (rank of W A {solution.rank}): "
-                                       f"{', '.join(solution.unreachable)}")
+            status, message = (
+                "WARN",
+                (
+                    f"goal partly unreachable (rank of W A {solution.rank}): "
+                    f"{', '.join(solution.unreachable)}"
+                ),
+            )
         elif solution.pushing_tendons:
             status, message = "WARN", "goal needs pushing tendons; slack predicted"
         else:
             status, message = "OK", "goal commanded"
-        return Command(reference.copy(), solution.displacements, predicted.tensions, predicted.configuration,
-                       saturated, status, message, values)
+        return Command(
+            reference.copy(),
+            solution.displacements,
+            predicted.tensions,
+            predicted.configuration,
+            saturated,
+            status,
+            message,
+            values,
+        )
 
     # ------------------------------------------------------------- commands
     def step(self, now_ns: int) -> np.ndarray | None:
@@ -538,11 +797,15 @@ class ConfigurationCommander:
         return self.command
 
     def tensions(self) -> np.ndarray:
-        """Tensions [N] the slack-aware model predicts for the current command (solved once per distinct command)."""
+        """Tensions [N] the slack-aware model predicts for the current command (solved once per
+        distinct command)."""
         if self.command is None:
             raise ValueError("tensions: no command yet")
         if self._tensions_for is None or not np.array_equal(self._tensions_for, self.command):
-            self._tensions_for, self._tensions = self.command.copy(), self.solver.solve(self.command).tensions
+            self._tensions_for, self._tensions = (
+                self.command.copy(),
+                self.solver.solve(self.command).tensions,
+            )
         return self._tensions
 
 

@@ -99,7 +99,8 @@ FEEDBACK_MODES = ("none", "configuration", "tip")
 
 
 class FeedbackMode(str, enum.Enum):
-    """The closed-loop modes (the ``feedback`` parameter); members compare equal to their strings."""
+    """The closed-loop modes (the ``feedback`` parameter); members compare equal to their
+    strings."""
 
     NONE = "none"  # open loop
     CONFIGURATION = "configuration"  # on configuration_measured
@@ -109,42 +110,139 @@ class FeedbackMode(str, enum.Enum):
         return self.value
 
 
-if FEEDBACK_MODES != tuple(m.value for m in FeedbackMode):  # one vocabulary: the tuple is the enum's
+if FEEDBACK_MODES != tuple(
+    m.value for m in FeedbackMode
+):  # one vocabulary: the tuple is the enum's
     raise ImportError("FEEDBACK_MODES: expected the values of FeedbackMode")
 
 #: ``configuration_command``'s closed-loop parameters (all live).
 FEEDBACK_SCHEMA: Schema = (
-    ParameterSpec("feedback", "string", "closed-loop tracking from measurements: none (open loop), configuration "
-                  "(configuration_measured), tip (tip_measured, through the tip Jacobian)", read_only=False,
-                  choices=FEEDBACK_MODES),
-    ParameterSpec("feedback_gain", "double", "integral gain of the correction (error decays as exp(-gain t))",
-                  "1/s", 0.0, 50.0, read_only=False),
-    ParameterSpec("feedback_max_correction", "double", "largest |correction| of a curvature component",
-                  "1/m", 0.0, 1e3, read_only=False),
-    ParameterSpec("feedback_max_strain_correction", "double", "largest |correction| of an axial strain component",
-                  "", 0.0, 0.5, read_only=False),
-    ParameterSpec("feedback_max_rate", "double", "largest |d correction / dt| of a curvature component (strains: "
-                  "scaled by max_strain_correction / max_correction)", "1/(m s)", 0.0, 1e4, read_only=False),
-    ParameterSpec("feedback_timeout", "double", "measurements older than this (stamp vs now) are not used; the "
-                  "correction is held and the node WARNs", "s", 1e-3, 60.0, read_only=False),
-    ParameterSpec("feedback_max_step", "double", "largest time step integrated between two accepted measurements",
-                  "s", 1e-4, 10.0, read_only=False),
-    ParameterSpec("feedback_outlier_distance", "double", "tip error distance from the median of the recent errors "
-                  "beyond which a tip measurement is rejected as an outlier (widened to the recent noise)", "m",
-                  1e-6, 1.0, read_only=False),
-    ParameterSpec("feedback_outlier_curvature", "double", "curvature error distance (per section) from the median of "
-                  "the recent errors beyond which a configuration measurement is rejected as an outlier (widened to "
-                  "the recent noise)", "1/m", 1e-6, 1e4, read_only=False),
-    ParameterSpec("feedback_outlier_count", "integer", "consecutive, mutually consistent jumps accepted as real "
-                  "(a disturbance, not an outlier)", "", 1, 1000, read_only=False),
-    ParameterSpec("feedback_outlier_window", "integer", "recent measurements (rejected ones included) whose median "
-                  "and MAD the outlier gate compares a measurement with", "", MIN_GATE_SAMPLES, 1000,
-                  read_only=False),
-    ParameterSpec("feedback_tangent_weight", "double", "weight of the tip tangent error against the tip position "
-                  "error in tip feedback (0 = position only; 0.01 m: 1 rad counts as 10 mm)", "m", 0.0, 10.0,
-                  read_only=False),
-    ParameterSpec("feedback_damping", "double", "damping of the least-squares step of tip feedback, relative to the "
-                  "largest singular value of J_p A", "", 1e-6, 10.0, read_only=False),
+    ParameterSpec(
+        "feedback",
+        "string",
+        "closed-loop tracking from measurements: none (open loop), configuration "
+        "(configuration_measured), tip (tip_measured, through the tip Jacobian)",
+        read_only=False,
+        choices=FEEDBACK_MODES,
+    ),
+    ParameterSpec(
+        "feedback_gain",
+        "double",
+        "integral gain of the correction (error decays as exp(-gain t))",
+        "1/s",
+        0.0,
+        50.0,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_max_correction",
+        "double",
+        "largest |correction| of a curvature component",
+        "1/m",
+        0.0,
+        1e3,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_max_strain_correction",
+        "double",
+        "largest |correction| of an axial strain component",
+        "",
+        0.0,
+        0.5,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_max_rate",
+        "double",
+        "largest |d correction / dt| of a curvature component (strains: "
+        "scaled by max_strain_correction / max_correction)",
+        "1/(m s)",
+        0.0,
+        1e4,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_timeout",
+        "double",
+        "measurements older than this (stamp vs now) are not used; the "
+        "correction is held and the node WARNs",
+        "s",
+        1e-3,
+        60.0,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_max_step",
+        "double",
+        "largest time step integrated between two accepted measurements",
+        "s",
+        1e-4,
+        10.0,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_outlier_distance",
+        "double",
+        "tip error distance from the median of the recent errors "
+        "beyond which a tip measurement is rejected as an outlier (widened to the recent noise)",
+        "m",
+        1e-6,
+        1.0,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_outlier_curvature",
+        "double",
+        "curvature error distance (per section) from the median of "
+        "the recent errors beyond which a configuration measurement is rejected as an outlier "
+        "(widened to "
+        "the recent noise)",
+        "1/m",
+        1e-6,
+        1e4,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_outlier_count",
+        "integer",
+        "consecutive, mutually consistent jumps accepted as real "
+        "(a disturbance, not an outlier)",
+        "",
+        1,
+        1000,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_outlier_window",
+        "integer",
+        "recent measurements (rejected ones included) whose median "
+        "and MAD the outlier gate compares a measurement with",
+        "",
+        MIN_GATE_SAMPLES,
+        1000,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_tangent_weight",
+        "double",
+        "weight of the tip tangent error against the tip position "
+        "error in tip feedback (0 = position only; 0.01 m: 1 rad counts as 10 mm)",
+        "m",
+        0.0,
+        10.0,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "feedback_damping",
+        "double",
+        "damping of the least-squares step of tip feedback, relative to the "
+        "largest singular value of J_p A",
+        "",
+        1e-6,
+        10.0,
+        read_only=False,
+    ),
 )
 
 #: Defaults of :data:`FEEDBACK_SCHEMA` (see the module docstring for the gain).
@@ -164,14 +262,21 @@ FEEDBACK_DEFAULTS: dict = {
     "feedback_damping": 0.01,
 }
 
-#: ``realize(reference) -> (reached configuration (3m,), saturated)``: the commander's bounded inverse. It may
-#: return a third element, ``on_bound`` (2n,) bool: the rows of ``[C_m^-1 y; y]`` (tensions, displacements) its
+#: ``realize(reference) -> (reached configuration (3m,), saturated)``: the commander's bounded
+#: inverse. It may
+#: return a third element, ``on_bound`` (2n,) bool: the rows of ``[C_m^-1 y; y]`` (tensions,
+#: displacements) its
 #: command sits on a bound of; tip feedback then holds only those rows (see :class:`TipFeedback`).
 Realize = Callable[[np.ndarray], "tuple[np.ndarray, bool] | tuple[np.ndarray, bool, np.ndarray]"]
 
 #: Reasons a measurement was not used (``FeedbackUpdate.reason``).
 STALE, FUTURE, NOT_NEWER, NOT_FINITE, UNOBSERVABLE = (
-    "stale", "stamped in the future", "not newer than the last accepted", "not finite", "nothing observable")
+    "stale",
+    "stamped in the future",
+    "not newer than the last accepted",
+    "not finite",
+    "nothing observable",
+)
 
 
 @dataclass(frozen=True)
@@ -212,42 +317,75 @@ class FeedbackUpdate:
 
 
 class _IntegralFeedback:
-    """The integrator, its bounds, rate limit, staleness, outlier gate and back-calculation (both modes)."""
+    """The integrator, its bounds, rate limit, staleness, outlier gate and back-calculation (both
+    modes)."""
 
-    def __init__(self, model: BeamConfigurationModel, weights: object, gain: float, max_correction: float,
-                 max_rate: float, timeout: float, outlier_threshold: float, *, max_strain_correction: float,
-                 max_step: float, outlier_count: int, outlier_distance: Callable[[np.ndarray, np.ndarray], float],
-                 outlier_window: int = 15) -> None:
+    def __init__(
+        self,
+        model: BeamConfigurationModel,
+        weights: object,
+        gain: float,
+        max_correction: float,
+        max_rate: float,
+        timeout: float,
+        outlier_threshold: float,
+        *,
+        max_strain_correction: float,
+        max_step: float,
+        outlier_count: int,
+        outlier_distance: Callable[[np.ndarray, np.ndarray], float],
+        outlier_window: int = 15,
+    ) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
         size = model.configuration_size
         w = as_vector("weights", weights, size)
         if (w < 0).any() or not w.any():
-            raise ValueError(f"weights: expected values >= 0, not all zero (W's diagonal, 3 per section), "
-                             f"got {w.tolist()}")
+            raise ValueError(
+                f"weights: expected values >= 0, not all zero (W's diagonal, 3 per section), "
+                f"got {w.tolist()}"
+            )
         self.weights = w
         self.weighted = w > 0
         self.gain = _number("gain", gain, "1/s", 0.0)
         self.max_correction = _number("max_correction", max_correction, "1/m", 0.0)
-        self.max_strain_correction = _number("max_strain_correction", max_strain_correction, "", 0.0)
+        self.max_strain_correction = _number(
+            "max_strain_correction", max_strain_correction, "", 0.0
+        )
         self.max_rate = _number("max_rate", max_rate, "1/(m s)", 0.0)
         self.timeout = _number("timeout", timeout, "s", 0.0, strict=True)
         self.max_step = _number("max_step", max_step, "s", 0.0, strict=True)
         threshold = _number("outlier threshold", outlier_threshold, "", 0.0, strict=True)
-        if isinstance(outlier_count, bool) or not isinstance(outlier_count, (int, np.integer)) or outlier_count < 1:
+        if (
+            isinstance(outlier_count, bool)
+            or not isinstance(outlier_count, (int, np.integer))
+            or outlier_count < 1
+        ):
             raise ValueError(f"outlier_count: expected an integer >= 1, got {outlier_count!r}")
-        if isinstance(outlier_window, bool) or not isinstance(outlier_window, (int, np.integer)) or \
-                outlier_window < MIN_GATE_SAMPLES:
-            raise ValueError(f"outlier_window: expected an integer >= {MIN_GATE_SAMPLES}, got {outlier_window!r}")
+        if (
+            isinstance(outlier_window, bool)
+            or not isinstance(outlier_window, (int, np.integer))
+            or outlier_window < MIN_GATE_SAMPLES
+        ):
+            raise ValueError(
+                f"outlier_window: expected an integer >= {MIN_GATE_SAMPLES}, got "
+                f"{outlier_window!r}"
+            )
         strain = np.zeros(size, dtype=bool)
         strain[2::3] = True
         self._strain = strain
         self._bound = np.where(strain, self.max_strain_correction, self.max_correction)
-        ratio = self.max_strain_correction / self.max_correction if self.max_correction > 0 else 0.0
+        ratio = (
+            self.max_strain_correction / self.max_correction if self.max_correction > 0 else 0.0
+        )
         self._rate = np.where(strain, self.max_rate * ratio, self.max_rate)
-        self._gate = OutlierGate(threshold, int(outlier_count), outlier_distance, int(outlier_window))
+        self._gate = OutlierGate(
+            threshold, int(outlier_count), outlier_distance, int(outlier_window)
+        )
         self.correction = np.zeros(size)
         self._last_stamp: float | None = None  # stamp of the last accepted measurement [s]
-        self._cache: tuple | None = None  # the last realize(request): request, reached, saturated, on_bound
+        self._cache: tuple | None = (
+            None  # the last realize(request): request, reached, saturated, on_bound
+        )
         self._goal_key: np.ndarray | None = None
         self.saturated = False
 
@@ -259,7 +397,8 @@ class _IntegralFeedback:
 
     @property
     def outlier_threshold(self) -> float:
-        """The outlier gate's radius before widening to the noise [m] (tip) or [1/m] (configuration)."""
+        """The outlier gate's radius before widening to the noise [m] (tip) or [1/m]
+        (configuration)."""
         return self._gate.threshold
 
     @property
@@ -273,7 +412,8 @@ class _IntegralFeedback:
         return self._last_stamp
 
     def reference(self, goal: object) -> np.ndarray:
-        """``goal + correction``: the configuration the commander sends to its inverse (3 per section, SI)."""
+        """``goal + correction``: the configuration the commander sends to its inverse (3 per
+        section, SI)."""
         return self.model.check_configuration(goal, "goal") + self.correction
 
     def is_stale(self, now_s: float) -> bool:
@@ -288,18 +428,21 @@ class _IntegralFeedback:
         self._gate.rejected = 0
 
     def goal_changed(self) -> None:
-        """A new goal: the error may jump, so the outlier gate forgets its window (the correction is kept)."""
+        """A new goal: the error may jump, so the outlier gate forgets its window (the correction
+        is kept)."""
         self._gate.reset()
 
     # ---------------------------------------------------------------- internal
     def _note_goal(self, key: np.ndarray, distance: float) -> None:
-        """Empty the outlier gate's window when the goal moved by more than the outlier threshold."""
+        """Empty the outlier gate's window when the goal moved by more than the outlier
+        threshold."""
         if self._goal_key is not None and distance > self._gate.threshold:
             self._gate.reset()
         self._goal_key = key
 
     def _gate_check(self, error: np.ndarray, stamp_s: float) -> tuple[bool, str]:
-        """The outlier gate; after a gap longer than the timeout the error may have moved: the window is emptied."""
+        """The outlier gate; after a gap longer than the timeout the error may have moved: the
+        window is emptied."""
         if self._last_stamp is not None and stamp_s - self._last_stamp > self.timeout:
             self._gate.reset()
         return self._gate.check(error)
@@ -320,11 +463,17 @@ class _IntegralFeedback:
             return self._cache[1], self._cache[2]
         answer = realize(request)
         reached, saturated = answer[0], answer[1]
-        on_bound = None if len(answer) < 3 or answer[2] is None else np.asarray(answer[2], dtype=bool).copy()
+        on_bound = (
+            None
+            if len(answer) < 3 or answer[2] is None
+            else np.asarray(answer[2], dtype=bool).copy()
+        )
         reached = np.asarray(reached, dtype=float)
         if reached.shape != request.shape or not np.isfinite(reached).all():
-            raise ValueError(f"realize: expected a finite reached configuration of {request.size} values, "
-                             f"got {reached!r}")
+            raise ValueError(
+                f"realize: expected a finite reached configuration of {request.size} values, "
+                f"got {reached!r}"
+            )
         self._cache = (request.copy(), reached.copy(), bool(saturated), on_bound)
         return reached, bool(saturated)
 
@@ -333,18 +482,27 @@ class _IntegralFeedback:
         return None if self._cache is None else self._cache[3]
 
     def _rejected(self, reason: str, error: np.ndarray, now_s: float) -> FeedbackUpdate:
-        return FeedbackUpdate(False, reason, error, self.correction.copy(), self.saturated, self.is_stale(now_s),
-                              self.outliers)
+        return FeedbackUpdate(
+            False,
+            reason,
+            error,
+            self.correction.copy(),
+            self.saturated,
+            self.is_stale(now_s),
+            self.outliers,
+        )
 
     def _accept(self, key: np.ndarray, stamp_s: float) -> float:
-        """Note an accepted measurement; the time step to integrate [s] (0 for the first, capped at max_step)."""
+        """Note an accepted measurement; the time step to integrate [s] (0 for the first, capped at
+        max_step)."""
         dt = 0.0 if self._last_stamp is None else min(stamp_s - self._last_stamp, self.max_step)
         self._last_stamp = stamp_s
         self._gate.accept(key)
         return dt
 
     def _limited(self, old: np.ndarray, delta: np.ndarray, dt: float) -> np.ndarray:
-        """``old + delta`` with the rate limit (the step scaled as a whole, so its direction -- in the range of A
+        """``old + delta`` with the rate limit (the step scaled as a whole, so its direction -- in
+        the range of A
         for tip feedback -- is kept) and the bounds (per component)."""
         limit = self._rate * dt
         over = (np.abs(delta) > limit) & (self._bound > 0)
@@ -352,22 +510,39 @@ class _IntegralFeedback:
             delta = delta * float(np.min(limit[over] / np.abs(delta[over])))
         return np.clip(old + delta, -self._bound, self._bound)
 
-    def _commit(self, goal: np.ndarray, old: np.ndarray, candidate: np.ndarray, reached_old: np.ndarray,
-                reached_new: np.ndarray, saturated: bool, reason: str) -> str:
-        """Back-calculation: keep on the weighted entries only what the inverse realised of ``candidate - old``."""
+    def _commit(
+        self,
+        goal: np.ndarray,
+        old: np.ndarray,
+        candidate: np.ndarray,
+        reached_old: np.ndarray,
+        reached_new: np.ndarray,
+        saturated: bool,
+        reason: str,
+    ) -> str:
+        """Back-calculation: keep on the weighted entries only what the inverse realised of
+        ``candidate - old``."""
         realised = reached_new - reached_old
         requested = candidate - old
         w = self.weighted
         shortfall = float(np.abs(realised[w] - requested[w]).max())
         # the QP's own accuracy (~1e-6 of the goal) is not a shortfall
-        if shortfall > 1e-3 * float(np.abs(requested[w]).max()) + 1e-6 * (1.0 + float(np.abs(goal[w]).max())):
+        if shortfall > 1e-3 * float(np.abs(requested[w]).max()) + 1e-6 * (
+            1.0 + float(np.abs(goal[w]).max())
+        ):
             new = old.copy()
             new[w] = old[w] + realised[w]
-            if not saturated:  # realised differently without a limit: an unused tendon's floor, or W weighs more
+            if (
+                not saturated
+            ):  # realised differently without a limit: an unused tendon's floor, or W weighs more
                 new[~w] = candidate[~w]  # entries than there are tendons
             new = np.clip(new, -self._bound, self._bound)
-            reason = _join(reason, "saturated: step back-calculated" if saturated else
-                           "step limited to what the inverse realises")
+            reason = _join(
+                reason,
+                "saturated: step back-calculated"
+                if saturated
+                else "step limited to what the inverse realises",
+            )
         else:
             new = candidate if not saturated else np.where(w, candidate, old)
             if saturated:
@@ -377,8 +552,16 @@ class _IntegralFeedback:
         return reason
 
     def _update(self, error: np.ndarray, reason: str, now_s: float, dt: float) -> FeedbackUpdate:
-        return FeedbackUpdate(True, reason, error, self.correction.copy(), self.saturated, self.is_stale(now_s),
-                              self.outliers, dt)
+        return FeedbackUpdate(
+            True,
+            reason,
+            error,
+            self.correction.copy(),
+            self.saturated,
+            self.is_stale(now_s),
+            self.outliers,
+            dt,
+        )
 
 
 class ConfigurationFeedback(_IntegralFeedback):
@@ -415,18 +598,41 @@ class ConfigurationFeedback(_IntegralFeedback):
         Recent errors (rejected ones included) whose median and MAD the gate compares with (>= 3).
     """
 
-    def __init__(self, model: BeamConfigurationModel, weights: object, gain: float = 3.0,
-                 max_correction: float = 10.0, max_rate: float = 30.0, timeout: float = 0.5,
-                 outlier_curvature: float = 5.0, *, max_strain_correction: float = 0.01, max_step: float = 0.1,
-                 outlier_count: int = 3, outlier_window: int = 15) -> None:
-        super().__init__(model, weights, gain, max_correction, max_rate, timeout, outlier_curvature,
-                         max_strain_correction=max_strain_correction, max_step=max_step,
-                         outlier_count=outlier_count, outlier_distance=_section_curvature_jump,
-                         outlier_window=outlier_window)
+    def __init__(
+        self,
+        model: BeamConfigurationModel,
+        weights: object,
+        gain: float = 3.0,
+        max_correction: float = 10.0,
+        max_rate: float = 30.0,
+        timeout: float = 0.5,
+        outlier_curvature: float = 5.0,
+        *,
+        max_strain_correction: float = 0.01,
+        max_step: float = 0.1,
+        outlier_count: int = 3,
+        outlier_window: int = 15,
+    ) -> None:
+        super().__init__(
+            model,
+            weights,
+            gain,
+            max_correction,
+            max_rate,
+            timeout,
+            outlier_curvature,
+            max_strain_correction=max_strain_correction,
+            max_step=max_step,
+            outlier_count=outlier_count,
+            outlier_distance=_section_curvature_jump,
+            outlier_window=outlier_window,
+        )
 
-    def update(self, goal: object, measured: object, stamp_s: float, now_s: float,
-               realize: Realize) -> FeedbackUpdate:
-        """Integrate one ``configuration_measured`` (3 per section, NaN where unobserved) stamped ``stamp_s`` [s].
+    def update(
+        self, goal: object, measured: object, stamp_s: float, now_s: float, realize: Realize
+    ) -> FeedbackUpdate:
+        """Integrate one ``configuration_measured`` (3 per section, NaN where unobserved) stamped
+        ``stamp_s`` [s].
 
         Parameters
         ----------
@@ -449,12 +655,16 @@ class ConfigurationFeedback(_IntegralFeedback):
         stamp_s, now_s = _time("stamp_s", stamp_s), _time("now_s", now_s)
         observed = self.weighted & np.isfinite(z)
         error = np.where(observed, q - np.where(observed, z, 0.0), np.nan)
-        self._note_goal(q, _section_curvature_jump(q, self._goal_key) if self._goal_key is not None else 0.0)
+        self._note_goal(
+            q, _section_curvature_jump(q, self._goal_key) if self._goal_key is not None else 0.0
+        )
         why = self._freshness(stamp_s, now_s)
         if why:
             return self._rejected(why, error, now_s)
         if not observed.any():
-            return self._rejected(f"{UNOBSERVABLE} (no weighted entry is finite in the measurement)", error, now_s)
+            return self._rejected(
+                f"{UNOBSERVABLE} (no weighted entry is finite in the measurement)", error, now_s
+            )
         accept, gate = self._gate_check(error, stamp_s)
         if not accept:
             return self._rejected(gate, error, now_s)
@@ -471,7 +681,8 @@ class ConfigurationFeedback(_IntegralFeedback):
 
 
 class TipFeedback(_IntegralFeedback):
-    """Integral feedback on the measured tip position through the task-space Jacobian (``feedback: tip``).
+    """Integral feedback on the measured tip position through the task-space Jacobian (``feedback:
+    tip``).
 
     ``c += k dt A (J A)^+_damped e`` with ``e = p* - p_measured`` [m] (and,
     with ``tangent_weight`` > 0 and both tangents given, ``tangent_weight (t* -
@@ -486,8 +697,8 @@ class TipFeedback(_IntegralFeedback):
     model, weights, gain, max_correction, max_rate, timeout
         As :class:`ConfigurationFeedback`.
     outlier_distance : float
-        Largest distance of the tip error from the median of the recent errors [m] (> 0; widened to the
-        recent noise).
+        Largest distance of the tip error from the median of the recent errors [m] (> 0; widened to
+        the recent noise).
     max_strain_correction, max_step, outlier_count, outlier_window
         As :class:`ConfigurationFeedback`.
     tangent_weight : float
@@ -501,36 +712,71 @@ class TipFeedback(_IntegralFeedback):
         :func:`catheter_control.model.tip.tip_kinematics`.
     """
 
-    def __init__(self, model: BeamConfigurationModel, weights: object, gain: float = 3.0,
-                 max_correction: float = 10.0, max_rate: float = 30.0, timeout: float = 0.5,
-                 outlier_distance: float = 2e-3, *, max_strain_correction: float = 0.01, max_step: float = 0.1,
-                 outlier_count: int = 3, outlier_window: int = 15, tangent_weight: float = 0.0,
-                 damping: float = 0.01, kinematics: Callable | None = None) -> None:
-        super().__init__(model, weights, gain, max_correction, max_rate, timeout, outlier_distance,
-                         max_strain_correction=max_strain_correction, max_step=max_step,
-                         outlier_count=outlier_count, outlier_distance=_euclidean, outlier_window=outlier_window)
+    def __init__(
+        self,
+        model: BeamConfigurationModel,
+        weights: object,
+        gain: float = 3.0,
+        max_correction: float = 10.0,
+        max_rate: float = 30.0,
+        timeout: float = 0.5,
+        outlier_distance: float = 2e-3,
+        *,
+        max_strain_correction: float = 0.01,
+        max_step: float = 0.1,
+        outlier_count: int = 3,
+        outlier_window: int = 15,
+        tangent_weight: float = 0.0,
+        damping: float = 0.01,
+        kinematics: Callable | None = None,
+    ) -> None:
+        super().__init__(
+            model,
+            weights,
+            gain,
+            max_correction,
+            max_rate,
+            timeout,
+            outlier_distance,
+            max_strain_correction=max_strain_correction,
+            max_step=max_step,
+            outlier_count=outlier_count,
+            outlier_distance=_euclidean,
+            outlier_window=outlier_window,
+        )
         self.tangent_weight = _number("tangent_weight", tangent_weight, "m", 0.0)
         self.damping = _number("damping", damping, "", 0.0, strict=True)
         kinematics = tip_kinematics if kinematics is None else kinematics
         if not callable(kinematics):
-            raise ValueError(f"kinematics: expected a callable (model, configuration, jacobian=True), "
-                             f"got {kinematics!r}")
+            raise ValueError(
+                f"kinematics: expected a callable (model, configuration, jacobian=True), "
+                f"got {kinematics!r}"
+            )
         self.kinematics = kinematics
         self._A = model.forward_matrix
-        self._A_pinv = np.linalg.pinv(self._A)  # reached configurations are A y: y back from them exactly
+        self._A_pinv = np.linalg.pinv(
+            self._A
+        )  # reached configurations are A y: y back from them exactly
         n = model.n_tendons
-        self._G = np.vstack([model.tension_stiffness_matrix, np.eye(n)])  # constraint rows: tensions, displacements
-        self._blocked: dict[int, float] = {}  # rows the inverse held on a bound at the last step: direction into it
+        self._G = np.vstack(
+            [model.tension_stiffness_matrix, np.eye(n)]
+        )  # constraint rows: tensions, displacements
+        self._blocked: dict[
+            int, float
+        ] = {}  # rows the inverse held on a bound at the last step: direction into it
 
     def reset(self) -> None:
         super().reset()
         self._blocked = {}
 
-    def step_direction(self, configuration: object, error: object, tangent_error: object = None) -> np.ndarray:
-        """``A (J A)^+_damped e``: the configuration change per unit gain and time for a tip error ``e`` [m].
+    def step_direction(
+        self, configuration: object, error: object, tangent_error: object = None
+    ) -> np.ndarray:
+        """``A (J A)^+_damped e``: the configuration change per unit gain and time for a tip error
+        ``e`` [m].
 
-        ``configuration`` (3 per section) is where the Jacobian is taken; ``tangent_error`` (3,) is used with
-        ``tangent_weight`` > 0.
+        ``configuration`` (3 per section) is where the Jacobian is taken; ``tangent_error`` (3,) is
+        used with ``tangent_weight`` > 0.
         """
         q = self.model.check_configuration(configuration)
         e = as_vector("error", error, 3, unit="m")
@@ -538,9 +784,11 @@ class TipFeedback(_IntegralFeedback):
         M, e = self._task(q, e, t)
         return self._A @ self._damped_step(M, e, {})
 
-    def _task(self, configuration: np.ndarray, error: np.ndarray, tangent_error: np.ndarray | None
-              ) -> tuple[np.ndarray, np.ndarray]:
-        """``(J A, e)``: the tip's motion per tendon displacement [m/m] (tangent rows weighted) and the error."""
+    def _task(
+        self, configuration: np.ndarray, error: np.ndarray, tangent_error: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(J A, e)``: the tip's motion per tendon displacement [m/m] (tangent rows weighted) and
+        the error."""
         tip = self.kinematics(self.model, configuration, jacobian=True)
         J = np.asarray(tip.position_jacobian, dtype=float)
         if tangent_error is not None and self.tangent_weight > 0.0:
@@ -548,9 +796,13 @@ class TipFeedback(_IntegralFeedback):
             error = np.concatenate([error, self.tangent_weight * tangent_error])
         return J @ self._A, error
 
-    def _damped_step(self, M: np.ndarray, e: np.ndarray, blocked: Mapping[int, float]) -> np.ndarray:
-        """Damped least-squares tendon step ``dy`` [m] for ``M dy = e``, with the ``blocked`` constraint rows
-        (of ``[C_m^-1; I]``: tensions, displacements on a bound) held: ``dy`` in their null space."""
+    def _damped_step(
+        self, M: np.ndarray, e: np.ndarray, blocked: Mapping[int, float]
+    ) -> np.ndarray:
+        """Damped least-squares tendon step ``dy`` [m] for ``M dy = e``, with the ``blocked``
+        constraint rows
+        (of ``[C_m^-1; I]``: tensions, displacements on a bound) held: ``dy`` in their null
+        space."""
         n = M.shape[1]
         s_max = float(np.linalg.norm(M, 2)) if M.size else 0.0
         if s_max <= 0.0:
@@ -569,15 +821,20 @@ class TipFeedback(_IntegralFeedback):
     def _release(self, M: np.ndarray, e: np.ndarray, free: np.ndarray) -> dict[int, float]:
         """The rows of the last step's active set that still bind for the error ``e``.
 
-        A held row ``j`` is released when the inverse no longer reports it on a bound (if ``realize`` reports
-        that), or when the step without it (the others held) no longer pushes into its bound: its multiplier
+        A held row ``j`` is released when the inverse no longer reports it on a bound (if
+        ``realize`` reports that), or when the step without it (the others held) no longer pushes
+        into its bound: its multiplier
         has the wrong sign. Testing against the free step only would keep a row held
-        while the free step pushes into it even when the others' step would not, and the loop stalls short
-        of a goal it can reach (two floors held where one binds).
+        while the free step pushes into it even when the others' step would not, and the loop
+        stalls short of a goal it can reach (two floors held where one binds).
         """
         G, on_bound = self._G, self._on_bound()  # the realize of the current reference ran last
-        blocked = {j: sign for j, sign in self._blocked.items() if float(G[j] @ free) * sign > 0.0 and
-                   (on_bound is None or j >= on_bound.size or on_bound[j])}
+        blocked = {
+            j: sign
+            for j, sign in self._blocked.items()
+            if float(G[j] @ free) * sign > 0.0
+            and (on_bound is None or j >= on_bound.size or on_bound[j])
+        }
         while blocked:
             for j, sign in blocked.items():
                 rest = {k: v for k, v in blocked.items() if k != j}
@@ -590,7 +847,8 @@ class TipFeedback(_IntegralFeedback):
         return blocked
 
     def _tangent_error(self, measured_tangent: object, goal_tangent: object) -> np.ndarray | None:
-        """``t* - t`` of the unit tangents when tangents count (``tangent_weight`` > 0) and both are given."""
+        """``t* - t`` of the unit tangents when tangents count (``tangent_weight`` > 0) and both
+        are given."""
         if self.tangent_weight > 0.0 and measured_tangent is not None and goal_tangent is not None:
             t = _unit("measured_tangent", measured_tangent)
             t_goal = _unit("goal_tangent", goal_tangent)
@@ -598,30 +856,46 @@ class TipFeedback(_IntegralFeedback):
                 return t_goal - t
         return None
 
-    def _held_row(self, asked: np.ndarray, got: np.ndarray, blocked: Mapping[int, float]) -> int | None:
-        """The row of ``[C_m^-1 y; y]`` the inverse held most (asked to move, it did not), not yet ``blocked``;
+    def _held_row(
+        self, asked: np.ndarray, got: np.ndarray, blocked: Mapping[int, float]
+    ) -> int | None:
+        """The row of ``[C_m^-1 y; y]`` the inverse held most (asked to move, it did not), not yet
+        ``blocked``;
         None if none is held."""
         n = self.model.n_tendons
-        scale = np.concatenate([np.full(n, np.abs(asked[:n]).max()), np.full(n, np.abs(asked[n:]).max())])
-        # a row the inverse held on its bound: asked to move, did not (the QP keeps it exactly there)
+        scale = np.concatenate(
+            [np.full(n, np.abs(asked[:n]).max()), np.full(n, np.abs(asked[n:]).max())]
+        )
+        # a row the inverse held on its bound: asked to move, did not (the QP keeps it exactly
+        # there)
         held = (np.abs(asked) > 1e-3 * scale) & (np.abs(got) <= 1e-2 * np.abs(asked))
         on_bound = self._on_bound()
         if on_bound is not None and on_bound.shape == held.shape:
-            held &= on_bound  # a row the inverse moved less for another reason is not held: it would freeze
+            # a row the inverse moved less for another reason is not held: it would freeze
+            held &= on_bound
         held[list(blocked)] = False
         if not held.any():
             return None
         return int(np.argmax(np.where(held, np.abs(asked) / scale, 0.0)))
 
-    def update(self, goal_configuration: object, goal_tip: object, measured_tip: object, stamp_s: float,
-               now_s: float, realize: Realize, measured_tangent: object = None,
-               goal_tangent: object = None) -> FeedbackUpdate:
+    def update(
+        self,
+        goal_configuration: object,
+        goal_tip: object,
+        measured_tip: object,
+        stamp_s: float,
+        now_s: float,
+        realize: Realize,
+        measured_tangent: object = None,
+        goal_tangent: object = None,
+    ) -> FeedbackUpdate:
         """Integrate one ``tip_measured`` position [m] (and tangent) stamped ``stamp_s`` [s].
 
         Parameters
         ----------
         goal_configuration : array_like, shape (3m,)
-            ``q*``: the configuration of the goal (the task-space solve's, or the configuration goal).
+            ``q*``: the configuration of the goal (the task-space solve's, or the configuration
+            goal).
         goal_tip : array_like, shape (3,)
             ``p*``: the goal tip position in ``catheter_base`` [m].
         measured_tip : array_like, shape (3,)
@@ -643,7 +917,9 @@ class TipFeedback(_IntegralFeedback):
         p = _measurement("measured_tip", measured_tip, 3)
         stamp_s, now_s = _time("stamp_s", stamp_s), _time("now_s", now_s)
         error = p_goal - p
-        self._note_goal(p_goal, _euclidean(p_goal, self._goal_key) if self._goal_key is not None else 0.0)
+        self._note_goal(
+            p_goal, _euclidean(p_goal, self._goal_key) if self._goal_key is not None else 0.0
+        )
         why = self._freshness(stamp_s, now_s)
         if why:
             return self._rejected(why, error, now_s)
@@ -659,9 +935,12 @@ class TipFeedback(_IntegralFeedback):
         if dt == 0.0:
             self.saturated = saturated
             return self._update(error, gate, now_s, dt)
-        # the Jacobian where the inverse puts the catheter for the current reference (taken at the goal alone the
-        # step would not depend on past noise at all, but a large correction, a 30 % stiffer plant, then converges
-        # several times slower; the correction's own second-order drift under noise is what the loop removes)
+        # the Jacobian where the inverse puts the catheter for the current reference (taken at the
+        # goal alone the
+        # step would not depend on past noise at all, but a large correction, a 30 % stiffer plant,
+        # then converges
+        # several times slower; the correction's own second-order drift under noise is what the
+        # loop removes)
         M, e = self._task(reached_old, error, tangent_error)
         free = self._damped_step(M, e, {})
         G = self._G
@@ -687,8 +966,13 @@ class TipFeedback(_IntegralFeedback):
         return self._update(error, gate, now_s, dt)
 
 
-def make_feedback(mode: str, model: BeamConfigurationModel, weights: object, settings: Mapping | None = None,
-                  **kwargs) -> ConfigurationFeedback | TipFeedback | None:
+def make_feedback(
+    mode: str,
+    model: BeamConfigurationModel,
+    weights: object,
+    settings: Mapping | None = None,
+    **kwargs,
+) -> ConfigurationFeedback | TipFeedback | None:
     """The controller of ``mode`` (:data:`FEEDBACK_MODES`) from parameter ``settings`` (names of
     :data:`FEEDBACK_SCHEMA`; missing ones take :data:`FEEDBACK_DEFAULTS`); None for ``"none"``.
 
@@ -706,17 +990,33 @@ def make_feedback(mode: str, model: BeamConfigurationModel, weights: object, set
     mode = values["feedback"]
     if mode == "none":
         return None
-    common = dict(gain=values["feedback_gain"], max_correction=values["feedback_max_correction"],
-                  max_rate=values["feedback_max_rate"], timeout=values["feedback_timeout"],
-                  max_strain_correction=values["feedback_max_strain_correction"],
-                  max_step=values["feedback_max_step"], outlier_count=values["feedback_outlier_count"],
-                  outlier_window=values["feedback_outlier_window"])
+    common = dict(
+        gain=values["feedback_gain"],
+        max_correction=values["feedback_max_correction"],
+        max_rate=values["feedback_max_rate"],
+        timeout=values["feedback_timeout"],
+        max_strain_correction=values["feedback_max_strain_correction"],
+        max_step=values["feedback_max_step"],
+        outlier_count=values["feedback_outlier_count"],
+        outlier_window=values["feedback_outlier_window"],
+    )
     if mode == "configuration":
-        return ConfigurationFeedback(model, weights, outlier_curvature=values["feedback_outlier_curvature"],
-                                     **common, **kwargs)
-    return TipFeedback(model, weights, outlier_distance=values["feedback_outlier_distance"],
-                       tangent_weight=values["feedback_tangent_weight"], damping=values["feedback_damping"],
-                       **common, **kwargs)
+        return ConfigurationFeedback(
+            model,
+            weights,
+            outlier_curvature=values["feedback_outlier_curvature"],
+            **common,
+            **kwargs,
+        )
+    return TipFeedback(
+        model,
+        weights,
+        outlier_distance=values["feedback_outlier_distance"],
+        tangent_weight=values["feedback_tangent_weight"],
+        damping=values["feedback_damping"],
+        **common,
+        **kwargs,
+    )
 
 
 # ---------------------------------------------------------------------- helpers
@@ -736,11 +1036,17 @@ def _section_curvature_jump(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _number(name: str, value: object, unit: str, low: float, strict: bool = False) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) or \
-            not math.isfinite(value) or (value <= low if strict else value < low):
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not math.isfinite(value)
+        or (value <= low if strict else value < low)
+    ):
         relation = ">" if strict else ">="
         suffix = f" [{unit}]" if unit else ""
-        raise ValueError(f"{name}: expected a finite number {relation} {low:g}{suffix}, got {value!r}")
+        raise ValueError(
+            f"{name}: expected a finite number {relation} {low:g}{suffix}, got {value!r}"
+        )
     return float(value)
 
 
@@ -760,7 +1066,8 @@ def _measurement(name: str, value: object, size: int) -> np.ndarray:
 
 
 def _unit(name: str, value: object) -> np.ndarray | None:
-    """``value`` normalised, or None if it is not a finite non-zero 3-vector (a tangent not measured)."""
+    """``value`` normalised, or None if it is not a finite non-zero 3-vector (a tangent not
+    measured)."""
     t = _measurement(name, value, 3)
     norm = float(np.linalg.norm(t))
     if not np.isfinite(t).all() or norm == 0.0:

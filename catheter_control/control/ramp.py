@@ -1,4 +1,5 @@
-"""Set-point ramps: a step in tendon displacements made a straight-line trajectory under a speed bound."""
+"""Set-point ramps: a step in tendon displacements made a straight-line trajectory under a speed
+bound."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Tendon drives: the backend interface, the backend registry, the simulated backend and the safety supervisor.
+"""Tendon drives: the backend interface, the backend registry, the simulated backend and the safety
+supervisor.
 
 Pure Python; no ROS import. The ``tendon_drive`` node's tick, for any backend::
 
@@ -47,7 +48,8 @@ __all__ = [
 
 
 def __getattr__(name: str):
-    # SimDriveBackend on first use: drive/sim.py imports sim/, which imports the servo parameters and the
+    # SimDriveBackend on first use: drive/sim.py imports sim/, which imports the servo parameters
+    # and the
     # CiA 402 protocol from drive/; importing it here would make that a circular import.
     if name == "SimDriveBackend":
         from .sim import SimDriveBackend

@@ -1,4 +1,5 @@
-"""``backend: auto``: the CANopen drives when they are attached, the simulation when none is, never half of each.
+"""``backend: auto``: the CANopen drives when they are attached, the simulation when none is, never
+half of each.
 
 At start the configured CANopen nodes (``canopen.*``, :mod:`catheter_control.drive.canopen`)
 are probed: an SDO read of each node's device type ``0x1000`` within
@@ -31,18 +32,29 @@ from .canopen import CanopenDriveBackend
 from .canopen_bus import PREFIX, check_interface, connect, eds_path, probe
 from .sim import SimDriveBackend
 
-#: The notice of the simulated fallback (WARN on /diagnostics, in every status message and the log at start).
+#: The notice of the simulated fallback (WARN on /diagnostics, in every status message and the log
+#: at start).
 NO_HARDWARE_NOTICE = "simulated: no hardware attached"
 #: The auto backend's own parameter (beside ``canopen.*`` and the sim backend's).
-AUTO_SCHEMA = (ParameterSpec("auto_probe_timeout", "double", "backend auto: how long each CANopen node has to "
-                             "answer the start-up probe", "s", 1e-3, 10.0),)
+AUTO_SCHEMA = (
+    ParameterSpec(
+        "auto_probe_timeout",
+        "double",
+        "backend auto: how long each CANopen node has to " "answer the start-up probe",
+        "s",
+        1e-3,
+        10.0,
+    ),
+)
 AUTO_DEFAULTS = {"auto_probe_timeout": 0.3}
 
 
 class AutoDriveBackend(TendonDriveBackend):
-    """The backend :meth:`from_parameters` chose (CANopen or simulated), with why (module docstring).
+    """The backend :meth:`from_parameters` chose (CANopen or simulated), with why (module
+    docstring).
 
-    Every call goes to :attr:`inner`; :attr:`notice` is :data:`NO_HARDWARE_NOTICE` when it is the simulation.
+    Every call goes to :attr:`inner`; :attr:`notice` is :data:`NO_HARDWARE_NOTICE` when it is the
+    simulation.
 
     Parameters
     ----------
@@ -119,13 +131,18 @@ class AutoDriveBackend(TendonDriveBackend):
 
     def status_values(self) -> dict[str, object]:
         """The chosen backend's, with ``auto_backend`` (canopen | sim) and ``notice``."""
-        return {"auto_backend": self.chosen, "notice": self._notice or "none", **self.inner.status_values()}
+        return {
+            "auto_backend": self.chosen,
+            "notice": self._notice or "none",
+            **self.inner.status_values(),
+        }
 
     def true_backbone(self):
         return self.inner.true_backbone()
 
     def __getattr__(self, name: str):
-        # the chosen backend's extras (e.g. the sim's catheter, spool_parameters) for tools and tests
+        # the chosen backend's extras (e.g. the sim's catheter, spool_parameters) for tools and
+        # tests
         if name == "inner":
             raise AttributeError(name)
         return getattr(self.inner, name)
@@ -135,12 +152,15 @@ class AutoDriveBackend(TendonDriveBackend):
     def parameter_sets(cls, model: BeamConfigurationModel) -> tuple[ParameterSet, ...]:
         """``canopen.*`` (with ``canopen.auto_probe_timeout``) and the sim backend's parameters."""
         (canopen_set,) = CanopenDriveBackend.parameter_sets(model)
-        merged = ParameterSet(PREFIX, canopen_set.schema + AUTO_SCHEMA, {**canopen_set.defaults, **AUTO_DEFAULTS})
+        merged = ParameterSet(
+            PREFIX, canopen_set.schema + AUTO_SCHEMA, {**canopen_set.defaults, **AUTO_DEFAULTS}
+        )
         return (merged, *SimDriveBackend.parameter_sets(model))
 
     @classmethod
-    def from_parameters(cls, model: BeamConfigurationModel,
-                        values: Mapping[str, Mapping[str, Any]]) -> "AutoDriveBackend":
+    def from_parameters(
+        cls, model: BeamConfigurationModel, values: Mapping[str, Mapping[str, Any]]
+    ) -> "AutoDriveBackend":
         """Probe the CANopen nodes and build the backend they call for (module docstring).
 
         Raises
@@ -152,22 +172,33 @@ class AutoDriveBackend(TendonDriveBackend):
         canopen_values = {k: val for k, val in v.items() if k not in AUTO_DEFAULTS}
         if v["simulate_slaves"]:
             return cls(CanopenDriveBackend.from_parameters(model, {PREFIX: canopen_values}))
-        answered, silent = probe_nodes(v["interface"], v["channel"], v["bitrate"], v["node_ids"], v["eds"],
-                                       v["auto_probe_timeout"])
+        answered, silent = probe_nodes(
+            v["interface"],
+            v["channel"],
+            v["bitrate"],
+            v["node_ids"],
+            v["eds"],
+            v["auto_probe_timeout"],
+        )
         if not answered:
             sim_values = {prefix: vals for prefix, vals in values.items() if prefix != PREFIX}
             return cls(SimDriveBackend.from_parameters(model, sim_values), NO_HARDWARE_NOTICE)
         if silent:
-            raise ValueError(f"{PREFIX}.node_ids: backend auto refuses a half-real drive: node(s) "
-                             f"{', '.join(map(str, answered))} answered on {v['interface']}:{v['channel']}, node(s) "
-                             f"{', '.join(map(str, silent))} did not (within {v['auto_probe_timeout']:g} s); "
-                             "attach and power every drive, or fix canopen.node_ids")
+            raise ValueError(
+                f"{PREFIX}.node_ids: backend auto refuses a half-real drive: node(s) "
+                f"{', '.join(map(str, answered))} answered on "
+                f"{v['interface']}:{v['channel']}, node(s) "
+                f"{', '.join(map(str, silent))} did not (within {v['auto_probe_timeout']:g} s); "
+                "attach and power every drive, or fix canopen.node_ids"
+            )
         return cls(CanopenDriveBackend.from_parameters(model, {PREFIX: canopen_values}))
 
 
-def probe_nodes(interface: str, channel: str, bitrate: int, node_ids, eds: str,
-                timeout: float) -> tuple[list[int], list[int]]:
-    """``(answered, silent)`` node ids of an SDO probe of ``0x1000``; a bus that cannot be opened: all silent."""
+def probe_nodes(
+    interface: str, channel: str, bitrate: int, node_ids, eds: str, timeout: float
+) -> tuple[list[int], list[int]]:
+    """``(answered, silent)`` node ids of an SDO probe of ``0x1000``; a bus that cannot be opened:
+    all silent."""
     check_interface(interface)
     path = eds_path(eds)
     try:
@@ -178,4 +209,6 @@ def probe_nodes(interface: str, channel: str, bitrate: int, node_ids, eds: str,
         answers = probe(network, [int(i) for i in node_ids], path, timeout)
     finally:
         network.disconnect()
-    return [i for i, a in answers.items() if a is not None], [i for i, a in answers.items() if a is None]
+    return [i for i, a in answers.items() if a is not None], [
+        i for i, a in answers.items() if a is None
+    ]

@@ -85,8 +85,9 @@ class TendonDriveBackend(abc.ABC):
     (:mod:`catheter_control.nodes.tendon_drive`, :mod:`catheter_control.ros.lifecycle`)::
 
         construct / from_parameters   no I/O in the constructor (from_parameters may configure)
-        configure()                   on_configure: open the hardware (bus, probe, set-up); motors off
-        activate()                    on_activate: start the process data, home; motors still off
+        configure()                   on_configure: open the hardware (bus, probe, set-up); motors
+        off activate()                    on_activate: start the process data, home; motors still
+        off
           enable() -> write_setpoints / advance / read at the node's rate -> disable()
         deactivate()                  on_deactivate: motors off (default: disable())
         cleanup()                     on_cleanup: release the hardware (default: close())
@@ -214,7 +215,8 @@ class TendonDriveBackend(abc.ABC):
 
     @abc.abstractmethod
     def disable(self) -> None:
-        """Make the motors produce no torque, immediately; always succeeds; thread-safe (any thread, any time)."""
+        """Make the motors produce no torque, immediately; always succeeds; thread-safe (any
+        thread, any time)."""
 
     @abc.abstractmethod
     def write_setpoints(self, positions_m: np.ndarray) -> None:
@@ -259,17 +261,20 @@ class TendonDriveBackend(abc.ABC):
 
     # ------------------------------------------------ lifecycle (defaults: the contract before it)
     def configure(self) -> None:
-        """Open the hardware, motors off (``tendon_drive``'s configure transition); nothing by default."""
+        """Open the hardware, motors off (``tendon_drive``'s configure transition); nothing by
+        default."""
 
     def activate(self) -> None:
-        """Start the cyclic data, motors off (``tendon_drive``'s activate transition); nothing by default."""
+        """Start the cyclic data, motors off (``tendon_drive``'s activate transition); nothing by
+        default."""
 
     def deactivate(self) -> None:
         """Motors off (``tendon_drive``'s deactivate transition): :meth:`disable` by default."""
         self.disable()
 
     def cleanup(self) -> None:
-        """Release the hardware (``tendon_drive``'s cleanup transition): :meth:`close` by default."""
+        """Release the hardware (``tendon_drive``'s cleanup transition): :meth:`close` by
+        default."""
         self.close()
 
     # ------------------------------------------------ construction and extras
@@ -284,20 +289,25 @@ class TendonDriveBackend(abc.ABC):
         return {}
 
     @classmethod
-    def from_parameters(cls, model: BeamConfigurationModel,
-                        values: Mapping[str, Mapping[str, Any]]) -> "TendonDriveBackend":
-        """A backend for ``model`` from the values of :meth:`parameter_sets` (``{prefix: {name: value}}``).
+    def from_parameters(
+        cls, model: BeamConfigurationModel, values: Mapping[str, Mapping[str, Any]]
+    ) -> "TendonDriveBackend":
+        """A backend for ``model`` from the values of :meth:`parameter_sets` (``{prefix: {name:
+        value}}``).
 
         Raises
         ------
         ValueError
             Naming the parameter that does not make a drive.
         """
-        raise NotImplementedError(f"{cls.__name__}: from_parameters is not implemented; a backend registered "
-                                  "under catheter_control.drive_backends must build itself from its parameters")
+        raise NotImplementedError(
+            f"{cls.__name__}: from_parameters is not implemented; a backend registered "
+            "under catheter_control.drive_backends must build itself from its parameters"
+        )
 
     def set_parameters(self, values: Mapping[str, Any]) -> None:
-        """Apply a live change of the backend's own parameters; ValueError with nothing changed if refused."""
+        """Apply a live change of the backend's own parameters; ValueError with nothing changed if
+        refused."""
         if values:
             raise ValueError(f"{', '.join(values)}: {type(self).__name__} has no live parameters")
 
@@ -306,24 +316,28 @@ class TendonDriveBackend(abc.ABC):
         return {}
 
     def true_backbone(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Ground truth backbone ``(positions, rotations)`` where the backend knows it (simulation), else None."""
+        """Ground truth backbone ``(positions, rotations)`` where the backend knows it
+        (simulation), else None."""
         return None
 
     @property
     def notice(self) -> str | None:
         """A permanent message about what this backend is (None by default).
 
-        E.g. ``backend: auto`` running the simulation because no drive answered: "simulated: no hardware
-        attached". The node appends it to every status message and raises the level to at least WARN.
+        E.g. ``backend: auto`` running the simulation because no drive answered: "simulated: no
+        hardware attached". The node appends it to every status message and raises the level to at
+        least WARN.
         """
         return None
 
     @property
     def fault(self) -> str | None:
-        """Why the backend dropped out of operation by itself (None by default and while nothing did).
+        """Why the backend dropped out of operation by itself (None by default and while nothing
+        did).
 
-        A hardware backend whose ``enabled`` turned False on its own (a drive fault with its error code, a lost
-        heartbeat, a stopped process-data stream) says here which drive and why; the supervisor puts it in the
+        A hardware backend whose ``enabled`` turned False on its own (a drive fault with its error
+        code, a lost heartbeat, a stopped process-data stream) says here which drive and why; the
+        supervisor puts it in the
         ``drive_disabled`` fault's detail.
         """
         return None
@@ -353,12 +367,21 @@ def check_feedforward(tensions_n: object, n: int) -> np.ndarray:
     try:
         t = np.asarray(tensions_n, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"tensions_n: expected {n} feed-forward tensions [N], got {tensions_n!r}") from None
+        raise ValueError(
+            f"tensions_n: expected {n} feed-forward tensions [N], got {tensions_n!r}"
+        ) from None
     if t.shape != (n,):
-        raise ValueError(f"tensions_n: expected {n} feed-forward tensions [N], one per tendon, got shape {t.shape}")
+        raise ValueError(
+            f"tensions_n: expected {n} feed-forward tensions [N], one per tendon, got "
+            f"shape {t.shape}"
+        )
     if not np.isfinite(t).all():
-        raise ValueError(f"tensions_n: expected finite feed-forward tensions [N], got {t.tolist()}")
+        raise ValueError(
+            f"tensions_n: expected finite feed-forward tensions [N], got {t.tolist()}"
+        )
     if (t < 0).any():
-        raise ValueError(f"tensions_n: expected feed-forward tensions >= 0 [N] (a tendon only pulls), got "
-                         f"{t.tolist()}")
+        raise ValueError(
+            f"tensions_n: expected feed-forward tensions >= 0 [N] (a tendon only pulls), got "
+            f"{t.tolist()}"
+        )
     return t

@@ -1,4 +1,5 @@
-"""The CANopen CiA 402 drive backend (``backend: canopen``): one servo drive per tendon on a CAN bus.
+"""The CANopen CiA 402 drive backend (``backend: canopen``): one servo drive per tendon on a CAN
+bus.
 
 Built on the ``canopen`` library over ``python-can``. Each tendon's spool is
 driven by a CiA 402 servo drive (e.g. a Maxon EPOS4) in cyclic synchronous
@@ -96,15 +97,43 @@ from ..model import BeamConfigurationModel
 from ..model.checks import as_vector
 from ..model.schema import ParameterSet
 from .backend import DriveState, TendonDriveBackend, check_feedforward
+
 # The bus helpers and the protocol's names are also this module's public names (re-exported).
 from .canopen_bus import (  # noqa: F401
-    DEFAULTS, PREFIX, PROBE_ABORTED, REFUSED_INTERFACES, SCHEMA, SYNC_SOURCES, TENSION_SOURCES,
-    RunningTime, StreamSilence, check_answers, check_interface, configure_node, connect, describe,
-    eds_path, probe)
+    DEFAULTS,
+    PREFIX,
+    PROBE_ABORTED,
+    REFUSED_INTERFACES,
+    SCHEMA,
+    SYNC_SOURCES,
+    TENSION_SOURCES,
+    RunningTime,
+    StreamSilence,
+    check_answers,
+    check_interface,
+    configure_node,
+    connect,
+    describe,
+    eds_path,
+    probe,
+)
 from .cia402 import (  # noqa: F401
-    CW_DISABLE_VOLTAGE, CW_ENABLE_OPERATION, CW_FAULT_RESET, CW_QUICK_STOP, CW_SHUTDOWN, CW_SWITCH_ON,
-    RPDO1_OBJECTS, RPDO1_TRANSMISSION, SW_FAULT, TPDO1_OBJECTS, TPDO1_TRANSMISSION, Cia402Scaling, check_signs,
-    default_eds_path, state_of)
+    CW_DISABLE_VOLTAGE,
+    CW_ENABLE_OPERATION,
+    CW_FAULT_RESET,
+    CW_QUICK_STOP,
+    CW_SHUTDOWN,
+    CW_SWITCH_ON,
+    RPDO1_OBJECTS,
+    RPDO1_TRANSMISSION,
+    SW_FAULT,
+    TPDO1_OBJECTS,
+    TPDO1_TRANSMISSION,
+    Cia402Scaling,
+    check_signs,
+    default_eds_path,
+    state_of,
+)
 
 #: Window of the velocity estimate [s] (backward difference of the TPDO positions).
 VELOCITY_WINDOW = 0.02
@@ -113,7 +142,8 @@ MASTER_HEARTBEAT_STATE = 0x05
 
 
 class CanopenDriveBackend(TendonDriveBackend):
-    """A :class:`TendonDriveBackend` on CiA 402 servo drives over CANopen (module docstring: behaviour, faults).
+    """A :class:`TendonDriveBackend` on CiA 402 servo drives over CANopen (module docstring:
+    behaviour, faults).
 
     Parameters
     ----------
@@ -136,60 +166,99 @@ class CanopenDriveBackend(TendonDriveBackend):
         [s], see :data:`SCHEMA`.
     home_at_start : bool
     master_node_id : int
-        Node id of the master heartbeat (COB-ID ``0x700 + master_node_id``), not one of ``node_ids``.
+        Node id of the master heartbeat (COB-ID ``0x700 + master_node_id``), not one of
+        ``node_ids``.
     simulated : object, optional
-        Simulated drives started on the bus for this backend (``simulate_slaves``; anything with ``close()``
-        and a ``plant`` that knows its ``true_backbone()``), closed with it. The backend never starts them.
+        Simulated drives started on the bus for this backend (``simulate_slaves``; anything with
+        ``close()`` and a ``plant`` that knows its ``true_backbone()``), closed with it. The
+        backend never starts them.
     """
 
     supports_feedforward = True
 
-    def __init__(self, tendon_names: Sequence[str], node_ids: Sequence[int], scaling: Cia402Scaling, *,
-                 interface: str = "socketcan", channel: str = "can0", bitrate: int = 1_000_000,
-                 eds: Path | None = None, sync_rate: float = 250.0, sync_source: str = "periodic",
-                 state_timeout: float = 0.5, sdo_timeout: float = 0.3, heartbeat_period: float = 0.05,
-                 heartbeat_timeout: float = 0.25, pdo_timeout: float = 0.1, home_at_start: bool = True,
-                 master_node_id: int = 127, simulated: Any = None,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        tendon_names: Sequence[str],
+        node_ids: Sequence[int],
+        scaling: Cia402Scaling,
+        *,
+        interface: str = "socketcan",
+        channel: str = "can0",
+        bitrate: int = 1_000_000,
+        eds: Path | None = None,
+        sync_rate: float = 250.0,
+        sync_source: str = "periodic",
+        state_timeout: float = 0.5,
+        sdo_timeout: float = 0.3,
+        heartbeat_period: float = 0.05,
+        heartbeat_timeout: float = 0.25,
+        pdo_timeout: float = 0.1,
+        home_at_start: bool = True,
+        master_node_id: int = 127,
+        simulated: Any = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self._names = tuple(tendon_names)
         n = len(self._names)
         self.node_ids = tuple(int(i) for i in node_ids)
         if len(self.node_ids) != n or len(set(self.node_ids)) != n:
-            raise ValueError(f"{PREFIX}.node_ids: expected {n} distinct node ids, one per tendon "
-                             f"({', '.join(self._names)}), got {list(node_ids)}")
+            raise ValueError(
+                f"{PREFIX}.node_ids: expected {n} distinct node ids, one per tendon "
+                f"({', '.join(self._names)}), got {list(node_ids)}"
+            )
         if scaling.n != n:
-            raise ValueError(f"{PREFIX}.signs: expected {n} signs, one per tendon, got {list(scaling.signs)}")
+            raise ValueError(
+                f"{PREFIX}.signs: expected {n} signs, one per tendon, got {list(scaling.signs)}"
+            )
         if sync_source not in SYNC_SOURCES:
-            raise ValueError(f"{PREFIX}.sync_source: expected one of {SYNC_SOURCES}, got {sync_source!r}")
+            raise ValueError(
+                f"{PREFIX}.sync_source: expected one of {SYNC_SOURCES}, got {sync_source!r}"
+            )
         if not 1 <= int(master_node_id) <= 127 or int(master_node_id) in self.node_ids:
-            raise ValueError(f"{PREFIX}.master_node_id: expected a node id in 1..127 that no drive has "
-                             f"(node_ids {list(self.node_ids)}), got {master_node_id}")
+            raise ValueError(
+                f"{PREFIX}.master_node_id: expected a node id in 1..127 that no drive has "
+                f"(node_ids {list(self.node_ids)}), got {master_node_id}"
+            )
         self.master_node_id = int(master_node_id)
         if heartbeat_timeout <= heartbeat_period:
-            raise ValueError(f"{PREFIX}.heartbeat_timeout: expected more than heartbeat_period "
-                             f"({heartbeat_period:g} s), got {heartbeat_timeout:g} s")
+            raise ValueError(
+                f"{PREFIX}.heartbeat_timeout: expected more than heartbeat_period "
+                f"({heartbeat_period:g} s), got {heartbeat_timeout:g} s"
+            )
         self.scaling = scaling
         self.interface, self.channel, self.bitrate = check_interface(interface), channel, bitrate
         self.eds = default_eds_path() if eds is None else Path(eds)
         self.sync_rate, self.sync_source = float(sync_rate), sync_source
         self.state_timeout, self.sdo_timeout = float(state_timeout), float(sdo_timeout)
-        self.heartbeat_period, self.heartbeat_timeout = float(heartbeat_period), float(heartbeat_timeout)
+        self.heartbeat_period, self.heartbeat_timeout = (
+            float(heartbeat_period),
+            float(heartbeat_timeout),
+        )
         self.pdo_timeout = float(pdo_timeout)
         self.simulated = simulated
         self._clock = clock
-        self._lock = threading.Lock()  # the cached process data and fault record (held only briefly)
+        self._lock = (
+            threading.Lock()
+        )  # the cached process data and fault record (held only briefly)
         self._tx_lock = threading.Lock()  # one RPDO composed and sent at a time (any thread)
-        # enabled / disable count / controlword change together: a disable() (watchdog thread) during enable() wins
+        # enabled / disable count / controlword change together: a disable() (watchdog thread)
+        # during enable() wins
         self._state_lock = threading.Lock()
-        self._sdo_lock = threading.Lock()  # canopen's SdoClient is not thread-safe: one SDO transfer at a time
-        self._code_reader: threading.Thread | None = None  # reads 0x603F after a fault, off the drive tick
+        self._sdo_lock = (
+            threading.Lock()
+        )  # canopen's SdoClient is not thread-safe: one SDO transfer at a time
+        self._code_reader: threading.Thread | None = (
+            None  # reads 0x603F after a fault, off the drive tick
+        )
         self._last_master_heartbeat = -math.inf
         self._quick_stop_options: list[int | None] = [None] * n
         self._enabled = False
         self._closed = False
         self._disable_count = 0  # bumped by every disable(): an enable() that raced one gives up
         self._fault: str | None = None
-        self._pending: list[str] = []  # causes found on the network thread, latched by the next advance()
+        self._pending: list[
+            str
+        ] = []  # causes found on the network thread, latched by the next advance()
         self._controlword = CW_DISABLE_VOLTAGE
         self._targets = np.zeros(n, dtype=np.int64)
         self._offsets = np.zeros(n, dtype=np.int64)
@@ -199,7 +268,8 @@ class CanopenDriveBackend(TendonDriveBackend):
         self._tpdo_time = np.full(n, -math.inf)
         self._heartbeat_time = np.full(n, -math.inf)
         self._heartbeat_state = ["UNKNOWN"] * n
-        # silence of each node's TPDO and heartbeat streams in the master's running time (StreamSilence)
+        # silence of each node's TPDO and heartbeat streams in the master's running time
+        # (StreamSilence)
         self._tpdo_silence = StreamSilence(n, self.pdo_timeout)
         self._heartbeat_silence = StreamSilence(n, self.heartbeat_timeout)
         self._error_codes = np.zeros(n, dtype=np.int64)
@@ -217,14 +287,16 @@ class CanopenDriveBackend(TendonDriveBackend):
 
     # ------------------------------------------------------------- start-up
     def configure(self) -> None:
-        """Open the bus, probe every node (CiA 402 device type) and set each up by SDO, PRE-OPERATIONAL.
+        """Open the bus, probe every node (CiA 402 device type) and set each up by SDO,
+        PRE-OPERATIONAL.
 
         Idempotent. On failure the backend is closed.
 
         Raises
         ------
         ValueError
-            Naming the parameter: the bus cannot be opened, a node is silent or not CiA 402, its set-up failed.
+            Naming the parameter: the bus cannot be opened, a node is silent or not CiA 402, its
+            set-up failed.
         """
         self._check_closed()
         if self._configured:
@@ -237,8 +309,13 @@ class CanopenDriveBackend(TendonDriveBackend):
             for axis, node in enumerate(self.nodes):
                 node.sdo.RESPONSE_TIMEOUT = self.sdo_timeout
                 node.sdo.MAX_RETRIES = 1
-                self._quick_stop_options[axis] = configure_node(node, self._who(axis), self.heartbeat_period,
-                                                                self.sync_rate, self.scaling.rated_torque)
+                self._quick_stop_options[axis] = configure_node(
+                    node,
+                    self._who(axis),
+                    self.heartbeat_period,
+                    self.sync_rate,
+                    self.scaling.rated_torque,
+                )
             for axis, node in enumerate(self.nodes):
                 node.nmt.add_heartbeat_callback(self._heartbeat_callback(axis))
                 node.emcy.add_callback(self._emcy_callback(axis))
@@ -249,11 +326,12 @@ class CanopenDriveBackend(TendonDriveBackend):
         self._configured = True
 
     def activate(self) -> None:
-        """NMT start, the SYNC, the first TPDO of every node, the home (module docstring, step 4); motors off.
+        """NMT start, the SYNC, the first TPDO of every node, the home (module docstring, step 4);
+        motors off.
 
         Configures first if that has not been done. Idempotent: the bus stays operational through
-        :meth:`deactivate` (which disables the motors), so activating again only returns. On failure the
-        backend is closed.
+        :meth:`deactivate` (which disables the motors), so activating again only returns. On
+        failure the backend is closed.
 
         Raises
         ------
@@ -276,29 +354,40 @@ class CanopenDriveBackend(TendonDriveBackend):
 
     def _start_process_data(self, home_at_start: bool) -> None:
         network = self.network
-        self._heartbeat_time[:] = self._clock()  # the first heartbeat is due within heartbeat_timeout
+        self._heartbeat_time[:] = (
+            self._clock()
+        )  # the first heartbeat is due within heartbeat_timeout
         for node in self.nodes:
             node.nmt.state = "OPERATIONAL"
         self._send_rpdos()
         if self.sync_source == "periodic":
             network.sync.start(1.0 / self.sync_rate)
         wait = max(self.pdo_timeout, 5.0 / self.sync_rate)
-        running = RunningTime(self._clock, 0.5 * wait)  # a stall of this process is not the drives' silence
+        running = RunningTime(
+            self._clock, 0.5 * wait
+        )  # a stall of this process is not the drives' silence
         while (self._tpdo_time == -math.inf).any():
             if running.read() > wait:
-                silent = [self._who(a) for a in range(len(self.nodes)) if self._tpdo_time[a] == -math.inf]
-                raise ValueError(f"{PREFIX}.node_ids: no TPDO after NMT start from {', '.join(silent)} within "
-                                 f"{wait:.3g} s")
+                silent = [
+                    self._who(a) for a in range(len(self.nodes)) if self._tpdo_time[a] == -math.inf
+                ]
+                raise ValueError(
+                    f"{PREFIX}.node_ids: no TPDO after NMT start from {', '.join(silent)} within "
+                    f"{wait:.3g} s"
+                )
             if self.sync_source == "advance":
                 self._send_sync()
             time.sleep(min(0.5 / self.sync_rate, 0.005))
         with self._lock:
             if home_at_start:
                 self._home = self._counts.copy()
-            self._targets = self._counts.copy()  # never command a jump: targets := actual positions
+            self._targets = (
+                self._counts.copy()
+            )  # never command a jump: targets := actual positions
         self._send_rpdos()
         with self._lock:
-            self._pending.clear()  # start-up states (a drive in FAULT) are for enable() to deal with
+            # start-up states (a drive in FAULT) are for enable() to deal with
+            self._pending.clear()
         self._read_error_codes()
 
     # -------------------------------------------------------- network thread
@@ -306,6 +395,7 @@ class CanopenDriveBackend(TendonDriveBackend):
         def on_heartbeat(state: int) -> None:
             self._heartbeat_time[axis] = self._clock()
             self._heartbeat_state[axis] = canopen.nmt.NMT_STATES.get(state, f"0x{state:02X}")
+
         return on_heartbeat
 
     def _emcy_callback(self, axis: int):
@@ -317,17 +407,24 @@ class CanopenDriveBackend(TendonDriveBackend):
                 desc = error.get_desc() or "no description"
                 self._pending.append(f"{self._who(axis)}: EMCY 0x{error.code:04X} ({desc})")
             self._drop_out()
+
         return on_emcy
 
     def _tpdo_callback(self, axis: int):
         def on_tpdo(pdo_map) -> None:
             try:
-                statusword, counts, torque = struct.unpack_from("<Hih", bytes(pdo_map.data))  # our own mapping
+                statusword, counts, torque = struct.unpack_from(
+                    "<Hih", bytes(pdo_map.data)
+                )  # our own mapping
             except struct.error:
                 return
             now = self._clock()
             with self._lock:
-                self._statusword[axis], self._counts[axis], self._torque[axis] = statusword, counts, torque
+                self._statusword[axis], self._counts[axis], self._torque[axis] = (
+                    statusword,
+                    counts,
+                    torque,
+                )
                 self._tpdo_time[axis] = now
                 if axis == len(self._names) - 1:  # the last of a SYNC's TPDOs: a complete sample
                     self._stamp = now
@@ -338,12 +435,17 @@ class CanopenDriveBackend(TendonDriveBackend):
                 fault = bool(statusword & SW_FAULT) and self._enabled
                 left = self._enabled and state_of(statusword) != "OPERATION ENABLED" and not fault
                 if fault:
-                    self._pending.append(f"{self._who(axis)}: drive fault (statusword 0x{statusword:04X})")
+                    self._pending.append(
+                        f"{self._who(axis)}: drive fault (statusword 0x{statusword:04X})"
+                    )
                 elif left:
-                    self._pending.append(f"{self._who(axis)}: left operation enabled by itself (statusword "
-                                         f"0x{statusword:04X}: {state_of(statusword).lower()})")
+                    self._pending.append(
+                        f"{self._who(axis)}: left operation enabled by itself (statusword "
+                        f"0x{statusword:04X}: {state_of(statusword).lower()})"
+                    )
             if fault or left:
                 self._drop_out()
+
         return on_tpdo
 
     def _count_sync(self, now: float) -> None:
@@ -359,12 +461,15 @@ class CanopenDriveBackend(TendonDriveBackend):
             self._rate = (start, count)
 
     def _drop_out(self) -> None:
-        """A drive left operation by itself: stop all (thread-safe; the cause is latched by advance())."""
+        """A drive left operation by itself: stop all (thread-safe; the cause is latched by
+        advance())."""
         self._stop_all()
 
     def _stop_all(self) -> None:
-        """``enabled`` False, then quick stop and disable voltage to every drive: each ends in switch on disabled
-        (CiA 402 transition 12 from quick stop active) whatever its quick stop option code ``0x605A``."""
+        """``enabled`` False, then quick stop and disable voltage to every drive: each ends in
+        switch on disabled
+        (CiA 402 transition 12 from quick stop active) whatever its quick stop option code
+        ``0x605A``."""
         with self._state_lock:
             self._enabled = False
             self._disable_count += 1
@@ -385,11 +490,13 @@ class CanopenDriveBackend(TendonDriveBackend):
 
     @property
     def fault(self) -> str | None:
-        """Why the drives dropped out by themselves (node, cause, error code), None when nothing did."""
+        """Why the drives dropped out by themselves (node, cause, error code), None when nothing
+        did."""
         return self._fault
 
     def enable(self) -> None:
-        """Run every drive to operation enabled holding its current position (module docstring); on failure the
+        """Run every drive to operation enabled holding its current position (module docstring); on
+        failure the
         drives are stopped, ``enabled`` stays False and :attr:`fault` says why."""
         self._check_open()
         if self._enabled:
@@ -406,15 +513,21 @@ class CanopenDriveBackend(TendonDriveBackend):
             return
         try:
             states = self._poll_states()
-            if "QUICK STOP ACTIVE" in states:  # no shutdown out of it: disable voltage first (transition 12)
+            if (
+                "QUICK STOP ACTIVE" in states
+            ):  # no shutdown out of it: disable voltage first (transition 12)
                 if not self._command(ticket, CW_DISABLE_VOLTAGE):
                     return
-                self._wait("SWITCH ON DISABLED", ("SWITCH ON DISABLED", "FAULT"), "disable voltage")
+                self._wait(
+                    "SWITCH ON DISABLED", ("SWITCH ON DISABLED", "FAULT"), "disable voltage"
+                )
                 states = self._poll_states()
             faulted = [a for a, s in enumerate(states) if s in ("FAULT", "FAULT REACTION ACTIVE")]
             if faulted:
-                if not (self._command(ticket, CW_DISABLE_VOLTAGE)
-                        and self._command(ticket, CW_FAULT_RESET)):  # rising edge of bit 7
+                if not (
+                    self._command(ticket, CW_DISABLE_VOLTAGE)
+                    and self._command(ticket, CW_FAULT_RESET)
+                ):  # rising edge of bit 7
                     return
                 self._wait("SWITCH ON DISABLED", ("SWITCH ON DISABLED",), "fault reset")
                 with self._lock:
@@ -422,9 +535,11 @@ class CanopenDriveBackend(TendonDriveBackend):
             with self._lock:
                 self._targets = self._counts.copy()
                 self._offsets[:] = 0
-            for cw, state, step in ((CW_SHUTDOWN, "READY TO SWITCH ON", "shutdown"),
-                                    (CW_SWITCH_ON, "SWITCHED ON", "switch on"),
-                                    (CW_ENABLE_OPERATION, "OPERATION ENABLED", "enable operation")):
+            for cw, state, step in (
+                (CW_SHUTDOWN, "READY TO SWITCH ON", "shutdown"),
+                (CW_SWITCH_ON, "SWITCHED ON", "switch on"),
+                (CW_ENABLE_OPERATION, "OPERATION ENABLED", "enable operation"),
+            ):
                 if not self._command(ticket, cw):
                     return  # a disable() came in meanwhile: it wins
                 self._wait(state, (state,), step)
@@ -434,7 +549,9 @@ class CanopenDriveBackend(TendonDriveBackend):
             return
         with self._lock:
             self._pending.clear()  # the transitions' own statuswords are not faults
-        with self._state_lock:  # check and set at once: a disable() is either before (seen here) or after
+        with (
+            self._state_lock
+        ):  # check and set at once: a disable() is either before (seen here) or after
             if self._disable_count == ticket:
                 self._fault = None
                 self._enabled = True
@@ -442,7 +559,8 @@ class CanopenDriveBackend(TendonDriveBackend):
         self._stop_all()
 
     def disable(self) -> None:
-        # Thread-safe: a flag, a counter and two RPDOs per drive sent from the calling thread (quick stop, then
+        # Thread-safe: a flag, a counter and two RPDOs per drive sent from the calling thread
+        # (quick stop, then
         # disable voltage: switch on disabled whatever 0x605A says).
         try:
             self._stop_all()
@@ -461,12 +579,16 @@ class CanopenDriveBackend(TendonDriveBackend):
             self._send_rpdos()
 
     def write_feedforward(self, tensions_n: np.ndarray | None) -> None:
-        """Tension feed-forward [N] as the drives' torque offset ``0x60B2`` (per mille of rated torque)."""
+        """Tension feed-forward [N] as the drives' torque offset ``0x60B2`` (per mille of rated
+        torque)."""
         self._check_open()
         tensions = check_feedforward(tensions_n, len(self._names))
         with self._lock:
-            self._offsets = self.scaling.per_mille(tensions * self.scaling.spool_radius) if self._enabled \
+            self._offsets = (
+                self.scaling.per_mille(tensions * self.scaling.spool_radius)
+                if self._enabled
                 else np.zeros(len(self._names), dtype=np.int64)
+            )
         if self._enabled:
             self._send_rpdos()
 
@@ -478,30 +600,49 @@ class CanopenDriveBackend(TendonDriveBackend):
             history = list(self._history)
         velocities = np.zeros(len(self._names))
         if len(history) >= 2 and history[-1][0] > history[0][0]:
-            velocities = scaling.displacements(history[-1][1] - history[0][1]) / (history[-1][0] - history[0][0])
-        return DriveState(stamp=stamp, positions=scaling.displacements(counts - self._home), velocities=velocities,
-                          tensions=scaling.tensions(torque), motor_torques=scaling.spool_torques(torque))
+            velocities = scaling.displacements(history[-1][1] - history[0][1]) / (
+                history[-1][0] - history[0][0]
+            )
+        return DriveState(
+            stamp=stamp,
+            positions=scaling.displacements(counts - self._home),
+            velocities=velocities,
+            tensions=scaling.tensions(torque),
+            motor_torques=scaling.spool_torques(torque),
+        )
 
     def advance(self, duration_s: float) -> None:
-        """Hardware time passes by itself: send the process data (and the SYNC with ``sync_source: advance``; the
-        master heartbeat every ``heartbeat_period``), then check heartbeats, TPDOs and statuswords; a problem stops
-        all drives and sets :attr:`fault`. Never waits on the bus: no SDO here (a drive's ``0x603F`` after a fault
+        """Hardware time passes by itself: send the process data (and the SYNC with ``sync_source:
+        advance``; the master heartbeat every ``heartbeat_period``), then check heartbeats, TPDOs
+        and statuswords; a problem stops
+        all drives and sets :attr:`fault`. Never waits on the bus: no SDO here (a drive's
+        ``0x603F`` after a fault
         is read by a helper thread)."""
         self._check_open()
-        if (isinstance(duration_s, bool) or not isinstance(duration_s, (int, float, np.number))
-                or not math.isfinite(duration_s) or duration_s < 0):
-            raise ValueError(f"duration_s: expected a finite duration >= 0 [s], got {duration_s!r}")
+        if (
+            isinstance(duration_s, bool)
+            or not isinstance(duration_s, (int, float, np.number))
+            or not math.isfinite(duration_s)
+            or duration_s < 0
+        ):
+            raise ValueError(
+                f"duration_s: expected a finite duration >= 0 [s], got {duration_s!r}"
+            )
         now = self._clock()
         reference = self._last_sync_sent if self.sync_source == "advance" else now
         try:
             if not self._rpdo_since_advance:
-                self._send_rpdos()  # a stream at the tick rate at least, for drives that watch their RPDOs
+                # a stream at the tick rate at least, for drives that watch their RPDOs
+                self._send_rpdos()
             self._rpdo_since_advance = False
             if self.sync_source == "advance":
                 self._send_sync()
             if now - self._last_master_heartbeat >= self.heartbeat_period:
-                # from the tick, not a thread of its own: a hung or stopped node is a lost master to the drives
-                self.network.send_message(0x700 + self.master_node_id, bytes([MASTER_HEARTBEAT_STATE]))
+                # from the tick, not a thread of its own: a hung or stopped node is a lost master
+                # to the drives
+                self.network.send_message(
+                    0x700 + self.master_node_id, bytes([MASTER_HEARTBEAT_STATE])
+                )
                 self._last_master_heartbeat = now
         except can.CanError as exc:
             self._drop_out()
@@ -540,18 +681,24 @@ class CanopenDriveBackend(TendonDriveBackend):
     # ------------------------------------------------ construction from parameters
     @classmethod
     def parameter_sets(cls, model: BeamConfigurationModel) -> tuple[ParameterSet, ...]:
-        """The ``canopen.*`` parameters (:data:`SCHEMA`), one node id and sign per tendon by default."""
+        """The ``canopen.*`` parameters (:data:`SCHEMA`), one node id and sign per tendon by
+        default."""
         n = len(model.tendon_names)
         defaults = {**DEFAULTS, "node_ids": list(range(1, n + 1)), "signs": [1] * n}
         return (ParameterSet(PREFIX, SCHEMA, defaults),)
 
     @classmethod
-    def from_parameters(cls, model: BeamConfigurationModel, values: Mapping[str, Mapping[str, Any]],
-                        clock: Callable[[], float] = time.monotonic) -> "CanopenDriveBackend":
-        """A started backend: built, configured and activated (:meth:`configure`, :meth:`activate`; motors off).
+    def from_parameters(
+        cls,
+        model: BeamConfigurationModel,
+        values: Mapping[str, Mapping[str, Any]],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> "CanopenDriveBackend":
+        """A started backend: built, configured and activated (:meth:`configure`, :meth:`activate`;
+        motors off).
 
-        Its I/O is there, not in the constructor: a bus that cannot be opened or a silent node is a ValueError
-        here, with whatever was opened closed again.
+        Its I/O is there, not in the constructor: a bus that cannot be opened or a silent node is a
+        ValueError here, with whatever was opened closed again.
 
         With ``simulate_slaves`` the simulated drives are started first
         (:func:`~catheter_control.drive.registry.simulated_cia402_slaves`) and handed in.
@@ -565,41 +712,72 @@ class CanopenDriveBackend(TendonDriveBackend):
         names = tuple(model.tendon_names)
         n = len(names)
         if len(v["node_ids"]) != n:
-            raise ValueError(f"{PREFIX}.node_ids: expected {n} node ids, one per tendon ({', '.join(names)}), got "
-                             f"{list(v['node_ids'])}")
-        scaling = Cia402Scaling(v["spool_radius"], int(v["encoder_counts_per_rev"]), float(v["gear_ratio"]),
-                                v["rated_torque"], check_signs(v["signs"], n))
+            raise ValueError(
+                f"{PREFIX}.node_ids: expected {n} node ids, one per tendon "
+                f"({', '.join(names)}), got "
+                f"{list(v['node_ids'])}"
+            )
+        scaling = Cia402Scaling(
+            v["spool_radius"],
+            int(v["encoder_counts_per_rev"]),
+            float(v["gear_ratio"]),
+            v["rated_torque"],
+            check_signs(v["signs"], n),
+        )
         eds = eds_path(v["eds"])
         check_interface(v["interface"])
         simulated = None
-        if v["simulate_slaves"]:  # the simulated path: drives started by the registry, the bus handed in
+        if v[
+            "simulate_slaves"
+        ]:  # the simulated path: drives started by the registry, the bus handed in
             from .registry import simulated_cia402_slaves
 
-            simulated = simulated_cia402_slaves(model, v["node_ids"], scaling, v["interface"], v["channel"], eds)
+            simulated = simulated_cia402_slaves(
+                model, v["node_ids"], scaling, v["interface"], v["channel"], eds
+            )
         try:
-            backend = cls(names, v["node_ids"], scaling, interface=v["interface"], channel=v["channel"],
-                          bitrate=v["bitrate"], eds=eds, sync_rate=v["sync_rate"], sync_source=v["sync_source"],
-                          state_timeout=v["state_timeout"], sdo_timeout=v["sdo_timeout"],
-                          heartbeat_period=v["heartbeat_period"], heartbeat_timeout=v["heartbeat_timeout"],
-                          pdo_timeout=v["pdo_timeout"], home_at_start=v["home_at_start"],
-                          master_node_id=v["master_node_id"], simulated=simulated, clock=clock)
+            backend = cls(
+                names,
+                v["node_ids"],
+                scaling,
+                interface=v["interface"],
+                channel=v["channel"],
+                bitrate=v["bitrate"],
+                eds=eds,
+                sync_rate=v["sync_rate"],
+                sync_source=v["sync_source"],
+                state_timeout=v["state_timeout"],
+                sdo_timeout=v["sdo_timeout"],
+                heartbeat_period=v["heartbeat_period"],
+                heartbeat_timeout=v["heartbeat_timeout"],
+                pdo_timeout=v["pdo_timeout"],
+                home_at_start=v["home_at_start"],
+                master_node_id=v["master_node_id"],
+                simulated=simulated,
+                clock=clock,
+            )
         except BaseException:
             if simulated is not None:
                 simulated.close()
             raise
-        backend.activate()  # configure, then activate: ready, as the callers of from_parameters expect
+        # configure, then activate: ready, as the callers of from_parameters expect
+        backend.activate()
         return backend
 
     def status_values(self) -> dict[str, object]:
-        """Bus, SYNC (rate asked for and achieved, from node 1's TPDOs), master heartbeat id, and per node: CiA 402
-        state, NMT state from its heartbeat, last error code (EMCY, or ``0x603F`` read after a fault), quick stop
+        """Bus, SYNC (rate asked for and achieved, from node 1's TPDOs), master heartbeat id, and
+        per node: CiA 402 state, NMT state from its heartbeat, last error code (EMCY, or ``0x603F``
+        read after a fault), quick stop
         option code ``0x605A`` read at configure; ``drive_fault`` (the cause, or none)."""
         if not self._closed:
             self._check_open()  # the old contract: a backend built by hand reports once started
         values: dict[str, object] = {
-            "bus": f"{self.interface}:{self.channel}", "sync_source": self.sync_source,
-            "sync_rate_hz": self.sync_rate, "sync_rate_achieved_hz": self.sync_rate_achieved,
-            "simulated_slaves": str(self.simulated is not None).lower(), "drive_fault": self._fault or "none",
+            "bus": f"{self.interface}:{self.channel}",
+            "sync_source": self.sync_source,
+            "sync_rate_hz": self.sync_rate,
+            "sync_rate_achieved_hz": self.sync_rate_achieved,
+            "simulated_slaves": str(self.simulated is not None).lower(),
+            "drive_fault": self._fault or "none",
             "master_heartbeat_cob_id": f"0x{0x700 + self.master_node_id:03X}",
         }
         with self._lock:
@@ -625,14 +803,16 @@ class CanopenDriveBackend(TendonDriveBackend):
             raise RuntimeError("the CANopen drive backend is closed")
 
     def _check_open(self) -> None:
-        """RuntimeError once closed; a backend used without configure()/activate() (the contract before the
+        """RuntimeError once closed; a backend used without configure()/activate() (the contract
+        before the
         lifecycle calls: ready once built) activates itself here."""
         self._check_closed()
         if not self._active:
             self.activate()
 
     def _command(self, ticket: int, cw: int) -> bool:
-        """Send controlword ``cw`` unless a disable came since ``ticket`` (then False: the disable wins)."""
+        """Send controlword ``cw`` unless a disable came since ``ticket`` (then False: the disable
+        wins)."""
         with self._state_lock:
             if self._disable_count != ticket:
                 return False
@@ -643,8 +823,9 @@ class CanopenDriveBackend(TendonDriveBackend):
     def _fresh_sync_reference(self) -> float:
         """The time [s] the TPDO ages of :meth:`_health` are taken at in :meth:`enable`.
 
-        ``periodic``: now. ``advance``: no SYNC goes out while the node does not tick (inactive), so one is sent
-        here and the TPDOs it triggers are waited for (up to ``pdo_timeout``); the reference is that SYNC's time,
+        ``periodic``: now. ``advance``: no SYNC goes out while the node does not tick (inactive),
+        so one is sent here and the TPDOs it triggers are waited for (up to ``pdo_timeout``); the
+        reference is that SYNC's time,
         as in :meth:`advance`.
         """
         if self.sync_source != "advance":
@@ -666,8 +847,10 @@ class CanopenDriveBackend(TendonDriveBackend):
             cw = self._controlword
             for axis, node in enumerate(self.nodes):
                 # our own RPDO1 mapping: controlword, target position, torque offset
-                network.send_message(0x200 + node.id, struct.pack("<Hih", cw, int(targets[axis]),
-                                                                  int(offsets[axis])))
+                network.send_message(
+                    0x200 + node.id,
+                    struct.pack("<Hih", cw, int(targets[axis]), int(offsets[axis])),
+                )
             self._rpdo_since_advance = True
 
     def _send_sync(self) -> None:
@@ -681,13 +864,18 @@ class CanopenDriveBackend(TendonDriveBackend):
                 with self._sdo_lock:
                     states.append(state_of(node.sdo[0x6041].raw))
             except Exception as exc:  # noqa: BLE001
-                raise RuntimeError(f"{self._who(axis)}: statusword 0x6041 unreadable by SDO: {exc}") from None
+                raise RuntimeError(
+                    f"{self._who(axis)}: statusword 0x6041 unreadable by SDO: {exc}"
+                ) from None
         return states
 
     def _wait(self, state: str, accept: tuple[str, ...], step: str) -> None:
-        """Poll every drive's statusword until each is in ``accept``, within ``state_timeout``; RuntimeError naming
+        """Poll every drive's statusword until each is in ``accept``, within ``state_timeout``;
+        RuntimeError naming
         the nodes that are not (and where they are) otherwise."""
-        running = RunningTime(self._clock, 0.5 * self.state_timeout)  # a stall of this process is not the drives'
+        running = RunningTime(
+            self._clock, 0.5 * self.state_timeout
+        )  # a stall of this process is not the drives'
         while True:
             states = self._poll_states()
             late = [a for a, s in enumerate(states) if s not in accept]
@@ -695,38 +883,54 @@ class CanopenDriveBackend(TendonDriveBackend):
                 return
             if running.read() > self.state_timeout:
                 where = ", ".join(f"{self._who(a)} is in {states[a].lower()}" for a in late)
-                raise RuntimeError(f"CiA 402 {step}: not {state.lower()} within {self.state_timeout:g} s: {where}")
+                raise RuntimeError(
+                    f"CiA 402 {step}: not {state.lower()} within {self.state_timeout:g} s: {where}"
+                )
             time.sleep(0.002)
 
     def _health(self, reference: float) -> str | None:
-        """The first problem of the bus at ``reference`` [s] (heartbeat, NMT state, TPDO silence), or None.
+        """The first problem of the bus at ``reference`` [s] (heartbeat, NMT state, TPDO silence),
+        or None.
 
-        Silences are counted in the master's running time (:class:`StreamSilence`): a stall of this process on a
-        busy host is not a drive's silence.
+        Silences are counted in the master's running time (:class:`StreamSilence`): a stall of this
+        process on a busy host is not a drive's silence.
         """
         now = self._clock()
         heartbeat_silent = self._heartbeat_silence.update(self._heartbeat_time, now)
         tpdo_silent = self._tpdo_silence.update(self._tpdo_time, reference)
         for axis in range(len(self.nodes)):
             if heartbeat_silent[axis] > self.heartbeat_timeout:
-                return (f"{self._who(axis)}: heartbeat lost (none for {heartbeat_silent[axis]:.3f} s > "
-                        f"heartbeat_timeout {self.heartbeat_timeout:g} s)")
+                return (
+                    f"{self._who(axis)}: heartbeat lost (none for "
+                    f"{heartbeat_silent[axis]:.3f} s > "
+                    f"heartbeat_timeout {self.heartbeat_timeout:g} s)"
+                )
             if self._heartbeat_state[axis] not in ("OPERATIONAL", "UNKNOWN"):
-                return f"{self._who(axis)}: NMT state {self._heartbeat_state[axis].lower()} (heartbeat), not operational"
+                return (
+                    f"{self._who(axis)}: NMT state {self._heartbeat_state[axis].lower()} "
+                    "(heartbeat), not operational"
+                )
             if tpdo_silent[axis] > self.pdo_timeout:
-                return (f"{self._who(axis)}: TPDO stream stopped (none for {tpdo_silent[axis]:.3f} s > pdo_timeout "
-                        f"{self.pdo_timeout:g} s)")
+                return (
+                    f"{self._who(axis)}: TPDO stream stopped (none for {tpdo_silent[axis]:.3f} s "
+                    "> pdo_timeout "
+                    f"{self.pdo_timeout:g} s)"
+                )
         return None
 
     def _enable_health(self) -> str | None:
-        """The bus checked at enable: :meth:`_health` until every node has sent a TPDO and a heartbeat since the
-        enable began, or one of them is silent beyond its timeout (a stall of this process just before the enable
+        """The bus checked at enable: :meth:`_health` until every node has sent a TPDO and a
+        heartbeat since the enable began, or one of them is silent beyond its timeout (a stall of
+        this process just before the enable
         is not the drives' silence; a silent drive still fails the enable)."""
         start = self._clock()
         while True:
             reference = self._fresh_sync_reference()
             problem = self._health(reference)
-            if problem or ((self._tpdo_time >= min(start, reference)).all() and (self._heartbeat_time >= start).all()):
+            if problem or (
+                (self._tpdo_time >= min(start, reference)).all()
+                and (self._heartbeat_time >= start).all()
+            ):
                 return problem
             time.sleep(min(0.5 / self.sync_rate, 0.002))
 
@@ -737,9 +941,11 @@ class CanopenDriveBackend(TendonDriveBackend):
             self._record(pending[0], read_codes=True)
 
     def _record(self, cause: str, read_codes: bool = False) -> None:
-        """Keep the first cause of a drop-out, with the error codes known now (the EMCYs'); ``read_codes``: the
-        drives' ``0x603F`` are then read by a helper thread, which adds the codes found to :attr:`fault` and the
-        status (never on the caller's thread: a silent drive would block it for 2 x ``sdo_timeout``)."""
+        """Keep the first cause of a drop-out, with the error codes known now (the EMCYs');
+        ``read_codes``: the drives' ``0x603F`` are then read by a helper thread, which adds the
+        codes found to :attr:`fault` and the
+        status (never on the caller's thread: a silent drive would block it for 2 x
+        ``sdo_timeout``)."""
         with self._lock:
             codes = {a: int(c) for a, c in enumerate(self._error_codes) if c}
             if self._fault is None:  # the first cause is the one to report; enable() clears it
@@ -751,7 +957,11 @@ class CanopenDriveBackend(TendonDriveBackend):
             self._start_code_reader(cause, base, set(codes))
 
     def _codes_text(self, codes: Mapping[int, int]) -> str:
-        return f"; error code {', '.join(f'{self._who(a)} 0x{c:04X}' for a, c in codes.items())}" if codes else ""
+        return (
+            f"; error code {', '.join(f'{self._who(a)} 0x{c:04X}' for a, c in codes.items())}"
+            if codes
+            else ""
+        )
 
     def _start_code_reader(self, cause: str, fault: str, known: set[int]) -> None:
         reader = self._code_reader
@@ -763,13 +973,18 @@ class CanopenDriveBackend(TendonDriveBackend):
             new = {a: c for a, c in codes.items() if a not in known}
             with self._lock:
                 if new and self._fault == fault:  # still the same drop-out (no enable() since)
-                    self._fault = cause + self._codes_text({**{a: int(self._error_codes[a]) for a in known}, **new})
+                    self._fault = cause + self._codes_text(
+                        {**{a: int(self._error_codes[a]) for a in known}, **new}
+                    )
 
-        self._code_reader = threading.Thread(target=read, name="canopen 0x603F reader", daemon=True)
+        self._code_reader = threading.Thread(
+            target=read, name="canopen 0x603F reader", daemon=True
+        )
         self._code_reader.start()
 
     def _read_error_codes(self) -> dict[int, int]:
-        """``0x603F`` of every node by SDO (a silent node: skipped after 2 x ``sdo_timeout``); blocking."""
+        """``0x603F`` of every node by SDO (a silent node: skipped after 2 x ``sdo_timeout``);
+        blocking."""
         codes = {}
         for axis, node in enumerate(self.nodes):
             if self._closed:

@@ -8,7 +8,8 @@ tables; no bus I/O.
 * Objects: controlword ``0x6040``, statusword ``0x6041``, modes of operation ``0x6060`` (display
   ``0x6061``), quick stop option code ``0x605A``, position actual ``0x6064``, target position
   ``0x607A``, torque actual ``0x6077``, torque offset ``0x60B2``, rated torque ``0x6076``, error
-  code ``0x603F``; the PDO mapping the backend writes (:data:`RPDO1_OBJECTS`, :data:`TPDO1_OBJECTS`).
+  code ``0x603F``; the PDO mapping the backend writes (:data:`RPDO1_OBJECTS`,
+  :data:`TPDO1_OBJECTS`).
 * State machine: :func:`state_of` names the state a statusword encodes, :data:`STATUSWORDS` is a
   statusword of each state, the ``CW_*`` controlwords are the device control commands.
 * Units (:class:`Cia402Scaling`): tendon displacement
@@ -53,14 +54,17 @@ CW_SWITCH_ON = State402.CW_SWITCH_ON
 CW_ENABLE_OPERATION = State402.CW_OPERATION_ENABLED
 CW_FAULT_RESET = 0x0080
 CW_DISABLE_VOLTAGE = 0x0000
-#: Quick stop option codes (``0x605A``) after which the drive stays in QUICK STOP ACTIVE (torque on), CiA 402.
+#: Quick stop option codes (``0x605A``) after which the drive stays in QUICK STOP ACTIVE (torque
+#: on), CiA 402.
 QUICK_STOP_HOLDING = range(5, 9)
 #: CiA 402's defined quick stop option codes (<0 is manufacturer-specific).
 QUICK_STOP_OPTIONS = range(0, 9)
 #: States in which a drive's power stage produces torque.
 POWERED_STATES = ("OPERATION ENABLED", "QUICK STOP ACTIVE")
-#: PDO mapping the backend writes: RPDO1 = controlword, target position, torque offset, applied on reception
-#: (transmission type 255); TPDO1 = statusword, position actual, torque actual, sent on every SYNC (type 1).
+#: PDO mapping the backend writes: RPDO1 = controlword, target position, torque offset, applied on
+#: reception
+#: (transmission type 255); TPDO1 = statusword, position actual, torque actual, sent on every SYNC
+#: (type 1).
 RPDO1_OBJECTS, RPDO1_TRANSMISSION = (0x6040, 0x607A, 0x60B2), 255
 TPDO1_OBJECTS, TPDO1_TRANSMISSION = (0x6041, 0x6064, 0x6077), 1
 #: Device type ``0x1000`` low word of a CiA 402 drive.
@@ -76,13 +80,15 @@ def state_of(statusword: int) -> str:
 
 
 def default_eds_path() -> Path:
-    """The shipped CiA 402 object dictionary ``config/cia402.eds``, installed or in the source tree."""
+    """The shipped CiA 402 object dictionary ``config/cia402.eds``, installed or in the source
+    tree."""
     return config_path("cia402.eds")
 
 
 @dataclass(frozen=True)
 class Cia402Scaling:
-    """Drive units <-> SI at the spool, one axis per tendon (the backend and the simulated slaves share it).
+    """Drive units <-> SI at the spool, one axis per tendon (the backend and the simulated slaves
+    share it).
 
     Parameters
     ----------
@@ -93,9 +99,11 @@ class Cia402Scaling:
     gear_ratio : float
         Motor revolutions per spool revolution (>= 1 for a reduction; 1: direct drive).
     rated_torque : float
-        Motor rated torque [N m], the unit of ``0x6077``/``0x60B2`` (per mille of it); ``0x6076`` holds it in mN m.
+        Motor rated torque [N m], the unit of ``0x6077``/``0x60B2`` (per mille of it); ``0x6076``
+        holds it in mN m.
     signs : sequence of +1/-1
-        Per tendon: +1 when positive counts / torque pull the tendon, -1 when the drive is mounted the other way.
+        Per tendon: +1 when positive counts / torque pull the tendon, -1 when the drive is mounted
+        the other way.
     """
 
     spool_radius: float
@@ -106,10 +114,15 @@ class Cia402Scaling:
 
     def __post_init__(self) -> None:
         positive_number("spool_radius", self.spool_radius, "m")
-        if (isinstance(self.encoder_counts_per_rev, bool) or not isinstance(self.encoder_counts_per_rev, int)
-                or self.encoder_counts_per_rev < 1):
-            raise ValueError(f"encoder_counts_per_rev: expected an integer >= 1 [counts/rev], got "
-                             f"{self.encoder_counts_per_rev!r}")
+        if (
+            isinstance(self.encoder_counts_per_rev, bool)
+            or not isinstance(self.encoder_counts_per_rev, int)
+            or self.encoder_counts_per_rev < 1
+        ):
+            raise ValueError(
+                f"encoder_counts_per_rev: expected an integer >= 1 [counts/rev], got "
+                f"{self.encoder_counts_per_rev!r}"
+            )
         positive_number("gear_ratio", self.gear_ratio, "")
         positive_number("rated_torque", self.rated_torque, "N m")
         if not self.signs or any(s not in (1, -1) for s in self.signs):
@@ -126,7 +139,8 @@ class Cia402Scaling:
 
     @property
     def metres_per_count(self) -> float:
-        """Tendon displacement of one position count [m]: ``2 pi r / (counts_per_rev * gear_ratio)``."""
+        """Tendon displacement of one position count [m]: ``2 pi r / (counts_per_rev *
+        gear_ratio)``."""
         return 2.0 * math.pi * self.spool_radius / (self.encoder_counts_per_rev * self.gear_ratio)
 
     @property
@@ -136,7 +150,8 @@ class Cia402Scaling:
 
     @property
     def newtons_per_mille(self) -> float:
-        """Tension of one per mille of rated torque [N]: ``rated_torque * gear_ratio / 1000 / r``."""
+        """Tension of one per mille of rated torque [N]: ``rated_torque * gear_ratio / 1000 /
+        r``."""
         return self.rated_torque * self.gear_ratio / 1000.0 / self.spool_radius
 
     def displacements(self, counts: object) -> np.ndarray:
@@ -151,24 +166,39 @@ class Cia402Scaling:
         ValueError
             If a count is beyond the INTEGER32 range of ``0x607A``.
         """
-        counts = np.rint(self._sign * np.asarray(displacements_m, dtype=float) / self.metres_per_count)
+        counts = np.rint(
+            self._sign * np.asarray(displacements_m, dtype=float) / self.metres_per_count
+        )
         if (np.abs(counts) > 2**31 - 1).any():
-            raise ValueError(f"positions_m: {np.asarray(displacements_m).tolist()} m is beyond the drives' INTEGER32 "
-                             f"position range (+-{(2**31 - 1) * self.metres_per_count:.3g} m)")
+            raise ValueError(
+                f"positions_m: {np.asarray(displacements_m).tolist()} m is beyond the "
+                "drives' INTEGER32 "
+                f"position range (+-{(2**31 - 1) * self.metres_per_count:.3g} m)"
+            )
         return counts.astype(np.int64)
 
     def spool_torques(self, per_mille: object) -> np.ndarray:
-        """Spool-shaft torques [N m] (positive = pulling) of torque values in per mille of rated torque."""
-        return self._sign * np.asarray(per_mille, dtype=float) * (self.rated_torque * self.gear_ratio / 1000.0)
+        """Spool-shaft torques [N m] (positive = pulling) of torque values in per mille of rated
+        torque."""
+        return (
+            self._sign
+            * np.asarray(per_mille, dtype=float)
+            * (self.rated_torque * self.gear_ratio / 1000.0)
+        )
 
     def tensions(self, per_mille: object) -> np.ndarray:
-        """Tendon tensions [N] (positive = pulling) of the drive's torque in per mille: torque at the spool / r."""
+        """Tendon tensions [N] (positive = pulling) of the drive's torque in per mille: torque at
+        the spool / r."""
         return self.spool_torques(per_mille) / self.spool_radius
 
     def per_mille(self, spool_torques_nm: object) -> np.ndarray:
-        """Torque values in per mille of rated torque (int, clipped to INTEGER16) of spool torques [N m]."""
-        value = np.rint(self._sign * np.asarray(spool_torques_nm, dtype=float)
-                        / (self.rated_torque * self.gear_ratio / 1000.0))
+        """Torque values in per mille of rated torque (int, clipped to INTEGER16) of spool torques
+        [N m]."""
+        value = np.rint(
+            self._sign
+            * np.asarray(spool_torques_nm, dtype=float)
+            / (self.rated_torque * self.gear_ratio / 1000.0)
+        )
         return np.clip(value, -32768, 32767).astype(np.int64)
 
 

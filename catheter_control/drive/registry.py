@@ -47,14 +47,21 @@ def backend_class(name: str) -> type[TendonDriveBackend]:
     """
     backends = available_backends()
     if name not in backends:
-        raise ValueError(f"backend: expected one of {', '.join(sorted(backends)) or 'none'} (the entry points of "
-                         f"{ENTRY_POINT_GROUP}), got {name!r}")
+        raise ValueError(
+            f"backend: expected one of {', '.join(sorted(backends)) or 'none'} (the "
+            "entry points of "
+            f"{ENTRY_POINT_GROUP}), got {name!r}"
+        )
     try:
         cls = backends[name].load()
     except Exception as exc:  # noqa: BLE001 - a third party's import error, reported with its name
-        raise ValueError(f"backend {name!r}: cannot load {backends[name].value}: {exc!r}") from None
+        raise ValueError(
+            f"backend {name!r}: cannot load {backends[name].value}: {exc!r}"
+        ) from None
     if not (isinstance(cls, type) and issubclass(cls, TendonDriveBackend)):
-        raise ValueError(f"backend {name!r}: {backends[name].value} is not a TendonDriveBackend subclass")
+        raise ValueError(
+            f"backend {name!r}: {backends[name].value} is not a TendonDriveBackend subclass"
+        )
     return cls
 
 
@@ -62,10 +69,12 @@ def backend_class(name: str) -> type[TendonDriveBackend]:
 def shared_schemas() -> dict[str, Schema]:
     """``{prefix: schema}`` of the parameter sets registered backends share with every node.
 
-    Each backend's :meth:`~catheter_control.drive.backend.TendonDriveBackend.shared_schemas` (the ``sim``
-    backend's ``rod.*``, the Cosserat plant's): a parameter file gives them to every node under ``/**``, so
-    every node accepts their valid names (:func:`catheter_control.ros.parameters.reject_unknown_parameters`).
-    A backend that cannot be loaded shares nothing here (``tendon_drive`` reports its error when it is asked for).
+    Each backend's :meth:`~catheter_control.drive.backend.TendonDriveBackend.shared_schemas` (the
+    ``sim`` backend's ``rod.*``, the Cosserat plant's): a parameter file gives them to every node
+    under ``/**``, so
+    every node accepts their valid names
+    (:func:`catheter_control.ros.parameters.reject_unknown_parameters`). A backend that cannot be
+    loaded shares nothing here (``tendon_drive`` reports its error when it is asked for).
     """
     shared: dict[str, Schema] = {}
     for entry in available_backends().values():
@@ -76,17 +85,25 @@ def shared_schemas() -> dict[str, Schema]:
         if isinstance(cls, type) and issubclass(cls, TendonDriveBackend):
             for prefix, schema in cls.shared_schemas().items():
                 shared[prefix] = tuple(shared.get(prefix, ())) + tuple(
-                    s for s in schema if s.name not in {t.name for t in shared.get(prefix, ())})
+                    s for s in schema if s.name not in {t.name for t in shared.get(prefix, ())}
+                )
     return shared
 
 
-def simulated_cia402_slaves(model: BeamConfigurationModel, node_ids: Sequence[int], scaling: "Cia402Scaling",
-                            interface: str, channel: str, eds: Path):
+def simulated_cia402_slaves(
+    model: BeamConfigurationModel,
+    node_ids: Sequence[int],
+    scaling: "Cia402Scaling",
+    interface: str,
+    channel: str,
+    eds: Path,
+):
     """The simulated CiA 402 drives of ``canopen.simulate_slaves``, booted on ``virtual:channel``.
 
     The CANopen backend drives whatever answers on its bus; for this option its
-    :meth:`~catheter_control.drive.canopen.CanopenDriveBackend.from_parameters` has them built here (by the
-    ``sim`` backend's :func:`~catheter_control.drive.sim.start_simulated_slaves`: its spools and plant) and
+    :meth:`~catheter_control.drive.canopen.CanopenDriveBackend.from_parameters` has them built here
+    (by the ``sim`` backend's :func:`~catheter_control.drive.sim.start_simulated_slaves`: its
+    spools and plant) and
     hands them in, so the hardware backend imports nothing of the simulation.
 
     Raises

@@ -1,4 +1,5 @@
-"""A tendon spool's servo as the drive describes it: spool, motor and PD position servo parameters (SI).
+"""A tendon spool's servo as the drive describes it: spool, motor and PD position servo parameters
+(SI).
 
 The robot of Camarillo et al. (2009, §IV-A) displaces each tendon by winding
 it on a spool driven by a DC motor encoder servo under PD position control.
@@ -59,26 +60,43 @@ from ..model.schema import ParameterSpec, Schema
 
 def _non_negative(name: str, value: object, unit: str) -> float:
     """``value`` as a finite float >= 0 (ValueError naming ``name`` otherwise)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+        value, (int, float, np.integer, np.floating)
+    ):
         raise ValueError(f"{name}: expected a number [{unit}], got {value!r}")
     if not math.isfinite(value) or value < 0:
         raise ValueError(f"{name}: expected a finite value >= 0 [{unit}], got {value}")
     return float(value)
 
 
-#: The spool servos' parameters as the ``tendon_drive`` node's ``sim`` backend declares them (kp, kd live).
+#: The spool servos' parameters as the ``tendon_drive`` node's ``sim`` backend declares them (kp,
+#: kd live).
 SPOOL_SCHEMA: Schema = (
     ParameterSpec("servo_rate", "double", "PD servo rate", "Hz", 10.0, 1e5),
     ParameterSpec("spool_radius", "double", "spool radius", "m"),
     ParameterSpec("rotor_inertia", "double", "rotor inertia reflected at the spool", "kg m^2"),
     ParameterSpec("viscous_friction", "double", "viscous friction", "N m s/rad"),
     ParameterSpec("torque_limit", "double", "motor torque limit", "N m"),
-    ParameterSpec("encoder_counts_per_rev", "integer", "encoder resolution", "counts/rev", 1, 1 << 30),
-    ParameterSpec("kp", "double", "PD proportional gain (gains of an unstable discrete servo are refused)", "N m/rad",
-                  0.0, 1e4, read_only=False),
+    ParameterSpec(
+        "encoder_counts_per_rev", "integer", "encoder resolution", "counts/rev", 1, 1 << 30
+    ),
+    ParameterSpec(
+        "kp",
+        "double",
+        "PD proportional gain (gains of an unstable discrete servo are refused)",
+        "N m/rad",
+        0.0,
+        1e4,
+        read_only=False,
+    ),
     ParameterSpec("kd", "double", "PD derivative gain", "N m s/rad", 0.0, 1e3, read_only=False),
-    ParameterSpec("tension_feedforward", "bool", "add the commanded (model) tension x spool radius to the servo's "
-                  "motor torque, removing the PD droop r^2 T / kp under load", read_only=False),
+    ParameterSpec(
+        "tension_feedforward",
+        "bool",
+        "add the commanded (model) tension x spool radius to the servo's "
+        "motor torque, removing the PD droop r^2 T / kp under load",
+        read_only=False,
+    ),
 )
 
 
@@ -129,7 +147,9 @@ class SpoolParameters:
 
     def __post_init__(self) -> None:
         if not isinstance(self.tension_feedforward, (bool, np.bool_)):
-            raise ValueError(f"spool.tension_feedforward: expected a bool, got {self.tension_feedforward!r}")
+            raise ValueError(
+                f"spool.tension_feedforward: expected a bool, got {self.tension_feedforward!r}"
+            )
         positive_number("spool.spool_radius", self.spool_radius, "m")
         positive_number("spool.rotor_inertia", self.rotor_inertia, "kg m^2")
         _non_negative("spool.viscous_friction", self.viscous_friction, "N m s/rad")
@@ -139,8 +159,12 @@ class SpoolParameters:
         _non_negative("spool.kd", self.kd, "N m s/rad")
         positive_number("spool.servo_rate", self.servo_rate, "Hz")
         cutoff = self.velocity_cutoff
-        if not (isinstance(cutoff, (int, float, np.integer, np.floating)) and not isinstance(cutoff, bool)
-                and cutoff > 0 and (cutoff == math.inf or cutoff < 0.5 * self.servo_rate)):
+        if not (
+            isinstance(cutoff, (int, float, np.integer, np.floating))
+            and not isinstance(cutoff, bool)
+            and cutoff > 0
+            and (cutoff == math.inf or cutoff < 0.5 * self.servo_rate)
+        ):
             raise ValueError(
                 f"spool.velocity_cutoff: expected a value > 0 and below the Nyquist frequency "
                 f"{0.5 * self.servo_rate} Hz, or inf for no filter [Hz], got {cutoff!r}"
@@ -149,14 +173,22 @@ class SpoolParameters:
         # semi-implicit Euler step (omega_n dt <= 0.5, damping term (kd + b) dt / J <= 1).
         omega_dt = math.sqrt(self.kp / self.rotor_inertia) / self.servo_rate
         if omega_dt > 0.5:
-            raise ValueError(f"spool.kp: {self.kp} N m/rad gives omega_n dt = {omega_dt:.2f} at {self.servo_rate:g} Hz; "
-                             f"expected <= 0.5 (kp <= {0.25 * self.rotor_inertia * self.servo_rate ** 2:.3g}) for a "
-                             "stable discrete servo")
+            raise ValueError(
+                f"spool.kp: {self.kp} N m/rad gives omega_n dt = {omega_dt:.2f} at "
+                f"{self.servo_rate:g} Hz; "
+                "expected <= 0.5 (kp <= "
+                f"{0.25 * self.rotor_inertia * self.servo_rate ** 2:.3g}) for a "
+                "stable discrete servo"
+            )
         damping_dt = (self.kd + self.viscous_friction) / self.rotor_inertia / self.servo_rate
         if damping_dt > 1.0:
-            raise ValueError(f"spool.kd: {self.kd} N m s/rad gives (kd + b) dt / J = {damping_dt:.2f}; expected <= 1 "
-                             f"(kd <= {self.rotor_inertia * self.servo_rate - self.viscous_friction:.3g}) for a stable "
-                             "discrete servo")
+            raise ValueError(
+                f"spool.kd: {self.kd} N m s/rad gives (kd + b) dt / J = {damping_dt:.2f}; "
+                "expected <= 1 "
+                f"(kd <= {self.rotor_inertia * self.servo_rate - self.viscous_friction:.3g}) "
+                "for a stable "
+                "discrete servo"
+            )
 
     @property
     def dt(self) -> float:
@@ -175,11 +207,13 @@ class SpoolParameters:
 
     @property
     def feedforward_tension_limit(self) -> float:
-        """Largest feed-forward tension [N]: the one whose holding torque ``r T`` is :attr:`torque_limit`."""
+        """Largest feed-forward tension [N]: the one whose holding torque ``r T`` is
+        :attr:`torque_limit`."""
         return self.torque_limit / self.spool_radius
 
     def steady_state_error(self, tension: object, feedforward: object = 0.0) -> np.ndarray:
-        """Tracking error ``y_d - y = r^2 (T - T_ff) / kp`` [m] of the servo holding tension ``T`` [N].
+        """Tracking error ``y_d - y = r^2 (T - T_ff) / kp`` [m] of the servo holding tension ``T``
+        [N].
 
         ``feedforward`` is the tension ``T_ff`` [N] whose torque ``r T_ff`` is fed forward
         (0, the default: the PD droop ``r^2 T / kp``); it counts only with
@@ -191,8 +225,13 @@ class SpoolParameters:
         return self.spool_radius**2 * (tension - ff) / self.kp
 
 
-def settle_tolerance(spool: SpoolParameters, tensions: object, margin: float = 1.2,
-                     extra_tension: float = 0.0, counts: float = 5.0) -> float:
+def settle_tolerance(
+    spool: SpoolParameters,
+    tensions: object,
+    margin: float = 1.2,
+    extra_tension: float = 0.0,
+    counts: float = 5.0,
+) -> float:
     """How far [m] a settled spool of ``spool`` may be from its command, holding ``tensions``.
 
     The PD servo has no integrator: holding tension ``T`` it stays ``r^2 T / kp``

@@ -2,8 +2,8 @@
 
 Pure Python: the ``tendon_drive`` node owns one :class:`DriveSupervisor` and
 calls it from its callbacks; every decision is made here, so it is tested
-without ROS. :class:`~catheter_control.drive.watchdog.LoopWatchdog` is the one piece that runs on a thread of
-its own: it disables the motors when the loop that calls
+without ROS. :class:`~catheter_control.drive.watchdog.LoopWatchdog` is the one piece that runs on a
+thread of its own: it disables the motors when the loop that calls
 :meth:`DriveSupervisor.update` stops.
 
 Times
@@ -99,10 +99,13 @@ FAULT_ESTOP = "estop"
 FAULT_DRIVE = "drive_disabled"
 FAULT_LOOP = "loop_timeout"
 FAULTS = (FAULT_TENSION, FAULT_ESTOP, FAULT_DRIVE, FAULT_LOOP)
-#: How long a refused command keeps the status WARN [s] (the reason and age stay in the key-values for good).
+#: How long a refused command keeps the status WARN [s] (the reason and age stay in the key-values
+#: for good).
 REFUSAL_REPORT_PERIOD = 2.0
-#: Feed-forward tensions down to this much below zero [N] are a model solver's round-off (eq. 8's complementarity
-#: tolerance) and taken as 0; anything more negative is refused (a tendon only pulls). Far below sensor noise.
+#: Feed-forward tensions down to this much below zero [N] are a model solver's round-off (eq. 8's
+#: complementarity
+#: tolerance) and taken as 0; anything more negative is refused (a tendon only pulls). Far below
+#: sensor noise.
 FEEDFORWARD_NEGATIVE_TOLERANCE = 1e-6
 
 
@@ -222,37 +225,89 @@ class SafetyLimits:
     max_setpoint_speed: float = 0.05
 
     SCHEMA: ClassVar[Schema] = (
-        ParameterSpec("displacement_lower_limit", "double", "lowest commanded tendon displacement (negative = paid "
-                      "out)", "m", -1.0, 1.0, read_only=False),
-        ParameterSpec("displacement_upper_limit", "double", "highest commanded tendon displacement", "m", -1.0, 1.0,
-                      read_only=False),
-        ParameterSpec("tension_limit", "double", "hard tension limit: a measured tension beyond it faults the drive",
-                      "N", 1e-6, 1e4, read_only=False),
-        ParameterSpec("command_timeout", "double", "no tendon_command for this long -> hold position and report; "
-                      "0 = no watchdog", "s", 0.0, 3600.0, read_only=False),
-        ParameterSpec("max_setpoint_speed", "double", "largest set-point speed, also after enable/reset; 0 = "
-                      "commands apply at once", "m/s", 0.0, 10.0, read_only=False),
+        ParameterSpec(
+            "displacement_lower_limit",
+            "double",
+            "lowest commanded tendon displacement (negative = paid " "out)",
+            "m",
+            -1.0,
+            1.0,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "displacement_upper_limit",
+            "double",
+            "highest commanded tendon displacement",
+            "m",
+            -1.0,
+            1.0,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "tension_limit",
+            "double",
+            "hard tension limit: a measured tension beyond it faults the drive",
+            "N",
+            1e-6,
+            1e4,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "command_timeout",
+            "double",
+            "no tendon_command for this long -> hold position and report; " "0 = no watchdog",
+            "s",
+            0.0,
+            3600.0,
+            read_only=False,
+        ),
+        ParameterSpec(
+            "max_setpoint_speed",
+            "double",
+            "largest set-point speed, also after enable/reset; 0 = " "commands apply at once",
+            "m/s",
+            0.0,
+            10.0,
+            read_only=False,
+        ),
     )
 
     def __post_init__(self) -> None:
         for spec in self.SCHEMA:
             spec.check(getattr(self, spec.name))
         if self.displacement_lower_limit >= self.displacement_upper_limit:
-            raise ValueError(f"displacement_lower_limit, displacement_upper_limit: expected lower < upper [m], got "
-                             f"{self.displacement_lower_limit} >= {self.displacement_upper_limit}")
+            raise ValueError(
+                f"displacement_lower_limit, displacement_upper_limit: expected lower < "
+                f"upper [m], got "
+                f"{self.displacement_lower_limit} >= {self.displacement_upper_limit}"
+            )
 
-    def supervisor(self, backend: TendonDriveBackend, command_name: str = "command") -> "DriveSupervisor":
-        """A :class:`DriveSupervisor` of ``backend`` with these limits (``command_name``: the command input's name)."""
+    def supervisor(
+        self, backend: TendonDriveBackend, command_name: str = "command"
+    ) -> "DriveSupervisor":
+        """A :class:`DriveSupervisor` of ``backend`` with these limits (``command_name``: the
+        command input's name)."""
         n = backend.n_tendons
-        return DriveSupervisor(backend, np.full(n, self.displacement_lower_limit),
-                               np.full(n, self.displacement_upper_limit), self.tension_limit, self._timeout,
-                               max_speed=self._speed, command_name=command_name)
+        return DriveSupervisor(
+            backend,
+            np.full(n, self.displacement_lower_limit),
+            np.full(n, self.displacement_upper_limit),
+            self.tension_limit,
+            self._timeout,
+            max_speed=self._speed,
+            command_name=command_name,
+        )
 
     def apply(self, supervisor: "DriveSupervisor") -> None:
-        """Set these limits on ``supervisor`` (valid by construction: nothing here can fail half-way)."""
+        """Set these limits on ``supervisor`` (valid by construction: nothing here can fail
+        half-way)."""
         n = len(supervisor.tendon_names)
-        supervisor.set_limits(np.full(n, self.displacement_lower_limit), np.full(n, self.displacement_upper_limit),
-                              self.tension_limit, self._timeout)
+        supervisor.set_limits(
+            np.full(n, self.displacement_lower_limit),
+            np.full(n, self.displacement_upper_limit),
+            self.tension_limit,
+            self._timeout,
+        )
         supervisor.set_max_speed(self._speed)
 
     @property
@@ -270,17 +325,22 @@ class DriveSupervisor:
     States and transitions::
 
         DISABLED --enable()--> ENABLED --disable()--> DISABLED
-        ENABLED  --measured tension > tension_limit (update)--> FAULT(tension_limit), motors on, holding
-        ENABLED  --backend.enabled became False by itself (update)--> FAULT(drive_disabled), motors off
+        ENABLED  --measured tension > tension_limit (update)--> FAULT(tension_limit), motors on,
+        holding ENABLED  --backend.enabled became False by itself (update)-->
+        FAULT(drive_disabled), motors off
         any      --estop()--> FAULT(estop), motors off
         FAULT    --disable()--> FAULT, motors off
-        FAULT    --reset_fault(), every tension <= limit--> ENABLED (holding) if tension_limit with motors on,
+        FAULT    --reset_fault(), every tension <= limit--> ENABLED (holding) if tension_limit with
+        motors on,
                                                            else DISABLED
-        ENABLED: not stale --no command for command_timeout (update)--> stale (holding) --command()--> not stale
-        any      --loop_stalled() (the LoopWatchdog disabled the motors)--> FAULT(loop_timeout), motors off
-        any      --restore_fault(reason) (latched before this supervisor existed)--> FAULT(reason), motors off
+        ENABLED: not stale --no command for command_timeout (update)--> stale (holding)
+        --command()--> not stale any      --loop_stalled() (the LoopWatchdog disabled the
+        motors)--> FAULT(loop_timeout), motors off
+        any      --restore_fault(reason) (latched before this supervisor existed)--> FAULT(reason),
+        motors off
 
-    * **DISABLED** (initial; construction disables the backend): motors off. Commands are checked and clipped but
+    * **DISABLED** (initial; construction disables the backend): motors off. Commands are checked
+      and clipped but
       not applied. ``enable()`` powers the motors holding the *measured*
       positions (so enabling never moves a tendon) and -> ENABLED.
     * **ENABLED**: each :meth:`command` is clipped to the displacement limits
@@ -353,7 +413,9 @@ class DriveSupervisor:
         self._target: np.ndarray | None = None
         n = len(self.tendon_names)
         self._feedforward = np.zeros(n)  # [N] in force (written to the backend)
-        self._ff_target = np.zeros(n)  # [N] the target's, in force once the set-points reach the target
+        self._ff_target = np.zeros(
+            n
+        )  # [N] the target's, in force once the set-points reach the target
         self._ff_note = ""
         self.set_limits(lower_limits, upper_limits, tension_limit, command_timeout)
         self.slack_tension = positive_number("slack_tension", slack_tension, "N")
@@ -390,7 +452,8 @@ class DriveSupervisor:
 
     @property
     def fault_detail(self) -> str:
-        """What the latched fault says more (e.g. which tendon, by how much); ``""`` without a fault."""
+        """What the latched fault says more (e.g. which tendon, by how much); ``""`` without a
+        fault."""
         return self._fault_detail
 
     @property
@@ -400,7 +463,8 @@ class DriveSupervisor:
 
     @property
     def target(self) -> np.ndarray:
-        """Set-points the drive is moving to [m]: the last command, clipped (the set-points follow at
+        """Set-points the drive is moving to [m]: the last command, clipped (the set-points follow
+        at
         ``max_speed``)."""
         return self._target.copy()
 
@@ -431,22 +495,31 @@ class DriveSupervisor:
 
     # -------------------------------------------------------- transitions
     def enable(self) -> bool:
-        """Power the motors holding the measured positions; False (and no change) while in FAULT, and False with
-        fault ``drive_disabled`` latched (the backend's ``fault`` as its detail) if the backend stayed disabled."""
+        """Power the motors holding the measured positions; False (and no change) while in FAULT,
+        and False with
+        fault ``drive_disabled`` latched (the backend's ``fault`` as its detail) if the backend
+        stayed disabled."""
         if self._mode is DriveMode.FAULT:
-            self._message = f"enable refused: fault {self._fault_reason} latched ({self._fault_detail}); reset it first"
+            self._message = (
+                f"enable refused: fault {self._fault_reason} latched ({self._fault_detail}); "
+                "reset it first"
+            )
             return False
         if self._mode is DriveMode.DISABLED:
             self.backend.enable()
             if not self.backend.enabled:
-                # the drives refused (a CiA 402 node that never reached operation enabled): say so, never "enabled"
+                # the drives refused (a CiA 402 node that never reached operation enabled): say so,
+                # never "enabled"
                 detail = self.backend.fault or "the backend did not enable its motors"
                 self._latch(FAULT_DRIVE, detail)
                 self._message = f"enable failed: {detail}; reset the fault, then enable"
                 return False
-            # motors were off (no load error held): servo to where the tendons are, so enabling moves nothing
+            # motors were off (no load error held): servo to where the tendons are, so enabling
+            # moves nothing
             self._write(self.backend.read().positions)
-            self._drop_feedforward(True, "")  # the enable hold carries no model tension (enable() clears it too)
+            self._drop_feedforward(
+                True, ""
+            )  # the enable hold carries no model tension (enable() clears it too)
             self._target = self._setpoints.copy()
             self._last_command_time = None
             self._stale = False
@@ -457,21 +530,28 @@ class DriveSupervisor:
     def disable(self) -> None:
         """Motors off (allowed in every state; a latched fault stays latched)."""
         self.backend.disable()
-        self._drop_feedforward(False, "motors disabled: none")  # no effect with the motors off; enable() starts without
+        self._drop_feedforward(
+            False, "motors disabled: none"
+        )  # no effect with the motors off; enable() starts without
         if self._mode is DriveMode.ENABLED:
             self._mode = DriveMode.DISABLED
         self._stale = False
-        self._message = ("disabled" if self._mode is DriveMode.DISABLED
-                         else f"disabled; fault {self._fault_reason} latched")
+        self._message = (
+            "disabled"
+            if self._mode is DriveMode.DISABLED
+            else f"disabled; fault {self._fault_reason} latched"
+        )
 
     def estop(self) -> None:
-        """Emergency stop: disable the motors now and latch the ``estop`` fault until :meth:`reset_fault`."""
+        """Emergency stop: disable the motors now and latch the ``estop`` fault until
+        :meth:`reset_fault`."""
         self.backend.disable()
         self._latch(FAULT_ESTOP, "emergency stop")
         self._message = "emergency stop: motors disabled, fault latched"
 
     def loop_stalled(self, detail: str) -> None:
-        """The loop stopped (the :class:`LoopWatchdog` tripped): motors off, latch ``loop_timeout``.
+        """The loop stopped (the :class:`LoopWatchdog` tripped): motors off, latch
+        ``loop_timeout``.
 
         The watchdog has already disabled the backend from its own thread;
         this records it, whatever the mode, so that the drive does not resume
@@ -482,10 +562,11 @@ class DriveSupervisor:
         self._message = f"loop stalled: motors disabled, fault latched ({detail})"
 
     def restore_fault(self, reason: str, detail: str) -> None:
-        """Latch a fault latched before this supervisor existed: motors off, latched until :meth:`reset_fault`.
+        """Latch a fault latched before this supervisor existed: motors off, latched until
+        :meth:`reset_fault`.
 
-        The ``tendon_drive`` node keeps a latched fault across its lifecycle transitions (cleanup and
-        configure build a fresh supervisor); only ``~/reset_fault`` clears it.
+        The ``tendon_drive`` node keeps a latched fault across its lifecycle transitions (cleanup
+        and configure build a fresh supervisor); only ``~/reset_fault`` clears it.
         """
         if reason not in FAULTS:
             raise ValueError(f"reason: expected one of {', '.join(FAULTS)}, got {reason!r}")
@@ -505,8 +586,11 @@ class DriveSupervisor:
         state = self.backend.read()
         over = self._over_tension(state)
         if over:
-            self._message = (f"reset refused: tension above the {self.tension_limit} N limit on {', '.join(over)}; "
-                             "disable the motors to let the tendons relax, then reset")
+            self._message = (
+                f"reset refused: tension above the {self.tension_limit} N limit on "
+                f"{', '.join(over)}; "
+                "disable the motors to let the tendons relax, then reset"
+            )
             return False
         if self._fault_reason == FAULT_TENSION and self.backend.enabled:
             self._hold()  # bumpless: the set-points held since the fault
@@ -521,9 +605,15 @@ class DriveSupervisor:
         return True
 
     # ------------------------------------------------------------- inputs
-    def set_limits(self, lower_limits: object, upper_limits: object, tension_limit: float,
-                   command_timeout: float) -> None:
-        """Set the displacement limits [m], the hard tension limit [N] and the watchdog timeout [s].
+    def set_limits(
+        self,
+        lower_limits: object,
+        upper_limits: object,
+        tension_limit: float,
+        command_timeout: float,
+    ) -> None:
+        """Set the displacement limits [m], the hard tension limit [N] and the watchdog timeout
+        [s].
 
         All are validated before any is changed (ValueError naming the field);
         they apply from the next :meth:`command` / :meth:`update`.
@@ -533,13 +623,20 @@ class DriveSupervisor:
         upper = as_vector("upper_limits", upper_limits, n, unit="m")
         if (lower >= upper).any():
             bad = [self.tendon_names[j] for j in np.flatnonzero(lower >= upper)]
-            raise ValueError(f"lower_limits, upper_limits: expected lower < upper for every tendon, not so for "
-                             f"{', '.join(bad)}")
-        tension = positive_number("tension_limit", tension_limit, "N")
-        if (isinstance(command_timeout, bool) or not isinstance(command_timeout, (int, float, np.number))
-                or math.isnan(command_timeout) or command_timeout <= 0):
             raise ValueError(
-                f"command_timeout: expected a duration > 0 [s] (inf: no watchdog), got {command_timeout!r}"
+                f"lower_limits, upper_limits: expected lower < upper for every tendon, not so for "
+                f"{', '.join(bad)}"
+            )
+        tension = positive_number("tension_limit", tension_limit, "N")
+        if (
+            isinstance(command_timeout, bool)
+            or not isinstance(command_timeout, (int, float, np.number))
+            or math.isnan(command_timeout)
+            or command_timeout <= 0
+        ):
+            raise ValueError(
+                "command_timeout: expected a duration > 0 [s] (inf: no watchdog), got "
+                f"{command_timeout!r}"
             )
         self.lower_limits, self.upper_limits = lower, upper
         self.tension_limit = tension
@@ -561,10 +658,13 @@ class DriveSupervisor:
         Bounds every set-point change, including the step from the held
         position to a commander's current command after enable or reset.
         """
-        self.max_speed = positive_number("max_speed", max_speed, "m/s") if max_speed != math.inf else math.inf
+        self.max_speed = (
+            positive_number("max_speed", max_speed, "m/s") if max_speed != math.inf else math.inf
+        )
 
     def command(self, positions: object, now: float, tensions: object = None) -> CommandReport:
-        """Commanded tendon displacements [m] at time ``now`` [s] (the node's clock), with their model tensions.
+        """Commanded tendon displacements [m] at time ``now`` [s] (the node's clock), with their
+        model tensions.
 
         Clipped to ``[lower_limits, upper_limits]`` and written to the backend
         when ENABLED (this also clears the watchdog); otherwise reported as not
@@ -585,18 +685,30 @@ class DriveSupervisor:
         clipped = tuple(self.tendon_names[j] for j in np.flatnonzero(setpoints != requested))
         self._clipped = clipped
         if self._mode is not DriveMode.ENABLED:
-            reason = (f"fault {self._fault_reason} latched" if self._mode is DriveMode.FAULT else "motors disabled")
+            reason = (
+                f"fault {self._fault_reason} latched"
+                if self._mode is DriveMode.FAULT
+                else "motors disabled"
+            )
             self.refused(reason, now, warn=False)  # the mode is WARN/ERROR already and says why
             return CommandReport(False, requested, setpoints, clipped, reason)
         note = ""
         if clipped and feedforward.any():
-            feedforward, note = np.zeros(len(feedforward)), (
-                f"no feed-forward: command clipped to the displacement limits ({', '.join(clipped)}), its model "
-                "tensions are not those of the clipped set-points")
+            feedforward, note = (
+                np.zeros(len(feedforward)),
+                (
+                    "no feed-forward: command clipped to the displacement limits "
+                    f"({', '.join(clipped)}), its model "
+                    "tensions are not those of the clipped set-points"
+                ),
+            )
         elif (feedforward > self.tension_limit).any():
             over = [self.tendon_names[j] for j in np.flatnonzero(feedforward > self.tension_limit)]
             feedforward = np.minimum(feedforward, self.tension_limit)
-            note = f"feed-forward bounded by the {self.tension_limit:g} N tension limit: {', '.join(over)}"
+            note = (
+                f"feed-forward bounded by the {self.tension_limit:g} N tension limit: "
+                f"{', '.join(over)}"
+            )
         self._target = setpoints
         self._ff_target, self._ff_note = feedforward, note
         if self.max_speed == math.inf:
@@ -604,14 +716,21 @@ class DriveSupervisor:
         self._sync_feedforward()
         self._last_command_time = now
         self._stale = False
-        return CommandReport(True, requested, setpoints, clipped, feedforward=feedforward.copy(),
-                             feedforward_note=note)
+        return CommandReport(
+            True,
+            requested,
+            setpoints,
+            clipped,
+            feedforward=feedforward.copy(),
+            feedforward_note=note,
+        )
 
     def refused(self, reason: str, now: float, warn: bool = True) -> None:
-        """Record a command refused before it reached :meth:`command` (e.g. a malformed message) at ``now`` [s].
+        """Record a command refused before it reached :meth:`command` (e.g. a malformed message) at
+        ``now`` [s].
 
-        Kept in the status key-values until the next refusal; with ``warn`` the status is also WARN, naming
-        the reason, for :data:`REFUSAL_REPORT_PERIOD` (see the class docstring).
+        Kept in the status key-values until the next refusal; with ``warn`` the status is also
+        WARN, naming the reason, for :data:`REFUSAL_REPORT_PERIOD` (see the class docstring).
         """
         self._refused_reason = str(reason)
         self._refused_time = _time("now", now)
@@ -628,22 +747,38 @@ class DriveSupervisor:
         self._last = state
         over = self._over_tension(state)
         if self._mode is DriveMode.ENABLED and not self.backend.enabled:
-            self._latch(FAULT_DRIVE, self.backend.fault or "the backend disabled itself (drive fault or bus loss)")
+            self._latch(
+                FAULT_DRIVE,
+                self.backend.fault or "the backend disabled itself (drive fault or bus loss)",
+            )
         if over and self._mode is not DriveMode.FAULT:
-            self._latch(FAULT_TENSION, ", ".join(
-                f"{name} {state.tensions[self.tendon_names.index(name)]:.3g} N" for name in over
-            ) + f" > {self.tension_limit:g} N")
+            self._latch(
+                FAULT_TENSION,
+                ", ".join(
+                    f"{name} {state.tensions[self.tendon_names.index(name)]:.3g} N"
+                    for name in over
+                )
+                + f" > {self.tension_limit:g} N",
+            )
             if self.backend.enabled:
                 self._hold()  # bumpless: keep the set-points, motors stay on
-                # ...but without feed-forward: the held tendons relax by r^2 T_ff / kp, towards less tension
+                # ...but without feed-forward: the held tendons relax by r^2 T_ff / kp, towards
+                # less tension
                 self._drop_feedforward(True, self._ff_note)
-        if (self._mode is DriveMode.ENABLED and not self._stale and self._last_command_time is not None
-                and now - self._last_command_time > self.command_timeout):
+        if (
+            self._mode is DriveMode.ENABLED
+            and not self._stale
+            and self._last_command_time is not None
+            and now - self._last_command_time > self.command_timeout
+        ):
             self._stale = True
-            self._hold()  # bumpless: a stale-then-fresh command of the same displacements moves nothing
+            # bumpless: a stale-then-fresh command of the same displacements moves nothing
+            self._hold()
         if self._mode is DriveMode.ENABLED and not np.array_equal(self._target, self._setpoints):
             if self.max_speed == math.inf:
-                self._write(self._target)  # e.g. a tightened limit: never keep a set-point beyond it
+                self._write(
+                    self._target
+                )  # e.g. a tightened limit: never keep a set-point beyond it
             elif self._last_update is not None:
                 step = self.max_speed * max(now - self._last_update, 0.0)
                 self._write(self._setpoints + np.clip(self._target - self._setpoints, -step, step))
@@ -654,21 +789,25 @@ class DriveSupervisor:
 
     # ------------------------------------------------------------ helpers
     def _latch(self, reason: str, detail: str) -> None:
-        self._drop_feedforward(False, f"fault {reason}: none")  # a tension fault with the motors on writes it (update)
+        self._drop_feedforward(
+            False, f"fault {reason}: none"
+        )  # a tension fault with the motors on writes it (update)
         self._mode = DriveMode.FAULT
         self._fault_reason = reason
         self._fault_detail = detail
         self._stale = False
 
     def _hold(self) -> None:
-        """Bumpless hold: stop the slew at the current set-points (within the limits); nothing is re-servoed.
+        """Bumpless hold: stop the slew at the current set-points (within the limits); nothing is
+        re-servoed.
 
-        Set-points are within the limits except right after a limit was tightened; the target is then
-        the nearest limit, which the set-points reach at ``max_speed`` while ENABLED.
+        Set-points are within the limits except right after a limit was tightened; the target is
+        then the nearest limit, which the set-points reach at ``max_speed`` while ENABLED.
         """
         target = np.clip(self._setpoints, self.lower_limits, self.upper_limits)
         if not np.array_equal(target, self._target):
-            # stopped short of the target: the feed-forward stays the one in force (the slew's smaller one)
+            # stopped short of the target: the feed-forward stays the one in force (the slew's
+            # smaller one)
             self._ff_target = np.minimum(self._feedforward, self._ff_target)
         self._target = target
 
@@ -677,22 +816,33 @@ class DriveSupervisor:
         self.backend.write_setpoints(self._setpoints)
 
     def _check_tensions(self, tensions: object) -> np.ndarray:
-        """A command's model tensions [N] as the feed-forward vector (None: zeros); ValueError naming the tendons."""
+        """A command's model tensions [N] as the feed-forward vector (None: zeros); ValueError
+        naming the tendons."""
         n = len(self.tendon_names)
         if tensions is None:
             return np.zeros(n)
         t = numeric_array("tensions", tensions, f"{n} feed-forward tensions [N]")
         if t.shape != (n,):
-            raise ValueError(f"{self.command_name}: feed-forward tensions (effort): expected {n} values [N], one per "
-                             f"tendon ({', '.join(self.tendon_names)}), or none, got {t.size}")
-        bad = [self.tendon_names[j] for j in np.flatnonzero(~np.isfinite(t) | (t < -FEEDFORWARD_NEGATIVE_TOLERANCE))]
+            raise ValueError(
+                f"{self.command_name}: feed-forward tensions (effort): expected {n} values "
+                "[N], one per "
+                f"tendon ({', '.join(self.tendon_names)}), or none, got {t.size}"
+            )
+        bad = [
+            self.tendon_names[j]
+            for j in np.flatnonzero(~np.isfinite(t) | (t < -FEEDFORWARD_NEGATIVE_TOLERANCE))
+        ]
         if bad:
-            raise ValueError(f"{self.command_name}: feed-forward tensions (effort) of {', '.join(bad)}: expected "
-                             f"finite values >= 0 [N] (a tendon only pulls), got {t.tolist()}")
+            raise ValueError(
+                f"{self.command_name}: feed-forward tensions (effort) of "
+                f"{', '.join(bad)}: expected "
+                f"finite values >= 0 [N] (a tendon only pulls), got {t.tolist()}"
+            )
         return np.maximum(t, 0.0)
 
     def _sync_feedforward(self) -> None:
-        """The feed-forward that goes with the set-points now: the target's once reached, else the smaller one."""
+        """The feed-forward that goes with the set-points now: the target's once reached, else the
+        smaller one."""
         if np.array_equal(self._setpoints, self._target):
             wanted = self._ff_target
         else:
@@ -702,7 +852,8 @@ class DriveSupervisor:
             self._feedforward = wanted.copy()
 
     def _drop_feedforward(self, write: bool, note: str) -> None:
-        """No feed-forward from now on (until a command brings one); ``write``: tell the backend (motors on)."""
+        """No feed-forward from now on (until a command brings one); ``write``: tell the backend
+        (motors on)."""
         n = len(self.tendon_names)
         self._ff_target = np.zeros(n)
         self._ff_note = note
@@ -711,17 +862,26 @@ class DriveSupervisor:
         self._feedforward = np.zeros(n)
 
     def _over_tension(self, state: DriveState) -> tuple[str, ...]:
-        return tuple(self.tendon_names[j] for j in np.flatnonzero(state.tensions > self.tension_limit))
+        return tuple(
+            self.tendon_names[j] for j in np.flatnonzero(state.tensions > self.tension_limit)
+        )
 
     def _recent_refusal(self, now: float) -> bool:
-        return (self._refused_warn and self._refused_time is not None
-                and now - self._refused_time <= REFUSAL_REPORT_PERIOD)
+        return (
+            self._refused_warn
+            and self._refused_time is not None
+            and now - self._refused_time <= REFUSAL_REPORT_PERIOD
+        )
 
     def _status(self, state: DriveState, over: tuple[str, ...], now: float) -> SupervisorStatus:
         names = self.tendon_names
         slack = tuple(names[j] for j in np.flatnonzero(state.tensions < self.slack_tension))
-        beyond = tuple(names[j] for j in np.flatnonzero(
-            (state.positions < self.lower_limits) | (state.positions > self.upper_limits)))
+        beyond = tuple(
+            names[j]
+            for j in np.flatnonzero(
+                (state.positions < self.lower_limits) | (state.positions > self.upper_limits)
+            )
+        )
         problems = []
         if self._mode is DriveMode.FAULT:
             level = Level.ERROR
@@ -731,10 +891,15 @@ class DriveSupervisor:
             if self._mode is DriveMode.DISABLED:
                 problems.append("motors disabled")
             if self._stale:
-                age_text = ("" if self._last_command_time is None
-                            else f"last {now - self._last_command_time:.3f} s ago, ")
-                problems.append(f"stale {self.command_name}: {age_text}timeout {self.command_timeout:g} s; "
-                                "holding the set-points")
+                age_text = (
+                    ""
+                    if self._last_command_time is None
+                    else f"last {now - self._last_command_time:.3f} s ago, "
+                )
+                problems.append(
+                    f"stale {self.command_name}: {age_text}timeout {self.command_timeout:g} s; "
+                    "holding the set-points"
+                )
             if self._clipped:
                 problems.append(f"command clipped to limits: {', '.join(self._clipped)}")
             if beyond:
@@ -768,21 +933,37 @@ class DriveSupervisor:
             ("backend_stamp_s", f"{state.stamp:.6f}"),
             ("refused_commands", str(self._refused_count)),
             ("last_refused_command", self._refused_reason or "none"),
-            ("last_refused_command_age_s",
-             "n/a" if self._refused_time is None else f"{now - self._refused_time:.3f}"),
+            (
+                "last_refused_command_age_s",
+                "n/a" if self._refused_time is None else f"{now - self._refused_time:.3f}",
+            ),
             ("feedforward_supported", str(bool(self.backend.supports_feedforward)).lower()),
             ("feedforward_max_N", f"{float(np.max(self._feedforward)):.4g}"),
             ("feedforward_note", self._ff_note),
         )
         return SupervisorStatus(
-            level=level, message=message, mode=self._mode, fault_reason=self._fault_reason,
-            fault_detail=self._fault_detail, stale_command=self._stale, clipped_tendons=self._clipped,
-            over_tension_tendons=over, slack_tendons=slack, beyond_limits=beyond,
-            setpoints=self._setpoints.copy(), drive=state, values=values, feedforward=self._feedforward.copy(),
+            level=level,
+            message=message,
+            mode=self._mode,
+            fault_reason=self._fault_reason,
+            fault_detail=self._fault_detail,
+            stale_command=self._stale,
+            clipped_tendons=self._clipped,
+            over_tension_tendons=over,
+            slack_tendons=slack,
+            beyond_limits=beyond,
+            setpoints=self._setpoints.copy(),
+            drive=state,
+            values=values,
+            feedforward=self._feedforward.copy(),
         )
 
 
 def _time(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not math.isfinite(value):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.number))
+        or not math.isfinite(value)
+    ):
         raise ValueError(f"{name}: expected a finite time [s], got {value!r}")
     return float(value)

@@ -21,7 +21,8 @@ from .backend import TendonDriveBackend
 
 
 class LoopWatchdog:
-    """Disables a backend's motors when the supervisor's loop stops: a daemon thread on a steady clock.
+    """Disables a backend's motors when the supervisor's loop stops: a daemon thread on a steady
+    clock.
 
     The loop (the node's tick: ``advance``, :meth:`DriveSupervisor.update`,
     publish) calls :meth:`feed` every period. If no feed comes for
@@ -56,13 +57,19 @@ class LoopWatchdog:
         Steady clock [s] (default ``time.monotonic``).
     """
 
-    def __init__(self, backend: TendonDriveBackend, timeout: float,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        backend: TendonDriveBackend,
+        timeout: float,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.backend = instance("backend", backend, TendonDriveBackend)
         self._clock = clock
         self._lock = threading.Lock()
         self._timeout = self._check_timeout(timeout)
-        self._last_feed: float | None = None  # kept after a trip or disarm: feed() reports the whole gap
+        self._last_feed: float | None = (
+            None  # kept after a trip or disarm: feed() reports the whole gap
+        )
         self._armed = False  # checked only between a feed and a trip or disarm
         self._grace_until: float | None = None  # the one extension of this stall's deadline [s]
         self._trip: str | None = None
@@ -71,8 +78,12 @@ class LoopWatchdog:
 
     @staticmethod
     def _check_timeout(timeout: float) -> float:
-        if (isinstance(timeout, bool) or not isinstance(timeout, (int, float, np.number))
-                or not math.isfinite(timeout) or timeout <= 0):
+        if (
+            isinstance(timeout, bool)
+            or not isinstance(timeout, (int, float, np.number))
+            or not math.isfinite(timeout)
+            or timeout <= 0
+        ):
             raise ValueError(f"loop_timeout: expected a finite duration > 0 [s], got {timeout!r}")
         return float(timeout)
 
@@ -99,8 +110,8 @@ class LoopWatchdog:
         Returns
         -------
         float or None
-            How long the loop had not run [s]: the time since the previous feed (also across a trip or
-            a :meth:`disarm`), None before the first feed.
+            How long the loop had not run [s]: the time since the previous feed (also across a trip
+            or a :meth:`disarm`), None before the first feed.
         """
         now = self._clock() if now is None else now
         with self._lock:
@@ -109,10 +120,11 @@ class LoopWatchdog:
         return None if last is None else now - last
 
     def check(self, now: float | None = None, late: bool = False) -> bool:
-        """Disable the motors if the loop has not fed for ``timeout`` at ``now`` [s]; whether it did.
+        """Disable the motors if the loop has not fed for ``timeout`` at ``now`` [s]; whether it
+        did.
 
-        ``late``: this check itself came late (the process was held up): the first such check of a stall
-        extends its deadline by one timeout instead of tripping.
+        ``late``: this check itself came late (the process was held up): the first such check of a
+        stall extends its deadline by one timeout instead of tripping.
         """
         now = self._clock() if now is None else now
         with self._lock:
@@ -128,17 +140,21 @@ class LoopWatchdog:
             was_enabled = bool(self.backend.enabled)
         except Exception:  # noqa: BLE001 - cannot tell: assume the motors were on
             was_enabled = True
-        self.backend.disable()  # outside the lock: the backend's disable must never wait on the loop
+        # outside the lock: the backend's disable must never wait on the loop
+        self.backend.disable()
         with self._lock:
-            # a feed that came in meanwhile does not undo the disable: the trip is recorded all the same
+            # a feed that came in meanwhile does not undo the disable: the trip is recorded all the
+            # same
             self._armed = False  # until the loop runs again
             if was_enabled and self._trip is None:
                 self._trip = f"loop not run for {now - last:.3f} s > loop_timeout {timeout:g} s"
         return was_enabled
 
     def disarm(self) -> None:
-        """Not checked until the next :meth:`feed`: for a call on the loop's own thread that may outlast the
-        timeout with the motors off (a backend's enable walking its drives through their state machines)."""
+        """Not checked until the next :meth:`feed`: for a call on the loop's own thread that may
+        outlast the
+        timeout with the motors off (a backend's enable walking its drives through their state
+        machines)."""
         with self._lock:
             self._armed = False
 
@@ -179,10 +195,12 @@ class LoopWatchdog:
 
 
 class TickGaps:
-    """The longest gap between ticks [s] over a sliding window of about ``period`` [s] (pure Python).
+    """The longest gap between ticks [s] over a sliding window of about ``period`` [s] (pure
+    Python).
 
-    Windows of ``period`` follow one another; :meth:`longest` is the larger of the current window's and the last
-    complete one's longest gap, so a gap stays reported for between one and two periods.
+    Windows of ``period`` follow one another; :meth:`longest` is the larger of the current window's
+    and the last complete one's longest gap, so a gap stays reported for between one and two
+    periods.
 
     Parameters
     ----------
@@ -201,7 +219,9 @@ class TickGaps:
     def _roll(self, now: float) -> None:
         if self._start is None:
             self._start = now
-        elif now - self._start >= 2.0 * self.period:  # no gap for a whole window: both windows are empty
+        elif (
+            now - self._start >= 2.0 * self.period
+        ):  # no gap for a whole window: both windows are empty
             self._start, self._current, self._previous = now, 0.0, 0.0
         elif now - self._start >= self.period:
             self._start, self._previous, self._current = now, self._current, 0.0
@@ -212,6 +232,7 @@ class TickGaps:
         self._current = max(self._current, float(gap))
 
     def longest(self, now: float) -> float:
-        """The longest gap [s] of the current and the last complete window at ``now`` [s] (0 before any)."""
+        """The longest gap [s] of the current and the last complete window at ``now`` [s] (0 before
+        any)."""
         self._roll(now)
         return max(self._current, self._previous)

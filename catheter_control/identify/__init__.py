@@ -7,8 +7,8 @@ Pure numpy/scipy (and ``rosbags`` to read a bag); no ROS import. Typical use::
 
     start = load_parameters("catheter.yaml")
     samples = read_csv("tracker.csv", start.tendon_names, units="mm")
-    result = identify(start, samples, FitOptions(groups=("zero_offsets", "tip_offset", "registration")))
-    result.parameters, result.registration, result.errors["after"]["test"]
+    result = identify(start, samples, FitOptions(groups=("zero_offsets", "tip_offset",
+    "registration"))) result.parameters, result.registration, result.errors["after"]["test"]
 """
 
 from .data import SettleThresholds, Samples, read_bag, read_csv, split_commands

@@ -44,8 +44,10 @@ COMMAND_TOLERANCE = 1e-6
 #: Fewest samples a data set may have (the fit needs more for many parameters; it checks).
 MIN_SAMPLES = 3
 
-#: Most rows :func:`read_csv` reads unless told otherwise (``catheter_identify --max-rows``): a fit costs ~7 s per
-#: 1000 samples of 21 parameters (README, "Identification"), so 10^5 rows are already ~10 minutes; beyond, the log is
+#: Most rows :func:`read_csv` reads unless told otherwise (``catheter_identify --max-rows``): a fit
+#: costs ~7 s per
+#: 1000 samples of 21 parameters (README, "Identification"), so 10^5 rows are already ~10 minutes;
+#: beyond, the log is
 #: most likely not a settled-sample log (a raw 1 kHz stream: thin it to its settled samples first).
 MAX_ROWS = 100_000
 
@@ -54,7 +56,8 @@ PROGRESS_ROWS = 50_000
 
 #: Length resolution [m] a coordinate must keep for the fit: well below any tracker's noise.
 RESOLVED_LENGTH = 1e-6
-#: Largest magnitude [m] of a length in a log: beyond it a float64 no longer resolves RESOLVED_LENGTH (its spacing
+#: Largest magnitude [m] of a length in a log: beyond it a float64 no longer resolves
+#: RESOLVED_LENGTH (its spacing
 #: there is |x| eps), and squares of residuals overflow long before 1e300.
 MAX_LENGTH = RESOLVED_LENGTH / float(np.finfo(float).eps)
 
@@ -81,7 +84,8 @@ class Samples:
     time : ndarray, shape (N,)
         Sample time [s].
     rows : ndarray of int, shape (N,), or None
-        Where each sample is in its source (the 1-based line of a CSV), for messages; None: sample index.
+        Where each sample is in its source (the 1-based line of a CSV), for messages; None: sample
+        index.
     """
 
     displacements: np.ndarray
@@ -102,15 +106,25 @@ class Samples:
             if value is None:
                 continue
             value = np.asarray(value, dtype=float)
-            if value.ndim != 2 or value.shape[0] != N or (width is not None and value.shape[1] != width):
-                raise ValueError(f"{name}: expected shape ({N}, {width or '3m'}), got {value.shape}")
+            if (
+                value.ndim != 2
+                or value.shape[0] != N
+                or (width is not None and value.shape[1] != width)
+            ):
+                raise ValueError(
+                    f"{name}: expected shape ({N}, {width or '3m'}), got {value.shape}"
+                )
             object.__setattr__(self, name, value)
         if self.tip is None and self.configuration is None:
-            raise ValueError("samples: expected measured tip positions and/or configurations, got neither")
+            raise ValueError(
+                "samples: expected measured tip positions and/or configurations, got neither"
+            )
         command = np.asarray(self.command)
         time = np.asarray(self.time, dtype=float)
         if command.shape != (N,) or time.shape != (N,):
-            raise ValueError(f"command, time: expected shape ({N},), got {command.shape} and {time.shape}")
+            raise ValueError(
+                f"command, time: expected shape ({N},), got {command.shape} and {time.shape}"
+            )
         object.__setattr__(self, "displacements", y)
         object.__setattr__(self, "command", command.astype(int))
         object.__setattr__(self, "time", time)
@@ -131,16 +145,26 @@ class Samples:
     def subset(self, mask: np.ndarray) -> "Samples":
         """The samples where ``mask`` (boolean or index array) selects."""
         pick = lambda a: None if a is None else a[mask]  # noqa: E731
-        return Samples(self.displacements[mask], pick(self.tip), pick(self.tangent), pick(self.configuration),
-                       self.command[mask], self.time[mask], pick(self.rows))
+        return Samples(
+            self.displacements[mask],
+            pick(self.tip),
+            pick(self.tangent),
+            pick(self.configuration),
+            self.command[mask],
+            self.time[mask],
+            pick(self.rows),
+        )
 
     def where(self, k: int) -> str:
         """Sample ``k`` for a message: ``row <line>`` of a CSV, else ``sample <k>``."""
         return f"row {self.rows[k]}" if self.rows is not None else f"sample {k}"
 
 
-def commands_from_displacements(displacements: np.ndarray, tolerance: float = COMMAND_TOLERANCE) -> np.ndarray:
-    """Command index per sample: a new command whenever any encoder reading moves by more than ``tolerance`` [m]."""
+def commands_from_displacements(
+    displacements: np.ndarray, tolerance: float = COMMAND_TOLERANCE
+) -> np.ndarray:
+    """Command index per sample: a new command whenever any encoder reading moves by more than
+    ``tolerance`` [m]."""
     y = np.asarray(displacements, dtype=float)
     if y.shape[0] == 0:
         return np.zeros(0, dtype=int)
@@ -149,8 +173,9 @@ def commands_from_displacements(displacements: np.ndarray, tolerance: float = CO
 
 
 def canonical_commands(samples: Samples) -> np.ndarray:
-    """The distinct command indices of ``samples`` ordered by their content, not by their numbering or the order
-    of the samples: by each command's earliest sample time, then its mean reading (lexicographic). What the seeded
+    """The distinct command indices of ``samples`` ordered by their content, not by their numbering
+    or the order of the samples: by each command's earliest sample time, then its mean reading
+    (lexicographic). What the seeded
     split draws from; for samples in time order it is the commands' numbering order."""
     commands, inverse = np.unique(samples.command, return_inverse=True)
     means = np.zeros((commands.size, samples.displacements.shape[1]))
@@ -161,11 +186,14 @@ def canonical_commands(samples: Samples) -> np.ndarray:
     return commands[np.lexsort([*means.T[::-1], earliest])]
 
 
-def split_commands(samples: Samples, test_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """Boolean masks ``(train, test)``: a seeded random ``test_fraction`` of the commands is held out whole.
+def split_commands(
+    samples: Samples, test_fraction: float, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean masks ``(train, test)``: a seeded random ``test_fraction`` of the commands is held
+    out whole.
 
-    The draw is over the commands in :func:`canonical_commands` order: the same samples in another order, or
-    their commands numbered otherwise, give the same split.
+    The draw is over the commands in :func:`canonical_commands` order: the same samples in another
+    order, or their commands numbered otherwise, give the same split.
 
     Raises
     ------
@@ -178,7 +206,10 @@ def split_commands(samples: Samples, test_fraction: float, seed: int) -> tuple[n
     if test_fraction == 0.0:
         return np.ones(len(samples), bool), np.zeros(len(samples), bool)
     if commands.size < 2:
-        raise ValueError(f"samples: expected at least 2 commands to hold some out for validation, got {commands.size}")
+        raise ValueError(
+            "samples: expected at least 2 commands to hold some out for validation, got "
+            f"{commands.size}"
+        )
     n_test = min(commands.size - 1, max(1, int(round(test_fraction * commands.size))))
     held = np.random.default_rng(seed).choice(commands, size=n_test, replace=False)
     test = np.isin(samples.command, held)
@@ -192,16 +223,23 @@ TIP_COLUMNS = ("tip_x", "tip_y", "tip_z")
 TANGENT_COLUMNS = ("tangent_x", "tangent_y", "tangent_z")
 
 
-def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", max_rows: int = MAX_ROWS,
-             progress: Callable[[str], None] | None = None) -> Samples:
+def read_csv(
+    path: str | Path,
+    tendon_names: Sequence[str],
+    units: str = "m",
+    max_rows: int = MAX_ROWS,
+    progress: Callable[[str], None] | None = None,
+) -> Samples:
     """Read a CSV tracker log.
 
     Parameters
     ----------
     path : str or Path
-        The file (UTF-8, a byte-order mark allowed): a header row ``time,<tendon names>,tip_x,tip_y,tip_z`` and
-        optionally ``tangent_x,tangent_y,tangent_z``, in any column order; rows in any order. Cells are numbers in
-        decimal or scientific notation (:func:`~catheter_control.model.checks.parse_real`: not ``1_5``).
+        The file (UTF-8, a byte-order mark allowed): a header row ``time,<tendon
+        names>,tip_x,tip_y,tip_z`` and optionally ``tangent_x,tangent_y,tangent_z``, in any column
+        order; rows in any order. Cells are numbers in
+        decimal or scientific notation (:func:`~catheter_control.model.checks.parse_real`: not
+        ``1_5``).
     tendon_names : sequence of str
         The tendons, named as in the parameter file; the columns are returned in this order.
     units : {"m", "mm"}
@@ -209,19 +247,21 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", ma
     max_rows : int
         Most data rows read (:data:`MAX_ROWS`); more is an error saying how to raise it.
     progress : callable, optional
-        Called with a line of progress every :data:`PROGRESS_ROWS` rows (the CLI prints it on stderr).
+        Called with a line of progress every :data:`PROGRESS_ROWS` rows (the CLI prints it on
+        stderr).
 
     Returns
     -------
     Samples
-        In metres, in time order (ties: by the other columns, so the order of the file's rows does not matter);
-        commands from :func:`commands_from_displacements` (in time order); ``rows`` the file lines.
+        In metres, in time order (ties: by the other columns, so the order of the file's rows does
+        not matter); commands from :func:`commands_from_displacements` (in time order); ``rows``
+        the file lines.
 
     Raises
     ------
     ValueError
-        Naming a missing or unknown column, a non-number or a length beyond :data:`MAX_LENGTH` with its row and
-        column, too few or too many rows.
+        Naming a missing or unknown column, a non-number or a length beyond :data:`MAX_LENGTH` with
+        its row and column, too few or too many rows.
     """
     if units not in UNITS:
         raise ValueError(f"units: expected one of {', '.join(UNITS)}, got {units!r}")
@@ -231,31 +271,44 @@ def read_csv(path: str | Path, tendon_names: Sequence[str], units: str = "m", ma
     path = Path(path)
     rows, lines = _read_rows(path, max_rows, progress)
     if not rows:
-        raise ValueError(f"{path}: empty; expected a header row time,{','.join(tendon_names)},tip_x,tip_y,tip_z")
+        raise ValueError(
+            f"{path}: empty; expected a header row time,{','.join(tendon_names)},tip_x,tip_y,tip_z"
+        )
     header = [cell.strip() for cell in rows[0]]
     has_tangent = _check_header(path, header, tendon_names)
-    data = _parse_rows(path, header, rows[1:], lines[1:], {*tendon_names, *TIP_COLUMNS}, units, progress)
+    data = _parse_rows(
+        path, header, rows[1:], lines[1:], {*tendon_names, *TIP_COLUMNS}, units, progress
+    )
     if data.shape[0] < MIN_SAMPLES:
-        raise ValueError(f"{path}: too few rows: {data.shape[0]} samples, expected at least {MIN_SAMPLES}")
+        raise ValueError(
+            f"{path}: too few rows: {data.shape[0]} samples, expected at least {MIN_SAMPLES}"
+        )
     return _csv_samples(path, header, data, lines[1:], tendon_names, has_tangent, UNITS[units])
 
 
-def _read_rows(path: Path, max_rows: int,
-               progress: Callable[[str], None] | None) -> tuple[list[list[str]], list[int]]:
-    """The non-blank rows of the file (header first) and their line numbers; ValueError beyond ``max_rows``."""
+def _read_rows(
+    path: Path, max_rows: int, progress: Callable[[str], None] | None
+) -> tuple[list[list[str]], list[int]]:
+    """The non-blank rows of the file (header first) and their line numbers; ValueError beyond
+    ``max_rows``."""
     rows: list[list[str]] = []
     lines: list[int] = []
     try:
-        # utf-8-sig: a byte-order mark (as some spreadsheet exports write) is not part of the first column's name
+        # utf-8-sig: a byte-order mark (as some spreadsheet exports write) is not part of the first
+        # column's name
         with path.open(newline="", encoding="utf-8-sig") as handle:
             reader = csv.reader(handle)
             for row in reader:
                 if not any(cell.strip() for cell in row):
                     continue
                 if len(rows) > max_rows:  # the header and max_rows data rows
-                    raise ValueError(f"{path}: more than {max_rows} data rows (the row limit; a fit of that many "
-                                     f"samples takes tens of minutes): thin the log to its settled samples, or raise "
-                                     f"the limit (catheter_identify --max-rows)")
+                    raise ValueError(
+                        f"{path}: more than {max_rows} data rows (the row limit; a fit "
+                        "of that many "
+                        f"samples takes tens of minutes): thin the log to its settled "
+                        f"samples, or raise "
+                        f"the limit (catheter_identify --max-rows)"
+                    )
                 rows.append(row)
                 lines.append(reader.line_num)
                 if progress is not None and len(rows) % PROGRESS_ROWS == 0:
@@ -270,7 +323,8 @@ def _read_rows(path: Path, max_rows: int,
 
 
 def _check_header(path: Path, header: list[str], tendon_names: Sequence[str]) -> bool:
-    """Refuse a duplicated, missing or unknown column (ValueError); whether the tangent columns are there."""
+    """Refuse a duplicated, missing or unknown column (ValueError); whether the tangent columns are
+    there."""
     tip_columns, tangent_columns = list(TIP_COLUMNS), list(TANGENT_COLUMNS)
     expected = ["time", *tendon_names, *tip_columns]
     duplicated = sorted({c for c in header if header.count(c) > 1})
@@ -278,49 +332,79 @@ def _check_header(path: Path, header: list[str], tendon_names: Sequence[str]) ->
         raise ValueError(f"{path}: column {duplicated[0]!r} appears more than once in the header")
     missing = [c for c in expected if c not in header]
     if missing:
-        raise ValueError(f"{path}: missing column {missing[0]!r}; expected the header "
-                         f"{','.join(expected)}[,{','.join(tangent_columns)}], got {','.join(header)}")
+        raise ValueError(
+            f"{path}: missing column {missing[0]!r}; expected the header "
+            f"{','.join(expected)}[,{','.join(tangent_columns)}], got {','.join(header)}"
+        )
     extra = [c for c in header if c not in expected + tangent_columns]
     if extra:
-        raise ValueError(f"{path}: unknown column {extra[0]!r}; expected the columns "
-                         f"{','.join(expected)}[,{','.join(tangent_columns)}] (tendons named as in the parameter file)")
+        raise ValueError(
+            f"{path}: unknown column {extra[0]!r}; expected the columns "
+            f"{','.join(expected)}[,{','.join(tangent_columns)}] (tendons named as in the "
+            "parameter file)"
+        )
     has_tangent = [c for c in tangent_columns if c in header]
     if has_tangent and len(has_tangent) != 3:
         absent = [c for c in tangent_columns if c not in header]
-        raise ValueError(f"{path}: missing column {absent[0]!r}: a tangent needs all of {','.join(tangent_columns)}")
+        raise ValueError(
+            f"{path}: missing column {absent[0]!r}: a tangent needs all of "
+            f"{','.join(tangent_columns)}"
+        )
     return bool(has_tangent)
 
 
-def _parse_rows(path: Path, header: list[str], rows: list[list[str]], lines: list[int], lengths: set[str],
-                units: str, progress: Callable[[str], None] | None) -> np.ndarray:
-    """The data rows as numbers (file units), one column per header entry; ValueError naming a bad cell."""
+def _parse_rows(
+    path: Path,
+    header: list[str],
+    rows: list[list[str]],
+    lines: list[int],
+    lengths: set[str],
+    units: str,
+    progress: Callable[[str], None] | None,
+) -> np.ndarray:
+    """The data rows as numbers (file units), one column per header entry; ValueError naming a bad
+    cell."""
     scale = UNITS[units]
     data = np.empty((len(rows), len(header)))
     for r, row in enumerate(rows):
         line = lines[r]
         if len(row) != len(header):
-            raise ValueError(f"{path}: row {line}: expected {len(header)} values (one per column), got {len(row)}")
+            raise ValueError(
+                f"{path}: row {line}: expected {len(header)} values (one per column), "
+                f"got {len(row)}"
+            )
         for c, cell in enumerate(row):
             try:
                 value = parse_real(cell)
             except ValueError as exc:
                 raise ValueError(f"{path}: row {line}, column {header[c]!r}: {exc}") from None
             if header[c] in lengths and abs(value * scale) > MAX_LENGTH:
-                raise ValueError(f"{path}: row {line}, column {header[c]!r}: {cell.strip()} {units} is beyond "
-                                 f"{MAX_LENGTH:.2g} m, where a float64 no longer resolves "
-                                 f"{RESOLVED_LENGTH * 1e6:g} um")
+                raise ValueError(
+                    f"{path}: row {line}, column {header[c]!r}: {cell.strip()} {units} is beyond "
+                    f"{MAX_LENGTH:.2g} m, where a float64 no longer resolves "
+                    f"{RESOLVED_LENGTH * 1e6:g} um"
+                )
             data[r, c] = value
         if progress is not None and (r + 1) % PROGRESS_ROWS == 0:
             progress(f"{path}: parsed {r + 1} of {len(rows)} rows")
     return data
 
 
-def _csv_samples(path: Path, header: list[str], data: np.ndarray, lines: list[int], tendon_names: Sequence[str],
-                 has_tangent: bool, scale: float) -> Samples:
-    """The parsed rows in time order as samples in metres (unit tangents); ValueError for a zero tangent."""
+def _csv_samples(
+    path: Path,
+    header: list[str],
+    data: np.ndarray,
+    lines: list[int],
+    tendon_names: Sequence[str],
+    has_tangent: bool,
+    scale: float,
+) -> Samples:
+    """The parsed rows in time order as samples in metres (unit tangents); ValueError for a zero
+    tangent."""
     tip_columns, tangent_columns = list(TIP_COLUMNS), list(TANGENT_COLUMNS)
     column = {name: i for i, name in enumerate(header)}
-    # time order, ties by the other columns in a fixed order: the same log with its rows (or columns) in another
+    # time order, ties by the other columns in a fixed order: the same log with its rows (or
+    # columns) in another
     # order is the same data set, sample for sample
     keys = ["time", *tendon_names, *tip_columns, *(tangent_columns if has_tangent else [])]
     order = np.lexsort(data[:, [column[k] for k in keys]].T[::-1])
@@ -333,10 +417,13 @@ def _csv_samples(path: Path, header: list[str], data: np.ndarray, lines: list[in
         norm = np.linalg.norm(tangent, axis=1)
         if (norm < 1e-9).any():
             line = int(file_lines[np.flatnonzero(norm < 1e-9)[0]])
-            raise ValueError(f"{path}: row {line}: tangent_x,tangent_y,tangent_z is zero; expected a direction")
+            raise ValueError(
+                f"{path}: row {line}: tangent_x,tangent_y,tangent_z is zero; expected a direction"
+            )
         tangent = tangent / norm[:, None]
-    return Samples(y, tip, tangent, None, commands_from_displacements(y), data[:, column["time"]],
-                   file_lines)
+    return Samples(
+        y, tip, tangent, None, commands_from_displacements(y), data[:, column["time"]], file_lines
+    )
 
 
 # ----------------------------------------------------------------------- bag
@@ -369,9 +456,12 @@ class SettleThresholds:
 
     def describe(self) -> str:
         """One line with every threshold and its unit (the CLI prints it)."""
-        return (f"settled: spool speed < {self.speed * 1e3:g} mm/s, tip within {self.tip_tolerance * 1e3:g} mm and "
-                f"encoders within {self.displacement_tolerance * 1e3:g} mm over {self.window:g} s, "
-                f"tip-encoder pairing gap <= {self.max_pairing_gap * 1e3:g} ms")
+        return (
+            f"settled: spool speed < {self.speed * 1e3:g} mm/s, tip within "
+            f"{self.tip_tolerance * 1e3:g} mm and "
+            f"encoders within {self.displacement_tolerance * 1e3:g} mm over {self.window:g} s, "
+            f"tip-encoder pairing gap <= {self.max_pairing_gap * 1e3:g} ms"
+        )
 
 
 @dataclass
@@ -385,8 +475,12 @@ def _stamp(header) -> float:
     return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
 
-def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleThresholds | None = None,
-             progress: Callable[[str], None] | None = None) -> Samples:
+def read_bag(
+    path: str | Path,
+    tendon_names: Sequence[str],
+    thresholds: SettleThresholds | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Samples:
     """Read the settled samples of a bag recorded by this suite.
 
     Parameters
@@ -423,56 +517,88 @@ def read_bag(path: str | Path, tendon_names: Sequence[str], thresholds: SettleTh
             if reader.message_count == 0:
                 raise ValueError(f"{path}: the bag is empty (no messages)")
             found = _find_topics(path, reader)
-            tendon, tip, configuration = _read_streams(path, reader, found, list(tendon_names), progress)
+            tendon, tip, configuration = _read_streams(
+                path, reader, found, list(tendon_names), progress
+            )
     except ValueError:
         raise
     except Exception as exc:  # rosbags' own errors: unreadable storage, unknown types
-        raise ValueError(f"{path}: cannot read the bag: {exc} (a killed or truncated recording? repair it with: "
-                         f"{REINDEX} {path})") from None
+        raise ValueError(
+            f"{path}: cannot read the bag: {exc} (a killed or truncated recording? "
+            "repair it with: "
+            f"{REINDEX} {path})"
+        ) from None
     if not tendon.stamps:
         raise ValueError(f"{path}: topic {found[TENDON_STATES][0].topic} has no messages")
     return _settled_samples(path, tendon, tip, configuration, thresholds)
 
 
 def _check_bag_directory(path: Path) -> None:
-    """Refuse a path that is not a whole bag directory (naming the repair of a killed recorder's bag)."""
+    """Refuse a path that is not a whole bag directory (naming the repair of a killed recorder's
+    bag)."""
     if not path.is_dir():
-        raise ValueError(f"{path}: not a rosbag2 bag directory (expected a directory with metadata.yaml)")
+        raise ValueError(
+            f"{path}: not a rosbag2 bag directory (expected a directory with metadata.yaml)"
+        )
     if not (path / "metadata.yaml").is_file():
         storage = sorted(p.name for p in path.iterdir() if p.suffix in (".mcap", ".db3"))
         if storage:  # what a killed recorder leaves: a storage file without its index and metadata
-            raise ValueError(f"{path}: not a whole bag: {storage[0]} has no metadata.yaml beside it (a killed "
-                             f"recorder's bag); repair it with: {REINDEX} {path}")
-        raise ValueError(f"{path}: not a rosbag2 bag directory (expected a directory with metadata.yaml)")
+            raise ValueError(
+                f"{path}: not a whole bag: {storage[0]} has no metadata.yaml beside it (a killed "
+                f"recorder's bag); repair it with: {REINDEX} {path}"
+            )
+        raise ValueError(
+            f"{path}: not a rosbag2 bag directory (expected a directory with metadata.yaml)"
+        )
 
 
 def _find_topics(path: Path, reader) -> dict[str, list]:
-    """The connections of each wanted topic, in any namespace; ValueError if missing or in several."""
+    """The connections of each wanted topic, in any namespace; ValueError if missing or in
+    several."""
     topics = {c.topic: c for c in reader.connections}
-    found = {suffix: [c for t, c in topics.items() if t.rstrip("/").endswith("/" + suffix) or t == suffix]
-             for suffix in (TENDON_STATES, TIP_MEASURED, CONFIGURATION_MEASURED)}
+    found = {
+        suffix: [
+            c for t, c in topics.items() if t.rstrip("/").endswith("/" + suffix) or t == suffix
+        ]
+        for suffix in (TENDON_STATES, TIP_MEASURED, CONFIGURATION_MEASURED)
+    }
     if not found[TENDON_STATES]:
-        raise ValueError(f"{path}: missing topic <ns>/{TENDON_STATES} (sensor_msgs/msg/JointState); the bag has "
-                         f"{', '.join(sorted(topics)) or 'no topics'}")
+        raise ValueError(
+            f"{path}: missing topic <ns>/{TENDON_STATES} (sensor_msgs/msg/JointState); "
+            "the bag has "
+            f"{', '.join(sorted(topics)) or 'no topics'}"
+        )
     if not found[TIP_MEASURED] and not found[CONFIGURATION_MEASURED]:
-        raise ValueError(f"{path}: missing topics <ns>/{TIP_MEASURED} (geometry_msgs/msg/PoseStamped) and "
-                         f"<ns>/{CONFIGURATION_MEASURED} (std_msgs/msg/Float64MultiArray): at least one is "
-                         f"needed; the bag has {', '.join(sorted(topics))}")
+        raise ValueError(
+            f"{path}: missing topics <ns>/{TIP_MEASURED} (geometry_msgs/msg/PoseStamped) and "
+            f"<ns>/{CONFIGURATION_MEASURED} (std_msgs/msg/Float64MultiArray): at least one is "
+            f"needed; the bag has {', '.join(sorted(topics))}"
+        )
     for suffix, connections in found.items():
         if len(connections) > 1:
-            raise ValueError(f"{path}: several {suffix} topics ({', '.join(c.topic for c in connections)}); "
-                             f"expected one namespace")
+            raise ValueError(
+                f"{path}: several {suffix} topics ({', '.join(c.topic for c in connections)}); "
+                f"expected one namespace"
+            )
     return found
 
 
-def _read_streams(path: Path, reader, found: dict[str, list], names: list[str],
-                  progress: Callable[[str], None] | None) -> tuple[_Stream, _Stream, _Stream]:
-    """The encoder readings (in ``names`` order), tip poses and configurations of the bag, as read."""
+def _read_streams(
+    path: Path,
+    reader,
+    found: dict[str, list],
+    names: list[str],
+    progress: Callable[[str], None] | None,
+) -> tuple[_Stream, _Stream, _Stream]:
+    """The encoder readings (in ``names`` order), tip poses and configurations of the bag, as
+    read."""
     tendon, tip, configuration = _Stream(), _Stream(), _Stream()
     wanted = [c[0] for c in found.values() if c]
     index, first_names = None, None
     total = sum(c.msgcount for c in wanted)
-    for count, (connection, timestamp, raw) in enumerate(reader.messages(connections=wanted), start=1):
+    for count, (connection, timestamp, raw) in enumerate(
+        reader.messages(connections=wanted), start=1
+    ):
         if progress is not None and count % PROGRESS_ROWS == 0:
             progress(f"{path}: read {count} of {total} messages")
         msg = reader.deserialize(raw, connection.msgtype)
@@ -481,8 +607,10 @@ def _read_streams(path: Path, reader, found: dict[str, list], names: list[str],
                 first_names = list(msg.name)
                 absent = [n for n in names if n not in msg.name]
                 if absent:
-                    raise ValueError(f"{path}: {connection.topic}: no tendon {absent[0]!r}; the message names "
-                                     f"{', '.join(msg.name)} (expected the parameter file's tendons)")
+                    raise ValueError(
+                        f"{path}: {connection.topic}: no tendon {absent[0]!r}; the message names "
+                        f"{', '.join(msg.name)} (expected the parameter file's tendons)"
+                    )
                 index = [list(msg.name).index(n) for n in names]
             if len(msg.position) != len(msg.name):
                 continue  # a malformed reading is skipped, as the nodes do
@@ -499,9 +627,11 @@ def _read_streams(path: Path, reader, found: dict[str, list], names: list[str],
     return tendon, tip, configuration
 
 
-def _settled_samples(path: Path, tendon: _Stream, tip: _Stream, configuration: _Stream,
-                     thresholds: SettleThresholds) -> Samples:
-    """Pair each measurement with the nearest encoder reading; keep the settled ones (module docstring)."""
+def _settled_samples(
+    path: Path, tendon: _Stream, tip: _Stream, configuration: _Stream, thresholds: SettleThresholds
+) -> Samples:
+    """Pair each measurement with the nearest encoder reading; keep the settled ones (module
+    docstring)."""
     from scipy.spatial.transform import Rotation
 
     order = np.argsort(tendon.stamps, kind="stable")
@@ -512,15 +642,20 @@ def _settled_samples(path: Path, tendon: _Stream, tip: _Stream, configuration: _
     def nearest(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         right = np.clip(np.searchsorted(t_enc, stamps), 1, max(t_enc.size - 1, 1))
         left = right - 1
-        pick = np.where(np.abs(stamps - t_enc[np.minimum(left, t_enc.size - 1)])
-                        <= np.abs(stamps - t_enc[np.minimum(right, t_enc.size - 1)]), left, right)
+        pick = np.where(
+            np.abs(stamps - t_enc[np.minimum(left, t_enc.size - 1)])
+            <= np.abs(stamps - t_enc[np.minimum(right, t_enc.size - 1)]),
+            left,
+            right,
+        )
         pick = np.minimum(pick, t_enc.size - 1)
         return pick, np.abs(stamps - t_enc[pick])
 
     def encoders_steady(stamps: np.ndarray, pick: np.ndarray) -> np.ndarray:
         ok = np.empty(stamps.size, bool)
         for i, (s, k) in enumerate(zip(stamps, pick)):
-            # steady over the window before the stamp and up to the pairing gap after it (the reading paired may
+            # steady over the window before the stamp and up to the pairing gap after it (the
+            # reading paired may
             # precede a ramp the measurement already caught)
             window = (t_enc >= s - thresholds.window) & (t_enc <= s + thresholds.max_pairing_gap)
             window[k] = True
@@ -530,8 +665,11 @@ def _settled_samples(path: Path, tendon: _Stream, tip: _Stream, configuration: _
             if t_w.size > 1 and np.ptp(t_w) > 0:
                 dt = t_w - t_w.mean()
                 speed = float(np.abs(dt @ (y_w - y_w.mean(axis=0))).max() / (dt @ dt))
-            ok[i] = (np.abs(y_w - y_enc[k]).max() <= thresholds.displacement_tolerance
-                     and speed < thresholds.speed and s - thresholds.window >= t_enc[0])
+            ok[i] = (
+                np.abs(y_w - y_enc[k]).max() <= thresholds.displacement_tolerance
+                and speed < thresholds.speed
+                and s - thresholds.window >= t_enc[0]
+            )
         return ok
 
     measured_tip = measured_tangent = measured_q = None
@@ -550,7 +688,9 @@ def _settled_samples(path: Path, tendon: _Stream, tip: _Stream, configuration: _
         good_q = norms > 1e-9
         tangents = np.full((stamps.size, 3), np.nan)
         if good_q.any():
-            tangents[good_q] = Rotation.from_quat(quaternions[good_q] / norms[good_q, None]).as_matrix()[:, :, 1]
+            tangents[good_q] = Rotation.from_quat(
+                quaternions[good_q] / norms[good_q, None]
+            ).as_matrix()[:, :, 1]
         base_stamps, base_pick = stamps[keep], pick[keep]
         measured_tip, measured_tangent = points[keep], tangents[keep]
         if configuration.stamps:  # the configuration measured nearest in (receive) time, if any
@@ -558,22 +698,32 @@ def _settled_samples(path: Path, tendon: _Stream, tip: _Stream, configuration: _
             widths = {v.size for v in configuration.values}
             if len(widths) == 1:
                 c_values = np.asarray(configuration.values)
-                k = np.abs(c_stamps[None, :] - base_stamps[:, None]).argmin(axis=1) if base_stamps.size else []
+                k = (
+                    np.abs(c_stamps[None, :] - base_stamps[:, None]).argmin(axis=1)
+                    if base_stamps.size
+                    else []
+                )
                 measured_q = c_values[k] if base_stamps.size else np.zeros((0, widths.pop()))
     else:
         c_order = np.argsort(configuration.stamps, kind="stable")
         base_stamps_all = np.asarray(configuration.stamps)[c_order]
         widths = {v.size for v in configuration.values}
         if len(widths) != 1:
-            raise ValueError(f"{path}: {CONFIGURATION_MEASURED} messages of different lengths {sorted(widths)}")
+            raise ValueError(
+                f"{path}: {CONFIGURATION_MEASURED} messages of different lengths {sorted(widths)}"
+            )
         values = np.asarray(configuration.values)[c_order]
         pick, gap = nearest(base_stamps_all)
         keep = (gap <= thresholds.max_pairing_gap) & encoders_steady(base_stamps_all, pick)
         base_stamps, base_pick, measured_q = base_stamps_all[keep], pick[keep], values[keep]
     if base_stamps.size < MIN_SAMPLES:
-        raise ValueError(f"{path}: too few settled samples: {base_stamps.size} (expected at least {MIN_SAMPLES}; "
-                         f"{thresholds.describe()})")
+        raise ValueError(
+            f"{path}: too few settled samples: {base_stamps.size} (expected at least "
+            f"{MIN_SAMPLES}; "
+            f"{thresholds.describe()})"
+        )
     y = y_enc[base_pick]
-    # a command: readings within the encoders' steadiness of each other (their noise is not a new command)
+    # a command: readings within the encoders' steadiness of each other (their noise is not a new
+    # command)
     command = commands_from_displacements(y, 2.0 * thresholds.displacement_tolerance)
     return Samples(y, measured_tip, measured_tangent, measured_q, command, base_stamps - t0)

@@ -16,10 +16,12 @@ import numpy as np
 
 from ..model import BeamConfigurationModel
 
-#: Every tendon's nominal-model tension of an excitation command at least this [N] (taut, with margin over the
+#: Every tendon's nominal-model tension of an excitation command at least this [N] (taut, with
+#: margin over the
 #: commander's ``min_tension``).
 EXCITE_MIN_TENSION = 0.3
-#: ... and at most this [N]: a true catheter stiffer than the nominal one pulls harder (the drive faults at 20 N).
+#: ... and at most this [N]: a true catheter stiffer than the nominal one pulls harder (the drive
+#: faults at 20 N).
 EXCITE_MAX_TENSION = 8.0
 #: Displacement bounds of an excitation command [m] (the drive's default limits).
 EXCITE_DISPLACEMENTS = (-0.005, 0.02)
@@ -32,7 +34,8 @@ class Excitation:
     Attributes
     ----------
     displacements : ndarray, shape (n,)
-        The encoder set-points [m] (``y`` plus the model's ``tendon_zero_offsets``, zero in a nominal model).
+        The encoder set-points [m] (``y`` plus the model's ``tendon_zero_offsets``, zero in a
+        nominal model).
     tensions : ndarray, shape (n,)
         ``C_m^-1 y`` [N] (inverse of eq. 4), every one within the excitation's tension bounds.
     configuration : ndarray, shape (3m,)
@@ -44,12 +47,19 @@ class Excitation:
     configuration: np.ndarray
 
 
-def excitation_commands(model: BeamConfigurationModel, samples: int, seed: int = 0,
-                        min_tension: float = EXCITE_MIN_TENSION, max_tension: float = EXCITE_MAX_TENSION,
-                        min_displacement: float = EXCITE_DISPLACEMENTS[0],
-                        max_displacement: float = EXCITE_DISPLACEMENTS[1], curvature_limit: float = np.inf,
-                        axial_strain_limit: float = np.inf) -> list[Excitation]:
-    """Random tendon-space commands with every tendon taut in ``model``, covering each section's cone.
+def excitation_commands(
+    model: BeamConfigurationModel,
+    samples: int,
+    seed: int = 0,
+    min_tension: float = EXCITE_MIN_TENSION,
+    max_tension: float = EXCITE_MAX_TENSION,
+    min_displacement: float = EXCITE_DISPLACEMENTS[0],
+    max_displacement: float = EXCITE_DISPLACEMENTS[1],
+    curvature_limit: float = np.inf,
+    axial_strain_limit: float = np.inf,
+) -> list[Excitation]:
+    """Random tendon-space commands with every tendon taut in ``model``, covering each section's
+    cone.
 
     Drawn in tension space, where "taut" is a box: ``tau = min_tension + M e``
     with, for every articulating section, its tendons' share of ``e`` a random
@@ -97,11 +107,16 @@ def excitation_commands(model: BeamConfigurationModel, samples: int, seed: int =
     tau0 = np.full(n, float(min_tension))
     y0 = C @ tau0
     q0 = A @ y0
-    y_low, y_high = model.model_displacement_limits(min_displacement, max_displacement)  # encoder -> model
+    y_low, y_high = model.model_displacement_limits(
+        min_displacement, max_displacement
+    )  # encoder -> model
     if (y0 < y_low).any() or (y0 > y_high).any() or (np.abs(q0) > q_limit).any():
-        raise ValueError(f"min_tension: the pre-tension {min_tension:g} N on every tendon alone gives y = "
-                         f"{np.array2string(y0, precision=5)} m, q = {np.array2string(q0, precision=3)}: outside "
-                         f"the displacement or configuration bounds")
+        raise ValueError(
+            f"min_tension: the pre-tension {min_tension:g} N on every tendon alone gives y = "
+            f"{np.array2string(y0, precision=5)} m, q = "
+            f"{np.array2string(q0, precision=3)}: outside "
+            f"the displacement or configuration bounds"
+        )
     sections = np.asarray([t.section for t in model.parameters.tendons])
     low = np.concatenate([np.full(n, -np.inf), y_low, -q_limit])
     high = np.concatenate([np.full(n, max_tension), y_high, q_limit])
@@ -111,7 +126,8 @@ def excitation_commands(model: BeamConfigurationModel, samples: int, seed: int =
         e = _cone_direction(rng, sections)
         if not e.any():
             continue
-        # every bound as  base + M slope  within [low, high]; the largest M >= 0 that keeps all of them
+        # every bound as  base + M slope  within [low, high]; the largest M >= 0 that keeps all of
+        # them
         base = np.concatenate([tau0, y0, q0])
         slope = np.concatenate([e, C @ e, A @ (C @ e)])
         m_max = _largest_multiple(base, slope, low, high)
@@ -119,27 +135,44 @@ def excitation_commands(model: BeamConfigurationModel, samples: int, seed: int =
             continue
         tau = tau0 + m_max * np.sqrt(rng.uniform()) * e
         y = C @ tau
-        out.append(Excitation(displacements=model.encoder_displacements(y), tensions=model.tensions(y),
-                              configuration=A @ y))
+        out.append(
+            Excitation(
+                displacements=model.encoder_displacements(y),
+                tensions=model.tensions(y),
+                configuration=A @ y,
+            )
+        )
     return out
 
 
-def _check_arguments(samples: int, min_tension: float, max_tension: float, min_displacement: float,
-                     max_displacement: float) -> None:
+def _check_arguments(
+    samples: int,
+    min_tension: float,
+    max_tension: float,
+    min_displacement: float,
+    max_displacement: float,
+) -> None:
     """ValueError for a sample count that is no integer >= 1 or bounds in the wrong order."""
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ValueError(f"samples: expected an integer >= 1, got {samples!r}")
     if not 0.0 <= min_tension < max_tension:
-        raise ValueError(f"min_tension, max_tension: expected 0 <= min_tension < max_tension [N], got "
-                         f"{min_tension!r}, {max_tension!r}")
+        raise ValueError(
+            f"min_tension, max_tension: expected 0 <= min_tension < max_tension [N], got "
+            f"{min_tension!r}, {max_tension!r}"
+        )
     if not min_displacement < max_displacement:
-        raise ValueError(f"min_displacement, max_displacement: expected min < max [m], got {min_displacement!r}, "
-                         f"{max_displacement!r}")
+        raise ValueError(
+            "min_displacement, max_displacement: expected min < max [m], got "
+            f"{min_displacement!r}, "
+            f"{max_displacement!r}"
+        )
 
 
 def _cone_direction(rng: np.random.Generator, sections: np.ndarray) -> np.ndarray:
-    """Tension increment ``e`` (n,): per articulating section a uniform direction of the positive orthant
-    times ``sqrt(u)``, ``u`` uniform (uniform over the section's cone; :func:`excitation_commands`)."""
+    """Tension increment ``e`` (n,): per articulating section a uniform direction of the positive
+    orthant
+    times ``sqrt(u)``, ``u`` uniform (uniform over the section's cone;
+    :func:`excitation_commands`)."""
     e = np.zeros(sections.size)
     for s in np.unique(sections):
         own = sections == s
@@ -148,8 +181,13 @@ def _cone_direction(rng: np.random.Generator, sections: np.ndarray) -> np.ndarra
     return e
 
 
-def _largest_multiple(base: np.ndarray, slope: np.ndarray, low: np.ndarray, high: np.ndarray) -> float:
-    """The largest ``M`` with ``low <= base + M slope <= high`` everywhere (inf where no bound binds)."""
+def _largest_multiple(
+    base: np.ndarray, slope: np.ndarray, low: np.ndarray, high: np.ndarray
+) -> float:
+    """The largest ``M`` with ``low <= base + M slope <= high`` everywhere (inf where no bound
+    binds)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        up = np.where(slope > 0, (high - base) / slope, np.where(slope < 0, (low - base) / slope, np.inf))
+        up = np.where(
+            slope > 0, (high - base) / slope, np.where(slope < 0, (low - base) / slope, np.inf)
+        )
     return float(np.min(up))

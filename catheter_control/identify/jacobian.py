@@ -62,13 +62,22 @@ class ParameterDerivatives:
     def zeros(cls, count: int, model: BeamConfigurationModel) -> "ParameterDerivatives":
         """All-zero derivatives of ``count`` coordinates (filled in by the caller)."""
         m3, n = model.configuration_size, model.n_tendons
-        return cls(np.zeros((count, m3)), np.zeros((count, m3, n)), np.zeros((count, n)), np.zeros((count, n)))
+        return cls(
+            np.zeros((count, m3)),
+            np.zeros((count, m3, n)),
+            np.zeros((count, n)),
+            np.zeros((count, n)),
+        )
 
 
-def configuration_sensitivities(model: BeamConfigurationModel, displacements: np.ndarray,
-                                derivatives: ParameterDerivatives,
-                                slack: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Configurations of N encoder readings and their derivatives with respect to P fit coordinates.
+def configuration_sensitivities(
+    model: BeamConfigurationModel,
+    displacements: np.ndarray,
+    derivatives: ParameterDerivatives,
+    slack: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Configurations of N encoder readings and their derivatives with respect to P fit
+    coordinates.
 
     Parameters
     ----------
@@ -79,7 +88,8 @@ def configuration_sensitivities(model: BeamConfigurationModel, displacements: np
     derivatives : ParameterDerivatives
         ``d K_m^-1``, ``dD``, ``d L_t K_t^-1``, ``d o`` per coordinate.
     slack : bool
-        Slack-aware (eq. 8, each sample's slack set held fixed); False: ``q = A y_hat`` (eq. 5) for every sample.
+        Slack-aware (eq. 8, each sample's slack set held fixed); False: ``q = A y_hat`` (eq. 5) for
+        every sample.
 
     Returns
     -------
@@ -102,7 +112,9 @@ def configuration_sensitivities(model: BeamConfigurationModel, displacements: np
     # dC per coordinate (P, n, n), eq. 4 differentiated
     cross = np.einsum("pik,i,il->pkl", dD, w, D)
     dC = cross + cross.transpose(0, 2, 1)
-    dC += np.einsum("ik,pi,il->pkl", D, np.diag(model.section_length_matrix) * derivatives.km_inv, D)
+    dC += np.einsum(
+        "ik,pi,il->pkl", D, np.diag(model.section_length_matrix) * derivatives.km_inv, D
+    )
     dC[:, np.arange(D.shape[1]), np.arange(D.shape[1])] += derivatives.tendon_compliance
     rhs = -derivatives.zero_offsets[:, :, None] - np.matmul(dC, tau.T)  # (P, n, N)
     C = model.compliance_matrix
@@ -110,27 +122,38 @@ def configuration_sensitivities(model: BeamConfigurationModel, displacements: np
         dtau = np.matmul(model.tension_stiffness_matrix, rhs)
     else:
         dtau = np.zeros_like(rhs)
-        codes = slack_set @ (2 ** np.arange(slack_set.shape[1], dtype=float))  # one code per slack set
+        codes = slack_set @ (
+            2 ** np.arange(slack_set.shape[1], dtype=float)
+        )  # one code per slack set
         for code in np.unique(codes):
             rows = np.flatnonzero(codes == code)
             taut = np.flatnonzero(~slack_set[rows[0]])
             if taut.size:  # the reduced system of the taut tendons: tau_T = C_TT^-1 y_hat_T
                 H_TT = np.linalg.inv(C[np.ix_(taut, taut)])
-                dtau[np.ix_(np.arange(rhs.shape[0]), taut, rows)] = np.matmul(H_TT, rhs[:, taut][:, :, rows])
+                dtau[np.ix_(np.arange(rhs.shape[0]), taut, rows)] = np.matmul(
+                    H_TT, rhs[:, taut][:, :, rows]
+                )
     loads = tau @ D.T  # D tau (N, 3m)
     # (P, 3m, N): d(K_m^-1) D tau + K_m^-1 dD tau + K_m^-1 D dtau
-    dq = derivatives.km_inv[:, :, None] * loads.T[None] + km_inv[:, None] * (np.matmul(dD, tau.T) + np.matmul(D, dtau))
+    dq = derivatives.km_inv[:, :, None] * loads.T[None] + km_inv[:, None] * (
+        np.matmul(dD, tau.T) + np.matmul(D, dtau)
+    )
     q = km_inv * loads
     return q, np.ascontiguousarray(dq.transpose(2, 1, 0))
 
 
 def _gamma_delta(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``gamma = (theta - sin theta)/theta^3`` and ``delta = (theta sin theta - 2(1 - cos theta))/theta^4``
+    """``gamma = (theta - sin theta)/theta^3`` and ``delta = (theta sin theta - 2(1 - cos
+    theta))/theta^4``
     (:mod:`catheter_control.model.tip`), series below ``SERIES_THRESHOLD`` as there."""
     t2 = theta * theta
     small = theta < SERIES_THRESHOLD
-    gamma = 1 / 6 - t2 * (1 / 120 - t2 * (1 / 5040 - t2 * (1 / 362880 - t2 * (1 / 39916800 - t2 / 6227020800))))
-    delta = -(2 / 24 - t2 * (4 / 720 - t2 * (6 / 40320 - t2 * (8 / 3628800 - t2 * 10 / 479001600))))
+    gamma = 1 / 6 - t2 * (
+        1 / 120 - t2 * (1 / 5040 - t2 * (1 / 362880 - t2 * (1 / 39916800 - t2 / 6227020800)))
+    )
+    delta = -(
+        2 / 24 - t2 * (4 / 720 - t2 * (6 / 40320 - t2 * (8 / 3628800 - t2 * 10 / 479001600)))
+    )
     if small.all():
         return gamma, delta
     s = np.where(small, 1.0, theta)
@@ -140,12 +163,14 @@ def _gamma_delta(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return gamma, delta
 
 
-def batch_tip_jacobians(model: BeamConfigurationModel, configurations: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def batch_tip_jacobians(
+    model: BeamConfigurationModel, configurations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Distal end, unit tangent and their analytic derivatives for N configurations (vectorised).
 
-    The formulas of :func:`catheter_control.model.tip.tip_kinematics` (its module docstring), over samples.
-    The distal end is the arc's end, without ``tip_offset`` (the caller adds ``tip_offset * t``).
+    The formulas of :func:`catheter_control.model.tip.tip_kinematics` (its module docstring), over
+    samples. The distal end is the arc's end, without ``tip_offset`` (the caller adds ``tip_offset
+    * t``).
 
     Parameters
     ----------
@@ -186,12 +211,28 @@ def batch_tip_jacobians(model: BeamConfigurationModel, configurations: np.ndarra
         local = np.column_stack([-beta * c * L, alpha * L, beta * a * L])
         L2, A1 = L * L, gamma - beta
         dp, om = dps[i], oms[i]
-        dp[:, 0, 0], dp[:, 0, 1], dp[:, 0, 2] = -L2 * c * a * delta, L2 * (-beta - c * c * delta), -l0[i] * R[:, 0, 1]
+        dp[:, 0, 0], dp[:, 0, 1], dp[:, 0, 2] = (
+            -L2 * c * a * delta,
+            L2 * (-beta - c * c * delta),
+            -l0[i] * R[:, 0, 1],
+        )
         dp[:, 1, 0], dp[:, 1, 1], dp[:, 1, 2] = L2 * a * A1, L2 * c * A1, -l0[i] * R[:, 1, 1]
-        dp[:, 2, 0], dp[:, 2, 1], dp[:, 2, 2] = L2 * (beta + a * a * delta), L2 * a * c * delta, -l0[i] * R[:, 2, 1]
-        om[:, 0, 0], om[:, 0, 1], om[:, 0, 2] = L * (1.0 - gamma * c * c), L * gamma * a * c, -l0[i] * kx
+        dp[:, 2, 0], dp[:, 2, 1], dp[:, 2, 2] = (
+            L2 * (beta + a * a * delta),
+            L2 * a * c * delta,
+            -l0[i] * R[:, 2, 1],
+        )
+        om[:, 0, 0], om[:, 0, 1], om[:, 0, 2] = (
+            L * (1.0 - gamma * c * c),
+            L * gamma * a * c,
+            -l0[i] * kx,
+        )
         om[:, 1, 0], om[:, 1, 1] = -L * beta * c, L * beta * a
-        om[:, 2, 0], om[:, 2, 1], om[:, 2, 2] = L * gamma * a * c, L * (1.0 - gamma * a * a), -l0[i] * kz
+        om[:, 2, 0], om[:, 2, 1], om[:, 2, 2] = (
+            L * gamma * a * c,
+            L * (1.0 - gamma * a * a),
+            -l0[i] * kz,
+        )
         point = point + np.einsum("nij,nj->ni", starts[i], local)
         starts[i + 1] = np.matmul(starts[i], R)
         ends[i] = point
@@ -203,13 +244,14 @@ def batch_tip_jacobians(model: BeamConfigurationModel, configurations: np.ndarra
         omega = np.matmul(starts[i + 1], oms[i])
         lever = point - ends[i]
         # omega x lever, omega x t, column by column
-        Jp[:, :, 3 * i: 3 * i + 3] = move + np.cross(omega, lever[:, :, None], axis=1)
-        Jt[:, :, 3 * i: 3 * i + 3] = np.cross(omega, t[:, :, None], axis=1)
+        Jp[:, :, 3 * i : 3 * i + 3] = move + np.cross(omega, lever[:, :, None], axis=1)
+        Jt[:, :, 3 * i : 3 * i + 3] = np.cross(omega, t[:, :, None], axis=1)
     return point, t.copy(), Jp, Jt
 
 
 def rotation_left_jacobian(rotation_vector: np.ndarray) -> np.ndarray:
-    """SO(3) left Jacobian ``J_l(w) = I + beta [w]x + gamma [w]x^2``: ``exp(w + dw) = exp(J_l dw) exp(w)``."""
+    """SO(3) left Jacobian ``J_l(w) = I + beta [w]x + gamma [w]x^2``: ``exp(w + dw) = exp(J_l dw)
+    exp(w)``."""
     w = np.asarray(rotation_vector, dtype=float)
     theta = np.array([np.linalg.norm(w)])
     _, beta = arc_coefficients(theta)

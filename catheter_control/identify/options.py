@@ -30,21 +30,24 @@ class FitOptions:
         Weight of configuration residuals, which are taken as the deflection they
         cause: ``kappa l0^2 / 2`` for a curvature, ``strain l0`` for an axial strain [m].
     f_scale : float or None
-        soft-L1 scale [m]; None: :data:`F_SCALE_NOISE_MULTIPLE` times the noise estimated after a first pass.
+        soft-L1 scale [m]; None: :data:`F_SCALE_NOISE_MULTIPLE` times the noise estimated after a
+        first pass.
     fix_unidentifiable : bool
         Fix the parameters the data cannot separate (module docstring) and refit.
     max_nfev : int
         Evaluation limit of each least-squares pass.
     progress : callable or None
-        Called with one line after each least-squares pass (the CLI prints it on stderr: a fit of many samples
-        takes minutes).
+        Called with one line after each least-squares pass (the CLI prints it on stderr: a fit of
+        many samples takes minutes).
     jacobian : str
-        ``"analytic"``: the residuals' Jacobian by the chain rule (:mod:`.jacobian`; each sample's slack set held
-        fixed) for the steps and the covariance; ``"2-point"`` (or ``"3-point"``): scipy's finite differences for the
-        steps and central differences for the covariance (the default: on a poorly posed start -- a symmetric
-        single-section robot whose offsets' common mode only strains it -- the analytic steps reached a worse local
-        minimum in a test, 0.84 mm held out against 0.31 mm; the analytic path is 2-3 x faster and equals central
-        differences to ~5e-8 where both are defined).
+        ``"analytic"``: the residuals' Jacobian by the chain rule (:mod:`.jacobian`; each sample's
+        slack set held fixed) for the steps and the covariance; ``"2-point"`` (or ``"3-point"``):
+        scipy's finite differences for the
+        steps and central differences for the covariance (the default: on a poorly posed start -- a
+        symmetric single-section robot whose offsets' common mode only strains it -- the analytic
+        steps reached a worse local
+        minimum in a test, 0.84 mm held out against 0.31 mm; the analytic path is 2-3 x faster and
+        equals central differences to ~5e-8 where both are defined).
     """
 
     groups: Sequence[str] = PRESETS["basic"]

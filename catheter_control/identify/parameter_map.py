@@ -1,7 +1,8 @@
-"""The parameter vector of :func:`~catheter_control.identify.fit.identify`: groups, bounds, fit coordinates.
+"""The parameter vector of :func:`~catheter_control.identify.fit.identify`: groups, bounds, fit
+coordinates.
 
-:class:`ParameterMap` turns a fit vector into a catheter and a registration (and gives the derivatives of
-the model's matrices along each entry, for the analytic Jacobian).
+:class:`ParameterMap` turns a fit vector into a catheter and a registration (and gives the
+derivatives of the model's matrices along each entry, for the analytic Jacobian).
 """
 
 from __future__ import annotations
@@ -21,7 +22,15 @@ from .registration import Registration
 
 
 #: Parameter groups of :func:`identify` (``--fit``), in the order of the parameter vector.
-GROUPS = ("Kb", "Kt", "tendon_locations", "zero_offsets", "free_lengths", "tip_offset", "registration")
+GROUPS = (
+    "Kb",
+    "Kt",
+    "tendon_locations",
+    "zero_offsets",
+    "free_lengths",
+    "tip_offset",
+    "registration",
+)
 
 #: Sensible tiers: what a tracker log usually determines well, then stiffness, then everything.
 PRESETS: dict[str, tuple[str, ...]] = {
@@ -38,7 +47,8 @@ class ParameterEntry:
     Attributes
     ----------
     name : str
-        Parameter-file style name, e.g. ``section_bending_stiffness[1]``, ``tendon_zero_offsets[tendon_0]``.
+        Parameter-file style name, e.g. ``section_bending_stiffness[1]``,
+        ``tendon_zero_offsets[tendon_0]``.
     group : str
         One of :data:`GROUPS`.
     origin : float
@@ -78,7 +88,8 @@ def _articulating_sections(p: CatheterParameters) -> list[int]:
 
 
 def articulated_length(p: CatheterParameters) -> float:
-    """Length [m] from the most proximal articulating section to the tip (the '% of length' of the tables)."""
+    """Length [m] from the most proximal articulating section to the tip (the '% of length' of the
+    tables)."""
     first = min(t.section for t in p.tendons)
     return float(sum(s.length for s in p.sections[first:]))
 
@@ -102,15 +113,23 @@ class ParameterMap:
         move the tracked points almost alike (|corr| > 0.99) and the fit stalls.
     """
 
-    def __init__(self, start: CatheterParameters, registration: Registration, groups: Sequence[str],
-                 pivot: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        start: CatheterParameters,
+        registration: Registration,
+        groups: Sequence[str],
+        pivot: np.ndarray | None = None,
+    ) -> None:
         self.start, self.registration = start, registration
         self.pivot = np.zeros(3) if pivot is None else np.asarray(pivot, dtype=float)
         pivot_position = registration.apply(self.pivot[None, :])[0]
         unknown = [g for g in groups if g not in GROUPS]
         if unknown:
-            raise ValueError(f"fit: unknown parameter group {unknown[0]!r}; expected {', '.join(GROUPS)} or a preset "
-                             f"({', '.join(PRESETS)})")
+            raise ValueError(
+                f"fit: unknown parameter group {unknown[0]!r}; expected {', '.join(GROUPS)} "
+                "or a preset "
+                f"({', '.join(PRESETS)})"
+            )
         self.groups = tuple(g for g in GROUPS if g in groups)
         entries: list[ParameterEntry] = []
         names = start.tendon_names
@@ -119,39 +138,99 @@ class ParameterMap:
             if g == "Kb":
                 for i in _articulating_sections(start):
                     k = start.sections[i].bending_stiffness
-                    entries.append(ParameterEntry(f"section_bending_stiffness[{i}]", g, k, -math.log(10),
-                                                  math.log(10), True, "N m^2"))
+                    entries.append(
+                        ParameterEntry(
+                            f"section_bending_stiffness[{i}]",
+                            g,
+                            k,
+                            -math.log(10),
+                            math.log(10),
+                            True,
+                            "N m^2",
+                        )
+                    )
             elif g == "Kt":
                 for t in start.tendons:
                     if math.isfinite(t.stiffness):  # an inextensible tendon stays so
-                        entries.append(ParameterEntry(f"tendon_stiffness[{t.name}]", g, t.stiffness,
-                                                      -math.log(100), math.log(100), True, "N"))
+                        entries.append(
+                            ParameterEntry(
+                                f"tendon_stiffness[{t.name}]",
+                                g,
+                                t.stiffness,
+                                -math.log(100),
+                                math.log(100),
+                                True,
+                                "N",
+                            )
+                        )
             elif g == "tendon_locations":
-                # a shift of the tendon's location in every section it passes (straight tendons: its location)
+                # a shift of the tendon's location in every section it passes (straight tendons:
+                # its location)
                 for t in start.tendons:
                     for axis, k in (("x", 0), ("z", 1)):
                         d = float(t.location[-1, k])
-                        entries.append(ParameterEntry(f"tendon_locations_{axis}[{t.name}]", g, d, -radius,
-                                                      radius, False, "m"))
+                        entries.append(
+                            ParameterEntry(
+                                f"tendon_locations_{axis}[{t.name}]",
+                                g,
+                                d,
+                                -radius,
+                                radius,
+                                False,
+                                "m",
+                            )
+                        )
             elif g == "zero_offsets":
                 for j, name in enumerate(names):
                     o = float(start.tendon_zero_offsets[j])
-                    entries.append(ParameterEntry(f"tendon_zero_offsets[{name}]", g, o, -0.02, 0.02, False, "m"))
+                    entries.append(
+                        ParameterEntry(
+                            f"tendon_zero_offsets[{name}]", g, o, -0.02, 0.02, False, "m"
+                        )
+                    )
             elif g == "free_lengths":
                 for j, name in enumerate(names):
                     f = float(start.tendon_free_lengths[j])
-                    entries.append(ParameterEntry(f"tendon_free_lengths[{name}]", g, f, -f, max(5.0, 2 * f) - f,
-                                                  False, "m"))
+                    entries.append(
+                        ParameterEntry(
+                            f"tendon_free_lengths[{name}]",
+                            g,
+                            f,
+                            -f,
+                            max(5.0, 2 * f) - f,
+                            False,
+                            "m",
+                        )
+                    )
             elif g == "tip_offset":
                 tip = float(start.tip_offset)
-                entries.append(ParameterEntry("tip_offset", g, tip, -tip, max(0.05, 2 * tip) - tip, False, "m"))
+                entries.append(
+                    ParameterEntry(
+                        "tip_offset", g, tip, -tip, max(0.05, 2 * tip) - tip, False, "m"
+                    )
+                )
             elif g == "registration":
                 for axis, k in zip("xyz", range(3)):  # where the pivot is in the tracker frame
                     p = float(pivot_position[k])
-                    entries.append(ParameterEntry(f"registration.position.{axis}", g, p, -1.0, 1.0, False, "m"))
-                for axis in "xyz":  # an increment of rotation about the tracker's axes, applied on the start
-                    entries.append(ParameterEntry(f"registration.rotation.{axis}", g, 0.0, -math.pi / 2,
-                                                  math.pi / 2, False, "rad"))
+                    entries.append(
+                        ParameterEntry(
+                            f"registration.position.{axis}", g, p, -1.0, 1.0, False, "m"
+                        )
+                    )
+                for axis in (
+                    "xyz"
+                ):  # an increment of rotation about the tracker's axes, applied on the start
+                    entries.append(
+                        ParameterEntry(
+                            f"registration.rotation.{axis}",
+                            g,
+                            0.0,
+                            -math.pi / 2,
+                            math.pi / 2,
+                            False,
+                            "rad",
+                        )
+                    )
         self.entries = tuple(entries)
         self.x0 = np.array([e.start for e in entries])
         self.lower = np.array([e.lower for e in entries])
@@ -196,11 +275,22 @@ class ParameterMap:
             elif e.name.startswith("registration.position"):
                 position["xyz".index(e.name[-1])] = v
             else:
-                increment["xyz".index(e.name[-1])] = v  # origin 0: an increment on the start rotation
+                increment["xyz".index(e.name[-1])] = (
+                    v  # origin 0: an increment on the start rotation
+                )
         sections = [Section(s.length, s.axial_stiffness, kb[i]) for i, s in enumerate(p.sections)]
-        tendons = [Tendon(t.name, t.section, t.location + shifts[j], kt[j]) for j, t in enumerate(p.tendons)]
-        params = dataclasses.replace(p, sections=sections, tendons=tendons, tendon_zero_offsets=offsets,
-                                     tendon_free_lengths=free, tip_offset=tip_offset)
+        tendons = [
+            Tendon(t.name, t.section, t.location + shifts[j], kt[j])
+            for j, t in enumerate(p.tendons)
+        ]
+        params = dataclasses.replace(
+            p,
+            sections=sections,
+            tendons=tendons,
+            tendon_zero_offsets=offsets,
+            tendon_free_lengths=free,
+            tip_offset=tip_offset,
+        )
         if "registration" not in self.groups:
             return params, self.registration
         rotation = Rotation.from_rotvec(increment) * self._start_rotation
@@ -208,10 +298,11 @@ class ParameterMap:
         return params, Registration(position - rotation.apply(self.pivot), rotation.as_rotvec())
 
     def derivatives(self, x: np.ndarray, model: BeamConfigurationModel) -> ParameterDerivatives:
-        """``d K_m^-1``, ``dD``, ``d L_t K_t^-1`` and ``d o`` per entry at fit vector ``x`` (model = its catheter).
+        """``d K_m^-1``, ``dD``, ``d L_t K_t^-1`` and ``d o`` per entry at fit vector ``x`` (model
+        = its catheter).
 
-        The tip offset and the registration do not enter the configuration: their rows are zero here
-        (:meth:`.residuals.Residuals.jacobian` adds their direct terms).
+        The tip offset and the registration do not enter the configuration: their rows are zero
+        here (:meth:`.residuals.Residuals.jacobian` adds their direct terms).
         """
         p = self.start
         d = ParameterDerivatives.zeros(len(self.entries), model)
@@ -222,7 +313,7 @@ class ParameterMap:
             key = e.name.split("[")[-1].rstrip("]")
             if e.group == "Kb":  # log coordinate: d(1/K_b)/dx = -1/K_b
                 i = int(key)
-                d.km_inv[k, 3 * i: 3 * i + 2] = -1.0 / km[3 * i: 3 * i + 2]
+                d.km_inv[k, 3 * i : 3 * i + 2] = -1.0 / km[3 * i : 3 * i + 2]
             elif e.group == "Kt":  # d(l_t/K_t)/dx = -l_t/K_t
                 j = index[key]
                 d.tendon_compliance[k, j] = -lt[j] / kt[j]
@@ -231,7 +322,9 @@ class ParameterMap:
                 d.tendon_compliance[k, j] = 1.0 / kt[j]
             elif e.group == "zero_offsets":
                 d.zero_offsets[k, index[key]] = 1.0
-            elif e.group == "tendon_locations":  # column j of D is [d_z, -d_x, 1] in every section passed
+            elif (
+                e.group == "tendon_locations"
+            ):  # column j of D is [d_z, -d_x, 1] in every section passed
                 j = index[key]
                 for i in range(p.tendons[j].section + 1):
                     if e.name.startswith("tendon_locations_x"):
@@ -241,7 +334,8 @@ class ParameterMap:
         return d
 
     def rotation_increment(self, x: np.ndarray) -> np.ndarray:
-        """The registration's rotation increment ``w`` (3,) [rad] of fit vector ``x`` (``R = exp(w) R_start``)."""
+        """The registration's rotation increment ``w`` (3,) [rad] of fit vector ``x`` (``R = exp(w)
+        R_start``)."""
         w = np.zeros(3)
         for e, value in zip(self.entries, x):
             if e.name.startswith("registration.rotation"):

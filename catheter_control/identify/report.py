@@ -1,4 +1,5 @@
-"""Reporting an identification: the fitted parameter file, the registration file, tables, JSON, the plot."""
+"""Reporting an identification: the fitted parameter file, the registration file, tables, JSON, the
+plot."""
 
 from __future__ import annotations
 
@@ -22,15 +23,17 @@ STATISTICS = ("mean", "median", "p95", "max")
 
 
 def registration_path(out: str | Path) -> Path:
-    """Where the registration is written beside the parameter file ``out``: ``<stem>_registration.yaml``."""
+    """Where the registration is written beside the parameter file ``out``:
+    ``<stem>_registration.yaml``."""
     out = Path(out)
     return out.with_name(out.stem + "_registration.yaml")
 
 
 @contextmanager
 def staged(path: str | Path) -> Iterator[Path]:
-    """A temporary file beside ``path`` to write; it replaces ``path`` (``os.replace``, atomic on one file system)
-    when the block ends without an exception, and is removed otherwise: ``path`` is never half written, and an
+    """A temporary file beside ``path`` to write; it replaces ``path`` (``os.replace``, atomic on
+    one file system) when the block ends without an exception, and is removed otherwise: ``path``
+    is never half written, and an
     error leaves it as it was.
 
     Raises
@@ -53,12 +56,16 @@ def staged(path: str | Path) -> Iterator[Path]:
 
 
 def warning_lines(result: IdentificationResult) -> list[str]:
-    """The warnings of ``result`` as lines for the top of a written file and stderr (``WARNING: ...``)."""
+    """The warnings of ``result`` as lines for the top of a written file and stderr (``WARNING:
+    ...``)."""
     return [f"WARNING: {w}" for w in result.warnings]
 
 
-def write_parameter_file(result: IdentificationResult, start_path: str | Path, out: str | Path) -> Path:
-    """Write the fitted catheter as a complete ROS 2 parameter file, and the registration beside it.
+def write_parameter_file(
+    result: IdentificationResult, start_path: str | Path, out: str | Path
+) -> Path:
+    """Write the fitted catheter as a complete ROS 2 parameter file, and the registration beside
+    it.
 
     Everything of the start file other than its ``catheter:`` block (other
     nodes' blocks, ``rod:``) is kept; the catheter block is the fitted one
@@ -81,43 +88,67 @@ def write_parameter_file(result: IdentificationResult, start_path: str | Path, o
         If the start file cannot be read, or the written file does not load back.
     """
     start_path, out = Path(start_path), Path(out)
-    document = load_yaml(start_path, "start parameter file")  # the strict reader, as load_parameters
-    key = next((k for k in ["/**"] + [k for k in document if k != "/**"]
-                if isinstance(document.get(k), dict)
-                and PARAMETER_PREFIX in (document[k].get("ros__parameters") or {})), "/**")
-    document.setdefault(key, {}).setdefault("ros__parameters", {})[PARAMETER_PREFIX] = \
+    document = load_yaml(
+        start_path, "start parameter file"
+    )  # the strict reader, as load_parameters
+    key = next(
+        (
+            k
+            for k in ["/**"] + [k for k in document if k != "/**"]
+            if isinstance(document.get(k), dict)
+            and PARAMETER_PREFIX in (document[k].get("ros__parameters") or {})
+        ),
+        "/**",
+    )
+    document.setdefault(key, {}).setdefault("ros__parameters", {})[PARAMETER_PREFIX] = (
         result.parameters.to_ros_parameters()
-    header = (f"# Identified by catheter_identify from {start_path.name}: fitted {', '.join(result.values) or 'nothing'}"
-              f"\n# held-out tip error mean {result.errors['after'].get('test', {}).get('mean', float('nan')) * 1e3:.3f}"
-              f" mm; registration in {registration_path(out).name}\n"
-              + "".join(f"# {line}\n" for line in warning_lines(result)))
+    )
+    header = (
+        f"# Identified by catheter_identify from {start_path.name}: fitted "
+        f"{', '.join(result.values) or 'nothing'}"
+        "\n# held-out tip error mean "
+        f"{result.errors['after'].get('test', {}).get('mean', float('nan')) * 1e3:.3f}"
+        f" mm; registration in {registration_path(out).name}\n"
+        + "".join(f"# {line}\n" for line in warning_lines(result))
+    )
     reg_path = registration_path(out)
     try:
         with staged(out) as out_tmp, staged(reg_path) as reg_tmp:
-            out_tmp.write_text(header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None))
-            reg_tmp.write_text("# catheter_base in the tracker's frame: x_tracker = R x_base + position [m]\n"
-                               + yaml.safe_dump(result.registration.to_dict(), sort_keys=False,
-                                                default_flow_style=None))
+            out_tmp.write_text(
+                header + yaml.safe_dump(document, sort_keys=False, default_flow_style=None)
+            )
+            reg_tmp.write_text(
+                "# catheter_base in the tracker's frame: x_tracker = R x_base + position [m]\n"
+                + yaml.safe_dump(
+                    result.registration.to_dict(), sort_keys=False, default_flow_style=None
+                )
+            )
             try:  # raises naming the field if what was written is not a valid catheter
                 load_parameters(out_tmp)
             except ValueError as exc:
                 raise ValueError(str(exc).replace(str(out_tmp), str(out))) from None
     except OSError as exc:
-        raise ValueError(f"{out}: cannot write the fitted parameter file: {exc.strerror}") from None
+        raise ValueError(
+            f"{out}: cannot write the fitted parameter file: {exc.strerror}"
+        ) from None
     return reg_path
 
 
 def error_table(result: IdentificationResult) -> str:
     """Before/after tip errors, train and test, in mm and % of the articulated length."""
     length = articulated_length(result.start_parameters)
-    lines = [f"tip error [mm] (% of the articulated length {length * 1e3:.1f} mm)",
-             f"{'':18s}" + "".join(f"{s:>17s}" for s in STATISTICS)]
+    lines = [
+        f"tip error [mm] (% of the articulated length {length * 1e3:.1f} mm)",
+        f"{'':18s}" + "".join(f"{s:>17s}" for s in STATISTICS),
+    ]
     for label in ("before", "after"):
         for part in ("train", "test"):
             stats = result.errors[label].get(part)
             if not stats or not stats["count"]:
                 continue
-            cells = "".join(f"{stats[s] * 1e3:9.3f} ({100 * stats[s] / length:4.1f} %)" for s in STATISTICS)
+            cells = "".join(
+                f"{stats[s] * 1e3:9.3f} ({100 * stats[s] / length:4.1f} %)" for s in STATISTICS
+            )
             lines.append(f"{label + ' ' + part:11s}({stats['count']:4d}){cells}")
     for label in ("before", "after"):
         conf = result.errors[label].get("configuration")
@@ -125,8 +156,12 @@ def error_table(result: IdentificationResult) -> str:
             for part in ("train", "test"):
                 stats = conf[part]
                 if stats["count"]:
-                    lines.append(f"configuration error |q - q_measured| {label} {part}: mean {stats['mean']:.4g}, "
-                                 f"median {stats['median']:.4g}, p95 {stats['p95']:.4g}, max {stats['max']:.4g}")
+                    lines.append(
+                        f"configuration error |q - q_measured| {label} {part}: mean "
+                        f"{stats['mean']:.4g}, "
+                        f"median {stats['median']:.4g}, p95 {stats['p95']:.4g}, max "
+                        f"{stats['max']:.4g}"
+                    )
     return "\n".join(lines)
 
 
@@ -134,14 +169,17 @@ def parameter_table(result: IdentificationResult) -> str:
     """Fitted parameters with start value, standard error, and the fixed ones with the reason."""
     lines = [f"{'parameter':40s}{'start':>14s}{'fitted':>14s}{'std. error':>12s}"]
     for name, value in result.values.items():
-        lines.append(f"{name:40s}{result.start_values[name]:14.6g}{value:14.6g}{result.standard_errors[name]:12.3g}")
+        lines.append(
+            f"{name:40s}{result.start_values[name]:14.6g}{value:14.6g}{result.standard_errors[name]:12.3g}"
+        )
     for f in result.fixed:
         lines.append(f"FIXED {f.name} = {f.value:.6g}: {f.reason}")
     return "\n".join(lines)
 
 
 def summary(result: IdentificationResult) -> dict:
-    """The ``--json`` object: fitted values, standard errors, fixed parameters, registration, errors [m]."""
+    """The ``--json`` object: fitted values, standard errors, fixed parameters, registration,
+    errors [m]."""
     return {
         "fitted": result.values,
         "start": result.start_values,
@@ -151,9 +189,16 @@ def summary(result: IdentificationResult) -> dict:
         "errors": result.errors,
         "noise": result.noise,
         "f_scale": result.f_scale,
-        "samples": {"train": result.n_train, "test": result.n_test, "train_commands": result.train_commands,
-                    "test_commands": result.test_commands},
-        "correlations": {"names": list(result.values), "matrix": np.asarray(result.correlations).tolist()},
+        "samples": {
+            "train": result.n_train,
+            "test": result.n_test,
+            "train_commands": result.train_commands,
+            "test_commands": result.test_commands,
+        },
+        "correlations": {
+            "names": list(result.values),
+            "matrix": np.asarray(result.correlations).tolist(),
+        },
         "warnings": list(result.warnings),
         "evaluations": result.evaluations,
         "seconds": result.seconds,
@@ -174,7 +219,8 @@ def json_safe(value):
 
 
 def plot(result: IdentificationResult, bend: np.ndarray, path: str | Path) -> None:
-    """PNG: tip error per sample before/after (test samples marked), and the residual against the bend angle.
+    """PNG: tip error per sample before/after (test samples marked), and the residual against the
+    bend angle.
 
     Parameters
     ----------
@@ -205,5 +251,7 @@ def plot(result: IdentificationResult, bend: np.ndarray, path: str | Path) -> No
     b.set_yscale("log")
     b.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=100, format="png")  # format: ``path`` may be a temporary without the .png suffix
+    fig.savefig(
+        path, dpi=100, format="png"
+    )  # format: ``path`` may be a temporary without the .png suffix
     plt.close(fig)

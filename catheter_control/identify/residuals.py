@@ -1,7 +1,8 @@
 """Predictions of the model and the residual vector of a fit (module docstring of :mod:`.fit`).
 
-The prediction is the paper's model end to end: encoder readings -> configurations (eqs. 7-8, or eq. 5
-without slack) -> tracked points and tangents (§II-A arcs plus the tip offset); the residuals are predicted
+The prediction is the paper's model end to end: encoder readings -> configurations (eqs. 7-8, or
+eq. 5 without slack) -> tracked points and tangents (§II-A arcs plus the tip offset); the residuals
+are predicted
 minus measured tips in the tracker's frame (and tangents, configurations where measured).
 """
 
@@ -13,15 +14,23 @@ from ..model.batch import batch_configurations, batch_tip
 from ..model.beam import BeamConfigurationModel
 from ..model.parameters import CatheterParameters
 from .data import Samples
-from .jacobian import batch_tip_jacobians, configuration_sensitivities, rotation_left_jacobian, skew
+from .jacobian import (
+    batch_tip_jacobians,
+    configuration_sensitivities,
+    rotation_left_jacobian,
+    skew,
+)
 from .options import FitOptions
 from .parameter_map import ParameterMap
 from .registration import Registration
 
 
-def predict(parameters: CatheterParameters, displacements: np.ndarray,
-            model: BeamConfigurationModel | None = None,
-            slack: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def predict(
+    parameters: CatheterParameters,
+    displacements: np.ndarray,
+    model: BeamConfigurationModel | None = None,
+    slack: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Configurations (N, 3m), tracked points (N, 3) and unit tangents (N, 3) in ``catheter_base``.
 
     Parameters
@@ -40,12 +49,15 @@ def predict(parameters: CatheterParameters, displacements: np.ndarray,
         q = batch_configurations(model, displacements)  # eqs. 7-8, zero offsets applied
     else:
         q = model.model_displacements(displacements) @ model.forward_matrix.T
-    points, tangents = batch_tip(model, q)  # the tracked point: distal end + tip_offset along the tangent
+    points, tangents = batch_tip(
+        model, q
+    )  # the tracked point: distal end + tip_offset along the tangent
     return q, points, tangents
 
 
-def predict_tips(parameters: CatheterParameters, registration: Registration,
-                 displacements: np.ndarray) -> np.ndarray:
+def predict_tips(
+    parameters: CatheterParameters, registration: Registration, displacements: np.ndarray
+) -> np.ndarray:
     """Predicted tracked points (N, 3) in the tracker's frame [m]."""
     return registration.apply(predict(parameters, displacements)[1])
 
@@ -56,7 +68,9 @@ class Residuals:
     def __init__(self, mapping: ParameterMap, samples: Samples, options: FitOptions) -> None:
         self.mapping, self.samples = mapping, samples
         self.slack = True
-        self.prior: np.ndarray | None = None  # weights [m per fit unit] of rows pulling x towards the start
+        self.prior: np.ndarray | None = (
+            None  # weights [m per fit unit] of rows pulling x towards the start
+        )
         self.tangent_rows = None
         if samples.tangent is not None:
             rows = np.isfinite(samples.tangent).all(axis=1)
@@ -66,17 +80,24 @@ class Residuals:
         if samples.configuration is not None:
             lengths = np.repeat([s.length for s in mapping.start.sections], 3)
             per = np.tile([0.5, 0.5, 1.0], mapping.start.n_sections)
-            self.q_weight = options.configuration_weight * per * lengths ** np.tile([2, 2, 1], mapping.start.n_sections)
-            # the articulating sections' curvatures only (the entries eq. 9 weighs): the shaft is seen over its
-            # last few cm only and its fitted arc is dominated by what the camera cannot see; strains are tiny
+            self.q_weight = (
+                options.configuration_weight
+                * per
+                * lengths ** np.tile([2, 2, 1], mapping.start.n_sections)
+            )
+            # the articulating sections' curvatures only (the entries eq. 9 weighs): the shaft is
+            # seen over its
+            # last few cm only and its fitted arc is dominated by what the camera cannot see;
+            # strains are tiny
             articulating = np.zeros(3 * mapping.start.n_sections, dtype=bool)
             for i in {t.section for t in mapping.start.tendons}:
-                articulating[3 * i: 3 * i + 2] = True
+                articulating[3 * i : 3 * i + 2] = True
             self.q_mask = np.isfinite(samples.configuration) & articulating
             self.q_measured = np.where(self.q_mask, samples.configuration, 0.0)
 
     def parts(self, x: np.ndarray) -> tuple[np.ndarray | None, np.ndarray, np.ndarray]:
-        """Tip residuals (N, 3) [m] in the tracker frame (None without tips), configurations, tangents (base frame)."""
+        """Tip residuals (N, 3) [m] in the tracker frame (None without tips), configurations,
+        tangents (base frame)."""
         params, registration = self.mapping.build(x)
         q, points, tangents = predict(params, self.samples.displacements, slack=self.slack)
         tip = None if self.samples.tip is None else registration.apply(points) - self.samples.tip
@@ -85,7 +106,9 @@ class Residuals:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         try:
             tip, q, tangents = self.parts(x)
-        except ValueError:  # a trial step outside the model's domain (singular C_m): a large, finite residual
+        except (
+            ValueError
+        ):  # a trial step outside the model's domain (singular C_m): a large, finite residual
             return np.full(self.size, 1.0)
         out = []
         if tip is not None:
@@ -101,10 +124,12 @@ class Residuals:
         return np.where(np.isfinite(r), r, 1.0)
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
-        """Analytic Jacobian (rows of :meth:`__call__`, columns of ``x``) by the chain rule (:mod:`.jacobian`).
+        """Analytic Jacobian (rows of :meth:`__call__`, columns of ``x``) by the chain rule
+        (:mod:`.jacobian`).
 
-        x -> (K_m, D, L_t K_t^-1, o) -> q (eqs. 2, 4, 5, 8; each sample's slack set fixed, the reduced system
-        of its taut tendons) -> tracked point ``P(q) + tip_offset t(q)`` (model.tip's derivatives) -> tracker frame
+        x -> (K_m, D, L_t K_t^-1, o) -> q (eqs. 2, 4, 5, 8; each sample's slack set fixed, the
+        reduced system of its taut tendons) -> tracked point ``P(q) + tip_offset t(q)``
+        (model.tip's derivatives) -> tracker frame
         ``R (P - pivot) + position``, ``R = exp(w) R_start``: ``d(R u)/dw = -[R u]x J_l(w)``.
         """
         mapping = self.mapping
@@ -112,16 +137,21 @@ class Residuals:
         try:
             params, registration = mapping.build(x)
             model = BeamConfigurationModel(params)
-            q, dq = configuration_sensitivities(model, self.samples.displacements, mapping.derivatives(x, model),
-                                                slack=self.slack)
+            q, dq = configuration_sensitivities(
+                model, self.samples.displacements, mapping.derivatives(x, model), slack=self.slack
+            )
             end, t, Jp, Jt = batch_tip_jacobians(model, q)
         except ValueError:  # the residual is a constant there (see __call__)
             return np.zeros((self.size, P))
         R = registration.rotation
         groups = [e.group for e in mapping.entries]
         tip_col = [k for k, g in enumerate(groups) if g == "tip_offset"]
-        pos_cols = [k for k, e in enumerate(mapping.entries) if e.name.startswith("registration.position")]
-        rot_cols = [k for k, e in enumerate(mapping.entries) if e.name.startswith("registration.rotation")]
+        pos_cols = [
+            k for k, e in enumerate(mapping.entries) if e.name.startswith("registration.position")
+        ]
+        rot_cols = [
+            k for k, e in enumerate(mapping.entries) if e.name.startswith("registration.rotation")
+        ]
         Jl = rotation_left_jacobian(mapping.rotation_increment(x)) if rot_cols else None
         dt = np.matmul(Jt, dq)  # (N, 3, P) base frame
         out = []
@@ -134,7 +164,9 @@ class Residuals:
                 for axis, k in zip("xyz", pos_cols):
                     d_tip[:, "xyz".index(mapping.entries[k].name[-1]), k] += 1.0
             if rot_cols:
-                lever = (end + params.tip_offset * t - mapping.pivot) @ R.T  # R (P - pivot), P the tracked point
+                lever = (
+                    end + params.tip_offset * t - mapping.pivot
+                ) @ R.T  # R (P - pivot), P the tracked point
                 d_rot = -np.matmul(skew(lever), Jl)  # (N, 3, 3) columns w_x, w_y, w_z
                 for k in rot_cols:
                     d_tip[:, :, k] += d_rot[:, :, "xyz".index(mapping.entries[k].name[-1])]
@@ -155,7 +187,8 @@ class Residuals:
         return np.where(np.isfinite(J), J, 0.0)
 
     def noise_rows(self, r: np.ndarray) -> np.ndarray:
-        """The tip rows of residual vector ``r`` (all of it without tips): where the noise is estimated."""
+        """The tip rows of residual vector ``r`` (all of it without tips): where the noise is
+        estimated."""
         return r[: 3 * len(self.samples)] if self.samples.tip is not None else r
 
     @property

@@ -1,4 +1,5 @@
-"""Synthetic identification data from the linear model: to check what a given excitation can identify.
+"""Synthetic identification data from the linear model: to check what a given excitation can
+identify.
 
 The "recording" is the model itself: random taut tendon-space commands
 (every tension in a range, so no tendon is slack and each displacement is
@@ -18,15 +19,22 @@ from .data import Samples
 from .fit import Registration, predict
 
 
-def random_taut_commands(model: BeamConfigurationModel, count: int, rng: np.random.Generator,
-                         tension_range: tuple[float, float] = (0.2, 3.0),
-                         displacement_limit: float = 0.01) -> np.ndarray:
-    """``count`` encoder readings (count, n) [m] whose tensions lie in ``tension_range`` [N] (all taut).
+def random_taut_commands(
+    model: BeamConfigurationModel,
+    count: int,
+    rng: np.random.Generator,
+    tension_range: tuple[float, float] = (0.2, 3.0),
+    displacement_limit: float = 0.01,
+) -> np.ndarray:
+    """``count`` encoder readings (count, n) [m] whose tensions lie in ``tension_range`` [N] (all
+    taut).
 
-    Tensions are drawn uniformly in the box (every tendon independently, so co-contraction -- which only
-    compresses the catheter, and shows the common mode of the zero offsets -- is as likely as bending; the
-    suite's excitation, :func:`~catheter_control.identify.excitation.excitation_commands`, draws bend
-    directions over each section's cone instead); ``y = C_m tau + offset`` (eq. 4 and the zero offsets);
+    Tensions are drawn uniformly in the box (every tendon independently, so co-contraction -- which
+    only compresses the catheter, and shows the common mode of the zero offsets -- is as likely as
+    bending; the
+    suite's excitation, :func:`~catheter_control.identify.excitation.excitation_commands`, draws
+    bend directions over each section's cone instead); ``y = C_m tau + offset`` (eq. 4 and the zero
+    offsets);
     draws with any ``|y| > displacement_limit`` [m] are redrawn.
 
     Raises
@@ -42,14 +50,24 @@ def random_taut_commands(model: BeamConfigurationModel, count: int, rng: np.rand
         out = np.vstack([out, y[(np.abs(y) <= displacement_limit).all(axis=1)]])
         if out.shape[0] >= count:
             return out[:count]
-    raise ValueError(f"tension_range {tension_range} N: fewer than {count} of the draws are within the displacement "
-                     f"limit {displacement_limit} m")
+    raise ValueError(
+        f"tension_range {tension_range} N: fewer than {count} of the draws are within the "
+        "displacement "
+        f"limit {displacement_limit} m"
+    )
 
 
-def synthetic_samples(true_parameters: CatheterParameters, registration: Registration, n_commands: int,
-                      samples_per_command: int, noise: float, rng: np.random.Generator,
-                      outlier_fraction: float = 0.01, outlier_size: float = 0.01,
-                      tension_range: tuple[float, float] = (0.2, 3.0)) -> Samples:
+def synthetic_samples(
+    true_parameters: CatheterParameters,
+    registration: Registration,
+    n_commands: int,
+    samples_per_command: int,
+    noise: float,
+    rng: np.random.Generator,
+    outlier_fraction: float = 0.01,
+    outlier_size: float = 0.01,
+    tension_range: tuple[float, float] = (0.2, 3.0),
+) -> Samples:
     """Tip measurements of ``true_parameters`` at random taut commands, in the tracker frame [m].
 
     Parameters
@@ -69,7 +87,9 @@ def synthetic_samples(true_parameters: CatheterParameters, registration: Registr
         Tensions of the commands [N].
     """
     model = BeamConfigurationModel(true_parameters)
-    y = np.repeat(random_taut_commands(model, n_commands, rng, tension_range), samples_per_command, axis=0)
+    y = np.repeat(
+        random_taut_commands(model, n_commands, rng, tension_range), samples_per_command, axis=0
+    )
     tips = registration.apply(predict(true_parameters, y, model)[1])
     tips = tips + rng.normal(0.0, noise, tips.shape)
     outliers = rng.random(len(y)) < outlier_fraction
@@ -80,18 +100,32 @@ def synthetic_samples(true_parameters: CatheterParameters, registration: Registr
 
 
 def four_cable_robot(radius: float = 0.002) -> CatheterParameters:
-    """A single 64 mm section of Table I's articulating sections with four cables 90 degrees apart at ``radius``
+    """A single 64 mm section of Table I's articulating sections with four cables 90 degrees apart
+    at ``radius``
     [m]: the shape of a real tracker log's data, for tests and trials of a tracker log."""
     return CatheterParameters(
         sections=[Section(0.064, 530.0, 5.3e-4)],
-        tendons=[Tendon(f"cable_{k}", 0, [radius * np.cos(k * np.pi / 2), radius * np.sin(k * np.pi / 2)], 4450.0)
-                 for k in range(4)])
+        tendons=[
+            Tendon(
+                f"cable_{k}",
+                0,
+                [radius * np.cos(k * np.pi / 2), radius * np.sin(k * np.pi / 2)],
+                4450.0,
+            )
+            for k in range(4)
+        ],
+    )
 
 
-def tracker_csv(samples: Samples, tendon_names: list[str] | tuple[str, ...], scale: float = 1e3) -> str:
-    """``samples`` as the text of a tracker log (:func:`~catheter_control.identify.data.read_csv`'s format), lengths
+def tracker_csv(
+    samples: Samples, tendon_names: list[str] | tuple[str, ...], scale: float = 1e3
+) -> str:
+    """``samples`` as the text of a tracker log (:func:`~catheter_control.identify.data.read_csv`'s
+    format), lengths
     times ``scale`` (1e3: mm, 6 and 5 decimals as a tracker writes them)."""
     lines = ["time," + ",".join(tendon_names) + ",tip_x,tip_y,tip_z"]
     for t, y, p in zip(samples.time, samples.displacements * scale, samples.tip * scale):
-        lines.append(f"{t:.3f}," + ",".join(f"{v:.6f}" for v in y) + "," + ",".join(f"{v:.5f}" for v in p))
+        lines.append(
+            f"{t:.3f}," + ",".join(f"{v:.6f}" for v in y) + "," + ",".join(f"{v:.5f}" for v in p)
+        )
     return "\n".join(lines) + "\n"

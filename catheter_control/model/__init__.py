@@ -20,7 +20,13 @@ Pure numpy/scipy/OSQP; no ROS import. Typical use::
 from .batch import BatchSlack, batch_configurations, batch_slack, batch_tip
 from .beam import BeamConfigurationModel, bend_plane_angles
 from .constrained import ConstrainedSolution, TensionConstrainedInverse
-from .inverse import METHODS, InverseKinematics, InverseSolution, check_goal_limits, default_weights
+from .inverse import (
+    METHODS,
+    InverseKinematics,
+    InverseSolution,
+    check_goal_limits,
+    default_weights,
+)
 from .parameters import (
     CATHETER_SCHEMA,
     OPTIONAL_PARAMETERS,

@@ -50,7 +50,8 @@ class BatchSlack:
     Attributes
     ----------
     effective_displacements : ndarray, shape (N, n)
-        Model displacements ``y = y_hat + delta`` [m] that do work (``y_hat`` = encoder minus zero offsets).
+        Model displacements ``y = y_hat + delta`` [m] that do work (``y_hat`` = encoder minus zero
+        offsets).
     tensions : ndarray, shape (N, n)
         ``tau = C_m^-1 y >= 0`` [N]; exactly 0 on the slack tendons.
     slack : ndarray of bool, shape (N, n)
@@ -99,7 +100,9 @@ def batch_slack(model: BeamConfigurationModel, displacements: object) -> BatchSl
     if pending.size:
         guess = tau[pending] < -tension_tol[pending, None]
         for _ in range(2 * model.n_tendons + 2):  # block principal pivoting, capped (it may cycle)
-            pending, guess = _pivot(H, y_hat, tau, y, slack, pending, guess, tension_tol, slack_tol)
+            pending, guess = _pivot(
+                H, y_hat, tau, y, slack, pending, guess, tension_tol, slack_tol
+            )
             if not pending.size:
                 break
         if pending.size:
@@ -108,7 +111,8 @@ def batch_slack(model: BeamConfigurationModel, displacements: object) -> BatchSl
 
 
 def batch_configurations(model: BeamConfigurationModel, displacements: object) -> np.ndarray:
-    """Configurations of N encoder readings by slack-aware forward kinematics (eqs. 7–8), vectorised.
+    """Configurations of N encoder readings by slack-aware forward kinematics (eqs. 7–8),
+    vectorised.
 
     Equal (to rounding) to ``SlackSolver(model).solve(y).configuration`` for every row ``y``.
 
@@ -132,7 +136,9 @@ def batch_configurations(model: BeamConfigurationModel, displacements: object) -
     return batch_slack(model, displacements).configurations
 
 
-def batch_tip(model: BeamConfigurationModel, configurations: object) -> tuple[np.ndarray, np.ndarray]:
+def batch_tip(
+    model: BeamConfigurationModel, configurations: object
+) -> tuple[np.ndarray, np.ndarray]:
     """Tracked point and unit tip tangent of N configurations (constant curvature), vectorised.
 
     The tracked point is the distal end plus ``tip_offset`` [m] along the tip
@@ -159,24 +165,37 @@ def batch_tip(model: BeamConfigurationModel, configurations: object) -> tuple[np
         If ``configurations`` is not a finite (N, 3m) array, or an axial strain is >= 1.
     """
     instance("model", model, BeamConfigurationModel)
-    q = _samples("configurations", configurations, model.configuration_size, "1/m, 1/m, - per section")
+    q = _samples(
+        "configurations", configurations, model.configuration_size, "1/m, 1/m, - per section"
+    )
     strain = q[:, 2::3]
     if (strain >= 1.0).any():
         k, i = (int(v) for v in np.argwhere(strain >= 1.0)[0])
-        raise ValueError(f"configurations[{k}]: axial strain of section {i} must be < 1 (compression of its whole "
-                         f"length), got {strain[k, i]}")
+        raise ValueError(
+            f"configurations[{k}]: axial strain of section {i} must be < 1 (compression "
+            "of its whole "
+            f"length), got {strain[k, i]}"
+        )
     N = q.shape[0]
     point = np.zeros((N, 3))
     frame = np.broadcast_to(np.eye(3), (N, 3, 3))
     R = np.empty((N, 3, 3))
     for i, l0 in enumerate(np.diag(model.section_length_matrix)[::3].tolist()):
         L = l0 * (1.0 - q[:, 3 * i + 2])
-        a, c = q[:, 3 * i] * L, q[:, 3 * i + 1] * L  # phi = (a, 0, c), the section's rotation vector
+        a, c = (
+            q[:, 3 * i] * L,
+            q[:, 3 * i + 1] * L,
+        )  # phi = (a, 0, c), the section's rotation vector
         theta = np.hypot(a, c)
         alpha, beta = arc_coefficients(theta)
         # p_i = L J_l(phi) e_y in the section's proximal frame, moved into catheter_base
         px, py, pz = -beta * c * L, alpha * L, beta * a * L
-        point = point + frame[:, :, 0] * px[:, None] + frame[:, :, 1] * py[:, None] + frame[:, :, 2] * pz[:, None]
+        point = (
+            point
+            + frame[:, :, 0] * px[:, None]
+            + frame[:, :, 1] * py[:, None]
+            + frame[:, :, 2] * pz[:, None]
+        )
         # R_i = I + alpha [phi]x + beta [phi]x^2 (Rodrigues), [phi]x^2 = phi phi^T - theta^2 I
         R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = 1.0 - beta * c * c, -alpha * c, beta * a * c
         R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = alpha * c, 1.0 - beta * theta * theta, -alpha * a
@@ -189,20 +208,28 @@ def batch_tip(model: BeamConfigurationModel, configurations: object) -> tuple[np
 
 # ----------------------------------------------------------------- helpers
 def _samples(name: str, value: object, width: int, unit: str) -> np.ndarray:
-    """``value`` as a finite float array of shape (N, width); ValueError naming ``name`` otherwise."""
+    """``value`` as a finite float array of shape (N, width); ValueError naming ``name``
+    otherwise."""
     x = numeric_array(name, value, f"an (N, {width}) array [{unit}]")
     if x.ndim != 2 or x.shape[1] != width:
-        raise ValueError(f"{name}: expected an array of shape (N, {width}) [{unit}], one row per sample, "
-                         f"got shape {x.shape}")
+        raise ValueError(
+            f"{name}: expected an array of shape (N, {width}) [{unit}], one row per sample, "
+            f"got shape {x.shape}"
+        )
     if not np.isfinite(x).all():
         bad = np.argwhere(~np.isfinite(x))[0].tolist()
-        raise ValueError(f"{name}: expected finite values [{unit}], got {x[tuple(bad)]} at row {bad[0]}, "
-                         f"column {bad[1]}")
+        raise ValueError(
+            f"{name}: expected finite values [{unit}], got {x[tuple(bad)]} at row {bad[0]}, "
+            f"column {bad[1]}"
+        )
     return x
 
 
-def _accept(H, y_hat, tau, y, slack, rows, index, delta, tension_tol, slack_tol) -> tuple[np.ndarray, np.ndarray]:
-    """Check complementarity of slack ``delta`` on tendons ``index`` for samples ``rows``; store those that pass.
+def _accept(
+    H, y_hat, tau, y, slack, rows, index, delta, tension_tol, slack_tol
+) -> tuple[np.ndarray, np.ndarray]:
+    """Check complementarity of slack ``delta`` on tendons ``index`` for samples ``rows``; store
+    those that pass.
 
     Returns the mask of the rows that passed, and their trial tensions (all rows).
     """
@@ -221,10 +248,15 @@ def _accept(H, y_hat, tau, y, slack, rows, index, delta, tension_tol, slack_tol)
     return ok, t
 
 
-def _pivot(H, y_hat, tau, y, slack, pending, guess, tension_tol, slack_tol) -> tuple[np.ndarray, np.ndarray]:
-    """One block-principal-pivoting round over the pending samples, grouped by candidate slack set."""
+def _pivot(
+    H, y_hat, tau, y, slack, pending, guess, tension_tol, slack_tol
+) -> tuple[np.ndarray, np.ndarray]:
+    """One block-principal-pivoting round over the pending samples, grouped by candidate slack
+    set."""
     n = guess.shape[1]
-    if n <= 62:  # a set as the bits of an integer: np.unique on integers is ~100x faster than on rows
+    if (
+        n <= 62
+    ):  # a set as the bits of an integer: np.unique on integers is ~100x faster than on rows
         codes = guess @ (np.int64(1) << np.arange(n, dtype=np.int64))
         _, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
         keys = guess[first]
@@ -243,7 +275,9 @@ def _pivot(H, y_hat, tau, y, slack, pending, guess, tension_tol, slack_tol) -> t
         ok, t = _accept(H, y_hat, tau, y, slack, rows, index, delta, tension_tol, slack_tol)
         if (~ok).any():
             g = np.zeros((int((~ok).sum()), y_hat.shape[1]), dtype=bool)
-            g[:, index] = delta[~ok] >= -slack_tol[rows[~ok], None]  # negative slack: leave the set
+            g[:, index] = (
+                delta[~ok] >= -slack_tol[rows[~ok], None]
+            )  # negative slack: leave the set
             g |= t[~ok] < -tension_tol[rows[~ok], None]  # pushing: join it
             keep.append(rows[~ok])
             next_guess.append(g)
@@ -253,7 +287,8 @@ def _pivot(H, y_hat, tau, y, slack, pending, guess, tension_tol, slack_tol) -> t
 
 
 def _per_sample(model, encoder, y_hat, tau, y, slack, pending, tension_tol, slack_tol) -> None:
-    """The samples pivoting did not settle: Lawson–Hanson NNLS each (checked), else a SlackSolver."""
+    """The samples pivoting did not settle: Lawson–Hanson NNLS each (checked), else a
+    SlackSolver."""
     H = model.tension_stiffness_matrix
     R = np.linalg.cholesky(H).T  # H = R^T R
     solver = None
@@ -265,10 +300,14 @@ def _per_sample(model, encoder, y_hat, tau, y, slack, pending, tension_tol, slac
             exact = -np.linalg.solve(H[np.ix_(index, index)], tau[row, index])
         else:
             exact = np.zeros(0)
-        ok, _ = _accept(H, y_hat, tau, y, slack, rows, index, exact[None, :], tension_tol, slack_tol)
+        ok, _ = _accept(
+            H, y_hat, tau, y, slack, rows, index, exact[None, :], tension_tol, slack_tol
+        )
         if ok[0]:
             continue
-        solver = SlackSolver(model) if solver is None else solver  # the last resort: OSQP, then its own checks
+        solver = (
+            SlackSolver(model) if solver is None else solver
+        )  # the last resort: OSQP, then its own checks
         answer = solver.solve(encoder[row])
         y[row], tau[row] = answer.effective_displacements, answer.tensions
         slack[row] = answer.slack > 0

@@ -51,7 +51,9 @@ class BeamConfigurationModel:
 
     def __init__(self, parameters: CatheterParameters) -> None:
         if not isinstance(parameters, CatheterParameters):
-            raise ValueError(f"parameters: expected CatheterParameters, got {type(parameters).__name__}")
+            raise ValueError(
+                f"parameters: expected CatheterParameters, got {type(parameters).__name__}"
+            )
         self.parameters = parameters
         self.n_sections = m = parameters.n_sections
         self.n_tendons = n = parameters.n_tendons
@@ -60,14 +62,19 @@ class BeamConfigurationModel:
         sections = parameters.sections
         self.coupling_matrix = _coupling_matrix(parameters)
         self.manipulator_stiffness = np.diag(
-            np.array([[s.bending_stiffness, s.bending_stiffness, s.axial_stiffness] for s in sections]).ravel()
+            np.array(
+                [[s.bending_stiffness, s.bending_stiffness, s.axial_stiffness] for s in sections]
+            ).ravel()
         )
         lengths = np.array([s.length for s in sections])
         self.section_length_matrix = np.diag(np.repeat(lengths, 3))
         cumulative = np.cumsum(lengths)
-        # eq. 4's tendon term: the whole length that stretches, inside the catheter and outside it (drive, sheath)
-        self.tendon_length_matrix = np.diag(np.array([cumulative[t.section] for t in parameters.tendons])
-                                            + parameters.tendon_free_lengths)
+        # eq. 4's tendon term: the whole length that stretches, inside the catheter and outside it
+        # (drive, sheath)
+        self.tendon_length_matrix = np.diag(
+            np.array([cumulative[t.section] for t in parameters.tendons])
+            + parameters.tendon_free_lengths
+        )
         self.tendon_zero_offsets = parameters.tendon_zero_offsets  # read-only (n,) [m]
         self._offset = bool(np.any(self.tendon_zero_offsets != 0.0))
         self.tip_offset = parameters.tip_offset
@@ -77,7 +84,9 @@ class BeamConfigurationModel:
         # K_m is diagonal: its inverse is elementwise; 1/inf = 0 for an inextensible tendon.
         self._km_inv = 1.0 / np.diag(self.manipulator_stiffness)
         tendon_compliance = np.diag(self.tendon_length_matrix) / np.diag(self.tendon_stiffness)
-        C = D.T @ ((np.repeat(lengths, 3) * self._km_inv)[:, None] * D) + np.diag(tendon_compliance)
+        C = D.T @ ((np.repeat(lengths, 3) * self._km_inv)[:, None] * D) + np.diag(
+            tendon_compliance
+        )
         C = 0.5 * (C + C.T)
         self.compliance_matrix = C
         _check_not_singular(C, self.tendon_names)
@@ -106,7 +115,8 @@ class BeamConfigurationModel:
 
     @property
     def L_t(self) -> np.ndarray:
-        """Tendon length matrix ``L_t`` (§III-B) [m]: the length of each tendon that stretches under its tension.
+        """Tendon length matrix ``L_t`` (§III-B) [m]: the length of each tendon that stretches
+        under its tension.
 
         The sections up to the tendon's termination (the paper's ``l_t``) plus
         the tendon's free length outside the catheter
@@ -149,8 +159,11 @@ class BeamConfigurationModel:
         return as_vector(name, tau, self.n_tendons, unit="N")
 
     # ------------------------------------------- encoder and model displacements
-    def model_displacements(self, encoder_displacements: object, name: str = "encoder_displacements") -> np.ndarray:
-        """Model displacements ``y = y_enc - offset`` [m] of encoder readings (``tendon_zero_offsets``).
+    def model_displacements(
+        self, encoder_displacements: object, name: str = "encoder_displacements"
+    ) -> np.ndarray:
+        """Model displacements ``y = y_enc - offset`` [m] of encoder readings
+        (``tendon_zero_offsets``).
 
         Parameters
         ----------
@@ -172,16 +185,22 @@ class BeamConfigurationModel:
         y = self._displacement_array(encoder_displacements, name)
         return y - self.tendon_zero_offsets if self._offset else y
 
-    def encoder_displacements(self, model_displacements: object, name: str = "model_displacements") -> np.ndarray:
-        """Encoder readings ``y_enc = y + offset`` [m] of model displacements: what a drive is commanded.
+    def encoder_displacements(
+        self, model_displacements: object, name: str = "model_displacements"
+    ) -> np.ndarray:
+        """Encoder readings ``y_enc = y + offset`` [m] of model displacements: what a drive is
+        commanded.
 
         The inverse of :meth:`model_displacements`; same shapes, same errors.
         """
         y = self._displacement_array(model_displacements, name)
         return y + self.tendon_zero_offsets if self._offset else y
 
-    def model_displacement_limits(self, lower: float, upper: float) -> tuple[np.ndarray, np.ndarray]:
-        """Limits ``[lower, upper]`` [m] on the *encoder* displacements, as per-tendon limits on model ones.
+    def model_displacement_limits(
+        self, lower: float, upper: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Limits ``[lower, upper]`` [m] on the *encoder* displacements, as per-tendon limits on
+        model ones.
 
         A command limit is a limit on what the drive is told (the encoder
         value); in the model it is ``lower - offset <= y <= upper - offset``.
@@ -201,13 +220,20 @@ class BeamConfigurationModel:
     def _displacement_array(self, value: object, name: str) -> np.ndarray:
         if isinstance(value, np.ndarray) and value.ndim == 1:
             return self.check_displacements(value, name)
-        y = numeric_array(name, value, f"one displacement [m] per tendon ({self.n_tendons}), per row")
+        y = numeric_array(
+            name, value, f"one displacement [m] per tendon ({self.n_tendons}), per row"
+        )
         if y.ndim not in (1, 2) or y.shape[-1] != self.n_tendons:
-            raise ValueError(f"{name}: expected shape ({self.n_tendons},) or (N, {self.n_tendons}) [m] (one value "
-                             f"per tendon: {', '.join(self.tendon_names)}), got shape {y.shape}")
+            raise ValueError(
+                f"{name}: expected shape ({self.n_tendons},) or (N, {self.n_tendons}) "
+                "[m] (one value "
+                f"per tendon: {', '.join(self.tendon_names)}), got shape {y.shape}"
+            )
         if not np.isfinite(y).all():
             bad = np.argwhere(~np.isfinite(y))[0].tolist()
-            raise ValueError(f"{name}: expected finite displacements [m], got {y[tuple(bad)]} at index {bad}")
+            raise ValueError(
+                f"{name}: expected finite displacements [m], got {y[tuple(bad)]} at index {bad}"
+            )
         return y
 
     # ------------------------------------------------------------- kinematics
@@ -227,7 +253,8 @@ class BeamConfigurationModel:
         return self.forward_matrix @ self.check_displacements(displacements)
 
     def tensions(self, displacements: object) -> np.ndarray:
-        """Tendon tensions ``tau = C_m^-1 y`` [N] (inverse of eq. 4), negative where a tendon would push."""
+        """Tendon tensions ``tau = C_m^-1 y`` [N] (inverse of eq. 4), negative where a tendon would
+        push."""
         return self.tension_stiffness_matrix @ self.check_displacements(displacements)
 
     def displacements(self, tensions: object) -> np.ndarray:
@@ -235,7 +262,8 @@ class BeamConfigurationModel:
         return self.compliance_matrix @ self.check_tensions(tensions)
 
     def internal_loads(self, tensions: object) -> np.ndarray:
-        """Internal loads ``D tau`` (eq. 2): ``[M_x, M_z]`` [N·m] and axial force [N] per section."""
+        """Internal loads ``D tau`` (eq. 2): ``[M_x, M_z]`` [N·m] and axial force [N] per
+        section."""
         return self.coupling_matrix @ self.check_tensions(tensions)
 
     def configuration_from_tensions(self, tensions: object) -> np.ndarray:
@@ -275,7 +303,9 @@ def bend_plane_angles(kappa_x: object, kappa_z: object) -> np.ndarray:
     kappa_x = numeric_array("kappa_x", kappa_x, "curvatures [1/m]")
     kappa_z = numeric_array("kappa_z", kappa_z, "curvatures [1/m]")
     if kappa_x.shape != kappa_z.shape:
-        raise ValueError(f"kappa_x, kappa_z: expected the same shape, got {kappa_x.shape} and {kappa_z.shape}")
+        raise ValueError(
+            f"kappa_x, kappa_z: expected the same shape, got {kappa_x.shape} and {kappa_z.shape}"
+        )
     if not (np.isfinite(kappa_x).all() and np.isfinite(kappa_z).all()):
         raise ValueError("kappa_x, kappa_z: expected finite curvatures [1/m], found NaN or inf")
     beta = np.mod(np.arctan2(kappa_z, kappa_x) + 0.5 * np.pi, 2 * np.pi)
@@ -283,7 +313,8 @@ def bend_plane_angles(kappa_x: object, kappa_z: object) -> np.ndarray:
 
 
 def _coupling_matrix(parameters: CatheterParameters) -> np.ndarray:
-    """Tendon coupling matrix ``D`` of eq. 10: column j has ``[d_z, -d_x, 1]`` in every section i <= s_j."""
+    """Tendon coupling matrix ``D`` of eq. 10: column j has ``[d_z, -d_x, 1]`` in every section i
+    <= s_j."""
     D = np.zeros((3 * parameters.n_sections, parameters.n_tendons))
     for j, tendon in enumerate(parameters.tendons):
         for i in range(tendon.section + 1):
@@ -299,8 +330,11 @@ def _check_not_singular(C: np.ndarray, names: tuple[str, ...]) -> None:
     null = vectors[:, 0]
     involved = [names[j] for j in np.flatnonzero(np.abs(null) > 1e-6 * np.abs(null).max())]
     raise ValueError(
-        "catheter design: the compliance matrix C_m (eq. 4) is singular (smallest/largest eigenvalue "
-        f"{eigenvalues[0]:.3g}/{eigenvalues[-1]:.3g}): tendons {', '.join(involved)} can move together "
-        "without any tension; expected linearly independent tendon moment arms [d_z, -d_x, 1] or finite "
+        "catheter design: the compliance matrix C_m (eq. 4) is singular "
+        "(smallest/largest eigenvalue "
+        f"{eigenvalues[0]:.3g}/{eigenvalues[-1]:.3g}): tendons {', '.join(involved)} can "
+        "move together "
+        "without any tension; expected linearly independent tendon moment arms [d_z, -d_x, "
+        "1] or finite "
         "tendon stiffness K_t"
     )

@@ -13,10 +13,14 @@ from typing import Sequence
 
 import numpy as np
 
-#: Largest strain [-] the models can mean: both plants are linear-elastic (constant K_a, K_t, K_b), and a
-#: section compressed to half its length, or a tendon stretched by half, is far outside any elastic material.
-#: Inputs that would need more (a displacement beyond this fraction of the tendon's length, a tension that
-#: strains the tendon or a section it crosses this much) are refused; answers that show more are not converged.
+#: Largest strain [-] the models can mean: both plants are linear-elastic (constant K_a, K_t, K_b),
+#: and a
+#: section compressed to half its length, or a tendon stretched by half, is far outside any elastic
+#: material.
+#: Inputs that would need more (a displacement beyond this fraction of the tendon's length, a
+#: tension that
+#: strains the tendon or a section it crosses this much) are refused; answers that show more are
+#: not converged.
 MAX_STRAIN = 0.5
 
 
@@ -42,7 +46,8 @@ def as_vector(name: str, value: object, length: int, *, unit: str = "") -> np.nd
     vec = numeric_array(name, value, f"{length} numbers{unit_suffix(unit)}")
     if vec.shape != (length,):
         raise ValueError(
-            f"{name}: expected a vector of {length} values{unit_suffix(unit)}, got shape {vec.shape}"
+            f"{name}: expected a vector of {length} values{unit_suffix(unit)}, got "
+            f"shape {vec.shape}"
         )
     if not np.isfinite(vec).all():
         bad = np.flatnonzero(~np.isfinite(vec)).tolist()
@@ -51,7 +56,8 @@ def as_vector(name: str, value: object, length: int, *, unit: str = "") -> np.nd
 
 
 def numeric_array(name: str, value: object, expected: str) -> np.ndarray:
-    """``value`` as a float array; ValueError unless it holds real numbers (not bool, complex or text)."""
+    """``value`` as a float array; ValueError unless it holds real numbers (not bool, complex or
+    text)."""
     if type(value) is np.ndarray and value.dtype == np.float64:
         return value.copy()  # results keep their inputs; a caller's buffer must not change them
     try:
@@ -65,7 +71,9 @@ def numeric_array(name: str, value: object, expected: str) -> np.ndarray:
 
 def positive_number(name: str, value: object, unit: str = "") -> float:
     """``value`` as a finite float > 0; ValueError naming ``name`` otherwise."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(
+        value, (int, float, np.integer, np.floating)
+    ):
         raise ValueError(f"{name}: expected a number{unit_suffix(unit)}, got {value!r}")
     if not np.isfinite(value) or value <= 0:
         raise ValueError(f"{name}: expected a finite value > 0{unit_suffix(unit)}, got {value}")
@@ -74,7 +82,11 @@ def positive_number(name: str, value: object, unit: str = "") -> float:
 
 def positive_integer(name: str, value: object) -> int:
     """``value`` as an int >= 1; ValueError naming ``name`` otherwise."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, np.integer))
+        or value < 1
+    ):
         raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
     return int(value)
 
@@ -93,7 +105,9 @@ def choice(name: str, value: str, allowed: Sequence[str]) -> str:
     return value
 
 
-def tendon_limits(parameters: object, max_strain: float = MAX_STRAIN) -> tuple[np.ndarray, np.ndarray]:
+def tendon_limits(
+    parameters: object, max_strain: float = MAX_STRAIN
+) -> tuple[np.ndarray, np.ndarray]:
     """The largest displacement magnitude [m] and tension [N] per tendon that the models can mean.
 
     ``|y_j| <= max_strain * L_t,j`` (``L_t,j``: the tendon's length, the sections
@@ -120,13 +134,17 @@ def tendon_limits(parameters: object, max_strain: float = MAX_STRAIN) -> tuple[n
     ends = np.cumsum([s.length for s in parameters.sections])
     axial = np.array([s.axial_stiffness for s in parameters.sections], dtype=float)
     lengths = np.array([ends[t.section] for t in parameters.tendons])
-    carry = np.array([min(float(t.stiffness), float(axial[: t.section + 1].min())) for t in parameters.tendons])
+    carry = np.array(
+        [min(float(t.stiffness), float(axial[: t.section + 1].min())) for t in parameters.tendons]
+    )
     return max_strain * lengths, max_strain * carry
 
 
-def within_limits(name: str, values: np.ndarray, limits: np.ndarray, labels: Sequence[str], unit: str,
-                  why: str) -> np.ndarray:
-    """``values`` if every ``|values[j]| <= limits[j]``, else a ValueError naming the first element beyond.
+def within_limits(
+    name: str, values: np.ndarray, limits: np.ndarray, labels: Sequence[str], unit: str, why: str
+) -> np.ndarray:
+    """``values`` if every ``|values[j]| <= limits[j]``, else a ValueError naming the first element
+    beyond.
 
     Parameters
     ----------
@@ -144,8 +162,10 @@ def within_limits(name: str, values: np.ndarray, limits: np.ndarray, labels: Seq
     beyond = np.flatnonzero(np.abs(values) > limits)
     if beyond.size:
         j = int(beyond[0])
-        raise ValueError(f"{name}: {labels[j]}: {values[j]:.4g} {unit} is beyond what the model can mean, "
-                         f"|value| <= {limits[j]:.4g} {unit} ({why})")
+        raise ValueError(
+            f"{name}: {labels[j]}: {values[j]:.4g} {unit} is beyond what the model can mean, "
+            f"|value| <= {limits[j]:.4g} {unit} ({why})"
+        )
     return values
 
 
@@ -153,15 +173,20 @@ def unit_suffix(unit: str) -> str:
     return f" [{unit}]" if unit else ""
 
 
-#: A real number as people write one: decimal or scientific notation, an optional sign; nothing else (Python's
+#: A real number as people write one: decimal or scientific notation, an optional sign; nothing
+#: else (Python's
 #: ``float()`` also takes ``1_5`` as 15, and hex floats through ``float.fromhex``).
-_REAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # [0-9]: \d takes any script's digits
-#: The non-finite spellings ``parse_real(..., finite=False)`` accepts (case-insensitive, optionally signed).
+_REAL = re.compile(
+    r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+)  # [0-9]: \d takes any script's digits
+#: The non-finite spellings ``parse_real(..., finite=False)`` accepts (case-insensitive, optionally
+#: signed).
 _NON_FINITE = re.compile(r"[+-]?(?:inf|infinity|nan)", re.IGNORECASE)
 
 
 def parse_real(text: str, *, finite: bool = True) -> float:
-    """The real number written in ``text``: decimal or scientific notation only (surrounding blanks allowed).
+    """The real number written in ``text``: decimal or scientific notation only (surrounding blanks
+    allowed).
 
     The one number parser of the command lines and the tracker log: ``float()``
     reads ``1_5`` as 15, which in a cell or a goal is a typo, not fifteen.
@@ -171,7 +196,8 @@ def parse_real(text: str, *, finite: bool = True) -> float:
     text : str
         E.g. ``"-1.5"``, ``"2e-3"``, ``".5"``.
     finite : bool
-        True: ``inf`` and ``nan`` are refused too; False: they are read (the caller says what they mean).
+        True: ``inf`` and ``nan`` are refused too; False: they are read (the caller says what they
+        mean).
 
     Raises
     ------

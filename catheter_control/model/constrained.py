@@ -1,4 +1,5 @@
-"""Tension-constrained inverse kinematics: eq. 9's weighted least squares with every tendon kept taut (OSQP).
+"""Tension-constrained inverse kinematics: eq. 9's weighted least squares with every tendon kept
+taut (OSQP).
 
 The paper's inverse (eq. 9) may ask a tendon to push; the tendon goes slack
 and the catheter reaches something else (Fig. 8: the proximal section bends
@@ -56,10 +57,13 @@ _UNIT = 1e-3
 DEFAULT_REGULARIZATION = 1e-8
 #: A tension is on its bound when within this of it [N].
 BOUND_TOLERANCE = 1e-6
-#: Active sets tried exactly per call (the previous one, then primal-dual steps from it) before OSQP runs.
+#: Active sets tried exactly per call (the previous one, then primal-dual steps from it) before
+#: OSQP runs.
 ACTIVE_SET_STEPS = 3
-#: A guessed active set counts as optimal when no multiplier has the wrong sign by more than this, relative to
-#: the linear term; stricter than OSQP's refinement (1e-6), since a guess from history may be a degenerate one.
+#: A guessed active set counts as optimal when no multiplier has the wrong sign by more than this,
+#: relative to
+#: the linear term; stricter than OSQP's refinement (1e-6), since a guess from history may be a
+#: degenerate one.
 MULTIPLIER_TOLERANCE = 1e-9
 #: Active sets whose KKT factorisation is kept per solver (3^(2n) exist; a stream visits a few).
 FACTOR_CACHE_SIZE = 512
@@ -67,27 +71,35 @@ FACTOR_CACHE_SIZE = 512
 _FREE, _LOWER, _UPPER = 0, 1, 2
 
 
-#: How a tendon on its tension bounds / displacement limits is named in ``*_bounds_active`` (``"tendon_2 min"``).
+#: How a tendon on its tension bounds / displacement limits is named in ``*_bounds_active``
+#: (``"tendon_2 min"``).
 TENSION_BOUND_WORDS = ("min", "max")
 DISPLACEMENT_BOUND_WORDS = ("lower", "upper")
 
 
 def active_bounds(names, at_lower, at_upper, words: tuple[str, str]) -> tuple[str, ...]:
-    """``"<tendon> <word>"`` for every tendon on its lower bound, then every one on its upper bound.
+    """``"<tendon> <word>"`` for every tendon on its lower bound, then every one on its upper
+    bound.
 
-    The one spelling of the active bounds of a taut command, read by the commander (a ``" max"`` tension bound
-    is saturation) and the task-space inverse's reasons.
+    The one spelling of the active bounds of a taut command, read by the commander (a ``" max"``
+    tension bound is saturation) and the task-space inverse's reasons.
     """
-    return tuple([f"{names[j]} {words[0]}" for j, on in enumerate(at_lower) if on] +
-                 [f"{names[j]} {words[1]}" for j, on in enumerate(at_upper) if on])
+    return tuple(
+        [f"{names[j]} {words[0]}" for j, on in enumerate(at_lower) if on]
+        + [f"{names[j]} {words[1]}" for j, on in enumerate(at_upper) if on]
+    )
 
 
 def bound_rows(names, tension_bounds_active, displacement_bounds_active) -> np.ndarray:
-    """Which rows of ``[C_m^-1 y; y]`` (tensions, then displacements; ``names`` order) sit on a bound, from the
-    names :func:`active_bounds` gives: the mask tip feedback holds rows by (``realize``'s ``on_bound``)."""
+    """Which rows of ``[C_m^-1 y; y]`` (tensions, then displacements; ``names`` order) sit on a
+    bound, from the
+    names :func:`active_bounds` gives: the mask tip feedback holds rows by (``realize``'s
+    ``on_bound``)."""
     tensions, displacements = set(tension_bounds_active), set(displacement_bounds_active)
-    return np.array([any(f"{n} {w}" in tensions for w in TENSION_BOUND_WORDS) for n in names] +
-                    [any(f"{n} {w}" in displacements for w in DISPLACEMENT_BOUND_WORDS) for n in names])
+    return np.array(
+        [any(f"{n} {w}" in tensions for w in TENSION_BOUND_WORDS) for n in names]
+        + [any(f"{n} {w}" in displacements for w in DISPLACEMENT_BOUND_WORDS) for n in names]
+    )
 
 
 class ConstrainedSolution:
@@ -98,8 +110,8 @@ class ConstrainedSolution:
     goal : ndarray, shape (3m,)
         The configuration asked for.
     displacements : ndarray, shape (n,)
-        Commanded tendon displacements [m] as the drive's encoders count them (model ``y`` plus the tendon
-        zero offsets), within the displacement limits.
+        Commanded tendon displacements [m] as the drive's encoders count them (model ``y`` plus the
+        tendon zero offsets), within the displacement limits.
     tensions : ndarray, shape (n,)
         ``C_m^-1 y`` [N], within ``[min_tension, tension_limit]``: every tendon taut.
     configuration : ndarray, shape (3m,)
@@ -124,8 +136,20 @@ class ConstrainedSolution:
         answered (checked).
     """
 
-    def __init__(self, goal, displacements, tensions, configuration, tension_bounds_active,
-                 displacement_bounds_active, weighted_error, converged, status, iterations, method="osqp") -> None:
+    def __init__(
+        self,
+        goal,
+        displacements,
+        tensions,
+        configuration,
+        tension_bounds_active,
+        displacement_bounds_active,
+        weighted_error,
+        converged,
+        status,
+        iterations,
+        method="osqp",
+    ) -> None:
         self.goal = goal
         self.displacements = displacements
         self.tensions = tensions
@@ -139,8 +163,11 @@ class ConstrainedSolution:
         self.method = method
 
     def __repr__(self) -> str:
-        return (f"ConstrainedSolution(displacements={self.displacements!r}, tensions={self.tensions!r}, "
-                f"tension_bounds_active={self.tension_bounds_active!r}, converged={self.converged!r})")
+        return (
+            f"ConstrainedSolution(displacements={self.displacements!r}, "
+            f"tensions={self.tensions!r}, "
+            f"tension_bounds_active={self.tension_bounds_active!r}, converged={self.converged!r})"
+        )
 
 
 class TensionConstrainedInverse:
@@ -158,7 +185,8 @@ class TensionConstrainedInverse:
     tension_limit : float
         ``tau_max`` [N] (> min_tension; ``inf`` for none).
     displacement_limits : (float, float)
-        ``(y_min, y_max)`` [m] of every tendon's command (encoder value; ``-inf``/``inf`` for none).
+        ``(y_min, y_max)`` [m] of every tendon's command (encoder value; ``-inf``/``inf`` for
+        none).
     regularization : float
         ``eps`` relative to the largest eigenvalue of ``A^T W A`` (> 0): picks
         the smallest command among equally good ones.
@@ -181,21 +209,38 @@ class TensionConstrainedInverse:
         reuse_active_set: bool = True,
     ) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
-        w = default_weights(model) if weights is None else as_vector("weights", weights, model.configuration_size)
+        w = (
+            default_weights(model)
+            if weights is None
+            else as_vector("weights", weights, model.configuration_size)
+        )
         if (w < 0).any() or not w.any():
             raise ValueError(f"weights: expected values >= 0, not all zero, got {w.tolist()}")
         self.weights = w
-        if isinstance(min_tension, bool) or not isinstance(min_tension, (int, float)) or not \
-                (math.isfinite(min_tension) and min_tension >= 0):
-            raise ValueError(f"min_tension: expected a finite tension >= 0 [N], got {min_tension!r}")
-        if isinstance(tension_limit, bool) or not isinstance(tension_limit, (int, float)) or \
-                math.isnan(tension_limit) or tension_limit <= min_tension:
-            raise ValueError(f"tension_limit: expected a tension > min_tension {min_tension} [N] (inf: none), "
-                             f"got {tension_limit!r}")
+        if (
+            isinstance(min_tension, bool)
+            or not isinstance(min_tension, (int, float))
+            or not (math.isfinite(min_tension) and min_tension >= 0)
+        ):
+            raise ValueError(
+                f"min_tension: expected a finite tension >= 0 [N], got {min_tension!r}"
+            )
+        if (
+            isinstance(tension_limit, bool)
+            or not isinstance(tension_limit, (int, float))
+            or math.isnan(tension_limit)
+            or tension_limit <= min_tension
+        ):
+            raise ValueError(
+                f"tension_limit: expected a tension > min_tension {min_tension} [N] (inf: none), "
+                f"got {tension_limit!r}"
+            )
         lower, upper = (float(v) for v in displacement_limits)
         if math.isnan(lower) or math.isnan(upper) or not lower < upper:
-            raise ValueError(f"displacement_limits: expected (lower, upper) with lower < upper [m], "
-                             f"got {displacement_limits!r}")
+            raise ValueError(
+                f"displacement_limits: expected (lower, upper) with lower < upper [m], "
+                f"got {displacement_limits!r}"
+            )
         self.min_tension, self.tension_limit = float(min_tension), float(tension_limit)
         self.displacement_limits = (lower, upper)
         positive_number("regularization", regularization)
@@ -205,7 +250,8 @@ class TensionConstrainedInverse:
         self._A = A
         self._WA = w[:, None] * A
         G = A.T @ self._WA
-        # the objective divided by the largest eigenvalue of A^T W A (same minimiser): P of order one,
+        # the objective divided by the largest eigenvalue of A^T W A (same minimiser): P of order
+        # one,
         # which OSQP's infeasibility detection needs on weakly actuated catheters
         self._objective_scale = 1.0 / max(float(np.linalg.eigvalsh(G).max()), np.finfo(float).tiny)
         G = G * self._objective_scale
@@ -213,31 +259,53 @@ class TensionConstrainedInverse:
         self._H = H
         self._names = np.array(model.tendon_names, dtype=object)
         big = osqp.constant("OSQP_INFTY") if hasattr(osqp, "constant") else 1e30
-        # the limits are on the commands (encoder values): in the model's y they are shifted by the zero offsets
+        # the limits are on the commands (encoder values): in the model's y they are shifted by the
+        # zero offsets
         y_lower, y_upper = model.model_displacement_limits(lower, upper)
         self._offsets = model.tendon_zero_offsets
         self._l = np.concatenate([np.full(n, self.min_tension), y_lower / _UNIT])
-        self._u = np.concatenate([np.full(n, min(self.tension_limit, big)), np.minimum(y_upper / _UNIT, big)])
+        self._u = np.concatenate(
+            [np.full(n, min(self.tension_limit, big)), np.minimum(y_upper / _UNIT, big)]
+        )
         self._l = np.maximum(self._l, -big)
         self._P = 2.0 * (G + self._eps * np.eye(n))
         self._C = np.vstack([H, np.eye(n)])  # constraint rows: tensions [N], displacements [mm]
         self.problem = osqp.OSQP()
-        # OSQP's own polishing prints on stdout when nothing is active: the exact active-set step is ours
-        self.problem.setup(P=sp.csc_matrix(np.triu(self._P)), q=np.zeros(n), A=sp.csc_matrix(self._C), l=self._l,
-                           u=self._u, eps_abs=eps, eps_rel=eps, eps_prim_inf=1e-12, eps_dual_inf=1e-12,
-                           max_iter=20000, polishing=False,
-                           warm_starting=True, verbose=False)
+        # OSQP's own polishing prints on stdout when nothing is active: the exact active-set step
+        # is ours
+        self.problem.setup(
+            P=sp.csc_matrix(np.triu(self._P)),
+            q=np.zeros(n),
+            A=sp.csc_matrix(self._C),
+            l=self._l,
+            u=self._u,
+            eps_abs=eps,
+            eps_rel=eps,
+            eps_prim_inf=1e-12,
+            eps_dual_inf=1e-12,
+            max_iter=20000,
+            polishing=False,
+            warm_starting=True,
+            verbose=False,
+        )
         self._reuse = bool(reuse_active_set)
         self._B = 2.0 * self._objective_scale * self._WA.T  # -linear = B q
-        self._bound = np.where(np.arange(2 * n) < n, BOUND_TOLERANCE, 1e-12 / _UNIT)  # per row: [N], [mm]
-        # the warm path checks C x as R q + r, which differs from H x by rounding: a hair stricter than
+        self._bound = np.where(
+            np.arange(2 * n) < n, BOUND_TOLERANCE, 1e-12 / _UNIT
+        )  # per row: [N], [mm]
+        # the warm path checks C x as R q + r, which differs from H x by rounding: a hair stricter
+        # than
         # _feasible, so that what it accepts is feasible as reported
         self._l_check = self._l - 0.999 * self._bound
         self._u_check = self._u + 0.999 * self._bound
         # ADMM's point meets its bounds to about its tolerance, scaled by the bound's size
         self._osqp_bound = 1e3 * eps * (1.0 + np.minimum(np.abs(self._l), np.abs(self._u)))
-        self._factors: dict[bytes, tuple | None] = {}  # active-set key -> affine KKT solution (or None: singular)
-        self._previous = np.zeros(2 * n, dtype=np.int8)  # a fresh solver starts from no active bound
+        self._factors: dict[
+            bytes, tuple | None
+        ] = {}  # active-set key -> affine KKT solution (or None: singular)
+        self._previous = np.zeros(
+            2 * n, dtype=np.int8
+        )  # a fresh solver starts from no active bound
 
     def solve(self, goal: object) -> ConstrainedSolution:
         """The taut command for configuration ``goal`` (3 values per section, SI).
@@ -256,7 +324,8 @@ class TensionConstrainedInverse:
         self.problem.update(q=linear)
         x, solved, exact, fully, status, iterations, method = self._osqp(q)
         if not exact:
-            # OSQP's warm start is the previous goal's iterate, which on degenerate catheters can keep ADMM from
+            # OSQP's warm start is the previous goal's iterate, which on degenerate catheters can
+            # keep ADMM from
             # converging where a cold start does: one retry from zero before the fallback
             n = self.model.n_tendons
             self.problem.warm_start(x=np.zeros(n), y=np.zeros(2 * n))
@@ -273,33 +342,52 @@ class TensionConstrainedInverse:
             elif not solved:
                 n = self.model.n_tendons
                 nan = np.full(n, np.nan)
-                return ConstrainedSolution(q, nan, nan.copy(), np.full(q.size, np.nan), (), (), math.nan, False,
-                                           status, iterations, method)
-        # the next call starts from the bounds this answer sits on (a guess: verified before it is used)
+                return ConstrainedSolution(
+                    q,
+                    nan,
+                    nan.copy(),
+                    np.full(q.size, np.nan),
+                    (),
+                    (),
+                    math.nan,
+                    False,
+                    status,
+                    iterations,
+                    method,
+                )
+        # the next call starts from the bounds this answer sits on (a guess: verified before it is
+        # used)
         self._previous = self._states(x)
         return self._solution(q, x, exact or fully, status, iterations, method)
 
     def _osqp(self, q: np.ndarray) -> tuple:
         """OSQP on the set-up problem (linear term already updated), made exact where it can be.
 
-        Returns ``(x [mm] or None, solved, exact, fully, status, iterations, method)``: ``solved`` a
-        point within every bound (BOUND_TOLERANCE), ``exact`` the QP's exact minimiser (checked KKT),
+        Returns ``(x [mm] or None, solved, exact, fully, status, iterations, method)``: ``solved``
+        a point within every bound (BOUND_TOLERANCE), ``exact`` the QP's exact minimiser (checked
+        KKT),
         ``fully`` OSQP's own status was "solved".
         """
         result = self.problem.solve(raise_error=False)
         info = result.info
         status, iterations, method = str(info.status), int(info.iter), "osqp"
         fully = info.status_val == osqp.SolverStatus.OSQP_SOLVED
-        solved = result.x is not None and (fully or info.status_val == osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+        solved = result.x is not None and (
+            fully or info.status_val == osqp.SolverStatus.OSQP_SOLVED_INACCURATE
+        )
         exact, x = False, None
         if solved:
-            x, exact = self._exact(np.asarray(result.x, dtype=float), np.asarray(result.y, dtype=float), q)
-            # ADMM meets the bounds to its tolerance only: a command that is not taut within BOUND_TOLERANCE
+            x, exact = self._exact(
+                np.asarray(result.x, dtype=float), np.asarray(result.y, dtype=float), q
+            )
+            # ADMM meets the bounds to its tolerance only: a command that is not taut within
+            # BOUND_TOLERANCE
             # is not given out as one
             solved = self._feasible(x)
             exact = exact and solved
         if not exact and result.x is not None and np.isfinite(result.x).all():
-            # ADMM stopped short (or its refinement failed): active-set steps from the bounds its point holds
+            # ADMM stopped short (or its refinement failed): active-set steps from the bounds its
+            # point holds
             # often finish the job exactly, where the fallback may break a displacement limit
             guess = self._states(np.asarray(result.x, dtype=float), self._osqp_bound)
             stepped = self._active_set(q, guess, steps=2 * self.model.n_tendons + ACTIVE_SET_STEPS)
@@ -308,8 +396,15 @@ class TensionConstrainedInverse:
                 status = f"{status}; solved exactly by active-set steps from OSQP's point"
         return x, solved, exact, fully, status, iterations, method
 
-    def _solution(self, q: np.ndarray, x: np.ndarray, converged: bool, status: str, iterations: int,
-                  method: str) -> ConstrainedSolution:
+    def _solution(
+        self,
+        q: np.ndarray,
+        x: np.ndarray,
+        converged: bool,
+        status: str,
+        iterations: int,
+        method: str,
+    ) -> ConstrainedSolution:
         """The solution for command ``x`` [mm]: tensions, ``A y``, the bounds it sits on."""
         tensions = self._H @ x
         y = x * _UNIT + self._offsets  # the command: encoder value
@@ -318,15 +413,31 @@ class TensionConstrainedInverse:
         t, d, names = tensions.tolist(), y.tolist(), self._names
         t_min, t_max = self.min_tension + BOUND_TOLERANCE, self.tension_limit - BOUND_TOLERANCE
         y_min, y_max = self.displacement_limits[0] + 1e-12, self.displacement_limits[1] - 1e-12
-        active_t = active_bounds(names, [v <= t_min for v in t], [v >= t_max for v in t], TENSION_BOUND_WORDS)
-        active_y = active_bounds(names, [v <= y_min for v in d], [v >= y_max for v in d], DISPLACEMENT_BOUND_WORDS)
+        active_t = active_bounds(
+            names, [v <= t_min for v in t], [v >= t_max for v in t], TENSION_BOUND_WORDS
+        )
+        active_y = active_bounds(
+            names, [v <= y_min for v in d], [v >= y_max for v in d], DISPLACEMENT_BOUND_WORDS
+        )
         residual = configuration - q
         error = math.sqrt(float(self.weights @ (residual * residual)))
-        return ConstrainedSolution(q, y, tensions, configuration, active_t, active_y, error, converged, status,
-                                   iterations, method)
+        return ConstrainedSolution(
+            q,
+            y,
+            tensions,
+            configuration,
+            active_t,
+            active_y,
+            error,
+            converged,
+            status,
+            iterations,
+            method,
+        )
 
     def _states(self, x: np.ndarray, bound: np.ndarray | None = None) -> np.ndarray:
-        """Active-set key of a command ``x`` [mm]: the bounds it sits on or breaks, within ``bound`` per row
+        """Active-set key of a command ``x`` [mm]: the bounds it sits on or breaks, within
+        ``bound`` per row
         (default: the tolerances of the reported bounds)."""
         bound = self._bound if bound is None else bound
         g = self._C @ x
@@ -381,9 +492,13 @@ class TensionConstrainedInverse:
             self._factors[key] = factor
         return factor
 
-    def _active_set(self, q: np.ndarray, states: np.ndarray, steps: int = ACTIVE_SET_STEPS) -> np.ndarray | None:
-        """The exact minimiser for goal ``q`` from active set ``states`` and up to ``steps - 1`` primal-dual
-        steps from it (module docstring), as the command [mm]; None when none of them is optimal."""
+    def _active_set(
+        self, q: np.ndarray, states: np.ndarray, steps: int = ACTIVE_SET_STEPS
+    ) -> np.ndarray | None:
+        """The exact minimiser for goal ``q`` from active set ``states`` and up to ``steps - 1``
+        primal-dual
+        steps from it (module docstring), as the command [mm]; None when none of them is
+        optimal."""
         n = self.model.n_tendons
         n2 = 2 * n
         for _ in range(steps):
@@ -392,8 +507,8 @@ class TensionConstrainedInverse:
                 return None
             R, r, sign, active = factor
             v = R @ q + r  # [C x; -linear; mu]: one product
-            g, mu = v[:n2], v[n2 + n:]
-            tolerance = MULTIPLIER_TOLERANCE * (1.0 + float(np.abs(v[n2:n2 + n]).max()))
+            g, mu = v[:n2], v[n2 + n :]
+            tolerance = MULTIPLIER_TOLERANCE * (1.0 + float(np.abs(v[n2 : n2 + n]).max()))
             broken = (g < self._l_check) | (g > self._u_check)
             wrong = sign * mu < -tolerance
             if not (broken.any() or wrong.any()):
@@ -408,11 +523,13 @@ class TensionConstrainedInverse:
 
     @property
     def regularization_weight(self) -> float:
-        """``eps`` of the objective as written in the module docstring, with ``y`` in metres [goal units^2 / m^2]."""
-        return self._eps / (self._objective_scale * _UNIT ** 2)
+        """``eps`` of the objective as written in the module docstring, with ``y`` in metres [goal
+        units^2 / m^2]."""
+        return self._eps / (self._objective_scale * _UNIT**2)
 
     def _bounded_least_squares(self, q: np.ndarray) -> np.ndarray | None:
-        """The QP in the tensions ``tau = C_m^-1 y``, a box: Stark-Parker BVLS (scipy), for when OSQP stalls.
+        """The QP in the tensions ``tau = C_m^-1 y``, a box: Stark-Parker BVLS (scipy), for when
+        OSQP stalls.
 
         ``y = C_m tau``; the objective is a least-squares one in ``tau``
         (``[W^1/2 A C_m; eps^1/2 C_m] tau ~ [W^1/2 q*; 0]``), whose bounds are
@@ -421,27 +538,35 @@ class TensionConstrainedInverse:
         """
         C = self.model.compliance_matrix * (1.0 / _UNIT)  # mm per N
         root_w = np.sqrt(self.weights)
-        rows = np.vstack([root_w[:, None] * (self._A @ C), math.sqrt(self._eps / self._objective_scale) * C])
+        rows = np.vstack(
+            [root_w[:, None] * (self._A @ C), math.sqrt(self._eps / self._objective_scale) * C]
+        )
         rhs = np.concatenate([root_w * q, np.zeros(C.shape[0])])
         upper = self.tension_limit if math.isfinite(self.tension_limit) else np.inf
-        result = scipy.optimize.lsq_linear(rows, rhs, bounds=(self.min_tension, upper), method="bvls",
-                                           tol=1e-14, lsmr_tol=None)
+        result = scipy.optimize.lsq_linear(
+            rows, rhs, bounds=(self.min_tension, upper), method="bvls", tol=1e-14, lsmr_tol=None
+        )
         if not result.success:
             return None
         x = C @ result.x
         return x if self._feasible(x) else None
 
     def _feasible(self, x: np.ndarray) -> bool:
-        """Every tension within its bounds (BOUND_TOLERANCE) and every displacement within its limits."""
+        """Every tension within its bounds (BOUND_TOLERANCE) and every displacement within its
+        limits."""
         tensions = self._H @ x
         y = x * _UNIT + self._offsets  # the limits are on the commands
         lower, upper = self.displacement_limits
-        return bool((tensions >= self.min_tension - BOUND_TOLERANCE).all()
-                    and (tensions <= self.tension_limit + BOUND_TOLERANCE).all()
-                    and (y >= lower - 1e-12).all() and (y <= upper + 1e-12).all())
+        return bool(
+            (tensions >= self.min_tension - BOUND_TOLERANCE).all()
+            and (tensions <= self.tension_limit + BOUND_TOLERANCE).all()
+            and (y >= lower - 1e-12).all()
+            and (y <= upper + 1e-12).all()
+        )
 
     def _exact(self, x: np.ndarray, dual: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, bool]:
-        """OSQP's answer made exact on its active set (the KKT system of the bounds it holds), if that is optimal.
+        """OSQP's answer made exact on its active set (the KKT system of the bounds it holds), if
+        that is optimal.
 
         ADMM meets the bounds only to its tolerance; a tension a hair below
         ``min_tension`` would be a lie of "every tendon taut". The active set
@@ -462,7 +587,7 @@ class TensionConstrainedInverse:
             return x, False
         R, r, sign, _ = factor
         v = R @ q + r
-        refined, multipliers = v[n:2 * n].copy(), v[3 * n:]
+        refined, multipliers = v[n : 2 * n].copy(), v[3 * n :]
         if self._feasible(refined) and (sign * multipliers >= -scale).all():
             return refined, True
         return x, False
@@ -470,6 +595,6 @@ class TensionConstrainedInverse:
 
 def weighted_error(weights: np.ndarray, configuration: np.ndarray, goal: np.ndarray) -> float:
     """``||W^1/2 (q - q*)||`` of a reached configuration against the goal (units of the goal)."""
-    return float(np.sqrt(np.sum(np.asarray(weights) * (np.asarray(configuration) - np.asarray(goal)) ** 2)))
-
-
+    return float(
+        np.sqrt(np.sum(np.asarray(weights) * (np.asarray(configuration) - np.asarray(goal)) ** 2))
+    )

@@ -52,9 +52,9 @@ from .beam import BeamConfigurationModel
 from .slack import SlackSolution, SlackSolver
 
 
-
 class InverseMethod(str, enum.Enum):
-    """The closed-form inverse kinematics methods; members compare equal to their strings (ROS parameters)."""
+    """The closed-form inverse kinematics methods; members compare equal to their strings (ROS
+    parameters)."""
 
     WEIGHTED_PINV = "weighted_pinv"  # eq. 9
     MIN_NORM = "min_norm"  # minimum-norm tensions
@@ -67,18 +67,22 @@ class InverseMethod(str, enum.Enum):
 #: The methods' names (the schema's and the CLI's choices).
 METHODS = tuple(m.value for m in InverseMethod)
 
-#: Names of the three configuration entries of a section, as used in :attr:`InverseSolution.unreachable`.
+#: Names of the three configuration entries of a section, as used in
+#: :attr:`InverseSolution.unreachable`.
 COMPONENTS = ("kappa_x", "kappa_z", "axial_strain")
 
-#: Safety factor of the default rank tolerance over the rounding bound ``max(p, n) * eps`` (InverseKinematics).
+#: Safety factor of the default rank tolerance over the rounding bound ``max(p, n) * eps``
+#: (InverseKinematics).
 RANK_SAFETY_FACTOR = 16.0
 
-#: A weighted goal entry counts as unreachable when its weighted residual exceeds this fraction of ``|W q|_2``.
+#: A weighted goal entry counts as unreachable when its weighted residual exceeds this fraction of
+#: ``|W q|_2``.
 UNREACHABLE_TOLERANCE = 1e-9
 
 
 def component_name(index: int) -> str:
-    """Name of configuration entry ``index``, e.g. ``"section 1 kappa_z"`` (sections counted from 0)."""
+    """Name of configuration entry ``index``, e.g. ``"section 1 kappa_z"`` (sections counted from
+    0)."""
     return f"section {index // 3} {COMPONENTS[index % 3]}"
 
 
@@ -97,8 +101,11 @@ def default_weights(model: BeamConfigurationModel) -> np.ndarray:
     return weights
 
 
-def check_goal_limits(goal: np.ndarray, curvature_limit: float, axial_strain_limit: float, name: str = "goal") -> None:
-    """ValueError naming the section and field of ``goal`` beyond ``curvature_limit`` [1/m] or ``axial_strain_limit``.
+def check_goal_limits(
+    goal: np.ndarray, curvature_limit: float, axial_strain_limit: float, name: str = "goal"
+) -> None:
+    """ValueError naming the section and field of ``goal`` beyond ``curvature_limit`` [1/m] or
+    ``axial_strain_limit``.
 
     Each component is compared first, so that ``|kappa|`` is only formed from
     bounded values: a goal of 1e308 is refused by its name, without an
@@ -108,15 +115,22 @@ def check_goal_limits(goal: np.ndarray, curvature_limit: float, axial_strain_lim
     for i, (kx, kz, strain) in enumerate(q):
         for field, value in (("kappa_x", kx), ("kappa_z", kz)):
             if abs(value) > curvature_limit:
-                raise ValueError(f"{name} section {i} {field} = {value:.4g} 1/m: beyond curvature_limit "
-                                 f"{curvature_limit:g} 1/m (expected |kappa| <= it)")
+                raise ValueError(
+                    f"{name} section {i} {field} = {value:.4g} 1/m: beyond curvature_limit "
+                    f"{curvature_limit:g} 1/m (expected |kappa| <= it)"
+                )
         kappa = math.hypot(kx, kz)  # both within the limit: no overflow
         if kappa > curvature_limit:
-            raise ValueError(f"{name} section {i} kappa_x, kappa_z = {kx:.4g}, {kz:.4g} 1/m: |kappa| = {kappa:.4g} 1/m "
-                             f"beyond curvature_limit {curvature_limit:g} 1/m")
+            raise ValueError(
+                f"{name} section {i} kappa_x, kappa_z = {kx:.4g}, {kz:.4g} 1/m: |kappa| = "
+                f"{kappa:.4g} 1/m "
+                f"beyond curvature_limit {curvature_limit:g} 1/m"
+            )
         if abs(strain) > axial_strain_limit:
-            raise ValueError(f"{name} section {i} axial_strain = {strain:.4g}: expected |axial strain| <= "
-                             f"axial_strain_limit {axial_strain_limit:g} (beyond axial_strain_limit)")
+            raise ValueError(
+                f"{name} section {i} axial_strain = {strain:.4g}: expected |axial strain| <= "
+                f"axial_strain_limit {axial_strain_limit:g} (beyond axial_strain_limit)"
+            )
 
 
 def goal_bounds(model: BeamConfigurationModel) -> tuple[float, float]:
@@ -127,12 +141,17 @@ def goal_bounds(model: BeamConfigurationModel) -> tuple[float, float]:
     axial strain: the paper's model is linear-elastic, small-strain.
     """
     params = model.parameters
-    radius = max([float(params.outer_radius)] + [float(np.abs(t.location).max()) for t in params.tendons])
+    radius = max(
+        [float(params.outer_radius)] + [float(np.abs(t.location).max()) for t in params.tendons]
+    )
     return MAX_STRAIN / radius, MAX_STRAIN
 
 
-def check_goal_plausible(model: BeamConfigurationModel, goal: np.ndarray, name: str = "goal") -> np.ndarray:
-    """``goal`` (finite, 3 per section) if every section is within :func:`goal_bounds`, else a ValueError.
+def check_goal_plausible(
+    model: BeamConfigurationModel, goal: np.ndarray, name: str = "goal"
+) -> np.ndarray:
+    """``goal`` (finite, 3 per section) if every section is within :func:`goal_bounds`, else a
+    ValueError.
 
     For callers facing users (``catheter_model``), before any arithmetic: a goal of
     1e300 1/m would otherwise overflow the inverse and be reported as an axial
@@ -143,14 +162,22 @@ def check_goal_plausible(model: BeamConfigurationModel, goal: np.ndarray, name: 
     sections = q.reshape(-1, 3)
     for i, (kx, kz, strain) in enumerate(sections):
         big = max(abs(kx), abs(kz))
-        kappa = big * math.hypot(kx / big, kz / big) if big > 0 else 0.0  # no overflow of the squares
+        kappa = (
+            big * math.hypot(kx / big, kz / big) if big > 0 else 0.0
+        )  # no overflow of the squares
         if kappa > kappa_max:
             raise ValueError(
-                f"{name}: section {i}: |kappa| = {kappa:.4g} 1/m is beyond what the model can mean, "
-                f"<= {kappa_max:.4g} 1/m (a bending strain of {MAX_STRAIN:g} at the catheter's radius)")
+                f"{name}: section {i}: |kappa| = {kappa:.4g} 1/m is beyond what the "
+                "model can mean, "
+                f"<= {kappa_max:.4g} 1/m (a bending strain of {MAX_STRAIN:g} at the "
+                "catheter's radius)"
+            )
         if abs(strain) > strain_max:
-            raise ValueError(f"{name}: section {i}: axial strain {strain:.4g} is beyond what the model can mean, "
-                             f"|strain| <= {strain_max:g}")
+            raise ValueError(
+                f"{name}: section {i}: axial strain {strain:.4g} is beyond what the "
+                "model can mean, "
+                f"|strain| <= {strain_max:g}"
+            )
     return q
 
 
@@ -198,10 +225,22 @@ class InverseSolution:
     access: a command alone costs the matrix products of eq. 9.
     """
 
-    __slots__ = ("goal", "displacements", "tensions", "rank", "_pushing", "_names", "_solver", "_predicted",
-                 "_inverse", "_residual")
+    __slots__ = (
+        "goal",
+        "displacements",
+        "tensions",
+        "rank",
+        "_pushing",
+        "_names",
+        "_solver",
+        "_predicted",
+        "_inverse",
+        "_residual",
+    )
 
-    def __init__(self, goal, displacements, tensions, pushing, names, solver, rank=None, inverse=None) -> None:
+    def __init__(
+        self, goal, displacements, tensions, pushing, names, solver, rank=None, inverse=None
+    ) -> None:
         self.goal = goal
         self.displacements = displacements
         self.tensions = tensions
@@ -210,7 +249,9 @@ class InverseSolution:
         self._names = names
         self._solver = solver
         self._predicted: SlackSolution | None = None
-        self._inverse = inverse  # the InverseKinematics that made it: residual and unreachable on demand
+        self._inverse = (
+            inverse  # the InverseKinematics that made it: residual and unreachable on demand
+        )
         self._residual: tuple[np.ndarray | None, tuple[str, ...]] | None = None
 
     @property
@@ -223,7 +264,9 @@ class InverseSolution:
 
     def _goal_residual(self) -> tuple[np.ndarray | None, tuple[str, ...]]:
         if self._residual is None:
-            self._residual = (None, ()) if self._inverse is None else self._inverse.goal_residual(self.goal)
+            self._residual = (
+                (None, ()) if self._inverse is None else self._inverse.goal_residual(self.goal)
+            )
         return self._residual
 
     @property
@@ -244,7 +287,8 @@ class InverseSolution:
     def __repr__(self) -> str:
         return (
             f"InverseSolution(displacements={self.displacements!r}, tensions={self.tensions!r}, "
-            f"pushing_tendons={self.pushing_tendons!r}, rank={self.rank!r}, unreachable={self.unreachable!r})"
+            f"pushing_tendons={self.pushing_tendons!r}, rank={self.rank!r}, "
+            f"unreachable={self.unreachable!r})"
         )
 
 
@@ -279,8 +323,8 @@ class InverseKinematics:
     command produces). ``G`` is formed from the parameters with at most three
     roundings per entry (``1/K``, ``x d``, ``x w``): an *entrywise* relative error
     below ``1.5 eps`` (subnormal entries, below ``finfo(float).tiny``, have no
-    relative accuracy and are taken as 0). ``A`` itself carries the rounding of the Cholesky inverse
-    of ``C_m``, amplified by ``cond(C_m)`` (6e4 for the defect's catheter, far
+    relative accuracy and are taken as 0). ``A`` itself carries the rounding of the Cholesky
+    inverse of ``C_m``, amplified by ``cond(C_m)`` (6e4 for the defect's catheter, far
     more for stiff inextensible designs), which is why its exact zero singular
     value came out at 2.5e-15 of the largest: no fixed cutoff on ``W A`` separates
     that from a genuine small singular value.
@@ -330,7 +374,8 @@ class InverseKinematics:
     resolution_limit : float or None
         The absolute cutoff used on the singular values of ``W A`` (``weighted_pinv`` only).
     singular_values : ndarray or None
-        Singular values of ``E`` (dimensionless, descending; ``weighted_pinv`` only), for diagnostics.
+        Singular values of ``E`` (dimensionless, descending; ``weighted_pinv`` only), for
+        diagnostics.
     """
 
     def __init__(
@@ -345,9 +390,13 @@ class InverseKinematics:
         self.method = InverseMethod(choice("method", method, METHODS))
         method = self.method.value  # the plain name in the messages below
         if method != InverseMethod.WEIGHTED_PINV and weights is not None:
-            raise ValueError(f"weights: apply to method 'weighted_pinv' only; {method!r} takes none")
+            raise ValueError(
+                f"weights: apply to method 'weighted_pinv' only; {method!r} takes none"
+            )
         if method != InverseMethod.WEIGHTED_PINV and rank_tolerance is not None:
-            raise ValueError(f"rank_tolerance: applies to method 'weighted_pinv' only; {method!r} takes none")
+            raise ValueError(
+                f"rank_tolerance: applies to method 'weighted_pinv' only; {method!r} takes none"
+            )
         self._projector: np.ndarray | None = None  # onto range(W A), weighted rows only
         self._weight_exponent = 0  # W is used as 2**-e W, the largest weight in [1, 2)
         self.singular_values: np.ndarray | None = None
@@ -356,35 +405,50 @@ class InverseKinematics:
         if method == InverseMethod.GEOMETRIC:
             self.weights = None
             self.rank: int | None = None
-            self.inverse_matrix = model.coupling_matrix.T * np.repeat(
-                [s.length for s in model.parameters.sections], 3)[None, :]
+            self.inverse_matrix = (
+                model.coupling_matrix.T
+                * np.repeat([s.length for s in model.parameters.sections], 3)[None, :]
+            )
         elif method == InverseMethod.MIN_NORM:
             rank = np.linalg.matrix_rank(model.coupling_matrix)
             if rank < model.configuration_size:
-                # D^+ K_m q is then a least-squares fit that mixes moment and force rows: not a solution.
+                # D^+ K_m q is then a least-squares fit that mixes moment and force rows: not a
+                # solution.
                 raise ValueError(
-                    f"method 'min_norm': needs an overactuated catheter, rank(D) = 3m = {model.configuration_size}, "
+                    "method 'min_norm': needs an overactuated catheter, rank(D) = 3m = "
+                    f"{model.configuration_size}, "
                     f"but rank(D) = {rank}; use 'weighted_pinv' (eq. 9)"
                 )
             self.weights = None
             self.rank = int(rank)
             # A^+ = C_m D^+ K_m
-            self.inverse_matrix = model.compliance_matrix @ model.moment_arm_pinv @ model.manipulator_stiffness
+            self.inverse_matrix = (
+                model.compliance_matrix @ model.moment_arm_pinv @ model.manipulator_stiffness
+            )
         else:
-            w = default_weights(model) if weights is None else as_vector("weights", weights, model.configuration_size)
+            w = (
+                default_weights(model)
+                if weights is None
+                else as_vector("weights", weights, model.configuration_size)
+            )
             if (w < 0).any() or not w.any():
                 raise ValueError(f"weights: expected values >= 0, not all zero, got {w.tolist()}")
             self.weights = w
-            # eq. 9 is invariant to a common scale of W: bring the largest weight to [1, 2) by a power of two
+            # eq. 9 is invariant to a common scale of W: bring the largest weight to [1, 2) by a
+            # power of two
             # (exact), so that W A neither overflows (weights of 1e300) nor underflows
             self._weight_exponent = int(np.frexp(w.max())[1]) - 1
             scaled = np.ldexp(w, -self._weight_exponent)
             if (scaled[w > 0] < np.finfo(float).tiny).any():  # a nonzero weight lost to underflow
-                raise ValueError(f"weights: their spread (largest / smallest nonzero = {w.max():.3g} / "
-                                 f"{w[w > 0].min():.3g}) is beyond what float64 represents; use weights closer "
-                                 f"together")
+                raise ValueError(
+                    f"weights: their spread (largest / smallest nonzero = {w.max():.3g} / "
+                    f"{w[w > 0].min():.3g}) is beyond what float64 represents; use weights closer "
+                    f"together"
+                )
             self._weighted_pinv(scaled, rank_tolerance)
-        if slack_solver is not None and (not isinstance(slack_solver, SlackSolver) or slack_solver.model is not model):
+        if slack_solver is not None and (
+            not isinstance(slack_solver, SlackSolver) or slack_solver.model is not model
+        ):
             raise ValueError("slack_solver: expected a SlackSolver of this same model")
         self.slack_solver = slack_solver if slack_solver is not None else SlackSolver(model)
         self._H = model.tension_stiffness_matrix
@@ -393,37 +457,57 @@ class InverseKinematics:
         self._offset = bool(np.any(model.tendon_zero_offsets != 0.0))
 
     def _weighted_pinv(self, w: np.ndarray, rank_tolerance: float | None) -> None:
-        """``A^+ = pinv(W A) W`` (eq. 9) of the rank decided on ``E = R W K_m^-1 D S`` (class Notes)."""
+        """``A^+ = pinv(W A) W`` (eq. 9) of the rank decided on ``E = R W K_m^-1 D S`` (class
+        Notes)."""
         model = self.model
         rows = np.flatnonzero(w > 0)
         n = model.n_tendons
         p = len(rows)
         if rank_tolerance is None:
             rank_tolerance = RANK_SAFETY_FACTOR * max(p, n) * np.finfo(float).eps
-        elif (isinstance(rank_tolerance, (bool, np.bool_)) or not isinstance(rank_tolerance, (int, float, np.floating))
-              or not 0.0 <= rank_tolerance < 1.0):
-            raise ValueError(f"rank_tolerance: expected a number in [0, 1) (relative to the largest singular "
-                             f"value), got {rank_tolerance!r}")
+        elif (
+            isinstance(rank_tolerance, (bool, np.bool_))
+            or not isinstance(rank_tolerance, (int, float, np.floating))
+            or not 0.0 <= rank_tolerance < 1.0
+        ):
+            raise ValueError(
+                f"rank_tolerance: expected a number in [0, 1) (relative to the largest singular "
+                f"value), got {rank_tolerance!r}"
+            )
         self.rank_tolerance = float(rank_tolerance)
         km_inv = 1.0 / np.diag(model.manipulator_stiffness)
         G = (w * km_inv)[rows, None] * model.coupling_matrix[rows]
-        # Subnormal entries (e.g. a moment arm of 1e-314 m) carry no relative accuracy and would overflow the
+        # Subnormal entries (e.g. a moment arm of 1e-314 m) carry no relative accuracy and would
+        # overflow the
         # equilibration: they are zero.
         G[np.abs(G) < np.finfo(float).tiny] = 0.0
-        # Power-of-two equilibration: exact, so E keeps G's entrywise rounding. Zero rows/columns stay zero.
+        # Power-of-two equilibration: exact, so E keeps G's entrywise rounding. Zero rows/columns
+        # stay zero.
         R = _power_of_two_scale(np.abs(G).max(axis=1))
         S = _power_of_two_scale(np.abs(R[:, None] * G).max(axis=0))
         E = (R[:, None] * G) * S[None, :]
         sigma = np.linalg.svd(E, compute_uv=False)
         self.singular_values = sigma
-        structural = int(np.count_nonzero(sigma > self.rank_tolerance * sigma[0])) if sigma.size and sigma[0] > 0 else 0
-        # (2) W A as stored carries the rounding of C_m^-1: |d(W A)| <~ max(p, n) eps cond(C_m) |G| |C_m^-1|.
-        # A direction whose singular value is below that is not resolved by the float W A: dropped as well.
+        structural = (
+            int(np.count_nonzero(sigma > self.rank_tolerance * sigma[0]))
+            if sigma.size and sigma[0] > 0
+            else 0
+        )
+        # (2) W A as stored carries the rounding of C_m^-1: |d(W A)| <~ max(p, n) eps cond(C_m) |G|
+        # |C_m^-1|.
+        # A direction whose singular value is below that is not resolved by the float W A: dropped
+        # as well.
         H = model.tension_stiffness_matrix
         WA = w[rows, None] * model.forward_matrix[rows]
         eig = np.linalg.eigvalsh(model.compliance_matrix)
         g_norm = float(np.linalg.norm(G, 2)) if G.size else 0.0
-        self.resolution_limit = max(p, n) * np.finfo(float).eps * (eig[-1] / eig[0]) * g_norm * float(np.linalg.norm(H, 2))
+        self.resolution_limit = (
+            max(p, n)
+            * np.finfo(float).eps
+            * (eig[-1] / eig[0])
+            * g_norm
+            * float(np.linalg.norm(H, 2))
+        )
         U, s_wa, Vt = np.linalg.svd(WA, full_matrices=False)
         resolved = int(np.count_nonzero(s_wa > self.resolution_limit))
         if resolved < structural:
@@ -436,9 +520,11 @@ class InverseKinematics:
         self.inverse_matrix[:, rows] = (Vt[:r].T / s_wa[:r]) @ U[:, :r].T * w[None, rows]
         self._projector = U[:, :r] @ U[:, :r].T
 
-    def _check_weight_spread(self, w: np.ndarray, rows: np.ndarray, resolved: int, structural: int,
-                             cond: float) -> None:
-        """ValueError if the weights' spread alone drops directions of eq. 9 that equal weights resolve.
+    def _check_weight_spread(
+        self, w: np.ndarray, rows: np.ndarray, resolved: int, structural: int, cond: float
+    ) -> None:
+        """ValueError if the weights' spread alone drops directions of eq. 9 that equal weights
+        resolve.
 
         The resolution limit is normwise: the heaviest weighted row sets it, so
         weights 1e200 apart left only the heavy entry's direction, and eq. 9 then
@@ -451,19 +537,31 @@ class InverseKinematics:
         p, n = len(rows), model.n_tendons
         km_inv = 1.0 / np.diag(model.manipulator_stiffness)
         G1 = km_inv[rows, None] * model.coupling_matrix[rows]
-        limit = max(p, n) * np.finfo(float).eps * cond * float(np.linalg.norm(G1, 2)) * float(
-            np.linalg.norm(model.tension_stiffness_matrix, 2))
-        equal = int(np.count_nonzero(np.linalg.svd(model.forward_matrix[rows], compute_uv=False) > limit))
+        limit = (
+            max(p, n)
+            * np.finfo(float).eps
+            * cond
+            * float(np.linalg.norm(G1, 2))
+            * float(np.linalg.norm(model.tension_stiffness_matrix, 2))
+        )
+        equal = int(
+            np.count_nonzero(np.linalg.svd(model.forward_matrix[rows], compute_uv=False) > limit)
+        )
         if resolved < min(structural, equal):
             nonzero = w[rows]
             raise ValueError(
-                f"weights: their spread (largest / smallest nonzero = {nonzero.max() / nonzero.min():.3g}) is beyond "
-                f"what float64 resolves in W A: eq. 9 would keep {resolved} of the {min(structural, equal)} "
-                f"independent directions the same entries give with equal weights; use weights closer together")
+                "weights: their spread (largest / smallest nonzero = "
+                f"{nonzero.max() / nonzero.min():.3g}) is beyond "
+                f"what float64 resolves in W A: eq. 9 would keep {resolved} of the "
+                f"{min(structural, equal)} "
+                f"independent directions the same entries give with equal weights; use weights "
+                f"closer together"
+            )
 
     @property
     def rank_deficient(self) -> bool:
-        """True if ``rank(W A)`` < min(weighted entries, tendons): some weighted combination cannot be commanded.
+        """True if ``rank(W A)`` < min(weighted entries, tendons): some weighted combination cannot
+        be commanded.
 
         Always False for ``min_norm`` (rank 3m is required) and ``geometric``.
         """
@@ -481,8 +579,9 @@ class InverseKinematics:
         Raises
         ------
         ValueError
-            If ``goal`` is not a finite vector of 3 values per section. (Goals beyond what the model
-            can mean are the caller's to refuse, :func:`check_goal_plausible`: the linear algebra here
+            If ``goal`` is not a finite vector of 3 values per section. (Goals beyond what the
+            model can mean are the caller's to refuse, :func:`check_goal_plausible`: the linear
+            algebra here
             holds for any finite goal.)
         """
         q = self.model.check_configuration(goal, "goal")
@@ -490,21 +589,30 @@ class InverseKinematics:
         tau = self._H @ y
         # A tension counts as pushing beyond rounding of the sum that forms it.
         pushing = tau < -1e-9 * self._abs_rowsum * abs(y).max()
-        command = self.model.encoder_displacements(y) if self._offset else y  # what the drive is told
-        return InverseSolution(q, command, tau, pushing, self._names, self.slack_solver, self.rank, self)
+        command = (
+            self.model.encoder_displacements(y) if self._offset else y
+        )  # what the drive is told
+        return InverseSolution(
+            q, command, tau, pushing, self._names, self.slack_solver, self.rank, self
+        )
 
     def goal_residual(self, goal: np.ndarray) -> tuple[np.ndarray | None, tuple[str, ...]]:
-        """``(residual, unreachable)`` of eq. 9 for ``goal`` (see :class:`InverseSolution`); ``(None, ())``
+        """``(residual, unreachable)`` of eq. 9 for ``goal`` (see :class:`InverseSolution`);
+        ``(None, ())``
         for the methods other than ``weighted_pinv``."""
         if self._projector is None:
             return None, ()
         q = np.asarray(goal, dtype=float)
         rows = np.flatnonzero(self.weights > 0)
-        wq = np.ldexp(self.weights[rows], -self._weight_exponent) * q[rows]  # the scaled W of the inverse
+        wq = (
+            np.ldexp(self.weights[rows], -self._weight_exponent) * q[rows]
+        )  # the scaled W of the inverse
         scaled = self._projector @ wq - wq  # W (A y - q) = -(I - P) W q
         missed = rows[np.abs(scaled) > UNREACHABLE_TOLERANCE * _norm(wq)]
         residual = np.zeros(self.model.configuration_size)
-        with np.errstate(over="ignore"):  # in the given W's units: inf only if it is beyond float64
+        with np.errstate(
+            over="ignore"
+        ):  # in the given W's units: inf only if it is beyond float64
             residual[rows] = np.ldexp(scaled, self._weight_exponent)
         return residual, tuple(component_name(int(i)) for i in missed)
 

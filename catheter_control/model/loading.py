@@ -1,4 +1,5 @@
-"""Reading the catheter from a ROS 2 parameter file, and the embedded default (the paper's Table I).
+"""Reading the catheter from a ROS 2 parameter file, and the embedded default (the paper's Table
+I).
 
 Kept apart from :mod:`.parameters` because loading checks the design with the
 beam model (a singular compliance matrix, eq. 4), which itself needs the
@@ -30,7 +31,9 @@ def load_parameters(path: str | Path) -> CatheterParameters:
     path = Path(path) if isinstance(path, (str, Path)) else path
     found = parameter_block(path, PARAMETER_PREFIX)
     if found is None:
-        raise ValueError(f"{path}: no '/**: ros__parameters: catheter:' block with the catheter model")
+        raise ValueError(
+            f"{path}: no '/**: ros__parameters: catheter:' block with the catheter model"
+        )
     try:
         parameters = CatheterParameters.from_ros_parameters(found)
         BeamConfigurationModel(parameters)  # the design check needs C_m (eq. 4)
@@ -40,10 +43,11 @@ def load_parameters(path: str | Path) -> CatheterParameters:
 
 
 def parameter_block(path: str | Path, prefix: str) -> dict | None:
-    """The ``<node or /**>: ros__parameters: <prefix>:`` mapping of a ROS 2 parameter file, or None.
+    """The ``<node or /**>: ros__parameters: <prefix>:`` mapping of a ROS 2 parameter file, or
+    None.
 
-    Several sections may carry it only if they carry the same block (ValueError otherwise, naming them:
-    each node runs its own section's, so a tool that is no node cannot choose). The file is
+    Several sections may carry it only if they carry the same block (ValueError otherwise, naming
+    them: each node runs its own section's, so a tool that is no node cannot choose). The file is
     read by the package's strict reader
     (:func:`~catheter_control.model.parameter_files.load_yaml`: at most 256 KiB,
     no aliases, no duplicate keys, bounded nesting).
@@ -60,7 +64,10 @@ def parameter_block(path: str | Path, prefix: str) -> dict | None:
     path = Path(path)
     document = load_yaml(path)
     if not isinstance(document, dict):
-        raise ValueError(f"{path}: expected a ROS 2 parameter file (a mapping of node names), got {type(document).__name__}")
+        raise ValueError(
+            f"{path}: expected a ROS 2 parameter file (a mapping of node names), got "
+            f"{type(document).__name__}"
+        )
     found: dict[str, dict] = {}
     for key in ["/**"] + [k for k in document if k != "/**"]:
         entry = document.get(key)
@@ -68,22 +75,29 @@ def parameter_block(path: str | Path, prefix: str) -> dict | None:
         if isinstance(params, dict) and prefix in params:
             block = params[prefix]
             if not isinstance(block, dict):
-                raise ValueError(f"{path}: {key}.ros__parameters.{prefix}: expected a mapping of parameters")
+                raise ValueError(
+                    f"{path}: {key}.ros__parameters.{prefix}: expected a mapping of parameters"
+                )
             found[key] = block
     if not found:
         return None
     first, *others = found
     differ = [k for k in others if found[k] != found[first]]
     if differ:
-        # each node would run its own section's block (rcl applies /** first, a node's section last): a tool
+        # each node would run its own section's block (rcl applies /** first, a node's section
+        # last): a tool
         # that is no node cannot tell which one the file means
-        raise ValueError(f"{path}: sections {first!r} and {', '.join(map(repr, differ))} give different {prefix} "
-                         f"blocks; expected one {prefix} (put it under '/**', or pass a file with one section)")
+        raise ValueError(
+            f"{path}: sections {first!r} and {', '.join(map(repr, differ))} give "
+            f"different {prefix} "
+            f"blocks; expected one {prefix} (put it under '/**', or pass a file with one section)"
+        )
     return found[first]
 
 
 def config_path(name: str) -> Path:
-    """Path of the shipped file ``config/<name>``, installed (the package's share directory) or in the source tree.
+    """Path of the shipped file ``config/<name>``, installed (the package's share directory) or in
+    the source tree.
 
     Raises
     ------

@@ -69,16 +69,45 @@ CATHETER_SCHEMA: Schema = (
     ParameterSpec("section_bending_stiffness", "double_array", "K_b (EI) per section", "N m^2"),
     ParameterSpec("tendon_names", "string_array", "tendon names, grouped by termination section"),
     ParameterSpec("tendon_sections", "integer_array", "section each tendon terminates on"),
-    ParameterSpec("tendon_locations_x", "double_array", "d_x per tendon (or per tendon and section passed)", "m"),
-    ParameterSpec("tendon_locations_z", "double_array", "d_z per tendon (or per tendon and section passed)", "m"),
-    ParameterSpec("tendon_stiffness", "double_array", "K_t (EA) per tendon; .inf = inextensible", "N"),
+    ParameterSpec(
+        "tendon_locations_x",
+        "double_array",
+        "d_x per tendon (or per tendon and section passed)",
+        "m",
+    ),
+    ParameterSpec(
+        "tendon_locations_z",
+        "double_array",
+        "d_z per tendon (or per tendon and section passed)",
+        "m",
+    ),
+    ParameterSpec(
+        "tendon_stiffness", "double_array", "K_t (EA) per tendon; .inf = inextensible", "N"
+    ),
     ParameterSpec("outer_radius", "double", "catheter outer radius", "m"),
-    ParameterSpec("tendon_zero_offsets", "double_array", "encoder reading per tendon at the model's zero "
-                  "displacement (model y = encoder y - offset); default zeros", "m"),
-    ParameterSpec("tendon_free_lengths", "double_array", "tendon length outside the catheter per tendon, added to "
-                  "L_t for tendon stretch (eq. 4); >= 0, default zeros", "m", 0.0),
-    ParameterSpec("tip_offset", "double", "distance along the tip tangent from the distal end to the tracked "
-                  "point; >= 0, default 0", "m", 0.0),
+    ParameterSpec(
+        "tendon_zero_offsets",
+        "double_array",
+        "encoder reading per tendon at the model's zero "
+        "displacement (model y = encoder y - offset); default zeros",
+        "m",
+    ),
+    ParameterSpec(
+        "tendon_free_lengths",
+        "double_array",
+        "tendon length outside the catheter per tendon, added to "
+        "L_t for tendon stretch (eq. 4); >= 0, default zeros",
+        "m",
+        0.0,
+    ),
+    ParameterSpec(
+        "tip_offset",
+        "double",
+        "distance along the tip tangent from the distal end to the tracked "
+        "point; >= 0, default 0",
+        "m",
+        0.0,
+    ),
 )
 #: Fields a parameter file may leave out (they have a default: outer radius 2 mm, the others zero).
 OPTIONAL_PARAMETERS = ("outer_radius", "tendon_zero_offsets", "tendon_free_lengths", "tip_offset")
@@ -139,28 +168,38 @@ class Tendon:
             raise ValueError(f"tendon name: expected a non-empty string, got {self.name!r}")
         if isinstance(self.section, bool) or not isinstance(self.section, (int, np.integer)):
             raise ValueError(
-                f"tendon {self.name!r} section: expected an integer section index, got {self.section!r}"
+                f"tendon {self.name!r} section: expected an integer section index, got "
+                f"{self.section!r}"
             )
         if self.section < 0:
             raise ValueError(
                 f"tendon {self.name!r} section: expected a section index >= 0, got {self.section}"
             )
-        loc = numeric_array(f"tendon {self.name!r} location", self.location, "[d_x, d_z] in metres")
+        loc = numeric_array(
+            f"tendon {self.name!r} location", self.location, "[d_x, d_z] in metres"
+        )
         if loc.shape == (2,):
             loc = np.tile(loc, (self.section + 1, 1))
         if loc.shape != (self.section + 1, 2):
             raise ValueError(
-                f"tendon {self.name!r} location: expected [d_x, d_z] or one [d_x, d_z] per section "
+                f"tendon {self.name!r} location: expected [d_x, d_z] or one [d_x, d_z] "
+                "per section "
                 f"0..{self.section} (shape ({self.section + 1}, 2)), got shape {loc.shape}"
             )
         if not np.isfinite(loc).all():
-            raise ValueError(f"tendon {self.name!r} location: expected finite values [m], got {loc.tolist()}")
+            raise ValueError(
+                f"tendon {self.name!r} location: expected finite values [m], got {loc.tolist()}"
+            )
         loc.setflags(write=False)
         object.__setattr__(self, "location", loc)
         object.__setattr__(self, "section", int(self.section))
         stiffness = self.stiffness
-        if isinstance(stiffness, bool) or not isinstance(stiffness, (int, float, np.integer, np.floating)) \
-                or math.isnan(stiffness) or stiffness <= 0:
+        if (
+            isinstance(stiffness, bool)
+            or not isinstance(stiffness, (int, float, np.integer, np.floating))
+            or math.isnan(stiffness)
+            or stiffness <= 0
+        ):
             raise ValueError(
                 f"tendon {self.name!r} stiffness: expected K_t > 0 [N] (inf for an inextensible "
                 f"tendon), got {self.stiffness!r}"
@@ -225,7 +264,8 @@ class CatheterParameters:
         for j, tendon in enumerate(self.tendons):
             if tendon.name in seen:
                 raise ValueError(
-                    f"catheter.tendon_names: duplicate name {tendon.name!r} (tendons {seen[tendon.name]} and {j})"
+                    f"catheter.tendon_names: duplicate name {tendon.name!r} (tendons "
+                    f"{seen[tendon.name]} and {j})"
                 )
             seen[tendon.name] = j
             if tendon.section >= m:
@@ -235,19 +275,29 @@ class CatheterParameters:
                 )
             if tendon.section < previous:
                 raise ValueError(
-                    f"catheter.tendon_sections[{j}]: expected tendons grouped by termination section, "
+                    f"catheter.tendon_sections[{j}]: expected tendons grouped by "
+                    "termination section, "
                     f"proximal to distal (non-decreasing), got {tendon.section} after {previous}"
                 )
             previous = tendon.section
         positive_number("catheter.outer_radius", self.outer_radius, "m")
         n = len(self.tendons)
         for key in ("tendon_zero_offsets", "tendon_free_lengths"):
-            object.__setattr__(self, key, _per_tendon(key, getattr(self, key), n, key == "tendon_free_lengths"))
+            object.__setattr__(
+                self, key, _per_tendon(key, getattr(self, key), n, key == "tendon_free_lengths")
+            )
         tip = self.tip_offset
-        if isinstance(tip, (bool, np.bool_)) or not isinstance(tip, (int, float, np.integer, np.floating)) \
-                or not math.isfinite(tip) or tip < 0:
-            raise ValueError(f"{PARAMETER_PREFIX}.tip_offset: expected a finite distance >= 0 [m] along the tip "
-                             f"tangent, got {tip!r}")
+        if (
+            isinstance(tip, (bool, np.bool_))
+            or not isinstance(tip, (int, float, np.integer, np.floating))
+            or not math.isfinite(tip)
+            or tip < 0
+        ):
+            raise ValueError(
+                f"{PARAMETER_PREFIX}.tip_offset: expected a finite distance >= 0 [m] "
+                "along the tip "
+                f"tangent, got {tip!r}"
+            )
         object.__setattr__(self, "tip_offset", float(tip))
         object.__setattr__(self, "_name_index", seen)
 
@@ -284,7 +334,8 @@ class CatheterParameters:
         c = positive_number("length_scale", length_scale)
         return CatheterParameters(
             sections=[
-                Section(s.length * c, s.axial_stiffness, s.bending_stiffness * c * c) for s in self.sections
+                Section(s.length * c, s.axial_stiffness, s.bending_stiffness * c * c)
+                for s in self.sections
             ],
             tendons=[Tendon(t.name, t.section, t.location * c, t.stiffness) for t in self.tendons],
             outer_radius=self.outer_radius * c,
@@ -315,7 +366,9 @@ class CatheterParameters:
         }
 
     @classmethod
-    def from_ros_parameters(cls, values: Mapping[str, Any], *, strict_types: bool = True) -> "CatheterParameters":
+    def from_ros_parameters(
+        cls, values: Mapping[str, Any], *, strict_types: bool = True
+    ) -> "CatheterParameters":
         """Build the catheter from the flat ``catheter.*`` parameters.
 
         Parameters
@@ -333,7 +386,10 @@ class CatheterParameters:
             Naming the parameter, the value and what was expected.
         """
         if not isinstance(values, Mapping):
-            raise ValueError(f"catheter parameters: expected a mapping of parameter names to values, got {type(values).__name__}")
+            raise ValueError(
+                "catheter parameters: expected a mapping of parameter names to values, got "
+                f"{type(values).__name__}"
+            )
         flat = {str(k).removeprefix(PARAMETER_PREFIX + "."): v for k, v in values.items()}
         unknown = sorted(set(flat) - set(PARAMETER_TYPES))
         if unknown:
@@ -343,29 +399,49 @@ class CatheterParameters:
             )
         missing = [k for k in PARAMETER_TYPES if k not in flat and k not in OPTIONAL_PARAMETERS]
         if missing:
-            raise ValueError(f"{PARAMETER_PREFIX}.{missing[0]}: missing; it must be given ({PARAMETER_TYPES[missing[0]]})")
+            raise ValueError(
+                f"{PARAMETER_PREFIX}.{missing[0]}: missing; it must be given "
+                f"({PARAMETER_TYPES[missing[0]]})"
+            )
         v = {k: _typed(k, flat[k], strict_types) for k in flat}
 
         m = len(v["section_lengths"])
         if m == 0:
-            raise ValueError(f"{PARAMETER_PREFIX}.section_lengths: expected at least one section, got none")
+            raise ValueError(
+                f"{PARAMETER_PREFIX}.section_lengths: expected at least one section, got none"
+            )
         for key in ("section_axial_stiffness", "section_bending_stiffness"):
             _same_length(key, v[key], "section_lengths", m)
         n = len(v["tendon_names"])
         for key in ("tendon_sections", "tendon_stiffness"):
             _same_length(key, v[key], "tendon_names", n)
         for i in range(m):
-            positive_number(f"{PARAMETER_PREFIX}.section_lengths[{i}]", v["section_lengths"][i], "m")
-            positive_number(f"{PARAMETER_PREFIX}.section_axial_stiffness[{i}]", v["section_axial_stiffness"][i], "N")
-            positive_number(f"{PARAMETER_PREFIX}.section_bending_stiffness[{i}]", v["section_bending_stiffness"][i], "N m^2")
+            positive_number(
+                f"{PARAMETER_PREFIX}.section_lengths[{i}]", v["section_lengths"][i], "m"
+            )
+            positive_number(
+                f"{PARAMETER_PREFIX}.section_axial_stiffness[{i}]",
+                v["section_axial_stiffness"][i],
+                "N",
+            )
+            positive_number(
+                f"{PARAMETER_PREFIX}.section_bending_stiffness[{i}]",
+                v["section_bending_stiffness"][i],
+                "N m^2",
+            )
         sections = [
-            Section(v["section_lengths"][i], v["section_axial_stiffness"][i], v["section_bending_stiffness"][i])
+            Section(
+                v["section_lengths"][i],
+                v["section_axial_stiffness"][i],
+                v["section_bending_stiffness"][i],
+            )
             for i in range(m)
         ]
         for j, s in enumerate(v["tendon_sections"]):
             if not 0 <= s < m:
                 raise ValueError(
-                    f"{PARAMETER_PREFIX}.tendon_sections[{j}]: tendon {v['tendon_names'][j]!r} terminates on "
+                    f"{PARAMETER_PREFIX}.tendon_sections[{j}]: tendon {v['tendon_names'][j]!r} "
+                    "terminates on "
                     f"section {s}, but the catheter has sections 0..{m - 1}"
                 )
         for j, k_t in enumerate(v["tendon_stiffness"]):
@@ -376,31 +452,44 @@ class CatheterParameters:
                 )
         locations = _split_locations(v, n)
         tendons = [
-            Tendon(v["tendon_names"][j], v["tendon_sections"][j], locations[j], v["tendon_stiffness"][j])
+            Tendon(
+                v["tendon_names"][j],
+                v["tendon_sections"][j],
+                locations[j],
+                v["tendon_stiffness"][j],
+            )
             for j in range(n)
         ]
         for key in ("tendon_zero_offsets", "tendon_free_lengths"):
             if key in v:
                 _same_length(key, v[key], "tendon_names", n)
-        kwargs = {k: v[k] for k in ("outer_radius", "tendon_zero_offsets", "tendon_free_lengths", "tip_offset")
-                  if k in v}
+        kwargs = {
+            k: v[k]
+            for k in ("outer_radius", "tendon_zero_offsets", "tendon_free_lengths", "tip_offset")
+            if k in v
+        }
         return cls(sections=sections, tendons=tendons, **kwargs)
 
 
 # --------------------------------------------------------------------- helpers
 def _per_tendon(key: str, value: object, n: int, nonnegative: bool) -> np.ndarray:
-    """``value`` (None: zeros) as a read-only finite vector of one length [m] per tendon, >= 0 if asked."""
+    """``value`` (None: zeros) as a read-only finite vector of one length [m] per tendon, >= 0 if
+    asked."""
     name = f"{PARAMETER_PREFIX}.{key}"
     if value is None:
         out = np.zeros(n)
     else:
         out = numeric_array(name, value, f"one length [m] per tendon ({n})")
         if out.shape != (n,):
-            raise ValueError(f"{name}: expected {n} values [m] (one per tendon), got shape {out.shape}")
+            raise ValueError(
+                f"{name}: expected {n} values [m] (one per tendon), got shape {out.shape}"
+            )
         for j, x in enumerate(out.tolist()):
             if not math.isfinite(x) or (nonnegative and x < 0):
-                raise ValueError(f"{name}[{j}]: expected a finite length{' >= 0' if nonnegative else ''} [m], "
-                                 f"got {x}")
+                raise ValueError(
+                    f"{name}[{j}]: expected a finite length{' >= 0' if nonnegative else ''} [m], "
+                    f"got {x}"
+                )
         out = out + 0.0  # -0.0 -> 0.0: a round trip through the file gives the same numbers
     out.setflags(write=False)
     return out
@@ -426,11 +515,16 @@ def _typed(key: str, value: Any, strict: bool) -> Any:
     for i, item in enumerate(value):
         ok = {
             "double_array": lambda x: _is_double(x, strict),
-            "integer_array": lambda x: isinstance(x, (int, np.integer)) and not isinstance(x, bool),
+            "integer_array": lambda x: isinstance(x, (int, np.integer))
+            and not isinstance(x, bool),
             "string_array": lambda x: isinstance(x, str),
         }[kind](item)
         if not ok:
-            hint = " (write it as a float, e.g. 8890.0)" if kind == "double_array" and isinstance(item, int) else ""
+            hint = (
+                " (write it as a float, e.g. 8890.0)"
+                if kind == "double_array" and isinstance(item, int)
+                else ""
+            )
             raise ValueError(f"{name}[{i}]: expected a {kind.split('_')[0]}, got {item!r}{hint}")
     return [float(x) for x in value] if kind == "double_array" else list(value)
 
@@ -447,7 +541,8 @@ def _split_locations(v: Mapping[str, Any], n: int) -> list[np.ndarray]:
     xs, zs = v["tendon_locations_x"], v["tendon_locations_z"]
     if len(xs) != len(zs):
         raise ValueError(
-            f"{PARAMETER_PREFIX}.tendon_locations_z: expected as many values as tendon_locations_x "
+            f"{PARAMETER_PREFIX}.tendon_locations_z: expected as many values as "
+            "tendon_locations_x "
             f"({len(xs)}), got {len(zs)}"
         )
     per_section = [s + 1 for s in v["tendon_sections"]]
@@ -455,7 +550,9 @@ def _split_locations(v: Mapping[str, Any], n: int) -> list[np.ndarray]:
     for name, values in (("tendon_locations_x", xs), ("tendon_locations_z", zs)):
         for i, x in enumerate(values):
             if not math.isfinite(x):
-                raise ValueError(f"{PARAMETER_PREFIX}.{name}[{i}]: expected a finite location [m], got {x}")
+                raise ValueError(
+                    f"{PARAMETER_PREFIX}.{name}[{i}]: expected a finite location [m], got {x}"
+                )
     if len(xs) == n:
         return [np.array([xs[j], zs[j]]) for j in range(n)]
     if len(xs) == total:
@@ -465,7 +562,8 @@ def _split_locations(v: Mapping[str, Any], n: int) -> list[np.ndarray]:
             start += count
         return out
     raise ValueError(
-        f"{PARAMETER_PREFIX}.tendon_locations_x: expected {n} values (one per tendon, routed straight) "
-        f"or {total} (one per tendon and section it passes, sum of tendon_sections + 1), got {len(xs)}"
+        f"{PARAMETER_PREFIX}.tendon_locations_x: expected {n} values (one per tendon, "
+        "routed straight) "
+        f"or {total} (one per tendon and section it passes, sum of tendon_sections + 1), "
+        f"got {len(xs)}"
     )
-

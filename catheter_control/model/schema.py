@@ -55,7 +55,9 @@ class ParameterSpec:
 
     def __post_init__(self) -> None:
         if self.type not in TYPES:
-            raise ValueError(f"{self.name}: type: expected one of {', '.join(TYPES)}, got {self.type!r}")
+            raise ValueError(
+                f"{self.name}: type: expected one of {', '.join(TYPES)}, got {self.type!r}"
+            )
 
     @property
     def text(self) -> str:
@@ -65,7 +67,8 @@ class ParameterSpec:
         return f"{self.description}{unit}{choices}"
 
     def check(self, value: Any, prefix: str = "") -> Any:
-        """``value`` if it has this spec's type and lies in its range/choices; ValueError naming the parameter.
+        """``value`` if it has this spec's type and lies in its range/choices; ValueError naming
+        the parameter.
 
         An ``integer`` is accepted for a ``double`` (YAML's ``5`` for ``5.0``) and
         returned as float; arrays are returned as lists.
@@ -74,9 +77,12 @@ class ParameterSpec:
         kind = self.type
         if kind.endswith("_array"):
             if not isinstance(value, (list, tuple, np.ndarray)):
-                raise ValueError(f"{name}: expected a list ({kind.replace('_', ' ')}), got {value!r}")
-            item_spec = ParameterSpec(self.name, kind[: -len("_array")], self.description, self.unit,
-                                      self.low, self.high)
+                raise ValueError(
+                    f"{name}: expected a list ({kind.replace('_', ' ')}), got {value!r}"
+                )
+            item_spec = ParameterSpec(
+                self.name, kind[: -len("_array")], self.description, self.unit, self.low, self.high
+            )
             return [item_spec._check_scalar(v, f"{name}[{i}]") for i, v in enumerate(value)]
         return self._check_scalar(value, name)
 
@@ -90,17 +96,30 @@ class ParameterSpec:
             if not isinstance(value, str):
                 raise ValueError(f"{name}: expected a string, got {value!r}")
             if self.choices and value not in self.choices:
-                raise ValueError(f"{name}: expected one of {', '.join(map(repr, self.choices))}, got {value!r}")
+                raise ValueError(
+                    f"{name}: expected one of {', '.join(map(repr, self.choices))}, got {value!r}"
+                )
             return value
         numeric = (int, np.integer) if kind == "integer" else (int, float, np.integer, np.floating)
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, numeric):
-            raise ValueError(f"{name}: expected {'an integer' if kind == 'integer' else 'a number'}"
-                             f"{self._unit()}, got {value!r}")
+            raise ValueError(
+                f"{name}: expected {'an integer' if kind == 'integer' else 'a number'}"
+                f"{self._unit()}, got {value!r}"
+            )
         number = int(value) if kind == "integer" else float(value)
-        if kind == "double" and not math.isfinite(number) and (self.low is not None or self.high is not None):
+        if (
+            kind == "double"
+            and not math.isfinite(number)
+            and (self.low is not None or self.high is not None)
+        ):
             raise ValueError(f"{name}: expected a finite number{self._unit()}, got {number}")
-        if (self.low is not None and number < self.low) or (self.high is not None and number > self.high):
-            raise ValueError(f"{name}: expected a value in [{self.low}, {self.high}]{self._unit()}, got {number}")
+        if (self.low is not None and number < self.low) or (
+            self.high is not None and number > self.high
+        ):
+            raise ValueError(
+                f"{name}: expected a value in [{self.low}, {self.high}]{self._unit()}, "
+                f"got {number}"
+            )
         return number
 
     def _unit(self) -> str:
@@ -112,7 +131,8 @@ Schema = tuple[ParameterSpec, ...]
 
 @dataclass(frozen=True)
 class ParameterSet:
-    """A schema with its prefix and defaults: one group of a node's parameters (e.g. a drive backend's).
+    """A schema with its prefix and defaults: one group of a node's parameters (e.g. a drive
+    backend's).
 
     Attributes
     ----------
@@ -134,8 +154,11 @@ def schema_types(schema: Iterable[ParameterSpec]) -> dict[str, str]:
     return {spec.name: spec.type for spec in schema}
 
 
-def check_values(schema: Iterable[ParameterSpec], values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Every value of ``values`` checked against its spec; ValueError on an unknown name or a bad value."""
+def check_values(
+    schema: Iterable[ParameterSpec], values: Mapping[str, Any], prefix: str = ""
+) -> dict[str, Any]:
+    """Every value of ``values`` checked against its spec; ValueError on an unknown name or a bad
+    value."""
     specs = {spec.name: spec for spec in schema}
     out = {}
     for key, value in values.items():

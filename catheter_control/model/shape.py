@@ -75,8 +75,11 @@ def arc_points(kappa_x: float, kappa_z: float, s: np.ndarray) -> np.ndarray:
     ``k -> 0`` (a straight section).
     """
     for name, value in (("kappa_x", kappa_x), ("kappa_z", kappa_z)):
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-                or not np.isfinite(value):
+        if (
+            isinstance(value, (bool, np.bool_))
+            or not isinstance(value, (int, float, np.integer, np.floating))
+            or not np.isfinite(value)
+        ):
             raise ValueError(f"{name}: expected a finite curvature [1/m], got {value!r}")
     s = numeric_array("s", s, "arc lengths [m]")
     if s.ndim != 1 or not np.isfinite(s).all():
@@ -88,7 +91,9 @@ def arc_points(kappa_x: float, kappa_z: float, s: np.ndarray) -> np.ndarray:
     return np.column_stack([-kappa_z * across, along, kappa_x * across])
 
 
-def backbone(model: BeamConfigurationModel, configuration: object, points_per_section: int = 50) -> Backbone:
+def backbone(
+    model: BeamConfigurationModel, configuration: object, points_per_section: int = 50
+) -> Backbone:
     """Constant-curvature backbone of ``configuration`` (3 values per section, SI).
 
     Parameters
@@ -111,7 +116,10 @@ def backbone(model: BeamConfigurationModel, configuration: object, points_per_se
     points_per_section = positive_integer("points_per_section", points_per_section)
     if (q[:, 2] >= 1.0).any():
         i = int(np.flatnonzero(q[:, 2] >= 1.0)[0])
-        raise ValueError(f"configuration: axial strain of section {i} must be < 1 (compression of its whole length), got {q[i, 2]}")
+        raise ValueError(
+            f"configuration: axial strain of section {i} must be < 1 (compression of its whole "
+            f"length), got {q[i, 2]}"
+        )
     lengths = np.array([s.length for s in model.parameters.sections]) * (1.0 - q[:, 2])
 
     m = len(q)
@@ -132,7 +140,10 @@ def backbone(model: BeamConfigurationModel, configuration: object, points_per_se
         arc.append(travelled + s)
         index.append(np.full(points_per_section, i))
         position = points[-1][-1]
-        rotation = rotation @ Rotation.from_rotvec(np.array([kappa_x, 0.0, kappa_z]) * lengths[i]).as_matrix()
+        rotation = (
+            rotation
+            @ Rotation.from_rotvec(np.array([kappa_x, 0.0, kappa_z]) * lengths[i]).as_matrix()
+        )
         travelled += lengths[i]
         transitions.append(position)
         rotations.append(rotation)

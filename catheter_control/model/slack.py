@@ -186,17 +186,23 @@ class SlackSolver:
         self.equilibrate = instance("equilibrate", equilibrate, bool)
         h = np.diag(H)
         if self.equilibrate:
-            # Jacobi scaling (eq. 8's matrix is SPD): within a factor n of the best diagonal scaling (van der Sluis).
+            # Jacobi scaling (eq. 8's matrix is SPD): within a factor n of the best diagonal
+            # scaling (van der Sluis).
             self._inv_d = np.sqrt(h)  # D^-1, applied to every reading
             self._Hn = (H / self._inv_d[:, None]) / self._inv_d  # M = D H D, unit diagonal
         else:
             self._inv_d = None
             self._Hn = H / float(np.max(h))  # M = H / max H_jj
-        self.equilibration = np.full(n, 1.0 / np.sqrt(h.max())) if self._inv_d is None else 1.0 / self._inv_d
+        self.equilibration = (
+            np.full(n, 1.0 / np.sqrt(h.max())) if self._inv_d is None else 1.0 / self._inv_d
+        )
         self.equilibration.flags.writeable = False
         self._A_fk = model.forward_matrix
-        self._offset = bool(np.any(model.tendon_zero_offsets != 0.0))  # else the readings are eq. 8's y_hat as they are
-        # Rounding error of a tension is relative to the terms summed into it: |H| |y| <= rowsum * max|y|.
+        self._offset = bool(
+            np.any(model.tendon_zero_offsets != 0.0)
+        )  # else the readings are eq. 8's y_hat as they are
+        # Rounding error of a tension is relative to the terms summed into it: |H| |y| <= rowsum *
+        # max|y|.
         self._tension_tolerance = COMPLEMENTARITY_TOLERANCE * float(np.abs(H).sum(axis=1).max())
         self._names = np.array(model.tendon_names, dtype=object)
         self._zeros = np.zeros(n)
@@ -253,12 +259,31 @@ class SlackSolver:
         tension_tol = self._tension_tolerance * scale
         if tau_hat.min() >= -tension_tol:
             return SlackSolution(
-                measured, self._zeros.copy(), y_hat, tau_hat, self._A_fk @ y_hat, (), 0.0, True, "no slack", 0, "taut"
+                measured,
+                self._zeros.copy(),
+                y_hat,
+                tau_hat,
+                self._A_fk @ y_hat,
+                (),
+                0.0,
+                True,
+                "no slack",
+                0,
+                "taut",
             )
         check = self._check
         if self._reuse and self._previous is not None:
-            answer = check(self._previous, measured, y_hat, tau_hat, scale, tension_tol, "solved (slack set reused)",
-                           0, "reused")
+            answer = check(
+                self._previous,
+                measured,
+                y_hat,
+                tau_hat,
+                scale,
+                tension_tol,
+                "solved (slack set reused)",
+                0,
+                "reused",
+            )
             if answer is not None:
                 return answer
 
@@ -269,15 +294,26 @@ class SlackSolver:
             status, iterations, mask = self._run_osqp(y_scaled / abs(y_scaled).max())
         if mask is not None:
             slack_set = self._slack_set(mask)
-            answer = check(slack_set, measured, y_hat, tau_hat, scale, tension_tol, status, iterations, "osqp")
+            answer = check(
+                slack_set, measured, y_hat, tau_hat, scale, tension_tol, status, iterations, "osqp"
+            )
             if answer is not None:
                 self._previous = slack_set
                 return answer
             status = f"OSQP answer failed the complementarity check ({status})"
         if self.fallback == "nnls":
             slack_set = self._slack_set(self._nnls(y_hat) > 0)
-            answer = check(slack_set, measured, y_hat, tau_hat, scale, tension_tol, f"{status}; solved by NNLS",
-                           iterations, "nnls")
+            answer = check(
+                slack_set,
+                measured,
+                y_hat,
+                tau_hat,
+                scale,
+                tension_tol,
+                f"{status}; solved by NNLS",
+                iterations,
+                "nnls",
+            )
             if answer is not None:
                 self._previous = slack_set
                 return answer
@@ -285,7 +321,8 @@ class SlackSolver:
         return self._failed(measured, status, iterations)
 
     def _run_osqp(self, y_scaled: np.ndarray) -> tuple[str, int, np.ndarray | None]:
-        """Solve the scaled QP for bounds ``l = y_scaled``; return OSQP's status, iterations and the slack mask.
+        """Solve the scaled QP for bounds ``l = y_scaled``; return OSQP's status, iterations and
+        the slack mask.
 
         The mask is None when OSQP did not converge. It only picks the slack
         set; the slack itself is solved, and checked, in SI units.
@@ -301,8 +338,10 @@ class SlackSolver:
         if info.status_val != _SOLVED:
             return f"OSQP did not converge: {info.status}", info.iter, None
         x = result.x
-        # Slack where the gap to the bound exceeds the (scaled) tension: complementarity picks the larger.
-        # Both are in the same units, D^-1 y / s and D tau / s, so the comparison is fair for every tendon.
+        # Slack where the gap to the bound exceeds the (scaled) tension: complementarity picks the
+        # larger.
+        # Both are in the same units, D^-1 y / s and D tau / s, so the comparison is fair for every
+        # tendon.
         if self.formulation == "energy":
             mask = x - y_scaled > self._Hn @ x
         else:
@@ -310,7 +349,8 @@ class SlackSolver:
         return info.status, info.iter, mask
 
     def _nnls(self, y_hat: np.ndarray) -> np.ndarray:
-        """Slack by Lawson–Hanson: minimize ||R delta + R y_hat|| over delta >= 0, with H = R^T R."""
+        """Slack by Lawson–Hanson: minimize ||R delta + R y_hat|| over delta >= 0, with H = R^T
+        R."""
         if self._cholesky is None:
             self._cholesky = np.linalg.cholesky(self._H).T
         R = self._cholesky
@@ -323,17 +363,22 @@ class SlackSolver:
         entry = self._slack_sets.get(key)
         if entry is None:
             index = np.flatnonzero(mask)
-            factor, info = _dpotrf(self._H.take(index, 0).take(index, 1)) if index.size else (None, 0)
+            factor, info = (
+                _dpotrf(self._H.take(index, 0).take(index, 1)) if index.size else (None, 0)
+            )
             if info != 0:  # H is SPD, so is every principal submatrix; this is numerical breakdown
                 factor = None
             entry = (index, factor, tuple(self._names[index]))
-            if len(self._slack_sets) >= _MAX_CACHED_SLACK_SETS:  # 2^n sets exist; keep memory bounded
+            if (
+                len(self._slack_sets) >= _MAX_CACHED_SLACK_SETS
+            ):  # 2^n sets exist; keep memory bounded
                 self._slack_sets.clear()
             self._slack_sets[key] = entry
         return entry
 
-    def _check(self, slack_set, measured, y_hat, tau_hat, scale, tension_tol, status, iterations,
-               method) -> SlackSolution | None:
+    def _check(
+        self, slack_set, measured, y_hat, tau_hat, scale, tension_tol, status, iterations, method
+    ) -> SlackSolution | None:
         """The solution with ``slack_set`` slack if it satisfies complementarity, else None."""
         index, factor, names = slack_set
         delta = np.zeros(self._n)
@@ -348,12 +393,32 @@ class SlackSolver:
             return None
         objective = float(delta @ tau)  # eq. 8's objective, zero up to rounding
         tau[index] = 0.0  # exactly, not rounding noise around it
-        return SlackSolution(measured, delta, y, tau, self._A_fk @ y, names, objective, True, status, iterations,
-                             method)
+        return SlackSolution(
+            measured,
+            delta,
+            y,
+            tau,
+            self._A_fk @ y,
+            names,
+            objective,
+            True,
+            status,
+            iterations,
+            method,
+        )
 
     def _failed(self, y_hat: np.ndarray, status: str, iterations: int) -> SlackSolution:
         nan_n = np.full(self._n, np.nan)
         return SlackSolution(
-            y_hat, nan_n, nan_n.copy(), nan_n.copy(), np.full(self.model.configuration_size, np.nan),
-            (), float("nan"), False, status, iterations, "none",
+            y_hat,
+            nan_n,
+            nan_n.copy(),
+            nan_n.copy(),
+            np.full(self.model.configuration_size, np.nan),
+            (),
+            float("nan"),
+            False,
+            status,
+            iterations,
+            "none",
         )

@@ -1,4 +1,5 @@
-"""Constant-curvature tip kinematics with the analytic Jacobian (Camarillo et al. 2009, §II-A, Fig. 2).
+"""Constant-curvature tip kinematics with the analytic Jacobian (Camarillo et al. 2009, §II-A, Fig.
+2).
 
 The same arcs as :func:`~catheter_control.model.shape.backbone`: section ``i``
 is a torsion-free arc of length ``L_i = l0_i (1 - axial_strain_i)`` whose
@@ -34,8 +35,10 @@ import numpy as np
 from .beam import BeamConfigurationModel
 from .checks import instance
 
-#: Below this bend angle theta = |kappa| L [rad] the coefficients use their Taylor series (to theta^10): the
-#: closed forms lose up to ~eps/theta^2 there to cancellation, the series' first omitted term is < 1e-19.
+#: Below this bend angle theta = |kappa| L [rad] the coefficients use their Taylor series (to
+#: theta^10): the
+#: closed forms lose up to ~eps/theta^2 there to cancellation, the series' first omitted term is <
+#: 1e-19.
 SERIES_THRESHOLD = 0.1
 
 
@@ -67,26 +70,42 @@ class TipKinematics:
 
 
 def _coefficients(theta: float) -> tuple[float, float, float, float]:
-    """``alpha, beta, gamma`` (module docstring) and ``delta = beta'(theta)/theta = (alpha - 2 beta)/theta^2``.
+    """``alpha, beta, gamma`` (module docstring) and ``delta = beta'(theta)/theta = (alpha - 2
+    beta)/theta^2``.
 
-    Scalars with :mod:`math`: for a handful of sections this is ~20x faster than numpy on tiny arrays.
+    Scalars with :mod:`math`: for a handful of sections this is ~20x faster than numpy on tiny
+    arrays.
     """
     if theta < SERIES_THRESHOLD:
         t2 = theta * theta
-        # sum_k (-1)^k theta^2k / (2k + j)!  for j = 1, 2, 3; delta: sum_k (-1)^(k+1) (2k + 2) theta^2k / (2k + 4)!
-        alpha = 1.0 - t2 * (1 / 6 - t2 * (1 / 120 - t2 * (1 / 5040 - t2 * (1 / 362880 - t2 / 39916800))))
-        beta = 0.5 - t2 * (1 / 24 - t2 * (1 / 720 - t2 * (1 / 40320 - t2 * (1 / 3628800 - t2 / 479001600))))
-        gamma = 1 / 6 - t2 * (1 / 120 - t2 * (1 / 5040 - t2 * (1 / 362880 - t2 * (1 / 39916800 - t2 / 6227020800))))
-        delta = -(2 / 24 - t2 * (4 / 720 - t2 * (6 / 40320 - t2 * (8 / 3628800 - t2 * 10 / 479001600))))
+        # sum_k (-1)^k theta^2k / (2k + j)!  for j = 1, 2, 3; delta: sum_k (-1)^(k+1) (2k + 2)
+        # theta^2k / (2k + 4)!
+        alpha = 1.0 - t2 * (
+            1 / 6 - t2 * (1 / 120 - t2 * (1 / 5040 - t2 * (1 / 362880 - t2 / 39916800)))
+        )
+        beta = 0.5 - t2 * (
+            1 / 24 - t2 * (1 / 720 - t2 * (1 / 40320 - t2 * (1 / 3628800 - t2 / 479001600)))
+        )
+        gamma = 1 / 6 - t2 * (
+            1 / 120 - t2 * (1 / 5040 - t2 * (1 / 362880 - t2 * (1 / 39916800 - t2 / 6227020800)))
+        )
+        delta = -(
+            2 / 24 - t2 * (4 / 720 - t2 * (6 / 40320 - t2 * (8 / 3628800 - t2 * 10 / 479001600)))
+        )
         return alpha, beta, gamma, delta
     sin, cos = math.sin(theta), math.cos(theta)
     t2 = theta * theta
-    return (sin / theta, (1.0 - cos) / t2, (theta - sin) / (t2 * theta),
-            (theta * sin - 2.0 * (1.0 - cos)) / (t2 * t2))
+    return (
+        sin / theta,
+        (1.0 - cos) / t2,
+        (theta - sin) / (t2 * theta),
+        (theta * sin - 2.0 * (1.0 - cos)) / (t2 * t2),
+    )
 
 
 def arc_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``alpha = sin(theta)/theta`` and ``beta = (1 - cos theta)/theta^2`` (module docstring) of an array of angles.
+    """``alpha = sin(theta)/theta`` and ``beta = (1 - cos theta)/theta^2`` (module docstring) of an
+    array of angles.
 
     The vectorised form of the coefficients :func:`tip_kinematics` uses (the
     same Taylor series below :data:`SERIES_THRESHOLD`, the same closed forms
@@ -104,8 +123,12 @@ def arc_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     t2 = theta * theta
     small = theta < SERIES_THRESHOLD
-    alpha_s = 1.0 - t2 * (1 / 6 - t2 * (1 / 120 - t2 * (1 / 5040 - t2 * (1 / 362880 - t2 / 39916800))))
-    beta_s = 0.5 - t2 * (1 / 24 - t2 * (1 / 720 - t2 * (1 / 40320 - t2 * (1 / 3628800 - t2 / 479001600))))
+    alpha_s = 1.0 - t2 * (
+        1 / 6 - t2 * (1 / 120 - t2 * (1 / 5040 - t2 * (1 / 362880 - t2 / 39916800)))
+    )
+    beta_s = 0.5 - t2 * (
+        1 / 24 - t2 * (1 / 720 - t2 * (1 / 40320 - t2 * (1 / 3628800 - t2 / 479001600)))
+    )
     if small.all():
         return alpha_s, beta_s
     safe = np.where(small, 1.0, theta)  # the closed forms only where theta is not small: no 0/0
@@ -114,8 +137,11 @@ def arc_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return alpha, beta
 
 
-def tip_kinematics(model: BeamConfigurationModel, configuration: object, jacobian: bool = True) -> TipKinematics:
-    """Tip pose of ``configuration`` and, with ``jacobian``, its analytic derivatives (module docstring).
+def tip_kinematics(
+    model: BeamConfigurationModel, configuration: object, jacobian: bool = True
+) -> TipKinematics:
+    """Tip pose of ``configuration`` and, with ``jacobian``, its analytic derivatives (module
+    docstring).
 
     Parameters
     ----------
@@ -140,8 +166,10 @@ def tip_kinematics(model: BeamConfigurationModel, configuration: object, jacobia
     q = model.check_configuration(configuration).reshape(-1, 3)
     if (q[:, 2] >= 1.0).any():
         i = int(np.flatnonzero(q[:, 2] >= 1.0)[0])
-        raise ValueError(f"configuration: axial strain of section {i} must be < 1 (compression of its whole "
-                         f"length), got {q[i, 2]}")
+        raise ValueError(
+            f"configuration: axial strain of section {i} must be < 1 (compression of its whole "
+            f"length), got {q[i, 2]}"
+        )
     l0 = np.diag(model.section_length_matrix)[::3].tolist()
     m = q.shape[0]
     rotations, local, dp, om = [], [], [], []
@@ -151,20 +179,36 @@ def tip_kinematics(model: BeamConfigurationModel, configuration: object, jacobia
         theta = math.hypot(a, c)
         alpha, beta, gamma, delta = _coefficients(theta)
         # R_i = I + alpha [phi]x + beta [phi]x^2 with [phi]x^2 = phi phi^T - theta^2 I (Rodrigues)
-        R_i = [[1.0 - beta * c * c, -alpha * c, beta * a * c],
-               [alpha * c, 1.0 - beta * theta * theta, -alpha * a],
-               [beta * a * c, alpha * a, 1.0 - beta * a * a]]
+        R_i = [
+            [1.0 - beta * c * c, -alpha * c, beta * a * c],
+            [alpha * c, 1.0 - beta * theta * theta, -alpha * a],
+            [beta * a * c, alpha * a, 1.0 - beta * a * a],
+        ]
         rotations.append(R_i)
-        local.append([-beta * c * L, alpha * L, beta * a * L])  # p_i = L J_l(phi) e_y, proximal frame
+        local.append(
+            [-beta * c * L, alpha * L, beta * a * L]
+        )  # p_i = L J_l(phi) e_y, proximal frame
         if jacobian:
-            # columns kappa_x, kappa_z, strain of d p_i (proximal frame) and of omega (distal frame)
-            L2, A1 = L * L, gamma - beta  # alpha'(theta)/theta = (cos theta - alpha)/theta^2 = gamma - beta
-            dp.append([[-L2 * c * a * delta, L2 * (-beta - c * c * delta), -l0[i] * R_i[0][1]],
-                       [L2 * a * A1, L2 * c * A1, -l0[i] * R_i[1][1]],
-                       [L2 * (beta + a * a * delta), L2 * a * c * delta, -l0[i] * R_i[2][1]]])
-            om.append([[L * (1.0 - gamma * c * c), L * gamma * a * c, -l0[i] * kx],
-                       [-L * beta * c, L * beta * a, 0.0],
-                       [L * gamma * a * c, L * (1.0 - gamma * a * a), -l0[i] * kz]])
+            # columns kappa_x, kappa_z, strain of d p_i (proximal frame) and of omega (distal
+            # frame)
+            L2, A1 = (
+                L * L,
+                gamma - beta,
+            )  # alpha'(theta)/theta = (cos theta - alpha)/theta^2 = gamma - beta
+            dp.append(
+                [
+                    [-L2 * c * a * delta, L2 * (-beta - c * c * delta), -l0[i] * R_i[0][1]],
+                    [L2 * a * A1, L2 * c * A1, -l0[i] * R_i[1][1]],
+                    [L2 * (beta + a * a * delta), L2 * a * c * delta, -l0[i] * R_i[2][1]],
+                ]
+            )
+            om.append(
+                [
+                    [L * (1.0 - gamma * c * c), L * gamma * a * c, -l0[i] * kx],
+                    [-L * beta * c, L * beta * a, 0.0],
+                    [L * gamma * a * c, L * (1.0 - gamma * a * a), -l0[i] * kz],
+                ]
+            )
     R = np.array(rotations)
     local_points = np.array(local)
 
@@ -179,9 +223,12 @@ def tip_kinematics(model: BeamConfigurationModel, configuration: object, jacobia
         ends[i] = point
     if not jacobian:
         return TipKinematics(point, frame, None, None)
-    move = np.matmul(starts[:-1], np.array(dp))  # R_start,i d p_i [section, component, parameter], world
+    move = np.matmul(
+        starts[:-1], np.array(dp)
+    )  # R_start,i d p_i [section, component, parameter], world
     omega = np.matmul(starts[1:], np.array(om))  # world rotation of everything distal to section i
-    # omega x lever = -[lever]x omega and omega x t = -[t]x omega (np.cross is slow on small arrays)
+    # omega x lever = -[lever]x omega and omega x t = -[t]x omega (np.cross is slow on small
+    # arrays)
     lever = point - ends
     skew = np.zeros((m, 3, 3))
     skew[:, 0, 1], skew[:, 0, 2], skew[:, 1, 2] = -lever[:, 2], lever[:, 1], -lever[:, 0]
@@ -191,5 +238,9 @@ def tip_kinematics(model: BeamConfigurationModel, configuration: object, jacobia
     Jp = move - np.matmul(skew, omega)
     Jt = -np.matmul(t_skew, omega)
     # (m, 3, 3) [section, component, parameter] -> (3, 3m), columns section by section
-    return TipKinematics(point, frame, Jp.transpose(1, 0, 2).reshape(3, 3 * m),
-                         Jt.transpose(1, 0, 2).reshape(3, 3 * m))
+    return TipKinematics(
+        point,
+        frame,
+        Jp.transpose(1, 0, 2).reshape(3, 3 * m),
+        Jt.transpose(1, 0, 2).reshape(3, 3 * m),
+    )

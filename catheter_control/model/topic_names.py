@@ -1,7 +1,7 @@
 """Plain names of the suite's topics, without ROS (docs/architecture.md §4).
 
-:mod:`catheter_control.ros.interface` builds its ``Topic`` objects (type, QoS) from these names; the
-algorithm layers that must name a topic without importing rclpy (the bag reader of
+:mod:`catheter_control.ros.interface` builds its ``Topic`` objects (type, QoS) from these names;
+the algorithm layers that must name a topic without importing rclpy (the bag reader of
 :mod:`catheter_control.identify.data`) take them from here, so each name is spelled once.
 """
 

@@ -76,46 +76,103 @@ from catheter_control.model.schema import ParameterSpec
 from catheter_control.ros.diagnostics import Diagnostics
 from catheter_control.ros.interface import FOXGLOVE_VIEW, SUITE_NODES, TOPICS
 from catheter_control.ros.parameters import ParameterError, declare_parameters
-from catheter_control.ros.recorder import (COMPRESSIONS, DEFAULT_PROFILE, PROFILES, STORAGES, BagRecorder,
-                                           ReindexError, drain, reindex)
+from catheter_control.ros.recorder import (
+    COMPRESSIONS,
+    DEFAULT_PROFILE,
+    PROFILES,
+    STORAGES,
+    BagRecorder,
+    ReindexError,
+    drain,
+    reindex,
+)
 from catheter_control.ros.runner import run
 
 NAME = "bag_recorder"
 
-#: Exit code of a clean stop whose bag lacks messages that reached the recorder (disk full, queue full).
+#: Exit code of a clean stop whose bag lacks messages that reached the recorder (disk full, queue
+#: full).
 EXIT_INCOMPLETE = 3
 
-#: Every topic of the interface (docs/architecture.md §4), with its type, so each is subscribed at once (profile ``full``).
+#: Every topic of the interface (docs/architecture.md §4), with its type, so each is subscribed at
+#: once (profile ``full``).
 DEFAULT_TOPICS = [f"{t.name}:{t.type_name}" for t in TOPICS]
 
 #: Read first: the profile gives ``topics`` its default.
 PROFILE_SCHEMA: tuple[ParameterSpec, ...] = (
-    ParameterSpec("profile", "string", "what to record: full (every topic), control (all but the point cloud and "
-                  "the fit's markers), compact (control and the point cloud at 1 Hz)", choices=tuple(PROFILES)),
+    ParameterSpec(
+        "profile",
+        "string",
+        "what to record: full (every topic), control (all but the point cloud and "
+        "the fit's markers), compact (control and the point cloud at 1 Hz)",
+        choices=tuple(PROFILES),
+    ),
 )
 
 #: The node's parameters (all read-only: a recording is configured once).
 SCHEMA: tuple[ParameterSpec, ...] = (
-    ParameterSpec("topics", "string_array",
-                  "topics to record: 'topic' (type from the graph) or 'topic:pkg/msg/Type' (subscribed at once); "
-                  "relative names resolve in the node namespace"),
+    ParameterSpec(
+        "topics",
+        "string_array",
+        "topics to record: 'topic' (type from the graph) or 'topic:pkg/msg/Type' "
+        "(subscribed at once); "
+        "relative names resolve in the node namespace",
+    ),
     ParameterSpec("storage", "string", "rosbag2 storage plugin", choices=tuple(STORAGES)),
-    ParameterSpec("output", "string", "bag directory to create (must not exist); empty: catheter_<UTC time> in the cwd"),
+    ParameterSpec(
+        "output",
+        "string",
+        "bag directory to create (must not exist); empty: catheter_<UTC time> in the cwd",
+    ),
     ParameterSpec("compression", "string", "MCAP chunk compression", choices=tuple(COMPRESSIONS)),
-    ParameterSpec("flush_period", "double", "commit period: a killed recorder loses at most this much", "s", 0.0, 60.0),
-    ParameterSpec("depth", "integer", "reader queue depth (keep last) of every subscription", "", 1, 100000),
-    ParameterSpec("queue_bytes", "integer", "bound of the write queue; what does not fit is dropped, counted",
-                  "B", 1024, 2**40),
-    ParameterSpec("reserve", "integer", "minimum disk reserve kept to close the bag when the disk is full",
-                  "B", 0, 2**40),
-    ParameterSpec("threaded", "bool", "write in a writer thread (false: in the executor's callbacks)"),
+    ParameterSpec(
+        "flush_period",
+        "double",
+        "commit period: a killed recorder loses at most this much",
+        "s",
+        0.0,
+        60.0,
+    ),
+    ParameterSpec(
+        "depth", "integer", "reader queue depth (keep last) of every subscription", "", 1, 100000
+    ),
+    ParameterSpec(
+        "queue_bytes",
+        "integer",
+        "bound of the write queue; what does not fit is dropped, counted",
+        "B",
+        1024,
+        2**40,
+    ),
+    ParameterSpec(
+        "reserve",
+        "integer",
+        "minimum disk reserve kept to close the bag when the disk is full",
+        "B",
+        0,
+        2**40,
+    ),
+    ParameterSpec(
+        "threaded", "bool", "write in a writer thread (false: in the executor's callbacks)"
+    ),
 )
-DEFAULTS = {"profile": DEFAULT_PROFILE, "topics": DEFAULT_TOPICS, "storage": "mcap", "output": "", "compression": "zstd", "flush_period": 0.5,
-            "depth": 1000, "queue_bytes": 256 * 2**20, "reserve": 2**20, "threaded": True}
+DEFAULTS = {
+    "profile": DEFAULT_PROFILE,
+    "topics": DEFAULT_TOPICS,
+    "storage": "mcap",
+    "output": "",
+    "compression": "zstd",
+    "flush_period": 0.5,
+    "depth": 1000,
+    "queue_bytes": 256 * 2**20,
+    "reserve": 2**20,
+    "threaded": True,
+}
 
 
 def default_output(directory: Path | None = None) -> Path:
-    """``catheter_<UTC YYYYmmddTHHMMSSZ>`` in ``directory`` (cwd), suffixed ``_1``, ``_2``... if taken."""
+    """``catheter_<UTC YYYYmmddTHHMMSSZ>`` in ``directory`` (cwd), suffixed ``_1``, ``_2``... if
+    taken."""
     base = (directory or Path.cwd()) / f"catheter_{datetime.now(timezone.utc):%Y%m%dT%H%M%SZ}"
     path, n = base, 0
     while path.exists():
@@ -125,7 +182,8 @@ def default_output(directory: Path | None = None) -> Path:
 
 
 class BagRecorderNode(Node):
-    """The ``bag_recorder`` node: declares the parameters (:data:`SCHEMA`) and holds a :class:`BagRecorder`.
+    """The ``bag_recorder`` node: declares the parameters (:data:`SCHEMA`) and holds a
+    :class:`BagRecorder`.
 
     Raises
     ------
@@ -143,14 +201,26 @@ class BagRecorderNode(Node):
         self._changed = self.create_guard_condition(self.report)
         try:
             self.recorder = BagRecorder(
-                self, Path(output) if output else default_output(), values["topics"], storage=values["storage"],
-                compression=values["compression"], flush_period=values["flush_period"], depth=values["depth"],
-                queue_bytes=values["queue_bytes"], reserve=values["reserve"], threaded=values["threaded"],
-                on_change=self._changed.trigger, max_rates=self.profile.max_rates)
+                self,
+                Path(output) if output else default_output(),
+                values["topics"],
+                storage=values["storage"],
+                compression=values["compression"],
+                flush_period=values["flush_period"],
+                depth=values["depth"],
+                queue_bytes=values["queue_bytes"],
+                reserve=values["reserve"],
+                threaded=values["threaded"],
+                on_change=self._changed.trigger,
+                max_rates=self.profile.max_rates,
+            )
         except ValueError as exc:
-            # The recorder's messages start with the argument's name; say which parameter it came from.
+            # The recorder's messages start with the argument's name; say which parameter it came
+            # from.
             text = str(exc)
-            name = next((p for p in ("storage", "output", "compression") if text.startswith(p)), "topics")
+            name = next(
+                (p for p in ("storage", "output", "compression") if text.startswith(p)), "topics"
+            )
             raise ParameterError(text if text.startswith(name) else f"{name}: {text}") from None
         self.diagnostics = Diagnostics(self)
         self.create_timer(1.0, self.report)
@@ -162,40 +232,71 @@ class BagRecorderNode(Node):
         super().destroy_node()
 
     def report(self) -> None:
-        """Diagnostics: ERROR once a write failed; WARN while a topic waits for a publisher or lost messages."""
+        """Diagnostics: ERROR once a write failed; WARN while a topic waits for a publisher or lost
+        messages."""
         recorder = self.recorder
         waiting = sorted(set(recorder.topics) - recorder.subscribed)
         values: dict[str, object] = {}
         for name, s in recorder.topics.items():
             text = str(s.count)
             if s.lost or s.missed:
-                text += f" (received {s.received}, dropped {s.dropped}, failed {s.failed}, missed {s.missed})"
+                text += (
+                    f" (received {s.received}, dropped {s.dropped}, failed {s.failed}, missed "
+                    f"{s.missed})"
+                )
             if s.max_rate is not None:
                 text += f" (decimated {s.decimated} to {s.max_rate:g} Hz)"
             values[name] = text
-        values.update(path=recorder.path, profile=self.profile.name, written=recorder.total,
-                      received=recorder.received, lost=recorder.lost, missed=recorder.missed,
-                      decimated=recorder.decimated)
-        lossy = [f"{name} ({s.lost} lost, {s.missed} missed)" for name, s in recorder.topics.items()
-                 if s.lost or s.missed]
-        # e.g. its publishers advertise a type that is not an installed interface package, or another type
-        refused = [f"{name}: {s.problem}" for name, s in recorder.topics.items() if s.problem and not s.subscribed]
+        values.update(
+            path=recorder.path,
+            profile=self.profile.name,
+            written=recorder.total,
+            received=recorder.received,
+            lost=recorder.lost,
+            missed=recorder.missed,
+            decimated=recorder.decimated,
+        )
+        lossy = [
+            f"{name} ({s.lost} lost, {s.missed} missed)"
+            for name, s in recorder.topics.items()
+            if s.lost or s.missed
+        ]
+        # e.g. its publishers advertise a type that is not an installed interface package, or
+        # another type
+        refused = [
+            f"{name}: {s.problem}"
+            for name, s in recorder.topics.items()
+            if s.problem and not s.subscribed
+        ]
         if recorder.failure:
-            self.diagnostics.set("ERROR", f"{recorder.failure}; {recorder.lost} received message(s) not in the bag",
-                                 values)
+            self.diagnostics.set(
+                "ERROR",
+                f"{recorder.failure}; {recorder.lost} received message(s) not in the bag",
+                values,
+            )
         elif lossy:
-            self.diagnostics.set("WARN", f"recording {recorder.total} messages; NOT in the bag: {', '.join(lossy)}",
-                                 values)
+            self.diagnostics.set(
+                "WARN",
+                f"recording {recorder.total} messages; NOT in the bag: {', '.join(lossy)}",
+                values,
+            )
         elif refused:
-            self.diagnostics.set("WARN", f"not recording {len(refused)} topics: {'; '.join(refused)}", values)
+            self.diagnostics.set(
+                "WARN", f"not recording {len(refused)} topics: {'; '.join(refused)}", values
+            )
         elif waiting:
-            self.diagnostics.set("WARN", f"no publisher yet on {len(waiting)} topics: {', '.join(waiting)}", values)
+            self.diagnostics.set(
+                "WARN", f"no publisher yet on {len(waiting)} topics: {', '.join(waiting)}", values
+            )
         else:
-            self.diagnostics.set("OK", f"recording ({self.profile.name}): {recorder.total} messages", values)
+            self.diagnostics.set(
+                "OK", f"recording ({self.profile.name}): {recorder.total} messages", values
+            )
 
 
 def run_reindex(directory: str) -> int:
-    """``--reindex DIR``: rebuild the bag's MCAP summary and ``metadata.yaml``; 0, or 2 with the reason."""
+    """``--reindex DIR``: rebuild the bag's MCAP summary and ``metadata.yaml``; 0, or 2 with the
+    reason."""
     try:
         counts = reindex(directory)
     except ReindexError as exc:
@@ -204,7 +305,10 @@ def run_reindex(directory: str) -> int:
     except OSError as exc:  # unreadable, or no room for the rewritten file
         print(f"{NAME}: error: reindex {directory!r}: {exc}", file=sys.stderr)
         return 2
-    print(f"reindexed {Path(directory).absolute()}: {sum(counts.values())} messages on {len(counts)} topic(s)")
+    print(
+        f"reindexed {Path(directory).absolute()}: {sum(counts.values())} messages on "
+        f"{len(counts)} topic(s)"
+    )
     for topic, n in counts.items():
         print(f"  {topic}  {n}")
     return 0
@@ -227,34 +331,41 @@ def main(args: Sequence[str] | None = None) -> int:
         after a clean stop with some not in it, 2 if a parameter is bad.
     """
     argv = list(sys.argv[1:] if args is None else args)
-    own = argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv
+    own = argv[: argv.index("--ros-args")] if "--ros-args" in argv else argv
     if own and own[0] == "--reindex":
         if len(own) != 2:
-            print(f"{NAME}: error: --reindex: expected one bag directory, got {len(own) - 1}", file=sys.stderr)
+            print(
+                f"{NAME}: error: --reindex: expected one bag directory, got {len(own) - 1}",
+                file=sys.stderr,
+            )
             return 2
         return run_reindex(own[1])
     return run(BagRecorderNode, NAME, args, on_stop=finish)
 
 
-#: Longest wait, after a stop request, for the suite's nodes in the recorder's namespace to leave the graph [s].
+#: Longest wait, after a stop request, for the suite's nodes in the recorder's namespace to leave
+#: the graph [s].
 STOP_LINGER = 10.0
 #: The nodes waited for: the suite's and the live view.
 LINGER_FOR = frozenset(SUITE_NODES + (FOXGLOVE_VIEW,))
 
 
 def linger(executor, node, timeout: float = STOP_LINGER) -> float:
-    """Keep recording until no other node of ``node``'s namespace is on the graph (at most ``timeout`` [s]);
-    the time waited [s].
+    """Keep recording until no other node of ``node``'s namespace is on the graph (at most
+    ``timeout`` [s]); the time waited [s].
 
-    Stopped last, as ``catheter_sim`` does, even when every process gets the stop at once (Ctrl-C on the
-    terminal's process group; ``ros2 launch``, which signals all its children together): the suite's last
+    Stopped last, as ``catheter_sim`` does, even when every process gets the stop at once (Ctrl-C
+    on the terminal's process group; ``ros2 launch``, which signals all its children together): the
+    suite's last
     messages, the drive's motors-off states among them, are in the bag.
     """
     namespace = node.get_namespace()
     start = time.monotonic()
 
     def others() -> bool:
-        return any(ns == namespace and n in LINGER_FOR for n, ns in node.get_node_names_and_namespaces())
+        return any(
+            ns == namespace and n in LINGER_FOR for n, ns in node.get_node_names_and_namespaces()
+        )
 
     while others() and time.monotonic() - start < timeout:
         executor.spin_once(timeout_sec=0.05)
@@ -262,7 +373,8 @@ def linger(executor, node, timeout: float = STOP_LINGER) -> float:
 
 
 def finish(executor, node: BagRecorderNode) -> int:
-    """Record until the rest of the suite has gone, take what the middleware still holds, close the bag whole,
+    """Record until the rest of the suite has gone, take what the middleware still holds, close the
+    bag whole,
     print the summary; the exit status."""
     linger(executor, node)
     drain(executor, node.recorder)

@@ -1,4 +1,5 @@
-"""``configuration_command``: configuration and tip goals -> tendon displacement commands, open or closed loop.
+"""``configuration_command``: configuration and tip goals -> tendon displacement commands, open or
+closed loop.
 
 Subscribes ``configuration_goal`` (std_msgs/Float64MultiArray, 3 values per
 section) and ``tip_goal`` (geometry_msgs/PoseStamped in ``catheter_base``: the
@@ -27,8 +28,9 @@ predictor, :meth:`ConfigurationCommander.measurement`), so neither latency
 nor the plant's lag is integrated as error. Measurements
 older than ``feedback_timeout`` are not used: the correction is held and the
 node WARNs; so it does when the loop's stream never arrives (``stale_inputs``
-names it, "never received": the loop would run open). ``tracking_error`` (measured tip minus goal tip) is published for
-every fresh ``tip_measured``, open loop too. ``slack`` from the slack estimator
+names it, "never received": the loop would run open). ``tracking_error`` (measured tip minus goal
+tip) is published for every fresh ``tip_measured``, open loop too. ``slack`` from the slack
+estimator
 freezes the integrator while a tendon is slack.
 
 A goal of the wrong size, with NaN/inf, or beyond the curvature/strain limits
@@ -105,9 +107,18 @@ from catheter_control.ros.parameters import (
 from catheter_control.ros.runner import run
 
 #: The node's own parameter (live); the commander's are COMMANDER_SCHEMA.
-SCHEMA = (ParameterSpec("input_timeout", "double", "tendon_states older than this is reported stale (WARN) and "
-                        "not used as a ramp's start; longer than the drive's publish period", "s", 1e-3, 3600.0,
-                        read_only=False),)
+SCHEMA = (
+    ParameterSpec(
+        "input_timeout",
+        "double",
+        "tendon_states older than this is reported stale (WARN) and "
+        "not used as a ramp's start; longer than the drive's publish period",
+        "s",
+        1e-3,
+        3600.0,
+        read_only=False,
+    ),
+)
 #: A tendon whose estimated slack displacement exceeds this is slack (freezes the closed loop) [m].
 SLACK_THRESHOLD = 1e-6
 #: The measurement stream each feedback mode closes the loop on.
@@ -131,46 +142,87 @@ class ConfigurationCommand(Node):
         self.settings, _ = declare_parameters(self, COMMANDER_SCHEMA, defaults)
         self.settings.update(declare_parameters(self, SCHEMA, {"input_timeout": 0.5})[0])
         try:
-            self.commander = ConfigurationCommander(self.model, self.settings, SlackSolver(self.model))
+            self.commander = ConfigurationCommander(
+                self.model, self.settings, SlackSolver(self.model)
+            )
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         self.names = list(self.model.tendon_names)
         self.rejected = 0
         self.feedback_counts = {"accepted": 0, "rejected": 0}
-        self.measured = None  # where the spools are: a first ramp starts there, not at an assumed home
-        self.vision_latencies: collections.deque = collections.deque(maxlen=15)  # tip_measured ages at arrival [ns]
-        self.command_pub = self.create_publisher(TENDON_COMMAND.type, TENDON_COMMAND.name, TENDON_COMMAND.qos)
-        self.predicted_pub = self.create_publisher(PREDICTED_CONFIGURATION.type, PREDICTED_CONFIGURATION.name,
-                                                   PREDICTED_CONFIGURATION.qos)
-        self.reference_pub = self.create_publisher(CONFIGURATION_REFERENCE.type, CONFIGURATION_REFERENCE.name,
-                                                   CONFIGURATION_REFERENCE.qos)
-        self.error_pub = self.create_publisher(TRACKING_ERROR.type, TRACKING_ERROR.name, TRACKING_ERROR.qos)
+        self.measured = (
+            None  # where the spools are: a first ramp starts there, not at an assumed home
+        )
+        self.vision_latencies: collections.deque = collections.deque(
+            maxlen=15
+        )  # tip_measured ages at arrival [ns]
+        self.command_pub = self.create_publisher(
+            TENDON_COMMAND.type, TENDON_COMMAND.name, TENDON_COMMAND.qos
+        )
+        self.predicted_pub = self.create_publisher(
+            PREDICTED_CONFIGURATION.type, PREDICTED_CONFIGURATION.name, PREDICTED_CONFIGURATION.qos
+        )
+        self.reference_pub = self.create_publisher(
+            CONFIGURATION_REFERENCE.type, CONFIGURATION_REFERENCE.name, CONFIGURATION_REFERENCE.qos
+        )
+        self.error_pub = self.create_publisher(
+            TRACKING_ERROR.type, TRACKING_ERROR.name, TRACKING_ERROR.qos
+        )
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", "waiting for a goal")
-        self.watch = InputWatch(self, self.diagnostics, {TENDON_STATES.name: self.settings["input_timeout"],
-                                                         **{t: self.settings["feedback_timeout"]
-                                                            for t in FEEDBACK_TOPICS.values()}})
+        self.watch = InputWatch(
+            self,
+            self.diagnostics,
+            {
+                TENDON_STATES.name: self.settings["input_timeout"],
+                **{t: self.settings["feedback_timeout"] for t in FEEDBACK_TOPICS.values()},
+            },
+        )
         self._require_feedback(self.settings["feedback"])
-        for topic, callback in ((CONFIGURATION_GOAL, self.on_goal), (TIP_GOAL, self.on_tip_goal),
-                                (TENDON_STATES, self.on_states), (CONFIGURATION_MEASURED, self.on_configuration),
-                                (TIP_MEASURED, self.on_tip), (SLACK, self.on_slack)):
-            self.create_subscription(topic.type, topic.name, guarded(self, self.diagnostics, topic.name)(callback),
-                                     topic.qos)
-        self.add_on_set_parameters_callback(guarded(self, self.diagnostics, "parameters", fallback=lambda exc: reject(
-            f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"))(self.on_parameters))
+        for topic, callback in (
+            (CONFIGURATION_GOAL, self.on_goal),
+            (TIP_GOAL, self.on_tip_goal),
+            (TENDON_STATES, self.on_states),
+            (CONFIGURATION_MEASURED, self.on_configuration),
+            (TIP_MEASURED, self.on_tip),
+            (SLACK, self.on_slack),
+        ):
+            self.create_subscription(
+                topic.type,
+                topic.name,
+                guarded(self, self.diagnostics, topic.name)(callback),
+                topic.qos,
+            )
+        self.add_on_set_parameters_callback(
+            guarded(
+                self,
+                self.diagnostics,
+                "parameters",
+                fallback=lambda exc: reject(
+                    f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"
+                ),
+            )(self.on_parameters)
+        )
         self.timer = self._command_timer(self.settings["command_rate"])
-        # the drive's live limits: read once it is on the graph, followed on /parameter_events, never waited for
+        # the drive's live limits: read once it is on the graph, followed on /parameter_events,
+        # never waited for
         self.drive_limits: dict | None = None
         self.margin: DriveMargin | None = None
         self._status = (self.diagnostics.level, self.diagnostics.message, None)
         self._drive_name = f"{self.get_namespace().rstrip('/')}/{TENDON_DRIVE}"
-        # one client of the drive's get_parameters (not a whole AsyncParameterClient: six clients per commander)
+        # one client of the drive's get_parameters (not a whole AsyncParameterClient: six clients
+        # per commander)
         self._drive_client = self.create_client(GetParameters, f"{TENDON_DRIVE}/get_parameters")
         self._drive_request = None
-        self.create_subscription(ParameterEvent, "/parameter_events", guarded(self, self.diagnostics, "parameter_events")(
-            self.on_parameter_event), qos_profile_parameter_events)
-        self._drive_timer = self.create_timer(DRIVE_POLL_PERIOD, guarded(self, self.diagnostics, "drive limits")(
-            self.poll_drive))
+        self.create_subscription(
+            ParameterEvent,
+            "/parameter_events",
+            guarded(self, self.diagnostics, "parameter_events")(self.on_parameter_event),
+            qos_profile_parameter_events,
+        )
+        self._drive_timer = self.create_timer(
+            DRIVE_POLL_PERIOD, guarded(self, self.diagnostics, "drive limits")(self.poll_drive)
+        )
 
     # ------------------------------------------------------------- callbacks
     def on_goal(self, msg) -> None:
@@ -192,19 +244,32 @@ class ConfigurationCommand(Node):
             self._check_drive_margin()
             self._check_ramp_start()
             weighted = self.commander.settings["tip_tangent_weight"] > 0.0
-            solution, command = self.commander.tip_goal(position, tangent if weighted else None, now.nanoseconds,
-                                                        self.measured)
+            solution, command = self.commander.tip_goal(
+                position, tangent if weighted else None, now.nanoseconds, self.measured
+            )
         except ValueError as exc:
             self._refused(TIP_GOAL.name, exc)
             return
-        values = {"tip_goal_reachable": solution.reachable, "tip_position_error_m": solution.position_error,
-                  "tip_tangent_error_rad": solution.tangent_error, "task_space_iterations": solution.iterations}
+        values = {
+            "tip_goal_reachable": solution.reachable,
+            "tip_position_error_m": solution.position_error,
+            "tip_tangent_error_rad": solution.tangent_error,
+            "task_space_iterations": solution.iterations,
+        }
         if not solution.reachable:
             self.get_logger().warning(
                 f"tip goal unreachable: commanding the closest reachable tip, "
-                f"{solution.position_error * 1e3:.2f} mm from the goal ({solution.reason})", throttle_duration_sec=1.0)
-            self._commanded(now, command, "WARN", f"tip goal unreachable, closest reachable tip "
-                            f"{solution.position_error * 1e3:.2f} mm away: {solution.reason}", values)
+                f"{solution.position_error * 1e3:.2f} mm from the goal ({solution.reason})",
+                throttle_duration_sec=1.0,
+            )
+            self._commanded(
+                now,
+                command,
+                "WARN",
+                f"tip goal unreachable, closest reachable tip "
+                f"{solution.position_error * 1e3:.2f} mm away: {solution.reason}",
+                values,
+            )
         else:
             self._commanded(now, command, command.status, f"tip goal: {command.message}", values)
 
@@ -212,7 +277,9 @@ class ConfigurationCommand(Node):
         try:
             measured = displacements_from_joint_state(msg, self.names, TENDON_STATES.name)
         except ValueError:
-            return  # the drive's own readings; the slack estimator reports malformed ones (and a stale stream shows)
+            # the drive's own readings; the slack estimator reports malformed ones (and a stale
+            # stream shows)
+            return
         self.watch.seen(TENDON_STATES.name)  # only a usable reading counts as a live stream
         self.measured = measured
         self.commander.spools(Time.from_msg(msg.header.stamp).nanoseconds, measured)
@@ -222,13 +289,15 @@ class ConfigurationCommand(Node):
             return
         now = self.get_clock().now()
         try:
-            measured = configuration_from_message(msg, self.model.n_sections, CONFIGURATION_MEASURED.name,
-                                                  allow_nan=True)
+            measured = configuration_from_message(
+                msg, self.model.n_sections, CONFIGURATION_MEASURED.name, allow_nan=True
+            )
         except ValueError as exc:
             self._feedback_refused(CONFIGURATION_MEASURED.name, exc)
             return
         self.watch.seen(CONFIGURATION_MEASURED.name)
-        # no stamp in the message: captured the vision pipeline's latency (measured on tip_measured) before arrival
+        # no stamp in the message: captured the vision pipeline's latency (measured on
+        # tip_measured) before arrival
         self._feedback(now, now.nanoseconds - self._vision_latency_ns(), configuration=measured)
 
     def on_tip(self, msg) -> None:
@@ -257,7 +326,9 @@ class ConfigurationCommand(Node):
             slack = displacements_from_joint_state(msg, self.names, SLACK.name)
         except ValueError:
             return  # the slack estimator's own output; it reports its own faults
-        self.commander.slack_tendons = tuple(n for n, d in zip(self.names, slack) if d > SLACK_THRESHOLD)
+        self.commander.slack_tendons = tuple(
+            n for n, d in zip(self.names, slack) if d > SLACK_THRESHOLD
+        )
 
     def on_timer(self) -> None:
         now = self.get_clock().now()
@@ -266,12 +337,21 @@ class ConfigurationCommand(Node):
 
     def on_parameters(self, parameters):
         # ranges and types are the descriptors' (ROS refuses those before this runs)
-        settings = {**self.settings, **{k: v for k, v in changed_values(parameters).items() if k in self.settings}}
+        settings = {
+            **self.settings,
+            **{k: v for k, v in changed_values(parameters).items() if k in self.settings},
+        }
         margin = None
-        if self.drive_limits is not None and any(settings[k] != self.settings[k] for k in BOUND_NAMES):
+        if self.drive_limits is not None and any(
+            settings[k] != self.settings[k] for k in BOUND_NAMES
+        ):
             margin = drive_margin(settings, self.drive_limits)
-            new = [p for p in margin.problems if self.margin is None or p not in self.margin.problems]
-            if new:  # a live change into the drive's limits is refused (found at start: the safe value is used)
+            new = [
+                p for p in margin.problems if self.margin is None or p not in self.margin.problems
+            ]
+            # a live change into the drive's limits is refused (found at start: the safe value is
+            # used)
+            if new:
                 return reject("; ".join(new))
         try:
             self.commander.configure(self._commander_settings(settings, margin or self.margin))
@@ -294,37 +374,56 @@ class ConfigurationCommand(Node):
         return ACCEPT
 
     def poll_drive(self) -> None:
-        """Read the drive's limits once it is on the graph (again after it left); a non-blocking request."""
+        """Read the drive's limits once it is on the graph (again after it left); a non-blocking
+        request."""
         if not self._drive_client.service_is_ready():
             self._drive_request = None  # gone (or not yet there): read it afresh when it is back
             return
         if self._drive_request is not None:
             return
-        self._drive_request = self._drive_client.call_async(GetParameters.Request(names=list(DRIVE_LIMITS)))
-        self._drive_request.add_done_callback(guarded(self, self.diagnostics, "drive limits")(self.on_drive_limits))
+        self._drive_request = self._drive_client.call_async(
+            GetParameters.Request(names=list(DRIVE_LIMITS))
+        )
+        self._drive_request.add_done_callback(
+            guarded(self, self.diagnostics, "drive limits")(self.on_drive_limits)
+        )
 
     def on_drive_limits(self, future) -> None:
         response = future.result()
-        values = [parameter_value_to_python(v) for v in response.values] if response is not None else []
+        values = (
+            [parameter_value_to_python(v) for v in response.values] if response is not None else []
+        )
         if len(values) != len(DRIVE_LIMITS):
-            self.get_logger().error(f"{self._drive_name}: expected its {', '.join(DRIVE_LIMITS)}, got {values!r}")
+            self.get_logger().error(
+                f"{self._drive_name}: expected its {', '.join(DRIVE_LIMITS)}, got {values!r}"
+            )
             return
         self.apply_drive_limits(dict(zip(DRIVE_LIMITS, values)))
 
     def on_parameter_event(self, msg) -> None:
         if msg.node != self._drive_name or self.drive_limits is None:
             return
-        changed = {p.name: parameter_value_to_python(p.value) for p in (*msg.new_parameters, *msg.changed_parameters)
-                   if p.name in DRIVE_LIMITS}
+        changed = {
+            p.name: parameter_value_to_python(p.value)
+            for p in (*msg.new_parameters, *msg.changed_parameters)
+            if p.name in DRIVE_LIMITS
+        }
         if changed:
             self.apply_drive_limits({**self.drive_limits, **changed})
 
     def apply_drive_limits(self, drive: dict) -> None:
-        """Check the commander's bounds against the drive's ``drive`` (its parameter values); on a violated margin
-        log an ERROR naming both, report it, and bound the commander by the safe values (goals refused if none)."""
-        drive = {k: (v if isinstance(v, (int, float)) and not isinstance(v, bool) else None) for k, v in drive.items()}
+        """Check the commander's bounds against the drive's ``drive`` (its parameter values); on a
+        violated margin
+        log an ERROR naming both, report it, and bound the commander by the safe values (goals
+        refused if none)."""
+        drive = {
+            k: (v if isinstance(v, (int, float)) and not isinstance(v, bool) else None)
+            for k, v in drive.items()
+        }
         if drive.get("tension_limit") is None:
-            self.get_logger().error(f"{self._drive_name}: no tension_limit to check the commander's bounds against")
+            self.get_logger().error(
+                f"{self._drive_name}: no tension_limit to check the commander's bounds against"
+            )
             return
         margin = drive_margin(self.settings, drive)
         self.drive_limits = drive
@@ -333,20 +432,31 @@ class ConfigurationCommand(Node):
 
     # --------------------------------------------------------------- helpers
     def _commander_settings(self, settings: dict, margin: DriveMargin | None) -> dict:
-        """The commander's values of the node's ``settings``, its bounds within the drive's (``margin``)."""
+        """The commander's values of the node's ``settings``, its bounds within the drive's
+        (``margin``)."""
         values = {k: v for k, v in settings.items() if k in COMMANDER_DEFAULTS or k == "weights"}
         if margin is not None and not margin.ok and margin.usable:
-            values.update(tension_limit=margin.tension_limit, min_displacement=margin.min_displacement,
-                          max_displacement=margin.max_displacement)
+            values.update(
+                tension_limit=margin.tension_limit,
+                min_displacement=margin.min_displacement,
+                max_displacement=margin.max_displacement,
+            )
         return values
 
     def _set_margin(self, margin: DriveMargin) -> None:
         old, self.margin = self.margin, margin
         if not margin.ok and (old is None or old.problems != margin.problems):
-            used = (f"using tension_limit {margin.tension_limit:g} N, displacements [{margin.min_displacement:g}, "
-                    f"{margin.max_displacement:g}] m" if margin.usable else "no safe bound: goals refused")
-            self.get_logger().error(f"limits: {margin.message}; {used} (required margin {TENSION_MARGIN:.0%} of the "
-                                    f"drive's tension_limit)")
+            used = (
+                f"using tension_limit {margin.tension_limit:g} N, displacements "
+                f"[{margin.min_displacement:g}, "
+                f"{margin.max_displacement:g}] m"
+                if margin.usable
+                else "no safe bound: goals refused"
+            )
+            self.get_logger().error(
+                f"limits: {margin.message}; {used} (required margin {TENSION_MARGIN:.0%} of the "
+                f"drive's tension_limit)"
+            )
         self._report(*self._status)
 
     def _check_drive_margin(self) -> None:
@@ -354,18 +464,27 @@ class ConfigurationCommand(Node):
             raise ValueError(f"no command within the drive's limits: {self.margin.message}")
 
     def _report(self, level: str, message: str, values: dict | None) -> None:
-        """The node's status (through the input watch), with a violated drive margin raised to ERROR."""
+        """The node's status (through the input watch), with a violated drive margin raised to
+        ERROR."""
         self._status = (level, message, values)
-        values = {**(self.diagnostics.values if values is None else values),
-                  "drive_limits": "unknown" if self.margin is None else ("ok" if self.margin.ok else "margin violated")}
+        values = {
+            **(self.diagnostics.values if values is None else values),
+            "drive_limits": "unknown"
+            if self.margin is None
+            else ("ok" if self.margin.ok else "margin violated"),
+        }
         if self.margin is not None and not self.margin.ok:
-            used = f"bounded by tension_limit {self.margin.tension_limit:g} N" if self.margin.usable else \
-                "goals refused"
+            used = (
+                f"bounded by tension_limit {self.margin.tension_limit:g} N"
+                if self.margin.usable
+                else "goals refused"
+            )
             level, message = "ERROR", f"limits: {self.margin.message}; {used}; {message}"
         self.watch.report(level, message, values)
 
     def _require_feedback(self, mode: str) -> None:
-        """The loop of ``mode`` needs its stream: stale ("never received") if it does not come within
+        """The loop of ``mode`` needs its stream: stale ("never received") if it does not come
+        within
         ``feedback_timeout``, not silently open loop; a stream the loop does not use is neither."""
         for name, topic in FEEDBACK_TOPICS.items():
             if name == mode:
@@ -374,25 +493,43 @@ class ConfigurationCommand(Node):
                 self.watch.release(topic)
 
     def _vision_latency_ns(self) -> int:
-        """The vision pipeline's latency [ns]: median of the recent ``tip_measured`` ages at arrival (0 before one)."""
+        """The vision pipeline's latency [ns]: median of the recent ``tip_measured`` ages at
+        arrival (0 before one)."""
         return int(np.median(self.vision_latencies)) if self.vision_latencies else 0
 
     def _check_ramp_start(self) -> None:
-        if self.commander.command is None and self.commander.max_speed > 0.0 and \
-                self.watch.is_stale(TENDON_STATES.name):
-            raise ValueError(f"{TENDON_STATES.name} stale (no reading for {self.watch.age(TENDON_STATES.name):.2f}"
-                             f" s): a first ramp must start where the spools are, not where they were")
+        if (
+            self.commander.command is None
+            and self.commander.max_speed > 0.0
+            and self.watch.is_stale(TENDON_STATES.name)
+        ):
+            raise ValueError(
+                f"{TENDON_STATES.name} stale (no reading for "
+                f"{self.watch.age(TENDON_STATES.name):.2f}"
+                f" s): a first ramp must start where the spools are, not where they were"
+            )
 
     def _refused(self, topic: str, exc: Exception) -> None:
         self.rejected += 1
-        self.get_logger().warning(f"{topic} refused, last command kept: {exc}", throttle_duration_sec=1.0)
-        self._report("WARN", f"goal refused: {exc}", {**self.diagnostics.values, "rejected_goals": self.rejected})
+        self.get_logger().warning(
+            f"{topic} refused, last command kept: {exc}", throttle_duration_sec=1.0
+        )
+        self._report(
+            "WARN",
+            f"goal refused: {exc}",
+            {**self.diagnostics.values, "rejected_goals": self.rejected},
+        )
 
     def _feedback_refused(self, topic: str, exc: Exception) -> None:
         self.feedback_counts["rejected"] += 1
-        self.get_logger().warning(f"{topic} not used, correction held: {exc}", throttle_duration_sec=1.0)
-        self._report("WARN", f"{topic} not used: {exc}", {**self.diagnostics.values,
-                                                          "feedback_rejected": self.feedback_counts["rejected"]})
+        self.get_logger().warning(
+            f"{topic} not used, correction held: {exc}", throttle_duration_sec=1.0
+        )
+        self._report(
+            "WARN",
+            f"{topic} not used: {exc}",
+            {**self.diagnostics.values, "feedback_rejected": self.feedback_counts["rejected"]},
+        )
 
     def _feedback(self, now, stamp_ns: int, **measurement) -> None:
         try:
@@ -403,33 +540,47 @@ class ConfigurationCommand(Node):
         if update is None:
             return
         self.feedback_counts["accepted" if update.accepted else "rejected"] += 1
-        values = {**self.diagnostics.values, "feedback": self.commander.settings["feedback"],
-                  "feedback_accepted": self.feedback_counts["accepted"],
-                  "feedback_rejected": self.feedback_counts["rejected"],
-                  "correction_norm": float(np.linalg.norm(self.commander.feedback.correction)),
-                  "feedback_saturated": update.saturated}
+        values = {
+            **self.diagnostics.values,
+            "feedback": self.commander.settings["feedback"],
+            "feedback_accepted": self.feedback_counts["accepted"],
+            "feedback_rejected": self.feedback_counts["rejected"],
+            "correction_norm": float(np.linalg.norm(self.commander.feedback.correction)),
+            "feedback_saturated": update.saturated,
+        }
         if command is not None:
-            self._commanded(now, command, command.status, f"closed loop: {command.message}", values)
+            self._commanded(
+                now, command, command.status, f"closed loop: {command.message}", values
+            )
         elif not update.accepted or update.stale:
-            self._report("WARN", f"feedback measurement not used, correction held: {update.reason}", values)
+            self._report(
+                "WARN", f"feedback measurement not used, correction held: {update.reason}", values
+            )
 
-    def _commanded(self, now, command, level: str, message: str, extra: dict | None = None) -> None:
+    def _commanded(
+        self, now, command, level: str, message: str, extra: dict | None = None
+    ) -> None:
         self._publish_command(now)
         # after the command: whoever waits for the prediction finds the goal's command already out
         self.predicted_pub.publish(configuration_message(command.predicted))
         self.reference_pub.publish(configuration_message(command.reference))
-        self._report(level, message, {**command.values, **(extra or {}), "rejected_goals": self.rejected})
+        self._report(
+            level, message, {**command.values, **(extra or {}), "rejected_goals": self.rejected}
+        )
 
     def _command_timer(self, rate: float):
-        return self.create_timer(1.0 / rate, guarded(self, self.diagnostics, "command timer")(self.on_timer))
+        return self.create_timer(
+            1.0 / rate, guarded(self, self.diagnostics, "command timer")(self.on_timer)
+        )
 
     def _publish_command(self, stamp) -> None:
         """Publish the current command, stamped with ``stamp``, the time it is the command for."""
         tensions = self.commander.tensions()
         # JointState leaves effort empty when it is unknown (slack model did not converge)
         effort = tensions if np.isfinite(tensions).all() else None
-        self.command_pub.publish(joint_state_message(self.names, stamp.to_msg(),
-                                                     self.commander.command, effort=effort))
+        self.command_pub.publish(
+            joint_state_message(self.names, stamp.to_msg(), self.commander.command, effort=effort)
+        )
 
 
 def main(args=None) -> int:

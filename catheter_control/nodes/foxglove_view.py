@@ -78,25 +78,69 @@ from catheter_control.ros.interface import (
     TIP_GOAL,
     VISION_POINTS,
 )
-from catheter_control.ros.parameters import ACCEPT, ParameterError, changed_values, declare_catheter, \
-    declare_parameters
+from catheter_control.ros.parameters import (
+    ACCEPT,
+    ParameterError,
+    changed_values,
+    declare_catheter,
+    declare_parameters,
+)
 from catheter_control.ros.runner import run
 
 SCHEMA = (
-    ParameterSpec("host", "string", "address the Foxglove WebSocket server binds (127.0.0.1: this machine only)"),
-    ParameterSpec("port", "integer", "TCP port of the WebSocket server (0: any free port; the URL is logged and "
-                  "reported on /diagnostics)", "", 0, 65535),
-    ParameterSpec("rate", "double", "scene rate; the cloud and the tendon channels are sent at most this often",
-                  "Hz", 0.1, 200.0, read_only=False),
-    ParameterSpec("max_points", "integer", "most points a vision/points cloud may have (refused before it is read)",
-                  "", 1, 10_000_000, read_only=False),
-    ParameterSpec("log_scope", "string", "which /diagnostics statuses become Foxglove logs: this node's namespace's "
-                  "or all", choices=("namespace", "all"), read_only=False),
+    ParameterSpec(
+        "host",
+        "string",
+        "address the Foxglove WebSocket server binds (127.0.0.1: this machine only)",
+    ),
+    ParameterSpec(
+        "port",
+        "integer",
+        "TCP port of the WebSocket server (0: any free port; the URL is logged and "
+        "reported on /diagnostics)",
+        "",
+        0,
+        65535,
+    ),
+    ParameterSpec(
+        "rate",
+        "double",
+        "scene rate; the cloud and the tendon channels are sent at most this often",
+        "Hz",
+        0.1,
+        200.0,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "max_points",
+        "integer",
+        "most points a vision/points cloud may have (refused before it is read)",
+        "",
+        1,
+        10_000_000,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "log_scope",
+        "string",
+        "which /diagnostics statuses become Foxglove logs: this node's namespace's " "or all",
+        choices=("namespace", "all"),
+        read_only=False,
+    ),
 )
-DEFAULTS = {"host": "127.0.0.1", "port": 8765, "rate": 30.0, "max_points": 1_000_000, "log_scope": "namespace"}
+DEFAULTS = {
+    "host": "127.0.0.1",
+    "port": 8765,
+    "rate": 30.0,
+    "max_points": 1_000_000,
+    "log_scope": "namespace",
+}
 
 #: The backbones computed from a configuration: scene name -> topic.
-CONFIGURATION_BACKBONES = {"commanded": PREDICTED_CONFIGURATION, "estimated": CONFIGURATION_ESTIMATE}
+CONFIGURATION_BACKBONES = {
+    "commanded": PREDICTED_CONFIGURATION,
+    "estimated": CONFIGURATION_ESTIMATE,
+}
 #: The backbones drawn from a Path: scene name -> topic.
 PATH_BACKBONES = {"measured": SHAPE_PATH, "true": SIM_TRUE_SHAPE}
 
@@ -112,7 +156,8 @@ def loopback(host: str) -> bool:
 
 
 class FoxgloveViewNode(Node):
-    """The live Foxglove view of one catheter (docs/architecture.md §4 topics in, Foxglove schemas out)."""
+    """The live Foxglove view of one catheter (docs/architecture.md §4 topics in, Foxglove schemas
+    out)."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
@@ -123,54 +168,95 @@ class FoxgloveViewNode(Node):
         self.radius = self.model.parameters.outer_radius
         self.diagnostics = Diagnostics(self)
         try:
-            self.view = FoxgloveView(self.settings["host"], self.settings["port"], self.get_fully_qualified_name(),
-                                     self.names)
+            self.view = FoxgloveView(
+                self.settings["host"],
+                self.settings["port"],
+                self.get_fully_qualified_name(),
+                self.names,
+            )
         except OSError as exc:
-            raise ParameterError(f"host/port: {exc}; expected an address of this machine and a free port "
-                                 f"(port 0: any)") from None
-        self.get_logger().info(f"Foxglove view at {self.view.url} (open it in Foxglove: Open connection, "
-                               f"Foxglove WebSocket)")
+            raise ParameterError(
+                f"host/port: {exc}; expected an address of this machine and a free port "
+                f"(port 0: any)"
+            ) from None
+        self.get_logger().info(
+            f"Foxglove view at {self.view.url} (open it in Foxglove: Open connection, "
+            f"Foxglove WebSocket)"
+        )
         if not loopback(self.settings["host"]):
             # the server has no authentication: anyone who reaches the address sees the instrument
-            self.get_logger().warning(f"host {self.settings['host']!r} is not a loopback address: the view is "
-                                      f"reachable from the network, without authentication")
-        # the newest good input of each kind; a refused message leaves it as it was (last good scene)
-        self.pending: dict[str, tuple[np.ndarray, int]] = {}  # configuration not yet turned into a backbone
-        self.backbones: dict[str, tuple[np.ndarray, int, dict]] = {}  # name -> (points, stamp [ns], metadata)
+            self.get_logger().warning(
+                f"host {self.settings['host']!r} is not a loopback address: the view is "
+                f"reachable from the network, without authentication"
+            )
+        # the newest good input of each kind; a refused message leaves it as it was (last good
+        # scene)
+        self.pending: dict[
+            str, tuple[np.ndarray, int]
+        ] = {}  # configuration not yet turned into a backbone
+        self.backbones: dict[
+            str, tuple[np.ndarray, int, dict]
+        ] = {}  # name -> (points, stamp [ns], metadata)
         self.frames: dict[str, str] = {}
         self.cloud = None  # (xyz, marker, frame_id, stamp [ns]), new since the last tick or None
         self.bands = None  # (centres, frame_id, stamp [ns])
         self.goal = None  # (position, tangent, stamp [ns])
-        self.tendons: dict[bool, tuple[dict, int] | None] = {False: None, True: None}  # measured? -> new message
+        self.tendons: dict[bool, tuple[dict, int] | None] = {
+            False: None,
+            True: None,
+        }  # measured? -> new message
         self.received = {t.name: 0 for t in self._topics()}
         self.refused = {t.name: 0 for t in self._topics()}
         self.bad: set[str] = set()  # topics whose newest message was refused
         self.sent = {"scenes": 0, "clouds": 0, "tendon_messages": 0, "logs": 0}
-        handlers = ((PREDICTED_CONFIGURATION, self.on_configuration), (CONFIGURATION_ESTIMATE, self.on_configuration),
-                    (SHAPE_PATH, self.on_path), (SIM_TRUE_SHAPE, self.on_path), (VISION_POINTS, self.on_points),
-                    (TIP_GOAL, self.on_goal), (TENDON_COMMAND, self.on_tendons), (TENDON_STATES, self.on_tendons),
-                    (DIAGNOSTICS, self.on_diagnostics))
+        handlers = (
+            (PREDICTED_CONFIGURATION, self.on_configuration),
+            (CONFIGURATION_ESTIMATE, self.on_configuration),
+            (SHAPE_PATH, self.on_path),
+            (SIM_TRUE_SHAPE, self.on_path),
+            (VISION_POINTS, self.on_points),
+            (TIP_GOAL, self.on_goal),
+            (TENDON_COMMAND, self.on_tendons),
+            (TENDON_STATES, self.on_tendons),
+            (DIAGNOSTICS, self.on_diagnostics),
+        )
         for topic, handler in handlers:
-            callback = guarded(self, self.diagnostics, topic.name)(lambda msg, t=topic, h=handler: h(t, msg))
+            callback = guarded(self, self.diagnostics, topic.name)(
+                lambda msg, t=topic, h=handler: h(t, msg)
+            )
             self.create_subscription(topic.type, topic.name, callback, topic.qos)
-        self.add_on_set_parameters_callback(guarded(self, self.diagnostics, "parameters")(self.on_parameters))
+        self.add_on_set_parameters_callback(
+            guarded(self, self.diagnostics, "parameters")(self.on_parameters)
+        )
         self.timer = self._scene_timer(self.settings["rate"])
         self._report()
 
     @staticmethod
     def _topics():
-        return (PREDICTED_CONFIGURATION, CONFIGURATION_ESTIMATE, SHAPE_PATH, SIM_TRUE_SHAPE, VISION_POINTS, TIP_GOAL,
-                TENDON_COMMAND, TENDON_STATES, DIAGNOSTICS)
+        return (
+            PREDICTED_CONFIGURATION,
+            CONFIGURATION_ESTIMATE,
+            SHAPE_PATH,
+            SIM_TRUE_SHAPE,
+            VISION_POINTS,
+            TIP_GOAL,
+            TENDON_COMMAND,
+            TENDON_STATES,
+            DIAGNOSTICS,
+        )
 
     # ------------------------------------------------------------------ inputs
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
     def _refuse(self, topic: str, exc: Exception) -> None:
-        """A message that cannot be shown: logged (throttled), counted, reported; the last good one stays."""
+        """A message that cannot be shown: logged (throttled), counted, reported; the last good one
+        stays."""
         self.refused[topic] += 1
         self.bad.add(topic)
-        self.get_logger().warning(f"{topic} refused, last good view kept: {exc}", throttle_duration_sec=1.0)
+        self.get_logger().warning(
+            f"{topic} refused, last good view kept: {exc}", throttle_duration_sec=1.0
+        )
         self._report(f"{topic} refused ({exc}); last good view kept")
 
     def _accepted(self, topic: str) -> None:
@@ -184,9 +270,13 @@ class FoxgloveViewNode(Node):
             q = configuration_from_message(msg, self.model.n_sections, topic.name)
         except ValueError as exc:
             return self._refuse(topic.name, exc)
-        # the backbone is computed at the scene's rate, not the estimator's (and refused there if it cannot be)
+        # the backbone is computed at the scene's rate, not the estimator's (and refused there if
+        # it cannot be)
         name = next(n for n, t in CONFIGURATION_BACKBONES.items() if t is topic)
-        self.pending[name] = (q, self._now_ns())  # Float64MultiArray has no stamp: the time it arrived
+        self.pending[name] = (
+            q,
+            self._now_ns(),
+        )  # Float64MultiArray has no stamp: the time it arrived
         self._accepted(topic.name)
 
     def on_path(self, topic, msg) -> None:
@@ -195,7 +285,11 @@ class FoxgloveViewNode(Node):
         except ValueError as exc:
             return self._refuse(topic.name, exc)
         name = next(n for n, t in PATH_BACKBONES.items() if t is topic)
-        self.backbones[name] = (points, stamp_nanoseconds(msg.header.stamp), {"source": topic.name})
+        self.backbones[name] = (
+            points,
+            stamp_nanoseconds(msg.header.stamp),
+            {"source": topic.name},
+        )
         self.frames[name] = msg.header.frame_id or BASE_FRAME
         self._accepted(topic.name)
 
@@ -203,10 +297,17 @@ class FoxgloveViewNode(Node):
         try:
             xyz, marker = points_from_message(msg, max_points=self.settings["max_points"])
             if not (np.isfinite(xyz).all() and np.isfinite(marker).all()):
-                raise ValueError(f"{topic.name}: non-finite x, y, z or marker; expected finite values")
+                raise ValueError(
+                    f"{topic.name}: non-finite x, y, z or marker; expected finite values"
+                )
         except ValueError as exc:
             return self._refuse(topic.name, exc)
-        self.cloud = (xyz, marker, msg.header.frame_id or BASE_FRAME, stamp_nanoseconds(msg.header.stamp))
+        self.cloud = (
+            xyz,
+            marker,
+            msg.header.frame_id or BASE_FRAME,
+            stamp_nanoseconds(msg.header.stamp),
+        )
         self._accepted(topic.name)
 
     def on_goal(self, topic, msg) -> None:
@@ -243,23 +344,33 @@ class FoxgloveViewNode(Node):
             except ValueError as exc:  # e.g. an axial strain >= 1: no backbone to draw
                 self._refuse(topic, exc)
                 continue
-            self.backbones[name] = (shape.points, stamp, {"source": topic, "configuration": configuration_text(q)})
+            self.backbones[name] = (
+                shape.points,
+                stamp,
+                {"source": topic, "configuration": configuration_text(q)},
+            )
             self.frames[name] = BASE_FRAME
         if self.cloud is not None:
             xyz, marker, frame_id, stamp = self.cloud
             self.cloud = None
             self.bands = (band_centres(xyz, marker, self.model.n_sections), frame_id, stamp)
-            self.sent["clouds"] += self.view.publish_points(point_cloud(xyz, marker, frame_id, stamp), now)
+            self.sent["clouds"] += self.view.publish_points(
+                point_cloud(xyz, marker, frame_id, stamp), now
+            )
         for measured, update in self.tendons.items():
             if update is not None:
                 self.tendons[measured] = None
-                self.sent["tendon_messages"] += self.view.publish_tendons(measured, tendon_message(*update), now)
+                self.sent["tendon_messages"] += self.view.publish_tendons(
+                    measured, tendon_message(*update), now
+                )
         if self.view.publish_scene(self._entities(), now):
             self.sent["scenes"] += 1
 
     def _entities(self) -> list:
-        entities = [backbone_entity(name, points, self.frames[name], stamp, self.radius, metadata)
-                    for name, (points, stamp, metadata) in sorted(self.backbones.items())]
+        entities = [
+            backbone_entity(name, points, self.frames[name], stamp, self.radius, metadata)
+            for name, (points, stamp, metadata) in sorted(self.backbones.items())
+        ]
         if self.bands is not None and len(self.bands[0]):
             centres, frame_id, stamp = self.bands
             entities.append(bands_entity(centres, 3.0 * self.radius, frame_id, stamp))
@@ -271,17 +382,27 @@ class FoxgloveViewNode(Node):
     def _report(self, message: str | None = None) -> None:
         level = "WARN" if self.bad else "OK"
         if message is None:
-            message = (f"refused the newest message of {', '.join(sorted(self.bad))}; last good view kept"
-                       if self.bad else f"serving {self.view.url}")
-        values = {"url": self.view.url, "subscriptions": self.view.subscriptions.total(), **self.sent,
-                  **{f"received.{t}": n for t, n in self.received.items()},
-                  **{f"refused.{t}": n for t, n in self.refused.items()}}
+            message = (
+                f"refused the newest message of {', '.join(sorted(self.bad))}; last good view kept"
+                if self.bad
+                else f"serving {self.view.url}"
+            )
+        values = {
+            "url": self.view.url,
+            "subscriptions": self.view.subscriptions.total(),
+            **self.sent,
+            **{f"received.{t}": n for t, n in self.received.items()},
+            **{f"refused.{t}": n for t, n in self.refused.items()},
+        }
         self.diagnostics.set(level, message, values)
 
     def _scene_timer(self, rate: float):
         def tick():
             self.on_timer()
-            self._report(self.diagnostics.message)  # the counts change every tick, the level only on refusals
+            self._report(
+                self.diagnostics.message
+            )  # the counts change every tick, the level only on refusals
+
         return self.create_timer(1.0 / rate, guarded(self, self.diagnostics, "scene timer")(tick))
 
     def on_parameters(self, parameters):

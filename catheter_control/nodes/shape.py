@@ -1,4 +1,5 @@
-"""``shape``: the vision point cloud -> fitted backbone, per-section arcs and the measured configuration (§IV-A).
+"""``shape``: the vision point cloud -> fitted backbone, per-section arcs and the measured
+configuration (§IV-A).
 
 Subscribes ``vision/points`` (sensor_msgs/PointCloud2 with fields ``x, y, z,
 marker`` in ``catheter_base``), fits it with
@@ -51,13 +52,29 @@ from catheter_control.ros.interface import (
     TIP_MEASURED,
     VISION_POINTS,
 )
-from catheter_control.ros.parameters import ACCEPT, changed_values, declare_catheter, declare_parameters, reject
+from catheter_control.ros.parameters import (
+    ACCEPT,
+    changed_values,
+    declare_catheter,
+    declare_parameters,
+    reject,
+)
 from catheter_control.ros.runner import run
 from catheter_control.sensing import FIT_SCHEMA, ShapeFit, ShapeFitError, fit_defaults, fit_shape
 
 #: The node's own parameter (live); the fit's are FIT_SCHEMA.
-SCHEMA = (ParameterSpec("input_timeout", "double", "vision/points older than this is reported stale (WARN); "
-                        "longer than the camera's frame period", "s", 1e-3, 3600.0, read_only=False),)
+SCHEMA = (
+    ParameterSpec(
+        "input_timeout",
+        "double",
+        "vision/points older than this is reported stale (WARN); "
+        "longer than the camera's frame period",
+        "s",
+        1e-3,
+        3600.0,
+        read_only=False,
+    ),
+)
 
 
 class Shape(Node):
@@ -69,67 +86,119 @@ class Shape(Node):
         model = declare_catheter(self)
         self.section_lengths = [s.length for s in model.parameters.sections]
         self.outer_radius = model.parameters.outer_radius
-        self.settings, _ = declare_parameters(self, FIT_SCHEMA, fit_defaults(self.section_lengths, self.outer_radius))
-        own, _ = declare_parameters(self, SCHEMA, {"input_timeout": 1.0})  # 30 Hz camera: 30 frames missed
+        self.settings, _ = declare_parameters(
+            self, FIT_SCHEMA, fit_defaults(self.section_lengths, self.outer_radius)
+        )
+        own, _ = declare_parameters(
+            self, SCHEMA, {"input_timeout": 1.0}
+        )  # 30 Hz camera: 30 frames missed
         self.settings.update(own)
         self.last: ShapeFit | None = None
         self.last_stamp = None
         self.refused = 0
         self.path_pub = self.create_publisher(SHAPE_PATH.type, SHAPE_PATH.name, SHAPE_PATH.qos)
-        self.markers_pub = self.create_publisher(SHAPE_MARKERS.type, SHAPE_MARKERS.name, SHAPE_MARKERS.qos)
-        self.measured_pub = self.create_publisher(CONFIGURATION_MEASURED.type, CONFIGURATION_MEASURED.name,
-                                                  CONFIGURATION_MEASURED.qos)
-        self.tip_pub = self.create_publisher(TIP_MEASURED.type, TIP_MEASURED.name, TIP_MEASURED.qos)
+        self.markers_pub = self.create_publisher(
+            SHAPE_MARKERS.type, SHAPE_MARKERS.name, SHAPE_MARKERS.qos
+        )
+        self.measured_pub = self.create_publisher(
+            CONFIGURATION_MEASURED.type, CONFIGURATION_MEASURED.name, CONFIGURATION_MEASURED.qos
+        )
+        self.tip_pub = self.create_publisher(
+            TIP_MEASURED.type, TIP_MEASURED.name, TIP_MEASURED.qos
+        )
         self.unregistered = 0  # fits without band 1: no tip_measured
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", f"waiting for {VISION_POINTS.name}")
-        self.watch = InputWatch(self, self.diagnostics, {VISION_POINTS.name: self.settings["input_timeout"]})
-        self.create_subscription(VISION_POINTS.type, VISION_POINTS.name,
-                                 guarded(self, self.diagnostics, VISION_POINTS.name)(self.on_points),
-                                 VISION_POINTS.qos)
-        self.add_on_set_parameters_callback(guarded(self, self.diagnostics, "parameters", fallback=lambda exc: reject(
-            f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"))(self.on_parameters))
+        self.watch = InputWatch(
+            self, self.diagnostics, {VISION_POINTS.name: self.settings["input_timeout"]}
+        )
+        self.create_subscription(
+            VISION_POINTS.type,
+            VISION_POINTS.name,
+            guarded(self, self.diagnostics, VISION_POINTS.name)(self.on_points),
+            VISION_POINTS.qos,
+        )
+        self.add_on_set_parameters_callback(
+            guarded(
+                self,
+                self.diagnostics,
+                "parameters",
+                fallback=lambda exc: reject(
+                    f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"
+                ),
+            )(self.on_parameters)
+        )
 
     def on_points(self, msg) -> None:
         self.watch.seen(VISION_POINTS.name)
         s = self.settings
         try:
             xyz, marker = points_from_message(msg, max_points=s["max_points"])
-            fit = fit_shape(xyz, marker, section_lengths=self.section_lengths, outer_radius=self.outer_radius,
-                            surface=s["surface_points"], spacing=s["spacing"], min_points=s["min_points"],
-                            max_points=s["max_points"], max_extent=s["max_extent"],
-                            max_curvature=s["max_curvature"], max_axial_strain=s["max_axial_strain"])
+            fit = fit_shape(
+                xyz,
+                marker,
+                section_lengths=self.section_lengths,
+                outer_radius=self.outer_radius,
+                surface=s["surface_points"],
+                spacing=s["spacing"],
+                min_points=s["min_points"],
+                max_points=s["max_points"],
+                max_extent=s["max_extent"],
+                max_curvature=s["max_curvature"],
+                max_axial_strain=s["max_axial_strain"],
+            )
         except (ValueError, ShapeFitError) as exc:
             self.refused += 1
-            self.get_logger().warning(f"cloud not fitted, last shape kept (stale): {exc}", throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f"cloud not fitted, last shape kept (stale): {exc}", throttle_duration_sec=1.0
+            )
             stale = "none yet" if self.last_stamp is None else "stale"
-            self.watch.report("WARN", f"cloud not fitted ({exc}); last good shape: {stale}",
-                              {"refused_clouds": self.refused, "last_good_stale": self.last is not None})
+            self.watch.report(
+                "WARN",
+                f"cloud not fitted ({exc}); last good shape: {stale}",
+                {"refused_clouds": self.refused, "last_good_stale": self.last is not None},
+            )
             return
         self.last, self.last_stamp = fit, msg.header.stamp
         frame_id = msg.header.frame_id or BASE_FRAME
         self.path_pub.publish(path_message(fit.points, fit.frames, frame_id, msg.header.stamp))
-        self.markers_pub.publish(markers_message(fit, frame_id, msg.header.stamp, self.outer_radius))
+        self.markers_pub.publish(
+            markers_message(fit, frame_id, msg.header.stamp, self.outer_radius)
+        )
         self.measured_pub.publish(configuration_message(fit.configuration))
         if fit.registered:
-            self.tip_pub.publish(pose_message(fit.tip_position, tangent_frame(fit.tip_direction), frame_id,
-                                              msg.header.stamp))
+            self.tip_pub.publish(
+                pose_message(
+                    fit.tip_position, tangent_frame(fit.tip_direction), frame_id, msg.header.stamp
+                )
+            )
         else:
             self.unregistered += 1
-        self.watch.report("OK" if fit.registered else "WARN",
-                          "shape fitted" if fit.registered else
-                          f"shape fitted, not registered (band 1 not seen): no {TIP_MEASURED.name}",
-                          {"residual_m": fit.residual, "inliers": fit.n_inliers, "points": len(xyz),
-                           "sections_fitted": [s.index for s in fit.sections], "refused_clouds": self.refused,
-                           "unregistered_fits": self.unregistered})
+        self.watch.report(
+            "OK" if fit.registered else "WARN",
+            "shape fitted"
+            if fit.registered
+            else f"shape fitted, not registered (band 1 not seen): no {TIP_MEASURED.name}",
+            {
+                "residual_m": fit.residual,
+                "inliers": fit.n_inliers,
+                "points": len(xyz),
+                "sections_fitted": [s.index for s in fit.sections],
+                "refused_clouds": self.refused,
+                "unregistered_fits": self.unregistered,
+            },
+        )
 
     def on_parameters(self, parameters):
         # types and ranges are the descriptors' (ROS refuses those before this runs)
         values = changed_values(parameters)
         settings = {**self.settings, **{k: v for k, v in values.items() if k in self.settings}}
         if settings["min_points"] > settings["max_points"]:
-            return reject(f"min_points {settings['min_points']} exceeds max_points {settings['max_points']}; "
-                          f"expected min_points <= max_points")
+            return reject(
+                f"min_points {settings['min_points']} exceeds max_points "
+                f"{settings['max_points']}; "
+                f"expected min_points <= max_points"
+            )
         if settings["input_timeout"] != self.settings["input_timeout"]:
             self.watch.set_timeout(settings["input_timeout"])
         self.settings = settings

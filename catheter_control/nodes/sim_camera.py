@@ -1,4 +1,5 @@
-"""``sim_camera``: the simulated vision system — the plant's true backbone -> a labelled point cloud.
+"""``sim_camera``: the simulated vision system — the plant's true backbone -> a labelled point
+cloud.
 
 Subscribes ``sim/true_shape`` (nav_msgs/Path from the simulated drive: the
 true backbone, ``m K + 1`` poses, K per section, pose y axis = tangent) and
@@ -56,14 +57,35 @@ from catheter_control.sim.camera import (
 
 #: The node's own parameters (live); the camera's are CAMERA_SCHEMA.
 SCHEMA = (
-    ParameterSpec("rate", "double", "frame rate of vision/points", "Hz", 0.1, 1e3, read_only=False),
-    ParameterSpec("input_timeout", "double", "sim/true_shape older than this is reported stale (WARN) and no cloud "
-                  "of it is published; longer than the drive's true_shape period", "s", 1e-3, 3600.0,
-                  read_only=False),
-    ParameterSpec("latency", "double", "delay from a frame's capture to its publication (the cloud is stamped with "
-                  "the capture time)", "s", 0.0, 10.0, read_only=False),
-    ParameterSpec("paused", "bool", "camera stopped: no frame captured, frames in flight dropped, no cloud published",
-                  read_only=False),
+    ParameterSpec(
+        "rate", "double", "frame rate of vision/points", "Hz", 0.1, 1e3, read_only=False
+    ),
+    ParameterSpec(
+        "input_timeout",
+        "double",
+        "sim/true_shape older than this is reported stale (WARN) and no cloud "
+        "of it is published; longer than the drive's true_shape period",
+        "s",
+        1e-3,
+        3600.0,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "latency",
+        "double",
+        "delay from a frame's capture to its publication (the cloud is stamped with "
+        "the capture time)",
+        "s",
+        0.0,
+        10.0,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "paused",
+        "bool",
+        "camera stopped: no frame captured, frames in flight dropped, no cloud published",
+        read_only=False,
+    ),
 )
 #: The node's defaults.
 DEFAULTS = {"rate": 30.0, "input_timeout": 1.0, "latency": 0.0, "paused": False}
@@ -90,45 +112,78 @@ class SimCamera(Node):
         self.frames = 0  # clouds published
         self.dropped = 0  # frames in flight dropped by a pause
         self._paused_before = self.settings["paused"]
-        self._resumed_ns = 0  # ROS time [ns] the camera last resumed: no frame of a shape stamped before it
+        self._resumed_ns = (
+            0  # ROS time [ns] the camera last resumed: no frame of a shape stamped before it
+        )
         self.in_flight = DelayLine()  # captured clouds waiting for their latency
         self.release_timer = None
-        self.points_pub = self.create_publisher(VISION_POINTS.type, VISION_POINTS.name, VISION_POINTS.qos)
+        self.points_pub = self.create_publisher(
+            VISION_POINTS.type, VISION_POINTS.name, VISION_POINTS.qos
+        )
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", f"waiting for {SIM_TRUE_SHAPE.name}")
-        self.watch = InputWatch(self, self.diagnostics, {SIM_TRUE_SHAPE.name: self.settings["input_timeout"]})
-        self.create_subscription(SIM_TRUE_SHAPE.type, SIM_TRUE_SHAPE.name,
-                                 guarded(self, self.diagnostics, SIM_TRUE_SHAPE.name)(self.on_true_shape),
-                                 SIM_TRUE_SHAPE.qos)
-        self.add_on_set_parameters_callback(guarded(self, self.diagnostics, "parameters", fallback=lambda exc: reject(
-            f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"))(self.on_parameters))
+        self.watch = InputWatch(
+            self, self.diagnostics, {SIM_TRUE_SHAPE.name: self.settings["input_timeout"]}
+        )
+        self.create_subscription(
+            SIM_TRUE_SHAPE.type,
+            SIM_TRUE_SHAPE.name,
+            guarded(self, self.diagnostics, SIM_TRUE_SHAPE.name)(self.on_true_shape),
+            SIM_TRUE_SHAPE.qos,
+        )
+        self.add_on_set_parameters_callback(
+            guarded(
+                self,
+                self.diagnostics,
+                "parameters",
+                fallback=lambda exc: reject(
+                    f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"
+                ),
+            )(self.on_parameters)
+        )
         self.timer = self._frame_timer(self.settings["rate"])
 
     def on_true_shape(self, msg) -> None:
         self.watch.seen(SIM_TRUE_SHAPE.name)
         try:
             points, frames = path_from_message(msg, SIM_TRUE_SHAPE.name)
-            # a backbone of this catheter: not in mm, no far point (the camera's work and cloud follow its length)
+            # a backbone of this catheter: not in mm, no far point (the camera's work and cloud
+            # follow its length)
             reach = float(np.abs(points).max())
             if reach > 2.0 * self.length:
-                raise ValueError(f"{SIM_TRUE_SHAPE.name}: a pose {reach:.4g} m from catheter_base, expected within "
-                                 f"twice the catheter's length {2.0 * self.length:.4g} m (positions in metres?)")
+                raise ValueError(
+                    f"{SIM_TRUE_SHAPE.name}: a pose {reach:.4g} m from catheter_base, "
+                    "expected within "
+                    f"twice the catheter's length {2.0 * self.length:.4g} m (positions in metres?)"
+                )
             curve = curve_from_samples(points, frames, self.model.n_sections)
             length = float(curve.arc_length[-1])
-            if not length <= 2.0 * self.length:  # a zigzag of poses near the base: its cloud would follow it
-                raise ValueError(f"{SIM_TRUE_SHAPE.name}: backbone length {length:.4g} m, expected at most "
-                                 f"twice the catheter's length {2.0 * self.length:.4g} m")
+            if (
+                not length <= 2.0 * self.length
+            ):  # a zigzag of poses near the base: its cloud would follow it
+                raise ValueError(
+                    f"{SIM_TRUE_SHAPE.name}: backbone length {length:.4g} m, expected at most "
+                    f"twice the catheter's length {2.0 * self.length:.4g} m"
+                )
         except ValueError as exc:
             self.refused += 1
-            self.get_logger().warning(f"{SIM_TRUE_SHAPE.name} refused, last shape kept: {exc}",
-                                      throttle_duration_sec=1.0)
-            self.watch.report("WARN", f"{SIM_TRUE_SHAPE.name} refused: {exc}", {"refused_shapes": self.refused,
-                                                                               "frames": self.frames})
+            self.get_logger().warning(
+                f"{SIM_TRUE_SHAPE.name} refused, last shape kept: {exc}", throttle_duration_sec=1.0
+            )
+            self.watch.report(
+                "WARN",
+                f"{SIM_TRUE_SHAPE.name} refused: {exc}",
+                {"refused_shapes": self.refused, "frames": self.frames},
+            )
             return
         self.curve = curve
-        # the instant the shape existed: what a real camera's exposure stamp says (its age counts from then)
-        self.curve_stamp = msg.header.stamp if (msg.header.stamp.sec or msg.header.stamp.nanosec) else \
-            self.get_clock().now().to_msg()
+        # the instant the shape existed: what a real camera's exposure stamp says (its age counts
+        # from then)
+        self.curve_stamp = (
+            msg.header.stamp
+            if (msg.header.stamp.sec or msg.header.stamp.nanosec)
+            else self.get_clock().now().to_msg()
+        )
 
     def on_frame(self) -> None:
         if self.settings["paused"]:
@@ -162,16 +217,24 @@ class SimCamera(Node):
             self.watch.report("OK", "publishing", self._values())
 
     def _values(self) -> dict:
-        return {"frames": self.frames, "refused_shapes": self.refused, "latency_s": self.settings["latency"],
-                "paused": self.settings["paused"], "in_flight": len(self.in_flight), "dropped_frames": self.dropped}
+        return {
+            "frames": self.frames,
+            "refused_shapes": self.refused,
+            "latency_s": self.settings["latency"],
+            "paused": self.settings["paused"],
+            "in_flight": len(self.in_flight),
+            "dropped_frames": self.dropped,
+        }
 
     def _arm_release(self) -> None:
-        """One timer at a time, for the oldest cloud in flight (one-shot: it cancels itself when it fires)."""
+        """One timer at a time, for the oldest cloud in flight (one-shot: it cancels itself when it
+        fires)."""
         if self.release_timer is not None or self.in_flight.next_release is None:
             return
         delay = self.in_flight.next_release - self.get_clock().now().nanoseconds * 1e-9
-        self.release_timer = self.create_timer(max(delay, 1e-6), guarded(self, self.diagnostics, "release timer")(
-            self.on_release))
+        self.release_timer = self.create_timer(
+            max(delay, 1e-6), guarded(self, self.diagnostics, "release timer")(self.on_release)
+        )
 
     def _cancel_release(self) -> None:
         if self.release_timer is not None:
@@ -196,14 +259,21 @@ class SimCamera(Node):
                 self._cancel_release()
                 self.dropped += self.in_flight.clear()
             elif self._paused_before:
-                self._resumed_ns = self.get_clock().now().nanoseconds  # captures start again from now
+                self._resumed_ns = (
+                    self.get_clock().now().nanoseconds
+                )  # captures start again from now
             self._paused_before = values["paused"]
-            self.watch.report("WARN" if values["paused"] else "OK",
-                              "paused: no clouds" if values["paused"] else "resumed", self._values())
+            self.watch.report(
+                "WARN" if values["paused"] else "OK",
+                "paused: no clouds" if values["paused"] else "resumed",
+                self._values(),
+            )
         return ACCEPT
 
     def _frame_timer(self, rate: float):
-        return self.create_timer(1.0 / rate, guarded(self, self.diagnostics, "frame timer")(self.on_frame))
+        return self.create_timer(
+            1.0 / rate, guarded(self, self.diagnostics, "frame timer")(self.on_frame)
+        )
 
 
 def _nanoseconds(stamp) -> int:

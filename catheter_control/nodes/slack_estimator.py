@@ -1,4 +1,5 @@
-"""``slack_estimator``: measured tendon displacements -> slack, tensions and configuration (eq. 8, OSQP).
+"""``slack_estimator``: measured tendon displacements -> slack, tensions and configuration (eq. 8,
+OSQP).
 
 Subscribes ``tendon_states`` (sensor_msgs/JointState, sensor-data QoS), solves
 the slack-aware forward kinematics for the encoder displacements and
@@ -30,19 +31,54 @@ from catheter_control.ros.conversions import (
 )
 from catheter_control.ros.diagnostics import Diagnostics
 from catheter_control.ros.guard import InputWatch, guarded
-from catheter_control.ros.interface import CONFIGURATION_ESTIMATE, SENSOR_STREAM_QOS, SLACK, TENDON_STATES
-from catheter_control.ros.parameters import ACCEPT, changed_values, declare_catheter, declare_parameters, reject
+from catheter_control.ros.interface import (
+    CONFIGURATION_ESTIMATE,
+    SENSOR_STREAM_QOS,
+    SLACK,
+    TENDON_STATES,
+)
+from catheter_control.ros.parameters import (
+    ACCEPT,
+    changed_values,
+    declare_catheter,
+    declare_parameters,
+    reject,
+)
 from catheter_control.ros.runner import run
 
-#: The node's own parameters (live). ``max_displacement`` defaults to a tenth of the catheter's length
+#: The node's own parameters (live). ``max_displacement`` defaults to a tenth of the catheter's
+#: length
 #: (:func:`default_max_displacement`).
 SCHEMA = (
-    ParameterSpec("estimate_rate", "double", "solve at this rate on the newest reading; 0 = solve every "
-                  "reading", "Hz", 0.0, 1e4, read_only=False),
-    ParameterSpec("max_displacement", "double", "largest |tendon displacement| of a plausible reading; beyond it "
-                  "the reading is refused", "m", 1e-6, 10.0, read_only=False),
-    ParameterSpec("input_timeout", "double", "tendon_states older than this is reported stale (WARN); longer "
-                  "than the drive's publish period", "s", 1e-3, 3600.0, read_only=False),
+    ParameterSpec(
+        "estimate_rate",
+        "double",
+        "solve at this rate on the newest reading; 0 = solve every " "reading",
+        "Hz",
+        0.0,
+        1e4,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "max_displacement",
+        "double",
+        "largest |tendon displacement| of a plausible reading; beyond it "
+        "the reading is refused",
+        "m",
+        1e-6,
+        10.0,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "input_timeout",
+        "double",
+        "tendon_states older than this is reported stale (WARN); longer "
+        "than the drive's publish period",
+        "s",
+        1e-3,
+        3600.0,
+        read_only=False,
+    ),
 )
 
 
@@ -60,26 +96,47 @@ class SlackEstimator(Node):
         self.model = declare_catheter(self)
         self.solver = SlackSolver(self.model)
         self.names = list(self.model.tendon_names)
-        self.settings, _ = declare_parameters(self, SCHEMA, {"estimate_rate": 0.0, "input_timeout": 0.5,
-                                                              "max_displacement": default_max_displacement(self.model)})
+        self.settings, _ = declare_parameters(
+            self,
+            SCHEMA,
+            {
+                "estimate_rate": 0.0,
+                "input_timeout": 0.5,
+                "max_displacement": default_max_displacement(self.model),
+            },
+        )
         rate = self.settings["estimate_rate"]
         self.latest = None
         self.solved = 0
         self.rejected = 0
         self.slack_pub = self.create_publisher(SLACK.type, SLACK.name, SLACK.qos)
-        self.estimate_pub = self.create_publisher(CONFIGURATION_ESTIMATE.type, CONFIGURATION_ESTIMATE.name,
-                                                  CONFIGURATION_ESTIMATE.qos)
+        self.estimate_pub = self.create_publisher(
+            CONFIGURATION_ESTIMATE.type, CONFIGURATION_ESTIMATE.name, CONFIGURATION_ESTIMATE.qos
+        )
         self.diagnostics = Diagnostics(self)
         self.diagnostics.set("OK", f"waiting for {TENDON_STATES.name}")
-        self.watch = InputWatch(self, self.diagnostics, {TENDON_STATES.name: self.settings["input_timeout"]})
+        self.watch = InputWatch(
+            self, self.diagnostics, {TENDON_STATES.name: self.settings["input_timeout"]}
+        )
         # deeper than the topic's own depth: a 1 kHz stream survives a few ms of descheduling
-        self.create_subscription(TENDON_STATES.type, TENDON_STATES.name,
-                                 guarded(self, self.diagnostics, TENDON_STATES.name)(self.on_reading),
-                                 SENSOR_STREAM_QOS)
+        self.create_subscription(
+            TENDON_STATES.type,
+            TENDON_STATES.name,
+            guarded(self, self.diagnostics, TENDON_STATES.name)(self.on_reading),
+            SENSOR_STREAM_QOS,
+        )
         self.timer = None
         self._set_rate(rate)
-        self.add_on_set_parameters_callback(guarded(self, self.diagnostics, "parameters", fallback=lambda exc: reject(
-            f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"))(self.on_parameters))
+        self.add_on_set_parameters_callback(
+            guarded(
+                self,
+                self.diagnostics,
+                "parameters",
+                fallback=lambda exc: reject(
+                    f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"
+                ),
+            )(self.on_parameters)
+        )
 
     def on_reading(self, msg) -> None:
         self.watch.seen(TENDON_STATES.name)
@@ -101,8 +158,11 @@ class SlackEstimator(Node):
     def _set_rate(self, rate: float) -> None:
         if self.timer is not None:
             self.destroy_timer(self.timer)
-        self.timer = self.create_timer(1.0 / rate, guarded(self, None, "estimate timer")(self.on_timer)) \
-            if rate > 0 else None
+        self.timer = (
+            self.create_timer(1.0 / rate, guarded(self, None, "estimate timer")(self.on_timer))
+            if rate > 0
+            else None
+        )
 
     def on_timer(self) -> None:
         if self.latest is not None and not self.watch.is_stale(TENDON_STATES.name):
@@ -115,39 +175,67 @@ class SlackEstimator(Node):
             limit = self.settings["max_displacement"]
             beyond = np.flatnonzero(np.abs(y_hat) > limit)
             if beyond.size:
-                raise ValueError(f"{TENDON_STATES.name}: position of {', '.join(self.names[i] for i in beyond)} = "
-                                 f"{y_hat[beyond].tolist()} m, expected |position| <= {limit:g} m "
-                                 f"(max_displacement): not a reading of this catheter")
+                raise ValueError(
+                    f"{TENDON_STATES.name}: position of "
+                    f"{', '.join(self.names[i] for i in beyond)} = "
+                    f"{y_hat[beyond].tolist()} m, expected |position| <= {limit:g} m "
+                    f"(max_displacement): not a reading of this catheter"
+                )
         except ValueError as exc:
             self._refuse(f"reading refused: {exc}")
             return
         estimate = self.solver.solve(y_hat)
         if not estimate.converged:
-            self.get_logger().error(f"slack estimate failed: {estimate.status}", throttle_duration_sec=1.0)
+            self.get_logger().error(
+                f"slack estimate failed: {estimate.status}", throttle_duration_sec=1.0
+            )
             self.watch.report("ERROR", f"slack estimate failed: {estimate.status}")
             return
-        outputs = {"slack": estimate.slack, "tensions": estimate.tensions, "configuration": estimate.configuration}
-        bad = [name for name, v in outputs.items() if not np.isfinite(np.asarray(v, dtype=float)).all()]
+        outputs = {
+            "slack": estimate.slack,
+            "tensions": estimate.tensions,
+            "configuration": estimate.configuration,
+        }
+        bad = [
+            name
+            for name, v in outputs.items()
+            if not np.isfinite(np.asarray(v, dtype=float)).all()
+        ]
         if bad:
-            self._refuse(f"estimate refused: non-finite {', '.join(bad)} for positions {y_hat.tolist()} m")
+            self._refuse(
+                f"estimate refused: non-finite {', '.join(bad)} for positions {y_hat.tolist()} m"
+            )
             return
         self.solved += 1
-        slack = joint_state_message(self.names, msg.header.stamp, estimate.slack, effort=estimate.tensions)
-        slack.header = msg.header  # the reading's whole header: a consumer matches estimate to reading
+        slack = joint_state_message(
+            self.names, msg.header.stamp, estimate.slack, effort=estimate.tensions
+        )
+        slack.header = (
+            msg.header
+        )  # the reading's whole header: a consumer matches estimate to reading
         self.slack_pub.publish(slack)
         configuration = configuration_message(estimate.configuration)
         self.estimate_pub.publish(configuration)
-        values = {"slack_tendons": estimate.slack_tendons, "estimates": self.solved, "rejected_readings": self.rejected}
+        values = {
+            "slack_tendons": estimate.slack_tendons,
+            "estimates": self.solved,
+            "rejected_readings": self.rejected,
+        }
         if estimate.slack_tendons:
-            self.watch.report("WARN", f"slack tendons: {', '.join(estimate.slack_tendons)}", values)
+            self.watch.report(
+                "WARN", f"slack tendons: {', '.join(estimate.slack_tendons)}", values
+            )
         else:
             self.watch.report("OK", "all tendons taut", values)
 
     def _refuse(self, reason: str) -> None:
-        """Log and report a refused reading: nothing is published for it, the last estimate stands."""
+        """Log and report a refused reading: nothing is published for it, the last estimate
+        stands."""
         self.rejected += 1
         self.get_logger().warning(reason, throttle_duration_sec=1.0)
-        self.watch.report("WARN", reason, {"rejected_readings": self.rejected, "estimates": self.solved})
+        self.watch.report(
+            "WARN", reason, {"rejected_readings": self.rejected, "estimates": self.solved}
+        )
 
 
 def main(args=None) -> int:

@@ -1,4 +1,5 @@
-"""``tendon_drive``: the tendon spools — PD position servos with torque-sensing shafts (paper §IV-A).
+"""``tendon_drive``: the tendon spools — PD position servos with torque-sensing shafts (paper
+§IV-A).
 
 Subscribes ``tendon_command`` (sensor_msgs/JointState, by tendon name),
 publishes ``tendon_states`` (position [m] from the encoders, velocity [m/s],
@@ -111,7 +112,11 @@ from catheter_control.drive import SafetyLimits, backend_class
 from catheter_control.drive.supervisor import FAULT_ESTOP, FAULT_LOOP, CommanderGate, DriveMode
 from catheter_control.drive.watchdog import LoopWatchdog, TickGaps
 from catheter_control.model.schema import ParameterSpec
-from catheter_control.ros.conversions import displacements_from_joint_state, joint_state_message, path_message
+from catheter_control.ros.conversions import (
+    displacements_from_joint_state,
+    joint_state_message,
+    path_message,
+)
 from catheter_control.ros.diagnostics import Diagnostics
 from catheter_control.ros.interface import (
     BASE_FRAME,
@@ -133,16 +138,21 @@ from catheter_control.ros.parameters import (
 )
 from catheter_control.ros.runner import run
 
-#: Longest stretch of backend time one tick lets pass [s] (after a stall the sim does not race to catch up).
+#: Longest stretch of backend time one tick lets pass [s] (after a stall the sim does not race to
+#: catch up).
 MAX_TICK = 0.05
 #: A simulation that dropped time is reported (WARN) for this long after it last did [s].
 SLOW_SIM_WARN = 5.0
-#: ``loop_timeout`` must span at least this many tick periods (a loop that runs is never taken for a stalled one).
+#: ``loop_timeout`` must span at least this many tick periods (a loop that runs is never taken for
+#: a stalled one).
 LOOP_TIMEOUT_PERIODS = 3
-#: A stall of the loop (a tick later than ``loop_timeout``) is reported (WARN) for this long after it [s].
+#: A stall of the loop (a tick later than ``loop_timeout``) is reported (WARN) for this long after
+#: it [s].
 STALL_REPORT_PERIOD = 10.0
-#: A stall longer than this many ``loop_timeout`` with the motors on latches ``loop_timeout`` (the watchdog thread
-#: gives a process that was held up one more timeout, a starved one on a busy machine: the same allowance).
+#: A stall longer than this many ``loop_timeout`` with the motors on latches ``loop_timeout`` (the
+#: watchdog thread
+#: gives a process that was held up one more timeout, a starved one on a busy machine: the same
+#: allowance).
 STALL_LATCH_TIMEOUTS = 2.0
 #: The publishers of ``tendon_command`` are looked up on the graph this often [s] (steady clock)...
 GRAPH_PERIOD = 0.5
@@ -152,31 +162,60 @@ GRAPH_RETRY = 0.1
 CLEAR_HINT = "~/reset_fault clears it, then ~/enable"
 _LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
 
-#: The node's own parameters (the backend declares its own, the safety limits are SafetyLimits.SCHEMA).
+#: The node's own parameters (the backend declares its own, the safety limits are
+#: SafetyLimits.SCHEMA).
 SCHEMA = (
-    ParameterSpec("backend", "string", "drive backend: a name registered under catheter_control.drive_backends"),
+    ParameterSpec(
+        "backend",
+        "string",
+        "drive backend: a name registered under catheter_control.drive_backends",
+    ),
     ParameterSpec("publish_rate", "double", "tendon_states rate", "Hz", 1.0, 1e4, read_only=False),
-    ParameterSpec("true_shape_rate", "double", "sim/true_shape rate where the backend knows the true backbone; "
-                  "0 = off", "Hz", 0.0, 1e3, read_only=False),
+    ParameterSpec(
+        "true_shape_rate",
+        "double",
+        "sim/true_shape rate where the backend knows the true backbone; " "0 = off",
+        "Hz",
+        0.0,
+        1e3,
+        read_only=False,
+    ),
     ParameterSpec("enable_on_start", "bool", "enable the drive at start"),
-    ParameterSpec("loop_timeout", "double", "the tick not run for this long (steady clock) -> motors disabled and "
-                  f"the loop_timeout fault latched; at least {LOOP_TIMEOUT_PERIODS} tick periods", "s", 1e-3, 60.0,
-                  read_only=False),
+    ParameterSpec(
+        "loop_timeout",
+        "double",
+        "the tick not run for this long (steady clock) -> motors disabled and "
+        f"the loop_timeout fault latched; at least {LOOP_TIMEOUT_PERIODS} tick periods",
+        "s",
+        1e-3,
+        60.0,
+        read_only=False,
+    ),
 )
-DEFAULTS = {"backend": "sim", "publish_rate": 250.0, "true_shape_rate": 30.0, "enable_on_start": True,
-            "loop_timeout": 1.0}
+DEFAULTS = {
+    "backend": "sim",
+    "publish_rate": 250.0,
+    "true_shape_rate": 30.0,
+    "enable_on_start": True,
+    "loop_timeout": 1.0,
+}
 
 
 def check_loop_timeout(loop_timeout: float, publish_rate: float) -> None:
-    """ValueError unless ``loop_timeout`` [s] spans :data:`LOOP_TIMEOUT_PERIODS` ticks at ``publish_rate`` [Hz]."""
+    """ValueError unless ``loop_timeout`` [s] spans :data:`LOOP_TIMEOUT_PERIODS` ticks at
+    ``publish_rate`` [Hz]."""
     shortest = LOOP_TIMEOUT_PERIODS / publish_rate
     if loop_timeout < shortest:
-        raise ValueError(f"loop_timeout, publish_rate: expected loop_timeout >= {LOOP_TIMEOUT_PERIODS} tick periods "
-                         f"({shortest:g} s at {publish_rate:g} Hz) [s], got {loop_timeout:g} s")
+        raise ValueError(
+            f"loop_timeout, publish_rate: expected loop_timeout >= {LOOP_TIMEOUT_PERIODS} "
+            "tick periods "
+            f"({shortest:g} s at {publish_rate:g} Hz) [s], got {loop_timeout:g} s"
+        )
 
 
 class TendonDrive(LifecycleNode):
-    """Tendon drive node (docs/architecture.md §4), a managed (lifecycle) node; see the module docstring."""
+    """Tendon drive node (docs/architecture.md §4), a managed (lifecycle) node; see the module
+    docstring."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
@@ -195,43 +234,72 @@ class TendonDrive(LifecycleNode):
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         # the backend's live parameters (full names): those it declares as not read-only
-        self.backend_live = {_full(ps.prefix, spec.name) for ps in self.parameter_sets
-                             for spec in ps.schema if not spec.read_only}
+        self.backend_live = {
+            _full(ps.prefix, spec.name)
+            for ps in self.parameter_sets
+            for spec in ps.schema
+            if not spec.read_only
+        }
         self.names = list(self.model.tendon_names)
         self.backend = None  # configure opens it, cleanup closes it
         self.supervisor = None
-        # a latched e-stop or fault (reason, detail): the node's, not only the supervisor's (rebuilt by configure),
+        # a latched e-stop or fault (reason, detail): the node's, not only the supervisor's
+        # (rebuilt by configure),
         # so that no lifecycle transition clears it; only ~/reset_fault does
         self._latched: tuple[str, str] | None = None
-        self._idle = ("unconfigured", "configure, then activate (lifecycle ~/change_state)", "WARN")
-        self._stall: tuple[float, float] | None = None  # the longest recent stall of the loop: (duration, when) [s]
+        self._idle = (
+            "unconfigured",
+            "configure, then activate (lifecycle ~/change_state)",
+            "WARN",
+        )
+        self._stall: tuple[float, float] | None = (
+            None  # the longest recent stall of the loop: (duration, when) [s]
+        )
         self._stalls = 0
-        # the longest gap between ticks [s]: of the current and of the last complete STALL_REPORT_PERIOD window
+        # the longest gap between ticks [s]: of the current and of the last complete
+        # STALL_REPORT_PERIOD window
         self._tick_gaps = TickGaps(STALL_REPORT_PERIOD)
         self.commander = CommanderGate(TENDON_COMMAND.name)  # one commander per drive
         self._graph_time: float | None = None
         self.loop_watchdog: LoopWatchdog | None = None
         self.status = None
         self.rejected = 0
-        self._failure: str | None = None  # why the active drive failed: deactivate then errs (ErrorProcessing)
+        self._failure: str | None = (
+            None  # why the active drive failed: deactivate then errs (ErrorProcessing)
+        )
         self._last_tick: float | None = None
-        self._sim_dropped: tuple[float, float | None] = (0.0, None)  # simulated time dropped [s], when it last grew
-        self._rate_window: tuple[float, int] | None = None  # (start [s], ticks since) of the achieved-rate count
+        self._sim_dropped: tuple[float, float | None] = (
+            0.0,
+            None,
+        )  # simulated time dropped [s], when it last grew
+        self._rate_window: tuple[float, int] | None = (
+            None  # (start [s], ticks since) of the achieved-rate count
+        )
         self.achieved_rate = 0.0
         # the servo/safety loop's clock: steady, whatever use_sim_time says (ROS time can stop)
         self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
-        self._stopping = threading.Event()  # the context is shutting down: no tick reports an e-stop
+        self._stopping = (
+            threading.Event()
+        )  # the context is shutting down: no tick reports an e-stop
         self.context.on_shutdown(self._on_context_shutdown)
 
-        self.states_pub = self.create_lifecycle_publisher(TENDON_STATES.type, TENDON_STATES.name, TENDON_STATES.qos)
-        self.true_shape_pub = self.create_lifecycle_publisher(SIM_TRUE_SHAPE.type, SIM_TRUE_SHAPE.name,
-                                                              SIM_TRUE_SHAPE.qos)
-        # on_command(msg, info): rclpy passes the MessageInfo (the writer's publication sequence number)
-        self.create_subscription(TENDON_COMMAND.type, TENDON_COMMAND.name, self.on_command, TENDON_COMMAND.qos)
+        self.states_pub = self.create_lifecycle_publisher(
+            TENDON_STATES.type, TENDON_STATES.name, TENDON_STATES.qos
+        )
+        self.true_shape_pub = self.create_lifecycle_publisher(
+            SIM_TRUE_SHAPE.type, SIM_TRUE_SHAPE.name, SIM_TRUE_SHAPE.qos
+        )
+        # on_command(msg, info): rclpy passes the MessageInfo (the writer's publication sequence
+        # number)
+        self.create_subscription(
+            TENDON_COMMAND.type, TENDON_COMMAND.name, self.on_command, TENDON_COMMAND.qos
+        )
         self.create_service(ENABLE.type, ENABLE.private_name, self.on_enable)
         self.create_service(ESTOP.type, ESTOP.private_name, self.on_estop)
         self.create_service(RESET_FAULT.type, RESET_FAULT.private_name, self.on_reset_fault)
-        self.diagnostics = Diagnostics(self, clock=self.steady_clock)  # keeps publishing when ROS time stops
+        self.diagnostics = Diagnostics(
+            self, clock=self.steady_clock
+        )  # keeps publishing when ROS time stops
         self._set_idle(*self._idle)
         self._steady_timer(GRAPH_PERIOD, self._on_graph_timer)
         self.add_on_set_parameters_callback(self.on_parameters)
@@ -244,18 +312,32 @@ class TendonDrive(LifecycleNode):
         """Read the parameters and open the backend, motors off."""
         backend = None
         try:
-            current = changed_values(self.get_parameters(
-                [_full(ps.prefix, spec.name) for ps in self.parameter_sets for spec in ps.schema]))
-            values = {ps.prefix: {spec.name: current[_full(ps.prefix, spec.name)] for spec in ps.schema}
-                      for ps in self.parameter_sets}
+            current = changed_values(
+                self.get_parameters(
+                    [
+                        _full(ps.prefix, spec.name)
+                        for ps in self.parameter_sets
+                        for spec in ps.schema
+                    ]
+                )
+            )
+            values = {
+                ps.prefix: {spec.name: current[_full(ps.prefix, spec.name)] for spec in ps.schema}
+                for ps in self.parameter_sets
+            }
             backend = self.backend_class.from_parameters(self.model, values)
             if tuple(backend.tendon_names) != tuple(self.model.tendon_names):
-                raise ValueError(f"backend: its tendons {list(backend.tendon_names)} are not the catheter's "
-                                 f"{list(self.model.tendon_names)}")
+                raise ValueError(
+                    f"backend: its tendons {list(backend.tendon_names)} are not the catheter's "
+                    f"{list(self.model.tendon_names)}"
+                )
             backend.configure()  # the backend's own configure (from_parameters may have done it)
-            backend.disable()  # configured means opened with the motors off, whatever the backend did
+            # configured means opened with the motors off, whatever the backend did
+            backend.disable()
             supervisor = self.limits.supervisor(backend, TENDON_COMMAND.name)
-            if self._latched is not None:  # a fresh supervisor, the same latched fault: only ~/reset_fault clears it
+            if (
+                self._latched is not None
+            ):  # a fresh supervisor, the same latched fault: only ~/reset_fault clears it
                 supervisor.restore_fault(*self._latched)
         except Exception as exc:  # noqa: BLE001 - a driver's own errors too: the transition fails, the node stays
             if backend is not None:
@@ -270,7 +352,8 @@ class TendonDrive(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Activate the backend, start the servo loop and the publishers; enable if ``enable_on_start``."""
+        """Activate the backend, start the servo loop and the publishers; enable if
+        ``enable_on_start``."""
         try:
             self.backend.activate()
         except Exception as exc:  # noqa: BLE001 - a driver's own errors too: ErrorProcessing closes it
@@ -283,10 +366,14 @@ class TendonDrive(LifecycleNode):
         self._set_true_shape_rate(self.settings["true_shape_rate"])
         self.loop_watchdog.start()  # armed by the first tick
         if self._latched is not None:
-            self.get_logger().error(f"activated with fault {self._latched[0]} latched ({self._latched[1]}): motors "
-                                    f"off, commands refused; {CLEAR_HINT}")
+            self.get_logger().error(
+                f"activated with fault {self._latched[0]} latched ({self._latched[1]}): motors "
+                f"off, commands refused; {CLEAR_HINT}"
+            )
         elif self.settings["enable_on_start"] and not self._enable():
-            self.get_logger().warning(f"activated, but the motors were not enabled: {self.supervisor.message}")
+            self.get_logger().warning(
+                f"activated, but the motors were not enabled: {self.supervisor.message}"
+            )
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -322,25 +409,37 @@ class TendonDrive(LifecycleNode):
         self._close_backend()
         why = self._failure or "a transition raised"
         self._failure = None
-        self.get_logger().error(f"error processed ({why}): motors disabled, backend closed; unconfigured")
-        self._set_idle("unconfigured", f"{why}; error processed: motors disabled, backend closed (configure, then "
-                       "activate)", "ERROR")
+        self.get_logger().error(
+            f"error processed ({why}): motors disabled, backend closed; unconfigured"
+        )
+        self._set_idle(
+            "unconfigured",
+            f"{why}; error processed: motors disabled, backend closed (configure, then "
+            "activate)",
+            "ERROR",
+        )
         return TransitionCallbackReturn.SUCCESS
 
     # ------------------------------------------------------------- callbacks
     def on_command(self, msg, info) -> None:
         if not self._active():
-            self.get_logger().warning(f"{TENDON_COMMAND.name} ignored: the drive is not active (lifecycle)",
-                                      throttle_duration_sec=5.0)
+            self.get_logger().warning(
+                f"{TENDON_COMMAND.name} ignored: the drive is not active (lifecycle)",
+                throttle_duration_sec=5.0,
+            )
             return
         now = self._now()
         seq = _sequence_number(info)
-        if self.commander.doubtful(seq) and (self._graph_time is None or now - self._graph_time > GRAPH_RETRY):
+        if self.commander.doubtful(seq) and (
+            self._graph_time is None or now - self._graph_time > GRAPH_RETRY
+        ):
             self._look_up_commanders()
         foreign = self.commander.admit(seq)
         if self.commander.took_over:
-            self.get_logger().warning(f"{TENDON_COMMAND.name}: the commander {self.commander.took_over} left the "
-                                      f"graph; the next publisher takes over: {self.commander.commander}")
+            self.get_logger().warning(
+                f"{TENDON_COMMAND.name}: the commander {self.commander.took_over} left the "
+                f"graph; the next publisher takes over: {self.commander.commander}"
+            )
         if foreign is not None:
             self._refuse(foreign, now)
             return
@@ -352,25 +451,41 @@ class TendonDrive(LifecycleNode):
             self._refuse(str(exc), now)
             return
         if report.clipped:
-            self.get_logger().warning(f"{TENDON_COMMAND.name} clipped to the displacement limits: "
-                                      f"{', '.join(report.clipped)}", throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f"{TENDON_COMMAND.name} clipped to the displacement limits: "
+                f"{', '.join(report.clipped)}",
+                throttle_duration_sec=1.0,
+            )
         if report.feedforward_note:
-            self.get_logger().warning(f"{TENDON_COMMAND.name}: {report.feedforward_note}", throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f"{TENDON_COMMAND.name}: {report.feedforward_note}", throttle_duration_sec=1.0
+            )
 
     def _refuse(self, reason: str, now: float) -> None:
-        """A command refused before the supervisor took it: counted, logged, on /diagnostics; nothing changes."""
+        """A command refused before the supervisor took it: counted, logged, on /diagnostics;
+        nothing changes."""
         self.rejected += 1
         self.supervisor.refused(reason, now)
-        self.get_logger().warning(f"{TENDON_COMMAND.name} refused, set-point kept: {reason}", throttle_duration_sec=1.0)
-        self.diagnostics.set("WARN", f"{TENDON_COMMAND.name} refused: {reason}",
-                             {**self.diagnostics.values, "rejected_commands": self.rejected,
-                              "last_refused_command": reason, "last_refused_command_age_s": 0.0})
+        self.get_logger().warning(
+            f"{TENDON_COMMAND.name} refused, set-point kept: {reason}", throttle_duration_sec=1.0
+        )
+        self.diagnostics.set(
+            "WARN",
+            f"{TENDON_COMMAND.name} refused: {reason}",
+            {
+                **self.diagnostics.values,
+                "rejected_commands": self.rejected,
+                "last_refused_command": reason,
+                "last_refused_command_age_s": 0.0,
+            },
+        )
 
     def _look_up_commanders(self) -> None:
         """The publishers of ``tendon_command`` on the graph, for the one-commander gate."""
         infos = self.get_publishers_info_by_topic(self.resolve_topic_name(TENDON_COMMAND.name))
-        self.commander.graph({bytes(i.endpoint_gid): f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                              for i in infos})
+        self.commander.graph(
+            {bytes(i.endpoint_gid): f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
+        )
         self._graph_time = self._now()
 
     def _on_graph_timer(self) -> None:
@@ -378,8 +493,10 @@ class TendonDrive(LifecycleNode):
             self._look_up_commanders()
         except Exception as exc:  # noqa: BLE001 - a graph query that failed leaves the last one: never fatal
             if not self._shutting_down():
-                self.get_logger().warning(f"{TENDON_COMMAND.name}: publishers not looked up: {exc!r}",
-                                          throttle_duration_sec=10.0)
+                self.get_logger().warning(
+                    f"{TENDON_COMMAND.name}: publishers not looked up: {exc!r}",
+                    throttle_duration_sec=10.0,
+                )
 
     def on_tick(self) -> None:
         if self._stopping.is_set() or self.backend is None:
@@ -388,14 +505,17 @@ class TendonDrive(LifecycleNode):
             self._tick()
         except Exception as exc:  # noqa: BLE001 - whatever broke, the motors must not run unsupervised
             if self._shutting_down():
-                # A tick that was running when SIGINT/SIGTERM shut the context down (its publish on the dead
-                # context raises RCLError): the stop was asked for; motors off, and no e-stop is reported.
+                # A tick that was running when SIGINT/SIGTERM shut the context down (its publish on
+                # the dead
+                # context raises RCLError): the stop was asked for; motors off, and no e-stop is
+                # reported.
                 self.backend.disable()
                 return
             self.supervisor.estop()
             self.get_logger().error(f"drive tick failed, e-stopped: {exc!r}")
             self.diagnostics.set("ERROR", f"drive tick failed, e-stopped: {exc!r}")
-            # an error while active: deactivate errs, ErrorProcessing disables the motors and closes the backend
+            # an error while active: deactivate errs, ErrorProcessing disables the motors and
+            # closes the backend
             self._failure = f"drive tick failed, e-stopped: {exc!r}"
             self.trigger_deactivate()
 
@@ -405,7 +525,11 @@ class TendonDrive(LifecycleNode):
         now = self._now()
         first = self._last_tick is None  # the first tick after activate (the loop had not started)
         self._take_loop_trip(now)
-        elapsed = 1.0 / self.settings["publish_rate"] if self._last_tick is None else now - self._last_tick
+        elapsed = (
+            1.0 / self.settings["publish_rate"]
+            if self._last_tick is None
+            else now - self._last_tick
+        )
         self._last_tick = now
         self._count_tick(now)
         self.backend.advance(min(max(elapsed, 0.0), MAX_TICK))
@@ -413,8 +537,15 @@ class TendonDrive(LifecycleNode):
         self._remember_fault()
         self.status = status
         drive = status.drive
-        self.states_pub.publish(joint_state_message(self.names, self.get_clock().now().to_msg(), drive.positions,
-                                                    drive.velocities, drive.tensions))
+        self.states_pub.publish(
+            joint_state_message(
+                self.names,
+                self.get_clock().now().to_msg(),
+                drive.positions,
+                drive.velocities,
+                drive.tensions,
+            )
+        )
         values = dict(status.values)
         values["rejected_commands"] = self.rejected
         values.update(self.backend.status_values())
@@ -434,8 +565,11 @@ class TendonDrive(LifecycleNode):
             message = f"{message}; {CLEAR_HINT}"
         if self._stall is not None and now - self._stall[1] < STALL_REPORT_PERIOD:
             duration = self._stall[0]
-            message = f"{message}; loop stalled for {duration:.3g} s ({duration / self.loop_watchdog.timeout:.1f} x " \
-                      f"loop_timeout) {now - self._stall[1]:.1f} s ago"
+            message = (
+                f"{message}; loop stalled for {duration:.3g} s "
+                f"({duration / self.loop_watchdog.timeout:.1f} x "
+                f"loop_timeout) {now - self._stall[1]:.1f} s ago"
+            )
             level = "WARN" if level == "OK" else level
         notice = self._notice()
         if notice:  # permanent: every status message says it (backend auto on the simulation)
@@ -445,17 +579,24 @@ class TendonDrive(LifecycleNode):
         if dropped is not None and dropped > self._sim_dropped[0]:
             self._sim_dropped = (dropped, now)
         if self._sim_dropped[1] is not None and now - self._sim_dropped[1] < SLOW_SIM_WARN:
-            # a simulated plant slower than real time: its time falls behind (never the loop); say so
-            message = f"{message}; simulation slower than real time ({self._sim_dropped[0]:.3g} s of simulated " \
-                      f"time dropped so far)"
+            # a simulated plant slower than real time: its time falls behind (never the loop); say
+            # so
+            message = (
+                f"{message}; simulation slower than real time ({self._sim_dropped[0]:.3g} s "
+                "of simulated "
+                f"time dropped so far)"
+            )
             level = "WARN" if level == "OK" else level
         self.diagnostics.set(level, message, values)
-        # a long advance() or publish is not counted against the next tick, but a tick that itself outlasted
-        # loop_timeout (a process stopped inside it) is a stall (the first tick may compile the plant: not it)
+        # a long advance() or publish is not counted against the next tick, but a tick that itself
+        # outlasted
+        # loop_timeout (a process stopped inside it) is a stall (the first tick may compile the
+        # plant: not it)
         self._loop_ran(self.loop_watchdog.feed(), self._now(), check=not first)
 
     def _count_tick(self, now: float) -> None:
-        """The publish rate achieved: ticks counted over windows of >= 1 s (count / elapsed, not mean 1/dt)."""
+        """The publish rate achieved: ticks counted over windows of >= 1 s (count / elapsed, not
+        mean 1/dt)."""
         if self._rate_window is None:
             self._rate_window = (now, 0)
             return
@@ -470,12 +611,18 @@ class TendonDrive(LifecycleNode):
     def on_true_shape(self) -> None:
         truth = self.backend.true_backbone()
         if truth is not None:
-            self.true_shape_pub.publish(path_message(truth[0], truth[1], BASE_FRAME, self.get_clock().now().to_msg()))
+            self.true_shape_pub.publish(
+                path_message(truth[0], truth[1], BASE_FRAME, self.get_clock().now().to_msg())
+            )
 
     def on_enable(self, request, response):
         if not self._active():
-            response.success = not request.data  # disabling a drive that is not running is done already
-            response.message = f"the drive is {self._state()}: motors off; activate it first (lifecycle)"
+            response.success = (
+                not request.data
+            )  # disabling a drive that is not running is done already
+            response.message = (
+                f"the drive is {self._state()}: motors off; activate it first (lifecycle)"
+            )
             return response
         self._take_loop_trip()  # a trip not yet latched by a tick must not be enabled over
         if request.data:
@@ -488,7 +635,8 @@ class TendonDrive(LifecycleNode):
         return response
 
     def on_estop(self, request, response):
-        # latched in every state (unconfigured, inactive too): the next activate keeps the motors off
+        # latched in every state (unconfigured, inactive too): the next activate keeps the motors
+        # off
         state = self._state()
         self._latched = (FAULT_ESTOP, "emergency stop")
         if self.supervisor is not None:
@@ -504,15 +652,18 @@ class TendonDrive(LifecycleNode):
         return response
 
     def on_reset_fault(self, request, response):
-        """Clear a latched fault, in every state. Active or inactive, the supervisor's reset (refused while a
-        tension is over the limit); unconfigured (nothing open, motors off), the node's latch: the next
+        """Clear a latched fault, in every state. Active or inactive, the supervisor's reset
+        (refused while a tension is over the limit); unconfigured (nothing open, motors off), the
+        node's latch: the next
         activate then enables the motors if ``enable_on_start``, as a fresh start does."""
         if self.supervisor is None:
             if self._latched is None:
                 response.message = f"no fault to reset (the drive is {self._state()})"
             else:
-                response.message = (f"fault {self._latched[0]} reset (the drive is {self._state()}: configure, "
-                                    "then activate)")
+                response.message = (
+                    f"fault {self._latched[0]} reset (the drive is {self._state()}: configure, "
+                    "then activate)"
+                )
                 self.get_logger().info(response.message)
                 self._latched = None
                 self._set_idle(*self._idle)
@@ -533,12 +684,20 @@ class TendonDrive(LifecycleNode):
         backend_values = {k: v for k, v in values.items() if k in self.backend_live}
         try:
             # validate everything before anything changes: a refused set leaves the drive as it was
-            limits = SafetyLimits(**{**vars(self.limits), **{k: v for k, v in values.items()
-                                                            if k in vars(self.limits)}})
-            check_loop_timeout(values.get("loop_timeout", self.settings["loop_timeout"]),
-                               values.get("publish_rate", self.settings["publish_rate"]))
+            limits = SafetyLimits(
+                **{
+                    **vars(self.limits),
+                    **{k: v for k, v in values.items() if k in vars(self.limits)},
+                }
+            )
+            check_loop_timeout(
+                values.get("loop_timeout", self.settings["loop_timeout"]),
+                values.get("publish_rate", self.settings["publish_rate"]),
+            )
             if backend_values and self.backend is not None:
-                self.backend.set_parameters(backend_values)  # validates all before it changes any; the last check
+                self.backend.set_parameters(
+                    backend_values
+                )  # validates all before it changes any; the last check
         except (ValueError, TypeError) as exc:
             return reject(str(exc))
         # nothing below can fail: the node and its objects change together
@@ -572,10 +731,11 @@ class TendonDrive(LifecycleNode):
 
     # --------------------------------------------------------------- helpers
     def _guard_change_state(self) -> None:
-        """A ``~/change_state`` request that is not a transition of the current state is refused, not fatal.
+        """A ``~/change_state`` request that is not a transition of the current state is refused,
+        not fatal.
 
-        rclpy's own handler lets the state machine's RCLError ("Transition is not registered") escape into
-        the executor, which ends the process: a node never dies on input.
+        rclpy's own handler lets the state machine's RCLError ("Transition is not registered")
+        escape into the executor, which ends the process: a node never dies on input.
         """
         service = next(srv for srv in self.services if srv.srv_name.endswith("/change_state"))
         handler = service.callback
@@ -586,15 +746,18 @@ class TendonDrive(LifecycleNode):
             except rclpy_implementation.RCLError as exc:
                 self.get_logger().warning(
                     f"~/change_state refused: transition id {request.transition.id} "
-                    f"{request.transition.label!r} is not a transition of state {self._state()} ({exc})")
+                    f"{request.transition.label!r} is not a transition of state "
+                    f"{self._state()} ({exc})"
+                )
                 response.success = False
                 return response
 
         service.callback = change_state
 
     def _enable(self, transition=None) -> bool:
-        """The supervisor's ``enable`` (or ``reset_fault``, which re-enables), the loop watchdog disarmed
-        meanwhile: a backend's enable may take longer than ``loop_timeout`` (CiA 402 drives walked through their
+        """The supervisor's ``enable`` (or ``reset_fault``, which re-enables), the loop watchdog
+        disarmed meanwhile: a backend's enable may take longer than ``loop_timeout`` (CiA 402
+        drives walked through their
         state machine by SDO), with the motors off."""
         call = transition or self.supervisor.enable
         if self.loop_watchdog is None:  # inactive: no loop to watch
@@ -609,38 +772,51 @@ class TendonDrive(LifecycleNode):
         return self.tick_timer is not None and self.backend is not None
 
     def _state(self) -> str:
-        return "active" if self._active() else ("inactive" if self.backend is not None else "unconfigured")
+        return (
+            "active"
+            if self._active()
+            else ("inactive" if self.backend is not None else "unconfigured")
+        )
 
     def _notice(self) -> str | None:
         return getattr(self.backend, "notice", None) if self.backend is not None else None
 
     def _set_idle(self, state: str, message: str, level: str = "WARN") -> None:
-        """The status of a drive that is not running (no tick reports it); ERROR while a fault is latched."""
+        """The status of a drive that is not running (no tick reports it); ERROR while a fault is
+        latched."""
         self._idle = (state, message, level)
         notice = self._notice()
         message = f"{state}: {message}" + (f"; {notice}" if notice else "")
         values = {"lifecycle_state": state, "backend": self.settings["backend"], "fault": "none"}
         if self._latched is not None:
             reason, detail = self._latched
-            latched = "e-stop latched" if reason == FAULT_ESTOP else f"fault {reason} latched ({detail})"
+            latched = (
+                "e-stop latched" if reason == FAULT_ESTOP else f"fault {reason} latched ({detail})"
+            )
             message = f"{message}; {latched}: the motors stay off; {CLEAR_HINT}"
             level = "ERROR"
             values.update(fault=reason, fault_detail=detail)
         self.diagnostics.set(level, message, values)
 
     def _remember_fault(self) -> None:
-        """The supervisor's latched fault, kept by the node (a lifecycle cycle rebuilds the supervisor)."""
+        """The supervisor's latched fault, kept by the node (a lifecycle cycle rebuilds the
+        supervisor)."""
         if self.supervisor is not None and self.supervisor.mode is DriveMode.FAULT:
             self._latched = (self.supervisor.fault_reason, self.supervisor.fault_detail)
 
     def _transition_failed(self, transition: str, exc: Exception) -> TransitionCallbackReturn:
         reason = f"{transition} failed: {exc}"
         self.get_logger().error(reason)
-        self.diagnostics.set("ERROR", reason, {"lifecycle_state": self._state(), "backend": self.settings["backend"]})
+        self.diagnostics.set(
+            "ERROR",
+            reason,
+            {"lifecycle_state": self._state(), "backend": self.settings["backend"]},
+        )
         return TransitionCallbackReturn.FAILURE
 
     def _stop_loop(self) -> None:
-        """Motors off first, then the servo loop's timers and watchdog (a trip not yet latched is latched)."""
+        """Motors off first, then the servo loop's timers and watchdog (a trip not yet latched is
+        latched)."""
         if self.backend is not None:
             self.backend.disable()
         if self.loop_watchdog is not None and self.supervisor is not None:
@@ -667,58 +843,88 @@ class TendonDrive(LifecycleNode):
     def _set_true_shape_rate(self, rate: float) -> None:
         if self.true_shape_timer is not None:
             self.destroy_timer(self.true_shape_timer)
-        self.true_shape_timer = self._steady_timer(1.0 / rate, self.on_true_shape) if rate > 0 else None
+        self.true_shape_timer = (
+            self._steady_timer(1.0 / rate, self.on_true_shape) if rate > 0 else None
+        )
 
     def _steady_timer(self, period: float, callback):
         return self.create_timer(period, callback, clock=self.steady_clock)
 
     def _now(self) -> float:
-        """Steady time [s]: the supervisor's and the backend's time base (never ROS time, which can stop)."""
+        """Steady time [s]: the supervisor's and the backend's time base (never ROS time, which can
+        stop)."""
         return self.steady_clock.now().nanoseconds * 1e-9
 
     def _take_loop_trip(self, now: float | None = None) -> None:
-        """The loop runs at ``now`` [s]: latch the watchdog thread's trip, and report a stall (a gap since the
-        loop last ran longer than ``loop_timeout``).
+        """The loop runs at ``now`` [s]: latch the watchdog thread's trip, and report a stall (a
+        gap since the loop last ran longer than ``loop_timeout``).
 
-        A stall with the motors on that the thread did not trip (it was held up too: the process was stopped,
-        SIGSTOP, or starved) is latched here as ``loop_timeout`` all the same once it is longer than
-        ``STALL_LATCH_TIMEOUTS`` x ``loop_timeout`` (the allowance the thread gives a starved process): the
-        motors ran unsupervised, so the drive never resumes commanding as if nothing had happened.
+        A stall with the motors on that the thread did not trip (it was held up too: the process
+        was stopped, SIGSTOP, or starved) is latched here as ``loop_timeout`` all the same once it
+        is longer than
+        ``STALL_LATCH_TIMEOUTS`` x ``loop_timeout`` (the allowance the thread gives a starved
+        process): the motors ran unsupervised, so the drive never resumes commanding as if nothing
+        had happened.
         """
         if self.loop_watchdog is None:
             return
         now = self._now() if now is None else now
         stalled = self.loop_watchdog.take_trip()
-        gap = self.loop_watchdog.feed()  # on the watchdog's own clock (time.monotonic), as its other feeds
-        # (before the first tick after activate the loop has not started: no stall, as the watchdog's arming)
+        gap = (
+            self.loop_watchdog.feed()
+        )  # on the watchdog's own clock (time.monotonic), as its other feeds
+        # (before the first tick after activate the loop has not started: no stall, as the
+        # watchdog's arming)
         self._loop_ran(gap, now, stalled, check=self._last_tick is not None)
 
-    def _loop_ran(self, gap: float | None, now: float, stalled: str | None = None, check: bool = True) -> None:
-        """The loop ran after ``gap`` [s] without (``check``: a gap over ``loop_timeout`` is a stall, reported and,
+    def _loop_ran(
+        self, gap: float | None, now: float, stalled: str | None = None, check: bool = True
+    ) -> None:
+        """The loop ran after ``gap`` [s] without (``check``: a gap over ``loop_timeout`` is a
+        stall, reported and,
         with the motors on, latched); ``stalled``: the watchdog thread's trip, latched."""
         timeout = self.loop_watchdog.timeout
         if check and gap is not None:
             self._tick_gaps.add(gap, now)
         if check and gap is not None and gap > timeout:
             self._stalls += 1
-            if self._stall is None or now - self._stall[1] >= STALL_REPORT_PERIOD or gap >= self._stall[0]:
-                self._stall = (gap, now)  # the longest of those still reported (a resumed process may stall again)
+            if (
+                self._stall is None
+                or now - self._stall[1] >= STALL_REPORT_PERIOD
+                or gap >= self._stall[0]
+            ):
+                self._stall = (
+                    gap,
+                    now,
+                )  # the longest of those still reported (a resumed process may stall again)
             if stalled is None and self.backend.enabled and gap > STALL_LATCH_TIMEOUTS * timeout:
-                stalled = (f"loop not run for {gap:.3f} s > {STALL_LATCH_TIMEOUTS:g} x loop_timeout {timeout:g} s (the "
-                           "watchdog thread was held up with it: process stopped or starved)")
-            text = f"drive loop stalled for {gap:.3f} s ({gap / timeout:.1f} x loop_timeout {timeout:g} s)"
+                stalled = (
+                    f"loop not run for {gap:.3f} s > {STALL_LATCH_TIMEOUTS:g} x loop_timeout "
+                    f"{timeout:g} s (the "
+                    "watchdog thread was held up with it: process stopped or starved)"
+                )
+            text = (
+                f"drive loop stalled for {gap:.3f} s ({gap / timeout:.1f} x loop_timeout "
+                f"{timeout:g} s)"
+            )
             if stalled is not None:  # (one severity per call site: rclpy's logger insists)
                 self.get_logger().error(text)
             else:
-                self.get_logger().warning(f"{text}: reported, not latched (motors off, or within "
-                                          f"{STALL_LATCH_TIMEOUTS:g} x loop_timeout)")
+                self.get_logger().warning(
+                    f"{text}: reported, not latched (motors off, or within "
+                    f"{STALL_LATCH_TIMEOUTS:g} x loop_timeout)"
+                )
         if stalled is not None:
             self._latch_stall(stalled)
-            self.get_logger().error(f"drive loop stalled, motors disabled: {stalled}; {CLEAR_HINT}")
+            self.get_logger().error(
+                f"drive loop stalled, motors disabled: {stalled}; {CLEAR_HINT}"
+            )
 
     def _latch_stall(self, stalled: str) -> None:
-        """Motors off and ``loop_timeout`` latched, over any fault but an e-stop or a stall latched already (those
-        stay, with their detail; a ``drive_disabled`` is what the watchdog's own disable looks like)."""
+        """Motors off and ``loop_timeout`` latched, over any fault but an e-stop or a stall latched
+        already (those
+        stay, with their detail; a ``drive_disabled`` is what the watchdog's own disable looks
+        like)."""
         if self.supervisor.fault_reason in (FAULT_ESTOP, FAULT_LOOP):
             self.supervisor.disable()
         else:
@@ -732,7 +938,8 @@ class TendonDrive(LifecycleNode):
             return True
 
     def _on_context_shutdown(self) -> None:
-        # rclpy.shutdown()/try_shutdown() from Python: motors off first (the C signal handler does not call this;
+        # rclpy.shutdown()/try_shutdown() from Python: motors off first (the C signal handler does
+        # not call this;
         # a tick that meets the dead context disables them instead, see on_tick)
         self._stopping.set()
         if self.backend is not None:
@@ -744,7 +951,8 @@ def _full(prefix: str, name: str) -> str:
 
 
 def _close_quietly(backend, cleanup: bool = False) -> None:
-    """Motors off and the backend closed (``cleanup``: by its ``cleanup()``); a driver that raises while closing
+    """Motors off and the backend closed (``cleanup``: by its ``cleanup()``); a driver that raises
+    while closing
     does not stop the node's cleanup."""
     try:
         backend.disable()
@@ -756,38 +964,47 @@ def _close_quietly(backend, cleanup: bool = False) -> None:
 
 
 def _check_names(msg, names) -> None:
-    """ValueError naming ``tendon_command`` when ``msg`` names a tendon twice or one the drive does not have."""
+    """ValueError naming ``tendon_command`` when ``msg`` names a tendon twice or one the drive does
+    not have."""
     seen, duplicated = set(), []
     for name in msg.name:
         if name in seen and name not in duplicated:
             duplicated.append(name)
         seen.add(name)
     if duplicated:
-        raise ValueError(f"{TENDON_COMMAND.name}: tendons named more than once: {', '.join(duplicated)}; "
-                         f"expected each of {', '.join(names)} once")
+        raise ValueError(
+            f"{TENDON_COMMAND.name}: tendons named more than once: {', '.join(duplicated)}; "
+            f"expected each of {', '.join(names)} once"
+        )
     unknown = [n for n in msg.name if n not in names]
     if unknown:
-        raise ValueError(f"{TENDON_COMMAND.name}: unknown tendons {', '.join(unknown)}; "
-                         f"expected {', '.join(names)}")
+        raise ValueError(
+            f"{TENDON_COMMAND.name}: unknown tendons {', '.join(unknown)}; "
+            f"expected {', '.join(names)}"
+        )
 
 
 def _sequence_number(info) -> int | None:
-    """The writer's publication sequence number from a subscription's MessageInfo (None when the rmw gives none)."""
+    """The writer's publication sequence number from a subscription's MessageInfo (None when the
+    rmw gives none)."""
     seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
     return seq if seq else None  # 0 / None: unknown (rmw without sequence numbers)
 
 
 def _efforts(msg, names) -> list[float] | None:
-    """The command's model tensions [N] in ``names`` order, None for an empty effort (no feed-forward).
+    """The command's model tensions [N] in ``names`` order, None for an empty effort (no
+    feed-forward).
 
-    Names are already checked (:func:`_check_names`, ``displacements_from_joint_state``); the values are the
-    supervisor's to check (finite, >= 0).
+    Names are already checked (:func:`_check_names`, ``displacements_from_joint_state``); the
+    values are the supervisor's to check (finite, >= 0).
     """
     if len(msg.effort) == 0:
         return None
     if len(msg.effort) != len(msg.name):
-        raise ValueError(f"{TENDON_COMMAND.name}: effort: {len(msg.name)} names but {len(msg.effort)} efforts; "
-                         "expected one model tension [N] per name, or none (no feed-forward)")
+        raise ValueError(
+            f"{TENDON_COMMAND.name}: effort: {len(msg.name)} names but {len(msg.effort)} efforts; "
+            "expected one model tension [N] per name, or none (no feed-forward)"
+        )
     index = {n: i for i, n in enumerate(msg.name)}
     return [float(msg.effort[index[n]]) for n in names]
 

@@ -6,8 +6,8 @@
 
     client = CatheterClient()                 # a node in /catheter, on a context of its own
     client.wait_for_suite()                   # commander and drive up, spool parameters read
-    client.send_goal(q)                       # q: [kappa_x 1/m, kappa_z 1/m, axial_strain] per section
-    client.wait_for_command()
+    client.send_goal(q)                       # q: [kappa_x 1/m, kappa_z 1/m, axial_strain] per
+    section client.wait_for_command()
     if client.wait_until_settled(timeout=15.0):
         print(client.latest_estimate(), client.measured_configuration())
     client.close()
@@ -15,13 +15,15 @@
 Task space and closed loop::
 
     client.set_method("constrained")          # every tendon taut
-    client.send_tip_goal([0.0, 0.80, 0.05])   # tip position [m] in catheter_base (tangent optional)
-    client.set_feedback("tip", gain=4.0)      # configuration_command's feedback_* parameters, live
-    client.start_recording()                  # time series of tip errors (vision and true), tensions, slack
-    client.spin_for(3.0)
+    client.send_tip_goal([0.0, 0.80, 0.05])   # tip position [m] in catheter_base (tangent
+    optional) client.set_feedback("tip", gain=4.0)      # configuration_command's feedback_*
+    parameters, live
+    client.start_recording()                  # time series of tip errors (vision and true),
+    tensions, slack client.spin_for(3.0)
     record = client.stop_recording()
     t, error = record.vision_error()          # |tip_measured - goal tip| [m] against time [s]
-    with client.using(method="geometric"):    # the previous method (and feedback) again after the block
+    with client.using(method="geometric"):    # the previous method (and feedback) again after the
+    block
         ...
 
 The client holds one node and spins it (with ``spin_once``) only while one of
@@ -57,6 +59,7 @@ from catheter_control.ros.conversions import (
     pose_message,
     tangent_frame,
 )
+
 # the client's results, importable from here as before
 from catheter_control.ros.readings import Averages, ServiceResult, TendonReading, TipPose
 from catheter_control.ros.tip_record import TipRecord, TipRecorder, stamp_seconds
@@ -87,9 +90,19 @@ from catheter_control.ros.interface import (
 from catheter_control.drive.spool import SPOOL_SCHEMA, SpoolParameters, settle_tolerance
 
 #: Streams the client keeps the latest message of.
-SUBSCRIBED: tuple[Topic, ...] = (TENDON_COMMAND, PREDICTED_CONFIGURATION, TENDON_STATES, SLACK,
-                                 CONFIGURATION_ESTIMATE, CONFIGURATION_MEASURED, SHAPE_PATH, CONFIGURATION_REFERENCE,
-                                 TIP_MEASURED, TRACKING_ERROR, SIM_TRUE_SHAPE)
+SUBSCRIBED: tuple[Topic, ...] = (
+    TENDON_COMMAND,
+    PREDICTED_CONFIGURATION,
+    TENDON_STATES,
+    SLACK,
+    CONFIGURATION_ESTIMATE,
+    CONFIGURATION_MEASURED,
+    SHAPE_PATH,
+    CONFIGURATION_REFERENCE,
+    TIP_MEASURED,
+    TRACKING_ERROR,
+    SIM_TRUE_SHAPE,
+)
 #: Settle test on the spool velocities [m/s]: at rest the encoder dithers by one count per servo
 #: period, which reads as ~2 mm/s of velocity.
 SETTLED_VELOCITY = 5e-3
@@ -106,7 +119,9 @@ def _vector3(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
     except (TypeError, ValueError):
         raise ValueError(f"{name}: expected 3 finite values [x, y, z], got {value!r}") from None
     if v.shape != (3,) or not np.isfinite(v).all():
-        raise ValueError(f"{name}: expected 3 finite values [x, y, z], got {np.asarray(value).tolist()!r}")
+        raise ValueError(
+            f"{name}: expected 3 finite values [x, y, z], got {np.asarray(value).tolist()!r}"
+        )
     return v
 
 
@@ -131,9 +146,14 @@ class CatheterClient:
         each message (the suite's, i.e. the model's).
     """
 
-    def __init__(self, namespace: str = DEFAULT_NAMESPACE, context: Context | None = None,
-                 executor: Executor | None = None, node_name: str = "catheter_client",
-                 tendon_names: Sequence[str] | None = None) -> None:
+    def __init__(
+        self,
+        namespace: str = DEFAULT_NAMESPACE,
+        context: Context | None = None,
+        executor: Executor | None = None,
+        node_name: str = "catheter_client",
+        tendon_names: Sequence[str] | None = None,
+    ) -> None:
         self.namespace = "/" + namespace.strip("/") if namespace.strip("/") else "/"
         self._own_context = context is None
         if context is None:
@@ -149,14 +169,21 @@ class CatheterClient:
         self._latest: dict[str, Any] = {}
         self._counts: dict[str, int] = {}
         for t in SUBSCRIBED:
-            # each with the QoS its publisher offers (predicted_configuration: transient local, so the
+            # each with the QoS its publisher offers (predicted_configuration: transient local, so
+            # the
             # current prediction arrives at once)
-            self.node.create_subscription(t.type, t.name, lambda msg, name=t.name: self._store(name, msg), t.qos)
-        self._goal_pub = self.node.create_publisher(CONFIGURATION_GOAL.type, CONFIGURATION_GOAL.name,
-                                                    CONFIGURATION_GOAL.qos)
+            self.node.create_subscription(
+                t.type, t.name, lambda msg, name=t.name: self._store(name, msg), t.qos
+            )
+        self._goal_pub = self.node.create_publisher(
+            CONFIGURATION_GOAL.type, CONFIGURATION_GOAL.name, CONFIGURATION_GOAL.qos
+        )
         self._tip_goal_pub = self.node.create_publisher(TIP_GOAL.type, TIP_GOAL.name, TIP_GOAL.qos)
         self._recorder: TipRecorder | None = None
-        self._services = {s: self.node.create_client(s.type, s.name_from_namespace) for s in (ENABLE, ESTOP, RESET_FAULT)}
+        self._services = {
+            s: self.node.create_client(s.type, s.name_from_namespace)
+            for s in (ENABLE, ESTOP, RESET_FAULT)
+        }
         self._parameter_clients: dict[str, AsyncParameterClient] = {}
         self._spool: SpoolParameters | None = None
         # what was seen when the last goal went out: its answer is what comes after
@@ -188,7 +215,8 @@ class CatheterClient:
 
     # ------------------------------------------------------------ recording
     def start_recording(self, goal_tip: Sequence[float] | np.ndarray | None = None) -> None:
-        """Start recording time series of the tip, its errors, tensions and slack (:class:`TipRecord`).
+        """Start recording time series of the tip, its errors, tensions and slack
+        (:class:`TipRecord`).
 
         Parameters
         ----------
@@ -199,21 +227,27 @@ class CatheterClient:
         Raises
         ------
         ClientError
-            Without ``tendon_names`` and no ``tendon_states`` seen yet (the tension columns need an order).
+            Without ``tendon_names`` and no ``tendon_states`` seen yet (the tension columns need an
+            order).
         """
         names = self.tendon_names
         if names is None:
             state = self._latest.get(TENDON_STATES.name)
             if state is None:
-                raise ClientError("start_recording: no tendon_names given and no tendon_states seen yet")
+                raise ClientError(
+                    "start_recording: no tendon_names given and no tendon_states seen yet"
+                )
             names = tuple(state.name)
             self.tendon_names = names
         self._recorder = TipRecorder(self.now(), names)
         if goal_tip is not None:
             self.record_goal_tip(goal_tip)
 
-    def record_goal_tip(self, goal_tip: Sequence[float] | np.ndarray, stamp: float | None = None) -> None:
-        """Record that ``goal_tip`` [m] is the goal tip from ``stamp`` [s, ROS time; default now] on."""
+    def record_goal_tip(
+        self, goal_tip: Sequence[float] | np.ndarray, stamp: float | None = None
+    ) -> None:
+        """Record that ``goal_tip`` [m] is the goal tip from ``stamp`` [s, ROS time; default now]
+        on."""
         if self._recorder is None:
             raise ClientError("record_goal_tip: not recording (start_recording first)")
         tip = _vector3("goal_tip", goal_tip)
@@ -239,20 +273,24 @@ class CatheterClient:
         return self._recorder is not None
 
     def count(self, topic: Topic) -> int:
-        """Messages received on ``topic`` since the client started (0 for a topic it does not subscribe)."""
+        """Messages received on ``topic`` since the client started (0 for a topic it does not
+        subscribe)."""
         return self._counts.get(topic.name, 0)
 
     def wait_for_messages(self, topic: Topic, n: int = 1, timeout: float = 2.0) -> bool:
-        """Spin until ``n`` more messages of ``topic`` arrived (counted from now), at most ``timeout`` [s]."""
+        """Spin until ``n`` more messages of ``topic`` arrived (counted from now), at most
+        ``timeout`` [s]."""
         start = self.count(topic)
         return self.spin_until(lambda: self.count(topic) >= start + n, timeout)
 
     def wait_for_capture(self, after: float, timeout: float = 3.0) -> bool:
-        """Spin until a ``tip_measured`` captured at or after ``after`` [s, ROS time] arrived; whether one did.
+        """Spin until a ``tip_measured`` captured at or after ``after`` [s, ROS time] arrived;
+        whether one did.
 
-        The vision pipeline delivers a frame a while after its capture (camera latency, the fit's time on a
-        loaded machine): the next message after an event may show the catheter before it.
+        The vision pipeline delivers a frame a while after its capture (camera latency, the fit's
+        time on a loaded machine): the next message after an event may show the catheter before it.
         """
+
         def captured() -> bool:
             seen = self.tip_measured()
             return seen is not None and seen.stamp >= after
@@ -260,9 +298,14 @@ class CatheterClient:
         return self.spin_until(captured, timeout)
 
     # ------------------------------------------------------------ the suite
-    def wait_for_suite(self, timeout: float = 60.0, subscribers: Iterable[tuple[Topic, int]] | None = None,
-                       match_time: float = 1.0) -> None:
-        """Wait until the suite is up: commander and drive seen, services ready, spool parameters read.
+    def wait_for_suite(
+        self,
+        timeout: float = 60.0,
+        subscribers: Iterable[tuple[Topic, int]] | None = None,
+        match_time: float = 1.0,
+    ) -> None:
+        """Wait until the suite is up: commander and drive seen, services ready, spool parameters
+        read.
 
         Parameters
         ----------
@@ -282,54 +325,87 @@ class CatheterClient:
         ClientError
             Naming what was not seen within ``timeout``.
         """
-        wanted = list(subscribers) if subscribers is not None else [(CONFIGURATION_GOAL, 1), (TENDON_COMMAND, 1)]
-        parameters = [self._parameter_client(TENDON_DRIVE), self._parameter_client(CONFIGURATION_COMMAND)]
+        wanted = (
+            list(subscribers)
+            if subscribers is not None
+            else [(CONFIGURATION_GOAL, 1), (TENDON_COMMAND, 1)]
+        )
+        parameters = [
+            self._parameter_client(TENDON_DRIVE),
+            self._parameter_client(CONFIGURATION_COMMAND),
+        ]
 
         def missing() -> list[str]:
-            out = [f"{n} subscriber(s) of {t.name}" for t, n in wanted if self.node.count_subscribers(t.name) < n]
+            out = [
+                f"{n} subscriber(s) of {t.name}"
+                for t, n in wanted
+                if self.node.count_subscribers(t.name) < n
+            ]
             if TENDON_STATES.name not in self._latest:
                 out.append(f"{TENDON_STATES.name} from {TENDON_DRIVE}")
-            out += [f"service {s.name_from_namespace}" for s, c in self._services.items() if not c.service_is_ready()]
-            out += [f"parameter services of {p.remote_node_name}" for p in parameters if not p.services_are_ready()]
+            out += [
+                f"service {s.name_from_namespace}"
+                for s, c in self._services.items()
+                if not c.service_is_ready()
+            ]
+            out += [
+                f"parameter services of {p.remote_node_name}"
+                for p in parameters
+                if not p.services_are_ready()
+            ]
             return out
 
         if not self.spin_until(lambda: not missing(), timeout):
-            raise ClientError(f"the suite in {self.namespace} did not come up within {timeout} s: no "
-                              f"{', '.join(missing())}")
+            raise ClientError(
+                f"the suite in {self.namespace} did not come up within {timeout} s: no "
+                f"{', '.join(missing())}"
+            )
         self.spin_for(match_time)
         self.spool_parameters(refresh=True)
 
     def _call(self, service: Service, request, timeout: float) -> ServiceResult:
         client = self._services[service]
         if not self.spin_until(client.service_is_ready, timeout):
-            raise ClientError(f"service {self.namespace}/{service.name_from_namespace} is not available")
+            raise ClientError(
+                f"service {self.namespace}/{service.name_from_namespace} is not available"
+            )
         future = client.call_async(request)
         if not self.spin_until(future.done, timeout) or future.result() is None:
-            raise ClientError(f"service {self.namespace}/{service.name_from_namespace} did not answer in {timeout} s")
+            raise ClientError(
+                f"service {self.namespace}/{service.name_from_namespace} did not answer "
+                f"in {timeout} s"
+            )
         return ServiceResult(bool(future.result().success), future.result().message)
 
     def enable(self, on: bool = True, timeout: float = 10.0) -> ServiceResult:
-        """Enable (``on``) or disable the drive's motors (``tendon_drive/enable``); the drive's answer."""
+        """Enable (``on``) or disable the drive's motors (``tendon_drive/enable``); the drive's
+        answer."""
         return self._call(ENABLE, ENABLE.type.Request(data=bool(on)), timeout)
 
     def estop(self, timeout: float = 10.0) -> ServiceResult:
-        """E-stop the drive: motors off, a fault latched until :meth:`reset_fault` (``tendon_drive/estop``)."""
+        """E-stop the drive: motors off, a fault latched until :meth:`reset_fault`
+        (``tendon_drive/estop``)."""
         return self._call(ESTOP, ESTOP.type.Request(), timeout)
 
     def reset_fault(self, timeout: float = 10.0) -> ServiceResult:
-        """Clear the drive's latched fault (``tendon_drive/reset_fault``); refused while a tension is over the limit."""
+        """Clear the drive's latched fault (``tendon_drive/reset_fault``); refused while a tension
+        is over the limit."""
         return self._call(RESET_FAULT, RESET_FAULT.type.Request(), timeout)
 
     # ----------------------------------------------------------- parameters
     def _parameter_client(self, node: str) -> AsyncParameterClient:
         if node not in self._parameter_clients:
-            # the standard parameter services of <ns>/<node> (rcl_interfaces/srv/GetParameters, ...)
+            # the standard parameter services of <ns>/<node> (rcl_interfaces/srv/GetParameters,
+            # ...)
             remote = f"{self.namespace.rstrip('/')}/{node}"
             self._parameter_clients[node] = AsyncParameterClient(self.node, remote)
         return self._parameter_clients[node]
 
-    def get_parameters(self, node: str, names: Iterable[str], timeout: float = 10.0) -> dict[str, Any]:
-        """Values of the parameters ``names`` of the suite's node ``node`` (None for an undeclared one).
+    def get_parameters(
+        self, node: str, names: Iterable[str], timeout: float = 10.0
+    ) -> dict[str, Any]:
+        """Values of the parameters ``names`` of the suite's node ``node`` (None for an undeclared
+        one).
 
         Raises
         ------
@@ -342,11 +418,14 @@ class CatheterClient:
             raise ClientError(f"no parameter services of {client.remote_node_name}")
         future = client.get_parameters(names)
         if not self.spin_until(future.done, timeout) or future.result() is None:
-            raise ClientError(f"{client.remote_node_name} did not answer get_parameters in {timeout} s")
+            raise ClientError(
+                f"{client.remote_node_name} did not answer get_parameters in {timeout} s"
+            )
         return {n: parameter_value_to_python(v) for n, v in zip(names, future.result().values)}
 
     def set_parameters(self, node: str, values: Mapping[str, Any], timeout: float = 10.0) -> None:
-        """Set parameters of the suite's node ``node`` (each one on its own, as ``ros2 param set``).
+        """Set parameters of the suite's node ``node`` (each one on its own, as ``ros2 param
+        set``).
 
         Raises
         ------
@@ -358,21 +437,31 @@ class CatheterClient:
             raise ClientError(f"no parameter services of {client.remote_node_name}")
         future = client.set_parameters([Parameter(n, value=v) for n, v in values.items()])
         if not self.spin_until(future.done, timeout) or future.result() is None:
-            raise ClientError(f"{client.remote_node_name} did not answer set_parameters in {timeout} s")
-        refused = [f"{n}: {r.reason}" for n, r in zip(values, future.result().results) if not r.successful]
+            raise ClientError(
+                f"{client.remote_node_name} did not answer set_parameters in {timeout} s"
+            )
+        refused = [
+            f"{n}: {r.reason}" for n, r in zip(values, future.result().results) if not r.successful
+        ]
         if refused:
             raise ClientError(f"{client.remote_node_name} refused {'; '.join(refused)}")
         if node == TENDON_DRIVE and self._spool is not None:
             self._spool = None  # kp, kd are live: read them again when next needed
 
     def set_method(self, method: str | CommandMethod, timeout: float = 10.0) -> None:
-        """The commander's inverse kinematics ``method`` (:class:`CommandMethod`); ClientError if refused."""
+        """The commander's inverse kinematics ``method`` (:class:`CommandMethod`); ClientError if
+        refused."""
         self.set_parameters(CONFIGURATION_COMMAND, {"method": str(method)}, timeout)
 
     @contextlib.contextmanager
-    def using(self, method: str | CommandMethod | None = None, feedback: str | FeedbackMode | None = None,
-              timeout: float = 10.0) -> Iterator["CatheterClient"]:
-        """The commander on ``method`` and/or ``feedback`` for a ``with`` block, its previous values after it.
+    def using(
+        self,
+        method: str | CommandMethod | None = None,
+        feedback: str | FeedbackMode | None = None,
+        timeout: float = 10.0,
+    ) -> Iterator["CatheterClient"]:
+        """The commander on ``method`` and/or ``feedback`` for a ``with`` block, its previous
+        values after it.
 
         ::
 
@@ -390,7 +479,11 @@ class CatheterClient:
         ClientError
             The commander did not answer or refused a value.
         """
-        names = [name for name, value in (("method", method), ("feedback", feedback)) if value is not None]
+        names = [
+            name
+            for name, value in (("method", method), ("feedback", feedback))
+            if value is not None
+        ]
         previous = self.get_parameters(CONFIGURATION_COMMAND, names, timeout) if names else {}
         try:
             if method is not None:
@@ -404,8 +497,11 @@ class CatheterClient:
             if "method" in previous:
                 self.set_method(previous["method"], timeout)
 
-    def set_feedback(self, mode: str | FeedbackMode, *, call_timeout: float = 10.0, **gains: float) -> None:
-        """Switch the commander's closed loop live: ``feedback`` = ``mode`` and its ``feedback_*`` parameters.
+    def set_feedback(
+        self, mode: str | FeedbackMode, *, call_timeout: float = 10.0, **gains: float
+    ) -> None:
+        """Switch the commander's closed loop live: ``feedback`` = ``mode`` and its ``feedback_*``
+        parameters.
 
         Parameters
         ----------
@@ -430,7 +526,9 @@ class CatheterClient:
         if mode not in FEEDBACK_MODES:
             raise ValueError(f"mode: expected one of {', '.join(FEEDBACK_MODES)}, got {mode!r}")
         mode = str(mode)  # a FeedbackMode as the parameter's plain string
-        values = {(k if k.startswith("feedback_") else f"feedback_{k}"): v for k, v in gains.items()}
+        values = {
+            (k if k.startswith("feedback_") else f"feedback_{k}"): v for k, v in gains.items()
+        }
         if values:
             self.set_parameters(CONFIGURATION_COMMAND, values, call_timeout)
         self.set_parameters(CONFIGURATION_COMMAND, {"feedback": mode}, call_timeout)
@@ -454,16 +552,23 @@ class CatheterClient:
             values = self.get_parameters(TENDON_DRIVE, names, timeout)
             absent = [n for n, v in values.items() if v is None]
             if absent:
-                raise ClientError(f"{self.namespace.rstrip('/')}/{TENDON_DRIVE} does not declare the spool "
-                                  f"parameters {', '.join(absent)} (a backend without spool servos?)")
+                raise ClientError(
+                    f"{self.namespace.rstrip('/')}/{TENDON_DRIVE} does not declare the spool "
+                    f"parameters {', '.join(absent)} (a backend without spool servos?)"
+                )
             try:
                 self._spool = SpoolParameters(**values)
             except (TypeError, ValueError) as exc:
                 raise ClientError(f"{TENDON_DRIVE}'s spool parameters: {exc}") from None
         return self._spool
 
-    def settle_tolerance(self, tensions: Sequence[float] | np.ndarray | None = None, margin: float = 1.2,
-                         extra_tension: float = 0.0, counts: float = 5.0) -> float:
+    def settle_tolerance(
+        self,
+        tensions: Sequence[float] | np.ndarray | None = None,
+        margin: float = 1.2,
+        extra_tension: float = 0.0,
+        counts: float = 5.0,
+    ) -> float:
         """How far [m] a settled spool may be from its command: the running drive's servo error.
 
         :func:`catheter_control.drive.spool.settle_tolerance` (the PD servo's
@@ -479,7 +584,8 @@ class CatheterClient:
         margin : float
             Factor on the largest tension (the plant's tensions differ from the model's).
         extra_tension : float
-            Tension [N] added to it (a plant the model does not describe, e.g. a rod under gravity).
+            Tension [N] added to it (a plant the model does not describe, e.g. a rod under
+            gravity).
         counts : float
             Encoder counts added for quantization and dither.
 
@@ -491,12 +597,16 @@ class CatheterClient:
         if tensions is None:
             command = self.latest_command()
             if command is None or not np.isfinite(command.effort).any():
-                raise ClientError("settle_tolerance: no tendon_command with model tensions seen; pass tensions")
+                raise ClientError(
+                    "settle_tolerance: no tendon_command with model tensions seen; pass tensions"
+                )
             tensions = command.effort
         return settle_tolerance(self.spool_parameters(), tensions, margin, extra_tension, counts)
 
     # -------------------------------------------------------------- goals
-    def send_goal(self, configuration: Sequence[float] | np.ndarray, timeout: float = 10.0) -> None:
+    def send_goal(
+        self, configuration: Sequence[float] | np.ndarray, timeout: float = 10.0
+    ) -> None:
         """Publish ``configuration`` on ``configuration_goal`` once the commander subscribes.
 
         Parameters
@@ -512,15 +622,25 @@ class CatheterClient:
             Nobody subscribes ``configuration_goal`` within ``timeout``.
         """
         if not self.spin_until(lambda: self._goal_pub.get_subscription_count() > 0, timeout):
-            raise ClientError(f"no subscriber of {self.namespace.rstrip('/')}/{CONFIGURATION_GOAL.name} "
-                              f"within {timeout} s (is configuration_command running?)")
+            raise ClientError(
+                f"no subscriber of {self.namespace.rstrip('/')}/{CONFIGURATION_GOAL.name} "
+                f"within {timeout} s (is configuration_command running?)"
+            )
         previous = self.latest_command()
-        self._goal_mark = (self.count(PREDICTED_CONFIGURATION), None if previous is None else previous.position)
+        self._goal_mark = (
+            self.count(PREDICTED_CONFIGURATION),
+            None if previous is None else previous.position,
+        )
         self._goal_pub.publish(configuration_message(np.asarray(configuration, dtype=float)))
 
-    def send_tip_goal(self, position: Sequence[float] | np.ndarray, tangent: Sequence[float] | np.ndarray | None = None,
-                      timeout: float = 10.0) -> None:
-        """Publish a task-space goal on ``tip_goal`` (PoseStamped in ``catheter_base``) once the commander subscribes.
+    def send_tip_goal(
+        self,
+        position: Sequence[float] | np.ndarray,
+        tangent: Sequence[float] | np.ndarray | None = None,
+        timeout: float = 10.0,
+    ) -> None:
+        """Publish a task-space goal on ``tip_goal`` (PoseStamped in ``catheter_base``) once the
+        commander subscribes.
 
         Parameters
         ----------
@@ -550,17 +670,23 @@ class CatheterClient:
                 raise ValueError("tangent: expected a non-zero direction, got a zero vector")
             rotation = tangent_frame(t)
         if not self.spin_until(lambda: self._tip_goal_pub.get_subscription_count() > 0, timeout):
-            raise ClientError(f"no subscriber of {self.namespace.rstrip('/')}/{TIP_GOAL.name} "
-                              f"within {timeout} s (is configuration_command running?)")
+            raise ClientError(
+                f"no subscriber of {self.namespace.rstrip('/')}/{TIP_GOAL.name} "
+                f"within {timeout} s (is configuration_command running?)"
+            )
         previous = self.latest_command()
-        self._goal_mark = (self.count(PREDICTED_CONFIGURATION), None if previous is None else previous.position)
+        self._goal_mark = (
+            self.count(PREDICTED_CONFIGURATION),
+            None if previous is None else previous.position,
+        )
         stamp = self.node.get_clock().now()
         if self._recorder is not None:
             self._recorder.add("goal", stamp.nanoseconds * 1e-9, p)
         self._tip_goal_pub.publish(pose_message(p, rotation, BASE_FRAME, stamp.to_msg()))
 
     def wait_for_command(self, timeout: float = 10.0, fresh_timeout: float = 2.0) -> TendonReading:
-        """Wait for the commander's answer to the last :meth:`send_goal`; returns its ``tendon_command``.
+        """Wait for the commander's answer to the last :meth:`send_goal`; returns its
+        ``tendon_command``.
 
         The answer is a new ``predicted_configuration``, then a command that
         differs from the one before the goal (the commander re-publishes the
@@ -570,19 +696,25 @@ class CatheterClient:
         Raises
         ------
         ClientError
-            No goal sent, or no prediction within ``timeout`` [s] (the goal was refused: see the commander's log).
+            No goal sent, or no prediction within ``timeout`` [s] (the goal was refused: see the
+            commander's log).
         """
         if self._goal_mark is None:
             raise ClientError("wait_for_command: no goal sent")
         before, previous = self._goal_mark
         if not self.spin_until(lambda: self.count(PREDICTED_CONFIGURATION) > before, timeout):
-            raise ClientError(f"no {PREDICTED_CONFIGURATION.name} for the goal within {timeout} s "
-                              f"(refused? see {CONFIGURATION_COMMAND}'s log)")
+            raise ClientError(
+                f"no {PREDICTED_CONFIGURATION.name} for the goal within {timeout} s "
+                f"(refused? see {CONFIGURATION_COMMAND}'s log)"
+            )
 
         def fresh() -> bool:
             latest = self.latest_command()
-            return latest is not None and (previous is None or latest.position.shape != previous.shape
-                                           or np.abs(latest.position - previous).max() > 1e-12)
+            return latest is not None and (
+                previous is None
+                or latest.position.shape != previous.shape
+                or np.abs(latest.position - previous).max() > 1e-12
+            )
 
         self.spin_until(fresh, fresh_timeout)
         command = self.latest_command()
@@ -590,9 +722,14 @@ class CatheterClient:
             raise ClientError(f"no {TENDON_COMMAND.name} seen")
         return command
 
-    def wait_until_settled(self, timeout: float = 15.0, tolerance: float | None = None,
-                           velocity_tolerance: float = SETTLED_VELOCITY) -> bool:
-        """Spin until the spools have settled on the latest command; returns whether they did in time.
+    def wait_until_settled(
+        self,
+        timeout: float = 15.0,
+        tolerance: float | None = None,
+        velocity_tolerance: float = SETTLED_VELOCITY,
+    ) -> bool:
+        """Spin until the spools have settled on the latest command; returns whether they did in
+        time.
 
         Settled: every encoder displacement within ``tolerance`` of the latest
         ``tendon_command`` and every spool velocity below ``velocity_tolerance``.
@@ -616,8 +753,10 @@ class CatheterClient:
             state = None if command is None else self.tendon_states(command.names)
             if state is None:
                 return False
-            return bool(np.abs(state.position - command.position).max() <= tolerance
-                        and np.abs(state.velocity).max() < velocity_tolerance)
+            return bool(
+                np.abs(state.position - command.position).max() <= tolerance
+                and np.abs(state.velocity).max() < velocity_tolerance
+            )
 
         return self.spin_until(settled, timeout)
 
@@ -630,23 +769,31 @@ class CatheterClient:
         index = {n: i for i, n in enumerate(msg.name)}
         missing = [n for n in names if n not in index]
         if missing:
-            raise ClientError(f"{topic.name}: no tendons {', '.join(missing)} (it has {', '.join(msg.name)})")
+            raise ClientError(
+                f"{topic.name}: no tendons {', '.join(missing)} (it has {', '.join(msg.name)})"
+            )
 
         def field(values) -> np.ndarray:
-            return np.array([values[index[n]] if len(values) == len(msg.name) else np.nan for n in names], dtype=float)
+            return np.array(
+                [values[index[n]] if len(values) == len(msg.name) else np.nan for n in names],
+                dtype=float,
+            )
 
         return TendonReading(names, field(msg.position), field(msg.velocity), field(msg.effort))
 
     def latest_command(self, names: Sequence[str] | None = None) -> TendonReading | None:
-        """The latest ``tendon_command``: displacements [m], model-predicted tensions [N]; None before one."""
+        """The latest ``tendon_command``: displacements [m], model-predicted tensions [N]; None
+        before one."""
         return self._tendons(TENDON_COMMAND, names)
 
     def tendon_states(self, names: Sequence[str] | None = None) -> TendonReading | None:
-        """The latest ``tendon_states``: encoder displacements [m], velocities [m/s], tensions [N]; None before one."""
+        """The latest ``tendon_states``: encoder displacements [m], velocities [m/s], tensions [N];
+        None before one."""
         return self._tendons(TENDON_STATES, names)
 
     def slack(self, names: Sequence[str] | None = None) -> TendonReading | None:
-        """The latest ``slack``: slack displacements [m] (eq. 7), estimated tensions [N]; None before one."""
+        """The latest ``slack``: slack displacements [m] (eq. 7), estimated tensions [N]; None
+        before one."""
         return self._tendons(SLACK, names)
 
     def _configuration(self, topic: Topic) -> np.ndarray | None:
@@ -654,28 +801,38 @@ class CatheterClient:
         return None if msg is None else configuration_from_message(msg, len(msg.data) // 3)
 
     def latest_estimate(self) -> np.ndarray | None:
-        """The slack estimator's latest configuration (``configuration_estimate``); None before one."""
+        """The slack estimator's latest configuration (``configuration_estimate``); None before
+        one."""
         return self._configuration(CONFIGURATION_ESTIMATE)
 
     def predicted_configuration(self) -> np.ndarray | None:
-        """The configuration the current command produces under the slack-aware model; None before one.
+        """The configuration the current command produces under the slack-aware model; None before
+        one.
 
-        Transient local: the commander's current prediction arrives as soon as the client matches it.
+        Transient local: the commander's current prediction arrives as soon as the client matches
+        it.
         """
         return self._configuration(PREDICTED_CONFIGURATION)
 
     def measured_configuration(self) -> np.ndarray | None:
-        """The vision-measured configuration (``configuration_measured``; NaN: not observable); None before one."""
+        """The vision-measured configuration (``configuration_measured``; NaN: not observable);
+        None before one."""
         msg = self._latest.get(CONFIGURATION_MEASURED.name)
-        return None if msg is None else np.asarray(msg.data, dtype=float)  # NaN is its content: no finite check
+        return (
+            None if msg is None else np.asarray(msg.data, dtype=float)
+        )  # NaN is its content: no finite check
 
     def shape_path(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The latest fitted backbone (``shape/path``): points (N, 3) [m], frames (N, 3, 3); None before one."""
+        """The latest fitted backbone (``shape/path``): points (N, 3) [m], frames (N, 3, 3); None
+        before one."""
         msg = self._latest.get(SHAPE_PATH.name)
-        return None if msg is None or len(msg.poses) < 2 else path_from_message(msg, SHAPE_PATH.name)
+        return (
+            None if msg is None or len(msg.poses) < 2 else path_from_message(msg, SHAPE_PATH.name)
+        )
 
     def vision_tip(self) -> np.ndarray | None:
-        """The tip the vision system saw [m] in ``catheter_base`` (last pose of ``shape/path``); None before one."""
+        """The tip the vision system saw [m] in ``catheter_base`` (last pose of ``shape/path``);
+        None before one."""
         msg = self._latest.get(SHAPE_PATH.name)
         if msg is None or not msg.poses:
             return None
@@ -683,42 +840,56 @@ class CatheterClient:
         return np.array([p.x, p.y, p.z])
 
     def configuration_reference(self) -> np.ndarray | None:
-        """The configuration the commander sent to its inverse (``configuration_reference``: goal after the
+        """The configuration the commander sent to its inverse (``configuration_reference``: goal
+        after the
         task-space solve and the closed-loop correction); None before one. Transient local."""
         return self._configuration(CONFIGURATION_REFERENCE)
 
     def tip_measured(self) -> TipPose | None:
-        """The latest ``tip_measured`` (the shape node's fitted tip, stamped with the capture time); None before one."""
+        """The latest ``tip_measured`` (the shape node's fitted tip, stamped with the capture
+        time); None before one."""
         msg = self._latest.get(TIP_MEASURED.name)
         if msg is None:
             return None
         p, o = msg.pose.position, msg.pose.orientation
-        tangent = Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix()[:, 1] if (o.x, o.y, o.z, o.w) != (0, 0, 0, 0) \
+        tangent = (
+            Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix()[:, 1]
+            if (o.x, o.y, o.z, o.w) != (0, 0, 0, 0)
             else np.full(3, np.nan)
+        )
         return TipPose(np.array([p.x, p.y, p.z]), tangent, stamp_seconds(msg.header, float("nan")))
 
     def tracking_error(self) -> np.ndarray | None:
-        """The latest ``tracking_error``: measured tip minus goal tip [m] in ``catheter_base``; None before one."""
+        """The latest ``tracking_error``: measured tip minus goal tip [m] in ``catheter_base``;
+        None before one."""
         msg = self._latest.get(TRACKING_ERROR.name)
         return None if msg is None else np.array([msg.vector.x, msg.vector.y, msg.vector.z])
 
     def true_shape(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """The simulated plant's true backbone (``sim/true_shape``): points (N, 3) [m], frames (N, 3, 3).
+        """The simulated plant's true backbone (``sim/true_shape``): points (N, 3) [m], frames (N,
+        3, 3).
 
         None before one.
         """
         msg = self._latest.get(SIM_TRUE_SHAPE.name)
-        return None if msg is None or len(msg.poses) < 2 else path_from_message(msg, SIM_TRUE_SHAPE.name)
+        return (
+            None
+            if msg is None or len(msg.poses) < 2
+            else path_from_message(msg, SIM_TRUE_SHAPE.name)
+        )
 
     def true_tip(self) -> np.ndarray | None:
-        """The simulated plant's true tip [m] (last pose of ``sim/true_shape``); None before one."""
+        """The simulated plant's true tip [m] (last pose of ``sim/true_shape``); None before
+        one."""
         msg = self._latest.get(SIM_TRUE_SHAPE.name)
         if msg is None or not msg.poses:
             return None
         p = msg.poses[-1].pose.position
         return np.array([p.x, p.y, p.z])
 
-    def average(self, window: float = 0.3, grace: float = 2.0, names: Sequence[str] | None = None) -> Averages:
+    def average(
+        self, window: float = 0.3, grace: float = 2.0, names: Sequence[str] | None = None
+    ) -> Averages:
         """Average every stream over the next ``window`` [s].
 
         A loaded machine can starve a node for a while: the window is
@@ -731,15 +902,27 @@ class CatheterClient:
         ClientError
             Naming the streams that gave no sample.
         """
-        streams = (TENDON_STATES, CONFIGURATION_ESTIMATE, SLACK, CONFIGURATION_MEASURED, SHAPE_PATH)
+        streams = (
+            TENDON_STATES,
+            CONFIGURATION_ESTIMATE,
+            SLACK,
+            CONFIGURATION_MEASURED,
+            SHAPE_PATH,
+        )
         needed = (TENDON_STATES, CONFIGURATION_ESTIMATE, SLACK)
         samples: dict[str, list] = {t.name: [] for t in streams}
         seen = {t.name: self.count(t) for t in streams}
-        readers = {TENDON_STATES.name: lambda: self.tendon_states(names),
-                   CONFIGURATION_ESTIMATE.name: self.latest_estimate, SLACK.name: lambda: self.slack(names),
-                   CONFIGURATION_MEASURED.name: self.measured_configuration, SHAPE_PATH.name: self.vision_tip}
+        readers = {
+            TENDON_STATES.name: lambda: self.tendon_states(names),
+            CONFIGURATION_ESTIMATE.name: self.latest_estimate,
+            SLACK.name: lambda: self.slack(names),
+            CONFIGURATION_MEASURED.name: self.measured_configuration,
+            SHAPE_PATH.name: self.vision_tip,
+        }
         end = time.monotonic() + window
-        while time.monotonic() < end or (not all(samples[t.name] for t in needed) and time.monotonic() < end + grace):
+        while time.monotonic() < end or (
+            not all(samples[t.name] for t in needed) and time.monotonic() < end + grace
+        ):
             self.executor.spin_once(timeout_sec=0.01)
             for t in streams:
                 if self.count(t) > seen[t.name]:
@@ -749,17 +932,23 @@ class CatheterClient:
                         samples[t.name].append(value)
         missing = [t.name for t in needed if not samples[t.name]]
         if missing:
-            raise ClientError(f"no {', '.join(missing)} in the averaging window ({window} s + {grace} s)")
+            raise ClientError(
+                f"no {', '.join(missing)} in the averaging window ({window} s + {grace} s)"
+            )
 
         def mean(values: list) -> np.ndarray | None:
             return np.mean(values, axis=0) if values else None
 
         states = samples[TENDON_STATES.name]
         return Averages(
-            positions=mean([s.position for s in states]), tensions=mean([s.effort for s in states]),
-            estimate=mean(samples[CONFIGURATION_ESTIMATE.name]), slack=mean([s.position for s in samples[SLACK.name]]),
+            positions=mean([s.position for s in states]),
+            tensions=mean([s.effort for s in states]),
+            estimate=mean(samples[CONFIGURATION_ESTIMATE.name]),
+            slack=mean([s.position for s in samples[SLACK.name]]),
             measured_configuration=mean(samples[CONFIGURATION_MEASURED.name]),
-            vision_tip=mean(samples[SHAPE_PATH.name]), samples={k: len(v) for k, v in samples.items()})
+            vision_tip=mean(samples[SHAPE_PATH.name]),
+            samples={k: len(v) for k, v in samples.items()},
+        )
 
     # ---------------------------------------------------------------- close
     def close(self) -> None:

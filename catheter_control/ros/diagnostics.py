@@ -9,8 +9,12 @@ from rclpy.node import Node
 
 from catheter_control.ros.interface import DIAGNOSTICS
 
-LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": DiagnosticStatus.ERROR,
-          "STALE": DiagnosticStatus.STALE}
+LEVELS = {
+    "OK": DiagnosticStatus.OK,
+    "WARN": DiagnosticStatus.WARN,
+    "ERROR": DiagnosticStatus.ERROR,
+    "STALE": DiagnosticStatus.STALE,
+}
 
 
 class Diagnostics:
@@ -36,7 +40,9 @@ class Diagnostics:
 
     def __init__(self, node: Node, period: float = 1.0, clock=None) -> None:
         self._node = node
-        self._publisher = node.create_publisher(DIAGNOSTICS.type, DIAGNOSTICS.name, DIAGNOSTICS.qos)
+        self._publisher = node.create_publisher(
+            DIAGNOSTICS.type, DIAGNOSTICS.name, DIAGNOSTICS.qos
+        )
         self.name = f"{node.get_namespace().rstrip('/')}/{node.get_name()}".lstrip("/")
         self.level = "OK"
         self.message = "starting"
@@ -44,7 +50,8 @@ class Diagnostics:
         self._timer = node.create_timer(period, self.publish, clock=clock)
 
     def set(self, level: str, message: str, values: Mapping[str, object] | None = None) -> None:
-        """Set the status (``level`` one of OK, WARN, ERROR, STALE); publishes at once if the level changed."""
+        """Set the status (``level`` one of OK, WARN, ERROR, STALE); publishes at once if the level
+        changed."""
         if level not in LEVELS:
             raise ValueError(f"level: expected one of {', '.join(LEVELS)}, got {level!r}")
         changed = level != self.level
@@ -56,8 +63,12 @@ class Diagnostics:
 
     def publish(self) -> None:
         """Publish the current status now."""
-        status = DiagnosticStatus(level=LEVELS[self.level], name=self.name, message=self.message,
-                                  hardware_id="catheter_control")
+        status = DiagnosticStatus(
+            level=LEVELS[self.level],
+            name=self.name,
+            message=self.message,
+            hardware_id="catheter_control",
+        )
         status.values = [KeyValue(key=k, value=v) for k, v in self.values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self._node.get_clock().now().to_msg()
@@ -65,7 +76,8 @@ class Diagnostics:
 
 
 def text(value: object) -> str:
-    """A key-value's value as diagnostics show it: lists comma-separated ("none" if empty), floats to 6 digits."""
+    """A key-value's value as diagnostics show it: lists comma-separated ("none" if empty), floats
+    to 6 digits."""
     if isinstance(value, (list, tuple)):
         return ", ".join(map(str, value)) or "none"
     if isinstance(value, float):

@@ -1,22 +1,29 @@
-"""Glue to Foxglove (``foxglove-sdk``): the suite's messages and arrays as Foxglove schemas, and the WebSocket server.
+"""Glue to Foxglove (``foxglove-sdk``): the suite's messages and arrays as Foxglove schemas, and
+the WebSocket server.
 
 The live view (``foxglove_view``) shows the catheter in the
 Foxglove app through the SDK's WebSocket server (the Foxglove WebSocket
 protocol, subprotocol ``foxglove.sdk.v1``). Its channels:
 
-======================  =========================  ==========  ================================================
-channel                 schema                     encoding    content
-======================  =========================  ==========  ================================================
-``/scene``              ``foxglove.SceneUpdate``   protobuf    backbones (commanded, estimated, measured, true)
-                                                               as line strips, the marker bands as spheres, the
-                                                               tip goal as a sphere and an arrow along its
+======================  =========================  ==========
+================================================ channel                 schema
+encoding    content
+======================  =========================  ==========
+================================================ ``/scene``              ``foxglove.SceneUpdate``
+protobuf    backbones (commanded, estimated, measured, true)
+                                                               as line strips, the marker bands as
+                                                               spheres, the tip goal as a sphere
+                                                               and an arrow along its
                                                                tangent; frame ``catheter_base`` [m]
-``/vision/points``      ``foxglove.PointCloud``    protobuf    the camera's cloud: ``x, y, z, marker`` (float32)
-``/tendons/command``    JSON schema                json        per tendon ``position`` [m], ``tension`` [N]
-``/tendons/measured``   JSON schema                json        per tendon ``position`` [m], ``velocity`` [m/s],
+``/vision/points``      ``foxglove.PointCloud``    protobuf    the camera's cloud: ``x, y, z,
+marker`` (float32) ``/tendons/command``    JSON schema                json        per tendon
+``position`` [m], ``tension`` [N]
+``/tendons/measured``   JSON schema                json        per tendon ``position`` [m],
+``velocity`` [m/s],
                                                                ``tension`` [N]
-``/diagnostics``        ``foxglove.Log``           protobuf    one Log per ``/diagnostics`` status (level mapped)
-======================  =========================  ==========  ================================================
+``/diagnostics``        ``foxglove.Log``           protobuf    one Log per ``/diagnostics`` status
+(level mapped) ======================  =========================  ==========
+================================================
 
 The tendon channels carry one object per update with a field per tendon, so
 that Foxglove's Plot panel addresses ``/tendons/measured.tendon_0.position``.
@@ -69,9 +76,16 @@ POINTS_CHANNEL = "/vision/points"
 TENDON_COMMAND_CHANNEL = "/tendons/command"
 TENDON_MEASURED_CHANNEL = "/tendons/measured"
 LOG_CHANNEL = "/diagnostics"
-CHANNELS = (SCENE_CHANNEL, POINTS_CHANNEL, TENDON_COMMAND_CHANNEL, TENDON_MEASURED_CHANNEL, LOG_CHANNEL)
+CHANNELS = (
+    SCENE_CHANNEL,
+    POINTS_CHANNEL,
+    TENDON_COMMAND_CHANNEL,
+    TENDON_MEASURED_CHANNEL,
+    LOG_CHANNEL,
+)
 
-#: The backbones of the scene, in drawing order, with their colours (RGBA): distinct hues a colour-blind
+#: The backbones of the scene, in drawing order, with their colours (RGBA): distinct hues a
+#: colour-blind
 #: viewer tells apart (Okabe-Ito: blue, orange, bluish green, grey for the ground truth).
 BACKBONES = ("commanded", "estimated", "measured", "true")
 BACKBONE_COLOURS = {
@@ -87,7 +101,8 @@ BACKBONE_ID = "backbone/{}"
 BANDS_ID = "bands"
 GOAL_ID = "tip_goal"
 
-#: Foxglove log level of each DiagnosticStatus level (STALE: a warning, the input behind it went quiet).
+#: Foxglove log level of each DiagnosticStatus level (STALE: a warning, the input behind it went
+#: quiet).
 #: (Keyed by the level's number: rclpy gives a ``byte`` field as a one-byte ``bytes``.)
 LOG_LEVELS = {
     DiagnosticStatus.OK[0]: LogLevel.Info,
@@ -98,7 +113,9 @@ LOG_LEVELS = {
 #: WebSocket subprotocol of the SDK's server (the Foxglove WebSocket protocol).
 SUBPROTOCOL = "foxglove.sdk.v1"
 
-_X_TO_Y = Rotation.from_rotvec([0.0, 0.0, np.pi / 2])  # turns +x onto +y: an arrow (along +x) onto a pose's y
+_X_TO_Y = Rotation.from_rotvec(
+    [0.0, 0.0, np.pi / 2]
+)  # turns +x onto +y: an arrow (along +x) onto a pose's y
 
 
 def timestamp(nanoseconds: int) -> Timestamp:
@@ -118,13 +135,23 @@ def colour(rgba: Sequence[float]) -> Color:
 
 
 def _pose(position: np.ndarray, rotation: Rotation | None = None) -> Pose:
-    x, y, z, w = (0.0, 0.0, 0.0, 1.0) if rotation is None else (float(v) for v in rotation.as_quat())
-    return Pose(position=Vector3(x=float(position[0]), y=float(position[1]), z=float(position[2])),
-                orientation=Quaternion(x=x, y=y, z=z, w=w))
+    x, y, z, w = (
+        (0.0, 0.0, 0.0, 1.0) if rotation is None else (float(v) for v in rotation.as_quat())
+    )
+    return Pose(
+        position=Vector3(x=float(position[0]), y=float(position[1]), z=float(position[2])),
+        orientation=Quaternion(x=x, y=y, z=z, w=w),
+    )
 
 
-def backbone_entity(name: str, points: np.ndarray, frame_id: str, stamp_ns: int, thickness: float,
-                    metadata: Mapping[str, str]) -> SceneEntity:
+def backbone_entity(
+    name: str,
+    points: np.ndarray,
+    frame_id: str,
+    stamp_ns: int,
+    thickness: float,
+    metadata: Mapping[str, str],
+) -> SceneEntity:
     """One backbone as a line strip entity ``backbone/<name>``.
 
     Parameters
@@ -142,65 +169,117 @@ def backbone_entity(name: str, points: np.ndarray, frame_id: str, stamp_ns: int,
     metadata : mapping
         Key-values shown with the entity (source topic, configuration).
     """
-    line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, pose=_pose(np.zeros(3)), thickness=float(thickness),
-                         scale_invariant=False,
-                         points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points],
-                         color=colour(BACKBONE_COLOURS[name]))
-    return SceneEntity(timestamp=timestamp(stamp_ns), frame_id=frame_id, id=BACKBONE_ID.format(name),
-                       metadata=[KeyValuePair(key=k, value=v) for k, v in metadata.items()], lines=[line])
+    line = LinePrimitive(
+        type=LinePrimitiveLineType.LineStrip,
+        pose=_pose(np.zeros(3)),
+        thickness=float(thickness),
+        scale_invariant=False,
+        points=[Point3(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in points],
+        color=colour(BACKBONE_COLOURS[name]),
+    )
+    return SceneEntity(
+        timestamp=timestamp(stamp_ns),
+        frame_id=frame_id,
+        id=BACKBONE_ID.format(name),
+        metadata=[KeyValuePair(key=k, value=v) for k, v in metadata.items()],
+        lines=[line],
+    )
 
 
 def band_centres(xyz: np.ndarray, marker: np.ndarray, n_sections: int) -> np.ndarray:
-    """The centre [m] of each marker band seen in a cloud (mean of its points; marker i+1 = band at section i's end).
+    """The centre [m] of each marker band seen in a cloud (mean of its points; marker i+1 = band at
+    section i's end).
 
     Returns
     -------
     ndarray, shape (k, 3)
         One row per band with at least one point, proximal to distal.
     """
-    centres = [xyz[marker == i + 1].mean(axis=0) for i in range(n_sections) if np.any(marker == i + 1)]
+    centres = [
+        xyz[marker == i + 1].mean(axis=0) for i in range(n_sections) if np.any(marker == i + 1)
+    ]
     return np.array(centres).reshape(-1, 3)
 
 
-def bands_entity(centres: np.ndarray, diameter: float, frame_id: str, stamp_ns: int) -> SceneEntity:
+def bands_entity(
+    centres: np.ndarray, diameter: float, frame_id: str, stamp_ns: int
+) -> SceneEntity:
     """The marker bands as spheres of ``diameter`` [m] at ``centres`` (k, 3) [m]."""
     size = Vector3(x=float(diameter), y=float(diameter), z=float(diameter))
-    spheres = [SpherePrimitive(pose=_pose(c), size=size, color=colour(BAND_COLOUR)) for c in centres]
-    return SceneEntity(timestamp=timestamp(stamp_ns), frame_id=frame_id, id=BANDS_ID, spheres=spheres)
+    spheres = [
+        SpherePrimitive(pose=_pose(c), size=size, color=colour(BAND_COLOUR)) for c in centres
+    ]
+    return SceneEntity(
+        timestamp=timestamp(stamp_ns), frame_id=frame_id, id=BANDS_ID, spheres=spheres
+    )
 
 
-def goal_entity(position: np.ndarray, tangent: np.ndarray, size: float, frame_id: str, stamp_ns: int) -> SceneEntity:
-    """The tip goal: a sphere of diameter ``size`` [m] at ``position`` [m], an arrow of 5 ``size`` along ``tangent``."""
+def goal_entity(
+    position: np.ndarray, tangent: np.ndarray, size: float, frame_id: str, stamp_ns: int
+) -> SceneEntity:
+    """The tip goal: a sphere of diameter ``size`` [m] at ``position`` [m], an arrow of 5 ``size``
+    along ``tangent``."""
     t = np.asarray(tangent, dtype=float)
     t = t / np.linalg.norm(t)
-    # +x onto +y, then the suite's frame of the tangent (y column = tangent): the arrow points along it
+    # +x onto +y, then the suite's frame of the tangent (y column = tangent): the arrow points
+    # along it
     y_to_t = Rotation.from_matrix(tangent_frame(t))
-    arrow = ArrowPrimitive(pose=_pose(position, y_to_t * _X_TO_Y), shaft_length=4.0 * size,
-                           shaft_diameter=0.3 * size, head_length=size, head_diameter=0.6 * size,
-                           color=colour(GOAL_COLOUR))
-    sphere = SpherePrimitive(pose=_pose(position), size=Vector3(x=float(size), y=float(size), z=float(size)),
-                             color=colour(GOAL_COLOUR))
-    return SceneEntity(timestamp=timestamp(stamp_ns), frame_id=frame_id, id=GOAL_ID, arrows=[arrow],
-                       spheres=[sphere])
+    arrow = ArrowPrimitive(
+        pose=_pose(position, y_to_t * _X_TO_Y),
+        shaft_length=4.0 * size,
+        shaft_diameter=0.3 * size,
+        head_length=size,
+        head_diameter=0.6 * size,
+        color=colour(GOAL_COLOUR),
+    )
+    sphere = SpherePrimitive(
+        pose=_pose(position),
+        size=Vector3(x=float(size), y=float(size), z=float(size)),
+        color=colour(GOAL_COLOUR),
+    )
+    return SceneEntity(
+        timestamp=timestamp(stamp_ns),
+        frame_id=frame_id,
+        id=GOAL_ID,
+        arrows=[arrow],
+        spheres=[sphere],
+    )
 
 
-#: PointCloud layout of ``/vision/points``: x, y, z, marker as little-endian float32, 16 bytes a point.
+#: PointCloud layout of ``/vision/points``: x, y, z, marker as little-endian float32, 16 bytes a
+#: point.
 _CLOUD_DTYPE = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("marker", "<f4")])
 
 
 def point_cloud(xyz: np.ndarray, marker: np.ndarray, frame_id: str, stamp_ns: int) -> PointCloud:
-    """A cloud (``xyz`` (N, 3) [m], ``marker`` (N,)) as a Foxglove PointCloud with fields x, y, z, marker (float32)."""
+    """A cloud (``xyz`` (N, 3) [m], ``marker`` (N,)) as a Foxglove PointCloud with fields x, y, z,
+    marker (float32)."""
     cloud = np.empty(len(xyz), dtype=_CLOUD_DTYPE)
     cloud["x"], cloud["y"], cloud["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     cloud["marker"] = marker
-    fields = [PackedElementField(name=name, offset=_CLOUD_DTYPE.fields[name][1],
-                                 type=PackedElementFieldNumericType.Float32) for name in _CLOUD_DTYPE.names]
-    return PointCloud(timestamp=timestamp(stamp_ns), frame_id=frame_id, pose=_pose(np.zeros(3)),
-                      point_stride=_CLOUD_DTYPE.itemsize, fields=fields, data=cloud.tobytes())
+    fields = [
+        PackedElementField(
+            name=name,
+            offset=_CLOUD_DTYPE.fields[name][1],
+            type=PackedElementFieldNumericType.Float32,
+        )
+        for name in _CLOUD_DTYPE.names
+    ]
+    return PointCloud(
+        timestamp=timestamp(stamp_ns),
+        frame_id=frame_id,
+        pose=_pose(np.zeros(3)),
+        point_stride=_CLOUD_DTYPE.itemsize,
+        fields=fields,
+        data=cloud.tobytes(),
+    )
 
 
-def tendon_values(msg: JointState, names: Sequence[str], topic: str, velocity: bool = False) -> dict[str, dict]:
-    """``{tendon: {"position" [m], "tension" [N] (and "velocity" [m/s])}}`` of a JointState, in ``names`` order.
+def tendon_values(
+    msg: JointState, names: Sequence[str], topic: str, velocity: bool = False
+) -> dict[str, dict]:
+    """``{tendon: {"position" [m], "tension" [N] (and "velocity" [m/s])}}`` of a JointState, in
+    ``names`` order.
 
     ``effort`` (tension) and ``velocity`` may be empty (unknown: the key is left
     out, a plot shows a gap); otherwise one finite value per name.
@@ -208,8 +287,8 @@ def tendon_values(msg: JointState, names: Sequence[str], topic: str, velocity: b
     Raises
     ------
     ValueError
-        Naming ``topic``: a missing or duplicated tendon, a position count other than the names', an
-        ``effort``/``velocity`` of another length, a non-finite value.
+        Naming ``topic``: a missing or duplicated tendon, a position count other than the names',
+        an ``effort``/``velocity`` of another length, a non-finite value.
     """
     position = displacements_from_joint_state(msg, names, topic)
     index = {n: i for i, n in enumerate(msg.name)}
@@ -222,26 +301,42 @@ def tendon_values(msg: JointState, names: Sequence[str], topic: str, velocity: b
             continue
         field = "effort" if key == "tension" else key
         if len(array) != len(msg.name):
-            raise ValueError(f"{topic}: {field}: {len(msg.name)} names but {len(array)} values; expected one per "
-                             f"name or none")
+            raise ValueError(
+                f"{topic}: {field}: {len(msg.name)} names but {len(array)} values; "
+                "expected one per "
+                f"name or none"
+            )
         picked = np.array([array[index[n]] for n in names], dtype=float)
         if not np.isfinite(picked).all():
-            raise ValueError(f"{topic}: {field} non-finite: expected finite values, got {picked.tolist()}")
+            raise ValueError(
+                f"{topic}: {field} non-finite: expected finite values, got {picked.tolist()}"
+            )
         for n, v in zip(names, picked):
             values[n][key] = float(v)
     return values
 
 
 def tendon_schema(title: str, names: Sequence[str], velocity: bool = False) -> dict:
-    """The JSON schema of a tendon channel: ``timestamp`` and one object per tendon (position, tension[, velocity])."""
+    """The JSON schema of a tendon channel: ``timestamp`` and one object per tendon (position,
+    tension[, velocity])."""
     quantity = {"position": "displacement [m], positive = pulled", "tension": "tension [N]"}
     if velocity:
         quantity["velocity"] = "velocity [m/s]"
-    tendon = {"type": "object", "properties": {k: {"type": "number", "description": d} for k, d in quantity.items()},
-              "required": ["position"]}
-    stamp = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
-    return {"type": "object", "title": title, "properties": {"timestamp": stamp, **{n: tendon for n in names}},
-            "required": ["timestamp", *names]}
+    tendon = {
+        "type": "object",
+        "properties": {k: {"type": "number", "description": d} for k, d in quantity.items()},
+        "required": ["position"],
+    }
+    stamp = {
+        "type": "object",
+        "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+    }
+    return {
+        "type": "object",
+        "title": title,
+        "properties": {"timestamp": stamp, **{n: tendon for n in names}},
+        "required": ["timestamp", *names],
+    }
 
 
 def tendon_message(values: Mapping[str, Mapping[str, float]], stamp_ns: int) -> dict:
@@ -264,7 +359,9 @@ def log_messages(msg: DiagnosticArray, prefix: str = "") -> list[Log]:
             continue
         values = ", ".join(f"{kv.key}={kv.value}" for kv in status.values)
         text = f"{status.message} [{values}]" if values else status.message
-        number = status.level[0] if isinstance(status.level, (bytes, bytearray)) else int(status.level)
+        number = (
+            status.level[0] if isinstance(status.level, (bytes, bytearray)) else int(status.level)
+        )
         level = LOG_LEVELS.get(number, LogLevel.Unknown)
         logs.append(Log(timestamp=stamp, level=level, message=text, name=status.name))
     return logs
@@ -276,7 +373,8 @@ def configuration_text(configuration: np.ndarray) -> str:
 
 
 class _Subscriptions:
-    """A ``ServerListener``: counts the clients' subscriptions per channel (called from the server's threads)."""
+    """A ``ServerListener``: counts the clients' subscriptions per channel (called from the
+    server's threads)."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
@@ -322,8 +420,13 @@ class FoxgloveView:
         self.context = foxglove.Context()
         self.subscriptions = _Subscriptions()
         try:
-            self.server = foxglove.start_server(name=name, host=host, port=int(port), context=self.context,
-                                                server_listener=self.subscriptions)
+            self.server = foxglove.start_server(
+                name=name,
+                host=host,
+                port=int(port),
+                context=self.context,
+                server_listener=self.subscriptions,
+            )
         except Exception as exc:  # the SDK raises RuntimeError for a bind failure
             raise OSError(f"could not listen on ws://{host}:{port}: {exc}") from exc
         self.host = host
@@ -331,11 +434,15 @@ class FoxgloveView:
         self.points = PointCloudChannel(POINTS_CHANNEL, context=self.context)
         self.log = LogChannel(LOG_CHANNEL, context=self.context)
         self.tendon_command = foxglove.Channel(
-            TENDON_COMMAND_CHANNEL, schema=tendon_schema("catheter_control.TendonCommand", tendon_names),
-            context=self.context)
+            TENDON_COMMAND_CHANNEL,
+            schema=tendon_schema("catheter_control.TendonCommand", tendon_names),
+            context=self.context,
+        )
         self.tendon_measured = foxglove.Channel(
-            TENDON_MEASURED_CHANNEL, schema=tendon_schema("catheter_control.TendonStates", tendon_names, True),
-            context=self.context)
+            TENDON_MEASURED_CHANNEL,
+            schema=tendon_schema("catheter_control.TendonStates", tendon_names, True),
+            context=self.context,
+        )
 
     @property
     def port(self) -> int:
@@ -349,7 +456,8 @@ class FoxgloveView:
         return f"ws://{host}:{self.port}"
 
     def publish_scene(self, entities: Sequence[SceneEntity], log_time_ns: int) -> bool:
-        """Send one SceneUpdate of ``entities`` (same id: replaces the previous); False if no client listens."""
+        """Send one SceneUpdate of ``entities`` (same id: replaces the previous); False if no
+        client listens."""
         if not self.scene.has_sinks():
             return False
         self.scene.log(SceneUpdate(entities=list(entities)), log_time=int(log_time_ns))
@@ -362,7 +470,8 @@ class FoxgloveView:
         return True
 
     def publish_tendons(self, measured: bool, message: dict, log_time_ns: int) -> bool:
-        """Send a tendon message (:func:`tendon_message`) on the command (or ``measured``) channel."""
+        """Send a tendon message (:func:`tendon_message`) on the command (or ``measured``)
+        channel."""
         channel = self.tendon_measured if measured else self.tendon_command
         if not channel.has_sinks():
             return False
@@ -379,6 +488,12 @@ class FoxgloveView:
 
     def close(self) -> None:
         """Stop the server (clients are disconnected) and close the channels."""
-        for channel in (self.scene, self.points, self.log, self.tendon_command, self.tendon_measured):
+        for channel in (
+            self.scene,
+            self.points,
+            self.log,
+            self.tendon_command,
+            self.tendon_measured,
+        ):
             channel.close()
         self.server.stop()

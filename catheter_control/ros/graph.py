@@ -19,7 +19,8 @@ from typing import Callable
 
 from rclpy.node import Node
 
-#: How long a check reads the graph when what it looks for is not there [s]: Fast DDS's 3 s announcement and
+#: How long a check reads the graph when what it looks for is not there [s]: Fast DDS's 3 s
+#: announcement and
 #: discovery-heartbeat period, plus a margin for a busy machine.
 DISCOVERY_TIMEOUT = 4.0
 #: How often the graph is read while waiting [s].
@@ -31,10 +32,15 @@ def fully_qualified(name: str, namespace: str) -> str:
     return f"{namespace.rstrip('/')}/{name}"
 
 
-def node_names_until(node: Node, found: Callable[[list[str]], bool], stop: Callable[[], bool] | None = None,
-                     timeout: float = DISCOVERY_TIMEOUT) -> list[str]:
-    """The fully qualified names of the nodes on ``node``'s graph (``node`` itself included, one entry per node:
-    a name twice is two nodes), read until ``found(names)`` is true or for ``timeout`` [s].
+def node_names_until(
+    node: Node,
+    found: Callable[[list[str]], bool],
+    stop: Callable[[], bool] | None = None,
+    timeout: float = DISCOVERY_TIMEOUT,
+) -> list[str]:
+    """The fully qualified names of the nodes on ``node``'s graph (``node`` itself included, one
+    entry per node: a name twice is two nodes), read until ``found(names)`` is true or for
+    ``timeout`` [s].
 
     Parameters
     ----------

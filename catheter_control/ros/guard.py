@@ -1,4 +1,5 @@
-"""A node never dies on input: :func:`guarded` wraps a callback so that any failure is caught and reported.
+"""A node never dies on input: :func:`guarded` wraps a callback so that any failure is caught and
+reported.
 
 A subscription, timer or parameter callback that raises would end the
 executor's spin and with it the node (and, under ``catheter_sim``, the whole
@@ -10,7 +11,8 @@ swallowed, so the node keeps whatever state the callback had not yet changed:
 its last good output. Typical use::
 
     self.create_subscription(VISION_POINTS.type, VISION_POINTS.name,
-                             guarded(self, self.diagnostics, VISION_POINTS.name)(self.on_points), qos)
+                             guarded(self, self.diagnostics, VISION_POINTS.name)(self.on_points),
+                             qos)
 
 The shutdown path is not a fault: an :class:`ExternalShutdownException`, or
 any exception raised while the node's context is shutting down (a publish on
@@ -32,12 +34,14 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 #: Default shortest interval between two logged failures of one guarded callback [s].
 LOG_PERIOD = 1.0
-#: Shortest interval between two WARN lines about one stale input (the first comes when it goes stale) [s].
+#: Shortest interval between two WARN lines about one stale input (the first comes when it goes
+#: stale) [s].
 STALE_LOG_PERIOD = 10.0
 
 
 def shutting_down(node: Node, exc: BaseException) -> bool:
-    """Whether ``exc`` belongs to the shutdown path of ``node`` (and must propagate, not be reported)."""
+    """Whether ``exc`` belongs to the shutdown path of ``node`` (and must propagate, not be
+    reported)."""
     if isinstance(exc, ExternalShutdownException):
         return True
     try:
@@ -46,8 +50,14 @@ def shutting_down(node: Node, exc: BaseException) -> bool:
         return True
 
 
-def guarded(node: Node, diagnostics: Any, what: str, level: str = "ERROR",
-            fallback: Callable[[Exception], Any] | None = None, log_period: float = LOG_PERIOD) -> Callable[[F], F]:
+def guarded(
+    node: Node,
+    diagnostics: Any,
+    what: str,
+    level: str = "ERROR",
+    fallback: Callable[[Exception], Any] | None = None,
+    log_period: float = LOG_PERIOD,
+) -> Callable[[F], F]:
     """A decorator that makes a callback of ``node`` unable to kill it.
 
     Parameters
@@ -89,19 +99,31 @@ def guarded(node: Node, diagnostics: Any, what: str, level: str = "ERROR",
                     raise
                 wrapper.failures += 1
                 reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-                now = time.monotonic()  # steady: throttling must not depend on a clock that can stop
+                now = (
+                    time.monotonic()
+                )  # steady: throttling must not depend on a clock that can stop
                 if now - last_logged[0] >= log_period:
                     more = f" ({unlogged[0]} more since the last report)" if unlogged[0] else ""
-                    node.get_logger().error(f"{what}: callback failed, last good output kept: {reason}{more}")
+                    node.get_logger().error(
+                        f"{what}: callback failed, last good output kept: {reason}{more}"
+                    )
                     last_logged[0], unlogged[0] = now, 0
                 else:
                     unlogged[0] += 1
-                status = diagnostics if diagnostics is not None else getattr(node, "diagnostics", None)
+                status = (
+                    diagnostics if diagnostics is not None else getattr(node, "diagnostics", None)
+                )
                 if status is not None:
                     try:
-                        status.set(level, f"{what}: callback failed, last good output kept: {reason}",
-                                   {**status.values, "callback_failures": wrapper.failures,
-                                    "last_failed_input": what})
+                        status.set(
+                            level,
+                            f"{what}: callback failed, last good output kept: {reason}",
+                            {
+                                **status.values,
+                                "callback_failures": wrapper.failures,
+                                "last_failed_input": what,
+                            },
+                        )
                     except Exception as report_exc:  # the report must not kill the node either
                         if shutting_down(node, report_exc):
                             raise
@@ -114,7 +136,8 @@ def guarded(node: Node, diagnostics: Any, what: str, level: str = "ERROR",
 
 
 class InputWatch:
-    """Stale-input reporting: the node's status, with the streams it depends on that have gone quiet.
+    """Stale-input reporting: the node's status, with the streams it depends on that have gone
+    quiet.
 
     A node reports its own status through :meth:`report` (as it would through
     ``Diagnostics.set``); the watch publishes it with every watched stream
@@ -147,7 +170,9 @@ class InputWatch:
         self.timeouts = {name: float(t) for name, t in timeouts.items()}
         self.last: dict[str, float] = {}  # stream -> time.monotonic() of its newest message
         self.required: dict[str, float] = {}  # stream -> time.monotonic() since it is needed
-        self._logged: dict[str, float] = {}  # stale stream -> time.monotonic() of its last WARN line
+        self._logged: dict[
+            str, float
+        ] = {}  # stale stream -> time.monotonic() of its last WARN line
         self._base: tuple[str, str, dict | None] = (diagnostics.level, diagnostics.message, None)
         self._stale: tuple[str, ...] = ()
         self._timer = None
@@ -157,12 +182,15 @@ class InputWatch:
         if self._timer is not None:
             self._node.destroy_timer(self._timer)
         period = max(min(self.timeouts.values()) / 4.0, 1e-3)
-        self._timer = self._node.create_timer(period, guarded(self._node, self._diagnostics, "input watch")(
-            self.check), clock=self._clock)
+        self._timer = self._node.create_timer(
+            period,
+            guarded(self._node, self._diagnostics, "input watch")(self.check),
+            clock=self._clock,
+        )
 
     def set_timeout(self, timeout: float, name: str | None = None) -> None:
         """Set the timeout [s] of stream ``name`` (of every stream if None) and re-check."""
-        for stream in ([name] if name is not None else list(self.timeouts)):
+        for stream in [name] if name is not None else list(self.timeouts):
             self.timeouts[stream] = float(timeout)
         self._start_timer()
         self.check()
@@ -174,14 +202,16 @@ class InputWatch:
             self.check()
 
     def require(self, name: str) -> None:
-        """Stream ``name`` is needed from now: if nothing comes within its timeout it is stale, "never received"
+        """Stream ``name`` is needed from now: if nothing comes within its timeout it is stale,
+        "never received"
         (what it had sent before is forgotten)."""
         self.last.pop(name, None)
         self.required[name] = time.monotonic()
         self.check()
 
     def release(self, name: str) -> None:
-        """Stream ``name`` is no longer needed: neither stale nor waited for (until it is required again)."""
+        """Stream ``name`` is no longer needed: neither stale nor waited for (until it is required
+        again)."""
         self.last.pop(name, None)
         self.required.pop(name, None)
         self.check()
@@ -191,7 +221,8 @@ class InputWatch:
         return None if name not in self.last else time.monotonic() - self.last[name]
 
     def is_stale(self, name: str) -> bool:
-        """Whether stream ``name`` has delivered before but not within its timeout, or is required and has
+        """Whether stream ``name`` has delivered before but not within its timeout, or is required
+        and has
         sent nothing within its timeout since."""
         age = self.age(name)
         if age is None and name in self.required:
@@ -203,7 +234,10 @@ class InputWatch:
         age = self.age(name)
         if age is None:
             since = time.monotonic() - self.required.get(name, time.monotonic())
-            return f"{name} (never received in {since:.2f} s, input_timeout {self.timeouts[name]:g} s)"
+            return (
+                f"{name} (never received in {since:.2f} s, input_timeout {self.timeouts[name]:g} "
+                "s)"
+            )
         return f"{name} (no message for {age:.2f} s, input_timeout {self.timeouts[name]:g} s)"
 
     @property
@@ -217,7 +251,8 @@ class InputWatch:
         self._publish()
 
     def check(self) -> None:
-        """Re-publish the status if the set of stale streams changed; log the stale ones (rate-limited)."""
+        """Re-publish the status if the set of stale streams changed; log the stale ones
+        (rate-limited)."""
         if self.stale != self._stale:
             self._publish()
         now = time.monotonic()
@@ -227,7 +262,9 @@ class InputWatch:
         for name in self._stale:
             if now - self._logged.get(name, -float("inf")) >= STALE_LOG_PERIOD:
                 self._logged[name] = now
-                self._node.get_logger().warning(f"stale input: {self._describe(name)}; outputs from it stopped")
+                self._node.get_logger().warning(
+                    f"stale input: {self._describe(name)}; outputs from it stopped"
+                )
 
     def _publish(self) -> None:
         level, message, values = self._base

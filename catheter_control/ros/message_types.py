@@ -44,7 +44,8 @@ INTERFACES_RESOURCE = "rosidl_interfaces"
 
 
 class MessageTypeError(ValueError):
-    """A type name that is not an installed message type (the message says which rule it breaks)."""
+    """A type name that is not an installed message type (the message says which rule it
+    breaks)."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,8 @@ class InstalledMessage:
     prefix: Path
 
     def share_file(self, suffix: str) -> Path:
-        """``<prefix>/share/<pkg>/msg/<Name>.<suffix>`` (``msg``: the definition; ``json``: the type description)."""
+        """``<prefix>/share/<pkg>/msg/<Name>.<suffix>`` (``msg``: the definition; ``json``: the
+        type description)."""
         return self.prefix / "share" / self.package / "msg" / f"{self.message}.{suffix}"
 
 
@@ -81,36 +83,55 @@ def installed_message(msgtype: str) -> InstalledMessage:
         interface package in the ament index, or the package has no such message.
     """
     parts = msgtype.split("/") if isinstance(msgtype, str) else []
-    if len(parts) != 3 or parts[1] != "msg" or not is_valid_package_name(parts[0]) \
-            or not is_valid_message_name(parts[2]):
-        raise MessageTypeError(f"message type {msgtype!r} is not a valid ROS message type name (expected pkg/msg/Name: "
-                               "the package lower case letters, digits and single underscores, the message "
-                               "CamelCase letters and digits)")
+    if (
+        len(parts) != 3
+        or parts[1] != "msg"
+        or not is_valid_package_name(parts[0])
+        or not is_valid_message_name(parts[2])
+    ):
+        raise MessageTypeError(
+            f"message type {msgtype!r} is not a valid ROS message type name (expected "
+            "pkg/msg/Name: "
+            "the package lower case letters, digits and single underscores, the message "
+            "CamelCase letters and digits)"
+        )
     pkg, _, cls = parts
     from ament_index_python.resources import get_resource
 
     try:
         content, prefix = get_resource(INTERFACES_RESOURCE, pkg)
     except LookupError:
-        raise MessageTypeError(f"message type {msgtype!r}: package '{pkg}' is not an installed ROS interface package "
-                               f"(no {INTERFACES_RESOURCE} entry in the ament index of AMENT_PREFIX_PATH="
-                               f"{os.environ.get('AMENT_PREFIX_PATH', '')})") from None
+        raise MessageTypeError(
+            f"message type {msgtype!r}: package '{pkg}' is not an installed ROS interface package "
+            f"(no {INTERFACES_RESOURCE} entry in the ament index of AMENT_PREFIX_PATH="
+            f"{os.environ.get('AMENT_PREFIX_PATH', '')})"
+        ) from None
     except OSError as exc:  # no AMENT_PREFIX_PATH (EnvironmentError), an unreadable entry
-        raise MessageTypeError(f"message type {msgtype!r}: package '{pkg}' is not an installed ROS interface package "
-                               f"({exc})") from None
-    if not os.path.isabs(prefix):  # a relative AMENT_PREFIX_PATH entry would be the working directory's
-        raise MessageTypeError(f"message type {msgtype!r}: package '{pkg}' is not an installed ROS interface package "
-                               f"(registered in the relative ament prefix {prefix!r})")
+        raise MessageTypeError(
+            f"message type {msgtype!r}: package '{pkg}' is not an installed ROS interface package "
+            f"({exc})"
+        ) from None
+    if not os.path.isabs(
+        prefix
+    ):  # a relative AMENT_PREFIX_PATH entry would be the working directory's
+        raise MessageTypeError(
+            f"message type {msgtype!r}: package '{pkg}' is not an installed ROS interface package "
+            f"(registered in the relative ament prefix {prefix!r})"
+        )
     listed = {line.strip() for line in content.splitlines()}
     if not listed & {f"msg/{cls}.msg", f"msg/{cls}.idl"}:
-        raise MessageTypeError(f"message type {msgtype!r}: interface package '{pkg}' has no message '{cls}'")
+        raise MessageTypeError(
+            f"message type {msgtype!r}: interface package '{pkg}' has no message '{cls}'"
+        )
     return InstalledMessage(msgtype, pkg, cls, Path(prefix))
 
 
 def _inside(locations, root: str) -> bool:
     """Whether every path of ``locations`` is a real path inside ``root`` (a real path)."""
     locations = [loc for loc in locations if loc]
-    return bool(locations) and all(os.path.commonpath([os.path.realpath(loc), root]) == root for loc in locations)
+    return bool(locations) and all(
+        os.path.commonpath([os.path.realpath(loc), root]) == root for loc in locations
+    )
 
 
 def message_class(msgtype: str) -> type:
@@ -138,14 +159,18 @@ def message_class(msgtype: str) -> type:
     else:
         reason = "no Python module of that name"
     if spec is None:
-        raise MessageTypeError(f"message type {msgtype!r}: interface package '{pkg}' has no Python type support "
-                               f"({reason})")
+        raise MessageTypeError(
+            f"message type {msgtype!r}: interface package '{pkg}' has no Python type support "
+            f"({reason})"
+        )
     locations = list(spec.submodule_search_locations or ()) or [spec.origin]
     if spec.origin is None or not _inside(locations + [spec.origin], root):
         where = ", ".join(str(loc) for loc in locations if loc) or "a namespace package"
-        raise MessageTypeError(f"message type {msgtype!r}: the Python module '{pkg}' first on sys.path ({where}) is "
-                               f"not an installed ROS interface package (the installed one is in {root}); "
-                               "not importing it")
+        raise MessageTypeError(
+            f"message type {msgtype!r}: the Python module '{pkg}' first on sys.path ({where}) is "
+            f"not an installed ROS interface package (the installed one is in {root}); "
+            "not importing it"
+        )
     try:
         if pkg not in sys.modules:
             # importlib's own recipe for importing from a found spec: what runs is what was checked
@@ -156,12 +181,20 @@ def message_class(msgtype: str) -> type:
             except BaseException:
                 sys.modules.pop(pkg, None)
                 raise
-        module = importlib.import_module(f"{pkg}.msg")  # searched in the checked package's __path__ only
-    except Exception as exc:  # a broken installation: a reason, never an exception out of a graph poll
-        raise MessageTypeError(f"message type {msgtype!r}: interface package '{pkg}' cannot be imported "
-                               f"({exc!r})") from None
+        module = importlib.import_module(
+            f"{pkg}.msg"
+        )  # searched in the checked package's __path__ only
+    except (
+        Exception
+    ) as exc:  # a broken installation: a reason, never an exception out of a graph poll
+        raise MessageTypeError(
+            f"message type {msgtype!r}: interface package '{pkg}' cannot be imported " f"({exc!r})"
+        ) from None
     msg_class = getattr(module, cls, None)
-    if not isinstance(msg_class, type) or not hasattr(msg_class, "_TYPE_SUPPORT") \
-            or not _inside([getattr(module, "__file__", None)], root):
+    if (
+        not isinstance(msg_class, type)
+        or not hasattr(msg_class, "_TYPE_SUPPORT")
+        or not _inside([getattr(module, "__file__", None)], root)
+    ):
         raise MessageTypeError(f"message type {msgtype!r}: '{pkg}.msg' has no message '{cls}'")
     return msg_class

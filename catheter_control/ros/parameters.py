@@ -1,4 +1,5 @@
-"""Declaring a node's parameters from the schemas their owners carry (:mod:`catheter_control.model.schema`).
+"""Declaring a node's parameters from the schemas their owners carry
+(:mod:`catheter_control.model.schema`).
 
 Every parameter is declared with a descriptor built from its
 :class:`~catheter_control.model.schema.ParameterSpec`: the description with
@@ -23,7 +24,12 @@ import math
 import weakref
 from typing import Any, Iterable, Mapping
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -53,39 +59,50 @@ class ParameterError(ValueError):
     """A parameter given at start-up is missing, unknown, of the wrong type or inconsistent."""
 
 
-#: The parameters rclpy declares on every node itself (and the QoS overrides it reads), never ours to refuse.
+#: The parameters rclpy declares on every node itself (and the QoS overrides it reads), never ours
+#: to refuse.
 ROS_PARAMETERS = ("use_sim_time", "start_type_description_service")
 #: Prefix of rclpy's QoS override parameters (``qos_overrides.<topic>.publisher.<policy>``).
 QOS_OVERRIDES_PREFIX = "qos_overrides."
 
-# The names declare_parameters declared on each node (weak keys: a destroyed node takes its entry along).
+# The names declare_parameters declared on each node (weak keys: a destroyed node takes its entry
+# along).
 _DECLARED: "weakref.WeakKeyDictionary[Node, set[str]]" = weakref.WeakKeyDictionary()
 
 
 def declared_names(node: Node) -> frozenset[str]:
-    """The full names of the parameters :func:`declare_parameters` has declared on ``node`` (from schemas)."""
+    """The full names of the parameters :func:`declare_parameters` has declared on ``node`` (from
+    schemas)."""
     return frozenset(_DECLARED.get(node, ()))
 
 
 def parameter_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     """The ROS descriptor of ``spec``: description with unit and choices, read-only flag, range."""
-    d = ParameterDescriptor(description=spec.text, read_only=spec.read_only, type=_ROS_TYPES[spec.type].value)
+    d = ParameterDescriptor(
+        description=spec.text, read_only=spec.read_only, type=_ROS_TYPES[spec.type].value
+    )
     if spec.type in ("double", "integer") and (spec.low is not None or spec.high is not None):
         low = -math.inf if spec.low is None else spec.low
         high = math.inf if spec.high is None else spec.high
         if spec.type == "double":
-            d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high))]
+            d.floating_point_range = [
+                FloatingPointRange(from_value=float(low), to_value=float(high))
+            ]
         else:
             big = (1 << 63) - 1
-            d.integer_range = [IntegerRange(from_value=int(max(low, -big)), to_value=int(min(high, big)), step=1)]
+            d.integer_range = [
+                IntegerRange(from_value=int(max(low, -big)), to_value=int(min(high, big)), step=1)
+            ]
     if spec.choices:
         d.additional_constraints = f"one of: {', '.join(spec.choices)}"
     return d
 
 
-def declare_parameters(node: Node, schema: Iterable[ParameterSpec], defaults: Mapping[str, Any],
-                       prefix: str = "") -> tuple[dict[str, Any], set[str]]:
-    """Declare every parameter of ``schema`` on ``node``; return their values and the names that were given.
+def declare_parameters(
+    node: Node, schema: Iterable[ParameterSpec], defaults: Mapping[str, Any], prefix: str = ""
+) -> tuple[dict[str, Any], set[str]]:
+    """Declare every parameter of ``schema`` on ``node``; return their values and the names that
+    were given.
 
     A parameter given on the command line or in a parameter file takes its
     value from there, the others ``defaults[name]``. The given ones are found
@@ -120,7 +137,8 @@ def declare_parameters(node: Node, schema: Iterable[ParameterSpec], defaults: Ma
     for spec in schema:
         name = f"{prefix}.{spec.name}" if prefix else spec.name
         if name not in declared and node.has_parameter(name):
-            # declared from its override (automatically_declare_parameters_from_overrides), untyped and
+            # declared from its override (automatically_declare_parameters_from_overrides), untyped
+            # and
             # without descriptor: the override is still there, so the probe below finds it as given
             node.undeclare_parameter(name)
         try:
@@ -133,11 +151,17 @@ def declare_parameters(node: Node, schema: Iterable[ParameterSpec], defaults: Ma
             node.undeclare_parameter(name)
             if spec.type == "double" and isinstance(value, int) and not isinstance(value, bool):
                 value = float(value)
-            spec.check(value, prefix)  # choices and ranges, with the parameter's name in the message
-            value = node.declare_parameter(name, value, parameter_descriptor(spec), ignore_override=True).value
+            spec.check(
+                value, prefix
+            )  # choices and ranges, with the parameter's name in the message
+            value = node.declare_parameter(
+                name, value, parameter_descriptor(spec), ignore_override=True
+            ).value
             declared.add(name)
         except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
-            raise ParameterError(f"{name}: expected {_expected(spec)} ({_first_line(exc)})") from None
+            raise ParameterError(
+                f"{name}: expected {_expected(spec)} ({_first_line(exc)})"
+            ) from None
         except ValueError as exc:
             raise ParameterError(str(exc)) from None
         values[spec.name] = list(value) if spec.type.endswith("_array") else value
@@ -157,16 +181,25 @@ def declare_catheter(node: Node) -> BeamConfigurationModel:
     ParameterError
         Naming the field and what was expected.
     """
-    values, given = declare_parameters(node, CATHETER_SCHEMA, default_parameters().to_ros_parameters(),
-                                       PARAMETER_PREFIX)
+    values, given = declare_parameters(
+        node, CATHETER_SCHEMA, default_parameters().to_ros_parameters(), PARAMETER_PREFIX
+    )
     if given:
-        missing = [s.name for s in CATHETER_SCHEMA if s.name not in given and s.name not in OPTIONAL_PARAMETERS]
+        missing = [
+            s.name
+            for s in CATHETER_SCHEMA
+            if s.name not in given and s.name not in OPTIONAL_PARAMETERS
+        ]
         if missing:
             raise ParameterError(
-                f"{PARAMETER_PREFIX}.{missing[0]}: missing from the parameter file; a catheter given in a file "
-                f"needs all of {', '.join(s.name for s in CATHETER_SCHEMA)} ({', '.join(OPTIONAL_PARAMETERS)} "
-                f"optional)")
-        # an optional field the file leaves out takes its own default (sized for the file's tendons), not the
+                f"{PARAMETER_PREFIX}.{missing[0]}: missing from the parameter file; a catheter "
+                "given in a file "
+                f"needs all of {', '.join(s.name for s in CATHETER_SCHEMA)} "
+                f"({', '.join(OPTIONAL_PARAMETERS)} "
+                f"optional)"
+            )
+        # an optional field the file leaves out takes its own default (sized for the file's
+        # tendons), not the
         # embedded catheter's
         values = {k: v for k, v in values.items() if k in given or k not in OPTIONAL_PARAMETERS}
     try:
@@ -201,12 +234,15 @@ def reject_unknown_parameters(node: Node, name: str | None = None) -> None:
     ParameterError
         One line naming every unknown parameter, with the closest known name where there is one.
     """
-    from catheter_control.drive.registry import shared_schemas  # the backends' (through their contract)
+    from catheter_control.drive.registry import (
+        shared_schemas,
+    )  # the backends' (through their contract)
 
     who = node.get_name() if name is None else name
     own = declared_names(node)
     shared = {f"{PARAMETER_PREFIX}.{s.name}" for s in CATHETER_SCHEMA} | {
-        f"{prefix}.{s.name}" for prefix, schema in shared_schemas().items() for s in schema}
+        f"{prefix}.{s.name}" for prefix, schema in shared_schemas().items() for s in schema
+    }
     problems, unused = [], []
     for full in sorted(node.list_parameters([], 0).names):
         if full in own or full in ROS_PARAMETERS or full.startswith(QOS_OVERRIDES_PREFIX):
@@ -223,11 +259,14 @@ def reject_unknown_parameters(node: Node, name: str | None = None) -> None:
 
 
 def changed_values(parameters: Iterable[Parameter]) -> dict[str, Any]:
-    """``{name: value}`` of a parameter change (arrays as lists), for ``on_parameters`` callbacks."""
+    """``{name: value}`` of a parameter change (arrays as lists), for ``on_parameters``
+    callbacks."""
     out = {}
     for p in parameters:
         value = p.value
-        out[p.name] = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
+        out[p.name] = (
+            list(value) if isinstance(value, (list, tuple)) or hasattr(value, "tolist") else value
+        )
     return out
 
 
@@ -240,7 +279,8 @@ ACCEPT = SetParametersResult(successful=True)
 
 
 def _did_you_mean(name: str, known: Iterable[str]) -> str:
-    """`` (did you mean X?)`` for the closest known name under the same prefix, '' if none is close."""
+    """`` (did you mean X?)`` for the closest known name under the same prefix, '' if none is
+    close."""
     prefix, _, field = name.rpartition(".")
     fields = {k.rpartition(".")[2]: k for k in known if k.rpartition(".")[0] == prefix}
     close = difflib.get_close_matches(field, sorted(fields), n=1)

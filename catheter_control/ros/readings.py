@@ -1,4 +1,5 @@
-"""What :class:`~catheter_control.ros.client.CatheterClient` reads from the suite, as plain SI values.
+"""What :class:`~catheter_control.ros.client.CatheterClient` reads from the suite, as plain SI
+values.
 
 No ROS in here: tendon readings, service answers, window averages and tip poses are
 dataclasses of numpy arrays (the client converts the messages).
@@ -24,7 +25,8 @@ class TendonReading:
     velocity : ndarray
         Velocity [m/s]; NaN where the message carries none.
     effort : ndarray
-        Tension [N] (model-predicted, torque sensor or estimated, by topic); NaN where the message carries none.
+        Tension [N] (model-predicted, torque sensor or estimated, by topic); NaN where the message
+        carries none.
     """
 
     names: tuple[str, ...]
@@ -43,7 +45,8 @@ class ServiceResult:
 
 @dataclass(frozen=True)
 class Averages:
-    """Means of what the suite published during an averaging window (:meth:`CatheterClient.average`).
+    """Means of what the suite published during an averaging window
+    (:meth:`CatheterClient.average`).
 
     Attributes
     ----------
@@ -52,13 +55,16 @@ class Averages:
     tensions : ndarray
         Torque-sensor tensions [N] (``tendon_states``).
     estimate : ndarray
-        Slack estimator's configuration (``configuration_estimate``), ``[kappa_x, kappa_z, strain]`` per section.
+        Slack estimator's configuration (``configuration_estimate``), ``[kappa_x, kappa_z,
+        strain]`` per section.
     slack : ndarray
         Slack displacements [m] (``slack``).
     measured_configuration : ndarray or None
-        Vision-measured configuration (``configuration_measured``; NaN where not observable); None without a fit.
+        Vision-measured configuration (``configuration_measured``; NaN where not observable); None
+        without a fit.
     vision_tip : ndarray or None
-        Last pose of ``shape/path``, the tip the vision system saw [m] in ``catheter_base``; None without a fit.
+        Last pose of ``shape/path``, the tip the vision system saw [m] in ``catheter_base``; None
+        without a fit.
     samples : dict
         Messages averaged per topic name.
     """

@@ -1,4 +1,5 @@
-"""The main pattern for one node: init, one node per name on the graph, spin, clean shutdown on SIGINT/SIGTERM."""
+"""The main pattern for one node: init, one node per name on the graph, spin, clean shutdown on
+SIGINT/SIGTERM."""
 
 from __future__ import annotations
 
@@ -24,9 +25,14 @@ SPIN_PERIOD = 0.1
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = None,
-        on_stop: Callable[[SingleThreadedExecutor, Node], int] | None = None) -> int:
-    """Run the node ``make_node(**node_options)`` builds until SIGINT/SIGTERM; returns the exit status.
+def run(
+    make_node: Callable[..., Node],
+    name: str,
+    args: Iterable[str] | None = None,
+    on_stop: Callable[[SingleThreadedExecutor, Node], int] | None = None,
+) -> int:
+    """Run the node ``make_node(**node_options)`` builds until SIGINT/SIGTERM; returns the exit
+    status.
 
     ``make_node`` is called with ``automatically_declare_parameters_from_overrides=True``
     (node classes forward their keyword arguments to ``Node``), so that every
@@ -76,9 +82,15 @@ def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = 
         if stop.is_set():
             return 0
         try:
-            check_node_parameter_files(name, args)  # before rcl parses them: sections that reach another node
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # returns None: no ``with``
-        except Exception as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
+            check_node_parameter_files(
+                name, args
+            )  # before rcl parses them: sections that reach another node
+            rclpy.init(
+                args=args, signal_handler_options=SignalHandlerOptions.NO
+            )  # returns None: no ``with``
+        except (
+            Exception
+        ) as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
             print(f"{name}: error: {exc}", file=sys.stderr)
             return 2
         taken = _name_on_graph(name, stop, list(sys.argv if args is None else args))
@@ -87,34 +99,47 @@ def run(make_node: Callable[..., Node], name: str, args: Iterable[str] | None = 
             rclpy.try_shutdown()
             if taken is None:
                 return 0
-            print(f"{name}: error: a node {taken} is on the graph already (ROS_DOMAIN_ID={domain}); refusing to "
-                  f"start a second one", file=sys.stderr)
+            print(
+                f"{name}: error: a node {taken} is on the graph already (ROS_DOMAIN_ID={domain}); "
+                "refusing to "
+                f"start a second one",
+                file=sys.stderr,
+            )
             return 1
         return _spin(make_node, name, stop, on_stop)
     finally:
         stopped = stop.is_set()
         for sig, handler in previous.items():
-            # After a stop the process is on its way out: further stop signals are ignored. (Python's
-            # finalization resets a Python handler to SIG_DFL, so a second SIGINT during the interpreter's
+            # After a stop the process is on its way out: further stop signals are ignored.
+            # (Python's
+            # finalization resets a Python handler to SIG_DFL, so a second SIGINT during the
+            # interpreter's
             # teardown killed the process with status -2; an ignored signal stays ignored.)
             signal.signal(sig, signal.SIG_IGN if stopped else handler)
         stop.clear()  # a later run in this process (the benchmarks, tests) starts afresh
 
 
 def _name_on_graph(name: str, stop: threading.Event, args: list[str]) -> str | None:
-    """The fully qualified name the node ``name`` would have (the remapping rules of ``args`` applied as rcl
-    applies them, :func:`~catheter_control.model.parameter_files.node_arguments`), if a node of that name is on the graph
+    """The fully qualified name the node ``name`` would have (the remapping rules of ``args``
+    applied as rcl applies them, :func:`~catheter_control.model.parameter_files.node_arguments`),
+    if a node of that name is on the graph
     already; None otherwise (or when a stop came while the graph was read).
 
-    Read through a hidden stand-in (``_<name>_name_check``: no parameter services, no rosout), not the node
-    itself: a refused node never offers a topic or a service, and a test or tool waiting for ``name`` to appear
+    Read through a hidden stand-in (``_<name>_name_check``: no parameter services, no rosout), not
+    the node itself: a refused node never offers a topic or a service, and a test or tool waiting
+    for ``name`` to appear
     does not mistake the check for the node.
     """
     own = node_arguments(args, name).fully_qualified_name
     # no global arguments: a global __node rule would give the stand-in the very name it looks for
-    probe = Node(f"_{name}_name_check", start_parameter_services=False, enable_rosout=False,
-                 use_global_arguments=False)
+    probe = Node(
+        f"_{name}_name_check",
+        start_parameter_services=False,
+        enable_rosout=False,
+        use_global_arguments=False,
+    )
     try:
+
         def taken(names: list[str]) -> bool:
             return own in names
 
@@ -123,8 +148,12 @@ def _name_on_graph(name: str, stop: threading.Event, args: list[str]) -> str | N
         probe.destroy_node()
 
 
-def _spin(make_node: Callable[..., Node], name: str, stop: threading.Event,
-          on_stop: Callable[[SingleThreadedExecutor, Node], int] | None) -> int:
+def _spin(
+    make_node: Callable[..., Node],
+    name: str,
+    stop: threading.Event,
+    on_stop: Callable[[SingleThreadedExecutor, Node], int] | None,
+) -> int:
     node = None
     executor = None
     status = 0

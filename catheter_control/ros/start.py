@@ -1,5 +1,5 @@
-"""Where the console scripts of the nodes and ``catheter_sim`` start: a stop signal from the first instruction on
-ends them quietly.
+"""Where the console scripts of the nodes and ``catheter_sim`` start: a stop signal from the first
+instruction on ends them quietly.
 
 ``ros2 run catheter_control shape`` and ``.venv/bin/shape`` run :func:`shape`
 here (``setup.py``), not the node module's ``main`` directly: importing a node
@@ -42,7 +42,8 @@ def request_stop(*_args) -> None:
 
 
 def own_arguments(argv: list[str]) -> list[str]:
-    """The arguments of ``argv`` that are not ROS arguments (``--ros-args ... [--]``, as rcl reads them)."""
+    """The arguments of ``argv`` that are not ROS arguments (``--ros-args ... [--]``, as rcl reads
+    them)."""
     own, in_ros = [], False
     for arg in argv:
         if arg == "--ros-args":
@@ -55,18 +56,23 @@ def own_arguments(argv: list[str]) -> list[str]:
 
 
 def node_help(name: str, module: str, usage: str = "") -> str:
-    """The ``--help`` text of the node console script ``name``: usage and the docstring of ``module``."""
+    """The ``--help`` text of the node console script ``name``: usage and the docstring of
+    ``module``."""
     import ast  # only for --help
 
     with open(importlib.util.find_spec(module).origin, encoding="utf-8") as source:
         doc = ast.get_docstring(ast.parse(source.read())) or ""
-    return (f"usage: {name} [-h] {usage}[--ros-args [-r FROM:=TO] [-p NAME:=VALUE] [--params-file FILE] "
-            f"[--log-level LEVEL] ...]\n\n{doc}\n")
+    return (
+        f"usage: {name} [-h] {usage}[--ros-args [-r FROM:=TO] [-p NAME:=VALUE] "
+        "[--params-file FILE] "
+        f"[--log-level LEVEL] ...]\n\n{doc}\n"
+    )
 
 
 def start(module: str, name: str | None = None, usage: str = "") -> int:
-    """Take the stop signals, import the node ``module``, run its ``main()``; its exit status (0 if a stop came
-    while it was imported). With ``name`` (a node's console script), ``-h``/``--help`` among its own arguments
+    """Take the stop signals, import the node ``module``, run its ``main()``; its exit status (0 if
+    a stop came while it was imported). With ``name`` (a node's console script), ``-h``/``--help``
+    among its own arguments
     prints :func:`node_help` instead and returns 0."""
     if name is not None and {"-h", "--help"} & set(own_arguments(sys.argv[1:])):
         print(node_help(name, module, usage), end="")
@@ -81,7 +87,9 @@ def start(module: str, name: str | None = None, usage: str = "") -> int:
 
 def _entry(name: str, module: str, node: bool = True, usage: str = "") -> Callable[[], int]:
     def main() -> int:
-        return start(module, name if node else None, usage)  # catheter_sim has its own argparse --help
+        return start(
+            module, name if node else None, usage
+        )  # catheter_sim has its own argparse --help
 
     main.__name__ = main.__qualname__ = name
     main.__doc__ = f"The ``{name}`` console script: :func:`start` of ``{module}``."
@@ -89,8 +97,12 @@ def _entry(name: str, module: str, node: bool = True, usage: str = "") -> Callab
 
 
 # One entry point per console script (setup.py), named as the script.
-bag_recorder = _entry("bag_recorder", "catheter_control.nodes.bag_recorder", usage="[--reindex DIR] ")
-configuration_command = _entry("configuration_command", "catheter_control.nodes.configuration_command")
+bag_recorder = _entry(
+    "bag_recorder", "catheter_control.nodes.bag_recorder", usage="[--reindex DIR] "
+)
+configuration_command = _entry(
+    "configuration_command", "catheter_control.nodes.configuration_command"
+)
 foxglove_view = _entry("foxglove_view", "catheter_control.nodes.foxglove_view")
 shape = _entry("shape", "catheter_control.nodes.shape")
 sim_camera = _entry("sim_camera", "catheter_control.nodes.sim_camera")

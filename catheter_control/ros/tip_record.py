@@ -1,4 +1,5 @@
-"""Time series of the tip, its errors, tensions and slack, recorded by :class:`~catheter_control.ros.client.CatheterClient`.
+"""Time series of the tip, its errors, tensions and slack, recorded by
+:class:`~catheter_control.ros.client.CatheterClient`.
 
 :class:`TipRecord` is plain numpy (the demo and tests read it without ROS);
 :class:`TipRecorder` appends the samples of the client's messages as they
@@ -12,7 +13,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from catheter_control.ros.interface import SIM_TRUE_SHAPE, SLACK, TENDON_STATES, TIP_MEASURED, TRACKING_ERROR
+from catheter_control.ros.interface import (
+    SIM_TRUE_SHAPE,
+    SLACK,
+    TENDON_STATES,
+    TIP_MEASURED,
+    TRACKING_ERROR,
+)
 
 
 def stamp_seconds(header, fallback: float) -> float:
@@ -23,7 +30,8 @@ def stamp_seconds(header, fallback: float) -> float:
 
 @dataclass(frozen=True)
 class TipRecord:
-    """Time series recorded between :meth:`CatheterClient.start_recording` and :meth:`~CatheterClient.stop_recording`.
+    """Time series recorded between :meth:`CatheterClient.start_recording` and
+    :meth:`~CatheterClient.stop_recording`.
 
     Every time is [s] after :attr:`start`, taken from the messages' stamps
     (``tip_measured``: the camera's capture time; ``sim/true_shape``,
@@ -39,7 +47,8 @@ class TipRecord:
         Order of the tension and slack columns.
     goal_time, goal_tip : ndarray, shapes (k,), (k, 3)
         Goal tips [m] and the times they became active (tip goals the client sent,
-        and goal tips given to :meth:`~CatheterClient.start_recording` / :meth:`~CatheterClient.record_goal_tip`).
+        and goal tips given to :meth:`~CatheterClient.start_recording` /
+        :meth:`~CatheterClient.record_goal_tip`).
     vision_time, vision_tip : ndarray, shapes (n,), (n, 3)
         ``tip_measured`` positions [m].
     error_time, tracking_error : ndarray, shapes (e,), (e, 3)
@@ -68,7 +77,8 @@ class TipRecord:
     slack: np.ndarray
 
     def goal_at(self, times: Sequence[float] | np.ndarray) -> np.ndarray:
-        """The goal tip [m] active at each of ``times`` [s] (the latest at or before it); NaN before the first goal."""
+        """The goal tip [m] active at each of ``times`` [s] (the latest at or before it); NaN
+        before the first goal."""
         times = np.asarray(times, dtype=float)
         index = np.searchsorted(self.goal_time, times, side="right") - 1
         out = np.full((times.size, 3), np.nan)
@@ -77,15 +87,19 @@ class TipRecord:
         return out
 
     def vision_error(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(times [s], |tip_measured - goal tip| [m])`` for every vision sample after the first goal."""
+        """``(times [s], |tip_measured - goal tip| [m])`` for every vision sample after the first
+        goal."""
         return self._error(self.vision_time, self.vision_tip)
 
     def true_error(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(times [s], |true tip - goal tip| [m])`` for every ``sim/true_shape`` sample after the first goal."""
+        """``(times [s], |true tip - goal tip| [m])`` for every ``sim/true_shape`` sample after the
+        first goal."""
         return self._error(self.true_time, self.true_tip)
 
     def _error(self, times: np.ndarray, tips: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        distance = np.linalg.norm(tips - self.goal_at(times), axis=1) if times.size else np.empty(0)
+        distance = (
+            np.linalg.norm(tips - self.goal_at(times), axis=1) if times.size else np.empty(0)
+        )
         keep = np.isfinite(distance)
         return times[keep], distance[keep]
 
@@ -101,10 +115,14 @@ class TipRecord:
         """Tendons whose slack displacement exceeded ``threshold`` [m] at any sample."""
         if not self.slack.size:
             return ()
-        return tuple(n for n, s in zip(self.tendon_names, np.nanmax(self.slack, axis=0)) if s > threshold)
+        return tuple(
+            n for n, s in zip(self.tendon_names, np.nanmax(self.slack, axis=0)) if s > threshold
+        )
 
     def between(self, begin: float, end: float = float("inf")) -> "TipRecord":
-        """The samples with ``begin <= time < end`` [s]; goals are kept (the one active at ``begin`` included)."""
+        """The samples with ``begin <= time < end`` [s]; goals are kept (the one active at
+        ``begin`` included)."""
+
         def cut(times: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             keep = (times >= begin) & (times < end)
             return times[keep], values[keep]
@@ -112,16 +130,26 @@ class TipRecord:
         fields = {}
         for name in ("vision", "error", "true", "tension", "slack"):
             times = getattr(self, f"{name}_time")
-            value_name = {"vision": "vision_tip", "error": "tracking_error", "true": "true_tip",
-                          "tension": "tensions", "slack": "slack"}[name]
+            value_name = {
+                "vision": "vision_tip",
+                "error": "tracking_error",
+                "true": "true_tip",
+                "tension": "tensions",
+                "slack": "slack",
+            }[name]
             fields[f"{name}_time"], fields[value_name] = cut(times, getattr(self, value_name))
-        return TipRecord(start=self.start, tendon_names=self.tendon_names, goal_time=self.goal_time,
-                         goal_tip=self.goal_tip, **fields)
-
+        return TipRecord(
+            start=self.start,
+            tendon_names=self.tendon_names,
+            goal_time=self.goal_time,
+            goal_tip=self.goal_tip,
+            **fields,
+        )
 
 
 class TipRecorder:
-    """The lists a recording appends to, per series; :meth:`record` makes them a :class:`TipRecord`.
+    """The lists a recording appends to, per series; :meth:`record` makes them a
+    :class:`TipRecord`.
 
     Parameters
     ----------
@@ -136,7 +164,8 @@ class TipRecorder:
         self.tendon_names = tuple(tendon_names)
         self.n = len(self.tendon_names)
         self.series: dict[str, tuple[list[float], list[np.ndarray]]] = {
-            k: ([], []) for k in ("goal", "vision", "error", "true", "tension", "slack")}
+            k: ([], []) for k in ("goal", "vision", "error", "true", "tension", "slack")
+        }
 
     def add(self, series: str, stamp: float, value: Sequence[float] | np.ndarray) -> None:
         """Append ``value`` to ``series`` at ROS time ``stamp`` [s]."""
@@ -160,28 +189,42 @@ class TipRecorder:
             p = msg.poses[-1].pose.position
             self.add("true", stamp_seconds(msg.header, arrival), (p.x, p.y, p.z))
         elif topic in (TENDON_STATES.name, SLACK.name):
-            # tensions are the torque sensors' (effort), slack the estimator's displacements (position)
+            # tensions are the torque sensors' (effort), slack the estimator's displacements
+            # (position)
             tensions = topic == TENDON_STATES.name
             values = self._tendon_values(msg, "effort" if tensions else "position")
             if values is not None:
-                self.add("tension" if tensions else "slack", stamp_seconds(msg.header, arrival), values)
+                self.add(
+                    "tension" if tensions else "slack", stamp_seconds(msg.header, arrival), values
+                )
 
     def _tendon_values(self, msg: Any, field: str) -> np.ndarray | None:
-        """``msg.<field>`` in :attr:`tendon_names`' order (NaN: a field of another length); None: a tendon missing."""
+        """``msg.<field>`` in :attr:`tendon_names`' order (NaN: a field of another length); None: a
+        tendon missing."""
         index = {n: i for i, n in enumerate(msg.name)}
         if any(n not in index for n in self.tendon_names):
             return None
         values = getattr(msg, field)
-        return np.array([values[index[n]] if len(values) == len(msg.name) else np.nan
-                         for n in self.tendon_names], dtype=float)
+        return np.array(
+            [
+                values[index[n]] if len(values) == len(msg.name) else np.nan
+                for n in self.tendon_names
+            ],
+            dtype=float,
+        )
 
     def record(self) -> TipRecord:
         """The series so far, each sorted by time."""
+
         def arrays(series: str, width: int) -> tuple[np.ndarray, np.ndarray]:
             times, values = self.series[series]
-            order = np.argsort(times, kind="stable")  # stamps, not arrival: sorted for the goal look-up
-            return (np.asarray(times, dtype=float)[order],
-                    np.asarray(values, dtype=float).reshape(-1, width)[order])
+            order = np.argsort(
+                times, kind="stable"
+            )  # stamps, not arrival: sorted for the goal look-up
+            return (
+                np.asarray(times, dtype=float)[order],
+                np.asarray(values, dtype=float).reshape(-1, width)[order],
+            )
 
         goal_time, goal_tip = arrays("goal", 3)
         vision_time, vision_tip = arrays("vision", 3)
@@ -189,6 +232,19 @@ class TipRecorder:
         true_time, true_tip = arrays("true", 3)
         tension_time, tensions = arrays("tension", self.n)
         slack_time, slack = arrays("slack", self.n)
-        return TipRecord(self.start, self.tendon_names, goal_time, goal_tip, vision_time, vision_tip,
-                         error_time, tracking_error, true_time, true_tip, tension_time, tensions,
-                         slack_time, slack)
+        return TipRecord(
+            self.start,
+            self.tendon_names,
+            goal_time,
+            goal_tip,
+            vision_time,
+            vision_tip,
+            error_time,
+            tracking_error,
+            true_time,
+            true_tip,
+            tension_time,
+            tensions,
+            slack_time,
+            slack,
+        )

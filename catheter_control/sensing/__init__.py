@@ -23,5 +23,13 @@ from .fit import (
     polyline_position,
 )
 
-__all__ = ["FIT_DEFAULTS", "FIT_SCHEMA", "SectionArc", "ShapeFit", "ShapeFitError", "fit_defaults", "fit_shape",
-           "polyline_position"]
+__all__ = [
+    "FIT_DEFAULTS",
+    "FIT_SCHEMA",
+    "SectionArc",
+    "ShapeFit",
+    "ShapeFitError",
+    "fit_defaults",
+    "fit_shape",
+    "polyline_position",
+]

@@ -1,4 +1,5 @@
-"""Shape sensing: labelled point cloud -> backbone -> per-section arcs -> measured q (§IV-A, §IV-B).
+"""Shape sensing: labelled point cloud -> backbone -> per-section arcs -> measured q (§IV-A,
+§IV-B).
 
 Camarillo et al. 2009 (§IV-A) fit the vision system's point cloud, register it
 to the catheter frame at the proximal-most marker band, fit a circle per section
@@ -41,61 +42,127 @@ from ..model.beam import bend_plane_angles
 from ..model.schema import ParameterSpec, Schema
 from .results import SectionArc, ShapeFit, ShapeFitError
 
-__all__ = ["ShapeFitError", "SectionArc", "ShapeFit", "fit_defaults", "fit_shape", "Arc", "three_point_arc"]
+__all__ = [
+    "ShapeFitError",
+    "SectionArc",
+    "ShapeFit",
+    "fit_defaults",
+    "fit_shape",
+    "Arc",
+    "three_point_arc",
+]
 
 _Y = np.array([0.0, 1.0, 0.0])
 _MARGIN = 4e-3  # [m] of coarse order on either side of a section's band edges
 
 
-#: The shape node's fit parameters (live): what :func:`fit_shape` takes besides the cloud and the catheter.
-#: The bounds (``max_points``, ``max_extent``, ``max_curvature``, ``max_axial_strain``) refuse clouds and fits
-#: implausible for the catheter before the work they would cost; their defaults follow from the catheter
+#: The shape node's fit parameters (live): what :func:`fit_shape` takes besides the cloud and the
+#: catheter.
+#: The bounds (``max_points``, ``max_extent``, ``max_curvature``, ``max_axial_strain``) refuse
+#: clouds and fits
+#: implausible for the catheter before the work they would cost; their defaults follow from the
+#: catheter
 #: (:func:`fit_defaults`).
 FIT_SCHEMA: Schema = (
-    ParameterSpec("surface_points", "bool", "the cloud's points lie on the catheter surface (true) or on its "
-                  "backbone (false)", read_only=False),
-    ParameterSpec("spacing", "double", "spacing of the resampled backbone", "m", 1e-5, 0.05, read_only=False),
-    ParameterSpec("min_points", "integer", "fewest points a cloud must have", "", 6, 1_000_000, read_only=False),
-    ParameterSpec("max_points", "integer", "most points a cloud may have (refused before it is read)", "", 6,
-                  50_000_000, read_only=False),
-    ParameterSpec("max_extent", "double", "largest bounding-box diagonal of a cloud; default twice the catheter's "
-                  "length", "m", 1e-3, 1e3, read_only=False),
-    ParameterSpec("max_curvature", "double", "largest |kappa| of a fitted section; default 1/(2 outer radius)",
-                  "1/m", 1e-3, 1e6, read_only=False),
-    ParameterSpec("max_axial_strain", "double", "largest |axial strain| of a fitted section (its length "
-                  "between the bands vs l0)", "", 1e-3, 10.0, read_only=False),
+    ParameterSpec(
+        "surface_points",
+        "bool",
+        "the cloud's points lie on the catheter surface (true) or on its " "backbone (false)",
+        read_only=False,
+    ),
+    ParameterSpec(
+        "spacing", "double", "spacing of the resampled backbone", "m", 1e-5, 0.05, read_only=False
+    ),
+    ParameterSpec(
+        "min_points",
+        "integer",
+        "fewest points a cloud must have",
+        "",
+        6,
+        1_000_000,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "max_points",
+        "integer",
+        "most points a cloud may have (refused before it is read)",
+        "",
+        6,
+        50_000_000,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "max_extent",
+        "double",
+        "largest bounding-box diagonal of a cloud; default twice the catheter's " "length",
+        "m",
+        1e-3,
+        1e3,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "max_curvature",
+        "double",
+        "largest |kappa| of a fitted section; default 1/(2 outer radius)",
+        "1/m",
+        1e-3,
+        1e6,
+        read_only=False,
+    ),
+    ParameterSpec(
+        "max_axial_strain",
+        "double",
+        "largest |axial strain| of a fitted section (its length " "between the bands vs l0)",
+        "",
+        1e-3,
+        10.0,
+        read_only=False,
+    ),
 )
 #: Defaults of :data:`FIT_SCHEMA` that do not depend on the catheter (those of :func:`fit_shape`).
-FIT_DEFAULTS = {"surface_points": True, "spacing": 1e-3, "min_points": 30, "max_points": 1_000_000,
-                "max_axial_strain": 0.5}
+FIT_DEFAULTS = {
+    "surface_points": True,
+    "spacing": 1e-3,
+    "min_points": 30,
+    "max_points": 1_000_000,
+    "max_axial_strain": 0.5,
+}
 
 
 def fit_defaults(section_lengths: object, outer_radius: float) -> dict:
-    """Every default of :data:`FIT_SCHEMA` for a catheter of ``section_lengths`` [m] and ``outer_radius`` [m].
+    """Every default of :data:`FIT_SCHEMA` for a catheter of ``section_lengths`` [m] and
+    ``outer_radius`` [m].
 
-    ``max_extent`` is twice the catheter's length [m]: a backbone of length L has a bounding-box diagonal
-    of at most L, and the margin leaves room for outliers around it; ``max_curvature`` is ``1 / (2 r)``
+    ``max_extent`` is twice the catheter's length [m]: a backbone of length L has a bounding-box
+    diagonal of at most L, and the margin leaves room for outliers around it; ``max_curvature`` is
+    ``1 / (2 r)``
     [1/m]: a tube bent tighter than its own diameter is kinked, not a measurement.
     """
     length = float(np.sum(np.asarray(section_lengths, dtype=float)))
     return {**FIT_DEFAULTS, "max_extent": 2.0 * length, "max_curvature": 0.5 / float(outer_radius)}
 
 
-
 # ------------------------------------------------------------------ input checks
-def _check_cloud(points: object, markers: object, m: int, max_points: int | None = None
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def _check_cloud(
+    points: object, markers: object, m: int, max_points: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     try:
         xyz = np.asarray(points)
     except (TypeError, ValueError) as exc:
-        raise ShapeFitError(f"points: expected an N x 3 array of coordinates [m], got {type(points).__name__}") from exc
+        raise ShapeFitError(
+            f"points: expected an N x 3 array of coordinates [m], got {type(points).__name__}"
+        ) from exc
     if xyz.dtype.names is not None:
         names = xyz.dtype.names
         missing = [f for f in ("x", "y", "z") if f not in names]
         if missing:
-            raise ShapeFitError(f"points: structured array lacks field(s) {missing} (has {list(names)})")
+            raise ShapeFitError(
+                f"points: structured array lacks field(s) {missing} (has {list(names)})"
+            )
         if markers is None and "marker" not in names:
-            raise ShapeFitError(f"points: structured array lacks field 'marker' (has {list(names)})")
+            raise ShapeFitError(
+                f"points: structured array lacks field 'marker' (has {list(names)})"
+            )
         if markers is None:
             markers = xyz["marker"]
         xyz = np.column_stack([xyz["x"], xyz["y"], xyz["z"]])
@@ -108,20 +175,36 @@ def _check_cloud(points: object, markers: object, m: int, max_points: int | None
     if len(xyz) == 0:
         raise ShapeFitError("points: the cloud is empty")
     if max_points is not None and len(xyz) > max_points:  # before any copy of it
-        raise ShapeFitError(f"points: {len(xyz)} points, expected at most {max_points} (max_points)")
+        raise ShapeFitError(
+            f"points: {len(xyz)} points, expected at most {max_points} (max_points)"
+        )
     lab = np.asarray(markers)
     if lab.dtype.kind not in "iuf":
         raise ShapeFitError(f"markers: expected numeric labels, got dtype {lab.dtype}")
     if lab.shape != (len(xyz),):
-        raise ShapeFitError(f"markers: expected shape ({len(xyz)},) (one per point), got {lab.shape}")
+        raise ShapeFitError(
+            f"markers: expected shape ({len(xyz)},) (one per point), got {lab.shape}"
+        )
     xyz = xyz.astype(float)
-    if not np.isfinite(xyz.reshape(-1)).all():  # the flat check is cheap; the per-row one only to report
+    if not np.isfinite(
+        xyz.reshape(-1)
+    ).all():  # the flat check is cheap; the per-row one only to report
         bad = ~np.isfinite(xyz).all(axis=1)
-        raise ShapeFitError(f"points: {int(bad.sum())} of {len(xyz)} points hold NaN or inf (first at row {int(np.argmax(bad))})")
+        raise ShapeFitError(
+            f"points: {int(bad.sum())} of {len(xyz)} points hold NaN or inf (first at row "
+            f"{int(np.argmax(bad))})"
+        )
     lab = lab.astype(float)
-    if not np.isfinite(lab).all() or (lab != np.round(lab)).any() or lab.min() < 0 or lab.max() > m:
+    if (
+        not np.isfinite(lab).all()
+        or (lab != np.round(lab)).any()
+        or lab.min() < 0
+        or lab.max() > m
+    ):
         wrong = lab[~(np.isfinite(lab) & (lab == np.round(lab)) & (lab >= 0) & (lab <= m))]
-        raise ShapeFitError(f"markers: expected integer labels 0..{m}, got e.g. {wrong[:3].tolist()}")
+        raise ShapeFitError(
+            f"markers: expected integer labels 0..{m}, got e.g. {wrong[:3].tolist()}"
+        )
     return xyz, lab.astype(np.int64)
 
 
@@ -134,7 +217,8 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 def _turns(omega: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """``exp(s [omega]x)`` for each ``s``, shape ``(len(s), 3, 3)``: a frame carried along an arc of curvature ``omega``.
+    """``exp(s [omega]x)`` for each ``s``, shape ``(len(s), 3, 3)``: a frame carried along an arc
+    of curvature ``omega``.
 
     Rodrigues' formula about the one axis ``omega / |omega|`` (scipy's
     ``Rotation.from_rotvec`` gives the same for ~10x the cost per call here).
@@ -146,8 +230,11 @@ def _turns(omega: np.ndarray, s: np.ndarray) -> np.ndarray:
     x, y, z = omega / w
     axis = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     angle = s * w
-    return (np.eye(3) + np.sin(angle)[:, None, None] * axis
-            + (2.0 * np.sin(0.5 * angle) ** 2)[:, None, None] * (axis @ axis))
+    return (
+        np.eye(3)
+        + np.sin(angle)[:, None, None] * axis
+        + (2.0 * np.sin(0.5 * angle) ** 2)[:, None, None] * (axis @ axis)
+    )
 
 
 def _turn(omega: np.ndarray, s: float) -> np.ndarray:
@@ -165,7 +252,8 @@ def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _median(v: np.ndarray) -> float:
-    """Median of a 1-D array by one partition (``np.median`` costs ~3x more on a few thousand values)."""
+    """Median of a 1-D array by one partition (``np.median`` costs ~3x more on a few thousand
+    values)."""
     n = len(v)
     k = n // 2
     if n % 2:
@@ -175,7 +263,8 @@ def _median(v: np.ndarray) -> float:
 
 
 def _robust_centre(p: np.ndarray) -> np.ndarray:
-    """Coordinate-wise (upper) median, then the mean of the points near it (stray labels do not pull it)."""
+    """Coordinate-wise (upper) median, then the mean of the points near it (stray labels do not
+    pull it)."""
     k = len(p) // 2
     c = np.partition(p, k, axis=0)[k]
     rel = p - c
@@ -185,8 +274,13 @@ def _robust_centre(p: np.ndarray) -> np.ndarray:
 
 
 def _quantiles(v: np.ndarray, qs: tuple[float, ...]) -> list[float]:
-    """Linear-interpolated quantiles of ``v`` (one sort; ``np.percentile`` costs more for a few values)."""
-    if len(v) == 0:  # every caller checks its points first; this keeps a missed case a refusal, not an IndexError
+    """Linear-interpolated quantiles of ``v`` (one sort; ``np.percentile`` costs more for a few
+    values)."""
+    if (
+        len(v) == 0
+        # every caller checks its points first; this keeps a missed case a refusal, not an
+        # IndexError
+    ):
         raise ShapeFitError("no points left to take quantiles of (a degenerate cloud)")
     v = np.sort(v)
     last = len(v) - 1
@@ -210,7 +304,8 @@ def _band_edge(s: np.ndarray) -> float:
 
 
 def polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Arc position [m] along the polyline ``vertices`` (V, 3) of each point's closest polyline point, and its distance [m].
+    """Arc position [m] along the polyline ``vertices`` (V, 3) of each point's closest polyline
+    point, and its distance [m].
 
     All segments at once from the dot products of the points with the
     vertices (``|p - a - t(b - a)|^2`` expanded), two products for the cloud.
@@ -233,7 +328,8 @@ def polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, 
 
 
 class Arc:
-    """A constant-curvature arc: point ``q0``, unit tangent ``t0``, unit normal ``n0``, signed curvature ``k``.
+    """A constant-curvature arc: point ``q0``, unit tangent ``t0``, unit normal ``n0``, signed
+    curvature ``k``.
 
     ``p(s) = q0 + t0 sin(ks)/k + n0 (1 - cos ks)/k``: written with sinc, it is a
     straight line at ``k = 0``, so straight and bent sections are one case.
@@ -248,22 +344,29 @@ class Arc:
         return self.q0 + along[:, None] * self.t0 + across[:, None] * self.n0
 
     def half_angle(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``sin(ks/2)``, ``cos(ks/2)``: every trigonometric term of the arc at ``s`` follows from these two."""
+        """``sin(ks/2)``, ``cos(ks/2)``: every trigonometric term of the arc at ``s`` follows from
+        these two."""
         half = 0.5 * self.k * s
         return np.sin(half), np.cos(half)
 
-    def foot_local(self, s: np.ndarray, half_sin: np.ndarray | None = None,
-                   half_cos: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """The arc point at ``s`` in the arc's frame: its ``t0`` and ``n0`` components (given :meth:`half_angle`, or not)."""
+    def foot_local(
+        self, s: np.ndarray, half_sin: np.ndarray | None = None, half_cos: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The arc point at ``s`` in the arc's frame: its ``t0`` and ``n0`` components (given
+        :meth:`half_angle`, or not)."""
         k = self.k
         if abs(k) < 1e-12:
             return s, 0.5 * k * s * s
         if half_sin is None:
             half_sin, half_cos = self.half_angle(s)
-        return 2.0 * half_sin * half_cos / k, 2.0 * half_sin * half_sin / k  # (1 - cos ks)/k without cancellation
+        return (
+            2.0 * half_sin * half_cos / k,
+            2.0 * half_sin * half_sin / k,
+        )  # (1 - cos ks)/k without cancellation
 
     def param_local(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """:meth:`param` from a point's ``t0`` and ``n0`` components ``a``, ``b`` (relative to ``q0``)."""
+        """:meth:`param` from a point's ``t0`` and ``n0`` components ``a``, ``b`` (relative to
+        ``q0``)."""
         if abs(self.k) < 1e-12:
             return a
         return np.arctan2(self.k * a, 1.0 - self.k * b) / self.k
@@ -285,7 +388,9 @@ class Arc:
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 def three_point_arc(p0: np.ndarray, pm: np.ndarray, p1: np.ndarray) -> Arc:
@@ -301,13 +406,21 @@ def three_point_arc(p0: np.ndarray, pm: np.ndarray, p1: np.ndarray) -> Arc:
     a, b = p0 - pm, p1 - pm
     w = _cross(a, b)
     sin_area = math.sqrt(float(w @ w))
-    la, lb, lab = math.sqrt(float(a @ a)), math.sqrt(float(b @ b)), math.sqrt(float((a - b) @ (a - b)))
+    la, lb, lab = (
+        math.sqrt(float(a @ a)),
+        math.sqrt(float(b @ b)),
+        math.sqrt(float((a - b) @ (a - b))),
+    )
     k = 2 * sin_area / max(la * lb * lab, 1e-300)
     towards = _cross(la * la * b - lb * lb * a, w)
     size = math.sqrt(float(towards @ towards))
     if k * max(la, lb) < 1e-12 or size == 0.0:  # collinear: a line along the chord
         t0 = _unit(p1 - p0)
-        n0 = _cross(t0, np.array([1.0, 0.0, 0.0])) if abs(t0[0]) < 0.9 else _cross(t0, np.array([0.0, 0.0, 1.0]))
+        n0 = (
+            _cross(t0, np.array([1.0, 0.0, 0.0]))
+            if abs(t0[0]) < 0.9
+            else _cross(t0, np.array([0.0, 0.0, 1.0]))
+        )
         return Arc(pm, t0, _unit(n0), 0.0)
     n0 = towards / size
     t0 = _unit(_cross(n0, w))
@@ -316,9 +429,18 @@ def three_point_arc(p0: np.ndarray, pm: np.ndarray, p1: np.ndarray) -> Arc:
     return Arc(pm, t0, n0, k)
 
 
-def _gauss_newton_arc(arc: Arc, rows: np.ndarray, s: np.ndarray, foot_a: np.ndarray, foot_b: np.ndarray,
-                      off_n: np.ndarray, off_b: np.ndarray, dist: np.ndarray, radius: float,
-                      ends: tuple[float, float]) -> Arc:
+def _gauss_newton_arc(
+    arc: Arc,
+    rows: np.ndarray,
+    s: np.ndarray,
+    foot_a: np.ndarray,
+    foot_b: np.ndarray,
+    off_n: np.ndarray,
+    off_b: np.ndarray,
+    dist: np.ndarray,
+    radius: float,
+    ends: tuple[float, float],
+) -> Arc:
     """One Gauss-Newton step of the geometric fit of an arc (tube of ``radius``, or backbone if 0).
 
     The perturbations of a circular arc, seen in its normal plane at ``s``,
@@ -333,9 +455,11 @@ def _gauss_newton_arc(arc: Arc, rows: np.ndarray, s: np.ndarray, foot_a: np.ndar
     """
     k = arc.k
     h = max(abs(ends[0]), abs(ends[1]), 1e-6)  # scale of s: a well-conditioned normal matrix
+
     def basis(x: np.ndarray, along: np.ndarray, across: np.ndarray) -> np.ndarray:
         second = across / k if abs(k) >= 1e-12 else 0.5 * x * x  # (1 - cos kx)/k^2
         return np.array([np.ones_like(x), along / h, second / (h * h)])
+
     f = basis(s, foot_a, foot_b)  # (3, K)
     if radius > 0:
         jac = np.vstack([f * (off_n / dist), f * (off_b / dist)])  # (6, K)
@@ -355,7 +479,8 @@ def _gauss_newton_arc(arc: Arc, rows: np.ndarray, s: np.ndarray, foot_a: np.ndar
 
 
 def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> Arc:
-    """Plane by principal axes and Taubin's circle in it, as an arc at the conic point nearest the centroid.
+    """Plane by principal axes and Taubin's circle in it, as an arc at the conic point nearest the
+    centroid.
 
     ``work`` holds the points as columns (3 x K: row-wise sums are the fast ones).
     Taubin's algebraic fit ``A |x|^2 + B.x + C = 0`` (``x`` in the plane, about
@@ -382,7 +507,9 @@ def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> Arc:
     c = -zm * a
     root = math.sqrt(max(float(b @ b - 4 * a * c), 1e-300))
     curvature = 2 * a / root  # signed: > 0 bends towards n0
-    if abs(curvature) > 1e-9:  # a circle, centre -b/2a, radius root/2|a|: the centroid's foot on it
+    if (
+        abs(curvature) > 1e-9
+    ):  # a circle, centre -b/2a, radius root/2|a|: the centroid's foot on it
         middle = -b / (2 * a)
         x = middle * (1.0 - root / (2 * abs(a)) / math.sqrt(float(middle @ middle)))
     else:  # a line b.x + c = 0
@@ -395,9 +522,19 @@ def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> Arc:
     return Arc(o + x @ basis, t0, n0, curvature)
 
 
-def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: Arc, radius: float, start: np.ndarray | None,
-             distal_band: int | None, min_band_points: int, passes: int = 3, section: int | str = "?"):
-    """One section from an initial arc: trimmed, then refitted (plane and circle, then Gauss-Newton steps).
+def _fit_arc(
+    points: np.ndarray,
+    labels: np.ndarray,
+    initial: Arc,
+    radius: float,
+    start: np.ndarray | None,
+    distal_band: int | None,
+    min_band_points: int,
+    passes: int = 3,
+    section: int | str = "?",
+):
+    """One section from an initial arc: trimmed, then refitted (plane and circle, then Gauss-Newton
+    steps).
 
     Each pass keeps the points near the current arc (first: within the tube plus
     2.5 mm; then within 4 MAD of the residual) and between the section's ends on
@@ -410,7 +547,8 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: Arc, radius: float
     distal = labels == distal_band if distal_band is not None else None
     keep = np.ones(len(points), dtype=bool)
     for k in range(passes + 1):
-        # everything in the arc's own frame (t0, n0, b0): one product instead of a foot point per point
+        # everything in the arc's own frame (t0, n0, b0): one product instead of a foot point per
+        # point
         rows = np.array([arc.t0, arc.n0, _cross(arc.t0, arc.n0)])
         local = (points - arc.q0) @ rows.T
         a, b, c = local[:, 0], local[:, 1], local[:, 2]
@@ -423,34 +561,58 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: Arc, radius: float
         if k == 0:
             near = np.abs(residual) <= radius + 2.5e-3
         else:
-            kept = residual[keep][::4]  # a threshold needs no more: a quarter of the points, a quarter of the cost
+            kept = residual[keep][
+                ::4
+            ]  # a threshold needs no more: a quarter of the points, a quarter of the cost
             med = _median(kept)
             mad = 1.4826 * _median(np.abs(kept - med)) + 1e-6
             near = np.abs(residual - med) <= 4.0 * mad
         if near.sum() < 6:
-            raise ShapeFitError(f"section {section}: fewer than 6 points near its fitted arc (a degenerate cloud)")
+            raise ShapeFitError(
+                f"section {section}: fewer than 6 points near its fitted arc (a degenerate cloud)"
+            )
         if distal is not None and (distal & near).sum() >= min_band_points:
             s_end = _band_edge(s[distal & near])
         else:  # no distal band: the last point in view
             s_end = _quantiles(s[near], (0.995,))[0]
-        s_start = float(arc.param(start[None])[0]) if start is not None else _quantiles(s[near], (0.005,))[0]
+        s_start = (
+            float(arc.param(start[None])[0])
+            if start is not None
+            else _quantiles(s[near], (0.005,))[0]
+        )
         keep = near & (s >= s_start) & (s <= s_end)
         if keep.sum() < 6:
-            raise ShapeFitError(f"section {section}: fewer than 6 points left after outlier rejection")
+            raise ShapeFitError(
+                f"section {section}: fewer than 6 points left after outlier rejection"
+            )
         if k == passes:
             break
         if k > 0:  # near the answer: Gauss-Newton steps of the geometric fit
             sh, ch = half_sin[keep], half_cos[keep]
             sin_ks, cos_ks = 2.0 * sh * ch, 1.0 - 2.0 * sh * sh
             off_n = cos_ks * off_b[keep] - sin_ks * off_a[keep]
-            arc = _gauss_newton_arc(arc, rows, s[keep], foot_a[keep], foot_b[keep], off_n, c[keep], dist[keep],
-                                    radius, (s_start, s_end))
+            arc = _gauss_newton_arc(
+                arc,
+                rows,
+                s[keep],
+                foot_a[keep],
+                foot_b[keep],
+                off_n,
+                c[keep],
+                dist[keep],
+                radius,
+                (s_start, s_end),
+            )
             continue
-        # from the rough first arc: plane and circle of the backbone points under the surface points,
-        # over-relaxed (foot + 2 (p - r n - foot)): Gauss-Newton's step for a tube seen from all sides
+        # from the rough first arc: plane and circle of the backbone points under the surface
+        # points,
+        # over-relaxed (foot + 2 (p - r n - foot)): Gauss-Newton's step for a tube seen from all
+        # sides
         if radius > 0:
             g = 1.0 - 2.0 * radius / np.maximum(dist[keep], 1e-12)
-            work = np.array([a[keep] + off_a[keep] * g, b[keep] + off_b[keep] * g, c[keep] * (1.0 + g)])
+            work = np.array(
+                [a[keep] + off_a[keep] * g, b[keep] + off_b[keep] * g, c[keep] * (1.0 + g)]
+            )
         else:
             work = local[keep].T
         fitted = _plane_circle(work, np.array([1.0, 0.0, 0.0]))
@@ -459,20 +621,30 @@ def _fit_arc(points: np.ndarray, labels: np.ndarray, initial: Arc, radius: float
     return arc, keep, rms, s_start, s_end
 
 
-def _check_plausible(index: int, k: float, length: float, l0: float, max_curvature: float,
-                     max_axial_strain: float) -> None:
-    """Refuse a section fit that is no shape of this catheter (before its backbone is resampled: bounds the work)."""
+def _check_plausible(
+    index: int, k: float, length: float, l0: float, max_curvature: float, max_axial_strain: float
+) -> None:
+    """Refuse a section fit that is no shape of this catheter (before its backbone is resampled:
+    bounds the work)."""
     if not (math.isfinite(k) and math.isfinite(length)) or length <= 0:
-        raise ShapeFitError(f"section {index}: fit failed (curvature {k:.3g} 1/m, length {length:.3g} m)")
+        raise ShapeFitError(
+            f"section {index}: fit failed (curvature {k:.3g} 1/m, length {length:.3g} m)"
+        )
     if abs(k) > max_curvature:
-        raise ShapeFitError(f"section {index}: fitted curvature {abs(k):.4g} 1/m, expected at most {max_curvature:.4g} "
-                            f"1/m (max_curvature): not a shape of this catheter")
-    # a section's fitted length is its strained l0; without its bands (section 0, a missing tip band) at most that
+        raise ShapeFitError(
+            f"section {index}: fitted curvature {abs(k):.4g} 1/m, expected at most "
+            f"{max_curvature:.4g} "
+            f"1/m (max_curvature): not a shape of this catheter"
+        )
+    # a section's fitted length is its strained l0; without its bands (section 0, a missing tip
+    # band) at most that
     strain = 1.0 - length / l0
     if strain < -max_axial_strain:
-        raise ShapeFitError(f"section {index}: fitted length {length:.4g} m for l0 {l0:.4g} m (axial strain "
-                            f"{strain:.3g}), expected |axial strain| <= {max_axial_strain:g} (max_axial_strain): "
-                            f"not a shape of this catheter")
+        raise ShapeFitError(
+            f"section {index}: fitted length {length:.4g} m for l0 {l0:.4g} m (axial strain "
+            f"{strain:.3g}), expected |axial strain| <= {max_axial_strain:g} (max_axial_strain): "
+            f"not a shape of this catheter"
+        )
 
 
 # ------------------------------------------------------------------ the fit
@@ -540,28 +712,61 @@ def fit_shape(
         (see ``ShapeFit.configuration``).
     """
     l0, radius, spacing, straight_angle, bounds = _checked_arguments(
-        section_lengths, outer_radius, surface, spacing, straight_angle,
-        max_points, max_extent, max_curvature, max_axial_strain)
+        section_lengths,
+        outer_radius,
+        surface,
+        spacing,
+        straight_angle,
+        max_points,
+        max_extent,
+        max_curvature,
+        max_axial_strain,
+    )
     m = len(l0)
     xyz, lab = _check_cloud(points, markers, m, bounds["max_points"])
     seen = _seen_bands(xyz, lab, m, radius, min_points, min_band_points, bounds["max_extent"])
-    # the fit proper: a numerical failure (a division by zero, an overflow) on a degenerate cloud is a refusal
+    # the fit proper: a numerical failure (a division by zero, an overflow) on a degenerate cloud
+    # is a refusal
     try:
         with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
-            return _fit(xyz, lab, l0, m, seen, radius, spacing, straight_angle, min_points, min_band_points,
-                        bounds["max_curvature"], bounds["max_axial_strain"])
+            return _fit(
+                xyz,
+                lab,
+                l0,
+                m,
+                seen,
+                radius,
+                spacing,
+                straight_angle,
+                min_points,
+                min_band_points,
+                bounds["max_curvature"],
+                bounds["max_axial_strain"],
+            )
     except (FloatingPointError, np.linalg.LinAlgError) as exc:
-        # e.g. a cloud quantised to a grid coarser than the tube: points on the backbone itself, 0/0 in the tube fit
-        raise ShapeFitError(f"points: a degenerate cloud, not a sampled tube (quantised, scattered or coincident "
-                            f"points: the fit failed numerically: {exc})") from None
+        # e.g. a cloud quantised to a grid coarser than the tube: points on the backbone itself,
+        # 0/0 in the tube fit
+        raise ShapeFitError(
+            f"points: a degenerate cloud, not a sampled tube (quantised, scattered or coincident "
+            f"points: the fit failed numerically: {exc})"
+        ) from None
 
 
-def _checked_arguments(section_lengths: object, outer_radius: float, surface: bool, spacing: float,
-                       straight_angle: float, max_points: int | None, max_extent: float | None,
-                       max_curvature: float | None,
-                       max_axial_strain: float | None) -> tuple[np.ndarray, float, float, float, dict]:
-    """:func:`fit_shape`'s catheter and options checked: ``l0``, the tube radius (0: backbone points),
-    ``spacing``, ``straight_angle`` and the bounds (``max_points`` ... ``max_axial_strain``, defaults filled)."""
+def _checked_arguments(
+    section_lengths: object,
+    outer_radius: float,
+    surface: bool,
+    spacing: float,
+    straight_angle: float,
+    max_points: int | None,
+    max_extent: float | None,
+    max_curvature: float | None,
+    max_axial_strain: float | None,
+) -> tuple[np.ndarray, float, float, float, dict]:
+    """:func:`fit_shape`'s catheter and options checked: ``l0``, the tube radius (0: backbone
+    points),
+    ``spacing``, ``straight_angle`` and the bounds (``max_points`` ... ``max_axial_strain``,
+    defaults filled)."""
     try:
         l0 = numeric_array("section_lengths", section_lengths, "section lengths [m]")
         radius = positive_number("outer_radius", outer_radius, "m") if surface else 0.0
@@ -570,39 +775,66 @@ def _checked_arguments(section_lengths: object, outer_radius: float, surface: bo
     except ValueError as exc:
         raise ShapeFitError(str(exc)) from None
     if l0.ndim != 1 or len(l0) < 1 or not (np.isfinite(l0).all() and (l0 > 0).all()):
-        raise ShapeFitError(f"section_lengths: expected a vector of lengths > 0 [m], got {section_lengths!r}")
+        raise ShapeFitError(
+            f"section_lengths: expected a vector of lengths > 0 [m], got {section_lengths!r}"
+        )
     if not isinstance(surface, (bool, np.bool_)):
         raise ShapeFitError(f"surface: expected a bool, got {surface!r}")
-    bounds_default = fit_defaults(l0, outer_radius if isinstance(outer_radius, (int, float)) and outer_radius > 0
-                                  else 1e-3)
+    bounds_default = fit_defaults(
+        l0, outer_radius if isinstance(outer_radius, (int, float)) and outer_radius > 0 else 1e-3
+    )
     bounds = {
         "max_points": bounds_default["max_points"] if max_points is None else int(max_points),
         "max_extent": bounds_default["max_extent"] if max_extent is None else float(max_extent),
-        "max_curvature": bounds_default["max_curvature"] if max_curvature is None else float(max_curvature),
-        "max_axial_strain": (bounds_default["max_axial_strain"] if max_axial_strain is None
-                             else float(max_axial_strain)),
+        "max_curvature": bounds_default["max_curvature"]
+        if max_curvature is None
+        else float(max_curvature),
+        "max_axial_strain": (
+            bounds_default["max_axial_strain"]
+            if max_axial_strain is None
+            else float(max_axial_strain)
+        ),
     }
     return l0, radius, spacing, straight_angle, bounds
 
 
-def _seen_bands(xyz: np.ndarray, lab: np.ndarray, m: int, radius: float, min_points: int, min_band_points: int,
-                max_extent: float) -> list[int]:
-    """The bands seen (at least ``min_band_points`` points each); refuses too few points or bands, a cloud
+def _seen_bands(
+    xyz: np.ndarray,
+    lab: np.ndarray,
+    m: int,
+    radius: float,
+    min_points: int,
+    min_band_points: int,
+    max_extent: float,
+) -> list[int]:
+    """The bands seen (at least ``min_band_points`` points each); refuses too few points or bands,
+    a cloud
     too small to be a tube, or one larger than ``max_extent`` [m]."""
     if len(xyz) < min_points:
         raise ShapeFitError(f"points: too few points ({len(xyz)}; at least {min_points} needed)")
-    columns = xyz.T.copy()  # reductions along contiguous rows: ~20x faster than axis=0 on an N x 3 array
+    columns = (
+        xyz.T.copy()
+    )  # reductions along contiguous rows: ~20x faster than axis=0 on an N x 3 array
     extent = float(np.linalg.norm(columns.max(axis=1) - columns.min(axis=1)))
     if extent < max(5 * radius, 5e-3):
-        raise ShapeFitError(f"points: all points (nearly) coincident (cloud extent {extent * 1e3:.3g} mm)")
+        raise ShapeFitError(
+            f"points: all points (nearly) coincident (cloud extent {extent * 1e3:.3g} mm)"
+        )
     counts = np.bincount(lab, minlength=m + 1)
     seen = [b for b in range(1, m + 1) if counts[b] >= min_band_points]
     if len(seen) < 2:
-        raise ShapeFitError(f"markers: fewer than two marker bands seen (bands with >= {min_band_points} points: "
-                            f"{seen or 'none'}; expected bands 1..{m})")
-    if extent > max_extent:  # a cloud in mm, stretched, or with far outliers: refused before the work it would cost
-        raise ShapeFitError(f"points: cloud extent {extent:.4g} m, expected at most {max_extent:.4g} m (max_extent, "
-                            f"about the catheter's length; coordinates in metres?)")
+        raise ShapeFitError(
+            f"markers: fewer than two marker bands seen (bands with >= {min_band_points} points: "
+            f"{seen or 'none'}; expected bands 1..{m})"
+        )
+    if (
+        extent > max_extent
+    ):  # a cloud in mm, stretched, or with far outliers: refused before the work it would cost
+        raise ShapeFitError(
+            f"points: cloud extent {extent:.4g} m, expected at most {max_extent:.4g} m "
+            "(max_extent, "
+            f"about the catheter's length; coordinates in metres?)"
+        )
     return seen
 
 
@@ -641,25 +873,39 @@ FIRST_ARC_SHARE = 10
 FIRST_ARC_MIN_POINTS = 3
 
 
-def _coarse_order(xyz: np.ndarray, lab: np.ndarray, seen: list[int], radius: float,
-                  min_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Step 1: the seen bands' robust centres, and the points near the polyline through them (extended over the
-    visible shaft and past the tip) sorted by their position along it: centres, points, labels, positions [m]."""
+def _coarse_order(
+    xyz: np.ndarray, lab: np.ndarray, seen: list[int], radius: float, min_points: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Step 1: the seen bands' robust centres, and the points near the polyline through them
+    (extended over the
+    visible shaft and past the tip) sorted by their position along it: centres, points, labels,
+    positions [m]."""
     centres = np.array([_robust_centre(xyz[lab == b]) for b in seen])
     gaps = np.linalg.norm(np.diff(centres, axis=0), axis=1)
-    if gaps.min() < max(radius, MIN_BAND_GAP):  # no direction between them: the coarse order would be undefined
+    if gaps.min() < max(
+        radius, MIN_BAND_GAP
+    ):  # no direction between them: the coarse order would be undefined
         i = int(np.argmin(gaps))
-        raise ShapeFitError(f"markers: bands {seen[i]} and {seen[i + 1]} lie at one place ({gaps[i] * 1e3:.3g} mm "
-                            f"apart); expected them a section's length apart")
+        raise ShapeFitError(
+            f"markers: bands {seen[i]} and {seen[i + 1]} lie at one place ({gaps[i] * 1e3:.3g} mm "
+            f"apart); expected them a section's length apart"
+        )
     back = _unit(centres[0] - centres[1])
     ahead = _unit(centres[-1] - centres[-2])
     rel = xyz - centres[0]
     along = rel @ back
     lateral2 = np.einsum("ij,ij->i", rel, rel) - along * along
     shaft = (along > 0) & (lateral2 < (SHAFT_RADII * radius + SHAFT_MARGIN) ** 2)
-    reach = _quantiles(along[shaft], (SHAFT_REACH_QUANTILE,))[0] if shaft.sum() >= min_points else 0.0
-    vertices = np.vstack([centres[0] + back * max(reach, MIN_SHAFT_REACH), centres,
-                          centres[-1] + ahead * TIP_EXTENSION])
+    reach = (
+        _quantiles(along[shaft], (SHAFT_REACH_QUANTILE,))[0] if shaft.sum() >= min_points else 0.0
+    )
+    vertices = np.vstack(
+        [
+            centres[0] + back * max(reach, MIN_SHAFT_REACH),
+            centres,
+            centres[-1] + ahead * TIP_EXTENSION,
+        ]
+    )
     order, distance = polyline_position(xyz, vertices)
     longest = np.linalg.norm(np.diff(vertices, axis=0), axis=1).max()
     near = distance <= NEAR_FRACTION * longest + radius + NEAR_MARGIN
@@ -667,14 +913,18 @@ def _coarse_order(xyz: np.ndarray, lab: np.ndarray, seen: list[int], radius: flo
     xyz, lab, order = xyz[near][sort], lab[near][sort], order[near][sort]
     for b in seen:
         if (lab == b).sum() == 0:
-            raise ShapeFitError(f"markers: band {b}'s points all lie far from the line through the bands "
-                                f"(a scattered cloud)")
+            raise ShapeFitError(
+                f"markers: band {b}'s points all lie far from the line through the bands "
+                f"(a scattered cloud)"
+            )
     return centres, xyz, lab, order
 
 
-def _section_bounds(order: np.ndarray, lab: np.ndarray, seen: list[int],
-                    m: int) -> list[tuple[float, float, int | None]]:
-    """Step 2: each section's span ``(lo, hi, index)`` of the coarse order between the bands' distal edges
+def _section_bounds(
+    order: np.ndarray, lab: np.ndarray, seen: list[int], m: int
+) -> list[tuple[float, float, int | None]]:
+    """Step 2: each section's span ``(lo, hi, index)`` of the coarse order between the bands'
+    distal edges
     (index None: two sections merged by a missing band)."""
     edge = {b: _band_edge(order[lab == b]) for b in seen}
     bounds = [(-np.inf, edge[seen[0]], seen[0] - 1 if seen[0] == 1 else None)]
@@ -686,54 +936,93 @@ def _section_bounds(order: np.ndarray, lab: np.ndarray, seen: list[int],
 
 
 def _first_arc(pts: np.ndarray, index: int, anchor: dict[int, np.ndarray]) -> Arc:
-    """A robust first arc of section ``index`` through the proximal anchor, the middle and the distal anchor
+    """A robust first arc of section ``index`` through the proximal anchor, the middle and the
+    distal anchor
     (a band's centre, or the robust centre of the section's first or last points)."""
     tenth = max(len(pts) // FIRST_ARC_SHARE, FIRST_ARC_MIN_POINTS)
     p0 = anchor[index] if index in anchor else _robust_centre(pts[:tenth])
     p1 = anchor[index + 1] if index + 1 in anchor else _robust_centre(pts[-tenth:])
     mid = len(pts) // 2
-    pm = _robust_centre(pts[max(mid - tenth // 2, 0): mid + tenth // 2 + 1])
+    pm = _robust_centre(pts[max(mid - tenth // 2, 0) : mid + tenth // 2 + 1])
     return three_point_arc(p0, pm, p1)
 
 
-def _section_frames(index: int, arc: Arc, s_start: float, s_end: float,
-                    frame: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """Step 4: the section's frame at its proximal end, and the axes its curvature is expressed in."""
+def _section_frames(
+    index: int, arc: Arc, s_start: float, s_end: float, frame: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Step 4: the section's frame at its proximal end, and the axes its curvature is expressed
+    in."""
     if index == 0:
-        # registration at band 1: the base frame turned onto the measured tangent there (the shaft is a
-        # torsion-free arc from the base); its frames along the visible part are that one turned back
+        # registration at band 1: the base frame turned onto the measured tangent there (the shaft
+        # is a
+        # torsion-free arc from the base); its frames along the visible part are that one turned
+        # back
         at_band = _min_rotation(_Y, arc.tangent(s_end))
         frame = _turn(arc.curvature_vector, s_start - s_end) @ at_band
         return frame, np.eye(3)  # section 0's proximal frame is catheter_base itself
-    if frame is None:  # no fitted predecessor: register to the measured tangent at its proximal band
+    if (
+        frame is None
+    ):  # no fitted predecessor: register to the measured tangent at its proximal band
         frame = _min_rotation(_Y, arc.tangent(s_start))
     return frame, frame
 
 
-def _section_arc(index: int, arc: Arc, s_start: float, s_end: float, frame: np.ndarray, axes: np.ndarray,
-                 distal_seen: bool, rms: float, l0: float, straight_angle: float,
-                 max_axial_strain: float) -> SectionArc:
-    """The section's curvatures in ``axes``, its strain (NaN unless both bands bound it), its arc."""
+def _section_arc(
+    index: int,
+    arc: Arc,
+    s_start: float,
+    s_end: float,
+    frame: np.ndarray,
+    axes: np.ndarray,
+    distal_seen: bool,
+    rms: float,
+    l0: float,
+    straight_angle: float,
+    max_axial_strain: float,
+) -> SectionArc:
+    """The section's curvatures in ``axes``, its strain (NaN unless both bands bound it), its
+    arc."""
     length = s_end - s_start
     omega = arc.curvature_vector
     kappa_x, kappa_z = float(omega @ axes[:, 0]), float(omega @ axes[:, 2])
     strain = float("nan") if index == 0 or not distal_seen else 1.0 - length / l0
     if strain > max_axial_strain:  # compressed beyond the bound (stretched ones are refused above)
-        raise ShapeFitError(f"section {index}: fitted axial strain {strain:.3g}, expected |axial strain| <= "
-                            f"{max_axial_strain:g} (max_axial_strain): not a shape of this catheter")
+        raise ShapeFitError(
+            f"section {index}: fitted axial strain {strain:.3g}, expected |axial strain| <= "
+            f"{max_axial_strain:g} (max_axial_strain): not a shape of this catheter"
+        )
     bend = abs(arc.k) * length
     straight = bend < straight_angle
     return SectionArc(
-        index=index, kappa_x=kappa_x, kappa_z=kappa_z, axial_strain=strain,
+        index=index,
+        kappa_x=kappa_x,
+        kappa_z=kappa_z,
+        axial_strain=strain,
         bend_plane=float("nan") if straight else float(bend_plane_angles(kappa_x, kappa_z)),
-        residual=rms, arc_length=float(length), start=arc.at(s_start)[0], end=arc.at(s_end)[0],
-        centre=None if straight else arc.q0 + arc.n0 / arc.k, normal=_unit(omega) if not straight else
-        np.cross(arc.tangent(s_start), frame[:, 0]), radius=math.inf if straight else 1.0 / abs(arc.k))
+        residual=rms,
+        arc_length=float(length),
+        start=arc.at(s_start)[0],
+        end=arc.at(s_end)[0],
+        centre=None if straight else arc.q0 + arc.n0 / arc.k,
+        normal=_unit(omega) if not straight else np.cross(arc.tangent(s_start), frame[:, 0]),
+        radius=math.inf if straight else 1.0 / abs(arc.k),
+    )
 
 
-def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[int], radius: float, spacing: float,
-         straight_angle: float, min_points: int, min_band_points: int, max_curvature: float,
-         max_axial_strain: float) -> ShapeFit:
+def _fit(
+    xyz: np.ndarray,
+    lab: np.ndarray,
+    l0: np.ndarray,
+    m: int,
+    seen: list[int],
+    radius: float,
+    spacing: float,
+    straight_angle: float,
+    min_points: int,
+    min_band_points: int,
+    max_curvature: float,
+    max_axial_strain: float,
+) -> ShapeFit:
     """:func:`fit_shape` on a checked cloud (steps 1-4 of the module's docstring)."""
     centres, xyz, lab, order = _coarse_order(xyz, lab, seen, radius, min_points)
     bounds = _section_bounds(order, lab, seen, m)
@@ -751,25 +1040,50 @@ def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[in
         if index is None:  # two sections merged by a missing band: not observable
             frame, previous_end = None, None
             continue
-        # the coarse order is only good to a few mm at a joint: take a margin, trim by the fitted arc below
+        # the coarse order is only good to a few mm at a joint: take a margin, trim by the fitted
+        # arc below
         i0, i1 = np.searchsorted(order, [lo - _MARGIN, hi + _MARGIN], side="right")
         pts, labels = xyz[i0:i1], lab[i0:i1]
         if len(pts) < min_points // SECTION_POINTS_DIVISOR:
-            raise ShapeFitError(f"section {index}: too few points ({len(pts)}) between its marker bands")
+            raise ShapeFitError(
+                f"section {index}: too few points ({len(pts)}) between its marker bands"
+            )
         arc, keep, rms, s_start, s_end = _fit_arc(
-            pts, labels, _first_arc(pts, index, anchor), radius, previous_end,
-            index + 1 if index + 1 in seen else None, min_band_points, section=index)
+            pts,
+            labels,
+            _first_arc(pts, index, anchor),
+            radius,
+            previous_end,
+            index + 1 if index + 1 in seen else None,
+            min_band_points,
+            section=index,
+        )
         length = s_end - s_start
         _check_plausible(index, arc.k, length, l0[index], max_curvature, max_axial_strain)
         frame, axes = _section_frames(index, arc, s_start, s_end, frame)
-        section = _section_arc(index, arc, s_start, s_end, frame, axes, index + 1 in seen, rms, l0[index],
-                               straight_angle, max_axial_strain)
+        section = _section_arc(
+            index,
+            arc,
+            s_start,
+            s_end,
+            frame,
+            axes,
+            index + 1 in seen,
+            rms,
+            l0[index],
+            straight_angle,
+            max_axial_strain,
+        )
         sections.append(section)
-        configuration[3 * index: 3 * index + 3] = (section.kappa_x, section.kappa_z, section.axial_strain)
+        configuration[3 * index : 3 * index + 3] = (
+            section.kappa_x,
+            section.kappa_z,
+            section.axial_strain,
+        )
         # the resampled backbone of this section and its frames (turned by the arc)
         omega = arc.curvature_vector
         n = max(int(math.ceil(length / spacing)), 1)
-        grid = np.linspace(s_start, s_end, n + 1)[(1 if samples else 0):]
+        grid = np.linspace(s_start, s_end, n + 1)[(1 if samples else 0) :]
         samples.append(arc.at(grid))
         frames.append(_turns(omega, grid - s_start) @ frame)
         tangents.append(frames[-1][:, :, 1])
@@ -781,11 +1095,21 @@ def _fit(xyz: np.ndarray, lab: np.ndarray, l0: np.ndarray, m: int, seen: list[in
         residuals.append(rms**2 * keep.sum())
         n_inliers += int(keep.sum())
     if not sections:
-        raise ShapeFitError(f"markers: no section is bounded by two consecutive bands (bands seen: {seen})")
+        raise ShapeFitError(
+            f"markers: no section is bounded by two consecutive bands (bands seen: {seen})"
+        )
     frames_all = np.concatenate(frames)
     return ShapeFit(
-        points=np.vstack(samples), arc_length=np.concatenate(arc_at), tangents=np.vstack(tangents),
-        frames=frames_all, band_arc_lengths=band_arc, sections=tuple(sections), configuration=configuration,
-        tip_position=sections[-1].end, tip_direction=frames_all[-1][:, 1], registered=1 in seen,
-        residual=float(math.sqrt(sum(residuals) / max(n_inliers, 1))), n_inliers=n_inliers,
+        points=np.vstack(samples),
+        arc_length=np.concatenate(arc_at),
+        tangents=np.vstack(tangents),
+        frames=frames_all,
+        band_arc_lengths=band_arc,
+        sections=tuple(sections),
+        configuration=configuration,
+        tip_position=sections[-1].end,
+        tip_direction=frames_all[-1][:, 1],
+        registered=1 in seen,
+        residual=float(math.sqrt(sum(residuals) / max(n_inliers, 1))),
+        n_inliers=n_inliers,
     )

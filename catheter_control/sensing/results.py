@@ -1,4 +1,5 @@
-"""What :func:`~catheter_control.sensing.fit.fit_shape` returns: the measured shape and its arcs, or its refusal."""
+"""What :func:`~catheter_control.sensing.fit.fit_shape` returns: the measured shape and its arcs,
+or its refusal."""
 
 from __future__ import annotations
 
@@ -99,7 +100,8 @@ class ShapeFit:
     registered : bool
         True if band 1 was seen and the frames are registered to it.
     residual : float
-        RMS distance of all inliers from the fitted centreline (minus the radius for surface points) [m].
+        RMS distance of all inliers from the fitted centreline (minus the radius for surface
+        points) [m].
     n_inliers : int
         Points used (the rest were rejected as outliers).
     """
@@ -121,4 +123,3 @@ class ShapeFit:
     def length(self) -> float:
         """Length of the fitted curve [m]."""
         return float(self.arc_length[-1])
-

@@ -1,4 +1,5 @@
-"""The simulated vision system: a labelled point cloud of the catheter (Camarillo et al. 2009, §IV-A).
+"""The simulated vision system: a labelled point cloud of the catheter (Camarillo et al. 2009,
+§IV-A).
 
 The paper's vision system extracts a 3-D point cloud of the catheter and
 distinguishes coloured marker bands at the section transitions. This one
@@ -40,15 +41,23 @@ from .catheter import BackboneCurve
 
 
 def _non_negative(name: str, value: object) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or value < 0:
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not math.isfinite(value)
+        or value < 0
+    ):
         raise ValueError(f"{name}: expected a finite value >= 0 [m], got {value!r}")
     return float(value)
 
 
 def _fraction(name: str, value: object) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(value) or not 0 <= value < 1:
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not math.isfinite(value)
+        or not 0 <= value < 1
+    ):
         raise ValueError(f"{name}: expected a fraction in [0, 1), got {value!r}")
     return float(value)
 
@@ -126,7 +135,10 @@ class SimulatedCamera:
         self.band_width = positive_number("band_width", band_width, "m")
         shortest = min(s.length for s in model.parameters.sections)
         if self.band_width > shortest:
-            raise ValueError(f"band_width: expected at most the shortest section length {shortest} m, got {band_width}")
+            raise ValueError(
+                f"band_width: expected at most the shortest section length {shortest} m, got "
+                f"{band_width}"
+            )
         self.proximal_margin = _non_negative("proximal_margin", proximal_margin)
         if not isinstance(surface, (bool, np.bool_)):
             raise ValueError(f"surface: expected a bool, got {surface!r}")
@@ -140,12 +152,20 @@ class SimulatedCamera:
         try:
             self.gaps = tuple((float(a), float(b)) for a, b in gaps)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"gaps: expected (start, end) arc-length pairs [m], got {gaps!r}") from exc
+            raise ValueError(
+                f"gaps: expected (start, end) arc-length pairs [m], got {gaps!r}"
+            ) from exc
         if any(not (math.isfinite(a) and math.isfinite(b) and a < b) for a, b in self.gaps):
-            raise ValueError(f"gaps: expected finite (start, end) pairs with start < end [m], got {gaps!r}")
+            raise ValueError(
+                f"gaps: expected finite (start, end) pairs with start < end [m], got {gaps!r}"
+            )
         m = model.n_sections
-        if any(isinstance(b, (bool, np.bool_)) or not isinstance(b, (int, np.integer)) or not 1 <= b <= m
-               for b in missing_bands):
+        if any(
+            isinstance(b, (bool, np.bool_))
+            or not isinstance(b, (int, np.integer))
+            or not 1 <= b <= m
+            for b in missing_bands
+        ):
             raise ValueError(f"missing_bands: expected band numbers 1..{m}, got {missing_bands!r}")
         self.missing_bands = tuple(int(b) for b in missing_bands)
         if not isinstance(shuffle, (bool, np.bool_)):
@@ -153,18 +173,21 @@ class SimulatedCamera:
         self.shuffle = bool(shuffle)
 
     def visible_arc(self, configuration: object) -> tuple[float, float]:
-        """Arc-length interval ``(start, end)`` [m] of the backbone in view for ``configuration``."""
+        """Arc-length interval ``(start, end)`` [m] of the backbone in view for
+        ``configuration``."""
         q = self.model.check_configuration(configuration).reshape(-1, 3)
         ends = np.cumsum(self._lengths * (1.0 - q[:, 2]))
         return max(0.0, float(ends[0]) - self.proximal_margin), float(ends[-1])
 
     def n_points(self, configuration: object) -> int:
-        """Number of points a cloud of ``configuration`` has: ``round(points_per_metre * visible length)``, >= 1."""
+        """Number of points a cloud of ``configuration`` has: ``round(points_per_metre * visible
+        length)``, >= 1."""
         start, end = self.visible_arc(configuration)
         return max(1, int(round(self.points_per_metre * (end - start))))
 
-
-    def points(self, configuration: object, curve: BackboneCurve | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def points(
+        self, configuration: object, curve: BackboneCurve | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """A labelled point cloud of ``configuration``.
 
         Parameters
@@ -207,8 +230,12 @@ class SimulatedCamera:
             # Inverse-CDF warp of the even samples: density 1 + a sin(2 pi s / wavelength + phase).
             phase = self._rng.uniform(0.0, 2 * np.pi)
             grid = np.linspace(start, ends[-1], 4097)
-            density = 1.0 + self.density_variation * np.sin(2 * np.pi * grid / self.density_wavelength + phase)
-            cdf = np.concatenate([[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(grid))])
+            density = 1.0 + self.density_variation * np.sin(
+                2 * np.pi * grid / self.density_wavelength + phase
+            )
+            cdf = np.concatenate(
+                [[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(grid))]
+            )
             s = np.interp((s - start) / (ends[-1] - start) * cdf[-1], cdf, grid)
         section = np.minimum(np.searchsorted(ends, s, side="left"), len(lengths) - 1)
         if curve is not None:
@@ -217,7 +244,9 @@ class SimulatedCamera:
             xyz, normals = arc_points_and_normals(self.model, q, s, section, starts)
         if self.surface:
             angle = self._rng.uniform(0.0, 2 * np.pi, n)
-            xyz += self.outer_radius * (np.cos(angle)[:, None] * normals[0] + np.sin(angle)[:, None] * normals[1])
+            xyz += self.outer_radius * (
+                np.cos(angle)[:, None] * normals[0] + np.sin(angle)[:, None] * normals[1]
+            )
         if self.noise_std > 0:
             xyz += self._rng.normal(0.0, self.noise_std, xyz.shape)
 
@@ -244,8 +273,11 @@ class SimulatedCamera:
         return xyz.astype(np.float32), marker
 
 
-def curve_points(curve: BackboneCurve, s: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
-    """Points at arc lengths ``s`` [m] on a sampled backbone (cubic Hermite spline), and its frame's x and z axes there."""
+def curve_points(
+    curve: BackboneCurve, s: np.ndarray
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Points at arc lengths ``s`` [m] on a sampled backbone (cubic Hermite spline), and its
+    frame's x and z axes there."""
     frames = np.asarray(curve.rotations, dtype=float)
     spline = CubicHermiteSpline(curve.arc_length, curve.positions, frames[:, :, 1])
     xyz = spline(s)
@@ -256,11 +288,19 @@ def curve_points(curve: BackboneCurve, s: np.ndarray) -> tuple[np.ndarray, tuple
     x /= np.linalg.norm(x, axis=1, keepdims=True)
     return xyz, (x, np.cross(x, tangent))
 
-def arc_points_and_normals(model: BeamConfigurationModel, q: np.ndarray, s: np.ndarray, section: np.ndarray,
-                           starts: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
-    """Points at arc lengths ``s`` [m] on the constant-curvature arcs of ``q`` (shape (m, 3)), and the frame's x and z axes there.
 
-    ``section`` is the section of each ``s``, ``starts`` the arc length where each section begins [m].
+def arc_points_and_normals(
+    model: BeamConfigurationModel,
+    q: np.ndarray,
+    s: np.ndarray,
+    section: np.ndarray,
+    starts: np.ndarray,
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """Points at arc lengths ``s`` [m] on the constant-curvature arcs of ``q`` (shape (m, 3)), and
+    the frame's x and z axes there.
+
+    ``section`` is the section of each ``s``, ``starts`` the arc length where each section begins
+    [m].
     """
     shape = backbone(model, q.ravel(), points_per_section=1)
     local = s - starts[section]
@@ -279,39 +319,84 @@ def arc_points_and_normals(model: BeamConfigurationModel, q: np.ndarray, s: np.n
     xyz = P + np.einsum("nij,nj->ni", R, p_local)
     n = len(s)
     safe = np.where(k > 0, k, 1.0)
-    a = np.column_stack([kx / safe, np.zeros(n), kz / safe])  # unit axis (any where straight: phi=0)
+    a = np.column_stack(
+        [kx / safe, np.zeros(n), kz / safe]
+    )  # unit axis (any where straight: phi=0)
     cos, sin = np.cos(phi)[:, None], np.sin(phi)[:, None]
     normals = []
     for v in (np.tile([1.0, 0.0, 0.0], (n, 1)), np.tile([0.0, 0.0, 1.0], (n, 1))):
-        # Rodrigues: rotate v about a by phi -> normal to the tangent at s, in the section's base frame.
-        v_rot = v * cos + np.cross(a, v) * sin + a * np.sum(a * v, axis=1, keepdims=True) * (1.0 - cos)
+        # Rodrigues: rotate v about a by phi -> normal to the tangent at s, in the section's base
+        # frame.
+        v_rot = (
+            v * cos + np.cross(a, v) * sin + a * np.sum(a * v, axis=1, keepdims=True) * (1.0 - cos)
+        )
         normals.append(np.einsum("nij,nj->ni", R, v_rot))
     return xyz, (normals[0], normals[1])
 
 
-#: The camera's parameters (``sim_camera``'s), named as :class:`SimulatedCamera` takes them; ``gaps`` is
+#: The camera's parameters (``sim_camera``'s), named as :class:`SimulatedCamera` takes them;
+#: ``gaps`` is
 #: flattened to ``[start_0, end_0, start_1, end_1, ...]`` [m].
 CAMERA_SCHEMA: Schema = (
-    ParameterSpec("points_per_metre", "double", "points per metre of visible backbone", "1/m", 1.0, 1e7),
+    ParameterSpec(
+        "points_per_metre", "double", "points per metre of visible backbone", "1/m", 1.0, 1e7
+    ),
     ParameterSpec("noise_std", "double", "point noise, std per coordinate", "m", 0.0, 1.0),
-    ParameterSpec("band_width", "double", "width of each marker band along the backbone", "m", 1e-6, 1.0),
-    ParameterSpec("proximal_margin", "double", "visible length of section 0 proximal to band 1", "m", 0.0, 100.0),
-    ParameterSpec("surface", "bool", "points on the catheter surface (true) or on its backbone (false)"),
+    ParameterSpec(
+        "band_width", "double", "width of each marker band along the backbone", "m", 1e-6, 1.0
+    ),
+    ParameterSpec(
+        "proximal_margin",
+        "double",
+        "visible length of section 0 proximal to band 1",
+        "m",
+        0.0,
+        100.0,
+    ),
+    ParameterSpec(
+        "surface", "bool", "points on the catheter surface (true) or on its backbone (false)"
+    ),
     ParameterSpec("seed", "integer", "seed of the noise", "", 0, (1 << 63) - 1),
-    ParameterSpec("outlier_fraction", "double", "fraction of the points replaced by outliers", "", 0.0, 0.99),
-    ParameterSpec("outlier_margin", "double", "growth of the box the outliers are drawn from", "m", 0.0, 100.0),
-    ParameterSpec("density_variation", "double", "relative variation of the point density along the backbone", "",
-                  0.0, 0.99),
-    ParameterSpec("density_wavelength", "double", "wavelength of that variation", "m", 1e-6, 100.0),
-    ParameterSpec("gaps", "double_array", "occluded arc-length intervals, flattened start/end pairs from the base",
-                  "m"),
+    ParameterSpec(
+        "outlier_fraction", "double", "fraction of the points replaced by outliers", "", 0.0, 0.99
+    ),
+    ParameterSpec(
+        "outlier_margin",
+        "double",
+        "growth of the box the outliers are drawn from",
+        "m",
+        0.0,
+        100.0,
+    ),
+    ParameterSpec(
+        "density_variation",
+        "double",
+        "relative variation of the point density along the backbone",
+        "",
+        0.0,
+        0.99,
+    ),
+    ParameterSpec(
+        "density_wavelength", "double", "wavelength of that variation", "m", 1e-6, 100.0
+    ),
+    ParameterSpec(
+        "gaps",
+        "double_array",
+        "occluded arc-length intervals, flattened start/end pairs from the base",
+        "m",
+    ),
     ParameterSpec("missing_bands", "integer_array", "bands (1..m) the camera does not recognise"),
-    ParameterSpec("shuffle", "bool", "points in random order (as a real camera) instead of proximal to distal"),
+    ParameterSpec(
+        "shuffle",
+        "bool",
+        "points in random order (as a real camera) instead of proximal to distal",
+    ),
 )
 
 
 class DelayLine:
-    """Frames in flight between a camera's capture and their delivery, ``latency`` [s] later, in capture order.
+    """Frames in flight between a camera's capture and their delivery, ``latency`` [s] later, in
+    capture order.
 
     A real vision pipeline delivers each frame a processing latency after its
     exposure and stamps it with the exposure time; ``sim_camera`` holds its
@@ -321,12 +406,19 @@ class DelayLine:
     """
 
     def __init__(self) -> None:
-        self._frames: list[tuple[float, float, object]] = []  # (release, capture, frame), release non-decreasing
+        self._frames: list[
+            tuple[float, float, object]
+        ] = []  # (release, capture, frame), release non-decreasing
 
     def push(self, capture: float, frame: object, latency: float) -> float:
-        """Queue ``frame`` captured at ``capture`` [s] for ``latency`` [s] (>= 0); its release time [s]."""
-        if isinstance(latency, (bool, np.bool_)) or not isinstance(latency, (int, float, np.integer, np.floating)) \
-                or not math.isfinite(latency) or latency < 0:
+        """Queue ``frame`` captured at ``capture`` [s] for ``latency`` [s] (>= 0); its release time
+        [s]."""
+        if (
+            isinstance(latency, (bool, np.bool_))
+            or not isinstance(latency, (int, float, np.integer, np.floating))
+            or not math.isfinite(latency)
+            or latency < 0
+        ):
             raise ValueError(f"latency: expected a finite duration >= 0 [s], got {latency!r}")
         release = capture + latency
         if self._frames:
@@ -335,7 +427,8 @@ class DelayLine:
         return release
 
     def pop_due(self, now: float) -> list[tuple[float, object]]:
-        """``(capture, frame)`` of every frame due at ``now`` [s], oldest first, removed from the line."""
+        """``(capture, frame)`` of every frame due at ``now`` [s], oldest first, removed from the
+        line."""
         k = 0
         while k < len(self._frames) and self._frames[k][0] <= now:
             k += 1
@@ -357,7 +450,8 @@ class DelayLine:
 
 
 def camera_defaults() -> dict[str, object]:
-    """Defaults of :data:`CAMERA_SCHEMA`: :class:`SimulatedCamera`'s own, with ``gaps`` flattened."""
+    """Defaults of :data:`CAMERA_SCHEMA`: :class:`SimulatedCamera`'s own, with ``gaps``
+    flattened."""
     signature = inspect.signature(SimulatedCamera.__init__).parameters
     out = {spec.name: signature[spec.name].default for spec in CAMERA_SCHEMA}
     out["gaps"] = [float(x) for pair in out["gaps"] for x in pair]
@@ -365,20 +459,30 @@ def camera_defaults() -> dict[str, object]:
     return out
 
 
-def camera_from_parameters(model: BeamConfigurationModel, values: dict[str, object]) -> "SimulatedCamera":
-    """A :class:`SimulatedCamera` from the values of :data:`CAMERA_SCHEMA` (ValueError naming a bad one)."""
+def camera_from_parameters(
+    model: BeamConfigurationModel, values: dict[str, object]
+) -> "SimulatedCamera":
+    """A :class:`SimulatedCamera` from the values of :data:`CAMERA_SCHEMA` (ValueError naming a bad
+    one)."""
     kwargs = dict(values)
     gaps = list(kwargs.pop("gaps"))
     if len(gaps) % 2:
-        raise ValueError(f"gaps: expected start/end pairs (an even number of values) [m], got {gaps}")
+        raise ValueError(
+            f"gaps: expected start/end pairs (an even number of values) [m], got {gaps}"
+        )
     kwargs["gaps"] = tuple(zip(gaps[0::2], gaps[1::2]))
     kwargs["missing_bands"] = tuple(kwargs["missing_bands"])
     return SimulatedCamera(model, **kwargs)
 
 
-def sampled_backbone(model: BeamConfigurationModel, configuration: object, curve: BackboneCurve | None = None,
-                     per_section: int = 40) -> BackboneCurve:
-    """The true backbone at ``per_section`` even arc-length steps per section: ``m * per_section + 1`` nodes.
+def sampled_backbone(
+    model: BeamConfigurationModel,
+    configuration: object,
+    curve: BackboneCurve | None = None,
+    per_section: int = 40,
+) -> BackboneCurve:
+    """The true backbone at ``per_section`` even arc-length steps per section: ``m * per_section +
+    1`` nodes.
 
     Node ``i * per_section`` is the distal end of section ``i - 1`` (node 0 the
     base), so a receiver that knows ``m`` finds the section ends without
@@ -401,7 +505,9 @@ def sampled_backbone(model: BeamConfigurationModel, configuration: object, curve
     if curve is not None:
         ends = np.asarray(curve.section_ends, dtype=float)
     else:
-        ends = np.cumsum(np.array([sec.length for sec in model.parameters.sections]) * (1.0 - q[:, 2]))
+        ends = np.cumsum(
+            np.array([sec.length for sec in model.parameters.sections]) * (1.0 - q[:, 2])
+        )
     starts = np.concatenate([[0.0], ends[:-1]])
     steps = np.arange(per_section) / per_section
     s = np.concatenate([starts[i] + (ends[i] - starts[i]) * steps for i in range(m)] + [ends[-1:]])
@@ -414,8 +520,11 @@ def sampled_backbone(model: BeamConfigurationModel, configuration: object, curve
     return BackboneCurve(s, xyz, rotations, ends)
 
 
-def curve_from_samples(positions: np.ndarray, rotations: np.ndarray, n_sections: int) -> BackboneCurve:
-    """A :class:`BackboneCurve` from the nodes of :func:`sampled_backbone` (e.g. received on ``sim/true_shape``).
+def curve_from_samples(
+    positions: np.ndarray, rotations: np.ndarray, n_sections: int
+) -> BackboneCurve:
+    """A :class:`BackboneCurve` from the nodes of :func:`sampled_backbone` (e.g. received on
+    ``sim/true_shape``).
 
     Arc length is the cumulative chord length (the nodes are dense: for a
     section of curvature ``k`` sampled at ``h`` the chord is short of the arc
@@ -429,9 +538,14 @@ def curve_from_samples(positions: np.ndarray, rotations: np.ndarray, n_sections:
     positions = np.asarray(positions, dtype=float)
     count = len(positions) - 1
     if count < n_sections or count % n_sections:
-        raise ValueError(f"true backbone: expected {n_sections} * K + 1 nodes (K per section), got {len(positions)}")
+        raise ValueError(
+            f"true backbone: expected {n_sections} * K + 1 nodes (K per section), got "
+            f"{len(positions)}"
+        )
     per_section = count // n_sections
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions, axis=0), axis=1))])
     if (np.diff(arc) <= 0).any():
         raise ValueError("true backbone: expected distinct consecutive nodes")
-    return BackboneCurve(arc, positions, np.asarray(rotations, dtype=float), arc[per_section::per_section].copy())
+    return BackboneCurve(
+        arc, positions, np.asarray(rotations, dtype=float), arc[per_section::per_section].copy()
+    )

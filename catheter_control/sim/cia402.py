@@ -1,4 +1,5 @@
-"""Simulated CiA 402 servo drives: one ``canopen.LocalNode`` per tendon on python-can's ``virtual`` bus.
+"""Simulated CiA 402 servo drives: one ``canopen.LocalNode`` per tendon on python-can's ``virtual``
+bus.
 
 What the CANopen drive backend (:mod:`catheter_control.drive.canopen`) talks
 to when no hardware is attached: each tendon's drive is a CiA 402 slave with
@@ -85,14 +86,19 @@ from ..drive.cia402 import (  # noqa: F401 - re-exported for the simulated drive
 
 logger = logging.getLogger(__name__)
 
-#: Longest stretch of physics one SYNC integrates [s] (after a pause the plant does not race to catch up).
+#: Longest stretch of physics one SYNC integrates [s] (after a pause the plant does not race to
+#: catch up).
 MAX_SYNC_GAP = 0.05
-#: Time constant of the simulated drives' torque actual filter [s]: the PD servo's torque chatters by
-#: ~kd x one count per servo period (sim/spool.py: ~4 mN m, 0.8 N of tension at r = 5 mm); drives filter 0x6077 too.
+#: Time constant of the simulated drives' torque actual filter [s]: the PD servo's torque chatters
+#: by
+#: ~kd x one count per servo period (sim/spool.py: ~4 mN m, 0.8 N of tension at r = 5 mm); drives
+#: filter 0x6077 too.
 TORQUE_FILTER_TIME = 0.01
-#: The simulated drives' quick stop option code at power-up: quick stop ramp, then switch on disabled.
+#: The simulated drives' quick stop option code at power-up: quick stop ramp, then switch on
+#: disabled.
 QUICK_STOP_DEFAULT = 2
-#: A generic drive error code for injected faults (CiA 402: 0x7500 communication; 0x2310 is continuous over-current).
+#: A generic drive error code for injected faults (CiA 402: 0x7500 communication; 0x2310 is
+#: continuous over-current).
 DEFAULT_FAULT_CODE = 0x2310
 
 
@@ -125,7 +131,9 @@ class Cia402Slave:
         self.torque_offset = 0  # per mille
         self.refuse_operation = False
         self.pdo_stopped = False
-        self.quick_stop_option = QUICK_STOP_DEFAULT  # 0x605A (the drive's own, whatever an EDS's DefaultValue says)
+        self.quick_stop_option = (
+            QUICK_STOP_DEFAULT  # 0x605A (the drive's own, whatever an EDS's DefaultValue says)
+        )
         self._nmt_state = node.nmt.state
         node.add_read_callback(self._on_read)
         node.add_write_callback(self._on_write)
@@ -171,11 +179,16 @@ class Cia402Slave:
 
     # ------------------------------------------------------------ device control
     def on_controlword(self, cw: int) -> None:
-        """Apply a controlword (CiA 402 device control commands, fault reset on bit 7's rising edge)."""
+        """Apply a controlword (CiA 402 device control commands, fault reset on bit 7's rising
+        edge)."""
         previous, self.controlword = self.controlword, cw
         state = self.state
         if state == "FAULT":
-            if cw & 0x80 and not previous & 0x80 and not self.group.persistent_faults.get(self.axis, False):
+            if (
+                cw & 0x80
+                and not previous & 0x80
+                and not self.group.persistent_faults.get(self.axis, False)
+            ):
                 self.state, self.error_code = "SWITCH ON DISABLED", 0
                 self.node.emcy.reset()
             return
@@ -183,10 +196,13 @@ class Cia402Slave:
             self.state = "SWITCH ON DISABLED"
         elif cw & 0x0086 == 0x0002:  # quick stop
             if state == "OPERATION ENABLED" and self.quick_stop_option in QUICK_STOP_HOLDING:
-                self.state = "QUICK STOP ACTIVE"  # transition 11; stays (torque on, holding) until 12 or 16
+                self.state = (
+                    "QUICK STOP ACTIVE"  # transition 11; stays (torque on, holding) until 12 or 16
+                )
                 self.target = int(self.group.position_counts[self.axis])
             elif state != "QUICK STOP ACTIVE":
-                self.state = "SWITCH ON DISABLED"  # 7, 10, or 11 then 12 once stopped (the sim stops at once)
+                # 7, 10, or 11 then 12 once stopped (the sim stops at once)
+                self.state = "SWITCH ON DISABLED"
         elif state == "QUICK STOP ACTIVE":
             if cw & 0x008F == 0x000F:  # enable operation: transition 16
                 self.state = "OPERATION ENABLED"
@@ -220,7 +236,9 @@ class Cia402Slave:
         if self.node.nmt.state != "OPERATIONAL":
             return
         values = {var.index: var.raw for var in pdo_map.map}
-        if 0x607A in values and self.state != "QUICK STOP ACTIVE":  # quick stop active holds its position
+        if (
+            0x607A in values and self.state != "QUICK STOP ACTIVE"
+        ):  # quick stop active holds its position
             self.target = int(values[0x607A])
         if 0x60B2 in values:
             self.torque_offset = int(values[0x60B2])
@@ -243,8 +261,13 @@ class Cia402Slave:
         if self.node.nmt.state != "OPERATIONAL" or self.pdo_stopped:
             return
         group = self.group
-        values = {0x6041: self.statusword, 0x6064: int(group.position_counts[self.axis]),
-                  0x6077: int(group.torque_per_mille[self.axis]), 0x6061: self.mode, 0x603F: self.error_code}
+        values = {
+            0x6041: self.statusword,
+            0x6064: int(group.position_counts[self.axis]),
+            0x6077: int(group.torque_per_mille[self.axis]),
+            0x6061: self.mode,
+            0x603F: self.error_code,
+        }
         for pdo_map in self.node.tpdo.map.values():
             if not pdo_map.enabled or not pdo_map.map:
                 continue
@@ -255,13 +278,15 @@ class Cia402Slave:
 
 
 class SimulatedCia402Slaves:
-    """Simulated CiA 402 drives, one per tendon, on a python-can ``virtual`` channel of this process.
+    """Simulated CiA 402 drives, one per tendon, on a python-can ``virtual`` channel of this
+    process.
 
     Parameters
     ----------
     plant : SpoolPlant
         The spools and catheter they move (e.g. a ``SimDriveBackend`` whose spool encoder has
-        ``scaling.spool_counts_per_rev`` counts per revolution and whose spool radius is ``scaling.spool_radius``).
+        ``scaling.spool_counts_per_rev`` counts per revolution and whose spool radius is
+        ``scaling.spool_radius``).
     node_ids : sequence of int
         One CANopen node id (1..127) per tendon, in the plant's tendon order.
     scaling : Cia402Scaling
@@ -276,11 +301,24 @@ class SimulatedCia402Slaves:
     The slaves boot (PRE-OPERATIONAL, heartbeat) in the constructor; :meth:`close` stops them.
     """
 
-    def __init__(self, plant: SpoolPlant, node_ids: Sequence[int], scaling: Cia402Scaling, channel: str,
-                 eds: str | Path | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        plant: SpoolPlant,
+        node_ids: Sequence[int],
+        scaling: Cia402Scaling,
+        channel: str,
+        eds: str | Path | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         ids = [int(i) for i in node_ids]
-        if len(ids) != scaling.n or len(set(ids)) != len(ids) or any(not 1 <= i <= 127 for i in ids):
-            raise ValueError(f"node_ids: expected {scaling.n} distinct node ids in 1..127, got {list(node_ids)}")
+        if (
+            len(ids) != scaling.n
+            or len(set(ids)) != len(ids)
+            or any(not 1 <= i <= 127 for i in ids)
+        ):
+            raise ValueError(
+                f"node_ids: expected {scaling.n} distinct node ids in 1..127, got {list(node_ids)}"
+            )
         self.plant = plant
         self.scaling = scaling
         self.node_ids = tuple(ids)
@@ -288,7 +326,9 @@ class SimulatedCia402Slaves:
         self._clock = clock
         self.lock = threading.Lock()
         self.persistent_faults: dict[int, bool] = {}
-        self.sync_times: list[float] = []  # monotonic receive time of each SYNC (for timing measurements)
+        self.sync_times: list[
+            float
+        ] = []  # monotonic receive time of each SYNC (for timing measurements)
         self.record_sync_times = False
         self._last_sync: float | None = None
         self._powered = False
@@ -306,12 +346,16 @@ class SimulatedCia402Slaves:
                 try:
                     node = canopen.LocalNode(node_id, eds)
                 except Exception as exc:  # noqa: BLE001 - configparser, canopen's format errors, OSError ...
-                    raise ValueError(f"eds (canopen.eds): {eds!r} cannot be read as an object dictionary: "
-                                     f"{exc}") from None
+                    raise ValueError(
+                        f"eds (canopen.eds): {eds!r} cannot be read as an object dictionary: "
+                        f"{exc}"
+                    ) from None
                 self.network.add_node(node)
                 self.slaves.append(Cia402Slave(self, axis, node))
             self.network.subscribe(0x80, self._on_sync)
-            self.network.subscribe(0, self._on_nmt)  # after the LocalNodes' own NMT handlers: their state is new
+            self.network.subscribe(
+                0, self._on_nmt
+            )  # after the LocalNodes' own NMT handlers: their state is new
             for slave in self.slaves:
                 self.network.send_message(0x700 + slave.node.id, [0])  # boot-up
                 slave.node.nmt.state = "PRE-OPERATIONAL"  # starts the heartbeat of 0x1017
@@ -325,8 +369,11 @@ class SimulatedCia402Slaves:
         return self.slaves[self.node_ids.index(node_id)]
 
     # ---------------------------------------------------------- fault injection
-    def inject_fault(self, node_id: int, code: int = DEFAULT_FAULT_CODE, persistent: bool = False) -> None:
-        """Drive fault on ``node_id``: FAULT state, ``0x603F = code``, statusword bit 3, EMCY ``code``.
+    def inject_fault(
+        self, node_id: int, code: int = DEFAULT_FAULT_CODE, persistent: bool = False
+    ) -> None:
+        """Drive fault on ``node_id``: FAULT state, ``0x603F = code``, statusword bit 3, EMCY
+        ``code``.
 
         ``persistent``: a fault reset does not clear it (the cause is still there).
         """
@@ -340,7 +387,8 @@ class SimulatedCia402Slaves:
         self.slave(node_id).node.nmt.stop_heartbeat()
 
     def refuse_operation(self, node_id: int, refuse: bool = True) -> None:
-        """``node_id`` never reaches operation enabled (enable operation is ignored; it stays switched on)."""
+        """``node_id`` never reaches operation enabled (enable operation is ignored; it stays
+        switched on)."""
         self.slave(node_id).refuse_operation = refuse
 
     def stop_pdo(self, node_id: int, stop: bool = True) -> None:
@@ -357,7 +405,8 @@ class SimulatedCia402Slaves:
 
     # ------------------------------------------------------------------- cycle
     def on_power_change(self) -> None:
-        """Torque flows while every slave's power stage is on (operation enabled or quick stop active; the plant's
+        """Torque flows while every slave's power stage is on (operation enabled or quick stop
+        active; the plant's
         one enable)."""
         powered = all(s.state in POWERED_STATES for s in self.slaves)
         if powered != self._powered:
@@ -376,7 +425,8 @@ class SimulatedCia402Slaves:
             logger.exception("simulated CiA 402 slaves: NMT command failed")
 
     def _on_sync(self, can_id: int, data: bytes, timestamp: float) -> None:
-        # On the network's receive thread: an exception here would stop the notifier, so log and go on.
+        # On the network's receive thread: an exception here would stop the notifier, so log and go
+        # on.
         try:
             now = self._clock()
             if self.record_sync_times:
@@ -395,20 +445,28 @@ class SimulatedCia402Slaves:
         plant = self.plant
         if self._powered:
             plant.write_setpoints(scaling.displacements([s.target for s in self.slaves]))
-            # a torque offset that pushes is not a tendon tension: the plant's feed-forward only pulls
-            plant.write_feedforward(np.maximum(scaling.tensions([s.torque_offset for s in self.slaves]), 0.0))
+            # a torque offset that pushes is not a tendon tension: the plant's feed-forward only
+            # pulls
+            plant.write_feedforward(
+                np.maximum(scaling.tensions([s.torque_offset for s in self.slaves]), 0.0)
+            )
         if self._last_sync is not None:
             plant.advance(min(max(now - self._last_sync, 0.0), MAX_SYNC_GAP))
         state = plant.read()
         self.position_counts = scaling.counts(state.positions)
         # first-order filter of the motor torque, discretized for the interval since the last SYNC
-        alpha = 1.0 - math.exp(-max(now - self._last_sync, 0.0) / TORQUE_FILTER_TIME) if self._last_sync else 1.0
+        alpha = (
+            1.0 - math.exp(-max(now - self._last_sync, 0.0) / TORQUE_FILTER_TIME)
+            if self._last_sync
+            else 1.0
+        )
         self._torque += alpha * (state.motor_torques - self._torque)
         self._last_sync = now
         self.torque_per_mille = scaling.per_mille(self._torque)
 
     def add_close_callback(self, callback: Callable[[], None]) -> None:
-        """Call ``callback`` once, when :meth:`close` has left the bus (e.g. to release the channel)."""
+        """Call ``callback`` once, when :meth:`close` has left the bus (e.g. to release the
+        channel)."""
         self._close_callbacks.append(callback)
 
     def close(self) -> None:

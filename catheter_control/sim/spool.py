@@ -59,7 +59,9 @@ class SpoolServos:
     def __init__(self, n: int, parameters: SpoolParameters = SpoolParameters()) -> None:
         self.n = positive_integer("n", n)
         if not isinstance(parameters, SpoolParameters):
-            raise ValueError(f"parameters: expected a SpoolParameters, got {type(parameters).__name__}")
+            raise ValueError(
+                f"parameters: expected a SpoolParameters, got {type(parameters).__name__}"
+            )
         self.parameters = p = parameters
         self.theta = np.zeros(n)
         self.omega = np.zeros(n)
@@ -69,11 +71,22 @@ class SpoolServos:
         self._q = p.count_angle
         self._r = p.spool_radius
         # First-order low-pass, discretized exactly for a sample-and-hold input at the servo rate.
-        self._alpha = 1.0 if p.velocity_cutoff == math.inf else 1.0 - math.exp(-2 * math.pi * p.velocity_cutoff * p.dt)
+        self._alpha = (
+            1.0
+            if p.velocity_cutoff == math.inf
+            else 1.0 - math.exp(-2 * math.pi * p.velocity_cutoff * p.dt)
+        )
 
     # -------------------------------------------------------------- stepping
-    def step(self, setpoints: object, tensions: object, dt: float | None = None, *, enabled: bool = True,
-             feedforward: object = None) -> None:
+    def step(
+        self,
+        setpoints: object,
+        tensions: object,
+        dt: float | None = None,
+        *,
+        enabled: bool = True,
+        feedforward: object = None,
+    ) -> None:
         """Advance every spool by one servo period.
 
         Parameters
@@ -104,12 +117,18 @@ class SpoolServos:
             ff = np.clip(as_vector("feedforward", feedforward, self.n, unit="N m"), -limit, limit)
         self.integrate(y_d, tau, dt, enabled, ff)
 
-    def integrate(self, y_d: np.ndarray, tensions: np.ndarray, dt: float, enabled: bool,
-                  feedforward: np.ndarray | None = None) -> None:
+    def integrate(
+        self,
+        y_d: np.ndarray,
+        tensions: np.ndarray,
+        dt: float,
+        enabled: bool,
+        feedforward: np.ndarray | None = None,
+    ) -> None:
         """:meth:`step` without its input checks, for the simulation loop's hot path.
 
-        ``y_d`` [m] and ``tensions`` [N] must already be finite float vectors of n values, ``dt`` [s] > 0,
-        ``feedforward`` None or finite torques [N m] within ``+-torque_limit``.
+        ``y_d`` [m] and ``tensions`` [N] must already be finite float vectors of n values, ``dt``
+        [s] > 0, ``feedforward`` None or finite torques [N m] within ``+-torque_limit``.
         """
         p = self.parameters
         theta_enc = self._quantize(self.theta)
@@ -120,13 +139,16 @@ class SpoolServos:
         if enabled:
             u = p.kp * (y_d / self._r - theta_enc) - p.kd * self._omega_hat
             if feedforward is not None and p.tension_feedforward:
-                u += feedforward  # the load's holding torque: the PD term only corrects what the model missed
+                # the load's holding torque: the PD term only corrects what the model missed
+                u += feedforward
             np.clip(u, -p.torque_limit, p.torque_limit, out=u)
         else:
             u = np.zeros(self.n)
         self._torque = u
         # Semi-implicit Euler: velocity first, then the angle with the new velocity.
-        self.omega += dt * (u - p.viscous_friction * self.omega - self._r * tensions) / p.rotor_inertia
+        self.omega += (
+            dt * (u - p.viscous_friction * self.omega - self._r * tensions) / p.rotor_inertia
+        )
         self.theta += dt * self.omega
 
     def _quantize(self, theta: np.ndarray) -> np.ndarray:
@@ -146,7 +168,8 @@ class SpoolServos:
 
     @property
     def velocities(self) -> np.ndarray:
-        """Estimated tendon velocities ``r omega_hat`` [m/s] (the servo's filtered encoder velocity)."""
+        """Estimated tendon velocities ``r omega_hat`` [m/s] (the servo's filtered encoder
+        velocity)."""
         return self._r * self._omega_hat
 
     @property
@@ -161,5 +184,6 @@ class SpoolServos:
 
     @property
     def motor_torques(self) -> np.ndarray:
-        """Motor torque applied during the last step [N m] (after saturation; zero when disabled)."""
+        """Motor torque applied during the last step [N m] (after saturation; zero when
+        disabled)."""
         return self._torque.copy()

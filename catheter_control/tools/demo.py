@@ -43,8 +43,8 @@ runs only a scripted excitation: N random tendon-space commands ``y``, each
 with every tendon taut in the NOMINAL model (``C_m^-1 y >= 0.3 N``, at most
 :data:`EXCITE_MAX_TENSION`) and within the displacement limits, the tension
 directions drawn at random in each articulating section's reachable cone
-(:func:`excitation_commands`; :mod:`catheter_control.tools.demo_excite`). Each is sent as the configuration goal
-``q = A y`` (eq. 5) with ``method: constrained``, whose least squares with
+(:func:`excitation_commands`; :mod:`catheter_control.tools.demo_excite`). Each is sent as the
+configuration goal ``q = A y`` (eq. 5) with ``method: constrained``, whose least squares with
 every tendon taut has ``y`` as its exact answer: the demo checks that the
 commander commands ``y`` back. It waits for the spools to settle, holds
 ``--hold`` seconds (the camera sees the settled catheter) and goes on; it
@@ -127,11 +127,23 @@ if TYPE_CHECKING:  # rclpy is imported when the demo runs, not for --help
     from catheter_control.ros.client import CatheterClient
 
 #: configuration_command's bounds of constrained and tip goals, printed and checked against.
-LIMIT_PARAMETERS = ("min_tension", "tension_limit", "min_displacement", "max_displacement", "curvature_limit",
-                    "axial_strain_limit")
+LIMIT_PARAMETERS = (
+    "min_tension",
+    "tension_limit",
+    "min_displacement",
+    "max_displacement",
+    "curvature_limit",
+    "axial_strain_limit",
+)
 #: configuration_command's closed-loop parameters, printed with the run.
-FEEDBACK_PARAMETERS = ("feedback_gain", "feedback_max_correction", "feedback_max_rate", "feedback_timeout",
-                       "feedback_outlier_distance", "feedback_outlier_curvature")
+FEEDBACK_PARAMETERS = (
+    "feedback_gain",
+    "feedback_max_correction",
+    "feedback_max_rate",
+    "feedback_timeout",
+    "feedback_outlier_distance",
+    "feedback_outlier_curvature",
+)
 
 
 @dataclass
@@ -147,24 +159,38 @@ class Outcome:
     measured: np.ndarray  # tendon_states position [m]
     measured_tensions: np.ndarray  # tendon_states effort [N]
     estimate: np.ndarray  # configuration_estimate
-    measured_configuration: np.ndarray  # configuration_measured: the vision system's (NaN: not observable)
+    measured_configuration: (
+        np.ndarray
+    )  # configuration_measured: the vision system's (NaN: not observable)
     vision_tip: np.ndarray | None  # the last pose of shape/path: the tip the vision system saw [m]
     slack: np.ndarray  # slack position [m]
     settle_time: float  # [s] from goal to settled
-    vision_shape: np.ndarray | None = None  # shape/path points (N, 3) [m]: the backbone the camera saw
-    true_shape: np.ndarray | None = None  # sim/true_shape points (N, 3) [m]: the simulated plant's backbone
+    vision_shape: np.ndarray | None = (
+        None  # shape/path points (N, 3) [m]: the backbone the camera saw
+    )
+    true_shape: np.ndarray | None = (
+        None  # sim/true_shape points (N, 3) [m]: the simulated plant's backbone
+    )
 
 
 # ------------------------------------------------------------------ one goal
-def run_goal(client: CatheterClient, model: BeamConfigurationModel, label: str, goal: np.ndarray, tolerance: float,
-             window: float = 0.3, timeout: float = 15.0) -> Outcome:
-    """Send ``goal``, wait until the spools settle on its command (within ``tolerance`` [m]), average the measurements.
+def run_goal(
+    client: CatheterClient,
+    model: BeamConfigurationModel,
+    label: str,
+    goal: np.ndarray,
+    tolerance: float,
+    window: float = 0.3,
+    timeout: float = 15.0,
+) -> Outcome:
+    """Send ``goal``, wait until the spools settle on its command (within ``tolerance`` [m]),
+    average the measurements.
 
     Raises
     ------
     ClientError
-        Naming ``label``: the goal got no command, the drive did not settle within ``timeout`` [s], or a stream
-        gave no sample in the averaging ``window`` [s].
+        Naming ``label``: the goal got no command, the drive did not settle within ``timeout`` [s],
+        or a stream gave no sample in the averaging ``window`` [s].
     """
     from catheter_control.ros.client import ClientError
     from catheter_control.ros.interface import CONFIGURATION_MEASURED
@@ -176,24 +202,38 @@ def run_goal(client: CatheterClient, model: BeamConfigurationModel, label: str, 
         if not client.wait_until_settled(timeout, tolerance):
             raise ClientError(f"the drive did not settle on the command within {timeout} s")
         settle_time = time.monotonic() - start
-        # vision arrives a while after its capture (camera latency, the fit on a loaded machine): average only
+        # vision arrives a while after its capture (camera latency, the fit on a loaded machine):
+        # average only
         # what was captured after the spools settled
         settled = client.now()
         if not client.wait_for_capture(settled, timeout=3.0):
-            client.wait_for_messages(CONFIGURATION_MEASURED, 2, timeout=2.0)  # a shape node without tip_measured
+            client.wait_for_messages(
+                CONFIGURATION_MEASURED, 2, timeout=2.0
+            )  # a shape node without tip_measured
         mean = client.average(window)
     except ClientError as exc:
         raise ClientError(f"{label}: {exc}") from None
     predicted = client.predicted_configuration()
     vision_shape, true_shape = client.shape_path(), client.true_shape()
     return Outcome(
-        label=label, goal=goal, command=command.position, command_tensions=command.effort,
-        unbounded_tensions=model.tensions(command.position), predicted=predicted,
-        measured=mean.positions, measured_tensions=mean.tensions, estimate=mean.estimate,
+        label=label,
+        goal=goal,
+        command=command.position,
+        command_tensions=command.effort,
+        unbounded_tensions=model.tensions(command.position),
+        predicted=predicted,
+        measured=mean.positions,
+        measured_tensions=mean.tensions,
+        estimate=mean.estimate,
         # NaN: the shape node saw no fittable cloud
-        measured_configuration=(np.full(model.configuration_size, np.nan) if mean.measured_configuration is None
-                                else mean.measured_configuration),
-        vision_tip=mean.vision_tip, slack=mean.slack, settle_time=settle_time,
+        measured_configuration=(
+            np.full(model.configuration_size, np.nan)
+            if mean.measured_configuration is None
+            else mean.measured_configuration
+        ),
+        vision_tip=mean.vision_tip,
+        slack=mean.slack,
+        settle_time=settle_time,
         vision_shape=None if vision_shape is None else vision_shape[0],
         true_shape=None if true_shape is None else true_shape[0],
     )
@@ -201,45 +241,70 @@ def run_goal(client: CatheterClient, model: BeamConfigurationModel, label: str, 
 
 # -------------------------------------------------------------------- reporting
 def section_table(model: BeamConfigurationModel, rows: list[tuple[str, np.ndarray]]) -> str:
-    """Per section: kappa_x, kappa_z, strain, bend angle and bend plane of each labelled configuration."""
-    lines = [f"  {'section':<8}{'':<22}{'kappa_x 1/m':>12}{'kappa_z 1/m':>12}{'strain':>9}{'angle deg':>11}"
-             f"{'plane deg':>11}"]
+    """Per section: kappa_x, kappa_z, strain, bend angle and bend plane of each labelled
+    configuration."""
+    lines = [
+        "  "
+        f"{'section':<8}{'':<22}{'kappa_x 1/m':>12}{'kappa_z 1/m':>12}{'strain':>9}"
+        f"{'angle deg':>11}"
+        f"{'plane deg':>11}"
+    ]
     lengths = [s.length for s in model.parameters.sections]
     for i in range(1, model.n_sections):  # section 0 is the stiff shaft
         for label, q in rows:
-            kx, kz, eps = q[3 * i: 3 * i + 3]
+            kx, kz, eps = q[3 * i : 3 * i + 3]
             angle = np.degrees(np.hypot(kx, kz) * lengths[i] * (1 - np.nan_to_num(eps)))
             # NaN: the vision system could not observe the section (no plane to name)
             beta = bend_plane_angles(kx, kz) if np.isfinite([kx, kz]).all() else np.nan
             plane = "-" if angle < 0.05 or np.isnan(beta) else f"{np.degrees(beta):.1f}"
-            lines.append(f"  {i:<8}{label:<22}{kx:12.3f}{kz:12.3f}{eps:9.4f}{angle:11.2f}{plane:>11}")
+            lines.append(
+                f"  {i:<8}{label:<22}{kx:12.3f}{kz:12.3f}{eps:9.4f}{angle:11.2f}{plane:>11}"
+            )
     return "\n".join(lines)
 
 
 def tendon_table(model: BeamConfigurationModel, outcomes: list[Outcome]) -> str:
-    lines = [f"  {'tendon':<10}{'case':<12}{'command mm':>11}{'measured mm':>12}{'C^-1 y N':>10}"
-             f"{'model N':>9}{'sensor N':>10}{'slack mm':>10}"]
+    lines = [
+        f"  {'tendon':<10}{'case':<12}{'command mm':>11}{'measured mm':>12}{'C^-1 y N':>10}"
+        f"{'model N':>9}{'sensor N':>10}{'slack mm':>10}"
+    ]
     for j, name in enumerate(model.tendon_names):
         for o in outcomes:
-            lines.append(f"  {name:<10}{o.label:<12}{o.command[j] * 1e3:11.3f}{o.measured[j] * 1e3:12.3f}"
-                         f"{o.unbounded_tensions[j]:10.3f}{o.command_tensions[j]:9.3f}{o.measured_tensions[j]:10.3f}"
-                         f"{o.slack[j] * 1e3:10.3f}")
+            lines.append(
+                f"  {name:<10}{o.label:<12}{o.command[j] * 1e3:11.3f}{o.measured[j] * 1e3:12.3f}"
+                f"{o.unbounded_tensions[j]:10.3f}{o.command_tensions[j]:9.3f}"
+                f"{o.measured_tensions[j]:10.3f}"
+                f"{o.slack[j] * 1e3:10.3f}"
+            )
     return "\n".join(lines)
 
 
 def tip_lines(model: BeamConfigurationModel, outcomes: list[Outcome]) -> str:
-    """Tip error to the goal; also with the goal's axial strains (not weighted by W, so not commanded)
+    """Tip error to the goal; also with the goal's axial strains (not weighted by W, so not
+    commanded)
     taken from the estimate, which leaves the error of the bending the command was asked for."""
     lines = []
     for o in outcomes:
-        goal_tip, est_tip, pred_tip = tip(model, o.goal), tip(model, o.estimate), tip(model, o.predicted)
+        goal_tip, est_tip, pred_tip = (
+            tip(model, o.goal),
+            tip(model, o.estimate),
+            tip(model, o.predicted),
+        )
         bending_goal = o.goal.reshape(-1, 3).copy()
         bending_goal[:, 2] = o.estimate.reshape(-1, 3)[:, 2]
         bending = np.linalg.norm(est_tip - tip(model, bending_goal.ravel())) * 1e3
-        seen = "n/a" if o.vision_tip is None else f"{np.linalg.norm(o.vision_tip - goal_tip) * 1e3:6.2f} mm"
-        lines.append(f"  {o.label:<12} tip error to the goal: estimated {np.linalg.norm(est_tip - goal_tip) * 1e3:6.2f} mm "
-                     f"({bending:5.2f} mm of it bending), vision-measured {seen}, model-predicted "
-                     f"{np.linalg.norm(pred_tip - goal_tip) * 1e3:6.2f} mm; settled in {o.settle_time:.2f} s")
+        seen = (
+            "n/a"
+            if o.vision_tip is None
+            else f"{np.linalg.norm(o.vision_tip - goal_tip) * 1e3:6.2f} mm"
+        )
+        lines.append(
+            f"  {o.label:<12} tip error to the goal: estimated "
+            f"{np.linalg.norm(est_tip - goal_tip) * 1e3:6.2f} mm "
+            f"({bending:5.2f} mm of it bending), vision-measured {seen}, model-predicted "
+            f"{np.linalg.norm(pred_tip - goal_tip) * 1e3:6.2f} mm; settled in "
+            f"{o.settle_time:.2f} s"
+        )
     return "\n".join(lines)
 
 
@@ -247,15 +312,18 @@ def bag_summary(path: Path) -> str:
     from rosbags.rosbag2 import Reader
 
     with Reader(path) as reader:
-        lines = [f"  bag {path}: {reader.message_count} messages, {reader.duration * 1e-9:.1f} s, "
-                 f"{len(reader.connections)} topics"]
+        lines = [
+            f"  bag {path}: {reader.message_count} messages, {reader.duration * 1e-9:.1f} s, "
+            f"{len(reader.connections)} topics"
+        ]
         for c in sorted(reader.connections, key=lambda c: c.topic):
             lines.append(f"    {c.topic:<40}{c.msgtype:<40}{c.msgcount:>8}")
     return "\n".join(lines)
 
 
 def recorder_topics(names: str) -> list[str]:
-    """``bag_recorder``'s ``topics`` of a comma-separated list of interface topic names, with their types.
+    """``bag_recorder``'s ``topics`` of a comma-separated list of interface topic names, with their
+    types.
 
     Raises
     ------
@@ -268,18 +336,21 @@ def recorder_topics(names: str) -> list[str]:
     chosen = [n.strip() for n in names.split(",") if n.strip()]
     unknown = [n for n in chosen if n not in known]
     if unknown or not chosen:
-        raise ValueError(f"--record-topics: expected a comma-separated list of {', '.join(known)}; got "
-                         f"{', '.join(unknown) or 'none'}")
+        raise ValueError(
+            f"--record-topics: expected a comma-separated list of {', '.join(known)}; got "
+            f"{', '.join(unknown) or 'none'}"
+        )
     return [f"{n}:{known[n].type_name}" for n in chosen]
 
 
 # -------------------------------------------------------------------- the run
 @dataclass
 class Demo:
-    """One run of the demo: the client on the started suite, the nominal model, and what the scenarios measured.
+    """One run of the demo: the client on the started suite, the nominal model, and what the
+    scenarios measured.
 
-    The scenarios (:data:`SCENARIOS`) read it and append to it: the closed-loop runs, circles and robustness
-    runs feed the target summary at the end.
+    The scenarios (:data:`SCENARIOS`) read it and append to it: the closed-loop runs, circles and
+    robustness runs feed the target summary at the end.
     """
 
     args: argparse.Namespace
@@ -290,7 +361,9 @@ class Demo:
     say: Callable[[str], None]
     timing: Timing
     extra_tension: float  # [N] a rod under gravity needs up to ~1 N more than the model predicts
-    limits: dict = field(default_factory=dict)  # configuration_command's LIMIT_PARAMETERS, once read
+    limits: dict = field(
+        default_factory=dict
+    )  # configuration_command's LIMIT_PARAMETERS, once read
     closed: dict[str, list[ClosedLoop]] = field(default_factory=dict)
     circles: list[CircleRun] = field(default_factory=list)
     robust: dict[str, object] = field(default_factory=dict)
@@ -308,21 +381,34 @@ class Demo:
         # PD without integrator: y_d - y = r^2 T / kp, plus encoder counts (sim/spool.py), with the
         # running drive's r and kp; 20 % margin on T
         tau = self.ik.solve(goal).predicted.tensions
-        return self.client.settle_tolerance(tau, margin=1.2, extra_tension=self.extra_tension, counts=5)
+        return self.client.settle_tolerance(
+            tau, margin=1.2, extra_tension=self.extra_tension, counts=5
+        )
 
     def goal(self, label: str, goal: np.ndarray, extra_tolerance: float = 0.0) -> Outcome:
         """:func:`run_goal` of ``goal`` on the commander's current method."""
-        return run_goal(self.client, self.model, label, goal, self.tolerance(goal) + extra_tolerance)
+        return run_goal(
+            self.client, self.model, label, goal, self.tolerance(goal) + extra_tolerance
+        )
 
     def closed_loop(self, label: str, goal: np.ndarray) -> ClosedLoop:
-        """``goal`` open loop, then with ``--feedback`` switched on live (method constrained; restored after)."""
+        """``goal`` open loop, then with ``--feedback`` switched on live (method constrained;
+        restored after)."""
         with self.client.using(method=CommandMethod.CONSTRAINED, feedback=FeedbackMode.NONE):
-            return run_closed_loop(self.client, self.model, label, goal, self.args.feedback, self.timing,
-                                   self.extra_tension)
+            return run_closed_loop(
+                self.client,
+                self.model,
+                label,
+                goal,
+                self.args.feedback,
+                self.timing,
+                self.extra_tension,
+            )
 
 
 class Fig8:
-    """Fig. 8: proximal section straight, distal flexed 90 deg: eq. 9 beside the geometric command and taut."""
+    """Fig. 8: proximal section straight, distal flexed 90 deg: eq. 9 beside the geometric command
+    and taut."""
 
     def run(self, demo: Demo) -> None:
         model, say, client = demo.model, demo.say, demo.client
@@ -333,21 +419,36 @@ class Fig8:
         with client.using(method=CommandMethod.CONSTRAINED):
             taut = demo.goal("taut", goal)
         say("\n== Fig. 8: proximal section straight, distal flexed 90 deg towards +z ==")
-        say("decoupled = inverse kinematics eq. 9, W = diag(0,0,0,1,1,0,1,1,0); coupled = geometric y = D^T L0 q; "
-            "taut = method constrained (eq. 9's least squares, every tendon >= 0.2 N)")
-        say(section_table(model, [("goal", goal), ("decoupled estimated", decoupled.estimate),
-                                  ("decoupled vision", decoupled.measured_configuration),
-                                  ("coupled estimated", coupled.estimate),
-                                  ("coupled vision", coupled.measured_configuration),
-                                  ("taut estimated", taut.estimate),
-                                  ("taut vision", taut.measured_configuration)]))
+        say(
+            "decoupled = inverse kinematics eq. 9, W = diag(0,0,0,1,1,0,1,1,0); coupled = "
+            "geometric y = D^T L0 q; "
+            "taut = method constrained (eq. 9's least squares, every tendon >= 0.2 N)"
+        )
+        say(
+            section_table(
+                model,
+                [
+                    ("goal", goal),
+                    ("decoupled estimated", decoupled.estimate),
+                    ("decoupled vision", decoupled.measured_configuration),
+                    ("coupled estimated", coupled.estimate),
+                    ("coupled vision", coupled.measured_configuration),
+                    ("taut estimated", taut.estimate),
+                    ("taut vision", taut.measured_configuration),
+                ],
+            )
+        )
         say(tendon_table(model, [decoupled, coupled, taut]))
         say(tip_lines(model, [decoupled, coupled, taut]))
         if demo.feedback:
             demo.closed["fig8"] = [demo.closed_loop("fig8", goal)]
             say(closed_loop_table(demo.closed["fig8"], demo.timing))
-        plot_case(model, [decoupled, coupled, taut], "Fig. 8: decoupled vs coupled vs taut",
-                  demo.run_dir / "fig8.png")
+        plot_case(
+            model,
+            [decoupled, coupled, taut],
+            "Fig. 8: decoupled vs coupled vs taut",
+            demo.run_dir / "fig8.png",
+        )
 
 
 class Fig9:
@@ -358,8 +459,16 @@ class Fig9:
         goal = curvature_goal(model, FIG9_TENSIONS)
         fig9 = demo.goal("fig9", goal)
         say("\n== Fig. 9: both sections bending in different planes with different curvatures ==")
-        say(section_table(model, [("goal", goal), ("estimated", fig9.estimate),
-                                  ("vision", fig9.measured_configuration)]))
+        say(
+            section_table(
+                model,
+                [
+                    ("goal", goal),
+                    ("estimated", fig9.estimate),
+                    ("vision", fig9.measured_configuration),
+                ],
+            )
+        )
         say(tendon_table(model, [fig9]))
         say(tip_lines(model, [fig9]))
         if demo.feedback:
@@ -376,57 +485,94 @@ class Fig10:
         base = curvature_goal(model, FIG10_TENSIONS)
         angles = np.radians(FIG10_ROLL_DEG)
         rolls = [demo.goal(f"roll {np.degrees(a):+.0f}", rolled(base, a)) for a in angles]
-        say("\n== Fig. 10: pure roll, constant curvatures, bend planes rotating together "
-            f"({FIG10_ROLL_DEG[0]}..{FIG10_ROLL_DEG[-1]} deg, the 4-tendon workspace) ==")
+        say(
+            "\n== Fig. 10: pure roll, constant curvatures, bend planes rotating together "
+            f"({FIG10_ROLL_DEG[0]}..{FIG10_ROLL_DEG[-1]} deg, the 4-tendon workspace) =="
+        )
         say(roll_table(model, angles, rolls))
         if demo.feedback:
             rolls_run = demo.timing.rolls
-            chosen = [a for a in angles if rolls_run is None
-                      or any(abs(np.degrees(a) - r) < 1e-9 for r in rolls_run)]
-            demo.closed["fig10"] = [demo.closed_loop(f"roll {np.degrees(a):+.0f}", rolled(base, a))
-                                    for a in chosen]
+            chosen = [
+                a
+                for a in angles
+                if rolls_run is None or any(abs(np.degrees(a) - r) < 1e-9 for r in rolls_run)
+            ]
+            demo.closed["fig10"] = [
+                demo.closed_loop(f"roll {np.degrees(a):+.0f}", rolled(base, a)) for a in chosen
+            ]
             say(closed_loop_table(demo.closed["fig10"], demo.timing))
         plot_roll(model, angles, rolls, demo.run_dir / "fig10.png")
 
 
 def roll_table(model: BeamConfigurationModel, angles: np.ndarray, rolls: Sequence[Outcome]) -> str:
-    """Fig. 10 per roll angle: bend planes commanded/estimated, tip error, world-frame tip drift, slack."""
-    lines = [f"  {'roll deg':>9}{'plane 1 goal/est':>20}{'plane 2 goal/est':>20}{'tip err mm':>12}"
-             f"{'world drift mm':>16}{'slack tendons':>16}"]
+    """Fig. 10 per roll angle: bend planes commanded/estimated, tip error, world-frame tip drift,
+    slack."""
+    lines = [
+        f"  {'roll deg':>9}{'plane 1 goal/est':>20}{'plane 2 goal/est':>20}{'tip err mm':>12}"
+        f"{'world drift mm':>16}{'slack tendons':>16}"
+    ]
     start = None
     for a, o in zip(angles, rolls):
         world_tip = roll_matrix(-a) @ tip(model, o.estimate)
         start = world_tip if start is None else start
-        planes = [(np.degrees(bend_plane_angles(*o.goal[3 * i: 3 * i + 2])),
-                   np.degrees(bend_plane_angles(*o.estimate[3 * i: 3 * i + 2]))) for i in (1, 2)]
+        planes = [
+            (
+                np.degrees(bend_plane_angles(*o.goal[3 * i : 3 * i + 2])),
+                np.degrees(bend_plane_angles(*o.estimate[3 * i : 3 * i + 2])),
+            )
+            for i in (1, 2)
+        ]
         slack = ", ".join(n for n, s in zip(model.tendon_names, o.slack) if s > 1e-6) or "none"
-        lines.append(f"  {np.degrees(a):9.0f}{planes[0][0]:11.1f}/{planes[0][1]:<8.1f}{planes[1][0]:11.1f}/"
-                     f"{planes[1][1]:<8.1f}"
-                     f"{np.linalg.norm(tip(model, o.estimate) - tip(model, o.goal)) * 1e3:12.2f}"
-                     f"{np.linalg.norm(world_tip - start) * 1e3:16.2f}{slack:>16}")
+        lines.append(
+            f"  {np.degrees(a):9.0f}{planes[0][0]:11.1f}/{planes[0][1]:<8.1f}{planes[1][0]:11.1f}/"
+            f"{planes[1][1]:<8.1f}"
+            f"{np.linalg.norm(tip(model, o.estimate) - tip(model, o.goal)) * 1e3:12.2f}"
+            f"{np.linalg.norm(world_tip - start) * 1e3:16.2f}{slack:>16}"
+        )
     return "\n".join(lines)
 
 
 class CircleScenario:
-    """A 10 mm circle of tip goals streamed around the Fig. 8 goal's tip: open loop, then each feedback mode."""
+    """A 10 mm circle of tip goals streamed around the Fig. 8 goal's tip: open loop, then each
+    feedback mode."""
 
     def run(self, demo: Demo) -> None:
         model, say, client = demo.model, demo.say, demo.client
         circle = fig8_circle(model)
-        say(f"\n== circle: {circle.radius * 1e3:g} mm around the Fig. 8 goal's tip "
-            f"({', '.join(f'{v * 1e3:.1f}' for v in circle.centre)}) mm, in the plane normal to its tip tangent; "
-            f"tip goals at {CIRCLE_RATE:g} Hz, one revolution in {circle.period:g} s ==")
+        say(
+            f"\n== circle: {circle.radius * 1e3:g} mm around the Fig. 8 goal's tip "
+            f"({', '.join(f'{v * 1e3:.1f}' for v in circle.centre)}) mm, in the plane normal to "
+            "its tip tangent; "
+            f"tip goals at {CIRCLE_RATE:g} Hz, one revolution in {circle.period:g} s =="
+        )
         say(circle_reachability(model, circle, demo.limits))
         with client.using(method=CommandMethod.CONSTRAINED, feedback=FeedbackMode.NONE):
             for mode in FeedbackMode:
-                demo.circles.append(run_circle(client, circle, mode, demo.timing, demo.extra_tension))
-        say(f"  {'feedback':<15}{'RMS vision mm':>14}{'max vision mm':>14}{'RMS true mm':>12}{'max true mm':>12}"
-            f"{'max N':>8}{'min N':>8}  slack tendons")
+                demo.circles.append(
+                    run_circle(client, circle, mode, demo.timing, demo.extra_tension)
+                )
+        say(
+            "  "
+            f"{'feedback':<15}{'RMS vision mm':>14}{'max vision mm':>14}{'RMS true mm':>12}"
+            f"{'max true mm':>12}"
+            f"{'max N':>8}{'min N':>8}  slack tendons"
+        )
         for c in demo.circles:
-            say(f"  {c.mode:<15}{mm_text(c.rms_vision):>14}{mm_text(c.max_vision):>14}{mm_text(c.rms_true):>12}"
-                f"{mm_text(c.max_true):>12}{c.max_tension:8.2f}{c.min_tension:8.2f}  {', '.join(c.slack) or 'none'}")
-        plot_circle([(c.mode, c.record) for c in demo.circles], circle.centre, circle.axes, circle.radius,
-                    circle.period, demo.run_dir / "circle.png")
+            say(
+                "  "
+                f"{c.mode:<15}{mm_text(c.rms_vision):>14}{mm_text(c.max_vision):>14}"
+                f"{mm_text(c.rms_true):>12}"
+                f"{mm_text(c.max_true):>12}{c.max_tension:8.2f}{c.min_tension:8.2f}  "
+                f"{', '.join(c.slack) or 'none'}"
+            )
+        plot_circle(
+            [(c.mode, c.record) for c in demo.circles],
+            circle.centre,
+            circle.axes,
+            circle.radius,
+            circle.period,
+            demo.run_dir / "circle.png",
+        )
 
 
 class Excite:
@@ -435,25 +581,42 @@ class Excite:
     def run(self, demo: Demo) -> None:
         from catheter_control.ros.interface import CONFIGURATION_COMMAND
 
-        args, model, say, client, run_dir = demo.args, demo.model, demo.say, demo.client, demo.run_dir
+        args, model, say, client, run_dir = (
+            demo.args,
+            demo.model,
+            demo.say,
+            demo.client,
+            demo.run_dir,
+        )
         limits = demo.limits = client.get_parameters(CONFIGURATION_COMMAND, LIMIT_PARAMETERS)
-        bounds = dict(min_tension=max(EXCITE_MIN_TENSION, limits["min_tension"]),
-                      max_tension=min(EXCITE_MAX_TENSION, limits["tension_limit"]),
-                      min_displacement=max(EXCITE_DISPLACEMENTS[0], limits["min_displacement"]),
-                      max_displacement=min(EXCITE_DISPLACEMENTS[1], limits["max_displacement"]),
-                      curvature_limit=limits["curvature_limit"], axial_strain_limit=limits["axial_strain_limit"])
+        bounds = dict(
+            min_tension=max(EXCITE_MIN_TENSION, limits["min_tension"]),
+            max_tension=min(EXCITE_MAX_TENSION, limits["tension_limit"]),
+            min_displacement=max(EXCITE_DISPLACEMENTS[0], limits["min_displacement"]),
+            max_displacement=min(EXCITE_DISPLACEMENTS[1], limits["max_displacement"]),
+            curvature_limit=limits["curvature_limit"],
+            axial_strain_limit=limits["axial_strain_limit"],
+        )
         excitations = excitation_commands(model, args.samples, args.seed, **bounds)
-        say(f"\n== excite: {args.samples} random tendon-space commands (seed {args.seed}), every tendon taut in "
-            f"the nominal model: tensions in [{bounds['min_tension']:g}, {bounds['max_tension']:g}] N, "
-            f"displacements in [{bounds['min_displacement']:g}, {bounds['max_displacement']:g}] m; sent as "
-            f"q = A y with method constrained; settle, hold {args.hold:g} s ==")
+        say(
+            f"\n== excite: {args.samples} random tendon-space commands (seed {args.seed}), every "
+            "tendon taut in "
+            f"the nominal model: tensions in [{bounds['min_tension']:g}, "
+            f"{bounds['max_tension']:g}] N, "
+            f"displacements in [{bounds['min_displacement']:g}, "
+            f"{bounds['max_displacement']:g}] m; sent as "
+            f"q = A y with method constrained; settle, hold {args.hold:g} s =="
+        )
         with client.using(method=CommandMethod.CONSTRAINED):
             runs = run_excitation(client, model, excitations, args.hold, say)
         say(excitation_summary(model, runs))
         write_excitation_csv(model, runs, run_dir / "excite.csv")
         plot_excitation(model, runs, run_dir / "excite.png")
-        say(f"  commands and their settled windows: {run_dir / 'excite.csv'}; identify with: catheter_identify "
-            f"{run_dir / 'bag'} --params {demo.params_file} --out fitted.yaml")
+        say(
+            f"  commands and their settled windows: {run_dir / 'excite.csv'}; identify with: "
+            "catheter_identify "
+            f"{run_dir / 'bag'} --params {demo.params_file} --out fitted.yaml"
+        )
 
 
 class Robustness:
@@ -466,19 +629,32 @@ class Robustness:
         with client.using(method=CommandMethod.CONSTRAINED, feedback=FeedbackMode.NONE):
             client.set_parameters(SIM_CAMERA, {"latency": ROBUST_LATENCY})
             try:
-                latency = run_closed_loop(client, demo.model, f"latency {ROBUST_LATENCY * 1e3:g} ms", goal,
-                                          demo.args.feedback, timing, demo.extra_tension)
+                latency = run_closed_loop(
+                    client,
+                    demo.model,
+                    f"latency {ROBUST_LATENCY * 1e3:g} ms",
+                    goal,
+                    demo.args.feedback,
+                    timing,
+                    demo.extra_tension,
+                )
             finally:
                 client.set_parameters(SIM_CAMERA, {"latency": 0.0})
             demo.robust["latency"] = latency
             say(closed_loop_table([latency], timing))
-            pause = run_pause(client, demo.model, goal, timing)  # the loop is still closed and settled
+            pause = run_pause(
+                client, demo.model, goal, timing
+            )  # the loop is still closed and settled
             demo.robust["pause"] = pause
-        say(f"  camera paused {ROBUST_PAUSE:g} s during a closed-loop hold: true tip error "
-            f"{mm_text(pause.before_true)} mm before, at most {mm_text(pause.max_true_paused)} mm paused, at most "
-            f"{mm_text(pause.max_true_after)} mm in the 2 s after; vision {mm_text(pause.final_vision)} mm at the end; "
+        say(
+            f"  camera paused {ROBUST_PAUSE:g} s during a closed-loop hold: true tip error "
+            f"{mm_text(pause.before_true)} mm before, at most {mm_text(pause.max_true_paused)} mm "
+            "paused, at most "
+            f"{mm_text(pause.max_true_after)} mm in the 2 s after; vision "
+            f"{mm_text(pause.final_vision)} mm at the end; "
             f"tensions {pause.min_tension:.2f}..{pause.max_tension:.2f} N; "
-            f"slack: {', '.join(pause.slack) or 'none'}")
+            f"slack: {', '.join(pause.slack) or 'none'}"
+        )
 
 
 def scenarios(args: argparse.Namespace) -> list:
@@ -486,7 +662,9 @@ def scenarios(args: argparse.Namespace) -> list:
     chosen: list = []
     if args.scenario in ("all", "paper"):  # (excite: nothing but the excitation)
         chosen += [Fig8(), Fig9(), Fig10()]
-    if args.scenario == "circle" or (args.scenario == "all" and args.feedback != FeedbackMode.NONE):
+    if args.scenario == "circle" or (
+        args.scenario == "all" and args.feedback != FeedbackMode.NONE
+    ):
         chosen.append(CircleScenario())
     if args.scenario == "excite":
         chosen.append(Excite())
@@ -499,50 +677,103 @@ def scenarios(args: argparse.Namespace) -> list:
 def build_parser() -> argparse.ArgumentParser:
     """``catheter_demo``'s command line."""
     parser = argparse.ArgumentParser(prog="catheter_demo", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--params", metavar="FILE", help="ROS 2 parameter file (default: config/catheter.yaml)")
-    parser.add_argument("--plant", choices=("linear", "cosserat"), default="linear",
-                        help="simulated catheter: the paper's beam model (default) or a Cosserat rod under gravity,"
-                             " which the linear inverse does not model: the vision columns then show what it leaves")
-    parser.add_argument("--feedback", choices=[m.value for m in FeedbackMode], default=FeedbackMode.NONE.value,
-                        help="also run each figure's goal closed loop (method constrained, this feedback switched on "
-                             "live after an open-loop window) and the circle; default none: the paper's open loop only")
-    parser.add_argument("--scenario", choices=("all", "paper", "circle", "excite"), default="all",
-                        help="paper: Figs. 8-10; circle: a 10 mm circle of tip goals streamed at 30 Hz, open loop, "
-                             "configuration and tip feedback; excite: random taut tendon-space commands, each "
-                             "settled and held (an identification bag); all (default): the paper, and the circle "
-                             "with --feedback")
-    parser.add_argument("--samples", type=int, default=40, help="excite: number of commands (default 40)")
-    parser.add_argument("--seed", type=int, default=0, help="excite: seed of the random commands (default 0)")
-    parser.add_argument("--hold", type=float, default=EXCITE_HOLD,
-                        help=f"excite: hold on each settled command [s] (default {EXCITE_HOLD:g})")
-    parser.add_argument("--plant-params", metavar="FILE",
-                        help="a parameter file for tendon_drive only (after --params): the simulated plant's "
-                             "'true' catheter (catheter.*, its tendon_zero_offsets = the encoder zero errors); "
-                             "the other nodes and the "
-                             "demo keep the nominal model of --params")
-    parser.add_argument("--record-topics", metavar="T1,T2,...",
-                        help="record only these topics (names in the namespace, e.g. tendon_states,tip_measured); "
-                             "default every topic")
-    parser.add_argument("--robustness", action="store_true",
-                        help="with --feedback: the loop with 100 ms of camera latency and with the camera paused 2 s")
-    parser.add_argument("--quick", action="store_true",
-                        help="short closed-loop holds and Fig. 10 closed loop at 0 deg only (a check, not the targets)")
-    parser.add_argument("--output", metavar="DIR", default="demo_output",
-                        help="folder for the run's bag, logs, plots and report (default demo_output/)")
+    parser.add_argument(
+        "--params", metavar="FILE", help="ROS 2 parameter file (default: config/catheter.yaml)"
+    )
+    parser.add_argument(
+        "--plant",
+        choices=("linear", "cosserat"),
+        default="linear",
+        help="simulated catheter: the paper's beam model (default) or a Cosserat rod "
+        "under gravity,"
+        " which the linear inverse does not model: the vision columns then show what it leaves",
+    )
+    parser.add_argument(
+        "--feedback",
+        choices=[m.value for m in FeedbackMode],
+        default=FeedbackMode.NONE.value,
+        help="also run each figure's goal closed loop (method constrained, this feedback "
+        "switched on "
+        "live after an open-loop window) and the circle; default none: the paper's open loop only",
+    )
+    parser.add_argument(
+        "--scenario",
+        choices=("all", "paper", "circle", "excite"),
+        default="all",
+        help="paper: Figs. 8-10; circle: a 10 mm circle of tip goals streamed at 30 "
+        "Hz, open loop, "
+        "configuration and tip feedback; excite: random taut tendon-space commands, each "
+        "settled and held (an identification bag); all (default): the paper, and the circle "
+        "with --feedback",
+    )
+    parser.add_argument(
+        "--samples", type=int, default=40, help="excite: number of commands (default 40)"
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="excite: seed of the random commands (default 0)"
+    )
+    parser.add_argument(
+        "--hold",
+        type=float,
+        default=EXCITE_HOLD,
+        help=f"excite: hold on each settled command [s] (default {EXCITE_HOLD:g})",
+    )
+    parser.add_argument(
+        "--plant-params",
+        metavar="FILE",
+        help="a parameter file for tendon_drive only (after --params): the simulated plant's "
+        "'true' catheter (catheter.*, its tendon_zero_offsets = the encoder zero errors); "
+        "the other nodes and the "
+        "demo keep the nominal model of --params",
+    )
+    parser.add_argument(
+        "--record-topics",
+        metavar="T1,T2,...",
+        help="record only these topics (names in the namespace, e.g. tendon_states,tip_measured); "
+        "default every topic",
+    )
+    parser.add_argument(
+        "--robustness",
+        action="store_true",
+        help="with --feedback: the loop with 100 ms of camera latency and with the "
+        "camera paused 2 s",
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="short closed-loop holds and Fig. 10 closed loop at 0 deg only (a check, not "
+        "the targets)",
+    )
+    parser.add_argument(
+        "--output",
+        metavar="DIR",
+        default="demo_output",
+        help="folder for the run's bag, logs, plots and report (default demo_output/)",
+    )
     return parser
 
 
-def parse_arguments(argv: Sequence[str] | None) -> tuple[argparse.Namespace, dict[str, dict[str, str]],
-                                                         set[str] | None]:
-    """The arguments, the nodes' extra parameters and the recorded topics (None: every one); exits on an error."""
+def parse_arguments(
+    argv: Sequence[str] | None,
+) -> tuple[argparse.Namespace, dict[str, dict[str, str]], set[str] | None]:
+    """The arguments, the nodes' extra parameters and the recorded topics (None: every one); exits
+    on an error."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.robustness and args.feedback == FeedbackMode.NONE:
-        parser.error("--robustness needs --feedback configuration or tip (it tests the closed loop)")
+        parser.error(
+            "--robustness needs --feedback configuration or tip (it tests the closed loop)"
+        )
     if args.scenario == "excite" and (args.feedback != FeedbackMode.NONE or args.robustness):
-        parser.error("--scenario excite runs open loop (the identification's data): no --feedback, --robustness")
+        parser.error(
+            "--scenario excite runs open loop (the identification's data): no --feedback, "
+            "--robustness"
+        )
     if args.samples < 1 or not args.hold > 0:
-        parser.error(f"--samples: expected >= 1, got {args.samples}; --hold: expected > 0 s, got {args.hold}")
+        parser.error(
+            f"--samples: expected >= 1, got {args.samples}; --hold: expected > 0 s, "
+            f"got {args.hold}"
+        )
     recorded: set[str] | None = None
     node_parameters: dict[str, dict[str, str]] = {"tendon_drive": {"plant": args.plant}}
     if args.record_topics is not None:
@@ -551,31 +782,54 @@ def parse_arguments(argv: Sequence[str] | None) -> tuple[argparse.Namespace, dic
         except ValueError as exc:
             parser.error(str(exc))
         recorded = {t.split(":")[0] for t in topics}
-        node_parameters["bag_recorder"] = {"topics": "[" + ", ".join(f'"{t}"' for t in topics) + "]"}  # YAML
+        node_parameters["bag_recorder"] = {
+            "topics": "[" + ", ".join(f'"{t}"' for t in topics) + "]"
+        }  # YAML
     return args, node_parameters, recorded
 
 
-def connect(model: BeamConfigurationModel, recorded: set[str] | None, say: Callable[[str], None]) -> CatheterClient:
-    """The demo's client, once the suite is up (the recorder subscribed too) and the drive enabled."""
+def connect(
+    model: BeamConfigurationModel, recorded: set[str] | None, say: Callable[[str], None]
+) -> CatheterClient:
+    """The demo's client, once the suite is up (the recorder subscribed too) and the drive
+    enabled."""
     from catheter_control.ros.client import CatheterClient
-    from catheter_control.ros.interface import CONFIGURATION_GOAL, PREDICTED_CONFIGURATION, SLACK, TENDON_COMMAND
+    from catheter_control.ros.interface import (
+        CONFIGURATION_GOAL,
+        PREDICTED_CONFIGURATION,
+        SLACK,
+        TENDON_COMMAND,
+    )
     from catheter_control.tools.launcher import NAMESPACE
 
     client = CatheterClient(NAMESPACE, node_name="catheter_demo", tendon_names=model.tendon_names)
     try:
-        # the recorder must be subscribed too before the first goal: nothing of the run may miss the bag
-        # (goal: commander + recorder; command: drive, slack estimator, recorder; the client's own included)
-        def by(topic, count: int):  # count with the recorder: one less where it does not record the topic
+        # the recorder must be subscribed too before the first goal: nothing of the run may miss
+        # the bag
+        # (goal: commander + recorder; command: drive, slack estimator, recorder; the client's own
+        # included)
+        def by(
+            topic, count: int
+        ):  # count with the recorder: one less where it does not record the topic
             return topic, count - (recorded is not None and topic.name not in recorded)
 
-        client.wait_for_suite(subscribers=(by(CONFIGURATION_GOAL, 2), by(PREDICTED_CONFIGURATION, 2),
-                                           by(TENDON_COMMAND, 3), by(SLACK, 2)))
+        client.wait_for_suite(
+            subscribers=(
+                by(CONFIGURATION_GOAL, 2),
+                by(PREDICTED_CONFIGURATION, 2),
+                by(TENDON_COMMAND, 3),
+                by(SLACK, 2),
+            )
+        )
         answer = client.enable()
         if not answer.success:
             raise RuntimeError(f"tendon_drive refused to enable: {answer.message}")
         spool = client.spool_parameters()  # the running drive's, as the parameter file set them
-        say(f"spools: r = {spool.spool_radius * 1e3:g} mm, kp = {spool.kp:g} N m/rad, "
-            f"{spool.encoder_counts_per_rev} counts/rev (from {NAMESPACE}/tendon_drive's parameters)")
+        say(
+            f"spools: r = {spool.spool_radius * 1e3:g} mm, kp = {spool.kp:g} N m/rad, "
+            f"{spool.encoder_counts_per_rev} counts/rev (from "
+            f"{NAMESPACE}/tendon_drive's parameters)"
+        )
     except BaseException:
         client.close()
         raise
@@ -589,14 +843,27 @@ def run_scenarios(demo: Demo, chosen: Sequence) -> None:
     if demo.feedback or any(isinstance(s, CircleScenario) for s in chosen):
         demo.limits = demo.client.get_parameters(CONFIGURATION_COMMAND, LIMIT_PARAMETERS)
         gains = demo.client.get_parameters(CONFIGURATION_COMMAND, FEEDBACK_PARAMETERS)
-        demo.say("closed loop: method constrained, tensions in [{min_tension:g}, {tension_limit:g}] N, "
-                 "displacements in [{min_displacement:g}, {max_displacement:g}] m; ".format(**demo.limits)
-                 + ", ".join(f"{k} {v:g}" for k, v in gains.items() if isinstance(v, (int, float))))
+        demo.say(
+            "closed loop: method constrained, tensions in [{min_tension:g}, {tension_limit:g}] N, "
+            "displacements in [{min_displacement:g}, {max_displacement:g}] m; ".format(
+                **demo.limits
+            )
+            + ", ".join(f"{k} {v:g}" for k, v in gains.items() if isinstance(v, (int, float)))
+        )
     for scenario in chosen:
         scenario.run(demo)
     if demo.closed or demo.circles or demo.robust:
-        demo.say(target_summary(demo.args.plant, demo.args.feedback, demo.closed, demo.circles, demo.robust,
-                                demo.limits, demo.timing))
+        demo.say(
+            target_summary(
+                demo.args.plant,
+                demo.args.feedback,
+                demo.closed,
+                demo.circles,
+                demo.robust,
+                demo.limits,
+                demo.timing,
+            )
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -620,39 +887,75 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(text, flush=True)
         report.append(text)
 
-    say(f"catheter_demo: simulated suite in {NAMESPACE}, ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, "
-        f"output {run_dir}")
-    say(f"plant: {args.plant}" + (" (Cosserat rod, gravity -9.81 m/s^2 along -z of catheter_base, rod.* parameters;"
-                                  " 'vision' is the rod's shape as the camera sees it)" if args.plant == "cosserat"
-                                  else " (the slack-aware beam model of the paper)"))
+    say(
+        f"catheter_demo: simulated suite in {NAMESPACE}, "
+        f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, "
+        f"output {run_dir}"
+    )
+    say(
+        f"plant: {args.plant}"
+        + (
+            " (Cosserat rod, gravity -9.81 m/s^2 along -z of catheter_base, rod.* parameters;"
+            " 'vision' is the rod's shape as the camera sees it)"
+            if args.plant == "cosserat"
+            else " (the slack-aware beam model of the paper)"
+        )
+    )
     if args.plant_params:
-        say(f"plant parameters: {args.plant_params} (tendon_drive only: its plant's true catheter; every other node "
-            f"and the tables use the nominal {params_file})")
+        say(
+            f"plant parameters: {args.plant_params} (tendon_drive only: its plant's true "
+            "catheter; every other node "
+            f"and the tables use the nominal {params_file})"
+        )
     try:
-        suite = Suite(params_file, record=run_dir / "bag", log_dir=run_dir / "logs", node_parameters=node_parameters,
-                      plant_params_file=args.plant_params).start()
+        suite = Suite(
+            params_file,
+            record=run_dir / "bag",
+            log_dir=run_dir / "logs",
+            node_parameters=node_parameters,
+            plant_params_file=args.plant_params,
+        ).start()
     except ValueError as exc:
         print(f"catheter_demo: error: {exc}", file=sys.stderr)
         return 2
     status = run_suite(args, model, params_file, run_dir, recorded, say, suite)
     say("\n== recorded ==")
-    say(bag_summary(run_dir / "bag") if (run_dir / "bag").exists() else
-        f"  no bag: the recorder did not start (see {run_dir / 'logs' / 'bag_recorder.log'})")
+    say(
+        bag_summary(run_dir / "bag")
+        if (run_dir / "bag").exists()
+        else f"  no bag: the recorder did not start (see {run_dir / 'logs' / 'bag_recorder.log'})"
+    )
     say(f"  plots: {', '.join(str(p) for p in sorted(run_dir.glob('*.png')))}")
     say(f"  wall time: {time.monotonic() - began:.1f} s")
     (run_dir / "report.txt").write_text("\n".join(report) + "\n")
     return status
 
 
-def run_suite(args: argparse.Namespace, model: BeamConfigurationModel, params_file: Path, run_dir: Path,
-              recorded: set[str] | None, say: Callable[[str], None], suite) -> int:
-    """Connect to the started ``suite``, run the scenarios, stop it; the exit status (1: an error, a node)."""
+def run_suite(
+    args: argparse.Namespace,
+    model: BeamConfigurationModel,
+    params_file: Path,
+    run_dir: Path,
+    recorded: set[str] | None,
+    say: Callable[[str], None],
+    suite,
+) -> int:
+    """Connect to the started ``suite``, run the scenarios, stop it; the exit status (1: an error,
+    a node)."""
     client = None
     status = 0
     try:
         client = connect(model, recorded, say)
-        demo = Demo(args, client, model, params_file, run_dir, say, QUICK if args.quick else FULL,
-                    extra_tension=1.0 if args.plant == "cosserat" else 0.0)
+        demo = Demo(
+            args,
+            client,
+            model,
+            params_file,
+            run_dir,
+            say,
+            QUICK if args.quick else FULL,
+            extra_tension=1.0 if args.plant == "cosserat" else 0.0,
+        )
         run_scenarios(demo, scenarios(args))
     except RuntimeError as exc:
         print(f"catheter_demo: error: {exc}", file=sys.stderr)
@@ -662,7 +965,10 @@ def run_suite(args: argparse.Namespace, model: BeamConfigurationModel, params_fi
             client.close()
         codes = suite.stop()
     if any(codes.values()):
-        print(f"catheter_demo: a node did not stop cleanly: {codes} (see {run_dir / 'logs'})", file=sys.stderr)
+        print(
+            f"catheter_demo: a node did not stop cleanly: {codes} (see {run_dir / 'logs'})",
+            file=sys.stderr,
+        )
         status = status or 1
     return status
 

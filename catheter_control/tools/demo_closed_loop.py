@@ -1,4 +1,5 @@
-"""``catheter_demo``'s closed loop: each figure's goal open, then closed live; the circle; robustness.
+"""``catheter_demo``'s closed loop: each figure's goal open, then closed live; the circle;
+robustness.
 
 Plain functions of a :class:`~catheter_control.ros.client.CatheterClient` and the nominal model;
 :mod:`catheter_control.tools.demo` runs them and prints their tables.
@@ -25,18 +26,21 @@ def tip(model: BeamConfigurationModel, q: np.ndarray) -> np.ndarray:
     return backbone(model, q).tip_position
 
 
-#: The closed loop's targets: steady-state vision tip error on Figs. 8 and 9 [m] (also the settle threshold),
+#: The closed loop's targets: steady-state vision tip error on Figs. 8 and 9 [m] (also the settle
+#: threshold),
 #: settle time [s], circle tracking RMS [m].
 TIP_TARGET = 0.5e-3
 SETTLE_TARGET = 2.0
 CIRCLE_RMS_TARGET = 1e-3
-#: A tendon whose estimated slack displacement exceeds this [m] is slack (configuration_command's threshold).
+#: A tendon whose estimated slack displacement exceeds this [m] is slack (configuration_command's
+#: threshold).
 SLACK_THRESHOLD = 1e-6
 #: The circle: radius [m], one revolution [s], goal stream rate [Hz].
 CIRCLE_RADIUS = 0.01
 CIRCLE_PERIOD = 5.0
 CIRCLE_RATE = 30.0
-#: The simulated camera's node (launcher.NODES), whose live ``latency`` [s] and ``paused`` the robustness runs set.
+#: The simulated camera's node (launcher.NODES), whose live ``latency`` [s] and ``paused`` the
+#: robustness runs set.
 SIM_CAMERA = "sim_camera"
 #: Robustness: added camera latency [s] and the length of the camera pause [s].
 ROBUST_LATENCY = 0.1
@@ -77,9 +81,11 @@ QUICK = Timing(open_window=0.5, hold=1.5, final_window=0.5, circle_lead=0.5, rol
 class ClosedLoop:
     """One goal open loop, then with the loop closed live (:func:`run_closed_loop`).
 
-    Tip errors [m] are means of ``|tip - goal tip|`` over the open-loop window and over the hold's final
-    window; settle times [s] after the switch, until the error stays below :data:`TIP_TARGET` to the end of
-    the hold (inf: it did not). Tensions [N] are the torque sensors' over the whole run, slack the estimator's.
+    Tip errors [m] are means of ``|tip - goal tip|`` over the open-loop window and over the hold's
+    final window; settle times [s] after the switch, until the error stays below :data:`TIP_TARGET`
+    to the end of
+    the hold (inf: it did not). Tensions [N] are the torque sensors' over the whole run, slack the
+    estimator's.
     """
 
     label: str
@@ -96,7 +102,9 @@ class ClosedLoop:
     record: TipRecord
     switch: float  # [s] into the record: the loop closed
     stop: float  # [s] into the record: the hold ended
-    open_configuration: float = float("nan")  # [1/m] vision-measured configuration error, open loop
+    open_configuration: float = float(
+        "nan"
+    )  # [1/m] vision-measured configuration error, open loop
     closed_configuration: float = float("nan")  # [1/m] ... over the hold's final window
 
     def max_true_after_switch(self) -> float:
@@ -106,15 +114,20 @@ class ClosedLoop:
         return float(errors[keep].max()) if keep.any() else float("nan")
 
 
-def mean_between(series: tuple[np.ndarray, np.ndarray], begin: float, end: float = np.inf) -> float:
+def mean_between(
+    series: tuple[np.ndarray, np.ndarray], begin: float, end: float = np.inf
+) -> float:
     """Mean of the values of ``(times, values)`` with ``begin <= time < end`` (NaN without one)."""
     times, values = series
     keep = (times >= begin) & (times < end)
     return float(values[keep].mean()) if keep.any() else float("nan")
 
 
-def settle_time(series: tuple[np.ndarray, np.ndarray], start: float, threshold: float = TIP_TARGET) -> float:
-    """Time [s] after ``start`` from which every sample of ``(times, errors)`` stays below ``threshold``.
+def settle_time(
+    series: tuple[np.ndarray, np.ndarray], start: float, threshold: float = TIP_TARGET
+) -> float:
+    """Time [s] after ``start`` from which every sample of ``(times, errors)`` stays below
+    ``threshold``.
 
     NaN without samples after ``start``; inf when the last one is not below (not settled).
     """
@@ -144,16 +157,26 @@ def settle_on_command(client: CatheterClient, extra_tension: float, timeout: flo
     client.wait_for_command()
     tolerance = client.settle_tolerance(margin=1.2, extra_tension=extra_tension, counts=5)
     if not client.wait_until_settled(timeout, tolerance):
-        raise ClientError(f"the drive did not settle on the command within {timeout} s (a drive fault, e.g. its loop "
-                          f"watchdog on an overloaded machine? see logs/tendon_drive.log)")
+        raise ClientError(
+            f"the drive did not settle on the command within {timeout} s (a drive fault, "
+            "e.g. its loop "
+            f"watchdog on an overloaded machine? see logs/tendon_drive.log)"
+        )
 
 
-def run_closed_loop(client: CatheterClient, model: BeamConfigurationModel, label: str, goal: np.ndarray, mode: str,
-                    timing: Timing, extra_tension: float) -> ClosedLoop:
+def run_closed_loop(
+    client: CatheterClient,
+    model: BeamConfigurationModel,
+    label: str,
+    goal: np.ndarray,
+    mode: str,
+    timing: Timing,
+    extra_tension: float,
+) -> ClosedLoop:
     """Command ``goal`` open loop, measure, switch ``feedback`` to ``mode`` live, measure again.
 
-    The commander is expected on ``method: constrained`` (every tendon taut): its open-loop command is the
-    starting point the loop corrects. The loop stays closed on return.
+    The commander is expected on ``method: constrained`` (every tendon taut): its open-loop command
+    is the starting point the loop corrects. The loop stays closed on return.
 
     Raises
     ------
@@ -173,26 +196,39 @@ def run_closed_loop(client: CatheterClient, model: BeamConfigurationModel, label
         client.spin_for(max(timing.hold - timing.final_window, 0.0))
         closed = client.average(window=timing.final_window)
         stop = client.now()
-        client.wait_for_capture(stop)  # the frames of the hold's end are still in the vision pipeline
+        client.wait_for_capture(
+            stop
+        )  # the frames of the hold's end are still in the vision pipeline
         record = client.stop_recording()
     except ClientError as exc:
         raise ClientError(f"{label} closed loop: {exc}") from None
     switch, stop = switch - record.start, stop - record.start
     vision, true = record.vision_error(), record.true_error()
     return ClosedLoop(
-        label=label, mode=mode, open_vision=mean_between(vision, 0.0, switch),
+        label=label,
+        mode=mode,
+        open_vision=mean_between(vision, 0.0, switch),
         open_true=mean_between(true, 0.0, switch),
         closed_vision=mean_between(vision, stop - timing.final_window),
         closed_true=mean_between(true, stop - timing.final_window),
-        settle_vision=settle_time(vision, switch), settle_true=settle_time(true, switch),
-        max_tension=record.max_tension(), min_tension=record.min_tension(),
-        slack=record.slack_tendons(SLACK_THRESHOLD), record=record, switch=switch, stop=stop,
+        settle_vision=settle_time(vision, switch),
+        settle_true=settle_time(true, switch),
+        max_tension=record.max_tension(),
+        min_tension=record.min_tension(),
+        slack=record.slack_tendons(SLACK_THRESHOLD),
+        record=record,
+        switch=switch,
+        stop=stop,
         open_configuration=configuration_error(model, goal, opened.measured_configuration),
-        closed_configuration=configuration_error(model, goal, closed.measured_configuration))
+        closed_configuration=configuration_error(model, goal, closed.measured_configuration),
+    )
 
 
-def configuration_error(model: BeamConfigurationModel, goal: np.ndarray, measured: np.ndarray | None) -> float:
-    """Largest |measured - goal| [1/m] over the curvatures eq. 9 weighs (the articulating sections'), NaN without."""
+def configuration_error(
+    model: BeamConfigurationModel, goal: np.ndarray, measured: np.ndarray | None
+) -> float:
+    """Largest |measured - goal| [1/m] over the curvatures eq. 9 weighs (the articulating
+    sections'), NaN without."""
     if measured is None:
         return float("nan")
     weighted = default_weights(model) > 0
@@ -210,27 +246,43 @@ def seconds_text(value: float, unit: str = "") -> str:
 
 
 def closed_loop_table(runs: Sequence[ClosedLoop], timing: Timing) -> str:
-    """Per case: open and closed loop tip error (vision and true), settle times, tensions, slack."""
-    lines = [f"  closed loop: feedback '{runs[0].mode}' switched on live after {timing.open_window:g} s open loop on "
-             f"the same constrained command; steady state = mean over the last {timing.final_window:g} s of "
-             f"{timing.hold:g} s; settled = error below {TIP_TARGET * 1e3:g} mm from then on",
-             f"  {'case':<16}{'loop':<8}{'vision tip mm':>14}{'true tip mm':>13}{'settled vision s':>18}"
-             f"{'settled true s':>16}{'config 1/m':>12}{'max N':>8}{'min N':>8}  slack tendons"]
+    """Per case: open and closed loop tip error (vision and true), settle times, tensions,
+    slack."""
+    lines = [
+        f"  closed loop: feedback '{runs[0].mode}' switched on live after {timing.open_window:g} "
+        "s open loop on "
+        "the same constrained command; steady state = mean over the last "
+        f"{timing.final_window:g} s of "
+        f"{timing.hold:g} s; settled = error below {TIP_TARGET * 1e3:g} mm from then on",
+        "  "
+        f"{'case':<16}{'loop':<8}{'vision tip mm':>14}{'true tip mm':>13}{'settled vision s':>18}"
+        f"{'settled true s':>16}{'config 1/m':>12}{'max N':>8}{'min N':>8}  slack tendons",
+    ]
     for r in runs:
         slack = ", ".join(r.slack) or "none"
-        lines.append(f"  {r.label:<16}{'open':<8}{mm_text(r.open_vision):>14}{mm_text(r.open_true):>13}{'-':>18}{'-':>16}"
-                     f"{r.open_configuration:12.2f}{r.max_tension:8.2f}{r.min_tension:8.2f}  {slack}")
-        lines.append(f"  {r.label:<16}{'closed':<8}{mm_text(r.closed_vision):>14}{mm_text(r.closed_true):>13}"
-                     f"{seconds_text(r.settle_vision):>18}{seconds_text(r.settle_true):>16}{r.closed_configuration:12.2f}")
-    lines.append("  config = largest |vision-measured - goal| of the articulating sections' curvatures (what "
-                 "configuration feedback corrects; tip feedback trades it for the tip)")
+        lines.append(
+            "  "
+            f"{r.label:<16}{'open':<8}{mm_text(r.open_vision):>14}{mm_text(r.open_true):>13}{'-':>18}{'-':>16}"
+            f"{r.open_configuration:12.2f}{r.max_tension:8.2f}{r.min_tension:8.2f}  {slack}"
+        )
+        lines.append(
+            "  "
+            f"{r.label:<16}{'closed':<8}{mm_text(r.closed_vision):>14}{mm_text(r.closed_true):>13}"
+            f"{seconds_text(r.settle_vision):>18}{seconds_text(r.settle_true):>16}{r.closed_configuration:12.2f}"
+        )
+    lines.append(
+        "  config = largest |vision-measured - goal| of the articulating sections' "
+        "curvatures (what "
+        "configuration feedback corrects; tip feedback trades it for the tip)"
+    )
     return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------- circle
 @dataclass(frozen=True)
 class Circle:
-    """The circle scenario's goal: ``centre + radius (cos(2 pi t / period) u + sin(2 pi t / period) v)``.
+    """The circle scenario's goal: ``centre + radius (cos(2 pi t / period) u + sin(2 pi t / period)
+    v)``.
 
     Attributes
     ----------
@@ -250,7 +302,9 @@ class Circle:
     def point(self, t: float) -> np.ndarray:
         """The goal tip [m] at ``t`` [s] after the revolution started."""
         phase = 2 * np.pi * t / self.period
-        return self.centre + self.radius * (np.cos(phase) * self.axes[0] + np.sin(phase) * self.axes[1])
+        return self.centre + self.radius * (
+            np.cos(phase) * self.axes[0] + np.sin(phase) * self.axes[1]
+        )
 
 
 def fig8_circle(model: BeamConfigurationModel) -> Circle:
@@ -264,28 +318,48 @@ def fig8_circle(model: BeamConfigurationModel) -> Circle:
     return Circle(kinematics.position, np.array([u, np.cross(t, u)]))
 
 
-def circle_reachability(model: BeamConfigurationModel, circle: Circle, bounds: dict, points: int = 72) -> str:
-    """Whether the model reaches every point of ``circle`` with every tendon taut (TipInverse, the commander's
-    bounds), as one line: worst position error [mm] and the smallest and largest model tension on the way."""
+def circle_reachability(
+    model: BeamConfigurationModel, circle: Circle, bounds: dict, points: int = 72
+) -> str:
+    """Whether the model reaches every point of ``circle`` with every tendon taut (TipInverse, the
+    commander's
+    bounds), as one line: worst position error [mm] and the smallest and largest model tension on
+    the way."""
     from catheter_control.control.task_space import TipInverse
 
-    inverse = TipInverse(model, min_tension=bounds["min_tension"], tension_limit=bounds["tension_limit"],
-                         displacement_limits=(bounds["min_displacement"], bounds["max_displacement"]),
-                         curvature_limit=bounds["curvature_limit"], axial_strain_limit=bounds["axial_strain_limit"])
+    inverse = TipInverse(
+        model,
+        min_tension=bounds["min_tension"],
+        tension_limit=bounds["tension_limit"],
+        displacement_limits=(bounds["min_displacement"], bounds["max_displacement"]),
+        curvature_limit=bounds["curvature_limit"],
+        axial_strain_limit=bounds["axial_strain_limit"],
+    )
     worst, low, high, unreachable = 0.0, np.inf, 0.0, 0
     for t in np.arange(points) * circle.period / points:
         solution = inverse.solve(circle.point(t))
         worst = max(worst, solution.position_error)
-        low, high = min(low, float(solution.tensions.min())), max(high, float(solution.tensions.max()))
+        low, high = (
+            min(low, float(solution.tensions.min())),
+            max(high, float(solution.tensions.max())),
+        )
         unreachable += not solution.reachable
-    verdict = "every point reachable" if not unreachable else f"{unreachable} of {points} points NOT reachable"
-    return (f"  model (TipInverse, tensions in [{bounds['min_tension']:g}, {bounds['tension_limit']:g}] N): {verdict}, "
-            f"worst miss {worst * 1e3:.3f} mm, model tensions {low:.2f}..{high:.2f} N on the way")
+    verdict = (
+        "every point reachable"
+        if not unreachable
+        else f"{unreachable} of {points} points NOT reachable"
+    )
+    return (
+        f"  model (TipInverse, tensions in [{bounds['min_tension']:g}, "
+        f"{bounds['tension_limit']:g}] N): {verdict}, "
+        f"worst miss {worst * 1e3:.3f} mm, model tensions {low:.2f}..{high:.2f} N on the way"
+    )
 
 
 @dataclass(frozen=True)
 class CircleRun:
-    """One revolution with one feedback mode: tip error RMS and max [m] (vision, true), tensions [N], slack."""
+    """One revolution with one feedback mode: tip error RMS and max [m] (vision, true), tensions
+    [N], slack."""
 
     mode: str
     rms_vision: float
@@ -298,11 +372,15 @@ class CircleRun:
     record: TipRecord
 
 
-def run_circle(client: CatheterClient, circle: Circle, mode: str, timing: Timing, extra_tension: float) -> CircleRun:
-    """Stream the circle's tip goals at :data:`CIRCLE_RATE` for one revolution with ``feedback`` = ``mode``.
+def run_circle(
+    client: CatheterClient, circle: Circle, mode: str, timing: Timing, extra_tension: float
+) -> CircleRun:
+    """Stream the circle's tip goals at :data:`CIRCLE_RATE` for one revolution with ``feedback`` =
+    ``mode``.
 
-    The first point is held (``timing.circle_lead``) with the loop closed first, so each mode starts from
-    its own steady state; the recording starts with the revolution (its times are from then).
+    The first point is held (``timing.circle_lead``) with the loop closed first, so each mode
+    starts from its own steady state; the recording starts with the revolution (its times are from
+    then).
 
     Raises
     ------
@@ -332,19 +410,29 @@ def run_circle(client: CatheterClient, circle: Circle, mode: str, timing: Timing
     (_, vision), (_, true) = record.vision_error(), record.true_error()
 
     def rms(e: np.ndarray) -> float:
-        return float(np.sqrt(np.mean(e ** 2))) if e.size else float("nan")
+        return float(np.sqrt(np.mean(e**2))) if e.size else float("nan")
 
     def peak(e: np.ndarray) -> float:
         return float(e.max()) if e.size else float("nan")
 
-    return CircleRun(mode, rms(vision), peak(vision), rms(true), peak(true), record.max_tension(),
-                     record.min_tension(), record.slack_tendons(SLACK_THRESHOLD), record)
+    return CircleRun(
+        mode,
+        rms(vision),
+        peak(vision),
+        rms(true),
+        peak(true),
+        record.max_tension(),
+        record.min_tension(),
+        record.slack_tendons(SLACK_THRESHOLD),
+        record,
+    )
 
 
 # ------------------------------------------------------------------- robustness
 @dataclass(frozen=True)
 class PauseRun:
-    """A hold with the loop closed and the camera paused: true tip error [m] before, during and after."""
+    """A hold with the loop closed and the camera paused: true tip error [m] before, during and
+    after."""
 
     before_true: float
     max_true_paused: float
@@ -355,8 +443,11 @@ class PauseRun:
     slack: tuple[str, ...]
 
 
-def run_pause(client: CatheterClient, model: BeamConfigurationModel, goal: np.ndarray, timing: Timing) -> PauseRun:
-    """With the loop closed and settled on ``goal``: 1 s, then the camera paused for :data:`ROBUST_PAUSE`, then 2 s."""
+def run_pause(
+    client: CatheterClient, model: BeamConfigurationModel, goal: np.ndarray, timing: Timing
+) -> PauseRun:
+    """With the loop closed and settled on ``goal``: 1 s, then the camera paused for
+    :data:`ROBUST_PAUSE`, then 2 s."""
     client.start_recording(goal_tip=tip(model, goal))
     client.spin_for(1.0)
     paused = client.now()
@@ -377,40 +468,67 @@ def run_pause(client: CatheterClient, model: BeamConfigurationModel, goal: np.nd
         keep = (tt >= begin) & (tt < end)
         return float(et[keep].max()) if keep.any() else float("nan")
 
-    return PauseRun(before_true=mean_between((tt, et), 0.0, paused), max_true_paused=peak(paused, resumed),
-                    max_true_after=peak(resumed, np.inf),
-                    final_vision=mean_between(vision, stop - timing.final_window),
-                    max_tension=record.max_tension(), min_tension=record.min_tension(),
-                    slack=record.slack_tendons(SLACK_THRESHOLD))
+    return PauseRun(
+        before_true=mean_between((tt, et), 0.0, paused),
+        max_true_paused=peak(paused, resumed),
+        max_true_after=peak(resumed, np.inf),
+        final_vision=mean_between(vision, stop - timing.final_window),
+        max_tension=record.max_tension(),
+        min_tension=record.min_tension(),
+        slack=record.slack_tendons(SLACK_THRESHOLD),
+    )
 
 
 def verdict(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
 
-def target_summary(plant: str, feedback: str, closed: dict[str, list[ClosedLoop]], circles: Sequence[CircleRun],
-                   robust: dict[str, object], limits: dict, timing: Timing) -> str:
+def target_summary(
+    plant: str,
+    feedback: str,
+    closed: dict[str, list[ClosedLoop]],
+    circles: Sequence[CircleRun],
+    robust: dict[str, object],
+    limits: dict,
+    timing: Timing,
+) -> str:
     """The closed loop's targets beside what this run measured, each marked met / NOT met."""
     tension_limit = float(limits.get("tension_limit") or np.nan)
-    where = "this run's plant" if plant == "cosserat" else "this run: the LINEAR plant, not the targets' plant"
-    lines = [f"\n== targets of the closed loop (set for the Cosserat plant under gravity; {where}) =="]
+    where = (
+        "this run's plant"
+        if plant == "cosserat"
+        else "this run: the LINEAR plant, not the targets' plant"
+    )
+    lines = [
+        f"\n== targets of the closed loop (set for the Cosserat plant under gravity; {where}) =="
+    ]
 
     def row(target: str, measured: str, ok: bool) -> None:
         lines.append(f"  {target:<52}{measured:<52} {verdict(bool(ok))}")
 
     for key in ("fig8", "fig9"):
         for r in closed.get(key, []):
-            row(f"{key}: steady-state vision tip error <= {TIP_TARGET * 1e3:g} mm",
-                f"{mm_text(r.closed_vision)} mm (true {mm_text(r.closed_true)} mm)", r.closed_vision <= TIP_TARGET)
-            row(f"{key}: settled within {SETTLE_TARGET:g} s",
-                f"vision {seconds_text(r.settle_vision, ' s')}, true {seconds_text(r.settle_true, ' s')}",
-                r.settle_vision <= SETTLE_TARGET)
+            row(
+                f"{key}: steady-state vision tip error <= {TIP_TARGET * 1e3:g} mm",
+                f"{mm_text(r.closed_vision)} mm (true {mm_text(r.closed_true)} mm)",
+                r.closed_vision <= TIP_TARGET,
+            )
+            row(
+                f"{key}: settled within {SETTLE_TARGET:g} s",
+                f"vision {seconds_text(r.settle_vision, ' s')}, true "
+                f"{seconds_text(r.settle_true, ' s')}",
+                r.settle_vision <= SETTLE_TARGET,
+            )
     for c in circles:
         if c.mode != FeedbackMode.NONE:
-            row(f"circle, feedback {c.mode}: RMS <= {CIRCLE_RMS_TARGET * 1e3:g} mm",
-                f"vision {mm_text(c.rms_vision)} mm, true {mm_text(c.rms_true)} mm", c.rms_vision <= CIRCLE_RMS_TARGET)
-    runs: list[tuple[str, float, float, tuple[str, ...]]] = \
-        [(r.label, r.max_tension, r.min_tension, r.slack) for rs in closed.values() for r in rs]
+            row(
+                f"circle, feedback {c.mode}: RMS <= {CIRCLE_RMS_TARGET * 1e3:g} mm",
+                f"vision {mm_text(c.rms_vision)} mm, true {mm_text(c.rms_true)} mm",
+                c.rms_vision <= CIRCLE_RMS_TARGET,
+            )
+    runs: list[tuple[str, float, float, tuple[str, ...]]] = [
+        (r.label, r.max_tension, r.min_tension, r.slack) for rs in closed.values() for r in rs
+    ]
     runs += [(f"circle {c.mode}", c.max_tension, c.min_tension, c.slack) for c in circles]
     latency, pause = robust.get("latency"), robust.get("pause")
     if latency is not None:
@@ -419,26 +537,51 @@ def target_summary(plant: str, feedback: str, closed: dict[str, list[ClosedLoop]
         runs.append(("camera pause", pause.max_tension, pause.min_tension, pause.slack))
     if runs:
         top = max(runs, key=lambda r: r[1])
-        row(f"no tension beyond its limit ({tension_limit:g} N)", f"max {top[1]:.2f} N ({top[0]})",
-            top[1] <= tension_limit)
+        row(
+            f"no tension beyond its limit ({tension_limit:g} N)",
+            f"max {top[1]:.2f} N ({top[0]})",
+            top[1] <= tension_limit,
+        )
         slack = [f"{label}: {', '.join(s)}" for label, _, _, s in runs if s]
-        row("no slack tendon at any sample (slack estimator)", "; ".join(slack) if slack else
-            f"none; lowest tension {min(r[2] for r in runs):.2f} N", not slack)
+        row(
+            "no slack tendon at any sample (slack estimator)",
+            "; ".join(slack) if slack else f"none; lowest tension {min(r[2] for r in runs):.2f} N",
+            not slack,
+        )
     if latency is not None:
         bound = latency.open_true + TIP_TARGET
-        row(f"stable with {ROBUST_LATENCY * 1e3:g} ms camera latency",
-            f"settles {seconds_text(latency.settle_vision, ' s')} to {mm_text(latency.closed_vision)} mm; max true "
-            f"{mm_text(latency.max_true_after_switch())} mm", latency.closed_vision <= TIP_TARGET
-            and latency.max_true_after_switch() <= bound and latency.max_tension <= tension_limit and not latency.slack)
-        lines.append(f"    (stable = converges below {TIP_TARGET * 1e3:g} mm and the true error never exceeds the "
-                     f"open-loop error {mm_text(latency.open_true)} mm + {TIP_TARGET * 1e3:g} mm, within the limits)")
+        row(
+            f"stable with {ROBUST_LATENCY * 1e3:g} ms camera latency",
+            f"settles {seconds_text(latency.settle_vision, ' s')} to "
+            f"{mm_text(latency.closed_vision)} mm; max true "
+            f"{mm_text(latency.max_true_after_switch())} mm",
+            latency.closed_vision <= TIP_TARGET
+            and latency.max_true_after_switch() <= bound
+            and latency.max_tension <= tension_limit
+            and not latency.slack,
+        )
+        lines.append(
+            f"    (stable = converges below {TIP_TARGET * 1e3:g} mm and the true error never "
+            "exceeds the "
+            f"open-loop error {mm_text(latency.open_true)} mm + {TIP_TARGET * 1e3:g} mm, "
+            "within the limits)"
+        )
     if pause is not None:
         worst = max(pause.max_true_paused, pause.max_true_after)
-        row(f"stable with the camera paused {ROBUST_PAUSE:g} s",
-            f"true {mm_text(pause.before_true)} mm before, max {mm_text(worst)} mm; {mm_text(pause.final_vision)} mm after",
-            worst <= pause.before_true + TIP_TARGET and pause.final_vision <= TIP_TARGET
-            and pause.max_tension <= tension_limit and not pause.slack)
-        lines.append(f"    (stable = the true error stays within {TIP_TARGET * 1e3:g} mm of its value before the "
-                     f"pause and the vision error is below {TIP_TARGET * 1e3:g} mm {timing.final_window:g} s before "
-                     f"the end)")
+        row(
+            f"stable with the camera paused {ROBUST_PAUSE:g} s",
+            f"true {mm_text(pause.before_true)} mm before, max {mm_text(worst)} mm; "
+            f"{mm_text(pause.final_vision)} mm after",
+            worst <= pause.before_true + TIP_TARGET
+            and pause.final_vision <= TIP_TARGET
+            and pause.max_tension <= tension_limit
+            and not pause.slack,
+        )
+        lines.append(
+            f"    (stable = the true error stays within {TIP_TARGET * 1e3:g} mm of its "
+            "value before the "
+            f"pause and the vision error is below {TIP_TARGET * 1e3:g} mm "
+            f"{timing.final_window:g} s before "
+            f"the end)"
+        )
     return "\n".join(lines)

@@ -1,4 +1,5 @@
-"""``catheter_demo``'s plots: Fig. 8(a)–(c) style cases, Fig. 10's roll, the circle's tip error against time.
+"""``catheter_demo``'s plots: Fig. 8(a)–(c) style cases, Fig. 10's roll, the circle's tip error
+against time.
 
 Matplotlib with the Agg backend (files only, no display), imported when a plot is drawn.
 """
@@ -33,12 +34,15 @@ BELOW = dict(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2
 
 
 def _distal(model: BeamConfigurationModel, points: np.ndarray) -> np.ndarray:
-    """The points (N, 3) [m] beyond the last 30 mm of the shaft: the articulating sections, where the bend is."""
+    """The points (N, 3) [m] beyond the last 30 mm of the shaft: the articulating sections, where
+    the bend is."""
     return points[points[:, 1] > model.parameters.sections[0].length - 0.03]
 
 
 def _plot_shapes(ax, model: BeamConfigurationModel, outcomes: list) -> None:
-    """Commanded (the goal's model shape), estimated, vision-measured and (simulated plant) true backbones."""
+    """Commanded (the goal's model shape), estimated, vision-measured and (simulated plant) true
+    backbones."""
+
     def draw(points: np.ndarray, style: str, colour: str, label: str) -> None:
         p = _distal(model, points) * 1e3
         ax.plot(p[:, 0], p[:, 2], p[:, 1], style, color=colour, lw=1.2, label=label)
@@ -59,18 +63,30 @@ def _plot_shapes(ax, model: BeamConfigurationModel, outcomes: list) -> None:
 
 
 def _plot_tip_zoom(ax, model: BeamConfigurationModel, outcomes: list) -> None:
-    """The shapes of (a) near the goal's tip, side on (the goal's bend across, y up), to scale: where the
-    millimetres between commanded, estimated, vision-measured and true show (a rod's sag under gravity)."""
+    """The shapes of (a) near the goal's tip, side on (the goal's bend across, y up), to scale:
+    where the
+    millimetres between commanded, estimated, vision-measured and true show (a rod's sag under
+    gravity)."""
     goal_tip = backbone(model, outcomes[0].goal).tip_position
-    across = 0 if abs(goal_tip[0]) > abs(goal_tip[2]) else 2  # x or z: the axis the goal bends along most
+    across = (
+        0 if abs(goal_tip[0]) > abs(goal_tip[2]) else 2
+    )  # x or z: the axis the goal bends along most
     shapes = [(backbone(model, outcomes[0].goal).points, "--", "k", "commanded")]
     for o, colour in zip(outcomes, CASE_COLOURS):
         shapes.append((backbone(model, o.estimate).points, "-", colour, f"{o.label}: estimated"))
-        shapes += [(points, style, colour, f"{o.label}: {what}") for points, style, what in
-                   ((o.vision_shape, ":", "vision-measured"), (o.true_shape, "-.", "true")) if points is not None]
+        shapes += [
+            (points, style, colour, f"{o.label}: {what}")
+            for points, style, what in (
+                (o.vision_shape, ":", "vision-measured"),
+                (o.true_shape, "-.", "true"),
+            )
+            if points is not None
+        ]
     reach = 0.01
     for points, style, colour, label in shapes:
-        ax.plot(points[:, across] * 1e3, points[:, 1] * 1e3, style, color=colour, lw=1.2, label=label)
+        ax.plot(
+            points[:, across] * 1e3, points[:, 1] * 1e3, style, color=colour, lw=1.2, label=label
+        )
         ax.plot(points[-1, across] * 1e3, points[-1, 1] * 1e3, "o", color=colour, ms=3)
         reach = max(reach, float(np.abs(points[-1] - goal_tip).max()) * 1.3)
     ax.set_xlim((goal_tip[across] - reach) * 1e3, (goal_tip[across] + reach) * 1e3)
@@ -81,7 +97,8 @@ def _plot_tip_zoom(ax, model: BeamConfigurationModel, outcomes: list) -> None:
 
 
 def plot_case(model: BeamConfigurationModel, outcomes: list, title: str, path: Path) -> None:
-    """Fig. 8(a)–(c) style: 3-D shapes, tensions per tendon, displacements per tendon (``outcomes``: the demo's
+    """Fig. 8(a)–(c) style: 3-D shapes, tensions per tendon, displacements per tendon
+    (``outcomes``: the demo's
     :class:`~catheter_control.tools.demo.Outcome` per case)."""
     plt = _pyplot()
     fig = plt.figure(figsize=(21, 6.5))
@@ -96,18 +113,43 @@ def plot_case(model: BeamConfigurationModel, outcomes: list, title: str, path: P
     ax = fig.add_subplot(1, 4, 3)
     for i, (o, colour) in enumerate(zip(outcomes, CASE_COLOURS)):  # each case in its colour of (a)
         offset = (2 * i - len(outcomes) + 0.5) * width
-        ax.bar(x + offset, o.unbounded_tensions, width, color=colour, alpha=0.45, hatch="//",
-               label=f"{o.label}: inverse without limits")
-        ax.bar(x + offset + width, o.measured_tensions, width, color=colour,
-               label=f"{o.label}: torque sensors")
+        ax.bar(
+            x + offset,
+            o.unbounded_tensions,
+            width,
+            color=colour,
+            alpha=0.45,
+            hatch="//",
+            label=f"{o.label}: inverse without limits",
+        )
+        ax.bar(
+            x + offset + width,
+            o.measured_tensions,
+            width,
+            color=colour,
+            label=f"{o.label}: torque sensors",
+        )
     ax.axhline(0, color="k", lw=0.5)
-    ax.set_xticks(x, names), ax.set_ylabel("tension [N]"), ax.set_title("(c) tensions (negative: would push)")
+    (
+        ax.set_xticks(x, names),
+        ax.set_ylabel("tension [N]"),
+        ax.set_title("(c) tensions (negative: would push)"),
+    )
     ax.legend(**BELOW)
     ax = fig.add_subplot(1, 4, 4)
     for i, (o, colour) in enumerate(zip(outcomes, CASE_COLOURS)):
-        ax.bar(x + (i - len(outcomes) / 2 + 0.5) * 0.8 / len(outcomes), o.command * 1e3, 0.8 / len(outcomes),
-               color=colour, label=f"{o.label} command")
-    ax.set_xticks(x, names), ax.set_ylabel("displacement [mm]"), ax.set_title("(d) tendon displacements")
+        ax.bar(
+            x + (i - len(outcomes) / 2 + 0.5) * 0.8 / len(outcomes),
+            o.command * 1e3,
+            0.8 / len(outcomes),
+            color=colour,
+            label=f"{o.label} command",
+        )
+    (
+        ax.set_xticks(x, names),
+        ax.set_ylabel("displacement [mm]"),
+        ax.set_title("(d) tendon displacements"),
+    )
     ax.legend(**BELOW)
     fig.suptitle(title)
     fig.tight_layout()
@@ -125,8 +167,11 @@ def equal_axes(ax) -> None:
     ax.set_box_aspect((1, 1, 1))
 
 
-def plot_roll(model: BeamConfigurationModel, angles: np.ndarray, outcomes: list, path: Path) -> None:
-    """Fig. 10: the roll seen along the shaft axis, the bend planes, and the world-frame tip drift."""
+def plot_roll(
+    model: BeamConfigurationModel, angles: np.ndarray, outcomes: list, path: Path
+) -> None:
+    """Fig. 10: the roll seen along the shaft axis, the bend planes, and the world-frame tip
+    drift."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, 4, figsize=(20, 5.5))
     ax = axes[0]
@@ -137,8 +182,14 @@ def plot_roll(model: BeamConfigurationModel, angles: np.ndarray, outcomes: list,
         world = catheter @ roll_matrix(-angle).T  # shaft counter-rotated by -angle
         colour = f"C{k % 10}"
         ax.plot(catheter[:, 0] * 1e3, catheter[:, 2] * 1e3, ":", color=colour, lw=1)
-        ax.plot(world[:, 0] * 1e3, world[:, 2] * 1e3, "-", color=colour, lw=1.5,
-                label=f"{np.degrees(angle):+.0f} deg")
+        ax.plot(
+            world[:, 0] * 1e3,
+            world[:, 2] * 1e3,
+            "-",
+            color=colour,
+            lw=1.5,
+            label=f"{np.degrees(angle):+.0f} deg",
+        )
         ax.plot(*(world[-1, [0, 2]] * 1e3), "o", color=colour, ms=4)
         start = world[-1] if start is None else start
         drift.append(np.linalg.norm(world[-1] - start) * 1e3)
@@ -148,19 +199,33 @@ def plot_roll(model: BeamConfigurationModel, angles: np.ndarray, outcomes: list,
     ax.set_xlabel("x [mm]"), ax.set_ylabel("z [mm]")
     ax.set_title("(a) estimated shape seen along the shaft axis")
     ax.legend(**{**BELOW, "ncol": 3})
-    _zoom_tips(axes[1], [backbone(model, o.estimate).tip_position @ roll_matrix(-a).T
-                         for a, o in zip(angles, outcomes)], angles)
+    _zoom_tips(
+        axes[1],
+        [
+            backbone(model, o.estimate).tip_position @ roll_matrix(-a).T
+            for a, o in zip(angles, outcomes)
+        ],
+        angles,
+    )
     ax = axes[2]
     for i in (1, 2):
-        goal = [np.degrees(bend_plane_angles(*o.goal[3 * i: 3 * i + 2])) for o in outcomes]
-        est = [np.degrees(bend_plane_angles(*o.estimate[3 * i: 3 * i + 2])) for o in outcomes]
+        goal = [np.degrees(bend_plane_angles(*o.goal[3 * i : 3 * i + 2])) for o in outcomes]
+        est = [np.degrees(bend_plane_angles(*o.estimate[3 * i : 3 * i + 2])) for o in outcomes]
         ax.plot(np.degrees(angles), goal, "o--", label=f"section {i} commanded")
         ax.plot(np.degrees(angles), est, "x-", label=f"section {i} estimated")
-    ax.set_xlabel("roll angle [deg]"), ax.set_ylabel("bend plane [deg]"), ax.set_title("(c) bend planes")
+    (
+        ax.set_xlabel("roll angle [deg]"),
+        ax.set_ylabel("bend plane [deg]"),
+        ax.set_title("(c) bend planes"),
+    )
     ax.legend(**BELOW)
     ax = axes[3]
     ax.plot(np.degrees(angles), drift, "o-")
-    ax.set_xlabel("roll angle [deg]"), ax.set_ylabel("world tip drift [mm]"), ax.set_title("(d) tip holds position")
+    (
+        ax.set_xlabel("roll angle [deg]"),
+        ax.set_ylabel("world tip drift [mm]"),
+        ax.set_title("(d) tip holds position"),
+    )
     fig.suptitle("Fig. 10: pure roll")
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")
@@ -168,7 +233,8 @@ def plot_roll(model: BeamConfigurationModel, angles: np.ndarray, outcomes: list,
 
 
 def _zoom_tips(ax, tips: Sequence[np.ndarray], angles: np.ndarray) -> None:
-    """The world-frame tips (x, z) [mm] about their mean, seen along the shaft axis: where 0.1 mm shows."""
+    """The world-frame tips (x, z) [mm] about their mean, seen along the shaft axis: where 0.1 mm
+    shows."""
     p = (np.array(tips) - np.mean(tips, axis=0))[:, [0, 2]] * 1e3
     for k, ((u, v), angle) in enumerate(zip(p, angles)):
         ax.plot(u, v, "o", color=f"C{k % 10}", label=f"{np.degrees(angle):+.0f} deg")
@@ -179,10 +245,16 @@ def _zoom_tips(ax, tips: Sequence[np.ndarray], angles: np.ndarray) -> None:
     ax.legend(**{**BELOW, "ncol": 4})
 
 
-def plot_circle(runs: "Sequence[tuple[str, TipRecord]]", centre: np.ndarray, axes: np.ndarray, radius: float,
-                period: float, path: Path) -> None:
-    """The circle scenario: tip error against time per feedback mode (vision solid, true dashed), and the true tip's
-    path in the circle's plane beside the goal circle.
+def plot_circle(
+    runs: "Sequence[tuple[str, TipRecord]]",
+    centre: np.ndarray,
+    axes: np.ndarray,
+    radius: float,
+    period: float,
+    path: Path,
+) -> None:
+    """The circle scenario: tip error against time per feedback mode (vision solid, true dashed),
+    and the true tip's path in the circle's plane beside the goal circle.
 
     Parameters
     ----------
@@ -215,7 +287,11 @@ def plot_circle(runs: "Sequence[tuple[str, TipRecord]]", centre: np.ndarray, axe
     angle = np.linspace(0, 2 * np.pi, 200)
     ax_p.plot(radius * 1e3 * np.cos(angle), radius * 1e3 * np.sin(angle), "k:", label="goal")
     ax_p.set_aspect("equal")
-    ax_p.set_xlabel("u [mm]"), ax_p.set_ylabel("v [mm]"), ax_p.set_title("(b) tip in the circle's plane")
+    (
+        ax_p.set_xlabel("u [mm]"),
+        ax_p.set_ylabel("v [mm]"),
+        ax_p.set_title("(b) tip in the circle's plane"),
+    )
     ax_p.legend(**BELOW)
     fig.tight_layout()
     fig.savefig(path, dpi=110, bbox_inches="tight")
@@ -224,7 +300,8 @@ def plot_circle(runs: "Sequence[tuple[str, TipRecord]]", centre: np.ndarray, axe
 
 def plot_excitation(model: BeamConfigurationModel, runs: list, path: Path) -> None:
     """The excitation: each articulating section's commanded curvatures ``(kappa_x, kappa_z)`` (its
-    reachable cone, covered), and the tips the nominal model predicts beside those the vision system saw.
+    reachable cone, covered), and the tips the nominal model predicts beside those the vision
+    system saw.
 
     ``runs``: the demo's :class:`~catheter_control.tools.demo.ExcitationRun` per command.
     """
@@ -232,19 +309,32 @@ def plot_excitation(model: BeamConfigurationModel, runs: list, path: Path) -> No
     articulating = list(range(1, model.n_sections))
     fig, axes = plt.subplots(1, len(articulating) + 1, figsize=(5 * (len(articulating) + 1), 4.5))
     for ax, i in zip(axes, articulating):
-        q = np.array([r.excitation.configuration[3 * i: 3 * i + 2] for r in runs])
+        q = np.array([r.excitation.configuration[3 * i : 3 * i + 2] for r in runs])
         settled = np.array([r.settled for r in runs])
         ax.scatter(q[settled, 0], q[settled, 1], s=14, label="settled")
         if (~settled).any():
-            ax.scatter(q[~settled, 0], q[~settled, 1], s=14, marker="x", color="C3", label="not settled")
+            ax.scatter(
+                q[~settled, 0], q[~settled, 1], s=14, marker="x", color="C3", label="not settled"
+            )
         ax.axhline(0, color="k", lw=0.5), ax.axvline(0, color="k", lw=0.5)
         ax.set_aspect("equal")
-        ax.set_xlabel("kappa_x [1/m]"), ax.set_ylabel("kappa_z [1/m]"), ax.set_title(f"section {i}: commanded")
+        (
+            ax.set_xlabel("kappa_x [1/m]"),
+            ax.set_ylabel("kappa_z [1/m]"),
+            ax.set_title(f"section {i}: commanded"),
+        )
         ax.legend(fontsize=7)
     ax = axes[-1]
-    seen = [(backbone(model, model.forward_kinematics(model.model_displacements(r.measured))).tip_position,
-             r.vision_tip) for r in runs
-            if r.measured is not None and r.vision_tip is not None]
+    seen = [
+        (
+            backbone(
+                model, model.forward_kinematics(model.model_displacements(r.measured))
+            ).tip_position,
+            r.vision_tip,
+        )
+        for r in runs
+        if r.measured is not None and r.vision_tip is not None
+    ]
     if seen:
         model_tips, vision_tips = (np.array(v) * 1e3 for v in zip(*seen))
         ax.scatter(model_tips[:, 0], model_tips[:, 2], s=14, label="nominal model of the encoders")

@@ -4,7 +4,8 @@
 
     catheter_sim                              # default catheter, namespace /catheter
     catheter_sim --params my_catheter.yaml --record runs/today
-    catheter_sim --plant-params true_catheter.yaml --record runs/excite   # a "true" catheter unlike the model
+    catheter_sim --plant-params true_catheter.yaml --record runs/excite   # a "true" catheter
+    unlike the model
 
 Every node runs as its own process (``python -P -m catheter_control.nodes.<node>``,
 which works in a virtual environment and in a colcon install alike; ``-P``:
@@ -62,12 +63,20 @@ from catheter_control.control.limits import check_drive_margin
 from catheter_control.drive import SafetyLimits
 from catheter_control.model import default_parameters_path
 from catheter_control.model.parameter_files import node_parameters
-from catheter_control.ros.interface import (CONFIGURATION_COMMAND, DEFAULT_NAMESPACE, FOXGLOVE_VIEW, SERVICES,
-                                            SUITE_NODES, TENDON_DRIVE, TOPICS)
+from catheter_control.ros.interface import (
+    CONFIGURATION_COMMAND,
+    DEFAULT_NAMESPACE,
+    FOXGLOVE_VIEW,
+    SERVICES,
+    SUITE_NODES,
+    TENDON_DRIVE,
+    TOPICS,
+)
 from catheter_control.ros.parameter_files import check_suite_parameter_files
 from catheter_control.ros.recorder import DEFAULT_PROFILE, PROFILES
 
-#: The simulated suite, in start order: the drive first (it publishes ``sim/true_shape``), then the camera
+#: The simulated suite, in start order: the drive first (it publishes ``sim/true_shape``), then the
+#: camera
 #: that turns it into ``vision/points``, then the estimators and the command node.
 NODES = SUITE_NODES
 NAMESPACE = DEFAULT_NAMESPACE
@@ -75,15 +84,31 @@ NAMESPACE = DEFAULT_NAMESPACE
 PLANT_NODE = TENDON_DRIVE
 #: Signals a stop sends, in order, each followed by a wait of the stop's timeout.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
-#: How often a stop sends SIGINT again to a child started with SIGINT ignored (``shielded``) [s]: until its
+#: How often a stop sends SIGINT again to a child started with SIGINT ignored (``shielded``) [s]:
+#: until its
 #: node runner takes the signal, one sent is lost.
 SIGINT_REPEAT = 0.5
-#: The services and topics rclpy gives every node (parameters, type description) and a lifecycle node, by name
-#: under the node: with the interface's own, the names whose length :func:`check_suite_names` bounds.
-NODE_SERVICES = ("describe_parameters", "get_parameter_types", "get_parameters", "get_type_description",
-                 "list_parameters", "set_parameters", "set_parameters_atomically")
-LIFECYCLE_NAMES = ("change_state", "get_available_states", "get_available_transitions", "get_state",
-                   "get_transition_graph", "transition_event")
+#: The services and topics rclpy gives every node (parameters, type description) and a lifecycle
+#: node, by name
+#: under the node: with the interface's own, the names whose length :func:`check_suite_names`
+#: bounds.
+NODE_SERVICES = (
+    "describe_parameters",
+    "get_parameter_types",
+    "get_parameters",
+    "get_type_description",
+    "list_parameters",
+    "set_parameters",
+    "set_parameters_atomically",
+)
+LIFECYCLE_NAMES = (
+    "change_state",
+    "get_available_states",
+    "get_available_transitions",
+    "get_state",
+    "get_transition_graph",
+    "transition_event",
+)
 
 
 class NamespaceInUse(RuntimeError):
@@ -96,15 +121,19 @@ class StartInterrupted(RuntimeError):
 
 @functools.cache
 def name_limit(kind: str) -> int:
-    """The longest name rcl accepts [characters]: ``kind`` "namespace" or "topic" (a topic or service name).
+    """The longest name rcl accepts [characters]: ``kind`` "namespace" or "topic" (a topic or
+    service name).
 
-    Asked of rcl itself (its validators), because its messages name a C macro (``RMW_NAMESPACE_MAX_NAME_LENGTH``,
-    ``'255U - 8U'``) rather than the number; Jazzy: 247 for a name, 245 for a namespace.
+    Asked of rcl itself (its validators), because its messages name a C macro
+    (``RMW_NAMESPACE_MAX_NAME_LENGTH``, ``'255U - 8U'``) rather than the number; Jazzy: 247 for a
+    name, 245 for a namespace.
     """
     from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
-    invalid = {"namespace": _rclpy.rclpy_get_validation_error_for_namespace,
-               "topic": _rclpy.rclpy_get_validation_error_for_full_topic_name}[kind]
+    invalid = {
+        "namespace": _rclpy.rclpy_get_validation_error_for_namespace,
+        "topic": _rclpy.rclpy_get_validation_error_for_full_topic_name,
+    }[kind]
     low, high = 2, 1 << 16  # "/a" is valid; the limit is far below 64 k
     while low < high:  # the longest valid "/aaa..." by bisection
         mid = (low + high + 1) // 2
@@ -113,14 +142,14 @@ def name_limit(kind: str) -> int:
 
 
 def check_namespace(namespace: str) -> str:
-    """``namespace`` as a fully qualified ROS namespace (``left`` -> ``/left``), checked by rcl's own rules
-    (``rclpy.validate_namespace``).
+    """``namespace`` as a fully qualified ROS namespace (``left`` -> ``/left``), checked by rcl's
+    own rules (``rclpy.validate_namespace``).
 
     Raises
     ------
     ValueError
-        Unless it is ``/``-separated tokens of letters, digits and underscores, none starting with a digit,
-        naming what was wrong.
+        Unless it is ``/``-separated tokens of letters, digits and underscores, none starting with
+        a digit, naming what was wrong.
     """
     from rclpy.exceptions import InvalidNamespaceException
     from rclpy.validate_namespace import validate_namespace
@@ -129,49 +158,63 @@ def check_namespace(namespace: str) -> str:
         raise ValueError(f"namespace: expected a ROS namespace such as /left, got {namespace!r}")
     ns = "/" + namespace.strip().strip("/")
     if len(ns) > name_limit("namespace"):
-        raise ValueError(f"namespace: {ns!r} ({len(ns)} characters) is too long: ROS 2 takes at most "
-                         f"{name_limit('namespace')} characters for a namespace")
+        raise ValueError(
+            f"namespace: {ns!r} ({len(ns)} characters) is too long: ROS 2 takes at most "
+            f"{name_limit('namespace')} characters for a namespace"
+        )
     try:
         validate_namespace(ns)
     except InvalidNamespaceException as exc:
         why = str(exc).splitlines()[0].removeprefix("Invalid namespace: ").rstrip(":")
-        raise ValueError(f"namespace: expected /-separated names of letters, digits and underscores, none "
-                         f"starting with a digit (such as /left or /lab/left), got {namespace!r}: {why}") from None
+        raise ValueError(
+            f"namespace: expected /-separated names of letters, digits and underscores, none "
+            f"starting with a digit (such as /left or /lab/left), got {namespace!r}: {why}"
+        ) from None
     return ns
 
 
 def suite_names(namespace: str) -> list[str]:
-    """Every fully qualified node, service and topic name a suite in ``namespace`` creates (the recorder and
+    """Every fully qualified node, service and topic name a suite in ``namespace`` creates (the
+    recorder and
     the live view included), for :func:`check_suite_names`."""
     ns = namespace.rstrip("/")
     names = []
     for node in SUITE_NODES + ("bag_recorder", FOXGLOVE_VIEW):
-        under = NODE_SERVICES + tuple(s.name for s in SERVICES if s.node == node) + \
-            (LIFECYCLE_NAMES if node == PLANT_NODE else ())
+        under = (
+            NODE_SERVICES
+            + tuple(s.name for s in SERVICES if s.node == node)
+            + (LIFECYCLE_NAMES if node == PLANT_NODE else ())
+        )
         names += [f"{ns}/{node}"] + [f"{ns}/{node}/{name}" for name in under]
     return names + [t.name if t.name.startswith("/") else f"{ns}/{t.name}" for t in TOPICS]
 
 
 def check_suite_names(namespace: str) -> None:
-    """ValueError unless every name a suite in ``namespace`` (fully qualified) creates fits ROS 2's limit,
-    naming the longest one, the limit and the longest namespace that fits (checked before anything starts:
+    """ValueError unless every name a suite in ``namespace`` (fully qualified) creates fits ROS 2's
+    limit, naming the longest one, the limit and the longest namespace that fits (checked before
+    anything starts:
     a node that cannot create its services dies at start)."""
     longest = max(suite_names(namespace), key=len)
     limit = name_limit("topic")
     if len(longest) > limit:
         fits = len(namespace) - (len(longest) - limit)
-        raise ValueError(f"namespace: {namespace!r} ({len(namespace)} characters) is too long for the suite: it "
-                         f"would create {longest} ({len(longest)} characters), over ROS 2's limit of {limit} "
-                         f"characters for a service or topic name; use a namespace of at most {fits} characters")
+        raise ValueError(
+            f"namespace: {namespace!r} ({len(namespace)} characters) is too long for "
+            "the suite: it "
+            f"would create {longest} ({len(longest)} characters), over ROS 2's limit of {limit} "
+            f"characters for a service or topic name; use a namespace of at most {fits} characters"
+        )
 
 
 def yaml_string(text: str) -> str:
-    """``text`` as a YAML single-quoted scalar: what rcl's ``-p name:=value`` reads back as that very string."""
+    """``text`` as a YAML single-quoted scalar: what rcl's ``-p name:=value`` reads back as that
+    very string."""
     return "'" + text.replace("'", "''") + "'"
 
 
 def check_flag(name: str, value: object) -> bool:
-    """A boolean launch argument: ``true``/``false`` (any case) or a bool; ValueError naming ``name`` otherwise."""
+    """A boolean launch argument: ``true``/``false`` (any case) or a bool; ValueError naming
+    ``name`` otherwise."""
     if isinstance(value, bool):
         return value
     text = str(value).strip().lower()
@@ -180,30 +223,41 @@ def check_flag(name: str, value: object) -> bool:
     return text == "true"
 
 
-def suite_arguments(params_file: str | Path | None = None, namespace: str = NAMESPACE,
-                    record: str | Path | None = None, storage: str = "mcap", manual_activation: object = False,
-                    plant_params_file: str | Path | None = None, profile: str = DEFAULT_PROFILE,
-                    foxglove_port: object = None) -> dict:
-    """Every argument of a suite checked and normalised, before anything starts (``catheter_sim`` and
-    ``sim.launch.py`` alike; launch arguments arrive as strings and are taken as text, never evaluated).
+def suite_arguments(
+    params_file: str | Path | None = None,
+    namespace: str = NAMESPACE,
+    record: str | Path | None = None,
+    storage: str = "mcap",
+    manual_activation: object = False,
+    plant_params_file: str | Path | None = None,
+    profile: str = DEFAULT_PROFILE,
+    foxglove_port: object = None,
+) -> dict:
+    """Every argument of a suite checked and normalised, before anything starts (``catheter_sim``
+    and ``sim.launch.py`` alike; launch arguments arrive as strings and are taken as text, never
+    evaluated).
 
     Returns
     -------
     dict
-        ``params_file`` (Path), ``namespace`` (fully qualified), ``record`` (Path or None), ``storage``,
-        ``manual_activation`` (bool), ``plant_params_file`` (Path or None), ``profile`` (the recorder's),
+        ``params_file`` (Path), ``namespace`` (fully qualified), ``record`` (Path or None),
+        ``storage``, ``manual_activation`` (bool), ``plant_params_file`` (Path or None),
+        ``profile`` (the recorder's),
         ``foxglove_port`` (int, or None: no live view).
 
     Raises
     ------
     ValueError
-        Naming the argument and what was expected: a parameter file that does not exist, a bad namespace (or
-        one too long for the names the suite creates in it), an unknown storage, a flag that is not true/false.
+        Naming the argument and what was expected: a parameter file that does not exist, a bad
+        namespace (or one too long for the names the suite creates in it), an unknown storage, a
+        flag that is not true/false.
     """
     params = Path(params_file) if params_file else default_parameters_path()
     if not params.is_file():
-        raise ValueError(f"params_file: no such parameter file {params}; expected a ROS 2 parameter file "
-                         f"(YAML) such as {default_parameters_path()}")
+        raise ValueError(
+            f"params_file: no such parameter file {params}; expected a ROS 2 parameter file "
+            f"(YAML) such as {default_parameters_path()}"
+        )
     plant = Path(plant_params_file) if plant_params_file else None
     if plant is not None and not plant.is_file():
         raise ValueError(f"plant_params_file: no such parameter file {plant}")
@@ -219,23 +273,37 @@ def suite_arguments(params_file: str | Path | None = None, namespace: str = NAME
         except ValueError:
             port = -1
         if not 0 <= port <= 65535:
-            raise ValueError(f"foxglove_port: expected a TCP port 0..65535 (0: any free one), got {foxglove_port!r}")
+            raise ValueError(
+                "foxglove_port: expected a TCP port 0..65535 (0: any free one), got "
+                f"{foxglove_port!r}"
+            )
     ns = check_namespace(namespace)
     check_suite_names(ns)
     check_suite_parameter_files(params, ns, plant)  # every section reaches a suite node
     check_suite_limits(params, ns, plant)
-    return {"profile": profile, "foxglove_port": port, "params_file": params, "namespace": ns,
-            "record": Path(str(record)) if record not in (None, "") else None, "storage": storage,
-            "manual_activation": check_flag("manual_activation", manual_activation), "plant_params_file": plant}
+    return {
+        "profile": profile,
+        "foxglove_port": port,
+        "params_file": params,
+        "namespace": ns,
+        "record": Path(str(record)) if record not in (None, "") else None,
+        "storage": storage,
+        "manual_activation": check_flag("manual_activation", manual_activation),
+        "plant_params_file": plant,
+    }
 
 
-def check_suite_limits(params_file: str | Path, namespace: str, plant_params_file: str | Path | None = None) -> None:
-    """Check that the commander's bounds the files give keep their margin below the drive's, before anything starts.
+def check_suite_limits(
+    params_file: str | Path, namespace: str, plant_params_file: str | Path | None = None
+) -> None:
+    """Check that the commander's bounds the files give keep their margin below the drive's, before
+    anything starts.
 
-    The values are what the files give ``configuration_command`` and ``tendon_drive`` in ``namespace`` (fully
-    qualified; ``plant_params_file`` after ``params_file`` for the drive), over the nodes' defaults; the rule
-    is :func:`catheter_control.control.limits.check_drive_margin` (the running commander checks the live
-    drive the same way).
+    The values are what the files give ``configuration_command`` and ``tendon_drive`` in
+    ``namespace`` (fully qualified; ``plant_params_file`` after ``params_file`` for the drive),
+    over the nodes' defaults; the rule
+    is :func:`catheter_control.control.limits.check_drive_margin` (the running commander checks the
+    live drive the same way).
 
     Raises
     ------
@@ -243,7 +311,10 @@ def check_suite_limits(params_file: str | Path, namespace: str, plant_params_fil
         Naming both values and the margin.
     """
     base = namespace.rstrip("/")
-    commander = {**COMMANDER_DEFAULTS, **node_parameters(params_file, f"{base}/{CONFIGURATION_COMMAND}")}
+    commander = {
+        **COMMANDER_DEFAULTS,
+        **node_parameters(params_file, f"{base}/{CONFIGURATION_COMMAND}"),
+    }
     drive = {**vars(SafetyLimits()), **node_parameters(params_file, f"{base}/{TENDON_DRIVE}")}
     if plant_params_file is not None:
         drive.update(node_parameters(plant_params_file, f"{base}/{TENDON_DRIVE}"))
@@ -254,9 +325,11 @@ def check_suite_limits(params_file: str | Path, namespace: str, plant_params_fil
 
 
 def suite_environment(base: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment of the suite: loopback-only discovery, a domain id for this run, and (when this package
-    is not installed in a site directory, e.g. a source checkout) its own root on ``PYTHONPATH``, so that the
-    nodes, which run with ``python -P`` (nothing from their working directory), run this very package."""
+    """The environment of the suite: loopback-only discovery, a domain id for this run, and (when
+    this package is not installed in a site directory, e.g. a source checkout) its own root on
+    ``PYTHONPATH``, so that the
+    nodes, which run with ``python -P`` (nothing from their working directory), run this very
+    package."""
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if not env.get("ROS_DOMAIN_ID"):
@@ -270,10 +343,13 @@ def suite_environment(base: dict[str, str] | None = None) -> dict[str, str]:
     return env
 
 
-def namespace_users(node, namespace: str, names: Iterable[str], cancelled: Callable[[], bool] | None = None
-                    ) -> list[str]:
-    """The nodes called ``names`` in ``namespace`` on ``node``'s graph (fully qualified), read while discovery
-    completes: at once when one is seen, else for :data:`~catheter_control.ros.graph.DISCOVERY_TIMEOUT`."""
+def namespace_users(
+    node, namespace: str, names: Iterable[str], cancelled: Callable[[], bool] | None = None
+) -> list[str]:
+    """The nodes called ``names`` in ``namespace`` on ``node``'s graph (fully qualified), read
+    while discovery
+    completes: at once when one is seen, else for
+    :data:`~catheter_control.ros.graph.DISCOVERY_TIMEOUT`."""
     from catheter_control.ros.graph import fully_qualified, node_names_until
 
     wanted = {fully_qualified(name, namespace) for name in names}
@@ -284,20 +360,30 @@ def namespace_users(node, namespace: str, names: Iterable[str], cancelled: Calla
     return inside(node_names_until(node, lambda found: bool(inside(found)), cancelled))
 
 
-def check_namespace_free(namespace: str, env: dict[str, str], names: Iterable[str],
-                         cancelled: Callable[[], bool] | None = None) -> None:
-    """NamespaceInUse (naming them) if a node of the suite, ``names``, is in ``namespace`` on the graph of
-    ``env``'s ``ROS_DOMAIN_ID`` already (:func:`namespace_users`): another suite, or a node started by hand. A
-    second suite there would start nodes of taken names and its lifecycle client would read the first suite's
-    drive. Other nodes in the namespace (a client, a probe, a live view the suite does not start) are no
+def check_namespace_free(
+    namespace: str,
+    env: dict[str, str],
+    names: Iterable[str],
+    cancelled: Callable[[], bool] | None = None,
+) -> None:
+    """NamespaceInUse (naming them) if a node of the suite, ``names``, is in ``namespace`` on the
+    graph of ``env``'s ``ROS_DOMAIN_ID`` already (:func:`namespace_users`): another suite, or a
+    node started by hand. A
+    second suite there would start nodes of taken names and its lifecycle client would read the
+    first suite's drive. Other nodes in the namespace (a client, a probe, a live view the suite
+    does not start) are no
     conflict. Read by a hidden node on a context of its own."""
     import rclpy
 
     context = rclpy.Context()
     with suite_ros_environment(env):
         rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
-        node = rclpy.create_node(f"_catheter_sim_{os.getpid()}", context=context, start_parameter_services=False,
-                                 enable_rosout=False)
+        node = rclpy.create_node(
+            f"_catheter_sim_{os.getpid()}",
+            context=context,
+            start_parameter_services=False,
+            enable_rosout=False,
+        )
     try:
         users = namespace_users(node, namespace, names, cancelled)
     finally:
@@ -305,14 +391,17 @@ def check_namespace_free(namespace: str, env: dict[str, str], names: Iterable[st
         rclpy.try_shutdown(context=context)
     if users:
         one = len(users) == 1
-        raise NamespaceInUse(f"namespace {namespace} is in use: {', '.join(users)} {'is' if one else 'are'} on "
-                             f"the graph (ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}); stop {'it' if one else 'them'} "
-                             f"or choose another --namespace")
+        raise NamespaceInUse(
+            f"namespace {namespace} is in use: {', '.join(users)} {'is' if one else 'are'} on "
+            f"the graph (ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}); stop {'it' if one else 'them'} "
+            f"or choose another --namespace"
+        )
 
 
 @contextlib.contextmanager
 def suite_ros_environment(env: dict[str, str]) -> Iterator[None]:
-    """This process's ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE`` as the suite's ``env`` while the
+    """This process's ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE`` as the suite's
+    ``env`` while the
     block runs (rcl reads them when a context starts: create the suite's client inside)."""
     keys = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")
     saved = {k: os.environ.get(k) for k in keys}
@@ -360,8 +449,12 @@ class ProcessGroup:
     ...     group.check()
     """
 
-    def __init__(self, env: dict[str, str] | None = None, log_dir: str | Path | None = None,
-                 stdin: int | IO | None = None) -> None:
+    def __init__(
+        self,
+        env: dict[str, str] | None = None,
+        log_dir: str | Path | None = None,
+        stdin: int | IO | None = None,
+    ) -> None:
         self.env = dict(os.environ if env is None else env)
         self.log_dir = Path(log_dir) if log_dir else None
         self.stdin = stdin
@@ -371,8 +464,13 @@ class ProcessGroup:
         self._log_paths: dict[str, Path] = {}
         self._shielded: set[str] = set()
 
-    def start(self, name: str, command: Sequence[str], env: dict[str, str] | None = None,
-              shielded: bool = False) -> subprocess.Popen:
+    def start(
+        self,
+        name: str,
+        command: Sequence[str],
+        env: dict[str, str] | None = None,
+        shielded: bool = False,
+    ) -> subprocess.Popen:
         """Start ``command`` as the child ``name``.
 
         Parameters
@@ -384,8 +482,8 @@ class ProcessGroup:
         env : dict, optional
             Its environment (default: the group's).
         shielded : bool
-            Start it with SIGINT ignored, for a program that takes SIGINT itself once it is ready (every node
-            of the suite: :func:`catheter_control.ros.runner.run`); see the class.
+            Start it with SIGINT ignored, for a program that takes SIGINT itself once it is ready
+            (every node of the suite: :func:`catheter_control.ros.runner.run`); see the class.
 
         Returns
         -------
@@ -406,10 +504,15 @@ class ProcessGroup:
             self._logs[name], self._log_paths[name] = out, path
         _prepare_parent_death_signal()  # resolved here: the forked child only makes one call
         try:
-            process = subprocess.Popen(list(command), env=self.env if env is None else env, stdin=self.stdin,
-                                       stdout=out, stderr=subprocess.STDOUT if out else None,
-                                       start_new_session=True,
-                                       preexec_fn=_die_with_parent_shielded if shielded else _die_with_parent)
+            process = subprocess.Popen(
+                list(command),
+                env=self.env if env is None else env,
+                stdin=self.stdin,
+                stdout=out,
+                stderr=subprocess.STDOUT if out else None,
+                start_new_session=True,
+                preexec_fn=_die_with_parent_shielded if shielded else _die_with_parent,
+            )
         except BaseException:
             if out is not None:
                 self._logs.pop(name).close()
@@ -450,7 +553,8 @@ class ProcessGroup:
         return "\n".join(text.splitlines()[-lines:])
 
     def stop(self, name: str, timeout: float = 10.0) -> int:
-        """Stop the child ``name`` (SIGINT, SIGTERM, SIGKILL, ``timeout`` [s] after each); returns its exit code."""
+        """Stop the child ``name`` (SIGINT, SIGTERM, SIGKILL, ``timeout`` [s] after each); returns
+        its exit code."""
         process = self.processes.pop(name)
         shielded = name in self._shielded
         self._shielded.discard(name)
@@ -459,7 +563,9 @@ class ProcessGroup:
                 if process.poll() is not None:
                     break
                 deadline = time.monotonic() + timeout
-                repeat = shielded and sig == signal.SIGINT  # lost while the child ignores it (still importing)
+                repeat = (
+                    shielded and sig == signal.SIGINT
+                )  # lost while the child ignores it (still importing)
                 while True:
                     process.send_signal(sig)
                     left = max(0.0, deadline - time.monotonic())
@@ -475,15 +581,22 @@ class ProcessGroup:
             if log is not None:
                 log.close()
 
-    def stop_all(self, order: Iterable[str] | None = None, timeout: float = 10.0) -> dict[str, int]:
-        """Stop every running child, in ``order`` (default: reverse start order), then any not named there.
+    def stop_all(
+        self, order: Iterable[str] | None = None, timeout: float = 10.0
+    ) -> dict[str, int]:
+        """Stop every running child, in ``order`` (default: reverse start order), then any not
+        named there.
 
         Returns
         -------
         dict
             Exit code per child, in the order they were stopped.
         """
-        names = [n for n in (reversed(list(self.processes)) if order is None else order) if n in self.processes]
+        names = [
+            n
+            for n in (reversed(list(self.processes)) if order is None else order)
+            if n in self.processes
+        ]
         names += [n for n in reversed(list(self.processes)) if n not in names]
         return {name: self.stop(name, timeout) for name in names}
 
@@ -510,16 +623,17 @@ class Suite:
     node_parameters : dict, optional
         Extra ``-p name:=value`` per node name.
     plant_params_file : path, optional
-        A second parameter file for ``tendon_drive`` only, after ``params_file`` (its values win there): the
-        simulated plant's "true" catheter (its ``catheter.tendon_zero_offsets``: the drive's encoder zero
+        A second parameter file for ``tendon_drive`` only, after ``params_file`` (its values win
+        there): the simulated plant's "true" catheter (its ``catheter.tendon_zero_offsets``: the
+        drive's encoder zero
         errors) and the sim backend's parameters.
     log_dir : path, optional
         Write each process's output to ``<log_dir>/<node>.log`` instead of this terminal.
     env : dict, optional
         Base environment (default ``os.environ``); see :func:`suite_environment`.
     manual_activation : bool
-        Leave the managed ``tendon_drive`` unconfigured (default: :meth:`start` configures and activates it
-        through its lifecycle services, as ``sim.launch.py`` does).
+        Leave the managed ``tendon_drive`` unconfigured (default: :meth:`start` configures and
+        activates it through its lifecycle services, as ``sim.launch.py`` does).
     activation_timeout : float
         Longest wait for the drive's lifecycle services and each transition [s].
     profile : {"full", "control", "compact"}
@@ -543,18 +657,31 @@ class Suite:
         profile: str = DEFAULT_PROFILE,
         foxglove_port: int | None = None,
     ) -> None:
-        args = suite_arguments(params_file, namespace, record, storage, manual_activation, plant_params_file,
-                               profile, foxglove_port)
+        args = suite_arguments(
+            params_file,
+            namespace,
+            record,
+            storage,
+            manual_activation,
+            plant_params_file,
+            profile,
+            foxglove_port,
+        )
         self.profile, self.foxglove_port = args["profile"], args["foxglove_port"]
         self.params_file, self.plant_params_file = args["params_file"], args["plant_params_file"]
-        self.namespace, self.record, self.storage = args["namespace"], args["record"], args["storage"]
+        self.namespace, self.record, self.storage = (
+            args["namespace"],
+            args["record"],
+            args["storage"],
+        )
         self.manual_activation = args["manual_activation"]
         self.activation_timeout = float(activation_timeout)
         self.node_parameters = node_parameters or {}
         self.log_dir = Path(log_dir) if log_dir else None
         self.env = suite_environment(env)
         self.group = ProcessGroup(self.env, self.log_dir)
-        #: The suite's lifecycle client of the drive, from :meth:`start` to :meth:`stop` (its graph view too).
+        #: The suite's lifecycle client of the drive, from :meth:`start` to :meth:`stop` (its graph
+        #: view too).
         self.client = None
 
     @property
@@ -563,11 +690,20 @@ class Suite:
         return self.group.processes
 
     def command(self, node: str) -> list[str]:
-        """The command line of ``node`` (``-P``: the working directory is not on its ``sys.path``, so nothing there
+        """The command line of ``node`` (``-P``: the working directory is not on its ``sys.path``,
+        so nothing there
         is imported in place of a module of the package or its dependencies)."""
-        cmd = [sys.executable, "-P", "-m", f"catheter_control.nodes.{node}", "--ros-args", "-r",
-               f"__ns:={self.namespace}",
-               "--params-file", str(self.params_file)]
+        cmd = [
+            sys.executable,
+            "-P",
+            "-m",
+            f"catheter_control.nodes.{node}",
+            "--ros-args",
+            "-r",
+            f"__ns:={self.namespace}",
+            "--params-file",
+            str(self.params_file),
+        ]
         if node == PLANT_NODE and self.plant_params_file is not None:
             # after the common file (the later file wins) and before any -p (which wins over both)
             cmd += ["--params-file", str(self.plant_params_file)]
@@ -575,38 +711,53 @@ class Suite:
             cmd += ["-p", f"{name}:={value}"]
         if node == "bag_recorder":
             # rcl reads a -p value as YAML: a path such as 2024 or true must stay a string
-            cmd += ["-p", f"output:={yaml_string(str(self.record))}", "-p", f"storage:={yaml_string(self.storage)}",
-                    "-p", f"profile:={yaml_string(self.profile)}"]
+            cmd += [
+                "-p",
+                f"output:={yaml_string(str(self.record))}",
+                "-p",
+                f"storage:={yaml_string(self.storage)}",
+                "-p",
+                f"profile:={yaml_string(self.profile)}",
+            ]
         if node == FOXGLOVE_VIEW:
             cmd += ["-p", f"port:={self.foxglove_port}"]
         return cmd
 
     def start(self, cancelled: Callable[[], bool] | None = None) -> "Suite":
-        """Check that the namespace is free, start the recorder (if recording) and every node of :data:`NODES`,
-        in that order, then configure and activate the managed ``tendon_drive`` (unless ``manual_activation``).
+        """Check that the namespace is free, start the recorder (if recording) and every node of
+        :data:`NODES`, in that order, then configure and activate the managed ``tendon_drive``
+        (unless ``manual_activation``).
 
         Parameters
         ----------
         cancelled : callable, optional
-            A stop request (``catheter_sim``'s Ctrl-C): checked before each node starts and while the drive's
-            answers are awaited; once true, :class:`StartInterrupted` is raised (:meth:`stop` what started).
+            A stop request (``catheter_sim``'s Ctrl-C): checked before each node starts and while
+            the drive's answers are awaited; once true, :class:`StartInterrupted` is raised
+            (:meth:`stop` what started).
 
         Raises
         ------
         NamespaceInUse
-            If a node of the suite is in the namespace already (:func:`check_namespace_free`); nothing started.
+            If a node of the suite is in the namespace already (:func:`check_namespace_free`);
+            nothing started.
         LifecycleError
-            If the drive refused or failed a transition, or its services did not answer (the processes keep
-            running: :meth:`stop` them).
+            If the drive refused or failed a transition, or its services did not answer (the
+            processes keep running: :meth:`stop` them).
         StartInterrupted
             If ``cancelled()`` became true.
         """
-        from catheter_control.ros.lifecycle import LifecycleClient  # rclpy only when a suite really starts
+        from catheter_control.ros.lifecycle import (
+            LifecycleClient,
+        )  # rclpy only when a suite really starts
 
         cancelled = cancelled or (lambda: False)
         if self.client is None:
-            with suite_ros_environment(self.env):  # this process joins the suite's graph (domain, loopback)
-                self.client = LifecycleClient(self.node_name(PLANT_NODE), self.activation_timeout, cancelled)
+            with suite_ros_environment(
+                self.env
+            ):  # this process joins the suite's graph (domain, loopback)
+                self.client = LifecycleClient(
+                    self.node_name(PLANT_NODE), self.activation_timeout, cancelled
+                )
         self.client.cancelled = cancelled
         try:
             self._start(cancelled)
@@ -627,23 +778,32 @@ class Suite:
             try:
                 self.activate()
             except LifecycleCancelled:
-                raise StartInterrupted("stopped while the drive was configured and activated") from None
+                raise StartInterrupted(
+                    "stopped while the drive was configured and activated"
+                ) from None
 
     def node_names(self) -> list[str]:
-        """The nodes this suite starts, in start order: the recorder (if recording), :data:`NODES`, the live view
+        """The nodes this suite starts, in start order: the recorder (if recording), :data:`NODES`,
+        the live view
         (if asked for)."""
-        return (["bag_recorder"] if self.record else []) + list(NODES) + \
-            ([FOXGLOVE_VIEW] if self.foxglove_port is not None else [])
+        return (
+            (["bag_recorder"] if self.record else [])
+            + list(NODES)
+            + ([FOXGLOVE_VIEW] if self.foxglove_port is not None else [])
+        )
 
     def activate(self) -> str:
-        """Configure and activate ``<namespace>/tendon_drive`` through its lifecycle services; its new state."""
+        """Configure and activate ``<namespace>/tendon_drive`` through its lifecycle services; its
+        new state."""
         if self.client is None:
             raise RuntimeError("activate: the suite is not started")
         return self.client.bring_up()
 
     def lost(self, timeout: float = 0.0) -> str | None:
-        """Why the suite has no drive any more (``"<ns>/tendon_drive is finalized"``, ``"... left the graph"``),
-        after waiting up to ``timeout`` [s] for news; None while it is unconfigured, inactive or active."""
+        """Why the suite has no drive any more (``"<ns>/tendon_drive is finalized"``, ``"... left
+        the graph"``),
+        after waiting up to ``timeout`` [s] for news; None while it is unconfigured, inactive or
+        active."""
         if self.client is None:
             time.sleep(timeout)
             return None
@@ -659,9 +819,13 @@ class Suite:
         return self.group.failed()
 
     def stop(self, timeout: float = 10.0) -> dict[str, int]:
-        """Stop every node (SIGINT, then SIGTERM, then SIGKILL), the recorder last; returns exit codes."""
-        # Nodes in reverse start order, the recorder after them: the bag holds everything up to the end.
-        order = [n for n in reversed(list(self.processes)) if n != "bag_recorder"] + ["bag_recorder"]
+        """Stop every node (SIGINT, then SIGTERM, then SIGKILL), the recorder last; returns exit
+        codes."""
+        # Nodes in reverse start order, the recorder after them: the bag holds everything up to the
+        # end.
+        order = [n for n in reversed(list(self.processes)) if n != "bag_recorder"] + [
+            "bag_recorder"
+        ]
         try:
             return self.group.stop_all(order, timeout)
         finally:
@@ -680,7 +844,8 @@ _PRCTL: Callable[..., int] | None = None
 
 
 def _prepare_parent_death_signal() -> None:
-    """Resolve libc's ``prctl`` in this process, so that the forked child imports and loads nothing."""
+    """Resolve libc's ``prctl`` in this process, so that the forked child imports and loads
+    nothing."""
     global _PRCTL
     if _PRCTL is None:
         try:
@@ -696,43 +861,81 @@ def _no_prctl(*_args) -> int:
 
 
 def _die_with_parent() -> None:
-    """In the child: SIGTERM when the parent dies, even by SIGKILL (Linux), so no drive is left running."""
+    """In the child: SIGTERM when the parent dies, even by SIGKILL (Linux), so no drive is left
+    running."""
     if _PRCTL is not None:
         _PRCTL(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def _die_with_parent_shielded() -> None:
-    """:func:`_die_with_parent`, and SIGINT ignored until the child's own code takes it (kept across exec)."""
+    """:func:`_die_with_parent`, and SIGINT ignored until the child's own code takes it (kept
+    across exec)."""
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="catheter_sim", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--params", metavar="FILE", help="ROS 2 parameter file (default: config/catheter.yaml)")
-    parser.add_argument("--plant-params", metavar="FILE",
-                        help="a parameter file for tendon_drive only, after --params: the simulated plant's true "
-                             "catheter (catheter.*, its tendon_zero_offsets = the encoder zero errors) and sim parameters")
-    parser.add_argument("--namespace", default=NAMESPACE, help=f"namespace of every node (default {NAMESPACE})")
-    parser.add_argument("--record", metavar="PATH", help="record a rosbag2 bag of every topic there")
-    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
-    parser.add_argument("--profile", choices=tuple(PROFILES), default=DEFAULT_PROFILE,
-                        help=f"what the bag keeps (default {DEFAULT_PROFILE}): " +
-                             "; ".join(f"{n}: {p.description}" for n, p in PROFILES.items()))
-    parser.add_argument("--foxglove", metavar="PORT", nargs="?", type=int, const=8765,
-                        help="also run the foxglove_view live view on ws://127.0.0.1:PORT (default 8765; one port "
-                             "per namespace)")
-    parser.add_argument("--manual-activation", action="store_true",
-                        help="leave the managed tendon_drive unconfigured (configure and activate it yourself "
-                             "through <namespace>/tendon_drive/change_state)")
+    parser.add_argument(
+        "--params", metavar="FILE", help="ROS 2 parameter file (default: config/catheter.yaml)"
+    )
+    parser.add_argument(
+        "--plant-params",
+        metavar="FILE",
+        help="a parameter file for tendon_drive only, after --params: the simulated plant's true "
+        "catheter (catheter.*, its tendon_zero_offsets = the encoder zero errors) and "
+        "sim parameters",
+    )
+    parser.add_argument(
+        "--namespace", default=NAMESPACE, help=f"namespace of every node (default {NAMESPACE})"
+    )
+    parser.add_argument(
+        "--record", metavar="PATH", help="record a rosbag2 bag of every topic there"
+    )
+    parser.add_argument(
+        "--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)"
+    )
+    parser.add_argument(
+        "--profile",
+        choices=tuple(PROFILES),
+        default=DEFAULT_PROFILE,
+        help=f"what the bag keeps (default {DEFAULT_PROFILE}): "
+        + "; ".join(f"{n}: {p.description}" for n, p in PROFILES.items()),
+    )
+    parser.add_argument(
+        "--foxglove",
+        metavar="PORT",
+        nargs="?",
+        type=int,
+        const=8765,
+        help="also run the foxglove_view live view on ws://127.0.0.1:PORT (default 8765; one port "
+        "per namespace)",
+    )
+    parser.add_argument(
+        "--manual-activation",
+        action="store_true",
+        help="leave the managed tendon_drive unconfigured (configure and activate it yourself "
+        "through <namespace>/tendon_drive/change_state)",
+    )
     args = parser.parse_args(argv)
     try:
-        suite = Suite(args.params, args.namespace, args.record, args.storage, plant_params_file=args.plant_params,
-                      manual_activation=args.manual_activation, profile=args.profile, foxglove_port=args.foxglove)
+        suite = Suite(
+            args.params,
+            args.namespace,
+            args.record,
+            args.storage,
+            plant_params_file=args.plant_params,
+            manual_activation=args.manual_activation,
+            profile=args.profile,
+            foxglove_port=args.foxglove,
+        )
     except ValueError as exc:
         print(f"catheter_sim: error: {exc}", file=sys.stderr)
         return 2
-    from catheter_control.ros.start import STOP as stop, request_stop  # kept from the console script's start
+    from catheter_control.ros.start import (
+        STOP as stop,
+        request_stop,
+    )  # kept from the console script's start
 
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
@@ -753,13 +956,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     else:
         state = "unconfigured (--manual-activation)" if args.manual_activation else "active"
-        print(f"catheter_sim: {', '.join(suite.processes)} in {suite.namespace} (tendon_drive {state}); "
-              f"ROS_DOMAIN_ID={suite.env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; Ctrl-C stops",
-              flush=True)
+        print(
+            f"catheter_sim: {', '.join(suite.processes)} in {suite.namespace} "
+            f"(tendon_drive {state}); "
+            f"ROS_DOMAIN_ID={suite.env['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST; "
+            "Ctrl-C stops",
+            flush=True,
+        )
     while not stop.is_set():
         failed = suite.failed()
         if failed:
-            print(f"catheter_sim: stopped unexpectedly: {failed}; stopping the suite", file=sys.stderr)
+            print(
+                f"catheter_sim: stopped unexpectedly: {failed}; stopping the suite",
+                file=sys.stderr,
+            )
             status = 1
             break
         lost = suite.lost(0.2)  # also the wait between two checks
@@ -768,7 +978,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             status = 1
             break
     codes = suite.stop()
-    print(f"catheter_sim: stopped ({', '.join(f'{n}: {c}' for n, c in codes.items())})", flush=True)
+    print(
+        f"catheter_sim: stopped ({', '.join(f'{n}: {c}' for n, c in codes.items())})", flush=True
+    )
     return status or int(any(codes.values()))
 
 

@@ -4,8 +4,9 @@
 
     catheter_model inverse --goal=0,0,0,0,0,0,25.75,0,0            # Fig. 8 goal, paper's weights
     catheter_model inverse --goal=... --method min_norm --json
-    catheter_model inverse --goal=0,0,0,0,0,0,25.75,0,0 --method constrained --min-tension 0.2 --json
-    catheter_model inverse --tip=0,0.8,0.03 --json                   # a tip goal [m] (task space)
+    catheter_model inverse --goal=0,0,0,0,0,0,25.75,0,0 --method constrained --min-tension 0.2
+    --json catheter_model inverse --tip=0,0.8,0.03 --json                   # a tip goal [m] (task
+    space)
     catheter_model inverse --tip=0,0.8,0.03 --tangent=0,0,1 --tangent-weight=0.01
     catheter_model solve --displacements=0,0,0,0.003126 --json       # the "coupled" command of §V
     catheter_model solve --tensions=0,5,0,5
@@ -44,25 +45,33 @@ from catheter_control.model.inverse import check_goal_plausible, component_name
 PLANTS = ("linear", "cosserat")
 #: Defaults of the constrained inverse's bounds (TensionConstrainedInverse): [N], [N], [m].
 MIN_TENSION, TENSION_LIMIT, DISPLACEMENT_LIMITS = 0.2, 20.0, (-0.005, 0.02)
-#: The constrained command misses a weighted goal entry when its weighted residual exceeds this of ``|W^1/2 q|``
+#: The constrained command misses a weighted goal entry when its weighted residual exceeds this of
+#: ``|W^1/2 q|``
 #: (its regularisation alone leaves ~1e-8).
 CONSTRAINED_UNREACHABLE_TOLERANCE = 1e-6
 
 
 def _numbers(text: str) -> list[float]:
-    """Comma-separated finite numbers; an empty entry, text, NaN or inf is refused (never dropped: the
+    """Comma-separated finite numbers; an empty entry, text, NaN or inf is refused (never dropped:
+    the
     values after it would shift to other components)."""
     values = []
     for k, entry in enumerate(text.split(","), start=1):
         if not entry.strip():
-            raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is empty: expected comma-separated numbers")
+            raise argparse.ArgumentTypeError(
+                f"entry {k} of {text!r} is empty: expected comma-separated numbers"
+            )
         try:
             value = parse_real(entry, finite=False)  # strict: float() reads 1_5 as 15
         except ValueError:
-            raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is not a number: {entry.strip()!r} "
-                                             f"(expected decimal or scientific notation)") from None
+            raise argparse.ArgumentTypeError(
+                f"entry {k} of {text!r} is not a number: {entry.strip()!r} "
+                f"(expected decimal or scientific notation)"
+            ) from None
         if not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"entry {k} of {text!r} is not finite: {entry.strip()!r}")
+            raise argparse.ArgumentTypeError(
+                f"entry {k} of {text!r} is not finite: {entry.strip()!r}"
+            )
         values.append(value)
     return values
 
@@ -70,54 +79,133 @@ def _numbers(text: str) -> list[float]:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="catheter_model",
-        description="Beam configuration model of a tendon-driven catheter (Camarillo et al. 2009). SI units.",
+        description="Beam configuration model of a tendon-driven catheter (Camarillo et al. "
+        "2009). SI units.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--params", metavar="FILE", help="ROS 2 parameter file with the catheter (default: config/catheter.yaml)")
-    common.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
-    common.add_argument("--points-per-section", type=int, default=20, help="backbone points per section (default 20)")
+    common.add_argument(
+        "--params",
+        metavar="FILE",
+        help="ROS 2 parameter file with the catheter (default: config/catheter.yaml)",
+    )
+    common.add_argument(
+        "--json", action="store_true", help="print one JSON object instead of tables"
+    )
+    common.add_argument(
+        "--points-per-section",
+        type=int,
+        default=20,
+        help="backbone points per section (default 20)",
+    )
 
-    inverse = sub.add_parser("inverse", parents=[common], help="configuration goal -> tendon displacements")
+    inverse = sub.add_parser(
+        "inverse", parents=[common], help="configuration goal -> tendon displacements"
+    )
     goals = inverse.add_mutually_exclusive_group(required=True)
-    goals.add_argument("--goal", type=_numbers, metavar="Q0,Q1,...",
-                       help="[kappa_x 1/m, kappa_z 1/m, axial_strain] per section, proximal to distal")
-    goals.add_argument("--tip", type=_numbers, metavar="X,Y,Z",
-                       help="tip position goal [m] in catheter_base (task space: taut command, bounds as for "
-                            "--method constrained)")
-    inverse.add_argument("--tangent", type=_numbers, metavar="TX,TY,TZ",
-                         help="with --tip: tip direction goal (any length), pursued with --tangent-weight > 0")
-    inverse.add_argument("--tangent-weight", type=float, metavar="W",
-                         help="with --tip: weight of the tangent error against the position error [m/rad]")
-    inverse.add_argument("--method", choices=[m.value for m in CommandMethod],
-                         default=CommandMethod.WEIGHTED_PINV.value,
-                         help="eq. 9 (default), minimum-norm tensions, the geometric baseline, or constrained: "
-                              "eq. 9's least squares with every tendon taut within the bounds below (OSQP)")
-    inverse.add_argument("--weights", type=_numbers, metavar="W0,W1,...",
-                         help="diagonal of W for weighted_pinv and constrained (default: curvatures of articulating "
-                              "sections)")
-    inverse.add_argument("--min-tension", type=float, metavar="N",
-                         help=f"constrained: pre-tension every tendon keeps [N] (default {MIN_TENSION})")
-    inverse.add_argument("--tension-limit", type=float, metavar="N",
-                         help=f"constrained: largest tension [N] (default {TENSION_LIMIT}; inf for none)")
-    inverse.add_argument("--displacement-limits", type=_numbers, metavar="LOWER,UPPER",
-                         help=f"constrained: tendon displacement limits [m] (default "
-                              f"{DISPLACEMENT_LIMITS[0]},{DISPLACEMENT_LIMITS[1]})")
+    goals.add_argument(
+        "--goal",
+        type=_numbers,
+        metavar="Q0,Q1,...",
+        help="[kappa_x 1/m, kappa_z 1/m, axial_strain] per section, proximal to distal",
+    )
+    goals.add_argument(
+        "--tip",
+        type=_numbers,
+        metavar="X,Y,Z",
+        help="tip position goal [m] in catheter_base (task space: taut command, bounds as for "
+        "--method constrained)",
+    )
+    inverse.add_argument(
+        "--tangent",
+        type=_numbers,
+        metavar="TX,TY,TZ",
+        help="with --tip: tip direction goal (any length), pursued with --tangent-weight > 0",
+    )
+    inverse.add_argument(
+        "--tangent-weight",
+        type=float,
+        metavar="W",
+        help="with --tip: weight of the tangent error against the position error [m/rad]",
+    )
+    inverse.add_argument(
+        "--method",
+        choices=[m.value for m in CommandMethod],
+        default=CommandMethod.WEIGHTED_PINV.value,
+        help="eq. 9 (default), minimum-norm tensions, the geometric baseline, or constrained: "
+        "eq. 9's least squares with every tendon taut within the bounds below (OSQP)",
+    )
+    inverse.add_argument(
+        "--weights",
+        type=_numbers,
+        metavar="W0,W1,...",
+        help="diagonal of W for weighted_pinv and constrained (default: curvatures of "
+        "articulating "
+        "sections)",
+    )
+    inverse.add_argument(
+        "--min-tension",
+        type=float,
+        metavar="N",
+        help=f"constrained: pre-tension every tendon keeps [N] (default {MIN_TENSION})",
+    )
+    inverse.add_argument(
+        "--tension-limit",
+        type=float,
+        metavar="N",
+        help=f"constrained: largest tension [N] (default {TENSION_LIMIT}; inf for none)",
+    )
+    inverse.add_argument(
+        "--displacement-limits",
+        type=_numbers,
+        metavar="LOWER,UPPER",
+        help=f"constrained: tendon displacement limits [m] (default "
+        f"{DISPLACEMENT_LIMITS[0]},{DISPLACEMENT_LIMITS[1]})",
+    )
 
-    solve = sub.add_parser("solve", parents=[common], help="forward kinematics with slack (eq. 8), or the Cosserat rod")
-    solve.add_argument("--plant", choices=PLANTS, default="linear",
-                       help="linear: the beam model (eq. 8, default); cosserat: the Cosserat rod (rod.* parameters)")
-    solve.add_argument("--tip-force", type=_numbers, metavar="FX,FY,FZ",
-                       help="external force at the tip [N], catheter_base frame (cosserat plant)")
-    solve.add_argument("--tip-moment", type=_numbers, metavar="MX,MY,MZ",
-                       help="external moment at the tip [N m], catheter_base frame (cosserat plant)")
-    solve.add_argument("--gravity", type=_numbers, metavar="GX,GY,GZ",
-                       help="gravitational acceleration [m/s^2], catheter_base frame, on rod.section_linear_density"
-                            " (cosserat plant)")
+    solve = sub.add_parser(
+        "solve",
+        parents=[common],
+        help="forward kinematics with slack (eq. 8), or the Cosserat rod",
+    )
+    solve.add_argument(
+        "--plant",
+        choices=PLANTS,
+        default="linear",
+        help="linear: the beam model (eq. 8, default); cosserat: the Cosserat rod "
+        "(rod.* parameters)",
+    )
+    solve.add_argument(
+        "--tip-force",
+        type=_numbers,
+        metavar="FX,FY,FZ",
+        help="external force at the tip [N], catheter_base frame (cosserat plant)",
+    )
+    solve.add_argument(
+        "--tip-moment",
+        type=_numbers,
+        metavar="MX,MY,MZ",
+        help="external moment at the tip [N m], catheter_base frame (cosserat plant)",
+    )
+    solve.add_argument(
+        "--gravity",
+        type=_numbers,
+        metavar="GX,GY,GZ",
+        help="gravitational acceleration [m/s^2], catheter_base frame, on "
+        "rod.section_linear_density"
+        " (cosserat plant)",
+    )
     given = solve.add_mutually_exclusive_group(required=True)
-    given.add_argument("--displacements", type=_numbers, metavar="Y0,Y1,...", help="measured tendon displacements [m]")
-    given.add_argument("--tensions", type=_numbers, metavar="T0,T1,...", help="tendon tensions [N], >= 0")
+    given.add_argument(
+        "--displacements",
+        type=_numbers,
+        metavar="Y0,Y1,...",
+        help="measured tendon displacements [m]",
+    )
+    given.add_argument(
+        "--tensions", type=_numbers, metavar="T0,T1,...", help="tendon tensions [N], >= 0"
+    )
     return parser
 
 
@@ -128,7 +216,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         model = BeamConfigurationModel(load_parameters(path))
         args.path = path
         if args.points_per_section < 1:
-            raise ValueError(f"--points-per-section: expected an integer >= 1, got {args.points_per_section}")
+            raise ValueError(
+                f"--points-per-section: expected an integer >= 1, got {args.points_per_section}"
+            )
         report = _inverse(model, args) if args.command == "inverse" else _solve(model, args)
     except (ValueError, OSError) as exc:
         print(f"catheter_model: error: {exc}", file=sys.stderr)
@@ -143,24 +233,32 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _flag(exc: ValueError, name: str, flag: str) -> ValueError:
     """``exc`` with its leading ``name:`` said as the command-line ``flag``."""
     text = str(exc)
-    return ValueError(flag + text[len(name):] if text.startswith(name + ":") else text)
+    return ValueError(flag + text[len(name) :] if text.startswith(name + ":") else text)
 
 
 def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
-    bounds = {"--min-tension": args.min_tension, "--tension-limit": args.tension_limit,
-              "--displacement-limits": args.displacement_limits}
+    bounds = {
+        "--min-tension": args.min_tension,
+        "--tension-limit": args.tension_limit,
+        "--displacement-limits": args.displacement_limits,
+    }
     if args.tip is not None:
         return _tip(model, args)
-    given = [flag for flag, value in (("--tangent", args.tangent), ("--tangent-weight", args.tangent_weight))
-             if value is not None]
+    given = [
+        flag
+        for flag, value in (("--tangent", args.tangent), ("--tangent-weight", args.tangent_weight))
+        if value is not None
+    ]
     if given:
         raise ValueError(f"{', '.join(given)}: apply to a tip goal (--tip X,Y,Z) only")
     if args.method == CommandMethod.CONSTRAINED:
         return _constrained(model, args)
     given = [flag for flag, value in bounds.items() if value is not None]
     if given:
-        raise ValueError(f"{', '.join(given)}: apply to --method constrained only (the closed-form inverses "
-                         f"take no bounds), got --method {args.method}")
+        raise ValueError(
+            f"{', '.join(given)}: apply to --method constrained only (the closed-form inverses "
+            f"take no bounds), got --method {args.method}"
+        )
     try:
         ik = InverseKinematics(model, args.method, args.weights)
     except ValueError as exc:
@@ -176,7 +274,8 @@ def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
         displacements=command.displacements.tolist(),
         tensions=command.tensions.tolist(),
         pushing_tendons=list(command.pushing_tendons),
-        # rank of the inverted matrix (W A for eq. 9, D for min_norm; null for geometric) and the weighted
+        # rank of the inverted matrix (W A for eq. 9, D for min_norm; null for geometric) and the
+        # weighted
         # goal entries the command misses (InverseSolution.unreachable)
         rank=command.rank,
         rank_deficient=ik.rank_deficient,
@@ -186,14 +285,17 @@ def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
 
 
 def _bounds(args: argparse.Namespace) -> dict:
-    """``min_tension``, ``tension_limit``, ``displacement_limits`` from the flags, defaults where not given."""
+    """``min_tension``, ``tension_limit``, ``displacement_limits`` from the flags, defaults where
+    not given."""
     limits = DISPLACEMENT_LIMITS
     if args.displacement_limits is not None:
         _sized(args.displacement_limits, 2, "--displacement-limits")
         limits = tuple(args.displacement_limits)
-    options = dict(min_tension=MIN_TENSION if args.min_tension is None else args.min_tension,
-                   tension_limit=TENSION_LIMIT if args.tension_limit is None else args.tension_limit,
-                   displacement_limits=limits)
+    options = dict(
+        min_tension=MIN_TENSION if args.min_tension is None else args.min_tension,
+        tension_limit=TENSION_LIMIT if args.tension_limit is None else args.tension_limit,
+        displacement_limits=limits,
+    )
     for flag in ("--min-tension", "--tension-limit"):  # argparse's float() takes "nan"
         value = options[flag[2:].replace("-", "_")]
         if math.isnan(value):
@@ -210,38 +312,61 @@ def _flags(exc: ValueError, names: Sequence[str]) -> ValueError:
 
 
 def _tip(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
-    """A tip goal (task space, TipInverse): the taut command that reaches it, or the closest reachable tip."""
+    """A tip goal (task space, TipInverse): the taut command that reaches it, or the closest
+    reachable tip."""
     from catheter_control.control.task_space import TipInverse
 
     if args.method not in (CommandMethod.WEIGHTED_PINV, CommandMethod.CONSTRAINED):
-        raise ValueError(f"--method {args.method}: a tip goal is solved on the taut (constrained) model only")
+        raise ValueError(
+            f"--method {args.method}: a tip goal is solved on the taut (constrained) model only"
+        )
     if args.weights is not None:
-        raise ValueError("--weights: apply to configuration goals (--goal) only; a tip goal weighs the position "
-                         "(and --tangent-weight the tangent)")
+        raise ValueError(
+            "--weights: apply to configuration goals (--goal) only; a tip goal weighs "
+            "the position "
+            "(and --tangent-weight the tangent)"
+        )
     _sized(args.tip, 3, "--tip")
     if args.tangent is not None:
         _sized(args.tangent, 3, "--tangent")
     weight = 0.0 if args.tangent_weight is None else args.tangent_weight
     if args.tangent is not None and not weight > 0:
-        raise ValueError("--tangent: pursued only with --tangent-weight > 0 [m/rad] (the weight of the tangent "
-                         "error against the position error), got none")
+        raise ValueError(
+            "--tangent: pursued only with --tangent-weight > 0 [m/rad] (the weight of the tangent "
+            "error against the position error), got none"
+        )
     if args.tangent is None and args.tangent_weight is not None:
         raise ValueError("--tangent-weight: needs a --tangent goal")
     try:
         solver = TipInverse(model, tangent_weight=weight, **_bounds(args))
         solution = solver.solve(args.tip, args.tangent)
     except ValueError as exc:
-        raise _flags(exc, ("min_tension", "tension_limit", "displacement_limits", "tangent_weight", "position",
-                           "tangent")) from None
-    predicted = SlackSolver(model).solve(solution.displacements)  # taut: eq. 8 gives A y, shown, not assumed
+        raise _flags(
+            exc,
+            (
+                "min_tension",
+                "tension_limit",
+                "displacement_limits",
+                "tangent_weight",
+                "position",
+                "tangent",
+            ),
+        ) from None
+    predicted = SlackSolver(model).solve(
+        solution.displacements
+    )  # taut: eq. 8 gives A y, shown, not assumed
     report = _report(model, predicted, args.points_per_section)
     converged = bool(solution.converged and predicted.converged)
     if not solution.reachable:
-        print(f"catheter_model: warning: tip goal {args.tip} not reachable: {solution.reason}", file=sys.stderr)
+        print(
+            f"catheter_model: warning: tip goal {args.tip} not reachable: {solution.reason}",
+            file=sys.stderr,
+        )
     report.update(
         converged=converged,
-        status=("reached" if solution.reachable else "not reachable") if converged else
-        f"did not converge in {solution.iterations} iterations",
+        status=("reached" if solution.reachable else "not reachable")
+        if converged
+        else f"did not converge in {solution.iterations} iterations",
         command="inverse",
         method="tip",
         solver_method="task_space",
@@ -268,32 +393,50 @@ def _tip(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
 
 
 def _constrained(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
-    """The tension-constrained inverse (TensionConstrainedInverse): today's inverse report plus its bounds."""
+    """The tension-constrained inverse (TensionConstrainedInverse): today's inverse report plus its
+    bounds."""
     options = _bounds(args)
     # the structure of W A (its rank) is eq. 9's, the same weights: refused or reported alike
     try:
         ik = InverseKinematics(model, CommandMethod.WEIGHTED_PINV, args.weights)
         solver = TensionConstrainedInverse(model, args.weights, **options)
     except ValueError as exc:
-        raise _flags(exc, ("weights", "min_tension", "tension_limit", "displacement_limits")) from None
+        raise _flags(
+            exc, ("weights", "min_tension", "tension_limit", "displacement_limits")
+        ) from None
     _sized(args.goal, model.configuration_size, "--goal")
     goal = check_goal_plausible(model, args.goal, "--goal")
     solution = solver.solve(goal)
     n = model.n_tendons
     if solution.converged:
-        predicted = SlackSolver(model).solve(solution.displacements)  # taut: eq. 8 gives A y, shown, not assumed
+        predicted = SlackSolver(model).solve(
+            solution.displacements
+        )  # taut: eq. 8 gives A y, shown, not assumed
         report = _report(model, predicted, args.points_per_section)
         report.update(converged=bool(predicted.converged), status=solution.status)
         w = solver.weights
         residual = np.sqrt(w) * (solution.configuration - goal)
-        missed = np.flatnonzero((w > 0) & (np.abs(residual) > CONSTRAINED_UNREACHABLE_TOLERANCE *
-                                           float(np.linalg.norm(np.sqrt(w) * goal))))
+        missed = np.flatnonzero(
+            (w > 0)
+            & (
+                np.abs(residual)
+                > CONSTRAINED_UNREACHABLE_TOLERANCE * float(np.linalg.norm(np.sqrt(w) * goal))
+            )
+        )
         unreachable = [component_name(int(i)) for i in missed]
     else:
-        report = {"converged": False, "status": solution.status, "tendon_names": list(model.tendon_names),
-                  "slack": [math.nan] * n, "effective_displacements": [math.nan] * n,
-                  "effective_tensions": [math.nan] * n, "slack_tendons": [],
-                  "configuration": [math.nan] * model.configuration_size, "tip_position": None, "backbone": None}
+        report = {
+            "converged": False,
+            "status": solution.status,
+            "tendon_names": list(model.tendon_names),
+            "slack": [math.nan] * n,
+            "effective_displacements": [math.nan] * n,
+            "effective_tensions": [math.nan] * n,
+            "slack_tendons": [],
+            "configuration": [math.nan] * model.configuration_size,
+            "tip_position": None,
+            "backbone": None,
+        }
         unreachable = []
     report.update(
         command="inverse",
@@ -317,57 +460,95 @@ def _constrained(model: BeamConfigurationModel, args: argparse.Namespace) -> dic
 
 
 def _solve(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
-    # inputs beyond what either plant can mean are refused before any arithmetic (model.checks.tendon_limits)
+    # inputs beyond what either plant can mean are refused before any arithmetic
+    # (model.checks.tendon_limits)
     max_displacement, max_tension = tendon_limits(model.parameters)
     if args.tensions is not None:
         _sized(args.tensions, model.n_tendons, "--tensions")
         tau = model.check_tensions(args.tensions, "--tensions")
         if (tau < 0).any():
-            raise ValueError(f"--tensions: expected tensions >= 0 [N] (a tendon cannot push), got {tau.tolist()}")
-        within_limits("--tensions", tau, max_tension, model.tendon_names, "N",
-                      f"the tension that strains the tendon or a section it crosses by {MAX_STRAIN:g}")
+            raise ValueError(
+                "--tensions: expected tensions >= 0 [N] (a tendon cannot push), got "
+                f"{tau.tolist()}"
+            )
+        within_limits(
+            "--tensions",
+            tau,
+            max_tension,
+            model.tendon_names,
+            "N",
+            f"the tension that strains the tendon or a section it crosses by {MAX_STRAIN:g}",
+        )
         y_hat = model.displacements(tau)
     else:
         _sized(args.displacements, model.n_tendons, "--displacements")
         y_hat = model.check_displacements(args.displacements, "--displacements")
-        within_limits("--displacements", y_hat, max_displacement, model.tendon_names, "m",
-                      f"{MAX_STRAIN:g} of the tendon's length")
+        within_limits(
+            "--displacements",
+            y_hat,
+            max_displacement,
+            model.tendon_names,
+            "m",
+            f"{MAX_STRAIN:g} of the tendon's length",
+        )
     loads = {"tip_force": args.tip_force, "tip_moment": args.tip_moment, "gravity": args.gravity}
     for flag, value in loads.items():
         if value is not None:
             _sized(value, 3, "--" + flag.replace("_", "-"))
     if args.plant == "cosserat":
-        return _solve_cosserat(model, args, y_hat, tau if args.tensions is not None else None, loads)
+        return _solve_cosserat(
+            model, args, y_hat, tau if args.tensions is not None else None, loads
+        )
     given = [f"--{k.replace('_', '-')}" for k, v in loads.items() if v is not None]
     if given:
-        raise ValueError(f"{', '.join(given)}: external loads need --plant cosserat (the linear beam model of the "
-                         "paper has none)")
+        raise ValueError(
+            f"{', '.join(given)}: external loads need --plant cosserat (the linear beam "
+            "model of the "
+            "paper has none)"
+        )
     start = time.perf_counter()
     solution = SlackSolver(model).solve(y_hat)
     elapsed = time.perf_counter() - start
     report = _report(model, solution, args.points_per_section)
     why = _implausible(solution.tensions, solution.configuration, max_tension, model.tendon_names)
     if report["converged"] and why:
-        report.update(converged=False, status=f"implausible answer: {why}", tip_position=None, backbone=None)
+        report.update(
+            converged=False, status=f"implausible answer: {why}", tip_position=None, backbone=None
+        )
         report.pop("bend_planes", None)
-    report.update(command="solve", plant=args.plant, displacements=y_hat.tolist(),
-                  tensions=solution.tensions.tolist(), solve_time_s=elapsed)
+    report.update(
+        command="solve",
+        plant=args.plant,
+        displacements=y_hat.tolist(),
+        tensions=solution.tensions.tolist(),
+        solve_time_s=elapsed,
+    )
     if report["converged"]:
         report["tip_rotation"] = backbone(model, solution.configuration).tip_rotation.tolist()
     return report
 
 
-def _solve_cosserat(model: BeamConfigurationModel, args: argparse.Namespace, y_hat: np.ndarray,
-                    tau: np.ndarray | None, loads: dict) -> dict:
+def _solve_cosserat(
+    model: BeamConfigurationModel,
+    args: argparse.Namespace,
+    y_hat: np.ndarray,
+    tau: np.ndarray | None,
+    loads: dict,
+) -> dict:
     from catheter_control.sim.rod import CosseratRod, load_rod_parameters
 
     rod = CosseratRod(model.parameters, load_rod_parameters(args.path, model.parameters))
     if tau is not None:
         solution = rod.solve_tensions(tau, **loads)
-        displacements = (rod.rest_path_lengths - solution.path_lengths
-                         + rod.tendon_compliance * solution.tensions)
+        displacements = (
+            rod.rest_path_lengths
+            - solution.path_lengths
+            + rod.tendon_compliance * solution.tensions
+        )
     else:
-        solution = rod.solve_displacements(model.model_displacements(y_hat), **loads)  # encoder -> the rod's
+        solution = rod.solve_displacements(
+            model.model_displacements(y_hat), **loads
+        )  # encoder -> the rod's
         displacements = model.model_displacements(y_hat)
     names = model.tendon_names
     report = {
@@ -389,17 +570,27 @@ def _solve_cosserat(model: BeamConfigurationModel, args: argparse.Namespace, y_h
         "tip_rotation": None,
     }
     if solution.converged:
-        every = max(1, (len(solution.positions) - 1) // (args.points_per_section * model.n_sections))
+        every = max(
+            1, (len(solution.positions) - 1) // (args.points_per_section * model.n_sections)
+        )
         points = solution.positions[::every]
         if not np.array_equal(points[-1], solution.positions[-1]):
             points = np.vstack([points, solution.positions[-1]])
-        report.update(tip_position=solution.tip_position.tolist(), backbone=points.tolist(),
-                      tip_rotation=solution.tip_rotation.tolist(),
-                      bend_planes=[None if np.isnan(b) else float(b) for b in model.bend_planes(solution.configuration)])
+        report.update(
+            tip_position=solution.tip_position.tolist(),
+            backbone=points.tolist(),
+            tip_rotation=solution.tip_rotation.tolist(),
+            bend_planes=[
+                None if np.isnan(b) else float(b)
+                for b in model.bend_planes(solution.configuration)
+            ],
+        )
     return report
 
 
-def _implausible(tensions: np.ndarray, configuration: np.ndarray, max_tension: np.ndarray, names) -> str:
+def _implausible(
+    tensions: np.ndarray, configuration: np.ndarray, max_tension: np.ndarray, names
+) -> str:
     """Why the linear model's answer is beyond what it can mean ('' if it is not)."""
     beyond = np.flatnonzero(tensions > max_tension)
     if beyond.size:
@@ -408,7 +599,9 @@ def _implausible(tensions: np.ndarray, configuration: np.ndarray, max_tension: n
     strain = np.abs(np.asarray(configuration)[2::3])
     if (strain > MAX_STRAIN).any():
         i = int(np.argmax(strain))
-        return f"axial strain of section {i} {configuration[3 * i + 2]:.4g} beyond +-{MAX_STRAIN:g}"
+        return (
+            f"axial strain of section {i} {configuration[3 * i + 2]:.4g} beyond +-{MAX_STRAIN:g}"
+        )
     return ""
 
 
@@ -428,7 +621,9 @@ def _sized(values: list[float], expected: int, flag: str) -> None:
         raise ValueError(f"{flag}: expected {expected} comma-separated values, got {len(values)}")
 
 
-def _report(model: BeamConfigurationModel, solution: SlackSolution, points_per_section: int) -> dict:
+def _report(
+    model: BeamConfigurationModel, solution: SlackSolution, points_per_section: int
+) -> dict:
     report = {
         "converged": solution.converged,
         "status": solution.status,
@@ -445,12 +640,15 @@ def _report(model: BeamConfigurationModel, solution: SlackSolution, points_per_s
         shape = backbone(model, solution.configuration, points_per_section)
         report["tip_position"] = shape.tip_position.tolist()
         report["backbone"] = shape.points.tolist()
-        report["bend_planes"] = [None if np.isnan(b) else float(b) for b in model.bend_planes(solution.configuration)]
+        report["bend_planes"] = [
+            None if np.isnan(b) else float(b) for b in model.bend_planes(solution.configuration)
+        ]
     return report
 
 
 def _fixed(value: float, scale: float, width: int) -> str:
-    """``value * scale`` right-aligned in ``width`` with 4 decimals, ``n/a`` for NaN (no answer)."""
+    """``value * scale`` right-aligned in ``width`` with 4 decimals, ``n/a`` for NaN (no
+    answer)."""
     return f"{value * scale:{width}.4f}" if np.isfinite(value) else f"{'n/a':>{width}}"
 
 
@@ -463,54 +661,105 @@ def _print_tables(model: BeamConfigurationModel, report: dict) -> None:
         for entry in report["tension_bounds_active"] + report["displacement_bounds_active"]:
             name, bound = entry.rsplit(" ", 1)
             active.setdefault(name, []).append(bound)
-        print(f"{'tendon':<12}{'command y [mm]':>16}{'tension [N]':>13}{'slack [mm]':>12}  on bound")
+        print(
+            f"{'tendon':<12}{'command y [mm]':>16}{'tension [N]':>13}{'slack [mm]':>12}  on bound"
+        )
         for j, name in enumerate(names):
             y, tau, slack = report["displacements"][j], report["tensions"][j], report["slack"][j]
-            print(f"{name:<12}{_fixed(y, 1e3, 16)}{_fixed(tau, 1, 13)}{_fixed(slack, 1e3, 12)}  "
-                  f"{', '.join(active.get(name, [])) or '-'}")
-        print(f"\ntension bounds [N]: {report['min_tension']:g} .. {report['tension_limit']:g};  displacement "
-              f"limits [mm]: {report['displacement_limits'][0] * 1e3:g} .. {report['displacement_limits'][1] * 1e3:g}")
+            print(
+                f"{name:<12}{_fixed(y, 1e3, 16)}{_fixed(tau, 1, 13)}{_fixed(slack, 1e3, 12)}  "
+                f"{', '.join(active.get(name, [])) or '-'}"
+            )
+        print(
+            f"\ntension bounds [N]: {report['min_tension']:g} .. {report['tension_limit']:g};  "
+            "displacement "
+            f"limits [mm]: {report['displacement_limits'][0] * 1e3:g} .. "
+            f"{report['displacement_limits'][1] * 1e3:g}"
+        )
         print(f"tension bounds active: {', '.join(report['tension_bounds_active']) or 'none'}")
-        print(f"displacement bounds active: {', '.join(report['displacement_bounds_active']) or 'none'}")
+        print(
+            "displacement bounds active: "
+            f"{', '.join(report['displacement_bounds_active']) or 'none'}"
+        )
         if report["method"] == "tip":
-            goal, tip = np.asarray(report["goal_position"]) * 1e3, np.asarray(report["tip_position"] or [np.nan] * 3)
-            print(f"curvature limits active: {', '.join(report['curvature_limits_active']) or 'none'}")
-            print(f"tip goal [mm]: x {goal[0]:.3f}  y {goal[1]:.3f}  z {goal[2]:.3f};  reached: "
-                  f"{'yes' if report['reachable'] else 'no'}, position error {report['position_error'] * 1e3:.4g} mm"
-                  + ("" if report["goal_tangent"] is None else
-                     f", tangent error {np.degrees(report['tangent_error']):.3g} deg")
-                  + f"  ({report['iterations']} iterations)")
+            goal, tip = (
+                np.asarray(report["goal_position"]) * 1e3,
+                np.asarray(report["tip_position"] or [np.nan] * 3),
+            )
+            print(
+                "curvature limits active: "
+                f"{', '.join(report['curvature_limits_active']) or 'none'}"
+            )
+            print(
+                f"tip goal [mm]: x {goal[0]:.3f}  y {goal[1]:.3f}  z {goal[2]:.3f};  reached: "
+                f"{'yes' if report['reachable'] else 'no'}, position error "
+                f"{report['position_error'] * 1e3:.4g} mm"
+                + (
+                    ""
+                    if report["goal_tangent"] is None
+                    else f", tangent error {np.degrees(report['tangent_error']):.3g} deg"
+                )
+                + f"  ({report['iterations']} iterations)"
+            )
             if report["reason"]:
                 print(f"why not: {report['reason']}")
         else:
             error = report["weighted_error"]
-            print(f"weighted configuration error |W^1/2 (A y - q*)|: "
-                  f"{'n/a' if not np.isfinite(error) else f'{error:.4g}'}  (solver: {report['solver_method']})")
-            print(f"goal components the command cannot reach: {', '.join(report['unreachable']) or 'none'}")
+            print(
+                f"weighted configuration error |W^1/2 (A y - q*)|: "
+                f"{'n/a' if not np.isfinite(error) else f'{error:.4g}'}  (solver: "
+                f"{report['solver_method']})"
+            )
+            print(
+                "goal components the command cannot reach: "
+                f"{', '.join(report['unreachable']) or 'none'}"
+            )
     elif report["command"] == "inverse":
-        print(f"{'tendon':<12}{'command y [mm]':>16}{'needed tension [N]':>20}{'slack [mm]':>12}{'tension [N]':>13}")
+        print(
+            f"{'tendon':<12}{'command y [mm]':>16}{'needed tension [N]':>20}{'slack [mm]':>12}"
+            f"{'tension [N]':>13}"
+        )
         for j, name in enumerate(names):
-            print(f"{name:<12}{report['displacements'][j] * 1e3:16.4f}{report['tensions'][j]:20.4f}"
-                  f"{report['slack'][j] * 1e3:12.4f}{report['effective_tensions'][j]:13.4f}")
-        print(f"\ntendons that would have to push: {', '.join(report['pushing_tendons']) or 'none'}")
+            print(
+                f"{name:<12}{report['displacements'][j] * 1e3:16.4f}{report['tensions'][j]:20.4f}"
+                f"{report['slack'][j] * 1e3:12.4f}{report['effective_tensions'][j]:13.4f}"
+            )
+        print(
+            f"\ntendons that would have to push: {', '.join(report['pushing_tendons']) or 'none'}"
+        )
         if report["method"] == CommandMethod.WEIGHTED_PINV:
-            print(f"rank of W A (eq. 9): {report['rank']}{' (rank deficient)' if report['rank_deficient'] else ''}")
-            print(f"goal components the command cannot reach: {', '.join(report['unreachable']) or 'none'}")
+            print(
+                "rank of W A (eq. 9): "
+                f"{report['rank']}{' (rank deficient)' if report['rank_deficient'] else ''}"
+            )
+            print(
+                "goal components the command cannot reach: "
+                f"{', '.join(report['unreachable']) or 'none'}"
+            )
     else:
         print(f"{'tendon':<12}{'measured y [mm]':>16}{'slack [mm]':>12}{'tension [N]':>13}")
         for j, name in enumerate(names):
-            print(f"{name:<12}{report['displacements'][j] * 1e3:16.4f}{report['slack'][j] * 1e3:12.4f}"
-                  f"{report['effective_tensions'][j]:13.4f}")
+            print(
+                f"{name:<12}{report['displacements'][j] * 1e3:16.4f}"
+                f"{report['slack'][j] * 1e3:12.4f}"
+                f"{report['effective_tensions'][j]:13.4f}"
+            )
     print(f"slack tendons: {', '.join(report['slack_tendons']) or 'none'}")
     print()
     q = np.asarray(report["configuration"]).reshape(-1, 3)
     goal = np.asarray(report["goal"]).reshape(-1, 3) if "goal" in report else None
-    header = f"{'section':<9}{'kappa_x [1/m]':>15}{'kappa_z [1/m]':>15}{'axial strain':>14}{'bend plane [deg]':>18}"
+    header = (
+        f"{'section':<9}{'kappa_x [1/m]':>15}{'kappa_z [1/m]':>15}{'axial strain':>14}"
+        f"{'bend plane [deg]':>18}"
+    )
     print(("predicted (slack-aware) configuration" if goal is not None else "configuration") + ":")
     print(header + (f"{'goal kappa_x':>14}{'goal kappa_z':>14}" if goal is not None else ""))
     for i, row in enumerate(q):
         beta = report.get("bend_planes", [None] * len(q))[i]
-        line = f"{i:<9}{row[0]:15.4f}{row[1]:15.4f}{row[2]:14.6f}{'-' if beta is None else f'{np.degrees(beta):.1f}':>18}"
+        line = (
+            f"{i:<9}{row[0]:15.4f}{row[1]:15.4f}{row[2]:14.6f}"
+            f"{'-' if beta is None else f'{np.degrees(beta):.1f}':>18}"
+        )
         if goal is not None:
             line += f"{goal[i, 0]:14.4f}{goal[i, 1]:14.4f}"
         print(line)

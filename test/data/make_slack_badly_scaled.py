@@ -1,4 +1,5 @@
-"""Regenerate ``slack_badly_scaled.json``: badly scaled catheters on which OSQP alone failed the slack QP.
+"""Regenerate ``slack_badly_scaled.json``: badly scaled catheters on which OSQP alone failed the
+slack QP.
 
 The designs are random catheters with inextensible tendons drawn by
 ``benchmarks/slack_fallback.py`` (``--seed 1 --inextensible 10``, the case
@@ -40,7 +41,9 @@ def reference(H: np.ndarray, y_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]
 
 
 def main() -> None:
-    spec = importlib.util.spec_from_file_location("slack_fallback", REPO / "benchmarks" / "slack_fallback.py")
+    spec = importlib.util.spec_from_file_location(
+        "slack_fallback", REPO / "benchmarks" / "slack_fallback.py"
+    )
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
     drawn = bench.cases(COUNT, SEED, INEXTENSIBLE)
@@ -51,20 +54,28 @@ def main() -> None:
         H = model.tension_stiffness_matrix
         delta, tau = reference(H, y_hat)
         h = np.diag(H)
-        cases.append({
-            "index": index,
-            "h_diagonal_decades": float(np.log10(h.max() / h.min())),
-            "sections": [[s.length, s.axial_stiffness, s.bending_stiffness] for s in p.sections],
-            "tendons": [
-                {"name": t.name, "section": t.section, "location": np.asarray(t.location).tolist(),
-                 "stiffness": None if math.isinf(t.stiffness) else t.stiffness}
-                for t in p.tendons
-            ],
-            "measured_displacements": y_hat.tolist(),
-            "slack": delta.tolist(),
-            "tensions": tau.tolist(),
-            "slack_tendons": [model.tendon_names[j] for j in np.flatnonzero(delta > 0)],
-        })
+        cases.append(
+            {
+                "index": index,
+                "h_diagonal_decades": float(np.log10(h.max() / h.min())),
+                "sections": [
+                    [s.length, s.axial_stiffness, s.bending_stiffness] for s in p.sections
+                ],
+                "tendons": [
+                    {
+                        "name": t.name,
+                        "section": t.section,
+                        "location": np.asarray(t.location).tolist(),
+                        "stiffness": None if math.isinf(t.stiffness) else t.stiffness,
+                    }
+                    for t in p.tendons
+                ],
+                "measured_displacements": y_hat.tolist(),
+                "slack": delta.tolist(),
+                "tensions": tau.tolist(),
+                "slack_tendons": [model.tendon_names[j] for j in np.flatnonzero(delta > 0)],
+            }
+        )
     out = Path(__file__).with_name("slack_badly_scaled.json")
     out.write_text(json.dumps({"source": __doc__.splitlines()[0], "cases": cases}, indent=1))
     print(f"wrote {len(cases)} cases to {out}")

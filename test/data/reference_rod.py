@@ -1,8 +1,9 @@
-"""An independent reference for the Cosserat rod: scipy's adaptive integrator and root finder, plain numpy.
+"""An independent reference for the Cosserat rod: scipy's adaptive integrator and root finder,
+plain numpy.
 
 Same equations as ``catheter_control.sim.rod`` (a Kirchhoff rod in the total wrench of rod plus
-distal tendons), written again without its kernel, its fixed-step RK4, its Newton or its active set:
-``solve_ivp`` (DOP853, rtol 1e-10) carries the state, the strains at each point come from
+distal tendons), written again without its kernel, its fixed-step RK4, its Newton or its active
+set: ``solve_ivp`` (DOP853, rtol 1e-10) carries the state, the strains at each point come from
 ``scipy.optimize.fsolve`` on the constitutive equations, the shooting from ``scipy.optimize.root``,
 and the slack set under displacement control from enumerating every subset of taut tendons.
 Slow (tens of seconds): ``make_rod_reference.py`` runs it once and stores its answers in
@@ -36,9 +37,13 @@ class ReferenceRod:
         self._guess = np.zeros(4)
 
     def _strains(self, i, R, n_tot, m_tot, tau):
-        """u, v at a cut in section i: the constitutive equations with the tendons present, by fsolve."""
-        present = [(j, np.array([t.location[i][0], 0.0, t.location[i][1]])) for j, t in enumerate(self.c.tendons)
-                   if t.section >= i and tau[j] != 0]
+        """u, v at a cut in section i: the constitutive equations with the tendons present, by
+        fsolve."""
+        present = [
+            (j, np.array([t.location[i][0], 0.0, t.location[i][1]]))
+            for j, t in enumerate(self.c.tendons)
+            if t.section >= i and tau[j] != 0
+        ]
         mb, nb = R.T @ m_tot, R.T @ n_tot
         k = np.array([self.kb[i], self.gj[i], self.kb[i]])
         r = np.array([p for _, p in present]).reshape(-1, 3)
@@ -52,8 +57,12 @@ class ReferenceRod:
             axial = float(t @ h[:, 1])
             return np.concatenate([k * u - (mb - moment), [self.ka[i] * e - (nb[1] - axial)]])
 
-        with warnings.catch_warnings():  # fsolve warns when it cannot improve on 1e-10 (roundoff): the
-            warnings.simplefilter("ignore", RuntimeWarning)  # agreement the tests assert is the check
+        with (
+            warnings.catch_warnings()
+        ):  # fsolve warns when it cannot improve on 1e-10 (roundoff): the
+            warnings.simplefilter(
+                "ignore", RuntimeWarning
+            )  # agreement the tests assert is the check
             x = fsolve(equations, self._guess, xtol=1e-10)
         self._guess = x  # the neighbouring point's strains: a few iterations
         return x[:3], np.array([0.0, 1.0 + x[3], 0.0]), present
@@ -63,6 +72,7 @@ class ReferenceRod:
         n = self.c.n_tendons
         y = np.concatenate([np.zeros(3), np.eye(3).ravel(), n0, m0, np.zeros(n)])
         for i in range(self.c.n_sections):
+
             def rhs(s, y, i=i):
                 R = y[3:12].reshape(3, 3)
                 u, v, present = self._strains(i, R, y[12:15], y[15:18], tau)
@@ -73,15 +83,25 @@ class ReferenceRod:
                     if t.section >= i:
                         r = np.array([t.location[i][0], 0.0, t.location[i][1]])
                         dl[j] = np.linalg.norm(v + np.cross(u, r))
-                return np.concatenate([dp, dR.ravel(), -self.rho[i] * gravity, -np.cross(dp, y[12:15]), dl])
-            y = solve_ivp(rhs, (0.0, self.lengths[i]), y, method="DOP853", rtol=1e-10, atol=1e-12).y[:, -1]
+                return np.concatenate(
+                    [dp, dR.ravel(), -self.rho[i] * gravity, -np.cross(dp, y[12:15]), dl]
+                )
+
+            y = solve_ivp(
+                rhs, (0.0, self.lengths[i]), y, method="DOP853", rtol=1e-10, atol=1e-12
+            ).y[:, -1]
         return y
 
     def solve_tensions(self, tau, tip_force, tip_moment, gravity):
         tau, f, mt, g = (np.asarray(x, float) for x in (tau, tip_force, tip_moment, gravity))
         n0 = f + float(self.rho @ self.lengths) * g
         guess = mt + np.cross([0.0, self.ends[-1], 0.0], f)
-        sol = root(lambda m0: (self.integrate(m0, n0, tau, g)[15:18] - mt) * 1e3, guess, method="hybr", tol=1e-13)
+        sol = root(
+            lambda m0: (self.integrate(m0, n0, tau, g)[15:18] - mt) * 1e3,
+            guess,
+            method="hybr",
+            tol=1e-13,
+        )
         assert sol.success, sol.message
         return self.integrate(sol.x, n0, tau, g), sol.x
 
@@ -91,7 +111,9 @@ class ReferenceRod:
         n = self.c.n_tendons
         n0 = float(self.rho @ self.lengths) * g
         found = []
-        for size in range(n, -1, -1):  # every set, so that a second complementary solution would be seen
+        for size in range(
+            n, -1, -1
+        ):  # every set, so that a second complementary solution would be seen
             for taut in itertools.combinations(range(n), size):
                 taut = list(taut)
 
@@ -102,8 +124,13 @@ class ReferenceRod:
                     gap = self.rest - tip[18:] + self.compliance * tau - y
                     return np.concatenate([tip[15:18] * 1e3, gap[taut] * 1e4])
 
-                sol = root(residual, np.concatenate([np.cross([0, self.ends[-1] / 2, 0], n0), np.ones(size)]),
-                           method="hybr", tol=1e-13, options={"maxfev": 40})  # a wrong set fails, fast
+                sol = root(
+                    residual,
+                    np.concatenate([np.cross([0, self.ends[-1] / 2, 0], n0), np.ones(size)]),
+                    method="hybr",
+                    tol=1e-13,
+                    options={"maxfev": 40},
+                )  # a wrong set fails, fast
                 if not sol.success:
                     continue
                 tau = np.zeros(n)

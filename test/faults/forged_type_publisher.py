@@ -1,4 +1,5 @@
-"""A participant that advertises any type string: ``python forged_type_publisher.py PKG NAME TOPIC``.
+"""A participant that advertises any type string: ``python forged_type_publisher.py PKG NAME
+TOPIC``.
 
 Another process on the graph can advertise a type that exists nowhere: the
 type name a publisher announces is whatever its type support says. This one
@@ -20,23 +21,34 @@ from std_msgs.msg import String
 
 
 class TypeSupport(ctypes.Structure):
-    """``rosidl_message_type_support_t`` (rosidl_runtime_c/message_type_support_struct.h, Jazzy)."""
+    """``rosidl_message_type_support_t`` (rosidl_runtime_c/message_type_support_struct.h,
+    Jazzy)."""
 
-    _fields_ = [("typesupport_identifier", ctypes.c_char_p), ("data", ctypes.c_void_p), ("func", ctypes.c_void_p),
-                ("get_type_hash_func", ctypes.c_void_p), ("get_type_description_func", ctypes.c_void_p),
-                ("get_type_description_sources_func", ctypes.c_void_p)]
+    _fields_ = [
+        ("typesupport_identifier", ctypes.c_char_p),
+        ("data", ctypes.c_void_p),
+        ("func", ctypes.c_void_p),
+        ("get_type_hash_func", ctypes.c_void_p),
+        ("get_type_description_func", ctypes.c_void_p),
+        ("get_type_description_sources_func", ctypes.c_void_p),
+    ]
 
 
 HandleFunction = ctypes.CFUNCTYPE(ctypes.c_void_p, ctypes.c_void_p, ctypes.c_char_p)
 
 
 def forged_type(pkg: str, name: str) -> type:
-    """A message class with ``String``'s conversions and a type support that names ``pkg/msg/name``."""
+    """A message class with ``String``'s conversions and a type support that names
+    ``pkg/msg/name``."""
     api = ctypes.pythonapi
-    api.PyCapsule_GetPointer.restype, api.PyCapsule_GetPointer.argtypes = ctypes.c_void_p, [ctypes.py_object,
-                                                                                          ctypes.c_char_p]
-    api.PyCapsule_New.restype, api.PyCapsule_New.argtypes = ctypes.py_object, [ctypes.c_void_p, ctypes.c_char_p,
-                                                                              ctypes.c_void_p]
+    api.PyCapsule_GetPointer.restype, api.PyCapsule_GetPointer.argtypes = (
+        ctypes.c_void_p,
+        [ctypes.py_object, ctypes.c_char_p],
+    )
+    api.PyCapsule_New.restype, api.PyCapsule_New.argtypes = (
+        ctypes.py_object,
+        [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_void_p],
+    )
     runtime = ctypes.CDLL("librosidl_runtime_c.so")
     runtime.get_message_typesupport_handle.restype = ctypes.c_void_p
     runtime.get_message_typesupport_handle.argtypes = [ctypes.c_void_p, ctypes.c_char_p]
@@ -53,11 +65,19 @@ def forged_type(pkg: str, name: str) -> type:
         # both the Fast DDS callbacks and the introspection members start with (namespace, name)
         members = (ctypes.c_void_p * 16)(*(ctypes.c_void_p * 16).from_address(ts.data))
         separator = "::" if identifier == b"rosidl_typesupport_fastrtps_c" else "__"
-        strings = [ctypes.create_string_buffer(f"{pkg}{separator}msg".encode()),
-                   ctypes.create_string_buffer(name.encode())]
+        strings = [
+            ctypes.create_string_buffer(f"{pkg}{separator}msg".encode()),
+            ctypes.create_string_buffer(name.encode()),
+        ]
         members[0], members[1] = ctypes.addressof(strings[0]), ctypes.addressof(strings[1])
-        forged = TypeSupport(ts.typesupport_identifier, ctypes.addressof(members), ts.func, ts.get_type_hash_func,
-                             ts.get_type_description_func, ts.get_type_description_sources_func)
+        forged = TypeSupport(
+            ts.typesupport_identifier,
+            ctypes.addressof(members),
+            ts.func,
+            ts.get_type_hash_func,
+            ts.get_type_description_func,
+            ts.get_type_description_sources_func,
+        )
         keep.extend([members, strings, forged])
         return ctypes.addressof(forged)
 
@@ -68,15 +88,26 @@ def forged_type(pkg: str, name: str) -> type:
         return handles[identifier]
 
     real_ts = TypeSupport.from_address(real)
-    top = TypeSupport(b"forged_dispatch", None, ctypes.cast(dispatch, ctypes.c_void_p), real_ts.get_type_hash_func,
-                      real_ts.get_type_description_func, real_ts.get_type_description_sources_func)
+    top = TypeSupport(
+        b"forged_dispatch",
+        None,
+        ctypes.cast(dispatch, ctypes.c_void_p),
+        real_ts.get_type_hash_func,
+        real_ts.get_type_description_func,
+        real_ts.get_type_description_sources_func,
+    )
     keep.extend([dispatch, top])
 
     class Meta(type(String)):
         _TYPE_SUPPORT = api.PyCapsule_New(ctypes.addressof(top), None, None)
         _keep = keep
 
-    for attr in ("_CREATE_ROS_MESSAGE", "_CONVERT_FROM_PY", "_CONVERT_TO_PY", "_DESTROY_ROS_MESSAGE"):
+    for attr in (
+        "_CREATE_ROS_MESSAGE",
+        "_CONVERT_FROM_PY",
+        "_CONVERT_TO_PY",
+        "_DESTROY_ROS_MESSAGE",
+    ):
         setattr(Meta, attr, getattr(type(String), attr))
     return Meta("Forged", (String,), {})
 

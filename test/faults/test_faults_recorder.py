@@ -1,4 +1,5 @@
-"""Fault kinds of the recorder (area "recorder"): bad arguments, bad input on its topics, storage and process faults.
+"""Fault kinds of the recorder (area "recorder"): bad arguments, bad input on its topics, storage
+and process faults.
 
 Each kind asserts what applies: a clear reason naming the field, the recorder
 alive and recording the other topics, and nothing recorded lost silently: the
@@ -66,7 +67,8 @@ def bag_contents(bag: Path) -> tuple[dict[str, list[bytes]], dict]:
 
 
 def load_system_tests():
-    """The process-level helpers of test/system/test_recorder_faults.py (one copy of the tmpfs script)."""
+    """The process-level helpers of test/system/test_recorder_faults.py (one copy of the tmpfs
+    script)."""
     spec = importlib.util.spec_from_file_location("recorder_system_faults", SYSTEM_TESTS)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -74,18 +76,47 @@ def load_system_tests():
 
 
 # ------------------------------------------------------------------ arguments
-@pytest.mark.parametrize("kwargs, reason", [
-    pytest.param(dict(topics=["a b"]), "invalid topic name", marks=fault("topic entry with a bad name"), id="name"),
-    pytest.param(dict(topics=["a:std_msgs/String/x"]), "not of the form pkg/msg/Type",
-                 marks=fault("topic entry with a malformed type"), id="type"),
-    pytest.param(dict(topics=["a:no_such_pkg/msg/X"]), "'no_such_pkg' is not an installed ROS interface package",
-                 marks=fault("topic entry of an unknown type package"), id="package"),
-    pytest.param(dict(topics=["a:std_msgs/msg/Nope"]), "has no message 'Nope'",
-                 marks=fault("topic entry of an unknown type in a known package"), id="message"),
-    pytest.param(dict(topics=["a"], storage="xyz"), "storage 'xyz'", marks=fault("unknown storage"), id="storage"),
-    pytest.param(dict(topics=["a"], compression="rar"), "compression 'rar'",
-                 marks=fault("unknown compression"), id="compression"),
-])
+@pytest.mark.parametrize(
+    "kwargs, reason",
+    [
+        pytest.param(
+            dict(topics=["a b"]),
+            "invalid topic name",
+            marks=fault("topic entry with a bad name"),
+            id="name",
+        ),
+        pytest.param(
+            dict(topics=["a:std_msgs/String/x"]),
+            "not of the form pkg/msg/Type",
+            marks=fault("topic entry with a malformed type"),
+            id="type",
+        ),
+        pytest.param(
+            dict(topics=["a:no_such_pkg/msg/X"]),
+            "'no_such_pkg' is not an installed ROS interface package",
+            marks=fault("topic entry of an unknown type package"),
+            id="package",
+        ),
+        pytest.param(
+            dict(topics=["a:std_msgs/msg/Nope"]),
+            "has no message 'Nope'",
+            marks=fault("topic entry of an unknown type in a known package"),
+            id="message",
+        ),
+        pytest.param(
+            dict(topics=["a"], storage="xyz"),
+            "storage 'xyz'",
+            marks=fault("unknown storage"),
+            id="storage",
+        ),
+        pytest.param(
+            dict(topics=["a"], compression="rar"),
+            "compression 'rar'",
+            marks=fault("unknown compression"),
+            id="compression",
+        ),
+    ],
+)
 def test_bad_arguments_are_refused_naming_the_field(ros, tmp_path, kwargs, reason):
     with pytest.raises(ValueError, match=reason):
         BagRecorder(ros[2], tmp_path / "bag", **kwargs)
@@ -124,8 +155,21 @@ def test_an_output_on_a_read_only_file_system_is_refused(ros):
 
 @fault("node parameter of a bad value (depth 0)")
 def test_the_node_refuses_a_bad_numeric_parameter_with_one_message(tmp_path):
-    proc = subprocess.run([*RECORDER, "--ros-args", "-r", f"__ns:={NS}", "-p", "depth:=0",
-                           "-p", f"output:={tmp_path / 'bag'}"], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [
+            *RECORDER,
+            "--ros-args",
+            "-r",
+            f"__ns:={NS}",
+            "-p",
+            "depth:=0",
+            "-p",
+            f"output:={tmp_path / 'bag'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "depth" in lines[0], proc.stderr
@@ -133,12 +177,14 @@ def test_the_node_refuses_a_bad_numeric_parameter_with_one_message(tmp_path):
 
 
 # ------------------------------------------------------------ type names
-#: Code planted in the working directory under a type's package name: it writes a marker when imported.
+#: Code planted in the working directory under a type's package name: it writes a marker when
+#: imported.
 PLANTED = "import pathlib\npathlib.Path({marker!r}).write_text('imported')\n"
 
 
 def plant(directory: Path, package: str, layout: str) -> Path:
-    """Put a module ``package`` (a file, or a package with a ``msg`` subpackage) into ``directory``; the marker path."""
+    """Put a module ``package`` (a file, or a package with a ``msg`` subpackage) into
+    ``directory``; the marker path."""
     marker = directory / f"{package}_{layout}_imported"
     code = PLANTED.format(marker=str(marker))
     if layout == "module":
@@ -146,7 +192,9 @@ def plant(directory: Path, package: str, layout: str) -> Path:
     else:
         (directory / package / "msg").mkdir(parents=True)
         (directory / package / "__init__.py").write_text(code)
-        (directory / package / "msg" / "__init__.py").write_text(code + "class X:\n    _TYPE_SUPPORT = object()\n")
+        (directory / package / "msg" / "__init__.py").write_text(
+            code + "class X:\n    _TYPE_SUPPORT = object()\n"
+        )
     return marker
 
 
@@ -158,43 +206,73 @@ def planted_cwd(tmp_path, monkeypatch):
     monkeypatch.chdir(cwd)
     monkeypatch.syspath_prepend(str(cwd))
     yield cwd
-    for name, module in list(sys.modules.items()):  # what a failing recorder imported from here: not for the next test
+    for name, module in list(
+        sys.modules.items()
+    ):  # what a failing recorder imported from here: not for the next test
         if str(getattr(module, "__file__", None) or "").startswith(str(cwd)):
             del sys.modules[name]
 
 
-@pytest.mark.parametrize("package, layout, msgtype", [
-    pytest.param("fuzzmod", "module", "fuzzmod/msg/X", marks=fault("topic type naming a module in the cwd"),
-                 id="module"),
-    pytest.param("fuzzmod", "package", "fuzzmod/msg/X", marks=fault("topic type naming a package in the cwd"),
-                 id="package"),
-    # an installed interface package, not yet imported, shadowed by a copy in the cwd (first on sys.path)
-    pytest.param("stereo_msgs", "package", "stereo_msgs/msg/DisparityImage",
-                 marks=fault("topic type of an interface package shadowed in the cwd"), id="shadowed"),
-])
-def test_a_type_never_imports_code_from_the_working_directory(ros, tmp_path, planted_cwd, monkeypatch,
-                                                               package, layout, msgtype):
+@pytest.mark.parametrize(
+    "package, layout, msgtype",
+    [
+        pytest.param(
+            "fuzzmod",
+            "module",
+            "fuzzmod/msg/X",
+            marks=fault("topic type naming a module in the cwd"),
+            id="module",
+        ),
+        pytest.param(
+            "fuzzmod",
+            "package",
+            "fuzzmod/msg/X",
+            marks=fault("topic type naming a package in the cwd"),
+            id="package",
+        ),
+        # an installed interface package, not yet imported, shadowed by a copy in the cwd (first on
+        # sys.path)
+        pytest.param(
+            "stereo_msgs",
+            "package",
+            "stereo_msgs/msg/DisparityImage",
+            marks=fault("topic type of an interface package shadowed in the cwd"),
+            id="shadowed",
+        ),
+    ],
+)
+def test_a_type_never_imports_code_from_the_working_directory(
+    ros, tmp_path, planted_cwd, monkeypatch, package, layout, msgtype
+):
     for name in [m for m in sys.modules if m == package or m.startswith(f"{package}.")]:
         monkeypatch.delitem(sys.modules, name)  # imported afresh, as in a new recorder process
     marker = plant(planted_cwd, package, layout)
     with pytest.raises(ValueError) as refused:
         BagRecorder(ros[2], tmp_path / "bag", ["b:std_msgs/msg/String", f"a:{msgtype}"])
     assert not marker.exists(), "the recorder ran code from the working directory"
-    assert f"'a:{msgtype}'" in str(refused.value) and "not an installed ROS interface package" in str(refused.value)
+    assert f"'a:{msgtype}'" in str(
+        refused.value
+    ) and "not an installed ROS interface package" in str(refused.value)
     assert not (tmp_path / "bag").exists()
 
 
 @fault("topic type of a package registered in a relative ament prefix (the cwd)")
-def test_a_relative_ament_prefix_does_not_make_the_cwd_an_interface_package(ros, tmp_path, planted_cwd, monkeypatch):
+def test_a_relative_ament_prefix_does_not_make_the_cwd_an_interface_package(
+    ros, tmp_path, planted_cwd, monkeypatch
+):
     marker = plant(planted_cwd, "fuzzmod", "package")
     index = planted_cwd / "share" / "ament_index" / "resource_index" / "rosidl_interfaces"
     index.mkdir(parents=True)
     (index / "fuzzmod").write_text("msg/X.msg\n")
-    monkeypatch.setenv("AMENT_PREFIX_PATH", os.pathsep.join([".", os.environ.get("AMENT_PREFIX_PATH", "")]))
+    monkeypatch.setenv(
+        "AMENT_PREFIX_PATH", os.pathsep.join([".", os.environ.get("AMENT_PREFIX_PATH", "")])
+    )
     with pytest.raises(ValueError) as refused:
         BagRecorder(ros[2], tmp_path / "bag", ["a:fuzzmod/msg/X"])
     assert not marker.exists(), "the recorder ran code from the working directory"
-    assert "'a:fuzzmod/msg/X'" in str(refused.value) and "relative ament prefix" in str(refused.value)
+    assert "'a:fuzzmod/msg/X'" in str(refused.value) and "relative ament prefix" in str(
+        refused.value
+    )
 
 
 @fault("topic type naming a module in the cwd, node started with python -m")
@@ -202,27 +280,59 @@ def test_the_node_started_with_python_m_never_imports_a_type_from_the_cwd(tmp_pa
     cwd = tmp_path / "cwd"
     cwd.mkdir()
     marker = plant(cwd, "fuzzmod", "module")
-    proc = subprocess.run([*RECORDER, "--ros-args", "-r", f"__ns:={NS}", "-p", "topics:=[b, 'a:fuzzmod/msg/X']",
-                           "-p", f"output:={tmp_path / 'bag'}"], cwd=cwd, capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [
+            *RECORDER,
+            "--ros-args",
+            "-r",
+            f"__ns:={NS}",
+            "-p",
+            "topics:=[b, 'a:fuzzmod/msg/X']",
+            "-p",
+            f"output:={tmp_path / 'bag'}",
+        ],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert not marker.exists(), "the recorder ran code from the working directory"
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and "topics" in lines[0] and "'a:fuzzmod/msg/X'" in lines[0] \
-        and "not an installed ROS interface package" in lines[0], proc.stderr
+    assert (
+        len(lines) == 1
+        and "topics" in lines[0]
+        and "'a:fuzzmod/msg/X'" in lines[0]
+        and "not an installed ROS interface package" in lines[0]
+    ), proc.stderr
     assert not (tmp_path / "bag").exists()
 
 
 FORGER = Path(__file__).with_name("forged_type_publisher.py")
 
 
-@pytest.mark.parametrize("package, reason", [
-    pytest.param("fuzzmod", "not an installed ROS interface package",
-                 marks=fault("graph publisher advertising a type named after a module in the cwd"), id="cwd"),
-    pytest.param("Fuzz__mod", "not a valid ROS message type name",
-                 marks=fault("graph publisher advertising a type that is not a valid ROS name"), id="invalid"),
-])
-def test_a_type_advertised_on_the_graph_is_checked_like_a_given_one(ros, tmp_path, planted_cwd, package, reason):
-    """Any participant can advertise any type string: the graph's is refused as a given one would be.
+@pytest.mark.parametrize(
+    "package, reason",
+    [
+        pytest.param(
+            "fuzzmod",
+            "not an installed ROS interface package",
+            marks=fault("graph publisher advertising a type named after a module in the cwd"),
+            id="cwd",
+        ),
+        pytest.param(
+            "Fuzz__mod",
+            "not a valid ROS message type name",
+            marks=fault("graph publisher advertising a type that is not a valid ROS name"),
+            id="invalid",
+        ),
+    ],
+)
+def test_a_type_advertised_on_the_graph_is_checked_like_a_given_one(
+    ros, tmp_path, planted_cwd, package, reason
+):
+    """Any participant can advertise any type string: the graph's is refused as a given one would
+    be.
 
     The other process (:mod:`forged_type_publisher`) publishes ``String`` data under the type
     ``<package>/msg/X`` on ``a``; the recorder, with ``a`` by name and ``b`` with its type, is the
@@ -235,22 +345,36 @@ def test_a_type_advertised_on_the_graph_is_checked_like_a_given_one(ros, tmp_pat
     executor, node, _ = ros
     advertised = f"{package}/msg/X"
     marker = plant(planted_cwd, package, "module")
-    forger = subprocess.Popen([sys.executable, str(FORGER), package, "X", f"{NS}/a"], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    recorder_node = BagRecorderNode(namespace=NS, context=node.context, parameter_overrides=[
-        Parameter("output", value=str(tmp_path / "bag")), Parameter("topics", value=["a", "b:std_msgs/msg/String"])])
+    forger = subprocess.Popen(
+        [sys.executable, str(FORGER), package, "X", f"{NS}/a"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    recorder_node = BagRecorderNode(
+        namespace=NS,
+        context=node.context,
+        parameter_overrides=[
+            Parameter("output", value=str(tmp_path / "bag")),
+            Parameter("topics", value=["a", "b:std_msgs/msg/String"]),
+        ],
+    )
     executor.add_node(recorder_node)
     try:
         assert forger.stdout.readline().strip() == "ready", forger.stderr.read()
         recorder = recorder_node.recorder
         b = node.create_publisher(String, "b", 10)
         status = recorder.topics[f"{NS}/a"]
-        assert spin_until(executor, lambda: status.problem and b.get_subscription_count(), timeout=30), \
-            node.get_topic_names_and_types()
+        assert spin_until(
+            executor, lambda: status.problem and b.get_subscription_count(), timeout=30
+        ), node.get_topic_names_and_types()
         for i in range(5):
             b.publish(String(data=f"b{i}"))
         assert spin_until(executor, lambda: recorder.total == 5)
-        spin_until(executor, lambda: False, timeout=0.3)  # the forger's messages (every 0.1 s) have no way in
+        spin_until(
+            executor, lambda: False, timeout=0.3
+        )  # the forger's messages (every 0.1 s) have no way in
         recorder_node.report()
         diagnostics = recorder_node.diagnostics
     finally:
@@ -261,7 +385,11 @@ def test_a_type_advertised_on_the_graph_is_checked_like_a_given_one(ros, tmp_pat
     assert not marker.exists(), "the recorder ran code from the working directory"
     assert advertised in status.problem and reason in status.problem
     assert status.received == 0 and not status.subscribed
-    assert diagnostics.level == "WARN" and f"{NS}/a" in diagnostics.message and advertised in diagnostics.message
+    assert (
+        diagnostics.level == "WARN"
+        and f"{NS}/a" in diagnostics.message
+        and advertised in diagnostics.message
+    )
     contents, _ = bag_contents(tmp_path / "bag")
     assert list(contents) == [f"{NS}/b"] and len(contents[f"{NS}/b"]) == 5
 
@@ -272,14 +400,21 @@ def test_a_wrong_type_on_an_interface_topic_is_not_recorded_and_the_rest_is(ros,
     from catheter_control.ros.interface import CONFIGURATION_GOAL, TENDON_STATES
 
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, tmp_path / "bag", [f"{CONFIGURATION_GOAL.name}:{CONFIGURATION_GOAL.type_name}",
-                                                         f"{TENDON_STATES.name}:{TENDON_STATES.type_name}"])
+    recorder = BagRecorder(
+        rec_node,
+        tmp_path / "bag",
+        [
+            f"{CONFIGURATION_GOAL.name}:{CONFIGURATION_GOAL.type_name}",
+            f"{TENDON_STATES.name}:{TENDON_STATES.type_name}",
+        ],
+    )
     other = rclpy.Context()  # another participant, as another process
     rclpy.init(context=other)
     try:
         wrong_node = rclpy.create_node("wrong_type", namespace=NS, context=other)
         wrong = wrong_node.create_publisher(String, CONFIGURATION_GOAL.name, 10)
         from sensor_msgs.msg import JointState
+
         right = node.create_publisher(JointState, TENDON_STATES.name, TENDON_STATES.qos)
         goal_status = recorder.topics[f"{NS}/{CONFIGURATION_GOAL.name}"]
         assert spin_until(executor, lambda: goal_status.problem and right.get_subscription_count())
@@ -293,9 +428,15 @@ def test_a_wrong_type_on_an_interface_topic_is_not_recorded_and_the_rest_is(ros,
     finally:
         rclpy.shutdown(context=other)
     recorder.close()
-    assert "std_msgs/msg/String" in goal_status.problem and goal_status.count == 0 == goal_status.received
+    assert (
+        "std_msgs/msg/String" in goal_status.problem
+        and goal_status.count == 0 == goal_status.received
+    )
     contents, _ = bag_contents(tmp_path / "bag")
-    assert list(contents) == [f"{NS}/{TENDON_STATES.name}"] and len(contents[f"{NS}/{TENDON_STATES.name}"]) == 5
+    assert (
+        list(contents) == [f"{NS}/{TENDON_STATES.name}"]
+        and len(contents[f"{NS}/{TENDON_STATES.name}"]) == 5
+    )
 
 
 @fault("storage stalls while a burst arrives (write queue full)")
@@ -304,8 +445,13 @@ def test_a_stalled_storage_drops_are_counted(ros, tmp_path):
 
     executor, node, rec_node = ros
     release = threading.Event()
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], queue_bytes=2048,
-                           write_hook=lambda: release.wait(10))
+    recorder = BagRecorder(
+        rec_node,
+        tmp_path / "bag",
+        ["chatter:std_msgs/msg/String"],
+        queue_bytes=2048,
+        write_hook=lambda: release.wait(10),
+    )
     pub = node.create_publisher(String, "chatter", QoSProfile(depth=100))
     assert spin_until(executor, lambda: pub.get_subscription_count() and recorder.subscribed)
     for i in range(40):
@@ -321,7 +467,8 @@ def test_a_stalled_storage_drops_are_counted(ros, tmp_path):
 
 
 class FullDisk:
-    """``os`` for the recorder module, on a disk of ``size`` bytes holding the bag directory only."""
+    """``os`` for the recorder module, on a disk of ``size`` bytes holding the bag directory
+    only."""
 
     def __init__(self, bag: Path, size: int) -> None:
         self.bag, self.size = bag, size
@@ -331,7 +478,11 @@ class FullDisk:
         return getattr(os, name)
 
     def _free(self) -> int:
-        used = sum(p.stat().st_size for p in self.bag.iterdir() if p.is_file()) if self.bag.is_dir() else 0
+        used = (
+            sum(p.stat().st_size for p in self.bag.iterdir() if p.is_file())
+            if self.bag.is_dir()
+            else 0
+        )
         return self.size - used
 
     def write(self, fd, data):
@@ -352,8 +503,15 @@ def test_disk_full_stops_with_a_whole_bag_and_counts_the_rest(ros, tmp_path, mon
     executor, node, rec_node = ros
     disk = FullDisk(tmp_path / "bag", 600_000)
     monkeypatch.setattr(recmod, "os", disk)
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], flush_period=0.05,
-                           reserve=200_000, chunk_size=64 * 1024, compression="none")
+    recorder = BagRecorder(
+        rec_node,
+        tmp_path / "bag",
+        ["chatter:std_msgs/msg/String"],
+        flush_period=0.05,
+        reserve=200_000,
+        chunk_size=64 * 1024,
+        compression="none",
+    )
     pub = node.create_publisher(String, "chatter", QoSProfile(depth=1000))
     assert spin_until(executor, lambda: pub.get_subscription_count() and recorder.subscribed)
     sent = 0
@@ -362,7 +520,11 @@ def test_disk_full_stops_with_a_whole_bag_and_counts_the_rest(ros, tmp_path, mon
         sent += 1
         spin_until(executor, lambda: recorder.received == sent or recorder.failure, timeout=2.0)
         spin_until(executor, lambda: recorder.failure, timeout=0.01)
-    assert recorder.failure and "No space left on device" in recorder.failure and "closed whole" in recorder.failure
+    assert (
+        recorder.failure
+        and "No space left on device" in recorder.failure
+        and "closed whole" in recorder.failure
+    )
     assert pub.wait_for_all_acked(Duration(seconds=5))
     drain(executor, recorder, quiet=0.2)
     summary = recorder.close()
@@ -385,9 +547,17 @@ def test_reindex_of_an_empty_directory_says_so(tmp_path):
 @fault("reindex of a directory whose .mcap is not MCAP")
 def test_reindex_of_a_non_bag_is_refused_and_nothing_changes(tmp_path):
     (tmp_path / "notes.mcap").write_text("hello, not a bag")
-    proc = subprocess.run([*RECORDER, "--reindex", str(tmp_path)], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "not an MCAP file" in proc.stderr and "Traceback" not in proc.stderr
-    assert (tmp_path / "notes.mcap").read_text() == "hello, not a bag" and not (tmp_path / "metadata.yaml").exists()
+    proc = subprocess.run(
+        [*RECORDER, "--reindex", str(tmp_path)], capture_output=True, text=True, timeout=60
+    )
+    assert (
+        proc.returncode == 2
+        and "not an MCAP file" in proc.stderr
+        and "Traceback" not in proc.stderr
+    )
+    assert (tmp_path / "notes.mcap").read_text() == "hello, not a bag" and not (
+        tmp_path / "metadata.yaml"
+    ).exists()
 
 
 @fault("reindex of a path that is a file")
@@ -402,8 +572,9 @@ def test_reindex_of_a_truncated_mcap_keeps_the_whole_chunks(ros, tmp_path):
     from rosbags.highlevel import AnyReader
 
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], flush_period=0,
-                           threaded=False)  # a commit, so a chunk, per message
+    recorder = BagRecorder(
+        rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], flush_period=0, threaded=False
+    )  # a commit, so a chunk, per message
     pub = node.create_publisher(String, "chatter", 100)
     assert spin_until(executor, lambda: pub.get_subscription_count())
     for i in range(20):
@@ -421,7 +592,7 @@ def test_reindex_of_a_truncated_mcap_keeps_the_whole_chunks(ros, tmp_path):
     assert len(chunks) >= 3
     middle = chunks[len(chunks) // 2]
     data = (bag / "bag.mcap").read_bytes()
-    (bag / "bag.mcap").write_bytes(data[:middle.chunk_start_offset + middle.chunk_length // 2])
+    (bag / "bag.mcap").write_bytes(data[: middle.chunk_start_offset + middle.chunk_length // 2])
     counts = reindex(bag)
     n = counts[f"{NS}/chatter"]
     assert 0 < n < 20
@@ -447,22 +618,32 @@ def test_a_flood_is_recorded_or_accounted_for(ros, tmp_path):
     drain(executor, recorder, quiet=0.5, timeout=20)
     summary = recorder.close()
     s = recorder.topics[f"{NS}/flood"]
-    assert s.received + s.missed == n, summary  # every sample: received, or counted as never delivered
+    assert (
+        s.received + s.missed == n
+    ), summary  # every sample: received, or counted as never delivered
     assert s.count + s.lost == s.received
     contents, _ = bag_contents(tmp_path / "bag")
     assert len(contents[f"{NS}/flood"]) == s.count
 
 
-@pytest.mark.parametrize("sig", [pytest.param(signal.SIGINT, marks=fault("SIGINT in the middle of a burst"), id="INT"),
-                                 pytest.param(signal.SIGTERM, marks=fault("SIGTERM in the middle of a burst"),
-                                              id="TERM")])
+@pytest.mark.parametrize(
+    "sig",
+    [
+        pytest.param(signal.SIGINT, marks=fault("SIGINT in the middle of a burst"), id="INT"),
+        pytest.param(signal.SIGTERM, marks=fault("SIGTERM in the middle of a burst"), id="TERM"),
+    ],
+)
 @pytest.mark.slow_fault
 def test_a_signal_mid_burst_leaves_a_whole_bag_that_accounts_for_everything(tmp_path, sig):
     system = load_system_tests()
     peer = system.Peer()
     bag = tmp_path / "bag"
-    proc = subprocess.Popen([*RECORDER, *system.recorder_args(bag)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [*RECORDER, *system.recorder_args(bag)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         system.ready(peer, proc)
         for i in range(3000):

@@ -25,17 +25,25 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from catheter_control.ros.interface import CONFIGURATION_GOAL, DIAGNOSTICS, LATCHED_QOS, PREDICTED_CONFIGURATION, TOPICS
+from catheter_control.ros.interface import (
+    CONFIGURATION_GOAL,
+    DIAGNOSTICS,
+    LATCHED_QOS,
+    PREDICTED_CONFIGURATION,
+    TOPICS,
+)
 from catheter_control.ros.recorder import BagRecorder, drain, parse_topic
 
 from ros_helpers import private_nodes, read_bag, spin_until
 
-# DDS never leaves loopback; one domain per run, shared by the processes of a test (docs/architecture.md §6).
+# DDS never leaves loopback; one domain per run, shared by the processes of a test
+# (docs/architecture.md §6).
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
 
 BIN = Path(sys.executable).parent
-# Topics live in a namespace unique to this run, so a concurrent run on the same domain cannot add messages.
+# Topics live in a namespace unique to this run, so a concurrent run on the same domain cannot add
+# messages.
 NS = f"/bag_test_{os.getpid()}"
 N_GOALS, N_STATES = 50, 30
 
@@ -56,14 +64,22 @@ def state(i: int) -> JointState:
 
 
 def record_burst(ros, output: Path, storage: str) -> BagRecorder:
-    """Record N_GOALS reliable goals and N_STATES best-effort tendon states; return the closed recorder."""
+    """Record N_GOALS reliable goals and N_STATES best-effort tendon states; return the closed
+    recorder."""
     executor, node, rec_node = ros
-    # configuration_goal with its type given, tendon_states with the type discovered from the graph.
-    recorder = BagRecorder(rec_node, output,
-                           ["configuration_goal:std_msgs/msg/Float64MultiArray", "tendon_states"], storage=storage)
+    # configuration_goal with its type given, tendon_states with the type discovered from the
+    # graph.
+    recorder = BagRecorder(
+        rec_node,
+        output,
+        ["configuration_goal:std_msgs/msg/Float64MultiArray", "tendon_states"],
+        storage=storage,
+    )
     goals = node.create_publisher(Float64MultiArray, "configuration_goal", QoSProfile(depth=10))
     states = node.create_publisher(JointState, "tendon_states", qos_profile_sensor_data)
-    assert spin_until(executor, lambda: goals.get_subscription_count() and states.get_subscription_count())
+    assert spin_until(
+        executor, lambda: goals.get_subscription_count() and states.get_subscription_count()
+    )
     for i in range(N_GOALS):
         goals.publish(goal(i))
         if i < N_STATES:
@@ -76,7 +92,8 @@ def record_burst(ros, output: Path, storage: str) -> BagRecorder:
 
 
 def read_mcap(path: Path) -> dict[str, list]:
-    """Decoded messages per topic, in log-time order, read with the mcap package's ROS 2 decoder."""
+    """Decoded messages per topic, in log-time order, read with the mcap package's ROS 2
+    decoder."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
@@ -93,14 +110,20 @@ def read_mcap(path: Path) -> dict[str, list]:
 
 def test_mcap_bag_holds_exactly_the_burst(ros, tmp_path):
     recorder = record_burst(ros, tmp_path / "bag", "mcap")
-    assert recorder.counts == {f"{NS}/configuration_goal": N_GOALS, f"{NS}/tendon_states": N_STATES}
+    assert recorder.counts == {
+        f"{NS}/configuration_goal": N_GOALS,
+        f"{NS}/tendon_states": N_STATES,
+    }
     assert recorder.storage_file == tmp_path / "bag" / "bag.mcap"
 
     messages = read_mcap(recorder.storage_file)
     assert set(messages) == {f"{NS}/configuration_goal", f"{NS}/tendon_states"}
-    assert [list(m.data) for m in messages[f"{NS}/configuration_goal"]] == [list(goal(i).data) for i in range(N_GOALS)]
-    assert [(list(m.name), list(m.position), list(m.effort)) for m in messages[f"{NS}/tendon_states"]] == [
-        (["tendon_0"], [1e-4 * i], [0.01 * i]) for i in range(N_STATES)]
+    assert [list(m.data) for m in messages[f"{NS}/configuration_goal"]] == [
+        list(goal(i).data) for i in range(N_GOALS)
+    ]
+    assert [
+        (list(m.name), list(m.position), list(m.effort)) for m in messages[f"{NS}/tendon_states"]
+    ] == [(["tendon_0"], [1e-4 * i], [0.01 * i]) for i in range(N_STATES)]
 
     # metadata.yaml: what ros2 bag info reads (rosbag2 format version 9).
     from rosbags.interfaces import QosReliability
@@ -117,9 +140,13 @@ def test_mcap_bag_holds_exactly_the_burst(ros, tmp_path):
         [state_qos] = by_topic[f"{NS}/tendon_states"].ext.offered_qos_profiles
         assert goal_qos.reliability == QosReliability.RELIABLE
         assert state_qos.reliability == QosReliability.BEST_EFFORT
-    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"
+    ]
     assert info["version"] == 9 and info["storage_identifier"] == "mcap"
-    assert info["relative_file_paths"] == ["bag.mcap"] and info["message_count"] == N_GOALS + N_STATES
+    assert (
+        info["relative_file_paths"] == ["bag.mcap"] and info["message_count"] == N_GOALS + N_STATES
+    )
     topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
     meta = topics[f"{NS}/tendon_states"]["topic_metadata"]
     assert meta["serialization_format"] == "cdr"
@@ -130,7 +157,11 @@ def test_mcap_bag_holds_exactly_the_burst(ros, tmp_path):
     assert meta["type_description_hash"] == str(endpoint.topic_type_hash)
 
     summary = recorder.summary()
-    assert str(tmp_path / "bag") in summary and f"{NS}/tendon_states" in summary and "messages: 80" in summary
+    assert (
+        str(tmp_path / "bag") in summary
+        and f"{NS}/tendon_states" in summary
+        and "messages: 80" in summary
+    )
 
 
 def test_sqlite3_bag_holds_exactly_the_burst(ros, tmp_path):
@@ -141,20 +172,29 @@ def test_sqlite3_bag_holds_exactly_the_burst(ros, tmp_path):
         assert reader.message_count == N_GOALS + N_STATES
     values = read_bag(tmp_path / "bag")
     assert (tmp_path / "bag" / "bag.db3").is_file() and recorder.storage == "sqlite3"
-    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"
+    ]
     assert info["storage_identifier"] == "sqlite3" and info["relative_file_paths"] == ["bag.db3"]
-    assert [m.data.tolist() for m in values[f"{NS}/configuration_goal"]] == [list(goal(i).data) for i in range(N_GOALS)]
-    assert [m.position.tolist() for m in values[f"{NS}/tendon_states"]] == [[1e-4 * i] for i in range(N_STATES)]
+    assert [m.data.tolist() for m in values[f"{NS}/configuration_goal"]] == [
+        list(goal(i).data) for i in range(N_GOALS)
+    ]
+    assert [m.position.tolist() for m in values[f"{NS}/tendon_states"]] == [
+        [1e-4 * i] for i in range(N_STATES)
+    ]
 
 
 def test_flushed_messages_survive_a_crash(ros, tmp_path):
-    """After the periodic flush an MCAP that is never closed (a killed process) holds what was received."""
+    """After the periodic flush an MCAP that is never closed (a killed process) holds what was
+    received."""
     from mcap.exceptions import EndOfFile
     from mcap.records import Message
     from mcap.stream_reader import StreamReader
 
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], flush_period=0.1)
+    recorder = BagRecorder(
+        rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], flush_period=0.1
+    )
     pub = node.create_publisher(String, "chatter", 10)
     assert spin_until(executor, lambda: pub.get_subscription_count())
     for i in range(5):
@@ -182,7 +222,9 @@ def test_bad_arguments_are_refused_with_the_reason(ros, tmp_path):
         "empty list": dict(topics=[]),
         "is listed twice": dict(topics=["a", f"{NS}/a"]),
         "not of the form pkg/msg/Type": dict(topics=["a:std_msgs/String/x"]),
-        "'no_such_pkg' is not an installed ROS interface package": dict(topics=["a:no_such_pkg/msg/X"]),
+        "'no_such_pkg' is not an installed ROS interface package": dict(
+            topics=["a:no_such_pkg/msg/X"]
+        ),
         "has no message 'Nope'": dict(topics=["a:std_msgs/msg/Nope"]),
         "invalid topic name": dict(topics=["a b"]),
     }
@@ -198,7 +240,9 @@ def test_bad_arguments_are_refused_with_the_reason(ros, tmp_path):
 
 def test_a_topic_of_another_type_is_logged_and_the_rest_recorded(ros, tmp_path, capfd):
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["wrong:std_msgs/msg/String", "right:std_msgs/msg/String"])
+    recorder = BagRecorder(
+        rec_node, tmp_path / "bag", ["wrong:std_msgs/msg/String", "right:std_msgs/msg/String"]
+    )
     # The other type comes from another participant, as from another process: within one
     # participant DDS refuses a writer whose type differs from the recorder's reader's.
     other = rclpy.Context()
@@ -207,12 +251,16 @@ def test_a_topic_of_another_type_is_logged_and_the_rest_recorded(ros, tmp_path, 
         other_node = rclpy.create_node("other_publisher", namespace=NS, context=other)
         wrong = other_node.create_publisher(Float64MultiArray, "wrong", 10)
         right = node.create_publisher(String, "right", 10)
-        assert spin_until(executor, lambda: right.get_subscription_count()
-                          and recorder.topics[f"{NS}/wrong"].problem)
+        assert spin_until(
+            executor,
+            lambda: right.get_subscription_count() and recorder.topics[f"{NS}/wrong"].problem,
+        )
         wrong.publish(goal(1))
         right.publish(String(data="ok"))
         assert spin_until(executor, lambda: recorder.total == 1)
-        spin_until(executor, lambda: False, timeout=0.2)  # nothing of the other type may be written
+        spin_until(
+            executor, lambda: False, timeout=0.2
+        )  # nothing of the other type may be written
         assert recorder.counts == {f"{NS}/wrong": 0, f"{NS}/right": 1}
         assert recorder.subscribed == {f"{NS}/right"}
         assert "std_msgs/msg/Float64MultiArray" in recorder.topics[f"{NS}/wrong"].problem
@@ -224,24 +272,35 @@ def test_a_topic_of_another_type_is_logged_and_the_rest_recorded(ros, tmp_path, 
 
 
 def test_a_type_missing_from_the_typestore_is_read_from_its_msg_file(ros, tmp_path, monkeypatch):
-    """A custom type (here: an empty store) is loaded from share/<pkg>/msg through the ament index."""
+    """A custom type (here: an empty store) is loaded from share/<pkg>/msg through the ament
+    index."""
     from rosbags.typesys import Stores, get_typestore
 
-    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # the venv is the ament prefix of the ROS wheels
+    monkeypatch.setenv(
+        "AMENT_PREFIX_PATH", sys.prefix
+    )  # the venv is the ament prefix of the ROS wheels
     _, _, rec_node = ros
     store = get_typestore(Stores.EMPTY)
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["s:sensor_msgs/msg/JointState"], typestore=store)
+    recorder = BagRecorder(
+        rec_node, tmp_path / "bag", ["s:sensor_msgs/msg/JointState"], typestore=store
+    )
     jazzy = get_typestore(Stores.ROS2_JAZZY)
-    assert store.hash_rihs01("sensor_msgs/msg/JointState") == jazzy.hash_rihs01("sensor_msgs/msg/JointState")
+    assert store.hash_rihs01("sensor_msgs/msg/JointState") == jazzy.hash_rihs01(
+        "sensor_msgs/msg/JointState"
+    )
     recorder.close()
 
 
-#: What ``ros2 topic pub`` offers by default (Jazzy's ros2topic: reliable, transient local, depth 1).
-TOPIC_PUB_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: What ``ros2 topic pub`` offers by default (Jazzy's ros2topic: reliable, transient local, depth
+#: 1).
+TOPIC_PUB_QOS = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 
 
 def test_a_once_publisher_that_is_gone_before_discovery_is_recorded(ros, tmp_path):
-    """``ros2 topic pub --once``: matched, one goal, gone within 0.1 s; the goal must be in the bag.
+    """``ros2 topic pub --once``: matched, one goal, gone within 0.1 s; the goal must be in the
+    bag.
 
     ``pub --once`` waits for one matching subscription (here the goal's consumer, as the
     configuration_command node in the suite), publishes, keeps alive until the sample is
@@ -249,34 +308,45 @@ def test_a_once_publisher_that_is_gone_before_discovery_is_recorded(ros, tmp_pat
     subscribes only once its graph poll has seen the publisher never sees it.
     """
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, tmp_path / "bag", [f"{CONFIGURATION_GOAL.name}:{CONFIGURATION_GOAL.type_name}"])
-    consumer = node.create_subscription(Float64MultiArray, CONFIGURATION_GOAL.name, lambda _: None,
-                                        CONFIGURATION_GOAL.qos)
+    recorder = BagRecorder(
+        rec_node, tmp_path / "bag", [f"{CONFIGURATION_GOAL.name}:{CONFIGURATION_GOAL.type_name}"]
+    )
+    consumer = node.create_subscription(
+        Float64MultiArray, CONFIGURATION_GOAL.name, lambda _: None, CONFIGURATION_GOAL.qos
+    )
     once = node.create_publisher(Float64MultiArray, CONFIGURATION_GOAL.name, TOPIC_PUB_QOS)
     deadline = time.monotonic() + 5
     while not once.get_subscription_count() and time.monotonic() < deadline:
         time.sleep(0.01)  # as pub --once waits: no spinning of the recorder's executor
     assert once.get_subscription_count()
     once.publish(goal(7))
-    assert once.wait_for_all_acked(Duration(seconds=5))  # pub's keep-alive: the sample reached the readers
+    assert once.wait_for_all_acked(
+        Duration(seconds=5)
+    )  # pub's keep-alive: the sample reached the readers
     node.destroy_publisher(once)
     node.destroy_subscription(consumer)
     spin_until(executor, lambda: recorder.total >= 1, timeout=3.0)
     drain(executor, recorder, quiet=0.1)
     recorder.close()
     messages = read_bag(tmp_path / "bag")
-    assert [m.data.tolist() for m in messages.get(f"{NS}/{CONFIGURATION_GOAL.name}", [])] == [list(goal(7).data)], \
-        recorder.summary()
+    assert [m.data.tolist() for m in messages.get(f"{NS}/{CONFIGURATION_GOAL.name}", [])] == [
+        list(goal(7).data)
+    ], recorder.summary()
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_metadata_gives_the_ros_distro(ros, tmp_path, storage):
-    """``ros2 bag info`` shows the distro the bag was recorded on: jazzy (rosbags alone writes 'rosbags')."""
+    """``ros2 bag info`` shows the distro the bag was recorded on: jazzy (rosbags alone writes
+    'rosbags')."""
     from rosbags.rosbag2 import Reader
 
     _, _, rec_node = ros
-    BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], storage=storage).close()
-    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    BagRecorder(
+        rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], storage=storage
+    ).close()
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"
+    ]
     assert info["ros_distro"] == "jazzy"
     with Reader(tmp_path / "bag") as reader:
         assert reader.ros_distro == "jazzy"
@@ -290,15 +360,26 @@ def test_metadata_gives_the_ros_distro(ros, tmp_path, storage):
 
 
 def test_a_best_effort_publisher_beside_a_reliable_one_is_recorded_once(ros, tmp_path):
-    """A user's best-effort goal publisher gets a matching second subscription; no message is written twice."""
+    """A user's best-effort goal publisher gets a matching second subscription; no message is
+    written twice."""
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, tmp_path / "bag", [f"{CONFIGURATION_GOAL.name}:{CONFIGURATION_GOAL.type_name}"])
-    reliable = node.create_publisher(Float64MultiArray, CONFIGURATION_GOAL.name, CONFIGURATION_GOAL.qos)
-    best_effort = node.create_publisher(Float64MultiArray, CONFIGURATION_GOAL.name, qos_profile_sensor_data)
+    recorder = BagRecorder(
+        rec_node, tmp_path / "bag", [f"{CONFIGURATION_GOAL.name}:{CONFIGURATION_GOAL.type_name}"]
+    )
+    reliable = node.create_publisher(
+        Float64MultiArray, CONFIGURATION_GOAL.name, CONFIGURATION_GOAL.qos
+    )
+    best_effort = node.create_publisher(
+        Float64MultiArray, CONFIGURATION_GOAL.name, qos_profile_sensor_data
+    )
     # The poll sees the best-effort publisher and adds the subscription that matches it.
-    # Both subscriptions match the reliable writer, only the best-effort one the best-effort writer.
-    assert spin_until(executor, lambda: best_effort.get_subscription_count() == 1
-                      and reliable.get_subscription_count() == 2)
+    # Both subscriptions match the reliable writer, only the best-effort one the best-effort
+    # writer.
+    assert spin_until(
+        executor,
+        lambda: best_effort.get_subscription_count() == 1
+        and reliable.get_subscription_count() == 2,
+    )
     for i in range(10):
         reliable.publish(goal(i))
         best_effort.publish(goal(100 + i))
@@ -306,24 +387,34 @@ def test_a_best_effort_publisher_beside_a_reliable_one_is_recorded_once(ros, tmp
     assert spin_until(executor, lambda: recorder.total >= 20), recorder.summary()
     drain(executor, recorder, quiet=0.2)
     recorder.close()
-    got = sorted(m.data.tolist()[0] for m in read_bag(tmp_path / "bag")[f"{NS}/{CONFIGURATION_GOAL.name}"])
+    got = sorted(
+        m.data.tolist()[0] for m in read_bag(tmp_path / "bag")[f"{NS}/{CONFIGURATION_GOAL.name}"]
+    )
     assert got == [float(i) for i in range(10)] + [float(100 + i) for i in range(10)]
     assert recorder.counts == {f"{NS}/{CONFIGURATION_GOAL.name}": 20}
 
 
 def test_a_latched_value_published_before_the_recorder_started_is_recorded(ros, tmp_path):
-    """``predicted_configuration`` is transient local: a recorder started later still gets the current value."""
+    """``predicted_configuration`` is transient local: a recorder started later still gets the
+    current value."""
     executor, node, rec_node = ros
     latched = node.create_publisher(Float64MultiArray, PREDICTED_CONFIGURATION.name, LATCHED_QOS)
     latched.publish(goal(3))
-    recorder = BagRecorder(rec_node, tmp_path / "bag",
-                           [f"{PREDICTED_CONFIGURATION.name}:{PREDICTED_CONFIGURATION.type_name}"])
+    recorder = BagRecorder(
+        rec_node,
+        tmp_path / "bag",
+        [f"{PREDICTED_CONFIGURATION.name}:{PREDICTED_CONFIGURATION.type_name}"],
+    )
     assert spin_until(executor, lambda: recorder.total >= 1, timeout=5.0), recorder.summary()
-    drain(executor, recorder, quiet=0.2)  # the poll's reliable transient-local match adds no second copy
+    drain(
+        executor, recorder, quiet=0.2
+    )  # the poll's reliable transient-local match adds no second copy
     recorder.close()
     [value] = read_bag(tmp_path / "bag")[f"{NS}/{PREDICTED_CONFIGURATION.name}"]
     assert value.data.tolist() == list(goal(3).data)
-    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"
+    ]
     [meta] = [t["topic_metadata"] for t in info["topics_with_message_count"]]
     assert meta["offered_qos_profiles"][0]["durability"] == "transient_local"
 
@@ -334,41 +425,68 @@ def test_the_node_records_every_topic_of_the_interface_by_default():
     assert DEFAULT_TOPICS == [f"{t.name}:{t.type_name}" for t in TOPICS]
 
 
-# ------------------------------------------------------------------ the console script, as a user runs it
+# ------------------------------------------------------------------ the console script, as a user
+# runs it
 def start_recorder(*ros_args: str) -> subprocess.Popen:
     # The module, as the console script runs it (the installed scripts may be older than the tree).
-    return subprocess.Popen([sys.executable, "-m", "catheter_control.nodes.bag_recorder",
-                             "--ros-args", "-r", f"__ns:={NS}", *ros_args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "catheter_control.nodes.bag_recorder",
+            "--ros-args",
+            "-r",
+            f"__ns:={NS}",
+            *ros_args,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=dict(os.environ),
+    )
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
 def test_console_script_records_a_burst_and_stops_cleanly(sig, tmp_path):
     output = tmp_path / "bag"
     topic = f"chatter_{sig.name}"
-    proc = start_recorder("-p", f"output:={output}", "-p", f"topics:=['{topic}:std_msgs/msg/String']")
+    proc = start_recorder(
+        "-p", f"output:={output}", "-p", f"topics:=['{topic}:std_msgs/msg/String']"
+    )
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
         node = rclpy.create_node("burst_publisher", namespace=NS, context=context)
-        pub = node.create_publisher(String, topic, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        pub = node.create_publisher(
+            String, topic, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
         # The recorder subscribes before it sees the publisher, so the writer can match its reader
-        # (subscription count 1) before the reader has matched the writer, and a volatile reader drops
+        # (subscription count 1) before the reader has matched the writer, and a volatile reader
+        # drops
         # what arrives in between. Both sides have matched once the recorder sees the publisher
         # too, which its diagnostics report (OK: every topic has a publisher).
         statuses = []
-        node.create_subscription(DiagnosticArray, DIAGNOSTICS.name, lambda m: statuses.extend(m.status),
-                                 DIAGNOSTICS.qos)
+        node.create_subscription(
+            DiagnosticArray, DIAGNOSTICS.name, lambda m: statuses.extend(m.status), DIAGNOSTICS.qos
+        )
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         ready = f"{NS}/bag_recorder".lstrip("/")
-        deadline = time.monotonic() + 60  # a Python ROS process starting on a loaded machine: a bound, not a timing
-        while time.monotonic() < deadline and proc.poll() is None and not (
+        deadline = (
+            time.monotonic() + 60
+        )  # a Python ROS process starting on a loaded machine: a bound, not a timing
+        while (
+            time.monotonic() < deadline
+            and proc.poll() is None
+            and not (
                 pub.get_subscription_count()
-                and any(s.name == ready and s.level == DiagnosticStatus.OK for s in statuses)):
+                and any(s.name == ready and s.level == DiagnosticStatus.OK for s in statuses)
+            )
+        ):
             executor.spin_once(timeout_sec=0.05)
-        assert pub.get_subscription_count() and any(s.level == DiagnosticStatus.OK for s in statuses), \
-            proc.communicate(timeout=5)
+        assert pub.get_subscription_count() and any(
+            s.level == DiagnosticStatus.OK for s in statuses
+        ), proc.communicate(timeout=5)
         for i in range(40):
             pub.publish(String(data=f"burst {i}"))
             time.sleep(0.002)  # a paced stream, not a flood into a depth-10 history
@@ -386,7 +504,12 @@ def test_console_script_records_a_burst_and_stops_cleanly(sig, tmp_path):
     assert f"bag: {output} (mcap)" in out and f"{NS}/{topic}" in out and "messages: 40" in out
     messages = read_mcap(output / "bag.mcap")
     assert [m.data for m in messages[f"{NS}/{topic}"]] == [f"burst {i}" for i in range(40)]
-    assert yaml.safe_load((output / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["version"] == 9
+    assert (
+        yaml.safe_load((output / "metadata.yaml").read_text())["rosbag2_bagfile_information"][
+            "version"
+        ]
+        == 9
+    )
 
 
 def test_console_script_refuses_a_bad_parameter_with_one_message(tmp_path):
@@ -394,13 +517,16 @@ def test_console_script_refuses_a_bad_parameter_with_one_message(tmp_path):
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 2
     lines = [line for line in err.splitlines() if line.strip()]
-    assert lines == ["bag_recorder: error: storage: expected one of 'mcap', 'sqlite3', got 'xyz'"], err
+    assert lines == [
+        "bag_recorder: error: storage: expected one of 'mcap', 'sqlite3', got 'xyz'"
+    ], err
     assert not (tmp_path / "bag").exists()
 
 
 # ------------------------------------------------------------------ issue 9: nothing lost silently
 def test_messages_the_write_queue_cannot_hold_are_counted_dropped(ros, tmp_path):
-    """A storage that stalls while a burst arrives: what does not fit the queue is dropped and counted.
+    """A storage that stalls while a burst arrives: what does not fit the queue is dropped and
+    counted.
 
     The bag then holds exactly the messages counted as written, ``metadata.yaml``
     says so, and received = written + dropped.
@@ -413,8 +539,13 @@ def test_messages_the_write_queue_cannot_hold_are_counted_dropped(ros, tmp_path)
     def stalled_write():  # a disk that stops answering for a while
         release.wait(10)
 
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], queue_bytes=4096,
-                           write_hook=stalled_write)
+    recorder = BagRecorder(
+        rec_node,
+        tmp_path / "bag",
+        ["chatter:std_msgs/msg/String"],
+        queue_bytes=4096,
+        write_hook=stalled_write,
+    )
     pub = node.create_publisher(String, "chatter", QoSProfile(depth=100))
     assert spin_until(executor, lambda: pub.get_subscription_count() and recorder.subscribed)
     for i in range(60):
@@ -429,12 +560,15 @@ def test_messages_the_write_queue_cannot_hold_are_counted_dropped(ros, tmp_path)
     assert f"dropped {status.dropped}" in summary and "INCOMPLETE" in summary
     stored = read_mcap(tmp_path / "bag" / "bag.mcap")[f"{NS}/chatter"]
     assert len(stored) == status.count
-    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"
+    ]
     assert info["message_count"] == status.count
 
 
 def test_messages_the_middleware_never_delivered_are_counted_missed(ros, tmp_path):
-    """A reader queue that overflows (depth 5, executor not spinning): the gaps in the sequence numbers say how many."""
+    """A reader queue that overflows (depth 5, executor not spinning): the gaps in the sequence
+    numbers say how many."""
     executor, node, rec_node = ros
     recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String"], depth=5)
     pub = node.create_publisher(String, "chatter", QoSProfile(depth=100))
@@ -452,14 +586,19 @@ def test_messages_the_middleware_never_delivered_are_counted_missed(ros, tmp_pat
 
 
 def test_reindex_rebuilds_a_bag_that_was_never_closed(ros, tmp_path):
-    """A recorder that never closes (killed): reindex makes a bag the usual readers open, with what was committed."""
+    """A recorder that never closes (killed): reindex makes a bag the usual readers open, with what
+    was committed."""
     from rosbags.highlevel import AnyReader
 
     from catheter_control.ros.recorder import reindex
 
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, tmp_path / "bag", ["chatter:std_msgs/msg/String", "empty:std_msgs/msg/String"],
-                           flush_period=0.1)
+    recorder = BagRecorder(
+        rec_node,
+        tmp_path / "bag",
+        ["chatter:std_msgs/msg/String", "empty:std_msgs/msg/String"],
+        flush_period=0.1,
+    )
     pub = node.create_publisher(String, "chatter", 10)
     assert spin_until(executor, lambda: pub.get_subscription_count())
     for i in range(7):

@@ -1,4 +1,5 @@
-"""CatheterClient.using: the commander's method and feedback for a block, the previous values after it."""
+"""CatheterClient.using: the commander's method and feedback for a block, the previous values after
+it."""
 
 from __future__ import annotations
 
@@ -18,8 +19,12 @@ from ros_helpers import TENDONS, RosHarness
 def commander():
     """configuration_command's method and feedback parameters (a stand-in node) and a client."""
     h = RosHarness()
-    node = h.add(rclpy.create_node("configuration_command", namespace=DEFAULT_NAMESPACE, context=h.context))
-    node.declare_parameter("method", "min_norm")  # not the default: restored is what was, not a constant
+    node = h.add(
+        rclpy.create_node("configuration_command", namespace=DEFAULT_NAMESPACE, context=h.context)
+    )
+    node.declare_parameter(
+        "method", "min_norm"
+    )  # not the default: restored is what was, not a constant
     node.declare_parameter("feedback", "configuration")
     client = CatheterClient(context=h.context, executor=h.executor, tendon_names=TENDONS)
     yield node, client
@@ -47,10 +52,18 @@ def test_using_restores_on_an_exception_and_leaves_what_it_was_not_given(command
             assert _values(node) == ("geometric", "configuration")
             node.set_parameters([Parameter("feedback", value="tip")])
             raise KeyError("inside")
-    assert _values(node) == ("min_norm", "tip")  # feedback was not the block's: left as the block left it
+    assert _values(node) == (
+        "min_norm",
+        "tip",
+    )  # feedback was not the block's: left as the block left it
 
 
 def test_str_enums_are_the_parameter_strings():
     assert CommandMethod("weighted_pinv") is CommandMethod.WEIGHTED_PINV
     assert "constrained" == CommandMethod.CONSTRAINED and f"{FeedbackMode.TIP}" == "tip"
-    assert {m.value for m in CommandMethod} >= {"weighted_pinv", "min_norm", "geometric", "constrained"}
+    assert {m.value for m in CommandMethod} >= {
+        "weighted_pinv",
+        "min_norm",
+        "geometric",
+        "constrained",
+    }

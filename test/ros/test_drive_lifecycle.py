@@ -1,7 +1,9 @@
-"""``tendon_drive`` as a managed (lifecycle) node (issue 12 §2), in-process through the lifecycle services.
+"""``tendon_drive`` as a managed (lifecycle) node (issue 12 §2), in-process through the lifecycle
+services.
 
-unconfigured -> configure (backend opened, motors off) -> activate (enabled, publishing) -> deactivate
-(motors off) -> cleanup (backend closed); a failing transition returns FAILURE with its reason; a tick that
+unconfigured -> configure (backend opened, motors off) -> activate (enabled, publishing) ->
+deactivate (motors off) -> cleanup (backend closed); a failing transition returns FAILURE with its
+reason; a tick that
 fails while active goes through ErrorProcessing (motors disabled) to unconfigured.
 """
 
@@ -27,7 +29,9 @@ class Lifecycle:
         self.h = harness
         self.change = node.create_client(ChangeState, "/tendon_drive/change_state")
         self.get = node.create_client(GetState, "/tendon_drive/get_state")
-        assert harness.spin_until(lambda: self.change.service_is_ready() and self.get.service_is_ready())
+        assert harness.spin_until(
+            lambda: self.change.service_is_ready() and self.get.service_is_ready()
+        )
 
     def _call(self, client, request):
         future = client.call_async(request)
@@ -49,7 +53,9 @@ def test_transitions_through_the_services(harness):
     lifecycle = Lifecycle(harness, probe.node)
     assert lifecycle.state() == State.PRIMARY_STATE_UNCONFIGURED
     assert drive.backend is None  # nothing opened before configure
-    assert not probe.call(SetBool, "enable", SetBool.Request(data=True)).success  # not while unconfigured
+    assert not probe.call(
+        SetBool, "enable", SetBool.Request(data=True)
+    ).success  # not while unconfigured
     harness.spin_for(0.3)
     assert not probe.states and "unconfigured" in drive.diagnostics.message
 
@@ -60,7 +66,9 @@ def test_transitions_through_the_services(harness):
     assert not probe.states  # inactive: not publishing
     assert not probe.call(SetBool, "enable", SetBool.Request(data=True)).success
     assert not drive.backend.enabled
-    assert probe.call(Trigger, "reset_fault", Trigger.Request()) is not None  # answered, nothing to reset
+    assert (
+        probe.call(Trigger, "reset_fault", Trigger.Request()) is not None
+    )  # answered, nothing to reset
     assert not drive.backend.enabled
 
     assert lifecycle.transition(Transition.TRANSITION_ACTIVATE)
@@ -68,10 +76,17 @@ def test_transitions_through_the_services(harness):
     assert harness.spin_until(lambda: len(probe.states) > 5)
     assert drive.backend.enabled  # enable_on_start
     # ~/enable keeps working inside the active state
-    assert probe.call(SetBool, "enable", SetBool.Request(data=False)).success and not drive.backend.enabled
-    assert probe.call(SetBool, "enable", SetBool.Request(data=True)).success and drive.backend.enabled
+    assert (
+        probe.call(SetBool, "enable", SetBool.Request(data=False)).success
+        and not drive.backend.enabled
+    )
+    assert (
+        probe.call(SetBool, "enable", SetBool.Request(data=True)).success and drive.backend.enabled
+    )
     probe.send([2e-3, 0.0, 0.0, 0.0])
-    assert harness.spin_until(lambda: probe.states and probe.states[-1].position[0] > 1.5e-3, timeout=5.0)
+    assert harness.spin_until(
+        lambda: probe.states and probe.states[-1].position[0] > 1.5e-3, timeout=5.0
+    )
 
     assert lifecycle.transition(Transition.TRANSITION_DEACTIVATE)
     assert lifecycle.state() == State.PRIMARY_STATE_INACTIVE
@@ -96,7 +111,8 @@ def test_transitions_through_the_services(harness):
 
 
 def test_a_transition_the_state_does_not_have_is_refused_not_fatal(harness):
-    """Was: ~/change_state 'activate' to an unconfigured drive raised RCLError out of the executor (rclpy's own
+    """Was: ~/change_state 'activate' to an unconfigured drive raised RCLError out of the executor
+    (rclpy's own
     handler) and ended the process."""
     drive = harness.add(TendonDrive(context=harness.context), activate=False)
     probe = DriveProbe(harness)
@@ -104,7 +120,9 @@ def test_a_transition_the_state_does_not_have_is_refused_not_fatal(harness):
     assert not lifecycle.transition(Transition.TRANSITION_ACTIVATE)
     assert not lifecycle.transition(Transition.TRANSITION_DEACTIVATE)
     assert lifecycle.state() == State.PRIMARY_STATE_UNCONFIGURED
-    assert lifecycle.transition(Transition.TRANSITION_CONFIGURE)  # the node is still there and answers
+    assert lifecycle.transition(
+        Transition.TRANSITION_CONFIGURE
+    )  # the node is still there and answers
     assert drive.backend is not None
 
 
@@ -114,13 +132,17 @@ def test_a_failing_configure_returns_failure_with_its_reason(harness, monkeypatc
     def refuse(model, values):
         raise ValueError("port /dev/ttyCAN9: no such device")
 
-    monkeypatch.setattr(drive, "backend_class", type("Unplugged", (), {"from_parameters": staticmethod(refuse)}))
+    monkeypatch.setattr(
+        drive, "backend_class", type("Unplugged", (), {"from_parameters": staticmethod(refuse)})
+    )
     assert drive.trigger_configure() == TransitionCallbackReturn.FAILURE
     assert drive.backend is None
     assert drive.diagnostics.level == "ERROR"
     assert "configure failed: port /dev/ttyCAN9: no such device" in drive.diagnostics.message
     monkeypatch.undo()
-    assert drive.trigger_configure() == TransitionCallbackReturn.SUCCESS  # the node stayed unconfigured
+    assert (
+        drive.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    )  # the node stayed unconfigured
 
 
 def test_an_error_while_active_goes_through_error_processing_with_motors_disabled(harness):
@@ -142,14 +164,18 @@ def test_an_error_while_active_goes_through_error_processing_with_motors_disable
     count = len(probe.states)
     harness.spin_for(0.3)
     assert len(probe.states) <= count + 1  # no more states from a closed backend
-    assert lifecycle.transition(Transition.TRANSITION_CONFIGURE)  # a fresh backend can be configured again
+    assert lifecycle.transition(
+        Transition.TRANSITION_CONFIGURE
+    )  # a fresh backend can be configured again
     assert lifecycle.transition(Transition.TRANSITION_ACTIVATE)
     assert harness.spin_until(lambda: len(probe.states) > count + 3)
 
 
 def test_an_enable_slower_than_the_loop_timeout_is_not_cut_by_the_watchdog(harness):
-    """Was: a backend's enable that took longer than loop_timeout (CiA 402 drives walked through their state
-    machine by SDO, ~0.4-1.5 s) was cancelled by the loop watchdog half way, the drives quick-stopped."""
+    """Was: a backend's enable that took longer than loop_timeout (CiA 402 drives walked through
+    their state
+    machine by SDO, ~0.4-1.5 s) was cancelled by the loop watchdog half way, the drives
+    quick-stopped."""
     import time as _time
 
     from std_srvs.srv import SetBool as _SetBool
@@ -169,18 +195,23 @@ def test_an_enable_slower_than_the_loop_timeout_is_not_cut_by_the_watchdog(harne
     def slow_enable():
         before = len(disables)
         _time.sleep(3 * drive.loop_watchdog.timeout)  # on the executor: no tick meanwhile
-        if len(disables) == before:  # as the CANopen backend: a disable meanwhile (quick stop) wins
+        if (
+            len(disables) == before
+        ):  # as the CANopen backend: a disable meanwhile (quick stop) wins
             fast_enable()
 
     backend.disable, backend.enable = counted_disable, slow_enable
     assert probe.call(_SetBool, "enable", _SetBool.Request(data=True)).success
-    assert harness.spin_until(lambda: backend.enabled and drive.supervisor.mode.name == "ENABLED"), \
-        drive.supervisor.message
+    assert harness.spin_until(
+        lambda: backend.enabled and drive.supervisor.mode.name == "ENABLED"
+    ), drive.supervisor.message
 
 
 def test_an_estop_stays_latched_through_the_transition_services_until_reset_fault(harness):
-    """Issue 16 §1 through ``~/change_state``: an e-stop given while unconfigured survives configure and activate
-    (motors off, the status ERROR saying how to clear it), and a cycle after a reset starts the drive as at start."""
+    """Issue 16 §1 through ``~/change_state``: an e-stop given while unconfigured survives
+    configure and activate
+    (motors off, the status ERROR saying how to clear it), and a cycle after a reset starts the
+    drive as at start."""
     drive = harness.add(TendonDrive(context=harness.context), activate=False)
     probe = DriveProbe(harness)
     lifecycle = Lifecycle(harness, probe.node)
@@ -193,9 +224,13 @@ def test_an_estop_stays_latched_through_the_transition_services_until_reset_faul
     assert drive.diagnostics.level == "ERROR" and "~/reset_fault" in drive.diagnostics.message
     for transition in (Transition.TRANSITION_DEACTIVATE, Transition.TRANSITION_CLEANUP):
         assert lifecycle.transition(transition)
-    assert drive.diagnostics.level == "ERROR" and drive.diagnostics.values["fault"] == "estop"  # still latched
+    assert (
+        drive.diagnostics.level == "ERROR" and drive.diagnostics.values["fault"] == "estop"
+    )  # still latched
     response = probe.call(Trigger, "reset_fault", Trigger.Request())
     assert response.success and "reset" in response.message
     for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
         assert lifecycle.transition(transition)
-    assert drive.backend.enabled and drive.supervisor.mode.name == "ENABLED"  # enable_on_start, as at start
+    assert (
+        drive.backend.enabled and drive.supervisor.mode.name == "ENABLED"
+    )  # enable_on_start, as at start

@@ -1,4 +1,5 @@
-"""configuration_command and slack_estimator in-process: one executor, spin_once, checked against the library."""
+"""configuration_command and slack_estimator in-process: one executor, spin_once, checked against
+the library."""
 
 from __future__ import annotations
 
@@ -24,7 +25,9 @@ class Probe:
     def __init__(self, harness: RosHarness) -> None:
         self.node = harness.node("probe")
         self.received: dict[str, list] = {}
-        self.goal = self.node.create_publisher(Float64MultiArray, "configuration_goal", COMMAND_QOS)
+        self.goal = self.node.create_publisher(
+            Float64MultiArray, "configuration_goal", COMMAND_QOS
+        )
         self.states = self.node.create_publisher(JointState, "tendon_states", SENSOR_QOS)
 
     def collect(self, msg_type, topic: str, qos) -> list:
@@ -50,8 +53,12 @@ def test_goal_in_command_out_matches_the_library(harness, default_model, fig8_go
     expected = InverseKinematics(default_model).solve(fig8_goal)
     assert list(commands[0].name) == ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
     assert np.array(commands[0].position) == pytest.approx(expected.displacements, rel=1e-12)
-    assert np.array(commands[0].effort) == pytest.approx(expected.predicted.tensions, rel=1e-9, abs=1e-12)
-    assert configuration_from_message(predicted[0], 3) == pytest.approx(expected.predicted.configuration, rel=1e-9)
+    assert np.array(commands[0].effort) == pytest.approx(
+        expected.predicted.tensions, rel=1e-9, abs=1e-12
+    )
+    assert configuration_from_message(predicted[0], 3) == pytest.approx(
+        expected.predicted.configuration, rel=1e-9
+    )
     assert node.diagnostics.level == "WARN" and "pushing" in node.diagnostics.message
     # A bare data array of length 3m is accepted too.
     probe.goal.publish(goal_message(np.zeros(9), layout=False))
@@ -59,13 +66,19 @@ def test_goal_in_command_out_matches_the_library(harness, default_model, fig8_go
     assert configuration_from_message(predicted[1], 3) == pytest.approx(np.zeros(9), abs=1e-12)
 
 
-@pytest.mark.parametrize("bad, reason", [
-    (goal_message([0.0] * 8, layout=False), "expected 9 values"),
-    (goal_message([0.0] * 8 + [float("nan")], layout=False), "expected finite values"),
-    (goal_message([0.0] * 6 + [150.0, 0.0, 0.0]), "beyond curvature_limit"),
-    (goal_message([0.0] * 8 + [0.5]), "beyond axial_strain_limit"),
-    (Float64MultiArray(data=[0.0] * 9, layout=configuration_message(np.zeros(12)).layout), "expected dims"),
-])
+@pytest.mark.parametrize(
+    "bad, reason",
+    [
+        (goal_message([0.0] * 8, layout=False), "expected 9 values"),
+        (goal_message([0.0] * 8 + [float("nan")], layout=False), "expected finite values"),
+        (goal_message([0.0] * 6 + [150.0, 0.0, 0.0]), "beyond curvature_limit"),
+        (goal_message([0.0] * 8 + [0.5]), "beyond axial_strain_limit"),
+        (
+            Float64MultiArray(data=[0.0] * 9, layout=configuration_message(np.zeros(12)).layout),
+            "expected dims",
+        ),
+    ],
+)
 def test_bad_goals_are_refused_and_the_last_command_kept(harness, fig8_goal, bad, reason):
     node = harness.add(ConfigurationCommand(context=harness.context))
     probe = Probe(harness)
@@ -83,8 +96,12 @@ def test_bad_goals_are_refused_and_the_last_command_kept(harness, fig8_goal, bad
 
 
 def test_ramp_limits_tendon_speed(harness, fig8_goal):
-    node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
-        Parameter("max_tendon_speed", value=0.02)]))
+    node = harness.add(
+        ConfigurationCommand(
+            context=harness.context,
+            parameter_overrides=[Parameter("max_tendon_speed", value=0.02)],
+        )
+    )
     probe = Probe(harness)
     commands = probe.collect(JointState, "tendon_command", COMMAND_QOS)
     assert harness.spin_until(lambda: probe.goal.get_subscription_count() > 0)
@@ -93,10 +110,15 @@ def test_ramp_limits_tendon_speed(harness, fig8_goal):
     commands.clear()
     probe.goal.publish(goal_message(fig8_goal))
     target = InverseKinematics(node.model).solve(fig8_goal).displacements
-    assert harness.spin_until(lambda: commands and np.allclose(commands[-1].position, target, rtol=0, atol=1e-12),
-                              timeout=5.0)
+    assert harness.spin_until(
+        lambda: commands and np.allclose(commands[-1].position, target, rtol=0, atol=1e-12),
+        timeout=5.0,
+    )
     y = np.array([c.position for c in commands])
-    t_ns = np.array([c.header.stamp.sec * 1_000_000_000 + c.header.stamp.nanosec for c in commands], dtype=np.int64)
+    t_ns = np.array(
+        [c.header.stamp.sec * 1_000_000_000 + c.header.stamp.nanosec for c in commands],
+        dtype=np.int64,
+    )
     speed = np.abs(np.diff(y, axis=0)).max(axis=1) / np.maximum(np.diff(t_ns) * 1e-9, 1e-9)
     assert len(commands) > 10  # 7.8 mm at 20 mm/s = 0.39 s at 100 Hz
     assert speed.max() <= 0.02 * (1 + 1e-6)  # stamped with the time each ramp point is for
@@ -110,39 +132,64 @@ def test_parameters_are_validated_live(harness):
     assert not result.successful and "weights" in result.reason
     result = node.set_parameters([Parameter("curvature_limit", value=-1.0)])[0]
     assert not result.successful
-    assert node.set_parameters([Parameter("weights", value=[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])])[0].successful
+    assert node.set_parameters(
+        [Parameter("weights", value=[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])]
+    )[0].successful
     assert node.commander.inverse.weights.tolist() == [0, 0, 0, 1, 1, 1, 1, 1, 1]
-    assert node.set_parameters([Parameter("command_rate", value=5.0)])[0].successful  # rates are live
+    assert node.set_parameters([Parameter("command_rate", value=5.0)])[
+        0
+    ].successful  # rates are live
     assert node.timer.timer_period_ns == 200_000_000
     assert not node.set_parameters([Parameter("command_rate", value=0.0)])[0].successful
 
 
 def test_a_partial_catheter_is_refused(harness):
-    with pytest.raises(ParameterError, match="catheter.section_axial_stiffness: missing from the parameter file"):
-        ConfigurationCommand(context=harness.context, parameter_overrides=[
-            Parameter("catheter.section_lengths", value=[0.7, 0.064, 0.061])])
+    with pytest.raises(
+        ParameterError, match="catheter.section_axial_stiffness: missing from the parameter file"
+    ):
+        ConfigurationCommand(
+            context=harness.context,
+            parameter_overrides=[Parameter("catheter.section_lengths", value=[0.7, 0.064, 0.061])],
+        )
 
 
 def test_a_catheter_file_without_the_identification_fields_gets_their_defaults(harness):
-    """A file written before issue 11 (no zero offsets, free lengths, tip offset), of 3 tendons: the node starts,
-    each left-out field its zero default sized for the file's tendons (not the embedded catheter's 4)."""
+    """A file written before issue 11 (no zero offsets, free lengths, tip offset), of 3 tendons:
+    the node starts,
+    each left-out field its zero default sized for the file's tendons (not the embedded catheter's
+    4)."""
     import math
 
     from catheter_control.model import CatheterParameters, Section, Tendon
 
-    design = CatheterParameters([Section(0.1, 530.0, 5.3e-4)],
-                                [Tendon(f"t{k}", 0, 2e-3 * np.array([math.cos(a), math.sin(a)]), 4450.0)
-                                 for k, a in enumerate((0.0, 2.1, 4.2))])
-    values = {k: v for k, v in design.to_ros_parameters().items()
-              if k not in ("tendon_zero_offsets", "tendon_free_lengths", "tip_offset")}
-    node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
-        Parameter(f"catheter.{k}", value=v) for k, v in values.items()]))
-    assert node.model.tendon_zero_offsets.tolist() == [0.0, 0.0, 0.0] and node.model.tip_offset == 0.0
+    design = CatheterParameters(
+        [Section(0.1, 530.0, 5.3e-4)],
+        [
+            Tendon(f"t{k}", 0, 2e-3 * np.array([math.cos(a), math.sin(a)]), 4450.0)
+            for k, a in enumerate((0.0, 2.1, 4.2))
+        ],
+    )
+    values = {
+        k: v
+        for k, v in design.to_ros_parameters().items()
+        if k not in ("tendon_zero_offsets", "tendon_free_lengths", "tip_offset")
+    }
+    node = harness.add(
+        ConfigurationCommand(
+            context=harness.context,
+            parameter_overrides=[Parameter(f"catheter.{k}", value=v) for k, v in values.items()],
+        )
+    )
+    assert (
+        node.model.tendon_zero_offsets.tolist() == [0.0, 0.0, 0.0] and node.model.tip_offset == 0.0
+    )
 
 
 def test_a_wrongly_typed_catheter_is_refused(harness, default_parameters):
     values = default_parameters.to_ros_parameters()
-    overrides = [Parameter(f"catheter.{k}", value=v) for k, v in values.items() if k != "tendon_sections"]
+    overrides = [
+        Parameter(f"catheter.{k}", value=v) for k, v in values.items() if k != "tendon_sections"
+    ]
     overrides.append(Parameter("catheter.tendon_sections", value=[1.0, 1.0, 2.0, 2.0]))
     with pytest.raises(ParameterError, match="catheter.tendon_sections"):
         SlackEstimator(context=harness.context, parameter_overrides=overrides)
@@ -165,15 +212,26 @@ def test_slack_estimator_matches_the_library(harness, default_model):
     expected = SlackSolver(default_model).solve(y)
     assert np.array(slack[0].position) == pytest.approx(expected.slack, rel=1e-9, abs=1e-15)
     assert np.array(slack[0].effort) == pytest.approx(expected.tensions, rel=1e-9, abs=1e-12)
-    assert configuration_from_message(estimates[0], 3) == pytest.approx(expected.configuration, rel=1e-9)
+    assert configuration_from_message(estimates[0], 3) == pytest.approx(
+        expected.configuration, rel=1e-9
+    )
     assert node.diagnostics.level == "WARN" and "tendon_0, tendon_2" in node.diagnostics.message
 
 
-@pytest.mark.parametrize("bad, reason", [
-    (joint_state(["tendon_0", "tendon_1", "tendon_2"], [0, 0, 0]), "missing tendons tendon_3"),
-    (joint_state(["tendon_0", "tendon_1", "tendon_2", "tendon_3"], [0, 0, float("nan"), 0]), "non-finite"),
-    (JointState(name=["tendon_0", "tendon_1", "tendon_2", "tendon_3"], position=[0.0]), "4 names but 1 positions"),
-])
+@pytest.mark.parametrize(
+    "bad, reason",
+    [
+        (joint_state(["tendon_0", "tendon_1", "tendon_2"], [0, 0, 0]), "missing tendons tendon_3"),
+        (
+            joint_state(["tendon_0", "tendon_1", "tendon_2", "tendon_3"], [0, 0, float("nan"), 0]),
+            "non-finite",
+        ),
+        (
+            JointState(name=["tendon_0", "tendon_1", "tendon_2", "tendon_3"], position=[0.0]),
+            "4 names but 1 positions",
+        ),
+    ],
+)
 def test_slack_estimator_refuses_bad_readings(harness, bad, reason):
     node = harness.add(SlackEstimator(context=harness.context))
     probe = Probe(harness)
@@ -187,9 +245,13 @@ def test_slack_estimator_refuses_bad_readings(harness, bad, reason):
 
 
 def test_slack_estimator_decimates_to_estimate_rate(harness):
-    """estimate_rate: only the newest reading is solved, at that rate, however fast readings come."""
-    node = harness.add(SlackEstimator(context=harness.context, parameter_overrides=[
-        Parameter("estimate_rate", value=20.0)]))
+    """estimate_rate: only the newest reading is solved, at that rate, however fast readings
+    come."""
+    node = harness.add(
+        SlackEstimator(
+            context=harness.context, parameter_overrides=[Parameter("estimate_rate", value=20.0)]
+        )
+    )
     probe = Probe(harness)
     slack = probe.collect(JointState, "slack", SENSOR_QOS)
     assert harness.spin_until(lambda: probe.states.get_subscription_count() > 0)
@@ -201,20 +263,30 @@ def test_slack_estimator_decimates_to_estimate_rate(harness):
         last_stamp = reading.header.stamp
         probe.states.publish(reading)
         harness.executor.spin_once(timeout_sec=0.002)
-    # the newest reading is solved (the slack message carries its header): waited for, however loaded the machine
+    # the newest reading is solved (the slack message carries its header): waited for, however
+    # loaded the machine
     assert harness.spin_until(lambda: slack and slack[-1].header.stamp == last_stamp, timeout=30.0)
     elapsed = __import__("time").monotonic() - start
-    assert 1 <= node.solved <= 20.0 * elapsed + 2  # at most one per timer period: only the newest of each
+    assert (
+        1 <= node.solved <= 20.0 * elapsed + 2
+    )  # at most one per timer period: only the newest of each
 
 
 def test_the_first_goal_ramps_from_the_measured_position(harness, fig8_goal):
-    """max_tendon_speed also bounds the first goal: the ramp starts where tendon_states says the spools are."""
-    node = harness.add(ConfigurationCommand(context=harness.context, parameter_overrides=[
-        Parameter("max_tendon_speed", value=0.02)]))
+    """max_tendon_speed also bounds the first goal: the ramp starts where tendon_states says the
+    spools are."""
+    node = harness.add(
+        ConfigurationCommand(
+            context=harness.context,
+            parameter_overrides=[Parameter("max_tendon_speed", value=0.02)],
+        )
+    )
     probe = Probe(harness)
     commands = probe.collect(JointState, "tendon_command", COMMAND_QOS)
-    assert harness.spin_until(lambda: probe.goal.get_subscription_count() > 0 and
-                              probe.states.get_subscription_count() > 0)
+    assert harness.spin_until(
+        lambda: probe.goal.get_subscription_count() > 0
+        and probe.states.get_subscription_count() > 0
+    )
     home = [0.001, 0.0, 0.002, 0.0]
     probe.states.publish(joint_state(["tendon_0", "tendon_1", "tendon_2", "tendon_3"], home))
     assert harness.spin_until(lambda: node.measured is not None)
@@ -222,8 +294,12 @@ def test_the_first_goal_ramps_from_the_measured_position(harness, fig8_goal):
     assert harness.spin_until(lambda: commands)
     target = InverseKinematics(node.model).solve(fig8_goal).displacements
     first = np.array(commands[0].position)
-    assert np.abs(first - home).max() < 0.02 * 0.05  # within one 50 ms of ramp of the measured position
-    assert harness.spin_until(lambda: np.allclose(commands[-1].position, target, rtol=0, atol=1e-12), timeout=5.0)
+    assert (
+        np.abs(first - home).max() < 0.02 * 0.05
+    )  # within one 50 ms of ramp of the measured position
+    assert harness.spin_until(
+        lambda: np.allclose(commands[-1].position, target, rtol=0, atol=1e-12), timeout=5.0
+    )
     # all tendons arrive together: the ramp is a straight line in displacement space
     y = np.array([c.position for c in commands])
     direction = (target - home) / np.linalg.norm(target - home)
@@ -231,13 +307,17 @@ def test_the_first_goal_ramps_from_the_measured_position(harness, fig8_goal):
     assert np.abs(offsets).max() < 1e-12
 
 
-# ------------------------------------------------------- issue 9: implausible readings and goals, named fields
+# ------------------------------------------------------- issue 9: implausible readings and goals,
+# named fields
 TENDONS = ["tendon_0", "tendon_1", "tendon_2", "tendon_3"]
 
 
-@pytest.mark.parametrize("value", [1e308, 1e300, -1e300, 0.5], ids=["1e308", "1e300", "-1e300", "0.5 m"])
+@pytest.mark.parametrize(
+    "value", [1e308, 1e300, -1e300, 0.5], ids=["1e308", "1e300", "-1e300", "0.5 m"]
+)
 def test_slack_estimator_refuses_implausible_readings(harness, value):
-    """1e308 gave NaN/inf estimates, 1e300 curvatures ~1e299, with diagnostics OK: refused, nothing published."""
+    """1e308 gave NaN/inf estimates, 1e300 curvatures ~1e299, with diagnostics OK: refused, nothing
+    published."""
     node = harness.add(SlackEstimator(context=harness.context))
     probe = Probe(harness)
     slack = probe.collect(JointState, "slack", SENSOR_QOS)
@@ -248,7 +328,10 @@ def test_slack_estimator_refuses_implausible_readings(harness, value):
     probe.states.publish(joint_state(TENDONS, [1e-3, 1e-3, value, 1e-3]))
     assert harness.spin_until(lambda: node.rejected == 1)
     assert node.diagnostics.level == "WARN"
-    assert "position of tendon_2" in node.diagnostics.message and "(max_displacement)" in node.diagnostics.message
+    assert (
+        "position of tendon_2" in node.diagnostics.message
+        and "(max_displacement)" in node.diagnostics.message
+    )
     harness.spin_for(0.1)
     assert len(slack) == 1 and len(estimates) == 1  # nothing published for it
     probe.states.publish(joint_state(TENDONS, [2e-3] * 4))
@@ -264,16 +347,21 @@ def test_slack_estimator_refuses_duplicated_tendon_names(harness):
     assert "tendon_states: name: duplicated tendon_1" in node.diagnostics.message
 
 
-@pytest.mark.parametrize("values, field", [
-    ([0.0] * 3 + [1e308, 0.0, 0.0] + [0.0] * 3, "section 1 kappa_x"),
-    ([0.0] * 3 + [1.7e308, 1.7e308, 0.0] + [0.0] * 3, "section 1 kappa_x"),
-    ([0.0] * 7 + [-1e308, 0.0], "section 2 kappa_z"),
-    ([0.0] * 8 + [1e308], "section 2 axial_strain"),
-    ([0.0] * 3 + [80.0, 80.0, 0.0] + [0.0] * 3, "section 1 kappa_x, kappa_z"),
-])
+@pytest.mark.parametrize(
+    "values, field",
+    [
+        ([0.0] * 3 + [1e308, 0.0, 0.0] + [0.0] * 3, "section 1 kappa_x"),
+        ([0.0] * 3 + [1.7e308, 1.7e308, 0.0] + [0.0] * 3, "section 1 kappa_x"),
+        ([0.0] * 7 + [-1e308, 0.0], "section 2 kappa_z"),
+        ([0.0] * 8 + [1e308], "section 2 axial_strain"),
+        ([0.0] * 3 + [80.0, 80.0, 0.0] + [0.0] * 3, "section 1 kappa_x, kappa_z"),
+    ],
+)
 def test_an_extreme_goal_is_refused_naming_the_field_without_a_warning(harness, values, field):
-    """A 1e308 goal leaked a RuntimeWarning (overflow in hypot); every refusal names the section and field."""
+    """A 1e308 goal leaked a RuntimeWarning (overflow in hypot); every refusal names the section
+    and field."""
     import warnings
+
     node = harness.add(ConfigurationCommand(context=harness.context))
     probe = Probe(harness)
     assert harness.spin_until(lambda: probe.goal.get_subscription_count() > 0)
@@ -283,8 +371,10 @@ def test_an_extreme_goal_is_refused_naming_the_field_without_a_warning(harness, 
         assert harness.spin_until(lambda: node.rejected == 1)
     assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]
     assert f"goal refused: goal {field}" in node.diagnostics.message
-    assert "beyond curvature_limit" in node.diagnostics.message or "beyond axial_strain_limit" in \
-        node.diagnostics.message
+    assert (
+        "beyond curvature_limit" in node.diagnostics.message
+        or "beyond axial_strain_limit" in node.diagnostics.message
+    )
 
 
 def _layout(change):
@@ -293,13 +383,28 @@ def _layout(change):
     return msg
 
 
-@pytest.mark.parametrize("bad, reason", [
-    (_layout(lambda m: setattr(m.layout.dim[1], "label", "x,y,z")), "layout.dim[1].label: expected"),
-    (_layout(lambda m: setattr(m.layout.dim[0], "stride", 4)), "layout.dim[0].stride: expected 9"),
-    (_layout(lambda m: setattr(m.layout, "data_offset", 3)), "layout.data_offset: expected 0, got 3"),
-    (goal_message([0.0] * 4 + [float("inf")] + [0.0] * 4), "data[4] (section 1 kappa_z) = inf"),
-    (Float64MultiArray(), "configuration_goal: data: expected 9 values"),
-])
+@pytest.mark.parametrize(
+    "bad, reason",
+    [
+        (
+            _layout(lambda m: setattr(m.layout.dim[1], "label", "x,y,z")),
+            "layout.dim[1].label: expected",
+        ),
+        (
+            _layout(lambda m: setattr(m.layout.dim[0], "stride", 4)),
+            "layout.dim[0].stride: expected 9",
+        ),
+        (
+            _layout(lambda m: setattr(m.layout, "data_offset", 3)),
+            "layout.data_offset: expected 0, got 3",
+        ),
+        (
+            goal_message([0.0] * 4 + [float("inf")] + [0.0] * 4),
+            "data[4] (section 1 kappa_z) = inf",
+        ),
+        (Float64MultiArray(), "configuration_goal: data: expected 9 values"),
+    ],
+)
 def test_goal_layout_faults_are_refused_naming_the_field(harness, bad, reason):
     node = harness.add(ConfigurationCommand(context=harness.context))
     probe = Probe(harness)

@@ -1,4 +1,5 @@
-"""The pure-Python reading of rcl's section rules (``catheter_control.model.parameter_files``) against rclpy itself.
+"""The pure-Python reading of rcl's section rules (``catheter_control.model.parameter_files``)
+against rclpy itself.
 
 Every section name of the table goes to real nodes through ``--params-file``:
 which names rcl refuses, and which nodes a section reaches, must be what the
@@ -17,12 +18,44 @@ from catheter_control.model.parameter_files import name_matches, name_problem
 pytestmark = pytest.mark.ros
 
 #: (namespace, node name) of the probe nodes.
-NODES = (("/", "tendon_drive"), ("/fz", "tendon_drive"), ("/ab/fz", "tendon_drive"), ("/fz", "shape"),
-         ("/fz", "fz"), ("/", "fz"))
-NAMES = ("tendon_drive", "/tendon_drive", "fz/tendon_drive", "/fz/tendon_drive", "/**", "**", "/**/tendon_drive",
-         "/*/tendon_drive", "/*", "*", "/fz/*", "/**/*", "/fz/**", "/fz/**/tendon_drive", "/**/fz/tendon_drive",
-         "/ab/fz/tendon_drive", "/*/*", "/fz/*/**", "/**/fz", "fz", "/fz/tendon_*", "/9fz/x", "/fz/9x",
-         "/tendon-drive", "//x", "/fz//x", "x/", "_/_")
+NODES = (
+    ("/", "tendon_drive"),
+    ("/fz", "tendon_drive"),
+    ("/ab/fz", "tendon_drive"),
+    ("/fz", "shape"),
+    ("/fz", "fz"),
+    ("/", "fz"),
+)
+NAMES = (
+    "tendon_drive",
+    "/tendon_drive",
+    "fz/tendon_drive",
+    "/fz/tendon_drive",
+    "/**",
+    "**",
+    "/**/tendon_drive",
+    "/*/tendon_drive",
+    "/*",
+    "*",
+    "/fz/*",
+    "/**/*",
+    "/fz/**",
+    "/fz/**/tendon_drive",
+    "/**/fz/tendon_drive",
+    "/ab/fz/tendon_drive",
+    "/*/*",
+    "/fz/*/**",
+    "/**/fz",
+    "fz",
+    "/fz/tendon_*",
+    "/9fz/x",
+    "/fz/9x",
+    "/tendon-drive",
+    "//x",
+    "/fz//x",
+    "x/",
+    "_/_",
+)
 
 
 @pytest.fixture(scope="module")
@@ -34,10 +67,16 @@ def context():
 
 
 def _reaches(context, path, namespace: str, name: str) -> bool:
-    """Whether rclpy gives the node ``namespace/name`` the file's parameter ``probe``; raises if rcl refuses it."""
-    node = Node(name, namespace=namespace, context=context, use_global_arguments=False,
-                cli_args=["--ros-args", "--params-file", str(path)],
-                automatically_declare_parameters_from_overrides=True)
+    """Whether rclpy gives the node ``namespace/name`` the file's parameter ``probe``; raises if
+    rcl refuses it."""
+    node = Node(
+        name,
+        namespace=namespace,
+        context=context,
+        use_global_arguments=False,
+        cli_args=["--ros-args", "--params-file", str(path)],
+        automatically_declare_parameters_from_overrides=True,
+    )
     try:
         return node.has_parameter("probe")
     finally:
@@ -57,20 +96,32 @@ def test_rcl_accepts_and_matches_sections_as_the_package_reads_them(context, tmp
         assert _reaches(context, path, namespace, node) == name_matches(name, fqn), (name, fqn)
 
 
-def test_a_node_reads_its_namespace_from_its_arguments_and_warns_of_a_file_that_gives_it_nothing(tmp_path, capsys):
+def test_a_node_reads_its_namespace_from_its_arguments_and_warns_of_a_file_that_gives_it_nothing(
+    tmp_path, capsys
+):
     from catheter_control.model.parameter_files import ParameterFileError
     from catheter_control.ros.parameter_files import check_node_parameter_files
 
     path = tmp_path / "shape_only.yaml"
     path.write_text("/fz/shape:\n  ros__parameters:\n    spacing: 0.002\n")
-    check_node_parameter_files("tendon_drive", ["prog", "--ros-args", "-r", "__ns:=/fz", "--params-file", str(path)])
-    assert capsys.readouterr().err == (f"tendon_drive: warning: {path}: no section reaches this node "
-                                       "/fz/tendon_drive (sections: '/fz/shape' (line 1)): it runs on its defaults; "
-                                       "write '/**:' (every node) or '/fz/tendon_drive:'\n")
+    check_node_parameter_files(
+        "tendon_drive", ["prog", "--ros-args", "-r", "__ns:=/fz", "--params-file", str(path)]
+    )
+    assert capsys.readouterr().err == (
+        f"tendon_drive: warning: {path}: no section reaches this node "
+        "/fz/tendon_drive (sections: '/fz/shape' (line 1)): it runs on its defaults; "
+        "write '/**:' (every node) or '/fz/tendon_drive:'\n"
+    )
     path.write_text("tendon_drive:\n  ros__parameters:\n    tension_limit: 5.0\n")
-    check_node_parameter_files("tendon_drive", ["prog", "--ros-args", "--params-file", str(path)])  # root: reached
-    with pytest.raises(ParameterFileError, match="rcl reads it as /tendon_drive, a node in the root namespace only, "
-                                                 "not this node /fz/tendon_drive"):
-        check_node_parameter_files("tendon_drive", ["prog", "--ros-args", "-r", "__ns:=/fz", "--params-file",
-                                                    str(path)])
+    check_node_parameter_files(
+        "tendon_drive", ["prog", "--ros-args", "--params-file", str(path)]
+    )  # root: reached
+    with pytest.raises(
+        ParameterFileError,
+        match="rcl reads it as /tendon_drive, a node in the root namespace only, "
+        "not this node /fz/tendon_drive",
+    ):
+        check_node_parameter_files(
+            "tendon_drive", ["prog", "--ros-args", "-r", "__ns:=/fz", "--params-file", str(path)]
+        )
     assert capsys.readouterr().err == ""

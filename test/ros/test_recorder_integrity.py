@@ -1,4 +1,5 @@
-"""The recorder's MCAP as ``ros2 bag record`` (rosbag2 Jazzy, ``rosbag2_storage_mcap``) writes it, and checkable.
+"""The recorder's MCAP as ``ros2 bag record`` (rosbag2 Jazzy, ``rosbag2_storage_mcap``) writes it,
+and checkable.
 
 Issue 12 §5: chunk, data and summary CRCs (a flipped bit is refused, not
 returned as a wrong value), ``topic_type_hash`` in each channel's metadata,
@@ -44,10 +45,15 @@ def ros():
         yield nodes
 
 
-def record(ros, output: Path, compression: str = "zstd") -> tuple[BagRecorder, list[list[float]], str]:
-    """Record N goals (message i: [i, MARK, -i]); the closed recorder, the data sent, the publisher's type hash."""
+def record(
+    ros, output: Path, compression: str = "zstd"
+) -> tuple[BagRecorder, list[list[float]], str]:
+    """Record N goals (message i: [i, MARK, -i]); the closed recorder, the data sent, the
+    publisher's type hash."""
     executor, node, rec_node = ros
-    recorder = BagRecorder(rec_node, output, ["goal:std_msgs/msg/Float64MultiArray"], compression=compression)
+    recorder = BagRecorder(
+        rec_node, output, ["goal:std_msgs/msg/Float64MultiArray"], compression=compression
+    )
     pub = node.create_publisher(Float64MultiArray, "goal", QoSProfile(depth=100))
     assert spin_until(executor, lambda: pub.get_subscription_count() and recorder.subscribed)
     sent = [[float(i), MARK, -float(i)] for i in range(N)]
@@ -74,11 +80,15 @@ def indexed_messages(path: Path, validate: bool = True) -> list[list[float]]:
     with path.open("rb") as f:
         reader = make_reader(f, validate_crcs=validate, decoder_factories=[DecoderFactory()])
         assert reader.get_summary() is not None and reader.get_summary().chunk_indexes
-        return [list(decoded.data) for _, _, _, decoded in reader.iter_decoded_messages(log_time_order=True)]
+        return [
+            list(decoded.data)
+            for _, _, _, decoded in reader.iter_decoded_messages(log_time_order=True)
+        ]
 
 
 def stream_records(path: Path, emit_chunks: bool = False) -> list:
-    """Every record, read in order; chunk CRCs (when broken up) and the data-section CRC validated."""
+    """Every record, read in order; chunk CRCs (when broken up) and the data-section CRC
+    validated."""
     from mcap.stream_reader import StreamReader
 
     with path.open("rb") as f:
@@ -88,10 +98,12 @@ def stream_records(path: Path, emit_chunks: bool = False) -> list:
 def check_summary_crc(path: Path) -> int:
     """The footer's summary CRC recomputed (the Python reader does not check it); returns it."""
     data = path.read_bytes()
-    footer = data[-8 - 29:-8]
+    footer = data[-8 - 29 : -8]
     opcode, length, summary_start, offsets_start, crc = struct.unpack("<BQQQI", footer)
     assert opcode == 0x02 and length == 20 and summary_start > 0
-    assert crc != 0 and crc == zlib.crc32(data[summary_start:-8 - 4]), "summary CRC does not match"
+    assert crc != 0 and crc == zlib.crc32(
+        data[summary_start : -8 - 4]
+    ), "summary CRC does not match"
     return crc
 
 
@@ -120,7 +132,8 @@ def test_chunk_data_and_summary_crcs_are_written_and_hold(ros, tmp_path, compres
 
 
 def flip_a_bit_of_the_mark(path: Path) -> None:
-    """Flip the lowest mantissa bit of one MARK in the (uncompressed) chunk: still a plausible double."""
+    """Flip the lowest mantissa bit of one MARK in the (uncompressed) chunk: still a plausible
+    double."""
     data = bytearray(path.read_bytes())
     at = data.find(struct.pack("<d", MARK))
     assert at > 0
@@ -154,9 +167,10 @@ def test_a_flipped_bit_in_a_zstd_chunk_is_refused(ros, tmp_path):
     with path.open("rb") as f:
         [index] = make_reader(f).get_summary().chunk_indexes
     data = bytearray(path.read_bytes())
-    # The chunk record: opcode, length, start, end, size, crc, compression (len + "zstd"), records length, records.
+    # The chunk record: opcode, length, start, end, size, crc, compression (len + "zstd"), records
+    # length, records.
     records_at = index.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + 4 + 8
-    assert data[records_at:records_at + 4] == ZSTD_MAGIC
+    assert data[records_at : records_at + 4] == ZSTD_MAGIC
     data[records_at + index.compressed_size // 2] ^= 0x10
     path.write_bytes(bytes(data))
     with pytest.raises(Exception):  # the decompressor or the CRC: never a silently wrong message
@@ -174,14 +188,16 @@ def test_compressed_chunks_are_zstd_by_default(ros, tmp_path):
     assert indexes and {i.compression for i in indexes} == {"zstd"}
     for i in indexes:
         at = i.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + 4 + 8
-        assert data[at:at + 4] == ZSTD_MAGIC and i.compressed_size < i.uncompressed_size
+        assert data[at : at + 4] == ZSTD_MAGIC and i.compressed_size < i.uncompressed_size
 
 
 def installed_hash(msgtype: str) -> str:
     from ament_index_python.packages import get_package_share_directory
 
     pkg, _, cls = msgtype.split("/")
-    description = json.loads((Path(get_package_share_directory(pkg)) / "msg" / f"{cls}.json").read_text())
+    description = json.loads(
+        (Path(get_package_share_directory(pkg)) / "msg" / f"{cls}.json").read_text()
+    )
     return next(h["hash_string"] for h in description["type_hashes"] if h["type_name"] == msgtype)
 
 
@@ -194,7 +210,9 @@ def test_channel_metadata_holds_the_types_real_hash(ros, tmp_path):
         [channel] = make_reader(f).get_summary().channels.values()
     assert channel.metadata["topic_type_hash"] == wire
     assert yaml.safe_load(channel.metadata["offered_qos_profiles"])[0]["reliability"] == "reliable"
-    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"
+    ]
     [topic] = info["topics_with_message_count"]
     assert topic["topic_metadata"]["type_description_hash"] == wire
 
@@ -215,15 +233,31 @@ def test_the_rosbag2_metadata_record_gives_the_ros_distro(ros, tmp_path):
 
 
 def test_a_sigkilled_recorder_is_reindexed_into_a_bag_the_indexed_readers_open(tmp_path):
-    """SIGKILL mid-recording; ``--reindex`` rewrites summary and footer; indexed readers, CRCs validated, read it."""
+    """SIGKILL mid-recording; ``--reindex`` rewrites summary and footer; indexed readers, CRCs
+    validated, read it."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
     bag = tmp_path / "bag"
-    proc = subprocess.Popen([sys.executable, "-m", "catheter_control.nodes.bag_recorder", "--ros-args",
-                             "-r", f"__ns:={NS}", "-p", f"output:={bag}", "-p", "flush_period:=0.1",
-                             "-p", "topics:=['goal:std_msgs/msg/Float64MultiArray']"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "catheter_control.nodes.bag_recorder",
+            "--ros-args",
+            "-r",
+            f"__ns:={NS}",
+            "-p",
+            f"output:={bag}",
+            "-p",
+            "flush_period:=0.1",
+            "-p",
+            "topics:=['goal:std_msgs/msg/Float64MultiArray']",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     context = rclpy.Context()
     rclpy.init(context=context)
     try:
@@ -231,15 +265,21 @@ def test_a_sigkilled_recorder_is_reindexed_into_a_bag_the_indexed_readers_open(t
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         pub = node.create_publisher(Float64MultiArray, "goal", QoSProfile(depth=100))
-        assert spin_until(executor, lambda: pub.get_subscription_count() > 0 or proc.poll() is not None, 30)
+        assert spin_until(
+            executor, lambda: pub.get_subscription_count() > 0 or proc.poll() is not None, 30
+        )
         assert proc.poll() is None, proc.communicate(timeout=5)
-        spin_until(executor, lambda: False, 1.0)  # both sides matched (a volatile reader drops what comes before)
+        spin_until(
+            executor, lambda: False, 1.0
+        )  # both sides matched (a volatile reader drops what comes before)
         sent = []
         for i in range(200):
             sent.append([float(i), MARK, -float(i)])
             pub.publish(Float64MultiArray(data=sent[-1]))
             time.sleep(0.005)
-        spin_until(executor, lambda: False, 0.6)  # > flush_period: committed; the recorder is still recording
+        spin_until(
+            executor, lambda: False, 0.6
+        )  # > flush_period: committed; the recorder is still recording
         assert proc.poll() is None
         proc.kill()  # SIGKILL: no summary, no footer, no metadata.yaml
         proc.communicate(timeout=10)
@@ -253,8 +293,12 @@ def test_a_sigkilled_recorder_is_reindexed_into_a_bag_the_indexed_readers_open(t
     assert not (bag / "metadata.yaml").exists()
     with pytest.raises(Exception):  # the indexed reader refuses a file without summary and footer
         indexed_messages(path)
-    fixed = subprocess.run([sys.executable, "-m", "catheter_control.nodes.bag_recorder", "--reindex", str(bag)],
-                           capture_output=True, text=True, timeout=60)
+    fixed = subprocess.run(
+        [sys.executable, "-m", "catheter_control.nodes.bag_recorder", "--reindex", str(bag)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert fixed.returncode == 0, fixed.stderr
     got = indexed_messages(path)  # summary, chunk indexes, chunk CRCs validated
     assert got == sent  # everything published before the last commit, nothing else

@@ -1,4 +1,5 @@
-"""Record profiles (issue 12 §5): each records exactly its topics; ``compact``'s cloud decimated, nothing lost.
+"""Record profiles (issue 12 §5): each records exactly its topics; ``compact``'s cloud decimated,
+nothing lost.
 
 Every topic of the interface gets a publisher of its type and QoS; the bag is
 read back with the ``mcap`` package and rosbags.
@@ -16,7 +17,13 @@ import yaml
 
 from catheter_control.nodes.bag_recorder import DEFAULTS, BagRecorderNode
 from catheter_control.ros.interface import TOPICS, VISION_POINTS
-from catheter_control.ros.recorder import COMPACT_CLOUD_RATE, DEFAULT_PROFILE, PROFILES, BagRecorder, drain
+from catheter_control.ros.recorder import (
+    COMPACT_CLOUD_RATE,
+    DEFAULT_PROFILE,
+    PROFILES,
+    BagRecorder,
+    drain,
+)
 
 from ros_helpers import private_nodes, spin_until
 
@@ -43,7 +50,10 @@ def test_the_profiles_are_what_the_issue_asks():
     assert names["full"] == {t.name for t in TOPICS}
     assert names["control"] == names["full"] - {VISION_POINTS.name, "shape/markers"}
     assert names["compact"] == names["control"] | {VISION_POINTS.name}
-    assert PROFILES["compact"].max_rates == {VISION_POINTS.name: COMPACT_CLOUD_RATE} and COMPACT_CLOUD_RATE == 1.0
+    assert (
+        PROFILES["compact"].max_rates == {VISION_POINTS.name: COMPACT_CLOUD_RATE}
+        and COMPACT_CLOUD_RATE == 1.0
+    )
     assert not PROFILES["full"].max_rates and not PROFILES["control"].max_rates
     assert DEFAULT_PROFILE == DEFAULTS["profile"] == "compact"
 
@@ -59,12 +69,17 @@ def test_each_profile_records_exactly_its_topics(ros, tmp_path, profile):
     by_name = {t.name: t for t in TOPICS}
     pubs = {t.name: node.create_publisher(t.type, t.name, t.qos) for t in TOPICS}
     wanted = {t.name for t in chosen.topics}
-    assert spin_until(executor, lambda: all(pubs[t].get_subscription_count() for t in wanted)
-                      and recorder.subscribed == {resolved(by_name[t]) for t in wanted}), recorder.summary()
+    assert spin_until(
+        executor,
+        lambda: all(pubs[t].get_subscription_count() for t in wanted)
+        and recorder.subscribed == {resolved(by_name[t]) for t in wanted},
+    ), recorder.summary()
     sent = {t: 0 for t in pubs}
     start = time.monotonic()
     n = 0
-    while time.monotonic() - start < SECONDS:  # the cloud at 30 Hz, every other topic once a frame too
+    while (
+        time.monotonic() - start < SECONDS
+    ):  # the cloud at 30 Hz, every other topic once a frame too
         for name, pub in pubs.items():
             pub.publish(by_name[name].type())
             sent[name] += 1
@@ -83,8 +98,12 @@ def test_each_profile_records_exactly_its_topics(ros, tmp_path, profile):
         for _, channel, message in reader.iter_messages(log_time_order=True):
             log_times.setdefault(channel.topic, []).append(message.log_time)
     assert set(log_times) == {resolved(by_name[t]) for t in wanted}
-    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    in_bag = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    info = yaml.safe_load((tmp_path / "bag" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"
+    ]
+    in_bag = {
+        t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]
+    }
     for t in wanted:
         name = resolved(by_name[t])
         status = recorder.topics[name]
@@ -96,7 +115,9 @@ def test_each_profile_records_exactly_its_topics(ros, tmp_path, profile):
             slots = [int(stamp * rate // 1_000_000_000) for stamp in log_times[name]]
             # One per slot of 1/rate, and none skipped while the 30 Hz stream ran.
             assert slots == list(range(slots[0], slots[0] + len(slots)))
-            assert SECONDS * rate - 1 <= status.count <= SECONDS * rate + 2 and status.decimated > 0
+            assert (
+                SECONDS * rate - 1 <= status.count <= SECONDS * rate + 2 and status.decimated > 0
+            )
         else:
             assert status.decimated == 0 and status.count == sent[t]
     summary = recorder.summary()
@@ -112,11 +133,17 @@ def test_the_node_records_its_profiles_topics(ros, tmp_path, profile):
     overrides = [Parameter("output", value=str(tmp_path / "bag"))]
     if profile is not None:
         overrides.append(Parameter("profile", value=profile))
-    recorder_node = BagRecorderNode(namespace=NS, context=node.context, parameter_overrides=overrides)
+    recorder_node = BagRecorderNode(
+        namespace=NS, context=node.context, parameter_overrides=overrides
+    )
     try:
         chosen = PROFILES[profile or DEFAULT_PROFILE]
         assert set(recorder_node.recorder.topics) == {resolved(t) for t in chosen.topics}
-        rates = {name: s.max_rate for name, s in recorder_node.recorder.topics.items() if s.max_rate is not None}
+        rates = {
+            name: s.max_rate
+            for name, s in recorder_node.recorder.topics.items()
+            if s.max_rate is not None
+        }
         assert rates == {resolved(VISION_POINTS): 1.0} if chosen.max_rates else rates == {}
         assert recorder_node.get_parameter("profile").value == chosen.name
     finally:
@@ -124,18 +151,38 @@ def test_the_node_records_its_profiles_topics(ros, tmp_path, profile):
 
 
 def test_a_bad_profile_is_refused_with_one_message(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "catheter_control.nodes.bag_recorder", "--ros-args",
-                           "-r", f"__ns:={NS}", "-p", "profile:=tiny", "-p", f"output:={tmp_path / 'bag'}"],
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catheter_control.nodes.bag_recorder",
+            "--ros-args",
+            "-r",
+            f"__ns:={NS}",
+            "-p",
+            "profile:=tiny",
+            "-p",
+            f"output:={tmp_path / 'bag'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert lines == ["bag_recorder: error: profile: expected one of 'full', 'control', 'compact', got 'tiny'"], \
-        proc.stderr
+    assert lines == [
+        "bag_recorder: error: profile: expected one of 'full', 'control', 'compact', got 'tiny'"
+    ], proc.stderr
     assert not (tmp_path / "bag").exists()
 
 
 def test_a_rate_that_is_not_positive_is_refused(ros, tmp_path):
     _, _, rec_node = ros
     with pytest.raises(ValueError, match="max_rates 'vision/points': 0.0 is not a rate > 0 Hz"):
-        BagRecorder(rec_node, tmp_path / "bag", PROFILES["compact"].entries, max_rates={"vision/points": 0.0})
+        BagRecorder(
+            rec_node,
+            tmp_path / "bag",
+            PROFILES["compact"].entries,
+            max_rates={"vision/points": 0.0},
+        )
     assert not (tmp_path / "bag").exists()

@@ -1,4 +1,5 @@
-"""A drive backend from another distribution: registered by entry point, run by tendon_drive, no project file touched.
+"""A drive backend from another distribution: registered by entry point, run by tendon_drive, no
+project file touched.
 
 The test writes a throw-away distribution (a package and its ``.dist-info``
 with an ``entry_points.txt``) into a temporary folder on ``sys.path``, as
@@ -18,11 +19,18 @@ from sensor_msgs.msg import JointState
 
 from catheter_control.drive import ENTRY_POINT_GROUP, available_backends
 from catheter_control.nodes.tendon_drive import TendonDrive
-from catheter_control.ros.interface import SENSOR_QOS, SIM_TRUE_SHAPE, TENDON_COMMAND, TENDON_STATES
+from catheter_control.ros.interface import (
+    SENSOR_QOS,
+    SIM_TRUE_SHAPE,
+    TENDON_COMMAND,
+    TENDON_STATES,
+)
 
 
 BACKEND = '''
-"""A lab's drive: ideal position servos, tension from a spring per tendon (a stand-in for real hardware)."""
+"""A lab's drive: ideal position servos, tension from a spring per tendon.
+
+(A stand-in for real hardware.)"""
 import numpy as np
 from catheter_control.drive import DriveState, TendonDriveBackend
 from catheter_control.model.schema import ParameterSet, ParameterSpec
@@ -37,10 +45,12 @@ class LabDrive(TendonDriveBackend):
 
     @classmethod
     def parameter_sets(cls, model):
-        return (ParameterSet("lab", (ParameterSpec("port", "string", "serial port of the drive"),
-                                      ParameterSpec("stiffness", "double", "tendon spring", "N/m", 0.0, 1e6,
-                                                    read_only=False)),
-                             {"port": "/dev/null", "stiffness": 500.0}),)
+        specs = (
+            ParameterSpec("port", "string", "serial port of the drive"),
+            ParameterSpec("stiffness", "double", "tendon spring", "N/m", 0.0, 1e6,
+                          read_only=False),
+        )
+        return (ParameterSet("lab", specs, {"port": "/dev/null", "stiffness": 500.0}),)
 
     @classmethod
     def from_parameters(cls, model, values):
@@ -64,7 +74,8 @@ class LabDrive(TendonDriveBackend):
 
     def read(self):
         n = len(self._names)
-        return DriveState(self.time, self._y.copy(), np.zeros(n), self.stiffness * np.maximum(self._y, 0), np.zeros(n))
+        tension = self.stiffness * np.maximum(self._y, 0)
+        return DriveState(self.time, self._y.copy(), np.zeros(n), tension, np.zeros(n))
 
     def advance(self, duration_s):
         self.time += duration_s
@@ -98,9 +109,16 @@ def test_the_registry_finds_both_the_built_in_and_the_third_party_backend(lab_di
 
 
 def test_tendon_drive_runs_on_a_third_party_backend(lab_distribution, harness):
-    node = harness.add(TendonDrive(context=harness.context, parameter_overrides=[
-        Parameter("backend", value="lab"), Parameter("lab.port", value="/dev/ttyUSB0"),
-        Parameter("max_setpoint_speed", value=0.0)]))
+    node = harness.add(
+        TendonDrive(
+            context=harness.context,
+            parameter_overrides=[
+                Parameter("backend", value="lab"),
+                Parameter("lab.port", value="/dev/ttyUSB0"),
+                Parameter("max_setpoint_speed", value=0.0),
+            ],
+        )
+    )
     assert type(node.backend).__name__ == "LabDrive" and node.backend.port == "/dev/ttyUSB0"
     # its parameters are declared on the node like the node's own, and the live one is live
     assert node.get_parameter("lab.port").value == "/dev/ttyUSB0"
@@ -112,18 +130,27 @@ def test_tendon_drive_runs_on_a_third_party_backend(lab_distribution, harness):
     assert harness.spin_until(lambda: command.get_subscription_count() > 0)
     target = [0.001, 0.002, 0.0, 0.003]
     command.publish(JointState(name=list(node.model.tendon_names), position=target))
-    assert harness.spin_until(lambda: states and np.allclose(states[-1].position, target, atol=1e-12))
+    assert harness.spin_until(
+        lambda: states and np.allclose(states[-1].position, target, atol=1e-12)
+    )
     assert states[-1].effort == pytest.approx([0.5, 1.0, 0.0, 1.5])
     assert dict(node.status.values)["mode"] == "enabled"
     assert node.diagnostics.values["port"] == "/dev/ttyUSB0"
     assert not shapes  # no ground truth from hardware: sim/true_shape stays silent
-    # a live parameter the backend declares but does not apply (no set_parameters) is refused, not ignored
+    # a live parameter the backend declares but does not apply (no set_parameters) is refused, not
+    # ignored
     result = node.set_parameters([Parameter("lab.stiffness", value=100.0)])[0]
-    assert not result.successful and "lab.stiffness" in result.reason and node.backend.stiffness == 500.0
+    assert (
+        not result.successful
+        and "lab.stiffness" in result.reason
+        and node.backend.stiffness == 500.0
+    )
 
 
 def test_an_unknown_backend_names_the_installed_ones(lab_distribution, harness):
     from catheter_control.ros.parameters import ParameterError
 
     with pytest.raises(ParameterError, match="backend: expected one of .*lab.*sim"):
-        TendonDrive(context=harness.context, parameter_overrides=[Parameter("backend", value="ethercat")])
+        TendonDrive(
+            context=harness.context, parameter_overrides=[Parameter("backend", value="ethercat")]
+        )

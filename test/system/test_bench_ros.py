@@ -1,4 +1,5 @@
-"""The node-suite benchmark runs and prints its sections (smoke test: no timing asserted, the machine is shared)."""
+"""The node-suite benchmark runs and prints its sections (smoke test: no timing asserted, the
+machine is shared)."""
 
 from __future__ import annotations
 
@@ -17,8 +18,14 @@ def test_node_suite_benchmark_runs():
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if not env.get("ROS_DOMAIN_ID"):
         env["ROS_DOMAIN_ID"] = str(10 + os.getpid() % 90)
-    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "ros.py"), "--quick"], cwd=REPO, env=env,
-                          capture_output=True, text=True, timeout=180)
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "benchmarks" / "ros.py"), "--quick"],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     out = proc.stdout
     for line in (
@@ -37,9 +44,12 @@ def test_node_suite_benchmark_runs():
     ):
         assert line in out, f"missing {line!r} in:\n{out}"
     # One row per rate of --quick for the node and for its baseline.
-    rate_rows = re.findall(r"^  (slack_estimator|bare rclpy echo) +(\d+) +\d+ +[\d.]+ %", out, re.MULTILINE)
-    assert set(rate_rows) == {(name, rate) for name in ("slack_estimator", "bare rclpy echo")
-                              for rate in ("250", "1000")}
+    rate_rows = re.findall(
+        r"^  (slack_estimator|bare rclpy echo) +(\d+) +\d+ +[\d.]+ %", out, re.MULTILINE
+    )
+    assert set(rate_rows) == {
+        (name, rate) for name in ("slack_estimator", "bare rclpy echo") for rate in ("250", "1000")
+    }
     # Every target has a verdict.
     targets = out.split("== targets ==", 1)[1].splitlines()
     assert sum(("met" in t or "MISS" in t) for t in targets) == 3

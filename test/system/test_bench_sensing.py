@@ -10,8 +10,20 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_benchmark_runs():
-    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "sensing.py"), "--quick"], capture_output=True,
-                          text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, str(REPO / "benchmarks" / "sensing.py"), "--quick"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
-    for text in ("== straight", "== fig8", "== fig9", "== random", "naive", "== time, 3000-point cloud", "failed fits: 0"):
+    for text in (
+        "== straight",
+        "== fig8",
+        "== fig9",
+        "== random",
+        "naive",
+        "== time, 3000-point cloud",
+        "failed fits: 0",
+    ):
         assert text in proc.stdout

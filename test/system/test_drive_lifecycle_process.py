@@ -1,4 +1,5 @@
-"""The managed ``tendon_drive`` across processes (issue 12 §2): ``catheter_sim --manual-activation`` leaves it
+"""The managed ``tendon_drive`` across processes (issue 12 §2): ``catheter_sim
+--manual-activation`` leaves it
 unconfigured; ``lifecycle_msgs`` services from another process take it through its states."""
 
 from __future__ import annotations
@@ -19,8 +20,12 @@ pytestmark = pytest.mark.system
 
 
 def test_manual_activation_then_transitions_through_the_services(tmp_path):
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(10 + (os.getpid() + 11) % 90), PYTHONUNBUFFERED="1")
+    env = dict(
+        os.environ,
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_DOMAIN_ID=str(10 + (os.getpid() + 11) % 90),
+        PYTHONUNBUFFERED="1",
+    )
     suite = Suite(namespace="/managed", manual_activation=True, log_dir=tmp_path, env=env).start()
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
@@ -55,7 +60,9 @@ def test_manual_activation_then_transitions_through_the_services(tmp_path):
             spin(0.5)
             assert len(states) == count
             assert drive.transition("cleanup") == "unconfigured"
-            assert drive.bring_up() == "active"  # what catheter_sim does without --manual-activation
+            assert (
+                drive.bring_up() == "active"
+            )  # what catheter_sim does without --manual-activation
             assert drive.bring_up() == "active"  # and again: an active drive is left as it is
             assert drive.transition("shutdown") == "finalized"  # one label, from whichever state
         node.destroy_node()
@@ -68,11 +75,30 @@ def test_manual_activation_then_transitions_through_the_services(tmp_path):
 def test_catheter_sim_refuses_a_drive_that_cannot_come_up(tmp_path):
     """A drive whose configure fails: catheter_sim says why and stops the suite, exit 1."""
     bad = tmp_path / "bad_backend.yaml"
-    bad.write_text("/**:\n  ros__parameters:\n    backend: canopen\n    canopen:\n      interface: virtual\n"
-                   "      channel: nobody_here\n      simulate_slaves: false\n")
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(10 + (os.getpid() + 19) % 90), PYTHONUNBUFFERED="1")
-    proc = subprocess.run([sys.executable, "-m", "catheter_control.tools.launcher", "--namespace", "/nodrive",
-                           "--plant-params", str(bad)], capture_output=True, text=True, timeout=180, env=env)
+    bad.write_text(
+        "/**:\n  ros__parameters:\n    backend: canopen\n    canopen:\n      interface: virtual\n"
+        "      channel: nobody_here\n      simulate_slaves: false\n"
+    )
+    env = dict(
+        os.environ,
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_DOMAIN_ID=str(10 + (os.getpid() + 19) % 90),
+        PYTHONUNBUFFERED="1",
+    )
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "catheter_control.tools.launcher",
+            "--namespace",
+            "/nodrive",
+            "--plant-params",
+            str(bad),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        env=env,
+    )
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "/nodrive/tendon_drive: configure failed; the node is unconfigured" in proc.stderr

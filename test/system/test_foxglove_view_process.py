@@ -1,4 +1,5 @@
-"""``foxglove_view`` as a process beside the launched suite, seen through a Foxglove WebSocket client (issue 12 §3).
+"""``foxglove_view`` as a process beside the launched suite, seen through a Foxglove WebSocket
+client (issue 12 §3).
 
 Processes run as ``python -m <module>`` of this interpreter, on loopback
 discovery and the run's ROS_DOMAIN_ID (conftest). The view listens on a free
@@ -21,10 +22,21 @@ from std_msgs.msg import Float64MultiArray
 
 from catheter_control.model import InverseKinematics, backbone
 from catheter_control.ros.conversions import configuration_message
-from catheter_control.ros.foxglove import CHANNELS, LOG_CHANNEL, POINTS_CHANNEL, SCENE_CHANNEL, \
-    TENDON_COMMAND_CHANNEL, TENDON_MEASURED_CHANNEL
-from catheter_control.ros.interface import COMMAND_QOS, CONFIGURATION_GOAL, DEFAULT_NAMESPACE, DIAGNOSTICS, \
-    FOXGLOVE_VIEW
+from catheter_control.ros.foxglove import (
+    CHANNELS,
+    LOG_CHANNEL,
+    POINTS_CHANNEL,
+    SCENE_CHANNEL,
+    TENDON_COMMAND_CHANNEL,
+    TENDON_MEASURED_CHANNEL,
+)
+from catheter_control.ros.interface import (
+    COMMAND_QOS,
+    CONFIGURATION_GOAL,
+    DEFAULT_NAMESPACE,
+    DIAGNOSTICS,
+    FOXGLOVE_VIEW,
+)
 
 from foxglove_client import FoxgloveClient, entity, line_points, metadata
 
@@ -33,13 +45,37 @@ def env_for_run() -> dict[str, str]:
     return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
 
 
-def test_the_view_beside_the_suite_streams_every_channel_and_the_estimates_tip(default_model, fig8_goal):
+def test_the_view_beside_the_suite_streams_every_channel_and_the_estimates_tip(
+    default_model, fig8_goal
+):
     env = env_for_run()
-    sim = subprocess.Popen([sys.executable, "-m", "catheter_control.tools.launcher"], env=env,
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    view = subprocess.Popen([sys.executable, "-m", f"catheter_control.nodes.{FOXGLOVE_VIEW}", "--ros-args",
-                             "-r", f"__ns:={DEFAULT_NAMESPACE}", "-p", "port:=0", "-p", "rate:=20.0"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "catheter_control.tools.launcher"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    view = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            f"catheter_control.nodes.{FOXGLOVE_VIEW}",
+            "--ros-args",
+            "-r",
+            f"__ns:={DEFAULT_NAMESPACE}",
+            "-p",
+            "port:=0",
+            "-p",
+            "rate:=20.0",
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
     context = rclpy.Context()
     client = None
     try:
@@ -52,9 +88,17 @@ def test_the_view_beside_the_suite_streams_every_channel_and_the_estimates_tip(d
         status_name = f"{DEFAULT_NAMESPACE.strip('/')}/{FOXGLOVE_VIEW}"
 
         def on_diagnostics(msg) -> None:
-            urls.extend(kv.value for s in msg.status if s.name == status_name for kv in s.values if kv.key == "url")
+            urls.extend(
+                kv.value
+                for s in msg.status
+                if s.name == status_name
+                for kv in s.values
+                if kv.key == "url"
+            )
 
-        node.create_subscription(DIAGNOSTICS.type, DIAGNOSTICS.name, on_diagnostics, DIAGNOSTICS.qos)
+        node.create_subscription(
+            DIAGNOSTICS.type, DIAGNOSTICS.name, on_diagnostics, DIAGNOSTICS.qos
+        )
 
         def spin_until(condition, timeout):
             deadline = time.monotonic() + timeout
@@ -68,9 +112,17 @@ def test_the_view_beside_the_suite_streams_every_channel_and_the_estimates_tip(d
         target = InverseKinematics(default_model).solve(fig8_goal)
         last_sent = [0.0]
         # every node's status reaches Foxglove as a Log (each publishes once a second)
-        nodes = {f"{DEFAULT_NAMESPACE.strip('/')}/{n}" for n in ("tendon_drive", "sim_camera", "shape",
-                                                                   "slack_estimator", "configuration_command",
-                                                                   FOXGLOVE_VIEW)}
+        nodes = {
+            f"{DEFAULT_NAMESPACE.strip('/')}/{n}"
+            for n in (
+                "tendon_drive",
+                "sim_camera",
+                "shape",
+                "slack_estimator",
+                "configuration_command",
+                FOXGLOVE_VIEW,
+            )
+        }
 
         def streaming() -> bool:
             if time.monotonic() - last_sent[0] > 1.0:  # idempotent: again until the suite is there
@@ -78,20 +130,28 @@ def test_the_view_beside_the_suite_streams_every_channel_and_the_estimates_tip(d
                 last_sent[0] = time.monotonic()
             scene = client.latest(SCENE_CHANNEL)
             est = entity(scene, "backbone/estimated")
-            if est is None or any(entity(scene, f"backbone/{n}") is None for n in ("commanded", "measured", "true")):
+            if est is None or any(
+                entity(scene, f"backbone/{n}") is None for n in ("commanded", "measured", "true")
+            ):
                 return False
             q = np.array(json.loads(metadata(est)["configuration"]))
-            # the suite has tracked the Fig. 8 goal: the estimate is the command's slack-aware prediction
-            return (abs(q[6] - target.predicted.configuration[6]) < 0.02 * abs(target.predicted.configuration[6])
-                    and all(client.latest(c) is not None for c in CHANNELS)
-                    and nodes <= {log["name"] for log in client.all(LOG_CHANNEL)})
+            # the suite has tracked the Fig. 8 goal: the estimate is the command's slack-aware
+            # prediction
+            return (
+                abs(q[6] - target.predicted.configuration[6])
+                < 0.02 * abs(target.predicted.configuration[6])
+                and all(client.latest(c) is not None for c in CHANNELS)
+                and nodes <= {log["name"] for log in client.all(LOG_CHANNEL)}
+            )
 
         assert spin_until(streaming, 60.0), {c: len(client.all(c)) for c in CHANNELS}
         assert not client.errors
         assert set(client.channels) == set(CHANNELS)
         est = entity(client.latest(SCENE_CHANNEL), "backbone/estimated")
         q = np.array(json.loads(metadata(est)["configuration"]))
-        np.testing.assert_allclose(line_points(est)[-1], backbone(default_model, q).tip_position, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(
+            line_points(est)[-1], backbone(default_model, q).tip_position, rtol=0, atol=1e-9
+        )
         assert entity(client.latest(SCENE_CHANNEL), "bands")["spheres"], "no marker band in view"
         cloud = client.latest(POINTS_CHANNEL)
         assert cloud["point_stride"] == 16 and len(cloud["data"]) > 16 * 100
@@ -99,7 +159,11 @@ def test_the_view_beside_the_suite_streams_every_channel_and_the_estimates_tip(d
             message = client.latest(channel)
             assert set(default_model.tendon_names) <= set(message), message
             assert all(np.isfinite(message[t]["position"]) for t in default_model.tendon_names)
-        assert {log["level"] for log in client.all(LOG_CHANNEL)} <= {2, 3, 4}  # INFO, WARNING, ERROR
+        assert {log["level"] for log in client.all(LOG_CHANNEL)} <= {
+            2,
+            3,
+            4,
+        }  # INFO, WARNING, ERROR
         node.destroy_node()
     finally:
         if client is not None:

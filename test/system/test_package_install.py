@@ -35,8 +35,18 @@ NEWER_STDLIB = {'compression'}
 USED_THROUGH_ANOTHER = {'zstandard'}
 
 # Never copied into the colcon source space.
-_IGNORED = ('.venv', '.git', 'build', 'install', 'log', '__pycache__',
-            '*.egg-info', '.hypothesis', '.pytest_cache', '*.pyc')
+_IGNORED = (
+    '.venv',
+    '.git',
+    'build',
+    'install',
+    'log',
+    '__pycache__',
+    '*.egg-info',
+    '.hypothesis',
+    '.pytest_cache',
+    '*.pyc',
+)
 
 
 def _env(**extra):
@@ -51,8 +61,13 @@ def _env(**extra):
 def _run(cmd, timeout, **kwargs):
     kwargs.setdefault('env', _env())
     return subprocess.run(
-        [str(c) for c in cmd], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-        text=True, timeout=timeout, **kwargs)
+        [str(c) for c in cmd],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        timeout=timeout,
+        **kwargs,
+    )
 
 
 def _copy_sources(dest):
@@ -61,7 +76,10 @@ def _copy_sources(dest):
     if shutil.which('git') and (REPO / '.git').exists():
         proc = subprocess.run(
             ['git', 'ls-files', '-z', '--cached', '--others', '--exclude-standard'],
-            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+            cwd=REPO,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+        )
         if proc.returncode == 0:
             files = [f for f in proc.stdout.decode().split('\0') if f]
     if files:
@@ -81,16 +99,31 @@ def _copy_sources(dest):
 
 def test_colcon_build_installs_ament_layout(tmp_path):
     colcon = BIN / 'colcon'
-    assert colcon.is_file(), (
-        f'{colcon} is missing: colcon-core/colcon-ros are pinned in requirements.txt')
+    assert (
+        colcon.is_file()
+    ), f'{colcon} is missing: colcon-core/colcon-ros are pinned in requirements.txt'
     _copy_sources(tmp_path / 'src' / PKG)
 
     # --packages-select: colcon-package-selection; install/setup.bash: colcon-bash (both pinned)
-    proc = _run([colcon, 'build', '--base-paths', 'src', '--build-base', 'build',
-                 '--install-base', 'install', '--packages-select', PKG,
-                 '--event-handlers', 'console_direct+'],
-                timeout=300, cwd=tmp_path,
-                env=_env(COLCON_HOME=str(tmp_path / 'colcon_home')))
+    proc = _run(
+        [
+            colcon,
+            'build',
+            '--base-paths',
+            'src',
+            '--build-base',
+            'build',
+            '--install-base',
+            'install',
+            '--packages-select',
+            PKG,
+            '--event-handlers',
+            'console_direct+',
+        ],
+        timeout=300,
+        cwd=tmp_path,
+        env=_env(COLCON_HOME=str(tmp_path / 'colcon_home')),
+    )
     assert proc.returncode == 0, f'colcon build failed:\n{proc.stdout}'
 
     prefix = tmp_path / 'install' / PKG
@@ -107,7 +140,9 @@ def test_colcon_build_installs_ament_layout(tmp_path):
     assert setup_bash.is_file(), f'{setup_bash} not generated (colcon-bash)'
     env = _env()
     env.pop('AMENT_PREFIX_PATH', None)
-    proc = _run(['bash', '-c', f'source {setup_bash} && echo "$AMENT_PREFIX_PATH"'], timeout=60, env=env)
+    proc = _run(
+        ['bash', '-c', f'source {setup_bash} && echo "$AMENT_PREFIX_PATH"'], timeout=60, env=env
+    )
     assert proc.returncode == 0 and str(prefix) in proc.stdout, proc.stdout
     # every config/launch file of the source tree is installed
     for d in ('config', 'launch'):
@@ -119,9 +154,11 @@ def test_colcon_build_installs_ament_layout(tmp_path):
 def test_share_directory_found_in_venv():
     env = _env()
     env.pop('AMENT_PREFIX_PATH', None)
-    code = ('import catheter_control\n'
-            'from ament_index_python.packages import get_package_share_directory\n'
-            "print(get_package_share_directory('catheter_control'))\n")
+    code = (
+        'import catheter_control\n'
+        'from ament_index_python.packages import get_package_share_directory\n'
+        "print(get_package_share_directory('catheter_control'))\n"
+    )
     # run outside the repository so the *installed* package is imported
     proc = _run([sys.executable, '-c', code], timeout=60, env=env, cwd=Path(sys.prefix))
     assert proc.returncode == 0, proc.stdout
@@ -140,32 +177,54 @@ def test_console_scripts_on_path(script):
 
 
 def test_launch_file_compiles_and_names_the_suite():
-    """No ``launch`` package here (PyPI wheels): check the file parses, starts the launcher's nodes (its NODES),
-    checks its arguments with the launcher's own ``suite_arguments`` and evaluates nothing as Python."""
+    """No ``launch`` package here (PyPI wheels): check the file parses, starts the launcher's nodes
+    (its NODES),
+    checks its arguments with the launcher's own ``suite_arguments`` and evaluates nothing as
+    Python."""
     import ast
 
     source = (REPO / 'launch' / 'sim.launch.py').read_text()
     tree = ast.parse(source)
-    names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
-    imported = {(n.module, a.name) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names}
+    names = {
+        n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)
+    }
+    imported = {
+        (n.module, a.name)
+        for n in ast.walk(tree)
+        if isinstance(n, ast.ImportFrom)
+        for a in n.names
+    }
     assert ('catheter_control.tools.launcher', 'NODES') in imported
     assert ('catheter_control.tools.launcher', 'suite_arguments') in imported
     assert ('launch_ros.actions', 'LifecycleNode') in imported  # the managed drive
     assert 'bag_recorder' in names
-    used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | \
-        {n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)}
+    used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | {
+        n.attr for n in ast.walk(tree) if isinstance(n, ast.Attribute)
+    }
     assert not {'PythonExpression', 'eval', 'exec'} & used  # arguments are text, never evaluated
-    assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description' for n in tree.body)
+    assert any(
+        isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
+        for n in tree.body
+    )
 
 
-# ------------------------------------------------------------------ install_requires and pip install .
+# ------------------------------------------------------------------ install_requires and pip
+# install .
 def _setup_lists():
     """INSTALL_REQUIRES and the console script names, read from setup.py's source."""
     tree = ast.parse((REPO / 'setup.py').read_text())
-    requires = next(ast.literal_eval(n.value) for n in tree.body if isinstance(n, ast.Assign)
-                    and getattr(n.targets[0], 'id', None) == 'INSTALL_REQUIRES')
-    scripts = next(ast.literal_eval(v) for n in ast.walk(tree) if isinstance(n, ast.Dict)
-                   for k, v in zip(n.keys, n.values) if getattr(k, 'value', None) == 'console_scripts')
+    requires = next(
+        ast.literal_eval(n.value)
+        for n in tree.body
+        if isinstance(n, ast.Assign) and getattr(n.targets[0], 'id', None) == 'INSTALL_REQUIRES'
+    )
+    scripts = next(
+        ast.literal_eval(v)
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Dict)
+        for k, v in zip(n.keys, n.values)
+        if getattr(k, 'value', None) == 'console_scripts'
+    )
     return requires, [entry.split('=')[0].strip() for entry in scripts]
 
 
@@ -198,7 +257,9 @@ def test_install_requires_names_every_third_party_import():
     for module in sorted(_third_party_imports()):
         dists = {_canonical(d) for d in provides.get(module, ())}
         assert dists, f'{module}: imported by the package, provided by no installed distribution'
-        if any(d.startswith('ros-') for d in dists):  # the ROS wheels: package.xml, not install_requires
+        if any(
+            d.startswith('ros-') for d in dists
+        ):  # the ROS wheels: package.xml, not install_requires
             continue
         imported |= dists
         if not dists & requires:
@@ -211,33 +272,62 @@ def test_install_requires_names_every_third_party_import():
 def _pins(tmp_path):
     """requirements.txt split: the ROS wheels and setuptools (installed first), and every pin as a
     constraint (pip refuses extras in constraints)."""
-    lines = [line.split('#')[0].strip() for line in (REPO / 'requirements.txt').read_text().splitlines()]
+    lines = [
+        line.split('#')[0].strip() for line in (REPO / 'requirements.txt').read_text().splitlines()
+    ]
     lines = [line for line in lines if line]
-    first = [line for line in lines if line.startswith('ros-jazzy-') or line.startswith('setuptools==')]
+    first = [
+        line for line in lines if line.startswith('ros-jazzy-') or line.startswith('setuptools==')
+    ]
     constraints = tmp_path / 'constraints.txt'
-    constraints.write_text(''.join(line.split('[')[0] + line[line.find(']') + 1:] + '\n'
-                                   if '[' in line else line + '\n' for line in lines))
+    constraints.write_text(
+        ''.join(
+            line.split('[')[0] + line[line.find(']') + 1 :] + '\n' if '[' in line else line + '\n'
+            for line in lines
+        )
+    )
     return first, constraints
 
 
 def _wheelhouse_path():
-    key = hashlib.sha256((REPO / 'requirements.txt').read_bytes() + repr(_setup_lists()[0]).encode())
+    key = hashlib.sha256(
+        (REPO / 'requirements.txt').read_bytes() + repr(_setup_lists()[0]).encode()
+    )
     return WHEELHOUSE / key.hexdigest()[:16]
 
 
 def _wheelhouse(first, constraints, source):
-    """The wheels of ``first`` and of the package's requirements under the pins, built or fetched once
+    """The wheels of ``first`` and of the package's requirements under the pins, built or fetched
+    once
     for this requirements.txt and INSTALL_REQUIRES."""
     house = _wheelhouse_path()
     if (house / '.complete').is_file():
         return house
     if WHEELHOUSE.is_dir():
         shutil.rmtree(WHEELHOUSE)  # another requirements.txt's
-    # pip wheel, not download: an sdist among the dependencies (EmPy) must be a wheel to install offline
-    proc = _run([sys.executable, '-m', 'pip', 'wheel', '-q', '--no-build-isolation', '-w', house,
-                 '-c', constraints, *first, source], timeout=1800)
-    assert proc.returncode == 0, (f'filling the wheelhouse {house} failed (it needs the registry: '
-                                  f'run `make wheelhouse` outside a network namespace):\n{proc.stdout}')
+    # pip wheel, not download: an sdist among the dependencies (EmPy) must be a wheel to install
+    # offline
+    proc = _run(
+        [
+            sys.executable,
+            '-m',
+            'pip',
+            'wheel',
+            '-q',
+            '--no-build-isolation',
+            '-w',
+            house,
+            '-c',
+            constraints,
+            *first,
+            source,
+        ],
+        timeout=1800,
+    )
+    assert proc.returncode == 0, (
+        f'filling the wheelhouse {house} failed (it needs the registry: '
+        f'run `make wheelhouse` outside a network namespace):\n{proc.stdout}'
+    )
     for own in house.glob(f'{PKG}-*.whl'):
         own.unlink()  # the package itself is installed from its sources
     (house / '.complete').touch()
@@ -245,8 +335,20 @@ def _wheelhouse(first, constraints, source):
 
 
 def _pip(venv, *args, cwd=None):
-    proc = _run([venv / 'bin' / 'python', '-m', 'pip', 'install', '-q', '--no-compile',
-                 '--no-index', *args], timeout=1200, cwd=cwd)
+    proc = _run(
+        [
+            venv / 'bin' / 'python',
+            '-m',
+            'pip',
+            'install',
+            '-q',
+            '--no-compile',
+            '--no-index',
+            *args,
+        ],
+        timeout=1200,
+        cwd=cwd,
+    )
     assert proc.returncode == 0, f'pip install {" ".join(map(str, args))} failed:\n{proc.stdout}'
 
 
@@ -268,7 +370,8 @@ def clean_venv(tmp_path_factory):
     assert proc.returncode == 0, proc.stdout
     _pip(venv, '--find-links', house, *first)
     ros = {d for d in _distributions(venv) if d.startswith('ros-')}
-    # --no-index: beside the ROS wheels, the package needs nothing the wheelhouse's pins do not hold
+    # --no-index: beside the ROS wheels, the package needs nothing the wheelhouse's pins do not
+    # hold
     _pip(venv, '--find-links', house, '--no-build-isolation', '-c', constraints, '.', cwd=source)
     added_ros = {d for d in _distributions(venv) if d.startswith('ros-')} - ros
     assert not added_ros, f'pip install . installed ROS distributions: {sorted(added_ros)}'
@@ -277,10 +380,12 @@ def clean_venv(tmp_path_factory):
 
 def test_clean_venv_imports_every_module(clean_venv):
     """install_requires + the ROS wheels are all the package needs: every module imports."""
-    code = ('import importlib, pkgutil, catheter_control\n'
-            'for m in pkgutil.walk_packages(catheter_control.__path__, "catheter_control."):\n'
-            '    importlib.import_module(m.name)\n'
-            'print("imported", catheter_control.__file__)\n')
+    code = (
+        'import importlib, pkgutil, catheter_control\n'
+        'for m in pkgutil.walk_packages(catheter_control.__path__, "catheter_control."):\n'
+        '    importlib.import_module(m.name)\n'
+        'print("imported", catheter_control.__file__)\n'
+    )
     env = _env()
     env.pop('PYTHONPATH', None)
     proc = _run([clean_venv / 'bin' / 'python', '-c', code], timeout=300, env=env, cwd=clean_venv)

@@ -1,4 +1,5 @@
-"""Beam configuration model (eqs. 1–6, 10): structure, mechanics, the paper's Fig. 8, random catheters."""
+"""Beam configuration model (eqs. 1–6, 10): structure, mechanics, the paper's Fig. 8, random
+catheters."""
 
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ from conftest import DATA, catheters, compliance_from_parameters
 def test_coupling_matrix_is_upper_block_triangular(default_model):
     D = default_model.D
     assert D.shape == (9, 4)
-    # Section-1 tendons (0, 1) load sections 0 and 1 only; section-2 tendons load all three (eq. 10).
+    # Section-1 tendons (0, 1) load sections 0 and 1 only; section-2 tendons load all three (eq.
+    # 10).
     assert np.all(D[6:9, 0:2] == 0)
     assert D[0:3, 2] == pytest.approx(D[6:9, 2])
     # [d_z, -d_x, 1] of tendon 3 at [-0.15, 1.99] mm
@@ -32,7 +34,8 @@ def test_compliance_matrix_is_eq4(default_model):
 
 
 def test_compliance_matrix_matches_table_one_in_millimetres(default_model):
-    """Independent build from Table I in the paper's units (mm, N, N mm^2): C in mm/N = 1000 x C in m/N."""
+    """Independent build from Table I in the paper's units (mm, N, N mm^2): C in mm/N = 1000 x C in
+    m/N."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("reference", DATA / "make_slack_reference.py")
@@ -59,8 +62,15 @@ def test_single_tendon_bends_towards_its_own_side():
     # docs/architecture.md §2: a tendon pulls its section towards its own side.
     from catheter_control.model import CatheterParameters, Section, Tendon
 
-    for loc, sign in (((0.0, 1e-3), (0, 1)), ((1e-3, 0.0), (1, 0)), ((-1e-3, 0.0), (-1, 0)), ((0.0, -1e-3), (0, -1))):
-        p = CatheterParameters([Section(0.05, 500.0, 5e-4)], [Tendon("t", 0, np.array(loc), 4000.0)])
+    for loc, sign in (
+        ((0.0, 1e-3), (0, 1)),
+        ((1e-3, 0.0), (1, 0)),
+        ((-1e-3, 0.0), (-1, 0)),
+        ((0.0, -1e-3), (0, -1)),
+    ):
+        p = CatheterParameters(
+            [Section(0.05, 500.0, 5e-4)], [Tendon("t", 0, np.array(loc), 4000.0)]
+        )
         model = BeamConfigurationModel(p)
         kx, kz, eps = model.configuration_from_tensions([1.0])
         # the section deflects towards (-kappa_z, +kappa_x) in (x, z)
@@ -82,11 +92,13 @@ def test_bend_plane_is_moment_angle_plus_90(default_model):
 
 def test_paper_moment_angle_ranges(default_model):
     """§IV-B: proximal tendons span moment angles 180°–270°, distal 0°–90°."""
-    proximal = np.degrees(default_model.moment_angles([1.0, 0.0, 0.0, 0.0])[1]), np.degrees(
-        default_model.moment_angles([0.0, 1.0, 0.0, 0.0])[1]
+    proximal = (
+        np.degrees(default_model.moment_angles([1.0, 0.0, 0.0, 0.0])[1]),
+        np.degrees(default_model.moment_angles([0.0, 1.0, 0.0, 0.0])[1]),
     )
-    distal = np.degrees(default_model.moment_angles([0.0, 0.0, 1.0, 0.0])[2]), np.degrees(
-        default_model.moment_angles([0.0, 0.0, 0.0, 1.0])[2]
+    distal = (
+        np.degrees(default_model.moment_angles([0.0, 0.0, 1.0, 0.0])[2]),
+        np.degrees(default_model.moment_angles([0.0, 0.0, 0.0, 1.0])[2]),
     )
     assert all(180 <= a <= 270 for a in proximal)
     assert all(0 <= a <= 90 for a in distal)
@@ -100,7 +112,11 @@ def test_straight_section_has_no_bend_plane():
 @pytest.mark.parametrize(
     "call, arg, message",
     [
-        ("forward_kinematics", [0.0, 0.0, 0.0], r"displacements: expected a vector of 4 values \[m\], got shape \(3,\)"),
+        (
+            "forward_kinematics",
+            [0.0, 0.0, 0.0],
+            r"displacements: expected a vector of 4 values \[m\], got shape \(3,\)",
+        ),
         ("forward_kinematics", [0.0, np.nan, 0.0, 0.0], r"displacements: expected finite values"),
         ("tensions", [[0.0] * 4], r"shape \(1, 4\)"),
         ("displacements", ["a", 0, 0, 0], r"tensions: expected 4 numbers"),
@@ -118,35 +134,42 @@ def test_model_rejects_non_parameters():
         BeamConfigurationModel({"section_lengths": [1.0]})
 
 
-@pytest.mark.parametrize("args, message", [
-    ((np.nan, 0.0), "expected finite curvatures"),
-    (([1.0, 2.0], [1.0]), "expected the same shape"),
-    (("a", 1.0), "kappa_x: expected curvatures"),
-    ((1j, 0.0), "real numbers"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        ((np.nan, 0.0), "expected finite curvatures"),
+        (([1.0, 2.0], [1.0]), "expected the same shape"),
+        (("a", 1.0), "kappa_x: expected curvatures"),
+        ((1j, 0.0), "real numbers"),
+    ],
+)
 def test_bend_plane_angles_bad_input(args, message):
     with pytest.raises(ValueError, match=message):
         bend_plane_angles(*args)
 
 
-@pytest.mark.parametrize("value", [[1j, 0, 0, 0], [True, False, False, False], np.array(["1", "2", "3", "4"])])
+@pytest.mark.parametrize(
+    "value", [[1j, 0, 0, 0], [True, False, False, False], np.array(["1", "2", "3", "4"])]
+)
 def test_complex_bool_or_text_are_not_numbers(default_model, value):
     with pytest.raises(ValueError, match="displacements: expected 4 numbers"):
         default_model.forward_kinematics(value)
 
 
-
 # ------------------------------------------------------------ random catheters
 @given(catheters(routed=True, inextensible=2))
 def test_compliance_matrix_is_symmetric_positive_definite(params):
-    """C_m written out term by term is symmetric positive definite, and the library's C_m equals it."""
+    """C_m written out term by term is symmetric positive definite, and the library's C_m equals
+    it."""
     try:
         C = BeamConfigurationModel(params).C_m
     except ValueError as exc:  # only a singular design may be refused
         assert "singular" in str(exc)
         return
     reference = compliance_from_parameters(params)
-    assert np.array_equal(reference, reference.T) or np.allclose(reference, reference.T, rtol=1e-14, atol=0)
+    assert np.array_equal(reference, reference.T) or np.allclose(
+        reference, reference.T, rtol=1e-14, atol=0
+    )
     assert np.linalg.eigvalsh(reference).min() > 0
     assert C == pytest.approx(reference, rel=1e-9, abs=1e-12 * np.abs(reference).max())
 
@@ -163,18 +186,25 @@ def test_inextensible_catheters_are_spd_or_rejected(params):
 
 @given(catheters(routed=True), st.floats(1e-2, 1e3), st.integers(0, 2**31 - 1))
 def test_dimensional_consistency(params, scale, seed):
-    """The same catheter in other length units: tensions equal, curvature scales 1/c, strain unchanged."""
+    """The same catheter in other length units: tensions equal, curvature scales 1/c, strain
+    unchanged."""
     rng = np.random.default_rng(seed)
     si, scaled = BeamConfigurationModel(params), BeamConfigurationModel(params.scaled(scale))
     y = rng.uniform(-2e-3, 5e-3, si.n_tendons)
-    q_si, q_c = si.forward_kinematics(y).reshape(-1, 3), scaled.forward_kinematics(y * scale).reshape(-1, 3)
-    assert scaled.tensions(y * scale) == pytest.approx(si.tensions(y), rel=1e-8, abs=1e-12 * np.abs(si.tensions(y)).max())
+    q_si, q_c = (
+        si.forward_kinematics(y).reshape(-1, 3),
+        scaled.forward_kinematics(y * scale).reshape(-1, 3),
+    )
+    assert scaled.tensions(y * scale) == pytest.approx(
+        si.tensions(y), rel=1e-8, abs=1e-12 * np.abs(si.tensions(y)).max()
+    )
     atol = 1e-9 * np.abs(q_si).max()
     assert q_c[:, :2] * scale == pytest.approx(q_si[:, :2], rel=1e-7, abs=atol)
     assert q_c[:, 2] == pytest.approx(q_si[:, 2], rel=1e-7, abs=atol)
 
 
-# ----------------------------------------- free tendon lengths and encoder zero offsets (issue 11 §1)
+# ----------------------------------------- free tendon lengths and encoder zero offsets (issue 11
+# §1)
 def _with(params, **optional):
     from catheter_control.model import CatheterParameters
 
@@ -186,7 +216,9 @@ def test_free_lengths_add_to_L_t_and_stretch_the_tendons(default_parameters, def
     model = BeamConfigurationModel(_with(default_parameters, tendon_free_lengths=free))
     assert np.diag(model.L_t) == pytest.approx(np.diag(default_model.L_t) + free, rel=1e-15)
     # eq. 4: only the tendon term changes, by l_free / K_t on the diagonal
-    assert model.C_m - default_model.C_m == pytest.approx(np.diag(free / 4450.0), rel=1e-9, abs=1e-18)
+    assert model.C_m - default_model.C_m == pytest.approx(
+        np.diag(free / 4450.0), rel=1e-9, abs=1e-18
+    )
     # a longer tendon stretches more, so the same pull bends less
     y = np.array([2e-3, 0.0, 0.0, 0.0])
     assert abs(model.forward_kinematics(y)[3]) < abs(default_model.forward_kinematics(y)[3])
@@ -195,8 +227,10 @@ def test_free_lengths_add_to_L_t_and_stretch_the_tendons(default_parameters, def
 def test_free_length_of_an_inextensible_tendon_changes_nothing(default_parameters):
     from catheter_control.model import CatheterParameters, Tendon
 
-    rigid = CatheterParameters(default_parameters.sections,
-                               [Tendon(t.name, t.section, t.location, math.inf) for t in default_parameters.tendons])
+    rigid = CatheterParameters(
+        default_parameters.sections,
+        [Tendon(t.name, t.section, t.location, math.inf) for t in default_parameters.tendons],
+    )
     base = BeamConfigurationModel(rigid)
     longer = BeamConfigurationModel(_with(rigid, tendon_free_lengths=[1.0, 1.0, 1.0, 1.0]))
     assert np.array_equal(longer.C_m, base.C_m)  # L_t K_t^-1 with K_t = inf is 0 whatever L_t is
@@ -207,7 +241,9 @@ def test_zero_offsets_convert_between_encoder_and_model(default_parameters, defa
     model = BeamConfigurationModel(_with(default_parameters, tendon_zero_offsets=offsets))
     y_enc = np.array([3e-3, 1e-3, -2e-3, 0.5e-3])
     assert np.array_equal(model.model_displacements(y_enc), y_enc - offsets)
-    assert np.array_equal(model.encoder_displacements(y_enc - offsets), (y_enc - offsets) + offsets)
+    assert np.array_equal(
+        model.encoder_displacements(y_enc - offsets), (y_enc - offsets) + offsets
+    )
     batch = np.vstack([y_enc, 2 * y_enc])
     assert np.array_equal(model.model_displacements(batch), batch - offsets)
     assert model.model_displacements([0.0, 0.0, 0.0, 0.0]).tolist() == (-offsets).tolist()

@@ -1,4 +1,5 @@
-"""The CANopen CiA 402 backend (drive/canopen.py) and backend auto (drive/auto.py) on simulated slaves."""
+"""The CANopen CiA 402 backend (drive/canopen.py) and backend auto (drive/auto.py) on simulated
+slaves."""
 
 from __future__ import annotations
 
@@ -20,7 +21,12 @@ _channels = itertools.count()
 
 
 def values(**overrides):
-    v = {**DEFAULTS, "interface": "virtual", "channel": f"test_canopen_{next(_channels)}", "simulate_slaves": True}
+    v = {
+        **DEFAULTS,
+        "interface": "virtual",
+        "channel": f"test_canopen_{next(_channels)}",
+        "simulate_slaves": True,
+    }
     v.update(overrides)
     return {PREFIX: v}
 
@@ -50,9 +56,14 @@ def test_starts_disabled_enables_without_moving_and_tracks_setpoints(backend):
     state = backend.read()
     plant = backend.simulated.plant
     # PD droop r^2 T / kp plus one count (sim/spool.py); no feed-forward written
-    tolerance = float(plant.spool_parameters.steady_state_error(plant.catheter_state().tensions.max())) + 4e-6
+    tolerance = (
+        float(plant.spool_parameters.steady_state_error(plant.catheter_state().tensions.max()))
+        + 4e-6
+    )
     assert state.positions == pytest.approx(target, abs=tolerance)
-    assert state.positions == pytest.approx(plant.read().positions, abs=4e-6)  # counts -> m agrees with the plant
+    assert state.positions == pytest.approx(
+        plant.read().positions, abs=4e-6
+    )  # counts -> m agrees with the plant
     assert backend.status_values()["node_1_state"] == "operation enabled"
 
 
@@ -99,7 +110,9 @@ def test_node_that_never_reaches_operation_enabled_fails_the_enable(default_mode
         b.simulated.refuse_operation(1)
         b.enable()
         assert not b.enabled
-        assert "not operation enabled" in b.fault and "node 1 (tendon_0) is in switched on" in b.fault
+        assert (
+            "not operation enabled" in b.fault and "node 1 (tendon_0) is in switched on" in b.fault
+        )
         b.simulated.refuse_operation(1, False)
         b.enable()  # the cause is gone: enabling works again
         assert b.enabled and b.fault is None
@@ -183,7 +196,10 @@ def test_auto_refuses_a_half_real_drive(default_model):
         from catheter_control.sim.cia402 import SimulatedCia402Slaves
         from catheter_control.drive.spool import SpoolParameters
         from catheter_control.sim import LinearCatheter
-        plant = SimDriveBackend(LinearCatheter(default_model), SpoolParameters(encoder_counts_per_rev=16384))
+
+        plant = SimDriveBackend(
+            LinearCatheter(default_model), SpoolParameters(encoder_counts_per_rev=16384)
+        )
         plant_two = _TwoOf(plant)
         slaves = SimulatedCia402Slaves(plant_two, [1, 2], scaling, channel, default_eds_path())
         with pytest.raises(ValueError, match=r"node\(s\) 1, 2 answered .* node\(s\) 3, 4 did not"):
@@ -204,7 +220,8 @@ def test_auto_with_all_answering_runs_canopen(default_model):
 
 
 class _TwoOf:
-    """The first two spools of a four-tendon plant (a drive with only two of its four axes attached)."""
+    """The first two spools of a four-tendon plant (a drive with only two of its four axes
+    attached)."""
 
     def __init__(self, plant):
         self.plant = plant
@@ -226,12 +243,15 @@ class _TwoOf:
 
     def read(self):
         s = self.plant.read()
-        return type(s)(s.stamp, s.positions[:2], s.velocities[:2], s.tensions[:2], s.motor_torques[:2])
+        return type(s)(
+            s.stamp, s.positions[:2], s.velocities[:2], s.tensions[:2], s.motor_torques[:2]
+        )
 
 
 # ------------------------------------------------------------ review fixes
 def wait_for(predicate, timeout: float = 2.0) -> bool:
-    """Poll ``predicate`` until it holds or ``timeout`` [s] passes (a bound for a thread's work, not a timing test)."""
+    """Poll ``predicate`` until it holds or ``timeout`` [s] passes (a bound for a thread's work,
+    not a timing test)."""
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:
@@ -241,7 +261,8 @@ def wait_for(predicate, timeout: float = 2.0) -> bool:
 
 
 def test_enable_with_sync_from_advance_after_an_idle_while(default_model):
-    # configure, then activate later: no tick (so no SYNC) meanwhile, the last TPDOs are older than pdo_timeout
+    # configure, then activate later: no tick (so no SYNC) meanwhile, the last TPDOs are older than
+    # pdo_timeout
     b = CanopenDriveBackend.from_parameters(default_model, values(sync_source="advance"))
     try:
         time.sleep(2 * b.pdo_timeout)
@@ -263,7 +284,9 @@ def test_enable_with_sync_from_advance_still_sees_a_silent_node(default_model):
 
 
 def _notifiers(channel: str) -> list[str]:
-    return [t.name for t in threading.enumerate() if t.is_alive() and f"channel {channel}\"" in t.name]
+    return [
+        t.name for t in threading.enumerate() if t.is_alive() and f"channel {channel}\"" in t.name
+    ]
 
 
 def test_auto_with_an_unreadable_eds_refuses_instead_of_simulating(default_model, tmp_path):
@@ -271,8 +294,14 @@ def test_auto_with_an_unreadable_eds_refuses_instead_of_simulating(default_model
     bad.write_text("not an object dictionary\n")
     v = auto_values(default_model, eds=str(bad))
     channel = v[PREFIX]["channel"]
-    drives = start_simulated_slaves(default_model, [1, 2, 3, 4], Cia402Scaling(5e-3, 4096, 4.0, 0.125, (1,) * 4),
-                                    "virtual", channel, default_eds_path())  # the attached hardware
+    drives = start_simulated_slaves(
+        default_model,
+        [1, 2, 3, 4],
+        Cia402Scaling(5e-3, 4096, 4.0, 0.125, (1,) * 4),
+        "virtual",
+        channel,
+        default_eds_path(),
+    )  # the attached hardware
     try:
         with pytest.raises(ValueError, match=r"canopen\.eds: .*drive\.eds.* cannot be read"):
             AutoDriveBackend.from_parameters(default_model, v)
@@ -280,7 +309,9 @@ def test_auto_with_an_unreadable_eds_refuses_instead_of_simulating(default_model
         drives.close()
 
 
-def test_unreadable_eds_with_simulated_slaves_is_named_and_leaves_no_bus_open(default_model, tmp_path):
+def test_unreadable_eds_with_simulated_slaves_is_named_and_leaves_no_bus_open(
+    default_model, tmp_path
+):
     bad = tmp_path / "drive.eds"
     bad.write_text("not an object dictionary\n")
     v = values(eds=str(bad))
@@ -292,8 +323,14 @@ def test_unreadable_eds_with_simulated_slaves_is_named_and_leaves_no_bus_open(de
 def test_a_node_that_aborts_the_probe_has_answered(default_model):
     v = auto_values(default_model)
     channel = v[PREFIX]["channel"]
-    drives = start_simulated_slaves(default_model, [1, 2, 3, 4], Cia402Scaling(5e-3, 4096, 4.0, 0.125, (1,) * 4),
-                                    "virtual", channel, default_eds_path())
+    drives = start_simulated_slaves(
+        default_model,
+        [1, 2, 3, 4],
+        Cia402Scaling(5e-3, 4096, 4.0, 0.125, (1,) * 4),
+        "virtual",
+        channel,
+        default_eds_path(),
+    )
 
     def abort_device_type(index, subindex, od):
         if index == 0x1000:
@@ -321,13 +358,17 @@ def test_advance_never_reads_sdo_on_the_calling_thread(backend):
 
         node.sdo.upload = recording
     slave = backend.simulated.slave(3)
-    with backend.simulated.lock:  # a drive fault seen only in the statusword (no EMCY): the code is in 0x603F
+    with (
+        backend.simulated.lock
+    ):  # a drive fault seen only in the statusword (no EMCY): the code is in 0x603F
         slave.state, slave.error_code = "FAULT", 0x3210
         backend.simulated.on_power_change()
     assert wait_for(lambda: not backend.enabled)
     backend.advance(0.004)
     assert "node 3 (tendon_2): drive fault" in backend.fault
-    assert threading.get_ident() not in sdo_threads  # advance() (the node's tick) never waits on an SDO
+    assert (
+        threading.get_ident() not in sdo_threads
+    )  # advance() (the node's tick) never waits on an SDO
     assert wait_for(lambda: backend.status_values()["node_3_error_code"] == "0x3210")
     assert wait_for(lambda: "0x3210" in backend.fault)
 
@@ -342,8 +383,9 @@ def test_disable_ends_in_switch_on_disabled_whatever_the_quick_stop_option(backe
     backend.enable()
     assert backend.enabled, backend.fault
     backend.disable()
-    assert wait_for(lambda: all(s.state == "SWITCH ON DISABLED" for s in backend.simulated.slaves)), \
-        [s.state for s in backend.simulated.slaves]
+    assert wait_for(
+        lambda: all(s.state == "SWITCH ON DISABLED" for s in backend.simulated.slaves)
+    ), [s.state for s in backend.simulated.slaves]
     assert not backend.simulated.plant.enabled
 
 
@@ -364,23 +406,40 @@ def test_enable_leaves_quick_stop_active(backend):
 def test_quick_stop_option_code_is_read_at_configure(default_model):
     v = values()[PREFIX]
     scaling = Cia402Scaling(5e-3, 4096, 4.0, 0.125, (1,) * 4)
-    slaves = start_simulated_slaves(default_model, [1, 2, 3, 4], scaling, "virtual", v["channel"], default_eds_path())
+    slaves = start_simulated_slaves(
+        default_model, [1, 2, 3, 4], scaling, "virtual", v["channel"], default_eds_path()
+    )
     slaves.slave(2).node.sdo[0x605A].raw = 6
-    b = CanopenDriveBackend(default_model.tendon_names, [1, 2, 3, 4], scaling, interface="virtual",
-                            channel=v["channel"], simulated=slaves)
+    b = CanopenDriveBackend(
+        default_model.tendon_names,
+        [1, 2, 3, 4],
+        scaling,
+        interface="virtual",
+        channel=v["channel"],
+        simulated=slaves,
+    )
     try:
         status = b.status_values()
-        assert (status["node_1_quick_stop_option"], status["node_2_quick_stop_option"]) == ("2", "6")
+        assert (status["node_1_quick_stop_option"], status["node_2_quick_stop_option"]) == (
+            "2",
+            "6",
+        )
     finally:
         b.close()
 
 
 def test_master_heartbeat_comes_from_advance(default_model):
-    b = CanopenDriveBackend.from_parameters(default_model, values(master_node_id=100, heartbeat_period=0.02))
+    b = CanopenDriveBackend.from_parameters(
+        default_model, values(master_node_id=100, heartbeat_period=0.02)
+    )
     heard = []  # on the drives' side of the bus
-    b.simulated.network.subscribe(0x700 + 100, lambda can_id, data, stamp: heard.append(bytes(data)))
+    b.simulated.network.subscribe(
+        0x700 + 100, lambda can_id, data, stamp: heard.append(bytes(data))
+    )
     try:
-        time.sleep(0.1)  # no tick: no master heartbeat (a stopped node is seen by the drives' consumers)
+        time.sleep(
+            0.1
+        )  # no tick: no master heartbeat (a stopped node is seen by the drives' consumers)
         assert heard == []
         run(b, 0.1)  # five heartbeat periods of ticks
         assert heard and set(heard) == {b"\x05"}  # NMT state operational

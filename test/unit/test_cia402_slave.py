@@ -1,4 +1,5 @@
-"""The simulated CiA 402 drives (sim/cia402.py) and the drive-unit scaling they share with the CANopen backend."""
+"""The simulated CiA 402 drives (sim/cia402.py) and the drive-unit scaling they share with the
+CANopen backend."""
 
 from __future__ import annotations
 
@@ -22,17 +23,28 @@ _channels = itertools.count()
 
 
 def scaling(signs=(1, 1, 1, 1)) -> Cia402Scaling:
-    return Cia402Scaling(spool_radius=5e-3, encoder_counts_per_rev=4096, gear_ratio=4.0, rated_torque=0.125,
-                         signs=tuple(signs))
+    return Cia402Scaling(
+        spool_radius=5e-3,
+        encoder_counts_per_rev=4096,
+        gear_ratio=4.0,
+        rated_torque=0.125,
+        signs=tuple(signs),
+    )
 
 
 def test_counts_and_metres_by_hand():
     s = scaling((1, -1, 1, 1))
     per_count = 2 * math.pi * 5e-3 / (4096 * 4)  # 1.9175e-6 m
     assert s.metres_per_count == pytest.approx(per_count, rel=1e-12)
-    assert s.counts([1e-3, 1e-3, 0.0, -1e-3]).tolist() == [522, -522, 0, -522]  # 1e-3 / 1.9175e-6 = 521.5
-    assert s.displacements([16384, 16384, 0, 1]) == pytest.approx([2 * math.pi * 5e-3, -2 * math.pi * 5e-3, 0,
-                                                                     per_count])
+    assert s.counts([1e-3, 1e-3, 0.0, -1e-3]).tolist() == [
+        522,
+        -522,
+        0,
+        -522,
+    ]  # 1e-3 / 1.9175e-6 = 521.5
+    assert s.displacements([16384, 16384, 0, 1]) == pytest.approx(
+        [2 * math.pi * 5e-3, -2 * math.pi * 5e-3, 0, per_count]
+    )
     with pytest.raises(ValueError, match="INTEGER32"):
         s.counts([1e4, 0, 0, 0])
 
@@ -43,7 +55,12 @@ def test_per_mille_torque_and_newtons_by_hand():
     assert s.newtons_per_mille == pytest.approx(0.1)
     assert s.tensions([100, 100, -5, 0]) == pytest.approx([10.0, -10.0, -0.5, 0.0])
     assert s.spool_torques([1000, 0, 0, 0])[0] == pytest.approx(0.5)
-    assert s.per_mille([0.05, 0.05, 0.0, 1e3]).tolist() == [100, -100, 0, 32767]  # clipped to INTEGER16
+    assert s.per_mille([0.05, 0.05, 0.0, 1e3]).tolist() == [
+        100,
+        -100,
+        0,
+        32767,
+    ]  # clipped to INTEGER16
 
 
 def test_scaling_refuses_bad_values():
@@ -65,8 +82,11 @@ def bench(default_model):
     """Four simulated slaves and a master network with RemoteNodes on a fresh virtual channel."""
     channel = f"test_cia402_slave_{next(_channels)}"
     s = scaling()
-    plant = SimDriveBackend(LinearCatheter(default_model),
-                            SpoolParameters(encoder_counts_per_rev=16384, torque_limit=0.5), torque_sensor_noise=0.0)
+    plant = SimDriveBackend(
+        LinearCatheter(default_model),
+        SpoolParameters(encoder_counts_per_rev=16384, torque_limit=0.5),
+        torque_sensor_noise=0.0,
+    )
     slaves = SimulatedCia402Slaves(plant, [1, 2, 3, 4], s, channel)
     master = canopen.Network()
     master.connect(interface="virtual", channel=channel, receive_own_messages=False)
@@ -153,7 +173,9 @@ def test_heartbeat_runs_and_stops_on_injection(bench):
 def test_sync_moves_the_spools_on_monotonic_time_and_tpdo_reports_them(bench):
     slaves, master, nodes = bench
     for node in nodes:
-        node.tpdo.read(from_od=True)  # the EDS default mapping: statusword, position actual, torque actual
+        node.tpdo.read(
+            from_od=True
+        )  # the EDS default mapping: statusword, position actual, torque actual
         node.sdo[0x6060].raw = 8
         node.nmt.state = "OPERATIONAL"
     target = slaves.scaling.counts([1e-3, 0.0, 0.0, 0.0])
@@ -163,16 +185,23 @@ def test_sync_moves_the_spools_on_monotonic_time_and_tpdo_reports_them(bench):
     assert all(_state(n) == "OPERATION ENABLED" for n in nodes)
     slaves.record_sync_times = True
     plant = slaves.plant
-    tolerance = 3e-5  # the PD servo's droop r^2 T / kp (14 um per newton, ~1.1 N here) plus a count
+    tolerance = (
+        3e-5  # the PD servo's droop r^2 T / kp (14 um per newton, ~1.1 N here) plus a count
+    )
 
     def reading():
         tpdo = nodes[0].tpdo.map[1]
-        return (slaves.scaling.displacements([tpdo.map[1].raw, 0, 0, 0])[0],
-                slaves.scaling.tensions([tpdo.map[2].raw, 0, 0, 0])[0])
+        return (
+            slaves.scaling.displacements([tpdo.map[1].raw, 0, 0, 0])[0],
+            slaves.scaling.tensions([tpdo.map[2].raw, 0, 0, 0])[0],
+        )
 
     def settled() -> bool:  # at rest: the filtered torque is r T, to 0.1 N steps
         position, tension = reading()
-        return abs(position - 1e-3) < tolerance and abs(tension - plant.catheter_state().tensions[0]) <= 0.25
+        return (
+            abs(position - 1e-3) < tolerance
+            and abs(tension - plant.catheter_state().tensions[0]) <= 0.25
+        )
 
     master.sync.start(0.004)
     try:
@@ -185,8 +214,10 @@ def test_sync_moves_the_spools_on_monotonic_time_and_tpdo_reports_them(bench):
     with slaves.lock:  # no SYNC cycle in progress: the plant and the SYNC times agree
         simulated = plant.simulated_time + plant.simulated_time_dropped
         times = np.array(slaves.sync_times)
-    # real time, not SYNC counts: each SYNC advances the plant by the monotonic time since the one before (at most
-    # MAX_SYNC_GAP), in whole servo steps (within half a step of the total); a SYNC recorded but not yet cycled
+    # real time, not SYNC counts: each SYNC advances the plant by the monotonic time since the one
+    # before (at most
+    # MAX_SYNC_GAP), in whole servo steps (within half a step of the total); a SYNC recorded but
+    # not yet cycled
     # (it takes the lock after recording its time) is the last one
     step = 1.0 / plant.spool_parameters.servo_rate
     expected = [float(np.minimum(np.diff(t), MAX_SYNC_GAP).sum()) for t in (times, times[:-1])]
@@ -202,7 +233,9 @@ def _operation_enabled(node) -> None:
 
 def test_quick_stop_option_code_2_is_the_default_and_ends_in_switch_on_disabled(bench):
     slaves, _, nodes = bench
-    assert all(n.sdo[0x605A].raw == 2 for n in nodes)  # CiA 402: quick stop ramp, then switch on disabled
+    assert all(
+        n.sdo[0x605A].raw == 2 for n in nodes
+    )  # CiA 402: quick stop ramp, then switch on disabled
     for node in nodes:
         _operation_enabled(node)
     assert slaves.plant.enabled
@@ -231,14 +264,18 @@ def test_quick_stop_option_codes_beyond_0_to_8_are_refused(bench):
 
 
 def _notifiers(channel: str) -> list[str]:
-    return [t.name for t in threading.enumerate() if t.is_alive() and f"channel {channel}\"" in t.name]
+    return [
+        t.name for t in threading.enumerate() if t.is_alive() and f"channel {channel}\"" in t.name
+    ]
 
 
 def test_unreadable_eds_is_named_and_leaves_no_bus_open(default_model, tmp_path):
     bad = tmp_path / "drive.eds"
     bad.write_text("this is not an object dictionary\n")
     channel = f"test_cia402_slave_{next(_channels)}"
-    plant = SimDriveBackend(LinearCatheter(default_model), SpoolParameters(encoder_counts_per_rev=16384))
+    plant = SimDriveBackend(
+        LinearCatheter(default_model), SpoolParameters(encoder_counts_per_rev=16384)
+    )
     with pytest.raises(ValueError, match=r"canopen\.eds.*drive\.eds.*cannot be read"):
         SimulatedCia402Slaves(plant, [1, 2, 3, 4], scaling(), channel, bad)
     assert _notifiers(channel) == []  # the bus and its Notifier thread are closed again

@@ -1,4 +1,5 @@
-"""The configuration commander (no ROS): methods, tip goals, parameters all-or-nothing, the closed loop it hosts."""
+"""The configuration commander (no ROS): methods, tip goals, parameters all-or-nothing, the closed
+loop it hosts."""
 
 from __future__ import annotations
 
@@ -26,22 +27,32 @@ def test_constrained_and_eq9_commands_of_fig8(default_model):
     assert taut.tensions.min() >= 0.2 - 1e-6
     assert "tendon_2 min" in taut.values["tension_bounds_active"]
     # what the slack-aware model predicts for the taut command is the command's own A y
-    assert np.allclose(SlackSolver(default_model).solve(taut.displacements).configuration, taut.predicted,
-                       atol=1e-9)
+    assert np.allclose(
+        SlackSolver(default_model).solve(taut.displacements).configuration,
+        taut.predicted,
+        atol=1e-9,
+    )
 
 
 def test_a_refused_configuration_changes_nothing(default_model):
     c = commander(default_model, method="constrained")
     c.goal(fig9_goal(default_model), 0)
     before = (dict(c.settings), c.inverse, c.tip_inverse, c.command.copy())
-    for bad in ({"min_tension": 25.0}, {"max_displacement": -0.01}, {"method": "min_norm"},
-                {"weights": [1.0, 2.0]}, {"feedback": "tip", "feedback_gain": -1.0}):
+    for bad in (
+        {"min_tension": 25.0},
+        {"max_displacement": -0.01},
+        {"method": "min_norm"},
+        {"weights": [1.0, 2.0]},
+        {"feedback": "tip", "feedback_gain": -1.0},
+    ):
         with pytest.raises(ValueError):
             c.configure(bad)
         assert (dict(c.settings), c.inverse, c.tip_inverse) == before[:3] and c.feedback is None
         assert np.array_equal(c.command, before[3])
     c.configure({"feedback": "tip"})
-    assert c.feedback is not None and c.inverse is before[1]  # nothing the change does not touch is rebuilt
+    assert (
+        c.feedback is not None and c.inverse is before[1]
+    )  # nothing the change does not touch is rebuilt
 
 
 def test_tip_goal_reaches_a_reachable_tip_taut(default_model):
@@ -75,7 +86,9 @@ def test_goal_at_gives_the_goal_active_when_a_measurement_was_captured(default_m
 
 
 def test_nothing_is_integrated_while_a_goal_ramps(default_model):
-    c = commander(default_model, method="constrained", feedback="configuration", max_tendon_speed=0.001)
+    c = commander(
+        default_model, method="constrained", feedback="configuration", max_tendon_speed=0.001
+    )
     goal = fig9_goal(default_model)
     c.goal(goal, 0, measured=np.zeros(4))
     assert c.ramp is not None
@@ -85,8 +98,12 @@ def test_nothing_is_integrated_while_a_goal_ramps(default_model):
 
 def test_a_correction_never_takes_the_reference_beyond_the_curvature_limit(default_model):
     goal = fig8_goal(default_model)
-    c = commander(default_model, method="constrained", feedback="configuration",
-                  curvature_limit=float(goal[6]) + 0.05)
+    c = commander(
+        default_model,
+        method="constrained",
+        feedback="configuration",
+        curvature_limit=float(goal[6]) + 0.05,
+    )
     c.goal(goal, 0)
     measured = goal.copy()
     measured[6] -= 2.0  # the distal section bends 2 1/m short: the loop asks for more
@@ -99,11 +116,22 @@ def test_a_correction_never_takes_the_reference_beyond_the_curvature_limit(defau
 
 
 def test_configuration_feedback_removes_a_stiffness_mismatch(default_model):
-    """Closed loop through the commander: the plant's sections are 30 % stiffer than the model (linear plant)."""
+    """Closed loop through the commander: the plant's sections are 30 % stiffer than the model
+    (linear plant)."""
     p = default_model.parameters
-    plant = SlackSolver(BeamConfigurationModel(dataclasses.replace(p, sections=tuple(
-        s if i == 0 else dataclasses.replace(s, bending_stiffness=1.3 * s.bending_stiffness)
-        for i, s in enumerate(p.sections)))))
+    plant = SlackSolver(
+        BeamConfigurationModel(
+            dataclasses.replace(
+                p,
+                sections=tuple(
+                    s
+                    if i == 0
+                    else dataclasses.replace(s, bending_stiffness=1.3 * s.bending_stiffness)
+                    for i, s in enumerate(p.sections)
+                ),
+            )
+        )
+    )
     c = commander(default_model, method="constrained", feedback="configuration")
     goal = fig9_goal(default_model)
     c.goal(goal, 0)
@@ -125,10 +153,12 @@ def test_configuration_feedback_removes_a_stiffness_mismatch(default_model):
 
 @pytest.mark.parametrize("encoders", [True, False])
 def test_the_loop_does_not_integrate_the_plants_lag_as_error(default_model, encoders):
-    """An exact model, a plant 100 ms behind its command, a camera 50 ms behind the plant, a moving goal.
+    """An exact model, a plant 100 ms behind its command, a camera 50 ms behind the plant, a moving
+    goal.
 
-    With the encoders of the capture instant (a Smith predictor) there is no model error to integrate and
-    the correction stays at zero; comparing with the goal of the capture instant instead integrates the lag.
+    With the encoders of the capture instant (a Smith predictor) there is no model error to
+    integrate and the correction stays at zero; comparing with the goal of the capture instant
+    instead integrates the lag.
     """
     c = commander(default_model, method="constrained", feedback="configuration")
     solver = SlackSolver(default_model)

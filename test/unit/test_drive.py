@@ -45,7 +45,9 @@ def backend(default_model):
 
 def _supervisor(backend, tension_limit=5.0, timeout=0.5, limits=3e-3):
     n = backend.n_tendons
-    return DriveSupervisor(backend, np.full(n, -limits), np.full(n, limits), tension_limit, timeout)
+    return DriveSupervisor(
+        backend, np.full(n, -limits), np.full(n, limits), tension_limit, timeout
+    )
 
 
 # --------------------------------------------------------------- sim backend
@@ -62,10 +64,16 @@ def test_sim_backend_follows_a_setpoint_and_reads_the_catheter(backend, default_
     plant = LinearCatheter(default_model)
     np.testing.assert_allclose(truth.tensions, plant.state(backend.true_displacements()).tensions)
     count = backend.spool_parameters.count_displacement
-    np.testing.assert_allclose(state.positions, backend.true_displacements(), atol=0.5 * count + 1e-12)
-    np.testing.assert_allclose(state.positions / count, np.round(state.positions / count), atol=1e-6)  # quantized
+    np.testing.assert_allclose(
+        state.positions, backend.true_displacements(), atol=0.5 * count + 1e-12
+    )
+    np.testing.assert_allclose(
+        state.positions / count, np.round(state.positions / count), atol=1e-6
+    )  # quantized
     # at rest but for the quantization dither: the encoder velocity is within one count per period
-    np.testing.assert_allclose(state.velocities, 0.0, atol=count * backend.spool_parameters.servo_rate)
+    np.testing.assert_allclose(
+        state.velocities, 0.0, atol=count * backend.spool_parameters.servo_rate
+    )
     # holding ~1 N: on average the torque is r T; each sample carries the derivative term's
     # quantization chatter (kd x one count per period = 4 mN m)
     p = backend.spool_parameters
@@ -75,12 +83,16 @@ def test_sim_backend_follows_a_setpoint_and_reads_the_catheter(backend, default_
     for _ in range(200):
         backend.advance(p.dt)
         torques.append(backend.read().motor_torques)
-    np.testing.assert_allclose(np.mean(torques, axis=0), p.spool_radius * truth.tensions, atol=0.1 * chatter)
+    np.testing.assert_allclose(
+        np.mean(torques, axis=0), p.spool_radius * truth.tensions, atol=0.1 * chatter
+    )
 
 
 def test_simulated_time_is_exact_over_a_long_run(default_model):
     rate = 997.0  # a period that is not a round fraction of the tick
-    drive = SimDriveBackend(LinearCatheter(default_model), SpoolParameters(servo_rate=rate), torque_sensor_noise=0.0)
+    drive = SimDriveBackend(
+        LinearCatheter(default_model), SpoolParameters(servo_rate=rate), torque_sensor_noise=0.0
+    )
     drive.enable()
     drive.write_setpoints(np.array([1e-3, 0.5e-3, 0.0, 0.2e-3]))
     tick, asked = 1.0 / 30.0, 0.0
@@ -99,7 +111,9 @@ def test_simulated_time_is_exact_over_a_long_run(default_model):
         asked += duration
         assert abs(drive.simulated_time - asked) <= 0.5 / rate + 1e-9
     drive.advance(0.0)
-    print(f"\nreal-time factor, 4 tendons at {rate:g} Hz: {30.0 / wall:.1f} simulated s per wall s")
+    print(
+        f"\nreal-time factor, 4 tendons at {rate:g} Hz: {30.0 / wall:.1f} simulated s per wall s"
+    )
 
 
 def test_disabled_motors_give_no_torque_and_enable_does_not_jump(backend):
@@ -126,13 +140,17 @@ def test_disabled_motors_give_no_torque_and_enable_does_not_jump(backend):
 def test_torque_sensor_noise_statistics(default_model):
     bias = np.array([0.1, -0.2, 0.0, 0.05])
     sigma = 0.02
-    drive = SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=sigma, torque_sensor_bias=bias, seed=42)
+    drive = SimDriveBackend(
+        LinearCatheter(default_model), torque_sensor_noise=sigma, torque_sensor_bias=bias, seed=42
+    )
     drive.enable()
     drive.write_setpoints(np.full(4, 1e-3))
     drive.advance(0.08)
     truth = drive.catheter_state().tensions
     n = 4000
-    readings = np.array([drive.read().tensions for _ in range(n)])  # the plant is still between reads
+    readings = np.array(
+        [drive.read().tensions for _ in range(n)]
+    )  # the plant is still between reads
     error = readings - truth
     # 5 standard errors: of the mean sigma/sqrt(n), of the standard deviation ~sigma/sqrt(2n)
     np.testing.assert_allclose(error.mean(axis=0), bias, atol=5 * sigma / math.sqrt(n))
@@ -141,7 +159,9 @@ def test_torque_sensor_noise_statistics(default_model):
     same = SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=sigma, seed=42)
     other = SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=sigma, seed=42)
     np.testing.assert_array_equal(same.read().tensions, other.read().tensions)
-    scalar = SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=0.0, torque_sensor_bias=0.3)
+    scalar = SimDriveBackend(
+        LinearCatheter(default_model), torque_sensor_noise=0.0, torque_sensor_bias=0.3
+    )
     np.testing.assert_array_equal(scalar.read().tensions, 0.3)
 
 
@@ -171,16 +191,22 @@ ZERO_OFFSETS = np.array([0.5e-3, -0.5e-3, 0.3e-3, 0.0])
 
 
 @pytest.mark.parametrize("plant", ["linear", "cosserat"])
-def test_a_plant_with_tendon_zero_offsets_is_a_drive_whose_encoder_zeros_are_off(default_parameters, plant):
-    """The plant's catheter.tendon_zero_offsets (catheter_sim --plant-params): the encoders read the set-point,
-    the tendons sit at set-point - offset -- where the plant without offsets sits when commanded there."""
+def test_a_plant_with_tendon_zero_offsets_is_a_drive_whose_encoder_zeros_are_off(
+    default_parameters, plant
+):
+    """The plant's catheter.tendon_zero_offsets (catheter_sim --plant-params): the encoders read
+    the set-point,
+    the tendons sit at set-point - offset -- where the plant without offsets sits when commanded
+    there."""
     import dataclasses
 
     from catheter_control.sim.rod.plant import CosseratCatheter
 
     def make(params):
         model = BeamConfigurationModel(params)
-        catheter = LinearCatheter(model) if plant == "linear" else CosseratCatheter(model, solve_every=1)
+        catheter = (
+            LinearCatheter(model) if plant == "linear" else CosseratCatheter(model, solve_every=1)
+        )
         return SimDriveBackend(catheter, torque_sensor_noise=0.0, max_advance_wall_time=None)
 
     off = make(dataclasses.replace(default_parameters, tendon_zero_offsets=ZERO_OFFSETS))
@@ -191,9 +217,12 @@ def test_a_plant_with_tendon_zero_offsets_is_a_drive_whose_encoder_zeros_are_off
         backend.write_setpoints(setpoints)
         backend.advance(0.3)
     # the same tendons, the same tensions and shape; the readings differ by the offsets
-    np.testing.assert_allclose(off.catheter_state().tensions, exact.catheter_state().tensions, rtol=0, atol=0.02)
-    np.testing.assert_allclose(off.catheter_state().configuration, exact.catheter_state().configuration,
-                               rtol=0, atol=0.02)
+    np.testing.assert_allclose(
+        off.catheter_state().tensions, exact.catheter_state().tensions, rtol=0, atol=0.02
+    )
+    np.testing.assert_allclose(
+        off.catheter_state().configuration, exact.catheter_state().configuration, rtol=0, atol=0.02
+    )
     p = off.spool_parameters
     droop = p.steady_state_error(off.catheter_state().tensions) + 1.5 * p.count_displacement
     assert (np.abs(off.read().positions - y) <= droop).all()
@@ -201,7 +230,8 @@ def test_a_plant_with_tendon_zero_offsets_is_a_drive_whose_encoder_zeros_are_off
 
 # ---------------------------------------------------------------- supervisor
 def test_an_enable_the_backend_did_not_carry_out_is_refused_and_latched(backend):
-    """Was: a CANopen drive that never reached operation enabled (its backend quick-stopped and said why in
+    """Was: a CANopen drive that never reached operation enabled (its backend quick-stopped and
+    said why in
     ``fault``) was reported enabled: ``~/enable`` answered success with the motors off."""
     supervisor = _supervisor(backend)
 
@@ -245,7 +275,10 @@ def test_supervisor_clips_and_reports(backend):
     status = supervisor.update(0.05)
     assert status.level is Level.WARN and status.clipped_tendons == ("tendon_1", "tendon_2")
     values = dict(status.values)
-    assert values["clipped_tendons"] == "tendon_1,tendon_2" and values["limits_hit"] == "tendon_1,tendon_2"
+    assert (
+        values["clipped_tendons"] == "tendon_1,tendon_2"
+        and values["limits_hit"] == "tendon_1,tendon_2"
+    )
     assert "tendon_2" in status.slack_tendons and values["slack_free"] == "false"  # pushed: slack
     assert supervisor.command([1e-3, 1e-3, 1e-3, 1e-3], 0.06).clipped == ()
     backend.advance(0.05)
@@ -278,10 +311,18 @@ def test_supervisor_tension_fault_holds_and_reset_is_refused_while_over(backend)
         if status.mode is DriveMode.FAULT:
             fault_at = status
             break
-    assert fault_at is not None and fault_at.level is Level.ERROR and fault_at.fault_reason == FAULT_TENSION
-    assert set(fault_at.over_tension_tendons) <= {"tendon_0", "tendon_1"} and fault_at.over_tension_tendons
+    assert (
+        fault_at is not None
+        and fault_at.level is Level.ERROR
+        and fault_at.fault_reason == FAULT_TENSION
+    )
+    assert (
+        set(fault_at.over_tension_tendons) <= {"tendon_0", "tendon_1"}
+        and fault_at.over_tension_tendons
+    )
     assert "tendon_" in fault_at.fault_detail and "> 0.7 N" in fault_at.fault_detail
-    # bumpless: the set-points stay what they were (the command, written at once with no speed bound),
+    # bumpless: the set-points stay what they were (the command, written at once with no speed
+    # bound),
     # they are not re-servoed to the measured positions
     np.testing.assert_array_equal(backend.setpoints, np.full(4, 1e-3))
     assert backend.enabled  # holding, motors on
@@ -290,7 +331,8 @@ def test_supervisor_tension_fault_holds_and_reset_is_refused_while_over(backend)
     status = supervisor.update(0.3)
     assert status.mode is DriveMode.FAULT
     np.testing.assert_array_equal(backend.setpoints, np.full(4, 1e-3))
-    # at rest on the held set-points: behind them by the PD's load error r^2 T / kp, within two counts
+    # at rest on the held set-points: behind them by the PD's load error r^2 T / kp, within two
+    # counts
     p = backend.spool_parameters
     expected = 1e-3 - p.steady_state_error(backend.catheter_state().tensions)
     assert np.abs(backend.true_displacements() - expected).max() < 2 * p.count_displacement
@@ -340,15 +382,22 @@ def test_supervisor_estop_latches(backend):
     assert not supervisor.command(np.full(4, 1e-3), 0.07).applied
     assert supervisor.update(10.0).fault_reason == FAULT_ESTOP  # latched, whatever the time
     backend.advance(0.1)
-    assert supervisor.reset_fault() and supervisor.mode is DriveMode.DISABLED and not backend.enabled
+    assert (
+        supervisor.reset_fault() and supervisor.mode is DriveMode.DISABLED and not backend.enabled
+    )
     assert supervisor.enable() and backend.enabled
 
 
 def test_a_fault_latched_before_the_supervisor_is_restored_until_reset(backend):
-    """The node rebuilds its supervisor on configure; a fault it kept latches in the new one (issue 16 §1)."""
+    """The node rebuilds its supervisor on configure; a fault it kept latches in the new one (issue
+    16 §1)."""
     supervisor = _supervisor(backend)
     supervisor.restore_fault(FAULT_ESTOP, "emergency stop")
-    assert supervisor.mode is DriveMode.FAULT and supervisor.fault_detail == "emergency stop" and not backend.enabled
+    assert (
+        supervisor.mode is DriveMode.FAULT
+        and supervisor.fault_detail == "emergency stop"
+        and not backend.enabled
+    )
     assert not supervisor.enable() and not supervisor.command(np.full(4, 1e-3), 0.0).applied
     assert supervisor.reset_fault() and supervisor.mode is DriveMode.DISABLED
     with pytest.raises(ValueError, match="reason"):
@@ -357,8 +406,15 @@ def test_a_fault_latched_before_the_supervisor_is_restored_until_reset(backend):
 
 def test_supervisor_watchdog_holds_after_timeout(backend):
     n = backend.n_tendons
-    supervisor = DriveSupervisor(backend, np.full(n, -3e-3), np.full(n, 3e-3), 5.0, 0.5, max_speed=0.004,
-                                 command_name="tendon_command")
+    supervisor = DriveSupervisor(
+        backend,
+        np.full(n, -3e-3),
+        np.full(n, 3e-3),
+        5.0,
+        0.5,
+        max_speed=0.004,
+        command_name="tendon_command",
+    )
     supervisor.enable()
     supervisor.update(0.0)
     supervisor.command(np.full(4, 2e-3), 0.0)
@@ -371,7 +427,8 @@ def test_supervisor_watchdog_holds_after_timeout(backend):
     assert status.stale_command and status.level is Level.WARN
     assert "stale tendon_command: last 0.510 s ago, timeout 0.5 s" in status.message
     assert dict(status.values)["watchdog"] == "stale"
-    # bumpless: the set-points stay where the slew was (not re-servoed to the measured positions), and the
+    # bumpless: the set-points stay where the slew was (not re-servoed to the measured positions),
+    # and the
     # slew stops there, short of the stale target
     np.testing.assert_array_equal(backend.setpoints, before)
     np.testing.assert_array_equal(supervisor.target, before)
@@ -380,7 +437,9 @@ def test_supervisor_watchdog_holds_after_timeout(backend):
     assert supervisor.update(0.7).stale_command
     assert supervisor.command(np.full(4, 1e-3), 0.8).applied
     assert not supervisor.update(0.8).stale_command
-    no_watchdog = _supervisor(SimDriveBackend(LinearCatheter(backend.catheter.model)), timeout=math.inf)
+    no_watchdog = _supervisor(
+        SimDriveBackend(LinearCatheter(backend.catheter.model)), timeout=math.inf
+    )
     no_watchdog.enable()
     no_watchdog.command(np.zeros(4), 0.0)
     assert not no_watchdog.update(1e9).stale_command
@@ -426,7 +485,9 @@ def test_setpoints_slew_at_max_speed_and_follow_tightened_limits(backend):
         sup.update(0.01 * k)
     assert sup.setpoints == pytest.approx(np.full(n, 2e-3))
     sup.set_limits(np.full(n, -3e-3), np.full(n, 1e-3), 5.0, 10.0)
-    assert sup.target == pytest.approx(np.full(n, 1e-3))  # the target is clipped at once, the set-points slew there
+    assert sup.target == pytest.approx(
+        np.full(n, 1e-3)
+    )  # the target is clipped at once, the set-points slew there
     with pytest.raises(ValueError, match="max_speed"):
         sup.set_max_speed(-1.0)
 
@@ -448,10 +509,14 @@ def test_displacement_ramp_is_a_straight_line_at_the_speed_bound():
 
 
 # ------------------------------------------------- issue 9: bumpless hold, refusals, loop watchdog
-def _settled_under_load(default_model, command, timeout=0.5, max_speed=math.inf, tension_limit=20.0, tensions=None):
+def _settled_under_load(
+    default_model, command, timeout=0.5, max_speed=math.inf, tension_limit=20.0, tensions=None
+):
     backend = SimDriveBackend(LinearCatheter(default_model), torque_sensor_noise=0.0)
     n = backend.n_tendons
-    sup = DriveSupervisor(backend, np.full(n, -5e-3), np.full(n, 0.02), tension_limit, timeout, max_speed=max_speed)
+    sup = DriveSupervisor(
+        backend, np.full(n, -5e-3), np.full(n, 0.02), tension_limit, timeout, max_speed=max_speed
+    )
     sup.enable()
     sup.update(0.0)
     sup.command(command, 0.0, tensions)
@@ -461,15 +526,20 @@ def _settled_under_load(default_model, command, timeout=0.5, max_speed=math.inf,
     return backend, sup
 
 
-LOADED = np.array([0.0, 0.0, 0.0, 0.01])  # tendon_3 pulled 10 mm: ~6 N, i.e. ~85 um of PD load error
+LOADED = np.array(
+    [0.0, 0.0, 0.0, 0.01]
+)  # tendon_3 pulled 10 mm: ~6 N, i.e. ~85 um of PD load error
 
 
 def test_watchdog_hold_does_not_move_a_loaded_tendon(default_model):
-    """Was: the hold re-servoed to the measured positions, and the loaded tendon crept ~85 um towards slack."""
+    """Was: the hold re-servoed to the measured positions, and the loaded tendon crept ~85 um
+    towards slack."""
     backend, sup = _settled_under_load(default_model, LOADED, timeout=0.3)
     p = backend.spool_parameters
     tension = backend.catheter_state().tensions[3]
-    assert p.steady_state_error(tension) > 40 * p.count_displacement  # the load error a bad hold would release
+    assert (
+        p.steady_state_error(tension) > 40 * p.count_displacement
+    )  # the load error a bad hold would release
     before = backend.true_displacements()
     t = 0.25
     for _ in range(100):  # 0.5 s: the watchdog fires at 0.3 s, then holds
@@ -484,7 +554,9 @@ def test_tension_fault_hold_does_not_move_a_loaded_tendon(default_model):
     backend, sup = _settled_under_load(default_model, LOADED, timeout=10.0)
     p = backend.spool_parameters
     before = backend.true_displacements()
-    sup.set_limits(sup.lower_limits, sup.upper_limits, 0.5 * backend.catheter_state().tensions[3], 10.0)
+    sup.set_limits(
+        sup.lower_limits, sup.upper_limits, 0.5 * backend.catheter_state().tensions[3], 10.0
+    )
     t = 0.25
     for _ in range(60):
         t += 0.005
@@ -495,9 +567,12 @@ def test_tension_fault_hold_does_not_move_a_loaded_tendon(default_model):
 
 
 def test_stale_then_fresh_commands_do_not_move_a_loaded_tendon(default_model):
-    """A commander slower than the watchdog: stale and fresh alternate; the tendon stays (was ~94 um per cycle)."""
+    """A commander slower than the watchdog: stale and fresh alternate; the tendon stays (was ~94
+    um per cycle)."""
     backend, sup = _settled_under_load(default_model, LOADED, timeout=10.0, max_speed=0.05)
-    sup.set_limits(sup.lower_limits, sup.upper_limits, sup.tension_limit, 0.1)  # settled at 0.05 m/s first
+    sup.set_limits(
+        sup.lower_limits, sup.upper_limits, sup.tension_limit, 0.1
+    )  # settled at 0.05 m/s first
     p = backend.spool_parameters
     before = backend.true_displacements()
     t, stale_seen, track = 0.25, 0, []
@@ -533,7 +608,8 @@ def test_a_refused_command_is_kept_in_the_status(backend):
 
 
 def test_tightened_limit_applies_to_the_setpoints_without_a_speed_bound(backend):
-    """With max_speed = inf, the set-points were left beyond a tightened limit until the next command."""
+    """With max_speed = inf, the set-points were left beyond a tightened limit until the next
+    command."""
     sup = _supervisor(backend, limits=3e-3)
     sup.enable()
     sup.command(np.full(4, 2e-3), 0.0)
@@ -564,7 +640,9 @@ def test_loop_watchdog_disables_a_stalled_loop(backend):
     clock.t += 0.09
     assert not dog.check() and backend.enabled
     clock.t += 0.02
-    assert dog.check(late=True) is False and backend.enabled  # a late check gives one more timeout ...
+    assert (
+        dog.check(late=True) is False and backend.enabled
+    )  # a late check gives one more timeout ...
     clock.t += 0.11
     assert dog.check(late=True) and not backend.enabled  # ... once per stall
     detail = dog.take_trip()
@@ -594,15 +672,19 @@ def test_loop_watchdog_thread_disables_within_its_timeout(backend):
             dog.feed()
             time.sleep(0.01)
         assert backend.enabled and not dog.tripped
-        time.sleep(0.5)  # the loop stops: tripped within 0.05 s (+ one poll, + one late-check grace)
+        time.sleep(
+            0.5
+        )  # the loop stops: tripped within 0.05 s (+ one poll, + one late-check grace)
         assert not backend.enabled and dog.tripped
     finally:
         dog.stop()
 
 
 def test_loop_watchdog_feed_returns_how_long_the_loop_did_not_run_across_a_graced_stall(backend):
-    """A process stopped (SIGSTOP) stops the watchdog thread with the loop: its first check after the resume is
-    late and gives one more timeout; the loop's feed then says how long it did not run, for the loop to act on."""
+    """A process stopped (SIGSTOP) stops the watchdog thread with the loop: its first check after
+    the resume is
+    late and gives one more timeout; the loop's feed then says how long it did not run, for the
+    loop to act on."""
     from catheter_control.drive.watchdog import LoopWatchdog
 
     clock = _Clock()
@@ -632,7 +714,9 @@ def _run(backend, sup, t, duration, tick=0.005):
 
 
 def _model_tensions(default_model, command):
-    return LinearCatheter(default_model).state(command).tensions  # the linear plant is the slack-aware model
+    return (
+        LinearCatheter(default_model).state(command).tensions
+    )  # the linear plant is the slack-aware model
 
 
 def test_feedforward_removes_the_droop_and_tension_feedforward_switches_it_live(default_model):
@@ -642,7 +726,8 @@ def test_feedforward_removes_the_droop_and_tension_feedforward_switches_it_live(
     assert p.tension_feedforward and backend.supports_feedforward
     np.testing.assert_array_equal(sup.feedforward, tensions)
     np.testing.assert_allclose(backend.feedforward_torques, p.spool_radius * tensions)
-    # with the model's own tension fed forward the servo sits on its set-point (within the encoder's count)
+    # with the model's own tension fed forward the servo sits on its set-point (within the
+    # encoder's count)
     assert np.abs(backend.true_displacements() - LOADED).max() <= p.count_displacement
     assert p.steady_state_error(tensions[3]) > 40 * p.count_displacement  # the droop it removed
     backend.set_parameters({"tension_feedforward": False})  # live: the PD droop comes back
@@ -656,12 +741,20 @@ def test_feedforward_removes_the_droop_and_tension_feedforward_switches_it_live(
 
 def test_sim_backend_feedforward_is_checked_bounded_and_cleared_by_enable(backend):
     p = backend.spool_parameters
-    for bad, match in (([1.0, 1.0, 1.0], "4 feed-forward tensions"), ([1.0, math.nan, 0.0, 0.0], "finite"),
-                       ([1.0, -0.5, 0.0, 0.0], ">= 0"), (["a", 1, 1, 1], "tensions_n")):
+    for bad, match in (
+        ([1.0, 1.0, 1.0], "4 feed-forward tensions"),
+        ([1.0, math.nan, 0.0, 0.0], "finite"),
+        ([1.0, -0.5, 0.0, 0.0], ">= 0"),
+        (["a", 1, 1, 1], "tensions_n"),
+    ):
         with pytest.raises(ValueError, match=match):
             backend.write_feedforward(bad)
-    backend.write_feedforward([1e3, 1.0, 0.0, 0.0])  # 1 kN: 5 N m at the spool, 10 x the motor's limit
-    np.testing.assert_allclose(backend.feedforward_torques, [p.torque_limit, p.spool_radius, 0.0, 0.0])
+    backend.write_feedforward(
+        [1e3, 1.0, 0.0, 0.0]
+    )  # 1 kN: 5 N m at the spool, 10 x the motor's limit
+    np.testing.assert_allclose(
+        backend.feedforward_torques, [p.torque_limit, p.spool_radius, 0.0, 0.0]
+    )
     backend.enable()  # the enable hold carries no model tension
     np.testing.assert_array_equal(backend.feedforward_torques, 0.0)
     backend.write_feedforward([0.0, 0.0, 0.0, 2.0])
@@ -672,16 +765,29 @@ def test_sim_backend_feedforward_is_checked_bounded_and_cleared_by_enable(backen
 
 
 def test_a_backend_without_feedforward_ignores_it_after_checking(backend):
-    class Minimal(TendonDriveBackend):  # a third-party backend written before write_feedforward existed
+    class Minimal(
+        TendonDriveBackend
+    ):  # a third-party backend written before write_feedforward existed
         tendon_names = property(lambda self: ("a", "b"))
         enabled = property(lambda self: False)
 
-        def enable(self): pass
-        def disable(self): pass
-        def write_setpoints(self, positions_m): pass
-        def read(self): return DriveState(0.0, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
-        def advance(self, duration_s): pass
-        def close(self): pass
+        def enable(self):
+            pass
+
+        def disable(self):
+            pass
+
+        def write_setpoints(self, positions_m):
+            pass
+
+        def read(self):
+            return DriveState(0.0, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+
+        def advance(self, duration_s):
+            pass
+
+        def close(self):
+            pass
 
     drive = Minimal()
     assert not drive.supports_feedforward
@@ -697,8 +803,12 @@ def test_bad_feedforward_is_refused_and_keeps_the_setpoints_and_feedforward(back
     sup = _supervisor(backend, tension_limit=5.0)
     sup.enable()
     sup.command([1e-3, 0.0, 0.0, 0.0], 0.0, [1.0, 0.0, 0.0, 0.0])
-    for bad, match in (([1.0, math.nan, 0.0, 0.0], "tendon_1"), ([0.0, 0.0, -0.1, 0.0], "tendon_2"),
-                       ([1.0, 1.0], "expected 4 values"), (["x"] * 4, "real numbers")):
+    for bad, match in (
+        ([1.0, math.nan, 0.0, 0.0], "tendon_1"),
+        ([0.0, 0.0, -0.1, 0.0], "tendon_2"),
+        ([1.0, 1.0], "expected 4 values"),
+        (["x"] * 4, "real numbers"),
+    ):
         with pytest.raises(ValueError, match=match):
             sup.command([2e-3, 0.0, 0.0, 0.0], 0.1, bad)
         np.testing.assert_array_equal(sup.target, [1e-3, 0.0, 0.0, 0.0])
@@ -722,7 +832,8 @@ def test_bad_feedforward_is_refused_and_keeps_the_setpoints_and_feedforward(back
 
 
 def test_feedforward_never_outlives_its_command(backend):
-    """Disable, e-stop, loop stall, drive drop-out: zero, and enable starts without; a refusal while off adds none."""
+    """Disable, e-stop, loop stall, drive drop-out: zero, and enable starts without; a refusal
+    while off adds none."""
     sup = _supervisor(backend, tension_limit=20.0)
     ff = [0.5, 1.0, 0.0, 2.0]
     for stop in (sup.disable, sup.estop, lambda: sup.loop_stalled("test"), backend.disable):
@@ -750,7 +861,10 @@ def test_watchdog_hold_keeps_the_feedforward_and_does_not_move_a_loaded_tendon(d
     status, _ = _run(backend, sup, 0.25, 0.5)
     assert status.stale_command
     np.testing.assert_array_equal(sup.feedforward, tensions)  # it goes with the held set-points
-    assert np.abs(backend.true_displacements() - before).max() < backend.spool_parameters.count_displacement
+    assert (
+        np.abs(backend.true_displacements() - before).max()
+        < backend.spool_parameters.count_displacement
+    )
 
 
 def test_tension_fault_drops_the_feedforward_towards_less_tension(default_model):
@@ -763,17 +877,26 @@ def test_tension_fault_drops_the_feedforward_towards_less_tension(default_model)
     assert status.fault_reason == FAULT_TENSION and backend.enabled
     np.testing.assert_array_equal(sup.feedforward, 0.0)
     np.testing.assert_array_equal(backend.feedforward_torques, 0.0)
-    # the held tendon relaxes by the feed-forward's share r^2 T_ff / kp (to the PD droop), never pulls further
+    # the held tendon relaxes by the feed-forward's share r^2 T_ff / kp (to the PD droop), never
+    # pulls further
     relaxed = before - backend.true_displacements()
-    assert relaxed[3] == pytest.approx(p.steady_state_error(tensions[3]), abs=2 * p.count_displacement)
+    assert relaxed[3] == pytest.approx(
+        p.steady_state_error(tensions[3]), abs=2 * p.count_displacement
+    )
     assert backend.catheter_state().tensions[3] < pulled
 
 
 def test_feedforward_follows_the_slew_from_the_smaller_side(default_model):
-    """While the set-points slew, each tendon gets min(in force, new); the new command's in full on arrival."""
+    """While the set-points slew, each tendon gets min(in force, new); the new command's in full on
+    arrival."""
     first = np.array([0.0, 0.0, 0.0, 2e-3])
-    backend, sup = _settled_under_load(default_model, first, timeout=10.0, max_speed=0.01,
-                                       tensions=_model_tensions(default_model, first))
+    backend, sup = _settled_under_load(
+        default_model,
+        first,
+        timeout=10.0,
+        max_speed=0.01,
+        tensions=_model_tensions(default_model, first),
+    )
     old = sup.feedforward
     second = np.array([2e-3, 0.0, 0.0, 1e-3])  # tendon_0 up, tendon_3 down: 0.2 s at 10 mm/s
     new = _model_tensions(default_model, second)

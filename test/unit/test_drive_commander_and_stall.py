@@ -1,4 +1,5 @@
-"""One commander per drive without ROS (issue 16): CommanderGate tells the commander's messages from another
+"""One commander per drive without ROS (issue 16): CommanderGate tells the commander's messages
+from another
 publisher's by their writers' sequence numbers."""
 
 from __future__ import annotations
@@ -20,8 +21,10 @@ def _gate(first_seq=1, publishers=None):
 
 @pytest.mark.parametrize("seed", range(20))
 def test_the_commanders_messages_are_told_from_anothers_in_any_arrival_order(seed):
-    """The commander at 50 (a second of 50 Hz), another from 1: each accepted or refused by its stream alone,
-    however the two streams interleave (their messages arrive through different writers, in no set order)."""
+    """The commander at 50 (a second of 50 Hz), another from 1: each accepted or refused by its
+    stream alone,
+    however the two streams interleave (their messages arrive through different writers, in no set
+    order)."""
     rng = np.random.default_rng(seed)
     gate = _gate(50)
     gate.graph({A: "/a", B: "/b"})
@@ -47,7 +50,8 @@ def test_messages_lost_from_either_stream_are_still_told_apart():
 
 
 def test_publishers_in_lock_step_are_all_refused():
-    """Two streams at the same count cannot be told apart: hold (refuse both) rather than follow either."""
+    """Two streams at the same count cannot be told apart: hold (refuse both) rather than follow
+    either."""
     gate = _gate(5)
     gate.graph({A: "/a", B: "/b"})
     assert gate.admit(5) is not None  # b at a's count

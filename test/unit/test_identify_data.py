@@ -1,4 +1,5 @@
-"""Identification data (issue 11 §2): the CSV tracker log and the bag reader with its settle detector (no ROS)."""
+"""Identification data (issue 11 §2): the CSV tracker log and the bag reader with its settle
+detector (no ROS)."""
 
 from __future__ import annotations
 
@@ -26,11 +27,14 @@ def _write(path: Path, text: str) -> Path:
 
 # ----------------------------------------------------------------------- CSV
 def test_csv_is_read_in_metres_in_model_order_with_commands(tmp_path):
-    # columns in another order than the model's; mm; the first two rows are one command (encoders did not move)
-    text = ("tip_z,time,tendon_3,tendon_2,tendon_1,tendon_0,tip_x,tip_y\n"
-            "100.0,0.0,4.0,3.0,2.0,1.0,10.0,20.0\n"
-            "100.5,0.1,4.0,3.0,2.0,1.0,10.5,20.5\n"
-            "101.0,0.2,4.5,3.0,2.0,1.0,11.0,21.0\n")
+    # columns in another order than the model's; mm; the first two rows are one command (encoders
+    # did not move)
+    text = (
+        "tip_z,time,tendon_3,tendon_2,tendon_1,tendon_0,tip_x,tip_y\n"
+        "100.0,0.0,4.0,3.0,2.0,1.0,10.0,20.0\n"
+        "100.5,0.1,4.0,3.0,2.0,1.0,10.5,20.5\n"
+        "101.0,0.2,4.5,3.0,2.0,1.0,11.0,21.0\n"
+    )
     s = read_csv(_write(tmp_path / "log.csv", text), NAMES, units="mm")
     np.testing.assert_allclose(s.displacements[0], [1e-3, 2e-3, 3e-3, 4e-3])
     np.testing.assert_allclose(s.tip[2], [0.011, 0.021, 0.101])
@@ -40,24 +44,39 @@ def test_csv_is_read_in_metres_in_model_order_with_commands(tmp_path):
 
 
 def test_csv_tangent_is_normalised_and_unitless(tmp_path):
-    text = HEADER + ",tangent_x,tangent_y,tangent_z\n" + "\n".join(
-        f"{k},0,0,0,{k},0,0,{64 + k},0,0,2" for k in range(3)) + "\n"
+    text = (
+        HEADER
+        + ",tangent_x,tangent_y,tangent_z\n"
+        + "\n".join(f"{k},0,0,0,{k},0,0,{64 + k},0,0,2" for k in range(3))
+        + "\n"
+    )
     s = read_csv(_write(tmp_path / "log.csv", text), NAMES, units="mm")
     np.testing.assert_allclose(s.tangent, np.tile([0.0, 0.0, 1.0], (3, 1)))
 
 
-@pytest.mark.parametrize("text, message", [
-    ("time,tendon_0,tendon_1,tendon_2,tip_x,tip_y,tip_z\n0,0,0,0,0,0,0\n", "missing column 'tendon_3'"),
-    (HEADER + ",pressure\n", "unknown column 'pressure'"),
-    (HEADER + ",tangent_x\n", "missing column 'tangent_y'"),
-    (HEADER + "\n0,0,0,0,0,0,0,0\n0.1,0,0,abc,0,0,0,0\n0.2,0,0,0,0,0,0,0\n",
-     "row 3, column 'tendon_2': expected a number, got 'abc'"),
-    (HEADER + "\n0,0,0,0,0,0,0,0\n0.1,0,0,0,0,0,0\n", "row 3: expected 8 values"),
-    (HEADER + "\n0,0,0,0,0,0,0,nan\n", "row 2, column 'tip_z': expected a finite number"),
-    (HEADER + "\n0,0,0,0,0,0,0,0\n0.1,0,0,0,0,0,0,0\n", "too few rows: 2 samples, expected at least 3"),
-    ("", "empty"),
-    ("time,time,tendon_0\n", "column 'time' appears more than once"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (
+            "time,tendon_0,tendon_1,tendon_2,tip_x,tip_y,tip_z\n0,0,0,0,0,0,0\n",
+            "missing column 'tendon_3'",
+        ),
+        (HEADER + ",pressure\n", "unknown column 'pressure'"),
+        (HEADER + ",tangent_x\n", "missing column 'tangent_y'"),
+        (
+            HEADER + "\n0,0,0,0,0,0,0,0\n0.1,0,0,abc,0,0,0,0\n0.2,0,0,0,0,0,0,0\n",
+            "row 3, column 'tendon_2': expected a number, got 'abc'",
+        ),
+        (HEADER + "\n0,0,0,0,0,0,0,0\n0.1,0,0,0,0,0,0\n", "row 3: expected 8 values"),
+        (HEADER + "\n0,0,0,0,0,0,0,nan\n", "row 2, column 'tip_z': expected a finite number"),
+        (
+            HEADER + "\n0,0,0,0,0,0,0,0\n0.1,0,0,0,0,0,0,0\n",
+            "too few rows: 2 samples, expected at least 3",
+        ),
+        ("", "empty"),
+        ("time,time,tendon_0\n", "column 'time' appears more than once"),
+    ],
+)
 def test_bad_csv_names_what_is_wrong(tmp_path, text, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
         read_csv(_write(tmp_path / "bad.csv", text), NAMES, units="mm")
@@ -91,13 +110,23 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 def _header(t: float):
     Header = TYPESTORE.types["std_msgs/msg/Header"]
     Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
-    return Header(stamp=Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9))), frame_id="catheter_base")
+    return Header(
+        stamp=Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9))), frame_id="catheter_base"
+    )
 
 
-def _write_bag(path: Path, ns: str = "/catheter", tip: bool = True, tendon: bool = True, configuration: bool = False,
-               steps: int = 4) -> list[np.ndarray]:
-    """A bag as the suite records it: encoders at 100 Hz stepping through ``steps`` commands (0.1 s ramps, 1 s
-    holds), the tip at 30 Hz (moving with the ramp, still during the hold). Returns the held displacements."""
+def _write_bag(
+    path: Path,
+    ns: str = "/catheter",
+    tip: bool = True,
+    tendon: bool = True,
+    configuration: bool = False,
+    steps: int = 4,
+) -> list[np.ndarray]:
+    """A bag as the suite records it: encoders at 100 Hz stepping through ``steps`` commands (0.1 s
+    ramps, 1 s
+    holds), the tip at 30 Hz (moving with the ramp, still during the hold). Returns the held
+    displacements."""
     JointState = TYPESTORE.types["sensor_msgs/msg/JointState"]
     PoseStamped = TYPESTORE.types["geometry_msgs/msg/PoseStamped"]
     Pose = TYPESTORE.types["geometry_msgs/msg/Pose"]
@@ -112,34 +141,79 @@ def _write_bag(path: Path, ns: str = "/catheter", tip: bool = True, tendon: bool
         k = min(int(t // period), steps - 1)
         previous = holds[k - 1] if k else np.zeros(4)
         u = min((t - k * period) / ramp, 1.0)
-        return previous + u * (holds[k] - previous), (holds[k] - previous) / ramp if u < 1.0 else np.zeros(4)
+        return previous + u * (holds[k] - previous), (
+            holds[k] - previous
+        ) / ramp if u < 1.0 else np.zeros(4)
 
     with Writer(path, version=9) as writer:
-        c_enc = writer.add_connection(f"{ns}/tendon_states", "sensor_msgs/msg/JointState", typestore=TYPESTORE) \
-            if tendon else None
-        c_tip = writer.add_connection(f"{ns}/tip_measured", "geometry_msgs/msg/PoseStamped", typestore=TYPESTORE) \
-            if tip else None
-        c_q = writer.add_connection(f"{ns}/configuration_measured", "std_msgs/msg/Float64MultiArray",
-                                    typestore=TYPESTORE) if configuration else None
-        c_other = writer.add_connection("/other", "std_msgs/msg/Float64MultiArray", typestore=TYPESTORE)
+        c_enc = (
+            writer.add_connection(
+                f"{ns}/tendon_states", "sensor_msgs/msg/JointState", typestore=TYPESTORE
+            )
+            if tendon
+            else None
+        )
+        c_tip = (
+            writer.add_connection(
+                f"{ns}/tip_measured", "geometry_msgs/msg/PoseStamped", typestore=TYPESTORE
+            )
+            if tip
+            else None
+        )
+        c_q = (
+            writer.add_connection(
+                f"{ns}/configuration_measured",
+                "std_msgs/msg/Float64MultiArray",
+                typestore=TYPESTORE,
+            )
+            if configuration
+            else None
+        )
+        c_other = writer.add_connection(
+            "/other", "std_msgs/msg/Float64MultiArray", typestore=TYPESTORE
+        )
         end = steps * period
         for t in np.arange(0.0, end, 0.01):
             y, v = y_at(t)
-            msg = JointState(header=_header(t), name=list(NAMES), position=y, velocity=v, effort=np.zeros(4))
+            msg = JointState(
+                header=_header(t), name=list(NAMES), position=y, velocity=v, effort=np.zeros(4)
+            )
             if c_enc is not None:
-                writer.write(c_enc, int(t * 1e9) + 1000, TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+                writer.write(
+                    c_enc,
+                    int(t * 1e9) + 1000,
+                    TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/JointState"),
+                )
         for t in np.arange(0.005, end, 1 / 30):
             y, _ = y_at(t)
             p = Point(x=float(y[0]), y=0.8, z=float(y[1]))  # the tip follows the encoders
-            pose = PoseStamped(header=_header(t), pose=Pose(position=p, orientation=Quaternion(x=0.0, y=0.0, z=0.0,
-                                                                                             w=1.0)))
+            pose = PoseStamped(
+                header=_header(t),
+                pose=Pose(position=p, orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+            )
             if c_tip is not None:
-                writer.write(c_tip, int(t * 1e9) + 2000, TYPESTORE.serialize_cdr(pose, "geometry_msgs/msg/PoseStamped"))
+                writer.write(
+                    c_tip,
+                    int(t * 1e9) + 2000,
+                    TYPESTORE.serialize_cdr(pose, "geometry_msgs/msg/PoseStamped"),
+                )
             if c_q is not None:
-                q = Float64MultiArray(layout=Layout(dim=[], data_offset=0), data=np.r_[y[:3] * 10, np.nan, 0, 0])
-                writer.write(c_q, int(t * 1e9) + 3000, TYPESTORE.serialize_cdr(q, "std_msgs/msg/Float64MultiArray"))
-        writer.write(c_other, 1, TYPESTORE.serialize_cdr(
-            Float64MultiArray(layout=Layout(dim=[], data_offset=0), data=np.zeros(1)), "std_msgs/msg/Float64MultiArray"))
+                q = Float64MultiArray(
+                    layout=Layout(dim=[], data_offset=0), data=np.r_[y[:3] * 10, np.nan, 0, 0]
+                )
+                writer.write(
+                    c_q,
+                    int(t * 1e9) + 3000,
+                    TYPESTORE.serialize_cdr(q, "std_msgs/msg/Float64MultiArray"),
+                )
+        writer.write(
+            c_other,
+            1,
+            TYPESTORE.serialize_cdr(
+                Float64MultiArray(layout=Layout(dim=[], data_offset=0), data=np.zeros(1)),
+                "std_msgs/msg/Float64MultiArray",
+            ),
+        )
     return holds
 
 
@@ -148,7 +222,8 @@ def test_bag_keeps_settled_samples_paired_with_the_nearest_encoder_reading(tmp_p
     thresholds = SettleThresholds()
     s = read_bag(tmp_path / "bag", NAMES, thresholds)
     assert s.n_commands == 4
-    # every kept sample sits in a hold, settled for the window: its encoder reading is a held one, its tip too
+    # every kept sample sits in a hold, settled for the window: its encoder reading is a held one,
+    # its tip too
     for y, tip in zip(s.displacements, s.tip):
         assert min(np.abs(y - h).max() for h in holds) < 1e-12
         np.testing.assert_allclose(tip, [y[0], 0.8, y[1]], atol=1e-12)
@@ -172,25 +247,32 @@ def test_bag_errors_name_what_is_missing(tmp_path):
     with pytest.raises(ValueError, match="missing topic <ns>/tendon_states"):
         read_bag(tmp_path / "no_enc", NAMES)
     _write_bag(tmp_path / "no_tip", tip=False)
-    with pytest.raises(ValueError, match="missing topics <ns>/tip_measured .* and <ns>/configuration_measured"):
+    with pytest.raises(
+        ValueError, match="missing topics <ns>/tip_measured .* and <ns>/configuration_measured"
+    ):
         read_bag(tmp_path / "no_tip", NAMES)
     with Writer(tmp_path / "empty", version=9) as writer:
-        writer.add_connection("/catheter/tendon_states", "sensor_msgs/msg/JointState", typestore=TYPESTORE)
+        writer.add_connection(
+            "/catheter/tendon_states", "sensor_msgs/msg/JointState", typestore=TYPESTORE
+        )
     with pytest.raises(ValueError, match="the bag is empty"):
         read_bag(tmp_path / "empty", NAMES)
     _write_bag(tmp_path / "ok")
     with pytest.raises(ValueError, match="no tendon 'cable_9'"):
         read_bag(tmp_path / "ok", ("cable_9",))
-    # a settle window longer than any hold: nothing is settled, and the message gives the thresholds
+    # a settle window longer than any hold: nothing is settled, and the message gives the
+    # thresholds
     with pytest.raises(ValueError, match="too few settled samples: 0 .*over 2 s"):
         read_bag(tmp_path / "ok", NAMES, SettleThresholds(window=2.0))
 
 
 # ------------------------------------------------- the suite's excitation bag
 def test_reads_the_suites_excitation_bag(tmp_path):
-    """test/data/identify_bag (make_identify_bag.py): 20 settled commands of catheter_demo --scenario excite.
+    """test/data/identify_bag (make_identify_bag.py): 20 settled commands of catheter_demo
+    --scenario excite.
 
-    The drive's velocity field reads ~1.5 mm/s at rest there: the settle detector uses the encoders' slope."""
+    The drive's velocity field reads ~1.5 mm/s at rest there: the settle detector uses the
+    encoders' slope."""
     import json
 
     root = Path(__file__).resolve().parents[1] / "data"
@@ -206,15 +288,29 @@ def test_reads_the_suites_excitation_bag(tmp_path):
 
 
 # -------------------------------------------------------- numbers, order, limits (issue 16 §4)
-@pytest.mark.parametrize("text, value", [("1.5", 1.5), (" -2e-3 ", -2e-3), (".5", 0.5), ("1.", 1.0), ("+3", 3.0),
-                                         ("6.02E23", 6.02e23), ("0", 0.0)])
+@pytest.mark.parametrize(
+    "text, value",
+    [
+        ("1.5", 1.5),
+        (" -2e-3 ", -2e-3),
+        (".5", 0.5),
+        ("1.", 1.0),
+        ("+3", 3.0),
+        ("6.02E23", 6.02e23),
+        ("0", 0.0),
+    ],
+)
 def test_parse_real_reads_decimal_and_scientific_notation(text, value):
     assert parse_real(text) == value
 
 
-@pytest.mark.parametrize("text", ["1_5", "0x10", "", "1e", "1.5.3", "--1", "1,5", "one", "1e5_0", "٣"])
+@pytest.mark.parametrize(
+    "text", ["1_5", "0x10", "", "1e", "1.5.3", "--1", "1,5", "one", "1e5_0", "٣"]
+)
 def test_parse_real_refuses_what_float_would_take_or_is_no_number(text):
-    with pytest.raises(ValueError, match="expected a number, got .* \\(decimal or scientific notation\\)"):
+    with pytest.raises(
+        ValueError, match="expected a number, got .* \\(decimal or scientific notation\\)"
+    ):
         parse_real(text)
 
 
@@ -227,7 +323,9 @@ def test_parse_real_refuses_non_finite_unless_asked(text):
 
 def _log(n: int, start: int = 0) -> list[str]:
     # two samples per command
-    return [f"{0.1 * k:.1f},{(k // 2) % 5},0,0,{k // 2 % 5},{k},1,2" for k in range(start, start + n)]
+    return [
+        f"{0.1 * k:.1f},{(k // 2) % 5},0,0,{k // 2 % 5},{k},1,2" for k in range(start, start + n)
+    ]
 
 
 def test_csv_byte_order_mark_is_not_part_of_the_first_column(tmp_path):
@@ -258,7 +356,9 @@ def test_csv_rows_name_the_file_line_with_blank_lines_between(tmp_path):
 def test_csv_row_limit_is_documented_default_and_can_be_raised(tmp_path):
     from catheter_control.identify.data import MAX_ROWS
 
-    path = _write(tmp_path / "long.csv", "\n".join([HEADER, *(["0,0,0,0,0,0,0,0"] * (MAX_ROWS + 1))]) + "\n")
+    path = _write(
+        tmp_path / "long.csv", "\n".join([HEADER, *(["0,0,0,0,0,0,0,0"] * (MAX_ROWS + 1))]) + "\n"
+    )
     with pytest.raises(ValueError, match=f"more than {MAX_ROWS} data rows .*--max-rows"):
         read_csv(path, NAMES)
     lines = []
@@ -270,15 +370,21 @@ def test_csv_in_any_row_order_is_the_same_samples(tmp_path):
     rows = _log(20)
     a = read_csv(_write(tmp_path / "a.csv", "\n".join([HEADER, *rows]) + "\n"), NAMES)
     order = np.random.default_rng(0).permutation(len(rows))
-    b = read_csv(_write(tmp_path / "b.csv", "\n".join([HEADER, *(rows[k] for k in order)]) + "\n"), NAMES)
+    b = read_csv(
+        _write(tmp_path / "b.csv", "\n".join([HEADER, *(rows[k] for k in order)]) + "\n"), NAMES
+    )
     for field in ("displacements", "tip", "command", "time"):
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
-    assert a.command.tolist() == [k // 2 for k in range(20)]  # two samples per command, in time order
+    assert a.command.tolist() == [
+        k // 2 for k in range(20)
+    ]  # two samples per command, in time order
 
 
 def test_split_does_not_depend_on_the_order_or_numbering_of_the_samples():
     y = np.repeat(np.arange(20.0)[:, None] * 1e-3, 5, axis=0) * np.ones((1, 4))
-    s = Samples(y, np.zeros((100, 3)), None, None, commands_from_displacements(y), np.arange(100.0))
+    s = Samples(
+        y, np.zeros((100, 3)), None, None, commands_from_displacements(y), np.arange(100.0)
+    )
     order = np.random.default_rng(1).permutation(100)
     renumbered = (19 - s.command)[order]  # other numbers for the same commands, samples shuffled
     t = Samples(y[order], np.zeros((100, 3)), None, None, renumbered, np.arange(100.0)[order])
@@ -291,10 +397,14 @@ def test_a_killed_or_truncated_bag_names_the_repair(tmp_path):
     _write_bag(tmp_path / "bag")
     (storage,) = (tmp_path / "bag").glob("*.db3")
     storage.write_bytes(storage.read_bytes()[:4096])
-    with pytest.raises(ValueError, match="cannot read the bag: .*repair it with: bag_recorder --reindex"):
+    with pytest.raises(
+        ValueError, match="cannot read the bag: .*repair it with: bag_recorder --reindex"
+    ):
         read_bag(tmp_path / "bag", NAMES)
     (tmp_path / "bag" / "metadata.yaml").unlink()
-    with pytest.raises(ValueError, match=r"not a whole bag: .*\.db3 has no metadata.yaml .*bag_recorder --reindex"):
+    with pytest.raises(
+        ValueError, match=r"not a whole bag: .*\.db3 has no metadata.yaml .*bag_recorder --reindex"
+    ):
         read_bag(tmp_path / "bag", NAMES)
 
 
@@ -302,7 +412,9 @@ def test_a_long_bag_read_reports_its_progress(tmp_path, monkeypatch):
     import catheter_control.identify.data as data
 
     _write_bag(tmp_path / "bag")
-    monkeypatch.setattr(data, "PROGRESS_ROWS", 100)  # the bag has ~580 messages of the wanted topics
+    monkeypatch.setattr(
+        data, "PROGRESS_ROWS", 100
+    )  # the bag has ~580 messages of the wanted topics
     lines = []
     read_bag(tmp_path / "bag", NAMES, progress=lines.append)
     assert len(lines) == 5 and lines[0].endswith("read 100 of 572 messages"), lines

@@ -30,7 +30,9 @@ def test_default_file_is_table_one_in_si(default_parameters):
     assert [t.section for t in p.tendons] == [1, 1, 2, 2]
     expected_mm = [[1.98, -0.21], [0.01, -2.00], [-1.94, 0.48], [-0.15, 1.99]]
     for tendon, loc in zip(p.tendons, expected_mm):
-        assert tendon.location == pytest.approx(np.tile(np.array(loc) * 1e-3, (tendon.section + 1, 1)))
+        assert tendon.location == pytest.approx(
+            np.tile(np.array(loc) * 1e-3, (tendon.section + 1, 1))
+        )
         assert tendon.stiffness == 4450.0
     assert p.outer_radius == pytest.approx(2e-3)
 
@@ -51,13 +53,27 @@ def test_ros_form_round_trips(default_parameters):
 
 def test_ros_form_accepts_prefixed_names(default_parameters):
     prefixed = {f"catheter.{k}": v for k, v in default_parameters.to_ros_parameters().items()}
-    assert CatheterParameters.from_ros_parameters(prefixed).tendon_names == default_parameters.tendon_names
+    assert (
+        CatheterParameters.from_ros_parameters(prefixed).tendon_names
+        == default_parameters.tendon_names
+    )
 
 
 def test_per_section_tendon_locations(tmp_path):
     values = _valid()
     # tendon_0, tendon_1 end on section 1 (2 locations each), tendon_2, tendon_3 on 2 (3 each)
-    values["tendon_locations_x"] = [1e-3, 1.1e-3, 0.0, 0.0, -1e-3, -1e-3, -1.2e-3, 0.0, 0.1e-3, 0.2e-3]
+    values["tendon_locations_x"] = [
+        1e-3,
+        1.1e-3,
+        0.0,
+        0.0,
+        -1e-3,
+        -1e-3,
+        -1.2e-3,
+        0.0,
+        0.1e-3,
+        0.2e-3,
+    ]
     values["tendon_locations_z"] = [0.0, 0.0, -1e-3, -1e-3, 0.0, 0.0, 0.1e-3, 1e-3, 1e-3, 1e-3]
     p = CatheterParameters.from_ros_parameters(values)
     assert p.tendons[0].location.tolist() == [[1e-3, 0.0], [1.1e-3, 0.0]]
@@ -84,7 +100,8 @@ def test_infinite_tendon_stiffness_means_inextensible(tmp_path):
 def test_yaml_infinity_loads(tmp_path):
     doc = yaml.safe_load(DEFAULT_YAML.read_text())
     text = DEFAULT_YAML.read_text().replace(
-        "tendon_stiffness: [4450.0, 4450.0, 4450.0, 4450.0]", "tendon_stiffness: [.inf, 4450.0, .inf, 4450.0]"
+        "tendon_stiffness: [4450.0, 4450.0, 4450.0, 4450.0]",
+        "tendon_stiffness: [.inf, 4450.0, .inf, 4450.0]",
     )
     assert doc  # the file parses
     path = tmp_path / "c.yaml"
@@ -96,33 +113,94 @@ def test_yaml_infinity_loads(tmp_path):
 @pytest.mark.parametrize(
     "change, message",
     [
-        (lambda v: v.update(section_lengths=[0.7, -0.064, 0.061]), r"catheter.section_lengths\[1\].*> 0.*-0.064"),
-        (lambda v: v.update(section_axial_stiffness=[8890.0, 0.0, 530.0]), r"section_axial_stiffness\[1\].*> 0"),
-        (lambda v: v.update(section_bending_stiffness=[10.0, 5.3e-4, math.nan]), r"section_bending_stiffness\[2\].*nan"),
-        (lambda v: v.update(section_bending_stiffness=[10.0, 5.3e-4]), r"section_bending_stiffness: expected 3 values"),
+        (
+            lambda v: v.update(section_lengths=[0.7, -0.064, 0.061]),
+            r"catheter.section_lengths\[1\].*> 0.*-0.064",
+        ),
+        (
+            lambda v: v.update(section_axial_stiffness=[8890.0, 0.0, 530.0]),
+            r"section_axial_stiffness\[1\].*> 0",
+        ),
+        (
+            lambda v: v.update(section_bending_stiffness=[10.0, 5.3e-4, math.nan]),
+            r"section_bending_stiffness\[2\].*nan",
+        ),
+        (
+            lambda v: v.update(section_bending_stiffness=[10.0, 5.3e-4]),
+            r"section_bending_stiffness: expected 3 values",
+        ),
         (lambda v: v.update(tendon_sections=[1, 1, 2]), r"tendon_sections: expected 4 values"),
-        (lambda v: v.update(tendon_sections=[1, 1, 2, 3]), r"tendon_sections\[3\].*section 3.*sections 0..2"),
+        (
+            lambda v: v.update(tendon_sections=[1, 1, 2, 3]),
+            r"tendon_sections\[3\].*section 3.*sections 0..2",
+        ),
         (lambda v: v.update(tendon_sections=[1, 2, 1, 2]), r"tendon_sections\[2\].*grouped"),
         (lambda v: v.update(tendon_names=["a", "b", "a", "c"]), r"duplicate name 'a'"),
-        (lambda v: v.update(tendon_stiffness=[4450.0, -1.0, 4450.0, 4450.0]), r"tendon_stiffness\[1\].*K_t > 0"),
-        (lambda v: v.update(tendon_stiffness=[4450.0, math.nan, 4450.0, 4450.0]), r"tendon_stiffness\[1\]"),
-        (lambda v: v.update(tendon_locations_x=[0.0, 0.0, math.inf, 0.0]), r"tendon_locations_x\[2\].*finite"),
-        (lambda v: v.update(tendon_locations_x=[0.0, 0.0, 0.0]), r"tendon_locations_z: expected as many"),
-        (lambda v: v.update(tendon_locations_x=[0.0] * 5, tendon_locations_z=[0.0] * 5), r"expected 4 values.*or 10"),
-        (lambda v: v.update(section_axial_stiffness=[8890, 530.0, 530.0]), r"section_axial_stiffness\[0\].*8890.0"),
+        (
+            lambda v: v.update(tendon_stiffness=[4450.0, -1.0, 4450.0, 4450.0]),
+            r"tendon_stiffness\[1\].*K_t > 0",
+        ),
+        (
+            lambda v: v.update(tendon_stiffness=[4450.0, math.nan, 4450.0, 4450.0]),
+            r"tendon_stiffness\[1\]",
+        ),
+        (
+            lambda v: v.update(tendon_locations_x=[0.0, 0.0, math.inf, 0.0]),
+            r"tendon_locations_x\[2\].*finite",
+        ),
+        (
+            lambda v: v.update(tendon_locations_x=[0.0, 0.0, 0.0]),
+            r"tendon_locations_z: expected as many",
+        ),
+        (
+            lambda v: v.update(tendon_locations_x=[0.0] * 5, tendon_locations_z=[0.0] * 5),
+            r"expected 4 values.*or 10",
+        ),
+        (
+            lambda v: v.update(section_axial_stiffness=[8890, 530.0, 530.0]),
+            r"section_axial_stiffness\[0\].*8890.0",
+        ),
         (lambda v: v.update(tendon_names="tendon_0"), r"tendon_names: expected a list"),
         (lambda v: v.update(outer_radius=-1.0), r"outer_radius.*> 0"),
         (lambda v: v.pop("tendon_stiffness"), r"catheter.tendon_stiffness: missing"),
         (lambda v: v.update(tendon_stifness=[1.0]), r"tendon_stifness: unknown parameter"),
-        (lambda v: v.update(section_lengths=[], section_axial_stiffness=[], section_bending_stiffness=[],
-                            tendon_sections=[0, 0, 0, 0]), r"section_lengths: expected at least one section"),
-        (lambda v: v.update(tendon_zero_offsets=[0.0, 0.0, 0.0]), r"tendon_zero_offsets: expected 4 values"),
-        (lambda v: v.update(tendon_zero_offsets=[0.0, math.nan, 0.0, 0.0]), r"tendon_zero_offsets\[1\].*finite"),
-        (lambda v: v.update(tendon_zero_offsets=[0.0, 0.0, math.inf, 0.0]), r"tendon_zero_offsets\[2\].*finite"),
-        (lambda v: v.update(tendon_zero_offsets=[0, 0.0, 0.0, 0.0]), r"tendon_zero_offsets\[0\].*0.0"),
-        (lambda v: v.update(tendon_free_lengths=[0.0, -1e-3, 0.0, 0.0]), r"tendon_free_lengths\[1\].*>= 0"),
-        (lambda v: v.update(tendon_free_lengths=[0.1] * 5), r"tendon_free_lengths: expected 4 values"),
-        (lambda v: v.update(tendon_free_lengths=[0.0, 0.0, 0.0, math.inf]), r"tendon_free_lengths\[3\].*finite"),
+        (
+            lambda v: v.update(
+                section_lengths=[],
+                section_axial_stiffness=[],
+                section_bending_stiffness=[],
+                tendon_sections=[0, 0, 0, 0],
+            ),
+            r"section_lengths: expected at least one section",
+        ),
+        (
+            lambda v: v.update(tendon_zero_offsets=[0.0, 0.0, 0.0]),
+            r"tendon_zero_offsets: expected 4 values",
+        ),
+        (
+            lambda v: v.update(tendon_zero_offsets=[0.0, math.nan, 0.0, 0.0]),
+            r"tendon_zero_offsets\[1\].*finite",
+        ),
+        (
+            lambda v: v.update(tendon_zero_offsets=[0.0, 0.0, math.inf, 0.0]),
+            r"tendon_zero_offsets\[2\].*finite",
+        ),
+        (
+            lambda v: v.update(tendon_zero_offsets=[0, 0.0, 0.0, 0.0]),
+            r"tendon_zero_offsets\[0\].*0.0",
+        ),
+        (
+            lambda v: v.update(tendon_free_lengths=[0.0, -1e-3, 0.0, 0.0]),
+            r"tendon_free_lengths\[1\].*>= 0",
+        ),
+        (
+            lambda v: v.update(tendon_free_lengths=[0.1] * 5),
+            r"tendon_free_lengths: expected 4 values",
+        ),
+        (
+            lambda v: v.update(tendon_free_lengths=[0.0, 0.0, 0.0, math.inf]),
+            r"tendon_free_lengths\[3\].*finite",
+        ),
         (lambda v: v.update(tip_offset=-1e-3), r"tip_offset: expected a finite distance >= 0"),
         (lambda v: v.update(tip_offset=math.inf), r"tip_offset: expected a finite distance >= 0"),
         (lambda v: v.update(tip_offset=0), r"tip_offset: expected a double"),
@@ -138,12 +216,24 @@ def test_invalid_ros_parameters_name_the_field(change, message):
 
 def test_singular_design_is_rejected_at_load(tmp_path):
     text = DEFAULT_YAML.read_text()
-    text = text.replace("tendon_stiffness: [4450.0, 4450.0, 4450.0, 4450.0]", "tendon_stiffness: [.inf, .inf, .inf, .inf]")
-    text = text.replace("tendon_locations_x: [1.98e-3, 0.01e-3, -1.94e-3, -0.15e-3]", "tendon_locations_x: [1.0e-3, 1.0e-3, -1.94e-3, -0.15e-3]")
-    text = text.replace("tendon_locations_z: [-0.21e-3, -2.00e-3, 0.48e-3, 1.99e-3]", "tendon_locations_z: [0.0, 0.0, 0.48e-3, 1.99e-3]")
+    text = text.replace(
+        "tendon_stiffness: [4450.0, 4450.0, 4450.0, 4450.0]",
+        "tendon_stiffness: [.inf, .inf, .inf, .inf]",
+    )
+    text = text.replace(
+        "tendon_locations_x: [1.98e-3, 0.01e-3, -1.94e-3, -0.15e-3]",
+        "tendon_locations_x: [1.0e-3, 1.0e-3, -1.94e-3, -0.15e-3]",
+    )
+    text = text.replace(
+        "tendon_locations_z: [-0.21e-3, -2.00e-3, 0.48e-3, 1.99e-3]",
+        "tendon_locations_z: [0.0, 0.0, 0.48e-3, 1.99e-3]",
+    )
     path = tmp_path / "singular.yaml"
     path.write_text(text)
-    with pytest.raises(ValueError, match=rf"{path}: catheter design: the compliance matrix C_m \(eq. 4\) is singular"):
+    with pytest.raises(
+        ValueError,
+        match=rf"{path}: catheter design: the compliance matrix C_m \(eq. 4\) is singular",
+    ):
         load_parameters(path)
 
 
@@ -153,7 +243,9 @@ def test_singular_design_is_rejected():
     values["tendon_locations_x"] = [1e-3, 1e-3, -1e-3, 0.0]
     values["tendon_locations_z"] = [0.0, 0.0, 0.0, 1e-3]
     values["tendon_stiffness"] = [math.inf] * 4
-    with pytest.raises(ValueError, match=r"compliance matrix C_m \(eq. 4\) is singular.*tendon_0, tendon_1"):
+    with pytest.raises(
+        ValueError, match=r"compliance matrix C_m \(eq. 4\) is singular.*tendon_0, tendon_1"
+    ):
         BeamConfigurationModel(CatheterParameters.from_ros_parameters(values))
 
 
@@ -164,7 +256,9 @@ def test_python_construction_validates():
         Tendon("a", 1, np.zeros(3))
     with pytest.raises(ValueError, match=r"tendon 'a' stiffness"):
         Tendon("a", 0, np.zeros(2), "stiff")
-    with pytest.raises(ValueError, match=r"terminates on section 2, but the catheter has sections 0..0"):
+    with pytest.raises(
+        ValueError, match=r"terminates on section 2, but the catheter has sections 0..0"
+    ):
         CatheterParameters([Section(0.1, 1.0, 1.0)], [Tendon("a", 2, np.zeros(2), 1.0)])
     with pytest.raises(ValueError, match=r"sections\[0\]: expected a Section, got float"):
         CatheterParameters([1.0], [Tendon("a", 0, np.zeros(2), 1.0)])
@@ -179,7 +273,9 @@ def test_python_construction_validates():
     with pytest.raises(ValueError, match="path: expected a parameter file path"):
         load_parameters(None)
     with pytest.raises(ValueError, match="unknown tendon 'x'"):
-        CatheterParameters([Section(0.1, 1.0, 1.0)], [Tendon("a", 0, np.zeros(2), 1.0)]).tendon_index("x")
+        CatheterParameters(
+            [Section(0.1, 1.0, 1.0)], [Tendon("a", 0, np.zeros(2), 1.0)]
+        ).tendon_index("x")
 
 
 @pytest.mark.parametrize(
@@ -187,7 +283,10 @@ def test_python_construction_validates():
     [
         ("not: [valid", "not valid YAML"),
         ("- a\n- b\n", "expected a ROS 2 parameter file"),
-        ("/**:\n  ros__parameters:\n    other: 1\n", "no '/\\*\\*: ros__parameters: catheter:' block"),
+        (
+            "/**:\n  ros__parameters:\n    other: 1\n",
+            "no '/\\*\\*: ros__parameters: catheter:' block",
+        ),
         ("/**:\n  ros__parameters:\n    catheter: 3\n", "catheter: expected a mapping"),
     ],
 )
@@ -235,11 +334,15 @@ def test_optional_parameters_default_to_zero_and_are_in_the_schema(default_param
     assert p.tendon_free_lengths.tolist() == [0.0] * 4
     assert p.tip_offset == 0.0
     specs = {s.name: s for s in CATHETER_SCHEMA}
-    for name, kind in (("tendon_zero_offsets", "double_array"), ("tendon_free_lengths", "double_array"),
-                       ("tip_offset", "double")):
+    for name, kind in (
+        ("tendon_zero_offsets", "double_array"),
+        ("tendon_free_lengths", "double_array"),
+        ("tip_offset", "double"),
+    ):
         assert name in OPTIONAL_PARAMETERS
         assert specs[name].type == kind and specs[name].unit == "m" and specs[name].description
-    # the ROS descriptor refuses what the loader refuses: negative lengths, and a non-finite one with it
+    # the ROS descriptor refuses what the loader refuses: negative lengths, and a non-finite one
+    # with it
     with pytest.raises(ValueError, match=r"tendon_free_lengths\[1\]"):
         specs["tendon_free_lengths"].check([0.0, -1.0], "catheter")
     with pytest.raises(ValueError, match="tip_offset"):
@@ -259,9 +362,14 @@ def test_optional_parameters_round_trip_through_ros_form_and_file(tmp_path):
     assert p.tendon_zero_offsets.tolist() == _OFFSETS
     assert p.tendon_free_lengths.tolist() == _FREE
     assert p.tip_offset == 4.5e-3
-    assert CatheterParameters.from_ros_parameters(p.to_ros_parameters()).to_ros_parameters() == p.to_ros_parameters()
+    assert (
+        CatheterParameters.from_ros_parameters(p.to_ros_parameters()).to_ros_parameters()
+        == p.to_ros_parameters()
+    )
     path = tmp_path / "fitted.yaml"
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": p.to_ros_parameters()}}}))
+    path.write_text(
+        yaml.safe_dump({"/**": {"ros__parameters": {"catheter": p.to_ros_parameters()}}})
+    )
     loaded = load_parameters(path)
     assert loaded.to_ros_parameters() == p.to_ros_parameters()
     from catheter_control.model import parameter_block
@@ -272,12 +380,18 @@ def test_optional_parameters_round_trip_through_ros_form_and_file(tmp_path):
 
 def test_optional_parameters_are_read_only_arrays_and_checked_in_python():
     sections, tendon = [Section(0.1, 1.0, 1.0)], [Tendon("a", 0, np.zeros(2), 1.0)]
-    p = CatheterParameters(sections, tendon, tendon_zero_offsets=[1e-3], tendon_free_lengths=(0.2,), tip_offset=1e-3)
+    p = CatheterParameters(
+        sections, tendon, tendon_zero_offsets=[1e-3], tendon_free_lengths=(0.2,), tip_offset=1e-3
+    )
     with pytest.raises(ValueError):
-        p.tendon_zero_offsets[0] = 0.0  # a parameter set does not change under a model built from it
+        p.tendon_zero_offsets[0] = (
+            0.0  # a parameter set does not change under a model built from it
+        )
     with pytest.raises(ValueError, match=r"catheter.tendon_zero_offsets: expected 1 values"):
         CatheterParameters(sections, tendon, tendon_zero_offsets=[0.0, 0.0])
-    with pytest.raises(ValueError, match=r"catheter.tendon_free_lengths\[0\]: expected a finite length >= 0"):
+    with pytest.raises(
+        ValueError, match=r"catheter.tendon_free_lengths\[0\]: expected a finite length >= 0"
+    ):
         CatheterParameters(sections, tendon, tendon_free_lengths=[-0.1])
     with pytest.raises(ValueError, match=r"catheter.tendon_zero_offsets: expected one length"):
         CatheterParameters(sections, tendon, tendon_zero_offsets=["x"])
@@ -295,24 +409,48 @@ def test_scaled_catheter_scales_the_optional_lengths():
 
 
 def test_a_cli_refuses_a_file_whose_sections_give_two_different_catheters(tmp_path):
-    """Was: a file with /left/tendon_drive and /right/tendon_drive carrying different catheter blocks (and no /**)
+    """Was: a file with /left/tendon_drive and /right/tendon_drive carrying different catheter
+    blocks (and no /**)
     gave catheter_model and catheter_identify the first one, without a word."""
     from catheter_control.model import parameter_block
 
     left = _valid()
-    right = dict(_valid(), section_bending_stiffness=[v * 1.5 for v in left["section_bending_stiffness"]])
+    right = dict(
+        _valid(), section_bending_stiffness=[v * 1.5 for v in left["section_bending_stiffness"]]
+    )
     path = tmp_path / "two.yaml"
-    path.write_text(yaml.safe_dump({"/left/tendon_drive": {"ros__parameters": {"catheter": left}},
-                                    "/right/tendon_drive": {"ros__parameters": {"catheter": right}}}))
-    with pytest.raises(ValueError, match=r"/left/tendon_drive.*/right/tendon_drive.*different catheter"):
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "/left/tendon_drive": {"ros__parameters": {"catheter": left}},
+                "/right/tendon_drive": {"ros__parameters": {"catheter": right}},
+            }
+        )
+    )
+    with pytest.raises(
+        ValueError, match=r"/left/tendon_drive.*/right/tendon_drive.*different catheter"
+    ):
         parameter_block(path, "catheter")
     # the same block in several sections is one catheter
-    path.write_text(yaml.safe_dump({"/left/tendon_drive": {"ros__parameters": {"catheter": left}},
-                                    "/left/shape": {"ros__parameters": {"catheter": _valid()}}}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "/left/tendon_drive": {"ros__parameters": {"catheter": left}},
+                "/left/shape": {"ros__parameters": {"catheter": _valid()}},
+            }
+        )
+    )
     assert parameter_block(path, "catheter") == left
-    # /** and a node's own section that differ: the node would run the latter (rcl applies it last), so which
+    # /** and a node's own section that differ: the node would run the latter (rcl applies it
+    # last), so which
     # catheter the file means depends on the node: refused too
-    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"catheter": left}},
-                                    "/right/tendon_drive": {"ros__parameters": {"catheter": right}}}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "/**": {"ros__parameters": {"catheter": left}},
+                "/right/tendon_drive": {"ros__parameters": {"catheter": right}},
+            }
+        )
+    )
     with pytest.raises(ValueError, match=r"/\*\*.*/right/tendon_drive.*different catheter"):
         parameter_block(path, "catheter")

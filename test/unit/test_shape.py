@@ -31,8 +31,15 @@ def test_fig8_goal_is_a_quarter_circle_towards_plus_z(default_model, fig8_goal):
     assert np.linalg.norm(distal - centre, axis=1) == pytest.approx(r, rel=1e-12)
 
 
-@pytest.mark.parametrize("kappa, towards", [((5.0, 0.0), [0, 0, 1]), ((0.0, 5.0), [-1, 0, 0]),
-                                             ((-5.0, 0.0), [0, 0, -1]), ((0.0, -5.0), [1, 0, 0])])
+@pytest.mark.parametrize(
+    "kappa, towards",
+    [
+        ((5.0, 0.0), [0, 0, 1]),
+        ((0.0, 5.0), [-1, 0, 0]),
+        ((-5.0, 0.0), [0, 0, -1]),
+        ((0.0, -5.0), [1, 0, 0]),
+    ],
+)
 def test_curvature_sign_conventions(kappa, towards):
     p = arc_points(kappa[0], kappa[1], np.array([0.1]))[0]
     lateral = p.copy()
@@ -53,7 +60,9 @@ def test_sections_start_where_their_neighbour_ends(default_model):
     q = np.zeros(9)
     q[4] = (np.pi / 2) / 0.064
     shape = backbone(default_model, q)
-    assert shape.tip_position - shape.transition_points[2] == pytest.approx([-0.061, 0, 0], abs=1e-12)
+    assert shape.tip_position - shape.transition_points[2] == pytest.approx(
+        [-0.061, 0, 0], abs=1e-12
+    )
 
 
 def test_near_straight_is_smooth(default_model):
@@ -61,12 +70,15 @@ def test_near_straight_is_smooth(default_model):
     assert backbone(default_model, tiny).tip_position == pytest.approx([0, 0.825, 0], abs=1e-12)
 
 
-@pytest.mark.parametrize("q, points, message", [
-    ([0.0] * 8, 5, "expected a vector of 9"),
-    ([0.0] * 8 + [1.0], 5, "axial strain of section 2 must be < 1"),
-    ([0.0] * 9, 0, "points_per_section: expected an integer >= 1"),
-    ([0.0] * 9, 2.5, "points_per_section"),
-])
+@pytest.mark.parametrize(
+    "q, points, message",
+    [
+        ([0.0] * 8, 5, "expected a vector of 9"),
+        ([0.0] * 8 + [1.0], 5, "axial strain of section 2 must be < 1"),
+        ([0.0] * 9, 0, "points_per_section: expected an integer >= 1"),
+        ([0.0] * 9, 2.5, "points_per_section"),
+    ],
+)
 def test_bad_input(default_model, q, points, message):
     with pytest.raises(ValueError, match=message):
         backbone(default_model, q, points)
@@ -74,11 +86,17 @@ def test_bad_input(default_model, q, points, message):
 
 @given(catheters(max_tendons_per_section=1), st.integers(0, 2**31 - 1))
 def test_random_shapes_are_consistent(params, seed):
-    """Frames stay orthonormal, the curve is continuous with unit speed, arc length is l0 (1 - strain)."""
+    """Frames stay orthonormal, the curve is continuous with unit speed, arc length is l0 (1 -
+    strain)."""
     model = BeamConfigurationModel(params)
     rng = np.random.default_rng(seed)
-    q = np.column_stack([rng.uniform(-30, 30, model.n_sections), rng.uniform(-30, 30, model.n_sections),
-                         rng.uniform(0, 0.1, model.n_sections)]).ravel()
+    q = np.column_stack(
+        [
+            rng.uniform(-30, 30, model.n_sections),
+            rng.uniform(-30, 30, model.n_sections),
+            rng.uniform(0, 0.1, model.n_sections),
+        ]
+    ).ravel()
     shape = backbone(model, q, points_per_section=400)
     for R in shape.transition_rotations:
         assert R.T @ R == pytest.approx(np.eye(3), abs=1e-12)
@@ -93,12 +111,15 @@ def test_random_shapes_are_consistent(params, seed):
     assert last @ shape.tip_direction > 1 - 1e-3
 
 
-@pytest.mark.parametrize("args, message", [
-    ((np.nan, 0.0, [0.1]), "kappa_x: expected a finite curvature"),
-    ((np.array([1.0, 2.0]), 0.0, [0.1]), "kappa_x: expected a finite curvature"),
-    ((1.0, 0.0, [[0.1, 0.2]]), "s: expected a 1-D array"),
-    ((1.0, 0.0, [np.inf]), "s: expected a 1-D array of finite"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        ((np.nan, 0.0, [0.1]), "kappa_x: expected a finite curvature"),
+        ((np.array([1.0, 2.0]), 0.0, [0.1]), "kappa_x: expected a finite curvature"),
+        ((1.0, 0.0, [[0.1, 0.2]]), "s: expected a 1-D array"),
+        ((1.0, 0.0, [np.inf]), "s: expected a 1-D array of finite"),
+    ],
+)
 def test_arc_points_bad_input(args, message):
     with pytest.raises(ValueError, match=message):
         arc_points(*args)

@@ -33,7 +33,9 @@ def test_linear_catheter_is_the_slack_solver(default_model):
         expected = reference.solve(y)
         assert isinstance(state, CatheterState)
         np.testing.assert_allclose(state.tensions, expected.tensions, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(state.configuration, expected.configuration, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            state.configuration, expected.configuration, rtol=1e-12, atol=1e-12
+        )
         np.testing.assert_allclose(state.slack, expected.slack, rtol=1e-12, atol=1e-15)
         assert (state.tensions >= 0).all() and (state.slack >= 0).all()
     assert any(catheter.state(y).slack.max() > 0 for y in cases)  # slack cases were exercised
@@ -45,7 +47,9 @@ def test_linear_catheter_raises_when_the_solver_fails(default_model, monkeypatch
     def failing(self, y):
         return type("S", (), {"converged": False, "status": "OSQP did not converge: max iter"})()
 
-    monkeypatch.setattr(SlackSolver, "solve", failing)  # the plant's solver is a SlackSolver (public)
+    monkeypatch.setattr(
+        SlackSolver, "solve", failing
+    )  # the plant's solver is a SlackSolver (public)
     with pytest.raises(RuntimeError, match="max iter"):
         catheter.state(np.zeros(4))
     with pytest.raises(ValueError, match="model"):
@@ -53,18 +57,33 @@ def test_linear_catheter_raises_when_the_solver_fails(default_model, monkeypatch
 
 
 # --------------------------------------------------------------------- spool
-@pytest.mark.parametrize("field, value", [
-    ("spool_radius", 0.0), ("rotor_inertia", -1.0), ("viscous_friction", -1e-3), ("torque_limit", math.nan),
-    ("encoder_counts_per_rev", 1.5), ("kp", 0.0), ("kd", -0.1), ("servo_rate", math.inf),
-    ("velocity_cutoff", 600.0), ("tension_feedforward", 1),
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("spool_radius", 0.0),
+        ("rotor_inertia", -1.0),
+        ("viscous_friction", -1e-3),
+        ("torque_limit", math.nan),
+        ("encoder_counts_per_rev", 1.5),
+        ("kp", 0.0),
+        ("kd", -0.1),
+        ("servo_rate", math.inf),
+        ("velocity_cutoff", 600.0),
+        ("tension_feedforward", 1),
+    ],
+)
 def test_spool_parameters_are_validated(field, value):
     with pytest.raises(ValueError, match=field):
         SpoolParameters(**{field: value})
 
 
-def _step_response(model, step: float, duration: float = 0.1, parameters: SpoolParameters = SpoolParameters(),
-                   feedforward=None):
+def _step_response(
+    model,
+    step: float,
+    duration: float = 0.1,
+    parameters: SpoolParameters = SpoolParameters(),
+    feedforward=None,
+):
     catheter = LinearCatheter(model)
     spools = SpoolServos(model.n_tendons, parameters)
     setpoints = np.full(model.n_tendons, step)
@@ -80,7 +99,8 @@ def _step_response(model, step: float, duration: float = 0.1, parameters: SpoolP
 
 
 def test_spool_step_response_settles_to_the_derived_steady_state(default_model):
-    """1 mm step on every tendon: well damped, settled in 50 ms to y_d - r^2 T / kp within one count."""
+    """1 mm step on every tendon: well damped, settled in 50 ms to y_d - r^2 T / kp within one
+    count."""
     p = SpoolParameters()
     t, y, u, tau, y_d = _step_response(default_model, 1e-3)
     count = p.count_displacement  # encoder resolution, 1.9 µm
@@ -121,7 +141,9 @@ def test_spool_disabled_gives_no_torque_and_encoder_is_quantized():
     assert spools.encoder_displacements.tolist() == [0.0, pytest.approx(p.count_displacement)]
     spools.step([1e-3, 1e-3], [0.5, 0.0], enabled=False)
     assert (spools.motor_torques == 0).all()
-    assert spools.omega[0] < 0 and spools.omega[1] == 0  # the tension back-drives the unpowered spool
+    assert (
+        spools.omega[0] < 0 and spools.omega[1] == 0
+    )  # the tension back-drives the unpowered spool
     with pytest.raises(ValueError, match="setpoints"):
         spools.step([1e-3], [0.0, 0.0])
     with pytest.raises(ValueError, match="tensions"):
@@ -129,21 +151,30 @@ def test_spool_disabled_gives_no_torque_and_encoder_is_quantized():
 
 
 def test_tension_feedforward_removes_the_pd_droop(default_model):
-    """u_ff = r T of the catheter's own tension at the set-point: the servo settles on the set-point itself."""
+    """u_ff = r T of the catheter's own tension at the set-point: the servo settles on the
+    set-point itself."""
     p = SpoolParameters()
     step = 4e-3  # every tendon 4 mm: 2.3-4.0 N, i.e. 31-56 um of PD droop
     tension = LinearCatheter(default_model).state(np.full(default_model.n_tendons, step)).tensions
-    assert (p.steady_state_error(tension) > 15 * p.count_displacement).all()  # the droop ff must remove
-    t, y, u, tau, y_d = _step_response(default_model, step, duration=0.15, feedforward=p.spool_radius * tension)
+    assert (
+        p.steady_state_error(tension) > 15 * p.count_displacement
+    ).all()  # the droop ff must remove
+    t, y, u, tau, y_d = _step_response(
+        default_model, step, duration=0.15, feedforward=p.spool_radius * tension
+    )
     settled = t >= 0.1
     # the residual is r^2 (T(y) - T_ff) / kp plus the encoder's count: T(y) = T_ff at y = y_d
     assert np.abs(y[settled] - y_d).max() <= p.count_displacement
     assert p.steady_state_error(tension, tension) == pytest.approx(0.0, abs=0)
     # off (the same feed-forward given, parameter off): the PD droop again
     off = SpoolParameters(tension_feedforward=False)
-    t, y, u, tau, y_d = _step_response(default_model, step, duration=0.15, parameters=off,
-                                       feedforward=p.spool_radius * tension)
-    assert np.abs(y[t >= 0.1] - (y_d - off.steady_state_error(tau[t >= 0.1], tension))).max() <= p.count_displacement
+    t, y, u, tau, y_d = _step_response(
+        default_model, step, duration=0.15, parameters=off, feedforward=p.spool_radius * tension
+    )
+    assert (
+        np.abs(y[t >= 0.1] - (y_d - off.steady_state_error(tau[t >= 0.1], tension))).max()
+        <= p.count_displacement
+    )
     assert (y_d - y[-1] > 15 * p.count_displacement).all()
 
 
@@ -163,9 +194,9 @@ def test_tension_feedforward_is_bounded_by_the_torque_limit_and_off_when_disable
 # -------------------------------------------------------------------- camera
 def _bent(model):
     q = np.zeros(model.configuration_size)
-    q[0:3] = [0.3, -0.2, 1e-4]        # a gently bent shaft
-    q[3:6] = [-8.0, 12.0, 2e-3]        # proximal articulating section
-    q[6:9] = [25.75, 5.0, 1e-3]        # distal section, ~90 deg
+    q[0:3] = [0.3, -0.2, 1e-4]  # a gently bent shaft
+    q[3:6] = [-8.0, 12.0, 2e-3]  # proximal articulating section
+    q[6:9] = [25.75, 5.0, 1e-3]  # distal section, ~90 deg
     return q
 
 
@@ -184,7 +215,9 @@ def test_camera_labels_counts_and_visible_part_straight(default_model):
     expected = np.zeros(len(s))
     for i, end in enumerate(ends):
         expected[(s >= end - 3e-3 + 1e-7) & (s <= end + 1e-7)] = i + 1
-    unsure = np.min(np.abs(s[:, None] - np.concatenate([ends, ends - 3e-3])[None, :]), axis=1) < 1e-6
+    unsure = (
+        np.min(np.abs(s[:, None] - np.concatenate([ends, ends - 3e-3])[None, :]), axis=1) < 1e-6
+    )
     np.testing.assert_array_equal(marker[~unsure], expected[~unsure])
     # each band: 3 mm at 20 points/mm
     for band in (1, 2, 3):
@@ -203,8 +236,13 @@ def test_camera_surface_points_lie_at_the_outer_radius(default_model, shape):
     # labels from the nearest backbone point's arc length and section
     s = curve.arc_length[nearest]
     section = curve.section_index[nearest]
-    section_end = np.cumsum([sec.length for sec in default_model.parameters.sections] * (1 - q.reshape(-1, 3)[:, 2]))
-    sure = np.abs(s[:, None] - np.concatenate([section_end, section_end - 3e-3])[None, :]).min(axis=1) > 1e-4
+    section_end = np.cumsum(
+        [sec.length for sec in default_model.parameters.sections] * (1 - q.reshape(-1, 3)[:, 2])
+    )
+    sure = (
+        np.abs(s[:, None] - np.concatenate([section_end, section_end - 3e-3])[None, :]).min(axis=1)
+        > 1e-4
+    )
     expected = np.where(s >= section_end[section] - 3e-3, section + 1, 0)
     np.testing.assert_array_equal(marker[sure], expected[sure])
     # the tip band sits at the tip
@@ -242,18 +280,23 @@ def test_camera_point_count_and_validation(default_model):
     camera = SimulatedCamera(default_model, points_per_metre=3000 / 0.155)
     q = _bent(default_model)
     assert abs(camera.n_points(q) - 3000) < 10
-    for kwargs, field in [({"noise_std": -1.0}, "noise_std"), ({"band_width": 0.0}, "band_width"),
-                          ({"band_width": 0.07}, "band_width"), ({"proximal_margin": math.nan}, "proximal_margin"),
-                          ({"outer_radius": -1.0}, "outer_radius"), ({"points_per_metre": 0}, "points_per_metre")]:
+    for kwargs, field in [
+        ({"noise_std": -1.0}, "noise_std"),
+        ({"band_width": 0.0}, "band_width"),
+        ({"band_width": 0.07}, "band_width"),
+        ({"proximal_margin": math.nan}, "proximal_margin"),
+        ({"outer_radius": -1.0}, "outer_radius"),
+        ({"points_per_metre": 0}, "points_per_metre"),
+    ]:
         with pytest.raises(ValueError, match=field):
             SimulatedCamera(default_model, **kwargs)
     with pytest.raises(ValueError, match="configuration"):
         camera.points(np.zeros(5))
 
 
-
 def test_camera_realism_options(default_model):
-    """Options for realistic synthetic clouds: shuffled, outliers, missing bands, gaps, uneven density."""
+    """Options for realistic synthetic clouds: shuffled, outliers, missing bands, gaps, uneven
+    density."""
     q = _bent(default_model)
     base = SimulatedCamera(default_model, seed=1).points(q)
     shuffled = SimulatedCamera(default_model, seed=1, shuffle=True).points(q)
@@ -261,9 +304,16 @@ def test_camera_realism_options(default_model):
     assert not np.array_equal(base[0], shuffled[0])
     outliers = SimulatedCamera(default_model, seed=1, outlier_fraction=0.05).points(q)[0]
     backbone_points = backbone(default_model, q, 400).points
-    far = cKDTree(backbone_points).query(outliers.astype(float))[0] > default_model.parameters.outer_radius + 2e-3
-    assert len(outliers) == len(base[0]) and 0.02 <= far.mean() <= 0.05  # replaced, not added; most land off the tube
-    assert set(np.unique(SimulatedCamera(default_model, seed=1, missing_bands=(2,)).points(q)[1])) == {0.0, 1.0, 3.0}
+    far = (
+        cKDTree(backbone_points).query(outliers.astype(float))[0]
+        > default_model.parameters.outer_radius + 2e-3
+    )
+    assert (
+        len(outliers) == len(base[0]) and 0.02 <= far.mean() <= 0.05
+    )  # replaced, not added; most land off the tube
+    assert set(
+        np.unique(SimulatedCamera(default_model, seed=1, missing_bands=(2,)).points(q)[1])
+    ) == {0.0, 1.0, 3.0}
     visible = SimulatedCamera(default_model, seed=1, gaps=((0.72, 0.73),)).points(q)[0]
     assert len(visible) < len(base[0])
     with pytest.raises(ValueError, match="missing_bands"):

@@ -17,15 +17,20 @@ REFERENCE = json.loads((DATA / "slack_reference.json").read_text())["cases"]
 
 
 def _rel(actual, expected):
-    return float(np.max(np.abs(np.asarray(actual) - expected)) / max(np.max(np.abs(expected)), 1e-300))
+    return float(
+        np.max(np.abs(np.asarray(actual) - expected)) / max(np.max(np.abs(expected)), 1e-300)
+    )
 
 
 @pytest.mark.parametrize("case", REFERENCE, ids=lambda c: "+".join(c["slack_tendons"]) or "taut")
 @pytest.mark.parametrize("formulation", ["energy", "eq8"])
 @pytest.mark.parametrize("reuse", [True, False], ids=["reuse", "osqp"])
 def test_matches_reference_file(default_model, case, formulation, reuse):
-    """Table I catheter, reference from an independent build of the matrices and exhaustive slack sets."""
-    solver = SlackSolver(default_model, formulation=formulation, reuse_slack_set=reuse, fallback=None)
+    """Table I catheter, reference from an independent build of the matrices and exhaustive slack
+    sets."""
+    solver = SlackSolver(
+        default_model, formulation=formulation, reuse_slack_set=reuse, fallback=None
+    )
     for _ in range(2):  # a second call exercises the warm start / reused slack set
         result = solver.solve(case["measured_displacements"])
         assert result.converged, result.status
@@ -38,7 +43,8 @@ def test_matches_reference_file(default_model, case, formulation, reuse):
 
 
 def test_fig8_slack_estimation(default_model, fig8_command):
-    """§V Fig. 8(b): slack on tendon 2 only, no negative tension, objective of eq. 8 zero, proximal bias towards -x."""
+    """§V Fig. 8(b): slack on tendon 2 only, no negative tension, objective of eq. 8 zero, proximal
+    bias towards -x."""
     predicted = fig8_command.predicted
     assert predicted.converged
     assert predicted.slack_tendons == ("tendon_2",)
@@ -51,22 +57,34 @@ def test_fig8_slack_estimation(default_model, fig8_command):
     assert 0.5 < bend_deg < 10.0
     assert kz > 0 and abs(kz) > 3 * abs(kx)
     # The slack-aware prediction is what the model of tensions alone gives (eq. 2).
-    assert default_model.configuration_from_tensions(predicted.tensions) == pytest.approx(predicted.configuration, rel=1e-9)
+    assert default_model.configuration_from_tensions(predicted.tensions) == pytest.approx(
+        predicted.configuration, rel=1e-9
+    )
 
 
 def test_coupled_geometric_command_bends_the_proximal_section(default_model, fig8_command):
-    """§V Fig. 8(a): pulling only tendon 3 by the distal bend's path length couples into a proximal bend."""
+    """§V Fig. 8(a): pulling only tendon 3 by the distal bend's path length couples into a proximal
+    bend."""
     l0 = default_model.parameters.sections[2].length
     y = np.zeros(4)
-    y[3] = 1.99e-3 * np.pi / 2  # d_z of tendon 3 times the 90 deg bend (path length of the distal bend)
+    y[3] = (
+        1.99e-3 * np.pi / 2
+    )  # d_z of tendon 3 times the 90 deg bend (path length of the distal bend)
     assert y[3] == pytest.approx(1.99e-3 * (np.pi / 2 / l0) * l0)
     coupled = SlackSolver(default_model).solve(y)
     assert coupled.converged
-    proximal = np.degrees(np.hypot(*coupled.configuration[3:5]) * default_model.parameters.sections[1].length)
-    decoupled = np.degrees(np.hypot(*fig8_command.predicted.configuration[3:5]) * default_model.parameters.sections[1].length)
+    proximal = np.degrees(
+        np.hypot(*coupled.configuration[3:5]) * default_model.parameters.sections[1].length
+    )
+    decoupled = np.degrees(
+        np.hypot(*fig8_command.predicted.configuration[3:5])
+        * default_model.parameters.sections[1].length
+    )
     assert proximal > 10.0 and proximal > 4 * decoupled
     # ... towards +z, the side of tendon 3: bend plane near 90 deg.
-    assert np.degrees(default_model.bend_planes(coupled.configuration)[1]) == pytest.approx(90.0, abs=15.0)
+    assert np.degrees(default_model.bend_planes(coupled.configuration)[1]) == pytest.approx(
+        90.0, abs=15.0
+    )
     # The distal section reaches far less than the 90 deg asked for.
     distal = np.degrees(np.hypot(*coupled.configuration[6:8]) * l0)
     assert distal < 60.0
@@ -82,11 +100,17 @@ def test_no_slack_when_all_tendons_are_taut(default_model):
 
 @pytest.mark.parametrize("formulation", ["energy", "eq8"])
 def test_non_convergence_is_reported_never_returned(default_model, formulation):
-    solver = SlackSolver(default_model, formulation=formulation, max_iter=1, reuse_slack_set=False, fallback=None)
+    solver = SlackSolver(
+        default_model, formulation=formulation, max_iter=1, reuse_slack_set=False, fallback=None
+    )
     result = solver.solve(REFERENCE[0]["measured_displacements"])
     assert not result.converged
     assert "did not converge" in result.status
-    assert np.all(np.isnan(result.configuration)) and np.all(np.isnan(result.tensions)) and np.isnan(result.objective)
+    assert (
+        np.all(np.isnan(result.configuration))
+        and np.all(np.isnan(result.tensions))
+        and np.isnan(result.objective)
+    )
 
 
 def test_non_convergence_falls_back_to_checked_nnls(default_model):
@@ -107,7 +131,8 @@ def test_unknown_options_are_rejected(default_model):
 
 
 def test_changing_slack_sets_in_sequence(default_model):
-    """Successive readings with different slack sets: the reused set is rejected when it no longer holds."""
+    """Successive readings with different slack sets: the reused set is rejected when it no longer
+    holds."""
     solver = SlackSolver(default_model)
     for case in REFERENCE * 2:
         result = solver.solve(case["measured_displacements"])
@@ -149,24 +174,35 @@ def test_random_catheters_satisfy_complementarity(params, seed):
     r = SlackSolver(model).solve(y_hat)
     assert r.converged and "NNLS" not in r.status, r.status
     tau_scale = np.abs(model.tension_stiffness_matrix).sum(axis=1).max() * np.abs(y_hat).max()
-    tau = model.tension_stiffness_matrix @ (y_hat + r.slack)  # recomputed, not the solver's rounded-off zeros
+    tau = model.tension_stiffness_matrix @ (
+        y_hat + r.slack
+    )  # recomputed, not the solver's rounded-off zeros
     assert r.slack.min() >= 0
     assert tau.min() >= -1e-9 * tau_scale
     assert np.max(np.abs(r.slack * tau)) <= 1e-9 * tau_scale * np.abs(y_hat).max()
     assert r.tensions == pytest.approx(tau, abs=1e-9 * tau_scale)
     assert r.effective_displacements == pytest.approx(y_hat + r.slack, rel=1e-15)
-    assert r.configuration == pytest.approx(model.A @ r.effective_displacements, rel=1e-12, abs=1e-15)
+    assert r.configuration == pytest.approx(
+        model.A @ r.effective_displacements, rel=1e-12, abs=1e-15
+    )
     assert set(r.slack_tendons) == {model.tendon_names[j] for j in np.flatnonzero(r.slack > 0)}
 
 
-@given(catheters(max_sections=4, max_tendons_per_section=3, routed=True), st.floats(1e-2, 1e3), st.integers(0, 2**31 - 1))
+@given(
+    catheters(max_sections=4, max_tendons_per_section=3, routed=True),
+    st.floats(1e-2, 1e3),
+    st.integers(0, 2**31 - 1),
+)
 def test_slack_is_dimensionally_consistent(params, scale, seed):
-    """The same catheter in other length units: slack scales with length, tensions and strains do not."""
+    """The same catheter in other length units: slack scales with length, tensions and strains do
+    not."""
     si, scaled = BeamConfigurationModel(params), BeamConfigurationModel(params.scaled(scale))
     y_hat = np.random.default_rng(seed).uniform(-3e-3, 6e-3, si.n_tendons)
     a, b = SlackSolver(si).solve(y_hat), SlackSolver(scaled).solve(y_hat * scale)
     assert a.slack_tendons == b.slack_tendons
-    assert b.slack == pytest.approx(a.slack * scale, rel=1e-7, abs=1e-9 * np.abs(y_hat).max() * scale)
+    assert b.slack == pytest.approx(
+        a.slack * scale, rel=1e-7, abs=1e-9 * np.abs(y_hat).max() * scale
+    )
     tau_scale = np.abs(si.tension_stiffness_matrix).sum(axis=1).max() * np.abs(y_hat).max()
     assert b.tensions == pytest.approx(a.tensions, rel=1e-7, abs=1e-9 * tau_scale)
 
@@ -194,7 +230,12 @@ def test_osqp_is_set_up_once(default_model, monkeypatch):
     solver = SlackSolver(default_model, reuse_slack_set=False)
     methods = [solver.solve(case["measured_displacements"]).method for case in REFERENCE]
     assert counts["setup"] == 1
-    assert counts["solve"] == counts["update"] == methods.count("osqp") == sum(bool(c["slack_tendons"]) for c in REFERENCE)
+    assert (
+        counts["solve"]
+        == counts["update"]
+        == methods.count("osqp")
+        == sum(bool(c["slack_tendons"]) for c in REFERENCE)
+    )
     assert set(methods) == {"osqp", "taut"}
 
 
@@ -213,12 +254,15 @@ def test_results_keep_their_inputs(default_model):
     assert result.measured_displacements == pytest.approx(REFERENCE[0]["measured_displacements"])
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"eps": float("nan")}, "eps: expected a finite value > 0"),
-    ({"eps": -1.0}, "eps: expected a finite value > 0"),
-    ({"max_iter": 0}, "max_iter: expected an integer >= 1"),
-    ({"check_termination": "x"}, "check_termination: expected an integer >= 1"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"eps": float("nan")}, "eps: expected a finite value > 0"),
+        ({"eps": -1.0}, "eps: expected a finite value > 0"),
+        ({"max_iter": 0}, "max_iter: expected an integer >= 1"),
+        ({"check_termination": "x"}, "check_termination: expected an integer >= 1"),
+    ],
+)
 def test_solver_options_are_validated(default_model, kwargs, message):
     with pytest.raises(ValueError, match=message):
         SlackSolver(default_model, **kwargs)

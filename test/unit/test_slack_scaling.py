@@ -1,4 +1,5 @@
-"""Diagonal equilibration of the slack QP (eq. 8): OSQP itself answers on badly scaled catheters."""
+"""Diagonal equilibration of the slack QP (eq. 8): OSQP itself answers on badly scaled
+catheters."""
 
 from __future__ import annotations
 
@@ -10,7 +11,13 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from catheter_control.model import BeamConfigurationModel, CatheterParameters, Section, SlackSolver, Tendon
+from catheter_control.model import (
+    BeamConfigurationModel,
+    CatheterParameters,
+    Section,
+    SlackSolver,
+    Tendon,
+)
 
 from conftest import DATA, catheters
 
@@ -19,8 +26,15 @@ BADLY_SCALED = json.loads((DATA / "slack_badly_scaled.json").read_text())["cases
 
 def _model(case: dict) -> BeamConfigurationModel:
     sections = [Section(*s) for s in case["sections"]]
-    tendons = [Tendon(t["name"], t["section"], np.array(t["location"]),
-                      math.inf if t["stiffness"] is None else t["stiffness"]) for t in case["tendons"]]
+    tendons = [
+        Tendon(
+            t["name"],
+            t["section"],
+            np.array(t["location"]),
+            math.inf if t["stiffness"] is None else t["stiffness"],
+        )
+        for t in case["tendons"]
+    ]
     return BeamConfigurationModel(CatheterParameters(sections, tendons))
 
 
@@ -32,7 +46,8 @@ def _tau_scale(model: BeamConfigurationModel, y_hat: np.ndarray) -> float:
 @pytest.mark.parametrize("case", BADLY_SCALED, ids=lambda c: f"case{c['index']}")
 @pytest.mark.parametrize("formulation", ["energy", "eq8"])
 def test_badly_scaled_case_osqp_answers_only_when_equilibrated(case, formulation):
-    """Inextensible tendons, C_m^-1 diagonal over > 4 decades: unequilibrated OSQP needs NNLS, equilibrated does not."""
+    """Inextensible tendons, C_m^-1 diagonal over > 4 decades: unequilibrated OSQP needs NNLS,
+    equilibrated does not."""
     model = _model(case)
     y_hat = np.array(case["measured_displacements"])
     h = np.diag(model.tension_stiffness_matrix)
@@ -41,9 +56,14 @@ def test_badly_scaled_case_osqp_answers_only_when_equilibrated(case, formulation
         before = SlackSolver(model, reuse_slack_set=False, equilibrate=False).solve(y_hat)
         assert before.method == "nnls", before.status
         assert before.converged and list(before.slack_tendons) == case["slack_tendons"]
-    # eq. 8 as written (ADMM stalls on it, module docstring) may still need the fallback: the answer must agree.
-    solver = SlackSolver(model, formulation=formulation, reuse_slack_set=False,
-                         fallback=None if formulation == "energy" else "nnls")
+    # eq. 8 as written (ADMM stalls on it, module docstring) may still need the fallback: the
+    # answer must agree.
+    solver = SlackSolver(
+        model,
+        formulation=formulation,
+        reuse_slack_set=False,
+        fallback=None if formulation == "energy" else "nnls",
+    )
     assert solver.equilibrate
     after = solver.solve(y_hat)
     assert after.converged, after.status
@@ -55,7 +75,8 @@ def test_badly_scaled_case_osqp_answers_only_when_equilibrated(case, formulation
 
 
 def test_equilibration_does_not_change_the_answer(default_model):
-    """Same slack set, slack and configuration with and without the scaling (exact slack-set solve in SI)."""
+    """Same slack set, slack and configuration with and without the scaling (exact slack-set solve
+    in SI)."""
     rng = np.random.default_rng(7)
     on, off = SlackSolver(default_model), SlackSolver(default_model, equilibrate=False)
     for _ in range(50):
@@ -70,9 +91,11 @@ def test_equilibration_does_not_change_the_answer(default_model):
 def test_equilibration_is_jacobi(default_model):
     solver = SlackSolver(default_model)
     h = np.diag(default_model.tension_stiffness_matrix)
-    assert solver.equilibration == pytest.approx(h ** -0.5, rel=1e-15)
+    assert solver.equilibration == pytest.approx(h**-0.5, rel=1e-15)
     assert not solver.equilibration.flags.writeable
-    assert SlackSolver(default_model, equilibrate=False).equilibration == pytest.approx(np.full(4, h.max() ** -0.5))
+    assert SlackSolver(default_model, equilibrate=False).equilibration == pytest.approx(
+        np.full(4, h.max() ** -0.5)
+    )
     with pytest.raises(ValueError, match="equilibrate: expected a bool"):
         SlackSolver(default_model, equilibrate="yes")
 
@@ -107,5 +130,7 @@ def test_random_inextensible_catheters_are_answered_by_osqp(params, seed):
         tau = model.tension_stiffness_matrix @ (y_hat + r.slack)  # recomputed, unscaled
         assert r.slack.min() >= 0  # eq. 8: delta >= 0
         assert tau.min() >= -1e-9 * tau_scale  # eq. 8: C_m^-1 (y_hat + delta) >= 0
-        assert np.max(np.abs(r.slack * tau)) <= 1e-9 * tau_scale * np.abs(y_hat).max()  # objective zero
+        assert (
+            np.max(np.abs(r.slack * tau)) <= 1e-9 * tau_scale * np.abs(y_hat).max()
+        )  # objective zero
         assert r.effective_displacements == pytest.approx(y_hat + r.slack, rel=1e-15)  # eq. 7

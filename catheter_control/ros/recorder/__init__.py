@@ -62,7 +62,24 @@ from .recording import BagRecorder, drain
 from .reindex import ReindexError, reindex
 from .store import RESERVE_NAME, STORAGES
 
-__all__ = ["BAG_VERSION", "COMPACT_CLOUD_RATE", "COMPRESSIONS", "DEFAULT_PROFILE", "PROFILES",
-           "RESERVE_NAME", "ROS_DISTRO", "STORAGES", "BagRecorder", "RecordProfile",
-           "ReindexError", "TopicStatus", "drain", "offered_qos", "parse_topic", "reindex",
-           "subscription_qos", "type_hash", "upfront_qos"]
+__all__ = [
+    "BAG_VERSION",
+    "COMPACT_CLOUD_RATE",
+    "COMPRESSIONS",
+    "DEFAULT_PROFILE",
+    "PROFILES",
+    "RESERVE_NAME",
+    "ROS_DISTRO",
+    "STORAGES",
+    "BagRecorder",
+    "RecordProfile",
+    "ReindexError",
+    "TopicStatus",
+    "drain",
+    "offered_qos",
+    "parse_topic",
+    "reindex",
+    "subscription_qos",
+    "type_hash",
+    "upfront_qos",
+]

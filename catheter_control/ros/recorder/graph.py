@@ -84,7 +84,8 @@ class TopicStatus:
         received), and its connection is in the bag. A topic with a known type has a subscription
         from the start, but counts as subscribed only from then.
     reliability : str
-        Reliability of the recorder's subscriptions (``reliable``, ``best_effort`` or both, comma-separated).
+        Reliability of the recorder's subscriptions (``reliable``, ``best_effort`` or both,
+        comma-separated).
     problem : str
         Why the topic is not (or not fully) recorded, empty if none; logged when it changes.
     first_ns, last_ns : int or None
@@ -126,7 +127,8 @@ class TopicStatus:
 
 
 class GraphFollower:
-    """:class:`~catheter_control.ros.recorder.BagRecorder`'s graph following and receiving (a mixin).
+    """:class:`~catheter_control.ros.recorder.BagRecorder`'s graph following and receiving (a
+    mixin).
 
     It uses the recorder's node, lock, topics, type store and depth, and hands
     what is to be written to its ``_submit`` (the writer, :mod:`.writer`).
@@ -139,7 +141,8 @@ class GraphFollower:
         status.problem = text
 
     def _poll(self) -> None:
-        """Follow the graph: learn types, enter connections, add a subscription for each unmatched publisher."""
+        """Follow the graph: learn types, enter connections, add a subscription for each unmatched
+        publisher."""
         with self._lock:  # close() may run on another thread of a multi-threaded executor
             if not self._closed:
                 for status in self._topics.values():
@@ -154,10 +157,14 @@ class GraphFollower:
         offered_types = sorted({p.topic_type for p in publishers})
         if status.msgtype is None:
             if len(offered_types) > 1:
-                self._problem(status, f"publishers offer several types ({', '.join(offered_types)}); "
-                                      "give the type as topic:pkg/msg/Type to record one")
+                self._problem(
+                    status,
+                    f"publishers offer several types ({', '.join(offered_types)}); "
+                    "give the type as topic:pkg/msg/Type to record one",
+                )
                 return
-            # Any participant can advertise any type string: checked as a given type is, once per string.
+            # Any participant can advertise any type string: checked as a given type is, once per
+            # string.
             refused = self._refused.get(offered_types[0])
             if refused is None:
                 try:
@@ -166,76 +173,129 @@ class GraphFollower:
                 except ValueError as exc:
                     refused = self._refused[offered_types[0]] = str(exc)
             if refused is not None:
-                self._problem(status, f"cannot record the type its publishers advertise: {refused}")
+                self._problem(
+                    status, f"cannot record the type its publishers advertise: {refused}"
+                )
                 return
             status.msgtype = offered_types[0]
         elif status.msgtype not in offered_types:
             if not status.subscribed:
-                self._problem(status, f"publishers offer type {', '.join(offered_types)}, not the given "
-                                      f"{status.msgtype}; not recording until one offers {status.msgtype}")
+                self._problem(
+                    status,
+                    f"publishers offer type {', '.join(offered_types)}, not the given "
+                    f"{status.msgtype}; not recording until one offers {status.msgtype}",
+                )
             return
         publishers = [p for p in publishers if p.topic_type == status.msgtype]
         status._publishers = len(publishers)
         try:
-            if not status._subscriptions:  # a topic given by name: one subscription that matches them all
+            if (
+                not status._subscriptions
+            ):  # a topic given by name: one subscription that matches them all
                 self._add_subscription(status, key(subscription_qos(publishers, self._depth)))
             for p in publishers:
                 if not any(matches(kind, p.qos_profile) for kind in status._subscriptions):
-                    # e.g. a best-effort publisher of a reliable topic: a reliable reader never matches it
+                    # e.g. a best-effort publisher of a reliable topic: a reliable reader never
+                    # matches it
                     self._add_subscription(status, key(p.qos_profile), p)
             if not status._connecting:
                 self._connect(status, publishers)
         except Exception as exc:  # keep recording the other topics; the reason is logged
             self._problem(status, f"cannot subscribe: {exc}")
 
-    def _add_subscription(self, status: TopicStatus, kind: SubscriptionKey,
-                          publisher: TopicEndpointInfo | None = None) -> None:
-        """Subscribe ``status`` (raw, with message info for de-duplication) with the QoS of ``kind``."""
+    def _add_subscription(
+        self,
+        status: TopicStatus,
+        kind: SubscriptionKey,
+        publisher: TopicEndpointInfo | None = None,
+    ) -> None:
+        """Subscribe ``status`` (raw, with message info for de-duplication) with the QoS of
+        ``kind``."""
         qos = profile(kind, self._depth)
-        # rclpy's default handler warns "no messages will be received" for an incompatible publisher;
-        # here the next poll gives that publisher a subscription of its own, so it is only a debug note.
-        events = SubscriptionEventCallbacks(incompatible_qos=partial(self._incompatible, status.name))
-        status._subscriptions[kind] = self._node.create_subscription(
-            status._msg_class, status.name, partial(self._on_message, status, kind), qos,
-            callback_group=self._callback_group, event_callbacks=events, raw=True,
+        # rclpy's default handler warns "no messages will be received" for an incompatible
+        # publisher;
+        # here the next poll gives that publisher a subscription of its own, so it is only a debug
+        # note.
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=partial(self._incompatible, status.name)
         )
-        status.reliability = ", ".join(sorted({"reliable" if r else "best_effort" for r, _ in status._subscriptions}))
-        why = "" if publisher is None else \
-            f" for publisher {publisher.node_namespace.rstrip('/')}/{publisher.node_name}"
-        self._logger.info(f"subscribed {status.name} [{status.msgtype}] {'reliable' if kind[0] else 'best_effort'}"
-                          f"{', transient_local' if kind[1] else ''}{why}")
+        status._subscriptions[kind] = self._node.create_subscription(
+            status._msg_class,
+            status.name,
+            partial(self._on_message, status, kind),
+            qos,
+            callback_group=self._callback_group,
+            event_callbacks=events,
+            raw=True,
+        )
+        status.reliability = ", ".join(
+            sorted({"reliable" if r else "best_effort" for r, _ in status._subscriptions})
+        )
+        why = (
+            ""
+            if publisher is None
+            else f" for publisher {publisher.node_namespace.rstrip('/')}/{publisher.node_name}"
+        )
+        self._logger.info(
+            f"subscribed {status.name} [{status.msgtype}] "
+            f"{'reliable' if kind[0] else 'best_effort'}"
+            f"{', transient_local' if kind[1] else ''}{why}"
+        )
 
     def _incompatible(self, name: str, info: QoSRequestedIncompatibleQoSInfo) -> None:
-        self._logger.debug(f"{name}: a publisher offers a QoS this subscription cannot match "
-                           f"({getattr(info.last_policy_kind, 'name', info.last_policy_kind)}); the graph poll adds one that can")
+        self._logger.debug(
+            f"{name}: a publisher offers a QoS this subscription cannot match "
+            f"({getattr(info.last_policy_kind, 'name', info.last_policy_kind)}); the graph poll "
+            "adds one that can"
+        )
 
-    def _connect(self, status: TopicStatus, publishers: Sequence[TopicEndpointInfo],
-                 stand_in: QoSProfile | None = None) -> None:
-        """Queue the topic's connection for the bag, with its publishers' offered QoS (lock held)."""
-        offered = [offered_qos(p.qos_profile) for p in publishers] or \
-            ([offered_qos(stand_in)] if stand_in is not None else [])
-        # The hash the publishers announce (as rosbag2 stores it), else the installed type description's.
+    def _connect(
+        self,
+        status: TopicStatus,
+        publishers: Sequence[TopicEndpointInfo],
+        stand_in: QoSProfile | None = None,
+    ) -> None:
+        """Queue the topic's connection for the bag, with its publishers' offered QoS (lock
+        held)."""
+        offered = [offered_qos(p.qos_profile) for p in publishers] or (
+            [offered_qos(stand_in)] if stand_in is not None else []
+        )
+        # The hash the publishers announce (as rosbag2 stores it), else the installed type
+        # description's.
         rihs01 = type_hash(status.msgtype, self._typestore, publishers)
         # Publishers of older distros announce no hash (version 0); compare only real ones.
         wire = announced_hashes(publishers)
         defined = self._typestore.hash_rihs01(status.msgtype)
         if len(wire) > 1:
-            self._logger.warning(f"{status.name}: publishers announce several type hashes ({', '.join(sorted(wire))}); "
-                                 f"recording {rihs01}")
+            self._logger.warning(
+                f"{status.name}: publishers announce several type hashes "
+                f"({', '.join(sorted(wire))}); "
+                f"recording {rihs01}"
+            )
         if rihs01 != defined:
             # The messages are still stored raw; the bag's definition may just not describe them.
-            self._logger.warning(f"{status.name}: type hash {rihs01} differs from the rosbags Jazzy definition's "
-                                 f"{defined}; the bag's definition may not describe the messages")
-        connection = Connection(status.name, status.msgtype,
-                                message_definition(self._typestore, status.msgtype), rihs01, offered)
+            self._logger.warning(
+                f"{status.name}: type hash {rihs01} differs from the rosbags Jazzy definition's "
+                f"{defined}; the bag's definition may not describe the messages"
+            )
+        connection = Connection(
+            status.name,
+            status.msgtype,
+            message_definition(self._typestore, status.msgtype),
+            rihs01,
+            offered,
+        )
         status._connecting = True
         status.subscribed = True
         status.problem = ""
         self._submit(("connect", status, connection), 0, force=True)
 
     # ------------------------------------------------------------- receiving
-    def _on_message(self, status: TopicStatus, kind: SubscriptionKey, data: bytes, info: dict) -> None:
-        """Count and queue one serialized message at its receive time, unless another subscription delivered it."""
+    def _on_message(
+        self, status: TopicStatus, kind: SubscriptionKey, data: bytes, info: dict
+    ) -> None:
+        """Count and queue one serialized message at its receive time, unless another subscription
+        delivered it."""
         stamp = self._node.get_clock().now().nanoseconds
         seq = info.get("publication_sequence_number")
         # One sample, whichever reader it came through: same writer time, sequence number and size.
@@ -246,7 +306,9 @@ class GraphFollower:
             if sample in status._recent:
                 return
             status._recent[sample] = None
-            if len(status._recent) > 4 * self._depth:  # copies arrive within a reader queue of each other
+            if (
+                len(status._recent) > 4 * self._depth
+            ):  # copies arrive within a reader queue of each other
                 del status._recent[next(iter(status._recent))]
             status.received += 1
             self._count_gaps(status, seq)
@@ -254,18 +316,24 @@ class GraphFollower:
                 status.failed += 1
                 return
             if status.max_rate is not None:
-                # The first message of each 1/max_rate slot of receive time: max_rate on average, whatever
-                # the publisher's jitter (a "period since the last kept" rule would drift below it).
+                # The first message of each 1/max_rate slot of receive time: max_rate on average,
+                # whatever
+                # the publisher's jitter (a "period since the last kept" rule would drift below
+                # it).
                 slot = int(stamp * status.max_rate // 1_000_000_000)
                 if slot == status._slot:
                     status.decimated += 1
                     return
                 status._slot = slot
             if not status._connecting:
-                # The message came before the poll saw its publisher (maybe gone already): enter it now.
+                # The message came before the poll saw its publisher (maybe gone already): enter it
+                # now.
                 try:
-                    publishers = [p for p in self._node.get_publishers_info_by_topic(status.name)
-                                  if p.topic_type == status.msgtype]
+                    publishers = [
+                        p
+                        for p in self._node.get_publishers_info_by_topic(status.name)
+                        if p.topic_type == status.msgtype
+                    ]
                     self._connect(status, publishers, stand_in=profile(kind, self._depth))
                 except Exception as exc:
                     status.failed += 1
@@ -274,11 +342,14 @@ class GraphFollower:
             if not self._submit(("message", status, stamp, data), len(data)):
                 status.dropped += 1
                 if status.dropped == 1 or status.dropped % 1000 == 0:
-                    self._logger.error(f"{status.name}: write queue full ({self._queued_bytes} bytes queued, "
-                                       f"queue_bytes {self._queue_bytes}): {status.dropped} message(s) dropped")
+                    self._logger.error(
+                        f"{status.name}: write queue full ({self._queued_bytes} bytes queued, "
+                        f"queue_bytes {self._queue_bytes}): {status.dropped} message(s) dropped"
+                    )
 
     def _count_gaps(self, status: TopicStatus, seq: int | None) -> None:
-        """Count gaps in the publication sequence numbers of a topic with one publisher (lock held).
+        """Count gaps in the publication sequence numbers of a topic with one publisher (lock
+        held).
 
         A sample that fills an earlier gap (it came through the other subscription, later) takes it
         back; a sequence number below every one seen with none missing there is a new publisher.
@@ -301,4 +372,3 @@ class GraphFollower:
         elif seq < last:
             status._max_seq = seq  # a restarted publisher counts from 1 again
             status._gaps.clear()
-

@@ -8,8 +8,8 @@ alone gets the hashes); messages with log and publish time the receive time
 [ns]; chunks compressed (``compression``: zstd by default, at level 3, the
 writer's; lz4 or none) with message indexes; at the end the ``rosbag2``
 metadata record with ``ROS_DISTRO`` and ``serialized_metadata``
-(``metadata.yaml``'s text); the summary (schemas, channels, statistics, chunk and metadata indexes, summary
-offsets) and the footer. CRC-32s are written of every chunk's uncompressed
+(``metadata.yaml``'s text); the summary (schemas, channels, statistics, chunk and metadata indexes,
+summary offsets) and the footer. CRC-32s are written of every chunk's uncompressed
 records, of the data section (``DataEnd``) and of the summary (``Footer``), so
 a reader that validates them refuses a flipped bit instead of returning a
 wrong value. (rosbag2 writes the summary CRC, and the chunk CRCs unless told
@@ -41,8 +41,11 @@ from .qos import dump_offered
 __all__ = ["COMPRESSIONS", "McapStorage", "StagedFile"]
 
 #: MCAP chunk compressions (the MCAP specification's names); ``none`` writes chunks as they are.
-COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
-                "none": CompressionType.NONE}
+COMPRESSIONS = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+}
 
 #: The writer never closes a chunk on its own: the storage does, at a commit or at ``chunk_size``.
 _NEVER = 2**62
@@ -145,8 +148,13 @@ class McapStorage:
         self.path = directory / f"{directory.name}.mcap"
         self.file = StagedFile(self.path)
         self.chunk_size = chunk_size
-        self.writer = Writer(self.file, chunk_size=_NEVER, compression=COMPRESSIONS[compression],
-                             enable_crcs=True, enable_data_crcs=True)
+        self.writer = Writer(
+            self.file,
+            chunk_size=_NEVER,
+            compression=COMPRESSIONS[compression],
+            enable_crcs=True,
+            enable_data_crcs=True,
+        )
         self._library = f"catheter_control bag_recorder ({_mcap_version()})"
         self.writer.start(profile="ros2", library=self._library)
         self._schemas: dict[str, int] = {}
@@ -169,16 +177,29 @@ class McapStorage:
         if schema is None:
             data = connection.msgdef.encode("utf8")
             schema = self._schemas[connection.msgtype] = self.writer.register_schema(
-                connection.msgtype, "ros2msg", data)
+                connection.msgtype, "ros2msg", data
+            )
             size = _RECORD + 2 + 4 + len(connection.msgtype) + 4 + 7 + 4 + len(data)
             self._open += size
             self._summary += size
-        metadata = {"offered_qos_profiles": dump_offered(connection.offered_qos_profiles),
-                    "topic_type_hash": connection.digest}
-        channel = self.writer.register_channel(connection.topic, connection.serialization_format,
-                                               schema, metadata)
-        size = _RECORD + 2 + 2 + 4 + len(connection.topic) + 4 + 3 + 4 + sum(
-            8 + len(k) + len(v) for k, v in metadata.items())
+        metadata = {
+            "offered_qos_profiles": dump_offered(connection.offered_qos_profiles),
+            "topic_type_hash": connection.digest,
+        }
+        channel = self.writer.register_channel(
+            connection.topic, connection.serialization_format, schema, metadata
+        )
+        size = (
+            _RECORD
+            + 2
+            + 2
+            + 4
+            + len(connection.topic)
+            + 4
+            + 3
+            + 4
+            + sum(8 + len(k) + len(v) for k, v in metadata.items())
+        )
         self._open += size
         self._summary += size
         self._channels += 1
@@ -218,8 +239,9 @@ class McapStorage:
         if self._messages:
             self.writer.flush()
             self._open = self._messages = 0
-        self.writer.add_metadata("rosbag2", {"ROS_DISTRO": ROS_DISTRO,
-                                             "serialized_metadata": metadata})
+        self.writer.add_metadata(
+            "rosbag2", {"ROS_DISTRO": ROS_DISTRO, "serialized_metadata": metadata}
+        )
         self.writer.finish()
         self.file.commit()
         self.file.close()
@@ -235,21 +257,32 @@ class McapStorage:
         """
         self.file.discard()
         rewrite = _Rewrite(self.file, self.path)
-        self.writer = Writer(rewrite, chunk_size=_NEVER,
-                             compression=COMPRESSIONS[self._compression],
-                             enable_crcs=True, enable_data_crcs=True)
+        self.writer = Writer(
+            rewrite,
+            chunk_size=_NEVER,
+            compression=COMPRESSIONS[self._compression],
+            enable_crcs=True,
+            enable_data_crcs=True,
+        )
         self.writer.start(profile="ros2", library=self._library)
         channels = rewrite.replay(self.writer)
         schemas = {c.msgtype for c in self._connections[:channels]}
         for connection in self._connections[channels:]:  # entered in the chunk left out
             if connection.msgtype not in schemas:
                 self._schemas[connection.msgtype] = self.writer.register_schema(
-                    connection.msgtype, "ros2msg", connection.msgdef.encode("utf8"))
+                    connection.msgtype, "ros2msg", connection.msgdef.encode("utf8")
+                )
                 schemas.add(connection.msgtype)
-            metadata = {"offered_qos_profiles": dump_offered(connection.offered_qos_profiles),
-                        "topic_type_hash": connection.digest}
-            self.writer.register_channel(connection.topic, connection.serialization_format,
-                                         self._schemas[connection.msgtype], metadata)
+            metadata = {
+                "offered_qos_profiles": dump_offered(connection.offered_qos_profiles),
+                "topic_type_hash": connection.digest,
+            }
+            self.writer.register_channel(
+                connection.topic,
+                connection.serialization_format,
+                self._schemas[connection.msgtype],
+                metadata,
+            )
         self._messages = 0
         self.close(metadata)
 
@@ -277,8 +310,10 @@ class _Rewrite:
         data = bytes(data)
         held = max(0, min(len(data), self._end - self._pos))
         if held and self._source.read(held) != data[:held]:
-            raise ValueError(f"{self._path.name}: the rewritten records differ from the file's "
-                             f"at {self._pos}")
+            raise ValueError(
+                f"{self._path.name}: the rewritten records differ from the file's "
+                f"at {self._pos}"
+            )
         self._pos += held
         if held < len(data):
             self._file.write(data[held:])
@@ -308,17 +343,28 @@ class _Rewrite:
                     if isinstance(inner, Schema):
                         writer.register_schema(inner.name, inner.encoding, inner.data)
                     elif isinstance(inner, Channel):
-                        writer.register_channel(inner.topic, inner.message_encoding,
-                                                inner.schema_id, dict(inner.metadata))
+                        writer.register_channel(
+                            inner.topic,
+                            inner.message_encoding,
+                            inner.schema_id,
+                            dict(inner.metadata),
+                        )
                         channels += 1
                     elif isinstance(inner, Message):
-                        writer.add_message(inner.channel_id, inner.log_time, inner.data,
-                                           inner.publish_time, inner.sequence)
+                        writer.add_message(
+                            inner.channel_id,
+                            inner.log_time,
+                            inner.data,
+                            inner.publish_time,
+                            inner.sequence,
+                        )
                 writer.flush()
         self._source.close()
         if self._pos != self._end:
-            raise ValueError(f"{self._path.name}: the rewritten records end at {self._pos}, "
-                             f"the file at {self._end}")
+            raise ValueError(
+                f"{self._path.name}: the rewritten records end at {self._pos}, "
+                f"the file at {self._end}"
+            )
         return channels
 
 

@@ -17,8 +17,14 @@ from typing import Mapping, Sequence
 
 import yaml
 
-__all__ = ["BAG_VERSION", "ROS_DISTRO", "Connection", "bag_information", "serialized",
-           "write_metadata"]
+__all__ = [
+    "BAG_VERSION",
+    "ROS_DISTRO",
+    "Connection",
+    "bag_information",
+    "serialized",
+    "write_metadata",
+]
 
 #: rosbag2 metadata version written (Jazzy's).
 BAG_VERSION = 9
@@ -61,8 +67,14 @@ class Connection:
     id: int = 0
 
 
-def bag_information(storage: str, file_name: str, topics: Sequence[tuple[Connection, int]],
-                    start: int, end: int, custom_data: Mapping[str, str] | None = None) -> dict:
+def bag_information(
+    storage: str,
+    file_name: str,
+    topics: Sequence[tuple[Connection, int]],
+    start: int,
+    end: int,
+    custom_data: Mapping[str, str] | None = None,
+) -> dict:
     """``rosbag2_bagfile_information`` of a bag of one storage file.
 
     Parameters
@@ -88,16 +100,28 @@ def bag_information(storage: str, file_name: str, topics: Sequence[tuple[Connect
         "starting_time": {"nanoseconds_since_epoch": start},
         "message_count": total,
         "topics_with_message_count": [
-            {"topic_metadata": {"name": c.topic, "type": c.msgtype,
-                                "serialization_format": c.serialization_format,
-                                "offered_qos_profiles": list(c.offered_qos_profiles),
-                                "type_description_hash": c.digest},
-             "message_count": n}
-            for c, n in topics],
+            {
+                "topic_metadata": {
+                    "name": c.topic,
+                    "type": c.msgtype,
+                    "serialization_format": c.serialization_format,
+                    "offered_qos_profiles": list(c.offered_qos_profiles),
+                    "type_description_hash": c.digest,
+                },
+                "message_count": n,
+            }
+            for c, n in topics
+        ],
         "compression_format": "",
         "compression_mode": "",
-        "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": start},
-                   "duration": {"nanoseconds": duration}, "message_count": total}],
+        "files": [
+            {
+                "path": file_name,
+                "starting_time": {"nanoseconds_since_epoch": start},
+                "duration": {"nanoseconds": duration},
+                "message_count": total,
+            }
+        ],
         "custom_data": dict(custom_data) if custom_data else None,
         "ros_distro": ROS_DISTRO,
     }
@@ -112,7 +136,9 @@ def write_metadata(directory: Path, info: dict) -> Path:
     """Write ``directory/metadata.yaml`` atomically; returns its path."""
     path = Path(directory) / "metadata.yaml"
     tmp = path.with_suffix(".yaml.tmp")
-    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, default_flow_style=False),
-                   encoding="utf8")
+    tmp.write_text(
+        yaml.safe_dump({"rosbag2_bagfile_information": info}, default_flow_style=False),
+        encoding="utf8",
+    )
     tmp.replace(path)
     return path

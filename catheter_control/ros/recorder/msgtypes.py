@@ -1,4 +1,5 @@
-"""Message types of a recording: topic entries, definitions and RIHS01 hashes (rosbags' type store).
+"""Message types of a recording: topic entries, definitions and RIHS01 hashes (rosbags' type
+store).
 
 rosbags is used here, and only here, through its public type-system API
 (``rosbags.typesys``: the Jazzy type store, ``get_types_from_msg``,
@@ -20,8 +21,14 @@ if TYPE_CHECKING:
     from rclpy.topic_endpoint_info import TopicEndpointInfo
     from rosbags.typesys.store import Typestore
 
-__all__ = ["RIHS01", "ensure_in_typestore", "jazzy_typestore", "parse_topic", "schema_hash",
-           "type_hash"]
+__all__ = [
+    "RIHS01",
+    "ensure_in_typestore",
+    "jazzy_typestore",
+    "parse_topic",
+    "schema_hash",
+    "type_hash",
+]
 
 #: A RIHS01 type hash as rosbag2 stores it.
 RIHS01 = re.compile(r"^RIHS01_[0-9a-f]{64}$")
@@ -44,7 +51,9 @@ def parse_topic(entry: str) -> tuple[str, str | None]:
         On an empty name or a type that is not of the form ``pkg/msg/Type``.
     """
     if not isinstance(entry, str):
-        raise ValueError(f"topic entry {entry!r}: expected a string 'topic' or 'topic:pkg/msg/Type'")
+        raise ValueError(
+            f"topic entry {entry!r}: expected a string 'topic' or 'topic:pkg/msg/Type'"
+        )
     name, sep, msgtype = entry.strip().partition(":")
     name, msgtype = name.strip(), msgtype.strip()
     if not name:
@@ -55,24 +64,29 @@ def parse_topic(entry: str) -> tuple[str, str | None]:
     if len(parts) == 2 and all(parts):
         parts = [parts[0], "msg", parts[1]]
     if len(parts) != 3 or parts[1] != "msg" or not parts[0] or not parts[2]:
-        raise ValueError(f"topic entry {entry!r}: type {msgtype!r} is not of the form pkg/msg/Type")
+        raise ValueError(
+            f"topic entry {entry!r}: type {msgtype!r} is not of the form pkg/msg/Type"
+        )
     return name, "/".join(parts)
 
 
 def _nested_types(fielddefs) -> Iterable[str]:
     """Type names referenced by a rosbags field definition (recursing into arrays/sequences)."""
+
     def walk(desc):
         kind, arg = desc
         if kind.name == "NAME":
             yield arg
         elif kind.name in ("ARRAY", "SEQUENCE"):
             yield from walk(arg[0])
+
     for _, desc in fielddefs[1]:
         yield from walk(desc)
 
 
 def ensure_in_typestore(typestore: Typestore, msgtype: str) -> None:
-    """Make sure ``typestore`` can describe ``msgtype``, loading missing ``.msg`` files from the ament index.
+    """Make sure ``typestore`` can describe ``msgtype``, loading missing ``.msg`` files from the
+    ament index.
 
     The Jazzy store knows every type of docs/architecture.md §4; a custom type (and
     the custom types it nests) is read from ``share/<pkg>/msg/<Type>.msg``.
@@ -90,8 +104,10 @@ def ensure_in_typestore(typestore: Typestore, msgtype: str) -> None:
         seen.add(name)
         path = installed_message(name).share_file("msg")  # only a checked name becomes a path
         if not path.is_file():
-            raise ValueError(f"message type {name!r}: not in the rosbags Jazzy type store and {path} "
-                             "does not exist")
+            raise ValueError(
+                f"message type {name!r}: not in the rosbags Jazzy type store and {path} "
+                "does not exist"
+            )
         try:
             types = get_types_from_msg(path.read_text(encoding="utf8"), name)
         except Exception as exc:  # rosbags raises its own parse errors
@@ -103,13 +119,16 @@ def ensure_in_typestore(typestore: Typestore, msgtype: str) -> None:
 
 
 def described_hash(msgtype: str) -> str | None:
-    """The RIHS01 hash rosidl generated for ``msgtype`` (``share/<pkg>/msg/<Type>.json``), None if not installed.
+    """The RIHS01 hash rosidl generated for ``msgtype`` (``share/<pkg>/msg/<Type>.json``), None if
+    not installed.
 
     It is the hash compiled into the type support (rosidl_generator_type_description
     writes both from one description); rclpy's Python API does not expose it otherwise.
     """
     try:
-        description = json.loads(installed_message(msgtype).share_file("json").read_text(encoding="utf8"))
+        description = json.loads(
+            installed_message(msgtype).share_file("json").read_text(encoding="utf8")
+        )
     except (OSError, ValueError):  # not installed (MessageTypeError), unreadable, not JSON
         return None
     for entry in description.get("type_hashes", ()):
@@ -123,8 +142,11 @@ def announced_hashes(publishers: Sequence[TopicEndpointInfo]) -> set[str]:
     return {h for h in (str(p.topic_type_hash) for p in publishers) if RIHS01.match(h)}
 
 
-def type_hash(msgtype: str, typestore: Typestore, publishers: Sequence[TopicEndpointInfo] = ()) -> str:
-    """The RIHS01 type hash of ``msgtype`` as rosbag2 Jazzy stores it (``topic_type_hash``, ``type_description_hash``).
+def type_hash(
+    msgtype: str, typestore: Typestore, publishers: Sequence[TopicEndpointInfo] = ()
+) -> str:
+    """The RIHS01 type hash of ``msgtype`` as rosbag2 Jazzy stores it (``topic_type_hash``,
+    ``type_description_hash``).
 
     rosbag2 takes the hash the publishers announce in the graph. Here: that hash if
     the publishers announce one (and agree), else the one of the installed type
@@ -143,12 +165,14 @@ def type_hash(msgtype: str, typestore: Typestore, publishers: Sequence[TopicEndp
 
 
 def message_definition(typestore: Typestore, msgtype: str) -> str:
-    """The ``ros2msg`` definition of ``msgtype`` (the type, then its ``MSG:`` dependencies), as rosbag2 stores it."""
+    """The ``ros2msg`` definition of ``msgtype`` (the type, then its ``MSG:`` dependencies), as
+    rosbag2 stores it."""
     return typestore.generate_msgdef(msgtype, ros_version=2)[0]
 
 
 def schema_hash(store: Typestore, name: str, encoding: str, data: bytes) -> str:
-    """The RIHS01 hash of a schema's type: the installed description's, else the type store's or the schema's.
+    """The RIHS01 hash of a schema's type: the installed description's, else the type store's or
+    the schema's.
 
     Empty if none can be computed (a definition that does not parse).
     """
@@ -167,9 +191,12 @@ def schema_hash(store: Typestore, name: str, encoding: str, data: bytes) -> str:
 
 
 def _types_from_msgdef(text: str, name: str) -> dict:
-    """Parse a concatenated ``ros2msg`` definition (the type, then ``MSG: pkg/msg/Dep`` sections)."""
+    """Parse a concatenated ``ros2msg`` definition (the type, then ``MSG: pkg/msg/Dep``
+    sections)."""
     parts = re.split(r"^=+\s*$\n?^MSG: (\S+)\s*$", text, flags=re.MULTILINE)
     types = dict(get_types_from_msg(parts[0], name))
     for dep, body in zip(parts[1::2], parts[2::2]):
-        types.update(get_types_from_msg(body, dep if "/msg/" in dep else dep.replace("/", "/msg/", 1)))
+        types.update(
+            get_types_from_msg(body, dep if "/msg/" in dep else dep.replace("/", "/msg/", 1))
+        )
     return types

@@ -55,15 +55,22 @@ _CONTROL_TOPICS = tuple(t for t in TOPICS if t not in (VISION_POINTS, SHAPE_MARK
 
 #: The record profiles (``bag_recorder`` ``profile``; ``catheter_sim --profile``).
 PROFILES: dict[str, RecordProfile] = {
-    "full": RecordProfile("full", TOPICS, {},
-                          "every topic of the interface, the 30 Hz point cloud included"),
-    "control": RecordProfile("control", _CONTROL_TOPICS, {},
-                             "every topic but vision/points and shape/markers (commands, tendon "
-                             "states, configurations, tip, backbones, diagnostics)"),
-    "compact": RecordProfile("compact", _CONTROL_TOPICS + (VISION_POINTS,),
-                             {VISION_POINTS.name: COMPACT_CLOUD_RATE},
-                             f"the control topics and vision/points decimated to "
-                             f"{COMPACT_CLOUD_RATE:g} Hz"),
+    "full": RecordProfile(
+        "full", TOPICS, {}, "every topic of the interface, the 30 Hz point cloud included"
+    ),
+    "control": RecordProfile(
+        "control",
+        _CONTROL_TOPICS,
+        {},
+        "every topic but vision/points and shape/markers (commands, tendon "
+        "states, configurations, tip, backbones, diagnostics)",
+    ),
+    "compact": RecordProfile(
+        "compact",
+        _CONTROL_TOPICS + (VISION_POINTS,),
+        {VISION_POINTS.name: COMPACT_CLOUD_RATE},
+        f"the control topics and vision/points decimated to " f"{COMPACT_CLOUD_RATE:g} Hz",
+    ),
 }
 
 #: The node's default profile: the control topics whole and a 1 Hz cloud (the full cloud is most

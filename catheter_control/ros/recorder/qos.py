@@ -23,8 +23,16 @@ if TYPE_CHECKING:
 
     from catheter_control.ros.interface import Topic
 
-__all__ = ["SubscriptionKey", "dump_offered", "key", "matches", "offered_qos", "profile",
-           "subscription_qos", "upfront_qos"]
+__all__ = [
+    "SubscriptionKey",
+    "dump_offered",
+    "key",
+    "matches",
+    "offered_qos",
+    "profile",
+    "subscription_qos",
+    "upfront_qos",
+]
 
 #: A subscription's kind: (reliable, transient local).
 SubscriptionKey = tuple[bool, bool]
@@ -34,8 +42,14 @@ _POLICY_NAMES = {
     "history": {"system_default", "keep_last", "keep_all", "unknown"},
     "reliability": {"system_default", "reliable", "best_effort", "unknown", "best_available"},
     "durability": {"system_default", "transient_local", "volatile", "unknown", "best_available"},
-    "liveliness": {"system_default", "automatic", "manual_by_node", "manual_by_topic", "unknown",
-                   "best_available"},
+    "liveliness": {
+        "system_default",
+        "automatic",
+        "manual_by_node",
+        "manual_by_topic",
+        "unknown",
+        "best_available",
+    },
 }
 
 
@@ -82,8 +96,10 @@ def profile(kind: SubscriptionKey, depth: int) -> QoSProfile:
 
 def key(qos: QoSProfile) -> SubscriptionKey:
     """The kind of a QoS profile."""
-    return (qos.reliability == ReliabilityPolicy.RELIABLE,
-            qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+    return (
+        qos.reliability == ReliabilityPolicy.RELIABLE,
+        qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+    )
 
 
 def matches(kind: SubscriptionKey, offered: QoSProfile) -> bool:

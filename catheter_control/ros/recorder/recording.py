@@ -131,9 +131,17 @@ class BagRecorder(GraphFollower, WriterThread):
         max_rates: Mapping[str, float] | None = None,
         write_hook: Callable[[], None] | None = None,
     ) -> None:
-        topics = _checked_arguments(storage, compression, topics, poll_period, flush_period,
-                                    depth=depth, queue_bytes=queue_bytes, chunk_size=chunk_size,
-                                    reserve=reserve)
+        topics = _checked_arguments(
+            storage,
+            compression,
+            topics,
+            poll_period,
+            flush_period,
+            depth=depth,
+            queue_bytes=queue_bytes,
+            chunk_size=chunk_size,
+            reserve=reserve,
+        )
         self._node = node
         self._logger = node.get_logger()
         self._storage = storage.strip().lower()
@@ -155,17 +163,24 @@ class BagRecorder(GraphFollower, WriterThread):
         self._wake = threading.Condition(self._lock)
         # Validate every entry before touching the file system: a bad list leaves nothing behind.
         self._topics: dict[str, TopicStatus] = self._statuses(topics)
-        self._refused: dict[str, str] = {}  # type strings advertised on the graph -> why not recorded
+        self._refused: dict[
+            str, str
+        ] = {}  # type strings advertised on the graph -> why not recorded
         self._apply_rates(max_rates or {})
         self._path = Path(output).expanduser().absolute()
         if self._path.exists():
-            raise ValueError(f"output {str(self._path)!r} exists already; a bag is never overwritten, "
-                             "give a new path")
-        self._open_store((self._path, self._storage, compression.strip().lower(), chunk_size, reserve))
+            raise ValueError(
+                f"output {str(self._path)!r} exists already; a bag is never overwritten, "
+                "give a new path"
+            )
+        self._open_store(
+            (self._path, self._storage, compression.strip().lower(), chunk_size, reserve)
+        )
         self._start(poll_period, flush_period)
 
     def _statuses(self, topics: list[str]) -> dict[str, TopicStatus]:
-        """A status per topic entry, resolved in the node's namespace; a given type is checked now."""
+        """A status per topic entry, resolved in the node's namespace; a given type is checked
+        now."""
         statuses: dict[str, TopicStatus] = {}
         # The interface's topics as they resolve in this node's namespace (with its remappings).
         interface = {self._node.resolve_topic_name(t.name): t for t in TOPICS}
@@ -178,11 +193,16 @@ class BagRecorder(GraphFollower, WriterThread):
             if resolved in statuses:
                 raise ValueError(f"topic entry {entry!r}: {resolved} is listed twice")
             status = TopicStatus(resolved, msgtype, given_type=msgtype is not None)
-            if msgtype is not None and interface.get(resolved) is not None \
-                    and interface[resolved].type_name == msgtype:
+            if (
+                msgtype is not None
+                and interface.get(resolved) is not None
+                and interface[resolved].type_name == msgtype
+            ):
                 status.interface = interface[resolved]
             if msgtype is not None:
-                try:  # only from an installed interface package: never a module of that name from the cwd
+                # only from an installed interface package: never a module of that name from the
+                # cwd
+                try:
                     status._msg_class = message_class(msgtype)
                     ensure_in_typestore(self._typestore, msgtype)
                 except ValueError as exc:
@@ -193,8 +213,12 @@ class BagRecorder(GraphFollower, WriterThread):
     def _apply_rates(self, max_rates: Mapping[str, float]) -> None:
         """Set each listed topic's ``max_rate`` (a name not among the topics is ignored)."""
         for name, rate in max_rates.items():
-            if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate > 0 \
-                    or rate == float("inf"):
+            if (
+                isinstance(rate, bool)
+                or not isinstance(rate, (int, float))
+                or not rate > 0
+                or rate == float("inf")
+            ):
                 raise ValueError(f"max_rates {name!r}: {rate!r} is not a rate > 0 Hz")
             try:
                 resolved = self._node.resolve_topic_name(name)
@@ -204,14 +228,19 @@ class BagRecorder(GraphFollower, WriterThread):
                 self._topics[resolved].max_rate = float(rate)
 
     def _open_store(self, store_args: tuple) -> None:
-        """Create the bag: in the writer thread (sqlite3 connections are bound to theirs), or here."""
+        """Create the bag: in the writer thread (sqlite3 connections are bound to theirs), or
+        here."""
         self._store: BagStore | None = None
         self._thread: threading.Thread | None = None
         if self._threaded:
             opened: list = []
             ready = threading.Event()
-            self._thread = threading.Thread(target=self._run, args=(store_args, opened, ready),
-                                            name=f"bag_writer {self._path.name}", daemon=True)
+            self._thread = threading.Thread(
+                target=self._run,
+                args=(store_args, opened, ready),
+                name=f"bag_writer {self._path.name}",
+                daemon=True,
+            )
             self._thread.start()
             ready.wait()
             if isinstance(opened[0], BaseException):
@@ -230,13 +259,17 @@ class BagRecorder(GraphFollower, WriterThread):
         self._started_ns = node.get_clock().now().nanoseconds
         self._started_wall = time.monotonic()
         self._stopped_wall: float | None = None
-        self._poll_timer: Timer = node.create_timer(poll_period, self._poll,
-                                                    callback_group=self._callback_group)
+        self._poll_timer: Timer = node.create_timer(
+            poll_period, self._poll, callback_group=self._callback_group
+        )
         self._flush_timer: Timer | None = None
         if not self._threaded and flush_period > 0:  # the writer thread commits on its own
-            self._flush_timer = node.create_timer(flush_period, self.flush,
-                                                  callback_group=self._callback_group)
-        self._logger.info(f"recording {len(self._topics)} topic(s) to {self._path} ({self._storage})")
+            self._flush_timer = node.create_timer(
+                flush_period, self.flush, callback_group=self._callback_group
+            )
+        self._logger.info(
+            f"recording {len(self._topics)} topic(s) to {self._path} ({self._storage})"
+        )
         for status in self._topics.values():
             if status.given_type:  # before any publisher: a short-lived one is matched at once
                 try:
@@ -288,7 +321,8 @@ class BagRecorder(GraphFollower, WriterThread):
 
     @property
     def lost(self) -> int:
-        """Messages that reached the recorder and are not in the bag (dropped or failed), all topics."""
+        """Messages that reached the recorder and are not in the bag (dropped or failed), all
+        topics."""
         return sum(t.lost for t in self._topics.values())
 
     @property
@@ -303,7 +337,8 @@ class BagRecorder(GraphFollower, WriterThread):
 
     @property
     def subscribed(self) -> set[str]:
-        """Topics being recorded: a publisher of the type seen or a message received (:attr:`TopicStatus.subscribed`)."""
+        """Topics being recorded: a publisher of the type seen or a message received
+        (:attr:`TopicStatus.subscribed`)."""
         return {name for name, t in self._topics.items() if t.subscribed}
 
     @property
@@ -322,7 +357,8 @@ class BagRecorder(GraphFollower, WriterThread):
         return len(self._queue)
 
     def close(self) -> str:
-        """Stop recording and write the bag whole (index, statistics, ``metadata.yaml``); idempotent.
+        """Stop recording and write the bag whole (index, statistics, ``metadata.yaml``);
+        idempotent.
 
         Subscriptions and timers are destroyed first so no callback can run on
         a closed bag; what is queued is written before the bag is closed.
@@ -369,7 +405,9 @@ class BagRecorder(GraphFollower, WriterThread):
         the time between the first and the last message written (what ``ros2 bag info`` calls
         duration); ``recorded for`` is the wall time the recorder ran.
         """
-        stamps = [t for s in self._topics.values() for t in (s.first_ns, s.last_ns) if t is not None]
+        stamps = [
+            t for s in self._topics.values() for t in (s.first_ns, s.last_ns) if t is not None
+        ]
         span = (max(stamps) - min(stamps)) * 1e-9 if stamps else 0.0
         end = self._stopped_wall if self._stopped_wall is not None else time.monotonic()
         width_name = max(len(n) for n in self._topics)
@@ -378,20 +416,27 @@ class BagRecorder(GraphFollower, WriterThread):
         lines = [
             f"bag: {self._path} ({self._storage}{state})",
             f"messages: {self.total} on {sum(1 for s in self._topics.values() if s.count)} of "
-            f"{len(self._topics)} topic(s); messages span {span:.3f} s; recorded for {end - self._started_wall:.3f} s",
+            f"{len(self._topics)} topic(s); messages span {span:.3f} s; recorded for "
+            f"{end - self._started_wall:.3f} s",
         ]
         if self._failure:
             lines.append(f"ERROR {self._failure}")
         if self.lost or self.missed:
-            lines.append(f"INCOMPLETE: {self.lost} message(s) received but not in the bag "
-                         f"({sum(s.dropped for s in self._topics.values())} dropped, queue full; "
-                         f"{sum(s.failed for s in self._topics.values())} failed, storage), "
-                         f"{self.missed} never delivered (sequence gaps)")
+            lines.append(
+                f"INCOMPLETE: {self.lost} message(s) received but not in the bag "
+                f"({sum(s.dropped for s in self._topics.values())} dropped, queue full; "
+                f"{sum(s.failed for s in self._topics.values())} failed, storage), "
+                f"{self.missed} never delivered (sequence gaps)"
+            )
         for s in self._topics.values():
             notes = []
             if s.lost or s.missed or s.decimated:
                 notes.append(f"received {s.received}")
-            for label, value in (("dropped", s.dropped), ("failed", s.failed), ("missed", s.missed)):
+            for label, value in (
+                ("dropped", s.dropped),
+                ("failed", s.failed),
+                ("missed", s.missed),
+            ):
                 if value:
                     notes.append(f"{label} {value}")
             if s.max_rate is not None:
@@ -399,12 +444,17 @@ class BagRecorder(GraphFollower, WriterThread):
             if not s.subscribed:
                 notes.append(f"not recorded: {s.problem or 'no publisher seen'}")
             note = f"  ({', '.join(notes)})" if notes else ""
-            lines.append(f"  {s.name:<{width_name}}  {s.msgtype or '?':<{width_type}}  {s.count:>8d}{note}")
+            lines.append(
+                f"  {s.name:<{width_name}}  {s.msgtype or '?':<{width_type}}  {s.count:>8d}{note}"
+            )
         return "\n".join(lines)
 
 
-def drain(executor: Executor, recorder: BagRecorder, *, quiet: float = 0.2, timeout: float = 2.0) -> int:
-    """Spin ``executor`` until ``recorder`` has received nothing for ``quiet`` [s] (at most ``timeout`` [s]).
+def drain(
+    executor: Executor, recorder: BagRecorder, *, quiet: float = 0.2, timeout: float = 2.0
+) -> int:
+    """Spin ``executor`` until ``recorder`` has received nothing for ``quiet`` [s] (at most
+    ``timeout`` [s]).
 
     Used at shutdown so messages already received by the middleware (in the
     reader queues) are taken before :meth:`BagRecorder.close` (which writes
@@ -426,9 +476,16 @@ def drain(executor: Executor, recorder: BagRecorder, *, quiet: float = 0.2, time
     return recorder.received - start_total
 
 
-def _checked_arguments(storage: str, compression: str, topics: Sequence[str], poll_period: float,
-                       flush_period: float, **sizes: int) -> list[str]:
-    """Check :class:`BagRecorder`'s arguments (ValueError naming the field); returns the topic list."""
+def _checked_arguments(
+    storage: str,
+    compression: str,
+    topics: Sequence[str],
+    poll_period: float,
+    flush_period: float,
+    **sizes: int,
+) -> list[str]:
+    """Check :class:`BagRecorder`'s arguments (ValueError naming the field); returns the topic
+    list."""
     if not isinstance(storage, str) or storage.strip().lower() not in STORAGES:
         raise ValueError(f"storage {storage!r}: expected one of {', '.join(STORAGES)}")
     if not isinstance(compression, str) or compression.strip().lower() not in COMPRESSIONS:

@@ -1,4 +1,5 @@
-"""``--reindex``: rebuild a bag whose recorder was killed (the MCAP's summary and ``metadata.yaml``).
+"""``--reindex``: rebuild a bag whose recorder was killed (the MCAP's summary and
+``metadata.yaml``).
 
 A recorder killed outright (``kill -9``, power loss) leaves an MCAP file
 without summary and footer (the usual readers refuse it: ``mcap``'s indexed
@@ -83,8 +84,10 @@ def reindex(directory: str | Path, *, typestore: Typestore | None = None) -> dic
             out.close()
             tmp.unlink()
             why = "" if complete else f" before it ends ({reason})"
-            raise ReindexError(f"reindex {str(source)!r}: no complete channel record in the file{why}; "
-                               "nothing to rebuild")
+            raise ReindexError(
+                f"reindex {str(source)!r}: no complete channel record in the file{why}; "
+                "nothing to rebuild"
+            )
         info = copy.finish(source.name)
     tmp.replace(source)
     write_metadata(path, info)
@@ -93,18 +96,26 @@ def reindex(directory: str | Path, *, typestore: Typestore | None = None) -> dic
 
 
 def _source(path: Path) -> Path:
-    """The one MCAP file of the bag directory ``path`` (ReindexError if there is none or not MCAP)."""
+    """The one MCAP file of the bag directory ``path`` (ReindexError if there is none or not
+    MCAP)."""
     if not path.is_dir():
         raise ReindexError(f"reindex {str(path)!r}: not a directory (expected a bag directory)")
     files = sorted(path.glob("*.mcap"))
     if len(files) != 1:
-        found = "no .mcap file" if not files else \
-            f"{len(files)} .mcap files ({', '.join(f.name for f in files)})"
-        raise ReindexError(f"reindex {str(path)!r}: {found}; expected one (only MCAP bags can be reindexed)")
+        found = (
+            "no .mcap file"
+            if not files
+            else f"{len(files)} .mcap files ({', '.join(f.name for f in files)})"
+        )
+        raise ReindexError(
+            f"reindex {str(path)!r}: {found}; expected one (only MCAP bags can be reindexed)"
+        )
     with files[0].open("rb") as f:
         magic = f.read(8)
     if magic != _MAGIC:
-        raise ReindexError(f"reindex {str(files[0])!r}: not an MCAP file (it starts with {magic!r})")
+        raise ReindexError(
+            f"reindex {str(files[0])!r}: not an MCAP file (it starts with {magic!r})"
+        )
     return files[0]
 
 
@@ -113,9 +124,12 @@ class _Copy:
 
     def __init__(self, out, store: Typestore) -> None:
         self.store = store
-        self.writer = McapFileWriter(out, compression=CompressionType.ZSTD, enable_crcs=True,
-                                     enable_data_crcs=True)
-        self.writer.start(profile="ros2", library=f"catheter_control reindex (mcap-python {_version('mcap')})")
+        self.writer = McapFileWriter(
+            out, compression=CompressionType.ZSTD, enable_crcs=True, enable_data_crcs=True
+        )
+        self.writer.start(
+            profile="ros2", library=f"catheter_control reindex (mcap-python {_version('mcap')})"
+        )
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.counts: collections.Counter[int] = collections.Counter()
@@ -130,17 +144,37 @@ class _Copy:
                 if isinstance(record, Schema) and record.id not in self.schemas:
                     self.schemas[record.id] = record
                     self._schema_ids[record.id] = self.writer.register_schema(
-                        record.name, record.encoding, record.data)
-                elif isinstance(record, Channel) and record.id not in self.channels \
-                        and record.schema_id in self._schema_ids:
+                        record.name, record.encoding, record.data
+                    )
+                elif (
+                    isinstance(record, Channel)
+                    and record.id not in self.channels
+                    and record.schema_id in self._schema_ids
+                ):
                     self._channel(record)
                 elif isinstance(record, Message) and record.channel_id in self._channel_ids:
-                    self.writer.add_message(self._channel_ids[record.channel_id], record.log_time,
-                                            record.data, record.publish_time, record.sequence)
+                    self.writer.add_message(
+                        self._channel_ids[record.channel_id],
+                        record.log_time,
+                        record.data,
+                        record.publish_time,
+                        record.sequence,
+                    )
                     self.counts[record.channel_id] += 1
-                    self.start, self.end = min(self.start, record.log_time), max(self.end, record.log_time)
-        except (McapError, EOFError, ValueError, struct.error) as exc:  # CRCValidationError: a ValueError
-            return False, f"{type(exc).__name__}: {exc}"  # the end a killed writer left: all before it kept
+                    self.start, self.end = (
+                        min(self.start, record.log_time),
+                        max(self.end, record.log_time),
+                    )
+        except (
+            McapError,
+            EOFError,
+            ValueError,
+            struct.error,
+        ) as exc:  # CRCValidationError: a ValueError
+            return (
+                False,
+                f"{type(exc).__name__}: {exc}",
+            )  # the end a killed writer left: all before it kept
         return True, ""
 
     def _channel(self, record: Channel) -> None:
@@ -149,13 +183,15 @@ class _Copy:
         if not RIHS01.match(metadata.get("topic_type_hash", "")):  # a bag of an older recorder
             metadata["topic_type_hash"] = self._hash(self.schemas[record.schema_id])
         self._channel_ids[record.id] = self.writer.register_channel(
-            record.topic, record.message_encoding, self._schema_ids[record.schema_id], metadata)
+            record.topic, record.message_encoding, self._schema_ids[record.schema_id], metadata
+        )
 
     def _hash(self, schema: Schema) -> str:
         return schema_hash(self.store, schema.name, schema.encoding, schema.data)
 
     def finish(self, file_name: str) -> dict:
-        """The ``rosbag2`` metadata record, summary and footer; returns ``metadata.yaml``'s information."""
+        """The ``rosbag2`` metadata record, summary and footer; returns ``metadata.yaml``'s
+        information."""
         topics = []
         for cid, channel in self.channels.items():
             schema = self.schemas[channel.schema_id]
@@ -164,13 +200,25 @@ class _Copy:
             except yaml.YAMLError:
                 offered = []
             digest = channel.metadata.get("topic_type_hash", "")
-            topics.append((Connection(channel.topic, schema.name, "", digest if RIHS01.match(digest)
-                                      else self._hash(schema), offered, channel.message_encoding),
-                           self.counts[cid]))
+            topics.append(
+                (
+                    Connection(
+                        channel.topic,
+                        schema.name,
+                        "",
+                        digest if RIHS01.match(digest) else self._hash(schema),
+                        offered,
+                        channel.message_encoding,
+                    ),
+                    self.counts[cid],
+                )
+            )
         start, end = (self.start, self.end) if any(self.counts.values()) else (0, 0)
         info = bag_information("mcap", file_name, topics, start, end, {"reindexed": "true"})
         # rosbag2's own copy of the metadata, as the recorder writes it.
-        self.writer.add_metadata("rosbag2", {"ROS_DISTRO": ROS_DISTRO, "serialized_metadata": serialized(info)})
+        self.writer.add_metadata(
+            "rosbag2", {"ROS_DISTRO": ROS_DISTRO, "serialized_metadata": serialized(info)}
+        )
         self.writer.finish()
         return info
 

@@ -23,7 +23,8 @@ from .qos import dump_offered
 __all__ = ["Sqlite3Storage"]
 
 #: rosbag2 Jazzy's sqlite3 schema (version 4), the distro filled in (indented as rosbags wrote it).
-SCHEMA = textwrap.indent(f"""
+SCHEMA = textwrap.indent(
+    f"""
 CREATE TABLE schema(
   schema_version INTEGER PRIMARY KEY,
   ros_distro TEXT NOT NULL
@@ -56,7 +57,9 @@ CREATE TABLE messages(
 );
 CREATE INDEX timestamp_idx ON messages (timestamp ASC);
 INSERT INTO schema(schema_version, ros_distro) VALUES (4, '{ROS_DISTRO}');
-""", "    ")
+""",
+    "    ",
+)
 
 
 class Sqlite3Storage:
@@ -81,13 +84,21 @@ class Sqlite3Storage:
             self.conn.execute(
                 "INSERT INTO message_definitions (topic_type, encoding, "
                 "encoded_message_definition, type_description_hash) VALUES(?, ?, ?, ?)",
-                (connection.msgtype, "ros2msg", connection.msgdef, connection.digest))
+                (connection.msgtype, "ros2msg", connection.msgdef, connection.digest),
+            )
             self._types.add(connection.msgtype)
         self._topics += 1
-        self.conn.execute("INSERT INTO topics VALUES(?, ?, ?, ?, ?, ?)",
-                          (self._topics, connection.topic, connection.msgtype,
-                           connection.serialization_format,
-                           dump_offered(connection.offered_qos_profiles), connection.digest))
+        self.conn.execute(
+            "INSERT INTO topics VALUES(?, ?, ?, ?, ?, ?)",
+            (
+                self._topics,
+                connection.topic,
+                connection.msgtype,
+                connection.serialization_format,
+                dump_offered(connection.offered_qos_profiles),
+                connection.digest,
+            ),
+        )
         return self._topics
 
     def chunk_full(self, size: int) -> bool:  # noqa: ARG002 (the storages' common interface)
@@ -96,8 +107,10 @@ class Sqlite3Storage:
 
     def write(self, topic: int, stamp: int, data: bytes) -> None:
         """Insert one message into the open transaction."""
-        self.conn.execute("INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)",
-                          (topic, stamp, data))
+        self.conn.execute(
+            "INSERT INTO messages (topic_id, timestamp, data) VALUES(?, ?, ?)",
+            (topic, stamp, data),
+        )
 
     def commit(self) -> None:
         """Commit the open transaction (sqlite3.Error, e.g. ``database or disk is full``)."""
@@ -116,8 +129,10 @@ class Sqlite3Storage:
 
     def close(self, metadata: str) -> None:
         """Insert the copy of the metadata, commit, optimize, close."""
-        self.conn.execute("INSERT INTO metadata(metadata_version, metadata) VALUES(?, ?)",
-                          (BAG_VERSION, metadata))
+        self.conn.execute(
+            "INSERT INTO metadata(metadata_version, metadata) VALUES(?, ?)",
+            (BAG_VERSION, metadata),
+        )
         self.conn.commit()
         self.conn.execute("PRAGMA optimize")
         self.conn.close()

@@ -56,8 +56,9 @@ class BagStore:
     commit that failed for good (they are then out of the counts).
     """
 
-    def __init__(self, path: Path, storage: str, compression: str, chunk_size: int,
-                 reserve: int) -> None:
+    def __init__(
+        self, path: Path, storage: str, compression: str, chunk_size: int, reserve: int
+    ) -> None:
         self.path = path
         self.chunk_size = chunk_size
         self.min_reserve = reserve
@@ -202,8 +203,13 @@ class BagStore:
         """``metadata.yaml``'s information of what the storage file holds (committed, pending)."""
         start = min(self._times[0], self._pending_times[0])
         end = max(self._times[1], self._pending_times[1])
-        return bag_information(self.storage.identifier, self.storage.path.name,
-                               [(c, self.counts[c.id]) for c in self.connections], start, end)
+        return bag_information(
+            self.storage.identifier,
+            self.storage.path.name,
+            [(c, self.counts[c.id]) for c in self.connections],
+            start,
+            end,
+        )
 
     def _close_committed(self) -> None:
         """Close an MCAP whose last chunk the disk refused with what the file holds."""

@@ -31,7 +31,8 @@ _Op = tuple
 
 
 class WriterThread:
-    """:class:`~catheter_control.ros.recorder.BagRecorder`'s writing (a mixin): queue, thread, commits."""
+    """:class:`~catheter_control.ros.recorder.BagRecorder`'s writing (a mixin): queue, thread,
+    commits."""
 
     def _submit(self, op: _Op, size: int, force: bool = False) -> bool:
         """Queue (threaded) or do (inline) one write; False if the queue is full (lock held)."""
@@ -50,7 +51,8 @@ class WriterThread:
 
     # ------------------------------------------------------------- writing
     def _run(self, store_args: tuple, opened: list, ready: threading.Event) -> None:
-        """The writer thread: open the bag, then write what is queued and commit every flush_period."""
+        """The writer thread: open the bag, then write what is queued and commit every
+        flush_period."""
         try:
             self._store = BagStore(*store_args)
             opened.append(None)
@@ -70,11 +72,13 @@ class WriterThread:
                 self._queue.clear()
                 self._queued_bytes = 0
                 closing = self._closed
-            # The storage is this thread's alone: written without the lock, so callbacks never wait on disk.
+            # The storage is this thread's alone: written without the lock, so callbacks never wait
+            # on disk.
             for op in batch:
                 self._do(op)
             if closing:
-                self._finish()  # here: a sqlite3 connection works only in the thread that opened it
+                # here: a sqlite3 connection works only in the thread that opened it
+                self._finish()
                 return
             if period == 0 or time.monotonic() - self._last_commit >= period:
                 self._commit()
@@ -142,8 +146,9 @@ class WriterThread:
             for status in self._topics.values():
                 status._pending = 0
 
-    def _storage_failed(self, exc: BaseException, committed: bool = False,
-                        lost_now: _Op | None = None) -> None:
+    def _storage_failed(
+        self, exc: BaseException, committed: bool = False, lost_now: _Op | None = None
+    ) -> None:
         """Stop at the first failed write: close the bag, count what is not in it, tell.
 
         ``committed``: the messages since the last commit are in the file (written into the
@@ -156,23 +161,32 @@ class WriterThread:
                 lost_now[1].failed += 1
             self._stopped = True
         if not committed and not staged:
-            self._settle_pending(lost=True)  # the messages of the failed commit are not in the file
-        reason = exc.__cause__ if isinstance(exc, StorageFailure) and exc.__cause__ is not None else exc
+            self._settle_pending(
+                lost=True
+            )  # the messages of the failed commit are not in the file
+        reason = (
+            exc.__cause__ if isinstance(exc, StorageFailure) and exc.__cause__ is not None else exc
+        )
         try:
             self._store.close()
             closed = "closed whole"
         except Exception as close_exc:
-            closed = f"NOT closed ({close_exc}); rebuild it with bag_recorder --reindex {self._path}"
+            closed = (
+                f"NOT closed ({close_exc}); rebuild it with bag_recorder --reindex {self._path}"
+            )
         # A staged chunk is in the bag if closing wrote it, else the file ends at the last commit.
         self._settle_pending(lost=staged and (closed != "closed whole" or self._store.left_out))
-        self._failure = (f"recording stopped: writing {self.storage_file.name} failed ({reason}); the bag is "
-                         f"{closed} with {self.total} messages")
+        self._failure = (
+            f"recording stopped: writing {self.storage_file.name} failed ({reason}); the bag is "
+            f"{closed} with {self.total} messages"
+        )
         self._logger.error(self._failure)
         if self._on_change is not None:
             self._on_change()
 
     def _settle_pending(self, lost: bool) -> None:
-        """The messages written since the last commit are in the bag, or (``lost``) counted failed."""
+        """The messages written since the last commit are in the bag, or (``lost``) counted
+        failed."""
         with self._lock:
             for status in self._topics.values():
                 if lost:
@@ -191,15 +205,17 @@ class WriterThread:
             self._commit()
 
     def _finish(self) -> None:
-        """Commit and close the store (in the thread that owns it); keeps a failure for :meth:`close`."""
+        """Commit and close the store (in the thread that owns it); keeps a failure for
+        :meth:`close`."""
         if not self._stopped:
             self._commit()
         if not self._stopped and self._store is not None:
             try:
                 self._store.close()
             except Exception as exc:
-                self._logger.error(f"closing {self._path} failed: {exc}; rebuild it with "
-                                   f"bag_recorder --reindex {self._path}")
+                self._logger.error(
+                    f"closing {self._path} failed: {exc}; rebuild it with "
+                    f"bag_recorder --reindex {self._path}"
+                )
                 self._close_error = exc
         self._stopped = True
-

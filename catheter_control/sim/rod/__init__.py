@@ -10,8 +10,9 @@ numpy/scipy/numba; no ROS import. Typical use::
     rod = CosseratRod(default_parameters())
     solution = rod.solve_displacements([0.0, 3e-3, 0.0, 4e-3], gravity=[0.0, 0.0, -9.81])
     solution.tip_position, solution.tensions, solution.slack    # [m], [N], [m]
-    # the next set-point, warm started on the tangent of the last solution (its displacements, active set, Jacobian)
-    solution = rod.solve_displacements([0.0, 3.5e-3, 0.0, 4e-3], gravity=[0.0, 0.0, -9.81], initial_guess=solution)
+    # the next set-point, warm started on the tangent of the last solution (its displacements,
+    active set, Jacobian) solution = rod.solve_displacements([0.0, 3.5e-3, 0.0, 4e-3],
+    gravity=[0.0, 0.0, -9.81], initial_guess=solution)
 
 Modules:
 

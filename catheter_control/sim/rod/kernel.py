@@ -60,7 +60,8 @@ def rotation(phi):
 
 @njit(cache=True)
 def _strain(R, n_tot, m_tot, tau, r, active, kb, kt, ka, u, v):
-    """Curvature ``u`` and stretch ``v`` (body frame) at a cut; ``u``, ``v`` hold the first guess and the result."""
+    """Curvature ``u`` and stretch ``v`` (body frame) at a cut; ``u``, ``v`` hold the first guess
+    and the result."""
     # body-frame total wrench
     mb0 = R[0, 0] * m_tot[0] + R[1, 0] * m_tot[1] + R[2, 0] * m_tot[2]
     mb1 = R[0, 1] * m_tot[0] + R[1, 1] * m_tot[1] + R[2, 1] * m_tot[2]
@@ -100,7 +101,8 @@ def _strain(R, n_tot, m_tot, tau, r, active, kb, kt, ka, u, v):
 
 @njit(cache=True)
 def _derivative(y, tau, r, active, kb, kt, ka, rho, gravity, u, v, dy, n_tendons):
-    """State derivative; state ``y = [p(3), R(9, row-major), n_tot(3), m_tot(3), path length(n)]``."""
+    """State derivative; state ``y = [p(3), R(9, row-major), n_tot(3), m_tot(3), path
+    length(n)]``."""
     R = y[3:12].reshape(3, 3)
     n_tot = y[12:15]
     m_tot = y[15:18]
@@ -136,7 +138,8 @@ def _derivative(y, tau, r, active, kb, kt, ka, rho, gravity, u, v, dy, n_tendons
 
 @njit(cache=True, inline="always")
 def _rk4_step(y, h, tau, r, active, kb, kt, ka, rho, gravity, u, v, k1, k2, k3, k4, tmp, n):
-    """One classical Runge-Kutta step of length ``h`` (negative: towards the base), in place on ``y``."""
+    """One classical Runge-Kutta step of length ``h`` (negative: towards the base), in place on
+    ``y``."""
     size = y.shape[0]
     _derivative(y, tau, r, active, kb, kt, ka, rho, gravity, u, v, k1, n)
     for q in range(size):
@@ -153,12 +156,28 @@ def _rk4_step(y, h, tau, r, active, kb, kt, ka, rho, gravity, u, v, k1, k2, k3, 
 
 
 @njit(cache=True)
-def _sweep(y, backward, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record, trace,
-           curv, first):
+def _sweep(
+    y,
+    backward,
+    tau,
+    gravity,
+    lengths,
+    kb,
+    kt,
+    ka,
+    rho,
+    steps,
+    locations,
+    terminations,
+    record,
+    trace,
+    curv,
+    first,
+):
     """RK4 over every section, base to tip or (``backward``) tip to base, in place on ``y``.
 
-    Recording fills ``trace``/``curv`` base-to-tip in both directions: at a section boundary the proximal
-    section's strain, and in ``first[i]`` section ``i``'s own strain at its proximal node.
+    Recording fills ``trace``/``curv`` base-to-tip in both directions: at a section boundary the
+    proximal section's strain, and in ``first[i]`` section ``i``'s own strain at its proximal node.
     """
     n = tau.shape[0]
     m = lengths.shape[0]
@@ -192,21 +211,58 @@ def _sweep(y, backward, tau, gravity, lengths, kb, kt, ka, rho, steps, locations
                 first[i, 0:3] = u
                 first[i, 3:6] = v
         for _ in range(steps[i]):
-            _rk4_step(y, h, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, k1, k2, k3, k4, tmp, n)
+            _rk4_step(
+                y,
+                h,
+                tau,
+                r,
+                active,
+                kb[i],
+                kt[i],
+                ka[i],
+                rho[i],
+                gravity,
+                u,
+                v,
+                k1,
+                k2,
+                k3,
+                k4,
+                tmp,
+                n,
+            )
             node += dn
             if record:  # the strain at the node itself, on the side of this section
                 _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, tmp, n)
                 trace[node, :] = y
                 curv[node, 0:3] = u
                 curv[node, 3:6] = v
-        if record and backward:  # its proximal node: the next (proximal) section overwrites the node's strain
+        if (
+            record and backward
+        ):  # its proximal node: the next (proximal) section overwrites the node's strain
             first[i, 0:3] = curv[node, 0:3]
             first[i, 3:6] = curv[node, 3:6]
 
 
 @njit(cache=True)
-def integrate(m0, n0, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record, trace, curv,
-              first):
+def integrate(
+    m0,
+    n0,
+    tau,
+    gravity,
+    lengths,
+    kb,
+    kt,
+    ka,
+    rho,
+    steps,
+    locations,
+    terminations,
+    record,
+    trace,
+    curv,
+    first,
+):
     """Integrate the rod from the base (RK4, ``steps[i]`` equal steps in section ``i``).
 
     Parameters
@@ -214,7 +270,8 @@ def integrate(m0, n0, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, 
     m0, n0 : (3,) total moment and force at the base [N m], [N] (world frame).
     tau : (n,) tendon tensions [N].
     gravity : (3,) [m/s^2].
-    lengths, kb, kt, ka, rho, steps : (m,) per section: l0, K_b, GJ, K_a, linear density, RK4 steps.
+    lengths, kb, kt, ka, rho, steps : (m,) per section: l0, K_b, GJ, K_a, linear density, RK4
+    steps.
     locations : (n, m, 2) tendon location ``[d_x, d_z]`` per section [m].
     terminations : (n,) section each tendon ends on.
     record : bool; when True ``trace`` (K, 18 + n) gets the state at every node,
@@ -232,30 +289,80 @@ def integrate(m0, n0, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, 
     y[11] = 1.0
     y[12:15] = n0
     y[15:18] = m0
-    _sweep(y, False, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record, trace, curv,
-           first)
+    _sweep(
+        y,
+        False,
+        tau,
+        gravity,
+        lengths,
+        kb,
+        kt,
+        ka,
+        rho,
+        steps,
+        locations,
+        terminations,
+        record,
+        trace,
+        curv,
+        first,
+    )
     return y
 
 
 @njit(cache=True)
-def integrate_from_tip(tip_state, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record,
-                       trace, curv, first):
-    """Integrate the rod from the tip to the base (RK4, negative steps): the well-conditioned direction.
+def integrate_from_tip(
+    tip_state,
+    tau,
+    gravity,
+    lengths,
+    kb,
+    kt,
+    ka,
+    rho,
+    steps,
+    locations,
+    terminations,
+    record,
+    trace,
+    curv,
+    first,
+):
+    """Integrate the rod from the tip to the base (RK4, negative steps): the well-conditioned
+    direction.
 
-    Shooting from the base with the base moment as unknown is ill-conditioned for a long stiff shaft
-    carrying soft distal sections under tip loads (the distal curvature is the small difference of two
+    Shooting from the base with the base moment as unknown is ill-conditioned for a long stiff
+    shaft carrying soft distal sections under tip loads (the distal curvature is the small
+    difference of two
     large moments); from the tip the wrench is known where the rod is soft.
 
     Parameters
     ----------
     tip_state : (18 + n,) p, R (row-major), n_tot, m_tot at the tip, path lengths (0).
-    Others as :func:`integrate`; ``trace``/``curv``/``first`` are filled as :func:`integrate` fills them.
+    Others as :func:`integrate`; ``trace``/``curv``/``first`` are filled as :func:`integrate` fills
+    them.
 
     Returns
     -------
     state : (18 + n,) at the base; its path lengths are minus the tendon path lengths.
     """
     y = tip_state.copy()
-    _sweep(y, True, tau, gravity, lengths, kb, kt, ka, rho, steps, locations, terminations, record, trace, curv,
-           first)
+    _sweep(
+        y,
+        True,
+        tau,
+        gravity,
+        lengths,
+        kb,
+        kt,
+        ka,
+        rho,
+        steps,
+        locations,
+        terminations,
+        record,
+        trace,
+        curv,
+        first,
+    )
     return y

@@ -1,4 +1,5 @@
-"""The Cosserat rod as the plant of the simulated drive: solved at the plant rate, its tangent in between.
+"""The Cosserat rod as the plant of the simulated drive: solved at the plant rate, its tangent in
+between.
 
 :class:`CosseratCatheter` is a :class:`~catheter_control.sim.SimulatedCatheter`
 (the interface :class:`~catheter_control.drive.SimDriveBackend` drives): the
@@ -19,7 +20,8 @@ from .solver import CosseratRod, RodSolution
 
 
 class CosseratCatheter:
-    """The Cosserat rod as the plant of the simulated drive (a :class:`~catheter_control.sim.SimulatedCatheter`).
+    """The Cosserat rod as the plant of the simulated drive (a
+    :class:`~catheter_control.sim.SimulatedCatheter`).
 
     The servo loop asks for the tensions at every step (1 kHz); the rod is
     solved (displacement control, warm started from the previous solution on
@@ -44,16 +46,32 @@ class CosseratCatheter:
         Calls of :meth:`state` per rod solve (servo rate / plant rate).
     """
 
-    def __init__(self, model: BeamConfigurationModel, rod: RodParameters | None = None, *,
-                 gravity: object = (0.0, 0.0, 0.0), tip_force: object = None, tip_moment: object = None,
-                 solve_every: int = 10) -> None:
+    def __init__(
+        self,
+        model: BeamConfigurationModel,
+        rod: RodParameters | None = None,
+        *,
+        gravity: object = (0.0, 0.0, 0.0),
+        tip_force: object = None,
+        tip_moment: object = None,
+        solve_every: int = 10,
+    ) -> None:
         self.model = instance("model", model, BeamConfigurationModel)
         self.tendon_names: tuple[str, ...] = tuple(model.tendon_names)
         self.rod = CosseratRod(model.parameters, rod)
-        force, moment, g = CosseratRod.check_loads(tip_force, tip_moment, gravity)  # errors now, not at 1 kHz
+        force, moment, g = CosseratRod.check_loads(
+            tip_force, tip_moment, gravity
+        )  # errors now, not at 1 kHz
         self._loads = {"gravity": g, "tip_force": force, "tip_moment": moment}
-        if isinstance(solve_every, bool) or not isinstance(solve_every, (int, np.integer)) or solve_every < 1:
-            raise ValueError(f"solve_every: expected an integer >= 1 (servo steps per rod solve), got {solve_every!r}")
+        if (
+            isinstance(solve_every, bool)
+            or not isinstance(solve_every, (int, np.integer))
+            or solve_every < 1
+        ):
+            raise ValueError(
+                "solve_every: expected an integer >= 1 (servo steps per rod solve), got "
+                f"{solve_every!r}"
+            )
         self.solve_every = int(solve_every)
         self._calls = 0
         self._solution: RodSolution | None = None
@@ -67,7 +85,8 @@ class CosseratCatheter:
         return self._solution
 
     def state(self, displacements: np.ndarray) -> CatheterState:
-        """Tensions [N], configuration and slack [m] for spool displacements ``y`` [m], and the rod's backbone.
+        """Tensions [N], configuration and slack [m] for spool displacements ``y`` [m], and the
+        rod's backbone.
 
         The spools' displacements are encoder readings: the tendons sit at them minus
         ``catheter.tendon_zero_offsets``, as in the linear plant. The rod does not model
@@ -78,27 +97,42 @@ class CosseratCatheter:
         RuntimeError
             If the rod does not converge (its status is in the message).
         """
-        y = self.model.model_displacements(np.asarray(self.model.check_displacements(displacements), dtype=float))
+        y = self.model.model_displacements(
+            np.asarray(self.model.check_displacements(displacements), dtype=float)
+        )
         due = self._solution is None or self._calls % self.solve_every == 0
         self._calls += 1
         if due:
             solution = self.rod.solve_displacements(y, initial_guess=self._solution, **self._loads)
-            if not solution.converged and self._solution is not None:  # a cold start before giving up
+            if (
+                not solution.converged and self._solution is not None
+            ):  # a cold start before giving up
                 solution = self.rod.solve_displacements(y, **self._loads)
             if not solution.converged:
-                raise RuntimeError(f"CosseratCatheter: the rod did not converge for displacements {y.tolist()} m: "
-                                   f"{solution.status}")
-            # the shape is held until the next solve: its curve is built once, not at every servo step
-            self._solution, self._at, self._curve = solution, y, _backbone_curve(solution, self.rod)
+                raise RuntimeError(
+                    "CosseratCatheter: the rod did not converge for displacements "
+                    f"{y.tolist()} m: "
+                    f"{solution.status}"
+                )
+            # the shape is held until the next solve: its curve is built once, not at every servo
+            # step
+            self._solution, self._at, self._curve = (
+                solution,
+                y,
+                _backbone_curve(solution, self.rod),
+            )
             self.solves += 1
-            return CatheterState(solution.tensions, solution.configuration, solution.slack, curve=self._curve)
+            return CatheterState(
+                solution.tensions, solution.configuration, solution.slack, curve=self._curve
+            )
         last, dy = self._solution, y - self._at
         tensions, slack = _tangent_step(last, dy)
         return CatheterState(tensions, last.configuration, slack, curve=self._curve)
 
 
 def _tangent_step(last: RodSolution, dy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Tensions and slack after a displacement change ``dy`` from ``last``, on its tangent ``d tau / d y``.
+    """Tensions and slack after a displacement change ``dy`` from ``last``, on its tangent ``d tau
+    / d y``.
 
     Tension-only to first order: a taut tendon whose tension the tangent
     takes below zero goes slack (its tension held at 0, its effective
@@ -112,7 +146,9 @@ def _tangent_step(last: RodSolution, dy: np.ndarray) -> tuple[np.ndarray, np.nda
     tensions = last.tensions + stiffness @ dy
     for _ in range(n):
         kept = taut & ~going
-        if going.any():  # tendons going slack carry no tension: solve for their effective displacement
+        if (
+            going.any()
+        ):  # tendons going slack carry no tension: solve for their effective displacement
             b = np.flatnonzero(going)
             a = np.flatnonzero(kept)
             rhs = last.tensions[b] + stiffness[np.ix_(b, a)] @ dy[a]
@@ -125,7 +161,11 @@ def _tangent_step(last: RodSolution, dy: np.ndarray) -> tuple[np.ndarray, np.nda
             break
         going |= negative
     tensions = np.where(taut, np.maximum(tensions, 0.0), 0.0)
-    slack = np.where(taut, np.where(going, np.maximum(effective - dy, 0.0), 0.0), np.maximum(last.slack - dy, 0.0))
+    slack = np.where(
+        taut,
+        np.where(going, np.maximum(effective - dy, 0.0), 0.0),
+        np.maximum(last.slack - dy, 0.0),
+    )
     return tensions, slack
 
 

@@ -1,4 +1,5 @@
-"""The Cosserat-rod catheter's solver: tension and displacement control (Rucker & Webster, IEEE T-RO 2011).
+"""The Cosserat-rod catheter's solver: tension and displacement control (Rucker & Webster, IEEE
+T-RO 2011).
 
 A static Kirchhoff rod (bending ``K_b``, torsion ``GJ``, extension ``K_a``; no
 shear) per section, tendons routed at their per-section cross-section
@@ -41,7 +42,8 @@ its tolerance is reported ``converged=False``, never as an answer; so is one
 whose answer is implausible (not finite, a tension beyond what the tendon or a
 section it crosses can mean, an axial strain beyond :data:`MAX_STRAIN`), and
 inputs beyond the model's range (a displacement beyond ``MAX_STRAIN`` of the
-tendon's length, such a tension) are refused (:func:`~catheter_control.model.checks.tendon_limits`).
+tendon's length, such a tension) are refused
+(:func:`~catheter_control.model.checks.tendon_limits`).
 
 The rod's own parameters (``GJ``, density, steps) are :mod:`.parameters`'; the
 rod as the simulated drive's plant is :mod:`.plant`.
@@ -61,7 +63,8 @@ from ...model.checks import MAX_STRAIN, as_vector, instance, tendon_limits, with
 from . import kernel
 from .parameters import RodParameters
 
-#: Scale of the base pose's error in the shooting residual [N/m] (and [N/rad] per metre of rod): an error
+#: Scale of the base pose's error in the shooting residual [N/m] (and [N/rad] per metre of rod): an
+#: error
 #: of 1e-13 m at the solver's 1e-9 N.
 POSE_STIFFNESS = 1e4
 #: The residual's mode with every tendon's complementarity (load steps under displacement control).
@@ -80,7 +83,8 @@ class RodSolution:
         True when the boundary conditions (tip wrench) and, under displacement
         control, the tendon length balance and complementarity hold to the tolerance.
     status : str
-        What happened (``"solved"``, ``"solved in K load steps"`` (continuation from rest), or why not).
+        What happened (``"solved"``, ``"solved in K load steps"`` (continuation from rest), or why
+        not).
     tensions : ndarray, shape (n,)
         Tendon tensions [N] (>= 0).
     slack : ndarray, shape (n,)
@@ -116,11 +120,11 @@ class RodSolution:
     jacobian : ndarray or None
         The solver's last Jacobian (tip pose and taut tensions): a warm start's first one.
     displacements : ndarray, shape (n,) or None
-        The spool displacements ``y`` [m] solved for (displacement control; None under tension control):
-        with ``jacobian`` and ``active_set``, what a warm start's predictor needs.
+        The spool displacements ``y`` [m] solved for (displacement control; None under tension
+        control): with ``jacobian`` and ``active_set``, what a warm start's predictor needs.
     active_set : ndarray of bool, shape (n,) or None
-        Displacement control: the tendons whose tension was an unknown (taut, the rows of ``jacobian``
-        after the tip pose); None under tension control.
+        Displacement control: the tendons whose tension was an unknown (taut, the rows of
+        ``jacobian`` after the tip pose); None under tension control.
     """
 
     converged: bool
@@ -155,7 +159,8 @@ class RodSolution:
 
 
 def _vector(name: str, value: object, size: int, unit: str) -> np.ndarray:
-    """An optional load: zeros when not given, else a finite vector of ``size`` values (:func:`as_vector`)."""
+    """An optional load: zeros when not given, else a finite vector of ``size`` values
+    (:func:`as_vector`)."""
     return np.zeros(size) if value is None else as_vector(name, value, size, unit=unit)
 
 
@@ -176,13 +181,24 @@ class CosseratRod:
         Newton iterations per load step.
     """
 
-    def __init__(self, catheter: CatheterParameters, rod: RodParameters | None = None, *,
-                 tolerance: float = 1e-9, max_iterations: int = 30) -> None:
+    def __init__(
+        self,
+        catheter: CatheterParameters,
+        rod: RodParameters | None = None,
+        *,
+        tolerance: float = 1e-9,
+        max_iterations: int = 30,
+    ) -> None:
         self.catheter = instance("catheter", catheter, CatheterParameters)
-        self.rod = RodParameters.default(catheter) if rod is None else instance("rod", rod, RodParameters)
+        self.rod = (
+            RodParameters.default(catheter) if rod is None else instance("rod", rod, RodParameters)
+        )
         m, n = catheter.n_sections, catheter.n_tendons
         if len(self.rod.torsional_stiffness) != m:
-            raise ValueError(f"rod: expected parameters for {m} sections, got {len(self.rod.torsional_stiffness)}")
+            raise ValueError(
+                f"rod: expected parameters for {m} sections, got "
+                f"{len(self.rod.torsional_stiffness)}"
+            )
         self.model = BeamConfigurationModel(catheter)
         self.tendon_names = catheter.tendon_names
         self.n_sections, self.n_tendons = m, n
@@ -199,29 +215,45 @@ class CosseratRod:
         self._terminations = np.array([t.section for t in catheter.tendons], dtype=np.int64)
         ends = np.cumsum(self._lengths)
         stiffness = np.array([t.stiffness for t in catheter.tendons], dtype=float)
-        #: Undeformed tendon path lengths (base to termination) [m] and tendon compliances ``L_t / K_t`` [m/N]:
+        #: Undeformed tendon path lengths (base to termination) [m] and tendon compliances ``L_t /
+        #: K_t`` [m/N]:
         #: displacement ``y = rest - path + compliance * tau`` for a taut tendon (eq. 7).
         self.rest_path_lengths = ends[self._terminations]
-        self.tendon_compliance = np.where(np.isinf(stiffness), 0.0, self.rest_path_lengths / stiffness)
-        #: Largest displacement magnitude [m] and tension [N] per tendon the rod means (``model.checks.tendon_limits``).
+        self.tendon_compliance = np.where(
+            np.isinf(stiffness), 0.0, self.rest_path_lengths / stiffness
+        )
+        #: Largest displacement magnitude [m] and tension [N] per tendon the rod means
+        #: (``model.checks.tendon_limits``).
         self.max_displacements, self.max_tensions = tendon_limits(catheter)
         # length balance -> force scale: the linear model's diagonal tendon stiffness [N/m]
         self._length_scale = 1.0 / np.diag(self.model.compliance_matrix)
         self.tolerance = float(tolerance)
-        self._tol = self.tolerance  # of the solve at hand: relative to its largest force (see _scale_tolerance)
+        self._tol = (
+            self.tolerance
+        )  # of the solve at hand: relative to its largest force (see _scale_tolerance)
         self.max_iterations = int(max_iterations)
         self._slack_solver = SlackSolver(self.model)
         self._nodes = 1 + int(self._steps.sum())
-        self._arc = np.concatenate([[0.0]] + [
-            np.cumsum(np.full(k, length / k)) + s0 for k, length, s0 in zip(self._steps, self._lengths, ends - self._lengths)])
+        self._arc = np.concatenate(
+            [[0.0]]
+            + [
+                np.cumsum(np.full(k, length / k)) + s0
+                for k, length, s0 in zip(self._steps, self._lengths, ends - self._lengths)
+            ]
+        )
         self._total_length = float(self._lengths.sum())
         self._tip_frame = np.eye(3)  # reference of the tip rotation unknown (the shooting's)
         self._last_tip = np.zeros(18 + n)
         self.integrations = 0
         # compile (or load the cache) now rather than in the first servo step
         self._integrate(np.zeros(3), np.zeros(3), np.zeros(n), np.zeros(3))
-        self._integrate_back(np.array([0.0, self._total_length, 0.0, 0.0, 0.0, 0.0]), np.zeros(n), np.zeros(3),
-                             np.zeros(3), np.zeros(3))
+        self._integrate_back(
+            np.array([0.0, self._total_length, 0.0, 0.0, 0.0, 0.0]),
+            np.zeros(n),
+            np.zeros(3),
+            np.zeros(3),
+            np.zeros(3),
+        )
 
     # ------------------------------------------------------------------ kernel
     def _integrate(self, m0, n0, tau, gravity, record=False):
@@ -229,15 +261,30 @@ class CosseratRod:
         trace = np.empty((self._nodes if record else 1, 18 + self.n_tendons))
         curv = np.empty((self._nodes if record else 1, 6))
         first = np.empty((self.n_sections, 6))
-        tip = kernel.integrate(np.asarray(m0, float), np.asarray(n0, float), np.asarray(tau, float),
-                                    np.asarray(gravity, float), self._lengths, self._kb, self._kt, self._ka,
-                                    self._rho, self._steps, self._locations, self._terminations, record, trace, curv,
-                                    first)
+        tip = kernel.integrate(
+            np.asarray(m0, float),
+            np.asarray(n0, float),
+            np.asarray(tau, float),
+            np.asarray(gravity, float),
+            self._lengths,
+            self._kb,
+            self._kt,
+            self._ka,
+            self._rho,
+            self._steps,
+            self._locations,
+            self._terminations,
+            record,
+            trace,
+            curv,
+            first,
+        )
         self._last_tip = tip
         return (tip, trace, curv, first) if record else tip
 
     def _integrate_back(self, pose, tau, f, mt, gravity, record=False):
-        """From the tip pose ``[p (3), rotation vector (3) applied to the reference tip frame]`` to the base."""
+        """From the tip pose ``[p (3), rotation vector (3) applied to the reference tip frame]`` to
+        the base."""
         self.integrations += 1
         n = self.n_tendons
         state = np.zeros(18 + n)
@@ -249,14 +296,29 @@ class CosseratRod:
         trace = np.empty((self._nodes if record else 1, 18 + n))
         curv = np.empty((self._nodes if record else 1, 6))
         first = np.empty((self.n_sections, 6))
-        base = kernel.integrate_from_tip(state, np.asarray(tau, float), np.asarray(gravity, float), self._lengths,
-                                              self._kb, self._kt, self._ka, self._rho, self._steps, self._locations,
-                                              self._terminations, record, trace, curv, first)
+        base = kernel.integrate_from_tip(
+            state,
+            np.asarray(tau, float),
+            np.asarray(gravity, float),
+            self._lengths,
+            self._kb,
+            self._kt,
+            self._ka,
+            self._rho,
+            self._steps,
+            self._locations,
+            self._terminations,
+            record,
+            trace,
+            curv,
+            first,
+        )
         return (base, trace, curv, first) if record else base
 
     @staticmethod
-    def check_loads(tip_force: object = None, tip_moment: object = None,
-                    gravity: object = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def check_loads(
+        tip_force: object = None, tip_moment: object = None, gravity: object = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The external loads as the solves take them: checked, zeros where not given.
 
         Parameters
@@ -282,24 +344,32 @@ class CosseratRod:
 
     def _scale_tolerance(self, f, g, tau) -> None:
         """The residual tolerance of this solve: ``tolerance`` N per N of the largest force in play
-        (tip force, weight, tension), so that heavy loads are solved to the same relative precision."""
+        (tip force, weight, tension), so that heavy loads are solved to the same relative
+        precision."""
         weight = float(self._rho @ self._lengths) * float(np.linalg.norm(g))
-        self._tol = self.tolerance * max(1.0, float(np.linalg.norm(f)) + weight + float(np.max(tau, initial=0.0)))
+        self._tol = self.tolerance * max(
+            1.0, float(np.linalg.norm(f)) + weight + float(np.max(tau, initial=0.0))
+        )
 
     def _loaded(self, f, mt, g) -> bool:
-        """External loads that make the total wrench vary along the rod (then the tip pose is shot for);
+        """External loads that make the total wrench vary along the rod (then the tip pose is shot
+        for);
         a tip moment alone is the same total moment everywhere: no shooting."""
         return bool(np.any(f != 0) or (np.any(g != 0) and np.any(self._rho > 0)))
 
     # ----------------------------------------------------------- the residuals
     # Unknowns x: under external loads the tip pose (6: position [m], rotation vector [rad] on the
-    # reference tip frame), then the taut tendons' tensions [N] (displacement control). Residuals in N:
-    # the base pose's error (position x POSE_STIFFNESS, rotation x POSE_STIFFNESS x length), then the
+    # reference tip frame), then the taut tendons' tensions [N] (displacement control). Residuals
+    # in N:
+    # the base pose's error (position x POSE_STIFFNESS, rotation x POSE_STIFFNESS x length), then
+    # the
     # taut tendons' length balance (eq. 7) x their linear stiffness.
     def _residual(self, x, active, y, tau_fixed, f, mt, g, loaded):
         n = self.n_tendons
         k = 6 if loaded else 0
-        smooth = isinstance(active, str)  # COMPLEMENTARITY: every tension unknown, Fischer-Burmeister rows
+        smooth = isinstance(
+            active, str
+        )  # COMPLEMENTARITY: every tension unknown, Fischer-Burmeister rows
         if active is None:
             tau = tau_fixed
         elif smooth:
@@ -311,19 +381,26 @@ class CosseratRod:
         if loaded:
             base = self._integrate_back(x[:6], tau, f, mt, g)
             R = base[3:12].reshape(3, 3)
-            # the base frame's rotation vector (log map): zero only for the identity, not for a half turn
+            # the base frame's rotation vector (log map): zero only for the identity, not for a
+            # half turn
             w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
             sin = math.sqrt(float(w @ w))
             angle = math.atan2(sin, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
-            turn = w * (angle / sin) if sin > 1e-12 else (w if angle < 1.0 else np.full(3, math.pi))
+            turn = (
+                w * (angle / sin) if sin > 1e-12 else (w if angle < 1.0 else np.full(3, math.pi))
+            )
             parts += [base[0:3] * POSE_STIFFNESS, turn * POSE_STIFFNESS * self._total_length]
             paths = -base[18:]
         else:
             paths = self._integrate(mt, f, tau, g)[18:]
         gap = None
         if active is not None:
-            gap = self.rest_path_lengths - paths + self.tendon_compliance * tau - y  # = slack (eq. 7); 0 when taut
-            if smooth:  # tau >= 0, slack >= 0, tau slack = 0 as one smooth-enough equation per tendon
+            gap = (
+                self.rest_path_lengths - paths + self.tendon_compliance * tau - y
+            )  # = slack (eq. 7); 0 when taut
+            if (
+                smooth
+            ):  # tau >= 0, slack >= 0, tau slack = 0 as one smooth-enough equation per tendon
                 b = gap * self._length_scale
                 parts.append(tau + b - np.sqrt(tau * tau + b * b))
             else:
@@ -335,7 +412,9 @@ class CosseratRod:
         jac = np.empty((r.size, x.size))
         loaded = args[-1]
         for c in range(x.size):
-            typical = 1e-2 if (loaded and c < 6) else 1.0  # [m] or [rad] of the tip pose, [N] of a tension
+            typical = (
+                1e-2 if (loaded and c < 6) else 1.0
+            )  # [m] or [rad] of the tip pose, [N] of a tension
             h = 1e-7 * max(abs(x[c]), typical)
             xp = x.copy()
             xp[c] += h
@@ -343,10 +422,12 @@ class CosseratRod:
         return jac
 
     def _newton(self, x, *args, jac=None, dogleg=True):
-        """Newton with a forward-difference Jacobian, or ``jac`` (a nearby solution's) kept up to date by
-        Broyden's update while it halves the residual; line search on a fresh one; MINPACK's dogleg where
-        that stalls (unless not ``dogleg``: then a stall is a failure, for a start that has a fallback).
-        ``args = (active, y, tau_fixed, f, mt, g, loaded)``; returns (x, norm, jacobian, ok).
+        """Newton with a forward-difference Jacobian, or ``jac`` (a nearby solution's) kept up to
+        date by Broyden's update while it halves the residual; line search on a fresh one;
+        MINPACK's dogleg where
+        that stalls (unless not ``dogleg``: then a stall is a failure, for a start that has a
+        fallback). ``args = (active, y, tau_fixed, f, mt, g, loaded)``; returns (x, norm, jacobian,
+        ok).
         """
         r = self._residual(x, *args)[0]
         norm = float(np.abs(r).max()) if r.size else 0.0
@@ -373,7 +454,9 @@ class CosseratRod:
                     jac = jac + np.outer((rt - r) - jac @ dx, dx) / float(dx @ dx)  # Broyden
                     x, r, norm, fresh = trial, rt, nt, False
                     break
-                if not fresh:  # a reused Jacobian that does not halve the residual: take a fresh one
+                if (
+                    not fresh
+                ):  # a reused Jacobian that does not halve the residual: take a fresh one
                     break
                 t *= 0.5
             else:
@@ -392,17 +475,22 @@ class CosseratRod:
         return x, norm, ok, jac
 
     def _dogleg(self, x, args):
-        """MINPACK's hybrid (Powell dogleg) trust region where line-search Newton stalls; checked here."""
+        """MINPACK's hybrid (Powell dogleg) trust region where line-search Newton stalls; checked
+        here."""
+
         def residual(z):
             return self._residual(z, *args)[0]
 
-        found = scipy.optimize.root(residual, x, method="hybr", options={"xtol": 1e-14, "maxfev": 40 * (x.size + 1)})
+        found = scipy.optimize.root(
+            residual, x, method="hybr", options={"xtol": 1e-14, "maxfev": 40 * (x.size + 1)}
+        )
         r = residual(found.x)  # also leaves the answer's integration as the last one
         norm = float(np.abs(r).max()) if r.size else 0.0
         return found.x, norm, None, bool(np.isfinite(norm) and norm <= self._tol)
 
     def _load_number(self, f, g) -> float:
-        """``max_i (|F| d_i^2 + |rho g| d_i^3 / 2) / K_b,i`` (``d_i``: section i's start to the tip): ~ the bend
+        """``max_i (|F| d_i^2 + |rho g| d_i^3 / 2) / K_b,i`` (``d_i``: section i's start to the
+        tip): ~ the bend
         [rad] the external loads alone give; the continuation's first step is its inverse."""
         ends = np.cumsum(self._lengths)
         d = ends[-1] - (ends - self._lengths)
@@ -431,7 +519,9 @@ class CosseratRod:
                 turned = self._last_tip[3:12].reshape(3, 3)[:, 1]
                 ok = float(np.clip(turned @ tangent, -1.0, 1.0)) >= math.cos(MAX_TURN_PER_STEP)
                 if slope is not None:
-                    ok = ok and np.abs(trial - guess).max() <= 0.3 * np.abs(trial - x).max() + 1e-12
+                    ok = (
+                        ok and np.abs(trial - guess).max() <= 0.3 * np.abs(trial - x).max() + 1e-12
+                    )
             if ok:
                 slope = (trial - x) / (target - lam)
                 lam, x, tangent, steps, jac = target, trial, turned, steps + 1, trial_jac
@@ -443,15 +533,24 @@ class CosseratRod:
         return x, norm, True, steps
 
     def _unloaded_tip(self, tau):
-        """Tip pose of the rod under the tendons alone (exact: one integration): the start of the shooting."""
+        """Tip pose of the rod under the tendons alone (exact: one integration): the start of the
+        shooting."""
         tip = self._integrate(np.zeros(3), np.zeros(3), tau, np.zeros(3))
         self._tip_frame = tip[3:12].reshape(3, 3).copy()
         return np.concatenate([tip[0:3], np.zeros(3)])
 
     # ------------------------------------------------------------- public API
-    def solve_tensions(self, tensions: object, *, tip_force: object = None, tip_moment: object = None,
-                       gravity: object = None, initial_guess: RodSolution | None = None) -> RodSolution:
-        """Tension control: the rod's shape for tendon tensions ``tau`` [N] (>= 0) and external loads.
+    def solve_tensions(
+        self,
+        tensions: object,
+        *,
+        tip_force: object = None,
+        tip_moment: object = None,
+        gravity: object = None,
+        initial_guess: RodSolution | None = None,
+    ) -> RodSolution:
+        """Tension control: the rod's shape for tendon tensions ``tau`` [N] (>= 0) and external
+        loads.
 
         Parameters
         ----------
@@ -460,40 +559,95 @@ class CosseratRod:
         tip_force, tip_moment : array_like, shape (3,), optional
             External force [N] and moment [N m] at the tip (``catheter_base`` frame).
         gravity : array_like, shape (3,), optional
-            Gravitational acceleration [m/s^2] (``catheter_base`` frame), acting on the linear density.
+            Gravitational acceleration [m/s^2] (``catheter_base`` frame), acting on the linear
+            density.
         initial_guess : RodSolution, optional
             A nearby solution (warm start of the shooting).
         """
         start = time.perf_counter()
         counted = self.integrations
         tau = np.asarray(self.model.check_tensions(tensions), dtype=float)
-        within_limits("tensions", tau, self.max_tensions, self.tendon_names, "N",
-                      f"the tension that strains the tendon or a section it crosses by {MAX_STRAIN:g}")
+        within_limits(
+            "tensions",
+            tau,
+            self.max_tensions,
+            self.tendon_names,
+            "N",
+            f"the tension that strains the tendon or a section it crosses by {MAX_STRAIN:g}",
+        )
         f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
         self._scale_tolerance(f, g, tau)
         if not self._loaded(f, mt, g):  # the total wrench is zero: one integration is the solution
-            return self._solution(True, "solved", None, tau, g, np.zeros(self.n_tendons), 0.0, None, start, counted,
-                                  (f, mt))
+            return self._solution(
+                True,
+                "solved",
+                None,
+                tau,
+                g,
+                np.zeros(self.n_tendons),
+                0.0,
+                None,
+                start,
+                counted,
+                (f, mt),
+            )
         ok, status, x, norm, jac = False, "solved", None, math.inf, None
         if initial_guess is not None:  # warm: Newton from the nearby solution's tip pose
             self._tip_frame = initial_guess.tip_rotation.copy()
             reuse = initial_guess.jacobian
             reuse = reuse if reuse is not None and reuse.shape == (6, 6) else None
-            x, norm, jac, ok = self._newton(np.concatenate([initial_guess.tip_position, np.zeros(3)]),
-                                            None, None, tau, f, mt, g, True, jac=reuse)
-        if not ok:  # cold (or the warm start failed): from the rod under its tendons alone, loads stepped up
+            x, norm, jac, ok = self._newton(
+                np.concatenate([initial_guess.tip_position, np.zeros(3)]),
+                None,
+                None,
+                tau,
+                f,
+                mt,
+                g,
+                True,
+                jac=reuse,
+            )
+        # cold (or the warm start failed): from the rod under its tendons alone, loads stepped up
+        if not ok:
             x, norm, ok, steps = self._continuation(
-                lambda lam, z, j: self._step(z, None, None, tau, lam * f, lam * mt, lam * g, True, jac=j),
-                self._unloaded_tip(tau), min(1.0, 1.0 / self._load_number(f, g)))
-            status = (f"solved in {steps} load steps" if steps > 1 else "solved") if ok else \
-                f"did not converge (residual {norm:.3g} N)"
-        return self._solution(ok, status, x, tau, g, np.zeros(self.n_tendons), norm, None, start, counted, (f, mt),
-                              jac)
+                lambda lam, z, j: self._step(
+                    z, None, None, tau, lam * f, lam * mt, lam * g, True, jac=j
+                ),
+                self._unloaded_tip(tau),
+                min(1.0, 1.0 / self._load_number(f, g)),
+            )
+            status = (
+                (f"solved in {steps} load steps" if steps > 1 else "solved")
+                if ok
+                else f"did not converge (residual {norm:.3g} N)"
+            )
+        return self._solution(
+            ok,
+            status,
+            x,
+            tau,
+            g,
+            np.zeros(self.n_tendons),
+            norm,
+            None,
+            start,
+            counted,
+            (f, mt),
+            jac,
+        )
 
-    def solve_displacements(self, displacements: object, *, tip_force: object = None, tip_moment: object = None,
-                            gravity: object = None, initial_guess: RodSolution | None = None,
-                            predictor: bool = True) -> RodSolution:
-        """Displacement control: tensions, slack and shape for spool displacements ``y`` [m] (pulled = positive).
+    def solve_displacements(
+        self,
+        displacements: object,
+        *,
+        tip_force: object = None,
+        tip_moment: object = None,
+        gravity: object = None,
+        initial_guess: RodSolution | None = None,
+        predictor: bool = True,
+    ) -> RodSolution:
+        """Displacement control: tensions, slack and shape for spool displacements ``y`` [m]
+        (pulled = positive).
 
         Tendons are tension-only: a tendon whose path needs less than the spool
         gives goes slack (eq. 7), ``tau_j >= 0``, ``delta_j >= 0``, ``tau_j delta_j = 0``.
@@ -505,24 +659,34 @@ class CosseratRod:
         tip_force, tip_moment : array_like, shape (3,), optional
             External force [N] and moment [N m] at the tip (``catheter_base`` frame).
         gravity : array_like, shape (3,), optional
-            Gravitational acceleration [m/s^2] (``catheter_base`` frame), acting on the linear density.
+            Gravitational acceleration [m/s^2] (``catheter_base`` frame), acting on the linear
+            density.
         initial_guess : RodSolution, optional
             A nearby solution (warm start).
         predictor : bool
             Warm start on the tangent: when ``initial_guess`` is a displacement-control solution
             (it carries its ``displacements``, ``active_set`` and ``jacobian``), Newton starts from
-            ``x_prev + dx/dy (y - y_prev)`` (tip pose and taut tensions, ``dx/dy = -J^-1 dr/dy``: the
-            residual depends on ``y`` only through the taut tendons' length balance, eq. 7) with the
-            previous active set, rather than from ``x_prev``. The start's error is second order in the
-            step, so steps of the servo's size converge in a few iterations; where that Newton stalls,
-            the solve falls back to ``x_prev``, then to load steps from rest. The answer is the same
-            either way (to the tolerance); False: the start ``x_prev`` (the benchmark's baseline).
+            ``x_prev + dx/dy (y - y_prev)`` (tip pose and taut tensions, ``dx/dy = -J^-1 dr/dy``:
+            the residual depends on ``y`` only through the taut tendons' length balance, eq. 7)
+            with the
+            previous active set, rather than from ``x_prev``. The start's error is second order in
+            the step, so steps of the servo's size converge in a few iterations; where that Newton
+            stalls,
+            the solve falls back to ``x_prev``, then to load steps from rest. The answer is the
+            same either way (to the tolerance); False: the start ``x_prev`` (the benchmark's
+            baseline).
         """
         start = time.perf_counter()
         counted = self.integrations
         y = np.asarray(self.model.check_displacements(displacements), dtype=float)
-        within_limits("displacements", y, self.max_displacements, self.tendon_names, "m",
-                      f"{MAX_STRAIN:g} of the tendon's length")
+        within_limits(
+            "displacements",
+            y,
+            self.max_displacements,
+            self.tendon_names,
+            "m",
+            f"{MAX_STRAIN:g} of the tendon's length",
+        )
         f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
         loaded = self._loaded(f, mt, g)
         n = self.n_tendons
@@ -535,20 +699,35 @@ class CosseratRod:
         ok, norm, jac, status, x = False, math.inf, None, "active set did not settle", None
         reuse = initial_guess.jacobian if initial_guess is not None else None
         if predicted is not None:  # Newton from the tangent's prediction and its active set
-            x, norm, jac, ok = self._newton(predicted[0], predicted[1], y, None, f, mt, g, loaded, jac=predicted[2],
-                                            dogleg=False)
+            x, norm, jac, ok = self._newton(
+                predicted[0],
+                predicted[1],
+                y,
+                None,
+                f,
+                mt,
+                g,
+                loaded,
+                jac=predicted[2],
+                dogleg=False,
+            )
             if ok:
                 active = predicted[1].copy()
         for attempt in range(2 * n + 2):  # active-set passes: each flips the most violated tendon
-            if not (attempt == 0 and ok):  # (a converged prediction goes straight to the active-set check)
+            if not (
+                attempt == 0 and ok
+            ):  # (a converged prediction goes straight to the active-set check)
                 x0 = np.concatenate([pose if loaded else np.zeros(0), tau0[active]])
                 if reuse is not None and reuse.shape != (x0.size, x0.size):
                     reuse = None
                 x, norm, jac, ok = self._newton(x0, active, y, None, f, mt, g, loaded, jac=reuse)
             reuse = None
-            if not ok and loaded and attempt == 0 and steps == 0:  # a warm start that failed: load steps
-                pose, tau0, ok, steps = self._continue_displacements(y, self._slack_solver.solve(y).tensions,
-                                                                     f, mt, g)
+            if (
+                not ok and loaded and attempt == 0 and steps == 0
+            ):  # a warm start that failed: load steps
+                pose, tau0, ok, steps = self._continue_displacements(
+                    y, self._slack_solver.solve(y).tensions, f, mt, g
+                )
                 how = f"solved in {steps} load steps"
                 active = tau0 > self.tolerance
                 if ok:
@@ -567,14 +746,36 @@ class CosseratRod:
             ok = False
         tau, slack, jac = self._settled(x, active, y, f, mt, g, loaded, ok, jac)
         stiffness = self._tension_stiffness(jac, active, loaded) if ok else None
-        return self._solution(ok, status, x[:6] if loaded else None, tau, g, slack, norm, stiffness, start, counted,
-                              (f, mt), jac, y, active)
+        return self._solution(
+            ok,
+            status,
+            x[:6] if loaded else None,
+            tau,
+            g,
+            slack,
+            norm,
+            stiffness,
+            start,
+            counted,
+            (f, mt),
+            jac,
+            y,
+            active,
+        )
 
-    def _displacement_start(self, y: np.ndarray, f: np.ndarray, g: np.ndarray, loaded: bool,
-                            initial_guess: RodSolution | None,
-                            predictor: bool) -> tuple[np.ndarray, np.ndarray | None, tuple | None]:
-        """Start of :meth:`solve_displacements`: tensions ``tau0`` [N], the tip pose (warm and loaded, else None)
-        and the tangent's prediction (:meth:`_predict`, or None); the tolerance scaled to the loads."""
+    def _displacement_start(
+        self,
+        y: np.ndarray,
+        f: np.ndarray,
+        g: np.ndarray,
+        loaded: bool,
+        initial_guess: RodSolution | None,
+        predictor: bool,
+    ) -> tuple[np.ndarray, np.ndarray | None, tuple | None]:
+        """Start of :meth:`solve_displacements`: tensions ``tau0`` [N], the tip pose (warm and
+        loaded, else None)
+        and the tangent's prediction (:meth:`_predict`, or None); the tolerance scaled to the
+        loads."""
         pose, predicted = None, None
         if initial_guess is not None:
             tau0 = np.asarray(initial_guess.tensions, dtype=float).copy()
@@ -591,11 +792,19 @@ class CosseratRod:
         self._scale_tolerance(f, g, tau0)
         return tau0, pose, predicted
 
-    def _flip_most_violated(self, x: np.ndarray, active: np.ndarray, y: np.ndarray, f: np.ndarray,
-                            mt: np.ndarray, g: np.ndarray,
-                            loaded: bool) -> tuple[np.ndarray, np.ndarray] | None:
-        """One active-set pass's check of solution ``x``: None if no taut tendon pushes and no slack one is
-        stretched (eq. 7's complementarity holds); else the active set with the most violated tendon flipped
+    def _flip_most_violated(
+        self,
+        x: np.ndarray,
+        active: np.ndarray,
+        y: np.ndarray,
+        f: np.ndarray,
+        mt: np.ndarray,
+        g: np.ndarray,
+        loaded: bool,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """One active-set pass's check of solution ``x``: None if no taut tendon pushes and no
+        slack one is stretched (eq. 7's complementarity holds); else the active set with the most
+        violated tendon flipped
         and the tensions [N] to start its Newton solve from."""
         _, tau, gap = self._residual(x, active, y, None, f, mt, g, loaded)
         pushing = active & (tau < -self.tolerance)
@@ -608,34 +817,53 @@ class CosseratRod:
         active[j] = not active[j]
         tau0 = np.where(active, np.maximum(tau, 0.0), 0.0)
         if active[j]:
-            tau0[j] = -gap[j] * self._length_scale[j]  # the linear estimate of the tension it takes
+            tau0[j] = (
+                -gap[j] * self._length_scale[j]
+            )  # the linear estimate of the tension it takes
         return active, tau0
 
-    def _settled(self, x: np.ndarray, active: np.ndarray, y: np.ndarray, f: np.ndarray, mt: np.ndarray,
-                 g: np.ndarray, loaded: bool, ok: bool,
-                 jac: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """Tensions [N] and slack [m] of the final active set at ``x``, and the unknowns' Jacobian (computed
+    def _settled(
+        self,
+        x: np.ndarray,
+        active: np.ndarray,
+        y: np.ndarray,
+        f: np.ndarray,
+        mt: np.ndarray,
+        g: np.ndarray,
+        loaded: bool,
+        ok: bool,
+        jac: np.ndarray | None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Tensions [N] and slack [m] of the final active set at ``x``, and the unknowns' Jacobian
+        (computed
         if the first guess converged without one); the answer's integration is the last one run."""
         args = (active, y, None, f, mt, g, loaded)
         r, tau, gap = self._residual(x, *args)
         tau = np.where(active, np.maximum(tau, 0.0), 0.0)
         slack = np.where(active, 0.0, np.maximum(gap, 0.0))
-        if ok and jac is None and x.size:  # converged at the first guess: the tangent still needs a Jacobian
+        if (
+            ok and jac is None and x.size
+        ):  # converged at the first guess: the tangent still needs a Jacobian
             jac = self._jacobian(x, r, args)
             self._residual(x, *args)  # the answer's integration last again
         return tau, slack, jac
 
-    def _predict(self, last: RodSolution, y: np.ndarray,
-                 loaded: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """The first-order prediction at ``y`` from ``last``: (unknowns, active set, their Jacobian), or None if
-        ``last`` cannot give one (no displacements, active set or Jacobian of the unknowns at hand, singular).
+    def _predict(
+        self, last: RodSolution, y: np.ndarray, loaded: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The first-order prediction at ``y`` from ``last``: (unknowns, active set, their
+        Jacobian), or None if ``last`` cannot give one (no displacements, active set or Jacobian of
+        the unknowns at hand, singular).
 
-        On ``last``'s Jacobian ``J``: ``J dx = -dr/dy (y - y_last)``. A taut tendon the prediction takes below
-        zero tension goes slack to first order: its tension is held at 0 (``dtau_j = -tau_j``) and its length
-        balance dropped, which leaves ``J`` without that row and column (exactly the Jacobian of the smaller
-        set), until no predicted tension is negative. (A slack tendon the step pulls taut needs a row ``J``
-        has not got: the active-set passes add it.) The rotation rows of ``J`` are on ``last``'s reference
-        tip frame, the prediction's rotation on ``last``'s tip frame: the same to first order in the
+        On ``last``'s Jacobian ``J``: ``J dx = -dr/dy (y - y_last)``. A taut tendon the prediction
+        takes below zero tension goes slack to first order: its tension is held at 0 (``dtau_j =
+        -tau_j``) and its length
+        balance dropped, which leaves ``J`` without that row and column (exactly the Jacobian of
+        the smaller set), until no predicted tension is negative. (A slack tendon the step pulls
+        taut needs a row ``J``
+        has not got: the active-set passes add it.) The rotation rows of ``J`` are on ``last``'s
+        reference tip frame, the prediction's rotation on ``last``'s tip frame: the same to first
+        order in the
         correction ``last`` made, so the start's error stays of second order in the step.
         """
         if last.displacements is None or last.active_set is None or last.jacobian is None:
@@ -647,8 +875,12 @@ class CosseratRod:
         if size == 0 or active.shape != (self.n_tendons,) or last.jacobian.shape != (size, size):
             return None
         jac = np.asarray(last.jacobian, dtype=float)
-        x = np.concatenate([np.concatenate([last.tip_position, np.zeros(3)]) if loaded else np.zeros(0),
-                            np.asarray(last.tensions, dtype=float)[active]])
+        x = np.concatenate(
+            [
+                np.concatenate([last.tip_position, np.zeros(3)]) if loaded else np.zeros(0),
+                np.asarray(last.tensions, dtype=float)[active],
+            ]
+        )
         dy = y - np.asarray(last.displacements, dtype=float)
         b = np.zeros(size)  # dr/dy dy: -scale_j dy_j on the taut rows
         b[k:] = -self._length_scale[taut] * dy[taut]
@@ -656,7 +888,9 @@ class CosseratRod:
         for _ in range(taut.size + 1):
             dx = np.where(kept, 0.0, -x)  # a dropped tension goes to 0
             try:
-                dx[kept] = np.linalg.solve(jac[np.ix_(kept, kept)], -b[kept] - jac[np.ix_(kept, ~kept)] @ dx[~kept])
+                dx[kept] = np.linalg.solve(
+                    jac[np.ix_(kept, kept)], -b[kept] - jac[np.ix_(kept, ~kept)] @ dx[~kept]
+                )
             except np.linalg.LinAlgError:
                 return None
             tensions = np.where(kept[k:], x[k:] + dx[k:], np.inf)
@@ -670,8 +904,9 @@ class CosseratRod:
         return predicted, active, jac[np.ix_(kept, kept)]
 
     def _tangent(self, jac: np.ndarray, active: np.ndarray, loaded: bool) -> np.ndarray:
-        """``dx/dy = -J^-1 dr/dy`` (x: tip pose and taut tensions), shape (x.size, n): the residual depends on
-        ``y`` only through the taut rows' length balance, ``dr_j/dy_j = -scale_j``; a slack tendon's ``y`` does
+        """``dx/dy = -J^-1 dr/dy`` (x: tip pose and taut tensions), shape (x.size, n): the residual
+        depends on ``y`` only through the taut rows' length balance, ``dr_j/dy_j = -scale_j``; a
+        slack tendon's ``y`` does
         not enter (zero columns). One linear solve (LinAlgError if ``jac`` is singular)."""
         k = 6 if loaded else 0
         rhs = np.zeros((jac.shape[0], self.n_tendons))
@@ -681,11 +916,16 @@ class CosseratRod:
 
     def _continue_displacements(self, y, tau0, f, mt, g):
         """The external loads stepped up from none, every tendon's complementarity in the residual
-        (Fischer-Burmeister: the slack set may change along the way); (tip pose, tensions, ok, steps)."""
+        (Fischer-Burmeister: the slack set may change along the way); (tip pose, tensions, ok,
+        steps)."""
         start = np.concatenate([self._unloaded_tip(np.maximum(tau0, 0.0)), tau0])
         x, norm, ok, steps = self._continuation(
-            lambda lam, z, j: self._step(z, COMPLEMENTARITY, y, None, lam * f, lam * mt, lam * g, True, jac=j), start,
-            min(1.0, 1.0 / self._load_number(f, g)))
+            lambda lam, z, j: self._step(
+                z, COMPLEMENTARITY, y, None, lam * f, lam * mt, lam * g, True, jac=j
+            ),
+            start,
+            min(1.0, 1.0 / self._load_number(f, g)),
+        )
         return x[:6], np.maximum(x[6:], 0.0), ok, steps
 
     def _tension_stiffness(self, jac, active, loaded) -> np.ndarray:
@@ -700,23 +940,46 @@ class CosseratRod:
         return out
 
     def _implausible(self, positions, tau, q, norm) -> str:
-        """Why a converged answer cannot be the rod's ('' if it can): not finite, or beyond the model's range."""
-        if not (np.isfinite(positions).all() and np.isfinite(tau).all() and np.isfinite(q).all()
-                and math.isfinite(norm)):
+        """Why a converged answer cannot be the rod's ('' if it can): not finite, or beyond the
+        model's range."""
+        if not (
+            np.isfinite(positions).all()
+            and np.isfinite(tau).all()
+            and np.isfinite(q).all()
+            and math.isfinite(norm)
+        ):
             return "not finite"
         beyond = np.flatnonzero(tau > self.max_tensions)
         if beyond.size:
             j = int(beyond[0])
-            return (f"tension of {self.tendon_names[j]} {tau[j]:.4g} N beyond {self.max_tensions[j]:.4g} N (what "
-                    f"strains the tendon or a section it crosses by {MAX_STRAIN:g})")
+            return (
+                f"tension of {self.tendon_names[j]} {tau[j]:.4g} N beyond "
+                f"{self.max_tensions[j]:.4g} N (what "
+                f"strains the tendon or a section it crosses by {MAX_STRAIN:g})"
+            )
         strain = np.abs(q[2::3])
         if (strain > MAX_STRAIN).any():
             i = int(np.argmax(strain))
             return f"axial strain of section {i} {q[3 * i + 2]:.4g} beyond +-{MAX_STRAIN:g}"
         return ""
 
-    def _solution(self, ok, status, pose, tau, g, slack, norm, stiffness, start, counted, wrench,
-                  jacobian=None, displacements=None, active=None) -> RodSolution:
+    def _solution(
+        self,
+        ok,
+        status,
+        pose,
+        tau,
+        g,
+        slack,
+        norm,
+        stiffness,
+        start,
+        counted,
+        wrench,
+        jacobian=None,
+        displacements=None,
+        active=None,
+    ) -> RodSolution:
         f, mt = wrench
         if pose is None:  # unloaded: from the base, total wrench (f = 0, mt) everywhere
             tip, trace, curv, first = self._integrate(mt, f, tau, g, record=True)
@@ -731,13 +994,14 @@ class CosseratRod:
         q = np.zeros(3 * self.n_sections)
         node = 0
         for i, k in enumerate(self._steps):
-            ui = u[node: node + k + 1].copy()
-            vi = stretch[node: node + k + 1].copy()
+            ui = u[node : node + k + 1].copy()
+            vi = stretch[node : node + k + 1].copy()
             ui[0], vi[0] = first[i, 0:3], first[i, 4]  # its own side of the boundary
             w = np.full(k + 1, 1.0 / k)
             w[0] = w[-1] = 0.5 / k  # trapezoid over the section's nodes
             grown = float(w @ vi)  # deformed / undeformed length
-            # per unit *deformed* length, as the suite's backbone draws an arc of length l0 (1 - strain)
+            # per unit *deformed* length, as the suite's backbone draws an arc of length l0 (1 -
+            # strain)
             q[3 * i] = float(w @ ui[:, 0]) / grown
             q[3 * i + 1] = float(w @ ui[:, 2]) / grown
             q[3 * i + 2] = 1.0 - grown
@@ -747,10 +1011,23 @@ class CosseratRod:
             if why:
                 ok, status = False, f"implausible answer: {why}"
         return RodSolution(
-            converged=bool(ok), status=status, tensions=tau, slack=slack, arc_length=self._arc.copy(),
-            positions=positions, rotations=rotations, curvature=u, stretch=stretch, configuration=q,
-            path_lengths=paths, residual=float(norm), iterations=self.integrations - counted,
-            solve_time_s=time.perf_counter() - start, base_moment=trace[0, 15:18].copy(),
-            tension_stiffness=stiffness, jacobian=jacobian,
+            converged=bool(ok),
+            status=status,
+            tensions=tau,
+            slack=slack,
+            arc_length=self._arc.copy(),
+            positions=positions,
+            rotations=rotations,
+            curvature=u,
+            stretch=stretch,
+            configuration=q,
+            path_lengths=paths,
+            residual=float(norm),
+            iterations=self.integrations - counted,
+            solve_time_s=time.perf_counter() - start,
+            base_moment=trace[0, 15:18].copy(),
+            tension_stiffness=stiffness,
+            jacobian=jacobian,
             displacements=None if displacements is None else np.array(displacements, dtype=float),
-            active_set=None if active is None else np.array(active, dtype=bool))
+            active_set=None if active is None else np.array(active, dtype=bool),
+        )
