@@ -3,7 +3,7 @@
 #   make venv    create .venv from requirements.txt and install the package
 #   make demo    run the simulated demo (catheter_demo)
 #   make test    run the test suite (fails if a test fails)
-#   make lint    run the linter (ruff check: pycodestyle E/W, pyflakes F; rules in ruff.toml)
+#   make lint    run the linter (ruff check: pycodestyle E/W, pyflakes F; ruff format --check; rules in ruff.toml)
 #   make test-fast  run the linter, then the unit tests only (no ROS, no processes; < 30 s)
 #   make wheelhouse  fetch the wheels test_package_install.py's clean venv installs offline (needs the registry)
 #   make test-stress  run the ros and system tests beside two CPU-bound processes (a busy machine)
@@ -102,6 +102,7 @@ test: venv
 # ruff only needs the requirements, not the installed package.
 lint: $(REQ_STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 # The clean-venv test's wheels (once per requirements.txt and install_requires), fetched while the
 # registry is at hand: the tests may run in a network namespace.
