@@ -627,6 +627,49 @@ def _read_streams(
     return tendon, tip, configuration
 
 
+def _nearest(t_enc: np.ndarray, stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Index of the encoder reading nearest in time to each stamp, and the gap [s] to it."""
+    right = np.clip(np.searchsorted(t_enc, stamps), 1, max(t_enc.size - 1, 1))
+    left = right - 1
+    pick = np.where(
+        np.abs(stamps - t_enc[np.minimum(left, t_enc.size - 1)])
+        <= np.abs(stamps - t_enc[np.minimum(right, t_enc.size - 1)]),
+        left,
+        right,
+    )
+    pick = np.minimum(pick, t_enc.size - 1)
+    return pick, np.abs(stamps - t_enc[pick])
+
+
+def _encoders_steady(
+    t_enc: np.ndarray,
+    y_enc: np.ndarray,
+    thresholds: SettleThresholds,
+    stamps: np.ndarray,
+    pick: np.ndarray,
+) -> np.ndarray:
+    """Whether the encoders were settled around each stamp (:class:`SettleThresholds`)."""
+    ok = np.empty(stamps.size, bool)
+    for i, (s, k) in enumerate(zip(stamps, pick)):
+        # steady over the window before the stamp and up to the pairing gap after it (the
+        # reading paired may
+        # precede a ramp the measurement already caught)
+        window = (t_enc >= s - thresholds.window) & (t_enc <= s + thresholds.max_pairing_gap)
+        window[k] = True
+        t_w, y_w = t_enc[window], y_enc[window]
+        # spool speed: the slope of each encoder's readings over the window (least squares)
+        speed = 0.0
+        if t_w.size > 1 and np.ptp(t_w) > 0:
+            dt = t_w - t_w.mean()
+            speed = float(np.abs(dt @ (y_w - y_w.mean(axis=0))).max() / (dt @ dt))
+        ok[i] = (
+            np.abs(y_w - y_enc[k]).max() <= thresholds.displacement_tolerance
+            and speed < thresholds.speed
+            and s - thresholds.window >= t_enc[0]
+        )
+    return ok
+
+
 def _settled_samples(
     path: Path, tendon: _Stream, tip: _Stream, configuration: _Stream, thresholds: SettleThresholds
 ) -> Samples:
@@ -639,47 +682,16 @@ def _settled_samples(
     y_enc = np.asarray(tendon.values)[order]
     t0 = t_enc[0]
 
-    def nearest(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        right = np.clip(np.searchsorted(t_enc, stamps), 1, max(t_enc.size - 1, 1))
-        left = right - 1
-        pick = np.where(
-            np.abs(stamps - t_enc[np.minimum(left, t_enc.size - 1)])
-            <= np.abs(stamps - t_enc[np.minimum(right, t_enc.size - 1)]),
-            left,
-            right,
-        )
-        pick = np.minimum(pick, t_enc.size - 1)
-        return pick, np.abs(stamps - t_enc[pick])
-
-    def encoders_steady(stamps: np.ndarray, pick: np.ndarray) -> np.ndarray:
-        ok = np.empty(stamps.size, bool)
-        for i, (s, k) in enumerate(zip(stamps, pick)):
-            # steady over the window before the stamp and up to the pairing gap after it (the
-            # reading paired may
-            # precede a ramp the measurement already caught)
-            window = (t_enc >= s - thresholds.window) & (t_enc <= s + thresholds.max_pairing_gap)
-            window[k] = True
-            t_w, y_w = t_enc[window], y_enc[window]
-            # spool speed: the slope of each encoder's readings over the window (least squares)
-            speed = 0.0
-            if t_w.size > 1 and np.ptp(t_w) > 0:
-                dt = t_w - t_w.mean()
-                speed = float(np.abs(dt @ (y_w - y_w.mean(axis=0))).max() / (dt @ dt))
-            ok[i] = (
-                np.abs(y_w - y_enc[k]).max() <= thresholds.displacement_tolerance
-                and speed < thresholds.speed
-                and s - thresholds.window >= t_enc[0]
-            )
-        return ok
-
     measured_tip = measured_tangent = measured_q = None
     if tip.stamps:
         order_tip = np.argsort(tip.stamps, kind="stable")
         stamps = np.asarray(tip.stamps)[order_tip]
         points = np.asarray(tip.values)[order_tip]
         quaternions = np.asarray(tip.extra)[order_tip]
-        pick, gap = nearest(stamps)
-        keep = (gap <= thresholds.max_pairing_gap) & encoders_steady(stamps, pick)
+        pick, gap = _nearest(t_enc, stamps)
+        keep = (gap <= thresholds.max_pairing_gap) & _encoders_steady(
+            t_enc, y_enc, thresholds, stamps, pick
+        )
         for i in np.flatnonzero(keep):
             window = (stamps >= stamps[i] - thresholds.window) & (stamps <= stamps[i])
             spread = np.linalg.norm(points[window] - points[window].mean(axis=0), axis=1).max()
@@ -713,8 +725,10 @@ def _settled_samples(
                 f"{path}: {CONFIGURATION_MEASURED} messages of different lengths {sorted(widths)}"
             )
         values = np.asarray(configuration.values)[c_order]
-        pick, gap = nearest(base_stamps_all)
-        keep = (gap <= thresholds.max_pairing_gap) & encoders_steady(base_stamps_all, pick)
+        pick, gap = _nearest(t_enc, base_stamps_all)
+        keep = (gap <= thresholds.max_pairing_gap) & _encoders_steady(
+            t_enc, y_enc, thresholds, base_stamps_all, pick
+        )
         base_stamps, base_pick, measured_q = base_stamps_all[keep], pick[keep], values[keep]
     if base_stamps.size < MIN_SAMPLES:
         raise ValueError(

@@ -101,6 +101,70 @@ def excitation_commands(
     """
     _check_arguments(samples, min_tension, max_tension, min_displacement, max_displacement)
     n, C, A = model.n_tendons, model.compliance_matrix, model.forward_matrix
+    tau0, y0, q0, y_low, y_high, q_limit = _pretensioned_start(
+        model, min_tension, min_displacement, max_displacement, curvature_limit, axial_strain_limit
+    )
+    sections = np.asarray([t.section for t in model.parameters.tendons])
+    low = np.concatenate([np.full(n, -np.inf), y_low, -q_limit])
+    high = np.concatenate([np.full(n, max_tension), y_high, q_limit])
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < samples:
+        tau = _draw_tensions(rng, sections, tau0, y0, q0, C, A, low, high)
+        if tau is None:
+            continue
+        y = C @ tau
+        out.append(
+            Excitation(
+                displacements=model.encoder_displacements(y),
+                tensions=model.tensions(y),
+                configuration=A @ y,
+            )
+        )
+    return out
+
+
+def _draw_tensions(
+    rng: np.random.Generator,
+    sections: np.ndarray,
+    tau0: np.ndarray,
+    y0: np.ndarray,
+    q0: np.ndarray,
+    C: np.ndarray,
+    A: np.ndarray,
+    low: np.ndarray,
+    high: np.ndarray,
+) -> np.ndarray | None:
+    """One draw ``tau = tau0 + M e`` [N] within the bounds; None if the direction is unusable."""
+    e = _cone_direction(rng, sections)
+    if not e.any():
+        return None
+    # every bound as  base + M slope  within [low, high]; the largest M >= 0 that keeps all of
+    # them
+    base = np.concatenate([tau0, y0, q0])
+    slope = np.concatenate([e, C @ e, A @ (C @ e)])
+    m_max = _largest_multiple(base, slope, low, high)
+    if not np.isfinite(m_max) or m_max <= 0:
+        return None
+    return tau0 + m_max * np.sqrt(rng.uniform()) * e
+
+
+def _pretensioned_start(
+    model: BeamConfigurationModel,
+    min_tension: float,
+    min_displacement: float,
+    max_displacement: float,
+    curvature_limit: float,
+    axial_strain_limit: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The pre-tensioned start ``tau0, y0, q0`` and the bounds ``y_low, y_high, q_limit``.
+
+    Raises
+    ------
+    ValueError
+        The pre-tension alone (``tau = min_tension``) already violates the bounds.
+    """
+    n, C, A = model.n_tendons, model.compliance_matrix, model.forward_matrix
     curvature = np.ones(model.configuration_size, dtype=bool)
     curvature[2::3] = False
     q_limit = np.where(curvature, curvature_limit, axial_strain_limit)
@@ -117,32 +181,7 @@ def excitation_commands(
             f"{np.array2string(q0, precision=3)}: outside "
             f"the displacement or configuration bounds"
         )
-    sections = np.asarray([t.section for t in model.parameters.tendons])
-    low = np.concatenate([np.full(n, -np.inf), y_low, -q_limit])
-    high = np.concatenate([np.full(n, max_tension), y_high, q_limit])
-    rng = np.random.default_rng(seed)
-    out = []
-    while len(out) < samples:
-        e = _cone_direction(rng, sections)
-        if not e.any():
-            continue
-        # every bound as  base + M slope  within [low, high]; the largest M >= 0 that keeps all of
-        # them
-        base = np.concatenate([tau0, y0, q0])
-        slope = np.concatenate([e, C @ e, A @ (C @ e)])
-        m_max = _largest_multiple(base, slope, low, high)
-        if not np.isfinite(m_max) or m_max <= 0:
-            continue
-        tau = tau0 + m_max * np.sqrt(rng.uniform()) * e
-        y = C @ tau
-        out.append(
-            Excitation(
-                displacements=model.encoder_displacements(y),
-                tensions=model.tensions(y),
-                configuration=A @ y,
-            )
-        )
-    return out
+    return tau0, y0, q0, y_low, y_high, q_limit
 
 
 def _check_arguments(

@@ -163,6 +163,69 @@ def _gamma_delta(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return gamma, delta
 
 
+def _section_arc_derivatives(
+    kx: np.ndarray,
+    kz: np.ndarray,
+    strain: np.ndarray,
+    l0_i: float,
+    dp: np.ndarray,
+    om: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One section's rotation and chord over N samples; fills its derivatives in place.
+
+    Parameters
+    ----------
+    kx, kz, strain : ndarray, shape (N,)
+        The section's configuration ``q_i`` [1/m, 1/m, unit strain].
+    l0_i : float
+        The section's unstrained length [m].
+    dp, om : ndarray, shape (N, 3, 3)
+        Filled with ``dp/dq_i`` (chord, section frame) and the angular derivative ``omega``
+        (zeros where not written).
+
+    Returns
+    -------
+    R : ndarray, shape (N, 3, 3)
+        Section rotation.
+    local : ndarray, shape (N, 3)
+        Chord in the section's start frame [m].
+    """
+    L = l0_i * (1.0 - strain)
+    a, c = kx * L, kz * L
+    theta = np.hypot(a, c)
+    alpha, beta = arc_coefficients(theta)
+    gamma, delta = _gamma_delta(theta)
+    R = np.empty((kx.shape[0], 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = 1.0 - beta * c * c, -alpha * c, beta * a * c
+    R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = alpha * c, 1.0 - beta * theta * theta, -alpha * a
+    R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = beta * a * c, alpha * a, 1.0 - beta * a * a
+    local = np.column_stack([-beta * c * L, alpha * L, beta * a * L])
+    L2, A1 = L * L, gamma - beta
+    dp[:, 0, 0], dp[:, 0, 1], dp[:, 0, 2] = (
+        -L2 * c * a * delta,
+        L2 * (-beta - c * c * delta),
+        -l0_i * R[:, 0, 1],
+    )
+    dp[:, 1, 0], dp[:, 1, 1], dp[:, 1, 2] = L2 * a * A1, L2 * c * A1, -l0_i * R[:, 1, 1]
+    dp[:, 2, 0], dp[:, 2, 1], dp[:, 2, 2] = (
+        L2 * (beta + a * a * delta),
+        L2 * a * c * delta,
+        -l0_i * R[:, 2, 1],
+    )
+    om[:, 0, 0], om[:, 0, 1], om[:, 0, 2] = (
+        L * (1.0 - gamma * c * c),
+        L * gamma * a * c,
+        -l0_i * kx,
+    )
+    om[:, 1, 0], om[:, 1, 1] = -L * beta * c, L * beta * a
+    om[:, 2, 0], om[:, 2, 1], om[:, 2, 2] = (
+        L * gamma * a * c,
+        L * (1.0 - gamma * a * a),
+        -l0_i * kz,
+    )
+    return R, local
+
+
 def batch_tip_jacobians(
     model: BeamConfigurationModel, configurations: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -199,40 +262,7 @@ def batch_tip_jacobians(
     point = np.zeros((N, 3))
     for i in range(m):
         kx, kz, strain = q[:, 3 * i], q[:, 3 * i + 1], q[:, 3 * i + 2]
-        L = l0[i] * (1.0 - strain)
-        a, c = kx * L, kz * L
-        theta = np.hypot(a, c)
-        alpha, beta = arc_coefficients(theta)
-        gamma, delta = _gamma_delta(theta)
-        R = np.empty((N, 3, 3))
-        R[:, 0, 0], R[:, 0, 1], R[:, 0, 2] = 1.0 - beta * c * c, -alpha * c, beta * a * c
-        R[:, 1, 0], R[:, 1, 1], R[:, 1, 2] = alpha * c, 1.0 - beta * theta * theta, -alpha * a
-        R[:, 2, 0], R[:, 2, 1], R[:, 2, 2] = beta * a * c, alpha * a, 1.0 - beta * a * a
-        local = np.column_stack([-beta * c * L, alpha * L, beta * a * L])
-        L2, A1 = L * L, gamma - beta
-        dp, om = dps[i], oms[i]
-        dp[:, 0, 0], dp[:, 0, 1], dp[:, 0, 2] = (
-            -L2 * c * a * delta,
-            L2 * (-beta - c * c * delta),
-            -l0[i] * R[:, 0, 1],
-        )
-        dp[:, 1, 0], dp[:, 1, 1], dp[:, 1, 2] = L2 * a * A1, L2 * c * A1, -l0[i] * R[:, 1, 1]
-        dp[:, 2, 0], dp[:, 2, 1], dp[:, 2, 2] = (
-            L2 * (beta + a * a * delta),
-            L2 * a * c * delta,
-            -l0[i] * R[:, 2, 1],
-        )
-        om[:, 0, 0], om[:, 0, 1], om[:, 0, 2] = (
-            L * (1.0 - gamma * c * c),
-            L * gamma * a * c,
-            -l0[i] * kx,
-        )
-        om[:, 1, 0], om[:, 1, 1] = -L * beta * c, L * beta * a
-        om[:, 2, 0], om[:, 2, 1], om[:, 2, 2] = (
-            L * gamma * a * c,
-            L * (1.0 - gamma * a * a),
-            -l0[i] * kz,
-        )
+        R, local = _section_arc_derivatives(kx, kz, strain, l0[i], dps[i], oms[i])
         point = point + np.einsum("nij,nj->ni", starts[i], local)
         starts[i + 1] = np.matmul(starts[i], R)
         ends[i] = point

@@ -94,6 +94,113 @@ def articulated_length(p: CatheterParameters) -> float:
     return float(sum(s.length for s in p.sections[first:]))
 
 
+def _stiffness_entries(g: str, start: CatheterParameters) -> list[ParameterEntry]:
+    """The entries of a stiffness or tendon-location group ``g`` of ``start``."""
+    radius = start.outer_radius
+    entries: list[ParameterEntry] = []
+    if g == "Kb":
+        for i in _articulating_sections(start):
+            k = start.sections[i].bending_stiffness
+            entries.append(
+                ParameterEntry(
+                    f"section_bending_stiffness[{i}]",
+                    g,
+                    k,
+                    -math.log(10),
+                    math.log(10),
+                    True,
+                    "N m^2",
+                )
+            )
+    elif g == "Kt":
+        for t in start.tendons:
+            if math.isfinite(t.stiffness):  # an inextensible tendon stays so
+                entries.append(
+                    ParameterEntry(
+                        f"tendon_stiffness[{t.name}]",
+                        g,
+                        t.stiffness,
+                        -math.log(100),
+                        math.log(100),
+                        True,
+                        "N",
+                    )
+                )
+    elif g == "tendon_locations":
+        # a shift of the tendon's location in every section it passes (straight tendons:
+        # its location)
+        for t in start.tendons:
+            for axis, k in (("x", 0), ("z", 1)):
+                d = float(t.location[-1, k])
+                entries.append(
+                    ParameterEntry(
+                        f"tendon_locations_{axis}[{t.name}]",
+                        g,
+                        d,
+                        -radius,
+                        radius,
+                        False,
+                        "m",
+                    )
+                )
+    return entries
+
+
+def _length_entries(g: str, start: CatheterParameters) -> list[ParameterEntry]:
+    """The entries of a length group ``g`` (zero offsets, free lengths, tip offset)."""
+    names = start.tendon_names
+    entries: list[ParameterEntry] = []
+    if g == "zero_offsets":
+        for j, name in enumerate(names):
+            o = float(start.tendon_zero_offsets[j])
+            entries.append(
+                ParameterEntry(f"tendon_zero_offsets[{name}]", g, o, -0.02, 0.02, False, "m")
+            )
+    elif g == "free_lengths":
+        for j, name in enumerate(names):
+            f = float(start.tendon_free_lengths[j])
+            entries.append(
+                ParameterEntry(
+                    f"tendon_free_lengths[{name}]",
+                    g,
+                    f,
+                    -f,
+                    max(5.0, 2 * f) - f,
+                    False,
+                    "m",
+                )
+            )
+    elif g == "tip_offset":
+        tip = float(start.tip_offset)
+        entries.append(
+            ParameterEntry("tip_offset", g, tip, -tip, max(0.05, 2 * tip) - tip, False, "m")
+        )
+    return entries
+
+
+def _registration_entries(g: str, pivot_position: np.ndarray) -> list[ParameterEntry]:
+    """The registration entries: the pivot's tracker-frame position, a rotation increment."""
+    entries: list[ParameterEntry] = []
+    for axis, k in zip("xyz", range(3)):  # where the pivot is in the tracker frame
+        p = float(pivot_position[k])
+        entries.append(
+            ParameterEntry(f"registration.position.{axis}", g, p, -1.0, 1.0, False, "m")
+        )
+    for axis in "xyz":  # an increment of rotation about the tracker's axes, applied on the start
+        entries.append(
+            ParameterEntry(
+                f"registration.rotation.{axis}",
+                g,
+                0.0,
+                -math.pi / 2,
+                math.pi / 2,
+                False,
+                "rad",
+            )
+        )
+    return entries
+
+
 class ParameterMap:
     """Parameter vector <-> (CatheterParameters, Registration) for a set of groups.
 
@@ -132,105 +239,13 @@ class ParameterMap:
             )
         self.groups = tuple(g for g in GROUPS if g in groups)
         entries: list[ParameterEntry] = []
-        names = start.tendon_names
-        radius = start.outer_radius
         for g in self.groups:
-            if g == "Kb":
-                for i in _articulating_sections(start):
-                    k = start.sections[i].bending_stiffness
-                    entries.append(
-                        ParameterEntry(
-                            f"section_bending_stiffness[{i}]",
-                            g,
-                            k,
-                            -math.log(10),
-                            math.log(10),
-                            True,
-                            "N m^2",
-                        )
-                    )
-            elif g == "Kt":
-                for t in start.tendons:
-                    if math.isfinite(t.stiffness):  # an inextensible tendon stays so
-                        entries.append(
-                            ParameterEntry(
-                                f"tendon_stiffness[{t.name}]",
-                                g,
-                                t.stiffness,
-                                -math.log(100),
-                                math.log(100),
-                                True,
-                                "N",
-                            )
-                        )
-            elif g == "tendon_locations":
-                # a shift of the tendon's location in every section it passes (straight tendons:
-                # its location)
-                for t in start.tendons:
-                    for axis, k in (("x", 0), ("z", 1)):
-                        d = float(t.location[-1, k])
-                        entries.append(
-                            ParameterEntry(
-                                f"tendon_locations_{axis}[{t.name}]",
-                                g,
-                                d,
-                                -radius,
-                                radius,
-                                False,
-                                "m",
-                            )
-                        )
-            elif g == "zero_offsets":
-                for j, name in enumerate(names):
-                    o = float(start.tendon_zero_offsets[j])
-                    entries.append(
-                        ParameterEntry(
-                            f"tendon_zero_offsets[{name}]", g, o, -0.02, 0.02, False, "m"
-                        )
-                    )
-            elif g == "free_lengths":
-                for j, name in enumerate(names):
-                    f = float(start.tendon_free_lengths[j])
-                    entries.append(
-                        ParameterEntry(
-                            f"tendon_free_lengths[{name}]",
-                            g,
-                            f,
-                            -f,
-                            max(5.0, 2 * f) - f,
-                            False,
-                            "m",
-                        )
-                    )
-            elif g == "tip_offset":
-                tip = float(start.tip_offset)
-                entries.append(
-                    ParameterEntry(
-                        "tip_offset", g, tip, -tip, max(0.05, 2 * tip) - tip, False, "m"
-                    )
-                )
+            if g in ("Kb", "Kt", "tendon_locations"):
+                entries.extend(_stiffness_entries(g, start))
+            elif g in ("zero_offsets", "free_lengths", "tip_offset"):
+                entries.extend(_length_entries(g, start))
             elif g == "registration":
-                for axis, k in zip("xyz", range(3)):  # where the pivot is in the tracker frame
-                    p = float(pivot_position[k])
-                    entries.append(
-                        ParameterEntry(
-                            f"registration.position.{axis}", g, p, -1.0, 1.0, False, "m"
-                        )
-                    )
-                for axis in (
-                    "xyz"
-                ):  # an increment of rotation about the tracker's axes, applied on the start
-                    entries.append(
-                        ParameterEntry(
-                            f"registration.rotation.{axis}",
-                            g,
-                            0.0,
-                            -math.pi / 2,
-                            math.pi / 2,
-                            False,
-                            "rad",
-                        )
-                    )
+                entries.extend(_registration_entries(g, pivot_position))
         self.entries = tuple(entries)
         self.x0 = np.array([e.start for e in entries])
         self.lower = np.array([e.lower for e in entries])

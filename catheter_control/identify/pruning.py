@@ -8,9 +8,11 @@ At the solution the covariance is ``sigma^2 (J^T J)^-1`` (``J`` the loss-weighte
 
 from __future__ import annotations
 
+from typing import Sequence
+
 import numpy as np
 
-from .parameter_map import ParameterMap
+from .parameter_map import ParameterEntry, ParameterMap
 
 
 #: Which parameter of an inseparable pair is fixed first (higher = fixed first). The registration
@@ -115,6 +117,51 @@ class Analysis:
         np.fill_diagonal(self.corr, 1.0)
 
 
+def _unseen_direction_pick(
+    entries: Sequence[ParameterEntry],
+    free: list[int],
+    fixable: np.ndarray,
+    singular: np.ndarray,
+    vt: np.ndarray,
+) -> tuple[int, str]:
+    """The free column to fix along the direction the tip data barely see, with the reason.
+
+    Raises
+    ------
+    ValueError
+        The unseen direction is the registration's own (it is never fixed).
+    """
+    v = np.where(fixable, vt[-1], 0.0)
+    if not (np.abs(v) > 0.5 * np.abs(vt[-1]).max()).any():
+        # the unseen direction is the registration's own (it is never fixed): nothing to
+        # fix helps
+        weak = [
+            entries[free[k]].name
+            for k in np.flatnonzero(np.abs(vt[-1]) > 0.5 * np.abs(vt[-1]).max())
+        ]
+        # the measured tips did move (check_plausible): the model's do not, at these
+        # parameters
+        raise ValueError(
+            f"fit: the registration is not determined at the parameters the fit reached "
+            f"(normalised singular value {singular[-1]:.2e} < {SINGULAR_LIMIT} along "
+            f"{', '.join(weak)}): the model's tracked points barely move over the "
+            "samples there "
+            f"(e.g. zero offsets at which the tendons are slack in every sample); "
+            f"give a known "
+            f"registration (--registration), fit fewer groups (--fit) or hold out "
+            f"other commands "
+            f"(--seed)"
+        )
+    big = np.flatnonzero(np.abs(v) > 0.5 * np.abs(v).max())
+    pick = max(big, key=lambda k: (FIX_PRIORITY[entries[free[k]].group], abs(v[k])))
+    partners = [entries[free[k]].name for k in big if k != pick]
+    reason = (
+        f"normalised singular value {singular[-1]:.2e} < {SINGULAR_LIMIT}: the tip data "
+        "barely see it" + (f" (together with {', '.join(partners)})" if partners else "")
+    )
+    return pick, reason
+
+
 def select_fixed(
     mapping: ParameterMap,
     free: list[int],
@@ -166,34 +213,7 @@ def select_fixed(
                 f"displacement the tip does not see)"
             )
         elif singular[-1] < SINGULAR_LIMIT:
-            v = np.where(fixable, vt[-1], 0.0)
-            if not (np.abs(v) > 0.5 * np.abs(vt[-1]).max()).any():
-                # the unseen direction is the registration's own (it is never fixed): nothing to
-                # fix helps
-                weak = [
-                    entries[free[k]].name
-                    for k in np.flatnonzero(np.abs(vt[-1]) > 0.5 * np.abs(vt[-1]).max())
-                ]
-                # the measured tips did move (check_plausible): the model's do not, at these
-                # parameters
-                raise ValueError(
-                    f"fit: the registration is not determined at the parameters the fit reached "
-                    f"(normalised singular value {singular[-1]:.2e} < {SINGULAR_LIMIT} along "
-                    f"{', '.join(weak)}): the model's tracked points barely move over the "
-                    "samples there "
-                    f"(e.g. zero offsets at which the tendons are slack in every sample); "
-                    f"give a known "
-                    f"registration (--registration), fit fewer groups (--fit) or hold out "
-                    f"other commands "
-                    f"(--seed)"
-                )
-            big = np.flatnonzero(np.abs(v) > 0.5 * np.abs(v).max())
-            pick = max(big, key=lambda k: (FIX_PRIORITY[entries[free[k]].group], abs(v[k])))
-            partners = [entries[free[k]].name for k in big if k != pick]
-            reason = (
-                f"normalised singular value {singular[-1]:.2e} < {SINGULAR_LIMIT}: the tip data "
-                "barely see it" + (f" (together with {', '.join(partners)})" if partners else "")
-            )
+            pick, reason = _unseen_direction_pick(entries, free, fixable, singular, vt)
         else:
             break
         chosen.append((free[pick], reason))
