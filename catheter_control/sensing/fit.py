@@ -29,6 +29,10 @@ and take the arc length between the markers as the section's length.
    torsion-free shaft does); each section's frame is its predecessor's turned by
    that section's fitted arc. A section's ``kappa_x``, ``kappa_z`` are its
    curvature vector in its own proximal frame, as in the model's ``backbone``.
+
+The arc geometry is in :mod:`~catheter_control.sensing.arc`, the robust statistics in
+:mod:`~catheter_control.sensing.robust` and step 3's fit of one arc in
+:mod:`~catheter_control.sensing.arc_fit`.
 """
 
 from __future__ import annotations
@@ -40,7 +44,10 @@ import numpy as np
 from ..model.checks import numeric_array, positive_number
 from ..model.beam import bend_plane_angles
 from ..model.schema import ParameterSpec, Schema
+from .arc import Arc, min_rotation, polyline_position, three_point_arc, turn, turns, unit
+from .arc_fit import fit_arc
 from .results import SectionArc, ShapeFit, ShapeFitError
+from .robust import band_edge, quantiles, robust_centre
 
 __all__ = [
     "ShapeFitError",
@@ -208,419 +215,6 @@ def _check_cloud(
     return xyz, lab.astype(np.int64)
 
 
-# --------------------------------------------------------------------- geometry
-def _unit(v: np.ndarray) -> np.ndarray:
-    v = np.asarray(v, dtype=float)
-    if v.ndim == 1:  # the common case: one vector, without the cost of np.linalg.norm
-        return v / math.sqrt(float(v @ v))
-    return v / np.linalg.norm(v, axis=-1, keepdims=True)
-
-
-def _turns(omega: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """``exp(s [omega]x)`` for each ``s``, shape ``(len(s), 3, 3)``: a frame carried along an arc
-    of curvature ``omega``.
-
-    Rodrigues' formula about the one axis ``omega / |omega|`` (scipy's
-    ``Rotation.from_rotvec`` gives the same for ~10x the cost per call here).
-    """
-    s = np.atleast_1d(np.asarray(s, dtype=float))
-    w = math.sqrt(float(omega @ omega))
-    if w < 1e-300:
-        return np.broadcast_to(np.eye(3), (len(s), 3, 3)).copy()
-    x, y, z = omega / w
-    axis = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    angle = s * w
-    return (
-        np.eye(3)
-        + np.sin(angle)[:, None, None] * axis
-        + (2.0 * np.sin(0.5 * angle) ** 2)[:, None, None] * (axis @ axis)
-    )
-
-
-def _turn(omega: np.ndarray, s: float) -> np.ndarray:
-    """One rotation of :func:`_turns` (3x3)."""
-    return _turns(omega, s)[0]
-
-
-def _min_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector ``a`` onto unit vector ``b`` (3x3)."""
-    axis = _cross(a, b)
-    s, c = math.sqrt(float(axis @ axis)), float(a @ b)
-    if s < 1e-15:
-        return np.eye(3) if c > 0 else _turn(_unit(_cross(a, np.array([1.0, 0.0, 0.0]))), math.pi)
-    return _turn(axis / s, math.atan2(s, c))
-
-
-def _median(v: np.ndarray) -> float:
-    """Median of a 1-D array by one partition (``np.median`` costs ~3x more on a few thousand
-    values)."""
-    n = len(v)
-    k = n // 2
-    if n % 2:
-        return float(np.partition(v, k)[k])
-    part = np.partition(v, (k - 1, k))
-    return 0.5 * float(part[k - 1] + part[k])
-
-
-def _robust_centre(p: np.ndarray) -> np.ndarray:
-    """Coordinate-wise (upper) median, then the mean of the points near it (stray labels do not
-    pull it)."""
-    k = len(p) // 2
-    c = np.partition(p, k, axis=0)[k]
-    rel = p - c
-    d = np.einsum("ij,ij->i", rel, rel)
-    near = d <= (2.0 * math.sqrt(_median(d)) + 1e-4) ** 2
-    return p[near].mean(axis=0)
-
-
-def _quantiles(v: np.ndarray, qs: tuple[float, ...]) -> list[float]:
-    """Linear-interpolated quantiles of ``v`` (one sort; ``np.percentile`` costs more for a few
-    values)."""
-    if (
-        len(v) == 0
-        # every caller checks its points first; this keeps a missed case a refusal, not an
-        # IndexError
-    ):
-        raise ShapeFitError("no points left to take quantiles of (a degenerate cloud)")
-    v = np.sort(v)
-    last = len(v) - 1
-    out = []
-    for q in qs:
-        x = q * last
-        i = min(int(x), last - 1) if last > 0 else 0
-        out.append(float(v[i] + (v[min(i + 1, last)] - v[i]) * (x - i)))
-    return out
-
-
-def _band_edge(s: np.ndarray) -> float:
-    """Distal edge of a band from its points' arc positions: ``q90 + (q90 - q10) / 8``.
-
-    Exact for a uniformly covered band; using the upper deciles (rather than
-    the median and quartiles) keeps a density gradient across the band, and
-    the noise on its proximal end, from pulling the edge.
-    """
-    q10, q90 = _quantiles(s, (0.1, 0.9))
-    return q90 + 0.125 * (q90 - q10)
-
-
-def polyline_position(p: np.ndarray, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Arc position [m] along the polyline ``vertices`` (V, 3) of each point's closest polyline
-    point, and its distance [m].
-
-    All segments at once from the dot products of the points with the
-    vertices (``|p - a - t(b - a)|^2`` expanded), two products for the cloud.
-    """
-    pt = p.T.copy()  # (3, N): every array below is segments x points, points contiguous
-    dots = vertices @ pt  # (V, N)
-    square = pt[0] * pt[0] + pt[1] * pt[1] + pt[2] * pt[2]
-    vv = np.einsum("ij,ij->i", vertices, vertices)
-    ab = np.einsum("ij,ij->i", vertices[:-1], vertices[1:])
-    length2 = (vv[:-1] - 2.0 * ab + vv[1:])[:, None]  # |b - a|^2 per segment
-    along = dots[1:] - dots[:-1] - (ab - vv[:-1])[:, None]  # (p - a).(b - a)
-    t = np.clip(along / length2, 0.0, 1.0)
-    d2 = (square - 2.0 * dots[:-1]) + vv[:-1, None] - t * (2.0 * along - t * length2)
-    nearest = d2.argmin(axis=0)
-    cols = np.arange(len(p))
-    lengths = np.sqrt(length2[:, 0])
-    start = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
-    position = start[nearest] + t[nearest, cols] * lengths[nearest]
-    return position, np.sqrt(np.maximum(d2[nearest, cols], 0.0))
-
-
-class Arc:
-    """A constant-curvature arc: point ``q0``, unit tangent ``t0``, unit normal ``n0``, signed
-    curvature ``k``.
-
-    ``p(s) = q0 + t0 sin(ks)/k + n0 (1 - cos ks)/k``: written with sinc, it is a
-    straight line at ``k = 0``, so straight and bent sections are one case.
-    """
-
-    def __init__(self, q0: np.ndarray, t0: np.ndarray, n0: np.ndarray, k: float) -> None:
-        self.q0, self.t0, self.n0, self.k = q0, t0, n0, float(k)
-
-    def at(self, s: np.ndarray) -> np.ndarray:
-        """Arc points (K, 3) [m] at arc positions ``s`` [m] (measured from ``q0``)."""
-        along, across = self.foot_local(np.atleast_1d(np.asarray(s, dtype=float)))
-        return self.q0 + along[:, None] * self.t0 + across[:, None] * self.n0
-
-    def half_angle(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``sin(ks/2)``, ``cos(ks/2)``: every trigonometric term of the arc at ``s`` follows from
-        these two."""
-        half = 0.5 * self.k * s
-        return np.sin(half), np.cos(half)
-
-    def foot_local(
-        self, s: np.ndarray, half_sin: np.ndarray | None = None, half_cos: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The arc point at ``s`` in the arc's frame: its ``t0`` and ``n0`` components (given
-        :meth:`half_angle`, or not)."""
-        k = self.k
-        if abs(k) < 1e-12:
-            return s, 0.5 * k * s * s
-        if half_sin is None:
-            half_sin, half_cos = self.half_angle(s)
-        return (
-            2.0 * half_sin * half_cos / k,
-            2.0 * half_sin * half_sin / k,
-        )  # (1 - cos ks)/k without cancellation
-
-    def param_local(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """:meth:`param` from a point's ``t0`` and ``n0`` components ``a``, ``b`` (relative to
-        ``q0``)."""
-        if abs(self.k) < 1e-12:
-            return a
-        return np.arctan2(self.k * a, 1.0 - self.k * b) / self.k
-
-    def tangent(self, s: float) -> np.ndarray:
-        """Unit tangent at arc position ``s`` [m]."""
-        ks = self.k * s
-        return self.t0 * math.cos(ks) + self.n0 * math.sin(ks)
-
-    def param(self, p: np.ndarray) -> np.ndarray:
-        """Arc position of the closest arc point of each point (any distance from the arc)."""
-        d = p - self.q0
-        return self.param_local(d @ self.t0, d @ self.n0)
-
-    @property
-    def curvature_vector(self) -> np.ndarray:
-        """``omega`` with ``t' = omega x t`` [1/m] (world frame)."""
-        return self.k * _cross(self.t0, self.n0)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
-
-
-def three_point_arc(p0: np.ndarray, pm: np.ndarray, p1: np.ndarray) -> Arc:
-    """The arc through three points [m], at ``pm``, running from ``p0`` to ``p1``.
-
-    The fit's building block: its first arc per section (through robust points at the bands and the
-    middle), and the arc through the corrected curve after each Gauss-Newton step.
-
-    Curvature ``2|a x b| / (|a||b||a - b|)`` (``a = p0 - pm``, ``b = p1 - pm``:
-    0 when collinear, no division by it); normal towards the circumcentre
-    ``((|a|^2 b - |b|^2 a) x (a x b)) / (2 |a x b|^2)``, tangent at ``pm`` normal to it.
-    """
-    a, b = p0 - pm, p1 - pm
-    w = _cross(a, b)
-    sin_area = math.sqrt(float(w @ w))
-    la, lb, lab = (
-        math.sqrt(float(a @ a)),
-        math.sqrt(float(b @ b)),
-        math.sqrt(float((a - b) @ (a - b))),
-    )
-    k = 2 * sin_area / max(la * lb * lab, 1e-300)
-    towards = _cross(la * la * b - lb * lb * a, w)
-    size = math.sqrt(float(towards @ towards))
-    if k * max(la, lb) < 1e-12 or size == 0.0:  # collinear: a line along the chord
-        t0 = _unit(p1 - p0)
-        n0 = (
-            _cross(t0, np.array([1.0, 0.0, 0.0]))
-            if abs(t0[0]) < 0.9
-            else _cross(t0, np.array([0.0, 0.0, 1.0]))
-        )
-        return Arc(pm, t0, _unit(n0), 0.0)
-    n0 = towards / size
-    t0 = _unit(_cross(n0, w))
-    if t0 @ (p1 - p0) < 0:
-        t0 = -t0
-    return Arc(pm, t0, n0, k)
-
-
-def _gauss_newton_arc(
-    arc: Arc,
-    rows: np.ndarray,
-    s: np.ndarray,
-    foot_a: np.ndarray,
-    foot_b: np.ndarray,
-    off_n: np.ndarray,
-    off_b: np.ndarray,
-    dist: np.ndarray,
-    radius: float,
-    ends: tuple[float, float],
-) -> Arc:
-    """One Gauss-Newton step of the geometric fit of an arc (tube of ``radius``, or backbone if 0).
-
-    The perturbations of a circular arc, seen in its normal plane at ``s``,
-    are spanned exactly by ``1, sin(ks)/k, (1 - cos ks)/k^2`` in both the
-    normal and the binormal direction (translations, rotations and the
-    curvature vector; ``1, s, s^2/2`` when straight), so the step is a linear
-    least-squares problem in six coefficients, with no plane to choose: a
-    near-straight section's curvature comes out unbiased in every direction.
-    Surface points weigh their radial residual ``|p - foot| - r`` by the unit
-    offset (the exact Gauss-Newton rows of the tube fit). The corrected arc is
-    the one through the corrected curve at the section's ends and middle.
-    """
-    k = arc.k
-    h = max(abs(ends[0]), abs(ends[1]), 1e-6)  # scale of s: a well-conditioned normal matrix
-
-    def basis(x: np.ndarray, along: np.ndarray, across: np.ndarray) -> np.ndarray:
-        second = across / k if abs(k) >= 1e-12 else 0.5 * x * x  # (1 - cos kx)/k^2
-        return np.array([np.ones_like(x), along / h, second / (h * h)])
-
-    f = basis(s, foot_a, foot_b)  # (3, K)
-    if radius > 0:
-        jac = np.vstack([f * (off_n / dist), f * (off_b / dist)])  # (6, K)
-        coef = np.linalg.solve(jac @ jac.T, jac @ (dist - radius))
-        cn, cb = coef[:3], coef[3:]
-    else:
-        gram = f @ f.T
-        cn, cb = np.linalg.solve(gram, f @ np.column_stack([off_n, off_b])).T
-    at = np.array([ends[0], 0.5 * (ends[0] + ends[1]), ends[1]])
-    along, across = arc.foot_local(at)
-    fa = basis(at, along, across)
-    dn, db = cn @ fa, cb @ fa
-    phase = k * at
-    local = np.column_stack([along - dn * np.sin(phase), across + dn * np.cos(phase), db])
-    p = arc.q0 + local @ rows
-    return three_point_arc(p[0], p[1], p[2])
-
-
-def _plane_circle(work: np.ndarray, order_sign: np.ndarray) -> Arc:
-    """Plane by principal axes and Taubin's circle in it, as an arc at the conic point nearest the
-    centroid.
-
-    ``work`` holds the points as columns (3 x K: row-wise sums are the fast ones).
-    Taubin's algebraic fit ``A |x|^2 + B.x + C = 0`` (``x`` in the plane, about
-    the centroid) is the smallest eigenvector of the normal matrix of the
-    scaled design ``[(|x|^2 - mean)/s, x]``; in the principal axes its lower
-    2x2 block is the diagonal of the two largest principal moments, so only
-    the first row needs the points.
-    """
-    o = work.mean(axis=1)
-    centred = work - o[:, None]
-    moments, vectors = np.linalg.eigh(centred @ centred.T)
-    basis = vectors[:, [2, 1]].T  # the plane of the two largest principal axes
-    xy = basis @ centred
-    z = xy[0] * xy[0] + xy[1] * xy[1]
-    zm = float(z.mean())
-    scale = 2.0 * math.sqrt(zm)
-    zs = (z - zm) / scale
-    normal = np.zeros((3, 3))
-    normal[0, 0] = zs @ zs
-    normal[0, 1:] = normal[1:, 0] = xy @ zs
-    normal[1, 1], normal[2, 2] = moments[2], moments[1]
-    v = np.linalg.eigh(normal)[1][:, 0]
-    a, b = v[0] / scale, v[1:3]
-    c = -zm * a
-    root = math.sqrt(max(float(b @ b - 4 * a * c), 1e-300))
-    curvature = 2 * a / root  # signed: > 0 bends towards n0
-    if (
-        abs(curvature) > 1e-9
-    ):  # a circle, centre -b/2a, radius root/2|a|: the centroid's foot on it
-        middle = -b / (2 * a)
-        x = middle * (1.0 - root / (2 * abs(a)) / math.sqrt(float(middle @ middle)))
-    else:  # a line b.x + c = 0
-        x = -c * b / float(b @ b)
-    g = 2 * a * x + b
-    n0 = _unit((-g / math.sqrt(float(g @ g))) @ basis)  # towards the centre when a > 0
-    t0 = _unit(_cross(n0, _cross(basis[0], basis[1])))
-    if t0 @ order_sign < 0:  # run proximal to distal
-        t0 = -t0
-    return Arc(o + x @ basis, t0, n0, curvature)
-
-
-def _fit_arc(
-    points: np.ndarray,
-    labels: np.ndarray,
-    initial: Arc,
-    radius: float,
-    start: np.ndarray | None,
-    distal_band: int | None,
-    min_band_points: int,
-    passes: int = 3,
-    section: int | str = "?",
-):
-    """One section from an initial arc: trimmed, then refitted (plane and circle, then Gauss-Newton
-    steps).
-
-    Each pass keeps the points near the current arc (first: within the tube plus
-    2.5 mm; then within 4 MAD of the residual) and between the section's ends on
-    it: ``start`` (the previous section's end) projected onto it, and the
-    distal band's edge (or the last point in view).
-
-    Returns the arc, the inlier mask, the RMS residual [m] and the ends' arc positions.
-    """
-    arc = initial
-    distal = labels == distal_band if distal_band is not None else None
-    keep = np.ones(len(points), dtype=bool)
-    for k in range(passes + 1):
-        # everything in the arc's own frame (t0, n0, b0): one product instead of a foot point per
-        # point
-        rows = np.array([arc.t0, arc.n0, _cross(arc.t0, arc.n0)])
-        local = (points - arc.q0) @ rows.T
-        a, b, c = local[:, 0], local[:, 1], local[:, 2]
-        s = arc.param_local(a, b)
-        half_sin, half_cos = arc.half_angle(s)
-        foot_a, foot_b = arc.foot_local(s, half_sin, half_cos)
-        off_a, off_b = a - foot_a, b - foot_b
-        dist = np.sqrt(off_a * off_a + off_b * off_b + c * c)
-        residual = dist - radius
-        if k == 0:
-            near = np.abs(residual) <= radius + 2.5e-3
-        else:
-            kept = residual[keep][
-                ::4
-            ]  # a threshold needs no more: a quarter of the points, a quarter of the cost
-            med = _median(kept)
-            mad = 1.4826 * _median(np.abs(kept - med)) + 1e-6
-            near = np.abs(residual - med) <= 4.0 * mad
-        if near.sum() < 6:
-            raise ShapeFitError(
-                f"section {section}: fewer than 6 points near its fitted arc (a degenerate cloud)"
-            )
-        if distal is not None and (distal & near).sum() >= min_band_points:
-            s_end = _band_edge(s[distal & near])
-        else:  # no distal band: the last point in view
-            s_end = _quantiles(s[near], (0.995,))[0]
-        s_start = (
-            float(arc.param(start[None])[0])
-            if start is not None
-            else _quantiles(s[near], (0.005,))[0]
-        )
-        keep = near & (s >= s_start) & (s <= s_end)
-        if keep.sum() < 6:
-            raise ShapeFitError(
-                f"section {section}: fewer than 6 points left after outlier rejection"
-            )
-        if k == passes:
-            break
-        if k > 0:  # near the answer: Gauss-Newton steps of the geometric fit
-            sh, ch = half_sin[keep], half_cos[keep]
-            sin_ks, cos_ks = 2.0 * sh * ch, 1.0 - 2.0 * sh * sh
-            off_n = cos_ks * off_b[keep] - sin_ks * off_a[keep]
-            arc = _gauss_newton_arc(
-                arc,
-                rows,
-                s[keep],
-                foot_a[keep],
-                foot_b[keep],
-                off_n,
-                c[keep],
-                dist[keep],
-                radius,
-                (s_start, s_end),
-            )
-            continue
-        # from the rough first arc: plane and circle of the backbone points under the surface
-        # points,
-        # over-relaxed (foot + 2 (p - r n - foot)): Gauss-Newton's step for a tube seen from all
-        # sides
-        if radius > 0:
-            g = 1.0 - 2.0 * radius / np.maximum(dist[keep], 1e-12)
-            work = np.array(
-                [a[keep] + off_a[keep] * g, b[keep] + off_b[keep] * g, c[keep] * (1.0 + g)]
-            )
-        else:
-            work = local[keep].T
-        fitted = _plane_circle(work, np.array([1.0, 0.0, 0.0]))
-        arc = Arc(arc.q0 + fitted.q0 @ rows, fitted.t0 @ rows, fitted.n0 @ rows, fitted.k)
-    rms = float(np.sqrt(np.mean(residual[keep] ** 2)))
-    return arc, keep, rms, s_start, s_end
-
-
 def _check_plausible(
     index: int, k: float, length: float, l0: float, max_curvature: float, max_axial_strain: float
 ) -> None:
@@ -722,6 +316,24 @@ def fit_shape(
         max_curvature,
         max_axial_strain,
     )
+    return _fit_cloud(
+        points, markers, l0, radius, spacing, straight_angle, min_points, min_band_points, bounds
+    )
+
+
+def _fit_cloud(
+    points: object,
+    markers: object,
+    l0: np.ndarray,
+    radius: float,
+    spacing: float,
+    straight_angle: float,
+    min_points: int,
+    min_band_points: int,
+    bounds: dict,
+) -> ShapeFit:
+    """:func:`fit_shape` with its arguments checked: the cloud checked, then fitted (a numerical
+    failure on a degenerate cloud is a refusal)."""
     m = len(l0)
     xyz, lab = _check_cloud(points, markers, m, bounds["max_points"])
     seen = _seen_bands(xyz, lab, m, radius, min_points, min_band_points, bounds["max_extent"])
@@ -880,7 +492,7 @@ def _coarse_order(
     (extended over the
     visible shaft and past the tip) sorted by their position along it: centres, points, labels,
     positions [m]."""
-    centres = np.array([_robust_centre(xyz[lab == b]) for b in seen])
+    centres = np.array([robust_centre(xyz[lab == b]) for b in seen])
     gaps = np.linalg.norm(np.diff(centres, axis=0), axis=1)
     if gaps.min() < max(
         radius, MIN_BAND_GAP
@@ -890,14 +502,14 @@ def _coarse_order(
             f"markers: bands {seen[i]} and {seen[i + 1]} lie at one place ({gaps[i] * 1e3:.3g} mm "
             f"apart); expected them a section's length apart"
         )
-    back = _unit(centres[0] - centres[1])
-    ahead = _unit(centres[-1] - centres[-2])
+    back = unit(centres[0] - centres[1])
+    ahead = unit(centres[-1] - centres[-2])
     rel = xyz - centres[0]
     along = rel @ back
     lateral2 = np.einsum("ij,ij->i", rel, rel) - along * along
     shaft = (along > 0) & (lateral2 < (SHAFT_RADII * radius + SHAFT_MARGIN) ** 2)
     reach = (
-        _quantiles(along[shaft], (SHAFT_REACH_QUANTILE,))[0] if shaft.sum() >= min_points else 0.0
+        quantiles(along[shaft], (SHAFT_REACH_QUANTILE,))[0] if shaft.sum() >= min_points else 0.0
     )
     vertices = np.vstack(
         [
@@ -926,7 +538,7 @@ def _section_bounds(
     """Step 2: each section's span ``(lo, hi, index)`` of the coarse order between the bands'
     distal edges
     (index None: two sections merged by a missing band)."""
-    edge = {b: _band_edge(order[lab == b]) for b in seen}
+    edge = {b: band_edge(order[lab == b]) for b in seen}
     bounds = [(-np.inf, edge[seen[0]], seen[0] - 1 if seen[0] == 1 else None)]
     for b0, b1 in zip(seen[:-1], seen[1:]):
         bounds.append((edge[b0], edge[b1], b1 - 1 if b1 == b0 + 1 else None))
@@ -940,10 +552,10 @@ def _first_arc(pts: np.ndarray, index: int, anchor: dict[int, np.ndarray]) -> Ar
     distal anchor
     (a band's centre, or the robust centre of the section's first or last points)."""
     tenth = max(len(pts) // FIRST_ARC_SHARE, FIRST_ARC_MIN_POINTS)
-    p0 = anchor[index] if index in anchor else _robust_centre(pts[:tenth])
-    p1 = anchor[index + 1] if index + 1 in anchor else _robust_centre(pts[-tenth:])
+    p0 = anchor[index] if index in anchor else robust_centre(pts[:tenth])
+    p1 = anchor[index + 1] if index + 1 in anchor else robust_centre(pts[-tenth:])
     mid = len(pts) // 2
-    pm = _robust_centre(pts[max(mid - tenth // 2, 0) : mid + tenth // 2 + 1])
+    pm = robust_centre(pts[max(mid - tenth // 2, 0) : mid + tenth // 2 + 1])
     return three_point_arc(p0, pm, p1)
 
 
@@ -957,13 +569,13 @@ def _section_frames(
         # is a
         # torsion-free arc from the base); its frames along the visible part are that one turned
         # back
-        at_band = _min_rotation(_Y, arc.tangent(s_end))
-        frame = _turn(arc.curvature_vector, s_start - s_end) @ at_band
+        at_band = min_rotation(_Y, arc.tangent(s_end))
+        frame = turn(arc.curvature_vector, s_start - s_end) @ at_band
         return frame, np.eye(3)  # section 0's proximal frame is catheter_base itself
     if (
         frame is None
     ):  # no fitted predecessor: register to the measured tangent at its proximal band
-        frame = _min_rotation(_Y, arc.tangent(s_start))
+        frame = min_rotation(_Y, arc.tangent(s_start))
     return frame, frame
 
 
@@ -1004,8 +616,81 @@ def _section_arc(
         start=arc.at(s_start)[0],
         end=arc.at(s_end)[0],
         centre=None if straight else arc.q0 + arc.n0 / arc.k,
-        normal=_unit(omega) if not straight else np.cross(arc.tangent(s_start), frame[:, 0]),
+        normal=unit(omega) if not straight else np.cross(arc.tangent(s_start), frame[:, 0]),
         radius=math.inf if straight else 1.0 / abs(arc.k),
+    )
+
+
+def _fit_section_arc(
+    index: int,
+    lo: float,
+    hi: float,
+    ordered: tuple[np.ndarray, np.ndarray, np.ndarray],
+    anchor: dict[int, np.ndarray],
+    seen: list[int],
+    radius: float,
+    previous_end: np.ndarray | None,
+    min_points: int,
+    min_band_points: int,
+) -> tuple[Arc, np.ndarray, float, float, float]:
+    """Step 3 for section ``index``: its points between ``lo`` and ``hi`` of the coarse order
+    (with a margin), and :func:`fit_arc` from its first arc.
+
+    ``ordered`` is the cloud in coarse order: its points, labels and positions [m] along it.
+    """
+    xyz, lab, order = ordered
+    # the coarse order is only good to a few mm at a joint: take a margin, trim by the fitted
+    # arc below
+    i0, i1 = np.searchsorted(order, [lo - _MARGIN, hi + _MARGIN], side="right")
+    pts, labels = xyz[i0:i1], lab[i0:i1]
+    if len(pts) < min_points // SECTION_POINTS_DIVISOR:
+        raise ShapeFitError(
+            f"section {index}: too few points ({len(pts)}) between its marker bands"
+        )
+    return fit_arc(
+        pts,
+        labels,
+        _first_arc(pts, index, anchor),
+        radius,
+        previous_end,
+        index + 1 if index + 1 in seen else None,
+        min_band_points,
+        section=index,
+    )
+
+
+def _shape_fit(
+    sections: list[SectionArc],
+    seen: list[int],
+    samples: list[np.ndarray],
+    arc_at: list[np.ndarray],
+    tangents: list[np.ndarray],
+    frames: list[np.ndarray],
+    band_arc: np.ndarray,
+    configuration: np.ndarray,
+    residuals: list[float],
+    n_inliers: int,
+) -> ShapeFit:
+    """The :class:`ShapeFit` of the fitted sections and their resampled backbone; refuses a cloud
+    with no section bounded by two consecutive bands."""
+    if not sections:
+        raise ShapeFitError(
+            f"markers: no section is bounded by two consecutive bands (bands seen: {seen})"
+        )
+    frames_all = np.concatenate(frames)
+    return ShapeFit(
+        points=np.vstack(samples),
+        arc_length=np.concatenate(arc_at),
+        tangents=np.vstack(tangents),
+        frames=frames_all,
+        band_arc_lengths=band_arc,
+        sections=tuple(sections),
+        configuration=configuration,
+        tip_position=sections[-1].end,
+        tip_direction=frames_all[-1][:, 1],
+        registered=1 in seen,
+        residual=float(math.sqrt(sum(residuals) / max(n_inliers, 1))),
+        n_inliers=n_inliers,
     )
 
 
@@ -1027,6 +712,7 @@ def _fit(
     centres, xyz, lab, order = _coarse_order(xyz, lab, seen, radius, min_points)
     bounds = _section_bounds(order, lab, seen, m)
     anchor = dict(zip(seen, centres))
+    ordered = (xyz, lab, order)
     # 3. per-section arcs, proximal to distal, each registered to the previous section's end
     configuration = np.full(3 * m, np.nan)
     sections: list[SectionArc] = []
@@ -1040,23 +726,8 @@ def _fit(
         if index is None:  # two sections merged by a missing band: not observable
             frame, previous_end = None, None
             continue
-        # the coarse order is only good to a few mm at a joint: take a margin, trim by the fitted
-        # arc below
-        i0, i1 = np.searchsorted(order, [lo - _MARGIN, hi + _MARGIN], side="right")
-        pts, labels = xyz[i0:i1], lab[i0:i1]
-        if len(pts) < min_points // SECTION_POINTS_DIVISOR:
-            raise ShapeFitError(
-                f"section {index}: too few points ({len(pts)}) between its marker bands"
-            )
-        arc, keep, rms, s_start, s_end = _fit_arc(
-            pts,
-            labels,
-            _first_arc(pts, index, anchor),
-            radius,
-            previous_end,
-            index + 1 if index + 1 in seen else None,
-            min_band_points,
-            section=index,
+        arc, keep, rms, s_start, s_end = _fit_section_arc(
+            index, lo, hi, ordered, anchor, seen, radius, previous_end, min_points, min_band_points
         )
         length = s_end - s_start
         _check_plausible(index, arc.k, length, l0[index], max_curvature, max_axial_strain)
@@ -1075,41 +746,31 @@ def _fit(
             max_axial_strain,
         )
         sections.append(section)
-        configuration[3 * index : 3 * index + 3] = (
-            section.kappa_x,
-            section.kappa_z,
-            section.axial_strain,
-        )
+        q = (section.kappa_x, section.kappa_z, section.axial_strain)
+        configuration[3 * index : 3 * index + 3] = q
         # the resampled backbone of this section and its frames (turned by the arc)
         omega = arc.curvature_vector
         n = max(int(math.ceil(length / spacing)), 1)
         grid = np.linspace(s_start, s_end, n + 1)[(1 if samples else 0) :]
         samples.append(arc.at(grid))
-        frames.append(_turns(omega, grid - s_start) @ frame)
+        frames.append(turns(omega, grid - s_start) @ frame)
         tangents.append(frames[-1][:, :, 1])
         arc_at.append(travelled + grid - s_start)
         travelled += length
         band_arc[index] = travelled if index + 1 in seen else np.nan
-        frame = _turn(omega, length) @ frame
+        frame = turn(omega, length) @ frame
         previous_end = section.end
         residuals.append(rms**2 * keep.sum())
         n_inliers += int(keep.sum())
-    if not sections:
-        raise ShapeFitError(
-            f"markers: no section is bounded by two consecutive bands (bands seen: {seen})"
-        )
-    frames_all = np.concatenate(frames)
-    return ShapeFit(
-        points=np.vstack(samples),
-        arc_length=np.concatenate(arc_at),
-        tangents=np.vstack(tangents),
-        frames=frames_all,
-        band_arc_lengths=band_arc,
-        sections=tuple(sections),
-        configuration=configuration,
-        tip_position=sections[-1].end,
-        tip_direction=frames_all[-1][:, 1],
-        registered=1 in seen,
-        residual=float(math.sqrt(sum(residuals) / max(n_inliers, 1))),
-        n_inliers=n_inliers,
+    return _shape_fit(
+        sections,
+        seen,
+        samples,
+        arc_at,
+        tangents,
+        frames,
+        band_arc,
+        configuration,
+        residuals,
+        n_inliers,
     )
