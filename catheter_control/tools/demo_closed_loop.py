@@ -8,7 +8,7 @@ Plain functions of a :class:`~catheter_control.ros.client.CatheterClient` and th
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 
@@ -483,6 +483,10 @@ def verdict(ok: bool) -> str:
     return "met" if ok else "NOT met"
 
 
+#: One row of :func:`target_summary`: the target, what was measured, whether it is met.
+TargetRow = Callable[[str, str, bool], None]
+
+
 def target_summary(
     plant: str,
     feedback: str,
@@ -506,6 +510,30 @@ def target_summary(
     def row(target: str, measured: str, ok: bool) -> None:
         lines.append(f"  {target:<52}{measured:<52} {verdict(bool(ok))}")
 
+    _tracking_rows(row, closed, circles)
+    runs: list[tuple[str, float, float, tuple[str, ...]]] = [
+        (r.label, r.max_tension, r.min_tension, r.slack) for rs in closed.values() for r in rs
+    ]
+    runs += [(f"circle {c.mode}", c.max_tension, c.min_tension, c.slack) for c in circles]
+    latency, pause = robust.get("latency"), robust.get("pause")
+    if latency is not None:
+        runs.append((latency.label, latency.max_tension, latency.min_tension, latency.slack))
+    if pause is not None:
+        runs.append(("camera pause", pause.max_tension, pause.min_tension, pause.slack))
+    if runs:
+        _limit_rows(row, runs, tension_limit)
+    if latency is not None:
+        _latency_rows(row, lines, latency, tension_limit)
+    if pause is not None:
+        _pause_rows(row, lines, pause, tension_limit, timing)
+    return "\n".join(lines)
+
+
+def _tracking_rows(
+    row: TargetRow, closed: dict[str, list[ClosedLoop]], circles: Sequence[CircleRun]
+) -> None:
+    """The tip targets: Figs. 8 and 9's steady-state vision error and settle time, each closed
+    circle's RMS error."""
     for key in ("fig8", "fig9"):
         for r in closed.get(key, []):
             row(
@@ -526,62 +554,70 @@ def target_summary(
                 f"vision {mm_text(c.rms_vision)} mm, true {mm_text(c.rms_true)} mm",
                 c.rms_vision <= CIRCLE_RMS_TARGET,
             )
-    runs: list[tuple[str, float, float, tuple[str, ...]]] = [
-        (r.label, r.max_tension, r.min_tension, r.slack) for rs in closed.values() for r in rs
-    ]
-    runs += [(f"circle {c.mode}", c.max_tension, c.min_tension, c.slack) for c in circles]
-    latency, pause = robust.get("latency"), robust.get("pause")
-    if latency is not None:
-        runs.append((latency.label, latency.max_tension, latency.min_tension, latency.slack))
-    if pause is not None:
-        runs.append(("camera pause", pause.max_tension, pause.min_tension, pause.slack))
-    if runs:
-        top = max(runs, key=lambda r: r[1])
-        row(
-            f"no tension beyond its limit ({tension_limit:g} N)",
-            f"max {top[1]:.2f} N ({top[0]})",
-            top[1] <= tension_limit,
-        )
-        slack = [f"{label}: {', '.join(s)}" for label, _, _, s in runs if s]
-        row(
-            "no slack tendon at any sample (slack estimator)",
-            "; ".join(slack) if slack else f"none; lowest tension {min(r[2] for r in runs):.2f} N",
-            not slack,
-        )
-    if latency is not None:
-        bound = latency.open_true + TIP_TARGET
-        row(
-            f"stable with {ROBUST_LATENCY * 1e3:g} ms camera latency",
-            f"settles {seconds_text(latency.settle_vision, ' s')} to "
-            f"{mm_text(latency.closed_vision)} mm; max true "
-            f"{mm_text(latency.max_true_after_switch())} mm",
-            latency.closed_vision <= TIP_TARGET
-            and latency.max_true_after_switch() <= bound
-            and latency.max_tension <= tension_limit
-            and not latency.slack,
-        )
-        lines.append(
-            f"    (stable = converges below {TIP_TARGET * 1e3:g} mm and the true error never "
-            "exceeds the "
-            f"open-loop error {mm_text(latency.open_true)} mm + {TIP_TARGET * 1e3:g} mm, "
-            "within the limits)"
-        )
-    if pause is not None:
-        worst = max(pause.max_true_paused, pause.max_true_after)
-        row(
-            f"stable with the camera paused {ROBUST_PAUSE:g} s",
-            f"true {mm_text(pause.before_true)} mm before, max {mm_text(worst)} mm; "
-            f"{mm_text(pause.final_vision)} mm after",
-            worst <= pause.before_true + TIP_TARGET
-            and pause.final_vision <= TIP_TARGET
-            and pause.max_tension <= tension_limit
-            and not pause.slack,
-        )
-        lines.append(
-            f"    (stable = the true error stays within {TIP_TARGET * 1e3:g} mm of its "
-            "value before the "
-            f"pause and the vision error is below {TIP_TARGET * 1e3:g} mm "
-            f"{timing.final_window:g} s before "
-            f"the end)"
-        )
-    return "\n".join(lines)
+
+
+def _limit_rows(
+    row: TargetRow, runs: list[tuple[str, float, float, tuple[str, ...]]], tension_limit: float
+) -> None:
+    """The tendon targets over every run (label, max and min tension [N], slack tendons): no
+    tension beyond its limit, no slack tendon."""
+    top = max(runs, key=lambda r: r[1])
+    row(
+        f"no tension beyond its limit ({tension_limit:g} N)",
+        f"max {top[1]:.2f} N ({top[0]})",
+        top[1] <= tension_limit,
+    )
+    slack = [f"{label}: {', '.join(s)}" for label, _, _, s in runs if s]
+    row(
+        "no slack tendon at any sample (slack estimator)",
+        "; ".join(slack) if slack else f"none; lowest tension {min(r[2] for r in runs):.2f} N",
+        not slack,
+    )
+
+
+def _latency_rows(
+    row: TargetRow, lines: list[str], latency: ClosedLoop, tension_limit: float
+) -> None:
+    """The robustness target under :data:`ROBUST_LATENCY` camera latency, and what stable
+    means."""
+    bound = latency.open_true + TIP_TARGET
+    row(
+        f"stable with {ROBUST_LATENCY * 1e3:g} ms camera latency",
+        f"settles {seconds_text(latency.settle_vision, ' s')} to "
+        f"{mm_text(latency.closed_vision)} mm; max true "
+        f"{mm_text(latency.max_true_after_switch())} mm",
+        latency.closed_vision <= TIP_TARGET
+        and latency.max_true_after_switch() <= bound
+        and latency.max_tension <= tension_limit
+        and not latency.slack,
+    )
+    lines.append(
+        f"    (stable = converges below {TIP_TARGET * 1e3:g} mm and the true error never "
+        "exceeds the "
+        f"open-loop error {mm_text(latency.open_true)} mm + {TIP_TARGET * 1e3:g} mm, "
+        "within the limits)"
+    )
+
+
+def _pause_rows(
+    row: TargetRow, lines: list[str], pause: PauseRun, tension_limit: float, timing: Timing
+) -> None:
+    """The robustness target with the camera paused :data:`ROBUST_PAUSE`, and what stable
+    means."""
+    worst = max(pause.max_true_paused, pause.max_true_after)
+    row(
+        f"stable with the camera paused {ROBUST_PAUSE:g} s",
+        f"true {mm_text(pause.before_true)} mm before, max {mm_text(worst)} mm; "
+        f"{mm_text(pause.final_vision)} mm after",
+        worst <= pause.before_true + TIP_TARGET
+        and pause.final_vision <= TIP_TARGET
+        and pause.max_tension <= tension_limit
+        and not pause.slack,
+    )
+    lines.append(
+        f"    (stable = the true error stays within {TIP_TARGET * 1e3:g} mm of its "
+        "value before the "
+        f"pause and the vision error is below {TIP_TARGET * 1e3:g} mm "
+        f"{timing.final_window:g} s before "
+        f"the end)"
+    )
