@@ -35,7 +35,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -50,7 +50,7 @@ from catheter_control.identify import (
     read_bag,
     read_csv,
 )
-from catheter_control.identify.data import MAX_ROWS, MIN_SAMPLES
+from catheter_control.identify.data import MAX_ROWS, MIN_SAMPLES, Samples
 from catheter_control.identify.fit import JACOBIANS, predict
 from catheter_control.identify.report import (
     error_table,
@@ -197,6 +197,66 @@ def check_outputs(args: argparse.Namespace) -> None:
                 raise ValueError(f"{b}: {outputs[b][1]} is also the {a}; expected different files")
 
 
+def _check_input(args: argparse.Namespace) -> None:
+    """ValueError unless exactly one input is given, ``--max-rows`` is large enough and the
+    outputs can be written (:func:`check_outputs`)."""
+    if (args.bag is None) == (args.csv is None):
+        raise ValueError(
+            "input: give either a bag directory (BAG_DIR) or --csv FILE, not "
+            + ("both" if args.bag else "neither")
+        )
+    if args.max_rows < MIN_SAMPLES:
+        raise ValueError(f"--max-rows: expected an integer >= {MIN_SAMPLES}, got {args.max_rows}")
+    check_outputs(args)
+
+
+def _read_samples(
+    args: argparse.Namespace,
+    tendon_names: Sequence[str],
+    registration: Registration | None,
+    log,
+    progress: Callable[[str], None],
+) -> tuple[Samples, Registration | None]:
+    """The samples of the bag (its settled commands) or of the CSV file, and the registration to
+    fit with (a bag's without ``--registration``: the identity)."""
+    if args.bag is None:
+        samples = read_csv(
+            args.csv, tendon_names, args.units, max_rows=args.max_rows, progress=progress
+        )
+        return samples, registration
+    thresholds = SettleThresholds()
+    print(f"reading {args.bag}; {thresholds.describe()}", file=log)
+    samples = read_bag(args.bag, tendon_names, thresholds, progress=progress)
+    if registration is None:
+        # this suite's tip_measured is in catheter_base already (the camera's frame is the
+        # base's):
+        # nothing to register, and a free registration would only soak up model error
+        registration = Registration.identity()
+        print(
+            "tip_measured is in catheter_base: registration = identity (give "
+            "--registration to "
+            "override)",
+            file=log,
+        )
+    return samples, registration
+
+
+def _write_outputs(args: argparse.Namespace, result, samples: Samples) -> Path:
+    """Write the parameter file (and the plot, if asked for); the registration file's path."""
+    # rendered beside its place first: a failed plot leaves no parameter file written either
+    if not args.plot:
+        return write_parameter_file(result, args.params, args.out)
+    tangents = predict(result.parameters, samples.displacements)[2]
+    try:
+        with staged(args.plot) as plot_tmp:
+            plot(result, np.arccos(np.clip(tangents[:, 1], -1.0, 1.0)), plot_tmp)
+            return write_parameter_file(result, args.params, args.out)
+    except OSError as exc:
+        raise ValueError(
+            f"--plot: {args.plot}: cannot write the plot: {exc.strerror or exc}"
+        ) from None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     began = time.perf_counter()
@@ -206,38 +266,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"catheter_identify: {line}", file=sys.stderr, flush=True)
 
     try:
-        if (args.bag is None) == (args.csv is None):
-            raise ValueError(
-                "input: give either a bag directory (BAG_DIR) or --csv FILE, not "
-                + ("both" if args.bag else "neither")
-            )
-        if args.max_rows < MIN_SAMPLES:
-            raise ValueError(
-                f"--max-rows: expected an integer >= {MIN_SAMPLES}, got {args.max_rows}"
-            )
-        check_outputs(args)
+        _check_input(args)
         start = load_parameters(args.params)
         groups = parse_groups(args.fit)
         registration = Registration.from_file(args.registration) if args.registration else None
-        if args.bag is not None:
-            thresholds = SettleThresholds()
-            print(f"reading {args.bag}; {thresholds.describe()}", file=log)
-            samples = read_bag(args.bag, start.tendon_names, thresholds, progress=progress)
-            if registration is None:
-                # this suite's tip_measured is in catheter_base already (the camera's frame is the
-                # base's):
-                # nothing to register, and a free registration would only soak up model error
-                registration = Registration.identity()
-                print(
-                    "tip_measured is in catheter_base: registration = identity (give "
-                    "--registration to "
-                    "override)",
-                    file=log,
-                )
-        else:
-            samples = read_csv(
-                args.csv, start.tendon_names, args.units, max_rows=args.max_rows, progress=progress
-            )
+        samples, registration = _read_samples(
+            args, start.tendon_names, registration, log, progress
+        )
         print(
             f"{len(samples)} samples, {samples.n_commands} commands; fitting {', '.join(groups)}",
             file=log,
@@ -256,19 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         for line in warning_lines(result):
             print(f"catheter_identify: {line}", file=sys.stderr)
-        # rendered beside its place first: a failed plot leaves no parameter file written either
-        if args.plot:
-            tangents = predict(result.parameters, samples.displacements)[2]
-            try:
-                with staged(args.plot) as plot_tmp:
-                    plot(result, np.arccos(np.clip(tangents[:, 1], -1.0, 1.0)), plot_tmp)
-                    reg_file = write_parameter_file(result, args.params, args.out)
-            except OSError as exc:
-                raise ValueError(
-                    f"--plot: {args.plot}: cannot write the plot: {exc.strerror or exc}"
-                ) from None
-        else:
-            reg_file = write_parameter_file(result, args.params, args.out)
+        reg_file = _write_outputs(args, result, samples)
     except (ValueError, OSError) as exc:
         print(f"catheter_identify: error: {exc}", file=sys.stderr)
         return 2
