@@ -41,6 +41,7 @@ from catheter_control.model import (
 from catheter_control.model.checks import MAX_STRAIN, parse_real, tendon_limits, within_limits
 from catheter_control.model.constrained import TensionConstrainedInverse
 from catheter_control.model.inverse import check_goal_plausible, component_name
+from catheter_control.tools.model_tables import print_tables
 
 PLANTS = ("linear", "cosserat")
 #: Defaults of the constrained inverse's bounds (TensionConstrainedInverse): [N], [N], [m].
@@ -99,7 +100,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=20,
         help="backbone points per section (default 20)",
     )
+    _add_inverse_parser(sub, common)
+    _add_solve_parser(sub, common)
+    return parser
 
+
+def _add_inverse_parser(sub, common: argparse.ArgumentParser) -> None:
+    """``catheter_model inverse``: a configuration or tip goal, the method and its bounds."""
     inverse = sub.add_parser(
         "inverse", parents=[common], help="configuration goal -> tendon displacements"
     )
@@ -164,6 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
         f"{DISPLACEMENT_LIMITS[0]},{DISPLACEMENT_LIMITS[1]})",
     )
 
+
+def _add_solve_parser(sub, common: argparse.ArgumentParser) -> None:
+    """``catheter_model solve``: the displacements or tensions given, the plant and its loads."""
     solve = sub.add_parser(
         "solve",
         parents=[common],
@@ -206,7 +216,6 @@ def build_parser() -> argparse.ArgumentParser:
     given.add_argument(
         "--tensions", type=_numbers, metavar="T0,T1,...", help="tendon tensions [N], >= 0"
     )
-    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -226,7 +235,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         print(json.dumps(_json_safe(report), allow_nan=False))
     else:
-        _print_tables(model, report)
+        print_tables(model, report)
     return 0 if report["converged"] else 1
 
 
@@ -644,131 +653,6 @@ def _report(
             None if np.isnan(b) else float(b) for b in model.bend_planes(solution.configuration)
         ]
     return report
-
-
-def _fixed(value: float, scale: float, width: int) -> str:
-    """``value * scale`` right-aligned in ``width`` with 4 decimals, ``n/a`` for NaN (no
-    answer)."""
-    return f"{value * scale:{width}.4f}" if np.isfinite(value) else f"{'n/a':>{width}}"
-
-
-def _print_tables(model: BeamConfigurationModel, report: dict) -> None:
-    names = report["tendon_names"]
-    print(f"status: {report['status']}  (converged: {report['converged']})")
-    print()
-    if report["command"] == "inverse" and report["method"] in ("constrained", "tip"):
-        active: dict[str, list[str]] = {}
-        for entry in report["tension_bounds_active"] + report["displacement_bounds_active"]:
-            name, bound = entry.rsplit(" ", 1)
-            active.setdefault(name, []).append(bound)
-        print(
-            f"{'tendon':<12}{'command y [mm]':>16}{'tension [N]':>13}{'slack [mm]':>12}  on bound"
-        )
-        for j, name in enumerate(names):
-            y, tau, slack = report["displacements"][j], report["tensions"][j], report["slack"][j]
-            print(
-                f"{name:<12}{_fixed(y, 1e3, 16)}{_fixed(tau, 1, 13)}{_fixed(slack, 1e3, 12)}  "
-                f"{', '.join(active.get(name, [])) or '-'}"
-            )
-        print(
-            f"\ntension bounds [N]: {report['min_tension']:g} .. {report['tension_limit']:g};  "
-            "displacement "
-            f"limits [mm]: {report['displacement_limits'][0] * 1e3:g} .. "
-            f"{report['displacement_limits'][1] * 1e3:g}"
-        )
-        print(f"tension bounds active: {', '.join(report['tension_bounds_active']) or 'none'}")
-        print(
-            "displacement bounds active: "
-            f"{', '.join(report['displacement_bounds_active']) or 'none'}"
-        )
-        if report["method"] == "tip":
-            goal, tip = (
-                np.asarray(report["goal_position"]) * 1e3,
-                np.asarray(report["tip_position"] or [np.nan] * 3),
-            )
-            print(
-                "curvature limits active: "
-                f"{', '.join(report['curvature_limits_active']) or 'none'}"
-            )
-            print(
-                f"tip goal [mm]: x {goal[0]:.3f}  y {goal[1]:.3f}  z {goal[2]:.3f};  reached: "
-                f"{'yes' if report['reachable'] else 'no'}, position error "
-                f"{report['position_error'] * 1e3:.4g} mm"
-                + (
-                    ""
-                    if report["goal_tangent"] is None
-                    else f", tangent error {np.degrees(report['tangent_error']):.3g} deg"
-                )
-                + f"  ({report['iterations']} iterations)"
-            )
-            if report["reason"]:
-                print(f"why not: {report['reason']}")
-        else:
-            error = report["weighted_error"]
-            print(
-                f"weighted configuration error |W^1/2 (A y - q*)|: "
-                f"{'n/a' if not np.isfinite(error) else f'{error:.4g}'}  (solver: "
-                f"{report['solver_method']})"
-            )
-            print(
-                "goal components the command cannot reach: "
-                f"{', '.join(report['unreachable']) or 'none'}"
-            )
-    elif report["command"] == "inverse":
-        print(
-            f"{'tendon':<12}{'command y [mm]':>16}{'needed tension [N]':>20}{'slack [mm]':>12}"
-            f"{'tension [N]':>13}"
-        )
-        for j, name in enumerate(names):
-            print(
-                f"{name:<12}{report['displacements'][j] * 1e3:16.4f}{report['tensions'][j]:20.4f}"
-                f"{report['slack'][j] * 1e3:12.4f}{report['effective_tensions'][j]:13.4f}"
-            )
-        print(
-            f"\ntendons that would have to push: {', '.join(report['pushing_tendons']) or 'none'}"
-        )
-        if report["method"] == CommandMethod.WEIGHTED_PINV:
-            print(
-                "rank of W A (eq. 9): "
-                f"{report['rank']}{' (rank deficient)' if report['rank_deficient'] else ''}"
-            )
-            print(
-                "goal components the command cannot reach: "
-                f"{', '.join(report['unreachable']) or 'none'}"
-            )
-    else:
-        print(f"{'tendon':<12}{'measured y [mm]':>16}{'slack [mm]':>12}{'tension [N]':>13}")
-        for j, name in enumerate(names):
-            print(
-                f"{name:<12}{report['displacements'][j] * 1e3:16.4f}"
-                f"{report['slack'][j] * 1e3:12.4f}"
-                f"{report['effective_tensions'][j]:13.4f}"
-            )
-    print(f"slack tendons: {', '.join(report['slack_tendons']) or 'none'}")
-    print()
-    q = np.asarray(report["configuration"]).reshape(-1, 3)
-    goal = np.asarray(report["goal"]).reshape(-1, 3) if "goal" in report else None
-    header = (
-        f"{'section':<9}{'kappa_x [1/m]':>15}{'kappa_z [1/m]':>15}{'axial strain':>14}"
-        f"{'bend plane [deg]':>18}"
-    )
-    print(("predicted (slack-aware) configuration" if goal is not None else "configuration") + ":")
-    print(header + (f"{'goal kappa_x':>14}{'goal kappa_z':>14}" if goal is not None else ""))
-    for i, row in enumerate(q):
-        beta = report.get("bend_planes", [None] * len(q))[i]
-        line = (
-            f"{i:<9}{row[0]:15.4f}{row[1]:15.4f}{row[2]:14.6f}"
-            f"{'-' if beta is None else f'{np.degrees(beta):.1f}':>18}"
-        )
-        if goal is not None:
-            line += f"{goal[i, 0]:14.4f}{goal[i, 1]:14.4f}"
-        print(line)
-    if report["tip_position"] is not None:
-        tip = np.asarray(report["tip_position"]) * 1e3
-        print(f"\ntip position [mm]: x {tip[0]:.3f}  y {tip[1]:.3f}  z {tip[2]:.3f}")
-        print("\nbackbone points [mm], base to tip:")
-        for point in np.asarray(report["backbone"]) * 1e3:
-            print(f"  {point[0]:10.3f} {point[1]:10.3f} {point[2]:10.3f}")
 
 
 if __name__ == "__main__":
