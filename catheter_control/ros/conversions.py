@@ -215,34 +215,8 @@ _POINTFIELD_NAMES = {
 COORDINATE_DATATYPES = (PointField.FLOAT32, PointField.FLOAT64)
 
 
-def points_from_message(
-    msg: PointCloud2, max_points: int | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(xyz (N, 3) float64 [m], marker (N,))`` from a PointCloud2 with fields x, y, z, marker
-    (numpy only).
-
-    Every size is checked before anything is allocated: ``width x height``
-    against ``max_points``, ``row_step`` against ``width x point_step``, the
-    data's length against ``row_step x height``, each field within
-    ``point_step`` and not overlapping another. The points are then read in
-    place (a strided view of the message's buffer), so only the N x 3 result is
-    allocated. Big-endian clouds are read as such.
-
-    Parameters
-    ----------
-    msg : PointCloud2
-        The cloud.
-    max_points : int, optional
-        Most points accepted (None: no bound).
-
-    Raises
-    ------
-    ValueError
-        Naming the field and what was expected: a missing or duplicated field, a
-        coordinate that is not FLOAT32/FLOAT64, a count other than 1, a field beyond
-        ``point_step``, sizes that do not add up, too many points.
-    """
-    topic = VISION_POINTS.name
+def _named_point_fields(msg: PointCloud2, topic: str) -> dict:
+    """The cloud's fields by name, each of :data:`POINT_FIELDS` present once (else ValueError)."""
     names = [f.name for f in msg.fields]
     duplicated = sorted({n for n in names if names.count(n) > 1})
     if duplicated:
@@ -257,19 +231,14 @@ def points_from_message(
             f"{topic}: missing field(s) {missing}; expected {list(POINT_FIELDS)} "
             f"(got {list(fields)})"
         )
-    width, height, point_step, row_step = (
-        int(msg.width),
-        int(msg.height),
-        int(msg.point_step),
-        int(msg.row_step),
-    )
-    n = width * height  # Python integers: no overflow of the uint32 product
-    if max_points is not None and n > max_points:
-        raise ValueError(
-            f"{topic}: width x height = {width} x {height} = {n} points, expected at most "
-            f"{max_points} (max_points)"
-        )
-    order = ">" if msg.is_bigendian else "<"
+    return fields
+
+
+def _point_field_layout(
+    fields: dict, order: str, point_step: int, topic: str
+) -> tuple[list[str], list[int]]:
+    """``(formats, offsets)`` of :data:`POINT_FIELDS` in a point, each field's datatype, count
+    and byte range checked (within ``point_step``, disjoint from the others; else ValueError)."""
     formats, offsets, spans = [], [], []
     for name in POINT_FIELDS:
         f = fields[name]
@@ -301,6 +270,52 @@ def points_from_message(
                 f"{topic}: fields {a!r} and {b!r} overlap; expected disjoint byte "
                 "ranges in a point"
             )
+    return formats, offsets
+
+
+def points_from_message(
+    msg: PointCloud2, max_points: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(xyz (N, 3) float64 [m], marker (N,))`` from a PointCloud2 with fields x, y, z, marker
+    (numpy only).
+
+    Every size is checked before anything is allocated: ``width x height``
+    against ``max_points``, ``row_step`` against ``width x point_step``, the
+    data's length against ``row_step x height``, each field within
+    ``point_step`` and not overlapping another. The points are then read in
+    place (a strided view of the message's buffer), so only the N x 3 result is
+    allocated. Big-endian clouds are read as such.
+
+    Parameters
+    ----------
+    msg : PointCloud2
+        The cloud.
+    max_points : int, optional
+        Most points accepted (None: no bound).
+
+    Raises
+    ------
+    ValueError
+        Naming the field and what was expected: a missing or duplicated field, a
+        coordinate that is not FLOAT32/FLOAT64, a count other than 1, a field beyond
+        ``point_step``, sizes that do not add up, too many points.
+    """
+    topic = VISION_POINTS.name
+    fields = _named_point_fields(msg, topic)
+    width, height, point_step, row_step = (
+        int(msg.width),
+        int(msg.height),
+        int(msg.point_step),
+        int(msg.row_step),
+    )
+    n = width * height  # Python integers: no overflow of the uint32 product
+    if max_points is not None and n > max_points:
+        raise ValueError(
+            f"{topic}: width x height = {width} x {height} = {n} points, expected at most "
+            f"{max_points} (max_points)"
+        )
+    order = ">" if msg.is_bigendian else "<"
+    formats, offsets = _point_field_layout(fields, order, point_step, topic)
     if row_step < width * point_step:
         raise ValueError(
             f"{topic}: row_step {row_step} is less than width x point_step = "

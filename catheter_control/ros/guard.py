@@ -50,6 +50,26 @@ def shutting_down(node: Node, exc: BaseException) -> bool:
         return True
 
 
+def _report_callback_failure(
+    node: Node, status: Any, level: str, what: str, reason: str, failures: int
+) -> None:
+    """Set a guarded callback's failure on ``status`` (its ``/diagnostics``), the count and the
+    input named; a failing report is swallowed too, unless the node is shutting down."""
+    try:
+        status.set(
+            level,
+            f"{what}: callback failed, last good output kept: {reason}",
+            {
+                **status.values,
+                "callback_failures": failures,
+                "last_failed_input": what,
+            },
+        )
+    except Exception as report_exc:  # the report must not kill the node either
+        if shutting_down(node, report_exc):
+            raise
+
+
 def guarded(
     node: Node,
     diagnostics: Any,
@@ -114,19 +134,7 @@ def guarded(
                     diagnostics if diagnostics is not None else getattr(node, "diagnostics", None)
                 )
                 if status is not None:
-                    try:
-                        status.set(
-                            level,
-                            f"{what}: callback failed, last good output kept: {reason}",
-                            {
-                                **status.values,
-                                "callback_failures": wrapper.failures,
-                                "last_failed_input": what,
-                            },
-                        )
-                    except Exception as report_exc:  # the report must not kill the node either
-                        if shutting_down(node, report_exc):
-                            raise
+                    _report_callback_failure(node, status, level, what, reason, wrapper.failures)
                 return fallback(exc) if fallback is not None else None
 
         wrapper.failures = 0

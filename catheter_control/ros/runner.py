@@ -81,31 +81,11 @@ def run(
     try:
         if stop.is_set():
             return 0
-        try:
-            check_node_parameter_files(
-                name, args
-            )  # before rcl parses them: sections that reach another node
-            rclpy.init(
-                args=args, signal_handler_options=SignalHandlerOptions.NO
-            )  # returns None: no ``with``
-        except (
-            Exception
-        ) as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
-            print(f"{name}: error: {exc}", file=sys.stderr)
+        if not _init_rclpy(name, args):
             return 2
         taken = _name_on_graph(name, stop, list(sys.argv if args is None else args))
         if taken is not None or stop.is_set():
-            domain = rclpy.get_default_context().get_domain_id()
-            rclpy.try_shutdown()
-            if taken is None:
-                return 0
-            print(
-                f"{name}: error: a node {taken} is on the graph already (ROS_DOMAIN_ID={domain}); "
-                "refusing to "
-                f"start a second one",
-                file=sys.stderr,
-            )
-            return 1
+            return _end_before_start(name, taken)
         return _spin(make_node, name, stop, on_stop)
     finally:
         stopped = stop.is_set()
@@ -117,6 +97,40 @@ def run(
             # teardown killed the process with status -2; an ignored signal stays ignored.)
             signal.signal(sig, signal.SIG_IGN if stopped else handler)
         stop.clear()  # a later run in this process (the benchmarks, tests) starts afresh
+
+
+def _init_rclpy(name: str, args: Iterable[str] | None) -> bool:
+    """Check the parameter files of ``args`` and init rclpy without its signal handlers; False
+    (one line naming ``name`` printed) if either refuses them."""
+    try:
+        check_node_parameter_files(
+            name, args
+        )  # before rcl parses them: sections that reach another node
+        rclpy.init(
+            args=args, signal_handler_options=SignalHandlerOptions.NO
+        )  # returns None: no ``with``
+    except (
+        Exception
+    ) as exc:  # rcl refuses malformed --ros-args or an unreadable/invalid parameter file
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return False
+    return True
+
+
+def _end_before_start(name: str, taken: str | None) -> int:
+    """Shut rclpy down before the node is built: status 0 after a stop request, 1 (one line
+    naming the node already on the graph) if the name is ``taken``."""
+    domain = rclpy.get_default_context().get_domain_id()
+    rclpy.try_shutdown()
+    if taken is None:
+        return 0
+    print(
+        f"{name}: error: a node {taken} is on the graph already (ROS_DOMAIN_ID={domain}); "
+        "refusing to "
+        f"start a second one",
+        file=sys.stderr,
+    )
+    return 1
 
 
 def _name_on_graph(name: str, stop: threading.Event, args: list[str]) -> str | None:

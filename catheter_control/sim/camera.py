@@ -227,16 +227,7 @@ class SimulatedCamera:
         # Cell-centred samples: evenly spaced, never exactly on a transition.
         s = start + (np.arange(n) + 0.5) * ((ends[-1] - start) / n)
         if self.density_variation > 0:
-            # Inverse-CDF warp of the even samples: density 1 + a sin(2 pi s / wavelength + phase).
-            phase = self._rng.uniform(0.0, 2 * np.pi)
-            grid = np.linspace(start, ends[-1], 4097)
-            density = 1.0 + self.density_variation * np.sin(
-                2 * np.pi * grid / self.density_wavelength + phase
-            )
-            cdf = np.concatenate(
-                [[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(grid))]
-            )
-            s = np.interp((s - start) / (ends[-1] - start) * cdf[-1], cdf, grid)
+            s = self._density_warped(s, start, ends[-1])
         section = np.minimum(np.searchsorted(ends, s, side="left"), len(lengths) - 1)
         if curve is not None:
             xyz, normals = curve_points(curve, s)
@@ -261,16 +252,35 @@ class SimulatedCamera:
                 keep &= ~((s >= a) & (s < b))
             xyz, marker = xyz[keep], marker[keep]
         if self.outlier_fraction > 0 and len(xyz):
-            k = int(round(self.outlier_fraction * len(xyz)))
-            which = self._rng.choice(len(xyz), size=k, replace=False)
-            lo = xyz.min(axis=0) - self.outlier_margin
-            hi = xyz.max(axis=0) + self.outlier_margin
-            xyz[which] = self._rng.uniform(lo, hi, (k, 3))
-            marker[which] = marker[self._rng.integers(0, len(xyz), k)]
+            self._add_outliers(xyz, marker)
         if self.shuffle:
             order = self._rng.permutation(len(xyz))
             xyz, marker = xyz[order], marker[order]
         return xyz.astype(np.float32), marker
+
+    def _density_warped(self, s: np.ndarray, start: float, end: float) -> np.ndarray:
+        """Arc lengths ``s`` on ``[start, end]`` warped so their density varies along the
+        backbone."""
+        # Inverse-CDF warp of the even samples: density 1 + a sin(2 pi s / wavelength + phase).
+        phase = self._rng.uniform(0.0, 2 * np.pi)
+        grid = np.linspace(start, end, 4097)
+        density = 1.0 + self.density_variation * np.sin(
+            2 * np.pi * grid / self.density_wavelength + phase
+        )
+        cdf = np.concatenate(
+            [[0.0], np.cumsum(0.5 * (density[1:] + density[:-1]) * np.diff(grid))]
+        )
+        return np.interp((s - start) / (end - start) * cdf[-1], cdf, grid)
+
+    def _add_outliers(self, xyz: np.ndarray, marker: np.ndarray) -> None:
+        """Replace ``outlier_fraction`` of the points, in place, by uniform points in the cloud's
+        box widened by ``outlier_margin``, each with the marker of a random point."""
+        k = int(round(self.outlier_fraction * len(xyz)))
+        which = self._rng.choice(len(xyz), size=k, replace=False)
+        lo = xyz.min(axis=0) - self.outlier_margin
+        hi = xyz.max(axis=0) + self.outlier_margin
+        xyz[which] = self._rng.uniform(lo, hi, (k, 3))
+        marker[which] = marker[self._rng.integers(0, len(xyz), k)]
 
 
 def curve_points(

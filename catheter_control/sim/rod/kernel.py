@@ -156,6 +156,24 @@ def _rk4_step(y, h, tau, r, active, kb, kt, ka, rho, gravity, u, v, k1, k2, k3, 
 
 
 @njit(cache=True)
+def _section_tendons(i, locations, terminations, r, active, n):
+    """In place: each tendon's location ``r[j]`` in section ``i``, and whether it runs through it
+    (``active[j]``: it terminates in section ``i`` or distal of it)."""
+    for j in range(n):
+        active[j] = terminations[j] >= i
+        r[j, 0] = locations[j, i, 0]
+        r[j, 1] = locations[j, i, 1]
+
+
+@njit(cache=True)
+def _record_node(trace, curv, node, y, u, v):
+    """In place: the state ``y`` and the strain ``u``, ``v`` at ``node`` in ``trace``, ``curv``."""
+    trace[node, :] = y
+    curv[node, 0:3] = u
+    curv[node, 3:6] = v
+
+
+@njit(cache=True)
 def _sweep(
     y,
     backward,
@@ -196,17 +214,12 @@ def _sweep(
     dn = -1 if backward else 1
     for k in range(m):
         i = m - 1 - k if backward else k
-        for j in range(n):
-            active[j] = terminations[j] >= i
-            r[j, 0] = locations[j, i, 0]
-            r[j, 1] = locations[j, i, 1]
+        _section_tendons(i, locations, terminations, r, active, n)
         h = (-lengths[i] if backward else lengths[i]) / steps[i]
         if record:  # the strain where the section starts, on its own side
             _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, tmp, n)
             if backward or i == 0:
-                trace[node, :] = y
-                curv[node, 0:3] = u
-                curv[node, 3:6] = v
+                _record_node(trace, curv, node, y, u, v)
             if not backward:
                 first[i, 0:3] = u
                 first[i, 3:6] = v
@@ -234,9 +247,7 @@ def _sweep(
             node += dn
             if record:  # the strain at the node itself, on the side of this section
                 _derivative(y, tau, r, active, kb[i], kt[i], ka[i], rho[i], gravity, u, v, tmp, n)
-                trace[node, :] = y
-                curv[node, 0:3] = u
-                curv[node, 3:6] = v
+                _record_node(trace, curv, node, y, u, v)
         if (
             record and backward
         ):  # its proximal node: the next (proximal) section overwrites the node's strain
