@@ -46,116 +46,33 @@ tendon's length, such a tension) are refused
 (:func:`~catheter_control.model.checks.tendon_limits`).
 
 The rod's own parameters (``GJ``, density, steps) are :mod:`.parameters`'; the
-rod as the simulated drive's plant is :mod:`.plant`.
+rod as the simulated drive's plant is :mod:`.plant`. :class:`CosseratRod` inherits its Newton,
+dogleg and continuation solves from :mod:`.newton` and the steps of displacement control from
+:mod:`.displacement`; its answer, :class:`RodSolution`, is :mod:`.solution`'s (importable from
+here, as are :data:`COMPLEMENTARITY` and :data:`MAX_TURN_PER_STEP`).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.optimize
 
 from ...model import BeamConfigurationModel, CatheterParameters, SlackSolver
 from ...model.checks import MAX_STRAIN, as_vector, instance, tendon_limits, within_limits
 from . import kernel
+from .displacement import COMPLEMENTARITY, DisplacementControl
+from .newton import MAX_TURN_PER_STEP, NewtonShooting
 from .parameters import RodParameters
+from .solution import RodSolution
+
+__all__ = ["COMPLEMENTARITY", "MAX_TURN_PER_STEP", "POSE_STIFFNESS", "CosseratRod", "RodSolution"]
 
 #: Scale of the base pose's error in the shooting residual [N/m] (and [N/rad] per metre of rod): an
 #: error
 #: of 1e-13 m at the solver's 1e-9 N.
 POSE_STIFFNESS = 1e4
-#: The residual's mode with every tendon's complementarity (load steps under displacement control).
-COMPLEMENTARITY = "complementarity"
-#: Largest turn of the tip in one continuation step [rad] (see :meth:`CosseratRod._continuation`).
-MAX_TURN_PER_STEP = math.radians(30.0)
-
-
-@dataclass(frozen=True)
-class RodSolution:
-    """A static equilibrium of the rod (SI, ``catheter_base``).
-
-    Attributes
-    ----------
-    converged : bool
-        True when the boundary conditions (tip wrench) and, under displacement
-        control, the tendon length balance and complementarity hold to the tolerance.
-    status : str
-        What happened (``"solved"``, ``"solved in K load steps"`` (continuation from rest), or why
-        not).
-    tensions : ndarray, shape (n,)
-        Tendon tensions [N] (>= 0).
-    slack : ndarray, shape (n,)
-        Slack ``delta >= 0`` [m] (eq. 7): how much longer the tendon is than its path; 0 if taut.
-        Zero under tension control.
-    arc_length : ndarray, shape (K,)
-        Undeformed arc length of every node [m].
-    positions : ndarray, shape (K, 3)
-        Backbone [m].
-    rotations : ndarray, shape (K, 3, 3)
-        Body frames (columns x, y = tangent, z).
-    curvature : ndarray, shape (K, 3)
-        Body curvature ``u`` [1/m] (x, torsion about y, z).
-    stretch : ndarray, shape (K,)
-        ``|p'|``: 1 + axial extension.
-    configuration : ndarray, shape (3m,)
-        The constant-curvature equivalent per section: the mean body curvatures
-        ``kappa_x``, ``kappa_z`` per unit deformed length [1/m] and the axial strain
-        ``1 - arc length / l0`` (positive = compression), so that
-        :func:`catheter_control.model.backbone` draws arcs of the same turning and length.
-    path_lengths : ndarray, shape (n,)
-        Length of every tendon's path along the rod, base to termination [m].
-    residual : float
-        Largest scaled residual (tip wrench in N at the tendons' moment arm, length balance in N).
-    iterations : int
-        Integrations of the rod the solve took.
-    solve_time_s : float
-        Wall-clock time of the solve [s].
-    base_moment : ndarray, shape (3,)
-        Total moment at the base [N m] (the shooting unknown; a warm start).
-    tension_stiffness : ndarray, shape (n, n) or None
-        ``d tau / d y`` at this solution (displacement control) [N/m]: the plant's tangent.
-    jacobian : ndarray or None
-        The solver's last Jacobian (tip pose and taut tensions): a warm start's first one.
-    displacements : ndarray, shape (n,) or None
-        The spool displacements ``y`` [m] solved for (displacement control; None under tension
-        control): with ``jacobian`` and ``active_set``, what a warm start's predictor needs.
-    active_set : ndarray of bool, shape (n,) or None
-        Displacement control: the tendons whose tension was an unknown (taut, the rows of
-        ``jacobian`` after the tip pose); None under tension control.
-    """
-
-    converged: bool
-    status: str
-    tensions: np.ndarray
-    slack: np.ndarray
-    arc_length: np.ndarray
-    positions: np.ndarray
-    rotations: np.ndarray
-    curvature: np.ndarray
-    stretch: np.ndarray
-    configuration: np.ndarray
-    path_lengths: np.ndarray
-    residual: float
-    iterations: int
-    solve_time_s: float
-    base_moment: np.ndarray
-    tension_stiffness: np.ndarray | None = field(default=None)
-    jacobian: np.ndarray | None = field(default=None, repr=False)
-    displacements: np.ndarray | None = field(default=None)
-    active_set: np.ndarray | None = field(default=None)
-
-    @property
-    def tip_position(self) -> np.ndarray:
-        """Tip position [m]."""
-        return self.positions[-1]
-
-    @property
-    def tip_rotation(self) -> np.ndarray:
-        """Tip frame (3x3, columns x, y = tangent, z)."""
-        return self.rotations[-1]
 
 
 def _vector(name: str, value: object, size: int, unit: str) -> np.ndarray:
@@ -164,7 +81,7 @@ def _vector(name: str, value: object, size: int, unit: str) -> np.ndarray:
     return np.zeros(size) if value is None else as_vector(name, value, size, unit=unit)
 
 
-class CosseratRod:
+class CosseratRod(DisplacementControl, NewtonShooting):
     """The catheter as a Cosserat rod: tension control and displacement control.
 
     Parameters
@@ -407,131 +324,6 @@ class CosseratRod:
                 parts.append(gap[active] * self._length_scale[active])
         return (np.concatenate(parts) if parts else np.zeros(0)), tau, gap
 
-    def _jacobian(self, x, r, args):
-        """Forward differences of the residual ``r`` at ``x``."""
-        jac = np.empty((r.size, x.size))
-        loaded = args[-1]
-        for c in range(x.size):
-            typical = (
-                1e-2 if (loaded and c < 6) else 1.0
-            )  # [m] or [rad] of the tip pose, [N] of a tension
-            h = 1e-7 * max(abs(x[c]), typical)
-            xp = x.copy()
-            xp[c] += h
-            jac[:, c] = (self._residual(xp, *args)[0] - r) / h
-        return jac
-
-    def _newton(self, x, *args, jac=None, dogleg=True):
-        """Newton with a forward-difference Jacobian, or ``jac`` (a nearby solution's) kept up to
-        date by Broyden's update while it halves the residual; line search on a fresh one;
-        MINPACK's dogleg where
-        that stalls (unless not ``dogleg``: then a stall is a failure, for a start that has a
-        fallback). ``args = (active, y, tau_fixed, f, mt, g, loaded)``; returns (x, norm, jacobian,
-        ok).
-        """
-        r = self._residual(x, *args)[0]
-        norm = float(np.abs(r).max()) if r.size else 0.0
-        fresh = False
-        for _ in range(self.max_iterations):
-            if norm <= self._tol:
-                return x, norm, jac, True
-            if jac is None:
-                jac, fresh = self._jacobian(x, r, args), True
-            try:
-                step = np.linalg.solve(jac, -r)
-            except np.linalg.LinAlgError:
-                if fresh:
-                    break
-                jac = None
-                continue
-            t = 1.0
-            while t > 1e-3:
-                trial = x + t * step
-                rt = self._residual(trial, *args)[0]
-                nt = float(np.abs(rt).max()) if rt.size else 0.0
-                if np.isfinite(nt) and (nt < 0.5 * norm or (fresh and nt < norm)):
-                    dx = trial - x
-                    jac = jac + np.outer((rt - r) - jac @ dx, dx) / float(dx @ dx)  # Broyden
-                    x, r, norm, fresh = trial, rt, nt, False
-                    break
-                if (
-                    not fresh
-                ):  # a reused Jacobian that does not halve the residual: take a fresh one
-                    break
-                t *= 0.5
-            else:
-                break  # a fresh Jacobian and no descent: stalled
-            if t > 1e-3 and norm != nt:  # the reused Jacobian failed
-                jac = None
-        if norm <= self._tol:
-            return x, norm, jac, True
-        if not dogleg:
-            return x, norm, None, False
-        return self._dogleg(x, args)
-
-    def _step(self, z, *args, jac=None):
-        """One continuation step's Newton: (x, norm, ok, jacobian)."""
-        x, norm, jac, ok = self._newton(z, *args, jac=jac)
-        return x, norm, ok, jac
-
-    def _dogleg(self, x, args):
-        """MINPACK's hybrid (Powell dogleg) trust region where line-search Newton stalls; checked
-        here."""
-
-        def residual(z):
-            return self._residual(z, *args)[0]
-
-        found = scipy.optimize.root(
-            residual, x, method="hybr", options={"xtol": 1e-14, "maxfev": 40 * (x.size + 1)}
-        )
-        r = residual(found.x)  # also leaves the answer's integration as the last one
-        norm = float(np.abs(r).max()) if r.size else 0.0
-        return found.x, norm, None, bool(np.isfinite(norm) and norm <= self._tol)
-
-    def _load_number(self, f, g) -> float:
-        """``max_i (|F| d_i^2 + |rho g| d_i^3 / 2) / K_b,i`` (``d_i``: section i's start to the
-        tip): ~ the bend
-        [rad] the external loads alone give; the continuation's first step is its inverse."""
-        ends = np.cumsum(self._lengths)
-        d = ends[-1] - (ends - self._lengths)
-        weight = float(np.max(self._rho) * np.linalg.norm(g))
-        return float(np.max((np.linalg.norm(f) * d**2 + 0.5 * weight * d**3) / self._kb))
-
-    def _continuation(self, solve, x, first_step=1.0):
-        """External loads stepped from none to full; (x, residual, ok, steps).
-
-        The unloaded rod is solved directly (tendons alone need no shooting);
-        each step starts from the secant predictor of the last two and is
-        taken if Newton converges, the tip turns by at most
-        ``MAX_TURN_PER_STEP`` and the corrector moved less than 30 % of the
-        step from the prediction: a step that jumps further may have landed on
-        another equilibrium branch (a looped one), so it is halved, and the
-        solution followed is the one connected to the unloaded rod.
-        """
-        lam, step, norm, steps = 0.0, first_step, math.inf, 0
-        tangent = self._tip_frame[:, 1].copy()
-        slope, jac = None, None
-        while lam < 1.0:
-            target = min(1.0, lam + step)
-            guess = x if slope is None else x + slope * (target - lam)
-            trial, norm, ok, trial_jac = solve(target, guess.copy(), jac)
-            if ok:
-                turned = self._last_tip[3:12].reshape(3, 3)[:, 1]
-                ok = float(np.clip(turned @ tangent, -1.0, 1.0)) >= math.cos(MAX_TURN_PER_STEP)
-                if slope is not None:
-                    ok = (
-                        ok and np.abs(trial - guess).max() <= 0.3 * np.abs(trial - x).max() + 1e-12
-                    )
-            if ok:
-                slope = (trial - x) / (target - lam)
-                lam, x, tangent, steps, jac = target, trial, turned, steps + 1, trial_jac
-                step = min(2 * step, 0.5)
-            else:
-                step *= 0.5
-                if step < 1.0 / 1024:
-                    return x, norm, False, steps
-        return x, norm, True, steps
-
     def _unloaded_tip(self, tau):
         """Tip pose of the rod under the tendons alone (exact: one integration): the start of the
         shooting."""
@@ -566,15 +358,7 @@ class CosseratRod:
         """
         start = time.perf_counter()
         counted = self.integrations
-        tau = np.asarray(self.model.check_tensions(tensions), dtype=float)
-        within_limits(
-            "tensions",
-            tau,
-            self.max_tensions,
-            self.tendon_names,
-            "N",
-            f"the tension that strains the tendon or a section it crosses by {MAX_STRAIN:g}",
-        )
+        tau = self._checked_tensions(tensions)
         f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
         self._scale_tolerance(f, g, tau)
         if not self._loaded(f, mt, g):  # the total wrench is zero: one integration is the solution
@@ -593,34 +377,10 @@ class CosseratRod:
             )
         ok, status, x, norm, jac = False, "solved", None, math.inf, None
         if initial_guess is not None:  # warm: Newton from the nearby solution's tip pose
-            self._tip_frame = initial_guess.tip_rotation.copy()
-            reuse = initial_guess.jacobian
-            reuse = reuse if reuse is not None and reuse.shape == (6, 6) else None
-            x, norm, jac, ok = self._newton(
-                np.concatenate([initial_guess.tip_position, np.zeros(3)]),
-                None,
-                None,
-                tau,
-                f,
-                mt,
-                g,
-                True,
-                jac=reuse,
-            )
+            x, norm, jac, ok = self._warm_tensions(initial_guess, tau, f, mt, g)
         # cold (or the warm start failed): from the rod under its tendons alone, loads stepped up
         if not ok:
-            x, norm, ok, steps = self._continuation(
-                lambda lam, z, j: self._step(
-                    z, None, None, tau, lam * f, lam * mt, lam * g, True, jac=j
-                ),
-                self._unloaded_tip(tau),
-                min(1.0, 1.0 / self._load_number(f, g)),
-            )
-            status = (
-                (f"solved in {steps} load steps" if steps > 1 else "solved")
-                if ok
-                else f"did not converge (residual {norm:.3g} N)"
-            )
+            x, norm, ok, status = self._cold_tensions(tau, f, mt, g)
         return self._solution(
             ok,
             status,
@@ -678,72 +438,12 @@ class CosseratRod:
         """
         start = time.perf_counter()
         counted = self.integrations
-        y = np.asarray(self.model.check_displacements(displacements), dtype=float)
-        within_limits(
-            "displacements",
-            y,
-            self.max_displacements,
-            self.tendon_names,
-            "m",
-            f"{MAX_STRAIN:g} of the tendon's length",
-        )
+        y = self._checked_displacements(displacements)
         f, mt, g = self.check_loads(tip_force, tip_moment, gravity)
         loaded = self._loaded(f, mt, g)
-        n = self.n_tendons
-        tau0, pose, predicted = self._displacement_start(y, f, g, loaded, initial_guess, predictor)
-        how, steps = "solved", 0
-        if loaded and pose is None:  # cold under loads: from the unloaded rod, the loads in steps
-            pose, tau0, ok, steps = self._continue_displacements(y, tau0, f, mt, g)
-            how = f"solved in {steps} load steps" if steps > 1 else "solved"
-        active = tau0 > self.tolerance
-        ok, norm, jac, status, x = False, math.inf, None, "active set did not settle", None
-        reuse = initial_guess.jacobian if initial_guess is not None else None
-        if predicted is not None:  # Newton from the tangent's prediction and its active set
-            x, norm, jac, ok = self._newton(
-                predicted[0],
-                predicted[1],
-                y,
-                None,
-                f,
-                mt,
-                g,
-                loaded,
-                jac=predicted[2],
-                dogleg=False,
-            )
-            if ok:
-                active = predicted[1].copy()
-        for attempt in range(2 * n + 2):  # active-set passes: each flips the most violated tendon
-            if not (
-                attempt == 0 and ok
-            ):  # (a converged prediction goes straight to the active-set check)
-                x0 = np.concatenate([pose if loaded else np.zeros(0), tau0[active]])
-                if reuse is not None and reuse.shape != (x0.size, x0.size):
-                    reuse = None
-                x, norm, jac, ok = self._newton(x0, active, y, None, f, mt, g, loaded, jac=reuse)
-            reuse = None
-            if (
-                not ok and loaded and attempt == 0 and steps == 0
-            ):  # a warm start that failed: load steps
-                pose, tau0, ok, steps = self._continue_displacements(
-                    y, self._slack_solver.solve(y).tensions, f, mt, g
-                )
-                how = f"solved in {steps} load steps"
-                active = tau0 > self.tolerance
-                if ok:
-                    x0 = np.concatenate([pose, tau0[active]])
-                    x, norm, jac, ok = self._newton(x0, active, y, None, f, mt, g, loaded)
-            if not ok:
-                status = f"did not converge (residual {norm:.3g} N)"
-                break
-            flipped = self._flip_most_violated(x, active, y, f, mt, g, loaded)
-            if flipped is None:
-                status = how
-                break
-            active, tau0 = flipped
-            if loaded:
-                pose = x[:6]
-            ok = False
+        x, norm, jac, ok, active, status = self._solve_active_set(
+            y, f, mt, g, loaded, initial_guess, predictor
+        )
         tau, slack, jac = self._settled(x, active, y, f, mt, g, loaded, ok, jac)
         stiffness = self._tension_stiffness(jac, active, loaded) if ok else None
         return self._solution(
@@ -763,181 +463,67 @@ class CosseratRod:
             active,
         )
 
-    def _displacement_start(
-        self,
-        y: np.ndarray,
-        f: np.ndarray,
-        g: np.ndarray,
-        loaded: bool,
-        initial_guess: RodSolution | None,
-        predictor: bool,
-    ) -> tuple[np.ndarray, np.ndarray | None, tuple | None]:
-        """Start of :meth:`solve_displacements`: tensions ``tau0`` [N], the tip pose (warm and
-        loaded, else None)
-        and the tangent's prediction (:meth:`_predict`, or None); the tolerance scaled to the
-        loads."""
-        pose, predicted = None, None
-        if initial_guess is not None:
-            tau0 = np.asarray(initial_guess.tensions, dtype=float).copy()
-            if loaded:
-                self._tip_frame = initial_guess.tip_rotation.copy()
-                pose = np.concatenate([initial_guess.tip_position, np.zeros(3)])
-            if predictor:
-                predicted = self._predict(initial_guess, y, loaded)
-        else:
-            linear = self._slack_solver.solve(y)
-            tau0 = linear.tensions.copy() if linear.converged else np.zeros(self.n_tendons)
-        if (tau0 < 0).any():
-            raise ValueError(f"initial_guess: tensions must be >= 0 [N], got {tau0.tolist()}")
-        self._scale_tolerance(f, g, tau0)
-        return tau0, pose, predicted
-
-    def _flip_most_violated(
-        self,
-        x: np.ndarray,
-        active: np.ndarray,
-        y: np.ndarray,
-        f: np.ndarray,
-        mt: np.ndarray,
-        g: np.ndarray,
-        loaded: bool,
-    ) -> tuple[np.ndarray, np.ndarray] | None:
-        """One active-set pass's check of solution ``x``: None if no taut tendon pushes and no
-        slack one is stretched (eq. 7's complementarity holds); else the active set with the most
-        violated tendon flipped
-        and the tensions [N] to start its Newton solve from."""
-        _, tau, gap = self._residual(x, active, y, None, f, mt, g, loaded)
-        pushing = active & (tau < -self.tolerance)
-        stretched = ~active & (gap * self._length_scale < -self.tolerance)
-        if not (pushing.any() or stretched.any()):
-            return None
-        score = np.where(pushing, -tau, 0.0) + np.where(stretched, -gap * self._length_scale, 0.0)
-        j = int(np.argmax(score))
-        active = active.copy()
-        active[j] = not active[j]
-        tau0 = np.where(active, np.maximum(tau, 0.0), 0.0)
-        if active[j]:
-            tau0[j] = (
-                -gap[j] * self._length_scale[j]
-            )  # the linear estimate of the tension it takes
-        return active, tau0
-
-    def _settled(
-        self,
-        x: np.ndarray,
-        active: np.ndarray,
-        y: np.ndarray,
-        f: np.ndarray,
-        mt: np.ndarray,
-        g: np.ndarray,
-        loaded: bool,
-        ok: bool,
-        jac: np.ndarray | None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """Tensions [N] and slack [m] of the final active set at ``x``, and the unknowns' Jacobian
-        (computed
-        if the first guess converged without one); the answer's integration is the last one run."""
-        args = (active, y, None, f, mt, g, loaded)
-        r, tau, gap = self._residual(x, *args)
-        tau = np.where(active, np.maximum(tau, 0.0), 0.0)
-        slack = np.where(active, 0.0, np.maximum(gap, 0.0))
-        if (
-            ok and jac is None and x.size
-        ):  # converged at the first guess: the tangent still needs a Jacobian
-            jac = self._jacobian(x, r, args)
-            self._residual(x, *args)  # the answer's integration last again
-        return tau, slack, jac
-
-    def _predict(
-        self, last: RodSolution, y: np.ndarray, loaded: bool
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """The first-order prediction at ``y`` from ``last``: (unknowns, active set, their
-        Jacobian), or None if ``last`` cannot give one (no displacements, active set or Jacobian of
-        the unknowns at hand, singular).
-
-        On ``last``'s Jacobian ``J``: ``J dx = -dr/dy (y - y_last)``. A taut tendon the prediction
-        takes below zero tension goes slack to first order: its tension is held at 0 (``dtau_j =
-        -tau_j``) and its length
-        balance dropped, which leaves ``J`` without that row and column (exactly the Jacobian of
-        the smaller set), until no predicted tension is negative. (A slack tendon the step pulls
-        taut needs a row ``J``
-        has not got: the active-set passes add it.) The rotation rows of ``J`` are on ``last``'s
-        reference tip frame, the prediction's rotation on ``last``'s tip frame: the same to first
-        order in the
-        correction ``last`` made, so the start's error stays of second order in the step.
-        """
-        if last.displacements is None or last.active_set is None or last.jacobian is None:
-            return None
-        active = np.asarray(last.active_set, dtype=bool).copy()
-        k = 6 if loaded else 0
-        taut = np.flatnonzero(active)
-        size = k + taut.size
-        if size == 0 or active.shape != (self.n_tendons,) or last.jacobian.shape != (size, size):
-            return None
-        jac = np.asarray(last.jacobian, dtype=float)
-        x = np.concatenate(
-            [
-                np.concatenate([last.tip_position, np.zeros(3)]) if loaded else np.zeros(0),
-                np.asarray(last.tensions, dtype=float)[active],
-            ]
+    def _checked_tensions(self, tensions: object) -> np.ndarray:
+        """Tendon tensions [N] as tension control takes them: checked, within the rod's range."""
+        tau = np.asarray(self.model.check_tensions(tensions), dtype=float)
+        within_limits(
+            "tensions",
+            tau,
+            self.max_tensions,
+            self.tendon_names,
+            "N",
+            f"the tension that strains the tendon or a section it crosses by {MAX_STRAIN:g}",
         )
-        dy = y - np.asarray(last.displacements, dtype=float)
-        b = np.zeros(size)  # dr/dy dy: -scale_j dy_j on the taut rows
-        b[k:] = -self._length_scale[taut] * dy[taut]
-        kept = np.ones(size, dtype=bool)
-        for _ in range(taut.size + 1):
-            dx = np.where(kept, 0.0, -x)  # a dropped tension goes to 0
-            try:
-                dx[kept] = np.linalg.solve(
-                    jac[np.ix_(kept, kept)], -b[kept] - jac[np.ix_(kept, ~kept)] @ dx[~kept]
-                )
-            except np.linalg.LinAlgError:
-                return None
-            tensions = np.where(kept[k:], x[k:] + dx[k:], np.inf)
-            if not (tensions < 0).any():
-                break
-            kept[k + int(np.argmin(tensions))] = False
-        predicted = (x + dx)[kept]
-        active[taut[~kept[k:]]] = False
-        if not np.isfinite(predicted).all():
-            return None
-        return predicted, active, jac[np.ix_(kept, kept)]
+        return tau
 
-    def _tangent(self, jac: np.ndarray, active: np.ndarray, loaded: bool) -> np.ndarray:
-        """``dx/dy = -J^-1 dr/dy`` (x: tip pose and taut tensions), shape (x.size, n): the residual
-        depends on ``y`` only through the taut rows' length balance, ``dr_j/dy_j = -scale_j``; a
-        slack tendon's ``y`` does
-        not enter (zero columns). One linear solve (LinAlgError if ``jac`` is singular)."""
-        k = 6 if loaded else 0
-        rhs = np.zeros((jac.shape[0], self.n_tendons))
-        for c, j in enumerate(np.flatnonzero(active)):
-            rhs[k + c, j] = self._length_scale[j]
-        return np.linalg.solve(jac, rhs)
+    def _warm_tensions(self, initial_guess: RodSolution, tau, f, mt, g):
+        """Tension control's warm start: Newton from a nearby solution's tip pose (and its
+        Jacobian, if of the tip pose alone); (x, norm, jacobian, ok)."""
+        self._tip_frame = initial_guess.tip_rotation.copy()
+        reuse = initial_guess.jacobian
+        reuse = reuse if reuse is not None and reuse.shape == (6, 6) else None
+        return self._newton(
+            np.concatenate([initial_guess.tip_position, np.zeros(3)]),
+            None,
+            None,
+            tau,
+            f,
+            mt,
+            g,
+            True,
+            jac=reuse,
+        )
 
-    def _continue_displacements(self, y, tau0, f, mt, g):
-        """The external loads stepped up from none, every tendon's complementarity in the residual
-        (Fischer-Burmeister: the slack set may change along the way); (tip pose, tensions, ok,
-        steps)."""
-        start = np.concatenate([self._unloaded_tip(np.maximum(tau0, 0.0)), tau0])
+    def _cold_tensions(self, tau, f, mt, g):
+        """Tension control's cold start: from the rod under its tendons alone, the loads stepped
+        up; (x, norm, ok, status)."""
         x, norm, ok, steps = self._continuation(
             lambda lam, z, j: self._step(
-                z, COMPLEMENTARITY, y, None, lam * f, lam * mt, lam * g, True, jac=j
+                z, None, None, tau, lam * f, lam * mt, lam * g, True, jac=j
             ),
-            start,
+            self._unloaded_tip(tau),
             min(1.0, 1.0 / self._load_number(f, g)),
         )
-        return x[:6], np.maximum(x[6:], 0.0), ok, steps
+        status = (
+            (f"solved in {steps} load steps" if steps > 1 else "solved")
+            if ok
+            else f"did not converge (residual {norm:.3g} N)"
+        )
+        return x, norm, ok, status
 
-    def _tension_stiffness(self, jac, active, loaded) -> np.ndarray:
-        """``d tau / d y`` from the converged Jacobian: the tension rows of :meth:`_tangent`."""
-        n = self.n_tendons
-        out = np.zeros((n, n))
-        if jac is None or not active.any():
-            return out
-        k = 6 if loaded else 0
-        idx = np.flatnonzero(active)
-        out[np.ix_(idx, idx)] = self._tangent(jac, active, loaded)[k:, idx]
-        return out
+    def _checked_displacements(self, displacements: object) -> np.ndarray:
+        """Spool displacements [m] as displacement control takes them: checked, within the rod's
+        range."""
+        y = np.asarray(self.model.check_displacements(displacements), dtype=float)
+        within_limits(
+            "displacements",
+            y,
+            self.max_displacements,
+            self.tendon_names,
+            "m",
+            f"{MAX_STRAIN:g} of the tendon's length",
+        )
+        return y
 
     def _implausible(self, positions, tau, q, norm) -> str:
         """Why a converged answer cannot be the rod's ('' if it can): not finite, or beyond the
