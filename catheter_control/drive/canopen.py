@@ -77,6 +77,9 @@ Units (:class:`~catheter_control.drive.cia402.Cia402Scaling`): displacement
 i.e. the motor's torque, which is the tendon's tension plus friction and
 inertia while moving. Velocities are the backward difference of the TPDO
 positions over :data:`VELOCITY_WINDOW`. Time is :func:`time.monotonic`.
+
+The network thread's callbacks and health checks (:mod:`.canopen_watch`), the fault record
+(:mod:`.canopen_faults`) and the CiA 402 steps (:mod:`.canopen_states`) are mixins of their own.
 """
 
 from __future__ import annotations
@@ -134,14 +137,17 @@ from .cia402 import (  # noqa: F401
     default_eds_path,
     state_of,
 )
+from .canopen_faults import CanopenFaultRecord
+from .canopen_states import Cia402Steps
 
-#: Window of the velocity estimate [s] (backward difference of the TPDO positions).
-VELOCITY_WINDOW = 0.02
+# The network thread's callbacks and health checks are a mixin of their own (canopen_watch).
+from .canopen_watch import VELOCITY_WINDOW, CanopenWatch  # noqa: F401
+
 #: NMT state byte of the master's heartbeat (operational).
 MASTER_HEARTBEAT_STATE = 0x05
 
 
-class CanopenDriveBackend(TendonDriveBackend):
+class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonDriveBackend):
     """A :class:`TendonDriveBackend` on CiA 402 servo drives over CANopen (module docstring:
     behaviour, faults).
 
@@ -390,76 +396,7 @@ class CanopenDriveBackend(TendonDriveBackend):
             self._pending.clear()
         self._read_error_codes()
 
-    # -------------------------------------------------------- network thread
-    def _heartbeat_callback(self, axis: int):
-        def on_heartbeat(state: int) -> None:
-            self._heartbeat_time[axis] = self._clock()
-            self._heartbeat_state[axis] = canopen.nmt.NMT_STATES.get(state, f"0x{state:02X}")
-
-        return on_heartbeat
-
-    def _emcy_callback(self, axis: int):
-        def on_emcy(error) -> None:
-            if error.code == 0:  # error reset / no error
-                return
-            with self._lock:
-                self._error_codes[axis] = error.code
-                desc = error.get_desc() or "no description"
-                self._pending.append(f"{self._who(axis)}: EMCY 0x{error.code:04X} ({desc})")
-            self._drop_out()
-
-        return on_emcy
-
-    def _tpdo_callback(self, axis: int):
-        def on_tpdo(pdo_map) -> None:
-            try:
-                statusword, counts, torque = struct.unpack_from(
-                    "<Hih", bytes(pdo_map.data)
-                )  # our own mapping
-            except struct.error:
-                return
-            now = self._clock()
-            with self._lock:
-                self._statusword[axis], self._counts[axis], self._torque[axis] = (
-                    statusword,
-                    counts,
-                    torque,
-                )
-                self._tpdo_time[axis] = now
-                if axis == len(self._names) - 1:  # the last of a SYNC's TPDOs: a complete sample
-                    self._stamp = now
-                    self._history.append((now, self._counts.copy()))
-                    while len(self._history) > 2 and now - self._history[1][0] >= VELOCITY_WINDOW:
-                        self._history.popleft()
-                    self._count_sync(now)
-                fault = bool(statusword & SW_FAULT) and self._enabled
-                left = self._enabled and state_of(statusword) != "OPERATION ENABLED" and not fault
-                if fault:
-                    self._pending.append(
-                        f"{self._who(axis)}: drive fault (statusword 0x{statusword:04X})"
-                    )
-                elif left:
-                    self._pending.append(
-                        f"{self._who(axis)}: left operation enabled by itself (statusword "
-                        f"0x{statusword:04X}: {state_of(statusword).lower()})"
-                    )
-            if fault or left:
-                self._drop_out()
-
-        return on_tpdo
-
-    def _count_sync(self, now: float) -> None:
-        if self._rate is None:
-            self._rate = (now, 0)
-            return
-        start, count = self._rate
-        count += 1
-        if now - start >= 1.0:
-            self.sync_rate_achieved = count / (now - start)
-            self._rate = (now, 0)
-        else:
-            self._rate = (start, count)
-
+    # ------------------------------------------------------------- stopping
     def _drop_out(self) -> None:
         """A drive left operation by itself: stop all (thread-safe; the cause is latched by
         advance())."""
@@ -810,33 +747,6 @@ class CanopenDriveBackend(TendonDriveBackend):
         if not self._active:
             self.activate()
 
-    def _command(self, ticket: int, cw: int) -> bool:
-        """Send controlword ``cw`` unless a disable came since ``ticket`` (then False: the disable
-        wins)."""
-        with self._state_lock:
-            if self._disable_count != ticket:
-                return False
-            self._controlword = cw
-        self._send_rpdos()
-        return True
-
-    def _fresh_sync_reference(self) -> float:
-        """The time [s] the TPDO ages of :meth:`_health` are taken at in :meth:`enable`.
-
-        ``periodic``: now. ``advance``: no SYNC goes out while the node does not tick (inactive),
-        so one is sent here and the TPDOs it triggers are waited for (up to ``pdo_timeout``); the
-        reference is that SYNC's time,
-        as in :meth:`advance`.
-        """
-        if self.sync_source != "advance":
-            return self._clock()
-        self._send_sync()
-        sent = self._last_sync_sent
-        deadline = sent + self.pdo_timeout
-        while (self._tpdo_time < sent).any() and self._clock() < deadline:
-            time.sleep(min(0.5 / self.sync_rate, 0.002))
-        return sent
-
     def _send_rpdos(self) -> None:
         network = self.network
         if network is None or not hasattr(self, "nodes"):
@@ -856,147 +766,3 @@ class CanopenDriveBackend(TendonDriveBackend):
     def _send_sync(self) -> None:
         self.network.sync.transmit()
         self._last_sync_sent = self._clock()
-
-    def _poll_states(self) -> list[str]:
-        states = []
-        for axis, node in enumerate(self.nodes):
-            try:
-                with self._sdo_lock:
-                    states.append(state_of(node.sdo[0x6041].raw))
-            except Exception as exc:  # noqa: BLE001
-                raise RuntimeError(
-                    f"{self._who(axis)}: statusword 0x6041 unreadable by SDO: {exc}"
-                ) from None
-        return states
-
-    def _wait(self, state: str, accept: tuple[str, ...], step: str) -> None:
-        """Poll every drive's statusword until each is in ``accept``, within ``state_timeout``;
-        RuntimeError naming
-        the nodes that are not (and where they are) otherwise."""
-        running = RunningTime(
-            self._clock, 0.5 * self.state_timeout
-        )  # a stall of this process is not the drives'
-        while True:
-            states = self._poll_states()
-            late = [a for a, s in enumerate(states) if s not in accept]
-            if not late:
-                return
-            if running.read() > self.state_timeout:
-                where = ", ".join(f"{self._who(a)} is in {states[a].lower()}" for a in late)
-                raise RuntimeError(
-                    f"CiA 402 {step}: not {state.lower()} within {self.state_timeout:g} s: {where}"
-                )
-            time.sleep(0.002)
-
-    def _health(self, reference: float) -> str | None:
-        """The first problem of the bus at ``reference`` [s] (heartbeat, NMT state, TPDO silence),
-        or None.
-
-        Silences are counted in the master's running time (:class:`StreamSilence`): a stall of this
-        process on a busy host is not a drive's silence.
-        """
-        now = self._clock()
-        heartbeat_silent = self._heartbeat_silence.update(self._heartbeat_time, now)
-        tpdo_silent = self._tpdo_silence.update(self._tpdo_time, reference)
-        for axis in range(len(self.nodes)):
-            if heartbeat_silent[axis] > self.heartbeat_timeout:
-                return (
-                    f"{self._who(axis)}: heartbeat lost (none for "
-                    f"{heartbeat_silent[axis]:.3f} s > "
-                    f"heartbeat_timeout {self.heartbeat_timeout:g} s)"
-                )
-            if self._heartbeat_state[axis] not in ("OPERATIONAL", "UNKNOWN"):
-                return (
-                    f"{self._who(axis)}: NMT state {self._heartbeat_state[axis].lower()} "
-                    "(heartbeat), not operational"
-                )
-            if tpdo_silent[axis] > self.pdo_timeout:
-                return (
-                    f"{self._who(axis)}: TPDO stream stopped (none for {tpdo_silent[axis]:.3f} s "
-                    "> pdo_timeout "
-                    f"{self.pdo_timeout:g} s)"
-                )
-        return None
-
-    def _enable_health(self) -> str | None:
-        """The bus checked at enable: :meth:`_health` until every node has sent a TPDO and a
-        heartbeat since the enable began, or one of them is silent beyond its timeout (a stall of
-        this process just before the enable
-        is not the drives' silence; a silent drive still fails the enable)."""
-        start = self._clock()
-        while True:
-            reference = self._fresh_sync_reference()
-            problem = self._health(reference)
-            if problem or (
-                (self._tpdo_time >= min(start, reference)).all()
-                and (self._heartbeat_time >= start).all()
-            ):
-                return problem
-            time.sleep(min(0.5 / self.sync_rate, 0.002))
-
-    def _latch_pending(self) -> None:
-        with self._lock:
-            pending, self._pending = self._pending, []
-        if pending:
-            self._record(pending[0], read_codes=True)
-
-    def _record(self, cause: str, read_codes: bool = False) -> None:
-        """Keep the first cause of a drop-out, with the error codes known now (the EMCYs');
-        ``read_codes``: the drives' ``0x603F`` are then read by a helper thread, which adds the
-        codes found to :attr:`fault` and the
-        status (never on the caller's thread: a silent drive would block it for 2 x
-        ``sdo_timeout``)."""
-        with self._lock:
-            codes = {a: int(c) for a, c in enumerate(self._error_codes) if c}
-            if self._fault is None:  # the first cause is the one to report; enable() clears it
-                self._fault = cause + self._codes_text(codes)
-                base = self._fault if read_codes else None
-            else:
-                base = None
-        if base is not None:
-            self._start_code_reader(cause, base, set(codes))
-
-    def _codes_text(self, codes: Mapping[int, int]) -> str:
-        return (
-            f"; error code {', '.join(f'{self._who(a)} 0x{c:04X}' for a, c in codes.items())}"
-            if codes
-            else ""
-        )
-
-    def _start_code_reader(self, cause: str, fault: str, known: set[int]) -> None:
-        reader = self._code_reader
-        if reader is not None and reader.is_alive():
-            return  # one at a time; it reads every node anyway
-
-        def read() -> None:
-            codes = self._read_error_codes()
-            new = {a: c for a, c in codes.items() if a not in known}
-            with self._lock:
-                if new and self._fault == fault:  # still the same drop-out (no enable() since)
-                    self._fault = cause + self._codes_text(
-                        {**{a: int(self._error_codes[a]) for a in known}, **new}
-                    )
-
-        self._code_reader = threading.Thread(
-            target=read, name="canopen 0x603F reader", daemon=True
-        )
-        self._code_reader.start()
-
-    def _read_error_codes(self) -> dict[int, int]:
-        """``0x603F`` of every node by SDO (a silent node: skipped after 2 x ``sdo_timeout``);
-        blocking."""
-        codes = {}
-        for axis, node in enumerate(self.nodes):
-            if self._closed:
-                break
-            try:
-                with self._sdo_lock:
-                    code = int(node.sdo[0x603F].raw)
-            except Exception:  # noqa: BLE001 - a node that does not answer: its code is unknown
-                continue
-            with self._lock:
-                if code:
-                    self._error_codes[axis] = code
-            if code:
-                codes[axis] = code
-        return codes
