@@ -147,6 +147,43 @@ from .canopen_watch import VELOCITY_WINDOW, CanopenWatch  # noqa: F401
 MASTER_HEARTBEAT_STATE = 0x05
 
 
+def _check_network(
+    names: tuple[str, ...],
+    ids: tuple[int, ...],
+    node_ids: Sequence[int],
+    scaling: Cia402Scaling,
+    sync_source: str,
+    master_node_id: int,
+    heartbeat_period: float,
+    heartbeat_timeout: float,
+) -> None:
+    """ValueError naming the ``canopen.*`` parameter of the constructor that makes no network."""
+    n = len(names)
+    if len(ids) != n or len(set(ids)) != n:
+        raise ValueError(
+            f"{PREFIX}.node_ids: expected {n} distinct node ids, one per tendon "
+            f"({', '.join(names)}), got {list(node_ids)}"
+        )
+    if scaling.n != n:
+        raise ValueError(
+            f"{PREFIX}.signs: expected {n} signs, one per tendon, got {list(scaling.signs)}"
+        )
+    if sync_source not in SYNC_SOURCES:
+        raise ValueError(
+            f"{PREFIX}.sync_source: expected one of {SYNC_SOURCES}, got {sync_source!r}"
+        )
+    if not 1 <= int(master_node_id) <= 127 or int(master_node_id) in ids:
+        raise ValueError(
+            f"{PREFIX}.master_node_id: expected a node id in 1..127 that no drive has "
+            f"(node_ids {list(ids)}), got {master_node_id}"
+        )
+    if heartbeat_timeout <= heartbeat_period:
+        raise ValueError(
+            f"{PREFIX}.heartbeat_timeout: expected more than heartbeat_period "
+            f"({heartbeat_period:g} s), got {heartbeat_timeout:g} s"
+        )
+
+
 class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonDriveBackend):
     """A :class:`TendonDriveBackend` on CiA 402 servo drives over CANopen (module docstring:
     behaviour, faults).
@@ -207,30 +244,17 @@ class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonD
         self._names = tuple(tendon_names)
         n = len(self._names)
         self.node_ids = tuple(int(i) for i in node_ids)
-        if len(self.node_ids) != n or len(set(self.node_ids)) != n:
-            raise ValueError(
-                f"{PREFIX}.node_ids: expected {n} distinct node ids, one per tendon "
-                f"({', '.join(self._names)}), got {list(node_ids)}"
-            )
-        if scaling.n != n:
-            raise ValueError(
-                f"{PREFIX}.signs: expected {n} signs, one per tendon, got {list(scaling.signs)}"
-            )
-        if sync_source not in SYNC_SOURCES:
-            raise ValueError(
-                f"{PREFIX}.sync_source: expected one of {SYNC_SOURCES}, got {sync_source!r}"
-            )
-        if not 1 <= int(master_node_id) <= 127 or int(master_node_id) in self.node_ids:
-            raise ValueError(
-                f"{PREFIX}.master_node_id: expected a node id in 1..127 that no drive has "
-                f"(node_ids {list(self.node_ids)}), got {master_node_id}"
-            )
+        _check_network(
+            self._names,
+            self.node_ids,
+            node_ids,
+            scaling,
+            sync_source,
+            master_node_id,
+            heartbeat_period,
+            heartbeat_timeout,
+        )
         self.master_node_id = int(master_node_id)
-        if heartbeat_timeout <= heartbeat_period:
-            raise ValueError(
-                f"{PREFIX}.heartbeat_timeout: expected more than heartbeat_period "
-                f"({heartbeat_period:g} s), got {heartbeat_timeout:g} s"
-            )
         self.scaling = scaling
         self.interface, self.channel, self.bitrate = check_interface(interface), channel, bitrate
         self.eds = default_eds_path() if eds is None else Path(eds)
@@ -256,6 +280,14 @@ class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonD
         self._code_reader: threading.Thread | None = (
             None  # reads 0x603F after a fault, off the drive tick
         )
+        self._init_process_data(n)
+        self.network: canopen.Network | None = None
+        self._home_at_start = bool(home_at_start)
+        self._configured = self._active = False  # no I/O here: configure() and activate() do it
+
+    # ------------------------------------------------------------- start-up
+    def _init_process_data(self, n: int) -> None:
+        """The state of the ``n`` drives before any I/O: nothing received, motors off, no fault."""
         self._last_master_heartbeat = -math.inf
         self._quick_stop_options: list[int | None] = [None] * n
         self._enabled = False
@@ -287,11 +319,7 @@ class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonD
         self._sync_count = 0
         self._rate: tuple[float, int] | None = None
         self.sync_rate_achieved = math.nan
-        self.network: canopen.Network | None = None
-        self._home_at_start = bool(home_at_start)
-        self._configured = self._active = False  # no I/O here: configure() and activate() do it
 
-    # ------------------------------------------------------------- start-up
     def configure(self) -> None:
         """Open the bus, probe every node (CiA 402 device type) and set each up by SDO,
         PRE-OPERATIONAL.

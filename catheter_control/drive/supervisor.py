@@ -60,11 +60,13 @@ set-points and never outlives them:
   ``enable()`` starts with none, until the next command brings one;
 * a refused command (malformed message, motors off, fault) changes neither
   the set-points nor the feed-forward.
+
+The supervisor's vocabulary (levels, modes, faults, reports) is :mod:`.supervision`'s, its status
+report a mixin of :mod:`.supervisor_report`.
 """
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -76,130 +78,21 @@ from ..model.schema import ParameterSpec, Schema
 from .backend import DriveState, TendonDriveBackend
 from .gate import CommanderGate  # noqa: F401 - re-exported: the node imports it from here
 
-
-class Level(enum.IntEnum):
-    """Diagnostic level; the values are ``diagnostic_msgs/DiagnosticStatus``'s OK, WARN, ERROR."""
-
-    OK = 0
-    WARN = 1
-    ERROR = 2
-
-
-class DriveMode(str, enum.Enum):
-    """Supervisor state (see :class:`DriveSupervisor`)."""
-
-    DISABLED = "disabled"
-    ENABLED = "enabled"
-    FAULT = "fault"
-
-
-#: Fault reasons.
-FAULT_TENSION = "tension_limit"
-FAULT_ESTOP = "estop"
-FAULT_DRIVE = "drive_disabled"
-FAULT_LOOP = "loop_timeout"
-FAULTS = (FAULT_TENSION, FAULT_ESTOP, FAULT_DRIVE, FAULT_LOOP)
-#: How long a refused command keeps the status WARN [s] (the reason and age stay in the key-values
-#: for good).
-REFUSAL_REPORT_PERIOD = 2.0
-#: Feed-forward tensions down to this much below zero [N] are a model solver's round-off (eq. 8's
-#: complementarity
-#: tolerance) and taken as 0; anything more negative is refused (a tendon only pulls). Far below
-#: sensor noise.
-FEEDFORWARD_NEGATIVE_TOLERANCE = 1e-6
-
-
-@dataclass(frozen=True)
-class CommandReport:
-    """What :meth:`DriveSupervisor.command` did with one set of commanded displacements.
-
-    Attributes
-    ----------
-    applied : bool
-        True when the set-points were written to the backend (mode ENABLED).
-    requested : ndarray, shape (n,)
-        The commanded displacements [m].
-    setpoints : ndarray, shape (n,)
-        The commanded displacements clipped to the limits [m] (what was, or
-        would have been, written).
-    clipped : tuple of str
-        Tendons whose command was outside ``[lower_limits, upper_limits]``.
-    reason : str
-        Why the command was not applied ("" when applied).
-    feedforward : ndarray, shape (n,) or None
-        The feed-forward tensions [N] the command's set-points carry once
-        reached (after the bounds; zeros when dropped); None when not applied.
-    feedforward_note : str
-        Why the command's tensions were bounded or dropped ("" when used as given).
-    """
-
-    applied: bool
-    requested: np.ndarray
-    setpoints: np.ndarray
-    clipped: tuple[str, ...]
-    reason: str = ""
-    feedforward: np.ndarray | None = None
-    feedforward_note: str = ""
-
-
-@dataclass(frozen=True)
-class SupervisorStatus:
-    """The supervisor's state after :meth:`DriveSupervisor.update`, ready for ``/diagnostics``.
-
-    Attributes
-    ----------
-    level : Level
-        OK, WARN (disabled, stale command, clipped command, position beyond a
-        limit) or ERROR (fault / emergency stop).
-    message : str
-        One-line summary (the diagnostic status message).
-    mode : DriveMode
-        DISABLED, ENABLED or FAULT.
-    fault_reason : str
-        ``"tension_limit"``, ``"estop"``, ``"drive_disabled"``, ``"loop_timeout"`` or ``""``;
-        :attr:`fault_detail` says more.
-    fault_detail : str
-        E.g. which tendon exceeded the tension limit and by how much.
-    stale_command : bool
-        The watchdog fired: no command for ``command_timeout``; the drive holds.
-    clipped_tendons : tuple of str
-        Tendons clipped in the last command.
-    over_tension_tendons : tuple of str
-        Tendons whose measured tension exceeds the hard limit now.
-    slack_tendons : tuple of str
-        Tendons whose measured tension is below ``slack_tension`` (probably slack).
-    beyond_limits : tuple of str
-        Tendons whose measured position is outside the displacement limits.
-    setpoints : ndarray, shape (n,)
-        Set-points the backend is tracking [m].
-    drive : DriveState
-        The backend reading this status was computed from (publish it as
-        ``tendon_states``; reading the backend again would draw new sensor noise).
-    values : tuple of (str, str)
-        Key-values for ``diagnostic_msgs/KeyValue``.
-    feedforward : ndarray, shape (n,) or None
-        Feed-forward tensions [N] in force (written to the backend; zero while the motors are off).
-    """
-
-    level: Level
-    message: str
-    mode: DriveMode
-    fault_reason: str
-    fault_detail: str
-    stale_command: bool
-    clipped_tendons: tuple[str, ...]
-    over_tension_tendons: tuple[str, ...]
-    slack_tendons: tuple[str, ...]
-    beyond_limits: tuple[str, ...]
-    setpoints: np.ndarray
-    drive: DriveState
-    values: tuple[tuple[str, str], ...]
-    feedforward: np.ndarray | None = None
-
-    @property
-    def slack_free(self) -> bool:
-        """True when no tendon reads as slack."""
-        return not self.slack_tendons
+# The supervisor's vocabulary (supervision) is also this module's public names (re-exported).
+from .supervision import (  # noqa: F401
+    FAULT_DRIVE,
+    FAULT_ESTOP,
+    FAULT_LOOP,
+    FAULT_TENSION,
+    FAULTS,
+    FEEDFORWARD_NEGATIVE_TOLERANCE,
+    REFUSAL_REPORT_PERIOD,
+    CommandReport,
+    DriveMode,
+    Level,
+    SupervisorStatus,
+)
+from .supervisor_report import SupervisorReport
 
 
 @dataclass(frozen=True)
@@ -319,7 +212,7 @@ class SafetyLimits:
         return math.inf if self.max_setpoint_speed == 0 else self.max_setpoint_speed
 
 
-class DriveSupervisor:
+class DriveSupervisor(SupervisorReport):
     """Safety logic between the ``tendon_drive`` node and a :class:`TendonDriveBackend`.
 
     States and transitions::
@@ -864,98 +757,6 @@ class DriveSupervisor:
     def _over_tension(self, state: DriveState) -> tuple[str, ...]:
         return tuple(
             self.tendon_names[j] for j in np.flatnonzero(state.tensions > self.tension_limit)
-        )
-
-    def _recent_refusal(self, now: float) -> bool:
-        return (
-            self._refused_warn
-            and self._refused_time is not None
-            and now - self._refused_time <= REFUSAL_REPORT_PERIOD
-        )
-
-    def _status(self, state: DriveState, over: tuple[str, ...], now: float) -> SupervisorStatus:
-        names = self.tendon_names
-        slack = tuple(names[j] for j in np.flatnonzero(state.tensions < self.slack_tension))
-        beyond = tuple(
-            names[j]
-            for j in np.flatnonzero(
-                (state.positions < self.lower_limits) | (state.positions > self.upper_limits)
-            )
-        )
-        problems = []
-        if self._mode is DriveMode.FAULT:
-            level = Level.ERROR
-            problems.append(f"fault: {self._fault_reason} ({self._fault_detail})")
-        else:
-            level = Level.OK
-            if self._mode is DriveMode.DISABLED:
-                problems.append("motors disabled")
-            if self._stale:
-                age_text = (
-                    ""
-                    if self._last_command_time is None
-                    else f"last {now - self._last_command_time:.3f} s ago, "
-                )
-                problems.append(
-                    f"stale {self.command_name}: {age_text}timeout {self.command_timeout:g} s; "
-                    "holding the set-points"
-                )
-            if self._clipped:
-                problems.append(f"command clipped to limits: {', '.join(self._clipped)}")
-            if beyond:
-                problems.append(f"position beyond limits: {', '.join(beyond)}")
-            if self._recent_refusal(now):
-                problems.append(f"{self.command_name} refused: {self._refused_reason}")
-            if problems:
-                level = Level.WARN
-        if self._mode is DriveMode.FAULT and self._recent_refusal(now):
-            problems.append(f"{self.command_name} refused: {self._refused_reason}")
-        message = "; ".join(problems) if problems else "ok"
-        if self._last_command_time is None:
-            age = "none since enable" if self._mode is DriveMode.ENABLED else "n/a"
-        else:
-            age = f"{now - self._last_command_time:.3f}"
-        values = (
-            ("mode", self._mode.value),
-            ("enabled", str(self.backend.enabled).lower()),
-            ("fault", self._fault_reason or "none"),
-            ("fault_detail", self._fault_detail),
-            ("watchdog", "stale" if self._stale else "ok"),
-            ("command_age_s", age),
-            ("command_timeout_s", f"{self.command_timeout:g}"),
-            ("clipped_tendons", ",".join(self._clipped)),
-            ("limits_hit", ",".join(sorted(set(self._clipped) | set(beyond), key=names.index))),
-            ("over_tension_tendons", ",".join(over)),
-            ("tension_limit_N", f"{self.tension_limit:g}"),
-            ("max_tension_N", f"{float(np.max(state.tensions)):.4g}"),
-            ("slack_free", str(not slack).lower()),
-            ("slack_tendons", ",".join(slack)),
-            ("backend_stamp_s", f"{state.stamp:.6f}"),
-            ("refused_commands", str(self._refused_count)),
-            ("last_refused_command", self._refused_reason or "none"),
-            (
-                "last_refused_command_age_s",
-                "n/a" if self._refused_time is None else f"{now - self._refused_time:.3f}",
-            ),
-            ("feedforward_supported", str(bool(self.backend.supports_feedforward)).lower()),
-            ("feedforward_max_N", f"{float(np.max(self._feedforward)):.4g}"),
-            ("feedforward_note", self._ff_note),
-        )
-        return SupervisorStatus(
-            level=level,
-            message=message,
-            mode=self._mode,
-            fault_reason=self._fault_reason,
-            fault_detail=self._fault_detail,
-            stale_command=self._stale,
-            clipped_tendons=self._clipped,
-            over_tension_tendons=over,
-            slack_tendons=slack,
-            beyond_limits=beyond,
-            setpoints=self._setpoints.copy(),
-            drive=state,
-            values=values,
-            feedforward=self._feedforward.copy(),
         )
 
 
