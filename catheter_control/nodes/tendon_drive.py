@@ -98,6 +98,9 @@ duplicated, NaN/inf; an effort that is not empty and not one finite tension
 refusal's reason and age stay in the status (``last_refused_command``,
 ``last_refused_command_age_s``). Commands beyond the displacement limits are
 clipped to them (and carry no feed-forward).
+
+The parameters and loop constants are :mod:`.tendon_drive_parameters`', the tick's report and the
+stalls a mixin of :mod:`.tendon_drive_report`.
 """
 
 from __future__ import annotations
@@ -106,12 +109,11 @@ import threading
 
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.impl.implementation_singleton import rclpy_implementation
 
 from catheter_control.drive import SafetyLimits, backend_class
-from catheter_control.drive.supervisor import FAULT_ESTOP, FAULT_LOOP, CommanderGate, DriveMode
-from catheter_control.drive.watchdog import LoopWatchdog, TickGaps
-from catheter_control.model.schema import ParameterSpec
+from catheter_control.drive.supervisor import FAULT_ESTOP, CommanderGate, DriveMode
+from catheter_control.drive.watchdog import LoopWatchdog
+from catheter_control.ros.change_state import guard_change_state
 from catheter_control.ros.conversions import (
     displacements_from_joint_state,
     joint_state_message,
@@ -137,89 +139,84 @@ from catheter_control.ros.parameters import (
     reject,
 )
 from catheter_control.ros.runner import run
-
-#: Longest stretch of backend time one tick lets pass [s] (after a stall the sim does not race to
-#: catch up).
-MAX_TICK = 0.05
-#: A simulation that dropped time is reported (WARN) for this long after it last did [s].
-SLOW_SIM_WARN = 5.0
-#: ``loop_timeout`` must span at least this many tick periods (a loop that runs is never taken for
-#: a stalled one).
-LOOP_TIMEOUT_PERIODS = 3
-#: A stall of the loop (a tick later than ``loop_timeout``) is reported (WARN) for this long after
-#: it [s].
-STALL_REPORT_PERIOD = 10.0
-#: A stall longer than this many ``loop_timeout`` with the motors on latches ``loop_timeout`` (the
-#: watchdog thread
-#: gives a process that was held up one more timeout, a starved one on a busy machine: the same
-#: allowance).
-STALL_LATCH_TIMEOUTS = 2.0
-#: The publishers of ``tendon_command`` are looked up on the graph this often [s] (steady clock)...
-GRAPH_PERIOD = 0.5
-#: ...and at most this often when a command's origin is in doubt [s] (a lookup costs ~0.6 ms).
-GRAPH_RETRY = 0.1
-#: How a latched fault is cleared (status, service replies).
-CLEAR_HINT = "~/reset_fault clears it, then ~/enable"
-_LEVEL_NAMES = {0: "OK", 1: "WARN", 2: "ERROR"}
-
-#: The node's own parameters (the backend declares its own, the safety limits are
-#: SafetyLimits.SCHEMA).
-SCHEMA = (
-    ParameterSpec(
-        "backend",
-        "string",
-        "drive backend: a name registered under catheter_control.drive_backends",
-    ),
-    ParameterSpec("publish_rate", "double", "tendon_states rate", "Hz", 1.0, 1e4, read_only=False),
-    ParameterSpec(
-        "true_shape_rate",
-        "double",
-        "sim/true_shape rate where the backend knows the true backbone; " "0 = off",
-        "Hz",
-        0.0,
-        1e3,
-        read_only=False,
-    ),
-    ParameterSpec("enable_on_start", "bool", "enable the drive at start"),
-    ParameterSpec(
-        "loop_timeout",
-        "double",
-        "the tick not run for this long (steady clock) -> motors disabled and "
-        f"the loop_timeout fault latched; at least {LOOP_TIMEOUT_PERIODS} tick periods",
-        "s",
-        1e-3,
-        60.0,
-        read_only=False,
-    ),
+from catheter_control.ros.tendon_command import (
+    check_command_names,
+    command_efforts,
+    publication_sequence_number,
 )
-DEFAULTS = {
-    "backend": "sim",
-    "publish_rate": 250.0,
-    "true_shape_rate": 30.0,
-    "enable_on_start": True,
-    "loop_timeout": 1.0,
-}
+
+# The node's parameters and loop constants (tendon_drive_parameters) are also this module's names.
+from .tendon_drive_parameters import (  # noqa: F401
+    CLEAR_HINT,
+    DEFAULTS,
+    GRAPH_PERIOD,
+    GRAPH_RETRY,
+    LEVEL_NAMES,
+    LOOP_TIMEOUT_PERIODS,
+    MAX_TICK,
+    SCHEMA,
+    SLOW_SIM_WARN,
+    STALL_LATCH_TIMEOUTS,
+    STALL_REPORT_PERIOD,
+    check_loop_timeout,
+)
+from .tendon_drive_report import DriveLoopReport
 
 
-def check_loop_timeout(loop_timeout: float, publish_rate: float) -> None:
-    """ValueError unless ``loop_timeout`` [s] spans :data:`LOOP_TIMEOUT_PERIODS` ticks at
-    ``publish_rate`` [Hz]."""
-    shortest = LOOP_TIMEOUT_PERIODS / publish_rate
-    if loop_timeout < shortest:
-        raise ValueError(
-            f"loop_timeout, publish_rate: expected loop_timeout >= {LOOP_TIMEOUT_PERIODS} "
-            "tick periods "
-            f"({shortest:g} s at {publish_rate:g} Hz) [s], got {loop_timeout:g} s"
-        )
-
-
-class TendonDrive(LifecycleNode):
+class TendonDrive(DriveLoopReport, LifecycleNode):
     """Tendon drive node (docs/architecture.md §4), a managed (lifecycle) node; see the module
     docstring."""
 
     def __init__(self, **kwargs) -> None:
         # kwargs go to Node (context, namespace, parameter_overrides): tests run nodes in-process
         super().__init__(TENDON_DRIVE, **kwargs)
+        self._declare_parameters()
+        self.names = list(self.model.tendon_names)
+        self.backend = None  # configure opens it, cleanup closes it
+        self.supervisor = None
+        # a latched e-stop or fault (reason, detail): the node's, not only the supervisor's
+        # (rebuilt by configure),
+        # so that no lifecycle transition clears it; only ~/reset_fault does
+        self._latched: tuple[str, str] | None = None
+        self._idle = (
+            "unconfigured",
+            "configure, then activate (lifecycle ~/change_state)",
+            "WARN",
+        )
+        self._init_loop_report()
+        self.commander = CommanderGate(TENDON_COMMAND.name)  # one commander per drive
+        self._graph_time: float | None = None
+        self.loop_watchdog: LoopWatchdog | None = None
+        self.status = None
+        self.rejected = 0
+        self._failure: str | None = (
+            None  # why the active drive failed: deactivate then errs (ErrorProcessing)
+        )
+        self._last_tick: float | None = None
+        self._rate_window: tuple[float, int] | None = (
+            None  # (start [s], ticks since) of the achieved-rate count
+        )
+        self.achieved_rate = 0.0
+        # the servo/safety loop's clock: steady, whatever use_sim_time says (ROS time can stop)
+        self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
+        self._stopping = (
+            threading.Event()
+        )  # the context is shutting down: no tick reports an e-stop
+        self.context.on_shutdown(self._on_context_shutdown)
+        self._create_interfaces()
+        self.diagnostics = Diagnostics(
+            self, clock=self.steady_clock
+        )  # keeps publishing when ROS time stops
+        self._set_idle(*self._idle)
+        self._steady_timer(GRAPH_PERIOD, self._on_graph_timer)
+        self.add_on_set_parameters_callback(self.on_parameters)
+        self.tick_timer = None
+        self.true_shape_timer = None
+        guard_change_state(self, self._state)
+
+    def _declare_parameters(self) -> None:
+        """Declare and check every parameter: the catheter's, the node's, the safety limits', the
+        backend's (ParameterError naming the one that is wrong)."""
         self.model = declare_catheter(self)
         self.settings, _ = declare_parameters(self, SCHEMA, DEFAULTS)
         limits, _ = declare_parameters(self, SafetyLimits.SCHEMA, vars(SafetyLimits()))
@@ -240,49 +237,9 @@ class TendonDrive(LifecycleNode):
             for spec in ps.schema
             if not spec.read_only
         }
-        self.names = list(self.model.tendon_names)
-        self.backend = None  # configure opens it, cleanup closes it
-        self.supervisor = None
-        # a latched e-stop or fault (reason, detail): the node's, not only the supervisor's
-        # (rebuilt by configure),
-        # so that no lifecycle transition clears it; only ~/reset_fault does
-        self._latched: tuple[str, str] | None = None
-        self._idle = (
-            "unconfigured",
-            "configure, then activate (lifecycle ~/change_state)",
-            "WARN",
-        )
-        self._stall: tuple[float, float] | None = (
-            None  # the longest recent stall of the loop: (duration, when) [s]
-        )
-        self._stalls = 0
-        # the longest gap between ticks [s]: of the current and of the last complete
-        # STALL_REPORT_PERIOD window
-        self._tick_gaps = TickGaps(STALL_REPORT_PERIOD)
-        self.commander = CommanderGate(TENDON_COMMAND.name)  # one commander per drive
-        self._graph_time: float | None = None
-        self.loop_watchdog: LoopWatchdog | None = None
-        self.status = None
-        self.rejected = 0
-        self._failure: str | None = (
-            None  # why the active drive failed: deactivate then errs (ErrorProcessing)
-        )
-        self._last_tick: float | None = None
-        self._sim_dropped: tuple[float, float | None] = (
-            0.0,
-            None,
-        )  # simulated time dropped [s], when it last grew
-        self._rate_window: tuple[float, int] | None = (
-            None  # (start [s], ticks since) of the achieved-rate count
-        )
-        self.achieved_rate = 0.0
-        # the servo/safety loop's clock: steady, whatever use_sim_time says (ROS time can stop)
-        self.steady_clock = Clock(clock_type=ClockType.STEADY_TIME)
-        self._stopping = (
-            threading.Event()
-        )  # the context is shutting down: no tick reports an e-stop
-        self.context.on_shutdown(self._on_context_shutdown)
 
+    def _create_interfaces(self) -> None:
+        """The publishers, the ``tendon_command`` subscription and the services."""
         self.states_pub = self.create_lifecycle_publisher(
             TENDON_STATES.type, TENDON_STATES.name, TENDON_STATES.qos
         )
@@ -297,15 +254,6 @@ class TendonDrive(LifecycleNode):
         self.create_service(ENABLE.type, ENABLE.private_name, self.on_enable)
         self.create_service(ESTOP.type, ESTOP.private_name, self.on_estop)
         self.create_service(RESET_FAULT.type, RESET_FAULT.private_name, self.on_reset_fault)
-        self.diagnostics = Diagnostics(
-            self, clock=self.steady_clock
-        )  # keeps publishing when ROS time stops
-        self._set_idle(*self._idle)
-        self._steady_timer(GRAPH_PERIOD, self._on_graph_timer)
-        self.add_on_set_parameters_callback(self.on_parameters)
-        self.tick_timer = None
-        self.true_shape_timer = None
-        self._guard_change_state()
 
     # ------------------------------------------------------------- lifecycle
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -429,7 +377,7 @@ class TendonDrive(LifecycleNode):
             )
             return
         now = self._now()
-        seq = _sequence_number(info)
+        seq = publication_sequence_number(info)
         if self.commander.doubtful(seq) and (
             self._graph_time is None or now - self._graph_time > GRAPH_RETRY
         ):
@@ -444,9 +392,9 @@ class TendonDrive(LifecycleNode):
             self._refuse(foreign, now)
             return
         try:
-            _check_names(msg, self.names)
+            check_command_names(msg, self.names)
             positions = displacements_from_joint_state(msg, self.names, TENDON_COMMAND.name)
-            report = self.supervisor.command(positions, now, _efforts(msg, self.names))
+            report = self.supervisor.command(positions, now, command_efforts(msg, self.names))
         except ValueError as exc:
             self._refuse(str(exc), now)
             return
@@ -546,47 +494,8 @@ class TendonDrive(LifecycleNode):
                 drive.tensions,
             )
         )
-        values = dict(status.values)
-        values["rejected_commands"] = self.rejected
-        values.update(self.backend.status_values())
-        values["publish_rate_achieved_hz"] = self.achieved_rate
-        values["loop_timeout_s"] = self.loop_watchdog.timeout
-        values["lifecycle_state"] = "active"
-        values["commander"] = self.commander.commander
-        values["extra_commanders"] = ", ".join(self.commander.extra) or "none"
-        values["commands_refused_from_others"] = self.commander.refused_count
-        values["loop_stalls"] = self._stalls
-        values["longest_tick_gap_s"] = self._tick_gaps.longest(now)
-        # the longest stall of the last STALL_REPORT_PERIOD (else the last one), and how long ago
-        values["stall_s"] = "n/a" if self._stall is None else f"{self._stall[0]:.3f}"
-        values["stall_age_s"] = "n/a" if self._stall is None else f"{now - self._stall[1]:.3f}"
-        level, message = _LEVEL_NAMES[int(status.level)], status.message
-        if status.mode is DriveMode.FAULT:
-            message = f"{message}; {CLEAR_HINT}"
-        if self._stall is not None and now - self._stall[1] < STALL_REPORT_PERIOD:
-            duration = self._stall[0]
-            message = (
-                f"{message}; loop stalled for {duration:.3g} s "
-                f"({duration / self.loop_watchdog.timeout:.1f} x "
-                f"loop_timeout) {now - self._stall[1]:.1f} s ago"
-            )
-            level = "WARN" if level == "OK" else level
-        notice = self._notice()
-        if notice:  # permanent: every status message says it (backend auto on the simulation)
-            message = f"{message}; {notice}"
-            level = "WARN" if level == "OK" else level
-        dropped = values.get("sim_time_dropped_s")
-        if dropped is not None and dropped > self._sim_dropped[0]:
-            self._sim_dropped = (dropped, now)
-        if self._sim_dropped[1] is not None and now - self._sim_dropped[1] < SLOW_SIM_WARN:
-            # a simulated plant slower than real time: its time falls behind (never the loop); say
-            # so
-            message = (
-                f"{message}; simulation slower than real time ({self._sim_dropped[0]:.3g} s "
-                "of simulated "
-                f"time dropped so far)"
-            )
-            level = "WARN" if level == "OK" else level
+        values = self._tick_values(status, now)
+        level, message = self._tick_message(status, values, now)
         self.diagnostics.set(level, message, values)
         # a long advance() or publish is not counted against the next tick, but a tick that itself
         # outlasted
@@ -730,30 +639,6 @@ class TendonDrive(LifecycleNode):
         super().destroy_node()
 
     # --------------------------------------------------------------- helpers
-    def _guard_change_state(self) -> None:
-        """A ``~/change_state`` request that is not a transition of the current state is refused,
-        not fatal.
-
-        rclpy's own handler lets the state machine's RCLError ("Transition is not registered")
-        escape into the executor, which ends the process: a node never dies on input.
-        """
-        service = next(srv for srv in self.services if srv.srv_name.endswith("/change_state"))
-        handler = service.callback
-
-        def change_state(request, response):
-            try:
-                return handler(request, response)
-            except rclpy_implementation.RCLError as exc:
-                self.get_logger().warning(
-                    f"~/change_state refused: transition id {request.transition.id} "
-                    f"{request.transition.label!r} is not a transition of state "
-                    f"{self._state()} ({exc})"
-                )
-                response.success = False
-                return response
-
-        service.callback = change_state
-
     def _enable(self, transition=None) -> bool:
         """The supervisor's ``enable`` (or ``reset_fault``, which re-enables), the loop watchdog
         disarmed meanwhile: a backend's enable may take longer than ``loop_timeout`` (CiA 402
@@ -855,82 +740,6 @@ class TendonDrive(LifecycleNode):
         stop)."""
         return self.steady_clock.now().nanoseconds * 1e-9
 
-    def _take_loop_trip(self, now: float | None = None) -> None:
-        """The loop runs at ``now`` [s]: latch the watchdog thread's trip, and report a stall (a
-        gap since the loop last ran longer than ``loop_timeout``).
-
-        A stall with the motors on that the thread did not trip (it was held up too: the process
-        was stopped, SIGSTOP, or starved) is latched here as ``loop_timeout`` all the same once it
-        is longer than
-        ``STALL_LATCH_TIMEOUTS`` x ``loop_timeout`` (the allowance the thread gives a starved
-        process): the motors ran unsupervised, so the drive never resumes commanding as if nothing
-        had happened.
-        """
-        if self.loop_watchdog is None:
-            return
-        now = self._now() if now is None else now
-        stalled = self.loop_watchdog.take_trip()
-        gap = (
-            self.loop_watchdog.feed()
-        )  # on the watchdog's own clock (time.monotonic), as its other feeds
-        # (before the first tick after activate the loop has not started: no stall, as the
-        # watchdog's arming)
-        self._loop_ran(gap, now, stalled, check=self._last_tick is not None)
-
-    def _loop_ran(
-        self, gap: float | None, now: float, stalled: str | None = None, check: bool = True
-    ) -> None:
-        """The loop ran after ``gap`` [s] without (``check``: a gap over ``loop_timeout`` is a
-        stall, reported and,
-        with the motors on, latched); ``stalled``: the watchdog thread's trip, latched."""
-        timeout = self.loop_watchdog.timeout
-        if check and gap is not None:
-            self._tick_gaps.add(gap, now)
-        if check and gap is not None and gap > timeout:
-            self._stalls += 1
-            if (
-                self._stall is None
-                or now - self._stall[1] >= STALL_REPORT_PERIOD
-                or gap >= self._stall[0]
-            ):
-                self._stall = (
-                    gap,
-                    now,
-                )  # the longest of those still reported (a resumed process may stall again)
-            if stalled is None and self.backend.enabled and gap > STALL_LATCH_TIMEOUTS * timeout:
-                stalled = (
-                    f"loop not run for {gap:.3f} s > {STALL_LATCH_TIMEOUTS:g} x loop_timeout "
-                    f"{timeout:g} s (the "
-                    "watchdog thread was held up with it: process stopped or starved)"
-                )
-            text = (
-                f"drive loop stalled for {gap:.3f} s ({gap / timeout:.1f} x loop_timeout "
-                f"{timeout:g} s)"
-            )
-            if stalled is not None:  # (one severity per call site: rclpy's logger insists)
-                self.get_logger().error(text)
-            else:
-                self.get_logger().warning(
-                    f"{text}: reported, not latched (motors off, or within "
-                    f"{STALL_LATCH_TIMEOUTS:g} x loop_timeout)"
-                )
-        if stalled is not None:
-            self._latch_stall(stalled)
-            self.get_logger().error(
-                f"drive loop stalled, motors disabled: {stalled}; {CLEAR_HINT}"
-            )
-
-    def _latch_stall(self, stalled: str) -> None:
-        """Motors off and ``loop_timeout`` latched, over any fault but an e-stop or a stall latched
-        already (those
-        stay, with their detail; a ``drive_disabled`` is what the watchdog's own disable looks
-        like)."""
-        if self.supervisor.fault_reason in (FAULT_ESTOP, FAULT_LOOP):
-            self.supervisor.disable()
-        else:
-            self.supervisor.loop_stalled(stalled)
-        self._remember_fault()
-
     def _shutting_down(self) -> bool:
         try:
             return self._stopping.is_set() or not self.context.ok()
@@ -961,52 +770,6 @@ def _close_quietly(backend, cleanup: bool = False) -> None:
             backend.cleanup() if cleanup else backend.close()
         except Exception:  # noqa: BLE001 - already failing: the motors are off, nothing more to do
             pass
-
-
-def _check_names(msg, names) -> None:
-    """ValueError naming ``tendon_command`` when ``msg`` names a tendon twice or one the drive does
-    not have."""
-    seen, duplicated = set(), []
-    for name in msg.name:
-        if name in seen and name not in duplicated:
-            duplicated.append(name)
-        seen.add(name)
-    if duplicated:
-        raise ValueError(
-            f"{TENDON_COMMAND.name}: tendons named more than once: {', '.join(duplicated)}; "
-            f"expected each of {', '.join(names)} once"
-        )
-    unknown = [n for n in msg.name if n not in names]
-    if unknown:
-        raise ValueError(
-            f"{TENDON_COMMAND.name}: unknown tendons {', '.join(unknown)}; "
-            f"expected {', '.join(names)}"
-        )
-
-
-def _sequence_number(info) -> int | None:
-    """The writer's publication sequence number from a subscription's MessageInfo (None when the
-    rmw gives none)."""
-    seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
-    return seq if seq else None  # 0 / None: unknown (rmw without sequence numbers)
-
-
-def _efforts(msg, names) -> list[float] | None:
-    """The command's model tensions [N] in ``names`` order, None for an empty effort (no
-    feed-forward).
-
-    Names are already checked (:func:`_check_names`, ``displacements_from_joint_state``); the
-    values are the supervisor's to check (finite, >= 0).
-    """
-    if len(msg.effort) == 0:
-        return None
-    if len(msg.effort) != len(msg.name):
-        raise ValueError(
-            f"{TENDON_COMMAND.name}: effort: {len(msg.name)} names but {len(msg.effort)} efforts; "
-            "expected one model tension [N] per name, or none (no feed-forward)"
-        )
-    index = {n: i for i, n in enumerate(msg.name)}
-    return [float(msg.effort[index[n]]) for n in names]
 
 
 def main(args=None) -> int:
