@@ -156,6 +156,25 @@ class ConfigurationCommand(Node):
         self.vision_latencies: collections.deque = collections.deque(
             maxlen=15
         )  # tip_measured ages at arrival [ns]
+        self._create_publishers()
+        self.diagnostics = Diagnostics(self)
+        self.diagnostics.set("OK", "waiting for a goal")
+        self.watch = InputWatch(
+            self,
+            self.diagnostics,
+            {
+                TENDON_STATES.name: self.settings["input_timeout"],
+                **{t: self.settings["feedback_timeout"] for t in FEEDBACK_TOPICS.values()},
+            },
+        )
+        self._require_feedback(self.settings["feedback"])
+        self._subscribe_inputs()
+        self.timer = self._command_timer(self.settings["command_rate"])
+        self._follow_drive_limits()
+
+    def _create_publishers(self) -> None:
+        """The tendon command, the predicted configuration, the reference and the tracking
+        error."""
         self.command_pub = self.create_publisher(
             TENDON_COMMAND.type, TENDON_COMMAND.name, TENDON_COMMAND.qos
         )
@@ -168,17 +187,10 @@ class ConfigurationCommand(Node):
         self.error_pub = self.create_publisher(
             TRACKING_ERROR.type, TRACKING_ERROR.name, TRACKING_ERROR.qos
         )
-        self.diagnostics = Diagnostics(self)
-        self.diagnostics.set("OK", "waiting for a goal")
-        self.watch = InputWatch(
-            self,
-            self.diagnostics,
-            {
-                TENDON_STATES.name: self.settings["input_timeout"],
-                **{t: self.settings["feedback_timeout"] for t in FEEDBACK_TOPICS.values()},
-            },
-        )
-        self._require_feedback(self.settings["feedback"])
+
+    def _subscribe_inputs(self) -> None:
+        """The goals, the drive's states, the feedback and slack inputs and the parameters, each
+        guarded (an exception is a diagnostic, not the node's end)."""
         for topic, callback in (
             (CONFIGURATION_GOAL, self.on_goal),
             (TIP_GOAL, self.on_tip_goal),
@@ -203,7 +215,10 @@ class ConfigurationCommand(Node):
                 ),
             )(self.on_parameters)
         )
-        self.timer = self._command_timer(self.settings["command_rate"])
+
+    def _follow_drive_limits(self) -> None:
+        """The drive's live limits: a client of its ``get_parameters``, ``/parameter_events`` and
+        the poll timer."""
         # the drive's live limits: read once it is on the graph, followed on /parameter_events,
         # never waited for
         self.drive_limits: dict | None = None
