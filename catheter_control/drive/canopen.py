@@ -79,7 +79,8 @@ inertia while moving. Velocities are the backward difference of the TPDO
 positions over :data:`VELOCITY_WINDOW`. Time is :func:`time.monotonic`.
 
 The network thread's callbacks and health checks (:mod:`.canopen_watch`), the fault record
-(:mod:`.canopen_faults`) and the CiA 402 steps (:mod:`.canopen_states`) are mixins of their own.
+(:mod:`.canopen_faults`) and the CiA 402 steps and stop (:mod:`.canopen_states`) are mixins of
+their own.
 """
 
 from __future__ import annotations
@@ -423,26 +424,6 @@ class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonD
             # start-up states (a drive in FAULT) are for enable() to deal with
             self._pending.clear()
         self._read_error_codes()
-
-    # ------------------------------------------------------------- stopping
-    def _drop_out(self) -> None:
-        """A drive left operation by itself: stop all (thread-safe; the cause is latched by
-        advance())."""
-        self._stop_all()
-
-    def _stop_all(self) -> None:
-        """``enabled`` False, then quick stop and disable voltage to every drive: each ends in
-        switch on disabled
-        (CiA 402 transition 12 from quick stop active) whatever its quick stop option code
-        ``0x605A``."""
-        with self._state_lock:
-            self._enabled = False
-            self._disable_count += 1
-            self._controlword = CW_QUICK_STOP
-        self._send_rpdos()
-        with self._state_lock:  # no enable() can set a controlword now: its ticket is stale
-            self._controlword = CW_DISABLE_VOLTAGE
-        self._send_rpdos()
 
     # -------------------------------------------------------------- interface
     @property
