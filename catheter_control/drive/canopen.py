@@ -510,7 +510,8 @@ class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonD
         # disable voltage: switch on disabled whatever 0x605A says).
         try:
             self._stop_all()
-        except Exception:  # noqa: BLE001 - disable must succeed in any state; the bus loss is a fault of its own
+        except Exception:  # noqa: BLE001
+            # disable must succeed in any state; the bus loss is a fault of its own
             with self._state_lock:
                 self._enabled = False
                 self._disable_count += 1

@@ -258,7 +258,8 @@ def probe(
             continue
         try:
             nodes[node_id] = network.add_node(node_id, str(eds))
-        except Exception as exc:  # noqa: BLE001 - configparser, canopen's format errors, OSError ...
+        except Exception as exc:  # noqa: BLE001
+            # configparser, canopen's format errors, OSError ...
             raise ValueError(
                 f"{PREFIX}.eds: {str(eds)!r} cannot be read as an EDS/DCF object dictionary: "
                 f"{exc}"

@@ -190,7 +190,8 @@ class LoopWatchdog:
             previous = now
             try:
                 self.check(now, late)
-            except Exception:  # noqa: BLE001 - the thread must keep watching whatever one check met
+            except Exception:  # noqa: BLE001
+                # the thread must keep watching whatever one check met
                 pass
 
 

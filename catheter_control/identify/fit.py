@@ -52,7 +52,13 @@ from .data import Samples, split_commands
 from .options import JACOBIANS, FitOptions  # noqa: F401
 
 # the pieces of the fit live in their own modules; their public names stay importable from here
-from .parameter_map import GROUPS, PRESETS, ParameterEntry, ParameterMap, articulated_length  # noqa: F401
+from .parameter_map import (  # noqa: F401
+    GROUPS,
+    PRESETS,
+    ParameterEntry,
+    ParameterMap,
+    articulated_length,
+)
 from .pruning import (  # noqa: F401
     CORRELATION_LIMIT,
     FIX_PRIORITY,

@@ -170,7 +170,8 @@ def parameter_table(result: IdentificationResult) -> str:
     lines = [f"{'parameter':40s}{'start':>14s}{'fitted':>14s}{'std. error':>12s}"]
     for name, value in result.values.items():
         lines.append(
-            f"{name:40s}{result.start_values[name]:14.6g}{value:14.6g}{result.standard_errors[name]:12.3g}"
+            f"{name:40s}{result.start_values[name]:14.6g}{value:14.6g}"
+            f"{result.standard_errors[name]:12.3g}"
         )
     for f in result.fixed:
         lines.append(f"FIXED {f.name} = {f.value:.6g}: {f.reason}")

@@ -287,7 +287,8 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
                 self._latched is not None
             ):  # a fresh supervisor, the same latched fault: only ~/reset_fault clears it
                 supervisor.restore_fault(*self._latched)
-        except Exception as exc:  # noqa: BLE001 - a driver's own errors too: the transition fails, the node stays
+        except Exception as exc:  # noqa: BLE001
+            # a driver's own errors too: the transition fails, the node stays
             if backend is not None:
                 _close_quietly(backend)
             return self._transition_failed("configure", exc)
@@ -304,7 +305,8 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
         ``enable_on_start``."""
         try:
             self.backend.activate()
-        except Exception as exc:  # noqa: BLE001 - a driver's own errors too: ErrorProcessing closes it
+        except Exception as exc:  # noqa: BLE001
+            # a driver's own errors too: ErrorProcessing closes it
             self._failure = f"activate failed: {exc}"
             self._transition_failed("activate", exc)
             return TransitionCallbackReturn.ERROR
@@ -330,7 +332,8 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
         if self._failure is None and self.backend is not None:
             try:
                 self.backend.deactivate()
-            except Exception as exc:  # noqa: BLE001 - a driver's own errors: ErrorProcessing closes it
+            except Exception as exc:  # noqa: BLE001
+                # a driver's own errors: ErrorProcessing closes it
                 self._failure = f"deactivate failed: {exc}"
         if self._failure is not None:
             return TransitionCallbackReturn.ERROR
@@ -439,7 +442,8 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
     def _on_graph_timer(self) -> None:
         try:
             self._look_up_commanders()
-        except Exception as exc:  # noqa: BLE001 - a graph query that failed leaves the last one: never fatal
+        except Exception as exc:  # noqa: BLE001
+            # a graph query that failed leaves the last one: never fatal
             if not self._shutting_down():
                 self.get_logger().warning(
                     f"{TENDON_COMMAND.name}: publishers not looked up: {exc!r}",
@@ -451,7 +455,8 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
             return
         try:
             self._tick()
-        except Exception as exc:  # noqa: BLE001 - whatever broke, the motors must not run unsupervised
+        except Exception as exc:  # noqa: BLE001
+            # whatever broke, the motors must not run unsupervised
             if self._shutting_down():
                 # A tick that was running when SIGINT/SIGTERM shut the context down (its publish on
                 # the dead

@@ -229,7 +229,8 @@ class Cia402Slave:
         try:
             with self.group.lock:
                 self._apply_rpdo(pdo_map)
-        except Exception:  # noqa: BLE001 - on the network thread: an exception would stop the notifier
+        except Exception:  # noqa: BLE001
+            # on the network thread: an exception would stop the notifier
             logger.exception("simulated CiA 402 slave %d: RPDO failed", self.node.id)
 
     def _apply_rpdo(self, pdo_map) -> None:
@@ -345,7 +346,8 @@ class SimulatedCia402Slaves:
             for axis, node_id in enumerate(ids):
                 try:
                     node = canopen.LocalNode(node_id, eds)
-                except Exception as exc:  # noqa: BLE001 - configparser, canopen's format errors, OSError ...
+                except Exception as exc:  # noqa: BLE001
+                    # configparser, canopen's format errors, OSError ...
                     raise ValueError(
                         f"eds (canopen.eds): {eds!r} cannot be read as an object dictionary: "
                         f"{exc}"
@@ -421,7 +423,8 @@ class SimulatedCia402Slaves:
             with self.lock:
                 for slave in self.slaves:
                     slave.check_nmt()
-        except Exception:  # noqa: BLE001 - on the network thread: an exception would stop the notifier
+        except Exception:  # noqa: BLE001
+            # on the network thread: an exception would stop the notifier
             logger.exception("simulated CiA 402 slaves: NMT command failed")
 
     def _on_sync(self, can_id: int, data: bytes, timestamp: float) -> None:
@@ -437,7 +440,8 @@ class SimulatedCia402Slaves:
                 self._cycle(now)
             for slave in self.slaves:
                 slave.send_tpdo()
-        except Exception:  # noqa: BLE001 - a simulated drive must keep running whatever one cycle met
+        except Exception:  # noqa: BLE001
+            # a simulated drive must keep running whatever one cycle met
             logger.exception("simulated CiA 402 slaves: SYNC cycle failed")
 
     def _cycle(self, now: float) -> None:

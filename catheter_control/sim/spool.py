@@ -37,7 +37,8 @@ import math
 
 import numpy as np
 
-from ..drive.spool import SPOOL_SCHEMA, SpoolParameters  # noqa: F401 - the servo the drive describes; re-exported
+# the servo the drive describes; re-exported
+from ..drive.spool import SPOOL_SCHEMA, SpoolParameters  # noqa: F401
 from ..model.checks import as_vector, positive_integer, positive_number
 
 

@@ -262,13 +262,15 @@ def closed_loop_table(runs: Sequence[ClosedLoop], timing: Timing) -> str:
         slack = ", ".join(r.slack) or "none"
         lines.append(
             "  "
-            f"{r.label:<16}{'open':<8}{mm_text(r.open_vision):>14}{mm_text(r.open_true):>13}{'-':>18}{'-':>16}"
+            f"{r.label:<16}{'open':<8}{mm_text(r.open_vision):>14}{mm_text(r.open_true):>13}"
+            f"{'-':>18}{'-':>16}"
             f"{r.open_configuration:12.2f}{r.max_tension:8.2f}{r.min_tension:8.2f}  {slack}"
         )
         lines.append(
             "  "
             f"{r.label:<16}{'closed':<8}{mm_text(r.closed_vision):>14}{mm_text(r.closed_true):>13}"
-            f"{seconds_text(r.settle_vision):>18}{seconds_text(r.settle_true):>16}{r.closed_configuration:12.2f}"
+            f"{seconds_text(r.settle_vision):>18}{seconds_text(r.settle_true):>16}"
+            f"{r.closed_configuration:12.2f}"
         )
     lines.append(
         "  config = largest |vision-measured - goal| of the articulating sections' "

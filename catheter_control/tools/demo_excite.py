@@ -111,7 +111,8 @@ def run_excitation(
         )
         say(
             f"  {i:3d}  {ys:<34}{np.abs(command - ex.displacements).max() * 1e6:11.2f}"
-            f"{ex.tensions.min():8.2f}/{ex.tensions.max():<8.2f}{seconds_text(settle):>11}{vision:>28}{err:>18}"
+            f"{ex.tensions.min():8.2f}/{ex.tensions.max():<8.2f}{seconds_text(settle):>11}"
+            f"{vision:>28}{err:>18}"
         )
     return runs
 
