@@ -174,45 +174,104 @@ def tip_kinematics(
     m = q.shape[0]
     rotations, local, dp, om = [], [], [], []
     for i, (kx, kz, strain) in enumerate(q.tolist()):
-        L = l0[i] * (1.0 - strain)
-        a, c = kx * L, kz * L  # phi = (a, 0, c)
-        theta = math.hypot(a, c)
-        alpha, beta, gamma, delta = _coefficients(theta)
-        # R_i = I + alpha [phi]x + beta [phi]x^2 with [phi]x^2 = phi phi^T - theta^2 I (Rodrigues)
-        R_i = [
-            [1.0 - beta * c * c, -alpha * c, beta * a * c],
-            [alpha * c, 1.0 - beta * theta * theta, -alpha * a],
-            [beta * a * c, alpha * a, 1.0 - beta * a * a],
-        ]
+        R_i, p_i, dp_i, om_i = _section_arc(l0[i], kx, kz, strain, jacobian)
         rotations.append(R_i)
-        local.append(
-            [-beta * c * L, alpha * L, beta * a * L]
-        )  # p_i = L J_l(phi) e_y, proximal frame
+        local.append(p_i)
         if jacobian:
-            # columns kappa_x, kappa_z, strain of d p_i (proximal frame) and of omega (distal
-            # frame)
-            L2, A1 = (
-                L * L,
-                gamma - beta,
-            )  # alpha'(theta)/theta = (cos theta - alpha)/theta^2 = gamma - beta
-            dp.append(
-                [
-                    [-L2 * c * a * delta, L2 * (-beta - c * c * delta), -l0[i] * R_i[0][1]],
-                    [L2 * a * A1, L2 * c * A1, -l0[i] * R_i[1][1]],
-                    [L2 * (beta + a * a * delta), L2 * a * c * delta, -l0[i] * R_i[2][1]],
-                ]
-            )
-            om.append(
-                [
-                    [L * (1.0 - gamma * c * c), L * gamma * a * c, -l0[i] * kx],
-                    [-L * beta * c, L * beta * a, 0.0],
-                    [L * gamma * a * c, L * (1.0 - gamma * a * a), -l0[i] * kz],
-                ]
-            )
-    R = np.array(rotations)
-    local_points = np.array(local)
+            dp.append(dp_i)
+            om.append(om_i)
+    starts, ends, point = _frame_chain(np.array(rotations), np.array(local))
+    frame = starts[m]
+    if not jacobian:
+        return TipKinematics(point, frame, None, None)
+    Jp, Jt = _tip_jacobian(starts, ends, point, np.array(dp), np.array(om))
+    # (m, 3, 3) [section, component, parameter] -> (3, 3m), columns section by section
+    return TipKinematics(
+        point,
+        frame,
+        Jp.transpose(1, 0, 2).reshape(3, 3 * m),
+        Jt.transpose(1, 0, 2).reshape(3, 3 * m),
+    )
 
-    # chain of frames: starts[i] at the proximal end of section i, ends[i] the distal end point
+
+def _section_arc(
+    l0_i: float, kx: float, kz: float, strain: float, jacobian: bool
+) -> tuple[list, list, list | None, list | None]:
+    """Rotation ``R_i``, end point ``p_i`` and (with ``jacobian``) their derivatives of one arc.
+
+    Parameters
+    ----------
+    l0_i : float
+        Unstrained section length ``l0_i`` [m].
+    kx, kz : float
+        Curvatures ``kappa_x``, ``kappa_z`` [1/m].
+    strain : float
+        Axial strain [-] (< 1).
+    jacobian : bool
+        Also compute the derivative columns (else they are None).
+
+    Returns
+    -------
+    R_i : list, 3 x 3
+        Rotation over the section, ``exp([phi_i]x)``.
+    p_i : list, 3
+        End point ``L_i J_l(phi_i) e_y`` [m] in the section's proximal frame.
+    dp_i : list, 3 x 3 or None
+        Columns kappa_x, kappa_z, strain of ``d p_i`` (proximal frame).
+    om_i : list, 3 x 3 or None
+        Columns kappa_x, kappa_z, strain of ``omega`` (distal frame).
+    """
+    L = l0_i * (1.0 - strain)
+    a, c = kx * L, kz * L  # phi = (a, 0, c)
+    theta = math.hypot(a, c)
+    alpha, beta, gamma, delta = _coefficients(theta)
+    # R_i = I + alpha [phi]x + beta [phi]x^2 with [phi]x^2 = phi phi^T - theta^2 I (Rodrigues)
+    R_i = [
+        [1.0 - beta * c * c, -alpha * c, beta * a * c],
+        [alpha * c, 1.0 - beta * theta * theta, -alpha * a],
+        [beta * a * c, alpha * a, 1.0 - beta * a * a],
+    ]
+    p_i = [-beta * c * L, alpha * L, beta * a * L]  # p_i = L J_l(phi) e_y, proximal frame
+    if not jacobian:
+        return R_i, p_i, None, None
+    # columns kappa_x, kappa_z, strain of d p_i (proximal frame) and of omega (distal frame)
+    L2 = L * L
+    A1 = gamma - beta  # alpha'(theta)/theta = (cos theta - alpha)/theta^2 = gamma - beta
+    dp_i = [
+        [-L2 * c * a * delta, L2 * (-beta - c * c * delta), -l0_i * R_i[0][1]],
+        [L2 * a * A1, L2 * c * A1, -l0_i * R_i[1][1]],
+        [L2 * (beta + a * a * delta), L2 * a * c * delta, -l0_i * R_i[2][1]],
+    ]
+    om_i = [
+        [L * (1.0 - gamma * c * c), L * gamma * a * c, -l0_i * kx],
+        [-L * beta * c, L * beta * a, 0.0],
+        [L * gamma * a * c, L * (1.0 - gamma * a * a), -l0_i * kz],
+    ]
+    return R_i, p_i, dp_i, om_i
+
+
+def _frame_chain(
+    R: np.ndarray, local_points: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Chain the arcs: the frame at each section's proximal end and each section's end point.
+
+    Parameters
+    ----------
+    R : ndarray, shape (m, 3, 3)
+        Rotation over each section.
+    local_points : ndarray, shape (m, 3)
+        End point of each section in its proximal frame [m].
+
+    Returns
+    -------
+    starts : ndarray, shape (m + 1, 3, 3)
+        ``starts[i]`` the frame at the proximal end of section ``i``; ``starts[m]`` the tip's.
+    ends : ndarray, shape (m, 3)
+        World end point of each section [m].
+    point : ndarray, shape (3,)
+        Tip position ``P`` [m].
+    """
+    m = R.shape[0]
     starts = np.empty((m + 1, 3, 3))
     ends = np.empty((m, 3))
     frame = starts[0] = np.eye(3)
@@ -221,12 +280,37 @@ def tip_kinematics(
         point = point + frame @ local_points[i]
         frame = starts[i + 1] = frame @ R[i]
         ends[i] = point
-    if not jacobian:
-        return TipKinematics(point, frame, None, None)
-    move = np.matmul(
-        starts[:-1], np.array(dp)
-    )  # R_start,i d p_i [section, component, parameter], world
-    omega = np.matmul(starts[1:], np.array(om))  # world rotation of everything distal to section i
+    return starts, ends, point
+
+
+def _tip_jacobian(
+    starts: np.ndarray, ends: np.ndarray, point: np.ndarray, dp: np.ndarray, om: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``dP`` and ``dt`` of every section's parameters: ``R_start,i d p_i + omega x (P - P_end,i)``
+    and ``omega x t``.
+
+    Parameters
+    ----------
+    starts : ndarray, shape (m + 1, 3, 3)
+        Frames from :func:`_frame_chain`.
+    ends : ndarray, shape (m, 3)
+        Section end points from :func:`_frame_chain` [m].
+    point : ndarray, shape (3,)
+        Tip position ``P`` [m].
+    dp : ndarray, shape (m, 3, 3)
+        ``d p_i`` per section, proximal frame.
+    om : ndarray, shape (m, 3, 3)
+        ``omega`` per section, distal frame.
+
+    Returns
+    -------
+    Jp, Jt : ndarray, shape (m, 3, 3)
+        ``dP/dq`` and ``dt/dq``, [section, component, parameter].
+    """
+    m = ends.shape[0]
+    frame = starts[m]
+    move = np.matmul(starts[:-1], dp)  # R_start,i d p_i [section, component, parameter], world
+    omega = np.matmul(starts[1:], om)  # world rotation of everything distal to section i
     # omega x lever = -[lever]x omega and omega x t = -[t]x omega (np.cross is slow on small
     # arrays)
     lever = point - ends
@@ -237,10 +321,4 @@ def tip_kinematics(
     t_skew = np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
     Jp = move - np.matmul(skew, omega)
     Jt = -np.matmul(t_skew, omega)
-    # (m, 3, 3) [section, component, parameter] -> (3, 3m), columns section by section
-    return TipKinematics(
-        point,
-        frame,
-        Jp.transpose(1, 0, 2).reshape(3, 3 * m),
-        Jt.transpose(1, 0, 2).reshape(3, 3 * m),
-    )
+    return Jp, Jt
