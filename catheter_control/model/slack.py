@@ -258,19 +258,7 @@ class SlackSolver:
         scale = abs(y_hat).max()
         tension_tol = self._tension_tolerance * scale
         if tau_hat.min() >= -tension_tol:
-            return SlackSolution(
-                measured,
-                self._zeros.copy(),
-                y_hat,
-                tau_hat,
-                self._A_fk @ y_hat,
-                (),
-                0.0,
-                True,
-                "no slack",
-                0,
-                "taut",
-            )
+            return self._taut(measured, y_hat, tau_hat)
         check = self._check
         if self._reuse and self._previous is not None:
             answer = check(
@@ -302,23 +290,59 @@ class SlackSolver:
                 return answer
             status = f"OSQP answer failed the complementarity check ({status})"
         if self.fallback == "nnls":
-            slack_set = self._slack_set(self._nnls(y_hat) > 0)
-            answer = check(
-                slack_set,
-                measured,
-                y_hat,
-                tau_hat,
-                scale,
-                tension_tol,
-                f"{status}; solved by NNLS",
-                iterations,
-                "nnls",
+            answer = self._nnls_fallback(
+                measured, y_hat, tau_hat, scale, tension_tol, status, iterations
             )
             if answer is not None:
-                self._previous = slack_set
                 return answer
             status += "; NNLS answer failed the complementarity check"
         return self._failed(measured, status, iterations)
+
+    def _taut(self, measured: np.ndarray, y_hat: np.ndarray, tau_hat: np.ndarray) -> SlackSolution:
+        """The answer when every tendon is taut: no slack, the slack-free forward kinematics."""
+        return SlackSolution(
+            measured,
+            self._zeros.copy(),
+            y_hat,
+            tau_hat,
+            self._A_fk @ y_hat,
+            (),
+            0.0,
+            True,
+            "no slack",
+            0,
+            "taut",
+        )
+
+    def _nnls_fallback(
+        self,
+        measured: np.ndarray,
+        y_hat: np.ndarray,
+        tau_hat: np.ndarray,
+        scale: float,
+        tension_tol: float,
+        status: str,
+        iterations: int,
+    ) -> SlackSolution | None:
+        """Pick the slack set by NNLS and check it; None when it fails the complementarity check.
+
+        A passing slack set is remembered for reuse, as one found by OSQP is.
+        """
+        slack_set = self._slack_set(self._nnls(y_hat) > 0)
+        answer = self._check(
+            slack_set,
+            measured,
+            y_hat,
+            tau_hat,
+            scale,
+            tension_tol,
+            f"{status}; solved by NNLS",
+            iterations,
+            "nnls",
+        )
+        if answer is not None:
+            self._previous = slack_set
+        return answer
 
     def _run_osqp(self, y_scaled: np.ndarray) -> tuple[str, int, np.ndarray | None]:
         """Solve the scaled QP for bounds ``l = y_scaled``; return OSQP's status, iterations and
