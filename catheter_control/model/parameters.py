@@ -385,25 +385,7 @@ class CatheterParameters:
         ValueError
             Naming the parameter, the value and what was expected.
         """
-        if not isinstance(values, Mapping):
-            raise ValueError(
-                "catheter parameters: expected a mapping of parameter names to values, got "
-                f"{type(values).__name__}"
-            )
-        flat = {str(k).removeprefix(PARAMETER_PREFIX + "."): v for k, v in values.items()}
-        unknown = sorted(set(flat) - set(PARAMETER_TYPES))
-        if unknown:
-            raise ValueError(
-                f"{PARAMETER_PREFIX}.{unknown[0]}: unknown parameter; expected one of "
-                f"{', '.join(PARAMETER_TYPES)}"
-            )
-        missing = [k for k in PARAMETER_TYPES if k not in flat and k not in OPTIONAL_PARAMETERS]
-        if missing:
-            raise ValueError(
-                f"{PARAMETER_PREFIX}.{missing[0]}: missing; it must be given "
-                f"({PARAMETER_TYPES[missing[0]]})"
-            )
-        v = {k: _typed(k, flat[k], strict_types) for k in flat}
+        v = _typed_values(values, strict_types)
 
         m = len(v["section_lengths"])
         if m == 0:
@@ -415,51 +397,8 @@ class CatheterParameters:
         n = len(v["tendon_names"])
         for key in ("tendon_sections", "tendon_stiffness"):
             _same_length(key, v[key], "tendon_names", n)
-        for i in range(m):
-            positive_number(
-                f"{PARAMETER_PREFIX}.section_lengths[{i}]", v["section_lengths"][i], "m"
-            )
-            positive_number(
-                f"{PARAMETER_PREFIX}.section_axial_stiffness[{i}]",
-                v["section_axial_stiffness"][i],
-                "N",
-            )
-            positive_number(
-                f"{PARAMETER_PREFIX}.section_bending_stiffness[{i}]",
-                v["section_bending_stiffness"][i],
-                "N m^2",
-            )
-        sections = [
-            Section(
-                v["section_lengths"][i],
-                v["section_axial_stiffness"][i],
-                v["section_bending_stiffness"][i],
-            )
-            for i in range(m)
-        ]
-        for j, s in enumerate(v["tendon_sections"]):
-            if not 0 <= s < m:
-                raise ValueError(
-                    f"{PARAMETER_PREFIX}.tendon_sections[{j}]: tendon {v['tendon_names'][j]!r} "
-                    "terminates on "
-                    f"section {s}, but the catheter has sections 0..{m - 1}"
-                )
-        for j, k_t in enumerate(v["tendon_stiffness"]):
-            if math.isnan(k_t) or k_t <= 0:
-                raise ValueError(
-                    f"{PARAMETER_PREFIX}.tendon_stiffness[{j}]: expected K_t > 0 [N] (.inf for an "
-                    f"inextensible tendon), got {k_t}"
-                )
-        locations = _split_locations(v, n)
-        tendons = [
-            Tendon(
-                v["tendon_names"][j],
-                v["tendon_sections"][j],
-                locations[j],
-                v["tendon_stiffness"][j],
-            )
-            for j in range(n)
-        ]
+        sections = _sections(v, m)
+        tendons = _tendons(v, m, n)
         for key in ("tendon_zero_offsets", "tendon_free_lengths"):
             if key in v:
                 _same_length(key, v[key], "tendon_names", n)
@@ -472,6 +411,99 @@ class CatheterParameters:
 
 
 # --------------------------------------------------------------------- helpers
+def _typed_values(values: Mapping[str, Any], strict_types: bool) -> dict[str, Any]:
+    """The ``catheter.*`` parameters without their prefix, each checked against its ROS type.
+
+    Raises
+    ------
+    ValueError
+        On a non-mapping, an unknown or a missing parameter, or a value of the wrong type.
+    """
+    if not isinstance(values, Mapping):
+        raise ValueError(
+            "catheter parameters: expected a mapping of parameter names to values, got "
+            f"{type(values).__name__}"
+        )
+    flat = {str(k).removeprefix(PARAMETER_PREFIX + "."): v for k, v in values.items()}
+    unknown = sorted(set(flat) - set(PARAMETER_TYPES))
+    if unknown:
+        raise ValueError(
+            f"{PARAMETER_PREFIX}.{unknown[0]}: unknown parameter; expected one of "
+            f"{', '.join(PARAMETER_TYPES)}"
+        )
+    missing = [k for k in PARAMETER_TYPES if k not in flat and k not in OPTIONAL_PARAMETERS]
+    if missing:
+        raise ValueError(
+            f"{PARAMETER_PREFIX}.{missing[0]}: missing; it must be given "
+            f"({PARAMETER_TYPES[missing[0]]})"
+        )
+    return {k: _typed(k, flat[k], strict_types) for k in flat}
+
+
+def _sections(v: Mapping[str, Any], m: int) -> list[Section]:
+    """The ``m`` sections of the typed parameters ``v``, each length and stiffness checked > 0.
+
+    Raises
+    ------
+    ValueError
+        Naming the first section value that is not a positive number.
+    """
+    for i in range(m):
+        positive_number(f"{PARAMETER_PREFIX}.section_lengths[{i}]", v["section_lengths"][i], "m")
+        positive_number(
+            f"{PARAMETER_PREFIX}.section_axial_stiffness[{i}]",
+            v["section_axial_stiffness"][i],
+            "N",
+        )
+        positive_number(
+            f"{PARAMETER_PREFIX}.section_bending_stiffness[{i}]",
+            v["section_bending_stiffness"][i],
+            "N m^2",
+        )
+    return [
+        Section(
+            v["section_lengths"][i],
+            v["section_axial_stiffness"][i],
+            v["section_bending_stiffness"][i],
+        )
+        for i in range(m)
+    ]
+
+
+def _tendons(v: Mapping[str, Any], m: int, n: int) -> list[Tendon]:
+    """The ``n`` tendons of the typed parameters ``v``, on a catheter of ``m`` sections.
+
+    Raises
+    ------
+    ValueError
+        On a tendon terminating on no section of the catheter, a stiffness ``K_t`` that is not
+        > 0, or bad tendon locations.
+    """
+    for j, s in enumerate(v["tendon_sections"]):
+        if not 0 <= s < m:
+            raise ValueError(
+                f"{PARAMETER_PREFIX}.tendon_sections[{j}]: tendon {v['tendon_names'][j]!r} "
+                "terminates on "
+                f"section {s}, but the catheter has sections 0..{m - 1}"
+            )
+    for j, k_t in enumerate(v["tendon_stiffness"]):
+        if math.isnan(k_t) or k_t <= 0:
+            raise ValueError(
+                f"{PARAMETER_PREFIX}.tendon_stiffness[{j}]: expected K_t > 0 [N] (.inf for an "
+                f"inextensible tendon), got {k_t}"
+            )
+    locations = _split_locations(v, n)
+    return [
+        Tendon(
+            v["tendon_names"][j],
+            v["tendon_sections"][j],
+            locations[j],
+            v["tendon_stiffness"][j],
+        )
+        for j in range(n)
+    ]
+
+
 def _per_tendon(key: str, value: object, n: int, nonnegative: bool) -> np.ndarray:
     """``value`` (None: zeros) as a read-only finite vector of one length [m] per tendon, >= 0 if
     asked."""
