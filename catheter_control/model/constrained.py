@@ -170,6 +170,49 @@ class ConstrainedSolution:
         )
 
 
+def _check_tensions(min_tension: object, tension_limit: object) -> None:
+    """Check the tension bounds ``0 <= tau_min < tau_max`` [N] (``tau_max`` may be inf).
+
+    Raises
+    ------
+    ValueError
+        Naming the bound, its value and what was expected.
+    """
+    if (
+        isinstance(min_tension, bool)
+        or not isinstance(min_tension, (int, float))
+        or not (math.isfinite(min_tension) and min_tension >= 0)
+    ):
+        raise ValueError(f"min_tension: expected a finite tension >= 0 [N], got {min_tension!r}")
+    if (
+        isinstance(tension_limit, bool)
+        or not isinstance(tension_limit, (int, float))
+        or math.isnan(tension_limit)
+        or tension_limit <= min_tension
+    ):
+        raise ValueError(
+            f"tension_limit: expected a tension > min_tension {min_tension} [N] (inf: none), "
+            f"got {tension_limit!r}"
+        )
+
+
+def _check_displacement_limits(displacement_limits: tuple[float, float]) -> tuple[float, float]:
+    """The displacement limits ``(y_min, y_max)`` [m] as floats, checked ``y_min < y_max``.
+
+    Raises
+    ------
+    ValueError
+        If a limit is NaN or they are not in increasing order.
+    """
+    lower, upper = (float(v) for v in displacement_limits)
+    if math.isnan(lower) or math.isnan(upper) or not lower < upper:
+        raise ValueError(
+            f"displacement_limits: expected (lower, upper) with lower < upper [m], "
+            f"got {displacement_limits!r}"
+        )
+    return lower, upper
+
+
 class TensionConstrainedInverse:
     """Configuration goal -> taut tendon displacements, the QP set up once per catheter.
 
@@ -217,30 +260,8 @@ class TensionConstrainedInverse:
         if (w < 0).any() or not w.any():
             raise ValueError(f"weights: expected values >= 0, not all zero, got {w.tolist()}")
         self.weights = w
-        if (
-            isinstance(min_tension, bool)
-            or not isinstance(min_tension, (int, float))
-            or not (math.isfinite(min_tension) and min_tension >= 0)
-        ):
-            raise ValueError(
-                f"min_tension: expected a finite tension >= 0 [N], got {min_tension!r}"
-            )
-        if (
-            isinstance(tension_limit, bool)
-            or not isinstance(tension_limit, (int, float))
-            or math.isnan(tension_limit)
-            or tension_limit <= min_tension
-        ):
-            raise ValueError(
-                f"tension_limit: expected a tension > min_tension {min_tension} [N] (inf: none), "
-                f"got {tension_limit!r}"
-            )
-        lower, upper = (float(v) for v in displacement_limits)
-        if math.isnan(lower) or math.isnan(upper) or not lower < upper:
-            raise ValueError(
-                f"displacement_limits: expected (lower, upper) with lower < upper [m], "
-                f"got {displacement_limits!r}"
-            )
+        _check_tensions(min_tension, tension_limit)
+        lower, upper = _check_displacement_limits(displacement_limits)
         self.min_tension, self.tension_limit = float(min_tension), float(tension_limit)
         self.displacement_limits = (lower, upper)
         positive_number("regularization", regularization)
@@ -251,8 +272,7 @@ class TensionConstrainedInverse:
         self._WA = w[:, None] * A
         G = A.T @ self._WA
         # the objective divided by the largest eigenvalue of A^T W A (same minimiser): P of order
-        # one,
-        # which OSQP's infeasibility detection needs on weakly actuated catheters
+        # one, which OSQP's infeasibility detection needs on weakly actuated catheters
         self._objective_scale = 1.0 / max(float(np.linalg.eigvalsh(G).max()), np.finfo(float).tiny)
         G = G * self._objective_scale
         self._eps = regularization
@@ -270,12 +290,36 @@ class TensionConstrainedInverse:
         self._l = np.maximum(self._l, -big)
         self._P = 2.0 * (G + self._eps * np.eye(n))
         self._C = np.vstack([H, np.eye(n)])  # constraint rows: tensions [N], displacements [mm]
-        self.problem = osqp.OSQP()
+        self.problem = self._osqp_problem(eps)
+        self._reuse = bool(reuse_active_set)
+        self._B = 2.0 * self._objective_scale * self._WA.T  # -linear = B q
+        # per row: [N], [mm]
+        self._bound = np.where(np.arange(2 * n) < n, BOUND_TOLERANCE, 1e-12 / _UNIT)
+        # the warm path checks C x as R q + r, which differs from H x by rounding: a hair stricter
+        # than _feasible, so that what it accepts is feasible as reported
+        self._l_check = self._l - 0.999 * self._bound
+        self._u_check = self._u + 0.999 * self._bound
+        # ADMM's point meets its bounds to about its tolerance, scaled by the bound's size
+        self._osqp_bound = 1e3 * eps * (1.0 + np.minimum(np.abs(self._l), np.abs(self._u)))
+        # active-set key -> affine KKT solution (or None: singular)
+        self._factors: dict[bytes, tuple | None] = {}
+        # a fresh solver starts from no active bound
+        self._previous = np.zeros(2 * n, dtype=np.int8)
+
+    def _osqp_problem(self, eps: float) -> osqp.OSQP:
+        """The OSQP problem of ``P``, ``C`` and the bounds ``l``, ``u``, set up once per catheter.
+
+        Parameters
+        ----------
+        eps : float
+            OSQP's absolute and relative tolerance.
+        """
+        problem = osqp.OSQP()
         # OSQP's own polishing prints on stdout when nothing is active: the exact active-set step
         # is ours
-        self.problem.setup(
+        problem.setup(
             P=sp.csc_matrix(np.triu(self._P)),
-            q=np.zeros(n),
+            q=np.zeros(self._P.shape[0]),
             A=sp.csc_matrix(self._C),
             l=self._l,
             u=self._u,
@@ -288,24 +332,7 @@ class TensionConstrainedInverse:
             warm_starting=True,
             verbose=False,
         )
-        self._reuse = bool(reuse_active_set)
-        self._B = 2.0 * self._objective_scale * self._WA.T  # -linear = B q
-        self._bound = np.where(
-            np.arange(2 * n) < n, BOUND_TOLERANCE, 1e-12 / _UNIT
-        )  # per row: [N], [mm]
-        # the warm path checks C x as R q + r, which differs from H x by rounding: a hair stricter
-        # than
-        # _feasible, so that what it accepts is feasible as reported
-        self._l_check = self._l - 0.999 * self._bound
-        self._u_check = self._u + 0.999 * self._bound
-        # ADMM's point meets its bounds to about its tolerance, scaled by the bound's size
-        self._osqp_bound = 1e3 * eps * (1.0 + np.minimum(np.abs(self._l), np.abs(self._u)))
-        self._factors: dict[
-            bytes, tuple | None
-        ] = {}  # active-set key -> affine KKT solution (or None: singular)
-        self._previous = np.zeros(
-            2 * n, dtype=np.int8
-        )  # a fresh solver starts from no active bound
+        return problem
 
     def solve(self, goal: object) -> ConstrainedSolution:
         """The taut command for configuration ``goal`` (3 values per section, SI).
