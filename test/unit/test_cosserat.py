@@ -82,13 +82,13 @@ def test_rk4_converges_at_fourth_order_under_step_refinement(default_parameters)
 @settings(max_examples=12, deadline=None)
 @given(catheters(max_sections=3, max_tendons_per_section=3))
 def test_small_loads_agree_with_the_linear_model_to_first_order(params):
-    """Tensions that bend the sections by at most 1e-4 rad: the rod's configuration is the linear
-    model's.
+    """Tensions that bend the sections by at most 1e-4 rad and strain them by at most 1e-4: the
+    rod's configuration is the linear model's.
 
     The rod adds terms of second order (curvature over the deformed length, the tendon's tilt):
     relative differences of the order of the bend angle and of the axial strain (< 1e-4 here); 1e-3
-    relative is
-    the tolerance.
+    relative is the tolerance. Both are bounded: an axially soft catheter (the strategy draws axial
+    stiffness down to 100 N) strains by 1e-3 at the tension of a 1e-4 rad bend.
     """
     model = BeamConfigurationModel(params)
     rod = CosseratRod(params, RodParameters.default(params, steps=8))
@@ -96,7 +96,8 @@ def test_small_loads_agree_with_the_linear_model_to_first_order(params):
     tau = rng.uniform(0, 1, params.n_tendons)
     q = model.configuration_from_tensions(tau)
     bend = np.abs(q.reshape(-1, 3)[:, :2]).max(axis=1) * [s.length for s in params.sections]
-    tau *= 1e-4 / bend.max()
+    strain = np.abs(q.reshape(-1, 3)[:, 2])
+    tau *= 1e-4 / max(bend.max(), strain.max())
     q = model.configuration_from_tensions(tau)
     solution = rod.solve_tensions(tau)
     assert solution.converged
