@@ -43,8 +43,8 @@
     No rosdep key exists for these (rosdep/base.yaml, rosdep/python.yaml), so they are
     not declared here: an unknown key makes `rosdep install` fail. They come from pip
     (setup.py install_requires, pinned in requirements.txt):
-      osqp, mcap, zstandard, lz4, backports.zstd (Python < 3.14), foxglove-sdk
-    e.g. pip install osqp mcap zstandard lz4 backports.zstd foxglove-sdk
+      osqp, mcap, zstandard, lz4, foxglove-sdk
+    e.g. pip install osqp mcap zstandard lz4 foxglove-sdk
   -->
 
   <test_depend>python3-pytest</test_depend>

@@ -42,10 +42,8 @@ INSTALL_REQUIRES = [
     'matplotlib>=3.6,<4',  # demo and identification plots (3.6: Ubuntu 24.04's, for rosdep)
     'rosbags>=0.11,<0.12',  # bags: the recorder builds on its MCAP writer's internals
     'mcap>=1.6,<2',  # bag_recorder --reindex
-    'zstandard>=0.26,<1',  # mcap's zstd chunks (--reindex writes them through mcap)
+    'zstandard>=0.26,<1',  # the recorder's zstd chunks, written through mcap
     'lz4>=4.4,<5',  # the recorder's lz4 chunks
-    # the recorder's zstd chunks (the standard library's compression.zstd from Python 3.14 on)
-    'backports.zstd>=1.0,<2; python_version < "3.14"',
     'canopen>=2.4,<3',  # the CANopen CiA 402 drive backend and the simulated slaves
     'python-can>=4.6,<5',
     'foxglove-sdk>=0.30,<0.31',  # foxglove_view
