@@ -99,8 +99,7 @@ setup(
             'foxglove_view = catheter_control.ros.start:foxglove_view',
         ],
         # drive backends by name (docs/architecture.md section 7); hardware drivers register the
-        # same
-        # way
+        # same way
         'catheter_control.drive_backends': [
             'sim = catheter_control.drive.sim:SimDriveBackend',
             'canopen = catheter_control.drive.canopen:CanopenDriveBackend',

@@ -3,10 +3,9 @@
 
 Simulated CiA 402 slaves on python-can's virtual bus (this process). The SYNC periods are measured
 where a drive sees them: at the slaves' reception (monotonic clock). Two SYNC producers:
-``periodic`` (python-can's
-periodic sender thread) and ``advance`` (one SYNC per backend tick, the tick paced by a sleep loop
-like the node's timer). Baseline in the same run: the ``sim`` backend's ``advance`` loop paced the
-same way (period between calls).
+``periodic`` (python-can's periodic sender thread) and ``advance`` (one SYNC per backend tick, the
+tick paced by a sleep loop like the node's timer). Baseline in the same run: the ``sim`` backend's
+``advance`` loop paced the same way (period between calls).
 
 Run: ``PYTHONPATH=. python benchmarks/canopen.py [--seconds 3]``.
 """

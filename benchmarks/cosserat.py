@@ -56,8 +56,7 @@ STEP_BASES = (
 STEP_DIRECTION = np.array([1.0, -1.0, 0.5, -0.5])
 STEPS_M = (1e-6, 1e-5, 5e-5, 2e-4, 5e-4)
 #: The slew of the plant-rate run: 50 mm/s (the drive's max_setpoint_speed) at 100 Hz, back and
-#: forth over
-#: 2 mm of the fastest spool [m/s, Hz, m].
+#: forth over 2 mm of the fastest spool [m/s, Hz, m].
 SLEW_SPEED, PLANT_RATE, SLEW_AMPLITUDE = 0.05, 100.0, 2e-3
 
 
@@ -286,8 +285,7 @@ def _warm_steps(rod: CosseratRod, repeats: int) -> list[tuple]:
 def _slew(rod: CosseratRod, duration: float) -> dict[bool, np.ndarray]:
     """The plant at its rate under a 50 mm/s slew back and forth (a triangle wave: tendon 0 pulled,
     its antagonist paid out, the distal pair half as fast) for ``duration`` [s], each solve warm
-    from the last:
-    per-solve times [ms], with and without the predictor."""
+    from the last: per-solve times [ms], with and without the predictor."""
     n = int(round(duration * PLANT_RATE))
     velocity = SLEW_SPEED * STEP_DIRECTION  # the fastest spool at the slew speed
     period = 2 * SLEW_AMPLITUDE / SLEW_SPEED

@@ -6,8 +6,7 @@ Run as ``python benchmarks/identify.py`` (``make bench-identify``). Figures:
 * slack-aware forward kinematics + tip of N encoder readings at once
   (:func:`catheter_control.model.batch_configurations`, :func:`~catheter_control.model.batch_tip`)
   per sample, beside the per-sample loop (``SlackSolver`` + ``backbone``) on the same readings, for
-  readings
-  that leave some tendon slack and for taut ones;
+  readings that leave some tendon slack and for taut ones;
 * the cost of building a ``BeamConfigurationModel`` (a fit rebuilds it per residual evaluation);
 * a whole identification of N samples on the default catheter, ~20 parameters (stiffnesses, zero
   offsets, free

@@ -3,12 +3,10 @@ one from its bag.
 
 Run as ``python benchmarks/identify_suite.py`` (``make bench-identify-suite``, ~90 s): the
 simulated drive's plant is the default catheter with the articulating sections' bending stiffness
-x1.3 / x0.7, four tendon
-locations moved by 0.3-0.5 mm and encoder zero errors of -1..1 mm; every other node and the
-commands use the nominal catheter. ``catheter_demo --scenario excite`` records 60 random taut
-commands through the suite (camera
-noise 0.2 mm, 5 % outliers), and the identification from the nominal start is compared with the
-truth.
+x1.3 / x0.7, four tendon locations moved by 0.3-0.5 mm and encoder zero errors of -1..1 mm; every
+other node and the commands use the nominal catheter. ``catheter_demo --scenario excite`` records
+60 random taut commands through the suite (camera noise 0.2 mm, 5 % outliers), and the
+identification from the nominal start is compared with the truth.
 """
 
 import glob

@@ -584,8 +584,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             tip_calls,
         ),
         # task space on the default catheter only: on 40 tendons the set-up takes seconds and a
-        # goal
-        # tenths of a second (4.5 s and 0.3 s at load 14 on 2 cores), which would dominate the run
+        # goal tenths of a second (4.5 s and 0.3 s at load 14 on 2 cores), which would dominate the
+        # run
         run(
             "10-section catheter",
             BeamConfigurationModel(ten_section_catheter()),

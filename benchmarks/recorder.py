@@ -13,12 +13,11 @@ after the other, while this process publishes ``configuration_goal`` at
 * **after**: the defaults: a writer thread behind a bounded queue, reader
   depth 1000, zstd chunks.
 
-Per topic it prints what was published (goals: counted here; the suite's
-topics: what the recorder received plus the gaps in the publishers' sequence
-numbers it saw), received, written (``metadata.yaml``), lost (received, not
-written), missed (never delivered) and the written rate [messages/s: goals over the goal stream's
-time, the others over the recorder's]. The
-machine is shared and noisy: nothing here asserts a timing.
+Per topic it prints what was published (goals: counted here; the suite's topics: what the recorder
+received plus the gaps in the publishers' sequence numbers it saw), received, written
+(``metadata.yaml``), lost (received, not written), missed (never delivered) and the written rate
+[messages/s: goals over the goal stream's time, the others over the recorder's]. The machine is
+shared and noisy: nothing here asserts a timing.
 
 ``--profiles`` (issue 12 §5) instead records the running suite with three
 recorders at once, one per profile (``full``, ``control``, ``compact``; the

@@ -452,8 +452,8 @@ class Harness:
         period = int(_NS / rate)
         k = len(targets)
         # One send at a time, k per period, the targets' order rotated every sample: no target
-        # always follows
-        # the same other one (a systematic bias of the slot would otherwise land on one target).
+        # always follows the same other one (a systematic bias of the slot would otherwise land on
+        # one target).
         schedule = sorted(
             (i * period + ((i + j) % k) * period // k, i, j)
             for i in range(len(goals))

@@ -6,14 +6,12 @@ spool defaults of :class:`~catheter_control.drive.spool.SpoolParameters`):
 
 The Fig. 8 command (eq. 9, and the tension-constrained inverse's) is sent to the simulated drive
 through the safety supervisor, with its feed-forward the tensions the slack-aware model predicts
-for it (what
-``configuration_command`` publishes as ``tendon_command.effort``), on two
-drives that differ only in ``tension_feedforward`` (off: the paper's PD
-servo, the baseline; on). After settling, the steady-state droop
-``y_command - y`` per tendon is the mean over a window of the true spool
-displacement (``y_true``, no encoder quantization) and of the encoder
-reading (``y_measured``, what the drive reports), beside the prediction
-``r^2 (T - T_ff) / kp`` from the plant's true tension ``T``.
+for it (what ``configuration_command`` publishes as ``tendon_command.effort``), on two drives that
+differ only in ``tension_feedforward`` (off: the paper's PD servo, the baseline; on). After
+settling, the steady-state droop ``y_command - y`` per tendon is the mean over a window of the true
+spool displacement (``y_true``, no encoder quantization) and of the encoder reading
+(``y_measured``, what the drive reports), beside the prediction ``r^2 (T - T_ff) / kp`` from the
+plant's true tension ``T``.
 
 Plants: ``linear`` (the slack-aware beam model itself: the model's tension is
 the plant's, so feed-forward leaves only the encoder's count) and

@@ -7,12 +7,10 @@ order:
 * Arguments: ``params_file`` (default: the installed config/catheter.yaml), ``namespace`` (default
   ``/catheter``, as ``catheter_sim --namespace``), ``record`` (a bag path; empty = no recording),
   ``storage`` (mcap | sqlite3), ``profile`` (full | control | compact), ``foxglove_port`` (also run
-  the live view),
-  ``manual_activation`` (true: leave the managed ``tendon_drive`` unconfigured). All are
-  checked before any node starts (``catheter_control.tools.launcher.suite_arguments``); a bad one
-  ends the launch with its reason and a non-zero exit status. Arguments are text, never evaluated
-  as Python, and reach
-  the nodes as strings (``record:=2024`` is the folder ``2024``).
+  the live view), ``manual_activation`` (true: leave the managed ``tendon_drive`` unconfigured).
+  All are checked before any node starts (``catheter_control.tools.launcher.suite_arguments``); a
+  bad one ends the launch with its reason and a non-zero exit status. Arguments are text, never
+  evaluated as Python, and reach the nodes as strings (``record:=2024`` is the folder ``2024``).
 * One suite per namespace, as ``catheter_sim``: a namespace where a node of the suite is on the
   graph already
   ends the launch before any node starts

@@ -6,8 +6,8 @@ test/system``).
 
 The load processes are started before pytest and stopped after it whatever happens: tests failing,
 Ctrl-C, SIGTERM (``finally``); and each stops by itself when this runner is gone (it watches its
-parent's pid), so even a
-killed runner leaves none behind. Prints the run's duration; exits with pytest's code.
+parent's pid), so even a killed runner leaves none behind. Prints the run's duration; exits with
+pytest's code.
 """
 
 from __future__ import annotations

@@ -340,9 +340,8 @@ class ConfigurationCommander:
                 f"twice the catheter's length {reach:.3g} m of catheter_base (in metres)"
             )
         # a stream of tip goals continues from the last task-space solution (TipInverse keeps it),
-        # not from the
-        # corrected command: the closed-loop correction must not move the redundancy resolution to
-        # another branch
+        # not from the corrected command: the closed-loop correction must not move the redundancy
+        # resolution to another branch
         start = (
             None
             if self.tip_goal_active
@@ -571,9 +570,8 @@ class ConfigurationCommander:
         scale = np.sqrt(np.sum(inverse.weights * reference**2))
         unreached = solution.weighted_error > REALISED_TOLERANCE * (1.0 + scale)
         # a limit binds: a tension limit or a displacement limit (an unused tendon on its
-        # pre-tension floor is
-        # normal operation, not saturation; the closed loop's back-calculation handles what it
-        # leaves)
+        # pre-tension floor is normal operation, not saturation; the closed loop's back-calculation
+        # handles what it leaves)
         saturated = bool(
             solution.displacement_bounds_active
             or any(
@@ -627,8 +625,7 @@ class ConfigurationCommander:
         )
         if solution.unreachable:
             # eq. 9 is least squares: what it cannot reach (a rank-deficient W A, or more weighted
-            # entries than
-            # tendons) is named, and the command is the minimum-norm one for the rest
+            # entries than tendons) is named, and the command is the minimum-norm one for the rest
             status, message = (
                 "WARN",
                 (

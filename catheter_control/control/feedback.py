@@ -369,10 +369,9 @@ class TipFeedback(IntegralFeedback):
 
         A held row ``j`` is released when the inverse no longer reports it on a bound (if
         ``realize`` reports that), or when the step without it (the others held) no longer pushes
-        into its bound: its multiplier
-        has the wrong sign. Testing against the free step only would keep a row held
-        while the free step pushes into it even when the others' step would not, and the loop
-        stalls short of a goal it can reach (two floors held where one binds).
+        into its bound: its multiplier has the wrong sign. Testing against the free step only would
+        keep a row held while the free step pushes into it even when the others' step would not,
+        and the loop stalls short of a goal it can reach (two floors held where one binds).
         """
         G, on_bound = self._G, self._on_bound()  # the realize of the current reference ran last
         blocked = {

@@ -2,8 +2,7 @@
 
 A measurement whose error lies far from the median of the recent errors is rejected, the gate
 widened to the recent noise (median and MAD per component), so that noise is integrated and the
-gate cannot bias the loop.
-Plain numpy (and scipy's normal quantile); no rclpy.
+gate cannot bias the loop. Plain numpy (and scipy's normal quantile); no rclpy.
 """
 
 from __future__ import annotations
@@ -16,17 +15,14 @@ import numpy as np
 from scipy.special import ndtri
 
 #: The outlier gate widens to this many robust standard deviations (``1.4826 MAD``, per component,
-#: combined by the
-#: gate's own distance) of the recent errors: a Gaussian sample lies beyond it with a chance below
-#: 1e-4 even with
-#: the MAD of 15 samples underestimating sigma by a third, so noise is integrated, never rejected
-#: as an outlier.
+#: combined by the gate's own distance) of the recent errors: a Gaussian sample lies beyond it with
+#: a chance below 1e-4 even with the MAD of 15 samples underestimating sigma by a third, so noise
+#: is integrated, never rejected as an outlier.
 NOISE_WIDTH = 5.0
 #: A Gaussian's standard deviation per median absolute deviation, ``1 / Phi^-1(3/4)`` (1.4826).
 MAD_TO_SIGMA = float(1.0 / ndtri(0.75))
 #: Fewest errors (the one tested included) whose median can tell an outlier from its neighbours:
-#: with two, either
-#: may be the outlier, so both are accepted.
+#: with two, either may be the outlier, so both are accepted.
 MIN_GATE_SAMPLES = 3
 #: The reason of a rejected outlier (``FeedbackUpdate.reason`` starts with it).
 OUTLIER = "outlier"
@@ -38,9 +34,8 @@ class OutlierGate:
 
     ``threshold`` is the gate's radius in ``distance`` (the tip's Euclidean norm, or a section's
     curvature), widened to :data:`NOISE_WIDTH` robust standard deviations of the window. The window
-    holds the last ``window``
-    errors checked, rejected ones included: comparing with the accepted ones only would let the
-    gate follow its own choices (the bias this gate exists to avoid).
+    holds the last ``window`` errors checked, rejected ones included: comparing with the accepted
+    ones only would let the gate follow its own choices (the bias this gate exists to avoid).
     """
 
     threshold: float

@@ -221,10 +221,10 @@ class TipInverse:
         self._build_constraints(model, lower, upper)
         self._setup_qp(n)
         self._last: np.ndarray | None = None
-        # pre-tension (every tendon at min_tension), made feasible: the default start
-        # a hair above the floor: strictly inside the tightened tension bounds, so no QP is needed
-        # to start from it
-        # (on an ill-conditioned C_m, e.g. inextensible tendons, that projection QP is what fails)
+        # pre-tension (every tendon at min_tension), made feasible: the default start a hair above
+        # the floor: strictly inside the tightened tension bounds, so no QP is needed to start from
+        # it (on an ill-conditioned C_m, e.g. inextensible tendons, that projection QP is what
+        # fails)
         rest = (
             model.compliance_matrix
             @ np.full(n, self.min_tension + 10.0 * _MARGIN * (1.0 + self.min_tension))
@@ -248,8 +248,7 @@ class TipInverse:
     ) -> None:
         """The QP's constraint rows ``lo <= C y <= hi`` (y in mm): tensions, displacements, each
         section's curvature polygon and axial strain; ``_lo``, ``_hi`` tightened by ``_MARGIN`` and
-        clipped to OSQP's
-        infinity."""
+        clipped to OSQP's infinity."""
         m, n = model.n_sections, model.n_tendons
         self._A = model.forward_matrix * _UNIT  # configuration per mm
         H = model.tension_stiffness_matrix * _UNIT  # N per mm
@@ -524,9 +523,8 @@ class TipInverse:
                 creeping = creeping + 1 if progress <= _FTOL * cost else 0
                 if creeping >= 2:
                     # two accepted steps in a row gain next to nothing: stationary (scipy's ftol
-                    # test); a far,
-                    # unreachable goal's large residual makes Gauss-Newton creep there for ever
-                    # otherwise
+                    # test); a far, unreachable goal's large residual makes Gauss-Newton creep
+                    # there for ever otherwise
                     return x, cost, k + 1, self._reached(kin, goal, goal_t, weight), True
                 lam, nu = lam * max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3), 2.0
             else:

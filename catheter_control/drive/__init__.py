@@ -49,8 +49,7 @@ __all__ = [
 
 def __getattr__(name: str):
     # SimDriveBackend on first use: drive/sim.py imports sim/, which imports the servo parameters
-    # and the
-    # CiA 402 protocol from drive/; importing it here would make that a circular import.
+    # and the CiA 402 protocol from drive/; importing it here would make that a circular import.
     if name == "SimDriveBackend":
         from .sim import SimDriveBackend
 

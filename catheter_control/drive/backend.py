@@ -337,8 +337,7 @@ class TendonDriveBackend(abc.ABC):
 
         A hardware backend whose ``enabled`` turned False on its own (a drive fault with its error
         code, a lost heartbeat, a stopped process-data stream) says here which drive and why; the
-        supervisor puts it in the
-        ``drive_disabled`` fault's detail.
+        supervisor puts it in the ``drive_disabled`` fault's detail.
         """
         return None
 

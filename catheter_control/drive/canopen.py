@@ -506,8 +506,7 @@ class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonD
 
     def disable(self) -> None:
         # Thread-safe: a flag, a counter and two RPDOs per drive sent from the calling thread
-        # (quick stop, then
-        # disable voltage: switch on disabled whatever 0x605A says).
+        # (quick stop, then disable voltage: switch on disabled whatever 0x605A says).
         try:
             self._stop_all()
         except Exception:  # noqa: BLE001
@@ -561,10 +560,8 @@ class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonD
     def advance(self, duration_s: float) -> None:
         """Hardware time passes by itself: send the process data (and the SYNC with ``sync_source:
         advance``; the master heartbeat every ``heartbeat_period``), then check heartbeats, TPDOs
-        and statuswords; a problem stops
-        all drives and sets :attr:`fault`. Never waits on the bus: no SDO here (a drive's
-        ``0x603F`` after a fault
-        is read by a helper thread)."""
+        and statuswords; a problem stops all drives and sets :attr:`fault`. Never waits on the bus:
+        no SDO here (a drive's ``0x603F`` after a fault is read by a helper thread)."""
         self._check_open()
         if (
             isinstance(duration_s, bool)
@@ -714,8 +711,8 @@ class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonD
     def status_values(self) -> dict[str, object]:
         """Bus, SYNC (rate asked for and achieved, from node 1's TPDOs), master heartbeat id, and
         per node: CiA 402 state, NMT state from its heartbeat, last error code (EMCY, or ``0x603F``
-        read after a fault), quick stop
-        option code ``0x605A`` read at configure; ``drive_fault`` (the cause, or none)."""
+        read after a fault), quick stop option code ``0x605A`` read at configure; ``drive_fault``
+        (the cause, or none)."""
         if not self._closed:
             self._check_open()  # the old contract: a backend built by hand reports once started
         values: dict[str, object] = {

@@ -243,8 +243,7 @@ def probe(
 
     Adds the nodes to ``network`` (``RemoteNode`` of ``eds``) if they are not there yet, in the
     calling thread, so an unreadable ``eds`` is an error of its own and never taken for silent
-    drives. A node that answers with
-    an SDO abort has answered (device type :data:`PROBE_ABORTED`).
+    drives. A node that answers with an SDO abort has answered (device type :data:`PROBE_ABORTED`).
 
     Raises
     ------
@@ -299,9 +298,9 @@ class RunningTime:
 
     The master's deadlines (start-up, state transitions) are judged on it: a process descheduled by
     a busy host sees one long step in which none of its threads ran and no answer could be read;
-    counting it in full would
-    take the host's stall for the drives'. With ``cap`` half the deadline a deadline passes only
-    over at least two runs of the caller, each of which gave the receive thread its turn.
+    counting it in full would take the host's stall for the drives'. With ``cap`` half the deadline
+    a deadline passes only over at least two runs of the caller, each of which gave the receive
+    thread its turn.
     """
 
     def __init__(self, clock: Callable[[], float], cap: float) -> None:
@@ -323,15 +322,13 @@ class StreamSilence:
 
     :meth:`update` is called at each check with the time of every stream's newest frame (the
     receive thread's reading of ``clock``) and the check's reference time. A stream with a new
-    frame since the previous check is
-    silent for its age; one without grows by the time since the previous check. Every step counts
-    at most ``cap`` = ``timeout / 2``: after a stall of the whole process (its tick, SYNC and
-    receive threads descheduled
-    together, the drives' frames queued unread) the first check sees every stream as old as the
-    stall, which is the host's silence, not the drives'. A stream is so judged silent only over at
-    least two checks, and by then
-    the receive thread has had its turn; a silent drive is still caught after ``timeout`` of
-    regular checks.
+    frame since the previous check is silent for its age; one without grows by the time since the
+    previous check. Every step counts at most ``cap`` = ``timeout / 2``: after a stall of the whole
+    process (its tick, SYNC and receive threads descheduled together, the drives' frames queued
+    unread) the first check sees every stream as old as the stall, which is the host's silence, not
+    the drives'. A stream is so judged silent only over at least two checks, and by then the
+    receive thread has had its turn; a silent drive is still caught after ``timeout`` of regular
+    checks.
     """
 
     def __init__(self, n: int, timeout: float) -> None:

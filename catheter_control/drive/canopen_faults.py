@@ -26,9 +26,8 @@ class CanopenFaultRecord:
     def _record(self, cause: str, read_codes: bool = False) -> None:
         """Keep the first cause of a drop-out, with the error codes known now (the EMCYs');
         ``read_codes``: the drives' ``0x603F`` are then read by a helper thread, which adds the
-        codes found to :attr:`fault` and the
-        status (never on the caller's thread: a silent drive would block it for 2 x
-        ``sdo_timeout``)."""
+        codes found to :attr:`fault` and the status (never on the caller's thread: a silent drive
+        would block it for 2 x ``sdo_timeout``)."""
         with self._lock:
             codes = {a: int(c) for a, c in enumerate(self._error_codes) if c}
             if self._fault is None:  # the first cause is the one to report; enable() clears it

@@ -102,8 +102,7 @@ class CanopenWatch:
 
         ``periodic``: now. ``advance``: no SYNC goes out while the node does not tick (inactive),
         so one is sent here and the TPDOs it triggers are waited for (up to ``pdo_timeout``); the
-        reference is that SYNC's time,
-        as in :meth:`advance`.
+        reference is that SYNC's time, as in :meth:`advance`.
         """
         if self.sync_source != "advance":
             return self._clock()
@@ -147,8 +146,8 @@ class CanopenWatch:
     def _enable_health(self) -> str | None:
         """The bus checked at enable: :meth:`_health` until every node has sent a TPDO and a
         heartbeat since the enable began, or one of them is silent beyond its timeout (a stall of
-        this process just before the enable
-        is not the drives' silence; a silent drive still fails the enable)."""
+        this process just before the enable is not the drives' silence; a silent drive still fails
+        the enable)."""
         start = self._clock()
         while True:
             reference = self._fresh_sync_reference()

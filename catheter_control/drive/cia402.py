@@ -62,9 +62,8 @@ QUICK_STOP_OPTIONS = range(0, 9)
 #: States in which a drive's power stage produces torque.
 POWERED_STATES = ("OPERATION ENABLED", "QUICK STOP ACTIVE")
 #: PDO mapping the backend writes: RPDO1 = controlword, target position, torque offset, applied on
-#: reception
-#: (transmission type 255); TPDO1 = statusword, position actual, torque actual, sent on every SYNC
-#: (type 1).
+#: reception (transmission type 255); TPDO1 = statusword, position actual, torque actual, sent on
+#: every SYNC (type 1).
 RPDO1_OBJECTS, RPDO1_TRANSMISSION = (0x6040, 0x607A, 0x60B2), 255
 TPDO1_OBJECTS, TPDO1_TRANSMISSION = (0x6041, 0x6064, 0x6077), 1
 #: Device type ``0x1000`` low word of a CiA 402 drive.

@@ -15,20 +15,17 @@ class CommanderGate:
 
     The node gives it the publishers of the command topic on the graph (:meth:`graph`: endpoint GID
     -> node name) and, for each message, its writer's publication sequence number (:meth:`admit`).
-    Jazzy's rclpy
-    ``MessageInfo`` carries no publisher GID, so a message is told from its writer by the sequence
-    numbers, which every writer counts 1, 2, 3, ... on its own:
+    Jazzy's rclpy ``MessageInfo`` carries no publisher GID, so a message is told from its writer by
+    the sequence numbers, which every writer counts 1, 2, 3, ... on its own:
 
     * the first message starts the commander's stream; the commander is the publisher on the graph
       then
       (identified once the graph lists exactly one publisher: the graph may lag the first message);
     * each message belongs to the stream it continues: the one whose last number is one below it,
-      else
-      (messages lost) the one whose last number is the nearest below it; a message continuing no
-      stream (numbered at or below all of them) starts another publisher's stream. Only the
-      commander's stream is
-      accepted; the others are refused, naming the other publishers on the graph. This holds in
-      whatever order the streams' messages arrive;
+      else (messages lost) the one whose last number is the nearest below it; a message continuing
+      no stream (numbered at or below all of them) starts another publisher's stream. Only the
+      commander's stream is accepted; the others are refused, naming the other publishers on the
+      graph. This holds in whatever order the streams' messages arrive;
     * two streams at the same count (two publishers started together, in lock-step) cannot be told
       apart:
       their messages are all refused (the drive holds and says why) until one of them leaves;

@@ -71,8 +71,7 @@ def shared_schemas() -> dict[str, Schema]:
 
     Each backend's :meth:`~catheter_control.drive.backend.TendonDriveBackend.shared_schemas` (the
     ``sim`` backend's ``rod.*``, the Cosserat plant's): a parameter file gives them to every node
-    under ``/**``, so
-    every node accepts their valid names
+    under ``/**``, so every node accepts their valid names
     (:func:`catheter_control.ros.parameters.reject_unknown_parameters`). A backend that cannot be
     loaded shares nothing here (``tendon_drive`` reports its error when it is asked for).
     """
@@ -103,8 +102,7 @@ def simulated_cia402_slaves(
     The CANopen backend drives whatever answers on its bus; for this option its
     :meth:`~catheter_control.drive.canopen.CanopenDriveBackend.from_parameters` has them built here
     (by the ``sim`` backend's :func:`~catheter_control.drive.sim.start_simulated_slaves`: its
-    spools and plant) and
-    hands them in, so the hardware backend imports nothing of the simulation.
+    spools and plant) and hands them in, so the hardware backend imports nothing of the simulation.
 
     Raises
     ------

@@ -101,10 +101,9 @@ class SimDriveBackend(TendonDriveBackend):
     max_advance_wall_time : float or None
         Wall-clock budget [s] of one :meth:`advance` (> 0; None: none). Once a call has taken
         longer, its remaining servo steps are dropped: simulated time falls behind real time, as in
-        any simulator whose
-        physics cannot keep up, rather than the drive loop stalling behind a slow plant (a Cosserat
-        rod's solve). Keep it below the drive's ``loop_timeout``. A call overruns it by at most one
-        servo step.
+        any simulator whose physics cannot keep up, rather than the drive loop stalling behind a
+        slow plant (a Cosserat rod's solve). Keep it below the drive's ``loop_timeout``. A call
+        overruns it by at most one servo step.
     clock : callable, optional
         The wall clock [s] the budget and the real-time factor are measured on (default
         :func:`time.perf_counter`; a test injects its own).
@@ -217,8 +216,7 @@ class SimDriveBackend(TendonDriveBackend):
 
     def disable(self) -> None:
         # Thread-safe by being one flag: advance() reads it at every servo step, so a disable from
-        # the
-        # loop watchdog's thread takes effect from the next step even in the middle of an
+        # the loop watchdog's thread takes effect from the next step even in the middle of an
         # advance().
         self._enabled = False
 
@@ -339,9 +337,8 @@ class SimDriveBackend(TendonDriveBackend):
     def status_values(self) -> dict[str, object]:
         """Simulated time [s], servo steps, the tension feed-forward (on/off, the largest torque [N
         m]) and whether the simulation keeps up: ``sim_time_dropped_s`` (simulated time the
-        wall-clock budget dropped,
-        in total [s]), ``sim_overruns`` (:meth:`advance` calls that dropped steps),
-        ``real_time_factor`` (simulated per wall-clock second over the last
+        wall-clock budget dropped, in total [s]), ``sim_overruns`` (:meth:`advance` calls that
+        dropped steps), ``real_time_factor`` (simulated per wall-clock second over the last
         :data:`REAL_TIME_FACTOR_WINDOW` of wall time between
         :meth:`advance` calls; NaN before the first window) and ``max_advance_wall_time_s``."""
         return {
@@ -521,8 +518,7 @@ def start_simulated_slaves(
 
     The spools have the backend's radius and ``counts_per_rev * gear_ratio`` counts per revolution,
     a torque limit of the rated torque at the spool (``0x6072`` = 1000 per mille), no torque-sensor
-    noise, and the linear
-    (slack-aware beam) plant.
+    noise, and the linear (slack-aware beam) plant.
 
     Returns
     -------

@@ -43,9 +43,8 @@ FAULTS = (FAULT_TENSION, FAULT_ESTOP, FAULT_DRIVE, FAULT_LOOP)
 #: for good).
 REFUSAL_REPORT_PERIOD = 2.0
 #: Feed-forward tensions down to this much below zero [N] are a model solver's round-off (eq. 8's
-#: complementarity
-#: tolerance) and taken as 0; anything more negative is refused (a tendon only pulls). Far below
-#: sensor noise.
+#: complementarity tolerance) and taken as 0; anything more negative is refused (a tendon only
+#: pulls). Far below sensor noise.
 FEEDFORWARD_NEGATIVE_TOLERANCE = 1e-6
 
 

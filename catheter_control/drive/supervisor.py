@@ -227,10 +227,9 @@ class DriveSupervisor(SupervisorReport):
         motors on,
                                                            else DISABLED
         ENABLED: not stale --no command for command_timeout (update)--> stale (holding)
-        --command()--> not stale any      --loop_stalled() (the LoopWatchdog disabled the
-        motors)--> FAULT(loop_timeout), motors off
-        any      --restore_fault(reason) (latched before this supervisor existed)--> FAULT(reason),
-        motors off
+        --command()--> not stale any --loop_stalled() (the LoopWatchdog disabled the motors)-->
+        FAULT(loop_timeout), motors off any --restore_fault(reason) (latched before this supervisor
+        existed)--> FAULT(reason), motors off
 
     * **DISABLED** (initial; construction disables the backend): motors off. Commands are checked
       and clipped but

@@ -45,10 +45,9 @@ COMMAND_TOLERANCE = 1e-6
 MIN_SAMPLES = 3
 
 #: Most rows :func:`read_csv` reads unless told otherwise (``catheter_identify --max-rows``): a fit
-#: costs ~7 s per
-#: 1000 samples of 21 parameters (README, "Identification"), so 10^5 rows are already ~10 minutes;
-#: beyond, the log is
-#: most likely not a settled-sample log (a raw 1 kHz stream: thin it to its settled samples first).
+#: costs ~7 s per 1000 samples of 21 parameters (README, "Identification"), so 10^5 rows are
+#: already ~10 minutes; beyond, the log is most likely not a settled-sample log (a raw 1 kHz
+#: stream: thin it to its settled samples first).
 MAX_ROWS = 100_000
 
 #: Read progress is reported every this many rows.
@@ -57,8 +56,8 @@ PROGRESS_ROWS = 50_000
 #: Length resolution [m] a coordinate must keep for the fit: well below any tracker's noise.
 RESOLVED_LENGTH = 1e-6
 #: Largest magnitude [m] of a length in a log: beyond it a float64 no longer resolves
-#: RESOLVED_LENGTH (its spacing
-#: there is |x| eps), and squares of residuals overflow long before 1e300.
+#: RESOLVED_LENGTH (its spacing there is |x| eps), and squares of residuals overflow long before
+#: 1e300.
 MAX_LENGTH = RESOLVED_LENGTH / float(np.finfo(float).eps)
 
 #: The command that repairs a killed recorder's bag (named in read_bag's messages).
@@ -175,8 +174,8 @@ def commands_from_displacements(
 def canonical_commands(samples: Samples) -> np.ndarray:
     """The distinct command indices of ``samples`` ordered by their content, not by their numbering
     or the order of the samples: by each command's earliest sample time, then its mean reading
-    (lexicographic). What the seeded
-    split draws from; for samples in time order it is the commands' numbering order."""
+    (lexicographic). What the seeded split draws from; for samples in time order it is the
+    commands' numbering order."""
     commands, inverse = np.unique(samples.command, return_inverse=True)
     means = np.zeros((commands.size, samples.displacements.shape[1]))
     np.add.at(means, inverse, samples.displacements)
@@ -237,9 +236,8 @@ def read_csv(
     path : str or Path
         The file (UTF-8, a byte-order mark allowed): a header row ``time,<tendon
         names>,tip_x,tip_y,tip_z`` and optionally ``tangent_x,tangent_y,tangent_z``, in any column
-        order; rows in any order. Cells are numbers in
-        decimal or scientific notation (:func:`~catheter_control.model.checks.parse_real`: not
-        ``1_5``).
+        order; rows in any order. Cells are numbers in decimal or scientific notation
+        (:func:`~catheter_control.model.checks.parse_real`: not ``1_5``).
     tendon_names : sequence of str
         The tendons, named as in the parameter file; the columns are returned in this order.
     units : {"m", "mm"}
@@ -404,8 +402,7 @@ def _csv_samples(
     tip_columns, tangent_columns = list(TIP_COLUMNS), list(TANGENT_COLUMNS)
     column = {name: i for i, name in enumerate(header)}
     # time order, ties by the other columns in a fixed order: the same log with its rows (or
-    # columns) in another
-    # order is the same data set, sample for sample
+    # columns) in another order is the same data set, sample for sample
     keys = ["time", *tendon_names, *tip_columns, *(tangent_columns if has_tangent else [])]
     order = np.lexsort(data[:, [column[k] for k in keys]].T[::-1])
     data, file_lines = data[order], np.asarray(lines)[order]
@@ -651,9 +648,8 @@ def _encoders_steady(
     """Whether the encoders were settled around each stamp (:class:`SettleThresholds`)."""
     ok = np.empty(stamps.size, bool)
     for i, (s, k) in enumerate(zip(stamps, pick)):
-        # steady over the window before the stamp and up to the pairing gap after it (the
-        # reading paired may
-        # precede a ramp the measurement already caught)
+        # steady over the window before the stamp and up to the pairing gap after it (the reading
+        # paired may precede a ramp the measurement already caught)
         window = (t_enc >= s - thresholds.window) & (t_enc <= s + thresholds.max_pairing_gap)
         window[k] = True
         t_w, y_w = t_enc[window], y_enc[window]

@@ -17,8 +17,7 @@ import numpy as np
 from ..model import BeamConfigurationModel
 
 #: Every tendon's nominal-model tension of an excitation command at least this [N] (taut, with
-#: margin over the
-#: commander's ``min_tension``).
+#: margin over the commander's ``min_tension``).
 EXCITE_MIN_TENSION = 0.3
 #: ... and at most this [N]: a true catheter stiffer than the nominal one pulls harder (the drive
 #: faults at 20 N).

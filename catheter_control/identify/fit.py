@@ -78,18 +78,17 @@ from .residuals import Residuals, predict, predict_tips  # noqa: F401
 _Residuals, _select_fixed = Residuals, select_fixed
 
 #: Weight [m] of the first (linear) pass's pull towards the start, per RESOLUTION of a parameter:
-#: negligible
-#: against 1000 samples' residuals, decisive only along directions the linear model does not see.
+#: negligible against 1000 samples' residuals, decisive only along directions the linear model does
+#: not see.
 PRIOR_WEIGHT = 1e-5
 #: soft-L1 scale [m] of the first pass, before the noise is known.
 INITIAL_F_SCALE = 1e-3
 #: f_scale = this many robust noise standard deviations in the second pass.
 F_SCALE_NOISE_MULTIPLE = 3.0
 #: Least span of the tracked points, as a fraction of the articulated length, a log must have: tips
-#: that move less
-#: than 1 % of it (0.6 mm on a 64 mm robot) bend it by about half a degree, within a tracker's
-#: noise -- nothing is
-#: identifiable from that, and it is what a log in metres read as millimetres looks like.
+#: that move less than 1 % of it (0.6 mm on a 64 mm robot) bend it by about half a degree, within a
+#: tracker's noise -- nothing is identifiable from that, and it is what a log in metres read as
+#: millimetres looks like.
 MIN_TIP_SPAN = 0.01
 #: How to read a log in other units (the message of :func:`check_plausible`).
 UNITS_HINT = "a log in other units than read? catheter_identify --units m|mm"
@@ -283,10 +282,8 @@ def fit_warnings(
 ) -> list[str]:
     """One line per fitted parameter not to trust: on a bound (least_squares' active set) or with a
     standard error larger than its value. The registration's entries are coordinates of a frame (a
-    position about the tracker's
-    arbitrary origin, a rotation increment that is 0 at the start by construction): near 0 they are
-    no less
-    determined, so only their bounds count."""
+    position about the tracker's arbitrary origin, a rotation increment that is 0 at the start by
+    construction): near 0 they are no less determined, so only their bounds count."""
     out = []
     for k in free:
         e = mapping.entries[k]
@@ -487,14 +484,11 @@ def _staged_fit(
     f_scale."""
     residuals = passes.residuals
     # first without slack (eq. 5): a nominal start often has some tendon slack in most samples,
-    # where its
-    # offset has no gradient and the slack-aware fit cannot move it back. The linear model cannot
-    # see some
-    # directions the slack-aware one does (the common mode of a symmetric robot's zero offsets only
-    # strains it
-    # axially, until a tendon goes slack): a weak pull towards the start (PRIOR_WEIGHT) keeps this
-    # first pass
-    # from wandering along them; the slack-aware pass (eq. 8) after it has none.
+    # where its offset has no gradient and the slack-aware fit cannot move it back. The linear
+    # model cannot see some directions the slack-aware one does (the common mode of a symmetric
+    # robot's zero offsets only strains it axially, until a tendon goes slack): a weak pull towards
+    # the start (PRIOR_WEIGHT) keeps this first pass from wandering along them; the slack-aware
+    # pass (eq. 8) after it has none.
     residuals.slack = False
     residuals.prior = np.array(
         [PRIOR_WEIGHT / RESOLUTION[e.group] for e in passes.mapping.entries]

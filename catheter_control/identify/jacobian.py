@@ -11,9 +11,9 @@ A fit's residuals depend on the parameters through (eqs. 4, 5, 8, 10):
 
 Differentiating, per parameter ``k`` (``d`` = ``d/dx_k``)::
 
-    dC    = dD^T L_0 K_m^-1 D + D^T L_0 K_m^-1 dD + D^T L_0 d(K_m^-1) D + d(L_t K_t^-1)
-    dtau_T = C_TT^-1 (dy_hat_T - (dC tau)_T),   dtau_S = 0
-    dq    = d(K_m^-1) D tau + K_m^-1 dD tau + K_m^-1 D dtau
+    dC = dD^T L_0 K_m^-1 D + D^T L_0 K_m^-1 dD + D^T L_0 d(K_m^-1) D + d(L_t K_t^-1) dtau_T =
+    C_TT^-1 (dy_hat_T - (dC tau)_T), dtau_S = 0 dq = d(K_m^-1) D tau + K_m^-1 dD tau + K_m^-1 D
+    dtau
 
 (i.e. ``dA = d(K_m^-1 D) C_m^-1 - K_m^-1 D C_m^-1 dC C_m^-1`` on a taut sample).
 The derivative is exact wherever the slack set does not change under the

@@ -42,12 +42,11 @@ class FitOptions:
     jacobian : str
         ``"analytic"``: the residuals' Jacobian by the chain rule (:mod:`.jacobian`; each sample's
         slack set held fixed) for the steps and the covariance; ``"2-point"`` (or ``"3-point"``):
-        scipy's finite differences for the
-        steps and central differences for the covariance (the default: on a poorly posed start -- a
-        symmetric single-section robot whose offsets' common mode only strains it -- the analytic
-        steps reached a worse local
-        minimum in a test, 0.84 mm held out against 0.31 mm; the analytic path is 2-3 x faster and
-        equals central differences to ~5e-8 where both are defined).
+        scipy's finite differences for the steps and central differences for the covariance (the
+        default: on a poorly posed start -- a symmetric single-section robot whose offsets' common
+        mode only strains it -- the analytic steps reached a worse local minimum in a test, 0.84 mm
+        held out against 0.31 mm; the analytic path is 2-3 x faster and equals central differences
+        to ~5e-8 where both are defined).
     """
 
     groups: Sequence[str] = PRESETS["basic"]

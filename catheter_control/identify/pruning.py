@@ -16,8 +16,8 @@ from .parameter_map import ParameterEntry, ParameterMap
 
 
 #: Which parameter of an inseparable pair is fixed first (higher = fixed first). The registration
-#: is never fixed:
-#: a tracker frame is always needed, and a wrong one fixed would bias every other parameter.
+#: is never fixed: a tracker frame is always needed, and a wrong one fixed would bias every other
+#: parameter.
 FIX_PRIORITY = {
     "free_lengths": 6,
     "Kt": 5,
@@ -29,16 +29,13 @@ FIX_PRIORITY = {
 }
 
 #: A pair of parameters more correlated than this cannot be told apart by the data (variance
-#: inflation 1/(1 - 0.98^2)
-#: = 25) -- when it matters: see RESOLUTION.
+#: inflation 1/(1 - 0.98^2) = 25) -- when it matters: see RESOLUTION.
 CORRELATION_LIMIT = 0.98
 #: Standard error (fit coordinates: log for stiffnesses, m, rad) up to which a parameter counts as
-#: determined even
-#: when correlated with another: with 1000 samples at 0.2 mm noise the zero offsets correlate at
-#: 0.98 with each
-#: other and the registration's rotation with its translation at 0.99, and are still determined to
-#: ~0.05 mm /
-#: 1 mrad; fixing them at a wrong start value would bias everything else.
+#: determined even when correlated with another: with 1000 samples at 0.2 mm noise the zero offsets
+#: correlate at 0.98 with each other and the registration's rotation with its translation at 0.99,
+#: and are still determined to ~0.05 mm / 1 mrad; fixing them at a wrong start value would bias
+#: everything else.
 RESOLUTION = {
     "Kb": 0.05,
     "Kt": 0.05,

@@ -33,8 +33,7 @@ def registration_path(out: str | Path) -> Path:
 def staged(path: str | Path) -> Iterator[Path]:
     """A temporary file beside ``path`` to write; it replaces ``path`` (``os.replace``, atomic on
     one file system) when the block ends without an exception, and is removed otherwise: ``path``
-    is never half written, and an
-    error leaves it as it was.
+    is never half written, and an error leaves it as it was.
 
     Raises
     ------

@@ -2,8 +2,8 @@
 
 The prediction is the paper's model end to end: encoder readings -> configurations (eqs. 7-8, or
 eq. 5 without slack) -> tracked points and tangents (§II-A arcs plus the tip offset); the residuals
-are predicted
-minus measured tips in the tracker's frame (and tangents, configurations where measured).
+are predicted minus measured tips in the tracker's frame (and tangents, configurations where
+measured).
 """
 
 from __future__ import annotations
@@ -86,9 +86,8 @@ class Residuals:
                 * lengths ** np.tile([2, 2, 1], mapping.start.n_sections)
             )
             # the articulating sections' curvatures only (the entries eq. 9 weighs): the shaft is
-            # seen over its
-            # last few cm only and its fitted arc is dominated by what the camera cannot see;
-            # strains are tiny
+            # seen over its last few cm only and its fitted arc is dominated by what the camera
+            # cannot see; strains are tiny
             articulating = np.zeros(3 * mapping.start.n_sections, dtype=bool)
             for i in {t.section for t in mapping.start.tendons}:
                 articulating[3 * i : 3 * i + 2] = True
@@ -129,8 +128,8 @@ class Residuals:
 
         x -> (K_m, D, L_t K_t^-1, o) -> q (eqs. 2, 4, 5, 8; each sample's slack set fixed, the
         reduced system of its taut tendons) -> tracked point ``P(q) + tip_offset t(q)``
-        (model.tip's derivatives) -> tracker frame
-        ``R (P - pivot) + position``, ``R = exp(w) R_start``: ``d(R u)/dw = -[R u]x J_l(w)``.
+        (model.tip's derivatives) -> tracker frame ``R (P - pivot) + position``, ``R = exp(w)
+        R_start``: ``d(R u)/dw = -[R u]x J_l(w)``.
         """
         mapping = self.mapping
         P = len(mapping)

@@ -31,11 +31,10 @@ def random_taut_commands(
 
     Tensions are drawn uniformly in the box (every tendon independently, so co-contraction -- which
     only compresses the catheter, and shows the common mode of the zero offsets -- is as likely as
-    bending; the
-    suite's excitation, :func:`~catheter_control.identify.excitation.excitation_commands`, draws
-    bend directions over each section's cone instead); ``y = C_m tau + offset`` (eq. 4 and the zero
-    offsets);
-    draws with any ``|y| > displacement_limit`` [m] are redrawn.
+    bending; the suite's excitation,
+    :func:`~catheter_control.identify.excitation.excitation_commands`, draws bend directions over
+    each section's cone instead); ``y = C_m tau + offset`` (eq. 4 and the zero offsets); draws with
+    any ``|y| > displacement_limit`` [m] are redrawn.
 
     Raises
     ------

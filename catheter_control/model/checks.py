@@ -14,13 +14,10 @@ from typing import Sequence
 import numpy as np
 
 #: Largest strain [-] the models can mean: both plants are linear-elastic (constant K_a, K_t, K_b),
-#: and a
-#: section compressed to half its length, or a tendon stretched by half, is far outside any elastic
-#: material.
-#: Inputs that would need more (a displacement beyond this fraction of the tendon's length, a
-#: tension that
-#: strains the tendon or a section it crosses this much) are refused; answers that show more are
-#: not converged.
+#: and a section compressed to half its length, or a tendon stretched by half, is far outside any
+#: elastic material. Inputs that would need more (a displacement beyond this fraction of the
+#: tendon's length, a tension that strains the tendon or a section it crosses this much) are
+#: refused; answers that show more are not converged.
 MAX_STRAIN = 0.5
 
 
@@ -174,8 +171,7 @@ def unit_suffix(unit: str) -> str:
 
 
 #: A real number as people write one: decimal or scientific notation, an optional sign; nothing
-#: else (Python's
-#: ``float()`` also takes ``1_5`` as 15, and hex floats through ``float.fromhex``).
+#: else (Python's ``float()`` also takes ``1_5`` as 15, and hex floats through ``float.fromhex``).
 _REAL = re.compile(
     r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
 )  # [0-9]: \d takes any script's digits

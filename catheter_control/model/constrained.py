@@ -61,9 +61,8 @@ BOUND_TOLERANCE = 1e-6
 #: OSQP runs.
 ACTIVE_SET_STEPS = 3
 #: A guessed active set counts as optimal when no multiplier has the wrong sign by more than this,
-#: relative to
-#: the linear term; stricter than OSQP's refinement (1e-6), since a guess from history may be a
-#: degenerate one.
+#: relative to the linear term; stricter than OSQP's refinement (1e-6), since a guess from history
+#: may be a degenerate one.
 MULTIPLIER_TOLERANCE = 1e-9
 #: Active sets whose KKT factorisation is kept per solver (3^(2n) exist; a stream visits a few).
 FACTOR_CACHE_SIZE = 512
@@ -352,8 +351,8 @@ class TensionConstrainedInverse:
         x, solved, exact, fully, status, iterations, method = self._osqp(q)
         if not exact:
             # OSQP's warm start is the previous goal's iterate, which on degenerate catheters can
-            # keep ADMM from
-            # converging where a cold start does: one retry from zero before the fallback
+            # keep ADMM from converging where a cold start does: one retry from zero before the
+            # fallback
             n = self.model.n_tendons
             self.problem.warm_start(x=np.zeros(n), y=np.zeros(2 * n))
             retry = self._osqp(q)
@@ -392,8 +391,7 @@ class TensionConstrainedInverse:
 
         Returns ``(x [mm] or None, solved, exact, fully, status, iterations, method)``: ``solved``
         a point within every bound (BOUND_TOLERANCE), ``exact`` the QP's exact minimiser (checked
-        KKT),
-        ``fully`` OSQP's own status was "solved".
+        KKT), ``fully`` OSQP's own status was "solved".
         """
         result = self.problem.solve(raise_error=False)
         info = result.info
@@ -408,14 +406,13 @@ class TensionConstrainedInverse:
                 np.asarray(result.x, dtype=float), np.asarray(result.y, dtype=float), q
             )
             # ADMM meets the bounds to its tolerance only: a command that is not taut within
-            # BOUND_TOLERANCE
-            # is not given out as one
+            # BOUND_TOLERANCE is not given out as one
             solved = self._feasible(x)
             exact = exact and solved
         if not exact and result.x is not None and np.isfinite(result.x).all():
             # ADMM stopped short (or its refinement failed): active-set steps from the bounds its
-            # point holds
-            # often finish the job exactly, where the fallback may break a displacement limit
+            # point holds often finish the job exactly, where the fallback may break a displacement
+            # limit
             guess = self._states(np.asarray(result.x, dtype=float), self._osqp_bound)
             stepped = self._active_set(q, guess, steps=2 * self.model.n_tendons + ACTIVE_SET_STEPS)
             if stepped is not None:

@@ -435,8 +435,7 @@ class InverseKinematics:
                 raise ValueError(f"weights: expected values >= 0, not all zero, got {w.tolist()}")
             self.weights = w
             # eq. 9 is invariant to a common scale of W: bring the largest weight to [1, 2) by a
-            # power of two
-            # (exact), so that W A neither overflows (weights of 1e300) nor underflows
+            # power of two (exact), so that W A neither overflows (weights of 1e300) nor underflows
             self._weight_exponent = int(np.frexp(w.max())[1]) - 1
             scaled = np.ldexp(w, -self._weight_exponent)
             if (scaled[w > 0] < np.finfo(float).tiny).any():  # a nonzero weight lost to underflow
@@ -478,8 +477,7 @@ class InverseKinematics:
         km_inv = 1.0 / np.diag(model.manipulator_stiffness)
         G = (w * km_inv)[rows, None] * model.coupling_matrix[rows]
         # Subnormal entries (e.g. a moment arm of 1e-314 m) carry no relative accuracy and would
-        # overflow the
-        # equilibration: they are zero.
+        # overflow the equilibration: they are zero.
         G[np.abs(G) < np.finfo(float).tiny] = 0.0
         # Power-of-two equilibration: exact, so E keeps G's entrywise rounding. Zero rows/columns
         # stay zero.
@@ -581,8 +579,7 @@ class InverseKinematics:
         ValueError
             If ``goal`` is not a finite vector of 3 values per section. (Goals beyond what the
             model can mean are the caller's to refuse, :func:`check_goal_plausible`: the linear
-            algebra here
-            holds for any finite goal.)
+            algebra here holds for any finite goal.)
         """
         q = self.model.check_configuration(goal, "goal")
         y = self.inverse_matrix @ q

@@ -48,9 +48,8 @@ def parameter_block(path: str | Path, prefix: str) -> dict | None:
 
     Several sections may carry it only if they carry the same block (ValueError otherwise, naming
     them: each node runs its own section's, so a tool that is no node cannot choose). The file is
-    read by the package's strict reader
-    (:func:`~catheter_control.model.parameter_files.load_yaml`: at most 256 KiB,
-    no aliases, no duplicate keys, bounded nesting).
+    read by the package's strict reader (:func:`~catheter_control.model.parameter_files.load_yaml`:
+    at most 256 KiB, no aliases, no duplicate keys, bounded nesting).
 
     Raises
     ------
@@ -85,8 +84,7 @@ def parameter_block(path: str | Path, prefix: str) -> dict | None:
     differ = [k for k in others if found[k] != found[first]]
     if differ:
         # each node would run its own section's block (rcl applies /** first, a node's section
-        # last): a tool
-        # that is no node cannot tell which one the file means
+        # last): a tool that is no node cannot tell which one the file means
         raise ValueError(
             f"{path}: sections {first!r} and {', '.join(map(repr, differ))} give "
             f"different {prefix} "

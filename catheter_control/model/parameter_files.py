@@ -62,9 +62,8 @@ from yaml.events import (
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 #: Largest parameter file read [bytes] (256 KiB): a hundred times the package's own (2 kB), and
-#: read in about a
-#: second at most; a bigger file is refused before it is parsed (a 20 MB one took minutes and
-#: gigabytes).
+#: read in about a second at most; a bigger file is refused before it is parsed (a 20 MB one took
+#: minutes and gigabytes).
 MAX_FILE_BYTES = 256 << 10
 #: Deepest nesting of mappings and sequences in a parameter file (node namespaces,
 #: ``ros__parameters``,
@@ -406,11 +405,9 @@ def parameter_sections(path: str | Path) -> list[Section]:
     ParameterFileError
         For everything :func:`compose_yaml` refuses, and for what rcl would refuse or silently
         lose: a file that is not a mapping of node names, a name rcl does not accept, a node key
-        with no
-        ``ros__parameters`` under it or with a value instead, ``ros__parameters`` with no node name
-        before it or misspelt after the prefix rcl checks, and a parameter given twice to one
-        section (nested and
-        dotted, or in two spellings of the section's name).
+        with no ``ros__parameters`` under it or with a value instead, ``ros__parameters`` with no
+        node name before it or misspelt after the prefix rcl checks, and a parameter given twice to
+        one section (nested and dotted, or in two spellings of the section's name).
     """
     path = Path(path)
     root = compose_yaml(path)
@@ -582,9 +579,8 @@ def check_node_files(paths: Sequence[str | Path], node: str, known: Iterable[str
     ParameterFileError
         For everything :func:`parameter_sections` refuses, a section whose node name is no node of
         the suite (with the suite's names, and a did-you-mean where close), and a file whose
-        sections for this node's
-        name reach none of them to it (another namespace's, a bare key for a node in a namespace):
-        its values would be lost without a word.
+        sections for this node's name reach none of them to it (another namespace's, a bare key for
+        a node in a namespace): its values would be lost without a word.
     """
     own = node.rsplit("/", 1)[1]
     names = sorted({*known, own})

@@ -11,19 +11,14 @@ The ROS parameter form is a set of flat typed lists under ``catheter.`` (so
     /**:
       ros__parameters:
         catheter:
-          section_lengths: [0.7, 0.064, 0.061]          # l0_i [m]
-          section_axial_stiffness: [8890.0, ...]         # K_a,i [N]
-          section_bending_stiffness: [10.0, ...]         # K_b,i [N m^2]
-          tendon_names: [tendon_0, ...]
-          tendon_sections: [1, 1, 2, 2]                  # section a tendon ends on
-          tendon_locations_x: [...]                      # d_x [m]
-          tendon_locations_z: [...]                      # d_z [m]
-          tendon_stiffness: [4450.0, ...]                # K_t,j [N], .inf = inextensible
-          outer_radius: 0.002                            # [m]
-          # optional (identification), default zeros:
-          tendon_zero_offsets: [0.0, ...]                # encoder zero per tendon [m]
-          tendon_free_lengths: [0.0, ...]                # tendon length outside the catheter [m]
-          tip_offset: 0.0                                # distal end -> tracked point [m]
+          section_lengths: [0.7, 0.064, 0.061] # l0_i [m] section_axial_stiffness: [8890.0, ...] #
+          K_a,i [N] section_bending_stiffness: [10.0, ...] # K_b,i [N m^2] tendon_names: [tendon_0,
+          ...] tendon_sections: [1, 1, 2, 2] # section a tendon ends on tendon_locations_x: [...] #
+          d_x [m] tendon_locations_z: [...] # d_z [m] tendon_stiffness: [4450.0, ...] # K_t,j [N],
+          .inf = inextensible outer_radius: 0.002 # [m] # optional (identification), default zeros:
+          tendon_zero_offsets: [0.0, ...] # encoder zero per tendon [m] tendon_free_lengths: [0.0,
+          ...] # tendon length outside the catheter [m] tip_offset: 0.0 # distal end -> tracked
+          point [m]
 
 ``tendon_locations_x``/``_z`` hold either one value per tendon (a tendon routed
 straight along the catheter) or, for tendons that are not routed straight,

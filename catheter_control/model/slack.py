@@ -363,9 +363,8 @@ class SlackSolver:
             return f"OSQP did not converge: {info.status}", info.iter, None
         x = result.x
         # Slack where the gap to the bound exceeds the (scaled) tension: complementarity picks the
-        # larger.
-        # Both are in the same units, D^-1 y / s and D tau / s, so the comparison is fair for every
-        # tendon.
+        # larger. Both are in the same units, D^-1 y / s and D tau / s, so the comparison is fair
+        # for every tendon.
         if self.formulation == "energy":
             mask = x - y_scaled > self._Hn @ x
         else:

@@ -36,9 +36,8 @@ from .beam import BeamConfigurationModel
 from .checks import instance
 
 #: Below this bend angle theta = |kappa| L [rad] the coefficients use their Taylor series (to
-#: theta^10): the
-#: closed forms lose up to ~eps/theta^2 there to cancellation, the series' first omitted term is <
-#: 1e-19.
+#: theta^10): the closed forms lose up to ~eps/theta^2 there to cancellation, the series' first
+#: omitted term is < 1e-19.
 SERIES_THRESHOLD = 0.1
 
 

@@ -356,8 +356,7 @@ def linger(executor, node, timeout: float = STOP_LINGER) -> float:
 
     Stopped last, as ``catheter_sim`` does, even when every process gets the stop at once (Ctrl-C
     on the terminal's process group; ``ros2 launch``, which signals all its children together): the
-    suite's last
-    messages, the drive's motors-off states among them, are in the bag.
+    suite's last messages, the drive's motors-off states among them, are in the bag.
     """
     namespace = node.get_namespace()
     start = time.monotonic()

@@ -18,20 +18,17 @@ always go through the task-space inverse with those bounds inside its loop;
 an unreachable tip is answered with the closest reachable one and a WARN
 naming what limits it.
 
-``feedback`` closes the loop: ``configuration`` on ``configuration_measured``
-(the shape node's arc fits; the message has no stamp, so it is taken as
-captured the vision pipeline's latency before its arrival, that latency
-being the median age of the same fits' ``tip_measured``), ``tip`` on
-``tip_measured`` (stamped with the camera's exposure). The encoder readings
-of the capture instant carry a measurement to the current command (a Smith
-predictor, :meth:`ConfigurationCommander.measurement`), so neither latency
-nor the plant's lag is integrated as error. Measurements
-older than ``feedback_timeout`` are not used: the correction is held and the
-node WARNs; so it does when the loop's stream never arrives (``stale_inputs``
-names it, "never received": the loop would run open). ``tracking_error`` (measured tip minus goal
-tip) is published for every fresh ``tip_measured``, open loop too. ``slack`` from the slack
-estimator
-freezes the integrator while a tendon is slack.
+``feedback`` closes the loop: ``configuration`` on ``configuration_measured`` (the shape node's arc
+fits; the message has no stamp, so it is taken as captured the vision pipeline's latency before its
+arrival, that latency being the median age of the same fits' ``tip_measured``), ``tip`` on
+``tip_measured`` (stamped with the camera's exposure). The encoder readings of the capture instant
+carry a measurement to the current command (a Smith predictor,
+:meth:`ConfigurationCommander.measurement`), so neither latency nor the plant's lag is integrated
+as error. Measurements older than ``feedback_timeout`` are not used: the correction is held and the
+node WARNs; so it does when the loop's stream never arrives (``stale_inputs`` names it, "never
+received": the loop would run open). ``tracking_error`` (measured tip minus goal tip) is published
+for every fresh ``tip_measured``, open loop too. ``slack`` from the slack estimator freezes the
+integrator while a tendon is slack.
 
 A goal of the wrong size, with NaN/inf, or beyond the curvature/strain limits
 is refused with a logged reason and the last good command stays. With

@@ -47,8 +47,7 @@ from catheter_control.ros.parameters import (
 from catheter_control.ros.runner import run
 
 #: The node's own parameters (live). ``max_displacement`` defaults to a tenth of the catheter's
-#: length
-#: (:func:`default_max_displacement`).
+#: length (:func:`default_max_displacement`).
 SCHEMA = (
     ParameterSpec(
         "estimate_rate",

@@ -175,8 +175,8 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
         self.backend = None  # configure opens it, cleanup closes it
         self.supervisor = None
         # a latched e-stop or fault (reason, detail): the node's, not only the supervisor's
-        # (rebuilt by configure),
-        # so that no lifecycle transition clears it; only ~/reset_fault does
+        # (rebuilt by configure), so that no lifecycle transition clears it; only ~/reset_fault
+        # does
         self._latched: tuple[str, str] | None = None
         self._idle = (
             "unconfigured",
@@ -459,9 +459,8 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
             # whatever broke, the motors must not run unsupervised
             if self._shutting_down():
                 # A tick that was running when SIGINT/SIGTERM shut the context down (its publish on
-                # the dead
-                # context raises RCLError): the stop was asked for; motors off, and no e-stop is
-                # reported.
+                # the dead context raises RCLError): the stop was asked for; motors off, and no
+                # e-stop is reported.
                 self.backend.disable()
                 return
             self.supervisor.estop()
@@ -503,9 +502,8 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
         level, message = self._tick_message(status, values, now)
         self.diagnostics.set(level, message, values)
         # a long advance() or publish is not counted against the next tick, but a tick that itself
-        # outlasted
-        # loop_timeout (a process stopped inside it) is a stall (the first tick may compile the
-        # plant: not it)
+        # outlasted loop_timeout (a process stopped inside it) is a stall (the first tick may
+        # compile the plant: not it)
         self._loop_ran(self.loop_watchdog.feed(), self._now(), check=not first)
 
     def _count_tick(self, now: float) -> None:
@@ -568,8 +566,8 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
     def on_reset_fault(self, request, response):
         """Clear a latched fault, in every state. Active or inactive, the supervisor's reset
         (refused while a tension is over the limit); unconfigured (nothing open, motors off), the
-        node's latch: the next
-        activate then enables the motors if ``enable_on_start``, as a fresh start does."""
+        node's latch: the next activate then enables the motors if ``enable_on_start``, as a fresh
+        start does."""
         if self.supervisor is None:
             if self._latched is None:
                 response.message = f"no fault to reset (the drive is {self._state()})"
@@ -647,8 +645,7 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
     def _enable(self, transition=None) -> bool:
         """The supervisor's ``enable`` (or ``reset_fault``, which re-enables), the loop watchdog
         disarmed meanwhile: a backend's enable may take longer than ``loop_timeout`` (CiA 402
-        drives walked through their
-        state machine by SDO), with the motors off."""
+        drives walked through their state machine by SDO), with the motors off."""
         call = transition or self.supervisor.enable
         if self.loop_watchdog is None:  # inactive: no loop to watch
             return bool(call())
@@ -753,8 +750,7 @@ class TendonDrive(DriveLoopReport, LifecycleNode):
 
     def _on_context_shutdown(self) -> None:
         # rclpy.shutdown()/try_shutdown() from Python: motors off first (the C signal handler does
-        # not call this;
-        # a tick that meets the dead context disables them instead, see on_tick)
+        # not call this; a tick that meets the dead context disables them instead, see on_tick)
         self._stopping.set()
         if self.backend is not None:
             self.backend.disable()

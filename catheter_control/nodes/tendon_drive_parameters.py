@@ -22,9 +22,8 @@ LOOP_TIMEOUT_PERIODS = 3
 #: it [s].
 STALL_REPORT_PERIOD = 10.0
 #: A stall longer than this many ``loop_timeout`` with the motors on latches ``loop_timeout`` (the
-#: watchdog thread
-#: gives a process that was held up one more timeout, a starved one on a busy machine: the same
-#: allowance).
+#: watchdog thread gives a process that was held up one more timeout, a starved one on a busy
+#: machine: the same allowance).
 STALL_LATCH_TIMEOUTS = 2.0
 #: The publishers of ``tendon_command`` are looked up on the graph this often [s] (steady clock)...
 GRAPH_PERIOD = 0.5

@@ -98,10 +98,9 @@ class DriveLoopReport:
 
         A stall with the motors on that the thread did not trip (it was held up too: the process
         was stopped, SIGSTOP, or starved) is latched here as ``loop_timeout`` all the same once it
-        is longer than
-        ``STALL_LATCH_TIMEOUTS`` x ``loop_timeout`` (the allowance the thread gives a starved
-        process): the motors ran unsupervised, so the drive never resumes commanding as if nothing
-        had happened.
+        is longer than ``STALL_LATCH_TIMEOUTS`` x ``loop_timeout`` (the allowance the thread gives
+        a starved process): the motors ran unsupervised, so the drive never resumes commanding as
+        if nothing had happened.
         """
         if self.loop_watchdog is None:
             return

@@ -4,26 +4,22 @@
 
     from catheter_control.ros.client import CatheterClient
 
-    client = CatheterClient()                 # a node in /catheter, on a context of its own
-    client.wait_for_suite()                   # commander and drive up, spool parameters read
-    client.send_goal(q)                       # q: [kappa_x 1/m, kappa_z 1/m, axial_strain] per
-    section client.wait_for_command()
-    if client.wait_until_settled(timeout=15.0):
+    client = CatheterClient() # a node in /catheter, on a context of its own
+    client.wait_for_suite() # commander and drive up, spool parameters read client.send_goal(q) #
+    q: [kappa_x 1/m, kappa_z 1/m, axial_strain] per section client.wait_for_command() if
+    client.wait_until_settled(timeout=15.0):
         print(client.latest_estimate(), client.measured_configuration())
     client.close()
 
 Task space and closed loop::
 
-    client.set_method("constrained")          # every tendon taut
-    client.send_tip_goal([0.0, 0.80, 0.05])   # tip position [m] in catheter_base (tangent
-    optional) client.set_feedback("tip", gain=4.0)      # configuration_command's feedback_*
-    parameters, live
-    client.start_recording()                  # time series of tip errors (vision and true),
-    tensions, slack client.spin_for(3.0)
-    record = client.stop_recording()
-    t, error = record.vision_error()          # |tip_measured - goal tip| [m] against time [s]
-    with client.using(method="geometric"):    # the previous method (and feedback) again after the
-    block
+    client.set_method("constrained") # every tendon taut client.send_tip_goal([0.0, 0.80, 0.05]) #
+    tip position [m] in catheter_base (tangent optional) client.set_feedback("tip", gain=4.0) #
+    configuration_command's feedback_* parameters, live client.start_recording() # time series of
+    tip errors (vision and true), tensions, slack client.spin_for(3.0) record =
+    client.stop_recording() t, error = record.vision_error() # |tip_measured - goal tip| [m]
+    against time [s] with client.using(method="geometric"): # the previous method (and feedback)
+    again after the block
         ...
 
 The client holds one node and spins it (with ``spin_once``) only while one of
@@ -169,8 +165,7 @@ class CatheterClient(SuiteReadings):
         self._counts: dict[str, int] = {}
         for t in SUBSCRIBED:
             # each with the QoS its publisher offers (predicted_configuration: transient local, so
-            # the
-            # current prediction arrives at once)
+            # the current prediction arrives at once)
             self.node.create_subscription(
                 t.type, t.name, lambda msg, name=t.name: self._store(name, msg), t.qos
             )

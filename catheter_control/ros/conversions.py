@@ -210,8 +210,8 @@ _POINTFIELD_NAMES = {
     PointField.FLOAT64: "FLOAT64",
 }
 #: Datatypes a coordinate may have: integers would be a quantised, unit-less coordinate (an INT32
-#: ``y`` once
-#: read as metres reached 18 GB of backbone). A marker label may also be an integer type.
+#: ``y`` once read as metres reached 18 GB of backbone). A marker label may also be an integer
+#: type.
 COORDINATE_DATATYPES = (PointField.FLOAT32, PointField.FLOAT64)
 
 

@@ -15,11 +15,9 @@ protobuf    backbones (commanded, estimated, measured, true)
                                                                spheres, the tip goal as a sphere
                                                                and an arrow along its
                                                                tangent; frame ``catheter_base`` [m]
-``/vision/points``      ``foxglove.PointCloud``    protobuf    the camera's cloud: ``x, y, z,
-marker`` (float32) ``/tendons/command``    JSON schema                json        per tendon
-``position`` [m], ``tension`` [N]
-``/tendons/measured``   JSON schema                json        per tendon ``position`` [m],
-``velocity`` [m/s],
+``/vision/points`` ``foxglove.PointCloud`` protobuf the camera's cloud: ``x, y, z, marker``
+(float32) ``/tendons/command`` JSON schema json per tendon ``position`` [m], ``tension`` [N]
+``/tendons/measured`` JSON schema json per tendon ``position`` [m], ``velocity`` [m/s],
                                                                ``tension`` [N]
 ``/diagnostics``        ``foxglove.Log``           protobuf    one Log per ``/diagnostics`` status
 (level mapped) ======================  =========================  ==========
@@ -85,8 +83,8 @@ CHANNELS = (
 )
 
 #: The backbones of the scene, in drawing order, with their colours (RGBA): distinct hues a
-#: colour-blind
-#: viewer tells apart (Okabe-Ito: blue, orange, bluish green, grey for the ground truth).
+#: colour-blind viewer tells apart (Okabe-Ito: blue, orange, bluish green, grey for the ground
+#: truth).
 BACKBONES = ("commanded", "estimated", "measured", "true")
 BACKBONE_COLOURS = {
     "commanded": (0.0, 0.45, 0.70, 1.0),
@@ -102,8 +100,7 @@ BANDS_ID = "bands"
 GOAL_ID = "tip_goal"
 
 #: Foxglove log level of each DiagnosticStatus level (STALE: a warning, the input behind it went
-#: quiet).
-#: (Keyed by the level's number: rclpy gives a ``byte`` field as a one-byte ``bytes``.)
+#: quiet). (Keyed by the level's number: rclpy gives a ``byte`` field as a one-byte ``bytes``.)
 LOG_LEVELS = {
     DiagnosticStatus.OK[0]: LogLevel.Info,
     DiagnosticStatus.WARN[0]: LogLevel.Warning,

@@ -20,8 +20,7 @@ from typing import Callable
 from rclpy.node import Node
 
 #: How long a check reads the graph when what it looks for is not there [s]: Fast DDS's 3 s
-#: announcement and
-#: discovery-heartbeat period, plus a margin for a busy machine.
+#: announcement and discovery-heartbeat period, plus a margin for a busy machine.
 DISCOVERY_TIMEOUT = 4.0
 #: How often the graph is read while waiting [s].
 POLL = 0.05

@@ -255,6 +255,6 @@ def topic(name: str) -> Topic:
 FOXGLOVE_VIEW = "foxglove_view"
 
 #: The suite's nodes (the launcher's and sim.launch.py's), in start order; the recorder, started
-#: first and
-#: stopped last, waits for these to leave the graph of its namespace before it closes its bag.
+#: first and stopped last, waits for these to leave the graph of its namespace before it closes its
+#: bag.
 SUITE_NODES = (TENDON_DRIVE, "sim_camera", "slack_estimator", "shape", CONFIGURATION_COMMAND)

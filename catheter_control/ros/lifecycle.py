@@ -28,12 +28,10 @@ from rclpy.signals import SignalHandlerOptions
 from catheter_control.ros.graph import fully_qualified
 
 #: The transitions, by the label ``ros2 lifecycle set`` takes (sent by label: ``shutdown`` is one
-#: label for the
-#: three shutdown transitions, whichever state the node is in).
+#: label for the three shutdown transitions, whichever state the node is in).
 TRANSITIONS = ("configure", "cleanup", "activate", "deactivate", "shutdown")
 #: Longest wait for one answer before a request is sent again [s]: a reply sent before the server's
-#: reply
-#: writer matched the client's reader is lost (service_is_ready() only says the request topic
+#: reply writer matched the client's reader is lost (service_is_ready() only says the request topic
 #: matched).
 ATTEMPT = 2.0
 #: The primary state a successful transition ends in.
@@ -114,8 +112,8 @@ class LifecycleClient:
     def lost(self, timeout: float = 0.0) -> str | None:
         """Why the node is no longer of any use, after spinning up to ``timeout`` [s]: ``"is
         finalized"`` once it has announced the finalized state, ``"left the graph"`` once it has
-        been on the graph and is not any
-        more; None while it is unconfigured, inactive or active (or has not been seen yet)."""
+        been on the graph and is not any more; None while it is unconfigured, inactive or active
+        (or has not been seen yet)."""
         self._spin(timeout)
         if self._last_event == "finalized":
             return "is finalized"
@@ -151,8 +149,7 @@ class LifecycleClient:
         request = ChangeState.Request()
         request.transition.label = label
         # sent once (a second configure of an inactive node is refused): while no answer comes, the
-        # node's
-        # state says whether the transition happened and its answer was lost
+        # node's state says whether the transition happened and its answer was lost
         response, state = self._transition_once(request, label)
         if response is None:
             return state

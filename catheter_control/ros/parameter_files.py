@@ -21,8 +21,7 @@ from catheter_control.model.parameter_files import (
 from catheter_control.ros.interface import FOXGLOVE_VIEW, SUITE_NODES, TENDON_DRIVE
 
 #: Every node name of the suite (the recorder's is ``catheter_control.nodes.bag_recorder.NAME``): a
-#: section
-#: naming another node is refused.
+#: section naming another node is refused.
 SUITE_NODE_NAMES = (*SUITE_NODES, "bag_recorder", FOXGLOVE_VIEW)
 
 

@@ -138,8 +138,8 @@ def declare_parameters(
         name = f"{prefix}.{spec.name}" if prefix else spec.name
         if name not in declared and node.has_parameter(name):
             # declared from its override (automatically_declare_parameters_from_overrides), untyped
-            # and
-            # without descriptor: the override is still there, so the probe below finds it as given
+            # and without descriptor: the override is still there, so the probe below finds it as
+            # given
             node.undeclare_parameter(name)
         try:
             probe = node.declare_parameter(name, _ROS_TYPES[spec.type])
@@ -199,8 +199,7 @@ def declare_catheter(node: Node) -> BeamConfigurationModel:
                 f"optional)"
             )
         # an optional field the file leaves out takes its own default (sized for the file's
-        # tendons), not the
-        # embedded catheter's
+        # tendons), not the embedded catheter's
         values = {k: v for k, v in values.items() if k in given or k not in OPTIONAL_PARAMETERS}
     try:
         return BeamConfigurationModel(CatheterParameters.from_ros_parameters(values))

@@ -91,10 +91,9 @@ def run(
         stopped = stop.is_set()
         for sig, handler in previous.items():
             # After a stop the process is on its way out: further stop signals are ignored.
-            # (Python's
-            # finalization resets a Python handler to SIG_DFL, so a second SIGINT during the
-            # interpreter's
-            # teardown killed the process with status -2; an ignored signal stays ignored.)
+            # (Python's finalization resets a Python handler to SIG_DFL, so a second SIGINT during
+            # the interpreter's teardown killed the process with status -2; an ignored signal stays
+            # ignored.)
             signal.signal(sig, signal.SIG_IGN if stopped else handler)
         stop.clear()  # a later run in this process (the benchmarks, tests) starts afresh
 
@@ -136,13 +135,12 @@ def _end_before_start(name: str, taken: str | None) -> int:
 def _name_on_graph(name: str, stop: threading.Event, args: list[str]) -> str | None:
     """The fully qualified name the node ``name`` would have (the remapping rules of ``args``
     applied as rcl applies them, :func:`~catheter_control.model.parameter_files.node_arguments`),
-    if a node of that name is on the graph
-    already; None otherwise (or when a stop came while the graph was read).
+    if a node of that name is on the graph already; None otherwise (or when a stop came while the
+    graph was read).
 
     Read through a hidden stand-in (``_<name>_name_check``: no parameter services, no rosout), not
     the node itself: a refused node never offers a topic or a service, and a test or tool waiting
-    for ``name`` to appear
-    does not mistake the check for the node.
+    for ``name`` to appear does not mistake the check for the node.
     """
     own = node_arguments(args, name).fully_qualified_name
     # no global arguments: a global __node rule would give the stand-in the very name it looks for

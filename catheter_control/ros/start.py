@@ -72,8 +72,7 @@ def node_help(name: str, module: str, usage: str = "") -> str:
 def start(module: str, name: str | None = None, usage: str = "") -> int:
     """Take the stop signals, import the node ``module``, run its ``main()``; its exit status (0 if
     a stop came while it was imported). With ``name`` (a node's console script), ``-h``/``--help``
-    among its own arguments
-    prints :func:`node_help` instead and returns 0."""
+    among its own arguments prints :func:`node_help` instead and returns 0."""
     if name is not None and {"-h", "--help"} & set(own_arguments(sys.argv[1:])):
         print(node_help(name, module, usage), end="")
         return 0

@@ -160,10 +160,8 @@ def _relaxed_plane_circle(
     """The arc refitted by :func:`plane_circle` to the kept points (``local``: in the frame
     ``rows`` of ``arc``), surface points first moved onto the backbone under them."""
     a, b, c = local[:, 0], local[:, 1], local[:, 2]
-    # from the rough first arc: plane and circle of the backbone points under the surface
-    # points,
-    # over-relaxed (foot + 2 (p - r n - foot)): Gauss-Newton's step for a tube seen from all
-    # sides
+    # from the rough first arc: plane and circle of the backbone points under the surface points,
+    # over-relaxed (foot + 2 (p - r n - foot)): Gauss-Newton's step for a tube seen from all sides
     if radius > 0:
         g = 1.0 - 2.0 * radius / np.maximum(dist[keep], 1e-12)
         work = np.array(

@@ -64,12 +64,9 @@ _MARGIN = 4e-3  # [m] of coarse order on either side of a section's band edges
 
 
 #: The shape node's fit parameters (live): what :func:`fit_shape` takes besides the cloud and the
-#: catheter.
-#: The bounds (``max_points``, ``max_extent``, ``max_curvature``, ``max_axial_strain``) refuse
-#: clouds and fits
-#: implausible for the catheter before the work they would cost; their defaults follow from the
-#: catheter
-#: (:func:`fit_defaults`).
+#: catheter. The bounds (``max_points``, ``max_extent``, ``max_curvature``, ``max_axial_strain``)
+#: refuse clouds and fits implausible for the catheter before the work they would cost; their
+#: defaults follow from the catheter (:func:`fit_defaults`).
 FIT_SCHEMA: Schema = (
     ParameterSpec(
         "surface_points",
@@ -566,9 +563,8 @@ def _section_frames(
     in."""
     if index == 0:
         # registration at band 1: the base frame turned onto the measured tangent there (the shaft
-        # is a
-        # torsion-free arc from the base); its frames along the visible part are that one turned
-        # back
+        # is a torsion-free arc from the base); its frames along the visible part are that one
+        # turned back
         at_band = min_rotation(_Y, arc.tangent(s_end))
         frame = turn(arc.curvature_vector, s_start - s_end) @ at_band
         return frame, np.eye(3)  # section 0's proximal frame is catheter_base itself

@@ -345,8 +345,7 @@ def arc_points_and_normals(
 
 
 #: The camera's parameters (``sim_camera``'s), named as :class:`SimulatedCamera` takes them;
-#: ``gaps`` is
-#: flattened to ``[start_0, end_0, start_1, end_1, ...]`` [m].
+#: ``gaps`` is flattened to ``[start_0, end_0, start_1, end_1, ...]`` [m].
 CAMERA_SCHEMA: Schema = (
     ParameterSpec(
         "points_per_metre", "double", "points per metre of visible backbone", "1/m", 1.0, 1e7

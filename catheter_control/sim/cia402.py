@@ -90,9 +90,8 @@ logger = logging.getLogger(__name__)
 #: catch up).
 MAX_SYNC_GAP = 0.05
 #: Time constant of the simulated drives' torque actual filter [s]: the PD servo's torque chatters
-#: by
-#: ~kd x one count per servo period (sim/spool.py: ~4 mN m, 0.8 N of tension at r = 5 mm); drives
-#: filter 0x6077 too.
+#: by ~kd x one count per servo period (sim/spool.py: ~4 mN m, 0.8 N of tension at r = 5 mm);
+#: drives filter 0x6077 too.
 TORQUE_FILTER_TIME = 0.01
 #: The simulated drives' quick stop option code at power-up: quick stop ramp, then switch on
 #: disabled.

@@ -608,9 +608,8 @@ def connect(
     client = CatheterClient(NAMESPACE, node_name="catheter_demo", tendon_names=model.tendon_names)
     try:
         # the recorder must be subscribed too before the first goal: nothing of the run may miss
-        # the bag
-        # (goal: commander + recorder; command: drive, slack estimator, recorder; the client's own
-        # included)
+        # the bag (goal: commander + recorder; command: drive, slack estimator, recorder; the
+        # client's own included)
         def by(
             topic, count: int
         ):  # count with the recorder: one less where it does not record the topic

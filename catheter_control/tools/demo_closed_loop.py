@@ -27,8 +27,7 @@ def tip(model: BeamConfigurationModel, q: np.ndarray) -> np.ndarray:
 
 
 #: The closed loop's targets: steady-state vision tip error on Figs. 8 and 9 [m] (also the settle
-#: threshold),
-#: settle time [s], circle tracking RMS [m].
+#: threshold), settle time [s], circle tracking RMS [m].
 TIP_TARGET = 0.5e-3
 SETTLE_TARGET = 2.0
 CIRCLE_RMS_TARGET = 1e-3
@@ -83,9 +82,8 @@ class ClosedLoop:
 
     Tip errors [m] are means of ``|tip - goal tip|`` over the open-loop window and over the hold's
     final window; settle times [s] after the switch, until the error stays below :data:`TIP_TARGET`
-    to the end of
-    the hold (inf: it did not). Tensions [N] are the torque sensors' over the whole run, slack the
-    estimator's.
+    to the end of the hold (inf: it did not). Tensions [N] are the torque sensors' over the whole
+    run, slack the estimator's.
     """
 
     label: str

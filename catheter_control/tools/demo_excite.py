@@ -24,8 +24,7 @@ if TYPE_CHECKING:  # rclpy is imported when the demo runs, not for --help
 #: Hold on each settled command [s] (the camera, at 30 Hz, sees it ~15 times).
 EXCITE_HOLD = 0.5
 #: The commander answers a feasible constrained goal ``q = A y`` with ``y`` itself; a larger
-#: difference [m]
-#: is reported (the QP's tolerance is far below this; an encoder count is 1.9e-6 m).
+#: difference [m] is reported (the QP's tolerance is far below this; an encoder count is 1.9e-6 m).
 EXCITE_COMMAND_TOLERANCE = 1e-6
 
 
@@ -57,8 +56,7 @@ def run_excitation(
 
     A command that does not settle within ``timeout`` [s] is reported and skipped (the next one is
     sent): on a "true" catheter unlike the model the servo's droop can exceed the model's
-    tolerance; the identification's
-    own settle detector decides what is settled in the bag.
+    tolerance; the identification's own settle detector decides what is settled in the bag.
     """
     from catheter_control.ros.client import ClientError
 

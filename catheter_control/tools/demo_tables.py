@@ -80,8 +80,7 @@ def run_goal(
             raise ClientError(f"the drive did not settle on the command within {timeout} s")
         settle_time = time.monotonic() - start
         # vision arrives a while after its capture (camera latency, the fit on a loaded machine):
-        # average only
-        # what was captured after the spools settled
+        # average only what was captured after the spools settled
         settled = client.now()
         if not client.wait_for_capture(settled, timeout=3.0):
             client.wait_for_messages(

@@ -2,9 +2,8 @@
 
 ::
 
-    catheter_identify run_bag/ --params config/catheter.yaml --out fitted.yaml
-    catheter_identify --csv tracker.csv --units mm --params start.yaml --out fitted.yaml --fit
-    stiffness --json
+    catheter_identify run_bag/ --params config/catheter.yaml --out fitted.yaml catheter_identify
+    --csv tracker.csv --units mm --params start.yaml --out fitted.yaml --fit stiffness --json
     catheter_identify --csv tracker.csv --params start.yaml --out fitted.yaml --fit
     Kb,zero_offsets,tip_offset \\
         --registration tracker_registration.yaml --plot fit.png
@@ -228,8 +227,7 @@ def _read_samples(
     print(f"reading {args.bag}; {thresholds.describe()}", file=log)
     samples = read_bag(args.bag, tendon_names, thresholds, progress=progress)
     if registration is None:
-        # this suite's tip_measured is in catheter_base already (the camera's frame is the
-        # base's):
+        # this suite's tip_measured is in catheter_base already (the camera's frame is the base's):
         # nothing to register, and a free registration would only soak up model error
         registration = Registration.identity()
         print(

@@ -81,16 +81,14 @@ from catheter_control.tools.processes import (  # noqa: F401 - re-exported
 )
 
 #: The simulated suite, in start order: the drive first (it publishes ``sim/true_shape``), then the
-#: camera
-#: that turns it into ``vision/points``, then the estimators and the command node.
+#: camera that turns it into ``vision/points``, then the estimators and the command node.
 NODES = SUITE_NODES
 NAMESPACE = DEFAULT_NAMESPACE
 #: The node whose plant ``--plant-params`` parameterises (the sim backend of the drive).
 PLANT_NODE = TENDON_DRIVE
 #: The services and topics rclpy gives every node (parameters, type description) and a lifecycle
-#: node, by name
-#: under the node: with the interface's own, the names whose length :func:`check_suite_names`
-#: bounds.
+#: node, by name under the node: with the interface's own, the names whose length
+#: :func:`check_suite_names` bounds.
 NODE_SERVICES = (
     "describe_parameters",
     "get_parameter_types",
@@ -191,8 +189,7 @@ def suite_names(namespace: str) -> list[str]:
 def check_suite_names(namespace: str) -> None:
     """ValueError unless every name a suite in ``namespace`` (fully qualified) creates fits ROS 2's
     limit, naming the longest one, the limit and the longest namespace that fits (checked before
-    anything starts:
-    a node that cannot create its services dies at start)."""
+    anything starts: a node that cannot create its services dies at start)."""
     longest = max(suite_names(namespace), key=len)
     limit = name_limit("topic")
     if len(longest) > limit:
@@ -241,8 +238,7 @@ def suite_arguments(
     dict
         ``params_file`` (Path), ``namespace`` (fully qualified), ``record`` (Path or None),
         ``storage``, ``manual_activation`` (bool), ``plant_params_file`` (Path or None),
-        ``profile`` (the recorder's),
-        ``foxglove_port`` (int, or None: no live view).
+        ``profile`` (the recorder's), ``foxglove_port`` (int, or None: no live view).
 
     Raises
     ------
@@ -300,8 +296,8 @@ def check_suite_limits(
 
     The values are what the files give ``configuration_command`` and ``tendon_drive`` in
     ``namespace`` (fully qualified; ``plant_params_file`` after ``params_file`` for the drive),
-    over the nodes' defaults; the rule
-    is :func:`catheter_control.control.limits.check_drive_margin` (the running commander checks the
+    over the nodes' defaults; the rule is
+    :func:`catheter_control.control.limits.check_drive_margin` (the running commander checks the
     live drive the same way).
 
     Raises
@@ -326,9 +322,8 @@ def check_suite_limits(
 def suite_environment(base: dict[str, str] | None = None) -> dict[str, str]:
     """The environment of the suite: loopback-only discovery, a domain id for this run, and (when
     this package is not installed in a site directory, e.g. a source checkout) its own root on
-    ``PYTHONPATH``, so that the
-    nodes, which run with ``python -P`` (nothing from their working directory), run this very
-    package."""
+    ``PYTHONPATH``, so that the nodes, which run with ``python -P`` (nothing from their working
+    directory), run this very package."""
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if not env.get("ROS_DOMAIN_ID"):
@@ -367,11 +362,10 @@ def check_namespace_free(
 ) -> None:
     """NamespaceInUse (naming them) if a node of the suite, ``names``, is in ``namespace`` on the
     graph of ``env``'s ``ROS_DOMAIN_ID`` already (:func:`namespace_users`): another suite, or a
-    node started by hand. A
-    second suite there would start nodes of taken names and its lifecycle client would read the
-    first suite's drive. Other nodes in the namespace (a client, a probe, a live view the suite
-    does not start) are no
-    conflict. Read by a hidden node on a context of its own."""
+    node started by hand. A second suite there would start nodes of taken names and its lifecycle
+    client would read the first suite's drive. Other nodes in the namespace (a client, a probe, a
+    live view the suite does not start) are no conflict. Read by a hidden node on a context of its
+    own."""
     import rclpy
 
     context = rclpy.Context()
@@ -433,8 +427,7 @@ class Suite:
     plant_params_file : path, optional
         A second parameter file for ``tendon_drive`` only, after ``params_file`` (its values win
         there): the simulated plant's "true" catheter (its ``catheter.tendon_zero_offsets``: the
-        drive's encoder zero
-        errors) and the sim backend's parameters.
+        drive's encoder zero errors) and the sim backend's parameters.
     log_dir : path, optional
         Write each process's output to ``<log_dir>/<node>.log`` instead of this terminal.
     env : dict, optional

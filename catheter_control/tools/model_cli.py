@@ -2,15 +2,14 @@
 
 ::
 
-    catheter_model inverse --goal=0,0,0,0,0,0,25.75,0,0            # Fig. 8 goal, paper's weights
-    catheter_model inverse --goal=... --method min_norm --json
-    catheter_model inverse --goal=0,0,0,0,0,0,25.75,0,0 --method constrained --min-tension 0.2
-    --json catheter_model inverse --tip=0,0.8,0.03 --json                   # a tip goal [m] (task
-    space)
-    catheter_model inverse --tip=0,0.8,0.03 --tangent=0,0,1 --tangent-weight=0.01
-    catheter_model solve --displacements=0,0,0,0.003126 --json       # the "coupled" command of §V
-    catheter_model solve --tensions=0,5,0,5
-    catheter_model solve --plant cosserat --displacements=0,0,0,0.003126 --gravity=0,0,-9.81
+    catheter_model inverse --goal=0,0,0,0,0,0,25.75,0,0 # Fig. 8 goal, paper's weights
+    catheter_model inverse --goal=... --method min_norm --json catheter_model inverse
+    --goal=0,0,0,0,0,0,25.75,0,0 --method constrained --min-tension 0.2 --json catheter_model
+    inverse --tip=0,0.8,0.03 --json # a tip goal [m] (task space) catheter_model inverse
+    --tip=0,0.8,0.03 --tangent=0,0,1 --tangent-weight=0.01 catheter_model solve
+    --displacements=0,0,0,0.003126 --json # the "coupled" command of §V catheter_model solve
+    --tensions=0,5,0,5 catheter_model solve --plant cosserat --displacements=0,0,0,0.003126
+    --gravity=0,0,-9.81
 
 Values are SI and comma separated (write ``--goal=-1,...`` with ``=`` when the
 first value is negative). ``--params`` defaults to the installed
@@ -47,8 +46,7 @@ PLANTS = ("linear", "cosserat")
 #: Defaults of the constrained inverse's bounds (TensionConstrainedInverse): [N], [N], [m].
 MIN_TENSION, TENSION_LIMIT, DISPLACEMENT_LIMITS = 0.2, 20.0, (-0.005, 0.02)
 #: The constrained command misses a weighted goal entry when its weighted residual exceeds this of
-#: ``|W^1/2 q|``
-#: (its regularisation alone leaves ~1e-8).
+#: ``|W^1/2 q|`` (its regularisation alone leaves ~1e-8).
 CONSTRAINED_UNREACHABLE_TOLERANCE = 1e-6
 
 
@@ -284,8 +282,7 @@ def _inverse(model: BeamConfigurationModel, args: argparse.Namespace) -> dict:
         tensions=command.tensions.tolist(),
         pushing_tendons=list(command.pushing_tendons),
         # rank of the inverted matrix (W A for eq. 9, D for min_norm; null for geometric) and the
-        # weighted
-        # goal entries the command misses (InverseSolution.unreachable)
+        # weighted goal entries the command misses (InverseSolution.unreachable)
         rank=command.rank,
         rank_deficient=ik.rank_deficient,
         unreachable=list(command.unreachable),

@@ -18,8 +18,7 @@ from typing import IO, Callable, Iterable, Sequence
 #: Signals a stop sends, in order, each followed by a wait of the stop's timeout.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 #: How often a stop sends SIGINT again to a child started with SIGINT ignored (``shielded``) [s]:
-#: until its
-#: node runner takes the signal, one sent is lost.
+#: until its node runner takes the signal, one sent is lost.
 SIGINT_REPEAT = 0.5
 
 

@@ -2,12 +2,11 @@
 
 On a loaded machine (load average 5 on 2 cores) the drive's process is not scheduled for 100-200 ms
 at a time: its tick, its SYNC thread and its receive thread all stop, the drives' frames wait
-unread, and the first check
-after the stall sees every stream as old as the stall. Was: ``TPDO stream stopped (none for 0.105 s
-> pdo_timeout 0.1 s)`` and the drive disabled (``test_fig8_end_to_end_on_the_canopen_backend``: the
-spools never
-moved). A stall is simulated exactly: the backend's clock jumps (time passed, nothing ran); the
-simulated drives run on. Each kind also checks that a node that really went silent is still caught.
+unread, and the first check after the stall sees every stream as old as the stall. Was: ``TPDO
+stream stopped (none for 0.105 s > pdo_timeout 0.1 s)`` and the drive disabled
+(``test_fig8_end_to_end_on_the_canopen_backend``: the spools never moved). A stall is simulated
+exactly: the backend's clock jumps (time passed, nothing ran); the simulated drives run on. Each
+kind also checks that a node that really went silent is still caught.
 """
 
 from __future__ import annotations

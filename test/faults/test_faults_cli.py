@@ -351,12 +351,10 @@ def test_a_bad_parameter_file_is_named_with_what_is_wrong(content, message, tmp_
 
 
 # -------------------------------------------------------------------------------------------
-# catheter_identify
-# Issue 16 §4: outputs that are inputs, a log in the wrong unit, malformed numbers, huge values,
-# too many rows,
-# missing output folders, killed bags, untrustworthy fitted parameters, shuffled rows. In-process
-# (identify_cli.main), a small log of the 64 mm four-cable robot of
-# test/system/test_identify_cli.py.
+# catheter_identify Issue 16 §4: outputs that are inputs, a log in the wrong unit, malformed
+# numbers, huge values, too many rows, missing output folders, killed bags, untrustworthy fitted
+# parameters, shuffled rows. In-process (identify_cli.main), a small log of the 64 mm four-cable
+# robot of test/system/test_identify_cli.py.
 from catheter_control.tools import identify_cli  # noqa: E402
 
 ROBOT_NOISE = 2e-4
@@ -761,8 +759,7 @@ def test_identify_a_shuffled_log_gives_the_same_fit(identify_files, capsys, tmp_
         assert code == 0, err
         reports.append(json.loads(out))
     # the reader puts the rows in time order, so both fits see the same arrays and do the same
-    # arithmetic:
-    # nothing but the row order differs, so nothing may differ in the answer
+    # arithmetic: nothing but the row order differs, so nothing may differ in the answer
     a, b = reports
     assert a["fitted"] == b["fitted"] and a["standard_errors"] == b["standard_errors"]
     assert a["errors"] == b["errors"]

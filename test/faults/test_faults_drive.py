@@ -3,11 +3,9 @@ clocks, SIGTERM.
 
 Each kind runs a fresh in-process ``tendon_drive`` on the simulated backend (the SIGTERM kind: the
 node as a process) and asserts what the standards ask: the node alive (tendon_states keep coming),
-the reason named
-(``last_refused_command`` / the parameter result's reason), the last good state kept (target and
-set-points), limits never exceeded (the backend's set-points within the displacement limits, the
-true displacements too,
-but for a few encoder counts of servo overshoot).
+the reason named (``last_refused_command`` / the parameter result's reason), the last good state
+kept (target and set-points), limits never exceeded (the backend's set-points within the
+displacement limits, the true displacements too, but for a few encoder counts of servo overshoot).
 """
 
 from __future__ import annotations
@@ -581,9 +579,8 @@ def test_clock_jumps(rig):
 def test_loop_stall(rig):
     assert rig.node.backend.enabled
     # nothing spins the node now; the watchdog thread (steady clock) must disable the motors by
-    # itself. It trips
-    # after one to two timeouts; a loaded machine may delay the thread, so allow it time (no timing
-    # is asserted)
+    # itself. It trips after one to two timeouts; a loaded machine may delay the thread, so allow
+    # it time (no timing is asserted)
     deadline = time.monotonic() + 20 * rig.node.loop_watchdog.timeout
     while rig.node.backend.enabled and time.monotonic() < deadline:
         time.sleep(0.01)

@@ -301,18 +301,13 @@ def test_configuration_measurement_faults(harness, default_model, make, reason):
 
 
 # ------------------------------------------------------------------ zero-mean noise just past the
-# gate (issue 16 §3)
-# Every other sample of +-a (2a past the gate) was rejected, compared with the last accepted one,
-# and the correction
-# ran to feedback_max_correction. Every step here is exactly max_step, so one step of the loop is k
-# max_step |P a|
-# (P = I for configuration feedback, A (J A)^+ for the tip): an unbiased gate moves the correction
-# by one step and
-# back; a gate that takes one sign only adds a step every two samples, SAMPLES / 2 steps in all.
-# The bound is two
-# steps: the tip loop's Jacobian follows the correction, which adds a second-order drift per pair
-# of samples of
-# ~(k dt |P a|) / (curvature scale) of a step, 2 % here (20 pairs: 0.4 step).
+# gate (issue 16 §3) Every other sample of +-a (2a past the gate) was rejected, compared with the
+# last accepted one, and the correction ran to feedback_max_correction. Every step here is exactly
+# max_step, so one step of the loop is k max_step |P a| (P = I for configuration feedback, A (J
+# A)^+ for the tip): an unbiased gate moves the correction by one step and back; a gate that takes
+# one sign only adds a step every two samples, SAMPLES / 2 steps in all. The bound is two steps:
+# the tip loop's Jacobian follows the correction, which adds a second-order drift per pair of
+# samples of ~(k dt |P a|) / (curvature scale) of a step, 2 % here (20 pairs: 0.4 step).
 NOISE = dict(feedback_gain=30.0, feedback_max_step=0.01, feedback_max_rate=1e4)
 SAMPLES = 40
 

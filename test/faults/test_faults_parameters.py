@@ -456,8 +456,7 @@ def test_catheter_sim_refuses_a_section_that_reaches_no_node_of_the_suite(
 # --- the command-line tools' --params (issue 16 §4): one line, exit 2
 
 #: An alias bomb of about 3 kB: the default catheter whose section lengths are nine levels of ten
-#: aliases each, a
-#: billion strings once expanded (a message that shows the value needs gigabytes).
+#: aliases each, a billion strings once expanded (a message that shows the value needs gigabytes).
 BOMB = BASE.replace(
     "  ros__parameters:\n",
     "  ros__parameters:\n    l0: &l0 [x, x, x, x, x, x, x, x, x, x]\n"

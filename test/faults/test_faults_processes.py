@@ -1,7 +1,6 @@
 """Fault kinds of the node processes: kill -9 and restart in the launched suite, stop signals, a
 second SIGINT; issue 16: a second node of one name, a namespace in use, a finalized drive, a
-namespace too long for the suite's
-names, Ctrl-C while starting, modules in the working directory.
+namespace too long for the suite's names, Ctrl-C while starting, modules in the working directory.
 
 Mostly slow kinds (``make faults`` only). The documented behaviour they assert:
 
@@ -112,8 +111,7 @@ def test_kill_9_and_restart_of_a_node_leaves_the_others_running(suite, name):
         killed = running.record
         assert any(f.stat().st_size > 0 for f in killed.glob("*.mcap")), list(killed.iterdir())
         # Suite.command gives the path YAML-quoted (yaml_string): the bare path never matched, and
-        # the
-        # restarted recorder was refused the existing bag
+        # the restarted recorder was refused the existing bag
         command = [
             f"output:={yaml_string(f'{killed}_restarted')}" if a.startswith("output:=") else a
             for a in command

@@ -462,9 +462,8 @@ def test_console_script_records_a_burst_and_stops_cleanly(sig, tmp_path):
         )
         # The recorder subscribes before it sees the publisher, so the writer can match its reader
         # (subscription count 1) before the reader has matched the writer, and a volatile reader
-        # drops
-        # what arrives in between. Both sides have matched once the recorder sees the publisher
-        # too, which its diagnostics report (OK: every topic has a publisher).
+        # drops what arrives in between. Both sides have matched once the recorder sees the
+        # publisher too, which its diagnostics report (OK: every topic has a publisher).
         statuses = []
         node.create_subscription(
             DiagnosticArray, DIAGNOSTICS.name, lambda m: statuses.extend(m.status), DIAGNOSTICS.qos

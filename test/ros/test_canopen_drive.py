@@ -35,8 +35,7 @@ def test_fig8_goal_reaches_the_tendons_and_the_slack_estimate_as_with_sim(
     harness, default_model, fig8_goal
 ):
     # the drive last: it is active from here on, and its loop watchdog counts the other nodes'
-    # construction (a
-    # while on a loaded machine) as a stalled loop
+    # construction (a while on a loaded machine) as a stalled loop
     harness.add(SlackEstimator(context=harness.context))
     probe = DriveProbe(harness)
     # (its loop shares this executor with the slack estimator, never so in the suite: loop_timeout

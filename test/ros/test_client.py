@@ -39,10 +39,9 @@ from catheter_control.drive.spool import SpoolParameters
 from ros_helpers import TENDONS, RosHarness
 
 #: A spool unlike the default: softer servo (kp 0.9 instead of 1.8 N m/rad) on a larger spool (8
-#: mm, not 5 mm),
-#: i.e. a steady-state error r^2 / kp about five times the default's per newton; the paper's PD
-#: servo (no tension
-#: feed-forward), whose droop under load the settle tolerance must cover.
+#: mm, not 5 mm), i.e. a steady-state error r^2 / kp about five times the default's per newton; the
+#: paper's PD servo (no tension feed-forward), whose droop under load the settle tolerance must
+#: cover.
 OTHER_SPOOL = [
     Parameter("kp", value=0.9),
     Parameter("spool_radius", value=8e-3),
@@ -115,8 +114,7 @@ def test_settles_with_the_drives_tolerance_where_a_default_spool_would_not(
     error = np.abs(state.position - command.position).max()
     assert error <= client.settle_tolerance()
     # the defect: a tolerance from a default SpoolParameters() is below the servo error of this
-    # drive,
-    # so a client computing it that way waits for a settle that never comes
+    # drive, so a client computing it that way waits for a settle that never comes
     default = SpoolParameters()
     default_tolerance = (
         float(default.steady_state_error(1.2 * tensions.max())) + 5 * default.count_displacement

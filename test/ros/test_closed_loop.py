@@ -248,9 +248,8 @@ def test_tip_feedback_removes_a_model_mismatch_on_the_linear_plant(harness, defa
                 *(Parameter(f"catheter.{k}", value=v) for k, v in catheter.items()),
                 Parameter("true_shape_rate", value=30.0),
                 # its loop shares this executor with the commander and the test's camera (never so
-                # in the suite): on a
-                # loaded machine their callbacks hold its tick past the default 0.25 s
-                # (test_drive_safety tests the watchdog)
+                # in the suite): on a loaded machine their callbacks hold its tick past the default
+                # 0.25 s (test_drive_safety tests the watchdog)
                 Parameter("enable_on_start", value=True),
                 Parameter("loop_timeout", value=5.0),
             ],
@@ -274,8 +273,8 @@ def test_tip_feedback_removes_a_model_mismatch_on_the_linear_plant(harness, defa
     assert probe.errors  # tracking_error is published open loop too
     assert node.set_parameters([Parameter("feedback", value="tip")])[0].successful
     # the last second: the steady state (true tip; the 0.2 mm measurement noise is integrated with
-    # gain 3/s),
-    # reached in ~4 s here; waited for (a loaded machine runs fewer loop iterations per second)
+    # gain 3/s), reached in ~4 s here; waited for (a loaded machine runs fewer loop iterations per
+    # second)
     count = len(camera.true_tips)
 
     def converged() -> bool:

@@ -3,8 +3,8 @@ services.
 
 unconfigured -> configure (backend opened, motors off) -> activate (enabled, publishing) ->
 deactivate (motors off) -> cleanup (backend closed); a failing transition returns FAILURE with its
-reason; a tick that
-fails while active goes through ErrorProcessing (motors disabled) to unconfigured.
+reason; a tick that fails while active goes through ErrorProcessing (motors disabled) to
+unconfigured.
 """
 
 from __future__ import annotations

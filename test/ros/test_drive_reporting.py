@@ -34,8 +34,8 @@ def test_the_achieved_publish_rate_is_messages_over_time(harness):
     240-247 Hz).
 
     Checked on the node's own clock, whatever the machine's load: the rate reported is the number
-    of messages
-    published over a window of at least 1 s of ticks divided by that window's length, exactly."""
+    of messages published over a window of at least 1 s of ticks divided by that window's length,
+    exactly."""
     node = harness.add(TendonDrive(context=harness.context))
     probe = harness.node("probe")
     stamps: list = []

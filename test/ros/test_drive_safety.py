@@ -223,9 +223,8 @@ def test_a_loop_that_is_not_spun_disables_the_motors(harness):
 def test_a_tick_held_up_by_a_busy_host_keeps_the_motors_on_and_is_reported(harness):
     """Was: with the default loop_timeout (0.25 s) the watchdog tripped in normal use on a busy
     host (two suites and two CPU-bound processes on two cores: ticks 0.33-0.47 s apart), latching
-    loop_timeout mid-motion.
-    Another callback of the same executor holds the tick up for 0.45 s; the default keeps the
-    motors on."""
+    loop_timeout mid-motion. Another callback of the same executor holds the tick up for 0.45 s;
+    the default keeps the motors on."""
     node = drive(harness)  # the default loop_timeout
     probe = DriveProbe(harness, "drive_busy_probe")
     assert harness.spin_until(lambda: len(probe.states) > 10) and node.backend.enabled
@@ -389,8 +388,7 @@ def test_a_tick_on_a_context_shut_down_by_a_signal_is_no_estop():
     running while the signal handler shut the context down published on the dead context).
 
     rclpy's signal handler shuts the context down from C, without the Python on_shutdown callbacks;
-    the raw
-    handle's shutdown does the same, here in the middle of a tick (before its publish)."""
+    the raw handle's shutdown does the same, here in the middle of a tick (before its publish)."""
     import rclpy
 
     h = RosHarness()

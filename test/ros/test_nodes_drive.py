@@ -98,8 +98,7 @@ def test_tension_beyond_the_hard_limit_faults_and_holds(harness, default_model):
     harness.spin_for(0.2)
     assert node.supervisor.setpoints == pytest.approx(held)  # commands do not move a faulted drive
     # reset is refused while a tendon is over the limit (lowered, so the held tension, ~2 N, is
-    # clearly over);
-    # disabling lets it relax, then reset works
+    # clearly over); disabling lets it relax, then reset works
     assert node.set_parameters([Parameter("tension_limit", value=1.0)])[0].successful
     response = probe.call(Trigger, "reset_fault", Trigger.Request())
     assert not response.success and "reset refused" in response.message
@@ -238,9 +237,8 @@ def test_cosserat_plant_closes_the_loop_and_the_camera_sees_the_rod(
     )
 
     # one executor serves the drive's rod and the camera here (the camera gets its turn seldom, and
-    # on a loaded
-    # machine renders true shapes queued from before the rod settled): wait for a cloud of the
-    # settled rod
+    # on a loaded machine renders true shapes queued from before the rod settled): wait for a cloud
+    # of the settled rod
     def tip_error() -> float:
         if not probe.clouds:
             return math.inf

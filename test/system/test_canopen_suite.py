@@ -4,8 +4,7 @@ the drive's process).
 
 Fig. 8 goal -> configuration_command -> tendon_command -> CANopen RPDOs (cyclic synchronous
 position) -> simulated drives and plant -> TPDOs -> tendon_states -> slack estimate, and the camera
-and shape fit on the
-plant's backbone: as with ``sim``.
+and shape fit on the plant's backbone: as with ``sim``.
 """
 
 from __future__ import annotations
@@ -54,9 +53,8 @@ def test_fig8_end_to_end_on_the_canopen_backend(default_model, fig8_goal, tmp_pa
             assert np.allclose(command.position, target.displacements, atol=1e-9)
             assert client.wait_until_settled(timeout=30.0), (client.tendon_states(), command)
             # the encoders (through 0x6064) give the slack-aware prediction of the command:
-            # tendon_2 slack. Waited
-            # for: the estimator may still work through readings from before the spools settled (a
-            # loaded machine)
+            # tendon_2 slack. Waited for: the estimator may still work through readings from before
+            # the spools settled (a loaded machine)
             predicted = target.predicted.configuration[6]
             # (the estimate and the slack are two topics: under load one may arrive well after the
             # other)

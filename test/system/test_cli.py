@@ -298,8 +298,7 @@ def test_json_without_convergence_is_valid_json(tmp_path):
     """An answer that did not converge is reported as null, never as NaN (invalid JSON), exit
     status 1."""
     # A catheter so ill-conditioned that nothing passes the 1e-9 complementarity check is hard to
-    # build;
-    # the JSON encoder is exercised directly instead.
+    # build; the JSON encoder is exercised directly instead.
     from catheter_control.tools.model_cli import _json_safe
 
     text = json.dumps(
@@ -568,8 +567,7 @@ def test_demo_runs_the_papers_experiments_on_the_simulated_suite(tmp_path):
             goals += channel.topic == "/catheter/configuration_goal"
             predicted += channel.topic == "/catheter/predicted_configuration"
     # 3 Fig. 8 goals (eq. 9, geometric, taut), 1 Fig. 9 goal, 7 roll goals: every goal and every
-    # prediction is in
-    # the bag
+    # prediction is in the bag
     assert goals == 11 and predicted == 11
 
 

@@ -3,9 +3,9 @@ demo.
 
 It runs as ``python -m catheter_control.tools.demo`` of this interpreter (the console scripts of an
 installed environment may be older than the tree under test), on the linear plant with ``--quick``
-(short holds): a check
-that every closed-loop figure is measured and printed, not of the issue's performance targets,
-which are set for the Cosserat plant and are printed by the demo itself, met or not.
+(short holds): a check that every closed-loop figure is measured and printed, not of the issue's
+performance targets, which are set for the Cosserat plant and are printed by the demo itself, met
+or not.
 """
 
 from __future__ import annotations
@@ -96,8 +96,8 @@ def test_figures_gain_open_and_closed_loop_rows_with_finite_errors(quick_tip_run
                 float(match[7].split()[0])
             ), case  # the closed loop's configuration error
     # Fig. 9's open-loop error is ~2 mm on the linear plant (the model's axial strain); a loop that
-    # does not
-    # reduce it at all within 1.5 s on the model's own plant is broken (wrong sign, never applied)
+    # does not reduce it at all within 1.5 s on the model's own plant is broken (wrong sign, never
+    # applied)
     assert float(rows[("fig9", "closed")][3]) < float(rows[("fig9", "open")][3])
 
 

@@ -3,11 +3,10 @@ input (issue 11).
 
 The sampler (:func:`catheter_control.identify.excitation.excitation_commands`) is checked without
 ROS; the demo runs as a user runs it (``python -m catheter_control.tools.demo`` of this
-interpreter) with 5 commands on the linear plant,
-whose "true" catheter (``--plant-params``) is stiffer than the nominal one and whose encoders have
-zero errors; its bag must hold every command's settled, held window in ``tendon_states`` and
-``tip_measured``. The same check runs
-on the kept test bag ``test/data/identify_bag`` (``test/data/make_identify_bag.py``).
+interpreter) with 5 commands on the linear plant, whose "true" catheter (``--plant-params``) is
+stiffer than the nominal one and whose encoders have zero errors; its bag must hold every command's
+settled, held window in ``tendon_states`` and ``tip_measured``. The same check runs on the kept
+test bag ``test/data/identify_bag`` (``test/data/make_identify_bag.py``).
 """
 
 from __future__ import annotations
@@ -216,8 +215,8 @@ def test_excite_prints_every_command_and_that_the_commander_sent_it_back(excite_
     assert match and match[3] == "ok" and float(match[2]) <= 1.0, out[-3000:]
     assert "tendon_drive only: its plant's true catheter" in out
     # the plant got the true catheter: 0.5 mm zero errors on ~2 mm moment arms bend a 64 mm section
-    # by ~0.25 rad,
-    # ~10 mm at the tip (on the nominal plant this error is the vision noise, ~0.05 mm)
+    # by ~0.25 rad, ~10 mm at the tip (on the nominal plant this error is the vision noise, ~0.05
+    # mm)
     error = re.search(
         r"nominal model \(q = A y of the encoder readings\) vs the vision tip: mean (\S+) mm", out
     )

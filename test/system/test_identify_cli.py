@@ -91,18 +91,13 @@ def test_csv_end_to_end_writes_a_loadable_file_and_reports_json(tracker_log):
     fitted = load_parameters(out)  # what the nodes and catheter_model read
     assert fitted.tendon_names == true.tendon_names
     # Only the differences of opposite cables' zero offsets bend this symmetric robot: they are
-    # determined. The
-    # common mode only strains it axially, which the tip offset and the registration along the axis
-    # nearly mimic
-    # (on this log the fit puts the tip offset at 4.1 mm against the true 3 mm, at a lower cost
-    # than the truth's):
-    # no claim on those here, only on what the fitted model predicts.
-    # The bound is the fit's own: the standard error of each difference from the reported standard
-    # errors and
-    # correlations (var(a - b) = se_a^2 + se_b^2 - 2 rho se_a se_b, ~0.1 mm on this log), 4 of them
-    # (a normal
-    # estimate is beyond with probability 6e-5) -- not a margin read off one machine's answer
-    # (issue 16 §0).
+    # determined. The common mode only strains it axially, which the tip offset and the
+    # registration along the axis nearly mimic (on this log the fit puts the tip offset at 4.1 mm
+    # against the true 3 mm, at a lower cost than the truth's): no claim on those here, only on
+    # what the fitted model predicts. The bound is the fit's own: the standard error of each
+    # difference from the reported standard errors and correlations (var(a - b) = se_a^2 + se_b^2 -
+    # 2 rho se_a se_b, ~0.1 mm on this log), 4 of them (a normal estimate is beyond with
+    # probability 6e-5) -- not a margin read off one machine's answer (issue 16 §0).
     d = fitted.tendon_zero_offsets - true.tendon_zero_offsets
     names = report["correlations"]["names"]
     se = np.array([report["standard_errors"][n] for n in names])

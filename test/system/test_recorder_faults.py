@@ -37,12 +37,9 @@ RECORDER = [sys.executable, "-m", "catheter_control.nodes.bag_recorder"]
 
 #: Runs the recorder in a mount namespace of its own on a 2 MiB tmpfs, and copies the bag out
 #: before the namespace (and with it the tmpfs) goes. SIGTERM is passed on to the recorder; SIGINT
-#: is sent
-#: to the whole process group, as Ctrl-C on a terminal is, and the wrapper ignores it. (It used to
-#: pass SIGINT
-#: on with a trap, but a non-interactive bash cannot trap a signal ignored when it started, as
-#: SIGINT is under
-#: a test run started in the background: the recorder never got it.)
+#: is sent to the whole process group, as Ctrl-C on a terminal is, and the wrapper ignores it. (It
+#: used to pass SIGINT on with a trap, but a non-interactive bash cannot trap a signal ignored when
+#: it started, as SIGINT is under a test run started in the background: the recorder never got it.)
 TMPFS_SCRIPT = r'''
 mount -t tmpfs -o size=2m tmpfs "$MNT" || exit 97
 "$@" &

@@ -215,10 +215,8 @@ def test_sync_moves_the_spools_on_monotonic_time_and_tpdo_reports_them(bench):
         simulated = plant.simulated_time + plant.simulated_time_dropped
         times = np.array(slaves.sync_times)
     # real time, not SYNC counts: each SYNC advances the plant by the monotonic time since the one
-    # before (at most
-    # MAX_SYNC_GAP), in whole servo steps (within half a step of the total); a SYNC recorded but
-    # not yet cycled
-    # (it takes the lock after recording its time) is the last one
+    # before (at most MAX_SYNC_GAP), in whole servo steps (within half a step of the total); a SYNC
+    # recorded but not yet cycled (it takes the lock after recording its time) is the last one
     step = 1.0 / plant.spool_parameters.servo_rate
     expected = [float(np.minimum(np.diff(t), MAX_SYNC_GAP).sum()) for t in (times, times[:-1])]
     assert min(abs(simulated - e) for e in expected) <= 0.5 * step + 1e-9, (simulated, expected)

@@ -138,12 +138,10 @@ def test_warm_active_set_gives_the_answer_of_a_cold_osqp_solve(params, data):
         ).all()
         assert (np.abs(a.displacements) <= 0.05 + 1e-12).all()
         # Both pass the KKT check, to multiplier tolerances of 1e-9 (warm) and 1e-6 (OSQP's
-        # refinement) of the
-        # linear term, which is of order ||W^1/2 q*||: objectives and reached configurations agree
-        # to that order.
-        # (On redundant catheters the regularisation, 1e-8 relative, is all that separates equally
-        # good
-        # commands: the displacements themselves may differ along such nearly flat directions.)
+        # refinement) of the linear term, which is of order ||W^1/2 q*||: objectives and reached
+        # configurations agree to that order. (On redundant catheters the regularisation, 1e-8
+        # relative, is all that separates equally good commands: the displacements themselves may
+        # differ along such nearly flat directions.)
         scale = float(np.sum(warm.weights * goal**2))
         assert abs(objective(warm, a) - objective(cold_solver, b)) <= 1e-6 * scale
         gap = math.sqrt(float(np.sum(warm.weights * (a.configuration - b.configuration) ** 2)))

@@ -185,10 +185,8 @@ def test_warm_start_from_a_nearby_solution_takes_fewer_integrations(
 
 
 #: Two solutions under gravity with a different slack tendon each, and steps from them (m; the
-#: largest
-#: component of a direction is 1) up to the 0.5 mm one servo period of the plant rate can ask for
-#: at 50 mm/s,
-#: some of which make a taut tendon slack or a slack one taut.
+#: largest component of a direction is 1) up to the 0.5 mm one servo period of the plant rate can
+#: ask for at 50 mm/s, some of which make a taut tendon slack or a slack one taut.
 PREDICTOR_BASES = ([0.6e-3, 0.2e-3, 0.2e-3, 3.5e-3], [2.2e-3, 0.4e-3, 1.9e-3, 3.0e-3])
 PREDICTOR_DIRECTIONS = (
     [1.0, -1.0, 0.5, -0.5],
@@ -207,9 +205,8 @@ def test_a_warm_start_on_the_tangent_gives_the_cold_solves_answer(default_parame
 
     Tolerances: the residual is solved to ~3e-9 N here (1e-9 N per N of force in play), which the
     rod's Jacobian (condition ~3e4) turns into tension differences of at most ~1e-4 N in the worst
-    direction; the
-    grid shows <= 2e-10 N and 6e-11 m, so 1e-7 N and 1e-9 m leave room without hiding a wrong
-    branch (whose tensions differ by mN at least).
+    direction; the grid shows <= 2e-10 N and 6e-11 m, so 1e-7 N and 1e-9 m leave room without
+    hiding a wrong branch (whose tensions differ by mN at least).
     """
     rod = CosseratRod(default_parameters)
     changed, integrations = set(), {True: 0, False: 0}

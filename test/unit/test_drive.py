@@ -322,8 +322,7 @@ def test_supervisor_tension_fault_holds_and_reset_is_refused_while_over(backend)
     )
     assert "tendon_" in fault_at.fault_detail and "> 0.7 N" in fault_at.fault_detail
     # bumpless: the set-points stay what they were (the command, written at once with no speed
-    # bound),
-    # they are not re-servoed to the measured positions
+    # bound), they are not re-servoed to the measured positions
     np.testing.assert_array_equal(backend.setpoints, np.full(4, 1e-3))
     assert backend.enabled  # holding, motors on
     assert not supervisor.command(np.full(4, 2e-3), 0.2).applied
@@ -428,8 +427,7 @@ def test_supervisor_watchdog_holds_after_timeout(backend):
     assert "stale tendon_command: last 0.510 s ago, timeout 0.5 s" in status.message
     assert dict(status.values)["watchdog"] == "stale"
     # bumpless: the set-points stay where the slew was (not re-servoed to the measured positions),
-    # and the
-    # slew stops there, short of the stale target
+    # and the slew stops there, short of the stale target
     np.testing.assert_array_equal(backend.setpoints, before)
     np.testing.assert_array_equal(supervisor.target, before)
     assert (backend.setpoints < 2e-3 - 0.3e-3).all()

@@ -363,10 +363,9 @@ def test_pre_tension_floor_does_not_freeze_the_loop(default_model):
 def test_bounds_let_go_the_loop_resumes(default_model):
     """Regression (CI, issue 10's linear-plant loop test stalled at 1.4 mm of 2.2): rows the
     inverse held once stayed held while the free step pushed into them, though the inverse no
-    longer sat on those bounds and the
-    goal was reachable. Here the inverse holds everything for 10 frames (every row reported on a
-    bound: a
-    drive at its limits), then lets go; the loop must remove the stiffer plant's 2 mm tip error."""
+    longer sat on those bounds and the goal was reachable. Here the inverse holds everything for 10
+    frames (every row reported on a bound: a drive at its limits), then lets go; the loop must
+    remove the stiffer plant's 2 mm tip error."""
     w = default_weights(default_model)
     goal = fig9_goal(default_model)
     stiffer = default_model.parameters.to_ros_parameters()
@@ -397,10 +396,8 @@ def test_bounds_let_go_the_loop_resumes(default_model):
 def test_anti_windup_unreachable_goal_bounded_and_recovers(default_model):
     """Fig. 8's 90 deg needs 6.7 N; with a 4 N limit it is unreachable (saturated). The loop moves
     the tip as close as the bounded inverse can, but the reference never winds beyond what it
-    realises (the request exceeds
-    the reached configuration by the goal's own shortfall, never more), and once the goal is
-    reachable the loop
-    settles quickly."""
+    realises (the request exceeds the reached configuration by the goal's own shortfall, never
+    more), and once the goal is reachable the loop settles quickly."""
     w = default_weights(default_model)
     realize = Realizer(default_model, w, tension_limit=4.0)
     unreachable, reachable = fig8_goal(default_model), fig8_goal(default_model, math.pi / 4)
@@ -640,14 +637,11 @@ def test_tip_step_matches_finite_differences(default_model):
 
 
 # ------------------------------------------------------------------------------- an unbiased gate
-# (issue 16 §3)
-# Zero-mean noise must never move the mean correction. The loop is made exactly linear (an inverse
-# that realises
-# every reference, a constant tip Jacobian, bounds out of reach) so that what is left is the gate's
-# own doing:
-# the correction is k * sum(dt_i * P e_i) over the accepted errors e_i (P = I on the observed
-# weighted entries,
-# P = A (J A)^+ for the tip; the rate limit only scales a step down, keeping its sign).
+# (issue 16 §3) Zero-mean noise must never move the mean correction. The loop is made exactly
+# linear (an inverse that realises every reference, a constant tip Jacobian, bounds out of reach)
+# so that what is left is the gate's own doing: the correction is k * sum(dt_i * P e_i) over the
+# accepted errors e_i (P = I on the observed weighted entries, P = A (J A)^+ for the tip; the rate
+# limit only scales a step down, keeping its sign).
 
 
 def _realise_exactly(reference):
@@ -701,8 +695,8 @@ def _threshold(controller) -> float:
 def test_alternating_noise_just_past_the_gate_does_not_wind_up(default_model, mode, amplitude):
     """The issue's case: +-a on one entry, 2a past the outlier gate (5 1/m; 2 mm). Compared with
     the last *accepted* measurement every other sample was rejected and the correction ran to the
-    bound in ~5 s. An unbiased gate
-    takes both signs: the correction moves by one step k dt P e and back, never more."""
+    bound in ~5 s. An unbiased gate takes both signs: the correction moves by one step k dt P e and
+    back, never more."""
     controller, feed, size, P = _unbiased_rig(default_model, mode)
     assert 2 * amplitude > _threshold(controller) >= amplitude
     direction = np.zeros(size)
@@ -744,11 +738,10 @@ def test_zero_mean_patterns_of_any_amplitude_leave_the_mean_correction_where_it_
 ):
     """A sign-symmetric pattern (any values, then the same negated, repeated) at any amplitude,
     also just past the gate: once the gate's window has filled, the correction returns to the same
-    value after every period. The gate
-    treats ``e`` and ``-e`` alike (median and MAD flip with the data), so the second half of a
-    period undoes the first exactly; a biased gate drifts by the same amount every period. The only
-    difference allowed is rounding,
-    bounded by the number of additions times the largest correction times the machine epsilon."""
+    value after every period. The gate treats ``e`` and ``-e`` alike (median and MAD flip with the
+    data), so the second half of a period undoes the first exactly; a biased gate drifts by the
+    same amount every period. The only difference allowed is rounding, bounded by the number of
+    additions times the largest correction times the machine epsilon."""
     controller, feed, size, _ = _unbiased_rig(default_model, mode)
     half = np.asarray(half)[:, :size] * scale * _threshold(controller)
     period = 2 * len(half)
@@ -819,11 +812,10 @@ def test_symmetric_random_noise_of_any_amplitude_does_not_move_the_correction(
 
     Every sample the gate takes adds ``k dt P e`` and the gate treats ``e`` and ``-e`` alike, so
     the correction is a sum of N independent zero-mean steps: each component ``j`` has standard
-    deviation at most ``k dt
-    sigma_total sqrt(N) |P_j|`` (rejections and the rate limit only remove or shrink steps). It
-    stays within 5 of those (a chance of 6e-7 per component to exceed it). A gate that follows its
-    own last accepted sample
-    accepts a slowly wandering chain instead, and wanders with it.
+    deviation at most ``k dt sigma_total sqrt(N) |P_j|`` (rejections and the rate limit only remove
+    or shrink steps). It stays within 5 of those (a chance of 6e-7 per component to exceed it). A
+    gate that follows its own last accepted sample accepts a slowly wandering chain instead, and
+    wanders with it.
     """
     controller, feed, size, P = _unbiased_rig(default_model, mode)
     rng = np.random.default_rng(seed)

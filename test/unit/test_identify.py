@@ -100,9 +100,8 @@ def test_fitted_model_predicts_the_true_tips_on_held_out_commands(
     stiffness_fit, recorded, true_catheter
 ):
     # noise-free: the fitted model and registration against the true ones, on the commands the fit
-    # never saw.
-    # Least squares of p parameters from N samples predicts a sample to ~ NOISE sqrt(p / N) rms
-    # (0.13 NOISE here)
+    # never saw. Least squares of p parameters from N samples predicts a sample to ~ NOISE sqrt(p /
+    # N) rms (0.13 NOISE here)
     y = recorded.displacements[stiffness_fit.per_sample["test"]]
     miss = np.linalg.norm(
         predict_tips(stiffness_fit.parameters, stiffness_fit.registration, y)
@@ -273,9 +272,8 @@ def test_identifies_the_suites_excitation_bag(default_parameters):
     result = identify(default_parameters, samples, FitOptions(groups=PRESETS["stiffness"]))
     true_kb = truth["true_catheter"]["section_bending_stiffness"]
     # the targets (2 %, 0.05 mm): here 15-25 standard errors wide (the fit's ~0.07 % and ~2
-    # um), not a
-    # statistical bound -- the suite's camera and latency are model error a standard error does not
-    # cover
+    # um), not a statistical bound -- the suite's camera and latency are model error a standard
+    # error does not cover
     for i in (1, 2):
         assert abs(result.parameters.sections[i].bending_stiffness / true_kb[i] - 1) < 0.02
         assert result.standard_errors[f"section_bending_stiffness[{i}]"] < 0.02 / 10 * true_kb[i]
@@ -318,12 +316,10 @@ def test_samples_in_another_order_give_the_same_fit(default_parameters, true_cat
         np.sort(a.per_sample["test"].nonzero()[0]), np.sort(order[b.per_sample["test"]])
     )
     # The same residuals in another order: the two fits differ only by rounding and by where
-    # least_squares stops.
-    # It stops when the cost falls by less than ftol = 1e-8 of itself; the cost is ~ m sigma^2 / 2
-    # over m residuals
-    # and rises by (delta / se)^2 sigma^2 / 2 a step delta from the minimum, so each stops within
-    # sqrt(ftol m)
-    # standard errors of it, and the two within twice that.
+    # least_squares stops. It stops when the cost falls by less than ftol = 1e-8 of itself; the
+    # cost is ~ m sigma^2 / 2 over m residuals and rises by (delta / se)^2 sigma^2 / 2 a step delta
+    # from the minimum, so each stops within sqrt(ftol m) standard errors of it, and the two within
+    # twice that.
     m = 3 * a.n_train
     for name, value in a.values.items():
         assert abs(value - b.values[name]) <= 2 * np.sqrt(1e-8 * m) * a.standard_errors[name], name

@@ -144,12 +144,10 @@ def test_analytic_jacobian_equals_central_differences_on_random_catheters(params
     )
     samples = _samples(params, _taut(params, 20, rng), rng)
     # The linear residuals: on a random catheter the random x can take a sample's tendon across its
-    # slack
-    # switch within a difference step, where the slack-aware residual has a kink and no derivative
-    # (a shrunk
-    # example: three tendons at one location, a zero offset's column 2.6e-5 off). The slack-aware
-    # Jacobian is
-    # checked where it exists: the default catheter above, and rows whose slack set is fixed below.
+    # slack switch within a difference step, where the slack-aware residual has a kink and no
+    # derivative (a shrunk example: three tendons at one location, a zero offset's column 2.6e-5
+    # off). The slack-aware Jacobian is checked where it exists: the default catheter above, and
+    # rows whose slack set is fixed below.
     mapping, residuals = _residuals(params, samples, slack=False, prior=False)
     x = _random_x(mapping, rng)
     _assert_columns_match(

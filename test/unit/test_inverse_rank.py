@@ -211,8 +211,7 @@ def weighted_catheters(draw):
 def one_tendon_sections(draw):
     """The defect's family: a stiff shaft, then sections the paper's default weights all weight,
     one of them with a single tendon terminating on it, inextensible tendons (badly conditioned
-    C_m: the rounding-level
-    singular value of W A lands above numpy's 1e-15 cutoff)."""
+    C_m: the rounding-level singular value of W A lands above numpy's 1e-15 cutoff)."""
     floats = lambda lo, hi: st.floats(lo, hi, allow_nan=False, allow_infinity=False)  # noqa: E731
     m = draw(st.integers(2, 4))
     sections = [Section(draw(floats(0.3, 0.9)), draw(floats(5e3, 2e4)), draw(floats(1.0, 20.0)))]
@@ -257,8 +256,8 @@ def test_commands_are_bounded_on_random_designs(design, seed):
 
     Eq. 9 is minimum-norm least squares, so the command is the projection of y0 on the row space of
     W A: ``|y| <= |y0|`` (C = 1 with y0 as the reference size; y0 ~ mm like the path lengths it
-    produces). Before
-    the fix the unreachable part, divided by a rounding-level singular value, gave |y| up to ~1e9
+    produces). Before the fix the unreachable part, divided by a rounding-level singular value,
+    gave |y| up to ~1e9
     |y0|.
     """
     params, w = design
@@ -300,24 +299,22 @@ def test_commands_are_bounded_on_random_designs(design, seed):
     command = ik.solve(goal)
     y = command.displacements
     # Least squares loses ~cond x eps. cond over the singular values of W A above 1e-12 of the
-    # largest: a
-    # rounding-level one (the defect's 2.5e-15) is left out, so the bounds stay tight where it
-    # matters.
+    # largest: a rounding-level one (the defect's 2.5e-15) is left out, so the bounds stay tight
+    # where it matters.
     WA = w[:, None] * model.A
     sv = np.linalg.svd(WA[rows], compute_uv=False)
     sv = sv[sv > 1e-12 * sv[0]] if sv[0] > 0 else sv[:0]
     # Least-squares perturbation bound (Golub & Van Loan 5.3): relative error ~ eps (kappa +
-    # kappa^2 tan(theta)),
-    # tan(theta) ~ |residual| / (s_1 |y|), with eps x (a factor for the dimensions) = 1e-14.
+    # kappa^2 tan(theta)), tan(theta) ~ |residual| / (s_1 |y|), with eps x (a factor for the
+    # dimensions) = 1e-14.
     kappa = sv[0] / sv[-1] if sv.size else 1.0
     tan_theta = np.linalg.norm(u) / (sv[0] * np.linalg.norm(y0)) if sv.size else 0.0
     rounding = 1e-14 * (kappa + kappa**2 * tan_theta)
     assert np.isfinite(y).all()
     assert np.linalg.norm(y) <= np.linalg.norm(y0) * (1 + 1e-6 + rounding) + 1e-15
     # The rank is the exact one, unless the geometry is dependent to ~1e-12 (structural cutoff) or
-    # a direction is
-    # below what the float W A resolves (resolution_limit, near-singular C_m): then that direction
-    # is dropped.
+    # a direction is below what the float W A resolves (resolution_limit, near-singular C_m): then
+    # that direction is dropped.
     sv_all = np.linalg.svd(WA[rows], compute_uv=False)
     dropped = ik.rank < sv_all.size and sv_all[ik.rank] <= ik.resolution_limit
     exact_rank = len(rows) - len(null)

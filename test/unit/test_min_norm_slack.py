@@ -144,8 +144,7 @@ def test_constrained_inverse_reaches_the_curvature_with_every_tendon_taut(params
     assert solution.configuration[2] == pytest.approx(solution.tensions.sum() / AXIAL, rel=1e-9)
     assert solution.configuration[2] > 0
     # a tendon whose moment arm does not point along the bend holds the pre-tension, no more (more
-    # would only
-    # compress the section and cost command); the others pull
+    # would only compress the section and cost command); the others pull
     arms = np.array([[t.location[0, 1], -t.location[0, 0]] for t in params.tendons])
     idle = [f"{t.name} min" for t, arm in zip(params.tendons, arms) if arm @ goal[:2] <= 1e-12]
     assert list(solution.tension_bounds_active) == idle

@@ -328,8 +328,7 @@ def test_sections_rcl_would_refuse_or_lose_are_named(tmp_path, text, message):
             ("a.yaml", "b.yaml"),
         ),
         # rcl: the first rule that applies wins; a node prefix applies to that node only (the
-        # namespace rule to the
-        # remapped name)
+        # namespace rule to the remapped name)
         (
             ["--ros-args", "-r", "shape:__ns:=/no", "-r", "__ns:=/fz", "-r", "__ns:=/late"],
             "/fz/tendon_drive",

@@ -442,8 +442,7 @@ def test_a_cli_refuses_a_file_whose_sections_give_two_different_catheters(tmp_pa
     )
     assert parameter_block(path, "catheter") == left
     # /** and a node's own section that differ: the node would run the latter (rcl applies it
-    # last), so which
-    # catheter the file means depends on the node: refused too
+    # last), so which catheter the file means depends on the node: refused too
     path.write_text(
         yaml.safe_dump(
             {

@@ -118,8 +118,8 @@ def test_nearby_goals_give_a_continuous_sequence_of_commands(default_model, inve
         assert solution.reachable, solution.reason
         assert_within_bounds(default_model, solution)
         # the smallest command step that moves the tip by |dp| is |dp| / sigma_min of d tip / d y
-        # (a 3 x 4 map):
-        # the step taken stays within twice that (no jump to an equivalent solution elsewhere)
+        # (a 3 x 4 map): the step taken stays within twice that (no jump to an equivalent solution
+        # elsewhere)
         kin = tip_kinematics(default_model, previous.configuration)
         sigma = np.linalg.svd(
             kin.position_jacobian @ default_model.forward_matrix, compute_uv=False
@@ -223,9 +223,8 @@ def test_bounds_always_respected_on_random_catheters(params, data):
     tau = np.array([data.draw(st.floats(0.2, 20.0)) for _ in range(model.n_tendons)])
     q = model.forward_matrix @ model.compliance_matrix @ tau
     # a goal the catheter can mean: a random axially compliant catheter under 20 N per tendon can
-    # be asked to
-    # compress a section by its whole length (hypothesis found strain 1.0000000000000009), which no
-    # shape has
+    # be asked to compress a section by its whole length (hypothesis found strain
+    # 1.0000000000000009), which no shape has
     assume(float(q[2::3].max()) < 0.5)
     offset = np.array([data.draw(st.floats(-0.05, 0.05)) for _ in range(3)])
     solution = inverse.solve(tip_kinematics(model, q, False).position + offset)

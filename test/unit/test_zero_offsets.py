@@ -87,8 +87,7 @@ def test_constrained_commands_shift_by_the_offset_and_keep_their_limits(
     assert ours.displacements == pytest.approx(zero.displacements + OFFSETS, rel=0, abs=1e-12)
     assert ours.configuration == pytest.approx(zero.configuration, rel=1e-9, abs=1e-9)
     # an upper limit the zero-offset command stays under, but the offset command would break
-    # unshifted:
-    # it binds on the command (encoder value), not on the model's displacement
+    # unshifted: it binds on the command (encoder value), not on the model's displacement
     j = int(np.argmax(zero.displacements))
     upper = float(zero.displacements[j] + OFFSETS[j]) - 0.5e-3
     bound = TensionConstrainedInverse(offset_model, displacement_limits=(-0.005, upper)).solve(

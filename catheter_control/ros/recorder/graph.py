@@ -213,9 +213,8 @@ class GraphFollower:
         ``kind``."""
         qos = profile(kind, self._depth)
         # rclpy's default handler warns "no messages will be received" for an incompatible
-        # publisher;
-        # here the next poll gives that publisher a subscription of its own, so it is only a debug
-        # note.
+        # publisher; here the next poll gives that publisher a subscription of its own, so it is
+        # only a debug note.
         events = SubscriptionEventCallbacks(
             incompatible_qos=partial(self._incompatible, status.name)
         )
@@ -317,9 +316,8 @@ class GraphFollower:
                 return
             if status.max_rate is not None:
                 # The first message of each 1/max_rate slot of receive time: max_rate on average,
-                # whatever
-                # the publisher's jitter (a "period since the last kept" rule would drift below
-                # it).
+                # whatever the publisher's jitter (a "period since the last kept" rule would drift
+                # below it).
                 slot = int(stamp * status.max_rate // 1_000_000_000)
                 if slot == status._slot:
                     status.decimated += 1

@@ -153,8 +153,7 @@ class DisplacementControl:
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """One active-set pass's check of solution ``x``: None if no taut tendon pushes and no
         slack one is stretched (eq. 7's complementarity holds); else the active set with the most
-        violated tendon flipped
-        and the tensions [N] to start its Newton solve from."""
+        violated tendon flipped and the tensions [N] to start its Newton solve from."""
         _, tau, gap = self._residual(x, active, y, None, f, mt, g, loaded)
         pushing = active & (tau < -self.tolerance)
         stretched = ~active & (gap * self._length_scale < -self.tolerance)
@@ -206,14 +205,12 @@ class DisplacementControl:
 
         On ``last``'s Jacobian ``J``: ``J dx = -dr/dy (y - y_last)``. A taut tendon the prediction
         takes below zero tension goes slack to first order: its tension is held at 0 (``dtau_j =
-        -tau_j``) and its length
-        balance dropped, which leaves ``J`` without that row and column (exactly the Jacobian of
-        the smaller set), until no predicted tension is negative. (A slack tendon the step pulls
-        taut needs a row ``J``
-        has not got: the active-set passes add it.) The rotation rows of ``J`` are on ``last``'s
-        reference tip frame, the prediction's rotation on ``last``'s tip frame: the same to first
-        order in the
-        correction ``last`` made, so the start's error stays of second order in the step.
+        -tau_j``) and its length balance dropped, which leaves ``J`` without that row and column
+        (exactly the Jacobian of the smaller set), until no predicted tension is negative. (A slack
+        tendon the step pulls taut needs a row ``J`` has not got: the active-set passes add it.)
+        The rotation rows of ``J`` are on ``last``'s reference tip frame, the prediction's rotation
+        on ``last``'s tip frame: the same to first order in the correction ``last`` made, so the
+        start's error stays of second order in the step.
         """
         if last.displacements is None or last.active_set is None or last.jacobian is None:
             return None
@@ -255,8 +252,8 @@ class DisplacementControl:
     def _tangent(self, jac: np.ndarray, active: np.ndarray, loaded: bool) -> np.ndarray:
         """``dx/dy = -J^-1 dr/dy`` (x: tip pose and taut tensions), shape (x.size, n): the residual
         depends on ``y`` only through the taut rows' length balance, ``dr_j/dy_j = -scale_j``; a
-        slack tendon's ``y`` does
-        not enter (zero columns). One linear solve (LinAlgError if ``jac`` is singular)."""
+        slack tendon's ``y`` does not enter (zero columns). One linear solve (LinAlgError if
+        ``jac`` is singular)."""
         k = 6 if loaded else 0
         rhs = np.zeros((jac.shape[0], self.n_tendons))
         for c, j in enumerate(np.flatnonzero(active)):

@@ -344,8 +344,7 @@ def integrate_from_tip(
 
     Shooting from the base with the base moment as unknown is ill-conditioned for a long stiff
     shaft carrying soft distal sections under tip loads (the distal curvature is the small
-    difference of two
-    large moments); from the tip the wrench is known where the rod is soft.
+    difference of two large moments); from the tip the wrench is known where the rod is soft.
 
     Parameters
     ----------

@@ -47,10 +47,9 @@ class NewtonShooting:
     def _newton(self, x, *args, jac=None, dogleg=True):
         """Newton with a forward-difference Jacobian, or ``jac`` (a nearby solution's) kept up to
         date by Broyden's update while it halves the residual; line search on a fresh one;
-        MINPACK's dogleg where
-        that stalls (unless not ``dogleg``: then a stall is a failure, for a start that has a
-        fallback). ``args = (active, y, tau_fixed, f, mt, g, loaded)``; returns (x, norm, jacobian,
-        ok).
+        MINPACK's dogleg where that stalls (unless not ``dogleg``: then a stall is a failure, for a
+        start that has a fallback). ``args = (active, y, tau_fixed, f, mt, g, loaded)``; returns
+        (x, norm, jacobian, ok).
         """
         r = self._residual(x, *args)[0]
         norm = float(np.abs(r).max()) if r.size else 0.0

@@ -70,8 +70,7 @@ from .solution import RodSolution
 __all__ = ["COMPLEMENTARITY", "MAX_TURN_PER_STEP", "POSE_STIFFNESS", "CosseratRod", "RodSolution"]
 
 #: Scale of the base pose's error in the shooting residual [N/m] (and [N/rad] per metre of rod): an
-#: error
-#: of 1e-13 m at the solver's 1e-9 N.
+#: error of 1e-13 m at the solver's 1e-9 N.
 POSE_STIFFNESS = 1e4
 
 
@@ -133,8 +132,8 @@ class CosseratRod(DisplacementControl, NewtonShooting):
         ends = np.cumsum(self._lengths)
         stiffness = np.array([t.stiffness for t in catheter.tendons], dtype=float)
         #: Undeformed tendon path lengths (base to termination) [m] and tendon compliances ``L_t /
-        #: K_t`` [m/N]:
-        #: displacement ``y = rest - path + compliance * tau`` for a taut tendon (eq. 7).
+        #: K_t`` [m/N]: displacement ``y = rest - path + compliance * tau`` for a taut tendon (eq.
+        #: 7).
         self.rest_path_lengths = ends[self._terminations]
         self.tendon_compliance = np.where(
             np.isinf(stiffness), 0.0, self.rest_path_lengths / stiffness
@@ -277,10 +276,8 @@ class CosseratRod(DisplacementControl, NewtonShooting):
     # ----------------------------------------------------------- the residuals
     # Unknowns x: under external loads the tip pose (6: position [m], rotation vector [rad] on the
     # reference tip frame), then the taut tendons' tensions [N] (displacement control). Residuals
-    # in N:
-    # the base pose's error (position x POSE_STIFFNESS, rotation x POSE_STIFFNESS x length), then
-    # the
-    # taut tendons' length balance (eq. 7) x their linear stiffness.
+    # in N: the base pose's error (position x POSE_STIFFNESS, rotation x POSE_STIFFNESS x length),
+    # then the taut tendons' length balance (eq. 7) x their linear stiffness.
     def _residual(self, x, active, y, tau_fixed, f, mt, g, loaded):
         n = self.n_tendons
         k = 6 if loaded else 0
@@ -428,13 +425,11 @@ class CosseratRod(DisplacementControl, NewtonShooting):
             (it carries its ``displacements``, ``active_set`` and ``jacobian``), Newton starts from
             ``x_prev + dx/dy (y - y_prev)`` (tip pose and taut tensions, ``dx/dy = -J^-1 dr/dy``:
             the residual depends on ``y`` only through the taut tendons' length balance, eq. 7)
-            with the
-            previous active set, rather than from ``x_prev``. The start's error is second order in
-            the step, so steps of the servo's size converge in a few iterations; where that Newton
-            stalls,
-            the solve falls back to ``x_prev``, then to load steps from rest. The answer is the
-            same either way (to the tolerance); False: the start ``x_prev`` (the benchmark's
-            baseline).
+            with the previous active set, rather than from ``x_prev``. The start's error is second
+            order in the step, so steps of the servo's size converge in a few iterations; where
+            that Newton stalls, the solve falls back to ``x_prev``, then to load steps from rest.
+            The answer is the same either way (to the tolerance); False: the start ``x_prev`` (the
+            benchmark's baseline).
         """
         start = time.perf_counter()
         counted = self.integrations
