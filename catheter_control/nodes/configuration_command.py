@@ -95,10 +95,11 @@ from catheter_control.ros.interface import (
 )
 from catheter_control.ros.parameters import (
     ACCEPT,
-    ParameterError,
     changed_values,
     declare_catheter,
     declare_parameters,
+    guard_parameter_changes,
+    ParameterError,
     reject,
 )
 from catheter_control.ros.runner import run
@@ -202,16 +203,7 @@ class ConfigurationCommand(Node):
                 guarded(self, self.diagnostics, topic.name)(callback),
                 topic.qos,
             )
-        self.add_on_set_parameters_callback(
-            guarded(
-                self,
-                self.diagnostics,
-                "parameters",
-                fallback=lambda exc: reject(
-                    f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"
-                ),
-            )(self.on_parameters)
-        )
+        guard_parameter_changes(self, self.diagnostics, self.on_parameters)
 
     def _follow_drive_limits(self) -> None:
         """The drive's live limits: a client of its ``get_parameters``, ``/parameter_events`` and

@@ -57,6 +57,7 @@ from catheter_control.ros.parameters import (
     changed_values,
     declare_catheter,
     declare_parameters,
+    guard_parameter_changes,
     reject,
 )
 from catheter_control.ros.runner import run
@@ -118,16 +119,7 @@ class Shape(Node):
             guarded(self, self.diagnostics, VISION_POINTS.name)(self.on_points),
             VISION_POINTS.qos,
         )
-        self.add_on_set_parameters_callback(
-            guarded(
-                self,
-                self.diagnostics,
-                "parameters",
-                fallback=lambda exc: reject(
-                    f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"
-                ),
-            )(self.on_parameters)
-        )
+        guard_parameter_changes(self, self.diagnostics, self.on_parameters)
 
     def on_points(self, msg) -> None:
         self.watch.seen(VISION_POINTS.name)

@@ -40,11 +40,11 @@ from catheter_control.ros.guard import InputWatch, guarded
 from catheter_control.ros.interface import BASE_FRAME, SIM_TRUE_SHAPE, VISION_POINTS
 from catheter_control.ros.parameters import (
     ACCEPT,
-    ParameterError,
     changed_values,
     declare_catheter,
     declare_parameters,
-    reject,
+    guard_parameter_changes,
+    ParameterError,
 )
 from catheter_control.ros.runner import run
 from catheter_control.sim.camera import (
@@ -131,16 +131,7 @@ class SimCamera(Node):
             guarded(self, self.diagnostics, SIM_TRUE_SHAPE.name)(self.on_true_shape),
             SIM_TRUE_SHAPE.qos,
         )
-        self.add_on_set_parameters_callback(
-            guarded(
-                self,
-                self.diagnostics,
-                "parameters",
-                fallback=lambda exc: reject(
-                    f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"
-                ),
-            )(self.on_parameters)
-        )
+        guard_parameter_changes(self, self.diagnostics, self.on_parameters)
         self.timer = self._frame_timer(self.settings["rate"])
 
     def on_true_shape(self, msg) -> None:

@@ -42,7 +42,7 @@ from catheter_control.ros.parameters import (
     changed_values,
     declare_catheter,
     declare_parameters,
-    reject,
+    guard_parameter_changes,
 )
 from catheter_control.ros.runner import run
 
@@ -126,16 +126,7 @@ class SlackEstimator(Node):
         )
         self.timer = None
         self._set_rate(rate)
-        self.add_on_set_parameters_callback(
-            guarded(
-                self,
-                self.diagnostics,
-                "parameters",
-                fallback=lambda exc: reject(
-                    f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"
-                ),
-            )(self.on_parameters)
-        )
+        guard_parameter_changes(self, self.diagnostics, self.on_parameters)
 
     def on_reading(self, msg) -> None:
         self.watch.seen(TENDON_STATES.name)

@@ -22,7 +22,7 @@ from __future__ import annotations
 import difflib
 import math
 import weakref
-from typing import Any, Iterable, Mapping
+from typing import Any, Callable, Iterable, Mapping
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -43,6 +43,7 @@ from catheter_control.model import (
     default_parameters,
 )
 from catheter_control.model.schema import ParameterSpec
+from catheter_control.ros.guard import guarded
 
 _ROS_TYPES = {
     "bool": Parameter.Type.BOOL,
@@ -275,6 +276,22 @@ def reject(reason: str) -> SetParametersResult:
 
 
 ACCEPT = SetParametersResult(successful=True)
+
+
+def guard_parameter_changes(
+    node: Node, diagnostics: Any, callback: Callable[[list], SetParametersResult]
+) -> None:
+    """Register ``callback`` as ``node``'s parameter callback, unable to kill the node.
+
+    A callback that raises refuses the whole change (nothing of it is applied), is logged and is
+    reported on ``/diagnostics`` as "parameters" (:func:`catheter_control.ros.guard.guarded`).
+    """
+    refuse = lambda exc: reject(  # noqa: E731
+        f"parameters: refused, nothing applied ({type(exc).__name__}: {exc})"
+    )
+    node.add_on_set_parameters_callback(
+        guarded(node, diagnostics, "parameters", fallback=refuse)(callback)
+    )
 
 
 def _did_you_mean(name: str, known: Iterable[str]) -> str:

@@ -322,6 +322,29 @@ def test_the_guard_lets_the_shutdown_path_through(harness):
     dying.destroy_node()
 
 
+def test_a_parameter_callback_that_raises_refuses_the_change_and_applies_nothing(harness):
+    """guard_parameter_changes: the nodes' parameter callback, when it fails, answers a refusal
+    naming the error (not None, which rclpy cannot answer), the value stays, and the failure is on
+    /diagnostics."""
+    from catheter_control.ros.diagnostics import Diagnostics
+    from catheter_control.ros.parameters import guard_parameter_changes
+    from rclpy.parameter import Parameter
+
+    node = harness.node("refusing")
+    node.declare_parameter("gain", 1.0)
+    diagnostics = Diagnostics(node)
+
+    def check(parameters):
+        raise ValueError("gain: the check itself broke")
+
+    guard_parameter_changes(node, diagnostics, check)
+    result = node.set_parameters([Parameter("gain", value=2.0)])[0]
+    assert not result.successful
+    assert result.reason.startswith("parameters: refused, nothing applied (ValueError: gain:")
+    assert node.get_parameter("gain").value == 1.0
+    assert diagnostics.level == "ERROR" and "parameters: callback failed" in diagnostics.message
+
+
 # ------------------------------------------------- issue 10: tip_measured
 def test_tip_measured_is_the_fitted_tip_pose_stamped_with_the_cloud(
     harness, default_model, fig8_goal
