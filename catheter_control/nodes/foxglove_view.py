@@ -84,6 +84,7 @@ from catheter_control.ros.parameters import (
     changed_values,
     declare_catheter,
     declare_parameters,
+    guard_parameter_changes,
 )
 from catheter_control.ros.runner import run
 
@@ -225,9 +226,7 @@ class FoxgloveViewNode(Node):
                 lambda msg, t=topic, h=handler: h(t, msg)
             )
             self.create_subscription(topic.type, topic.name, callback, topic.qos)
-        self.add_on_set_parameters_callback(
-            guarded(self, self.diagnostics, "parameters")(self.on_parameters)
-        )
+        guard_parameter_changes(self, self.diagnostics, self.on_parameters)
         self.timer = self._scene_timer(self.settings["rate"])
         self._report()
 
@@ -409,8 +408,10 @@ class FoxgloveViewNode(Node):
         # types, ranges and choices are the descriptors' (ROS refuses those before this runs)
         values = changed_values(parameters)
         if "rate" in values:
+            # the new timer first: if it cannot be made, the old one still runs
+            timer = self._scene_timer(values["rate"])
             self.destroy_timer(self.timer)
-            self.timer = self._scene_timer(values["rate"])
+            self.timer = timer
         self.settings.update({k: v for k, v in values.items() if k in self.settings})
         return ACCEPT
 

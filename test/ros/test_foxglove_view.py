@@ -458,3 +458,25 @@ def test_the_view_runs_at_its_rate_live(harness, view):
     assert node.timer.timer_period_ns == 200_000_000
     refused = node.set_parameters([Parameter("port", value=1234)])[0]
     assert not refused.successful  # read-only: the server is bound
+
+
+def test_a_rate_change_that_fails_is_refused_and_the_view_keeps_its_rate(harness, monkeypatch):
+    """A parameter check that raises (here the new scene timer cannot be made) answers a refusal,
+    not None (which rclpy cannot answer): the node lives, reports it, and keeps its rate."""
+    from catheter_control.nodes import foxglove_view
+
+    def broken_timer(self, rate):
+        raise RuntimeError("no timer")
+
+    node = harness.add(
+        foxglove_view.FoxgloveViewNode(
+            context=harness.context, parameter_overrides=[Parameter("port", value=0)]
+        )
+    )
+    period = node.timer.timer_period_ns
+    monkeypatch.setattr(foxglove_view.FoxgloveViewNode, "_scene_timer", broken_timer)
+    result = node.set_parameters([Parameter("rate", value=5.0)])[0]
+    assert not result.successful and "RuntimeError: no timer" in result.reason
+    assert node.get_parameter("rate").value != 5.0 and node.settings["rate"] != 5.0
+    assert node.timer is not None and node.timer.timer_period_ns == period
+    assert "parameters: callback failed" in node.diagnostics.message
