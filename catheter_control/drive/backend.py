@@ -43,6 +43,7 @@ thread-safe.
 from __future__ import annotations
 
 import abc
+import math
 from dataclasses import dataclass
 from typing import Any, ClassVar, Mapping
 
@@ -351,6 +352,24 @@ class TendonDriveBackend(abc.ABC):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def check_duration(duration_s: object) -> float:
+    """The time :meth:`TendonDriveBackend.advance` is asked to let pass [s]: finite, >= 0.
+
+    Raises
+    ------
+    ValueError
+        Naming ``duration_s``: not a number (a bool included), NaN/inf, or negative.
+    """
+    if (
+        isinstance(duration_s, bool)
+        or not isinstance(duration_s, (int, float, np.number))
+        or not math.isfinite(duration_s)
+        or duration_s < 0
+    ):
+        raise ValueError(f"duration_s: expected a finite duration >= 0 [s], got {duration_s!r}")
+    return float(duration_s)
 
 
 def check_feedforward(tensions_n: object, n: int) -> np.ndarray:

@@ -100,7 +100,7 @@ import numpy as np
 from ..model import BeamConfigurationModel
 from ..model.checks import as_vector
 from ..model.schema import ParameterSet
-from .backend import DriveState, TendonDriveBackend, check_feedforward
+from .backend import DriveState, TendonDriveBackend, check_duration, check_feedforward
 
 # The bus helpers and the protocol's names are also this module's public names (re-exported).
 from .canopen_bus import (  # noqa: F401
@@ -563,15 +563,7 @@ class CanopenDriveBackend(CanopenWatch, CanopenFaultRecord, Cia402Steps, TendonD
         and statuswords; a problem stops all drives and sets :attr:`fault`. Never waits on the bus:
         no SDO here (a drive's ``0x603F`` after a fault is read by a helper thread)."""
         self._check_open()
-        if (
-            isinstance(duration_s, bool)
-            or not isinstance(duration_s, (int, float, np.number))
-            or not math.isfinite(duration_s)
-            or duration_s < 0
-        ):
-            raise ValueError(
-                f"duration_s: expected a finite duration >= 0 [s], got {duration_s!r}"
-            )
+        check_duration(duration_s)
         now = self._clock()
         reference = self._last_sync_sent if self.sync_source == "advance" else now
         try:

@@ -18,7 +18,7 @@ from ..sim.camera import sampled_backbone
 from ..sim.catheter import CatheterState, LinearCatheter, SimulatedCatheter
 from ..sim.rod import ROD_PARAMETER_PREFIX, ROD_SCHEMA, CosseratCatheter, RodParameters
 from ..sim.spool import SpoolServos
-from .backend import DriveState, TendonDriveBackend, check_feedforward
+from .backend import DriveState, TendonDriveBackend, check_duration, check_feedforward
 from .spool import SPOOL_SCHEMA, SpoolParameters
 
 if (
@@ -386,15 +386,7 @@ class SimDriveBackend(TendonDriveBackend):
             If the catheter cannot produce a state (e.g. its solver did not converge).
         """
         self._check_open()
-        if (
-            isinstance(duration_s, bool)
-            or not isinstance(duration_s, (int, float, np.number))
-            or not math.isfinite(duration_s)
-            or duration_s < 0
-        ):
-            raise ValueError(
-                f"duration_s: expected a finite duration >= 0 [s], got {duration_s!r}"
-            )
+        check_duration(duration_s)
         self._requested_steps += duration_s * self.spool_parameters.servo_rate
         steps = max(int(round(self._requested_steps)) - self._steps, 0)
         spools, catheter, dt, clock = self.spools, self.catheter, self._dt, self._clock
